@@ -1,0 +1,580 @@
+//! Assembles one model's generated Rust module from its derived system.
+//!
+//! The module holds `Params` (defaults from the model file), `Model` (params
+//! plus hoisted coefficients), one submodule per phase (dynamics, energies,
+//! point kinematics, LaTeX) and one per event (guard and map), and a
+//! registry entry for the runtime's by-name lookup.
+
+use crate::emit::{f64_tokens, ident, Emitter, Hoist, OpCount};
+use crate::expr::{Arena, ExprId};
+use crate::latex;
+use crate::lower::{Direction, Model};
+use crate::mechanics::{System, VelocityMap};
+use proc_macro2::TokenStream;
+use quote::{format_ident, quote};
+
+/// One generated function's name and cost.
+#[derive(Clone, Debug)]
+pub struct FunctionCost {
+    /// `phase::function`.
+    pub name: String,
+    /// Per-call operation counts.
+    pub ops: OpCount,
+}
+
+/// A generated model module, unformatted.
+pub struct Generated {
+    /// The module's items.
+    pub tokens: TokenStream,
+    /// Cost of each generated function.
+    pub costs: Vec<FunctionCost>,
+    /// Number of hoisted coefficients.
+    pub coefficients: usize,
+}
+
+struct Ctx<'a> {
+    arena: &'a mut Arena,
+    hoist: Hoist,
+    param_mask: u128,
+    costs: Vec<FunctionCost>,
+}
+
+impl Ctx<'_> {
+    fn emitter(&mut self) -> Emitter<'_> {
+        Emitter::new(self.arena, &mut self.hoist, self.param_mask, true)
+    }
+}
+
+fn bind_state(em: &mut Emitter<'_>, coords: &[ExprId], vels: &[ExprId]) {
+    for (i, &s) in coords.iter().enumerate() {
+        em.bind(s, quote!(q[#i]));
+    }
+    for (i, &s) in vels.iter().enumerate() {
+        em.bind(s, quote!(qd[#i]));
+    }
+}
+
+fn row_major(n_rows: usize, n_cols: usize, mut f: impl FnMut(usize, usize) -> TokenStream) -> TokenStream {
+    let mut items: Vec<TokenStream> = Vec::new();
+    for r in 0..n_rows {
+        for c in 0..n_cols {
+            items.push(f(r, c));
+        }
+    }
+    quote!([#(#items),*])
+}
+
+/// Builds the module for one model.
+pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated {
+    let param_mask = model.param_mask(arena);
+    let mut ctx = Ctx { arena, hoist: Hoist::default(), param_mask, costs: Vec::new() };
+    let mut phase_mods = Vec::new();
+    let mut phase_entries = Vec::new();
+
+    for (pi, ph) in system.phases.iter().enumerate() {
+        let lp = &model.phases[pi];
+        let n = ph.coords.len();
+        let u = ph.inputs.len();
+        let modname = ident(&ph.name);
+        let pname = &ph.name;
+        let coords = &ph.coords;
+        let inputs = &ph.inputs;
+
+        // dynamics: M, h, G, B in one pass so they share subexpressions
+        let (dyn_body, dyn_ops) = {
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+            let mut m_tok = vec![vec![TokenStream::new(); n]; n];
+            for j in 0..n {
+                for k in j..n {
+                    let t = em.expr(ph.mass[j][k]);
+                    m_tok[j][k] = t.clone();
+                    m_tok[k][j] = t;
+                }
+            }
+            let h_tok: Vec<Vec<TokenStream>> = ph.coriolis.iter().map(|r| r.iter().map(|e| em.expr(*e)).collect()).collect();
+            let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
+            let b_tok: Vec<Vec<TokenStream>> = ph.input_matrix.iter().map(|r| r.iter().map(|e| em.expr(*e)).collect()).collect();
+            let stmts = em.take_statements();
+            let m = row_major(n, n, |r, c| m_tok[r][c].clone());
+            let h = row_major(n, n, |r, c| h_tok[r][c].clone());
+            let b = row_major(n, u, |r, c| b_tok[r][c].clone());
+            let body = quote! {
+                #(#stmts)*
+                crate::phase::Dynamics {
+                    mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
+                    coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
+                    gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
+                    input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
+                }
+            };
+            (body, em.ops)
+        };
+        ctx.costs.push(FunctionCost { name: format!("{pname}::dynamics"), ops: dyn_ops });
+
+        let scalar_fn = |ctx: &mut Ctx<'_>, e: ExprId, with_qd: bool| -> (TokenStream, OpCount) {
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &lp.coord_syms, if with_qd { &lp.vel_syms } else { &[] });
+            let t = em.expr(e);
+            let stmts = em.take_statements();
+            (quote!(#(#stmts)* #t), em.ops)
+        };
+        let (ke_body, ke_ops) = scalar_fn(&mut ctx, ph.kinetic, true);
+        ctx.costs.push(FunctionCost { name: format!("{pname}::kinetic_energy"), ops: ke_ops });
+        let (pe_body, pe_ops) = scalar_fn(&mut ctx, ph.potential, false);
+        ctx.costs.push(FunctionCost { name: format!("{pname}::potential_energy"), ops: pe_ops });
+
+        // point kinematics, one function per point
+        let mut point_fns = Vec::new();
+        let mut point_arms = Vec::new();
+        let mut position_arms = Vec::new();
+        for (i, p) in ph.points.iter().enumerate() {
+            let fname = format_ident!("point_{}", i);
+            let pos_name = format_ident!("position_{}", i);
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+            let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
+            let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
+            let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
+            let stmts = em.take_statements();
+            let (px, py) = (&pos[0], &pos[1]);
+            let (jx, jy) = (&jd[0], &jd[1]);
+            let doc = format!("Position, velocity Jacobian and J̇·q̇ of point `{}`.", p.name);
+            point_fns.push(quote! {
+                #[doc = #doc]
+                #[allow(unused_variables)]
+                fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> crate::phase::PointKinematics<#n> {
+                    let c = &model.c;
+                    #(#stmts)*
+                    crate::phase::PointKinematics {
+                        position: Vector2::new(#px, #py),
+                        jacobian: SMatrix::<f64, 2, #n>::from_row_slice(&#jac),
+                        jdot_qd: Vector2::new(#jx, #jy),
+                    }
+                }
+            });
+            // position alone (cheaper), for drawing and guards
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &lp.coord_syms, &[]);
+            let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
+            let stmts = em.take_statements();
+            let (px, py) = (&pos[0], &pos[1]);
+            point_fns.push(quote! {
+                #[allow(unused_variables)]
+                fn #pos_name(model: &Model, q: &SVector<f64, #n>) -> Vector2<f64> {
+                    let c = &model.c;
+                    #(#stmts)*
+                    Vector2::new(#px, #py)
+                }
+            });
+            point_arms.push(quote!(#i => Some(#fname(model, q, qd)),));
+            position_arms.push(quote!(#i => Some(#pos_name(model, q)),));
+        }
+        let point_names: Vec<&str> = ph.points.iter().map(|p| p.name.as_str()).collect();
+        let npoints = point_names.len();
+
+        let tex_m = latex::matrix(ctx.arena, &ph.mass);
+        let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
+        let tex_g = latex::matrix(ctx.arena, &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>());
+        let tex_b = latex::matrix(ctx.arena, &ph.input_matrix);
+        let doc = format!("Phase `{pname}`: coordinates {coords:?}, inputs {inputs:?}.");
+
+        phase_mods.push(quote! {
+            #[doc = #doc]
+            pub mod #modname {
+                use super::*;
+                /// Number of generalized coordinates.
+                pub const DOF: usize = #n;
+                /// Generalized coordinates, in order.
+                pub const COORDINATES: [&str; #n] = [#(#coords),*];
+                /// Inputs (columns of B), in order.
+                pub const INPUTS: [&str; #u] = [#(#inputs),*];
+                /// Points with kinematics: masses, then massless points, then `com`.
+                pub const POINTS: [&str; #npoints] = [#(#point_names),*];
+                /// LaTeX of M, h, G and B.
+                pub const LATEX: crate::phase::Latex = crate::phase::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
+
+                /// M(q), h(q, q̇), G(q) and B(q) of `M q̈ + h q̇ + G = B u`.
+                #[allow(unused_variables)]
+                pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> crate::phase::Dynamics<#n, #u> {
+                    let c = &model.c;
+                    #dyn_body
+                }
+
+                /// Kinetic energy ½ q̇ᵀ M q̇.
+                #[allow(unused_variables)]
+                pub fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
+                    let c = &model.c;
+                    #ke_body
+                }
+
+                /// Potential energy: gravity from y = 0 plus the springs.
+                #[allow(unused_variables)]
+                pub fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
+                    let c = &model.c;
+                    #pe_body
+                }
+
+                /// Kinematics of point `index` of [`POINTS`].
+                pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<crate::phase::PointKinematics<#n>> {
+                    match index {
+                        #(#point_arms)*
+                        _ => None,
+                    }
+                }
+
+                /// Position of point `index` of [`POINTS`].
+                pub fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
+                    match index {
+                        #(#position_arms)*
+                        _ => None,
+                    }
+                }
+
+                #(#point_fns)*
+
+                /// This phase as a [`crate::phase::Phase`].
+                #[derive(Clone, Copy, Debug, Default)]
+                pub struct Phase;
+
+                impl crate::phase::Phase<#n, #u> for Phase {
+                    type Model = Model;
+                    const NAME: &'static str = #pname;
+                    const COORDINATES: [&'static str; #n] = COORDINATES;
+                    const INPUTS: [&'static str; #u] = INPUTS;
+                    const POINTS: &'static [&'static str] = &POINTS;
+                    const LATEX: crate::phase::Latex = LATEX;
+                    fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> crate::phase::Dynamics<#n, #u> {
+                        dynamics(model, q, qd)
+                    }
+                    fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
+                        kinetic_energy(model, q, qd)
+                    }
+                    fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
+                        potential_energy(model, q)
+                    }
+                    fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<crate::phase::PointKinematics<#n>> {
+                        point(model, q, qd, index)
+                    }
+                    fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
+                        position(model, q, index)
+                    }
+                }
+            }
+        });
+        phase_entries.push(quote! {
+            crate::registry::PhaseEntry {
+                name: #pname,
+                coordinates: &#modname::COORDINATES,
+                inputs: &#modname::INPUTS,
+                points: &#modname::POINTS,
+                latex: #modname::LATEX,
+                eval: crate::registry::eval_phase::<#modname::Phase, #n, #u>,
+                positions: crate::registry::phase_positions::<#modname::Phase, #n, #u>,
+            }
+        });
+    }
+
+    // events
+    let mut event_mods = Vec::new();
+    let mut event_entries = Vec::new();
+    for ev in &system.events {
+        let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
+        let (na, nb) = (src.coords.len(), dst.coords.len());
+        let modname = ident(&ev.name);
+        let ename = &ev.name;
+        let (from, to) = (&src.name, &dst.name);
+        let direction = match ev.direction {
+            Direction::Rising => quote!(crate::phase::Crossing::Rising),
+            Direction::Falling => quote!(crate::phase::Crossing::Falling),
+            Direction::Either => quote!(crate::phase::Crossing::Either),
+        };
+        let (guard_body, guard_ops) = {
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &src.coord_syms, &src.vel_syms);
+            let t = em.expr(ev.guard);
+            let s = em.take_statements();
+            (quote!(#(#s)* #t), em.ops)
+        };
+        ctx.costs.push(FunctionCost { name: format!("{ename}::guard"), ops: guard_ops });
+        let (map_items, apply_body, map_ops, laws) = {
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &src.coord_syms, &src.vel_syms);
+            let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
+            let fs = [em.expr(ev.frame_shift[0]), em.expr(ev.frame_shift[1])];
+            let (fx, fy) = (&fs[0], &fs[1]);
+            match &ev.velocity {
+                VelocityMap::Continuous(qd) => {
+                    let qdp: Vec<TokenStream> = qd.iter().map(|e| em.expr(*e)).collect();
+                    let s = em.take_statements();
+                    let body = quote! {
+                        let c = &model.c;
+                        #(#s)*
+                        Ok(crate::phase::EventOutcome {
+                            q: SVector::<f64, #nb>::from_column_slice(&[#(#qp),*]),
+                            qd: SVector::<f64, #nb>::from_column_slice(&[#(#qdp),*]),
+                            frame_shift: Vector2::new(#fx, #fy),
+                            momenta: None,
+                        })
+                    };
+                    (quote!(), body, em.ops, Vec::<String>::new())
+                }
+                VelocityMap::Impact { a_minus, a_plus, laws } => {
+                    let k = a_minus.len();
+                    let am = row_major(k, na, |r, c| em.expr(a_minus[r][c]));
+                    em.push_statement(quote!(let qp: [f64; #nb] = [#(#qp),*];));
+                    for (i, &s) in dst.coord_syms.iter().enumerate() {
+                        em.bind(s, quote!(qp[#i]));
+                    }
+                    let ap = row_major(k, nb, |r, c| em.expr(a_plus[r][c]));
+                    let s = em.take_statements();
+                    let items = quote! {
+                        /// Descriptions of the conserved quantities (rows of A⁻ and A⁺).
+                        pub const LAWS: [&str; #k] = [#(#laws),*];
+
+                        /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
+                        #[allow(unused_variables)]
+                        pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> crate::phase::ImpactMatrices<#na, #nb> {
+                            let c = &model.c;
+                            #(#s)*
+                            crate::phase::ImpactMatrices {
+                                q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
+                                a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&#am),
+                                a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&#ap),
+                                frame_shift: Vector2::new(#fx, #fy),
+                            }
+                        }
+                    };
+                    let body = quote!(crate::phase::resolve_impact(&matrices(model, q), qd));
+                    (items, body, em.ops, laws.clone())
+                }
+            }
+        };
+        ctx.costs.push(FunctionCost {
+            name: format!("{ename}::{}", if laws.is_empty() { "apply" } else { "matrices" }),
+            ops: map_ops,
+        });
+        let doc = format!("Event `{ename}`: from phase `{from}` to phase `{to}`.");
+        event_mods.push(quote! {
+            #[doc = #doc]
+            pub mod #modname {
+                use super::*;
+                /// Phase before the event.
+                pub const FROM: &str = #from;
+                /// Phase after the event.
+                pub const TO: &str = #to;
+                /// Crossing direction of the guard.
+                pub const DIRECTION: crate::phase::Crossing = #direction;
+
+                /// The guard: the event happens where it crosses zero in [`DIRECTION`].
+                #[allow(unused_variables)]
+                pub fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
+                    let c = &model.c;
+                    #guard_body
+                }
+
+                #map_items
+
+                /// The state after the event (in the new phase's coordinates and frame).
+                #[allow(unused_variables)]
+                pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<crate::phase::EventOutcome<#nb>, crate::phase::SingularImpact> {
+                    #apply_body
+                }
+
+                /// This event as a [`crate::phase::Event`].
+                #[derive(Clone, Copy, Debug, Default)]
+                pub struct Event;
+
+                impl crate::phase::Event<#na, #nb> for Event {
+                    type Model = Model;
+                    const NAME: &'static str = #ename;
+                    const FROM: &'static str = FROM;
+                    const TO: &'static str = TO;
+                    const DIRECTION: crate::phase::Crossing = DIRECTION;
+                    fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
+                        guard(model, q, qd)
+                    }
+                    fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<crate::phase::EventOutcome<#nb>, crate::phase::SingularImpact> {
+                        apply(model, q, qd)
+                    }
+                }
+            }
+        });
+        event_entries.push(quote! {
+            crate::registry::EventEntry {
+                name: #ename,
+                from: #from,
+                to: #to,
+                laws: &[#(#laws),*],
+                guard: crate::registry::eval_guard::<#modname::Event, #na, #nb>,
+                apply: crate::registry::apply_event::<#modname::Event, #na, #nb>,
+            }
+        });
+    }
+
+    // point masses (parameter-only: hoisted)
+    let (mass_body, _) = {
+        let mut em = ctx.emitter();
+        let ms: Vec<TokenStream> = model.points.iter().filter_map(|p| p.mass).map(|m| em.expr(m)).collect();
+        let s = em.take_statements();
+        (quote!(#(#s)* [#(#ms),*]), em.ops)
+    };
+    let mass_names: Vec<&str> = model.points.iter().filter(|p| p.mass.is_some()).map(|p| p.name.as_str()).collect();
+    let nmass = mass_names.len();
+
+    // the hoisted coefficients, computed from Params (straight line, no hoisting)
+    let hoisted = ctx.hoist.exprs.clone();
+    let nc = hoisted.len();
+    let coeff_body = {
+        let mut hoist2 = Hoist::default();
+        let mut em = Emitter::new(ctx.arena, &mut hoist2, param_mask, false);
+        for p in &model.params {
+            let f = ident(&p.name);
+            em.bind(p.sym, quote!(p.#f));
+        }
+        let vals: Vec<TokenStream> = hoisted.iter().map(|e| em.expr(*e)).collect();
+        let s = em.take_statements();
+        quote!(#(#s)* [#(#vals),*])
+    };
+
+    // Params
+    let np = model.params.len();
+    let fields: Vec<_> = model.params.iter().map(|p| ident(&p.name)).collect();
+    let names: Vec<&str> = model.params.iter().map(|p| p.name.as_str()).collect();
+    let units: Vec<&str> = model.params.iter().map(|p| p.unit.as_str()).collect();
+    let defaults: Vec<TokenStream> = model.params.iter().map(|p| {
+        let l = proc_macro2::Literal::f64_unsuffixed(p.value.abs());
+        if p.value < 0.0 { quote!(-#l) } else { quote!(#l) }
+    }).collect();
+    let field_docs: Vec<String> = model.params.iter().map(|p| format!("Parameter `{}` [{}]; model file default {}.", p.name, p.unit, p.value)).collect();
+    let idx: Vec<usize> = (0..np).collect();
+    let model_name = &model.name;
+    let file = &model.file;
+    let _ = f64_tokens;
+
+    let tokens = quote! {
+        use nalgebra::{SMatrix, SVector, Vector2};
+
+        /// The model's name (its file stem).
+        pub const NAME: &str = #model_name;
+        /// The model file this module was generated from.
+        pub const FILE: &str = #file;
+
+        /// The model's parameters. `Default` holds the model file's values.
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct Params {
+            #(#[doc = #field_docs] pub #fields: f64,)*
+        }
+
+        impl Default for Params {
+            fn default() -> Params {
+                Params { #(#fields: #defaults,)* }
+            }
+        }
+
+        impl Params {
+            /// Parameter names, in model-file order.
+            pub const NAMES: [&'static str; #np] = [#(#names),*];
+            /// Units, in the same order.
+            pub const UNITS: [&'static str; #np] = [#(#units),*];
+
+            /// The value of a parameter by name.
+            pub fn get(&self, name: &str) -> Option<f64> {
+                match name {
+                    #(#names => Some(self.#fields),)*
+                    _ => None,
+                }
+            }
+
+            /// Sets a parameter by name; false if there is no such parameter.
+            pub fn set(&mut self, name: &str, value: f64) -> bool {
+                match name {
+                    #(#names => { self.#fields = value; true })*
+                    _ => false,
+                }
+            }
+
+            /// All values, in [`Params::NAMES`] order.
+            pub fn to_array(&self) -> [f64; #np] {
+                [#(self.#fields),*]
+            }
+
+            /// From values in [`Params::NAMES`] order.
+            pub fn from_array(v: &[f64; #np]) -> Params {
+                Params { #(#fields: v[#idx],)* }
+            }
+        }
+
+        /// Parameters plus the coefficients that depend on them alone, computed once.
+        #[derive(Clone, Debug)]
+        pub struct Model {
+            params: Params,
+            c: [f64; #nc],
+        }
+
+        impl Model {
+            /// Precomputes the parameter-only coefficients.
+            pub fn new(params: Params) -> Model {
+                let c = coefficients(&params);
+                Model { params, c }
+            }
+
+            /// The parameters this model was built from.
+            pub fn params(&self) -> &Params {
+                &self.params
+            }
+
+            /// Values of the point masses, in [`MASSES`] order.
+            pub fn point_masses(&self) -> [f64; #nmass] {
+                let c = &self.c;
+                #mass_body
+            }
+        }
+
+        impl Default for Model {
+            fn default() -> Model {
+                Model::new(Params::default())
+            }
+        }
+
+        impl crate::phase::ModelParams for Model {
+            const PARAM_NAMES: &'static [&'static str] = &Params::NAMES;
+            fn from_values(values: &[f64]) -> Option<Model> {
+                let v: &[f64; #np] = values.try_into().ok()?;
+                Some(Model::new(Params::from_array(v)))
+            }
+            fn values(&self) -> Vec<f64> {
+                self.params.to_array().to_vec()
+            }
+            fn masses(&self) -> Vec<f64> {
+                self.point_masses().to_vec()
+            }
+        }
+
+        /// Names of the point masses (the first points of every phase).
+        pub const MASSES: [&str; #nmass] = [#(#mass_names),*];
+
+        #[allow(unused_variables)]
+        fn coefficients(p: &Params) -> [f64; #nc] {
+            #coeff_body
+        }
+
+        #(#phase_mods)*
+
+        #(#event_mods)*
+
+        /// This model in the runtime's registry.
+        pub const ENTRY: crate::registry::ModelEntry = crate::registry::ModelEntry {
+            name: NAME,
+            file: FILE,
+            param_names: &Params::NAMES,
+            param_units: &Params::UNITS,
+            param_defaults: &[#(#defaults),*],
+            masses: &MASSES,
+            mass_values: crate::registry::mass_values::<Model>,
+            phases: &[#(#phase_entries),*],
+            events: &[#(#event_entries),*],
+        };
+    };
+    Generated { tokens, costs: ctx.costs, coefficients: nc }
+}

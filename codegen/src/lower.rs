@@ -1,0 +1,697 @@
+//! Validates a parsed model file and lowers it to a typed model whose expressions live in an [`Arena`].
+//!
+//! Every check here reports the file, line and column of what is wrong:
+//! names that are not plain identifiers, duplicates, unknown references,
+//! non-positive masses and lengths, kinematic loops, missing joint bindings,
+//! and expressions that use names they may not.
+
+use crate::diagnostic::{Diagnostic, Source};
+use crate::expr::{Arena, ExprId, SymbolKind};
+use crate::parse_expr::{closest, parse_expression, ExprText, Scope};
+use crate::schema::{self, SExpr, SStr};
+use std::collections::{HashMap, HashSet};
+use std::ops::Range;
+
+/// A validated parameter.
+#[derive(Clone, Debug)]
+pub struct Param {
+    pub name: String,
+    pub value: f64,
+    pub unit: String,
+    pub description: String,
+    pub sym: ExprId,
+}
+
+/// Kind of a joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointKind {
+    Revolute,
+    Prismatic,
+    Fixed,
+}
+
+/// A link and the joint that attaches it to its parent frame.
+#[derive(Clone, Debug)]
+pub struct Link {
+    pub name: String,
+    /// Frame index of the parent (0 is the base).
+    pub parent: usize,
+    pub joint: usize,
+    /// Offset of the joint in the parent's frame.
+    pub at: [ExprId; 2],
+    /// Sliding direction in the parent's frame (prismatic joints).
+    pub axis: [ExprId; 2],
+    /// Constant angle of a fixed joint.
+    pub angle: ExprId,
+}
+
+/// A joint variable.
+#[derive(Clone, Debug)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointKind,
+    pub sym: ExprId,
+}
+
+/// A point (massive or not) on a frame.
+#[derive(Clone, Debug)]
+pub struct PointDef {
+    pub name: String,
+    /// Frame index (0 is the base).
+    pub frame: usize,
+    pub at: [ExprId; 2],
+    /// Mass in kg for a point mass, `None` for a massless point.
+    pub mass: Option<ExprId>,
+}
+
+/// A linear spring on a joint variable.
+#[derive(Clone, Debug)]
+pub struct Spring {
+    pub name: String,
+    pub joint: usize,
+    pub stiffness: ExprId,
+    pub rest: ExprId,
+}
+
+/// An actuator doing virtual work `u · δ(acts_on)`.
+#[derive(Clone, Debug)]
+pub struct Actuator {
+    pub name: String,
+    pub kind: String,
+    pub acts_on: ExprId,
+    pub description: String,
+}
+
+/// How a phase fixes the base position.
+#[derive(Clone, Debug)]
+pub enum Anchor {
+    /// This point is pinned at the phase frame's origin.
+    Pin(usize),
+    /// The centre of mass is at these two coordinates.
+    Com([usize; 2]),
+    /// The base is at these two coordinates.
+    Base([usize; 2]),
+}
+
+/// A phase: its coordinates, anchor, inputs and joint bindings.
+#[derive(Clone, Debug)]
+pub struct Phase {
+    pub name: String,
+    pub coords: Vec<String>,
+    pub coord_syms: Vec<ExprId>,
+    pub vel_syms: Vec<ExprId>,
+    pub anchor: Anchor,
+    pub inputs: Vec<usize>,
+    /// Binding of each joint variable (by joint index), in this phase's coordinates.
+    pub bindings: Vec<ExprId>,
+    pub span: Range<usize>,
+}
+
+/// Which way a guard crosses zero.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    Rising,
+    Falling,
+    Either,
+}
+
+/// A conservation law of an impact.
+#[derive(Clone, Debug)]
+pub enum Law {
+    /// Angular momentum of the point masses on these frames (all if `None`) about a point.
+    AngularMomentum { frames: Option<Vec<usize>>, about: usize },
+    /// Linear momentum of the point masses on these frames along the direction from one point to another.
+    LinearMomentum { frames: Option<Vec<usize>>, along: [usize; 2] },
+}
+
+/// An event: a guard in the `from` phase and a map into the `to` phase.
+#[derive(Clone, Debug)]
+pub struct Event {
+    pub name: String,
+    pub from: usize,
+    pub to: usize,
+    pub guard_text: String,
+    pub guard_offset: usize,
+    pub direction: Direction,
+    /// Frame relabeling (a permutation of frame indices).
+    pub frame_map: Vec<usize>,
+    pub laws: Vec<Law>,
+    pub span: Range<usize>,
+}
+
+/// A validated model.
+pub struct Model {
+    pub name: String,
+    pub file: String,
+    pub description: String,
+    pub params: Vec<Param>,
+    pub gravity: ExprId,
+    pub base_name: String,
+    pub links: Vec<Link>,
+    pub joints: Vec<Joint>,
+    pub points: Vec<PointDef>,
+    pub springs: Vec<Spring>,
+    pub actuators: Vec<Actuator>,
+    pub phases: Vec<Phase>,
+    pub events: Vec<Event>,
+    pub source: Source,
+}
+
+impl Model {
+    /// Number of frames (the base and one per link).
+    pub fn frame_count(&self) -> usize {
+        self.links.len() + 1
+    }
+
+    /// A frame's name.
+    pub fn frame_name(&self, f: usize) -> &str {
+        if f == 0 {
+            &self.base_name
+        } else {
+            &self.links[f - 1].name
+        }
+    }
+
+    /// The bit mask of all parameter symbols.
+    pub fn param_mask(&self, arena: &Arena) -> u128 {
+        self.params.iter().fold(0, |m, p| m | arena.deps(p.sym))
+    }
+}
+
+const RUST_KEYWORDS: &[&str] = &[
+    "as", "async", "await", "break", "const", "continue", "crate", "dyn", "else", "enum", "extern", "false", "fn",
+    "for", "if", "impl", "in", "let", "loop", "match", "mod", "move", "mut", "pub", "ref", "return", "self", "Self",
+    "static", "struct", "super", "trait", "true", "type", "unsafe", "use", "where", "while", "abstract", "become",
+    "box", "do", "final", "macro", "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "gen", "union",
+];
+
+/// Names the generated code uses itself or the expression language reserves.
+const RESERVED: &[&str] = &["sin", "cos", "sqrt", "pow", "pi", "all", "x", "y", "com"];
+
+/// Checks that `name` is a plain identifier safe to use in generated code.
+pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), Diagnostic> {
+    let n = name.get_ref();
+    let mut chars = n.chars();
+    let ok_start = chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_');
+    let ok_rest = n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    let span = name.span();
+    if !ok_start || !ok_rest || n == "_" || n.starts_with("__") {
+        return Err(source
+            .error(span, format!("{what} name `{}` is not a plain identifier", n.escape_debug()))
+            .help("names start with a letter or `_` and continue with letters, digits or `_`, e.g. `m_h` or `q1`"));
+    }
+    if n.len() > 64 {
+        return Err(source.error(span, format!("{what} name `{n}` is longer than 64 characters")));
+    }
+    if RUST_KEYWORDS.contains(&n.as_str()) || RESERVED.contains(&n.as_str()) {
+        return Err(source
+            .error(span, format!("{what} name `{n}` is reserved"))
+            .help(format!("choose another name; reserved: Rust keywords and {}", RESERVED.join(", "))));
+    }
+    Ok(())
+}
+
+/// The text and file offset of an expression value.
+fn expr_text<'a>(source: &'a Source, v: &SExpr) -> Result<ExprText<'a>, Diagnostic> {
+    let span = v.span();
+    let raw = &source.text[span.clone()];
+    match v.get_ref() {
+        toml::Value::String(s) => {
+            for quote in ["\"\"\"", "'''", "\"", "'"] {
+                if raw.starts_with(quote) && raw.len() >= 2 * quote.len() {
+                    let inner = &raw[quote.len()..raw.len() - quote.len()];
+                    if inner == s.as_str() {
+                        return Ok(ExprText { text: inner, offset: span.start + quote.len() });
+                    }
+                }
+            }
+            Err(source.error(span, "expressions must be plain strings without escape sequences"))
+        }
+        toml::Value::Integer(_) | toml::Value::Float(_) => Ok(ExprText { text: raw, offset: span.start }),
+        _ => Err(source
+            .error(span, "expected an expression: a number or a string such as \"a/2\"")
+            .help("write numbers as 0.5 and formulas in quotes, e.g. \"a/2\"")),
+    }
+}
+
+/// A scope over fixed maps of names.
+pub struct MapScope {
+    pub names: Vec<(String, ExprId)>,
+}
+
+impl Scope for MapScope {
+    fn name(&mut self, _arena: &mut Arena, name: &str) -> Option<ExprId> {
+        self.names.iter().find(|(n, _)| n == name).map(|(_, e)| *e)
+    }
+    fn known(&self) -> Vec<String> {
+        self.names.iter().map(|(n, _)| n.clone()).collect()
+    }
+}
+
+struct Lowerer<'s> {
+    source: &'s Source,
+    arena: &'s mut Arena,
+    names: HashMap<String, (Range<usize>, &'static str)>,
+}
+
+impl Lowerer<'_> {
+    fn declare(&mut self, name: &SStr, what: &'static str) -> Result<(), Diagnostic> {
+        check_identifier(self.source, name, what)?;
+        if let Some((prev, prev_what)) = self.names.get(name.get_ref()) {
+            let (line, col) = self.source.line_col(prev.start);
+            return Err(self
+                .source
+                .error(name.span(), format!("duplicate name `{}`", name.get_ref()))
+                .help(format!("a {prev_what} of that name is declared at line {line}, column {col}; names must be unique in a model file")));
+        }
+        self.names.insert(name.get_ref().clone(), (name.span(), what));
+        Ok(())
+    }
+
+    fn expr(&mut self, v: &SExpr, scope: &mut dyn Scope) -> Result<ExprId, Diagnostic> {
+        let text = expr_text(self.source, v)?;
+        parse_expression(self.source, &text, self.arena, scope)
+    }
+
+    fn vec2(&mut self, v: &Option<toml::Spanned<Vec<SExpr>>>, scope: &mut dyn Scope, default: [i128; 2]) -> Result<[ExprId; 2], Diagnostic> {
+        match v {
+            None => Ok([self.arena.int(default[0]), self.arena.int(default[1])]),
+            Some(list) => {
+                if list.get_ref().len() != 2 {
+                    return Err(self.source.error(list.span(), "expected two components [x, y]").help("for example at = [\"-a/2\", 0]"));
+                }
+                let x = self.expr(&list.get_ref()[0], scope)?;
+                let y = self.expr(&list.get_ref()[1], scope)?;
+                Ok([x, y])
+            }
+        }
+    }
+}
+
+fn find<'a, T>(source: &Source, items: &'a [(String, T)], name: &SStr, what: &str) -> Result<&'a T, Diagnostic> {
+    if let Some((_, t)) = items.iter().find(|(n, _)| n == name.get_ref()) {
+        return Ok(t);
+    }
+    let known: Vec<String> = items.iter().map(|(n, _)| n.clone()).collect();
+    let mut help = format!("known {what}s: {}", known.join(", "));
+    if let Some(best) = closest(name.get_ref(), &known) {
+        help = format!("did you mean `{best}`? {help}");
+    }
+    Err(source.error(name.span(), format!("unknown {what} `{}`", name.get_ref())).help(help))
+}
+
+/// Parses and validates a model file's text.
+pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
+    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
+        let span = e.span().unwrap_or(0..1);
+        source.error(span, format!("invalid model file: {}", e.message())).help("see model/README.md for the schema")
+    })?;
+    let mut lw = Lowerer { source, arena, names: HashMap::new() };
+
+    // parameters
+    let mut params = Vec::new();
+    let mut param_scope = MapScope { names: vec![] };
+    for (key, decl) in &file.parameters {
+        lw.declare(key, "parameter")?;
+        let Some(value) = &decl.get_ref().value else {
+            return Err(source
+                .error(decl.span(), format!("parameter `{}` has no value", key.get_ref()))
+                .help(format!("write {} = {{ value = 1.0, unit = \"kg\" }}", key.get_ref())));
+        };
+        let v = match value.get_ref() {
+            toml::Value::Float(f) => *f,
+            toml::Value::Integer(i) => *i as f64,
+            _ => return Err(source.error(value.span(), "a parameter value must be a number").help("for example value = 0.5")),
+        };
+        let unit = decl.get_ref().unit.clone().unwrap_or_default();
+        if !v.is_finite() {
+            return Err(source.error(value.span(), "a parameter value must be finite"));
+        }
+        if (unit == "kg" || unit == "m") && v <= 0.0 {
+            let what = if unit == "kg" { "mass" } else { "length" };
+            return Err(source
+                .error(value.span(), format!("{what} `{}` must be positive, found {v}", key.get_ref()))
+                .help(format!("a {what} in {unit} is greater than zero")));
+        }
+        let sym = lw.arena.symbol(&format!("param.{}", key.get_ref()), key.get_ref(), SymbolKind::Param(params.len()));
+        param_scope.names.push((key.get_ref().clone(), sym));
+        params.push(Param {
+            name: key.get_ref().clone(),
+            value: v,
+            unit,
+            description: decl.get_ref().description.clone().unwrap_or_default(),
+            sym,
+        });
+    }
+    let param_values = |arena: &Arena| -> Vec<f64> {
+        let mut vals = vec![0.0; arena.symbols().len()];
+        for p in &params {
+            vals[arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+        }
+        vals
+    };
+    let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
+
+    // frames
+    lw.declare(&file.base.name, "base")?;
+    let mut frame_names: Vec<(String, usize)> = vec![(file.base.name.get_ref().clone(), 0)];
+    for (i, l) in file.links.iter().enumerate() {
+        lw.declare(&l.get_ref().name, "link")?;
+        frame_names.push((l.get_ref().name.get_ref().clone(), i + 1));
+    }
+    let mut links = Vec::new();
+    let mut joints = Vec::new();
+    let mut joint_scope = MapScope { names: param_scope.names.clone() };
+    for l in &file.links {
+        let l = l.get_ref();
+        let parent = *find(source, &frame_names, &l.parent, "link")?;
+        let j = l.joint.get_ref();
+        lw.declare(&j.name, "joint")?;
+        let kind = match j.kind.get_ref().as_str() {
+            "revolute" => JointKind::Revolute,
+            "prismatic" => JointKind::Prismatic,
+            "fixed" => JointKind::Fixed,
+            other => {
+                return Err(source
+                    .error(j.kind.span(), format!("unknown joint kind `{other}`"))
+                    .help("joint kinds are revolute, prismatic and fixed"))
+            }
+        };
+        let at = lw.vec2(&j.at, &mut param_scope, [0, 0])?;
+        let axis = if kind == JointKind::Prismatic {
+            let Some(axis) = &j.axis else {
+                return Err(source.error(l.joint.span(), "a prismatic joint needs an axis").help("for example axis = [-1, 0]"));
+            };
+            let ax = lw.vec2(&j.axis, &mut param_scope, [1, 0])?;
+            let vals = param_values(lw.arena);
+            let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
+            if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
+                return Err(source.error(axis.span(), "a prismatic axis must be a unit vector").help("for example axis = [-1, 0]"));
+            }
+            ax
+        } else {
+            if let Some(axis) = &j.axis {
+                return Err(source.error(axis.span(), "only prismatic joints have an axis"));
+            }
+            [lw.arena.int(1), lw.arena.int(0)]
+        };
+        let angle = match (&j.angle, kind) {
+            (Some(a), JointKind::Fixed) => lw.expr(a, &mut param_scope)?,
+            (Some(a), _) => return Err(source.error(a.span(), "only fixed joints have a constant angle")),
+            (None, _) => lw.arena.int(0),
+        };
+        let sym = lw.arena.symbol(&format!("joint.{}", j.name.get_ref()), j.name.get_ref(), SymbolKind::Free);
+        joint_scope.names.push((j.name.get_ref().clone(), sym));
+        links.push(Link { name: l.name.get_ref().clone(), parent, joint: joints.len(), at, axis, angle });
+        joints.push(Joint { name: j.name.get_ref().clone(), kind, sym });
+    }
+    // kinematic loops: every frame's parent chain must reach the base
+    for (i, l) in file.links.iter().enumerate() {
+        let mut seen = HashSet::new();
+        let mut f = i + 1;
+        while f != 0 {
+            if !seen.insert(f) {
+                return Err(source
+                    .error(l.get_ref().parent.span(), format!("kinematic loop: link `{}` is its own ancestor", l.get_ref().name.get_ref()))
+                    .help("links form a tree hanging from the base; closed chains are not supported"));
+            }
+            f = links[f - 1].parent;
+        }
+    }
+
+    // points and masses
+    let mut points = Vec::new();
+    let vals = param_values(lw.arena);
+    for m in &file.masses {
+        let m = m.get_ref();
+        lw.declare(&m.name, "mass")?;
+        let frame = *find(source, &frame_names, &m.link, "link")?;
+        let at = lw.vec2(&m.at, &mut param_scope, [0, 0])?;
+        let mass = lw.expr(&m.mass, &mut param_scope)?;
+        let mv = lw.arena.eval(mass, &vals);
+        if !(mv > 0.0 && mv.is_finite()) {
+            return Err(source
+                .error(m.mass.span(), format!("mass `{}` must be positive, evaluates to {mv}", m.name.get_ref()))
+                .help("a point mass is greater than zero; massless points go in [[points]]"));
+        }
+        points.push(PointDef { name: m.name.get_ref().clone(), frame, at, mass: Some(mass) });
+    }
+    if points.is_empty() {
+        return Err(source.error(0..1, "the model has no point masses").help("add at least one [[masses]] entry"));
+    }
+    for p in &file.points {
+        let p = p.get_ref();
+        lw.declare(&p.name, "point")?;
+        let frame = *find(source, &frame_names, &p.link, "link")?;
+        let at = lw.vec2(&p.at, &mut param_scope, [0, 0])?;
+        points.push(PointDef { name: p.name.get_ref().clone(), frame, at, mass: None });
+    }
+    let point_names: Vec<(String, usize)> = points.iter().enumerate().map(|(i, p)| (p.name.clone(), i)).collect();
+    let joint_names: Vec<(String, usize)> = joints.iter().enumerate().map(|(i, j)| (j.name.clone(), i)).collect();
+
+    // springs
+    let mut springs = Vec::new();
+    for s in &file.springs {
+        let s = s.get_ref();
+        lw.declare(&s.name, "spring")?;
+        let joint = *find(source, &joint_names, &s.joint, "joint")?;
+        if joints[joint].kind == JointKind::Fixed {
+            return Err(source.error(s.joint.span(), "a spring needs a revolute or prismatic joint"));
+        }
+        let stiffness = lw.expr(&s.stiffness, &mut param_scope)?;
+        let rest = lw.expr(&s.rest_length, &mut param_scope)?;
+        springs.push(Spring { name: s.name.get_ref().clone(), joint, stiffness, rest });
+    }
+
+    // actuators
+    let mut actuators = Vec::new();
+    for a in &file.actuators {
+        let a = a.get_ref();
+        lw.declare(&a.name, "actuator")?;
+        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
+            return Err(source.error(a.kind.span(), format!("unknown actuator kind `{}`", a.kind.get_ref())).help("actuator kinds are torque and force"));
+        }
+        let acts_on = lw.expr(&a.acts_on, &mut joint_scope)?;
+        actuators.push(Actuator {
+            name: a.name.get_ref().clone(),
+            kind: a.kind.get_ref().clone(),
+            acts_on,
+            description: a.description.clone().unwrap_or_default(),
+        });
+    }
+    let actuator_names: Vec<(String, usize)> = actuators.iter().enumerate().map(|(i, a)| (a.name.clone(), i)).collect();
+
+    // phases
+    let mut phases = Vec::new();
+    let phase_count = file.phases.len();
+    let mut coord_names: HashSet<String> = HashSet::new();
+    for (pi, (pname, phase)) in file.phases.iter().enumerate() {
+        lw.declare(pname, "phase")?;
+        let ph = phase.get_ref();
+        let mut coords = Vec::new();
+        let mut coord_syms = Vec::new();
+        let mut vel_syms = Vec::new();
+        let mut scope = MapScope { names: param_scope.names.clone() };
+        for c in ph.coordinates.get_ref() {
+            check_identifier(source, c, "coordinate")?;
+            if coords.contains(c.get_ref()) {
+                return Err(source.error(c.span(), format!("coordinate `{}` is listed twice", c.get_ref())));
+            }
+            if let Some((_, what)) = lw.names.get(c.get_ref()) {
+                return Err(source
+                    .error(c.span(), format!("coordinate `{}` has the name of a {what}", c.get_ref()))
+                    .help("coordinates may repeat across phases but not reuse other names"));
+            }
+            let index = coords.len();
+            let sym = lw.arena.symbol(&format!("{}.q.{}", pname.get_ref(), c.get_ref()), c.get_ref(), SymbolKind::Coord { phase: pi, index });
+            let vel = lw.arena.symbol(
+                &format!("{}.qd.{}", pname.get_ref(), c.get_ref()),
+                &format!("{}_dot", c.get_ref()),
+                SymbolKind::Velocity { phase: pi, index },
+            );
+            scope.names.push((c.get_ref().clone(), sym));
+            coords.push(c.get_ref().clone());
+            coord_syms.push(sym);
+            vel_syms.push(vel);
+            coord_names.insert(c.get_ref().clone());
+        }
+        if coords.is_empty() {
+            return Err(source.error(ph.coordinates.span(), "a phase needs at least one coordinate"));
+        }
+        let coord_list: Vec<(String, usize)> = coords.iter().enumerate().map(|(i, c)| (c.clone(), i)).collect();
+        let pair = |v: &toml::Spanned<Vec<SStr>>| -> Result<[usize; 2], Diagnostic> {
+            if v.get_ref().len() != 2 {
+                return Err(source.error(v.span(), "expected two coordinate names [x, y]"));
+            }
+            Ok([*find(source, &coord_list, &v.get_ref()[0], "coordinate")?, *find(source, &coord_list, &v.get_ref()[1], "coordinate")?])
+        };
+        let anchors = [ph.pin.is_some(), ph.com.is_some(), ph.base_position.is_some()];
+        if anchors.iter().filter(|a| **a).count() != 1 {
+            return Err(source
+                .error(pname.span(), format!("phase `{}` must set exactly one of pin, com and base_position", pname.get_ref()))
+                .help("pin = \"ankle1\" pins a point at the origin; com = [\"x_cm\", \"y_cm\"] or base_position = [\"x\", \"y\"] makes the robot free"));
+        }
+        let anchor = if let Some(pin) = &ph.pin {
+            Anchor::Pin(*find(source, &point_names, pin, "point")?)
+        } else if let Some(com) = &ph.com {
+            Anchor::Com(pair(com)?)
+        } else {
+            Anchor::Base(pair(ph.base_position.as_ref().unwrap())?)
+        };
+        let mut inputs = Vec::new();
+        for i in &ph.inputs {
+            let a = *find(source, &actuator_names, i, "actuator")?;
+            if inputs.contains(&a) {
+                return Err(source.error(i.span(), format!("input `{}` is listed twice", i.get_ref())));
+            }
+            inputs.push(a);
+        }
+        let mut bindings: Vec<Option<ExprId>> = vec![None; joints.len()];
+        for (jname, e) in ph.joints.get_ref() {
+            let j = *find(source, &joint_names, jname, "joint")?;
+            let b = lw.expr(e, &mut scope)?;
+            bindings[j] = Some(b);
+        }
+        let missing: Vec<&str> = joints.iter().zip(&bindings).filter(|(_, b)| b.is_none()).map(|(j, _)| j.name.as_str()).collect();
+        if !missing.is_empty() {
+            return Err(source
+                .error(ph.joints.span(), format!("phase `{}` does not say where these joints are: {}", pname.get_ref(), missing.join(", ")))
+                .help("give every joint variable an expression in the phase's coordinates, e.g. leg_angle1 = \"q1\""));
+        }
+        phases.push(Phase {
+            name: pname.get_ref().clone(),
+            coords,
+            coord_syms,
+            vel_syms,
+            anchor,
+            inputs,
+            bindings: bindings.into_iter().map(Option::unwrap).collect(),
+            span: pname.span(),
+        });
+    }
+    if phase_count == 0 {
+        return Err(source.error(0..1, "the model has no phases").help("add a [phases.NAME] table"));
+    }
+    let phase_names: Vec<(String, usize)> = phases.iter().enumerate().map(|(i, p)| (p.name.clone(), i)).collect();
+
+    // events
+    let mut events = Vec::new();
+    for (ename, ev) in &file.events {
+        lw.declare(ename, "event")?;
+        let e = ev.get_ref();
+        let from = *find(source, &phase_names, &e.from, "phase")?;
+        let to = *find(source, &phase_names, &e.to, "phase")?;
+        let direction = match e.direction.get_ref().as_str() {
+            "rising" => Direction::Rising,
+            "falling" => Direction::Falling,
+            "either" => Direction::Either,
+            other => {
+                return Err(source.error(e.direction.span(), format!("unknown direction `{other}`")).help("directions are rising, falling and either"))
+            }
+        };
+        let guard = expr_text(source, &e.guard)?;
+        let mut frame_map: Vec<usize> = (0..frame_names.len()).collect();
+        for pair in &e.swap {
+            let list = pair.get_ref();
+            if list.len() != 2 {
+                return Err(source.error(pair.span(), "a swap names two links").help("for example [\"thigh1\", \"thigh2\"]"));
+            }
+            let a = *find(source, &frame_names, &list[0], "link")?;
+            let b = *find(source, &frame_names, &list[1], "link")?;
+            if a == b || frame_map[a] != a || frame_map[b] != b {
+                return Err(source.error(pair.span(), "each link may appear in one swap only, with a different link"));
+            }
+            let pts = |f: usize| points.iter().filter(|p| p.frame == f).count();
+            let ms = |f: usize| points.iter().filter(|p| p.frame == f && p.mass.is_some()).count();
+            if pts(a) != pts(b) || ms(a) != ms(b) {
+                return Err(source
+                    .error(pair.span(), format!("links `{}` and `{}` carry different points or masses and cannot swap roles", list[0].get_ref(), list[1].get_ref()))
+                    .help("swapped links must carry the same number of masses and points, declared in the same order"));
+            }
+            frame_map[a] = b;
+            frame_map[b] = a;
+        }
+        let mut laws = Vec::new();
+        for law in &e.conserve {
+            let l = law.get_ref();
+            let frames = match l.of.get_ref() {
+                toml::Value::String(s) if s == "all" => None,
+                toml::Value::Array(items) => {
+                    let mut fs = Vec::new();
+                    for it in items {
+                        let Some(n) = it.as_str() else {
+                            return Err(source.error(l.of.span(), "`of` lists link names"));
+                        };
+                        let Some((_, f)) = frame_names.iter().find(|(fname, _)| fname == n) else {
+                            return Err(source
+                                .error(l.of.span(), format!("unknown link `{n}`"))
+                                .help(format!("known links: {}", frame_names.iter().map(|f| f.0.as_str()).collect::<Vec<_>>().join(", "))));
+                        };
+                        fs.push(*f);
+                    }
+                    Some(fs)
+                }
+                _ => return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names")),
+            };
+            let law = match l.quantity.get_ref().as_str() {
+                "angular_momentum" => {
+                    let Some(about) = &l.about else {
+                        return Err(source.error(law.span(), "an angular momentum needs `about = \"point\"`"));
+                    };
+                    Law::AngularMomentum { frames, about: *find(source, &point_names, about, "point")? }
+                }
+                "linear_momentum" => {
+                    let Some(along) = &l.along else {
+                        return Err(source.error(law.span(), "a linear momentum needs `along = [\"from_point\", \"to_point\"]`"));
+                    };
+                    if along.get_ref().len() != 2 {
+                        return Err(source.error(along.span(), "`along` names two points"));
+                    }
+                    let p0 = *find(source, &point_names, &along.get_ref()[0], "point")?;
+                    let p1 = *find(source, &point_names, &along.get_ref()[1], "point")?;
+                    Law::LinearMomentum { frames, along: [p0, p1] }
+                }
+                other => {
+                    return Err(source
+                        .error(l.quantity.span(), format!("unknown conserved quantity `{other}`"))
+                        .help("quantities are angular_momentum and linear_momentum"))
+                }
+            };
+            laws.push(law);
+        }
+        if !laws.is_empty() && laws.len() != phases[to].coords.len() {
+            return Err(source
+                .error(ename.span(), format!("event `{}` conserves {} quantities but phase `{}` has {} velocities to find", ename.get_ref(), laws.len(), phases[to].name, phases[to].coords.len()))
+                .help("an impact needs one conservation law per coordinate of the phase after it"));
+        }
+        events.push(Event {
+            name: ename.get_ref().clone(),
+            from,
+            to,
+            guard_text: guard.text.to_string(),
+            guard_offset: guard.offset,
+            direction,
+            frame_map,
+            laws,
+            span: ename.span(),
+        });
+    }
+    let _ = coord_names;
+
+    Ok(Model {
+        name: name.to_string(),
+        file: source.path.clone(),
+        description: file.model.description.clone().unwrap_or_default(),
+        params,
+        gravity,
+        base_name: file.base.name.get_ref().clone(),
+        links,
+        joints,
+        points,
+        springs,
+        actuators,
+        phases,
+        events,
+        source: source.clone(),
+    })
+}

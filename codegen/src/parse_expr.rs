@@ -1,0 +1,298 @@
+//! Parses the expressions written inside model files (with syn) into the symbolic engine.
+//!
+//! Accepted: numbers, names, `+ - * /`, unary minus, parentheses, the functions
+//! `sin`, `cos`, `sqrt` and `pow(x, n)` with a constant `n`, and, where the
+//! caller allows it, `point.x` / `point.y`. Anything else is refused with the
+//! position of the offending piece.
+
+use crate::diagnostic::{Diagnostic, Source};
+use crate::expr::{Arena, ExprId};
+use crate::rational::Rational;
+use std::ops::Range;
+use syn::spanned::Spanned;
+
+/// Looks up the names an expression may use.
+pub trait Scope {
+    /// The expression for a plain name, or `None` if it is unknown here.
+    fn name(&mut self, arena: &mut Arena, name: &str) -> Option<ExprId>;
+    /// The expression for `point.axis`, or `None` if fields are not allowed here.
+    fn field(&mut self, _arena: &mut Arena, _point: &str, _axis: &str) -> Option<ExprId> {
+        None
+    }
+    /// The names this scope knows, for the "did you mean" help.
+    fn known(&self) -> Vec<String>;
+}
+
+/// An expression's text and where its first character sits in the file.
+pub struct ExprText<'a> {
+    /// The text between the quotes.
+    pub text: &'a str,
+    /// Byte offset of `text` in the file.
+    pub offset: usize,
+}
+
+/// Parses `src` into `arena` with names resolved by `scope`.
+pub fn parse_expression(
+    source: &Source,
+    src: &ExprText<'_>,
+    arena: &mut Arena,
+    scope: &mut dyn Scope,
+) -> Result<ExprId, Diagnostic> {
+    let whole = src.offset..src.offset + src.text.len().max(1);
+    if src.text.trim().is_empty() {
+        return Err(source.error(whole, "empty expression").help("write a number, a name or a formula such as `a/2`"));
+    }
+    let parsed: syn::Expr = syn::parse_str(src.text).map_err(|e| {
+        let span = span_range(src, e.span()).unwrap_or(whole.clone());
+        source.error(span, format!("cannot parse expression `{}`: {e}", src.text.trim())).help(SYNTAX_HELP)
+    })?;
+    let mut lower = Lower { source, src, arena, scope };
+    lower.expr(&parsed)
+}
+
+const SYNTAX_HELP: &str =
+    "expressions use numbers, names, + - * /, parentheses and sin, cos, sqrt, pow(x, n)";
+
+fn span_range(src: &ExprText<'_>, span: proc_macro2::Span) -> Option<Range<usize>> {
+    let start = span.start();
+    let end = span.end();
+    let to_byte = |line: usize, col: usize| -> Option<usize> {
+        let mut off = 0;
+        for (i, l) in src.text.split('\n').enumerate() {
+            if i + 1 == line {
+                let b = l.char_indices().nth(col).map(|(b, _)| b).unwrap_or(l.len());
+                return Some(off + b);
+            }
+            off += l.len() + 1;
+        }
+        None
+    };
+    let s = to_byte(start.line, start.column)?;
+    let e = to_byte(end.line, end.column).unwrap_or(s + 1).max(s + 1);
+    Some(src.offset + s..src.offset + e)
+}
+
+struct Lower<'s, 'a, 'c> {
+    source: &'s Source,
+    src: &'s ExprText<'s>,
+    arena: &'a mut Arena,
+    scope: &'c mut dyn Scope,
+}
+
+impl Lower<'_, '_, '_> {
+    fn err(&self, node: &dyn Spanned, message: String) -> Diagnostic {
+        let whole = self.src.offset..self.src.offset + self.src.text.len().max(1);
+        let span = span_range(self.src, node.span()).unwrap_or(whole);
+        self.source.error(span, message)
+    }
+
+    fn expr(&mut self, e: &syn::Expr) -> Result<ExprId, Diagnostic> {
+        use syn::{BinOp, Expr, UnOp};
+        match e {
+            Expr::Paren(p) => self.expr(&p.expr),
+            Expr::Group(g) => self.expr(&g.expr),
+            Expr::Lit(l) => self.literal(&l.lit),
+            Expr::Unary(u) => match u.op {
+                UnOp::Neg(_) => {
+                    let x = self.expr(&u.expr)?;
+                    Ok(self.arena.neg(x))
+                }
+                _ => Err(self.err(u, "only unary minus is allowed".into()).help(SYNTAX_HELP)),
+            },
+            Expr::Binary(b) => {
+                if let BinOp::BitXor(_) = b.op {
+                    return Err(self
+                        .err(&b.op, "`^` is not a power here".into())
+                        .help("write pow(x, 2) for x squared"));
+                }
+                let l = self.expr(&b.left)?;
+                let r = self.expr(&b.right)?;
+                Ok(match b.op {
+                    BinOp::Add(_) => self.arena.add(l, r),
+                    BinOp::Sub(_) => self.arena.sub(l, r),
+                    BinOp::Mul(_) => self.arena.mul(l, r),
+                    BinOp::Div(_) => {
+                        if self.arena.as_num(r).is_some_and(|q| q.is_zero()) {
+                            return Err(self.err(&b.right, "division by zero".into()));
+                        }
+                        self.arena.div(l, r)
+                    }
+                    _ => {
+                        return Err(self.err(&b.op, "unsupported operator".into()).help(SYNTAX_HELP));
+                    }
+                })
+            }
+            Expr::Path(p) => {
+                let Some(ident) = p.path.get_ident() else {
+                    return Err(self.err(p, "expected a plain name".into()).help(SYNTAX_HELP));
+                };
+                let name = ident.to_string();
+                match self.scope.name(self.arena, &name) {
+                    Some(x) => Ok(x),
+                    None => Err(self.unknown(p, &name)),
+                }
+            }
+            Expr::Field(f) => {
+                let base = match &*f.base {
+                    Expr::Path(p) => p.path.get_ident().map(|i| i.to_string()),
+                    _ => None,
+                };
+                let axis = match &f.member {
+                    syn::Member::Named(i) => Some(i.to_string()),
+                    _ => None,
+                };
+                match (base, axis) {
+                    (Some(point), Some(axis)) if axis == "x" || axis == "y" => {
+                        match self.scope.field(self.arena, &point, &axis) {
+                            Some(x) => Ok(x),
+                            None => Err(self
+                                .err(f, format!("`{point}.{axis}` is not a point coordinate available here"))
+                                .help("`point.x` and `point.y` name a point's position, in guards only")),
+                        }
+                    }
+                    _ => Err(self.err(f, "expected `point.x` or `point.y`".into())),
+                }
+            }
+            Expr::Call(c) => {
+                let name = match &*c.func {
+                    Expr::Path(p) => p.path.get_ident().map(|i| i.to_string()),
+                    _ => None,
+                };
+                let Some(name) = name else {
+                    return Err(self.err(&c.func, "expected a function name".into()).help(SYNTAX_HELP));
+                };
+                let args: Vec<&syn::Expr> = c.args.iter().collect();
+                let arity = if name == "pow" { 2 } else { 1 };
+                if !matches!(name.as_str(), "sin" | "cos" | "sqrt" | "pow") {
+                    return Err(self
+                        .err(&c.func, format!("unknown function `{name}`"))
+                        .help("the functions are sin, cos, sqrt and pow(x, n)"));
+                }
+                if args.len() != arity {
+                    return Err(self.err(c, format!("`{name}` takes {arity} argument(s), found {}", args.len())));
+                }
+                let x = self.expr(args[0])?;
+                Ok(match name.as_str() {
+                    "sin" => self.arena.sin(x),
+                    "cos" => self.arena.cos(x),
+                    "sqrt" => self.arena.sqrt(x),
+                    _ => {
+                        let n = self.expr(args[1])?;
+                        let Some(q) = self.arena.as_num(n) else {
+                            return Err(self
+                                .err(args[1], "the exponent of pow must be a constant number".into())
+                                .help("for example pow(a, 2) or pow(b, 1/3)"));
+                        };
+                        if self.arena.as_num(x).is_some_and(|v| v.is_zero()) && q.is_negative() {
+                            return Err(self.err(c, "zero raised to a negative power".into()));
+                        }
+                        self.arena.pow(x, q)
+                    }
+                })
+            }
+            other => Err(self.err(other, "unsupported expression syntax".into()).help(SYNTAX_HELP)),
+        }
+    }
+
+    fn literal(&mut self, lit: &syn::Lit) -> Result<ExprId, Diagnostic> {
+        let text = match lit {
+            syn::Lit::Int(i) if i.suffix().is_empty() => i.base10_digits().to_string(),
+            syn::Lit::Float(f) if f.suffix().is_empty() => f.base10_digits().to_string(),
+            other => {
+                return Err(self.err(other, "expected a plain number".into()).help("for example 2, 0.5 or 1e-3"));
+            }
+        };
+        match Rational::parse_decimal(&text) {
+            Some(q) => Ok(self.arena.num(q)),
+            None => Err(self.err(lit, format!("number `{text}` is out of range"))),
+        }
+    }
+
+    fn unknown(&self, node: &dyn Spanned, name: &str) -> Diagnostic {
+        let known = self.scope.known();
+        let mut help = if known.is_empty() {
+            "no names are allowed here".to_string()
+        } else {
+            format!("known names here: {}", known.join(", "))
+        };
+        if let Some(best) = closest(name, &known) {
+            help = format!("did you mean `{best}`? {help}");
+        }
+        self.err(node, format!("unknown symbol `{name}`")).help(help)
+    }
+}
+
+/// The known name closest to `name` by edit distance, if any is close.
+pub fn closest(name: &str, known: &[String]) -> Option<String> {
+    let d = |a: &str, b: &str| -> usize {
+        let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+        let mut prev: Vec<usize> = (0..=b.len()).collect();
+        for i in 1..=a.len() {
+            let mut cur = vec![i; b.len() + 1];
+            for j in 1..=b.len() {
+                let cost = usize::from(a[i - 1] != b[j - 1]);
+                cur[j] = (prev[j] + 1).min(cur[j - 1] + 1).min(prev[j - 1] + cost);
+            }
+            prev = cur;
+        }
+        prev[b.len()]
+    };
+    known
+        .iter()
+        .map(|k| (d(name, k), k))
+        .filter(|(dist, k)| *dist <= 2.max(k.len() / 3))
+        .min()
+        .map(|(_, k)| k.clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::expr::SymbolKind;
+
+    struct Names(Vec<String>);
+    impl Scope for Names {
+        fn name(&mut self, arena: &mut Arena, name: &str) -> Option<ExprId> {
+            self.0.iter().any(|n| n == name).then(|| arena.symbol(name, name, SymbolKind::Free))
+        }
+        fn known(&self) -> Vec<String> {
+            self.0.clone()
+        }
+    }
+
+    fn parse(text: &str) -> Result<(Arena, ExprId), Diagnostic> {
+        let file = format!("x = \"{text}\"\n");
+        let source = Source::new("t.toml", file);
+        let mut arena = Arena::new();
+        let mut scope = Names(vec!["a".into(), "b0".into()]);
+        let e = parse_expression(&source, &ExprText { text, offset: 5 }, &mut arena, &mut scope)?;
+        Ok((arena, e))
+    }
+
+    #[test]
+    fn parses_arithmetic_and_functions() {
+        let (a, e) = parse("a/2 + pow(b0, 2) - sqrt(4*a) * cos(0)").unwrap();
+        let v = a.eval(e, &[0.5, 0.8]);
+        assert!((v - (0.25 + 0.64 - (2.0f64).sqrt())).abs() < 1e-14);
+        let (a, e) = parse("-(a - 1.5e-1)").unwrap();
+        assert!((a.eval(e, &[0.5]) + 0.35).abs() < 1e-15);
+    }
+
+    #[test]
+    fn unknown_names_are_located_with_a_suggestion() {
+        let err = parse("a + b1").unwrap_err();
+        assert_eq!((err.line, err.column), (1, 10));
+        assert!(err.message.contains("unknown symbol `b1`"));
+        assert!(err.help.unwrap().contains("did you mean `b0`"));
+    }
+
+    #[test]
+    fn unsupported_syntax_is_refused() {
+        for text in ["a ^ 2", "a.max(1)", "k; panic!()", "exp(a)", "pow(a, a)", "a[0]", "2u8", "a / 0", "\"s\""] {
+            let err = parse(text).unwrap_err();
+            assert_eq!(err.line, 1, "{text}");
+            assert!(err.column >= 6, "{text}: {err}");
+        }
+        assert!(parse("a ^ 2").unwrap_err().help.unwrap().contains("pow"));
+    }
+}

@@ -1,0 +1,157 @@
+//! The model file's raw TOML schema (serde), with byte spans for error messages.
+//!
+//! The meaning of each field is documented for users in `model/README.md`;
+//! [`crate::lower`] turns this into a validated, typed model.
+
+use indexmap::IndexMap;
+use serde::Deserialize;
+use toml::Spanned;
+
+/// A string with its span.
+pub type SStr = Spanned<String>;
+/// An expression: a TOML string (`"a/2"`) or number (`0.5`), with its span.
+pub type SExpr = Spanned<toml::Value>;
+
+/// The whole file.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct File {
+    pub model: ModelSection,
+    pub parameters: IndexMap<SStr, Spanned<Parameter>>,
+    pub base: Base,
+    #[serde(default)]
+    pub links: Vec<Spanned<Link>>,
+    #[serde(default)]
+    pub masses: Vec<Spanned<Mass>>,
+    #[serde(default)]
+    pub points: Vec<Spanned<Point>>,
+    #[serde(default)]
+    pub springs: Vec<Spanned<Spring>>,
+    #[serde(default)]
+    pub actuators: Vec<Spanned<Actuator>>,
+    pub phases: IndexMap<SStr, Spanned<Phase>>,
+    #[serde(default)]
+    pub events: IndexMap<SStr, Spanned<Event>>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSection {
+    #[serde(default)]
+    pub description: Option<String>,
+    pub gravity: SExpr,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Parameter {
+    pub value: Option<SExpr>,
+    #[serde(default)]
+    pub unit: Option<String>,
+    #[serde(default)]
+    pub description: Option<String>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Base {
+    pub name: SStr,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Link {
+    pub name: SStr,
+    pub parent: SStr,
+    pub joint: Spanned<Joint>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Joint {
+    pub name: SStr,
+    pub kind: SStr,
+    #[serde(default)]
+    pub at: Option<Spanned<Vec<SExpr>>>,
+    #[serde(default)]
+    pub axis: Option<Spanned<Vec<SExpr>>>,
+    #[serde(default)]
+    pub angle: Option<SExpr>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Mass {
+    pub name: SStr,
+    pub link: SStr,
+    #[serde(default)]
+    pub at: Option<Spanned<Vec<SExpr>>>,
+    pub mass: SExpr,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Point {
+    pub name: SStr,
+    pub link: SStr,
+    #[serde(default)]
+    pub at: Option<Spanned<Vec<SExpr>>>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Spring {
+    pub name: SStr,
+    pub joint: SStr,
+    pub stiffness: SExpr,
+    pub rest_length: SExpr,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Actuator {
+    pub name: SStr,
+    pub kind: SStr,
+    pub acts_on: SExpr,
+    #[serde(default)]
+    pub description: Option<String>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Phase {
+    pub coordinates: Spanned<Vec<SStr>>,
+    #[serde(default)]
+    pub pin: Option<SStr>,
+    #[serde(default)]
+    pub com: Option<Spanned<Vec<SStr>>>,
+    #[serde(default)]
+    pub base_position: Option<Spanned<Vec<SStr>>>,
+    #[serde(default)]
+    pub inputs: Vec<SStr>,
+    pub joints: Spanned<IndexMap<SStr, SExpr>>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Event {
+    pub from: SStr,
+    pub to: SStr,
+    pub guard: SExpr,
+    pub direction: SStr,
+    #[serde(default)]
+    pub swap: Vec<Spanned<Vec<SStr>>>,
+    #[serde(default)]
+    pub conserve: Vec<Spanned<Law>>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Law {
+    pub quantity: SStr,
+    pub of: Spanned<toml::Value>,
+    #[serde(default)]
+    pub about: Option<SStr>,
+    #[serde(default)]
+    pub along: Option<Spanned<Vec<SStr>>>,
+}

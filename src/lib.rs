@@ -1,0 +1,19 @@
+//! stride: closed-form dynamics generated at build time from declarative robot models,
+//! for simulating, analysing and controlling running bipeds.
+//!
+//! Each file in `model/` becomes a module of [`models`] (see `codegen/`):
+//! `models::telescopic_biped::stance::dynamics(&model, &q, &qd)` returns M, h, G and B
+//! of the paper's stance phase; [`registry`] finds models and phases by name.
+#![warn(missing_docs)]
+
+pub mod linalg;
+pub mod phase;
+pub mod registry;
+
+/// The generated models, one module per file in `model/`.
+pub mod models {
+    include!(concat!(env!("OUT_DIR"), "/models.rs"));
+}
+
+pub use phase::{Crossing, Dynamics, Event, EventOutcome, ImpactMatrices, ModelParams, Phase, PointKinematics};
+pub use registry::{find_model, ModelEntry};

@@ -1,0 +1,64 @@
+//! Small fixed-size linear solves for the hot path (no allocation, any size).
+//!
+//! nalgebra's decompositions need dimension bounds that generic `const N` code
+//! cannot state, so the generic runtime uses these instead.
+
+use nalgebra::{SMatrix, SVector};
+
+/// Solves `a x = b` by Gaussian elimination with partial pivoting.
+/// Returns `None` if `a` is singular to working precision or the result is not finite.
+pub fn solve<const N: usize>(mut a: SMatrix<f64, N, N>, mut b: SVector<f64, N>) -> Option<SVector<f64, N>> {
+    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(scale > 0.0) || !scale.is_finite() {
+        return None;
+    }
+    for col in 0..N {
+        let mut piv = col;
+        for r in col + 1..N {
+            if a[(r, col)].abs() > a[(piv, col)].abs() {
+                piv = r;
+            }
+        }
+        if !(a[(piv, col)].abs() > 1e-14 * scale) {
+            return None;
+        }
+        if piv != col {
+            a.swap_rows(piv, col);
+            b.swap_rows(piv, col);
+        }
+        let d = a[(col, col)];
+        for r in col + 1..N {
+            let f = a[(r, col)] / d;
+            if f != 0.0 {
+                for c in col..N {
+                    a[(r, c)] -= f * a[(col, c)];
+                }
+                b[r] -= f * b[col];
+            }
+        }
+    }
+    let mut x = SVector::<f64, N>::zeros();
+    for r in (0..N).rev() {
+        let mut s = b[r];
+        for c in r + 1..N {
+            s -= a[(r, c)] * x[c];
+        }
+        x[r] = s / a[(r, r)];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_and_detects_singular() {
+        let a = SMatrix::<f64, 3, 3>::new(0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0);
+        let x = SVector::<f64, 3>::new(1.0, -2.0, 0.5);
+        let got = solve(a, a * x).unwrap();
+        assert!((got - x).norm() < 1e-14);
+        let s = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 4.0);
+        assert!(solve(s, SVector::<f64, 2>::new(1.0, 1.0)).is_none());
+    }
+}

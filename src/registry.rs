@@ -1,0 +1,219 @@
+//! Every generated model by name, with slice-based entry points for the CLI and generic tests.
+//!
+//! The hot path uses the fixed-size generated functions directly; this layer
+//! trades a few allocations for being able to pick a model and phase at run time.
+
+use crate::phase::{Event, Latex, ModelParams, Phase};
+use nalgebra::SVector;
+use std::fmt;
+
+/// One generated model.
+pub struct ModelEntry {
+    /// Name (model file stem).
+    pub name: &'static str,
+    /// Model file path.
+    pub file: &'static str,
+    /// Parameter names.
+    pub param_names: &'static [&'static str],
+    /// Parameter units.
+    pub param_units: &'static [&'static str],
+    /// Parameter values from the model file.
+    pub param_defaults: &'static [f64],
+    /// Names of the point masses.
+    pub masses: &'static [&'static str],
+    /// Values of the point masses for given parameters.
+    pub mass_values: fn(&[f64]) -> Result<Vec<f64>, EvalError>,
+    /// Phases.
+    pub phases: &'static [PhaseEntry],
+    /// Events.
+    pub events: &'static [EventEntry],
+}
+
+impl ModelEntry {
+    /// A phase by name.
+    pub fn phase(&self, name: &str) -> Option<&PhaseEntry> {
+        self.phases.iter().find(|p| p.name == name)
+    }
+
+    /// An event by name.
+    pub fn event(&self, name: &str) -> Option<&EventEntry> {
+        self.events.iter().find(|e| e.name == name)
+    }
+
+    /// Default parameter values, with `overrides` (`name=value`) applied.
+    pub fn params_with(&self, overrides: &[(String, f64)]) -> Result<Vec<f64>, EvalError> {
+        let mut v = self.param_defaults.to_vec();
+        for (name, value) in overrides {
+            let i = self.param_names.iter().position(|n| n == name).ok_or_else(|| EvalError::UnknownParameter {
+                name: name.clone(),
+                known: self.param_names.join(", "),
+            })?;
+            v[i] = *value;
+        }
+        Ok(v)
+    }
+}
+
+/// One generated phase.
+pub struct PhaseEntry {
+    /// Name.
+    pub name: &'static str,
+    /// Coordinate names.
+    pub coordinates: &'static [&'static str],
+    /// Input names.
+    pub inputs: &'static [&'static str],
+    /// Point names (masses first, `com` last).
+    pub points: &'static [&'static str],
+    /// LaTeX of M, h, G, B.
+    pub latex: Latex,
+    /// Dynamics at (params, q, q̇).
+    pub eval: fn(&[f64], &[f64], &[f64]) -> Result<DynamicsReport, EvalError>,
+    /// All point positions at (params, q).
+    pub positions: fn(&[f64], &[f64]) -> Result<Vec<[f64; 2]>, EvalError>,
+}
+
+/// One generated event.
+pub struct EventEntry {
+    /// Name.
+    pub name: &'static str,
+    /// Phase before.
+    pub from: &'static str,
+    /// Phase after.
+    pub to: &'static str,
+    /// Conserved quantities (impacts only).
+    pub laws: &'static [&'static str],
+    /// Guard at (params, q, q̇).
+    pub guard: fn(&[f64], &[f64], &[f64]) -> Result<f64, EvalError>,
+    /// Map at (params, q, q̇).
+    pub apply: fn(&[f64], &[f64], &[f64]) -> Result<EventReport, EvalError>,
+}
+
+/// A phase's dynamics as plain vectors (rows of matrices).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DynamicsReport {
+    /// M, by rows.
+    pub mass: Vec<Vec<f64>>,
+    /// h, by rows.
+    pub coriolis: Vec<Vec<f64>>,
+    /// G.
+    pub gravity: Vec<f64>,
+    /// B, by rows.
+    pub input: Vec<Vec<f64>>,
+    /// Kinetic energy.
+    pub kinetic_energy: f64,
+    /// Potential energy.
+    pub potential_energy: f64,
+}
+
+/// An event's result as plain vectors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EventReport {
+    /// Coordinates after.
+    pub q: Vec<f64>,
+    /// Velocities after.
+    pub qd: Vec<f64>,
+    /// New frame origin in the old frame.
+    pub frame_shift: [f64; 2],
+    /// Conserved quantities before and after (impacts).
+    pub momenta: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// Why a by-name evaluation could not run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EvalError {
+    /// A state vector of the wrong length.
+    WrongLength {
+        /// What was given.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        found: usize,
+    },
+    /// A parameter name the model does not have.
+    UnknownParameter {
+        /// The name given.
+        name: String,
+        /// The model's parameters.
+        known: String,
+    },
+    /// The impact equations were singular.
+    SingularImpact(String),
+}
+
+impl fmt::Display for EvalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EvalError::WrongLength { what, expected, found } => write!(f, "{what} needs {expected} values, got {found}"),
+            EvalError::UnknownParameter { name, known } => write!(f, "unknown parameter `{name}` (the model has: {known})"),
+            EvalError::SingularImpact(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+impl std::error::Error for EvalError {}
+
+fn vector<const N: usize>(what: &'static str, v: &[f64]) -> Result<SVector<f64, N>, EvalError> {
+    if v.len() != N {
+        return Err(EvalError::WrongLength { what, expected: N, found: v.len() });
+    }
+    Ok(SVector::from_column_slice(v))
+}
+
+fn model<M: ModelParams>(params: &[f64]) -> Result<M, EvalError> {
+    M::from_values(params).ok_or(EvalError::WrongLength { what: "parameters", expected: M::PARAM_NAMES.len(), found: params.len() })
+}
+
+fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
+    (0..R).map(|r| (0..C).map(|c| m[(r, c)]).collect()).collect()
+}
+
+/// [`PhaseEntry::eval`] for a generated phase.
+pub fn eval_phase<P: Phase<N, U>, const N: usize, const U: usize>(params: &[f64], q: &[f64], qd: &[f64]) -> Result<DynamicsReport, EvalError> {
+    let m: P::Model = model(params)?;
+    let (q, qd) = (vector::<N>("q", q)?, vector::<N>("qd", qd)?);
+    let d = P::dynamics(&m, &q, &qd);
+    Ok(DynamicsReport {
+        mass: rows(&d.mass),
+        coriolis: rows(&d.coriolis),
+        gravity: d.gravity.iter().copied().collect(),
+        input: rows(&d.input),
+        kinetic_energy: P::kinetic_energy(&m, &q, &qd),
+        potential_energy: P::potential_energy(&m, &q),
+    })
+}
+
+/// [`PhaseEntry::positions`] for a generated phase.
+pub fn phase_positions<P: Phase<N, U>, const N: usize, const U: usize>(params: &[f64], q: &[f64]) -> Result<Vec<[f64; 2]>, EvalError> {
+    let m: P::Model = model(params)?;
+    let q = vector::<N>("q", q)?;
+    Ok((0..P::POINTS.len()).filter_map(|i| P::position(&m, &q, i)).map(|p| [p.x, p.y]).collect())
+}
+
+/// [`EventEntry::guard`] for a generated event.
+pub fn eval_guard<E: Event<NA, NB>, const NA: usize, const NB: usize>(params: &[f64], q: &[f64], qd: &[f64]) -> Result<f64, EvalError> {
+    let m: E::Model = model(params)?;
+    Ok(E::guard(&m, &vector::<NA>("q", q)?, &vector::<NA>("qd", qd)?))
+}
+
+/// [`EventEntry::apply`] for a generated event.
+pub fn apply_event<E: Event<NA, NB>, const NA: usize, const NB: usize>(params: &[f64], q: &[f64], qd: &[f64]) -> Result<EventReport, EvalError> {
+    let m: E::Model = model(params)?;
+    let out = E::apply(&m, &vector::<NA>("q", q)?, &vector::<NA>("qd", qd)?).map_err(|e| EvalError::SingularImpact(e.to_string()))?;
+    Ok(EventReport {
+        q: out.q.iter().copied().collect(),
+        qd: out.qd.iter().copied().collect(),
+        frame_shift: [out.frame_shift.x, out.frame_shift.y],
+        momenta: out.momenta.map(|(b, a)| (b.iter().copied().collect(), a.iter().copied().collect())),
+    })
+}
+
+/// [`ModelEntry::mass_values`] for a generated model.
+pub fn mass_values<M: ModelParams>(params: &[f64]) -> Result<Vec<f64>, EvalError> {
+    Ok(model::<M>(params)?.masses())
+}
+
+/// A model by name.
+pub fn find_model(name: &str) -> Option<&'static ModelEntry> {
+    crate::models::MODELS.iter().find(|m| m.name == name)
+}
