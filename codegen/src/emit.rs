@@ -21,7 +21,7 @@ pub struct OpCount {
     pub mul: usize,
     /// Divisions.
     pub div: usize,
-    /// Calls of sin, cos, sqrt, powi, powf.
+    /// Calls of sin, cos, sin_cos (one call for both), sqrt, powi, powf.
     pub call: usize,
 }
 
@@ -88,6 +88,8 @@ pub struct Emitter<'a> {
     stmts: Vec<TokenStream>,
     memo: HashMap<ExprId, Operand>,
     pow_memo: HashMap<(ExprId, Rational), Operand>,
+    /// Arguments whose sine and cosine are both needed: one `sin_cos` call.
+    both: std::collections::HashSet<ExprId>,
     /// Cost so far.
     pub ops: OpCount,
     tmp: usize,
@@ -105,8 +107,56 @@ impl<'a> Emitter<'a> {
             stmts: Vec::new(),
             memo: HashMap::new(),
             pow_memo: HashMap::new(),
+            both: Default::default(),
             ops: OpCount::default(),
             tmp: 0,
+        }
+    }
+
+    /// Scans the outputs of one function so that an argument whose sine and
+    /// cosine are both used costs one `sin_cos` call.
+    pub fn prepare(&mut self, roots: &[ExprId]) {
+        let (mut sins, mut coss) = (std::collections::HashSet::new(), std::collections::HashSet::new());
+        let mut seen = std::collections::HashSet::new();
+        let mut stack = roots.to_vec();
+        while let Some(e) = stack.pop() {
+            if !seen.insert(e) || (self.hoisting && self.param_only(e)) {
+                continue;
+            }
+            match self.arena.node(e) {
+                Node::Add { terms, .. } => stack.extend(terms.iter().map(|t| t.0)),
+                Node::Mul(fs) => stack.extend(fs.iter().map(|f| f.0)),
+                Node::Sin(u) => {
+                    sins.insert(*u);
+                    stack.push(*u);
+                }
+                Node::Cos(u) => {
+                    coss.insert(*u);
+                    stack.push(*u);
+                }
+                _ => {}
+            }
+        }
+        self.both = sins.intersection(&coss).copied().collect();
+    }
+
+    fn sin_cos(&mut self, u: ExprId, want_sin: bool) -> Operand {
+        let a = self.operand(u).tokens();
+        self.ops.call += 1;
+        if self.both.contains(&u) {
+            let (s, c) = (format_ident!("s{}", self.tmp), format_ident!("c{}", self.tmp));
+            self.tmp += 1;
+            self.stmts.push(quote!(let (#s, #c) = (#a).sin_cos();));
+            let sin_e = self.arena.sin(u);
+            let cos_e = self.arena.cos(u);
+            self.memo.insert(sin_e, Operand::Tok(quote!(#s)));
+            self.memo.insert(cos_e, Operand::Tok(quote!(#c)));
+            return Operand::Tok(if want_sin { quote!(#s) } else { quote!(#c) });
+        }
+        if want_sin {
+            self.fresh(quote!((#a).sin()))
+        } else {
+            self.fresh(quote!((#a).cos()))
         }
     }
 
@@ -158,16 +208,8 @@ impl<'a> Emitter<'a> {
             })),
             Node::Add { constant, terms } => self.sum(constant, &terms),
             Node::Mul(fs) => self.product(&fs),
-            Node::Sin(u) => {
-                let a = self.operand(u).tokens();
-                self.ops.call += 1;
-                self.fresh(quote!((#a).sin()))
-            }
-            Node::Cos(u) => {
-                let a = self.operand(u).tokens();
-                self.ops.call += 1;
-                self.fresh(quote!((#a).cos()))
-            }
+            Node::Sin(u) => self.sin_cos(u, true),
+            Node::Cos(u) => self.sin_cos(u, false),
         };
         self.memo.insert(e, o.clone());
         o

@@ -84,6 +84,8 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
         let (dyn_body, dyn_ops) = {
             let mut em = ctx.emitter();
             bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+            let roots: Vec<ExprId> = ph.mass.iter().chain(&ph.coriolis).chain(&ph.input_matrix).flatten().chain(&ph.gravity).copied().collect();
+            em.prepare(&roots);
             let mut m_tok = vec![vec![TokenStream::new(); n]; n];
             for j in 0..n {
                 for k in j..n {
@@ -115,6 +117,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
         let scalar_fn = |ctx: &mut Ctx<'_>, e: ExprId, with_qd: bool| -> (TokenStream, OpCount) {
             let mut em = ctx.emitter();
             bind_state(&mut em, &lp.coord_syms, if with_qd { &lp.vel_syms } else { &[] });
+            em.prepare(&[e]);
             let t = em.expr(e);
             let stmts = em.take_statements();
             (quote!(#(#stmts)* #t), em.ops)
@@ -133,6 +136,8 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             let pos_name = format_ident!("position_{}", i);
             let mut em = ctx.emitter();
             bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+            let roots: Vec<ExprId> = p.position.iter().chain(p.jacobian.iter().flatten()).chain(&p.jdot_qd).copied().collect();
+            em.prepare(&roots);
             let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
             let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
             let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
@@ -156,6 +161,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             // position alone (cheaper), for drawing and guards
             let mut em = ctx.emitter();
             bind_state(&mut em, &lp.coord_syms, &[]);
+            em.prepare(&p.position);
             let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
             let stmts = em.take_statements();
             let (px, py) = (&pos[0], &pos[1]);
@@ -300,6 +306,12 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
         let (map_items, apply_body, map_ops, laws) = {
             let mut em = ctx.emitter();
             bind_state(&mut em, &src.coord_syms, &src.vel_syms);
+            let mut roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
+            match &ev.velocity {
+                VelocityMap::Continuous(qd) => roots.extend(qd),
+                VelocityMap::Impact { a_minus, a_plus, .. } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
+            }
+            em.prepare(&roots);
             let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
             let fs = [em.expr(ev.frame_shift[0]), em.expr(ev.frame_shift[1])];
             let (fx, fy) = (&fs[0], &fs[1]);

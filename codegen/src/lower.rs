@@ -324,6 +324,11 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             _ => return Err(source.error(value.span(), "a parameter value must be a number").help("for example value = 0.5")),
         };
         let unit = decl.get_ref().unit.clone().unwrap_or_default();
+        if unit.len() > 32 || !unit.chars().all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c)) {
+            return Err(source
+                .error(decl.span(), format!("unit of parameter `{}` is not a plain unit", key.get_ref()))
+                .help("units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\""));
+        }
         if !v.is_finite() {
             return Err(source.error(value.span(), "a parameter value must be finite"));
         }

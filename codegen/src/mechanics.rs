@@ -699,8 +699,10 @@ fn derive_event(model: &Model, arena: &mut Arena, phases: &[PhaseSystem], e: usi
         let mut a_plus = Vec::new();
         let mut laws = Vec::new();
         for law in &ev.laws {
-            let (row_m, desc) = momentum_row(model, arena, sys_src, law, &|i| i, &|f| f);
-            let row_p = momentum_row(model, arena, sys_dst, law, &|i| point_swap[i], &|f| ev.frame_map[f]).0;
+            // the direction of a linear momentum is normalized by its length before the
+            // impact on both sides: positions are continuous, so it is the same length
+            let (row_m, desc, inv_len) = momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
+            let row_p = momentum_row(model, arena, sys_dst, law, &|i| point_swap[i], &|f| ev.frame_map[f], inv_len).0;
             a_minus.push(row_m.into_iter().map(|e| clean(model, arena, e)).collect());
             a_plus.push(row_p.into_iter().map(|e| clean(model, arena, e)).collect());
             laws.push(desc);
@@ -720,7 +722,8 @@ fn momentum_row(
     law: &Law,
     pmap: &dyn Fn(usize) -> usize,
     fmap: &dyn Fn(usize) -> usize,
-) -> (Vec<ExprId>, String) {
+    inv_len_given: Option<ExprId>,
+) -> (Vec<ExprId>, String, Option<ExprId>) {
     let n = sys.coords.len();
     let frames_of = |frames: &Option<Vec<usize>>| -> Vec<usize> {
         model
@@ -734,6 +737,7 @@ fn momentum_row(
     };
     let mut row = Vec::new();
     let desc;
+    let mut inv_len_used = None;
     match law {
         Law::AngularMomentum { frames, about } => {
             let ms = frames_of(frames);
@@ -754,8 +758,15 @@ fn momentum_row(
             let (p0, p1) = (pmap(along[0]), pmap(along[1]));
             desc = format!("linear momentum of {} along {}{}", describe(model, frames), model.points[along[0]].name, model.points[along[1]].name);
             let d = sys.pos[p1].sub(arena, &sys.pos[p0]);
-            let len2 = d.dot(arena, &d);
-            let inv_len = arena.pow(len2, Rational::new(-1, 2));
+            let inv_len = match inv_len_given {
+                Some(l) => l,
+                None => {
+                    let len2 = d.dot(arena, &d);
+                    let len2 = clean(model, arena, len2);
+                    arena.pow(len2, Rational::new(-1, 2))
+                }
+            };
+            inv_len_used = Some(inv_len);
             for j in 0..n {
                 let mut parts = Vec::new();
                 for &i in &ms {
@@ -767,7 +778,7 @@ fn momentum_row(
             }
         }
     }
-    (row, desc)
+    (row, desc, inv_len_used)
 }
 
 fn describe(model: &Model, frames: &Option<Vec<usize>>) -> String {
