@@ -75,6 +75,23 @@ impl Operand {
             Operand::Tok(t) => t.clone(),
         }
     }
+
+    /// Tokens for the receiver of a method call such as `(x).sin()`: a literal
+    /// gets an `f64` suffix, since rustc cannot call a method on a `{float}`.
+    fn receiver(&self) -> TokenStream {
+        match self {
+            Operand::Num(q) => {
+                let v = q.to_f64();
+                let lit = Literal::f64_suffixed(v.abs());
+                if v < 0.0 {
+                    quote!((-#lit))
+                } else {
+                    quote!(#lit)
+                }
+            }
+            Operand::Tok(t) => t.clone(),
+        }
+    }
 }
 
 /// Emits one function body.
@@ -141,7 +158,7 @@ impl<'a> Emitter<'a> {
     }
 
     fn sin_cos(&mut self, u: ExprId, want_sin: bool) -> Operand {
-        let a = self.operand(u).tokens();
+        let a = self.operand(u).receiver();
         self.ops.call += 1;
         if self.both.contains(&u) {
             let (s, c) = (format_ident!("s{}", self.tmp), format_ident!("c{}", self.tmp));
@@ -376,16 +393,16 @@ impl<'a> Emitter<'a> {
                 self.fresh(quote!(#sq * #sq))
             }
         } else if x.is_integer() {
-            let t = self.operand(b).tokens();
+            let t = self.operand(b).receiver();
             let n = x.numer() as i32;
             self.ops.call += 1;
             self.fresh(quote!((#t).powi(#n)))
         } else if x == Rational::new(1, 2) {
-            let t = self.operand(b).tokens();
+            let t = self.operand(b).receiver();
             self.ops.call += 1;
             self.fresh(quote!((#t).sqrt()))
         } else {
-            let t = self.operand(b).tokens();
+            let t = self.operand(b).receiver();
             let e = f64_tokens(x);
             self.ops.call += 1;
             self.fresh(quote!((#t).powf(#e)))
@@ -398,4 +415,191 @@ impl<'a> Emitter<'a> {
 /// An identifier token from a validated name.
 pub fn ident(name: &str) -> Ident {
     Ident::new(name, Span::call_site())
+}
+
+#[cfg(test)]
+mod tests {
+    //! Emitted code, interpreted, equals the un-eliminated expressions it came from.
+    use super::*;
+    use crate::expr::SymbolKind;
+    use std::collections::HashMap as Map;
+
+    /// Evaluates emitted statements and an output expression with syn.
+    struct Interp<'a> {
+        vars: Map<String, f64>,
+        arrays: Map<String, Vec<f64>>,
+        fields: &'a Map<String, f64>,
+    }
+
+    impl Interp<'_> {
+        fn eval(&self, e: &syn::Expr) -> f64 {
+            use syn::{BinOp, Expr};
+            match e {
+                Expr::Paren(p) => self.eval(&p.expr),
+                Expr::Group(g) => self.eval(&g.expr),
+                Expr::Lit(l) => match &l.lit {
+                    syn::Lit::Float(f) => f.base10_parse().unwrap(),
+                    syn::Lit::Int(i) => i.base10_parse::<u64>().unwrap() as f64,
+                    _ => panic!("literal"),
+                },
+                Expr::Unary(u) => -self.eval(&u.expr),
+                Expr::Binary(b) => {
+                    let (l, r) = (self.eval(&b.left), self.eval(&b.right));
+                    match b.op {
+                        BinOp::Add(_) => l + r,
+                        BinOp::Sub(_) => l - r,
+                        BinOp::Mul(_) => l * r,
+                        BinOp::Div(_) => l / r,
+                        _ => panic!("op"),
+                    }
+                }
+                Expr::Path(p) => self.vars[&p.path.get_ident().unwrap().to_string()],
+                Expr::Index(i) => {
+                    let name = match &*i.expr {
+                        Expr::Path(p) => p.path.get_ident().unwrap().to_string(),
+                        _ => panic!("index base"),
+                    };
+                    let k = match &*i.index {
+                        Expr::Lit(l) => match &l.lit {
+                            syn::Lit::Int(v) => v.base10_parse::<usize>().unwrap(),
+                            _ => panic!(),
+                        },
+                        _ => panic!(),
+                    };
+                    self.arrays[&name][k]
+                }
+                Expr::Field(f) => match &f.member {
+                    syn::Member::Named(n) => self.fields[&n.to_string()],
+                    _ => panic!(),
+                },
+                Expr::MethodCall(m) => {
+                    let x = self.eval(&m.receiver);
+                    match m.method.to_string().as_str() {
+                        "sin" => x.sin(),
+                        "cos" => x.cos(),
+                        "sqrt" => x.sqrt(),
+                        "powi" => x.powi(self.eval(&m.args[0]) as i32),
+                        "powf" => x.powf(self.eval(&m.args[0])),
+                        other => panic!("method {other}"),
+                    }
+                }
+                other => panic!("unexpected {}", quote!(#other)),
+            }
+        }
+
+        fn run(&mut self, stmts: &[TokenStream]) {
+            for s in stmts {
+                let stmt: syn::Stmt = syn::parse2(s.clone()).unwrap();
+                let syn::Stmt::Local(local) = stmt else { panic!("let") };
+                let init = &local.init.as_ref().unwrap().expr;
+                match &local.pat {
+                    syn::Pat::Ident(i) => {
+                        let v = self.eval(init);
+                        self.vars.insert(i.ident.to_string(), v);
+                    }
+                    syn::Pat::Tuple(t) => {
+                        // let (s, c) = (x).sin_cos();
+                        let syn::Expr::MethodCall(m) = &**init else { panic!() };
+                        let x = self.eval(&m.receiver);
+                        let names: Vec<String> = t.elems.iter().map(|p| quote!(#p).to_string()).collect();
+                        self.vars.insert(names[0].clone(), x.sin());
+                        self.vars.insert(names[1].clone(), x.cos());
+                    }
+                    syn::Pat::Type(t) => {
+                        // let qp: [f64; N] = [...];
+                        let name = quote!(#t).to_string();
+                        let name = name.split(':').next().unwrap().trim().to_string();
+                        let syn::Expr::Array(a) = &**init else { panic!() };
+                        let vals = a.elems.iter().map(|e| self.eval(e)).collect();
+                        self.arrays.insert(name, vals);
+                    }
+                    _ => panic!("pattern"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn emitted_code_equals_the_expressions() {
+        let mut a = Arena::new();
+        let m = a.symbol("m", "m", SymbolKind::Param(0));
+        let l = a.symbol("l", "l", SymbolKind::Param(1));
+        let q0 = a.symbol("q0", "q0", SymbolKind::Coord { phase: 0, index: 0 });
+        let q1 = a.symbol("q1", "q1", SymbolKind::Coord { phase: 0, index: 1 });
+        let v0 = a.symbol("v0", "v0", SymbolKind::Velocity { phase: 0, index: 0 });
+        let param_mask = a.deps(m) | a.deps(l);
+        // a few expressions with shared pieces, powers, divisions, trig of sums
+        let s01 = a.add(q0, q1);
+        let (c, s) = (a.cos(s01), a.sin(s01));
+        let ml = a.mul(m, l);
+        let l2 = a.pow(l, Rational::int(2));
+        let e1 = {
+            let t = a.product([ml, c, v0]);
+            let u = a.mul(l2, s);
+            let w = a.pow(q1, Rational::int(3));
+            a.sum([t, u, w, m])
+        };
+        let e2 = {
+            let inv = a.pow(s01, Rational::int(-2));
+            let r = a.sqrt(q0);
+            let t = a.product([inv, r, m]);
+            let half = a.num(Rational::new(1, 2));
+            let d = a.div(l, m);
+            let dc = a.mul(d, c);
+            a.sum([t, half, dc])
+        };
+        let e3 = {
+            let p = a.pow(q0, Rational::new(3, 2));
+            let t = a.mul(p, s);
+            let mlt = a.mul(ml, t);
+            a.sub(mlt, v0)
+        };
+        let outputs = [e1, e2, e3];
+        let mut hoist = Hoist::default();
+        let (stmts, outs, ops) = {
+            let mut em = Emitter::new(&mut a, &mut hoist, param_mask, true);
+            em.bind(q0, quote!(q[0]));
+            em.bind(q1, quote!(q[1]));
+            em.bind(v0, quote!(qd[0]));
+            em.prepare(&outputs);
+            let outs: Vec<TokenStream> = outputs.iter().map(|e| em.expr(*e)).collect();
+            (em.take_statements(), outs, em.ops)
+        };
+        assert!(ops.total() > 0);
+        assert!(hoist.exprs.len() >= 2, "parameter-only parts hoisted");
+        assert!(stmts.iter().any(|s| s.to_string().contains("sin_cos")), "sin and cos of q0+q1 share one call");
+        let hoisted = hoist.exprs.clone();
+        let (cstmts, couts) = {
+            let mut h2 = Hoist::default();
+            let mut em = Emitter::new(&mut a, &mut h2, param_mask, false);
+            em.bind(m, quote!(p.m));
+            em.bind(l, quote!(p.l));
+            let outs: Vec<TokenStream> = hoisted.iter().map(|e| em.expr(*e)).collect();
+            (em.take_statements(), outs)
+        };
+        let mut seed = 7u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            0.3 + (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..50 {
+            let vals: Vec<f64> = (0..a.symbols().len()).map(|_| next()).collect();
+            let fields: Map<String, f64> = [("m".to_string(), vals[0]), ("l".to_string(), vals[1])].into();
+            let mut coeff = Interp { vars: Map::new(), arrays: Map::new(), fields: &fields };
+            coeff.run(&cstmts);
+            let cvals: Vec<f64> = couts.iter().map(|t| coeff.eval(&syn::parse2(t.clone()).unwrap())).collect();
+            let mut it = Interp { vars: Map::new(), arrays: Map::new(), fields: &fields };
+            it.arrays.insert("c".into(), cvals);
+            it.arrays.insert("q".into(), vec![vals[2], vals[3]]);
+            it.arrays.insert("qd".into(), vec![vals[4]]);
+            it.run(&stmts);
+            for (e, t) in outputs.iter().zip(&outs) {
+                let got = it.eval(&syn::parse2(t.clone()).unwrap());
+                let want = a.eval(*e, &vals);
+                assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{got} vs {want} for {t}");
+            }
+        }
+    }
 }

@@ -69,7 +69,7 @@ pub enum Node {
 }
 
 /// Owner of all expressions and symbols of one model.
-#[derive(Default)]
+#[derive(Default, Debug)]
 pub struct Arena {
     nodes: Vec<Node>,
     deps: Vec<u128>,
@@ -841,10 +841,8 @@ mod tests {
         let rr = a.mul(r, r);
         assert_eq!(rr, x);
         let sq = a.pow(s, Rational::int(2));
-        agree(&a, sq, {
-            let t = a.mul(s, s);
-            t
-        });
+        let t = a.mul(s, s);
+        agree(&a, sq, t);
     }
 
     #[test]
@@ -876,11 +874,12 @@ mod tests {
         };
         assert_eq!(cos_sum, expect);
         let cos_diff = a.add(cc, ss);
-        agree(&a, cos_diff, {
+        let expect_diff = {
             let d = a.sub(x, y);
             let c = a.cos(d);
             a.mul(z, c)
-        });
+        };
+        agree(&a, cos_diff, expect_diff);
         assert!(matches!(a.node(cos_diff), Node::Mul(_)));
         let sc = a.mul(sx, cy);
         let cs = a.mul(cx, sy);
@@ -888,10 +887,11 @@ mod tests {
         let expect = a.sin(xy);
         assert_eq!(sin_sum, expect);
         let sin_diff = a.sub(sc, cs);
-        agree(&a, sin_diff, {
+        let expect_sd = {
             let d = a.sub(x, y);
             a.sin(d)
-        });
+        };
+        agree(&a, sin_diff, expect_sd);
     }
 
     #[test]
@@ -971,9 +971,10 @@ mod tests {
         let yz = a.add(y, z);
         map.insert(x, yz);
         let r = a.substitute(e, &map);
-        agree(&a, r, {
+        let expect = {
             let s = a.sin(yz);
             a.mul(s, y)
-        });
+        };
+        agree(&a, r, expect);
     }
 }

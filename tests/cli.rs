@@ -1,0 +1,87 @@
+//! The `stride` binary: JSON interfaces, human output, and clear errors with exit status 2.
+
+use std::process::Command;
+
+fn stride(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_stride")).args(args).output().expect("run stride");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let (code, out, err) = stride(args);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&out).expect("valid JSON")
+}
+
+#[test]
+fn dynamics_json_has_the_interface_fields() {
+    let v = json(&["dynamics", "--phase", "stance", "--q", "1.2,0.6,0.78", "--qd", "-2.0,1.5,-0.3", "--json"]);
+    for f in ["phase", "q", "qd", "M", "h", "G", "B", "kinetic_energy", "potential_energy"] {
+        assert!(v.get(f).is_some(), "missing {f}");
+    }
+    assert_eq!(v["phase"], "stance");
+    assert_eq!(v["M"].as_array().unwrap().len(), 3);
+    assert_eq!(v["B"][0].as_array().unwrap().len(), 3);
+    // M[2][2] is the total mass, 20 kg
+    assert!((v["M"][2][2].as_f64().unwrap() - 20.0).abs() < 1e-12);
+    let f = json(&["dynamics", "--phase", "flight", "--q", "1.2,0.6,0,1.2", "--qd", "0,0,1,0", "--json"]);
+    assert_eq!(f["B"].as_array().unwrap().len(), 4);
+    assert!((f["kinetic_energy"].as_f64().unwrap() - 10.0).abs() < 1e-12, "½·20·1²");
+}
+
+#[test]
+fn touchdown_json_reports_conserved_momenta() {
+    let v = json(&["dynamics", "--phase", "touchdown", "--q", "1.2,0.6,0,1.2", "--qd", "-2,1.5,3,-1", "--json"]);
+    let (b, a) = (v["momenta_before"].as_array().unwrap(), v["momenta_after"].as_array().unwrap());
+    assert_eq!(b.len(), 3);
+    for (x, y) in b.iter().zip(a) {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0));
+    }
+    let q = v["post_q"].as_array().unwrap();
+    assert!((q[0].as_f64().unwrap() - 1.8).abs() < 1e-12 && (q[1].as_f64().unwrap() + 0.6).abs() < 1e-12);
+    assert_eq!(v["post_qd"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn parameters_can_be_overridden_without_rebuilding() {
+    let base = json(&["dynamics", "--q", "1.2,0.6,0.78", "--qd", "0,0,0", "--json"]);
+    let heavy = json(&["dynamics", "--q", "1.2,0.6,0.78", "--qd", "0,0,0", "--param", "m_h=12", "--json"]);
+    let d = heavy["M"][2][2].as_f64().unwrap() - base["M"][2][2].as_f64().unwrap();
+    assert!((d - 2.0).abs() < 1e-12);
+}
+
+#[test]
+fn equations_print_latex_matrices() {
+    let (code, out, _) = stride(&["equations", "--phase", "stance", "--latex"]);
+    assert_eq!(code, 0);
+    assert_eq!(out.matches("\\begin{bmatrix}").count(), 4);
+    assert!(out.contains("\\cos\\left(q_{2}\\right)"), "{out}");
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    for args in [
+        &["dynamics", "--q", "1,2", "--qd", "0,0,0"][..],
+        &["dynamics", "--phase", "hover", "--q", "1,2,3", "--qd", "0,0,0"][..],
+        &["dynamics", "--model", "nope", "--q", "1,2,3", "--qd", "0,0,0"][..],
+        &["dynamics", "--q", "1,2,3", "--qd", "0,0,0", "--param", "mass=3"][..],
+        &["equations", "--phase", "hover"][..],
+    ] {
+        let (code, _, err) = stride(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.starts_with("error: "), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let (code, _, err) = stride(&["dynamics", "--q", "1,x,3", "--qd", "0,0,0"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("invalid"), "{err}");
+}
+
+#[test]
+fn models_lists_every_model() {
+    let v = json(&["models", "--json"]);
+    let names: Vec<&str> = v.as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap()).collect();
+    assert!(names.contains(&"telescopic_biped"));
+    assert!(names.len() >= 2);
+}
