@@ -6,6 +6,8 @@
 //! of the paper's stance phase; [`registry`] finds models and phases by name.
 #![warn(missing_docs)]
 
+pub mod hybrid;
+pub mod integrate;
 pub mod linalg;
 pub mod phase;
 pub mod registry;

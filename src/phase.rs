@@ -170,6 +170,10 @@ pub trait Event<const NA: usize, const NB: usize> {
     const TO: &'static str;
     /// Crossing direction of the guard.
     const DIRECTION: Crossing;
+    /// Coordinates of the new phase that the event always sets to the same value.
+    const FIXED: [bool; NB];
+    /// Those values (NaN for the others).
+    fn fixed_values(model: &Self::Model) -> [f64; NB];
     /// The guard function.
     fn guard(model: &Self::Model, q: &SVector<f64, NA>, qd: &SVector<f64, NA>) -> f64;
     /// The map into the next phase.

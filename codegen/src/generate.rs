@@ -366,6 +366,15 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             name: format!("{ename}::{}", if laws.is_empty() { "apply" } else { "matrices" }),
             ops: map_ops,
         });
+        // coordinates that every occurrence of the event sets to the same value (b = b0 at touchdown)
+        let fixed: Vec<bool> = ev.q_plus.iter().map(|e| ctx.arena.deps(*e) & !param_mask == 0).collect();
+        let fixed_vals: Vec<TokenStream> = {
+            let mut em = ctx.emitter();
+            let v: Vec<TokenStream> = ev.q_plus.iter().zip(&fixed).map(|(e, f)| if *f { em.expr(*e) } else { quote!(f64::NAN) }).collect();
+            let s = em.take_statements();
+            vec![quote!(#(#s)* [#(#v),*])]
+        };
+        let fixed_body = &fixed_vals[0];
         let doc = format!("Event `{ename}`: from phase `{from}` to phase `{to}`.");
         event_mods.push(quote! {
             #[doc = #doc]
@@ -377,6 +386,16 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                 pub const TO: &str = #to;
                 /// Crossing direction of the guard.
                 pub const DIRECTION: crate::phase::Crossing = #direction;
+
+                /// Coordinates of the new phase that this event always sets to the same value.
+                pub const FIXED: [bool; #nb] = [#(#fixed),*];
+
+                /// Those values (NaN for the coordinates that vary).
+                #[allow(unused_variables)]
+                pub fn fixed_values(model: &Model) -> [f64; #nb] {
+                    let c = &model.c;
+                    #fixed_body
+                }
 
                 /// The guard: the event happens where it crosses zero in [`DIRECTION`].
                 #[allow(unused_variables)]
@@ -403,6 +422,10 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                     const FROM: &'static str = FROM;
                     const TO: &'static str = TO;
                     const DIRECTION: crate::phase::Crossing = DIRECTION;
+                    const FIXED: [bool; #nb] = FIXED;
+                    fn fixed_values(model: &Model) -> [f64; #nb] {
+                        fixed_values(model)
+                    }
                     fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
                         guard(model, q, qd)
                     }
