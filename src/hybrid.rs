@@ -17,16 +17,21 @@ pub struct Limits {
     pub max_stance: f64,
     /// Longest flight, in s.
     pub max_flight: f64,
-    /// Smallest normal force allowed in stance, as a fraction of the robot's weight
+    /// Smallest normal force allowed in stance, as a fraction of the robot's weight;
+    /// `f64::NEG_INFINITY` turns the contact check off
     /// (negative: the ground may pull this much before the contact counts as lost;
     /// N is exactly zero at touchdown and takeoff, where the spring is at rest).
     pub min_normal_fraction: f64,
 }
 
 impl Default for Limits {
-    /// 2 s per phase; the ground may "pull" at most 1e-6 of the weight.
+    /// 2 s per phase; the ground may "pull" at most 1 % of the robot's weight.
+    ///
+    /// The tolerance is needed: with a point mass on the stance thigh, the ground must
+    /// pull slightly near touchdown and takeoff, where the spring force vanishes (about
+    /// −0.5 N, 0.25 % of the weight, in the biped's 3 m/s passive gait).
     fn default() -> Limits {
-        Limits { max_stance: 2.0, max_flight: 2.0, min_normal_fraction: -1e-6 }
+        Limits { max_stance: 2.0, max_flight: 2.0, min_normal_fraction: -0.01 }
     }
 }
 
@@ -54,6 +59,8 @@ pub enum Failure {
     NoTouchdown { t: f64, state: Vec<f64> },
     /// The ground would have to pull on the foot: the contact model no longer holds.
     NegativeNormalForce { t: f64, normal_force: f64, state: Vec<f64> },
+    /// The stance shank length `b` reached zero: the leg would be shorter than its thigh.
+    LegCollapsed { t: f64, state: Vec<f64> },
     /// The integrator's step size collapsed.
     StepSizeCollapse { t: f64, h: f64, phase: PhaseKind, state: Vec<f64> },
     /// The dynamics produced a non-finite value (singular mass matrix or a blow-up).
@@ -70,6 +77,7 @@ impl Failure {
             Failure::NoTakeoff { t, .. } => format!("no takeoff within {t:.2} s of stance"),
             Failure::NoTouchdown { t, .. } => format!("no touchdown within {t:.2} s of flight"),
             Failure::NegativeNormalForce { t, normal_force, .. } => format!("the ground would have to pull on the foot (N = {normal_force:.3} N) at t = {t:.4} s"),
+            Failure::LegCollapsed { t, .. } => format!("the stance leg collapsed (shank length b reached 0) at t = {t:.4} s"),
             Failure::StepSizeCollapse { t, h, phase, .. } => format!("the integrator's step size collapsed to {h:e} s in {phase:?} at t = {t:.4} s"),
             Failure::NonFinite { t, phase, .. } => format!("the dynamics became non-finite in {phase:?} at t = {t:.4} s"),
             Failure::SingularImpact { t, .. } => format!("the touchdown equations were singular at t = {t:.4} s"),
@@ -83,6 +91,7 @@ impl Failure {
             Failure::NoTakeoff { .. } => "no_takeoff",
             Failure::NoTouchdown { .. } => "no_touchdown",
             Failure::NegativeNormalForce { .. } => "negative_normal_force",
+            Failure::LegCollapsed { .. } => "leg_collapsed",
             Failure::StepSizeCollapse { .. } => "step_size_collapse",
             Failure::NonFinite { .. } => "non_finite",
             Failure::SingularImpact { .. } => "singular_impact",
@@ -159,6 +168,8 @@ pub struct Step<const NS: usize, const NF: usize> {
     pub energy: [f64; 3],
     /// Smallest value of each stance coordinate during the stance.
     pub stance_min: SVector<f64, NS>,
+    /// Smallest ground normal force at the accepted integration steps of the stance, N.
+    pub min_normal_force: f64,
     /// Integration counters.
     pub stats: Stats,
 }
@@ -177,6 +188,7 @@ pub struct Hybrid<M, S, F, TO, TD, const NS: usize, const US: usize, const NF: u
     com_stance: usize,
     total_mass: f64,
     gravity: f64,
+    spring_coordinate: Option<usize>,
     _p: PhantomData<(S, F, TO, TD)>,
 }
 
@@ -241,6 +253,7 @@ where
             com_stance: S::point_index("com").expect("every phase has `com`"),
             total_mass,
             gravity,
+            spring_coordinate: S::COORDINATES.iter().position(|c| *c == "b"),
             _p: PhantomData,
         }
     }
@@ -320,13 +333,26 @@ where
             let u = control.borrow_mut().input(t, &q, &qd);
             self.normal_force(&q, &qd, &u).map_or(f64::NAN, |n| n - min_n)
         };
+        let spring = self.spring_coordinate;
+        let shank = |_t: f64, y: &SVector<f64, DS>| spring.map_or(1.0, |i| y[i]);
         let guards = [
             Guard { f: &takeoff, direction: TO::DIRECTION },
             Guard { f: &hip_s, direction: Crossing::Falling },
             Guard { f: &normal, direction: Crossing::Falling },
+            Guard { f: &shank, direction: Crossing::Falling },
         ];
         let y0 = join::<NS, DS>(&q0, &qd0);
+        // the contact must be feasible from the first instant (a guard that starts
+        // below zero would never cross)
+        let n0 = normal(0.0, &y0);
+        if n0 < 0.0 {
+            return Err(Failure::NegativeNormalForce { t: t_start, normal_force: n0 + min_n, state: to_vec(&y0) });
+        }
         let mut stance_min = q0;
+        let mut min_normal = {
+            let u = control.borrow_mut().input(0.0, &q0, &qd0);
+            self.normal_force(&q0, &qd0, &u).unwrap_or(f64::NAN)
+        };
         let e0 = self.stance_energy(&q0, &qd0);
         let stop = integrate(
             rhs,
@@ -338,6 +364,11 @@ where
             |d| {
                 let (q, _) = split::<NS, DS>(&d.at(d.t1()));
                 stance_min = stance_min.inf(&q);
+                let (q, qd) = split::<NS, DS>(&d.at(d.t1()));
+                let u = control.borrow_mut().input(d.t1(), &q, &qd);
+                if let Some(n) = self.normal_force(&q, &qd, &u) {
+                    min_normal = min_normal.min(n);
+                }
                 rec.stance(&Sample { phase: PhaseKind::Stance, phase_start: t_start, origin_x, dense: d });
             },
             &mut stats,
@@ -347,6 +378,7 @@ where
             Ok(Stop::Event { index: 1, t, state }) => {
                 return Err(Failure::HipOnGround { t: t_start + t, phase: PhaseKind::Stance, state: to_vec(&state) })
             }
+            Ok(Stop::Event { index: 3, t, state }) => return Err(Failure::LegCollapsed { t: t_start + t, state: to_vec(&state) }),
             Ok(Stop::Event { t, state, .. }) => {
                 let (q, qd) = split::<NS, DS>(&state);
                 let u = control.borrow_mut().input(t, &q, &qd);
@@ -422,6 +454,7 @@ where
             step_vector: lift.frame_shift + land.frame_shift,
             energy: [e0, e_before, e_after],
             stance_min,
+            min_normal_force: min_normal,
             stats,
         })
     }

@@ -210,8 +210,8 @@ pub fn integrate<const D: usize>(
     let scale0 = |y: &SVector<f64, D>, v: &SVector<f64, D>| -> f64 {
         (y.iter().zip(v.iter()).map(|(y, v)| (v / (tol.atol + tol.rtol * y.abs())).powi(2)).sum::<f64>() / D as f64).sqrt()
     };
-    let d1 = scale0(&y, &k1);
-    let mut h = if d1 > 1e-10 { (0.01 / d1).min(tol.h_max) } else { 1e-4_f64.min(tol.h_max) };
+    let (d0, d1) = (scale0(&y, &y), scale0(&y, &k1));
+    let mut h = if d0 > 1e-5 && d1 > 1e-5 { (0.01 * d0 / d1).min(tol.h_max) } else { 1e-6_f64.min(tol.h_max) };
     h = h.max(tol.h_min * 10.0);
     let mut fac_old = 1e-4f64;
     loop {

@@ -6,11 +6,14 @@
 //! of the paper's stance phase; [`registry`] finds models and phases by name.
 #![warn(missing_docs)]
 
+pub mod gait;
 pub mod hybrid;
 pub mod integrate;
 pub mod linalg;
 pub mod phase;
 pub mod registry;
+pub mod simulate;
+pub mod trajectory;
 
 /// The generated models, one module per file in `model/`.
 pub mod models {

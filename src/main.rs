@@ -6,6 +6,14 @@
 //! for machines.
 
 use clap::{Parser, Subcommand};
+
+/// `println!` that ignores a closed pipe (`stride gaits | head` must not panic).
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
 use serde_json::json;
 use std::process::ExitCode;
 use stride::registry::{find_model, ModelEntry};
@@ -52,6 +60,60 @@ enum Command {
         #[arg(long)]
         latex: bool,
     },
+    /// The passive periodic gait of the paper's biped at a forward speed.
+    Gait {
+        /// Forward speed, m/s (default: the documented default gait).
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Override a parameter: name=value (repeatable).
+        #[arg(long = "param", value_parser = parse_assignment)]
+        params: Vec<(String, f64)>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Map the family of passive gaits over a range of speeds.
+    Gaits {
+        /// Lowest speed, m/s.
+        #[arg(long, default_value_t = 2.0)]
+        from: f64,
+        /// Highest speed, m/s.
+        #[arg(long, default_value_t = 10.0)]
+        to: f64,
+        /// Speed step, m/s.
+        #[arg(long, default_value_t = 0.25)]
+        step: f64,
+        /// Override a parameter: name=value (repeatable).
+        #[arg(long = "param", value_parser = parse_assignment)]
+        params: Vec<(String, f64)>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write the rows as CSV to this file.
+        #[arg(long)]
+        csv: Option<std::path::PathBuf>,
+    },
+    /// Run passive steps from the gait's fixed point, optionally deviated.
+    Simulate {
+        /// Number of steps.
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+        /// Gait speed, m/s (default: the default gait).
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Initial deviation: 0.01 or 1% (along x*).
+        #[arg(long, default_value = "0", value_parser = stride::simulate::parse_deviation)]
+        deviation: f64,
+        /// Override a parameter: name=value (repeatable).
+        #[arg(long = "param", value_parser = parse_assignment)]
+        params: Vec<(String, f64)>,
+        /// Write the time series as CSV to this file.
+        #[arg(long)]
+        csv: Option<std::path::PathBuf>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// The generated models, their parameters, phases and events.
     Models {
         /// Print JSON instead of a table.
@@ -81,9 +143,9 @@ fn fmt_row(v: &[f64]) -> String {
 }
 
 fn print_matrix(name: &str, rows: &[Vec<f64>]) {
-    println!("{name} =");
+    out!("{name} =");
     for r in rows {
-        println!("  [{}]", fmt_row(r));
+        out!("  [{}]", fmt_row(r));
     }
 }
 
@@ -100,16 +162,16 @@ fn dynamics(phase: &str, q: &[f64], qd: &[f64], model: &str, params: &[(String, 
                 "q": q, "qd": qd, "M": r.mass, "h": r.coriolis, "G": r.gravity, "B": r.input,
                 "kinetic_energy": r.kinetic_energy, "potential_energy": r.potential_energy,
             });
-            println!("{}", serde_json::to_string_pretty(&out).unwrap());
+            out!("{}", serde_json::to_string_pretty(&out).unwrap());
         } else {
-            println!("model {}, phase {}: coordinates [{}], inputs [{}]", m.name, ph.name, ph.coordinates.join(", "), ph.inputs.join(", "));
-            println!("q  = [{}]\nqd = [{}]", fmt_row(q), fmt_row(qd));
+            out!("model {}, phase {}: coordinates [{}], inputs [{}]", m.name, ph.name, ph.coordinates.join(", "), ph.inputs.join(", "));
+            out!("q  = [{}]\nqd = [{}]", fmt_row(q), fmt_row(qd));
             print_matrix("M", &r.mass);
             print_matrix("h", &r.coriolis);
-            println!("G =\n  [{}]", fmt_row(&r.gravity));
+            out!("G =\n  [{}]", fmt_row(&r.gravity));
             print_matrix("B", &r.input);
-            println!("kinetic energy   = {:.10} J", r.kinetic_energy);
-            println!("potential energy = {:.10} J (gravity from y = 0, plus springs)", r.potential_energy);
+            out!("kinetic energy   = {:.10} J", r.kinetic_energy);
+            out!("potential energy = {:.10} J (gravity from y = 0, plus springs)", r.potential_energy);
         }
         return Ok(());
     }
@@ -125,15 +187,15 @@ fn dynamics(phase: &str, q: &[f64], qd: &[f64], model: &str, params: &[(String, 
                 "post_q": r.q, "post_qd": r.qd, "frame_shift": r.frame_shift,
                 "momenta_before": before, "momenta_after": after, "laws": ev.laws,
             });
-            println!("{}", serde_json::to_string_pretty(&out).unwrap());
+            out!("{}", serde_json::to_string_pretty(&out).unwrap());
         } else {
             let to = m.phase(ev.to).expect("event phases exist");
-            println!("model {}, event {}: {} [{}] -> {} [{}]", m.name, ev.name, ev.from, from.coordinates.join(", "), ev.to, to.coordinates.join(", "));
-            println!("q-  = [{}]\nqd- = [{}]", fmt_row(q), fmt_row(qd));
-            println!("q+  = [{}]\nqd+ = [{}]", fmt_row(&r.q), fmt_row(&r.qd));
-            println!("new frame origin in the old frame = [{}]", fmt_row(&r.frame_shift));
+            out!("model {}, event {}: {} [{}] -> {} [{}]", m.name, ev.name, ev.from, from.coordinates.join(", "), ev.to, to.coordinates.join(", "));
+            out!("q-  = [{}]\nqd- = [{}]", fmt_row(q), fmt_row(qd));
+            out!("q+  = [{}]\nqd+ = [{}]", fmt_row(&r.q), fmt_row(&r.qd));
+            out!("new frame origin in the old frame = [{}]", fmt_row(&r.frame_shift));
             for (i, law) in ev.laws.iter().enumerate() {
-                println!("{law}: before {:.12}, after {:.12}", before[i], after[i]);
+                out!("{law}: before {:.12}, after {:.12}", before[i], after[i]);
             }
         }
         return Ok(());
@@ -157,10 +219,10 @@ fn equations(phase: &str, model: &str) -> Result<(), String> {
     let ph = m.phase(phase).ok_or_else(|| {
         format!("model `{}` has no phase `{phase}`; it has: {}", m.name, m.phases.iter().map(|p| p.name).collect::<Vec<_>>().join(", "))
     })?;
-    println!("% model {}, phase {}: M(q) qdd + h(q, qd) qd + G(q) = B u", m.name, ph.name);
-    println!("% q = [{}], u = [{}]", ph.coordinates.join(", "), ph.inputs.join(", "));
+    out!("% model {}, phase {}: M(q) qdd + h(q, qd) qd + G(q) = B u", m.name, ph.name);
+    out!("% q = [{}], u = [{}]", ph.coordinates.join(", "), ph.inputs.join(", "));
     for (name, tex) in [("M", ph.latex.mass), ("h", ph.latex.coriolis), ("G", ph.latex.gravity), ("B", ph.latex.input)] {
-        println!("{name} = {tex}\n");
+        out!("{name} = {tex}\n");
     }
     Ok(())
 }
@@ -179,21 +241,194 @@ fn models(as_json: bool) {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&list).unwrap());
+        out!("{}", serde_json::to_string_pretty(&list).unwrap());
         return;
     }
     for m in stride::models::MODELS {
-        println!("{} ({})", m.name, m.file);
+        out!("{} ({})", m.name, m.file);
         for ((n, u), v) in m.param_names.iter().zip(m.param_units).zip(m.param_defaults) {
-            println!("  {n:<14} = {v:<10} {u}");
+            out!("  {n:<14} = {v:<10} {u}");
         }
         for p in m.phases {
-            println!("  phase {:<8} q = [{}], u = [{}]", p.name, p.coordinates.join(", "), p.inputs.join(", "));
+            out!("  phase {:<8} q = [{}], u = [{}]", p.name, p.coordinates.join(", "), p.inputs.join(", "));
         }
         for e in m.events {
-            println!("  event {:<10} {} -> {}", e.name, e.from, e.to);
+            out!("  event {:<10} {} -> {}", e.name, e.from, e.to);
         }
     }
+}
+
+fn biped_params(overrides: &[(String, f64)]) -> Result<stride::models::telescopic_biped::Params, String> {
+    let mut p = stride::models::telescopic_biped::Params::default();
+    for (n, v) in overrides {
+        if !p.set(n, *v) {
+            return Err(format!("unknown parameter `{n}` (the model has: {})", stride::models::telescopic_biped::Params::NAMES.join(", ")));
+        }
+    }
+    Ok(p)
+}
+
+/// A simulator for gait searches: the contact check is off (gaits report their smallest
+/// normal force instead), everything else at its defaults.
+fn search_robot(p: &stride::models::telescopic_biped::Params) -> stride::hybrid::Biped {
+    let mut b = stride::hybrid::Biped::with_params(p.clone());
+    b.limits.min_normal_fraction = f64::NEG_INFINITY;
+    b
+}
+
+fn gait_json(g: &stride::gait::Gait, weight: f64) -> serde_json::Value {
+    json!({
+        "speed": g.step.speed,
+        "fixed_point": {"q1": g.x[0], "q2": g.x[1], "q1_dot": g.x[2], "q2_dot": g.x[3], "b_dot": g.x[4]},
+        "residual": g.residual,
+        "stance_duration": g.step.stance_duration,
+        "flight_duration": g.step.flight_duration,
+        "step_length": g.step.step_length,
+        "energy": g.step.energy_start,
+        "min_leg_length": g.step.min_leg_length,
+        "min_normal_force": g.step.min_normal_force,
+        "contact_feasible": g.step.min_normal_force >= -0.01 * weight,
+        "multipliers": g.multipliers.iter().map(|(re, im)| json!({"re": re, "im": im})).collect::<Vec<_>>(),
+        "max_abs_multiplier": g.max_abs_multiplier,
+        "iterations": g.iterations,
+    })
+}
+
+fn print_gait(g: &stride::gait::Gait) {
+    out!("speed              {:.6} m/s", g.step.speed);
+    out!("fixed point        q1 = {:.9}, q2 = {:.9}, q1_dot = {:.9}, q2_dot = {:.9}, b_dot = {:.9}", g.x[0], g.x[1], g.x[2], g.x[3], g.x[4]);
+    out!("residual           {:.3e}", g.residual);
+    out!("stance / flight    {:.6} s / {:.6} s", g.step.stance_duration, g.step.flight_duration);
+    out!("step length        {:.6} m", g.step.step_length);
+    out!("energy             {:.6} J", g.step.energy_start);
+    out!("min leg length b   {:.6} m", g.step.min_leg_length);
+    out!("min normal force   {:.3} N", g.step.min_normal_force);
+    let m: Vec<String> = g.multipliers.iter().map(|(re, im)| if im.abs() > 0.0 { format!("{re:.6}{im:+.6}i") } else { format!("{re:.6}") }).collect();
+    out!("multipliers        {}", m.join(", "));
+    out!("max |multiplier|   {:.6} ({})", g.max_abs_multiplier, if g.max_abs_multiplier > 1.0 + 1e-6 { "unstable" } else { "not unstable" });
+}
+
+fn settings_json(p: &stride::models::telescopic_biped::Params, opts: &stride::gait::SearchOptions, tol: &stride::integrate::Tolerances) -> serde_json::Value {
+    let params: serde_json::Map<String, serde_json::Value> = stride::models::telescopic_biped::Params::NAMES.iter().map(|n| (n.to_string(), json!(p.get(n).unwrap()))).collect();
+    json!({"model": "telescopic_biped", "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol})
+}
+
+fn gait_cmd(speed: Option<f64>, params: &[(String, f64)], as_json: bool) -> Result<(), String> {
+    let p = biped_params(params)?;
+    let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(format!("--speed must be a positive number of m/s, got {speed}"));
+    }
+    let robot = search_robot(&p);
+    let map = stride::gait::BipedMap::new(&robot);
+    let opts = stride::gait::SearchOptions::default();
+    let weight = robot.total_mass() * robot.gravity();
+    match stride::gait::find_biped_gait(&map, speed, p.a + p.b0, &opts) {
+        Ok(g) => {
+            if as_json {
+                let mut v = gait_json(&g, weight);
+                v["settings"] = settings_json(&p, &opts, &robot.tol);
+                out!("{}", serde_json::to_string_pretty(&v).unwrap());
+            } else {
+                print_gait(&g);
+            }
+            Ok(())
+        }
+        Err(e) => {
+            if as_json {
+                let v = json!({
+                    "requested_speed": e.requested,
+                    "found": false,
+                    "range": e.range.map(|(a, b)| json!([a, b])),
+                    "nearest": e.nearest.as_ref().map(|g| gait_json(g, weight)),
+                });
+                out!("{}", serde_json::to_string_pretty(&v).unwrap());
+            } else if let Some(g) = &e.nearest {
+                out!("nearest gait:");
+                print_gait(g);
+            }
+            Err(e.to_string())
+        }
+    }
+}
+
+fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: bool, csv: Option<&std::path::Path>) -> Result<(), String> {
+    if !(from.is_finite() && to.is_finite() && from > 0.0 && to > from && step > 0.0) {
+        return Err("need 0 < --from < --to and --step > 0".into());
+    }
+    let p = biped_params(params)?;
+    let robot = search_robot(&p);
+    let map = stride::gait::BipedMap::new(&robot);
+    let opts = stride::gait::SearchOptions::default();
+    let weight = robot.total_mass() * robot.gravity();
+    let start = (from + to) / 2.0;
+    let seed = stride::gait::find_biped_gait(&map, stride::gait::DEFAULT_SPEED.clamp(from, to), p.a + p.b0, &opts)
+        .or_else(|_| stride::gait::find_biped_gait(&map, start, p.a + p.b0, &opts))
+        .map_err(|e| e.to_string())?;
+    eout!("mapping the gait family from {:.3} m/s ...", seed.step.speed);
+    let down = map.continue_family(&seed, from, step, &opts, |g| eprint!("\r  {:.3} m/s", g.step.speed));
+    let up = map.continue_family(&seed, to, step, &opts, |g| eprint!("\r  {:.3} m/s", g.step.speed));
+    eout!();
+    let mut all: Vec<stride::gait::Gait> = down.into_iter().rev().chain(up.into_iter().skip(1)).collect();
+    all.sort_by(|a, b| a.step.speed.total_cmp(&b.step.speed));
+    let range = (all.first().unwrap().step.speed, all.last().unwrap().step.speed);
+    if let Some(path) = csv {
+        let mut s = String::from("speed,q1,q2,q1_dot,q2_dot,b_dot,residual,stance_duration,flight_duration,step_length,energy,min_leg_length,min_normal_force,max_abs_multiplier\n");
+        for g in &all {
+            s.push_str(&format!("{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", g.step.speed, g.x[0], g.x[1], g.x[2], g.x[3], g.x[4], g.residual, g.step.stance_duration, g.step.flight_duration, g.step.step_length, g.step.energy_start, g.step.min_leg_length, g.step.min_normal_force, g.max_abs_multiplier));
+        }
+        std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    if as_json {
+        let v = json!({"range": [range.0, range.1], "requested": [from, to], "gaits": all.iter().map(|g| gait_json(g, weight)).collect::<Vec<_>>(), "settings": settings_json(&p, &opts, &robot.tol)});
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+    } else {
+        out!("{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}", "speed", "q1", "q2", "stance", "flight", "step", "min b", "min N", "max|mult|");
+        for g in &all {
+            out!("{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}", g.step.speed, g.x[0], g.x[1], g.step.stance_duration, g.step.flight_duration, g.step.step_length, g.step.min_leg_length, g.step.min_normal_force, g.max_abs_multiplier);
+        }
+        out!("the family found covers {:.3} to {:.3} m/s", range.0, range.1);
+    }
+    if range.0 > from + 1e-9 || range.1 < to - 1e-9 {
+        eout!("note: the requested range {from}..{to} m/s is not fully covered");
+    }
+    Ok(())
+}
+
+fn simulate_cmd(steps: usize, speed: Option<f64>, deviation: f64, params: &[(String, f64)], csv: Option<&std::path::Path>, as_json: bool) -> Result<(), String> {
+    let p = biped_params(params)?;
+    let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
+    let search = search_robot(&p);
+    let smap = stride::gait::BipedMap::new(&search);
+    let opts = stride::gait::SearchOptions::default();
+    let gait = stride::gait::find_biped_gait(&smap, speed, p.a + p.b0, &opts).map_err(|e| e.to_string())?;
+    let robot = stride::hybrid::Biped::with_params(p.clone());
+    let map = stride::gait::BipedMap::new(&robot);
+    let x0 = stride::simulate::deviate_along(&gait.x, deviation);
+    let mut traj = stride::trajectory::BipedTrajectory::new(&robot.model, 3);
+    let run = stride::simulate::run_passive(&map, &x0, &gait.x, steps, &mut traj);
+    if let Some(path) = csv {
+        std::fs::write(path, traj.csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    if as_json {
+        let v = json!({
+            "settings": {"speed": gait.step.speed, "deviation": deviation, "direction": "scale", "steps": steps, "params": settings_json(&p, &opts, &robot.tol)["params"]},
+            "fixed_point": gait.x, "start": run.start, "start_error_norm": run.start_error_norm,
+            "steps": run.steps, "failure": run.failure,
+        });
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+    } else {
+        out!("gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}", gait.step.speed, deviation * 100.0, run.start_error_norm);
+        out!("{:>5} {:>12} {:>10} {:>10} {:>10}", "step", "‖x_k − x*‖", "stance", "flight", "length");
+        for s in &run.steps {
+            out!("{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}", s.step, s.error_norm, s.stance_duration, s.flight_duration, s.step_length);
+        }
+        match &run.failure {
+            Some(f) => out!("failed after {} steps: {f}", run.steps.len()),
+            None => out!("completed {} steps", run.steps.len()),
+        }
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -201,6 +436,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Dynamics { phase, q, qd, model, params, json } => dynamics(&phase, &q, &qd, &model, &params, json),
         Command::Equations { phase, model, latex: _ } => equations(&phase, &model),
+        Command::Gait { speed, params, json } => gait_cmd(speed, &params, json),
+        Command::Gaits { from, to, step, params, json, csv } => gaits_cmd(from, to, step, &params, json, csv.as_deref()),
+        Command::Simulate { steps, speed, deviation, params, csv, json } => simulate_cmd(steps, speed, deviation, &params, csv.as_deref(), json),
         Command::Models { json } => {
             models(json);
             Ok(())
@@ -209,7 +447,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            eout!("error: {e}");
             ExitCode::from(2)
         }
     }
