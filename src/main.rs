@@ -365,10 +365,10 @@ fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: b
     let seed = stride::gait::find_biped_gait(&map, stride::gait::DEFAULT_SPEED.clamp(from, to), p.a + p.b0, &opts)
         .or_else(|_| stride::gait::find_biped_gait(&map, start, p.a + p.b0, &opts))
         .map_err(|e| e.to_string())?;
-    eout!("mapping the gait family from {:.3} m/s ...", seed.step.speed);
+    eprintln!("mapping the gait family from {:.3} m/s ...", seed.step.speed);
     let down = map.continue_family(&seed, from, step, &opts, |g| eprint!("\r  {:.3} m/s", g.step.speed));
     let up = map.continue_family(&seed, to, step, &opts, |g| eprint!("\r  {:.3} m/s", g.step.speed));
-    eout!();
+    eprintln!();
     let mut all: Vec<stride::gait::Gait> = down.into_iter().rev().chain(up.into_iter().skip(1)).collect();
     all.sort_by(|a, b| a.step.speed.total_cmp(&b.step.speed));
     let range = (all.first().unwrap().step.speed, all.last().unwrap().step.speed);
@@ -390,7 +390,7 @@ fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: b
         out!("the family found covers {:.3} to {:.3} m/s", range.0, range.1);
     }
     if range.0 > from + 1e-9 || range.1 < to - 1e-9 {
-        eout!("note: the requested range {from}..{to} m/s is not fully covered");
+        eprintln!("note: the requested range {from}..{to} m/s is not fully covered");
     }
     Ok(())
 }
@@ -447,7 +447,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eout!("error: {e}");
+            eprintln!("error: {e}");
             ExitCode::from(2)
         }
     }
