@@ -328,7 +328,11 @@ where
             S::position(model, &q, self.hip_stance).map_or(f64::NAN, |p| p.y)
         };
         let min_n = self.limits.min_normal_fraction * self.total_mass * self.gravity;
+        let check_contact = min_n.is_finite();
         let normal = |t: f64, y: &SVector<f64, DS>| {
+            if !check_contact {
+                return 1.0;
+            }
             let (q, qd) = split::<NS, DS>(y);
             let u = control.borrow_mut().input(t, &q, &qd);
             self.normal_force(&q, &qd, &u).map_or(f64::NAN, |n| n - min_n)
@@ -345,7 +349,7 @@ where
         // the contact must be feasible from the first instant (a guard that starts
         // below zero would never cross)
         let n0 = normal(0.0, &y0);
-        if n0 < 0.0 {
+        if check_contact && n0 < 0.0 {
             return Err(Failure::NegativeNormalForce { t: t_start, normal_force: n0 + min_n, state: to_vec(&y0) });
         }
         let mut stance_min = q0;

@@ -239,7 +239,7 @@ pub fn integrate<const D: usize>(
             stats.rejected += 1;
             h = h_step * 0.1;
             if h < tol.h_min {
-                return Err(IntegrationError::NonFinite { t, state: y });
+                return Err(IntegrationError::StepSizeCollapse { t, h, state: y });
             }
             continue;
         }

@@ -62,3 +62,56 @@ mod tests {
         assert!(solve(s, SVector::<f64, 2>::new(1.0, 1.0)).is_none());
     }
 }
+
+/// Solves `a x = b` for a symmetric positive definite `a` by Cholesky factorization
+/// (the mass matrix in the hot path). Returns `None` if `a` is not positive definite.
+pub fn solve_spd<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    let mut l = [[0.0f64; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if !(s > 0.0) {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    let mut y = [0.0f64; N];
+    for i in 0..N {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * y[k];
+        }
+        y[i] = s / l[i][i];
+    }
+    let mut x = SVector::<f64, N>::zeros();
+    for i in (0..N).rev() {
+        let mut s = y[i];
+        for k in i + 1..N {
+            s -= l[k][i] * x[k];
+        }
+        x[i] = s / l[i][i];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+#[cfg(test)]
+mod spd_tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_spd_and_refuses_indefinite() {
+        let a = SMatrix::<f64, 3, 3>::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let x = SVector::<f64, 3>::new(0.3, -1.0, 2.0);
+        assert!((solve_spd(&a, &(a * x)).unwrap() - x).norm() < 1e-14);
+        let bad = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0);
+        assert!(solve_spd(&bad, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
+    }
+}

@@ -20,10 +20,10 @@ pub struct Dynamics<const N: usize, const U: usize> {
 }
 
 impl<const N: usize, const U: usize> Dynamics<N, U> {
-    /// Generalized accelerations `q̈ = M⁻¹ (B u − h q̇ − G)`, or `None` if M is singular.
+    /// Generalized accelerations `q̈ = M⁻¹ (B u − h q̇ − G)`, or `None` if M is not positive definite.
     pub fn acceleration(&self, qd: &SVector<f64, N>, u: &SVector<f64, U>) -> Option<SVector<f64, N>> {
         let rhs = self.input * u - self.coriolis * qd - self.gravity;
-        crate::linalg::solve(self.mass, rhs)
+        crate::linalg::solve_spd(&self.mass, &rhs)
     }
 }
 

@@ -1,0 +1,203 @@
+//! Passive gaits of the paper's biped: fixed points, periodicity, energy, multipliers,
+//! sensitivity to parameters, every typed failure, and event location.
+
+use nalgebra::{Vector2, Vector3};
+use std::sync::OnceLock;
+use stride::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, DEFAULT_SPEED};
+use stride::hybrid::{Biped, Failure, NoRecord, Recorder, Sample, StanceControl};
+use stride::models::telescopic_biped::{flight, stance, Params};
+
+fn search_robot(p: Params) -> Biped {
+    let mut b = Biped::with_params(p);
+    b.limits.min_normal_fraction = f64::NEG_INFINITY;
+    b
+}
+
+fn default_gait() -> &'static Gait {
+    static G: OnceLock<Gait> = OnceLock::new();
+    G.get_or_init(|| {
+        let p = Params::default();
+        let robot = search_robot(p.clone());
+        let map = BipedMap::new(&robot);
+        find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).expect("a gait at the default speed")
+    })
+}
+
+#[test]
+fn the_fixed_point_maps_to_itself() {
+    let g = default_gait();
+    assert!(g.residual <= 1e-10, "residual {}", g.residual);
+    assert!((g.step.speed - DEFAULT_SPEED).abs() < 1e-9);
+    let robot = search_robot(Params::default());
+    let map = BipedMap::new(&robot);
+    let s = map.apply(&g.x).unwrap();
+    let err: f64 = s.x_next.iter().zip(&g.x).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    assert!(err <= 1e-10, "‖P(x*) − x*‖ = {err}");
+    assert!(s.flight_duration > 0.05 && s.stance_duration > 0.1, "a running gait with a real flight");
+}
+
+#[test]
+fn the_gait_is_periodic_in_world_coordinates() {
+    let g = default_gait();
+    let robot = search_robot(Params::default());
+    let map = BipedMap::new(&robot);
+    let (q, qd) = map.state(&g.x);
+    let s1 = robot.passive_step(q, qd).unwrap();
+    // the hip one step later is where it started, shifted by the step length
+    let hip0 = robot.stance_hip(&q);
+    let hip1 = robot.stance_hip(&s1.next.0) + s1.step_vector;
+    assert!((hip1 - hip0 - Vector2::new(s1.step_vector.x, 0.0)).norm() < 1e-9);
+    assert!(s1.step_vector.y.abs() < 1e-12, "level ground");
+    // and the second step repeats the first
+    let s2 = robot.passive_step(s1.next.0, s1.next.1).unwrap();
+    assert!((s2.stance_duration - s1.stance_duration).abs() < 1e-8);
+    assert!((s2.step_vector - s1.step_vector).norm() < 1e-8);
+}
+
+#[test]
+fn energy_is_the_same_after_a_step_at_the_fixed_point() {
+    let g = default_gait();
+    assert!((g.step.energy_end - g.step.energy_start).abs() <= 1e-8 * g.step.energy_start, "{} -> {}", g.step.energy_start, g.step.energy_end);
+    // away from it, the touchdown dissipates
+    let robot = search_robot(Params::default());
+    let map = BipedMap::new(&robot);
+    let mut x = g.x.clone();
+    x[3] += 0.3;
+    let s = map.apply(&x).unwrap();
+    assert!(s.energy_end < s.energy_start - 1e-6, "an impact away from the gait loses energy");
+}
+
+#[test]
+fn one_multiplier_is_one_and_the_gait_is_unstable() {
+    let g = default_gait();
+    assert_eq!(g.multipliers.len(), 5);
+    let nearest_one = g.multipliers.iter().map(|(re, im)| ((re - 1.0).powi(2) + im * im).sqrt()).fold(f64::INFINITY, f64::min);
+    assert!(nearest_one < 1e-6, "a multiplier at 1 (the family direction): {:?}", g.multipliers);
+    assert!(g.max_abs_multiplier > 1.0, "the passive gait is unstable: {:?}", g.multipliers);
+}
+
+#[test]
+fn changing_a_parameter_moves_the_fixed_point() {
+    let g = default_gait();
+    let p = Params { k: 1100.0, ..Params::default() };
+    let robot = search_robot(p.clone());
+    let map = BipedMap::new(&robot);
+    let g2 = map.find_gait(DEFAULT_SPEED, &g.x, &SearchOptions::default()).unwrap();
+    let d: f64 = g2.x.iter().zip(&g.x).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    assert!(d > 1e-3, "k = 1100 must give another gait: moved by {d}");
+    assert!(g2.residual <= 1e-10);
+}
+
+#[test]
+fn a_deviated_passive_run_diverges_until_it_fails() {
+    let g = default_gait();
+    let robot = Biped::with_params(Params::default());
+    let map = BipedMap::new(&robot);
+    let x0 = stride::simulate::deviate_along(&g.x, 0.01);
+    let mut traj = stride::trajectory::BipedTrajectory::new(&robot.model, 0);
+    let run = stride::simulate::run_passive(&map, &x0, &g.x, 30, &mut traj);
+    assert!(run.failure.is_some(), "the passive gait is unstable: a 1 % deviation ends in a failure");
+    let errs: Vec<f64> = std::iter::once(run.start_error_norm).chain(run.steps.iter().map(|s| s.error_norm)).collect();
+    assert!(errs.len() >= 2 && errs[1] > errs[0], "the error grows: {errs:?}");
+    assert!(!traj.rows.is_empty());
+}
+
+struct Pull(f64);
+impl StanceControl<3, 3> for Pull {
+    fn input(&mut self, _t: f64, _q: &Vector3<f64>, _qd: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, self.0)
+    }
+}
+
+#[test]
+fn every_failure_is_a_typed_outcome() {
+    let g = default_gait();
+    let p = Params::default();
+    let map_robot = Biped::with_params(p.clone());
+    let map = BipedMap::new(&map_robot);
+    let (q, qd) = map.state(&g.x);
+    let run = |robot: &Biped, q: Vector3<f64>, qd: Vector3<f64>, u: f64| robot.step(q, qd, &mut Pull(u), 0.0, 0.0, &mut NoRecord);
+
+    let mut short = Biped::with_params(p.clone());
+    short.limits.max_stance = 0.05;
+    assert!(matches!(run(&short, q, qd, 0.0), Err(Failure::NoTakeoff { .. })));
+
+    let mut short = Biped::with_params(p.clone());
+    short.limits.max_flight = 0.01;
+    short.limits.min_normal_fraction = f64::NEG_INFINITY;
+    assert!(matches!(run(&short, q, qd, 0.0), Err(Failure::NoTouchdown { .. })));
+
+    let robot = Biped::with_params(p.clone());
+    // the leg actuator pulls the hip down hard: the ground would have to pull on the foot
+    assert!(matches!(run(&robot, q, qd, -400.0), Err(Failure::NegativeNormalForce { normal_force, .. }) if normal_force < 0.0));
+
+    let mut relaxed = Biped::with_params(p.clone());
+    relaxed.limits.min_normal_fraction = f64::NEG_INFINITY;
+    // a hard downward start compresses the shank to nothing
+    let crash = Vector3::new(qd[0], qd[1], -12.0);
+    assert!(matches!(run(&relaxed, q, crash, 0.0), Err(Failure::LegCollapsed { .. })), "{:?}", run(&relaxed, q, crash, 0.0));
+    // an almost horizontal stance leg falling over: the hip hits the ground
+    let fall = Vector3::new(std::f64::consts::PI - 0.15, -0.3, p.b0);
+    let r = run(&relaxed, fall, Vector3::new(-0.5, 0.0, 0.0), 0.0);
+    assert!(matches!(r, Err(Failure::HipOnGround { .. })), "{r:?}");
+
+    let mut coarse = Biped::with_params(p.clone());
+    coarse.tol.h_min = 0.5;
+    coarse.tol.h_max = 1.0;
+    let r = run(&coarse, q, qd, 0.0);
+    assert!(matches!(r, Err(Failure::StepSizeCollapse { .. })), "{r:?}");
+
+    for f in [run(&short, q, qd, 0.0).unwrap_err(), r.unwrap_err()] {
+        assert!(!f.describe().is_empty());
+        let j = serde_json::to_value(&f).unwrap();
+        assert_eq!(j["kind"], f.kind());
+    }
+}
+
+/// Records the guard values at the ends of both phases.
+struct Ends {
+    takeoff_b: Option<f64>,
+    flight_first: Option<[f64; 8]>,
+}
+impl Recorder<6, 8> for Ends {
+    fn stance(&mut self, s: &Sample<'_, 6>) {
+        self.takeoff_b = Some(s.dense.at(s.dense.t1())[2]);
+    }
+    fn flight(&mut self, s: &Sample<'_, 8>) {
+        if self.flight_first.is_none() {
+            let y = s.dense.at(s.dense.t0);
+            self.flight_first = Some(std::array::from_fn(|i| y[i]));
+        }
+    }
+}
+
+#[test]
+fn events_are_located_precisely_and_in_the_right_direction() {
+    let g = default_gait();
+    let p = Params::default();
+    let robot = search_robot(p.clone());
+    let map = BipedMap::new(&robot);
+    let (q, qd) = map.state(&g.x);
+    let mut ends = Ends { takeoff_b: None, flight_first: None };
+    let s = robot.step(q, qd, &mut stride::hybrid::Passive, 0.0, 0.0, &mut ends).unwrap();
+    // takeoff: b back at b0 while extending
+    let (qs, qds) = s.takeoff_stance;
+    assert!((qs[2] - p.b0).abs() < 1e-9, "b at takeoff = {}", qs[2]);
+    assert!(qds[2] > 0.0);
+    assert!(ends.takeoff_b.is_some());
+    // touchdown: the swing foot on the ground, moving down; the trailing foot, which just
+    // left the ground at takeoff, did not trigger it
+    let (qf, qdf) = s.touchdown_flight;
+    let a2 = flight::POINTS.iter().position(|n| *n == "ankle2").unwrap();
+    let a1 = flight::POINTS.iter().position(|n| *n == "ankle1").unwrap();
+    let k = flight::point(&robot.model, &qf, &qdf, a2).unwrap();
+    assert!(k.position.y.abs() < 1e-9, "ankle2 height at touchdown {}", k.position.y);
+    assert!((k.jacobian * qdf).y < 0.0, "descending");
+    let first = ends.flight_first.unwrap();
+    let qf0 = nalgebra::Vector4::new(first[0], first[1], first[2], first[3]);
+    assert!(flight::position(&robot.model, &qf0, a1).unwrap().y.abs() < 1e-9, "the trailing foot starts the flight on the ground");
+    assert!(s.flight_duration > 0.05);
+    // the stance foot stays pinned: its position is the frame origin throughout
+    let ank = stance::POINTS.iter().position(|n| *n == "ankle1").unwrap();
+    assert!(stance::position(&robot.model, &qs, ank).unwrap().norm() < 1e-12);
+}
