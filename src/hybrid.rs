@@ -368,10 +368,14 @@ where
             |d| {
                 let (q, _) = split::<NS, DS>(&d.at(d.t1()));
                 stance_min = stance_min.inf(&q);
-                let (q, qd) = split::<NS, DS>(&d.at(d.t1()));
-                let u = control.borrow_mut().input(d.t1(), &q, &qd);
-                if let Some(n) = self.normal_force(&q, &qd, &u) {
-                    min_normal = min_normal.min(n);
+                // only states still in stance (the step may end past the takeoff)
+                let y1 = d.at(d.t1());
+                if takeoff(d.t1(), &y1) < 0.0 {
+                    let (q, qd) = split::<NS, DS>(&y1);
+                    let u = control.borrow_mut().input(d.t1(), &q, &qd);
+                    if let Some(n) = self.normal_force(&q, &qd, &u) {
+                        min_normal = min_normal.min(n);
+                    }
                 }
                 rec.stance(&Sample { phase: PhaseKind::Stance, phase_start: t_start, origin_x, dense: d });
             },
@@ -399,6 +403,12 @@ where
         };
         let (qs, qds) = split::<NS, DS>(&y_to);
         stance_min = stance_min.inf(&qs);
+        {
+            let u = control.borrow_mut().input(t_to, &qs, &qds);
+            if let Some(n) = self.normal_force(&qs, &qds, &u) {
+                min_normal = min_normal.min(n);
+            }
+        }
         let lift = TO::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact { t: t_start + t_to, state: to_vec(&y_to) })?;
         // ---- flight (passive)
         let t_fl0 = t_start + t_to;

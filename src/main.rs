@@ -102,7 +102,7 @@ enum Command {
         #[arg(long)]
         speed: Option<f64>,
         /// Initial deviation: 0.01 or 1% (along x*).
-        #[arg(long, default_value = "0", value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "0", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
         deviation: f64,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]

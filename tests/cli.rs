@@ -85,3 +85,50 @@ fn models_lists_every_model() {
     assert!(names.contains(&"telescopic_biped"));
     assert!(names.len() >= 2);
 }
+
+#[test]
+fn gait_json_has_the_interface_fields() {
+    let v = json(&["gait", "--json"]);
+    for f in ["speed", "fixed_point", "residual", "stance_duration", "flight_duration", "step_length", "energy", "min_leg_length", "multipliers", "max_abs_multiplier", "settings"] {
+        assert!(v.get(f).is_some(), "missing {f}");
+    }
+    for f in ["q1", "q2", "q1_dot", "q2_dot", "b_dot"] {
+        assert!(v["fixed_point"][f].is_f64(), "fixed_point.{f}");
+    }
+    assert!(v["residual"].as_f64().unwrap() <= 1e-10);
+    assert_eq!(v["multipliers"].as_array().unwrap().len(), 5);
+    assert!(v["multipliers"][0]["re"].is_f64() && v["multipliers"][0]["im"].is_f64());
+}
+
+#[test]
+fn a_speed_without_a_gait_is_reported_with_the_range_and_a_nonzero_exit() {
+    let (code, out, err) = stride(&["gait", "--speed", "10", "--json"]);
+    assert_ne!(code, 0, "{err}");
+    assert!(err.contains("no passive gait at 10.000 m/s"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["found"], false);
+    let r = v["range"].as_array().unwrap();
+    assert!(r[0].as_f64().unwrap() < r[1].as_f64().unwrap() && r[1].as_f64().unwrap() < 10.0);
+    assert!(v["nearest"]["speed"].as_f64().unwrap() <= r[1].as_f64().unwrap() + 1e-9);
+}
+
+#[test]
+fn simulate_writes_a_time_series_and_reports_the_divergence() {
+    let dir = std::env::temp_dir().join(format!("stride-sim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("run.csv");
+    let v = json(&["simulate", "--steps", "20", "--deviation", "1%", "--csv", csv.to_str().unwrap(), "--json"]);
+    assert_eq!(v["settings"]["deviation"], 0.01);
+    assert!(v["failure"]["kind"].is_string(), "a passive run from 1 % fails: {}", v["failure"]);
+    let steps = v["steps"].as_array().unwrap();
+    assert!(!steps.is_empty() && steps[0]["error_norm"].as_f64().unwrap() > v["start_error_norm"].as_f64().unwrap());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    for col in ["t", "phase", "q1", "hip_x", "foot1_x", "com_y", "energy"] {
+        assert!(header.split(',').any(|c| c == col), "{col}");
+    }
+    assert!(text.lines().count() > 100);
+    let (code, _, err) = stride(&["simulate", "--deviation", "-1%"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("non-negative"), "{err}");
+}
