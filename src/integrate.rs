@@ -266,22 +266,36 @@ pub fn integrate<const D: usize>(
                 (k1 * D1 + k3 * D3 + k4 * D4 + k5 * D5 + k6 * D6 + k7 * D7) * h_step,
             ],
         };
-        // events: sample each guard inside the step; locate the first crossing
+        // events: sample every guard at interior points of the step (one interpolation per
+        // point, shared by the guards); the earliest bracketed crossing wins
         let mut first: Option<(usize, f64, f64)> = None; // (guard, bracket lo, hi)
-        for (i, g) in guards.iter().enumerate() {
+        if !guards.is_empty() {
             let mut prev_t = t;
-            let mut prev = last[i];
+            let mut prev = last;
+            let mut done = [false; 8];
             for s in 1..=GUARD_SAMPLES + 1 {
-                let ts = if s == GUARD_SAMPLES + 1 { t + h_step } else { t + h_step * s as f64 / (GUARD_SAMPLES + 1) as f64 };
-                let v = (g.f)(ts, &if s == GUARD_SAMPLES + 1 { y1 } else { dense.at(ts) });
-                if prev != 0.0 && crossed(g.direction, prev, v) {
-                    if first.is_none_or(|(_, lo, _)| prev_t < lo) {
-                        first = Some((i, prev_t, ts));
+                let (ts, ys) = if s == GUARD_SAMPLES + 1 {
+                    (t + h_step, y1)
+                } else {
+                    let ts = t + h_step * s as f64 / (GUARD_SAMPLES + 1) as f64;
+                    (ts, dense.at(ts))
+                };
+                for (i, g) in guards.iter().enumerate() {
+                    if done[i] {
+                        continue;
                     }
-                    break;
+                    let v = (g.f)(ts, &ys);
+                    if prev[i] != 0.0 && crossed(g.direction, prev[i], v) {
+                        done[i] = true;
+                        if first.is_none_or(|(_, lo, _)| prev_t < lo) {
+                            first = Some((i, prev_t, ts));
+                        }
+                    } else if v != 0.0 {
+                        prev[i] = v;
+                    }
                 }
-                if v != 0.0 {
-                    prev = v;
+                if first.is_some() {
+                    break;
                 }
                 prev_t = ts;
             }
