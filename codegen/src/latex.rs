@@ -17,9 +17,22 @@ fn symbol(arena: &Arena, s: u32) -> String {
     }
 }
 
+const GREEK: &[&str] = &[
+    "alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa", "lambda", "mu", "nu", "xi", "rho",
+    "sigma", "tau", "upsilon", "phi", "chi", "psi", "omega", "Gamma", "Delta", "Theta", "Lambda", "Xi", "Sigma", "Phi", "Psi", "Omega",
+];
+
+fn greek(part: &str) -> String {
+    if GREEK.contains(&part) {
+        format!("\\{part}")
+    } else {
+        part.replace('_', "\\_")
+    }
+}
+
 fn name_tex(name: &str) -> String {
     // split a trailing digit run or the part after the first underscore into a subscript
-    let escape = |s: &str| s.replace('_', "\\_");
+    let escape = |s: &str| greek(s);
     if let Some((head, tail)) = name.split_once('_') {
         return format!("{}_{{{}}}", escape(head), escape(tail));
     }

@@ -73,7 +73,22 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
 }
 
 /// Compiles one model file's text into a formatted Rust module.
+///
+/// Never panics on bad input: an internal failure (for example an exact constant that
+/// overflows 128 bits) becomes a diagnostic at the top of the file.
 pub fn compile(path: &str, text: &str) -> Result<CompiledModel, Diagnostic> {
+    match std::panic::catch_unwind(|| compile_inner(path, text)) {
+        Ok(r) => r,
+        Err(e) => {
+            let why = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+            Err(Source::new(path, text)
+                .error(0..1, format!("stride-codegen could not derive this model: {why}"))
+                .help("check for extreme numbers (e.g. 1e30) in offsets and masses; if the model is reasonable, please report it"))
+        }
+    }
+}
+
+fn compile_inner(path: &str, text: &str) -> Result<CompiledModel, Diagnostic> {
     let Derived { model, mut arena, system } = derive(path, text)?;
     let generated = generate::generate(&model, &mut arena, &system);
     let mut header = format!(

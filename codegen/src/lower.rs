@@ -186,7 +186,12 @@ const RUST_KEYWORDS: &[&str] = &[
 ];
 
 /// Names the generated code uses itself or the expression language reserves.
-const RESERVED: &[&str] = &["sin", "cos", "sqrt", "pow", "pi", "all", "x", "y", "com"];
+const RESERVED: &[&str] = &[
+    "sin", "cos", "sqrt", "pow", "pi", "all", "x", "y", "com",
+    // items of the generated module
+    "Model", "Params", "SMatrix", "SVector", "Vector2", "nalgebra", "coefficients", "NAME", "FILE", "MASSES", "ENTRY",
+    "OPERATION_COUNTS", "crate",
+];
 
 /// Checks that `name` is a plain identifier safe to use in generated code.
 pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), Diagnostic> {

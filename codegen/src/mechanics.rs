@@ -756,7 +756,7 @@ fn momentum_row(
         Law::LinearMomentum { frames, along } => {
             let ms = frames_of(frames);
             let (p0, p1) = (pmap(along[0]), pmap(along[1]));
-            desc = format!("linear momentum of {} along {}{}", describe(model, frames), model.points[along[0]].name, model.points[along[1]].name);
+            desc = format!("linear momentum of {} along {} -> {}", describe(model, frames), model.points[along[0]].name, model.points[along[1]].name);
             let d = sys.pos[p1].sub(arena, &sys.pos[p0]);
             let inv_len = match inv_len_given {
                 Some(l) => l,

@@ -42,13 +42,45 @@ pub fn parse_expression(
     if src.text.trim().is_empty() {
         return Err(source.error(whole, "empty expression").help("write a number, a name or a formula such as `a/2`"));
     }
+    // Bounded size and nesting: the parser and the lowering recurse, and a stack
+    // overflow would abort the build instead of reporting an error.
+    if src.text.chars().count() > MAX_LEN {
+        return Err(source
+            .error(whole, format!("expression is longer than {MAX_LEN} characters"))
+            .help("model expressions are short formulas in the parameters and coordinates"));
+    }
+    let (mut depth, mut ops) = (0usize, 0usize);
+    for (i, c) in src.text.char_indices() {
+        match c {
+            '(' | '[' | '{' => depth += 1,
+            ')' | ']' | '}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        ops = if c == '-' || c == '!' { ops + 1 } else if c.is_whitespace() { ops } else { 0 };
+        if depth > MAX_DEPTH || ops > MAX_DEPTH {
+            let at = src.offset + i;
+            return Err(source.error(at..at + c.len_utf8(), format!("expression nests deeper than {MAX_DEPTH} levels")));
+        }
+    }
     let parsed: syn::Expr = syn::parse_str(src.text).map_err(|e| {
         let span = span_range(src, e.span()).unwrap_or(whole.clone());
         source.error(span, format!("cannot parse expression `{}`: {e}", src.text.trim())).help(SYNTAX_HELP)
     })?;
     let mut lower = Lower { source, src, arena, scope };
-    lower.expr(&parsed)
+    // Exact constants panic when they overflow 128 bits (see `Rational`): report that here.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| lower.expr(&parsed))).unwrap_or_else(|_| {
+        Err(source
+            .error(whole, "the numbers in this expression are too large or too precise to compute exactly")
+            .help("use numbers of ordinary size; large constants belong in [parameters]"))
+    })
 }
+
+/// Longest expression accepted, in characters.
+const MAX_LEN: usize = 200;
+/// Deepest nesting of brackets (or run of unary operators) accepted.
+const MAX_DEPTH: usize = 16;
+/// Largest numerator and denominator of a `pow` exponent.
+const MAX_EXPONENT: i128 = 64;
 
 const SYNTAX_HELP: &str =
     "expressions use numbers, names, + - * /, parentheses and sin, cos, sqrt, pow(x, n)";
@@ -183,6 +215,11 @@ impl Lower<'_, '_, '_> {
                                 .err(args[1], "the exponent of pow must be a constant number".into())
                                 .help("for example pow(a, 2) or pow(b, 1/3)"));
                         };
+                        if q.numer().abs() > MAX_EXPONENT || q.denom() > MAX_EXPONENT {
+                            return Err(self
+                                .err(args[1], format!("the exponent of pow must be a small fraction (numerator and denominator at most {MAX_EXPONENT})"))
+                                .help("for example pow(a, 2) or pow(b, 1/3)"));
+                        }
                         if self.arena.as_num(x).is_some_and(|v| v.is_zero()) && q.is_negative() {
                             return Err(self.err(c, "zero raised to a negative power".into()));
                         }

@@ -1,0 +1,509 @@
+//! Model files are untrusted input: every broken variant of the reference model
+//! must be refused with a diagnostic that points at the offending fragment
+//! (file, line, column) and says what is wrong, and must never panic or generate code.
+//!
+//! Each case replaces one precise fragment of `model/telescopic_biped.toml`. The
+//! expected line and column are computed from where the fragment sits in the mutated
+//! text, so the cases survive edits elsewhere in the reference model.
+
+use std::path::PathBuf;
+use stride_codegen::{compile, Config, Diagnostic};
+
+const BIPED: &str = include_str!("../../model/telescopic_biped.toml");
+const PATH: &str = "model/bad.toml";
+
+/// `text` with its only occurrence of `from` replaced by `to`.
+fn replace_in(text: &str, from: &str, to: &str) -> String {
+    assert_eq!(text.matches(from).count(), 1, "the fragment {from:?} must occur exactly once");
+    text.replacen(from, to, 1)
+}
+
+/// The reference model with its only occurrence of `from` replaced by `to`.
+fn mutate(from: &str, to: &str) -> String {
+    replace_in(BIPED, from, to)
+}
+
+/// Byte offset of `needle` inside the only occurrence of `context` in `text`.
+fn offset_of(text: &str, context: &str, needle: &str) -> usize {
+    assert_eq!(text.matches(context).count(), 1, "the context {context:?} must occur exactly once");
+    let inner = context.find(needle).unwrap_or_else(|| panic!("{needle:?} is not in {context:?}"));
+    text.find(context).unwrap() + inner
+}
+
+/// 1-based line and column (in characters) of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+/// Compiles `text` as `path`, expecting a diagnostic; fails on success and on panic.
+fn refuse(path: &str, text: &str) -> Diagnostic {
+    match std::panic::catch_unwind(|| compile(path, text)) {
+        Err(_) => panic!("stride_codegen::compile panicked instead of returning a diagnostic"),
+        Ok(Ok(_)) => panic!("the bad model compiled"),
+        Ok(Err(d)) => d,
+    }
+}
+
+/// Compiles `text` as model/bad.toml and checks that the diagnostic sits at byte
+/// `offset` and that its message contains `phrase`.
+fn refused_at(text: &str, offset: usize, phrase: &str) -> Diagnostic {
+    let d = refuse(PATH, text);
+    assert_eq!(d.file, PATH, "{d}");
+    let (line, column) = line_col(text, offset);
+    assert_eq!((d.line, d.column), (line, column), "expected {PATH}:{line}:{column} for {phrase:?}, got:\n{d}");
+    assert!(d.message.contains(phrase), "the message should contain {phrase:?}, got:\n{d}");
+    d
+}
+
+/// [`refused_at`] the start of `needle` inside the only occurrence of `context`.
+fn refused(text: &str, context: &str, needle: &str, phrase: &str) -> Diagnostic {
+    refused_at(text, offset_of(text, context, needle), phrase)
+}
+
+/// Runs the build-script entry point on a folder holding only `text` as
+/// `file_name` and checks that it fails and writes nothing.
+fn assert_nothing_generated(case: &str, file_name: &str, text: &str, phrase: &str) {
+    let root = std::env::temp_dir().join(format!("stride-bad-models-{}-{case}", std::process::id()));
+    let (models, out) = (root.join("model"), root.join("out"));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(models.join(file_name), text).unwrap();
+    let result = Config::new().models(&models).out_dir(&out).generate();
+    let written: Vec<PathBuf> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).collect();
+    let _ = std::fs::remove_dir_all(&root);
+    match result {
+        Ok(_) => panic!("{case}: the bad model was generated"),
+        Err(errors) => assert!(errors.iter().any(|e| e.contains(phrase)), "{case}: expected {phrase:?} in {errors:?}"),
+    }
+    assert!(written.is_empty(), "{case}: files were written for a bad model: {written:?}");
+}
+
+#[test]
+fn the_reference_model_compiles_and_generates() {
+    // The control for every case below: the unmutated text is fine.
+    compile(PATH, BIPED).unwrap_or_else(|d| panic!("{d}"));
+    let root = std::env::temp_dir().join(format!("stride-bad-models-{}-control", std::process::id()));
+    let (models, out) = (root.join("model"), root.join("out"));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(models.join("good.toml"), BIPED).unwrap();
+    let result = Config::new().models(&models).out_dir(&out).generate();
+    let good = std::fs::read_to_string(out.join("good.rs"));
+    let _ = std::fs::remove_dir_all(&root);
+    assert!(result.is_ok(), "{:?}", result.err());
+    assert!(good.unwrap().contains("pub mod stance"));
+}
+
+// ---------------------------------------------------------------- unknown names
+
+#[test]
+fn unknown_symbol_in_a_mass() {
+    let text = mutate(r#"mass = "m_h""#, r#"mass = "m_x""#);
+    let d = refused(&text, r#"mass = "m_x""#, "m_x", "unknown symbol `m_x`");
+    let help = d.help.unwrap_or_default();
+    assert!(help.contains("did you mean `m_h`"), "{help}");
+}
+
+#[test]
+fn unknown_symbol_in_a_joint_binding() {
+    // Bindings may use the phase's coordinates and the parameters, nothing else.
+    let text = mutate(r#"shank_length1 = "b","#, r#"shank_length1 = "b + leg_angle2","#);
+    let d = refused(&text, r#""b + leg_angle2""#, "leg_angle2", "unknown symbol `leg_angle2`");
+    assert!(d.help.unwrap_or_default().contains("q1"), "the help should list the coordinates");
+}
+
+#[test]
+fn unknown_symbol_in_a_guard() {
+    let text = mutate(r#"guard = "b - b0""#, r#"guard = "b - b1""#);
+    refused(&text, r#"guard = "b - b1""#, "b1", "unknown symbol `b1`");
+}
+
+#[test]
+fn unknown_symbol_after_non_ascii_text_is_located_in_characters() {
+    let text = mutate(r#"mass = "m_h""#, r#"mass = "2*μ + m_h""#);
+    refused(&text, r#""2*μ + m_h""#, "μ", "unknown symbol `μ`");
+}
+
+#[test]
+fn link_whose_parent_does_not_exist() {
+    let text = mutate("name = \"shank1\"\nparent = \"thigh1\"", "name = \"shank1\"\nparent = \"thigh9\"");
+    let d = refused(&text, r#"parent = "thigh9""#, r#""thigh9""#, "unknown link `thigh9`");
+    assert!(d.help.unwrap_or_default().contains("did you mean"));
+}
+
+#[test]
+fn mass_on_a_link_that_does_not_exist() {
+    let text = mutate("name = \"thigh_mass2\"\nlink = \"thigh2\"", "name = \"thigh_mass2\"\nlink = \"thigh3\"");
+    refused(&text, r#"link = "thigh3""#, r#""thigh3""#, "unknown link `thigh3`");
+}
+
+#[test]
+fn spring_on_a_joint_that_does_not_exist() {
+    let text = mutate(r#"joint = "shank_length2""#, r#"joint = "shank_length3""#);
+    refused(&text, r#"joint = "shank_length3""#, r#""shank_length3""#, "unknown joint `shank_length3`");
+}
+
+// ---------------------------------------------------------------- parameters
+
+#[test]
+fn parameter_without_a_value() {
+    let text = mutate("k = { value = 1000.0, unit", "k = { unit");
+    refused(&text, r#"k = { unit = "N/m""#, "{", "parameter `k` has no value");
+}
+
+#[test]
+fn duplicate_parameter() {
+    let text = mutate("\nk = { value = 1000.0,", "\nk = { value = 2000.0, unit = \"N/m\" }\nk = { value = 1000.0,");
+    refused(&text, "\nk = { value = 1000.0,", "k", "duplicate key `k`");
+}
+
+#[test]
+fn duplicate_name_across_kinds() {
+    // A point with the name of a mass: the second declaration is the error, and
+    // the help says where the first one is.
+    let text = mutate("name = \"hip\"\nlink = \"pelvis\"", "name = \"hip_mass\"\nlink = \"pelvis\"");
+    let d = refused(&text, "[[points]]\nname = \"hip_mass\"", "\"hip_mass\"", "duplicate name `hip_mass`");
+    let (first_line, _) = line_col(&text, offset_of(&text, "[[masses]]\nname = \"hip_mass\"", "\"hip_mass\""));
+    assert!(d.help.unwrap_or_default().contains(&format!("line {first_line}")));
+}
+
+#[test]
+fn non_positive_mass_parameter() {
+    for value in ["0", "0.0", "-5.0"] {
+        let text = mutate(r#"m = { value = 5.0, unit = "kg""#, &format!(r#"m = {{ value = {value}, unit = "kg""#));
+        refused(&text, &format!("m = {{ value = {value},"), value, "mass `m` must be positive");
+    }
+}
+
+#[test]
+fn non_positive_mass_expression() {
+    let thigh_mass1 = "name = \"thigh_mass1\"\nlink = \"thigh1\"\nat = [\"-a/2\", 0]\nmass = \"m\"";
+    for (expr, value) in [("m - 2*m_h", "-15"), ("m - m", "0"), ("-m", "-5")] {
+        let text = mutate(thigh_mass1, &thigh_mass1.replace("mass = \"m\"", &format!("mass = \"{expr}\"")));
+        let d = refused(&text, &format!("mass = \"{expr}\""), &format!("\"{expr}\""), "mass `thigh_mass1` must be positive");
+        assert!(d.message.contains(&format!("evaluates to {value}")), "{d}");
+    }
+}
+
+#[test]
+fn non_positive_length_parameter() {
+    for value in ["0", "-0.5"] {
+        let text = mutate(r#"a = { value = 0.5, unit = "m""#, &format!(r#"a = {{ value = {value}, unit = "m""#));
+        refused(&text, &format!("a = {{ value = {value},"), value, "length `a` must be positive");
+    }
+}
+
+#[test]
+fn parameter_value_that_is_not_finite() {
+    let text = mutate(r#"k = { value = 1000.0,"#, r#"k = { value = inf,"#);
+    refused(&text, "k = { value = inf,", "inf", "must be finite");
+}
+
+// ---------------------------------------------------------------- structure
+
+#[test]
+fn kinematic_loop() {
+    // thigh1 hangs from shank1, which hangs from thigh1.
+    let text = mutate("name = \"thigh1\"\nparent = \"pelvis\"", "name = \"thigh1\"\nparent = \"shank1\"");
+    let d = refused(&text, "name = \"thigh1\"\nparent = \"shank1\"", "\"shank1\"", "kinematic loop");
+    assert!(d.message.contains("thigh1"), "{d}");
+}
+
+#[test]
+fn link_that_is_its_own_parent() {
+    let text = mutate("name = \"foot2\"\nparent = \"shank2\"", "name = \"foot2\"\nparent = \"foot2\"");
+    refused(&text, "parent = \"foot2\"", "\"foot2\"", "kinematic loop: link `foot2`");
+}
+
+#[test]
+fn phase_with_a_coordinate_that_no_binding_uses() {
+    let text = mutate(r#"coordinates = ["q1", "q2", "x_cm", "y_cm"]"#, r#"coordinates = ["q1", "q2", "x_cm", "y_cm", "z"]"#);
+    let d = refused(&text, "[phases.flight]", "flight", "coordinates of phase `flight` are not independent");
+    assert!(d.message.contains("singular"), "{d}");
+}
+
+#[test]
+fn phase_with_two_coordinates_that_only_appear_as_their_sum() {
+    let text = mutate(r#"coordinates = ["q1", "q2", "x_cm", "y_cm"]"#, r#"coordinates = ["q1", "q2", "x_cm", "y_cm", "s1", "s2"]"#);
+    let flight_joints = r#"joints = { leg_angle1 = "q1", leg_angle2 = "q1 + q2", shank_length1 = "b0", shank_length2 = "b0","#;
+    let text = replace_in(&text, flight_joints, &flight_joints.replace(r#"shank_length1 = "b0""#, r#"shank_length1 = "b0 + s1 + s2""#));
+    refused(&text, "[phases.flight]", "flight", "coordinates of phase `flight` are not independent");
+}
+
+#[test]
+fn phase_without_a_joint_binding() {
+    let stance = r#"joints = { leg_angle1 = "q1", leg_angle2 = "q1 + q2", shank_length1 = "b", shank_length2 = "b0", ankle_angle1 = "-q1", ankle_angle2 = "-(q1 + q2)" }"#;
+    let cut = stance.replace(r#", ankle_angle2 = "-(q1 + q2)""#, "");
+    let text = mutate(stance, &cut);
+    refused(&text, &cut, "{", "phase `stance` does not say where these joints are: ankle_angle2");
+}
+
+#[test]
+fn impact_with_fewer_conservation_laws_than_coordinates() {
+    let law = "\n  { quantity = \"angular_momentum\", of = [\"thigh1\", \"shank1\", \"foot1\"], about = \"hip\" },";
+    let text = mutate(law, "");
+    let d = refused(&text, "[events.touchdown]", "touchdown", "event `touchdown` conserves 2 quantities");
+    assert!(d.message.contains("phase `stance` has 3"), "{d}");
+}
+
+#[test]
+fn impact_into_a_phase_with_more_coordinates_than_laws() {
+    let text = mutate(r#"coordinates = ["q1", "q2", "b"]"#, r#"coordinates = ["q1", "q2", "b", "z"]"#);
+    let d = refused(&text, "[events.touchdown]", "touchdown", "event `touchdown` conserves 3 quantities");
+    assert!(d.message.contains("phase `stance` has 4"), "{d}");
+}
+
+#[test]
+fn unknown_fields() {
+    let text = mutate(r#"mass = "m_h""#, r#"mas = "m_h""#);
+    refused(&text, r#"mas = "m_h""#, "mas", "unknown field `mas`");
+
+    let joint = r#"joint = { name = "leg_angle1", kind = "revolute" }"#;
+    let text = mutate(joint, r#"joint = { name = "leg_angle1", kind = "revolute", axs = [1, 0] }"#);
+    refused(&text, "axs = [1, 0]", "axs", "unknown field `axs`");
+
+    let text = mutate("[base]\nname = \"pelvis\"", "[base]\nname = \"pelvis\"\nparent = \"world\"");
+    refused(&text, "parent = \"world\"", "parent", "unknown field `parent`");
+}
+
+// ---------------------------------------------------------------- expression syntax
+
+/// The hip mass's expression replaced by `expr` (a TOML basic string's contents).
+fn hip_mass(expr: &str) -> (String, String) {
+    let fragment = format!("mass = \"{expr}\"");
+    (mutate(r#"mass = "m_h""#, &fragment), fragment)
+}
+
+#[test]
+fn caret_is_not_a_power() {
+    let (text, fragment) = hip_mass("m_h ^ 2");
+    let d = refused(&text, &fragment, "^", "`^` is not a power");
+    assert!(d.help.unwrap_or_default().contains("pow"));
+}
+
+#[test]
+fn method_calls_are_refused() {
+    let (text, fragment) = hip_mass("m_h.max(1)");
+    refused(&text, &fragment, "m_h.max(1)", "unsupported expression syntax");
+}
+
+#[test]
+fn unknown_functions_are_refused() {
+    for (expr, name) in [("exp(m_h)", "exp"), ("2 * abs(m_h)", "abs"), ("m_h * std::f64::consts::PI", "std")] {
+        let (text, fragment) = hip_mass(expr);
+        let phrase = if name == "std" { "expected a plain name".to_string() } else { format!("unknown function `{name}`") };
+        refused(&text, &fragment, name, &phrase);
+    }
+}
+
+#[test]
+fn other_rust_syntax_is_refused() {
+    // Each refused at its own start, the whole expression being the unsupported node.
+    for expr in ["{ m_h }", "|x| m_h", "if true { m_h } else { 1 }", "m_h as f64", "[m_h][0]", "m_h[0]", "&m_h", "m_h == 1"] {
+        let (text, fragment) = hip_mass(expr);
+        let d = refuse(PATH, &text);
+        let offset = offset_of(&text, &fragment, expr);
+        let (line, column) = line_col(&text, offset);
+        assert_eq!(d.line, line, "{expr}: {d}");
+        // the offending node starts at or inside the expression
+        assert!(d.column >= column && d.column < column + expr.chars().count(), "{expr}: {d}");
+        assert!(
+            ["unsupported", "expected a plain", "only unary minus", "cannot parse"].iter().any(|p| d.message.contains(p)),
+            "{expr}: {d}"
+        );
+    }
+}
+
+#[test]
+fn macro_calls_are_refused_and_nothing_is_generated() {
+    let (text, fragment) = hip_mass("panic!()");
+    refused(&text, &fragment, "panic!()", "unsupported expression syntax");
+    assert_nothing_generated("macro", "bad.toml", &text, "unsupported expression syntax");
+
+    let (text, fragment) = hip_mass("m_h + include!(\\\"/etc/passwd\\\")");
+    refused(&text, &fragment, "\"m_h", "without escape sequences");
+    assert_nothing_generated("include", "bad.toml", &text, "without escape sequences");
+}
+
+#[test]
+fn statements_are_refused_and_nothing_is_generated() {
+    let (text, fragment) = hip_mass("m_h; panic!()");
+    refused(&text, &fragment, ";", "cannot parse expression");
+    assert_nothing_generated("statement", "bad.toml", &text, "cannot parse expression");
+
+    // A TOML literal string, so no escapes are needed to close a Rust string.
+    let text = mutate(r#"mass = "m_h""#, r#"mass = '1.0"); std::process::exit(0); ("'"#);
+    refused(&text, "mass = '1.0\"", "\"", "cannot parse expression");
+    assert_nothing_generated("string", "bad.toml", &text, "cannot parse expression");
+}
+
+#[test]
+fn escaped_strings_are_refused() {
+    // An escape could make the text the parser sees differ from the file's, so
+    // locations could not be trusted: expressions are plain strings.
+    let (text, fragment) = hip_mass("m_\\u0068");
+    refused(&text, &fragment, "\"m_", "without escape sequences");
+}
+
+#[test]
+fn expressions_of_the_wrong_type_are_refused() {
+    let text = mutate(r#"mass = "m_h""#, "mass = true");
+    refused(&text, "mass = true", "true", "expected an expression");
+    let text = mutate(r#"mass = "m_h""#, r#"mass = """#);
+    // between the quotes
+    refused_at(&text, offset_of(&text, "mass = \"\"", "\"") + 1, "empty expression");
+}
+
+#[test]
+fn typed_number_literals_are_refused() {
+    let (text, fragment) = hip_mass("m_h * 2u8");
+    refused(&text, &fragment, "2u8", "expected a plain number");
+}
+
+#[test]
+fn division_by_zero_is_refused() {
+    let (text, fragment) = hip_mass("m_h / (a - a)");
+    refused(&text, &fragment, "(a - a)", "division by zero");
+}
+
+#[test]
+fn deeply_nested_expressions_are_refused_without_overflowing_the_stack() {
+    // Found by these tests: 200 nested parentheses or a long sum overflowed the
+    // stack (an abort that no catch_unwind can turn into a diagnostic).
+    let (text, fragment) = hip_mass(&format!("{}m_h{}", "(".repeat(5000), ")".repeat(5000)));
+    refused(&text, &fragment, "(", "expression is longer than 200 characters");
+    let (text, fragment) = hip_mass(&format!("m_h{}", " + m_h".repeat(2000)));
+    refused(&text, &fragment, "m_h", "expression is longer than 200 characters");
+
+    for (open, close) in [("(", ")"), ("sqrt(", ")"), ("-(", ")")] {
+        let (text, fragment) = hip_mass(&format!("{}m_h{}", open.repeat(17), close.repeat(17)));
+        // the 17th opening bracket is one level too deep
+        let start = offset_of(&text, &fragment, open);
+        let at = start + open.len() * 16 + open.find('(').unwrap();
+        refused_at(&text, at, "nests deeper than 16 levels");
+    }
+    let (text, fragment) = hip_mass(&format!("{}m_h", "-".repeat(17)));
+    let at = offset_of(&text, &fragment, "-") + 16;
+    refused_at(&text, at, "nests deeper than 16 levels");
+
+    // The limits leave room for real formulas.
+    let (text, _) = hip_mass(&format!("{}m_h{}", "(".repeat(16), ")".repeat(16)));
+    compile(PATH, &text).unwrap_or_else(|d| panic!("{d}"));
+    let (text, _) = hip_mass(&format!("m_h{}", " + 0*m_h".repeat(20)));
+    compile(PATH, &text).unwrap_or_else(|d| panic!("{d}"));
+}
+
+/// Runs `f` on another thread and fails if it does not finish within a minute.
+fn within_a_minute(f: impl FnOnce() + Send + 'static) {
+    use std::sync::mpsc::RecvTimeoutError;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        f();
+        let _ = tx.send(());
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs(60)) {
+        Ok(()) => {}
+        Err(RecvTimeoutError::Timeout) => panic!("did not finish within 60 s"),
+        Err(RecvTimeoutError::Disconnected) => panic!("failed: see the panic above"),
+    }
+}
+
+#[test]
+fn huge_exponents_are_refused_without_hanging() {
+    // Found by these tests: pow(x, 1e30) looped 10^30 times.
+    within_a_minute(|| {
+        let (text, fragment) = hip_mass("pow(m_h, 1e30)");
+        refused(&text, &fragment, "1e30", "exponent of pow must be a small fraction");
+        let (text, fragment) = hip_mass("pow(m_h, 1/1000)");
+        refused(&text, &fragment, "1/1000", "exponent of pow must be a small fraction");
+    });
+}
+
+#[test]
+fn constants_too_large_for_exact_arithmetic_are_refused_without_panicking() {
+    // Found by these tests: exact constants overflowing 128 bits panicked.
+    for expr in ["1e30 * 1e30 * m_h", "1e20 * m_h * 1e20", "pow(10, 64) * m_h"] {
+        let (text, fragment) = hip_mass(expr);
+        refused(&text, &fragment, expr, "too large or too precise");
+    }
+}
+
+// ---------------------------------------------------------------- names
+
+#[test]
+fn parameter_key_that_is_not_an_identifier() {
+    let text = mutate("\nk = { value = 1000.0", "\n\"k; panic!()\" = { value = 1000.0");
+    refused(&text, "\"k; panic!()\" = {", "\"k; panic!()\"", "parameter name `k; panic!()` is not a plain identifier");
+    assert_nothing_generated("key", "bad.toml", &text, "is not a plain identifier");
+}
+
+#[test]
+fn link_names_that_are_not_identifiers() {
+    for (name, phrase) in [
+        ("thigh 1", "is not a plain identifier"),
+        ("thigh1\\\"; }", "is not a plain identifier"),
+        ("r#fn", "is not a plain identifier"),
+        ("1thigh", "is not a plain identifier"),
+        ("__thigh", "is not a plain identifier"),
+        ("", "is not a plain identifier"),
+        ("thigh\\u00e9", "is not a plain identifier"),
+        ("fn", "is reserved"),
+        ("Self", "is reserved"),
+        ("com", "is reserved"),
+    ] {
+        let text = mutate("name = \"thigh1\"", &format!("name = \"{name}\""));
+        let d = refused(&text, &format!("name = \"{name}\""), "\"", phrase);
+        assert!(d.message.starts_with("link name"), "{name}: {d}");
+    }
+    let text = mutate("name = \"thigh1\"", "name = \"thigh1; } fn evil() {\"");
+    assert_nothing_generated("link", "bad.toml", &text, "is not a plain identifier");
+}
+
+#[test]
+fn rust_keyword_as_a_coordinate() {
+    let text = mutate(r#"coordinates = ["q1", "q2", "b"]"#, r#"coordinates = ["q1", "q2", "fn"]"#);
+    refused(&text, r#"["q1", "q2", "fn"]"#, r#""fn""#, "coordinate name `fn` is reserved");
+    assert_nothing_generated("keyword", "bad.toml", &text, "is reserved");
+}
+
+#[test]
+fn coordinate_with_the_name_of_a_parameter() {
+    let text = mutate(r#"coordinates = ["q1", "q2", "b"]"#, r#"coordinates = ["q1", "q2", "a"]"#);
+    refused(&text, r#"["q1", "q2", "a"]"#, r#""a""#, "coordinate `a` has the name of a parameter");
+}
+
+#[test]
+fn model_file_name_that_is_not_an_identifier() {
+    for path in ["model/bad-name.toml", "model/1st.toml", "model/fn.toml"] {
+        let d = refuse(path, BIPED);
+        assert_eq!(d.file, path);
+        assert_eq!((d.line, d.column), (1, 1), "{d}");
+        let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
+        assert!(d.message.contains(&format!("`{stem}` must be a plain identifier")), "{d}");
+    }
+    assert_nothing_generated("file-name", "bad-name.toml", BIPED, "must be a plain identifier");
+}
+
+// ---------------------------------------------------------------- display
+
+#[test]
+fn display_shows_the_location_and_a_caret_under_the_fragment() {
+    let text = mutate(r#"mass = "m_h""#, r#"mass = "m_x""#);
+    let offset = offset_of(&text, r#"mass = "m_x""#, "m_x");
+    let (line, column) = line_col(&text, offset);
+    let shown = refuse(PATH, &text).to_string();
+    assert!(shown.starts_with("error: unknown symbol `m_x`\n"), "{shown}");
+    assert!(shown.contains(&format!("--> {PATH}:{line}:{column}\n")), "{shown}");
+    let lines: Vec<&str> = shown.lines().collect();
+    let source_line = format!("{line} | mass = \"m_x\"");
+    let i = lines.iter().position(|l| *l == source_line).unwrap_or_else(|| panic!("no line {source_line:?} in:\n{shown}"));
+    let pad = " ".repeat(line.to_string().len());
+    let caret = format!("{pad} | {}^^^", " ".repeat(column - 1));
+    assert_eq!(lines.get(i + 1).copied(), Some(caret.as_str()), "caret line in:\n{shown}");
+    assert!(shown.contains("= help: did you mean `m_h`?"), "{shown}");
+}
