@@ -135,6 +135,10 @@ impl<const DS: usize, const DF: usize> Recorder<DS, DF> for NoRecord {}
 pub trait StanceControl<const NS: usize, const US: usize> {
     /// The input at this instant.
     fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US>;
+    /// A generalized force from outside the robot (a push), added to `B u`; zero by default.
+    fn external(&mut self, _t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, NS> {
+        SVector::zeros()
+    }
 }
 
 /// No actuation.
@@ -280,7 +284,13 @@ where
 
     /// Stance accelerations for an input.
     pub fn stance_acceleration(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>) -> Option<SVector<f64, NS>> {
-        S::dynamics(&self.model, q, qd).acceleration(qd, u)
+        self.stance_acceleration_with(q, qd, u, &SVector::zeros())
+    }
+
+    /// Stance accelerations for an input and an external generalized force.
+    pub fn stance_acceleration_with(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>, ext: &SVector<f64, NS>) -> Option<SVector<f64, NS>> {
+        let d = S::dynamics(&self.model, q, qd);
+        crate::linalg::solve_spd(&d.mass, &(d.input * u + ext - d.coriolis * qd - d.gravity))
     }
 
     /// Ground normal force in stance, `N = m_total (ÿ_cm + g)`, given the accelerations.
@@ -313,8 +323,13 @@ where
         // ---- stance
         let rhs = |t: f64, y: &SVector<f64, DS>| -> SVector<f64, DS> {
             let (q, qd) = split::<NS, DS>(y);
-            let u = control.borrow_mut().input(t, &q, &qd);
-            match S::dynamics(model, &q, &qd).acceleration(&qd, &u) {
+            let (u, ext) = {
+                let mut c = control.borrow_mut();
+                (c.input(t, &q, &qd), c.external(t, &q, &qd))
+            };
+            let d = S::dynamics(model, &q, &qd);
+            let rhs = d.input * u + ext - d.coriolis * qd - d.gravity;
+            match crate::linalg::solve_spd(&d.mass, &rhs) {
                 Some(qdd) => join::<NS, DS>(&qd, &qdd),
                 None => SVector::from_element(f64::NAN),
             }
@@ -334,8 +349,11 @@ where
                 return 1.0;
             }
             let (q, qd) = split::<NS, DS>(y);
-            let u = control.borrow_mut().input(t, &q, &qd);
-            self.normal_force(&q, &qd, &u).map_or(f64::NAN, |n| n - min_n)
+            let (u, ext) = {
+                let mut c = control.borrow_mut();
+                (c.input(t, &q, &qd), c.external(t, &q, &qd))
+            };
+            self.stance_acceleration_with(&q, &qd, &u, &ext).map_or(f64::NAN, |qdd| self.normal_force_with(&q, &qd, &qdd) - min_n)
         };
         let spring = self.spring_coordinate;
         let shank = |_t: f64, y: &SVector<f64, DS>| spring.map_or(1.0, |i| y[i]);
