@@ -241,7 +241,7 @@ pub struct StanceReport {
     pub foot_length: f64,
     /// Fraction of the stance excluded by the normal-force threshold.
     pub zmp_excluded_fraction: f64,
-    /// N > 0 at every sample.
+    /// N ≥ −(tolerance) at every sample (see [`ZmpSettings::contact_tolerance_fraction`]).
     pub contact_feasible: bool,
     /// Smallest normal force over the whole stance, N.
     pub min_normal_force: f64,
@@ -287,11 +287,15 @@ pub struct ZmpSettings {
     pub min_normal_fraction: f64,
     /// Uniform samples per stance (default 1000), besides the integrator's own steps.
     pub samples: usize,
+    /// The contact counts as feasible while N ≥ −this fraction of the weight (default 0.01):
+    /// N is exactly zero at touchdown and takeoff, and the stance thigh's mass makes it dip
+    /// slightly below zero there even in the passive gait (about −0.5 N of 196 N).
+    pub contact_tolerance_fraction: f64,
 }
 
 impl Default for ZmpSettings {
     fn default() -> ZmpSettings {
-        ZmpSettings { min_normal_fraction: 0.05, samples: 1000 }
+        ZmpSettings { min_normal_fraction: 0.05, samples: 1000, contact_tolerance_fraction: 0.01 }
     }
 }
 
@@ -303,6 +307,80 @@ impl crate::hybrid::Recorder<6, 8> for StanceSteps {
     fn stance(&mut self, s: &crate::hybrid::Sample<'_, 6>) {
         self.steps.push(s.dense.clone());
     }
+}
+
+/// A horizontal force pulse on the hip during one stance.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Push {
+    /// Force, N (positive forward).
+    pub force: f64,
+    /// Start, s from the stance start.
+    pub start: f64,
+    /// Duration, s.
+    pub duration: f64,
+    /// Which stance (1 = the first).
+    pub step: usize,
+}
+
+/// A change of the hip's horizontal velocity at the touchdown that starts a stance.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Kick {
+    /// Velocity change, m/s (applied through the minimum-norm change of q̇).
+    pub dv: f64,
+    /// Which stance it starts (1 = the first).
+    pub step: usize,
+}
+
+/// Disturbances of a controlled run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Disturbance {
+    /// A push during a stance.
+    pub push: Option<Push>,
+    /// A velocity kick at a touchdown.
+    pub kick: Option<Kick>,
+}
+
+struct Pushed<'a, 'r> {
+    inner: FiniteTime<'r>,
+    plant: &'a Model,
+    push: Option<Push>,
+}
+
+fn hip_force(plant: &Model, push: &Option<Push>, t: f64, q: &Vector3<f64>) -> Vector3<f64> {
+    match push {
+        Some(p) if t >= p.start && t < p.start + p.duration => {
+            let hip = stance::POINTS.iter().position(|n| *n == "hip").expect("hip");
+            let k = stance::point(plant, q, &Vector3::zeros(), hip).expect("hip kinematics");
+            k.jacobian.transpose() * nalgebra::Vector2::new(p.force, 0.0)
+        }
+        _ => Vector3::zeros(),
+    }
+}
+
+impl StanceControl<3, 3> for Pushed<'_, '_> {
+    fn input(&mut self, t: f64, q: &Vector3<f64>, qd: &Vector3<f64>) -> Vector3<f64> {
+        self.inner.input(t, q, qd)
+    }
+    fn external(&mut self, t: f64, q: &Vector3<f64>, _qd: &Vector3<f64>) -> Vector3<f64> {
+        hip_force(self.plant, &self.push, t, q)
+    }
+}
+
+fn ext_force(push: &Option<Push>, t: f64) -> f64 {
+    match push {
+        Some(p) if t >= p.start && t < p.start + p.duration => p.force,
+        _ => 0.0,
+    }
+}
+
+fn kick(plant: &Model, q: &Vector3<f64>, qd: &Vector3<f64>, dv: f64) -> Vector3<f64> {
+    let hip = stance::POINTS.iter().position(|n| *n == "hip").expect("hip");
+    let k = stance::point(plant, q, qd, hip).expect("hip kinematics");
+    let j = k.jacobian;
+    // minimum-norm Δq̇ with J Δq̇ = (dv, 0)
+    let jjt = j * j.transpose();
+    let y = jjt.try_inverse().map(|inv| inv * nalgebra::Vector2::new(dv, 0.0)).unwrap_or_default();
+    qd + j.transpose() * y
 }
 
 /// A controlled run: per-stance reports, samples, and the failure if any.
@@ -328,6 +406,7 @@ pub fn run_controlled(
     reference: &Reference,
     gains: &Gains,
     zmp: &ZmpSettings,
+    disturbance: &Disturbance,
     x0: &[f64],
     x_star: &[f64],
     steps: usize,
@@ -339,7 +418,11 @@ pub fn run_controlled(
     let mut out = ControlledRun { steps: Vec::new(), samples: Vec::new(), failure: None, start_error_norm: dist(x0, x_star) };
     let (mut origin, mut t0) = (0.0, 0.0);
     for k in 1..=steps {
-        let mut ctrl = FiniteTime::start(reference, ctrl_model, gains, &q, &qd);
+        if let Some(kk) = disturbance.kick.filter(|kk| kk.step == k) {
+            qd = kick(&plant.model, &q, &qd, kk.dv);
+        }
+        let push = disturbance.push.filter(|p| p.step == k);
+        let mut ctrl = Pushed { inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd), plant: &plant.model, push };
         let mut rec = StanceSteps { steps: Vec::new() };
         let result = plant.step(q, qd, &mut ctrl, origin, t0, &mut rec);
         let s = match result {
@@ -384,10 +467,12 @@ pub fn run_controlled(
             let qs = y.fixed_rows::<3>(0).into_owned();
             let qds = y.fixed_rows::<3>(3).into_owned();
             let sig = ctrl.signals(t, &qs, &qds);
-            let qdd = plant.stance_acceleration(&qs, &qds, &sig.u).unwrap_or(Vector3::from_element(f64::NAN));
-            let (n, ft) = ground_reaction(plant, &qs, &qds, &qdd);
+            let ext = hip_force(&plant.model, &push, t, &qs);
+            let qdd = plant.stance_acceleration_with(&qs, &qds, &sig.u, &ext).unwrap_or(Vector3::from_element(f64::NAN));
+            let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
+            ft -= ext_force(&push, t);
             rep.min_normal_force = rep.min_normal_force.min(n);
-            if n <= 0.0 {
+            if n < -zmp.contact_tolerance_fraction * weight {
                 rep.contact_feasible = false;
             }
             rep.max_abs_tau1 = rep.max_abs_tau1.max(sig.u[0].abs());

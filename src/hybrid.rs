@@ -317,6 +317,22 @@ where
         t_start: f64,
         rec: &mut dyn Recorder<DS, DF>,
     ) -> Result<Step<NS, NF>, Failure> {
+        self.step_with_flight(q0, qd0, control, SVector::zeros(), origin_x, t_start, rec)
+    }
+
+    /// [`Hybrid::step`] with a constant flight input `flight_input` (for the biped: the hip
+    /// torque τ2, held over the whole flight; the event-based LQR of [`crate::lqr`] uses it).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with_flight(
+        &self,
+        q0: SVector<f64, NS>,
+        qd0: SVector<f64, NS>,
+        control: &mut dyn StanceControl<NS, US>,
+        flight_input: SVector<f64, UF>,
+        origin_x: f64,
+        t_start: f64,
+        rec: &mut dyn Recorder<DS, DF>,
+    ) -> Result<Step<NS, NF>, Failure> {
         let model = &self.model;
         let mut stats = Stats::default();
         let control = std::cell::RefCell::new(control);
@@ -428,11 +444,11 @@ where
             }
         }
         let lift = TO::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact { t: t_start + t_to, state: to_vec(&y_to) })?;
-        // ---- flight (passive)
+        // ---- flight (passive unless `flight_input` is nonzero)
         let t_fl0 = t_start + t_to;
         let rhs_f = |_t: f64, y: &SVector<f64, DF>| -> SVector<f64, DF> {
             let (q, qd) = split::<NF, DF>(y);
-            match F::dynamics(model, &q, &qd).acceleration(&qd, &SVector::zeros()) {
+            match F::dynamics(model, &q, &qd).acceleration(&qd, &flight_input) {
                 Some(qdd) => join::<NF, DF>(&qd, &qdd),
                 None => SVector::from_element(f64::NAN),
             }

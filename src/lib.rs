@@ -6,6 +6,7 @@
 //! of the paper's stance phase; [`registry`] finds models and phases by name.
 #![warn(missing_docs)]
 
+pub mod experiments;
 pub mod ftc;
 pub mod gait;
 pub mod hybrid;

@@ -52,6 +52,73 @@ pub fn parse_deviation(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// The direction of a deviation on the section state.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    /// Along x* (the default): `x0 = (1 + p) x*`.
+    Scale,
+    /// Along axis `i` of the section state (0-based: q1, q2, q1_dot, q2_dot, b_dot).
+    Axis(usize),
+    /// Uniformly random directions, seeded.
+    Random {
+        /// Seed.
+        seed: u64,
+        /// Number of directions.
+        samples: usize,
+    },
+}
+
+/// Parses `scale`, `axis:i` or `random` (seed and samples given separately).
+pub fn parse_direction(s: &str, seed: u64, samples: usize, dim: usize) -> Result<Direction, String> {
+    match s.trim() {
+        "scale" => Ok(Direction::Scale),
+        "random" => {
+            if samples == 0 {
+                return Err("--samples must be at least 1".into());
+            }
+            Ok(Direction::Random { seed, samples })
+        }
+        t => match t.strip_prefix("axis:").map(|i| i.parse::<usize>()) {
+            Some(Ok(i)) if i < dim => Ok(Direction::Axis(i)),
+            _ => Err(format!("--direction is scale, axis:i (0 <= i < {dim}) or random, got `{s}`")),
+        },
+    }
+}
+
+/// The starting states of a deviation `p` in a direction (one for scale and axis, `samples` for random).
+pub fn deviated_starts(x_star: &[f64], p: f64, direction: &Direction) -> Vec<Vec<f64>> {
+    let norm = x_star.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let along = |d: &[f64]| -> Vec<f64> {
+        let dn = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+        x_star.iter().zip(d).map(|(x, di)| x + p * norm * di / dn).collect()
+    };
+    match direction {
+        Direction::Scale => vec![deviate_along(x_star, p)],
+        Direction::Axis(i) => {
+            let mut d = vec![0.0; x_star.len()];
+            d[*i] = 1.0;
+            vec![along(&d)]
+        }
+        Direction::Random { seed, samples } => {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(*seed);
+            (0..*samples)
+                .map(|_| {
+                    // Gaussian components give a uniform direction
+                    let d: Vec<f64> = (0..x_star.len())
+                        .map(|_| {
+                            let (u1, u2): (f64, f64) = (rng.gen_range(1e-12..1.0), rng.gen_range(0.0..1.0));
+                            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+                        })
+                        .collect();
+                    along(&d)
+                })
+                .collect()
+        }
+    }
+}
+
 /// `x* + δ` with `‖δ‖ = p‖x*‖` along `x*`.
 pub fn deviate_along(x_star: &[f64], p: f64) -> Vec<f64> {
     x_star.iter().map(|v| v * (1.0 + p)).collect()

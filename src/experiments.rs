@@ -1,0 +1,269 @@
+//! The paper's experiments with the finite-time controller (section 4.1): set-up from
+//! command-line options, runs, and their JSON / table / CSV output.
+
+use crate::ftc::{run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference, ZmpSettings};
+use crate::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, DEFAULT_SPEED};
+use crate::hybrid::Biped;
+use crate::models::telescopic_biped::{Model, Params};
+use crate::simulate::{deviated_starts, parse_direction, Direction};
+use serde_json::json;
+use std::fmt::Write as _;
+
+/// Options of `stride ftc`, as given on the command line.
+#[derive(Clone, Debug, Default)]
+pub struct FtcOptions {
+    /// Deviation fraction.
+    pub deviation: f64,
+    /// `scale`, `axis:i` or `random`.
+    pub direction: String,
+    /// Seed for random directions.
+    pub seed: u64,
+    /// Number of random directions.
+    pub samples: usize,
+    /// Steps per run.
+    pub steps: usize,
+    /// Six gains or none.
+    pub gains: Vec<f64>,
+    /// Three entries of A or none.
+    pub a_diag: Vec<f64>,
+    /// γ.
+    pub gamma: f64,
+    /// T_cs fraction.
+    pub t_cs: f64,
+    /// `paper` or `zero-slope`.
+    pub cubic: String,
+    /// Gait speed.
+    pub speed: Option<f64>,
+    /// Parameters of robot and controller.
+    pub params: Vec<(String, f64)>,
+    /// Parameters of the robot only.
+    pub plant_params: Vec<(String, f64)>,
+    /// force,start,duration[,step].
+    pub push: Vec<f64>,
+    /// dv[,step].
+    pub kick: Vec<f64>,
+    /// ZMP threshold fraction.
+    pub zmp_min_normal: f64,
+    /// Foot length.
+    pub foot: Option<f64>,
+}
+
+fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, String> {
+    let mut p = base.clone();
+    for (n, v) in overrides {
+        if !p.set(n, *v) {
+            return Err(format!("unknown parameter `{n}` (the model has: {})", Params::NAMES.join(", ")));
+        }
+    }
+    Ok(p)
+}
+
+/// Everything a controlled experiment needs, set up once.
+pub struct Setup {
+    /// What the controller believes.
+    pub controller_params: Params,
+    /// The simulated robot.
+    pub plant_params: Params,
+    /// The desired gait (found with the controller's model).
+    pub gait: Gait,
+    /// Its stance trajectory.
+    pub reference: Reference,
+    /// Controller settings.
+    pub gains: Gains,
+    /// Disturbances.
+    pub disturbance: Disturbance,
+    /// ZMP settings.
+    pub zmp: ZmpSettings,
+    /// Deviation direction.
+    pub direction: Direction,
+    /// Foot length, m.
+    pub foot: f64,
+}
+
+impl Setup {
+    /// Validates the options and finds the gait and its reference.
+    pub fn from_options(o: &FtcOptions) -> Result<Setup, String> {
+        let controller_params = params_with(&Params::default(), &o.params)?;
+        let plant_params = params_with(&controller_params, &o.plant_params)?;
+        let speed = o.speed.unwrap_or(DEFAULT_SPEED);
+        if !(speed.is_finite() && speed > 0.0) {
+            return Err(format!("--speed must be positive, got {speed}"));
+        }
+        if o.steps == 0 {
+            return Err("--steps must be at least 1".into());
+        }
+        let mut gains = Gains::default();
+        match o.gains.len() {
+            0 => {}
+            6 => {
+                gains.k1 = [o.gains[0], o.gains[1], o.gains[2]];
+                gains.k2 = [o.gains[3], o.gains[4], o.gains[5]];
+            }
+            n => return Err(format!("--gains takes six values k11,k12,k13,k21,k22,k23, got {n}")),
+        }
+        match o.a_diag.len() {
+            0 => {}
+            3 => gains.a_diag = [o.a_diag[0], o.a_diag[1], o.a_diag[2]],
+            n => return Err(format!("--a-diag takes three values, got {n}")),
+        }
+        gains.gamma = o.gamma;
+        gains.t_cs_fraction = o.t_cs;
+        gains.cubic = match o.cubic.as_str() {
+            "paper" => Cubic::Paper,
+            "zero-slope" => Cubic::ZeroSlope,
+            other => return Err(format!("--cubic is paper or zero-slope, got `{other}`")),
+        };
+        if !(o.zmp_min_normal.is_finite() && (0.0..1.0).contains(&o.zmp_min_normal)) {
+            return Err(format!("--zmp-min-normal is a fraction of the weight in [0, 1), got {}", o.zmp_min_normal));
+        }
+        let push = match o.push.len() {
+            0 => None,
+            3 | 4 => {
+                let p = Push { force: o.push[0], start: o.push[1], duration: o.push[2], step: o.push.get(3).map_or(1, |s| *s as usize) };
+                if !(p.start >= 0.0 && p.duration > 0.0 && p.step >= 1 && p.force.is_finite()) {
+                    return Err("--push is force,start,duration[,step] with start >= 0, duration > 0, step >= 1".into());
+                }
+                Some(p)
+            }
+            _ => return Err("--push is force,start,duration[,step]".into()),
+        };
+        let kick = match o.kick.len() {
+            0 => None,
+            1 | 2 => {
+                let k = Kick { dv: o.kick[0], step: o.kick.get(1).map_or(1, |s| *s as usize) };
+                if !(k.dv.is_finite() && k.step >= 1) {
+                    return Err("--kick is dv[,step] with step >= 1".into());
+                }
+                Some(k)
+            }
+            _ => return Err("--kick is dv[,step]".into()),
+        };
+        let foot = o.foot.unwrap_or(controller_params.foot_length);
+        if !(foot > 0.0) {
+            return Err(format!("--foot must be positive, got {foot}"));
+        }
+        let mut search = Biped::with_params(controller_params.clone());
+        search.limits.min_normal_fraction = f64::NEG_INFINITY;
+        let map = BipedMap::new(&search);
+        let gait = find_biped_gait(&map, speed, controller_params.a + controller_params.b0, &SearchOptions::default()).map_err(|e| e.to_string())?;
+        gains.validate(gait.step.stance_duration)?;
+        let model = Model::new(controller_params.clone());
+        let (q, qd) = map.state(&gait.x);
+        let reference = Reference::passive(&model, q, qd, gait.step.stance_duration, 3.0 * gait.step.stance_duration, &search.tol)?;
+        let direction = parse_direction(&o.direction, o.seed, o.samples, gait.x.len())?;
+        Ok(Setup { controller_params, plant_params, gait, reference, gains, disturbance: Disturbance { push, kick }, zmp: ZmpSettings { min_normal_fraction: o.zmp_min_normal, ..Default::default() }, direction, foot })
+    }
+
+    /// The simulated robot (contact feasibility is reported, not enforced).
+    pub fn plant(&self) -> Biped {
+        let mut b = Biped::with_params(self.plant_params.clone());
+        b.limits.min_normal_fraction = f64::NEG_INFINITY;
+        b
+    }
+
+    /// Runs from one start.
+    pub fn run(&self, plant: &Biped, x0: &[f64], steps: usize) -> ControlledRun {
+        let map = BipedMap::new(plant);
+        let model = Model::new(self.controller_params.clone());
+        run_controlled(&map, &model, &self.reference, &self.gains, &self.zmp, &self.disturbance, x0, &self.gait.x, steps)
+    }
+
+    /// The JSON `settings` echo.
+    pub fn settings(&self, deviation: f64, plant_overrides: &[(String, f64)]) -> serde_json::Value {
+        let tol = crate::integrate::Tolerances::default();
+        json!({
+            "speed": self.gait.step.speed,
+            "a_diag": self.gains.a_diag, "gamma": self.gains.gamma,
+            "t_cs": self.gains.t_cs_fraction * self.gait.step.stance_duration, "t_cs_fraction": self.gains.t_cs_fraction,
+            "k1": self.gains.k1, "k2": self.gains.k2, "cubic": self.gains.cubic, "sig_epsilon": self.gains.sig_epsilon,
+            "direction": self.direction, "deviation": deviation,
+            "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
+            "plant_params": plant_overrides.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
+            "push": self.disturbance.push, "kick": self.disturbance.kick,
+            "zmp_min_normal": self.zmp.min_normal_fraction, "contact_tolerance": self.zmp.contact_tolerance_fraction, "foot": self.foot,
+        })
+    }
+}
+
+/// The run's reports with the foot-length check applied: the first stance whose ZMP leaves
+/// a foot centred on the ankle ends the run with failure `zmp_left_foot`.
+pub fn run_json(setup: &Setup, run: &ControlledRun) -> serde_json::Value {
+    let half = setup.foot / 2.0;
+    let mut steps = Vec::new();
+    let mut failure = run.failure.as_ref().map(|f| serde_json::to_value(f).unwrap());
+    for s in &run.steps {
+        let left = s.zmp_min < -half || s.zmp_max > half;
+        let mut v = serde_json::to_value(s).unwrap();
+        v["zmp_left_foot"] = json!(left);
+        steps.push(v);
+        if left {
+            failure = Some(json!({"kind": "zmp_left_foot", "step": s.step, "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot": setup.foot}));
+            break;
+        }
+    }
+    json!({"start_error_norm": run.start_error_norm, "steps": steps, "failure": failure})
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+/// `stride ftc`: the output text (JSON or a table), or a message for the user.
+pub fn ftc_command(o: &FtcOptions, as_json: bool, csv: Option<&std::path::Path>) -> Result<String, String> {
+    let setup = Setup::from_options(o)?;
+    let plant = setup.plant();
+    let starts = deviated_starts(&setup.gait.x, o.deviation, &setup.direction);
+    let runs: Vec<ControlledRun> = starts.iter().map(|x0| setup.run(&plant, x0, o.steps)).collect();
+    if let Some(path) = csv {
+        let mut s = String::from("run,step,t,q1_err,q2_err,b_err,q1_dot_err,q2_dot_err,b_dot_err,tau1,tau2,f1,normal,tangential,zmp\n");
+        for (r, run) in runs.iter().enumerate() {
+            for x in &run.samples {
+                let _ = writeln!(
+                    s,
+                    "{r},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    x.step, x.t, x.q_err[0], x.q_err[1], x.q_err[2], x.qd_err[0], x.qd_err[1], x.qd_err[2], x.u[0], x.u[1], x.u[2], x.normal, x.tangential,
+                    if x.zmp.is_nan() { String::new() } else { x.zmp.to_string() }
+                );
+            }
+        }
+        std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let settings = setup.settings(o.deviation, &o.plant_params);
+    let runs_json: Vec<serde_json::Value> = runs.iter().map(|r| run_json(&setup, r)).collect();
+    if as_json {
+        let mut v = if runs_json.len() == 1 { runs_json[0].clone() } else { json!({"runs": runs_json}) };
+        if runs.len() > 1 {
+            let first_foot: Vec<f64> = runs.iter().filter_map(|r| r.steps.first().map(|s| s.foot_length)).collect();
+            v["summary"] = json!({
+                "samples": runs.len(),
+                "worst_foot_length": first_foot.iter().cloned().fold(f64::NAN, f64::max),
+                "median_foot_length": median(first_foot.clone()),
+                "failures": runs_json.iter().filter(|r| !r["failure"].is_null()).count(),
+            });
+        }
+        v["settings"] = settings;
+        v["fixed_point"] = json!(setup.gait.x);
+        return Ok(serde_json::to_string_pretty(&v).unwrap());
+    }
+    let mut s = String::new();
+    let _ = writeln!(s, "gait {:.4} m/s, deviation {:.3} % ({:?}), gains k1 = {:?}, k2 = {:?}, A = {:?}, gamma = {}, T_cs = {:.4} s", setup.gait.step.speed, o.deviation * 100.0, setup.direction, setup.gains.k1, setup.gains.k2, setup.gains.a_diag, setup.gains.gamma, setup.gains.t_cs_fraction * setup.gait.step.stance_duration);
+    for (r, run) in runs_json.iter().enumerate() {
+        if runs_json.len() > 1 {
+            let _ = writeln!(s, "run {r}:");
+        }
+        let _ = writeln!(s, "{:>4} {:>5} {:>10} {:>9} {:>9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>10}", "step", "conv", "e(T_cs)", "zmp_min", "zmp_max", "L_foot", "feas", "min N", "|tau1|", "|tau2|", "|F1|", "e(td)");
+        for st in run["steps"].as_array().unwrap() {
+            let f = |k: &str| st[k].as_f64().unwrap_or(f64::NAN);
+            let _ = writeln!(s, "{:>4} {:>5} {:>10.2e} {:>9.4} {:>9.4} {:>8.4} {:>6} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.2e}", st["step"].as_u64().unwrap_or(0), st["converged"].as_bool().unwrap_or(false), f("position_error_at_t_cs"), f("zmp_min"), f("zmp_max"), f("foot_length"), st["contact_feasible"].as_bool().unwrap_or(false), f("min_normal_force"), f("max_abs_tau1"), f("max_abs_tau2"), f("max_abs_f1"), f("touchdown_error_norm"));
+        }
+        if !run["failure"].is_null() {
+            let _ = writeln!(s, "failure: {}", run["failure"]);
+        }
+    }
+    Ok(s.trim_end().to_string())
+}
