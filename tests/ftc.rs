@@ -1,0 +1,167 @@
+//! The finite-time controller: eq. (19), gain independence under an exact model, the role of
+//! the gains under model error, the ZMP formula, recovery where the passive robot fails, and
+//! refused options.
+
+use nalgebra::Vector3;
+use std::sync::OnceLock;
+use stride::experiments::{FtcOptions, Setup};
+use stride::ftc::{ground_reaction, Cubic, FiniteTime, Gains};
+use stride::models::telescopic_biped::{stance, Model, Params};
+use stride::simulate::deviate_along;
+
+fn options() -> FtcOptions {
+    FtcOptions { deviation: 0.04, direction: "scale".into(), seed: 1, samples: 1, steps: 3, gamma: 0.5, t_cs: 0.3, cubic: "paper".into(), zmp_min_normal: 0.05, ..Default::default() }
+}
+
+fn setup() -> &'static Setup {
+    static S: OnceLock<Setup> = OnceLock::new();
+    S.get_or_init(|| Setup::from_options(&options()).expect("default set-up"))
+}
+
+#[test]
+fn eq_19_holds_at_every_stance_start() {
+    let s = setup();
+    let model = Model::new(s.controller_params.clone());
+    for p in [0.0, 0.01, 0.04, 0.08] {
+        let x0 = deviate_along(&s.gait.x, p);
+        let map_robot = s.plant();
+        let map = stride::gait::BipedMap::new(&map_robot);
+        let (q, qd) = map.state(&x0);
+        let c = FiniteTime::start(&s.reference, &model, &s.gains, &q, &qd);
+        let sig = c.signals(0.0, &q, &qd);
+        assert!(sig.s.norm() < 1e-12, "s(0) = {}", sig.s);
+        assert!(sig.w.norm() < 1e-12, "w(0) = {}", sig.w);
+        assert!((sig.v - sig.q_err).norm() < 1e-12, "v(0) = q̃(0)");
+        let (_, vd, _) = c.desired_error(0.0);
+        assert!((vd - sig.qd_err).norm() < 1e-12, "v̇(0) = q̃̇(0)");
+        // v reaches zero with zero slope at T_cs
+        let (v, vd, _) = c.desired_error(c.t_cs() * (1.0 - 1e-12));
+        assert!(v.norm() < 1e-9 && vd.norm() < 1e-6, "v(T_cs) = {v}, v̇ = {vd}");
+    }
+    // the zero-slope reading breaks s(0) = 0 whenever the velocity error is not zero
+    let gains = Gains { cubic: Cubic::ZeroSlope, ..s.gains.clone() };
+    let x0 = deviate_along(&s.gait.x, 0.04);
+    let robot = s.plant();
+    let map = stride::gait::BipedMap::new(&robot);
+    let (q, qd) = map.state(&x0);
+    let c = FiniteTime::start(&s.reference, &model, &gains, &q, &qd);
+    assert!(c.signals(0.0, &q, &qd).s.norm() > 1e-3);
+}
+
+#[test]
+fn with_an_exact_model_the_gains_drop_out() {
+    let s = setup();
+    let robot = s.plant();
+    let x0 = deviate_along(&s.gait.x, 0.04);
+    let a = s.run(&robot, &x0, 3);
+    let mut other = Setup::from_options(&FtcOptions { gains: vec![50.0, 60.0, 70.0, 80.0, 90.0, 100.0], ..options() }).unwrap();
+    other.gains.a_diag = [3.0, 4.0, 5.0];
+    let b = other.run(&robot, &x0, 3);
+    // A enters v's tracking only through s, which stays zero: the same trajectory
+    for (x, y) in a.steps.iter().zip(&b.steps) {
+        // the ZMP extreme is τ1/N near the N threshold, which amplifies integration noise
+        assert!((x.foot_length - y.foot_length).abs() < 1e-5 * x.foot_length.max(1e-3), "{} vs {}", x.foot_length, y.foot_length);
+        assert!((x.max_abs_tau1 - y.max_abs_tau1).abs() < 1e-5 * x.max_abs_tau1.max(1.0));
+        assert!((x.touchdown_error_norm - y.touchdown_error_norm).abs() < 1e-8);
+    }
+    assert_eq!(a.steps.len(), 3);
+    assert!(a.steps[0].converged, "tracking error below 1e-6 at T_cs");
+}
+
+#[test]
+fn under_model_error_the_gains_matter() {
+    let base = FtcOptions { plant_params: vec![("m".into(), 5.5)], deviation: 0.04, steps: 2, ..options() };
+    let s1 = Setup::from_options(&base).unwrap();
+    let s2 = Setup::from_options(&FtcOptions { gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0], ..base.clone() }).unwrap();
+    let robot = s1.plant();
+    let x0 = deviate_along(&s1.gait.x, 0.04);
+    let (a, b) = (s1.run(&robot, &x0, 2), s2.run(&robot, &x0, 2));
+    let (ea, eb) = (a.steps[0].position_error_at_takeoff, b.steps[0].position_error_at_takeoff);
+    assert!(ea > 1e-6, "a heavier thigh leaves an error: {ea}");
+    assert!((ea - eb).abs() > 1e-6 * ea.max(eb), "different gains, different tracking under model error: {ea} vs {eb}");
+}
+
+#[test]
+fn zmp_equals_ankle_torque_over_the_independent_ground_reaction() {
+    // N and F_t from the CoM acceleration; the ankle torque from the control law; check the
+    // moment balance of the massless foot about the ankle against a free-body computation:
+    // the ground force on the leg equals m·a_cm − m·g, and its moment about the ankle equals τ1.
+    let s = setup();
+    let robot = s.plant();
+    let model = Model::new(s.controller_params.clone());
+    let map = stride::gait::BipedMap::new(&robot);
+    let x0 = deviate_along(&s.gait.x, 0.04);
+    let (q0, qd0) = map.state(&x0);
+    let c = FiniteTime::start(&s.reference, &model, &s.gains, &q0, &qd0);
+    let (q, qd) = (q0, qd0);
+    let sig = c.signals(0.02, &q, &qd);
+    let qdd = robot.stance_acceleration(&q, &qd, &sig.u).unwrap();
+    let (n, ft) = ground_reaction(&robot, &q, &qd, &qdd);
+    // independent: the total moment of gravity and inertia of the point masses about the ankle
+    // equals the moment of the ground force, which is τ1 transmitted by the foot (x_zmp·N = τ1)
+    let masses = robot.model.point_masses();
+    let mut moment = 0.0;
+    for (i, m) in masses.iter().enumerate() {
+        let k = stance::point(&robot.model, &q, &qd, i).unwrap();
+        let a = k.jacobian * qdd + k.jdot_qd;
+        let f = nalgebra::Vector2::new(m * a.x, m * (a.y + robot.gravity()));
+        moment += k.position.x * f.y - k.position.y * f.x;
+    }
+    // moment of (rate of angular momentum + gravity) about the ankle = ground force moment,
+    // with the ground force applied at (x_zmp, 0): x_zmp·N
+    let x_zmp = sig.u[0] / n;
+    assert!((moment - x_zmp * n).abs() < 1e-8 * moment.abs().max(1.0), "moment {moment} vs τ1 {}", sig.u[0]);
+    assert!(n > 0.0 && ft.is_finite());
+}
+
+#[test]
+fn zero_deviation_needs_almost_no_input() {
+    let s = setup();
+    let robot = s.plant();
+    let run = s.run(&robot, &s.gait.x, 2);
+    for st in &run.steps {
+        assert!(st.max_abs_tau1 < 1e-3 && st.max_abs_tau2 < 1e-3 && st.max_abs_f1 < 1e-2, "{st:?}");
+        assert!(st.contact_feasible);
+    }
+}
+
+#[test]
+fn the_controller_keeps_a_gait_the_passive_robot_loses() {
+    let s = setup();
+    let x0 = deviate_along(&s.gait.x, 0.01);
+    let passive_robot = stride::hybrid::Biped::with_params(Params::default());
+    let pmap = stride::gait::BipedMap::new(&passive_robot);
+    let mut traj = stride::trajectory::BipedTrajectory::new(&passive_robot.model, 0);
+    let passive = stride::simulate::run_passive(&pmap, &x0, &s.gait.x, 10, &mut traj);
+    assert!(passive.failure.is_some(), "the passive robot falls from 1 %");
+    let robot = s.plant();
+    let run = s.run(&robot, &x0, 10);
+    assert!(run.failure.is_none(), "{:?}", run.failure);
+    assert_eq!(run.steps.len(), 10, "ten controlled steps without a step-size collapse");
+    assert!(run.steps.last().unwrap().touchdown_error_norm < 1e-6);
+}
+
+#[test]
+fn bad_options_are_refused_with_a_message() {
+    let cases: Vec<(FtcOptions, &str)> = vec![
+        (FtcOptions { gamma: 1.0, ..options() }, "gamma"),
+        (FtcOptions { gamma: 0.0, ..options() }, "gamma"),
+        (FtcOptions { t_cs: 0.0, ..options() }, "T_cs"),
+        (FtcOptions { t_cs: 1.2, ..options() }, "T_cs"),
+        (FtcOptions { gains: vec![1.0, 2.0], ..options() }, "six values"),
+        (FtcOptions { gains: vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.0], ..options() }, "positive"),
+        (FtcOptions { direction: "axis:9".into(), ..options() }, "axis"),
+        (FtcOptions { cubic: "linear".into(), ..options() }, "cubic"),
+        (FtcOptions { plant_params: vec![("mass".into(), 1.0)], ..options() }, "unknown parameter"),
+    ];
+    for (o, key) in cases {
+        match Setup::from_options(&o) {
+            Ok(_) => panic!("accepted: {o:?}"),
+            Err(e) => assert!(e.contains(key), "`{e}` should mention {key}"),
+        }
+    }
+    assert!(stride::simulate::parse_deviation("-0.01").is_err());
+    assert_eq!(stride::simulate::parse_deviation("4%").unwrap(), 0.04);
+    assert_eq!(stride::simulate::parse_deviation("0.04").unwrap(), 0.04);
+    let _ = Vector3::<f64>::zeros();
+}
