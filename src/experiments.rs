@@ -267,3 +267,160 @@ pub fn ftc_command(o: &FtcOptions, as_json: bool, csv: Option<&std::path::Path>)
     }
     Ok(s.trim_end().to_string())
 }
+
+/// One row of the threshold sweep.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SweepRow {
+    /// Deviation (fraction).
+    pub deviation: f64,
+    /// Largest required foot length over the run's stances, m.
+    pub foot_length: f64,
+    /// Contact feasible in every stance.
+    pub contact_feasible: bool,
+}
+
+/// The result of `stride threshold`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Threshold {
+    /// Largest deviation whose required foot length stays within the foot (fraction).
+    pub threshold: f64,
+    /// The same, with the contact feasible as well.
+    pub threshold_contact_feasible: f64,
+    /// The cubic-spline estimate before refinement.
+    pub spline_estimate: f64,
+    /// The sweep.
+    pub sweep: Vec<SweepRow>,
+    /// Simulations run.
+    pub runs: usize,
+}
+
+/// Natural cubic spline through `(x, y)` (x increasing), evaluated at `t`.
+pub fn natural_spline(x: &[f64], y: &[f64], t: f64) -> f64 {
+    let n = x.len();
+    if n < 3 {
+        // linear
+        let (x0, x1, y0, y1) = (x[0], x[n - 1], y[0], y[n - 1]);
+        return y0 + (y1 - y0) * (t - x0) / (x1 - x0);
+    }
+    // second derivatives by the tridiagonal system (Thomas algorithm)
+    let h: Vec<f64> = (0..n - 1).map(|i| x[i + 1] - x[i]).collect();
+    let mut a = vec![0.0; n];
+    let mut b = vec![1.0; n];
+    let mut c = vec![0.0; n];
+    let mut d = vec![0.0; n];
+    for i in 1..n - 1 {
+        a[i] = h[i - 1];
+        b[i] = 2.0 * (h[i - 1] + h[i]);
+        c[i] = h[i];
+        d[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
+    }
+    for i in 1..n {
+        let m = a[i] / b[i - 1];
+        b[i] -= m * c[i - 1];
+        d[i] -= m * d[i - 1];
+    }
+    let mut m2 = vec![0.0; n];
+    m2[n - 1] = d[n - 1] / b[n - 1];
+    for i in (0..n - 1).rev() {
+        m2[i] = (d[i] - c[i] * m2[i + 1]) / b[i];
+    }
+    let i = x.partition_point(|v| *v <= t).clamp(1, n - 1) - 1;
+    let (hi, u, w) = (h[i], x[i + 1] - t, t - x[i]);
+    m2[i] * u.powi(3) / (6.0 * hi) + m2[i + 1] * w.powi(3) / (6.0 * hi) + (y[i] / hi - m2[i] * hi / 6.0) * u + (y[i + 1] / hi - m2[i + 1] * hi / 6.0) * w
+}
+
+/// Sweeps the deviation from 0 to `max` in steps of `step`, then refines both thresholds by
+/// bisection on the simulation itself to `resolution` (absolute, as a fraction).
+pub fn threshold(setup: &Setup, foot: f64, steps: usize, max: f64, step: f64, resolution: f64, mut progress: impl FnMut(usize)) -> Threshold {
+    let plant = setup.plant();
+    let mut runs = 0usize;
+    let mut eval = |p: f64| -> SweepRow {
+        runs += 1;
+        progress(runs);
+        let starts = deviated_starts(&setup.gait.x, p, &setup.direction);
+        let mut worst = SweepRow { deviation: p, foot_length: 0.0, contact_feasible: true };
+        for x0 in &starts {
+            let run = setup.run(&plant, x0, steps);
+            let failed = run.failure.is_some() || run.steps.len() < steps;
+            let l = run.steps.iter().map(|s| s.foot_length).fold(0.0, f64::max);
+            worst.foot_length = worst.foot_length.max(if failed { f64::INFINITY } else { l });
+            worst.contact_feasible &= !failed && run.steps.iter().all(|s| s.contact_feasible);
+        }
+        worst
+    };
+    let n = (max / step).round() as usize;
+    let sweep: Vec<SweepRow> = (0..=n).map(|i| eval(i as f64 * step)).collect();
+    let ok = |r: &SweepRow| r.foot_length <= foot;
+    let ok_c = |r: &SweepRow| r.foot_length <= foot && r.contact_feasible;
+    // spline estimate of the first crossing L(p) = foot
+    let xs: Vec<f64> = sweep.iter().map(|r| r.deviation).collect();
+    let ys: Vec<f64> = sweep.iter().map(|r| r.foot_length.min(1e6)).collect();
+    let first_bad = sweep.iter().position(|r| !ok(r));
+    let spline_estimate = match first_bad {
+        None => max,
+        Some(0) => 0.0,
+        Some(j) => {
+            let (lo, hi) = (xs[j - 1], xs[j]);
+            let mut e = lo;
+            for k in 0..=1000 {
+                let t = lo + (hi - lo) * k as f64 / 1000.0;
+                if natural_spline(&xs, &ys, t) > foot {
+                    break;
+                }
+                e = t;
+            }
+            e
+        }
+    };
+    let refine = |good: &dyn Fn(&SweepRow) -> bool, eval: &mut dyn FnMut(f64) -> SweepRow| -> f64 {
+        let Some(j) = sweep.iter().position(|r| !good(r)) else { return max };
+        let (mut lo, mut hi) = if j == 0 { (0.0, 0.0) } else { (xs[j - 1], xs[j]) };
+        if j == 0 {
+            // even zero deviation fails: nothing to refine
+            return 0.0;
+        }
+        while hi - lo > resolution {
+            let mid = 0.5 * (lo + hi);
+            if good(&eval(mid)) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    };
+    // the sweep's first point is zero deviation; if it already fails, the threshold is 0
+    let threshold = refine(&ok, &mut eval);
+    let threshold_contact_feasible = refine(&ok_c, &mut eval);
+    Threshold { threshold, threshold_contact_feasible, spline_estimate, sweep, runs }
+}
+
+/// `stride threshold`: the output text, or a message.
+pub fn threshold_command(o: &FtcOptions, max: f64, step: f64, resolution: f64, as_json: bool) -> Result<String, String> {
+    if !(max > 0.0 && step > 0.0 && step <= max && resolution > 0.0) {
+        return Err("need --max > 0, 0 < --step <= --max and --resolution > 0".into());
+    }
+    if max / step > 400.0 {
+        return Err("the sweep has more than 400 points; raise --step".into());
+    }
+    let setup = Setup::from_options(o)?;
+    let foot = setup.foot;
+    let t0 = std::time::Instant::now();
+    let r = threshold(&setup, foot, o.steps, max, step, resolution, |n| eprint!("\r  run {n}"));
+    eprintln!();
+    if as_json {
+        let v = json!({
+            "threshold": r.threshold, "threshold_contact_feasible": r.threshold_contact_feasible,
+            "spline_estimate": r.spline_estimate, "sweep": r.sweep, "runs": r.runs, "seconds": t0.elapsed().as_secs_f64(),
+            "settings": setup.settings(0.0, &o.plant_params),
+        });
+        return Ok(serde_json::to_string_pretty(&v).unwrap());
+    }
+    let mut s = String::new();
+    let _ = writeln!(s, "{:>10} {:>12} {:>10}", "deviation", "foot length", "contact");
+    for row in &r.sweep {
+        let _ = writeln!(s, "{:>9.2}% {:>12.4} {:>10}", row.deviation * 100.0, row.foot_length, if row.contact_feasible { "feasible" } else { "pulls" });
+    }
+    let _ = writeln!(s, "foot {foot:.3} m: threshold {:.4} % (spline estimate {:.4} %), with a feasible contact {:.4} % ({} runs, {:.1} s)", r.threshold * 100.0, r.spline_estimate * 100.0, r.threshold_contact_feasible * 100.0, r.runs, t0.elapsed().as_secs_f64());
+    Ok(s.trim_end().to_string())
+}

@@ -25,6 +25,80 @@ struct Cli {
     command: Command,
 }
 
+/// Controller, disturbance and analysis options shared by the controller experiments.
+#[derive(clap::Args, Clone)]
+struct CtrlArgs {
+    /// Direction of the deviation: scale (along x*), axis:i, or random.
+    #[arg(long, default_value = "scale")]
+    direction: String,
+    /// Seed of --direction random.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Number of random directions.
+    #[arg(long, default_value_t = 20)]
+    samples: usize,
+    /// k11,k12,k13,k21,k22,k23 (default: the paper's eq. 26).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    gains: Vec<f64>,
+    /// Diagonal of A (default 10,10,10).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    a_diag: Vec<f64>,
+    /// γ of sig^γ, in (0, 1).
+    #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
+    gamma: f64,
+    /// T_cs as a fraction of the desired stance duration.
+    #[arg(long, default_value_t = 0.3, allow_hyphen_values = true)]
+    t_cs: f64,
+    /// Reading of eq. (18): paper (p1 = q̃̇(0)) or zero-slope (p1 = 0).
+    #[arg(long, default_value = "paper")]
+    cubic: String,
+    /// Gait speed, m/s (default: the default gait).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Override a parameter of robot and controller alike: name=value.
+    #[arg(long = "param", value_parser = parse_assignment)]
+    params: Vec<(String, f64)>,
+    /// Override a parameter of the simulated robot only (model error): name=value.
+    #[arg(long = "plant-param", value_parser = parse_assignment)]
+    plant_params: Vec<(String, f64)>,
+    /// Horizontal push on the hip: force,start,duration[,step] (N, s, s, stance number).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    push: Vec<f64>,
+    /// Hip velocity kick at a touchdown: dv[,step] (m/s, stance number).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    kick: Vec<f64>,
+    /// ZMP samples need N above this fraction of the weight.
+    #[arg(long, default_value_t = 0.05)]
+    zmp_min_normal: f64,
+    /// Foot length, m (default: the model's foot_length; 0.30 for threshold); ZMP outside it is a failure.
+    #[arg(long)]
+    foot: Option<f64>,
+}
+
+impl CtrlArgs {
+    fn options(&self, deviation: f64, steps: usize) -> stride::experiments::FtcOptions {
+        stride::experiments::FtcOptions {
+            deviation,
+            direction: self.direction.clone(),
+            seed: self.seed,
+            samples: self.samples,
+            steps,
+            gains: self.gains.clone(),
+            a_diag: self.a_diag.clone(),
+            gamma: self.gamma,
+            t_cs: self.t_cs,
+            cubic: self.cubic.clone(),
+            speed: self.speed,
+            params: self.params.clone(),
+            plant_params: self.plant_params.clone(),
+            push: self.push.clone(),
+            kick: self.kick.clone(),
+            zmp_min_normal: self.zmp_min_normal,
+            foot: self.foot,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// M, h, G, B and energies of a phase at a state; or an event's map (e.g. --phase touchdown).
@@ -119,60 +193,37 @@ enum Command {
         /// Initial deviation: 0.04 or 4%.
         #[arg(long, default_value = "4%", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
         deviation: f64,
-        /// Direction of the deviation: scale (along x*), axis:i, or random.
-        #[arg(long, default_value = "scale")]
-        direction: String,
-        /// Seed of --direction random.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Number of random directions.
-        #[arg(long, default_value_t = 20)]
-        samples: usize,
         /// Steps to run.
         #[arg(long, default_value_t = 10)]
         steps: usize,
-        /// k11,k12,k13,k21,k22,k23 (default: the paper's eq. 26).
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-        gains: Vec<f64>,
-        /// Diagonal of A (default 10,10,10).
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-        a_diag: Vec<f64>,
-        /// γ of sig^γ, in (0, 1).
-        #[arg(long, default_value_t = 0.5, allow_hyphen_values = true)]
-        gamma: f64,
-        /// T_cs as a fraction of the desired stance duration.
-        #[arg(long, default_value_t = 0.3, allow_hyphen_values = true)]
-        t_cs: f64,
-        /// Reading of eq. (18): paper (p1 = q̃̇(0)) or zero-slope (p1 = 0).
-        #[arg(long, default_value = "paper")]
-        cubic: String,
-        /// Gait speed, m/s (default: the default gait).
-        #[arg(long)]
-        speed: Option<f64>,
-        /// Override a parameter of robot and controller alike: name=value.
-        #[arg(long = "param", value_parser = parse_assignment)]
-        params: Vec<(String, f64)>,
-        /// Override a parameter of the simulated robot only (model error): name=value.
-        #[arg(long = "plant-param", value_parser = parse_assignment)]
-        plant_params: Vec<(String, f64)>,
-        /// Horizontal push on the hip: force,start,duration[,step] (N, s, s, stance number).
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-        push: Vec<f64>,
-        /// Hip velocity kick at a touchdown: dv[,step] (m/s, stance number).
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-        kick: Vec<f64>,
-        /// ZMP samples need N above this fraction of the weight.
-        #[arg(long, default_value_t = 0.05)]
-        zmp_min_normal: f64,
-        /// Foot length, m (default: the model's foot_length); ZMP outside it is a failure.
-        #[arg(long)]
-        foot: Option<f64>,
+        #[command(flatten)]
+        ctrl: CtrlArgs,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
         /// Write the stance time series (errors, inputs, forces, ZMP) as CSV.
         #[arg(long)]
         csv: Option<std::path::PathBuf>,
+    },
+    /// The largest deviation the controller handles within a foot (paper section 4.3).
+    Threshold {
+        /// Steps per run (the largest foot length over them counts).
+        #[arg(long, default_value_t = 2)]
+        steps: usize,
+        /// Largest deviation of the sweep.
+        #[arg(long, default_value = "10%", value_parser = stride::simulate::parse_deviation)]
+        max: f64,
+        /// Sweep step.
+        #[arg(long, default_value = "0.5%", value_parser = stride::simulate::parse_deviation)]
+        step: f64,
+        /// Resolution of the bisection refinement (absolute).
+        #[arg(long, default_value = "0.001%", value_parser = stride::simulate::parse_deviation)]
+        resolution: f64,
+        #[command(flatten)]
+        ctrl: CtrlArgs,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
     /// The generated models, their parameters, phases and events.
     Models {
@@ -499,9 +550,12 @@ fn main() -> ExitCode {
         Command::Gait { speed, params, json } => gait_cmd(speed, &params, json),
         Command::Gaits { from, to, step, params, json, csv } => gaits_cmd(from, to, step, &params, json, csv.as_deref()),
         Command::Simulate { steps, speed, deviation, params, csv, json } => simulate_cmd(steps, speed, deviation, &params, csv.as_deref(), json),
-        Command::Ftc { deviation, direction, seed, samples, steps, gains, a_diag, gamma, t_cs, cubic, speed, params, plant_params, push, kick, zmp_min_normal, foot, json, csv } => {
-            let opts = stride::experiments::FtcOptions { deviation, direction, seed, samples, steps, gains, a_diag, gamma, t_cs, cubic, speed, params, plant_params, push, kick, zmp_min_normal, foot };
-            stride::experiments::ftc_command(&opts, json, csv.as_deref()).map(|text| out!("{text}"))
+        Command::Ftc { deviation, steps, ctrl, json, csv } => {
+            stride::experiments::ftc_command(&ctrl.options(deviation, steps), json, csv.as_deref()).map(|text| out!("{text}"))
+        }
+        Command::Threshold { steps, max, step, resolution, mut ctrl, json } => {
+            ctrl.foot = Some(ctrl.foot.unwrap_or(0.30));
+            stride::experiments::threshold_command(&ctrl.options(0.0, steps), max, step, resolution, json).map(|text| out!("{text}"))
         }
         Command::Models { json } => {
             models(json);
