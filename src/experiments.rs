@@ -46,6 +46,8 @@ pub struct FtcOptions {
     pub zmp_min_normal: f64,
     /// Foot length.
     pub foot: Option<f64>,
+    /// Uniform ZMP samples per stance (default 1000).
+    pub zmp_samples: Option<usize>,
 }
 
 fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, String> {
@@ -151,7 +153,7 @@ impl Setup {
         let (q, qd) = map.state(&gait.x);
         let reference = Reference::passive(&model, q, qd, gait.step.stance_duration, 3.0 * gait.step.stance_duration, &search.tol)?;
         let direction = parse_direction(&o.direction, o.seed, o.samples, gait.x.len())?;
-        Ok(Setup { controller_params, plant_params, gait, reference, gains, disturbance: Disturbance { push, kick }, zmp: ZmpSettings { min_normal_fraction: o.zmp_min_normal, ..Default::default() }, direction, foot })
+        Ok(Setup { controller_params, plant_params, gait, reference, gains, disturbance: Disturbance { push, kick }, zmp: ZmpSettings { min_normal_fraction: o.zmp_min_normal, samples: o.zmp_samples.unwrap_or(1000).max(10), ..Default::default() }, direction, foot })
     }
 
     /// The simulated robot (contact feasibility is reported, not enforced).
@@ -163,9 +165,14 @@ impl Setup {
 
     /// Runs from one start.
     pub fn run(&self, plant: &Biped, x0: &[f64], steps: usize) -> ControlledRun {
+        self.run_with(plant, x0, steps, &self.gains)
+    }
+
+    /// Runs from one start with other gains.
+    pub fn run_with(&self, plant: &Biped, x0: &[f64], steps: usize, gains: &Gains) -> ControlledRun {
         let map = BipedMap::new(plant);
         let model = Model::new(self.controller_params.clone());
-        run_controlled(&map, &model, &self.reference, &self.gains, &self.zmp, &self.disturbance, x0, &self.gait.x, steps)
+        run_controlled(&map, &model, &self.reference, gains, &self.zmp, &self.disturbance, x0, &self.gait.x, steps)
     }
 
     /// The JSON `settings` echo.
@@ -423,4 +430,150 @@ pub fn threshold_command(o: &FtcOptions, max: f64, step: f64, resolution: f64, a
     }
     let _ = writeln!(s, "foot {foot:.3} m: threshold {:.4} % (spline estimate {:.4} %), with a feasible contact {:.4} % ({} runs, {:.1} s)", r.threshold * 100.0, r.spline_estimate * 100.0, r.threshold_contact_feasible * 100.0, r.runs, t0.elapsed().as_secs_f64());
     Ok(s.trim_end().to_string())
+}
+
+/// One point of a one-gain-at-a-time curve (the paper's Fig. 2).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct CurvePoint {
+    /// Which gain: 0..3 are k11..k13, 3..6 are k21..k23.
+    pub gain: usize,
+    /// Its value.
+    pub value: f64,
+    /// Required foot length, m.
+    pub foot_length: f64,
+}
+
+/// The result of the gain search.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Tune {
+    /// k11, k12, k13, k21, k22, k23.
+    pub best_gains: [f64; 6],
+    /// Foot length at the best gains, m.
+    pub best_foot_length: f64,
+    /// Foot length at the paper's gains (eq. 26), m.
+    pub paper_foot_length: f64,
+    /// Largest minus smallest foot length over the coarse grid, m (zero: the gains do not matter).
+    pub coarse_spread: f64,
+    /// Simulations run.
+    pub runs: usize,
+    /// Wall time, s.
+    pub seconds: f64,
+    /// One-gain-at-a-time curves around the optimum.
+    pub curves: Vec<CurvePoint>,
+}
+
+/// The objective: the largest required foot length over the run (infinite if the run fails).
+pub fn foot_objective(setup: &Setup, plant: &Biped, x0: &[f64], steps: usize, g: &[f64; 6]) -> f64 {
+    let gains = Gains { k1: [g[0], g[1], g[2]], k2: [g[3], g[4], g[5]], ..setup.gains.clone() };
+    let run = setup.run_with(plant, x0, steps, &gains);
+    if run.failure.is_some() || run.steps.len() < steps {
+        return f64::INFINITY;
+    }
+    run.steps.iter().map(|s| s.foot_length).fold(0.0, f64::max)
+}
+
+fn grid(center: &[f64; 6], step: f64) -> Vec<[f64; 6]> {
+    let vals = |c: f64| [c - step, c, c + step].map(|v| if v > 0.0 { v } else { c / 2.0 });
+    let mut out = Vec::with_capacity(729);
+    for i in 0..729usize {
+        let mut g = [0.0; 6];
+        let mut r = i;
+        for (j, gj) in g.iter_mut().enumerate() {
+            *gj = vals(center[j])[r % 3];
+            r /= 3;
+        }
+        out.push(g);
+    }
+    out
+}
+
+/// The paper's search: a 3⁶ grid at resolution `coarse` around the paper's gains, a 3⁶ grid at
+/// `fine` around the best, then one-gain-at-a-time curves (±`half_width` in steps of `fine`).
+pub fn tune(setup: &Setup, deviation: f64, steps: usize, coarse: f64, fine: f64, half_width: f64, progress: &(dyn Fn(u64) + Sync)) -> Tune {
+    use rayon::prelude::*;
+    let t0 = std::time::Instant::now();
+    let plant = setup.plant();
+    let x0 = deviated_starts(&setup.gait.x, deviation, &Direction::Scale).remove(0);
+    let x0 = match setup.direction {
+        Direction::Scale => x0,
+        _ => deviated_starts(&setup.gait.x, deviation, &setup.direction).remove(0),
+    };
+    let paper = [190.0, 150.0, 90.0, 40.0, 150.0, 210.0];
+    let eval_all = |gs: &[[f64; 6]]| -> Vec<f64> {
+        gs.par_iter()
+            .map(|g| {
+                let v = foot_objective(setup, &plant, &x0, steps, g);
+                progress(1);
+                v
+            })
+            .collect()
+    };
+    let best_of = |gs: &[[f64; 6]], vs: &[f64]| -> ([f64; 6], f64) {
+        let i = (0..vs.len()).min_by(|&a, &b| vs[a].total_cmp(&vs[b])).unwrap();
+        (gs[i], vs[i])
+    };
+    let g1 = grid(&paper, coarse);
+    let v1 = eval_all(&g1);
+    let finite: Vec<f64> = v1.iter().copied().filter(|v| v.is_finite()).collect();
+    let coarse_spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - finite.iter().cloned().fold(f64::INFINITY, f64::min);
+    let paper_foot_length = v1[grid(&paper, coarse).iter().position(|g| *g == paper).unwrap()];
+    let (b1, f1) = best_of(&g1, &v1);
+    let g2 = grid(&b1, fine);
+    let v2 = eval_all(&g2);
+    let (b2, f2) = best_of(&g2, &v2);
+    let (best, best_f) = if f2 <= f1 { (b2, f2) } else { (b1, f1) };
+    let n = (half_width / fine).round() as i64;
+    let mut curve_gains = Vec::new();
+    for j in 0..6 {
+        for k in -n..=n {
+            let mut g = best;
+            g[j] = best[j] + k as f64 * fine;
+            if g[j] > 0.0 {
+                curve_gains.push((j, g));
+            }
+        }
+    }
+    let gs: Vec<[f64; 6]> = curve_gains.iter().map(|(_, g)| *g).collect();
+    let vs = eval_all(&gs);
+    let curves = curve_gains.iter().zip(&vs).map(|((j, g), v)| CurvePoint { gain: *j, value: g[*j], foot_length: *v }).collect();
+    Tune { best_gains: best, best_foot_length: best_f, paper_foot_length, coarse_spread, runs: g1.len() + g2.len() + gs.len(), seconds: t0.elapsed().as_secs_f64(), curves }
+}
+
+/// `stride tune`: output text, or a message. Writes the curves as CSV when asked.
+pub fn tune_command(o: &FtcOptions, coarse: f64, fine: f64, half_width: f64, as_json: bool, csv: Option<&std::path::Path>) -> Result<String, String> {
+    if !(coarse > 0.0 && fine > 0.0 && half_width >= 0.0) {
+        return Err("need --coarse > 0, --fine > 0 and --half-width >= 0".into());
+    }
+    let setup = Setup::from_options(o)?;
+    let n = (half_width / fine).round() as u64;
+    let total = 729 * 2 + 6 * (2 * n + 1);
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, {eta} left").unwrap());
+    let r = tune(&setup, o.deviation, o.steps, coarse, fine, half_width, &|k| bar.inc(k));
+    bar.finish_and_clear();
+    if let Some(path) = csv {
+        let mut s = String::from("gain,value,foot_length\n");
+        let names = ["k11", "k12", "k13", "k21", "k22", "k23"];
+        for c in &r.curves {
+            let _ = writeln!(s, "{},{},{}", names[c.gain], c.value, c.foot_length);
+        }
+        std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let flat = r.coarse_spread.abs() <= 1e-6 * r.best_foot_length.abs().max(1e-3);
+    let note = if flat {
+        "the objective is flat in the gains: with an exact model the tracking error is exactly v(t), so K1, K2 drop out (add --plant-param to search under a model error)"
+    } else {
+        "the gains matter here because the controller's model differs from the robot (or the robot is pushed)"
+    };
+    if as_json {
+        let mut v = serde_json::to_value(&r).unwrap();
+        v["flat"] = json!(flat);
+        v["note"] = json!(note);
+        v["settings"] = setup.settings(o.deviation, &o.plant_params);
+        return Ok(serde_json::to_string_pretty(&v).unwrap());
+    }
+    Ok(format!(
+        "best gains k1 = ({:.0}, {:.0}, {:.0}), k2 = ({:.0}, {:.0}, {:.0}): foot length {:.4} m (paper's gains: {:.4} m)\ncoarse-grid spread {:.3e} m; {note}\n{} runs in {:.1} s",
+        r.best_gains[0], r.best_gains[1], r.best_gains[2], r.best_gains[3], r.best_gains[4], r.best_gains[5], r.best_foot_length, r.paper_foot_length, r.coarse_spread, r.runs, r.seconds
+    ))
 }

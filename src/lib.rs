@@ -6,12 +6,14 @@
 //! of the paper's stance phase; [`registry`] finds models and phases by name.
 #![warn(missing_docs)]
 
+pub mod dare;
 pub mod experiments;
 pub mod ftc;
 pub mod gait;
 pub mod hybrid;
 pub mod integrate;
 pub mod linalg;
+pub mod lqr;
 pub mod phase;
 pub mod registry;
 pub mod simulate;

@@ -95,6 +95,7 @@ impl CtrlArgs {
             kick: self.kick.clone(),
             zmp_min_normal: self.zmp_min_normal,
             foot: self.foot,
+            zmp_samples: None,
         }
     }
 }
@@ -224,6 +225,35 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// The paper's gain search: 3⁶ grids, coarse then fine, and one-gain curves (Fig. 2).
+    Tune {
+        /// Deviation the foot length is measured at.
+        #[arg(long, default_value = "4%", value_parser = stride::simulate::parse_deviation)]
+        deviation: f64,
+        /// Steps per run.
+        #[arg(long, default_value_t = 2)]
+        steps: usize,
+        /// Coarse grid resolution.
+        #[arg(long, default_value_t = 30.0)]
+        coarse: f64,
+        /// Fine grid resolution (and the curves' step).
+        #[arg(long, default_value_t = 5.0)]
+        fine: f64,
+        /// Half width of the one-gain curves.
+        #[arg(long, default_value_t = 60.0)]
+        half_width: f64,
+        /// Search with the exact model (the objective is then flat: see the output).
+        #[arg(long)]
+        exact: bool,
+        #[command(flatten)]
+        ctrl: CtrlArgs,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Write the one-gain curves as CSV.
+        #[arg(long)]
+        csv: Option<std::path::PathBuf>,
     },
     /// The generated models, their parameters, phases and events.
     Models {
@@ -556,6 +586,15 @@ fn main() -> ExitCode {
         Command::Threshold { steps, max, step, resolution, mut ctrl, json } => {
             ctrl.foot = Some(ctrl.foot.unwrap_or(0.30));
             stride::experiments::threshold_command(&ctrl.options(0.0, steps), max, step, resolution, json).map(|text| out!("{text}"))
+        }
+        Command::Tune { deviation, steps, coarse, fine, half_width, exact, mut ctrl, json, csv } => {
+            // by default the robot's thighs are 10 % heavier than the controller believes:
+            // with an exact model the gains drop out and the search would mean nothing
+            if !exact && ctrl.plant_params.is_empty() && ctrl.push.is_empty() && ctrl.kick.is_empty() {
+                let m = stride::models::telescopic_biped::Params::default().m;
+                ctrl.plant_params.push(("m".into(), 1.1 * m));
+            }
+            stride::experiments::tune_command(&ctrl.options(deviation, steps), coarse, fine, half_width, json, csv.as_deref()).map(|t| out!("{t}"))
         }
         Command::Models { json } => {
             models(json);

@@ -60,7 +60,7 @@ fn with_an_exact_model_the_gains_drop_out() {
     // A enters v's tracking only through s, which stays zero: the same trajectory
     for (x, y) in a.steps.iter().zip(&b.steps) {
         // the ZMP extreme is τ1/N near the N threshold, which amplifies integration noise
-        assert!((x.foot_length - y.foot_length).abs() < 1e-5 * x.foot_length.max(1e-3), "{} vs {}", x.foot_length, y.foot_length);
+        assert!((x.foot_length - y.foot_length).abs() < 1e-5 * x.foot_length + 1e-6, "{} vs {}", x.foot_length, y.foot_length);
         assert!((x.max_abs_tau1 - y.max_abs_tau1).abs() < 1e-5 * x.max_abs_tau1.max(1.0));
         assert!((x.touchdown_error_norm - y.touchdown_error_norm).abs() < 1e-8);
     }
@@ -164,4 +164,16 @@ fn bad_options_are_refused_with_a_message() {
     assert_eq!(stride::simulate::parse_deviation("4%").unwrap(), 0.04);
     assert_eq!(stride::simulate::parse_deviation("0.04").unwrap(), 0.04);
     let _ = Vector3::<f64>::zeros();
+}
+
+#[test]
+fn the_gain_search_is_no_worse_than_the_papers_gains_on_its_own_grid() {
+    // a cheap configuration: one step, 100 ZMP samples, a small curve
+    let o = FtcOptions { plant_params: vec![("m".into(), 5.5)], steps: 1, zmp_samples: Some(100), ..options() };
+    let s = Setup::from_options(&o).unwrap();
+    let r = stride::experiments::tune(&s, 0.04, 1, 30.0, 5.0, 5.0, &|_| {});
+    assert!(r.best_foot_length <= r.paper_foot_length, "{} > {}", r.best_foot_length, r.paper_foot_length);
+    assert_eq!(r.runs, 729 * 2 + 6 * 3);
+    assert!(r.coarse_spread > 0.0, "under model error the objective depends on the gains");
+    assert_eq!(r.curves.len(), 18);
 }
