@@ -189,6 +189,8 @@ impl<'a> FiniteTime<'a> {
         let (g, eps) = (self.gains.gamma, self.gains.sig_epsilon);
         if s.abs() < eps {
             s * eps.powf(g - 1.0)
+        } else if g == 0.5 {
+            s.abs().sqrt() * s.signum()
         } else {
             s.abs().powf(g) * s.signum()
         }
