@@ -9,8 +9,9 @@
 //!
 //! The controller computes M, h, G and B from its own copy of the model, which may differ
 //! from the simulated robot's (model error). `sig^γ` is made linear inside `|s| < ε`
-//! (ε = 1e-3 by default: with ε = 1e-9 a 10-step run takes ~50 s instead of 0.2 s, for the same
-//! results to 1e-10) so the closed loop stays Lipschitz for the adaptive integrator.
+//! (ε = 1e-2 by default, a boundary layer as usual in sliding-mode control: with ε = 1e-9 a
+//! 10-step run takes ~50 s instead of ~0.1 s, for the same results to 1e-10 with an exact model)
+//! so the closed loop stays Lipschitz and not too stiff for the adaptive integrator.
 
 use crate::hybrid::StanceControl;
 use crate::integrate::{integrate, DenseStep, Stats, Stop, Tolerances};
@@ -102,7 +103,7 @@ impl Default for Gains {
     /// The paper's optimum K1 = diag(190, 150, 90), K2 = diag(40, 150, 210) (eq. 26);
     /// A = diag(10, 10, 10) and γ = 0.5, which the paper does not give; T_cs = 0.3 × stance.
     fn default() -> Gains {
-        Gains { k1: [190.0, 150.0, 90.0], k2: [40.0, 150.0, 210.0], a_diag: [10.0; 3], gamma: 0.5, t_cs_fraction: 0.3, cubic: Cubic::Paper, sig_epsilon: 1e-3 }
+        Gains { k1: [190.0, 150.0, 90.0], k2: [40.0, 150.0, 210.0], a_diag: [10.0; 3], gamma: 0.5, t_cs_fraction: 0.3, cubic: Cubic::Paper, sig_epsilon: 1e-2 }
     }
 }
 
