@@ -7,43 +7,49 @@ use nalgebra::{SMatrix, SVector};
 
 /// Solves `a x = b` by Gaussian elimination with partial pivoting.
 /// Returns `None` if `a` is singular to working precision or the result is not finite.
-pub fn solve<const N: usize>(mut a: SMatrix<f64, N, N>, mut b: SVector<f64, N>) -> Option<SVector<f64, N>> {
-    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+pub fn solve<const N: usize>(a: SMatrix<f64, N, N>, b: SVector<f64, N>) -> Option<SVector<f64, N>> {
+    // row-major copies: the elimination below then works on plain arrays
+    let mut m = [[0.0f64; N]; N];
+    let mut r = [0.0f64; N];
+    let mut scale = 0.0f64;
+    for i in 0..N {
+        for j in 0..N {
+            m[i][j] = a[(i, j)];
+            scale = scale.max(m[i][j].abs());
+        }
+        r[i] = b[i];
+    }
     if !(scale > 0.0) || !scale.is_finite() {
         return None;
     }
     for col in 0..N {
         let mut piv = col;
-        for r in col + 1..N {
-            if a[(r, col)].abs() > a[(piv, col)].abs() {
-                piv = r;
+        for row in col + 1..N {
+            if m[row][col].abs() > m[piv][col].abs() {
+                piv = row;
             }
         }
-        if !(a[(piv, col)].abs() > 1e-14 * scale) {
+        if !(m[piv][col].abs() > 1e-14 * scale) {
             return None;
         }
-        if piv != col {
-            a.swap_rows(piv, col);
-            b.swap_rows(piv, col);
-        }
-        let d = a[(col, col)];
-        for r in col + 1..N {
-            let f = a[(r, col)] / d;
-            if f != 0.0 {
-                for c in col..N {
-                    a[(r, c)] -= f * a[(col, c)];
-                }
-                b[r] -= f * b[col];
+        m.swap(piv, col);
+        r.swap(piv, col);
+        let inv = 1.0 / m[col][col];
+        for row in col + 1..N {
+            let f = m[row][col] * inv;
+            for c in col..N {
+                m[row][c] -= f * m[col][c];
             }
+            r[row] -= f * r[col];
         }
     }
     let mut x = SVector::<f64, N>::zeros();
-    for r in (0..N).rev() {
-        let mut s = b[r];
-        for c in r + 1..N {
-            s -= a[(r, c)] * x[c];
+    for i in (0..N).rev() {
+        let mut s = r[i];
+        for c in i + 1..N {
+            s -= m[i][c] * x[c];
         }
-        x[r] = s / a[(r, r)];
+        x[i] = s / m[i][i];
     }
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
