@@ -117,6 +117,17 @@ pub struct PoincareMap<'a, M, S, F, TO, TD, const NS: usize, const US: usize, co
     free: Vec<usize>,
     fixed: [f64; NS],
     spring: Option<usize>,
+}
+
+impl<'a, M, S, F, TO, TD, const NS: usize, const US: usize, const NF: usize, const UF: usize, const DS: usize, const DF: usize>
+    PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
+where
+    M: ModelParams,
+    S: Phase<NS, US, Model = M>,
+    F: Phase<NF, UF, Model = M>,
+    TO: Event<NS, NF, Model = M>,
+    TD: Event<NF, NS, Model = M>,
+{
     /// The map of `robot`, with the section fixed by its touchdown event.
     pub fn new(robot: &'a Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>) -> Self {
         let (is_fixed, fixed) = robot.section_fixed();
