@@ -24,6 +24,11 @@
 //! stabilizability (PBH: `[A − λI, B]` has full row rank for every eigenvalue `|λ| ≥ 1`).
 //! After it, the answer is verified: a finite `P`, the closed loop's spectral radius below 1.
 //! Every failure is a [`DareError`] value.
+//!
+//! The doubling iteration converges to the stabilizing solution when `(A, B)` is stabilizable
+//! and `(A, Q)` is detectable (e.g. `Q ≻ 0`). Without detectability it may converge to another
+//! solution (for `Q = 0` and an unstable `A`: `P = 0`); the closed-loop check then reports
+//! [`DareError::ClosedLoopUnstable`] rather than returning a gain that does not stabilize.
 
 use nalgebra::{Complex, DMatrix};
 

@@ -83,7 +83,7 @@ impl Parametrization {
 
     /// Whether parameter `i` is a torque (else a force).
     pub fn is_torque(&self, i: usize) -> bool {
-        i == self.dim() - 1 || i % 2 == 0
+        i == self.dim() - 1 || i.is_multiple_of(2)
     }
 
     /// The stance input `[τ1, τ2, F1]` at time `t` from the stance start.

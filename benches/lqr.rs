@@ -1,0 +1,32 @@
+//! The event-based LQR's design cost at the default gait: one linearization of the controlled
+//! Poincaré map (2 (5 + 3) + 1 = 17 full steps) and one DARE solve on its (A, B).
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use nalgebra::DMatrix;
+use stride::dare::solve_dare;
+use stride::gait::{find_biped_gait, BipedMap, SearchOptions, DEFAULT_SPEED};
+use stride::hybrid::Biped;
+use stride::lqr::{linearize, ControlledMap, FdSteps, Parametrization, DEFAULT_Q, DEFAULT_R};
+use stride::models::telescopic_biped::Params;
+
+fn bench(c: &mut Criterion) {
+    let p = Params::default();
+    let mut robot = Biped::with_params(p.clone());
+    robot.limits.min_normal_fraction = f64::NEG_INFINITY;
+    let map = BipedMap::new(&robot);
+    let g = find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).unwrap();
+    let cmap = ControlledMap { map: &map, param: Parametrization::new(1, g.step.stance_duration) };
+    let fd = FdSteps::default();
+    let lin = linearize(&cmap, &g.x, &fd).unwrap();
+    let q = DMatrix::identity(5, 5) * DEFAULT_Q;
+    let r = DMatrix::identity(3, 3) * DEFAULT_R;
+    let sol = solve_dare(&lin.a, &lin.b, &q, &r).unwrap();
+    eprintln!("DARE at the default gait: {} doubling iterations, residual {:.1e}, closed-loop spectral radius {:.4}", sol.iterations, sol.residual, sol.closed_loop_spectral_radius);
+    let mut group = c.benchmark_group("lqr");
+    group.sample_size(30);
+    group.bench_function("linearization of P(x, u) at the default gait (17 steps)", |b| b.iter(|| linearize(&cmap, black_box(&g.x), &fd).unwrap()));
+    group.finish();
+    c.bench_function("DARE solve, 5 states x 3 inputs (doubling)", |b| b.iter(|| solve_dare(black_box(&lin.a), black_box(&lin.b), &q, &r).unwrap()));
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
