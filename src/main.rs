@@ -100,6 +100,63 @@ impl CtrlArgs {
     }
 }
 
+/// Options of the LQR commands.
+#[derive(clap::Args, Clone)]
+struct LqrArgs {
+    /// Direction of the deviation: scale (along x*), axis:i, or random.
+    #[arg(long, default_value = "scale")]
+    direction: String,
+    /// Seed of --direction random.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Number of random directions.
+    #[arg(long, default_value_t = 20)]
+    samples: usize,
+    /// Gait speed, m/s (default: the default gait).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Override a parameter: name=value (repeatable).
+    #[arg(long = "param", value_parser = parse_assignment)]
+    params: Vec<(String, f64)>,
+    /// Diagonal of Q, five values (default 1 each).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    q: Vec<f64>,
+    /// Diagonal of R, one per parameter (default 1e-4 each).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    r: Vec<f64>,
+    /// Constant intervals per stance (1: constant over the stance).
+    #[arg(long, default_value_t = 1)]
+    intervals: usize,
+    /// Largest |hip torque|, N m.
+    #[arg(long)]
+    max_hip_torque: Option<f64>,
+    /// Largest |leg force|, N.
+    #[arg(long)]
+    max_leg_force: Option<f64>,
+}
+
+impl LqrArgs {
+    fn setup(&self) -> Result<(stride::lqr::LqrSetup, stride::simulate::Direction), String> {
+        let p = biped_params(&self.params)?;
+        let mut settings = stride::lqr::LqrSettings::with_intervals(5, self.intervals.max(1));
+        if self.intervals == 0 {
+            return Err("--intervals must be at least 1".into());
+        }
+        if !self.q.is_empty() {
+            settings.q = self.q.clone();
+        }
+        if !self.r.is_empty() {
+            settings.r = self.r.clone();
+        }
+        settings.limits.hip_torque = self.max_hip_torque;
+        settings.limits.leg_force = self.max_leg_force;
+        settings.validate(5)?;
+        let setup = stride::lqr::LqrSetup::new(&p, self.speed, &settings)?;
+        let direction = stride::simulate::parse_direction(&self.direction, self.seed, self.samples, setup.gait.x.len())?;
+        Ok((setup, direction))
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// M, h, G, B and energies of a phase at a state; or an event's map (e.g. --phase touchdown).
@@ -254,6 +311,34 @@ enum Command {
         /// Write the one-gain curves as CSV.
         #[arg(long)]
         csv: Option<std::path::PathBuf>,
+    },
+    /// The event-based discrete LQR of Dadashzadeh et al. (paper section 4.2), point feet.
+    Lqr {
+        /// Initial deviation: 0.004 or 0.4%.
+        #[arg(long, default_value = "0.4%", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
+        deviation: f64,
+        /// Steps to run.
+        #[arg(long, default_value_t = 20)]
+        steps: usize,
+        #[command(flatten)]
+        lqr: LqrArgs,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write the time series (with leg 1's angle and rate: the phase diagram) as CSV.
+        #[arg(long)]
+        csv: Option<std::path::PathBuf>,
+    },
+    /// The largest deviation the LQR brings back within 20 steps, beside the finite-time controller's.
+    LqrRegion {
+        #[command(flatten)]
+        lqr: LqrArgs,
+        /// Largest deviation tried.
+        #[arg(long, default_value = "20%", value_parser = stride::simulate::parse_deviation)]
+        max: f64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
     /// The generated models, their parameters, phases and events.
     Models {
@@ -572,6 +657,55 @@ fn simulate_cmd(steps: usize, speed: Option<f64>, deviation: f64, params: &[(Str
     Ok(())
 }
 
+fn lqr_cmd(a: &LqrArgs, deviation: f64, steps: usize, as_json: bool, csv: Option<&std::path::Path>) -> Result<(), String> {
+    if steps == 0 {
+        return Err("--steps must be at least 1".into());
+    }
+    let (setup, direction) = a.setup()?;
+    let plant = setup.plant();
+    let mut traj = stride::trajectory::BipedTrajectory::new(&plant.model, 3);
+    let v = stride::lqr::lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
+    if let Some(path) = csv {
+        std::fs::write(path, traj.csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    if as_json {
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        return Ok(());
+    }
+    out!("gait {:.4} m/s, deviation {:.3} % ({}), closed-loop spectral radius {:.4}", setup.gait.step.speed, deviation * 100.0, a.direction, setup.lqr.closed_loop_spectral_radius);
+    let runs: Vec<&serde_json::Value> = match v.get("runs") {
+        Some(r) => r.as_array().unwrap().iter().collect(),
+        None => vec![&v],
+    };
+    for run in runs {
+        out!("{:>5} {:>14} {}", "step", "‖x_k − x*‖", "u");
+        for st in run["steps"].as_array().into_iter().flatten() {
+            out!("{:>5} {:>14.4e} {}", st["step"].as_u64().unwrap_or(0), st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN), st["u"]);
+        }
+        if !run["failure"].is_null() {
+            out!("failure: {}", run["failure"]);
+        }
+    }
+    Ok(())
+}
+
+fn lqr_region_cmd(a: &LqrArgs, max: f64, as_json: bool) -> Result<(), String> {
+    let (setup, direction) = a.setup()?;
+    let opts = stride::lqr::RegionOptions { max_deviation: max, ..Default::default() };
+    eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
+    let v = stride::lqr::lqr_region_json(&setup, &direction, &opts);
+    if as_json {
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        return Ok(());
+    }
+    let pct = |k: &str| v[k].as_f64().map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0));
+    out!("closed-loop spectral radius {:.4}", v["closed_loop_spectral_radius"].as_f64().unwrap_or(f64::NAN));
+    out!("LQR region (back within 20 steps):                      {}", pct("region"));
+    out!("finite-time controller region:                          {}", pct("ftc_region"));
+    out!("finite-time controller, ZMP on the foot, contact kept:  {}", pct("ftc_region_feasible"));
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -596,6 +730,8 @@ fn main() -> ExitCode {
             }
             stride::experiments::tune_command(&ctrl.options(deviation, steps), coarse, fine, half_width, json, csv.as_deref()).map(|t| out!("{t}"))
         }
+        Command::Lqr { deviation, steps, lqr, json, csv } => lqr_cmd(&lqr, deviation, steps, json, csv.as_deref()),
+        Command::LqrRegion { lqr, max, json } => lqr_region_cmd(&lqr, max, json),
         Command::Models { json } => {
             models(json);
             Ok(())

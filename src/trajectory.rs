@@ -24,6 +24,8 @@ pub struct Row {
     pub points: [Vector2<f64>; 4],
     /// Total energy, J.
     pub energy: f64,
+    /// Absolute angle and rate of physical leg 1 (the run's first stance leg), rad and rad/s.
+    pub leg1: [f64; 2],
 }
 
 /// Collects [`Row`]s for the biped.
@@ -53,7 +55,8 @@ impl<'a> BipedTrajectory<'a> {
         let (a1, a2) = (pos("ankle1"), pos("ankle2"));
         let (l1, l2) = if self.swapped { (a2, a1) } else { (a1, a2) };
         let energy = stance::kinetic_energy(self.model, &q, &qd) + stance::potential_energy(self.model, &q);
-        self.rows.push(Row { t, phase: PhaseKind::Stance, q: q.iter().copied().collect(), qd: qd.iter().copied().collect(), points: [pos("hip"), l1, l2, pos("com")], energy });
+        let leg1 = if self.swapped { [q[0] + q[1], qd[0] + qd[1]] } else { [q[0], qd[0]] };
+        self.rows.push(Row { t, phase: PhaseKind::Stance, q: q.iter().copied().collect(), qd: qd.iter().copied().collect(), points: [pos("hip"), l1, l2, pos("com")], energy, leg1 });
     }
 
     fn push_flight(&mut self, t: f64, origin: f64, y: &SVector<f64, 8>) {
@@ -66,13 +69,14 @@ impl<'a> BipedTrajectory<'a> {
         let (a1, a2) = (pos("ankle1"), pos("ankle2"));
         let (l1, l2) = if self.swapped { (a2, a1) } else { (a1, a2) };
         let energy = flight::kinetic_energy(self.model, &q, &qd) + flight::potential_energy(self.model, &q);
-        self.rows.push(Row { t, phase: PhaseKind::Flight, q: q.iter().copied().collect(), qd: qd.iter().copied().collect(), points: [pos("hip"), l1, l2, pos("com")], energy });
+        let leg1 = if self.swapped { [q[0] + q[1], qd[0] + qd[1]] } else { [q[0], qd[0]] };
+        self.rows.push(Row { t, phase: PhaseKind::Flight, q: q.iter().copied().collect(), qd: qd.iter().copied().collect(), points: [pos("hip"), l1, l2, pos("com")], energy, leg1 });
     }
 
     /// The CSV text: one header line, then one line per row. Leg 1 and leg 2 are the
     /// physical legs of the run's first stance (labels in `q` follow the paper: leg 1 stands).
     pub fn csv(&self) -> String {
-        let mut s = String::from("t,phase,q1,q2,b,x_cm,y_cm,q1_dot,q2_dot,b_dot,x_cm_dot,y_cm_dot,hip_x,hip_y,foot1_x,foot1_y,foot2_x,foot2_y,com_x,com_y,energy\n");
+        let mut s = String::from("t,phase,q1,q2,b,x_cm,y_cm,q1_dot,q2_dot,b_dot,x_cm_dot,y_cm_dot,hip_x,hip_y,foot1_x,foot1_y,foot2_x,foot2_y,com_x,com_y,energy,leg1_angle,leg1_rate\n");
         for r in &self.rows {
             let (q, qd): (Vec<String>, Vec<String>) = match r.phase {
                 PhaseKind::Stance => (
@@ -86,7 +90,7 @@ impl<'a> BipedTrajectory<'a> {
             };
             let phase = if r.phase == PhaseKind::Stance { "stance" } else { "flight" };
             let pts: Vec<String> = r.points.iter().flat_map(|p| [p.x.to_string(), p.y.to_string()]).collect();
-            let _ = writeln!(s, "{},{phase},{},{},{},{}", r.t, q.join(","), qd.join(","), pts.join(","), r.energy);
+            let _ = writeln!(s, "{},{phase},{},{},{},{},{},{}", r.t, q.join(","), qd.join(","), pts.join(","), r.energy, r.leg1[0], r.leg1[1]);
         }
         s
     }

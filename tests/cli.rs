@@ -132,3 +132,18 @@ fn simulate_writes_a_time_series_and_reports_the_divergence() {
     assert_ne!(code, 0);
     assert!(err.contains("non-negative"), "{err}");
 }
+
+#[test]
+fn lqr_commands_report_their_interface_fields() {
+    let v = json(&["lqr", "--deviation", "0.1%", "--steps", "5", "--json"]);
+    for f in ["settings", "k", "steps", "failure"] {
+        assert!(v.get(f).is_some(), "missing {f}");
+    }
+    let steps = v["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 5);
+    assert!(steps[4]["touchdown_error_norm"].as_f64().unwrap() < steps[0]["touchdown_error_norm"].as_f64().unwrap());
+    assert_eq!(steps[0]["u"].as_array().unwrap().len(), 3);
+    let (code, _, err) = stride(&["lqr", "--q", "1,2"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("q needs 5 weights"), "{err}");
+}
