@@ -8,6 +8,9 @@ use nalgebra::{SMatrix, SVector};
 /// Solves `a x = b` by Gaussian elimination with partial pivoting.
 /// Returns `None` if `a` is singular to working precision or the result is not finite.
 pub fn solve<const N: usize>(a: SMatrix<f64, N, N>, b: SVector<f64, N>) -> Option<SVector<f64, N>> {
+    if N == 3 {
+        return solve3(&a, &b);
+    }
     // row-major copies: the elimination below then works on plain arrays
     let mut m = [[0.0f64; N]; N];
     let mut r = [0.0f64; N];
@@ -66,7 +69,34 @@ mod tests {
         assert!((got - x).norm() < 1e-14);
         let s = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 4.0);
         assert!(solve(s, SVector::<f64, 2>::new(1.0, 1.0)).is_none());
+        let s3 = SMatrix::<f64, 3, 3>::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 1.0, 1.0);
+        assert!(solve(s3, SVector::<f64, 3>::new(1.0, 1.0, 1.0)).is_none());
+        // 4 × 4 goes through the pivoted elimination
+        let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 4.0 } else { (i + 2 * j) as f64 * 0.1 });
+        let x4 = SVector::<f64, 4>::new(1.0, -1.0, 0.5, 2.0);
+        assert!((solve(a4, a4 * x4).unwrap() - x4).norm() < 1e-13);
     }
+}
+
+/// Cramer's rule for 3 × 3 (the impact map's hot path), with the same relative singularity test.
+fn solve3<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    let m = |i: usize, j: usize| a[(i, j)];
+    let c00 = m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1);
+    let c01 = m(1, 2) * m(2, 0) - m(1, 0) * m(2, 2);
+    let c02 = m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0);
+    let det = m(0, 0) * c00 + m(0, 1) * c01 + m(0, 2) * c02;
+    let row = |i: usize| (m(i, 0).powi(2) + m(i, 1).powi(2) + m(i, 2).powi(2)).sqrt();
+    let scale = row(0) * row(1) * row(2);
+    if !(det.abs() > 1e-13 * scale) || !scale.is_finite() {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let (b0, b1, b2) = (b[0], b[1], b[2]);
+    let mut x = SVector::<f64, N>::zeros();
+    x[0] = inv * (c00 * b0 + (m(0, 2) * m(2, 1) - m(0, 1) * m(2, 2)) * b1 + (m(0, 1) * m(1, 2) - m(0, 2) * m(1, 1)) * b2);
+    x[1] = inv * (c01 * b0 + (m(0, 0) * m(2, 2) - m(0, 2) * m(2, 0)) * b1 + (m(0, 2) * m(1, 0) - m(0, 0) * m(1, 2)) * b2);
+    x[2] = inv * (c02 * b0 + (m(0, 1) * m(2, 0) - m(0, 0) * m(2, 1)) * b1 + (m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0)) * b2);
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 /// Solves `a x = b` for a symmetric positive definite `a` by Cholesky factorization
