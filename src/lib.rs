@@ -8,6 +8,7 @@
 
 pub mod dare;
 pub mod experiments;
+pub mod figures;
 pub mod ftc;
 pub mod gait;
 pub mod hybrid;
@@ -16,6 +17,8 @@ pub mod linalg;
 pub mod lqr;
 pub mod phase;
 pub mod registry;
+pub mod report;
+pub mod reproduce;
 pub mod simulate;
 pub mod trajectory;
 

@@ -340,6 +340,15 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Everything the paper reports: figures (SVG, PNG), animations, report.md, results.json.
+    Reproduce {
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: std::path::PathBuf,
+        /// Coarser gain search and fewer steps (under 15 s).
+        #[arg(long)]
+        quick: bool,
+    },
     /// The generated models, their parameters, phases and events.
     Models {
         /// Print JSON instead of a table.
@@ -732,6 +741,8 @@ fn main() -> ExitCode {
         }
         Command::Lqr { deviation, steps, lqr, json, csv } => lqr_cmd(&lqr, deviation, steps, json, csv.as_deref()),
         Command::LqrRegion { lqr, max, json } => lqr_region_cmd(&lqr, max, json),
+        Command::Reproduce { out, quick } => stride::reproduce::reproduce(&out, quick)
+            .map(|s| out!("wrote {} files to {} in {:.1} s", s.files.len(), s.out_dir.display(), s.seconds)),
         Command::Models { json } => {
             models(json);
             Ok(())

@@ -1,0 +1,779 @@
+//! The figures of `stride reproduce`: one small function per figure, from result data to an
+//! SVG and a PNG file with the same stem.
+//!
+//! Everything is drawn as line series with plotters; text in the PNGs uses the DejaVu Sans
+//! font embedded from `assets/` (registered once, see [`init_font`]), so no system font
+//! library is needed. A [`Figure`] is a grid of [`Panel`]s, each with its own axes, labels
+//! (with units), legend and series; `NaN` points split a series into separate segments.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The embedded font (DejaVu Sans, Bitstream Vera licence: `assets/DejaVuSans-LICENSE.txt`).
+pub const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Registers the embedded font as `sans-serif` for the bitmap backend (idempotent).
+pub fn init_font() -> Result<(), String> {
+    static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "the embedded font could not be read".to_string()))
+        .clone()
+}
+
+/// Colours of the 1 %, 4 % and 8 % cases (and of further series in order).
+pub const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(120, 120, 120),
+];
+/// Grey, for references (the passive gait, foot edges).
+pub const GREY: RGBColor = RGBColor(130, 130, 130);
+
+/// One curve.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Legend text (empty: no legend entry).
+    pub label: String,
+    /// Points; a NaN coordinate breaks the curve.
+    pub points: Vec<(f64, f64)>,
+    /// Colour.
+    pub color: RGBColor,
+    /// Line width, px.
+    pub width: u32,
+}
+
+impl Series {
+    /// A curve of width 2.
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, color: RGBColor) -> Series {
+        Series {
+            label: label.into(),
+            points,
+            color,
+            width: 2,
+        }
+    }
+    /// The same with another line width.
+    pub fn width(mut self, w: u32) -> Series {
+        self.width = w;
+        self
+    }
+}
+
+/// Where a panel's legend goes.
+#[derive(Clone, Copy, Debug)]
+pub enum Legend {
+    /// The corner with the fewest data points.
+    Auto,
+    /// Upper right.
+    UpperRight,
+    /// Lower right.
+    LowerRight,
+    /// Upper left.
+    UpperLeft,
+    /// Lower left.
+    LowerLeft,
+    /// No legend.
+    None,
+}
+
+/// One set of axes.
+#[derive(Clone, Debug)]
+pub struct Panel {
+    /// Caption above the axes.
+    pub title: String,
+    /// x axis label, with unit.
+    pub x_label: String,
+    /// y axis label, with unit.
+    pub y_label: String,
+    /// The curves.
+    pub series: Vec<Series>,
+    /// y values are log10 of the data; ticks are written as powers of ten.
+    pub log_y: bool,
+    /// Legend position.
+    pub legend: Legend,
+    /// Fixed x range (otherwise from the data).
+    pub x_range: Option<(f64, f64)>,
+    /// Fixed y range (otherwise from the data).
+    pub y_range: Option<(f64, f64)>,
+}
+
+impl Panel {
+    /// A linear panel, legend upper right, ranges from the data.
+    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>, series: Vec<Series>) -> Panel {
+        Panel {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            series,
+            log_y: false,
+            legend: Legend::Auto,
+            x_range: None,
+            y_range: None,
+        }
+    }
+    /// With a legend position.
+    pub fn legend(mut self, l: Legend) -> Panel {
+        self.legend = l;
+        self
+    }
+    /// With log10 y values (the series' y must already be positive data; they are transformed here).
+    pub fn log_y(mut self) -> Panel {
+        self.log_y = true;
+        for s in &mut self.series {
+            for p in &mut s.points {
+                p.1 = if p.1 > 0.0 { p.1.log10() } else { f64::NAN };
+            }
+        }
+        self
+    }
+    /// With a fixed y range.
+    pub fn y_range(mut self, lo: f64, hi: f64) -> Panel {
+        self.y_range = Some((lo, hi));
+        self
+    }
+}
+
+/// A figure: a title and a grid of panels.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    /// Title over all panels.
+    pub title: String,
+    /// Panels, row by row.
+    pub panels: Vec<Panel>,
+    /// Panels per row.
+    pub cols: usize,
+    /// Size of one panel, px.
+    pub panel_size: (u32, u32),
+}
+
+fn range_of(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let span = hi - lo;
+    if span <= 1e-12 * lo.abs().max(hi.abs()).max(1e-300) {
+        let d = if lo.abs() > 0.0 { 0.1 * lo.abs() } else { 1.0 };
+        return (lo - d, hi + d);
+    }
+    (lo - 0.06 * span, hi + 0.06 * span)
+}
+
+fn segments(points: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+    let mut out = vec![Vec::new()];
+    for &(x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            out.last_mut().unwrap().push((x, y));
+        } else if !out.last().unwrap().is_empty() {
+            out.push(Vec::new());
+        }
+    }
+    out.retain(|s| !s.is_empty());
+    // at most ~1500 points per segment (the figures are 400-600 px wide): keep every k-th and the last
+    for s in &mut out {
+        if s.len() > 1500 {
+            let k = s.len().div_ceil(1500);
+            let last = *s.last().unwrap();
+            *s = s.iter().copied().step_by(k).collect();
+            s.push(last);
+        }
+    }
+    out
+}
+
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        format!("{v:.1e}")
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else if a >= 1.0 {
+        format!("{v:.2}").trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        let s = format!("{v:.4}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("drawing failed: {e:?}");
+    let (x0, x1) = p.x_range.unwrap_or_else(|| {
+        let r = range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)));
+        // no padding on x for time axes: keep the data's own range
+        let pad = (r.1 - r.0) * 0.06 / 1.12;
+        (r.0 + pad, r.1 - pad)
+    });
+    let (y0, y1) = p.y_range.unwrap_or_else(|| range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1))));
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", 17))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    let log = p.log_y;
+    let (xs, ys) = ((x1 - x0).abs(), (y1 - y0).abs());
+    let yfmt = move |v: &f64| {
+        if log {
+            format!("1e{:.0}", v)
+        } else if v.abs() < 1e-9 * ys {
+            "0".into()
+        } else {
+            tick(*v)
+        }
+    };
+    let xfmt = move |v: &f64| if v.abs() < 1e-9 * xs { "0".into() } else { tick(*v) };
+    chart
+        .configure_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .x_labels(6)
+        .y_labels(if log { ((y1 - y0).round() as usize + 1).clamp(2, 10) } else { 6 })
+        .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    let mut any_label = false;
+    for s in &p.series {
+        let style = ShapeStyle {
+            color: s.color.to_rgba(),
+            filled: true,
+            stroke_width: s.width,
+        };
+        for (k, seg) in segments(&s.points).into_iter().enumerate() {
+            let anno = if seg.len() == 1 {
+                chart.draw_series(seg.iter().map(|q| Circle::new(*q, 4, style.filled()))).map_err(err)?
+            } else {
+                chart.draw_series(LineSeries::new(seg, style)).map_err(err)?
+            };
+            if k == 0 && !s.label.is_empty() {
+                any_label = true;
+                let c = s.color;
+                anno.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3)));
+            }
+        }
+    }
+    let legend = match p.legend {
+        Legend::Auto => {
+            // the corner with the fewest data points
+            let count = |fx: f64, fy: f64| -> usize {
+                p.series
+                    .iter()
+                    .flat_map(|s| s.points.iter())
+                    .filter(|q| {
+                        let (u, v) = ((q.0 - x0) / (x1 - x0), (q.1 - y0) / (y1 - y0));
+                        (if fx > 0.5 { u > 0.55 } else { u < 0.45 }) && (if fy > 0.5 { v > 0.6 } else { v < 0.4 })
+                    })
+                    .count()
+            };
+            let c = [
+                (Legend::UpperRight, count(1.0, 1.0)),
+                (Legend::LowerRight, count(1.0, 0.0)),
+                (Legend::UpperLeft, count(0.0, 1.0)),
+                (Legend::LowerLeft, count(0.0, 0.0)),
+            ];
+            c.iter().min_by_key(|x| x.1).unwrap().0
+        }
+        other => other,
+    };
+    let pos = match legend {
+        Legend::Auto => SeriesLabelPosition::UpperRight,
+        Legend::UpperRight => SeriesLabelPosition::UpperRight,
+        Legend::LowerRight => SeriesLabelPosition::LowerRight,
+        Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+        Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
+        Legend::None => return Ok(()),
+    };
+    if any_label {
+        chart
+            .configure_series_labels()
+            .position(pos)
+            .label_font(("sans-serif", 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .draw()
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("drawing failed: {e:?}");
+    root.fill(&WHITE).map_err(err)?;
+    let (top, rest) = root.split_vertically(40);
+    top.draw(&Text::new(fig.title.clone(), (14, 10), ("sans-serif", 21).into_font().color(&BLACK))).map_err(err)?;
+    let rows = fig.panels.len().div_ceil(fig.cols);
+    let areas = rest.split_evenly((rows, fig.cols));
+    for (a, p) in areas.iter().zip(&fig.panels) {
+        draw_panel(a, p)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes `stem.svg` and `stem.png` under `dir`; returns both paths.
+pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String> {
+    init_font()?;
+    let rows = fig.panels.len().div_ceil(fig.cols) as u32;
+    let size = (fig.panel_size.0 * fig.cols as u32, fig.panel_size.1 * rows + 40);
+    let svg = dir.join(format!("{stem}.svg"));
+    let png = dir.join(format!("{stem}.png"));
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig).map_err(|e| format!("{}: {e}", svg.display()))?;
+    draw(BitMapBackend::new(&png, size).into_drawing_area(), fig).map_err(|e| format!("{}: {e}", png.display()))?;
+    Ok(vec![svg, png])
+}
+
+/// A one-gain-at-a-time curve: gain name, (value, foot length in m) points, and the foot
+/// length at the centre.
+#[derive(Clone, Debug)]
+pub struct GainCurve {
+    /// `k11` … `k23`.
+    pub name: String,
+    /// (gain value, required foot length in m).
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Fig. 2: required foot length against each gain around the optimum, for the exact model and
+/// under the model error, as the change from the value at the optimum (mm), one panel per gain.
+pub fn fig02_gain_curves(dir: &Path, exact: &[GainCurve], error: &[GainCurve], center: &[f64; 6], error_label: &str) -> Result<Vec<PathBuf>, String> {
+    let rel = |c: &GainCurve, j: usize| -> Vec<(f64, f64)> {
+        let at = c.points.iter().min_by(|a, b| (a.0 - center[j]).abs().total_cmp(&(b.0 - center[j]).abs())).map_or(0.0, |p| p.1);
+        c.points.iter().map(|&(x, y)| (x, if y.is_finite() { (y - at) * 1000.0 } else { f64::NAN })).collect()
+    };
+    let mut panels = Vec::new();
+    for j in 0..6 {
+        let mut series = Vec::new();
+        if let Some(c) = exact.get(j) {
+            series.push(Series::new("exact model", rel(c, j), PALETTE[0]).width(3));
+        }
+        if let Some(c) = error.get(j) {
+            series.push(Series::new(error_label, rel(c, j), PALETTE[2]));
+        }
+        let name = error.get(j).or(exact.get(j)).map_or(String::new(), |c| c.name.clone());
+        panels.push(Panel::new(
+            format!("{name} (others at the optimum)"),
+            format!("{name} (gain value, SI units)"),
+            "ΔL_foot from optimum (mm)",
+            series,
+        ));
+    }
+    save(
+        dir,
+        "fig02_gain_curves",
+        &Figure {
+            title: "Fig. 2: required foot length against each gain around the optimum (4 % deviation)".into(),
+            panels,
+            cols: 3,
+            panel_size: (440, 330),
+        },
+    )
+}
+
+/// One controlled case for Figs. 3–14: label and (t, value) series per quantity.
+#[derive(Clone, Debug)]
+pub struct CaseSeries {
+    /// e.g. "1 %".
+    pub label: String,
+    /// Time from the stance start, s.
+    pub t: Vec<f64>,
+    /// q̃ (q1, q2 in rad; b in m).
+    pub q_err: Vec<[f64; 3]>,
+    /// q̃̇.
+    pub qd_err: Vec<[f64; 3]>,
+    /// τ1, τ2 (N m), F1 (N).
+    pub u: Vec<[f64; 3]>,
+    /// ZMP relative to the ankle, m (NaN where excluded).
+    pub zmp: Vec<f64>,
+    /// Normal force, N.
+    pub normal: Vec<f64>,
+}
+
+fn case_panels(cases: &[CaseSeries], pick: impl Fn(&CaseSeries, usize) -> f64, titles: [&str; 3], ylabels: [&str; 3], idx: [usize; 3]) -> Vec<Panel> {
+    (0..3)
+        .map(|k| {
+            let series = cases
+                .iter()
+                .enumerate()
+                .map(|(c, cs)| Series::new(cs.label.clone(), (0..cs.t.len()).map(|i| (cs.t[i], pick(cs, i * 3 + idx[k]))).collect(), PALETTE[c]))
+                .collect();
+            Panel::new(titles[k], "time from touchdown (s)", ylabels[k], series)
+        })
+        .collect()
+}
+
+/// Figs. 3/7/11: position errors q̃ in the first stance, the three cases in each panel.
+pub fn fig03_position_error(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<PathBuf>, String> {
+    let panels = case_panels(
+        cases,
+        |c, i| c.q_err[i / 3][i % 3],
+        ["q1 error (stance-leg angle)", "q2 error (angle between the legs)", "b error (stance shank length)"],
+        ["q1 - q1d (rad)", "q2 - q2d (rad)", "b - bd (m)"],
+        [0, 1, 2],
+    );
+    save(
+        dir,
+        "fig03_07_11_position_error",
+        &Figure {
+            title: "Figs. 3, 7, 11: position error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(),
+            panels,
+            cols: 3,
+            panel_size: (460, 340),
+        },
+    )
+}
+
+/// Figs. 4/8/12: velocity errors.
+pub fn fig04_velocity_error(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<PathBuf>, String> {
+    let panels = case_panels(
+        cases,
+        |c, i| c.qd_err[i / 3][i % 3],
+        ["q1 velocity error", "q2 velocity error", "b velocity error"],
+        ["q1' - q1d' (rad/s)", "q2' - q2d' (rad/s)", "b' - bd' (m/s)"],
+        [0, 1, 2],
+    );
+    save(
+        dir,
+        "fig04_08_12_velocity_error",
+        &Figure {
+            title: "Figs. 4, 8, 12: velocity error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(),
+            panels,
+            cols: 3,
+            panel_size: (460, 340),
+        },
+    )
+}
+
+/// Figs. 5/9/13: the ZMP relative to the ankle, one panel per case (their scales differ
+/// by orders of magnitude), with the model's foot edges; and the normal force.
+pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<PathBuf>, String> {
+    let mut panels = Vec::new();
+    for (c, cs) in cases.iter().enumerate() {
+        let t_end = cs.t.last().copied().unwrap_or(1.0);
+        let pts: Vec<(f64, f64)> = cs.t.iter().zip(&cs.zmp).map(|(t, z)| (*t, *z)).collect();
+        let (lo, hi) = cs.zmp.iter().filter(|z| z.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| (a.0.min(*z), a.1.max(*z)));
+        let series = vec![
+            Series::new(format!("ZMP, {} (range {:.3} m)", cs.label, hi - lo), pts, PALETTE[c]),
+            Series::new(
+                format!("foot edges ±{:.3} m", foot / 2.0),
+                vec![(0.0, foot / 2.0), (t_end, foot / 2.0), (f64::NAN, f64::NAN), (0.0, -foot / 2.0), (t_end, -foot / 2.0)],
+                GREY,
+            )
+            .width(1),
+        ];
+        panels.push(Panel::new(format!("ZMP, {} deviation", cs.label), "time from touchdown (s)", "x_zmp - x_ankle (m)", series));
+    }
+    let series = cases
+        .iter()
+        .enumerate()
+        .map(|(c, cs)| Series::new(cs.label.clone(), cs.t.iter().zip(&cs.normal).map(|(t, n)| (*t, *n)).collect(), PALETTE[c]))
+        .collect();
+    panels.push(Panel::new("normal ground force (ZMP needs N >= 5 % of weight)", "time from touchdown (s)", "N (N)", series));
+    save(
+        dir,
+        "fig05_09_13_zmp",
+        &Figure {
+            title: "Figs. 5, 9, 13: ZMP during the first stance (relative to the ankle), 1 / 4 / 8 % deviation".into(),
+            panels,
+            cols: 2,
+            panel_size: (560, 340),
+        },
+    )
+}
+
+/// Figs. 6/10/14: the control inputs τ1, τ2, F1.
+pub fn fig06_inputs(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<PathBuf>, String> {
+    let panels = case_panels(
+        cases,
+        |c, i| c.u[i / 3][i % 3],
+        ["ankle torque τ1", "hip torque τ2", "leg force F1"],
+        ["τ1 (N m)", "τ2 (N m)", "F1 (N)"],
+        [0, 1, 2],
+    );
+    save(
+        dir,
+        "fig06_10_14_inputs",
+        &Figure {
+            title: "Figs. 6, 10, 14: control inputs in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(),
+            panels,
+            cols: 3,
+            panel_size: (460, 340),
+        },
+    )
+}
+
+/// Phase-diagram curves of one controller: label and (q1, q̇1) pieces.
+#[derive(Clone, Debug)]
+pub struct PhaseCurve {
+    /// e.g. "1 % (failed at step 2)".
+    pub label: String,
+    /// (q1, q̇1) with NaN between pieces.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Fig. 15: q1 against q̇1 for the LQR (point feet) beside the finite-time controller.
+pub fn fig15_phase(dir: &Path, lqr: &[PhaseCurve], ftc: &[PhaseCurve], passive: &[(f64, f64)]) -> Result<Vec<PathBuf>, String> {
+    let mk = |title: &str, curves: &[PhaseCurve]| {
+        let mut s = vec![Series::new("passive gait", passive.to_vec(), GREY).width(4)];
+        s.extend(curves.iter().enumerate().map(|(c, p)| Series::new(p.label.clone(), p.points.clone(), PALETTE[c]).width(1)));
+        Panel::new(title, "q1 (rad)", "q1' (rad/s)", s)
+    };
+    let panels = vec![mk("event-based LQR (point feet, contact not enforced)", lqr), mk("finite-time controller", ftc)];
+    save(
+        dir,
+        "fig15_phase_diagram",
+        &Figure {
+            title: "Fig. 15: phase diagram of the stance leg, 10 steps from 1 / 4 / 8 % deviation".into(),
+            panels,
+            cols: 2,
+            panel_size: (600, 440),
+        },
+    )
+}
+
+/// One gait of the family: speed, stance and flight durations, largest |multiplier|.
+#[derive(Clone, Copy, Debug)]
+pub struct FamilyPoint {
+    /// m/s.
+    pub speed: f64,
+    /// s.
+    pub stance: f64,
+    /// s.
+    pub flight: f64,
+    /// Largest modulus of the multipliers.
+    pub max_multiplier: f64,
+    /// Smallest shank length over the stance, m.
+    pub min_leg: f64,
+}
+
+/// The gait family: durations and instability against speed.
+pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> Result<Vec<PathBuf>, String> {
+    let p = |f: fn(&FamilyPoint) -> f64| fam.iter().map(|g| (g.speed, f(g))).collect::<Vec<_>>();
+    let tmax = fam.iter().map(|g| g.stance.max(g.flight)).fold(0.0, f64::max);
+    let m_hi = fam.iter().map(|g| g.max_multiplier).fold(1.0, f64::max);
+    let panels = vec![
+        Panel::new(
+            "stance and flight duration",
+            "forward speed (m/s)",
+            "duration (s)",
+            vec![
+                Series::new("stance", p(|g| g.stance), PALETTE[0]),
+                Series::new("flight", p(|g| g.flight), PALETTE[1]),
+                Series::new(format!("default gait {default_speed} m/s"), vec![(default_speed, 0.0), (default_speed, tmax)], GREY).width(1),
+            ],
+        ),
+        Panel::new(
+            "smallest stance shank length",
+            "forward speed (m/s)",
+            "min b over the stance (m)",
+            vec![
+                Series::new("min b", p(|g| g.min_leg), PALETTE[3]),
+                Series::new(format!("default gait {default_speed} m/s"), vec![(default_speed, 0.0), (default_speed, 0.5)], GREY).width(1),
+            ],
+        ),
+        Panel::new(
+            "instability: largest |multiplier|",
+            "forward speed (m/s)",
+            "max |multiplier| (dimensionless)",
+            vec![
+                Series::new("max |multiplier|", p(|g| g.max_multiplier), PALETTE[2]),
+                Series::new(format!("default gait {default_speed} m/s"), vec![(default_speed, 1.0), (default_speed, m_hi)], GREY).width(1),
+            ],
+        )
+        .log_y(),
+    ];
+    save(
+        dir,
+        "fig_gait_family",
+        &Figure {
+            title: "The passive gait family of the default robot (the paper's 10 m/s is not in it)".into(),
+            panels,
+            cols: 3,
+            panel_size: (460, 380),
+        },
+    )
+}
+
+/// The passive run from a small deviation: touchdown error per step (log) and q1 against time.
+pub fn fig_passive_divergence(dir: &Path, errors: &[(f64, f64)], q1_dev: &[(f64, f64)], q1_gait: &[(f64, f64)], label: &str, failure: &str) -> Result<Vec<PathBuf>, String> {
+    let panels = vec![
+        Panel::new(
+            format!("touchdown error, passive, {label} deviation"),
+            "step",
+            "||x_k - x*||",
+            vec![Series::new(format!("passive {failure}"), errors.to_vec(), PALETTE[2])],
+        )
+        .log_y(),
+        Panel::new(
+            "stance-leg angle q1",
+            "time (s)",
+            "q1 (rad)",
+            vec![
+                Series::new("periodic gait", q1_gait.to_vec(), GREY).width(3),
+                Series::new(format!("{label} deviation"), q1_dev.to_vec(), PALETTE[2]).width(1),
+            ],
+        ),
+    ];
+    save(
+        dir,
+        "fig_passive_divergence",
+        &Figure {
+            title: "Without control the gait is unstable: a small deviation grows step by step".into(),
+            panels,
+            cols: 2,
+            panel_size: (560, 380),
+        },
+    )
+}
+
+/// Touchdown error per step for both controllers, log scale.
+pub fn fig_touchdown_errors(dir: &Path, ftc: &[(String, Vec<(f64, f64)>)], lqr: &[(String, Vec<(f64, f64)>)]) -> Result<Vec<PathBuf>, String> {
+    let mk = |title: &str, v: &[(String, Vec<(f64, f64)>)]| {
+        Panel::new(
+            title,
+            "step (0 = start)",
+            "||x_k - x*|| (section state)",
+            v.iter().enumerate().map(|(c, (l, p))| Series::new(l.clone(), p.clone(), PALETTE[c])).collect(),
+        )
+        .log_y()
+    };
+    let mut panels = vec![mk("finite-time controller", ftc), mk("event-based LQR (point feet, contact not enforced)", lqr)];
+    let all: Vec<f64> = panels
+        .iter()
+        .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)))
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = all.iter().cloned().fold(f64::INFINITY, f64::min).floor();
+    let hi = all.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil() + 1.0;
+    if lo.is_finite() && hi.is_finite() {
+        for p in &mut panels {
+            p.y_range = Some((lo, hi));
+        }
+    }
+    save(
+        dir,
+        "fig_touchdown_errors",
+        &Figure {
+            title: "Error at each touchdown over 10 steps, both controllers, 1 / 4 / 8 % deviation".into(),
+            panels,
+            cols: 2,
+            panel_size: (560, 400),
+        },
+    )
+}
+
+/// A self-contained HTML page animating a recorded run: a stick figure with both legs (thigh
+/// and telescopic shank), the hip and thigh masses, flat feet, the ground, and the ZMP
+/// (`zmp_world_x`, one per row, NaN where there is none) as a red marker; play/pause, a time
+/// slider and a playback-speed choice. The frames are the rows resampled at 200 Hz.
+pub fn animation_html(title: &str, rows: &[crate::trajectory::Row], zmp_world_x: &[f64], p: &crate::models::telescopic_biped::Params) -> String {
+    use std::fmt::Write as _;
+    let dt = 1.0 / 200.0;
+    let (t0, t1) = (rows.first().map_or(0.0, |r| r.t), rows.last().map_or(0.0, |r| r.t));
+    let mut frames = String::from("[");
+    let mut i = 0usize;
+    let mut t = t0;
+    let r6 = |v: f64| (v * 1e4).round() / 1e4;
+    while t <= t1 + 1e-12 && !rows.is_empty() {
+        while i + 1 < rows.len() && rows[i + 1].t < t {
+            i += 1;
+        }
+        let j = (i + 1).min(rows.len() - 1);
+        let (a, b) = (&rows[i], &rows[j]);
+        let w = if b.t > a.t { ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0) } else { 0.0 };
+        let lerp = |k: usize| a.points[k] * (1.0 - w) + b.points[k] * w;
+        let (hip, f1, f2, com) = (lerp(0), lerp(1), lerp(2), lerp(3));
+        let near = if w < 0.5 { i } else { j };
+        let z = zmp_world_x.get(near).copied().unwrap_or(f64::NAN);
+        let stance = if rows[near].phase == crate::hybrid::PhaseKind::Stance {
+            if f1.y.abs() <= f2.y.abs() {
+                1
+            } else {
+                2
+            }
+        } else {
+            0
+        };
+        let zs = if z.is_finite() { format!("{}", r6(z)) } else { "null".into() };
+        let _ = write!(
+            frames,
+            "[{},{},{},{},{},{},{},{},{},{},{}],",
+            r6(t - t0),
+            r6(hip.x),
+            r6(hip.y),
+            r6(f1.x),
+            r6(f1.y),
+            r6(f2.x),
+            r6(f2.y),
+            r6(com.x),
+            r6(com.y),
+            zs,
+            stance
+        );
+        t += dt;
+    }
+    if frames.ends_with(',') {
+        frames.pop();
+    }
+    frames.push(']');
+    let title_html = title.replace('&', "&amp;").replace('<', "&lt;");
+    ANIMATION_TEMPLATE
+        .replace("__TITLE__", &title_html)
+        .replace("__FRAMES__", &frames)
+        .replace("__A__", &p.a.to_string())
+        .replace("__FOOT__", &p.foot_length.to_string())
+        .replace("__DT__", &dt.to_string())
+}
+
+const ANIMATION_TEMPLATE: &str = r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>__TITLE__</title>
+<style>body{font-family:sans-serif;margin:16px;background:#fafafa}canvas{background:#fff;border:1px solid #ccc;display:block}
+#ctl{margin:8px 0;display:flex;gap:12px;align-items:center}#t{width:520px}</style></head>
+<body><h3>__TITLE__</h3>
+<canvas id="c" width="960" height="480"></canvas>
+<div id="ctl"><button id="play">Pause</button><input id="t" type="range" min="0" max="0" value="0" step="1">
+<span id="time"></span><label>speed <select id="speed"><option value="1">1x</option><option value="0.5">0.5x</option><option value="0.25" selected>0.25x</option><option value="0.1">0.1x</option></select></label></div>
+<p style="font-size:13px;color:#555">Blue: leg 1, orange: leg 2 (thigh thick, telescopic shank thin), black: hip mass, grey: thigh masses, green cross: centre of mass,
+red triangle: the ZMP on the ground (an arrow at the edge when it lies outside the view). The stance foot is drawn on the ground; feet are __FOOT__ m long. As in the paper, the swing leg's massless shank is shortened to clear the ground where the model's fixed-length swing leg would reach below it.</p>
+<script>
+const F=__FRAMES__, A=__A__, FOOT=__FOOT__, DT=__DT__;
+const c=document.getElementById('c'), g=c.getContext('2d'), sl=document.getElementById('t'), pb=document.getElementById('play'), tt=document.getElementById('time'), sp=document.getElementById('speed');
+sl.max=F.length-1; let k=0, playing=true, last=null, acc=0;
+const S=220; // px per m
+function X(x,cx){return c.width/2+(x-cx)*S} function Y(y){return c.height-60-y*S}
+function leg(hx,hy,fx,fy,col,stance){if(!stance&&fy<0.02){const s=(hy-0.02)/(hy-fy);fx=hx+s*(fx-hx);fy=0.02;}const dx=fx-hx,dy=fy-hy,L=Math.hypot(dx,dy),ux=dx/L,uy=dy/L;
+ const kx=hx+A*ux,ky=hy+A*uy,mx=hx+A/2*ux,my=hy+A/2*uy;
+ g.strokeStyle=col;g.lineWidth=7;g.beginPath();g.moveTo(X(hx,cx),Y(hy));g.lineTo(X(kx,cx),Y(ky));g.stroke();
+ g.lineWidth=3;g.beginPath();g.moveTo(X(kx,cx),Y(ky));g.lineTo(X(fx,cx),Y(fy));g.stroke();
+ g.lineWidth=stance?5:3;g.beginPath();g.moveTo(X(fx-FOOT/2,cx),Y(fy));g.lineTo(X(fx+FOOT/2,cx),Y(fy));g.stroke();
+ g.fillStyle='#888';g.beginPath();g.arc(X(mx,cx),Y(my),8,0,7);g.fill();}
+let cx=0;
+function draw(){const f=F[k];cx=f[1];g.clearRect(0,0,c.width,c.height);
+ g.strokeStyle='#444';g.lineWidth=2;g.beginPath();g.moveTo(0,Y(0));g.lineTo(c.width,Y(0));g.stroke();
+ g.strokeStyle='#bbb';g.lineWidth=1;const x0=Math.floor(cx-3);for(let m=x0;m<cx+3;m+=0.5){g.beginPath();g.moveTo(X(m,cx),Y(0));g.lineTo(X(m,cx),Y(0)+8);g.stroke();}
+ leg(f[1],f[2],f[5],f[6],'#ff7f0e',f[10]==2); leg(f[1],f[2],f[3],f[4],'#1f77b4',f[10]==1);
+ g.fillStyle='#000';g.beginPath();g.arc(X(f[1],cx),Y(f[2]),13,0,7);g.fill();
+ g.strokeStyle='#2ca02c';g.lineWidth=2;const px=X(f[7],cx),py=Y(f[8]);g.beginPath();g.moveTo(px-7,py);g.lineTo(px+7,py);g.moveTo(px,py-7);g.lineTo(px,py+7);g.stroke();
+ if(f[9]!==null){let zx=X(f[9],cx);g.fillStyle='#d62728';const out=zx<10||zx>c.width-10;zx=Math.min(Math.max(zx,10),c.width-10);
+  g.beginPath();g.moveTo(zx,Y(0)+2);g.lineTo(zx-8,Y(0)+16);g.lineTo(zx+8,Y(0)+16);g.fill();
+  g.font='13px sans-serif';g.fillText('ZMP '+(f[9]-(f[10]==1?f[3]:f[5])).toFixed(3)+' m from the ankle'+(out?' (off view)':''),Math.min(zx,c.width-260),Y(0)+34);}
+ g.fillStyle='#000';g.font='14px sans-serif';g.fillText(f[10]?('stance, leg '+f[10]):'flight',12,22);
+ tt.textContent='t = '+f[0].toFixed(3)+' s';sl.value=k;}
+function tick(ts){if(last===null)last=ts;const d=(ts-last)/1000;last=ts;
+ if(playing){acc+=d*parseFloat(sp.value);while(acc>=DT){acc-=DT;k=(k+1)%F.length;}draw();}requestAnimationFrame(tick);}
+pb.onclick=()=>{playing=!playing;pb.textContent=playing?'Pause':'Play';};
+sl.oninput=()=>{k=parseInt(sl.value);playing=false;pb.textContent='Play';draw();};
+draw();requestAnimationFrame(tick);
+</script></body></html>
+"#;
