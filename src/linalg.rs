@@ -102,6 +102,9 @@ fn solve3<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option
 /// Solves `a x = b` for a symmetric positive definite `a` by Cholesky factorization
 /// (the mass matrix in the hot path). Returns `None` if `a` is not positive definite.
 pub fn solve_spd<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    if N == 3 {
+        return solve_spd3(a, b);
+    }
     let mut l = [[0.0f64; N]; N];
     for i in 0..N {
         for j in 0..=i {
@@ -138,6 +141,37 @@ pub fn solve_spd<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) ->
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// Unrolled Cholesky for 3 × 3 (the stance mass matrix in the hot path).
+#[inline]
+fn solve_spd3<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    let (a00, a10, a11, a20, a21, a22) = (a[(0, 0)], a[(1, 0)], a[(1, 1)], a[(2, 0)], a[(2, 1)], a[(2, 2)]);
+    if !(a00 > 0.0) {
+        return None;
+    }
+    let l00 = a00.sqrt();
+    let l10 = a10 / l00;
+    let l20 = a20 / l00;
+    let d1 = a11 - l10 * l10;
+    if !(d1 > 0.0) {
+        return None;
+    }
+    let l11 = d1.sqrt();
+    let l21 = (a21 - l20 * l10) / l11;
+    let d2 = a22 - l20 * l20 - l21 * l21;
+    if !(d2 > 0.0) {
+        return None;
+    }
+    let l22 = d2.sqrt();
+    let y0 = b[0] / l00;
+    let y1 = (b[1] - l10 * y0) / l11;
+    let y2 = (b[2] - l20 * y0 - l21 * y1) / l22;
+    let mut x = SVector::<f64, N>::zeros();
+    x[2] = y2 / l22;
+    x[1] = (y1 - l21 * x[2]) / l11;
+    x[0] = (y0 - l10 * x[1] - l20 * x[2]) / l00;
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
 #[cfg(test)]
 mod spd_tests {
     use super::*;
@@ -149,5 +183,10 @@ mod spd_tests {
         assert!((solve_spd(&a, &(a * x)).unwrap() - x).norm() < 1e-14);
         let bad = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0);
         assert!(solve_spd(&bad, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
+        let bad3 = SMatrix::<f64, 3, 3>::new(1.0, 0.0, 2.0, 0.0, 1.0, 0.0, 2.0, 0.0, 1.0);
+        assert!(solve_spd(&bad3, &SVector::<f64, 3>::new(1.0, 0.0, 0.0)).is_none());
+        let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 4.0 } else { 0.3 });
+        let x4 = SVector::<f64, 4>::new(1.0, -1.0, 0.5, 2.0);
+        assert!((solve_spd(&a4, &(a4 * x4)).unwrap() - x4).norm() < 1e-13);
     }
 }
