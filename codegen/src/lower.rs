@@ -562,6 +562,12 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             let b = lw.expr(e, &mut scope)?;
             bindings[j] = Some(b);
         }
+        // a fixed joint's variable is never used: it needs no binding
+        for (j, b) in joints.iter().zip(bindings.iter_mut()) {
+            if b.is_none() && j.kind == JointKind::Fixed {
+                *b = Some(lw.arena.int(0));
+            }
+        }
         let missing: Vec<&str> = joints.iter().zip(&bindings).filter(|(_, b)| b.is_none()).map(|(j, _)| j.name.as_str()).collect();
         if !missing.is_empty() {
             return Err(source

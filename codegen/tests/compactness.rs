@@ -59,3 +59,17 @@ fn generated_code_contains_no_raw_model_text() {
         assert!(!c.code.contains(fragment), "raw model text `{fragment}` in generated code");
     }
 }
+
+#[test]
+fn fixed_joints_need_no_binding() {
+    // a point-mass torso on a fixed link above the hip, bound in no phase
+    let text = BIPED.replace(
+        "# Point masses, on links, at offsets in the link's frame.",
+        "[[links]]\nname = \"torso\"\nparent = \"pelvis\"\njoint = { name = \"torso_mount\", kind = \"fixed\", at = [0, 0.4], angle = 0.3 }\n\n[[masses]]\nname = \"torso_mass\"\nlink = \"torso\"\nat = [0.1, 0]\nmass = 8\n\n# Point masses, on links, at offsets in the link's frame.",
+    );
+    assert_ne!(text, BIPED);
+    let c = stride_codegen::compile("model/torso.toml", &text).unwrap_or_else(|d| panic!("{d}"));
+    assert!(c.code.contains("torso_mass"));
+    // the constant angle reaches the code as a hoisted coefficient, not as model text
+    assert!(!c.code.contains("torso_mount"));
+}
