@@ -1,5 +1,8 @@
 //! Generates the closed-form dynamics of every model in `model/` (see `codegen/`).
 fn main() {
     let out = std::env::var("OUT_DIR").expect("cargo sets OUT_DIR");
-    stride_codegen::Config::new().models("model").out_dir(out).generate_or_exit();
+    stride_codegen::Config::new()
+        .models("model")
+        .out_dir(out)
+        .generate_or_exit();
 }

@@ -4,14 +4,29 @@ use stride::experiments::{FtcOptions, Setup};
 use stride::simulate::deviate_along;
 
 fn bench(c: &mut Criterion) {
-    let o = FtcOptions { deviation: 0.04, direction: "scale".into(), seed: 1, samples: 1, steps: 1, gamma: 0.5, t_cs: 0.3, cubic: "paper".into(), zmp_min_normal: 0.05, ..Default::default() };
+    let o = FtcOptions {
+        deviation: 0.04,
+        direction: "scale".into(),
+        seed: 1,
+        samples: 1,
+        steps: 1,
+        gamma: 0.5,
+        t_cs: 0.3,
+        cubic: "paper".into(),
+        zmp_min_normal: 0.05,
+        ..Default::default()
+    };
     let s = Setup::from_options(&o).unwrap();
     let plant = s.plant();
     let x4 = deviate_along(&s.gait.x, 0.04);
     let mut g = c.benchmark_group("controlled step");
     g.sample_size(20);
-    g.bench_function("from 4 %, with the 1000-sample ZMP analysis", |b| b.iter(|| s.run(&plant, black_box(&x4), 1)));
-    g.bench_function("on the gait, with the 1000-sample ZMP analysis", |b| b.iter(|| s.run(&plant, black_box(&s.gait.x), 1)));
+    g.bench_function("from 4 %, with the 1000-sample ZMP analysis", |b| {
+        b.iter(|| s.run(&plant, black_box(&x4), 1))
+    });
+    g.bench_function("on the gait, with the 1000-sample ZMP analysis", |b| {
+        b.iter(|| s.run(&plant, black_box(&s.gait.x), 1))
+    });
     g.finish();
 }
 

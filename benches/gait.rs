@@ -10,15 +10,27 @@ fn bench(c: &mut Criterion) {
     robot.limits.min_normal_fraction = f64::NEG_INFINITY;
     let map = BipedMap::new(&robot);
     let g = find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).unwrap();
-    eprintln!("rhs evaluations per passive step at the default gait (rtol 1e-10): {}", g.step.rhs_evals);
+    eprintln!(
+        "rhs evaluations per passive step at the default gait (rtol 1e-10): {}",
+        g.step.rhs_evals
+    );
     let x = g.x.clone();
-    c.bench_function("passive step at the default gait (rtol 1e-10)", |b| b.iter(|| map.apply(black_box(&x)).unwrap()));
-    c.bench_function("Poincaré Jacobian (central differences, 11 steps)", |b| b.iter(|| map.jacobian(black_box(&x), 1e-6).unwrap()));
+    c.bench_function("passive step at the default gait (rtol 1e-10)", |b| {
+        b.iter(|| map.apply(black_box(&x)).unwrap())
+    });
+    c.bench_function("Poincaré Jacobian (central differences, 11 steps)", |b| {
+        b.iter(|| map.jacobian(black_box(&x), 1e-6).unwrap())
+    });
     // a guess 1 % off the fixed point
     let guess: Vec<f64> = x.iter().map(|v| v * 1.01).collect();
     let mut group = c.benchmark_group("gait search");
     group.sample_size(20);
-    group.bench_function("LM from a 1 % guess, with multipliers", |b| b.iter(|| map.find_gait(DEFAULT_SPEED, black_box(&guess), &SearchOptions::default()).unwrap()));
+    group.bench_function("LM from a 1 % guess, with multipliers", |b| {
+        b.iter(|| {
+            map.find_gait(DEFAULT_SPEED, black_box(&guess), &SearchOptions::default())
+                .unwrap()
+        })
+    });
     group.finish();
 }
 

@@ -14,7 +14,10 @@ fn bench(c: &mut Criterion) {
     robot.limits.min_normal_fraction = f64::NEG_INFINITY;
     let map = BipedMap::new(&robot);
     let g = find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).unwrap();
-    let cmap = ControlledMap { map: &map, param: Parametrization::new(1, g.step.stance_duration) };
+    let cmap = ControlledMap {
+        map: &map,
+        param: Parametrization::new(1, g.step.stance_duration),
+    };
     let fd = FdSteps::default();
     let lin = linearize(&cmap, &g.x, &fd).unwrap();
     let q = DMatrix::identity(5, 5) * DEFAULT_Q;
@@ -23,9 +26,14 @@ fn bench(c: &mut Criterion) {
     eprintln!("DARE at the default gait: {} doubling iterations, residual {:.1e}, closed-loop spectral radius {:.4}", sol.iterations, sol.residual, sol.closed_loop_spectral_radius);
     let mut group = c.benchmark_group("lqr");
     group.sample_size(30);
-    group.bench_function("linearization of P(x, u) at the default gait (17 steps)", |b| b.iter(|| linearize(&cmap, black_box(&g.x), &fd).unwrap()));
+    group.bench_function(
+        "linearization of P(x, u) at the default gait (17 steps)",
+        |b| b.iter(|| linearize(&cmap, black_box(&g.x), &fd).unwrap()),
+    );
     group.finish();
-    c.bench_function("DARE solve, 5 states x 3 inputs (doubling)", |b| b.iter(|| solve_dare(black_box(&lin.a), black_box(&lin.b), &q, &r).unwrap()));
+    c.bench_function("DARE solve, 5 states x 3 inputs (doubling)", |b| {
+        b.iter(|| solve_dare(black_box(&lin.a), black_box(&lin.b), &q, &r).unwrap())
+    });
 }
 
 criterion_group!(benches, bench);

@@ -126,7 +126,12 @@ pub struct DareOptions {
 impl Default for DareOptions {
     /// tol 1e-14, 80 iterations, PBH tolerance 1e-10, modes with |λ| ≥ 1 − 1e-9 tested.
     fn default() -> DareOptions {
-        DareOptions { tol: 1e-14, max_iterations: 80, stabilizability_tol: 1e-10, unit_margin: 1e-9 }
+        DareOptions {
+            tol: 1e-14,
+            max_iterations: 80,
+            stabilizability_tol: 1e-10,
+            unit_margin: 1e-9,
+        }
     }
 }
 
@@ -149,7 +154,12 @@ pub struct DareSolution {
 
 /// Eigenvalues of a square matrix (re, im), largest modulus first.
 pub fn eigenvalues(m: &DMatrix<f64>) -> Vec<(f64, f64)> {
-    let mut ev: Vec<(f64, f64)> = m.clone().complex_eigenvalues().iter().map(|c| (c.re, c.im)).collect();
+    let mut ev: Vec<(f64, f64)> = m
+        .clone()
+        .complex_eigenvalues()
+        .iter()
+        .map(|c| (c.re, c.im))
+        .collect();
     ev.sort_by(|a, b| b.0.hypot(b.1).total_cmp(&a.0.hypot(a.1)));
     ev
 }
@@ -168,19 +178,28 @@ pub fn pbh_margin(a: &DMatrix<f64>, b: &DMatrix<f64>, lambda: (f64, f64)) -> f64
     let mut c = DMatrix::<Complex<f64>>::zeros(n, n + m);
     for i in 0..n {
         for j in 0..n {
-            c[(i, j)] = Complex::new(a[(i, j)], 0.0) - if i == j { lam } else { Complex::new(0.0, 0.0) };
+            c[(i, j)] =
+                Complex::new(a[(i, j)], 0.0) - if i == j { lam } else { Complex::new(0.0, 0.0) };
         }
         for j in 0..m {
             c[(i, n + j)] = Complex::new(b[(i, j)], 0.0);
         }
     }
-    let scale = (a.norm_squared() + b.norm_squared()).sqrt().max(f64::MIN_POSITIVE);
+    let scale = (a.norm_squared() + b.norm_squared())
+        .sqrt()
+        .max(f64::MIN_POSITIVE);
     let sv = c.svd(false, false).singular_values;
     sv.iter().copied().fold(f64::INFINITY, f64::min) / scale
 }
 
 /// The residual matrix `Aᵀ P A − P − Aᵀ P B (R + Bᵀ P B)⁻¹ Bᵀ P A + Q` (`None` if `R + BᵀPB` is singular).
-pub fn residual_matrix(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, p: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+pub fn residual_matrix(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    p: &DMatrix<f64>,
+) -> Option<DMatrix<f64>> {
     let s = r + b.transpose() * p * b;
     let bpa = b.transpose() * p * a;
     let k = s.lu().solve(&bpa)?;
@@ -192,11 +211,22 @@ fn symmetrize(m: &mut DMatrix<f64>) {
     *m = t;
 }
 
-fn check_inputs(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<(), DareError> {
+fn check_inputs(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<(), DareError> {
     let (n, m) = (a.nrows(), b.ncols());
     let dim = |message: String| Err(DareError::Dimensions { message });
     if n == 0 || m == 0 {
-        return dim(format!("need n, m ≥ 1, got A {}×{}, B {}×{}", a.nrows(), a.ncols(), b.nrows(), b.ncols()));
+        return dim(format!(
+            "need n, m ≥ 1, got A {}×{}, B {}×{}",
+            a.nrows(),
+            a.ncols(),
+            b.nrows(),
+            b.ncols()
+        ));
     }
     if a.ncols() != n {
         return dim(format!("A must be square, got {}×{}", a.nrows(), a.ncols()));
@@ -205,35 +235,62 @@ fn check_inputs(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatri
         return dim(format!("B must have {n} rows, got {}", b.nrows()));
     }
     if q.shape() != (n, n) {
-        return dim(format!("Q must be {n}×{n}, got {}×{}", q.nrows(), q.ncols()));
+        return dim(format!(
+            "Q must be {n}×{n}, got {}×{}",
+            q.nrows(),
+            q.ncols()
+        ));
     }
     if r.shape() != (m, m) {
-        return dim(format!("R must be {m}×{m}, got {}×{}", r.nrows(), r.ncols()));
+        return dim(format!(
+            "R must be {m}×{m}, got {}×{}",
+            r.nrows(),
+            r.ncols()
+        ));
     }
     for (name, mat) in [("A", a), ("B", b), ("Q", q), ("R", r)] {
         if mat.iter().any(|v| !v.is_finite()) {
             return Err(DareError::NonFiniteInput { matrix: name });
         }
     }
-    let sym_err = |x: &DMatrix<f64>| (x - x.transpose()).norm() > 1e-12 * x.norm().max(f64::MIN_POSITIVE);
+    let sym_err =
+        |x: &DMatrix<f64>| (x - x.transpose()).norm() > 1e-12 * x.norm().max(f64::MIN_POSITIVE);
     if sym_err(r) || r.clone().cholesky().is_none() {
         return Err(DareError::RNotPositiveDefinite);
     }
     let qs = (q + q.transpose()) * 0.5;
-    let min_eig = qs.clone().symmetric_eigenvalues().iter().copied().fold(f64::INFINITY, f64::min);
+    let min_eig = qs
+        .clone()
+        .symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
     if sym_err(q) || min_eig < -1e-12 * q.norm().max(1.0) {
-        return Err(DareError::QNotPositiveSemidefinite { min_eigenvalue: min_eig });
+        return Err(DareError::QNotPositiveSemidefinite {
+            min_eigenvalue: min_eig,
+        });
     }
     Ok(())
 }
 
 /// Solves the DARE with the default options.
-pub fn solve_dare(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DareSolution, DareError> {
+pub fn solve_dare(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<DareSolution, DareError> {
     solve_dare_with(a, b, q, r, &DareOptions::default())
 }
 
 /// Solves the DARE for its stabilizing solution by the doubling algorithm (module docs).
-pub fn solve_dare_with(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, opts: &DareOptions) -> Result<DareSolution, DareError> {
+pub fn solve_dare_with(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    opts: &DareOptions,
+) -> Result<DareSolution, DareError> {
     check_inputs(a, b, q, r)?;
     let n = a.nrows();
     // stabilizability: every mode on or outside the unit circle must be reachable from B
@@ -258,15 +315,24 @@ pub fn solve_dare_with(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: 
         let w = &id + &gk * &hk;
         let lu = w.lu();
         let (Some(x1), Some(x2)) = (lu.solve(&ak), lu.solve(&gk)) else {
-            return Err(DareError::Breakdown { iteration: iterations });
+            return Err(DareError::Breakdown {
+                iteration: iterations,
+            });
         };
         let a_next = &ak * &x1;
         let mut g_next = &gk + &ak * x2 * ak.transpose();
         let mut h_next = &hk + ak.transpose() * &hk * &x1;
         symmetrize(&mut g_next);
         symmetrize(&mut h_next);
-        if a_next.iter().chain(g_next.iter()).chain(h_next.iter()).any(|v| !v.is_finite()) {
-            return Err(DareError::Breakdown { iteration: iterations });
+        if a_next
+            .iter()
+            .chain(g_next.iter())
+            .chain(h_next.iter())
+            .any(|v| !v.is_finite())
+        {
+            return Err(DareError::Breakdown {
+                iteration: iterations,
+            });
         }
         let hn = h_next.norm();
         change = (&h_next - &hk).norm() / hn.max(f64::MIN_POSITIVE);
@@ -282,19 +348,39 @@ pub fn solve_dare_with(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: 
     }
     let p = hk;
     let s = r + b.transpose() * &p * b;
-    let k = s.lu().solve(&(b.transpose() * &p * a)).ok_or(DareError::Breakdown { iteration: iterations })?;
+    let k = s
+        .lu()
+        .solve(&(b.transpose() * &p * a))
+        .ok_or(DareError::Breakdown {
+            iteration: iterations,
+        })?;
     if k.iter().any(|v| !v.is_finite()) {
-        return Err(DareError::Breakdown { iteration: iterations });
+        return Err(DareError::Breakdown {
+            iteration: iterations,
+        });
     }
     let closed = a - b * &k;
     let closed_loop_eigenvalues = eigenvalues(&closed);
-    let rho = closed_loop_eigenvalues.first().map_or(0.0, |(re, im)| re.hypot(*im));
+    let rho = closed_loop_eigenvalues
+        .first()
+        .map_or(0.0, |(re, im)| re.hypot(*im));
     if !(rho < 1.0) {
-        return Err(DareError::ClosedLoopUnstable { spectral_radius: rho });
+        return Err(DareError::ClosedLoopUnstable {
+            spectral_radius: rho,
+        });
     }
-    let res = residual_matrix(a, b, q, r, &p).ok_or(DareError::Breakdown { iteration: iterations })?;
+    let res = residual_matrix(a, b, q, r, &p).ok_or(DareError::Breakdown {
+        iteration: iterations,
+    })?;
     let residual = res.norm() / p.norm().max(f64::MIN_POSITIVE);
-    Ok(DareSolution { p, k, closed_loop_eigenvalues, closed_loop_spectral_radius: rho, residual, iterations })
+    Ok(DareSolution {
+        p,
+        k,
+        closed_loop_eigenvalues,
+        closed_loop_spectral_radius: rho,
+        residual,
+        iterations,
+    })
 }
 
 #[cfg(test)]
@@ -315,11 +401,23 @@ mod tests {
         let a = DMatrix::<f64>::identity(2, 2);
         let b = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
         let q = DMatrix::<f64>::identity(2, 2);
-        assert!(matches!(solve_dare(&a, &b, &q, &DMatrix::from_element(1, 1, -1.0)), Err(DareError::RNotPositiveDefinite)));
-        assert!(matches!(solve_dare(&a, &b, &(-&q), &DMatrix::identity(1, 1)), Err(DareError::QNotPositiveSemidefinite { .. })));
-        assert!(matches!(solve_dare(&a, &b, &DMatrix::identity(3, 3), &DMatrix::identity(1, 1)), Err(DareError::Dimensions { .. })));
+        assert!(matches!(
+            solve_dare(&a, &b, &q, &DMatrix::from_element(1, 1, -1.0)),
+            Err(DareError::RNotPositiveDefinite)
+        ));
+        assert!(matches!(
+            solve_dare(&a, &b, &(-&q), &DMatrix::identity(1, 1)),
+            Err(DareError::QNotPositiveSemidefinite { .. })
+        ));
+        assert!(matches!(
+            solve_dare(&a, &b, &DMatrix::identity(3, 3), &DMatrix::identity(1, 1)),
+            Err(DareError::Dimensions { .. })
+        ));
         let mut an = a.clone();
         an[(0, 1)] = f64::NAN;
-        assert!(matches!(solve_dare(&an, &b, &q, &DMatrix::identity(1, 1)), Err(DareError::NonFiniteInput { matrix: "A" })));
+        assert!(matches!(
+            solve_dare(&an, &b, &q, &DMatrix::identity(1, 1)),
+            Err(DareError::NonFiniteInput { matrix: "A" })
+        ));
     }
 }

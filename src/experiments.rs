@@ -1,7 +1,9 @@
 //! The paper's experiments with the finite-time controller (section 4.1): set-up from
 //! command-line options, runs, and their JSON / table / CSV output.
 
-use crate::ftc::{run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference, ZmpSettings};
+use crate::ftc::{
+    run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference, ZmpSettings,
+};
 use crate::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, DEFAULT_SPEED};
 use crate::hybrid::Biped;
 use crate::models::telescopic_biped::{Model, Params};
@@ -54,7 +56,10 @@ fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, Str
     let mut p = base.clone();
     for (n, v) in overrides {
         if !p.set(n, *v) {
-            return Err(format!("unknown parameter `{n}` (the model has: {})", Params::NAMES.join(", ")));
+            return Err(format!(
+                "unknown parameter `{n}` (the model has: {})",
+                Params::NAMES.join(", ")
+            ));
         }
     }
     Ok(p)
@@ -101,7 +106,11 @@ impl Setup {
                 gains.k1 = [o.gains[0], o.gains[1], o.gains[2]];
                 gains.k2 = [o.gains[3], o.gains[4], o.gains[5]];
             }
-            n => return Err(format!("--gains takes six values k11,k12,k13,k21,k22,k23, got {n}")),
+            n => {
+                return Err(format!(
+                    "--gains takes six values k11,k12,k13,k21,k22,k23, got {n}"
+                ))
+            }
         }
         match o.a_diag.len() {
             0 => {}
@@ -116,12 +125,20 @@ impl Setup {
             other => return Err(format!("--cubic is paper or zero-slope, got `{other}`")),
         };
         if !(o.zmp_min_normal.is_finite() && (0.0..1.0).contains(&o.zmp_min_normal)) {
-            return Err(format!("--zmp-min-normal is a fraction of the weight in [0, 1), got {}", o.zmp_min_normal));
+            return Err(format!(
+                "--zmp-min-normal is a fraction of the weight in [0, 1), got {}",
+                o.zmp_min_normal
+            ));
         }
         let push = match o.push.len() {
             0 => None,
             3 | 4 => {
-                let p = Push { force: o.push[0], start: o.push[1], duration: o.push[2], step: o.push.get(3).map_or(1, |s| *s as usize) };
+                let p = Push {
+                    force: o.push[0],
+                    start: o.push[1],
+                    duration: o.push[2],
+                    step: o.push.get(3).map_or(1, |s| *s as usize),
+                };
                 if !(p.start >= 0.0 && p.duration > 0.0 && p.step >= 1 && p.force.is_finite()) {
                     return Err("--push is force,start,duration[,step] with start >= 0, duration > 0, step >= 1".into());
                 }
@@ -132,7 +149,10 @@ impl Setup {
         let kick = match o.kick.len() {
             0 => None,
             1 | 2 => {
-                let k = Kick { dv: o.kick[0], step: o.kick.get(1).map_or(1, |s| *s as usize) };
+                let k = Kick {
+                    dv: o.kick[0],
+                    step: o.kick.get(1).map_or(1, |s| *s as usize),
+                };
                 if !(k.dv.is_finite() && k.step >= 1) {
                     return Err("--kick is dv[,step] with step >= 1".into());
                 }
@@ -147,13 +167,40 @@ impl Setup {
         let mut search = Biped::with_params(controller_params.clone());
         search.limits.min_normal_fraction = f64::NEG_INFINITY;
         let map = BipedMap::new(&search);
-        let gait = find_biped_gait(&map, speed, controller_params.a + controller_params.b0, &SearchOptions::default()).map_err(|e| e.to_string())?;
+        let gait = find_biped_gait(
+            &map,
+            speed,
+            controller_params.a + controller_params.b0,
+            &SearchOptions::default(),
+        )
+        .map_err(|e| e.to_string())?;
         gains.validate(gait.step.stance_duration)?;
         let model = Model::new(controller_params.clone());
         let (q, qd) = map.state(&gait.x);
-        let reference = Reference::passive(&model, q, qd, gait.step.stance_duration, 3.0 * gait.step.stance_duration, &search.tol)?;
+        let reference = Reference::passive(
+            &model,
+            q,
+            qd,
+            gait.step.stance_duration,
+            3.0 * gait.step.stance_duration,
+            &search.tol,
+        )?;
         let direction = parse_direction(&o.direction, o.seed, o.samples, gait.x.len())?;
-        Ok(Setup { controller_params, plant_params, gait, reference, gains, disturbance: Disturbance { push, kick }, zmp: ZmpSettings { min_normal_fraction: o.zmp_min_normal, samples: o.zmp_samples.unwrap_or(1000).max(10), ..Default::default() }, direction, foot })
+        Ok(Setup {
+            controller_params,
+            plant_params,
+            gait,
+            reference,
+            gains,
+            disturbance: Disturbance { push, kick },
+            zmp: ZmpSettings {
+                min_normal_fraction: o.zmp_min_normal,
+                samples: o.zmp_samples.unwrap_or(1000).max(10),
+                ..Default::default()
+            },
+            direction,
+            foot,
+        })
     }
 
     /// The simulated robot (contact feasibility is reported, not enforced).
@@ -169,10 +216,26 @@ impl Setup {
     }
 
     /// Runs from one start with other gains.
-    pub fn run_with(&self, plant: &Biped, x0: &[f64], steps: usize, gains: &Gains) -> ControlledRun {
+    pub fn run_with(
+        &self,
+        plant: &Biped,
+        x0: &[f64],
+        steps: usize,
+        gains: &Gains,
+    ) -> ControlledRun {
         let map = BipedMap::new(plant);
         let model = Model::new(self.controller_params.clone());
-        run_controlled(&map, &model, &self.reference, gains, &self.zmp, &self.disturbance, x0, &self.gait.x, steps)
+        run_controlled(
+            &map,
+            &model,
+            &self.reference,
+            gains,
+            &self.zmp,
+            &self.disturbance,
+            x0,
+            &self.gait.x,
+            steps,
+        )
     }
 
     /// The JSON `settings` echo.
@@ -197,14 +260,19 @@ impl Setup {
 pub fn run_json(setup: &Setup, run: &ControlledRun) -> serde_json::Value {
     let half = setup.foot / 2.0;
     let mut steps = Vec::new();
-    let mut failure = run.failure.as_ref().map(|f| serde_json::to_value(f).unwrap());
+    let mut failure = run
+        .failure
+        .as_ref()
+        .map(|f| serde_json::to_value(f).unwrap());
     for s in &run.steps {
         let left = s.zmp_min < -half || s.zmp_max > half;
         let mut v = serde_json::to_value(s).unwrap();
         v["zmp_left_foot"] = json!(left);
         steps.push(v);
         if left {
-            failure = Some(json!({"kind": "zmp_left_foot", "step": s.step, "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot": setup.foot}));
+            failure = Some(
+                json!({"kind": "zmp_left_foot", "step": s.step, "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot": setup.foot}),
+            );
             break;
         }
     }
@@ -221,11 +289,18 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// `stride ftc`: the output text (JSON or a table), or a message for the user.
-pub fn ftc_command(o: &FtcOptions, as_json: bool, csv: Option<&std::path::Path>) -> Result<String, String> {
+pub fn ftc_command(
+    o: &FtcOptions,
+    as_json: bool,
+    csv: Option<&std::path::Path>,
+) -> Result<String, String> {
     let setup = Setup::from_options(o)?;
     let plant = setup.plant();
     let starts = deviated_starts(&setup.gait.x, o.deviation, &setup.direction);
-    let runs: Vec<ControlledRun> = starts.iter().map(|x0| setup.run(&plant, x0, o.steps)).collect();
+    let runs: Vec<ControlledRun> = starts
+        .iter()
+        .map(|x0| setup.run(&plant, x0, o.steps))
+        .collect();
     if let Some(path) = csv {
         let mut s = String::from("run,step,t,q1_err,q2_err,b_err,q1_dot_err,q2_dot_err,b_dot_err,tau1,tau2,f1,normal,tangential,zmp\n");
         for (r, run) in runs.iter().enumerate() {
@@ -233,8 +308,24 @@ pub fn ftc_command(o: &FtcOptions, as_json: bool, csv: Option<&std::path::Path>)
                 let _ = writeln!(
                     s,
                     "{r},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                    x.step, x.t, x.q_err[0], x.q_err[1], x.q_err[2], x.qd_err[0], x.qd_err[1], x.qd_err[2], x.u[0], x.u[1], x.u[2], x.normal, x.tangential,
-                    if x.zmp.is_nan() { String::new() } else { x.zmp.to_string() }
+                    x.step,
+                    x.t,
+                    x.q_err[0],
+                    x.q_err[1],
+                    x.q_err[2],
+                    x.qd_err[0],
+                    x.qd_err[1],
+                    x.qd_err[2],
+                    x.u[0],
+                    x.u[1],
+                    x.u[2],
+                    x.normal,
+                    x.tangential,
+                    if x.zmp.is_nan() {
+                        String::new()
+                    } else {
+                        x.zmp.to_string()
+                    }
                 );
             }
         }
@@ -243,9 +334,16 @@ pub fn ftc_command(o: &FtcOptions, as_json: bool, csv: Option<&std::path::Path>)
     let settings = setup.settings(o.deviation, &o.plant_params);
     let runs_json: Vec<serde_json::Value> = runs.iter().map(|r| run_json(&setup, r)).collect();
     if as_json {
-        let mut v = if runs_json.len() == 1 { runs_json[0].clone() } else { json!({"runs": runs_json}) };
+        let mut v = if runs_json.len() == 1 {
+            runs_json[0].clone()
+        } else {
+            json!({"runs": runs_json})
+        };
         if runs.len() > 1 {
-            let first_foot: Vec<f64> = runs.iter().filter_map(|r| r.steps.first().map(|s| s.foot_length)).collect();
+            let first_foot: Vec<f64> = runs
+                .iter()
+                .filter_map(|r| r.steps.first().map(|s| s.foot_length))
+                .collect();
             v["summary"] = json!({
                 "samples": runs.len(),
                 "worst_foot_length": first_foot.iter().cloned().fold(f64::NAN, f64::max),
@@ -263,7 +361,22 @@ pub fn ftc_command(o: &FtcOptions, as_json: bool, csv: Option<&std::path::Path>)
         if runs_json.len() > 1 {
             let _ = writeln!(s, "run {r}:");
         }
-        let _ = writeln!(s, "{:>4} {:>5} {:>10} {:>9} {:>9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>10}", "step", "conv", "e(T_cs)", "zmp_min", "zmp_max", "L_foot", "feas", "min N", "|tau1|", "|tau2|", "|F1|", "e(td)");
+        let _ = writeln!(
+            s,
+            "{:>4} {:>5} {:>10} {:>9} {:>9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>10}",
+            "step",
+            "conv",
+            "e(T_cs)",
+            "zmp_min",
+            "zmp_max",
+            "L_foot",
+            "feas",
+            "min N",
+            "|tau1|",
+            "|tau2|",
+            "|F1|",
+            "e(td)"
+        );
         for st in run["steps"].as_array().unwrap() {
             let f = |k: &str| st[k].as_f64().unwrap_or(f64::NAN);
             let _ = writeln!(s, "{:>4} {:>5} {:>10.2e} {:>9.4} {:>9.4} {:>8.4} {:>6} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.2e}", st["step"].as_u64().unwrap_or(0), st["converged"].as_bool().unwrap_or(false), f("position_error_at_t_cs"), f("zmp_min"), f("zmp_max"), f("foot_length"), st["contact_feasible"].as_bool().unwrap_or(false), f("min_normal_force"), f("max_abs_tau1"), f("max_abs_tau2"), f("max_abs_f1"), f("touchdown_error_norm"));
@@ -333,24 +446,41 @@ pub fn natural_spline(x: &[f64], y: &[f64], t: f64) -> f64 {
     }
     let i = x.partition_point(|v| *v <= t).clamp(1, n - 1) - 1;
     let (hi, u, w) = (h[i], x[i + 1] - t, t - x[i]);
-    m2[i] * u.powi(3) / (6.0 * hi) + m2[i + 1] * w.powi(3) / (6.0 * hi) + (y[i] / hi - m2[i] * hi / 6.0) * u + (y[i + 1] / hi - m2[i + 1] * hi / 6.0) * w
+    m2[i] * u.powi(3) / (6.0 * hi)
+        + m2[i + 1] * w.powi(3) / (6.0 * hi)
+        + (y[i] / hi - m2[i] * hi / 6.0) * u
+        + (y[i + 1] / hi - m2[i + 1] * hi / 6.0) * w
 }
 
 /// Sweeps the deviation from 0 to `max` in steps of `step`, then refines both thresholds by
 /// bisection on the simulation itself to `resolution` (absolute, as a fraction).
-pub fn threshold(setup: &Setup, foot: f64, steps: usize, max: f64, step: f64, resolution: f64, mut progress: impl FnMut(usize)) -> Threshold {
+pub fn threshold(
+    setup: &Setup,
+    foot: f64,
+    steps: usize,
+    max: f64,
+    step: f64,
+    resolution: f64,
+    mut progress: impl FnMut(usize),
+) -> Threshold {
     let plant = setup.plant();
     let mut runs = 0usize;
     let mut eval = |p: f64| -> SweepRow {
         runs += 1;
         progress(runs);
         let starts = deviated_starts(&setup.gait.x, p, &setup.direction);
-        let mut worst = SweepRow { deviation: p, foot_length: 0.0, contact_feasible: true };
+        let mut worst = SweepRow {
+            deviation: p,
+            foot_length: 0.0,
+            contact_feasible: true,
+        };
         for x0 in &starts {
             let run = setup.run(&plant, x0, steps);
             let failed = run.failure.is_some() || run.steps.len() < steps;
             let l = run.steps.iter().map(|s| s.foot_length).fold(0.0, f64::max);
-            worst.foot_length = worst.foot_length.max(if failed { f64::INFINITY } else { l });
+            worst.foot_length = worst
+                .foot_length
+                .max(if failed { f64::INFINITY } else { l });
             worst.contact_feasible &= !failed && run.steps.iter().all(|s| s.contact_feasible);
         }
         worst
@@ -380,8 +510,14 @@ pub fn threshold(setup: &Setup, foot: f64, steps: usize, max: f64, step: f64, re
         }
     };
     let refine = |good: &dyn Fn(&SweepRow) -> bool, eval: &mut dyn FnMut(f64) -> SweepRow| -> f64 {
-        let Some(j) = sweep.iter().position(|r| !good(r)) else { return max };
-        let (mut lo, mut hi) = if j == 0 { (0.0, 0.0) } else { (xs[j - 1], xs[j]) };
+        let Some(j) = sweep.iter().position(|r| !good(r)) else {
+            return max;
+        };
+        let (mut lo, mut hi) = if j == 0 {
+            (0.0, 0.0)
+        } else {
+            (xs[j - 1], xs[j])
+        };
         if j == 0 {
             // even zero deviation fails: nothing to refine
             return 0.0;
@@ -399,11 +535,23 @@ pub fn threshold(setup: &Setup, foot: f64, steps: usize, max: f64, step: f64, re
     // the sweep's first point is zero deviation; if it already fails, the threshold is 0
     let threshold = refine(&ok, &mut eval);
     let threshold_contact_feasible = refine(&ok_c, &mut eval);
-    Threshold { threshold, threshold_contact_feasible, spline_estimate, sweep, runs }
+    Threshold {
+        threshold,
+        threshold_contact_feasible,
+        spline_estimate,
+        sweep,
+        runs,
+    }
 }
 
 /// `stride threshold`: the output text, or a message.
-pub fn threshold_command(o: &FtcOptions, max: f64, step: f64, resolution: f64, as_json: bool) -> Result<String, String> {
+pub fn threshold_command(
+    o: &FtcOptions,
+    max: f64,
+    step: f64,
+    resolution: f64,
+    as_json: bool,
+) -> Result<String, String> {
     if !(max > 0.0 && step > 0.0 && step <= max && resolution > 0.0) {
         return Err("need --max > 0, 0 < --step <= --max and --resolution > 0".into());
     }
@@ -413,7 +561,9 @@ pub fn threshold_command(o: &FtcOptions, max: f64, step: f64, resolution: f64, a
     let setup = Setup::from_options(o)?;
     let foot = setup.foot;
     let t0 = std::time::Instant::now();
-    let r = threshold(&setup, foot, o.steps, max, step, resolution, |n| eprint!("\r  run {n}"));
+    let r = threshold(&setup, foot, o.steps, max, step, resolution, |n| {
+        eprint!("\r  run {n}")
+    });
     eprintln!();
     if as_json {
         let v = json!({
@@ -424,9 +574,23 @@ pub fn threshold_command(o: &FtcOptions, max: f64, step: f64, resolution: f64, a
         return Ok(serde_json::to_string_pretty(&v).unwrap());
     }
     let mut s = String::new();
-    let _ = writeln!(s, "{:>10} {:>12} {:>10}", "deviation", "foot length", "contact");
+    let _ = writeln!(
+        s,
+        "{:>10} {:>12} {:>10}",
+        "deviation", "foot length", "contact"
+    );
     for row in &r.sweep {
-        let _ = writeln!(s, "{:>9.2}% {:>12.4} {:>10}", row.deviation * 100.0, row.foot_length, if row.contact_feasible { "feasible" } else { "pulls" });
+        let _ = writeln!(
+            s,
+            "{:>9.2}% {:>12.4} {:>10}",
+            row.deviation * 100.0,
+            row.foot_length,
+            if row.contact_feasible {
+                "feasible"
+            } else {
+                "pulls"
+            }
+        );
     }
     let _ = writeln!(s, "foot {foot:.3} m: threshold {:.4} % (spline estimate {:.4} %), with a feasible contact {:.4} % ({} runs, {:.1} s)", r.threshold * 100.0, r.spline_estimate * 100.0, r.threshold_contact_feasible * 100.0, r.runs, t0.elapsed().as_secs_f64());
     Ok(s.trim_end().to_string())
@@ -464,7 +628,11 @@ pub struct Tune {
 
 /// The objective: the largest required foot length over the run (infinite if the run fails).
 pub fn foot_objective(setup: &Setup, plant: &Biped, x0: &[f64], steps: usize, g: &[f64; 6]) -> f64 {
-    let gains = Gains { k1: [g[0], g[1], g[2]], k2: [g[3], g[4], g[5]], ..setup.gains.clone() };
+    let gains = Gains {
+        k1: [g[0], g[1], g[2]],
+        k2: [g[3], g[4], g[5]],
+        ..setup.gains.clone()
+    };
     let run = setup.run_with(plant, x0, steps, &gains);
     if run.failure.is_some() || run.steps.len() < steps {
         return f64::INFINITY;
@@ -489,7 +657,15 @@ fn grid(center: &[f64; 6], step: f64) -> Vec<[f64; 6]> {
 
 /// The paper's search: a 3⁶ grid at resolution `coarse` around the paper's gains, a 3⁶ grid at
 /// `fine` around the best, then one-gain-at-a-time curves (±`half_width` in steps of `fine`).
-pub fn tune(setup: &Setup, deviation: f64, steps: usize, coarse: f64, fine: f64, half_width: f64, progress: &(dyn Fn(u64) + Sync)) -> Tune {
+pub fn tune(
+    setup: &Setup,
+    deviation: f64,
+    steps: usize,
+    coarse: f64,
+    fine: f64,
+    half_width: f64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Tune {
     use rayon::prelude::*;
     let t0 = std::time::Instant::now();
     let plant = setup.plant();
@@ -509,14 +685,20 @@ pub fn tune(setup: &Setup, deviation: f64, steps: usize, coarse: f64, fine: f64,
             .collect()
     };
     let best_of = |gs: &[[f64; 6]], vs: &[f64]| -> ([f64; 6], f64) {
-        let i = (0..vs.len()).min_by(|&a, &b| vs[a].total_cmp(&vs[b])).unwrap();
+        let i = (0..vs.len())
+            .min_by(|&a, &b| vs[a].total_cmp(&vs[b]))
+            .unwrap();
         (gs[i], vs[i])
     };
     let g1 = grid(&paper, coarse);
     let v1 = eval_all(&g1);
     let finite: Vec<f64> = v1.iter().copied().filter(|v| v.is_finite()).collect();
-    let coarse_spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - finite.iter().cloned().fold(f64::INFINITY, f64::min);
-    let paper_foot_length = v1[grid(&paper, coarse).iter().position(|g| *g == paper).unwrap()];
+    let coarse_spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - finite.iter().cloned().fold(f64::INFINITY, f64::min);
+    let paper_foot_length = v1[grid(&paper, coarse)
+        .iter()
+        .position(|g| *g == paper)
+        .unwrap()];
     let (b1, f1) = best_of(&g1, &v1);
     let g2 = grid(&b1, fine);
     let v2 = eval_all(&g2);
@@ -535,12 +717,35 @@ pub fn tune(setup: &Setup, deviation: f64, steps: usize, coarse: f64, fine: f64,
     }
     let gs: Vec<[f64; 6]> = curve_gains.iter().map(|(_, g)| *g).collect();
     let vs = eval_all(&gs);
-    let curves = curve_gains.iter().zip(&vs).map(|((j, g), v)| CurvePoint { gain: *j, value: g[*j], foot_length: *v }).collect();
-    Tune { best_gains: best, best_foot_length: best_f, paper_foot_length, coarse_spread, runs: g1.len() + g2.len() + gs.len(), seconds: t0.elapsed().as_secs_f64(), curves }
+    let curves = curve_gains
+        .iter()
+        .zip(&vs)
+        .map(|((j, g), v)| CurvePoint {
+            gain: *j,
+            value: g[*j],
+            foot_length: *v,
+        })
+        .collect();
+    Tune {
+        best_gains: best,
+        best_foot_length: best_f,
+        paper_foot_length,
+        coarse_spread,
+        runs: g1.len() + g2.len() + gs.len(),
+        seconds: t0.elapsed().as_secs_f64(),
+        curves,
+    }
 }
 
 /// `stride tune`: output text, or a message. Writes the curves as CSV when asked.
-pub fn tune_command(o: &FtcOptions, coarse: f64, fine: f64, half_width: f64, as_json: bool, csv: Option<&std::path::Path>) -> Result<String, String> {
+pub fn tune_command(
+    o: &FtcOptions,
+    coarse: f64,
+    fine: f64,
+    half_width: f64,
+    as_json: bool,
+    csv: Option<&std::path::Path>,
+) -> Result<String, String> {
     if !(coarse > 0.0 && fine > 0.0 && half_width >= 0.0) {
         return Err("need --coarse > 0, --fine > 0 and --half-width >= 0".into());
     }
@@ -548,8 +753,21 @@ pub fn tune_command(o: &FtcOptions, coarse: f64, fine: f64, half_width: f64, as_
     let n = (half_width / fine).round() as u64;
     let total = 729 * 2 + 6 * (2 * n + 1);
     let bar = indicatif::ProgressBar::new(total);
-    bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, {eta} left").unwrap());
-    let r = tune(&setup, o.deviation, o.steps, coarse, fine, half_width, &|k| bar.inc(k));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs, {elapsed} elapsed, {eta} left",
+        )
+        .unwrap(),
+    );
+    let r = tune(
+        &setup,
+        o.deviation,
+        o.steps,
+        coarse,
+        fine,
+        half_width,
+        &|k| bar.inc(k),
+    );
     bar.finish_and_clear();
     if let Some(path) = csv {
         let mut s = String::from("gain,value,foot_length\n");

@@ -16,8 +16,11 @@ pub const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 /// Registers the embedded font as `sans-serif` for the bitmap backend (idempotent).
 pub fn init_font() -> Result<(), String> {
     static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "the embedded font could not be read".to_string()))
-        .clone()
+    ONCE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+            .map_err(|_| "the embedded font could not be read".to_string())
+    })
+    .clone()
 }
 
 /// Colours of the 1 %, 4 % and 8 % cases (and of further series in order).
@@ -102,7 +105,12 @@ pub struct Panel {
 
 impl Panel {
     /// A linear panel, legend upper right, ranges from the data.
-    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>, series: Vec<Series>) -> Panel {
+    pub fn new(
+        title: impl Into<String>,
+        x_label: impl Into<String>,
+        y_label: impl Into<String>,
+        series: Vec<Series>,
+    ) -> Panel {
         Panel {
             title: title.into(),
             x_label: x_label.into(),
@@ -197,7 +205,10 @@ fn tick(v: f64) -> String {
     } else if a >= 100.0 {
         format!("{v:.0}")
     } else if a >= 1.0 {
-        format!("{v:.2}").trim_end_matches('0').trim_end_matches('.').to_string()
+        format!("{v:.2}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_string()
     } else {
         let s = format!("{v:.4}");
         s.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -212,7 +223,9 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         let pad = (r.1 - r.0) * 0.06 / 1.12;
         (r.0 + pad, r.1 - pad)
     });
-    let (y0, y1) = p.y_range.unwrap_or_else(|| range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1))));
+    let (y0, y1) = p
+        .y_range
+        .unwrap_or_else(|| range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1))));
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 17))
         .margin(12)
@@ -231,13 +244,23 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             tick(*v)
         }
     };
-    let xfmt = move |v: &f64| if v.abs() < 1e-9 * xs { "0".into() } else { tick(*v) };
+    let xfmt = move |v: &f64| {
+        if v.abs() < 1e-9 * xs {
+            "0".into()
+        } else {
+            tick(*v)
+        }
+    };
     chart
         .configure_mesh()
         .x_desc(&p.x_label)
         .y_desc(&p.y_label)
         .x_labels(6)
-        .y_labels(if log { ((y1 - y0).round() as usize + 1).clamp(2, 10) } else { 6 })
+        .y_labels(if log {
+            ((y1 - y0).round() as usize + 1).clamp(2, 10)
+        } else {
+            6
+        })
         .x_label_formatter(&xfmt)
         .y_label_formatter(&yfmt)
         .label_style(("sans-serif", 13))
@@ -254,14 +277,20 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         };
         for (k, seg) in segments(&s.points).into_iter().enumerate() {
             let anno = if seg.len() == 1 {
-                chart.draw_series(seg.iter().map(|q| Circle::new(*q, 4, style.filled()))).map_err(err)?
+                chart
+                    .draw_series(seg.iter().map(|q| Circle::new(*q, 4, style.filled())))
+                    .map_err(err)?
             } else {
-                chart.draw_series(LineSeries::new(seg, style)).map_err(err)?
+                chart
+                    .draw_series(LineSeries::new(seg, style))
+                    .map_err(err)?
             };
             if k == 0 && !s.label.is_empty() {
                 any_label = true;
                 let c = s.color;
-                anno.label(s.label.clone()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3)));
+                anno.label(s.label.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3))
+                });
             }
         }
     }
@@ -274,7 +303,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
                     .flat_map(|s| s.points.iter())
                     .filter(|q| {
                         let (u, v) = ((q.0 - x0) / (x1 - x0), (q.1 - y0) / (y1 - y0));
-                        (if fx > 0.5 { u > 0.55 } else { u < 0.45 }) && (if fy > 0.5 { v > 0.6 } else { v < 0.4 })
+                        (if fx > 0.5 { u > 0.55 } else { u < 0.45 })
+                            && (if fy > 0.5 { v > 0.6 } else { v < 0.4 })
                     })
                     .count()
             };
@@ -313,7 +343,12 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("drawing failed: {e:?}");
     root.fill(&WHITE).map_err(err)?;
     let (top, rest) = root.split_vertically(40);
-    top.draw(&Text::new(fig.title.clone(), (14, 10), ("sans-serif", 21).into_font().color(&BLACK))).map_err(err)?;
+    top.draw(&Text::new(
+        fig.title.clone(),
+        (14, 10),
+        ("sans-serif", 21).into_font().color(&BLACK),
+    ))
+    .map_err(err)?;
     let rows = fig.panels.len().div_ceil(fig.cols);
     let areas = rest.split_evenly((rows, fig.cols));
     for (a, p) in areas.iter().zip(&fig.panels) {
@@ -327,11 +362,16 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
 pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String> {
     init_font()?;
     let rows = fig.panels.len().div_ceil(fig.cols) as u32;
-    let size = (fig.panel_size.0 * fig.cols as u32, fig.panel_size.1 * rows + 40);
+    let size = (
+        fig.panel_size.0 * fig.cols as u32,
+        fig.panel_size.1 * rows + 40,
+    );
     let svg = dir.join(format!("{stem}.svg"));
     let png = dir.join(format!("{stem}.png"));
-    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig).map_err(|e| format!("{}: {e}", svg.display()))?;
-    draw(BitMapBackend::new(&png, size).into_drawing_area(), fig).map_err(|e| format!("{}: {e}", png.display()))?;
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig)
+        .map_err(|e| format!("{}: {e}", svg.display()))?;
+    draw(BitMapBackend::new(&png, size).into_drawing_area(), fig)
+        .map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(vec![svg, png])
 }
 
@@ -347,10 +387,32 @@ pub struct GainCurve {
 
 /// Fig. 2: required foot length against each gain around the optimum, for the exact model and
 /// under the model error, as the change from the value at the optimum (mm), one panel per gain.
-pub fn fig02_gain_curves(dir: &Path, exact: &[GainCurve], error: &[GainCurve], center: &[f64; 6], error_label: &str) -> Result<Vec<PathBuf>, String> {
+pub fn fig02_gain_curves(
+    dir: &Path,
+    exact: &[GainCurve],
+    error: &[GainCurve],
+    center: &[f64; 6],
+    error_label: &str,
+) -> Result<Vec<PathBuf>, String> {
     let rel = |c: &GainCurve, j: usize| -> Vec<(f64, f64)> {
-        let at = c.points.iter().min_by(|a, b| (a.0 - center[j]).abs().total_cmp(&(b.0 - center[j]).abs())).map_or(0.0, |p| p.1);
-        c.points.iter().map(|&(x, y)| (x, if y.is_finite() { (y - at) * 1000.0 } else { f64::NAN })).collect()
+        let at = c
+            .points
+            .iter()
+            .min_by(|a, b| (a.0 - center[j]).abs().total_cmp(&(b.0 - center[j]).abs()))
+            .map_or(0.0, |p| p.1);
+        c.points
+            .iter()
+            .map(|&(x, y)| {
+                (
+                    x,
+                    if y.is_finite() {
+                        (y - at) * 1000.0
+                    } else {
+                        f64::NAN
+                    },
+                )
+            })
+            .collect()
     };
     let mut panels = Vec::new();
     for j in 0..6 {
@@ -361,7 +423,10 @@ pub fn fig02_gain_curves(dir: &Path, exact: &[GainCurve], error: &[GainCurve], c
         if let Some(c) = error.get(j) {
             series.push(Series::new(error_label, rel(c, j), PALETTE[2]));
         }
-        let name = error.get(j).or(exact.get(j)).map_or(String::new(), |c| c.name.clone());
+        let name = error
+            .get(j)
+            .or(exact.get(j))
+            .map_or(String::new(), |c| c.name.clone());
         panels.push(Panel::new(
             format!("{name} (others at the optimum)"),
             format!("{name} (gain value, SI units)"),
@@ -373,7 +438,9 @@ pub fn fig02_gain_curves(dir: &Path, exact: &[GainCurve], error: &[GainCurve], c
         dir,
         "fig02_gain_curves",
         &Figure {
-            title: "Fig. 2: required foot length against each gain around the optimum (4 % deviation)".into(),
+            title:
+                "Fig. 2: required foot length against each gain around the optimum (4 % deviation)"
+                    .into(),
             panels,
             cols: 3,
             panel_size: (440, 330),
@@ -400,13 +467,27 @@ pub struct CaseSeries {
     pub normal: Vec<f64>,
 }
 
-fn case_panels(cases: &[CaseSeries], pick: impl Fn(&CaseSeries, usize) -> f64, titles: [&str; 3], ylabels: [&str; 3], idx: [usize; 3]) -> Vec<Panel> {
+fn case_panels(
+    cases: &[CaseSeries],
+    pick: impl Fn(&CaseSeries, usize) -> f64,
+    titles: [&str; 3],
+    ylabels: [&str; 3],
+    idx: [usize; 3],
+) -> Vec<Panel> {
     (0..3)
         .map(|k| {
             let series = cases
                 .iter()
                 .enumerate()
-                .map(|(c, cs)| Series::new(cs.label.clone(), (0..cs.t.len()).map(|i| (cs.t[i], pick(cs, i * 3 + idx[k]))).collect(), PALETTE[c]))
+                .map(|(c, cs)| {
+                    Series::new(
+                        cs.label.clone(),
+                        (0..cs.t.len())
+                            .map(|i| (cs.t[i], pick(cs, i * 3 + idx[k])))
+                            .collect(),
+                        PALETTE[c],
+                    )
+                })
                 .collect();
             Panel::new(titles[k], "time from touchdown (s)", ylabels[k], series)
         })
@@ -418,7 +499,11 @@ pub fn fig03_position_error(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<Path
     let panels = case_panels(
         cases,
         |c, i| c.q_err[i / 3][i % 3],
-        ["q1 error (stance-leg angle)", "q2 error (angle between the legs)", "b error (stance shank length)"],
+        [
+            "q1 error (stance-leg angle)",
+            "q2 error (angle between the legs)",
+            "b error (stance shank length)",
+        ],
         ["q1 - q1d (rad)", "q2 - q2d (rad)", "b - bd (m)"],
         [0, 1, 2],
     );
@@ -462,24 +547,56 @@ pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<Path
     for (c, cs) in cases.iter().enumerate() {
         let t_end = cs.t.last().copied().unwrap_or(1.0);
         let pts: Vec<(f64, f64)> = cs.t.iter().zip(&cs.zmp).map(|(t, z)| (*t, *z)).collect();
-        let (lo, hi) = cs.zmp.iter().filter(|z| z.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| (a.0.min(*z), a.1.max(*z)));
+        let (lo, hi) = cs
+            .zmp
+            .iter()
+            .filter(|z| z.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
+                (a.0.min(*z), a.1.max(*z))
+            });
         let series = vec![
-            Series::new(format!("ZMP, {} (range {:.3} m)", cs.label, hi - lo), pts, PALETTE[c]),
+            Series::new(
+                format!("ZMP, {} (range {:.3} m)", cs.label, hi - lo),
+                pts,
+                PALETTE[c],
+            ),
             Series::new(
                 format!("foot edges ±{:.3} m", foot / 2.0),
-                vec![(0.0, foot / 2.0), (t_end, foot / 2.0), (f64::NAN, f64::NAN), (0.0, -foot / 2.0), (t_end, -foot / 2.0)],
+                vec![
+                    (0.0, foot / 2.0),
+                    (t_end, foot / 2.0),
+                    (f64::NAN, f64::NAN),
+                    (0.0, -foot / 2.0),
+                    (t_end, -foot / 2.0),
+                ],
                 GREY,
             )
             .width(1),
         ];
-        panels.push(Panel::new(format!("ZMP, {} deviation", cs.label), "time from touchdown (s)", "x_zmp - x_ankle (m)", series));
+        panels.push(Panel::new(
+            format!("ZMP, {} deviation", cs.label),
+            "time from touchdown (s)",
+            "x_zmp - x_ankle (m)",
+            series,
+        ));
     }
     let series = cases
         .iter()
         .enumerate()
-        .map(|(c, cs)| Series::new(cs.label.clone(), cs.t.iter().zip(&cs.normal).map(|(t, n)| (*t, *n)).collect(), PALETTE[c]))
+        .map(|(c, cs)| {
+            Series::new(
+                cs.label.clone(),
+                cs.t.iter().zip(&cs.normal).map(|(t, n)| (*t, *n)).collect(),
+                PALETTE[c],
+            )
+        })
         .collect();
-    panels.push(Panel::new("normal ground force (ZMP needs N >= 5 % of weight)", "time from touchdown (s)", "N (N)", series));
+    panels.push(Panel::new(
+        "normal ground force (ZMP needs N >= 5 % of weight)",
+        "time from touchdown (s)",
+        "N (N)",
+        series,
+    ));
     save(
         dir,
         "fig05_09_13_zmp",
@@ -523,18 +640,32 @@ pub struct PhaseCurve {
 }
 
 /// Fig. 15: q1 against q̇1 for the LQR (point feet) beside the finite-time controller.
-pub fn fig15_phase(dir: &Path, lqr: &[PhaseCurve], ftc: &[PhaseCurve], passive: &[(f64, f64)]) -> Result<Vec<PathBuf>, String> {
+pub fn fig15_phase(
+    dir: &Path,
+    lqr: &[PhaseCurve],
+    ftc: &[PhaseCurve],
+    passive: &[(f64, f64)],
+) -> Result<Vec<PathBuf>, String> {
     let mk = |title: &str, curves: &[PhaseCurve]| {
         let mut s = vec![Series::new("passive gait", passive.to_vec(), GREY).width(4)];
-        s.extend(curves.iter().enumerate().map(|(c, p)| Series::new(p.label.clone(), p.points.clone(), PALETTE[c]).width(1)));
+        s.extend(
+            curves
+                .iter()
+                .enumerate()
+                .map(|(c, p)| Series::new(p.label.clone(), p.points.clone(), PALETTE[c]).width(1)),
+        );
         Panel::new(title, "q1 (rad)", "q1' (rad/s)", s)
     };
-    let panels = vec![mk("event-based LQR (point feet, contact not enforced)", lqr), mk("finite-time controller", ftc)];
+    let panels = vec![
+        mk("event-based LQR (point feet, contact not enforced)", lqr),
+        mk("finite-time controller", ftc),
+    ];
     save(
         dir,
         "fig15_phase_diagram",
         &Figure {
-            title: "Fig. 15: phase diagram of the stance leg, 10 steps from 1 / 4 / 8 % deviation".into(),
+            title: "Fig. 15: phase diagram of the stance leg, 10 steps from 1 / 4 / 8 % deviation"
+                .into(),
             panels,
             cols: 2,
             panel_size: (600, 440),
@@ -558,9 +689,16 @@ pub struct FamilyPoint {
 }
 
 /// The gait family: durations and instability against speed.
-pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> Result<Vec<PathBuf>, String> {
+pub fn fig_gait_family(
+    dir: &Path,
+    fam: &[FamilyPoint],
+    default_speed: f64,
+) -> Result<Vec<PathBuf>, String> {
     let p = |f: fn(&FamilyPoint) -> f64| fam.iter().map(|g| (g.speed, f(g))).collect::<Vec<_>>();
-    let tmax = fam.iter().map(|g| g.stance.max(g.flight)).fold(0.0, f64::max);
+    let tmax = fam
+        .iter()
+        .map(|g| g.stance.max(g.flight))
+        .fold(0.0, f64::max);
     let m_hi = fam.iter().map(|g| g.max_multiplier).fold(1.0, f64::max);
     let panels = vec![
         Panel::new(
@@ -570,7 +708,12 @@ pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> R
             vec![
                 Series::new("stance", p(|g| g.stance), PALETTE[0]),
                 Series::new("flight", p(|g| g.flight), PALETTE[1]),
-                Series::new(format!("default gait {default_speed} m/s"), vec![(default_speed, 0.0), (default_speed, tmax)], GREY).width(1),
+                Series::new(
+                    format!("default gait {default_speed} m/s"),
+                    vec![(default_speed, 0.0), (default_speed, tmax)],
+                    GREY,
+                )
+                .width(1),
             ],
         ),
         Panel::new(
@@ -579,7 +722,12 @@ pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> R
             "min b over the stance (m)",
             vec![
                 Series::new("min b", p(|g| g.min_leg), PALETTE[3]),
-                Series::new(format!("default gait {default_speed} m/s"), vec![(default_speed, 0.0), (default_speed, 0.5)], GREY).width(1),
+                Series::new(
+                    format!("default gait {default_speed} m/s"),
+                    vec![(default_speed, 0.0), (default_speed, 0.5)],
+                    GREY,
+                )
+                .width(1),
             ],
         ),
         Panel::new(
@@ -588,7 +736,12 @@ pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> R
             "max |multiplier| (dimensionless)",
             vec![
                 Series::new("max |multiplier|", p(|g| g.max_multiplier), PALETTE[2]),
-                Series::new(format!("default gait {default_speed} m/s"), vec![(default_speed, 1.0), (default_speed, m_hi)], GREY).width(1),
+                Series::new(
+                    format!("default gait {default_speed} m/s"),
+                    vec![(default_speed, 1.0), (default_speed, m_hi)],
+                    GREY,
+                )
+                .width(1),
             ],
         )
         .log_y(),
@@ -597,7 +750,8 @@ pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> R
         dir,
         "fig_gait_family",
         &Figure {
-            title: "The passive gait family of the default robot (the paper's 10 m/s is not in it)".into(),
+            title: "The passive gait family of the default robot (the paper's 10 m/s is not in it)"
+                .into(),
             panels,
             cols: 3,
             panel_size: (460, 380),
@@ -606,13 +760,24 @@ pub fn fig_gait_family(dir: &Path, fam: &[FamilyPoint], default_speed: f64) -> R
 }
 
 /// The passive run from a small deviation: touchdown error per step (log) and q1 against time.
-pub fn fig_passive_divergence(dir: &Path, errors: &[(f64, f64)], q1_dev: &[(f64, f64)], q1_gait: &[(f64, f64)], label: &str, failure: &str) -> Result<Vec<PathBuf>, String> {
+pub fn fig_passive_divergence(
+    dir: &Path,
+    errors: &[(f64, f64)],
+    q1_dev: &[(f64, f64)],
+    q1_gait: &[(f64, f64)],
+    label: &str,
+    failure: &str,
+) -> Result<Vec<PathBuf>, String> {
     let panels = vec![
         Panel::new(
             format!("touchdown error, passive, {label} deviation"),
             "step",
             "||x_k - x*||",
-            vec![Series::new(format!("passive {failure}"), errors.to_vec(), PALETTE[2])],
+            vec![Series::new(
+                format!("passive {failure}"),
+                errors.to_vec(),
+                PALETTE[2],
+            )],
         )
         .log_y(),
         Panel::new(
@@ -629,7 +794,8 @@ pub fn fig_passive_divergence(dir: &Path, errors: &[(f64, f64)], q1_dev: &[(f64,
         dir,
         "fig_passive_divergence",
         &Figure {
-            title: "Without control the gait is unstable: a small deviation grows step by step".into(),
+            title: "Without control the gait is unstable: a small deviation grows step by step"
+                .into(),
             panels,
             cols: 2,
             panel_size: (560, 380),
@@ -638,17 +804,27 @@ pub fn fig_passive_divergence(dir: &Path, errors: &[(f64, f64)], q1_dev: &[(f64,
 }
 
 /// Touchdown error per step for both controllers, log scale.
-pub fn fig_touchdown_errors(dir: &Path, ftc: &[(String, Vec<(f64, f64)>)], lqr: &[(String, Vec<(f64, f64)>)]) -> Result<Vec<PathBuf>, String> {
+pub fn fig_touchdown_errors(
+    dir: &Path,
+    ftc: &[(String, Vec<(f64, f64)>)],
+    lqr: &[(String, Vec<(f64, f64)>)],
+) -> Result<Vec<PathBuf>, String> {
     let mk = |title: &str, v: &[(String, Vec<(f64, f64)>)]| {
         Panel::new(
             title,
             "step (0 = start)",
             "||x_k - x*|| (section state)",
-            v.iter().enumerate().map(|(c, (l, p))| Series::new(l.clone(), p.clone(), PALETTE[c])).collect(),
+            v.iter()
+                .enumerate()
+                .map(|(c, (l, p))| Series::new(l.clone(), p.clone(), PALETTE[c]))
+                .collect(),
         )
         .log_y()
     };
-    let mut panels = vec![mk("finite-time controller", ftc), mk("event-based LQR (point feet, contact not enforced)", lqr)];
+    let mut panels = vec![
+        mk("finite-time controller", ftc),
+        mk("event-based LQR (point feet, contact not enforced)", lqr),
+    ];
     let all: Vec<f64> = panels
         .iter()
         .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)))
@@ -665,7 +841,8 @@ pub fn fig_touchdown_errors(dir: &Path, ftc: &[(String, Vec<(f64, f64)>)], lqr: 
         dir,
         "fig_touchdown_errors",
         &Figure {
-            title: "Error at each touchdown over 10 steps, both controllers, 1 / 4 / 8 % deviation".into(),
+            title: "Error at each touchdown over 10 steps, both controllers, 1 / 4 / 8 % deviation"
+                .into(),
             panels,
             cols: 2,
             panel_size: (560, 400),
@@ -677,10 +854,18 @@ pub fn fig_touchdown_errors(dir: &Path, ftc: &[(String, Vec<(f64, f64)>)], lqr: 
 /// and telescopic shank), the hip and thigh masses, flat feet, the ground, and the ZMP
 /// (`zmp_world_x`, one per row, NaN where there is none) as a red marker; play/pause, a time
 /// slider and a playback-speed choice. The frames are the rows resampled at 200 Hz.
-pub fn animation_html(title: &str, rows: &[crate::trajectory::Row], zmp_world_x: &[f64], p: &crate::models::telescopic_biped::Params) -> String {
+pub fn animation_html(
+    title: &str,
+    rows: &[crate::trajectory::Row],
+    zmp_world_x: &[f64],
+    p: &crate::models::telescopic_biped::Params,
+) -> String {
     use std::fmt::Write as _;
     let dt = 1.0 / 200.0;
-    let (t0, t1) = (rows.first().map_or(0.0, |r| r.t), rows.last().map_or(0.0, |r| r.t));
+    let (t0, t1) = (
+        rows.first().map_or(0.0, |r| r.t),
+        rows.last().map_or(0.0, |r| r.t),
+    );
     let mut frames = String::from("[");
     let mut i = 0usize;
     let mut t = t0;
@@ -691,7 +876,11 @@ pub fn animation_html(title: &str, rows: &[crate::trajectory::Row], zmp_world_x:
         }
         let j = (i + 1).min(rows.len() - 1);
         let (a, b) = (&rows[i], &rows[j]);
-        let w = if b.t > a.t { ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0) } else { 0.0 };
+        let w = if b.t > a.t {
+            ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let lerp = |k: usize| a.points[k] * (1.0 - w) + b.points[k] * w;
         let (hip, f1, f2, com) = (lerp(0), lerp(1), lerp(2), lerp(3));
         let near = if w < 0.5 { i } else { j };
@@ -705,7 +894,11 @@ pub fn animation_html(title: &str, rows: &[crate::trajectory::Row], zmp_world_x:
         } else {
             0
         };
-        let zs = if z.is_finite() { format!("{}", r6(z)) } else { "null".into() };
+        let zs = if z.is_finite() {
+            format!("{}", r6(z))
+        } else {
+            "null".into()
+        };
         let _ = write!(
             frames,
             "[{},{},{},{},{},{},{},{},{},{},{}],",

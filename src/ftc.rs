@@ -16,7 +16,7 @@
 use crate::hybrid::StanceControl;
 use crate::integrate::{integrate, DenseStep, Stats, Stop, Tolerances};
 use crate::models::telescopic_biped::{stance, Model};
-use nalgebra::{Matrix3, Vector3, SVector};
+use nalgebra::{Matrix3, SVector, Vector3};
 
 /// The desired stance trajectory `q_d(t)`, `q̇_d(t)`, `q̈_d(t)`.
 pub struct Reference {
@@ -32,7 +32,9 @@ fn passive_rhs(model: &Model, y: &SVector<f64, 6>) -> SVector<f64, 6> {
     let q = y.fixed_rows::<3>(0).into_owned();
     let qd = y.fixed_rows::<3>(3).into_owned();
     let d = stance::dynamics(model, &q, &qd);
-    let qdd = d.acceleration(&qd, &Vector3::zeros()).unwrap_or(Vector3::from_element(f64::NAN));
+    let qdd = d
+        .acceleration(&qd, &Vector3::zeros())
+        .unwrap_or(Vector3::from_element(f64::NAN));
     let mut out = SVector::<f64, 6>::zeros();
     out.fixed_rows_mut::<3>(0).copy_from(&qd);
     out.fixed_rows_mut::<3>(3).copy_from(&qdd);
@@ -42,23 +44,47 @@ fn passive_rhs(model: &Model, y: &SVector<f64, 6>) -> SVector<f64, 6> {
 impl Reference {
     /// The passive stance from `(q0, q̇0)` under `model`, integrated over `horizon` seconds
     /// (no takeoff event: the passive dynamics continue past `b = b0`).
-    pub fn passive(model: &Model, q0: Vector3<f64>, qd0: Vector3<f64>, stance_duration: f64, horizon: f64, tol: &Tolerances) -> Result<Reference, String> {
+    pub fn passive(
+        model: &Model,
+        q0: Vector3<f64>,
+        qd0: Vector3<f64>,
+        stance_duration: f64,
+        horizon: f64,
+        tol: &Tolerances,
+    ) -> Result<Reference, String> {
         let mut y0 = SVector::<f64, 6>::zeros();
         y0.fixed_rows_mut::<3>(0).copy_from(&q0);
         y0.fixed_rows_mut::<3>(3).copy_from(&qd0);
         let mut steps = Vec::new();
         let mut stats = Stats::default();
-        let stop = integrate(|_t, y| passive_rhs(model, y), 0.0, y0, horizon, &[], tol, |d| steps.push(d.clone()), &mut stats)
-            .map_err(|e| format!("the reference trajectory could not be integrated: {e:?}"))?;
+        let stop = integrate(
+            |_t, y| passive_rhs(model, y),
+            0.0,
+            y0,
+            horizon,
+            &[],
+            tol,
+            |d| steps.push(d.clone()),
+            &mut stats,
+        )
+        .map_err(|e| format!("the reference trajectory could not be integrated: {e:?}"))?;
         let horizon = match stop {
             Stop::End { t, .. } | Stop::Event { t, .. } => t,
         };
-        Ok(Reference { steps, model: model.clone(), stance_duration, horizon })
+        Ok(Reference {
+            steps,
+            model: model.clone(),
+            stance_duration,
+            horizon,
+        })
     }
 
     fn state(&self, t: f64) -> SVector<f64, 6> {
         let t = t.clamp(0.0, self.horizon);
-        let i = self.steps.partition_point(|d| d.t1() < t).min(self.steps.len() - 1);
+        let i = self
+            .steps
+            .partition_point(|d| d.t1() < t)
+            .min(self.steps.len() - 1);
         self.steps[i].at(t)
     }
 
@@ -66,7 +92,11 @@ impl Reference {
     pub fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let y = self.state(t);
         let f = passive_rhs(&self.model, &y);
-        (y.fixed_rows::<3>(0).into_owned(), y.fixed_rows::<3>(3).into_owned(), f.fixed_rows::<3>(3).into_owned())
+        (
+            y.fixed_rows::<3>(0).into_owned(),
+            y.fixed_rows::<3>(3).into_owned(),
+            f.fixed_rows::<3>(3).into_owned(),
+        )
     }
 }
 
@@ -103,7 +133,15 @@ impl Default for Gains {
     /// The paper's optimum K1 = diag(190, 150, 90), K2 = diag(40, 150, 210) (eq. 26);
     /// A = diag(10, 10, 10) and γ = 0.5, which the paper does not give; T_cs = 0.3 × stance.
     fn default() -> Gains {
-        Gains { k1: [190.0, 150.0, 90.0], k2: [40.0, 150.0, 210.0], a_diag: [10.0; 3], gamma: 0.5, t_cs_fraction: 0.3, cubic: Cubic::Paper, sig_epsilon: 1e-2 }
+        Gains {
+            k1: [190.0, 150.0, 90.0],
+            k2: [40.0, 150.0, 210.0],
+            a_diag: [10.0; 3],
+            gamma: 0.5,
+            t_cs_fraction: 0.3,
+            cubic: Cubic::Paper,
+            sig_epsilon: 1e-2,
+        }
     }
 }
 
@@ -113,7 +151,12 @@ impl Gains {
         if !(self.gamma > 0.0 && self.gamma < 1.0) {
             return Err(format!("gamma must lie in (0, 1), got {}", self.gamma));
         }
-        if self.k1.iter().chain(&self.k2).any(|k| !(k.is_finite() && *k > 0.0)) {
+        if self
+            .k1
+            .iter()
+            .chain(&self.k2)
+            .any(|k| !(k.is_finite() && *k > 0.0))
+        {
             return Err("every gain k1j, k2j must be positive".into());
         }
         if self.a_diag.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
@@ -156,7 +199,13 @@ pub struct Signals {
 
 impl<'a> FiniteTime<'a> {
     /// Starts a stance at `(q0, q̇0)`: the cubic v takes the errors found there.
-    pub fn start(reference: &'a Reference, model: &'a Model, gains: &Gains, q0: &Vector3<f64>, qd0: &Vector3<f64>) -> FiniteTime<'a> {
+    pub fn start(
+        reference: &'a Reference,
+        model: &'a Model,
+        gains: &Gains,
+        q0: &Vector3<f64>,
+        qd0: &Vector3<f64>,
+    ) -> FiniteTime<'a> {
         let t_cs = gains.t_cs_fraction * reference.stance_duration;
         let (qd_0, qdd_0, _) = reference.at(0.0);
         let e0 = q0 - qd_0;
@@ -169,7 +218,14 @@ impl<'a> FiniteTime<'a> {
         let p3 = e0 * (2.0 / t_cs.powi(3)) + p1 * (1.0 / t_cs.powi(2));
         let d = stance::dynamics(model, q0, qd0);
         let b_pinv = d.input.pseudo_inverse(1e-12).unwrap_or(Matrix3::identity());
-        FiniteTime { reference, model, gains: gains.clone(), t_cs, p: [e0, p1, p2, p3], b_pinv }
+        FiniteTime {
+            reference,
+            model,
+            gains: gains.clone(),
+            t_cs,
+            p: [e0, p1, p2, p3],
+            b_pinv,
+        }
     }
 
     /// The convergence time T_cs, s.
@@ -183,7 +239,11 @@ impl<'a> FiniteTime<'a> {
             return (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
         }
         let [p0, p1, p2, p3] = self.p;
-        (p0 + p1 * t + p2 * t * t + p3 * t * t * t, p1 + p2 * (2.0 * t) + p3 * (3.0 * t * t), p2 * 2.0 + p3 * (6.0 * t))
+        (
+            p0 + p1 * t + p2 * t * t + p3 * t * t * t,
+            p1 + p2 * (2.0 * t) + p3 * (3.0 * t * t),
+            p2 * 2.0 + p3 * (6.0 * t),
+        )
     }
 
     fn sig(&self, s: f64) -> f64 {
@@ -211,9 +271,18 @@ impl<'a> FiniteTime<'a> {
         let k1 = Vector3::from(self.gains.k1);
         let k2 = Vector3::from(self.gains.k2);
         let sig = s.map(|x| self.sig(x));
-        let inner = d.mass * qdd_r + d.coriolis * qd_r + d.gravity - d.mass * k1.component_mul(&s) - d.mass * k2.component_mul(&sig);
+        let inner = d.mass * qdd_r + d.coriolis * qd_r + d.gravity
+            - d.mass * k1.component_mul(&s)
+            - d.mass * k2.component_mul(&sig);
         let u = self.b_pinv * inner;
-        Signals { q_err: e, qd_err: ed, w: e - v, v, s, u }
+        Signals {
+            q_err: e,
+            qd_err: ed,
+            w: e - v,
+            v,
+            s,
+            u,
+        }
     }
 }
 
@@ -298,7 +367,11 @@ pub struct ZmpSettings {
 
 impl Default for ZmpSettings {
     fn default() -> ZmpSettings {
-        ZmpSettings { min_normal_fraction: 0.05, samples: 1000, contact_tolerance_fraction: 0.01 }
+        ZmpSettings {
+            min_normal_fraction: 0.05,
+            samples: 1000,
+            contact_tolerance_fraction: 0.01,
+        }
     }
 }
 
@@ -352,7 +425,10 @@ struct Pushed<'a, 'r> {
 fn hip_force(plant: &Model, push: &Option<Push>, t: f64, q: &Vector3<f64>) -> Vector3<f64> {
     match push {
         Some(p) if t >= p.start && t < p.start + p.duration => {
-            let hip = stance::POINTS.iter().position(|n| *n == "hip").expect("hip");
+            let hip = stance::POINTS
+                .iter()
+                .position(|n| *n == "hip")
+                .expect("hip");
             let k = stance::point(plant, q, &Vector3::zeros(), hip).expect("hip kinematics");
             k.jacobian.transpose() * nalgebra::Vector2::new(p.force, 0.0)
         }
@@ -377,12 +453,18 @@ fn ext_force(push: &Option<Push>, t: f64) -> f64 {
 }
 
 fn kick(plant: &Model, q: &Vector3<f64>, qd: &Vector3<f64>, dv: f64) -> Vector3<f64> {
-    let hip = stance::POINTS.iter().position(|n| *n == "hip").expect("hip");
+    let hip = stance::POINTS
+        .iter()
+        .position(|n| *n == "hip")
+        .expect("hip");
     let k = stance::point(plant, q, qd, hip).expect("hip kinematics");
     let j = k.jacobian;
     // minimum-norm Δq̇ with J Δq̇ = (dv, 0)
     let jjt = j * j.transpose();
-    let y = jjt.try_inverse().map(|inv| inv * nalgebra::Vector2::new(dv, 0.0)).unwrap_or_default();
+    let y = jjt
+        .try_inverse()
+        .map(|inv| inv * nalgebra::Vector2::new(dv, 0.0))
+        .unwrap_or_default();
     qd + j.transpose() * y
 }
 
@@ -416,16 +498,31 @@ pub fn run_controlled(
 ) -> ControlledRun {
     let plant = map.robot;
     let weight = plant.total_mass() * plant.gravity();
-    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+    let dist = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
     let (mut q, mut qd) = map.state(x0);
-    let mut out = ControlledRun { steps: Vec::new(), samples: Vec::new(), failure: None, start_error_norm: dist(x0, x_star) };
+    let mut out = ControlledRun {
+        steps: Vec::new(),
+        samples: Vec::new(),
+        failure: None,
+        start_error_norm: dist(x0, x_star),
+    };
     let (mut origin, mut t0) = (0.0, 0.0);
     for k in 1..=steps {
         if let Some(kk) = disturbance.kick.filter(|kk| kk.step == k) {
             qd = kick(&plant.model, &q, &qd, kk.dv);
         }
         let push = disturbance.push.filter(|p| p.step == k);
-        let mut ctrl = Pushed { inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd), plant: &plant.model, push };
+        let mut ctrl = Pushed {
+            inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd),
+            plant: &plant.model,
+            push,
+        };
         let mut rec = StanceSteps { steps: Vec::new() };
         let result = plant.step(q, qd, &mut ctrl, origin, t0, &mut rec);
         let s = match result {
@@ -438,11 +535,16 @@ pub fn run_controlled(
         // sample the stance: uniform points plus the integrator's steps, up to takeoff
         let ctrl = FiniteTime::start(reference, ctrl_model, gains, &q, &qd);
         let t_end = s.stance_duration;
-        let mut times: Vec<f64> = (0..=zmp.samples).map(|i| t_end * i as f64 / zmp.samples as f64).collect();
+        let mut times: Vec<f64> = (0..=zmp.samples)
+            .map(|i| t_end * i as f64 / zmp.samples as f64)
+            .collect();
         times.extend(rec.steps.iter().map(|d| d.t1()).filter(|t| *t < t_end));
         times.sort_by(f64::total_cmp);
         let state_at = |t: f64| -> SVector<f64, 6> {
-            let i = rec.steps.partition_point(|d| d.t1() < t).min(rec.steps.len() - 1);
+            let i = rec
+                .steps
+                .partition_point(|d| d.t1() < t)
+                .min(rec.steps.len() - 1);
             rec.steps[i].at(t)
         };
         let mut rep = StanceReport {
@@ -466,12 +568,18 @@ pub fn run_controlled(
         };
         let mut excluded = 0usize;
         for &t in &times {
-            let y = if t >= t_end { join6(&s.takeoff_stance.0, &s.takeoff_stance.1) } else { state_at(t) };
+            let y = if t >= t_end {
+                join6(&s.takeoff_stance.0, &s.takeoff_stance.1)
+            } else {
+                state_at(t)
+            };
             let qs = y.fixed_rows::<3>(0).into_owned();
             let qds = y.fixed_rows::<3>(3).into_owned();
             let sig = ctrl.signals(t, &qs, &qds);
             let ext = hip_force(&plant.model, &push, t, &qs);
-            let qdd = plant.stance_acceleration_with(&qs, &qds, &sig.u, &ext).unwrap_or(Vector3::from_element(f64::NAN));
+            let qdd = plant
+                .stance_acceleration_with(&qs, &qds, &sig.u, &ext)
+                .unwrap_or(Vector3::from_element(f64::NAN));
             let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
             ft -= ext_force(&push, t);
             rep.min_normal_force = rep.min_normal_force.min(n);
@@ -492,13 +600,30 @@ pub fn run_controlled(
                 excluded += 1;
                 f64::NAN
             };
-            out.samples.push(StanceSample { step: k, t, q_err: sig.q_err, qd_err: sig.qd_err, u: sig.u, normal: n, tangential: ft, zmp: zmp_x });
+            out.samples.push(StanceSample {
+                step: k,
+                t,
+                q_err: sig.q_err,
+                qd_err: sig.qd_err,
+                u: sig.u,
+                normal: n,
+                tangential: ft,
+                zmp: zmp_x,
+            });
         }
         rep.zmp_excluded_fraction = excluded as f64 / times.len() as f64;
-        rep.foot_length = if rep.zmp_max >= rep.zmp_min { rep.zmp_max - rep.zmp_min } else { 0.0 };
+        rep.foot_length = if rep.zmp_max >= rep.zmp_min {
+            rep.zmp_max - rep.zmp_min
+        } else {
+            0.0
+        };
         let t_cs = ctrl.t_cs().min(t_end);
         let y_cs = state_at(t_cs);
-        let sig_cs = ctrl.signals(t_cs, &y_cs.fixed_rows::<3>(0).into_owned(), &y_cs.fixed_rows::<3>(3).into_owned());
+        let sig_cs = ctrl.signals(
+            t_cs,
+            &y_cs.fixed_rows::<3>(0).into_owned(),
+            &y_cs.fixed_rows::<3>(3).into_owned(),
+        );
         rep.position_error_at_t_cs = sig_cs.q_err.norm();
         rep.converged = sig_cs.q_err.norm() <= 1e-6 && sig_cs.qd_err.norm() <= 1e-4;
         let sig_to = ctrl.signals(t_end, &s.takeoff_stance.0, &s.takeoff_stance.1);
@@ -522,9 +647,20 @@ fn join6(q: &Vector3<f64>, qd: &Vector3<f64>) -> SVector<f64, 6> {
 }
 
 /// Ground reaction (normal, tangential) from the CoM acceleration: `m (ÿ_cm + g)`, `m ẍ_cm`.
-pub fn ground_reaction(plant: &crate::hybrid::Biped, q: &Vector3<f64>, qd: &Vector3<f64>, qdd: &Vector3<f64>) -> (f64, f64) {
-    let com = stance::POINTS.iter().position(|p| *p == "com").expect("com");
+pub fn ground_reaction(
+    plant: &crate::hybrid::Biped,
+    q: &Vector3<f64>,
+    qd: &Vector3<f64>,
+    qdd: &Vector3<f64>,
+) -> (f64, f64) {
+    let com = stance::POINTS
+        .iter()
+        .position(|p| *p == "com")
+        .expect("com");
     let k = stance::point(&plant.model, q, qd, com).expect("com kinematics");
     let acc = k.jacobian * qdd + k.jdot_qd;
-    (plant.total_mass() * (acc.y + plant.gravity()), plant.total_mass() * acc.x)
+    (
+        plant.total_mass() * (acc.y + plant.gravity()),
+        plant.total_mass() * acc.x,
+    )
 }

@@ -63,8 +63,14 @@ pub enum GaitError {
 impl std::fmt::Display for GaitError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            GaitError::StepFailed { failure, .. } => write!(f, "a step failed during the search: {failure}"),
-            GaitError::NoConvergence { residual, iterations, .. } => {
+            GaitError::StepFailed { failure, .. } => {
+                write!(f, "a step failed during the search: {failure}")
+            }
+            GaitError::NoConvergence {
+                residual,
+                iterations,
+                ..
+            } => {
                 write!(f, "the gait search did not converge: residual {residual:.3e} after {iterations} iterations")
             }
         }
@@ -106,12 +112,30 @@ pub struct SearchOptions {
 impl Default for SearchOptions {
     /// Residual 1e-10, 60 iterations, FD step 1e-6 (central differences), speed weight 1.
     fn default() -> SearchOptions {
-        SearchOptions { residual_tol: 1e-10, max_iterations: 60, fd_step: 1e-6, speed_weight: 1.0 }
+        SearchOptions {
+            residual_tol: 1e-10,
+            max_iterations: 60,
+            fd_step: 1e-6,
+            speed_weight: 1.0,
+        }
     }
 }
 
 /// The Poincaré map of a running robot.
-pub struct PoincareMap<'a, M, S, F, TO, TD, const NS: usize, const US: usize, const NF: usize, const UF: usize, const DS: usize, const DF: usize> {
+pub struct PoincareMap<
+    'a,
+    M,
+    S,
+    F,
+    TO,
+    TD,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+    const DS: usize,
+    const DF: usize,
+> {
     /// The simulator.
     pub robot: &'a Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>,
     free: Vec<usize>,
@@ -119,8 +143,20 @@ pub struct PoincareMap<'a, M, S, F, TO, TD, const NS: usize, const US: usize, co
     spring: Option<usize>,
 }
 
-impl<'a, M, S, F, TO, TD, const NS: usize, const US: usize, const NF: usize, const UF: usize, const DS: usize, const DF: usize>
-    PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
+impl<
+        'a,
+        M,
+        S,
+        F,
+        TO,
+        TD,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+        const DS: usize,
+        const DF: usize,
+    > PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
 where
     M: ModelParams,
     S: Phase<NS, US, Model = M>,
@@ -133,7 +169,12 @@ where
         let (is_fixed, fixed) = robot.section_fixed();
         let free = (0..2 * NS).filter(|&i| i >= NS || !is_fixed[i]).collect();
         let spring = S::COORDINATES.iter().position(|c| *c == "b");
-        PoincareMap { robot, free, fixed, spring }
+        PoincareMap {
+            robot,
+            free,
+            fixed,
+            spring,
+        }
     }
 
     /// Dimension of the section state.
@@ -143,7 +184,16 @@ where
 
     /// Names of the section state's components (`q1`, `q2`, `q1_dot`, ...).
     pub fn names(&self) -> Vec<String> {
-        self.free.iter().map(|&i| if i < NS { S::COORDINATES[i].to_string() } else { format!("{}_dot", S::COORDINATES[i - NS]) }).collect()
+        self.free
+            .iter()
+            .map(|&i| {
+                if i < NS {
+                    S::COORDINATES[i].to_string()
+                } else {
+                    format!("{}_dot", S::COORDINATES[i - NS])
+                }
+            })
+            .collect()
     }
 
     /// The stance state for a section state.
@@ -162,13 +212,18 @@ where
 
     /// The section state of a stance state.
     pub fn section(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> Vec<f64> {
-        self.free.iter().map(|&i| if i < NS { q[i] } else { qd[i - NS] }).collect()
+        self.free
+            .iter()
+            .map(|&i| if i < NS { q[i] } else { qd[i - NS] })
+            .collect()
     }
 
     /// `P(x)`: one passive step.
     pub fn apply(&self, x: &[f64]) -> Result<StepSummary, Failure> {
         let (q, qd) = self.state(x);
-        let s = self.robot.step(q, qd, &mut Passive, 0.0, 0.0, &mut NoRecord)?;
+        let s = self
+            .robot
+            .step(q, qd, &mut Passive, 0.0, 0.0, &mut NoRecord)?;
         let duration = s.stance_duration + s.flight_duration;
         Ok(StepSummary {
             x_next: self.section(&s.next.0, &s.next.1),
@@ -185,7 +240,11 @@ where
     }
 
     /// `∂P/∂x` and `∂v/∂x` by central differences, with the step at `x`.
-    pub fn jacobian(&self, x: &[f64], rel_step: f64) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
+    pub fn jacobian(
+        &self,
+        x: &[f64],
+        rel_step: f64,
+    ) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
         let n = x.len();
         let center = self.apply(x)?;
         let mut jac = DMatrix::zeros(n, n);
@@ -206,10 +265,18 @@ where
     }
 
     /// Finds a fixed point with forward speed `speed`, starting from `guess`.
-    pub fn find_gait(&self, speed: f64, guess: &[f64], opts: &SearchOptions) -> Result<Gait, GaitError> {
+    pub fn find_gait(
+        &self,
+        speed: f64,
+        guess: &[f64],
+        opts: &SearchOptions,
+    ) -> Result<Gait, GaitError> {
         let n = guess.len();
         let mut x = guess.to_vec();
-        let fail = |x: &[f64], failure: Failure| GaitError::StepFailed { x: x.to_vec(), failure };
+        let fail = |x: &[f64], failure: Failure| GaitError::StepFailed {
+            x: x.to_vec(),
+            failure,
+        };
         let residual_vec = |s: &StepSummary, x: &[f64]| -> DVector<f64> {
             let mut r = DVector::zeros(n + 1);
             for i in 0..n {
@@ -270,19 +337,45 @@ where
         }
         let residual = r.rows(0, n).norm();
         if !(residual <= opts.residual_tol && r[n].abs() <= opts.residual_tol.max(1e-9)) {
-            return Err(GaitError::NoConvergence { residual: r.norm(), iterations, x });
+            return Err(GaitError::NoConvergence {
+                residual: r.norm(),
+                iterations,
+                x,
+            });
         }
         let (jac, _, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
         let eig = jac.complex_eigenvalues();
         let mut multipliers: Vec<(f64, f64)> = eig.iter().map(|c| (c.re, c.im)).collect();
         multipliers.sort_by(|a, b| (b.0.hypot(b.1)).total_cmp(&a.0.hypot(a.1)));
-        let max_abs_multiplier = multipliers.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max);
-        Ok(Gait { x, residual, step, multipliers, max_abs_multiplier, iterations })
+        let max_abs_multiplier = multipliers
+            .iter()
+            .map(|(re, im)| re.hypot(*im))
+            .fold(0.0, f64::max);
+        Ok(Gait {
+            x,
+            residual,
+            step,
+            multipliers,
+            max_abs_multiplier,
+            iterations,
+        })
     }
 }
 
-impl<'a, M, S, F, TO, TD, const NS: usize, const US: usize, const NF: usize, const UF: usize, const DS: usize, const DF: usize>
-    PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
+impl<
+        'a,
+        M,
+        S,
+        F,
+        TO,
+        TD,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+        const DS: usize,
+        const DF: usize,
+    > PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
 where
     M: ModelParams,
     S: Phase<NS, US, Model = M>,
@@ -294,7 +387,14 @@ where
     /// (halved on failure, down to `dv / 64`), extrapolating each guess linearly from the
     /// last two gaits. Returns the gaits found, in order; the last one is as far as the
     /// family reaches towards `to`.
-    pub fn continue_family(&self, start: &Gait, to: f64, dv: f64, opts: &SearchOptions, mut progress: impl FnMut(&Gait)) -> Vec<Gait> {
+    pub fn continue_family(
+        &self,
+        start: &Gait,
+        to: f64,
+        dv: f64,
+        opts: &SearchOptions,
+        mut progress: impl FnMut(&Gait),
+    ) -> Vec<Gait> {
         let dir = (to - start.step.speed).signum();
         let mut out: Vec<Gait> = vec![start.clone()];
         let mut h = dv.abs();
@@ -302,15 +402,26 @@ where
         while (to - out.last().unwrap().step.speed) * dir > 1e-12 {
             let last = out.last().unwrap();
             let v0 = last.step.speed;
-            let target = if (to - v0).abs() <= h { to } else { v0 + dir * h };
+            let target = if (to - v0).abs() <= h {
+                to
+            } else {
+                v0 + dir * h
+            };
             let guess: Vec<f64> = if out.len() >= 2 {
                 let prev = &out[out.len() - 2];
                 let t = (target - v0) / (v0 - prev.step.speed);
-                last.x.iter().zip(&prev.x).map(|(a, b)| a + t * (a - b)).collect()
+                last.x
+                    .iter()
+                    .zip(&prev.x)
+                    .map(|(a, b)| a + t * (a - b))
+                    .collect()
             } else {
                 last.x.clone()
             };
-            match self.find_gait(target, &guess, opts).or_else(|_| self.find_gait(target, &last.x, opts)) {
+            match self
+                .find_gait(target, &guess, opts)
+                .or_else(|_| self.find_gait(target, &last.x, opts))
+            {
                 Ok(g) => {
                     progress(&g);
                     out.push(g);
@@ -362,7 +473,11 @@ pub struct NoGait {
 impl std::fmt::Display for NoGait {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self.range {
-            Some((lo, hi)) => write!(f, "no passive gait at {:.3} m/s: the gait family found covers {lo:.3} to {hi:.3} m/s", self.requested),
+            Some((lo, hi)) => write!(
+                f,
+                "no passive gait at {:.3} m/s: the gait family found covers {lo:.3} to {hi:.3} m/s",
+                self.requested
+            ),
             None => write!(f, "no passive gait found near {:.3} m/s", self.requested),
         }
     }
@@ -386,7 +501,14 @@ pub fn biped_seeds(map: &BipedMap<'_>, speed: f64, leg_length: f64) -> Vec<(f64,
                 let lq = -speed * s - w * c;
                 let x = vec![q1, -2.0 * alpha, lq / leg_length, q2d, bd];
                 if let Ok(st) = map.apply(&x) {
-                    let r = st.x_next.iter().zip(&x).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() + (st.speed - speed).abs();
+                    let r = st
+                        .x_next
+                        .iter()
+                        .zip(&x)
+                        .map(|(a, b)| (a - b).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                        + (st.speed - speed).abs();
                     out.push((r, x));
                 }
             }
@@ -398,21 +520,33 @@ pub fn biped_seeds(map: &BipedMap<'_>, speed: f64, leg_length: f64) -> Vec<(f64,
 
 /// Finds the biped's passive gait at `speed`: from seeds at that speed, else by
 /// continuation of the family from the default speed's gait.
-pub fn find_biped_gait(map: &BipedMap<'_>, speed: f64, leg_length: f64, opts: &SearchOptions) -> Result<Gait, NoGait> {
+pub fn find_biped_gait(
+    map: &BipedMap<'_>,
+    speed: f64,
+    leg_length: f64,
+    opts: &SearchOptions,
+) -> Result<Gait, NoGait> {
     for (_, x) in biped_seeds(map, speed, leg_length).into_iter().take(4) {
         if let Ok(g) = map.find_gait(speed, &x, opts) {
             return Ok(g);
         }
     }
     let mut seed = None;
-    for (_, x) in biped_seeds(map, DEFAULT_SPEED, leg_length).into_iter().take(4) {
+    for (_, x) in biped_seeds(map, DEFAULT_SPEED, leg_length)
+        .into_iter()
+        .take(4)
+    {
         if let Ok(g) = map.find_gait(DEFAULT_SPEED, &x, opts) {
             seed = Some(g);
             break;
         }
     }
     let Some(seed) = seed else {
-        return Err(NoGait { requested: speed, range: None, nearest: None });
+        return Err(NoGait {
+            requested: speed,
+            range: None,
+            nearest: None,
+        });
     };
     let fam = map.continue_family(&seed, speed, 0.5, opts, |_| {});
     let last = fam.last().unwrap().clone();
@@ -420,8 +554,18 @@ pub fn find_biped_gait(map: &BipedMap<'_>, speed: f64, leg_length: f64, opts: &S
         return Ok(last);
     }
     // the family ends before the requested speed: map the other end too
-    let other = map.continue_family(&seed, if speed > DEFAULT_SPEED { 0.0 } else { 100.0 }, 0.5, opts, |_| {});
+    let other = map.continue_family(
+        &seed,
+        if speed > DEFAULT_SPEED { 0.0 } else { 100.0 },
+        0.5,
+        opts,
+        |_| {},
+    );
     let ends = [last.step.speed, other.last().unwrap().step.speed];
     let range = (ends[0].min(ends[1]), ends[0].max(ends[1]));
-    Err(NoGait { requested: speed, range: Some(range), nearest: Some(last) })
+    Err(NoGait {
+        requested: speed,
+        range: Some(range),
+        nearest: Some(last),
+    })
 }

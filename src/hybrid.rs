@@ -31,7 +31,11 @@ impl Default for Limits {
     /// pull slightly near touchdown and takeoff, where the spring force vanishes (about
     /// −0.5 N, 0.25 % of the weight, in the biped's 3 m/s passive gait).
     fn default() -> Limits {
-        Limits { max_stance: 2.0, max_flight: 2.0, min_normal_fraction: -0.01 }
+        Limits {
+            max_stance: 2.0,
+            max_flight: 2.0,
+            min_normal_fraction: -0.01,
+        }
     }
 }
 
@@ -52,19 +56,36 @@ pub enum PhaseKind {
 #[allow(missing_docs)]
 pub enum Failure {
     /// The hip reached the ground: the robot fell.
-    HipOnGround { t: f64, phase: PhaseKind, state: Vec<f64> },
+    HipOnGround {
+        t: f64,
+        phase: PhaseKind,
+        state: Vec<f64>,
+    },
     /// The stance leg did not return to its rest length within the time bound.
     NoTakeoff { t: f64, state: Vec<f64> },
     /// The swing foot did not reach the ground within the time bound.
     NoTouchdown { t: f64, state: Vec<f64> },
     /// The ground would have to pull on the foot: the contact model no longer holds.
-    NegativeNormalForce { t: f64, normal_force: f64, state: Vec<f64> },
+    NegativeNormalForce {
+        t: f64,
+        normal_force: f64,
+        state: Vec<f64>,
+    },
     /// The stance shank length `b` reached zero: the leg would be shorter than its thigh.
     LegCollapsed { t: f64, state: Vec<f64> },
     /// The integrator's step size collapsed.
-    StepSizeCollapse { t: f64, h: f64, phase: PhaseKind, state: Vec<f64> },
+    StepSizeCollapse {
+        t: f64,
+        h: f64,
+        phase: PhaseKind,
+        state: Vec<f64>,
+    },
     /// The dynamics produced a non-finite value (singular mass matrix or a blow-up).
-    NonFinite { t: f64, phase: PhaseKind, state: Vec<f64> },
+    NonFinite {
+        t: f64,
+        phase: PhaseKind,
+        state: Vec<f64>,
+    },
     /// The touchdown's momentum equations were singular.
     SingularImpact { t: f64, state: Vec<f64> },
 }
@@ -136,7 +157,12 @@ pub trait StanceControl<const NS: usize, const US: usize> {
     /// The input at this instant.
     fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US>;
     /// A generalized force from outside the robot (a push), added to `B u`; zero by default.
-    fn external(&mut self, _t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, NS> {
+    fn external(
+        &mut self,
+        _t: f64,
+        _q: &SVector<f64, NS>,
+        _qd: &SVector<f64, NS>,
+    ) -> SVector<f64, NS> {
         SVector::zeros()
     }
 }
@@ -144,7 +170,12 @@ pub trait StanceControl<const NS: usize, const US: usize> {
 /// No actuation.
 pub struct Passive;
 impl<const NS: usize, const US: usize> StanceControl<NS, US> for Passive {
-    fn input(&mut self, _t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, US> {
+    fn input(
+        &mut self,
+        _t: f64,
+        _q: &SVector<f64, NS>,
+        _qd: &SVector<f64, NS>,
+    ) -> SVector<f64, US> {
         SVector::zeros()
     }
 }
@@ -180,7 +211,19 @@ pub struct Step<const NS: usize, const NF: usize> {
 
 /// A running robot assembled from one generated model's phases and events.
 /// `DS = 2·NS` and `DF = 2·NF` are the stance and flight state sizes (checked in `new`).
-pub struct Hybrid<M, S, F, TO, TD, const NS: usize, const US: usize, const NF: usize, const UF: usize, const DS: usize, const DF: usize> {
+pub struct Hybrid<
+    M,
+    S,
+    F,
+    TO,
+    TD,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+    const DS: usize,
+    const DF: usize,
+> {
     /// The generated model (parameters and coefficients).
     pub model: M,
     /// Integration settings.
@@ -219,11 +262,19 @@ impl Biped {
     }
 }
 
-fn split<const N: usize, const D: usize>(y: &SVector<f64, D>) -> (SVector<f64, N>, SVector<f64, N>) {
-    (y.fixed_rows::<N>(0).into_owned(), y.fixed_rows::<N>(N).into_owned())
+fn split<const N: usize, const D: usize>(
+    y: &SVector<f64, D>,
+) -> (SVector<f64, N>, SVector<f64, N>) {
+    (
+        y.fixed_rows::<N>(0).into_owned(),
+        y.fixed_rows::<N>(N).into_owned(),
+    )
 }
 
-fn join<const N: usize, const D: usize>(q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SVector<f64, D> {
+fn join<const N: usize, const D: usize>(
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+) -> SVector<f64, D> {
     let mut y = SVector::<f64, D>::zeros();
     y.fixed_rows_mut::<N>(0).copy_from(q);
     y.fixed_rows_mut::<N>(N).copy_from(qd);
@@ -234,8 +285,19 @@ fn to_vec<const D: usize>(y: &SVector<f64, D>) -> Vec<f64> {
     y.iter().copied().collect()
 }
 
-impl<M, S, F, TO, TD, const NS: usize, const US: usize, const NF: usize, const UF: usize, const DS: usize, const DF: usize>
-    Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
+impl<
+        M,
+        S,
+        F,
+        TO,
+        TD,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+        const DS: usize,
+        const DF: usize,
+    > Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
 where
     M: ModelParams,
     S: Phase<NS, US, Model = M>,
@@ -246,7 +308,10 @@ where
     /// A simulator for `model` with default tolerances and limits.
     /// `gravity` is the model's gravitational acceleration (for the normal force).
     pub fn new(model: M, gravity: f64) -> Self {
-        assert!(DS == 2 * NS && DF == 2 * NF, "state sizes must be twice the coordinate counts");
+        assert!(
+            DS == 2 * NS && DF == 2 * NF,
+            "state sizes must be twice the coordinate counts"
+        );
         let total_mass = model.masses().iter().sum();
         Hybrid {
             model,
@@ -283,25 +348,46 @@ where
     }
 
     /// Stance accelerations for an input.
-    pub fn stance_acceleration(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>) -> Option<SVector<f64, NS>> {
+    pub fn stance_acceleration(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        u: &SVector<f64, US>,
+    ) -> Option<SVector<f64, NS>> {
         self.stance_acceleration_with(q, qd, u, &SVector::zeros())
     }
 
     /// Stance accelerations for an input and an external generalized force.
-    pub fn stance_acceleration_with(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>, ext: &SVector<f64, NS>) -> Option<SVector<f64, NS>> {
+    pub fn stance_acceleration_with(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        u: &SVector<f64, US>,
+        ext: &SVector<f64, NS>,
+    ) -> Option<SVector<f64, NS>> {
         let d = S::dynamics(&self.model, q, qd);
         crate::linalg::solve_spd(&d.mass, &(d.input * u + ext - d.coriolis * qd - d.gravity))
     }
 
     /// Ground normal force in stance, `N = m_total (ÿ_cm + g)`, given the accelerations.
-    pub fn normal_force_with(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, qdd: &SVector<f64, NS>) -> f64 {
+    pub fn normal_force_with(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        qdd: &SVector<f64, NS>,
+    ) -> f64 {
         let com = S::point(&self.model, q, qd, self.com_stance).expect("com exists");
         let ydd = (com.jacobian.row(1) * qdd)[0] + com.jdot_qd.y;
         self.total_mass * (ydd + self.gravity)
     }
 
     /// Ground normal force in stance for an input (`None` if M is singular).
-    pub fn normal_force(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>) -> Option<f64> {
+    pub fn normal_force(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        u: &SVector<f64, US>,
+    ) -> Option<f64> {
         let qdd = self.stance_acceleration(q, qd, u)?;
         Some(self.normal_force_with(q, qd, &qdd))
     }
@@ -369,22 +455,41 @@ where
                 let mut c = control.borrow_mut();
                 (c.input(t, &q, &qd), c.external(t, &q, &qd))
             };
-            self.stance_acceleration_with(&q, &qd, &u, &ext).map_or(f64::NAN, |qdd| self.normal_force_with(&q, &qd, &qdd) - min_n)
+            self.stance_acceleration_with(&q, &qd, &u, &ext)
+                .map_or(f64::NAN, |qdd| {
+                    self.normal_force_with(&q, &qd, &qdd) - min_n
+                })
         };
         let spring = self.spring_coordinate;
         let shank = |_t: f64, y: &SVector<f64, DS>| spring.map_or(1.0, |i| y[i]);
         let guards = [
-            Guard { f: &takeoff, direction: TO::DIRECTION },
-            Guard { f: &hip_s, direction: Crossing::Falling },
-            Guard { f: &normal, direction: Crossing::Falling },
-            Guard { f: &shank, direction: Crossing::Falling },
+            Guard {
+                f: &takeoff,
+                direction: TO::DIRECTION,
+            },
+            Guard {
+                f: &hip_s,
+                direction: Crossing::Falling,
+            },
+            Guard {
+                f: &normal,
+                direction: Crossing::Falling,
+            },
+            Guard {
+                f: &shank,
+                direction: Crossing::Falling,
+            },
         ];
         let y0 = join::<NS, DS>(&q0, &qd0);
         // the contact must be feasible from the first instant (a guard that starts
         // below zero would never cross)
         let n0 = normal(0.0, &y0);
         if check_contact && n0 < 0.0 {
-            return Err(Failure::NegativeNormalForce { t: t_start, normal_force: n0 + min_n, state: to_vec(&y0) });
+            return Err(Failure::NegativeNormalForce {
+                t: t_start,
+                normal_force: n0 + min_n,
+                state: to_vec(&y0),
+            });
         }
         let mut stance_min = q0;
         let mut min_normal = {
@@ -411,28 +516,60 @@ where
                         min_normal = min_normal.min(n);
                     }
                 }
-                rec.stance(&Sample { phase: PhaseKind::Stance, phase_start: t_start, origin_x, dense: d });
+                rec.stance(&Sample {
+                    phase: PhaseKind::Stance,
+                    phase_start: t_start,
+                    origin_x,
+                    dense: d,
+                });
             },
             &mut stats,
         );
         let (t_to, y_to) = match stop {
             Ok(Stop::Event { index: 0, t, state }) => (t, state),
             Ok(Stop::Event { index: 1, t, state }) => {
-                return Err(Failure::HipOnGround { t: t_start + t, phase: PhaseKind::Stance, state: to_vec(&state) })
+                return Err(Failure::HipOnGround {
+                    t: t_start + t,
+                    phase: PhaseKind::Stance,
+                    state: to_vec(&state),
+                })
             }
-            Ok(Stop::Event { index: 3, t, state }) => return Err(Failure::LegCollapsed { t: t_start + t, state: to_vec(&state) }),
+            Ok(Stop::Event { index: 3, t, state }) => {
+                return Err(Failure::LegCollapsed {
+                    t: t_start + t,
+                    state: to_vec(&state),
+                })
+            }
             Ok(Stop::Event { t, state, .. }) => {
                 let (q, qd) = split::<NS, DS>(&state);
                 let u = control.borrow_mut().input(t, &q, &qd);
                 let n = self.normal_force(&q, &qd, &u).unwrap_or(f64::NAN);
-                return Err(Failure::NegativeNormalForce { t: t_start + t, normal_force: n, state: to_vec(&state) });
+                return Err(Failure::NegativeNormalForce {
+                    t: t_start + t,
+                    normal_force: n,
+                    state: to_vec(&state),
+                });
             }
-            Ok(Stop::End { t, state }) => return Err(Failure::NoTakeoff { t: t_start + t, state: to_vec(&state) }),
+            Ok(Stop::End { t, state }) => {
+                return Err(Failure::NoTakeoff {
+                    t: t_start + t,
+                    state: to_vec(&state),
+                })
+            }
             Err(IntegrationError::StepSizeCollapse { t, h, state }) => {
-                return Err(Failure::StepSizeCollapse { t: t_start + t, h, phase: PhaseKind::Stance, state: to_vec(&state) })
+                return Err(Failure::StepSizeCollapse {
+                    t: t_start + t,
+                    h,
+                    phase: PhaseKind::Stance,
+                    state: to_vec(&state),
+                })
             }
             Err(IntegrationError::NonFinite { t, state }) => {
-                return Err(Failure::NonFinite { t: t_start + t, phase: PhaseKind::Stance, state: to_vec(&state) })
+                return Err(Failure::NonFinite {
+                    t: t_start + t,
+                    phase: PhaseKind::Stance,
+                    state: to_vec(&state),
+                })
             }
         };
         let (qs, qds) = split::<NS, DS>(&y_to);
@@ -443,7 +580,10 @@ where
                 min_normal = min_normal.min(n);
             }
         }
-        let lift = TO::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact { t: t_start + t_to, state: to_vec(&y_to) })?;
+        let lift = TO::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact {
+            t: t_start + t_to,
+            state: to_vec(&y_to),
+        })?;
         // ---- flight (passive unless `flight_input` is nonzero)
         let t_fl0 = t_start + t_to;
         let rhs_f = |_t: f64, y: &SVector<f64, DF>| -> SVector<f64, DF> {
@@ -461,7 +601,16 @@ where
             let (q, _) = split::<NF, DF>(y);
             F::position(model, &q, self.hip_flight).map_or(f64::NAN, |p| p.y)
         };
-        let guards_f = [Guard { f: &touch, direction: TD::DIRECTION }, Guard { f: &hip_f, direction: Crossing::Falling }];
+        let guards_f = [
+            Guard {
+                f: &touch,
+                direction: TD::DIRECTION,
+            },
+            Guard {
+                f: &hip_f,
+                direction: Crossing::Falling,
+            },
+        ];
         let yf0 = join::<NF, DF>(&lift.q, &lift.qd);
         let origin_f = origin_x + lift.frame_shift.x;
         let stop = integrate(
@@ -471,24 +620,52 @@ where
             self.limits.max_flight,
             &guards_f,
             &self.tol,
-            |d| rec.flight(&Sample { phase: PhaseKind::Flight, phase_start: t_fl0, origin_x: origin_f, dense: d }),
+            |d| {
+                rec.flight(&Sample {
+                    phase: PhaseKind::Flight,
+                    phase_start: t_fl0,
+                    origin_x: origin_f,
+                    dense: d,
+                })
+            },
             &mut stats,
         );
         let (t_td, y_td) = match stop {
             Ok(Stop::Event { index: 0, t, state }) => (t, state),
             Ok(Stop::Event { t, state, .. }) => {
-                return Err(Failure::HipOnGround { t: t_fl0 + t, phase: PhaseKind::Flight, state: to_vec(&state) })
+                return Err(Failure::HipOnGround {
+                    t: t_fl0 + t,
+                    phase: PhaseKind::Flight,
+                    state: to_vec(&state),
+                })
             }
-            Ok(Stop::End { t, state }) => return Err(Failure::NoTouchdown { t: t_fl0 + t, state: to_vec(&state) }),
+            Ok(Stop::End { t, state }) => {
+                return Err(Failure::NoTouchdown {
+                    t: t_fl0 + t,
+                    state: to_vec(&state),
+                })
+            }
             Err(IntegrationError::StepSizeCollapse { t, h, state }) => {
-                return Err(Failure::StepSizeCollapse { t: t_fl0 + t, h, phase: PhaseKind::Flight, state: to_vec(&state) })
+                return Err(Failure::StepSizeCollapse {
+                    t: t_fl0 + t,
+                    h,
+                    phase: PhaseKind::Flight,
+                    state: to_vec(&state),
+                })
             }
             Err(IntegrationError::NonFinite { t, state }) => {
-                return Err(Failure::NonFinite { t: t_fl0 + t, phase: PhaseKind::Flight, state: to_vec(&state) })
+                return Err(Failure::NonFinite {
+                    t: t_fl0 + t,
+                    phase: PhaseKind::Flight,
+                    state: to_vec(&state),
+                })
             }
         };
         let (qf, qdf) = split::<NF, DF>(&y_td);
-        let land = TD::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact { t: t_fl0 + t_td, state: to_vec(&y_td) })?;
+        let land = TD::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact {
+            t: t_fl0 + t_td,
+            state: to_vec(&y_td),
+        })?;
         let e_before = self.flight_energy(&qf, &qdf);
         let e_after = self.stance_energy(&land.q, &land.qd);
         Ok(Step {
@@ -508,7 +685,11 @@ where
     }
 
     /// Runs a passive step (no stance input, nothing recorded).
-    pub fn passive_step(&self, q0: SVector<f64, NS>, qd0: SVector<f64, NS>) -> Result<Step<NS, NF>, Failure> {
+    pub fn passive_step(
+        &self,
+        q0: SVector<f64, NS>,
+        qd0: SVector<f64, NS>,
+    ) -> Result<Step<NS, NF>, Failure> {
         self.step(q0, qd0, &mut Passive, 0.0, 0.0, &mut NoRecord)
     }
 

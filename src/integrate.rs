@@ -28,7 +28,13 @@ pub struct Tolerances {
 impl Default for Tolerances {
     /// rtol = atol = 1e-10, steps up to 0.01 s, events to 1e-12 s.
     fn default() -> Tolerances {
-        Tolerances { rtol: 1e-10, atol: 1e-10, h_max: 1e-2, h_min: 1e-12, event_tol: 1e-12 }
+        Tolerances {
+            rtol: 1e-10,
+            atol: 1e-10,
+            h_max: 1e-2,
+            h_min: 1e-12,
+            event_tol: 1e-12,
+        }
     }
 }
 
@@ -208,10 +214,19 @@ pub fn integrate<const D: usize>(
     }
     // initial step (Hairer's heuristic, simplified)
     let scale0 = |y: &SVector<f64, D>, v: &SVector<f64, D>| -> f64 {
-        (y.iter().zip(v.iter()).map(|(y, v)| (v / (tol.atol + tol.rtol * y.abs())).powi(2)).sum::<f64>() / D as f64).sqrt()
+        (y.iter()
+            .zip(v.iter())
+            .map(|(y, v)| (v / (tol.atol + tol.rtol * y.abs())).powi(2))
+            .sum::<f64>()
+            / D as f64)
+            .sqrt()
     };
     let (d0, d1) = (scale0(&y, &y), scale0(&y, &k1));
-    let mut h = if d0 > 1e-5 && d1 > 1e-5 { (0.01 * d0 / d1).min(tol.h_max) } else { 1e-6_f64.min(tol.h_max) };
+    let mut h = if d0 > 1e-5 && d1 > 1e-5 {
+        (0.01 * d0 / d1).min(tol.h_max)
+    } else {
+        1e-6_f64.min(tol.h_max)
+    };
     h = h.max(tol.h_min * 10.0);
     let mut fac_old = 1e-4f64;
     loop {
@@ -221,9 +236,18 @@ pub fn integrate<const D: usize>(
         let h_step = h.min(t_end - t);
         let k2 = f(t + C2 * h_step, &(y + k1 * (A21 * h_step)));
         let k3 = f(t + C3 * h_step, &(y + (k1 * A31 + k2 * A32) * h_step));
-        let k4 = f(t + C4 * h_step, &(y + (k1 * A41 + k2 * A42 + k3 * A43) * h_step));
-        let k5 = f(t + C5 * h_step, &(y + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h_step));
-        let k6 = f(t + h_step, &(y + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h_step));
+        let k4 = f(
+            t + C4 * h_step,
+            &(y + (k1 * A41 + k2 * A42 + k3 * A43) * h_step),
+        );
+        let k5 = f(
+            t + C5 * h_step,
+            &(y + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h_step),
+        );
+        let k6 = f(
+            t + h_step,
+            &(y + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h_step),
+        );
         let y1 = y + (k1 * A71 + k3 * A73 + k4 * A74 + k5 * A75 + k6 * A76) * h_step;
         let k7 = f(t + h_step, &y1);
         stats.rhs_evals += 6;
@@ -305,7 +329,11 @@ pub fn integrate<const D: usize>(
             let g = &guards[i];
             let gv = |tt: f64| (g.f)(tt, &dense.at(tt));
             let tc = locate(&gv, lo, hi, tol.event_tol);
-            return Ok(Stop::Event { index: i, t: tc, state: dense.at(tc) });
+            return Ok(Stop::Event {
+                index: i,
+                t: tc,
+                state: dense.at(tc),
+            });
         }
         for (i, g) in guards.iter().enumerate() {
             let v = (g.f)(t + h_step, &y1);
@@ -378,12 +406,31 @@ mod tests {
 
     #[test]
     fn harmonic_oscillator_is_accurate() {
-        let tol = Tolerances { rtol: 1e-11, atol: 1e-11, ..Default::default() };
+        let tol = Tolerances {
+            rtol: 1e-11,
+            atol: 1e-11,
+            ..Default::default()
+        };
         let mut st = Stats::default();
-        let out = integrate(oscillator, 0.0, Vector2::new(1.0, 0.0), 10.0, &[], &tol, |_| {}, &mut st).unwrap();
-        let Stop::End { t, state } = out else { panic!() };
+        let out = integrate(
+            oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            10.0,
+            &[],
+            &tol,
+            |_| {},
+            &mut st,
+        )
+        .unwrap();
+        let Stop::End { t, state } = out else {
+            panic!()
+        };
         assert_eq!(t, 10.0);
-        assert!((state[0] - 10f64.cos()).abs() < 1e-9 && (state[1] + 10f64.sin()).abs() < 1e-9, "{state}");
+        assert!(
+            (state[0] - 10f64.cos()).abs() < 1e-9 && (state[1] + 10f64.sin()).abs() < 1e-9,
+            "{state}"
+        );
         assert!(st.accepted > 10 && st.rhs_evals == 1 + 6 * (st.accepted + st.rejected));
     }
 
@@ -392,24 +439,43 @@ mod tests {
         // error of the interpolant at mid-step falls like h^5 (local) as h shrinks
         let mut errs = Vec::new();
         for h in [0.2, 0.1, 0.05] {
-            let tol = Tolerances { rtol: 1.0, atol: 1.0, h_max: h, h_min: 1e-14, event_tol: 1e-12 };
+            let tol = Tolerances {
+                rtol: 1.0,
+                atol: 1.0,
+                h_max: h,
+                h_min: 1e-14,
+                event_tol: 1e-12,
+            };
             let mut worst: f64 = 0.0;
             let mut st = Stats::default();
-            integrate(oscillator, 0.0, Vector2::new(1.0, 0.0), 1.0, &[], &tol, |d| {
-                for th in [0.25, 0.5, 0.75] {
-                    let tt = d.t0 + th * d.h;
-                    // compare against the local exact solution through the step's start
-                    let y0 = d.at(d.t0);
-                    let (c, s) = ((tt - d.t0).cos(), (tt - d.t0).sin());
-                    let exact = Vector2::new(y0[0] * c + y0[1] * s, -y0[0] * s + y0[1] * c);
-                    worst = worst.max((d.at(tt) - exact).norm());
-                }
-            }, &mut st).unwrap();
+            integrate(
+                oscillator,
+                0.0,
+                Vector2::new(1.0, 0.0),
+                1.0,
+                &[],
+                &tol,
+                |d| {
+                    for th in [0.25, 0.5, 0.75] {
+                        let tt = d.t0 + th * d.h;
+                        // compare against the local exact solution through the step's start
+                        let y0 = d.at(d.t0);
+                        let (c, s) = ((tt - d.t0).cos(), (tt - d.t0).sin());
+                        let exact = Vector2::new(y0[0] * c + y0[1] * s, -y0[0] * s + y0[1] * c);
+                        worst = worst.max((d.at(tt) - exact).norm());
+                    }
+                },
+                &mut st,
+            )
+            .unwrap();
             errs.push(worst);
         }
         let order1 = (errs[0] / errs[1]).log2();
         let order2 = (errs[1] / errs[2]).log2();
-        assert!(order1 > 4.5 && order2 > 4.5, "local interpolation error orders {order1}, {order2} from {errs:?}");
+        assert!(
+            order1 > 4.5 && order2 > 4.5,
+            "local interpolation error orders {order1}, {order2} from {errs:?}"
+        );
     }
 
     #[test]
@@ -417,9 +483,27 @@ mod tests {
         let mut errs = Vec::new();
         for h in [0.1, 0.05, 0.025] {
             // fixed steps: tolerances loose, h_max forces the step
-            let tol = Tolerances { rtol: 1e3, atol: 1e3, h_max: h, h_min: 1e-14, event_tol: 1e-12 };
+            let tol = Tolerances {
+                rtol: 1e3,
+                atol: 1e3,
+                h_max: h,
+                h_min: 1e-14,
+                event_tol: 1e-12,
+            };
             let mut st = Stats::default();
-            let Stop::End { state, .. } = integrate(oscillator, 0.0, Vector2::new(1.0, 0.0), 2.0, &[], &tol, |_| {}, &mut st).unwrap() else { panic!() };
+            let Stop::End { state, .. } = integrate(
+                oscillator,
+                0.0,
+                Vector2::new(1.0, 0.0),
+                2.0,
+                &[],
+                &tol,
+                |_| {},
+                &mut st,
+            )
+            .unwrap() else {
+                panic!()
+            };
             errs.push((state - Vector2::new(2f64.cos(), -(2f64.sin()))).norm());
         }
         for w in errs.windows(2) {
@@ -434,10 +518,25 @@ mod tests {
         let g = 9.81;
         let f = |_: f64, y: &Vector2<f64>| Vector2::new(y[1], -g);
         let height = |_: f64, y: &Vector2<f64>| y[0];
-        let guards = [Guard { f: &height, direction: Crossing::Falling }];
+        let guards = [Guard {
+            f: &height,
+            direction: Crossing::Falling,
+        }];
         let mut st = Stats::default();
-        let out = integrate(f, 0.0, Vector2::new(1.0, 0.0), 5.0, &guards, &Tolerances::default(), |_| {}, &mut st).unwrap();
-        let Stop::Event { index, t, state } = out else { panic!("{out:?}") };
+        let out = integrate(
+            f,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            5.0,
+            &guards,
+            &Tolerances::default(),
+            |_| {},
+            &mut st,
+        )
+        .unwrap();
+        let Stop::Event { index, t, state } = out else {
+            panic!("{out:?}")
+        };
         assert_eq!(index, 0);
         assert!((t - (2.0 / g).sqrt()).abs() < 1e-12, "t = {t}");
         assert!(state[0].abs() < 1e-10);
@@ -449,16 +548,47 @@ mod tests {
         // a naive end-of-step sign check with steps of 0.1 s sees no sign change.
         let f = |_: f64, _: &nalgebra::Vector1<f64>| nalgebra::Vector1::new(1.0);
         let dip = |_: f64, y: &nalgebra::Vector1<f64>| (y[0] - 0.51).powi(2) - 1e-4;
-        let guards = [Guard { f: &dip, direction: Crossing::Falling }];
-        let tol = Tolerances { h_max: 0.1, ..Default::default() };
+        let guards = [Guard {
+            f: &dip,
+            direction: Crossing::Falling,
+        }];
+        let tol = Tolerances {
+            h_max: 0.1,
+            ..Default::default()
+        };
         let mut st = Stats::default();
-        let out = integrate(f, 0.0, nalgebra::Vector1::new(0.0), 2.0, &guards, &tol, |_| {}, &mut st).unwrap();
-        let Stop::Event { t, .. } = out else { panic!("missed the dip: {out:?}") };
+        let out = integrate(
+            f,
+            0.0,
+            nalgebra::Vector1::new(0.0),
+            2.0,
+            &guards,
+            &tol,
+            |_| {},
+            &mut st,
+        )
+        .unwrap();
+        let Stop::Event { t, .. } = out else {
+            panic!("missed the dip: {out:?}")
+        };
         assert!((t - 0.50).abs() < 1e-10, "t = {t}");
         // a guard that starts at zero does not fire at once, and direction is respected
         let rising = |_: f64, y: &nalgebra::Vector1<f64>| y[0] - 0.0;
-        let guards = [Guard { f: &rising, direction: Crossing::Falling }];
-        let out = integrate(f, 0.0, nalgebra::Vector1::new(0.0), 1.0, &guards, &tol, |_| {}, &mut st).unwrap();
+        let guards = [Guard {
+            f: &rising,
+            direction: Crossing::Falling,
+        }];
+        let out = integrate(
+            f,
+            0.0,
+            nalgebra::Vector1::new(0.0),
+            1.0,
+            &guards,
+            &tol,
+            |_| {},
+            &mut st,
+        )
+        .unwrap();
         assert!(matches!(out, Stop::End { .. }), "{out:?}");
     }
 
@@ -467,9 +597,24 @@ mod tests {
         // finite-time blow-up y' = y², y(0) = 1 at t = 1
         let f = |_: f64, y: &nalgebra::Vector1<f64>| nalgebra::Vector1::new(y[0] * y[0]);
         let mut st = Stats::default();
-        let out = integrate(f, 0.0, nalgebra::Vector1::new(1.0), 2.0, &[], &Tolerances { h_min: 1e-9, ..Default::default() }, |_| {}, &mut st);
+        let out = integrate(
+            f,
+            0.0,
+            nalgebra::Vector1::new(1.0),
+            2.0,
+            &[],
+            &Tolerances {
+                h_min: 1e-9,
+                ..Default::default()
+            },
+            |_| {},
+            &mut st,
+        );
         match out {
-            Err(IntegrationError::StepSizeCollapse { t, .. }) | Err(IntegrationError::NonFinite { t, .. }) => assert!((t - 1.0).abs() < 1e-2, "t = {t}"),
+            Err(IntegrationError::StepSizeCollapse { t, .. })
+            | Err(IntegrationError::NonFinite { t, .. }) => {
+                assert!((t - 1.0).abs() < 1e-2, "t = {t}")
+            }
             other => panic!("{other:?}"),
         }
     }

@@ -27,5 +27,7 @@ pub mod models {
     include!(concat!(env!("OUT_DIR"), "/models.rs"));
 }
 
-pub use phase::{Crossing, Dynamics, Event, EventOutcome, ImpactMatrices, ModelParams, Phase, PointKinematics};
+pub use phase::{
+    Crossing, Dynamics, Event, EventOutcome, ImpactMatrices, ModelParams, Phase, PointKinematics,
+};
 pub use registry::{find_model, ModelEntry};

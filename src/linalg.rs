@@ -72,7 +72,13 @@ mod tests {
         let s3 = SMatrix::<f64, 3, 3>::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 1.0, 1.0);
         assert!(solve(s3, SVector::<f64, 3>::new(1.0, 1.0, 1.0)).is_none());
         // 4 × 4 goes through the pivoted elimination
-        let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 4.0 } else { (i + 2 * j) as f64 * 0.1 });
+        let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| {
+            if i == j {
+                4.0
+            } else {
+                (i + 2 * j) as f64 * 0.1
+            }
+        });
         let x4 = SVector::<f64, 4>::new(1.0, -1.0, 0.5, 2.0);
         assert!((solve(a4, a4 * x4).unwrap() - x4).norm() < 1e-13);
     }
@@ -93,15 +99,27 @@ fn solve3<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option
     let inv = 1.0 / det;
     let (b0, b1, b2) = (b[0], b[1], b[2]);
     let mut x = SVector::<f64, N>::zeros();
-    x[0] = inv * (c00 * b0 + (m(0, 2) * m(2, 1) - m(0, 1) * m(2, 2)) * b1 + (m(0, 1) * m(1, 2) - m(0, 2) * m(1, 1)) * b2);
-    x[1] = inv * (c01 * b0 + (m(0, 0) * m(2, 2) - m(0, 2) * m(2, 0)) * b1 + (m(0, 2) * m(1, 0) - m(0, 0) * m(1, 2)) * b2);
-    x[2] = inv * (c02 * b0 + (m(0, 1) * m(2, 0) - m(0, 0) * m(2, 1)) * b1 + (m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0)) * b2);
+    x[0] = inv
+        * (c00 * b0
+            + (m(0, 2) * m(2, 1) - m(0, 1) * m(2, 2)) * b1
+            + (m(0, 1) * m(1, 2) - m(0, 2) * m(1, 1)) * b2);
+    x[1] = inv
+        * (c01 * b0
+            + (m(0, 0) * m(2, 2) - m(0, 2) * m(2, 0)) * b1
+            + (m(0, 2) * m(1, 0) - m(0, 0) * m(1, 2)) * b2);
+    x[2] = inv
+        * (c02 * b0
+            + (m(0, 1) * m(2, 0) - m(0, 0) * m(2, 1)) * b1
+            + (m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0)) * b2);
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 /// Solves `a x = b` for a symmetric positive definite `a` by Cholesky factorization
 /// (the mass matrix in the hot path). Returns `None` if `a` is not positive definite.
-pub fn solve_spd<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+pub fn solve_spd<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+) -> Option<SVector<f64, N>> {
     if N == 3 {
         return solve_spd3(a, b);
     }
@@ -143,8 +161,18 @@ pub fn solve_spd<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) ->
 
 /// Unrolled Cholesky for 3 × 3 (the stance mass matrix in the hot path).
 #[inline]
-fn solve_spd3<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option<SVector<f64, N>> {
-    let (a00, a10, a11, a20, a21, a22) = (a[(0, 0)], a[(1, 0)], a[(1, 1)], a[(2, 0)], a[(2, 1)], a[(2, 2)]);
+fn solve_spd3<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+) -> Option<SVector<f64, N>> {
+    let (a00, a10, a11, a20, a21, a22) = (
+        a[(0, 0)],
+        a[(1, 0)],
+        a[(1, 1)],
+        a[(2, 0)],
+        a[(2, 1)],
+        a[(2, 2)],
+    );
     if !(a00 > 0.0) {
         return None;
     }

@@ -59,7 +59,10 @@ pub struct Parametrization {
 impl Parametrization {
     /// `n` intervals of a nominal stance lasting `stance_duration` seconds.
     pub fn new(stance_intervals: usize, stance_duration: f64) -> Parametrization {
-        Parametrization { stance_intervals, interval: stance_duration / stance_intervals as f64 }
+        Parametrization {
+            stance_intervals,
+            interval: stance_duration / stance_intervals as f64,
+        }
     }
 
     /// Number of parameters per step.
@@ -74,7 +77,10 @@ impl Parametrization {
             if self.stance_intervals == 1 {
                 v.extend(["tau2_stance".to_string(), "F1_stance".to_string()]);
             } else {
-                v.extend([format!("tau2_stance_{}", j + 1), format!("F1_stance_{}", j + 1)]);
+                v.extend([
+                    format!("tau2_stance_{}", j + 1),
+                    format!("F1_stance_{}", j + 1),
+                ]);
             }
         }
         v.push("tau2_flight".into());
@@ -88,7 +94,11 @@ impl Parametrization {
 
     /// The stance input `[τ1, τ2, F1]` at time `t` from the stance start.
     pub fn stance_input(&self, u: &[f64], t: f64) -> Vector3<f64> {
-        let j = if self.stance_intervals == 1 { 0 } else { ((t / self.interval).floor().max(0.0) as usize).min(self.stance_intervals - 1) };
+        let j = if self.stance_intervals == 1 {
+            0
+        } else {
+            ((t / self.interval).floor().max(0.0) as usize).min(self.stance_intervals - 1)
+        };
         Vector3::new(0.0, u[2 * j], u[2 * j + 1])
     }
 
@@ -133,9 +143,21 @@ pub struct ControlledMap<'m, 'r> {
 impl ControlledMap<'_, '_> {
     /// One step from section state `x` with parameters `u`.
     pub fn apply(&self, x: &[f64], u: &[f64]) -> Result<StepSummary, Failure> {
-        assert_eq!(u.len(), self.param.dim(), "u has the parametrization's size");
+        assert_eq!(
+            u.len(),
+            self.param.dim(),
+            "u has the parametrization's size"
+        );
         let (q, qd) = self.map.state(x);
-        let s = self.map.robot.step_with_flight(q, qd, &mut Held { p: &self.param, u }, self.param.flight_input(u), 0.0, 0.0, &mut NoRecord)?;
+        let s = self.map.robot.step_with_flight(
+            q,
+            qd,
+            &mut Held { p: &self.param, u },
+            self.param.flight_input(u),
+            0.0,
+            0.0,
+            &mut NoRecord,
+        )?;
         let duration = s.stance_duration + s.flight_duration;
         Ok(StepSummary {
             x_next: self.map.section(&s.next.0, &s.next.1),
@@ -165,7 +187,10 @@ impl Default for FdSteps {
     /// `x_rel = 1e-5`, `u_abs = 1e-3`: truncation error O(h²) well below the integrator's
     /// noise amplified by 1/h (tolerances 1e-10).
     fn default() -> FdSteps {
-        FdSteps { x_rel: 1e-5, u_abs: 1e-3 }
+        FdSteps {
+            x_rel: 1e-5,
+            u_abs: 1e-3,
+        }
     }
 }
 
@@ -185,7 +210,11 @@ pub struct Linearization {
 }
 
 /// Linearizes the controlled map at `(x*, 0)` by central differences (2 (n + m) + 1 steps).
-pub fn linearize(cmap: &ControlledMap<'_, '_>, x_star: &[f64], fd: &FdSteps) -> Result<Linearization, Failure> {
+pub fn linearize(
+    cmap: &ControlledMap<'_, '_>,
+    x_star: &[f64],
+    fd: &FdSteps,
+) -> Result<Linearization, Failure> {
     let n = x_star.len();
     let m = cmap.param.dim();
     let u0 = vec![0.0; m];
@@ -214,7 +243,13 @@ pub fn linearize(cmap: &ControlledMap<'_, '_>, x_star: &[f64], fd: &FdSteps) -> 
         }
     }
     let open_loop_multipliers = eigenvalues(&a);
-    Ok(Linearization { x_star: x_star.to_vec(), a, b, fixed_point_residual, open_loop_multipliers })
+    Ok(Linearization {
+        x_star: x_star.to_vec(),
+        a,
+        b,
+        fixed_point_residual,
+        open_loop_multipliers,
+    })
 }
 
 /// How the multiplier at 1 (the family / energy direction) is treated.
@@ -291,10 +326,16 @@ impl LqrSettings {
         }
         let m = 2 * self.stance_intervals + 1;
         if self.q.len() != n {
-            return Err(format!("q needs {n} weights (one per section component), got {}", self.q.len()));
+            return Err(format!(
+                "q needs {n} weights (one per section component), got {}",
+                self.q.len()
+            ));
         }
         if self.r.len() != m {
-            return Err(format!("r needs {m} weights (one per parameter), got {}", self.r.len()));
+            return Err(format!(
+                "r needs {m} weights (one per parameter), got {}",
+                self.r.len()
+            ));
         }
         if self.q.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return Err("the q weights must be finite and non-negative".into());
@@ -302,7 +343,10 @@ impl LqrSettings {
         if self.r.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
             return Err("the r weights must be finite and positive".into());
         }
-        for (name, l) in [("hip torque", self.limits.hip_torque), ("leg force", self.limits.leg_force)] {
+        for (name, l) in [
+            ("hip torque", self.limits.hip_torque),
+            ("leg force", self.limits.leg_force),
+        ] {
             if let Some(l) = l {
                 if !(l.is_finite() && l > 0.0) {
                     return Err(format!("the {name} limit must be positive, got {l}"));
@@ -354,7 +398,9 @@ impl std::fmt::Display for LqrError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             LqrError::Settings { message } => write!(f, "LQR settings: {message}"),
-            LqrError::Linearization { failure } => write!(f, "a step of the linearization failed: {failure}"),
+            LqrError::Linearization { failure } => {
+                write!(f, "a step of the linearization failed: {failure}")
+            }
             LqrError::Dare { error } => write!(f, "{error}"),
         }
     }
@@ -386,7 +432,11 @@ pub struct Lqr {
 }
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Right and left real eigenvectors of the eigenvalue of `a` nearest 1 (null vectors of
@@ -397,7 +447,14 @@ fn unit_vectors(a: &DMatrix<f64>, lambda: f64) -> (DVector<f64>, DVector<f64>) {
     let null = |mat: DMatrix<f64>| -> DVector<f64> {
         let svd = mat.svd(false, true);
         let vt = svd.v_t.expect("requested");
-        let (imin, _) = svd.singular_values.iter().enumerate().fold((0, f64::INFINITY), |acc, (i, s)| if *s < acc.1 { (i, *s) } else { acc });
+        let (imin, _) =
+            svd.singular_values
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |acc, (i, s)| if *s < acc.1 { (i, *s) } else { acc },
+                );
         vt.row(imin).transpose()
     };
     (null(m.clone()), null(m.transpose()))
@@ -405,17 +462,33 @@ fn unit_vectors(a: &DMatrix<f64>, lambda: f64) -> (DVector<f64>, DVector<f64>) {
 
 /// Designs the LQR at the gait `x*` from the map `design` (typically a robot without contact
 /// check, as for gait searches) and the nominal stance duration.
-pub fn design(design: &BipedMap<'_>, x_star: &[f64], stance_duration: f64, settings: &LqrSettings) -> Result<Lqr, LqrError> {
+pub fn design(
+    design: &BipedMap<'_>,
+    x_star: &[f64],
+    stance_duration: f64,
+    settings: &LqrSettings,
+) -> Result<Lqr, LqrError> {
     let n = x_star.len();
-    settings.validate(n).map_err(|message| LqrError::Settings { message })?;
+    settings
+        .validate(n)
+        .map_err(|message| LqrError::Settings { message })?;
     let param = Parametrization::new(settings.stance_intervals, stance_duration);
-    let cmap = ControlledMap { map: design, param: param.clone() };
-    let lin = linearize(&cmap, x_star, &settings.fd).map_err(|failure| LqrError::Linearization { failure })?;
+    let cmap = ControlledMap {
+        map: design,
+        param: param.clone(),
+    };
+    let lin = linearize(&cmap, x_star, &settings.fd)
+        .map_err(|failure| LqrError::Linearization { failure })?;
     let (a, b) = (&lin.a, &lin.b);
     let q = DMatrix::from_diagonal(&DVector::from_vec(settings.q.clone()));
     let r = DMatrix::from_diagonal(&DVector::from_vec(settings.r.clone()));
     // the multiplier nearest 1
-    let value = lin.open_loop_multipliers.iter().copied().min_by(|x, y| ((x.0 - 1.0).hypot(x.1)).total_cmp(&(y.0 - 1.0).hypot(y.1))).unwrap_or((1.0, 0.0));
+    let value = lin
+        .open_loop_multipliers
+        .iter()
+        .copied()
+        .min_by(|x, y| ((x.0 - 1.0).hypot(x.1)).total_cmp(&(y.0 - 1.0).hypot(y.1)))
+        .unwrap_or((1.0, 0.0));
     let margin = pbh_margin(a, b, value);
     let (v, w) = unit_vectors(a, value.0);
     let input_coupling = (w.transpose() * b).norm() / (w.norm() * b.norm()).max(f64::MIN_POSITIVE);
@@ -424,7 +497,12 @@ pub fn design(design: &BipedMap<'_>, x_star: &[f64], stance_duration: f64, setti
         UnitMode::Auto => UnitMode::Complement,
         other => other,
     };
-    let unit = UnitMultiplier { value, pbh_margin: margin, input_coupling, handling };
+    let unit = UnitMultiplier {
+        value,
+        pbh_margin: margin,
+        input_coupling,
+        handling,
+    };
     let dare_err = |error| LqrError::Dare { error };
     let (k, dare, rho) = match handling {
         UnitMode::Full | UnitMode::Auto => {
@@ -438,7 +516,10 @@ pub fn design(design: &BipedMap<'_>, x_star: &[f64], stance_duration: f64, setti
             let wn = &w / w.norm();
             let pw = DMatrix::identity(n, n) - &wn * wn.transpose();
             let eig = pw.symmetric_eigen();
-            let cols: Vec<DVector<f64>> = (0..n).filter(|&i| eig.eigenvalues[i] > 0.5).map(|i| eig.eigenvectors.column(i).into_owned()).collect();
+            let cols: Vec<DVector<f64>> = (0..n)
+                .filter(|&i| eig.eigenvalues[i] > 0.5)
+                .map(|i| eig.eigenvectors.column(i).into_owned())
+                .collect();
             let s = DMatrix::from_columns(&cols);
             let ar = s.transpose() * a * &s;
             let br = s.transpose() * &pi * b;
@@ -450,7 +531,17 @@ pub fn design(design: &BipedMap<'_>, x_star: &[f64], stance_duration: f64, setti
         }
     };
     let closed_loop_eigenvalues = eigenvalues(&(a - b * &k));
-    Ok(Lqr { x_star: x_star.to_vec(), param, lin, k, dare, closed_loop_eigenvalues, closed_loop_spectral_radius: rho, unit, settings: settings.clone() })
+    Ok(Lqr {
+        x_star: x_star.to_vec(),
+        param,
+        lin,
+        k,
+        dare,
+        closed_loop_eigenvalues,
+        closed_loop_spectral_radius: rho,
+        unit,
+        settings: settings.clone(),
+    })
 }
 
 impl Lqr {
@@ -463,7 +554,11 @@ impl Lqr {
             .iter()
             .enumerate()
             .map(|(i, &v)| {
-                let lim = if self.param.is_torque(i) { self.settings.limits.hip_torque } else { self.settings.limits.leg_force };
+                let lim = if self.param.is_torque(i) {
+                    self.settings.limits.hip_torque
+                } else {
+                    self.settings.limits.leg_force
+                };
                 match lim {
                     Some(l) if v.abs() > l => {
                         saturated = true;
@@ -478,7 +573,9 @@ impl Lqr {
 
     /// The gain as a list of rows (JSON `k`).
     pub fn k_rows(&self) -> Vec<Vec<f64>> {
-        (0..self.k.nrows()).map(|i| self.k.row(i).iter().copied().collect()).collect()
+        (0..self.k.nrows())
+            .map(|i| self.k.row(i).iter().copied().collect())
+            .collect()
     }
 }
 
@@ -523,20 +620,37 @@ pub struct LqrRun {
 impl LqrRun {
     /// The last touchdown error (the start's if no step completed).
     pub fn final_error_norm(&self) -> f64 {
-        self.steps.last().map_or(self.start_error_norm, |s| s.touchdown_error_norm)
+        self.steps
+            .last()
+            .map_or(self.start_error_norm, |s| s.touchdown_error_norm)
     }
 }
 
 /// Runs up to `steps` LQR-controlled steps of `plant` from `x0`, optionally recording the trajectory.
-pub fn run_lqr(plant: &BipedMap<'_>, lqr: &Lqr, x0: &[f64], steps: usize, mut traj: Option<&mut BipedTrajectory<'_>>) -> LqrRun {
+pub fn run_lqr(
+    plant: &BipedMap<'_>,
+    lqr: &Lqr,
+    x0: &[f64],
+    steps: usize,
+    mut traj: Option<&mut BipedTrajectory<'_>>,
+) -> LqrRun {
     let robot = plant.robot;
     let (mut q, mut qd) = plant.state(x0);
     let mut x = x0.to_vec();
     let (mut origin, mut t) = (0.0, 0.0);
-    let mut out = LqrRun { start: x0.to_vec(), start_error_norm: dist(x0, &lqr.x_star), steps: Vec::new(), failure: None, failed_u: None };
+    let mut out = LqrRun {
+        start: x0.to_vec(),
+        start_error_norm: dist(x0, &lqr.x_star),
+        steps: Vec::new(),
+        failure: None,
+        failed_u: None,
+    };
     for k in 1..=steps {
         let (u, saturated) = lqr.control(&x);
-        let mut held = Held { p: &lqr.param, u: &u };
+        let mut held = Held {
+            p: &lqr.param,
+            u: &u,
+        };
         let fu = lqr.param.flight_input(&u);
         let result = match traj.as_deref_mut() {
             Some(tr) => robot.step_with_flight(q, qd, &mut held, fu, origin, t, tr),
@@ -589,7 +703,12 @@ pub struct RegionOptions {
 
 impl Default for RegionOptions {
     fn default() -> RegionOptions {
-        RegionOptions { steps: 20, max_deviation: 0.2, resolution: 1e-4, return_ratio: 0.01 }
+        RegionOptions {
+            steps: 20,
+            max_deviation: 0.2,
+            resolution: 1e-4,
+            return_ratio: 0.01,
+        }
     }
 }
 
@@ -627,7 +746,11 @@ pub fn bisect_region(opts: &RegionOptions, mut trial: impl FnMut(f64) -> Trial) 
     let top_ok = top.returned;
     trials.push(top);
     if top_ok {
-        return Region { region: opts.max_deviation, fails_at: None, trials };
+        return Region {
+            region: opts.max_deviation,
+            fails_at: None,
+            trials,
+        };
     }
     let (mut lo, mut hi) = (0.0, opts.max_deviation);
     while hi - lo > opts.resolution {
@@ -640,7 +763,11 @@ pub fn bisect_region(opts: &RegionOptions, mut trial: impl FnMut(f64) -> Trial) 
         }
         trials.push(t);
     }
-    Region { region: lo, fails_at: Some(hi), trials }
+    Region {
+        region: lo,
+        fails_at: Some(hi),
+        trials,
+    }
 }
 
 /// Whether one run's errors count as "came back".
@@ -648,7 +775,12 @@ fn came_back(start: f64, last: f64, completed: usize, opts: &RegionOptions) -> b
     completed == opts.steps && last.is_finite() && last <= opts.return_ratio * start
 }
 
-fn summarize(p: f64, outcomes: &[(usize, f64, Option<String>)], start_errs: &[f64], opts: &RegionOptions) -> Trial {
+fn summarize(
+    p: f64,
+    outcomes: &[(usize, f64, Option<String>)],
+    start_errs: &[f64],
+    opts: &RegionOptions,
+) -> Trial {
     let mut returned = true;
     let mut reason = None;
     let mut worst: Option<f64> = None;
@@ -663,11 +795,22 @@ fn summarize(p: f64, outcomes: &[(usize, f64, Option<String>)], start_errs: &[f6
             }
         }
     }
-    Trial { deviation: p, returned, steps_completed: outcomes.iter().map(|o| o.0).min().unwrap_or(0), final_error_norm: worst, reason }
+    Trial {
+        deviation: p,
+        returned,
+        steps_completed: outcomes.iter().map(|o| o.0).min().unwrap_or(0),
+        final_error_norm: worst,
+        reason,
+    }
 }
 
 /// The LQR's region along `direction` on `plant`.
-pub fn lqr_region(plant: &BipedMap<'_>, lqr: &Lqr, direction: &Direction, opts: &RegionOptions) -> Region {
+pub fn lqr_region(
+    plant: &BipedMap<'_>,
+    lqr: &Lqr,
+    direction: &Direction,
+    opts: &RegionOptions,
+) -> Region {
     bisect_region(opts, |p| {
         let starts = deviated_starts(&lqr.x_star, p, direction);
         let mut outcomes = Vec::new();
@@ -675,7 +818,11 @@ pub fn lqr_region(plant: &BipedMap<'_>, lqr: &Lqr, direction: &Direction, opts: 
         for x0 in &starts {
             let run = run_lqr(plant, lqr, x0, opts.steps, None);
             errs.push(run.start_error_norm);
-            outcomes.push((run.steps.len(), run.final_error_norm(), run.failure.as_ref().map(|f| f.kind().to_string())));
+            outcomes.push((
+                run.steps.len(),
+                run.final_error_norm(),
+                run.failure.as_ref().map(|f| f.kind().to_string()),
+            ));
             if run.failure.is_some() {
                 break;
             }
@@ -690,13 +837,33 @@ pub fn lqr_region(plant: &BipedMap<'_>, lqr: &Lqr, direction: &Direction, opts: 
 /// Some(L)` a run also has to keep the ZMP on a foot of length `L` centred on the ankle and the
 /// contact feasible (N > 0) in every stance: the fair comparison with the point-footed LQR.
 #[allow(clippy::too_many_arguments)]
-pub fn ftc_region(plant: &BipedMap<'_>, model: &Model, reference: &Reference, gains: &Gains, zmp: &ZmpSettings, x_star: &[f64], direction: &Direction, foot: Option<f64>, opts: &RegionOptions) -> Region {
+pub fn ftc_region(
+    plant: &BipedMap<'_>,
+    model: &Model,
+    reference: &Reference,
+    gains: &Gains,
+    zmp: &ZmpSettings,
+    x_star: &[f64],
+    direction: &Direction,
+    foot: Option<f64>,
+    opts: &RegionOptions,
+) -> Region {
     bisect_region(opts, |p| {
         let starts = deviated_starts(x_star, p, direction);
         let mut outcomes = Vec::new();
         let mut errs = Vec::new();
         for x0 in &starts {
-            let run = run_controlled(plant, model, reference, gains, zmp, &Disturbance::default(), x0, x_star, opts.steps);
+            let run = run_controlled(
+                plant,
+                model,
+                reference,
+                gains,
+                zmp,
+                &Disturbance::default(),
+                x0,
+                x_star,
+                opts.steps,
+            );
             errs.push(run.start_error_norm);
             let mut why = run.failure.as_ref().map(|f| f.kind().to_string());
             if let (None, Some(l)) = (&why, foot) {
@@ -711,7 +878,10 @@ pub fn ftc_region(plant: &BipedMap<'_>, model: &Model, reference: &Reference, ga
                     }
                 }
             }
-            let last = run.steps.last().map_or(run.start_error_norm, |s| s.touchdown_error_norm);
+            let last = run
+                .steps
+                .last()
+                .map_or(run.start_error_norm, |s| s.touchdown_error_norm);
             let stop = why.is_some();
             outcomes.push((run.steps.len(), last, why));
             if stop {
@@ -740,16 +910,26 @@ fn search_robot(p: &Params) -> Biped {
 
 impl LqrSetup {
     /// Finds the passive gait at `speed` (default [`DEFAULT_SPEED`]) and designs the LQR there.
-    pub fn new(params: &Params, speed: Option<f64>, settings: &LqrSettings) -> Result<LqrSetup, String> {
+    pub fn new(
+        params: &Params,
+        speed: Option<f64>,
+        settings: &LqrSettings,
+    ) -> Result<LqrSetup, String> {
         let speed = speed.unwrap_or(DEFAULT_SPEED);
         if !(speed.is_finite() && speed > 0.0) {
             return Err(format!("--speed must be positive, got {speed}"));
         }
         let robot = search_robot(params);
         let map = BipedMap::new(&robot);
-        let gait = find_biped_gait(&map, speed, params.a + params.b0, &SearchOptions::default()).map_err(|e| e.to_string())?;
-        let lqr = design(&map, &gait.x, gait.step.stance_duration, settings).map_err(|e| e.to_string())?;
-        Ok(LqrSetup { params: params.clone(), gait, lqr })
+        let gait = find_biped_gait(&map, speed, params.a + params.b0, &SearchOptions::default())
+            .map_err(|e| e.to_string())?;
+        let lqr = design(&map, &gait.x, gait.step.stance_duration, settings)
+            .map_err(|e| e.to_string())?;
+        Ok(LqrSetup {
+            params: params.clone(),
+            gait,
+            lqr,
+        })
     }
 
     /// The simulated robot of the runs (contact check per [`LqrSettings::min_normal_fraction`]).
@@ -760,7 +940,11 @@ impl LqrSetup {
     }
 
     /// The `settings` echo.
-    pub fn settings_json(&self, deviation: Option<f64>, direction: &Direction) -> serde_json::Value {
+    pub fn settings_json(
+        &self,
+        deviation: Option<f64>,
+        direction: &Direction,
+    ) -> serde_json::Value {
         let s = &self.lqr.settings;
         let tol = crate::integrate::Tolerances::default();
         json!({
@@ -780,8 +964,16 @@ impl LqrSetup {
     /// The design's summary: gain, eigenvalues, the unit multiplier.
     pub fn design_json(&self) -> serde_json::Value {
         let l = &self.lqr;
-        let rows = |m: &DMatrix<f64>| (0..m.nrows()).map(|i| m.row(i).iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>();
-        let ev = |v: &[(f64, f64)]| v.iter().map(|(re, im)| json!({"re": re, "im": im})).collect::<Vec<_>>();
+        let rows = |m: &DMatrix<f64>| {
+            (0..m.nrows())
+                .map(|i| m.row(i).iter().copied().collect::<Vec<f64>>())
+                .collect::<Vec<_>>()
+        };
+        let ev = |v: &[(f64, f64)]| {
+            v.iter()
+                .map(|(re, im)| json!({"re": re, "im": im}))
+                .collect::<Vec<_>>()
+        };
         json!({
             "k": l.k_rows(),
             "a": rows(&l.lin.a), "b": rows(&l.lin.b),
@@ -807,13 +999,35 @@ fn run_json(run: &LqrRun) -> serde_json::Value {
 /// `stride lqr --deviation p [--direction ...] [--steps N]`: the JSON (`settings`, `k`, per
 /// step `touchdown_error_norm` and `u`, `failure`). One start gives the run's fields at the top
 /// level; several (random directions) give `runs`. `traj` records the first run.
-pub fn lqr_json(setup: &LqrSetup, deviation: f64, direction: &Direction, steps: usize, traj: Option<&mut BipedTrajectory<'_>>) -> serde_json::Value {
+pub fn lqr_json(
+    setup: &LqrSetup,
+    deviation: f64,
+    direction: &Direction,
+    steps: usize,
+    traj: Option<&mut BipedTrajectory<'_>>,
+) -> serde_json::Value {
     let plant = setup.plant();
     let map = BipedMap::new(&plant);
     let starts = deviated_starts(&setup.gait.x, deviation, direction);
     let mut traj = traj;
-    let runs: Vec<LqrRun> = starts.iter().enumerate().map(|(i, x0)| run_lqr(&map, &setup.lqr, x0, steps, if i == 0 { traj.as_deref_mut() } else { None })).collect();
-    let mut v = if runs.len() == 1 { run_json(&runs[0]) } else { json!({"runs": runs.iter().map(run_json).collect::<Vec<_>>()}) };
+    let runs: Vec<LqrRun> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, x0)| {
+            run_lqr(
+                &map,
+                &setup.lqr,
+                x0,
+                steps,
+                if i == 0 { traj.as_deref_mut() } else { None },
+            )
+        })
+        .collect();
+    let mut v = if runs.len() == 1 {
+        run_json(&runs[0])
+    } else {
+        json!({"runs": runs.iter().map(run_json).collect::<Vec<_>>()})
+    };
     let mut settings = setup.settings_json(Some(deviation), direction);
     settings["steps"] = json!(steps);
     v["settings"] = settings;
@@ -829,7 +1043,11 @@ pub fn lqr_json(setup: &LqrSetup, deviation: f64, direction: &Direction, steps: 
 /// controller's, with its ankle torque and no contact requirement), `ftc_region_feasible` (the
 /// finite-time controller's when its ZMP must stay on the model's foot and its contact must
 /// stay feasible), `closed_loop_spectral_radius`, and each bisection's `trials`.
-pub fn lqr_region_json(setup: &LqrSetup, direction: &Direction, opts: &RegionOptions) -> serde_json::Value {
+pub fn lqr_region_json(
+    setup: &LqrSetup,
+    direction: &Direction,
+    opts: &RegionOptions,
+) -> serde_json::Value {
     let plant = setup.plant();
     let map = BipedMap::new(&plant);
     let lqr = lqr_region(&map, &setup.lqr, direction, opts);
@@ -840,9 +1058,37 @@ pub fn lqr_region_json(setup: &LqrSetup, direction: &Direction, opts: &RegionOpt
     let (q, qd) = fmap.state(&setup.gait.x);
     let gains = Gains::default();
     let zmp = ZmpSettings::default();
-    let ftc = Reference::passive(&model, q, qd, setup.gait.step.stance_duration, 3.0 * setup.gait.step.stance_duration, &fplant.tol).map(|reference| {
-        let free = ftc_region(&fmap, &model, &reference, &gains, &zmp, &setup.gait.x, direction, None, opts);
-        let fair = ftc_region(&fmap, &model, &reference, &gains, &zmp, &setup.gait.x, direction, Some(setup.params.foot_length), opts);
+    let ftc = Reference::passive(
+        &model,
+        q,
+        qd,
+        setup.gait.step.stance_duration,
+        3.0 * setup.gait.step.stance_duration,
+        &fplant.tol,
+    )
+    .map(|reference| {
+        let free = ftc_region(
+            &fmap,
+            &model,
+            &reference,
+            &gains,
+            &zmp,
+            &setup.gait.x,
+            direction,
+            None,
+            opts,
+        );
+        let fair = ftc_region(
+            &fmap,
+            &model,
+            &reference,
+            &gains,
+            &zmp,
+            &setup.gait.x,
+            direction,
+            Some(setup.params.foot_length),
+            opts,
+        );
         (free, fair)
     });
     let mut settings = setup.settings_json(None, direction);

@@ -19,7 +19,11 @@ use std::process::ExitCode;
 use stride::registry::{find_model, ModelEntry};
 
 #[derive(Parser)]
-#[command(name = "stride", version, about = "Closed-form dynamics, simulation and control of running bipeds")]
+#[command(
+    name = "stride",
+    version,
+    about = "Closed-form dynamics, simulation and control of running bipeds"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -152,7 +156,12 @@ impl LqrArgs {
         settings.limits.leg_force = self.max_leg_force;
         settings.validate(5)?;
         let setup = stride::lqr::LqrSetup::new(&p, self.speed, &settings)?;
-        let direction = stride::simulate::parse_direction(&self.direction, self.seed, self.samples, setup.gait.x.len())?;
+        let direction = stride::simulate::parse_direction(
+            &self.direction,
+            self.seed,
+            self.samples,
+            setup.gait.x.len(),
+        )?;
         Ok((setup, direction))
     }
 }
@@ -358,8 +367,13 @@ enum Command {
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
-    let (name, value) = s.split_once('=').ok_or_else(|| format!("expected name=value, got `{s}`"))?;
-    let v: f64 = value.trim().parse().map_err(|_| format!("`{value}` is not a number"))?;
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected name=value, got `{s}`"))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{value}` is not a number"))?;
     if !v.is_finite() {
         return Err(format!("`{value}` is not finite"));
     }
@@ -369,12 +383,18 @@ fn parse_assignment(s: &str) -> Result<(String, f64), String> {
 fn model_or_err(name: &str) -> Result<&'static ModelEntry, String> {
     find_model(name).ok_or_else(|| {
         let known: Vec<&str> = stride::models::MODELS.iter().map(|m| m.name).collect();
-        format!("unknown model `{name}`; the models are: {}", known.join(", "))
+        format!(
+            "unknown model `{name}`; the models are: {}",
+            known.join(", ")
+        )
     })
 }
 
 fn fmt_row(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:>14.8}")).collect::<Vec<_>>().join(" ")
+    v.iter()
+        .map(|x| format!("{x:>14.8}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn print_matrix(name: &str, rows: &[Vec<f64>]) {
@@ -384,7 +404,14 @@ fn print_matrix(name: &str, rows: &[Vec<f64>]) {
     }
 }
 
-fn dynamics(phase: &str, q: &[f64], qd: &[f64], model: &str, params: &[(String, f64)], as_json: bool) -> Result<(), String> {
+fn dynamics(
+    phase: &str,
+    q: &[f64],
+    qd: &[f64],
+    model: &str,
+    params: &[(String, f64)],
+    as_json: bool,
+) -> Result<(), String> {
     let m = model_or_err(model)?;
     let p = m.params_with(params).map_err(|e| e.to_string())?;
     if let Some(ph) = m.phase(phase) {
@@ -399,14 +426,23 @@ fn dynamics(phase: &str, q: &[f64], qd: &[f64], model: &str, params: &[(String, 
             });
             out!("{}", serde_json::to_string_pretty(&out).unwrap());
         } else {
-            out!("model {}, phase {}: coordinates [{}], inputs [{}]", m.name, ph.name, ph.coordinates.join(", "), ph.inputs.join(", "));
+            out!(
+                "model {}, phase {}: coordinates [{}], inputs [{}]",
+                m.name,
+                ph.name,
+                ph.coordinates.join(", "),
+                ph.inputs.join(", ")
+            );
             out!("q  = [{}]\nqd = [{}]", fmt_row(q), fmt_row(qd));
             print_matrix("M", &r.mass);
             print_matrix("h", &r.coriolis);
             out!("G =\n  [{}]", fmt_row(&r.gravity));
             print_matrix("B", &r.input);
             out!("kinetic energy   = {:.10} J", r.kinetic_energy);
-            out!("potential energy = {:.10} J (gravity from y = 0, plus springs)", r.potential_energy);
+            out!(
+                "potential energy = {:.10} J (gravity from y = 0, plus springs)",
+                r.potential_energy
+            );
         }
         return Ok(());
     }
@@ -425,23 +461,48 @@ fn dynamics(phase: &str, q: &[f64], qd: &[f64], model: &str, params: &[(String, 
             out!("{}", serde_json::to_string_pretty(&out).unwrap());
         } else {
             let to = m.phase(ev.to).expect("event phases exist");
-            out!("model {}, event {}: {} [{}] -> {} [{}]", m.name, ev.name, ev.from, from.coordinates.join(", "), ev.to, to.coordinates.join(", "));
+            out!(
+                "model {}, event {}: {} [{}] -> {} [{}]",
+                m.name,
+                ev.name,
+                ev.from,
+                from.coordinates.join(", "),
+                ev.to,
+                to.coordinates.join(", ")
+            );
             out!("q-  = [{}]\nqd- = [{}]", fmt_row(q), fmt_row(qd));
             out!("q+  = [{}]\nqd+ = [{}]", fmt_row(&r.q), fmt_row(&r.qd));
-            out!("new frame origin in the old frame = [{}]", fmt_row(&r.frame_shift));
+            out!(
+                "new frame origin in the old frame = [{}]",
+                fmt_row(&r.frame_shift)
+            );
             for (i, law) in ev.laws.iter().enumerate() {
                 out!("{law}: before {:.12}, after {:.12}", before[i], after[i]);
             }
         }
         return Ok(());
     }
-    let names: Vec<&str> = m.phases.iter().map(|p| p.name).chain(m.events.iter().map(|e| e.name)).collect();
-    Err(format!("model `{}` has no phase or event `{phase}`; it has: {}", m.name, names.join(", ")))
+    let names: Vec<&str> = m
+        .phases
+        .iter()
+        .map(|p| p.name)
+        .chain(m.events.iter().map(|e| e.name))
+        .collect();
+    Err(format!(
+        "model `{}` has no phase or event `{phase}`; it has: {}",
+        m.name,
+        names.join(", ")
+    ))
 }
 
 fn check_len(flag: &str, v: &[f64], coords: &[&str]) -> Result<(), String> {
     if v.len() != coords.len() {
-        return Err(format!("{flag} needs {} values ({}), got {}", coords.len(), coords.join(", "), v.len()));
+        return Err(format!(
+            "{flag} needs {} values ({}), got {}",
+            coords.len(),
+            coords.join(", "),
+            v.len()
+        ));
     }
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
         return Err(format!("{flag} contains a non-finite value {x}"));
@@ -452,11 +513,32 @@ fn check_len(flag: &str, v: &[f64], coords: &[&str]) -> Result<(), String> {
 fn equations(phase: &str, model: &str) -> Result<(), String> {
     let m = model_or_err(model)?;
     let ph = m.phase(phase).ok_or_else(|| {
-        format!("model `{}` has no phase `{phase}`; it has: {}", m.name, m.phases.iter().map(|p| p.name).collect::<Vec<_>>().join(", "))
+        format!(
+            "model `{}` has no phase `{phase}`; it has: {}",
+            m.name,
+            m.phases
+                .iter()
+                .map(|p| p.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
     })?;
-    out!("% model {}, phase {}: M(q) qdd + h(q, qd) qd + G(q) = B u", m.name, ph.name);
-    out!("% q = [{}], u = [{}]", ph.coordinates.join(", "), ph.inputs.join(", "));
-    for (name, tex) in [("M", ph.latex.mass), ("h", ph.latex.coriolis), ("G", ph.latex.gravity), ("B", ph.latex.input)] {
+    out!(
+        "% model {}, phase {}: M(q) qdd + h(q, qd) qd + G(q) = B u",
+        m.name,
+        ph.name
+    );
+    out!(
+        "% q = [{}], u = [{}]",
+        ph.coordinates.join(", "),
+        ph.inputs.join(", ")
+    );
+    for (name, tex) in [
+        ("M", ph.latex.mass),
+        ("h", ph.latex.coriolis),
+        ("G", ph.latex.gravity),
+        ("B", ph.latex.input),
+    ] {
         out!("{name} = {tex}\n");
     }
     Ok(())
@@ -481,11 +563,21 @@ fn models(as_json: bool) {
     }
     for m in stride::models::MODELS {
         out!("{} ({})", m.name, m.file);
-        for ((n, u), v) in m.param_names.iter().zip(m.param_units).zip(m.param_defaults) {
+        for ((n, u), v) in m
+            .param_names
+            .iter()
+            .zip(m.param_units)
+            .zip(m.param_defaults)
+        {
             out!("  {n:<14} = {v:<10} {u}");
         }
         for p in m.phases {
-            out!("  phase {:<8} q = [{}], u = [{}]", p.name, p.coordinates.join(", "), p.inputs.join(", "));
+            out!(
+                "  phase {:<8} q = [{}], u = [{}]",
+                p.name,
+                p.coordinates.join(", "),
+                p.inputs.join(", ")
+            );
         }
         for e in m.events {
             out!("  event {:<10} {} -> {}", e.name, e.from, e.to);
@@ -493,11 +585,16 @@ fn models(as_json: bool) {
     }
 }
 
-fn biped_params(overrides: &[(String, f64)]) -> Result<stride::models::telescopic_biped::Params, String> {
+fn biped_params(
+    overrides: &[(String, f64)],
+) -> Result<stride::models::telescopic_biped::Params, String> {
     let mut p = stride::models::telescopic_biped::Params::default();
     for (n, v) in overrides {
         if !p.set(n, *v) {
-            return Err(format!("unknown parameter `{n}` (the model has: {})", stride::models::telescopic_biped::Params::NAMES.join(", ")));
+            return Err(format!(
+                "unknown parameter `{n}` (the model has: {})",
+                stride::models::telescopic_biped::Params::NAMES.join(", ")
+            ));
         }
     }
     Ok(p)
@@ -531,20 +628,57 @@ fn gait_json(g: &stride::gait::Gait, weight: f64) -> serde_json::Value {
 
 fn print_gait(g: &stride::gait::Gait) {
     out!("speed              {:.6} m/s", g.step.speed);
-    out!("fixed point        q1 = {:.9}, q2 = {:.9}, q1_dot = {:.9}, q2_dot = {:.9}, b_dot = {:.9}", g.x[0], g.x[1], g.x[2], g.x[3], g.x[4]);
+    out!(
+        "fixed point        q1 = {:.9}, q2 = {:.9}, q1_dot = {:.9}, q2_dot = {:.9}, b_dot = {:.9}",
+        g.x[0],
+        g.x[1],
+        g.x[2],
+        g.x[3],
+        g.x[4]
+    );
     out!("residual           {:.3e}", g.residual);
-    out!("stance / flight    {:.6} s / {:.6} s", g.step.stance_duration, g.step.flight_duration);
+    out!(
+        "stance / flight    {:.6} s / {:.6} s",
+        g.step.stance_duration,
+        g.step.flight_duration
+    );
     out!("step length        {:.6} m", g.step.step_length);
     out!("energy             {:.6} J", g.step.energy_start);
     out!("min leg length b   {:.6} m", g.step.min_leg_length);
     out!("min normal force   {:.3} N", g.step.min_normal_force);
-    let m: Vec<String> = g.multipliers.iter().map(|(re, im)| if im.abs() > 0.0 { format!("{re:.6}{im:+.6}i") } else { format!("{re:.6}") }).collect();
+    let m: Vec<String> = g
+        .multipliers
+        .iter()
+        .map(|(re, im)| {
+            if im.abs() > 0.0 {
+                format!("{re:.6}{im:+.6}i")
+            } else {
+                format!("{re:.6}")
+            }
+        })
+        .collect();
     out!("multipliers        {}", m.join(", "));
-    out!("max |multiplier|   {:.6} ({})", g.max_abs_multiplier, if g.max_abs_multiplier > 1.0 + 1e-6 { "unstable" } else { "not unstable" });
+    out!(
+        "max |multiplier|   {:.6} ({})",
+        g.max_abs_multiplier,
+        if g.max_abs_multiplier > 1.0 + 1e-6 {
+            "unstable"
+        } else {
+            "not unstable"
+        }
+    );
 }
 
-fn settings_json(p: &stride::models::telescopic_biped::Params, opts: &stride::gait::SearchOptions, tol: &stride::integrate::Tolerances) -> serde_json::Value {
-    let params: serde_json::Map<String, serde_json::Value> = stride::models::telescopic_biped::Params::NAMES.iter().map(|n| (n.to_string(), json!(p.get(n).unwrap()))).collect();
+fn settings_json(
+    p: &stride::models::telescopic_biped::Params,
+    opts: &stride::gait::SearchOptions,
+    tol: &stride::integrate::Tolerances,
+) -> serde_json::Value {
+    let params: serde_json::Map<String, serde_json::Value> =
+        stride::models::telescopic_biped::Params::NAMES
+            .iter()
+            .map(|n| (n.to_string(), json!(p.get(n).unwrap())))
+            .collect();
     json!({"model": "telescopic_biped", "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol})
 }
 
@@ -552,7 +686,9 @@ fn gait_cmd(speed: Option<f64>, params: &[(String, f64)], as_json: bool) -> Resu
     let p = biped_params(params)?;
     let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
     if !(speed.is_finite() && speed > 0.0) {
-        return Err(format!("--speed must be a positive number of m/s, got {speed}"));
+        return Err(format!(
+            "--speed must be a positive number of m/s, got {speed}"
+        ));
     }
     let robot = search_robot(&p);
     let map = stride::gait::BipedMap::new(&robot);
@@ -587,7 +723,14 @@ fn gait_cmd(speed: Option<f64>, params: &[(String, f64)], as_json: bool) -> Resu
     }
 }
 
-fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: bool, csv: Option<&std::path::Path>) -> Result<(), String> {
+fn gaits_cmd(
+    from: f64,
+    to: f64,
+    step: f64,
+    params: &[(String, f64)],
+    as_json: bool,
+    csv: Option<&std::path::Path>,
+) -> Result<(), String> {
     if !(from.is_finite() && to.is_finite() && from > 0.0 && to > from && step > 0.0) {
         return Err("need 0 < --from < --to and --step > 0".into());
     }
@@ -597,20 +740,55 @@ fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: b
     let opts = stride::gait::SearchOptions::default();
     let weight = robot.total_mass() * robot.gravity();
     let start = (from + to) / 2.0;
-    let seed = stride::gait::find_biped_gait(&map, stride::gait::DEFAULT_SPEED.clamp(from, to), p.a + p.b0, &opts)
-        .or_else(|_| stride::gait::find_biped_gait(&map, start, p.a + p.b0, &opts))
-        .map_err(|e| e.to_string())?;
-    eprintln!("mapping the gait family from {:.3} m/s ...", seed.step.speed);
-    let down = map.continue_family(&seed, from, step, &opts, |g| eprint!("\r  {:.3} m/s", g.step.speed));
-    let up = map.continue_family(&seed, to, step, &opts, |g| eprint!("\r  {:.3} m/s", g.step.speed));
+    let seed = stride::gait::find_biped_gait(
+        &map,
+        stride::gait::DEFAULT_SPEED.clamp(from, to),
+        p.a + p.b0,
+        &opts,
+    )
+    .or_else(|_| stride::gait::find_biped_gait(&map, start, p.a + p.b0, &opts))
+    .map_err(|e| e.to_string())?;
+    eprintln!(
+        "mapping the gait family from {:.3} m/s ...",
+        seed.step.speed
+    );
+    let down = map.continue_family(&seed, from, step, &opts, |g| {
+        eprint!("\r  {:.3} m/s", g.step.speed)
+    });
+    let up = map.continue_family(&seed, to, step, &opts, |g| {
+        eprint!("\r  {:.3} m/s", g.step.speed)
+    });
     eprintln!();
-    let mut all: Vec<stride::gait::Gait> = down.into_iter().rev().chain(up.into_iter().skip(1)).collect();
+    let mut all: Vec<stride::gait::Gait> = down
+        .into_iter()
+        .rev()
+        .chain(up.into_iter().skip(1))
+        .collect();
     all.sort_by(|a, b| a.step.speed.total_cmp(&b.step.speed));
-    let range = (all.first().unwrap().step.speed, all.last().unwrap().step.speed);
+    let range = (
+        all.first().unwrap().step.speed,
+        all.last().unwrap().step.speed,
+    );
     if let Some(path) = csv {
         let mut s = String::from("speed,q1,q2,q1_dot,q2_dot,b_dot,residual,stance_duration,flight_duration,step_length,energy,min_leg_length,min_normal_force,max_abs_multiplier\n");
         for g in &all {
-            s.push_str(&format!("{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", g.step.speed, g.x[0], g.x[1], g.x[2], g.x[3], g.x[4], g.residual, g.step.stance_duration, g.step.flight_duration, g.step.step_length, g.step.energy_start, g.step.min_leg_length, g.step.min_normal_force, g.max_abs_multiplier));
+            s.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                g.step.speed,
+                g.x[0],
+                g.x[1],
+                g.x[2],
+                g.x[3],
+                g.x[4],
+                g.residual,
+                g.step.stance_duration,
+                g.step.flight_duration,
+                g.step.step_length,
+                g.step.energy_start,
+                g.step.min_leg_length,
+                g.step.min_normal_force,
+                g.max_abs_multiplier
+            ));
         }
         std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
@@ -618,11 +796,37 @@ fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: b
         let v = json!({"range": [range.0, range.1], "requested": [from, to], "gaits": all.iter().map(|g| gait_json(g, weight)).collect::<Vec<_>>(), "settings": settings_json(&p, &opts, &robot.tol)});
         out!("{}", serde_json::to_string_pretty(&v).unwrap());
     } else {
-        out!("{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}", "speed", "q1", "q2", "stance", "flight", "step", "min b", "min N", "max|mult|");
+        out!(
+            "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}",
+            "speed",
+            "q1",
+            "q2",
+            "stance",
+            "flight",
+            "step",
+            "min b",
+            "min N",
+            "max|mult|"
+        );
         for g in &all {
-            out!("{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}", g.step.speed, g.x[0], g.x[1], g.step.stance_duration, g.step.flight_duration, g.step.step_length, g.step.min_leg_length, g.step.min_normal_force, g.max_abs_multiplier);
+            out!(
+                "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}",
+                g.step.speed,
+                g.x[0],
+                g.x[1],
+                g.step.stance_duration,
+                g.step.flight_duration,
+                g.step.step_length,
+                g.step.min_leg_length,
+                g.step.min_normal_force,
+                g.max_abs_multiplier
+            );
         }
-        out!("the family found covers {:.3} to {:.3} m/s", range.0, range.1);
+        out!(
+            "the family found covers {:.3} to {:.3} m/s",
+            range.0,
+            range.1
+        );
     }
     if range.0 > from + 1e-9 || range.1 < to - 1e-9 {
         eprintln!("note: the requested range {from}..{to} m/s is not fully covered");
@@ -630,20 +834,29 @@ fn gaits_cmd(from: f64, to: f64, step: f64, params: &[(String, f64)], as_json: b
     Ok(())
 }
 
-fn simulate_cmd(steps: usize, speed: Option<f64>, deviation: f64, params: &[(String, f64)], csv: Option<&std::path::Path>, as_json: bool) -> Result<(), String> {
+fn simulate_cmd(
+    steps: usize,
+    speed: Option<f64>,
+    deviation: f64,
+    params: &[(String, f64)],
+    csv: Option<&std::path::Path>,
+    as_json: bool,
+) -> Result<(), String> {
     let p = biped_params(params)?;
     let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
     let search = search_robot(&p);
     let smap = stride::gait::BipedMap::new(&search);
     let opts = stride::gait::SearchOptions::default();
-    let gait = stride::gait::find_biped_gait(&smap, speed, p.a + p.b0, &opts).map_err(|e| e.to_string())?;
+    let gait = stride::gait::find_biped_gait(&smap, speed, p.a + p.b0, &opts)
+        .map_err(|e| e.to_string())?;
     let robot = stride::hybrid::Biped::with_params(p.clone());
     let map = stride::gait::BipedMap::new(&robot);
     let x0 = stride::simulate::deviate_along(&gait.x, deviation);
     let mut traj = stride::trajectory::BipedTrajectory::new(&robot.model, 3);
     let run = stride::simulate::run_passive(&map, &x0, &gait.x, steps, &mut traj);
     if let Some(path) = csv {
-        std::fs::write(path, traj.csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        std::fs::write(path, traj.csv())
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if as_json {
         let v = json!({
@@ -653,10 +866,29 @@ fn simulate_cmd(steps: usize, speed: Option<f64>, deviation: f64, params: &[(Str
         });
         out!("{}", serde_json::to_string_pretty(&v).unwrap());
     } else {
-        out!("gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}", gait.step.speed, deviation * 100.0, run.start_error_norm);
-        out!("{:>5} {:>12} {:>10} {:>10} {:>10}", "step", "‖x_k − x*‖", "stance", "flight", "length");
+        out!(
+            "gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
+            gait.step.speed,
+            deviation * 100.0,
+            run.start_error_norm
+        );
+        out!(
+            "{:>5} {:>12} {:>10} {:>10} {:>10}",
+            "step",
+            "‖x_k − x*‖",
+            "stance",
+            "flight",
+            "length"
+        );
         for s in &run.steps {
-            out!("{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}", s.step, s.error_norm, s.stance_duration, s.flight_duration, s.step_length);
+            out!(
+                "{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}",
+                s.step,
+                s.error_norm,
+                s.stance_duration,
+                s.flight_duration,
+                s.step_length
+            );
         }
         match &run.failure {
             Some(f) => out!("failed after {} steps: {f}", run.steps.len()),
@@ -666,7 +898,13 @@ fn simulate_cmd(steps: usize, speed: Option<f64>, deviation: f64, params: &[(Str
     Ok(())
 }
 
-fn lqr_cmd(a: &LqrArgs, deviation: f64, steps: usize, as_json: bool, csv: Option<&std::path::Path>) -> Result<(), String> {
+fn lqr_cmd(
+    a: &LqrArgs,
+    deviation: f64,
+    steps: usize,
+    as_json: bool,
+    csv: Option<&std::path::Path>,
+) -> Result<(), String> {
     if steps == 0 {
         return Err("--steps must be at least 1".into());
     }
@@ -675,13 +913,20 @@ fn lqr_cmd(a: &LqrArgs, deviation: f64, steps: usize, as_json: bool, csv: Option
     let mut traj = stride::trajectory::BipedTrajectory::new(&plant.model, 3);
     let v = stride::lqr::lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
     if let Some(path) = csv {
-        std::fs::write(path, traj.csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        std::fs::write(path, traj.csv())
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if as_json {
         out!("{}", serde_json::to_string_pretty(&v).unwrap());
         return Ok(());
     }
-    out!("gait {:.4} m/s, deviation {:.3} % ({}), closed-loop spectral radius {:.4}", setup.gait.step.speed, deviation * 100.0, a.direction, setup.lqr.closed_loop_spectral_radius);
+    out!(
+        "gait {:.4} m/s, deviation {:.3} % ({}), closed-loop spectral radius {:.4}",
+        setup.gait.step.speed,
+        deviation * 100.0,
+        a.direction,
+        setup.lqr.closed_loop_spectral_radius
+    );
     let runs: Vec<&serde_json::Value> = match v.get("runs") {
         Some(r) => r.as_array().unwrap().iter().collect(),
         None => vec![&v],
@@ -689,7 +934,12 @@ fn lqr_cmd(a: &LqrArgs, deviation: f64, steps: usize, as_json: bool, csv: Option
     for run in runs {
         out!("{:>5} {:>14} {}", "step", "‖x_k − x*‖", "u");
         for st in run["steps"].as_array().into_iter().flatten() {
-            out!("{:>5} {:>14.4e} {}", st["step"].as_u64().unwrap_or(0), st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN), st["u"]);
+            out!(
+                "{:>5} {:>14.4e} {}",
+                st["step"].as_u64().unwrap_or(0),
+                st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN),
+                st["u"]
+            );
         }
         if !run["failure"].is_null() {
             out!("failure: {}", run["failure"]);
@@ -700,49 +950,153 @@ fn lqr_cmd(a: &LqrArgs, deviation: f64, steps: usize, as_json: bool, csv: Option
 
 fn lqr_region_cmd(a: &LqrArgs, max: f64, as_json: bool) -> Result<(), String> {
     let (setup, direction) = a.setup()?;
-    let opts = stride::lqr::RegionOptions { max_deviation: max, ..Default::default() };
+    let opts = stride::lqr::RegionOptions {
+        max_deviation: max,
+        ..Default::default()
+    };
     eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
     let v = stride::lqr::lqr_region_json(&setup, &direction, &opts);
     if as_json {
         out!("{}", serde_json::to_string_pretty(&v).unwrap());
         return Ok(());
     }
-    let pct = |k: &str| v[k].as_f64().map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0));
-    out!("closed-loop spectral radius {:.4}", v["closed_loop_spectral_radius"].as_f64().unwrap_or(f64::NAN));
-    out!("LQR region (back within 20 steps):                      {}", pct("region"));
-    out!("finite-time controller region:                          {}", pct("ftc_region"));
-    out!("finite-time controller, ZMP on the foot, contact kept:  {}", pct("ftc_region_feasible"));
+    let pct = |k: &str| {
+        v[k].as_f64()
+            .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
+    };
+    out!(
+        "closed-loop spectral radius {:.4}",
+        v["closed_loop_spectral_radius"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    );
+    out!(
+        "LQR region (back within 20 steps):                      {}",
+        pct("region")
+    );
+    out!(
+        "finite-time controller region:                          {}",
+        pct("ftc_region")
+    );
+    out!(
+        "finite-time controller, ZMP on the foot, contact kept:  {}",
+        pct("ftc_region_feasible")
+    );
     Ok(())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Dynamics { phase, q, qd, model, params, json } => dynamics(&phase, &q, &qd, &model, &params, json),
-        Command::Equations { phase, model, latex: _ } => equations(&phase, &model),
-        Command::Gait { speed, params, json } => gait_cmd(speed, &params, json),
-        Command::Gaits { from, to, step, params, json, csv } => gaits_cmd(from, to, step, &params, json, csv.as_deref()),
-        Command::Simulate { steps, speed, deviation, params, csv, json } => simulate_cmd(steps, speed, deviation, &params, csv.as_deref(), json),
-        Command::Ftc { deviation, steps, ctrl, json, csv } => {
-            stride::experiments::ftc_command(&ctrl.options(deviation, steps), json, csv.as_deref()).map(|text| out!("{text}"))
+        Command::Dynamics {
+            phase,
+            q,
+            qd,
+            model,
+            params,
+            json,
+        } => dynamics(&phase, &q, &qd, &model, &params, json),
+        Command::Equations {
+            phase,
+            model,
+            latex: _,
+        } => equations(&phase, &model),
+        Command::Gait {
+            speed,
+            params,
+            json,
+        } => gait_cmd(speed, &params, json),
+        Command::Gaits {
+            from,
+            to,
+            step,
+            params,
+            json,
+            csv,
+        } => gaits_cmd(from, to, step, &params, json, csv.as_deref()),
+        Command::Simulate {
+            steps,
+            speed,
+            deviation,
+            params,
+            csv,
+            json,
+        } => simulate_cmd(steps, speed, deviation, &params, csv.as_deref(), json),
+        Command::Ftc {
+            deviation,
+            steps,
+            ctrl,
+            json,
+            csv,
+        } => {
+            stride::experiments::ftc_command(&ctrl.options(deviation, steps), json, csv.as_deref())
+                .map(|text| out!("{text}"))
         }
-        Command::Threshold { steps, max, step, resolution, mut ctrl, json } => {
+        Command::Threshold {
+            steps,
+            max,
+            step,
+            resolution,
+            mut ctrl,
+            json,
+        } => {
             ctrl.foot = Some(ctrl.foot.unwrap_or(0.30));
-            stride::experiments::threshold_command(&ctrl.options(0.0, steps), max, step, resolution, json).map(|text| out!("{text}"))
+            stride::experiments::threshold_command(
+                &ctrl.options(0.0, steps),
+                max,
+                step,
+                resolution,
+                json,
+            )
+            .map(|text| out!("{text}"))
         }
-        Command::Tune { deviation, steps, coarse, fine, half_width, exact, mut ctrl, json, csv } => {
+        Command::Tune {
+            deviation,
+            steps,
+            coarse,
+            fine,
+            half_width,
+            exact,
+            mut ctrl,
+            json,
+            csv,
+        } => {
             // by default the robot's thighs are 10 % heavier than the controller believes:
             // with an exact model the gains drop out and the search would mean nothing
-            if !exact && ctrl.plant_params.is_empty() && ctrl.push.is_empty() && ctrl.kick.is_empty() {
+            if !exact
+                && ctrl.plant_params.is_empty()
+                && ctrl.push.is_empty()
+                && ctrl.kick.is_empty()
+            {
                 let m = stride::models::telescopic_biped::Params::default().m;
                 ctrl.plant_params.push(("m".into(), 1.1 * m));
             }
-            stride::experiments::tune_command(&ctrl.options(deviation, steps), coarse, fine, half_width, json, csv.as_deref()).map(|t| out!("{t}"))
+            stride::experiments::tune_command(
+                &ctrl.options(deviation, steps),
+                coarse,
+                fine,
+                half_width,
+                json,
+                csv.as_deref(),
+            )
+            .map(|t| out!("{t}"))
         }
-        Command::Lqr { deviation, steps, lqr, json, csv } => lqr_cmd(&lqr, deviation, steps, json, csv.as_deref()),
+        Command::Lqr {
+            deviation,
+            steps,
+            lqr,
+            json,
+            csv,
+        } => lqr_cmd(&lqr, deviation, steps, json, csv.as_deref()),
         Command::LqrRegion { lqr, max, json } => lqr_region_cmd(&lqr, max, json),
-        Command::Reproduce { out, quick } => stride::reproduce::reproduce(&out, quick)
-            .map(|s| out!("wrote {} files to {} in {:.1} s", s.files.len(), s.out_dir.display(), s.seconds)),
+        Command::Reproduce { out, quick } => stride::reproduce::reproduce(&out, quick).map(|s| {
+            out!(
+                "wrote {} files to {} in {:.1} s",
+                s.files.len(),
+                s.out_dir.display(),
+                s.seconds
+            )
+        }),
         Command::Models { json } => {
             models(json);
             Ok(())

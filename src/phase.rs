@@ -21,7 +21,11 @@ pub struct Dynamics<const N: usize, const U: usize> {
 
 impl<const N: usize, const U: usize> Dynamics<N, U> {
     /// Generalized accelerations `q̈ = M⁻¹ (B u − h q̇ − G)`, or `None` if M is not positive definite.
-    pub fn acceleration(&self, qd: &SVector<f64, N>, u: &SVector<f64, U>) -> Option<SVector<f64, N>> {
+    pub fn acceleration(
+        &self,
+        qd: &SVector<f64, N>,
+        u: &SVector<f64, U>,
+    ) -> Option<SVector<f64, N>> {
         let rhs = self.input * u - self.coriolis * qd - self.gravity;
         crate::linalg::solve_spd(&self.mass, &rhs)
     }
@@ -98,7 +102,11 @@ pub struct SingularImpact {
 
 impl std::fmt::Display for SingularImpact {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "the impact's momentum equations are singular at q+ = {:?}", self.q_plus)
+        write!(
+            f,
+            "the impact's momentum equations are singular at q+ = {:?}",
+            self.q_plus
+        )
     }
 }
 
@@ -110,10 +118,17 @@ pub fn resolve_impact<const NA: usize, const NB: usize>(
     qd_minus: &SVector<f64, NA>,
 ) -> Result<EventOutcome<NB>, SingularImpact> {
     let before = m.a_minus * qd_minus;
-    let singular = || SingularImpact { q_plus: m.q_plus.iter().copied().collect() };
+    let singular = || SingularImpact {
+        q_plus: m.q_plus.iter().copied().collect(),
+    };
     let qd = crate::linalg::solve(m.a_plus, before).ok_or_else(singular)?;
     let after = m.a_plus * qd;
-    Ok(EventOutcome { q: m.q_plus, qd, frame_shift: m.frame_shift, momenta: Some((before, after)) })
+    Ok(EventOutcome {
+        q: m.q_plus,
+        qd,
+        frame_shift: m.frame_shift,
+        momenta: Some((before, after)),
+    })
 }
 
 /// A generated model: parameter values and the masses of its points.
@@ -149,7 +164,12 @@ pub trait Phase<const N: usize, const U: usize> {
     /// Potential energy (gravity from y = 0, springs).
     fn potential_energy(model: &Self::Model, q: &SVector<f64, N>) -> f64;
     /// Kinematics of point `index`.
-    fn point(model: &Self::Model, q: &SVector<f64, N>, qd: &SVector<f64, N>, index: usize) -> Option<PointKinematics<N>>;
+    fn point(
+        model: &Self::Model,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        index: usize,
+    ) -> Option<PointKinematics<N>>;
     /// Position of point `index`.
     fn position(model: &Self::Model, q: &SVector<f64, N>, index: usize) -> Option<Vector2<f64>>;
     /// Index of a point by name.
@@ -177,5 +197,9 @@ pub trait Event<const NA: usize, const NB: usize> {
     /// The guard function.
     fn guard(model: &Self::Model, q: &SVector<f64, NA>, qd: &SVector<f64, NA>) -> f64;
     /// The map into the next phase.
-    fn apply(model: &Self::Model, q: &SVector<f64, NA>, qd: &SVector<f64, NA>) -> Result<EventOutcome<NB>, SingularImpact>;
+    fn apply(
+        model: &Self::Model,
+        q: &SVector<f64, NA>,
+        qd: &SVector<f64, NA>,
+    ) -> Result<EventOutcome<NB>, SingularImpact>;
 }

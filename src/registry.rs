@@ -44,10 +44,14 @@ impl ModelEntry {
     pub fn params_with(&self, overrides: &[(String, f64)]) -> Result<Vec<f64>, EvalError> {
         let mut v = self.param_defaults.to_vec();
         for (name, value) in overrides {
-            let i = self.param_names.iter().position(|n| n == name).ok_or_else(|| EvalError::UnknownParameter {
-                name: name.clone(),
-                known: self.param_names.join(", "),
-            })?;
+            let i = self
+                .param_names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| EvalError::UnknownParameter {
+                    name: name.clone(),
+                    known: self.param_names.join(", "),
+                })?;
             v[i] = *value;
         }
         Ok(v)
@@ -144,8 +148,14 @@ pub enum EvalError {
 impl fmt::Display for EvalError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            EvalError::WrongLength { what, expected, found } => write!(f, "{what} needs {expected} values, got {found}"),
-            EvalError::UnknownParameter { name, known } => write!(f, "unknown parameter `{name}` (the model has: {known})"),
+            EvalError::WrongLength {
+                what,
+                expected,
+                found,
+            } => write!(f, "{what} needs {expected} values, got {found}"),
+            EvalError::UnknownParameter { name, known } => {
+                write!(f, "unknown parameter `{name}` (the model has: {known})")
+            }
             EvalError::SingularImpact(s) => write!(f, "{s}"),
         }
     }
@@ -155,21 +165,35 @@ impl std::error::Error for EvalError {}
 
 fn vector<const N: usize>(what: &'static str, v: &[f64]) -> Result<SVector<f64, N>, EvalError> {
     if v.len() != N {
-        return Err(EvalError::WrongLength { what, expected: N, found: v.len() });
+        return Err(EvalError::WrongLength {
+            what,
+            expected: N,
+            found: v.len(),
+        });
     }
     Ok(SVector::from_column_slice(v))
 }
 
 fn model<M: ModelParams>(params: &[f64]) -> Result<M, EvalError> {
-    M::from_values(params).ok_or(EvalError::WrongLength { what: "parameters", expected: M::PARAM_NAMES.len(), found: params.len() })
+    M::from_values(params).ok_or(EvalError::WrongLength {
+        what: "parameters",
+        expected: M::PARAM_NAMES.len(),
+        found: params.len(),
+    })
 }
 
 fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
-    (0..R).map(|r| (0..C).map(|c| m[(r, c)]).collect()).collect()
+    (0..R)
+        .map(|r| (0..C).map(|c| m[(r, c)]).collect())
+        .collect()
 }
 
 /// [`PhaseEntry::eval`] for a generated phase.
-pub fn eval_phase<P: Phase<N, U>, const N: usize, const U: usize>(params: &[f64], q: &[f64], qd: &[f64]) -> Result<DynamicsReport, EvalError> {
+pub fn eval_phase<P: Phase<N, U>, const N: usize, const U: usize>(
+    params: &[f64],
+    q: &[f64],
+    qd: &[f64],
+) -> Result<DynamicsReport, EvalError> {
     let m: P::Model = model(params)?;
     let (q, qd) = (vector::<N>("q", q)?, vector::<N>("qd", qd)?);
     let d = P::dynamics(&m, &q, &qd);
@@ -184,27 +208,48 @@ pub fn eval_phase<P: Phase<N, U>, const N: usize, const U: usize>(params: &[f64]
 }
 
 /// [`PhaseEntry::positions`] for a generated phase.
-pub fn phase_positions<P: Phase<N, U>, const N: usize, const U: usize>(params: &[f64], q: &[f64]) -> Result<Vec<[f64; 2]>, EvalError> {
+pub fn phase_positions<P: Phase<N, U>, const N: usize, const U: usize>(
+    params: &[f64],
+    q: &[f64],
+) -> Result<Vec<[f64; 2]>, EvalError> {
     let m: P::Model = model(params)?;
     let q = vector::<N>("q", q)?;
-    Ok((0..P::POINTS.len()).filter_map(|i| P::position(&m, &q, i)).map(|p| [p.x, p.y]).collect())
+    Ok((0..P::POINTS.len())
+        .filter_map(|i| P::position(&m, &q, i))
+        .map(|p| [p.x, p.y])
+        .collect())
 }
 
 /// [`EventEntry::guard`] for a generated event.
-pub fn eval_guard<E: Event<NA, NB>, const NA: usize, const NB: usize>(params: &[f64], q: &[f64], qd: &[f64]) -> Result<f64, EvalError> {
+pub fn eval_guard<E: Event<NA, NB>, const NA: usize, const NB: usize>(
+    params: &[f64],
+    q: &[f64],
+    qd: &[f64],
+) -> Result<f64, EvalError> {
     let m: E::Model = model(params)?;
-    Ok(E::guard(&m, &vector::<NA>("q", q)?, &vector::<NA>("qd", qd)?))
+    Ok(E::guard(
+        &m,
+        &vector::<NA>("q", q)?,
+        &vector::<NA>("qd", qd)?,
+    ))
 }
 
 /// [`EventEntry::apply`] for a generated event.
-pub fn apply_event<E: Event<NA, NB>, const NA: usize, const NB: usize>(params: &[f64], q: &[f64], qd: &[f64]) -> Result<EventReport, EvalError> {
+pub fn apply_event<E: Event<NA, NB>, const NA: usize, const NB: usize>(
+    params: &[f64],
+    q: &[f64],
+    qd: &[f64],
+) -> Result<EventReport, EvalError> {
     let m: E::Model = model(params)?;
-    let out = E::apply(&m, &vector::<NA>("q", q)?, &vector::<NA>("qd", qd)?).map_err(|e| EvalError::SingularImpact(e.to_string()))?;
+    let out = E::apply(&m, &vector::<NA>("q", q)?, &vector::<NA>("qd", qd)?)
+        .map_err(|e| EvalError::SingularImpact(e.to_string()))?;
     Ok(EventReport {
         q: out.q.iter().copied().collect(),
         qd: out.qd.iter().copied().collect(),
         frame_shift: [out.frame_shift.x, out.frame_shift.y],
-        momenta: out.momenta.map(|(b, a)| (b.iter().copied().collect(), a.iter().copied().collect())),
+        momenta: out
+            .momenta
+            .map(|(b, a)| (b.iter().copied().collect(), a.iter().copied().collect())),
     })
 }
 

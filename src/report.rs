@@ -46,15 +46,22 @@ fn pct(x: f64, digits: usize) -> String {
 }
 
 fn gains(v: &Value) -> String {
-    v.as_array()
-        .map_or("—".into(), |a| a.iter().map(|x| f(x.as_f64().unwrap_or(f64::NAN), 0)).collect::<Vec<_>>().join(", "))
+    v.as_array().map_or("—".into(), |a| {
+        a.iter()
+            .map(|x| f(x.as_f64().unwrap_or(f64::NAN), 0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    })
 }
 
 /// The report's Markdown.
 pub fn render(r: &Value) -> String {
     let mut s = String::new();
     let quick = at(r, "/quick").as_bool().unwrap_or(false);
-    let _ = writeln!(s, "# stride reproduce: the finite-time running controller, paper vs stride\n");
+    let _ = writeln!(
+        s,
+        "# stride reproduce: the finite-time running controller, paper vs stride\n"
+    );
     let _ = writeln!(
         s,
         "Everything below was computed by `stride reproduce{}` (stride {}) and every number is read from `results.json` in this directory. {}\n",
@@ -83,9 +90,18 @@ pub fn render(r: &Value) -> String {
         ("foot_length", "m", "foot length (ankle at its middle)"),
     ];
     for (n, u, d) in units {
-        let _ = writeln!(s, "| `{n}` ({d}) | {} {u} |", f(num(r, &format!("/model/params/{n}")), 3));
+        let _ = writeln!(
+            s,
+            "| `{n}` ({d}) | {} {u} |",
+            f(num(r, &format!("/model/params/{n}")), 3)
+        );
     }
-    let _ = writeln!(s, "\nTotal mass {} kg, weight {} N.\n", f(num(r, "/model/total_mass"), 1), f(num(r, "/model/weight"), 1));
+    let _ = writeln!(
+        s,
+        "\nTotal mass {} kg, weight {} N.\n",
+        f(num(r, "/model/total_mass"), 1),
+        f(num(r, "/model/weight"), 1)
+    );
 
     // gait
     let g = at(r, "/gait");
@@ -101,7 +117,10 @@ pub fn render(r: &Value) -> String {
         .into_iter()
         .flatten()
         .map(|m| {
-            let (re, im) = (m["re"].as_f64().unwrap_or(f64::NAN), m["im"].as_f64().unwrap_or(0.0));
+            let (re, im) = (
+                m["re"].as_f64().unwrap_or(f64::NAN),
+                m["im"].as_f64().unwrap_or(0.0),
+            );
             if im.abs() > 1e-9 {
                 format!("{re:.2}{im:+.2}i")
             } else {
@@ -143,7 +162,11 @@ pub fn render(r: &Value) -> String {
         num(fs, "/atol"),
         num(fs, "/event_tol")
     );
-    let _ = writeln!(s, "- Cases: 1 %, 4 % and 8 %, {} steps each, exact model.", at(fs, "/steps"));
+    let _ = writeln!(
+        s,
+        "- Cases: 1 %, 4 % and 8 %, {} steps each, exact model.",
+        at(fs, "/steps")
+    );
     let pp = at(ts, "/plant_params/0");
     let _ = writeln!(s, "- Gain search (Fig. 2): {}; objective the largest foot length over 2 steps at 4 %; under the model error `{} = {}` in the simulated robot (the controller believes {}), because with an exact model the gains drop out (s ≡ 0).", at(r, "/tune/mode").as_str().unwrap_or("?"), pp["name"].as_str().unwrap_or("?"), f(pp["value"].as_f64().unwrap_or(f64::NAN), 2), f(num(r, "/model/params/m"), 2));
     let _ = writeln!(
@@ -159,7 +182,10 @@ pub fn render(r: &Value) -> String {
     let p = at(r, "/paper");
     let case = |i: usize, key: &str| num(r, &format!("/ftc/cases/{i}/first_stance/{key}"));
     let _ = writeln!(s, "## Paper vs stride\n");
-    let _ = writeln!(s, "| quantity | paper | stride | why they differ |\n|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| quantity | paper | stride | why they differ |\n|---|---|---|---|"
+    );
     let _ = writeln!(
         s,
         "| gait speed | {} m/s | {} m/s | no passive gait above {} m/s for this robot (see above) |",
@@ -175,11 +201,16 @@ pub fn render(r: &Value) -> String {
     );
     let why_zmp = "different gait; the ankle torque that cancels the error within T_cs is large while N is small early in the stance";
     for (i, k) in ["1", "4", "8"].iter().enumerate() {
-        let feas = at(r, &format!("/ftc/cases/{i}/first_stance/contact_feasible")).as_bool().unwrap_or(false);
+        let feas = at(r, &format!("/ftc/cases/{i}/first_stance/contact_feasible"))
+            .as_bool()
+            .unwrap_or(false);
         let extra = if feas {
             String::new()
         } else {
-            format!(" (contact infeasible: N down to {} N)", f(case(i, "min_normal_force"), 0))
+            format!(
+                " (contact infeasible: N down to {} N)",
+                f(case(i, "min_normal_force"), 0)
+            )
         };
         let _ = writeln!(
             s,
@@ -204,7 +235,11 @@ pub fn render(r: &Value) -> String {
             if i == 0 { "as for the ZMP: the ankle torque carries the correction" } else { "as above" }
         );
     }
-    let ok = (0..3).all(|i| at(r, &format!("/ftc/cases/{i}/all_converged")).as_bool().unwrap_or(false));
+    let ok = (0..3).all(|i| {
+        at(r, &format!("/ftc/cases/{i}/all_converged"))
+            .as_bool()
+            .unwrap_or(false)
+    });
     let _ = writeln!(
         s,
         "| recovery within 10 steps, 1 / 4 / 8 % | yes | {}; touchdown error after 10 steps {} / {} / {} | with an exact model the error is exactly the cubic v(t), zero from T_cs on |",
@@ -238,18 +273,33 @@ pub fn render(r: &Value) -> String {
         pct(num(r, "/threshold/spline_estimate"), 3)
     );
     let lqr_fail = (0..3)
-        .map(|i| match at(r, &format!("/lqr/cases/{i}/failure/kind")).as_str() {
-            Some(k) => format!("fails ({k})"),
-            None => format!("returns to {}", sci(num(r, &format!("/lqr/cases/{i}/final_error_norm")))),
-        })
+        .map(
+            |i| match at(r, &format!("/lqr/cases/{i}/failure/kind")).as_str() {
+                Some(k) => format!("fails ({k})"),
+                None => format!(
+                    "returns to {}",
+                    sci(num(r, &format!("/lqr/cases/{i}/final_error_norm")))
+                ),
+            },
+        )
         .collect::<Vec<_>>();
     let _ = writeln!(s, "| LQR region (point feet) | < {} (fails at 1, 4, 8 %) | {} (fails at {}); 1 / 4 / 8 %: {} | close to the paper. Here the region is bounded by the contact: the LQR holds the leg force F1 = −K δx constant over the stance, and at touchdown, where the spring force is still zero, a negative F1 makes the ground pull at once (t = 0) |", pct(num(p, "/lqr_region"), 1), pct(num(r, "/lqr_region/region"), 2), at(r, "/lqr_region/fails_at").as_f64().map_or("—".into(), |x| pct(x, 2)), lqr_fail.join(", "));
     let free = (0..3)
         .map(|i| {
             let base = format!("/lqr/cases_contact_not_enforced/{i}");
             match at(r, &format!("{base}/failure/kind")).as_str() {
-                Some(k) => format!("fails in step {} ({k})", at(r, &format!("{base}/steps_completed")).as_u64().unwrap_or(0) + 1),
-                None => format!("error {} after {} steps", sci(num(r, &format!("{base}/final_error_norm"))), at(r, &format!("{base}/steps_completed"))),
+                Some(k) => format!(
+                    "fails in step {} ({k})",
+                    at(r, &format!("{base}/steps_completed"))
+                        .as_u64()
+                        .unwrap_or(0)
+                        + 1
+                ),
+                None => format!(
+                    "error {} after {} steps",
+                    sci(num(r, &format!("{base}/final_error_norm"))),
+                    at(r, &format!("{base}/steps_completed"))
+                ),
             }
         })
         .collect::<Vec<_>>();
@@ -258,9 +308,13 @@ pub fn render(r: &Value) -> String {
         "| LQR, 1 / 4 / 8 %, contact not enforced | diverges (Fig. 15) | {} | the ground may pull here; Fig. 15 and the touchdown-error figure show these runs |",
         free.join("; ")
     );
-    let ftc_fails = at(r, "/lqr_region/ftc_fails_at")
-        .as_f64()
-        .map_or(format!("≥ {}", pct(num(r, "/lqr_region/settings/region/max_deviation"), 0)), |x| format!("fails at {}", pct(x, 2)));
+    let ftc_fails = at(r, "/lqr_region/ftc_fails_at").as_f64().map_or(
+        format!(
+            "≥ {}",
+            pct(num(r, "/lqr_region/settings/region/max_deviation"), 0)
+        ),
+        |x| format!("fails at {}", pct(x, 2)),
+    );
     let _ = writeln!(
         s,
         "| FTC region, ankle torque unlimited | larger than the LQR's | {} ({}) | the ankle torque can cancel any error when the foot and contact are not checked |",
@@ -315,7 +369,12 @@ pub fn render(r: &Value) -> String {
     }
     let _ = writeln!(s, "\n## Timing\n\n| part | seconds |\n|---|---|");
     for t in at(r, "/timing/parts").as_array().into_iter().flatten() {
-        let _ = writeln!(s, "| {} | {} |", t["part"].as_str().unwrap_or(""), f(t["seconds"].as_f64().unwrap_or(f64::NAN), 2));
+        let _ = writeln!(
+            s,
+            "| {} | {} |",
+            t["part"].as_str().unwrap_or(""),
+            f(t["seconds"].as_f64().unwrap_or(f64::NAN), 2)
+        );
     }
     s
 }
@@ -329,7 +388,13 @@ fn sci(x: f64) -> String {
 }
 
 fn median(v: &Value) -> f64 {
-    let mut xs: Vec<f64> = v.as_array().into_iter().flatten().filter_map(|x| x.as_f64()).filter(|x| x.is_finite()).collect();
+    let mut xs: Vec<f64> = v
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|x| x.as_f64())
+        .filter(|x| x.is_finite())
+        .collect();
     if xs.is_empty() {
         return f64::NAN;
     }

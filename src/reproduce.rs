@@ -99,7 +99,11 @@ fn ftc_case_json(setup: &Setup, run: &ControlledRun, deviation: f64) -> Value {
             v
         })
         .collect();
-    let first_left = run.steps.iter().find(|s| s.zmp_min < -half || s.zmp_max > half).map(|s| s.step);
+    let first_left = run
+        .steps
+        .iter()
+        .find(|s| s.zmp_min < -half || s.zmp_max > half)
+        .map(|s| s.step);
     let first = run.steps.first();
     json!({
         "deviation": deviation,
@@ -120,7 +124,13 @@ fn ftc_case_json(setup: &Setup, run: &ControlledRun, deviation: f64) -> Value {
 
 /// A finite-time-controlled run recorded in world coordinates (as `run_controlled` runs it,
 /// without disturbances), with the ZMP's world x per row (NaN in flight or where N is small).
-fn ftc_trajectory<'m>(setup: &Setup, plant: &Biped, traj_model: &'m Model, x0: &[f64], steps: usize) -> (BipedTrajectory<'m>, Vec<f64>) {
+fn ftc_trajectory<'m>(
+    setup: &Setup,
+    plant: &Biped,
+    traj_model: &'m Model,
+    x0: &[f64],
+    steps: usize,
+) -> (BipedTrajectory<'m>, Vec<f64>) {
     let map = BipedMap::new(plant);
     let ctrl_model = Model::new(setup.controller_params.clone());
     let weight = plant.total_mass() * plant.gravity();
@@ -131,10 +141,15 @@ fn ftc_trajectory<'m>(setup: &Setup, plant: &Biped, traj_model: &'m Model, x0: &
     for _ in 0..steps {
         let mut ctrl = FiniteTime::start(&setup.reference, &ctrl_model, &setup.gains, &q, &qd);
         let from = traj.rows.len();
-        let Ok(s) = plant.step(q, qd, &mut ctrl, origin, t0, &mut traj) else { break };
+        let Ok(s) = plant.step(q, qd, &mut ctrl, origin, t0, &mut traj) else {
+            break;
+        };
         for r in &traj.rows[from..] {
             let z = if r.phase == PhaseKind::Stance {
-                let (qs, qds) = (nalgebra::Vector3::new(r.q[0], r.q[1], r.q[2]), nalgebra::Vector3::new(r.qd[0], r.qd[1], r.qd[2]));
+                let (qs, qds) = (
+                    nalgebra::Vector3::new(r.q[0], r.q[1], r.q[2]),
+                    nalgebra::Vector3::new(r.qd[0], r.qd[1], r.qd[2]),
+                );
                 let u = ctrl.signals(r.t - t0, &qs, &qds).u;
                 let qdd = plant.stance_acceleration(&qs, &qds, &u).unwrap_or_default();
                 let (n, _) = ground_reaction(plant, &qs, &qds, &qdd);
@@ -175,8 +190,14 @@ fn case_series(label: &str, run: &ControlledRun) -> CaseSeries {
     CaseSeries {
         label: label.to_string(),
         t: s.iter().map(|x| x.t).collect(),
-        q_err: s.iter().map(|x| [x.q_err[0], x.q_err[1], x.q_err[2]]).collect(),
-        qd_err: s.iter().map(|x| [x.qd_err[0], x.qd_err[1], x.qd_err[2]]).collect(),
+        q_err: s
+            .iter()
+            .map(|x| [x.q_err[0], x.q_err[1], x.q_err[2]])
+            .collect(),
+        qd_err: s
+            .iter()
+            .map(|x| [x.qd_err[0], x.qd_err[1], x.qd_err[2]])
+            .collect(),
         u: s.iter().map(|x| [x.u[0], x.u[1], x.u[2]]).collect(),
         zmp: s.iter().map(|x| x.zmp).collect(),
         normal: s.iter().map(|x| x.normal).collect(),
@@ -189,7 +210,11 @@ fn curves_of(points: &[CurvePoint]) -> Vec<GainCurve> {
     (0..6)
         .map(|j| GainCurve {
             name: GAIN_NAMES[j].into(),
-            points: points.iter().filter(|c| c.gain == j).map(|c| (c.value, c.foot_length)).collect(),
+            points: points
+                .iter()
+                .filter(|c| c.gain == j)
+                .map(|c| (c.value, c.foot_length))
+                .collect(),
         })
         .collect()
 }
@@ -210,7 +235,13 @@ fn curve_gains(center: &[f64; 6], half: f64, step: f64) -> Vec<(usize, [f64; 6])
     out
 }
 
-fn eval_curves(setup: &Setup, gains: &[(usize, [f64; 6])], deviation: f64, steps: usize, bar: &indicatif::ProgressBar) -> Vec<CurvePoint> {
+fn eval_curves(
+    setup: &Setup,
+    gains: &[(usize, [f64; 6])],
+    deviation: f64,
+    steps: usize,
+    bar: &indicatif::ProgressBar,
+) -> Vec<CurvePoint> {
     use rayon::prelude::*;
     let plant = setup.plant();
     let x0 = deviated_starts(&setup.gait.x, deviation, &Direction::Scale).remove(0);
@@ -246,8 +277,13 @@ fn quick_tune(setup: &Setup, deviation: f64, steps: usize, bar: &indicatif::Prog
             paper_f = c.foot_length;
         }
     }
-    let finite: Vec<f64> = curves.iter().map(|c| c.foot_length).filter(|v| v.is_finite()).collect();
-    let spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - finite.iter().cloned().fold(f64::INFINITY, f64::min);
+    let finite: Vec<f64> = curves
+        .iter()
+        .map(|c| c.foot_length)
+        .filter(|v| v.is_finite())
+        .collect();
+    let spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - finite.iter().cloned().fold(f64::INFINITY, f64::min);
     Tune {
         best_gains: best,
         best_foot_length: best_f,
@@ -261,7 +297,10 @@ fn quick_tune(setup: &Setup, deviation: f64, steps: usize, bar: &indicatif::Prog
 
 fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(len);
-    b.set_style(indicatif::ProgressStyle::with_template("  {msg:<28} {bar:30} {pos}/{len}, {elapsed}").unwrap());
+    b.set_style(
+        indicatif::ProgressStyle::with_template("  {msg:<28} {bar:30} {pos}/{len}, {elapsed}")
+            .unwrap(),
+    );
     b.set_message(what.to_string());
     b
 }
@@ -286,7 +325,8 @@ impl Timer {
     }
     fn done(&mut self, what: &str) {
         let now = Instant::now();
-        self.parts.push((what.to_string(), (now - self.last).as_secs_f64()));
+        self.parts
+            .push((what.to_string(), (now - self.last).as_secs_f64()));
         self.last = now;
     }
 }
@@ -300,7 +340,8 @@ fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), Stri
 /// Runs everything and writes the figures, animations, `results.json` and `report.md` into
 /// `out_dir` (created if needed). `quick`: coarser gain search, family, sweep and bisection.
 pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
-    std::fs::create_dir_all(out_dir).map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    std::fs::create_dir_all(out_dir)
+        .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
     figures::init_font()?;
     let mut tm = Timer::new();
     let mut files = Vec::new();
@@ -320,9 +361,16 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     let dv = if quick { 0.25 } else { 0.1 };
     let down = map.continue_family(&gait, 2.0, dv, &opts, |_| {});
     let up = map.continue_family(&gait, 10.0, dv, &opts, |_| {});
-    let mut family: Vec<Gait> = down.into_iter().rev().chain(up.into_iter().skip(1)).collect();
+    let mut family: Vec<Gait> = down
+        .into_iter()
+        .rev()
+        .chain(up.into_iter().skip(1))
+        .collect();
     family.sort_by(|a, b| a.step.speed.total_cmp(&b.step.speed));
-    let range = (family.first().map_or(f64::NAN, |g| g.step.speed), family.last().map_or(f64::NAN, |g| g.step.speed));
+    let range = (
+        family.first().map_or(f64::NAN, |g| g.step.speed),
+        family.last().map_or(f64::NAN, |g| g.step.speed),
+    );
     tm.done("gait family");
 
     // --- passive runs ---------------------------------------------------------------------
@@ -342,12 +390,33 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     tm.start("finite-time controller, 1 / 4 / 8 %");
     let runs: Vec<ControlledRun> = {
         use rayon::prelude::*;
-        CASES.par_iter().map(|p| setup.run(&plant, &deviated_starts(&gait.x, *p, &Direction::Scale)[0], CASE_STEPS)).collect()
+        CASES
+            .par_iter()
+            .map(|p| {
+                setup.run(
+                    &plant,
+                    &deviated_starts(&gait.x, *p, &Direction::Scale)[0],
+                    CASE_STEPS,
+                )
+            })
+            .collect()
     };
-    let ftc_cases: Vec<Value> = runs.iter().zip(CASES).map(|(r, p)| ftc_case_json(&setup, r, p)).collect();
+    let ftc_cases: Vec<Value> = runs
+        .iter()
+        .zip(CASES)
+        .map(|(r, p)| ftc_case_json(&setup, r, p))
+        .collect();
     let ftc_trajs: Vec<(BipedTrajectory<'_>, Vec<f64>)> = CASES
         .iter()
-        .map(|p| ftc_trajectory(&setup, &plant, &model, &deviated_starts(&gait.x, *p, &Direction::Scale)[0], CASE_STEPS))
+        .map(|p| {
+            ftc_trajectory(
+                &setup,
+                &plant,
+                &model,
+                &deviated_starts(&gait.x, *p, &Direction::Scale)[0],
+                CASE_STEPS,
+            )
+        })
         .collect();
     tm.done("ftc cases");
 
@@ -400,7 +469,10 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         plant_params: vec![("m".into(), THIGH_MASS_ERROR * params.m)],
         ..base_options()
     })?;
-    let exact_setup = Setup::from_options(&FtcOptions { steps: 2, ..base_options() })?;
+    let exact_setup = Setup::from_options(&FtcOptions {
+        steps: 2,
+        ..base_options()
+    })?;
     let (t_step, t_res) = if quick { (0.01, 1e-4) } else { (0.005, 1e-5) };
     let region_opts = if quick {
         RegionOptions {
@@ -452,10 +524,18 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     let (thr, thr_seconds) = thr;
     let flat = tuned.coarse_spread.abs() <= 1e-6 * tuned.best_foot_length.abs().max(1e-3);
     let exact_spread = {
-        let f: Vec<f64> = exact_curves.iter().map(|c| c.foot_length).filter(|v| v.is_finite()).collect();
-        f.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - f.iter().cloned().fold(f64::INFINITY, f64::min)
+        let f: Vec<f64> = exact_curves
+            .iter()
+            .map(|c| c.foot_length)
+            .filter(|v| v.is_finite())
+            .collect();
+        f.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - f.iter().cloned().fold(f64::INFINITY, f64::min)
     };
-    let params_json: serde_json::Map<String, Value> = Params::NAMES.iter().map(|n| (n.to_string(), json!(params.get(n).unwrap()))).collect();
+    let params_json: serde_json::Map<String, Value> = Params::NAMES
+        .iter()
+        .map(|n| (n.to_string(), json!(params.get(n).unwrap())))
+        .collect();
     let mut tune_json = serde_json::to_value(&tuned).unwrap();
     tune_json["flat"] = json!(flat);
     tune_json["mode"] = json!(if quick {
@@ -493,15 +573,28 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
 
     // --- figures ------------------------------------------------------------------------------
     let mut figs: Vec<(String, String, String)> = Vec::new(); // (stem, title, caption)
-    let mut add = |files: &mut Vec<PathBuf>, r: Result<Vec<PathBuf>, String>, stem: &str, title: &str, caption: &str| -> Result<(), String> {
+    let mut add = |files: &mut Vec<PathBuf>,
+                   r: Result<Vec<PathBuf>, String>,
+                   stem: &str,
+                   title: &str,
+                   caption: &str|
+     -> Result<(), String> {
         files.extend(r?);
         figs.push((stem.into(), title.into(), caption.into()));
         Ok(())
     };
-    let err_label = format!("thighs +{:.0} % (m = {} kg)", (THIGH_MASS_ERROR - 1.0) * 100.0, THIGH_MASS_ERROR * params.m);
+    let err_label = format!(
+        "thighs +{:.0} % (m = {} kg)",
+        (THIGH_MASS_ERROR - 1.0) * 100.0,
+        THIGH_MASS_ERROR * params.m
+    );
     add(&mut files, figures::fig02_gain_curves(out_dir, &curves_of(&exact_curves), &curves_of(&tuned.curves), &tuned.best_gains, &err_label), "fig02_gain_curves", "Fig. 2: foot length against each gain", "Required foot length at 4 % against one gain at a time, the others at the optimum, as the change from its value at the optimum (mm). With the exact model the curve is flat to integration accuracy (s ≡ 0: the gains drop out); under the model error the gains matter, but only by fractions of a millimetre on a foot length of metres, and the search's optimum need not be a minimum of these curves: the objective keeps falling slowly beyond the grids the paper's procedure searches.")?;
     let labels: Vec<String> = CASES.iter().map(|p| pct(*p)).collect();
-    let cases: Vec<CaseSeries> = runs.iter().zip(&labels).map(|(r, l)| case_series(l, r)).collect();
+    let cases: Vec<CaseSeries> = runs
+        .iter()
+        .zip(&labels)
+        .map(|(r, l)| case_series(l, r))
+        .collect();
     add(
         &mut files,
         figures::fig03_position_error(out_dir, &cases),
@@ -594,7 +687,10 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         let mut v = Vec::new();
         let mut k = 0.0;
         while k * period < t_dev_end {
-            v.extend(one.iter().map(|r| Row { t: r.t + k * period, ..(*r).clone() }));
+            v.extend(one.iter().map(|r| Row {
+                t: r.t + k * period,
+                ..(*r).clone()
+            }));
             k += 1.0;
         }
         v
@@ -611,7 +707,11 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         .zip(&labels)
         .map(|(r, l)| {
             let mut p = vec![(0.0, r.start_error_norm)];
-            p.extend(r.steps.iter().map(|s| (s.step as f64, s.touchdown_error_norm.max(1e-16))));
+            p.extend(
+                r.steps
+                    .iter()
+                    .map(|s| (s.step as f64, s.touchdown_error_norm.max(1e-16))),
+            );
             (l.clone(), p)
         })
         .collect();
@@ -621,7 +721,13 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         .map(|(v, ph)| {
             let mut p = vec![(0.0, v["start_error_norm"].as_f64().unwrap_or(f64::NAN))];
             for s in v["steps"].as_array().into_iter().flatten() {
-                p.push((s["step"].as_f64().unwrap_or(f64::NAN), s["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN).max(1e-16)));
+                p.push((
+                    s["step"].as_f64().unwrap_or(f64::NAN),
+                    s["touchdown_error_norm"]
+                        .as_f64()
+                        .unwrap_or(f64::NAN)
+                        .max(1e-16),
+                ));
             }
             (ph.label.clone(), p)
         })
@@ -649,14 +755,24 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     write(
         &mut files,
         anim_passive,
-        &figures::animation_html("Passive periodic gait, 3.0 m/s (4 steps)", &gait_traj.rows, &gait_zmp, &params),
+        &figures::animation_html(
+            "Passive periodic gait, 3.0 m/s (4 steps)",
+            &gait_traj.rows,
+            &gait_zmp,
+            &params,
+        ),
     )?;
     let (tr4, z4) = &ftc_trajs[1];
     let anim_ftc = out_dir.join("animation_ftc_4pct.html");
     write(
         &mut files,
         anim_ftc,
-        &figures::animation_html("Finite-time controller: recovery from a 4 % deviation (10 steps; red: the ZMP)", &tr4.rows, z4, &params),
+        &figures::animation_html(
+            "Finite-time controller: recovery from a 4 % deviation (10 steps; red: the ZMP)",
+            &tr4.rows,
+            z4,
+            &params,
+        ),
     )?;
 
     // --- results.json and report.md ---------------------------------------------------------
@@ -685,11 +801,23 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         "animations": [{"file": "animation_passive.html", "title": "passive gait"}, {"file": "animation_ftc_4pct.html", "title": "controlled recovery from 4 %"}],
         "timing": {"parts": tm.parts.iter().map(|(n, s)| json!({"part": n, "seconds": s})).collect::<Vec<_>>(), "seconds_before_report": seconds_so_far},
     });
-    write(&mut files, out_dir.join("results.json"), &serde_json::to_string_pretty(&results).unwrap())?;
-    write(&mut files, out_dir.join("report.md"), &crate::report::render(&results))?;
+    write(
+        &mut files,
+        out_dir.join("results.json"),
+        &serde_json::to_string_pretty(&results).unwrap(),
+    )?;
+    write(
+        &mut files,
+        out_dir.join("report.md"),
+        &crate::report::render(&results),
+    )?;
     tm.done("results and report");
     let seconds = tm.t0.elapsed().as_secs_f64();
-    eprintln!("[{seconds:>5.1} s] wrote {} files to {}", files.len(), out_dir.display());
+    eprintln!(
+        "[{seconds:>5.1} s] wrote {} files to {}",
+        files.len(),
+        out_dir.display()
+    );
     Ok(Summary {
         out_dir: out_dir.to_path_buf(),
         files,

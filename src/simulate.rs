@@ -44,10 +44,14 @@ pub fn parse_deviation(s: &str) -> Result<f64, String> {
         Some(n) => (n.trim(), 0.01),
         None => (t, 1.0),
     };
-    let v: f64 = num.parse().map_err(|_| format!("`{s}` is not a deviation (write 0.04 or 4%)"))?;
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("`{s}` is not a deviation (write 0.04 or 4%)"))?;
     let v = v * scale;
     if !(v.is_finite() && v >= 0.0) {
-        return Err(format!("a deviation must be a non-negative number, got `{s}`"));
+        return Err(format!(
+            "a deviation must be a non-negative number, got `{s}`"
+        ));
     }
     Ok(v)
 }
@@ -70,7 +74,12 @@ pub enum Direction {
 }
 
 /// Parses `scale`, `axis:i` or `random` (seed and samples given separately).
-pub fn parse_direction(s: &str, seed: u64, samples: usize, dim: usize) -> Result<Direction, String> {
+pub fn parse_direction(
+    s: &str,
+    seed: u64,
+    samples: usize,
+    dim: usize,
+) -> Result<Direction, String> {
     match s.trim() {
         "scale" => Ok(Direction::Scale),
         "random" => {
@@ -81,7 +90,9 @@ pub fn parse_direction(s: &str, seed: u64, samples: usize, dim: usize) -> Result
         }
         t => match t.strip_prefix("axis:").map(|i| i.parse::<usize>()) {
             Some(Ok(i)) if i < dim => Ok(Direction::Axis(i)),
-            _ => Err(format!("--direction is scale, axis:i (0 <= i < {dim}) or random, got `{s}`")),
+            _ => Err(format!(
+                "--direction is scale, axis:i (0 <= i < {dim}) or random, got `{s}`"
+            )),
         },
     }
 }
@@ -91,7 +102,11 @@ pub fn deviated_starts(x_star: &[f64], p: f64, direction: &Direction) -> Vec<Vec
     let norm = x_star.iter().map(|v| v * v).sum::<f64>().sqrt();
     let along = |d: &[f64]| -> Vec<f64> {
         let dn = d.iter().map(|v| v * v).sum::<f64>().sqrt();
-        x_star.iter().zip(d).map(|(x, di)| x + p * norm * di / dn).collect()
+        x_star
+            .iter()
+            .zip(d)
+            .map(|(x, di)| x + p * norm * di / dn)
+            .collect()
     };
     match direction {
         Direction::Scale => vec![deviate_along(x_star, p)],
@@ -108,7 +123,8 @@ pub fn deviated_starts(x_star: &[f64], p: f64, direction: &Direction) -> Vec<Vec
                     // Gaussian components give a uniform direction
                     let d: Vec<f64> = (0..x_star.len())
                         .map(|_| {
-                            let (u1, u2): (f64, f64) = (rng.gen_range(1e-12..1.0), rng.gen_range(0.0..1.0));
+                            let (u1, u2): (f64, f64) =
+                                (rng.gen_range(1e-12..1.0), rng.gen_range(0.0..1.0));
                             (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
                         })
                         .collect();
@@ -125,15 +141,30 @@ pub fn deviate_along(x_star: &[f64], p: f64) -> Vec<f64> {
 }
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Runs up to `steps` passive steps from `x0`, recording the trajectory.
-pub fn run_passive(map: &BipedMap<'_>, x0: &[f64], x_star: &[f64], steps: usize, traj: &mut BipedTrajectory<'_>) -> Run {
+pub fn run_passive(
+    map: &BipedMap<'_>,
+    x0: &[f64],
+    x_star: &[f64],
+    steps: usize,
+    traj: &mut BipedTrajectory<'_>,
+) -> Run {
     let robot = map.robot;
     let (mut q, mut qd) = map.state(x0);
     let (mut origin, mut t) = (0.0, 0.0);
-    let mut out = Run { start: x0.to_vec(), start_error_norm: dist(x0, x_star), steps: Vec::new(), failure: None };
+    let mut out = Run {
+        start: x0.to_vec(),
+        start_error_norm: dist(x0, x_star),
+        steps: Vec::new(),
+        failure: None,
+    };
     for k in 1..=steps {
         match robot.step(q, qd, &mut Passive, origin, t, traj) {
             Ok(s) => {

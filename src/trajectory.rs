@@ -42,7 +42,12 @@ pub struct BipedTrajectory<'a> {
 impl<'a> BipedTrajectory<'a> {
     /// An empty trajectory.
     pub fn new(model: &'a Model, per_step: usize) -> Self {
-        BipedTrajectory { model, per_step, rows: Vec::new(), swapped: false }
+        BipedTrajectory {
+            model,
+            per_step,
+            rows: Vec::new(),
+            swapped: false,
+        }
     }
 
     fn push_stance(&mut self, t: f64, origin: f64, y: &SVector<f64, 6>) {
@@ -54,9 +59,22 @@ impl<'a> BipedTrajectory<'a> {
         };
         let (a1, a2) = (pos("ankle1"), pos("ankle2"));
         let (l1, l2) = if self.swapped { (a2, a1) } else { (a1, a2) };
-        let energy = stance::kinetic_energy(self.model, &q, &qd) + stance::potential_energy(self.model, &q);
-        let leg1 = if self.swapped { [q[0] + q[1], qd[0] + qd[1]] } else { [q[0], qd[0]] };
-        self.rows.push(Row { t, phase: PhaseKind::Stance, q: q.iter().copied().collect(), qd: qd.iter().copied().collect(), points: [pos("hip"), l1, l2, pos("com")], energy, leg1 });
+        let energy =
+            stance::kinetic_energy(self.model, &q, &qd) + stance::potential_energy(self.model, &q);
+        let leg1 = if self.swapped {
+            [q[0] + q[1], qd[0] + qd[1]]
+        } else {
+            [q[0], qd[0]]
+        };
+        self.rows.push(Row {
+            t,
+            phase: PhaseKind::Stance,
+            q: q.iter().copied().collect(),
+            qd: qd.iter().copied().collect(),
+            points: [pos("hip"), l1, l2, pos("com")],
+            energy,
+            leg1,
+        });
     }
 
     fn push_flight(&mut self, t: f64, origin: f64, y: &SVector<f64, 8>) {
@@ -68,9 +86,22 @@ impl<'a> BipedTrajectory<'a> {
         };
         let (a1, a2) = (pos("ankle1"), pos("ankle2"));
         let (l1, l2) = if self.swapped { (a2, a1) } else { (a1, a2) };
-        let energy = flight::kinetic_energy(self.model, &q, &qd) + flight::potential_energy(self.model, &q);
-        let leg1 = if self.swapped { [q[0] + q[1], qd[0] + qd[1]] } else { [q[0], qd[0]] };
-        self.rows.push(Row { t, phase: PhaseKind::Flight, q: q.iter().copied().collect(), qd: qd.iter().copied().collect(), points: [pos("hip"), l1, l2, pos("com")], energy, leg1 });
+        let energy =
+            flight::kinetic_energy(self.model, &q, &qd) + flight::potential_energy(self.model, &q);
+        let leg1 = if self.swapped {
+            [q[0] + q[1], qd[0] + qd[1]]
+        } else {
+            [q[0], qd[0]]
+        };
+        self.rows.push(Row {
+            t,
+            phase: PhaseKind::Flight,
+            q: q.iter().copied().collect(),
+            qd: qd.iter().copied().collect(),
+            points: [pos("hip"), l1, l2, pos("com")],
+            energy,
+            leg1,
+        });
     }
 
     /// The CSV text: one header line, then one line per row. Leg 1 and leg 2 are the
@@ -80,17 +111,59 @@ impl<'a> BipedTrajectory<'a> {
         for r in &self.rows {
             let (q, qd): (Vec<String>, Vec<String>) = match r.phase {
                 PhaseKind::Stance => (
-                    vec![r.q[0].to_string(), r.q[1].to_string(), r.q[2].to_string(), String::new(), String::new()],
-                    vec![r.qd[0].to_string(), r.qd[1].to_string(), r.qd[2].to_string(), String::new(), String::new()],
+                    vec![
+                        r.q[0].to_string(),
+                        r.q[1].to_string(),
+                        r.q[2].to_string(),
+                        String::new(),
+                        String::new(),
+                    ],
+                    vec![
+                        r.qd[0].to_string(),
+                        r.qd[1].to_string(),
+                        r.qd[2].to_string(),
+                        String::new(),
+                        String::new(),
+                    ],
                 ),
                 PhaseKind::Flight => (
-                    vec![r.q[0].to_string(), r.q[1].to_string(), String::new(), r.q[2].to_string(), r.q[3].to_string()],
-                    vec![r.qd[0].to_string(), r.qd[1].to_string(), String::new(), r.qd[2].to_string(), r.qd[3].to_string()],
+                    vec![
+                        r.q[0].to_string(),
+                        r.q[1].to_string(),
+                        String::new(),
+                        r.q[2].to_string(),
+                        r.q[3].to_string(),
+                    ],
+                    vec![
+                        r.qd[0].to_string(),
+                        r.qd[1].to_string(),
+                        String::new(),
+                        r.qd[2].to_string(),
+                        r.qd[3].to_string(),
+                    ],
                 ),
             };
-            let phase = if r.phase == PhaseKind::Stance { "stance" } else { "flight" };
-            let pts: Vec<String> = r.points.iter().flat_map(|p| [p.x.to_string(), p.y.to_string()]).collect();
-            let _ = writeln!(s, "{},{phase},{},{},{},{},{},{}", r.t, q.join(","), qd.join(","), pts.join(","), r.energy, r.leg1[0], r.leg1[1]);
+            let phase = if r.phase == PhaseKind::Stance {
+                "stance"
+            } else {
+                "flight"
+            };
+            let pts: Vec<String> = r
+                .points
+                .iter()
+                .flat_map(|p| [p.x.to_string(), p.y.to_string()])
+                .collect();
+            let _ = writeln!(
+                s,
+                "{},{phase},{},{},{},{},{},{}",
+                r.t,
+                q.join(","),
+                qd.join(","),
+                pts.join(","),
+                r.energy,
+                r.leg1[0],
+                r.leg1[1]
+            );
         }
         s
     }

@@ -31,8 +31,11 @@ fn touchdown_conserves_the_papers_momenta_computed_from_the_masses() {
         let out = touchdown::apply(&model, &q, &qd).unwrap();
         let masses = model.point_masses();
         // before: flight labels; F = ankle2, H = hip, the other leg is leg 1
-        let kin_f = |name: &str| flight::point(&model, &q, &qd, idx(&flight::POINTS, name)).unwrap();
-        let kin_s = |name: &str| stance::point(&model, &out.q, &out.qd, idx(&stance::POINTS, name)).unwrap();
+        let kin_f =
+            |name: &str| flight::point(&model, &q, &qd, idx(&flight::POINTS, name)).unwrap();
+        let kin_s = |name: &str| {
+            stance::point(&model, &out.q, &out.qd, idx(&stance::POINTS, name)).unwrap()
+        };
         let (f_b, h_b) = (kin_f("ankle2").position, kin_f("hip").position);
         let (f_a, h_a) = (kin_s("ankle1").position, kin_s("hip").position);
         let dir_b = (h_b - f_b).normalize();
@@ -65,10 +68,17 @@ fn touchdown_conserves_the_papers_momenta_computed_from_the_masses() {
         let tol = |x: f64| 1e-12 * x.abs().max(1.0);
         assert!((hf_b - hf_a).abs() <= tol(hf_b), "H_F: {hf_b} -> {hf_a}");
         assert!((l_b - l_a).abs() <= tol(l_b), "L_FH: {l_b} -> {l_a}");
-        assert!((leg_b - leg_a).abs() <= tol(leg_b), "H_H of leg AH: {leg_b} -> {leg_a}");
+        assert!(
+            (leg_b - leg_a).abs() <= tol(leg_b),
+            "H_H of leg AH: {leg_b} -> {leg_a}"
+        );
         // the generated momenta are these quantities
         let (mb, ma) = out.momenta.unwrap();
-        assert!((mb[0] - hf_b).abs() <= tol(hf_b) && (mb[1] - l_b).abs() <= tol(l_b) && (mb[2] - leg_b).abs() <= tol(leg_b));
+        assert!(
+            (mb[0] - hf_b).abs() <= tol(hf_b)
+                && (mb[1] - l_b).abs() <= tol(l_b)
+                && (mb[2] - leg_b).abs() <= tol(leg_b)
+        );
         assert!((ma - mb).norm() <= 1e-12 * mb.norm());
         // an inelastic impact loses kinetic energy
         let ke_b = flight::kinetic_energy(&model, &q, &qd);
@@ -103,8 +113,14 @@ fn takeoff_keeps_positions_and_velocities_of_every_mass() {
     for (i, name) in MASSES.iter().enumerate() {
         let ks = stance::point(&model, &q, &qd, i).unwrap();
         let kf = flight::point(&model, &out.q, &out.qd, idx(&flight::POINTS, name)).unwrap();
-        assert!((ks.position - kf.position).norm() < 1e-12, "{name} position");
-        assert!((ks.jacobian * qd - kf.jacobian * out.qd).norm() < 1e-12, "{name} velocity");
+        assert!(
+            (ks.position - kf.position).norm() < 1e-12,
+            "{name} position"
+        );
+        assert!(
+            (ks.jacobian * qd - kf.jacobian * out.qd).norm() < 1e-12,
+            "{name} velocity"
+        );
     }
     // the centre of mass becomes the flight coordinates
     let com = stance::point(&model, &q, &qd, idx(&stance::POINTS, "com")).unwrap();
@@ -123,11 +139,18 @@ fn stance_mass_matrix_does_not_depend_on_q1() {
     // flight: M is constant in the CoM block and depends on q2 only
     let qf = Vector4::new(0.3, 0.7, 0.0, 1.0);
     let qg = Vector4::new(1.1, 0.7, 5.0, 2.0);
-    let (fa, fb) = (flight::dynamics(&model, &qf, &Vector4::zeros()), flight::dynamics(&model, &qg, &Vector4::zeros()));
+    let (fa, fb) = (
+        flight::dynamics(&model, &qf, &Vector4::zeros()),
+        flight::dynamics(&model, &qg, &Vector4::zeros()),
+    );
     assert_eq!(fa.mass, fb.mass);
     let total = p_total();
     assert_eq!(fa.mass[(2, 2)], total);
-    assert_eq!(fa.mass[(0, 2)], 0.0, "the CoM decouples from the leg angles exactly");
+    assert_eq!(
+        fa.mass[(0, 2)],
+        0.0,
+        "the CoM decouples from the leg angles exactly"
+    );
 }
 
 fn p_total() -> f64 {
@@ -144,16 +167,31 @@ fn stance_matrices_match_a_hand_derivation_at_one_state() {
     let (q1, q2, b) = (1.2, 0.6, 0.78);
     let d = stance::dynamics(&model, &Vector3::new(q1, q2, b), &SVector::zeros());
     let (m, mh, a) = (p.m, p.m_h, p.a);
-    let m11 = mh * (a + b).powi(2) + m * (a / 2.0 + b).powi(2) + m * ((a + b).powi(2) + a * a / 4.0 - a * (a + b) * q2.cos());
+    let m11 = mh * (a + b).powi(2)
+        + m * (a / 2.0 + b).powi(2)
+        + m * ((a + b).powi(2) + a * a / 4.0 - a * (a + b) * q2.cos());
     let m12 = m * (a * a / 4.0 - a / 2.0 * (a + b) * q2.cos());
     let m13 = m * (a / 2.0) * q2.sin();
-    let expect = [[m11, m12, m13], [m12, m * a * a / 4.0, m13], [m13, m13, mh + 2.0 * m]];
+    let expect = [
+        [m11, m12, m13],
+        [m12, m * a * a / 4.0, m13],
+        [m13, m13, mh + 2.0 * m],
+    ];
     for i in 0..3 {
         for j in 0..3 {
-            assert!((d.mass[(i, j)] - expect[i][j]).abs() < 1e-12, "M[{i}][{j}] = {} vs {}", d.mass[(i, j)], expect[i][j]);
+            assert!(
+                (d.mass[(i, j)] - expect[i][j]).abs() < 1e-12,
+                "M[{i}][{j}] = {} vs {}",
+                d.mass[(i, j)],
+                expect[i][j]
+            );
         }
     }
-    assert_eq!(d.input, nalgebra::Matrix3::identity(), "B = I for u = [tau1, tau2, F1]");
+    assert_eq!(
+        d.input,
+        nalgebra::Matrix3::identity(),
+        "B = I for u = [tau1, tau2, F1]"
+    );
     // G: gravity on y = (a+b) sin q1 for hip and swing thigh, spring on b
     let g3 = (mh + 2.0 * m) * p.g * q1.sin() + p.k * (b - p.b0);
     assert!((d.gravity[2] - g3).abs() < 1e-12);
@@ -167,6 +205,12 @@ fn a_different_parameter_set_gives_a_different_robot() {
     assert!(!p.set("no_such_parameter", 1.0));
     let heavier = Model::new(p);
     let q = Vector3::new(1.2, 0.6, 0.78);
-    let (a, b) = (stance::dynamics(&base, &q, &SVector::zeros()), stance::dynamics(&heavier, &q, &SVector::zeros()));
-    assert!((b.mass[(2, 2)] - a.mass[(2, 2)] - 1.0).abs() < 1e-12, "two thighs 0.5 kg heavier");
+    let (a, b) = (
+        stance::dynamics(&base, &q, &SVector::zeros()),
+        stance::dynamics(&heavier, &q, &SVector::zeros()),
+    );
+    assert!(
+        (b.mass[(2, 2)] - a.mass[(2, 2)] - 1.0).abs() < 1e-12,
+        "two thighs 0.5 kg heavier"
+    );
 }

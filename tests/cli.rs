@@ -3,8 +3,15 @@
 use std::process::Command;
 
 fn stride(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_stride")).args(args).output().expect("run stride");
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    let out = Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(args)
+        .output()
+        .expect("run stride");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 fn json(args: &[&str]) -> serde_json::Value {
@@ -15,8 +22,27 @@ fn json(args: &[&str]) -> serde_json::Value {
 
 #[test]
 fn dynamics_json_has_the_interface_fields() {
-    let v = json(&["dynamics", "--phase", "stance", "--q", "1.2,0.6,0.78", "--qd", "-2.0,1.5,-0.3", "--json"]);
-    for f in ["phase", "q", "qd", "M", "h", "G", "B", "kinetic_energy", "potential_energy"] {
+    let v = json(&[
+        "dynamics",
+        "--phase",
+        "stance",
+        "--q",
+        "1.2,0.6,0.78",
+        "--qd",
+        "-2.0,1.5,-0.3",
+        "--json",
+    ]);
+    for f in [
+        "phase",
+        "q",
+        "qd",
+        "M",
+        "h",
+        "G",
+        "B",
+        "kinetic_energy",
+        "potential_energy",
+    ] {
         assert!(v.get(f).is_some(), "missing {f}");
     }
     assert_eq!(v["phase"], "stance");
@@ -24,29 +50,65 @@ fn dynamics_json_has_the_interface_fields() {
     assert_eq!(v["B"][0].as_array().unwrap().len(), 3);
     // M[2][2] is the total mass, 20 kg
     assert!((v["M"][2][2].as_f64().unwrap() - 20.0).abs() < 1e-12);
-    let f = json(&["dynamics", "--phase", "flight", "--q", "1.2,0.6,0,1.2", "--qd", "0,0,1,0", "--json"]);
+    let f = json(&[
+        "dynamics",
+        "--phase",
+        "flight",
+        "--q",
+        "1.2,0.6,0,1.2",
+        "--qd",
+        "0,0,1,0",
+        "--json",
+    ]);
     assert_eq!(f["B"].as_array().unwrap().len(), 4);
-    assert!((f["kinetic_energy"].as_f64().unwrap() - 10.0).abs() < 1e-12, "½·20·1²");
+    assert!(
+        (f["kinetic_energy"].as_f64().unwrap() - 10.0).abs() < 1e-12,
+        "½·20·1²"
+    );
 }
 
 #[test]
 fn touchdown_json_reports_conserved_momenta() {
-    let v = json(&["dynamics", "--phase", "touchdown", "--q", "1.2,0.6,0,1.2", "--qd", "-2,1.5,3,-1", "--json"]);
-    let (b, a) = (v["momenta_before"].as_array().unwrap(), v["momenta_after"].as_array().unwrap());
+    let v = json(&[
+        "dynamics",
+        "--phase",
+        "touchdown",
+        "--q",
+        "1.2,0.6,0,1.2",
+        "--qd",
+        "-2,1.5,3,-1",
+        "--json",
+    ]);
+    let (b, a) = (
+        v["momenta_before"].as_array().unwrap(),
+        v["momenta_after"].as_array().unwrap(),
+    );
     assert_eq!(b.len(), 3);
     for (x, y) in b.iter().zip(a) {
         let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
         assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0));
     }
     let q = v["post_q"].as_array().unwrap();
-    assert!((q[0].as_f64().unwrap() - 1.8).abs() < 1e-12 && (q[1].as_f64().unwrap() + 0.6).abs() < 1e-12);
+    assert!(
+        (q[0].as_f64().unwrap() - 1.8).abs() < 1e-12
+            && (q[1].as_f64().unwrap() + 0.6).abs() < 1e-12
+    );
     assert_eq!(v["post_qd"].as_array().unwrap().len(), 3);
 }
 
 #[test]
 fn parameters_can_be_overridden_without_rebuilding() {
     let base = json(&["dynamics", "--q", "1.2,0.6,0.78", "--qd", "0,0,0", "--json"]);
-    let heavy = json(&["dynamics", "--q", "1.2,0.6,0.78", "--qd", "0,0,0", "--param", "m_h=12", "--json"]);
+    let heavy = json(&[
+        "dynamics",
+        "--q",
+        "1.2,0.6,0.78",
+        "--qd",
+        "0,0,0",
+        "--param",
+        "m_h=12",
+        "--json",
+    ]);
     let d = heavy["M"][2][2].as_f64().unwrap() - base["M"][2][2].as_f64().unwrap();
     assert!((d - 2.0).abs() < 1e-12);
 }
@@ -63,9 +125,15 @@ fn equations_print_latex_matrices() {
 fn bad_input_is_an_error_not_a_panic() {
     for args in [
         &["dynamics", "--q", "1,2", "--qd", "0,0,0"][..],
-        &["dynamics", "--phase", "hover", "--q", "1,2,3", "--qd", "0,0,0"][..],
-        &["dynamics", "--model", "nope", "--q", "1,2,3", "--qd", "0,0,0"][..],
-        &["dynamics", "--q", "1,2,3", "--qd", "0,0,0", "--param", "mass=3"][..],
+        &[
+            "dynamics", "--phase", "hover", "--q", "1,2,3", "--qd", "0,0,0",
+        ][..],
+        &[
+            "dynamics", "--model", "nope", "--q", "1,2,3", "--qd", "0,0,0",
+        ][..],
+        &[
+            "dynamics", "--q", "1,2,3", "--qd", "0,0,0", "--param", "mass=3",
+        ][..],
         &["equations", "--phase", "hover"][..],
     ] {
         let (code, _, err) = stride(args);
@@ -81,7 +149,12 @@ fn bad_input_is_an_error_not_a_panic() {
 #[test]
 fn models_lists_every_model() {
     let v = json(&["models", "--json"]);
-    let names: Vec<&str> = v.as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["name"].as_str().unwrap())
+        .collect();
     assert!(names.contains(&"telescopic_biped"));
     assert!(names.len() >= 2);
 }
@@ -89,7 +162,19 @@ fn models_lists_every_model() {
 #[test]
 fn gait_json_has_the_interface_fields() {
     let v = json(&["gait", "--json"]);
-    for f in ["speed", "fixed_point", "residual", "stance_duration", "flight_duration", "step_length", "energy", "min_leg_length", "multipliers", "max_abs_multiplier", "settings"] {
+    for f in [
+        "speed",
+        "fixed_point",
+        "residual",
+        "stance_duration",
+        "flight_duration",
+        "step_length",
+        "energy",
+        "min_leg_length",
+        "multipliers",
+        "max_abs_multiplier",
+        "settings",
+    ] {
         assert!(v.get(f).is_some(), "missing {f}");
     }
     for f in ["q1", "q2", "q1_dot", "q2_dot", "b_dot"] {
@@ -117,11 +202,27 @@ fn simulate_writes_a_time_series_and_reports_the_divergence() {
     let dir = std::env::temp_dir().join(format!("stride-sim-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("run.csv");
-    let v = json(&["simulate", "--steps", "20", "--deviation", "1%", "--csv", csv.to_str().unwrap(), "--json"]);
+    let v = json(&[
+        "simulate",
+        "--steps",
+        "20",
+        "--deviation",
+        "1%",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--json",
+    ]);
     assert_eq!(v["settings"]["deviation"], 0.01);
-    assert!(v["failure"]["kind"].is_string(), "a passive run from 1 % fails: {}", v["failure"]);
+    assert!(
+        v["failure"]["kind"].is_string(),
+        "a passive run from 1 % fails: {}",
+        v["failure"]
+    );
     let steps = v["steps"].as_array().unwrap();
-    assert!(!steps.is_empty() && steps[0]["error_norm"].as_f64().unwrap() > v["start_error_norm"].as_f64().unwrap());
+    assert!(
+        !steps.is_empty()
+            && steps[0]["error_norm"].as_f64().unwrap() > v["start_error_norm"].as_f64().unwrap()
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     let header = text.lines().next().unwrap();
     for col in ["t", "phase", "q1", "hip_x", "foot1_x", "com_y", "energy"] {
@@ -141,7 +242,10 @@ fn lqr_commands_report_their_interface_fields() {
     }
     let steps = v["steps"].as_array().unwrap();
     assert_eq!(steps.len(), 5);
-    assert!(steps[4]["touchdown_error_norm"].as_f64().unwrap() < steps[0]["touchdown_error_norm"].as_f64().unwrap());
+    assert!(
+        steps[4]["touchdown_error_norm"].as_f64().unwrap()
+            < steps[0]["touchdown_error_norm"].as_f64().unwrap()
+    );
     assert_eq!(steps[0]["u"].as_array().unwrap().len(), 3);
     let (code, _, err) = stride(&["lqr", "--q", "1,2"]);
     assert_eq!(code, 2);

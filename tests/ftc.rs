@@ -10,7 +10,18 @@ use stride::models::telescopic_biped::{stance, Model, Params};
 use stride::simulate::deviate_along;
 
 fn options() -> FtcOptions {
-    FtcOptions { deviation: 0.04, direction: "scale".into(), seed: 1, samples: 1, steps: 3, gamma: 0.5, t_cs: 0.3, cubic: "paper".into(), zmp_min_normal: 0.05, ..Default::default() }
+    FtcOptions {
+        deviation: 0.04,
+        direction: "scale".into(),
+        seed: 1,
+        samples: 1,
+        steps: 3,
+        gamma: 0.5,
+        t_cs: 0.3,
+        cubic: "paper".into(),
+        zmp_min_normal: 0.05,
+        ..Default::default()
+    }
 }
 
 fn setup() -> &'static Setup {
@@ -36,10 +47,16 @@ fn eq_19_holds_at_every_stance_start() {
         assert!((vd - sig.qd_err).norm() < 1e-12, "v̇(0) = q̃̇(0)");
         // v reaches zero with zero slope at T_cs
         let (v, vd, _) = c.desired_error(c.t_cs() * (1.0 - 1e-12));
-        assert!(v.norm() < 1e-9 && vd.norm() < 1e-6, "v(T_cs) = {v}, v̇ = {vd}");
+        assert!(
+            v.norm() < 1e-9 && vd.norm() < 1e-6,
+            "v(T_cs) = {v}, v̇ = {vd}"
+        );
     }
     // the zero-slope reading breaks s(0) = 0 whenever the velocity error is not zero
-    let gains = Gains { cubic: Cubic::ZeroSlope, ..s.gains.clone() };
+    let gains = Gains {
+        cubic: Cubic::ZeroSlope,
+        ..s.gains.clone()
+    };
     let x0 = deviate_along(&s.gait.x, 0.04);
     let robot = s.plant();
     let map = stride::gait::BipedMap::new(&robot);
@@ -54,13 +71,22 @@ fn with_an_exact_model_the_gains_drop_out() {
     let robot = s.plant();
     let x0 = deviate_along(&s.gait.x, 0.04);
     let a = s.run(&robot, &x0, 3);
-    let mut other = Setup::from_options(&FtcOptions { gains: vec![50.0, 60.0, 70.0, 80.0, 90.0, 100.0], ..options() }).unwrap();
+    let mut other = Setup::from_options(&FtcOptions {
+        gains: vec![50.0, 60.0, 70.0, 80.0, 90.0, 100.0],
+        ..options()
+    })
+    .unwrap();
     other.gains.a_diag = [3.0, 4.0, 5.0];
     let b = other.run(&robot, &x0, 3);
     // A enters v's tracking only through s, which stays zero: the same trajectory
     for (x, y) in a.steps.iter().zip(&b.steps) {
         // the ZMP extreme is τ1/N near the N threshold, which amplifies integration noise
-        assert!((x.foot_length - y.foot_length).abs() < 1e-5 * x.foot_length + 1e-6, "{} vs {}", x.foot_length, y.foot_length);
+        assert!(
+            (x.foot_length - y.foot_length).abs() < 1e-5 * x.foot_length + 1e-6,
+            "{} vs {}",
+            x.foot_length,
+            y.foot_length
+        );
         assert!((x.max_abs_tau1 - y.max_abs_tau1).abs() < 1e-5 * x.max_abs_tau1.max(1.0));
         assert!((x.touchdown_error_norm - y.touchdown_error_norm).abs() < 1e-8);
     }
@@ -70,15 +96,30 @@ fn with_an_exact_model_the_gains_drop_out() {
 
 #[test]
 fn under_model_error_the_gains_matter() {
-    let base = FtcOptions { plant_params: vec![("m".into(), 5.5)], deviation: 0.04, steps: 2, ..options() };
+    let base = FtcOptions {
+        plant_params: vec![("m".into(), 5.5)],
+        deviation: 0.04,
+        steps: 2,
+        ..options()
+    };
     let s1 = Setup::from_options(&base).unwrap();
-    let s2 = Setup::from_options(&FtcOptions { gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0], ..base.clone() }).unwrap();
+    let s2 = Setup::from_options(&FtcOptions {
+        gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
+        ..base.clone()
+    })
+    .unwrap();
     let robot = s1.plant();
     let x0 = deviate_along(&s1.gait.x, 0.04);
     let (a, b) = (s1.run(&robot, &x0, 2), s2.run(&robot, &x0, 2));
-    let (ea, eb) = (a.steps[0].position_error_at_takeoff, b.steps[0].position_error_at_takeoff);
+    let (ea, eb) = (
+        a.steps[0].position_error_at_takeoff,
+        b.steps[0].position_error_at_takeoff,
+    );
     assert!(ea > 1e-6, "a heavier thigh leaves an error: {ea}");
-    assert!((ea - eb).abs() > 1e-6 * ea.max(eb), "different gains, different tracking under model error: {ea} vs {eb}");
+    assert!(
+        (ea - eb).abs() > 1e-6 * ea.max(eb),
+        "different gains, different tracking under model error: {ea} vs {eb}"
+    );
 }
 
 #[test]
@@ -110,7 +151,11 @@ fn zmp_equals_ankle_torque_over_the_independent_ground_reaction() {
     // moment of (rate of angular momentum + gravity) about the ankle = ground force moment,
     // with the ground force applied at (x_zmp, 0): x_zmp·N
     let x_zmp = sig.u[0] / n;
-    assert!((moment - x_zmp * n).abs() < 1e-8 * moment.abs().max(1.0), "moment {moment} vs τ1 {}", sig.u[0]);
+    assert!(
+        (moment - x_zmp * n).abs() < 1e-8 * moment.abs().max(1.0),
+        "moment {moment} vs τ1 {}",
+        sig.u[0]
+    );
     assert!(n > 0.0 && ft.is_finite());
 }
 
@@ -120,7 +165,10 @@ fn zero_deviation_needs_almost_no_input() {
     let robot = s.plant();
     let run = s.run(&robot, &s.gait.x, 2);
     for st in &run.steps {
-        assert!(st.max_abs_tau1 < 1e-3 && st.max_abs_tau2 < 1e-3 && st.max_abs_f1 < 1e-2, "{st:?}");
+        assert!(
+            st.max_abs_tau1 < 1e-3 && st.max_abs_tau2 < 1e-3 && st.max_abs_f1 < 1e-2,
+            "{st:?}"
+        );
         assert!(st.contact_feasible);
     }
 }
@@ -133,26 +181,87 @@ fn the_controller_keeps_a_gait_the_passive_robot_loses() {
     let pmap = stride::gait::BipedMap::new(&passive_robot);
     let mut traj = stride::trajectory::BipedTrajectory::new(&passive_robot.model, 0);
     let passive = stride::simulate::run_passive(&pmap, &x0, &s.gait.x, 10, &mut traj);
-    assert!(passive.failure.is_some(), "the passive robot falls from 1 %");
+    assert!(
+        passive.failure.is_some(),
+        "the passive robot falls from 1 %"
+    );
     let robot = s.plant();
     let run = s.run(&robot, &x0, 10);
     assert!(run.failure.is_none(), "{:?}", run.failure);
-    assert_eq!(run.steps.len(), 10, "ten controlled steps without a step-size collapse");
+    assert_eq!(
+        run.steps.len(),
+        10,
+        "ten controlled steps without a step-size collapse"
+    );
     assert!(run.steps.last().unwrap().touchdown_error_norm < 1e-6);
 }
 
 #[test]
 fn bad_options_are_refused_with_a_message() {
     let cases: Vec<(FtcOptions, &str)> = vec![
-        (FtcOptions { gamma: 1.0, ..options() }, "gamma"),
-        (FtcOptions { gamma: 0.0, ..options() }, "gamma"),
-        (FtcOptions { t_cs: 0.0, ..options() }, "T_cs"),
-        (FtcOptions { t_cs: 1.2, ..options() }, "T_cs"),
-        (FtcOptions { gains: vec![1.0, 2.0], ..options() }, "six values"),
-        (FtcOptions { gains: vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.0], ..options() }, "positive"),
-        (FtcOptions { direction: "axis:9".into(), ..options() }, "axis"),
-        (FtcOptions { cubic: "linear".into(), ..options() }, "cubic"),
-        (FtcOptions { plant_params: vec![("mass".into(), 1.0)], ..options() }, "unknown parameter"),
+        (
+            FtcOptions {
+                gamma: 1.0,
+                ..options()
+            },
+            "gamma",
+        ),
+        (
+            FtcOptions {
+                gamma: 0.0,
+                ..options()
+            },
+            "gamma",
+        ),
+        (
+            FtcOptions {
+                t_cs: 0.0,
+                ..options()
+            },
+            "T_cs",
+        ),
+        (
+            FtcOptions {
+                t_cs: 1.2,
+                ..options()
+            },
+            "T_cs",
+        ),
+        (
+            FtcOptions {
+                gains: vec![1.0, 2.0],
+                ..options()
+            },
+            "six values",
+        ),
+        (
+            FtcOptions {
+                gains: vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.0],
+                ..options()
+            },
+            "positive",
+        ),
+        (
+            FtcOptions {
+                direction: "axis:9".into(),
+                ..options()
+            },
+            "axis",
+        ),
+        (
+            FtcOptions {
+                cubic: "linear".into(),
+                ..options()
+            },
+            "cubic",
+        ),
+        (
+            FtcOptions {
+                plant_params: vec![("mass".into(), 1.0)],
+                ..options()
+            },
+            "unknown parameter",
+        ),
     ];
     for (o, key) in cases {
         match Setup::from_options(&o) {
@@ -169,11 +278,24 @@ fn bad_options_are_refused_with_a_message() {
 #[test]
 fn the_gain_search_is_no_worse_than_the_papers_gains_on_its_own_grid() {
     // a cheap configuration: one step, 100 ZMP samples, a small curve
-    let o = FtcOptions { plant_params: vec![("m".into(), 5.5)], steps: 1, zmp_samples: Some(100), ..options() };
+    let o = FtcOptions {
+        plant_params: vec![("m".into(), 5.5)],
+        steps: 1,
+        zmp_samples: Some(100),
+        ..options()
+    };
     let s = Setup::from_options(&o).unwrap();
     let r = stride::experiments::tune(&s, 0.04, 1, 30.0, 5.0, 5.0, &|_| {});
-    assert!(r.best_foot_length <= r.paper_foot_length, "{} > {}", r.best_foot_length, r.paper_foot_length);
+    assert!(
+        r.best_foot_length <= r.paper_foot_length,
+        "{} > {}",
+        r.best_foot_length,
+        r.paper_foot_length
+    );
     assert_eq!(r.runs, 729 * 2 + 6 * 3);
-    assert!(r.coarse_spread > 0.0, "under model error the objective depends on the gains");
+    assert!(
+        r.coarse_spread > 0.0,
+        "under model error the objective depends on the gains"
+    );
     assert_eq!(r.curves.len(), 18);
 }

@@ -19,7 +19,8 @@ fn default_gait() -> &'static Gait {
         let p = Params::default();
         let robot = search_robot(p.clone());
         let map = BipedMap::new(&robot);
-        find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).expect("a gait at the default speed")
+        find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default())
+            .expect("a gait at the default speed")
     })
 }
 
@@ -31,9 +32,18 @@ fn the_fixed_point_maps_to_itself() {
     let robot = search_robot(Params::default());
     let map = BipedMap::new(&robot);
     let s = map.apply(&g.x).unwrap();
-    let err: f64 = s.x_next.iter().zip(&g.x).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    let err: f64 = s
+        .x_next
+        .iter()
+        .zip(&g.x)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
     assert!(err <= 1e-10, "‖P(x*) − x*‖ = {err}");
-    assert!(s.flight_duration > 0.05 && s.stance_duration > 0.1, "a running gait with a real flight");
+    assert!(
+        s.flight_duration > 0.05 && s.stance_duration > 0.1,
+        "a running gait with a real flight"
+    );
 }
 
 #[test]
@@ -57,33 +67,63 @@ fn the_gait_is_periodic_in_world_coordinates() {
 #[test]
 fn energy_is_the_same_after_a_step_at_the_fixed_point() {
     let g = default_gait();
-    assert!((g.step.energy_end - g.step.energy_start).abs() <= 1e-8 * g.step.energy_start, "{} -> {}", g.step.energy_start, g.step.energy_end);
+    assert!(
+        (g.step.energy_end - g.step.energy_start).abs() <= 1e-8 * g.step.energy_start,
+        "{} -> {}",
+        g.step.energy_start,
+        g.step.energy_end
+    );
     // away from it, the touchdown dissipates
     let robot = search_robot(Params::default());
     let map = BipedMap::new(&robot);
     let mut x = g.x.clone();
     x[3] += 0.3;
     let s = map.apply(&x).unwrap();
-    assert!(s.energy_end < s.energy_start - 1e-6, "an impact away from the gait loses energy");
+    assert!(
+        s.energy_end < s.energy_start - 1e-6,
+        "an impact away from the gait loses energy"
+    );
 }
 
 #[test]
 fn one_multiplier_is_one_and_the_gait_is_unstable() {
     let g = default_gait();
     assert_eq!(g.multipliers.len(), 5);
-    let nearest_one = g.multipliers.iter().map(|(re, im)| ((re - 1.0).powi(2) + im * im).sqrt()).fold(f64::INFINITY, f64::min);
-    assert!(nearest_one < 1e-6, "a multiplier at 1 (the family direction): {:?}", g.multipliers);
-    assert!(g.max_abs_multiplier > 1.0, "the passive gait is unstable: {:?}", g.multipliers);
+    let nearest_one = g
+        .multipliers
+        .iter()
+        .map(|(re, im)| ((re - 1.0).powi(2) + im * im).sqrt())
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        nearest_one < 1e-6,
+        "a multiplier at 1 (the family direction): {:?}",
+        g.multipliers
+    );
+    assert!(
+        g.max_abs_multiplier > 1.0,
+        "the passive gait is unstable: {:?}",
+        g.multipliers
+    );
 }
 
 #[test]
 fn changing_a_parameter_moves_the_fixed_point() {
     let g = default_gait();
-    let p = Params { k: 1100.0, ..Params::default() };
+    let p = Params {
+        k: 1100.0,
+        ..Params::default()
+    };
     let robot = search_robot(p.clone());
     let map = BipedMap::new(&robot);
-    let g2 = map.find_gait(DEFAULT_SPEED, &g.x, &SearchOptions::default()).unwrap();
-    let d: f64 = g2.x.iter().zip(&g.x).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+    let g2 = map
+        .find_gait(DEFAULT_SPEED, &g.x, &SearchOptions::default())
+        .unwrap();
+    let d: f64 =
+        g2.x.iter()
+            .zip(&g.x)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
     assert!(d > 1e-3, "k = 1100 must give another gait: moved by {d}");
     assert!(g2.residual <= 1e-10);
 }
@@ -96,9 +136,17 @@ fn a_deviated_passive_run_diverges_until_it_fails() {
     let x0 = stride::simulate::deviate_along(&g.x, 0.01);
     let mut traj = stride::trajectory::BipedTrajectory::new(&robot.model, 0);
     let run = stride::simulate::run_passive(&map, &x0, &g.x, 30, &mut traj);
-    assert!(run.failure.is_some(), "the passive gait is unstable: a 1 % deviation ends in a failure");
-    let errs: Vec<f64> = std::iter::once(run.start_error_norm).chain(run.steps.iter().map(|s| s.error_norm)).collect();
-    assert!(errs.len() >= 2 && errs[1] > errs[0], "the error grows: {errs:?}");
+    assert!(
+        run.failure.is_some(),
+        "the passive gait is unstable: a 1 % deviation ends in a failure"
+    );
+    let errs: Vec<f64> = std::iter::once(run.start_error_norm)
+        .chain(run.steps.iter().map(|s| s.error_norm))
+        .collect();
+    assert!(
+        errs.len() >= 2 && errs[1] > errs[0],
+        "the error grows: {errs:?}"
+    );
     assert!(!traj.rows.is_empty());
 }
 
@@ -116,26 +164,43 @@ fn every_failure_is_a_typed_outcome() {
     let map_robot = Biped::with_params(p.clone());
     let map = BipedMap::new(&map_robot);
     let (q, qd) = map.state(&g.x);
-    let run = |robot: &Biped, q: Vector3<f64>, qd: Vector3<f64>, u: f64| robot.step(q, qd, &mut Pull(u), 0.0, 0.0, &mut NoRecord);
+    let run = |robot: &Biped, q: Vector3<f64>, qd: Vector3<f64>, u: f64| {
+        robot.step(q, qd, &mut Pull(u), 0.0, 0.0, &mut NoRecord)
+    };
 
     let mut short = Biped::with_params(p.clone());
     short.limits.max_stance = 0.05;
-    assert!(matches!(run(&short, q, qd, 0.0), Err(Failure::NoTakeoff { .. })));
+    assert!(matches!(
+        run(&short, q, qd, 0.0),
+        Err(Failure::NoTakeoff { .. })
+    ));
 
     let mut short = Biped::with_params(p.clone());
     short.limits.max_flight = 0.01;
     short.limits.min_normal_fraction = f64::NEG_INFINITY;
-    assert!(matches!(run(&short, q, qd, 0.0), Err(Failure::NoTouchdown { .. })));
+    assert!(matches!(
+        run(&short, q, qd, 0.0),
+        Err(Failure::NoTouchdown { .. })
+    ));
 
     let robot = Biped::with_params(p.clone());
     // the leg actuator pulls the hip down hard: the ground would have to pull on the foot
-    assert!(matches!(run(&robot, q, qd, -400.0), Err(Failure::NegativeNormalForce { normal_force, .. }) if normal_force < 0.0));
+    assert!(
+        matches!(run(&robot, q, qd, -400.0), Err(Failure::NegativeNormalForce { normal_force, .. }) if normal_force < 0.0)
+    );
 
     let mut relaxed = Biped::with_params(p.clone());
     relaxed.limits.min_normal_fraction = f64::NEG_INFINITY;
     // a hard downward start compresses the shank to nothing
     let crash = Vector3::new(qd[0], qd[1], -12.0);
-    assert!(matches!(run(&relaxed, q, crash, 0.0), Err(Failure::LegCollapsed { .. })), "{:?}", run(&relaxed, q, crash, 0.0));
+    assert!(
+        matches!(
+            run(&relaxed, q, crash, 0.0),
+            Err(Failure::LegCollapsed { .. })
+        ),
+        "{:?}",
+        run(&relaxed, q, crash, 0.0)
+    );
     // an almost horizontal stance leg falling over: the hip hits the ground
     let fall = Vector3::new(std::f64::consts::PI - 0.15, -0.3, p.b0);
     let r = run(&relaxed, fall, Vector3::new(-0.5, 0.0, 0.0), 0.0);
@@ -178,8 +243,13 @@ fn events_are_located_precisely_and_in_the_right_direction() {
     let robot = search_robot(p.clone());
     let map = BipedMap::new(&robot);
     let (q, qd) = map.state(&g.x);
-    let mut ends = Ends { takeoff_b: None, flight_first: None };
-    let s = robot.step(q, qd, &mut stride::hybrid::Passive, 0.0, 0.0, &mut ends).unwrap();
+    let mut ends = Ends {
+        takeoff_b: None,
+        flight_first: None,
+    };
+    let s = robot
+        .step(q, qd, &mut stride::hybrid::Passive, 0.0, 0.0, &mut ends)
+        .unwrap();
     // takeoff: b back at b0 while extending
     let (qs, qds) = s.takeoff_stance;
     assert!((qs[2] - p.b0).abs() < 1e-9, "b at takeoff = {}", qs[2]);
@@ -191,11 +261,18 @@ fn events_are_located_precisely_and_in_the_right_direction() {
     let a2 = flight::POINTS.iter().position(|n| *n == "ankle2").unwrap();
     let a1 = flight::POINTS.iter().position(|n| *n == "ankle1").unwrap();
     let k = flight::point(&robot.model, &qf, &qdf, a2).unwrap();
-    assert!(k.position.y.abs() < 1e-9, "ankle2 height at touchdown {}", k.position.y);
+    assert!(
+        k.position.y.abs() < 1e-9,
+        "ankle2 height at touchdown {}",
+        k.position.y
+    );
     assert!((k.jacobian * qdf).y < 0.0, "descending");
     let first = ends.flight_first.unwrap();
     let qf0 = nalgebra::Vector4::new(first[0], first[1], first[2], first[3]);
-    assert!(flight::position(&robot.model, &qf0, a1).unwrap().y.abs() < 1e-9, "the trailing foot starts the flight on the ground");
+    assert!(
+        flight::position(&robot.model, &qf0, a1).unwrap().y.abs() < 1e-9,
+        "the trailing foot starts the flight on the ground"
+    );
     assert!(s.flight_duration > 0.05);
     // the stance foot stays pinned: its position is the frame origin throughout
     let ank = stance::POINTS.iter().position(|n| *n == "ankle1").unwrap();

@@ -17,7 +17,10 @@ fn rng() -> rand::rngs::StdRng {
 
 /// A random state: coordinates in [0.3, 1.6] (angles in rad, lengths in m), velocities in [-2, 2].
 fn random_state(r: &mut impl Rng, n: usize) -> (Vec<f64>, Vec<f64>) {
-    ((0..n).map(|_| r.gen_range(0.3..1.6)).collect(), (0..n).map(|_| r.gen_range(-2.0..2.0)).collect())
+    (
+        (0..n).map(|_| r.gen_range(0.3..1.6)).collect(),
+        (0..n).map(|_| r.gen_range(-2.0..2.0)).collect(),
+    )
 }
 
 fn params(m: &ModelEntry) -> Vec<f64> {
@@ -33,7 +36,9 @@ fn axpy(a: f64, x: &[f64], y: &[f64]) -> Vec<f64> {
 }
 
 fn matvec(m: &Mat, v: &[f64]) -> Vec<f64> {
-    m.iter().map(|r| r.iter().zip(v).map(|(a, b)| a * b).sum()).collect()
+    m.iter()
+        .map(|r| r.iter().zip(v).map(|(a, b)| a * b).sum())
+        .collect()
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -65,9 +70,15 @@ fn cholesky_ok(m: &Mat) -> bool {
 
 fn solve(m: &Mat, b: &[f64]) -> Vec<f64> {
     let n = b.len();
-    let mut a: Mat = m.iter().zip(b).map(|(r, v)| r.iter().copied().chain([*v]).collect()).collect();
+    let mut a: Mat = m
+        .iter()
+        .zip(b)
+        .map(|(r, v)| r.iter().copied().chain([*v]).collect())
+        .collect();
     for c in 0..n {
-        let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs())).unwrap();
+        let p = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
         a.swap(c, p);
         for r in 0..n {
             if r != c {
@@ -82,12 +93,18 @@ fn solve(m: &Mat, b: &[f64]) -> Vec<f64> {
 }
 
 fn all_phases() -> Vec<(&'static ModelEntry, &'static PhaseEntry)> {
-    MODELS.iter().flat_map(|m| m.phases.iter().map(move |p| (m, p))).collect()
+    MODELS
+        .iter()
+        .flat_map(|m| m.phases.iter().map(move |p| (m, p)))
+        .collect()
 }
 
 #[test]
 fn every_model_and_phase_is_registered() {
-    assert!(MODELS.len() >= 2, "the paper's biped and at least one other model");
+    assert!(
+        MODELS.len() >= 2,
+        "the paper's biped and at least one other model"
+    );
     assert!(MODELS.iter().any(|m| m.name == "telescopic_biped"));
     for (m, ph) in all_phases() {
         assert!(!ph.coordinates.is_empty(), "{}::{}", m.name, ph.name);
@@ -106,10 +123,20 @@ fn mass_matrix_is_symmetric_positive_definite() {
             let scale = max_abs(&d.mass);
             for i in 0..q.len() {
                 for j in 0..q.len() {
-                    assert!((d.mass[i][j] - d.mass[j][i]).abs() <= 1e-14 * scale, "{}::{} M not symmetric", m.name, ph.name);
+                    assert!(
+                        (d.mass[i][j] - d.mass[j][i]).abs() <= 1e-14 * scale,
+                        "{}::{} M not symmetric",
+                        m.name,
+                        ph.name
+                    );
                 }
             }
-            assert!(cholesky_ok(&d.mass), "{}::{} M not positive definite at q = {q:?}", m.name, ph.name);
+            assert!(
+                cholesky_ok(&d.mass),
+                "{}::{} M not positive definite at q = {q:?}",
+                m.name,
+                ph.name
+            );
         }
     }
 }
@@ -126,15 +153,30 @@ fn mdot_minus_2h_is_skew_symmetric() {
             let mp = eval(ph, &p, &axpy(eps, &qd, &q), &qd).mass;
             let mm = eval(ph, &p, &axpy(-eps, &qd, &q), &qd).mass;
             let n = q.len();
-            let s: Mat = (0..n).map(|i| (0..n).map(|j| (mp[i][j] - mm[i][j]) / (2.0 * eps) - 2.0 * d.coriolis[i][j]).collect()).collect();
+            let s: Mat = (0..n)
+                .map(|i| {
+                    (0..n)
+                        .map(|j| (mp[i][j] - mm[i][j]) / (2.0 * eps) - 2.0 * d.coriolis[i][j])
+                        .collect()
+                })
+                .collect();
             let scale = max_abs(&s).max(max_abs(&d.coriolis)).max(1.0);
             for i in 0..n {
                 for j in 0..n {
-                    assert!((s[i][j] + s[j][i]).abs() <= 1e-6 * scale, "{}::{} (Mdot - 2h) not skew at {i},{j}: {}", m.name, ph.name, s[i][j] + s[j][i]);
+                    assert!(
+                        (s[i][j] + s[j][i]).abs() <= 1e-6 * scale,
+                        "{}::{} (Mdot - 2h) not skew at {i},{j}: {}",
+                        m.name,
+                        ph.name,
+                        s[i][j] + s[j][i]
+                    );
                 }
             }
             // and h is not trivially zero: Ṁ ≠ 0 somewhere means h carries it
-            let mdot_norm: f64 = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| ((mp[i][j] - mm[i][j]) / (2.0 * eps)).abs()).sum();
+            let mdot_norm: f64 = (0..n)
+                .flat_map(|i| (0..n).map(move |j| (i, j)))
+                .map(|(i, j)| ((mp[i][j] - mm[i][j]) / (2.0 * eps)).abs())
+                .sum();
             if mdot_norm > 1e-6 {
                 assert!(max_abs(&d.coriolis) > 0.0);
             }
@@ -157,12 +199,25 @@ fn kinetic_energy_matches_point_masses() {
             let pm = (ph.positions)(&p, &axpy(-eps, &qd, &q)).unwrap();
             let mut ke = 0.0;
             for (i, mass) in masses.iter().enumerate() {
-                let v = [(pp[i][0] - pm[i][0]) / (2.0 * eps), (pp[i][1] - pm[i][1]) / (2.0 * eps)];
+                let v = [
+                    (pp[i][0] - pm[i][0]) / (2.0 * eps),
+                    (pp[i][1] - pm[i][1]) / (2.0 * eps),
+                ];
                 ke += 0.5 * mass * (v[0] * v[0] + v[1] * v[1]);
             }
             let quad = 0.5 * dot(&qd, &matvec(&d.mass, &qd));
-            assert!((ke - quad).abs() <= 1e-7 * ke.max(1.0), "{}::{}: point masses give T = {ke}, ½q̇ᵀMq̇ = {quad}", m.name, ph.name);
-            assert!((d.kinetic_energy - quad).abs() <= 1e-12 * quad.max(1.0), "{}::{} generated T", m.name, ph.name);
+            assert!(
+                (ke - quad).abs() <= 1e-7 * ke.max(1.0),
+                "{}::{}: point masses give T = {ke}, ½q̇ᵀMq̇ = {quad}",
+                m.name,
+                ph.name
+            );
+            assert!(
+                (d.kinetic_energy - quad).abs() <= 1e-12 * quad.max(1.0),
+                "{}::{} generated T",
+                m.name,
+                ph.name
+            );
         }
     }
 }
@@ -181,8 +236,16 @@ fn gravity_vector_is_gradient_of_potential() {
                 let mut qm = q.clone();
                 qp[k] += eps;
                 qm[k] -= eps;
-                let fd = (eval(ph, &p, &qp, &qd).potential_energy - eval(ph, &p, &qm, &qd).potential_energy) / (2.0 * eps);
-                assert!((fd - d.gravity[k]).abs() <= 1e-6 * d.gravity[k].abs().max(1.0), "{}::{} G[{k}] = {} vs dV/dq = {fd}", m.name, ph.name, d.gravity[k]);
+                let fd = (eval(ph, &p, &qp, &qd).potential_energy
+                    - eval(ph, &p, &qm, &qd).potential_energy)
+                    / (2.0 * eps);
+                assert!(
+                    (fd - d.gravity[k]).abs() <= 1e-6 * d.gravity[k].abs().max(1.0),
+                    "{}::{} G[{k}] = {} vs dV/dq = {fd}",
+                    m.name,
+                    ph.name,
+                    d.gravity[k]
+                );
             }
         }
     }
@@ -195,7 +258,11 @@ fn gravity_part_of_potential_is_sum_of_m_g_y() {
     let mut r = rng();
     for (m, ph) in all_phases() {
         let p = params(m);
-        let g = p[m.param_names.iter().position(|n| *n == "g").expect("models name gravity g")];
+        let g = p[m
+            .param_names
+            .iter()
+            .position(|n| *n == "g")
+            .expect("models name gravity g")];
         let masses = (m.mass_values)(&p).unwrap();
         let mut springs: Vec<f64> = Vec::new();
         for _ in 0..20 {
@@ -204,11 +271,21 @@ fn gravity_part_of_potential_is_sum_of_m_g_y() {
             let pos = (ph.positions)(&p, &q).unwrap();
             let grav: f64 = masses.iter().zip(&pos).map(|(mi, x)| mi * g * x[1]).sum();
             let rest = d.potential_energy - grav;
-            assert!(rest >= -1e-9, "{}::{} spring energy negative: {rest}", m.name, ph.name);
+            assert!(
+                rest >= -1e-9,
+                "{}::{} spring energy negative: {rest}",
+                m.name,
+                ph.name
+            );
             springs.push(rest);
         }
         if ph.coordinates.len() == 4 || ph.name == "flight" {
-            assert!(springs.iter().all(|s| s.abs() < 1e-9), "{}::{} springs at rest in flight", m.name, ph.name);
+            assert!(
+                springs.iter().all(|s| s.abs() < 1e-9),
+                "{}::{} springs at rest in flight",
+                m.name,
+                ph.name
+            );
         }
     }
 }
@@ -217,7 +294,11 @@ fn gravity_part_of_potential_is_sum_of_m_g_y() {
 fn rk4(ph: &PhaseEntry, p: &[f64], q: &[f64], qd: &[f64], dt: f64) -> (Vec<f64>, Vec<f64>) {
     let acc = |q: &[f64], qd: &[f64]| -> Vec<f64> {
         let d = eval(ph, p, q, qd);
-        let rhs: Vec<f64> = matvec(&d.coriolis, qd).iter().zip(&d.gravity).map(|(h, g)| -h - g).collect();
+        let rhs: Vec<f64> = matvec(&d.coriolis, qd)
+            .iter()
+            .zip(&d.gravity)
+            .map(|(h, g)| -h - g)
+            .collect();
         solve(&d.mass, &rhs)
     };
     let k1v = acc(q, qd);
@@ -231,8 +312,12 @@ fn rk4(ph: &PhaseEntry, p: &[f64], q: &[f64], qd: &[f64], dt: f64) -> (Vec<f64>,
     let q4 = axpy(dt, &v3, q);
     let v4 = axpy(dt, &k3v, qd);
     let k4v = acc(&q4, &v4);
-    let qn: Vec<f64> = (0..q.len()).map(|i| q[i] + dt / 6.0 * (qd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i])).collect();
-    let vn: Vec<f64> = (0..q.len()).map(|i| qd[i] + dt / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])).collect();
+    let qn: Vec<f64> = (0..q.len())
+        .map(|i| q[i] + dt / 6.0 * (qd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]))
+        .collect();
+    let vn: Vec<f64> = (0..q.len())
+        .map(|i| qd[i] + dt / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i]))
+        .collect();
     (qn, vn)
 }
 
@@ -255,9 +340,17 @@ fn energy_is_conserved_along_passive_arcs() {
             (q, qd) = rk4(ph, &p, &q, &qd, dt);
             worst = worst.max((energy(&q, &qd) - e0).abs() / e0.abs());
         }
-        assert!(worst <= 1e-9, "{}::{}: relative energy drift {worst:e} over 0.2 s", m.name, ph.name);
+        assert!(
+            worst <= 1e-9,
+            "{}::{}: relative energy drift {worst:e} over 0.2 s",
+            m.name,
+            ph.name
+        );
         // the arc really moved
-        assert!(q.iter().zip((0..n).map(|i| 0.9 + 0.1 * i as f64)).any(|(a, b)| (a - b).abs() > 1e-3));
+        assert!(q
+            .iter()
+            .zip((0..n).map(|i| 0.9 + 0.1 * i as f64))
+            .any(|(a, b)| (a - b).abs() > 1e-3));
     }
 }
 
@@ -278,16 +371,26 @@ fn impacts_conserve_their_momenta_and_positions() {
                 let after = (to.positions)(&p, &out.q).unwrap();
                 for (i, b) in before.iter().take(masses.len()).enumerate() {
                     let found = after.iter().take(masses.len()).any(|a| {
-                        (a[0] + out.frame_shift[0] - b[0]).abs() < 1e-9 && (a[1] + out.frame_shift[1] - b[1]).abs() < 1e-9
+                        (a[0] + out.frame_shift[0] - b[0]).abs() < 1e-9
+                            && (a[1] + out.frame_shift[1] - b[1]).abs() < 1e-9
                     });
                     // positions agree only on the event surface for quantities the guard constrains;
                     // masses do not depend on the massless shank, so they always agree
-                    assert!(found, "{}::{}: mass {} at {b:?} has no counterpart after the event", m.name, ev.name, m.masses[i]);
+                    assert!(
+                        found,
+                        "{}::{}: mass {} at {b:?} has no counterpart after the event",
+                        m.name, ev.name, m.masses[i]
+                    );
                 }
                 if let Some((mb, ma)) = &out.momenta {
                     assert_eq!(mb.len(), to.coordinates.len());
                     for (b, a) in mb.iter().zip(ma) {
-                        assert!((b - a).abs() <= 1e-12 * b.abs().max(1.0), "{}::{} momentum {b} -> {a}", m.name, ev.name);
+                        assert!(
+                            (b - a).abs() <= 1e-12 * b.abs().max(1.0),
+                            "{}::{} momentum {b} -> {a}",
+                            m.name,
+                            ev.name
+                        );
                     }
                 }
             }
@@ -311,13 +414,24 @@ fn continuous_events_keep_every_mass_velocity() {
                 let vel = |ph: &PhaseEntry, q: &[f64], qd: &[f64]| -> Vec<[f64; 2]> {
                     let a = (ph.positions)(&p, &axpy(eps, qd, q)).unwrap();
                     let b = (ph.positions)(&p, &axpy(-eps, qd, q)).unwrap();
-                    a.iter().zip(&b).map(|(a, b)| [(a[0] - b[0]) / (2.0 * eps), (a[1] - b[1]) / (2.0 * eps)]).collect()
+                    a.iter()
+                        .zip(&b)
+                        .map(|(a, b)| [(a[0] - b[0]) / (2.0 * eps), (a[1] - b[1]) / (2.0 * eps)])
+                        .collect()
                 };
                 let vb = vel(from, &q, &qd);
                 let va = vel(to, &out.q, &out.qd);
                 for i in 0..masses.len() {
                     for k in 0..2 {
-                        assert!((vb[i][k] - va[i][k]).abs() < 1e-6, "{}::{}: velocity of {} jumps: {:?} -> {:?}", m.name, ev.name, m.masses[i], vb[i], va[i]);
+                        assert!(
+                            (vb[i][k] - va[i][k]).abs() < 1e-6,
+                            "{}::{}: velocity of {} jumps: {:?} -> {:?}",
+                            m.name,
+                            ev.name,
+                            m.masses[i],
+                            vb[i],
+                            va[i]
+                        );
                     }
                 }
             }
@@ -328,17 +442,23 @@ fn continuous_events_keep_every_mass_velocity() {
 #[test]
 fn parameters_come_from_the_model_files_and_change_the_dynamics() {
     for m in MODELS {
-        let text = std::fs::read_to_string(m.file).expect("model file readable from the crate root");
+        let text =
+            std::fs::read_to_string(m.file).expect("model file readable from the crate root");
         let doc: toml::Table = text.parse().unwrap();
         let table = doc["parameters"].as_table().unwrap();
         assert_eq!(table.len(), m.param_names.len());
         for (name, value) in m.param_names.iter().zip(m.param_defaults) {
-            let v = table[*name]["value"].as_float().or_else(|| table[*name]["value"].as_integer().map(|i| i as f64)).unwrap();
+            let v = table[*name]["value"]
+                .as_float()
+                .or_else(|| table[*name]["value"].as_integer().map(|i| i as f64))
+                .unwrap();
             assert_eq!(v, *value, "{}: {name}", m.name);
         }
         // doubling any mass or length parameter changes M or G somewhere
         let ph = &m.phases[0];
-        let q: Vec<f64> = (0..ph.coordinates.len()).map(|i| 0.8 + 0.1 * i as f64).collect();
+        let q: Vec<f64> = (0..ph.coordinates.len())
+            .map(|i| 0.8 + 0.1 * i as f64)
+            .collect();
         let qd = vec![0.3; q.len()];
         let base = eval(ph, m.param_defaults, &q, &qd);
         for (i, unit) in m.param_units.iter().enumerate() {
@@ -348,7 +468,12 @@ fn parameters_come_from_the_model_files_and_change_the_dynamics() {
             let mut p = m.param_defaults.to_vec();
             p[i] *= 2.0;
             let d = eval(ph, &p, &q, &qd);
-            assert!(d.mass != base.mass, "{}: M ignores mass parameter {}", m.name, m.param_names[i]);
+            assert!(
+                d.mass != base.mass,
+                "{}: M ignores mass parameter {}",
+                m.name,
+                m.param_names[i]
+            );
         }
     }
 }

@@ -15,7 +15,10 @@ pub struct Source {
 impl Source {
     /// A source from a path and its text.
     pub fn new(path: impl Into<String>, text: impl Into<String>) -> Source {
-        Source { path: path.into(), text: text.into() }
+        Source {
+            path: path.into(),
+            text: text.into(),
+        }
     }
 
     /// 1-based line and column (in characters) of a byte offset.
@@ -38,7 +41,15 @@ impl Source {
             .map(|l| l.chars().count())
             .unwrap_or(1)
             .max(1);
-        Diagnostic { file: self.path.clone(), line, column, message: message.into(), help: None, line_text, width }
+        Diagnostic {
+            file: self.path.clone(),
+            line,
+            column,
+            message: message.into(),
+            help: None,
+            line_text,
+            width,
+        }
     }
 }
 
@@ -75,7 +86,12 @@ impl fmt::Display for Diagnostic {
         let pad = " ".repeat(num.len());
         writeln!(f, "{pad} |")?;
         writeln!(f, "{num} | {}", self.line_text)?;
-        let lead: String = self.line_text.chars().take(self.column - 1).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
+        let lead: String = self
+            .line_text
+            .chars()
+            .take(self.column - 1)
+            .map(|c| if c == '\t' { '\t' } else { ' ' })
+            .collect();
         writeln!(f, "{pad} | {lead}{}", "^".repeat(self.width.min(80)))?;
         if let Some(h) = &self.help {
             writeln!(f, "{pad} = help: {h}")?;

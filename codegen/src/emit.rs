@@ -114,7 +114,12 @@ pub struct Emitter<'a> {
 
 impl<'a> Emitter<'a> {
     /// A new emitter. With `hoisting`, parameter-only subexpressions become `c[k]`.
-    pub fn new(arena: &'a mut Arena, hoist: &'a mut Hoist, param_mask: u128, hoisting: bool) -> Emitter<'a> {
+    pub fn new(
+        arena: &'a mut Arena,
+        hoist: &'a mut Hoist,
+        param_mask: u128,
+        hoisting: bool,
+    ) -> Emitter<'a> {
         Emitter {
             arena,
             hoist,
@@ -133,7 +138,10 @@ impl<'a> Emitter<'a> {
     /// Scans the outputs of one function so that an argument whose sine and
     /// cosine are both used costs one `sin_cos` call.
     pub fn prepare(&mut self, roots: &[ExprId]) {
-        let (mut sins, mut coss) = (std::collections::HashSet::new(), std::collections::HashSet::new());
+        let (mut sins, mut coss) = (
+            std::collections::HashSet::new(),
+            std::collections::HashSet::new(),
+        );
         let mut seen = std::collections::HashSet::new();
         let mut stack = roots.to_vec();
         while let Some(e) = stack.pop() {
@@ -161,7 +169,10 @@ impl<'a> Emitter<'a> {
         let a = self.operand(u).receiver();
         self.ops.call += 1;
         if self.both.contains(&u) {
-            let (s, c) = (format_ident!("s{}", self.tmp), format_ident!("c{}", self.tmp));
+            let (s, c) = (
+                format_ident!("s{}", self.tmp),
+                format_ident!("c{}", self.tmp),
+            );
             self.tmp += 1;
             self.stmts.push(quote!(let (#s, #c) = (#a).sin_cos();));
             let sin_e = self.arena.sin(u);
@@ -221,7 +232,10 @@ impl<'a> Emitter<'a> {
                 Operand::Tok(quote!(c[#k]))
             }
             Node::Sym(s) => Operand::Tok(self.bind.get(&s).cloned().unwrap_or_else(|| {
-                panic!("internal error: symbol `{}` is not bound in this function", self.arena.symbols()[s as usize].name)
+                panic!(
+                    "internal error: symbol `{}` is not bound in this function",
+                    self.arena.symbols()[s as usize].name
+                )
             })),
             Node::Add { constant, terms } => self.sum(constant, &terms),
             Node::Mul(fs) => self.product(&fs),
@@ -245,7 +259,11 @@ impl<'a> Emitter<'a> {
             }
         }
         let pe = self.arena.product(p);
-        let se = if s.is_empty() { None } else { Some(self.arena.product(s)) };
+        let se = if s.is_empty() {
+            None
+        } else {
+            Some(self.arena.product(s))
+        };
         (pe, se)
     }
 
@@ -329,8 +347,16 @@ impl<'a> Emitter<'a> {
     fn product(&mut self, factors: &[(ExprId, Rational)]) -> Operand {
         let (coeff, state): (Option<Operand>, Vec<(ExprId, Rational)>) = if self.hoisting {
             let (p, _) = self.split(factors);
-            let state: Vec<(ExprId, Rational)> = factors.iter().filter(|(b, _)| !self.param_only(*b)).copied().collect();
-            let c = if self.arena.as_num(p).is_some_and(|q| q.is_one()) { None } else { Some(self.operand(p)) };
+            let state: Vec<(ExprId, Rational)> = factors
+                .iter()
+                .filter(|(b, _)| !self.param_only(*b))
+                .copied()
+                .collect();
+            let c = if self.arena.as_num(p).is_some_and(|q| q.is_one()) {
+                None
+            } else {
+                Some(self.operand(p))
+            };
             (c, state)
         } else {
             (None, factors.to_vec())
@@ -352,7 +378,11 @@ impl<'a> Emitter<'a> {
                 quote!(#a * #t)
             })
         };
-        let n = if num.is_empty() { quote!(1.0) } else { chain(&num, &mut self.ops) };
+        let n = if num.is_empty() {
+            quote!(1.0)
+        } else {
+            chain(&num, &mut self.ops)
+        };
         if den.is_empty() {
             if num.len() == 1 {
                 return Operand::Tok(n);
@@ -490,7 +520,9 @@ mod tests {
         fn run(&mut self, stmts: &[TokenStream]) {
             for s in stmts {
                 let stmt: syn::Stmt = syn::parse2(s.clone()).unwrap();
-                let syn::Stmt::Local(local) = stmt else { panic!("let") };
+                let syn::Stmt::Local(local) = stmt else {
+                    panic!("let")
+                };
                 let init = &local.init.as_ref().unwrap().expr;
                 match &local.pat {
                     syn::Pat::Ident(i) => {
@@ -499,9 +531,12 @@ mod tests {
                     }
                     syn::Pat::Tuple(t) => {
                         // let (s, c) = (x).sin_cos();
-                        let syn::Expr::MethodCall(m) = &**init else { panic!() };
+                        let syn::Expr::MethodCall(m) = &**init else {
+                            panic!()
+                        };
                         let x = self.eval(&m.receiver);
-                        let names: Vec<String> = t.elems.iter().map(|p| quote!(#p).to_string()).collect();
+                        let names: Vec<String> =
+                            t.elems.iter().map(|p| quote!(#p).to_string()).collect();
                         self.vars.insert(names[0].clone(), x.sin());
                         self.vars.insert(names[1].clone(), x.cos());
                     }
@@ -509,7 +544,9 @@ mod tests {
                         // let qp: [f64; N] = [...];
                         let name = quote!(#t).to_string();
                         let name = name.split(':').next().unwrap().trim().to_string();
-                        let syn::Expr::Array(a) = &**init else { panic!() };
+                        let syn::Expr::Array(a) = &**init else {
+                            panic!()
+                        };
                         let vals = a.elems.iter().map(|e| self.eval(e)).collect();
                         self.arrays.insert(name, vals);
                     }
@@ -567,7 +604,10 @@ mod tests {
         };
         assert!(ops.total() > 0);
         assert!(hoist.exprs.len() >= 2, "parameter-only parts hoisted");
-        assert!(stmts.iter().any(|s| s.to_string().contains("sin_cos")), "sin and cos of q0+q1 share one call");
+        assert!(
+            stmts.iter().any(|s| s.to_string().contains("sin_cos")),
+            "sin and cos of q0+q1 share one call"
+        );
         let hoisted = hoist.exprs.clone();
         let (cstmts, couts) = {
             let mut h2 = Hoist::default();
@@ -586,11 +626,23 @@ mod tests {
         };
         for _ in 0..50 {
             let vals: Vec<f64> = (0..a.symbols().len()).map(|_| next()).collect();
-            let fields: Map<String, f64> = [("m".to_string(), vals[0]), ("l".to_string(), vals[1])].into();
-            let mut coeff = Interp { vars: Map::new(), arrays: Map::new(), fields: &fields };
+            let fields: Map<String, f64> =
+                [("m".to_string(), vals[0]), ("l".to_string(), vals[1])].into();
+            let mut coeff = Interp {
+                vars: Map::new(),
+                arrays: Map::new(),
+                fields: &fields,
+            };
             coeff.run(&cstmts);
-            let cvals: Vec<f64> = couts.iter().map(|t| coeff.eval(&syn::parse2(t.clone()).unwrap())).collect();
-            let mut it = Interp { vars: Map::new(), arrays: Map::new(), fields: &fields };
+            let cvals: Vec<f64> = couts
+                .iter()
+                .map(|t| coeff.eval(&syn::parse2(t.clone()).unwrap()))
+                .collect();
+            let mut it = Interp {
+                vars: Map::new(),
+                arrays: Map::new(),
+                fields: &fields,
+            };
             it.arrays.insert("c".into(), cvals);
             it.arrays.insert("q".into(), vec![vals[2], vals[3]]);
             it.arrays.insert("qd".into(), vec![vals[4]]);
@@ -598,7 +650,10 @@ mod tests {
             for (e, t) in outputs.iter().zip(&outs) {
                 let got = it.eval(&syn::parse2(t.clone()).unwrap());
                 let want = a.eval(*e, &vals);
-                assert!((got - want).abs() <= 1e-12 * want.abs().max(1.0), "{got} vs {want} for {t}");
+                assert!(
+                    (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                    "{got} vs {want} for {t}"
+                );
             }
         }
     }

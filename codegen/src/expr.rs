@@ -59,7 +59,10 @@ pub enum Node {
     /// A symbol, by index into [`Arena::symbols`].
     Sym(u32),
     /// `constant + Σ coeff·term`.
-    Add { constant: Rational, terms: Vec<(ExprId, Rational)> },
+    Add {
+        constant: Rational,
+        terms: Vec<(ExprId, Rational)>,
+    },
     /// `Π base^exponent`.
     Mul(Vec<(ExprId, Rational)>),
     /// `sin(arg)`.
@@ -149,9 +152,15 @@ impl Arena {
         if let Some(&id) = self.symbol_ids.get(key) {
             return id;
         }
-        assert!(self.symbols.len() < MAX_SYMBOLS, "more than {MAX_SYMBOLS} symbols in one model");
+        assert!(
+            self.symbols.len() < MAX_SYMBOLS,
+            "more than {MAX_SYMBOLS} symbols in one model"
+        );
         let index = self.symbols.len() as u32;
-        self.symbols.push(Symbol { name: name.to_string(), kind });
+        self.symbols.push(Symbol {
+            name: name.to_string(),
+            kind,
+        });
         let id = self.intern(Node::Sym(index));
         self.symbol_ids.insert(key.to_string(), id);
         id
@@ -255,7 +264,12 @@ impl Arena {
     }
 
     /// Adds `k·mono` (or `k` if `mono` is `None`) into a term map.
-    fn accumulate(constant: &mut Rational, map: &mut BTreeMap<ExprId, Rational>, k: Rational, mono: Option<ExprId>) {
+    fn accumulate(
+        constant: &mut Rational,
+        map: &mut BTreeMap<ExprId, Rational>,
+        k: Rational,
+        mono: Option<ExprId>,
+    ) {
         match mono {
             None => *constant = *constant + k,
             Some(m) => {
@@ -266,7 +280,11 @@ impl Arena {
     }
 
     /// One pass of the trigonometric identities over a sum; true if it changed.
-    fn apply_trig_identities(&mut self, constant: &mut Rational, map: &mut BTreeMap<ExprId, Rational>) -> bool {
+    fn apply_trig_identities(
+        &mut self,
+        constant: &mut Rational,
+        map: &mut BTreeMap<ExprId, Rational>,
+    ) -> bool {
         let terms: Vec<(ExprId, Rational)> = map.iter().map(|(t, k)| (*t, *k)).collect();
         for &(m, c) in &terms {
             let factors = self.factors_of(m);
@@ -288,7 +306,11 @@ impl Arena {
                 }
             }
             // products of sines and cosines of two angles
-            let singles: Vec<ExprId> = factors.iter().filter(|(_, e)| e.is_one()).map(|(b, _)| *b).collect();
+            let singles: Vec<ExprId> = factors
+                .iter()
+                .filter(|(_, e)| e.is_one())
+                .map(|(b, _)| *b)
+                .collect();
             for (i, &f1) in singles.iter().enumerate() {
                 for &f2 in singles.iter().skip(i + 1) {
                     let (n1, n2) = (self.node(f1).clone(), self.node(f2).clone());
@@ -298,7 +320,8 @@ impl Arena {
                         (Node::Cos(v), Node::Sin(u)) => (u, v, 1),
                         _ => continue,
                     };
-                    let (rest_k, rest) = self.mono_with(&factors, &[(f1, -Rational::ONE), (f2, -Rational::ONE)]);
+                    let (rest_k, rest) =
+                        self.mono_with(&factors, &[(f1, -Rational::ONE), (f2, -Rational::ONE)]);
                     let (su, sv, cu) = (self.sin(u), self.sin(v), self.cos(u));
                     let partner_factors = if kind == 0 { [su, sv] } else { [cu, sv] };
                     // sin/cos with negative arguments flip sign: normalize the partner.
@@ -316,7 +339,9 @@ impl Arena {
                     if partner == m {
                         continue;
                     }
-                    let Some(&pc) = map.get(&partner) else { continue };
+                    let Some(&pc) = map.get(&partner) else {
+                        continue;
+                    };
                     let pc = pc * pk * sign; // coefficient of rest·(partner factors as written)
                     let base = c * rest_k; // coefficient of rest·f1·f2
                     let combined = if kind == 0 {
@@ -389,7 +414,11 @@ impl Arena {
     }
 
     /// `factors · Π extra` as a monomial.
-    fn mono_with(&mut self, factors: &[(ExprId, Rational)], extra: &[(ExprId, Rational)]) -> (Rational, Option<ExprId>) {
+    fn mono_with(
+        &mut self,
+        factors: &[(ExprId, Rational)],
+        extra: &[(ExprId, Rational)],
+    ) -> (Rational, Option<ExprId>) {
         let mut fs: BTreeMap<ExprId, Rational> = BTreeMap::new();
         for &(b, e) in factors.iter().chain(extra) {
             let v = fs.get(&b).copied().unwrap_or(Rational::ZERO) + e;
@@ -398,7 +427,11 @@ impl Arena {
         self.build_mono(fs)
     }
 
-    fn mono_times(&mut self, mono: Option<ExprId>, extra: &[(ExprId, Rational)]) -> (Rational, Option<ExprId>) {
+    fn mono_times(
+        &mut self,
+        mono: Option<ExprId>,
+        extra: &[(ExprId, Rational)],
+    ) -> (Rational, Option<ExprId>) {
         let factors = match mono {
             Some(m) => self.factors_of(m),
             None => vec![],
@@ -571,7 +604,9 @@ impl Arena {
 
     /// `∂e/∂sym` for a symbol node `sym`.
     pub fn diff(&mut self, e: ExprId, sym: ExprId) -> ExprId {
-        let s = self.symbol_index(sym).expect("differentiation variable must be a symbol");
+        let s = self
+            .symbol_index(sym)
+            .expect("differentiation variable must be a symbol");
         self.diff_by(e, s)
     }
 
@@ -637,7 +672,13 @@ impl Arena {
         self.subst_rec(e, map, mask, &mut memo)
     }
 
-    fn subst_rec(&mut self, e: ExprId, map: &HashMap<ExprId, ExprId>, mask: u128, memo: &mut HashMap<ExprId, ExprId>) -> ExprId {
+    fn subst_rec(
+        &mut self,
+        e: ExprId,
+        map: &HashMap<ExprId, ExprId>,
+        mask: u128,
+        memo: &mut HashMap<ExprId, ExprId>,
+    ) -> ExprId {
         if self.deps(e) & mask == 0 {
             return e;
         }
@@ -690,12 +731,16 @@ impl Arena {
         let v = match self.node(e) {
             Node::Num(q) => q.to_f64(),
             Node::Sym(s) => values[*s as usize],
-            Node::Add { constant, terms } => {
-                terms.iter().fold(constant.to_f64(), |acc, (t, k)| acc + k.to_f64() * self.eval_rec(*t, values, memo))
-            }
+            Node::Add { constant, terms } => terms.iter().fold(constant.to_f64(), |acc, (t, k)| {
+                acc + k.to_f64() * self.eval_rec(*t, values, memo)
+            }),
             Node::Mul(fs) => fs.iter().fold(1.0, |acc, (b, x)| {
                 let bv = self.eval_rec(*b, values, memo);
-                acc * if x.is_integer() { bv.powi(x.numer() as i32) } else { bv.powf(x.to_f64()) }
+                acc * if x.is_integer() {
+                    bv.powi(x.numer() as i32)
+                } else {
+                    bv.powf(x.to_f64())
+                }
             }),
             Node::Sin(u) => self.eval_rec(*u, values, memo).sin(),
             Node::Cos(u) => self.eval_rec(*u, values, memo).cos(),
@@ -732,7 +777,11 @@ impl Arena {
             }
             let pe = self.product(p);
             let pe = self.scale(pe, k);
-            let se = if s.is_empty() { None } else { Some(self.product(s)) };
+            let se = if s.is_empty() {
+                None
+            } else {
+                Some(self.product(s))
+            };
             groups.entry(se).or_default().push(pe);
         }
         let mut out = Vec::new();

@@ -54,7 +54,11 @@ fn bind_state(em: &mut Emitter<'_>, coords: &[ExprId], vels: &[ExprId]) {
     }
 }
 
-fn row_major(n_rows: usize, n_cols: usize, mut f: impl FnMut(usize, usize) -> TokenStream) -> TokenStream {
+fn row_major(
+    n_rows: usize,
+    n_cols: usize,
+    mut f: impl FnMut(usize, usize) -> TokenStream,
+) -> TokenStream {
     let mut items: Vec<TokenStream> = Vec::new();
     for r in 0..n_rows {
         for c in 0..n_cols {
@@ -67,7 +71,12 @@ fn row_major(n_rows: usize, n_cols: usize, mut f: impl FnMut(usize, usize) -> To
 /// Builds the module for one model.
 pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated {
     let param_mask = model.param_mask(arena);
-    let mut ctx = Ctx { arena, hoist: Hoist::default(), param_mask, costs: Vec::new() };
+    let mut ctx = Ctx {
+        arena,
+        hoist: Hoist::default(),
+        param_mask,
+        costs: Vec::new(),
+    };
     let mut phase_mods = Vec::new();
     let mut phase_entries = Vec::new();
 
@@ -84,7 +93,15 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
         let (dyn_body, dyn_ops) = {
             let mut em = ctx.emitter();
             bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-            let roots: Vec<ExprId> = ph.mass.iter().chain(&ph.coriolis).chain(&ph.input_matrix).flatten().chain(&ph.gravity).copied().collect();
+            let roots: Vec<ExprId> = ph
+                .mass
+                .iter()
+                .chain(&ph.coriolis)
+                .chain(&ph.input_matrix)
+                .flatten()
+                .chain(&ph.gravity)
+                .copied()
+                .collect();
             em.prepare(&roots);
             let mut m_tok = vec![vec![TokenStream::new(); n]; n];
             for j in 0..n {
@@ -94,9 +111,17 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                     m_tok[k][j] = t;
                 }
             }
-            let h_tok: Vec<Vec<TokenStream>> = ph.coriolis.iter().map(|r| r.iter().map(|e| em.expr(*e)).collect()).collect();
+            let h_tok: Vec<Vec<TokenStream>> = ph
+                .coriolis
+                .iter()
+                .map(|r| r.iter().map(|e| em.expr(*e)).collect())
+                .collect();
             let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
-            let b_tok: Vec<Vec<TokenStream>> = ph.input_matrix.iter().map(|r| r.iter().map(|e| em.expr(*e)).collect()).collect();
+            let b_tok: Vec<Vec<TokenStream>> = ph
+                .input_matrix
+                .iter()
+                .map(|r| r.iter().map(|e| em.expr(*e)).collect())
+                .collect();
             let stmts = em.take_statements();
             let m = row_major(n, n, |r, c| m_tok[r][c].clone());
             let h = row_major(n, n, |r, c| h_tok[r][c].clone());
@@ -112,20 +137,33 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             };
             (body, em.ops)
         };
-        ctx.costs.push(FunctionCost { name: format!("{pname}::dynamics"), ops: dyn_ops });
+        ctx.costs.push(FunctionCost {
+            name: format!("{pname}::dynamics"),
+            ops: dyn_ops,
+        });
 
         let scalar_fn = |ctx: &mut Ctx<'_>, e: ExprId, with_qd: bool| -> (TokenStream, OpCount) {
             let mut em = ctx.emitter();
-            bind_state(&mut em, &lp.coord_syms, if with_qd { &lp.vel_syms } else { &[] });
+            bind_state(
+                &mut em,
+                &lp.coord_syms,
+                if with_qd { &lp.vel_syms } else { &[] },
+            );
             em.prepare(&[e]);
             let t = em.expr(e);
             let stmts = em.take_statements();
             (quote!(#(#stmts)* #t), em.ops)
         };
         let (ke_body, ke_ops) = scalar_fn(&mut ctx, ph.kinetic, true);
-        ctx.costs.push(FunctionCost { name: format!("{pname}::kinetic_energy"), ops: ke_ops });
+        ctx.costs.push(FunctionCost {
+            name: format!("{pname}::kinetic_energy"),
+            ops: ke_ops,
+        });
         let (pe_body, pe_ops) = scalar_fn(&mut ctx, ph.potential, false);
-        ctx.costs.push(FunctionCost { name: format!("{pname}::potential_energy"), ops: pe_ops });
+        ctx.costs.push(FunctionCost {
+            name: format!("{pname}::potential_energy"),
+            ops: pe_ops,
+        });
 
         // point kinematics, one function per point
         let mut point_fns = Vec::new();
@@ -136,7 +174,13 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             let pos_name = format_ident!("position_{}", i);
             let mut em = ctx.emitter();
             bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-            let roots: Vec<ExprId> = p.position.iter().chain(p.jacobian.iter().flatten()).chain(&p.jdot_qd).copied().collect();
+            let roots: Vec<ExprId> = p
+                .position
+                .iter()
+                .chain(p.jacobian.iter().flatten())
+                .chain(&p.jdot_qd)
+                .copied()
+                .collect();
             em.prepare(&roots);
             let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
             let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
@@ -181,7 +225,10 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
 
         let tex_m = latex::matrix(ctx.arena, &ph.mass);
         let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
-        let tex_g = latex::matrix(ctx.arena, &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>());
+        let tex_g = latex::matrix(
+            ctx.arena,
+            &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>(),
+        );
         let tex_b = latex::matrix(ctx.arena, &ph.input_matrix);
         let doc = format!("Phase `{pname}`: coordinates {coords:?}, inputs {inputs:?}.");
 
@@ -302,14 +349,19 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             let s = em.take_statements();
             (quote!(#(#s)* #t), em.ops)
         };
-        ctx.costs.push(FunctionCost { name: format!("{ename}::guard"), ops: guard_ops });
+        ctx.costs.push(FunctionCost {
+            name: format!("{ename}::guard"),
+            ops: guard_ops,
+        });
         let (map_items, apply_body, map_ops, laws) = {
             let mut em = ctx.emitter();
             bind_state(&mut em, &src.coord_syms, &src.vel_syms);
             let mut roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
             match &ev.velocity {
                 VelocityMap::Continuous(qd) => roots.extend(qd),
-                VelocityMap::Impact { a_minus, a_plus, .. } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
+                VelocityMap::Impact {
+                    a_minus, a_plus, ..
+                } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
             }
             em.prepare(&roots);
             let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
@@ -331,7 +383,11 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                     };
                     (quote!(), body, em.ops, Vec::<String>::new())
                 }
-                VelocityMap::Impact { a_minus, a_plus, laws } => {
+                VelocityMap::Impact {
+                    a_minus,
+                    a_plus,
+                    laws,
+                } => {
                     let k = a_minus.len();
                     let am = row_major(k, na, |r, c| em.expr(a_minus[r][c]));
                     em.push_statement(quote!(let qp: [f64; #nb] = [#(#qp),*];));
@@ -363,14 +419,26 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             }
         };
         ctx.costs.push(FunctionCost {
-            name: format!("{ename}::{}", if laws.is_empty() { "apply" } else { "matrices" }),
+            name: format!(
+                "{ename}::{}",
+                if laws.is_empty() { "apply" } else { "matrices" }
+            ),
             ops: map_ops,
         });
         // coordinates that every occurrence of the event sets to the same value (b = b0 at touchdown)
-        let fixed: Vec<bool> = ev.q_plus.iter().map(|e| ctx.arena.deps(*e) & !param_mask == 0).collect();
+        let fixed: Vec<bool> = ev
+            .q_plus
+            .iter()
+            .map(|e| ctx.arena.deps(*e) & !param_mask == 0)
+            .collect();
         let fixed_vals: Vec<TokenStream> = {
             let mut em = ctx.emitter();
-            let v: Vec<TokenStream> = ev.q_plus.iter().zip(&fixed).map(|(e, f)| if *f { em.expr(*e) } else { quote!(f64::NAN) }).collect();
+            let v: Vec<TokenStream> = ev
+                .q_plus
+                .iter()
+                .zip(&fixed)
+                .map(|(e, f)| if *f { em.expr(*e) } else { quote!(f64::NAN) })
+                .collect();
             let s = em.take_statements();
             vec![quote!(#(#s)* [#(#v),*])]
         };
@@ -450,11 +518,21 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
     // point masses (parameter-only: hoisted)
     let (mass_body, _) = {
         let mut em = ctx.emitter();
-        let ms: Vec<TokenStream> = model.points.iter().filter_map(|p| p.mass).map(|m| em.expr(m)).collect();
+        let ms: Vec<TokenStream> = model
+            .points
+            .iter()
+            .filter_map(|p| p.mass)
+            .map(|m| em.expr(m))
+            .collect();
         let s = em.take_statements();
         (quote!(#(#s)* [#(#ms),*]), em.ops)
     };
-    let mass_names: Vec<&str> = model.points.iter().filter(|p| p.mass.is_some()).map(|p| p.name.as_str()).collect();
+    let mass_names: Vec<&str> = model
+        .points
+        .iter()
+        .filter(|p| p.mass.is_some())
+        .map(|p| p.name.as_str())
+        .collect();
     let nmass = mass_names.len();
 
     // the hoisted coefficients, computed from Params (straight line, no hoisting)
@@ -477,11 +555,28 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
     let fields: Vec<_> = model.params.iter().map(|p| ident(&p.name)).collect();
     let names: Vec<&str> = model.params.iter().map(|p| p.name.as_str()).collect();
     let units: Vec<&str> = model.params.iter().map(|p| p.unit.as_str()).collect();
-    let defaults: Vec<TokenStream> = model.params.iter().map(|p| {
-        let l = proc_macro2::Literal::f64_unsuffixed(p.value.abs());
-        if p.value < 0.0 { quote!(-#l) } else { quote!(#l) }
-    }).collect();
-    let field_docs: Vec<String> = model.params.iter().map(|p| format!("Parameter `{}` [{}]; model file default {}.", p.name, p.unit, p.value)).collect();
+    let defaults: Vec<TokenStream> = model
+        .params
+        .iter()
+        .map(|p| {
+            let l = proc_macro2::Literal::f64_unsuffixed(p.value.abs());
+            if p.value < 0.0 {
+                quote!(-#l)
+            } else {
+                quote!(#l)
+            }
+        })
+        .collect();
+    let field_docs: Vec<String> = model
+        .params
+        .iter()
+        .map(|p| {
+            format!(
+                "Parameter `{}` [{}]; model file default {}.",
+                p.name, p.unit, p.value
+            )
+        })
+        .collect();
     let idx: Vec<usize> = (0..np).collect();
     let model_name = &model.name;
     let file = &model.file;
@@ -611,5 +706,9 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             events: &[#(#event_entries),*],
         };
     };
-    Generated { tokens, costs: ctx.costs, coefficients: nc }
+    Generated {
+        tokens,
+        costs: ctx.costs,
+        coefficients: nc,
+    }
 }

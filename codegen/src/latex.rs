@@ -18,8 +18,9 @@ fn symbol(arena: &Arena, s: u32) -> String {
 }
 
 const GREEK: &[&str] = &[
-    "alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa", "lambda", "mu", "nu", "xi", "rho",
-    "sigma", "tau", "upsilon", "phi", "chi", "psi", "omega", "Gamma", "Delta", "Theta", "Lambda", "Xi", "Sigma", "Phi", "Psi", "Omega",
+    "alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa",
+    "lambda", "mu", "nu", "xi", "rho", "sigma", "tau", "upsilon", "phi", "chi", "psi", "omega",
+    "Gamma", "Delta", "Theta", "Lambda", "Xi", "Sigma", "Phi", "Psi", "Omega",
 ];
 
 fn greek(part: &str) -> String {
@@ -37,7 +38,8 @@ fn name_tex(name: &str) -> String {
         return format!("{}_{{{}}}", escape(head), escape(tail));
     }
     let digits = name.trim_start_matches(|c: char| !c.is_ascii_digit());
-    if !digits.is_empty() && digits.len() < name.len() && digits.chars().all(|c| c.is_ascii_digit()) {
+    if !digits.is_empty() && digits.len() < name.len() && digits.chars().all(|c| c.is_ascii_digit())
+    {
         let head = &name[..name.len() - digits.len()];
         return format!("{head}_{{{digits}}}");
     }
@@ -67,10 +69,23 @@ pub fn render(arena: &Arena, e: ExprId) -> String {
             let mut out = String::new();
             for (i, (t, k)) in terms.iter().enumerate() {
                 let body = render_factor_product(arena, *t);
-                let coeff = if k.abs().is_one() { String::new() } else { rational(k.abs()) + " " };
-                let sign = if k.is_negative() { "-" } else if i == 0 { "" } else { "+" };
+                let coeff = if k.abs().is_one() {
+                    String::new()
+                } else {
+                    rational(k.abs()) + " "
+                };
+                let sign = if k.is_negative() {
+                    "-"
+                } else if i == 0 {
+                    ""
+                } else {
+                    "+"
+                };
                 let sep = if i == 0 { "" } else { " " };
-                out.push_str(&format!("{sep}{sign}{}{coeff}{body}", if i == 0 || sign.is_empty() { "" } else { " " }));
+                out.push_str(&format!(
+                    "{sep}{sign}{}{coeff}{body}",
+                    if i == 0 || sign.is_empty() { "" } else { " " }
+                ));
             }
             if !constant.is_zero() {
                 let sign = if constant.is_negative() { " - " } else { " + " };
@@ -99,20 +114,40 @@ fn power(arena: &Arena, b: ExprId, x: Rational) -> String {
         return format!("\\sqrt{{{}}}", render(arena, b));
     }
     match arena.node(b) {
-        Node::Sin(u) if x.is_integer() => format!("\\sin^{{{}}}\\left({}\\right)", x.numer(), render(arena, *u)),
-        Node::Cos(u) if x.is_integer() => format!("\\cos^{{{}}}\\left({}\\right)", x.numer(), render(arena, *u)),
+        Node::Sin(u) if x.is_integer() => format!(
+            "\\sin^{{{}}}\\left({}\\right)",
+            x.numer(),
+            render(arena, *u)
+        ),
+        Node::Cos(u) if x.is_integer() => format!(
+            "\\cos^{{{}}}\\left({}\\right)",
+            x.numer(),
+            render(arena, *u)
+        ),
         _ => format!("{}^{{{}}}", atom(arena, b), rational(x)),
     }
 }
 
 fn render_factor_product(arena: &Arena, e: ExprId) -> String {
     let factors = arena.factors_of(e);
-    let num: Vec<String> = factors.iter().filter(|(_, x)| !x.is_negative()).map(|(b, x)| power(arena, *b, *x)).collect();
-    let den: Vec<String> = factors.iter().filter(|(_, x)| x.is_negative()).map(|(b, x)| power(arena, *b, -*x)).collect();
+    let num: Vec<String> = factors
+        .iter()
+        .filter(|(_, x)| !x.is_negative())
+        .map(|(b, x)| power(arena, *b, *x))
+        .collect();
+    let den: Vec<String> = factors
+        .iter()
+        .filter(|(_, x)| x.is_negative())
+        .map(|(b, x)| power(arena, *b, -*x))
+        .collect();
     if factors.len() == 1 && den.is_empty() && matches!(arena.node(e), Node::Add { .. }) {
         return atom(arena, e);
     }
-    let n = if num.is_empty() { "1".to_string() } else { num.join(" ") };
+    let n = if num.is_empty() {
+        "1".to_string()
+    } else {
+        num.join(" ")
+    };
     if den.is_empty() {
         n
     } else {
@@ -122,8 +157,19 @@ fn render_factor_product(arena: &Arena, e: ExprId) -> String {
 
 /// A matrix as `\begin{bmatrix} … \end{bmatrix}`.
 pub fn matrix(arena: &Arena, rows: &[Vec<ExprId>]) -> String {
-    let body: Vec<String> = rows.iter().map(|r| r.iter().map(|e| render(arena, *e)).collect::<Vec<_>>().join(" & ")).collect();
-    format!("\\begin{{bmatrix}}\n{}\n\\end{{bmatrix}}", body.join(" \\\\\n"))
+    let body: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            r.iter()
+                .map(|e| render(arena, *e))
+                .collect::<Vec<_>>()
+                .join(" & ")
+        })
+        .collect();
+    format!(
+        "\\begin{{bmatrix}}\n{}\n\\end{{bmatrix}}",
+        body.join(" \\\\\n")
+    )
 }
 
 #[cfg(test)]

@@ -119,9 +119,15 @@ pub enum Direction {
 #[derive(Clone, Debug)]
 pub enum Law {
     /// Angular momentum of the point masses on these frames (all if `None`) about a point.
-    AngularMomentum { frames: Option<Vec<usize>>, about: usize },
+    AngularMomentum {
+        frames: Option<Vec<usize>>,
+        about: usize,
+    },
     /// Linear momentum of the point masses on these frames along the direction from one point to another.
-    LinearMomentum { frames: Option<Vec<usize>>, along: [usize; 2] },
+    LinearMomentum {
+        frames: Option<Vec<usize>>,
+        along: [usize; 2],
+    },
 }
 
 /// An event: a guard in the `from` phase and a map into the `to` phase.
@@ -179,25 +185,47 @@ impl Model {
 }
 
 const RUST_KEYWORDS: &[&str] = &[
-    "as", "async", "await", "break", "const", "continue", "crate", "dyn", "else", "enum", "extern", "false", "fn",
-    "for", "if", "impl", "in", "let", "loop", "match", "mod", "move", "mut", "pub", "ref", "return", "self", "Self",
-    "static", "struct", "super", "trait", "true", "type", "unsafe", "use", "where", "while", "abstract", "become",
-    "box", "do", "final", "macro", "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "gen", "union",
+    "as", "async", "await", "break", "const", "continue", "crate", "dyn", "else", "enum", "extern",
+    "false", "fn", "for", "if", "impl", "in", "let", "loop", "match", "mod", "move", "mut", "pub",
+    "ref", "return", "self", "Self", "static", "struct", "super", "trait", "true", "type",
+    "unsafe", "use", "where", "while", "abstract", "become", "box", "do", "final", "macro",
+    "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "gen", "union",
 ];
 
 /// Names the generated code uses itself or the expression language reserves.
 const RESERVED: &[&str] = &[
-    "sin", "cos", "sqrt", "pow", "pi", "all", "x", "y", "com",
+    "sin",
+    "cos",
+    "sqrt",
+    "pow",
+    "pi",
+    "all",
+    "x",
+    "y",
+    "com",
     // items of the generated module
-    "Model", "Params", "SMatrix", "SVector", "Vector2", "nalgebra", "coefficients", "NAME", "FILE", "MASSES", "ENTRY",
-    "OPERATION_COUNTS", "crate",
+    "Model",
+    "Params",
+    "SMatrix",
+    "SVector",
+    "Vector2",
+    "nalgebra",
+    "coefficients",
+    "NAME",
+    "FILE",
+    "MASSES",
+    "ENTRY",
+    "OPERATION_COUNTS",
+    "crate",
 ];
 
 /// Checks that `name` is a plain identifier safe to use in generated code.
 pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), Diagnostic> {
     let n = name.get_ref();
     let mut chars = n.chars();
-    let ok_start = chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_');
+    let ok_start = chars
+        .next()
+        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_');
     let ok_rest = n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
     let span = name.span();
     if !ok_start || !ok_rest || n == "_" || n.starts_with("__") {
@@ -206,12 +234,18 @@ pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), 
             .help("names start with a letter or `_` and continue with letters, digits or `_`, e.g. `m_h` or `q1`"));
     }
     if n.len() > 64 {
-        return Err(source.error(span, format!("{what} name `{n}` is longer than 64 characters")));
+        return Err(source.error(
+            span,
+            format!("{what} name `{n}` is longer than 64 characters"),
+        ));
     }
     if RUST_KEYWORDS.contains(&n.as_str()) || RESERVED.contains(&n.as_str()) {
         return Err(source
             .error(span, format!("{what} name `{n}` is reserved"))
-            .help(format!("choose another name; reserved: Rust keywords and {}", RESERVED.join(", "))));
+            .help(format!(
+                "choose another name; reserved: Rust keywords and {}",
+                RESERVED.join(", ")
+            )));
     }
     Ok(())
 }
@@ -226,15 +260,27 @@ fn expr_text<'a>(source: &'a Source, v: &SExpr) -> Result<ExprText<'a>, Diagnost
                 if raw.starts_with(quote) && raw.len() >= 2 * quote.len() {
                     let inner = &raw[quote.len()..raw.len() - quote.len()];
                     if inner == s.as_str() {
-                        return Ok(ExprText { text: inner, offset: span.start + quote.len() });
+                        return Ok(ExprText {
+                            text: inner,
+                            offset: span.start + quote.len(),
+                        });
                     }
                 }
             }
-            Err(source.error(span, "expressions must be plain strings without escape sequences"))
+            Err(source.error(
+                span,
+                "expressions must be plain strings without escape sequences",
+            ))
         }
-        toml::Value::Integer(_) | toml::Value::Float(_) => Ok(ExprText { text: raw, offset: span.start }),
+        toml::Value::Integer(_) | toml::Value::Float(_) => Ok(ExprText {
+            text: raw,
+            offset: span.start,
+        }),
         _ => Err(source
-            .error(span, "expected an expression: a number or a string such as \"a/2\"")
+            .error(
+                span,
+                "expected an expression: a number or a string such as \"a/2\"",
+            )
             .help("write numbers as 0.5 and formulas in quotes, e.g. \"a/2\"")),
     }
 }
@@ -269,7 +315,8 @@ impl Lowerer<'_> {
                 .error(name.span(), format!("duplicate name `{}`", name.get_ref()))
                 .help(format!("a {prev_what} of that name is declared at line {line}, column {col}; names must be unique in a model file")));
         }
-        self.names.insert(name.get_ref().clone(), (name.span(), what));
+        self.names
+            .insert(name.get_ref().clone(), (name.span(), what));
         Ok(())
     }
 
@@ -278,12 +325,20 @@ impl Lowerer<'_> {
         parse_expression(self.source, &text, self.arena, scope)
     }
 
-    fn vec2(&mut self, v: &Option<toml::Spanned<Vec<SExpr>>>, scope: &mut dyn Scope, default: [i128; 2]) -> Result<[ExprId; 2], Diagnostic> {
+    fn vec2(
+        &mut self,
+        v: &Option<toml::Spanned<Vec<SExpr>>>,
+        scope: &mut dyn Scope,
+        default: [i128; 2],
+    ) -> Result<[ExprId; 2], Diagnostic> {
         match v {
             None => Ok([self.arena.int(default[0]), self.arena.int(default[1])]),
             Some(list) => {
                 if list.get_ref().len() != 2 {
-                    return Err(self.source.error(list.span(), "expected two components [x, y]").help("for example at = [\"-a/2\", 0]"));
+                    return Err(self
+                        .source
+                        .error(list.span(), "expected two components [x, y]")
+                        .help("for example at = [\"-a/2\", 0]"));
                 }
                 let x = self.expr(&list.get_ref()[0], scope)?;
                 let y = self.expr(&list.get_ref()[1], scope)?;
@@ -293,7 +348,12 @@ impl Lowerer<'_> {
     }
 }
 
-fn find<'a, T>(source: &Source, items: &'a [(String, T)], name: &SStr, what: &str) -> Result<&'a T, Diagnostic> {
+fn find<'a, T>(
+    source: &Source,
+    items: &'a [(String, T)],
+    name: &SStr,
+    what: &str,
+) -> Result<&'a T, Diagnostic> {
     if let Some((_, t)) = items.iter().find(|(n, _)| n == name.get_ref()) {
         return Ok(t);
     }
@@ -302,16 +362,24 @@ fn find<'a, T>(source: &Source, items: &'a [(String, T)], name: &SStr, what: &st
     if let Some(best) = closest(name.get_ref(), &known) {
         help = format!("did you mean `{best}`? {help}");
     }
-    Err(source.error(name.span(), format!("unknown {what} `{}`", name.get_ref())).help(help))
+    Err(source
+        .error(name.span(), format!("unknown {what} `{}`", name.get_ref()))
+        .help(help))
 }
 
 /// Parses and validates a model file's text.
 pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
     let file: schema::File = toml::from_str(&source.text).map_err(|e| {
         let span = e.span().unwrap_or(0..1);
-        source.error(span, format!("invalid model file: {}", e.message())).help("see model/README.md for the schema")
+        source
+            .error(span, format!("invalid model file: {}", e.message()))
+            .help("see model/README.md for the schema")
     })?;
-    let mut lw = Lowerer { source, arena, names: HashMap::new() };
+    let mut lw = Lowerer {
+        source,
+        arena,
+        names: HashMap::new(),
+    };
 
     // parameters
     let mut params = Vec::new();
@@ -320,16 +388,30 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         lw.declare(key, "parameter")?;
         let Some(value) = &decl.get_ref().value else {
             return Err(source
-                .error(decl.span(), format!("parameter `{}` has no value", key.get_ref()))
-                .help(format!("write {} = {{ value = 1.0, unit = \"kg\" }}", key.get_ref())));
+                .error(
+                    decl.span(),
+                    format!("parameter `{}` has no value", key.get_ref()),
+                )
+                .help(format!(
+                    "write {} = {{ value = 1.0, unit = \"kg\" }}",
+                    key.get_ref()
+                )));
         };
         let v = match value.get_ref() {
             toml::Value::Float(f) => *f,
             toml::Value::Integer(i) => *i as f64,
-            _ => return Err(source.error(value.span(), "a parameter value must be a number").help("for example value = 0.5")),
+            _ => {
+                return Err(source
+                    .error(value.span(), "a parameter value must be a number")
+                    .help("for example value = 0.5"))
+            }
         };
         let unit = decl.get_ref().unit.clone().unwrap_or_default();
-        if unit.len() > 32 || !unit.chars().all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c)) {
+        if unit.len() > 32
+            || !unit
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
+        {
             return Err(source
                 .error(decl.span(), format!("unit of parameter `{}` is not a plain unit", key.get_ref()))
                 .help("units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\""));
@@ -340,10 +422,17 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         if (unit == "kg" || unit == "m") && v <= 0.0 {
             let what = if unit == "kg" { "mass" } else { "length" };
             return Err(source
-                .error(value.span(), format!("{what} `{}` must be positive, found {v}", key.get_ref()))
+                .error(
+                    value.span(),
+                    format!("{what} `{}` must be positive, found {v}", key.get_ref()),
+                )
                 .help(format!("a {what} in {unit} is greater than zero")));
         }
-        let sym = lw.arena.symbol(&format!("param.{}", key.get_ref()), key.get_ref(), SymbolKind::Param(params.len()));
+        let sym = lw.arena.symbol(
+            &format!("param.{}", key.get_ref()),
+            key.get_ref(),
+            SymbolKind::Param(params.len()),
+        );
         param_scope.names.push((key.get_ref().clone(), sym));
         params.push(Param {
             name: key.get_ref().clone(),
@@ -371,7 +460,9 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     }
     let mut links = Vec::new();
     let mut joints = Vec::new();
-    let mut joint_scope = MapScope { names: param_scope.names.clone() };
+    let mut joint_scope = MapScope {
+        names: param_scope.names.clone(),
+    };
     for l in &file.links {
         let l = l.get_ref();
         let parent = *find(source, &frame_names, &l.parent, "link")?;
@@ -390,13 +481,17 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         let at = lw.vec2(&j.at, &mut param_scope, [0, 0])?;
         let axis = if kind == JointKind::Prismatic {
             let Some(axis) = &j.axis else {
-                return Err(source.error(l.joint.span(), "a prismatic joint needs an axis").help("for example axis = [-1, 0]"));
+                return Err(source
+                    .error(l.joint.span(), "a prismatic joint needs an axis")
+                    .help("for example axis = [-1, 0]"));
             };
             let ax = lw.vec2(&j.axis, &mut param_scope, [1, 0])?;
             let vals = param_values(lw.arena);
             let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
             if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
-                return Err(source.error(axis.span(), "a prismatic axis must be a unit vector").help("for example axis = [-1, 0]"));
+                return Err(source
+                    .error(axis.span(), "a prismatic axis must be a unit vector")
+                    .help("for example axis = [-1, 0]"));
             }
             ax
         } else {
@@ -407,13 +502,30 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         };
         let angle = match (&j.angle, kind) {
             (Some(a), JointKind::Fixed) => lw.expr(a, &mut param_scope)?,
-            (Some(a), _) => return Err(source.error(a.span(), "only fixed joints have a constant angle")),
+            (Some(a), _) => {
+                return Err(source.error(a.span(), "only fixed joints have a constant angle"))
+            }
             (None, _) => lw.arena.int(0),
         };
-        let sym = lw.arena.symbol(&format!("joint.{}", j.name.get_ref()), j.name.get_ref(), SymbolKind::Free);
+        let sym = lw.arena.symbol(
+            &format!("joint.{}", j.name.get_ref()),
+            j.name.get_ref(),
+            SymbolKind::Free,
+        );
         joint_scope.names.push((j.name.get_ref().clone(), sym));
-        links.push(Link { name: l.name.get_ref().clone(), parent, joint: joints.len(), at, axis, angle });
-        joints.push(Joint { name: j.name.get_ref().clone(), kind, sym });
+        links.push(Link {
+            name: l.name.get_ref().clone(),
+            parent,
+            joint: joints.len(),
+            at,
+            axis,
+            angle,
+        });
+        joints.push(Joint {
+            name: j.name.get_ref().clone(),
+            kind,
+            sym,
+        });
     }
     // kinematic loops: every frame's parent chain must reach the base
     for (i, l) in file.links.iter().enumerate() {
@@ -422,8 +534,16 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         while f != 0 {
             if !seen.insert(f) {
                 return Err(source
-                    .error(l.get_ref().parent.span(), format!("kinematic loop: link `{}` is its own ancestor", l.get_ref().name.get_ref()))
-                    .help("links form a tree hanging from the base; closed chains are not supported"));
+                    .error(
+                        l.get_ref().parent.span(),
+                        format!(
+                            "kinematic loop: link `{}` is its own ancestor",
+                            l.get_ref().name.get_ref()
+                        ),
+                    )
+                    .help(
+                        "links form a tree hanging from the base; closed chains are not supported",
+                    ));
             }
             f = links[f - 1].parent;
         }
@@ -441,23 +561,49 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         let mv = lw.arena.eval(mass, &vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
-                .error(m.mass.span(), format!("mass `{}` must be positive, evaluates to {mv}", m.name.get_ref()))
+                .error(
+                    m.mass.span(),
+                    format!(
+                        "mass `{}` must be positive, evaluates to {mv}",
+                        m.name.get_ref()
+                    ),
+                )
                 .help("a point mass is greater than zero; massless points go in [[points]]"));
         }
-        points.push(PointDef { name: m.name.get_ref().clone(), frame, at, mass: Some(mass) });
+        points.push(PointDef {
+            name: m.name.get_ref().clone(),
+            frame,
+            at,
+            mass: Some(mass),
+        });
     }
     if points.is_empty() {
-        return Err(source.error(0..1, "the model has no point masses").help("add at least one [[masses]] entry"));
+        return Err(source
+            .error(0..1, "the model has no point masses")
+            .help("add at least one [[masses]] entry"));
     }
     for p in &file.points {
         let p = p.get_ref();
         lw.declare(&p.name, "point")?;
         let frame = *find(source, &frame_names, &p.link, "link")?;
         let at = lw.vec2(&p.at, &mut param_scope, [0, 0])?;
-        points.push(PointDef { name: p.name.get_ref().clone(), frame, at, mass: None });
+        points.push(PointDef {
+            name: p.name.get_ref().clone(),
+            frame,
+            at,
+            mass: None,
+        });
     }
-    let point_names: Vec<(String, usize)> = points.iter().enumerate().map(|(i, p)| (p.name.clone(), i)).collect();
-    let joint_names: Vec<(String, usize)> = joints.iter().enumerate().map(|(i, j)| (j.name.clone(), i)).collect();
+    let point_names: Vec<(String, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), i))
+        .collect();
+    let joint_names: Vec<(String, usize)> = joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.clone(), i))
+        .collect();
 
     // springs
     let mut springs = Vec::new();
@@ -466,11 +612,19 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         lw.declare(&s.name, "spring")?;
         let joint = *find(source, &joint_names, &s.joint, "joint")?;
         if joints[joint].kind == JointKind::Fixed {
-            return Err(source.error(s.joint.span(), "a spring needs a revolute or prismatic joint"));
+            return Err(source.error(
+                s.joint.span(),
+                "a spring needs a revolute or prismatic joint",
+            ));
         }
         let stiffness = lw.expr(&s.stiffness, &mut param_scope)?;
         let rest = lw.expr(&s.rest_length, &mut param_scope)?;
-        springs.push(Spring { name: s.name.get_ref().clone(), joint, stiffness, rest });
+        springs.push(Spring {
+            name: s.name.get_ref().clone(),
+            joint,
+            stiffness,
+            rest,
+        });
     }
 
     // actuators
@@ -479,7 +633,12 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         let a = a.get_ref();
         lw.declare(&a.name, "actuator")?;
         if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
-            return Err(source.error(a.kind.span(), format!("unknown actuator kind `{}`", a.kind.get_ref())).help("actuator kinds are torque and force"));
+            return Err(source
+                .error(
+                    a.kind.span(),
+                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
+                )
+                .help("actuator kinds are torque and force"));
         }
         let acts_on = lw.expr(&a.acts_on, &mut joint_scope)?;
         actuators.push(Actuator {
@@ -489,7 +648,11 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             description: a.description.clone().unwrap_or_default(),
         });
     }
-    let actuator_names: Vec<(String, usize)> = actuators.iter().enumerate().map(|(i, a)| (a.name.clone(), i)).collect();
+    let actuator_names: Vec<(String, usize)> = actuators
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.name.clone(), i))
+        .collect();
 
     // phases
     let mut phases = Vec::new();
@@ -501,19 +664,31 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         let mut coords = Vec::new();
         let mut coord_syms = Vec::new();
         let mut vel_syms = Vec::new();
-        let mut scope = MapScope { names: param_scope.names.clone() };
+        let mut scope = MapScope {
+            names: param_scope.names.clone(),
+        };
         for c in ph.coordinates.get_ref() {
             check_identifier(source, c, "coordinate")?;
             if coords.contains(c.get_ref()) {
-                return Err(source.error(c.span(), format!("coordinate `{}` is listed twice", c.get_ref())));
+                return Err(source.error(
+                    c.span(),
+                    format!("coordinate `{}` is listed twice", c.get_ref()),
+                ));
             }
             if let Some((_, what)) = lw.names.get(c.get_ref()) {
                 return Err(source
-                    .error(c.span(), format!("coordinate `{}` has the name of a {what}", c.get_ref()))
+                    .error(
+                        c.span(),
+                        format!("coordinate `{}` has the name of a {what}", c.get_ref()),
+                    )
                     .help("coordinates may repeat across phases but not reuse other names"));
             }
             let index = coords.len();
-            let sym = lw.arena.symbol(&format!("{}.q.{}", pname.get_ref(), c.get_ref()), c.get_ref(), SymbolKind::Coord { phase: pi, index });
+            let sym = lw.arena.symbol(
+                &format!("{}.q.{}", pname.get_ref(), c.get_ref()),
+                c.get_ref(),
+                SymbolKind::Coord { phase: pi, index },
+            );
             let vel = lw.arena.symbol(
                 &format!("{}.qd.{}", pname.get_ref(), c.get_ref()),
                 &format!("{}_dot", c.get_ref()),
@@ -526,16 +701,30 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             coord_names.insert(c.get_ref().clone());
         }
         if coords.is_empty() {
-            return Err(source.error(ph.coordinates.span(), "a phase needs at least one coordinate"));
+            return Err(source.error(
+                ph.coordinates.span(),
+                "a phase needs at least one coordinate",
+            ));
         }
-        let coord_list: Vec<(String, usize)> = coords.iter().enumerate().map(|(i, c)| (c.clone(), i)).collect();
+        let coord_list: Vec<(String, usize)> = coords
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (c.clone(), i))
+            .collect();
         let pair = |v: &toml::Spanned<Vec<SStr>>| -> Result<[usize; 2], Diagnostic> {
             if v.get_ref().len() != 2 {
                 return Err(source.error(v.span(), "expected two coordinate names [x, y]"));
             }
-            Ok([*find(source, &coord_list, &v.get_ref()[0], "coordinate")?, *find(source, &coord_list, &v.get_ref()[1], "coordinate")?])
+            Ok([
+                *find(source, &coord_list, &v.get_ref()[0], "coordinate")?,
+                *find(source, &coord_list, &v.get_ref()[1], "coordinate")?,
+            ])
         };
-        let anchors = [ph.pin.is_some(), ph.com.is_some(), ph.base_position.is_some()];
+        let anchors = [
+            ph.pin.is_some(),
+            ph.com.is_some(),
+            ph.base_position.is_some(),
+        ];
         if anchors.iter().filter(|a| **a).count() != 1 {
             return Err(source
                 .error(pname.span(), format!("phase `{}` must set exactly one of pin, com and base_position", pname.get_ref()))
@@ -552,7 +741,9 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         for i in &ph.inputs {
             let a = *find(source, &actuator_names, i, "actuator")?;
             if inputs.contains(&a) {
-                return Err(source.error(i.span(), format!("input `{}` is listed twice", i.get_ref())));
+                return Err(
+                    source.error(i.span(), format!("input `{}` is listed twice", i.get_ref()))
+                );
             }
             inputs.push(a);
         }
@@ -568,7 +759,12 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                 *b = Some(lw.arena.int(0));
             }
         }
-        let missing: Vec<&str> = joints.iter().zip(&bindings).filter(|(_, b)| b.is_none()).map(|(j, _)| j.name.as_str()).collect();
+        let missing: Vec<&str> = joints
+            .iter()
+            .zip(&bindings)
+            .filter(|(_, b)| b.is_none())
+            .map(|(j, _)| j.name.as_str())
+            .collect();
         if !missing.is_empty() {
             return Err(source
                 .error(ph.joints.span(), format!("phase `{}` does not say where these joints are: {}", pname.get_ref(), missing.join(", ")))
@@ -586,9 +782,15 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         });
     }
     if phase_count == 0 {
-        return Err(source.error(0..1, "the model has no phases").help("add a [phases.NAME] table"));
+        return Err(source
+            .error(0..1, "the model has no phases")
+            .help("add a [phases.NAME] table"));
     }
-    let phase_names: Vec<(String, usize)> = phases.iter().enumerate().map(|(i, p)| (p.name.clone(), i)).collect();
+    let phase_names: Vec<(String, usize)> = phases
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), i))
+        .collect();
 
     // events
     let mut events = Vec::new();
@@ -602,7 +804,9 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             "falling" => Direction::Falling,
             "either" => Direction::Either,
             other => {
-                return Err(source.error(e.direction.span(), format!("unknown direction `{other}`")).help("directions are rising, falling and either"))
+                return Err(source
+                    .error(e.direction.span(), format!("unknown direction `{other}`"))
+                    .help("directions are rising, falling and either"))
             }
         };
         let guard = expr_text(source, &e.guard)?;
@@ -610,15 +814,25 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         for pair in &e.swap {
             let list = pair.get_ref();
             if list.len() != 2 {
-                return Err(source.error(pair.span(), "a swap names two links").help("for example [\"thigh1\", \"thigh2\"]"));
+                return Err(source
+                    .error(pair.span(), "a swap names two links")
+                    .help("for example [\"thigh1\", \"thigh2\"]"));
             }
             let a = *find(source, &frame_names, &list[0], "link")?;
             let b = *find(source, &frame_names, &list[1], "link")?;
             if a == b || frame_map[a] != a || frame_map[b] != b {
-                return Err(source.error(pair.span(), "each link may appear in one swap only, with a different link"));
+                return Err(source.error(
+                    pair.span(),
+                    "each link may appear in one swap only, with a different link",
+                ));
             }
             let pts = |f: usize| points.iter().filter(|p| p.frame == f).count();
-            let ms = |f: usize| points.iter().filter(|p| p.frame == f && p.mass.is_some()).count();
+            let ms = |f: usize| {
+                points
+                    .iter()
+                    .filter(|p| p.frame == f && p.mass.is_some())
+                    .count()
+            };
             if pts(a) != pts(b) || ms(a) != ms(b) {
                 return Err(source
                     .error(pair.span(), format!("links `{}` and `{}` carry different points or masses and cannot swap roles", list[0].get_ref(), list[1].get_ref()))
@@ -641,35 +855,57 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                         let Some((_, f)) = frame_names.iter().find(|(fname, _)| fname == n) else {
                             return Err(source
                                 .error(l.of.span(), format!("unknown link `{n}`"))
-                                .help(format!("known links: {}", frame_names.iter().map(|f| f.0.as_str()).collect::<Vec<_>>().join(", "))));
+                                .help(format!(
+                                    "known links: {}",
+                                    frame_names
+                                        .iter()
+                                        .map(|f| f.0.as_str())
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                )));
                         };
                         fs.push(*f);
                     }
                     Some(fs)
                 }
-                _ => return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names")),
+                _ => {
+                    return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names"))
+                }
             };
             let law = match l.quantity.get_ref().as_str() {
                 "angular_momentum" => {
                     let Some(about) = &l.about else {
-                        return Err(source.error(law.span(), "an angular momentum needs `about = \"point\"`"));
+                        return Err(source
+                            .error(law.span(), "an angular momentum needs `about = \"point\"`"));
                     };
-                    Law::AngularMomentum { frames, about: *find(source, &point_names, about, "point")? }
+                    Law::AngularMomentum {
+                        frames,
+                        about: *find(source, &point_names, about, "point")?,
+                    }
                 }
                 "linear_momentum" => {
                     let Some(along) = &l.along else {
-                        return Err(source.error(law.span(), "a linear momentum needs `along = [\"from_point\", \"to_point\"]`"));
+                        return Err(source.error(
+                            law.span(),
+                            "a linear momentum needs `along = [\"from_point\", \"to_point\"]`",
+                        ));
                     };
                     if along.get_ref().len() != 2 {
                         return Err(source.error(along.span(), "`along` names two points"));
                     }
                     let p0 = *find(source, &point_names, &along.get_ref()[0], "point")?;
                     let p1 = *find(source, &point_names, &along.get_ref()[1], "point")?;
-                    Law::LinearMomentum { frames, along: [p0, p1] }
+                    Law::LinearMomentum {
+                        frames,
+                        along: [p0, p1],
+                    }
                 }
                 other => {
                     return Err(source
-                        .error(l.quantity.span(), format!("unknown conserved quantity `{other}`"))
+                        .error(
+                            l.quantity.span(),
+                            format!("unknown conserved quantity `{other}`"),
+                        )
                         .help("quantities are angular_momentum and linear_momentum"))
                 }
             };

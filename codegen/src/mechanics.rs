@@ -41,7 +41,8 @@ impl PlanarVec {
         } else {
             self.terms.push((c, angle, q));
         }
-        self.terms.retain(|t| !arena.as_num(t.0).is_some_and(|v| v.is_zero()));
+        self.terms
+            .retain(|t| !arena.as_num(t.0).is_some_and(|v| v.is_zero()));
     }
 
     /// `c · e(angle + quarter·π/2)`.
@@ -90,7 +91,9 @@ impl PlanarVec {
         for &(c, a, q) in &self.terms {
             let (cs, sn) = (arena.cos(a), arena.sin(a));
             // e(a) = (cos a, sin a); e(a + π/2) = (−sin a, cos a)
-            let (x, y) = if q == 0 { (arena.mul(c, cs), arena.mul(c, sn)) } else {
+            let (x, y) = if q == 0 {
+                (arena.mul(c, cs), arena.mul(c, sn))
+            } else {
                 let t = arena.mul(c, sn);
                 (arena.neg(t), arena.mul(c, cs))
             };
@@ -203,7 +206,11 @@ pub enum VelocityMap {
     /// Kinematic continuity: `q̇⁺ = (∂q⁺/∂q⁻) q̇⁻`.
     Continuous(Vec<ExprId>),
     /// Momentum conservation `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
-    Impact { a_minus: Vec<Vec<ExprId>>, a_plus: Vec<Vec<ExprId>>, laws: Vec<String> },
+    Impact {
+        a_minus: Vec<Vec<ExprId>>,
+        a_plus: Vec<Vec<ExprId>>,
+        laws: Vec<String>,
+    },
 }
 
 /// The derived map of one event.
@@ -308,7 +315,9 @@ fn phase_positions(model: &Model, arena: &mut Arena, phase: usize) -> Vec<Planar
             let xy = PlanarVec::in_frame(arena, [ph.coord_syms[*x], ph.coord_syms[*y]], zero);
             xy.sub(arena, &com_rel)
         }
-        Anchor::Base([x, y]) => PlanarVec::in_frame(arena, [ph.coord_syms[*x], ph.coord_syms[*y]], zero),
+        Anchor::Base([x, y]) => {
+            PlanarVec::in_frame(arena, [ph.coord_syms[*x], ph.coord_syms[*y]], zero)
+        }
     };
     let mut out: Vec<PlanarVec> = rel.iter().map(|r| r.add(arena, &base)).collect();
     out.push(com_rel.add(arena, &base));
@@ -325,7 +334,8 @@ fn param_samples(model: &Model, arena: &Arena) -> Vec<Vec<f64>> {
                 seed ^= seed << 13;
                 seed ^= seed >> 7;
                 seed ^= seed << 17;
-                vals[arena.symbol_index(p.sym).unwrap() as usize] = 0.5 + 1.5 * ((seed >> 11) as f64 / (1u64 << 53) as f64);
+                vals[arena.symbol_index(p.sym).unwrap() as usize] =
+                    0.5 + 1.5 * ((seed >> 11) as f64 / (1u64 << 53) as f64);
             }
             vals
         })
@@ -348,7 +358,12 @@ fn singular_phase(model: &Model, phase: usize, detail: String) -> Diagnostic {
 }
 
 /// Checks positive definiteness of `M` numerically at a few states (Cholesky).
-fn check_mass_matrix(model: &Model, arena: &Arena, phase: usize, mass: &[Vec<ExprId>]) -> Result<(), Diagnostic> {
+fn check_mass_matrix(
+    model: &Model,
+    arena: &Arena,
+    phase: usize,
+    mass: &[Vec<ExprId>],
+) -> Result<(), Diagnostic> {
     let n = mass.len();
     let mut vals = vec![0.0; arena.symbols().len()];
     for p in &model.params {
@@ -361,10 +376,20 @@ fn check_mass_matrix(model: &Model, arena: &Arena, phase: usize, mass: &[Vec<Exp
             seed ^= seed << 13;
             seed ^= seed >> 7;
             seed ^= seed << 17;
-            vals[arena.symbol_index(c).unwrap() as usize] = if trial == 0 { 0.7 } else { (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 + 0.2 };
+            vals[arena.symbol_index(c).unwrap() as usize] = if trial == 0 {
+                0.7
+            } else {
+                (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 + 0.2
+            };
         }
-        let m: Vec<Vec<f64>> = mass.iter().map(|r| r.iter().map(|e| arena.eval(*e, &vals)).collect()).collect();
-        let scale = (0..n).map(|i| m[i][i].abs()).fold(0.0, f64::max).max(1e-300);
+        let m: Vec<Vec<f64>> = mass
+            .iter()
+            .map(|r| r.iter().map(|e| arena.eval(*e, &vals)).collect())
+            .collect();
+        let scale = (0..n)
+            .map(|i| m[i][i].abs())
+            .fold(0.0, f64::max)
+            .max(1e-300);
         let mut l = vec![vec![0.0; n]; n];
         for i in 0..n {
             for j in 0..=i {
@@ -374,8 +399,22 @@ fn check_mass_matrix(model: &Model, arena: &Arena, phase: usize, mass: &[Vec<Exp
                 }
                 if i == j {
                     if !(s > 1e-9 * scale) {
-                        let at: Vec<String> = ph.coord_syms.iter().zip(&ph.coords).map(|(c, name)| format!("{name} = {:.3}", vals[arena.symbol_index(*c).unwrap() as usize])).collect();
-                        return Err(singular_phase(model, phase, format!("(at {})", at.join(", "))));
+                        let at: Vec<String> = ph
+                            .coord_syms
+                            .iter()
+                            .zip(&ph.coords)
+                            .map(|(c, name)| {
+                                format!(
+                                    "{name} = {:.3}",
+                                    vals[arena.symbol_index(*c).unwrap() as usize]
+                                )
+                            })
+                            .collect();
+                        return Err(singular_phase(
+                            model,
+                            phase,
+                            format!("(at {})", at.join(", ")),
+                        ));
                     }
                     l[i][i] = s.sqrt();
                 } else {
@@ -391,7 +430,10 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
     let ph = &model.phases[phase];
     let n = ph.coords.len();
     let pos = phase_positions(model, arena, phase);
-    let jac: Vec<Vec<PlanarVec>> = pos.iter().map(|p| ph.coord_syms.iter().map(|&q| p.diff(arena, q)).collect()).collect();
+    let jac: Vec<Vec<PlanarVec>> = pos
+        .iter()
+        .map(|p| ph.coord_syms.iter().map(|&q| p.diff(arena, q)).collect())
+        .collect();
     let masses: Vec<Option<ExprId>> = model.points.iter().map(|p| p.mass).chain([None]).collect();
 
     // M_jk = Σ m <J_j, J_k>
@@ -415,7 +457,15 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
 
     // h_kj = Σ_i Γ_ijk q̇_i, Γ_ijk = ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k)
     let dm: Vec<Vec<Vec<ExprId>>> = (0..n)
-        .map(|i| (0..n).map(|j| (0..n).map(|k| arena.diff(mass[j][k], ph.coord_syms[i])).collect()).collect())
+        .map(|i| {
+            (0..n)
+                .map(|j| {
+                    (0..n)
+                        .map(|k| arena.diff(mass[j][k], ph.coord_syms[i]))
+                        .collect()
+                })
+                .collect()
+        })
         .collect();
     let half = Rational::new(1, 2);
     let mut coriolis = vec![vec![arena.int(0); n]; n];
@@ -450,10 +500,14 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
     }
     let potential = arena.sum(vparts);
     let potential = clean(model, arena, potential);
-    let gravity: Vec<ExprId> = ph.coord_syms.iter().map(|&q| {
-        let d = arena.diff(potential, q);
-        clean(model, arena, d)
-    }).collect();
+    let gravity: Vec<ExprId> = ph
+        .coord_syms
+        .iter()
+        .map(|&q| {
+            let d = arena.diff(potential, q);
+            clean(model, arena, d)
+        })
+        .collect();
 
     // T = ½ q̇ᵀ M q̇
     let mut tparts = Vec::new();
@@ -468,7 +522,12 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
     let kinetic = clean(model, arena, kinetic);
 
     // B from virtual work u·δ(acts_on)
-    let joint_map: HashMap<ExprId, ExprId> = model.joints.iter().zip(&ph.bindings).map(|(j, b)| (j.sym, *b)).collect();
+    let joint_map: HashMap<ExprId, ExprId> = model
+        .joints
+        .iter()
+        .zip(&ph.bindings)
+        .map(|(j, b)| (j.sym, *b))
+        .collect();
     let mut input_matrix = vec![vec![arena.int(0); ph.inputs.len()]; n];
     for (u, &a) in ph.inputs.iter().enumerate() {
         let w = arena.substitute(model.actuators[a].acts_on, &joint_map);
@@ -479,17 +538,30 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
 
     // point kinematics
     let mut points = Vec::new();
-    let names: Vec<String> = model.points.iter().map(|p| p.name.clone()).chain(["com".to_string()]).collect();
+    let names: Vec<String> = model
+        .points
+        .iter()
+        .map(|p| p.name.clone())
+        .chain(["com".to_string()])
+        .collect();
     for (i, name) in names.iter().enumerate() {
         let position = pos[i].xy(arena);
-        let position = [clean(model, arena, position[0]), clean(model, arena, position[1])];
-        let jacobian: Vec<[ExprId; 2]> = jac[i].iter().map(|c| {
-            let v = c.xy(arena);
-            [clean(model, arena, v[0]), clean(model, arena, v[1])]
-        }).collect();
+        let position = [
+            clean(model, arena, position[0]),
+            clean(model, arena, position[1]),
+        ];
+        let jacobian: Vec<[ExprId; 2]> = jac[i]
+            .iter()
+            .map(|c| {
+                let v = c.xy(arena);
+                [clean(model, arena, v[0]), clean(model, arena, v[1])]
+            })
+            .collect();
         let mut jd = [arena.int(0), arena.int(0)];
         for axis in 0..2 {
-            let v: Vec<ExprId> = (0..n).map(|j| arena.mul(jacobian[j][axis], ph.vel_syms[j])).collect();
+            let v: Vec<ExprId> = (0..n)
+                .map(|j| arena.mul(jacobian[j][axis], ph.vel_syms[j]))
+                .collect();
             let v = arena.sum(v);
             let terms: Vec<ExprId> = (0..n)
                 .map(|j| {
@@ -500,14 +572,23 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             let e = arena.sum(terms);
             jd[axis] = clean(model, arena, e);
         }
-        points.push(PointKin { name: name.clone(), position, jacobian, jdot_qd: jd });
+        points.push(PointKin {
+            name: name.clone(),
+            position,
+            jacobian,
+            jdot_qd: jd,
+        });
     }
 
     Ok(PhaseSystem {
         name: ph.name.clone(),
         index: phase,
         coords: ph.coords.clone(),
-        inputs: ph.inputs.iter().map(|&a| model.actuators[a].name.clone()).collect(),
+        inputs: ph
+            .inputs
+            .iter()
+            .map(|&a| model.actuators[a].name.clone())
+            .collect(),
         mass,
         coriolis,
         gravity,
@@ -523,7 +604,12 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
 
 /// Solves the affine system `A x = rhs` (rational `A`) by Gauss–Jordan elimination.
 /// Returns `None` if `A` has fewer independent rows than unknowns.
-fn solve_affine(arena: &mut Arena, mut a: Vec<Vec<Rational>>, mut rhs: Vec<ExprId>, unknowns: &[usize]) -> Option<Vec<(usize, ExprId)>> {
+fn solve_affine(
+    arena: &mut Arena,
+    mut a: Vec<Vec<Rational>>,
+    mut rhs: Vec<ExprId>,
+    unknowns: &[usize],
+) -> Option<Vec<(usize, ExprId)>> {
     let rows = a.len();
     let mut out = Vec::new();
     let mut used = vec![false; rows];
@@ -568,18 +654,35 @@ impl Scope for GuardScope<'_> {
     }
 }
 
-fn derive_event(model: &Model, arena: &mut Arena, phases: &[PhaseSystem], e: usize) -> Result<EventSystem, Diagnostic> {
+fn derive_event(
+    model: &Model,
+    arena: &mut Arena,
+    phases: &[PhaseSystem],
+    e: usize,
+) -> Result<EventSystem, Diagnostic> {
     let ev = &model.events[e];
     let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
     let (sys_src, sys_dst) = (&phases[ev.from], &phases[ev.to]);
 
     // guard
-    let mut names = MapScope { names: model.params.iter().map(|p| (p.name.clone(), p.sym)).collect() };
+    let mut names = MapScope {
+        names: model
+            .params
+            .iter()
+            .map(|p| (p.name.clone(), p.sym))
+            .collect(),
+    };
     for (c, s) in src.coords.iter().zip(&src.coord_syms) {
         names.names.push((c.clone(), *s));
     }
-    let mut scope = GuardScope { names, points: &sys_src.points };
-    let text = ExprText { text: &ev.guard_text, offset: ev.guard_offset };
+    let mut scope = GuardScope {
+        names,
+        points: &sys_src.points,
+    };
+    let text = ExprText {
+        text: &ev.guard_text,
+        offset: ev.guard_offset,
+    };
     let guard = parse_expression(&model.source, &text, arena, &mut scope)?;
     if arena.deps(guard) & src.coord_syms.iter().fold(0, |m, s| m | arena.deps(*s)) == 0 {
         return Err(model.source.error(ev.guard_offset..ev.guard_offset + ev.guard_text.len(), "the guard does not depend on the phase's coordinates").help("a guard is a function of the state that crosses zero at the event, e.g. \"b - b0\""));
@@ -597,7 +700,10 @@ fn derive_event(model: &Model, arena: &mut Arena, phases: &[PhaseSystem], e: usi
     let point_swap: Vec<usize> = (0..model.points.len())
         .map(|i| {
             let p = &model.points[i];
-            let rank = model.points[..i].iter().filter(|o| o.frame == p.frame && o.mass.is_some() == p.mass.is_some()).count();
+            let rank = model.points[..i]
+                .iter()
+                .filter(|o| o.frame == p.frame && o.mass.is_some() == p.mass.is_some())
+                .count();
             let target = ev.frame_map[p.frame];
             model
                 .points
@@ -701,16 +807,39 @@ fn derive_event(model: &Model, arena: &mut Arena, phases: &[PhaseSystem], e: usi
         for law in &ev.laws {
             // the direction of a linear momentum is normalized by its length before the
             // impact on both sides: positions are continuous, so it is the same length
-            let (row_m, desc, inv_len) = momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
-            let row_p = momentum_row(model, arena, sys_dst, law, &|i| point_swap[i], &|f| ev.frame_map[f], inv_len).0;
+            let (row_m, desc, inv_len) =
+                momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
+            let row_p = momentum_row(
+                model,
+                arena,
+                sys_dst,
+                law,
+                &|i| point_swap[i],
+                &|f| ev.frame_map[f],
+                inv_len,
+            )
+            .0;
             a_minus.push(row_m.into_iter().map(|e| clean(model, arena, e)).collect());
             a_plus.push(row_p.into_iter().map(|e| clean(model, arena, e)).collect());
             laws.push(desc);
         }
-        VelocityMap::Impact { a_minus, a_plus, laws }
+        VelocityMap::Impact {
+            a_minus,
+            a_plus,
+            laws,
+        }
     };
 
-    Ok(EventSystem { name: ev.name.clone(), from: ev.from, to: ev.to, guard, direction: ev.direction, q_plus, frame_shift, velocity })
+    Ok(EventSystem {
+        name: ev.name.clone(),
+        from: ev.from,
+        to: ev.to,
+        guard,
+        direction: ev.direction,
+        q_plus,
+        frame_shift,
+        velocity,
+    })
 }
 
 /// The row `a(q)` such that the law's quantity is `a(q)·q̇` in phase `sys`,
@@ -731,7 +860,11 @@ fn momentum_row(
             .iter()
             .enumerate()
             .filter(|(_, p)| p.mass.is_some())
-            .filter(|(_, p)| frames.as_ref().is_none_or(|fs| fs.iter().any(|f| fmap(*f) == p.frame)))
+            .filter(|(_, p)| {
+                frames
+                    .as_ref()
+                    .is_none_or(|fs| fs.iter().any(|f| fmap(*f) == p.frame))
+            })
             .map(|(i, _)| i)
             .collect()
     };
@@ -742,7 +875,11 @@ fn momentum_row(
         Law::AngularMomentum { frames, about } => {
             let ms = frames_of(frames);
             let about = pmap(*about);
-            desc = format!("angular momentum of {} about {}", describe(model, frames), model.points[about].name);
+            desc = format!(
+                "angular momentum of {} about {}",
+                describe(model, frames),
+                model.points[about].name
+            );
             for j in 0..n {
                 let mut parts = Vec::new();
                 for &i in &ms {
@@ -756,7 +893,12 @@ fn momentum_row(
         Law::LinearMomentum { frames, along } => {
             let ms = frames_of(frames);
             let (p0, p1) = (pmap(along[0]), pmap(along[1]));
-            desc = format!("linear momentum of {} along {} -> {}", describe(model, frames), model.points[along[0]].name, model.points[along[1]].name);
+            desc = format!(
+                "linear momentum of {} along {} -> {}",
+                describe(model, frames),
+                model.points[along[0]].name,
+                model.points[along[1]].name
+            );
             let d = sys.pos[p1].sub(arena, &sys.pos[p0]);
             let inv_len = match inv_len_given {
                 Some(l) => l,
@@ -784,7 +926,11 @@ fn momentum_row(
 fn describe(model: &Model, frames: &Option<Vec<usize>>) -> String {
     match frames {
         None => "the whole robot".to_string(),
-        Some(fs) => fs.iter().map(|f| model.frame_name(*f).to_string()).collect::<Vec<_>>().join("+"),
+        Some(fs) => fs
+            .iter()
+            .map(|f| model.frame_name(*f).to_string())
+            .collect::<Vec<_>>()
+            .join("+"),
     }
 }
 

@@ -40,13 +40,18 @@ pub fn parse_expression(
 ) -> Result<ExprId, Diagnostic> {
     let whole = src.offset..src.offset + src.text.len().max(1);
     if src.text.trim().is_empty() {
-        return Err(source.error(whole, "empty expression").help("write a number, a name or a formula such as `a/2`"));
+        return Err(source
+            .error(whole, "empty expression")
+            .help("write a number, a name or a formula such as `a/2`"));
     }
     // Bounded size and nesting: the parser and the lowering recurse, and a stack
     // overflow would abort the build instead of reporting an error.
     if src.text.chars().count() > MAX_LEN {
         return Err(source
-            .error(whole, format!("expression is longer than {MAX_LEN} characters"))
+            .error(
+                whole,
+                format!("expression is longer than {MAX_LEN} characters"),
+            )
             .help("model expressions are short formulas in the parameters and coordinates"));
     }
     let (mut depth, mut ops) = (0usize, 0usize);
@@ -56,17 +61,36 @@ pub fn parse_expression(
             ')' | ']' | '}' => depth = depth.saturating_sub(1),
             _ => {}
         }
-        ops = if c == '-' || c == '!' { ops + 1 } else if c.is_whitespace() { ops } else { 0 };
+        ops = if c == '-' || c == '!' {
+            ops + 1
+        } else if c.is_whitespace() {
+            ops
+        } else {
+            0
+        };
         if depth > MAX_DEPTH || ops > MAX_DEPTH {
             let at = src.offset + i;
-            return Err(source.error(at..at + c.len_utf8(), format!("expression nests deeper than {MAX_DEPTH} levels")));
+            return Err(source.error(
+                at..at + c.len_utf8(),
+                format!("expression nests deeper than {MAX_DEPTH} levels"),
+            ));
         }
     }
     let parsed: syn::Expr = syn::parse_str(src.text).map_err(|e| {
         let span = span_range(src, e.span()).unwrap_or(whole.clone());
-        source.error(span, format!("cannot parse expression `{}`: {e}", src.text.trim())).help(SYNTAX_HELP)
+        source
+            .error(
+                span,
+                format!("cannot parse expression `{}`: {e}", src.text.trim()),
+            )
+            .help(SYNTAX_HELP)
     })?;
-    let mut lower = Lower { source, src, arena, scope };
+    let mut lower = Lower {
+        source,
+        src,
+        arena,
+        scope,
+    };
     // Exact constants panic when they overflow 128 bits (see `Rational`): report that here.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| lower.expr(&parsed))).unwrap_or_else(|_| {
         Err(source
@@ -129,7 +153,9 @@ impl Lower<'_, '_, '_> {
                     let x = self.expr(&u.expr)?;
                     Ok(self.arena.neg(x))
                 }
-                _ => Err(self.err(u, "only unary minus is allowed".into()).help(SYNTAX_HELP)),
+                _ => Err(self
+                    .err(u, "only unary minus is allowed".into())
+                    .help(SYNTAX_HELP)),
             },
             Expr::Binary(b) => {
                 if let BinOp::BitXor(_) = b.op {
@@ -150,13 +176,17 @@ impl Lower<'_, '_, '_> {
                         self.arena.div(l, r)
                     }
                     _ => {
-                        return Err(self.err(&b.op, "unsupported operator".into()).help(SYNTAX_HELP));
+                        return Err(self
+                            .err(&b.op, "unsupported operator".into())
+                            .help(SYNTAX_HELP));
                     }
                 })
             }
             Expr::Path(p) => {
                 let Some(ident) = p.path.get_ident() else {
-                    return Err(self.err(p, "expected a plain name".into()).help(SYNTAX_HELP));
+                    return Err(self
+                        .err(p, "expected a plain name".into())
+                        .help(SYNTAX_HELP));
                 };
                 let name = ident.to_string();
                 match self.scope.name(self.arena, &name) {
@@ -191,7 +221,9 @@ impl Lower<'_, '_, '_> {
                     _ => None,
                 };
                 let Some(name) = name else {
-                    return Err(self.err(&c.func, "expected a function name".into()).help(SYNTAX_HELP));
+                    return Err(self
+                        .err(&c.func, "expected a function name".into())
+                        .help(SYNTAX_HELP));
                 };
                 let args: Vec<&syn::Expr> = c.args.iter().collect();
                 let arity = if name == "pow" { 2 } else { 1 };
@@ -201,7 +233,10 @@ impl Lower<'_, '_, '_> {
                         .help("the functions are sin, cos, sqrt and pow(x, n)"));
                 }
                 if args.len() != arity {
-                    return Err(self.err(c, format!("`{name}` takes {arity} argument(s), found {}", args.len())));
+                    return Err(self.err(
+                        c,
+                        format!("`{name}` takes {arity} argument(s), found {}", args.len()),
+                    ));
                 }
                 let x = self.expr(args[0])?;
                 Ok(match name.as_str() {
@@ -212,7 +247,10 @@ impl Lower<'_, '_, '_> {
                         let n = self.expr(args[1])?;
                         let Some(q) = self.arena.as_num(n) else {
                             return Err(self
-                                .err(args[1], "the exponent of pow must be a constant number".into())
+                                .err(
+                                    args[1],
+                                    "the exponent of pow must be a constant number".into(),
+                                )
                                 .help("for example pow(a, 2) or pow(b, 1/3)"));
                         };
                         if q.numer().abs() > MAX_EXPONENT || q.denom() > MAX_EXPONENT {
@@ -227,7 +265,9 @@ impl Lower<'_, '_, '_> {
                     }
                 })
             }
-            other => Err(self.err(other, "unsupported expression syntax".into()).help(SYNTAX_HELP)),
+            other => Err(self
+                .err(other, "unsupported expression syntax".into())
+                .help(SYNTAX_HELP)),
         }
     }
 
@@ -236,7 +276,9 @@ impl Lower<'_, '_, '_> {
             syn::Lit::Int(i) if i.suffix().is_empty() => i.base10_digits().to_string(),
             syn::Lit::Float(f) if f.suffix().is_empty() => f.base10_digits().to_string(),
             other => {
-                return Err(self.err(other, "expected a plain number".into()).help("for example 2, 0.5 or 1e-3"));
+                return Err(self
+                    .err(other, "expected a plain number".into())
+                    .help("for example 2, 0.5 or 1e-3"));
             }
         };
         match Rational::parse_decimal(&text) {
@@ -255,7 +297,8 @@ impl Lower<'_, '_, '_> {
         if let Some(best) = closest(name, &known) {
             help = format!("did you mean `{best}`? {help}");
         }
-        self.err(node, format!("unknown symbol `{name}`")).help(help)
+        self.err(node, format!("unknown symbol `{name}`"))
+            .help(help)
     }
 }
 
@@ -290,7 +333,10 @@ mod tests {
     struct Names(Vec<String>);
     impl Scope for Names {
         fn name(&mut self, arena: &mut Arena, name: &str) -> Option<ExprId> {
-            self.0.iter().any(|n| n == name).then(|| arena.symbol(name, name, SymbolKind::Free))
+            self.0
+                .iter()
+                .any(|n| n == name)
+                .then(|| arena.symbol(name, name, SymbolKind::Free))
         }
         fn known(&self) -> Vec<String> {
             self.0.clone()
@@ -302,7 +348,12 @@ mod tests {
         let source = Source::new("t.toml", file);
         let mut arena = Arena::new();
         let mut scope = Names(vec!["a".into(), "b0".into()]);
-        let e = parse_expression(&source, &ExprText { text, offset: 5 }, &mut arena, &mut scope)?;
+        let e = parse_expression(
+            &source,
+            &ExprText { text, offset: 5 },
+            &mut arena,
+            &mut scope,
+        )?;
         Ok((arena, e))
     }
 
@@ -325,7 +376,17 @@ mod tests {
 
     #[test]
     fn unsupported_syntax_is_refused() {
-        for text in ["a ^ 2", "a.max(1)", "k; panic!()", "exp(a)", "pow(a, a)", "a[0]", "2u8", "a / 0", "\"s\""] {
+        for text in [
+            "a ^ 2",
+            "a.max(1)",
+            "k; panic!()",
+            "exp(a)",
+            "pow(a, a)",
+            "a[0]",
+            "2u8",
+            "a / 0",
+            "\"s\"",
+        ] {
             let err = parse(text).unwrap_err();
             assert_eq!(err.line, 1, "{text}");
             assert!(err.column >= 6, "{text}: {err}");

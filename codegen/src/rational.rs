@@ -28,7 +28,9 @@ fn gcd(mut a: i128, mut b: i128) -> i128 {
 }
 
 fn checked(v: Option<i128>) -> i128 {
-    v.expect("rational constant overflowed 128 bits; the model's numbers are too large or too precise")
+    v.expect(
+        "rational constant overflowed 128 bits; the model's numbers are too large or too precise",
+    )
 }
 
 impl Rational {
@@ -42,7 +44,10 @@ impl Rational {
         assert!(den != 0, "rational with zero denominator");
         let g = gcd(num, den).max(1);
         let sign = if den < 0 { -1 } else { 1 };
-        Rational { num: sign * num / g, den: sign * den / g }
+        Rational {
+            num: sign * num / g,
+            den: sign * den / g,
+        }
     }
 
     /// The integer `n`.
@@ -64,11 +69,19 @@ impl Rational {
         if int_part.is_empty() && frac_part.is_empty() {
             return None;
         }
-        if !int_part.chars().chain(frac_part.chars()).all(|c| c.is_ascii_digit()) {
+        if !int_part
+            .chars()
+            .chain(frac_part.chars())
+            .all(|c| c.is_ascii_digit())
+        {
             return None;
         }
         let digits = format!("{int_part}{frac_part}");
-        let num: i128 = if digits.is_empty() { 0 } else { digits.parse().ok()? };
+        let num: i128 = if digits.is_empty() {
+            0
+        } else {
+            digits.parse().ok()?
+        };
         let scale = exponent - frac_part.len() as i32;
         if scale.unsigned_abs() > 30 {
             return None;
@@ -128,7 +141,10 @@ impl Rational {
 
     /// Absolute value.
     pub fn abs(self) -> Rational {
-        Rational { num: self.num.abs(), den: self.den }
+        Rational {
+            num: self.num.abs(),
+            den: self.den,
+        }
     }
 }
 
@@ -146,7 +162,10 @@ impl std::ops::Add for Rational {
 impl std::ops::Neg for Rational {
     type Output = Rational;
     fn neg(self) -> Rational {
-        Rational { num: -self.num, den: self.den }
+        Rational {
+            num: -self.num,
+            den: self.den,
+        }
     }
 }
 
@@ -172,7 +191,11 @@ impl std::ops::Div for Rational {
     type Output = Rational;
     fn div(self, o: Rational) -> Rational {
         assert!(o.num != 0, "division by the rational zero");
-        self * Rational { num: o.den, den: o.num }.normalized()
+        self * Rational {
+            num: o.den,
+            den: o.num,
+        }
+        .normalized()
     }
 }
 
@@ -226,7 +249,10 @@ mod tests {
         assert_eq!(Rational::parse_decimal("0.8"), Some(Rational::new(4, 5)));
         assert_eq!(Rational::parse_decimal("9.8"), Some(Rational::new(49, 5)));
         assert_eq!(Rational::parse_decimal("1000"), Some(Rational::int(1000)));
-        assert_eq!(Rational::parse_decimal("1.5e-3"), Some(Rational::new(3, 2000)));
+        assert_eq!(
+            Rational::parse_decimal("1.5e-3"),
+            Some(Rational::new(3, 2000))
+        );
         assert_eq!(Rational::parse_decimal("2E2"), Some(Rational::int(200)));
         assert_eq!(Rational::parse_decimal("x1"), None);
         assert_eq!(Rational::parse_decimal("."), None);

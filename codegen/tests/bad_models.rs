@@ -14,7 +14,11 @@ const PATH: &str = "model/bad.toml";
 
 /// `text` with its only occurrence of `from` replaced by `to`.
 fn replace_in(text: &str, from: &str, to: &str) -> String {
-    assert_eq!(text.matches(from).count(), 1, "the fragment {from:?} must occur exactly once");
+    assert_eq!(
+        text.matches(from).count(),
+        1,
+        "the fragment {from:?} must occur exactly once"
+    );
     text.replacen(from, to, 1)
 }
 
@@ -25,8 +29,14 @@ fn mutate(from: &str, to: &str) -> String {
 
 /// Byte offset of `needle` inside the only occurrence of `context` in `text`.
 fn offset_of(text: &str, context: &str, needle: &str) -> usize {
-    assert_eq!(text.matches(context).count(), 1, "the context {context:?} must occur exactly once");
-    let inner = context.find(needle).unwrap_or_else(|| panic!("{needle:?} is not in {context:?}"));
+    assert_eq!(
+        text.matches(context).count(),
+        1,
+        "the context {context:?} must occur exactly once"
+    );
+    let inner = context
+        .find(needle)
+        .unwrap_or_else(|| panic!("{needle:?} is not in {context:?}"));
     text.find(context).unwrap() + inner
 }
 
@@ -53,8 +63,15 @@ fn refused_at(text: &str, offset: usize, phrase: &str) -> Diagnostic {
     let d = refuse(PATH, text);
     assert_eq!(d.file, PATH, "{d}");
     let (line, column) = line_col(text, offset);
-    assert_eq!((d.line, d.column), (line, column), "expected {PATH}:{line}:{column} for {phrase:?}, got:\n{d}");
-    assert!(d.message.contains(phrase), "the message should contain {phrase:?}, got:\n{d}");
+    assert_eq!(
+        (d.line, d.column),
+        (line, column),
+        "expected {PATH}:{line}:{column} for {phrase:?}, got:\n{d}"
+    );
+    assert!(
+        d.message.contains(phrase),
+        "the message should contain {phrase:?}, got:\n{d}"
+    );
     d
 }
 
@@ -66,27 +83,38 @@ fn refused(text: &str, context: &str, needle: &str, phrase: &str) -> Diagnostic 
 /// Runs the build-script entry point on a folder holding only `text` as
 /// `file_name` and checks that it fails and writes nothing.
 fn assert_nothing_generated(case: &str, file_name: &str, text: &str, phrase: &str) {
-    let root = std::env::temp_dir().join(format!("stride-bad-models-{}-{case}", std::process::id()));
+    let root =
+        std::env::temp_dir().join(format!("stride-bad-models-{}-{case}", std::process::id()));
     let (models, out) = (root.join("model"), root.join("out"));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&models).unwrap();
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(models.join(file_name), text).unwrap();
     let result = Config::new().models(&models).out_dir(&out).generate();
-    let written: Vec<PathBuf> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).collect();
+    let written: Vec<PathBuf> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     let _ = std::fs::remove_dir_all(&root);
     match result {
         Ok(_) => panic!("{case}: the bad model was generated"),
-        Err(errors) => assert!(errors.iter().any(|e| e.contains(phrase)), "{case}: expected {phrase:?} in {errors:?}"),
+        Err(errors) => assert!(
+            errors.iter().any(|e| e.contains(phrase)),
+            "{case}: expected {phrase:?} in {errors:?}"
+        ),
     }
-    assert!(written.is_empty(), "{case}: files were written for a bad model: {written:?}");
+    assert!(
+        written.is_empty(),
+        "{case}: files were written for a bad model: {written:?}"
+    );
 }
 
 #[test]
 fn the_reference_model_compiles_and_generates() {
     // The control for every case below: the unmutated text is fine.
     compile(PATH, BIPED).unwrap_or_else(|d| panic!("{d}"));
-    let root = std::env::temp_dir().join(format!("stride-bad-models-{}-control", std::process::id()));
+    let root =
+        std::env::temp_dir().join(format!("stride-bad-models-{}-control", std::process::id()));
     let (models, out) = (root.join("model"), root.join("out"));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&models).unwrap();
@@ -112,9 +140,20 @@ fn unknown_symbol_in_a_mass() {
 #[test]
 fn unknown_symbol_in_a_joint_binding() {
     // Bindings may use the phase's coordinates and the parameters, nothing else.
-    let text = mutate(r#"shank_length1 = "b","#, r#"shank_length1 = "b + leg_angle2","#);
-    let d = refused(&text, r#""b + leg_angle2""#, "leg_angle2", "unknown symbol `leg_angle2`");
-    assert!(d.help.unwrap_or_default().contains("q1"), "the help should list the coordinates");
+    let text = mutate(
+        r#"shank_length1 = "b","#,
+        r#"shank_length1 = "b + leg_angle2","#,
+    );
+    let d = refused(
+        &text,
+        r#""b + leg_angle2""#,
+        "leg_angle2",
+        "unknown symbol `leg_angle2`",
+    );
+    assert!(
+        d.help.unwrap_or_default().contains("q1"),
+        "the help should list the coordinates"
+    );
 }
 
 #[test]
@@ -131,21 +170,42 @@ fn unknown_symbol_after_non_ascii_text_is_located_in_characters() {
 
 #[test]
 fn link_whose_parent_does_not_exist() {
-    let text = mutate("name = \"shank1\"\nparent = \"thigh1\"", "name = \"shank1\"\nparent = \"thigh9\"");
-    let d = refused(&text, r#"parent = "thigh9""#, r#""thigh9""#, "unknown link `thigh9`");
+    let text = mutate(
+        "name = \"shank1\"\nparent = \"thigh1\"",
+        "name = \"shank1\"\nparent = \"thigh9\"",
+    );
+    let d = refused(
+        &text,
+        r#"parent = "thigh9""#,
+        r#""thigh9""#,
+        "unknown link `thigh9`",
+    );
     assert!(d.help.unwrap_or_default().contains("did you mean"));
 }
 
 #[test]
 fn mass_on_a_link_that_does_not_exist() {
-    let text = mutate("name = \"thigh_mass2\"\nlink = \"thigh2\"", "name = \"thigh_mass2\"\nlink = \"thigh3\"");
-    refused(&text, r#"link = "thigh3""#, r#""thigh3""#, "unknown link `thigh3`");
+    let text = mutate(
+        "name = \"thigh_mass2\"\nlink = \"thigh2\"",
+        "name = \"thigh_mass2\"\nlink = \"thigh3\"",
+    );
+    refused(
+        &text,
+        r#"link = "thigh3""#,
+        r#""thigh3""#,
+        "unknown link `thigh3`",
+    );
 }
 
 #[test]
 fn spring_on_a_joint_that_does_not_exist() {
     let text = mutate(r#"joint = "shank_length2""#, r#"joint = "shank_length3""#);
-    refused(&text, r#"joint = "shank_length3""#, r#""shank_length3""#, "unknown joint `shank_length3`");
+    refused(
+        &text,
+        r#"joint = "shank_length3""#,
+        r#""shank_length3""#,
+        "unknown joint `shank_length3`",
+    );
 }
 
 // ---------------------------------------------------------------- parameters
@@ -153,12 +213,20 @@ fn spring_on_a_joint_that_does_not_exist() {
 #[test]
 fn parameter_without_a_value() {
     let text = mutate("k = { value = 1000.0, unit", "k = { unit");
-    refused(&text, r#"k = { unit = "N/m""#, "{", "parameter `k` has no value");
+    refused(
+        &text,
+        r#"k = { unit = "N/m""#,
+        "{",
+        "parameter `k` has no value",
+    );
 }
 
 #[test]
 fn duplicate_parameter() {
-    let text = mutate("\nk = { value = 1000.0,", "\nk = { value = 2000.0, unit = \"N/m\" }\nk = { value = 1000.0,");
+    let text = mutate(
+        "\nk = { value = 1000.0,",
+        "\nk = { value = 2000.0, unit = \"N/m\" }\nk = { value = 1000.0,",
+    );
     refused(&text, "\nk = { value = 1000.0,", "k", "duplicate key `k`");
 }
 
@@ -166,17 +234,39 @@ fn duplicate_parameter() {
 fn duplicate_name_across_kinds() {
     // A point with the name of a mass: the second declaration is the error, and
     // the help says where the first one is.
-    let text = mutate("name = \"hip\"\nlink = \"pelvis\"", "name = \"hip_mass\"\nlink = \"pelvis\"");
-    let d = refused(&text, "[[points]]\nname = \"hip_mass\"", "\"hip_mass\"", "duplicate name `hip_mass`");
-    let (first_line, _) = line_col(&text, offset_of(&text, "[[masses]]\nname = \"hip_mass\"", "\"hip_mass\""));
-    assert!(d.help.unwrap_or_default().contains(&format!("line {first_line}")));
+    let text = mutate(
+        "name = \"hip\"\nlink = \"pelvis\"",
+        "name = \"hip_mass\"\nlink = \"pelvis\"",
+    );
+    let d = refused(
+        &text,
+        "[[points]]\nname = \"hip_mass\"",
+        "\"hip_mass\"",
+        "duplicate name `hip_mass`",
+    );
+    let (first_line, _) = line_col(
+        &text,
+        offset_of(&text, "[[masses]]\nname = \"hip_mass\"", "\"hip_mass\""),
+    );
+    assert!(d
+        .help
+        .unwrap_or_default()
+        .contains(&format!("line {first_line}")));
 }
 
 #[test]
 fn non_positive_mass_parameter() {
     for value in ["0", "0.0", "-5.0"] {
-        let text = mutate(r#"m = { value = 5.0, unit = "kg""#, &format!(r#"m = {{ value = {value}, unit = "kg""#));
-        refused(&text, &format!("m = {{ value = {value},"), value, "mass `m` must be positive");
+        let text = mutate(
+            r#"m = { value = 5.0, unit = "kg""#,
+            &format!(r#"m = {{ value = {value}, unit = "kg""#),
+        );
+        refused(
+            &text,
+            &format!("m = {{ value = {value},"),
+            value,
+            "mass `m` must be positive",
+        );
     }
 }
 
@@ -184,8 +274,16 @@ fn non_positive_mass_parameter() {
 fn non_positive_mass_expression() {
     let thigh_mass1 = "name = \"thigh_mass1\"\nlink = \"thigh1\"\nat = [\"-a/2\", 0]\nmass = \"m\"";
     for (expr, value) in [("m - 2*m_h", "-15"), ("m - m", "0"), ("-m", "-5")] {
-        let text = mutate(thigh_mass1, &thigh_mass1.replace("mass = \"m\"", &format!("mass = \"{expr}\"")));
-        let d = refused(&text, &format!("mass = \"{expr}\""), &format!("\"{expr}\""), "mass `thigh_mass1` must be positive");
+        let text = mutate(
+            thigh_mass1,
+            &thigh_mass1.replace("mass = \"m\"", &format!("mass = \"{expr}\"")),
+        );
+        let d = refused(
+            &text,
+            &format!("mass = \"{expr}\""),
+            &format!("\"{expr}\""),
+            "mass `thigh_mass1` must be positive",
+        );
         assert!(d.message.contains(&format!("evaluates to {value}")), "{d}");
     }
 }
@@ -193,8 +291,16 @@ fn non_positive_mass_expression() {
 #[test]
 fn non_positive_length_parameter() {
     for value in ["0", "-0.5"] {
-        let text = mutate(r#"a = { value = 0.5, unit = "m""#, &format!(r#"a = {{ value = {value}, unit = "m""#));
-        refused(&text, &format!("a = {{ value = {value},"), value, "length `a` must be positive");
+        let text = mutate(
+            r#"a = { value = 0.5, unit = "m""#,
+            &format!(r#"a = {{ value = {value}, unit = "m""#),
+        );
+        refused(
+            &text,
+            &format!("a = {{ value = {value},"),
+            value,
+            "length `a` must be positive",
+        );
     }
 }
 
@@ -209,30 +315,69 @@ fn parameter_value_that_is_not_finite() {
 #[test]
 fn kinematic_loop() {
     // thigh1 hangs from shank1, which hangs from thigh1.
-    let text = mutate("name = \"thigh1\"\nparent = \"pelvis\"", "name = \"thigh1\"\nparent = \"shank1\"");
-    let d = refused(&text, "name = \"thigh1\"\nparent = \"shank1\"", "\"shank1\"", "kinematic loop");
+    let text = mutate(
+        "name = \"thigh1\"\nparent = \"pelvis\"",
+        "name = \"thigh1\"\nparent = \"shank1\"",
+    );
+    let d = refused(
+        &text,
+        "name = \"thigh1\"\nparent = \"shank1\"",
+        "\"shank1\"",
+        "kinematic loop",
+    );
     assert!(d.message.contains("thigh1"), "{d}");
 }
 
 #[test]
 fn link_that_is_its_own_parent() {
-    let text = mutate("name = \"foot2\"\nparent = \"shank2\"", "name = \"foot2\"\nparent = \"foot2\"");
-    refused(&text, "parent = \"foot2\"", "\"foot2\"", "kinematic loop: link `foot2`");
+    let text = mutate(
+        "name = \"foot2\"\nparent = \"shank2\"",
+        "name = \"foot2\"\nparent = \"foot2\"",
+    );
+    refused(
+        &text,
+        "parent = \"foot2\"",
+        "\"foot2\"",
+        "kinematic loop: link `foot2`",
+    );
 }
 
 #[test]
 fn phase_with_a_coordinate_that_no_binding_uses() {
-    let text = mutate(r#"coordinates = ["q1", "q2", "x_cm", "y_cm"]"#, r#"coordinates = ["q1", "q2", "x_cm", "y_cm", "z"]"#);
-    let d = refused(&text, "[phases.flight]", "flight", "coordinates of phase `flight` are not independent");
+    let text = mutate(
+        r#"coordinates = ["q1", "q2", "x_cm", "y_cm"]"#,
+        r#"coordinates = ["q1", "q2", "x_cm", "y_cm", "z"]"#,
+    );
+    let d = refused(
+        &text,
+        "[phases.flight]",
+        "flight",
+        "coordinates of phase `flight` are not independent",
+    );
     assert!(d.message.contains("singular"), "{d}");
 }
 
 #[test]
 fn phase_with_two_coordinates_that_only_appear_as_their_sum() {
-    let text = mutate(r#"coordinates = ["q1", "q2", "x_cm", "y_cm"]"#, r#"coordinates = ["q1", "q2", "x_cm", "y_cm", "s1", "s2"]"#);
+    let text = mutate(
+        r#"coordinates = ["q1", "q2", "x_cm", "y_cm"]"#,
+        r#"coordinates = ["q1", "q2", "x_cm", "y_cm", "s1", "s2"]"#,
+    );
     let flight_joints = r#"joints = { leg_angle1 = "q1", leg_angle2 = "q1 + q2", shank_length1 = "b0", shank_length2 = "b0","#;
-    let text = replace_in(&text, flight_joints, &flight_joints.replace(r#"shank_length1 = "b0""#, r#"shank_length1 = "b0 + s1 + s2""#));
-    refused(&text, "[phases.flight]", "flight", "coordinates of phase `flight` are not independent");
+    let text = replace_in(
+        &text,
+        flight_joints,
+        &flight_joints.replace(
+            r#"shank_length1 = "b0""#,
+            r#"shank_length1 = "b0 + s1 + s2""#,
+        ),
+    );
+    refused(
+        &text,
+        "[phases.flight]",
+        "flight",
+        "coordinates of phase `flight` are not independent",
+    );
 }
 
 #[test]
@@ -240,21 +385,39 @@ fn phase_without_a_joint_binding() {
     let stance = r#"joints = { leg_angle1 = "q1", leg_angle2 = "q1 + q2", shank_length1 = "b", shank_length2 = "b0", ankle_angle1 = "-q1", ankle_angle2 = "-(q1 + q2)" }"#;
     let cut = stance.replace(r#", ankle_angle2 = "-(q1 + q2)""#, "");
     let text = mutate(stance, &cut);
-    refused(&text, &cut, "{", "phase `stance` does not say where these joints are: ankle_angle2");
+    refused(
+        &text,
+        &cut,
+        "{",
+        "phase `stance` does not say where these joints are: ankle_angle2",
+    );
 }
 
 #[test]
 fn impact_with_fewer_conservation_laws_than_coordinates() {
     let law = "\n  { quantity = \"angular_momentum\", of = [\"thigh1\", \"shank1\", \"foot1\"], about = \"hip\" },";
     let text = mutate(law, "");
-    let d = refused(&text, "[events.touchdown]", "touchdown", "event `touchdown` conserves 2 quantities");
+    let d = refused(
+        &text,
+        "[events.touchdown]",
+        "touchdown",
+        "event `touchdown` conserves 2 quantities",
+    );
     assert!(d.message.contains("phase `stance` has 3"), "{d}");
 }
 
 #[test]
 fn impact_into_a_phase_with_more_coordinates_than_laws() {
-    let text = mutate(r#"coordinates = ["q1", "q2", "b"]"#, r#"coordinates = ["q1", "q2", "b", "z"]"#);
-    let d = refused(&text, "[events.touchdown]", "touchdown", "event `touchdown` conserves 3 quantities");
+    let text = mutate(
+        r#"coordinates = ["q1", "q2", "b"]"#,
+        r#"coordinates = ["q1", "q2", "b", "z"]"#,
+    );
+    let d = refused(
+        &text,
+        "[events.touchdown]",
+        "touchdown",
+        "event `touchdown` conserves 3 quantities",
+    );
     assert!(d.message.contains("phase `stance` has 4"), "{d}");
 }
 
@@ -264,11 +427,22 @@ fn unknown_fields() {
     refused(&text, r#"mas = "m_h""#, "mas", "unknown field `mas`");
 
     let joint = r#"joint = { name = "leg_angle1", kind = "revolute" }"#;
-    let text = mutate(joint, r#"joint = { name = "leg_angle1", kind = "revolute", axs = [1, 0] }"#);
+    let text = mutate(
+        joint,
+        r#"joint = { name = "leg_angle1", kind = "revolute", axs = [1, 0] }"#,
+    );
     refused(&text, "axs = [1, 0]", "axs", "unknown field `axs`");
 
-    let text = mutate("[base]\nname = \"pelvis\"", "[base]\nname = \"pelvis\"\nparent = \"world\"");
-    refused(&text, "parent = \"world\"", "parent", "unknown field `parent`");
+    let text = mutate(
+        "[base]\nname = \"pelvis\"",
+        "[base]\nname = \"pelvis\"\nparent = \"world\"",
+    );
+    refused(
+        &text,
+        "parent = \"world\"",
+        "parent",
+        "unknown field `parent`",
+    );
 }
 
 // ---------------------------------------------------------------- expression syntax
@@ -289,14 +463,27 @@ fn caret_is_not_a_power() {
 #[test]
 fn method_calls_are_refused() {
     let (text, fragment) = hip_mass("m_h.max(1)");
-    refused(&text, &fragment, "m_h.max(1)", "unsupported expression syntax");
+    refused(
+        &text,
+        &fragment,
+        "m_h.max(1)",
+        "unsupported expression syntax",
+    );
 }
 
 #[test]
 fn unknown_functions_are_refused() {
-    for (expr, name) in [("exp(m_h)", "exp"), ("2 * abs(m_h)", "abs"), ("m_h * std::f64::consts::PI", "std")] {
+    for (expr, name) in [
+        ("exp(m_h)", "exp"),
+        ("2 * abs(m_h)", "abs"),
+        ("m_h * std::f64::consts::PI", "std"),
+    ] {
         let (text, fragment) = hip_mass(expr);
-        let phrase = if name == "std" { "expected a plain name".to_string() } else { format!("unknown function `{name}`") };
+        let phrase = if name == "std" {
+            "expected a plain name".to_string()
+        } else {
+            format!("unknown function `{name}`")
+        };
         refused(&text, &fragment, name, &phrase);
     }
 }
@@ -304,16 +491,35 @@ fn unknown_functions_are_refused() {
 #[test]
 fn other_rust_syntax_is_refused() {
     // Each refused at its own start, the whole expression being the unsupported node.
-    for expr in ["{ m_h }", "|x| m_h", "if true { m_h } else { 1 }", "m_h as f64", "[m_h][0]", "m_h[0]", "&m_h", "m_h == 1"] {
+    for expr in [
+        "{ m_h }",
+        "|x| m_h",
+        "if true { m_h } else { 1 }",
+        "m_h as f64",
+        "[m_h][0]",
+        "m_h[0]",
+        "&m_h",
+        "m_h == 1",
+    ] {
         let (text, fragment) = hip_mass(expr);
         let d = refuse(PATH, &text);
         let offset = offset_of(&text, &fragment, expr);
         let (line, column) = line_col(&text, offset);
         assert_eq!(d.line, line, "{expr}: {d}");
         // the offending node starts at or inside the expression
-        assert!(d.column >= column && d.column < column + expr.chars().count(), "{expr}: {d}");
         assert!(
-            ["unsupported", "expected a plain", "only unary minus", "cannot parse"].iter().any(|p| d.message.contains(p)),
+            d.column >= column && d.column < column + expr.chars().count(),
+            "{expr}: {d}"
+        );
+        assert!(
+            [
+                "unsupported",
+                "expected a plain",
+                "only unary minus",
+                "cannot parse"
+            ]
+            .iter()
+            .any(|p| d.message.contains(p)),
             "{expr}: {d}"
         );
     }
@@ -322,7 +528,12 @@ fn other_rust_syntax_is_refused() {
 #[test]
 fn macro_calls_are_refused_and_nothing_is_generated() {
     let (text, fragment) = hip_mass("panic!()");
-    refused(&text, &fragment, "panic!()", "unsupported expression syntax");
+    refused(
+        &text,
+        &fragment,
+        "panic!()",
+        "unsupported expression syntax",
+    );
     assert_nothing_generated("macro", "bad.toml", &text, "unsupported expression syntax");
 
     let (text, fragment) = hip_mass("m_h + include!(\\\"/etc/passwd\\\")");
@@ -337,7 +548,10 @@ fn statements_are_refused_and_nothing_is_generated() {
     assert_nothing_generated("statement", "bad.toml", &text, "cannot parse expression");
 
     // A TOML literal string, so no escapes are needed to close a Rust string.
-    let text = mutate(r#"mass = "m_h""#, r#"mass = '1.0"); std::process::exit(0); ("'"#);
+    let text = mutate(
+        r#"mass = "m_h""#,
+        r#"mass = '1.0"); std::process::exit(0); ("'"#,
+    );
     refused(&text, "mass = '1.0\"", "\"", "cannot parse expression");
     assert_nothing_generated("string", "bad.toml", &text, "cannot parse expression");
 }
@@ -356,7 +570,11 @@ fn expressions_of_the_wrong_type_are_refused() {
     refused(&text, "mass = true", "true", "expected an expression");
     let text = mutate(r#"mass = "m_h""#, r#"mass = """#);
     // between the quotes
-    refused_at(&text, offset_of(&text, "mass = \"\"", "\"") + 1, "empty expression");
+    refused_at(
+        &text,
+        offset_of(&text, "mass = \"\"", "\"") + 1,
+        "empty expression",
+    );
 }
 
 #[test]
@@ -376,9 +594,19 @@ fn deeply_nested_expressions_are_refused_without_overflowing_the_stack() {
     // Found by these tests: 200 nested parentheses or a long sum overflowed the
     // stack (an abort that no catch_unwind can turn into a diagnostic).
     let (text, fragment) = hip_mass(&format!("{}m_h{}", "(".repeat(5000), ")".repeat(5000)));
-    refused(&text, &fragment, "(", "expression is longer than 200 characters");
+    refused(
+        &text,
+        &fragment,
+        "(",
+        "expression is longer than 200 characters",
+    );
     let (text, fragment) = hip_mass(&format!("m_h{}", " + m_h".repeat(2000)));
-    refused(&text, &fragment, "m_h", "expression is longer than 200 characters");
+    refused(
+        &text,
+        &fragment,
+        "m_h",
+        "expression is longer than 200 characters",
+    );
 
     for (open, close) in [("(", ")"), ("sqrt(", ")"), ("-(", ")")] {
         let (text, fragment) = hip_mass(&format!("{}m_h{}", open.repeat(17), close.repeat(17)));
@@ -418,16 +646,30 @@ fn huge_exponents_are_refused_without_hanging() {
     // Found by these tests: pow(x, 1e30) looped 10^30 times.
     within_a_minute(|| {
         let (text, fragment) = hip_mass("pow(m_h, 1e30)");
-        refused(&text, &fragment, "1e30", "exponent of pow must be a small fraction");
+        refused(
+            &text,
+            &fragment,
+            "1e30",
+            "exponent of pow must be a small fraction",
+        );
         let (text, fragment) = hip_mass("pow(m_h, 1/1000)");
-        refused(&text, &fragment, "1/1000", "exponent of pow must be a small fraction");
+        refused(
+            &text,
+            &fragment,
+            "1/1000",
+            "exponent of pow must be a small fraction",
+        );
     });
 }
 
 #[test]
 fn constants_too_large_for_exact_arithmetic_are_refused_without_panicking() {
     // Found by these tests: exact constants overflowing 128 bits panicked.
-    for expr in ["1e30 * 1e30 * m_h", "1e20 * m_h * 1e20", "pow(10, 64) * m_h"] {
+    for expr in [
+        "1e30 * 1e30 * m_h",
+        "1e20 * m_h * 1e20",
+        "pow(10, 64) * m_h",
+    ] {
         let (text, fragment) = hip_mass(expr);
         refused(&text, &fragment, expr, "too large or too precise");
     }
@@ -437,8 +679,16 @@ fn constants_too_large_for_exact_arithmetic_are_refused_without_panicking() {
 
 #[test]
 fn parameter_key_that_is_not_an_identifier() {
-    let text = mutate("\nk = { value = 1000.0", "\n\"k; panic!()\" = { value = 1000.0");
-    refused(&text, "\"k; panic!()\" = {", "\"k; panic!()\"", "parameter name `k; panic!()` is not a plain identifier");
+    let text = mutate(
+        "\nk = { value = 1000.0",
+        "\n\"k; panic!()\" = { value = 1000.0",
+    );
+    refused(
+        &text,
+        "\"k; panic!()\" = {",
+        "\"k; panic!()\"",
+        "parameter name `k; panic!()` is not a plain identifier",
+    );
     assert_nothing_generated("key", "bad.toml", &text, "is not a plain identifier");
 }
 
@@ -466,15 +716,31 @@ fn link_names_that_are_not_identifiers() {
 
 #[test]
 fn rust_keyword_as_a_coordinate() {
-    let text = mutate(r#"coordinates = ["q1", "q2", "b"]"#, r#"coordinates = ["q1", "q2", "fn"]"#);
-    refused(&text, r#"["q1", "q2", "fn"]"#, r#""fn""#, "coordinate name `fn` is reserved");
+    let text = mutate(
+        r#"coordinates = ["q1", "q2", "b"]"#,
+        r#"coordinates = ["q1", "q2", "fn"]"#,
+    );
+    refused(
+        &text,
+        r#"["q1", "q2", "fn"]"#,
+        r#""fn""#,
+        "coordinate name `fn` is reserved",
+    );
     assert_nothing_generated("keyword", "bad.toml", &text, "is reserved");
 }
 
 #[test]
 fn coordinate_with_the_name_of_a_parameter() {
-    let text = mutate(r#"coordinates = ["q1", "q2", "b"]"#, r#"coordinates = ["q1", "q2", "a"]"#);
-    refused(&text, r#"["q1", "q2", "a"]"#, r#""a""#, "coordinate `a` has the name of a parameter");
+    let text = mutate(
+        r#"coordinates = ["q1", "q2", "b"]"#,
+        r#"coordinates = ["q1", "q2", "a"]"#,
+    );
+    refused(
+        &text,
+        r#"["q1", "q2", "a"]"#,
+        r#""a""#,
+        "coordinate `a` has the name of a parameter",
+    );
 }
 
 #[test]
@@ -484,9 +750,18 @@ fn model_file_name_that_is_not_an_identifier() {
         assert_eq!(d.file, path);
         assert_eq!((d.line, d.column), (1, 1), "{d}");
         let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
-        assert!(d.message.contains(&format!("`{stem}` must be a plain identifier")), "{d}");
+        assert!(
+            d.message
+                .contains(&format!("`{stem}` must be a plain identifier")),
+            "{d}"
+        );
     }
-    assert_nothing_generated("file-name", "bad-name.toml", BIPED, "must be a plain identifier");
+    assert_nothing_generated(
+        "file-name",
+        "bad-name.toml",
+        BIPED,
+        "must be a plain identifier",
+    );
 }
 
 // ---------------------------------------------------------------- display
@@ -497,13 +772,26 @@ fn display_shows_the_location_and_a_caret_under_the_fragment() {
     let offset = offset_of(&text, r#"mass = "m_x""#, "m_x");
     let (line, column) = line_col(&text, offset);
     let shown = refuse(PATH, &text).to_string();
-    assert!(shown.starts_with("error: unknown symbol `m_x`\n"), "{shown}");
-    assert!(shown.contains(&format!("--> {PATH}:{line}:{column}\n")), "{shown}");
+    assert!(
+        shown.starts_with("error: unknown symbol `m_x`\n"),
+        "{shown}"
+    );
+    assert!(
+        shown.contains(&format!("--> {PATH}:{line}:{column}\n")),
+        "{shown}"
+    );
     let lines: Vec<&str> = shown.lines().collect();
     let source_line = format!("{line} | mass = \"m_x\"");
-    let i = lines.iter().position(|l| *l == source_line).unwrap_or_else(|| panic!("no line {source_line:?} in:\n{shown}"));
+    let i = lines
+        .iter()
+        .position(|l| *l == source_line)
+        .unwrap_or_else(|| panic!("no line {source_line:?} in:\n{shown}"));
     let pad = " ".repeat(line.to_string().len());
     let caret = format!("{pad} | {}^^^", " ".repeat(column - 1));
-    assert_eq!(lines.get(i + 1).copied(), Some(caret.as_str()), "caret line in:\n{shown}");
+    assert_eq!(
+        lines.get(i + 1).copied(),
+        Some(caret.as_str()),
+        "caret line in:\n{shown}"
+    );
     assert!(shown.contains("= help: did you mean `m_h`?"), "{shown}");
 }
