@@ -669,11 +669,8 @@ pub fn tune(
     use rayon::prelude::*;
     let t0 = std::time::Instant::now();
     let plant = setup.plant();
-    let x0 = deviated_starts(&setup.gait.x, deviation, &Direction::Scale).remove(0);
-    let x0 = match setup.direction {
-        Direction::Scale => x0,
-        _ => deviated_starts(&setup.gait.x, deviation, &setup.direction).remove(0),
-    };
+    // the first start of the direction (for `random`, its first sample)
+    let x0 = deviated_starts(&setup.gait.x, deviation, &setup.direction).remove(0);
     let paper = [190.0, 150.0, 90.0, 40.0, 150.0, 210.0];
     let eval_all = |gs: &[[f64; 6]]| -> Vec<f64> {
         gs.par_iter()

@@ -142,10 +142,10 @@ struct LqrArgs {
 impl LqrArgs {
     fn setup(&self) -> Result<(stride::lqr::LqrSetup, stride::simulate::Direction), String> {
         let p = biped_params(&self.params)?;
-        let mut settings = stride::lqr::LqrSettings::with_intervals(5, self.intervals.max(1));
         if self.intervals == 0 {
             return Err("--intervals must be at least 1".into());
         }
+        let mut settings = stride::lqr::LqrSettings::with_intervals(5, self.intervals);
         if !self.q.is_empty() {
             settings.q = self.q.clone();
         }
