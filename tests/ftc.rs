@@ -194,6 +194,11 @@ fn the_controller_keeps_a_gait_the_passive_robot_loses() {
         "ten controlled steps without a step-size collapse"
     );
     assert!(run.steps.last().unwrap().touchdown_error_norm < 1e-6);
+    assert!(
+        run.steps[0].converged,
+        "the 1 % case is on the reference by T_cs"
+    );
+    assert!(run.steps[0].position_error_at_t_cs < 1e-6);
 }
 
 #[test]
@@ -298,4 +303,76 @@ fn the_gain_search_is_no_worse_than_the_papers_gains_on_its_own_grid() {
         "under model error the objective depends on the gains"
     );
     assert_eq!(r.curves.len(), 18);
+}
+
+#[test]
+fn pushes_and_kicks_disturb_the_robot_and_the_gains_then_matter() {
+    // a 40 N forward push on the hip for 50 ms in the first stance, from the gait itself
+    let pushed = FtcOptions {
+        deviation: 0.0,
+        push: vec![40.0, 0.05, 0.05, 1.0],
+        steps: 3,
+        ..options()
+    };
+    let s1 = Setup::from_options(&pushed).unwrap();
+    let s2 = Setup::from_options(&FtcOptions {
+        gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
+        ..pushed.clone()
+    })
+    .unwrap();
+    let robot = s1.plant();
+    let (a, b) = (s1.run(&robot, &s1.gait.x, 3), s2.run(&robot, &s1.gait.x, 3));
+    assert!(
+        a.failure.is_none() && b.failure.is_none(),
+        "{:?} {:?}",
+        a.failure,
+        b.failure
+    );
+    let (ea, eb) = (
+        a.steps[0].position_error_at_takeoff,
+        b.steps[0].position_error_at_takeoff,
+    );
+    assert!(
+        ea > 1e-8 && eb > 1e-8,
+        "the push leaves a tracking error: {ea}, {eb}"
+    );
+    assert!(
+        (ea - eb).abs() > 0.1 * ea.min(eb),
+        "the gains decide how much: {ea} vs {eb}"
+    );
+    assert!(
+        a.steps[0].max_abs_tau1 > 1e-2,
+        "the controller answers the push"
+    );
+    // a kick of the hip's forward velocity at the second touchdown
+    let kicked = FtcOptions {
+        deviation: 0.0,
+        kick: vec![0.1, 2.0],
+        steps: 3,
+        ..options()
+    };
+    let s3 = Setup::from_options(&kicked).unwrap();
+    let c = s3.run(&robot, &s3.gait.x, 3);
+    assert!(c.failure.is_none(), "{:?}", c.failure);
+    assert!(
+        c.steps[0].max_abs_tau1 < 1e-3,
+        "nothing happens before the kick"
+    );
+    assert!(
+        c.steps[1].max_abs_tau1 > 1e-2,
+        "the kicked stance needs the ankle: {}",
+        c.steps[1].max_abs_tau1
+    );
+    assert!(c.steps[1].converged, "and converges by T_cs");
+    // refused disturbance options
+    assert!(Setup::from_options(&FtcOptions {
+        push: vec![40.0, 0.05],
+        ..options()
+    })
+    .is_err());
+    assert!(Setup::from_options(&FtcOptions {
+        push: vec![40.0, -0.1, 0.05],
+        ..options()
+    })
+    .is_err());
 }
