@@ -5,7 +5,7 @@
 //! point kinematics, LaTeX) and one per event (guard and map), and a
 //! registry entry for the runtime's by-name lookup.
 
-use crate::emit::{f64_tokens, ident, Emitter, Hoist, OpCount};
+use crate::emit::{ident, Emitter, Hoist, OpCount};
 use crate::expr::{Arena, ExprId};
 use crate::latex;
 use crate::lower::{Direction, Model};
@@ -580,7 +580,6 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
     let idx: Vec<usize> = (0..np).collect();
     let model_name = &model.name;
     let file = &model.file;
-    let _ = f64_tokens;
 
     let tokens = quote! {
         use nalgebra::{SMatrix, SVector, Vector2};

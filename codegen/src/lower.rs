@@ -657,7 +657,6 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     // phases
     let mut phases = Vec::new();
     let phase_count = file.phases.len();
-    let mut coord_names: HashSet<String> = HashSet::new();
     for (pi, (pname, phase)) in file.phases.iter().enumerate() {
         lw.declare(pname, "phase")?;
         let ph = phase.get_ref();
@@ -698,7 +697,6 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             coords.push(c.get_ref().clone());
             coord_syms.push(sym);
             vel_syms.push(vel);
-            coord_names.insert(c.get_ref().clone());
         }
         if coords.is_empty() {
             return Err(source.error(
@@ -928,7 +926,6 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             span: ename.span(),
         });
     }
-    let _ = coord_names;
 
     Ok(Model {
         name: name.to_string(),
