@@ -52,7 +52,9 @@ pub struct FtcOptions {
     pub zmp_samples: Option<usize>,
 }
 
-fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, String> {
+/// The biped's parameters with `name=value` overrides applied. The model file's rule holds:
+/// masses (kg) and lengths (m) must be positive, and every value finite.
+pub fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, String> {
     let mut p = base.clone();
     for (n, v) in overrides {
         if !p.set(n, *v) {
@@ -60,6 +62,13 @@ fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, Str
                 "unknown parameter `{n}` (the model has: {})",
                 Params::NAMES.join(", ")
             ));
+        }
+        let unit = Params::NAMES
+            .iter()
+            .position(|x| x == n)
+            .map_or("", |i| Params::UNITS[i]);
+        if !v.is_finite() || ((unit == "kg" || unit == "m") && *v <= 0.0) {
+            return Err(format!("parameter `{n}` = {v} is not allowed: a value in {unit} must be positive and finite"));
         }
     }
     Ok(p)

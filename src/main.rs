@@ -132,10 +132,10 @@ struct LqrArgs {
     #[arg(long, default_value_t = 1)]
     intervals: usize,
     /// Largest |hip torque|, N m.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     max_hip_torque: Option<f64>,
     /// Largest |leg force|, N.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     max_leg_force: Option<f64>,
 }
 
@@ -588,16 +588,7 @@ fn models(as_json: bool) {
 fn biped_params(
     overrides: &[(String, f64)],
 ) -> Result<stride::models::telescopic_biped::Params, String> {
-    let mut p = stride::models::telescopic_biped::Params::default();
-    for (n, v) in overrides {
-        if !p.set(n, *v) {
-            return Err(format!(
-                "unknown parameter `{n}` (the model has: {})",
-                stride::models::telescopic_biped::Params::NAMES.join(", ")
-            ));
-        }
-    }
-    Ok(p)
+    stride::experiments::params_with(&Default::default(), overrides)
 }
 
 /// A simulator for gait searches: the contact check is off (gaits report their smallest
@@ -842,6 +833,9 @@ fn simulate_cmd(
     csv: Option<&std::path::Path>,
     as_json: bool,
 ) -> Result<(), String> {
+    if steps == 0 {
+        return Err("--steps must be at least 1".into());
+    }
     let p = biped_params(params)?;
     let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
     let search = search_robot(&p);

@@ -52,6 +52,14 @@ impl ModelEntry {
                     name: name.clone(),
                     known: self.param_names.join(", "),
                 })?;
+            let unit = self.param_units[i];
+            if !value.is_finite() || ((unit == "kg" || unit == "m") && *value <= 0.0) {
+                return Err(EvalError::InvalidParameter {
+                    name: name.clone(),
+                    value: *value,
+                    unit: unit.to_string(),
+                });
+            }
             v[i] = *value;
         }
         Ok(v)
@@ -141,6 +149,15 @@ pub enum EvalError {
         /// The model's parameters.
         known: String,
     },
+    /// A parameter value the model file's rules forbid (masses and lengths are positive).
+    InvalidParameter {
+        /// The name given.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Its unit.
+        unit: String,
+    },
     /// The impact equations were singular.
     SingularImpact(String),
 }
@@ -155,6 +172,9 @@ impl fmt::Display for EvalError {
             } => write!(f, "{what} needs {expected} values, got {found}"),
             EvalError::UnknownParameter { name, known } => {
                 write!(f, "unknown parameter `{name}` (the model has: {known})")
+            }
+            EvalError::InvalidParameter { name, value, unit } => {
+                write!(f, "parameter `{name}` = {value} is not allowed: a value in {unit} must be positive and finite")
             }
             EvalError::SingularImpact(s) => write!(f, "{s}"),
         }
