@@ -255,13 +255,18 @@ fn lqr_commands_report_their_interface_fields() {
 #[test]
 fn non_physical_parameter_overrides_are_refused() {
     for args in [
-        &["dynamics", "--param", "m=0", "--q", "1,1,1", "--qd", "0,0,0"][..],
+        &[
+            "dynamics", "--param", "m=0", "--q", "1,1,1", "--qd", "0,0,0",
+        ][..],
         &["gait", "--param", "a=-0.5"][..],
         &["ftc", "--plant-param", "m_h=0"][..],
         &["simulate", "--steps", "0"][..],
     ] {
         let (code, _, err) = stride(args);
         assert_eq!(code, 2, "{args:?}: {err}");
-        assert!(err.contains("not allowed") || err.contains("at least 1"), "{args:?}: {err}");
+        assert!(
+            err.contains("not allowed") || err.contains("at least 1"),
+            "{args:?}: {err}"
+        );
     }
 }
