@@ -166,6 +166,32 @@ impl<'a> Emitter<'a> {
     }
 
     fn sin_cos(&mut self, u: ExprId, want_sin: bool) -> Operand {
+        // sin/cos of a sum a + b whose parts' sines and cosines are computed anyway:
+        // the angle-addition formulas cost 2 multiplications and 1 addition, not a call
+        if let Node::Add { constant, terms } = self.arena.node(u).clone() {
+            if constant.is_zero()
+                && terms.len() == 2
+                && terms
+                    .iter()
+                    .all(|(t, k)| k.is_one() && self.both.contains(t))
+            {
+                let (a, b) = (terms[0].0, terms[1].0);
+                let (sa, ca, sb, cb) = (
+                    self.arena.sin(a),
+                    self.arena.cos(a),
+                    self.arena.sin(b),
+                    self.arena.cos(b),
+                );
+                let (sa, ca, sb, cb) = (self.expr(sa), self.expr(ca), self.expr(sb), self.expr(cb));
+                self.ops.mul += 2;
+                self.ops.add += 1;
+                return if want_sin {
+                    self.fresh(quote!(#sa * #cb + #ca * #sb))
+                } else {
+                    self.fresh(quote!(#ca * #cb - #sa * #sb))
+                };
+            }
+        }
         let a = self.operand(u).receiver();
         self.ops.call += 1;
         if self.both.contains(&u) {
