@@ -285,6 +285,27 @@ fn to_vec<const D: usize>(y: &SVector<f64, D>) -> Vec<f64> {
     y.iter().copied().collect()
 }
 
+/// The typed failure of an integration that could not go on, at run time `t0 + t`.
+fn integration_failure<const D: usize>(
+    e: IntegrationError<D>,
+    t0: f64,
+    phase: PhaseKind,
+) -> Failure {
+    match e {
+        IntegrationError::StepSizeCollapse { t, h, state } => Failure::StepSizeCollapse {
+            t: t0 + t,
+            h,
+            phase,
+            state: to_vec(&state),
+        },
+        IntegrationError::NonFinite { t, state } => Failure::NonFinite {
+            t: t0 + t,
+            phase,
+            state: to_vec(&state),
+        },
+    }
+}
+
 impl<
         M,
         S,
@@ -556,21 +577,7 @@ where
                     state: to_vec(&state),
                 })
             }
-            Err(IntegrationError::StepSizeCollapse { t, h, state }) => {
-                return Err(Failure::StepSizeCollapse {
-                    t: t_start + t,
-                    h,
-                    phase: PhaseKind::Stance,
-                    state: to_vec(&state),
-                })
-            }
-            Err(IntegrationError::NonFinite { t, state }) => {
-                return Err(Failure::NonFinite {
-                    t: t_start + t,
-                    phase: PhaseKind::Stance,
-                    state: to_vec(&state),
-                })
-            }
+            Err(e) => return Err(integration_failure(e, t_start, PhaseKind::Stance)),
         };
         let (qs, qds) = split::<NS, DS>(&y_to);
         stance_min = stance_min.inf(&qs);
@@ -645,21 +652,7 @@ where
                     state: to_vec(&state),
                 })
             }
-            Err(IntegrationError::StepSizeCollapse { t, h, state }) => {
-                return Err(Failure::StepSizeCollapse {
-                    t: t_fl0 + t,
-                    h,
-                    phase: PhaseKind::Flight,
-                    state: to_vec(&state),
-                })
-            }
-            Err(IntegrationError::NonFinite { t, state }) => {
-                return Err(Failure::NonFinite {
-                    t: t_fl0 + t,
-                    phase: PhaseKind::Flight,
-                    state: to_vec(&state),
-                })
-            }
+            Err(e) => return Err(integration_failure(e, t_fl0, PhaseKind::Flight)),
         };
         let (qf, qdf) = split::<NF, DF>(&y_td);
         let land = TD::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact {
