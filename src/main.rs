@@ -17,6 +17,7 @@ macro_rules! out {
 use serde_json::json;
 use std::process::ExitCode;
 use stride::registry::{find_model, ModelEntry};
+use stride::reproduce::gait_json;
 
 #[derive(Parser)]
 #[command(
@@ -597,24 +598,6 @@ fn search_robot(p: &stride::models::telescopic_biped::Params) -> stride::hybrid:
     let mut b = stride::hybrid::Biped::with_params(p.clone());
     b.limits.min_normal_fraction = f64::NEG_INFINITY;
     b
-}
-
-fn gait_json(g: &stride::gait::Gait, weight: f64) -> serde_json::Value {
-    json!({
-        "speed": g.step.speed,
-        "fixed_point": {"q1": g.x[0], "q2": g.x[1], "q1_dot": g.x[2], "q2_dot": g.x[3], "b_dot": g.x[4]},
-        "residual": g.residual,
-        "stance_duration": g.step.stance_duration,
-        "flight_duration": g.step.flight_duration,
-        "step_length": g.step.step_length,
-        "energy": g.step.energy_start,
-        "min_leg_length": g.step.min_leg_length,
-        "min_normal_force": g.step.min_normal_force,
-        "contact_feasible": g.step.min_normal_force >= -0.01 * weight,
-        "multipliers": g.multipliers.iter().map(|(re, im)| json!({"re": re, "im": im})).collect::<Vec<_>>(),
-        "max_abs_multiplier": g.max_abs_multiplier,
-        "iterations": g.iterations,
-    })
 }
 
 fn print_gait(g: &stride::gait::Gait) {
