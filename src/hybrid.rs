@@ -467,19 +467,22 @@ where
         };
         let min_n = self.limits.min_normal_fraction * self.total_mass * self.gravity;
         let check_contact = min_n.is_finite();
-        let normal = |t: f64, y: &SVector<f64, DS>| {
-            if !check_contact {
-                return 1.0;
-            }
+        // the ground's normal force under the actual input and any push
+        let ground = |t: f64, y: &SVector<f64, DS>| {
             let (q, qd) = split::<NS, DS>(y);
             let (u, ext) = {
                 let mut c = control.borrow_mut();
                 (c.input(t, &q, &qd), c.external(t, &q, &qd))
             };
             self.stance_acceleration_with(&q, &qd, &u, &ext)
-                .map_or(f64::NAN, |qdd| {
-                    self.normal_force_with(&q, &qd, &qdd) - min_n
-                })
+                .map_or(f64::NAN, |qdd| self.normal_force_with(&q, &qd, &qdd))
+        };
+        let normal = |t: f64, y: &SVector<f64, DS>| {
+            if check_contact {
+                ground(t, y) - min_n
+            } else {
+                1.0
+            }
         };
         let spring = self.spring_coordinate;
         let shank = |_t: f64, y: &SVector<f64, DS>| spring.map_or(1.0, |i| y[i]);
@@ -504,19 +507,16 @@ where
         let y0 = join::<NS, DS>(&q0, &qd0);
         // the contact must be feasible from the first instant (a guard that starts
         // below zero would never cross)
-        let n0 = normal(0.0, &y0);
-        if check_contact && n0 < 0.0 {
+        let n0 = ground(0.0, &y0);
+        if check_contact && n0 < min_n {
             return Err(Failure::NegativeNormalForce {
                 t: t_start,
-                normal_force: n0 + min_n,
+                normal_force: n0,
                 state: to_vec(&y0),
             });
         }
         let mut stance_min = q0;
-        let mut min_normal = {
-            let u = control.borrow_mut().input(0.0, &q0, &qd0);
-            self.normal_force(&q0, &qd0, &u).unwrap_or(f64::NAN)
-        };
+        let mut min_normal = n0;
         let e0 = self.stance_energy(&q0, &qd0);
         let stop = integrate(
             rhs,
@@ -526,16 +526,11 @@ where
             &guards,
             &self.tol,
             |d| {
-                let (q, _) = split::<NS, DS>(&d.at(d.t1()));
-                stance_min = stance_min.inf(&q);
-                // only states still in stance (the step may end past the takeoff)
                 let y1 = d.at(d.t1());
+                stance_min = stance_min.inf(&split::<NS, DS>(&y1).0);
+                // only states still in stance (the step may end past the takeoff)
                 if takeoff(d.t1(), &y1) < 0.0 {
-                    let (q, qd) = split::<NS, DS>(&y1);
-                    let u = control.borrow_mut().input(d.t1(), &q, &qd);
-                    if let Some(n) = self.normal_force(&q, &qd, &u) {
-                        min_normal = min_normal.min(n);
-                    }
+                    min_normal = min_normal.min(ground(d.t1(), &y1));
                 }
                 rec.stance(&Sample {
                     phase: PhaseKind::Stance,
@@ -562,12 +557,9 @@ where
                 })
             }
             Ok(Stop::Event { t, state, .. }) => {
-                let (q, qd) = split::<NS, DS>(&state);
-                let u = control.borrow_mut().input(t, &q, &qd);
-                let n = self.normal_force(&q, &qd, &u).unwrap_or(f64::NAN);
                 return Err(Failure::NegativeNormalForce {
                     t: t_start + t,
-                    normal_force: n,
+                    normal_force: ground(t, &state),
                     state: to_vec(&state),
                 });
             }
@@ -581,12 +573,7 @@ where
         };
         let (qs, qds) = split::<NS, DS>(&y_to);
         stance_min = stance_min.inf(&qs);
-        {
-            let u = control.borrow_mut().input(t_to, &qs, &qds);
-            if let Some(n) = self.normal_force(&qs, &qds, &u) {
-                min_normal = min_normal.min(n);
-            }
-        }
+        min_normal = min_normal.min(ground(t_to, &y_to));
         let lift = TO::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact {
             t: t_start + t_to,
             state: to_vec(&y_to),
