@@ -360,29 +360,7 @@ where
             iterations,
         })
     }
-}
 
-impl<
-        'a,
-        M,
-        S,
-        F,
-        TO,
-        TD,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-        const DS: usize,
-        const DF: usize,
-    > PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
-where
-    M: ModelParams,
-    S: Phase<NS, US, Model = M>,
-    F: Phase<NF, UF, Model = M>,
-    TO: Event<NS, NF, Model = M>,
-    TD: Event<NF, NS, Model = M>,
-{
     /// Continues the gait family from `start` towards speed `to`, in steps of at most `dv`
     /// (halved on failure, down to `dv / 64`), extrapolating each guess linearly from the
     /// last two gaits. Returns the gaits found, in order; the last one is as far as the
