@@ -173,8 +173,7 @@ impl Setup {
         if !(foot > 0.0) {
             return Err(format!("--foot must be positive, got {foot}"));
         }
-        let mut search = Biped::with_params(controller_params.clone());
-        search.limits.min_normal_fraction = f64::NEG_INFINITY;
+        let search = Biped::without_contact_check(controller_params.clone());
         let map = BipedMap::new(&search);
         let gait = find_biped_gait(
             &map,
@@ -214,9 +213,7 @@ impl Setup {
 
     /// The simulated robot (contact feasibility is reported, not enforced).
     pub fn plant(&self) -> Biped {
-        let mut b = Biped::with_params(self.plant_params.clone());
-        b.limits.min_normal_fraction = f64::NEG_INFINITY;
-        b
+        Biped::without_contact_check(self.plant_params.clone())
     }
 
     /// Runs from one start.

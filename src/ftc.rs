@@ -498,13 +498,7 @@ pub fn run_controlled(
 ) -> ControlledRun {
     let plant = map.robot;
     let weight = plant.total_mass() * plant.gravity();
-    let dist = |a: &[f64], b: &[f64]| {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    };
+    let dist = crate::simulate::dist;
     let (mut q, mut qd) = map.state(x0);
     let mut out = ControlledRun {
         steps: Vec::new(),

@@ -260,6 +260,14 @@ impl Biped {
         let g = p.g;
         Biped::new(crate::models::telescopic_biped::Model::new(p), g)
     }
+
+    /// The paper's biped with the contact check off: gait searches and controller experiments
+    /// report the smallest normal force instead of failing on it.
+    pub fn without_contact_check(p: crate::models::telescopic_biped::Params) -> Biped {
+        let mut b = Biped::with_params(p);
+        b.limits.min_normal_fraction = f64::NEG_INFINITY;
+        b
+    }
 }
 
 fn split<const N: usize, const D: usize>(

@@ -42,7 +42,7 @@ use crate::ftc::{run_controlled, Disturbance, Gains, Reference, ZmpSettings};
 use crate::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, StepSummary, DEFAULT_SPEED};
 use crate::hybrid::{Biped, Failure, NoRecord, StanceControl};
 use crate::models::telescopic_biped::{Model, Params};
-use crate::simulate::{deviated_starts, Direction};
+use crate::simulate::{deviated_starts, dist, Direction};
 use crate::trajectory::BipedTrajectory;
 use nalgebra::{DMatrix, DVector, SVector, Vector3};
 use serde_json::json;
@@ -429,14 +429,6 @@ pub struct Lqr {
     pub unit: UnitMultiplier,
     /// The settings used.
     pub settings: LqrSettings,
-}
-
-fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt()
 }
 
 /// Right and left real eigenvectors of the eigenvalue of `a` nearest 1 (null vectors of
@@ -903,9 +895,7 @@ pub struct LqrSetup {
 }
 
 fn search_robot(p: &Params) -> Biped {
-    let mut b = Biped::with_params(p.clone());
-    b.limits.min_normal_fraction = f64::NEG_INFINITY;
-    b
+    Biped::without_contact_check(p.clone())
 }
 
 impl LqrSetup {

@@ -592,14 +592,6 @@ fn biped_params(
     stride::experiments::params_with(&Default::default(), overrides)
 }
 
-/// A simulator for gait searches: the contact check is off (gaits report their smallest
-/// normal force instead), everything else at its defaults.
-fn search_robot(p: &stride::models::telescopic_biped::Params) -> stride::hybrid::Biped {
-    let mut b = stride::hybrid::Biped::with_params(p.clone());
-    b.limits.min_normal_fraction = f64::NEG_INFINITY;
-    b
-}
-
 fn print_gait(g: &stride::gait::Gait) {
     out!("speed              {:.6} m/s", g.step.speed);
     out!(
@@ -664,7 +656,7 @@ fn gait_cmd(speed: Option<f64>, params: &[(String, f64)], as_json: bool) -> Resu
             "--speed must be a positive number of m/s, got {speed}"
         ));
     }
-    let robot = search_robot(&p);
+    let robot = stride::hybrid::Biped::without_contact_check(p.clone());
     let map = stride::gait::BipedMap::new(&robot);
     let opts = stride::gait::SearchOptions::default();
     let weight = robot.total_mass() * robot.gravity();
@@ -709,7 +701,7 @@ fn gaits_cmd(
         return Err("need 0 < --from < --to and --step > 0".into());
     }
     let p = biped_params(params)?;
-    let robot = search_robot(&p);
+    let robot = stride::hybrid::Biped::without_contact_check(p.clone());
     let map = stride::gait::BipedMap::new(&robot);
     let opts = stride::gait::SearchOptions::default();
     let weight = robot.total_mass() * robot.gravity();
@@ -821,7 +813,7 @@ fn simulate_cmd(
     }
     let p = biped_params(params)?;
     let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
-    let search = search_robot(&p);
+    let search = stride::hybrid::Biped::without_contact_check(p.clone());
     let smap = stride::gait::BipedMap::new(&search);
     let opts = stride::gait::SearchOptions::default();
     let gait = stride::gait::find_biped_gait(&smap, speed, p.a + p.b0, &opts)

@@ -432,11 +432,7 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     }
     // the same runs with the contact not enforced (the ground may pull), as the paper's Fig. 15
     // shows them diverging: with the contact enforced they all fail at once (see the report)
-    let free_robot = {
-        let mut b = Biped::with_params(params.clone());
-        b.limits.min_normal_fraction = f64::NEG_INFINITY;
-        b
-    };
+    let free_robot = Biped::without_contact_check(params.clone());
     let free_map = BipedMap::new(&free_robot);
     let mut lqr_free = Vec::new();
     let mut lqr_trajs = Vec::new();

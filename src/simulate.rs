@@ -140,7 +140,8 @@ pub fn deviate_along(x_star: &[f64], p: f64) -> Vec<f64> {
     x_star.iter().map(|v| v * (1.0 + p)).collect()
 }
 
-fn dist(a: &[f64], b: &[f64]) -> f64 {
+/// Euclidean distance between two section states.
+pub fn dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
         .map(|(x, y)| (x - y).powi(2))
