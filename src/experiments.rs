@@ -173,7 +173,7 @@ impl Setup {
         if !(foot > 0.0) {
             return Err(format!("--foot must be positive, got {foot}"));
         }
-        let search = Biped::without_contact_check(controller_params.clone());
+        let search = Biped::with_params(controller_params.clone()).without_contact_check();
         let map = BipedMap::new(&search);
         let gait = find_biped_gait(
             &map,
@@ -213,7 +213,7 @@ impl Setup {
 
     /// The simulated robot (contact feasibility is reported, not enforced).
     pub fn plant(&self) -> Biped {
-        Biped::without_contact_check(self.plant_params.clone())
+        Biped::with_params(self.plant_params.clone()).without_contact_check()
     }
 
     /// Runs from one start.

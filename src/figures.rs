@@ -882,7 +882,13 @@ pub fn animation_html(
             0.0
         };
         let lerp = |k: usize| a.points[k] * (1.0 - w) + b.points[k] * w;
-        let (hip, f1, f2, com) = (lerp(0), lerp(1), lerp(2), lerp(3));
+        use crate::models::telescopic_biped::stance::point;
+        let (hip, f1, f2, com) = (
+            lerp(point::hip),
+            lerp(point::ankle1),
+            lerp(point::ankle2),
+            lerp(point::com),
+        );
         let near = if w < 0.5 { i } else { j };
         let z = zmp_world_x.get(near).copied().unwrap_or(f64::NAN);
         let stance = if rows[near].phase == crate::hybrid::PhaseKind::Stance {

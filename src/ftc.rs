@@ -376,11 +376,11 @@ impl Default for ZmpSettings {
 }
 
 struct StanceSteps {
-    steps: Vec<DenseStep<6>>,
+    steps: Vec<DenseStep<3, 2>>,
 }
 
-impl crate::hybrid::Recorder<6, 8> for StanceSteps {
-    fn stance(&mut self, s: &crate::hybrid::Sample<'_, 6>) {
+impl crate::hybrid::Recorder<3, 4> for StanceSteps {
+    fn stance(&mut self, s: &crate::hybrid::Sample<'_, 3>) {
         self.steps.push(s.dense.clone());
     }
 }
@@ -425,10 +425,9 @@ struct Pushed<'a, 'r> {
 fn hip_force(plant: &Model, push: &Option<Push>, t: f64, q: &Vector3<f64>) -> Vector3<f64> {
     match push {
         Some(p) if t >= p.start && t < p.start + p.duration => {
-            let hip = stance::POINTS
-                .iter()
-                .position(|n| *n == "hip")
-                .expect("hip");
+            let hip =
+                <crate::models::telescopic_biped::Robot as crate::robot::Robot<3, 3, 4, 1>>::ROLES
+                    .fall_point;
             let k = stance::point(plant, q, &Vector3::zeros(), hip).expect("hip kinematics");
             k.jacobian.transpose() * nalgebra::Vector2::new(p.force, 0.0)
         }
@@ -453,10 +452,8 @@ fn ext_force(push: &Option<Push>, t: f64) -> f64 {
 }
 
 fn kick(plant: &Model, q: &Vector3<f64>, qd: &Vector3<f64>, dv: f64) -> Vector3<f64> {
-    let hip = stance::POINTS
-        .iter()
-        .position(|n| *n == "hip")
-        .expect("hip");
+    let hip = <crate::models::telescopic_biped::Robot as crate::robot::Robot<3, 3, 4, 1>>::ROLES
+        .fall_point;
     let k = stance::point(plant, q, qd, hip).expect("hip kinematics");
     let j = k.jacobian;
     // minimum-norm Δq̇ with J Δq̇ = (dv, 0)
@@ -534,7 +531,7 @@ pub fn run_controlled(
             .collect();
         times.extend(rec.steps.iter().map(|d| d.t1()).filter(|t| *t < t_end));
         times.sort_by(f64::total_cmp);
-        let state_at = |t: f64| -> SVector<f64, 6> {
+        let state_at = |t: f64| -> crate::integrate::State<3, 2> {
             let i = rec
                 .steps
                 .partition_point(|d| d.t1() < t)
@@ -563,12 +560,11 @@ pub fn run_controlled(
         let mut excluded = 0usize;
         for &t in &times {
             let y = if t >= t_end {
-                join6(&s.takeoff_stance.0, &s.takeoff_stance.1)
+                crate::hybrid::join(&s.takeoff_stance.0, &s.takeoff_stance.1)
             } else {
                 state_at(t)
             };
-            let qs = y.fixed_rows::<3>(0).into_owned();
-            let qds = y.fixed_rows::<3>(3).into_owned();
+            let (qs, qds) = crate::hybrid::split(&y);
             let sig = ctrl.signals(t, &qs, &qds);
             let ext = hip_force(&plant.model, &push, t, &qs);
             let qdd = plant
@@ -613,11 +609,8 @@ pub fn run_controlled(
         };
         let t_cs = ctrl.t_cs().min(t_end);
         let y_cs = state_at(t_cs);
-        let sig_cs = ctrl.signals(
-            t_cs,
-            &y_cs.fixed_rows::<3>(0).into_owned(),
-            &y_cs.fixed_rows::<3>(3).into_owned(),
-        );
+        let (q_cs, qd_cs) = crate::hybrid::split(&y_cs);
+        let sig_cs = ctrl.signals(t_cs, &q_cs, &qd_cs);
         rep.position_error_at_t_cs = sig_cs.q_err.norm();
         rep.converged = sig_cs.q_err.norm() <= 1e-6 && sig_cs.qd_err.norm() <= 1e-4;
         let sig_to = ctrl.signals(t_end, &s.takeoff_stance.0, &s.takeoff_stance.1);
@@ -633,13 +626,6 @@ pub fn run_controlled(
     out
 }
 
-fn join6(q: &Vector3<f64>, qd: &Vector3<f64>) -> SVector<f64, 6> {
-    let mut y = SVector::<f64, 6>::zeros();
-    y.fixed_rows_mut::<3>(0).copy_from(q);
-    y.fixed_rows_mut::<3>(3).copy_from(qd);
-    y
-}
-
 /// Ground reaction (normal, tangential) from the CoM acceleration: `m (ÿ_cm + g)`, `m ẍ_cm`.
 pub fn ground_reaction(
     plant: &crate::hybrid::Biped,
@@ -647,10 +633,8 @@ pub fn ground_reaction(
     qd: &Vector3<f64>,
     qdd: &Vector3<f64>,
 ) -> (f64, f64) {
-    let com = stance::POINTS
-        .iter()
-        .position(|p| *p == "com")
-        .expect("com");
+    let com =
+        <crate::models::telescopic_biped::Robot as crate::robot::Robot<3, 3, 4, 1>>::ROLES.com;
     let k = stance::point(&plant.model, q, qd, com).expect("com kinematics");
     let acc = k.jacobian * qdd + k.jdot_qd;
     (

@@ -11,7 +11,8 @@
 //! Levenberg–Marquardt with a central-difference Jacobian.
 
 use crate::hybrid::{Failure, Hybrid, NoRecord, Passive};
-use crate::phase::{Event, ModelParams, Phase};
+use crate::phase::Phase;
+use crate::robot::Robot;
 use nalgebra::{DMatrix, DVector, SVector};
 
 /// One passive step seen from the section.
@@ -96,6 +97,11 @@ pub struct Gait {
     pub iterations: usize,
 }
 
+/// A search that stalls (no Levenberg–Marquardt step improves) within this factor of
+/// [`SearchOptions::residual_tol`], or within 100 rtol (1 + |x|) of the integration's
+/// accuracy, has converged as far as the integration allows.
+pub const STALL_FACTOR: f64 = 10.0;
+
 /// Search settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchOptions {
@@ -122,59 +128,31 @@ impl Default for SearchOptions {
 }
 
 /// The Poincaré map of a running robot.
-pub struct PoincareMap<
-    'a,
-    M,
-    S,
-    F,
-    TO,
-    TD,
-    const NS: usize,
-    const US: usize,
-    const NF: usize,
-    const UF: usize,
-    const DS: usize,
-    const DF: usize,
-> {
+pub struct PoincareMap<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     /// The simulator.
-    pub robot: &'a Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>,
+    pub robot: &'a Hybrid<R, NS, US, NF, UF>,
     free: Vec<usize>,
     fixed: [f64; NS],
-    spring: Option<usize>,
 }
 
-impl<
-        'a,
-        M,
-        S,
-        F,
-        TO,
-        TD,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-        const DS: usize,
-        const DF: usize,
-    > PoincareMap<'a, M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
+impl<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    PoincareMap<'a, R, NS, US, NF, UF>
 where
-    M: ModelParams,
-    S: Phase<NS, US, Model = M>,
-    F: Phase<NF, UF, Model = M>,
-    TO: Event<NS, NF, Model = M>,
-    TD: Event<NF, NS, Model = M>,
+    R: Robot<NS, US, NF, UF>,
 {
     /// The map of `robot`, with the section fixed by its touchdown event.
-    pub fn new(robot: &'a Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>) -> Self {
+    pub fn new(robot: &'a Hybrid<R, NS, US, NF, UF>) -> Self {
         let (is_fixed, fixed) = robot.section_fixed();
         let free = (0..2 * NS).filter(|&i| i >= NS || !is_fixed[i]).collect();
-        let spring = S::COORDINATES.iter().position(|c| *c == "b");
-        PoincareMap {
-            robot,
-            free,
-            fixed,
-            spring,
-        }
+        PoincareMap { robot, free, fixed }
+    }
+
+    /// Whether stance coordinate `i` is fixed on the section (set by the touchdown).
+    pub fn is_fixed(&self, i: usize) -> bool {
+        !self.free.contains(&i)
     }
 
     /// Dimension of the section state.
@@ -188,9 +166,9 @@ where
             .iter()
             .map(|&i| {
                 if i < NS {
-                    S::COORDINATES[i].to_string()
+                    R::Stance::COORDINATES[i].to_string()
                 } else {
-                    format!("{}_dot", S::COORDINATES[i - NS])
+                    format!("{}_dot", R::Stance::COORDINATES[i - NS])
                 }
             })
             .collect()
@@ -233,7 +211,7 @@ where
             speed: s.step_vector.x / duration,
             energy_start: s.energy[0],
             energy_end: s.energy[2],
-            min_leg_length: self.spring.map_or(f64::NAN, |b| s.stance_min[b]),
+            min_leg_length: R::ROLES.spring.map_or(f64::NAN, |b| s.stance_min[b]),
             min_normal_force: s.min_normal_force,
             rhs_evals: s.stats.rhs_evals,
         })
@@ -289,13 +267,18 @@ where
         let mut r = residual_vec(&step, &x);
         let mut lambda = 1e-3;
         let mut iterations = 0;
+        let mut stalled = false;
+        // on a stall, retry with finite-difference steps 10x larger and 10x smaller: the
+        // Jacobian's noise is what usually stops the last digits
+        let mut fd = opts.fd_step;
+        let mut retries = 0;
         while iterations < opts.max_iterations {
             let fixed_res = r.rows(0, n).norm();
             if fixed_res <= opts.residual_tol && r[n].abs() <= opts.residual_tol {
                 break;
             }
             iterations += 1;
-            let (jp, dv, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
+            let (jp, dv, _) = self.jacobian(&x, fd).map_err(|f| fail(&x, f))?;
             let mut jac = DMatrix::zeros(n + 1, n);
             for i in 0..n {
                 for j in 0..n {
@@ -332,11 +315,27 @@ where
                 lambda *= 10.0;
             }
             if !improved {
+                if retries < 2 {
+                    retries += 1;
+                    fd = opts.fd_step * if retries == 1 { 10.0 } else { 0.1 };
+                    lambda = 1e-3;
+                    continue;
+                }
+                stalled = true;
                 break;
             }
         }
         let residual = r.rows(0, n).norm();
-        if !(residual <= opts.residual_tol && r[n].abs() <= opts.residual_tol.max(1e-9)) {
+        // Where no step improves any more, the integrator's own error over a step is what
+        // stops the residual: within STALL_FACTOR of the target, or of the integration's
+        // accuracy (100 rtol (1 + |x|)), counts.
+        let target = if stalled {
+            let xn = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            (STALL_FACTOR * opts.residual_tol).max(100.0 * self.robot.tol.rtol * (1.0 + xn))
+        } else {
+            opts.residual_tol
+        };
+        if !(residual <= target && r[n].abs() <= target.max(1e-9)) {
             return Err(GaitError::NoConvergence {
                 residual: r.norm(),
                 iterations,
@@ -396,6 +395,11 @@ where
             } else {
                 last.x.clone()
             };
+            // a continuation guess is close: if it needs many iterations, a smaller step is better
+            let opts = &SearchOptions {
+                max_iterations: opts.max_iterations.min(20),
+                ..*opts
+            };
             match self
                 .find_gait(target, &guess, opts)
                 .or_else(|_| self.find_gait(target, &last.x, opts))
@@ -418,23 +422,9 @@ where
 }
 
 /// The paper's biped's Poincaré map.
-pub type BipedMap<'a> = PoincareMap<
-    'a,
-    crate::models::telescopic_biped::Model,
-    crate::models::telescopic_biped::stance::Phase,
-    crate::models::telescopic_biped::flight::Phase,
-    crate::models::telescopic_biped::takeoff::Event,
-    crate::models::telescopic_biped::touchdown::Event,
-    3,
-    3,
-    4,
-    1,
-    6,
-    8,
->;
+pub type BipedMap<'a> = PoincareMap<'a, crate::models::telescopic_biped::Robot, 3, 3, 4, 1>;
 
-/// The speed of the default gait, m/s: inside the default robot's passive family
-/// (2.64–4.81 m/s), with a real flight phase and the stance leg well away from collapse.
+/// The speed of the paper's robot's default gait, m/s (its model file's `[robot.gait] speed`).
 pub const DEFAULT_SPEED: f64 = 3.0;
 
 /// Why no gait could be reported at a requested speed.
@@ -446,6 +436,8 @@ pub struct NoGait {
     pub range: Option<(f64, f64)>,
     /// The gait nearest in speed.
     pub nearest: Option<Gait>,
+    /// The speeds at which seeds were tried, m/s.
+    pub searched: Vec<f64>,
 }
 
 impl std::fmt::Display for NoGait {
@@ -456,94 +448,319 @@ impl std::fmt::Display for NoGait {
                 "no passive gait at {:.3} m/s: the gait family found covers {lo:.3} to {hi:.3} m/s",
                 self.requested
             ),
-            None => write!(f, "no passive gait found near {:.3} m/s", self.requested),
-        }
-    }
-}
-
-/// Section states of symmetric guesses for the biped at a speed: touchdown angle
-/// `q1 = π/2 + α`, legs symmetric (`q2 = −2α`), hip velocity `(speed, −w)`, swing rate `q̇2`,
-/// over a grid of `α`, `w` and `q̇2`, sorted by how close `P(x)` comes to `x`.
-pub fn biped_seeds(map: &BipedMap<'_>, speed: f64, leg_length: f64) -> Vec<(f64, Vec<f64>)> {
-    let mut out = Vec::new();
-    for ai in 0..12 {
-        for wi in 0..10 {
-            for qi in 0..12 {
-                let alpha = 0.05 + 0.05 * ai as f64;
-                let w = 0.2 * wi as f64;
-                let q2d = -6.0 + qi as f64;
-                let q1 = std::f64::consts::FRAC_PI_2 + alpha;
-                // hip velocity = ḃ e(q1) + L q̇1 e⊥(q1)
-                let (c, s) = (q1.cos(), q1.sin());
-                let bd = speed * c - w * s;
-                let lq = -speed * s - w * c;
-                let x = vec![q1, -2.0 * alpha, lq / leg_length, q2d, bd];
-                if let Ok(st) = map.apply(&x) {
-                    let r = st
-                        .x_next
-                        .iter()
-                        .zip(&x)
-                        .map(|(a, b)| (a - b).powi(2))
-                        .sum::<f64>()
-                        .sqrt()
-                        + (st.speed - speed).abs();
-                    out.push((r, x));
+            None => {
+                let (lo, hi) = self
+                    .searched
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                        (a.min(v), b.max(v))
+                    });
+                if self.searched.is_empty() {
+                    write!(f, "no passive gait found near {:.3} m/s", self.requested)
+                } else {
+                    write!(
+                        f,
+                        "no passive gait found: seeds at {} speeds from {lo:.2} to {hi:.2} m/s (touchdown leans 0 to 0.60 rad, {SEEDS_PER_SPEED_HINT}) converged nowhere",
+                        self.searched.len()
+                    )
                 }
             }
         }
     }
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out
 }
 
-/// Finds the biped's passive gait at `speed`: from seeds at that speed, else by
-/// continuation of the family from the default speed's gait.
+const SEEDS_PER_SPEED_HINT: &str =
+    "hip sink rates 0 to 1.8 m/s and swing rates along the null space of the hip's Jacobian";
+
+/// Speeds scanned for a first gait when none is known: 0.5 to 12 m/s in steps of 0.5, then
+/// 0 (hopping in place).
+pub fn scan_speeds() -> Vec<f64> {
+    (1..=24).map(|i| 0.5 * i as f64).chain([0.0]).collect()
+}
+
+/// Why a gait family ends where it does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FamilyEnd {
+    /// The flight time goes to zero (the gait becomes a walk-like bounce).
+    FlightVanishes,
+    /// The stance leg's spring coordinate goes to zero.
+    LegCollapses,
+    /// The ground would have to pull on the foot.
+    ContactLost,
+    /// The continuation could not go on (a turning point or a failed step nearby).
+    Stalled,
+}
+
+impl FamilyEnd {
+    /// Why the family ends at `last` (the last gait found towards that end).
+    pub fn of(last: &Gait, weight: f64) -> FamilyEnd {
+        if last.step.flight_duration
+            < 0.02 * (last.step.stance_duration + last.step.flight_duration)
+        {
+            FamilyEnd::FlightVanishes
+        } else if last.step.min_leg_length.is_finite() && last.step.min_leg_length < 0.02 {
+            FamilyEnd::LegCollapses
+        } else if last.step.min_normal_force < -0.01 * weight {
+            FamilyEnd::ContactLost
+        } else {
+            FamilyEnd::Stalled
+        }
+    }
+
+    /// A few words for people.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            FamilyEnd::FlightVanishes => "the flight time goes to zero",
+            FamilyEnd::LegCollapses => {
+                "the stance leg collapses (its spring coordinate goes to zero)"
+            }
+            FamilyEnd::ContactLost => "the ground would have to pull on the foot",
+            FamilyEnd::Stalled => "the continuation stalls",
+        }
+    }
+}
+
+/// A passive gait family, ordered by speed, with why it ends at each side.
+#[derive(Clone, Debug)]
+pub struct Family {
+    /// The gaits, slowest first.
+    pub gaits: Vec<Gait>,
+    /// Why the family ends at its slow end.
+    pub low_end: FamilyEnd,
+    /// Why it ends at its fast end.
+    pub high_end: FamilyEnd,
+}
+
+impl Family {
+    /// The speeds it covers.
+    pub fn range(&self) -> (f64, f64) {
+        (
+            self.gaits.first().map_or(f64::NAN, |g| g.step.speed),
+            self.gaits.last().map_or(f64::NAN, |g| g.step.speed),
+        )
+    }
+
+    /// The gait nearest to the middle of the family's speed range.
+    pub fn middle(&self) -> &Gait {
+        let (lo, hi) = self.range();
+        let mid = 0.5 * (lo + hi);
+        self.gaits
+            .iter()
+            .min_by(|a, b| {
+                (a.step.speed - mid)
+                    .abs()
+                    .total_cmp(&(b.step.speed - mid).abs())
+            })
+            .expect("a family has at least one gait")
+    }
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    PoincareMap<'_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// Section states that seed the gait search at `speed`, best first (by how close `P(x)`
+    /// comes to `x` and its speed to `speed`).
+    ///
+    /// Positions: the model file's touchdown poses for leans `alpha` = 0 … 0.60 rad, with the
+    /// coordinates the touchdown fixes at their values. Velocities: the fall point (hip) moving
+    /// at `(speed, −w)` for sink rates `w` = 0 … 1.8 m/s (the least-norm solution through the
+    /// hip's Jacobian), plus a grid along that Jacobian's null space (swing rates) in units of
+    /// `speed / L`, `L` the foot-to-hip distance.
+    pub fn seeds(&self, speed: f64) -> Vec<(f64, Vec<f64>)> {
+        use rayon::prelude::*;
+        let model = &self.robot.model;
+        let (is_fixed, fixed) = self.robot.section_fixed();
+        let mut candidates: Vec<Vec<f64>> = Vec::new();
+        for ai in 0..13 {
+            let alpha = 0.05 * ai as f64;
+            let mut q = R::seed_pose(model, alpha);
+            for i in 0..NS {
+                if is_fixed[i] {
+                    q[i] = fixed[i];
+                }
+            }
+            let zero = SVector::<f64, NS>::zeros();
+            let Some(hip) = R::Stance::point(model, &q, &zero, R::ROLES.fall_point) else {
+                continue;
+            };
+            let foot = R::Stance::position(model, &q, R::ROLES.stance_foot).unwrap_or_default();
+            let leg = (hip.position - foot).norm();
+            if !(hip.position.y > 0.0 && leg.is_finite() && leg > 0.0) {
+                continue;
+            }
+            let j = DMatrix::from_fn(2, NS, |r, c| hip.jacobian[(r, c)]);
+            let eig = (j.transpose() * &j).symmetric_eigen();
+            let top = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+            let null: Vec<DVector<f64>> = (0..NS)
+                .filter(|&k| eig.eigenvalues[k].abs() <= 1e-9 * top.max(1e-300))
+                .map(|k| eig.eigenvectors.column(k).into_owned())
+                .collect();
+            let Ok(pinv) = j.pseudo_inverse(1e-12) else {
+                continue;
+            };
+            let per_dim: usize = match null.len() {
+                0 => 1,
+                1 => 11,
+                2 => 5,
+                _ => 3,
+            };
+            let unit = speed / leg;
+            for wi in 0..10 {
+                let w = 0.2 * wi as f64;
+                let base = &pinv * DVector::from_vec(vec![speed, -w]);
+                let combos = per_dim.pow(null.len() as u32);
+                for k in 0..combos {
+                    let mut qd = base.clone();
+                    let mut rest = k;
+                    for n in &null {
+                        let c = (rest % per_dim) as f64;
+                        rest /= per_dim;
+                        let amp = if per_dim == 1 {
+                            0.0
+                        } else {
+                            -2.5 + 5.0 * c / (per_dim - 1) as f64
+                        };
+                        qd += n * (amp * unit);
+                    }
+                    let qd = SVector::<f64, NS>::from_iterator(qd.iter().copied());
+                    candidates.push(self.section(&q, &qd));
+                }
+            }
+        }
+        let mut out: Vec<(f64, Vec<f64>)> = candidates
+            .into_par_iter()
+            .filter_map(|x| {
+                let st = self.apply(&x).ok()?;
+                let r = st
+                    .x_next
+                    .iter()
+                    .zip(&x)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+                    + (st.speed - speed).abs();
+                r.is_finite().then_some((r, x))
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.total_cmp(&b.0));
+        out
+    }
+
+    /// A gait at `speed` from the best few seeds at that speed.
+    pub fn gait_from_seeds(&self, speed: f64, opts: &SearchOptions) -> Option<Gait> {
+        self.seeds(speed)
+            .into_iter()
+            .take(4)
+            .find_map(|(_, x)| self.find_gait(speed, &x, opts).ok())
+    }
+
+    /// The first gait found: at the model's default speed if it declares one, else scanning
+    /// [`scan_speeds`]. Returns the speeds tried when none converges.
+    pub fn any_gait(&self, opts: &SearchOptions) -> Result<Gait, Vec<f64>> {
+        use rayon::prelude::*;
+        let speeds: Vec<f64> = R::ROLES
+            .default_speed
+            .into_iter()
+            .chain(scan_speeds())
+            .collect();
+        speeds
+            .par_iter()
+            .find_map_first(|&v| self.gait_from_seeds(v, opts))
+            .ok_or(speeds)
+    }
+
+    /// The whole family through `start`, continued both ways (steps of at most `dv`) until it
+    /// ends, and why it ends at each side.
+    pub fn family_through(
+        &self,
+        start: &Gait,
+        dv: f64,
+        opts: &SearchOptions,
+        mut progress: impl FnMut(&Gait),
+    ) -> Family {
+        let weight = self.robot.total_mass() * self.robot.gravity();
+        let down = self.continue_family(start, 0.0, dv, opts, &mut progress);
+        let up = self.continue_family(start, 1e3, dv, opts, &mut progress);
+        let low_end = FamilyEnd::of(down.last().unwrap_or(start), weight);
+        let high_end = FamilyEnd::of(up.last().unwrap_or(start), weight);
+        let mut gaits: Vec<Gait> = down.into_iter().skip(1).rev().collect();
+        gaits.extend(up);
+        Family {
+            gaits,
+            low_end,
+            high_end,
+        }
+    }
+
+    /// The passive gait at `speed`: from seeds at that speed, else by continuation of the
+    /// family from the first gait found (see [`PoincareMap::any_gait`]).
+    pub fn gait_at(&self, speed: f64, opts: &SearchOptions) -> Result<Gait, NoGait> {
+        let mut searched = vec![speed];
+        if let Some(g) = self.gait_from_seeds(speed, opts) {
+            return Ok(g);
+        }
+        let seed = match self.any_gait(opts) {
+            Ok(g) => g,
+            Err(tried) => {
+                searched.extend(tried);
+                return Err(NoGait {
+                    requested: speed,
+                    range: None,
+                    nearest: None,
+                    searched,
+                });
+            }
+        };
+        let fam = self.continue_family(&seed, speed, 0.5, opts, |_| {});
+        let last = fam.last().cloned().unwrap_or(seed.clone());
+        if (last.step.speed - speed).abs() < 1e-9 {
+            return Ok(last);
+        }
+        let other = self.continue_family(
+            &seed,
+            if speed > seed.step.speed { 0.0 } else { 1e3 },
+            0.5,
+            opts,
+            |_| {},
+        );
+        let far = other.last().map_or(seed.step.speed, |g| g.step.speed);
+        let ends = [last.step.speed, far];
+        Err(NoGait {
+            requested: speed,
+            range: Some((ends[0].min(ends[1]), ends[0].max(ends[1]))),
+            nearest: Some(last),
+            searched,
+        })
+    }
+
+    /// The gait `stride gait` runs without `--speed`: at the model's default speed if it
+    /// declares one and a gait exists there, else the middle of the family found.
+    pub fn default_gait(&self, opts: &SearchOptions) -> Result<Gait, NoGait> {
+        if let Some(v) = R::ROLES.default_speed {
+            if let Ok(g) = self.gait_at(v, opts) {
+                return Ok(g);
+            }
+        }
+        let seed = self.any_gait(opts).map_err(|searched| NoGait {
+            requested: R::ROLES.default_speed.unwrap_or(f64::NAN),
+            range: None,
+            nearest: None,
+            searched,
+        })?;
+        let fam = self.family_through(&seed, 0.5, opts, |_| {});
+        Ok(fam.middle().clone())
+    }
+}
+
+/// Finds the biped's passive gait at `speed` (see [`PoincareMap::gait_at`]).
 pub fn find_biped_gait(
     map: &BipedMap<'_>,
     speed: f64,
-    leg_length: f64,
+    _leg_length: f64,
     opts: &SearchOptions,
 ) -> Result<Gait, NoGait> {
-    for (_, x) in biped_seeds(map, speed, leg_length).into_iter().take(4) {
-        if let Ok(g) = map.find_gait(speed, &x, opts) {
-            return Ok(g);
-        }
-    }
-    let mut seed = None;
-    for (_, x) in biped_seeds(map, DEFAULT_SPEED, leg_length)
-        .into_iter()
-        .take(4)
-    {
-        if let Ok(g) = map.find_gait(DEFAULT_SPEED, &x, opts) {
-            seed = Some(g);
-            break;
-        }
-    }
-    let Some(seed) = seed else {
-        return Err(NoGait {
-            requested: speed,
-            range: None,
-            nearest: None,
-        });
-    };
-    let fam = map.continue_family(&seed, speed, 0.5, opts, |_| {});
-    let last = fam.last().unwrap().clone();
-    if (last.step.speed - speed).abs() < 1e-9 {
-        return Ok(last);
-    }
-    // the family ends before the requested speed: map the other end too
-    let other = map.continue_family(
-        &seed,
-        if speed > DEFAULT_SPEED { 0.0 } else { 100.0 },
-        0.5,
-        opts,
-        |_| {},
-    );
-    let ends = [last.step.speed, other.last().unwrap().step.speed];
-    let range = (ends[0].min(ends[1]), ends[0].max(ends[1]));
-    Err(NoGait {
-        requested: speed,
-        range: Some(range),
-        nearest: Some(last),
-    })
+    map.gait_at(speed, opts)
 }

@@ -5,8 +5,11 @@
 //! origin, which sits at world `(foot_x, 0)`); flight states `[q_f; q̇_f]` in the same
 //! frame as the stance before it. A touchdown moves the frame origin to the new foot.
 
-use crate::integrate::{integrate, DenseStep, Guard, IntegrationError, Stats, Stop, Tolerances};
+use crate::integrate::{
+    integrate, DenseStep, Guard, IntegrationError, State, Stats, Stop, Tolerances,
+};
 use crate::phase::{Crossing, Event, ModelParams, Phase};
+use crate::robot::Robot;
 use nalgebra::{SVector, Vector2};
 use std::marker::PhantomData;
 
@@ -49,13 +52,22 @@ pub enum PhaseKind {
     Flight,
 }
 
+impl std::fmt::Display for PhaseKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            PhaseKind::Stance => "stance",
+            PhaseKind::Flight => "flight",
+        })
+    }
+}
+
 /// Why a step failed. Every variant carries the time (from the start of the step's phase
 /// sequence, in s) and the state where it happened.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 #[allow(missing_docs)]
 pub enum Failure {
-    /// The hip reached the ground: the robot fell.
+    /// The fall point (the hip) reached the ground: the robot fell.
     HipOnGround {
         t: f64,
         phase: PhaseKind,
@@ -71,7 +83,7 @@ pub enum Failure {
         normal_force: f64,
         state: Vec<f64>,
     },
-    /// The stance shank length `b` reached zero: the leg would be shorter than its thigh.
+    /// The spring coordinate (the stance shank length `b`) reached zero: the leg collapsed.
     LegCollapsed { t: f64, state: Vec<f64> },
     /// The integrator's step size collapsed.
     StepSizeCollapse {
@@ -94,13 +106,13 @@ impl Failure {
     /// A one-line description for people.
     pub fn describe(&self) -> String {
         match self {
-            Failure::HipOnGround { t, phase, .. } => format!("the robot fell: the hip reached the ground in {phase:?} at t = {t:.4} s"),
+            Failure::HipOnGround { t, phase, .. } => format!("the robot fell: its fall point reached the ground in {phase} at t = {t:.4} s"),
             Failure::NoTakeoff { t, .. } => format!("no takeoff within {t:.2} s of stance"),
             Failure::NoTouchdown { t, .. } => format!("no touchdown within {t:.2} s of flight"),
             Failure::NegativeNormalForce { t, normal_force, .. } => format!("the ground would have to pull on the foot (N = {normal_force:.3} N) at t = {t:.4} s"),
-            Failure::LegCollapsed { t, .. } => format!("the stance leg collapsed (shank length b reached 0) at t = {t:.4} s"),
-            Failure::StepSizeCollapse { t, h, phase, .. } => format!("the integrator's step size collapsed to {h:e} s in {phase:?} at t = {t:.4} s"),
-            Failure::NonFinite { t, phase, .. } => format!("the dynamics became non-finite in {phase:?} at t = {t:.4} s"),
+            Failure::LegCollapsed { t, .. } => format!("the stance leg collapsed (its spring coordinate reached 0) at t = {t:.4} s"),
+            Failure::StepSizeCollapse { t, h, phase, .. } => format!("the integrator's step size collapsed to {h:e} s in {phase} at t = {t:.4} s"),
+            Failure::NonFinite { t, phase, .. } => format!("the dynamics became non-finite in {phase} at t = {t:.4} s"),
             Failure::SingularImpact { t, .. } => format!("the touchdown equations were singular at t = {t:.4} s"),
         }
     }
@@ -128,8 +140,9 @@ impl std::fmt::Display for Failure {
 
 impl std::error::Error for Failure {}
 
-/// What the recorder is told about each accepted integration step.
-pub struct Sample<'a, const D: usize> {
+/// What the recorder is told about each accepted integration step of a phase with `N`
+/// coordinates (states are `N × 2`: columns q and q̇).
+pub struct Sample<'a, const N: usize> {
     /// Stance or flight.
     pub phase: PhaseKind,
     /// Time at the start of this phase (from the start of the run).
@@ -137,20 +150,20 @@ pub struct Sample<'a, const D: usize> {
     /// World x of the phase frame's origin.
     pub origin_x: f64,
     /// The step's interpolant in phase-local time.
-    pub dense: &'a DenseStep<D>,
+    pub dense: &'a DenseStep<N, 2>,
 }
 
 /// Receives the trajectory as it is computed (both phases); no-op by default.
-pub trait Recorder<const DS: usize, const DF: usize> {
+pub trait Recorder<const NS: usize, const NF: usize> {
     /// A stance step.
-    fn stance(&mut self, _s: &Sample<'_, DS>) {}
+    fn stance(&mut self, _s: &Sample<'_, NS>) {}
     /// A flight step.
-    fn flight(&mut self, _s: &Sample<'_, DF>) {}
+    fn flight(&mut self, _s: &Sample<'_, NF>) {}
 }
 
 /// Records nothing.
 pub struct NoRecord;
-impl<const DS: usize, const DF: usize> Recorder<DS, DF> for NoRecord {}
+impl<const NS: usize, const NF: usize> Recorder<NS, NF> for NoRecord {}
 
 /// The stance input: `u = control(t, q, q̇)` with `t` from the start of the stance.
 pub trait StanceControl<const NS: usize, const US: usize> {
@@ -209,93 +222,67 @@ pub struct Step<const NS: usize, const NF: usize> {
     pub stats: Stats,
 }
 
-/// A running robot assembled from one generated model's phases and events.
-/// `DS = 2·NS` and `DF = 2·NF` are the stance and flight state sizes (checked in `new`).
-pub struct Hybrid<
-    M,
-    S,
-    F,
-    TO,
-    TD,
-    const NS: usize,
-    const US: usize,
-    const NF: usize,
-    const UF: usize,
-    const DS: usize,
-    const DF: usize,
-> {
+/// A running robot: the hybrid simulator of one generated model (see [`Robot`]).
+pub struct Hybrid<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     /// The generated model (parameters and coefficients).
-    pub model: M,
+    pub model: R::Model,
     /// Integration settings.
     pub tol: Tolerances,
     /// Phase time bounds and the contact tolerance.
     pub limits: Limits,
-    hip_stance: usize,
-    hip_flight: usize,
-    com_stance: usize,
     total_mass: f64,
     gravity: f64,
-    spring_coordinate: Option<usize>,
-    _p: PhantomData<(S, F, TO, TD)>,
+    _r: PhantomData<fn() -> R>,
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> Clone
+    for Hybrid<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn clone(&self) -> Self {
+        Hybrid {
+            model: self.model.clone(),
+            tol: self.tol,
+            limits: self.limits,
+            total_mass: self.total_mass,
+            gravity: self.gravity,
+            _r: PhantomData,
+        }
+    }
 }
 
 /// The paper's biped.
-pub type Biped = Hybrid<
-    crate::models::telescopic_biped::Model,
-    crate::models::telescopic_biped::stance::Phase,
-    crate::models::telescopic_biped::flight::Phase,
-    crate::models::telescopic_biped::takeoff::Event,
-    crate::models::telescopic_biped::touchdown::Event,
-    3,
-    3,
-    4,
-    1,
-    6,
-    8,
->;
+pub type Biped = Hybrid<crate::models::telescopic_biped::Robot, 3, 3, 4, 1>;
 
 impl Biped {
     /// The paper's biped with the given parameters.
     pub fn with_params(p: crate::models::telescopic_biped::Params) -> Biped {
-        let g = p.g;
-        Biped::new(crate::models::telescopic_biped::Model::new(p), g)
-    }
-
-    /// The paper's biped with the contact check off: gait searches and controller experiments
-    /// report the smallest normal force instead of failing on it.
-    pub fn without_contact_check(p: crate::models::telescopic_biped::Params) -> Biped {
-        let mut b = Biped::with_params(p);
-        b.limits.min_normal_fraction = f64::NEG_INFINITY;
-        b
+        Biped::new(crate::models::telescopic_biped::Model::new(p))
     }
 }
 
-fn split<const N: usize, const D: usize>(
-    y: &SVector<f64, D>,
-) -> (SVector<f64, N>, SVector<f64, N>) {
-    (
-        y.fixed_rows::<N>(0).into_owned(),
-        y.fixed_rows::<N>(N).into_owned(),
-    )
+/// `[q q̇]` as one `N × 2` state.
+pub fn join<const N: usize>(q: &SVector<f64, N>, qd: &SVector<f64, N>) -> State<N, 2> {
+    State::<N, 2>::from_columns(&[*q, *qd])
 }
 
-fn join<const N: usize, const D: usize>(
-    q: &SVector<f64, N>,
-    qd: &SVector<f64, N>,
-) -> SVector<f64, D> {
-    let mut y = SVector::<f64, D>::zeros();
-    y.fixed_rows_mut::<N>(0).copy_from(q);
-    y.fixed_rows_mut::<N>(N).copy_from(qd);
-    y
+/// The columns q and q̇ of a state.
+pub fn split<const N: usize>(y: &State<N, 2>) -> (SVector<f64, N>, SVector<f64, N>) {
+    (y.column(0).into_owned(), y.column(1).into_owned())
 }
 
-fn to_vec<const D: usize>(y: &SVector<f64, D>) -> Vec<f64> {
-    y.iter().copied().collect()
+fn to_vec<const N: usize>(y: &State<N, 2>) -> Vec<f64> {
+    let (q, qd) = split(y);
+    q.iter().chain(qd.iter()).copied().collect()
 }
 
 /// The typed failure of an integration that could not go on, at run time `t0 + t`.
-fn integration_failure<const D: usize>(
-    e: IntegrationError<D>,
+fn integration_failure<const N: usize>(
+    e: IntegrationError<N, 2>,
     t0: f64,
     phase: PhaseKind,
 ) -> Failure {
@@ -314,46 +301,36 @@ fn integration_failure<const D: usize>(
     }
 }
 
-impl<
-        M,
-        S,
-        F,
-        TO,
-        TD,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-        const DS: usize,
-        const DF: usize,
-    > Hybrid<M, S, F, TO, TD, NS, US, NF, UF, DS, DF>
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    Hybrid<R, NS, US, NF, UF>
 where
-    M: ModelParams,
-    S: Phase<NS, US, Model = M>,
-    F: Phase<NF, UF, Model = M>,
-    TO: Event<NS, NF, Model = M>,
-    TD: Event<NF, NS, Model = M>,
+    R: Robot<NS, US, NF, UF>,
 {
     /// A simulator for `model` with default tolerances and limits.
-    /// `gravity` is the model's gravitational acceleration (for the normal force).
-    pub fn new(model: M, gravity: f64) -> Self {
-        assert!(
-            DS == 2 * NS && DF == 2 * NF,
-            "state sizes must be twice the coordinate counts"
-        );
+    pub fn new(model: R::Model) -> Self {
         let total_mass = model.masses().iter().sum();
+        let gravity = R::gravity(&model);
         Hybrid {
             model,
             tol: Tolerances::default(),
             limits: Limits::default(),
-            hip_stance: S::point_index("hip").expect("models name their base point `hip`"),
-            hip_flight: F::point_index("hip").expect("models name their base point `hip`"),
-            com_stance: S::point_index("com").expect("every phase has `com`"),
             total_mass,
             gravity,
-            spring_coordinate: S::COORDINATES.iter().position(|c| *c == "b"),
-            _p: PhantomData,
+            _r: PhantomData,
         }
+    }
+
+    /// The same robot with the contact check off: gait searches and controller experiments
+    /// report the smallest normal force instead of failing on it.
+    pub fn without_contact_check(mut self) -> Self {
+        self.limits.min_normal_fraction = f64::NEG_INFINITY;
+        self
+    }
+
+    /// The robot with parameter values in the model file's order, or `None` if their number
+    /// is wrong.
+    pub fn from_values(values: &[f64]) -> Option<Self> {
+        Some(Self::new(R::Model::from_values(values)?))
     }
 
     /// Total mass of the robot.
@@ -368,12 +345,12 @@ where
 
     /// Stance energy at a state.
     pub fn stance_energy(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> f64 {
-        S::kinetic_energy(&self.model, q, qd) + S::potential_energy(&self.model, q)
+        R::Stance::kinetic_energy(&self.model, q, qd) + R::Stance::potential_energy(&self.model, q)
     }
 
     /// Flight energy at a state.
     pub fn flight_energy(&self, q: &SVector<f64, NF>, qd: &SVector<f64, NF>) -> f64 {
-        F::kinetic_energy(&self.model, q, qd) + F::potential_energy(&self.model, q)
+        R::Flight::kinetic_energy(&self.model, q, qd) + R::Flight::potential_energy(&self.model, q)
     }
 
     /// Stance accelerations for an input.
@@ -394,7 +371,7 @@ where
         u: &SVector<f64, US>,
         ext: &SVector<f64, NS>,
     ) -> Option<SVector<f64, NS>> {
-        let d = S::dynamics(&self.model, q, qd);
+        let d = R::Stance::dynamics(&self.model, q, qd);
         crate::linalg::solve_spd(&d.mass, &(d.input * u + ext - d.coriolis * qd - d.gravity))
     }
 
@@ -405,7 +382,8 @@ where
         qd: &SVector<f64, NS>,
         qdd: &SVector<f64, NS>,
     ) -> f64 {
-        let com = S::point(&self.model, q, qd, self.com_stance).expect("com exists");
+        let com = R::Stance::point(&self.model, q, qd, R::ROLES.com)
+            .expect("the roles name a point of the stance phase");
         let ydd = (com.jacobian.row(1) * qdd)[0] + com.jdot_qd.y;
         self.total_mass * (ydd + self.gravity)
     }
@@ -430,7 +408,7 @@ where
         control: &mut dyn StanceControl<NS, US>,
         origin_x: f64,
         t_start: f64,
-        rec: &mut dyn Recorder<DS, DF>,
+        rec: &mut dyn Recorder<NS, NF>,
     ) -> Result<Step<NS, NF>, Failure> {
         self.step_with_flight(q0, qd0, control, SVector::zeros(), origin_x, t_start, rec)
     }
@@ -446,38 +424,38 @@ where
         flight_input: SVector<f64, UF>,
         origin_x: f64,
         t_start: f64,
-        rec: &mut dyn Recorder<DS, DF>,
+        rec: &mut dyn Recorder<NS, NF>,
     ) -> Result<Step<NS, NF>, Failure> {
         let model = &self.model;
         let mut stats = Stats::default();
         let control = std::cell::RefCell::new(control);
         // ---- stance
-        let rhs = |t: f64, y: &SVector<f64, DS>| -> SVector<f64, DS> {
-            let (q, qd) = split::<NS, DS>(y);
+        let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
+            let (q, qd) = split::<NS>(y);
             let (u, ext) = {
                 let mut c = control.borrow_mut();
                 (c.input(t, &q, &qd), c.external(t, &q, &qd))
             };
-            let d = S::dynamics(model, &q, &qd);
+            let d = R::Stance::dynamics(model, &q, &qd);
             let rhs = d.input * u + ext - d.coriolis * qd - d.gravity;
             match crate::linalg::solve_spd(&d.mass, &rhs) {
-                Some(qdd) => join::<NS, DS>(&qd, &qdd),
-                None => SVector::from_element(f64::NAN),
+                Some(qdd) => join::<NS>(&qd, &qdd),
+                None => State::from_element(f64::NAN),
             }
         };
-        let takeoff = |_t: f64, y: &SVector<f64, DS>| {
-            let (q, qd) = split::<NS, DS>(y);
-            TO::guard(model, &q, &qd)
+        let takeoff = |_t: f64, y: &State<NS, 2>| {
+            let (q, qd) = split::<NS>(y);
+            R::Takeoff::guard(model, &q, &qd)
         };
-        let hip_s = |_t: f64, y: &SVector<f64, DS>| {
-            let (q, _) = split::<NS, DS>(y);
-            S::position(model, &q, self.hip_stance).map_or(f64::NAN, |p| p.y)
+        let hip_s = |_t: f64, y: &State<NS, 2>| {
+            let (q, _) = split::<NS>(y);
+            R::Stance::position(model, &q, R::ROLES.fall_point).map_or(f64::NAN, |p| p.y)
         };
         let min_n = self.limits.min_normal_fraction * self.total_mass * self.gravity;
         let check_contact = min_n.is_finite();
         // the ground's normal force under the actual input and any push
-        let ground = |t: f64, y: &SVector<f64, DS>| {
-            let (q, qd) = split::<NS, DS>(y);
+        let ground = |t: f64, y: &State<NS, 2>| {
+            let (q, qd) = split::<NS>(y);
             let (u, ext) = {
                 let mut c = control.borrow_mut();
                 (c.input(t, &q, &qd), c.external(t, &q, &qd))
@@ -485,19 +463,19 @@ where
             self.stance_acceleration_with(&q, &qd, &u, &ext)
                 .map_or(f64::NAN, |qdd| self.normal_force_with(&q, &qd, &qdd))
         };
-        let normal = |t: f64, y: &SVector<f64, DS>| {
+        let normal = |t: f64, y: &State<NS, 2>| {
             if check_contact {
                 ground(t, y) - min_n
             } else {
                 1.0
             }
         };
-        let spring = self.spring_coordinate;
-        let shank = |_t: f64, y: &SVector<f64, DS>| spring.map_or(1.0, |i| y[i]);
+        let spring = R::ROLES.spring;
+        let shank = |_t: f64, y: &State<NS, 2>| spring.map_or(1.0, |i| y[(i, 0)]);
         let guards = [
             Guard {
                 f: &takeoff,
-                direction: TO::DIRECTION,
+                direction: R::Takeoff::DIRECTION,
             },
             Guard {
                 f: &hip_s,
@@ -512,7 +490,7 @@ where
                 direction: Crossing::Falling,
             },
         ];
-        let y0 = join::<NS, DS>(&q0, &qd0);
+        let y0 = join::<NS>(&q0, &qd0);
         // the contact must be feasible from the first instant (a guard that starts
         // below zero would never cross)
         let n0 = ground(0.0, &y0);
@@ -535,7 +513,7 @@ where
             &self.tol,
             |d| {
                 let y1 = d.at(d.t1());
-                stance_min = stance_min.inf(&split::<NS, DS>(&y1).0);
+                stance_min = stance_min.inf(&split::<NS>(&y1).0);
                 // only states still in stance (the step may end past the takeoff)
                 if takeoff(d.t1(), &y1) < 0.0 {
                     min_normal = min_normal.min(ground(d.t1(), &y1));
@@ -579,41 +557,41 @@ where
             }
             Err(e) => return Err(integration_failure(e, t_start, PhaseKind::Stance)),
         };
-        let (qs, qds) = split::<NS, DS>(&y_to);
+        let (qs, qds) = split::<NS>(&y_to);
         stance_min = stance_min.inf(&qs);
         min_normal = min_normal.min(ground(t_to, &y_to));
-        let lift = TO::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact {
+        let lift = R::Takeoff::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact {
             t: t_start + t_to,
             state: to_vec(&y_to),
         })?;
         // ---- flight (passive unless `flight_input` is nonzero)
         let t_fl0 = t_start + t_to;
-        let rhs_f = |_t: f64, y: &SVector<f64, DF>| -> SVector<f64, DF> {
-            let (q, qd) = split::<NF, DF>(y);
-            match F::dynamics(model, &q, &qd).acceleration(&qd, &flight_input) {
-                Some(qdd) => join::<NF, DF>(&qd, &qdd),
-                None => SVector::from_element(f64::NAN),
+        let rhs_f = |_t: f64, y: &State<NF, 2>| -> State<NF, 2> {
+            let (q, qd) = split::<NF>(y);
+            match R::Flight::dynamics(model, &q, &qd).acceleration(&qd, &flight_input) {
+                Some(qdd) => join::<NF>(&qd, &qdd),
+                None => State::from_element(f64::NAN),
             }
         };
-        let touch = |_t: f64, y: &SVector<f64, DF>| {
-            let (q, qd) = split::<NF, DF>(y);
-            TD::guard(model, &q, &qd)
+        let touch = |_t: f64, y: &State<NF, 2>| {
+            let (q, qd) = split::<NF>(y);
+            R::Touchdown::guard(model, &q, &qd)
         };
-        let hip_f = |_t: f64, y: &SVector<f64, DF>| {
-            let (q, _) = split::<NF, DF>(y);
-            F::position(model, &q, self.hip_flight).map_or(f64::NAN, |p| p.y)
+        let hip_f = |_t: f64, y: &State<NF, 2>| {
+            let (q, _) = split::<NF>(y);
+            R::Flight::position(model, &q, R::ROLES.fall_point).map_or(f64::NAN, |p| p.y)
         };
         let guards_f = [
             Guard {
                 f: &touch,
-                direction: TD::DIRECTION,
+                direction: R::Touchdown::DIRECTION,
             },
             Guard {
                 f: &hip_f,
                 direction: Crossing::Falling,
             },
         ];
-        let yf0 = join::<NF, DF>(&lift.q, &lift.qd);
+        let yf0 = join::<NF>(&lift.q, &lift.qd);
         let origin_f = origin_x + lift.frame_shift.x;
         let stop = integrate(
             rhs_f,
@@ -649,8 +627,8 @@ where
             }
             Err(e) => return Err(integration_failure(e, t_fl0, PhaseKind::Flight)),
         };
-        let (qf, qdf) = split::<NF, DF>(&y_td);
-        let land = TD::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact {
+        let (qf, qdf) = split::<NF>(&y_td);
+        let land = R::Touchdown::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact {
             t: t_fl0 + t_td,
             state: to_vec(&y_td),
         })?;
@@ -683,11 +661,12 @@ where
 
     /// The touchdown map's fixed coordinates (e.g. b = b0) and their values.
     pub fn section_fixed(&self) -> ([bool; NS], [f64; NS]) {
-        (TD::FIXED, TD::fixed_values(&self.model))
+        (R::Touchdown::FIXED, R::Touchdown::fixed_values(&self.model))
     }
 
-    /// Position of the stance hip (for world trajectories).
+    /// Position of the stance phase's fall point (the hip), for world trajectories.
     pub fn stance_hip(&self, q: &SVector<f64, NS>) -> Vector2<f64> {
-        S::position(&self.model, q, self.hip_stance).expect("hip")
+        R::Stance::position(&self.model, q, R::ROLES.fall_point)
+            .expect("the roles name a point of the stance phase")
     }
 }

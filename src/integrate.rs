@@ -8,7 +8,11 @@
 //! caught by sampling every guard at interior points of the interpolant.
 //! Coefficients: Dormand & Prince (1980), dense output of Hairer, Nørsett & Wanner, II.6.
 
-use nalgebra::SVector;
+use nalgebra::SMatrix;
+
+/// A state: `R × C` numbers (a column vector when `C = 1`; the hybrid simulator uses
+/// `N × 2` matrices whose columns are q and q̇).
+pub type State<const R: usize, const C: usize> = SMatrix<f64, R, C>;
 
 /// Integration settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,7 +47,7 @@ pub use crate::phase::Crossing;
 
 /// Why an integration stopped without reaching its end or an event.
 #[derive(Clone, Debug, PartialEq)]
-pub enum IntegrationError<const D: usize> {
+pub enum IntegrationError<const D: usize, const C: usize = 1> {
     /// The step size fell below `h_min`.
     StepSizeCollapse {
         /// Time reached.
@@ -51,20 +55,20 @@ pub enum IntegrationError<const D: usize> {
         /// Last attempted step.
         h: f64,
         /// State at `t`.
-        state: SVector<f64, D>,
+        state: State<D, C>,
     },
     /// The right-hand side returned a non-finite value.
     NonFinite {
         /// Time reached.
         t: f64,
         /// State at `t`.
-        state: SVector<f64, D>,
+        state: State<D, C>,
     },
 }
 
 /// How an integration ended.
 #[derive(Clone, Debug, PartialEq)]
-pub enum Stop<const D: usize> {
+pub enum Stop<const D: usize, const C: usize = 1> {
     /// Guard `index` crossed zero at `t`.
     Event {
         /// Which guard.
@@ -72,14 +76,14 @@ pub enum Stop<const D: usize> {
         /// Located crossing time.
         t: f64,
         /// State at `t` (from the interpolant).
-        state: SVector<f64, D>,
+        state: State<D, C>,
     },
     /// The end time was reached.
     End {
         /// The end time.
         t: f64,
         /// State there.
-        state: SVector<f64, D>,
+        state: State<D, C>,
     },
 }
 
@@ -104,17 +108,17 @@ impl std::ops::AddAssign for Stats {
 
 /// One accepted step's interpolant, `y(t0 + θh)` for θ ∈ [0, 1].
 #[derive(Clone, Debug)]
-pub struct DenseStep<const D: usize> {
+pub struct DenseStep<const D: usize, const C: usize = 1> {
     /// Start of the step.
     pub t0: f64,
     /// Step size.
     pub h: f64,
-    r: [SVector<f64, D>; 5],
+    r: [State<D, C>; 5],
 }
 
-impl<const D: usize> DenseStep<D> {
+impl<const D: usize, const C: usize> DenseStep<D, C> {
     /// The interpolated state at time `t` (inside the step).
-    pub fn at(&self, t: f64) -> SVector<f64, D> {
+    pub fn at(&self, t: f64) -> State<D, C> {
         let th = ((t - self.t0) / self.h).clamp(0.0, 1.0);
         let th1 = 1.0 - th;
         self.r[0] + (self.r[1] + (self.r[2] + (self.r[3] + self.r[4] * th1) * th) * th1) * th
@@ -165,9 +169,9 @@ const D6: f64 = -1453857185.0 / 822651844.0;
 const D7: f64 = 69997945.0 / 29380423.0;
 
 /// A guard: its function of (t, y) and crossing direction.
-pub struct Guard<'a, const D: usize> {
+pub struct Guard<'a, const D: usize, const C: usize = 1> {
     /// The function whose zero is the event.
-    pub f: &'a dyn Fn(f64, &SVector<f64, D>) -> f64,
+    pub f: &'a dyn Fn(f64, &State<D, C>) -> f64,
     /// Required direction.
     pub direction: Crossing,
 }
@@ -188,16 +192,17 @@ const GUARD_SAMPLES: usize = 4;
 /// A guard that is exactly zero at the start does not fire until it has been
 /// strictly on the other side of its crossing. `on_step` sees every accepted step's
 /// interpolant (for recording trajectories); it may be a no-op.
-pub fn integrate<const D: usize>(
-    mut f: impl FnMut(f64, &SVector<f64, D>) -> SVector<f64, D>,
+#[allow(clippy::too_many_arguments)]
+pub fn integrate<const D: usize, const C: usize>(
+    mut f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
     t0: f64,
-    y0: SVector<f64, D>,
+    y0: State<D, C>,
     t_end: f64,
-    guards: &[Guard<'_, D>],
+    guards: &[Guard<'_, D, C>],
     tol: &Tolerances,
-    mut on_step: impl FnMut(&DenseStep<D>),
+    mut on_step: impl FnMut(&DenseStep<D, C>),
     stats: &mut Stats,
-) -> Result<Stop<D>, IntegrationError<D>> {
+) -> Result<Stop<D, C>, IntegrationError<D, C>> {
     let mut t = t0;
     let mut y = y0;
     let mut k1 = f(t, &y);
@@ -213,12 +218,12 @@ pub fn integrate<const D: usize>(
         last[i] = if v != 0.0 { v } else { 0.0 };
     }
     // initial step (Hairer's heuristic, simplified)
-    let scale0 = |y: &SVector<f64, D>, v: &SVector<f64, D>| -> f64 {
+    let scale0 = |y: &State<D, C>, v: &State<D, C>| -> f64 {
         (y.iter()
             .zip(v.iter())
             .map(|(y, v)| (v / (tol.atol + tol.rtol * y.abs())).powi(2))
             .sum::<f64>()
-            / D as f64)
+            / (D * C) as f64)
             .sqrt()
     };
     let (d0, d1) = (scale0(&y, &y), scale0(&y, &k1));
@@ -257,7 +262,7 @@ pub fn integrate<const D: usize>(
             let sc = tol.atol + tol.rtol * y[i].abs().max(y1[i].abs());
             err += (err_vec[i] / sc).powi(2);
         }
-        let err = (err / D as f64).sqrt();
+        let err = (err / (D * C) as f64).sqrt();
         if !err.is_finite() || !y1.iter().all(|v| v.is_finite()) {
             // treat as a rejected step: shrink hard
             stats.rejected += 1;

@@ -19,6 +19,7 @@ pub mod phase;
 pub mod registry;
 pub mod report;
 pub mod reproduce;
+pub mod robot;
 pub mod simulate;
 pub mod trajectory;
 

@@ -666,7 +666,7 @@ pub fn run_lqr(
                 origin += s.step_vector.x;
                 (q, qd) = s.next;
                 if let Some(tr) = traj.as_deref_mut() {
-                    tr.swapped = !tr.swapped;
+                    tr.touchdown();
                 }
             }
             Err(f) => {
@@ -895,7 +895,7 @@ pub struct LqrSetup {
 }
 
 fn search_robot(p: &Params) -> Biped {
-    Biped::without_contact_check(p.clone())
+    Biped::with_params(p.clone()).without_contact_check()
 }
 
 impl LqrSetup {

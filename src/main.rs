@@ -7,6 +7,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod commands;
+
 /// `println!` that ignores a closed pipe (`stride gaits | head` must not panic).
 macro_rules! out {
     ($($arg:tt)*) => {{
@@ -17,7 +19,6 @@ macro_rules! out {
 use serde_json::json;
 use std::process::ExitCode;
 use stride::registry::{find_model, ModelEntry};
-use stride::reproduce::gait_json;
 
 #[derive(Parser)]
 #[command(
@@ -202,11 +203,15 @@ enum Command {
         #[arg(long)]
         latex: bool,
     },
-    /// The passive periodic gait of the paper's biped at a forward speed.
+    /// A passive periodic gait at a forward speed (default: the model's default gait).
     Gait {
-        /// Forward speed, m/s (default: the documented default gait).
-        #[arg(long)]
+        /// Forward speed, m/s (default: the model file's `[robot.gait] speed`, else the
+        /// middle of the gait family found).
+        #[arg(long, allow_hyphen_values = true)]
         speed: Option<f64>,
+        /// Model name (a running robot in model/).
+        #[arg(long, default_value = "telescopic_biped")]
+        model: String,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
         params: Vec<(String, f64)>,
@@ -214,17 +219,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Map the family of passive gaits over a range of speeds.
+    /// Map the family of passive gaits (by default wherever it lies, to both its ends).
     Gaits {
-        /// Lowest speed, m/s.
-        #[arg(long, default_value_t = 2.0)]
-        from: f64,
-        /// Highest speed, m/s.
-        #[arg(long, default_value_t = 10.0)]
-        to: f64,
-        /// Speed step, m/s.
-        #[arg(long, default_value_t = 0.25)]
+        /// Lowest speed to report, m/s (default: the family's slow end).
+        #[arg(long, allow_hyphen_values = true)]
+        from: Option<f64>,
+        /// Highest speed to report, m/s (default: the family's fast end).
+        #[arg(long, allow_hyphen_values = true)]
+        to: Option<f64>,
+        /// Largest continuation step, m/s (0.01 to 5).
+        #[arg(long, default_value_t = 0.25, allow_hyphen_values = true)]
         step: f64,
+        /// Model name (a running robot in model/).
+        #[arg(long, default_value = "telescopic_biped")]
+        model: String,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
         params: Vec<(String, f64)>,
@@ -235,14 +243,18 @@ enum Command {
         #[arg(long)]
         csv: Option<std::path::PathBuf>,
     },
-    /// Run passive steps from the gait's fixed point, optionally deviated.
+    /// Run passive steps from the gait's fixed point, optionally deviated (exit status 1
+    /// when the robot fails before the last step).
     Simulate {
-        /// Number of steps.
+        /// Number of steps (1 to 10000).
         #[arg(long, default_value_t = 10)]
         steps: usize,
         /// Gait speed, m/s (default: the default gait).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         speed: Option<f64>,
+        /// Model name (a running robot in model/).
+        #[arg(long, default_value = "telescopic_biped")]
+        model: String,
         /// Initial deviation: 0.01 or 1% (along x*).
         #[arg(long, default_value = "0", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
         deviation: f64,
@@ -592,281 +604,6 @@ fn biped_params(
     stride::experiments::params_with(&Default::default(), overrides)
 }
 
-fn print_gait(g: &stride::gait::Gait) {
-    out!("speed              {:.6} m/s", g.step.speed);
-    out!(
-        "fixed point        q1 = {:.9}, q2 = {:.9}, q1_dot = {:.9}, q2_dot = {:.9}, b_dot = {:.9}",
-        g.x[0],
-        g.x[1],
-        g.x[2],
-        g.x[3],
-        g.x[4]
-    );
-    out!("residual           {:.3e}", g.residual);
-    out!(
-        "stance / flight    {:.6} s / {:.6} s",
-        g.step.stance_duration,
-        g.step.flight_duration
-    );
-    out!("step length        {:.6} m", g.step.step_length);
-    out!("energy             {:.6} J", g.step.energy_start);
-    out!("min leg length b   {:.6} m", g.step.min_leg_length);
-    out!("min normal force   {:.3} N", g.step.min_normal_force);
-    let m: Vec<String> = g
-        .multipliers
-        .iter()
-        .map(|(re, im)| {
-            if im.abs() > 0.0 {
-                format!("{re:.6}{im:+.6}i")
-            } else {
-                format!("{re:.6}")
-            }
-        })
-        .collect();
-    out!("multipliers        {}", m.join(", "));
-    out!(
-        "max |multiplier|   {:.6} ({})",
-        g.max_abs_multiplier,
-        if g.max_abs_multiplier > 1.0 + 1e-6 {
-            "unstable"
-        } else {
-            "not unstable"
-        }
-    );
-}
-
-fn settings_json(
-    p: &stride::models::telescopic_biped::Params,
-    opts: &stride::gait::SearchOptions,
-    tol: &stride::integrate::Tolerances,
-) -> serde_json::Value {
-    let params: serde_json::Map<String, serde_json::Value> =
-        stride::models::telescopic_biped::Params::NAMES
-            .iter()
-            .map(|n| (n.to_string(), json!(p.get(n).unwrap())))
-            .collect();
-    json!({"model": "telescopic_biped", "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol})
-}
-
-fn gait_cmd(speed: Option<f64>, params: &[(String, f64)], as_json: bool) -> Result<(), String> {
-    let p = biped_params(params)?;
-    let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
-    if !(speed.is_finite() && speed > 0.0) {
-        return Err(format!(
-            "--speed must be a positive number of m/s, got {speed}"
-        ));
-    }
-    let robot = stride::hybrid::Biped::without_contact_check(p.clone());
-    let map = stride::gait::BipedMap::new(&robot);
-    let opts = stride::gait::SearchOptions::default();
-    let weight = robot.total_mass() * robot.gravity();
-    match stride::gait::find_biped_gait(&map, speed, p.a + p.b0, &opts) {
-        Ok(g) => {
-            if as_json {
-                let mut v = gait_json(&g, weight);
-                v["settings"] = settings_json(&p, &opts, &robot.tol);
-                out!("{}", serde_json::to_string_pretty(&v).unwrap());
-            } else {
-                print_gait(&g);
-            }
-            Ok(())
-        }
-        Err(e) => {
-            if as_json {
-                let v = json!({
-                    "requested_speed": e.requested,
-                    "found": false,
-                    "range": e.range.map(|(a, b)| json!([a, b])),
-                    "nearest": e.nearest.as_ref().map(|g| gait_json(g, weight)),
-                });
-                out!("{}", serde_json::to_string_pretty(&v).unwrap());
-            } else if let Some(g) = &e.nearest {
-                out!("nearest gait:");
-                print_gait(g);
-            }
-            Err(e.to_string())
-        }
-    }
-}
-
-fn gaits_cmd(
-    from: f64,
-    to: f64,
-    step: f64,
-    params: &[(String, f64)],
-    as_json: bool,
-    csv: Option<&std::path::Path>,
-) -> Result<(), String> {
-    if !(from.is_finite() && to.is_finite() && from > 0.0 && to > from && step > 0.0) {
-        return Err("need 0 < --from < --to and --step > 0".into());
-    }
-    let p = biped_params(params)?;
-    let robot = stride::hybrid::Biped::without_contact_check(p.clone());
-    let map = stride::gait::BipedMap::new(&robot);
-    let opts = stride::gait::SearchOptions::default();
-    let weight = robot.total_mass() * robot.gravity();
-    let start = (from + to) / 2.0;
-    let seed = stride::gait::find_biped_gait(
-        &map,
-        stride::gait::DEFAULT_SPEED.clamp(from, to),
-        p.a + p.b0,
-        &opts,
-    )
-    .or_else(|_| stride::gait::find_biped_gait(&map, start, p.a + p.b0, &opts))
-    .map_err(|e| e.to_string())?;
-    eprintln!(
-        "mapping the gait family from {:.3} m/s ...",
-        seed.step.speed
-    );
-    let down = map.continue_family(&seed, from, step, &opts, |g| {
-        eprint!("\r  {:.3} m/s", g.step.speed)
-    });
-    let up = map.continue_family(&seed, to, step, &opts, |g| {
-        eprint!("\r  {:.3} m/s", g.step.speed)
-    });
-    eprintln!();
-    let mut all: Vec<stride::gait::Gait> = down
-        .into_iter()
-        .rev()
-        .chain(up.into_iter().skip(1))
-        .collect();
-    all.sort_by(|a, b| a.step.speed.total_cmp(&b.step.speed));
-    let range = (
-        all.first().unwrap().step.speed,
-        all.last().unwrap().step.speed,
-    );
-    if let Some(path) = csv {
-        let mut s = String::from("speed,q1,q2,q1_dot,q2_dot,b_dot,residual,stance_duration,flight_duration,step_length,energy,min_leg_length,min_normal_force,max_abs_multiplier\n");
-        for g in &all {
-            s.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-                g.step.speed,
-                g.x[0],
-                g.x[1],
-                g.x[2],
-                g.x[3],
-                g.x[4],
-                g.residual,
-                g.step.stance_duration,
-                g.step.flight_duration,
-                g.step.step_length,
-                g.step.energy_start,
-                g.step.min_leg_length,
-                g.step.min_normal_force,
-                g.max_abs_multiplier
-            ));
-        }
-        std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    }
-    if as_json {
-        let v = json!({"range": [range.0, range.1], "requested": [from, to], "gaits": all.iter().map(|g| gait_json(g, weight)).collect::<Vec<_>>(), "settings": settings_json(&p, &opts, &robot.tol)});
-        out!("{}", serde_json::to_string_pretty(&v).unwrap());
-    } else {
-        out!(
-            "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}",
-            "speed",
-            "q1",
-            "q2",
-            "stance",
-            "flight",
-            "step",
-            "min b",
-            "min N",
-            "max|mult|"
-        );
-        for g in &all {
-            out!(
-                "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}",
-                g.step.speed,
-                g.x[0],
-                g.x[1],
-                g.step.stance_duration,
-                g.step.flight_duration,
-                g.step.step_length,
-                g.step.min_leg_length,
-                g.step.min_normal_force,
-                g.max_abs_multiplier
-            );
-        }
-        out!(
-            "the family found covers {:.3} to {:.3} m/s",
-            range.0,
-            range.1
-        );
-    }
-    if range.0 > from + 1e-9 || range.1 < to - 1e-9 {
-        eprintln!("note: the requested range {from}..{to} m/s is not fully covered");
-    }
-    Ok(())
-}
-
-fn simulate_cmd(
-    steps: usize,
-    speed: Option<f64>,
-    deviation: f64,
-    params: &[(String, f64)],
-    csv: Option<&std::path::Path>,
-    as_json: bool,
-) -> Result<(), String> {
-    if steps == 0 {
-        return Err("--steps must be at least 1".into());
-    }
-    let p = biped_params(params)?;
-    let speed = speed.unwrap_or(stride::gait::DEFAULT_SPEED);
-    let search = stride::hybrid::Biped::without_contact_check(p.clone());
-    let smap = stride::gait::BipedMap::new(&search);
-    let opts = stride::gait::SearchOptions::default();
-    let gait = stride::gait::find_biped_gait(&smap, speed, p.a + p.b0, &opts)
-        .map_err(|e| e.to_string())?;
-    let robot = stride::hybrid::Biped::with_params(p.clone());
-    let map = stride::gait::BipedMap::new(&robot);
-    let x0 = stride::simulate::deviate_along(&gait.x, deviation);
-    let mut traj = stride::trajectory::BipedTrajectory::new(&robot.model, 3);
-    let run = stride::simulate::run_passive(&map, &x0, &gait.x, steps, &mut traj);
-    if let Some(path) = csv {
-        std::fs::write(path, traj.csv())
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    }
-    if as_json {
-        let v = json!({
-            "settings": {"speed": gait.step.speed, "deviation": deviation, "direction": "scale", "steps": steps, "params": settings_json(&p, &opts, &robot.tol)["params"]},
-            "fixed_point": gait.x, "start": run.start, "start_error_norm": run.start_error_norm,
-            "steps": run.steps, "failure": run.failure,
-        });
-        out!("{}", serde_json::to_string_pretty(&v).unwrap());
-    } else {
-        out!(
-            "gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
-            gait.step.speed,
-            deviation * 100.0,
-            run.start_error_norm
-        );
-        out!(
-            "{:>5} {:>12} {:>10} {:>10} {:>10}",
-            "step",
-            "‖x_k − x*‖",
-            "stance",
-            "flight",
-            "length"
-        );
-        for s in &run.steps {
-            out!(
-                "{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}",
-                s.step,
-                s.error_norm,
-                s.stance_duration,
-                s.flight_duration,
-                s.step_length
-            );
-        }
-        match &run.failure {
-            Some(f) => out!("failed after {} steps: {f}", run.steps.len()),
-            None => out!("completed {} steps", run.steps.len()),
-        }
-    }
-    Ok(())
-}
-
 fn lqr_cmd(
     a: &LqrArgs,
     deviation: f64,
@@ -972,25 +709,55 @@ fn main() -> ExitCode {
         } => equations(&phase, &model),
         Command::Gait {
             speed,
+            model,
             params,
             json,
-        } => gait_cmd(speed, &params, json),
+        } => commands::on_robot(
+            &model,
+            commands::GaitCmd {
+                speed,
+                params,
+                json,
+            },
+        ),
         Command::Gaits {
             from,
             to,
             step,
+            model,
             params,
             json,
             csv,
-        } => gaits_cmd(from, to, step, &params, json, csv.as_deref()),
+        } => commands::on_robot(
+            &model,
+            commands::GaitsCmd {
+                from,
+                to,
+                step,
+                params,
+                json,
+                csv,
+            },
+        ),
         Command::Simulate {
             steps,
             speed,
+            model,
             deviation,
             params,
             csv,
             json,
-        } => simulate_cmd(steps, speed, deviation, &params, csv.as_deref(), json),
+        } => commands::on_robot(
+            &model,
+            commands::SimulateCmd {
+                steps,
+                speed,
+                deviation,
+                params,
+                csv,
+                json,
+            },
+        ),
         Command::Ftc {
             deviation,
             steps,

@@ -190,6 +190,9 @@ pub trait Event<const NA: usize, const NB: usize> {
     const TO: &'static str;
     /// Crossing direction of the guard.
     const DIRECTION: Crossing;
+    /// The point (index in the phases' `POINTS`) that each point is after the event's
+    /// relabeling (legs swap at a touchdown).
+    const RELABEL: &'static [usize];
     /// Coordinates of the new phase that the event always sets to the same value.
     const FIXED: [bool; NB];
     /// Those values (NaN for the others).

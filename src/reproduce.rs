@@ -66,11 +66,24 @@ fn base_options() -> FtcOptions {
     }
 }
 
-/// The gait's JSON, with the field names of `stride gait --json`.
+/// The paper's biped's gait as JSON, with the field names of `stride gait --json`.
 pub fn gait_json(g: &Gait, weight: f64) -> Value {
+    let names: Vec<String> = ["q1", "q2", "q1_dot", "q2_dot", "b_dot"]
+        .map(String::from)
+        .to_vec();
+    gait_json_named(g, &names, weight)
+}
+
+/// A gait as JSON, its fixed point keyed by the section state's component `names`.
+pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
+    let fixed_point: serde_json::Map<String, Value> = names
+        .iter()
+        .cloned()
+        .zip(g.x.iter().map(|v| json!(v)))
+        .collect();
     json!({
         "speed": g.step.speed,
-        "fixed_point": {"q1": g.x[0], "q2": g.x[1], "q1_dot": g.x[2], "q2_dot": g.x[3], "b_dot": g.x[4]},
+        "fixed_point": fixed_point,
         "residual": g.residual,
         "stance_duration": g.step.stance_duration,
         "flight_duration": g.step.flight_duration,
@@ -166,7 +179,7 @@ fn ftc_trajectory<'m>(
         t0 += s.stance_duration + s.flight_duration;
         origin += s.step_vector.x;
         (q, qd) = s.next;
-        traj.swapped = !traj.swapped;
+        traj.touchdown();
     }
     (traj, zmp)
 }
@@ -432,7 +445,7 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     }
     // the same runs with the contact not enforced (the ground may pull), as the paper's Fig. 15
     // shows them diverging: with the contact enforced they all fail at once (see the report)
-    let free_robot = Biped::without_contact_check(params.clone());
+    let free_robot = Biped::with_params(params.clone()).without_contact_check();
     let free_map = BipedMap::new(&free_robot);
     let mut lqr_free = Vec::new();
     let mut lqr_trajs = Vec::new();
@@ -738,10 +751,12 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         .iter()
         .map(|r| {
             if r.phase == PhaseKind::Stance {
-                if r.points[1].y.abs() <= r.points[2].y.abs() {
-                    r.points[1].x
+                use crate::models::telescopic_biped::stance::point;
+                let (a1, a2) = (r.points[point::ankle1], r.points[point::ankle2]);
+                if a1.y.abs() <= a2.y.abs() {
+                    a1.x
                 } else {
-                    r.points[2].x
+                    a2.x
                 }
             } else {
                 f64::NAN

@@ -1,11 +1,12 @@
-//! Multi-step runs of the paper's biped from a (deviated) section state, and deviations.
+//! Multi-step passive runs of a robot from a (deviated) section state, and deviations.
 //!
 //! A deviation `p` means `x0 = x* + δ` with `‖δ‖ = p·‖x*‖` (Euclidean norm on the section
-//! state `x = [q1, q2, q̇1, q̇2, ḃ]`); by default `δ` points along `x*`.
+//! state, for the paper's biped `x = [q1, q2, q̇1, q̇2, ḃ]`); by default `δ` points along `x*`.
 
-use crate::gait::BipedMap;
+use crate::gait::PoincareMap;
 use crate::hybrid::{Failure, Passive};
-use crate::trajectory::BipedTrajectory;
+use crate::robot::Robot;
+use crate::trajectory::Trajectory;
 
 /// One completed step of a run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -150,13 +151,16 @@ pub fn dist(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Runs up to `steps` passive steps from `x0`, recording the trajectory.
-pub fn run_passive(
-    map: &BipedMap<'_>,
+pub fn run_passive<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
     x0: &[f64],
     x_star: &[f64],
     steps: usize,
-    traj: &mut BipedTrajectory<'_>,
-) -> Run {
+    traj: &mut Trajectory<'_, R, NS, US, NF, UF>,
+) -> Run
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let robot = map.robot;
     let (mut q, mut qd) = map.state(x0);
     let (mut origin, mut t) = (0.0, 0.0);
@@ -181,7 +185,7 @@ pub fn run_passive(
                 t += s.stance_duration + s.flight_duration;
                 origin += s.step_vector.x;
                 (q, qd) = s.next;
-                traj.swapped = !traj.swapped;
+                traj.touchdown();
             }
             Err(f) => {
                 out.failure = Some(f);

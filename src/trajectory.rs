@@ -1,13 +1,17 @@
-//! Recorded trajectories of the paper's biped in world coordinates, and their CSV form.
+//! Recorded trajectories of a running robot in world coordinates, and their CSV form.
 //!
 //! Every accepted integration step contributes its end point and `per_step` interior
-//! points of its interpolant: time, phase, coordinates and velocities, and the world
-//! positions of the hip, both ankles and the centre of mass, and the total energy.
+//! points of its interpolant: time, phase, coordinates and velocities, the world position
+//! of every named point under the run's first labeling (a touchdown swaps legs; the
+//! recorder follows each physical point through the touchdown's relabeling), the total
+//! energy, and the angle and rate of the first stance leg (from its foot to the fall point).
 
-use crate::hybrid::{PhaseKind, Recorder, Sample};
-use crate::models::telescopic_biped::{flight, stance, Model};
+use crate::hybrid::{split, PhaseKind, Recorder, Sample};
+use crate::phase::{Event, Phase, PointKinematics};
+use crate::robot::Robot;
 use nalgebra::{SVector, Vector2};
 use std::fmt::Write as _;
+use std::marker::PhantomData;
 
 /// One sample of a run.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,168 +24,189 @@ pub struct Row {
     pub q: Vec<f64>,
     /// Velocities of that phase.
     pub qd: Vec<f64>,
-    /// World positions: hip, ankle of leg 1, ankle of leg 2, centre of mass.
-    pub points: [Vector2<f64>; 4],
+    /// World position of every point, in the phases' `POINTS` order under the run's first
+    /// labeling (the physical points of the first stance).
+    pub points: Vec<Vector2<f64>>,
     /// Total energy, J.
     pub energy: f64,
-    /// Absolute angle and rate of physical leg 1 (the run's first stance leg), rad and rad/s.
+    /// Absolute angle and rate of the first stance's leg (foot to fall point), rad and rad/s.
     pub leg1: [f64; 2],
 }
 
-/// Collects [`Row`]s for the biped.
-pub struct BipedTrajectory<'a> {
-    model: &'a Model,
+/// Collects [`Row`]s for a robot.
+pub struct Trajectory<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    model: &'a R::Model,
     /// Interior samples per integrator step (besides its end).
     pub per_step: usize,
     /// The rows so far.
     pub rows: Vec<Row>,
-    /// Whether leg labels are swapped relative to the run's start (they swap at each touchdown).
-    pub swapped: bool,
+    /// `label[i]`: the current index of the point that was point `i` at the run's start.
+    label: Vec<usize>,
+    _r: PhantomData<fn() -> R>,
 }
 
-impl<'a> BipedTrajectory<'a> {
+/// The paper's biped's trajectory recorder.
+pub type BipedTrajectory<'a> = Trajectory<'a, crate::models::telescopic_biped::Robot, 3, 3, 4, 1>;
+
+/// Angle from +x of `to − from`, and its rate.
+fn angle_and_rate<const N: usize>(
+    from: &PointKinematics<N>,
+    to: &PointKinematics<N>,
+    qd: &SVector<f64, N>,
+) -> [f64; 2] {
+    let d = to.position - from.position;
+    let v = (to.jacobian - from.jacobian) * qd;
+    [d.y.atan2(d.x), (d.x * v.y - d.y * v.x) / d.norm_squared()]
+}
+
+impl<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    Trajectory<'a, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     /// An empty trajectory.
-    pub fn new(model: &'a Model, per_step: usize) -> Self {
-        BipedTrajectory {
+    pub fn new(model: &'a R::Model, per_step: usize) -> Self {
+        Trajectory {
             model,
             per_step,
             rows: Vec::new(),
-            swapped: false,
+            label: (0..R::Stance::POINTS.len()).collect(),
+            _r: PhantomData,
         }
     }
 
-    fn push_stance(&mut self, t: f64, origin: f64, y: &SVector<f64, 6>) {
-        let q = y.fixed_rows::<3>(0).into_owned();
-        let qd = y.fixed_rows::<3>(3).into_owned();
-        let pos = |name: &str| {
-            let i = stance::POINTS.iter().position(|p| *p == name).unwrap();
-            stance::position(self.model, &q, i).unwrap() + Vector2::new(origin, 0.0)
-        };
-        let (a1, a2) = (pos("ankle1"), pos("ankle2"));
-        let (l1, l2) = if self.swapped { (a2, a1) } else { (a1, a2) };
-        let energy =
-            stance::kinetic_energy(self.model, &q, &qd) + stance::potential_energy(self.model, &q);
-        let leg1 = if self.swapped {
-            [q[0] + q[1], qd[0] + qd[1]]
-        } else {
-            [q[0], qd[0]]
-        };
-        self.rows.push(Row {
-            t,
-            phase: PhaseKind::Stance,
-            q: q.iter().copied().collect(),
-            qd: qd.iter().copied().collect(),
-            points: [pos("hip"), l1, l2, pos("com")],
-            energy,
-            leg1,
-        });
+    /// Follows the touchdown's relabeling: call after each completed step.
+    pub fn touchdown(&mut self) {
+        let relabel = R::Touchdown::RELABEL;
+        for l in &mut self.label {
+            *l = relabel.get(*l).copied().unwrap_or(*l);
+        }
     }
 
-    fn push_flight(&mut self, t: f64, origin: f64, y: &SVector<f64, 8>) {
-        let q = y.fixed_rows::<4>(0).into_owned();
-        let qd = y.fixed_rows::<4>(4).into_owned();
-        let pos = |name: &str| {
-            let i = flight::POINTS.iter().position(|p| *p == name).unwrap();
-            flight::position(self.model, &q, i).unwrap() + Vector2::new(origin, 0.0)
-        };
-        let (a1, a2) = (pos("ankle1"), pos("ankle2"));
-        let (l1, l2) = if self.swapped { (a2, a1) } else { (a1, a2) };
-        let energy =
-            flight::kinetic_energy(self.model, &q, &qd) + flight::potential_energy(self.model, &q);
-        let leg1 = if self.swapped {
-            [q[0] + q[1], qd[0] + qd[1]]
-        } else {
-            [q[0], qd[0]]
-        };
-        self.rows.push(Row {
-            t,
-            phase: PhaseKind::Flight,
-            q: q.iter().copied().collect(),
-            qd: qd.iter().copied().collect(),
-            points: [pos("hip"), l1, l2, pos("com")],
-            energy,
-            leg1,
-        });
+    /// Whether the labels are currently swapped relative to the run's start.
+    pub fn swapped(&self) -> bool {
+        self.label.iter().enumerate().any(|(i, l)| i != *l)
     }
 
-    /// The CSV text: one header line, then one line per row. Leg 1 and leg 2 are the
-    /// physical legs of the run's first stance (labels in `q` follow the paper: leg 1 stands).
+    fn row<P: Phase<N, U, Model = R::Model>, const N: usize, const U: usize>(
+        &self,
+        t: f64,
+        phase: PhaseKind,
+        origin: f64,
+        q: SVector<f64, N>,
+        qd: SVector<f64, N>,
+    ) -> Row {
+        let shift = Vector2::new(origin, 0.0);
+        let points = self
+            .label
+            .iter()
+            .map(|&i| {
+                P::position(self.model, &q, i)
+                    .map_or(Vector2::from_element(f64::NAN), |p| p + shift)
+            })
+            .collect();
+        let foot = self.label[R::ROLES.stance_foot];
+        let leg1 = match (
+            P::point(self.model, &q, &qd, foot),
+            P::point(self.model, &q, &qd, R::ROLES.fall_point),
+        ) {
+            (Some(f), Some(h)) => angle_and_rate(&f, &h, &qd),
+            _ => [f64::NAN; 2],
+        };
+        Row {
+            t,
+            phase,
+            q: q.iter().copied().collect(),
+            qd: qd.iter().copied().collect(),
+            points,
+            energy: P::kinetic_energy(self.model, &q, &qd) + P::potential_energy(self.model, &q),
+            leg1,
+        }
+    }
+
+    /// The CSV text: a header line, then one line per row. Coordinates of both phases get
+    /// a column each (empty in the other phase); points are named as at the run's start.
     pub fn csv(&self) -> String {
-        let mut s = String::from("t,phase,q1,q2,b,x_cm,y_cm,q1_dot,q2_dot,b_dot,x_cm_dot,y_cm_dot,hip_x,hip_y,foot1_x,foot1_y,foot2_x,foot2_y,com_x,com_y,energy,leg1_angle,leg1_rate\n");
+        let mut names: Vec<&str> = R::Stance::COORDINATES.to_vec();
+        for c in R::Flight::COORDINATES {
+            if !names.contains(&c) {
+                names.push(c);
+            }
+        }
+        let mut s = String::from("t,phase");
+        for n in &names {
+            let _ = write!(s, ",{n}");
+        }
+        for n in &names {
+            let _ = write!(s, ",{n}_dot");
+        }
+        for p in R::Stance::POINTS {
+            let _ = write!(s, ",{p}_x,{p}_y");
+        }
+        s.push_str(",energy,leg1_angle,leg1_rate\n");
         for r in &self.rows {
-            let (q, qd): (Vec<String>, Vec<String>) = match r.phase {
-                PhaseKind::Stance => (
-                    vec![
-                        r.q[0].to_string(),
-                        r.q[1].to_string(),
-                        r.q[2].to_string(),
-                        String::new(),
-                        String::new(),
-                    ],
-                    vec![
-                        r.qd[0].to_string(),
-                        r.qd[1].to_string(),
-                        r.qd[2].to_string(),
-                        String::new(),
-                        String::new(),
-                    ],
-                ),
-                PhaseKind::Flight => (
-                    vec![
-                        r.q[0].to_string(),
-                        r.q[1].to_string(),
-                        String::new(),
-                        r.q[2].to_string(),
-                        r.q[3].to_string(),
-                    ],
-                    vec![
-                        r.qd[0].to_string(),
-                        r.qd[1].to_string(),
-                        String::new(),
-                        r.qd[2].to_string(),
-                        r.qd[3].to_string(),
-                    ],
-                ),
+            let coords: &[&str] = match r.phase {
+                PhaseKind::Stance => &R::Stance::COORDINATES,
+                PhaseKind::Flight => &R::Flight::COORDINATES,
             };
-            let phase = if r.phase == PhaseKind::Stance {
-                "stance"
-            } else {
-                "flight"
+            let cell = |vals: &[f64], n: &str| {
+                coords
+                    .iter()
+                    .position(|c| *c == n)
+                    .map_or(String::new(), |i| vals[i].to_string())
             };
-            let pts: Vec<String> = r
-                .points
-                .iter()
-                .flat_map(|p| [p.x.to_string(), p.y.to_string()])
-                .collect();
-            let _ = writeln!(
-                s,
-                "{},{phase},{},{},{},{},{},{}",
-                r.t,
-                q.join(","),
-                qd.join(","),
-                pts.join(","),
-                r.energy,
-                r.leg1[0],
-                r.leg1[1]
-            );
+            let _ = write!(s, "{},{}", r.t, r.phase);
+            for n in &names {
+                let _ = write!(s, ",{}", cell(&r.q, n));
+            }
+            for n in &names {
+                let _ = write!(s, ",{}", cell(&r.qd, n));
+            }
+            for p in &r.points {
+                let _ = write!(s, ",{},{}", p.x, p.y);
+            }
+            let _ = writeln!(s, ",{},{},{}", r.energy, r.leg1[0], r.leg1[1]);
         }
         s
     }
 }
 
-impl Recorder<6, 8> for BipedTrajectory<'_> {
-    fn stance(&mut self, s: &Sample<'_, 6>) {
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> Recorder<NS, NF>
+    for Trajectory<'_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn stance(&mut self, s: &Sample<'_, NS>) {
         let n = self.per_step + 1;
         for k in 1..=n {
             let t = s.dense.t0 + s.dense.h * k as f64 / n as f64;
-            self.push_stance(s.phase_start + t, s.origin_x, &s.dense.at(t));
+            let (q, qd) = split(&s.dense.at(t));
+            let row = self.row::<R::Stance, NS, US>(
+                s.phase_start + t,
+                PhaseKind::Stance,
+                s.origin_x,
+                q,
+                qd,
+            );
+            self.rows.push(row);
         }
     }
-    fn flight(&mut self, s: &Sample<'_, 8>) {
+    fn flight(&mut self, s: &Sample<'_, NF>) {
         let n = self.per_step + 1;
         for k in 1..=n {
             let t = s.dense.t0 + s.dense.h * k as f64 / n as f64;
-            self.push_flight(s.phase_start + t, s.origin_x, &s.dense.at(t));
+            let (q, qd) = split(&s.dense.at(t));
+            let row = self.row::<R::Flight, NF, UF>(
+                s.phase_start + t,
+                PhaseKind::Flight,
+                s.origin_x,
+                q,
+                qd,
+            );
+            self.rows.push(row);
         }
     }
 }

@@ -224,14 +224,16 @@ struct Ends {
     takeoff_b: Option<f64>,
     flight_first: Option<[f64; 8]>,
 }
-impl Recorder<6, 8> for Ends {
-    fn stance(&mut self, s: &Sample<'_, 6>) {
-        self.takeoff_b = Some(s.dense.at(s.dense.t1())[2]);
+impl Recorder<3, 4> for Ends {
+    fn stance(&mut self, s: &Sample<'_, 3>) {
+        self.takeoff_b = Some(s.dense.at(s.dense.t1())[(2, 0)]);
     }
-    fn flight(&mut self, s: &Sample<'_, 8>) {
+    fn flight(&mut self, s: &Sample<'_, 4>) {
         if self.flight_first.is_none() {
-            let y = s.dense.at(s.dense.t0);
-            self.flight_first = Some(std::array::from_fn(|i| y[i]));
+            let (q, qd) = stride::hybrid::split(&s.dense.at(s.dense.t0));
+            self.flight_first = Some(std::array::from_fn(
+                |i| if i < 4 { q[i] } else { qd[i - 4] },
+            ));
         }
     }
 }

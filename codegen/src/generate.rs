@@ -68,8 +68,19 @@ fn row_major(
     quote!([#(#items),*])
 }
 
-/// Builds the module for one model.
+/// Builds the module for one model, with the runtime at `crate` (see [`generate_with`]).
 pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated {
+    generate_with(model, arena, system, &quote!(crate))
+}
+
+/// Builds the module for one model; `rt` is the path of the runtime crate in the code that
+/// includes it (`crate` inside stride itself, `::stride` in another crate).
+pub fn generate_with(
+    model: &Model,
+    arena: &mut Arena,
+    system: &System,
+    rt: &TokenStream,
+) -> Generated {
     let param_mask = model.param_mask(arena);
     let mut ctx = Ctx {
         arena,
@@ -128,7 +139,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             let b = row_major(n, u, |r, c| b_tok[r][c].clone());
             let body = quote! {
                 #(#stmts)*
-                crate::phase::Dynamics {
+                #rt::phase::Dynamics {
                     mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
                     coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
                     gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
@@ -192,10 +203,10 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             point_fns.push(quote! {
                 #[doc = #doc]
                 #[allow(unused_variables)]
-                fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> crate::phase::PointKinematics<#n> {
+                fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::PointKinematics<#n> {
                     let c = &model.c;
                     #(#stmts)*
-                    crate::phase::PointKinematics {
+                    #rt::phase::PointKinematics {
                         position: Vector2::new(#px, #py),
                         jacobian: SMatrix::<f64, 2, #n>::from_row_slice(&#jac),
                         jdot_qd: Vector2::new(#jx, #jy),
@@ -222,6 +233,10 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
         }
         let point_names: Vec<&str> = ph.points.iter().map(|p| p.name.as_str()).collect();
         let npoints = point_names.len();
+        let point_idents: Vec<_> = point_names.iter().map(|p| ident(p)).collect();
+        let point_index: Vec<usize> = (0..npoints).collect();
+        let coord_idents: Vec<_> = coords.iter().map(|c| ident(c)).collect();
+        let coord_index: Vec<usize> = (0..n).collect();
 
         let tex_m = latex::matrix(ctx.arena, &ph.mass);
         let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
@@ -244,12 +259,22 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                 pub const INPUTS: [&str; #u] = [#(#inputs),*];
                 /// Points with kinematics: masses, then massless points, then `com`.
                 pub const POINTS: [&str; #npoints] = [#(#point_names),*];
+                /// The index of each point in [`POINTS`], by name.
+                #[allow(non_upper_case_globals)]
+                pub mod point {
+                    #(#[doc = #point_names] pub const #point_idents: usize = #point_index;)*
+                }
+                /// The index of each coordinate in [`COORDINATES`], by name.
+                #[allow(non_upper_case_globals)]
+                pub mod coordinate {
+                    #(#[doc = #coords] pub const #coord_idents: usize = #coord_index;)*
+                }
                 /// LaTeX of M, h, G and B.
-                pub const LATEX: crate::phase::Latex = crate::phase::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
+                pub const LATEX: #rt::phase::Latex = #rt::phase::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
 
                 /// M(q), h(q, q̇), G(q) and B(q) of `M q̈ + h q̇ + G = B u`.
                 #[allow(unused_variables)]
-                pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> crate::phase::Dynamics<#n, #u> {
+                pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
                     let c = &model.c;
                     #dyn_body
                 }
@@ -269,7 +294,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                 }
 
                 /// Kinematics of point `index` of [`POINTS`].
-                pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<crate::phase::PointKinematics<#n>> {
+                pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
                     match index {
                         #(#point_arms)*
                         _ => None,
@@ -286,18 +311,18 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
 
                 #(#point_fns)*
 
-                /// This phase as a [`crate::phase::Phase`].
+                /// This phase as the runtime's `Phase`.
                 #[derive(Clone, Copy, Debug, Default)]
                 pub struct Phase;
 
-                impl crate::phase::Phase<#n, #u> for Phase {
+                impl #rt::phase::Phase<#n, #u> for Phase {
                     type Model = Model;
                     const NAME: &'static str = #pname;
                     const COORDINATES: [&'static str; #n] = COORDINATES;
                     const INPUTS: [&'static str; #u] = INPUTS;
                     const POINTS: &'static [&'static str] = &POINTS;
-                    const LATEX: crate::phase::Latex = LATEX;
-                    fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> crate::phase::Dynamics<#n, #u> {
+                    const LATEX: #rt::phase::Latex = LATEX;
+                    fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
                         dynamics(model, q, qd)
                     }
                     fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
@@ -306,7 +331,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                     fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
                         potential_energy(model, q)
                     }
-                    fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<crate::phase::PointKinematics<#n>> {
+                    fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
                         point(model, q, qd, index)
                     }
                     fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
@@ -316,14 +341,14 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             }
         });
         phase_entries.push(quote! {
-            crate::registry::PhaseEntry {
+            #rt::registry::PhaseEntry {
                 name: #pname,
                 coordinates: &#modname::COORDINATES,
                 inputs: &#modname::INPUTS,
                 points: &#modname::POINTS,
                 latex: #modname::LATEX,
-                eval: crate::registry::eval_phase::<#modname::Phase, #n, #u>,
-                positions: crate::registry::phase_positions::<#modname::Phase, #n, #u>,
+                eval: #rt::registry::eval_phase::<#modname::Phase, #n, #u>,
+                positions: #rt::registry::phase_positions::<#modname::Phase, #n, #u>,
             }
         });
     }
@@ -331,16 +356,24 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
     // events
     let mut event_mods = Vec::new();
     let mut event_entries = Vec::new();
-    for ev in &system.events {
+    for (ei, ev) in system.events.iter().enumerate() {
         let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
+        // the point each point becomes after the event's relabeling (swapped links carry
+        // their points along); the centre of mass stays itself
+        let lev = &model.events[ei];
+        let relabel: Vec<usize> = crate::mechanics::point_relabel(model, lev)
+            .into_iter()
+            .chain(std::iter::once(model.points.len()))
+            .collect();
+        let npts = relabel.len();
         let (na, nb) = (src.coords.len(), dst.coords.len());
         let modname = ident(&ev.name);
         let ename = &ev.name;
         let (from, to) = (&src.name, &dst.name);
         let direction = match ev.direction {
-            Direction::Rising => quote!(crate::phase::Crossing::Rising),
-            Direction::Falling => quote!(crate::phase::Crossing::Falling),
-            Direction::Either => quote!(crate::phase::Crossing::Either),
+            Direction::Rising => quote!(#rt::phase::Crossing::Rising),
+            Direction::Falling => quote!(#rt::phase::Crossing::Falling),
+            Direction::Either => quote!(#rt::phase::Crossing::Either),
         };
         let (guard_body, guard_ops) = {
             let mut em = ctx.emitter();
@@ -374,7 +407,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                     let body = quote! {
                         let c = &model.c;
                         #(#s)*
-                        Ok(crate::phase::EventOutcome {
+                        Ok(#rt::phase::EventOutcome {
                             q: SVector::<f64, #nb>::from_column_slice(&[#(#qp),*]),
                             qd: SVector::<f64, #nb>::from_column_slice(&[#(#qdp),*]),
                             frame_shift: Vector2::new(#fx, #fy),
@@ -402,10 +435,10 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
 
                         /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
                         #[allow(unused_variables)]
-                        pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> crate::phase::ImpactMatrices<#na, #nb> {
+                        pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::phase::ImpactMatrices<#na, #nb> {
                             let c = &model.c;
                             #(#s)*
-                            crate::phase::ImpactMatrices {
+                            #rt::phase::ImpactMatrices {
                                 q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
                                 a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&#am),
                                 a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&#ap),
@@ -413,7 +446,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                             }
                         }
                     };
-                    let body = quote!(crate::phase::resolve_impact(&matrices(model, q), qd));
+                    let body = quote!(#rt::phase::resolve_impact(&matrices(model, q), qd));
                     (items, body, em.ops, laws.clone())
                 }
             }
@@ -453,7 +486,11 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                 /// Phase after the event.
                 pub const TO: &str = #to;
                 /// Crossing direction of the guard.
-                pub const DIRECTION: crate::phase::Crossing = #direction;
+                pub const DIRECTION: #rt::phase::Crossing = #direction;
+
+                /// The point (index in the phases' `POINTS`) that each point is after the event's
+                /// relabeling (the identity without swaps).
+                pub const RELABEL: [usize; #npts] = [#(#relabel),*];
 
                 /// Coordinates of the new phase that this event always sets to the same value.
                 pub const FIXED: [bool; #nb] = [#(#fixed),*];
@@ -476,20 +513,21 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
 
                 /// The state after the event (in the new phase's coordinates and frame).
                 #[allow(unused_variables)]
-                pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<crate::phase::EventOutcome<#nb>, crate::phase::SingularImpact> {
+                pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
                     #apply_body
                 }
 
-                /// This event as a [`crate::phase::Event`].
+                /// This event as the runtime's `Event`.
                 #[derive(Clone, Copy, Debug, Default)]
                 pub struct Event;
 
-                impl crate::phase::Event<#na, #nb> for Event {
+                impl #rt::phase::Event<#na, #nb> for Event {
                     type Model = Model;
                     const NAME: &'static str = #ename;
                     const FROM: &'static str = FROM;
                     const TO: &'static str = TO;
-                    const DIRECTION: crate::phase::Crossing = DIRECTION;
+                    const DIRECTION: #rt::phase::Crossing = DIRECTION;
+                    const RELABEL: &'static [usize] = &RELABEL;
                     const FIXED: [bool; #nb] = FIXED;
                     fn fixed_values(model: &Model) -> [f64; #nb] {
                         fixed_values(model)
@@ -497,20 +535,20 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
                     fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
                         guard(model, q, qd)
                     }
-                    fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<crate::phase::EventOutcome<#nb>, crate::phase::SingularImpact> {
+                    fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
                         apply(model, q, qd)
                     }
                 }
             }
         });
         event_entries.push(quote! {
-            crate::registry::EventEntry {
+            #rt::registry::EventEntry {
                 name: #ename,
                 from: #from,
                 to: #to,
                 laws: &[#(#laws),*],
-                guard: crate::registry::eval_guard::<#modname::Event, #na, #nb>,
-                apply: crate::registry::apply_event::<#modname::Event, #na, #nb>,
+                guard: #rt::registry::eval_guard::<#modname::Event, #na, #nb>,
+                apply: #rt::registry::apply_event::<#modname::Event, #na, #nb>,
             }
         });
     }
@@ -534,6 +572,11 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
         .map(|p| p.name.as_str())
         .collect();
     let nmass = mass_names.len();
+
+    let robot_items = match &model.robot {
+        Some(roles) => crate::robot::emit(model, roles, ctx.arena, &mut ctx.hoist, param_mask, rt),
+        None => quote!(),
+    };
 
     // the hoisted coefficients, computed from Params (straight line, no hoisting)
     let hoisted = ctx.hoist.exprs.clone();
@@ -666,7 +709,7 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
             }
         }
 
-        impl crate::phase::ModelParams for Model {
+        impl #rt::phase::ModelParams for Model {
             const PARAM_NAMES: &'static [&'static str] = &Params::NAMES;
             fn from_values(values: &[f64]) -> Option<Model> {
                 let v: &[f64; #np] = values.try_into().ok()?;
@@ -692,15 +735,17 @@ pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated 
 
         #(#event_mods)*
 
+        #robot_items
+
         /// This model in the runtime's registry.
-        pub const ENTRY: crate::registry::ModelEntry = crate::registry::ModelEntry {
+        pub const ENTRY: #rt::registry::ModelEntry = #rt::registry::ModelEntry {
             name: NAME,
             file: FILE,
             param_names: &Params::NAMES,
             param_units: &Params::UNITS,
             param_defaults: &[#(#defaults),*],
             masses: &MASSES,
-            mass_values: crate::registry::mass_values::<Model>,
+            mass_values: #rt::registry::mass_values::<Model>,
             phases: &[#(#phase_entries),*],
             events: &[#(#event_entries),*],
         };

@@ -160,6 +160,8 @@ pub struct Model {
     pub actuators: Vec<Actuator>,
     pub phases: Vec<Phase>,
     pub events: Vec<Event>,
+    /// The `[robot]` table, if the model is a running robot.
+    pub robot: Option<crate::robot::RobotRoles>,
     pub source: Source,
 }
 
@@ -251,7 +253,7 @@ pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), 
 }
 
 /// The text and file offset of an expression value.
-fn expr_text<'a>(source: &'a Source, v: &SExpr) -> Result<ExprText<'a>, Diagnostic> {
+pub(crate) fn expr_text<'a>(source: &'a Source, v: &SExpr) -> Result<ExprText<'a>, Diagnostic> {
     let span = v.span();
     let raw = &source.text[span.clone()];
     match v.get_ref() {
@@ -927,6 +929,23 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         });
     }
 
+    let robot = match &file.robot {
+        Some(section) => {
+            let actuator_names: Vec<&str> = actuators.iter().map(|a| a.name.as_str()).collect();
+            Some(crate::robot::lower_robot(
+                source,
+                section,
+                &params,
+                &param_scope,
+                &phases,
+                &events,
+                &points,
+                &actuator_names,
+                lw.arena,
+            )?)
+        }
+        None => None,
+    };
     Ok(Model {
         name: name.to_string(),
         file: source.path.clone(),
@@ -941,6 +960,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         actuators,
         phases,
         events,
+        robot,
         source: source.clone(),
     })
 }

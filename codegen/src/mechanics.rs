@@ -697,24 +697,7 @@ fn derive_event(
             model.links[ev.frame_map[f] - 1].joint
         })
         .collect();
-    let point_swap: Vec<usize> = (0..model.points.len())
-        .map(|i| {
-            let p = &model.points[i];
-            let rank = model.points[..i]
-                .iter()
-                .filter(|o| o.frame == p.frame && o.mass.is_some() == p.mass.is_some())
-                .count();
-            let target = ev.frame_map[p.frame];
-            model
-                .points
-                .iter()
-                .enumerate()
-                .filter(|(_, o)| o.frame == target && o.mass.is_some() == p.mass.is_some())
-                .nth(rank)
-                .map(|(j, _)| j)
-                .unwrap_or(i)
-        })
-        .collect();
+    let point_swap = point_relabel(model, ev);
     let n_dst = dst.coords.len();
     let anchor_coords: Vec<usize> = match &dst.anchor {
         Anchor::Pin(_) => vec![],
@@ -945,4 +928,27 @@ pub fn derive(model: &Model, arena: &mut Arena) -> Result<System, Diagnostic> {
         events.push(derive_event(model, arena, &phases, e)?);
     }
     Ok(System { phases, events })
+}
+
+/// The point each point becomes under an event's relabeling: a point on a swapped link goes
+/// to the point of the same rank (and kind, mass or not) on the link it is swapped with.
+pub fn point_relabel(model: &Model, ev: &crate::lower::Event) -> Vec<usize> {
+    (0..model.points.len())
+        .map(|i| {
+            let p = &model.points[i];
+            let rank = model.points[..i]
+                .iter()
+                .filter(|o| o.frame == p.frame && o.mass.is_some() == p.mass.is_some())
+                .count();
+            let target = ev.frame_map[p.frame];
+            model
+                .points
+                .iter()
+                .enumerate()
+                .filter(|(_, o)| o.frame == target && o.mass.is_some() == p.mass.is_some())
+                .nth(rank)
+                .map(|(j, _)| j)
+                .unwrap_or(i)
+        })
+        .collect()
 }

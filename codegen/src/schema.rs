@@ -32,6 +32,37 @@ pub struct File {
     pub phases: IndexMap<SStr, Spanned<Phase>>,
     #[serde(default)]
     pub events: IndexMap<SStr, Spanned<Event>>,
+    /// The running robot's phases, events and roles (see [`crate::robot`]).
+    #[serde(default)]
+    pub robot: Option<Spanned<RobotSection>>,
+}
+
+/// `[robot]`: which phases and events make the running step, and the roles the runtime needs.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    pub stance: SStr,
+    pub flight: SStr,
+    pub takeoff: SStr,
+    pub touchdown: SStr,
+    pub fall_point: SStr,
+    #[serde(default)]
+    pub spring: Option<SStr>,
+    #[serde(default)]
+    pub ankle_torque: Option<SStr>,
+    #[serde(default)]
+    pub model_error: Option<Spanned<IndexMap<SStr, Spanned<f64>>>>,
+    #[serde(default)]
+    pub gait: Option<Spanned<GaitSection>>,
+}
+
+/// `[robot.gait]`: the default gait speed and the touchdown poses that seed the gait search.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct GaitSection {
+    #[serde(default)]
+    pub speed: Option<Spanned<f64>>,
+    pub pose: Spanned<IndexMap<SStr, SExpr>>,
 }
 
 #[derive(Deserialize, Debug)]

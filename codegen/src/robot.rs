@@ -1,0 +1,312 @@
+//! The `[robot]` table: which phases and events make one running step, and the roles the
+//! runtime needs to simulate, search gaits for and control the robot; lowered with located
+//! errors, then emitted as the model's `Robot` type (an impl of the runtime's robot trait).
+//!
+//! Roles: the point whose reaching the ground means a fall, the stance coordinate that must
+//! stay positive (a spring's length), the stance input that the flat foot carries (its ZMP),
+//! the parameters a "model error" scales, the default gait speed and the family of touchdown
+//! poses (in the stance leg's lean `alpha`) that seeds the passive gait search.
+
+use crate::diagnostic::{Diagnostic, Source};
+use crate::emit::{ident, Emitter, Hoist};
+use crate::expr::{Arena, ExprId, SymbolKind};
+use crate::lower::{Anchor, Event, MapScope, Model, Param, Phase, PointDef};
+use crate::parse_expr::parse_expression;
+use crate::schema::{RobotSection, SStr};
+use proc_macro2::TokenStream;
+use quote::quote;
+use toml::Spanned;
+
+/// The validated `[robot]` table.
+#[derive(Clone, Debug)]
+pub struct RobotRoles {
+    /// Index of the stance phase.
+    pub stance: usize,
+    /// Index of the flight phase.
+    pub flight: usize,
+    /// Index of the takeoff event (stance to flight).
+    pub takeoff: usize,
+    /// Index of the touchdown event (flight to stance).
+    pub touchdown: usize,
+    /// The point (index in the phases' points) whose height reaching zero means a fall.
+    pub fall_point: usize,
+    /// The pinned stance point (the stance foot).
+    pub stance_foot: usize,
+    /// The stance coordinate that must stay positive.
+    pub spring: Option<usize>,
+    /// The stance input (index among the stance inputs) that the flat foot carries.
+    pub ankle_torque: Option<usize>,
+    /// Parameter index and factor of a model error.
+    pub model_error: Vec<(usize, f64)>,
+    /// The default gait speed, m/s.
+    pub default_speed: Option<f64>,
+    /// Touchdown pose: an expression in the parameters and `alpha` per stance coordinate.
+    pub pose: Vec<Option<ExprId>>,
+    /// The symbols `alpha` and `pi` of the pose expressions.
+    pub pose_symbols: [ExprId; 2],
+}
+
+fn find_index(
+    source: &Source,
+    names: &[&str],
+    name: &SStr,
+    what: &str,
+) -> Result<usize, Diagnostic> {
+    names
+        .iter()
+        .position(|n| *n == name.get_ref())
+        .ok_or_else(|| {
+            source
+                .error(name.span(), format!("unknown {what} `{}`", name.get_ref()))
+                .help(format!("known {what}s: {}", names.join(", ")))
+        })
+}
+
+/// Checks the `[robot]` table against the model's phases, events, points, inputs and
+/// parameters, and parses the pose expressions.
+#[allow(clippy::too_many_arguments)]
+pub fn lower_robot(
+    source: &Source,
+    section: &Spanned<RobotSection>,
+    params: &[Param],
+    param_scope: &MapScope,
+    phases: &[Phase],
+    events: &[Event],
+    points: &[PointDef],
+    actuator_names: &[&str],
+    arena: &mut Arena,
+) -> Result<RobotRoles, Diagnostic> {
+    let r = section.get_ref();
+    let phase_names: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
+    let event_names: Vec<&str> = events.iter().map(|e| e.name.as_str()).collect();
+    let stance = find_index(source, &phase_names, &r.stance, "phase")?;
+    let flight = find_index(source, &phase_names, &r.flight, "phase")?;
+    if stance == flight {
+        return Err(source.error(
+            r.flight.span(),
+            "the flight phase must differ from the stance phase",
+        ));
+    }
+    let takeoff = find_index(source, &event_names, &r.takeoff, "event")?;
+    let touchdown = find_index(source, &event_names, &r.touchdown, "event")?;
+    for (ev, name, from, to, what) in [
+        (takeoff, &r.takeoff, stance, flight, "takeoff"),
+        (touchdown, &r.touchdown, flight, stance, "touchdown"),
+    ] {
+        let e = &events[ev];
+        if e.from != from || e.to != to {
+            return Err(source
+                .error(
+                    name.span(),
+                    format!(
+                        "the {what} event `{}` goes from `{}` to `{}`, not from `{}` to `{}`",
+                        e.name,
+                        phases[e.from].name,
+                        phases[e.to].name,
+                        phases[from].name,
+                        phases[to].name
+                    ),
+                )
+                .help("takeoff goes from the stance phase to the flight phase, touchdown back"));
+        }
+    }
+    if events[touchdown].laws.is_empty() {
+        return Err(source
+            .error(r.touchdown.span(), format!("the touchdown event `{}` conserves nothing", r.touchdown.get_ref()))
+            .help("a touchdown is an impact: list one conservation law per stance coordinate in its `conserve`"));
+    }
+    let Anchor::Pin(stance_foot) = phases[stance].anchor else {
+        return Err(source
+            .error(
+                r.stance.span(),
+                format!("the stance phase `{}` pins no point", r.stance.get_ref()),
+            )
+            .help("a stance phase stands on its foot: give it `pin = \"<foot point>\"`"));
+    };
+    if matches!(phases[flight].anchor, Anchor::Pin(_)) {
+        return Err(source
+            .error(r.flight.span(), format!("the flight phase `{}` pins a point", r.flight.get_ref()))
+            .help("in flight the robot is free: give the phase `com = [...]` or `base_position = [...]`"));
+    }
+    let point_names: Vec<&str> = points.iter().map(|p| p.name.as_str()).collect();
+    let fall_point = find_index(source, &point_names, &r.fall_point, "point")?;
+    if fall_point == stance_foot {
+        return Err(source.error(
+            r.fall_point.span(),
+            "the fall point cannot be the stance foot (it is always on the ground)",
+        ));
+    }
+    let stance_coords: Vec<&str> = phases[stance].coords.iter().map(|s| s.as_str()).collect();
+    let spring = r
+        .spring
+        .as_ref()
+        .map(|s| find_index(source, &stance_coords, s, "stance coordinate"))
+        .transpose()?;
+    let stance_inputs: Vec<&str> = phases[stance]
+        .inputs
+        .iter()
+        .map(|&i| actuator_names[i])
+        .collect();
+    let ankle_torque = r
+        .ankle_torque
+        .as_ref()
+        .map(|s| find_index(source, &stance_inputs, s, "stance input"))
+        .transpose()?;
+    let param_names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+    let mut model_error = Vec::new();
+    if let Some(me) = &r.model_error {
+        for (name, factor) in me.get_ref() {
+            let i = find_index(source, &param_names, name, "parameter")?;
+            let f = *factor.get_ref();
+            if !(f.is_finite() && f > 0.0) {
+                return Err(source
+                    .error(
+                        factor.span(),
+                        format!("a model error factor must be positive and finite, found {f}"),
+                    )
+                    .help(
+                        "for example model_error = { m = 1.1 } for a 10 % heavier `m` in the plant",
+                    ));
+            }
+            model_error.push((i, f));
+        }
+    }
+    let alpha = arena.symbol("robot.alpha", "alpha", SymbolKind::Free);
+    let pi = arena.symbol("robot.pi", "pi", SymbolKind::Free);
+    let mut pose = vec![None; stance_coords.len()];
+    let mut default_speed = None;
+    if let Some(g) = &r.gait {
+        if let Some(v) = &g.get_ref().speed {
+            let s = *v.get_ref();
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(source.error(
+                    v.span(),
+                    format!("the default gait speed must be finite and not negative, found {s}"),
+                ));
+            }
+            default_speed = Some(s);
+        }
+        let mut scope = MapScope {
+            names: param_scope.names.clone(),
+        };
+        scope.names.push(("alpha".into(), alpha));
+        scope.names.push(("pi".into(), pi));
+        for (coord, e) in g.get_ref().pose.get_ref() {
+            let i = find_index(source, &stance_coords, coord, "stance coordinate")?;
+            let text = crate::lower::expr_text(source, e)?;
+            pose[i] = Some(parse_expression(source, &text, arena, &mut scope)?);
+        }
+    }
+    Ok(RobotRoles {
+        stance,
+        flight,
+        takeoff,
+        touchdown,
+        fall_point,
+        stance_foot,
+        spring,
+        ankle_torque,
+        model_error,
+        default_speed,
+        pose,
+        pose_symbols: [alpha, pi],
+    })
+}
+
+fn option_tokens<T: quote::ToTokens>(v: Option<T>) -> TokenStream {
+    match v {
+        Some(v) => quote!(Some(#v)),
+        None => quote!(None),
+    }
+}
+
+/// The model's `Robot` type and its impl of `#rt::robot::Robot`.
+pub fn emit(
+    model: &Model,
+    roles: &RobotRoles,
+    arena: &mut Arena,
+    hoist: &mut Hoist,
+    param_mask: u128,
+    rt: &TokenStream,
+) -> TokenStream {
+    let (st, fl) = (&model.phases[roles.stance], &model.phases[roles.flight]);
+    let (ns, us, nf, uf) = (
+        st.coords.len(),
+        st.inputs.len(),
+        fl.coords.len(),
+        fl.inputs.len(),
+    );
+    let stance_mod = ident(&st.name);
+    let flight_mod = ident(&fl.name);
+    let takeoff_mod = ident(&model.events[roles.takeoff].name);
+    let touchdown_mod = ident(&model.events[roles.touchdown].name);
+    let fall = roles.fall_point;
+    let foot = roles.stance_foot;
+    let com = model.points.len();
+    let spring = option_tokens(roles.spring);
+    let ankle = option_tokens(roles.ankle_torque);
+    let speed = option_tokens(roles.default_speed);
+    let me: Vec<TokenStream> = roles
+        .model_error
+        .iter()
+        .map(|(i, f)| {
+            let n = model.params[*i].name.as_str();
+            quote!((#n, #f))
+        })
+        .collect();
+    let (pose_body, gravity_body) = {
+        let mut em = Emitter::new(arena, hoist, param_mask, true);
+        em.bind(roles.pose_symbols[0], quote!(alpha));
+        em.bind(roles.pose_symbols[1], quote!(::core::f64::consts::PI));
+        let roots: Vec<ExprId> = roles.pose.iter().flatten().copied().collect();
+        em.prepare(&roots);
+        let vals: Vec<TokenStream> = roles
+            .pose
+            .iter()
+            .map(|e| match e {
+                Some(e) => em.expr(*e),
+                None => quote!(0.0),
+            })
+            .collect();
+        let s = em.take_statements();
+        let pose = quote!(#(#s)* SVector::<f64, #ns>::from_column_slice(&[#(#vals),*]));
+        em.prepare(&[model.gravity]);
+        let g = em.expr(model.gravity);
+        let s = em.take_statements();
+        (pose, quote!(#(#s)* #g))
+    };
+    quote! {
+        /// This model as a running robot: its stance and flight phases, takeoff and
+        /// touchdown events, and the roles its `[robot]` table declares.
+        #[derive(Clone, Copy, Debug, Default)]
+        pub struct Robot;
+
+        impl #rt::robot::Robot<#ns, #us, #nf, #uf> for Robot {
+            type Model = Model;
+            type Stance = #stance_mod::Phase;
+            type Flight = #flight_mod::Phase;
+            type Takeoff = #takeoff_mod::Event;
+            type Touchdown = #touchdown_mod::Event;
+            const NAME: &'static str = NAME;
+            const ROLES: #rt::robot::Roles = #rt::robot::Roles {
+                fall_point: #fall,
+                stance_foot: #foot,
+                com: #com,
+                spring: #spring,
+                ankle_torque: #ankle,
+                default_speed: #speed,
+                model_error: &[#(#me),*],
+            };
+            #[allow(unused_variables)]
+            fn seed_pose(model: &Model, alpha: f64) -> SVector<f64, #ns> {
+                let c = &model.c;
+                #pose_body
+            }
+            #[allow(unused_variables)]
+            fn gravity(model: &Model) -> f64 {
+                let c = &model.c;
+                #gravity_body
+            }
+        }
+    }
+}

@@ -1,0 +1,447 @@
+//! The binary's commands that run on any robot (`gait`, `gaits`, `simulate`): each is a
+//! [`RobotVisitor`] that `models::visit_robot` calls with the robot named by `--model`.
+
+use serde_json::json;
+use std::path::PathBuf;
+use stride::gait::{Family, Gait, PoincareMap, SearchOptions};
+use stride::hybrid::Hybrid;
+use stride::registry::ModelEntry;
+use stride::reproduce::gait_json_named;
+use stride::robot::{Robot, RobotVisitor};
+
+/// `println!` that ignores a closed pipe.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// Runs `visitor` on the robot `model`, or says which models are running robots.
+pub fn on_robot<V: RobotVisitor<Output = Result<(), String>>>(
+    model: &str,
+    visitor: V,
+) -> Result<(), String> {
+    stride::models::visit_robot(model, visitor).unwrap_or_else(|_| {
+        let known = stride::models::ROBOTS.join(", ");
+        Err(match stride::registry::find_model(model) {
+            Some(_) => format!(
+                "model `{model}` has no [robot] table, so it cannot run (running robots: {known})"
+            ),
+            None => format!("unknown model `{model}` (running robots: {known})"),
+        })
+    })
+}
+
+/// The robot with the model file's parameters and `overrides`.
+fn robot_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &ModelEntry,
+    overrides: &[(String, f64)],
+) -> Result<Hybrid<R, NS, US, NF, UF>, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let values = entry.params_with(overrides).map_err(|e| e.to_string())?;
+    Hybrid::from_values(&values).ok_or_else(|| "internal error: parameter count".to_string())
+}
+
+fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> serde_json::Value {
+    let params: serde_json::Map<String, serde_json::Value> = entry
+        .param_names
+        .iter()
+        .zip(values)
+        .map(|(n, v)| (n.to_string(), json!(v)))
+        .collect();
+    let tol = stride::integrate::Tolerances::default();
+    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol})
+}
+
+fn print_gait(g: &Gait, names: &[String]) {
+    out!("speed              {:.6} m/s", g.step.speed);
+    let fp: Vec<String> = names
+        .iter()
+        .zip(&g.x)
+        .map(|(n, v)| format!("{n} = {v:.9}"))
+        .collect();
+    out!("fixed point        {}", fp.join(", "));
+    out!("residual           {:.3e}", g.residual);
+    out!(
+        "stance / flight    {:.6} s / {:.6} s",
+        g.step.stance_duration,
+        g.step.flight_duration
+    );
+    out!("step length        {:.6} m", g.step.step_length);
+    out!("energy             {:.6} J", g.step.energy_start);
+    if g.step.min_leg_length.is_finite() {
+        out!("min leg length     {:.6} m", g.step.min_leg_length);
+    }
+    out!("min normal force   {:.3} N", g.step.min_normal_force);
+    let m: Vec<String> = g
+        .multipliers
+        .iter()
+        .map(|(re, im)| {
+            if im.abs() > 0.0 {
+                format!("{re:.6}{im:+.6}i")
+            } else {
+                format!("{re:.6}")
+            }
+        })
+        .collect();
+    out!("multipliers        {}", m.join(", "));
+    out!(
+        "max |multiplier|   {:.6} ({})",
+        g.max_abs_multiplier,
+        if g.max_abs_multiplier > 1.0 + 1e-6 {
+            "unstable"
+        } else {
+            "not unstable"
+        }
+    );
+}
+
+fn check_speed(speed: Option<f64>) -> Result<(), String> {
+    match speed {
+        Some(v) if !(v.is_finite() && (0.0..=100.0).contains(&v)) => Err(format!(
+            "--speed must be a number of m/s from 0 to 100, got {v}"
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The gait at `speed`, or the default gait: shared by `gait` and `simulate`.
+fn find<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    speed: Option<f64>,
+    opts: &SearchOptions,
+) -> Result<Gait, stride::gait::NoGait>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    match speed {
+        Some(v) => map.gait_at(v, opts),
+        None => map.default_gait(opts),
+    }
+}
+
+/// `stride gait`.
+pub struct GaitCmd {
+    /// Requested speed (default: the model's default gait).
+    pub speed: Option<f64>,
+    /// Parameter overrides.
+    pub params: Vec<(String, f64)>,
+    /// JSON output.
+    pub json: bool,
+}
+
+impl RobotVisitor for GaitCmd {
+    type Output = Result<(), String>;
+    fn visit<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Self::Output {
+        check_speed(self.speed)?;
+        let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
+        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
+        let map = PoincareMap::new(&robot);
+        let names = map.names();
+        let opts = SearchOptions::default();
+        let weight = robot.total_mass() * robot.gravity();
+        match find(&map, self.speed, &opts) {
+            Ok(g) => {
+                if self.json {
+                    let mut v = gait_json_named(&g, &names, weight);
+                    v["settings"] = settings_json(entry, &values, &opts);
+                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
+                } else {
+                    out!("model              {}", entry.name);
+                    print_gait(&g, &names);
+                }
+                Ok(())
+            }
+            Err(e) => {
+                if self.json {
+                    let v = json!({
+                        "model": entry.name,
+                        "requested_speed": if e.requested.is_finite() { json!(e.requested) } else { json!("default") },
+                        "found": false,
+                        "searched_speeds": e.searched,
+                        "range": e.range.map(|(a, b)| json!([a, b])),
+                        "nearest": e.nearest.as_ref().map(|g| gait_json_named(g, &names, weight)),
+                    });
+                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
+                } else if let Some(g) = &e.nearest {
+                    out!("nearest gait:");
+                    print_gait(g, &names);
+                }
+                Err(e.to_string())
+            }
+        }
+    }
+}
+
+/// `stride gaits`.
+pub struct GaitsCmd {
+    /// Lowest speed to report, m/s (default: wherever the family ends).
+    pub from: Option<f64>,
+    /// Highest speed to report, m/s.
+    pub to: Option<f64>,
+    /// Continuation step, m/s.
+    pub step: f64,
+    /// Parameter overrides.
+    pub params: Vec<(String, f64)>,
+    /// JSON output.
+    pub json: bool,
+    /// CSV file.
+    pub csv: Option<PathBuf>,
+}
+
+fn family_csv(fam: &Family, names: &[String]) -> String {
+    let mut s = format!(
+        "speed,{},residual,stance_duration,flight_duration,step_length,energy,min_leg_length,min_normal_force,max_abs_multiplier\n",
+        names.join(",")
+    );
+    for g in &fam.gaits {
+        let x: Vec<String> = g.x.iter().map(|v| v.to_string()).collect();
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            g.step.speed,
+            x.join(","),
+            g.residual,
+            g.step.stance_duration,
+            g.step.flight_duration,
+            g.step.step_length,
+            g.step.energy_start,
+            if g.step.min_leg_length.is_finite() {
+                g.step.min_leg_length.to_string()
+            } else {
+                String::new()
+            },
+            g.step.min_normal_force,
+            g.max_abs_multiplier
+        ));
+    }
+    s
+}
+
+impl RobotVisitor for GaitsCmd {
+    type Output = Result<(), String>;
+    fn visit<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Self::Output {
+        if !(self.step.is_finite() && self.step >= 0.01 && self.step <= 5.0) {
+            return Err(format!(
+                "--step must lie in [0.01, 5] m/s, got {}",
+                self.step
+            ));
+        }
+        for (flag, v) in [("--from", self.from), ("--to", self.to)] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!("{flag} must be a positive number of m/s, got {v}"));
+                }
+            }
+        }
+        let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
+        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
+        let map = PoincareMap::new(&robot);
+        let names = map.names();
+        let opts = SearchOptions::default();
+        let weight = robot.total_mass() * robot.gravity();
+        let start = match self.from.zip(self.to) {
+            Some((a, b)) => map.gait_at(0.5 * (a + b), &opts).ok(),
+            None => None,
+        };
+        let seed = match start {
+            Some(g) => g,
+            None => map.any_gait(&opts).map_err(|searched| {
+                format!(
+                    "no passive gait found for `{}`: seeds at {} speeds from {:.2} to {:.2} m/s converged nowhere",
+                    entry.name,
+                    searched.len(),
+                    searched.iter().copied().fold(f64::INFINITY, f64::min),
+                    searched.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                )
+            })?,
+        };
+        eprintln!(
+            "mapping the gait family of {} from {:.3} m/s ...",
+            entry.name, seed.step.speed
+        );
+        let mut fam = map.family_through(&seed, self.step, &opts, |g| {
+            eprint!("\r  {:.3} m/s   ", g.step.speed)
+        });
+        eprintln!();
+        let (lo, hi) = fam.range();
+        fam.gaits.retain(|g| {
+            self.from.is_none_or(|a| g.step.speed >= a - 1e-9)
+                && self.to.is_none_or(|b| g.step.speed <= b + 1e-9)
+        });
+        if let Some(path) = &self.csv {
+            std::fs::write(path, family_csv(&fam, &names))
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
+        if self.json {
+            let v = json!({
+                "model": entry.name,
+                "range": [lo, hi],
+                "low_end": fam.low_end, "high_end": fam.high_end,
+                "requested": [self.from, self.to],
+                "gaits": fam.gaits.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
+                "settings": settings_json(entry, &values, &opts),
+            });
+            out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        } else {
+            let shown: Vec<&String> = names
+                .iter()
+                .filter(|n| !n.ends_with("_dot"))
+                .take(2)
+                .collect();
+            out!(
+                "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}",
+                "speed",
+                shown.first().map_or("", |s| s.as_str()),
+                shown.get(1).map_or("", |s| s.as_str()),
+                "stance",
+                "flight",
+                "step",
+                "min leg",
+                "min N",
+                "max|mult|"
+            );
+            for g in &fam.gaits {
+                out!(
+                    "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}",
+                    g.step.speed,
+                    g.x[0],
+                    if shown.len() > 1 { g.x[1] } else { f64::NAN },
+                    g.step.stance_duration,
+                    g.step.flight_duration,
+                    g.step.step_length,
+                    g.step.min_leg_length,
+                    g.step.min_normal_force,
+                    g.max_abs_multiplier
+                );
+            }
+            out!("the family found covers {lo:.3} to {hi:.3} m/s");
+            out!("  at {lo:.3} m/s {}", fam.low_end.describe());
+            out!("  at {hi:.3} m/s {}", fam.high_end.describe());
+        }
+        if self.from.is_some_and(|a| lo > a + 1e-9) || self.to.is_some_and(|b| hi < b - 1e-9) {
+            eprintln!("note: the requested range is not fully covered");
+        }
+        Ok(())
+    }
+}
+
+/// `stride simulate`.
+pub struct SimulateCmd {
+    /// Steps to run.
+    pub steps: usize,
+    /// Gait speed (default: the default gait).
+    pub speed: Option<f64>,
+    /// Deviation along x*.
+    pub deviation: f64,
+    /// Parameter overrides.
+    pub params: Vec<(String, f64)>,
+    /// CSV file of the time series.
+    pub csv: Option<PathBuf>,
+    /// JSON output.
+    pub json: bool,
+}
+
+/// Most steps one `simulate` may run.
+pub const MAX_STEPS: usize = 10_000;
+
+impl RobotVisitor for SimulateCmd {
+    type Output = Result<(), String>;
+    fn visit<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Self::Output {
+        if self.steps == 0 || self.steps > MAX_STEPS {
+            return Err(format!(
+                "--steps must be at least 1 and at most {MAX_STEPS}, got {}",
+                self.steps
+            ));
+        }
+        check_speed(self.speed)?;
+        let search = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
+        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
+        let smap = PoincareMap::new(&search);
+        let opts = SearchOptions::default();
+        let gait = find(&smap, self.speed, &opts).map_err(|e| e.to_string())?;
+        let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?;
+        let map = PoincareMap::new(&robot);
+        let x0 = stride::simulate::deviate_along(&gait.x, self.deviation);
+        let mut traj = stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
+        let run = stride::simulate::run_passive(&map, &x0, &gait.x, self.steps, &mut traj);
+        if let Some(path) = &self.csv {
+            std::fs::write(path, traj.csv())
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
+        if self.json {
+            let v = json!({
+                "settings": {"model": entry.name, "speed": gait.step.speed, "deviation": self.deviation, "direction": "scale", "steps": self.steps, "params": settings_json(entry, &values, &opts)["params"]},
+                "fixed_point": gait.x, "start": run.start, "start_error_norm": run.start_error_norm,
+                "steps": run.steps, "failure": run.failure,
+            });
+            out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        } else {
+            out!(
+                "{}: gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
+                entry.name,
+                gait.step.speed,
+                self.deviation * 100.0,
+                run.start_error_norm
+            );
+            out!(
+                "{:>5} {:>12} {:>10} {:>10} {:>10}",
+                "step",
+                "‖x_k − x*‖",
+                "stance",
+                "flight",
+                "length"
+            );
+            for s in &run.steps {
+                out!(
+                    "{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}",
+                    s.step,
+                    s.error_norm,
+                    s.stance_duration,
+                    s.flight_duration,
+                    s.step_length
+                );
+            }
+            if run.failure.is_none() {
+                out!("completed {} steps", run.steps.len());
+            }
+        }
+        match &run.failure {
+            Some(f) => Err(format!(
+                "the run failed after {} of {} steps: {f}",
+                run.steps.len(),
+                self.steps
+            )),
+            None => Ok(()),
+        }
+    }
+}
