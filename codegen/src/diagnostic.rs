@@ -23,7 +23,7 @@ impl Source {
 
     /// 1-based line and column (in characters) of a byte offset.
     pub fn line_col(&self, offset: usize) -> (usize, usize) {
-        let offset = offset.min(self.text.len());
+        let offset = self.boundary(offset);
         let before = &self.text[..offset];
         let line = before.matches('\n').count() + 1;
         let line_start = before.rfind('\n').map(|i| i + 1).unwrap_or(0);
@@ -31,11 +31,22 @@ impl Source {
         (line, col)
     }
 
+    /// The largest character boundary at or before `offset` (within the text), so
+    /// that a span computed in bytes never slices inside a character.
+    fn boundary(&self, offset: usize) -> usize {
+        let mut offset = offset.min(self.text.len());
+        while !self.text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        offset
+    }
+
     /// An error at a byte range of this file.
     pub fn error(&self, span: Range<usize>, message: impl Into<String>) -> Diagnostic {
         let (line, column) = self.line_col(span.start);
         let line_text = self.text.lines().nth(line - 1).unwrap_or("").to_string();
-        let width = self.text[span.start.min(self.text.len())..span.end.min(self.text.len())]
+        let (start, end) = (self.boundary(span.start), self.boundary(span.end));
+        let width = self.text[start..end.max(start)]
             .lines()
             .next()
             .map(|l| l.chars().count())

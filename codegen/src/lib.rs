@@ -12,6 +12,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod constants;
 pub mod diagnostic;
 pub mod emit;
 #[allow(missing_docs)]
@@ -22,6 +23,7 @@ pub mod latex;
 pub mod lower;
 #[allow(missing_docs)]
 pub mod mechanics;
+pub mod names;
 pub mod parse_expr;
 pub mod rational;
 #[allow(missing_docs)]
@@ -56,6 +58,9 @@ pub struct Derived {
 
 /// Parses, validates and derives a model file's equations.
 pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
+    // A byte-order mark is not part of the model: strip it (line 1 is then counted
+    // from the first visible character, as an editor shows it).
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let source = Source::new(path, text);
     let stem = Path::new(path)
         .file_stem()
@@ -70,6 +75,7 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
             d.help = Some("rename the file, e.g. model/my_robot.toml".into());
             d
         })?;
+    names::check_file_stem(&source, &stem)?;
     let mut arena = expr::Arena::new();
     let model = lower::lower(&source, &stem, &mut arena)?;
     let system = mechanics::derive(&model, &mut arena)?;
@@ -85,6 +91,7 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
 /// Never panics on bad input: an internal failure (for example an exact constant that
 /// overflows 128 bits) becomes a diagnostic at the top of the file.
 pub fn compile(path: &str, text: &str) -> Result<CompiledModel, Diagnostic> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     match std::panic::catch_unwind(|| compile_inner(path, text)) {
         Ok(r) => r,
         Err(e) => {
@@ -93,7 +100,13 @@ pub fn compile(path: &str, text: &str) -> Result<CompiledModel, Diagnostic> {
                 .cloned()
                 .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_default();
-            Err(Source::new(path, text)
+            let source = Source::new(path, text);
+            if why.contains("overflowed 128 bits") {
+                if let Some(d) = constants::overflow(&source) {
+                    return Err(d);
+                }
+            }
+            Err(source
                 .error(0..1, format!("stride-codegen could not derive this model: {why}"))
                 .help("check for extreme numbers (e.g. 1e30) in offsets and masses; if the model is reasonable, please report it"))
         }

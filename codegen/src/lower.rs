@@ -6,7 +6,7 @@
 //! and expressions that use names they may not.
 
 use crate::diagnostic::{Diagnostic, Source};
-use crate::expr::{Arena, ExprId, SymbolKind};
+use crate::expr::{Arena, ExprId, SymbolKind, MAX_SYMBOLS};
 use crate::parse_expr::{closest, parse_expression, ExprText, Scope};
 use crate::schema::{self, SExpr, SStr};
 use std::collections::{HashMap, HashSet};
@@ -250,8 +250,20 @@ pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), 
     Ok(())
 }
 
+/// Refuses the declaration `name` if its `needed` new symbols would exceed
+/// [`MAX_SYMBOLS`] (dependency sets are 128-bit masks).
+fn symbol_room(source: &Source, arena: &Arena, name: &SStr, needed: usize) -> Result<(), Diagnostic> {
+    let have = arena.symbols().len();
+    if have + needed <= MAX_SYMBOLS {
+        return Ok(());
+    }
+    Err(source
+        .error(name.span(), format!("`{}` would be symbol {} of this model; a model has at most {MAX_SYMBOLS}", name.get_ref(), have + needed))
+        .help("symbols are the parameters, the joint variables and a position and a velocity per coordinate of each phase; split the model or drop unused parameters"))
+}
+
 /// The text and file offset of an expression value.
-fn expr_text<'a>(source: &'a Source, v: &SExpr) -> Result<ExprText<'a>, Diagnostic> {
+pub fn expr_text<'a>(source: &'a Source, v: &SExpr) -> Result<ExprText<'a>, Diagnostic> {
     let span = v.span();
     let raw = &source.text[span.clone()];
     match v.get_ref() {
@@ -303,6 +315,8 @@ struct Lowerer<'s> {
     source: &'s Source,
     arena: &'s mut Arena,
     names: HashMap<String, (Range<usize>, &'static str)>,
+    /// Default parameter values, by symbol index (the parameters are the first symbols).
+    defaults: Vec<f64>,
 }
 
 impl Lowerer<'_> {
@@ -322,7 +336,27 @@ impl Lowerer<'_> {
 
     fn expr(&mut self, v: &SExpr, scope: &mut dyn Scope) -> Result<ExprId, Diagnostic> {
         let text = expr_text(self.source, v)?;
-        parse_expression(self.source, &text, self.arena, scope)
+        let e = parse_expression(self.source, &text, self.arena, scope)?;
+        self.finite_at_defaults(v, e)?;
+        Ok(e)
+    }
+
+    /// Refuses a parameter-only expression that is NaN or infinite at the default
+    /// parameter values (`sqrt(a - 1)` with `a = 0.5`): generated code would
+    /// silently compute with it.
+    fn finite_at_defaults(&self, v: &SExpr, e: ExprId) -> Result<(), Diagnostic> {
+        let n = self.defaults.len();
+        if n < 128 && self.arena.deps(e) >> n != 0 {
+            return Ok(());
+        }
+        let value = self.arena.eval(e, &self.defaults);
+        if value.is_finite() {
+            return Ok(());
+        }
+        Err(self
+            .source
+            .error(v.span(), format!("this expression is {value} at the default parameter values"))
+            .help("check square roots of negative numbers, divisions by zero and powers of zero at the values in [parameters]"))
     }
 
     fn vec2(
@@ -379,6 +413,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         source,
         arena,
         names: HashMap::new(),
+        defaults: Vec::new(),
     };
 
     // parameters
@@ -428,6 +463,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                 )
                 .help(format!("a {what} in {unit} is greater than zero")));
         }
+        symbol_room(source, lw.arena, key, 1)?;
         let sym = lw.arena.symbol(
             &format!("param.{}", key.get_ref()),
             key.get_ref(),
@@ -449,6 +485,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         }
         vals
     };
+    lw.defaults = params.iter().map(|p| p.value).collect();
     let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
 
     // frames
@@ -507,6 +544,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             }
             (None, _) => lw.arena.int(0),
         };
+        symbol_room(source, lw.arena, &j.name, 1)?;
         let sym = lw.arena.symbol(
             &format!("joint.{}", j.name.get_ref()),
             j.name.get_ref(),
@@ -659,6 +697,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     let phase_count = file.phases.len();
     for (pi, (pname, phase)) in file.phases.iter().enumerate() {
         lw.declare(pname, "phase")?;
+        crate::names::check_module_name(source, pname, "phase")?;
         let ph = phase.get_ref();
         let mut coords = Vec::new();
         let mut coord_syms = Vec::new();
@@ -683,6 +722,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                     .help("coordinates may repeat across phases but not reuse other names"));
             }
             let index = coords.len();
+            symbol_room(source, lw.arena, c, 2)?;
             let sym = lw.arena.symbol(
                 &format!("{}.q.{}", pname.get_ref(), c.get_ref()),
                 c.get_ref(),
@@ -794,6 +834,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     let mut events = Vec::new();
     for (ename, ev) in &file.events {
         lw.declare(ename, "event")?;
+        crate::names::check_module_name(source, ename, "event")?;
         let e = ev.get_ref();
         let from = *find(source, &phase_names, &e.from, "phase")?;
         let to = *find(source, &phase_names, &e.to, "phase")?;
@@ -818,6 +859,11 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             }
             let a = *find(source, &frame_names, &list[0], "link")?;
             let b = *find(source, &frame_names, &list[1], "link")?;
+            if let Some(base) = [a, b].iter().position(|&f| f == 0) {
+                return Err(source
+                    .error(list[base].span(), format!("`{}` is the base, which cannot swap", list[base].get_ref()))
+                    .help("a swap exchanges the roles of two links, e.g. [\"thigh1\", \"thigh2\"]; the base stays the base"));
+            }
             if a == b || frame_map[a] != a || frame_map[b] != b {
                 return Err(source.error(
                     pair.span(),
@@ -864,6 +910,11 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                         };
                         fs.push(*f);
                     }
+                    if fs.is_empty() {
+                        return Err(source
+                            .error(l.of.span(), "`of` lists no links: the law would conserve nothing")
+                            .help("write of = \"all\" or name links that carry point masses"));
+                    }
                     Some(fs)
                 }
                 _ => {
@@ -893,6 +944,11 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                     }
                     let p0 = *find(source, &point_names, &along.get_ref()[0], "point")?;
                     let p1 = *find(source, &point_names, &along.get_ref()[1], "point")?;
+                    if p0 == p1 {
+                        return Err(source
+                            .error(along.get_ref()[1].span(), format!("`along` names `{}` twice: a direction needs two different points", along.get_ref()[1].get_ref()))
+                            .help("for example along = [\"ankle2\", \"hip\"]"));
+                    }
                     Law::LinearMomentum {
                         frames,
                         along: [p0, p1],

@@ -44,6 +44,7 @@ pub fn parse_expression(
             .error(whole, "empty expression")
             .help("write a number, a name or a formula such as `a/2`"));
     }
+    check_characters(source, src)?;
     // Bounded size and nesting: the parser and the lowering recurse, and a stack
     // overflow would abort the build instead of reporting an error.
     if src.text.chars().count() > MAX_LEN {
@@ -90,6 +91,7 @@ pub fn parse_expression(
         src,
         arena,
         scope,
+        in_exponent: false,
     };
     // Exact constants panic when they overflow 128 bits (see `Rational`): report that here.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| lower.expr(&parsed))).unwrap_or_else(|_| {
@@ -99,12 +101,89 @@ pub fn parse_expression(
     })
 }
 
+/// Refuses what syn would skip or misread before it parses: comments (`-a//2`
+/// would be `-a`), attributes (`#[cfg(any())] g` would be `g`), and characters
+/// outside ASCII that are not letters, with the character's name where a
+/// look-alike of an operator is the likely mistake.
+fn check_characters(source: &Source, src: &ExprText<'_>) -> Result<(), Diagnostic> {
+    let bytes = src.text.as_bytes();
+    for (i, c) in src.text.char_indices() {
+        let at = src.offset + i;
+        let here = at..at + c.len_utf8();
+        let next = bytes.get(i + 1).copied();
+        if c == '/' && (next == Some(b'/') || next == Some(b'*')) {
+            return Err(source
+                .error(at..at + 2, "comments are not allowed in expressions")
+                .help("write comments on their own line in the TOML file, after `#`"));
+        }
+        if c == '#' {
+            return Err(source
+                .error(here, "`#` is not allowed in expressions (attributes are not arithmetic)")
+                .help(SYNTAX_HELP));
+        }
+        if c.is_ascii() || c.is_alphabetic() {
+            // letters go on to the name lookup, which reports unknown ones
+            continue;
+        }
+        let code = format!("U+{:04X}", c as u32);
+        let message = match look_alike(c) {
+            Some((name, ascii)) => format!("{code} {name} is not allowed; write {ascii}"),
+            None => format!("{code} `{}` is not allowed in an expression", c.escape_debug()),
+        };
+        return Err(source
+            .error(here, message)
+            .help("expressions are written in ASCII: numbers, names, + - * /, parentheses and sin, cos, sqrt, pow(x, n)"));
+    }
+    Ok(())
+}
+
+/// Unicode characters that stand for an ASCII operator or space, by name.
+fn look_alike(c: char) -> Option<(&'static str, &'static str)> {
+    Some(match c {
+        '\u{2212}' => ("MINUS SIGN", "-"),
+        '\u{2010}' | '\u{2011}' => ("HYPHEN", "-"),
+        '\u{2012}' => ("FIGURE DASH", "-"),
+        '\u{2013}' => ("EN DASH", "-"),
+        '\u{2014}' => ("EM DASH", "-"),
+        '\u{00D7}' => ("MULTIPLICATION SIGN", "*"),
+        '\u{22C5}' => ("DOT OPERATOR", "*"),
+        '\u{00B7}' => ("MIDDLE DOT", "*"),
+        '\u{2217}' => ("ASTERISK OPERATOR", "*"),
+        '\u{00F7}' => ("DIVISION SIGN", "/"),
+        '\u{2215}' => ("DIVISION SLASH", "/"),
+        '\u{2044}' => ("FRACTION SLASH", "/"),
+        '\u{FF0B}' => ("FULLWIDTH PLUS SIGN", "+"),
+        '\u{FF08}' => ("FULLWIDTH LEFT PARENTHESIS", "("),
+        '\u{FF09}' => ("FULLWIDTH RIGHT PARENTHESIS", ")"),
+        '\u{00A0}' => ("NO-BREAK SPACE", "a plain space"),
+        '\u{2009}' => ("THIN SPACE", "a plain space"),
+        '\u{200B}' => ("ZERO WIDTH SPACE", "nothing"),
+        '\u{FEFF}' => ("ZERO WIDTH NO-BREAK SPACE", "nothing"),
+        '\u{00B2}' => ("SUPERSCRIPT TWO", "pow(x, 2)"),
+        '\u{00B3}' => ("SUPERSCRIPT THREE", "pow(x, 3)"),
+        '\u{221A}' => ("SQUARE ROOT", "sqrt(x)"),
+        _ => return None,
+    })
+}
+
 /// Longest expression accepted, in characters.
 const MAX_LEN: usize = 200;
 /// Deepest nesting of brackets (or run of unary operators) accepted.
 const MAX_DEPTH: usize = 16;
-/// Largest numerator and denominator of a `pow` exponent.
+/// Largest numerator and denominator of a `pow` exponent, and of any factor's
+/// exponent once nested powers and products have combined them.
 const MAX_EXPONENT: i128 = 64;
+/// Largest number of terms a product or power of sums may expand to.
+const MAX_TERMS: usize = 256;
+/// Largest numerator and denominator of a number written in an expression: the
+/// mechanics multiplies a few of them exactly in 128 bits.
+const MAX_CONSTANT: i128 = 1_000_000_000;
+
+/// Number of terms of `e` as a sum (its constant counts as one).
+fn term_count(arena: &Arena, e: ExprId) -> usize {
+    let (c, terms) = arena.terms_of(e);
+    terms.len() + usize::from(!c.is_zero())
+}
 
 const SYNTAX_HELP: &str =
     "expressions use numbers, names, + - * /, parentheses and sin, cos, sqrt, pow(x, n)";
@@ -133,6 +212,9 @@ struct Lower<'s, 'a, 'c> {
     src: &'s ExprText<'s>,
     arena: &'a mut Arena,
     scope: &'c mut dyn Scope,
+    /// True while lowering the exponent of `pow`, whose own, stricter limit
+    /// ([`MAX_EXPONENT`]) then names the problem instead of [`MAX_CONSTANT`].
+    in_exponent: bool,
 }
 
 impl Lower<'_, '_, '_> {
@@ -144,6 +226,13 @@ impl Lower<'_, '_, '_> {
 
     fn expr(&mut self, e: &syn::Expr) -> Result<ExprId, Diagnostic> {
         use syn::{BinOp, Expr, UnOp};
+        // `#` is refused before parsing; this keeps an attribute from ever being
+        // dropped silently should that check change.
+        if let Some(attr) = attributes(e).first() {
+            return Err(self
+                .err(attr, "attributes are not allowed in expressions".into())
+                .help(SYNTAX_HELP));
+        }
         match e {
             Expr::Paren(p) => self.expr(&p.expr),
             Expr::Group(g) => self.expr(&g.expr),
@@ -168,12 +257,17 @@ impl Lower<'_, '_, '_> {
                 Ok(match b.op {
                     BinOp::Add(_) => self.arena.add(l, r),
                     BinOp::Sub(_) => self.arena.sub(l, r),
-                    BinOp::Mul(_) => self.arena.mul(l, r),
+                    BinOp::Mul(_) => {
+                        self.expansion(b, term_count(self.arena, l), term_count(self.arena, r))?;
+                        let p = self.arena.mul(l, r);
+                        self.bounded(b, p)?
+                    }
                     BinOp::Div(_) => {
                         if self.arena.as_num(r).is_some_and(|q| q.is_zero()) {
                             return Err(self.err(&b.right, "division by zero".into()));
                         }
-                        self.arena.div(l, r)
+                        let p = self.arena.div(l, r);
+                        self.bounded(b, p)?
                     }
                     _ => {
                         return Err(self
@@ -244,7 +338,10 @@ impl Lower<'_, '_, '_> {
                     "cos" => self.arena.cos(x),
                     "sqrt" => self.arena.sqrt(x),
                     _ => {
-                        let n = self.expr(args[1])?;
+                        let outer = std::mem::replace(&mut self.in_exponent, true);
+                        let n = self.expr(args[1]);
+                        self.in_exponent = outer;
+                        let n = n?;
                         let Some(q) = self.arena.as_num(n) else {
                             return Err(self
                                 .err(
@@ -260,6 +357,14 @@ impl Lower<'_, '_, '_> {
                         }
                         if self.arena.as_num(x).is_some_and(|v| v.is_zero()) && q.is_negative() {
                             return Err(self.err(c, "zero raised to a negative power".into()));
+                        }
+                        // Nested powers multiply their exponents, and powers of sums
+                        // expand: bound both before the work is done.
+                        self.bounded_power(c, x, q)?;
+                        let terms = term_count(self.arena, x);
+                        if terms > 1 && q.is_integer() && (2..=4).contains(&q.numer()) {
+                            let factors = vec![terms; q.numer() as usize];
+                            self.expansion(c, factors[0], factors[1..].iter().product())?;
                         }
                         self.arena.pow(x, q)
                     }
@@ -282,9 +387,49 @@ impl Lower<'_, '_, '_> {
             }
         };
         match Rational::parse_decimal(&text) {
-            Some(q) => Ok(self.arena.num(q)),
-            None => Err(self.err(lit, format!("number `{text}` is out of range"))),
+            Some(q)
+                if self.in_exponent
+                    || (q.numer().abs() <= MAX_CONSTANT && q.denom() <= MAX_CONSTANT) =>
+            {
+                Ok(self.arena.num(q))
+            }
+            _ => Err(self
+                .err(lit, format!("number `{text}` is too large or too precise to compute with exactly (numerator and denominator at most 10^9, e.g. 1e9, 1e-9 or 0.123456789)"))
+                .help("constants are exact fractions; make a large or very precise number a parameter, whose value may be any finite number")),
         }
+    }
+
+    /// `e` if no factor of it has an exponent beyond [`MAX_EXPONENT`].
+    fn bounded(&self, node: &dyn Spanned, e: ExprId) -> Result<ExprId, Diagnostic> {
+        self.bounded_power(node, e, Rational::ONE)?;
+        Ok(e)
+    }
+
+    /// Refuses `e^q` if it would raise a factor beyond [`MAX_EXPONENT`].
+    fn bounded_power(&self, node: &dyn Spanned, e: ExprId, q: Rational) -> Result<(), Diagnostic> {
+        let (_, terms) = self.arena.terms_of(e);
+        let too_large = terms
+            .iter()
+            .flat_map(|(t, _)| self.arena.factors_of(*t))
+            .map(|(_, x)| x * q)
+            .find(|x| x.numer().abs() > MAX_EXPONENT || x.denom() > MAX_EXPONENT);
+        match too_large {
+            None => Ok(()),
+            Some(x) => Err(self
+                .err(node, format!("this raises a factor to the power {x}: exponents, after nested powers and products multiply or add them, have a numerator and denominator of at most {MAX_EXPONENT}"))
+                .help("model expressions are short formulas; write the power you mean once, e.g. pow(a, 4)")),
+        }
+    }
+
+    /// Refuses a product of sums of `left` and `right` terms that expands beyond [`MAX_TERMS`].
+    fn expansion(&self, node: &dyn Spanned, left: usize, right: usize) -> Result<(), Diagnostic> {
+        let n = left.saturating_mul(right);
+        if n <= MAX_TERMS {
+            return Ok(());
+        }
+        Err(self
+            .err(node, format!("this product of sums expands to up to {n} terms; the limit is {MAX_TERMS}"))
+            .help("model expressions are short formulas; factor the expression or introduce a parameter"))
     }
 
     fn unknown(&self, node: &dyn Spanned, name: &str) -> Diagnostic {
@@ -299,6 +444,22 @@ impl Lower<'_, '_, '_> {
         }
         self.err(node, format!("unknown symbol `{name}`"))
             .help(help)
+    }
+}
+
+/// The attributes of the expression kinds [`Lower::expr`] accepts.
+fn attributes(e: &syn::Expr) -> &[syn::Attribute] {
+    use syn::Expr;
+    match e {
+        Expr::Paren(x) => &x.attrs,
+        Expr::Group(x) => &x.attrs,
+        Expr::Lit(x) => &x.attrs,
+        Expr::Unary(x) => &x.attrs,
+        Expr::Binary(x) => &x.attrs,
+        Expr::Path(x) => &x.attrs,
+        Expr::Field(x) => &x.attrs,
+        Expr::Call(x) => &x.attrs,
+        _ => &[],
     }
 }
 

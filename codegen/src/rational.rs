@@ -130,11 +130,24 @@ impl Rational {
     }
 
     /// `self^e` for an integer exponent (`0^negative` panics).
+    ///
+    /// By repeated squaring, so a large exponent overflows (and panics) at once
+    /// instead of looping: `1^(2^24)` takes 24 steps, not 16 million.
     pub fn powi(self, e: i128) -> Rational {
         let mut out = Rational::ONE;
-        let base = if e < 0 { Rational::ONE / self } else { self };
-        for _ in 0..e.unsigned_abs() {
-            out = out * base;
+        let mut base = if e < 0 { Rational::ONE / self } else { self };
+        if base.is_zero() || base.is_one() {
+            return if e == 0 { Rational::ONE } else { base };
+        }
+        let mut n = e.unsigned_abs();
+        while n > 0 {
+            if n & 1 == 1 {
+                out = out * base;
+            }
+            n >>= 1;
+            if n > 0 {
+                base = base * base;
+            }
         }
         out
     }
@@ -242,6 +255,9 @@ mod tests {
         assert_eq!(Rational::new(3, -6), Rational::new(-1, 2));
         assert_eq!(Rational::new(2, 3).powi(-2), Rational::new(9, 4));
         assert!(Rational::new(-1, 3) < Rational::new(-1, 4));
+        assert_eq!(Rational::new(-2, 3).powi(5), Rational::new(-32, 243));
+        assert_eq!(Rational::int(-1).powi(1 << 40), Rational::ONE);
+        assert_eq!(Rational::int(-1).powi((1 << 40) + 1), Rational::int(-1));
     }
 
     #[test]

@@ -628,15 +628,21 @@ fn deeply_nested_expressions_are_refused_without_overflowing_the_stack() {
 
 /// Runs `f` on another thread and fails if it does not finish within a minute.
 fn within_a_minute(f: impl FnOnce() + Send + 'static) {
+    within_seconds(60, f);
+}
+
+/// Runs `f` on another thread and fails if it does not finish within `seconds`
+/// (an upper bound only: a hang fails the test instead of stalling it).
+fn within_seconds(seconds: u64, f: impl FnOnce() + Send + 'static) {
     use std::sync::mpsc::RecvTimeoutError;
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         f();
         let _ = tx.send(());
     });
-    match rx.recv_timeout(std::time::Duration::from_secs(60)) {
+    match rx.recv_timeout(std::time::Duration::from_secs(seconds)) {
         Ok(()) => {}
-        Err(RecvTimeoutError::Timeout) => panic!("did not finish within 60 s"),
+        Err(RecvTimeoutError::Timeout) => panic!("did not finish within {seconds} s"),
         Err(RecvTimeoutError::Disconnected) => panic!("failed: see the panic above"),
     }
 }
@@ -673,6 +679,150 @@ fn constants_too_large_for_exact_arithmetic_are_refused_without_panicking() {
         let (text, fragment) = hip_mass(expr);
         refused(&text, &fragment, expr, "too large or too precise");
     }
+}
+
+#[test]
+fn nested_powers_are_refused_quickly() {
+    // Found by fuzzing (issue 13): nested powers multiply their exponents, so four
+    // levels of pow(·, 64) took 37 s and six took hours.
+    within_seconds(2, || {
+        for levels in [4, 6] {
+            let expr = format!("{}m_h{}", "pow(".repeat(levels), ",64)".repeat(levels));
+            let (text, fragment) = hip_mass(&expr);
+            // the second level from the inside already raises m_h to 4096
+            refused(
+                &text,
+                &fragment,
+                "pow(pow(m_h,64),64)",
+                "this raises a factor to the power 4096",
+            );
+        }
+        // products add exponents: bounded the same way
+        let (text, fragment) = hip_mass("pow(m_h, 64) * pow(m_h, 64)");
+        refused(&text, &fragment, "pow(m_h, 64) *", "to the power 128");
+        // powers of sums expand: (4 terms)^4 is fine, its 35 terms to the 4th are not
+        let (text, fragment) = hip_mass("pow(pow(pow(m_h + m + a + k, 4), 4), 4)");
+        refused(
+            &text,
+            &fragment,
+            "pow(pow(m_h + m",
+            "expands to up to 1500625 terms; the limit is 256",
+        );
+        let sum = "(m_h + m + a + k + g + b0 + foot_length)";
+        let (text, fragment) = hip_mass(&format!("{sum} * {sum} * {sum} * {sum}"));
+        refused(&text, &fragment, sum, "expands to up to 588 terms");
+    });
+}
+
+#[test]
+fn comments_and_attributes_in_expressions_are_refused() {
+    // Found by fuzzing: `-a//2` was read as `-a` and `#[cfg(any())] g` as `g`.
+    for (expr, needle, phrase) in [
+        ("m_h//2", "//", "comments are not allowed in expressions"),
+        ("m_h /* half */ / 2", "/*", "comments are not allowed in expressions"),
+        ("m_h /// doc", "//", "comments are not allowed in expressions"),
+        ("#[cfg(any())] m_h", "#", "`#` is not allowed in expressions"),
+        ("m_h + #![x] 1", "#", "`#` is not allowed in expressions"),
+    ] {
+        let (text, fragment) = hip_mass(expr);
+        refused(&text, &fragment, needle, phrase);
+    }
+    let text = mutate(r#"gravity = "g""#, r#"gravity = "-g//2""#);
+    refused(&text, r#""-g//2""#, "//", "comments are not allowed");
+    assert_nothing_generated("comment", "bad.toml", &text, "comments are not allowed");
+}
+
+#[test]
+fn non_ascii_characters_in_expressions_are_named_where_they_are() {
+    // Found by fuzzing: a multi-byte character made the error location slice inside
+    // it, and an internal error was reported at 1:1.
+    for (expr, needle, phrase) in [
+        ("m_h \u{2212} 1", "\u{2212}", "U+2212 MINUS SIGN is not allowed; write -"),
+        ("2 \u{00D7} m_h", "\u{00D7}", "U+00D7 MULTIPLICATION SIGN is not allowed; write *"),
+        ("m_h\u{00B2}", "\u{00B2}", "U+00B2 SUPERSCRIPT TWO is not allowed; write pow(x, 2)"),
+        ("m_h + \u{1F600}", "\u{1F600}", "U+1F600 `\u{1F600}` is not allowed in an expression"),
+        ("\u{00A0}m_h", "\u{00A0}", "U+00A0 NO-BREAK SPACE is not allowed; write a plain space"),
+    ] {
+        let (text, fragment) = hip_mass(expr);
+        refused(&text, &fragment, needle, phrase);
+    }
+    // a letter outside ASCII before it: the column still counts characters
+    let (text, fragment) = hip_mass("\u{03BC} + 1 \u{2212} 2");
+    refused(&text, &fragment, "\u{2212}", "U+2212 MINUS SIGN");
+}
+
+#[test]
+fn a_byte_order_mark_is_accepted_and_errors_keep_their_location() {
+    // Found by fuzzing: a file starting with U+FEFF let a panic escape `compile`.
+    let with_bom = format!("\u{feff}{BIPED}");
+    compile(PATH, &with_bom).unwrap_or_else(|d| panic!("{d}"));
+    let text = format!("\u{feff}{}", mutate(r#"mass = "m_h""#, r#"mass = "m_x""#));
+    refused(&text, r#"mass = "m_x""#, "m_x", "unknown symbol `m_x`");
+    // an error on the first line counts columns from the first visible character
+    let d = refuse(PATH, "\u{feff}[model] = 1\n");
+    let plain = refuse(PATH, "[model] = 1\n");
+    assert_eq!((d.line, d.column), (plain.line, plain.column), "{d}");
+    assert!(d.message.contains("invalid model file"), "{d}");
+}
+
+#[test]
+fn more_symbols_than_the_limit_are_refused_at_the_first_one_too_many() {
+    // Found by fuzzing: an internal error at 1:1. Parameters are the first symbols,
+    // so the 129th parameter is one too many.
+    let extra: String = (0..200).map(|i| format!("p{i} = {{ value = 1.0 }}\n")).collect();
+    let text = mutate("[parameters]\n", &format!("[parameters]\n{extra}"));
+    refused(
+        &text,
+        "\np128 = {",
+        "p128",
+        "`p128` would be symbol 129 of this model; a model has at most 128",
+    );
+}
+
+#[test]
+fn constants_too_large_or_too_precise_are_refused_at_the_number() {
+    // Found by fuzzing: these overflowed 128-bit fractions deep in the mechanics,
+    // reported at 1:1 with a help text that did not name the number.
+    let point = "name = \"hip\"\nlink = \"pelvis\"";
+    for number in ["1e20", "\"0.123456789012345678901\"", "\"m_h * 1e-10\""] {
+        let text = mutate(point, &format!("{point}\nat = [{number}, 0]"));
+        let needle = number.trim_matches('"').trim_start_matches("m_h * ");
+        refused(
+            &text,
+            &format!("at = [{number}, 0]"),
+            needle,
+            "is too large or too precise to compute with exactly",
+        );
+    }
+    // the limits leave room for ordinary numbers
+    for at in ["[\"0.123456789\", 0]", "[1e9, 0]", "[\"1e-9\", 9.80665]"] {
+        let text = mutate(point, &format!("{point}\nat = {at}"));
+        compile(PATH, &text).unwrap_or_else(|d| panic!("{at}: {d}"));
+    }
+    // numbers within the limits whose products overflow in the mechanics: the
+    // error points at the expression with the largest fractions
+    let text = mutate(point, &format!("{point}\nat = [\"0.123456789 * 1e-3\", 1e9]"));
+    refused(
+        &text,
+        "[\"0.123456789 * 1e-3\"",
+        "0.123456789",
+        "too large or too precise",
+    );
+}
+
+#[test]
+fn swapping_the_base_is_refused() {
+    // Found by fuzzing: `swap = [["pelvis", "thigh1"]]` underflowed an index.
+    let text = mutate(
+        r#"swap = [["thigh1", "thigh2"], "#,
+        r#"swap = [["pelvis", "thigh1"], ["thigh2", "thigh1"], "#,
+    );
+    refused(
+        &text,
+        r#"[["pelvis", "#,
+        r#""pelvis""#,
+        "`pelvis` is the base, which cannot swap",
+    );
 }
 
 // ---------------------------------------------------------------- names
@@ -762,6 +912,52 @@ fn model_file_name_that_is_not_an_identifier() {
         BIPED,
         "must be a plain identifier",
     );
+}
+
+#[test]
+fn phase_and_event_names_that_would_hide_what_generated_code_uses() {
+    // Found by fuzzing: a phase named `Default` became `mod Default`, and rustc
+    // rejected `impl Default for Params` in the generated code.
+    for name in [
+        "Default", "Option", "Result", "Vec", "Some", "f64", "usize", "std", "nalgebra",
+        "Model", "Params", "Phase", "ENTRY", "models",
+    ] {
+        let text = mutate("[phases.flight]", &format!("[phases.{name}]"));
+        refused(
+            &text,
+            &format!("[phases.{name}]"),
+            name,
+            &format!("phase name `{name}` is reserved"),
+        );
+        let text = mutate("[events.takeoff]", &format!("[events.{name}]"));
+        refused(
+            &text,
+            &format!("[events.{name}]"),
+            name,
+            &format!("event name `{name}` is reserved"),
+        );
+    }
+    let text = mutate("[phases.flight]", "[phases.Option]");
+    assert_nothing_generated("phase-name", "bad.toml", &text, "is reserved");
+}
+
+#[test]
+fn model_file_names_that_would_hide_generated_items_name_the_file() {
+    // Found by fuzzing: model/models.toml overwrote the index file models.rs
+    // (rustc: "recursion limit reached while expanding env!").
+    for path in ["model/models.toml", "model/Option.toml", "model/std.toml"] {
+        let d = refuse(path, BIPED);
+        assert_eq!(d.file, path);
+        assert_eq!((d.line, d.column), (1, 1), "{d}");
+        let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
+        assert!(
+            d.message
+                .contains(&format!("the model file's name `{stem}` is reserved")),
+            "{d}"
+        );
+        assert!(d.help.unwrap_or_default().contains(path));
+    }
+    assert_nothing_generated("models-stem", "models.toml", BIPED, "is reserved");
 }
 
 // ---------------------------------------------------------------- display
