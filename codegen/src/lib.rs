@@ -26,6 +26,7 @@ pub mod mechanics;
 pub mod names;
 pub mod parse_expr;
 pub mod rational;
+mod sanity;
 #[allow(missing_docs)]
 pub mod schema;
 
@@ -79,6 +80,7 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
     let mut arena = expr::Arena::new();
     let model = lower::lower(&source, &stem, &mut arena)?;
     let system = mechanics::derive(&model, &mut arena)?;
+    sanity::check(&model, &arena, &system)?;
     Ok(Derived {
         model,
         arena,

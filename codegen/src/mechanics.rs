@@ -324,18 +324,33 @@ fn phase_positions(model: &Model, arena: &mut Arena, phase: usize) -> Vec<Planar
     out
 }
 
-/// Parameter samples for [`Arena::drop_vanishing`]: positive values, fixed seed.
+/// Parameter samples for [`Arena::drop_vanishing`], fixed seed: three with every
+/// parameter in [0.5, 2] (the samples before issue 13, kept first so that
+/// rational cancellations are decided as before), the default values, two near
+/// the defaults (each scaled by a factor in [0.5, 2], keeping its sign) and two
+/// with random signs and magnitudes in [0.5, 2]. A group is dropped only if it
+/// vanishes at all of them: a coefficient that vanishes for positive parameters
+/// only (`sqrt(pow(d, 2)) - d`) is kept for a model whose `d` is negative.
 fn param_samples(model: &Model, arena: &Arena) -> Vec<Vec<f64>> {
     let mut seed = 0x9E3779B97F4A7C15u64;
-    (0..3)
-        .map(|_| {
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..8)
+        .map(|k| {
             let mut vals = vec![0.0; arena.symbols().len()];
             for p in &model.params {
-                seed ^= seed << 13;
-                seed ^= seed >> 7;
-                seed ^= seed << 17;
-                vals[arena.symbol_index(p.sym).unwrap() as usize] =
-                    0.5 + 1.5 * ((seed >> 11) as f64 / (1u64 << 53) as f64);
+                let magnitude = 0.5 + 1.5 * next();
+                vals[arena.symbol_index(p.sym).unwrap() as usize] = match k {
+                    0..=2 => magnitude,
+                    3 => p.value,
+                    4 | 5 => p.value * magnitude,
+                    _ if next() < 0.5 => -magnitude,
+                    _ => magnitude,
+                };
             }
             vals
         })
@@ -355,6 +370,16 @@ fn singular_phase(model: &Model, phase: usize, detail: String) -> Diagnostic {
         .source
         .error(ph.span.clone(), format!("the coordinates of phase `{}` are not independent: its mass matrix is singular {detail}", ph.name))
         .help("each coordinate must move some point mass; check the phase's joints bindings and anchor")
+}
+
+/// A phase's coordinates as `name = value` pairs, for messages.
+fn state_text(arena: &Arena, ph: &crate::lower::Phase, vals: &[f64]) -> String {
+    ph.coord_syms
+        .iter()
+        .zip(&ph.coords)
+        .map(|(c, name)| format!("{name} = {:.3}", vals[arena.symbol_index(*c).unwrap() as usize]))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Checks positive definiteness of `M` numerically at a few states (Cholesky).
@@ -386,6 +411,12 @@ fn check_mass_matrix(
             .iter()
             .map(|r| r.iter().map(|e| arena.eval(*e, &vals)).collect())
             .collect();
+        if let Some(v) = m.iter().flatten().find(|v| !v.is_finite()) {
+            return Err(model
+                .source
+                .error(ph.span.clone(), format!("the mass matrix of phase `{}` is {v} at the default parameters and {}", ph.name, state_text(arena, ph, &vals)))
+                .help("check square roots of negative numbers, divisions by zero and powers of zero in the masses, offsets and this phase's joint bindings"));
+        }
         let scale = (0..n)
             .map(|i| m[i][i].abs())
             .fold(0.0, f64::max)
@@ -399,22 +430,8 @@ fn check_mass_matrix(
                 }
                 if i == j {
                     if !(s > 1e-9 * scale) {
-                        let at: Vec<String> = ph
-                            .coord_syms
-                            .iter()
-                            .zip(&ph.coords)
-                            .map(|(c, name)| {
-                                format!(
-                                    "{name} = {:.3}",
-                                    vals[arena.symbol_index(*c).unwrap() as usize]
-                                )
-                            })
-                            .collect();
-                        return Err(singular_phase(
-                            model,
-                            phase,
-                            format!("(at {})", at.join(", ")),
-                        ));
+                        let at = state_text(arena, ph, &vals);
+                        return Err(singular_phase(model, phase, format!("(at {at})")));
                     }
                     l[i][i] = s.sqrt();
                 } else {

@@ -825,6 +825,123 @@ fn swapping_the_base_is_refused() {
     );
 }
 
+#[test]
+fn quantities_that_are_not_finite_at_the_default_parameters_are_refused() {
+    // Found by fuzzing: these compiled, and the generated code computed NaN.
+    let text = mutate(r#"gravity = "g""#, r#"gravity = "sqrt(a - 1)""#);
+    let d = refused(
+        &text,
+        r#""sqrt(a - 1)""#,
+        "\"",
+        "this expression is NaN at the default parameter values",
+    );
+    assert!(d.help.unwrap_or_default().contains("square roots"));
+    let spring1 = "name = \"spring1\"\njoint = \"shank_length1\"\nstiffness = \"k\"";
+    let text = mutate(spring1, &spring1.replace("\"k\"", "\"sqrt(-k)\""));
+    refused(&text, r#""sqrt(-k)""#, "\"", "is NaN at the default parameter values");
+    let (text, fragment) = hip_mass("m_h + 1 / (a - 0.5)");
+    refused(&text, &fragment, "\"", "is inf at the default parameter values");
+    assert_nothing_generated("nan", "bad.toml", &text, "is inf at the default");
+
+    // state-dependent quantities, at the sampled states: located at the phase or event
+    let text = mutate(r#"shank_length1 = "b","#, r#"shank_length1 = "sqrt(b - 10)","#);
+    refused(
+        &text,
+        "[phases.stance]",
+        "stance",
+        "the mass matrix of phase `stance` is NaN",
+    );
+    let text = mutate(r#"guard = "b - b0""#, r#"guard = "sqrt(b - 10)""#);
+    refused(
+        &text,
+        "[events.takeoff]",
+        "takeoff",
+        "in event `takeoff`, its guard is NaN",
+    );
+}
+
+#[test]
+fn impacts_whose_velocity_map_is_singular_are_refused_at_the_law() {
+    // Found by fuzzing: each of these compiled, and every touchdown failed at run time.
+    let third = r#"{ quantity = "angular_momentum", of = ["thigh1", "shank1", "foot1"], about = "hip" },"#;
+    let first = r#"{ quantity = "angular_momentum", of = "all", about = "ankle2" },"#;
+    // a repeated law
+    let text = mutate(third, first);
+    let context = format!("  {first}\n]");
+    let d = refused(
+        &text,
+        &context,
+        "{",
+        "the angular momentum of the whole robot about ankle2 adds nothing to the laws before it",
+    );
+    assert!(d.help.unwrap_or_default().contains("repeated law"));
+    // a law of links without point masses
+    let massless = r#"{ quantity = "angular_momentum", of = ["shank1", "foot1"], about = "hip" },"#;
+    let text = mutate(third, massless);
+    refused(&text, massless, "{", "adds nothing to the laws before it");
+    // a direction from a point to itself
+    let text = mutate(r#"along = ["ankle2", "hip"]"#, r#"along = ["hip", "hip"]"#);
+    refused(
+        &text,
+        r#"along = ["hip", "hip"]"#,
+        r#""hip"]"#,
+        "`along` names `hip` twice",
+    );
+    // a law of nothing
+    let text = mutate(
+        r#"of = ["thigh1", "shank1", "foot1"]"#,
+        r#"of = []"#,
+    );
+    refused(&text, "of = []", "[]", "`of` lists no links");
+}
+
+#[test]
+fn terms_are_kept_when_parameters_are_negative() {
+    // Found by fuzzing: the zero test sampled parameters in [0.5, 2] only, so a
+    // coefficient that vanishes for positive `d` (here the bob's distance
+    // sqrt(d²) − d = 2|d| for d < 0) was dropped, and M lost the bob's m·1².
+    let text = r#"
+[model]
+gravity = "g"
+
+[parameters]
+m = { value = 2.0, unit = "kg" }
+d = { value = -0.5 }
+g = { value = 9.81 }
+
+[base]
+name = "pivot"
+
+[[links]]
+name = "rod"
+parent = "pivot"
+joint = { name = "hinge", kind = "revolute" }
+
+[[masses]]
+name = "bob"
+link = "rod"
+at = ["sqrt(pow(d, 2)) - d", 0]
+mass = "m"
+
+[[points]]
+name = "hinge_point"
+link = "pivot"
+
+[phases.swing]
+coordinates = ["theta"]
+pin = "hinge_point"
+joints = { hinge = "theta" }
+"#;
+    let derived = stride_codegen::derive("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
+    let mut values = vec![0.0; derived.arena.symbols().len()];
+    for p in &derived.model.params {
+        values[derived.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+    }
+    let m = derived.arena.eval(derived.system.phases[0].mass[0][0], &values);
+    assert!((m - 2.0).abs() < 1e-12, "M = {m}, expected m·1² = 2");
+    compile("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
+}
+
 // ---------------------------------------------------------------- names
 
 #[test]
