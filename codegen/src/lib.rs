@@ -194,8 +194,9 @@ impl Config {
     }
 
     /// Generates one module per model plus `models.rs`, which includes them all.
-    /// Files are written only when their bytes change. Prints the
-    /// `cargo:rerun-if-changed` lines. Returns every model's errors.
+    /// Files are written only when their bytes change. Prints one
+    /// `cargo:rerun-if-changed` line per model file (see [`Config::model_files`]
+    /// for why not the folder). Returns every model's errors.
     pub fn generate(&self) -> Result<Vec<CompiledModel>, Vec<String>> {
         let models = self
             .models
@@ -205,18 +206,7 @@ impl Config {
             .out_dir
             .clone()
             .ok_or_else(|| vec!["stride-codegen: out_dir is not set".to_string()])?;
-        println!("cargo:rerun-if-changed={}", models.display());
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&models)
-            .map_err(|e| {
-                vec![format!(
-                    "error: cannot read the model folder {}: {e}",
-                    models.display()
-                )]
-            })?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-            .collect();
-        files.sort();
+        let files = self.model_files()?;
         let mut compiled = Vec::new();
         let mut errors = Vec::new();
         for f in &files {
@@ -264,6 +254,35 @@ impl Config {
         ));
         write_if_changed(&out.join("models.rs"), &index).map_err(|e| vec![e])?;
         Ok(compiled)
+    }
+
+    /// The model files (`*.toml` in the models folder, sorted) that
+    /// [`Config::generate`] reads and prints `cargo:rerun-if-changed` for.
+    ///
+    /// Only these files are watched, not the folder: Cargo checks a folder by
+    /// the modification time of every file inside it, so editing
+    /// `model/README.md` would rerun the build script and rebuild the whole
+    /// runtime. The cost is that Cargo does not notice a *new* model file by
+    /// itself: after adding one, `touch build.rs` (documented in
+    /// `model/README.md`). A removed or renamed file is noticed, since a
+    /// watched path that no longer exists counts as changed.
+    pub fn model_files(&self) -> Result<Vec<PathBuf>, Vec<String>> {
+        let models = self
+            .models
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("model"));
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&models)
+            .map_err(|e| {
+                vec![format!(
+                    "error: cannot read the model folder {}: {e}",
+                    models.display()
+                )]
+            })?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        Ok(files)
     }
 
     /// [`Config::generate`] for build scripts: on error, prints every

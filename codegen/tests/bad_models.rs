@@ -127,6 +127,39 @@ fn the_reference_model_compiles_and_generates() {
     assert!(good.unwrap().contains("pub mod stance"));
 }
 
+#[test]
+fn only_model_files_are_watched_and_unchanged_outputs_are_not_rewritten() {
+    // Issue 13: `cargo:rerun-if-changed=model` made an edit of model/README.md
+    // rebuild the whole runtime (Cargo checks every file inside a folder).
+    use std::time::{Duration, SystemTime};
+    let root =
+        std::env::temp_dir().join(format!("stride-bad-models-{}-watch", std::process::id()));
+    let (models, out) = (root.join("model"), root.join("out"));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(models.join("good.toml"), BIPED).unwrap();
+    std::fs::write(models.join("README.md"), "# notes\n").unwrap();
+    let mut config = Config::new();
+    config.models(&models).out_dir(&out);
+    let watched = config.model_files().unwrap();
+    config.generate().unwrap_or_else(|e| panic!("{e:?}"));
+    // regenerating identical bytes leaves the files (and their times) alone
+    let old = SystemTime::UNIX_EPOCH + Duration::from_secs(1_000_000);
+    for f in ["good.rs", "models.rs"] {
+        let file = std::fs::File::options().write(true).open(out.join(f)).unwrap();
+        file.set_modified(old).unwrap();
+    }
+    config.generate().unwrap_or_else(|e| panic!("{e:?}"));
+    let times: Vec<SystemTime> = ["good.rs", "models.rs"]
+        .iter()
+        .map(|f| std::fs::metadata(out.join(f)).unwrap().modified().unwrap())
+        .collect();
+    let _ = std::fs::remove_dir_all(&root);
+    assert_eq!(watched, vec![models.join("good.toml")]);
+    assert_eq!(times, vec![old, old], "unchanged outputs were rewritten");
+}
+
 // ---------------------------------------------------------------- unknown names
 
 #[test]
