@@ -90,7 +90,10 @@ fn fraction_bits(arena: &Arena, e: ExprId) -> u32 {
         match arena.node(e) {
             Node::Num(q) => most = most.max(bits(q)),
             Node::Add { constant, terms } => {
-                most = terms.iter().map(|(_, k)| bits(k)).fold(most.max(bits(constant)), u32::max);
+                most = terms
+                    .iter()
+                    .map(|(_, k)| bits(k))
+                    .fold(most.max(bits(constant)), u32::max);
                 stack.extend(terms.iter().map(|t| t.0));
             }
             Node::Mul(fs) => stack.extend(fs.iter().map(|f| f.0)),

@@ -252,7 +252,12 @@ pub fn check_identifier(source: &Source, name: &SStr, what: &str) -> Result<(), 
 
 /// Refuses the declaration `name` if its `needed` new symbols would exceed
 /// [`MAX_SYMBOLS`] (dependency sets are 128-bit masks).
-fn symbol_room(source: &Source, arena: &Arena, name: &SStr, needed: usize) -> Result<(), Diagnostic> {
+fn symbol_room(
+    source: &Source,
+    arena: &Arena,
+    name: &SStr,
+    needed: usize,
+) -> Result<(), Diagnostic> {
     let have = arena.symbols().len();
     if have + needed <= MAX_SYMBOLS {
         return Ok(());
@@ -912,7 +917,10 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                     }
                     if fs.is_empty() {
                         return Err(source
-                            .error(l.of.span(), "`of` lists no links: the law would conserve nothing")
+                            .error(
+                                l.of.span(),
+                                "`of` lists no links: the law would conserve nothing",
+                            )
                             .help("write of = \"all\" or name links that carry point masses"));
                     }
                     Some(fs)

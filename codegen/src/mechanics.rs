@@ -377,7 +377,12 @@ fn state_text(arena: &Arena, ph: &crate::lower::Phase, vals: &[f64]) -> String {
     ph.coord_syms
         .iter()
         .zip(&ph.coords)
-        .map(|(c, name)| format!("{name} = {:.3}", vals[arena.symbol_index(*c).unwrap() as usize]))
+        .map(|(c, name)| {
+            format!(
+                "{name} = {:.3}",
+                vals[arena.symbol_index(*c).unwrap() as usize]
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ")
 }

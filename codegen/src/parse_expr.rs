@@ -118,7 +118,10 @@ fn check_characters(source: &Source, src: &ExprText<'_>) -> Result<(), Diagnosti
         }
         if c == '#' {
             return Err(source
-                .error(here, "`#` is not allowed in expressions (attributes are not arithmetic)")
+                .error(
+                    here,
+                    "`#` is not allowed in expressions (attributes are not arithmetic)",
+                )
                 .help(SYNTAX_HELP));
         }
         if c.is_ascii() || c.is_alphabetic() {
@@ -128,7 +131,10 @@ fn check_characters(source: &Source, src: &ExprText<'_>) -> Result<(), Diagnosti
         let code = format!("U+{:04X}", c as u32);
         let message = match look_alike(c) {
             Some((name, ascii)) => format!("{code} {name} is not allowed; write {ascii}"),
-            None => format!("{code} `{}` is not allowed in an expression", c.escape_debug()),
+            None => format!(
+                "{code} `{}` is not allowed in an expression",
+                c.escape_debug()
+            ),
         };
         return Err(source
             .error(here, message)

@@ -132,8 +132,7 @@ fn check_phase(model: &Model, arena: &Arena, ph: &PhaseSystem) -> Result<(), Dia
         exprs.extend(p.jdot_qd);
         quantities.push((format!("the kinematics of point `{}`", p.name), exprs));
     }
-    let Some((what, value, vals)) = first_non_finite(model, arena, &[ph.index], &quantities)
-    else {
+    let Some((what, value, vals)) = first_non_finite(model, arena, &[ph.index], &quantities) else {
         return Ok(());
     };
     let state = describe_state(model, arena, ph.index, &vals);
@@ -146,7 +145,12 @@ fn check_phase(model: &Model, arena: &Arena, ph: &PhaseSystem) -> Result<(), Dia
     ))
 }
 
-fn check_event(model: &Model, arena: &Arena, ev: &EventSystem, ei: usize) -> Result<(), Diagnostic> {
+fn check_event(
+    model: &Model,
+    arena: &Arena,
+    ev: &EventSystem,
+    ei: usize,
+) -> Result<(), Diagnostic> {
     let span = model.events[ei].span.clone();
     let mut quantities = vec![
         ("its guard".to_string(), vec![ev.guard]),
@@ -187,10 +191,7 @@ fn check_event(model: &Model, arena: &Arena, ev: &EventSystem, ei: usize) -> Res
                 return Err(non_finite_error(
                     model,
                     law_span(i),
-                    format!(
-                        "in event `{}`, the {} {when} the impact",
-                        ev.name, laws[i]
-                    ),
+                    format!("in event `{}`, the {} {when} the impact", ev.name, laws[i]),
                     value,
                     state,
                 ));
@@ -232,7 +233,7 @@ fn first_dependent_row(a: &[Vec<f64>]) -> Option<usize> {
             }
         }
         let norm = r.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if !(norm > 1e-9 * scale.max(1e-300)) {
+        if norm.is_nan() || norm <= 1e-9 * scale.max(1e-300) {
             return Some(i);
         }
         basis.push(r.iter().map(|x| x / norm).collect());

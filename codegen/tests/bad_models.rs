@@ -132,8 +132,7 @@ fn only_model_files_are_watched_and_unchanged_outputs_are_not_rewritten() {
     // Issue 13: `cargo:rerun-if-changed=model` made an edit of model/README.md
     // rebuild the whole runtime (Cargo checks every file inside a folder).
     use std::time::{Duration, SystemTime};
-    let root =
-        std::env::temp_dir().join(format!("stride-bad-models-{}-watch", std::process::id()));
+    let root = std::env::temp_dir().join(format!("stride-bad-models-{}-watch", std::process::id()));
     let (models, out) = (root.join("model"), root.join("out"));
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&models).unwrap();
@@ -147,7 +146,10 @@ fn only_model_files_are_watched_and_unchanged_outputs_are_not_rewritten() {
     // regenerating identical bytes leaves the files (and their times) alone
     let old = SystemTime::UNIX_EPOCH + Duration::from_secs(1_000_000);
     for f in ["good.rs", "models.rs"] {
-        let file = std::fs::File::options().write(true).open(out.join(f)).unwrap();
+        let file = std::fs::File::options()
+            .write(true)
+            .open(out.join(f))
+            .unwrap();
         file.set_modified(old).unwrap();
     }
     config.generate().unwrap_or_else(|e| panic!("{e:?}"));
@@ -752,9 +754,21 @@ fn comments_and_attributes_in_expressions_are_refused() {
     // Found by fuzzing: `-a//2` was read as `-a` and `#[cfg(any())] g` as `g`.
     for (expr, needle, phrase) in [
         ("m_h//2", "//", "comments are not allowed in expressions"),
-        ("m_h /* half */ / 2", "/*", "comments are not allowed in expressions"),
-        ("m_h /// doc", "//", "comments are not allowed in expressions"),
-        ("#[cfg(any())] m_h", "#", "`#` is not allowed in expressions"),
+        (
+            "m_h /* half */ / 2",
+            "/*",
+            "comments are not allowed in expressions",
+        ),
+        (
+            "m_h /// doc",
+            "//",
+            "comments are not allowed in expressions",
+        ),
+        (
+            "#[cfg(any())] m_h",
+            "#",
+            "`#` is not allowed in expressions",
+        ),
         ("m_h + #![x] 1", "#", "`#` is not allowed in expressions"),
     ] {
         let (text, fragment) = hip_mass(expr);
@@ -770,11 +784,31 @@ fn non_ascii_characters_in_expressions_are_named_where_they_are() {
     // Found by fuzzing: a multi-byte character made the error location slice inside
     // it, and an internal error was reported at 1:1.
     for (expr, needle, phrase) in [
-        ("m_h \u{2212} 1", "\u{2212}", "U+2212 MINUS SIGN is not allowed; write -"),
-        ("2 \u{00D7} m_h", "\u{00D7}", "U+00D7 MULTIPLICATION SIGN is not allowed; write *"),
-        ("m_h\u{00B2}", "\u{00B2}", "U+00B2 SUPERSCRIPT TWO is not allowed; write pow(x, 2)"),
-        ("m_h + \u{1F600}", "\u{1F600}", "U+1F600 `\u{1F600}` is not allowed in an expression"),
-        ("\u{00A0}m_h", "\u{00A0}", "U+00A0 NO-BREAK SPACE is not allowed; write a plain space"),
+        (
+            "m_h \u{2212} 1",
+            "\u{2212}",
+            "U+2212 MINUS SIGN is not allowed; write -",
+        ),
+        (
+            "2 \u{00D7} m_h",
+            "\u{00D7}",
+            "U+00D7 MULTIPLICATION SIGN is not allowed; write *",
+        ),
+        (
+            "m_h\u{00B2}",
+            "\u{00B2}",
+            "U+00B2 SUPERSCRIPT TWO is not allowed; write pow(x, 2)",
+        ),
+        (
+            "m_h + \u{1F600}",
+            "\u{1F600}",
+            "U+1F600 `\u{1F600}` is not allowed in an expression",
+        ),
+        (
+            "\u{00A0}m_h",
+            "\u{00A0}",
+            "U+00A0 NO-BREAK SPACE is not allowed; write a plain space",
+        ),
     ] {
         let (text, fragment) = hip_mass(expr);
         refused(&text, &fragment, needle, phrase);
@@ -802,7 +836,9 @@ fn a_byte_order_mark_is_accepted_and_errors_keep_their_location() {
 fn more_symbols_than_the_limit_are_refused_at_the_first_one_too_many() {
     // Found by fuzzing: an internal error at 1:1. Parameters are the first symbols,
     // so the 129th parameter is one too many.
-    let extra: String = (0..200).map(|i| format!("p{i} = {{ value = 1.0 }}\n")).collect();
+    let extra: String = (0..200)
+        .map(|i| format!("p{i} = {{ value = 1.0 }}\n"))
+        .collect();
     let text = mutate("[parameters]\n", &format!("[parameters]\n{extra}"));
     refused(
         &text,
@@ -834,7 +870,10 @@ fn constants_too_large_or_too_precise_are_refused_at_the_number() {
     }
     // numbers within the limits whose products overflow in the mechanics: the
     // error points at the expression with the largest fractions
-    let text = mutate(point, &format!("{point}\nat = [\"0.123456789 * 1e-3\", 1e9]"));
+    let text = mutate(
+        point,
+        &format!("{point}\nat = [\"0.123456789 * 1e-3\", 1e9]"),
+    );
     refused(
         &text,
         "[\"0.123456789 * 1e-3\"",
@@ -871,13 +910,26 @@ fn quantities_that_are_not_finite_at_the_default_parameters_are_refused() {
     assert!(d.help.unwrap_or_default().contains("square roots"));
     let spring1 = "name = \"spring1\"\njoint = \"shank_length1\"\nstiffness = \"k\"";
     let text = mutate(spring1, &spring1.replace("\"k\"", "\"sqrt(-k)\""));
-    refused(&text, r#""sqrt(-k)""#, "\"", "is NaN at the default parameter values");
+    refused(
+        &text,
+        r#""sqrt(-k)""#,
+        "\"",
+        "is NaN at the default parameter values",
+    );
     let (text, fragment) = hip_mass("m_h + 1 / (a - 0.5)");
-    refused(&text, &fragment, "\"", "is inf at the default parameter values");
+    refused(
+        &text,
+        &fragment,
+        "\"",
+        "is inf at the default parameter values",
+    );
     assert_nothing_generated("nan", "bad.toml", &text, "is inf at the default");
 
     // state-dependent quantities, at the sampled states: located at the phase or event
-    let text = mutate(r#"shank_length1 = "b","#, r#"shank_length1 = "sqrt(b - 10)","#);
+    let text = mutate(
+        r#"shank_length1 = "b","#,
+        r#"shank_length1 = "sqrt(b - 10)","#,
+    );
     refused(
         &text,
         "[phases.stance]",
@@ -896,7 +948,8 @@ fn quantities_that_are_not_finite_at_the_default_parameters_are_refused() {
 #[test]
 fn impacts_whose_velocity_map_is_singular_are_refused_at_the_law() {
     // Found by fuzzing: each of these compiled, and every touchdown failed at run time.
-    let third = r#"{ quantity = "angular_momentum", of = ["thigh1", "shank1", "foot1"], about = "hip" },"#;
+    let third =
+        r#"{ quantity = "angular_momentum", of = ["thigh1", "shank1", "foot1"], about = "hip" },"#;
     let first = r#"{ quantity = "angular_momentum", of = "all", about = "ankle2" },"#;
     // a repeated law
     let text = mutate(third, first);
@@ -921,10 +974,7 @@ fn impacts_whose_velocity_map_is_singular_are_refused_at_the_law() {
         "`along` names `hip` twice",
     );
     // a law of nothing
-    let text = mutate(
-        r#"of = ["thigh1", "shank1", "foot1"]"#,
-        r#"of = []"#,
-    );
+    let text = mutate(r#"of = ["thigh1", "shank1", "foot1"]"#, r#"of = []"#);
     refused(&text, "of = []", "[]", "`of` lists no links");
 }
 
@@ -965,12 +1015,15 @@ coordinates = ["theta"]
 pin = "hinge_point"
 joints = { hinge = "theta" }
 "#;
-    let derived = stride_codegen::derive("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
+    let derived =
+        stride_codegen::derive("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
     let mut values = vec![0.0; derived.arena.symbols().len()];
     for p in &derived.model.params {
         values[derived.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
     }
-    let m = derived.arena.eval(derived.system.phases[0].mass[0][0], &values);
+    let m = derived
+        .arena
+        .eval(derived.system.phases[0].mass[0][0], &values);
     assert!((m - 2.0).abs() < 1e-12, "M = {m}, expected m·1² = 2");
     compile("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
 }
@@ -1069,8 +1122,8 @@ fn phase_and_event_names_that_would_hide_what_generated_code_uses() {
     // Found by fuzzing: a phase named `Default` became `mod Default`, and rustc
     // rejected `impl Default for Params` in the generated code.
     for name in [
-        "Default", "Option", "Result", "Vec", "Some", "f64", "usize", "std", "nalgebra",
-        "Model", "Params", "Phase", "ENTRY", "models",
+        "Default", "Option", "Result", "Vec", "Some", "f64", "usize", "std", "nalgebra", "Model",
+        "Params", "Phase", "ENTRY", "models",
     ] {
         let text = mutate("[phases.flight]", &format!("[phases.{name}]"));
         refused(

@@ -36,14 +36,82 @@ const SEEDS: &[(&str, &str)] = &[
 
 /// Fragments that past bugs were made of, and ordinary model syntax.
 const TOKENS: &[&str] = &[
-    "pow(", "pow(pow(pow(pow(a,64),64),64),64)", "pow(m_h + m + a + k, 4)", "sqrt(", "sqrt(-k)",
-    "sqrt(a - 1)", "sin(", "cos(", ")", "(", "//", "/*", "*/", "#", "#[cfg(any())] ", "-", "+",
-    "*", "/", "^", ",", ".", ".x", ".y", "1e20", "1e-20", "0.123456789012345678901", "1/0",
-    "0", "-1", "nan", "inf", "Default", "Option", "Vec", "models", "Model", "ENTRY", "f64",
-    "pelvis", "hip", "ankle2", "thigh1", "q1", "b", "all", "\"all\"", "[]", "{}", "[", "]",
-    "{", "}", "=", "\"", "'", "\n", " ", "\u{2212}", "\u{d7}", "\u{1F600}", "\u{feff}", "\u{3bc}",
-    "\u{e9}", "\u{a0}", "[[links]]\n", "[phases.x]\n", "[events.e]\n", "swap = [[\"pelvis\", \"thigh1\"]]\n",
-    "along = [\"hip\", \"hip\"]", "of = []", "r#fn", "fn", "self", "super::", "panic!()",
+    "pow(",
+    "pow(pow(pow(pow(a,64),64),64),64)",
+    "pow(m_h + m + a + k, 4)",
+    "sqrt(",
+    "sqrt(-k)",
+    "sqrt(a - 1)",
+    "sin(",
+    "cos(",
+    ")",
+    "(",
+    "//",
+    "/*",
+    "*/",
+    "#",
+    "#[cfg(any())] ",
+    "-",
+    "+",
+    "*",
+    "/",
+    "^",
+    ",",
+    ".",
+    ".x",
+    ".y",
+    "1e20",
+    "1e-20",
+    "0.123456789012345678901",
+    "1/0",
+    "0",
+    "-1",
+    "nan",
+    "inf",
+    "Default",
+    "Option",
+    "Vec",
+    "models",
+    "Model",
+    "ENTRY",
+    "f64",
+    "pelvis",
+    "hip",
+    "ankle2",
+    "thigh1",
+    "q1",
+    "b",
+    "all",
+    "\"all\"",
+    "[]",
+    "{}",
+    "[",
+    "]",
+    "{",
+    "}",
+    "=",
+    "\"",
+    "'",
+    "\n",
+    " ",
+    "\u{2212}",
+    "\u{d7}",
+    "\u{1F600}",
+    "\u{feff}",
+    "\u{3bc}",
+    "\u{e9}",
+    "\u{a0}",
+    "[[links]]\n",
+    "[phases.x]\n",
+    "[events.e]\n",
+    "swap = [[\"pelvis\", \"thigh1\"]]\n",
+    "along = [\"hip\", \"hip\"]",
+    "of = []",
+    "r#fn",
+    "fn",
+    "self",
+    "super::",
+    "panic!()",
 ];
 
 /// Paths the inputs are compiled as (the file stem names the generated module).
@@ -196,17 +264,17 @@ fn mutated_model() -> impl Strategy<Value = (String, String)> {
 
 /// Errors about the whole file, which may sit at 1:1.
 fn about_the_whole_file(d: &Diagnostic) -> bool {
-    ["invalid model file", "the model has no", "the model file's name"]
-        .iter()
-        .any(|p| d.message.contains(p))
+    [
+        "invalid model file",
+        "the model has no",
+        "the model file's name",
+    ]
+    .iter()
+    .any(|p| d.message.contains(p))
 }
 
 /// Compiles on another thread within `limit`: `Ok(None)` if accepted, `Ok(Some(d))` if refused.
-fn compile_within(
-    path: &str,
-    text: &str,
-    limit: Duration,
-) -> Result<Option<Diagnostic>, String> {
+fn compile_within(path: &str, text: &str, limit: Duration) -> Result<Option<Diagnostic>, String> {
     let (tx, rx) = channel();
     let (p, t) = (path.to_string(), text.to_string());
     std::thread::spawn(move || {
@@ -223,15 +291,26 @@ fn compile_within(
 
 /// Why a refusal's location is not real, if it is not.
 fn location_problem(text: &str, d: &Diagnostic) -> Option<String> {
-    let lines: Vec<&str> = text.strip_prefix('\u{feff}').unwrap_or(text).split('\n').collect();
+    let lines: Vec<&str> = text
+        .strip_prefix('\u{feff}')
+        .unwrap_or(text)
+        .split('\n')
+        .collect();
     if d.line < 1 || d.column < 1 {
         return Some("a line or column below 1".into());
     }
     let Some(line) = lines.get(d.line - 1) else {
-        return Some(format!("line {} past the end ({} lines)", d.line, lines.len()));
+        return Some(format!(
+            "line {} past the end ({} lines)",
+            d.line,
+            lines.len()
+        ));
     };
     if d.column > line.chars().count() + 1 {
-        return Some(format!("column {} past the end of line {}", d.column, d.line));
+        return Some(format!(
+            "column {} past the end of line {}",
+            d.column, d.line
+        ));
     }
     if ["could not derive", "internal error"]
         .iter()
@@ -258,7 +337,10 @@ fn mutated_models_never_panic_hang_or_lose_their_location() {
         ..Config::default()
     };
     // A fixed seed by default, so CI runs the same inputs; STRIDE_FUZZ_SEED=N explores others.
-    let rng = match std::env::var("STRIDE_FUZZ_SEED").ok().and_then(|v| v.parse::<u8>().ok()) {
+    let rng = match std::env::var("STRIDE_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse::<u8>().ok())
+    {
         Some(seed) => TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]),
         None => TestRng::deterministic_rng(RngAlgorithm::ChaCha),
     };
