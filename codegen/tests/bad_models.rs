@@ -1096,18 +1096,21 @@ fn coordinate_with_the_name_of_a_parameter() {
     );
 }
 
+/// Compiles the reference model as `path` (`model/STEM.toml`) and checks that the
+/// error names the file, sits at 1:1 and contains `phrase(STEM)`.
+fn refused_for_its_file_name(path: &str, phrase: impl Fn(&str) -> String) -> Diagnostic {
+    let d = refuse(path, BIPED);
+    assert_eq!(d.file, path);
+    assert_eq!((d.line, d.column), (1, 1), "{d}");
+    let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
+    assert!(d.message.contains(&phrase(stem)), "{d}");
+    d
+}
+
 #[test]
 fn model_file_name_that_is_not_an_identifier() {
     for path in ["model/bad-name.toml", "model/1st.toml", "model/fn.toml"] {
-        let d = refuse(path, BIPED);
-        assert_eq!(d.file, path);
-        assert_eq!((d.line, d.column), (1, 1), "{d}");
-        let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
-        assert!(
-            d.message
-                .contains(&format!("`{stem}` must be a plain identifier")),
-            "{d}"
-        );
+        refused_for_its_file_name(path, |stem| format!("`{stem}` must be a plain identifier"));
     }
     assert_nothing_generated(
         "file-name",
@@ -1149,15 +1152,9 @@ fn model_file_names_that_would_hide_generated_items_name_the_file() {
     // Found by fuzzing: model/models.toml overwrote the index file models.rs
     // (rustc: "recursion limit reached while expanding env!").
     for path in ["model/models.toml", "model/Option.toml", "model/std.toml"] {
-        let d = refuse(path, BIPED);
-        assert_eq!(d.file, path);
-        assert_eq!((d.line, d.column), (1, 1), "{d}");
-        let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
-        assert!(
-            d.message
-                .contains(&format!("the model file's name `{stem}` is reserved")),
-            "{d}"
-        );
+        let d = refused_for_its_file_name(path, |stem| {
+            format!("the model file's name `{stem}` is reserved")
+        });
         assert!(d.help.unwrap_or_default().contains(path));
     }
     assert_nothing_generated("models-stem", "models.toml", BIPED, "is reserved");
