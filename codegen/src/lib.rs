@@ -12,6 +12,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod constants;
 pub mod diagnostic;
 pub mod emit;
 #[allow(missing_docs)]
@@ -22,9 +23,11 @@ pub mod latex;
 pub mod lower;
 #[allow(missing_docs)]
 pub mod mechanics;
+pub mod names;
 pub mod parse_expr;
 pub mod rational;
 pub mod robot;
+mod sanity;
 #[allow(missing_docs)]
 pub mod schema;
 
@@ -60,6 +63,9 @@ pub struct Derived {
 
 /// Parses, validates and derives a model file's equations.
 pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
+    // A byte-order mark is not part of the model: strip it (line 1 is then counted
+    // from the first visible character, as an editor shows it).
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let source = Source::new(path, text);
     let stem = Path::new(path)
         .file_stem()
@@ -74,9 +80,11 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
             d.help = Some("rename the file, e.g. model/my_robot.toml".into());
             d
         })?;
+    names::check_file_stem(&source, &stem)?;
     let mut arena = expr::Arena::new();
     let model = lower::lower(&source, &stem, &mut arena)?;
     let system = mechanics::derive(&model, &mut arena)?;
+    sanity::check(&model, &arena, &system)?;
     Ok(Derived {
         model,
         arena,
@@ -94,6 +102,7 @@ pub fn compile(path: &str, text: &str) -> Result<CompiledModel, Diagnostic> {
 
 /// [`compile`] with the runtime crate at path `runtime` (`crate`, `::stride`, ...).
 pub fn compile_with(path: &str, text: &str, runtime: &str) -> Result<CompiledModel, Diagnostic> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     match std::panic::catch_unwind(|| compile_inner(path, text, runtime)) {
         Ok(r) => r,
         Err(e) => {
@@ -102,7 +111,13 @@ pub fn compile_with(path: &str, text: &str, runtime: &str) -> Result<CompiledMod
                 .cloned()
                 .or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_default();
-            Err(Source::new(path, text)
+            let source = Source::new(path, text);
+            if why.contains("overflowed 128 bits") {
+                if let Some(d) = constants::overflow(&source) {
+                    return Err(d);
+                }
+            }
+            Err(source
                 .error(0..1, format!("stride-codegen could not derive this model: {why}"))
                 .help("check for extreme numbers (e.g. 1e30) in offsets and masses; if the model is reasonable, please report it"))
         }
@@ -219,8 +234,9 @@ impl Config {
     }
 
     /// Generates one module per model plus `models.rs`, which includes them all.
-    /// Files are written only when their bytes change. Prints the
-    /// `cargo:rerun-if-changed` lines. Returns every model's errors.
+    /// Files are written only when their bytes change. Prints one
+    /// `cargo:rerun-if-changed` line per model file (see [`Config::model_files`]
+    /// for why not the folder). Returns every model's errors.
     pub fn generate(&self) -> Result<Vec<CompiledModel>, Vec<String>> {
         let models = self
             .models
@@ -236,18 +252,7 @@ impl Config {
                 "stride-codegen: the runtime path `{runtime}` is not a Rust path"
             )]);
         }
-        println!("cargo:rerun-if-changed={}", models.display());
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&models)
-            .map_err(|e| {
-                vec![format!(
-                    "error: cannot read the model folder {}: {e}",
-                    models.display()
-                )]
-            })?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-            .collect();
-        files.sort();
+        let files = self.model_files()?;
         let mut compiled = Vec::new();
         let mut errors = Vec::new();
         for f in &files {
@@ -296,6 +301,35 @@ impl Config {
         index.push_str(&robot_index(&compiled, &runtime));
         write_if_changed(&out.join("models.rs"), &index).map_err(|e| vec![e])?;
         Ok(compiled)
+    }
+
+    /// The model files (`*.toml` in the models folder, sorted) that
+    /// [`Config::generate`] reads and prints `cargo:rerun-if-changed` for.
+    ///
+    /// Only these files are watched, not the folder: Cargo checks a folder by
+    /// the modification time of every file inside it, so editing
+    /// `model/README.md` would rerun the build script and rebuild the whole
+    /// runtime. The cost is that Cargo does not notice a *new* model file by
+    /// itself: after adding one, `touch build.rs` (documented in
+    /// `model/README.md`). A removed or renamed file is noticed, since a
+    /// watched path that no longer exists counts as changed.
+    pub fn model_files(&self) -> Result<Vec<PathBuf>, Vec<String>> {
+        let models = self
+            .models
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("model"));
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&models)
+            .map_err(|e| {
+                vec![format!(
+                    "error: cannot read the model folder {}: {e}",
+                    models.display()
+                )]
+            })?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        Ok(files)
     }
 
     /// [`Config::generate`] for build scripts: on error, prints every

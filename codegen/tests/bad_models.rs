@@ -127,6 +127,41 @@ fn the_reference_model_compiles_and_generates() {
     assert!(good.unwrap().contains("pub mod stance"));
 }
 
+#[test]
+fn only_model_files_are_watched_and_unchanged_outputs_are_not_rewritten() {
+    // Issue 13: `cargo:rerun-if-changed=model` made an edit of model/README.md
+    // rebuild the whole runtime (Cargo checks every file inside a folder).
+    use std::time::{Duration, SystemTime};
+    let root = std::env::temp_dir().join(format!("stride-bad-models-{}-watch", std::process::id()));
+    let (models, out) = (root.join("model"), root.join("out"));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(models.join("good.toml"), BIPED).unwrap();
+    std::fs::write(models.join("README.md"), "# notes\n").unwrap();
+    let mut config = Config::new();
+    config.models(&models).out_dir(&out);
+    let watched = config.model_files().unwrap();
+    config.generate().unwrap_or_else(|e| panic!("{e:?}"));
+    // regenerating identical bytes leaves the files (and their times) alone
+    let old = SystemTime::UNIX_EPOCH + Duration::from_secs(1_000_000);
+    for f in ["good.rs", "models.rs"] {
+        let file = std::fs::File::options()
+            .write(true)
+            .open(out.join(f))
+            .unwrap();
+        file.set_modified(old).unwrap();
+    }
+    config.generate().unwrap_or_else(|e| panic!("{e:?}"));
+    let times: Vec<SystemTime> = ["good.rs", "models.rs"]
+        .iter()
+        .map(|f| std::fs::metadata(out.join(f)).unwrap().modified().unwrap())
+        .collect();
+    let _ = std::fs::remove_dir_all(&root);
+    assert_eq!(watched, vec![models.join("good.toml")]);
+    assert_eq!(times, vec![old, old], "unchanged outputs were rewritten");
+}
+
 // ---------------------------------------------------------------- unknown names
 
 #[test]
@@ -628,15 +663,21 @@ fn deeply_nested_expressions_are_refused_without_overflowing_the_stack() {
 
 /// Runs `f` on another thread and fails if it does not finish within a minute.
 fn within_a_minute(f: impl FnOnce() + Send + 'static) {
+    within_seconds(60, f);
+}
+
+/// Runs `f` on another thread and fails if it does not finish within `seconds`
+/// (an upper bound only: a hang fails the test instead of stalling it).
+fn within_seconds(seconds: u64, f: impl FnOnce() + Send + 'static) {
     use std::sync::mpsc::RecvTimeoutError;
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         f();
         let _ = tx.send(());
     });
-    match rx.recv_timeout(std::time::Duration::from_secs(60)) {
+    match rx.recv_timeout(std::time::Duration::from_secs(seconds)) {
         Ok(()) => {}
-        Err(RecvTimeoutError::Timeout) => panic!("did not finish within 60 s"),
+        Err(RecvTimeoutError::Timeout) => panic!("did not finish within {seconds} s"),
         Err(RecvTimeoutError::Disconnected) => panic!("failed: see the panic above"),
     }
 }
@@ -673,6 +714,318 @@ fn constants_too_large_for_exact_arithmetic_are_refused_without_panicking() {
         let (text, fragment) = hip_mass(expr);
         refused(&text, &fragment, expr, "too large or too precise");
     }
+}
+
+#[test]
+fn nested_powers_are_refused_quickly() {
+    // Found by fuzzing (issue 13): nested powers multiply their exponents, so four
+    // levels of pow(·, 64) took 37 s and six took hours.
+    within_seconds(2, || {
+        for levels in [4, 6] {
+            let expr = format!("{}m_h{}", "pow(".repeat(levels), ",64)".repeat(levels));
+            let (text, fragment) = hip_mass(&expr);
+            // the second level from the inside already raises m_h to 4096
+            refused(
+                &text,
+                &fragment,
+                "pow(pow(m_h,64),64)",
+                "this raises a factor to the power 4096",
+            );
+        }
+        // products add exponents: bounded the same way
+        let (text, fragment) = hip_mass("pow(m_h, 64) * pow(m_h, 64)");
+        refused(&text, &fragment, "pow(m_h, 64) *", "to the power 128");
+        // powers of sums expand: (4 terms)^4 is fine, its 35 terms to the 4th are not
+        let (text, fragment) = hip_mass("pow(pow(pow(m_h + m + a + k, 4), 4), 4)");
+        refused(
+            &text,
+            &fragment,
+            "pow(pow(m_h + m",
+            "expands to up to 1500625 terms; the limit is 256",
+        );
+        let sum = "(m_h + m + a + k + g + b0 + foot_length)";
+        let (text, fragment) = hip_mass(&format!("{sum} * {sum} * {sum} * {sum}"));
+        refused(&text, &fragment, sum, "expands to up to 588 terms");
+    });
+}
+
+#[test]
+fn comments_and_attributes_in_expressions_are_refused() {
+    // Found by fuzzing: `-a//2` was read as `-a` and `#[cfg(any())] g` as `g`.
+    for (expr, needle, phrase) in [
+        ("m_h//2", "//", "comments are not allowed in expressions"),
+        (
+            "m_h /* half */ / 2",
+            "/*",
+            "comments are not allowed in expressions",
+        ),
+        (
+            "m_h /// doc",
+            "//",
+            "comments are not allowed in expressions",
+        ),
+        (
+            "#[cfg(any())] m_h",
+            "#",
+            "`#` is not allowed in expressions",
+        ),
+        ("m_h + #![x] 1", "#", "`#` is not allowed in expressions"),
+    ] {
+        let (text, fragment) = hip_mass(expr);
+        refused(&text, &fragment, needle, phrase);
+    }
+    let text = mutate(r#"gravity = "g""#, r#"gravity = "-g//2""#);
+    refused(&text, r#""-g//2""#, "//", "comments are not allowed");
+    assert_nothing_generated("comment", "bad.toml", &text, "comments are not allowed");
+}
+
+#[test]
+fn non_ascii_characters_in_expressions_are_named_where_they_are() {
+    // Found by fuzzing: a multi-byte character made the error location slice inside
+    // it, and an internal error was reported at 1:1.
+    for (expr, needle, phrase) in [
+        (
+            "m_h \u{2212} 1",
+            "\u{2212}",
+            "U+2212 MINUS SIGN is not allowed; write -",
+        ),
+        (
+            "2 \u{00D7} m_h",
+            "\u{00D7}",
+            "U+00D7 MULTIPLICATION SIGN is not allowed; write *",
+        ),
+        (
+            "m_h\u{00B2}",
+            "\u{00B2}",
+            "U+00B2 SUPERSCRIPT TWO is not allowed; write pow(x, 2)",
+        ),
+        (
+            "m_h + \u{1F600}",
+            "\u{1F600}",
+            "U+1F600 `\u{1F600}` is not allowed in an expression",
+        ),
+        (
+            "\u{00A0}m_h",
+            "\u{00A0}",
+            "U+00A0 NO-BREAK SPACE is not allowed; write a plain space",
+        ),
+    ] {
+        let (text, fragment) = hip_mass(expr);
+        refused(&text, &fragment, needle, phrase);
+    }
+    // a letter outside ASCII before it: the column still counts characters
+    let (text, fragment) = hip_mass("\u{03BC} + 1 \u{2212} 2");
+    refused(&text, &fragment, "\u{2212}", "U+2212 MINUS SIGN");
+}
+
+#[test]
+fn a_byte_order_mark_is_accepted_and_errors_keep_their_location() {
+    // Found by fuzzing: a file starting with U+FEFF let a panic escape `compile`.
+    let with_bom = format!("\u{feff}{BIPED}");
+    compile(PATH, &with_bom).unwrap_or_else(|d| panic!("{d}"));
+    let text = format!("\u{feff}{}", mutate(r#"mass = "m_h""#, r#"mass = "m_x""#));
+    refused(&text, r#"mass = "m_x""#, "m_x", "unknown symbol `m_x`");
+    // an error on the first line counts columns from the first visible character
+    let d = refuse(PATH, "\u{feff}[model] = 1\n");
+    let plain = refuse(PATH, "[model] = 1\n");
+    assert_eq!((d.line, d.column), (plain.line, plain.column), "{d}");
+    assert!(d.message.contains("invalid model file"), "{d}");
+}
+
+#[test]
+fn more_symbols_than_the_limit_are_refused_at_the_first_one_too_many() {
+    // Found by fuzzing: an internal error at 1:1. Parameters are the first symbols,
+    // so the 129th parameter is one too many.
+    let extra: String = (0..200)
+        .map(|i| format!("p{i} = {{ value = 1.0 }}\n"))
+        .collect();
+    let text = mutate("[parameters]\n", &format!("[parameters]\n{extra}"));
+    refused(
+        &text,
+        "\np128 = {",
+        "p128",
+        "`p128` would be symbol 129 of this model; a model has at most 128",
+    );
+}
+
+#[test]
+fn constants_too_large_or_too_precise_are_refused_at_the_number() {
+    // Found by fuzzing: these overflowed 128-bit fractions deep in the mechanics,
+    // reported at 1:1 with a help text that did not name the number.
+    let point = "name = \"hip\"\nlink = \"pelvis\"";
+    for number in ["1e20", "\"0.123456789012345678901\"", "\"m_h * 1e-10\""] {
+        let text = mutate(point, &format!("{point}\nat = [{number}, 0]"));
+        let needle = number.trim_matches('"').trim_start_matches("m_h * ");
+        refused(
+            &text,
+            &format!("at = [{number}, 0]"),
+            needle,
+            "is too large or too precise to compute with exactly",
+        );
+    }
+    // the limits leave room for ordinary numbers
+    for at in ["[\"0.123456789\", 0]", "[1e9, 0]", "[\"1e-9\", 9.80665]"] {
+        let text = mutate(point, &format!("{point}\nat = {at}"));
+        compile(PATH, &text).unwrap_or_else(|d| panic!("{at}: {d}"));
+    }
+    // numbers within the limits whose products overflow in the mechanics: the
+    // error points at the expression with the largest fractions
+    let text = mutate(
+        point,
+        &format!("{point}\nat = [\"0.123456789 * 1e-3\", 1e9]"),
+    );
+    refused(
+        &text,
+        "[\"0.123456789 * 1e-3\"",
+        "0.123456789",
+        "too large or too precise",
+    );
+}
+
+#[test]
+fn swapping_the_base_is_refused() {
+    // Found by fuzzing: `swap = [["pelvis", "thigh1"]]` underflowed an index.
+    let text = mutate(
+        r#"swap = [["thigh1", "thigh2"], "#,
+        r#"swap = [["pelvis", "thigh1"], ["thigh2", "thigh1"], "#,
+    );
+    refused(
+        &text,
+        r#"[["pelvis", "#,
+        r#""pelvis""#,
+        "`pelvis` is the base, which cannot swap",
+    );
+}
+
+#[test]
+fn quantities_that_are_not_finite_at_the_default_parameters_are_refused() {
+    // Found by fuzzing: these compiled, and the generated code computed NaN.
+    let text = mutate(r#"gravity = "g""#, r#"gravity = "sqrt(a - 1)""#);
+    let d = refused(
+        &text,
+        r#""sqrt(a - 1)""#,
+        "\"",
+        "this expression is NaN at the default parameter values",
+    );
+    assert!(d.help.unwrap_or_default().contains("square roots"));
+    let spring1 = "name = \"spring1\"\njoint = \"shank_length1\"\nstiffness = \"k\"";
+    let text = mutate(spring1, &spring1.replace("\"k\"", "\"sqrt(-k)\""));
+    refused(
+        &text,
+        r#""sqrt(-k)""#,
+        "\"",
+        "is NaN at the default parameter values",
+    );
+    let (text, fragment) = hip_mass("m_h + 1 / (a - 0.5)");
+    refused(
+        &text,
+        &fragment,
+        "\"",
+        "is inf at the default parameter values",
+    );
+    assert_nothing_generated("nan", "bad.toml", &text, "is inf at the default");
+
+    // state-dependent quantities, at the sampled states: located at the phase or event
+    let text = mutate(
+        r#"shank_length1 = "b","#,
+        r#"shank_length1 = "sqrt(b - 10)","#,
+    );
+    refused(
+        &text,
+        "[phases.stance]",
+        "stance",
+        "the mass matrix of phase `stance` is NaN",
+    );
+    let text = mutate(r#"guard = "b - b0""#, r#"guard = "sqrt(b - 10)""#);
+    refused(
+        &text,
+        "[events.takeoff]",
+        "takeoff",
+        "in event `takeoff`, its guard is NaN",
+    );
+}
+
+#[test]
+fn impacts_whose_velocity_map_is_singular_are_refused_at_the_law() {
+    // Found by fuzzing: each of these compiled, and every touchdown failed at run time.
+    let third =
+        r#"{ quantity = "angular_momentum", of = ["thigh1", "shank1", "foot1"], about = "hip" },"#;
+    let first = r#"{ quantity = "angular_momentum", of = "all", about = "ankle2" },"#;
+    // a repeated law
+    let text = mutate(third, first);
+    let context = format!("  {first}\n]");
+    let d = refused(
+        &text,
+        &context,
+        "{",
+        "the angular momentum of the whole robot about ankle2 adds nothing to the laws before it",
+    );
+    assert!(d.help.unwrap_or_default().contains("repeated law"));
+    // a law of links without point masses
+    let massless = r#"{ quantity = "angular_momentum", of = ["shank1", "foot1"], about = "hip" },"#;
+    let text = mutate(third, massless);
+    refused(&text, massless, "{", "adds nothing to the laws before it");
+    // a direction from a point to itself
+    let text = mutate(r#"along = ["ankle2", "hip"]"#, r#"along = ["hip", "hip"]"#);
+    refused(
+        &text,
+        r#"along = ["hip", "hip"]"#,
+        r#""hip"]"#,
+        "`along` names `hip` twice",
+    );
+    // a law of nothing
+    let text = mutate(r#"of = ["thigh1", "shank1", "foot1"]"#, r#"of = []"#);
+    refused(&text, "of = []", "[]", "`of` lists no links");
+}
+
+#[test]
+fn terms_are_kept_when_parameters_are_negative() {
+    // Found by fuzzing: the zero test sampled parameters in [0.5, 2] only, so a
+    // coefficient that vanishes for positive `d` (here the bob's distance
+    // sqrt(d²) − d = 2|d| for d < 0) was dropped, and M lost the bob's m·1².
+    let text = r#"
+[model]
+gravity = "g"
+
+[parameters]
+m = { value = 2.0, unit = "kg" }
+d = { value = -0.5 }
+g = { value = 9.81 }
+
+[base]
+name = "pivot"
+
+[[links]]
+name = "rod"
+parent = "pivot"
+joint = { name = "hinge", kind = "revolute" }
+
+[[masses]]
+name = "bob"
+link = "rod"
+at = ["sqrt(pow(d, 2)) - d", 0]
+mass = "m"
+
+[[points]]
+name = "hinge_point"
+link = "pivot"
+
+[phases.swing]
+coordinates = ["theta"]
+pin = "hinge_point"
+joints = { hinge = "theta" }
+"#;
+    let derived =
+        stride_codegen::derive("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
+    let mut values = vec![0.0; derived.arena.symbols().len()];
+    for p in &derived.model.params {
+        values[derived.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+    }
+    let m = derived
+        .arena
+        .eval(derived.system.phases[0].mass[0][0], &values);
+    assert!((m - 2.0).abs() < 1e-12, "M = {m}, expected m·1² = 2");
+    compile("model/pendulum.toml", text).unwrap_or_else(|d| panic!("{d}"));
 }
 
 // ---------------------------------------------------------------- names
@@ -743,18 +1096,21 @@ fn coordinate_with_the_name_of_a_parameter() {
     );
 }
 
+/// Compiles the reference model as `path` (`model/STEM.toml`) and checks that the
+/// error names the file, sits at 1:1 and contains `phrase(STEM)`.
+fn refused_for_its_file_name(path: &str, phrase: impl Fn(&str) -> String) -> Diagnostic {
+    let d = refuse(path, BIPED);
+    assert_eq!(d.file, path);
+    assert_eq!((d.line, d.column), (1, 1), "{d}");
+    let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
+    assert!(d.message.contains(&phrase(stem)), "{d}");
+    d
+}
+
 #[test]
 fn model_file_name_that_is_not_an_identifier() {
     for path in ["model/bad-name.toml", "model/1st.toml", "model/fn.toml"] {
-        let d = refuse(path, BIPED);
-        assert_eq!(d.file, path);
-        assert_eq!((d.line, d.column), (1, 1), "{d}");
-        let stem = path.trim_start_matches("model/").trim_end_matches(".toml");
-        assert!(
-            d.message
-                .contains(&format!("`{stem}` must be a plain identifier")),
-            "{d}"
-        );
+        refused_for_its_file_name(path, |stem| format!("`{stem}` must be a plain identifier"));
     }
     assert_nothing_generated(
         "file-name",
@@ -762,6 +1118,46 @@ fn model_file_name_that_is_not_an_identifier() {
         BIPED,
         "must be a plain identifier",
     );
+}
+
+#[test]
+fn phase_and_event_names_that_would_hide_what_generated_code_uses() {
+    // Found by fuzzing: a phase named `Default` became `mod Default`, and rustc
+    // rejected `impl Default for Params` in the generated code.
+    for name in [
+        "Default", "Option", "Result", "Vec", "Some", "f64", "usize", "std", "nalgebra", "Model",
+        "Params", "Phase", "ENTRY", "models",
+    ] {
+        let text = mutate("[phases.flight]", &format!("[phases.{name}]"));
+        refused(
+            &text,
+            &format!("[phases.{name}]"),
+            name,
+            &format!("phase name `{name}` is reserved"),
+        );
+        let text = mutate("[events.takeoff]", &format!("[events.{name}]"));
+        refused(
+            &text,
+            &format!("[events.{name}]"),
+            name,
+            &format!("event name `{name}` is reserved"),
+        );
+    }
+    let text = mutate("[phases.flight]", "[phases.Option]");
+    assert_nothing_generated("phase-name", "bad.toml", &text, "is reserved");
+}
+
+#[test]
+fn model_file_names_that_would_hide_generated_items_name_the_file() {
+    // Found by fuzzing: model/models.toml overwrote the index file models.rs
+    // (rustc: "recursion limit reached while expanding env!").
+    for path in ["model/models.toml", "model/Option.toml", "model/std.toml"] {
+        let d = refused_for_its_file_name(path, |stem| {
+            format!("the model file's name `{stem}` is reserved")
+        });
+        assert!(d.help.unwrap_or_default().contains(path));
+    }
+    assert_nothing_generated("models-stem", "models.toml", BIPED, "is reserved");
 }
 
 // ---------------------------------------------------------------- display
