@@ -258,7 +258,7 @@ pub fn integrate<const D: usize, const C: usize>(
         stats.rhs_evals += 6;
         let err_vec = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h_step;
         let mut err = 0.0;
-        for i in 0..D {
+        for i in 0..D * C {
             let sc = tol.atol + tol.rtol * y[i].abs().max(y1[i].abs());
             err += (err_vec[i] / sc).powi(2);
         }

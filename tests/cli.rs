@@ -180,8 +180,7 @@ fn gait_json_has_the_interface_fields() {
     for f in ["q1", "q2", "q1_dot", "q2_dot", "b_dot"] {
         assert!(v["fixed_point"][f].is_f64(), "fixed_point.{f}");
     }
-    // 1e-10, or 10x that where Levenberg-Marquardt stalls at the integration's accuracy
-    assert!(v["residual"].as_f64().unwrap() <= 1e-9);
+    assert!(v["residual"].as_f64().unwrap() <= 1e-10);
     assert_eq!(v["multipliers"].as_array().unwrap().len(), 5);
     assert!(v["multipliers"][0]["re"].is_f64() && v["multipliers"][0]["im"].is_f64());
 }

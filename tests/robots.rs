@@ -1,0 +1,207 @@
+//! Every running robot in `model/`, through the generic robot bundle: a passive gait that is
+//! periodic and conserves energy, a step whose events are located on their guards and whose
+//! phases conserve energy, the CLI's `gait`, `gaits` and `simulate` on each model, and gait
+//! search over a grid of parameter edits of the paper's robot, cross-checked by continuation.
+
+use std::process::Command;
+use stride::gait::{PoincareMap, SearchOptions};
+use stride::hybrid::Hybrid;
+use stride::phase::Event;
+use stride::registry::ModelEntry;
+use stride::robot::{Robot, RobotVisitor};
+
+/// What one robot's checks found, or what failed.
+struct Checks;
+
+impl RobotVisitor for Checks {
+    type Output = Result<String, String>;
+    fn visit<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Self::Output {
+        let robot = Hybrid::<R, NS, US, NF, UF>::from_values(entry.param_defaults)
+            .ok_or("parameters")?
+            .without_contact_check();
+        let map = PoincareMap::new(&robot);
+        let opts = SearchOptions::default();
+        let g = map
+            .default_gait(&opts)
+            .map_err(|e| format!("{}: {e}", entry.name))?;
+        // periodic: P(x*) = x*
+        let s = map.apply(&g.x).map_err(|f| f.to_string())?;
+        let err = stride::simulate::dist(&s.x_next, &g.x);
+        if err > 1e-7 {
+            return Err(format!("{}: |P(x*) - x*| = {err:e}", entry.name));
+        }
+        // a passive gait loses no energy over its step
+        let de = (s.energy_end - s.energy_start).abs() / s.energy_start.abs().max(1.0);
+        if de > 1e-7 {
+            return Err(format!(
+                "{}: energy changes by {de:e} over the step",
+                entry.name
+            ));
+        }
+        // energy is a family parameter: one multiplier at 1
+        if !g
+            .multipliers
+            .iter()
+            .any(|(re, im)| (re - 1.0).abs() < 1e-4 && im.abs() < 1e-4)
+        {
+            return Err(format!(
+                "{}: no multiplier at 1: {:?}",
+                entry.name, g.multipliers
+            ));
+        }
+        // events on their guards; each phase conserves energy; takeoff is continuous
+        let (q, qd) = map.state(&g.x);
+        let st = robot.passive_step(q, qd).map_err(|f| f.to_string())?;
+        let (qs, qds) = st.takeoff_stance;
+        let (qf, qdf) = st.takeoff_flight;
+        let (qt, qdt) = st.touchdown_flight;
+        let to = R::Takeoff::guard(&robot.model, &qs, &qds).abs();
+        let td = R::Touchdown::guard(&robot.model, &qt, &qdt).abs();
+        if to > 1e-9 || td > 1e-9 {
+            return Err(format!(
+                "{}: guards at their events {to:e}, {td:e}",
+                entry.name
+            ));
+        }
+        let e_stance = [robot.stance_energy(&q, &qd), robot.stance_energy(&qs, &qds)];
+        let e_flight = [
+            robot.flight_energy(&qf, &qdf),
+            robot.flight_energy(&qt, &qdt),
+        ];
+        for (what, a, b) in [
+            ("stance", e_stance[0], e_stance[1]),
+            ("takeoff", e_stance[1], e_flight[0]),
+            ("flight", e_flight[0], e_flight[1]),
+        ] {
+            if (a - b).abs() > 1e-7 * a.abs().max(1.0) {
+                return Err(format!("{}: {what} energy {a} -> {b}", entry.name));
+            }
+        }
+        Ok(format!("{} {:.3} m/s", entry.name, g.step.speed))
+    }
+}
+
+#[test]
+fn every_running_robot_has_a_periodic_gait_with_conserved_energy_and_located_events() {
+    assert!(stride::models::ROBOTS.len() >= 3);
+    for name in stride::models::ROBOTS {
+        let r = stride::models::visit_robot(name, Checks)
+            .unwrap_or_else(|_| panic!("{name} is not a robot"));
+        r.unwrap();
+    }
+}
+
+fn stride(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(args)
+        .output()
+        .expect("run stride");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn gait_gaits_and_simulate_run_on_every_model() {
+    for name in stride::models::ROBOTS {
+        let (code, out, err) = stride(&["gait", "--model", name, "--json"]);
+        assert_eq!(code, 0, "gait --model {name}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["settings"]["model"], *name);
+        let (code, _, err) = stride(&["simulate", "--model", name, "--steps", "3"]);
+        assert_eq!(code, 0, "simulate --model {name}: {err}");
+    }
+    let (code, out, err) = stride(&["gaits", "--model", "biped_with_torso", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let r = v["range"].as_array().unwrap();
+    assert!(r[0].as_f64().unwrap() < r[1].as_f64().unwrap(), "{r:?}");
+    assert!(v["gaits"].as_array().unwrap().len() > 3);
+    let (code, _, err) = stride(&["gait", "--model", "no_such_robot"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("unknown model") && err.contains("telescopic_biped"),
+        "{err}"
+    );
+}
+
+/// The paper's robot with one parameter set to `value`.
+fn edited(name: &str, value: f64) -> stride::hybrid::Biped {
+    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let values = entry.params_with(&[(name.to_string(), value)]).unwrap();
+    stride::hybrid::Biped::from_values(&values)
+        .unwrap()
+        .without_contact_check()
+}
+
+#[test]
+fn gait_search_survives_parameter_edits() {
+    use rayon::prelude::*;
+    let d = stride::models::telescopic_biped::Params::default();
+    let edits: Vec<(&str, f64)> = vec![
+        ("k", 500.0),
+        ("k", 2000.0),
+        ("k", 30000.0),
+        ("m_h", 0.5 * d.m_h),
+        ("m_h", 1.5 * d.m_h),
+        ("m", 0.5 * d.m),
+        ("m", 1.5 * d.m),
+        ("a", 0.8 * d.a),
+        ("a", 1.2 * d.a),
+        ("b0", 0.8 * d.b0),
+        ("b0", 1.2 * d.b0),
+    ];
+    let outcomes: Vec<String> = edits
+        .par_iter()
+        .map(|&(name, value)| {
+            let robot = edited(name, value);
+            let map = PoincareMap::new(&robot);
+            match map.default_gait(&SearchOptions::default()) {
+                Ok(g) => {
+                    let s = map.apply(&g.x).unwrap();
+                    let err = stride::simulate::dist(&s.x_next, &g.x);
+                    assert!(err < 1e-7, "{name}={value}: |P(x*) - x*| = {err:e}");
+                    format!("{name}={value}: gait at {:.3} m/s", g.step.speed)
+                }
+                Err(e) => {
+                    // no gait: the search says plainly what it searched
+                    assert!(!e.searched.is_empty(), "{name}={value}: {e}");
+                    assert!(e.to_string().contains("m/s"), "{e}");
+                    format!("{name}={value}: {e}")
+                }
+            }
+        })
+        .collect();
+    let found = outcomes.iter().filter(|o| o.contains("gait at")).count();
+    assert!(found >= 8, "{outcomes:#?}");
+}
+
+#[test]
+fn a_gait_after_a_parameter_edit_is_the_one_continued_from_the_default_robot() {
+    let opts = SearchOptions::default();
+    let base = edited("k", 1000.0);
+    let map = PoincareMap::new(&base);
+    let mut g = map.gait_at(3.0, &opts).unwrap();
+    // continuation in k at 3 m/s: each robot's gait from the previous one's fixed point
+    for k in [1100.0, 1200.0, 1300.0] {
+        let robot = edited("k", k);
+        g = PoincareMap::new(&robot)
+            .find_gait(3.0, &g.x, &opts)
+            .unwrap();
+    }
+    let target = edited("k", 1300.0);
+    let direct = PoincareMap::new(&target).gait_at(3.0, &opts).unwrap();
+    let d = stride::simulate::dist(&direct.x, &g.x);
+    assert!(d < 1e-6, "continued {:?} vs direct {:?}", g.x, direct.x);
+}
