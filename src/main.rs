@@ -34,6 +34,9 @@ struct Cli {
 /// Controller, disturbance and analysis options shared by the controller experiments.
 #[derive(clap::Args, Clone)]
 struct CtrlArgs {
+    /// Model name (the controllers run on telescopic_biped only in this version).
+    #[arg(long, default_value = "telescopic_biped")]
+    model: String,
     /// Direction of the deviation: scale (along x*), axis:i, or random.
     #[arg(long, default_value = "scale")]
     direction: String,
@@ -109,6 +112,9 @@ impl CtrlArgs {
 /// Options of the LQR commands.
 #[derive(clap::Args, Clone)]
 struct LqrArgs {
+    /// Model name (the LQR runs on telescopic_biped only in this version).
+    #[arg(long, default_value = "telescopic_biped")]
+    model: String,
     /// Direction of the deviation: scale (along x*), axis:i, or random.
     #[arg(long, default_value = "scale")]
     direction: String,
@@ -370,6 +376,9 @@ enum Command {
         /// Coarser gain search and fewer steps (under 15 s).
         #[arg(long)]
         quick: bool,
+        /// Model name (the paper's experiments run on telescopic_biped only in this version).
+        #[arg(long, default_value = "telescopic_biped")]
+        model: String,
     },
     /// The generated models, their parameters, phases and events.
     Models {
@@ -691,8 +700,37 @@ fn lqr_region_cmd(a: &LqrArgs, max: f64, as_json: bool) -> Result<(), String> {
     Ok(())
 }
 
+/// The controller experiments are written for the paper's biped (3 stance coordinates and
+/// inputs, the ankle torque first): other robots are refused with what is missing.
+fn paper_robot_only(model: &str, what: &str) -> Result<(), String> {
+    if model == "telescopic_biped" {
+        return Ok(());
+    }
+    if stride::registry::find_model(model).is_none() {
+        return Err(format!(
+            "unknown model `{model}` (running robots: {})",
+            stride::models::ROBOTS.join(", ")
+        ));
+    }
+    Err(format!("{what} runs on telescopic_biped only in this version: the controller code is not yet generic over robots (gait, gaits and simulate are)"))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let gate = match &cli.command {
+        Command::Ftc { ctrl, .. } | Command::Threshold { ctrl, .. } | Command::Tune { ctrl, .. } => {
+            paper_robot_only(&ctrl.model, "the finite-time controller")
+        }
+        Command::Lqr { lqr, .. } | Command::LqrRegion { lqr, .. } => {
+            paper_robot_only(&lqr.model, "the event-based LQR")
+        }
+        Command::Reproduce { model, .. } => paper_robot_only(model, "stride reproduce"),
+        _ => Ok(()),
+    };
+    if let Err(e) = gate {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Dynamics {
             phase,
@@ -825,7 +863,7 @@ fn main() -> ExitCode {
             csv,
         } => lqr_cmd(&lqr, deviation, steps, json, csv.as_deref()),
         Command::LqrRegion { lqr, max, json } => lqr_region_cmd(&lqr, max, json),
-        Command::Reproduce { out, quick } => stride::reproduce::reproduce(&out, quick).map(|s| {
+        Command::Reproduce { out, quick, .. } => stride::reproduce::reproduce(&out, quick).map(|s| {
             out!(
                 "wrote {} files to {} in {:.1} s",
                 s.files.len(),
