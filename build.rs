@@ -4,5 +4,7 @@ fn main() {
     stride_codegen::Config::new()
         .models("model")
         .out_dir(out)
+        // the paper's robot: what every command runs without --model
+        .default_model("telescopic_biped")
         .generate_or_exit();
 }

@@ -1,6 +1,7 @@
 //! One controlled step of the finite-time controller (from a 4 % deviation and on the gait).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use stride::experiments::{FtcOptions, Setup};
+use stride::models::telescopic_biped::Robot;
 use stride::simulate::deviate_along;
 
 fn bench(c: &mut Criterion) {
@@ -16,7 +17,8 @@ fn bench(c: &mut Criterion) {
         zmp_min_normal: 0.05,
         ..Default::default()
     };
-    let s = Setup::from_options(&o).unwrap();
+    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
     let plant = s.plant();
     let x4 = deviate_along(&s.gait.x, 0.04);
     let mut g = c.benchmark_group("controlled step");

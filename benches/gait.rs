@@ -1,15 +1,20 @@
 //! One passive step at the default gait, one Poincaré Jacobian, one gait search from a nearby guess.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use stride::gait::{find_biped_gait, BipedMap, SearchOptions, DEFAULT_SPEED};
-use stride::hybrid::Biped;
+use stride::gait::SearchOptions;
 use stride::models::telescopic_biped::Params;
+use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
+
+/// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
+const DEFAULT_SPEED: f64 = 3.0;
 
 fn bench(c: &mut Criterion) {
     let p = Params::default();
-    let mut robot = Biped::with_params(p.clone());
+    let mut robot = Biped::new(Model::new(p.clone()));
     robot.limits.min_normal_fraction = f64::NEG_INFINITY;
     let map = BipedMap::new(&robot);
-    let g = find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).unwrap();
+    let g = map
+        .gait_at(DEFAULT_SPEED, &SearchOptions::default())
+        .unwrap();
     eprintln!(
         "rhs evaluations per passive step at the default gait (rtol 1e-10): {}",
         g.step.rhs_evals

@@ -3,20 +3,25 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::DMatrix;
 use stride::dare::solve_dare;
-use stride::gait::{find_biped_gait, BipedMap, SearchOptions, DEFAULT_SPEED};
-use stride::hybrid::Biped;
+use stride::gait::SearchOptions;
 use stride::lqr::{linearize, ControlledMap, FdSteps, Parametrization, DEFAULT_Q, DEFAULT_R};
 use stride::models::telescopic_biped::Params;
+use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap, Robot};
+
+/// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
+const DEFAULT_SPEED: f64 = 3.0;
 
 fn bench(c: &mut Criterion) {
     let p = Params::default();
-    let mut robot = Biped::with_params(p.clone());
+    let mut robot = Biped::new(Model::new(p.clone()));
     robot.limits.min_normal_fraction = f64::NEG_INFINITY;
     let map = BipedMap::new(&robot);
-    let g = find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default()).unwrap();
+    let g = map
+        .gait_at(DEFAULT_SPEED, &SearchOptions::default())
+        .unwrap();
     let cmap = ControlledMap {
         map: &map,
-        param: Parametrization::new(1, g.step.stance_duration),
+        param: Parametrization::new::<Robot, 3, 3, 4, 1>(1, g.step.stance_duration),
     };
     let fd = FdSteps::default();
     let lin = linearize(&cmap, &g.x, &fd).unwrap();

@@ -1,5 +1,6 @@
-//! The binary's commands that run on any robot (`gait`, `gaits`, `simulate`): each is a
-//! [`RobotVisitor`] that `models::visit_robot` calls with the robot named by `--model`.
+//! The binary's commands that run on a robot (`gait`, `gaits`, `simulate`, the controller
+//! experiments, the LQR, `reproduce`): each is a [`RobotVisitor`] that `models::visit_robot`
+//! calls with the robot named by `--model`.
 
 use serde_json::json;
 use std::path::PathBuf;
@@ -15,6 +16,27 @@ macro_rules! out {
         use std::io::Write as _;
         let _ = writeln!(std::io::stdout(), $($arg)*);
     }};
+}
+
+/// Implements [`RobotVisitor`] for a command type by calling its generic `run` method.
+macro_rules! robot_command {
+    ($t:ty) => {
+        impl RobotVisitor for $t {
+            type Output = Result<(), String>;
+            fn visit<
+                R: Robot<NS, US, NF, UF>,
+                const NS: usize,
+                const US: usize,
+                const NF: usize,
+                const UF: usize,
+            >(
+                self,
+                entry: &'static ModelEntry,
+            ) -> Self::Output {
+                self.run::<R, NS, US, NF, UF>(entry)
+            }
+        }
+    };
 }
 
 /// Runs `visitor` on the robot `model`, or says which models are running robots.
@@ -133,9 +155,10 @@ pub struct GaitCmd {
     pub json: bool,
 }
 
-impl RobotVisitor for GaitCmd {
-    type Output = Result<(), String>;
-    fn visit<
+robot_command!(GaitCmd);
+
+impl GaitCmd {
+    fn run<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,
         const US: usize,
@@ -144,7 +167,7 @@ impl RobotVisitor for GaitCmd {
     >(
         self,
         entry: &'static ModelEntry,
-    ) -> Self::Output {
+    ) -> Result<(), String> {
         check_speed(self.speed)?;
         let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
         let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
@@ -229,9 +252,10 @@ fn family_csv(fam: &Family, names: &[String]) -> String {
     s
 }
 
-impl RobotVisitor for GaitsCmd {
-    type Output = Result<(), String>;
-    fn visit<
+robot_command!(GaitsCmd);
+
+impl GaitsCmd {
+    fn run<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,
         const US: usize,
@@ -240,7 +264,7 @@ impl RobotVisitor for GaitsCmd {
     >(
         self,
         entry: &'static ModelEntry,
-    ) -> Self::Output {
+    ) -> Result<(), String> {
         if !(self.step.is_finite() && self.step >= 0.01 && self.step <= 5.0) {
             return Err(format!(
                 "--step must lie in [0.01, 5] m/s, got {}",
@@ -365,9 +389,10 @@ pub struct SimulateCmd {
 /// Most steps one `simulate` may run.
 pub const MAX_STEPS: usize = 10_000;
 
-impl RobotVisitor for SimulateCmd {
-    type Output = Result<(), String>;
-    fn visit<
+robot_command!(SimulateCmd);
+
+impl SimulateCmd {
+    fn run<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,
         const US: usize,
@@ -376,7 +401,7 @@ impl RobotVisitor for SimulateCmd {
     >(
         self,
         entry: &'static ModelEntry,
-    ) -> Self::Output {
+    ) -> Result<(), String> {
         if self.steps == 0 || self.steps > MAX_STEPS {
             return Err(format!(
                 "--steps must be at least 1 and at most {MAX_STEPS}, got {}",
@@ -443,5 +468,335 @@ impl RobotVisitor for SimulateCmd {
             )),
             None => Ok(()),
         }
+    }
+}
+
+/// Which controller experiment (`ftc`, `threshold`, `tune`).
+pub enum CtrlKind {
+    /// `stride ftc`.
+    Ftc {
+        /// CSV of the stance signals.
+        csv: Option<PathBuf>,
+    },
+    /// `stride threshold`.
+    Threshold {
+        /// Largest deviation.
+        max: f64,
+        /// Sweep step.
+        step: f64,
+        /// Bisection resolution.
+        resolution: f64,
+    },
+    /// `stride tune`.
+    Tune {
+        /// Coarse grid resolution.
+        coarse: f64,
+        /// Fine grid resolution.
+        fine: f64,
+        /// Half width of the curves.
+        half_width: f64,
+        /// Search with the exact model.
+        exact: bool,
+        /// CSV of the curves.
+        csv: Option<PathBuf>,
+    },
+}
+
+/// `stride ftc`, `stride threshold`, `stride tune`.
+pub struct CtrlCmd {
+    /// The controller and disturbance options.
+    pub opts: stride::experiments::FtcOptions,
+    /// JSON output.
+    pub json: bool,
+    /// Which experiment.
+    pub kind: CtrlKind,
+}
+
+robot_command!(CtrlCmd);
+
+impl CtrlCmd {
+    fn run<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        mut self,
+        entry: &'static ModelEntry,
+    ) -> Result<(), String> {
+        use stride::experiments as ex;
+        let text = match self.kind {
+            CtrlKind::Ftc { csv } => {
+                let o = ex::ftc_command::<R, NS, US, NF, UF>(
+                    entry,
+                    &self.opts,
+                    self.json,
+                    csv.as_deref(),
+                )?;
+                out!("{}", o.text);
+                return match o.failure {
+                    Some(f) => Err(format!("the controlled run failed: {f}")),
+                    None => Ok(()),
+                };
+            }
+            CtrlKind::Threshold {
+                max,
+                step,
+                resolution,
+            } => ex::threshold_command::<R, NS, US, NF, UF>(
+                entry, &self.opts, max, step, resolution, self.json,
+            )?,
+            CtrlKind::Tune {
+                coarse,
+                fine,
+                half_width,
+                exact,
+                csv,
+            } => {
+                // by default the plant carries the model file's model error: with an exact
+                // model the gains drop out and the search would mean nothing
+                let o = &mut self.opts;
+                if !exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
+                    o.plant_params = ex::model_error::<R, NS, US, NF, UF>(entry);
+                }
+                ex::tune_command::<R, NS, US, NF, UF>(
+                    entry,
+                    &self.opts,
+                    coarse,
+                    fine,
+                    half_width,
+                    self.json,
+                    csv.as_deref(),
+                )?
+            }
+        };
+        out!("{text}");
+        Ok(())
+    }
+}
+
+/// Options of the LQR commands.
+pub struct LqrOptions {
+    /// Deviation direction: scale, axis:i or random.
+    pub direction: String,
+    /// Seed of random directions.
+    pub seed: u64,
+    /// Number of random directions.
+    pub samples: usize,
+    /// Gait speed (default: the default gait).
+    pub speed: Option<f64>,
+    /// Parameter overrides.
+    pub params: Vec<(String, f64)>,
+    /// Q diagonal (empty: defaults).
+    pub q: Vec<f64>,
+    /// R diagonal (empty: defaults).
+    pub r: Vec<f64>,
+    /// Stance intervals.
+    pub intervals: usize,
+    /// Torque limit.
+    pub max_torque: Option<f64>,
+    /// Force limit.
+    pub max_force: Option<f64>,
+}
+
+/// Which LQR command.
+pub enum LqrKind {
+    /// `stride lqr`.
+    Run {
+        /// Deviation.
+        deviation: f64,
+        /// Steps.
+        steps: usize,
+        /// CSV of the time series.
+        csv: Option<PathBuf>,
+    },
+    /// `stride lqr-region`.
+    Region {
+        /// Largest deviation tried.
+        max: f64,
+    },
+}
+
+/// `stride lqr`, `stride lqr-region`.
+pub struct LqrCmd {
+    /// Options.
+    pub opts: LqrOptions,
+    /// JSON output.
+    pub json: bool,
+    /// Which command.
+    pub kind: LqrKind,
+}
+
+robot_command!(LqrCmd);
+
+/// Most steps, stance intervals and random directions an LQR command takes.
+const MAX_LQR_STEPS: usize = 10_000;
+const MAX_LQR_INTERVALS: usize = 50;
+
+impl LqrCmd {
+    fn run<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Result<(), String> {
+        use stride::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
+        let o = &self.opts;
+        if o.intervals == 0 || o.intervals > MAX_LQR_INTERVALS {
+            return Err(format!("--intervals must lie in 1..={MAX_LQR_INTERVALS}"));
+        }
+        let values = entry.params_with(&o.params).map_err(|e| e.to_string())?;
+        // the section's dimension: every stance velocity plus the coordinates the touchdown leaves free
+        let probe = Hybrid::<R, NS, US, NF, UF>::from_values(&values)
+            .ok_or("internal error: parameter count")?;
+        let n = PoincareMap::new(&probe).dim();
+        let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
+        if !o.q.is_empty() {
+            settings.q = o.q.clone();
+        }
+        if !o.r.is_empty() {
+            settings.r = o.r.clone();
+        }
+        settings.limits.torque = o.max_torque;
+        settings.limits.force = o.max_force;
+        let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
+        let direction =
+            stride::simulate::parse_direction(&o.direction, o.seed, o.samples, setup.gait.x.len())?;
+        match self.kind {
+            LqrKind::Run {
+                deviation,
+                steps,
+                csv,
+            } => {
+                if steps == 0 || steps > MAX_LQR_STEPS {
+                    return Err(format!(
+                        "--steps must be at least 1 and at most {MAX_LQR_STEPS}"
+                    ));
+                }
+                let plant = setup.plant();
+                let mut traj =
+                    stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
+                let v = lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
+                if let Some(path) = &csv {
+                    std::fs::write(path, traj.csv())
+                        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+                }
+                if self.json {
+                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
+                    return Ok(());
+                }
+                out!(
+                    "{}: gait {:.4} m/s, deviation {:.3} % ({direction}), closed-loop spectral radius {:.4}",
+                    entry.name,
+                    setup.gait.step.speed,
+                    deviation * 100.0,
+                    setup.lqr.closed_loop_spectral_radius
+                );
+                let names = setup.lqr.param.names();
+                let runs: Vec<&serde_json::Value> = match v.get("runs") {
+                    Some(r) => r.as_array().unwrap().iter().collect(),
+                    None => vec![&v],
+                };
+                for run in runs {
+                    out!(
+                        "{:>5} {:>14} {}",
+                        "step",
+                        "‖x_k − x*‖",
+                        names.iter().map(|n| format!("{n:>14}")).collect::<String>()
+                    );
+                    for st in run["steps"].as_array().into_iter().flatten() {
+                        let u: String = st["u"]
+                            .as_array()
+                            .into_iter()
+                            .flatten()
+                            .map(|x| format!("{:>14.4}", x.as_f64().unwrap_or(f64::NAN)))
+                            .collect();
+                        out!(
+                            "{:>5} {:>14.4e} {u}",
+                            st["step"].as_u64().unwrap_or(0),
+                            st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN)
+                        );
+                    }
+                    if !run["failure"].is_null() {
+                        out!("failure: {}", run["failure"]);
+                    }
+                }
+            }
+            LqrKind::Region { max } => {
+                let opts = RegionOptions {
+                    max_deviation: max,
+                    ..Default::default()
+                };
+                eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
+                let v = lqr_region_json(&setup, &direction, &opts);
+                if self.json {
+                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
+                    return Ok(());
+                }
+                let pct = |k: &str| {
+                    v[k].as_f64()
+                        .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
+                };
+                out!(
+                    "closed-loop spectral radius {:.4}",
+                    v["closed_loop_spectral_radius"]
+                        .as_f64()
+                        .unwrap_or(f64::NAN)
+                );
+                out!(
+                    "LQR region (back within 20 steps):                      {}",
+                    pct("region")
+                );
+                out!(
+                    "finite-time controller region:                          {}",
+                    pct("ftc_region")
+                );
+                out!(
+                    "finite-time controller, ZMP on the foot, contact kept:  {}",
+                    pct("ftc_region_feasible")
+                );
+                if let Some(e) = v["ftc_error"].as_str() {
+                    out!("the finite-time controller does not apply: {e}");
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `stride reproduce`.
+pub struct ReproduceCmd {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Coarser search.
+    pub quick: bool,
+}
+
+robot_command!(ReproduceCmd);
+
+impl ReproduceCmd {
+    fn run<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Result<(), String> {
+        let s = stride::reproduce::reproduce::<R, NS, US, NF, UF>(entry, &self.out, self.quick)?;
+        out!(
+            "wrote {} files to {} in {:.1} s",
+            s.files.len(),
+            s.out_dir.display(),
+            s.seconds
+        );
+        Ok(())
     }
 }

@@ -1,12 +1,16 @@
-//! The paper's experiments with the finite-time controller (section 4.1): set-up from
-//! command-line options, runs, and their JSON / table / CSV output.
+//! The paper's experiments with the finite-time controller (section 4.1), on any robot the
+//! controller applies to: set-up from command-line options, runs, and their JSON / table /
+//! CSV output.
 
 use crate::ftc::{
-    run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference, ZmpSettings,
+    applies, run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference,
+    ZmpSettings,
 };
-use crate::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, DEFAULT_SPEED};
-use crate::hybrid::Biped;
-use crate::models::telescopic_biped::{Model, Params};
+use crate::gait::{Gait, PoincareMap, SearchOptions};
+use crate::hybrid::Hybrid;
+use crate::phase::{ModelParams, Phase};
+use crate::registry::ModelEntry;
+use crate::robot::Robot;
 use crate::simulate::{deviated_starts, parse_direction, Direction};
 use serde_json::json;
 use std::fmt::Write as _;
@@ -24,9 +28,9 @@ pub struct FtcOptions {
     pub samples: usize,
     /// Steps per run.
     pub steps: usize,
-    /// Six gains or none.
+    /// 2n gains (k11 … k1n, k21 … k2n) or none.
     pub gains: Vec<f64>,
-    /// Three entries of A or none.
+    /// n entries of A or none.
     pub a_diag: Vec<f64>,
     /// γ.
     pub gamma: f64,
@@ -34,7 +38,7 @@ pub struct FtcOptions {
     pub t_cs: f64,
     /// `paper` or `zero-slope`.
     pub cubic: String,
-    /// Gait speed.
+    /// Gait speed (default: the model's default gait).
     pub speed: Option<f64>,
     /// Parameters of robot and controller.
     pub params: Vec<(String, f64)>,
@@ -46,44 +50,47 @@ pub struct FtcOptions {
     pub kick: Vec<f64>,
     /// ZMP threshold fraction.
     pub zmp_min_normal: f64,
-    /// Foot length.
+    /// Foot length (default: the model's `[robot] foot_length`).
     pub foot: Option<f64>,
     /// Uniform ZMP samples per stance (default 1000).
     pub zmp_samples: Option<usize>,
 }
 
-/// The biped's parameters with `name=value` overrides applied. The model file's rule holds:
-/// masses (kg) and lengths (m) must be positive, and every value finite.
-pub fn params_with(base: &Params, overrides: &[(String, f64)]) -> Result<Params, String> {
-    let mut p = base.clone();
-    for (n, v) in overrides {
-        if !p.set(n, *v) {
-            return Err(format!(
-                "unknown parameter `{n}` (the model has: {})",
-                Params::NAMES.join(", ")
-            ));
-        }
-        let unit = Params::NAMES
-            .iter()
-            .position(|x| x == n)
-            .map_or("", |i| Params::UNITS[i]);
-        if !v.is_finite() || ((unit == "kg" || unit == "m") && *v <= 0.0) {
-            return Err(format!("parameter `{n}` = {v} is not allowed: a value in {unit} must be positive and finite"));
-        }
-    }
-    Ok(p)
+/// The model error of the model file's `[robot] model_error`: `name=value` overrides of the
+/// default parameters, each scaled by its factor.
+pub fn model_error<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &ModelEntry,
+) -> Vec<(String, f64)>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    R::ROLES
+        .model_error
+        .iter()
+        .filter_map(|(name, factor)| {
+            let i = entry.param_names.iter().position(|n| n == name)?;
+            Some((name.to_string(), factor * entry.param_defaults[i]))
+        })
+        .collect()
 }
 
 /// Everything a controlled experiment needs, set up once.
-pub struct Setup {
-    /// What the controller believes.
-    pub controller_params: Params,
-    /// The simulated robot.
-    pub plant_params: Params,
+pub struct Setup<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The model's registry entry (names, units, defaults).
+    pub entry: &'static ModelEntry,
+    /// What the controller believes, in the model file's parameter order.
+    pub controller_values: Vec<f64>,
+    /// The simulated robot's parameters.
+    pub plant_values: Vec<f64>,
+    /// The controller's model.
+    pub controller_model: R::Model,
     /// The desired gait (found with the controller's model).
     pub gait: Gait,
     /// Its stance trajectory.
-    pub reference: Reference,
+    pub reference: Reference<R, NS, US, NF, UF>,
     /// Controller settings.
     pub gains: Gains,
     /// Disturbances.
@@ -96,35 +103,46 @@ pub struct Setup {
     pub foot: f64,
 }
 
-impl Setup {
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> Setup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     /// Validates the options and finds the gait and its reference.
-    pub fn from_options(o: &FtcOptions) -> Result<Setup, String> {
-        let controller_params = params_with(&Params::default(), &o.params)?;
-        let plant_params = params_with(&controller_params, &o.plant_params)?;
-        let speed = o.speed.unwrap_or(DEFAULT_SPEED);
-        if !(speed.is_finite() && speed > 0.0) {
-            return Err(format!("--speed must be positive, got {speed}"));
+    pub fn from_options(entry: &'static ModelEntry, o: &FtcOptions) -> Result<Self, String> {
+        let controller_values = entry.params_with(&o.params).map_err(|e| e.to_string())?;
+        let plant_values = entry
+            .values_with(&controller_values, &o.plant_params)
+            .map_err(|e| e.to_string())?;
+        if let Some(speed) = o.speed {
+            if !(speed.is_finite() && speed >= 0.0) {
+                return Err(format!(
+                    "--speed must be a non-negative number of m/s, got {speed}"
+                ));
+            }
         }
         if o.steps == 0 {
             return Err("--steps must be at least 1".into());
         }
-        let mut gains = Gains::default();
+        let mut gains = Gains::for_coordinates(NS);
         match o.gains.len() {
             0 => {}
-            6 => {
-                gains.k1 = [o.gains[0], o.gains[1], o.gains[2]];
-                gains.k2 = [o.gains[3], o.gains[4], o.gains[5]];
-            }
+            n if n == 2 * NS => gains = gains.with_k(&o.gains),
             n => {
                 return Err(format!(
-                    "--gains takes six values k11,k12,k13,k21,k22,k23, got {n}"
+                    "--gains takes {} values k11..k1{NS},k21..k2{NS} (two per stance coordinate of `{}`), got {n}",
+                    2 * NS,
+                    entry.name
                 ))
             }
         }
         match o.a_diag.len() {
             0 => {}
-            3 => gains.a_diag = [o.a_diag[0], o.a_diag[1], o.a_diag[2]],
-            n => return Err(format!("--a-diag takes three values, got {n}")),
+            n if n == NS => gains.a_diag = o.a_diag.clone(),
+            n => {
+                return Err(format!(
+                    "--a-diag takes {NS} values (one per stance coordinate), got {n}"
+                ))
+            }
         }
         gains.gamma = o.gamma;
         gains.t_cs_fraction = o.t_cs;
@@ -169,24 +187,34 @@ impl Setup {
             }
             _ => return Err("--kick is dv[,step]".into()),
         };
-        let foot = o.foot.unwrap_or(controller_params.foot_length);
-        if !(foot > 0.0) {
-            return Err(format!("--foot must be positive, got {foot}"));
+        let controller_model =
+            R::Model::from_values(&controller_values).ok_or("internal error: parameter count")?;
+        let foot = o
+            .foot
+            .or_else(|| R::foot_length(&controller_model))
+            .ok_or_else(|| {
+                format!(
+                    "`{}` declares no foot_length in its [robot] table: give --foot",
+                    entry.name
+                )
+            })?;
+        if !(foot.is_finite() && foot > 0.0) {
+            return Err(format!("--foot must be positive and finite, got {foot}"));
         }
-        let search = Biped::with_params(controller_params.clone()).without_contact_check();
-        let map = BipedMap::new(&search);
-        let gait = find_biped_gait(
-            &map,
-            speed,
-            controller_params.a + controller_params.b0,
-            &SearchOptions::default(),
-        )
+        let search =
+            Hybrid::<R, NS, US, NF, UF>::new(controller_model.clone()).without_contact_check();
+        let map = PoincareMap::new(&search);
+        let opts = SearchOptions::default();
+        let gait = match o.speed {
+            Some(v) => map.gait_at(v, &opts),
+            None => map.default_gait(&opts),
+        }
         .map_err(|e| e.to_string())?;
-        gains.validate(gait.step.stance_duration)?;
-        let model = Model::new(controller_params.clone());
         let (q, qd) = map.state(&gait.x);
+        applies::<R, NS, US, NF, UF>(&controller_model, &q)?;
+        gains.validate(NS, gait.step.stance_duration)?;
         let reference = Reference::passive(
-            &model,
+            &controller_model,
             q,
             qd,
             gait.step.stance_duration,
@@ -195,8 +223,10 @@ impl Setup {
         )?;
         let direction = parse_direction(&o.direction, o.seed, o.samples, gait.x.len())?;
         Ok(Setup {
-            controller_params,
-            plant_params,
+            entry,
+            controller_values,
+            plant_values,
+            controller_model,
             gait,
             reference,
             gains,
@@ -212,28 +242,33 @@ impl Setup {
     }
 
     /// The simulated robot (contact feasibility is reported, not enforced).
-    pub fn plant(&self) -> Biped {
-        Biped::with_params(self.plant_params.clone()).without_contact_check()
+    pub fn plant(&self) -> Hybrid<R, NS, US, NF, UF> {
+        Hybrid::from_values(&self.plant_values)
+            .expect("the plant's values were checked")
+            .without_contact_check()
     }
 
     /// Runs from one start.
-    pub fn run(&self, plant: &Biped, x0: &[f64], steps: usize) -> ControlledRun {
+    pub fn run(
+        &self,
+        plant: &Hybrid<R, NS, US, NF, UF>,
+        x0: &[f64],
+        steps: usize,
+    ) -> ControlledRun<NS, US> {
         self.run_with(plant, x0, steps, &self.gains)
     }
 
     /// Runs from one start with other gains.
     pub fn run_with(
         &self,
-        plant: &Biped,
+        plant: &Hybrid<R, NS, US, NF, UF>,
         x0: &[f64],
         steps: usize,
         gains: &Gains,
-    ) -> ControlledRun {
-        let map = BipedMap::new(plant);
-        let model = Model::new(self.controller_params.clone());
+    ) -> ControlledRun<NS, US> {
         run_controlled(
-            &map,
-            &model,
+            &PoincareMap::new(plant),
+            &self.controller_model,
             &self.reference,
             gains,
             &self.zmp,
@@ -248,6 +283,7 @@ impl Setup {
     pub fn settings(&self, deviation: f64, plant_overrides: &[(String, f64)]) -> serde_json::Value {
         let tol = crate::integrate::Tolerances::default();
         json!({
+            "model": self.entry.name,
             "speed": self.gait.step.speed,
             "a_diag": self.gains.a_diag, "gamma": self.gains.gamma,
             "t_cs": self.gains.t_cs_fraction * self.gait.step.stance_duration, "t_cs_fraction": self.gains.t_cs_fraction,
@@ -259,11 +295,22 @@ impl Setup {
             "zmp_min_normal": self.zmp.min_normal_fraction, "contact_tolerance": self.zmp.contact_tolerance_fraction, "foot": self.foot,
         })
     }
+
+    /// A stance report as JSON (peak inputs keyed by the stance inputs' names).
+    pub fn report_json(&self, r: &crate::ftc::StanceReport) -> serde_json::Value {
+        r.json(&R::Stance::INPUTS)
+    }
 }
 
 /// The run's reports with the foot-length check applied: the first stance whose ZMP leaves
 /// a foot centred on the ankle ends the run with failure `zmp_left_foot`.
-pub fn run_json(setup: &Setup, run: &ControlledRun) -> serde_json::Value {
+pub fn run_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    run: &ControlledRun<NS, US>,
+) -> serde_json::Value
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let half = setup.foot / 2.0;
     let mut steps = Vec::new();
     let mut failure = run
@@ -272,7 +319,7 @@ pub fn run_json(setup: &Setup, run: &ControlledRun) -> serde_json::Value {
         .map(|f| serde_json::to_value(f).unwrap());
     for s in &run.steps {
         let left = s.zmp_min < -half || s.zmp_max > half;
-        let mut v = serde_json::to_value(s).unwrap();
+        let mut v = setup.report_json(s);
         v["zmp_left_foot"] = json!(left);
         steps.push(v);
         if left {
@@ -294,51 +341,93 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// What ended a run, as a sentence: its typed failure, or the first stance whose ZMP left
+/// the setup's foot (the check of [`run_json`]).
+pub fn failure_sentence<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    run: &ControlledRun<NS, US>,
+) -> Option<String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let half = setup.foot / 2.0;
+    if let Some(s) = run
+        .steps
+        .iter()
+        .find(|s| s.zmp_min < -half || s.zmp_max > half)
+    {
+        return Some(format!(
+            "the ZMP left the {} m foot in stance {} (it ranged from {:.4} to {:.4} m about the ankle)",
+            setup.foot, s.step, s.zmp_min, s.zmp_max
+        ));
+    }
+    run.failure.as_ref().map(|f| f.describe())
+}
+
+/// The text of `stride ftc` and, if a run failed, what failed as a sentence.
+pub struct FtcOutput {
+    /// JSON or a table.
+    pub text: String,
+    /// The first failed run's failure, as a sentence.
+    pub failure: Option<String>,
+}
+
 /// `stride ftc`: the output text (JSON or a table), or a message for the user.
-pub fn ftc_command(
+pub fn ftc_command<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
     o: &FtcOptions,
     as_json: bool,
     csv: Option<&std::path::Path>,
-) -> Result<String, String> {
-    let setup = Setup::from_options(o)?;
+) -> Result<FtcOutput, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
     let plant = setup.plant();
     let starts = deviated_starts(&setup.gait.x, o.deviation, &setup.direction);
-    let runs: Vec<ControlledRun> = starts
+    let runs: Vec<ControlledRun<NS, US>> = starts
         .iter()
         .map(|x0| setup.run(&plant, x0, o.steps))
         .collect();
     if let Some(path) = csv {
-        let mut s = String::from("run,step,t,q1_err,q2_err,b_err,q1_dot_err,q2_dot_err,b_dot_err,tau1,tau2,f1,normal,tangential,zmp\n");
+        let coords = R::Stance::COORDINATES;
+        let mut s = String::from("run,step,t");
+        for c in coords {
+            let _ = write!(s, ",{c}_err");
+        }
+        for c in coords {
+            let _ = write!(s, ",{c}_dot_err");
+        }
+        for u in R::Stance::INPUTS {
+            let _ = write!(s, ",{u}");
+        }
+        s.push_str(",normal,tangential,zmp\n");
         for (r, run) in runs.iter().enumerate() {
             for x in &run.samples {
-                let _ = writeln!(
-                    s,
-                    "{r},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                    x.step,
-                    x.t,
-                    x.q_err[0],
-                    x.q_err[1],
-                    x.q_err[2],
-                    x.qd_err[0],
-                    x.qd_err[1],
-                    x.qd_err[2],
-                    x.u[0],
-                    x.u[1],
-                    x.u[2],
-                    x.normal,
-                    x.tangential,
-                    if x.zmp.is_nan() {
-                        String::new()
-                    } else {
-                        x.zmp.to_string()
-                    }
-                );
+                let _ = write!(s, "{r},{},{}", x.step, x.t);
+                for v in x.q_err.iter().chain(x.qd_err.iter()).chain(x.u.iter()) {
+                    let _ = write!(s, ",{v}");
+                }
+                let zmp = if x.zmp.is_nan() {
+                    String::new()
+                } else {
+                    x.zmp.to_string()
+                };
+                let _ = writeln!(s, ",{},{},{zmp}", x.normal, x.tangential);
             }
         }
         std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     let settings = setup.settings(o.deviation, &o.plant_params);
     let runs_json: Vec<serde_json::Value> = runs.iter().map(|r| run_json(&setup, r)).collect();
+    let failure = runs.iter().enumerate().find_map(|(i, r)| {
+        let which = if runs.len() > 1 {
+            format!("run {i}: ")
+        } else {
+            String::new()
+        };
+        failure_sentence(&setup, r).map(|f| format!("{which}{f}"))
+    });
     if as_json {
         let mut v = if runs_json.len() == 1 {
             runs_json[0].clone()
@@ -359,39 +448,51 @@ pub fn ftc_command(
         }
         v["settings"] = settings;
         v["fixed_point"] = json!(setup.gait.x);
-        return Ok(serde_json::to_string_pretty(&v).unwrap());
+        return Ok(FtcOutput {
+            text: serde_json::to_string_pretty(&v).unwrap(),
+            failure,
+        });
     }
     let mut s = String::new();
-    let _ = writeln!(s, "gait {:.4} m/s, deviation {:.3} % ({:?}), gains k1 = {:?}, k2 = {:?}, A = {:?}, gamma = {}, T_cs = {:.4} s", setup.gait.step.speed, o.deviation * 100.0, setup.direction, setup.gains.k1, setup.gains.k2, setup.gains.a_diag, setup.gains.gamma, setup.gains.t_cs_fraction * setup.gait.step.stance_duration);
+    let inputs = R::Stance::INPUTS;
+    let _ = writeln!(s, "{}: gait {:.4} m/s, deviation {:.3} % ({}), gains k1 = {:?}, k2 = {:?}, A = {:?}, gamma = {}, T_cs = {:.4} s", entry.name, setup.gait.step.speed, o.deviation * 100.0, setup.direction, setup.gains.k1, setup.gains.k2, setup.gains.a_diag, setup.gains.gamma, setup.gains.t_cs_fraction * setup.gait.step.stance_duration);
     for (r, run) in runs_json.iter().enumerate() {
         if runs_json.len() > 1 {
             let _ = writeln!(s, "run {r}:");
         }
-        let _ = writeln!(
+        let _ = write!(
             s,
-            "{:>4} {:>5} {:>10} {:>9} {:>9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>10}",
-            "step",
-            "conv",
-            "e(T_cs)",
-            "zmp_min",
-            "zmp_max",
-            "L_foot",
-            "feas",
-            "min N",
-            "|tau1|",
-            "|tau2|",
-            "|F1|",
-            "e(td)"
+            "{:>4} {:>5} {:>10} {:>9} {:>9} {:>8} {:>6} {:>8}",
+            "step", "conv", "e(T_cs)", "zmp_min", "zmp_max", "L_foot", "feas", "min N"
         );
+        for u in inputs {
+            let _ = write!(s, " {:>8}", format!("|{u}|"));
+        }
+        let _ = writeln!(s, " {:>10}", "e(td)");
         for st in run["steps"].as_array().unwrap() {
             let f = |k: &str| st[k].as_f64().unwrap_or(f64::NAN);
-            let _ = writeln!(s, "{:>4} {:>5} {:>10.2e} {:>9.4} {:>9.4} {:>8.4} {:>6} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.2e}", st["step"].as_u64().unwrap_or(0), st["converged"].as_bool().unwrap_or(false), f("position_error_at_t_cs"), f("zmp_min"), f("zmp_max"), f("foot_length"), st["contact_feasible"].as_bool().unwrap_or(false), f("min_normal_force"), f("max_abs_tau1"), f("max_abs_tau2"), f("max_abs_f1"), f("touchdown_error_norm"));
-        }
-        if !run["failure"].is_null() {
-            let _ = writeln!(s, "failure: {}", run["failure"]);
+            let _ = write!(
+                s,
+                "{:>4} {:>5} {:>10.2e} {:>9.4} {:>9.4} {:>8.4} {:>6} {:>8.2}",
+                st["step"].as_u64().unwrap_or(0),
+                st["converged"].as_bool().unwrap_or(false),
+                f("position_error_at_t_cs"),
+                f("zmp_min"),
+                f("zmp_max"),
+                f("foot_length"),
+                st["contact_feasible"].as_bool().unwrap_or(false),
+                f("min_normal_force")
+            );
+            for u in inputs {
+                let _ = write!(s, " {:>8.2}", f(&format!("max_abs_{}", u.to_lowercase())));
+            }
+            let _ = writeln!(s, " {:>10.2e}", f("touchdown_error_norm"));
         }
     }
-    Ok(s.trim_end().to_string())
+    Ok(FtcOutput {
+        text: s.trim_end().to_string(),
+        failure,
+    })
 }
 
 /// One row of the threshold sweep.
@@ -460,15 +561,18 @@ pub fn natural_spline(x: &[f64], y: &[f64], t: f64) -> f64 {
 
 /// Sweeps the deviation from 0 to `max` in steps of `step`, then refines both thresholds by
 /// bisection on the simulation itself to `resolution` (absolute, as a fraction).
-pub fn threshold(
-    setup: &Setup,
+pub fn threshold<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
     foot: f64,
     steps: usize,
     max: f64,
     step: f64,
     resolution: f64,
     mut progress: impl FnMut(usize),
-) -> Threshold {
+) -> Threshold
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let plant = setup.plant();
     let mut runs = 0usize;
     let mut eval = |p: f64| -> SweepRow {
@@ -551,20 +655,24 @@ pub fn threshold(
 }
 
 /// `stride threshold`: the output text, or a message.
-pub fn threshold_command(
+pub fn threshold_command<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
     o: &FtcOptions,
     max: f64,
     step: f64,
     resolution: f64,
     as_json: bool,
-) -> Result<String, String> {
+) -> Result<String, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     if !(max > 0.0 && step > 0.0 && step <= max && resolution > 0.0) {
         return Err("need --max > 0, 0 < --step <= --max and --resolution > 0".into());
     }
     if max / step > 400.0 {
         return Err("the sweep has more than 400 points; raise --step".into());
     }
-    let setup = Setup::from_options(o)?;
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
     let foot = setup.foot;
     let t0 = std::time::Instant::now();
     let r = threshold(&setup, foot, o.steps, max, step, resolution, |n| {
@@ -605,7 +713,7 @@ pub fn threshold_command(
 /// One point of a one-gain-at-a-time curve (the paper's Fig. 2).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct CurvePoint {
-    /// Which gain: 0..3 are k11..k13, 3..6 are k21..k23.
+    /// Which gain: 0..n are k11..k1n, n..2n are k21..k2n.
     pub gain: usize,
     /// Its value.
     pub value: f64,
@@ -616,11 +724,11 @@ pub struct CurvePoint {
 /// The result of the gain search.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Tune {
-    /// k11, k12, k13, k21, k22, k23.
-    pub best_gains: [f64; 6],
+    /// k11 … k1n, k21 … k2n.
+    pub best_gains: Vec<f64>,
     /// Foot length at the best gains, m.
     pub best_foot_length: f64,
-    /// Foot length at the paper's gains (eq. 26), m.
+    /// Foot length at the grid's centre (the default gains: the paper's, eq. 26, for its robot), m.
     pub paper_foot_length: f64,
     /// Largest minus smallest foot length over the coarse grid, m (zero: the gains do not matter).
     pub coarse_spread: f64,
@@ -633,52 +741,67 @@ pub struct Tune {
 }
 
 /// The objective: the largest required foot length over the run (infinite if the run fails).
-pub fn foot_objective(setup: &Setup, plant: &Biped, x0: &[f64], steps: usize, g: &[f64; 6]) -> f64 {
-    let gains = Gains {
-        k1: [g[0], g[1], g[2]],
-        k2: [g[3], g[4], g[5]],
-        ..setup.gains.clone()
-    };
-    let run = setup.run_with(plant, x0, steps, &gains);
+pub fn foot_objective<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    plant: &Hybrid<R, NS, US, NF, UF>,
+    x0: &[f64],
+    steps: usize,
+    k: &[f64],
+) -> f64
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let run = setup.run_with(plant, x0, steps, &setup.gains.with_k(k));
     if run.failure.is_some() || run.steps.len() < steps {
         return f64::INFINITY;
     }
     run.steps.iter().map(|s| s.foot_length).fold(0.0, f64::max)
 }
 
-fn grid(center: &[f64; 6], step: f64) -> Vec<[f64; 6]> {
+/// The 3^m grid (m = `center.len()`) of `center ± step` (a value that would not be positive
+/// is replaced by half the centre).
+pub fn grid(center: &[f64], step: f64) -> Vec<Vec<f64>> {
     let vals = |c: f64| [c - step, c, c + step].map(|v| if v > 0.0 { v } else { c / 2.0 });
-    let mut out = Vec::with_capacity(729);
-    for i in 0..729usize {
-        let mut g = [0.0; 6];
-        let mut r = i;
-        for (j, gj) in g.iter_mut().enumerate() {
-            *gj = vals(center[j])[r % 3];
-            r /= 3;
-        }
-        out.push(g);
-    }
-    out
+    let m = center.len() as u32;
+    (0..3usize.pow(m))
+        .map(|i| {
+            let mut r = i;
+            center
+                .iter()
+                .map(|&c| {
+                    let v = vals(c)[r % 3];
+                    r /= 3;
+                    v
+                })
+                .collect()
+        })
+        .collect()
 }
 
-/// The paper's search: a 3⁶ grid at resolution `coarse` around the paper's gains, a 3⁶ grid at
-/// `fine` around the best, then one-gain-at-a-time curves (±`half_width` in steps of `fine`).
-pub fn tune(
-    setup: &Setup,
+/// Largest number of stance coordinates the grid search takes (3^8 = 6561 runs per grid).
+pub const MAX_TUNE_COORDINATES: usize = 4;
+
+/// The paper's search: a 3^2n grid at resolution `coarse` around the default gains, a 3^2n
+/// grid at `fine` around the best, then one-gain-at-a-time curves (±`half_width` in steps of `fine`).
+pub fn tune<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
     deviation: f64,
     steps: usize,
     coarse: f64,
     fine: f64,
     half_width: f64,
     progress: &(dyn Fn(u64) + Sync),
-) -> Tune {
+) -> Tune
+where
+    R: Robot<NS, US, NF, UF>,
+{
     use rayon::prelude::*;
     let t0 = std::time::Instant::now();
     let plant = setup.plant();
     // the first start of the direction (for `random`, its first sample)
     let x0 = deviated_starts(&setup.gait.x, deviation, &setup.direction).remove(0);
-    let paper = [190.0, 150.0, 90.0, 40.0, 150.0, 210.0];
-    let eval_all = |gs: &[[f64; 6]]| -> Vec<f64> {
+    let center = setup.gains.k();
+    let eval_all = |gs: &[Vec<f64>]| -> Vec<f64> {
         gs.par_iter()
             .map(|g| {
                 let v = foot_objective(setup, &plant, &x0, steps, g);
@@ -687,21 +810,18 @@ pub fn tune(
             })
             .collect()
     };
-    let best_of = |gs: &[[f64; 6]], vs: &[f64]| -> ([f64; 6], f64) {
+    let best_of = |gs: &[Vec<f64>], vs: &[f64]| -> (Vec<f64>, f64) {
         let i = (0..vs.len())
             .min_by(|&a, &b| vs[a].total_cmp(&vs[b]))
             .unwrap();
-        (gs[i], vs[i])
+        (gs[i].clone(), vs[i])
     };
-    let g1 = grid(&paper, coarse);
+    let g1 = grid(&center, coarse);
     let v1 = eval_all(&g1);
     let finite: Vec<f64> = v1.iter().copied().filter(|v| v.is_finite()).collect();
     let coarse_spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
         - finite.iter().cloned().fold(f64::INFINITY, f64::min);
-    let paper_foot_length = v1[grid(&paper, coarse)
-        .iter()
-        .position(|g| *g == paper)
-        .unwrap()];
+    let paper_foot_length = v1[g1.iter().position(|g| *g == center).unwrap()];
     let (b1, f1) = best_of(&g1, &v1);
     let g2 = grid(&b1, fine);
     let v2 = eval_all(&g2);
@@ -709,16 +829,16 @@ pub fn tune(
     let (best, best_f) = if f2 <= f1 { (b2, f2) } else { (b1, f1) };
     let n = (half_width / fine).round() as i64;
     let mut curve_gains = Vec::new();
-    for j in 0..6 {
+    for j in 0..best.len() {
         for k in -n..=n {
-            let mut g = best;
+            let mut g = best.clone();
             g[j] = best[j] + k as f64 * fine;
             if g[j] > 0.0 {
                 curve_gains.push((j, g));
             }
         }
     }
-    let gs: Vec<[f64; 6]> = curve_gains.iter().map(|(_, g)| *g).collect();
+    let gs: Vec<Vec<f64>> = curve_gains.iter().map(|(_, g)| g.clone()).collect();
     let vs = eval_all(&gs);
     let curves = curve_gains
         .iter()
@@ -740,21 +860,43 @@ pub fn tune(
     }
 }
 
+/// The gains' names: k11 … k1n, k21 … k2n.
+pub fn gain_names(n: usize) -> Vec<String> {
+    (1..=2)
+        .flat_map(|i| (1..=n).map(move |j| format!("k{i}{j}")))
+        .collect()
+}
+
 /// `stride tune`: output text, or a message. Writes the curves as CSV when asked.
-pub fn tune_command(
+#[allow(clippy::too_many_arguments)]
+pub fn tune_command<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
     o: &FtcOptions,
     coarse: f64,
     fine: f64,
     half_width: f64,
     as_json: bool,
     csv: Option<&std::path::Path>,
-) -> Result<String, String> {
-    if !(coarse > 0.0 && fine > 0.0 && half_width >= 0.0) {
-        return Err("need --coarse > 0, --fine > 0 and --half-width >= 0".into());
+) -> Result<String, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    if !(coarse > 0.0 && fine > 0.0 && half_width >= 0.0 && half_width <= 1e4) {
+        return Err("need --coarse > 0, --fine > 0 and 0 <= --half-width <= 10000".into());
     }
-    let setup = Setup::from_options(o)?;
+    if NS > MAX_TUNE_COORDINATES {
+        return Err(format!("the grid search takes robots with at most {MAX_TUNE_COORDINATES} stance coordinates (3^{} runs per grid); `{}` has {NS}", 2 * MAX_TUNE_COORDINATES, entry.name));
+    }
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+    let names = gain_names(NS);
     let n = (half_width / fine).round() as u64;
-    let total = 729 * 2 + 6 * (2 * n + 1);
+    let per_grid = 3u64.pow(2 * NS as u32);
+    let total = per_grid * 2 + names.len() as u64 * (2 * n + 1);
+    if total > 100_000 {
+        return Err(format!(
+            "the search would run {total} simulations; raise --fine or lower --half-width"
+        ));
+    }
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -774,7 +916,6 @@ pub fn tune_command(
     bar.finish_and_clear();
     if let Some(path) = csv {
         let mut s = String::from("gain,value,foot_length\n");
-        let names = ["k11", "k12", "k13", "k21", "k22", "k23"];
         for c in &r.curves {
             let _ = writeln!(s, "{},{},{}", names[c.gain], c.value, c.foot_length);
         }
@@ -793,8 +934,14 @@ pub fn tune_command(
         v["settings"] = setup.settings(o.deviation, &o.plant_params);
         return Ok(serde_json::to_string_pretty(&v).unwrap());
     }
+    let fmt = |g: &[f64]| {
+        g.iter()
+            .map(|v| format!("{v:.0}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     Ok(format!(
-        "best gains k1 = ({:.0}, {:.0}, {:.0}), k2 = ({:.0}, {:.0}, {:.0}): foot length {:.4} m (paper's gains: {:.4} m)\ncoarse-grid spread {:.3e} m; {note}\n{} runs in {:.1} s",
-        r.best_gains[0], r.best_gains[1], r.best_gains[2], r.best_gains[3], r.best_gains[4], r.best_gains[5], r.best_foot_length, r.paper_foot_length, r.coarse_spread, r.runs, r.seconds
+        "best gains k1 = ({}), k2 = ({}): foot length {:.4} m (default gains: {:.4} m)\ncoarse-grid spread {:.3e} m; {note}\n{} runs in {:.1} s",
+        fmt(&r.best_gains[..NS]), fmt(&r.best_gains[NS..]), r.best_foot_length, r.paper_foot_length, r.coarse_spread, r.runs, r.seconds
     ))
 }

@@ -379,7 +379,7 @@ pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String
 /// length at the centre.
 #[derive(Clone, Debug)]
 pub struct GainCurve {
-    /// `k11` … `k23`.
+    /// `k11` … `k2n`.
     pub name: String,
     /// (gain value, required foot length in m).
     pub points: Vec<(f64, f64)>,
@@ -391,7 +391,7 @@ pub fn fig02_gain_curves(
     dir: &Path,
     exact: &[GainCurve],
     error: &[GainCurve],
-    center: &[f64; 6],
+    center: &[f64],
     error_label: &str,
 ) -> Result<Vec<PathBuf>, String> {
     let rel = |c: &GainCurve, j: usize| -> Vec<(f64, f64)> {
@@ -415,7 +415,7 @@ pub fn fig02_gain_curves(
             .collect()
     };
     let mut panels = Vec::new();
-    for j in 0..6 {
+    for j in 0..center.len() {
         let mut series = Vec::new();
         if let Some(c) = exact.get(j) {
             series.push(Series::new("exact model", rel(c, j), PALETTE[0]).width(3));
@@ -448,33 +448,33 @@ pub fn fig02_gain_curves(
     )
 }
 
-/// One controlled case for Figs. 3–14: label and (t, value) series per quantity.
+/// One controlled case for Figs. 3–14: label and, per sample, the values of each quantity.
 #[derive(Clone, Debug)]
 pub struct CaseSeries {
     /// e.g. "1 %".
     pub label: String,
     /// Time from the stance start, s.
     pub t: Vec<f64>,
-    /// q̃ (q1, q2 in rad; b in m).
-    pub q_err: Vec<[f64; 3]>,
-    /// q̃̇.
-    pub qd_err: Vec<[f64; 3]>,
-    /// τ1, τ2 (N m), F1 (N).
-    pub u: Vec<[f64; 3]>,
+    /// q̃ per sample, one entry per stance coordinate.
+    pub q_err: Vec<Vec<f64>>,
+    /// q̃̇ per sample.
+    pub qd_err: Vec<Vec<f64>>,
+    /// u per sample, one entry per stance input.
+    pub u: Vec<Vec<f64>>,
     /// ZMP relative to the ankle, m (NaN where excluded).
     pub zmp: Vec<f64>,
     /// Normal force, N.
     pub normal: Vec<f64>,
 }
 
+/// One panel per component `k` of `pick`'s rows, every case in each panel.
 fn case_panels(
     cases: &[CaseSeries],
-    pick: impl Fn(&CaseSeries, usize) -> f64,
-    titles: [&str; 3],
-    ylabels: [&str; 3],
-    idx: [usize; 3],
+    pick: impl Fn(&CaseSeries) -> &Vec<Vec<f64>>,
+    titles: &[String],
+    ylabels: &[String],
 ) -> Vec<Panel> {
-    (0..3)
+    (0..titles.len())
         .map(|k| {
             let series = cases
                 .iter()
@@ -482,36 +482,35 @@ fn case_panels(
                 .map(|(c, cs)| {
                     Series::new(
                         cs.label.clone(),
-                        (0..cs.t.len())
-                            .map(|i| (cs.t[i], pick(cs, i * 3 + idx[k])))
+                        cs.t.iter()
+                            .zip(pick(cs))
+                            .map(|(t, row)| (*t, row.get(k).copied().unwrap_or(f64::NAN)))
                             .collect(),
-                        PALETTE[c],
+                        PALETTE[c % PALETTE.len()],
                     )
                 })
                 .collect();
-            Panel::new(titles[k], "time from touchdown (s)", ylabels[k], series)
+            Panel::new(
+                titles[k].clone(),
+                "time from touchdown (s)",
+                ylabels[k].clone(),
+                series,
+            )
         })
         .collect()
 }
 
-/// Figs. 3/7/11: position errors q̃ in the first stance, the three cases in each panel.
-pub fn fig03_position_error(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<PathBuf>, String> {
-    let panels = case_panels(
-        cases,
-        |c, i| c.q_err[i / 3][i % 3],
-        [
-            "q1 error (stance-leg angle)",
-            "q2 error (angle between the legs)",
-            "b error (stance shank length)",
-        ],
-        ["q1 - q1d (rad)", "q2 - q2d (rad)", "b - bd (m)"],
-        [0, 1, 2],
-    );
+fn case_figure(
+    dir: &Path,
+    stem: &str,
+    title: String,
+    panels: Vec<Panel>,
+) -> Result<Vec<PathBuf>, String> {
     save(
         dir,
-        "fig03_07_11_position_error",
+        stem,
         &Figure {
-            title: "Figs. 3, 7, 11: position error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(),
+            title,
             panels,
             cols: 3,
             panel_size: (460, 340),
@@ -519,25 +518,32 @@ pub fn fig03_position_error(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<Path
     )
 }
 
+/// Figs. 3/7/11: position errors q̃ in the first stance (one panel per stance coordinate
+/// `coords`), the cases in each panel.
+pub fn fig03_position_error(
+    dir: &Path,
+    cases: &[CaseSeries],
+    coords: &[&str],
+) -> Result<Vec<PathBuf>, String> {
+    let titles: Vec<String> = coords.iter().map(|c| format!("{c} error")).collect();
+    let ylabels: Vec<String> = coords.iter().map(|c| format!("{c} - {c}_d")).collect();
+    let panels = case_panels(cases, |c| &c.q_err, &titles, &ylabels);
+    case_figure(dir, "fig03_07_11_position_error", "Figs. 3, 7, 11: position error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(), panels)
+}
+
 /// Figs. 4/8/12: velocity errors.
-pub fn fig04_velocity_error(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<PathBuf>, String> {
-    let panels = case_panels(
-        cases,
-        |c, i| c.qd_err[i / 3][i % 3],
-        ["q1 velocity error", "q2 velocity error", "b velocity error"],
-        ["q1' - q1d' (rad/s)", "q2' - q2d' (rad/s)", "b' - bd' (m/s)"],
-        [0, 1, 2],
-    );
-    save(
-        dir,
-        "fig04_08_12_velocity_error",
-        &Figure {
-            title: "Figs. 4, 8, 12: velocity error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(),
-            panels,
-            cols: 3,
-            panel_size: (460, 340),
-        },
-    )
+pub fn fig04_velocity_error(
+    dir: &Path,
+    cases: &[CaseSeries],
+    coords: &[&str],
+) -> Result<Vec<PathBuf>, String> {
+    let titles: Vec<String> = coords
+        .iter()
+        .map(|c| format!("{c} velocity error"))
+        .collect();
+    let ylabels: Vec<String> = coords.iter().map(|c| format!("{c}' - {c}_d'")).collect();
+    let panels = case_panels(cases, |c| &c.qd_err, &titles, &ylabels);
+    case_figure(dir, "fig04_08_12_velocity_error", "Figs. 4, 8, 12: velocity error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(), panels)
 }
 
 /// Figs. 5/9/13: the ZMP relative to the ankle, one panel per case (their scales differ
@@ -609,25 +615,16 @@ pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<Path
     )
 }
 
-/// Figs. 6/10/14: the control inputs τ1, τ2, F1.
-pub fn fig06_inputs(dir: &Path, cases: &[CaseSeries]) -> Result<Vec<PathBuf>, String> {
-    let panels = case_panels(
-        cases,
-        |c, i| c.u[i / 3][i % 3],
-        ["ankle torque τ1", "hip torque τ2", "leg force F1"],
-        ["τ1 (N m)", "τ2 (N m)", "F1 (N)"],
-        [0, 1, 2],
-    );
-    save(
-        dir,
-        "fig06_10_14_inputs",
-        &Figure {
-            title: "Figs. 6, 10, 14: control inputs in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(),
-            panels,
-            cols: 3,
-            panel_size: (460, 340),
-        },
-    )
+/// Figs. 6/10/14: the stance inputs (one panel per input `inputs`).
+pub fn fig06_inputs(
+    dir: &Path,
+    cases: &[CaseSeries],
+    inputs: &[&str],
+) -> Result<Vec<PathBuf>, String> {
+    let titles: Vec<String> = inputs.iter().map(|u| format!("input {u}")).collect();
+    let ylabels: Vec<String> = inputs.iter().map(|u| format!("{u} (N m or N)")).collect();
+    let panels = case_panels(cases, |c| &c.u, &titles, &ylabels);
+    case_figure(dir, "fig06_10_14_inputs", "Figs. 6, 10, 14: control inputs in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(), panels)
 }
 
 /// Phase-diagram curves of one controller: label and (q1, q̇1) pieces.
@@ -850,15 +847,28 @@ pub fn fig_touchdown_errors(
     )
 }
 
-/// A self-contained HTML page animating a recorded run: a stick figure with both legs (thigh
-/// and telescopic shank), the hip and thigh masses, flat feet, the ground, and the ZMP
+/// The points an animation draws (indices in the rows' points): the hip (the fall point), the
+/// two feet (the first stance foot and the one it swaps with), the centre of mass.
+#[derive(Clone, Copy, Debug)]
+pub struct AnimationPoints {
+    /// The fall point.
+    pub hip: usize,
+    /// The feet.
+    pub feet: [usize; 2],
+    /// The centre of mass.
+    pub com: usize,
+}
+
+/// A self-contained HTML page animating a recorded run: a stick figure with both legs (hip to
+/// ankle), the hip, flat feet of length `foot`, the ground, and the ZMP
 /// (`zmp_world_x`, one per row, NaN where there is none) as a red marker; play/pause, a time
 /// slider and a playback-speed choice. The frames are the rows resampled at 200 Hz.
 pub fn animation_html(
     title: &str,
     rows: &[crate::trajectory::Row],
     zmp_world_x: &[f64],
-    p: &crate::models::telescopic_biped::Params,
+    points: AnimationPoints,
+    foot: f64,
 ) -> String {
     use std::fmt::Write as _;
     let dt = 1.0 / 200.0;
@@ -882,12 +892,11 @@ pub fn animation_html(
             0.0
         };
         let lerp = |k: usize| a.points[k] * (1.0 - w) + b.points[k] * w;
-        use crate::models::telescopic_biped::stance::point;
         let (hip, f1, f2, com) = (
-            lerp(point::hip),
-            lerp(point::ankle1),
-            lerp(point::ankle2),
-            lerp(point::com),
+            lerp(points.hip),
+            lerp(points.feet[0]),
+            lerp(points.feet[1]),
+            lerp(points.com),
         );
         let near = if w < 0.5 { i } else { j };
         let z = zmp_world_x.get(near).copied().unwrap_or(f64::NAN);
@@ -930,8 +939,7 @@ pub fn animation_html(
     ANIMATION_TEMPLATE
         .replace("__TITLE__", &title_html)
         .replace("__FRAMES__", &frames)
-        .replace("__A__", &p.a.to_string())
-        .replace("__FOOT__", &p.foot_length.to_string())
+        .replace("__FOOT__", &foot.to_string())
         .replace("__DT__", &dt.to_string())
 }
 
@@ -943,20 +951,17 @@ const ANIMATION_TEMPLATE: &str = r#"<!DOCTYPE html>
 <canvas id="c" width="960" height="480"></canvas>
 <div id="ctl"><button id="play">Pause</button><input id="t" type="range" min="0" max="0" value="0" step="1">
 <span id="time"></span><label>speed <select id="speed"><option value="1">1x</option><option value="0.5">0.5x</option><option value="0.25" selected>0.25x</option><option value="0.1">0.1x</option></select></label></div>
-<p style="font-size:13px;color:#555">Blue: leg 1, orange: leg 2 (thigh thick, telescopic shank thin), black: hip mass, grey: thigh masses, green cross: centre of mass,
+<p style="font-size:13px;color:#555">Blue: leg 1, orange: leg 2 (hip to ankle), black: the hip, green cross: centre of mass,
 red triangle: the ZMP on the ground (an arrow at the edge when it lies outside the view). The stance foot is drawn on the ground; feet are __FOOT__ m long. As in the paper, the swing leg's massless shank is shortened to clear the ground where the model's fixed-length swing leg would reach below it.</p>
 <script>
-const F=__FRAMES__, A=__A__, FOOT=__FOOT__, DT=__DT__;
+const F=__FRAMES__, FOOT=__FOOT__, DT=__DT__;
 const c=document.getElementById('c'), g=c.getContext('2d'), sl=document.getElementById('t'), pb=document.getElementById('play'), tt=document.getElementById('time'), sp=document.getElementById('speed');
 sl.max=F.length-1; let k=0, playing=true, last=null, acc=0;
 const S=220; // px per m
 function X(x,cx){return c.width/2+(x-cx)*S} function Y(y){return c.height-60-y*S}
 function leg(hx,hy,fx,fy,col,stance){if(!stance&&fy<0.02){const s=(hy-0.02)/(hy-fy);fx=hx+s*(fx-hx);fy=0.02;}const dx=fx-hx,dy=fy-hy,L=Math.hypot(dx,dy),ux=dx/L,uy=dy/L;
- const kx=hx+A*ux,ky=hy+A*uy,mx=hx+A/2*ux,my=hy+A/2*uy;
- g.strokeStyle=col;g.lineWidth=7;g.beginPath();g.moveTo(X(hx,cx),Y(hy));g.lineTo(X(kx,cx),Y(ky));g.stroke();
- g.lineWidth=3;g.beginPath();g.moveTo(X(kx,cx),Y(ky));g.lineTo(X(fx,cx),Y(fy));g.stroke();
- g.lineWidth=stance?5:3;g.beginPath();g.moveTo(X(fx-FOOT/2,cx),Y(fy));g.lineTo(X(fx+FOOT/2,cx),Y(fy));g.stroke();
- g.fillStyle='#888';g.beginPath();g.arc(X(mx,cx),Y(my),8,0,7);g.fill();}
+ g.strokeStyle=col;g.lineWidth=5;g.beginPath();g.moveTo(X(hx,cx),Y(hy));g.lineTo(X(fx,cx),Y(fy));g.stroke();
+ g.lineWidth=stance?5:3;g.beginPath();g.moveTo(X(fx-FOOT/2,cx),Y(fy));g.lineTo(X(fx+FOOT/2,cx),Y(fy));g.stroke();}
 let cx=0;
 function draw(){const f=F[k];cx=f[1];g.clearRect(0,0,c.width,c.height);
  g.strokeStyle='#444';g.lineWidth=2;g.beginPath();g.moveTo(0,Y(0));g.lineTo(c.width,Y(0));g.stroke();

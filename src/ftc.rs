@@ -1,4 +1,5 @@
-//! Finite-time sliding-mode stance controller of the paper, eqs. (13)–(23), for the biped.
+//! Finite-time sliding-mode stance controller of the paper, eqs. (13)–(23), for any fully
+//! actuated stance (see [`applies`]).
 //!
 //! - `q̃ = q − q_d` (13), with `q_d(t)` the passive gait's stance trajectory (continued past
 //!   its takeoff time by the passive stance dynamics, so a longer stance still has a reference);
@@ -13,54 +14,62 @@
 //! 10-step run takes ~50 s instead of ~0.1 s, for the same results to 1e-10 with an exact model)
 //! so the closed loop stays Lipschitz and not too stiff for the adaptive integrator.
 
-use crate::hybrid::StanceControl;
-use crate::integrate::{integrate, DenseStep, Stats, Stop, Tolerances};
-use crate::models::telescopic_biped::{stance, Model};
-use nalgebra::{Matrix3, SVector, Vector3};
+use crate::gait::PoincareMap;
+use crate::hybrid::{join, split, Hybrid, StanceControl};
+use crate::integrate::{integrate, interpolate, DenseStep, State, Stats, Stop, Tolerances};
+use crate::phase::Phase;
+use crate::robot::Robot;
+use nalgebra::{SMatrix, SVector, Vector2};
 
 /// The desired stance trajectory `q_d(t)`, `q̇_d(t)`, `q̈_d(t)`.
-pub struct Reference {
-    steps: Vec<DenseStep<6>>,
-    model: Model,
+pub struct Reference<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    steps: Vec<DenseStep<NS, 2>>,
+    model: R::Model,
     /// The passive gait's stance duration (its takeoff time), s.
     pub stance_duration: f64,
     /// How far the reference extends, s.
     pub horizon: f64,
 }
 
-fn passive_rhs(model: &Model, y: &SVector<f64, 6>) -> SVector<f64, 6> {
-    let q = y.fixed_rows::<3>(0).into_owned();
-    let qd = y.fixed_rows::<3>(3).into_owned();
-    let d = stance::dynamics(model, &q, &qd);
-    let qdd = d
-        .acceleration(&qd, &Vector3::zeros())
-        .unwrap_or(Vector3::from_element(f64::NAN));
-    let mut out = SVector::<f64, 6>::zeros();
-    out.fixed_rows_mut::<3>(0).copy_from(&qd);
-    out.fixed_rows_mut::<3>(3).copy_from(&qdd);
-    out
+/// The passive stance's `[q̇ q̈]` at `y = [q q̇]`.
+fn passive_rhs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    model: &R::Model,
+    y: &State<NS, 2>,
+) -> State<NS, 2>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let (q, qd) = split(y);
+    let qdd = R::Stance::dynamics(model, &q, &qd)
+        .acceleration(&qd, &SVector::zeros())
+        .unwrap_or(SVector::from_element(f64::NAN));
+    join(&qd, &qdd)
 }
 
-impl Reference {
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    Reference<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     /// The passive stance from `(q0, q̇0)` under `model`, integrated over `horizon` seconds
-    /// (no takeoff event: the passive dynamics continue past `b = b0`).
+    /// (no takeoff event: the passive dynamics continue past takeoff).
     pub fn passive(
-        model: &Model,
-        q0: Vector3<f64>,
-        qd0: Vector3<f64>,
+        model: &R::Model,
+        q0: SVector<f64, NS>,
+        qd0: SVector<f64, NS>,
         stance_duration: f64,
         horizon: f64,
         tol: &Tolerances,
-    ) -> Result<Reference, String> {
-        let mut y0 = SVector::<f64, 6>::zeros();
-        y0.fixed_rows_mut::<3>(0).copy_from(&q0);
-        y0.fixed_rows_mut::<3>(3).copy_from(&qd0);
+    ) -> Result<Self, String> {
         let mut steps = Vec::new();
         let mut stats = Stats::default();
         let stop = integrate(
-            |_t, y| passive_rhs(model, y),
+            |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),
             0.0,
-            y0,
+            join(&q0, &qd0),
             horizon,
             &[],
             tol,
@@ -79,24 +88,13 @@ impl Reference {
         })
     }
 
-    fn state(&self, t: f64) -> SVector<f64, 6> {
-        let t = t.clamp(0.0, self.horizon);
-        let i = self
-            .steps
-            .partition_point(|d| d.t1() < t)
-            .min(self.steps.len() - 1);
-        self.steps[i].at(t)
-    }
-
     /// `(q_d, q̇_d, q̈_d)` at time `t` from the stance start; q̈_d from the generated dynamics.
-    pub fn at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let y = self.state(t);
-        let f = passive_rhs(&self.model, &y);
-        (
-            y.fixed_rows::<3>(0).into_owned(),
-            y.fixed_rows::<3>(3).into_owned(),
-            f.fixed_rows::<3>(3).into_owned(),
-        )
+    pub fn at(&self, t: f64) -> (SVector<f64, NS>, SVector<f64, NS>, SVector<f64, NS>) {
+        let y = interpolate(&self.steps, t.clamp(0.0, self.horizon))
+            .unwrap_or(State::from_element(f64::NAN));
+        let f = passive_rhs::<R, NS, US, NF, UF>(&self.model, &y);
+        let (q, qd) = split(&y);
+        (q, qd, f.column(1).into_owned())
     }
 }
 
@@ -110,15 +108,15 @@ pub enum Cubic {
     ZeroSlope,
 }
 
-/// Controller settings.
+/// Controller settings. `k1`, `k2` and `a_diag` have one entry per stance coordinate.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Gains {
     /// K1 diagonal (eq. 22).
-    pub k1: [f64; 3],
+    pub k1: Vec<f64>,
     /// K2 diagonal.
-    pub k2: [f64; 3],
+    pub k2: Vec<f64>,
     /// A diagonal (eq. 14).
-    pub a_diag: [f64; 3],
+    pub a_diag: Vec<f64>,
     /// γ of sig^γ, in (0, 1).
     pub gamma: f64,
     /// Convergence time as a fraction of the desired stance duration.
@@ -129,25 +127,56 @@ pub struct Gains {
     pub sig_epsilon: f64,
 }
 
-impl Default for Gains {
-    /// The paper's optimum K1 = diag(190, 150, 90), K2 = diag(40, 150, 210) (eq. 26);
-    /// A = diag(10, 10, 10) and γ = 0.5, which the paper does not give; T_cs = 0.3 × stance.
-    fn default() -> Gains {
+/// The paper's optimum gains, eq. (26): k11, k12, k13, k21, k22, k23.
+pub const PAPER_GAINS: [f64; 6] = [190.0, 150.0, 90.0, 40.0, 150.0, 210.0];
+
+impl Gains {
+    /// The defaults for a robot with `n` stance coordinates. With 3 (the paper's robot) these
+    /// are the paper's optimum K1 = diag(190, 150, 90), K2 = diag(40, 150, 210) (eq. 26); for
+    /// other robots every k1j and k2j is 150 (the paper's gains rounded to their mean). Always
+    /// A = diag(10), which the paper does not give, γ = 0.5 and T_cs = 0.3 × stance.
+    pub fn for_coordinates(n: usize) -> Gains {
+        let (k1, k2) = if n == 3 {
+            (PAPER_GAINS[..3].to_vec(), PAPER_GAINS[3..].to_vec())
+        } else {
+            (vec![150.0; n], vec![150.0; n])
+        };
         Gains {
-            k1: [190.0, 150.0, 90.0],
-            k2: [40.0, 150.0, 210.0],
-            a_diag: [10.0; 3],
+            k1,
+            k2,
+            a_diag: vec![10.0; n],
             gamma: 0.5,
             t_cs_fraction: 0.3,
             cubic: Cubic::Paper,
             sig_epsilon: 1e-2,
         }
     }
-}
 
-impl Gains {
-    /// Checks the settings; the message says what is wrong.
-    pub fn validate(&self, stance_duration: f64) -> Result<(), String> {
+    /// K1 and K2 as one list (k11 … k1n, k21 … k2n), as `--gains` takes them.
+    pub fn k(&self) -> Vec<f64> {
+        self.k1.iter().chain(&self.k2).copied().collect()
+    }
+
+    /// The same settings with K1 and K2 from one list of 2n values.
+    pub fn with_k(&self, k: &[f64]) -> Gains {
+        let n = k.len() / 2;
+        Gains {
+            k1: k[..n].to_vec(),
+            k2: k[n..].to_vec(),
+            ..self.clone()
+        }
+    }
+
+    /// Checks the settings for `n` stance coordinates; the message says what is wrong.
+    pub fn validate(&self, n: usize, stance_duration: f64) -> Result<(), String> {
+        if self.k1.len() != n || self.k2.len() != n || self.a_diag.len() != n {
+            return Err(format!(
+                "K1, K2 and A need {n} entries each (one per stance coordinate): got {}, {}, {}",
+                self.k1.len(),
+                self.k2.len(),
+                self.a_diag.len()
+            ));
+        }
         if !(self.gamma > 0.0 && self.gamma < 1.0) {
             return Err(format!("gamma must lie in (0, 1), got {}", self.gamma));
         }
@@ -171,59 +200,77 @@ impl Gains {
 }
 
 /// The controller for one stance (errors taken at its start).
-pub struct FiniteTime<'a> {
-    reference: &'a Reference,
-    model: &'a Model,
-    gains: Gains,
+pub struct FiniteTime<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    reference: &'a Reference<R, NS, US, NF, UF>,
+    model: &'a R::Model,
+    gains: &'a Gains,
     t_cs: f64,
-    p: [Vector3<f64>; 4],
-    b_pinv: Matrix3<f64>,
+    p: [SVector<f64, NS>; 4],
+    a: SVector<f64, NS>,
+    k1: SVector<f64, NS>,
+    k2: SVector<f64, NS>,
+    b_pinv: SMatrix<f64, US, NS>,
 }
 
 /// Quantities of eqs. (13)–(20) at one instant, for tests and plots.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Signals {
+pub struct Signals<const NS: usize, const US: usize> {
     /// q̃.
-    pub q_err: Vector3<f64>,
+    pub q_err: SVector<f64, NS>,
     /// q̃̇.
-    pub qd_err: Vector3<f64>,
+    pub qd_err: SVector<f64, NS>,
     /// v.
-    pub v: Vector3<f64>,
+    pub v: SVector<f64, NS>,
     /// w = q̃ − v.
-    pub w: Vector3<f64>,
+    pub w: SVector<f64, NS>,
     /// s.
-    pub s: Vector3<f64>,
+    pub s: SVector<f64, NS>,
     /// u.
-    pub u: Vector3<f64>,
+    pub u: SVector<f64, US>,
 }
 
-impl<'a> FiniteTime<'a> {
-    /// Starts a stance at `(q0, q̇0)`: the cubic v takes the errors found there.
+impl<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    FiniteTime<'a, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// Starts a stance at `(q0, q̇0)`: the cubic v takes the errors found there. `gains` must
+    /// have been validated for `NS` coordinates.
     pub fn start(
-        reference: &'a Reference,
-        model: &'a Model,
-        gains: &Gains,
-        q0: &Vector3<f64>,
-        qd0: &Vector3<f64>,
-    ) -> FiniteTime<'a> {
+        reference: &'a Reference<R, NS, US, NF, UF>,
+        model: &'a R::Model,
+        gains: &'a Gains,
+        q0: &SVector<f64, NS>,
+        qd0: &SVector<f64, NS>,
+    ) -> Self {
         let t_cs = gains.t_cs_fraction * reference.stance_duration;
         let (qd_0, qdd_0, _) = reference.at(0.0);
         let e0 = q0 - qd_0;
         let ed0 = qd0 - qdd_0;
         let p1 = match gains.cubic {
             Cubic::Paper => ed0,
-            Cubic::ZeroSlope => Vector3::zeros(),
+            Cubic::ZeroSlope => SVector::zeros(),
         };
         let p2 = -e0 * (3.0 / t_cs.powi(2)) - p1 * (2.0 / t_cs);
         let p3 = e0 * (2.0 / t_cs.powi(3)) + p1 * (1.0 / t_cs.powi(2));
-        let d = stance::dynamics(model, q0, qd0);
-        let b_pinv = d.input.pseudo_inverse(1e-12).unwrap_or(Matrix3::identity());
+        let d = R::Stance::dynamics(model, q0, qd0);
+        let b = nalgebra::DMatrix::from_fn(NS, US, |r, c| d.input[(r, c)]);
+        let b_pinv = b
+            .pseudo_inverse(1e-12)
+            .map_or(SMatrix::zeros(), |p| SMatrix::from_fn(|r, c| p[(r, c)]));
+        let diag = |v: &[f64]| SVector::<f64, NS>::from_iterator(v.iter().copied());
         FiniteTime {
             reference,
             model,
-            gains: gains.clone(),
+            gains,
             t_cs,
             p: [e0, p1, p2, p3],
+            a: diag(&gains.a_diag),
+            k1: diag(&gains.k1),
+            k2: diag(&gains.k2),
             b_pinv,
         }
     }
@@ -234,9 +281,9 @@ impl<'a> FiniteTime<'a> {
     }
 
     /// v, v̇, v̈ at t.
-    pub fn desired_error(&self, t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    pub fn desired_error(&self, t: f64) -> (SVector<f64, NS>, SVector<f64, NS>, SVector<f64, NS>) {
         if t >= self.t_cs {
-            return (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+            return (SVector::zeros(), SVector::zeros(), SVector::zeros());
         }
         let [p0, p1, p2, p3] = self.p;
         (
@@ -258,22 +305,20 @@ impl<'a> FiniteTime<'a> {
     }
 
     /// Everything the control law computes at (t, q, q̇).
-    pub fn signals(&self, t: f64, q: &Vector3<f64>, qd: &Vector3<f64>) -> Signals {
+    pub fn signals(&self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> Signals<NS, US> {
         let (q_d, qd_d, qdd_d) = self.reference.at(t);
         let (v, vd, vdd) = self.desired_error(t);
-        let a = Matrix3::from_diagonal(&Vector3::from(self.gains.a_diag));
+        let a = &self.a;
         let e = q - q_d;
         let ed = qd - qd_d;
-        let s = ed + a * e - vd - a * v;
-        let qd_r = qd_d - a * e + vd + a * v;
-        let qdd_r = qdd_d - a * ed + vdd + a * vd;
-        let d = stance::dynamics(self.model, q, qd);
-        let k1 = Vector3::from(self.gains.k1);
-        let k2 = Vector3::from(self.gains.k2);
+        let s = ed + a.component_mul(&e) - vd - a.component_mul(&v);
+        let qd_r = qd_d - a.component_mul(&e) + vd + a.component_mul(&v);
+        let qdd_r = qdd_d - a.component_mul(&ed) + vdd + a.component_mul(&vd);
+        let d = R::Stance::dynamics(self.model, q, qd);
         let sig = s.map(|x| self.sig(x));
         let inner = d.mass * qdd_r + d.coriolis * qd_r + d.gravity
-            - d.mass * k1.component_mul(&s)
-            - d.mass * k2.component_mul(&sig);
+            - d.mass * self.k1.component_mul(&s)
+            - d.mass * self.k2.component_mul(&sig);
         let u = self.b_pinv * inner;
         Signals {
             q_err: e,
@@ -286,10 +331,41 @@ impl<'a> FiniteTime<'a> {
     }
 }
 
-impl StanceControl<3, 3> for FiniteTime<'_> {
-    fn input(&mut self, t: f64, q: &Vector3<f64>, qd: &Vector3<f64>) -> Vector3<f64> {
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> StanceControl<NS, US>
+    for FiniteTime<'_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.signals(t, q, qd).u
     }
+}
+
+/// Whether the finite-time law applies to robot `R`: it needs as many independent stance
+/// inputs as stance coordinates (rank B = NS at the state given) and a flat foot (the
+/// `ankle_torque` role) for its ZMP. The message says which requirement is missing.
+pub fn applies<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    model: &R::Model,
+    q: &SVector<f64, NS>,
+) -> Result<(), String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let b = R::Stance::dynamics(model, q, &SVector::zeros()).input;
+    let rank = nalgebra::DMatrix::from_fn(NS, US, |r, c| b[(r, c)]).rank(1e-9);
+    if US < NS || rank < NS {
+        return Err(format!(
+            "the finite-time controller needs the stance to be fully actuated: `{}` has {NS} stance coordinates but {US} stance inputs (rank {rank})",
+            R::NAME
+        ));
+    }
+    if R::ROLES.ankle_torque.is_none() {
+        return Err(format!(
+            "the finite-time experiments need a flat foot: `{}` declares no `ankle_torque` in its [robot] table (the ZMP is that torque over N)",
+            R::NAME
+        ));
+    }
+    Ok(())
 }
 
 /// Per-stance results of a controlled step (JSON field names are an interface).
@@ -319,31 +395,41 @@ pub struct StanceReport {
     pub min_normal_force: f64,
     /// Largest |F_t| / N over the samples with N above the threshold.
     pub max_friction_coefficient: f64,
-    /// Peak |τ1|, N m.
-    pub max_abs_tau1: f64,
-    /// Peak |τ2|, N m.
-    pub max_abs_tau2: f64,
-    /// Peak |F1|, N.
-    pub max_abs_f1: f64,
+    /// Peak |u_j| of each stance input (in the stance phase's `INPUTS` order), N m or N; in
+    /// JSON as `max_abs_<input>` (lower case): `max_abs_tau1`, `max_abs_tau2`, `max_abs_f1`
+    /// for the paper's robot.
+    #[serde(skip)]
+    pub max_abs_inputs: Vec<f64>,
     /// Stance duration, s.
     pub stance_duration: f64,
     /// ‖x_k − x*‖ at the next section.
     pub touchdown_error_norm: f64,
 }
 
+impl StanceReport {
+    /// The report as JSON, the peak inputs keyed `max_abs_<input>` by the stance's `inputs`.
+    pub fn json(&self, inputs: &[&str]) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).expect("a report serializes");
+        for (name, peak) in inputs.iter().zip(&self.max_abs_inputs) {
+            v[format!("max_abs_{}", name.to_lowercase())] = serde_json::json!(peak);
+        }
+        v
+    }
+}
+
 /// One sample of a controlled stance (the data of the paper's Figs. 3–14).
 #[derive(Clone, Debug, PartialEq)]
-pub struct StanceSample {
+pub struct StanceSample<const NS: usize, const US: usize> {
     /// Step number.
     pub step: usize,
     /// Time from the stance start, s.
     pub t: f64,
     /// q̃.
-    pub q_err: Vector3<f64>,
+    pub q_err: SVector<f64, NS>,
     /// q̃̇.
-    pub qd_err: Vector3<f64>,
-    /// u = [τ1, τ2, F1].
-    pub u: Vector3<f64>,
+    pub qd_err: SVector<f64, NS>,
+    /// u, in the stance's `INPUTS` order.
+    pub u: SVector<f64, US>,
     /// Normal force, N.
     pub normal: f64,
     /// Tangential force, N.
@@ -375,17 +461,17 @@ impl Default for ZmpSettings {
     }
 }
 
-struct StanceSteps {
-    steps: Vec<DenseStep<3, 2>>,
+struct StanceSteps<const NS: usize> {
+    steps: Vec<DenseStep<NS, 2>>,
 }
 
-impl crate::hybrid::Recorder<3, 4> for StanceSteps {
-    fn stance(&mut self, s: &crate::hybrid::Sample<'_, 3>) {
+impl<const NS: usize, const NF: usize> crate::hybrid::Recorder<NS, NF> for StanceSteps<NS> {
+    fn stance(&mut self, s: &crate::hybrid::Sample<'_, NS>) {
         self.steps.push(s.dense.clone());
     }
 }
 
-/// A horizontal force pulse on the hip during one stance.
+/// A horizontal force pulse on the fall point (the hip) during one stance.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Push {
     /// Force, N (positive forward).
@@ -398,7 +484,8 @@ pub struct Push {
     pub step: usize,
 }
 
-/// A change of the hip's horizontal velocity at the touchdown that starts a stance.
+/// A change of the fall point's (the hip's) horizontal velocity at the touchdown that starts
+/// a stance.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Kick {
     /// Velocity change, m/s (applied through the minimum-norm change of q̇).
@@ -416,31 +503,51 @@ pub struct Disturbance {
     pub kick: Option<Kick>,
 }
 
-struct Pushed<'a, 'r> {
-    inner: FiniteTime<'r>,
-    plant: &'a Model,
+struct Pushed<'a, 'r, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    inner: FiniteTime<'r, R, NS, US, NF, UF>,
+    plant: &'a R::Model,
     push: Option<Push>,
 }
 
-fn hip_force(plant: &Model, push: &Option<Push>, t: f64, q: &Vector3<f64>) -> Vector3<f64> {
+/// The generalized force of a push at time `t`: `Jᵀ (F, 0)` at the fall point.
+fn push_force<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    plant: &R::Model,
+    push: &Option<Push>,
+    t: f64,
+    q: &SVector<f64, NS>,
+) -> SVector<f64, NS>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     match push {
         Some(p) if t >= p.start && t < p.start + p.duration => {
-            let hip =
-                <crate::models::telescopic_biped::Robot as crate::robot::Robot<3, 3, 4, 1>>::ROLES
-                    .fall_point;
-            let k = stance::point(plant, q, &Vector3::zeros(), hip).expect("hip kinematics");
-            k.jacobian.transpose() * nalgebra::Vector2::new(p.force, 0.0)
+            R::Stance::point(plant, q, &SVector::zeros(), R::ROLES.fall_point)
+                .map_or(SVector::zeros(), |k| {
+                    k.jacobian.transpose() * Vector2::new(p.force, 0.0)
+                })
         }
-        _ => Vector3::zeros(),
+        _ => SVector::zeros(),
     }
 }
 
-impl StanceControl<3, 3> for Pushed<'_, '_> {
-    fn input(&mut self, t: f64, q: &Vector3<f64>, qd: &Vector3<f64>) -> Vector3<f64> {
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> StanceControl<NS, US>
+    for Pushed<'_, '_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.inner.input(t, q, qd)
     }
-    fn external(&mut self, t: f64, q: &Vector3<f64>, _qd: &Vector3<f64>) -> Vector3<f64> {
-        hip_force(self.plant, &self.push, t, q)
+    fn external(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        _qd: &SVector<f64, NS>,
+    ) -> SVector<f64, NS> {
+        push_force::<R, NS, US, NF, UF>(self.plant, &self.push, t, q)
     }
 }
 
@@ -451,51 +558,65 @@ fn ext_force(push: &Option<Push>, t: f64) -> f64 {
     }
 }
 
-fn kick(plant: &Model, q: &Vector3<f64>, qd: &Vector3<f64>, dv: f64) -> Vector3<f64> {
-    let hip = <crate::models::telescopic_biped::Robot as crate::robot::Robot<3, 3, 4, 1>>::ROLES
-        .fall_point;
-    let k = stance::point(plant, q, qd, hip).expect("hip kinematics");
+/// q̇ after a kick: the minimum-norm Δq̇ with J Δq̇ = (dv, 0) at the fall point.
+fn kick<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    plant: &R::Model,
+    q: &SVector<f64, NS>,
+    qd: &SVector<f64, NS>,
+    dv: f64,
+) -> SVector<f64, NS>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let Some(k) = R::Stance::point(plant, q, qd, R::ROLES.fall_point) else {
+        return *qd;
+    };
     let j = k.jacobian;
-    // minimum-norm Δq̇ with J Δq̇ = (dv, 0)
-    let jjt = j * j.transpose();
-    let y = jjt
+    let y = (j * j.transpose())
         .try_inverse()
-        .map(|inv| inv * nalgebra::Vector2::new(dv, 0.0))
+        .map(|inv| inv * Vector2::new(dv, 0.0))
         .unwrap_or_default();
     qd + j.transpose() * y
 }
 
 /// A controlled run: per-stance reports, samples, and the failure if any.
 #[derive(Clone, Debug, PartialEq)]
-pub struct ControlledRun {
+pub struct ControlledRun<const NS: usize, const US: usize> {
     /// One report per completed step.
     pub steps: Vec<StanceReport>,
     /// Stance samples of every step.
-    pub samples: Vec<StanceSample>,
+    pub samples: Vec<StanceSample<NS, US>>,
     /// What ended the run early.
     pub failure: Option<crate::hybrid::Failure>,
     /// ‖x_0 − x*‖.
     pub start_error_norm: f64,
 }
 
-/// Runs `steps` steps of the finite-time controller on `plant` from section state `x0`.
+/// Runs `steps` steps of the finite-time controller on `map`'s robot from section state `x0`.
 ///
 /// The controller uses `ctrl_model` (its belief) and the reference of the gait `x_star`;
 /// the plant's contact check should be off: feasibility is reported per stance instead.
-pub fn run_controlled(
-    map: &crate::gait::BipedMap<'_>,
-    ctrl_model: &Model,
-    reference: &Reference,
+/// The ZMP is the `ankle_torque` input over N (see [`applies`]; without that role the ZMP
+/// fields stay empty: `zmp_min` = +∞, `zmp_max` = −∞, foot length 0).
+#[allow(clippy::too_many_arguments)]
+pub fn run_controlled<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    ctrl_model: &R::Model,
+    reference: &Reference<R, NS, US, NF, UF>,
     gains: &Gains,
     zmp: &ZmpSettings,
     disturbance: &Disturbance,
     x0: &[f64],
     x_star: &[f64],
     steps: usize,
-) -> ControlledRun {
+) -> ControlledRun<NS, US>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let plant = map.robot;
     let weight = plant.total_mass() * plant.gravity();
     let dist = crate::simulate::dist;
+    let ankle = R::ROLES.ankle_torque;
     let (mut q, mut qd) = map.state(x0);
     let mut out = ControlledRun {
         steps: Vec::new(),
@@ -506,7 +627,7 @@ pub fn run_controlled(
     let (mut origin, mut t0) = (0.0, 0.0);
     for k in 1..=steps {
         if let Some(kk) = disturbance.kick.filter(|kk| kk.step == k) {
-            qd = kick(&plant.model, &q, &qd, kk.dv);
+            qd = kick::<R, NS, US, NF, UF>(&plant.model, &q, &qd, kk.dv);
         }
         let push = disturbance.push.filter(|p| p.step == k);
         let mut ctrl = Pushed {
@@ -524,19 +645,19 @@ pub fn run_controlled(
             }
         };
         // sample the stance: uniform points plus the integrator's steps, up to takeoff
-        let ctrl = FiniteTime::start(reference, ctrl_model, gains, &q, &qd);
+        let ctrl = ctrl.inner;
         let t_end = s.stance_duration;
         let mut times: Vec<f64> = (0..=zmp.samples)
             .map(|i| t_end * i as f64 / zmp.samples as f64)
             .collect();
         times.extend(rec.steps.iter().map(|d| d.t1()).filter(|t| *t < t_end));
         times.sort_by(f64::total_cmp);
-        let state_at = |t: f64| -> crate::integrate::State<3, 2> {
-            let i = rec
-                .steps
-                .partition_point(|d| d.t1() < t)
-                .min(rec.steps.len() - 1);
-            rec.steps[i].at(t)
+        let state_at = |t: f64| {
+            if t >= t_end {
+                s.takeoff_stance
+            } else {
+                split(&interpolate(&rec.steps, t).expect("a completed stance has steps"))
+            }
         };
         let mut rep = StanceReport {
             step: k,
@@ -551,44 +672,40 @@ pub fn run_controlled(
             contact_feasible: true,
             min_normal_force: f64::INFINITY,
             max_friction_coefficient: 0.0,
-            max_abs_tau1: 0.0,
-            max_abs_tau2: 0.0,
-            max_abs_f1: 0.0,
+            max_abs_inputs: vec![0.0; US],
             stance_duration: t_end,
             touchdown_error_norm: f64::NAN,
         };
         let mut excluded = 0usize;
         for &t in &times {
-            let y = if t >= t_end {
-                crate::hybrid::join(&s.takeoff_stance.0, &s.takeoff_stance.1)
-            } else {
-                state_at(t)
-            };
-            let (qs, qds) = crate::hybrid::split(&y);
+            let (qs, qds) = state_at(t);
             let sig = ctrl.signals(t, &qs, &qds);
-            let ext = hip_force(&plant.model, &push, t, &qs);
+            let ext = push_force::<R, NS, US, NF, UF>(&plant.model, &push, t, &qs);
             let qdd = plant
                 .stance_acceleration_with(&qs, &qds, &sig.u, &ext)
-                .unwrap_or(Vector3::from_element(f64::NAN));
+                .unwrap_or(SVector::from_element(f64::NAN));
             let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
             ft -= ext_force(&push, t);
             rep.min_normal_force = rep.min_normal_force.min(n);
             if n < -zmp.contact_tolerance_fraction * weight {
                 rep.contact_feasible = false;
             }
-            rep.max_abs_tau1 = rep.max_abs_tau1.max(sig.u[0].abs());
-            rep.max_abs_tau2 = rep.max_abs_tau2.max(sig.u[1].abs());
-            rep.max_abs_f1 = rep.max_abs_f1.max(sig.u[2].abs());
-            // ZMP relative to the ankle: the massless foot balances x_zmp·N = τ1
-            let zmp_x = if n >= zmp.min_normal_fraction * weight {
-                let z = sig.u[0] / n;
-                rep.zmp_min = rep.zmp_min.min(z);
-                rep.zmp_max = rep.zmp_max.max(z);
-                rep.max_friction_coefficient = rep.max_friction_coefficient.max(ft.abs() / n);
-                z
-            } else {
-                excluded += 1;
-                f64::NAN
+            for (peak, u) in rep.max_abs_inputs.iter_mut().zip(sig.u.iter()) {
+                *peak = peak.max(u.abs());
+            }
+            // ZMP relative to the ankle: the massless foot balances x_zmp·N = τ_ankle
+            let zmp_x = match ankle {
+                Some(a) if n >= zmp.min_normal_fraction * weight => {
+                    let z = sig.u[a] / n;
+                    rep.zmp_min = rep.zmp_min.min(z);
+                    rep.zmp_max = rep.zmp_max.max(z);
+                    rep.max_friction_coefficient = rep.max_friction_coefficient.max(ft.abs() / n);
+                    z
+                }
+                _ => {
+                    excluded += 1;
+                    f64::NAN
+                }
             };
             out.samples.push(StanceSample {
                 step: k,
@@ -608,8 +725,7 @@ pub fn run_controlled(
             0.0
         };
         let t_cs = ctrl.t_cs().min(t_end);
-        let y_cs = state_at(t_cs);
-        let (q_cs, qd_cs) = crate::hybrid::split(&y_cs);
+        let (q_cs, qd_cs) = state_at(t_cs);
         let sig_cs = ctrl.signals(t_cs, &q_cs, &qd_cs);
         rep.position_error_at_t_cs = sig_cs.q_err.norm();
         rep.converged = sig_cs.q_err.norm() <= 1e-6 && sig_cs.qd_err.norm() <= 1e-4;
@@ -626,19 +742,20 @@ pub fn run_controlled(
     out
 }
 
-/// Ground reaction (normal, tangential) from the CoM acceleration: `m (ÿ_cm + g)`, `m ẍ_cm`.
-pub fn ground_reaction(
-    plant: &crate::hybrid::Biped,
-    q: &Vector3<f64>,
-    qd: &Vector3<f64>,
-    qdd: &Vector3<f64>,
-) -> (f64, f64) {
-    let com =
-        <crate::models::telescopic_biped::Robot as crate::robot::Robot<3, 3, 4, 1>>::ROLES.com;
-    let k = stance::point(&plant.model, q, qd, com).expect("com kinematics");
-    let acc = k.jacobian * qdd + k.jdot_qd;
-    (
-        plant.total_mass() * (acc.y + plant.gravity()),
-        plant.total_mass() * acc.x,
-    )
+/// Ground reaction (normal, tangential) from the CoM acceleration: `m (ÿ_cm + g)`, `m ẍ_cm`
+/// (paper eqs. 24–25 use them for the ZMP).
+pub fn ground_reaction<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    plant: &Hybrid<R, NS, US, NF, UF>,
+    q: &SVector<f64, NS>,
+    qd: &SVector<f64, NS>,
+    qdd: &SVector<f64, NS>,
+) -> (f64, f64)
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let n = plant.normal_force_with(q, qd, qdd);
+    let tangential = R::Stance::point(&plant.model, q, qd, R::ROLES.com).map_or(f64::NAN, |k| {
+        plant.total_mass() * ((k.jacobian * qdd)[0] + k.jdot_qd.x)
+    });
+    (n, tangential)
 }

@@ -202,8 +202,13 @@ where
         let s = self
             .robot
             .step(q, qd, &mut Passive, 0.0, 0.0, &mut NoRecord)?;
+        Ok(self.summary(&s))
+    }
+
+    /// A step as seen from the section.
+    pub fn summary(&self, s: &crate::hybrid::Step<NS, NF>) -> StepSummary {
         let duration = s.stance_duration + s.flight_duration;
-        Ok(StepSummary {
+        StepSummary {
             x_next: self.section(&s.next.0, &s.next.1),
             stance_duration: s.stance_duration,
             flight_duration: s.flight_duration,
@@ -214,7 +219,7 @@ where
             min_leg_length: R::ROLES.spring.map_or(f64::NAN, |b| s.stance_min[b]),
             min_normal_force: s.min_normal_force,
             rhs_evals: s.stats.rhs_evals,
-        })
+        }
     }
 
     /// `∂P/∂x` and `∂v/∂x` by central differences, with the step at `x`.
@@ -420,12 +425,6 @@ where
         out
     }
 }
-
-/// The paper's biped's Poincaré map.
-pub type BipedMap<'a> = PoincareMap<'a, crate::models::telescopic_biped::Robot, 3, 3, 4, 1>;
-
-/// The speed of the paper's robot's default gait, m/s (its model file's `[robot.gait] speed`).
-pub const DEFAULT_SPEED: f64 = 3.0;
 
 /// Why no gait could be reported at a requested speed.
 #[derive(Clone, Debug, PartialEq)]
@@ -753,14 +752,4 @@ where
         let fam = self.family_through(&seed, 0.5, opts, |_| {});
         Ok(fam.middle().clone())
     }
-}
-
-/// Finds the biped's passive gait at `speed` (see [`PoincareMap::gait_at`]).
-pub fn find_biped_gait(
-    map: &BipedMap<'_>,
-    speed: f64,
-    _leg_length: f64,
-    opts: &SearchOptions,
-) -> Result<Gait, NoGait> {
-    map.gait_at(speed, opts)
 }

@@ -255,16 +255,6 @@ where
     }
 }
 
-/// The paper's biped.
-pub type Biped = Hybrid<crate::models::telescopic_biped::Robot, 3, 3, 4, 1>;
-
-impl Biped {
-    /// The paper's biped with the given parameters.
-    pub fn with_params(p: crate::models::telescopic_biped::Params) -> Biped {
-        Biped::new(crate::models::telescopic_biped::Model::new(p))
-    }
-}
-
 /// `[q q̇]` as one `N × 2` state.
 pub fn join<const N: usize>(q: &SVector<f64, N>, qd: &SVector<f64, N>) -> State<N, 2> {
     State::<N, 2>::from_columns(&[*q, *qd])

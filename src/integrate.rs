@@ -130,6 +130,17 @@ impl<const D: usize, const C: usize> DenseStep<D, C> {
     }
 }
 
+/// The state at `t` on a trajectory of accepted steps (in time order; `t` is clamped to
+/// their span). `None` for an empty trajectory.
+pub fn interpolate<const D: usize, const C: usize>(
+    steps: &[DenseStep<D, C>],
+    t: f64,
+) -> Option<State<D, C>> {
+    let last = steps.len().checked_sub(1)?;
+    let i = steps.partition_point(|d| d.t1() < t).min(last);
+    Some(steps[i].at(t))
+}
+
 // Dormand–Prince 5(4) tableau.
 const C2: f64 = 1.0 / 5.0;
 const C3: f64 = 3.0 / 10.0;

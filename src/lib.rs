@@ -2,7 +2,7 @@
 //! for simulating, analysing and controlling running bipeds.
 //!
 //! Each file in `model/` becomes a module of [`models`] (see `codegen/`):
-//! `models::telescopic_biped::stance::dynamics(&model, &q, &qd)` returns M, h, G and B
+//! `models::<model>::stance::dynamics(&model, &q, &qd)` returns M, h, G and B
 //! of the paper's stance phase; [`registry`] finds models and phases by name.
 #![warn(missing_docs)]
 

@@ -1,5 +1,5 @@
 //! The comparison controller of the paper's section 4.2: an event-based discrete LQR on the
-//! Poincaré map (Dadashzadeh et al., the paper's reference [4]), for the biped with point feet.
+//! Poincaré map (Dadashzadeh et al., the paper's reference [4]), for any robot, with point feet.
 //!
 //! This module owns the per-step actuation parametrization, the controlled Poincaré map
 //! `P(x, u)`, its linearization, the LQR design (gain from [`crate::dare`]), multi-step
@@ -9,12 +9,12 @@
 //!
 //! **Parametrization.** Feedback is taken once per step, at the section just after touchdown
 //! (`x = [q1, q2, q̇1, q̇2, ḃ]`, as in [`crate::gait`]). The step's actuation `u_k` is held
-//! constant over each phase, as in reference [4]: in stance the hip torque τ2 and the leg
-//! force F1 (the ankle torque τ1 is zero: point feet), in flight the hip torque τ2, so
-//! `u = [τ2_stance, F1_stance, τ2_flight]` (N m, N, N m). Reference [4]'s second option,
-//! splitting the stance into `n` equal intervals of the nominal stance duration, each with
-//! its own (τ2, F1) (the last one lasting until takeoff), is [`Parametrization::stance_intervals`];
-//! then `u = [τ2_1, F1_1, …, τ2_n, F1_n, τ2_flight]`.
+//! constant over each phase, as in reference [4]: in stance every stance input but the
+//! ankle torque (zero: point feet; the model file's `ankle_torque` role), in flight every
+//! flight input. For the paper's robot `u = [τ2_stance, F1_stance, τ2_flight]` (N m, N, N m).
+//! Reference [4]'s second option, splitting the stance into `n` equal intervals of the
+//! nominal stance duration, each with its own values (the last one lasting until takeoff), is
+//! [`Parametrization::stance_intervals`]; then `u = [τ2_1, F1_1, …, τ2_n, F1_n, τ2_flight]`.
 //!
 //! **Linearization.** `A = ∂P/∂x`, `B = ∂P/∂u` at `(x*, 0)` by central differences on the
 //! full nonlinear step (relative step `1e-5` in `x`, absolute step `1e-3` N or N m in `u`).
@@ -38,81 +38,119 @@
 //! on a neighbouring gait of the family).
 
 use crate::dare::{eigenvalues, pbh_margin, solve_dare_with, DareError, DareOptions, DareSolution};
-use crate::ftc::{run_controlled, Disturbance, Gains, Reference, ZmpSettings};
-use crate::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, StepSummary, DEFAULT_SPEED};
-use crate::hybrid::{Biped, Failure, NoRecord, StanceControl};
-use crate::models::telescopic_biped::{Model, Params};
+use crate::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+use crate::gait::{Gait, PoincareMap, SearchOptions, StepSummary};
+use crate::hybrid::{Failure, Hybrid, NoRecord, StanceControl};
+use crate::phase::Phase;
+use crate::registry::ModelEntry;
+use crate::robot::Robot;
 use crate::simulate::{deviated_starts, dist, Direction};
-use crate::trajectory::BipedTrajectory;
-use nalgebra::{DMatrix, DVector, SVector, Vector3};
+use crate::trajectory::Trajectory;
+use nalgebra::{DMatrix, DVector, SVector};
 use serde_json::json;
 
 /// How the step's actuation is parametrized (module docs).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Parametrization {
-    /// Number of equal stance intervals, each with its own constant (τ2, F1); 1 = constant over the stance.
+    /// Number of equal stance intervals, each with its own constant inputs; 1 = constant over the stance.
     pub stance_intervals: usize,
     /// Length of one interval, s (nominal stance duration / `stance_intervals`); the last lasts until takeoff.
     pub interval: f64,
+    /// The stance inputs driven (indices among the stance inputs): all but the ankle torque.
+    pub stance_inputs: Vec<usize>,
+    /// Their names.
+    pub stance_names: Vec<String>,
+    /// The stance inputs held at zero (the ankle torque: point feet).
+    pub zero_inputs: Vec<String>,
+    /// The flight inputs' names.
+    pub flight_names: Vec<String>,
+    /// Whether each parameter is a torque (else a force), in parameter order.
+    torque: Vec<bool>,
 }
 
 impl Parametrization {
-    /// `n` intervals of a nominal stance lasting `stance_duration` seconds.
-    pub fn new(stance_intervals: usize, stance_duration: f64) -> Parametrization {
+    /// `n` intervals of a nominal stance lasting `stance_duration` seconds, for robot `R`.
+    pub fn new<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+        stance_intervals: usize,
+        stance_duration: f64,
+    ) -> Parametrization
+    where
+        R: Robot<NS, US, NF, UF>,
+    {
+        let roles = R::ROLES;
+        let stance_inputs: Vec<usize> =
+            (0..US).filter(|&i| Some(i) != roles.ankle_torque).collect();
+        let name = |i: usize| R::Stance::INPUTS[i].to_string();
+        let mut torque = Vec::new();
+        for _ in 0..stance_intervals {
+            torque.extend(stance_inputs.iter().map(|&i| roles.stance_torque[i]));
+        }
+        torque.extend(roles.flight_torque.iter().copied());
         Parametrization {
             stance_intervals,
             interval: stance_duration / stance_intervals as f64,
+            stance_names: stance_inputs.iter().map(|&i| name(i)).collect(),
+            zero_inputs: roles.ankle_torque.map(name).into_iter().collect(),
+            stance_inputs,
+            flight_names: R::Flight::INPUTS.iter().map(|s| s.to_string()).collect(),
+            torque,
         }
     }
 
     /// Number of parameters per step.
     pub fn dim(&self) -> usize {
-        2 * self.stance_intervals + 1
+        self.stance_inputs.len() * self.stance_intervals + self.flight_names.len()
     }
 
     /// Names of the parameters, in order.
     pub fn names(&self) -> Vec<String> {
         let mut v = Vec::new();
         for j in 0..self.stance_intervals {
-            if self.stance_intervals == 1 {
-                v.extend(["tau2_stance".to_string(), "F1_stance".to_string()]);
-            } else {
-                v.extend([
-                    format!("tau2_stance_{}", j + 1),
-                    format!("F1_stance_{}", j + 1),
-                ]);
+            for n in &self.stance_names {
+                v.push(if self.stance_intervals == 1 {
+                    format!("{n}_stance")
+                } else {
+                    format!("{n}_stance_{}", j + 1)
+                });
             }
         }
-        v.push("tau2_flight".into());
+        v.extend(self.flight_names.iter().map(|n| format!("{n}_flight")));
         v
     }
 
     /// Whether parameter `i` is a torque (else a force).
     pub fn is_torque(&self, i: usize) -> bool {
-        i == self.dim() - 1 || i.is_multiple_of(2)
+        self.torque.get(i).copied().unwrap_or(false)
     }
 
-    /// The stance input `[τ1, τ2, F1]` at time `t` from the stance start.
-    pub fn stance_input(&self, u: &[f64], t: f64) -> Vector3<f64> {
+    /// The stance input at time `t` from the stance start.
+    pub fn stance_input<const US: usize>(&self, u: &[f64], t: f64) -> SVector<f64, US> {
         let j = if self.stance_intervals == 1 {
             0
         } else {
             ((t / self.interval).floor().max(0.0) as usize).min(self.stance_intervals - 1)
         };
-        Vector3::new(0.0, u[2 * j], u[2 * j + 1])
+        let m = self.stance_inputs.len();
+        let mut out = SVector::<f64, US>::zeros();
+        for (k, &i) in self.stance_inputs.iter().enumerate() {
+            out[i] = u[m * j + k];
+        }
+        out
     }
 
-    /// The flight input `[τ2]`.
-    pub fn flight_input(&self, u: &[f64]) -> SVector<f64, 1> {
-        SVector::<f64, 1>::new(u[self.dim() - 1])
+    /// The flight input.
+    pub fn flight_input<const UF: usize>(&self, u: &[f64]) -> SVector<f64, UF> {
+        let first = self.dim() - self.flight_names.len();
+        SVector::<f64, UF>::from_iterator(u[first..].iter().copied())
     }
 
     /// A description for the `settings` echo.
     pub fn json(&self) -> serde_json::Value {
+        let held = self.stance_names.join(" and ");
         json!({
-            "stance": if self.stance_intervals == 1 { "constant tau2 and F1 over the stance".to_string() } else { format!("piecewise constant tau2 and F1 on {} equal intervals of {:.6} s (the last lasts until takeoff)", self.stance_intervals, self.interval) },
-            "flight": "constant tau2 over the flight",
-            "tau1": 0.0,
+            "stance": if self.stance_intervals == 1 { format!("constant {held} over the stance") } else { format!("piecewise constant {held} on {} equal intervals of {:.6} s (the last lasts until takeoff)", self.stance_intervals, self.interval) },
+            "flight": format!("constant {} over the flight", self.flight_names.join(" and ")),
+            "zero": self.zero_inputs,
             "stance_intervals": self.stance_intervals,
             "interval": self.interval,
             "names": self.names(),
@@ -126,21 +164,35 @@ struct Held<'a> {
     u: &'a [f64],
 }
 
-impl StanceControl<3, 3> for Held<'_> {
-    fn input(&mut self, t: f64, _q: &Vector3<f64>, _qd: &Vector3<f64>) -> Vector3<f64> {
+impl<const NS: usize, const US: usize> StanceControl<NS, US> for Held<'_> {
+    fn input(&mut self, t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.p.stance_input(self.u, t)
     }
 }
 
 /// The controlled Poincaré map `P(x, u)`.
-pub struct ControlledMap<'m, 'r> {
+pub struct ControlledMap<
+    'm,
+    'r,
+    R,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+> where
+    R: Robot<NS, US, NF, UF>,
+{
     /// The passive map (section, robot).
-    pub map: &'m BipedMap<'r>,
+    pub map: &'m PoincareMap<'r, R, NS, US, NF, UF>,
     /// The parametrization of `u`.
     pub param: Parametrization,
 }
 
-impl ControlledMap<'_, '_> {
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    ControlledMap<'_, '_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     /// One step from section state `x` with parameters `u`.
     pub fn apply(&self, x: &[f64], u: &[f64]) -> Result<StepSummary, Failure> {
         assert_eq!(
@@ -158,19 +210,7 @@ impl ControlledMap<'_, '_> {
             0.0,
             &mut NoRecord,
         )?;
-        let duration = s.stance_duration + s.flight_duration;
-        Ok(StepSummary {
-            x_next: self.map.section(&s.next.0, &s.next.1),
-            stance_duration: s.stance_duration,
-            flight_duration: s.flight_duration,
-            step_length: s.step_vector.x,
-            speed: s.step_vector.x / duration,
-            energy_start: s.energy[0],
-            energy_end: s.energy[2],
-            min_leg_length: s.stance_min[2],
-            min_normal_force: s.min_normal_force,
-            rhs_evals: s.stats.rhs_evals,
-        })
+        Ok(self.map.summary(&s))
     }
 }
 
@@ -210,11 +250,14 @@ pub struct Linearization {
 }
 
 /// Linearizes the controlled map at `(x*, 0)` by central differences (2 (n + m) + 1 steps).
-pub fn linearize(
-    cmap: &ControlledMap<'_, '_>,
+pub fn linearize<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
     x_star: &[f64],
     fd: &FdSteps,
-) -> Result<Linearization, Failure> {
+) -> Result<Linearization, Failure>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let n = x_star.len();
     let m = cmap.param.dim();
     let u0 = vec![0.0; m];
@@ -267,10 +310,10 @@ pub enum UnitMode {
 /// Symmetric actuator limits; `None` = unlimited.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct ActuatorLimits {
-    /// Largest |τ2| (stance and flight), N m.
-    pub hip_torque: Option<f64>,
-    /// Largest |F1|, N.
-    pub leg_force: Option<f64>,
+    /// Largest |u| of every torque parameter (stance and flight), N m.
+    pub torque: Option<f64>,
+    /// Largest |u| of every force parameter, N.
+    pub force: Option<f64>,
 }
 
 /// Everything the design and the runs need.
@@ -298,17 +341,25 @@ pub struct LqrSettings {
     pub min_normal_fraction: f64,
 }
 
-/// Default `Q` diagonal (5 entries of 1).
+/// Default `Q` diagonal entry (one per section component).
 pub const DEFAULT_Q: f64 = 1.0;
 /// Default `R` diagonal entry.
 pub const DEFAULT_R: f64 = 1e-4;
 
 impl LqrSettings {
-    /// The documented defaults for a section of dimension `n` and `stance_intervals` intervals.
-    pub fn with_intervals(n: usize, stance_intervals: usize) -> LqrSettings {
+    /// The documented defaults for robot `R` with a section of dimension `n` and
+    /// `stance_intervals` intervals.
+    pub fn for_robot<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+        n: usize,
+        stance_intervals: usize,
+    ) -> LqrSettings
+    where
+        R: Robot<NS, US, NF, UF>,
+    {
+        let m = Parametrization::new::<R, NS, US, NF, UF>(stance_intervals.max(1), 1.0).dim();
         LqrSettings {
             q: vec![DEFAULT_Q; n],
-            r: vec![DEFAULT_R; 2 * stance_intervals + 1],
+            r: vec![DEFAULT_R; m],
             stance_intervals,
             limits: ActuatorLimits::default(),
             fd: FdSteps::default(),
@@ -320,11 +371,11 @@ impl LqrSettings {
     }
 
     /// Checks sizes and signs; the message says what is wrong.
-    pub fn validate(&self, n: usize) -> Result<(), String> {
+    /// `n` is the section's dimension, `m` the parametrization's.
+    pub fn validate(&self, n: usize, m: usize) -> Result<(), String> {
         if self.stance_intervals == 0 {
             return Err("the stance needs at least one interval".into());
         }
-        let m = 2 * self.stance_intervals + 1;
         if self.q.len() != n {
             return Err(format!(
                 "q needs {n} weights (one per section component), got {}",
@@ -343,10 +394,7 @@ impl LqrSettings {
         if self.r.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
             return Err("the r weights must be finite and positive".into());
         }
-        for (name, l) in [
-            ("hip torque", self.limits.hip_torque),
-            ("leg force", self.limits.leg_force),
-        ] {
+        for (name, l) in [("torque", self.limits.torque), ("force", self.limits.force)] {
             if let Some(l) = l {
                 if !(l.is_finite() && l > 0.0) {
                     return Err(format!("the {name} limit must be positive, got {l}"));
@@ -454,17 +502,23 @@ fn unit_vectors(a: &DMatrix<f64>, lambda: f64) -> (DVector<f64>, DVector<f64>) {
 
 /// Designs the LQR at the gait `x*` from the map `design` (typically a robot without contact
 /// check, as for gait searches) and the nominal stance duration.
-pub fn design(
-    design: &BipedMap<'_>,
+pub fn design<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    design: &PoincareMap<'_, R, NS, US, NF, UF>,
     x_star: &[f64],
     stance_duration: f64,
     settings: &LqrSettings,
-) -> Result<Lqr, LqrError> {
+) -> Result<Lqr, LqrError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let n = x_star.len();
+    let param = Parametrization::new::<R, NS, US, NF, UF>(
+        settings.stance_intervals.max(1),
+        stance_duration,
+    );
     settings
-        .validate(n)
+        .validate(n, param.dim())
         .map_err(|message| LqrError::Settings { message })?;
-    let param = Parametrization::new(settings.stance_intervals, stance_duration);
     let cmap = ControlledMap {
         map: design,
         param: param.clone(),
@@ -547,9 +601,9 @@ impl Lqr {
             .enumerate()
             .map(|(i, &v)| {
                 let lim = if self.param.is_torque(i) {
-                    self.settings.limits.hip_torque
+                    self.settings.limits.torque
                 } else {
-                    self.settings.limits.leg_force
+                    self.settings.limits.force
                 };
                 match lim {
                     Some(l) if v.abs() > l => {
@@ -619,13 +673,16 @@ impl LqrRun {
 }
 
 /// Runs up to `steps` LQR-controlled steps of `plant` from `x0`, optionally recording the trajectory.
-pub fn run_lqr(
-    plant: &BipedMap<'_>,
+pub fn run_lqr<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    plant: &PoincareMap<'_, R, NS, US, NF, UF>,
     lqr: &Lqr,
     x0: &[f64],
     steps: usize,
-    mut traj: Option<&mut BipedTrajectory<'_>>,
-) -> LqrRun {
+    mut traj: Option<&mut Trajectory<'_, R, NS, US, NF, UF>>,
+) -> LqrRun
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let robot = plant.robot;
     let (mut q, mut qd) = plant.state(x0);
     let mut x = x0.to_vec();
@@ -797,12 +854,15 @@ fn summarize(
 }
 
 /// The LQR's region along `direction` on `plant`.
-pub fn lqr_region(
-    plant: &BipedMap<'_>,
+pub fn lqr_region<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    plant: &PoincareMap<'_, R, NS, US, NF, UF>,
     lqr: &Lqr,
     direction: &Direction,
     opts: &RegionOptions,
-) -> Region {
+) -> Region
+where
+    R: Robot<NS, US, NF, UF>,
+{
     bisect_region(opts, |p| {
         let starts = deviated_starts(&lqr.x_star, p, direction);
         let mut outcomes = Vec::new();
@@ -829,17 +889,20 @@ pub fn lqr_region(
 /// Some(L)` a run also has to keep the ZMP on a foot of length `L` centred on the ankle and the
 /// contact feasible (N > 0) in every stance: the fair comparison with the point-footed LQR.
 #[allow(clippy::too_many_arguments)]
-pub fn ftc_region(
-    plant: &BipedMap<'_>,
-    model: &Model,
-    reference: &Reference,
+pub fn ftc_region<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    plant: &PoincareMap<'_, R, NS, US, NF, UF>,
+    model: &R::Model,
+    reference: &Reference<R, NS, US, NF, UF>,
     gains: &Gains,
     zmp: &ZmpSettings,
     x_star: &[f64],
     direction: &Direction,
     foot: Option<f64>,
     opts: &RegionOptions,
-) -> Region {
+) -> Region
+where
+    R: Robot<NS, US, NF, UF>,
+{
     bisect_region(opts, |p| {
         let starts = deviated_starts(x_star, p, direction);
         let mut outcomes = Vec::new();
@@ -885,46 +948,65 @@ pub fn ftc_region(
 }
 
 /// A designed LQR at a gait, ready for runs (what `stride lqr` and `stride lqr-region` share).
-pub struct LqrSetup {
-    /// The robot's parameters.
-    pub params: Params,
+pub struct LqrSetup<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The model's registry entry.
+    pub entry: &'static ModelEntry,
+    /// The robot's parameter values, in the model file's order.
+    pub values: Vec<f64>,
     /// The gait.
     pub gait: Gait,
     /// The controller.
     pub lqr: Lqr,
+    _r: std::marker::PhantomData<fn() -> R>,
 }
 
-fn search_robot(p: &Params) -> Biped {
-    Biped::with_params(p.clone()).without_contact_check()
-}
-
-impl LqrSetup {
-    /// Finds the passive gait at `speed` (default [`DEFAULT_SPEED`]) and designs the LQR there.
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    LqrSetup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// Finds the passive gait at `speed` (default: the model's default gait) and designs the
+    /// LQR there.
     pub fn new(
-        params: &Params,
+        entry: &'static ModelEntry,
+        values: &[f64],
         speed: Option<f64>,
         settings: &LqrSettings,
-    ) -> Result<LqrSetup, String> {
-        let speed = speed.unwrap_or(DEFAULT_SPEED);
-        if !(speed.is_finite() && speed > 0.0) {
-            return Err(format!("--speed must be positive, got {speed}"));
+    ) -> Result<Self, String> {
+        if let Some(v) = speed {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "--speed must be a non-negative number of m/s, got {v}"
+                ));
+            }
         }
-        let robot = search_robot(params);
-        let map = BipedMap::new(&robot);
-        let gait = find_biped_gait(&map, speed, params.a + params.b0, &SearchOptions::default())
-            .map_err(|e| e.to_string())?;
+        let robot = Hybrid::<R, NS, US, NF, UF>::from_values(values)
+            .ok_or("internal error: parameter count")?
+            .without_contact_check();
+        let map = PoincareMap::new(&robot);
+        let opts = SearchOptions::default();
+        let gait = match speed {
+            Some(v) => map.gait_at(v, &opts),
+            None => map.default_gait(&opts),
+        }
+        .map_err(|e| e.to_string())?;
         let lqr = design(&map, &gait.x, gait.step.stance_duration, settings)
             .map_err(|e| e.to_string())?;
         Ok(LqrSetup {
-            params: params.clone(),
+            entry,
+            values: values.to_vec(),
             gait,
             lqr,
+            _r: std::marker::PhantomData,
         })
     }
 
     /// The simulated robot of the runs (contact check per [`LqrSettings::min_normal_fraction`]).
-    pub fn plant(&self) -> Biped {
-        let mut b = Biped::with_params(self.params.clone());
+    pub fn plant(&self) -> Hybrid<R, NS, US, NF, UF> {
+        let mut b = Hybrid::from_values(&self.values).expect("the values were checked");
         b.limits.min_normal_fraction = self.lqr.settings.min_normal_fraction;
         b
     }
@@ -938,19 +1020,20 @@ impl LqrSetup {
         let s = &self.lqr.settings;
         let tol = crate::integrate::Tolerances::default();
         json!({
+            "model": self.entry.name,
             "speed": self.gait.step.speed,
             "q": s.q, "r": s.r,
             "parametrization": self.lqr.param.json(),
             "deviation": deviation,
             "direction": direction,
-            "actuator_limits": {"hip_torque": s.limits.hip_torque, "leg_force": s.limits.leg_force},
+            "actuator_limits": {"torque": s.limits.torque, "force": s.limits.force},
             "unit_mode": s.unit_mode,
             "fd_steps": s.fd,
-            "min_normal_fraction": if s.min_normal_fraction.is_finite() { json!(s.min_normal_fraction) } else { json!(null) },
+            "contact_check": s.min_normal_fraction.is_finite(),
+            "min_normal_fraction": if s.min_normal_fraction.is_finite() { json!(s.min_normal_fraction) } else { json!("off") },
             "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
         })
     }
-
     /// The design's summary: gain, eigenvalues, the unit multiplier.
     pub fn design_json(&self) -> serde_json::Value {
         let l = &self.lqr;
@@ -989,15 +1072,18 @@ fn run_json(run: &LqrRun) -> serde_json::Value {
 /// `stride lqr --deviation p [--direction ...] [--steps N]`: the JSON (`settings`, `k`, per
 /// step `touchdown_error_norm` and `u`, `failure`). One start gives the run's fields at the top
 /// level; several (random directions) give `runs`. `traj` records the first run.
-pub fn lqr_json(
-    setup: &LqrSetup,
+pub fn lqr_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &LqrSetup<R, NS, US, NF, UF>,
     deviation: f64,
     direction: &Direction,
     steps: usize,
-    traj: Option<&mut BipedTrajectory<'_>>,
-) -> serde_json::Value {
+    traj: Option<&mut Trajectory<'_, R, NS, US, NF, UF>>,
+) -> serde_json::Value
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let plant = setup.plant();
-    let map = BipedMap::new(&plant);
+    let map = PoincareMap::new(&plant);
     let starts = deviated_starts(&setup.gait.x, deviation, direction);
     let mut traj = traj;
     let runs: Vec<LqrRun> = starts
@@ -1033,57 +1119,58 @@ pub fn lqr_json(
 /// controller's, with its ankle torque and no contact requirement), `ftc_region_feasible` (the
 /// finite-time controller's when its ZMP must stay on the model's foot and its contact must
 /// stay feasible), `closed_loop_spectral_radius`, and each bisection's `trials`.
-pub fn lqr_region_json(
-    setup: &LqrSetup,
+pub fn lqr_region_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &LqrSetup<R, NS, US, NF, UF>,
     direction: &Direction,
     opts: &RegionOptions,
-) -> serde_json::Value {
+) -> serde_json::Value
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let plant = setup.plant();
-    let map = BipedMap::new(&plant);
+    let map = PoincareMap::new(&plant);
     let lqr = lqr_region(&map, &setup.lqr, direction, opts);
     // the finite-time controller on the same gait, as in `stride ftc` (contact reported, not enforced)
-    let fplant = search_robot(&setup.params);
-    let fmap = BipedMap::new(&fplant);
-    let model = Model::new(setup.params.clone());
+    let fplant = Hybrid::<R, NS, US, NF, UF>::from_values(&setup.values)
+        .expect("the values were checked")
+        .without_contact_check();
+    let fmap = PoincareMap::new(&fplant);
+    let model = fplant.model.clone();
+    let foot = R::foot_length(&model);
     let (q, qd) = fmap.state(&setup.gait.x);
-    let gains = Gains::default();
+    let gains = Gains::for_coordinates(NS);
     let zmp = ZmpSettings::default();
-    let ftc = Reference::passive(
-        &model,
-        q,
-        qd,
-        setup.gait.step.stance_duration,
-        3.0 * setup.gait.step.stance_duration,
-        &fplant.tol,
-    )
-    .map(|reference| {
-        let free = ftc_region(
-            &fmap,
-            &model,
-            &reference,
-            &gains,
-            &zmp,
-            &setup.gait.x,
-            direction,
-            None,
-            opts,
-        );
-        let fair = ftc_region(
-            &fmap,
-            &model,
-            &reference,
-            &gains,
-            &zmp,
-            &setup.gait.x,
-            direction,
-            Some(setup.params.foot_length),
-            opts,
-        );
-        (free, fair)
-    });
+    let ftc = applies::<R, NS, US, NF, UF>(&model, &q)
+        .and_then(|()| {
+            Reference::passive(
+                &model,
+                q,
+                qd,
+                setup.gait.step.stance_duration,
+                3.0 * setup.gait.step.stance_duration,
+                &fplant.tol,
+            )
+        })
+        .map(|reference| {
+            let region = |foot| {
+                ftc_region(
+                    &fmap,
+                    &model,
+                    &reference,
+                    &gains,
+                    &zmp,
+                    &setup.gait.x,
+                    direction,
+                    foot,
+                    opts,
+                )
+            };
+            (region(None), foot.map(|l| region(Some(l))))
+        });
     let mut settings = setup.settings_json(None, direction);
     settings["region"] = json!(opts);
-    settings["ftc"] = json!({"gains": gains, "zmp_min_normal": zmp.min_normal_fraction, "foot": setup.params.foot_length});
+    settings["ftc"] =
+        json!({"gains": gains, "zmp_min_normal": zmp.min_normal_fraction, "foot": foot});
     let mut v = json!({
         "settings": settings,
         "region": lqr.region,
@@ -1098,12 +1185,13 @@ pub fn lqr_region_json(
             v["ftc_region"] = json!(free.region);
             v["ftc_fails_at"] = json!(free.fails_at);
             v["ftc_trials"] = json!(free.trials);
-            v["ftc_region_feasible"] = json!(fair.region);
-            v["ftc_feasible_fails_at"] = json!(fair.fails_at);
-            v["ftc_feasible_trials"] = json!(fair.trials);
+            if let Some(fair) = fair {
+                v["ftc_region_feasible"] = json!(fair.region);
+                v["ftc_feasible_fails_at"] = json!(fair.fails_at);
+                v["ftc_feasible_trials"] = json!(fair.trials);
+            }
         }
         Err(e) => {
-            v["ftc_region"] = json!(null);
             v["ftc_error"] = json!(e);
         }
     }

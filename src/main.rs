@@ -34,8 +34,8 @@ struct Cli {
 /// Controller, disturbance and analysis options shared by the controller experiments.
 #[derive(clap::Args, Clone)]
 struct CtrlArgs {
-    /// Model name (the controllers run on telescopic_biped only in this version).
-    #[arg(long, default_value = "telescopic_biped")]
+    /// Model name (a running robot in model/; the controller needs a fully actuated stance).
+    #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
     model: String,
     /// Direction of the deviation: scale (along x*), axis:i, or random.
     #[arg(long, default_value = "scale")]
@@ -112,8 +112,8 @@ impl CtrlArgs {
 /// Options of the LQR commands.
 #[derive(clap::Args, Clone)]
 struct LqrArgs {
-    /// Model name (the LQR runs on telescopic_biped only in this version).
-    #[arg(long, default_value = "telescopic_biped")]
+    /// Model name (a running robot in model/).
+    #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
     model: String,
     /// Direction of the deviation: scale (along x*), axis:i, or random.
     #[arg(long, default_value = "scale")]
@@ -130,7 +130,7 @@ struct LqrArgs {
     /// Override a parameter: name=value (repeatable).
     #[arg(long = "param", value_parser = parse_assignment)]
     params: Vec<(String, f64)>,
-    /// Diagonal of Q, five values (default 1 each).
+    /// Diagonal of Q, one per section component (default 1 each).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     q: Vec<f64>,
     /// Diagonal of R, one per parameter (default 1e-4 each).
@@ -139,38 +139,28 @@ struct LqrArgs {
     /// Constant intervals per stance (1: constant over the stance).
     #[arg(long, default_value_t = 1)]
     intervals: usize,
-    /// Largest |hip torque|, N m.
-    #[arg(long, allow_hyphen_values = true)]
-    max_hip_torque: Option<f64>,
-    /// Largest |leg force|, N.
-    #[arg(long, allow_hyphen_values = true)]
-    max_leg_force: Option<f64>,
+    /// Largest |u| of every torque parameter, N m.
+    #[arg(long, alias = "max-hip-torque", allow_hyphen_values = true)]
+    max_torque: Option<f64>,
+    /// Largest |u| of every force parameter, N.
+    #[arg(long, alias = "max-leg-force", allow_hyphen_values = true)]
+    max_force: Option<f64>,
 }
 
 impl LqrArgs {
-    fn setup(&self) -> Result<(stride::lqr::LqrSetup, stride::simulate::Direction), String> {
-        let p = biped_params(&self.params)?;
-        if self.intervals == 0 {
-            return Err("--intervals must be at least 1".into());
+    fn options(&self) -> commands::LqrOptions {
+        commands::LqrOptions {
+            direction: self.direction.clone(),
+            seed: self.seed,
+            samples: self.samples,
+            speed: self.speed,
+            params: self.params.clone(),
+            q: self.q.clone(),
+            r: self.r.clone(),
+            intervals: self.intervals,
+            max_torque: self.max_torque,
+            max_force: self.max_force,
         }
-        let mut settings = stride::lqr::LqrSettings::with_intervals(5, self.intervals);
-        if !self.q.is_empty() {
-            settings.q = self.q.clone();
-        }
-        if !self.r.is_empty() {
-            settings.r = self.r.clone();
-        }
-        settings.limits.hip_torque = self.max_hip_torque;
-        settings.limits.leg_force = self.max_leg_force;
-        settings.validate(5)?;
-        let setup = stride::lqr::LqrSetup::new(&p, self.speed, &settings)?;
-        let direction = stride::simulate::parse_direction(
-            &self.direction,
-            self.seed,
-            self.samples,
-            setup.gait.x.len(),
-        )?;
-        Ok((setup, direction))
     }
 }
 
@@ -188,7 +178,7 @@ enum Command {
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         qd: Vec<f64>,
         /// Model name (a file stem in model/).
-        #[arg(long, default_value = "telescopic_biped")]
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
@@ -203,7 +193,7 @@ enum Command {
         #[arg(long, default_value = "stance")]
         phase: String,
         /// Model name.
-        #[arg(long, default_value = "telescopic_biped")]
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
         /// LaTeX (the only format for now; kept explicit for scripts).
         #[arg(long)]
@@ -216,7 +206,7 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         speed: Option<f64>,
         /// Model name (a running robot in model/).
-        #[arg(long, default_value = "telescopic_biped")]
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
@@ -237,7 +227,7 @@ enum Command {
         #[arg(long, default_value_t = 0.25, allow_hyphen_values = true)]
         step: f64,
         /// Model name (a running robot in model/).
-        #[arg(long, default_value = "telescopic_biped")]
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
@@ -259,7 +249,7 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         speed: Option<f64>,
         /// Model name (a running robot in model/).
-        #[arg(long, default_value = "telescopic_biped")]
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
         /// Initial deviation: 0.01 or 1% (along x*).
         #[arg(long, default_value = "0", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
@@ -376,8 +366,8 @@ enum Command {
         /// Coarser gain search and fewer steps (under 15 s).
         #[arg(long)]
         quick: bool,
-        /// Model name (the paper's experiments run on telescopic_biped only in this version).
-        #[arg(long, default_value = "telescopic_biped")]
+        /// Model name (a running robot in model/).
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
     },
     /// The generated models, their parameters, phases and events.
@@ -607,130 +597,8 @@ fn models(as_json: bool) {
     }
 }
 
-fn biped_params(
-    overrides: &[(String, f64)],
-) -> Result<stride::models::telescopic_biped::Params, String> {
-    stride::experiments::params_with(&Default::default(), overrides)
-}
-
-fn lqr_cmd(
-    a: &LqrArgs,
-    deviation: f64,
-    steps: usize,
-    as_json: bool,
-    csv: Option<&std::path::Path>,
-) -> Result<(), String> {
-    if steps == 0 {
-        return Err("--steps must be at least 1".into());
-    }
-    let (setup, direction) = a.setup()?;
-    let plant = setup.plant();
-    let mut traj = stride::trajectory::BipedTrajectory::new(&plant.model, 3);
-    let v = stride::lqr::lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
-    if let Some(path) = csv {
-        std::fs::write(path, traj.csv())
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    }
-    if as_json {
-        out!("{}", serde_json::to_string_pretty(&v).unwrap());
-        return Ok(());
-    }
-    out!(
-        "gait {:.4} m/s, deviation {:.3} % ({}), closed-loop spectral radius {:.4}",
-        setup.gait.step.speed,
-        deviation * 100.0,
-        a.direction,
-        setup.lqr.closed_loop_spectral_radius
-    );
-    let runs: Vec<&serde_json::Value> = match v.get("runs") {
-        Some(r) => r.as_array().unwrap().iter().collect(),
-        None => vec![&v],
-    };
-    for run in runs {
-        out!("{:>5} {:>14} {}", "step", "‖x_k − x*‖", "u");
-        for st in run["steps"].as_array().into_iter().flatten() {
-            out!(
-                "{:>5} {:>14.4e} {}",
-                st["step"].as_u64().unwrap_or(0),
-                st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN),
-                st["u"]
-            );
-        }
-        if !run["failure"].is_null() {
-            out!("failure: {}", run["failure"]);
-        }
-    }
-    Ok(())
-}
-
-fn lqr_region_cmd(a: &LqrArgs, max: f64, as_json: bool) -> Result<(), String> {
-    let (setup, direction) = a.setup()?;
-    let opts = stride::lqr::RegionOptions {
-        max_deviation: max,
-        ..Default::default()
-    };
-    eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
-    let v = stride::lqr::lqr_region_json(&setup, &direction, &opts);
-    if as_json {
-        out!("{}", serde_json::to_string_pretty(&v).unwrap());
-        return Ok(());
-    }
-    let pct = |k: &str| {
-        v[k].as_f64()
-            .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
-    };
-    out!(
-        "closed-loop spectral radius {:.4}",
-        v["closed_loop_spectral_radius"]
-            .as_f64()
-            .unwrap_or(f64::NAN)
-    );
-    out!(
-        "LQR region (back within 20 steps):                      {}",
-        pct("region")
-    );
-    out!(
-        "finite-time controller region:                          {}",
-        pct("ftc_region")
-    );
-    out!(
-        "finite-time controller, ZMP on the foot, contact kept:  {}",
-        pct("ftc_region_feasible")
-    );
-    Ok(())
-}
-
-/// The controller experiments are written for the paper's biped (3 stance coordinates and
-/// inputs, the ankle torque first): other robots are refused with what is missing.
-fn paper_robot_only(model: &str, what: &str) -> Result<(), String> {
-    if model == "telescopic_biped" {
-        return Ok(());
-    }
-    if stride::registry::find_model(model).is_none() {
-        return Err(format!(
-            "unknown model `{model}` (running robots: {})",
-            stride::models::ROBOTS.join(", ")
-        ));
-    }
-    Err(format!("{what} runs on telescopic_biped only in this version: the controller code is not yet generic over robots (gait, gaits and simulate are)"))
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let gate = match &cli.command {
-        Command::Ftc { ctrl, .. } | Command::Threshold { ctrl, .. } | Command::Tune { ctrl, .. } => {
-            paper_robot_only(&ctrl.model, "the finite-time controller")
-        }
-        Command::Lqr { lqr, .. } | Command::LqrRegion { lqr, .. } => {
-            paper_robot_only(&lqr.model, "the event-based LQR")
-        }
-        Command::Reproduce { model, .. } => paper_robot_only(model, "stride reproduce"),
-        _ => Ok(()),
-    };
-    if let Err(e) = gate {
-        eprintln!("error: {e}");
-        return ExitCode::from(2);
-    }
     let result = match cli.command {
         Command::Dynamics {
             phase,
@@ -802,10 +670,14 @@ fn main() -> ExitCode {
             ctrl,
             json,
             csv,
-        } => {
-            stride::experiments::ftc_command(&ctrl.options(deviation, steps), json, csv.as_deref())
-                .map(|text| out!("{text}"))
-        }
+        } => commands::on_robot(
+            &ctrl.model,
+            commands::CtrlCmd {
+                opts: ctrl.options(deviation, steps),
+                json,
+                kind: commands::CtrlKind::Ftc { csv },
+            },
+        ),
         Command::Threshold {
             steps,
             max,
@@ -814,15 +686,20 @@ fn main() -> ExitCode {
             mut ctrl,
             json,
         } => {
+            // the paper's section 4.3: a 30 cm foot
             ctrl.foot = Some(ctrl.foot.unwrap_or(0.30));
-            stride::experiments::threshold_command(
-                &ctrl.options(0.0, steps),
-                max,
-                step,
-                resolution,
-                json,
+            commands::on_robot(
+                &ctrl.model,
+                commands::CtrlCmd {
+                    opts: ctrl.options(0.0, steps),
+                    json,
+                    kind: commands::CtrlKind::Threshold {
+                        max,
+                        step,
+                        resolution,
+                    },
+                },
             )
-            .map(|text| out!("{text}"))
         }
         Command::Tune {
             deviation,
@@ -831,46 +708,52 @@ fn main() -> ExitCode {
             fine,
             half_width,
             exact,
-            mut ctrl,
+            ctrl,
             json,
             csv,
-        } => {
-            // by default the robot's thighs are 10 % heavier than the controller believes:
-            // with an exact model the gains drop out and the search would mean nothing
-            if !exact
-                && ctrl.plant_params.is_empty()
-                && ctrl.push.is_empty()
-                && ctrl.kick.is_empty()
-            {
-                let m = stride::models::telescopic_biped::Params::default().m;
-                ctrl.plant_params.push(("m".into(), 1.1 * m));
-            }
-            stride::experiments::tune_command(
-                &ctrl.options(deviation, steps),
-                coarse,
-                fine,
-                half_width,
+        } => commands::on_robot(
+            &ctrl.model,
+            commands::CtrlCmd {
+                opts: ctrl.options(deviation, steps),
                 json,
-                csv.as_deref(),
-            )
-            .map(|t| out!("{t}"))
-        }
+                kind: commands::CtrlKind::Tune {
+                    coarse,
+                    fine,
+                    half_width,
+                    exact,
+                    csv,
+                },
+            },
+        ),
         Command::Lqr {
             deviation,
             steps,
             lqr,
             json,
             csv,
-        } => lqr_cmd(&lqr, deviation, steps, json, csv.as_deref()),
-        Command::LqrRegion { lqr, max, json } => lqr_region_cmd(&lqr, max, json),
-        Command::Reproduce { out, quick, .. } => stride::reproduce::reproduce(&out, quick).map(|s| {
-            out!(
-                "wrote {} files to {} in {:.1} s",
-                s.files.len(),
-                s.out_dir.display(),
-                s.seconds
-            )
-        }),
+        } => commands::on_robot(
+            &lqr.model,
+            commands::LqrCmd {
+                opts: lqr.options(),
+                json,
+                kind: commands::LqrKind::Run {
+                    deviation,
+                    steps,
+                    csv,
+                },
+            },
+        ),
+        Command::LqrRegion { lqr, max, json } => commands::on_robot(
+            &lqr.model,
+            commands::LqrCmd {
+                opts: lqr.options(),
+                json,
+                kind: commands::LqrKind::Region { max },
+            },
+        ),
+        Command::Reproduce { out, quick, model } => {
+            commands::on_robot(&model, commands::ReproduceCmd { out, quick })
+        }
         Command::Models { json } => {
             models(json);
             Ok(())

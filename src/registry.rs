@@ -42,7 +42,17 @@ impl ModelEntry {
 
     /// Default parameter values, with `overrides` (`name=value`) applied.
     pub fn params_with(&self, overrides: &[(String, f64)]) -> Result<Vec<f64>, EvalError> {
-        let mut v = self.param_defaults.to_vec();
+        self.values_with(self.param_defaults, overrides)
+    }
+
+    /// `base` (values in the model file's order) with `overrides` (`name=value`) applied.
+    /// The model file's rule holds: masses (kg) and lengths (m) are positive, every value finite.
+    pub fn values_with(
+        &self,
+        base: &[f64],
+        overrides: &[(String, f64)],
+    ) -> Result<Vec<f64>, EvalError> {
+        let mut v = base.to_vec();
         for (name, value) in overrides {
             let i = self
                 .param_names

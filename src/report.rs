@@ -77,24 +77,15 @@ pub fn render(r: &Value) -> String {
     // model
     let _ = writeln!(
         s,
-        "## The model\n\nThe paper's biped (Table 1, `model/telescopic_biped.toml`): two springy telescopic legs with flat feet, point masses at the hip and the middle of each thigh.\n"
+        "## The model\n\n`{}` (`{}`), with its model file's parameters (the paper's Table 1 for the paper's robot).\n",
+        at(r, "/model/name").as_str().unwrap_or("?"),
+        at(r, "/model/file").as_str().unwrap_or("?")
     );
     let _ = writeln!(s, "| parameter | value |\n|---|---|");
-    let units = [
-        ("m_h", "kg", "hip mass"),
-        ("m", "kg", "thigh mass (each)"),
-        ("k", "N/m", "leg spring stiffness"),
-        ("b0", "m", "spring rest length"),
-        ("a", "m", "thigh length"),
-        ("g", "m/s²", "gravity"),
-        ("foot_length", "m", "foot length (ankle at its middle)"),
-    ];
-    for (n, u, d) in units {
-        let _ = writeln!(
-            s,
-            "| `{n}` ({d}) | {} {u} |",
-            f(num(r, &format!("/model/params/{n}")), 3)
-        );
+    if let Some(params) = at(r, "/model/params").as_object() {
+        for (n, v) in params {
+            let _ = writeln!(s, "| `{n}` | {} |", f(v.as_f64().unwrap_or(f64::NAN), 3));
+        }
     }
     let _ = writeln!(
         s,
@@ -168,7 +159,7 @@ pub fn render(r: &Value) -> String {
         at(fs, "/steps")
     );
     let pp = at(ts, "/plant_params/0");
-    let _ = writeln!(s, "- Gain search (Fig. 2): {}; objective the largest foot length over 2 steps at 4 %; under the model error `{} = {}` in the simulated robot (the controller believes {}), because with an exact model the gains drop out (s ≡ 0).", at(r, "/tune/mode").as_str().unwrap_or("?"), pp["name"].as_str().unwrap_or("?"), f(pp["value"].as_f64().unwrap_or(f64::NAN), 2), f(num(r, "/model/params/m"), 2));
+    let _ = writeln!(s, "- Gain search (Fig. 2): {}; objective the largest foot length over 2 steps at 4 %; under the model error `{} = {}` in the simulated robot (the controller believes {}), because with an exact model the gains drop out (s ≡ 0).", at(r, "/tune/mode").as_str().unwrap_or("?"), pp["name"].as_str().unwrap_or("?"), f(pp["value"].as_f64().unwrap_or(f64::NAN), 2), f(num(r, &format!("/model/params/{}", pp["name"].as_str().unwrap_or("?"))), 2));
     let _ = writeln!(
         s,
         "- Threshold: foot 0.30 m, sweep 0 to 10 % in steps of {}, spline estimate, then bisection to {} on the simulation; 2 steps per run.",
@@ -250,7 +241,7 @@ pub fn render(r: &Value) -> String {
     );
     let _ = writeln!(
         s,
-        "| optimal gains k11..k23 | {} | {} | under the model error (thighs +10 %); the objective changes by {} mm over the {} |",
+        "| optimal gains k11..k23 | {} | {} | under the model error; the objective changes by {} mm over the {} |",
         gains(&p["optimal_gains"]),
         gains(&r["tune"]["best_gains"]),
         f(num(r, "/tune/coarse_spread") * 1000.0, 2),
@@ -324,7 +315,7 @@ pub fn render(r: &Value) -> String {
     let _ = writeln!(
         s,
         "| FTC region, ZMP on the {} m foot and N > 0 | not given | {} | the fair comparison with the point-footed LQR: the ZMP leaves the foot for tiny deviations on this gait |\n",
-        f(num(r, "/model/params/foot_length"), 2),
+        f(num(r, "/ftc/settings/foot"), 2),
         format!(
             "{} ({})",
             pct(num(r, "/lqr_region/ftc_region_feasible"), 3),

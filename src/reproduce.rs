@@ -1,24 +1,29 @@
-//! `stride reproduce`: every experiment of the paper on the default model, in one call, with
+//! `stride reproduce`: every experiment of the paper on a robot (the paper's by default), in one call, with
 //! its figures ([`crate::figures`]), two animations, `results.json` and `report.md`
 //! ([`crate::report`], filled from `results.json` only).
 //!
 //! The parts, in order: the default gait and its family; the passive run from a small
 //! deviation; the finite-time controller from 1 %, 4 % and 8 % (10 steps each); the threshold
-//! for a 30 cm foot; the gain search (Fig. 2) under the documented model error (thighs 10 %
-//! heavier than the controller believes) and the same curves with the exact model; the
+//! for a 30 cm foot; the gain search (Fig. 2) under the model file's `model_error` (for the
+//! paper's robot: thighs 10 % heavier than the controller believes) and the same curves with
+//! the exact model; the
 //! event-based LQR from the same starts and the regions of attraction of both controllers.
 //! `quick` coarsens the gain search (one-gain curves only, no grids), the gait family, the
 //! threshold sweep and the region bisection; the numbers of the controlled cases are the same.
 
-use crate::experiments::{foot_objective, threshold, tune, CurvePoint, FtcOptions, Setup, Tune};
-use crate::figures::{self, CaseSeries, FamilyPoint, GainCurve, PhaseCurve};
+use crate::experiments::{
+    foot_objective, gain_names, model_error, threshold, tune, CurvePoint, FtcOptions, Setup, Tune,
+};
+use crate::figures::{self, AnimationPoints, CaseSeries, FamilyPoint, GainCurve, PhaseCurve};
 use crate::ftc::{ground_reaction, ControlledRun, FiniteTime};
-use crate::gait::{BipedMap, Gait, SearchOptions};
-use crate::hybrid::{Biped, PhaseKind};
+use crate::gait::{Gait, PoincareMap, SearchOptions};
+use crate::hybrid::{Hybrid, PhaseKind};
 use crate::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
-use crate::models::telescopic_biped::{Model, Params};
+use crate::phase::{Event, Phase};
+use crate::registry::ModelEntry;
+use crate::robot::Robot;
 use crate::simulate::{deviated_starts, run_passive, Direction};
-use crate::trajectory::{BipedTrajectory, Row};
+use crate::trajectory::{Row, Trajectory};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -44,8 +49,6 @@ pub const CASES: [f64; 3] = [0.01, 0.04, 0.08];
 pub const CASE_STEPS: usize = 10;
 /// Deviation of the passive divergence run.
 pub const PASSIVE_DEVIATION: f64 = 0.001;
-/// The documented model error of the gain search: thigh masses ×1.1 in the simulated robot.
-pub const THIGH_MASS_ERROR: f64 = 1.1;
 
 fn pct(p: f64) -> String {
     format!("{} %", (p * 100.0 * 1000.0).round() / 1000.0)
@@ -64,14 +67,6 @@ fn base_options() -> FtcOptions {
         zmp_min_normal: 0.05,
         ..Default::default()
     }
-}
-
-/// The paper's biped's gait as JSON, with the field names of `stride gait --json`.
-pub fn gait_json(g: &Gait, weight: f64) -> Value {
-    let names: Vec<String> = ["q1", "q2", "q1_dot", "q2_dot", "b_dot"]
-        .map(String::from)
-        .to_vec();
-    gait_json_named(g, &names, weight)
 }
 
 /// A gait as JSON, its fixed point keyed by the section state's component `names`.
@@ -101,13 +96,20 @@ pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
 /// A controlled run's JSON with the field names of `stride ftc --json`; every step is kept and
 /// `zmp_left_foot` marks the stances whose ZMP leaves the model's foot (`stride ftc` stops its
 /// report at the first of them; here the run goes on, so the recovery can be seen).
-fn ftc_case_json(setup: &Setup, run: &ControlledRun, deviation: f64) -> Value {
+fn ftc_case_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    run: &ControlledRun<NS, US>,
+    deviation: f64,
+) -> Value
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let half = setup.foot / 2.0;
     let steps: Vec<Value> = run
         .steps
         .iter()
         .map(|s| {
-            let mut v = serde_json::to_value(s).unwrap();
+            let mut v = setup.report_json(s);
             v["zmp_left_foot"] = json!(s.zmp_min < -half || s.zmp_max > half);
             v
         })
@@ -127,52 +129,69 @@ fn ftc_case_json(setup: &Setup, run: &ControlledRun, deviation: f64) -> Value {
         "first_zmp_left_foot_step": first_left,
         "all_converged": run.steps.iter().all(|s| s.converged),
         "final_touchdown_error_norm": run.steps.last().map(|s| s.touchdown_error_norm),
-        "first_stance": first.map(|s| json!({
-            "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot_length": s.foot_length,
-            "max_abs_tau1": s.max_abs_tau1, "max_abs_tau2": s.max_abs_tau2, "max_abs_f1": s.max_abs_f1,
-            "min_normal_force": s.min_normal_force, "contact_feasible": s.contact_feasible,
-        })),
+        "first_stance": first.map(|s| {
+            let mut v = json!({
+                "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot_length": s.foot_length,
+                "min_normal_force": s.min_normal_force, "contact_feasible": s.contact_feasible,
+            });
+            let full = setup.report_json(s);
+            for name in R::Stance::INPUTS {
+                let key = format!("max_abs_{}", name.to_lowercase());
+                v[&key] = full[&key].clone();
+            }
+            v
+        }),
     })
 }
 
 /// A finite-time-controlled run recorded in world coordinates (as `run_controlled` runs it,
 /// without disturbances), with the ZMP's world x per row (NaN in flight or where N is small).
-fn ftc_trajectory<'m>(
-    setup: &Setup,
-    plant: &Biped,
-    traj_model: &'m Model,
+fn ftc_trajectory<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    plant: &Hybrid<R, NS, US, NF, UF>,
+    traj_model: &'m R::Model,
     x0: &[f64],
     steps: usize,
-) -> (BipedTrajectory<'m>, Vec<f64>) {
-    let map = BipedMap::new(plant);
-    let ctrl_model = Model::new(setup.controller_params.clone());
+) -> (Trajectory<'m, R, NS, US, NF, UF>, Vec<f64>)
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let map = PoincareMap::new(plant);
     let weight = plant.total_mass() * plant.gravity();
+    let ankle = R::ROLES.ankle_torque;
     let (mut q, mut qd) = map.state(x0);
-    let mut traj = BipedTrajectory::new(traj_model, 6);
+    let mut traj = Trajectory::new(traj_model, 6);
     let mut zmp = Vec::new();
     let (mut origin, mut t0) = (0.0, 0.0);
     for _ in 0..steps {
-        let mut ctrl = FiniteTime::start(&setup.reference, &ctrl_model, &setup.gains, &q, &qd);
+        let mut ctrl = FiniteTime::start(
+            &setup.reference,
+            &setup.controller_model,
+            &setup.gains,
+            &q,
+            &qd,
+        );
         let from = traj.rows.len();
         let Ok(s) = plant.step(q, qd, &mut ctrl, origin, t0, &mut traj) else {
             break;
         };
         for r in &traj.rows[from..] {
-            let z = if r.phase == PhaseKind::Stance {
-                let (qs, qds) = (
-                    nalgebra::Vector3::new(r.q[0], r.q[1], r.q[2]),
-                    nalgebra::Vector3::new(r.qd[0], r.qd[1], r.qd[2]),
-                );
-                let u = ctrl.signals(r.t - t0, &qs, &qds).u;
-                let qdd = plant.stance_acceleration(&qs, &qds, &u).unwrap_or_default();
-                let (n, _) = ground_reaction(plant, &qs, &qds, &qdd);
-                if n >= setup.zmp.min_normal_fraction * weight {
-                    origin + u[0] / n
-                } else {
-                    f64::NAN
+            let z = match (r.phase, ankle) {
+                (PhaseKind::Stance, Some(a)) => {
+                    let qs = nalgebra::SVector::<f64, NS>::from_column_slice(&r.q);
+                    let qds = nalgebra::SVector::<f64, NS>::from_column_slice(&r.qd);
+                    let u = ctrl.signals(r.t - t0, &qs, &qds).u;
+                    let qdd = plant
+                        .stance_acceleration(&qs, &qds, &u)
+                        .unwrap_or(nalgebra::SVector::from_element(f64::NAN));
+                    let (n, _) = ground_reaction(plant, &qs, &qds, &qdd);
+                    if n >= setup.zmp.min_normal_fraction * weight {
+                        origin + u[a] / n
+                    } else {
+                        f64::NAN
+                    }
                 }
-            } else {
-                f64::NAN
+                _ => f64::NAN,
             };
             zmp.push(z);
         }
@@ -198,31 +217,31 @@ fn phase_points(rows: &[Row]) -> Vec<(f64, f64)> {
     out
 }
 
-fn case_series(label: &str, run: &ControlledRun) -> CaseSeries {
+fn case_series<const NS: usize, const US: usize>(
+    label: &str,
+    run: &ControlledRun<NS, US>,
+) -> CaseSeries {
     let s: Vec<_> = run.samples.iter().filter(|s| s.step == 1).collect();
+    let rows = |f: &dyn Fn(&crate::ftc::StanceSample<NS, US>) -> Vec<f64>| {
+        s.iter().map(|x| f(x)).collect()
+    };
     CaseSeries {
         label: label.to_string(),
         t: s.iter().map(|x| x.t).collect(),
-        q_err: s
-            .iter()
-            .map(|x| [x.q_err[0], x.q_err[1], x.q_err[2]])
-            .collect(),
-        qd_err: s
-            .iter()
-            .map(|x| [x.qd_err[0], x.qd_err[1], x.qd_err[2]])
-            .collect(),
-        u: s.iter().map(|x| [x.u[0], x.u[1], x.u[2]]).collect(),
+        q_err: rows(&|x| x.q_err.iter().copied().collect()),
+        qd_err: rows(&|x| x.qd_err.iter().copied().collect()),
+        u: rows(&|x| x.u.iter().copied().collect()),
         zmp: s.iter().map(|x| x.zmp).collect(),
         normal: s.iter().map(|x| x.normal).collect(),
     }
 }
 
-const GAIN_NAMES: [&str; 6] = ["k11", "k12", "k13", "k21", "k22", "k23"];
-
-fn curves_of(points: &[CurvePoint]) -> Vec<GainCurve> {
-    (0..6)
-        .map(|j| GainCurve {
-            name: GAIN_NAMES[j].into(),
+fn curves_of(points: &[CurvePoint], names: &[String]) -> Vec<GainCurve> {
+    names
+        .iter()
+        .enumerate()
+        .map(|(j, name)| GainCurve {
+            name: name.clone(),
             points: points
                 .iter()
                 .filter(|c| c.gain == j)
@@ -233,12 +252,12 @@ fn curves_of(points: &[CurvePoint]) -> Vec<GainCurve> {
 }
 
 /// The one-gain-at-a-time gains around `center`: ±`half` in steps of `step`.
-fn curve_gains(center: &[f64; 6], half: f64, step: f64) -> Vec<(usize, [f64; 6])> {
+fn curve_gains(center: &[f64], half: f64, step: f64) -> Vec<(usize, Vec<f64>)> {
     let n = (half / step).round() as i64;
     let mut out = Vec::new();
-    for j in 0..6 {
+    for j in 0..center.len() {
         for k in -n..=n {
-            let mut g = *center;
+            let mut g = center.to_vec();
             g[j] = center[j] + k as f64 * step;
             if g[j] > 0.0 {
                 out.push((j, g));
@@ -248,13 +267,16 @@ fn curve_gains(center: &[f64; 6], half: f64, step: f64) -> Vec<(usize, [f64; 6])
     out
 }
 
-fn eval_curves(
-    setup: &Setup,
-    gains: &[(usize, [f64; 6])],
+fn eval_curves<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    gains: &[(usize, Vec<f64>)],
     deviation: f64,
     steps: usize,
     bar: &indicatif::ProgressBar,
-) -> Vec<CurvePoint> {
+) -> Vec<CurvePoint>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     use rayon::prelude::*;
     let plant = setup.plant();
     let x0 = deviated_starts(&setup.gait.x, deviation, &Direction::Scale).remove(0);
@@ -272,19 +294,27 @@ fn eval_curves(
         .collect()
 }
 
-/// The reduced search of `--quick`: the one-gain curves around the paper's gains (coarse
-/// steps), the best point on them taken as the optimum; no 3⁶ grids.
-fn quick_tune(setup: &Setup, deviation: f64, steps: usize, bar: &indicatif::ProgressBar) -> Tune {
+/// The reduced search of `--quick`: the one-gain curves around the default gains (the
+/// paper's for its robot; coarse steps), the best point on them taken as the optimum; no grids.
+fn quick_tune<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    deviation: f64,
+    steps: usize,
+    bar: &indicatif::ProgressBar,
+) -> Tune
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let t0 = Instant::now();
-    let paper = [190.0, 150.0, 90.0, 40.0, 150.0, 210.0];
+    let paper = setup.gains.k();
     let gains = curve_gains(&paper, 60.0, 20.0);
     let curves = eval_curves(setup, &gains, deviation, steps, bar);
-    let (mut best, mut best_f) = (paper, f64::INFINITY);
+    let (mut best, mut best_f) = (paper.clone(), f64::INFINITY);
     let mut paper_f = f64::NAN;
     for ((_, g), c) in gains.iter().zip(&curves) {
         if c.foot_length < best_f {
             best_f = c.foot_length;
-            best = *g;
+            best = g.clone();
         }
         if *g == paper {
             paper_f = c.foot_length;
@@ -352,56 +382,56 @@ fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), Stri
 
 /// Runs everything and writes the figures, animations, `results.json` and `report.md` into
 /// `out_dir` (created if needed). `quick`: coarser gain search, family, sweep and bisection.
-pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
+pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    out_dir: &Path,
+    quick: bool,
+) -> Result<Summary, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     std::fs::create_dir_all(out_dir)
         .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
     figures::init_font()?;
     let mut tm = Timer::new();
     let mut files = Vec::new();
-    let params = Params::default();
+    let values = entry.param_defaults.to_vec();
+    let error = model_error::<R, NS, US, NF, UF>(entry);
 
     // --- the gait, the FTC set-up, the family -------------------------------------------
     tm.start("the default gait");
-    let setup = Setup::from_options(&base_options())?;
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options())?;
     let gait = setup.gait.clone();
     let plant = setup.plant();
     let weight = plant.total_mass() * plant.gravity();
-    let map = BipedMap::new(&plant);
+    let map = PoincareMap::new(&plant);
+    let names = map.names();
     tm.done("gait");
 
     tm.start("the gait family");
     let opts = SearchOptions::default();
     let dv = if quick { 0.25 } else { 0.1 };
-    let down = map.continue_family(&gait, 2.0, dv, &opts, |_| {});
-    let up = map.continue_family(&gait, 10.0, dv, &opts, |_| {});
-    let mut family: Vec<Gait> = down
-        .into_iter()
-        .rev()
-        .chain(up.into_iter().skip(1))
-        .collect();
-    family.sort_by(|a, b| a.step.speed.total_cmp(&b.step.speed));
-    let range = (
-        family.first().map_or(f64::NAN, |g| g.step.speed),
-        family.last().map_or(f64::NAN, |g| g.step.speed),
-    );
+    let fam_all = map.family_through(&gait, dv, &opts, |_| {});
+    let range = fam_all.range();
+    let family: Vec<Gait> = fam_all.gaits.clone();
     tm.done("gait family");
 
     // --- passive runs ---------------------------------------------------------------------
     tm.start("passive runs");
-    let model = Model::new(params.clone());
-    let mut gait_traj = BipedTrajectory::new(&model, 6);
+    let model = plant.model.clone();
+    let mut gait_traj = Trajectory::<R, NS, US, NF, UF>::new(&model, 6);
     let _ = run_passive(&map, &gait.x, &gait.x, 4, &mut gait_traj);
-    let mut dev_traj = BipedTrajectory::new(&model, 6);
+    let mut dev_traj = Trajectory::<R, NS, US, NF, UF>::new(&model, 6);
     let x_dev = deviated_starts(&gait.x, PASSIVE_DEVIATION, &Direction::Scale).remove(0);
     // the contact check of the simulator (1 % of the weight) applies to the passive run
-    let checked = Biped::with_params(params.clone());
-    let checked_map = BipedMap::new(&checked);
+    let checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
+    let checked_map = PoincareMap::new(&checked);
     let dev_run = run_passive(&checked_map, &x_dev, &gait.x, 20, &mut dev_traj);
     tm.done("passive runs");
 
     // --- the finite-time controller, 1 / 4 / 8 % ------------------------------------------
     tm.start("finite-time controller, 1 / 4 / 8 %");
-    let runs: Vec<ControlledRun> = {
+    let runs: Vec<ControlledRun<NS, US>> = {
         use rayon::prelude::*;
         CASES
             .par_iter()
@@ -419,7 +449,7 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         .zip(CASES)
         .map(|(r, p)| ftc_case_json(&setup, r, p))
         .collect();
-    let ftc_trajs: Vec<(BipedTrajectory<'_>, Vec<f64>)> = CASES
+    let ftc_trajs: Vec<(Trajectory<'_, R, NS, US, NF, UF>, Vec<f64>)> = CASES
         .iter()
         .map(|p| {
             ftc_trajectory(
@@ -435,8 +465,8 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
 
     // --- the LQR --------------------------------------------------------------------------
     tm.start("event-based LQR design and runs");
-    let lqr_settings = LqrSettings::with_intervals(gait.x.len(), 1);
-    let lqr_setup = LqrSetup::new(&params, None, &lqr_settings)?;
+    let lqr_settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1);
+    let lqr_setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &lqr_settings)?;
     let mut lqr_cases = Vec::new();
     for p in CASES {
         let mut v = lqr_json(&lqr_setup, p, &Direction::Scale, CASE_STEPS, None);
@@ -445,12 +475,12 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     }
     // the same runs with the contact not enforced (the ground may pull), as the paper's Fig. 15
     // shows them diverging: with the contact enforced they all fail at once (see the report)
-    let free_robot = Biped::with_params(params.clone()).without_contact_check();
-    let free_map = BipedMap::new(&free_robot);
+    let free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
+    let free_map = PoincareMap::new(&free_robot);
     let mut lqr_free = Vec::new();
     let mut lqr_trajs = Vec::new();
     for p in CASES {
-        let mut tr = BipedTrajectory::new(&model, 6);
+        let mut tr = Trajectory::<R, NS, US, NF, UF>::new(&model, 6);
         let x0 = deviated_starts(&gait.x, p, &Direction::Scale).remove(0);
         let run = crate::lqr::run_lqr(&free_map, &lqr_setup.lqr, &x0, CASE_STEPS, Some(&mut tr));
         lqr_free.push(json!({
@@ -468,20 +498,29 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     } else {
         "threshold, regions and the gain search"
     });
-    let thr_setup = Setup::from_options(&FtcOptions {
-        foot: Some(0.30),
-        steps: 2,
-        ..base_options()
-    })?;
-    let err_setup = Setup::from_options(&FtcOptions {
-        steps: 2,
-        plant_params: vec![("m".into(), THIGH_MASS_ERROR * params.m)],
-        ..base_options()
-    })?;
-    let exact_setup = Setup::from_options(&FtcOptions {
-        steps: 2,
-        ..base_options()
-    })?;
+    let thr_setup = Setup::<R, NS, US, NF, UF>::from_options(
+        entry,
+        &FtcOptions {
+            foot: Some(0.30),
+            steps: 2,
+            ..base_options()
+        },
+    )?;
+    let err_setup = Setup::<R, NS, US, NF, UF>::from_options(
+        entry,
+        &FtcOptions {
+            steps: 2,
+            plant_params: error.clone(),
+            ..base_options()
+        },
+    )?;
+    let exact_setup = Setup::<R, NS, US, NF, UF>::from_options(
+        entry,
+        &FtcOptions {
+            steps: 2,
+            ..base_options()
+        },
+    )?;
     let (t_step, t_res) = if quick { (0.01, 1e-4) } else { (0.005, 1e-5) };
     let region_opts = if quick {
         RegionOptions {
@@ -492,10 +531,12 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     } else {
         RegionOptions::default()
     };
+    let center = setup.gains.k();
     let n_curve = if quick {
-        curve_gains(&[190.0, 150.0, 90.0, 40.0, 150.0, 210.0], 60.0, 20.0).len()
+        curve_gains(&center, 60.0, 20.0).len()
     } else {
-        729 * 2 + curve_gains(&[300.0; 6], 60.0, 5.0).len()
+        2 * 3usize.pow(center.len() as u32)
+            + curve_gains(&vec![300.0; center.len()], 60.0, 5.0).len()
     };
     let tune_bar = bar((2 * n_curve) as u64, "gain search (runs)");
     let ((thr, region), (tuned, exact_curves)) = rayon::join(
@@ -512,11 +553,11 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
             } else {
                 tune(&err_setup, 0.04, 2, 30.0, 5.0, 60.0, &|k| tune_bar.inc(k))
             };
-            let gains: Vec<(usize, [f64; 6])> = tuned
+            let gains: Vec<(usize, Vec<f64>)> = tuned
                 .curves
                 .iter()
                 .map(|c| {
-                    let mut g = tuned.best_gains;
+                    let mut g = tuned.best_gains.clone();
                     g[c.gain] = c.value;
                     (c.gain, g)
                 })
@@ -541,18 +582,22 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         f.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
             - f.iter().cloned().fold(f64::INFINITY, f64::min)
     };
-    let params_json: serde_json::Map<String, Value> = Params::NAMES
+    let params_json: serde_json::Map<String, Value> = entry
+        .param_names
         .iter()
-        .map(|n| (n.to_string(), json!(params.get(n).unwrap())))
+        .zip(&values)
+        .map(|(n, v)| (n.to_string(), json!(v)))
         .collect();
+    let gains_n = gain_names(NS);
+    let grids = format!("3^{}", 2 * NS);
     let mut tune_json = serde_json::to_value(&tuned).unwrap();
     tune_json["flat"] = json!(flat);
     tune_json["mode"] = json!(if quick {
-        "quick: one-gain curves around the paper's gains (step 20, +-60), no 3^6 grids"
+        format!("quick: one-gain curves around the default gains (step 20, +-60), no {grids} grids")
     } else {
-        "full: 3^6 grid at resolution 30 around the paper's gains, 3^6 grid at 5 around the best, curves +-60 in steps of 5"
+        format!("full: {grids} grid at resolution 30 around the default gains, {grids} grid at 5 around the best, curves +-60 in steps of 5")
     });
-    tune_json["settings"] = err_setup.settings(0.04, &[("m".into(), THIGH_MASS_ERROR * params.m)]);
+    tune_json["settings"] = err_setup.settings(0.04, &error);
     tune_json["exact_curves"] = json!(exact_curves);
     tune_json["exact_spread"] = json!(exact_spread);
     let mut thr_json = json!({
@@ -576,8 +621,9 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     });
     let family_json = json!({
         "range": [range.0, range.1],
+        "low_end": fam_all.low_end, "high_end": fam_all.high_end,
         "dv": dv,
-        "gaits": family.iter().map(|g| gait_json(g, weight)).collect::<Vec<_>>(),
+        "gaits": family.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
     });
 
     // --- figures ------------------------------------------------------------------------------
@@ -593,11 +639,14 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         Ok(())
     };
     let err_label = format!(
-        "thighs +{:.0} % (m = {} kg)",
-        (THIGH_MASS_ERROR - 1.0) * 100.0,
-        THIGH_MASS_ERROR * params.m
+        "model error ({})",
+        error
+            .iter()
+            .map(|(n, v)| format!("{n} = {v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
-    add(&mut files, figures::fig02_gain_curves(out_dir, &curves_of(&exact_curves), &curves_of(&tuned.curves), &tuned.best_gains, &err_label), "fig02_gain_curves", "Fig. 2: foot length against each gain", "Required foot length at 4 % against one gain at a time, the others at the optimum, as the change from its value at the optimum (mm). With the exact model the curve is flat to integration accuracy (s ≡ 0: the gains drop out); under the model error the gains matter, but only by fractions of a millimetre on a foot length of metres, and the search's optimum need not be a minimum of these curves: the objective keeps falling slowly beyond the grids the paper's procedure searches.")?;
+    add(&mut files, figures::fig02_gain_curves(out_dir, &curves_of(&exact_curves, &gains_n), &curves_of(&tuned.curves, &gains_n), &tuned.best_gains, &err_label), "fig02_gain_curves", "Fig. 2: foot length against each gain", "Required foot length at 4 % against one gain at a time, the others at the optimum, as the change from its value at the optimum (mm). With the exact model the curve is flat to integration accuracy (s ≡ 0: the gains drop out); under the model error the gains matter, but only by fractions of a millimetre on a foot length of metres, and the search's optimum need not be a minimum of these curves: the objective keeps falling slowly beyond the grids the paper's procedure searches.")?;
     let labels: Vec<String> = CASES.iter().map(|p| pct(*p)).collect();
     let cases: Vec<CaseSeries> = runs
         .iter()
@@ -606,31 +655,31 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         .collect();
     add(
         &mut files,
-        figures::fig03_position_error(out_dir, &cases),
+        figures::fig03_position_error(out_dir, &cases, &R::Stance::COORDINATES),
         "fig03_07_11_position_error",
         "Figs. 3, 7, 11: position error",
-        "Tracking error of q1, q2 and b in the first stance; it follows the cubic v(t) exactly and is zero from T_cs on.",
+        "Tracking error of each stance coordinate in the first stance; it follows the cubic v(t) exactly and is zero from T_cs on.",
     )?;
     add(
         &mut files,
-        figures::fig04_velocity_error(out_dir, &cases),
+        figures::fig04_velocity_error(out_dir, &cases, &R::Stance::COORDINATES),
         "fig04_08_12_velocity_error",
         "Figs. 4, 8, 12: velocity error",
         "Velocity tracking error in the first stance; zero from T_cs on.",
     )?;
     add(
         &mut files,
-        figures::fig05_zmp(out_dir, &cases, params.foot_length),
+        figures::fig05_zmp(out_dir, &cases, setup.foot),
         "fig05_09_13_zmp",
         "Figs. 5, 9, 13: ZMP",
         "ZMP relative to the ankle over the samples where N is at least 5 % of the weight, one panel per case, with the model's foot edges; last panel: the normal force.",
     )?;
     add(
         &mut files,
-        figures::fig06_inputs(out_dir, &cases),
+        figures::fig06_inputs(out_dir, &cases, &R::Stance::INPUTS),
         "fig06_10_14_inputs",
         "Figs. 6, 10, 14: control inputs",
-        "Ankle torque, hip torque and leg force in the first stance.",
+        "The stance inputs in the first stance.",
     )?;
     let lqr_phase: Vec<PhaseCurve> = lqr_trajs
         .iter()
@@ -676,10 +725,10 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         .collect();
     add(
         &mut files,
-        figures::fig_gait_family(out_dir, &fam, crate::gait::DEFAULT_SPEED),
+        figures::fig_gait_family(out_dir, &fam, gait.step.speed),
         "fig_gait_family",
         "The gait family",
-        "Stance and flight durations, the smallest shank length and the largest Floquet multiplier along the family of passive gaits, with the default 3.0 m/s gait marked.",
+        &format!("Stance and flight durations, the smallest spring coordinate and the largest Floquet multiplier along the family of passive gaits, with the default {:.1} m/s gait marked.", gait.step.speed),
     )?;
     let mut errs: Vec<(f64, f64)> = vec![(0.0, dev_run.start_error_norm)];
     errs.extend(dev_run.steps.iter().map(|s| (s.step as f64, s.error_norm)));
@@ -745,14 +794,22 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
 
     // --- animations ---------------------------------------------------------------------------
     let anim_passive = out_dir.join("animation_passive.html");
-    // passive: τ1 = 0, so the ZMP sits at the stance ankle
+    // passive: no ankle torque, so the ZMP sits at the stance ankle
+    let foot = R::ROLES.stance_foot;
+    let points = AnimationPoints {
+        hip: R::ROLES.fall_point,
+        feet: [
+            foot,
+            R::Touchdown::RELABEL.get(foot).copied().unwrap_or(foot),
+        ],
+        com: R::ROLES.com,
+    };
     let gait_zmp: Vec<f64> = gait_traj
         .rows
         .iter()
         .map(|r| {
             if r.phase == PhaseKind::Stance {
-                use crate::models::telescopic_biped::stance::point;
-                let (a1, a2) = (r.points[point::ankle1], r.points[point::ankle2]);
+                let (a1, a2) = (r.points[points.feet[0]], r.points[points.feet[1]]);
                 if a1.y.abs() <= a2.y.abs() {
                     a1.x
                 } else {
@@ -767,10 +824,14 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
         &mut files,
         anim_passive,
         &figures::animation_html(
-            "Passive periodic gait, 3.0 m/s (4 steps)",
+            &format!(
+                "Passive periodic gait, {:.1} m/s (4 steps)",
+                gait.step.speed
+            ),
             &gait_traj.rows,
             &gait_zmp,
-            &params,
+            points,
+            setup.foot,
         ),
     )?;
     let (tr4, z4) = &ftc_trajs[1];
@@ -782,7 +843,8 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
             "Finite-time controller: recovery from a 4 % deviation (10 steps; red: the ZMP)",
             &tr4.rows,
             z4,
-            &params,
+            points,
+            setup.foot,
         ),
     )?;
 
@@ -792,8 +854,8 @@ pub fn reproduce(out_dir: &Path, quick: bool) -> Result<Summary, String> {
     let results = json!({
         "stride_version": env!("CARGO_PKG_VERSION"),
         "quick": quick,
-        "model": {"name": "telescopic_biped", "params": params_json, "total_mass": plant.total_mass(), "weight": weight},
-        "gait": gait_json(&gait, weight),
+        "model": {"name": entry.name, "file": entry.file, "params": params_json, "total_mass": plant.total_mass(), "weight": weight, "model_error": error.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>()},
+        "gait": gait_json_named(&gait, &names, weight),
         "gait_family": family_json,
         "passive": passive_json,
         "ftc": {"settings": ftc_settings, "cases": ftc_cases},

@@ -24,6 +24,10 @@ pub struct Roles {
     pub spring: Option<usize>,
     /// The stance input that the flat foot carries (its ZMP is this torque over N).
     pub ankle_torque: Option<usize>,
+    /// Which stance inputs are torques (the others are forces).
+    pub stance_torque: &'static [bool],
+    /// Which flight inputs are torques.
+    pub flight_torque: &'static [bool],
     /// The default gait speed, m/s.
     pub default_speed: Option<f64>,
     /// The model error of the controller experiments: parameters and their factors.
@@ -55,6 +59,8 @@ pub trait Robot<const NS: usize, const US: usize, const NF: usize, const UF: usi
     fn seed_pose(model: &Self::Model, alpha: f64) -> SVector<f64, NS>;
     /// Gravitational acceleration.
     fn gravity(model: &Self::Model) -> f64;
+    /// The flat foot's length (the model file's `[robot] foot_length`), if it has one.
+    fn foot_length(model: &Self::Model) -> Option<f64>;
 }
 
 /// A computation generic over the running robot, run on a robot picked by name

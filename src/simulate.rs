@@ -74,6 +74,18 @@ pub enum Direction {
     },
 }
 
+impl std::fmt::Display for Direction {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Direction::Scale => write!(f, "along x*"),
+            Direction::Axis(i) => write!(f, "along axis {i}"),
+            Direction::Random { seed, samples } => {
+                write!(f, "{samples} random directions, seed {seed}")
+            }
+        }
+    }
+}
+
 /// Parses `scale`, `axis:i` or `random` (seed and samples given separately).
 pub fn parse_direction(
     s: &str,

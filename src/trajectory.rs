@@ -48,9 +48,6 @@ where
     _r: PhantomData<fn() -> R>,
 }
 
-/// The paper's biped's trajectory recorder.
-pub type BipedTrajectory<'a> = Trajectory<'a, crate::models::telescopic_biped::Robot, 3, 3, 4, 1>;
-
 /// Angle from +x of `to − from`, and its rate.
 fn angle_and_rate<const N: usize>(
     from: &PointKinematics<N>,

@@ -4,10 +4,19 @@
 
 use nalgebra::Vector3;
 use std::sync::OnceLock;
-use stride::experiments::{FtcOptions, Setup};
+use stride::experiments::FtcOptions;
 use stride::ftc::{ground_reaction, Cubic, FiniteTime, Gains};
-use stride::models::telescopic_biped::{stance, Model, Params};
+use stride::models::telescopic_biped::{stance, Params};
+use stride::models::telescopic_biped::{
+    Hybrid as Biped, Model, PoincareMap as BipedMap, Robot, Trajectory as BipedTrajectory,
+};
 use stride::simulate::deviate_along;
+
+type Setup = stride::experiments::Setup<Robot, 3, 3, 4, 1>;
+
+fn entry() -> &'static stride::registry::ModelEntry {
+    stride::registry::find_model("telescopic_biped").unwrap()
+}
 
 fn options() -> FtcOptions {
     FtcOptions {
@@ -26,17 +35,17 @@ fn options() -> FtcOptions {
 
 fn setup() -> &'static Setup {
     static S: OnceLock<Setup> = OnceLock::new();
-    S.get_or_init(|| Setup::from_options(&options()).expect("default set-up"))
+    S.get_or_init(|| Setup::from_options(entry(), &options()).expect("default set-up"))
 }
 
 #[test]
 fn eq_19_holds_at_every_stance_start() {
     let s = setup();
-    let model = Model::new(s.controller_params.clone());
+    let model = s.controller_model.clone();
     for p in [0.0, 0.01, 0.04, 0.08] {
         let x0 = deviate_along(&s.gait.x, p);
         let map_robot = s.plant();
-        let map = stride::gait::BipedMap::new(&map_robot);
+        let map = BipedMap::new(&map_robot);
         let (q, qd) = map.state(&x0);
         let c = FiniteTime::start(&s.reference, &model, &s.gains, &q, &qd);
         let sig = c.signals(0.0, &q, &qd);
@@ -59,7 +68,7 @@ fn eq_19_holds_at_every_stance_start() {
     };
     let x0 = deviate_along(&s.gait.x, 0.04);
     let robot = s.plant();
-    let map = stride::gait::BipedMap::new(&robot);
+    let map = BipedMap::new(&robot);
     let (q, qd) = map.state(&x0);
     let c = FiniteTime::start(&s.reference, &model, &gains, &q, &qd);
     assert!(c.signals(0.0, &q, &qd).s.norm() > 1e-3);
@@ -71,12 +80,15 @@ fn with_an_exact_model_the_gains_drop_out() {
     let robot = s.plant();
     let x0 = deviate_along(&s.gait.x, 0.04);
     let a = s.run(&robot, &x0, 3);
-    let mut other = Setup::from_options(&FtcOptions {
-        gains: vec![50.0, 60.0, 70.0, 80.0, 90.0, 100.0],
-        ..options()
-    })
+    let mut other = Setup::from_options(
+        entry(),
+        &FtcOptions {
+            gains: vec![50.0, 60.0, 70.0, 80.0, 90.0, 100.0],
+            ..options()
+        },
+    )
     .unwrap();
-    other.gains.a_diag = [3.0, 4.0, 5.0];
+    other.gains.a_diag = vec![3.0, 4.0, 5.0];
     let b = other.run(&robot, &x0, 3);
     // A enters v's tracking only through s, which stays zero: the same trajectory
     for (x, y) in a.steps.iter().zip(&b.steps) {
@@ -87,7 +99,9 @@ fn with_an_exact_model_the_gains_drop_out() {
             x.foot_length,
             y.foot_length
         );
-        assert!((x.max_abs_tau1 - y.max_abs_tau1).abs() < 1e-5 * x.max_abs_tau1.max(1.0));
+        assert!(
+            (x.max_abs_inputs[0] - y.max_abs_inputs[0]).abs() < 1e-5 * x.max_abs_inputs[0].max(1.0)
+        );
         assert!((x.touchdown_error_norm - y.touchdown_error_norm).abs() < 1e-8);
     }
     assert_eq!(a.steps.len(), 3);
@@ -102,11 +116,14 @@ fn under_model_error_the_gains_matter() {
         steps: 2,
         ..options()
     };
-    let s1 = Setup::from_options(&base).unwrap();
-    let s2 = Setup::from_options(&FtcOptions {
-        gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
-        ..base.clone()
-    })
+    let s1 = Setup::from_options(entry(), &base).unwrap();
+    let s2 = Setup::from_options(
+        entry(),
+        &FtcOptions {
+            gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
+            ..base.clone()
+        },
+    )
     .unwrap();
     let robot = s1.plant();
     let x0 = deviate_along(&s1.gait.x, 0.04);
@@ -129,8 +146,8 @@ fn zmp_equals_ankle_torque_over_the_independent_ground_reaction() {
     // the ground force on the leg equals m·a_cm − m·g, and its moment about the ankle equals τ1.
     let s = setup();
     let robot = s.plant();
-    let model = Model::new(s.controller_params.clone());
-    let map = stride::gait::BipedMap::new(&robot);
+    let model = s.controller_model.clone();
+    let map = BipedMap::new(&robot);
     let x0 = deviate_along(&s.gait.x, 0.04);
     let (q0, qd0) = map.state(&x0);
     let c = FiniteTime::start(&s.reference, &model, &s.gains, &q0, &qd0);
@@ -166,7 +183,9 @@ fn zero_deviation_needs_almost_no_input() {
     let run = s.run(&robot, &s.gait.x, 2);
     for st in &run.steps {
         assert!(
-            st.max_abs_tau1 < 1e-3 && st.max_abs_tau2 < 1e-3 && st.max_abs_f1 < 1e-2,
+            st.max_abs_inputs[0] < 1e-3
+                && st.max_abs_inputs[1] < 1e-3
+                && st.max_abs_inputs[2] < 1e-2,
             "{st:?}"
         );
         assert!(st.contact_feasible);
@@ -177,9 +196,9 @@ fn zero_deviation_needs_almost_no_input() {
 fn the_controller_keeps_a_gait_the_passive_robot_loses() {
     let s = setup();
     let x0 = deviate_along(&s.gait.x, 0.01);
-    let passive_robot = stride::hybrid::Biped::with_params(Params::default());
-    let pmap = stride::gait::BipedMap::new(&passive_robot);
-    let mut traj = stride::trajectory::BipedTrajectory::new(&passive_robot.model, 0);
+    let passive_robot = Biped::new(Model::new(Params::default()));
+    let pmap = BipedMap::new(&passive_robot);
+    let mut traj = BipedTrajectory::new(&passive_robot.model, 0);
     let passive = stride::simulate::run_passive(&pmap, &x0, &s.gait.x, 10, &mut traj);
     assert!(
         passive.failure.is_some(),
@@ -237,7 +256,7 @@ fn bad_options_are_refused_with_a_message() {
                 gains: vec![1.0, 2.0],
                 ..options()
             },
-            "six values",
+            "takes 6 values",
         ),
         (
             FtcOptions {
@@ -269,7 +288,7 @@ fn bad_options_are_refused_with_a_message() {
         ),
     ];
     for (o, key) in cases {
-        match Setup::from_options(&o) {
+        match Setup::from_options(entry(), &o) {
             Ok(_) => panic!("accepted: {o:?}"),
             Err(e) => assert!(e.contains(key), "`{e}` should mention {key}"),
         }
@@ -289,7 +308,7 @@ fn the_gain_search_is_no_worse_than_the_papers_gains_on_its_own_grid() {
         zmp_samples: Some(100),
         ..options()
     };
-    let s = Setup::from_options(&o).unwrap();
+    let s = Setup::from_options(entry(), &o).unwrap();
     let r = stride::experiments::tune(&s, 0.04, 1, 30.0, 5.0, 5.0, &|_| {});
     assert!(
         r.best_foot_length <= r.paper_foot_length,
@@ -314,11 +333,14 @@ fn pushes_and_kicks_disturb_the_robot_and_the_gains_then_matter() {
         steps: 3,
         ..options()
     };
-    let s1 = Setup::from_options(&pushed).unwrap();
-    let s2 = Setup::from_options(&FtcOptions {
-        gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
-        ..pushed.clone()
-    })
+    let s1 = Setup::from_options(entry(), &pushed).unwrap();
+    let s2 = Setup::from_options(
+        entry(),
+        &FtcOptions {
+            gains: vec![20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
+            ..pushed.clone()
+        },
+    )
     .unwrap();
     let robot = s1.plant();
     let (a, b) = (s1.run(&robot, &s1.gait.x, 3), s2.run(&robot, &s1.gait.x, 3));
@@ -341,7 +363,7 @@ fn pushes_and_kicks_disturb_the_robot_and_the_gains_then_matter() {
         "the gains decide how much: {ea} vs {eb}"
     );
     assert!(
-        a.steps[0].max_abs_tau1 > 1e-2,
+        a.steps[0].max_abs_inputs[0] > 1e-2,
         "the controller answers the push"
     );
     // a kick of the hip's forward velocity at the second touchdown
@@ -351,28 +373,34 @@ fn pushes_and_kicks_disturb_the_robot_and_the_gains_then_matter() {
         steps: 3,
         ..options()
     };
-    let s3 = Setup::from_options(&kicked).unwrap();
+    let s3 = Setup::from_options(entry(), &kicked).unwrap();
     let c = s3.run(&robot, &s3.gait.x, 3);
     assert!(c.failure.is_none(), "{:?}", c.failure);
     assert!(
-        c.steps[0].max_abs_tau1 < 1e-3,
+        c.steps[0].max_abs_inputs[0] < 1e-3,
         "nothing happens before the kick"
     );
     assert!(
-        c.steps[1].max_abs_tau1 > 1e-2,
+        c.steps[1].max_abs_inputs[0] > 1e-2,
         "the kicked stance needs the ankle: {}",
-        c.steps[1].max_abs_tau1
+        c.steps[1].max_abs_inputs[0]
     );
     assert!(c.steps[1].converged, "and converges by T_cs");
     // refused disturbance options
-    assert!(Setup::from_options(&FtcOptions {
-        push: vec![40.0, 0.05],
-        ..options()
-    })
+    assert!(Setup::from_options(
+        entry(),
+        &FtcOptions {
+            push: vec![40.0, 0.05],
+            ..options()
+        }
+    )
     .is_err());
-    assert!(Setup::from_options(&FtcOptions {
-        push: vec![40.0, -0.1, 0.05],
-        ..options()
-    })
+    assert!(Setup::from_options(
+        entry(),
+        &FtcOptions {
+            push: vec![40.0, -0.1, 0.05],
+            ..options()
+        }
+    )
     .is_err());
 }

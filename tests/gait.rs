@@ -3,12 +3,18 @@
 
 use nalgebra::{Vector2, Vector3};
 use std::sync::OnceLock;
-use stride::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, DEFAULT_SPEED};
-use stride::hybrid::{Biped, Failure, NoRecord, Recorder, Sample, StanceControl};
+use stride::gait::{Gait, SearchOptions};
+use stride::hybrid::{Failure, NoRecord, Recorder, Sample, StanceControl};
 use stride::models::telescopic_biped::{flight, stance, Params};
+use stride::models::telescopic_biped::{
+    Hybrid as Biped, Model, PoincareMap as BipedMap, Trajectory as BipedTrajectory,
+};
+
+/// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
+const DEFAULT_SPEED: f64 = 3.0;
 
 fn search_robot(p: Params) -> Biped {
-    let mut b = Biped::with_params(p);
+    let mut b = Biped::new(Model::new(p));
     b.limits.min_normal_fraction = f64::NEG_INFINITY;
     b
 }
@@ -19,7 +25,7 @@ fn default_gait() -> &'static Gait {
         let p = Params::default();
         let robot = search_robot(p.clone());
         let map = BipedMap::new(&robot);
-        find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default())
+        map.gait_at(DEFAULT_SPEED, &SearchOptions::default())
             .expect("a gait at the default speed")
     })
 }
@@ -131,10 +137,10 @@ fn changing_a_parameter_moves_the_fixed_point() {
 #[test]
 fn a_deviated_passive_run_diverges_until_it_fails() {
     let g = default_gait();
-    let robot = Biped::with_params(Params::default());
+    let robot = Biped::new(Model::new(Params::default()));
     let map = BipedMap::new(&robot);
     let x0 = stride::simulate::deviate_along(&g.x, 0.01);
-    let mut traj = stride::trajectory::BipedTrajectory::new(&robot.model, 0);
+    let mut traj = BipedTrajectory::new(&robot.model, 0);
     let run = stride::simulate::run_passive(&map, &x0, &g.x, 30, &mut traj);
     assert!(
         run.failure.is_some(),
@@ -161,21 +167,21 @@ impl StanceControl<3, 3> for Pull {
 fn every_failure_is_a_typed_outcome() {
     let g = default_gait();
     let p = Params::default();
-    let map_robot = Biped::with_params(p.clone());
+    let map_robot = Biped::new(Model::new(p.clone()));
     let map = BipedMap::new(&map_robot);
     let (q, qd) = map.state(&g.x);
     let run = |robot: &Biped, q: Vector3<f64>, qd: Vector3<f64>, u: f64| {
         robot.step(q, qd, &mut Pull(u), 0.0, 0.0, &mut NoRecord)
     };
 
-    let mut short = Biped::with_params(p.clone());
+    let mut short = Biped::new(Model::new(p.clone()));
     short.limits.max_stance = 0.05;
     assert!(matches!(
         run(&short, q, qd, 0.0),
         Err(Failure::NoTakeoff { .. })
     ));
 
-    let mut short = Biped::with_params(p.clone());
+    let mut short = Biped::new(Model::new(p.clone()));
     short.limits.max_flight = 0.01;
     short.limits.min_normal_fraction = f64::NEG_INFINITY;
     assert!(matches!(
@@ -183,13 +189,13 @@ fn every_failure_is_a_typed_outcome() {
         Err(Failure::NoTouchdown { .. })
     ));
 
-    let robot = Biped::with_params(p.clone());
+    let robot = Biped::new(Model::new(p.clone()));
     // the leg actuator pulls the hip down hard: the ground would have to pull on the foot
     assert!(
         matches!(run(&robot, q, qd, -400.0), Err(Failure::NegativeNormalForce { normal_force, .. }) if normal_force < 0.0)
     );
 
-    let mut relaxed = Biped::with_params(p.clone());
+    let mut relaxed = Biped::new(Model::new(p.clone()));
     relaxed.limits.min_normal_fraction = f64::NEG_INFINITY;
     // a hard downward start compresses the shank to nothing
     let crash = Vector3::new(qd[0], qd[1], -12.0);
@@ -206,7 +212,7 @@ fn every_failure_is_a_typed_outcome() {
     let r = run(&relaxed, fall, Vector3::new(-0.5, 0.0, 0.0), 0.0);
     assert!(matches!(r, Err(Failure::HipOnGround { .. })), "{r:?}");
 
-    let mut coarse = Biped::with_params(p.clone());
+    let mut coarse = Biped::new(Model::new(p.clone()));
     coarse.tol.h_min = 0.5;
     coarse.tol.h_max = 1.0;
     let r = run(&coarse, q, qd, 0.0);

@@ -5,14 +5,20 @@
 use nalgebra::{DMatrix, Vector3};
 use std::sync::OnceLock;
 use stride::dare::{eigenvalues, residual_matrix, solve_dare, spectral_radius, DareError};
-use stride::gait::{find_biped_gait, BipedMap, Gait, SearchOptions, DEFAULT_SPEED};
-use stride::hybrid::{Biped, Failure, NoRecord, Passive};
+use stride::gait::{Gait, SearchOptions};
+use stride::hybrid::{Failure, NoRecord, Passive};
 use stride::lqr::{
     design, linearize, lqr_region, run_lqr, ControlledMap, Lqr, LqrSettings, Parametrization,
     RegionOptions, UnitMode,
 };
 use stride::models::telescopic_biped::Params;
+use stride::models::telescopic_biped::{
+    Hybrid as Biped, Model, PoincareMap as BipedMap, Robot, Trajectory as BipedTrajectory,
+};
 use stride::simulate::{deviate_along, Direction};
+
+/// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
+const DEFAULT_SPEED: f64 = 3.0;
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
@@ -180,7 +186,7 @@ fn dare_refuses_unstabilizable_pairs_with_a_typed_error() {
 // ---- the biped
 
 fn search_robot() -> Biped {
-    let mut b = Biped::with_params(Params::default());
+    let mut b = Biped::new(Model::new(Params::default()));
     b.limits.min_normal_fraction = f64::NEG_INFINITY;
     b
 }
@@ -188,10 +194,9 @@ fn search_robot() -> Biped {
 fn gait() -> &'static Gait {
     static G: OnceLock<Gait> = OnceLock::new();
     G.get_or_init(|| {
-        let p = Params::default();
         let robot = search_robot();
         let map = BipedMap::new(&robot);
-        find_biped_gait(&map, DEFAULT_SPEED, p.a + p.b0, &SearchOptions::default())
+        map.gait_at(DEFAULT_SPEED, &SearchOptions::default())
             .expect("the default gait")
     })
 }
@@ -206,7 +211,7 @@ fn default_lqr() -> &'static Lqr {
             &map,
             &g.x,
             g.step.stance_duration,
-            &LqrSettings::with_intervals(5, 1),
+            &LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1),
         )
         .expect("an LQR at the default gait")
     })
@@ -342,7 +347,7 @@ fn the_unit_multiplier_is_reachable_and_the_closed_loop_is_stable() {
     let g = gait();
     let s = LqrSettings {
         unit_mode: UnitMode::Complement,
-        ..LqrSettings::with_intervals(5, 1)
+        ..LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1)
     };
     let c = design(&map, &g.x, g.step.stance_duration, &s).unwrap();
     assert_eq!(c.unit.handling, UnitMode::Complement);
@@ -365,7 +370,7 @@ fn the_unit_multiplier_is_reachable_and_the_closed_loop_is_stable() {
 fn a_small_deviation_comes_back_at_the_closed_loop_rate() {
     let g = gait();
     let lqr = default_lqr();
-    let plant = Biped::with_params(Params::default());
+    let plant = Biped::new(Model::new(Params::default()));
     let map = BipedMap::new(&plant);
     let x0 = deviate_along(&g.x, 0.001);
     let run = run_lqr(&map, lqr, &x0, 20, None);
@@ -381,7 +386,7 @@ fn a_small_deviation_comes_back_at_the_closed_loop_rate() {
         "observed rate {rate}, spectral radius {rho}, errors {e:?}"
     );
     // the same start without control falls
-    let mut traj = stride::trajectory::BipedTrajectory::new(&plant.model, 0);
+    let mut traj = BipedTrajectory::new(&plant.model, 0);
     let passive = stride::simulate::run_passive(&map, &x0, &g.x, 20, &mut traj);
     assert!(
         passive.failure.is_some()
@@ -404,7 +409,7 @@ fn a_large_deviation_ends_in_a_typed_failure() {
     let lqr = default_lqr();
     let x0 = deviate_along(&g.x, 0.04);
     // with point feet and the simulator's contact check, the leg force pulls the foot off the ground
-    let plant = Biped::with_params(Params::default());
+    let plant = Biped::new(Model::new(Params::default()));
     let run = run_lqr(&BipedMap::new(&plant), lqr, &x0, 20, None);
     match &run.failure {
         Some(Failure::NegativeNormalForce { normal_force, .. }) => assert!(
@@ -418,7 +423,7 @@ fn a_large_deviation_ends_in_a_typed_failure() {
         run.failed_u
     );
     // without the contact check the robot still does not come back: it falls or its leg collapses
-    let mut relaxed = Biped::with_params(Params::default());
+    let mut relaxed = Biped::new(Model::new(Params::default()));
     relaxed.limits.min_normal_fraction = f64::NEG_INFINITY;
     let run = run_lqr(&BipedMap::new(&relaxed), lqr, &x0, 20, None);
     let f = run.failure.as_ref().expect("a failure");
@@ -442,9 +447,9 @@ fn actuator_limits_clip_the_parameters() {
     let g = gait();
     let robot = search_robot();
     let map = BipedMap::new(&robot);
-    let mut s = LqrSettings::with_intervals(5, 1);
-    s.limits.leg_force = Some(0.5);
-    s.limits.hip_torque = Some(0.01);
+    let mut s = LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1);
+    s.limits.force = Some(0.5);
+    s.limits.torque = Some(0.01);
     let lqr = design(&map, &g.x, g.step.stance_duration, &s).unwrap();
     let x0 = deviate_along(&g.x, 0.003);
     let (u, sat) = lqr.control(&x0);
@@ -461,7 +466,7 @@ fn actuator_limits_clip_the_parameters() {
     // invalid settings are refused as values
     let bad = LqrSettings {
         r: vec![1.0, -1.0, 1.0],
-        ..LqrSettings::with_intervals(5, 1)
+        ..LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1)
     };
     assert!(matches!(
         design(&map, &g.x, g.step.stance_duration, &bad),
@@ -478,7 +483,7 @@ fn piecewise_constant_stance_inputs_also_stabilize() {
         &map,
         &g.x,
         g.step.stance_duration,
-        &LqrSettings::with_intervals(5, 2),
+        &LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 2),
     )
     .unwrap();
     assert_eq!(lqr.k.shape(), (5, 5));
@@ -494,18 +499,18 @@ fn piecewise_constant_stance_inputs_also_stabilize() {
     );
     assert!(lqr.closed_loop_spectral_radius < 1.0);
     // the held input switches at the interval boundary
-    let p = Parametrization::new(2, g.step.stance_duration);
+    let p = Parametrization::new::<Robot, 3, 3, 4, 1>(2, g.step.stance_duration);
     let u = [1.0, 2.0, 3.0, 4.0, 5.0];
     assert_eq!(
-        p.stance_input(&u, 0.1 * p.interval),
+        p.stance_input::<3>(&u, 0.1 * p.interval),
         Vector3::new(0.0, 1.0, 2.0)
     );
     assert_eq!(
-        p.stance_input(&u, 1.5 * p.interval),
+        p.stance_input::<3>(&u, 1.5 * p.interval),
         Vector3::new(0.0, 3.0, 4.0)
     );
     assert_eq!(
-        p.stance_input(&u, 5.0 * p.interval),
+        p.stance_input::<3>(&u, 5.0 * p.interval),
         Vector3::new(0.0, 3.0, 4.0),
         "the last interval lasts until takeoff"
     );
@@ -524,7 +529,7 @@ fn piecewise_constant_stance_inputs_also_stabilize() {
 fn the_region_is_bracketed_by_its_trials() {
     let g = gait();
     let lqr = default_lqr();
-    let plant = Biped::with_params(Params::default());
+    let plant = Biped::new(Model::new(Params::default()));
     let map = BipedMap::new(&plant);
     let opts = RegionOptions::default();
     let reg = lqr_region(&map, lqr, &Direction::Scale, &opts);
@@ -558,8 +563,15 @@ fn the_region_is_bracketed_by_its_trials() {
 
 #[test]
 fn the_json_interface_has_its_fields() {
-    let settings = LqrSettings::with_intervals(5, 1);
-    let setup = stride::lqr::LqrSetup::new(&Params::default(), None, &settings).unwrap();
+    let settings = LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1);
+    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let setup = stride::lqr::LqrSetup::<Robot, 3, 3, 4, 1>::new(
+        entry,
+        entry.param_defaults,
+        None,
+        &settings,
+    )
+    .unwrap();
     let v = stride::lqr::lqr_json(&setup, 0.002, &Direction::Scale, 4, None);
     let s = &v["settings"];
     for key in [
@@ -630,7 +642,7 @@ fn linearize_reports_a_failing_step_as_a_value() {
     let map = BipedMap::new(&robot);
     let cmap = ControlledMap {
         map: &map,
-        param: Parametrization::new(1, g.step.stance_duration),
+        param: Parametrization::new::<Robot, 3, 3, 4, 1>(1, g.step.stance_duration),
     };
     assert!(matches!(
         linearize(&cmap, &g.x, &Default::default()),
@@ -641,7 +653,7 @@ fn linearize_reports_a_failing_step_as_a_value() {
             &map,
             &g.x,
             g.step.stance_duration,
-            &LqrSettings::with_intervals(5, 1)
+            &LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1)
         ),
         Err(stride::lqr::LqrError::Linearization { .. })
     ));

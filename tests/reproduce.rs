@@ -73,7 +73,12 @@ fn check_svg(path: &Path) {
 fn quick_reproduction_writes_every_file() {
     let dir = tmpdir("reproduce-quick");
     let t0 = std::time::Instant::now();
-    let summary = stride::reproduce::reproduce(&dir, true).expect("reproduce --quick");
+    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let summary =
+        stride::reproduce::reproduce::<stride::models::telescopic_biped::Robot, 3, 3, 4, 1>(
+            entry, &dir, true,
+        )
+        .expect("reproduce --quick");
     eprintln!(
         "reproduce --quick: {:.1} s ({:?})",
         t0.elapsed().as_secs_f64(),

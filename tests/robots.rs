@@ -137,10 +137,10 @@ fn gait_gaits_and_simulate_run_on_every_model() {
 }
 
 /// The paper's robot with one parameter set to `value`.
-fn edited(name: &str, value: f64) -> stride::hybrid::Biped {
+fn edited(name: &str, value: f64) -> stride::models::telescopic_biped::Hybrid {
     let entry = stride::registry::find_model("telescopic_biped").unwrap();
     let values = entry.params_with(&[(name.to_string(), value)]).unwrap();
-    stride::hybrid::Biped::from_values(&values)
+    stride::models::telescopic_biped::Hybrid::from_values(&values)
         .unwrap()
         .without_contact_check()
 }
@@ -204,4 +204,65 @@ fn a_gait_after_a_parameter_edit_is_the_one_continued_from_the_default_robot() {
     let direct = PoincareMap::new(&target).gait_at(3.0, &opts).unwrap();
     let d = stride::simulate::dist(&direct.x, &g.x);
     assert!(d < 1e-6, "continued {:?} vs direct {:?}", g.x, direct.x);
+}
+
+#[test]
+fn the_controllers_run_on_another_robot_and_say_when_they_cannot() {
+    let (code, out, err) = stride(&[
+        "ftc",
+        "--model",
+        "biped_with_torso",
+        "--deviation",
+        "1%",
+        "--steps",
+        "2",
+        "--foot",
+        "10",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["settings"]["model"], "biped_with_torso");
+    let steps = v["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 2);
+    assert_eq!(steps[0]["converged"], true);
+    assert!(
+        steps[0]["max_abs_tau1"].as_f64().unwrap() > 1.0,
+        "the ankle works: {}",
+        steps[0]
+    );
+    let (code, out, err) = stride(&[
+        "lqr",
+        "--model",
+        "biped_with_torso",
+        "--deviation",
+        "0.1%",
+        "--steps",
+        "5",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let e: Vec<f64> = v["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["touchdown_error_norm"].as_f64().unwrap())
+        .collect();
+    assert!(e[4] < 0.1 * e[0], "{e:?}");
+    assert_eq!(
+        v["u_names"],
+        serde_json::json!(["tau2_stance", "F1_stance", "tau2_flight"])
+    );
+    // the hopper's leg force cannot stop it falling over: a typed refusal, not a run
+    let (code, _, err) = stride(&["lqr", "--model", "spring_mass_hopper", "--steps", "3"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("not stabilizable"), "{err}");
+    // the paper's controller from 4 % leaves the 0.25 m foot: a sentence and a non-zero exit
+    let (code, _, err) = stride(&["ftc", "--steps", "1"]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("the ZMP left the 0.25 m foot in stance 1"),
+        "{err}"
+    );
 }

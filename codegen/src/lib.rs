@@ -199,6 +199,7 @@ pub struct Config {
     models: Option<PathBuf>,
     out_dir: Option<PathBuf>,
     runtime: Option<String>,
+    default_model: Option<String>,
 }
 
 /// A runtime path (`crate`, `::stride`, `my_crate::stride`) as tokens, if it is one.
@@ -230,6 +231,13 @@ impl Config {
     /// Like prost-build's `prost_path`.
     pub fn runtime_path(&mut self, path: impl Into<String>) -> &mut Config {
         self.runtime = Some(path.into());
+        self
+    }
+
+    /// The running robot the commands use when no `--model` is given (`models::DEFAULT_MODEL`);
+    /// by default the first model, by file name, with a `[robot]` table.
+    pub fn default_model(&mut self, name: impl Into<String>) -> &mut Config {
+        self.default_model = Some(name.into());
         self
     }
 
@@ -298,7 +306,11 @@ impl Config {
             "/// Every model in `model/`, in file-name order.\npub static MODELS: &[{runtime}::registry::ModelEntry] = &[{}];\n\n",
             entries.join(", ")
         ));
-        index.push_str(&robot_index(&compiled, &runtime));
+        index.push_str(&robot_index(
+            &compiled,
+            &runtime,
+            self.default_model.as_deref(),
+        )?);
         write_if_changed(&out.join("models.rs"), &index).map_err(|e| vec![e])?;
         Ok(compiled)
     }
@@ -353,11 +365,24 @@ impl Config {
 
 /// `ROBOTS` and `visit_robot` in `models.rs`: the running robots by name, and a call of a
 /// generic visitor with the named robot's type and sizes.
-fn robot_index(compiled: &[CompiledModel], runtime: &str) -> String {
+fn robot_index(
+    compiled: &[CompiledModel],
+    runtime: &str,
+    default: Option<&str>,
+) -> Result<String, Vec<String>> {
     let robots: Vec<(&str, [usize; 4])> = compiled
         .iter()
         .filter_map(|c| c.robot.map(|r| (c.name.as_str(), r)))
         .collect();
+    let default = match default {
+        Some(d) if robots.iter().any(|(n, _)| *n == d) => d,
+        Some(d) => {
+            return Err(vec![format!(
+                "stride-codegen: the default model `{d}` is not a model file with a [robot] table"
+            )])
+        }
+        None => robots.first().map_or("", |(n, _)| *n),
+    };
     let names: Vec<String> = robots.iter().map(|(n, _)| format!("{n:?}")).collect();
     let mut s = format!(
         "/// The models with a `[robot]` table: every command runs on these.\npub const ROBOTS: &[&str] = &[{}];\n\n",
@@ -372,7 +397,10 @@ fn robot_index(compiled: &[CompiledModel], runtime: &str) -> String {
         ));
     }
     s.push_str("        _ => Err(visitor),\n    }\n}\n");
-    s
+    s.push_str(&format!(
+        "\n/// The running robot the commands use when no `--model` is given.\npub const DEFAULT_MODEL: &str = {default:?};\n"
+    ));
+    Ok(s)
 }
 
 fn write_if_changed(path: &Path, contents: &str) -> Result<(), String> {

@@ -89,6 +89,9 @@ pub const RESERVED_MODULE_NAMES: &[&str] = &[
     // items of the generated module and of its phase and event modules
     "Model",
     "Robot",
+    "Hybrid",
+    "PoincareMap",
+    "Trajectory",
     "Params",
     "Phase",
     "Event",

@@ -36,6 +36,8 @@ pub struct RobotRoles {
     pub spring: Option<usize>,
     /// The stance input (index among the stance inputs) that the flat foot carries.
     pub ankle_torque: Option<usize>,
+    /// The flat foot's length, an expression of the parameters.
+    pub foot_length: Option<ExprId>,
     /// Parameter index and factor of a model error.
     pub model_error: Vec<(usize, f64)>,
     /// The default gait speed, m/s.
@@ -152,6 +154,16 @@ pub fn lower_robot(
         .as_ref()
         .map(|s| find_index(source, &stance_inputs, s, "stance input"))
         .transpose()?;
+    let foot_length = match &r.foot_length {
+        Some(e) => {
+            let text = crate::lower::expr_text(source, e)?;
+            let mut scope = MapScope {
+                names: param_scope.names.clone(),
+            };
+            Some(parse_expression(source, &text, arena, &mut scope)?)
+        }
+        None => None,
+    };
     let param_names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
     let mut model_error = Vec::new();
     if let Some(me) = &r.model_error {
@@ -206,6 +218,7 @@ pub fn lower_robot(
         stance_foot,
         spring,
         ankle_torque,
+        foot_length,
         model_error,
         default_speed,
         pose,
@@ -254,7 +267,14 @@ pub fn emit(
             quote!((#n, #f))
         })
         .collect();
-    let (pose_body, gravity_body) = {
+    let torque = |ph: &crate::lower::Phase| -> Vec<bool> {
+        ph.inputs
+            .iter()
+            .map(|&i| model.actuators[i].kind == "torque")
+            .collect()
+    };
+    let (stance_torque, flight_torque) = (torque(st), torque(fl));
+    let (pose_body, gravity_body, foot_body) = {
         let mut em = Emitter::new(arena, hoist, param_mask, true);
         em.bind(roles.pose_symbols[0], quote!(alpha));
         em.bind(roles.pose_symbols[1], quote!(::core::f64::consts::PI));
@@ -273,7 +293,17 @@ pub fn emit(
         em.prepare(&[model.gravity]);
         let g = em.expr(model.gravity);
         let s = em.take_statements();
-        (pose, quote!(#(#s)* #g))
+        let gravity = quote!(#(#s)* #g);
+        let foot = match roles.foot_length {
+            Some(e) => {
+                em.prepare(&[e]);
+                let f = em.expr(e);
+                let s = em.take_statements();
+                quote!(#(#s)* Some(#f))
+            }
+            None => quote!(None),
+        };
+        (pose, gravity, foot)
     };
     quote! {
         /// This model as a running robot: its stance and flight phases, takeoff and
@@ -294,6 +324,8 @@ pub fn emit(
                 com: #com,
                 spring: #spring,
                 ankle_torque: #ankle,
+                stance_torque: &[#(#stance_torque),*],
+                flight_torque: &[#(#flight_torque),*],
                 default_speed: #speed,
                 model_error: &[#(#me),*],
             };
@@ -307,6 +339,18 @@ pub fn emit(
                 let c = &model.c;
                 #gravity_body
             }
+            #[allow(unused_variables)]
+            fn foot_length(model: &Model) -> Option<f64> {
+                let c = &model.c;
+                #foot_body
+            }
         }
+
+        /// The hybrid simulator of this robot.
+        pub type Hybrid = #rt::hybrid::Hybrid<Robot, #ns, #us, #nf, #uf>;
+        /// The Poincaré map of this robot.
+        pub type PoincareMap<'a> = #rt::gait::PoincareMap<'a, Robot, #ns, #us, #nf, #uf>;
+        /// A recorded trajectory of this robot.
+        pub type Trajectory<'a> = #rt::trajectory::Trajectory<'a, Robot, #ns, #us, #nf, #uf>;
     }
 }

@@ -51,6 +51,8 @@ pub struct RobotSection {
     #[serde(default)]
     pub ankle_torque: Option<SStr>,
     #[serde(default)]
+    pub foot_length: Option<SExpr>,
+    #[serde(default)]
     pub model_error: Option<Spanned<IndexMap<SStr, Spanned<f64>>>>,
     #[serde(default)]
     pub gait: Option<Spanned<GaitSection>>,
