@@ -18,11 +18,13 @@ macro_rules! out {
     }};
 }
 
-/// Implements [`RobotVisitor`] for a command type by calling its generic `run` method.
+/// Implements [`RobotVisitor`] for a command type: `$body` runs with the robot type `R`, its
+/// sizes `NS, US, NF, UF`, the command as `$cmd` and its registry entry as `$entry`.
 macro_rules! robot_command {
-    ($t:ty) => {
+    ($t:ty, |$cmd:ident, $entry:ident| $body:block) => {
         impl RobotVisitor for $t {
             type Output = Result<(), String>;
+            #[allow(unused_mut)]
             fn visit<
                 R: Robot<NS, US, NF, UF>,
                 const NS: usize,
@@ -31,9 +33,10 @@ macro_rules! robot_command {
                 const UF: usize,
             >(
                 self,
-                entry: &'static ModelEntry,
+                $entry: &'static ModelEntry,
             ) -> Self::Output {
-                self.run::<R, NS, US, NF, UF>(entry)
+                let mut $cmd = self;
+                $body
             }
         }
     };
@@ -55,16 +58,17 @@ pub fn on_robot<V: RobotVisitor<Output = Result<(), String>>>(
     })
 }
 
-/// The robot with the model file's parameters and `overrides`.
+/// The parameter values (the model file's, with `overrides`) and the robot built from them.
 fn robot_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &ModelEntry,
     overrides: &[(String, f64)],
-) -> Result<Hybrid<R, NS, US, NF, UF>, String>
+) -> Result<(Vec<f64>, Hybrid<R, NS, US, NF, UF>), String>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let values = entry.params_with(overrides).map_err(|e| e.to_string())?;
-    Hybrid::from_values(&values).ok_or_else(|| "internal error: parameter count".to_string())
+    let robot = Hybrid::from_values(&values).ok_or("internal error: parameter count")?;
+    Ok((values, robot))
 }
 
 fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> serde_json::Value {
@@ -155,58 +159,45 @@ pub struct GaitCmd {
     pub json: bool,
 }
 
-robot_command!(GaitCmd);
-
-impl GaitCmd {
-    fn run<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        self,
-        entry: &'static ModelEntry,
-    ) -> Result<(), String> {
-        check_speed(self.speed)?;
-        let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
-        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let map = PoincareMap::new(&robot);
-        let names = map.names();
-        let opts = SearchOptions::default();
-        let weight = robot.total_mass() * robot.gravity();
-        match find(&map, self.speed, &opts) {
-            Ok(g) => {
-                if self.json {
-                    let mut v = gait_json_named(&g, &names, weight);
-                    v["settings"] = settings_json(entry, &values, &opts);
-                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
-                } else {
-                    out!("model              {}", entry.name);
-                    print_gait(&g, &names);
-                }
-                Ok(())
+robot_command!(GaitCmd, |cmd, entry| {
+    check_speed(cmd.speed)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let robot = robot.without_contact_check();
+    let map = PoincareMap::new(&robot);
+    let names = map.names();
+    let opts = SearchOptions::default();
+    let weight = robot.total_mass() * robot.gravity();
+    match find(&map, cmd.speed, &opts) {
+        Ok(g) => {
+            if cmd.json {
+                let mut v = gait_json_named(&g, &names, weight);
+                v["settings"] = settings_json(entry, &values, &opts);
+                out!("{}", serde_json::to_string_pretty(&v).unwrap());
+            } else {
+                out!("model              {}", entry.name);
+                print_gait(&g, &names);
             }
-            Err(e) => {
-                if self.json {
-                    let v = json!({
-                        "model": entry.name,
-                        "requested_speed": if e.requested.is_finite() { json!(e.requested) } else { json!("default") },
-                        "found": false,
-                        "searched_speeds": e.searched,
-                        "range": e.range.map(|(a, b)| json!([a, b])),
-                        "nearest": e.nearest.as_ref().map(|g| gait_json_named(g, &names, weight)),
-                    });
-                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
-                } else if let Some(g) = &e.nearest {
-                    out!("nearest gait:");
-                    print_gait(g, &names);
-                }
-                Err(e.to_string())
+            Ok(())
+        }
+        Err(e) => {
+            if cmd.json {
+                let v = json!({
+                    "model": entry.name,
+                    "requested_speed": if e.requested.is_finite() { json!(e.requested) } else { json!("default") },
+                    "found": false,
+                    "searched_speeds": e.searched,
+                    "range": e.range.map(|(a, b)| json!([a, b])),
+                    "nearest": e.nearest.as_ref().map(|g| gait_json_named(g, &names, weight)),
+                });
+                out!("{}", serde_json::to_string_pretty(&v).unwrap());
+            } else if let Some(g) = &e.nearest {
+                out!("nearest gait:");
+                print_gait(g, &names);
             }
+            Err(e.to_string())
         }
     }
-}
+});
 
 /// `stride gaits`.
 pub struct GaitsCmd {
@@ -252,123 +243,110 @@ fn family_csv(fam: &Family, names: &[String]) -> String {
     s
 }
 
-robot_command!(GaitsCmd);
-
-impl GaitsCmd {
-    fn run<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        self,
-        entry: &'static ModelEntry,
-    ) -> Result<(), String> {
-        if !(self.step.is_finite() && self.step >= 0.01 && self.step <= 5.0) {
-            return Err(format!(
-                "--step must lie in [0.01, 5] m/s, got {}",
-                self.step
-            ));
-        }
-        for (flag, v) in [("--from", self.from), ("--to", self.to)] {
-            if let Some(v) = v {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(format!("{flag} must be a positive number of m/s, got {v}"));
-                }
-            }
-        }
-        let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
-        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let map = PoincareMap::new(&robot);
-        let names = map.names();
-        let opts = SearchOptions::default();
-        let weight = robot.total_mass() * robot.gravity();
-        let start = match self.from.zip(self.to) {
-            Some((a, b)) => map.gait_at(0.5 * (a + b), &opts).ok(),
-            None => None,
-        };
-        let seed = match start {
-            Some(g) => g,
-            None => map.any_gait(&opts).map_err(|searched| {
-                format!(
-                    "no passive gait found for `{}`: seeds at {} speeds from {:.2} to {:.2} m/s converged nowhere",
-                    entry.name,
-                    searched.len(),
-                    searched.iter().copied().fold(f64::INFINITY, f64::min),
-                    searched.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                )
-            })?,
-        };
-        eprintln!(
-            "mapping the gait family of {} from {:.3} m/s ...",
-            entry.name, seed.step.speed
-        );
-        let mut fam = map.family_through(&seed, self.step, &opts, |g| {
-            eprint!("\r  {:.3} m/s   ", g.step.speed)
-        });
-        eprintln!();
-        let (lo, hi) = fam.range();
-        fam.gaits.retain(|g| {
-            self.from.is_none_or(|a| g.step.speed >= a - 1e-9)
-                && self.to.is_none_or(|b| g.step.speed <= b + 1e-9)
-        });
-        if let Some(path) = &self.csv {
-            std::fs::write(path, family_csv(&fam, &names))
-                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-        }
-        if self.json {
-            let v = json!({
-                "model": entry.name,
-                "range": [lo, hi],
-                "low_end": fam.low_end, "high_end": fam.high_end,
-                "requested": [self.from, self.to],
-                "gaits": fam.gaits.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
-                "settings": settings_json(entry, &values, &opts),
-            });
-            out!("{}", serde_json::to_string_pretty(&v).unwrap());
-        } else {
-            let shown: Vec<&String> = names
-                .iter()
-                .filter(|n| !n.ends_with("_dot"))
-                .take(2)
-                .collect();
-            out!(
-                "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}",
-                "speed",
-                shown.first().map_or("", |s| s.as_str()),
-                shown.get(1).map_or("", |s| s.as_str()),
-                "stance",
-                "flight",
-                "step",
-                "min leg",
-                "min N",
-                "max|mult|"
-            );
-            for g in &fam.gaits {
-                out!(
-                    "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}",
-                    g.step.speed,
-                    g.x[0],
-                    if shown.len() > 1 { g.x[1] } else { f64::NAN },
-                    g.step.stance_duration,
-                    g.step.flight_duration,
-                    g.step.step_length,
-                    g.step.min_leg_length,
-                    g.step.min_normal_force,
-                    g.max_abs_multiplier
-                );
-            }
-            out!("the family found covers {lo:.3} to {hi:.3} m/s");
-            out!("  at {lo:.3} m/s {}", fam.low_end.describe());
-            out!("  at {hi:.3} m/s {}", fam.high_end.describe());
-        }
-        if self.from.is_some_and(|a| lo > a + 1e-9) || self.to.is_some_and(|b| hi < b - 1e-9) {
-            eprintln!("note: the requested range is not fully covered");
-        }
-        Ok(())
+robot_command!(GaitsCmd, |cmd, entry| {
+    if !(cmd.step.is_finite() && cmd.step >= 0.01 && cmd.step <= 5.0) {
+        return Err(format!(
+            "--step must lie in [0.01, 5] m/s, got {}",
+            cmd.step
+        ));
     }
-}
+    for (flag, v) in [("--from", cmd.from), ("--to", cmd.to)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{flag} must be a positive number of m/s, got {v}"));
+            }
+        }
+    }
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let robot = robot.without_contact_check();
+    let map = PoincareMap::new(&robot);
+    let names = map.names();
+    let opts = SearchOptions::default();
+    let weight = robot.total_mass() * robot.gravity();
+    let start = match cmd.from.zip(cmd.to) {
+        Some((a, b)) => map.gait_at(0.5 * (a + b), &opts).ok(),
+        None => None,
+    };
+    let seed = match start {
+        Some(g) => g,
+        None => map.any_gait(&opts).map_err(|searched| {
+            format!(
+                "no passive gait found for `{}`: seeds at {} speeds from {:.2} to {:.2} m/s converged nowhere",
+                entry.name,
+                searched.len(),
+                searched.iter().copied().fold(f64::INFINITY, f64::min),
+                searched.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            )
+        })?,
+    };
+    eprintln!(
+        "mapping the gait family of {} from {:.3} m/s ...",
+        entry.name, seed.step.speed
+    );
+    let mut fam = map.family_through(&seed, cmd.step, &opts, |g| {
+        eprint!("\r  {:.3} m/s   ", g.step.speed)
+    });
+    eprintln!();
+    let (lo, hi) = fam.range();
+    fam.gaits.retain(|g| {
+        cmd.from.is_none_or(|a| g.step.speed >= a - 1e-9)
+            && cmd.to.is_none_or(|b| g.step.speed <= b + 1e-9)
+    });
+    if let Some(path) = &cmd.csv {
+        std::fs::write(path, family_csv(&fam, &names))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    if cmd.json {
+        let v = json!({
+            "model": entry.name,
+            "range": [lo, hi],
+            "low_end": fam.low_end, "high_end": fam.high_end,
+            "requested": [cmd.from, cmd.to],
+            "gaits": fam.gaits.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
+            "settings": settings_json(entry, &values, &opts),
+        });
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+    } else {
+        let shown: Vec<&String> = names
+            .iter()
+            .filter(|n| !n.ends_with("_dot"))
+            .take(2)
+            .collect();
+        out!(
+            "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}",
+            "speed",
+            shown.first().map_or("", |s| s.as_str()),
+            shown.get(1).map_or("", |s| s.as_str()),
+            "stance",
+            "flight",
+            "step",
+            "min leg",
+            "min N",
+            "max|mult|"
+        );
+        for g in &fam.gaits {
+            out!(
+                "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}",
+                g.step.speed,
+                g.x[0],
+                if shown.len() > 1 { g.x[1] } else { f64::NAN },
+                g.step.stance_duration,
+                g.step.flight_duration,
+                g.step.step_length,
+                g.step.min_leg_length,
+                g.step.min_normal_force,
+                g.max_abs_multiplier
+            );
+        }
+        out!("the family found covers {lo:.3} to {hi:.3} m/s");
+        out!("  at {lo:.3} m/s {}", fam.low_end.describe());
+        out!("  at {hi:.3} m/s {}", fam.high_end.describe());
+    }
+    if cmd.from.is_some_and(|a| lo > a + 1e-9) || cmd.to.is_some_and(|b| hi < b - 1e-9) {
+        eprintln!("note: the requested range is not fully covered");
+    }
+    Ok(())
+});
 
 /// `stride simulate`.
 pub struct SimulateCmd {
@@ -389,87 +367,73 @@ pub struct SimulateCmd {
 /// Most steps one `simulate` may run.
 pub const MAX_STEPS: usize = 10_000;
 
-robot_command!(SimulateCmd);
-
-impl SimulateCmd {
-    fn run<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        self,
-        entry: &'static ModelEntry,
-    ) -> Result<(), String> {
-        if self.steps == 0 || self.steps > MAX_STEPS {
-            return Err(format!(
-                "--steps must be at least 1 and at most {MAX_STEPS}, got {}",
-                self.steps
-            ));
-        }
-        check_speed(self.speed)?;
-        let search = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?.without_contact_check();
-        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let smap = PoincareMap::new(&search);
-        let opts = SearchOptions::default();
-        let gait = find(&smap, self.speed, &opts).map_err(|e| e.to_string())?;
-        let robot = robot_with::<R, NS, US, NF, UF>(entry, &self.params)?;
-        let map = PoincareMap::new(&robot);
-        let x0 = stride::simulate::deviate_along(&gait.x, self.deviation);
-        let mut traj = stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
-        let run = stride::simulate::run_passive(&map, &x0, &gait.x, self.steps, &mut traj);
-        if let Some(path) = &self.csv {
-            std::fs::write(path, traj.csv())
-                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-        }
-        if self.json {
-            let v = json!({
-                "settings": {"model": entry.name, "speed": gait.step.speed, "deviation": self.deviation, "direction": "scale", "steps": self.steps, "params": settings_json(entry, &values, &opts)["params"]},
-                "fixed_point": gait.x, "start": run.start, "start_error_norm": run.start_error_norm,
-                "steps": run.steps, "failure": run.failure,
-            });
-            out!("{}", serde_json::to_string_pretty(&v).unwrap());
-        } else {
+robot_command!(SimulateCmd, |cmd, entry| {
+    if cmd.steps == 0 || cmd.steps > MAX_STEPS {
+        return Err(format!(
+            "--steps must be at least 1 and at most {MAX_STEPS}, got {}",
+            cmd.steps
+        ));
+    }
+    check_speed(cmd.speed)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let search = robot.clone().without_contact_check();
+    let smap = PoincareMap::new(&search);
+    let opts = SearchOptions::default();
+    let gait = find(&smap, cmd.speed, &opts).map_err(|e| e.to_string())?;
+    let map = PoincareMap::new(&robot);
+    let x0 = stride::simulate::deviate_along(&gait.x, cmd.deviation);
+    let mut traj = stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
+    let run = stride::simulate::run_passive(&map, &x0, &gait.x, cmd.steps, &mut traj);
+    if let Some(path) = &cmd.csv {
+        std::fs::write(path, traj.csv())
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    if cmd.json {
+        let v = json!({
+            "settings": {"model": entry.name, "speed": gait.step.speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "params": settings_json(entry, &values, &opts)["params"]},
+            "fixed_point": gait.x, "start": run.start, "start_error_norm": run.start_error_norm,
+            "steps": run.steps, "failure": run.failure,
+        });
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+    } else {
+        out!(
+            "{}: gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
+            entry.name,
+            gait.step.speed,
+            cmd.deviation * 100.0,
+            run.start_error_norm
+        );
+        out!(
+            "{:>5} {:>12} {:>10} {:>10} {:>10}",
+            "step",
+            "‖x_k − x*‖",
+            "stance",
+            "flight",
+            "length"
+        );
+        for s in &run.steps {
             out!(
-                "{}: gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
-                entry.name,
-                gait.step.speed,
-                self.deviation * 100.0,
-                run.start_error_norm
+                "{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}",
+                s.step,
+                s.error_norm,
+                s.stance_duration,
+                s.flight_duration,
+                s.step_length
             );
-            out!(
-                "{:>5} {:>12} {:>10} {:>10} {:>10}",
-                "step",
-                "‖x_k − x*‖",
-                "stance",
-                "flight",
-                "length"
-            );
-            for s in &run.steps {
-                out!(
-                    "{:>5} {:>12.4e} {:>10.5} {:>10.5} {:>10.5}",
-                    s.step,
-                    s.error_norm,
-                    s.stance_duration,
-                    s.flight_duration,
-                    s.step_length
-                );
-            }
-            if run.failure.is_none() {
-                out!("completed {} steps", run.steps.len());
-            }
         }
-        match &run.failure {
-            Some(f) => Err(format!(
-                "the run failed after {} of {} steps: {f}",
-                run.steps.len(),
-                self.steps
-            )),
-            None => Ok(()),
+        if run.failure.is_none() {
+            out!("completed {} steps", run.steps.len());
         }
     }
-}
+    match &run.failure {
+        Some(f) => Err(format!(
+            "the run failed after {} of {} steps: {f}",
+            run.steps.len(),
+            cmd.steps
+        )),
+        None => Ok(()),
+    }
+});
 
 /// Which controller experiment (`ftc`, `threshold`, `tune`).
 pub enum CtrlKind {
@@ -512,69 +476,52 @@ pub struct CtrlCmd {
     pub kind: CtrlKind,
 }
 
-robot_command!(CtrlCmd);
-
-impl CtrlCmd {
-    fn run<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        mut self,
-        entry: &'static ModelEntry,
-    ) -> Result<(), String> {
-        use stride::experiments as ex;
-        let text = match self.kind {
-            CtrlKind::Ftc { csv } => {
-                let o = ex::ftc_command::<R, NS, US, NF, UF>(
-                    entry,
-                    &self.opts,
-                    self.json,
-                    csv.as_deref(),
-                )?;
-                out!("{}", o.text);
-                return match o.failure {
-                    Some(f) => Err(format!("the controlled run failed: {f}")),
-                    None => Ok(()),
-                };
+robot_command!(CtrlCmd, |cmd, entry| {
+    use stride::experiments as ex;
+    let text = match cmd.kind {
+        CtrlKind::Ftc { csv } => {
+            let o =
+                ex::ftc_command::<R, NS, US, NF, UF>(entry, &cmd.opts, cmd.json, csv.as_deref())?;
+            out!("{}", o.text);
+            return match o.failure {
+                Some(f) => Err(format!("the controlled run failed: {f}")),
+                None => Ok(()),
+            };
+        }
+        CtrlKind::Threshold {
+            max,
+            step,
+            resolution,
+        } => ex::threshold_command::<R, NS, US, NF, UF>(
+            entry, &cmd.opts, max, step, resolution, cmd.json,
+        )?,
+        CtrlKind::Tune {
+            coarse,
+            fine,
+            half_width,
+            exact,
+            csv,
+        } => {
+            // by default the plant carries the model file's model error: with an exact
+            // model the gains drop out and the search would mean nothing
+            let o = &mut cmd.opts;
+            if !exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
+                o.plant_params = ex::model_error::<R, NS, US, NF, UF>(entry);
             }
-            CtrlKind::Threshold {
-                max,
-                step,
-                resolution,
-            } => ex::threshold_command::<R, NS, US, NF, UF>(
-                entry, &self.opts, max, step, resolution, self.json,
-            )?,
-            CtrlKind::Tune {
+            ex::tune_command::<R, NS, US, NF, UF>(
+                entry,
+                &cmd.opts,
                 coarse,
                 fine,
                 half_width,
-                exact,
-                csv,
-            } => {
-                // by default the plant carries the model file's model error: with an exact
-                // model the gains drop out and the search would mean nothing
-                let o = &mut self.opts;
-                if !exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
-                    o.plant_params = ex::model_error::<R, NS, US, NF, UF>(entry);
-                }
-                ex::tune_command::<R, NS, US, NF, UF>(
-                    entry,
-                    &self.opts,
-                    coarse,
-                    fine,
-                    half_width,
-                    self.json,
-                    csv.as_deref(),
-                )?
-            }
-        };
-        out!("{text}");
-        Ok(())
-    }
-}
+                cmd.json,
+                csv.as_deref(),
+            )?
+        }
+    };
+    out!("{text}");
+    Ok(())
+});
 
 /// Options of the LQR commands.
 pub struct LqrOptions {
@@ -628,146 +575,133 @@ pub struct LqrCmd {
     pub kind: LqrKind,
 }
 
-robot_command!(LqrCmd);
-
-/// Most steps, stance intervals and random directions an LQR command takes.
+/// Most steps and stance intervals an LQR command takes.
 const MAX_LQR_STEPS: usize = 10_000;
 const MAX_LQR_INTERVALS: usize = 50;
 
-impl LqrCmd {
-    fn run<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        self,
-        entry: &'static ModelEntry,
-    ) -> Result<(), String> {
-        use stride::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
-        let o = &self.opts;
-        if o.intervals == 0 || o.intervals > MAX_LQR_INTERVALS {
-            return Err(format!("--intervals must lie in 1..={MAX_LQR_INTERVALS}"));
-        }
-        let values = entry.params_with(&o.params).map_err(|e| e.to_string())?;
-        // the section's dimension: every stance velocity plus the coordinates the touchdown leaves free
-        let probe = Hybrid::<R, NS, US, NF, UF>::from_values(&values)
-            .ok_or("internal error: parameter count")?;
-        let n = PoincareMap::new(&probe).dim();
-        let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
-        if !o.q.is_empty() {
-            settings.q = o.q.clone();
-        }
-        if !o.r.is_empty() {
-            settings.r = o.r.clone();
-        }
-        settings.limits.torque = o.max_torque;
-        settings.limits.force = o.max_force;
-        let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
-        let direction =
-            stride::simulate::parse_direction(&o.direction, o.seed, o.samples, setup.gait.x.len())?;
-        match self.kind {
-            LqrKind::Run {
-                deviation,
-                steps,
-                csv,
-            } => {
-                if steps == 0 || steps > MAX_LQR_STEPS {
-                    return Err(format!(
-                        "--steps must be at least 1 and at most {MAX_LQR_STEPS}"
-                    ));
-                }
-                let plant = setup.plant();
-                let mut traj =
-                    stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
-                let v = lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
-                if let Some(path) = &csv {
-                    std::fs::write(path, traj.csv())
-                        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-                }
-                if self.json {
-                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
-                    return Ok(());
-                }
-                out!(
-                    "{}: gait {:.4} m/s, deviation {:.3} % ({direction}), closed-loop spectral radius {:.4}",
-                    entry.name,
-                    setup.gait.step.speed,
-                    deviation * 100.0,
-                    setup.lqr.closed_loop_spectral_radius
-                );
-                let names = setup.lqr.param.names();
-                let runs: Vec<&serde_json::Value> = match v.get("runs") {
-                    Some(r) => r.as_array().unwrap().iter().collect(),
-                    None => vec![&v],
-                };
-                for run in runs {
-                    out!(
-                        "{:>5} {:>14} {}",
-                        "step",
-                        "‖x_k − x*‖",
-                        names.iter().map(|n| format!("{n:>14}")).collect::<String>()
-                    );
-                    for st in run["steps"].as_array().into_iter().flatten() {
-                        let u: String = st["u"]
-                            .as_array()
-                            .into_iter()
-                            .flatten()
-                            .map(|x| format!("{:>14.4}", x.as_f64().unwrap_or(f64::NAN)))
-                            .collect();
-                        out!(
-                            "{:>5} {:>14.4e} {u}",
-                            st["step"].as_u64().unwrap_or(0),
-                            st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN)
-                        );
-                    }
-                    if !run["failure"].is_null() {
-                        out!("failure: {}", run["failure"]);
-                    }
-                }
-            }
-            LqrKind::Region { max } => {
-                let opts = RegionOptions {
-                    max_deviation: max,
-                    ..Default::default()
-                };
-                eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
-                let v = lqr_region_json(&setup, &direction, &opts);
-                if self.json {
-                    out!("{}", serde_json::to_string_pretty(&v).unwrap());
-                    return Ok(());
-                }
-                let pct = |k: &str| {
-                    v[k].as_f64()
-                        .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
-                };
-                out!(
-                    "closed-loop spectral radius {:.4}",
-                    v["closed_loop_spectral_radius"]
-                        .as_f64()
-                        .unwrap_or(f64::NAN)
-                );
-                out!(
-                    "LQR region (back within 20 steps):                      {}",
-                    pct("region")
-                );
-                out!(
-                    "finite-time controller region:                          {}",
-                    pct("ftc_region")
-                );
-                out!(
-                    "finite-time controller, ZMP on the foot, contact kept:  {}",
-                    pct("ftc_region_feasible")
-                );
-                if let Some(e) = v["ftc_error"].as_str() {
-                    out!("the finite-time controller does not apply: {e}");
-                }
-            }
-        }
-        Ok(())
+robot_command!(LqrCmd, |cmd, entry| {
+    use stride::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
+    let o = &cmd.opts;
+    if o.intervals == 0 || o.intervals > MAX_LQR_INTERVALS {
+        return Err(format!("--intervals must lie in 1..={MAX_LQR_INTERVALS}"));
     }
-}
+    let values = entry.params_with(&o.params).map_err(|e| e.to_string())?;
+    // the section's dimension: every stance velocity plus the coordinates the touchdown leaves free
+    let probe = Hybrid::<R, NS, US, NF, UF>::from_values(&values)
+        .ok_or("internal error: parameter count")?;
+    let n = PoincareMap::new(&probe).dim();
+    let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
+    if !o.q.is_empty() {
+        settings.q = o.q.clone();
+    }
+    if !o.r.is_empty() {
+        settings.r = o.r.clone();
+    }
+    settings.limits.torque = o.max_torque;
+    settings.limits.force = o.max_force;
+    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
+    let direction =
+        stride::simulate::parse_direction(&o.direction, o.seed, o.samples, setup.gait.x.len())?;
+    match cmd.kind {
+        LqrKind::Run {
+            deviation,
+            steps,
+            csv,
+        } => {
+            if steps == 0 || steps > MAX_LQR_STEPS {
+                return Err(format!(
+                    "--steps must be at least 1 and at most {MAX_LQR_STEPS}"
+                ));
+            }
+            let plant = setup.plant();
+            let mut traj =
+                stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
+            let v = lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
+            if let Some(path) = &csv {
+                std::fs::write(path, traj.csv())
+                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            }
+            if cmd.json {
+                out!("{}", serde_json::to_string_pretty(&v).unwrap());
+                return Ok(());
+            }
+            out!(
+                "{}: gait {:.4} m/s, deviation {:.3} % ({direction}), closed-loop spectral radius {:.4}",
+                entry.name,
+                setup.gait.step.speed,
+                deviation * 100.0,
+                setup.lqr.closed_loop_spectral_radius
+            );
+            let names = setup.lqr.param.names();
+            let runs: Vec<&serde_json::Value> = match v.get("runs") {
+                Some(r) => r.as_array().unwrap().iter().collect(),
+                None => vec![&v],
+            };
+            for run in runs {
+                out!(
+                    "{:>5} {:>14} {}",
+                    "step",
+                    "‖x_k − x*‖",
+                    names.iter().map(|n| format!("{n:>14}")).collect::<String>()
+                );
+                for st in run["steps"].as_array().into_iter().flatten() {
+                    let u: String = st["u"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .map(|x| format!("{:>14.4}", x.as_f64().unwrap_or(f64::NAN)))
+                        .collect();
+                    out!(
+                        "{:>5} {:>14.4e} {u}",
+                        st["step"].as_u64().unwrap_or(0),
+                        st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN)
+                    );
+                }
+                if !run["failure"].is_null() {
+                    out!("failure: {}", run["failure"]);
+                }
+            }
+        }
+        LqrKind::Region { max } => {
+            let opts = RegionOptions {
+                max_deviation: max,
+                ..Default::default()
+            };
+            eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
+            let v = lqr_region_json(&setup, &direction, &opts);
+            if cmd.json {
+                out!("{}", serde_json::to_string_pretty(&v).unwrap());
+                return Ok(());
+            }
+            let pct = |k: &str| {
+                v[k].as_f64()
+                    .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
+            };
+            out!(
+                "closed-loop spectral radius {:.4}",
+                v["closed_loop_spectral_radius"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            );
+            out!(
+                "LQR region (back within 20 steps):                      {}",
+                pct("region")
+            );
+            out!(
+                "finite-time controller region:                          {}",
+                pct("ftc_region")
+            );
+            out!(
+                "finite-time controller, ZMP on the foot, contact kept:  {}",
+                pct("ftc_region_feasible")
+            );
+            if let Some(e) = v["ftc_error"].as_str() {
+                out!("the finite-time controller does not apply: {e}");
+            }
+        }
+    }
+    Ok(())
+});
 
 /// `stride reproduce`.
 pub struct ReproduceCmd {
@@ -777,26 +711,13 @@ pub struct ReproduceCmd {
     pub quick: bool,
 }
 
-robot_command!(ReproduceCmd);
-
-impl ReproduceCmd {
-    fn run<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        self,
-        entry: &'static ModelEntry,
-    ) -> Result<(), String> {
-        let s = stride::reproduce::reproduce::<R, NS, US, NF, UF>(entry, &self.out, self.quick)?;
-        out!(
-            "wrote {} files to {} in {:.1} s",
-            s.files.len(),
-            s.out_dir.display(),
-            s.seconds
-        );
-        Ok(())
-    }
-}
+robot_command!(ReproduceCmd, |cmd, entry| {
+    let s = stride::reproduce::reproduce::<R, NS, US, NF, UF>(entry, &cmd.out, cmd.quick)?;
+    out!(
+        "wrote {} files to {} in {:.1} s",
+        s.files.len(),
+        s.out_dir.display(),
+        s.seconds
+    );
+    Ok(())
+});

@@ -311,14 +311,13 @@ pub fn run_json<R, const NS: usize, const US: usize, const NF: usize, const UF: 
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let half = setup.foot / 2.0;
     let mut steps = Vec::new();
     let mut failure = run
         .failure
         .as_ref()
         .map(|f| serde_json::to_value(f).unwrap());
     for s in &run.steps {
-        let left = s.zmp_min < -half || s.zmp_max > half;
+        let left = s.zmp_left_foot(setup.foot);
         let mut v = setup.report_json(s);
         v["zmp_left_foot"] = json!(left);
         steps.push(v);

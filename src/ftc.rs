@@ -407,6 +407,11 @@ pub struct StanceReport {
 }
 
 impl StanceReport {
+    /// Whether this stance's ZMP left a foot of length `foot` centred on the ankle.
+    pub fn zmp_left_foot(&self, foot: f64) -> bool {
+        self.zmp_min < -foot / 2.0 || self.zmp_max > foot / 2.0
+    }
+
     /// The report as JSON, the peak inputs keyed `max_abs_<input>` by the stance's `inputs`.
     pub fn json(&self, inputs: &[&str]) -> serde_json::Value {
         let mut v = serde_json::to_value(self).expect("a report serializes");

@@ -150,11 +150,6 @@ where
         PoincareMap { robot, free, fixed }
     }
 
-    /// Whether stance coordinate `i` is fixed on the section (set by the touchdown).
-    pub fn is_fixed(&self, i: usize) -> bool {
-        !self.free.contains(&i)
-    }
-
     /// Dimension of the section state.
     pub fn dim(&self) -> usize {
         self.free.len()
@@ -492,7 +487,10 @@ pub enum FamilyEnd {
 }
 
 impl FamilyEnd {
-    /// Why the family ends at `last` (the last gait found towards that end).
+    /// Why the family ends at `last` (the last gait found towards that end): the flight is
+    /// under 2 % of the step period, or the spring coordinate's minimum under 0.02 (m), or
+    /// the ground pulls more than 1 % of the weight (the simulator's contact tolerance);
+    /// else the continuation stalled.
     pub fn of(last: &Gait, weight: f64) -> FamilyEnd {
         if last.step.flight_duration
             < 0.02 * (last.step.stance_duration + last.step.flight_duration)

@@ -1,9 +1,11 @@
 //! The hybrid running simulator: stance → takeoff → flight → touchdown → next stance,
 //! in world coordinates, with every failure a typed outcome (paper sections 2.3, 2.4, 3.2).
 //!
-//! Stance states are `[q_s; q̇_s]` in the stance frame (stance foot pinned at the frame
-//! origin, which sits at world `(foot_x, 0)`); flight states `[q_f; q̇_f]` in the same
-//! frame as the stance before it. A touchdown moves the frame origin to the new foot.
+//! Stance states are `N × 2` matrices `[q_s q̇_s]` in the stance frame (stance foot pinned at
+//! the frame origin, which sits at world `(foot_x, 0)`); flight states `[q_f q̇_f]` in the
+//! same frame as the stance before it. A touchdown moves the frame origin to the new foot.
+//! The robot's roles ([`Robot::ROLES`]) say which point's height means a fall and which
+//! stance coordinate must stay positive.
 
 use crate::integrate::{
     integrate, DenseStep, Guard, IntegrationError, State, Stats, Stop, Tolerances,

@@ -923,7 +923,7 @@ where
             let mut why = run.failure.as_ref().map(|f| f.kind().to_string());
             if let (None, Some(l)) = (&why, foot) {
                 for s in &run.steps {
-                    if s.zmp_min < -l / 2.0 || s.zmp_max > l / 2.0 {
+                    if s.zmp_left_foot(l) {
                         why = Some("zmp_left_foot".into());
                         break;
                     }

@@ -76,7 +76,7 @@ pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
         .cloned()
         .zip(g.x.iter().map(|v| json!(v)))
         .collect();
-    json!({
+    let mut v = json!({
         "speed": g.step.speed,
         "fixed_point": fixed_point,
         "residual": g.residual,
@@ -90,7 +90,14 @@ pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
         "multipliers": g.multipliers.iter().map(|(re, im)| json!({"re": re, "im": im})).collect::<Vec<_>>(),
         "max_abs_multiplier": g.max_abs_multiplier,
         "iterations": g.iterations,
-    })
+    });
+    // a robot without a spring coordinate has no leg length: the key is left out, not null
+    if !g.step.min_leg_length.is_finite() {
+        if let Some(o) = v.as_object_mut() {
+            o.remove("min_leg_length");
+        }
+    }
+    v
 }
 
 /// A controlled run's JSON with the field names of `stride ftc --json`; every step is kept and
@@ -104,20 +111,19 @@ fn ftc_case_json<R, const NS: usize, const US: usize, const NF: usize, const UF:
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let half = setup.foot / 2.0;
     let steps: Vec<Value> = run
         .steps
         .iter()
         .map(|s| {
             let mut v = setup.report_json(s);
-            v["zmp_left_foot"] = json!(s.zmp_min < -half || s.zmp_max > half);
+            v["zmp_left_foot"] = json!(s.zmp_left_foot(setup.foot));
             v
         })
         .collect();
     let first_left = run
         .steps
         .iter()
-        .find(|s| s.zmp_min < -half || s.zmp_max > half)
+        .find(|s| s.zmp_left_foot(setup.foot))
         .map(|s| s.step);
     let first = run.steps.first();
     json!({

@@ -83,11 +83,6 @@ where
         }
     }
 
-    /// Whether the labels are currently swapped relative to the run's start.
-    pub fn swapped(&self) -> bool {
-        self.label.iter().enumerate().any(|(i, l)| i != *l)
-    }
-
     fn row<P: Phase<N, U, Model = R::Model>, const N: usize, const U: usize>(
         &self,
         t: f64,

@@ -1,18 +1,7 @@
 //! The `stride` binary: JSON interfaces, human output, and clear errors with exit status 2.
 
-use std::process::Command;
-
-fn stride(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_stride"))
-        .args(args)
-        .output()
-        .expect("run stride");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::stride;
 
 fn json(args: &[&str]) -> serde_json::Value {
     let (code, out, err) = stride(args);

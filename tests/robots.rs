@@ -3,7 +3,8 @@
 //! phases conserve energy, the CLI's `gait`, `gaits` and `simulate` on each model, and gait
 //! search over a grid of parameter edits of the paper's robot, cross-checked by continuation.
 
-use std::process::Command;
+mod common;
+use common::stride;
 use stride::gait::{PoincareMap, SearchOptions};
 use stride::hybrid::Hybrid;
 use stride::phase::Event;
@@ -98,18 +99,6 @@ fn every_running_robot_has_a_periodic_gait_with_conserved_energy_and_located_eve
             .unwrap_or_else(|_| panic!("{name} is not a robot"));
         r.unwrap();
     }
-}
-
-fn stride(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_stride"))
-        .args(args)
-        .output()
-        .expect("run stride");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 #[test]

@@ -1191,3 +1191,133 @@ fn display_shows_the_location_and_a_caret_under_the_fragment() {
     );
     assert!(shown.contains("= help: did you mean `m_h`?"), "{shown}");
 }
+
+// ---- the [robot] table: every role is checked against the model, at its place
+
+#[test]
+fn robot_roles_that_do_not_fit_the_model_are_refused_where_they_stand() {
+    let cases = [
+        (
+            "fall_point = \"hip\"",
+            "fall_point = \"head\"",
+            "\"head\"",
+            "unknown point `head`",
+        ),
+        (
+            "fall_point = \"hip\"",
+            "fall_point = \"ankle1\"",
+            "\"ankle1\"",
+            "cannot be the stance foot",
+        ),
+        (
+            "spring = \"b\"",
+            "spring = \"x_cm\"",
+            "\"x_cm\"",
+            "unknown stance coordinate `x_cm`",
+        ),
+        (
+            "ankle_torque = \"tau1\"",
+            "ankle_torque = \"tau3\"",
+            "\"tau3\"",
+            "unknown stance input `tau3`",
+        ),
+        (
+            "takeoff = \"takeoff\"",
+            "takeoff = \"touchdown\"",
+            "\"touchdown\"",
+            "goes from `flight` to `stance`",
+        ),
+        (
+            "flight = \"flight\"",
+            "flight = \"stance\"",
+            "\"stance\"",
+            "must differ from the stance phase",
+        ),
+        (
+            "model_error = { m = 1.1 }",
+            "model_error = { m = -1.1 }",
+            "-1.1",
+            "positive and finite",
+        ),
+        (
+            "model_error = { m = 1.1 }",
+            "model_error = { mass = 1.1 }",
+            "mass",
+            "unknown parameter `mass`",
+        ),
+        ("speed = 3.0", "speed = -3.0", "-3.0", "not negative"),
+        (
+            "q2 = \"-2*alpha\"",
+            "q9 = \"-2*alpha\"",
+            "q9",
+            "unknown stance coordinate `q9`",
+        ),
+        ("q2 = \"-2*alpha\"", "q2 = \"-2*beta\"", "beta", "unknown"),
+        (
+            "foot_length = \"foot_length\"",
+            "foot_length = \"toe\"",
+            "toe",
+            "unknown",
+        ),
+    ];
+    for (from, to, needle, phrase) in cases {
+        let text = mutate(from, to);
+        refused(&text, to, needle, phrase);
+    }
+}
+
+#[test]
+fn the_generated_code_names_the_runtime_by_the_configured_path() {
+    let c = stride_codegen::compile_with("model/telescopic_biped.toml", BIPED, "::stride").unwrap();
+    assert!(c
+        .code
+        .contains("impl ::stride::robot::Robot<3usize, 3usize, 4usize, 1usize> for Robot"));
+    assert!(c.code.contains("::stride::phase::Dynamics"));
+    assert!(
+        !c.code.contains("crate::"),
+        "no path into the including crate is left"
+    );
+    assert_eq!(c.robot, Some([3, 3, 4, 1]));
+    let d = stride_codegen::compile_with("model/telescopic_biped.toml", BIPED, "not a path!")
+        .err()
+        .expect("a bad runtime path is refused");
+    assert!(d.message.contains("not a Rust path"), "{d}");
+}
+
+#[test]
+fn a_default_model_without_a_robot_table_is_refused() {
+    let root = std::env::temp_dir().join(format!("stride-default-model-{}", std::process::id()));
+    let (models, out) = (root.join("model"), root.join("out"));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(models.join("biped.toml"), BIPED).unwrap();
+    let ok = Config::new()
+        .models(&models)
+        .out_dir(&out)
+        .default_model("biped")
+        .generate();
+    assert!(ok.is_ok());
+    let index = std::fs::read_to_string(out.join("models.rs")).unwrap();
+    assert!(
+        index.contains("pub const DEFAULT_MODEL: &str = \"biped\";"),
+        "{index}"
+    );
+    assert!(
+        index.contains("\"biped\" => Ok(visitor.visit::<biped::Robot, 3, 3, 4, 1>(&biped::ENTRY))"),
+        "{index}"
+    );
+    let err = Config::new()
+        .models(&models)
+        .out_dir(&out)
+        .default_model("nope")
+        .generate();
+    let _ = std::fs::remove_dir_all(&root);
+    let errors = err.err().expect("an unknown default model is refused");
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("`nope` is not a model file with a [robot] table")),
+        "{errors:?}"
+    );
+}
