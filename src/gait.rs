@@ -268,17 +268,13 @@ where
         let mut lambda = 1e-3;
         let mut iterations = 0;
         let mut stalled = false;
-        // on a stall, retry with finite-difference steps 10x larger and 10x smaller: the
-        // Jacobian's noise is what usually stops the last digits
-        let mut fd = opts.fd_step;
-        let mut retries = 0;
         while iterations < opts.max_iterations {
             let fixed_res = r.rows(0, n).norm();
             if fixed_res <= opts.residual_tol && r[n].abs() <= opts.residual_tol {
                 break;
             }
             iterations += 1;
-            let (jp, dv, _) = self.jacobian(&x, fd).map_err(|f| fail(&x, f))?;
+            let (jp, dv, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
             let mut jac = DMatrix::zeros(n + 1, n);
             for i in 0..n {
                 for j in 0..n {
@@ -315,12 +311,6 @@ where
                 lambda *= 10.0;
             }
             if !improved {
-                if retries < 2 {
-                    retries += 1;
-                    fd = opts.fd_step * if retries == 1 { 10.0 } else { 0.1 };
-                    lambda = 1e-3;
-                    continue;
-                }
                 stalled = true;
                 break;
             }
