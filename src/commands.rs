@@ -10,14 +10,6 @@ use stride::registry::ModelEntry;
 use stride::reproduce::gait_json_named;
 use stride::robot::{Robot, RobotVisitor};
 
-/// `println!` that ignores a closed pipe.
-macro_rules! out {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
-}
-
 /// Implements [`RobotVisitor`] for a command type: `$body` runs with the robot type `R`, its
 /// sizes `NS, US, NF, UF`, the command as `$cmd` and its registry entry as `$entry`.
 macro_rules! robot_command {

@@ -54,6 +54,8 @@ pub struct FtcOptions {
     pub foot: Option<f64>,
     /// Uniform ZMP samples per stance (default 1000).
     pub zmp_samples: Option<usize>,
+    /// Do not count a lost contact (N below the tolerance) as a failure of `stride ftc`.
+    pub ignore_contact: bool,
 }
 
 /// The model error of the model file's `[robot] model_error`: `name=value` overrides of the
@@ -101,6 +103,8 @@ where
     pub direction: Direction,
     /// Foot length, m.
     pub foot: f64,
+    /// Whether `stride ftc` lets a run go on when the contact is lost.
+    pub ignore_contact: bool,
 }
 
 impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> Setup<R, NS, US, NF, UF>
@@ -238,6 +242,7 @@ where
             },
             direction,
             foot,
+            ignore_contact: o.ignore_contact,
         })
     }
 
@@ -293,6 +298,7 @@ where
             "plant_params": plant_overrides.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
             "push": self.disturbance.push, "kick": self.disturbance.kick,
             "zmp_min_normal": self.zmp.min_normal_fraction, "contact_tolerance": self.zmp.contact_tolerance_fraction, "foot": self.foot,
+            "ignore_contact": self.ignore_contact,
         })
     }
 
@@ -318,12 +324,19 @@ where
         .map(|f| serde_json::to_value(f).unwrap());
     for s in &run.steps {
         let left = s.zmp_left_foot(setup.foot);
+        let lost = !s.contact_feasible && !setup.ignore_contact;
         let mut v = setup.report_json(s);
         v["zmp_left_foot"] = json!(left);
         steps.push(v);
         if left {
             failure = Some(
                 json!({"kind": "zmp_left_foot", "step": s.step, "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot": setup.foot}),
+            );
+            break;
+        }
+        if lost {
+            failure = Some(
+                json!({"kind": "contact_lost", "step": s.step, "min_normal_force": s.min_normal_force}),
             );
             break;
         }
@@ -349,16 +362,23 @@ pub fn failure_sentence<R, const NS: usize, const US: usize, const NF: usize, co
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let half = setup.foot / 2.0;
+    let lost = |s: &crate::ftc::StanceReport| !s.contact_feasible && !setup.ignore_contact;
     if let Some(s) = run
         .steps
         .iter()
-        .find(|s| s.zmp_min < -half || s.zmp_max > half)
+        .find(|s| s.zmp_left_foot(setup.foot) || lost(s))
     {
-        return Some(format!(
-            "the ZMP left the {} m foot in stance {} (it ranged from {:.4} to {:.4} m about the ankle)",
-            setup.foot, s.step, s.zmp_min, s.zmp_max
-        ));
+        return Some(if s.zmp_left_foot(setup.foot) {
+            format!(
+                "the ZMP left the {} m foot in stance {} (it ranged from {:.4} to {:.4} m about the ankle)",
+                setup.foot, s.step, s.zmp_min, s.zmp_max
+            )
+        } else {
+            format!(
+                "the contact was lost in stance {}: the ground would have to pull with {:.1} N (--ignore-contact lets the run go on)",
+                s.step, -s.min_normal_force
+            )
+        });
     }
     run.failure.as_ref().map(|f| f.describe())
 }
@@ -653,6 +673,10 @@ where
     }
 }
 
+/// The finest bisection resolution `threshold` takes (1e-7 = 0.00001 %): each halving costs a
+/// run, and below the integration's accuracy the bisection would only chase noise.
+pub const MIN_RESOLUTION: f64 = 1e-7;
+
 /// `stride threshold`: the output text, or a message.
 pub fn threshold_command<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
@@ -665,8 +689,8 @@ pub fn threshold_command<R, const NS: usize, const US: usize, const NF: usize, c
 where
     R: Robot<NS, US, NF, UF>,
 {
-    if !(max > 0.0 && step > 0.0 && step <= max && resolution > 0.0) {
-        return Err("need --max > 0, 0 < --step <= --max and --resolution > 0".into());
+    if !(max > 0.0 && step > 0.0 && step <= max && resolution >= MIN_RESOLUTION) {
+        return Err("need --max > 0, 0 < --step <= --max and --resolution >= 0.00001%".into());
     }
     if max / step > 400.0 {
         return Err("the sweep has more than 400 points; raise --step".into());

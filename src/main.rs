@@ -7,14 +7,44 @@
 
 use clap::{Parser, Subcommand};
 
-mod commands;
-
-/// `println!` that ignores a closed pipe (`stride gaits | head` must not panic).
+/// `println!` that ignores a closed pipe (`stride gaits | head` must not panic) and records
+/// any other failure to write (a full disk): the command then exits non-zero.
 macro_rules! out {
     ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
+        $crate::write_stdout(&format!($($arg)*));
     }};
+}
+
+mod commands;
+
+/// The first failure to write standard output, other than a closed pipe.
+static STDOUT_ERROR: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Writes one line to standard output (see [`out!`]).
+fn write_stdout(line: &str) {
+    use std::io::Write as _;
+    let mut o = std::io::stdout().lock();
+    if let Err(e) = writeln!(o, "{line}").and_then(|()| o.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            let _ = STDOUT_ERROR.set(e.to_string());
+        }
+    }
+}
+
+/// Refuses a result holding a number that is not finite (JSON would write it as null).
+fn finite_or_err(v: &serde_json::Value, what: &str) -> Result<(), String> {
+    fn has_null(v: &serde_json::Value) -> bool {
+        match v {
+            serde_json::Value::Null => true,
+            serde_json::Value::Array(a) => a.iter().any(has_null),
+            serde_json::Value::Object(o) => o.values().any(has_null),
+            _ => false,
+        }
+    }
+    if has_null(v) {
+        return Err(format!("{what} is not finite at this input (an overflow or a singular matrix): check the state and the parameters"));
+    }
+    Ok(())
 }
 use serde_json::json;
 use std::process::ExitCode;
@@ -62,7 +92,7 @@ struct CtrlArgs {
     #[arg(long, default_value = "paper")]
     cubic: String,
     /// Gait speed, m/s (default: the default gait).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     speed: Option<f64>,
     /// Override a parameter of robot and controller alike: name=value.
     #[arg(long = "param", value_parser = parse_assignment)]
@@ -82,6 +112,10 @@ struct CtrlArgs {
     /// Foot length, m (default: the model's foot_length; 0.30 for threshold); ZMP outside it is a failure.
     #[arg(long)]
     foot: Option<f64>,
+    /// Let `ftc` runs go on when the contact is lost (N below −1 % of the weight); the
+    /// output echoes it.
+    #[arg(long)]
+    ignore_contact: bool,
 }
 
 impl CtrlArgs {
@@ -105,6 +139,7 @@ impl CtrlArgs {
             zmp_min_normal: self.zmp_min_normal,
             foot: self.foot,
             zmp_samples: None,
+            ignore_contact: self.ignore_contact,
         }
     }
 }
@@ -125,7 +160,7 @@ struct LqrArgs {
     #[arg(long, default_value_t = 20)]
     samples: usize,
     /// Gait speed, m/s (default: the default gait).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     speed: Option<f64>,
     /// Override a parameter: name=value (repeatable).
     #[arg(long = "param", value_parser = parse_assignment)]
@@ -430,12 +465,13 @@ fn dynamics(
         check_len("--q", q, ph.coordinates)?;
         check_len("--qd", qd, ph.coordinates)?;
         let r = (ph.eval)(&p, q, qd).map_err(|e| e.to_string())?;
+        let out = json!({
+            "model": m.name, "phase": ph.name, "coordinates": ph.coordinates, "inputs": ph.inputs,
+            "q": q, "qd": qd, "M": r.mass, "h": r.coriolis, "G": r.gravity, "B": r.input,
+            "kinetic_energy": r.kinetic_energy, "potential_energy": r.potential_energy,
+        });
+        finite_or_err(&out, "the phase's dynamics")?;
         if as_json {
-            let out = json!({
-                "model": m.name, "phase": ph.name, "coordinates": ph.coordinates, "inputs": ph.inputs,
-                "q": q, "qd": qd, "M": r.mass, "h": r.coriolis, "G": r.gravity, "B": r.input,
-                "kinetic_energy": r.kinetic_energy, "potential_energy": r.potential_energy,
-            });
             out!("{}", serde_json::to_string_pretty(&out).unwrap());
         } else {
             out!(
@@ -464,12 +500,13 @@ fn dynamics(
         check_len("--qd", qd, from.coordinates)?;
         let r = (ev.apply)(&p, q, qd).map_err(|e| e.to_string())?;
         let (before, after) = r.momenta.clone().unwrap_or_default();
+        let out = json!({
+            "model": m.name, "phase": ev.name, "from": ev.from, "to": ev.to, "q": q, "qd": qd,
+            "post_q": r.q, "post_qd": r.qd, "frame_shift": r.frame_shift,
+            "momenta_before": before, "momenta_after": after, "laws": ev.laws,
+        });
+        finite_or_err(&out, "the event's map")?;
         if as_json {
-            let out = json!({
-                "model": m.name, "phase": ev.name, "from": ev.from, "to": ev.to, "q": q, "qd": qd,
-                "post_q": r.q, "post_qd": r.qd, "frame_shift": r.frame_shift,
-                "momenta_before": before, "momenta_after": after, "laws": ev.laws,
-            });
             out!("{}", serde_json::to_string_pretty(&out).unwrap());
         } else {
             let to = m.phase(ev.to).expect("event phases exist");
@@ -759,6 +796,10 @@ fn main() -> ExitCode {
             Ok(())
         }
     };
+    let result = result.and_then(|()| match STDOUT_ERROR.get() {
+        Some(e) => Err(format!("cannot write to standard output: {e}")),
+        None => Ok(()),
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -38,7 +38,12 @@ pub struct Run {
     pub failure: Option<Failure>,
 }
 
-/// Parses a deviation: `0.04`, `4%` and `4 %` all mean 4 %. Refuses negatives and non-numbers.
+/// The largest deviation a command takes: 100 % of ‖x*‖.
+pub const MAX_DEVIATION: f64 = 1.0;
+
+/// Parses a deviation: `0.04`, `4%` and `4 %` all mean 4 %. Refuses negatives, non-numbers,
+/// more than [`MAX_DEVIATION`], and a bare number of 1 or more (`4` would silently mean 400 %:
+/// write `4%`).
 pub fn parse_deviation(s: &str) -> Result<f64, String> {
     let t = s.trim();
     let (num, scale) = match t.strip_suffix('%') {
@@ -48,11 +53,20 @@ pub fn parse_deviation(s: &str) -> Result<f64, String> {
     let v: f64 = num
         .parse()
         .map_err(|_| format!("`{s}` is not a deviation (write 0.04 or 4%)"))?;
+    if scale == 1.0 && v >= 1.0 {
+        return Err(format!(
+            "`{s}` would mean {}: write a fraction below 1 (0.04) or a percentage (4%)",
+            format_args!("{} %", v * 100.0)
+        ));
+    }
     let v = v * scale;
     if !(v.is_finite() && v >= 0.0) {
         return Err(format!(
             "a deviation must be a non-negative number, got `{s}`"
         ));
+    }
+    if v > MAX_DEVIATION {
+        return Err(format!("a deviation is at most 100 % of |x*|, got `{s}`"));
     }
     Ok(v)
 }
@@ -86,6 +100,9 @@ impl std::fmt::Display for Direction {
     }
 }
 
+/// Most random directions one command takes.
+pub const MAX_SAMPLES: usize = 10_000;
+
 /// Parses `scale`, `axis:i` or `random` (seed and samples given separately).
 pub fn parse_direction(
     s: &str,
@@ -96,8 +113,8 @@ pub fn parse_direction(
     match s.trim() {
         "scale" => Ok(Direction::Scale),
         "random" => {
-            if samples == 0 {
-                return Err("--samples must be at least 1".into());
+            if samples == 0 || samples > MAX_SAMPLES {
+                return Err(format!("--samples must lie in 1..={MAX_SAMPLES}"));
             }
             Ok(Direction::Random { seed, samples })
         }

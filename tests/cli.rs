@@ -273,3 +273,87 @@ fn non_physical_parameter_overrides_are_refused() {
         );
     }
 }
+
+#[test]
+fn bad_input_is_refused_with_its_limit_and_failed_runs_exit_non_zero() {
+    for (args, phrase) in [
+        (&["ftc", "--deviation", "4"][..], "would mean 400 %"),
+        (&["ftc", "--deviation", "1e300%"][..], "at most 100 %"),
+        (
+            &["ftc", "--direction", "random", "--samples", "100000000"][..],
+            "--samples must lie in 1..=10000",
+        ),
+        (
+            &["threshold", "--resolution", "1e-300"][..],
+            "--resolution >= 0.00001%",
+        ),
+        (
+            &["lqr", "--steps", "100000000"][..],
+            "--steps must be at least 1 and at most 10000",
+        ),
+        (
+            &["lqr", "--intervals", "1000000"][..],
+            "--intervals must lie in 1..=50",
+        ),
+        (
+            &["gaits", "--step", "inf"][..],
+            "--step must lie in [0.01, 5]",
+        ),
+        (
+            &["gaits", "--step", "1e-9"][..],
+            "--step must lie in [0.01, 5]",
+        ),
+        (&["gait", "--speed", "-1"][..], "--speed must be"),
+        (
+            &["ftc", "--foot", "inf"][..],
+            "--foot must be positive and finite",
+        ),
+        (
+            &["dynamics", "--q", "1,1,1", "--qd", "1e200,0,0", "--json"][..],
+            "not finite",
+        ),
+        (
+            &[
+                "dynamics", "--q", "1,1,1", "--qd", "0,0,0", "--param", "a=1e300", "--json",
+            ][..],
+            "not finite",
+        ),
+    ] {
+        let (code, _, err) = stride(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(phrase), "{args:?}: {err}");
+    }
+    // a lost contact ends an ftc run unless asked to go on, and the output says which
+    let (code, _, err) = stride(&["ftc", "--deviation", "8%", "--foot", "1000", "--steps", "1"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("the contact was lost in stance 1"), "{err}");
+    let v = json(&[
+        "ftc",
+        "--deviation",
+        "8%",
+        "--foot",
+        "1000",
+        "--steps",
+        "1",
+        "--ignore-contact",
+        "--json",
+    ]);
+    assert_eq!(v["settings"]["ignore_contact"], true);
+    assert_eq!(v["steps"][0]["contact_feasible"], false);
+    assert!(v["failure"].is_null());
+}
+
+#[test]
+fn a_failed_write_to_standard_output_is_an_error() {
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(["models", "--json"])
+        .stdout(full)
+        .output()
+        .expect("run stride");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot write to standard output"));
+}
