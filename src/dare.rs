@@ -1,5 +1,5 @@
 //! The discrete algebraic Riccati equation (DARE) and the discrete LQR gain, on nalgebra
-//! `DMatrix` (paper section 4.2: the event-based LQR of Dadashzadeh et al., reference [4],
+//! `DMatrix` (paper section 4.2: the event-based LQR of Dadashzadeh et al., reference \[4\],
 //! needs `K` from the DARE; neither nalgebra nor our dependencies provide a solver).
 //!
 //! For `x_{k+1} = A x_k + B u_k` and the cost `Σ x_kᵀ Q x_k + u_kᵀ R u_k`, the stabilizing

@@ -2,8 +2,25 @@
 //! for simulating, analysing and controlling running bipeds.
 //!
 //! Each file in `model/` becomes a module of [`models`] (see `codegen/`):
-//! `models::<model>::stance::dynamics(&model, &q, &qd)` returns M, h, G and B
-//! of the paper's stance phase; [`registry`] finds models and phases by name.
+//! `models::<model>::stance::dynamics(&model, &q, &qd)` returns M, h, G and B of its stance
+//! phase, and a model with a `[robot]` table gets a type `models::<model>::Robot` implementing
+//! [`robot::Robot`], which every algorithm below takes; [`registry`] finds models by name and
+//! `models::visit_robot` runs generic code on a robot picked by name.
+//!
+//! Where the paper *Finite-time control strategy for the running of a telescopic leg biped
+//! robot* lives in the code:
+//!
+//! | paper | module |
+//! |---|---|
+//! | eqs. (1)–(5): Lagrange, `M q̈ + h q̇ + G = B u` | generated (`codegen/src/mechanics.rs`), [`phase`] |
+//! | eq. (6): takeoff; eqs. (7)–(12): touchdown relabeling and momenta | generated events, [`phase::resolve_impact`] |
+//! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4), events) |
+//! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
+//! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
+//! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
+//! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] |
+//! | deviations and directions | [`simulate`] |
+//! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
 pub mod dare;
@@ -32,3 +49,4 @@ pub use phase::{
     Crossing, Dynamics, Event, EventOutcome, ImpactMatrices, ModelParams, Phase, PointKinematics,
 };
 pub use registry::{find_model, ModelEntry};
+pub use robot::{Robot, RobotVisitor, Roles};

@@ -1,5 +1,5 @@
 //! The comparison controller of the paper's section 4.2: an event-based discrete LQR on the
-//! Poincaré map (Dadashzadeh et al., the paper's reference [4]), for any robot, with point feet.
+//! Poincaré map (Dadashzadeh et al., the paper's reference \[4\]), for any robot, with point feet.
 //!
 //! This module owns the per-step actuation parametrization, the controlled Poincaré map
 //! `P(x, u)`, its linearization, the LQR design (gain from [`crate::dare`]), multi-step
@@ -9,10 +9,10 @@
 //!
 //! **Parametrization.** Feedback is taken once per step, at the section just after touchdown
 //! (`x = [q1, q2, q̇1, q̇2, ḃ]`, as in [`crate::gait`]). The step's actuation `u_k` is held
-//! constant over each phase, as in reference [4]: in stance every stance input but the
+//! constant over each phase, as in reference \[4\]: in stance every stance input but the
 //! ankle torque (zero: point feet; the model file's `ankle_torque` role), in flight every
 //! flight input. For the paper's robot `u = [τ2_stance, F1_stance, τ2_flight]` (N m, N, N m).
-//! Reference [4]'s second option, splitting the stance into `n` equal intervals of the
+//! Reference \[4\]'s second option, splitting the stance into `n` equal intervals of the
 //! nominal stance duration, each with its own values (the last one lasting until takeoff), is
 //! [`Parametrization::stance_intervals`]; then `u = [τ2_1, F1_1, …, τ2_n, F1_n, τ2_flight]`.
 //!

@@ -615,7 +615,7 @@ pub fn generate_with(
         .iter()
         .map(|p| {
             format!(
-                "Parameter `{}` [{}]; model file default {}.",
+                "Parameter `{}` ({}); model file default {}.",
                 p.name, p.unit, p.value
             )
         })

@@ -16,6 +16,7 @@ macro_rules! out {
 }
 
 mod commands;
+mod experiments_output;
 
 /// The first failure to write standard output, other than a closed pipe.
 static STDOUT_ERROR: std::sync::OnceLock<String> = std::sync::OnceLock::new();

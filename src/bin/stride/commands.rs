@@ -469,7 +469,8 @@ pub struct CtrlCmd {
 }
 
 robot_command!(CtrlCmd, |cmd, entry| {
-    use stride::experiments as ex;
+    use crate::experiments_output as ex;
+    use stride::experiments::model_error;
     let text = match cmd.kind {
         CtrlKind::Ftc { csv } => {
             let o =
@@ -498,7 +499,7 @@ robot_command!(CtrlCmd, |cmd, entry| {
             // model the gains drop out and the search would mean nothing
             let o = &mut cmd.opts;
             if !exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
-                o.plant_params = ex::model_error::<R, NS, US, NF, UF>(entry);
+                o.plant_params = model_error::<R, NS, US, NF, UF>(entry);
             }
             ex::tune_command::<R, NS, US, NF, UF>(
                 entry,
