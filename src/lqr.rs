@@ -1070,7 +1070,7 @@ fn run_json(run: &LqrRun) -> serde_json::Value {
 }
 
 /// `stride lqr --deviation p [--direction ...] [--steps N]`: the JSON (`settings`, `k`, per
-/// step `touchdown_error_norm` and `u`, `failure`). One start gives the run's fields at the top
+/// step `touchdown_error_norm` and `u`, `failure`) and the first failure as a sentence. One start gives the run's fields at the top
 /// level; several (random directions) give `runs`. `traj` records the first run.
 pub fn lqr_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     setup: &LqrSetup<R, NS, US, NF, UF>,
@@ -1078,7 +1078,7 @@ pub fn lqr_json<R, const NS: usize, const US: usize, const NF: usize, const UF: 
     direction: &Direction,
     steps: usize,
     traj: Option<&mut Trajectory<'_, R, NS, US, NF, UF>>,
-) -> serde_json::Value
+) -> (serde_json::Value, Option<String>)
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -1112,7 +1112,17 @@ where
     for (key, val) in setup.design_json().as_object().expect("object") {
         v[key] = val.clone();
     }
-    v
+    let failure = runs.iter().enumerate().find_map(|(i, r)| {
+        let which = if runs.len() > 1 {
+            format!("run {i}: ")
+        } else {
+            String::new()
+        };
+        r.failure
+            .as_ref()
+            .map(|f| format!("{which}step {} failed: {f}", r.steps.len() + 1))
+    });
+    (v, failure)
 }
 
 /// `stride lqr-region [--direction ...]`: `region` (the LQR's), `ftc_region` (the finite-time

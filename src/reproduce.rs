@@ -475,7 +475,7 @@ where
     let lqr_setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &lqr_settings)?;
     let mut lqr_cases = Vec::new();
     for p in CASES {
-        let mut v = lqr_json(&lqr_setup, p, &Direction::Scale, CASE_STEPS, None);
+        let (mut v, _) = lqr_json(&lqr_setup, p, &Direction::Scale, CASE_STEPS, None);
         v["deviation"] = json!(p);
         lqr_cases.push(v);
     }

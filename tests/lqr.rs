@@ -572,7 +572,8 @@ fn the_json_interface_has_its_fields() {
         &settings,
     )
     .unwrap();
-    let v = stride::lqr::lqr_json(&setup, 0.002, &Direction::Scale, 4, None);
+    let (v, failure) = stride::lqr::lqr_json(&setup, 0.002, &Direction::Scale, 4, None);
+    assert!(failure.is_none(), "{failure:?}");
     let s = &v["settings"];
     for key in [
         "speed",
@@ -599,7 +600,8 @@ fn the_json_interface_has_its_fields() {
     assert!(v["failure"].is_null());
     assert!(v["closed_loop_spectral_radius"].as_f64().unwrap() < 1.0);
     // a failing run reports its failure's kind
-    let v = stride::lqr::lqr_json(&setup, 0.04, &Direction::Scale, 4, None);
+    let (v, failure) = stride::lqr::lqr_json(&setup, 0.04, &Direction::Scale, 4, None);
+    assert!(failure.is_some_and(|f| f.starts_with("step 1 failed:")));
     assert_eq!(v["failure"]["kind"], "negative_normal_force");
     // the region command's fields, with a coarse bisection to stay quick
     let opts = RegionOptions {

@@ -609,14 +609,18 @@ robot_command!(LqrCmd, |cmd, entry| {
             let plant = setup.plant();
             let mut traj =
                 stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
-            let v = lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
+            let (v, failure) = lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
             if let Some(path) = &csv {
                 std::fs::write(path, traj.csv())
                     .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
             }
+            let failed = || match &failure {
+                Some(f) => Err(format!("the LQR run failed: {f}")),
+                None => Ok(()),
+            };
             if cmd.json {
                 out!("{}", serde_json::to_string_pretty(&v).unwrap());
-                return Ok(());
+                return failed();
             }
             out!(
                 "{}: gait {:.4} m/s, deviation {:.3} % ({direction}), closed-loop spectral radius {:.4}",
@@ -650,10 +654,8 @@ robot_command!(LqrCmd, |cmd, entry| {
                         st["touchdown_error_norm"].as_f64().unwrap_or(f64::NAN)
                     );
                 }
-                if !run["failure"].is_null() {
-                    out!("failure: {}", run["failure"]);
-                }
             }
+            return failed();
         }
         LqrKind::Region { max } => {
             let opts = RegionOptions {
