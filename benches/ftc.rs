@@ -7,13 +7,10 @@ use stride::simulate::deviate_along;
 fn bench(c: &mut Criterion) {
     let o = FtcOptions {
         deviation: 0.04,
-        direction: "scale".into(),
-        seed: 1,
-        samples: 1,
+        direction: stride::simulate::Direction::Scale,
         steps: 1,
         gamma: 0.5,
         t_cs: 0.3,
-        cubic: "paper".into(),
         zmp_min_normal: 0.05,
         ..Default::default()
     };

@@ -11,7 +11,7 @@ use crate::hybrid::Hybrid;
 use crate::phase::{ModelParams, Phase};
 use crate::registry::ModelEntry;
 use crate::robot::Robot;
-use crate::simulate::{deviated_starts, parse_direction, Direction};
+use crate::simulate::{deviated_starts, Direction};
 use serde_json::json;
 
 /// Options of `stride ftc`, as given on the command line.
@@ -19,12 +19,8 @@ use serde_json::json;
 pub struct FtcOptions {
     /// Deviation fraction.
     pub deviation: f64,
-    /// `scale`, `axis:i` or `random`.
-    pub direction: String,
-    /// Seed for random directions.
-    pub seed: u64,
-    /// Number of random directions.
-    pub samples: usize,
+    /// The deviation's direction.
+    pub direction: Direction,
     /// Steps per run.
     pub steps: usize,
     /// 2n gains (k11 … k1n, k21 … k2n) or none.
@@ -35,8 +31,8 @@ pub struct FtcOptions {
     pub gamma: f64,
     /// T_cs fraction.
     pub t_cs: f64,
-    /// `paper` or `zero-slope`.
-    pub cubic: String,
+    /// The reading of eq. (18).
+    pub cubic: Cubic,
     /// Gait speed (default: the model's default gait).
     pub speed: Option<f64>,
     /// Parameters of robot and controller.
@@ -149,11 +145,7 @@ where
         }
         gains.gamma = o.gamma;
         gains.t_cs_fraction = o.t_cs;
-        gains.cubic = match o.cubic.as_str() {
-            "paper" => Cubic::Paper,
-            "zero-slope" => Cubic::ZeroSlope,
-            other => return Err(format!("--cubic is paper or zero-slope, got `{other}`")),
-        };
+        gains.cubic = o.cubic;
         if !(o.zmp_min_normal.is_finite() && (0.0..1.0).contains(&o.zmp_min_normal)) {
             return Err(format!(
                 "--zmp-min-normal is a fraction of the weight in [0, 1), got {}",
@@ -224,7 +216,8 @@ where
             3.0 * gait.step.stance_duration,
             &search.tol,
         )?;
-        let direction = parse_direction(&o.direction, o.seed, o.samples, gait.x.len())?;
+        o.direction.validate(gait.x.len())?;
+        let direction = o.direction;
         Ok(Setup {
             entry,
             controller_values,

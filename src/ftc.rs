@@ -99,13 +99,25 @@ where
 }
 
 /// How eq. (18) is read.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Cubic {
     /// As printed: `p1 = q̃̇(0)` (then s(0) = 0).
+    #[default]
     Paper,
     /// The sentence before it ("start with slope zero"): `p1 = 0`, so s(0) ≠ 0.
     ZeroSlope,
+}
+
+impl std::str::FromStr for Cubic {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Cubic, String> {
+        match s {
+            "paper" => Ok(Cubic::Paper),
+            "zero-slope" => Ok(Cubic::ZeroSlope),
+            other => Err(format!("--cubic is paper or zero-slope, got `{other}`")),
+        }
+    }
 }
 
 /// Controller settings. `k1`, `k2` and `a_diag` have one entry per stance coordinate.

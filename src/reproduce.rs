@@ -57,13 +57,10 @@ fn pct(p: f64) -> String {
 fn base_options() -> FtcOptions {
     FtcOptions {
         deviation: 0.0,
-        direction: "scale".into(),
-        seed: 1,
-        samples: 1,
+        direction: Direction::Scale,
         steps: CASE_STEPS,
         gamma: 0.5,
         t_cs: 0.3,
-        cubic: "paper".into(),
         zmp_min_normal: 0.05,
         ..Default::default()
     }

@@ -103,13 +103,9 @@ impl std::fmt::Display for Direction {
 /// Most random directions one command takes.
 pub const MAX_SAMPLES: usize = 10_000;
 
-/// Parses `scale`, `axis:i` or `random` (seed and samples given separately).
-pub fn parse_direction(
-    s: &str,
-    seed: u64,
-    samples: usize,
-    dim: usize,
-) -> Result<Direction, String> {
+/// Parses `scale`, `axis:i` or `random` (seed and samples given separately); the axis is
+/// checked against the section with [`Direction::validate`].
+pub fn parse_direction(s: &str, seed: u64, samples: usize) -> Result<Direction, String> {
     match s.trim() {
         "scale" => Ok(Direction::Scale),
         "random" => {
@@ -119,11 +115,32 @@ pub fn parse_direction(
             Ok(Direction::Random { seed, samples })
         }
         t => match t.strip_prefix("axis:").map(|i| i.parse::<usize>()) {
-            Some(Ok(i)) if i < dim => Ok(Direction::Axis(i)),
-            _ => Err(format!(
-                "--direction is scale, axis:i (0 <= i < {dim}) or random, got `{s}`"
-            )),
+            Some(Ok(i)) => Ok(Direction::Axis(i)),
+            _ => Err(format!("--direction is scale, axis:i or random, got `{s}`")),
         },
+    }
+}
+
+impl Direction {
+    /// Checks the direction against a section state of dimension `dim`.
+    pub fn validate(&self, dim: usize) -> Result<(), String> {
+        match self {
+            Direction::Axis(i) if *i >= dim => Err(format!(
+                "--direction axis:{i} names no axis: the section state has {dim} (axis:0 to axis:{})",
+                dim.saturating_sub(1)
+            )),
+            Direction::Random { samples, .. } if *samples == 0 || *samples > MAX_SAMPLES => {
+                Err(format!("--samples must lie in 1..={MAX_SAMPLES}"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Default for Direction {
+    /// Along x*.
+    fn default() -> Direction {
+        Direction::Scale
     }
 }
 

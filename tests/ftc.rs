@@ -21,13 +21,10 @@ fn entry() -> &'static stride::registry::ModelEntry {
 fn options() -> FtcOptions {
     FtcOptions {
         deviation: 0.04,
-        direction: "scale".into(),
-        seed: 1,
-        samples: 1,
+        direction: stride::simulate::Direction::Scale,
         steps: 3,
         gamma: 0.5,
         t_cs: 0.3,
-        cubic: "paper".into(),
         zmp_min_normal: 0.05,
         ..Default::default()
     }
@@ -267,17 +264,10 @@ fn bad_options_are_refused_with_a_message() {
         ),
         (
             FtcOptions {
-                direction: "axis:9".into(),
+                direction: stride::simulate::Direction::Axis(9),
                 ..options()
             },
             "axis",
-        ),
-        (
-            FtcOptions {
-                cubic: "linear".into(),
-                ..options()
-            },
-            "cubic",
         ),
         (
             FtcOptions {
@@ -293,6 +283,11 @@ fn bad_options_are_refused_with_a_message() {
             Err(e) => assert!(e.contains(key), "`{e}` should mention {key}"),
         }
     }
+    // option strings are parsed before a set-up sees them
+    let e = "linear".parse::<Cubic>().unwrap_err();
+    assert!(e.contains("--cubic is paper or zero-slope"), "{e}");
+    let e = stride::simulate::parse_direction("diagonal", 1, 1).unwrap_err();
+    assert!(e.contains("--direction is scale, axis:i or random"), "{e}");
     assert!(stride::simulate::parse_deviation("-0.01").is_err());
     assert_eq!(stride::simulate::parse_deviation("4%").unwrap(), 0.04);
     assert_eq!(stride::simulate::parse_deviation("0.04").unwrap(), 0.04);

@@ -593,8 +593,8 @@ robot_command!(LqrCmd, |cmd, entry| {
     settings.limits.torque = o.max_torque;
     settings.limits.force = o.max_force;
     let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
-    let direction =
-        stride::simulate::parse_direction(&o.direction, o.seed, o.samples, setup.gait.x.len())?;
+    let direction = stride::simulate::parse_direction(&o.direction, o.seed, o.samples)?;
+    direction.validate(setup.gait.x.len())?;
     match cmd.kind {
         LqrKind::Run {
             deviation,

@@ -120,18 +120,20 @@ struct CtrlArgs {
 }
 
 impl CtrlArgs {
-    fn options(&self, deviation: f64, steps: usize) -> stride::experiments::FtcOptions {
-        stride::experiments::FtcOptions {
+    fn options(
+        &self,
+        deviation: f64,
+        steps: usize,
+    ) -> Result<stride::experiments::FtcOptions, String> {
+        Ok(stride::experiments::FtcOptions {
             deviation,
-            direction: self.direction.clone(),
-            seed: self.seed,
-            samples: self.samples,
+            direction: stride::simulate::parse_direction(&self.direction, self.seed, self.samples)?,
             steps,
             gains: self.gains.clone(),
             a_diag: self.a_diag.clone(),
             gamma: self.gamma,
             t_cs: self.t_cs,
-            cubic: self.cubic.clone(),
+            cubic: self.cubic.parse()?,
             speed: self.speed,
             params: self.params.clone(),
             plant_params: self.plant_params.clone(),
@@ -141,7 +143,7 @@ impl CtrlArgs {
             foot: self.foot,
             zmp_samples: None,
             ignore_contact: self.ignore_contact,
-        }
+        })
     }
 }
 
@@ -635,9 +637,9 @@ fn models(as_json: bool) {
     }
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let result = match cli.command {
+/// Runs the command; `Err` is the message for the user.
+fn run(cli: Cli) -> Result<(), String> {
+    match cli.command {
         Command::Dynamics {
             phase,
             q,
@@ -711,7 +713,7 @@ fn main() -> ExitCode {
         } => commands::on_robot(
             &ctrl.model,
             commands::CtrlCmd {
-                opts: ctrl.options(deviation, steps),
+                opts: ctrl.options(deviation, steps)?,
                 json,
                 kind: commands::CtrlKind::Ftc { csv },
             },
@@ -729,7 +731,7 @@ fn main() -> ExitCode {
             commands::on_robot(
                 &ctrl.model,
                 commands::CtrlCmd {
-                    opts: ctrl.options(0.0, steps),
+                    opts: ctrl.options(0.0, steps)?,
                     json,
                     kind: commands::CtrlKind::Threshold {
                         max,
@@ -752,7 +754,7 @@ fn main() -> ExitCode {
         } => commands::on_robot(
             &ctrl.model,
             commands::CtrlCmd {
-                opts: ctrl.options(deviation, steps),
+                opts: ctrl.options(deviation, steps)?,
                 json,
                 kind: commands::CtrlKind::Tune {
                     coarse,
@@ -796,7 +798,12 @@ fn main() -> ExitCode {
             models(json);
             Ok(())
         }
-    };
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = run(cli);
     let result = result.and_then(|()| match STDOUT_ERROR.get() {
         Some(e) => Err(format!("cannot write to standard output: {e}")),
         None => Ok(()),
