@@ -518,12 +518,8 @@ robot_command!(CtrlCmd, |cmd, entry| {
 
 /// Options of the LQR commands.
 pub struct LqrOptions {
-    /// Deviation direction: scale, axis:i or random.
-    pub direction: String,
-    /// Seed of random directions.
-    pub seed: u64,
-    /// Number of random directions.
-    pub samples: usize,
+    /// The deviation's direction.
+    pub direction: stride::simulate::Direction,
     /// Gait speed (default: the default gait).
     pub speed: Option<f64>,
     /// Parameter overrides.
@@ -593,7 +589,7 @@ robot_command!(LqrCmd, |cmd, entry| {
     settings.limits.torque = o.max_torque;
     settings.limits.force = o.max_force;
     let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
-    let direction = stride::simulate::parse_direction(&o.direction, o.seed, o.samples)?;
+    let direction = o.direction;
     direction.validate(setup.gait.x.len())?;
     match cmd.kind {
         LqrKind::Run {

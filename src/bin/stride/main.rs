@@ -6,6 +6,9 @@
 //! for machines.
 
 use clap::{Parser, Subcommand};
+use serde_json::json;
+use std::process::ExitCode;
+use stride::registry::{find_model, ModelEntry};
 
 /// `println!` that ignores a closed pipe (`stride gaits | head` must not panic) and records
 /// any other failure to write (a full disk): the command then exits non-zero.
@@ -47,9 +50,6 @@ fn finite_or_err(v: &serde_json::Value, what: &str) -> Result<(), String> {
     }
     Ok(())
 }
-use serde_json::json;
-use std::process::ExitCode;
-use stride::registry::{find_model, ModelEntry};
 
 #[derive(Parser)]
 #[command(
@@ -62,10 +62,11 @@ struct Cli {
     command: Command,
 }
 
-/// Controller, disturbance and analysis options shared by the controller experiments.
+/// The robot, its parameters, the gait and the deviation's direction: what every controlled
+/// run starts from (the controller experiments and the LQR).
 #[derive(clap::Args, Clone)]
-struct CtrlArgs {
-    /// Model name (a running robot in model/; the controller needs a fully actuated stance).
+struct RunArgs {
+    /// Model name (a running robot in model/).
     #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
     model: String,
     /// Direction of the deviation: scale (along x*), axis:i, or random.
@@ -77,6 +78,25 @@ struct CtrlArgs {
     /// Number of random directions.
     #[arg(long, default_value_t = 20)]
     samples: usize,
+    /// Gait speed, m/s (default: the model's default gait).
+    #[arg(long, allow_hyphen_values = true)]
+    speed: Option<f64>,
+    /// Override a parameter of robot and controller alike: name=value (repeatable).
+    #[arg(long = "param", value_parser = parse_assignment)]
+    params: Vec<(String, f64)>,
+}
+
+impl RunArgs {
+    fn direction(&self) -> Result<stride::simulate::Direction, String> {
+        stride::simulate::parse_direction(&self.direction, self.seed, self.samples)
+    }
+}
+
+/// Controller, disturbance and analysis options shared by the controller experiments.
+#[derive(clap::Args, Clone)]
+struct CtrlArgs {
+    #[command(flatten)]
+    run: RunArgs,
     /// k11,k12,k13,k21,k22,k23 (default: the paper's eq. 26).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     gains: Vec<f64>,
@@ -92,12 +112,6 @@ struct CtrlArgs {
     /// Reading of eq. (18): paper (p1 = q̃̇(0)) or zero-slope (p1 = 0).
     #[arg(long, default_value = "paper")]
     cubic: String,
-    /// Gait speed, m/s (default: the default gait).
-    #[arg(long, allow_hyphen_values = true)]
-    speed: Option<f64>,
-    /// Override a parameter of robot and controller alike: name=value.
-    #[arg(long = "param", value_parser = parse_assignment)]
-    params: Vec<(String, f64)>,
     /// Override a parameter of the simulated robot only (model error): name=value.
     #[arg(long = "plant-param", value_parser = parse_assignment)]
     plant_params: Vec<(String, f64)>,
@@ -127,15 +141,15 @@ impl CtrlArgs {
     ) -> Result<stride::experiments::FtcOptions, String> {
         Ok(stride::experiments::FtcOptions {
             deviation,
-            direction: stride::simulate::parse_direction(&self.direction, self.seed, self.samples)?,
+            direction: self.run.direction()?,
             steps,
             gains: self.gains.clone(),
             a_diag: self.a_diag.clone(),
             gamma: self.gamma,
             t_cs: self.t_cs,
             cubic: self.cubic.parse()?,
-            speed: self.speed,
-            params: self.params.clone(),
+            speed: self.run.speed,
+            params: self.run.params.clone(),
             plant_params: self.plant_params.clone(),
             push: self.push.clone(),
             kick: self.kick.clone(),
@@ -150,24 +164,8 @@ impl CtrlArgs {
 /// Options of the LQR commands.
 #[derive(clap::Args, Clone)]
 struct LqrArgs {
-    /// Model name (a running robot in model/).
-    #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
-    model: String,
-    /// Direction of the deviation: scale (along x*), axis:i, or random.
-    #[arg(long, default_value = "scale")]
-    direction: String,
-    /// Seed of --direction random.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Number of random directions.
-    #[arg(long, default_value_t = 20)]
-    samples: usize,
-    /// Gait speed, m/s (default: the default gait).
-    #[arg(long, allow_hyphen_values = true)]
-    speed: Option<f64>,
-    /// Override a parameter: name=value (repeatable).
-    #[arg(long = "param", value_parser = parse_assignment)]
-    params: Vec<(String, f64)>,
+    #[command(flatten)]
+    run: RunArgs,
     /// Diagonal of Q, one per section component (default 1 each).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     q: Vec<f64>,
@@ -186,19 +184,17 @@ struct LqrArgs {
 }
 
 impl LqrArgs {
-    fn options(&self) -> commands::LqrOptions {
-        commands::LqrOptions {
-            direction: self.direction.clone(),
-            seed: self.seed,
-            samples: self.samples,
-            speed: self.speed,
-            params: self.params.clone(),
+    fn options(&self) -> Result<commands::LqrOptions, String> {
+        Ok(commands::LqrOptions {
+            direction: self.run.direction()?,
+            speed: self.run.speed,
+            params: self.run.params.clone(),
             q: self.q.clone(),
             r: self.r.clone(),
             intervals: self.intervals,
             max_torque: self.max_torque,
             max_force: self.max_force,
-        }
+        })
     }
 }
 
@@ -711,7 +707,7 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             csv,
         } => commands::on_robot(
-            &ctrl.model,
+            &ctrl.run.model,
             commands::CtrlCmd {
                 opts: ctrl.options(deviation, steps)?,
                 json,
@@ -729,7 +725,7 @@ fn run(cli: Cli) -> Result<(), String> {
             // the paper's section 4.3: a 30 cm foot
             ctrl.foot = Some(ctrl.foot.unwrap_or(0.30));
             commands::on_robot(
-                &ctrl.model,
+                &ctrl.run.model,
                 commands::CtrlCmd {
                     opts: ctrl.options(0.0, steps)?,
                     json,
@@ -752,7 +748,7 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             csv,
         } => commands::on_robot(
-            &ctrl.model,
+            &ctrl.run.model,
             commands::CtrlCmd {
                 opts: ctrl.options(deviation, steps)?,
                 json,
@@ -772,9 +768,9 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             csv,
         } => commands::on_robot(
-            &lqr.model,
+            &lqr.run.model,
             commands::LqrCmd {
-                opts: lqr.options(),
+                opts: lqr.options()?,
                 json,
                 kind: commands::LqrKind::Run {
                     deviation,
@@ -784,9 +780,9 @@ fn run(cli: Cli) -> Result<(), String> {
             },
         ),
         Command::LqrRegion { lqr, max, json } => commands::on_robot(
-            &lqr.model,
+            &lqr.run.model,
             commands::LqrCmd {
-                opts: lqr.options(),
+                opts: lqr.options()?,
                 json,
                 kind: commands::LqrKind::Region { max },
             },
