@@ -422,10 +422,15 @@ pub struct NoGait {
     pub nearest: Option<Gait>,
     /// The speeds at which seeds were tried, m/s.
     pub searched: Vec<f64>,
+    /// The model file declares that the robot has no passive gait (nothing was searched).
+    pub declared_none: bool,
 }
 
 impl std::fmt::Display for NoGait {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.declared_none {
+            return write!(f, "the model file declares that this robot has no passive gait (`passive = false` in [robot.gait]); run it from its touchdown pose with `stride simulate --start pose`");
+        }
         match self.range {
             Some((lo, hi)) => write!(
                 f,
@@ -449,6 +454,19 @@ impl std::fmt::Display for NoGait {
                     )
                 }
             }
+        }
+    }
+}
+
+impl NoGait {
+    /// The refusal for a robot whose model file declares no passive gait.
+    pub fn declared(requested: f64) -> NoGait {
+        NoGait {
+            requested,
+            range: None,
+            nearest: None,
+            searched: Vec::new(),
+            declared_none: true,
         }
     }
 }
@@ -636,6 +654,31 @@ where
         out
     }
 
+    /// The section state of the model file's touchdown pose at lean `alpha` with the fall point
+    /// (hip) moving at `(speed, 0)` (the least-norm velocities through its Jacobian): where
+    /// `stride simulate --start pose` starts when no gait is wanted or none exists. `None` if the
+    /// pose puts the hip at or below the ground or the state is not finite.
+    pub fn pose_start(&self, speed: f64, alpha: f64) -> Option<Vec<f64>> {
+        let model = &self.robot.model;
+        let (is_fixed, fixed) = self.robot.section_fixed();
+        let mut q = R::seed_pose(model, alpha);
+        for i in 0..NS {
+            if is_fixed[i] {
+                q[i] = fixed[i];
+            }
+        }
+        let zero = SVector::<f64, NS>::zeros();
+        let hip = R::Stance::point(model, &q, &zero, R::ROLES.fall_point)?;
+        if !(hip.position.y > 0.0) {
+            return None;
+        }
+        let j = DMatrix::from_fn(2, NS, |r, c| hip.jacobian[(r, c)]);
+        let qd = j.pseudo_inverse(1e-12).ok()? * DVector::from_vec(vec![speed, 0.0]);
+        let qd = SVector::<f64, NS>::from_iterator(qd.iter().copied());
+        let x = self.section(&q, &qd);
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
+
     /// A gait at `speed` from the best few seeds at that speed.
     pub fn gait_from_seeds(&self, speed: f64, opts: &SearchOptions) -> Option<Gait> {
         self.seeds(speed)
@@ -648,6 +691,9 @@ where
     /// [`scan_speeds`]. Returns the speeds tried when none converges.
     pub fn any_gait(&self, opts: &SearchOptions) -> Result<Gait, Vec<f64>> {
         use rayon::prelude::*;
+        if !R::ROLES.passive_gait {
+            return Err(Vec::new());
+        }
         let speeds: Vec<f64> = R::ROLES
             .default_speed
             .into_iter()
@@ -685,6 +731,9 @@ where
     /// The passive gait at `speed`: from seeds at that speed, else by continuation of the
     /// family from the first gait found (see [`PoincareMap::any_gait`]).
     pub fn gait_at(&self, speed: f64, opts: &SearchOptions) -> Result<Gait, NoGait> {
+        if !R::ROLES.passive_gait {
+            return Err(NoGait::declared(speed));
+        }
         let mut searched = vec![speed];
         if let Some(g) = self.gait_from_seeds(speed, opts) {
             return Ok(g);
@@ -698,6 +747,7 @@ where
                     range: None,
                     nearest: None,
                     searched,
+                    declared_none: false,
                 });
             }
         };
@@ -720,12 +770,16 @@ where
             range: Some((ends[0].min(ends[1]), ends[0].max(ends[1]))),
             nearest: Some(last),
             searched,
+            declared_none: false,
         })
     }
 
     /// The gait `stride gait` runs without `--speed`: at the model's default speed if it
     /// declares one and a gait exists there, else the middle of the family found.
     pub fn default_gait(&self, opts: &SearchOptions) -> Result<Gait, NoGait> {
+        if !R::ROLES.passive_gait {
+            return Err(NoGait::declared(R::ROLES.default_speed.unwrap_or(0.0)));
+        }
         if let Some(v) = R::ROLES.default_speed {
             if let Ok(g) = self.gait_at(v, opts) {
                 return Ok(g);
@@ -736,6 +790,7 @@ where
             range: None,
             nearest: None,
             searched,
+            declared_none: false,
         })?;
         let fam = self.family_through(&seed, 0.5, opts, |_| {});
         Ok(fam.middle().clone())

@@ -94,6 +94,13 @@ pub enum Failure {
         phase: PhaseKind,
         state: Vec<f64>,
     },
+    /// The integrator needed more steps than its budget.
+    TooManySteps {
+        t: f64,
+        steps: usize,
+        phase: PhaseKind,
+        state: Vec<f64>,
+    },
     /// The dynamics produced a non-finite value (singular mass matrix or a blow-up).
     NonFinite {
         t: f64,
@@ -114,6 +121,7 @@ impl Failure {
             Failure::NegativeNormalForce { t, normal_force, .. } => format!("the ground would have to pull on the foot (N = {normal_force:.3} N) at t = {t:.4} s"),
             Failure::LegCollapsed { t, .. } => format!("the stance leg collapsed (its spring coordinate reached 0) at t = {t:.4} s"),
             Failure::StepSizeCollapse { t, h, phase, .. } => format!("the integrator's step size collapsed to {h:e} s in {phase} at t = {t:.4} s"),
+            Failure::TooManySteps { t, steps, phase, .. } => format!("the integrator gave up after {steps} steps in {phase} at t = {t:.4} s (the motion became too fast to follow)"),
             Failure::NonFinite { t, phase, .. } => format!("the dynamics became non-finite in {phase} at t = {t:.4} s"),
             Failure::SingularImpact { t, .. } => format!("the touchdown equations were singular at t = {t:.4} s"),
         }
@@ -128,6 +136,7 @@ impl Failure {
             Failure::NegativeNormalForce { .. } => "negative_normal_force",
             Failure::LegCollapsed { .. } => "leg_collapsed",
             Failure::StepSizeCollapse { .. } => "step_size_collapse",
+            Failure::TooManySteps { .. } => "too_many_steps",
             Failure::NonFinite { .. } => "non_finite",
             Failure::SingularImpact { .. } => "singular_impact",
         }
@@ -282,6 +291,12 @@ fn integration_failure<const N: usize>(
         IntegrationError::StepSizeCollapse { t, h, state } => Failure::StepSizeCollapse {
             t: t0 + t,
             h,
+            phase,
+            state: to_vec(&state),
+        },
+        IntegrationError::TooManySteps { t, steps, state } => Failure::TooManySteps {
+            t: t0 + t,
+            steps,
             phase,
             state: to_vec(&state),
         },

@@ -27,10 +27,14 @@ pub struct Tolerances {
     pub h_min: f64,
     /// Accuracy of located event times, in seconds.
     pub event_tol: f64,
+    /// Most accepted and rejected steps one integration may take before it counts as failed
+    /// (bounds the work when the dynamics turn fast, e.g. a joint spinning freely).
+    pub max_steps: usize,
 }
 
 impl Default for Tolerances {
-    /// rtol = atol = 1e-10, steps up to 0.01 s, events to 1e-12 s.
+    /// rtol = atol = 1e-10, steps up to 0.01 s, events to 1e-12 s, at most 100 000 steps
+    /// (a passive phase of the paper's robot takes about 100, a controlled stance about 3 000).
     fn default() -> Tolerances {
         Tolerances {
             rtol: 1e-10,
@@ -38,6 +42,7 @@ impl Default for Tolerances {
             h_max: 1e-2,
             h_min: 1e-12,
             event_tol: 1e-12,
+            max_steps: 100_000,
         }
     }
 }
@@ -54,6 +59,15 @@ pub enum IntegrationError<const D: usize, const C: usize = 1> {
         t: f64,
         /// Last attempted step.
         h: f64,
+        /// State at `t`.
+        state: State<D, C>,
+    },
+    /// More than [`Tolerances::max_steps`] steps.
+    TooManySteps {
+        /// Time reached.
+        t: f64,
+        /// Steps taken.
+        steps: usize,
         /// State at `t`.
         state: State<D, C>,
     },
@@ -245,9 +259,15 @@ pub fn integrate<const D: usize, const C: usize>(
     };
     h = h.max(tol.h_min * 10.0);
     let mut fac_old = 1e-4f64;
+    // `stats` may carry counts of earlier integrations: the budget is this one's
+    let steps_before = stats.accepted + stats.rejected;
     loop {
         if t >= t_end {
             return Ok(Stop::End { t, state: y });
+        }
+        let steps = stats.accepted + stats.rejected - steps_before;
+        if steps >= tol.max_steps {
+            return Err(IntegrationError::TooManySteps { t, steps, state: y });
         }
         let h_step = h.min(t_end - t);
         let k2 = f(t + C2 * h_step, &(y + k1 * (A21 * h_step)));

@@ -141,6 +141,8 @@ pub trait ModelParams: Sized {
     fn values(&self) -> Vec<f64>;
     /// Point masses, in the order of the phases' first points.
     fn masses(&self) -> Vec<f64>;
+    /// Moments of inertia of the rigid bodies about their centres, in `BODIES` order.
+    fn inertias(&self) -> Vec<f64>;
 }
 
 /// A generated phase with `N` coordinates and `U` inputs.

@@ -23,6 +23,12 @@ pub struct ModelEntry {
     pub masses: &'static [&'static str],
     /// Values of the point masses for given parameters.
     pub mass_values: fn(&[f64]) -> Result<Vec<f64>, EvalError>,
+    /// The link each point (masses first, then massless points; not `com`) is on.
+    pub point_links: &'static [&'static str],
+    /// Rigid bodies: each is a point mass at its centre plus a moment of inertia.
+    pub bodies: &'static [BodyEntry],
+    /// Moments of inertia of the bodies for given parameters, in [`ModelEntry::bodies`] order.
+    pub inertia_values: fn(&[f64]) -> Result<Vec<f64>, EvalError>,
     /// Phases.
     pub phases: &'static [PhaseEntry],
     /// Events.
@@ -74,6 +80,17 @@ impl ModelEntry {
         }
         Ok(v)
     }
+}
+
+/// A rigid body of a model.
+#[derive(Clone, Copy, Debug)]
+pub struct BodyEntry {
+    /// Name.
+    pub name: &'static str,
+    /// The link it is fixed to.
+    pub link: &'static str,
+    /// Index of its centre of mass among the points (it is a point mass there).
+    pub point: usize,
 }
 
 /// One generated phase.
@@ -286,6 +303,11 @@ pub fn apply_event<E: Event<NA, NB>, const NA: usize, const NB: usize>(
 /// [`ModelEntry::mass_values`] for a generated model.
 pub fn mass_values<M: ModelParams>(params: &[f64]) -> Result<Vec<f64>, EvalError> {
     Ok(model::<M>(params)?.masses())
+}
+
+/// The bodies' moments of inertia for given parameters.
+pub fn inertia_values<M: ModelParams>(params: &[f64]) -> Result<Vec<f64>, EvalError> {
+    Ok(model::<M>(params)?.inertias())
 }
 
 /// A model by name.

@@ -30,6 +30,9 @@ pub struct Roles {
     pub flight_torque: &'static [bool],
     /// The default gait speed, m/s.
     pub default_speed: Option<f64>,
+    /// False if the model file declares that the robot has no passive gait to search for
+    /// (`passive = false` in `[robot.gait]`): gait searches refuse at once.
+    pub passive_gait: bool,
     /// The model error of the controller experiments: parameters and their factors.
     pub model_error: &'static [(&'static str, f64)],
 }

@@ -2,7 +2,7 @@
 //! each against a computation independent of the codegen's derivation:
 //! symmetry and positive definiteness of M, skew-symmetry of Ṁ − 2h (Ṁ by finite
 //! differences), kinetic energy from finite-difference velocities of the point
-//! masses, G against the gradient of the potential, energy conservation along
+//! masses and the angular rates of the bodies, G against the gradient of the potential, energy conservation along
 //! passive arcs (RK4), momentum conservation and continuity at events.
 
 use rand::{Rng, SeedableRng};
@@ -191,19 +191,44 @@ fn kinetic_energy_matches_point_masses() {
     for (m, ph) in all_phases() {
         let p = params(m);
         let masses = (m.mass_values)(&p).unwrap();
+        let inertias = (m.inertia_values)(&p).unwrap();
         assert_eq!(masses.len(), m.masses.len());
+        assert_eq!(inertias.len(), m.bodies.len());
         for _ in 0..100 {
             let (q, qd) = random_state(&mut r, ph.coordinates.len());
             let d = eval(ph, &p, &q, &qd);
             let pp = (ph.positions)(&p, &axpy(eps, &qd, &q)).unwrap();
             let pm = (ph.positions)(&p, &axpy(-eps, &qd, &q)).unwrap();
-            let mut ke = 0.0;
-            for (i, mass) in masses.iter().enumerate() {
-                let v = [
+            let vel = |i: usize| {
+                [
                     (pp[i][0] - pm[i][0]) / (2.0 * eps),
                     (pp[i][1] - pm[i][1]) / (2.0 * eps),
-                ];
+                ]
+            };
+            let mut ke = 0.0;
+            for (i, mass) in masses.iter().enumerate() {
+                let v = vel(i);
                 ke += 0.5 * mass * (v[0] * v[0] + v[1] * v[1]);
+            }
+            // a body also spins: ω from the motion of another point of its link relative to
+            // its centre, ω = (r × v_rel) / |r|²
+            let pos = (ph.positions)(&p, &q).unwrap();
+            for (b, inertia) in m.bodies.iter().zip(&inertias) {
+                let c = b.point;
+                let other = (0..m.point_links.len())
+                    .filter(|&j| j != c && m.point_links[j] == b.link)
+                    .find(|&j| (pos[j][0] - pos[c][0]).hypot(pos[j][1] - pos[c][1]) > 1e-3)
+                    .unwrap_or_else(|| {
+                        panic!(
+                            "{}: body {} needs a second point on {}",
+                            m.name, b.name, b.link
+                        )
+                    });
+                let r = [pos[other][0] - pos[c][0], pos[other][1] - pos[c][1]];
+                let (vo, vc) = (vel(other), vel(c));
+                let v = [vo[0] - vc[0], vo[1] - vc[1]];
+                let w = (r[0] * v[1] - r[1] * v[0]) / (r[0] * r[0] + r[1] * r[1]);
+                ke += 0.5 * inertia * w * w;
             }
             let quad = 0.5 * dot(&qd, &matvec(&d.mass, &qd));
             assert!(
@@ -279,14 +304,26 @@ fn gravity_part_of_potential_is_sum_of_m_g_y() {
             );
             springs.push(rest);
         }
-        if ph.coordinates.len() == 4 || ph.name == "flight" {
-            assert!(
-                springs.iter().all(|s| s.abs() < 1e-9),
-                "{}::{} springs at rest in flight",
-                m.name,
-                ph.name
-            );
+        // raising the whole robot (its centre of mass coordinate, where the phase has one)
+        // changes V by exactly M g Δy: the springs do not see it
+        if let Some(iy) = ph.coordinates.iter().position(|c| *c == "y_cm") {
+            let total: f64 = masses.iter().sum();
+            for _ in 0..20 {
+                let (q, qd) = random_state(&mut r, ph.coordinates.len());
+                let mut up = q.clone();
+                up[iy] += 0.1;
+                let dv = eval(ph, &p, &up, &qd).potential_energy
+                    - eval(ph, &p, &q, &qd).potential_energy;
+                assert!(
+                    (dv - total * g * 0.1).abs() <= 1e-9 * dv.abs().max(1.0),
+                    "{}::{}: raising the robot by 0.1 m changes V by {dv}, not M g 0.1 = {}",
+                    m.name,
+                    ph.name,
+                    total * g * 0.1
+                );
+            }
         }
+        assert!(springs.iter().all(|s| s.is_finite()));
     }
 }
 

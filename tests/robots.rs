@@ -31,6 +31,43 @@ impl RobotVisitor for Checks {
             .without_contact_check();
         let map = PoincareMap::new(&robot);
         let opts = SearchOptions::default();
+        if !R::ROLES.passive_gait {
+            // a robot declared without a passive gait: refused at once, and it still runs
+            // from its touchdown pose with every event located and energy kept in each phase
+            let e = map
+                .default_gait(&opts)
+                .expect_err("declared without a gait");
+            if !e.declared_none {
+                return Err(format!("{}: {e}", entry.name));
+            }
+            let x = map
+                .pose_start(R::ROLES.default_speed.unwrap_or(0.0), 0.2)
+                .ok_or("pose")?;
+            let (q, qd) = map.state(&x);
+            let st = robot
+                .passive_step(q, qd)
+                .map_err(|f| format!("{}: {f}", entry.name))?;
+            let (qs, qds) = st.takeoff_stance;
+            let (qf, qdf) = st.takeoff_flight;
+            let (qt, qdt) = st.touchdown_flight;
+            let to = R::Takeoff::guard(&robot.model, &qs, &qds).abs();
+            let td = R::Touchdown::guard(&robot.model, &qt, &qdt).abs();
+            let e_stance = [robot.stance_energy(&q, &qd), robot.stance_energy(&qs, &qds)];
+            let e_flight = [
+                robot.flight_energy(&qf, &qdf),
+                robot.flight_energy(&qt, &qdt),
+            ];
+            let drift = (e_stance[0] - e_stance[1]).abs()
+                + (e_stance[1] - e_flight[0]).abs()
+                + (e_flight[0] - e_flight[1]).abs();
+            if to > 1e-9 || td > 1e-9 || drift > 1e-7 * e_stance[0].abs().max(1.0) {
+                return Err(format!(
+                    "{}: guards {to:e}, {td:e}, energy drift {drift:e}",
+                    entry.name
+                ));
+            }
+            return Ok(format!("{} (no passive gait, pose step)", entry.name));
+        }
         let g = map
             .default_gait(&opts)
             .map_err(|e| format!("{}: {e}", entry.name))?;
@@ -105,13 +142,29 @@ fn every_running_robot_has_a_periodic_gait_with_conserved_energy_and_located_eve
 fn gait_gaits_and_simulate_run_on_every_model() {
     for name in stride::models::ROBOTS {
         let (code, out, err) = stride(&["gait", "--model", name, "--json"]);
+        if code != 0 && err.contains("declares that this robot has no passive gait") {
+            // it still simulates from its pose: one step or more, and a sentence on failure
+            let (code, out, err) = stride(&[
+                "simulate", "--model", name, "--start", "pose", "--steps", "3", "--json",
+            ]);
+            let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+            assert_eq!(v["settings"]["start"]["pose"]["lean"], 0.2);
+            assert!(
+                code == 0 || (code == 2 && err.contains("the run failed after")),
+                "simulate --start pose --model {name}: {code} {err}"
+            );
+            continue;
+        }
         assert_eq!(code, 0, "gait --model {name}: {err}");
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         assert_eq!(v["settings"]["model"], *name);
         let (code, _, err) = stride(&["simulate", "--model", name, "--steps", "3"]);
         assert_eq!(code, 0, "simulate --model {name}: {err}");
     }
-    let (code, out, err) = stride(&["gaits", "--model", "biped_with_torso", "--json"]);
+    let (code, _, err) = stride(&["simulate", "--model", "kneed_runner"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--start pose"), "{err}");
+    let (code, out, err) = stride(&["gaits", "--model", "torso_biped", "--json"]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let r = v["range"].as_array().unwrap();
@@ -200,7 +253,7 @@ fn the_controllers_run_on_another_robot_and_say_when_they_cannot() {
     let (code, out, err) = stride(&[
         "ftc",
         "--model",
-        "biped_with_torso",
+        "torso_biped",
         "--deviation",
         "1%",
         "--steps",
@@ -211,7 +264,7 @@ fn the_controllers_run_on_another_robot_and_say_when_they_cannot() {
     ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_eq!(v["settings"]["model"], "biped_with_torso");
+    assert_eq!(v["settings"]["model"], "torso_biped");
     let steps = v["steps"].as_array().unwrap();
     assert_eq!(steps.len(), 2);
     assert_eq!(steps[0]["converged"], true);
@@ -223,7 +276,7 @@ fn the_controllers_run_on_another_robot_and_say_when_they_cannot() {
     let (code, out, err) = stride(&[
         "lqr",
         "--model",
-        "biped_with_torso",
+        "torso_biped",
         "--deviation",
         "0.1%",
         "--steps",
@@ -241,7 +294,13 @@ fn the_controllers_run_on_another_robot_and_say_when_they_cannot() {
     assert!(e[4] < 0.1 * e[0], "{e:?}");
     assert_eq!(
         v["u_names"],
-        serde_json::json!(["tau2_stance", "F1_stance", "tau2_flight"])
+        serde_json::json!([
+            "tau_h1_stance",
+            "tau_h2_stance",
+            "F1_stance",
+            "tau_h1_flight",
+            "tau_h2_flight"
+        ])
     );
     // the hopper's leg force cannot stop it falling over: a typed refusal, not a run
     let (code, _, err) = stride(&["lqr", "--model", "spring_mass_hopper", "--steps", "3"]);

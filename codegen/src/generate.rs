@@ -572,6 +572,26 @@ pub fn generate_with(
         .map(|p| p.name.as_str())
         .collect();
     let nmass = mass_names.len();
+    let (inertia_body, _) = {
+        let mut em = ctx.emitter();
+        let is: Vec<TokenStream> = model.bodies.iter().map(|b| em.expr(b.inertia)).collect();
+        let s = em.take_statements();
+        (quote!(#(#s)* [#(#is),*]), em.ops)
+    };
+    let nbody = model.bodies.len();
+    let body_entries: Vec<TokenStream> = model
+        .bodies
+        .iter()
+        .map(|b| {
+            let (name, link, point) = (b.name.as_str(), model.frame_name(b.frame), b.point);
+            quote!(#rt::registry::BodyEntry { name: #name, link: #link, point: #point })
+        })
+        .collect();
+    let point_links: Vec<&str> = model
+        .points
+        .iter()
+        .map(|p| model.frame_name(p.frame))
+        .collect();
 
     let robot_items = match &model.robot {
         Some(roles) => crate::robot::emit(model, roles, ctx.arena, &mut ctx.hoist, param_mask, rt),
@@ -701,6 +721,13 @@ pub fn generate_with(
                 let c = &self.c;
                 #mass_body
             }
+
+            /// Moments of inertia of the rigid bodies about their centres, in [`BODIES`] order.
+            #[allow(unused_variables)]
+            pub fn body_inertias(&self) -> [f64; #nbody] {
+                let c = &self.c;
+                #inertia_body
+            }
         }
 
         impl Default for Model {
@@ -721,7 +748,13 @@ pub fn generate_with(
             fn masses(&self) -> Vec<f64> {
                 self.point_masses().to_vec()
             }
+            fn inertias(&self) -> Vec<f64> {
+                self.body_inertias().to_vec()
+            }
         }
+
+        /// The rigid bodies (each also a point mass at its centre, in [`MASSES`]).
+        pub const BODIES: [#rt::registry::BodyEntry; #nbody] = [#(#body_entries),*];
 
         /// Names of the point masses (the first points of every phase).
         pub const MASSES: [&str; #nmass] = [#(#mass_names),*];
@@ -746,6 +779,9 @@ pub fn generate_with(
             param_defaults: &[#(#defaults),*],
             masses: &MASSES,
             mass_values: #rt::registry::mass_values::<Model>,
+            point_links: &[#(#point_links),*],
+            bodies: &BODIES,
+            inertia_values: #rt::registry::inertia_values::<Model>,
             phases: &[#(#phase_entries),*],
             events: &[#(#event_entries),*],
         };

@@ -30,6 +30,7 @@ pub mod robot;
 mod sanity;
 #[allow(missing_docs)]
 pub mod schema;
+pub mod units;
 
 pub use diagnostic::{Diagnostic, Source};
 pub use emit::OpCount;
@@ -294,7 +295,7 @@ impl Config {
         for c in &compiled {
             write_if_changed(&out.join(format!("{}.rs", c.name)), &c.code).map_err(|e| vec![e])?;
             index.push_str(&format!(
-                "#[allow(clippy::all, clippy::pedantic, unused_parens, missing_docs)]\npub mod {0} {{\n    include!(concat!(env!(\"OUT_DIR\"), \"/{0}.rs\"));\n}}\n\n",
+                "#[allow(clippy::all, clippy::pedantic, unused_parens, missing_docs, non_snake_case)]\npub mod {0} {{\n    include!(concat!(env!(\"OUT_DIR\"), \"/{0}.rs\"));\n}}\n\n",
                 c.name
             ));
         }

@@ -64,6 +64,18 @@ pub struct PointDef {
     pub mass: Option<ExprId>,
 }
 
+/// A rigid body: a point mass at its centre (in [`Model::points`]) plus a moment of inertia.
+#[derive(Clone, Debug)]
+pub struct BodyDef {
+    pub name: String,
+    /// Index of its centre of mass in [`Model::points`] (a point with the body's mass).
+    pub point: usize,
+    /// Frame index of its link.
+    pub frame: usize,
+    /// Moment of inertia about the centre of mass.
+    pub inertia: ExprId,
+}
+
 /// A linear spring on a joint variable.
 #[derive(Clone, Debug)]
 pub struct Spring {
@@ -156,6 +168,8 @@ pub struct Model {
     pub links: Vec<Link>,
     pub joints: Vec<Joint>,
     pub points: Vec<PointDef>,
+    /// Rigid bodies (their centres are point masses, after the `[[masses]]`).
+    pub bodies: Vec<BodyDef>,
     pub springs: Vec<Spring>,
     pub actuators: Vec<Actuator>,
     pub phases: Vec<Phase>,
@@ -216,6 +230,7 @@ const RESERVED: &[&str] = &[
     "NAME",
     "FILE",
     "MASSES",
+    "BODIES",
     "ENTRY",
     "OPERATION_COUNTS",
     "crate",
@@ -622,10 +637,98 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             mass: Some(mass),
         });
     }
+    let param_dims: HashMap<u32, crate::units::Dim> = params
+        .iter()
+        .filter_map(|p| {
+            let d = crate::units::parse_unit(&p.unit)?;
+            Some((lw.arena.symbol_index(p.sym)?, d))
+        })
+        .collect();
+    let check_dim = |arena: &Arena, v: &SExpr, e: ExprId, want: crate::units::Dim, what: &str| {
+        let found = crate::units::dimension(arena, e, &|s| param_dims.get(&s).copied());
+        let problem = match found {
+            Ok(Some(d)) if d != want => Some(format!("it is in {}", d.text())),
+            Ok(_) => None,
+            Err(why) => Some(why),
+        };
+        match problem {
+            None => Ok(()),
+            Some(why) => Err(source
+                .error(
+                    v.span(),
+                    format!("{what} must be in {}, but {why}", want.text()),
+                )
+                .help("units come from the parameters' `unit` fields")),
+        }
+    };
+    let mut bodies = Vec::new();
+    for b in &file.bodies {
+        let b = b.get_ref();
+        lw.declare(&b.name, "body")?;
+        let frame = *find(source, &frame_names, &b.link, "link")?;
+        let at = lw.vec2(&b.at, &mut param_scope, [0, 0])?;
+        if let Some(list) = &b.at {
+            for (v, e) in list.get_ref().iter().zip(at) {
+                check_dim(
+                    lw.arena,
+                    v,
+                    e,
+                    crate::units::Dim::LENGTH,
+                    "the centre of mass",
+                )?;
+            }
+        }
+        let mass = lw.expr(&b.mass, &mut param_scope)?;
+        let inertia = lw.expr(&b.inertia, &mut param_scope)?;
+        let mv = lw.arena.eval(mass, &vals);
+        if !(mv > 0.0 && mv.is_finite()) {
+            return Err(source
+                .error(
+                    b.mass.span(),
+                    format!(
+                        "the mass of body `{}` must be positive, evaluates to {mv}",
+                        b.name.get_ref()
+                    ),
+                )
+                .help("a body's mass is greater than zero"));
+        }
+        let iv = lw.arena.eval(inertia, &vals);
+        if !(iv >= 0.0 && iv.is_finite()) {
+            return Err(source
+                .error(b.inertia.span(), format!("the moment of inertia of body `{}` must be zero or positive, evaluates to {iv}", b.name.get_ref()))
+                .help("the moment of inertia about the centre of mass is at least zero (zero: a point mass)"));
+        }
+        check_dim(
+            lw.arena,
+            &b.mass,
+            mass,
+            crate::units::Dim::MASS,
+            "a body's mass",
+        )?;
+        check_dim(
+            lw.arena,
+            &b.inertia,
+            inertia,
+            crate::units::Dim::INERTIA,
+            "a moment of inertia",
+        )?;
+        bodies.push(BodyDef {
+            name: b.name.get_ref().clone(),
+            point: points.len(),
+            frame,
+            inertia,
+        });
+        points.push(PointDef {
+            name: b.name.get_ref().clone(),
+            frame,
+            at,
+            mass: Some(mass),
+        });
+    }
     if points.is_empty() {
         return Err(source
             .error(0..1, "the model has no point masses")
-            .help("add at least one [[masses]] entry"));
+            .help("add at least one [[masses]] or [[bodies]] entry"));
     }
     for p in &file.points {
         let p = p.get_ref();
@@ -1020,6 +1123,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         links,
         joints,
         points,
+        bodies,
         springs,
         actuators,
         phases,

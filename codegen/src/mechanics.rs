@@ -199,6 +199,8 @@ pub struct PhaseSystem {
     /// Planar positions (for momenta).
     pos: Vec<PlanarVec>,
     jac: Vec<Vec<PlanarVec>>,
+    /// `angle_jac[frame][coordinate]`: ∂(absolute angle of the frame)/∂q (for bodies' momenta).
+    angle_jac: Vec<Vec<ExprId>>,
 }
 
 /// How an event's map finds the velocities after it.
@@ -458,7 +460,16 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         .collect();
     let masses: Vec<Option<ExprId>> = model.points.iter().map(|p| p.mass).chain([None]).collect();
 
-    // M_jk = Σ m <J_j, J_k>
+    // ∂θ_f/∂q_j: how each frame's absolute angle moves with the coordinates (bodies only)
+    let angle_jac: Vec<Vec<ExprId>> = {
+        let fr = frames(model, arena, &ph.bindings);
+        fr.angle
+            .iter()
+            .map(|&a| ph.coord_syms.iter().map(|&q| arena.diff(a, q)).collect())
+            .collect()
+    };
+
+    // M_jk = Σ m <J_j, J_k> + Σ I ∂θ/∂q_j ∂θ/∂q_k
     let mut mass = vec![vec![arena.int(0); n]; n];
     for j in 0..n {
         for k in j..n {
@@ -468,6 +479,10 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
                     let d = jac[i][j].dot(arena, &jac[i][k]);
                     parts.push(arena.mul(*m, d));
                 }
+            }
+            for b in &model.bodies {
+                let w = arena.mul(angle_jac[b.frame][j], angle_jac[b.frame][k]);
+                parts.push(arena.mul(b.inertia, w));
             }
             let e = arena.sum(parts);
             let e = clean(model, arena, e);
@@ -621,6 +636,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         point_masses: masses,
         pos,
         jac,
+        angle_jac,
     })
 }
 
@@ -891,6 +907,10 @@ fn momentum_row(
                     let r = sys.pos[i].sub(arena, &sys.pos[about]);
                     let c = r.cross(arena, &sys.jac[i][j]);
                     parts.push(arena.mul(model.points[i].mass.unwrap(), c));
+                    // a body also spins about its centre: I ω
+                    if let Some(b) = model.bodies.iter().find(|b| b.point == i) {
+                        parts.push(arena.mul(b.inertia, sys.angle_jac[b.frame][j]));
+                    }
                 }
                 row.push(arena.sum(parts));
             }

@@ -110,6 +110,7 @@ pub const RESERVED_MODULE_NAMES: &[&str] = &[
     "NAME",
     "FILE",
     "MASSES",
+    "BODIES",
     "ENTRY",
     "OPERATION_COUNTS",
     "coefficients",

@@ -55,6 +55,28 @@ impl Rational {
         Rational { num: n, den: 1 }
     }
 
+    /// The integer `n`, in constants.
+    pub const fn int_const(n: i128) -> Rational {
+        Rational { num: n, den: 1 }
+    }
+
+    /// `self + other`, or `None` on overflow.
+    pub fn checked_add(self, other: Rational) -> Option<Rational> {
+        let num = self
+            .num
+            .checked_mul(other.den)?
+            .checked_add(other.num.checked_mul(self.den)?)?;
+        Some(Rational::new(num, self.den.checked_mul(other.den)?))
+    }
+
+    /// `self * other`, or `None` on overflow.
+    pub fn checked_mul(self, other: Rational) -> Option<Rational> {
+        Some(Rational::new(
+            self.num.checked_mul(other.num)?,
+            self.den.checked_mul(other.den)?,
+        ))
+    }
+
     /// Parses a decimal literal such as `0.8`, `12`, `1.5e-3` exactly.
     pub fn parse_decimal(text: &str) -> Option<Rational> {
         let text = text.replace('_', "");

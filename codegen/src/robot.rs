@@ -42,6 +42,8 @@ pub struct RobotRoles {
     pub model_error: Vec<(usize, f64)>,
     /// The default gait speed, m/s.
     pub default_speed: Option<f64>,
+    /// False if the model declares that it has no passive gait to search for.
+    pub passive_gait: bool,
     /// Touchdown pose: an expression in the parameters and `alpha` per stance coordinate.
     pub pose: Vec<Option<ExprId>>,
     /// The symbols `alpha` and `pi` of the pose expressions.
@@ -187,7 +189,9 @@ pub fn lower_robot(
     let pi = arena.symbol("robot.pi", "pi", SymbolKind::Free);
     let mut pose = vec![None; stance_coords.len()];
     let mut default_speed = None;
+    let mut passive_gait = true;
     if let Some(g) = &r.gait {
+        passive_gait = g.get_ref().passive.unwrap_or(true);
         if let Some(v) = &g.get_ref().speed {
             let s = *v.get_ref();
             if !(s.is_finite() && s >= 0.0) {
@@ -221,6 +225,7 @@ pub fn lower_robot(
         foot_length,
         model_error,
         default_speed,
+        passive_gait,
         pose,
         pose_symbols: [alpha, pi],
     })
@@ -259,6 +264,7 @@ pub fn emit(
     let spring = option_tokens(roles.spring);
     let ankle = option_tokens(roles.ankle_torque);
     let speed = option_tokens(roles.default_speed);
+    let passive = roles.passive_gait;
     let me: Vec<TokenStream> = roles
         .model_error
         .iter()
@@ -327,6 +333,7 @@ pub fn emit(
                 stance_torque: &[#(#stance_torque),*],
                 flight_torque: &[#(#flight_torque),*],
                 default_speed: #speed,
+                passive_gait: #passive,
                 model_error: &[#(#me),*],
             };
             #[allow(unused_variables)]

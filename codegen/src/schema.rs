@@ -24,6 +24,8 @@ pub struct File {
     #[serde(default)]
     pub masses: Vec<Spanned<Mass>>,
     #[serde(default)]
+    pub bodies: Vec<Spanned<Body>>,
+    #[serde(default)]
     pub points: Vec<Spanned<Point>>,
     #[serde(default)]
     pub springs: Vec<Spanned<Spring>>,
@@ -64,6 +66,9 @@ pub struct RobotSection {
 pub struct GaitSection {
     #[serde(default)]
     pub speed: Option<Spanned<f64>>,
+    /// `false`: the robot has no passive gait to search for (commands that need one refuse).
+    #[serde(default)]
+    pub passive: Option<bool>,
     pub pose: Spanned<IndexMap<SStr, SExpr>>,
 }
 
@@ -120,6 +125,21 @@ pub struct Mass {
     #[serde(default)]
     pub at: Option<Spanned<Vec<SExpr>>>,
     pub mass: SExpr,
+}
+
+/// `[[bodies]]`: a rigid body on a link: its mass, centre of mass in the link frame and
+/// moment of inertia about the centre of mass (planar: one scalar).
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct Body {
+    pub name: SStr,
+    pub link: SStr,
+    /// Centre of mass in the link frame.
+    #[serde(default)]
+    pub at: Option<Spanned<Vec<SExpr>>>,
+    pub mass: SExpr,
+    /// Moment of inertia about the centre of mass, kg m^2.
+    pub inertia: SExpr,
 }
 
 #[derive(Deserialize, Debug)]

@@ -25,8 +25,8 @@ const SEEDS: &[(&str, &str)] = &[
         include_str!("../../model/spring_mass_hopper.toml"),
     ),
     (
-        "model/biped_with_torso.toml",
-        include_str!("../../model/biped_with_torso.toml"),
+        "model/torso_biped.toml",
+        include_str!("../../model/torso_biped.toml"),
     ),
     (
         "tests/fixtures/spring_pendulum.toml",

@@ -262,6 +262,9 @@ robot_command!(GaitsCmd, |cmd, entry| {
     let seed = match start {
         Some(g) => g,
         None => map.any_gait(&opts).map_err(|searched| {
+            if !R::ROLES.passive_gait {
+                return format!("`{}`: {}", entry.name, stride::gait::NoGait::declared(0.0));
+            }
             format!(
                 "no passive gait found for `{}`: seeds at {} speeds from {:.2} to {:.2} m/s converged nowhere",
                 entry.name,
@@ -348,12 +351,33 @@ pub struct SimulateCmd {
     pub speed: Option<f64>,
     /// Deviation along x*.
     pub deviation: f64,
+    /// Where the run starts.
+    pub start: Start,
     /// Parameter overrides.
     pub params: Vec<(String, f64)>,
     /// CSV file of the time series.
     pub csv: Option<PathBuf>,
     /// JSON output.
     pub json: bool,
+}
+
+fn start_json(s: Start) -> serde_json::Value {
+    match s {
+        Start::Gait => json!("gait"),
+        Start::Pose { lean } => json!({"pose": {"lean": lean}}),
+    }
+}
+
+/// Where `stride simulate` starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    /// At the passive gait's fixed point (deviated by `--deviation`).
+    Gait,
+    /// At the model file's touchdown pose with this lean (rad), the hip moving at the speed.
+    Pose {
+        /// Lean `alpha` of the pose, rad.
+        lean: f64,
+    },
 }
 
 /// Most steps one `simulate` may run.
@@ -371,30 +395,59 @@ robot_command!(SimulateCmd, |cmd, entry| {
     let search = robot.clone().without_contact_check();
     let smap = PoincareMap::new(&search);
     let opts = SearchOptions::default();
-    let gait = find(&smap, cmd.speed, &opts).map_err(|e| e.to_string())?;
     let map = PoincareMap::new(&robot);
-    let x0 = stride::simulate::deviate_along(&gait.x, cmd.deviation);
+    // the reference the errors are measured from, its speed, and the start
+    let (x_ref, speed, x0) = match cmd.start {
+        Start::Gait => {
+            let gait = find(&smap, cmd.speed, &opts).map_err(|e| {
+                format!("{e}; `--start pose` runs from the model's touchdown pose instead")
+            })?;
+            let x0 = stride::simulate::deviate_along(&gait.x, cmd.deviation);
+            (gait.x, gait.step.speed, x0)
+        }
+        Start::Pose { lean } => {
+            if cmd.deviation != 0.0 {
+                return Err("--deviation applies to --start gait only".into());
+            }
+            if !(lean.is_finite() && lean.abs() <= 1.5) {
+                return Err(format!(
+                    "--lean must be between -1.5 and 1.5 rad, got {lean}"
+                ));
+            }
+            let speed = cmd.speed.or(R::ROLES.default_speed).unwrap_or(0.0);
+            let x0 = map.pose_start(speed, lean).ok_or_else(|| {
+                format!("the touchdown pose at lean {lean} rad puts the hip at or below the ground")
+            })?;
+            (x0.clone(), speed, x0)
+        }
+    };
     let mut traj = stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
-    let run = stride::simulate::run_passive(&map, &x0, &gait.x, cmd.steps, &mut traj);
+    let run = stride::simulate::run_passive(&map, &x0, &x_ref, cmd.steps, &mut traj);
     if let Some(path) = &cmd.csv {
         std::fs::write(path, traj.csv())
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if cmd.json {
         let v = json!({
-            "settings": {"model": entry.name, "speed": gait.step.speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "params": settings_json(entry, &values, &opts)["params"]},
-            "fixed_point": gait.x, "start": run.start, "start_error_norm": run.start_error_norm,
+            "settings": {"model": entry.name, "speed": speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "start": start_json(cmd.start), "params": settings_json(entry, &values, &opts)["params"]},
+            "reference": x_ref, "start": run.start, "start_error_norm": run.start_error_norm,
             "steps": run.steps, "failure": run.failure,
         });
         out!("{}", serde_json::to_string_pretty(&v).unwrap());
     } else {
-        out!(
-            "{}: gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
-            entry.name,
-            gait.step.speed,
-            cmd.deviation * 100.0,
-            run.start_error_norm
-        );
+        match cmd.start {
+            Start::Gait => out!(
+                "{}: gait {:.4} m/s, deviation {:.3} % along x*, ‖x0 − x*‖ = {:.3e}",
+                entry.name,
+                speed,
+                cmd.deviation * 100.0,
+                run.start_error_norm
+            ),
+            Start::Pose { lean } => out!(
+                "{}: from the touchdown pose at lean {lean} rad, hip at {speed:.4} m/s; x* below is that start",
+                entry.name
+            ),
+        }
         out!(
             "{:>5} {:>12} {:>10} {:>10} {:>10}",
             "step",

@@ -198,6 +198,15 @@ impl LqrArgs {
     }
 }
 
+/// `stride simulate --start`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum StartKind {
+    /// The passive gait's fixed point.
+    Gait,
+    /// The model file's touchdown pose.
+    Pose,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// M, h, G, B and energies of a phase at a state; or an event's map (e.g. --phase touchdown).
@@ -273,7 +282,7 @@ enum Command {
         #[arg(long)]
         csv: Option<std::path::PathBuf>,
     },
-    /// Run passive steps from the gait's fixed point, optionally deviated (exit status 1
+    /// Run passive steps from the gait's fixed point, optionally deviated (exit status 2
     /// when the robot fails before the last step).
     Simulate {
         /// Number of steps (1 to 10000).
@@ -288,6 +297,13 @@ enum Command {
         /// Initial deviation: 0.01 or 1% (along x*).
         #[arg(long, default_value = "0", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
         deviation: f64,
+        /// Start at the passive gait (`gait`) or at the model file's touchdown pose (`pose`, for
+        /// robots without a passive gait), the hip moving at --speed (default: the model's speed).
+        #[arg(long, value_enum, default_value = "gait")]
+        start: StartKind,
+        /// Lean of the touchdown pose for --start pose, rad.
+        #[arg(long, default_value_t = 0.2, allow_hyphen_values = true)]
+        lean: f64,
         /// Override a parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
         params: Vec<(String, f64)>,
@@ -686,6 +702,8 @@ fn run(cli: Cli) -> Result<(), String> {
             speed,
             model,
             deviation,
+            start,
+            lean,
             params,
             csv,
             json,
@@ -695,6 +713,10 @@ fn run(cli: Cli) -> Result<(), String> {
                 steps,
                 speed,
                 deviation,
+                start: match start {
+                    StartKind::Gait => commands::Start::Gait,
+                    StartKind::Pose => commands::Start::Pose { lean },
+                },
                 params,
                 csv,
                 json,
