@@ -94,7 +94,14 @@ impl Operand {
     }
 }
 
-/// Emits one function body.
+/// Terms per statement of a long sum (see [`Emitter::expr`]).
+const SUM_CHUNK: usize = 24;
+
+/// Fewest terms of a sum worth reusing inside a larger one.
+const MIN_REUSED_SUM: usize = 3;
+
+/// Emits one function body: straight-line Rust for expressions, sharing common
+/// subexpressions (equal nodes once, and sums built on sums already emitted).
 pub struct Emitter<'a> {
     arena: &'a mut Arena,
     hoist: &'a mut Hoist,
@@ -110,6 +117,10 @@ pub struct Emitter<'a> {
     /// Cost so far.
     pub ops: OpCount,
     tmp: usize,
+    /// Sums emitted so far: their sorted (coefficient, term) pairs and where their value is.
+    sums: Vec<(Vec<(ExprId, Option<ExprId>)>, Operand)>,
+    /// For each (coefficient, term) pair, the sums in [`Emitter::sums`] that contain it.
+    sum_index: HashMap<(ExprId, Option<ExprId>), Vec<usize>>,
 }
 
 impl<'a> Emitter<'a> {
@@ -132,6 +143,8 @@ impl<'a> Emitter<'a> {
             both: Default::default(),
             ops: OpCount::default(),
             tmp: 0,
+            sums: Vec::new(),
+            sum_index: HashMap::new(),
         }
     }
 
@@ -295,7 +308,7 @@ impl<'a> Emitter<'a> {
 
     fn sum(&mut self, constant: Rational, terms: &[(ExprId, Rational)]) -> Operand {
         // (coefficient, state part); the state part None is the constant group
-        let mut parts: Vec<(Operand, Option<Operand>)> = Vec::new();
+        let mut items: Vec<(ExprId, Option<ExprId>)> = Vec::new();
         if self.hoisting {
             let mut groups: BTreeMap<Option<ExprId>, Vec<ExprId>> = BTreeMap::new();
             let c = self.arena.num(constant);
@@ -311,25 +324,54 @@ impl<'a> Emitter<'a> {
                 if self.arena.as_num(coeff).is_some_and(|q| q.is_zero()) {
                     continue;
                 }
-                let c = self.operand(coeff);
-                let st = s.map(|s| self.operand(s));
-                parts.push((c, st));
+                items.push((coeff, s));
             }
         } else {
             if !constant.is_zero() {
-                parts.push((Operand::Num(constant), None));
+                items.push((self.arena.num(constant), None));
             }
             for &(t, k) in terms {
-                let st = self.operand(t);
-                parts.push((Operand::Num(k), Some(st)));
+                items.push((self.arena.num(k), Some(t)));
             }
+        }
+        // reuse the largest sum already emitted in this function whose terms are all among
+        // these (M_jk of a chain is M_(j+1)k plus a few terms): the rest is added to it
+        let reused = self.largest_contained_sum(&items);
+        let mut parts: Vec<(Operand, Option<Operand>)> = Vec::new();
+        if let Some(r) = reused {
+            let (done, value) = self.sums[r].clone();
+            items.retain(|it| done.binary_search(it).is_err());
+            parts.push((Operand::Num(Rational::ONE), Some(value)));
+        }
+        let key_all = {
+            let mut k = items.clone();
+            if let Some(r) = reused {
+                k.extend(self.sums[r].0.iter().copied());
+            }
+            k.sort();
+            k
+        };
+        for (c, st) in items {
+            let c = match self.arena.as_num(c) {
+                Some(q) => Operand::Num(q),
+                None => self.operand(c),
+            };
+            let st = st.map(|s| self.operand(s));
+            parts.push((c, st));
         }
         if parts.is_empty() {
             return Operand::Num(Rational::ZERO);
         }
         // constant group last reads better: c0 + ... is fine either way
         let mut acc: Option<TokenStream> = None;
-        for (c, s) in parts {
+        for (i, (c, s)) in parts.into_iter().enumerate() {
+            // a long sum is emitted as partial sums, so that no expression nests deeper than
+            // SUM_CHUNK terms (syn, prettyplease and rustc recurse along a + b + c + ...)
+            if i > 0 && i % SUM_CHUNK == 0 {
+                if let Some(a) = acc.take() {
+                    acc = Some(self.fresh(a).tokens());
+                }
+            }
             let (negative, term) = match (c, s) {
                 (Operand::Num(q), None) => (q.is_negative(), f64_tokens(q.abs())),
                 (Operand::Num(q), Some(s)) => {
@@ -367,7 +409,32 @@ impl<'a> Emitter<'a> {
                 }
             });
         }
-        self.fresh(acc.unwrap())
+        let result = self.fresh(acc.unwrap());
+        if key_all.len() >= MIN_REUSED_SUM {
+            let index = self.sums.len();
+            for k in &key_all {
+                self.sum_index.entry(*k).or_default().push(index);
+            }
+            self.sums.push((key_all, result.clone()));
+        }
+        result
+    }
+
+    /// The largest sum emitted so far whose (coefficient, term) pairs are all in `items`.
+    fn largest_contained_sum(&self, items: &[(ExprId, Option<ExprId>)]) -> Option<usize> {
+        if items.len() < MIN_REUSED_SUM {
+            return None;
+        }
+        let mut hits: HashMap<usize, usize> = HashMap::new();
+        for it in items {
+            for &s in self.sum_index.get(it).into_iter().flatten() {
+                *hits.entry(s).or_default() += 1;
+            }
+        }
+        hits.into_iter()
+            .filter(|&(s, h)| h == self.sums[s].0.len() && h < items.len())
+            .max_by_key(|&(s, h)| (h, std::cmp::Reverse(s)))
+            .map(|(s, _)| s)
     }
 
     fn product(&mut self, factors: &[(ExprId, Rational)]) -> Operand {

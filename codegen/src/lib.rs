@@ -12,6 +12,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod chain;
 mod constants;
 pub mod diagnostic;
 pub mod emit;

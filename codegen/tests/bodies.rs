@@ -256,3 +256,60 @@ fn bad_bodies_are_refused_at_the_field() {
         "the mass of body `lower` must be positive",
     );
 }
+
+/// Depth of nested binary operations in an expression (parentheses and signs see through).
+fn binary_depth(e: &syn::Expr) -> usize {
+    match e {
+        syn::Expr::Binary(b) => 1 + binary_depth(&b.left).max(binary_depth(&b.right)),
+        syn::Expr::Paren(p) => binary_depth(&p.expr),
+        syn::Expr::Unary(u) => binary_depth(&u.expr),
+        _ => 0,
+    }
+}
+
+#[test]
+fn long_sums_are_emitted_as_statements_not_deep_expressions() {
+    // a chain of 8 bodies: its Coriolis entries have hundreds of terms; each `let` of the
+    // generated code nests at most a few dozen operations, whatever the model's size
+    let c = stride_codegen::compile("model/chain8.toml", &stride_codegen::chain::chain_model(8))
+        .unwrap_or_else(|d| panic!("{d}"));
+    let file: syn::File = syn::parse_str(&c.code).unwrap();
+    let mut deepest = 0;
+    let mut lets = 0;
+    fn walk(stmts: &[syn::Stmt], deepest: &mut usize, lets: &mut usize) {
+        for s in stmts {
+            if let syn::Stmt::Local(l) = s {
+                if let Some(init) = &l.init {
+                    *lets += 1;
+                    *deepest = (*deepest).max(binary_depth(&init.expr));
+                }
+            }
+        }
+    }
+    for item in &file.items {
+        match item {
+            syn::Item::Fn(f) => walk(&f.block.stmts, &mut deepest, &mut lets),
+            syn::Item::Mod(m) => {
+                for it in m.content.iter().flat_map(|(_, items)| items) {
+                    if let syn::Item::Fn(f) = it {
+                        walk(&f.block.stmts, &mut deepest, &mut lets);
+                    }
+                    if let syn::Item::Impl(i) = it {
+                        for ii in &i.items {
+                            if let syn::ImplItem::Fn(f) = ii {
+                                walk(&f.block.stmts, &mut deepest, &mut lets);
+                            }
+                        }
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(lets > 1000, "the chain's code has {lets} statements");
+    assert!(
+        deepest <= 40,
+        "an expression nests {deepest} operations deep"
+    );
+    assert!(deepest >= 10, "long sums still read as sums: {deepest}");
+}
