@@ -314,3 +314,25 @@ fn the_controllers_run_on_another_robot_and_say_when_they_cannot() {
         "{err}"
     );
 }
+
+#[test]
+fn the_equations_of_the_bodies_models_show_their_inertias() {
+    // the torso's inertia about its centre enters M with the parallel-axis term m d²
+    let (code, out, err) = stride(&["equations", "--model", "torso_biped", "--latex"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("M = "), "{out}");
+    assert!(out.contains("I_{t} + m_{t} d_{t}^{2}"), "{out}");
+    // the kneed runner's flight has 7 coordinates, and its links' inertias appear in M
+    let (code, out, err) = stride(&[
+        "equations", "--model", "kneed_runner", "--phase", "flight", "--latex",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("q = [q1, c1, q2, c2, q3, x_cm, y_cm]"),
+        "{}",
+        &out[..200.min(out.len())]
+    );
+    for inertia in ["I_{t}", "I_{1}", "I_{2}"] {
+        assert!(out.contains(inertia), "{inertia} missing from the kneed runner's M");
+    }
+}
