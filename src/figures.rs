@@ -184,16 +184,35 @@ fn segments(points: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
         }
     }
     out.retain(|s| !s.is_empty());
-    // at most ~1500 points per segment (the figures are 400-600 px wide): keep every k-th and the last
     for s in &mut out {
-        if s.len() > 1500 {
-            let k = s.len().div_ceil(1500);
-            let last = *s.last().unwrap();
-            *s = s.iter().copied().step_by(k).collect();
-            s.push(last);
-        }
+        *s = thin(s);
     }
     out
+}
+
+/// Most points a line is drawn with (the figures are 400-600 px wide per panel).
+pub const MAX_POINTS: usize = 1500;
+
+/// The indices [`thin`] keeps of `n` points: all if `n` ≤ [`MAX_POINTS`], else every k-th and
+/// the last, at most [`MAX_POINTS`] (so thinning twice keeps what thinning once kept).
+pub fn thin_indices(n: usize) -> Vec<usize> {
+    if n <= MAX_POINTS {
+        return (0..n).collect();
+    }
+    let k = n.div_ceil(MAX_POINTS - 1);
+    let mut v: Vec<usize> = (0..n).step_by(k).collect();
+    if v.last() != Some(&(n - 1)) {
+        v.push(n - 1);
+    }
+    v
+}
+
+/// At most [`MAX_POINTS`] of `points`, evenly spread, the first and the last kept.
+pub fn thin<T: Copy>(points: &[T]) -> Vec<T> {
+    thin_indices(points.len())
+        .into_iter()
+        .map(|i| points[i])
+        .collect()
 }
 
 fn tick(v: f64) -> String {
@@ -461,8 +480,8 @@ pub struct CaseSeries {
     pub qd_err: Vec<Vec<f64>>,
     /// u per sample, one entry per stance input.
     pub u: Vec<Vec<f64>>,
-    /// ZMP relative to the ankle, m (NaN where excluded).
-    pub zmp: Vec<f64>,
+    /// (time, ZMP relative to the ankle in m); NaN breaks the line where samples are excluded.
+    pub zmp: Vec<(f64, f64)>,
     /// Normal force, N.
     pub normal: Vec<f64>,
 }
@@ -552,13 +571,13 @@ pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<Path
     let mut panels = Vec::new();
     for (c, cs) in cases.iter().enumerate() {
         let t_end = cs.t.last().copied().unwrap_or(1.0);
-        let pts: Vec<(f64, f64)> = cs.t.iter().zip(&cs.zmp).map(|(t, z)| (*t, *z)).collect();
-        let (lo, hi) = cs
-            .zmp
+        let pts = cs.zmp.clone();
+        let (lo, hi) = pts
             .iter()
+            .map(|p| p.1)
             .filter(|z| z.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
-                (a.0.min(*z), a.1.max(*z))
+                (a.0.min(z), a.1.max(z))
             });
         let series = vec![
             Series::new(

@@ -1,20 +1,27 @@
-//! `stride reproduce`: every experiment of the paper on a robot (the paper's by default), in one call, with
-//! its figures ([`crate::figures`]), two animations, `results.json` and `report.md`
-//! ([`crate::report`], filled from `results.json` only).
+//! `stride reproduce`: every experiment of the paper on a robot (the paper's by default), in one
+//! call, as typed [`Results`] (`results.json`), with its figures ([`plots`], drawn with
+//! [`crate::figures`]), two animations, the time series the figures draw ([`Traces`],
+//! `traces.json`) and `report.md` ([`crate::report`], rendered from the typed results).
+//! [`redraw`] draws one figure or the report again from those saved files.
 //!
-//! The parts, in order: the default gait and its family; the passive run from a small
-//! deviation; the finite-time controller from 1 %, 4 % and 8 % (10 steps each); the threshold
-//! for a 30 cm foot; the gain search (Fig. 2) under the model file's `model_error` (for the
-//! paper's robot: thighs 10 % heavier than the controller believes) and the same curves with
-//! the exact model; the
-//! event-based LQR from the same starts and the regions of attraction of both controllers.
-//! `quick` coarsens the gain search (one-gain curves only, no grids), the gait family, the
-//! threshold sweep and the region bisection; the numbers of the controlled cases are the same.
+//! The parts, in order, one function each: the default gait and its family; the passive run
+//! from a small deviation; the finite-time controller from 1 %, 4 % and 8 % (10 steps each);
+//! the event-based LQR from the same starts; then, in parallel, the threshold for a 30 cm foot,
+//! the regions of attraction of both controllers, and the gain search (Fig. 2) under the model
+//! file's `model_error` (for the paper's robot: thighs 10 % heavier than the controller
+//! believes) with the same curves for the exact model. `quick` coarsens the gain search
+//! (one-gain curves only, no grids), the gait family, the threshold sweep and the region
+//! bisection; the numbers of the controlled cases are the same.
+
+pub mod plots;
+pub mod results;
+
+pub use results::{Results, Traces};
 
 use crate::experiments::{
-    foot_objective, gain_names, model_error, threshold, tune, CurvePoint, FtcOptions, Setup, Tune,
+    foot_objective, model_error, threshold, tune, CurvePoint, FtcOptions, Setup, Tune,
 };
-use crate::figures::{self, AnimationPoints, CaseSeries, FamilyPoint, GainCurve, PhaseCurve};
+use crate::figures::{self, AnimationPoints};
 use crate::ftc::{ground_reaction, ControlledRun, FiniteTime};
 use crate::gait::{Gait, PoincareMap, SearchOptions};
 use crate::hybrid::{Hybrid, PhaseKind};
@@ -24,6 +31,7 @@ use crate::registry::ModelEntry;
 use crate::robot::Robot;
 use crate::simulate::{deviated_starts, run_passive, Direction};
 use crate::trajectory::{Row, Trajectory};
+use results::*;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -33,7 +41,7 @@ use std::time::Instant;
 pub struct Summary {
     /// The output directory.
     pub out_dir: PathBuf,
-    /// Every file written (figures as SVG and PNG, animations, results.json, report.md).
+    /// Every file written (figures as SVG and PNG, animations, results.json, traces.json, report.md).
     pub files: Vec<PathBuf>,
     /// Wall time of the whole run, s.
     pub seconds: f64,
@@ -49,8 +57,11 @@ pub const CASES: [f64; 3] = [0.01, 0.04, 0.08];
 pub const CASE_STEPS: usize = 10;
 /// Deviation of the passive divergence run.
 pub const PASSIVE_DEVIATION: f64 = 0.001;
+/// The foot of the threshold experiment, m (the paper's 30 cm).
+pub const THRESHOLD_FOOT: f64 = 0.30;
 
-fn pct(p: f64) -> String {
+/// A deviation as a percentage label, e.g. `4 %`.
+pub fn pct(p: f64) -> String {
     format!("{} %", (p * 100.0 * 1000.0).round() / 1000.0)
 }
 
@@ -66,85 +77,268 @@ fn base_options() -> FtcOptions {
     }
 }
 
-/// A gait as JSON, its fixed point keyed by the section state's component `names`.
+/// A gait as JSON ([`GaitRecord`]), its fixed point keyed by the section state's `names`.
 pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
-    let fixed_point: serde_json::Map<String, Value> = names
-        .iter()
-        .cloned()
-        .zip(g.x.iter().map(|v| json!(v)))
-        .collect();
-    let mut v = json!({
-        "speed": g.step.speed,
-        "fixed_point": fixed_point,
-        "residual": g.residual,
-        "stance_duration": g.step.stance_duration,
-        "flight_duration": g.step.flight_duration,
-        "step_length": g.step.step_length,
-        "energy": g.step.energy_start,
-        "min_leg_length": g.step.min_leg_length,
-        "min_normal_force": g.step.min_normal_force,
-        "contact_feasible": g.step.min_normal_force >= -0.01 * weight,
-        "multipliers": g.multipliers.iter().map(|(re, im)| json!({"re": re, "im": im})).collect::<Vec<_>>(),
-        "max_abs_multiplier": g.max_abs_multiplier,
-        "iterations": g.iterations,
-    });
-    // a robot without a spring coordinate has no leg length: the key is left out, not null
-    if !g.step.min_leg_length.is_finite() {
-        if let Some(o) = v.as_object_mut() {
-            o.remove("min_leg_length");
-        }
-    }
-    v
+    json!(GaitRecord::new(g, names, weight))
 }
 
-/// A controlled run's JSON with the field names of `stride ftc --json`; every step is kept and
-/// `zmp_left_foot` marks the stances whose ZMP leaves the model's foot (`stride ftc` stops its
-/// report at the first of them; here the run goes on, so the recovery can be seen).
-fn ftc_case_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &Setup<R, NS, US, NF, UF>,
-    run: &ControlledRun<NS, US>,
-    deviation: f64,
-) -> Value
+/// A typed record from a JSON value the library wrote: a missing field is an error naming it.
+fn typed<T: serde::de::DeserializeOwned>(what: &str, v: Value) -> Result<T, String> {
+    serde_json::from_value(v).map_err(|e| format!("{what}: {e}"))
+}
+
+fn failure_record(f: &Option<crate::hybrid::Failure>) -> Result<Option<FailureRecord>, String> {
+    f.as_ref().map(|f| mirror("failure", f)).transpose()
+}
+
+/// Splits points at non-finite coordinates into pieces.
+pub fn pieces(points: &[(f64, f64)]) -> Pieces {
+    let mut out: Pieces = vec![Vec::new()];
+    for &(x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            out.last_mut().map(|p| p.push([x, y]));
+        } else if out.last().is_some_and(|p| !p.is_empty()) {
+            out.push(Vec::new());
+        }
+    }
+    out.retain(|p| !p.is_empty());
+    // as drawn: at most `figures::MAX_POINTS` per piece
+    out.iter().map(|p| figures::thin(p)).collect()
+}
+
+struct Timer {
+    t0: Instant,
+    last: Instant,
+    parts: Vec<(String, f64)>,
+}
+
+impl Timer {
+    fn new() -> Timer {
+        let now = Instant::now();
+        Timer {
+            t0: now,
+            last: now,
+            parts: Vec::new(),
+        }
+    }
+    fn start(&mut self, what: &str) {
+        eprintln!("[{:>5.1} s] {what} ...", self.t0.elapsed().as_secs_f64());
+    }
+    fn done(&mut self, what: &str) {
+        let now = Instant::now();
+        self.parts
+            .push((what.to_string(), (now - self.last).as_secs_f64()));
+        self.last = now;
+    }
+}
+
+fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), String> {
+    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    files.push(path);
+    Ok(())
+}
+
+fn json_text(what: &str, v: &impl serde::Serialize) -> Result<String, String> {
+    // through a `Value`: its maps are sorted, so every object's keys come in a stable order
+    let v = serde_json::to_value(v).map_err(|e| format!("{what}: {e}"))?;
+    serde_json::to_string_pretty(&v).map_err(|e| format!("{what}: {e}"))
+}
+
+// --- the model and the gait family -------------------------------------------------------------
+
+fn model_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &ModelEntry,
+    plant: &Hybrid<R, NS, US, NF, UF>,
+    error: &[(String, f64)],
+) -> ModelSection
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let steps: Vec<Value> = run
+    ModelSection {
+        name: entry.name.to_string(),
+        file: entry.file.to_string(),
+        params: entry
+            .param_names
+            .iter()
+            .zip(entry.param_defaults.iter())
+            .map(|(n, v)| (n.to_string(), *v))
+            .collect(),
+        total_mass: plant.total_mass(),
+        weight: plant.total_mass() * plant.gravity(),
+        model_error: error
+            .iter()
+            .map(|(name, value)| NamedValue {
+                name: name.clone(),
+                value: *value,
+            })
+            .collect(),
+    }
+}
+
+fn family_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    gait: &Gait,
+    weight: f64,
+    quick: bool,
+) -> Result<FamilySection, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let dv = if quick { 0.25 } else { 0.1 };
+    let fam = map.family_through(gait, dv, &SearchOptions::default(), |_| {});
+    let (lo, hi) = fam.range();
+    let names = map.names();
+    Ok(FamilySection {
+        range: [lo, hi],
+        low_end: mirror("family end", &fam.low_end)?,
+        high_end: mirror("family end", &fam.high_end)?,
+        dv,
+        gaits: fam
+            .gaits
+            .iter()
+            .map(|g| GaitRecord::new(g, &names, weight))
+            .collect(),
+    })
+}
+
+// --- the passive runs --------------------------------------------------------------------------
+
+/// The passive runs: the periodic gait (4 steps, for its animation and reference curves) and the
+/// run from [`PASSIVE_DEVIATION`] under the simulator's contact check.
+struct PassiveRuns<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    section: PassiveSection,
+    gait_traj: Trajectory<'m, R, NS, US, NF, UF>,
+    dev_traj: Trajectory<'m, R, NS, US, NF, UF>,
+}
+
+fn passive_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    model: &'m R::Model,
+    gait: &Gait,
+) -> Result<PassiveRuns<'m, R, NS, US, NF, UF>, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let mut gait_traj = Trajectory::<R, NS, US, NF, UF>::new(model, 6);
+    let _ = run_passive(map, &gait.x, &gait.x, 4, &mut gait_traj);
+    let mut dev_traj = Trajectory::<R, NS, US, NF, UF>::new(model, 6);
+    let x_dev = deviated_starts(&gait.x, PASSIVE_DEVIATION, &Direction::Scale).remove(0);
+    // the contact check of the simulator (1 % of the weight) applies to the passive run
+    let checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
+    let checked_map = PoincareMap::new(&checked);
+    let run = run_passive(&checked_map, &x_dev, &gait.x, 20, &mut dev_traj);
+    let section = PassiveSection {
+        deviation: PASSIVE_DEVIATION,
+        start_error_norm: run.start_error_norm,
+        steps: mirror("passive steps", &run.steps)?,
+        failure: failure_record(&run.failure)?,
+        steps_completed: run.steps.len(),
+        growth_per_step: run
+            .steps
+            .windows(2)
+            .map(|w| w[1].error_norm / w[0].error_norm)
+            .collect(),
+    };
+    Ok(PassiveRuns {
+        section,
+        gait_traj,
+        dev_traj,
+    })
+}
+
+// --- the finite-time controller, 1 / 4 / 8 % -----------------------------------------------------
+
+/// A controlled case with the field names of `stride ftc --json`; every step is kept and
+/// `zmp_left_foot` marks the stances whose ZMP leaves the model's foot (`stride ftc` stops its
+/// report at the first of them; here the run goes on, so the recovery can be seen).
+fn ftc_case<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    run: &ControlledRun<NS, US>,
+    deviation: f64,
+) -> Result<FtcCase, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let steps = run
         .steps
         .iter()
         .map(|s| {
             let mut v = setup.report_json(s);
             v["zmp_left_foot"] = json!(s.zmp_left_foot(setup.foot));
-            v
+            typed("finite-time step", v)
         })
-        .collect();
-    let first_left = run
-        .steps
-        .iter()
-        .find(|s| s.zmp_left_foot(setup.foot))
-        .map(|s| s.step);
-    let first = run.steps.first();
-    json!({
-        "deviation": deviation,
-        "start_error_norm": run.start_error_norm,
-        "steps": steps,
-        "failure": run.failure,
-        "steps_completed": run.steps.len(),
-        "first_zmp_left_foot_step": first_left,
-        "all_converged": run.steps.iter().all(|s| s.converged),
-        "final_touchdown_error_norm": run.steps.last().map(|s| s.touchdown_error_norm),
-        "first_stance": first.map(|s| {
-            let mut v = json!({
-                "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot_length": s.foot_length,
-                "min_normal_force": s.min_normal_force, "contact_feasible": s.contact_feasible,
-            });
-            let full = setup.report_json(s);
+        .collect::<Result<Vec<FtcStep>, String>>()?;
+    let first_stance = match run.steps.first() {
+        None => None,
+        Some(s) => {
+            let full: std::collections::BTreeMap<String, Value> =
+                typed("finite-time step", setup.report_json(s))?;
+            let mut peak_inputs = std::collections::BTreeMap::new();
             for name in R::Stance::INPUTS {
                 let key = format!("max_abs_{}", name.to_lowercase());
-                v[&key] = full[&key].clone();
+                let v = full.get(&key).and_then(Value::as_f64).ok_or_else(|| {
+                    format!("the stance report has no number `{key}` for input {name}")
+                })?;
+                peak_inputs.insert(key, v);
             }
-            v
-        }),
+            Some(FirstStance {
+                zmp_min: s.zmp_min,
+                zmp_max: s.zmp_max,
+                foot_length: s.foot_length,
+                min_normal_force: s.min_normal_force,
+                contact_feasible: s.contact_feasible,
+                peak_inputs,
+            })
+        }
+    };
+    Ok(FtcCase {
+        deviation,
+        start_error_norm: run.start_error_norm,
+        steps,
+        failure: failure_record(&run.failure)?,
+        steps_completed: run.steps.len(),
+        first_zmp_left_foot_step: run
+            .steps
+            .iter()
+            .find(|s| s.zmp_left_foot(setup.foot))
+            .map(|s| s.step),
+        all_converged: run.steps.iter().all(|s| s.converged),
+        final_touchdown_error_norm: run.steps.last().map(|s| s.touchdown_error_norm),
+        first_stance,
     })
+}
+
+fn ftc_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    plant: &Hybrid<R, NS, US, NF, UF>,
+) -> Result<(FtcSection, Vec<ControlledRun<NS, US>>), String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    use rayon::prelude::*;
+    let runs: Vec<ControlledRun<NS, US>> = CASES
+        .par_iter()
+        .map(|p| {
+            let x0 = &deviated_starts(&setup.gait.x, *p, &Direction::Scale)[0];
+            setup.run(plant, x0, CASE_STEPS)
+        })
+        .collect();
+    let cases = runs
+        .iter()
+        .zip(CASES)
+        .map(|(r, p)| ftc_case(setup, r, p))
+        .collect::<Result<Vec<_>, String>>()?;
+    let mut controller: ControllerSettings = typed("ftc settings", setup.settings(0.0, &[]))?;
+    controller.rest.remove("deviation");
+    let settings = FtcSettings {
+        steps: CASE_STEPS,
+        deviation: CASES.to_vec(),
+        controller,
+    };
+    Ok((FtcSection { settings, cases }, runs))
 }
 
 /// A finite-time-controlled run recorded in world coordinates (as `run_controlled` runs it,
@@ -206,53 +400,94 @@ where
     (traj, zmp)
 }
 
-/// (q1, q̇1) of a trajectory, broken (NaN) at each touchdown where the labels swap.
-fn phase_points(rows: &[Row]) -> Vec<(f64, f64)> {
-    let mut out = Vec::with_capacity(rows.len());
-    let mut last = PhaseKind::Stance;
-    for r in rows {
-        if last == PhaseKind::Flight && r.phase == PhaseKind::Stance {
-            out.push((f64::NAN, f64::NAN));
+// --- the event-based LQR -----------------------------------------------------------------------
+
+/// The LQR design and its runs: with the contact enforced (as `stride lqr`), and not enforced
+/// (the ground may pull), as the paper's Fig. 15 shows them diverging, with their trajectories.
+struct LqrRuns<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    section: LqrSection,
+    setup: LqrSetup<R, NS, US, NF, UF>,
+    free_trajs: Vec<Trajectory<'m, R, NS, US, NF, UF>>,
+}
+
+/// The design's fields that `lqr_json` repeats in every case and the LQR section holds once.
+const LQR_DESIGN_KEYS: [&str; 10] = [
+    "a",
+    "b",
+    "open_loop_multipliers",
+    "closed_loop_eigenvalues",
+    "k",
+    "unit_multiplier",
+    "dare_residual",
+    "dare_iterations",
+    "fixed_point_residual",
+    "closed_loop_spectral_radius",
+];
+
+fn lqr_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    model: &'m R::Model,
+    gait: &Gait,
+) -> Result<LqrRuns<'m, R, NS, US, NF, UF>, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let values = entry.param_defaults.to_vec();
+    let settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1);
+    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &settings)?;
+    let mut cases = Vec::new();
+    for p in CASES {
+        let (mut v, _) = lqr_json(&setup, p, &Direction::Scale, CASE_STEPS, None);
+        v["deviation"] = json!(p);
+        if let Some(o) = v.as_object_mut() {
+            for k in LQR_DESIGN_KEYS {
+                o.remove(k);
+            }
         }
-        last = r.phase;
-        out.push((r.q[0], r.qd[0]));
+        cases.push(typed::<LqrCase>("lqr case", v)?);
     }
-    out
-}
-
-fn case_series<const NS: usize, const US: usize>(
-    label: &str,
-    run: &ControlledRun<NS, US>,
-) -> CaseSeries {
-    let s: Vec<_> = run.samples.iter().filter(|s| s.step == 1).collect();
-    let rows = |f: &dyn Fn(&crate::ftc::StanceSample<NS, US>) -> Vec<f64>| {
-        s.iter().map(|x| f(x)).collect()
-    };
-    CaseSeries {
-        label: label.to_string(),
-        t: s.iter().map(|x| x.t).collect(),
-        q_err: rows(&|x| x.q_err.iter().copied().collect()),
-        qd_err: rows(&|x| x.qd_err.iter().copied().collect()),
-        u: rows(&|x| x.u.iter().copied().collect()),
-        zmp: s.iter().map(|x| x.zmp).collect(),
-        normal: s.iter().map(|x| x.normal).collect(),
-    }
-}
-
-fn curves_of(points: &[CurvePoint], names: &[String]) -> Vec<GainCurve> {
-    names
-        .iter()
-        .enumerate()
-        .map(|(j, name)| GainCurve {
-            name: name.clone(),
-            points: points
+    let free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
+    let free_map = PoincareMap::new(&free_robot);
+    let mut free = Vec::new();
+    let mut free_trajs = Vec::new();
+    for p in CASES {
+        let mut tr = Trajectory::<R, NS, US, NF, UF>::new(model, 6);
+        let x0 = deviated_starts(&gait.x, p, &Direction::Scale).remove(0);
+        let run = crate::lqr::run_lqr(&free_map, &setup.lqr, &x0, CASE_STEPS, Some(&mut tr));
+        free.push(LqrFreeCase {
+            deviation: p,
+            start_error_norm: run.start_error_norm,
+            steps: mirror("lqr steps", &run.steps)?,
+            failure: failure_record(&run.failure)?,
+            failed_u: run.failed_u.clone(),
+            final_error_norm: run.final_error_norm(),
+            steps_completed: run.steps.len(),
+            min_normal_force: run
+                .steps
                 .iter()
-                .filter(|c| c.gain == j)
-                .map(|c| (c.value, c.foot_length))
-                .collect(),
-        })
-        .collect()
+                .map(|s| s.min_normal_force)
+                .reduce(f64::min),
+        });
+        free_trajs.push(tr);
+    }
+    let section = LqrSection {
+        design: typed("lqr design", setup.design_json())?,
+        settings: typed("lqr settings", setup.settings_json(None, &Direction::Scale))?,
+        u_names: setup.lqr.param.names(),
+        cases,
+        cases_contact_not_enforced: free,
+    };
+    Ok(LqrRuns {
+        section,
+        setup,
+        free_trajs,
+    })
 }
+
+// --- threshold, regions, gain search (the long parts, in parallel) ------------------------------
 
 /// The one-gain-at-a-time gains around `center`: ±`half` in steps of `step`.
 fn curve_gains(center: &[f64], half: f64, step: f64) -> Vec<(usize, Vec<f64>)> {
@@ -297,6 +532,16 @@ where
         .collect()
 }
 
+fn spread(points: &[CurvePoint]) -> f64 {
+    let finite: Vec<f64> = points
+        .iter()
+        .map(|c| c.foot_length)
+        .filter(|v| v.is_finite())
+        .collect();
+    finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - finite.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
 /// The reduced search of `--quick`: the one-gain curves around the default gains (the
 /// paper's for its robot; coarse steps), the best point on them taken as the optimum; no grids.
 fn quick_tune<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
@@ -323,18 +568,11 @@ where
             paper_f = c.foot_length;
         }
     }
-    let finite: Vec<f64> = curves
-        .iter()
-        .map(|c| c.foot_length)
-        .filter(|v| v.is_finite())
-        .collect();
-    let spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-        - finite.iter().cloned().fold(f64::INFINITY, f64::min);
     Tune {
         best_gains: best,
         best_foot_length: best_f,
         paper_foot_length: paper_f,
-        coarse_spread: spread,
+        coarse_spread: spread(&curves),
         runs: curves.len(),
         seconds: t0.elapsed().as_secs_f64(),
         curves,
@@ -343,177 +581,101 @@ where
 
 fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(len);
-    b.set_style(
+    if let Ok(style) =
         indicatif::ProgressStyle::with_template("  {msg:<28} {bar:30} {pos}/{len}, {elapsed}")
-            .unwrap(),
-    );
+    {
+        b.set_style(style);
+    }
     b.set_message(what.to_string());
     b
 }
 
-struct Timer {
-    t0: Instant,
-    last: Instant,
-    parts: Vec<(String, f64)>,
-}
-
-impl Timer {
-    fn new() -> Timer {
-        let now = Instant::now();
-        Timer {
-            t0: now,
-            last: now,
-            parts: Vec::new(),
-        }
-    }
-    fn start(&mut self, what: &str) {
-        eprintln!("[{:>5.1} s] {what} ...", self.t0.elapsed().as_secs_f64());
-    }
-    fn done(&mut self, what: &str) {
-        let now = Instant::now();
-        self.parts
-            .push((what.to_string(), (now - self.last).as_secs_f64()));
-        self.last = now;
-    }
-}
-
-fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), String> {
-    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    files.push(path);
-    Ok(())
-}
-
-/// Runs everything and writes the figures, animations, `results.json` and `report.md` into
-/// `out_dir` (created if needed). `quick`: coarser gain search, family, sweep and bisection.
-pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+fn threshold_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
-    out_dir: &Path,
     quick: bool,
-) -> Result<Summary, String>
+) -> Result<ThresholdSection, String>
 where
     R: Robot<NS, US, NF, UF>,
 {
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
-    figures::init_font()?;
-    let mut tm = Timer::new();
-    let mut files = Vec::new();
-    let values = entry.param_defaults.to_vec();
-    let error = model_error::<R, NS, US, NF, UF>(entry);
-
-    // --- the gait, the FTC set-up, the family -------------------------------------------
-    tm.start("the default gait");
-    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options())?;
-    let gait = setup.gait.clone();
-    let plant = setup.plant();
-    let weight = plant.total_mass() * plant.gravity();
-    let map = PoincareMap::new(&plant);
-    let names = map.names();
-    tm.done("gait");
-
-    tm.start("the gait family");
-    let opts = SearchOptions::default();
-    let dv = if quick { 0.25 } else { 0.1 };
-    let fam_all = map.family_through(&gait, dv, &opts, |_| {});
-    let range = fam_all.range();
-    let family: Vec<Gait> = fam_all.gaits.clone();
-    tm.done("gait family");
-
-    // --- passive runs ---------------------------------------------------------------------
-    tm.start("passive runs");
-    let model = plant.model.clone();
-    let mut gait_traj = Trajectory::<R, NS, US, NF, UF>::new(&model, 6);
-    let _ = run_passive(&map, &gait.x, &gait.x, 4, &mut gait_traj);
-    let mut dev_traj = Trajectory::<R, NS, US, NF, UF>::new(&model, 6);
-    let x_dev = deviated_starts(&gait.x, PASSIVE_DEVIATION, &Direction::Scale).remove(0);
-    // the contact check of the simulator (1 % of the weight) applies to the passive run
-    let checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
-    let checked_map = PoincareMap::new(&checked);
-    let dev_run = run_passive(&checked_map, &x_dev, &gait.x, 20, &mut dev_traj);
-    tm.done("passive runs");
-
-    // --- the finite-time controller, 1 / 4 / 8 % ------------------------------------------
-    tm.start("finite-time controller, 1 / 4 / 8 %");
-    let runs: Vec<ControlledRun<NS, US>> = {
-        use rayon::prelude::*;
-        CASES
-            .par_iter()
-            .map(|p| {
-                setup.run(
-                    &plant,
-                    &deviated_starts(&gait.x, *p, &Direction::Scale)[0],
-                    CASE_STEPS,
-                )
-            })
-            .collect()
-    };
-    let ftc_cases: Vec<Value> = runs
-        .iter()
-        .zip(CASES)
-        .map(|(r, p)| ftc_case_json(&setup, r, p))
-        .collect();
-    let ftc_trajs: Vec<(Trajectory<'_, R, NS, US, NF, UF>, Vec<f64>)> = CASES
-        .iter()
-        .map(|p| {
-            ftc_trajectory(
-                &setup,
-                &plant,
-                &model,
-                &deviated_starts(&gait.x, *p, &Direction::Scale)[0],
-                CASE_STEPS,
-            )
-        })
-        .collect();
-    tm.done("ftc cases");
-
-    // --- the LQR --------------------------------------------------------------------------
-    tm.start("event-based LQR design and runs");
-    let lqr_settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1);
-    let lqr_setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &lqr_settings)?;
-    let mut lqr_cases = Vec::new();
-    for p in CASES {
-        let (mut v, _) = lqr_json(&lqr_setup, p, &Direction::Scale, CASE_STEPS, None);
-        v["deviation"] = json!(p);
-        lqr_cases.push(v);
-    }
-    // the same runs with the contact not enforced (the ground may pull), as the paper's Fig. 15
-    // shows them diverging: with the contact enforced they all fail at once (see the report)
-    let free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
-    let free_map = PoincareMap::new(&free_robot);
-    let mut lqr_free = Vec::new();
-    let mut lqr_trajs = Vec::new();
-    for p in CASES {
-        let mut tr = Trajectory::<R, NS, US, NF, UF>::new(&model, 6);
-        let x0 = deviated_starts(&gait.x, p, &Direction::Scale).remove(0);
-        let run = crate::lqr::run_lqr(&free_map, &lqr_setup.lqr, &x0, CASE_STEPS, Some(&mut tr));
-        lqr_free.push(json!({
-            "deviation": p, "start_error_norm": run.start_error_norm, "steps": run.steps, "failure": run.failure,
-            "failed_u": run.failed_u, "final_error_norm": run.final_error_norm(), "steps_completed": run.steps.len(),
-            "min_normal_force": run.steps.iter().map(|s| s.min_normal_force).fold(f64::INFINITY, f64::min),
-        }));
-        lqr_trajs.push(tr);
-    }
-    tm.done("lqr cases");
-
-    // --- threshold, regions, gain search (the long parts, in parallel) ----------------------
-    tm.start(if quick {
-        "threshold, regions and the reduced gain search"
-    } else {
-        "threshold, regions and the gain search"
-    });
-    let thr_setup = Setup::<R, NS, US, NF, UF>::from_options(
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(
         entry,
         &FtcOptions {
-            foot: Some(0.30),
+            foot: Some(THRESHOLD_FOOT),
             steps: 2,
             ..base_options()
         },
     )?;
+    let (sweep_step, resolution) = if quick { (0.01, 1e-4) } else { (0.005, 1e-5) };
+    let t0 = Instant::now();
+    let thr = threshold(
+        &setup,
+        THRESHOLD_FOOT,
+        2,
+        0.10,
+        sweep_step,
+        resolution,
+        |_| {},
+    );
+    Ok(ThresholdSection {
+        threshold: thr.threshold,
+        threshold_contact_feasible: thr.threshold_contact_feasible,
+        spline_estimate: thr.spline_estimate,
+        sweep: mirror("threshold sweep", &thr.sweep)?,
+        runs: thr.runs,
+        seconds: t0.elapsed().as_secs_f64(),
+        settings: ThresholdSettings {
+            sweep_step,
+            resolution,
+            steps: 2,
+            controller: typed("threshold settings", setup.settings(0.0, &[]))?,
+        },
+    })
+}
+
+fn region_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    lqr: &LqrSetup<R, NS, US, NF, UF>,
+    quick: bool,
+) -> Result<RegionSection, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let opts = if quick {
+        RegionOptions {
+            steps: 10,
+            resolution: 1e-3,
+            ..RegionOptions::default()
+        }
+    } else {
+        RegionOptions::default()
+    };
+    typed("regions", lqr_region_json(lqr, &Direction::Scale, &opts))
+}
+
+/// Simulations of the gain search (for its progress bar).
+fn tune_runs(center: &[f64], quick: bool) -> usize {
+    let n = if quick {
+        curve_gains(center, 60.0, 20.0).len()
+    } else {
+        2 * 3usize.pow(center.len() as u32)
+            + curve_gains(&vec![300.0; center.len()], 60.0, 5.0).len()
+    };
+    2 * n
+}
+
+fn tune_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    error: &[(String, f64)],
+    quick: bool,
+    bar: &indicatif::ProgressBar,
+) -> Result<TuneSection, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let err_setup = Setup::<R, NS, US, NF, UF>::from_options(
         entry,
         &FtcOptions {
             steps: 2,
-            plant_params: error.clone(),
+            plant_params: error.to_vec(),
             ..base_options()
         },
     )?;
@@ -524,280 +686,104 @@ where
             ..base_options()
         },
     )?;
-    let (t_step, t_res) = if quick { (0.01, 1e-4) } else { (0.005, 1e-5) };
-    let region_opts = if quick {
-        RegionOptions {
-            steps: 10,
-            resolution: 1e-3,
-            ..RegionOptions::default()
-        }
+    let tuned = if quick {
+        quick_tune(&err_setup, 0.04, 2, bar)
     } else {
-        RegionOptions::default()
+        tune(&err_setup, 0.04, 2, 30.0, 5.0, 60.0, &|k| bar.inc(k))
     };
-    let center = setup.gains.k();
-    let n_curve = if quick {
-        curve_gains(&center, 60.0, 20.0).len()
-    } else {
-        2 * 3usize.pow(center.len() as u32)
-            + curve_gains(&vec![300.0; center.len()], 60.0, 5.0).len()
-    };
-    let tune_bar = bar((2 * n_curve) as u64, "gain search (runs)");
-    let ((thr, region), (tuned, exact_curves)) = rayon::join(
-        || {
-            let t0 = Instant::now();
-            let thr = threshold(&thr_setup, 0.30, 2, 0.10, t_step, t_res, |_| {});
-            let thr_s = t0.elapsed().as_secs_f64();
-            let region = lqr_region_json(&lqr_setup, &Direction::Scale, &region_opts);
-            ((thr, thr_s), region)
-        },
-        || {
-            let tuned = if quick {
-                quick_tune(&err_setup, 0.04, 2, &tune_bar)
-            } else {
-                tune(&err_setup, 0.04, 2, 30.0, 5.0, 60.0, &|k| tune_bar.inc(k))
-            };
-            let gains: Vec<(usize, Vec<f64>)> = tuned
-                .curves
-                .iter()
-                .map(|c| {
-                    let mut g = tuned.best_gains.clone();
-                    g[c.gain] = c.value;
-                    (c.gain, g)
-                })
-                .collect();
-            let exact = eval_curves(&exact_setup, &gains, 0.04, 2, &tune_bar);
-            (tuned, exact)
-        },
-    );
-    tune_bar.finish_and_clear();
-    tm.done("threshold, regions, gain search");
-
-    // --- results.json -----------------------------------------------------------------------
-    tm.start("figures, animations, results.json, report.md");
-    let (thr, thr_seconds) = thr;
-    let flat = tuned.coarse_spread.abs() <= 1e-6 * tuned.best_foot_length.abs().max(1e-3);
-    let exact_spread = {
-        let f: Vec<f64> = exact_curves
-            .iter()
-            .map(|c| c.foot_length)
-            .filter(|v| v.is_finite())
-            .collect();
-        f.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-            - f.iter().cloned().fold(f64::INFINITY, f64::min)
-    };
-    let params_json: serde_json::Map<String, Value> = entry
-        .param_names
+    let gains: Vec<(usize, Vec<f64>)> = tuned
+        .curves
         .iter()
-        .zip(&values)
-        .map(|(n, v)| (n.to_string(), json!(v)))
+        .map(|c| {
+            let mut g = tuned.best_gains.clone();
+            g[c.gain] = c.value;
+            (c.gain, g)
+        })
         .collect();
-    let gains_n = gain_names(NS);
+    let exact = eval_curves(&exact_setup, &gains, 0.04, 2, bar);
     let grids = format!("3^{}", 2 * NS);
-    let mut tune_json = serde_json::to_value(&tuned).unwrap();
-    tune_json["flat"] = json!(flat);
-    tune_json["mode"] = json!(if quick {
-        format!("quick: one-gain curves around the default gains (step 20, +-60), no {grids} grids")
-    } else {
-        format!("full: {grids} grid at resolution 30 around the default gains, {grids} grid at 5 around the best, curves +-60 in steps of 5")
-    });
-    tune_json["settings"] = err_setup.settings(0.04, &error);
-    tune_json["exact_curves"] = json!(exact_curves);
-    tune_json["exact_spread"] = json!(exact_spread);
-    let mut thr_json = json!({
-        "threshold": thr.threshold, "threshold_contact_feasible": thr.threshold_contact_feasible,
-        "spline_estimate": thr.spline_estimate, "sweep": thr.sweep, "runs": thr.runs, "seconds": thr_seconds,
-        "settings": thr_setup.settings(0.0, &[]),
-    });
-    thr_json["settings"]["sweep_step"] = json!(t_step);
-    thr_json["settings"]["resolution"] = json!(t_res);
-    thr_json["settings"]["steps"] = json!(2);
-    let mut ftc_settings = setup.settings(0.0, &[]);
-    ftc_settings["steps"] = json!(CASE_STEPS);
-    ftc_settings["deviation"] = json!(CASES);
-    let passive_json = json!({
-        "deviation": PASSIVE_DEVIATION,
-        "start_error_norm": dev_run.start_error_norm,
-        "steps": dev_run.steps,
-        "failure": dev_run.failure,
-        "steps_completed": dev_run.steps.len(),
-        "growth_per_step": dev_run.steps.windows(2).map(|w| w[1].error_norm / w[0].error_norm).collect::<Vec<_>>(),
-    });
-    let family_json = json!({
-        "range": [range.0, range.1],
-        "low_end": fam_all.low_end, "high_end": fam_all.high_end,
-        "dv": dv,
-        "gaits": family.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
-    });
+    Ok(TuneSection {
+        best_gains: tuned.best_gains.clone(),
+        best_foot_length: tuned.best_foot_length,
+        paper_foot_length: finite(tuned.paper_foot_length),
+        coarse_spread: tuned.coarse_spread,
+        runs: tuned.runs,
+        seconds: tuned.seconds,
+        curves: mirror("gain curves", &tuned.curves)?,
+        flat: tuned.coarse_spread.abs() <= 1e-6 * tuned.best_foot_length.abs().max(1e-3),
+        mode: if quick {
+            format!(
+                "quick: one-gain curves around the default gains (step 20, +-60), no {grids} grids"
+            )
+        } else {
+            format!("full: {grids} grid at resolution 30 around the default gains, {grids} grid at 5 around the best, curves +-60 in steps of 5")
+        },
+        settings: typed("gain search settings", err_setup.settings(0.04, error))?,
+        exact_spread: spread(&exact),
+        exact_curves: mirror("gain curves", &exact)?,
+    })
+}
 
-    // --- figures ------------------------------------------------------------------------------
-    let mut figs: Vec<(String, String, String)> = Vec::new(); // (stem, title, caption)
-    let mut add = |files: &mut Vec<PathBuf>,
-                   r: Result<Vec<PathBuf>, String>,
-                   stem: &str,
-                   title: &str,
-                   caption: &str|
-     -> Result<(), String> {
-        files.extend(r?);
-        figs.push((stem.into(), title.into(), caption.into()));
-        Ok(())
-    };
-    let err_label = format!(
-        "model error ({})",
-        error
-            .iter()
-            .map(|(n, v)| format!("{n} = {v}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    add(&mut files, figures::fig02_gain_curves(out_dir, &curves_of(&exact_curves, &gains_n), &curves_of(&tuned.curves, &gains_n), &tuned.best_gains, &err_label), "fig02_gain_curves", "Fig. 2: foot length against each gain", "Required foot length at 4 % against one gain at a time, the others at the optimum, as the change from its value at the optimum (mm). With the exact model the curve is flat to integration accuracy (s ≡ 0: the gains drop out); under the model error the gains matter, but only by fractions of a millimetre on a foot length of metres, and the search's optimum need not be a minimum of these curves: the objective keeps falling slowly beyond the grids the paper's procedure searches.")?;
-    let labels: Vec<String> = CASES.iter().map(|p| pct(*p)).collect();
-    let cases: Vec<CaseSeries> = runs
-        .iter()
-        .zip(&labels)
-        .map(|(r, l)| case_series(l, r))
-        .collect();
-    add(
-        &mut files,
-        figures::fig03_position_error(out_dir, &cases, &R::Stance::COORDINATES),
-        "fig03_07_11_position_error",
-        "Figs. 3, 7, 11: position error",
-        "Tracking error of each stance coordinate in the first stance; it follows the cubic v(t) exactly and is zero from T_cs on.",
-    )?;
-    add(
-        &mut files,
-        figures::fig04_velocity_error(out_dir, &cases, &R::Stance::COORDINATES),
-        "fig04_08_12_velocity_error",
-        "Figs. 4, 8, 12: velocity error",
-        "Velocity tracking error in the first stance; zero from T_cs on.",
-    )?;
-    add(
-        &mut files,
-        figures::fig05_zmp(out_dir, &cases, setup.foot),
-        "fig05_09_13_zmp",
-        "Figs. 5, 9, 13: ZMP",
-        "ZMP relative to the ankle over the samples where N is at least 5 % of the weight, one panel per case, with the model's foot edges; last panel: the normal force.",
-    )?;
-    add(
-        &mut files,
-        figures::fig06_inputs(out_dir, &cases, &R::Stance::INPUTS),
-        "fig06_10_14_inputs",
-        "Figs. 6, 10, 14: control inputs",
-        "The stance inputs in the first stance.",
-    )?;
-    let lqr_phase: Vec<PhaseCurve> = lqr_trajs
-        .iter()
-        .zip(&lqr_free)
-        .zip(&labels)
-        .map(|((tr, v), l)| {
-            let n = v["steps"].as_array().map_or(0, |a| a.len());
-            let how = match v["failure"]["kind"].as_str() {
-                Some(k) => format!("{l}: fails in step {} ({k})", n + 1),
-                None => format!("{l}: {n} steps"),
-            };
-            PhaseCurve {
-                label: how,
-                points: phase_points(&tr.rows),
-            }
-        })
-        .collect();
-    let ftc_phase: Vec<PhaseCurve> = ftc_trajs
-        .iter()
-        .zip(&labels)
-        .map(|((tr, _), l)| PhaseCurve {
-            label: l.clone(),
-            points: phase_points(&tr.rows),
-        })
-        .collect();
-    let passive_phase = phase_points(
-        &gait_traj.rows[..gait_traj
-            .rows
-            .iter()
-            .position(|r| r.t > gait.step.stance_duration + gait.step.flight_duration)
-            .unwrap_or(gait_traj.rows.len())],
-    );
-    add(&mut files, figures::fig15_phase(out_dir, &lqr_phase, &ftc_phase, &passive_phase), "fig15_phase_diagram", "Fig. 15: phase diagram of leg 1", "q1 against its rate over 10 steps (stance and flight; the line breaks at each touchdown, where the legs swap labels), the LQR with point feet beside the finite-time controller; grey: the passive gait. The LQR runs are drawn with the contact not enforced (the ground may pull), as the paper shows them diverging: with the contact enforced, all three fail at the first instant of the first stance, because the constant leg force the LQR asks for pulls the foot off the ground while the spring force is still zero.")?;
-    let fam: Vec<FamilyPoint> = family
-        .iter()
-        .map(|g| FamilyPoint {
-            speed: g.step.speed,
-            stance: g.step.stance_duration,
-            flight: g.step.flight_duration,
-            max_multiplier: g.max_abs_multiplier,
-            min_leg: g.step.min_leg_length,
-        })
-        .collect();
-    add(
-        &mut files,
-        figures::fig_gait_family(out_dir, &fam, gait.step.speed),
-        "fig_gait_family",
-        "The gait family",
-        &format!("Stance and flight durations, the smallest spring coordinate and the largest Floquet multiplier along the family of passive gaits, with the default {:.1} m/s gait marked.", gait.step.speed),
-    )?;
-    let mut errs: Vec<(f64, f64)> = vec![(0.0, dev_run.start_error_norm)];
-    errs.extend(dev_run.steps.iter().map(|s| (s.step as f64, s.error_norm)));
-    let q1 = |rows: &[Row]| rows.iter().map(|r| (r.t, r.q[0])).collect::<Vec<_>>();
-    let dev_fail = match &dev_run.failure {
-        Some(f) => format!("(fails in step {}: {})", dev_run.steps.len() + 1, f.kind()),
-        None => format!("({} steps)", dev_run.steps.len()),
-    };
-    let t_dev_end = dev_traj.rows.last().map_or(0.0, |r| r.t);
-    let gait_rows: Vec<Row> = {
-        // repeat the periodic gait's q1 over the deviated run's duration
-        let period = gait.step.stance_duration + gait.step.flight_duration;
-        let one: Vec<&Row> = gait_traj.rows.iter().filter(|r| r.t <= period).collect();
-        let mut v = Vec::new();
-        let mut k = 0.0;
-        while k * period < t_dev_end {
-            v.extend(one.iter().map(|r| Row {
-                t: r.t + k * period,
-                ..(*r).clone()
-            }));
-            k += 1.0;
+// --- traces and animations ----------------------------------------------------------------------
+
+/// (q1, q̇1) of a trajectory, broken at each touchdown where the labels swap.
+fn phase_pieces(rows: &[Row]) -> Pieces {
+    let mut out = Vec::with_capacity(rows.len());
+    let mut last = PhaseKind::Stance;
+    for r in rows {
+        if last == PhaseKind::Flight && r.phase == PhaseKind::Stance {
+            out.push((f64::NAN, f64::NAN));
         }
-        v
-    };
-    add(
-        &mut files,
-        figures::fig_passive_divergence(out_dir, &errs, &q1(&dev_traj.rows), &q1(&gait_rows), &pct(PASSIVE_DEVIATION), &dev_fail),
-        "fig_passive_divergence",
-        "Passive divergence",
-        "The passive robot from a 0.1 % deviation: the touchdown error grows by about the largest multiplier per step until the run fails; right: q1 against the periodic gait.",
-    )?;
-    let ftc_td: Vec<(String, Vec<(f64, f64)>)> = runs
-        .iter()
-        .zip(&labels)
-        .map(|(r, l)| {
-            let mut p = vec![(0.0, r.start_error_norm)];
-            p.extend(
-                r.steps
-                    .iter()
-                    .map(|s| (s.step as f64, s.touchdown_error_norm.max(1e-16))),
-            );
-            (l.clone(), p)
-        })
-        .collect();
-    let lqr_td: Vec<(String, Vec<(f64, f64)>)> = lqr_free
-        .iter()
-        .zip(&lqr_phase)
-        .map(|(v, ph)| {
-            let mut p = vec![(0.0, v["start_error_norm"].as_f64().unwrap_or(f64::NAN))];
-            for s in v["steps"].as_array().into_iter().flatten() {
-                p.push((
-                    s["step"].as_f64().unwrap_or(f64::NAN),
-                    s["touchdown_error_norm"]
-                        .as_f64()
-                        .unwrap_or(f64::NAN)
-                        .max(1e-16),
-                ));
-            }
-            (ph.label.clone(), p)
-        })
-        .collect();
-    add(&mut files, figures::fig_touchdown_errors(out_dir, &ftc_td, &lqr_td), "fig_touchdown_errors", "Touchdown errors", "‖x_k − x*‖ at each touchdown (log scale; values below 1e-16 drawn at 1e-16): the finite-time controller removes the error within the first stance; the LQR (contact not enforced, as in Fig. 15) cannot, and its runs end where a curve stops.")?;
+        last = r.phase;
+        out.push((r.q[0], r.qd[0]));
+    }
+    pieces(&out)
+}
 
-    // --- animations ---------------------------------------------------------------------------
-    let anim_passive = out_dir.join("animation_passive.html");
-    // passive: no ankle torque, so the ZMP sits at the stance ankle
+fn case_trace<const NS: usize, const US: usize>(run: &ControlledRun<NS, US>) -> CaseTrace {
+    let first: Vec<_> = run.samples.iter().filter(|s| s.step == 1).collect();
+    // as drawn: at most `figures::MAX_POINTS` samples
+    let s: Vec<_> = figures::thin(&first);
+    CaseTrace {
+        t: s.iter().map(|x| x.t).collect(),
+        q_err: s
+            .iter()
+            .map(|x| x.q_err.iter().copied().collect())
+            .collect(),
+        qd_err: s
+            .iter()
+            .map(|x| x.qd_err.iter().copied().collect())
+            .collect(),
+        u: s.iter().map(|x| x.u.iter().copied().collect()).collect(),
+        zmp: pieces(&s.iter().map(|x| (x.t, x.zmp)).collect::<Vec<_>>()),
+        normal: s.iter().map(|x| x.normal).collect(),
+    }
+}
+
+/// (t, q1) of the periodic gait repeated over `t_end`.
+fn repeated_gait_q1(gait: &Gait, rows: &[Row], t_end: f64) -> Pieces {
+    let period = gait.step.stance_duration + gait.step.flight_duration;
+    let one: Vec<&Row> = rows.iter().filter(|r| r.t <= period).collect();
+    let mut v = Vec::new();
+    let mut k = 0.0;
+    while k * period < t_end {
+        v.extend(one.iter().map(|r| (r.t + k * period, r.q[0])));
+        k += 1.0;
+    }
+    pieces(&v)
+}
+
+fn animations<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    out_dir: &Path,
+    files: &mut Vec<PathBuf>,
+    gait: &Gait,
+    gait_rows: &[Row],
+    ftc4: (&[Row], &[f64]),
+    foot_length: f64,
+) -> Result<Vec<AnimationEntry>, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     let foot = R::ROLES.stance_foot;
     let points = AnimationPoints {
         hip: R::ROLES.fall_point,
@@ -807,8 +793,8 @@ where
         ],
         com: R::ROLES.com,
     };
-    let gait_zmp: Vec<f64> = gait_traj
-        .rows
+    // passive: no ankle torque, so the ZMP sits at the stance ankle
+    let gait_zmp: Vec<f64> = gait_rows
         .iter()
         .map(|r| {
             if r.phase == PhaseKind::Stance {
@@ -823,64 +809,201 @@ where
             }
         })
         .collect();
-    write(
-        &mut files,
-        anim_passive,
-        &figures::animation_html(
-            &format!(
-                "Passive periodic gait, {:.1} m/s (4 steps)",
-                gait.step.speed
-            ),
-            &gait_traj.rows,
-            &gait_zmp,
-            points,
-            setup.foot,
-        ),
-    )?;
-    let (tr4, z4) = &ftc_trajs[1];
-    let anim_ftc = out_dir.join("animation_ftc_4pct.html");
-    write(
-        &mut files,
-        anim_ftc,
-        &figures::animation_html(
-            "Finite-time controller: recovery from a 4 % deviation (10 steps; red: the ZMP)",
-            &tr4.rows,
-            z4,
-            points,
-            setup.foot,
-        ),
-    )?;
+    let passive_title = format!(
+        "Passive periodic gait, {:.1} m/s (4 steps)",
+        gait.step.speed
+    );
+    let html = figures::animation_html(&passive_title, gait_rows, &gait_zmp, points, foot_length);
+    write(files, out_dir.join("animation_passive.html"), &html)?;
+    let html = figures::animation_html(
+        "Finite-time controller: recovery from a 4 % deviation (10 steps; red: the ZMP)",
+        ftc4.0,
+        ftc4.1,
+        points,
+        foot_length,
+    );
+    write(files, out_dir.join("animation_ftc_4pct.html"), &html)?;
+    Ok(vec![
+        AnimationEntry {
+            file: "animation_passive.html".into(),
+            title: "passive gait".into(),
+        },
+        AnimationEntry {
+            file: "animation_ftc_4pct.html".into(),
+            title: "controlled recovery from 4 %".into(),
+        },
+    ])
+}
 
-    // --- results.json and report.md ---------------------------------------------------------
-    tm.done("figures and animations");
-    let seconds_so_far = tm.t0.elapsed().as_secs_f64();
-    let results = json!({
-        "stride_version": env!("CARGO_PKG_VERSION"),
-        "quick": quick,
-        "model": {"name": entry.name, "file": entry.file, "params": params_json, "total_mass": plant.total_mass(), "weight": weight, "model_error": error.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>()},
-        "gait": gait_json_named(&gait, &names, weight),
-        "gait_family": family_json,
-        "passive": passive_json,
-        "ftc": {"settings": ftc_settings, "cases": ftc_cases},
-        "threshold": thr_json,
-        "tune": tune_json,
-        "lqr": {"design": lqr_setup.design_json(), "settings": lqr_setup.settings_json(None, &Direction::Scale), "u_names": lqr_setup.lqr.param.names(), "cases": lqr_cases.iter().map(|v| {
-            let mut c = v.clone();
-            for k in ["a", "b", "open_loop_multipliers", "closed_loop_eigenvalues", "k", "unit_multiplier", "dare_residual", "dare_iterations", "fixed_point_residual", "closed_loop_spectral_radius"] {
-                if let Some(o) = c.as_object_mut() { o.remove(k); }
-            }
-            c
-        }).collect::<Vec<_>>(), "cases_contact_not_enforced": lqr_free},
-        "lqr_region": region,
-        "paper": crate::report::paper_json(),
-        "figures": figs.iter().map(|(s, t, c)| json!({"stem": s, "svg": format!("{s}.svg"), "png": format!("{s}.png"), "title": t, "caption": c})).collect::<Vec<_>>(),
-        "animations": [{"file": "animation_passive.html", "title": "passive gait"}, {"file": "animation_ftc_4pct.html", "title": "controlled recovery from 4 %"}],
-        "timing": {"parts": tm.parts.iter().map(|(n, s)| json!({"part": n, "seconds": s})).collect::<Vec<_>>(), "seconds_before_report": seconds_so_far},
+// --- the whole run -------------------------------------------------------------------------------
+
+/// Runs everything and writes the figures, animations, `results.json`, `traces.json` and
+/// `report.md` into `out_dir` (created if needed). `quick`: coarser gain search, family, sweep
+/// and bisection.
+pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    out_dir: &Path,
+    quick: bool,
+) -> Result<Summary, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    std::fs::create_dir_all(out_dir)
+        .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    figures::init_font()?;
+    let mut tm = Timer::new();
+    let mut files = Vec::new();
+    let error = model_error::<R, NS, US, NF, UF>(entry);
+
+    tm.start("the default gait");
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options())?;
+    let gait = setup.gait.clone();
+    let plant = setup.plant();
+    let model_sec = model_section(entry, &plant, &error);
+    let weight = model_sec.weight;
+    let map = PoincareMap::new(&plant);
+    let gait_rec = GaitRecord::new(&gait, &map.names(), weight);
+    tm.done("gait");
+
+    tm.start("the gait family");
+    let family = family_section(&map, &gait, weight, quick)?;
+    tm.done("gait family");
+
+    tm.start("passive runs");
+    let model = plant.model.clone();
+    let passive = passive_runs(&map, &model, &gait)?;
+    tm.done("passive runs");
+
+    tm.start("finite-time controller, 1 / 4 / 8 %");
+    let (ftc, ftc_runs) = ftc_section(&setup, &plant)?;
+    let ftc_trajs: Vec<_> = CASES
+        .iter()
+        .map(|p| {
+            let x0 = &deviated_starts(&gait.x, *p, &Direction::Scale)[0];
+            ftc_trajectory(&setup, &plant, &model, x0, CASE_STEPS)
+        })
+        .collect();
+    tm.done("ftc cases");
+
+    tm.start("event-based LQR design and runs");
+    let lqr = lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)?;
+    tm.done("lqr cases");
+
+    tm.start(if quick {
+        "threshold, regions and the reduced gain search"
+    } else {
+        "threshold, regions and the gain search"
     });
+    let tune_bar = bar(
+        tune_runs(&setup.gains.k(), quick) as u64,
+        "gain search (runs)",
+    );
+    let ((thr, region), tuned) = rayon::join(
+        || {
+            (
+                threshold_section::<R, NS, US, NF, UF>(entry, quick),
+                region_section(&lqr.setup, quick),
+            )
+        },
+        || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar),
+    );
+    tune_bar.finish_and_clear();
+    tm.done("threshold, regions, gain search");
+
+    tm.start("figures, animations, results.json, report.md");
+    let traces = Traces {
+        coordinates: R::Stance::COORDINATES
+            .iter()
+            .map(|c| c.to_string())
+            .collect(),
+        inputs: R::Stance::INPUTS.iter().map(|c| c.to_string()).collect(),
+        cases: ftc_runs.iter().map(case_trace).collect(),
+        lqr_phase: lqr
+            .free_trajs
+            .iter()
+            .map(|t| phase_pieces(&t.rows))
+            .collect(),
+        ftc_phase: ftc_trajs
+            .iter()
+            .map(|(t, _)| phase_pieces(&t.rows))
+            .collect(),
+        passive_phase: {
+            let rows = &passive.gait_traj.rows;
+            let period = gait.step.stance_duration + gait.step.flight_duration;
+            let end = rows.iter().position(|r| r.t > period).unwrap_or(rows.len());
+            phase_pieces(&rows[..end])
+        },
+        passive_q1: pieces(
+            &passive
+                .dev_traj
+                .rows
+                .iter()
+                .map(|r| (r.t, r.q[0]))
+                .collect::<Vec<_>>(),
+        ),
+        gait_q1: repeated_gait_q1(
+            &gait,
+            &passive.gait_traj.rows,
+            passive.dev_traj.rows.last().map_or(0.0, |r| r.t),
+        ),
+    };
+    let mut results = Results {
+        stride_version: env!("CARGO_PKG_VERSION").to_string(),
+        quick,
+        model: model_sec,
+        gait: gait_rec,
+        gait_family: family,
+        passive: passive.section,
+        ftc,
+        threshold: thr?,
+        tune: tuned?,
+        lqr: lqr.section,
+        lqr_region: region?,
+        paper: crate::report::paper(),
+        figures: Vec::new(),
+        animations: Vec::new(),
+        timing: Timing {
+            parts: Vec::new(),
+            seconds_before_report: 0.0,
+        },
+    };
+    results.figures = plots::FIGURES
+        .iter()
+        .map(|f| plots::entry(f, &results))
+        .collect();
+    for f in plots::FIGURES {
+        files.extend((f.draw)(out_dir, &results, &traces)?);
+    }
+    let (tr4, z4) = &ftc_trajs[1];
+    results.animations = animations::<R, NS, US, NF, UF>(
+        out_dir,
+        &mut files,
+        &gait,
+        &passive.gait_traj.rows,
+        (&tr4.rows, z4),
+        setup.foot,
+    )?;
+    tm.done("figures and animations");
+    results.timing = Timing {
+        parts: tm
+            .parts
+            .iter()
+            .map(|(part, seconds)| TimingPart {
+                part: part.clone(),
+                seconds: *seconds,
+            })
+            .collect(),
+        seconds_before_report: tm.t0.elapsed().as_secs_f64(),
+    };
     write(
         &mut files,
         out_dir.join("results.json"),
-        &serde_json::to_string_pretty(&results).unwrap(),
+        &json_text("results.json", &results)?,
+    )?;
+    write(
+        &mut files,
+        out_dir.join("traces.json"),
+        &serde_json::to_string(&traces).map_err(|e| format!("traces.json: {e}"))?,
     )?;
     write(
         &mut files,
@@ -901,4 +1024,40 @@ where
         parts: tm.parts,
         quick,
     })
+}
+
+// --- redrawing from saved results ------------------------------------------------------------------
+
+/// What `--only` may name: every figure's stem, and `report`.
+pub fn redraw_names() -> Vec<&'static str> {
+    let mut v: Vec<&str> = plots::FIGURES.iter().map(|f| f.stem).collect();
+    v.push("report");
+    v
+}
+
+/// Draws one figure (by its stem, or a prefix of exactly one stem such as `fig15`) or
+/// `report.md` again from the `results.json` and `traces.json` that `stride reproduce` left in
+/// `out_dir`, without running anything; returns the files written.
+pub fn redraw(out_dir: &Path, only: &str) -> Result<Vec<PathBuf>, String> {
+    let spec = if only == "report" {
+        None
+    } else {
+        Some(
+            plots::find(only)
+                .map_err(|e| format!("{e}; the names are: {}", redraw_names().join(", ")))?,
+        )
+    };
+    let results: Results = results::load(&out_dir.join("results.json"))?;
+    let Some(spec) = spec else {
+        let mut files = Vec::new();
+        write(
+            &mut files,
+            out_dir.join("report.md"),
+            &crate::report::render(&results),
+        )?;
+        return Ok(files);
+    };
+    let traces: Traces = results::load(&out_dir.join("traces.json"))?;
+    figures::init_font()?;
+    (spec.draw)(out_dir, &results, &traces)
 }

@@ -712,3 +712,18 @@ robot_command!(ReproduceCmd, |cmd, entry| {
     );
     Ok(())
 });
+
+/// `stride reproduce --only FIG`: one figure or the report again, from the saved results.
+pub fn redraw(out: &std::path::Path, name: &str) -> Result<(), String> {
+    let files = stride::reproduce::redraw(out, name)?;
+    out!(
+        "redrew {} from {}",
+        files
+            .iter()
+            .map(|f| f.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        out.join("results.json").display()
+    );
+    Ok(())
+}

@@ -403,6 +403,10 @@ enum Command {
         /// Model name (a running robot in model/).
         #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
+        /// Redraw one figure (its file stem, or a prefix of one such as `fig15`) or `report`
+        /// from the results.json and traces.json already in --out, without running anything.
+        #[arg(long, value_name = "FIG", conflicts_with = "quick")]
+        only: Option<String>,
     },
     /// The generated models, their parameters, phases and events.
     Models {
@@ -787,9 +791,15 @@ fn run(cli: Cli) -> Result<(), String> {
                 kind: commands::LqrKind::Region { max },
             },
         ),
-        Command::Reproduce { out, quick, model } => {
-            commands::on_robot(&model, commands::ReproduceCmd { out, quick })
-        }
+        Command::Reproduce {
+            out,
+            quick,
+            model,
+            only,
+        } => match only {
+            Some(name) => commands::redraw(&out, &name),
+            None => commands::on_robot(&model, commands::ReproduceCmd { out, quick }),
+        },
         Command::Models { json } => {
             models(json);
             Ok(())
