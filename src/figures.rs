@@ -23,17 +23,221 @@ pub fn init_font() -> Result<(), String> {
     .clone()
 }
 
-/// Colours of the 1 %, 4 % and 8 % cases (and of further series in order).
+/// The PNG backend: plotters' bitmap backend with its own text rendering. plotters 0.3.7 places
+/// each glyph of a bitmap text at `size / 2 + top` truncated to whole pixels, so small glyphs such
+/// as "." and "," land up to half their height above the baseline ("2·233") and the letter spacing
+/// jitters; here every glyph is laid out with ab_glyph on one baseline at sub-pixel positions.
+pub struct Png<'a> {
+    inner: BitMapBackend<'a>,
+    font: ab_glyph::FontRef<'static>,
+}
+
+impl<'a> Png<'a> {
+    /// Wraps a bitmap backend; fails if the embedded font cannot be read.
+    pub fn new(inner: BitMapBackend<'a>) -> Result<Png<'a>, String> {
+        let font = ab_glyph::FontRef::try_from_slice(FONT)
+            .map_err(|_| "the embedded font could not be read".to_string())?;
+        Ok(Png { inner, font })
+    }
+
+    /// Lays out `text` at `size` px: each glyph's coverage as (x, y, coverage) relative to the
+    /// text box's top left corner, and the box's width and height.
+    fn layout(&self, text: &str, size: f64) -> (Vec<(i32, i32, f32)>, i32, i32) {
+        use ab_glyph::{Font, ScaleFont};
+        let font = self.font.as_scaled(size as f32);
+        let baseline = font.ascent();
+        let mut pen = 0f32;
+        let mut prev: Option<ab_glyph::GlyphId> = None;
+        let mut ink = Vec::new();
+        for c in text.chars() {
+            let id = font.glyph_id(c);
+            if let Some(p) = prev {
+                pen += font.kern(p, id);
+            }
+            let glyph = id.with_scale_and_position(size as f32, ab_glyph::point(pen, baseline));
+            if let Some(outline) = self.font.outline_glyph(glyph) {
+                let b = outline.px_bounds();
+                outline.draw(|x, y, c| {
+                    ink.push((b.min.x as i32 + x as i32, b.min.y as i32 + y as i32, c))
+                });
+            }
+            pen += font.h_advance(id);
+            prev = Some(id);
+        }
+        let height = (font.ascent() - font.descent()).ceil() as i32;
+        (ink, pen.ceil() as i32, height)
+    }
+}
+
+/// A 1 px line of a colour.
+struct Thin(plotters_backend::BackendColor);
+
+impl plotters_backend::BackendStyle for Thin {
+    fn color(&self) -> plotters_backend::BackendColor {
+        self.0
+    }
+    fn stroke_width(&self) -> u32 {
+        1
+    }
+}
+
+impl<'a> DrawingBackend for Png<'a> {
+    type ErrorType = <BitMapBackend<'a> as DrawingBackend>::ErrorType;
+
+    fn get_size(&self) -> (u32, u32) {
+        self.inner.get_size()
+    }
+    fn ensure_prepared(
+        &mut self,
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        self.inner.ensure_prepared()
+    }
+    fn present(&mut self) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        self.inner.present()
+    }
+    fn draw_pixel(
+        &mut self,
+        point: (i32, i32),
+        color: plotters_backend::BackendColor,
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        self.inner.draw_pixel(point, color)
+    }
+    fn draw_line<S: plotters_backend::BackendStyle>(
+        &mut self,
+        from: (i32, i32),
+        to: (i32, i32),
+        style: &S,
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        // plotters-bitmap 0.3.7 fills a 1 px vertical or horizontal line from `from` to `to`
+        // assuming from ≤ to; drawn the other way, an upward jump became a line to the image's
+        // top edge (the stray line through the passive-divergence title): order them here
+        let (from, to) = if (from.0 == to.0 && from.1 > to.1) || (from.1 == to.1 && from.0 > to.0) {
+            (to, from)
+        } else {
+            (from, to)
+        };
+        self.inner.draw_line(from, to, style)
+    }
+    fn draw_path<S: plotters_backend::BackendStyle, I: IntoIterator<Item = (i32, i32)>>(
+        &mut self,
+        path: I,
+        style: &S,
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        // a wide line as parallel 1 px lines: plotters fills it as a polygon, whose rasterizer
+        // draws near-vertical pieces of a jump as lines to the image's edge
+        let w = style.stroke_width().max(1) as i32;
+        let thin = Thin(style.color());
+        let points: Vec<(i32, i32)> = path.into_iter().collect();
+        for pair in points.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            let horizontal = (b.0 - a.0).abs() >= (b.1 - a.1).abs();
+            for o in -(w - 1) / 2..=w / 2 {
+                let (a, b) = if horizontal {
+                    ((a.0, a.1 + o), (b.0, b.1 + o))
+                } else {
+                    ((a.0 + o, a.1), (b.0 + o, b.1))
+                };
+                self.draw_line(a, b, &thin)?;
+            }
+        }
+        Ok(())
+    }
+    fn draw_rect<S: plotters_backend::BackendStyle>(
+        &mut self,
+        upper_left: (i32, i32),
+        bottom_right: (i32, i32),
+        style: &S,
+        fill: bool,
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        self.inner.draw_rect(upper_left, bottom_right, style, fill)
+    }
+    fn blit_bitmap(
+        &mut self,
+        pos: (i32, i32),
+        (iw, ih): (u32, u32),
+        src: &[u8],
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        self.inner.blit_bitmap(pos, (iw, ih), src)
+    }
+    fn estimate_text_size<S: plotters_backend::BackendTextStyle>(
+        &self,
+        text: &str,
+        style: &S,
+    ) -> Result<(u32, u32), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        let (_, w, h) = self.layout(text, style.size());
+        Ok((w.max(0) as u32, h.max(0) as u32))
+    }
+    fn draw_text<S: plotters_backend::BackendTextStyle>(
+        &mut self,
+        text: &str,
+        style: &S,
+        pos: (i32, i32),
+    ) -> Result<(), plotters_backend::DrawingErrorKind<Self::ErrorType>> {
+        use plotters_backend::text_anchor::{HPos, VPos};
+        let color = style.color();
+        if color.alpha == 0.0 {
+            return Ok(());
+        }
+        let (ink, width, height) = self.layout(text, style.size());
+        let dx = match style.anchor().h_pos {
+            HPos::Left => 0,
+            HPos::Right => -width,
+            HPos::Center => -width / 2,
+        };
+        let dy = match style.anchor().v_pos {
+            VPos::Top => 0,
+            VPos::Center => -height / 2,
+            VPos::Bottom => -height,
+        };
+        let trans = style.transform();
+        let (w, h) = self.get_size();
+        for (x, y, c) in ink {
+            let (x, y) = trans.transform(x + dx, y + dy);
+            let (x, y) = (pos.0 + x, pos.1 + y);
+            if x >= 0 && x < w as i32 && y >= 0 && y < h as i32 && c > 0.0 {
+                let a = color.alpha * f64::from(c.min(1.0));
+                self.inner.draw_pixel(
+                    (x, y),
+                    plotters_backend::BackendColor {
+                        alpha: a,
+                        rgb: color.rgb,
+                    },
+                )?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Colours of the 1 %, 4 % and 8 % cases (and of further series in order): the Okabe–Ito
+/// palette, told apart with the common forms of colour blindness (blue, vermillion, bluish
+/// green, reddish purple, orange, sky blue). Cases differ by line style as well ([`DASHES`]).
 pub const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(120, 120, 120),
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
 ];
 /// Grey, for references (the passive gait, foot edges).
 pub const GREY: RGBColor = RGBColor(130, 130, 130);
+/// Black, for the paper's values.
+pub const PAPER: RGBColor = RGBColor(0, 0, 0);
+
+/// How a line is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dash {
+    /// A solid line.
+    Solid,
+    /// Long dashes.
+    Dashed,
+    /// Short dashes.
+    Dotted,
+}
+
+/// Line styles of the cases in order, with [`PALETTE`].
+pub const DASHES: [Dash; 3] = [Dash::Solid, Dash::Dashed, Dash::Dotted];
 
 /// One curve.
 #[derive(Clone, Debug)]
@@ -46,6 +250,10 @@ pub struct Series {
     pub color: RGBColor,
     /// Line width, px.
     pub width: u32,
+    /// Line style.
+    pub dash: Dash,
+    /// Draw each point as a marker (a circle) instead of a line through them.
+    pub markers: bool,
 }
 
 impl Series {
@@ -56,7 +264,23 @@ impl Series {
             points,
             color,
             width: 2,
+            dash: Dash::Solid,
+            markers: false,
         }
+    }
+    /// The `k`-th case's curve: its colour and line style.
+    pub fn case(k: usize, label: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
+        Series::new(label, points, PALETTE[k % PALETTE.len()]).dash(DASHES[k % DASHES.len()])
+    }
+    /// The same with another line style.
+    pub fn dash(mut self, d: Dash) -> Series {
+        self.dash = d;
+        self
+    }
+    /// The same drawn as markers.
+    pub fn markers(mut self) -> Series {
+        self.markers = true;
+        self
     }
     /// The same with another line width.
     pub fn width(mut self, w: u32) -> Series {
@@ -215,6 +439,75 @@ pub fn thin<T: Copy>(points: &[T]) -> Vec<T> {
         .collect()
 }
 
+/// Clips a polyline to the box [x0, x1] × [y0, y1] (Liang–Barsky per segment): parts outside
+/// are cut and the line breaks (NaN) where it leaves, so nothing is drawn beyond a fixed range.
+pub fn clip(points: &[(f64, f64)], (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -> Vec<(f64, f64)> {
+    let inside = |p: (f64, f64)| p.0 >= x0 && p.0 <= x1 && p.1 >= y0 && p.1 <= y1;
+    let brk = (f64::NAN, f64::NAN);
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut last_in = false;
+    for (k, &p) in points.iter().enumerate() {
+        let finite = p.0.is_finite() && p.1.is_finite();
+        let prev = if k > 0 { points[k - 1] } else { brk };
+        if !finite {
+            out.push(brk);
+            last_in = false;
+            continue;
+        }
+        if !(prev.0.is_finite() && prev.1.is_finite()) {
+            if inside(p) {
+                out.push(p);
+                last_in = true;
+            } else {
+                last_in = false;
+            }
+            continue;
+        }
+        // the segment prev → p, clipped
+        let (dx, dy) = (p.0 - prev.0, p.1 - prev.1);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        let mut visible = true;
+        for (q, r) in [
+            (-dx, prev.0 - x0),
+            (dx, x1 - prev.0),
+            (-dy, prev.1 - y0),
+            (dy, y1 - prev.1),
+        ] {
+            if q == 0.0 {
+                if r < 0.0 {
+                    visible = false;
+                }
+            } else {
+                let t = r / q;
+                if q < 0.0 {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
+            }
+        }
+        if !visible || t0 > t1 {
+            if last_in {
+                out.push(brk);
+            }
+            last_in = false;
+            continue;
+        }
+        let a = (prev.0 + t0 * dx, prev.1 + t0 * dy);
+        let b = (prev.0 + t1 * dx, prev.1 + t1 * dy);
+        if !last_in {
+            out.push(brk);
+            out.push(a);
+        }
+        out.push(b);
+        last_in = t1 >= 1.0;
+        if !last_in {
+            out.push(brk);
+        }
+    }
+    out
+}
+
 fn tick(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
@@ -288,27 +581,64 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         .draw()
         .map_err(err)?;
     let mut any_label = false;
+    let fixed = p.x_range.is_some() || p.y_range.is_some();
     for s in &p.series {
         let style = ShapeStyle {
             color: s.color.to_rgba(),
             filled: true,
             stroke_width: s.width,
         };
-        for (k, seg) in segments(&s.points).into_iter().enumerate() {
+        let points = if s.markers {
+            s.points
+                .iter()
+                .copied()
+                .filter(|q| {
+                    q.0 >= x0.min(x1) && q.0 <= x0.max(x1) && q.1 >= y0.min(y1) && q.1 <= y0.max(y1)
+                })
+                .flat_map(|q| [q, (f64::NAN, f64::NAN)])
+                .collect()
+        } else if fixed {
+            clip(
+                &s.points,
+                (x0.min(x1), x0.max(x1)),
+                (y0.min(y1), y0.max(y1)),
+            )
+        } else {
+            s.points.clone()
+        };
+        let mut labelled = false;
+        for seg in segments(&points) {
             let anno = if seg.len() == 1 {
                 chart
                     .draw_series(seg.iter().map(|q| Circle::new(*q, 4, style.filled())))
                     .map_err(err)?
             } else {
-                chart
-                    .draw_series(LineSeries::new(seg, style))
-                    .map_err(err)?
+                match s.dash {
+                    Dash::Solid => chart.draw_series(LineSeries::new(seg, style)),
+                    Dash::Dashed => chart.draw_series(DashedLineSeries::new(seg, 9, 5, style)),
+                    Dash::Dotted => chart.draw_series(DashedLineSeries::new(seg, 3, 3, style)),
+                }
+                .map_err(err)?
             };
-            if k == 0 && !s.label.is_empty() {
+            if !labelled && !s.label.is_empty() {
+                labelled = true;
                 any_label = true;
-                let c = s.color;
+                let (c, dash, markers) = (s.color, s.dash, s.markers);
                 anno.label(s.label.clone()).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3))
+                    let seg = |a: i32, b: i32| {
+                        PathElement::new(vec![(x + a, y), (x + b, y)], c.stroke_width(3))
+                    };
+                    let (p, q, r) = match (markers, dash) {
+                        (true, _) => ((9, 13), (9, 13), (9, 13)),
+                        (false, Dash::Solid) => ((0, 8), (8, 15), (15, 22)),
+                        (false, Dash::Dashed) => ((0, 8), (13, 22), (13, 22)),
+                        (false, Dash::Dotted) => ((0, 3), (9, 12), (18, 21)),
+                    };
+                    EmptyElement::at((0, 0))
+                        + Circle::new((x + 11, y), if markers { 4 } else { 0 }, c.filled())
+                        + seg(p.0, p.1)
+                        + seg(q.0, q.1)
+                        + seg(r.0, r.1)
                 });
             }
         }
@@ -389,8 +719,11 @@ pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String
     let png = dir.join(format!("{stem}.png"));
     draw(SVGBackend::new(&svg, size).into_drawing_area(), fig)
         .map_err(|e| format!("{}: {e}", svg.display()))?;
-    draw(BitMapBackend::new(&png, size).into_drawing_area(), fig)
-        .map_err(|e| format!("{}: {e}", png.display()))?;
+    draw(
+        Png::new(BitMapBackend::new(&png, size))?.into_drawing_area(),
+        fig,
+    )
+    .map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(vec![svg, png])
 }
 
@@ -405,12 +738,14 @@ pub struct GainCurve {
 }
 
 /// Fig. 2: required foot length against each gain around the optimum, for the exact model and
-/// under the model error, as the change from the value at the optimum (mm), one panel per gain.
+/// under the model error, as the change from the value at the optimum (mm), one panel per gain,
+/// with the paper's optimal gain (`paper_gains`, eq. 26) marked where given.
 pub fn fig02_gain_curves(
     dir: &Path,
     exact: &[GainCurve],
     error: &[GainCurve],
     center: &[f64],
+    paper_gains: &[f64],
     error_label: &str,
 ) -> Result<Vec<PathBuf>, String> {
     let rel = |c: &GainCurve, j: usize| -> Vec<(f64, f64)> {
@@ -440,7 +775,24 @@ pub fn fig02_gain_curves(
             series.push(Series::new("exact model", rel(c, j), PALETTE[0]).width(3));
         }
         if let Some(c) = error.get(j) {
-            series.push(Series::new(error_label, rel(c, j), PALETTE[2]));
+            series.push(Series::case(1, error_label, rel(c, j)));
+        }
+        if let Some(k) = paper_gains.get(j) {
+            let ys: Vec<f64> = series
+                .iter()
+                .flat_map(|s: &Series| s.points.iter().map(|p| p.1))
+                .filter(|y| y.is_finite())
+                .collect();
+            let (lo, hi) = range_of(ys.into_iter());
+            series.push(
+                Series::new(
+                    format!("paper's gain {k:.0}"),
+                    vec![(*k, lo), (*k, hi)],
+                    PAPER,
+                )
+                .width(1)
+                .dash(Dash::Dashed),
+            );
         }
         let name = error
             .get(j)
@@ -499,13 +851,13 @@ fn case_panels(
                 .iter()
                 .enumerate()
                 .map(|(c, cs)| {
-                    Series::new(
+                    Series::case(
+                        c,
                         cs.label.clone(),
                         cs.t.iter()
                             .zip(pick(cs))
                             .map(|(t, row)| (*t, row.get(k).copied().unwrap_or(f64::NAN)))
                             .collect(),
-                        PALETTE[c % PALETTE.len()],
                     )
                 })
                 .collect();
@@ -566,38 +918,67 @@ pub fn fig04_velocity_error(
 }
 
 /// Figs. 5/9/13: the ZMP relative to the ankle, one panel per case (their scales differ
-/// by orders of magnitude), with the model's foot edges; and the normal force.
-pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<PathBuf>, String> {
+/// by orders of magnitude), with the model's foot edges (grey) and the foot the paper reports
+/// for that case (black dashes, `paper_foot[k]`, if given); a panel of every case clipped to
+/// twice the foot, where the edges show at any deviation; and the normal force.
+pub fn fig05_zmp(
+    dir: &Path,
+    cases: &[CaseSeries],
+    foot: f64,
+    paper_foot: &[f64],
+) -> Result<Vec<PathBuf>, String> {
+    let edges = |half: f64, t_end: f64| {
+        vec![
+            (0.0, half),
+            (t_end, half),
+            (f64::NAN, f64::NAN),
+            (0.0, -half),
+            (t_end, -half),
+        ]
+    };
+    let t_end = cases
+        .iter()
+        .filter_map(|c| c.t.last().copied())
+        .fold(0.0, f64::max)
+        .max(1e-3);
+    let model_edges = || {
+        Series::new(
+            format!("model's foot edges ±{:.3} m", foot / 2.0),
+            edges(foot / 2.0, t_end),
+            GREY,
+        )
+        .width(1)
+    };
+    let paper_edges = |k: usize| {
+        paper_foot.get(k).map(|l| {
+            Series::new(
+                format!("paper's foot, {l:.3} m"),
+                edges(l / 2.0, t_end),
+                PAPER,
+            )
+            .width(1)
+            .dash(Dash::Dashed)
+        })
+    };
     let mut panels = Vec::new();
     for (c, cs) in cases.iter().enumerate() {
-        let t_end = cs.t.last().copied().unwrap_or(1.0);
-        let pts = cs.zmp.clone();
-        let (lo, hi) = pts
+        let (lo, hi) = cs
+            .zmp
             .iter()
             .map(|p| p.1)
             .filter(|z| z.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
                 (a.0.min(z), a.1.max(z))
             });
-        let series = vec![
-            Series::new(
+        let mut series = vec![
+            Series::case(
+                c,
                 format!("ZMP, {} (range {:.3} m)", cs.label, hi - lo),
-                pts,
-                PALETTE[c],
+                cs.zmp.clone(),
             ),
-            Series::new(
-                format!("foot edges ±{:.3} m", foot / 2.0),
-                vec![
-                    (0.0, foot / 2.0),
-                    (t_end, foot / 2.0),
-                    (f64::NAN, f64::NAN),
-                    (0.0, -foot / 2.0),
-                    (t_end, -foot / 2.0),
-                ],
-                GREY,
-            )
-            .width(1),
+            model_edges(),
         ];
+        series.extend(paper_edges(c));
         panels.push(Panel::new(
             format!("ZMP, {} deviation", cs.label),
             "time from touchdown (s)",
@@ -605,14 +986,29 @@ pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<Path
             series,
         ));
     }
+    let mut near: Vec<Series> = cases
+        .iter()
+        .enumerate()
+        .map(|(c, cs)| Series::case(c, format!("ZMP, {}", cs.label), cs.zmp.clone()))
+        .collect();
+    near.push(model_edges());
+    let mut near = Panel::new(
+        format!("near the foot: every case, clipped to ±{:.2} m", foot),
+        "time from touchdown (s)",
+        "x_zmp - x_ankle (m)",
+        near,
+    )
+    .y_range(-foot, foot);
+    near.x_range = Some((0.0, t_end));
+    panels.push(near);
     let series = cases
         .iter()
         .enumerate()
         .map(|(c, cs)| {
-            Series::new(
+            Series::case(
+                c,
                 cs.label.clone(),
                 cs.t.iter().zip(&cs.normal).map(|(t, n)| (*t, *n)).collect(),
-                PALETTE[c],
             )
         })
         .collect();
@@ -628,8 +1024,8 @@ pub fn fig05_zmp(dir: &Path, cases: &[CaseSeries], foot: f64) -> Result<Vec<Path
         &Figure {
             title: "Figs. 5, 9, 13: ZMP during the first stance (relative to the ankle), 1 / 4 / 8 % deviation".into(),
             panels,
-            cols: 2,
-            panel_size: (560, 340),
+            cols: 3,
+            panel_size: (500, 340),
         },
     )
 }
@@ -655,26 +1051,63 @@ pub struct PhaseCurve {
     pub points: Vec<(f64, f64)>,
 }
 
-/// Fig. 15: q1 against q̇1 for the LQR (point feet) beside the finite-time controller.
+/// Fig. 15: q1 against q̇1 for the LQR (point feet) beside the finite-time controller, each run's
+/// start marked. Both panels show the same view, around the passive gait and the finite-time
+/// runs; LQR runs that leave it are clipped at its edge (the title says so).
 pub fn fig15_phase(
     dir: &Path,
     lqr: &[PhaseCurve],
     ftc: &[PhaseCurve],
     passive: &[(f64, f64)],
 ) -> Result<Vec<PathBuf>, String> {
-    let mk = |title: &str, curves: &[PhaseCurve]| {
-        let mut s = vec![Series::new("passive gait", passive.to_vec(), GREY).width(4)];
-        s.extend(
-            curves
-                .iter()
-                .enumerate()
-                .map(|(c, p)| Series::new(p.label.clone(), p.points.clone(), PALETTE[c]).width(1)),
-        );
-        Panel::new(title, "q1 (rad)", "q1' (rad/s)", s)
+    let in_view: Vec<(f64, f64)> = passive
+        .iter()
+        .chain(ftc.iter().flat_map(|c| c.points.iter()))
+        .copied()
+        .collect();
+    let pad = |r: (f64, f64)| {
+        let d = 0.25 * (r.1 - r.0);
+        (r.0 - d, r.1 + d)
     };
+    let xr = pad(range_of(in_view.iter().map(|p| p.0)));
+    let yr = pad(range_of(in_view.iter().map(|p| p.1)));
+    let leaves = |c: &PhaseCurve| {
+        c.points.iter().any(|p| {
+            p.0.is_finite()
+                && p.1.is_finite()
+                && (p.0 < xr.0 || p.0 > xr.1 || p.1 < yr.0 || p.1 > yr.1)
+        })
+    };
+    let mk = |title: String, curves: &[PhaseCurve]| {
+        let mut s = vec![Series::new("passive gait", passive.to_vec(), GREY).width(4)];
+        for (c, p) in curves.iter().enumerate() {
+            let label = if leaves(p) {
+                format!("{} (leaves the view)", p.label)
+            } else {
+                p.label.clone()
+            };
+            s.push(Series::case(c, label, p.points.clone()).width(1));
+        }
+        for (c, p) in curves.iter().enumerate() {
+            if let Some(start) = p.points.iter().find(|q| q.0.is_finite() && q.1.is_finite()) {
+                let label = if c == 0 { "start of each run" } else { "" };
+                s.push(Series::new(label, vec![*start], PALETTE[c % PALETTE.len()]).markers());
+            }
+        }
+        let mut panel = Panel::new(title, "q1 (rad)", "q1' (rad/s)", s).y_range(yr.0, yr.1);
+        panel.x_range = Some(xr);
+        panel
+    };
+    let clipped = lqr.iter().any(leaves);
     let panels = vec![
-        mk("event-based LQR (point feet, contact not enforced)", lqr),
-        mk("finite-time controller", ftc),
+        mk(
+            format!(
+                "event-based LQR (point feet, contact not enforced){}",
+                if clipped { ", clipped" } else { "" }
+            ),
+            lqr,
+        ),
+        mk("finite-time controller".into(), ftc),
     ];
     save(
         dir,
@@ -723,7 +1156,7 @@ pub fn fig_gait_family(
             "duration (s)",
             vec![
                 Series::new("stance", p(|g| g.stance), PALETTE[0]),
-                Series::new("flight", p(|g| g.flight), PALETTE[1]),
+                Series::case(1, "flight", p(|g| g.flight)),
                 Series::new(
                     format!("default gait {default_speed} m/s"),
                     vec![(default_speed, 0.0), (default_speed, tmax)],
@@ -792,7 +1225,7 @@ pub fn fig_passive_divergence(
             vec![Series::new(
                 format!("passive {failure}"),
                 errors.to_vec(),
-                PALETTE[2],
+                PALETTE[1],
             )],
         )
         .log_y(),
@@ -802,7 +1235,7 @@ pub fn fig_passive_divergence(
             "q1 (rad)",
             vec![
                 Series::new("periodic gait", q1_gait.to_vec(), GREY).width(3),
-                Series::new(format!("{label} deviation"), q1_dev.to_vec(), PALETTE[2]).width(1),
+                Series::case(1, format!("{label} deviation"), q1_dev.to_vec()).width(1),
             ],
         ),
     ];
@@ -832,7 +1265,7 @@ pub fn fig_touchdown_errors(
             "||x_k - x*|| (section state)",
             v.iter()
                 .enumerate()
-                .map(|(c, (l, p))| Series::new(l.clone(), p.clone(), PALETTE[c]))
+                .map(|(c, (l, p))| Series::case(c, l.clone(), p.clone()))
                 .collect(),
         )
         .log_y()

@@ -91,8 +91,14 @@ fn failure_record(f: &Option<crate::hybrid::Failure>) -> Result<Option<FailureRe
     f.as_ref().map(|f| mirror("failure", f)).transpose()
 }
 
-/// Splits points at non-finite coordinates into pieces.
+/// Splits points at non-finite coordinates into pieces, each thinned to at most
+/// [`figures::MAX_POINTS`] as the figures draw them.
 pub fn pieces(points: &[(f64, f64)]) -> Pieces {
+    split(points).iter().map(|p| figures::thin(p)).collect()
+}
+
+/// Splits points at non-finite coordinates into pieces.
+fn split(points: &[(f64, f64)]) -> Pieces {
     let mut out: Pieces = vec![Vec::new()];
     for &(x, y) in points {
         if x.is_finite() && y.is_finite() {
@@ -102,8 +108,7 @@ pub fn pieces(points: &[(f64, f64)]) -> Pieces {
         }
     }
     out.retain(|p| !p.is_empty());
-    // as drawn: at most `figures::MAX_POINTS` per piece
-    out.iter().map(|p| figures::thin(p)).collect()
+    out
 }
 
 struct Timer {
@@ -741,9 +746,8 @@ fn phase_pieces(rows: &[Row]) -> Pieces {
 }
 
 fn case_trace<const NS: usize, const US: usize>(run: &ControlledRun<NS, US>) -> CaseTrace {
-    let first: Vec<_> = run.samples.iter().filter(|s| s.step == 1).collect();
-    // as drawn: at most `figures::MAX_POINTS` samples
-    let s: Vec<_> = figures::thin(&first);
+    // every sample: the ZMP's extremes are in a few of them (lines are thinned when drawn)
+    let s: Vec<_> = run.samples.iter().filter(|s| s.step == 1).collect();
     CaseTrace {
         t: s.iter().map(|x| x.t).collect(),
         q_err: s
@@ -755,7 +759,7 @@ fn case_trace<const NS: usize, const US: usize>(run: &ControlledRun<NS, US>) -> 
             .map(|x| x.qd_err.iter().copied().collect())
             .collect(),
         u: s.iter().map(|x| x.u.iter().copied().collect()).collect(),
-        zmp: pieces(&s.iter().map(|x| (x.t, x.zmp)).collect::<Vec<_>>()),
+        zmp: split(&s.iter().map(|x| (x.t, x.zmp)).collect::<Vec<_>>()),
         normal: s.iter().map(|x| x.normal).collect(),
     }
 }

@@ -169,6 +169,7 @@ fn fig02_gain_curves(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>
         &gain_curves(&r.tune.exact_curves, &names),
         &gain_curves(&r.tune.curves, &names),
         &r.tune.best_gains,
+        &r.paper.optimal_gains,
         &err_label,
     )
 }
@@ -202,7 +203,12 @@ fn fig04_velocity_error(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathB
 }
 
 fn fig05_zmp(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
-    figures::fig05_zmp(dir, &cases(r, t), r.ftc.settings.controller.foot)
+    figures::fig05_zmp(
+        dir,
+        &cases(r, t),
+        r.ftc.settings.controller.foot,
+        &r.paper.foot_length.values(),
+    )
 }
 
 fn fig06_inputs(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
