@@ -1,11 +1,43 @@
-//! `stride reproduce --quick` into a temporary directory: every file it writes is checked.
+//! `stride reproduce --quick` into a temporary directory (run once, shared by the tests here):
+//! every file it writes is checked, `results.json` is the typed results' serialization, a
+//! missing field is an error naming it, `--only` redraws the same bytes, the PNG text sits on
+//! its baseline, and the numbers the README quotes from `results.json` are what the run gives.
 
-use std::path::Path;
+mod common;
 
-fn tmpdir(name: &str) -> std::path::PathBuf {
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use stride::reproduce::{Results, Summary};
+
+fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("stride-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
+}
+
+/// The quick run, once for every test of this file.
+fn quick_run() -> &'static (PathBuf, Summary) {
+    static RUN: OnceLock<(PathBuf, Summary)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let dir = tmpdir("reproduce-quick");
+        let t0 = std::time::Instant::now();
+        let entry = stride::registry::find_model("telescopic_biped").unwrap();
+        let summary =
+            stride::reproduce::reproduce::<stride::models::telescopic_biped::Robot, 3, 3, 4, 1>(
+                entry, &dir, true,
+            )
+            .expect("reproduce --quick");
+        eprintln!(
+            "reproduce --quick: {:.1} s ({:?})",
+            t0.elapsed().as_secs_f64(),
+            summary.parts
+        );
+        (dir, summary)
+    })
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 fn check_png(path: &Path) {
@@ -71,20 +103,10 @@ fn check_svg(path: &Path) {
 
 #[test]
 fn quick_reproduction_writes_every_file() {
-    let dir = tmpdir("reproduce-quick");
-    let t0 = std::time::Instant::now();
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
-    let summary =
-        stride::reproduce::reproduce::<stride::models::telescopic_biped::Robot, 3, 3, 4, 1>(
-            entry, &dir, true,
-        )
-        .expect("reproduce --quick");
-    eprintln!(
-        "reproduce --quick: {:.1} s ({:?})",
-        t0.elapsed().as_secs_f64(),
-        summary.parts
-    );
+    let (dir, summary) = quick_run();
+    let dir = dir.as_path();
     assert!(summary.quick);
+    assert!(dir.join("traces.json").exists(), "traces.json missing");
     for f in &summary.files {
         assert!(f.exists(), "{} missing", f.display());
     }
@@ -255,5 +277,302 @@ fn quick_reproduction_writes_every_file() {
     );
     let speed = results["gait"]["speed"].as_f64().unwrap();
     assert!(report.contains(&format!("{speed:.2} m/s")));
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn results_json_is_the_typed_results_and_the_report_is_rendered_from_them() {
+    let (dir, _) = quick_run();
+    let file = read_json(&dir.join("results.json"));
+    let results: Results =
+        stride::reproduce::results::load(&dir.join("results.json")).expect("typed results");
+    // lossless: the typed value serializes back to the very same JSON
+    assert_eq!(serde_json::to_value(&results).unwrap(), file);
+    // report.md is the rendering of exactly these results, and has no blanks
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert_eq!(stride::report::render(&results), report);
+    assert!(
+        !report.contains("NaN") && !report.contains("inf "),
+        "report.md prints a non-number"
+    );
+    // one entry per figure, in the table's order
+    let stems: Vec<&str> = results.figures.iter().map(|f| f.stem.as_str()).collect();
+    let table: Vec<&str> = stride::reproduce::plots::FIGURES
+        .iter()
+        .map(|f| f.stem)
+        .collect();
+    assert_eq!(stems, table);
+    // the paper's numbers have no null: a value the paper does not give is left out
+    assert!(file["paper"]
+        .as_object()
+        .unwrap()
+        .values()
+        .all(|v| !v.is_null()));
+}
+
+#[test]
+fn a_missing_or_null_field_is_an_error_naming_it() {
+    let (dir, _) = quick_run();
+    let file = read_json(&dir.join("results.json"));
+    let out = tmpdir("reproduce-missing");
+    std::fs::create_dir_all(&out).unwrap();
+    let path = out.join("results.json");
+    let cases: [(&str, &str, Option<serde_json::Value>); 4] = [
+        ("/gait", "speed", None),
+        ("/ftc/cases/1/first_stance", "zmp_min", None),
+        ("/threshold", "threshold_contact_feasible", None),
+        ("/lqr_region", "region", Some(serde_json::Value::Null)),
+    ];
+    for (parent, field, replacement) in cases {
+        let mut v = file.clone();
+        let obj = v.pointer_mut(parent).unwrap().as_object_mut().unwrap();
+        match &replacement {
+            None => {
+                obj.remove(field).expect("the field is there");
+            }
+            Some(r) => {
+                obj.insert(field.into(), r.clone());
+            }
+        }
+        std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+        let err = stride::reproduce::results::load::<Results>(&path)
+            .expect_err("an incomplete results.json must not load");
+        if replacement.is_none() {
+            assert!(
+                err.contains(&format!("missing field `{field}`")),
+                "{parent}/{field}: {err}"
+            );
+        } else {
+            assert!(err.contains("null"), "{parent}/{field}: {err}");
+        }
+        // and --only refuses it with that sentence
+        let e = stride::reproduce::redraw(&out, "report").expect_err("redraw");
+        assert_eq!(e, err);
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn only_redraws_each_figure_and_the_report_from_the_saved_files() {
+    let (dir, _) = quick_run();
+    let out = tmpdir("reproduce-only");
+    std::fs::create_dir_all(&out).unwrap();
+    for f in ["results.json", "traces.json"] {
+        std::fs::copy(dir.join(f), out.join(f)).unwrap();
+    }
+    for name in stride::reproduce::redraw_names() {
+        let files = stride::reproduce::redraw(&out, name).expect(name);
+        assert!(!files.is_empty(), "{name}: nothing written");
+        for f in files {
+            let want = dir.join(f.file_name().unwrap());
+            assert_eq!(
+                std::fs::read(&f).unwrap(),
+                std::fs::read(&want).unwrap(),
+                "{} differs from the full run's",
+                f.display()
+            );
+        }
+    }
+    // a prefix of one name is that figure; an unknown or ambiguous name lists the names
+    let files = stride::reproduce::redraw(&out, "fig15").unwrap();
+    assert!(files[0].ends_with("fig15_phase_diagram.svg"));
+    for bad in ["fig99", "fig0", ""] {
+        let e = stride::reproduce::redraw(&out, bad).expect_err(bad);
+        assert!(
+            e.contains("fig15_phase_diagram") && e.contains("report"),
+            "{bad}: {e}"
+        );
+    }
+    // the binary: exit 0 with a sentence, or exit 2 with the names
+    let o = out.to_str().unwrap();
+    let (code, stdout, _) = common::stride(&["reproduce", "--only", "fig05", "--out", o]);
+    assert_eq!(code, 0);
+    assert!(stdout.contains("fig05_09_13_zmp.png"), "{stdout}");
+    let (code, _, stderr) = common::stride(&["reproduce", "--only", "nope", "--out", o]);
+    assert_eq!(code, 2);
+    assert!(
+        stderr.contains("no figure is named `nope`") && stderr.contains("fig_gait_family"),
+        "{stderr}"
+    );
+    let empty = tmpdir("reproduce-only-empty");
+    let (code, _, stderr) = common::stride(&[
+        "reproduce",
+        "--only",
+        "report",
+        "--out",
+        empty.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("run `stride reproduce --out"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Rows (top to bottom) with dark ink of `text` drawn at 13 px by the PNG backend.
+fn ink_rows(text: &str) -> (i32, i32) {
+    use plotters::prelude::*;
+    stride::figures::init_font().unwrap();
+    let (w, h) = (60u32, 40u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = stride::figures::Png::new(BitMapBackend::with_buffer(&mut buf, (w, h)))
+            .unwrap()
+            .into_drawing_area();
+        root.draw(&Text::new(
+            text.to_string(),
+            (10, 10),
+            ("sans-serif", 13).into_font().color(&BLACK),
+        ))
+        .unwrap();
+        root.present().unwrap();
+    }
+    let rows: Vec<i32> = (0..h as i32)
+        .filter(|y| (0..w as usize).any(|x| buf[(*y as usize * w as usize + x) * 3] < 128))
+        .collect();
+    (*rows.first().unwrap(), *rows.last().unwrap())
+}
+
+#[test]
+fn png_text_puts_points_and_commas_on_the_baseline() {
+    let (digit_top, digit_bottom) = ink_rows("1");
+    let (dot_top, dot_bottom) = ink_rows(".");
+    let (_, comma_bottom) = ink_rows(",");
+    // the period's ink ends where the digit's does (the baseline), and starts low in the line
+    assert!(
+        (dot_bottom - digit_bottom).abs() <= 1,
+        "'.' ends at row {dot_bottom}, '1' at {digit_bottom}"
+    );
+    assert!(
+        dot_top > digit_top + (digit_bottom - digit_top) / 2,
+        "'.' starts at row {dot_top}, in the upper half of '1' ({digit_top}..{digit_bottom})"
+    );
+    // the comma reaches down to the baseline or below it
+    assert!(comma_bottom >= digit_bottom, "',' ends at {comma_bottom}");
+}
+
+#[test]
+fn clip_cuts_lines_at_the_box_and_breaks_them() {
+    let c = stride::figures::clip(
+        &[(0.0, 0.0), (2.0, 0.0), (2.0, 10.0), (0.5, 0.5)],
+        (-1.0, 3.0),
+        (-1.0, 1.0),
+    );
+    let finite: Vec<(f64, f64)> = c.iter().copied().filter(|p| p.0.is_finite()).collect();
+    assert!(finite
+        .iter()
+        .all(|p| p.1 <= 1.0 + 1e-12 && p.1 >= -1.0 - 1e-12));
+    // it leaves at (2, 1), breaks, and comes back on the last segment's edge crossing
+    assert!(finite.contains(&(2.0, 1.0)), "{c:?}");
+    assert!(c.iter().any(|p| p.0.is_nan()), "no break: {c:?}");
+    assert_eq!(*finite.last().unwrap(), (0.5, 0.5));
+}
+
+/// The numbers the README quotes with a `<!--= SOURCE /field [%] -->` marker after them:
+/// (quoted text, source, JSON pointer, scale).
+fn readme_quotes(text: &str) -> Vec<(String, String, String, f64)> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while let Some(at) = rest.find("<!--= ") {
+        let before = &rest[..at];
+        let after = &rest[at + 6..];
+        let end = after.find("-->").expect("a marker ends with -->");
+        let spec: Vec<&str> = after[..end].split_whitespace().collect();
+        assert!(
+            (2..=3).contains(&spec.len()) && (spec.len() == 2 || spec[2] == "%"),
+            "bad README marker {:?}",
+            &after[..end]
+        );
+        // the number right before the marker
+        let quoted: String = before
+            .chars()
+            .rev()
+            .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-' || *c == '−')
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        assert!(
+            !quoted.is_empty(),
+            "no number before the marker {:?}",
+            &after[..end]
+        );
+        let scale = if spec.len() == 3 { 100.0 } else { 1.0 };
+        out.push((quoted, spec[0].to_string(), spec[1].to_string(), scale));
+        rest = &after[end..];
+    }
+    out
+}
+
+#[test]
+fn the_readme_quotes_what_the_commands_give() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let quotes = readme_quotes(&readme);
+    assert!(
+        quotes.len() >= 20,
+        "only {} quoted numbers found",
+        quotes.len()
+    );
+    let mut sources: std::collections::BTreeMap<String, serde_json::Value> = Default::default();
+    for (_, source, _, _) in &quotes {
+        if sources.contains_key(source) {
+            continue;
+        }
+        let v = match source.as_str() {
+            "reproduce" => read_json(&quick_run().0.join("results.json")),
+            cmd @ ("gaits" | "threshold" | "lqr-region") => {
+                let (code, out, err) = common::stride(&[cmd, "--json"]);
+                assert_eq!(code, 0, "stride {cmd} --json: {err}");
+                serde_json::from_str(&out).unwrap()
+            }
+            other => panic!("README marker names an unknown source `{other}`"),
+        };
+        sources.insert(source.clone(), v);
+    }
+    let wrong = wrong_quotes(&quotes, &sources);
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
+/// The quotes whose number is not the source's field at the quoted precision.
+fn wrong_quotes(
+    quotes: &[(String, String, String, f64)],
+    sources: &std::collections::BTreeMap<String, serde_json::Value>,
+) -> Vec<String> {
+    let mut wrong = Vec::new();
+    for (quoted, source, ptr, scale) in quotes {
+        let Some(value) = sources[source].pointer(ptr).and_then(|v| v.as_f64()) else {
+            wrong.push(format!("{source} has no number at {ptr}"));
+            continue;
+        };
+        let q = quoted.replace('−', "-");
+        let digits = q.split('.').nth(1).map_or(0, str::len);
+        let want = format!("{:.digits$}", value * scale);
+        // -0.00 and 0.00 are the same quote
+        let same = want == q || (want.trim_start_matches('-') == q && (value * scale).abs() < 1.0);
+        if !same {
+            wrong.push(format!(
+                "README says {quoted} for {source} {ptr}, the command gives {want}"
+            ));
+        }
+    }
+    wrong
+}
+
+#[test]
+fn a_drifted_readme_quote_is_caught() {
+    let text = "foot 65.4<!--= reproduce /a --> m, 2.23<!--= reproduce /b --> m, \
+                −114<!--= reproduce /c --> N, 0.020<!--= reproduce /d % --> %, 3<!--= reproduce /e -->";
+    let quotes = readme_quotes(text);
+    assert_eq!(quotes.len(), 5);
+    let sources = [(
+        "reproduce".to_string(),
+        serde_json::json!({"a": 65.30006, "b": 2.2328, "c": -114.34, "d": 0.0001953125}),
+    )]
+    .into_iter()
+    .collect();
+    let wrong = wrong_quotes(&quotes, &sources);
+    assert_eq!(wrong.len(), 2, "{wrong:?}");
+    assert!(
+        wrong[0].contains("65.4") && wrong[0].contains("65.3"),
+        "{wrong:?}"
+    );
+    assert!(wrong[1].contains("no number at /e"), "{wrong:?}");
 }
