@@ -1158,7 +1158,7 @@ pub fn fig_gait_family(
                 Series::new("stance", p(|g| g.stance), PALETTE[0]),
                 Series::case(1, "flight", p(|g| g.flight)),
                 Series::new(
-                    format!("default gait {default_speed} m/s"),
+                    format!("default gait {default_speed:.2} m/s"),
                     vec![(default_speed, 0.0), (default_speed, tmax)],
                     GREY,
                 )
@@ -1172,7 +1172,7 @@ pub fn fig_gait_family(
             vec![
                 Series::new("min b", p(|g| g.min_leg), PALETTE[3]),
                 Series::new(
-                    format!("default gait {default_speed} m/s"),
+                    format!("default gait {default_speed:.2} m/s"),
                     vec![(default_speed, 0.0), (default_speed, 0.5)],
                     GREY,
                 )
@@ -1186,7 +1186,7 @@ pub fn fig_gait_family(
             vec![
                 Series::new("max |multiplier|", p(|g| g.max_multiplier), PALETTE[2]),
                 Series::new(
-                    format!("default gait {default_speed} m/s"),
+                    format!("default gait {default_speed:.2} m/s"),
                     vec![(default_speed, 1.0), (default_speed, m_hi)],
                     GREY,
                 )
@@ -1295,6 +1295,83 @@ pub fn fig_touchdown_errors(
             panels,
             cols: 2,
             panel_size: (560, 400),
+        },
+    )
+}
+
+/// The required foot length against the deviation beside the paper's: the threshold sweep for
+/// a `foot` m foot (`sweep`: deviation as a fraction, foot length in m), stride's first stances
+/// (`cases`), the paper's (`paper_cases`), the foot, and both thresholds; log scale.
+pub fn fig_threshold(
+    dir: &Path,
+    sweep: &[(f64, f64)],
+    cases: &[(f64, f64)],
+    paper_cases: &[(f64, f64)],
+    foot: f64,
+    threshold: f64,
+    paper_threshold: f64,
+) -> Result<Vec<PathBuf>, String> {
+    let pct = |v: &[(f64, f64)]| v.iter().map(|p| (100.0 * p.0, p.1)).collect::<Vec<_>>();
+    let x_hi = sweep
+        .iter()
+        .chain(cases)
+        .chain(paper_cases)
+        .map(|p| 100.0 * p.0)
+        .fold(100.0 * paper_threshold, f64::max);
+    let ys: Vec<f64> = sweep
+        .iter()
+        .chain(cases)
+        .chain(paper_cases)
+        .map(|p| p.1)
+        .filter(|y| *y > 0.0 && y.is_finite())
+        .collect();
+    let lo = ys.iter().cloned().fold(foot, f64::min);
+    let hi = ys.iter().cloned().fold(foot, f64::max);
+    let vertical = |x: f64| vec![(100.0 * x, lo), (100.0 * x, hi)];
+    let series = vec![
+        Series::case(
+            0,
+            format!("stride: sweep, {foot:.2} m foot, 2 steps"),
+            pct(sweep),
+        ),
+        Series::case(1, "stride: first stance, 10-step cases", pct(cases)).markers(),
+        Series::new("paper: required foot length", pct(paper_cases), PAPER).markers(),
+        Series::new(
+            format!("foot {foot:.2} m"),
+            vec![(0.0, foot), (x_hi, foot)],
+            GREY,
+        )
+        .width(1),
+        Series::case(
+            0,
+            format!("stride's threshold {:.3} %", 100.0 * threshold),
+            vertical(threshold),
+        )
+        .width(1)
+        .dash(Dash::Dotted),
+        Series::new(
+            format!("paper's threshold {:.2} %", 100.0 * paper_threshold),
+            vertical(paper_threshold),
+            PAPER,
+        )
+        .width(1)
+        .dash(Dash::Dashed),
+    ];
+    let panel = Panel::new(
+        "required foot length against the deviation",
+        "deviation (% of ||x*||)",
+        "required foot length (m)",
+        series,
+    )
+    .log_y();
+    save(
+        dir,
+        "fig_threshold",
+        &Figure {
+            title: "Deviation threshold for a 30 cm foot: stride beside the paper".into(),
+            panels: vec![panel],
+            cols: 1,
+            panel_size: (760, 440),
         },
     )
 }

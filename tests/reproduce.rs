@@ -130,6 +130,7 @@ fn quick_reproduction_writes_every_file() {
         "fig_gait_family",
         "fig_passive_divergence",
         "fig_touchdown_errors",
+        "fig_threshold",
     ] {
         assert!(stems.contains(&want), "figure {want} missing");
     }

@@ -24,7 +24,7 @@ pub struct FigureSpec {
 }
 
 /// Every figure, in the report's order.
-pub const FIGURES: [FigureSpec; 9] = [
+pub const FIGURES: [FigureSpec; 10] = [
     FigureSpec {
         stem: "fig02_gain_curves",
         title: "Fig. 2: foot length against each gain",
@@ -84,6 +84,14 @@ pub const FIGURES: [FigureSpec; 9] = [
             "The passive robot from a 0.1 % deviation: the touchdown error grows by about the largest multiplier per step until the run fails; right: q1 against the periodic gait.".into()
         },
         draw: fig_passive_divergence,
+    },
+    FigureSpec {
+        stem: "fig_threshold",
+        title: "The threshold, beside the paper",
+        caption: |r| {
+            format!("The required foot length against the deviation (log scale): the threshold sweep for a {:.2} m foot over 2 steps, the first stances of the 10-step cases, and the paper's foot lengths at 1, 4 and 8 %; the vertical lines are stride's threshold and the paper's ({:.2} %).", r.threshold.settings.controller.foot, 100.0 * r.paper.threshold_30cm)
+        },
+        draw: fig_threshold,
     },
     FigureSpec {
         stem: "fig_touchdown_errors",
@@ -315,4 +323,36 @@ fn fig_touchdown_errors(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathB
         })
         .collect();
     figures::fig_touchdown_errors(dir, &ftc, &lqr)
+}
+
+fn fig_threshold(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+    let sweep: Vec<(f64, f64)> = r
+        .threshold
+        .sweep
+        .iter()
+        .map(|s| (s.deviation, s.foot_length.unwrap_or(f64::NAN)))
+        .collect();
+    let cases: Vec<(f64, f64)> = r
+        .ftc
+        .cases
+        .iter()
+        .filter_map(|c| {
+            c.first_stance
+                .as_ref()
+                .map(|f| (c.deviation, f.foot_length))
+        })
+        .collect();
+    let paper: Vec<(f64, f64)> = [0.01, 0.04, 0.08]
+        .into_iter()
+        .zip(r.paper.foot_length.values())
+        .collect();
+    figures::fig_threshold(
+        dir,
+        &sweep,
+        &cases,
+        &paper,
+        r.threshold.settings.controller.foot,
+        r.threshold.threshold,
+        r.paper.threshold_30cm,
+    )
 }
