@@ -777,6 +777,39 @@ fn repeated_gait_q1(gait: &Gait, rows: &[Row], t_end: f64) -> Pieces {
     pieces(&v)
 }
 
+/// The series the figures draw that `results.json` does not hold.
+fn traces<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    gait: &Gait,
+    passive: &PassiveRuns<'_, R, NS, US, NF, UF>,
+    ftc_runs: &[ControlledRun<NS, US>],
+    ftc_rows: &[&[Row]],
+    lqr_rows: &[&[Row]],
+) -> Traces
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let gait_rows = &passive.gait_traj.rows;
+    let period = gait.step.stance_duration + gait.step.flight_duration;
+    let one_period = gait_rows
+        .iter()
+        .position(|r| r.t > period)
+        .unwrap_or(gait_rows.len());
+    let dev_rows = &passive.dev_traj.rows;
+    Traces {
+        coordinates: R::Stance::COORDINATES
+            .iter()
+            .map(|c| c.to_string())
+            .collect(),
+        inputs: R::Stance::INPUTS.iter().map(|c| c.to_string()).collect(),
+        cases: ftc_runs.iter().map(case_trace).collect(),
+        lqr_phase: lqr_rows.iter().map(|rows| phase_pieces(rows)).collect(),
+        ftc_phase: ftc_rows.iter().map(|rows| phase_pieces(rows)).collect(),
+        passive_phase: phase_pieces(&gait_rows[..one_period]),
+        passive_q1: pieces(&dev_rows.iter().map(|r| (r.t, r.q[0])).collect::<Vec<_>>()),
+        gait_q1: repeated_gait_q1(gait, gait_rows, dev_rows.last().map_or(0.0, |r| r.t)),
+    }
+}
+
 fn animations<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     out_dir: &Path,
     files: &mut Vec<PathBuf>,
@@ -837,6 +870,27 @@ where
             title: "controlled recovery from 4 %".into(),
         },
     ])
+}
+
+/// Writes `results.json` (sorted keys), `traces.json` (compact) and `report.md`.
+fn write_results(
+    out_dir: &Path,
+    files: &mut Vec<PathBuf>,
+    results: &Results,
+    traces: &Traces,
+) -> Result<(), String> {
+    write(
+        files,
+        out_dir.join("results.json"),
+        &json_text("results.json", results)?,
+    )?;
+    let traces = serde_json::to_string(traces).map_err(|e| format!("traces.json: {e}"))?;
+    write(files, out_dir.join("traces.json"), &traces)?;
+    write(
+        files,
+        out_dir.join("report.md"),
+        &crate::report::render(results),
+    )
 }
 
 // --- the whole run -------------------------------------------------------------------------------
@@ -915,42 +969,9 @@ where
     tm.done("threshold, regions, gain search");
 
     tm.start("figures, animations, results.json, report.md");
-    let traces = Traces {
-        coordinates: R::Stance::COORDINATES
-            .iter()
-            .map(|c| c.to_string())
-            .collect(),
-        inputs: R::Stance::INPUTS.iter().map(|c| c.to_string()).collect(),
-        cases: ftc_runs.iter().map(case_trace).collect(),
-        lqr_phase: lqr
-            .free_trajs
-            .iter()
-            .map(|t| phase_pieces(&t.rows))
-            .collect(),
-        ftc_phase: ftc_trajs
-            .iter()
-            .map(|(t, _)| phase_pieces(&t.rows))
-            .collect(),
-        passive_phase: {
-            let rows = &passive.gait_traj.rows;
-            let period = gait.step.stance_duration + gait.step.flight_duration;
-            let end = rows.iter().position(|r| r.t > period).unwrap_or(rows.len());
-            phase_pieces(&rows[..end])
-        },
-        passive_q1: pieces(
-            &passive
-                .dev_traj
-                .rows
-                .iter()
-                .map(|r| (r.t, r.q[0]))
-                .collect::<Vec<_>>(),
-        ),
-        gait_q1: repeated_gait_q1(
-            &gait,
-            &passive.gait_traj.rows,
-            passive.dev_traj.rows.last().map_or(0.0, |r| r.t),
-        ),
-    };
+    let ftc_rows: Vec<&[Row]> = ftc_trajs.iter().map(|(t, _)| t.rows.as_slice()).collect();
+    let lqr_rows: Vec<&[Row]> = lqr.free_trajs.iter().map(|t| t.rows.as_slice()).collect();
+    let traces = traces::<R, NS, US, NF, UF>(&gait, &passive, &ftc_runs, &ftc_rows, &lqr_rows);
     let mut results = Results {
         stride_version: env!("CARGO_PKG_VERSION").to_string(),
         quick,
@@ -999,21 +1020,7 @@ where
             .collect(),
         seconds_before_report: tm.t0.elapsed().as_secs_f64(),
     };
-    write(
-        &mut files,
-        out_dir.join("results.json"),
-        &json_text("results.json", &results)?,
-    )?;
-    write(
-        &mut files,
-        out_dir.join("traces.json"),
-        &serde_json::to_string(&traces).map_err(|e| format!("traces.json: {e}"))?,
-    )?;
-    write(
-        &mut files,
-        out_dir.join("report.md"),
-        &crate::report::render(&results),
-    )?;
+    write_results(out_dir, &mut files, &results, &traces)?;
     tm.done("results and report");
     let seconds = tm.t0.elapsed().as_secs_f64();
     eprintln!(
