@@ -86,20 +86,20 @@ pub const FIGURES: [FigureSpec; 10] = [
         draw: fig_passive_divergence,
     },
     FigureSpec {
-        stem: "fig_threshold",
-        title: "The threshold, beside the paper",
-        caption: |r| {
-            format!("The required foot length against the deviation (log scale): the threshold sweep for a {:.2} m foot over 2 steps, the first stances of the 10-step cases, and the paper's foot lengths at 1, 4 and 8 %; the vertical lines are stride's threshold and the paper's ({:.2} %).", r.threshold.settings.controller.foot, 100.0 * r.paper.threshold_30cm)
-        },
-        draw: fig_threshold,
-    },
-    FigureSpec {
         stem: "fig_touchdown_errors",
         title: "Touchdown errors",
         caption: |_| {
             "‖x_k − x*‖ at each touchdown (log scale; values below 1e-16 drawn at 1e-16): the finite-time controller removes the error within the first stance; the LQR (contact not enforced, as in Fig. 15) cannot, and its runs end where a curve stops.".into()
         },
         draw: fig_touchdown_errors,
+    },
+    FigureSpec {
+        stem: "fig_threshold",
+        title: "The threshold, beside the paper",
+        caption: |r| {
+            format!("The required foot length against the deviation (log scale): the threshold sweep for a {:.2} m foot over 2 steps, the first stances of the 10-step cases, and the paper's foot lengths at 1, 4 and 8 %; the vertical lines are stride's threshold and the paper's ({:.2} %).", r.threshold.settings.controller.foot, 100.0 * r.paper.threshold_30cm)
+        },
+        draw: fig_threshold,
     },
 ];
 
