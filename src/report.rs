@@ -120,9 +120,17 @@ fn gait(s: &mut String, r: &Results) {
     let g = &r.gait;
     let range = r.gait_family.range;
     let _ = writeln!(s, "## The gait, and why\n");
+    let spring = r.model.params.get("k").map_or(String::new(), |k| {
+        format!(
+            " (k = {} N/m for {} kg)",
+            f(*k, 0),
+            f(r.model.total_mass, 0)
+        )
+    });
+    let v = f(r.paper.gait_speed, 0);
     let _ = writeln!(
         s,
-        "**The paper's 10 m/s gait does not exist for this robot.** The family of passive gaits that stride finds runs from **{} m/s** (where the flight time shrinks to zero) to **{} m/s** (where the stance shank length b shrinks to zero): the soft spring (k = 1000 N/m for 20 kg) cannot support faster passive running with this leg, and seeds searched directly at 10 m/s did not converge either. Another branch may exist; stride reports only what it finds.\n",
+        "**The paper's {v} m/s gait does not exist for this robot.** The family of passive gaits that stride finds runs from **{} m/s** (where the flight time shrinks to zero) to **{} m/s** (where the stance shank length b shrinks to zero): the soft spring{spring} cannot support faster passive running with this leg, and seeds searched directly at {v} m/s did not converge either. Another branch may exist; stride reports only what it finds.\n",
         f(range[0], 2),
         f(range[1], 2)
     );
