@@ -254,6 +254,8 @@ pub struct Series {
     pub dash: Dash,
     /// Draw each point as a marker (a circle) instead of a line through them.
     pub markers: bool,
+    /// Draw an arrowhead at the first point, pointing the way the curve sets off.
+    pub arrow: bool,
 }
 
 impl Series {
@@ -266,6 +268,7 @@ impl Series {
             width: 2,
             dash: Dash::Solid,
             markers: false,
+            arrow: false,
         }
     }
     /// The `k`-th case's curve: its colour and line style.
@@ -275,6 +278,11 @@ impl Series {
     /// The same with another line style.
     pub fn dash(mut self, d: Dash) -> Series {
         self.dash = d;
+        self
+    }
+    /// The same with an arrowhead at its start.
+    pub fn arrow(mut self) -> Series {
+        self.arrow = true;
         self
     }
     /// The same drawn as markers.
@@ -508,6 +516,26 @@ pub fn clip(points: &[(f64, f64)], (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -
     out
 }
 
+/// A 14 px arrowhead (in data coordinates, `sx`, `sy` data units per pixel) with its tip at
+/// the first finite point of `points`, pointing from there to the first point 6 px away.
+fn arrowhead(points: &[(f64, f64)], sx: f64, sy: f64) -> Option<Vec<(f64, f64)>> {
+    let mut finite = points
+        .iter()
+        .take_while(|p| p.0.is_finite() && p.1.is_finite());
+    let start = *finite.next()?;
+    let next = finite.find(|p| ((p.0 - start.0) / sx).hypot((p.1 - start.1) / sy) >= 6.0)?;
+    let (dx, dy) = ((next.0 - start.0) / sx, (next.1 - start.1) / sy);
+    let n = dx.hypot(dy);
+    let (ux, uy) = (dx / n, dy / n);
+    let at = |along: f64, across: f64| {
+        (
+            start.0 + (along * ux - across * uy) * sx,
+            start.1 + (along * uy + across * ux) * sy,
+        )
+    };
+    Some(vec![at(14.0, 0.0), at(0.0, 5.0), at(0.0, -5.0)])
+}
+
 fn tick(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
@@ -606,6 +634,18 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         } else {
             s.points.clone()
         };
+        if s.arrow {
+            let (w, h) = chart.plotting_area().dim_in_pixel();
+            let (sx, sy) = (
+                (x1 - x0) / f64::from(w.max(1)),
+                (y1 - y0) / f64::from(h.max(1)),
+            );
+            if let Some(head) = arrowhead(&points, sx, sy) {
+                chart
+                    .draw_series(std::iter::once(Polygon::new(head, style.filled())))
+                    .map_err(err)?;
+            }
+        }
         let mut labelled = false;
         for seg in segments(&points) {
             let anno = if seg.len() == 1 {
@@ -1086,11 +1126,15 @@ pub fn fig15_phase(
             } else {
                 p.label.clone()
             };
-            s.push(Series::case(c, label, p.points.clone()).width(1));
+            s.push(Series::case(c, label, p.points.clone()).width(1).arrow());
         }
         for (c, p) in curves.iter().enumerate() {
             if let Some(start) = p.points.iter().find(|q| q.0.is_finite() && q.1.is_finite()) {
-                let label = if c == 0 { "start of each run" } else { "" };
+                let label = if c == 0 {
+                    "start of each run (arrow: its way)"
+                } else {
+                    ""
+                };
                 s.push(Series::new(label, vec![*start], PALETTE[c % PALETTE.len()]).markers());
             }
         }
