@@ -324,7 +324,12 @@ fn the_equations_of_the_bodies_models_show_their_inertias() {
     assert!(out.contains("I_{t} + m_{t} d_{t}^{2}"), "{out}");
     // the kneed runner's flight has 7 coordinates, and its links' inertias appear in M
     let (code, out, err) = stride(&[
-        "equations", "--model", "kneed_runner", "--phase", "flight", "--latex",
+        "equations",
+        "--model",
+        "kneed_runner",
+        "--phase",
+        "flight",
+        "--latex",
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(
@@ -333,6 +338,9 @@ fn the_equations_of_the_bodies_models_show_their_inertias() {
         &out[..200.min(out.len())]
     );
     for inertia in ["I_{t}", "I_{1}", "I_{2}"] {
-        assert!(out.contains(inertia), "{inertia} missing from the kneed runner's M");
+        assert!(
+            out.contains(inertia),
+            "{inertia} missing from the kneed runner's M"
+        );
     }
 }

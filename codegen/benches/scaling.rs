@@ -63,8 +63,14 @@ fn svg(rows: &[(f64, f64, f64)]) -> String {
     let px = |x: f64| pad + (x.ln() - x0) / (x1 - x0) * (w - 2.0 * pad);
     let py = |y: f64| h - pad - (y.max(1e-3).ln() - y0) / (y1 - y0) * (h - 2.0 * pad);
     let line = |pts: Vec<(f64, f64)>, style: &str| {
-        let p: Vec<String> = pts.iter().map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(*y))).collect();
-        format!("<polyline fill=\"none\" {style} points=\"{}\"/>\n", p.join(" "))
+        let p: Vec<String> = pts
+            .iter()
+            .map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(*y)))
+            .collect();
+        format!(
+            "<polyline fill=\"none\" {style} points=\"{}\"/>\n",
+            p.join(" ")
+        )
     };
     let mut s = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
     for d in [1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e-3, 1e-2, 1e-1] {
@@ -75,11 +81,23 @@ fn svg(rows: &[(f64, f64, f64)]) -> String {
     }
     if let Some(&(n0, o0, _)) = rows.first() {
         let ns: Vec<f64> = (2..=40).map(|n| n as f64).collect();
-        s += &line(ns.iter().map(|&n| (n, o0 * (n / n0).powi(2))).collect(), "stroke=\"#999\" stroke-dasharray=\"2,3\"");
-        s += &line(ns.iter().map(|&n| (n, o0 * (n / n0).powi(3))).collect(), "stroke=\"#555\" stroke-dasharray=\"2,3\"");
+        s += &line(
+            ns.iter().map(|&n| (n, o0 * (n / n0).powi(2))).collect(),
+            "stroke=\"#999\" stroke-dasharray=\"2,3\"",
+        );
+        s += &line(
+            ns.iter().map(|&n| (n, o0 * (n / n0).powi(3))).collect(),
+            "stroke=\"#555\" stroke-dasharray=\"2,3\"",
+        );
     }
-    s += &line(rows.iter().map(|r| (r.0, r.1)).collect(), "stroke=\"#0072B2\" stroke-width=\"2\"");
-    s += &line(rows.iter().map(|r| (r.0, r.2)).collect(), "stroke=\"#D55E00\" stroke-width=\"2\" stroke-dasharray=\"8,4\"");
+    s += &line(
+        rows.iter().map(|r| (r.0, r.1)).collect(),
+        "stroke=\"#0072B2\" stroke-width=\"2\"",
+    );
+    s += &line(
+        rows.iter().map(|r| (r.0, r.2)).collect(),
+        "stroke=\"#D55E00\" stroke-width=\"2\" stroke-dasharray=\"8,4\"",
+    );
     s += &format!("<text x=\"{pad}\" y=\"20\">chain of n bodies: operations of M, h, G, B (solid blue), codegen seconds (dashed orange); dotted: n², n³</text>\n<text x=\"{}\" y=\"{}\">n (links)</text>\n</svg>\n", w / 2.0, h - 12.0);
     s
 }

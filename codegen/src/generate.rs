@@ -68,6 +68,484 @@ fn row_major(
     quote!([#(#items),*])
 }
 
+/// One phase's module (dynamics, energies, points, LaTeX, its `Phase`) and registry entry.
+fn emit_phase(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    system: &System,
+    pi: usize,
+    rt: &TokenStream,
+) -> (TokenStream, TokenStream) {
+    let ph = &system.phases[pi];
+    let lp = &model.phases[pi];
+    let n = ph.coords.len();
+    let u = ph.inputs.len();
+    let modname = ident(&ph.name);
+    let pname = &ph.name;
+    let coords = &ph.coords;
+    let inputs = &ph.inputs;
+
+    // dynamics: M, h, G, B in one pass so they share subexpressions
+    let (dyn_body, dyn_ops) = {
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+        let roots: Vec<ExprId> = ph
+            .mass
+            .iter()
+            .chain(&ph.coriolis)
+            .chain(&ph.input_matrix)
+            .flatten()
+            .chain(&ph.gravity)
+            .copied()
+            .collect();
+        em.prepare(&roots);
+        let mut m_tok = vec![vec![TokenStream::new(); n]; n];
+        for j in 0..n {
+            for k in j..n {
+                let t = em.expr(ph.mass[j][k]);
+                m_tok[j][k] = t.clone();
+                m_tok[k][j] = t;
+            }
+        }
+        let h_tok: Vec<Vec<TokenStream>> = ph
+            .coriolis
+            .iter()
+            .map(|r| r.iter().map(|e| em.expr(*e)).collect())
+            .collect();
+        let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
+        let b_tok: Vec<Vec<TokenStream>> = ph
+            .input_matrix
+            .iter()
+            .map(|r| r.iter().map(|e| em.expr(*e)).collect())
+            .collect();
+        let stmts = em.take_statements();
+        let m = row_major(n, n, |r, c| m_tok[r][c].clone());
+        let h = row_major(n, n, |r, c| h_tok[r][c].clone());
+        let b = row_major(n, u, |r, c| b_tok[r][c].clone());
+        let body = quote! {
+            #(#stmts)*
+            #rt::phase::Dynamics {
+                mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
+                coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
+                gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
+                input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
+            }
+        };
+        (body, em.ops)
+    };
+    ctx.costs.push(FunctionCost {
+        name: format!("{pname}::dynamics"),
+        ops: dyn_ops,
+    });
+
+    let scalar_fn = |ctx: &mut Ctx<'_>, e: ExprId, with_qd: bool| -> (TokenStream, OpCount) {
+        let mut em = ctx.emitter();
+        bind_state(
+            &mut em,
+            &lp.coord_syms,
+            if with_qd { &lp.vel_syms } else { &[] },
+        );
+        em.prepare(&[e]);
+        let t = em.expr(e);
+        let stmts = em.take_statements();
+        (quote!(#(#stmts)* #t), em.ops)
+    };
+    let (ke_body, ke_ops) = scalar_fn(ctx, ph.kinetic, true);
+    ctx.costs.push(FunctionCost {
+        name: format!("{pname}::kinetic_energy"),
+        ops: ke_ops,
+    });
+    let (pe_body, pe_ops) = scalar_fn(ctx, ph.potential, false);
+    ctx.costs.push(FunctionCost {
+        name: format!("{pname}::potential_energy"),
+        ops: pe_ops,
+    });
+
+    // point kinematics, one function per point
+    let mut point_fns = Vec::new();
+    let mut point_arms = Vec::new();
+    let mut position_arms = Vec::new();
+    for (i, p) in ph.points.iter().enumerate() {
+        let fname = format_ident!("point_{}", i);
+        let pos_name = format_ident!("position_{}", i);
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+        let roots: Vec<ExprId> = p
+            .position
+            .iter()
+            .chain(p.jacobian.iter().flatten())
+            .chain(&p.jdot_qd)
+            .copied()
+            .collect();
+        em.prepare(&roots);
+        let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
+        let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
+        let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
+        let stmts = em.take_statements();
+        let (px, py) = (&pos[0], &pos[1]);
+        let (jx, jy) = (&jd[0], &jd[1]);
+        let doc = format!("Position, velocity Jacobian and J̇·q̇ of point `{}`.", p.name);
+        point_fns.push(quote! {
+            #[doc = #doc]
+            #[allow(unused_variables)]
+            fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::PointKinematics<#n> {
+                let c = &model.c;
+                #(#stmts)*
+                #rt::phase::PointKinematics {
+                    position: Vector2::new(#px, #py),
+                    jacobian: SMatrix::<f64, 2, #n>::from_row_slice(&#jac),
+                    jdot_qd: Vector2::new(#jx, #jy),
+                }
+            }
+        });
+        // position alone (cheaper), for drawing and guards
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &lp.coord_syms, &[]);
+        em.prepare(&p.position);
+        let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
+        let stmts = em.take_statements();
+        let (px, py) = (&pos[0], &pos[1]);
+        point_fns.push(quote! {
+            #[allow(unused_variables)]
+            fn #pos_name(model: &Model, q: &SVector<f64, #n>) -> Vector2<f64> {
+                let c = &model.c;
+                #(#stmts)*
+                Vector2::new(#px, #py)
+            }
+        });
+        point_arms.push(quote!(#i => Some(#fname(model, q, qd)),));
+        position_arms.push(quote!(#i => Some(#pos_name(model, q)),));
+    }
+    let point_names: Vec<&str> = ph.points.iter().map(|p| p.name.as_str()).collect();
+    let npoints = point_names.len();
+    let point_idents: Vec<_> = point_names.iter().map(|p| ident(p)).collect();
+    let point_index: Vec<usize> = (0..npoints).collect();
+    let coord_idents: Vec<_> = coords.iter().map(|c| ident(c)).collect();
+    let coord_index: Vec<usize> = (0..n).collect();
+
+    let tex_m = latex::matrix(ctx.arena, &ph.mass);
+    let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
+    let tex_g = latex::matrix(
+        ctx.arena,
+        &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>(),
+    );
+    let tex_b = latex::matrix(ctx.arena, &ph.input_matrix);
+    let doc = format!("Phase `{pname}`: coordinates {coords:?}, inputs {inputs:?}.");
+
+    let module = quote! {
+        #[doc = #doc]
+        pub mod #modname {
+            use super::*;
+            /// Number of generalized coordinates.
+            pub const DOF: usize = #n;
+            /// Generalized coordinates, in order.
+            pub const COORDINATES: [&str; #n] = [#(#coords),*];
+            /// Inputs (columns of B), in order.
+            pub const INPUTS: [&str; #u] = [#(#inputs),*];
+            /// Points with kinematics: masses, then massless points, then `com`.
+            pub const POINTS: [&str; #npoints] = [#(#point_names),*];
+            /// The index of each point in [`POINTS`], by name.
+            #[allow(non_upper_case_globals)]
+            pub mod point {
+                #(#[doc = #point_names] pub const #point_idents: usize = #point_index;)*
+            }
+            /// The index of each coordinate in [`COORDINATES`], by name.
+            #[allow(non_upper_case_globals)]
+            pub mod coordinate {
+                #(#[doc = #coords] pub const #coord_idents: usize = #coord_index;)*
+            }
+            /// LaTeX of M, h, G and B.
+            pub const LATEX: #rt::phase::Latex = #rt::phase::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
+
+            /// M(q), h(q, q̇), G(q) and B(q) of `M q̈ + h q̇ + G = B u`.
+            #[allow(unused_variables)]
+            pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
+                let c = &model.c;
+                #dyn_body
+            }
+
+            /// Kinetic energy ½ q̇ᵀ M q̇.
+            #[allow(unused_variables)]
+            pub fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
+                let c = &model.c;
+                #ke_body
+            }
+
+            /// Potential energy: gravity from y = 0 plus the springs.
+            #[allow(unused_variables)]
+            pub fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
+                let c = &model.c;
+                #pe_body
+            }
+
+            /// Kinematics of point `index` of [`POINTS`].
+            pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
+                match index {
+                    #(#point_arms)*
+                    _ => None,
+                }
+            }
+
+            /// Position of point `index` of [`POINTS`].
+            pub fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
+                match index {
+                    #(#position_arms)*
+                    _ => None,
+                }
+            }
+
+            #(#point_fns)*
+
+            /// This phase as the runtime's `Phase`.
+            #[derive(Clone, Copy, Debug, Default)]
+            pub struct Phase;
+
+            impl #rt::phase::Phase<#n, #u> for Phase {
+                type Model = Model;
+                const NAME: &'static str = #pname;
+                const COORDINATES: [&'static str; #n] = COORDINATES;
+                const INPUTS: [&'static str; #u] = INPUTS;
+                const POINTS: &'static [&'static str] = &POINTS;
+                const LATEX: #rt::phase::Latex = LATEX;
+                fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
+                    dynamics(model, q, qd)
+                }
+                fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
+                    kinetic_energy(model, q, qd)
+                }
+                fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
+                    potential_energy(model, q)
+                }
+                fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
+                    point(model, q, qd, index)
+                }
+                fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
+                    position(model, q, index)
+                }
+            }
+        }
+    };
+    let entry = quote! {
+        #rt::registry::PhaseEntry {
+            name: #pname,
+            coordinates: &#modname::COORDINATES,
+            inputs: &#modname::INPUTS,
+            points: &#modname::POINTS,
+            latex: #modname::LATEX,
+            eval: #rt::registry::eval_phase::<#modname::Phase, #n, #u>,
+            positions: #rt::registry::phase_positions::<#modname::Phase, #n, #u>,
+        }
+    };
+    (module, entry)
+}
+
+/// One event's module (guard, map, relabeling, its `Event`) and registry entry.
+fn emit_event(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    system: &System,
+    ei: usize,
+    rt: &TokenStream,
+) -> (TokenStream, TokenStream) {
+    let ev = &system.events[ei];
+    let param_mask = ctx.param_mask;
+    let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
+    // the point each point becomes after the event's relabeling (swapped links carry
+    // their points along); the centre of mass stays itself
+    let lev = &model.events[ei];
+    let relabel: Vec<usize> = crate::mechanics::point_relabel(model, lev)
+        .into_iter()
+        .chain(std::iter::once(model.points.len()))
+        .collect();
+    let npts = relabel.len();
+    let (na, nb) = (src.coords.len(), dst.coords.len());
+    let modname = ident(&ev.name);
+    let ename = &ev.name;
+    let (from, to) = (&src.name, &dst.name);
+    let direction = match ev.direction {
+        Direction::Rising => quote!(#rt::phase::Crossing::Rising),
+        Direction::Falling => quote!(#rt::phase::Crossing::Falling),
+        Direction::Either => quote!(#rt::phase::Crossing::Either),
+    };
+    let (guard_body, guard_ops) = {
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &src.coord_syms, &src.vel_syms);
+        let t = em.expr(ev.guard);
+        let s = em.take_statements();
+        (quote!(#(#s)* #t), em.ops)
+    };
+    ctx.costs.push(FunctionCost {
+        name: format!("{ename}::guard"),
+        ops: guard_ops,
+    });
+    let (map_items, apply_body, map_ops, laws) = {
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &src.coord_syms, &src.vel_syms);
+        let mut roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
+        match &ev.velocity {
+            VelocityMap::Continuous(qd) => roots.extend(qd),
+            VelocityMap::Impact {
+                a_minus, a_plus, ..
+            } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
+        }
+        em.prepare(&roots);
+        let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
+        let fs = [em.expr(ev.frame_shift[0]), em.expr(ev.frame_shift[1])];
+        let (fx, fy) = (&fs[0], &fs[1]);
+        match &ev.velocity {
+            VelocityMap::Continuous(qd) => {
+                let qdp: Vec<TokenStream> = qd.iter().map(|e| em.expr(*e)).collect();
+                let s = em.take_statements();
+                let body = quote! {
+                    let c = &model.c;
+                    #(#s)*
+                    Ok(#rt::phase::EventOutcome {
+                        q: SVector::<f64, #nb>::from_column_slice(&[#(#qp),*]),
+                        qd: SVector::<f64, #nb>::from_column_slice(&[#(#qdp),*]),
+                        frame_shift: Vector2::new(#fx, #fy),
+                        momenta: None,
+                    })
+                };
+                (quote!(), body, em.ops, Vec::<String>::new())
+            }
+            VelocityMap::Impact {
+                a_minus,
+                a_plus,
+                laws,
+            } => {
+                let k = a_minus.len();
+                let am = row_major(k, na, |r, c| em.expr(a_minus[r][c]));
+                em.push_statement(quote!(let qp: [f64; #nb] = [#(#qp),*];));
+                for (i, &s) in dst.coord_syms.iter().enumerate() {
+                    em.bind(s, quote!(qp[#i]));
+                }
+                let ap = row_major(k, nb, |r, c| em.expr(a_plus[r][c]));
+                let s = em.take_statements();
+                let items = quote! {
+                    /// Descriptions of the conserved quantities (rows of A⁻ and A⁺).
+                    pub const LAWS: [&str; #k] = [#(#laws),*];
+
+                    /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
+                    #[allow(unused_variables)]
+                    pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::phase::ImpactMatrices<#na, #nb> {
+                        let c = &model.c;
+                        #(#s)*
+                        #rt::phase::ImpactMatrices {
+                            q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
+                            a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&#am),
+                            a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&#ap),
+                            frame_shift: Vector2::new(#fx, #fy),
+                        }
+                    }
+                };
+                let body = quote!(#rt::phase::resolve_impact(&matrices(model, q), qd));
+                (items, body, em.ops, laws.clone())
+            }
+        }
+    };
+    ctx.costs.push(FunctionCost {
+        name: format!(
+            "{ename}::{}",
+            if laws.is_empty() { "apply" } else { "matrices" }
+        ),
+        ops: map_ops,
+    });
+    // coordinates that every occurrence of the event sets to the same value (b = b0 at touchdown)
+    let fixed: Vec<bool> = ev
+        .q_plus
+        .iter()
+        .map(|e| ctx.arena.deps(*e) & !param_mask == 0)
+        .collect();
+    let fixed_vals: Vec<TokenStream> = {
+        let mut em = ctx.emitter();
+        let v: Vec<TokenStream> = ev
+            .q_plus
+            .iter()
+            .zip(&fixed)
+            .map(|(e, f)| if *f { em.expr(*e) } else { quote!(f64::NAN) })
+            .collect();
+        let s = em.take_statements();
+        vec![quote!(#(#s)* [#(#v),*])]
+    };
+    let fixed_body = &fixed_vals[0];
+    let doc = format!("Event `{ename}`: from phase `{from}` to phase `{to}`.");
+    let module = quote! {
+        #[doc = #doc]
+        pub mod #modname {
+            use super::*;
+            /// Phase before the event.
+            pub const FROM: &str = #from;
+            /// Phase after the event.
+            pub const TO: &str = #to;
+            /// Crossing direction of the guard.
+            pub const DIRECTION: #rt::phase::Crossing = #direction;
+
+            /// The point (index in the phases' `POINTS`) that each point is after the event's
+            /// relabeling (the identity without swaps).
+            pub const RELABEL: [usize; #npts] = [#(#relabel),*];
+
+            /// Coordinates of the new phase that this event always sets to the same value.
+            pub const FIXED: [bool; #nb] = [#(#fixed),*];
+
+            /// Those values (NaN for the coordinates that vary).
+            #[allow(unused_variables)]
+            pub fn fixed_values(model: &Model) -> [f64; #nb] {
+                let c = &model.c;
+                #fixed_body
+            }
+
+            /// The guard: the event happens where it crosses zero in [`DIRECTION`].
+            #[allow(unused_variables)]
+            pub fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
+                let c = &model.c;
+                #guard_body
+            }
+
+            #map_items
+
+            /// The state after the event (in the new phase's coordinates and frame).
+            #[allow(unused_variables)]
+            pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
+                #apply_body
+            }
+
+            /// This event as the runtime's `Event`.
+            #[derive(Clone, Copy, Debug, Default)]
+            pub struct Event;
+
+            impl #rt::phase::Event<#na, #nb> for Event {
+                type Model = Model;
+                const NAME: &'static str = #ename;
+                const FROM: &'static str = FROM;
+                const TO: &'static str = TO;
+                const DIRECTION: #rt::phase::Crossing = DIRECTION;
+                const RELABEL: &'static [usize] = &RELABEL;
+                const FIXED: [bool; #nb] = FIXED;
+                fn fixed_values(model: &Model) -> [f64; #nb] {
+                    fixed_values(model)
+                }
+                fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
+                    guard(model, q, qd)
+                }
+                fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
+                    apply(model, q, qd)
+                }
+            }
+        }
+    };
+    let entry = quote! {
+        #rt::registry::EventEntry {
+            name: #ename,
+            from: #from,
+            to: #to,
+            laws: &[#(#laws),*],
+            guard: #rt::registry::eval_guard::<#modname::Event, #na, #nb>,
+            apply: #rt::registry::apply_event::<#modname::Event, #na, #nb>,
+        }
+    };
+    (module, entry)
+}
+
 /// Builds the module for one model, with the runtime at `crate` (see [`generate_with`]).
 pub fn generate(model: &Model, arena: &mut Arena, system: &System) -> Generated {
     generate_with(model, arena, system, &quote!(crate))
@@ -91,466 +569,19 @@ pub fn generate_with(
     let mut phase_mods = Vec::new();
     let mut phase_entries = Vec::new();
 
-    for (pi, ph) in system.phases.iter().enumerate() {
-        let lp = &model.phases[pi];
-        let n = ph.coords.len();
-        let u = ph.inputs.len();
-        let modname = ident(&ph.name);
-        let pname = &ph.name;
-        let coords = &ph.coords;
-        let inputs = &ph.inputs;
-
-        // dynamics: M, h, G, B in one pass so they share subexpressions
-        let (dyn_body, dyn_ops) = {
-            let mut em = ctx.emitter();
-            bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-            let roots: Vec<ExprId> = ph
-                .mass
-                .iter()
-                .chain(&ph.coriolis)
-                .chain(&ph.input_matrix)
-                .flatten()
-                .chain(&ph.gravity)
-                .copied()
-                .collect();
-            em.prepare(&roots);
-            let mut m_tok = vec![vec![TokenStream::new(); n]; n];
-            for j in 0..n {
-                for k in j..n {
-                    let t = em.expr(ph.mass[j][k]);
-                    m_tok[j][k] = t.clone();
-                    m_tok[k][j] = t;
-                }
-            }
-            let h_tok: Vec<Vec<TokenStream>> = ph
-                .coriolis
-                .iter()
-                .map(|r| r.iter().map(|e| em.expr(*e)).collect())
-                .collect();
-            let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
-            let b_tok: Vec<Vec<TokenStream>> = ph
-                .input_matrix
-                .iter()
-                .map(|r| r.iter().map(|e| em.expr(*e)).collect())
-                .collect();
-            let stmts = em.take_statements();
-            let m = row_major(n, n, |r, c| m_tok[r][c].clone());
-            let h = row_major(n, n, |r, c| h_tok[r][c].clone());
-            let b = row_major(n, u, |r, c| b_tok[r][c].clone());
-            let body = quote! {
-                #(#stmts)*
-                #rt::phase::Dynamics {
-                    mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
-                    coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
-                    gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
-                    input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
-                }
-            };
-            (body, em.ops)
-        };
-        ctx.costs.push(FunctionCost {
-            name: format!("{pname}::dynamics"),
-            ops: dyn_ops,
-        });
-
-        let scalar_fn = |ctx: &mut Ctx<'_>, e: ExprId, with_qd: bool| -> (TokenStream, OpCount) {
-            let mut em = ctx.emitter();
-            bind_state(
-                &mut em,
-                &lp.coord_syms,
-                if with_qd { &lp.vel_syms } else { &[] },
-            );
-            em.prepare(&[e]);
-            let t = em.expr(e);
-            let stmts = em.take_statements();
-            (quote!(#(#stmts)* #t), em.ops)
-        };
-        let (ke_body, ke_ops) = scalar_fn(&mut ctx, ph.kinetic, true);
-        ctx.costs.push(FunctionCost {
-            name: format!("{pname}::kinetic_energy"),
-            ops: ke_ops,
-        });
-        let (pe_body, pe_ops) = scalar_fn(&mut ctx, ph.potential, false);
-        ctx.costs.push(FunctionCost {
-            name: format!("{pname}::potential_energy"),
-            ops: pe_ops,
-        });
-
-        // point kinematics, one function per point
-        let mut point_fns = Vec::new();
-        let mut point_arms = Vec::new();
-        let mut position_arms = Vec::new();
-        for (i, p) in ph.points.iter().enumerate() {
-            let fname = format_ident!("point_{}", i);
-            let pos_name = format_ident!("position_{}", i);
-            let mut em = ctx.emitter();
-            bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-            let roots: Vec<ExprId> = p
-                .position
-                .iter()
-                .chain(p.jacobian.iter().flatten())
-                .chain(&p.jdot_qd)
-                .copied()
-                .collect();
-            em.prepare(&roots);
-            let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
-            let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
-            let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
-            let stmts = em.take_statements();
-            let (px, py) = (&pos[0], &pos[1]);
-            let (jx, jy) = (&jd[0], &jd[1]);
-            let doc = format!("Position, velocity Jacobian and J̇·q̇ of point `{}`.", p.name);
-            point_fns.push(quote! {
-                #[doc = #doc]
-                #[allow(unused_variables)]
-                fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::PointKinematics<#n> {
-                    let c = &model.c;
-                    #(#stmts)*
-                    #rt::phase::PointKinematics {
-                        position: Vector2::new(#px, #py),
-                        jacobian: SMatrix::<f64, 2, #n>::from_row_slice(&#jac),
-                        jdot_qd: Vector2::new(#jx, #jy),
-                    }
-                }
-            });
-            // position alone (cheaper), for drawing and guards
-            let mut em = ctx.emitter();
-            bind_state(&mut em, &lp.coord_syms, &[]);
-            em.prepare(&p.position);
-            let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
-            let stmts = em.take_statements();
-            let (px, py) = (&pos[0], &pos[1]);
-            point_fns.push(quote! {
-                #[allow(unused_variables)]
-                fn #pos_name(model: &Model, q: &SVector<f64, #n>) -> Vector2<f64> {
-                    let c = &model.c;
-                    #(#stmts)*
-                    Vector2::new(#px, #py)
-                }
-            });
-            point_arms.push(quote!(#i => Some(#fname(model, q, qd)),));
-            position_arms.push(quote!(#i => Some(#pos_name(model, q)),));
-        }
-        let point_names: Vec<&str> = ph.points.iter().map(|p| p.name.as_str()).collect();
-        let npoints = point_names.len();
-        let point_idents: Vec<_> = point_names.iter().map(|p| ident(p)).collect();
-        let point_index: Vec<usize> = (0..npoints).collect();
-        let coord_idents: Vec<_> = coords.iter().map(|c| ident(c)).collect();
-        let coord_index: Vec<usize> = (0..n).collect();
-
-        let tex_m = latex::matrix(ctx.arena, &ph.mass);
-        let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
-        let tex_g = latex::matrix(
-            ctx.arena,
-            &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>(),
-        );
-        let tex_b = latex::matrix(ctx.arena, &ph.input_matrix);
-        let doc = format!("Phase `{pname}`: coordinates {coords:?}, inputs {inputs:?}.");
-
-        phase_mods.push(quote! {
-            #[doc = #doc]
-            pub mod #modname {
-                use super::*;
-                /// Number of generalized coordinates.
-                pub const DOF: usize = #n;
-                /// Generalized coordinates, in order.
-                pub const COORDINATES: [&str; #n] = [#(#coords),*];
-                /// Inputs (columns of B), in order.
-                pub const INPUTS: [&str; #u] = [#(#inputs),*];
-                /// Points with kinematics: masses, then massless points, then `com`.
-                pub const POINTS: [&str; #npoints] = [#(#point_names),*];
-                /// The index of each point in [`POINTS`], by name.
-                #[allow(non_upper_case_globals)]
-                pub mod point {
-                    #(#[doc = #point_names] pub const #point_idents: usize = #point_index;)*
-                }
-                /// The index of each coordinate in [`COORDINATES`], by name.
-                #[allow(non_upper_case_globals)]
-                pub mod coordinate {
-                    #(#[doc = #coords] pub const #coord_idents: usize = #coord_index;)*
-                }
-                /// LaTeX of M, h, G and B.
-                pub const LATEX: #rt::phase::Latex = #rt::phase::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
-
-                /// M(q), h(q, q̇), G(q) and B(q) of `M q̈ + h q̇ + G = B u`.
-                #[allow(unused_variables)]
-                pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
-                    let c = &model.c;
-                    #dyn_body
-                }
-
-                /// Kinetic energy ½ q̇ᵀ M q̇.
-                #[allow(unused_variables)]
-                pub fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
-                    let c = &model.c;
-                    #ke_body
-                }
-
-                /// Potential energy: gravity from y = 0 plus the springs.
-                #[allow(unused_variables)]
-                pub fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
-                    let c = &model.c;
-                    #pe_body
-                }
-
-                /// Kinematics of point `index` of [`POINTS`].
-                pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
-                    match index {
-                        #(#point_arms)*
-                        _ => None,
-                    }
-                }
-
-                /// Position of point `index` of [`POINTS`].
-                pub fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
-                    match index {
-                        #(#position_arms)*
-                        _ => None,
-                    }
-                }
-
-                #(#point_fns)*
-
-                /// This phase as the runtime's `Phase`.
-                #[derive(Clone, Copy, Debug, Default)]
-                pub struct Phase;
-
-                impl #rt::phase::Phase<#n, #u> for Phase {
-                    type Model = Model;
-                    const NAME: &'static str = #pname;
-                    const COORDINATES: [&'static str; #n] = COORDINATES;
-                    const INPUTS: [&'static str; #u] = INPUTS;
-                    const POINTS: &'static [&'static str] = &POINTS;
-                    const LATEX: #rt::phase::Latex = LATEX;
-                    fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
-                        dynamics(model, q, qd)
-                    }
-                    fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
-                        kinetic_energy(model, q, qd)
-                    }
-                    fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
-                        potential_energy(model, q)
-                    }
-                    fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
-                        point(model, q, qd, index)
-                    }
-                    fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
-                        position(model, q, index)
-                    }
-                }
-            }
-        });
-        phase_entries.push(quote! {
-            #rt::registry::PhaseEntry {
-                name: #pname,
-                coordinates: &#modname::COORDINATES,
-                inputs: &#modname::INPUTS,
-                points: &#modname::POINTS,
-                latex: #modname::LATEX,
-                eval: #rt::registry::eval_phase::<#modname::Phase, #n, #u>,
-                positions: #rt::registry::phase_positions::<#modname::Phase, #n, #u>,
-            }
-        });
+    for pi in 0..system.phases.len() {
+        let (module, entry) = emit_phase(&mut ctx, model, system, pi, rt);
+        phase_mods.push(module);
+        phase_entries.push(entry);
     }
 
     // events
     let mut event_mods = Vec::new();
     let mut event_entries = Vec::new();
-    for (ei, ev) in system.events.iter().enumerate() {
-        let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
-        // the point each point becomes after the event's relabeling (swapped links carry
-        // their points along); the centre of mass stays itself
-        let lev = &model.events[ei];
-        let relabel: Vec<usize> = crate::mechanics::point_relabel(model, lev)
-            .into_iter()
-            .chain(std::iter::once(model.points.len()))
-            .collect();
-        let npts = relabel.len();
-        let (na, nb) = (src.coords.len(), dst.coords.len());
-        let modname = ident(&ev.name);
-        let ename = &ev.name;
-        let (from, to) = (&src.name, &dst.name);
-        let direction = match ev.direction {
-            Direction::Rising => quote!(#rt::phase::Crossing::Rising),
-            Direction::Falling => quote!(#rt::phase::Crossing::Falling),
-            Direction::Either => quote!(#rt::phase::Crossing::Either),
-        };
-        let (guard_body, guard_ops) = {
-            let mut em = ctx.emitter();
-            bind_state(&mut em, &src.coord_syms, &src.vel_syms);
-            let t = em.expr(ev.guard);
-            let s = em.take_statements();
-            (quote!(#(#s)* #t), em.ops)
-        };
-        ctx.costs.push(FunctionCost {
-            name: format!("{ename}::guard"),
-            ops: guard_ops,
-        });
-        let (map_items, apply_body, map_ops, laws) = {
-            let mut em = ctx.emitter();
-            bind_state(&mut em, &src.coord_syms, &src.vel_syms);
-            let mut roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
-            match &ev.velocity {
-                VelocityMap::Continuous(qd) => roots.extend(qd),
-                VelocityMap::Impact {
-                    a_minus, a_plus, ..
-                } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
-            }
-            em.prepare(&roots);
-            let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
-            let fs = [em.expr(ev.frame_shift[0]), em.expr(ev.frame_shift[1])];
-            let (fx, fy) = (&fs[0], &fs[1]);
-            match &ev.velocity {
-                VelocityMap::Continuous(qd) => {
-                    let qdp: Vec<TokenStream> = qd.iter().map(|e| em.expr(*e)).collect();
-                    let s = em.take_statements();
-                    let body = quote! {
-                        let c = &model.c;
-                        #(#s)*
-                        Ok(#rt::phase::EventOutcome {
-                            q: SVector::<f64, #nb>::from_column_slice(&[#(#qp),*]),
-                            qd: SVector::<f64, #nb>::from_column_slice(&[#(#qdp),*]),
-                            frame_shift: Vector2::new(#fx, #fy),
-                            momenta: None,
-                        })
-                    };
-                    (quote!(), body, em.ops, Vec::<String>::new())
-                }
-                VelocityMap::Impact {
-                    a_minus,
-                    a_plus,
-                    laws,
-                } => {
-                    let k = a_minus.len();
-                    let am = row_major(k, na, |r, c| em.expr(a_minus[r][c]));
-                    em.push_statement(quote!(let qp: [f64; #nb] = [#(#qp),*];));
-                    for (i, &s) in dst.coord_syms.iter().enumerate() {
-                        em.bind(s, quote!(qp[#i]));
-                    }
-                    let ap = row_major(k, nb, |r, c| em.expr(a_plus[r][c]));
-                    let s = em.take_statements();
-                    let items = quote! {
-                        /// Descriptions of the conserved quantities (rows of A⁻ and A⁺).
-                        pub const LAWS: [&str; #k] = [#(#laws),*];
-
-                        /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
-                        #[allow(unused_variables)]
-                        pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::phase::ImpactMatrices<#na, #nb> {
-                            let c = &model.c;
-                            #(#s)*
-                            #rt::phase::ImpactMatrices {
-                                q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
-                                a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&#am),
-                                a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&#ap),
-                                frame_shift: Vector2::new(#fx, #fy),
-                            }
-                        }
-                    };
-                    let body = quote!(#rt::phase::resolve_impact(&matrices(model, q), qd));
-                    (items, body, em.ops, laws.clone())
-                }
-            }
-        };
-        ctx.costs.push(FunctionCost {
-            name: format!(
-                "{ename}::{}",
-                if laws.is_empty() { "apply" } else { "matrices" }
-            ),
-            ops: map_ops,
-        });
-        // coordinates that every occurrence of the event sets to the same value (b = b0 at touchdown)
-        let fixed: Vec<bool> = ev
-            .q_plus
-            .iter()
-            .map(|e| ctx.arena.deps(*e) & !param_mask == 0)
-            .collect();
-        let fixed_vals: Vec<TokenStream> = {
-            let mut em = ctx.emitter();
-            let v: Vec<TokenStream> = ev
-                .q_plus
-                .iter()
-                .zip(&fixed)
-                .map(|(e, f)| if *f { em.expr(*e) } else { quote!(f64::NAN) })
-                .collect();
-            let s = em.take_statements();
-            vec![quote!(#(#s)* [#(#v),*])]
-        };
-        let fixed_body = &fixed_vals[0];
-        let doc = format!("Event `{ename}`: from phase `{from}` to phase `{to}`.");
-        event_mods.push(quote! {
-            #[doc = #doc]
-            pub mod #modname {
-                use super::*;
-                /// Phase before the event.
-                pub const FROM: &str = #from;
-                /// Phase after the event.
-                pub const TO: &str = #to;
-                /// Crossing direction of the guard.
-                pub const DIRECTION: #rt::phase::Crossing = #direction;
-
-                /// The point (index in the phases' `POINTS`) that each point is after the event's
-                /// relabeling (the identity without swaps).
-                pub const RELABEL: [usize; #npts] = [#(#relabel),*];
-
-                /// Coordinates of the new phase that this event always sets to the same value.
-                pub const FIXED: [bool; #nb] = [#(#fixed),*];
-
-                /// Those values (NaN for the coordinates that vary).
-                #[allow(unused_variables)]
-                pub fn fixed_values(model: &Model) -> [f64; #nb] {
-                    let c = &model.c;
-                    #fixed_body
-                }
-
-                /// The guard: the event happens where it crosses zero in [`DIRECTION`].
-                #[allow(unused_variables)]
-                pub fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
-                    let c = &model.c;
-                    #guard_body
-                }
-
-                #map_items
-
-                /// The state after the event (in the new phase's coordinates and frame).
-                #[allow(unused_variables)]
-                pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
-                    #apply_body
-                }
-
-                /// This event as the runtime's `Event`.
-                #[derive(Clone, Copy, Debug, Default)]
-                pub struct Event;
-
-                impl #rt::phase::Event<#na, #nb> for Event {
-                    type Model = Model;
-                    const NAME: &'static str = #ename;
-                    const FROM: &'static str = FROM;
-                    const TO: &'static str = TO;
-                    const DIRECTION: #rt::phase::Crossing = DIRECTION;
-                    const RELABEL: &'static [usize] = &RELABEL;
-                    const FIXED: [bool; #nb] = FIXED;
-                    fn fixed_values(model: &Model) -> [f64; #nb] {
-                        fixed_values(model)
-                    }
-                    fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
-                        guard(model, q, qd)
-                    }
-                    fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
-                        apply(model, q, qd)
-                    }
-                }
-            }
-        });
-        event_entries.push(quote! {
-            #rt::registry::EventEntry {
-                name: #ename,
-                from: #from,
-                to: #to,
-                laws: &[#(#laws),*],
-                guard: #rt::registry::eval_guard::<#modname::Event, #na, #nb>,
-                apply: #rt::registry::apply_event::<#modname::Event, #na, #nb>,
-            }
-        });
+    for ei in 0..system.events.len() {
+        let (module, entry) = emit_event(&mut ctx, model, system, ei, rt);
+        event_mods.push(module);
+        event_entries.push(entry);
     }
 
     // point masses (parameter-only: hoisted)
