@@ -7,6 +7,24 @@
 //! [`robot::Robot`], which every algorithm below takes; [`registry`] finds models by name and
 //! `models::visit_robot` runs generic code on a robot picked by name.
 //!
+//! A passive gait of the paper's robot and one step from it:
+//!
+//! ```
+//! use stride::gait::{PoincareMap, SearchOptions};
+//! use stride::models::telescopic_biped as biped;
+//!
+//! let robot = biped::Hybrid::from_values(biped::ENTRY.param_defaults).unwrap();
+//! let map = PoincareMap::new(&robot);
+//! let gait = map.gait_at(3.0, &SearchOptions::default()).unwrap();
+//! // a fixed point of the stride-to-stride map: P(x*) = x*
+//! let step = map.apply(&gait.x).unwrap();
+//! let miss = stride::simulate::dist(&step.x_next, &gait.x);
+//! assert!(miss < 1e-7, "{miss}");
+//! assert!((step.speed - 3.0).abs() < 1e-9);
+//! ```
+//!
+//! `examples/` has runnable programs (`cargo run --release --example passive_gait`).
+//!
 //! Where the paper *Finite-time control strategy for the running of a telescopic leg biped
 //! robot* lives in the code:
 //!
