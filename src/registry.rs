@@ -111,6 +111,21 @@ pub struct PhaseEntry {
     pub positions: fn(&[f64], &[f64]) -> Result<Vec<[f64; 2]>, EvalError>,
 }
 
+/// LaTeX of an event's equations (in the coordinates before and after it).
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct EventLatex {
+    /// The guard, zero at the event.
+    pub guard: &'static str,
+    /// q⁺ as a function of q⁻.
+    pub q_plus: &'static str,
+    /// q̇⁺ of a continuous event (empty for an impact).
+    pub qd_plus: &'static str,
+    /// A⁻(q⁻) of an impact's momenta `A⁺ q̇⁺ = A⁻ q̇⁻` (empty for a continuous event).
+    pub a_minus: &'static str,
+    /// A⁺(q⁺) of an impact (empty for a continuous event).
+    pub a_plus: &'static str,
+}
+
 /// One generated event.
 pub struct EventEntry {
     /// Name.
@@ -121,6 +136,8 @@ pub struct EventEntry {
     pub to: &'static str,
     /// Conserved quantities (impacts only).
     pub laws: &'static [&'static str],
+    /// Its equations in LaTeX.
+    pub latex: EventLatex,
     /// Guard at (params, q, q̇).
     pub guard: fn(&[f64], &[f64], &[f64]) -> Result<f64, EvalError>,
     /// Map at (params, q, q̇).

@@ -357,3 +357,36 @@ fn a_failed_write_to_standard_output_is_an_error() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot write to standard output"));
 }
+
+#[test]
+fn equations_print_phases_and_events_as_latex_or_json() {
+    let (code, out, err) = stride(&["equations", "--phase", "stance", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["coordinates"], serde_json::json!(["q1", "q2", "b"]));
+    assert!(v["latex"]["M"]
+        .as_str()
+        .unwrap()
+        .starts_with("\\begin{bmatrix}"));
+    // the touchdown: its guard, the relabeling and both momentum matrices, one row per law
+    let (code, out, err) = stride(&["equations", "--phase", "touchdown", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["conserved"].as_array().unwrap().len(), 3);
+    let a_minus = v["latex"]["a_minus"].as_str().unwrap();
+    assert_eq!(a_minus.matches("\\\\").count(), 2, "three rows: {a_minus}");
+    assert!(v["latex"]["q_plus"]
+        .as_str()
+        .unwrap()
+        .contains("q_{1} + q_{2}"));
+    let (code, out, err) = stride(&["equations", "--phase", "takeoff"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("guard = -b_{0} + b"), "{out}");
+    assert!(out.contains("\\dot q^+ = "), "{out}");
+    let (code, _, err) = stride(&["equations", "--phase", "swing"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("no phase or event `swing`") && err.contains("touchdown"),
+        "{err}"
+    );
+}

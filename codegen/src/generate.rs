@@ -533,12 +533,37 @@ fn emit_event(
             }
         }
     };
+    // the event's equations in LaTeX: guard, q⁺ and the velocity map
+    let column = |v: &[ExprId]| -> Vec<Vec<ExprId>> { v.iter().map(|e| vec![*e]).collect() };
+    let tex_guard = crate::latex::render(ctx.arena, ev.guard);
+    let tex_q_plus = crate::latex::matrix(ctx.arena, &column(&ev.q_plus));
+    let (tex_qd_plus, tex_a_minus, tex_a_plus) = match &ev.velocity {
+        VelocityMap::Continuous(qd) => (
+            crate::latex::matrix(ctx.arena, &column(qd)),
+            String::new(),
+            String::new(),
+        ),
+        VelocityMap::Impact {
+            a_minus, a_plus, ..
+        } => (
+            String::new(),
+            crate::latex::matrix(ctx.arena, a_minus),
+            crate::latex::matrix(ctx.arena, a_plus),
+        ),
+    };
     let entry = quote! {
         #rt::registry::EventEntry {
             name: #ename,
             from: #from,
             to: #to,
             laws: &[#(#laws),*],
+            latex: #rt::registry::EventLatex {
+                guard: #tex_guard,
+                q_plus: #tex_q_plus,
+                qd_plus: #tex_qd_plus,
+                a_minus: #tex_a_minus,
+                a_plus: #tex_a_plus,
+            },
             guard: #rt::registry::eval_guard::<#modname::Event, #na, #nb>,
             apply: #rt::registry::apply_event::<#modname::Event, #na, #nb>,
         }

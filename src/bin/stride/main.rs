@@ -232,15 +232,18 @@ enum Command {
     },
     /// The symbolic M, h, G and B of a phase.
     Equations {
-        /// Phase name.
+        /// Phase (M, h, G, B) or event (guard, q⁺ and the velocity map) name.
         #[arg(long, default_value = "stance")]
         phase: String,
         /// Model name.
         #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
-        /// LaTeX (the only format for now; kept explicit for scripts).
-        #[arg(long)]
+        /// LaTeX on standard output (the default).
+        #[arg(long, conflicts_with = "json")]
         latex: bool,
+        /// The LaTeX strings as JSON, with coordinates, inputs and conserved quantities.
+        #[arg(long)]
+        json: bool,
     },
     /// A passive periodic gait at a forward speed (default: the model's default gait).
     Gait {
@@ -578,19 +581,33 @@ fn check_len(flag: &str, v: &[f64], coords: &[&str]) -> Result<(), String> {
     Ok(())
 }
 
-fn equations(phase: &str, model: &str) -> Result<(), String> {
+fn equations(phase: &str, model: &str, as_json: bool) -> Result<(), String> {
     let m = model_or_err(model)?;
+    if let Some(ev) = m.event(phase) {
+        return event_equations(m, ev, as_json);
+    }
     let ph = m.phase(phase).ok_or_else(|| {
+        let names: Vec<&str> = m
+            .phases
+            .iter()
+            .map(|p| p.name)
+            .chain(m.events.iter().map(|e| e.name))
+            .collect();
         format!(
-            "model `{}` has no phase `{phase}`; it has: {}",
+            "model `{}` has no phase or event `{phase}`; it has: {}",
             m.name,
-            m.phases
-                .iter()
-                .map(|p| p.name)
-                .collect::<Vec<_>>()
-                .join(", ")
+            names.join(", ")
         )
     })?;
+    if as_json {
+        let v = json!({
+            "model": m.name, "phase": ph.name, "coordinates": ph.coordinates, "inputs": ph.inputs,
+            "equation": "M(q) qdd + h(q, qd) qd + G(q) = B u",
+            "latex": {"M": ph.latex.mass, "h": ph.latex.coriolis, "G": ph.latex.gravity, "B": ph.latex.input},
+        });
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        return Ok(());
+    }
     out!(
         "% model {}, phase {}: M(q) qdd + h(q, qd) qd + G(q) = B u",
         m.name,
@@ -608,6 +625,54 @@ fn equations(phase: &str, model: &str) -> Result<(), String> {
         ("B", ph.latex.input),
     ] {
         out!("{name} = {tex}\n");
+    }
+    Ok(())
+}
+
+/// `stride equations --phase EVENT`: the event's guard and map.
+fn event_equations(
+    m: &stride::registry::ModelEntry,
+    ev: &stride::registry::EventEntry,
+    as_json: bool,
+) -> Result<(), String> {
+    let (from, to) = (
+        m.phase(ev.from).ok_or("event phase")?,
+        m.phase(ev.to).ok_or("event phase")?,
+    );
+    let impact = !ev.laws.is_empty();
+    if as_json {
+        let v = json!({
+            "model": m.name, "event": ev.name, "from": ev.from, "to": ev.to,
+            "coordinates_before": from.coordinates, "coordinates_after": to.coordinates,
+            "conserved": ev.laws, "latex": ev.latex,
+            "velocity_map": if impact { "A+(q+) qd+ = A-(q-) qd-" } else { "qd+ = (dq+/dq-) qd-" },
+        });
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        return Ok(());
+    }
+    out!(
+        "% model {}, event {}: {} -> {} where the guard crosses zero",
+        m.name,
+        ev.name,
+        ev.from,
+        ev.to
+    );
+    out!(
+        "% q- = [{}], q+ = [{}]",
+        from.coordinates.join(", "),
+        to.coordinates.join(", ")
+    );
+    out!("guard = {}\n", ev.latex.guard);
+    out!("q^+ = {}\n", ev.latex.q_plus);
+    if impact {
+        out!("% A^+(q^+) \\dot q^+ = A^-(q^-) \\dot q^-, one row per conserved quantity:");
+        for law in ev.laws {
+            out!("%   {law}");
+        }
+        out!("A^- = {}\n", ev.latex.a_minus);
+        out!("A^+ = {}\n", ev.latex.a_plus);
+    } else {
+        out!("\\dot q^+ = {}\n", ev.latex.qd_plus);
     }
     Ok(())
 }
@@ -668,7 +733,8 @@ fn run(cli: Cli) -> Result<(), String> {
             phase,
             model,
             latex: _,
-        } => equations(&phase, &model),
+            json,
+        } => equations(&phase, &model, json),
         Command::Gait {
             speed,
             model,
