@@ -519,9 +519,13 @@ fn the_readme_quotes_what_the_commands_give() {
         }
         let v = match source.as_str() {
             "reproduce" => read_json(&quick_run().0.join("results.json")),
-            cmd @ ("gaits" | "threshold" | "lqr-region") => {
-                let (code, out, err) = common::stride(&[cmd, "--json"]);
-                assert_eq!(code, 0, "stride {cmd} --json: {err}");
+            cmd @ ("gaits" | "threshold" | "lqr-region" | "lqr-region-without-contact") => {
+                let args: &[&str] = match cmd {
+                    "lqr-region-without-contact" => &["lqr-region", "--ignore-contact", "--json"],
+                    _ => &[cmd, "--json"],
+                };
+                let (code, out, err) = common::stride(args);
+                assert_eq!(code, 0, "stride {args:?}: {err}");
                 serde_json::from_str(&out).unwrap()
             }
             other => panic!("README marker names an unknown source `{other}`"),

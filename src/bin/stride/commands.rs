@@ -587,6 +587,8 @@ pub struct LqrOptions {
     pub max_torque: Option<f64>,
     /// Force limit.
     pub max_force: Option<f64>,
+    /// Let the ground pull on the point foot (no contact check in the runs).
+    pub ignore_contact: bool,
 }
 
 /// Which LQR command.
@@ -641,6 +643,9 @@ robot_command!(LqrCmd, |cmd, entry| {
     }
     settings.limits.torque = o.max_torque;
     settings.limits.force = o.max_force;
+    if o.ignore_contact {
+        settings.min_normal_fraction = f64::NEG_INFINITY;
+    }
     let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
     let direction = o.direction;
     direction.validate(setup.gait.x.len())?;

@@ -181,6 +181,10 @@ struct LqrArgs {
     /// Largest |u| of every force parameter, N.
     #[arg(long, alias = "max-leg-force", allow_hyphen_values = true)]
     max_force: Option<f64>,
+    /// Run without the contact check: the ground may pull on the point foot (echoed in the
+    /// output's settings as contact_check: false).
+    #[arg(long)]
+    ignore_contact: bool,
 }
 
 impl LqrArgs {
@@ -194,6 +198,7 @@ impl LqrArgs {
             intervals: self.intervals,
             max_torque: self.max_torque,
             max_force: self.max_force,
+            ignore_contact: self.ignore_contact,
         })
     }
 }
