@@ -59,7 +59,7 @@ fn main() {
 fn svg(rows: &[(f64, f64, f64)]) -> String {
     let (w, h, pad) = (640.0, 420.0, 60.0);
     let (x0, x1) = (1.0f64.ln(), 40.0f64.ln());
-    let (y0, y1) = (1e-3f64.ln(), 1e6f64.ln());
+    let (y0, y1) = (1e-3f64.ln(), 1e7f64.ln());
     let px = |x: f64| pad + (x.ln() - x0) / (x1 - x0) * (w - 2.0 * pad);
     let py = |y: f64| h - pad - (y.max(1e-3).ln() - y0) / (y1 - y0) * (h - 2.0 * pad);
     let line = |pts: Vec<(f64, f64)>, style: &str| {
@@ -73,7 +73,7 @@ fn svg(rows: &[(f64, f64, f64)]) -> String {
         )
     };
     let mut s = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
-    for d in [1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e-3, 1e-2, 1e-1] {
+    for d in [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e7] {
         s += &format!("<line x1=\"{pad}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/><text x=\"4\" y=\"{:.1}\">{d:e}</text>\n", w - pad, py(d) + 4.0, y = py(d));
     }
     for n in [2.0, 4.0, 8.0, 16.0, 32.0] {

@@ -55,6 +55,27 @@ joints = {{ hinge1 = "a", hinge2 = "b" }}
     )
 }
 
+/// The second link's mass as a body: 2 kg at 0.5 m with I = 2 · 0.3² kg m².
+const BODY: &str = r#"[[bodies]]
+name = "lower"
+link = "arm2"
+at = [0.5, 0]
+mass = "m"
+inertia = 0.18"#;
+
+/// The same as two 1 kg point masses 0.3 m either side of the centre along the link.
+const SPLIT: &str = r#"[[masses]]
+name = "lower_a"
+link = "arm2"
+at = [0.2, 0]
+mass = "m/2"
+
+[[masses]]
+name = "lower_b"
+link = "arm2"
+at = [0.8, 0]
+mass = "m/2""#;
+
 fn derive(text: &str) -> Derived {
     stride_codegen::derive("model/test_body.toml", text).unwrap_or_else(|d| panic!("{d}"))
 }
@@ -84,27 +105,8 @@ fn matrices(d: &Derived, q: [f64; 2], qd: [f64; 2]) -> Vec<f64> {
 fn a_body_equals_point_masses_with_the_same_mass_centre_and_inertia() {
     // the body: 2 kg at 0.5 m along arm2 with I = 2 · 0.3² kg m²; the same as two 1 kg masses
     // 0.3 m either side of the centre along the link (parallel-axis identity)
-    let body = derive(&double_pendulum(
-        r#"[[bodies]]
-name = "lower"
-link = "arm2"
-at = [0.5, 0]
-mass = "m"
-inertia = 0.18"#,
-    ));
-    let split = derive(&double_pendulum(
-        r#"[[masses]]
-name = "lower_a"
-link = "arm2"
-at = [0.2, 0]
-mass = "m/2"
-
-[[masses]]
-name = "lower_b"
-link = "arm2"
-at = [0.8, 0]
-mass = "m/2""#,
-    ));
+    let body = derive(&double_pendulum(BODY));
+    let split = derive(&double_pendulum(SPLIT));
     // without the inertia it is a different robot: the test can fail
     let point = derive(&double_pendulum(
         r#"[[bodies]]
@@ -151,31 +153,8 @@ conserve = [
   { quantity = "angular_momentum", of = "all", about = "pivot" },
   { quantity = "angular_momentum", of = ["arm2"], about = "tip" },
 ]"#;
-    let body = derive(
-        &(double_pendulum(
-            r#"[[bodies]]
-name = "lower"
-link = "arm2"
-at = [0.5, 0]
-mass = "m"
-inertia = 0.18"#,
-        ) + law),
-    );
-    let split = derive(
-        &(double_pendulum(
-            r#"[[masses]]
-name = "lower_a"
-link = "arm2"
-at = [0.2, 0]
-mass = "m/2"
-
-[[masses]]
-name = "lower_b"
-link = "arm2"
-at = [0.8, 0]
-mass = "m/2""#,
-        ) + law),
-    );
+    let body = derive(&(double_pendulum(BODY) + law));
+    let split = derive(&(double_pendulum(SPLIT) + law));
     let rows = |d: &Derived, q: [f64; 2]| -> Vec<f64> {
         let ph = &d.model.phases[0];
         let mut vals = vec![0.0; d.arena.symbols().len()];
