@@ -225,20 +225,18 @@ where
     ) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
         let n = x.len();
         let center = self.apply(x)?;
-        let mut jac = DMatrix::zeros(n, n);
-        let mut dv = DVector::zeros(n);
-        for j in 0..n {
-            let h = rel_step * x[j].abs().max(1.0);
-            let mut xp = x.to_vec();
-            let mut xm = x.to_vec();
-            xp[j] += h;
-            xm[j] -= h;
-            let (p, m) = (self.apply(&xp)?, self.apply(&xm)?);
-            for i in 0..n {
-                jac[(i, j)] = (p.x_next[i] - m.x_next[i]) / (2.0 * h);
-            }
-            dv[j] = (p.speed - m.speed) / (2.0 * h);
-        }
+        // rows: the next section state, then the speed
+        let both = crate::jacobian::central_differences(
+            x,
+            n + 1,
+            |_, xj| rel_step * xj.abs().max(1.0),
+            |v| {
+                let s = self.apply(v)?;
+                Ok(s.x_next.iter().copied().chain([s.speed]).collect())
+            },
+        )?;
+        let jac = both.rows(0, n).into_owned();
+        let dv = both.row(n).transpose();
         Ok((jac, dv, center))
     }
 

@@ -481,6 +481,7 @@ mod tests {
                 h_max: h,
                 h_min: 1e-14,
                 event_tol: 1e-12,
+                ..Default::default()
             };
             let mut worst: f64 = 0.0;
             let mut st = Stats::default();
@@ -525,6 +526,7 @@ mod tests {
                 h_max: h,
                 h_min: 1e-14,
                 event_tol: 1e-12,
+                ..Default::default()
             };
             let mut st = Stats::default();
             let Stop::End { state, .. } = integrate(
@@ -650,6 +652,35 @@ mod tests {
             Err(IntegrationError::StepSizeCollapse { t, .. })
             | Err(IntegrationError::NonFinite { t, .. }) => {
                 assert!((t - 1.0).abs() < 1e-2, "t = {t}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn an_integration_past_its_step_budget_is_a_typed_failure() {
+        let tol = Tolerances {
+            max_steps: 25,
+            ..Default::default()
+        };
+        let mut st = Stats {
+            accepted: 1000, // counts of earlier integrations do not use up this one's budget
+            ..Default::default()
+        };
+        let out = integrate(
+            oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            100.0,
+            &[],
+            &tol,
+            |_| {},
+            &mut st,
+        );
+        match out {
+            Err(IntegrationError::TooManySteps { steps, t, .. }) => {
+                assert_eq!(steps, 25);
+                assert!(t > 0.0 && t < 100.0, "{t}");
             }
             other => panic!("{other:?}"),
         }

@@ -263,28 +263,19 @@ where
     let u0 = vec![0.0; m];
     let center = cmap.apply(x_star, &u0)?;
     let fixed_point_residual = dist(&center.x_next, x_star);
-    let mut a = DMatrix::zeros(n, n);
-    for j in 0..n {
-        let h = fd.x_rel * x_star[j].abs().max(1.0);
-        let (mut xp, mut xm) = (x_star.to_vec(), x_star.to_vec());
-        xp[j] += h;
-        xm[j] -= h;
-        let (p, q) = (cmap.apply(&xp, &u0)?, cmap.apply(&xm, &u0)?);
-        for i in 0..n {
-            a[(i, j)] = (p.x_next[i] - q.x_next[i]) / (2.0 * h);
-        }
-    }
-    let mut b = DMatrix::zeros(n, m);
-    for j in 0..m {
-        let h = fd.u_abs;
-        let (mut up, mut um) = (u0.clone(), u0.clone());
-        up[j] = h;
-        um[j] = -h;
-        let (p, q) = (cmap.apply(x_star, &up)?, cmap.apply(x_star, &um)?);
-        for i in 0..n {
-            b[(i, j)] = (p.x_next[i] - q.x_next[i]) / (2.0 * h);
-        }
-    }
+    use crate::jacobian::central_differences;
+    let a = central_differences(
+        x_star,
+        n,
+        |_, xj| fd.x_rel * xj.abs().max(1.0),
+        |x| Ok(cmap.apply(x, &u0)?.x_next),
+    )?;
+    let b = central_differences(
+        &u0,
+        n,
+        |_, _| fd.u_abs,
+        |u| Ok(cmap.apply(x_star, u)?.x_next),
+    )?;
     let open_loop_multipliers = eigenvalues(&a);
     Ok(Linearization {
         x_star: x_star.to_vec(),
