@@ -423,94 +423,23 @@ fn find<'a, T>(
         .help(help))
 }
 
-/// Parses and validates a model file's text.
-pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
-    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
-        let span = e.span().unwrap_or(0..1);
-        source
-            .error(span, format!("invalid model file: {}", e.message()))
-            .help("see model/README.md for the schema")
-    })?;
-    let mut lw = Lowerer {
-        source,
-        arena,
-        names: HashMap::new(),
-        defaults: Vec::new(),
-    };
+/// What [`lower_links`] finds.
+struct LinksLowered {
+    frame_names: Vec<(String, usize)>,
+    links: Vec<Link>,
+    joints: Vec<Joint>,
+    joint_scope: MapScope,
+}
 
-    // parameters
-    let mut params = Vec::new();
-    let mut param_scope = MapScope { names: vec![] };
-    for (key, decl) in &file.parameters {
-        lw.declare(key, "parameter")?;
-        let Some(value) = &decl.get_ref().value else {
-            return Err(source
-                .error(
-                    decl.span(),
-                    format!("parameter `{}` has no value", key.get_ref()),
-                )
-                .help(format!(
-                    "write {} = {{ value = 1.0, unit = \"kg\" }}",
-                    key.get_ref()
-                )));
-        };
-        let v = match value.get_ref() {
-            toml::Value::Float(f) => *f,
-            toml::Value::Integer(i) => *i as f64,
-            _ => {
-                return Err(source
-                    .error(value.span(), "a parameter value must be a number")
-                    .help("for example value = 0.5"))
-            }
-        };
-        let unit = decl.get_ref().unit.clone().unwrap_or_default();
-        if unit.len() > 32
-            || !unit
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
-        {
-            return Err(source
-                .error(decl.span(), format!("unit of parameter `{}` is not a plain unit", key.get_ref()))
-                .help("units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\""));
-        }
-        if !v.is_finite() {
-            return Err(source.error(value.span(), "a parameter value must be finite"));
-        }
-        if (unit == "kg" || unit == "m") && v <= 0.0 {
-            let what = if unit == "kg" { "mass" } else { "length" };
-            return Err(source
-                .error(
-                    value.span(),
-                    format!("{what} `{}` must be positive, found {v}", key.get_ref()),
-                )
-                .help(format!("a {what} in {unit} is greater than zero")));
-        }
-        symbol_room(source, lw.arena, key, 1)?;
-        let sym = lw.arena.symbol(
-            &format!("param.{}", key.get_ref()),
-            key.get_ref(),
-            SymbolKind::Param(params.len()),
-        );
-        param_scope.names.push((key.get_ref().clone(), sym));
-        params.push(Param {
-            name: key.get_ref().clone(),
-            value: v,
-            unit,
-            description: decl.get_ref().description.clone().unwrap_or_default(),
-            sym,
-        });
-    }
-    let param_values = |arena: &Arena| -> Vec<f64> {
-        let mut vals = vec![0.0; arena.symbols().len()];
-        for p in &params {
-            vals[arena.symbol_index(p.sym).unwrap() as usize] = p.value;
-        }
-        vals
-    };
-    lw.defaults = params.iter().map(|p| p.value).collect();
-    let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
-
-    // frames
+/// The base and `[[links]]`: frames, their joints and the scope of joint names (for
+/// actuators), refusing kinematic loops.
+fn lower_links(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    params: &[Param],
+    param_scope: &mut MapScope,
+) -> Result<LinksLowered, Diagnostic> {
+    let source = lw.source;
     lw.declare(&file.base.name, "base")?;
     let mut frame_names: Vec<(String, usize)> = vec![(file.base.name.get_ref().clone(), 0)];
     for (i, l) in file.links.iter().enumerate() {
@@ -537,15 +466,15 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                     .help("joint kinds are revolute, prismatic and fixed"))
             }
         };
-        let at = lw.vec2(&j.at, &mut param_scope, [0, 0])?;
+        let at = lw.vec2(&j.at, &mut *param_scope, [0, 0])?;
         let axis = if kind == JointKind::Prismatic {
             let Some(axis) = &j.axis else {
                 return Err(source
                     .error(l.joint.span(), "a prismatic joint needs an axis")
                     .help("for example axis = [-1, 0]"));
             };
-            let ax = lw.vec2(&j.axis, &mut param_scope, [1, 0])?;
-            let vals = param_values(lw.arena);
+            let ax = lw.vec2(&j.axis, &mut *param_scope, [1, 0])?;
+            let vals = param_values(params, lw.arena);
             let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
             if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
                 return Err(source
@@ -560,7 +489,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             [lw.arena.int(1), lw.arena.int(0)]
         };
         let angle = match (&j.angle, kind) {
-            (Some(a), JointKind::Fixed) => lw.expr(a, &mut param_scope)?,
+            (Some(a), JointKind::Fixed) => lw.expr(a, &mut *param_scope)?,
             (Some(a), _) => {
                 return Err(source.error(a.span(), "only fixed joints have a constant angle"))
             }
@@ -609,15 +538,41 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         }
     }
 
-    // points and masses
+    Ok(LinksLowered {
+        frame_names,
+        links,
+        joints,
+        joint_scope,
+    })
+}
+
+/// The parameters' default values, indexed by symbol.
+fn param_values(params: &[Param], arena: &Arena) -> Vec<f64> {
+    let mut vals = vec![0.0; arena.symbols().len()];
+    for p in params {
+        vals[arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+    }
+    vals
+}
+
+/// `[[masses]]`, `[[bodies]]` and `[[points]]`: the points (masses first, then bodies' centres,
+/// then massless points) and the bodies' inertias.
+fn lower_points(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    params: &[Param],
+    param_scope: &mut MapScope,
+    frame_names: &[(String, usize)],
+) -> Result<(Vec<PointDef>, Vec<BodyDef>), Diagnostic> {
+    let source = lw.source;
     let mut points = Vec::new();
-    let vals = param_values(lw.arena);
+    let vals = param_values(params, lw.arena);
     for m in &file.masses {
         let m = m.get_ref();
         lw.declare(&m.name, "mass")?;
         let frame = *find(source, &frame_names, &m.link, "link")?;
-        let at = lw.vec2(&m.at, &mut param_scope, [0, 0])?;
-        let mass = lw.expr(&m.mass, &mut param_scope)?;
+        let at = lw.vec2(&m.at, &mut *param_scope, [0, 0])?;
+        let mass = lw.expr(&m.mass, &mut *param_scope)?;
         let mv = lw.arena.eval(mass, &vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
@@ -666,7 +621,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         let b = b.get_ref();
         lw.declare(&b.name, "body")?;
         let frame = *find(source, &frame_names, &b.link, "link")?;
-        let at = lw.vec2(&b.at, &mut param_scope, [0, 0])?;
+        let at = lw.vec2(&b.at, &mut *param_scope, [0, 0])?;
         if let Some(list) = &b.at {
             for (v, e) in list.get_ref().iter().zip(at) {
                 check_dim(
@@ -678,8 +633,8 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
                 )?;
             }
         }
-        let mass = lw.expr(&b.mass, &mut param_scope)?;
-        let inertia = lw.expr(&b.inertia, &mut param_scope)?;
+        let mass = lw.expr(&b.mass, &mut *param_scope)?;
+        let inertia = lw.expr(&b.inertia, &mut *param_scope)?;
         let mv = lw.arena.eval(mass, &vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
@@ -734,7 +689,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         let p = p.get_ref();
         lw.declare(&p.name, "point")?;
         let frame = *find(source, &frame_names, &p.link, "link")?;
-        let at = lw.vec2(&p.at, &mut param_scope, [0, 0])?;
+        let at = lw.vec2(&p.at, &mut *param_scope, [0, 0])?;
         points.push(PointDef {
             name: p.name.get_ref().clone(),
             frame,
@@ -742,67 +697,21 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             mass: None,
         });
     }
-    let point_names: Vec<(String, usize)> = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| (p.name.clone(), i))
-        .collect();
-    let joint_names: Vec<(String, usize)> = joints
-        .iter()
-        .enumerate()
-        .map(|(i, j)| (j.name.clone(), i))
-        .collect();
+    Ok((points, bodies))
+}
 
-    // springs
-    let mut springs = Vec::new();
-    for s in &file.springs {
-        let s = s.get_ref();
-        lw.declare(&s.name, "spring")?;
-        let joint = *find(source, &joint_names, &s.joint, "joint")?;
-        if joints[joint].kind == JointKind::Fixed {
-            return Err(source.error(
-                s.joint.span(),
-                "a spring needs a revolute or prismatic joint",
-            ));
-        }
-        let stiffness = lw.expr(&s.stiffness, &mut param_scope)?;
-        let rest = lw.expr(&s.rest_length, &mut param_scope)?;
-        springs.push(Spring {
-            name: s.name.get_ref().clone(),
-            joint,
-            stiffness,
-            rest,
-        });
-    }
-
-    // actuators
-    let mut actuators = Vec::new();
-    for a in &file.actuators {
-        let a = a.get_ref();
-        lw.declare(&a.name, "actuator")?;
-        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
-            return Err(source
-                .error(
-                    a.kind.span(),
-                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
-                )
-                .help("actuator kinds are torque and force"));
-        }
-        let acts_on = lw.expr(&a.acts_on, &mut joint_scope)?;
-        actuators.push(Actuator {
-            name: a.name.get_ref().clone(),
-            kind: a.kind.get_ref().clone(),
-            acts_on,
-            description: a.description.clone().unwrap_or_default(),
-        });
-    }
-    let actuator_names: Vec<(String, usize)> = actuators
-        .iter()
-        .enumerate()
-        .map(|(i, a)| (a.name.clone(), i))
-        .collect();
-
-    // phases
+/// The `[phases]` tables: coordinates, anchor (pin, centre of mass or base), inputs and
+/// the joints' bindings.
+fn lower_phases(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    param_scope: &MapScope,
+    joints: &[Joint],
+    joint_names: &[(String, usize)],
+    point_names: &[(String, usize)],
+    actuator_names: &[(String, usize)],
+) -> Result<Vec<Phase>, Diagnostic> {
+    let source = lw.source;
     let mut phases = Vec::new();
     let phase_count = file.phases.len();
     for (pi, (pname, phase)) in file.phases.iter().enumerate() {
@@ -934,13 +843,24 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             .error(0..1, "the model has no phases")
             .help("add a [phases.NAME] table"));
     }
+    Ok(phases)
+}
+
+/// The `[events]` tables: guards, directions, the links swapped and the conservation laws.
+fn lower_events(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    phases: &[Phase],
+    frame_names: &[(String, usize)],
+    points: &[PointDef],
+    point_names: &[(String, usize)],
+) -> Result<Vec<Event>, Diagnostic> {
+    let source = lw.source;
     let phase_names: Vec<(String, usize)> = phases
         .iter()
         .enumerate()
         .map(|(i, p)| (p.name.clone(), i))
         .collect();
-
-    // events
     let mut events = Vec::new();
     for (ename, ev) in &file.events {
         lw.declare(ename, "event")?;
@@ -1095,6 +1015,173 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             span: ename.span(),
         });
     }
+
+    Ok(events)
+}
+
+/// Parses and validates a model file's text.
+pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
+    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
+        let span = e.span().unwrap_or(0..1);
+        source
+            .error(span, format!("invalid model file: {}", e.message()))
+            .help("see model/README.md for the schema")
+    })?;
+    let mut lw = Lowerer {
+        source,
+        arena,
+        names: HashMap::new(),
+        defaults: Vec::new(),
+    };
+
+    // parameters
+    let mut params = Vec::new();
+    let mut param_scope = MapScope { names: vec![] };
+    for (key, decl) in &file.parameters {
+        lw.declare(key, "parameter")?;
+        let Some(value) = &decl.get_ref().value else {
+            return Err(source
+                .error(
+                    decl.span(),
+                    format!("parameter `{}` has no value", key.get_ref()),
+                )
+                .help(format!(
+                    "write {} = {{ value = 1.0, unit = \"kg\" }}",
+                    key.get_ref()
+                )));
+        };
+        let v = match value.get_ref() {
+            toml::Value::Float(f) => *f,
+            toml::Value::Integer(i) => *i as f64,
+            _ => {
+                return Err(source
+                    .error(value.span(), "a parameter value must be a number")
+                    .help("for example value = 0.5"))
+            }
+        };
+        let unit = decl.get_ref().unit.clone().unwrap_or_default();
+        if unit.len() > 32
+            || !unit
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
+        {
+            return Err(source
+                .error(decl.span(), format!("unit of parameter `{}` is not a plain unit", key.get_ref()))
+                .help("units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\""));
+        }
+        if !v.is_finite() {
+            return Err(source.error(value.span(), "a parameter value must be finite"));
+        }
+        if (unit == "kg" || unit == "m") && v <= 0.0 {
+            let what = if unit == "kg" { "mass" } else { "length" };
+            return Err(source
+                .error(
+                    value.span(),
+                    format!("{what} `{}` must be positive, found {v}", key.get_ref()),
+                )
+                .help(format!("a {what} in {unit} is greater than zero")));
+        }
+        symbol_room(source, lw.arena, key, 1)?;
+        let sym = lw.arena.symbol(
+            &format!("param.{}", key.get_ref()),
+            key.get_ref(),
+            SymbolKind::Param(params.len()),
+        );
+        param_scope.names.push((key.get_ref().clone(), sym));
+        params.push(Param {
+            name: key.get_ref().clone(),
+            value: v,
+            unit,
+            description: decl.get_ref().description.clone().unwrap_or_default(),
+            sym,
+        });
+    }
+    lw.defaults = params.iter().map(|p| p.value).collect();
+    let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
+
+    // frames
+    let LinksLowered {
+        frame_names,
+        links,
+        joints,
+        mut joint_scope,
+    } = lower_links(&mut lw, &file, &params, &mut param_scope)?;
+
+    // points, masses and bodies
+    let (points, bodies) = lower_points(&mut lw, &file, &params, &mut param_scope, &frame_names)?;
+    let point_names: Vec<(String, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.clone(), i))
+        .collect();
+    let joint_names: Vec<(String, usize)> = joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| (j.name.clone(), i))
+        .collect();
+
+    // springs
+    let mut springs = Vec::new();
+    for s in &file.springs {
+        let s = s.get_ref();
+        lw.declare(&s.name, "spring")?;
+        let joint = *find(source, &joint_names, &s.joint, "joint")?;
+        if joints[joint].kind == JointKind::Fixed {
+            return Err(source.error(
+                s.joint.span(),
+                "a spring needs a revolute or prismatic joint",
+            ));
+        }
+        let stiffness = lw.expr(&s.stiffness, &mut param_scope)?;
+        let rest = lw.expr(&s.rest_length, &mut param_scope)?;
+        springs.push(Spring {
+            name: s.name.get_ref().clone(),
+            joint,
+            stiffness,
+            rest,
+        });
+    }
+
+    // actuators
+    let mut actuators = Vec::new();
+    for a in &file.actuators {
+        let a = a.get_ref();
+        lw.declare(&a.name, "actuator")?;
+        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
+            return Err(source
+                .error(
+                    a.kind.span(),
+                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
+                )
+                .help("actuator kinds are torque and force"));
+        }
+        let acts_on = lw.expr(&a.acts_on, &mut joint_scope)?;
+        actuators.push(Actuator {
+            name: a.name.get_ref().clone(),
+            kind: a.kind.get_ref().clone(),
+            acts_on,
+            description: a.description.clone().unwrap_or_default(),
+        });
+    }
+    let actuator_names: Vec<(String, usize)> = actuators
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.name.clone(), i))
+        .collect();
+
+    // phases
+    let phases = lower_phases(
+        &mut lw,
+        &file,
+        &param_scope,
+        &joints,
+        &joint_names,
+        &point_names,
+        &actuator_names,
+    )?;
+
+    // events
+    let events = lower_events(&mut lw, &file, &phases, &frame_names, &points, &point_names)?;
 
     let robot = match &file.robot {
         Some(section) => {
