@@ -215,6 +215,7 @@ where
             gait.step.stance_duration,
             3.0 * gait.step.stance_duration,
             &search.tol,
+            search.integrator.method(true),
         )?;
         o.direction.validate(gait.x.len())?;
         let direction = o.direction;

@@ -16,7 +16,7 @@
 
 use crate::gait::PoincareMap;
 use crate::hybrid::{join, split, Hybrid, StanceControl};
-use crate::integrate::{integrate, interpolate, DenseStep, State, Stats, Stop, Tolerances};
+use crate::integrate::{integrate, interpolate, DenseStep, Method, State, Stats, Stop, Tolerances};
 use crate::phase::Phase;
 use crate::robot::Robot;
 use nalgebra::{SMatrix, SVector, Vector2};
@@ -54,8 +54,8 @@ impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
 where
     R: Robot<NS, US, NF, UF>,
 {
-    /// The passive stance from `(q0, q̇0)` under `model`, integrated over `horizon` seconds
-    /// (no takeoff event: the passive dynamics continue past takeoff).
+    /// The passive stance from `(q0, q̇0)` under `model`, integrated with `method` over
+    /// `horizon` seconds (no takeoff event: the passive dynamics continue past takeoff).
     pub fn passive(
         model: &R::Model,
         q0: SVector<f64, NS>,
@@ -63,17 +63,20 @@ where
         stance_duration: f64,
         horizon: f64,
         tol: &Tolerances,
+        method: Method,
     ) -> Result<Self, String> {
         let mut steps = Vec::new();
         let mut stats = Stats::default();
         let stop = integrate(
+            method,
             |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),
             0.0,
             join(&q0, &qd0),
             horizon,
             &[],
             tol,
-            |d| steps.push(d.clone()),
+            true,
+            |a| steps.extend(a.dense.cloned()),
             &mut stats,
         )
         .map_err(|e| format!("the reference trajectory could not be integrated: {e:?}"))?;

@@ -8,7 +8,7 @@
 //! stance coordinate must stay positive.
 
 use crate::integrate::{
-    integrate, DenseStep, Guard, IntegrationError, State, Stats, Stop, Tolerances,
+    integrate, DenseStep, Guard, IntegrationError, Integrator, State, Stats, Stop, Tolerances,
 };
 use crate::phase::{Crossing, Event, ModelParams, Phase};
 use crate::robot::Robot;
@@ -157,6 +157,11 @@ pub struct Sample<'a, const N: usize> {
 
 /// Receives the trajectory as it is computed (both phases); no-op by default.
 pub trait Recorder<const NS: usize, const NF: usize> {
+    /// Whether this recorder looks at the steps: a step for one that does not skips
+    /// building interpolants that cost evaluations (DOP853's). True by default.
+    fn records(&self) -> bool {
+        true
+    }
     /// A stance step.
     fn stance(&mut self, _s: &Sample<'_, NS>) {}
     /// A flight step.
@@ -165,7 +170,11 @@ pub trait Recorder<const NS: usize, const NF: usize> {
 
 /// Records nothing.
 pub struct NoRecord;
-impl<const NS: usize, const NF: usize> Recorder<NS, NF> for NoRecord {}
+impl<const NS: usize, const NF: usize> Recorder<NS, NF> for NoRecord {
+    fn records(&self) -> bool {
+        false
+    }
+}
 
 /// The stance input: `u = control(t, q, q̇)` with `t` from the start of the stance.
 pub trait StanceControl<const NS: usize, const US: usize> {
@@ -180,6 +189,11 @@ pub trait StanceControl<const NS: usize, const US: usize> {
     ) -> SVector<f64, NS> {
         SVector::zeros()
     }
+    /// Whether the stance is unactuated (the input is always zero and there is no push):
+    /// [`Integrator::Auto`] picks its method by it. False by default.
+    fn is_passive(&self) -> bool {
+        false
+    }
 }
 
 /// No actuation.
@@ -192,6 +206,9 @@ impl<const NS: usize, const US: usize> StanceControl<NS, US> for Passive {
         _qd: &SVector<f64, NS>,
     ) -> SVector<f64, US> {
         SVector::zeros()
+    }
+    fn is_passive(&self) -> bool {
+        true
     }
 }
 
@@ -224,6 +241,25 @@ pub struct Step<const NS: usize, const NF: usize> {
     pub stats: Stats,
 }
 
+/// The end of one stance ([`Hybrid::stance`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StanceEnd<const NS: usize> {
+    /// Coordinates just before takeoff.
+    pub q: SVector<f64, NS>,
+    /// Velocities just before takeoff.
+    pub qd: SVector<f64, NS>,
+    /// Stance duration, s.
+    pub duration: f64,
+    /// Total energy at the start.
+    pub energy: f64,
+    /// Smallest value of each stance coordinate during the stance.
+    pub stance_min: SVector<f64, NS>,
+    /// Smallest ground normal force at the accepted integration steps, N.
+    pub min_normal_force: f64,
+    /// Integration counters.
+    pub stats: Stats,
+}
+
 /// A running robot: the hybrid simulator of one generated model (see [`Robot`]).
 pub struct Hybrid<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
 where
@@ -235,6 +271,9 @@ where
     pub tol: Tolerances,
     /// Phase time bounds and the contact tolerance.
     pub limits: Limits,
+    /// The integration method of each phase (by default the process's
+    /// [`crate::integrate::default_integrator`]).
+    pub integrator: Integrator,
     total_mass: f64,
     gravity: f64,
     _r: PhantomData<fn() -> R>,
@@ -250,6 +289,7 @@ where
             model: self.model.clone(),
             tol: self.tol,
             limits: self.limits,
+            integrator: self.integrator,
             total_mass: self.total_mass,
             gravity: self.gravity,
             _r: PhantomData,
@@ -306,6 +346,7 @@ where
             model,
             tol: Tolerances::default(),
             limits: Limits::default(),
+            integrator: crate::integrate::default_integrator(),
             total_mass,
             gravity,
             _r: PhantomData,
@@ -405,23 +446,20 @@ where
         self.step_with_flight(q0, qd0, control, SVector::zeros(), origin_x, t_start, rec)
     }
 
-    /// [`Hybrid::step`] with a constant flight input `flight_input` (for the biped: the hip
-    /// torque τ2, held over the whole flight; the event-based LQR of [`crate::lqr`] uses it).
-    #[allow(clippy::too_many_arguments)]
-    pub fn step_with_flight(
+    /// Runs one stance from `(q0, q̇0)` (foot at world `origin_x`, run time `t_start`) with the
+    /// input from `control`, until takeoff or a failure.
+    pub fn stance(
         &self,
         q0: SVector<f64, NS>,
         qd0: SVector<f64, NS>,
         control: &mut dyn StanceControl<NS, US>,
-        flight_input: SVector<f64, UF>,
         origin_x: f64,
         t_start: f64,
         rec: &mut dyn Recorder<NS, NF>,
-    ) -> Result<Step<NS, NF>, Failure> {
+    ) -> Result<StanceEnd<NS>, Failure> {
         let model = &self.model;
         let mut stats = Stats::default();
         let control = std::cell::RefCell::new(control);
-        // ---- stance
         let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
             let (q, qd) = split::<NS>(y);
             let (u, ext) = {
@@ -496,26 +534,34 @@ where
         let mut stance_min = q0;
         let mut min_normal = n0;
         let e0 = self.stance_energy(&q0, &qd0);
+        let stance_method = self.integrator.method(control.borrow().is_passive());
+        let records = rec.records();
         let stop = integrate(
+            stance_method,
             rhs,
             0.0,
             y0,
             self.limits.max_stance,
             &guards,
             &self.tol,
-            |d| {
-                let y1 = d.at(d.t1());
-                stance_min = stance_min.inf(&split::<NS>(&y1).0);
-                // only states still in stance (the step may end past the takeoff)
-                if takeoff(d.t1(), &y1) < 0.0 {
-                    min_normal = min_normal.min(ground(d.t1(), &y1));
+            records,
+            |a| {
+                let (q1, qd1) = split::<NS>(a.y);
+                stance_min = stance_min.inf(&q1);
+                // only states still in stance (the step may end past the takeoff); the
+                // accelerations there are the next step's first stage
+                if takeoff(a.t, a.y) < 0.0 {
+                    let qdd1 = a.dy.column(1).into_owned();
+                    min_normal = min_normal.min(self.normal_force_with(&q1, &qd1, &qdd1));
                 }
-                rec.stance(&Sample {
-                    phase: PhaseKind::Stance,
-                    phase_start: t_start,
-                    origin_x,
-                    dense: d,
-                });
+                if let Some(d) = a.dense {
+                    rec.stance(&Sample {
+                        phase: PhaseKind::Stance,
+                        phase_start: t_start,
+                        origin_x,
+                        dense: d,
+                    });
+                }
             },
             &mut stats,
         );
@@ -552,6 +598,34 @@ where
         let (qs, qds) = split::<NS>(&y_to);
         stance_min = stance_min.inf(&qs);
         min_normal = min_normal.min(ground(t_to, &y_to));
+        Ok(StanceEnd {
+            q: qs,
+            qd: qds,
+            duration: t_to,
+            energy: e0,
+            stance_min,
+            min_normal_force: min_normal,
+            stats,
+        })
+    }
+
+    /// [`Hybrid::step`] with a constant flight input `flight_input` (for the biped: the hip
+    /// torque τ2, held over the whole flight; the event-based LQR of [`crate::lqr`] uses it).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with_flight(
+        &self,
+        q0: SVector<f64, NS>,
+        qd0: SVector<f64, NS>,
+        control: &mut dyn StanceControl<NS, US>,
+        flight_input: SVector<f64, UF>,
+        origin_x: f64,
+        t_start: f64,
+        rec: &mut dyn Recorder<NS, NF>,
+    ) -> Result<Step<NS, NF>, Failure> {
+        let model = &self.model;
+        let st = self.stance(q0, qd0, control, origin_x, t_start, rec)?;
+        let (qs, qds, t_to, mut stats) = (st.q, st.qd, st.duration, st.stats);
+        let y_to = join::<NS>(&qs, &qds);
         let lift = R::Takeoff::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact {
             t: t_start + t_to,
             state: to_vec(&y_to),
@@ -586,19 +660,23 @@ where
         let yf0 = join::<NF>(&lift.q, &lift.qd);
         let origin_f = origin_x + lift.frame_shift.x;
         let stop = integrate(
+            self.integrator.method(true),
             rhs_f,
             0.0,
             yf0,
             self.limits.max_flight,
             &guards_f,
             &self.tol,
-            |d| {
-                rec.flight(&Sample {
-                    phase: PhaseKind::Flight,
-                    phase_start: t_fl0,
-                    origin_x: origin_f,
-                    dense: d,
-                })
+            rec.records(),
+            |a| {
+                if let Some(d) = a.dense {
+                    rec.flight(&Sample {
+                        phase: PhaseKind::Flight,
+                        phase_start: t_fl0,
+                        origin_x: origin_f,
+                        dense: d,
+                    })
+                }
             },
             &mut stats,
         );
@@ -635,9 +713,9 @@ where
             stance_duration: t_to,
             flight_duration: t_td,
             step_vector: lift.frame_shift + land.frame_shift,
-            energy: [e0, e_before, e_after],
-            stance_min,
-            min_normal_force: min_normal,
+            energy: [st.energy, e_before, e_after],
+            stance_min: st.stance_min,
+            min_normal_force: st.min_normal_force,
             stats,
         })
     }

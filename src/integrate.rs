@@ -1,14 +1,18 @@
-//! Adaptive Dormand–Prince 5(4) integration with dense output and located events.
+//! Adaptive explicit Runge–Kutta integration with dense output and located events: the
+//! driver (step-size control, guards, event location) shared by the methods in `dp5`
+//! (Dormand–Prince 5(4)) and `dop853` (Hairer's Dormand–Prince 8(5,3)).
 //!
 //! Written here rather than taken from a crate so that the state is a fixed-size
-//! nalgebra vector, nothing allocates per step, and event location works on the
+//! nalgebra matrix, nothing allocates per step, and event location works on the
 //! step's own dense output with our guard semantics: each guard has a crossing
 //! direction, a crossing is located by bracketed root finding (Illinois) on the
 //! interpolant to `event_tol` seconds, and a double crossing inside one step is
-//! caught by sampling every guard at interior points of the interpolant.
-//! Coefficients: Dormand & Prince (1980), dense output of Hairer, Nørsett & Wanner, II.6.
+//! caught by sampling every guard at interior points of the step.
 
 use nalgebra::SMatrix;
+
+mod dop853;
+mod dp5;
 
 /// A state: `R × C` numbers (a column vector when `C = 1`; the hybrid simulator uses
 /// `N × 2` matrices whose columns are q and q̇).
@@ -106,14 +110,80 @@ impl std::ops::AddAssign for Stats {
     }
 }
 
-/// One accepted step's interpolant, `y(t0 + θh)` for θ ∈ [0, 1].
+/// A Runge–Kutta pair the driver can step with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Dormand–Prince 5(4): 6 evaluations per step, a free 4th-order interpolant.
+    Dp5,
+    /// Dormand–Prince 8(5,3) (Hairer's DOP853): 12 evaluations per step and 3 more for its
+    /// 7th-order interpolant, which is built only where it is needed.
+    Dop853,
+}
+
+/// Which method a simulation uses, per phase.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// DP5(4) everywhere.
+    Dp5,
+    /// DOP853 everywhere.
+    Dop853,
+    /// The faster at equal accuracy, from the work-precision benchmark (`cargo bench
+    /// --bench integrate`): DOP853 for passive phases (flight, unactuated stance) and DP5(4)
+    /// for controlled stances, whose steps the closed loop's stiffness keeps short.
+    #[default]
+    Auto,
+}
+
+impl Integrator {
+    /// The method for a phase: `passive` when no controller acts in it.
+    pub fn method(self, passive: bool) -> Method {
+        match self {
+            Integrator::Dp5 => Method::Dp5,
+            Integrator::Dop853 => Method::Dop853,
+            Integrator::Auto if passive => Method::Dop853,
+            Integrator::Auto => Method::Dp5,
+        }
+    }
+}
+
+/// The process-wide default of [`Hybrid::integrator`](crate::hybrid::Hybrid::integrator)
+/// (0 = auto, 1 = dp5, 2 = dop853); the `stride` binary sets it from `--integrator`.
+static DEFAULT_INTEGRATOR: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// Sets the integrator every simulator made from now on starts with (the `stride` binary
+/// calls it once, from `--integrator`, before any work).
+pub fn set_default_integrator(integrator: Integrator) {
+    let code = match integrator {
+        Integrator::Auto => 0,
+        Integrator::Dp5 => 1,
+        Integrator::Dop853 => 2,
+    };
+    DEFAULT_INTEGRATOR.store(code, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The integrator new simulators start with: [`Integrator::Auto`] unless
+/// [`set_default_integrator`] chose another.
+pub fn default_integrator() -> Integrator {
+    match DEFAULT_INTEGRATOR.load(std::sync::atomic::Ordering::Relaxed) {
+        1 => Integrator::Dp5,
+        2 => Integrator::Dop853,
+        _ => Integrator::Auto,
+    }
+}
+
+/// One accepted step's interpolant, `y(t0 + θh)` for θ ∈ [0, 1]: Hairer's nested form
+/// `r0 + θ(r1 + θ'(r2 + θ(r3 + θ'(r4 + θ(r5 + θ'(r6 + θ r7))))))`, θ' = 1 − θ, with five
+/// terms for DP5(4) (4th order) and eight for DOP853 (7th order).
 #[derive(Clone, Debug)]
 pub struct DenseStep<const D: usize, const C: usize = 1> {
     /// Start of the step.
     pub t0: f64,
     /// Step size.
     pub h: f64,
-    r: [State<D, C>; 5],
+    terms: u8,
+    r: [State<D, C>; 8],
 }
 
 impl<const D: usize, const C: usize> DenseStep<D, C> {
@@ -121,7 +191,13 @@ impl<const D: usize, const C: usize> DenseStep<D, C> {
     pub fn at(&self, t: f64) -> State<D, C> {
         let th = ((t - self.t0) / self.h).clamp(0.0, 1.0);
         let th1 = 1.0 - th;
-        self.r[0] + (self.r[1] + (self.r[2] + (self.r[3] + self.r[4] * th1) * th) * th1) * th
+        let r = &self.r;
+        let inner = if self.terms == 5 {
+            r[4]
+        } else {
+            r[4] + (r[5] + (r[6] + r[7] * th) * th1) * th
+        };
+        r[0] + (r[1] + (r[2] + (r[3] + inner * th1) * th) * th1) * th
     }
 
     /// End of the step.
@@ -141,43 +217,18 @@ pub fn interpolate<const D: usize, const C: usize>(
     Some(steps[i].at(t))
 }
 
-// Dormand–Prince 5(4) tableau.
-const C2: f64 = 1.0 / 5.0;
-const C3: f64 = 3.0 / 10.0;
-const C4: f64 = 4.0 / 5.0;
-const C5: f64 = 8.0 / 9.0;
-const A21: f64 = 1.0 / 5.0;
-const A31: f64 = 3.0 / 40.0;
-const A32: f64 = 9.0 / 40.0;
-const A41: f64 = 44.0 / 45.0;
-const A42: f64 = -56.0 / 15.0;
-const A43: f64 = 32.0 / 9.0;
-const A51: f64 = 19372.0 / 6561.0;
-const A52: f64 = -25360.0 / 2187.0;
-const A53: f64 = 64448.0 / 6561.0;
-const A54: f64 = -212.0 / 729.0;
-const A61: f64 = 9017.0 / 3168.0;
-const A62: f64 = -355.0 / 33.0;
-const A63: f64 = 46732.0 / 5247.0;
-const A64: f64 = 49.0 / 176.0;
-const A65: f64 = -5103.0 / 18656.0;
-const A71: f64 = 35.0 / 384.0;
-const A73: f64 = 500.0 / 1113.0;
-const A74: f64 = 125.0 / 192.0;
-const A75: f64 = -2187.0 / 6784.0;
-const A76: f64 = 11.0 / 84.0;
-const E1: f64 = 71.0 / 57600.0;
-const E3: f64 = -71.0 / 16695.0;
-const E4: f64 = 71.0 / 1920.0;
-const E5: f64 = -17253.0 / 339200.0;
-const E6: f64 = 22.0 / 525.0;
-const E7: f64 = -1.0 / 40.0;
-const D1: f64 = -12715105075.0 / 11282082432.0;
-const D3: f64 = 87487479700.0 / 32700410799.0;
-const D4: f64 = -10690763975.0 / 1880347072.0;
-const D5: f64 = 701980252875.0 / 199316789632.0;
-const D6: f64 = -1453857185.0 / 822651844.0;
-const D7: f64 = 69997945.0 / 29380423.0;
+/// What `on_step` is told about an accepted step.
+pub struct Accepted<'a, const D: usize, const C: usize = 1> {
+    /// End of the step.
+    pub t: f64,
+    /// State there.
+    pub y: &'a State<D, C>,
+    /// `f(t, y)` there (the next step's first stage: no extra evaluation).
+    pub dy: &'a State<D, C>,
+    /// The step's interpolant: always with DP5(4); with DOP853 (three more evaluations) only
+    /// when [`integrate`] was asked for it, or on the step where an event was located.
+    pub dense: Option<&'a DenseStep<D, C>>,
+}
 
 /// A guard: its function of (t, y) and crossing direction.
 pub struct Guard<'a, const D: usize, const C: usize = 1> {
@@ -198,27 +249,92 @@ fn crossed(direction: Crossing, before: f64, after: f64) -> bool {
 /// Interior points of each step where guards are sampled (catches double crossings).
 const GUARD_SAMPLES: usize = 4;
 
-/// Integrates `y' = f(t, y)` from `(t0, y0)` until `t_end` or the first guard crossing.
+/// Stage storage shared by the methods (DOP853 with its interpolant uses all 16).
+const STAGES: usize = 16;
+
+/// The cubic Hermite interpolant through the step's ends and slopes: what guards are
+/// sampled on where the method's own interpolant costs evaluations (DOP853). A crossing it
+/// shows is then confirmed and located on the method's interpolant.
+fn hermite<const D: usize, const C: usize>(
+    th: f64,
+    h: f64,
+    (y0, f0): (&State<D, C>, &State<D, C>),
+    (y1, f1): (&State<D, C>, &State<D, C>),
+) -> State<D, C> {
+    let th2 = th * th;
+    let th3 = th2 * th;
+    y0 * (2.0 * th3 - 3.0 * th2 + 1.0)
+        + f0 * (h * (th3 - 2.0 * th2 + th))
+        + y1 * (3.0 * th2 - 2.0 * th3)
+        + f1 * (h * (th3 - th2))
+}
+
+/// The earliest bracketed crossing `(guard, lo, hi)` among the sampled points of a step from
+/// `t` to `t + h`, the state at a sample time from `at`; `last` holds each guard's last
+/// non-zero value before the step.
+fn scan<const D: usize, const C: usize>(
+    guards: &[Guard<'_, D, C>],
+    last: &[f64; 8],
+    t: f64,
+    h: f64,
+    y1: &State<D, C>,
+    at: &dyn Fn(f64) -> State<D, C>,
+) -> Option<(usize, f64, f64)> {
+    let mut prev_t = t;
+    let mut prev = *last;
+    let mut first: Option<(usize, f64, f64)> = None;
+    for s in 1..=GUARD_SAMPLES + 1 {
+        let (ts, ys) = if s == GUARD_SAMPLES + 1 {
+            (t + h, *y1)
+        } else {
+            let ts = t + h * s as f64 / (GUARD_SAMPLES + 1) as f64;
+            (ts, at(ts))
+        };
+        for (i, g) in guards.iter().enumerate() {
+            let v = (g.f)(ts, &ys);
+            if prev[i] != 0.0 && crossed(g.direction, prev[i], v) {
+                if first.is_none() {
+                    first = Some((i, prev_t, ts));
+                }
+            } else if v != 0.0 {
+                prev[i] = v;
+            }
+        }
+        if first.is_some() {
+            return first;
+        }
+        prev_t = ts;
+    }
+    None
+}
+
+/// Integrates `y' = f(t, y)` with `method` from `(t0, y0)` until `t_end` or the first guard
+/// crossing.
 ///
-/// A guard that is exactly zero at the start does not fire until it has been
-/// strictly on the other side of its crossing. `on_step` sees every accepted step's
-/// interpolant (for recording trajectories); it may be a no-op.
+/// A guard that is exactly zero at the start does not fire until it has been strictly on
+/// the other side of its crossing. `on_step` sees every accepted step (for recording
+/// trajectories); with `dense` it gets every step's interpolant (which costs DOP853 three
+/// evaluations per step), otherwise only where the method has it for free.
 #[allow(clippy::too_many_arguments)]
 pub fn integrate<const D: usize, const C: usize>(
+    method: Method,
     mut f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
     t0: f64,
     y0: State<D, C>,
     t_end: f64,
     guards: &[Guard<'_, D, C>],
     tol: &Tolerances,
-    mut on_step: impl FnMut(&DenseStep<D, C>),
+    dense: bool,
+    mut on_step: impl FnMut(&Accepted<'_, D, C>),
     stats: &mut Stats,
 ) -> Result<Stop<D, C>, IntegrationError<D, C>> {
+    let finite = |s: &State<D, C>| s.iter().all(|v| v.is_finite());
     let mut t = t0;
     let mut y = y0;
-    let mut k1 = f(t, &y);
+    let mut k = [State::<D, C>::zeros(); STAGES];
+    k[0] = f(t, &y);
     stats.rhs_evals += 1;
-    if !k1.iter().all(|v| v.is_finite()) {
+    if !finite(&k[0]) {
         return Err(IntegrationError::NonFinite { t, state: y });
     }
     // last strictly non-zero guard sign (0 = not yet known)
@@ -237,46 +353,46 @@ pub fn integrate<const D: usize, const C: usize>(
             / (D * C) as f64)
             .sqrt()
     };
-    let (d0, d1) = (scale0(&y, &y), scale0(&y, &k1));
+    let (d0, d1) = (scale0(&y, &y), scale0(&y, &k[0]));
     let mut h = if d0 > 1e-5 && d1 > 1e-5 {
         (0.01 * d0 / d1).min(tol.h_max)
     } else {
         1e-6_f64.min(tol.h_max)
     };
     h = h.max(tol.h_min * 10.0);
+    let (exponent, fsal) = match method {
+        Method::Dp5 => (dp5::EXPONENT, dp5::FSAL),
+        Method::Dop853 => (dop853::EXPONENT, dop853::FSAL),
+    };
     let mut fac_old = 1e-4f64;
+    let mut rejected_last = false;
     loop {
         if t >= t_end {
             return Ok(Stop::End { t, state: y });
         }
         let h_step = h.min(t_end - t);
-        let k2 = f(t + C2 * h_step, &(y + k1 * (A21 * h_step)));
-        let k3 = f(t + C3 * h_step, &(y + (k1 * A31 + k2 * A32) * h_step));
-        let k4 = f(
-            t + C4 * h_step,
-            &(y + (k1 * A41 + k2 * A42 + k3 * A43) * h_step),
-        );
-        let k5 = f(
-            t + C5 * h_step,
-            &(y + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h_step),
-        );
-        let k6 = f(
-            t + h_step,
-            &(y + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h_step),
-        );
-        let y1 = y + (k1 * A71 + k3 * A73 + k4 * A74 + k5 * A75 + k6 * A76) * h_step;
-        let k7 = f(t + h_step, &y1);
-        stats.rhs_evals += 6;
-        let err_vec = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h_step;
-        let mut err = 0.0;
-        for i in 0..D * C {
-            let sc = tol.atol + tol.rtol * y[i].abs().max(y1[i].abs());
-            err += (err_vec[i] / sc).powi(2);
+        let (y1, mut err) = match method {
+            Method::Dp5 => {
+                stats.rhs_evals += dp5::EVALS_PER_ATTEMPT;
+                dp5::attempt(&mut f, t, &y, h_step, &mut k, tol)
+            }
+            Method::Dop853 => {
+                stats.rhs_evals += dop853::EVALS_PER_ATTEMPT;
+                dop853::attempt(&mut f, t, &y, h_step, &mut k, tol)
+            }
+        };
+        if err <= 1.0 && method == Method::Dop853 && finite(&y1) {
+            // the end derivative, which DP5(4) has among its stages
+            k[fsal] = f(t + h_step, &y1);
+            stats.rhs_evals += 1;
+            if !finite(&k[fsal]) {
+                err = f64::NAN;
+            }
         }
-        let err = (err / (D * C) as f64).sqrt();
-        if !err.is_finite() || !y1.iter().all(|v| v.is_finite()) {
+        if !err.is_finite() || !finite(&y1) {
             // treat as a rejected step: shrink hard
             stats.rejected += 1;
+            rejected_last = true;
             h = h_step * 0.1;
             if h < tol.h_min {
                 return Err(IntegrationError::StepSizeCollapse { t, h, state: y });
@@ -285,7 +401,13 @@ pub fn integrate<const D: usize, const C: usize>(
         }
         if err > 1.0 {
             stats.rejected += 1;
-            h = h_step * (0.9 * err.powf(-0.2)).max(0.2);
+            rejected_last = true;
+            h = match method {
+                // as before DOP853 was added (reproduced results stay put)
+                Method::Dp5 => h_step * (0.9 * err.powf(-0.2)).max(0.2),
+                // Hairer's dop853: h / min(1 / fac1, err^(1/8) / safe)
+                Method::Dop853 => h_step / (err.powf(exponent) / 0.9).min(3.0),
+            };
             if h < tol.h_min {
                 return Err(IntegrationError::StepSizeCollapse { t, h, state: y });
             }
@@ -293,62 +415,54 @@ pub fn integrate<const D: usize, const C: usize>(
         }
         // accepted
         stats.accepted += 1;
-        let ydiff = y1 - y;
-        let bspl = k1 * h_step - ydiff;
-        let dense = DenseStep {
-            t0: t,
-            h: h_step,
-            r: [
-                y,
-                ydiff,
-                bspl,
-                ydiff - k7 * h_step - bspl,
-                (k1 * D1 + k3 * D3 + k4 * D4 + k5 * D5 + k6 * D6 + k7 * D7) * h_step,
-            ],
+        let mut interp = match method {
+            Method::Dp5 => Some(dp5::dense(t, h_step, &y, &y1, &k)),
+            Method::Dop853 if dense => {
+                stats.rhs_evals += dop853::EVALS_PER_DENSE;
+                let d = dop853::dense(&mut f, t, h_step, &y, &y1, &mut k);
+                if d.is_none() {
+                    return Err(IntegrationError::NonFinite { t, state: y });
+                }
+                d
+            }
+            Method::Dop853 => None,
         };
         // events: sample every guard at interior points of the step (one interpolation per
         // point, shared by the guards); the earliest bracketed crossing wins
-        let mut first: Option<(usize, f64, f64)> = None; // (guard, bracket lo, hi)
+        let mut first = None;
         if !guards.is_empty() {
-            let mut prev_t = t;
-            let mut prev = last;
-            let mut done = [false; 8];
-            for s in 1..=GUARD_SAMPLES + 1 {
-                let (ts, ys) = if s == GUARD_SAMPLES + 1 {
-                    (t + h_step, y1)
-                } else {
-                    let ts = t + h_step * s as f64 / (GUARD_SAMPLES + 1) as f64;
-                    (ts, dense.at(ts))
-                };
-                for (i, g) in guards.iter().enumerate() {
-                    if done[i] {
-                        continue;
-                    }
-                    let v = (g.f)(ts, &ys);
-                    if prev[i] != 0.0 && crossed(g.direction, prev[i], v) {
-                        done[i] = true;
-                        if first.is_none_or(|(_, lo, _)| prev_t < lo) {
-                            first = Some((i, prev_t, ts));
-                        }
-                    } else if v != 0.0 {
-                        prev[i] = v;
-                    }
+            first = match &interp {
+                Some(d) => scan(guards, &last, t, h_step, &y1, &|ts| d.at(ts)),
+                None => {
+                    let ends = ((&y, &k[0]), (&y1, &k[fsal]));
+                    let cheap = |ts| hermite((ts - t) / h_step, h_step, ends.0, ends.1);
+                    scan(guards, &last, t, h_step, &y1, &cheap)
                 }
-                if first.is_some() {
-                    break;
-                }
-                prev_t = ts;
+            };
+            if first.is_some() && interp.is_none() {
+                // confirm on the method's own interpolant
+                stats.rhs_evals += dop853::EVALS_PER_DENSE;
+                let d = dop853::dense(&mut f, t, h_step, &y, &y1, &mut k)
+                    .ok_or(IntegrationError::NonFinite { t, state: y })?;
+                first = scan(guards, &last, t, h_step, &y1, &|ts| d.at(ts));
+                interp = Some(d);
             }
         }
-        on_step(&dense);
+        on_step(&Accepted {
+            t: t + h_step,
+            y: &y1,
+            dy: &k[fsal],
+            dense: interp.as_ref(),
+        });
         if let Some((i, lo, hi)) = first {
+            let d = interp.as_ref().expect("built where a crossing was found");
             let g = &guards[i];
-            let gv = |tt: f64| (g.f)(tt, &dense.at(tt));
+            let gv = |tt: f64| (g.f)(tt, &d.at(tt));
             let tc = locate(&gv, lo, hi, tol.event_tol);
             return Ok(Stop::Event {
                 index: i,
                 t: tc,
-                state: dense.at(tc),
+                state: d.at(tc),
             });
         }
         for (i, g) in guards.iter().enumerate() {
@@ -359,13 +473,29 @@ pub fn integrate<const D: usize, const C: usize>(
         }
         t += h_step;
         y = y1;
-        k1 = k7;
-        // step size control (PI, as in Hairer's dopri5)
-        let fac11 = err.powf(0.2 - 0.04 * 0.75);
-        let fac = (fac11 / fac_old.powf(0.04)) / 0.9;
-        let fac = fac.clamp(1.0 / 10.0, 1.0 / 0.2);
-        fac_old = err.max(1e-4);
-        h = (h_step / fac).min(tol.h_max);
+        k[0] = k[fsal];
+        h = match method {
+            // PI control, as in Hairer's dopri5
+            Method::Dp5 => {
+                let fac11 = err.powf(0.2 - 0.04 * 0.75);
+                let fac = (fac11 / fac_old.powf(0.04)) / 0.9;
+                let fac = fac.clamp(1.0 / 10.0, 1.0 / 0.2);
+                fac_old = err.max(1e-4);
+                h_step / fac
+            }
+            // as in Hairer's dop853 (no PI term), no growth right after a rejection
+            Method::Dop853 => {
+                let fac = (err.powf(exponent) / 0.9).clamp(1.0 / 6.0, 3.0);
+                let h_new = h_step / fac;
+                if rejected_last {
+                    h_new.min(h_step)
+                } else {
+                    h_new
+                }
+            }
+        }
+        .min(tol.h_max);
+        rejected_last = false;
     }
 }
 
@@ -414,10 +544,36 @@ fn locate(g: &dyn Fn(f64) -> f64, mut lo: f64, mut hi: f64, tol: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector2;
+    use nalgebra::{Vector1, Vector2};
+
+    const METHODS: [Method; 2] = [Method::Dp5, Method::Dop853];
 
     fn oscillator(_: f64, y: &Vector2<f64>) -> Vector2<f64> {
         Vector2::new(y[1], -y[0])
+    }
+
+    /// Fixed steps of `h` (the tolerances too loose to bind, `h_max` forcing the step).
+    fn fixed(h: f64) -> Tolerances {
+        Tolerances {
+            rtol: 1e3,
+            atol: 1e3,
+            h_max: h,
+            h_min: 1e-14,
+            event_tol: 1e-12,
+        }
+    }
+
+    /// `integrate` with no recording.
+    fn run<const D: usize>(
+        method: Method,
+        f: impl FnMut(f64, &State<D, 1>) -> State<D, 1>,
+        y0: State<D, 1>,
+        t_end: f64,
+        guards: &[Guard<'_, D, 1>],
+        tol: &Tolerances,
+        stats: &mut Stats,
+    ) -> Result<Stop<D, 1>, IntegrationError<D, 1>> {
+        integrate(method, f, 0.0, y0, t_end, guards, tol, false, |_| {}, stats)
     }
 
     #[test]
@@ -427,104 +583,211 @@ mod tests {
             atol: 1e-11,
             ..Default::default()
         };
-        let mut st = Stats::default();
-        let out = integrate(
-            oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            10.0,
-            &[],
-            &tol,
-            |_| {},
-            &mut st,
-        )
-        .unwrap();
-        let Stop::End { t, state } = out else {
-            panic!()
-        };
-        assert_eq!(t, 10.0);
-        assert!(
-            (state[0] - 10f64.cos()).abs() < 1e-9 && (state[1] + 10f64.sin()).abs() < 1e-9,
-            "{state}"
-        );
-        assert!(st.accepted > 10 && st.rhs_evals == 1 + 6 * (st.accepted + st.rejected));
-    }
-
-    #[test]
-    fn dense_output_is_fourth_order_or_better() {
-        // error of the interpolant at mid-step falls like h^5 (local) as h shrinks
-        let mut errs = Vec::new();
-        for h in [0.2, 0.1, 0.05] {
-            let tol = Tolerances {
-                rtol: 1.0,
-                atol: 1.0,
-                h_max: h,
-                h_min: 1e-14,
-                event_tol: 1e-12,
-            };
-            let mut worst: f64 = 0.0;
+        for m in METHODS {
             let mut st = Stats::default();
-            integrate(
+            let out = run(
+                m,
                 oscillator,
-                0.0,
                 Vector2::new(1.0, 0.0),
-                1.0,
+                10.0,
                 &[],
                 &tol,
-                |d| {
-                    for th in [0.25, 0.5, 0.75] {
-                        let tt = d.t0 + th * d.h;
-                        // compare against the local exact solution through the step's start
-                        let y0 = d.at(d.t0);
-                        let (c, s) = ((tt - d.t0).cos(), (tt - d.t0).sin());
-                        let exact = Vector2::new(y0[0] * c + y0[1] * s, -y0[0] * s + y0[1] * c);
-                        worst = worst.max((d.at(tt) - exact).norm());
-                    }
-                },
                 &mut st,
             )
             .unwrap();
-            errs.push(worst);
+            let Stop::End { t, state } = out else {
+                panic!()
+            };
+            assert_eq!(t, 10.0);
+            assert!(
+                (state[0] - 10f64.cos()).abs() < 1e-9 && (state[1] + 10f64.sin()).abs() < 1e-9,
+                "{m:?}: {state}"
+            );
+            let per_attempt = match m {
+                Method::Dp5 => 6 * (st.accepted + st.rejected),
+                Method::Dop853 => 11 * (st.accepted + st.rejected) + st.accepted,
+            };
+            assert!(
+                st.accepted > 10 && st.rhs_evals == 1 + per_attempt,
+                "{m:?}: {st:?}"
+            );
         }
-        let order1 = (errs[0] / errs[1]).log2();
-        let order2 = (errs[1] / errs[2]).log2();
-        assert!(
-            order1 > 4.5 && order2 > 4.5,
-            "local interpolation error orders {order1}, {order2} from {errs:?}"
-        );
     }
 
     #[test]
-    fn global_error_converges_at_fifth_order() {
-        let mut errs = Vec::new();
-        for h in [0.1, 0.05, 0.025] {
-            // fixed steps: tolerances loose, h_max forces the step
-            let tol = Tolerances {
-                rtol: 1e3,
-                atol: 1e3,
-                h_max: h,
-                h_min: 1e-14,
-                event_tol: 1e-12,
-            };
+    fn dop853_needs_fewer_evaluations_at_tight_tolerances() {
+        let tol = Tolerances {
+            rtol: 1e-12,
+            atol: 1e-12,
+            h_max: 10.0,
+            ..Default::default()
+        };
+        let evals = METHODS.map(|m| {
             let mut st = Stats::default();
-            let Stop::End { state, .. } = integrate(
+            run(
+                m,
                 oscillator,
-                0.0,
                 Vector2::new(1.0, 0.0),
-                2.0,
+                20.0,
                 &[],
                 &tol,
-                |_| {},
                 &mut st,
             )
-            .unwrap() else {
-                panic!()
-            };
-            errs.push((state - Vector2::new(2f64.cos(), -(2f64.sin()))).norm());
+            .unwrap();
+            st.rhs_evals
+        });
+        assert!(
+            2 * evals[1] < evals[0],
+            "evaluations DP5, DOP853: {evals:?}"
+        );
+    }
+
+    /// Largest local interpolation error at three interior points of each step, with fixed
+    /// steps of `h` on the oscillator (against the exact solution through the step's start).
+    fn interpolation_error(m: Method, h: f64) -> f64 {
+        let mut worst: f64 = 0.0;
+        let mut st = Stats::default();
+        integrate(
+            m,
+            oscillator,
+            0.0,
+            Vector2::new(1.0, 0.0),
+            2.0,
+            &[],
+            &fixed(h),
+            true,
+            |a| {
+                let d = a.dense.expect("asked for");
+                for th in [0.25, 0.5, 0.75] {
+                    let tt = d.t0 + th * d.h;
+                    let y0 = d.at(d.t0);
+                    let (c, s) = ((tt - d.t0).cos(), (tt - d.t0).sin());
+                    let exact = Vector2::new(y0[0] * c + y0[1] * s, -y0[0] * s + y0[1] * c);
+                    worst = worst.max((d.at(tt) - exact).norm());
+                }
+                // the interpolant passes through the step's ends
+                assert!((d.at(d.t1()) - a.y).norm() < 1e-14);
+            },
+            &mut st,
+        )
+        .unwrap();
+        worst
+    }
+
+    #[test]
+    fn dense_output_has_the_order_of_each_method() {
+        // local error of a p-th order interpolant falls like h^(p+1)
+        for (m, h0, order) in [(Method::Dp5, 0.2, 5.0), (Method::Dop853, 0.8, 8.0)] {
+            let errs: Vec<f64> = [h0, h0 / 2.0, h0 / 4.0]
+                .iter()
+                .map(|&h| interpolation_error(m, h))
+                .collect();
+            for w in errs.windows(2) {
+                let o = (w[0] / w[1]).log2();
+                assert!(
+                    o > order - 0.5,
+                    "{m:?}: local interpolation order {o} from {errs:?}"
+                );
+            }
         }
+    }
+
+    #[test]
+    fn global_error_converges_at_each_methods_order() {
+        // error at t = 4 when halving h: ratio 2^p (DOP853 from longer steps, to stay
+        // clear of rounding errors)
+        for (m, h0, order) in [(Method::Dp5, 0.1, 5.0), (Method::Dop853, 0.8, 8.0)] {
+            let errs: Vec<f64> = [h0, h0 / 2.0, h0 / 4.0]
+                .iter()
+                .map(|&h| {
+                    let mut st = Stats::default();
+                    let out = run(
+                        m,
+                        oscillator,
+                        Vector2::new(1.0, 0.0),
+                        4.0,
+                        &[],
+                        &fixed(h),
+                        &mut st,
+                    );
+                    let Ok(Stop::End { state, .. }) = out else {
+                        panic!("{out:?}")
+                    };
+                    (state - Vector2::new(4f64.cos(), -(4f64.sin()))).norm()
+                })
+                .collect();
+            for w in errs.windows(2) {
+                let o = (w[0] / w[1]).log2();
+                assert!(
+                    o > order - 0.3 && o < order + 0.6,
+                    "{m:?}: order {o} from {errs:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn dop853_converges_at_eighth_order_on_a_nonlinear_problem() {
+        // the logistic equation y' = y (1 − y), y(0) = 0.1: y = 1 / (1 + 9 e^(−t))
+        let f = |_: f64, y: &Vector1<f64>| Vector1::new(y[0] * (1.0 - y[0]));
+        let exact = 1.0 / (1.0 + 9.0 * (-6f64).exp());
+        let errs: Vec<f64> = [1.0, 0.5, 0.25]
+            .iter()
+            .map(|&h| {
+                let mut st = Stats::default();
+                let Ok(Stop::End { state, .. }) = run(
+                    Method::Dop853,
+                    f,
+                    Vector1::new(0.1),
+                    6.0,
+                    &[],
+                    &fixed(h),
+                    &mut st,
+                ) else {
+                    panic!()
+                };
+                (state[0] - exact).abs()
+            })
+            .collect();
         for w in errs.windows(2) {
-            let order = (w[0] / w[1]).log2();
-            assert!(order > 4.7 && order < 5.6, "order {order} from {errs:?}");
+            let o = (w[0] / w[1]).log2();
+            assert!(o > 7.3, "order {o} from {errs:?}");
+        }
+    }
+
+    #[test]
+    fn events_are_located_to_event_tol_with_either_method() {
+        // y = cos t falls through zero at π/2, rises at 3π/2
+        let pos = |_: f64, y: &Vector2<f64>| y[0];
+        for m in METHODS {
+            for (direction, expected) in [
+                (Crossing::Falling, std::f64::consts::FRAC_PI_2),
+                (Crossing::Rising, 1.5 * std::f64::consts::PI),
+            ] {
+                let guards = [Guard { f: &pos, direction }];
+                for dense in [false, true] {
+                    let mut st = Stats::default();
+                    let out = integrate(
+                        m,
+                        oscillator,
+                        0.0,
+                        Vector2::new(1.0, 0.0),
+                        10.0,
+                        &guards,
+                        &Tolerances::default(),
+                        dense,
+                        |_| {},
+                        &mut st,
+                    )
+                    .unwrap();
+                    let Stop::Event { index, t, state } = out else {
+                        panic!("{m:?}: {out:?}")
+                    };
+                    assert_eq!(index, 0);
+                    assert!((t - expected).abs() < 1e-11, "{m:?} {direction:?}: t = {t}");
+                    assert!(state[0].abs() < 1e-10, "{m:?}: {state}");
+                }
+            }
         }
     }
 
@@ -538,32 +801,33 @@ mod tests {
             f: &height,
             direction: Crossing::Falling,
         }];
-        let mut st = Stats::default();
-        let out = integrate(
-            f,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            5.0,
-            &guards,
-            &Tolerances::default(),
-            |_| {},
-            &mut st,
-        )
-        .unwrap();
-        let Stop::Event { index, t, state } = out else {
-            panic!("{out:?}")
-        };
-        assert_eq!(index, 0);
-        assert!((t - (2.0 / g).sqrt()).abs() < 1e-12, "t = {t}");
-        assert!(state[0].abs() < 1e-10);
+        for m in METHODS {
+            let mut st = Stats::default();
+            let out = run(
+                m,
+                f,
+                Vector2::new(1.0, 0.0),
+                5.0,
+                &guards,
+                &Tolerances::default(),
+                &mut st,
+            )
+            .unwrap();
+            let Stop::Event { index, t, state } = out else {
+                panic!("{out:?}")
+            };
+            assert_eq!(index, 0);
+            assert!((t - (2.0 / g).sqrt()).abs() < 1e-12, "{m:?}: t = {t}");
+            assert!(state[0].abs() < 1e-10);
+        }
     }
 
     #[test]
     fn a_crossing_pair_inside_one_step_is_not_missed() {
         // y = t (uniform motion); the guard dips below zero only for t in (0.50, 0.52):
         // a naive end-of-step sign check with steps of 0.1 s sees no sign change.
-        let f = |_: f64, _: &nalgebra::Vector1<f64>| nalgebra::Vector1::new(1.0);
-        let dip = |_: f64, y: &nalgebra::Vector1<f64>| (y[0] - 0.51).powi(2) - 1e-4;
+        let f = |_: f64, _: &Vector1<f64>| Vector1::new(1.0);
+        let dip = |_: f64, y: &Vector1<f64>| (y[0] - 0.51).powi(2) - 1e-4;
         let guards = [Guard {
             f: &dip,
             direction: Crossing::Falling,
@@ -572,66 +836,65 @@ mod tests {
             h_max: 0.1,
             ..Default::default()
         };
-        let mut st = Stats::default();
-        let out = integrate(
-            f,
-            0.0,
-            nalgebra::Vector1::new(0.0),
-            2.0,
-            &guards,
-            &tol,
-            |_| {},
-            &mut st,
-        )
-        .unwrap();
-        let Stop::Event { t, .. } = out else {
-            panic!("missed the dip: {out:?}")
-        };
-        assert!((t - 0.50).abs() < 1e-10, "t = {t}");
-        // a guard that starts at zero does not fire at once, and direction is respected
-        let rising = |_: f64, y: &nalgebra::Vector1<f64>| y[0] - 0.0;
-        let guards = [Guard {
-            f: &rising,
-            direction: Crossing::Falling,
-        }];
-        let out = integrate(
-            f,
-            0.0,
-            nalgebra::Vector1::new(0.0),
-            1.0,
-            &guards,
-            &tol,
-            |_| {},
-            &mut st,
-        )
-        .unwrap();
-        assert!(matches!(out, Stop::End { .. }), "{out:?}");
+        for m in METHODS {
+            let mut st = Stats::default();
+            let out = run(m, f, Vector1::new(0.0), 2.0, &guards, &tol, &mut st).unwrap();
+            let Stop::Event { t, .. } = out else {
+                panic!("{m:?} missed the dip: {out:?}")
+            };
+            assert!((t - 0.50).abs() < 1e-10, "{m:?}: t = {t}");
+            // a guard that starts at zero does not fire at once, and direction is respected
+            let rising = |_: f64, y: &Vector1<f64>| y[0] - 0.0;
+            let guards = [Guard {
+                f: &rising,
+                direction: Crossing::Falling,
+            }];
+            let out = run(m, f, Vector1::new(0.0), 1.0, &guards, &tol, &mut st).unwrap();
+            assert!(matches!(out, Stop::End { .. }), "{out:?}");
+        }
     }
 
     #[test]
     fn step_size_collapse_is_reported() {
         // finite-time blow-up y' = y², y(0) = 1 at t = 1
-        let f = |_: f64, y: &nalgebra::Vector1<f64>| nalgebra::Vector1::new(y[0] * y[0]);
-        let mut st = Stats::default();
-        let out = integrate(
-            f,
-            0.0,
-            nalgebra::Vector1::new(1.0),
-            2.0,
-            &[],
-            &Tolerances {
-                h_min: 1e-9,
-                ..Default::default()
-            },
-            |_| {},
-            &mut st,
-        );
-        match out {
-            Err(IntegrationError::StepSizeCollapse { t, .. })
-            | Err(IntegrationError::NonFinite { t, .. }) => {
-                assert!((t - 1.0).abs() < 1e-2, "t = {t}")
+        let f = |_: f64, y: &Vector1<f64>| Vector1::new(y[0] * y[0]);
+        let tol = Tolerances {
+            h_min: 1e-9,
+            ..Default::default()
+        };
+        for m in METHODS {
+            let mut st = Stats::default();
+            match run(m, f, Vector1::new(1.0), 2.0, &[], &tol, &mut st) {
+                Err(IntegrationError::StepSizeCollapse { t, .. })
+                | Err(IntegrationError::NonFinite { t, .. }) => {
+                    assert!((t - 1.0).abs() < 1e-2, "{m:?}: t = {t}")
+                }
+                other => panic!("{m:?}: {other:?}"),
             }
-            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_non_finite_right_hand_side_is_a_typed_failure() {
+        // the dynamics blow up for y > 1.5 (NaN, as a singular mass matrix gives)
+        let f = |_: f64, y: &Vector1<f64>| Vector1::new(if y[0] > 1.5 { f64::NAN } else { 1.0 });
+        for m in METHODS {
+            let mut st = Stats::default();
+            let out = run(
+                m,
+                f,
+                Vector1::new(0.0),
+                3.0,
+                &[],
+                &Tolerances::default(),
+                &mut st,
+            );
+            match out {
+                Err(IntegrationError::StepSizeCollapse { t, state, .. }) => {
+                    assert!(state[0].is_finite() && t < 1.5 + 1e-6, "{m:?}: {t} {state}")
+                }
+                other => panic!("{m:?}: {other:?}"),
+            }
         }
     }
 }

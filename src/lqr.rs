@@ -1159,6 +1159,7 @@ where
                 setup.gait.step.stance_duration,
                 3.0 * setup.gait.step.stance_duration,
                 &fplant.tol,
+                fplant.integrator.method(true),
             )
         })
         .map(|reference| {
