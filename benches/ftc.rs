@@ -1,4 +1,5 @@
-//! One controlled step of the finite-time controller (from a 4 % deviation and on the gait).
+//! One controlled step of the finite-time controller (from a 4 % deviation and on the gait),
+//! and from 4 % with each integration method for the stance.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use stride::experiments::{FtcOptions, Setup};
 use stride::models::telescopic_biped::Robot;
@@ -26,6 +27,22 @@ fn bench(c: &mut Criterion) {
     g.bench_function("on the gait, with the 1000-sample ZMP analysis", |b| {
         b.iter(|| s.run(&plant, black_box(&s.gait.x), 1))
     });
+    // the plant's integrator (`--integrator`; the default auto is DOP853)
+    for (name, integrator) in [
+        ("dp5", stride::integrate::Integrator::Dp5),
+        ("dop853", stride::integrate::Integrator::Dop853),
+    ] {
+        let mut p = s.plant();
+        p.integrator = integrator;
+        let run = s.run(&p, &x4, 1);
+        eprintln!(
+            "{name}: touchdown error {:.3e}, position error at T_cs {:.3e}",
+            run.steps[0].touchdown_error_norm, run.steps[0].position_error_at_t_cs
+        );
+        g.bench_function(format!("from 4 %, stance with {name}"), |b| {
+            b.iter(|| s.run(&p, black_box(&x4), 1))
+        });
+    }
     g.finish();
 }
 

@@ -17,7 +17,7 @@
 use crate::gait::PoincareMap;
 use crate::hybrid::{join, split, Hybrid, StanceControl};
 use crate::integrate::{integrate, interpolate, DenseStep, Method, State, Stats, Stop, Tolerances};
-use crate::phase::Phase;
+use crate::phase::{ModelParams, Phase};
 use crate::robot::Robot;
 use nalgebra::{SMatrix, SVector, Vector2};
 
@@ -27,7 +27,7 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     steps: Vec<DenseStep<NS, 2>>,
-    model: R::Model,
+    _r: std::marker::PhantomData<fn() -> R>,
     /// The passive gait's stance duration (its takeoff time), s.
     pub stance_duration: f64,
     /// How far the reference extends, s.
@@ -85,19 +85,26 @@ where
         };
         Ok(Reference {
             steps,
-            model: model.clone(),
+            _r: std::marker::PhantomData,
             stance_duration,
             horizon,
         })
     }
 
-    /// `(q_d, q̇_d, q̈_d)` at time `t` from the stance start; q̈_d from the generated dynamics.
+    /// `(q_d, q̇_d, q̈_d)` at time `t` from the stance start; q̈_d is the time derivative of
+    /// the interpolated q̇_d (the passive trajectory was integrated with the generated
+    /// dynamics once; no evaluation here).
     pub fn at(&self, t: f64) -> (SVector<f64, NS>, SVector<f64, NS>, SVector<f64, NS>) {
-        let y = interpolate(&self.steps, t.clamp(0.0, self.horizon))
-            .unwrap_or(State::from_element(f64::NAN));
-        let f = passive_rhs::<R, NS, US, NF, UF>(&self.model, &y);
+        let t = t.clamp(0.0, self.horizon);
+        let (y, dy) = match self.steps.len().checked_sub(1) {
+            Some(last) => {
+                let i = self.steps.partition_point(|d| d.t1() < t).min(last);
+                self.steps[i].at_with_rate(t)
+            }
+            None => (State::from_element(f64::NAN), State::from_element(f64::NAN)),
+        };
         let (q, qd) = split(&y);
-        (q, qd, f.column(1).into_owned())
+        (q, qd, dy.column(1).into_owned())
     }
 }
 
@@ -228,6 +235,7 @@ where
     k1: SVector<f64, NS>,
     k2: SVector<f64, NS>,
     b_pinv: SMatrix<f64, US, NS>,
+    plant_model: bool,
 }
 
 /// Quantities of eqs. (13)–(20) at one instant, for tests and plots.
@@ -287,7 +295,15 @@ where
             k1: diag(&gains.k1),
             k2: diag(&gains.k2),
             b_pinv,
+            plant_model: false,
         }
+    }
+
+    /// The same controller told whether its model is the simulated robot's (then it takes
+    /// M, h, G from the plant's evaluation instead of making its own: the same numbers).
+    pub fn with_plant_model(mut self, same: bool) -> Self {
+        self.plant_model = same;
+        self
     }
 
     /// The convergence time T_cs, s.
@@ -321,6 +337,17 @@ where
 
     /// Everything the control law computes at (t, q, q̇).
     pub fn signals(&self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> Signals<NS, US> {
+        self.signals_given(t, q, qd, &R::Stance::dynamics(self.model, q, qd))
+    }
+
+    /// [`FiniteTime::signals`] with M, h, G of the controller's model at (q, q̇) given.
+    pub fn signals_given(
+        &self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        d: &crate::phase::Dynamics<NS, US>,
+    ) -> Signals<NS, US> {
         let (q_d, qd_d, qdd_d) = self.reference.at(t);
         let (v, vd, vdd) = self.desired_error(t);
         let a = &self.a;
@@ -329,7 +356,6 @@ where
         let s = ed + a.component_mul(&e) - vd - a.component_mul(&v);
         let qd_r = qd_d - a.component_mul(&e) + vd + a.component_mul(&v);
         let qdd_r = qdd_d - a.component_mul(&ed) + vdd + a.component_mul(&vd);
-        let d = R::Stance::dynamics(self.model, q, qd);
         let sig = s.map(|x| self.sig(x));
         let inner = d.mass * qdd_r + d.coriolis * qd_r + d.gravity
             - d.mass * self.k1.component_mul(&s)
@@ -353,6 +379,19 @@ where
 {
     fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.signals(t, q, qd).u
+    }
+    fn input_given(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        plant: &crate::phase::Dynamics<NS, US>,
+    ) -> SVector<f64, US> {
+        if self.plant_model {
+            self.signals_given(t, q, qd, plant).u
+        } else {
+            self.signals(t, q, qd).u
+        }
     }
 }
 
@@ -561,6 +600,15 @@ where
     fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.inner.input(t, q, qd)
     }
+    fn input_given(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        plant: &crate::phase::Dynamics<NS, US>,
+    ) -> SVector<f64, US> {
+        self.inner.input_given(t, q, qd, plant)
+    }
     fn external(
         &mut self,
         t: f64,
@@ -645,13 +693,15 @@ where
         start_error_norm: dist(x0, x_star),
     };
     let (mut origin, mut t0) = (0.0, 0.0);
+    let plant_model = ctrl_model.values() == plant.model.values();
     for k in 1..=steps {
         if let Some(kk) = disturbance.kick.filter(|kk| kk.step == k) {
             qd = kick::<R, NS, US, NF, UF>(&plant.model, &q, &qd, kk.dv);
         }
         let push = disturbance.push.filter(|p| p.step == k);
         let mut ctrl = Pushed {
-            inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd),
+            inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd)
+                .with_plant_model(plant_model),
             plant: &plant.model,
             push,
         };

@@ -10,7 +10,7 @@
 use crate::integrate::{
     integrate, DenseStep, Guard, IntegrationError, Integrator, State, Stats, Stop, Tolerances,
 };
-use crate::phase::{Crossing, Event, ModelParams, Phase};
+use crate::phase::{Crossing, Dynamics, Event, ModelParams, Phase};
 use crate::robot::Robot;
 use nalgebra::{SVector, Vector2};
 use std::marker::PhantomData;
@@ -188,6 +188,18 @@ pub trait StanceControl<const NS: usize, const US: usize> {
         _qd: &SVector<f64, NS>,
     ) -> SVector<f64, NS> {
         SVector::zeros()
+    }
+    /// The input at this instant, given the plant's dynamics there: a controller whose
+    /// model is the plant's uses them instead of evaluating its own (one dynamics
+    /// evaluation per right-hand side). By default [`StanceControl::input`].
+    fn input_given(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        _plant: &Dynamics<NS, US>,
+    ) -> SVector<f64, US> {
+        self.input(t, q, qd)
     }
     /// Whether the stance is unactuated (the input is always zero and there is no push):
     /// [`Integrator::Auto`] picks its method by it. False by default.
@@ -460,14 +472,17 @@ where
         let model = &self.model;
         let mut stats = Stats::default();
         let control = std::cell::RefCell::new(control);
+        let passive = control.borrow().is_passive();
         let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
             let (q, qd) = split::<NS>(y);
-            let (u, ext) = {
-                let mut c = control.borrow_mut();
-                (c.input(t, &q, &qd), c.external(t, &q, &qd))
-            };
             let d = R::Stance::dynamics(model, &q, &qd);
-            let rhs = d.input * u + ext - d.coriolis * qd - d.gravity;
+            let rhs = if passive {
+                -(d.coriolis * qd) - d.gravity
+            } else {
+                let mut c = control.borrow_mut();
+                let u = c.input_given(t, &q, &qd, &d);
+                d.input * u + c.external(t, &q, &qd) - d.coriolis * qd - d.gravity
+            };
             match crate::linalg::solve_spd(&d.mass, &rhs) {
                 Some(qdd) => join::<NS>(&qd, &qdd),
                 None => State::from_element(f64::NAN),
@@ -534,7 +549,7 @@ where
         let mut stance_min = q0;
         let mut min_normal = n0;
         let e0 = self.stance_energy(&q0, &qd0);
-        let stance_method = self.integrator.method(control.borrow().is_passive());
+        let stance_method = self.integrator.method(passive);
         let records = rec.records();
         let stop = integrate(
             stance_method,
@@ -546,11 +561,11 @@ where
             &self.tol,
             records,
             |a| {
-                let (q1, qd1) = split::<NS>(a.y);
-                stance_min = stance_min.inf(&q1);
                 // only states still in stance (the step may end past the takeoff); the
                 // accelerations there are the next step's first stage
                 if takeoff(a.t, a.y) < 0.0 {
+                    let (q1, qd1) = split::<NS>(a.y);
+                    stance_min = stance_min.inf(&q1);
                     let qdd1 = a.dy.column(1).into_owned();
                     min_normal = min_normal.min(self.normal_force_with(&q1, &qd1, &qdd1));
                 }

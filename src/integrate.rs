@@ -27,6 +27,10 @@ pub struct Tolerances {
     pub atol: f64,
     /// Largest step.
     pub h_max: f64,
+    /// Largest distance between the points of a step where guards are sampled (the step's
+    /// end and as many interior points as this needs): a guard that crosses zero and back
+    /// within one step is caught when it stays across for longer than about this.
+    pub guard_spacing: f64,
     /// Smallest step before the integration counts as failed.
     pub h_min: f64,
     /// Accuracy of located event times, in seconds.
@@ -34,12 +38,14 @@ pub struct Tolerances {
 }
 
 impl Default for Tolerances {
-    /// rtol = atol = 1e-10, steps up to 0.01 s, events to 1e-12 s.
+    /// rtol = atol = 1e-10, steps up to 0.1 s, guards sampled every 2 ms or closer, events
+    /// to 1e-12 s.
     fn default() -> Tolerances {
         Tolerances {
             rtol: 1e-10,
             atol: 1e-10,
-            h_max: 1e-2,
+            h_max: 0.1,
+            guard_spacing: 2e-3,
             h_min: 1e-12,
             event_tol: 1e-12,
         }
@@ -129,21 +135,23 @@ pub enum Integrator {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
-    /// The faster at equal accuracy, from the work-precision benchmark (`cargo bench
-    /// --bench integrate`): DOP853 for passive phases (flight, unactuated stance) and DP5(4)
-    /// for controlled stances, whose steps the closed loop's stiffness keeps short.
+    /// The faster method at equal accuracy in each kind of phase. Measured on the paper's
+    /// robot, DOP853 is faster than DP5(4) at equal accuracy both in passive phases
+    /// (`cargo bench --bench integrate`: half the evaluations at rtol 1e-10) and in the
+    /// finite-time controller's stances (`cargo bench --bench ftc`: its closed loop is not
+    /// stiff enough at ε = 1e-2 to hold DOP853's steps shorter than DP5's), so auto is
+    /// DOP853 everywhere until a stiff method joins them.
     #[default]
     Auto,
 }
 
 impl Integrator {
-    /// The method for a phase: `passive` when no controller acts in it.
-    pub fn method(self, passive: bool) -> Method {
+    /// The method for a phase: `passive` when no controller acts in it (auto does not tell
+    /// them apart yet; see [`Integrator::Auto`]).
+    pub fn method(self, _passive: bool) -> Method {
         match self {
             Integrator::Dp5 => Method::Dp5,
-            Integrator::Dop853 => Method::Dop853,
-            Integrator::Auto if passive => Method::Dop853,
-            Integrator::Auto => Method::Dp5,
+            Integrator::Dop853 | Integrator::Auto => Method::Dop853,
         }
     }
 }
@@ -182,6 +190,9 @@ pub struct DenseStep<const D: usize, const C: usize = 1> {
     pub t0: f64,
     /// Step size.
     pub h: f64,
+    /// The part of the step on the trajectory: `h`, or up to the event on the step where
+    /// one was located.
+    pub span: f64,
     terms: u8,
     r: [State<D, C>; 8],
 }
@@ -200,9 +211,28 @@ impl<const D: usize, const C: usize> DenseStep<D, C> {
         r[0] + (r[1] + (r[2] + (r[3] + inner * th1) * th) * th1) * th
     }
 
-    /// End of the step.
+    /// The interpolated state and its time derivative at `t` (inside the step).
+    pub fn at_with_rate(&self, t: f64) -> (State<D, C>, State<D, C>) {
+        let th = ((t - self.t0) / self.h).clamp(0.0, 1.0);
+        let th1 = 1.0 - th;
+        let r = &self.r;
+        // each level of the nesting as (value, d/dθ); d θ'/dθ = −1
+        let (v, dv) = if self.terms == 5 {
+            (r[4], State::zeros())
+        } else {
+            let (a, da) = (r[6] + r[7] * th, r[7]);
+            let (b, db) = (r[5] + a * th1, da * th1 - a);
+            (r[4] + b * th, b + db * th)
+        };
+        let (a, da) = (r[3] + v * th1, dv * th1 - v);
+        let (b, db) = (r[2] + a * th, a + da * th);
+        let (c, dc) = (r[1] + b * th1, db * th1 - b);
+        (r[0] + c * th, (c + dc * th) / self.h)
+    }
+
+    /// End of the step's part on the trajectory (the event time on the last step).
     pub fn t1(&self) -> f64 {
-        self.t0 + self.h
+        self.t0 + self.span
     }
 }
 
@@ -219,14 +249,15 @@ pub fn interpolate<const D: usize, const C: usize>(
 
 /// What `on_step` is told about an accepted step.
 pub struct Accepted<'a, const D: usize, const C: usize = 1> {
-    /// End of the step.
+    /// End of the step (on the step where an event was located: past the event).
     pub t: f64,
     /// State there.
     pub y: &'a State<D, C>,
     /// `f(t, y)` there (the next step's first stage: no extra evaluation).
     pub dy: &'a State<D, C>,
     /// The step's interpolant: always with DP5(4); with DOP853 (three more evaluations) only
-    /// when [`integrate`] was asked for it, or on the step where an event was located.
+    /// when [`integrate`] was asked for it, or on the step where an event was located (its
+    /// [`DenseStep::t1`] is then the event time).
     pub dense: Option<&'a DenseStep<D, C>>,
 }
 
@@ -246,8 +277,8 @@ fn crossed(direction: Crossing, before: f64, after: f64) -> bool {
     }
 }
 
-/// Interior points of each step where guards are sampled (catches double crossings).
-const GUARD_SAMPLES: usize = 4;
+/// The most interior points of one step where guards are sampled.
+const MAX_GUARD_SAMPLES: usize = 64;
 
 /// Stage storage shared by the methods (DOP853 with its interpolant uses all 16).
 const STAGES: usize = 16;
@@ -275,19 +306,25 @@ fn hermite<const D: usize, const C: usize>(
 fn scan<const D: usize, const C: usize>(
     guards: &[Guard<'_, D, C>],
     last: &[f64; 8],
-    t: f64,
-    h: f64,
+    (t, h, spacing): (f64, f64, f64),
     y1: &State<D, C>,
     at: &dyn Fn(f64) -> State<D, C>,
 ) -> Option<(usize, f64, f64)> {
     let mut prev_t = t;
     let mut prev = *last;
     let mut first: Option<(usize, f64, f64)> = None;
-    for s in 1..=GUARD_SAMPLES + 1 {
-        let (ts, ys) = if s == GUARD_SAMPLES + 1 {
+    let interior = if spacing > 0.0 {
+        ((h / spacing).ceil() as usize)
+            .saturating_sub(1)
+            .min(MAX_GUARD_SAMPLES)
+    } else {
+        0
+    };
+    for s in 1..=interior + 1 {
+        let (ts, ys) = if s == interior + 1 {
             (t + h, *y1)
         } else {
-            let ts = t + h * s as f64 / (GUARD_SAMPLES + 1) as f64;
+            let ts = t + h * s as f64 / (interior + 1) as f64;
             (ts, at(ts))
         };
         for (i, g) in guards.iter().enumerate() {
@@ -432,11 +469,13 @@ pub fn integrate<const D: usize, const C: usize>(
         let mut first = None;
         if !guards.is_empty() {
             first = match &interp {
-                Some(d) => scan(guards, &last, t, h_step, &y1, &|ts| d.at(ts)),
+                Some(d) => scan(guards, &last, (t, h_step, tol.guard_spacing), &y1, &|ts| {
+                    d.at(ts)
+                }),
                 None => {
                     let ends = ((&y, &k[0]), (&y1, &k[fsal]));
                     let cheap = |ts| hermite((ts - t) / h_step, h_step, ends.0, ends.1);
-                    scan(guards, &last, t, h_step, &y1, &cheap)
+                    scan(guards, &last, (t, h_step, tol.guard_spacing), &y1, &cheap)
                 }
             };
             if first.is_some() && interp.is_none() {
@@ -444,9 +483,31 @@ pub fn integrate<const D: usize, const C: usize>(
                 stats.rhs_evals += dop853::EVALS_PER_DENSE;
                 let d = dop853::dense(&mut f, t, h_step, &y, &y1, &mut k)
                     .ok_or(IntegrationError::NonFinite { t, state: y })?;
-                first = scan(guards, &last, t, h_step, &y1, &|ts| d.at(ts));
+                first = scan(guards, &last, (t, h_step, tol.guard_spacing), &y1, &|ts| {
+                    d.at(ts)
+                });
                 interp = Some(d);
             }
+        }
+        if let Some((i, lo, hi)) = first {
+            let mut d = interp.expect("built where a crossing was found");
+            let g = &guards[i];
+            let gv = |tt: f64| (g.f)(tt, &d.at(tt));
+            let tc = locate(&gv, lo, hi, tol.event_tol);
+            let state = d.at(tc);
+            // the trajectory ends at the event
+            d.span = tc - d.t0;
+            on_step(&Accepted {
+                t: t + h_step,
+                y: &y1,
+                dy: &k[fsal],
+                dense: Some(&d),
+            });
+            return Ok(Stop::Event {
+                index: i,
+                t: tc,
+                state,
+            });
         }
         on_step(&Accepted {
             t: t + h_step,
@@ -454,17 +515,6 @@ pub fn integrate<const D: usize, const C: usize>(
             dy: &k[fsal],
             dense: interp.as_ref(),
         });
-        if let Some((i, lo, hi)) = first {
-            let d = interp.as_ref().expect("built where a crossing was found");
-            let g = &guards[i];
-            let gv = |tt: f64| (g.f)(tt, &d.at(tt));
-            let tc = locate(&gv, lo, hi, tol.event_tol);
-            return Ok(Stop::Event {
-                index: i,
-                t: tc,
-                state: d.at(tc),
-            });
-        }
         for (i, g) in guards.iter().enumerate() {
             let v = (g.f)(t + h_step, &y1);
             if v != 0.0 {
@@ -558,6 +608,7 @@ mod tests {
             rtol: 1e3,
             atol: 1e3,
             h_max: h,
+            guard_spacing: 2e-3,
             h_min: 1e-14,
             event_tol: 1e-12,
         }
@@ -784,8 +835,10 @@ mod tests {
                         panic!("{m:?}: {out:?}")
                     };
                     assert_eq!(index, 0);
-                    assert!((t - expected).abs() < 1e-11, "{m:?} {direction:?}: t = {t}");
-                    assert!(state[0].abs() < 1e-10, "{m:?}: {state}");
+                    // the time to the integration's own accuracy, the guard's zero on the
+                    // interpolant to event_tol (|dy/dt| = 1 there)
+                    assert!((t - expected).abs() < 1e-9, "{m:?} {direction:?}: t = {t}");
+                    assert!(state[0].abs() < 2e-12, "{m:?}: {state}");
                 }
             }
         }

@@ -159,7 +159,9 @@ pub fn solve_spd<const N: usize>(
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-/// Unrolled Cholesky for 3 × 3 (the stance mass matrix in the hot path).
+/// Unrolled LDLᵀ for 3 × 3 (the stance mass matrix in the hot path): the Cholesky
+/// factorization without its square roots, three reciprocals instead of three roots and
+/// nine divisions. `a` is positive definite exactly when every pivot `d_i` is positive.
 #[inline]
 fn solve_spd3<const N: usize>(
     a: &SMatrix<f64, N, N>,
@@ -173,30 +175,32 @@ fn solve_spd3<const N: usize>(
         a[(2, 1)],
         a[(2, 2)],
     );
-    if !(a00 > 0.0) {
+    let d0 = a00;
+    if !(d0 > 0.0) {
         return None;
     }
-    let l00 = a00.sqrt();
-    let l10 = a10 / l00;
-    let l20 = a20 / l00;
-    let d1 = a11 - l10 * l10;
+    let i0 = 1.0 / d0;
+    let l10 = a10 * i0;
+    let l20 = a20 * i0;
+    let d1 = a11 - l10 * a10;
     if !(d1 > 0.0) {
         return None;
     }
-    let l11 = d1.sqrt();
-    let l21 = (a21 - l20 * l10) / l11;
-    let d2 = a22 - l20 * l20 - l21 * l21;
+    let i1 = 1.0 / d1;
+    let e21 = a21 - l20 * a10;
+    let l21 = e21 * i1;
+    let d2 = a22 - l20 * a20 - l21 * e21;
     if !(d2 > 0.0) {
         return None;
     }
-    let l22 = d2.sqrt();
-    let y0 = b[0] / l00;
-    let y1 = (b[1] - l10 * y0) / l11;
-    let y2 = (b[2] - l20 * y0 - l21 * y1) / l22;
+    let i2 = 1.0 / d2;
+    // L z = b, then Lᵀ x = D⁻¹ z
+    let z1 = b[1] - l10 * b[0];
+    let z2 = b[2] - l20 * b[0] - l21 * z1;
     let mut x = SVector::<f64, N>::zeros();
-    x[2] = y2 / l22;
-    x[1] = (y1 - l21 * x[2]) / l11;
-    x[0] = (y0 - l10 * x[1] - l20 * x[2]) / l00;
+    x[2] = z2 * i2;
+    x[1] = z1 * i1 - l21 * x[2];
+    x[0] = b[0] * i0 - l10 * x[1] - l20 * x[2];
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 

@@ -174,7 +174,7 @@ where
     fn stance(&mut self, s: &Sample<'_, NS>) {
         let n = self.per_step + 1;
         for k in 1..=n {
-            let t = s.dense.t0 + s.dense.h * k as f64 / n as f64;
+            let t = s.dense.t0 + s.dense.span * k as f64 / n as f64;
             let (q, qd) = split(&s.dense.at(t));
             let row = self.row::<R::Stance, NS, US>(
                 s.phase_start + t,
@@ -189,7 +189,7 @@ where
     fn flight(&mut self, s: &Sample<'_, NF>) {
         let n = self.per_step + 1;
         for k in 1..=n {
-            let t = s.dense.t0 + s.dense.h * k as f64 / n as f64;
+            let t = s.dense.t0 + s.dense.span * k as f64 / n as f64;
             let (q, qd) = split(&s.dense.at(t));
             let row = self.row::<R::Flight, NF, UF>(
                 s.phase_start + t,

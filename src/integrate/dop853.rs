@@ -357,6 +357,7 @@ pub(super) fn dense<const D: usize, const C: usize>(
     Some(DenseStep {
         t0: t,
         h,
+        span: h,
         terms: 8,
         r: [
             *y,

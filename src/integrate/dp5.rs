@@ -97,6 +97,7 @@ pub(super) fn dense<const D: usize, const C: usize>(
     DenseStep {
         t0: t,
         h,
+        span: h,
         terms: 5,
         r: [
             *y,

@@ -71,7 +71,7 @@ fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> se
         .map(|(n, v)| (n.to_string(), json!(v)))
         .collect();
     let tol = stride::integrate::Tolerances::default();
-    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol})
+    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": stride::integrate::default_integrator()})
 }
 
 fn print_gait(g: &Gait, names: &[String]) {

@@ -58,8 +58,34 @@ fn finite_or_err(v: &serde_json::Value, what: &str) -> Result<(), String> {
     about = "Closed-form dynamics, simulation and control of running bipeds"
 )]
 struct Cli {
+    /// Integration method of every simulation: dp5 (Dormand–Prince 5(4)), dop853 (Hairer's
+    /// 8(5,3)) or auto (the faster at equal accuracy per phase, measured by `cargo bench
+    /// --bench integrate` and `--bench ftc`: today DOP853 in every phase).
+    #[arg(long, global = true, value_enum, default_value_t = IntegratorArg::Auto)]
+    integrator: IntegratorArg,
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--integrator`: the choices of [`stride::integrate::Integrator`].
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum IntegratorArg {
+    /// Dormand–Prince 5(4) everywhere.
+    Dp5,
+    /// DOP853 everywhere.
+    Dop853,
+    /// The faster per phase (today DOP853 in every phase).
+    Auto,
+}
+
+impl From<IntegratorArg> for stride::integrate::Integrator {
+    fn from(a: IntegratorArg) -> Self {
+        match a {
+            IntegratorArg::Dp5 => stride::integrate::Integrator::Dp5,
+            IntegratorArg::Dop853 => stride::integrate::Integrator::Dop853,
+            IntegratorArg::Auto => stride::integrate::Integrator::Auto,
+        }
+    }
 }
 
 /// The robot, its parameters, the gait and the deviation's direction: what every controlled
@@ -635,6 +661,7 @@ fn models(as_json: bool) {
 
 /// Runs the command; `Err` is the message for the user.
 fn run(cli: Cli) -> Result<(), String> {
+    stride::integrate::set_default_integrator(cli.integrator.into());
     match cli.command {
         Command::Dynamics {
             phase,
