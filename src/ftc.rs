@@ -34,6 +34,9 @@ where
     pub horizon: f64,
 }
 
+/// How much tighter than the simulation the reference trajectory is integrated.
+const REFERENCE_TIGHTENING: f64 = 1e-3;
+
 /// The passive stance's `[q̇ q̈]` at `y = [q q̇]`.
 fn passive_rhs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     model: &R::Model,
@@ -67,6 +70,14 @@ where
     ) -> Result<Self, String> {
         let mut steps = Vec::new();
         let mut stats = Stats::default();
+        // q̈_d is the interpolant's derivative, an order less accurate than the states:
+        // a tighter reference keeps it as accurate as the dynamics at the simulation's
+        // tolerance
+        let tol = &Tolerances {
+            rtol: tol.rtol * REFERENCE_TIGHTENING,
+            atol: tol.atol * REFERENCE_TIGHTENING,
+            ..*tol
+        };
         let stop = integrate(
             method,
             |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),

@@ -97,7 +97,10 @@ fn with_an_exact_model_the_gains_drop_out() {
             y.foot_length
         );
         assert!(
-            (x.max_abs_inputs[0] - y.max_abs_inputs[0]).abs() < 1e-5 * x.max_abs_inputs[0].max(1.0)
+            (x.max_abs_inputs[0] - y.max_abs_inputs[0]).abs() < 1e-5 * x.max_abs_inputs[0].max(1.0),
+            "{:?} vs {:?}",
+            x.max_abs_inputs,
+            y.max_abs_inputs
         );
         assert!((x.touchdown_error_norm - y.touchdown_error_norm).abs() < 1e-8);
     }
