@@ -324,6 +324,45 @@ fn to_vec<const N: usize>(y: &State<N, 2>) -> Vec<f64> {
     q.iter().chain(qd.iter()).copied().collect()
 }
 
+/// The minimum `(t, p(t))` of the quintic `p` on `[t0, t0 + h]` with value, slope and
+/// curvature `(p, ṗ, p̈)` given at both ends, if the slope turns from negative to
+/// non-negative (located by bisection on `ṗ`; the quintic matches the trajectory to O(h⁶)).
+fn interior_min(t0: f64, h: f64, a: (f64, f64, f64), b: (f64, f64, f64)) -> Option<(f64, f64)> {
+    if !(a.1 < 0.0 && b.1 >= 0.0) || !(h > 0.0) {
+        return None;
+    }
+    // the quintic Hermite basis in θ = (t − t0) / h and its θ-derivative
+    let value = |th: f64| {
+        let (t2, t3) = (th * th, th * th * th);
+        let (t4, t5) = (t3 * th, t3 * t2);
+        a.0 * (1.0 - 10.0 * t3 + 15.0 * t4 - 6.0 * t5)
+            + h * a.1 * (th - 6.0 * t3 + 8.0 * t4 - 3.0 * t5)
+            + h * h * a.2 * 0.5 * (t2 - 3.0 * t3 + 3.0 * t4 - t5)
+            + b.0 * (10.0 * t3 - 15.0 * t4 + 6.0 * t5)
+            + h * b.1 * (-4.0 * t3 + 7.0 * t4 - 3.0 * t5)
+            + h * h * b.2 * 0.5 * (t3 - 2.0 * t4 + t5)
+    };
+    let slope = |th: f64| {
+        let (t2, t3, t4) = (th * th, th * th * th, th * th * th * th);
+        (a.0 - b.0) * (-30.0 * t2 + 60.0 * t3 - 30.0 * t4)
+            + h * a.1 * (1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t4)
+            + h * h * a.2 * 0.5 * (2.0 * th - 9.0 * t2 + 12.0 * t3 - 5.0 * t4)
+            + h * b.1 * (-12.0 * t2 + 28.0 * t3 - 15.0 * t4)
+            + h * h * b.2 * 0.5 * (3.0 * t2 - 8.0 * t3 + 5.0 * t4)
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if slope(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let m = value(hi);
+    m.is_finite().then_some((t0 + hi * h, m))
+}
+
 /// The typed failure of an integration that could not go on, at run time `t0 + t`.
 fn integration_failure<const N: usize>(
     e: IntegrationError<N, 2>,
@@ -563,6 +602,19 @@ where
             |a| {
                 // only states still in stance (the step may end past the takeoff); the
                 // accelerations there are the next step's first stage
+                // a coordinate's minimum inside the step, where its velocity turns from
+                // negative to positive: on the quintic through both ends' q, q̇, q̈
+                let t_stance = a.dense.map_or(a.t, |d| d.t1());
+                for i in 0..NS {
+                    let end =
+                        |y: &State<NS, 2>, dy: &State<NS, 2>| (y[(i, 0)], y[(i, 1)], dy[(i, 1)]);
+                    let (p0, p1) = (end(a.y0, a.dy0), end(a.y, a.dy));
+                    if let Some((tm, m)) = interior_min(a.t0, a.t - a.t0, p0, p1) {
+                        if tm <= t_stance {
+                            stance_min[i] = stance_min[i].min(m);
+                        }
+                    }
+                }
                 if takeoff(a.t, a.y) < 0.0 {
                     let (q1, qd1) = split::<NS>(a.y);
                     stance_min = stance_min.inf(&q1);
@@ -753,5 +805,28 @@ where
     pub fn stance_hip(&self, q: &SVector<f64, NS>) -> Vector2<f64> {
         R::Stance::position(&self.model, q, R::ROLES.fall_point)
             .expect("the roles name a point of the stance phase")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::interior_min;
+
+    #[test]
+    fn the_quintic_minimum_is_exact_for_a_quintic() {
+        // p(t) = (t − 1.3)² + (t − 1.3)⁵ on [1, 2]: minimum 0 at t = 1.3
+        let p = |t: f64| {
+            let x = t - 1.3;
+            (
+                x * x + x.powi(5),
+                2.0 * x + 5.0 * x.powi(4),
+                2.0 + 20.0 * x.powi(3),
+            )
+        };
+        let (t, m) = interior_min(1.0, 1.0, p(1.0), p(2.0)).unwrap();
+        assert!((t - 1.3).abs() < 1e-12 && m.abs() < 1e-14, "{t} {m}");
+        // no turn from falling to rising inside: nothing
+        assert!(interior_min(1.0, 1.0, p(1.5), p(2.0)).is_none());
+        assert!(interior_min(1.0, 1.0, (0.0, 1.0, 0.0), (1.0, -1.0, 0.0)).is_none());
     }
 }

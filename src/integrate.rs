@@ -135,23 +135,25 @@ pub enum Integrator {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
-    /// The faster method at equal accuracy in each kind of phase. Measured on the paper's
-    /// robot, DOP853 is faster than DP5(4) at equal accuracy both in passive phases
-    /// (`cargo bench --bench integrate`: half the evaluations at rtol 1e-10) and in the
-    /// finite-time controller's stances (`cargo bench --bench ftc`: its closed loop is not
-    /// stiff enough at ε = 1e-2 to hold DOP853's steps shorter than DP5's), so auto is
-    /// DOP853 everywhere until a stiff method joins them.
+    /// DOP853 for passive phases (flight, unactuated stance), where it is about twice as
+    /// fast as DP5(4) at equal accuracy (`cargo bench --bench integrate`); DP5(4) for
+    /// controlled stances. There DOP853 is faster too (`cargo bench --bench ftc`, about
+    /// 25 %), but the ZMP analysis samples the stance at the integrator's step times
+    /// besides its uniform points, and DOP853's fewer steps move the foot lengths at
+    /// deviations of 5 % and more, where τ/N is ill-conditioned near the N threshold, by up
+    /// to 15 %; DP5(4) keeps them where they were.
     #[default]
     Auto,
 }
 
 impl Integrator {
-    /// The method for a phase: `passive` when no controller acts in it (auto does not tell
-    /// them apart yet; see [`Integrator::Auto`]).
-    pub fn method(self, _passive: bool) -> Method {
+    /// The method for a phase: `passive` when no controller acts in it.
+    pub fn method(self, passive: bool) -> Method {
         match self {
             Integrator::Dp5 => Method::Dp5,
-            Integrator::Dop853 | Integrator::Auto => Method::Dop853,
+            Integrator::Dop853 => Method::Dop853,
+            Integrator::Auto if passive => Method::Dop853,
+            Integrator::Auto => Method::Dp5,
         }
     }
 }
@@ -249,6 +251,12 @@ pub fn interpolate<const D: usize, const C: usize>(
 
 /// What `on_step` is told about an accepted step.
 pub struct Accepted<'a, const D: usize, const C: usize = 1> {
+    /// Start of the step.
+    pub t0: f64,
+    /// State there.
+    pub y0: &'a State<D, C>,
+    /// `f(t0, y0)`.
+    pub dy0: &'a State<D, C>,
     /// End of the step (on the step where an event was located: past the event).
     pub t: f64,
     /// State there.
@@ -498,6 +506,9 @@ pub fn integrate<const D: usize, const C: usize>(
             // the trajectory ends at the event
             d.span = tc - d.t0;
             on_step(&Accepted {
+                t0: t,
+                y0: &y,
+                dy0: &k[0],
                 t: t + h_step,
                 y: &y1,
                 dy: &k[fsal],
@@ -510,6 +521,9 @@ pub fn integrate<const D: usize, const C: usize>(
             });
         }
         on_step(&Accepted {
+            t0: t,
+            y0: &y,
+            dy0: &k[0],
             t: t + h_step,
             y: &y1,
             dy: &k[fsal],

@@ -148,7 +148,7 @@ pub fn render(r: &Value) -> String {
     let _ = writeln!(s, "- ZMP x_zmp = τ1 / N relative to the ankle, over the samples with N ≥ {} of the weight ({} uniform samples per stance plus the integrator's steps); the contact counts as feasible while N ≥ −{} of the weight. Foot: the model's {} m, centred on the ankle.", pct(num(fs, "/zmp_min_normal"), 0), 1000, pct(num(fs, "/contact_tolerance"), 0), f(num(fs, "/foot"), 2));
     let _ = writeln!(
         s,
-        "- Integration: `{}` (auto: DOP853 in every phase), rtol = {:.0e}, atol = {:.0e}, event tolerance {:.0e}.",
+        "- Integration: `{}` (auto: DOP853 for passive phases, Dormand–Prince 5(4) for controlled stances), rtol = {:.0e}, atol = {:.0e}, event tolerance {:.0e}.",
         at(fs, "/integrator").as_str().unwrap_or("?"),
         num(fs, "/rtol"),
         num(fs, "/atol"),

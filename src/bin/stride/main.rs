@@ -59,8 +59,9 @@ fn finite_or_err(v: &serde_json::Value, what: &str) -> Result<(), String> {
 )]
 struct Cli {
     /// Integration method of every simulation: dp5 (Dormand–Prince 5(4)), dop853 (Hairer's
-    /// 8(5,3)) or auto (the faster at equal accuracy per phase, measured by `cargo bench
-    /// --bench integrate` and `--bench ftc`: today DOP853 in every phase).
+    /// 8(5,3)) or auto (DOP853 for passive phases, about twice as fast there at equal
+    /// accuracy in `cargo bench --bench integrate`; DP5(4) for controlled stances, whose ZMP
+    /// analysis samples at the integrator's steps).
     #[arg(long, global = true, value_enum, default_value_t = IntegratorArg::Auto)]
     integrator: IntegratorArg,
     #[command(subcommand)]
@@ -74,7 +75,7 @@ enum IntegratorArg {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
-    /// The faster per phase (today DOP853 in every phase).
+    /// DOP853 for passive phases, DP5(4) for controlled stances.
     Auto,
 }
 
