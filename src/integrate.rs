@@ -7,7 +7,13 @@
 //! step's own dense output with our guard semantics: each guard has a crossing
 //! direction, a crossing is located by bracketed root finding (Illinois) on the
 //! interpolant to `event_tol` seconds, and a double crossing inside one step is
-//! caught by sampling every guard at interior points of the step.
+//! caught by sampling the guards inside the step. Each step first evaluates every guard at
+//! its midpoint and end; only where a guard's first and second differences over the step
+//! are not small against its distance from zero (near an event) is the step sampled
+//! `guard_spacing` apart. A guard far from zero that dips through it and back within one
+//! step without showing that curvature at the midpoint is missed; the dynamics' own time
+//! scale, which the step-size control resolves, makes that a guard much more nonlinear in
+//! the state than a height, a length or a force.
 
 use nalgebra::SMatrix;
 
@@ -27,9 +33,9 @@ pub struct Tolerances {
     pub atol: f64,
     /// Largest step.
     pub h_max: f64,
-    /// Largest distance between the points of a step where guards are sampled (the step's
-    /// end and as many interior points as this needs): a guard that crosses zero and back
-    /// within one step is caught when it stays across for longer than about this.
+    /// Largest distance between the points of a step where guards are sampled, on steps
+    /// where a guard comes close to zero (see the module docs): a guard that crosses zero and
+    /// back within such a step is caught when it stays across for longer than about this.
     pub guard_spacing: f64,
     /// Smallest step before the integration counts as failed.
     pub h_min: f64,
@@ -308,35 +314,50 @@ fn hermite<const D: usize, const C: usize>(
         + f1 * (h * (th3 - th2))
 }
 
+/// How many times a guard's second difference over a step (plus its first) must stay below
+/// its distance from zero for the step's interior to need no more samples of it.
+const SCREEN_SAFETY: f64 = 4.0;
+
 /// The earliest bracketed crossing `(guard, lo, hi)` among the sampled points of a step from
 /// `t` to `t + h`, the state at a sample time from `at`; `last` holds each guard's last
-/// non-zero value before the step.
+/// non-zero value before the step, and `end` receives every guard's value at `t + h`.
+///
+/// Every guard is first evaluated at the step's midpoint and end. A guard whose variation
+/// over the step (its first difference and [`SCREEN_SAFETY`] times its second, exact for a
+/// quadratic in time) is smaller than its distance from zero at all three points cannot dip
+/// through zero inside it; when every guard is like that (most steps: far from an event)
+/// these are the samples. Otherwise the step is sampled at most `spacing` apart.
 fn scan<const D: usize, const C: usize>(
     guards: &[Guard<'_, D, C>],
     last: &[f64; 8],
+    end: &mut [f64; 8],
     (t, h, spacing): (f64, f64, f64),
     y1: &State<D, C>,
     at: &dyn Fn(f64) -> State<D, C>,
 ) -> Option<(usize, f64, f64)> {
+    let tm = t + 0.5 * h;
+    let ym = at(tm);
+    let mut mid = [0.0f64; 8];
+    let mut close = false;
+    for (i, g) in guards.iter().enumerate() {
+        mid[i] = (g.f)(tm, &ym);
+        end[i] = (g.f)(t + h, y1);
+        let g0 = last[i];
+        if g0 != 0.0 {
+            let near = g0.abs().min(mid[i].abs()).min(end[i].abs());
+            let variation =
+                SCREEN_SAFETY * (g0 - 2.0 * mid[i] + end[i]).abs() + (end[i] - g0).abs();
+            // (NaN counts as close)
+            close |= !(near > variation);
+        }
+    }
     let mut prev_t = t;
     let mut prev = *last;
-    let mut first: Option<(usize, f64, f64)> = None;
-    let interior = if spacing > 0.0 {
-        ((h / spacing).ceil() as usize)
-            .saturating_sub(1)
-            .min(MAX_GUARD_SAMPLES)
-    } else {
-        0
-    };
-    for s in 1..=interior + 1 {
-        let (ts, ys) = if s == interior + 1 {
-            (t + h, *y1)
-        } else {
-            let ts = t + h * s as f64 / (interior + 1) as f64;
-            (ts, at(ts))
-        };
+    // one sample of every guard: the first bracketed crossing, if any
+    let mut sample = |ts: f64, value: &mut dyn FnMut(usize) -> f64| {
+        let mut first = None;
         for (i, g) in guards.iter().enumerate() {
-            let v = (g.f)(ts, &ys);
+            let v = value(i);
             if prev[i] != 0.0 && crossed(g.direction, prev[i], v) {
                 if first.is_none() {
                     first = Some((i, prev_t, ts));
@@ -345,12 +366,28 @@ fn scan<const D: usize, const C: usize>(
                 prev[i] = v;
             }
         }
-        if first.is_some() {
-            return first;
-        }
         prev_t = ts;
+        first
+    };
+    if !close {
+        return sample(tm, &mut |i| mid[i]).or_else(|| sample(t + h, &mut |i| end[i]));
     }
-    None
+    let interior = if spacing > 0.0 {
+        ((h / spacing).ceil() as usize)
+            .saturating_sub(1)
+            .min(MAX_GUARD_SAMPLES)
+    } else {
+        0
+    };
+    for s in 1..=interior {
+        let ts = t + h * s as f64 / (interior + 1) as f64;
+        let ys = at(ts);
+        let found = sample(ts, &mut |i| (guards[i].f)(ts, &ys));
+        if found.is_some() {
+            return found;
+        }
+    }
+    sample(t + h, &mut |i| end[i])
 }
 
 /// Integrates `y' = f(t, y)` with `method` from `(t0, y0)` until `t_end` or the first guard
@@ -475,15 +512,28 @@ pub fn integrate<const D: usize, const C: usize>(
         // events: sample every guard at interior points of the step (one interpolation per
         // point, shared by the guards); the earliest bracketed crossing wins
         let mut first = None;
+        let mut end = [0.0f64; 8];
         if !guards.is_empty() {
             first = match &interp {
-                Some(d) => scan(guards, &last, (t, h_step, tol.guard_spacing), &y1, &|ts| {
-                    d.at(ts)
-                }),
+                Some(d) => scan(
+                    guards,
+                    &last,
+                    &mut end,
+                    (t, h_step, tol.guard_spacing),
+                    &y1,
+                    &|ts| d.at(ts),
+                ),
                 None => {
                     let ends = ((&y, &k[0]), (&y1, &k[fsal]));
                     let cheap = |ts| hermite((ts - t) / h_step, h_step, ends.0, ends.1);
-                    scan(guards, &last, (t, h_step, tol.guard_spacing), &y1, &cheap)
+                    scan(
+                        guards,
+                        &last,
+                        &mut end,
+                        (t, h_step, tol.guard_spacing),
+                        &y1,
+                        &cheap,
+                    )
                 }
             };
             if first.is_some() && interp.is_none() {
@@ -491,9 +541,14 @@ pub fn integrate<const D: usize, const C: usize>(
                 stats.rhs_evals += dop853::EVALS_PER_DENSE;
                 let d = dop853::dense(&mut f, t, h_step, &y, &y1, &mut k)
                     .ok_or(IntegrationError::NonFinite { t, state: y })?;
-                first = scan(guards, &last, (t, h_step, tol.guard_spacing), &y1, &|ts| {
-                    d.at(ts)
-                });
+                first = scan(
+                    guards,
+                    &last,
+                    &mut end,
+                    (t, h_step, tol.guard_spacing),
+                    &y1,
+                    &|ts| d.at(ts),
+                );
                 interp = Some(d);
             }
         }
@@ -529,10 +584,9 @@ pub fn integrate<const D: usize, const C: usize>(
             dy: &k[fsal],
             dense: interp.as_ref(),
         });
-        for (i, g) in guards.iter().enumerate() {
-            let v = (g.f)(t + h_step, &y1);
-            if v != 0.0 {
-                last[i] = v;
+        for (i, v) in end.iter().take(guards.len()).enumerate() {
+            if *v != 0.0 {
+                last[i] = *v;
             }
         }
         t += h_step;

@@ -114,8 +114,9 @@ fn solve3<const N: usize>(a: &SMatrix<f64, N, N>, b: &SVector<f64, N>) -> Option
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-/// Solves `a x = b` for a symmetric positive definite `a` by Cholesky factorization
-/// (the mass matrix in the hot path). Returns `None` if `a` is not positive definite.
+/// Solves `a x = b` for a symmetric positive definite `a` by an LDLᵀ factorization (the
+/// mass matrix in the hot path: Cholesky without its square roots). Returns `None` if `a` is
+/// not positive definite.
 pub fn solve_spd<const N: usize>(
     a: &SMatrix<f64, N, N>,
     b: &SVector<f64, N>,
@@ -123,45 +124,53 @@ pub fn solve_spd<const N: usize>(
     if N == 3 {
         return solve_spd3(a, b);
     }
+    // l[i][j] (j < i) the unit lower factor, d the pivots, inv_d their reciprocals
     let mut l = [[0.0f64; N]; N];
+    let mut dk = [0.0f64; N];
+    let mut inv_d = [0.0f64; N];
     for i in 0..N {
-        for j in 0..=i {
-            let mut s = a[(i, j)];
+        for j in 0..i {
+            // e = d_j l_ij
+            let mut e = a[(i, j)];
             for k in 0..j {
-                s -= l[i][k] * l[j][k];
+                e -= l[i][k] * l[j][k] * dk[k];
             }
-            if i == j {
-                if !(s > 0.0) {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
+            l[i][j] = e * inv_d[j];
         }
+        let mut d = a[(i, i)];
+        for k in 0..i {
+            d -= l[i][k] * l[i][k] * dk[k];
+        }
+        if !(d > 0.0) {
+            return None;
+        }
+        dk[i] = d;
+        inv_d[i] = 1.0 / d;
     }
-    let mut y = [0.0f64; N];
+    let mut z = [0.0f64; N];
     for i in 0..N {
         let mut s = b[i];
         for k in 0..i {
-            s -= l[i][k] * y[k];
+            s -= l[i][k] * z[k];
         }
-        y[i] = s / l[i][i];
+        z[i] = s;
     }
     let mut x = SVector::<f64, N>::zeros();
     for i in (0..N).rev() {
-        let mut s = y[i];
+        let mut s = z[i] * inv_d[i];
         for k in i + 1..N {
             s -= l[k][i] * x[k];
         }
-        x[i] = s / l[i][i];
+        x[i] = s;
     }
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-/// Unrolled LDLᵀ for 3 × 3 (the stance mass matrix in the hot path): the Cholesky
-/// factorization without its square roots, three reciprocals instead of three roots and
-/// nine divisions. `a` is positive definite exactly when every pivot `d_i` is positive.
+/// 3 × 3 symmetric positive definite solve by the adjugate (the stance mass matrix in the
+/// hot path): one division and independent products, instead of a factorization's chain of
+/// three divisions. Positive definiteness by Sylvester's criterion (the leading minors
+/// a00, a00 a11 − a10² and det a are positive). Its error grows with the condition number
+/// like a factorization's; the stance mass matrices here have condition numbers below 1e3.
 #[inline]
 fn solve_spd3<const N: usize>(
     a: &SMatrix<f64, N, N>,
@@ -175,32 +184,22 @@ fn solve_spd3<const N: usize>(
         a[(2, 1)],
         a[(2, 2)],
     );
-    let d0 = a00;
-    if !(d0 > 0.0) {
+    let c00 = a11 * a22 - a21 * a21;
+    let c01 = a21 * a20 - a10 * a22;
+    let c02 = a10 * a21 - a11 * a20;
+    let c11 = a00 * a22 - a20 * a20;
+    let c12 = a20 * a10 - a00 * a21;
+    let c22 = a00 * a11 - a10 * a10;
+    let det = a00 * c00 + a10 * c01 + a20 * c02;
+    if !(a00 > 0.0 && c22 > 0.0 && det > 0.0) {
         return None;
     }
-    let i0 = 1.0 / d0;
-    let l10 = a10 * i0;
-    let l20 = a20 * i0;
-    let d1 = a11 - l10 * a10;
-    if !(d1 > 0.0) {
-        return None;
-    }
-    let i1 = 1.0 / d1;
-    let e21 = a21 - l20 * a10;
-    let l21 = e21 * i1;
-    let d2 = a22 - l20 * a20 - l21 * e21;
-    if !(d2 > 0.0) {
-        return None;
-    }
-    let i2 = 1.0 / d2;
-    // L z = b, then Lᵀ x = D⁻¹ z
-    let z1 = b[1] - l10 * b[0];
-    let z2 = b[2] - l20 * b[0] - l21 * z1;
+    let inv = 1.0 / det;
+    let (b0, b1, b2) = (b[0], b[1], b[2]);
     let mut x = SVector::<f64, N>::zeros();
-    x[2] = z2 * i2;
-    x[1] = z1 * i1 - l21 * x[2];
-    x[0] = b[0] * i0 - l10 * x[1] - l20 * x[2];
+    x[0] = (c00 * b0 + c01 * b1 + c02 * b2) * inv;
+    x[1] = (c01 * b0 + c11 * b1 + c12 * b2) * inv;
+    x[2] = (c02 * b0 + c12 * b1 + c22 * b2) * inv;
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
@@ -217,6 +216,20 @@ mod spd_tests {
         assert!(solve_spd(&bad, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
         let bad3 = SMatrix::<f64, 3, 3>::new(1.0, 0.0, 2.0, 0.0, 1.0, 0.0, 2.0, 0.0, 1.0);
         assert!(solve_spd(&bad3, &SVector::<f64, 3>::new(1.0, 0.0, 0.0)).is_none());
+        // the 3 × 3 adjugate agrees with the general LDLᵀ (through a 4 × 4 with a decoupled
+        // fourth row) on a nearly singular matrix (condition number ~1e3)
+        let ill = SMatrix::<f64, 3, 3>::new(1.0, 0.999, 0.5, 0.999, 1.0, 0.5, 0.5, 0.5, 2.0);
+        let b3 = SVector::<f64, 3>::new(1.0, -0.5, 0.25);
+        let x3 = solve_spd(&ill, &b3).unwrap();
+        let big = SMatrix::<f64, 4, 4>::from_fn(|i, j| match (i, j) {
+            (3, 3) => 1.0,
+            (3, _) | (_, 3) => 0.0,
+            _ => ill[(i, j)],
+        });
+        let x4 = solve_spd(&big, &SVector::<f64, 4>::new(1.0, -0.5, 0.25, 0.0)).unwrap();
+        let rel = (x3 - x4.fixed_rows::<3>(0)).norm() / x3.norm();
+        assert!(rel < 1e-11, "relative difference {rel:e}");
+        assert!((ill * x3 - b3).norm() < 1e-12 * b3.norm() * 1e3);
         let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 4.0 } else { 0.3 });
         let x4 = SVector::<f64, 4>::new(1.0, -1.0, 0.5, 2.0);
         assert!((solve_spd(&a4, &(a4 * x4)).unwrap() - x4).norm() < 1e-13);
