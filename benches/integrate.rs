@@ -23,6 +23,8 @@ fn robot(integrator: Integrator, rtol: f64, event_tol: f64) -> Biped {
         rtol,
         atol: rtol,
         event_tol,
+        // each method at the tolerance printed
+        dop853_scale: 1.0,
         ..Tolerances::default()
     };
     r

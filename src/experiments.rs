@@ -288,7 +288,7 @@ where
             "k1": self.gains.k1, "k2": self.gains.k2, "cubic": self.gains.cubic, "sig_epsilon": self.gains.sig_epsilon,
             "direction": self.direction, "deviation": deviation,
             "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
-            "integrator": crate::integrate::default_integrator(), "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
+            "integrator": crate::integrate::default_integrator(), "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
             "plant_params": plant_overrides.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
             "push": self.disturbance.push, "kick": self.disturbance.kick,
             "zmp_min_normal": self.zmp.min_normal_fraction, "contact_tolerance": self.zmp.contact_tolerance_fraction, "foot": self.foot,

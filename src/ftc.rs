@@ -34,8 +34,10 @@ where
     pub horizon: f64,
 }
 
-/// How much tighter than the simulation the reference trajectory is integrated.
-const REFERENCE_TIGHTENING: f64 = 1e-3;
+/// How much tighter than the simulation the reference trajectory is integrated (q̈_d is the
+/// derivative of its interpolant; with 1e-2 the inputs that hold the robot on the gait
+/// stay at the 1e-6 N m level).
+const REFERENCE_TIGHTENING: f64 = 1e-2;
 
 /// The passive stance's `[q̇ q̈]` at `y = [q q̇]`.
 fn passive_rhs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(

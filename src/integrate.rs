@@ -31,6 +31,13 @@ pub struct Tolerances {
     pub rtol: f64,
     /// Absolute tolerance.
     pub atol: f64,
+    /// DOP853 runs with `rtol` and `atol` times this. At equal tolerances its error per
+    /// step is larger than DP5(4)'s, and on the paper's robot its Poincaré map is then too
+    /// noisy for the gait search to reach a residual of 1e-10; at a tenth of DP5(4)'s
+    /// tolerances it is more accurate than DP5(4) (passive step error 3e-10 against 1e-9)
+    /// with 58 % of its evaluations (`cargo bench --bench integrate`, which runs both
+    /// methods at the tolerances it prints, with this factor 1).
+    pub dop853_scale: f64,
     /// Largest step.
     pub h_max: f64,
     /// Largest distance between the points of a step where guards are sampled, on steps
@@ -44,12 +51,13 @@ pub struct Tolerances {
 }
 
 impl Default for Tolerances {
-    /// rtol = atol = 1e-10, steps up to 0.1 s, guards sampled every 2 ms or closer, events
-    /// to 1e-12 s.
+    /// rtol = atol = 1e-10 (1e-11 for DOP853), steps up to 0.1 s, guards sampled every 2 ms
+    /// or closer near their zeros, events to 1e-12 s.
     fn default() -> Tolerances {
         Tolerances {
             rtol: 1e-10,
             atol: 1e-10,
+            dop853_scale: 0.1,
             h_max: 0.1,
             guard_spacing: 2e-3,
             h_min: 1e-12,
@@ -410,6 +418,18 @@ pub fn integrate<const D: usize, const C: usize>(
     mut on_step: impl FnMut(&Accepted<'_, D, C>),
     stats: &mut Stats,
 ) -> Result<Stop<D, C>, IntegrationError<D, C>> {
+    let scaled;
+    let tol = match method {
+        Method::Dp5 => tol,
+        Method::Dop853 => {
+            scaled = Tolerances {
+                rtol: tol.rtol * tol.dop853_scale,
+                atol: tol.atol * tol.dop853_scale,
+                ..*tol
+            };
+            &scaled
+        }
+    };
     let finite = |s: &State<D, C>| s.iter().all(|v| v.is_finite());
     let mut t = t0;
     let mut y = y0;
@@ -675,6 +695,7 @@ mod tests {
         Tolerances {
             rtol: 1e3,
             atol: 1e3,
+            dop853_scale: 1.0,
             h_max: h,
             guard_spacing: 2e-3,
             h_min: 1e-14,

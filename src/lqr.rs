@@ -1032,7 +1032,7 @@ where
             "contact_check": s.min_normal_fraction.is_finite(),
             "min_normal_fraction": if s.min_normal_fraction.is_finite() { json!(s.min_normal_fraction) } else { json!("off") },
             "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
-            "integrator": crate::integrate::default_integrator(), "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
+            "integrator": crate::integrate::default_integrator(), "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
         })
     }
     /// The design's summary: gain, eigenvalues, the unit multiplier.

@@ -131,7 +131,12 @@ fn changing_a_parameter_moves_the_fixed_point() {
             .sum::<f64>()
             .sqrt();
     assert!(d > 1e-3, "k = 1100 must give another gait: moved by {d}");
-    assert!(g2.residual <= 1e-10);
+    assert!(
+        g2.residual <= 1e-10,
+        "residual {:e} after {} iterations",
+        g2.residual,
+        g2.iterations
+    );
 }
 
 #[test]

@@ -17,6 +17,7 @@ fn robot(integrator: Integrator, rtol: f64) -> Biped {
     r.tol = Tolerances {
         rtol,
         atol: rtol,
+        dop853_scale: 1.0,
         ..Tolerances::default()
     };
     r
@@ -139,4 +140,25 @@ fn dop853_locates_the_events_and_its_lazy_interpolant_changes_nothing() {
         .stance(q, qd, &mut Passive, 0.0, 0.0, &mut NoRecord)
         .unwrap();
     assert_eq!((alone.q, alone.qd), recorded.takeoff_stance);
+}
+
+#[test]
+fn at_the_default_tolerances_dop853_is_more_accurate_with_fewer_evaluations() {
+    let (q, qd) = gait_start();
+    let tight = robot(Integrator::Dop853, 1e-13)
+        .passive_step(q, qd)
+        .unwrap();
+    let default = |m| {
+        let mut r = Biped::new(Model::default()).without_contact_check();
+        r.integrator = m;
+        r.passive_step(q, qd).unwrap()
+    };
+    let (dp5, dop853) = (default(Integrator::Dp5), default(Integrator::Dop853));
+    assert!(
+        diff(&dop853, &tight) < diff(&dp5, &tight) && diff(&dop853, &tight) < 1e-9,
+        "errors DP5 {:e}, DOP853 {:e}",
+        diff(&dp5, &tight),
+        diff(&dop853, &tight)
+    );
+    assert!(dop853.stats.rhs_evals < dp5.stats.rhs_evals);
 }
