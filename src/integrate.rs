@@ -149,13 +149,14 @@ pub enum Integrator {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
-    /// DOP853 for passive phases (flight, unactuated stance), where it is about twice as
-    /// fast as DP5(4) at equal accuracy (`cargo bench --bench integrate`); DP5(4) for
-    /// controlled stances. There DOP853 is faster too (`cargo bench --bench ftc`, about
-    /// 25 %), but the ZMP analysis samples the stance at the integrator's step times
-    /// besides its uniform points, and DOP853's fewer steps move the foot lengths at
-    /// deviations of 5 % and more, where τ/N is ill-conditioned near the N threshold, by up
-    /// to 15 %; DP5(4) keeps them where they were.
+    /// DOP853 for passive phases (flight, unactuated stance), where at its default
+    /// tolerances it is both more accurate than DP5(4) and about twice as fast (`cargo bench
+    /// --bench integrate`, `--bench gait`); DP5(4) for controlled stances, where DOP853 at
+    /// its tenth of the tolerance is not faster (`cargo bench --bench ftc`: 9.2 against
+    /// 8.2 ms) and its fewer steps thin the ZMP analysis's samples (it samples the stance at
+    /// the integrator's step times besides its uniform points), which moved the foot lengths
+    /// at deviations of 5 % and more, where τ/N is ill-conditioned near the N threshold, by
+    /// up to 15 %.
     #[default]
     Auto,
 }
