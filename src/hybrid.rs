@@ -202,9 +202,15 @@ pub trait StanceControl<const NS: usize, const US: usize> {
         self.input(t, q, qd)
     }
     /// Whether the stance is unactuated (the input is always zero and there is no push):
-    /// [`Integrator::Auto`] picks its method by it. False by default.
+    /// the right-hand side then skips the controller. False by default.
     fn is_passive(&self) -> bool {
         false
+    }
+    /// Whether the input is fixed in advance, a function of time alone (as the event-based
+    /// LQR's held inputs): such a stance is as smooth as a passive one, and
+    /// [`Integrator::Auto`] integrates it like one. By default [`StanceControl::is_passive`].
+    fn open_loop(&self) -> bool {
+        self.is_passive()
     }
 }
 
@@ -588,7 +594,7 @@ where
         let mut stance_min = q0;
         let mut min_normal = n0;
         let e0 = self.stance_energy(&q0, &qd0);
-        let stance_method = self.integrator.method(passive);
+        let stance_method = self.integrator.method(control.borrow().open_loop());
         let records = rec.records();
         let stop = integrate(
             stance_method,

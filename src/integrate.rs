@@ -149,7 +149,8 @@ pub enum Integrator {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
-    /// DOP853 for passive phases (flight, unactuated stance), where at its default
+    /// DOP853 for passive phases (flight, unactuated stance, inputs fixed in advance as the
+    /// event-based LQR's), where at its default
     /// tolerances it is both more accurate than DP5(4) and about twice as fast (`cargo bench
     /// --bench integrate`, `--bench gait`); DP5(4) for controlled stances, where DOP853 at
     /// its tenth of the tolerance is not faster (`cargo bench --bench ftc`: 9.2 against
@@ -162,7 +163,8 @@ pub enum Integrator {
 }
 
 impl Integrator {
-    /// The method for a phase: `passive` when no controller acts in it.
+    /// The method for a phase: `passive` when no feedback controller acts in it (flight,
+    /// an unactuated stance, inputs fixed in advance).
     pub fn method(self, passive: bool) -> Method {
         match self {
             Integrator::Dp5 => Method::Dp5,

@@ -168,6 +168,9 @@ impl<const NS: usize, const US: usize> StanceControl<NS, US> for Held<'_> {
     fn input(&mut self, t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.p.stance_input(self.u, t)
     }
+    fn open_loop(&self) -> bool {
+        true
+    }
 }
 
 /// The controlled Poincaré map `P(x, u)`.
