@@ -27,6 +27,8 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     steps: Vec<DenseStep<NS, 2>>,
+    /// Each step's end time (a contiguous copy for the search in [`Reference::at`]).
+    ends: Vec<f64>,
     _r: std::marker::PhantomData<fn() -> R>,
     /// The passive gait's stance duration (its takeoff time), s.
     pub stance_duration: f64,
@@ -97,6 +99,7 @@ where
             Stop::End { t, .. } | Stop::Event { t, .. } => t,
         };
         Ok(Reference {
+            ends: steps.iter().map(|d| d.t1()).collect(),
             steps,
             _r: std::marker::PhantomData,
             stance_duration,
@@ -111,7 +114,7 @@ where
         let t = t.clamp(0.0, self.horizon);
         let (y, dy) = match self.steps.len().checked_sub(1) {
             Some(last) => {
-                let i = self.steps.partition_point(|d| d.t1() < t).min(last);
+                let i = self.ends.partition_point(|&t1| t1 < t).min(last);
                 self.steps[i].at_with_rate(t)
             }
             None => (State::from_element(f64::NAN), State::from_element(f64::NAN)),
@@ -249,6 +252,8 @@ where
     k2: SVector<f64, NS>,
     b_pinv: SMatrix<f64, US, NS>,
     plant_model: bool,
+    /// ε^(γ−1), the slope of sig^γ inside its linear core.
+    core_slope: f64,
 }
 
 /// Quantities of eqs. (13)–(20) at one instant, for tests and plots.
@@ -309,6 +314,7 @@ where
             k2: diag(&gains.k2),
             b_pinv,
             plant_model: false,
+            core_slope: gains.sig_epsilon.powf(gains.gamma - 1.0),
         }
     }
 
@@ -340,7 +346,7 @@ where
     fn sig(&self, s: f64) -> f64 {
         let (g, eps) = (self.gains.gamma, self.gains.sig_epsilon);
         if s.abs() < eps {
-            s * eps.powf(g - 1.0)
+            s * self.core_slope
         } else if g == 0.5 {
             s.abs().sqrt() * s.signum()
         } else {
