@@ -768,10 +768,16 @@ where
         let mut excluded = 0usize;
         for &t in &times {
             let (qs, qds) = state_at(t);
-            let sig = ctrl.signals(t, &qs, &qds);
+            // one evaluation of the plant's dynamics, shared with an exact-model controller
+            let d = R::Stance::dynamics(&plant.model, &qs, &qds);
+            let sig = if plant_model {
+                ctrl.signals_given(t, &qs, &qds, &d)
+            } else {
+                ctrl.signals(t, &qs, &qds)
+            };
             let ext = push_force::<R, NS, US, NF, UF>(&plant.model, &push, t, &qs);
-            let qdd = plant
-                .stance_acceleration_with(&qs, &qds, &sig.u, &ext)
+            let qdd = d
+                .acceleration_with(&qds, &sig.u, &ext)
                 .unwrap_or(SVector::from_element(f64::NAN));
             let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
             ft -= ext_force(&push, t);
@@ -842,9 +848,6 @@ pub fn ground_reaction<R, const NS: usize, const US: usize, const NF: usize, con
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let n = plant.normal_force_with(q, qd, qdd);
-    let tangential = R::Stance::point(&plant.model, q, qd, R::ROLES.com).map_or(f64::NAN, |k| {
-        plant.total_mass() * ((k.jacobian * qdd)[0] + k.jdot_qd.x)
-    });
-    (n, tangential)
+    let f = plant.ground_force(q, qd, qdd);
+    (f.y, f.x)
 }

@@ -461,8 +461,7 @@ where
         u: &SVector<f64, US>,
         ext: &SVector<f64, NS>,
     ) -> Option<SVector<f64, NS>> {
-        let d = R::Stance::dynamics(&self.model, q, qd);
-        crate::linalg::solve_spd(&d.mass, &(d.input * u + ext - d.coriolis * qd - d.gravity))
+        R::Stance::dynamics(&self.model, q, qd).acceleration_with(qd, u, ext)
     }
 
     /// Ground normal force in stance, `N = m_total (ÿ_cm + g)`, given the accelerations.
@@ -472,10 +471,21 @@ where
         qd: &SVector<f64, NS>,
         qdd: &SVector<f64, NS>,
     ) -> f64 {
+        self.ground_force(q, qd, qdd).y
+    }
+
+    /// The ground's force on the stance foot, `m_total (ẍ_cm, ÿ_cm + g)` (tangential, normal),
+    /// given the accelerations.
+    pub fn ground_force(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        qdd: &SVector<f64, NS>,
+    ) -> Vector2<f64> {
         let com = R::Stance::point(&self.model, q, qd, R::ROLES.com)
             .expect("the roles name a point of the stance phase");
-        let ydd = (com.jacobian.row(1) * qdd)[0] + com.jdot_qd.y;
-        self.total_mass * (ydd + self.gravity)
+        let acc = com.jacobian * qdd + com.jdot_qd;
+        Vector2::new(acc.x, acc.y + self.gravity) * self.total_mass
     }
 
     /// Ground normal force in stance for an input (`None` if M is singular).

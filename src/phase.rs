@@ -29,6 +29,17 @@ impl<const N: usize, const U: usize> Dynamics<N, U> {
         let rhs = self.input * u - self.coriolis * qd - self.gravity;
         crate::linalg::solve_spd(&self.mass, &rhs)
     }
+
+    /// `q̈ = M⁻¹ (B u + f_ext − h q̇ − G)` with an external generalized force `f_ext`.
+    pub fn acceleration_with(
+        &self,
+        qd: &SVector<f64, N>,
+        u: &SVector<f64, U>,
+        ext: &SVector<f64, N>,
+    ) -> Option<SVector<f64, N>> {
+        let rhs = self.input * u + ext - self.coriolis * qd - self.gravity;
+        crate::linalg::solve_spd(&self.mass, &rhs)
+    }
 }
 
 /// Position, velocity Jacobian and J̇·q̇ of a point in a phase's frame.
