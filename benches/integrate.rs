@@ -1,8 +1,9 @@
 //! Work-precision of stride's integrators: for a passive step at the default gait and for its
 //! stance phase alone (until the takeoff event), the error against a tight reference
 //! solution (DOP853 at rtol = atol = 1e-14, events to 1e-15 s) and the time per run, over
-//! tolerances 1e-6 … 1e-12 for DP5(4) and DOP853. The errors and evaluation counts are
-//! printed on stderr before criterion's medians; the README's integration table is this.
+//! tolerances 1e-6 … 1e-12 for DP5(4) and DOP853 (the default DOP853 is its 1e-11 row). The
+//! errors and evaluation counts are printed on stderr before criterion's medians; the README's
+//! integration table is this.
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
 use std::time::Duration;
@@ -13,7 +14,7 @@ use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as Bi
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;
-const TOLERANCES: [f64; 4] = [1e-6, 1e-8, 1e-10, 1e-12];
+const TOLERANCES: [f64; 5] = [1e-6, 1e-8, 1e-10, 1e-11, 1e-12];
 const METHODS: [(&str, Integrator); 2] = [("dp5", Integrator::Dp5), ("dop853", Integrator::Dop853)];
 
 fn robot(integrator: Integrator, rtol: f64, event_tol: f64) -> Biped {

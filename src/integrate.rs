@@ -153,8 +153,8 @@ pub enum Integrator {
     /// event-based LQR's), where at its default
     /// tolerances it is both more accurate than DP5(4) and about twice as fast (`cargo bench
     /// --bench integrate`, `--bench gait`); DP5(4) for controlled stances, where DOP853 at
-    /// its tenth of the tolerance is not faster (`cargo bench --bench ftc`: 9.2 against
-    /// 8.2 ms) and its fewer steps thin the ZMP analysis's samples (it samples the stance at
+    /// its tenth of the tolerance is not faster (`cargo bench --bench ftc`: 5.9 against
+    /// 5.3 ms) and its fewer steps thin the ZMP analysis's samples (it samples the stance at
     /// the integrator's step times besides its uniform points), which moved the foot lengths
     /// at deviations of 5 % and more, where τ/N is ill-conditioned near the N threshold, by
     /// up to 15 %.
