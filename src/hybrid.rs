@@ -334,7 +334,8 @@ fn to_vec<const N: usize>(y: &State<N, 2>) -> Vec<f64> {
 /// curvature `(p, ṗ, p̈)` given at both ends, if the slope turns from negative to
 /// non-negative (located by bisection on `ṗ`; the quintic matches the trajectory to O(h⁶)).
 fn interior_min(t0: f64, h: f64, a: (f64, f64, f64), b: (f64, f64, f64)) -> Option<(f64, f64)> {
-    if !(a.1 < 0.0 && b.1 >= 0.0) || !(h > 0.0) {
+    let turns = a.1 < 0.0 && b.1 >= 0.0 && h > 0.0;
+    if !turns {
         return None;
     }
     // the quintic Hermite basis in θ = (t − t0) / h and its θ-derivative

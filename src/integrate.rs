@@ -359,7 +359,8 @@ fn scan<const D: usize, const C: usize>(
             let variation =
                 SCREEN_SAFETY * (g0 - 2.0 * mid[i] + end[i]).abs() + (end[i] - g0).abs();
             // (NaN counts as close)
-            close |= !(near > variation);
+            let far = near > variation;
+            close |= !far;
         }
     }
     let mut prev_t = t;

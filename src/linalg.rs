@@ -141,7 +141,8 @@ pub fn solve_spd<const N: usize>(
         for k in 0..i {
             d -= l[i][k] * l[i][k] * dk[k];
         }
-        if !(d > 0.0) {
+        let positive = d > 0.0;
+        if !positive {
             return None;
         }
         dk[i] = d;
@@ -191,7 +192,8 @@ fn solve_spd3<const N: usize>(
     let c12 = a20 * a10 - a00 * a21;
     let c22 = a00 * a11 - a10 * a10;
     let det = a00 * c00 + a10 * c01 + a20 * c02;
-    if !(a00 > 0.0 && c22 > 0.0 && det > 0.0) {
+    let definite = a00 > 0.0 && c22 > 0.0 && det > 0.0;
+    if !definite {
         return None;
     }
     let inv = 1.0 / det;

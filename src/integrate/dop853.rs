@@ -8,6 +8,9 @@
 //! stages of the attempt, `k[12] = f(t + h, y1)` (the next step's first stage) and
 //! `k[13..=15]` the extra stages of the interpolant.
 
+// the published coefficients, 30 digits each, rounded to f64 by the compiler
+#![allow(clippy::excessive_precision)]
+
 use super::{DenseStep, State, Tolerances};
 
 const C2: f64 = 0.526001519587677318785587544488e-1;
