@@ -16,8 +16,8 @@
 
 use crate::gait::PoincareMap;
 use crate::hybrid::{join, split, Hybrid, StanceControl};
-use crate::integrate::{integrate, interpolate, DenseStep, State, Stats, Stop, Tolerances};
-use crate::phase::Phase;
+use crate::integrate::{integrate, interpolate, DenseStep, Method, State, Stats, Stop, Tolerances};
+use crate::phase::{ModelParams, Phase};
 use crate::robot::Robot;
 use nalgebra::{SMatrix, SVector, Vector2};
 
@@ -27,12 +27,19 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     steps: Vec<DenseStep<NS, 2>>,
-    model: R::Model,
+    /// Each step's end time (a contiguous copy for the search in [`Reference::at`]).
+    ends: Vec<f64>,
+    _r: std::marker::PhantomData<fn() -> R>,
     /// The passive gait's stance duration (its takeoff time), s.
     pub stance_duration: f64,
     /// How far the reference extends, s.
     pub horizon: f64,
 }
+
+/// How much tighter than the simulation the reference trajectory is integrated (q̈_d is the
+/// derivative of its interpolant; with 1e-2 the inputs that hold the robot on the gait
+/// stay at the 1e-6 N m level).
+const REFERENCE_TIGHTENING: f64 = 1e-2;
 
 /// The passive stance's `[q̇ q̈]` at `y = [q q̇]`.
 fn passive_rhs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
@@ -54,8 +61,8 @@ impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
 where
     R: Robot<NS, US, NF, UF>,
 {
-    /// The passive stance from `(q0, q̇0)` under `model`, integrated over `horizon` seconds
-    /// (no takeoff event: the passive dynamics continue past takeoff).
+    /// The passive stance from `(q0, q̇0)` under `model`, integrated with `method` over
+    /// `horizon` seconds (no takeoff event: the passive dynamics continue past takeoff).
     pub fn passive(
         model: &R::Model,
         q0: SVector<f64, NS>,
@@ -63,17 +70,28 @@ where
         stance_duration: f64,
         horizon: f64,
         tol: &Tolerances,
+        method: Method,
     ) -> Result<Self, String> {
         let mut steps = Vec::new();
         let mut stats = Stats::default();
+        // q̈_d is the interpolant's derivative, an order less accurate than the states:
+        // a tighter reference keeps it as accurate as the dynamics at the simulation's
+        // tolerance
+        let tol = &Tolerances {
+            rtol: tol.rtol * REFERENCE_TIGHTENING,
+            atol: tol.atol * REFERENCE_TIGHTENING,
+            ..*tol
+        };
         let stop = integrate(
+            method,
             |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),
             0.0,
             join(&q0, &qd0),
             horizon,
             &[],
             tol,
-            |d| steps.push(d.clone()),
+            true,
+            |a| steps.extend(a.dense.cloned()),
             &mut stats,
         )
         .map_err(|e| format!("the reference trajectory could not be integrated: {e:?}"))?;
@@ -81,20 +99,28 @@ where
             Stop::End { t, .. } | Stop::Event { t, .. } => t,
         };
         Ok(Reference {
+            ends: steps.iter().map(|d| d.t1()).collect(),
             steps,
-            model: model.clone(),
+            _r: std::marker::PhantomData,
             stance_duration,
             horizon,
         })
     }
 
-    /// `(q_d, q̇_d, q̈_d)` at time `t` from the stance start; q̈_d from the generated dynamics.
+    /// `(q_d, q̇_d, q̈_d)` at time `t` from the stance start; q̈_d is the time derivative of
+    /// the interpolated q̇_d (the passive trajectory was integrated with the generated
+    /// dynamics once; no evaluation here).
     pub fn at(&self, t: f64) -> (SVector<f64, NS>, SVector<f64, NS>, SVector<f64, NS>) {
-        let y = interpolate(&self.steps, t.clamp(0.0, self.horizon))
-            .unwrap_or(State::from_element(f64::NAN));
-        let f = passive_rhs::<R, NS, US, NF, UF>(&self.model, &y);
+        let t = t.clamp(0.0, self.horizon);
+        let (y, dy) = match self.steps.len().checked_sub(1) {
+            Some(last) => {
+                let i = self.ends.partition_point(|&t1| t1 < t).min(last);
+                self.steps[i].at_with_rate(t)
+            }
+            None => (State::from_element(f64::NAN), State::from_element(f64::NAN)),
+        };
         let (q, qd) = split(&y);
-        (q, qd, f.column(1).into_owned())
+        (q, qd, dy.column(1).into_owned())
     }
 }
 
@@ -225,6 +251,9 @@ where
     k1: SVector<f64, NS>,
     k2: SVector<f64, NS>,
     b_pinv: SMatrix<f64, US, NS>,
+    plant_model: bool,
+    /// ε^(γ−1), the slope of sig^γ inside its linear core.
+    core_slope: f64,
 }
 
 /// Quantities of eqs. (13)–(20) at one instant, for tests and plots.
@@ -284,7 +313,16 @@ where
             k1: diag(&gains.k1),
             k2: diag(&gains.k2),
             b_pinv,
+            plant_model: false,
+            core_slope: gains.sig_epsilon.powf(gains.gamma - 1.0),
         }
+    }
+
+    /// The same controller told whether its model is the simulated robot's (then it takes
+    /// M, h, G from the plant's evaluation instead of making its own: the same numbers).
+    pub fn with_plant_model(mut self, same: bool) -> Self {
+        self.plant_model = same;
+        self
     }
 
     /// The convergence time T_cs, s.
@@ -308,7 +346,7 @@ where
     fn sig(&self, s: f64) -> f64 {
         let (g, eps) = (self.gains.gamma, self.gains.sig_epsilon);
         if s.abs() < eps {
-            s * eps.powf(g - 1.0)
+            s * self.core_slope
         } else if g == 0.5 {
             s.abs().sqrt() * s.signum()
         } else {
@@ -318,6 +356,17 @@ where
 
     /// Everything the control law computes at (t, q, q̇).
     pub fn signals(&self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> Signals<NS, US> {
+        self.signals_given(t, q, qd, &R::Stance::dynamics(self.model, q, qd))
+    }
+
+    /// [`FiniteTime::signals`] with M, h, G of the controller's model at (q, q̇) given.
+    pub fn signals_given(
+        &self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        d: &crate::phase::Dynamics<NS, US>,
+    ) -> Signals<NS, US> {
         let (q_d, qd_d, qdd_d) = self.reference.at(t);
         let (v, vd, vdd) = self.desired_error(t);
         let a = &self.a;
@@ -326,7 +375,6 @@ where
         let s = ed + a.component_mul(&e) - vd - a.component_mul(&v);
         let qd_r = qd_d - a.component_mul(&e) + vd + a.component_mul(&v);
         let qdd_r = qdd_d - a.component_mul(&ed) + vdd + a.component_mul(&vd);
-        let d = R::Stance::dynamics(self.model, q, qd);
         let sig = s.map(|x| self.sig(x));
         let inner = d.mass * qdd_r + d.coriolis * qd_r + d.gravity
             - d.mass * self.k1.component_mul(&s)
@@ -350,6 +398,19 @@ where
 {
     fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.signals(t, q, qd).u
+    }
+    fn input_given(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        plant: &crate::phase::Dynamics<NS, US>,
+    ) -> SVector<f64, US> {
+        if self.plant_model {
+            self.signals_given(t, q, qd, plant).u
+        } else {
+            self.signals(t, q, qd).u
+        }
     }
 }
 
@@ -558,6 +619,15 @@ where
     fn input(&mut self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.inner.input(t, q, qd)
     }
+    fn input_given(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        plant: &crate::phase::Dynamics<NS, US>,
+    ) -> SVector<f64, US> {
+        self.inner.input_given(t, q, qd, plant)
+    }
     fn external(
         &mut self,
         t: f64,
@@ -642,13 +712,15 @@ where
         start_error_norm: dist(x0, x_star),
     };
     let (mut origin, mut t0) = (0.0, 0.0);
+    let plant_model = ctrl_model.values() == plant.model.values();
     for k in 1..=steps {
         if let Some(kk) = disturbance.kick.filter(|kk| kk.step == k) {
             qd = kick::<R, NS, US, NF, UF>(&plant.model, &q, &qd, kk.dv);
         }
         let push = disturbance.push.filter(|p| p.step == k);
         let mut ctrl = Pushed {
-            inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd),
+            inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd)
+                .with_plant_model(plant_model),
             plant: &plant.model,
             push,
         };
@@ -696,10 +768,16 @@ where
         let mut excluded = 0usize;
         for &t in &times {
             let (qs, qds) = state_at(t);
-            let sig = ctrl.signals(t, &qs, &qds);
+            // one evaluation of the plant's dynamics, shared with an exact-model controller
+            let d = R::Stance::dynamics(&plant.model, &qs, &qds);
+            let sig = if plant_model {
+                ctrl.signals_given(t, &qs, &qds, &d)
+            } else {
+                ctrl.signals(t, &qs, &qds)
+            };
             let ext = push_force::<R, NS, US, NF, UF>(&plant.model, &push, t, &qs);
-            let qdd = plant
-                .stance_acceleration_with(&qs, &qds, &sig.u, &ext)
+            let qdd = d
+                .acceleration_with(&qds, &sig.u, &ext)
                 .unwrap_or(SVector::from_element(f64::NAN));
             let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
             ft -= ext_force(&push, t);
@@ -770,9 +848,6 @@ pub fn ground_reaction<R, const NS: usize, const US: usize, const NF: usize, con
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let n = plant.normal_force_with(q, qd, qdd);
-    let tangential = R::Stance::point(&plant.model, q, qd, R::ROLES.com).map_or(f64::NAN, |k| {
-        plant.total_mass() * ((k.jacobian * qdd)[0] + k.jdot_qd.x)
-    });
-    (n, tangential)
+    let f = plant.ground_force(q, qd, qdd);
+    (f.y, f.x)
 }

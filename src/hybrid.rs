@@ -8,9 +8,9 @@
 //! stance coordinate must stay positive.
 
 use crate::integrate::{
-    integrate, DenseStep, Guard, IntegrationError, State, Stats, Stop, Tolerances,
+    integrate, DenseStep, Guard, IntegrationError, Integrator, State, Stats, Stop, Tolerances,
 };
-use crate::phase::{Crossing, Event, ModelParams, Phase};
+use crate::phase::{Crossing, Dynamics, Event, ModelParams, Phase};
 use crate::robot::Robot;
 use nalgebra::{SVector, Vector2};
 use std::marker::PhantomData;
@@ -166,6 +166,11 @@ pub struct Sample<'a, const N: usize> {
 
 /// Receives the trajectory as it is computed (both phases); no-op by default.
 pub trait Recorder<const NS: usize, const NF: usize> {
+    /// Whether this recorder looks at the steps: a step for one that does not skips
+    /// building interpolants that cost evaluations (DOP853's). True by default.
+    fn records(&self) -> bool {
+        true
+    }
     /// A stance step.
     fn stance(&mut self, _s: &Sample<'_, NS>) {}
     /// A flight step.
@@ -174,7 +179,11 @@ pub trait Recorder<const NS: usize, const NF: usize> {
 
 /// Records nothing.
 pub struct NoRecord;
-impl<const NS: usize, const NF: usize> Recorder<NS, NF> for NoRecord {}
+impl<const NS: usize, const NF: usize> Recorder<NS, NF> for NoRecord {
+    fn records(&self) -> bool {
+        false
+    }
+}
 
 /// The stance input: `u = control(t, q, q̇)` with `t` from the start of the stance.
 pub trait StanceControl<const NS: usize, const US: usize> {
@@ -189,6 +198,29 @@ pub trait StanceControl<const NS: usize, const US: usize> {
     ) -> SVector<f64, NS> {
         SVector::zeros()
     }
+    /// The input at this instant, given the plant's dynamics there: a controller whose
+    /// model is the plant's uses them instead of evaluating its own (one dynamics
+    /// evaluation per right-hand side). By default [`StanceControl::input`].
+    fn input_given(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        _plant: &Dynamics<NS, US>,
+    ) -> SVector<f64, US> {
+        self.input(t, q, qd)
+    }
+    /// Whether the stance is unactuated (the input is always zero and there is no push):
+    /// the right-hand side then skips the controller. False by default.
+    fn is_passive(&self) -> bool {
+        false
+    }
+    /// Whether the input is fixed in advance, a function of time alone (as the event-based
+    /// LQR's held inputs): such a stance is as smooth as a passive one, and
+    /// [`Integrator::Auto`] integrates it like one. By default [`StanceControl::is_passive`].
+    fn open_loop(&self) -> bool {
+        self.is_passive()
+    }
 }
 
 /// No actuation.
@@ -201,6 +233,9 @@ impl<const NS: usize, const US: usize> StanceControl<NS, US> for Passive {
         _qd: &SVector<f64, NS>,
     ) -> SVector<f64, US> {
         SVector::zeros()
+    }
+    fn is_passive(&self) -> bool {
+        true
     }
 }
 
@@ -233,6 +268,25 @@ pub struct Step<const NS: usize, const NF: usize> {
     pub stats: Stats,
 }
 
+/// The end of one stance ([`Hybrid::stance`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StanceEnd<const NS: usize> {
+    /// Coordinates just before takeoff.
+    pub q: SVector<f64, NS>,
+    /// Velocities just before takeoff.
+    pub qd: SVector<f64, NS>,
+    /// Stance duration, s.
+    pub duration: f64,
+    /// Total energy at the start.
+    pub energy: f64,
+    /// Smallest value of each stance coordinate during the stance.
+    pub stance_min: SVector<f64, NS>,
+    /// Smallest ground normal force at the accepted integration steps, N.
+    pub min_normal_force: f64,
+    /// Integration counters.
+    pub stats: Stats,
+}
+
 /// A running robot: the hybrid simulator of one generated model (see [`Robot`]).
 pub struct Hybrid<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
 where
@@ -244,6 +298,9 @@ where
     pub tol: Tolerances,
     /// Phase time bounds and the contact tolerance.
     pub limits: Limits,
+    /// The integration method of each phase (by default the process's
+    /// [`crate::integrate::default_integrator`]).
+    pub integrator: Integrator,
     total_mass: f64,
     gravity: f64,
     _r: PhantomData<fn() -> R>,
@@ -259,6 +316,7 @@ where
             model: self.model.clone(),
             tol: self.tol,
             limits: self.limits,
+            integrator: self.integrator,
             total_mass: self.total_mass,
             gravity: self.gravity,
             _r: PhantomData,
@@ -279,6 +337,46 @@ pub fn split<const N: usize>(y: &State<N, 2>) -> (SVector<f64, N>, SVector<f64, 
 fn to_vec<const N: usize>(y: &State<N, 2>) -> Vec<f64> {
     let (q, qd) = split(y);
     q.iter().chain(qd.iter()).copied().collect()
+}
+
+/// The minimum `(t, p(t))` of the quintic `p` on `[t0, t0 + h]` with value, slope and
+/// curvature `(p, ṗ, p̈)` given at both ends, if the slope turns from negative to
+/// non-negative (located by bisection on `ṗ`; the quintic matches the trajectory to O(h⁶)).
+fn interior_min(t0: f64, h: f64, a: (f64, f64, f64), b: (f64, f64, f64)) -> Option<(f64, f64)> {
+    let turns = a.1 < 0.0 && b.1 >= 0.0 && h > 0.0;
+    if !turns {
+        return None;
+    }
+    // the quintic Hermite basis in θ = (t − t0) / h and its θ-derivative
+    let value = |th: f64| {
+        let (t2, t3) = (th * th, th * th * th);
+        let (t4, t5) = (t3 * th, t3 * t2);
+        a.0 * (1.0 - 10.0 * t3 + 15.0 * t4 - 6.0 * t5)
+            + h * a.1 * (th - 6.0 * t3 + 8.0 * t4 - 3.0 * t5)
+            + h * h * a.2 * 0.5 * (t2 - 3.0 * t3 + 3.0 * t4 - t5)
+            + b.0 * (10.0 * t3 - 15.0 * t4 + 6.0 * t5)
+            + h * b.1 * (-4.0 * t3 + 7.0 * t4 - 3.0 * t5)
+            + h * h * b.2 * 0.5 * (t3 - 2.0 * t4 + t5)
+    };
+    let slope = |th: f64| {
+        let (t2, t3, t4) = (th * th, th * th * th, th * th * th * th);
+        (a.0 - b.0) * (-30.0 * t2 + 60.0 * t3 - 30.0 * t4)
+            + h * a.1 * (1.0 - 18.0 * t2 + 32.0 * t3 - 15.0 * t4)
+            + h * h * a.2 * 0.5 * (2.0 * th - 9.0 * t2 + 12.0 * t3 - 5.0 * t4)
+            + h * b.1 * (-12.0 * t2 + 28.0 * t3 - 15.0 * t4)
+            + h * h * b.2 * 0.5 * (3.0 * t2 - 8.0 * t3 + 5.0 * t4)
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if slope(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let m = value(hi);
+    m.is_finite().then_some((t0 + hi * h, m))
 }
 
 /// The typed failure of an integration that could not go on, at run time `t0 + t`.
@@ -321,6 +419,7 @@ where
             model,
             tol: Tolerances::default(),
             limits: Limits::default(),
+            integrator: crate::integrate::default_integrator(),
             total_mass,
             gravity,
             _r: PhantomData,
@@ -378,8 +477,7 @@ where
         u: &SVector<f64, US>,
         ext: &SVector<f64, NS>,
     ) -> Option<SVector<f64, NS>> {
-        let d = R::Stance::dynamics(&self.model, q, qd);
-        crate::linalg::solve_spd(&d.mass, &(d.input * u + ext - d.coriolis * qd - d.gravity))
+        R::Stance::dynamics(&self.model, q, qd).acceleration_with(qd, u, ext)
     }
 
     /// Ground normal force in stance, `N = m_total (ÿ_cm + g)`, given the accelerations.
@@ -389,10 +487,21 @@ where
         qd: &SVector<f64, NS>,
         qdd: &SVector<f64, NS>,
     ) -> f64 {
+        self.ground_force(q, qd, qdd).y
+    }
+
+    /// The ground's force on the stance foot, `m_total (ẍ_cm, ÿ_cm + g)` (tangential, normal),
+    /// given the accelerations.
+    pub fn ground_force(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        qdd: &SVector<f64, NS>,
+    ) -> Vector2<f64> {
         let com = R::Stance::point(&self.model, q, qd, R::ROLES.com)
             .expect("the roles name a point of the stance phase");
-        let ydd = (com.jacobian.row(1) * qdd)[0] + com.jdot_qd.y;
-        self.total_mass * (ydd + self.gravity)
+        let acc = com.jacobian * qdd + com.jdot_qd;
+        Vector2::new(acc.x, acc.y + self.gravity) * self.total_mass
     }
 
     /// Ground normal force in stance for an input (`None` if M is singular).
@@ -420,31 +529,31 @@ where
         self.step_with_flight(q0, qd0, control, SVector::zeros(), origin_x, t_start, rec)
     }
 
-    /// [`Hybrid::step`] with a constant flight input `flight_input` (for the biped: the hip
-    /// torque τ2, held over the whole flight; the event-based LQR of [`crate::lqr`] uses it).
-    #[allow(clippy::too_many_arguments)]
-    pub fn step_with_flight(
+    /// Runs one stance from `(q0, q̇0)` (foot at world `origin_x`, run time `t_start`) with the
+    /// input from `control`, until takeoff or a failure.
+    pub fn stance(
         &self,
         q0: SVector<f64, NS>,
         qd0: SVector<f64, NS>,
         control: &mut dyn StanceControl<NS, US>,
-        flight_input: SVector<f64, UF>,
         origin_x: f64,
         t_start: f64,
         rec: &mut dyn Recorder<NS, NF>,
-    ) -> Result<Step<NS, NF>, Failure> {
+    ) -> Result<StanceEnd<NS>, Failure> {
         let model = &self.model;
         let mut stats = Stats::default();
         let control = std::cell::RefCell::new(control);
-        // ---- stance
+        let passive = control.borrow().is_passive();
         let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
             let (q, qd) = split::<NS>(y);
-            let (u, ext) = {
-                let mut c = control.borrow_mut();
-                (c.input(t, &q, &qd), c.external(t, &q, &qd))
-            };
             let d = R::Stance::dynamics(model, &q, &qd);
-            let rhs = d.input * u + ext - d.coriolis * qd - d.gravity;
+            let rhs = if passive {
+                -(d.coriolis * qd) - d.gravity
+            } else {
+                let mut c = control.borrow_mut();
+                let u = c.input_given(t, &q, &qd, &d);
+                d.input * u + c.external(t, &q, &qd) - d.coriolis * qd - d.gravity
+            };
             match crate::linalg::solve_spd(&d.mass, &rhs) {
                 Some(qdd) => join::<NS>(&qd, &qdd),
                 None => State::from_element(f64::NAN),
@@ -511,26 +620,47 @@ where
         let mut stance_min = q0;
         let mut min_normal = n0;
         let e0 = self.stance_energy(&q0, &qd0);
+        let stance_method = self.integrator.method(control.borrow().open_loop());
+        let records = rec.records();
         let stop = integrate(
+            stance_method,
             rhs,
             0.0,
             y0,
             self.limits.max_stance,
             &guards,
             &self.tol,
-            |d| {
-                let y1 = d.at(d.t1());
-                stance_min = stance_min.inf(&split::<NS>(&y1).0);
-                // only states still in stance (the step may end past the takeoff)
-                if takeoff(d.t1(), &y1) < 0.0 {
-                    min_normal = min_normal.min(ground(d.t1(), &y1));
+            records,
+            |a| {
+                // only states still in stance (the step may end past the takeoff); the
+                // accelerations there are the next step's first stage
+                // a coordinate's minimum inside the step, where its velocity turns from
+                // negative to positive: on the quintic through both ends' q, q̇, q̈
+                let t_stance = a.dense.map_or(a.t, |d| d.t1());
+                for i in 0..NS {
+                    let end =
+                        |y: &State<NS, 2>, dy: &State<NS, 2>| (y[(i, 0)], y[(i, 1)], dy[(i, 1)]);
+                    let (p0, p1) = (end(a.y0, a.dy0), end(a.y, a.dy));
+                    if let Some((tm, m)) = interior_min(a.t0, a.t - a.t0, p0, p1) {
+                        if tm <= t_stance {
+                            stance_min[i] = stance_min[i].min(m);
+                        }
+                    }
                 }
-                rec.stance(&Sample {
-                    phase: PhaseKind::Stance,
-                    phase_start: t_start,
-                    origin_x,
-                    dense: d,
-                });
+                if takeoff(a.t, a.y) < 0.0 {
+                    let (q1, qd1) = split::<NS>(a.y);
+                    stance_min = stance_min.inf(&q1);
+                    let qdd1 = a.dy.column(1).into_owned();
+                    min_normal = min_normal.min(self.normal_force_with(&q1, &qd1, &qdd1));
+                }
+                if let Some(d) = a.dense {
+                    rec.stance(&Sample {
+                        phase: PhaseKind::Stance,
+                        phase_start: t_start,
+                        origin_x,
+                        dense: d,
+                    });
+                }
             },
             &mut stats,
         );
@@ -567,6 +697,34 @@ where
         let (qs, qds) = split::<NS>(&y_to);
         stance_min = stance_min.inf(&qs);
         min_normal = min_normal.min(ground(t_to, &y_to));
+        Ok(StanceEnd {
+            q: qs,
+            qd: qds,
+            duration: t_to,
+            energy: e0,
+            stance_min,
+            min_normal_force: min_normal,
+            stats,
+        })
+    }
+
+    /// [`Hybrid::step`] with a constant flight input `flight_input` (for the biped: the hip
+    /// torque τ2, held over the whole flight; the event-based LQR of [`crate::lqr`] uses it).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with_flight(
+        &self,
+        q0: SVector<f64, NS>,
+        qd0: SVector<f64, NS>,
+        control: &mut dyn StanceControl<NS, US>,
+        flight_input: SVector<f64, UF>,
+        origin_x: f64,
+        t_start: f64,
+        rec: &mut dyn Recorder<NS, NF>,
+    ) -> Result<Step<NS, NF>, Failure> {
+        let model = &self.model;
+        let st = self.stance(q0, qd0, control, origin_x, t_start, rec)?;
+        let (qs, qds, t_to, mut stats) = (st.q, st.qd, st.duration, st.stats);
+        let y_to = join::<NS>(&qs, &qds);
         let lift = R::Takeoff::apply(model, &qs, &qds).map_err(|_| Failure::SingularImpact {
             t: t_start + t_to,
             state: to_vec(&y_to),
@@ -601,19 +759,23 @@ where
         let yf0 = join::<NF>(&lift.q, &lift.qd);
         let origin_f = origin_x + lift.frame_shift.x;
         let stop = integrate(
+            self.integrator.method(true),
             rhs_f,
             0.0,
             yf0,
             self.limits.max_flight,
             &guards_f,
             &self.tol,
-            |d| {
-                rec.flight(&Sample {
-                    phase: PhaseKind::Flight,
-                    phase_start: t_fl0,
-                    origin_x: origin_f,
-                    dense: d,
-                })
+            rec.records(),
+            |a| {
+                if let Some(d) = a.dense {
+                    rec.flight(&Sample {
+                        phase: PhaseKind::Flight,
+                        phase_start: t_fl0,
+                        origin_x: origin_f,
+                        dense: d,
+                    })
+                }
             },
             &mut stats,
         );
@@ -650,9 +812,9 @@ where
             stance_duration: t_to,
             flight_duration: t_td,
             step_vector: lift.frame_shift + land.frame_shift,
-            energy: [e0, e_before, e_after],
-            stance_min,
-            min_normal_force: min_normal,
+            energy: [st.energy, e_before, e_after],
+            stance_min: st.stance_min,
+            min_normal_force: st.min_normal_force,
             stats,
         })
     }
@@ -675,5 +837,28 @@ where
     pub fn stance_hip(&self, q: &SVector<f64, NS>) -> Vector2<f64> {
         R::Stance::position(&self.model, q, R::ROLES.fall_point)
             .expect("the roles name a point of the stance phase")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::interior_min;
+
+    #[test]
+    fn the_quintic_minimum_is_exact_for_a_quintic() {
+        // p(t) = (t − 1.3)² + (t − 1.3)⁵ on [1, 2]: minimum 0 at t = 1.3
+        let p = |t: f64| {
+            let x = t - 1.3;
+            (
+                x * x + x.powi(5),
+                2.0 * x + 5.0 * x.powi(4),
+                2.0 + 20.0 * x.powi(3),
+            )
+        };
+        let (t, m) = interior_min(1.0, 1.0, p(1.0), p(2.0)).unwrap();
+        assert!((t - 1.3).abs() < 1e-12 && m.abs() < 1e-14, "{t} {m}");
+        // no turn from falling to rising inside: nothing
+        assert!(interior_min(1.0, 1.0, p(1.5), p(2.0)).is_none());
+        assert!(interior_min(1.0, 1.0, (0.0, 1.0, 0.0), (1.0, -1.0, 0.0)).is_none());
     }
 }

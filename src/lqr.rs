@@ -168,6 +168,9 @@ impl<const NS: usize, const US: usize> StanceControl<NS, US> for Held<'_> {
     fn input(&mut self, t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, US> {
         self.p.stance_input(self.u, t)
     }
+    fn open_loop(&self) -> bool {
+        true
+    }
 }
 
 /// The controlled Poincaré map `P(x, u)`.
@@ -1023,6 +1026,7 @@ where
             "contact_check": s.min_normal_fraction.is_finite(),
             "min_normal_fraction": if s.min_normal_fraction.is_finite() { json!(s.min_normal_fraction) } else { json!("off") },
             "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
+            "integrator": crate::integrate::default_integrator(), "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
         })
     }
     /// The design's summary: gain, eigenvalues, the unit multiplier.
@@ -1150,6 +1154,7 @@ where
                 setup.gait.step.stance_duration,
                 3.0 * setup.gait.step.stance_duration,
                 &fplant.tol,
+                fplant.integrator.method(true),
             )
         })
         .map(|reference| {

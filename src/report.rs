@@ -181,8 +181,8 @@ fn settings(s: &mut String, r: &Results) {
     let _ = writeln!(s, "- ZMP x_zmp = τ1 / N relative to the ankle, over the samples with N ≥ {} of the weight ({} uniform samples per stance plus the integrator's steps); the contact counts as feasible while N ≥ −{} of the weight. Foot: the model's {} m, centred on the ankle.", pct(c.zmp_min_normal, 0), 1000, pct(c.contact_tolerance, 0), f(c.foot, 2));
     let _ = writeln!(
         s,
-        "- Integration: Dormand–Prince 5(4), rtol = {:.0e}, atol = {:.0e}, event tolerance {:.0e}.",
-        c.rtol, c.atol, c.event_tol
+        "- Integration: `{}` (auto: DOP853 for passive phases, Dormand–Prince 5(4) for controlled stances), rtol = {:.0e}, atol = {:.0e}, event tolerance {:.0e}.",
+        c.integrator, c.rtol, c.atol, c.event_tol
     );
     let _ = writeln!(
         s,

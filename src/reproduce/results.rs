@@ -245,6 +245,8 @@ pub struct ControllerSettings {
     pub cubic: String,
     /// sig^γ is linear inside |s| < sig_epsilon.
     pub sig_epsilon: f64,
+    /// The integrator choice (`auto`, `dp5`, `dop853`).
+    pub integrator: String,
     /// Relative tolerance.
     pub rtol: f64,
     /// Absolute tolerance.
