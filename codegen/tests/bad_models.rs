@@ -1321,3 +1321,31 @@ fn a_default_model_without_a_robot_table_is_refused() {
         "{errors:?}"
     );
 }
+
+#[test]
+fn the_readme_error_example_is_what_codegen_prints() {
+    // README.md shows the error for the first `mass = "m"` of the paper's model mistyped as
+    // `m_x`: the same text, line and column as this build gives
+    let readme = include_str!("../../README.md");
+    let start = readme
+        .find("error: unknown symbol `m_x`")
+        .expect("the README's example");
+    let block = &readme[start..start + readme[start..].find("```").unwrap()];
+    let model = include_str!("../../model/telescopic_biped.toml");
+    let text = model.replacen("mass = \"m\"", "mass = \"m_x\"", 1);
+    let d = stride_codegen::compile("model/telescopic_biped.toml", &text)
+        .err()
+        .expect("refused");
+    let shown = d.to_string();
+    let lines = |s: &str| -> Vec<String> {
+        s.lines()
+            .map(|l| l.trim_end().to_string())
+            .filter(|l| !l.is_empty())
+            .collect()
+    };
+    assert_eq!(
+        lines(block),
+        lines(&shown),
+        "README:\n{block}\ncodegen:\n{shown}"
+    );
+}
