@@ -74,6 +74,7 @@ pub fn render(r: &Results) -> String {
     gait(&mut s, r);
     settings(&mut s, r);
     comparison(&mut s, r);
+    sensitivity(&mut s, r);
     passive(&mut s, r);
     figures(&mut s, r);
     s
@@ -229,7 +230,7 @@ fn settings(s: &mut String, r: &Results) {
 }
 
 fn first_stance_rows(s: &mut String, r: &Results, p: &Paper) {
-    let why_zmp = "different gait; the ankle torque that cancels the error within T_cs is large while N is small early in the stance";
+    let why_zmp = "the ankle torque that cancels the error within T_cs is large while N is small early in the stance; T_cs, the deviation's direction and the ZMP's N threshold move it most (\"What sets the foot length\" below)";
     let label = |c: &FtcCase| pct(c.deviation, 0);
     for (i, (c, paper_foot)) in r.ftc.cases.iter().zip(p.foot_length.values()).enumerate() {
         let stride = match &c.first_stance {
@@ -411,6 +412,104 @@ fn comparison(s: &mut String, r: &Results) {
     );
     lqr_rows(s, r, p);
     let _ = writeln!(s, "The paper does not state in which direction its deviations point, nor A and γ; different choices move these figures, and the direction matters most (`stride ftc --direction random` reports the worst and median over random directions).\n");
+}
+
+fn sensitivity(s: &mut String, r: &Results) {
+    use crate::reproduce::sensitivity::FirstStance;
+    let sec = &r.sensitivity;
+    let _ = writeln!(s, "## What sets the foot length\n");
+    let _ = writeln!(
+        s,
+        "Each row reruns the first stance of the {} cases with one setting changed from the baseline (the cases as above). L_foot is the ZMP's range over the stance, |τ| the largest ankle torque, N the smallest normal force.\n",
+        sec.deviations.iter().map(|d| crate::reproduce::pct(*d)).collect::<Vec<_>>().join(" / ")
+    );
+    let _ = writeln!(
+        s,
+        "| factor | setting | T_cs, s | L_foot, m | peak \\|τ\\|, N m | min N, N |\n|---|---|---|---|---|---|"
+    );
+    let cell = |c: &crate::reproduce::sensitivity::SensitivityCase, k: usize| match &c.outcome {
+        FirstStance::Reached {
+            foot_length,
+            peak_ankle_torque,
+            min_normal_force,
+        } => [
+            f(*foot_length, 3),
+            f(*peak_ankle_torque, 1),
+            f(*min_normal_force, 1),
+        ][k]
+            .clone(),
+        FirstStance::Ended { .. } => "ended".to_string(),
+    };
+    for row in &sec.rows {
+        let col = |k: usize| {
+            row.cases
+                .iter()
+                .map(|c| cell(c, k))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} |",
+            row.factor,
+            row.setting,
+            f(row.t_cs, 4),
+            col(0),
+            col(1),
+            col(2)
+        );
+    }
+    let ended: Vec<String> = sec
+        .rows
+        .iter()
+        .flat_map(|row| {
+            row.cases.iter().filter_map(move |c| match &c.outcome {
+                FirstStance::Ended { ended } => Some(format!(
+                    "{} = {}, {}: {ended}",
+                    row.factor,
+                    row.setting,
+                    crate::reproduce::pct(c.deviation)
+                )),
+                _ => None,
+            })
+        })
+        .collect();
+    if !ended.is_empty() {
+        let _ = writeln!(s, "\n\"ended\": {}.", ended.join("; "));
+    }
+    // the largest effect on each case's L_foot, from the table
+    let foot = |row: &crate::reproduce::sensitivity::SensitivityRow, i: usize| match row
+        .cases
+        .get(i)
+        .map(|c| &c.outcome)
+    {
+        Some(FirstStance::Reached { foot_length, .. }) => Some(*foot_length),
+        _ => None,
+    };
+    if let Some(base) = sec.rows.first() {
+        let mut lines = Vec::new();
+        for (i, d) in sec.deviations.iter().enumerate() {
+            let Some(b) = foot(base, i) else { continue };
+            let best = sec.rows[1..]
+                .iter()
+                .filter_map(|row| foot(row, i).map(|x| (row, x)))
+                .max_by(|a, c| (a.1 - b).abs().total_cmp(&(c.1 - b).abs()));
+            if let Some((row, x)) = best {
+                lines.push(format!(
+                    "at {} the largest change of L_foot comes from {} = {} ({} m against {} m)",
+                    crate::reproduce::pct(*d),
+                    row.factor,
+                    row.setting,
+                    f(x, 3),
+                    f(b, 3)
+                ));
+            }
+        }
+        if !lines.is_empty() {
+            let _ = writeln!(s, "\nFrom the table: {}.", lines.join("; "));
+        }
+    }
+    let _ = writeln!(s);
 }
 
 fn passive(s: &mut String, r: &Results) {

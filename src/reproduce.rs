@@ -15,6 +15,7 @@
 
 pub mod plots;
 pub mod results;
+pub mod sensitivity;
 
 pub use results::{Results, Traces};
 
@@ -943,6 +944,11 @@ where
         .collect();
     tm.done("ftc cases");
 
+    tm.start("sensitivity of the foot length");
+    let sensitivity =
+        sensitivity::sensitivity_section::<R, NS, US, NF, UF>(entry, &error, gait.step.speed)?;
+    tm.done("sensitivity");
+
     tm.start("event-based LQR design and runs");
     let lqr = lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)?;
     tm.done("lqr cases");
@@ -980,6 +986,7 @@ where
         gait_family: family,
         passive: passive.section,
         ftc,
+        sensitivity,
         threshold: thr?,
         tune: tuned?,
         lqr: lqr.section,

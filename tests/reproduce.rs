@@ -581,3 +581,40 @@ fn a_drifted_readme_quote_is_caught() {
     );
     assert!(wrong[1].contains("no number at /e"), "{wrong:?}");
 }
+
+#[test]
+fn the_sensitivity_table_starts_from_the_reproduced_cases_and_each_row_changes_one_thing() {
+    let (dir, _) = quick_run();
+    let results = read_json(&dir.join("results.json"));
+    let rows = results["sensitivity"]["rows"].as_array().unwrap();
+    assert!(rows.len() >= 10, "{} rows", rows.len());
+    assert_eq!(rows[0]["factor"], "baseline");
+    // the baseline's first stances are the reproduced 1 / 4 / 8 % cases' first stances
+    for (i, case) in rows[0]["cases"].as_array().unwrap().iter().enumerate() {
+        let reproduced = results["ftc"]["cases"][i]["first_stance"]["foot_length"]
+            .as_f64()
+            .unwrap();
+        let here = case["foot_length"].as_f64().unwrap();
+        assert!(
+            (here - reproduced).abs() <= 1e-9 * reproduced.abs(),
+            "case {i}: {here} vs {reproduced}"
+        );
+    }
+    // the longer T_cs asks for less ankle torque at 4 % than the baseline (the controller
+    // spreads its correction): a property of the law, not a fixed number
+    let peak = |row: &serde_json::Value| row["cases"][1]["peak_ankle_torque"].as_f64().unwrap();
+    let t_cs = |v: &str| {
+        rows.iter()
+            .find(|r| r["factor"] == "T_cs / stance" && r["setting"] == v)
+            .unwrap()
+    };
+    assert!(peak(t_cs("0.5")) < peak(&rows[0]) && peak(&rows[0]) < peak(t_cs("0.2")));
+    // every row has the three cases, each a stance's numbers or a sentence, never null
+    for r in rows {
+        for c in r["cases"].as_array().unwrap() {
+            assert!(c["foot_length"].is_f64() || c["ended"].is_string(), "{r}");
+        }
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("## What sets the foot length"));
+}

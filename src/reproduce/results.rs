@@ -51,6 +51,8 @@ pub struct Results {
     pub passive: PassiveSection,
     /// The finite-time controller from 1 %, 4 % and 8 %.
     pub ftc: FtcSection,
+    /// The cases with one setting changed at a time.
+    pub sensitivity: super::sensitivity::SensitivitySection,
     /// The deviation threshold for a 30 cm foot.
     pub threshold: ThresholdSection,
     /// The gain search (Fig. 2).
