@@ -230,7 +230,7 @@ fn settings(s: &mut String, r: &Results) {
 }
 
 fn first_stance_rows(s: &mut String, r: &Results, p: &Paper) {
-    let why_zmp = "the ankle torque that cancels the error within T_cs is large while N is small early in the stance; T_cs, the deviation's direction and the ZMP's N threshold move it most (\"What sets the foot length\" below)";
+    let why_zmp = "the ankle torque that cancels the error within T_cs is large while N is small early in the stance; what moves it is measured in \"What sets the foot length\" below";
     let label = |c: &FtcCase| pct(c.deviation, 0);
     for (i, (c, paper_foot)) in r.ftc.cases.iter().zip(p.foot_length.values()).enumerate() {
         let stride = match &c.first_stance {
