@@ -43,6 +43,7 @@
 #![warn(missing_docs)]
 
 pub mod dare;
+pub mod design;
 pub mod experiments;
 pub mod figures;
 pub mod ftc;

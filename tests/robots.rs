@@ -344,3 +344,61 @@ fn the_equations_of_the_bodies_models_show_their_inertias() {
         );
     }
 }
+
+#[test]
+fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
+    // the paper's robot at 3 m/s with k free around its value: every gait returned is
+    // periodic at the target speed with the parameter value returned (checked here by a
+    // fresh step of a robot built with that value)
+    let (code, out, err) = stride(&[
+        "design",
+        "--speed",
+        "3",
+        "--free",
+        "k",
+        "--range",
+        "950..1050",
+        "--points",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    for p in points {
+        let k = p["value"].as_f64().unwrap();
+        let x: Vec<f64> = p["gait"]["x"]
+            .as_array()
+            .unwrap_or_else(|| panic!("no gait at k = {k}: {p}"))
+            .iter()
+            .map(|c| c.as_f64().unwrap())
+            .collect();
+        let robot = edited("k", k).without_contact_check();
+        let map = PoincareMap::new(&robot);
+        let s = map.apply(&x).unwrap();
+        assert!(stride::simulate::dist(&s.x_next, &x) < 1e-7, "k = {k}");
+        assert!((s.speed - 3.0).abs() < 1e-6, "k = {k}: {} m/s", s.speed);
+    }
+    // an unreachable target is a sentence and a non-zero exit, with what was searched
+    let (code, _, err) = stride(&[
+        "design",
+        "--speed",
+        "30",
+        "--free",
+        "k",
+        "--range",
+        "900..1100",
+        "--points",
+        "1",
+    ]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("no value of k in 900..1100 (1 points) has a passive gait at 30 m/s")
+            && err.contains("the fastest family reached"),
+        "{err}"
+    );
+    let (code, _, err) = stride(&["design", "--speed", "3", "--free", "kk", "--range", "1..2"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("`kk` is not a parameter"), "{err}");
+}

@@ -785,3 +785,87 @@ pub fn redraw(out: &std::path::Path, name: &str) -> Result<(), String> {
     );
     Ok(())
 }
+
+/// `stride design`.
+pub struct DesignCmd {
+    /// The query.
+    pub opts: stride::design::DesignOptions,
+    /// JSON output.
+    pub json: bool,
+}
+
+robot_command!(DesignCmd, |cmd, entry| {
+    let n = cmd.opts.points;
+    eprintln!(
+        "searching {n} values of {} in {}..{} for a passive gait at {} m/s ...",
+        cmd.opts.free, cmd.opts.range.0, cmd.opts.range.1, cmd.opts.target_speed
+    );
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &|p| {
+        let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        eprintln!(
+            "  [{k}/{n}] {} = {:.6}: {}",
+            cmd.opts.free,
+            p.value,
+            match (&p.family, &p.note) {
+                (Some(f), _) if p.gait.is_some() => format!(
+                    "family {:.3}..{:.3} m/s, gait at the target",
+                    f.range[0], f.range[1]
+                ),
+                (_, Some(note)) => note.clone(),
+                _ => String::new(),
+            }
+        );
+    })?;
+    if cmd.json {
+        out!("{}", serde_json::to_string_pretty(&report).unwrap());
+    } else {
+        out!(
+            "{:>14} {:>10} {:>10}  {:<10} {}",
+            cmd.opts.free,
+            "low m/s",
+            "high m/s",
+            "target",
+            "ends (low / high) or why"
+        );
+        for p in &report.points {
+            match &p.family {
+                Some(f) => out!(
+                    "{:>14.6} {:>10.3} {:>10.3}  {:<10} {} / {}",
+                    p.value,
+                    f.range[0],
+                    f.range[1],
+                    if p.gait.is_some() { "gait" } else { "-" },
+                    f.low_end,
+                    f.high_end
+                ),
+                None => out!(
+                    "{:>14.6} {:>10} {:>10}  {:<10} {}",
+                    p.value,
+                    "-",
+                    "-",
+                    "-",
+                    p.note.clone().unwrap_or_default()
+                ),
+            }
+        }
+    }
+    if report.found.is_empty() {
+        let fastest = match report.fastest {
+            Some([v, at]) => format!(
+                "; the fastest family reached {v:.3} m/s, at {} = {at:.6}",
+                report.free
+            ),
+            None => "; no value had a passive gait".into(),
+        };
+        return Err(format!(
+            "no value of {} in {}..{} ({} points) has a passive gait at {} m/s{fastest}",
+            report.free,
+            report.range[0],
+            report.range[1],
+            report.points.len(),
+            report.target_speed
+        ));
+    }
+    Ok(())
+});

@@ -443,6 +443,34 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Which values of one parameter give a passive gait at a target speed: the family is
+    /// found and continued at each value of a grid (exit status 2 if none reaches the target).
+    Design {
+        /// Target speed, m/s.
+        #[arg(long)]
+        speed: f64,
+        /// The free parameter.
+        #[arg(long)]
+        free: String,
+        /// Its range, `LOW..HIGH`.
+        #[arg(long, value_parser = parse_range, allow_hyphen_values = true)]
+        range: (f64, f64),
+        /// Grid points (1 to 64; log-spaced over wide positive ranges).
+        #[arg(long, default_value_t = 8)]
+        points: usize,
+        /// Largest speed step of the family continuation, m/s.
+        #[arg(long, default_value_t = 0.25)]
+        step: f64,
+        /// Model name (a running robot in model/).
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
+        model: String,
+        /// Override another parameter: name=value (repeatable).
+        #[arg(long = "param", value_parser = parse_assignment)]
+        params: Vec<(String, f64)>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Everything the paper reports: figures (SVG, PNG), animations, report.md, results.json.
     Reproduce {
         /// Output folder.
@@ -465,6 +493,24 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+fn parse_range(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("expected LOW..HIGH, got `{s}`"))?;
+    let num = |t: &str| -> Result<f64, String> {
+        let v: f64 = t
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{t}` is not a number"))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("`{t}` is not finite"))
+        }
+    };
+    Ok((num(a)?, num(b)?))
 }
 
 fn parse_assignment(s: &str) -> Result<(String, f64), String> {
@@ -910,6 +956,29 @@ fn run(cli: Cli) -> Result<(), String> {
                 opts: lqr.options()?,
                 json,
                 kind: commands::LqrKind::Region { max },
+            },
+        ),
+        Command::Design {
+            speed,
+            free,
+            range,
+            points,
+            step,
+            model,
+            params,
+            json,
+        } => commands::on_robot(
+            &model,
+            commands::DesignCmd {
+                opts: stride::design::DesignOptions {
+                    target_speed: speed,
+                    free,
+                    range,
+                    points,
+                    params,
+                    step,
+                },
+                json,
             },
         ),
         Command::Reproduce {
