@@ -1,5 +1,5 @@
-//! Design queries (`stride design`): which values of one model parameter give the robot a
-//! passive periodic gait at a target speed. For each value on a grid the passive family is
+//! Design queries (`stride design`): which values of one or two model parameters give the robot
+//! a passive periodic gait at a target speed. For each point of a grid the passive family is
 //! found and continued both ways ([`crate::gait`]); a value whose family covers the target
 //! gets the gait at that speed, checked periodic. One branch per value: the family through
 //! the first gait the seeds find.
@@ -18,12 +18,10 @@ pub const MAX_POINTS: usize = 64;
 pub struct DesignOptions {
     /// The speed a passive gait must have, m/s.
     pub target_speed: f64,
-    /// The free parameter.
-    pub free: String,
-    /// Its range (both ends included).
-    pub range: (f64, f64),
-    /// Grid points over the range (log-spaced when both ends are positive and differ by
-    /// more than 4×, else evenly).
+    /// The free parameters (one or two) and their ranges (both ends included).
+    pub free: Vec<(String, (f64, f64))>,
+    /// Grid points per free parameter (log-spaced when both ends are positive and differ by
+    /// more than 4×, else evenly); the grid of two parameters is their product.
     pub points: usize,
     /// Other parameter overrides.
     pub params: Vec<(String, f64)>,
@@ -58,8 +56,8 @@ pub struct TargetGait {
 /// One grid point.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct DesignPoint {
-    /// The free parameter's value.
-    pub value: f64,
+    /// The free parameters' values, in [`DesignOptions::free`] order.
+    pub values: Vec<f64>,
     /// The family, if a gait was found.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub family: Option<FamilyReach>,
@@ -76,17 +74,20 @@ pub struct DesignPoint {
 pub struct DesignReport {
     /// The target speed, m/s.
     pub target_speed: f64,
-    /// The free parameter and its range.
-    pub free: String,
-    /// Its range.
-    pub range: [f64; 2],
-    /// Every grid point, in order.
+    /// The free parameters.
+    pub free: Vec<String>,
+    /// Their ranges.
+    pub ranges: Vec<[f64; 2]>,
+    /// Every grid point, in order (the last parameter varying fastest).
     pub points: Vec<DesignPoint>,
-    /// The values with a gait at the target speed.
-    pub found: Vec<f64>,
-    /// The fastest speed any family reached, m/s, and at which value (none if no family).
+    /// The points with a gait at the target speed.
+    pub found: Vec<Vec<f64>>,
+    /// The fastest speed any family reached, m/s (none if no family).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub fastest: Option<[f64; 2]>,
+    pub fastest_speed: Option<f64>,
+    /// Where it was reached.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fastest_at: Option<Vec<f64>>,
 }
 
 /// The grid of [`DesignOptions::points`] values over the range.
@@ -118,13 +119,22 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     use rayon::prelude::*;
-    if !entry.param_names.contains(&o.free.as_str()) {
-        return Err(format!(
-            "`{}` is not a parameter of {}; it has: {}",
-            o.free,
-            entry.name,
-            entry.param_names.join(", ")
-        ));
+    if o.free.is_empty() || o.free.len() > 2 {
+        return Err(format!("one or two free parameters, got {}", o.free.len()));
+    }
+    for (name, (lo, hi)) in &o.free {
+        if !entry.param_names.contains(&name.as_str()) {
+            return Err(format!(
+                "`{name}` is not a parameter of {}; it has: {}",
+                entry.name,
+                entry.param_names.join(", ")
+            ));
+        }
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(format!(
+                "the range of {name} must be finite, got {lo}..{hi}"
+            ));
+        }
     }
     if !(o.target_speed.is_finite() && o.target_speed >= 0.0) {
         return Err(format!(
@@ -132,10 +142,10 @@ where
             o.target_speed
         ));
     }
-    if !(o.range.0.is_finite() && o.range.1.is_finite()) || o.points == 0 || o.points > MAX_POINTS {
+    let total = o.points.saturating_pow(o.free.len() as u32);
+    if o.points == 0 || total > MAX_POINTS {
         return Err(format!(
-            "the range must be finite and the points between 1 and {MAX_POINTS} (got {:?}, {})",
-            o.range, o.points
+            "the grid would have {total} points; it may have 1 to {MAX_POINTS} (--points is per free parameter)"
         ));
     }
     if !(o.step.is_finite() && o.step >= 1e-3 && o.step <= 5.0) {
@@ -144,13 +154,21 @@ where
             o.step
         ));
     }
-    let values = grid(o.range, o.points);
-    // every value must be valid for the model before any work
+    let axes: Vec<Vec<f64>> = o.free.iter().map(|(_, r)| grid(*r, o.points)).collect();
+    let values: Vec<Vec<f64>> = match axes.as_slice() {
+        [a] => a.iter().map(|&x| vec![x]).collect(),
+        [a, b] => a
+            .iter()
+            .flat_map(|&x| b.iter().map(move |&y| vec![x, y]))
+            .collect(),
+        _ => return Err("one or two free parameters".into()),
+    };
+    // every point must be valid for the model before any work
     let all: Vec<Vec<f64>> = values
         .iter()
-        .map(|&v| {
+        .map(|v| {
             let mut ov = o.params.clone();
-            ov.push((o.free.clone(), v));
+            ov.extend(o.free.iter().map(|(n, _)| n.clone()).zip(v.iter().copied()));
             entry.params_with(&ov).map_err(|e| e.to_string())
         })
         .collect::<Result<_, _>>()?;
@@ -158,8 +176,8 @@ where
     let points: Vec<DesignPoint> = values
         .par_iter()
         .zip(all)
-        .map(|(&value, params)| {
-            let point = at_value::<R, NS, US, NF, UF>(value, &params, o, &opts);
+        .map(|(value, params)| {
+            let point = at_value::<R, NS, US, NF, UF>(value.clone(), &params, o, &opts);
             progress(&point);
             point
         })
@@ -167,24 +185,25 @@ where
     let found = points
         .iter()
         .filter(|p| p.gait.is_some())
-        .map(|p| p.value)
+        .map(|p| p.values.clone())
         .collect();
     let fastest = points
         .iter()
-        .filter_map(|p| p.family.as_ref().map(|f| [f.range[1], p.value]))
-        .max_by(|a, b| a[0].total_cmp(&b[0]));
+        .filter_map(|p| p.family.as_ref().map(|f| (f.range[1], p.values.clone())))
+        .max_by(|a, b| a.0.total_cmp(&b.0));
     Ok(DesignReport {
         target_speed: o.target_speed,
-        free: o.free.clone(),
-        range: [o.range.0, o.range.1],
+        free: o.free.iter().map(|(n, _)| n.clone()).collect(),
+        ranges: o.free.iter().map(|(_, r)| [r.0, r.1]).collect(),
         points,
         found,
-        fastest,
+        fastest_speed: fastest.as_ref().map(|f| f.0),
+        fastest_at: fastest.map(|f| f.1),
     })
 }
 
 fn at_value<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    value: f64,
+    value: Vec<f64>,
     params: &[f64],
     o: &DesignOptions,
     opts: &SearchOptions,
@@ -193,7 +212,7 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     let none = |note: String| DesignPoint {
-        value,
+        values: value.clone(),
         family: None,
         gait: None,
         note: Some(note),
@@ -221,7 +240,7 @@ where
     });
     if o.target_speed < lo - 1e-9 || o.target_speed > hi + 1e-9 {
         return DesignPoint {
-            value,
+            values: value,
             family,
             gait: None,
             note: Some(format!("the family covers {lo:.3} to {hi:.3} m/s")),
@@ -234,7 +253,7 @@ where
                 .map(|s| crate::simulate::dist(&s.x_next, &g.x))
                 .unwrap_or(f64::INFINITY);
             DesignPoint {
-                value,
+                values: value,
                 family,
                 gait: residual.is_finite().then(|| TargetGait {
                     x: g.x.clone(),
@@ -246,7 +265,7 @@ where
             }
         }
         Err(e) => DesignPoint {
-            value,
+            values: value,
             family,
             gait: None,
             note: Some(e.to_string()),

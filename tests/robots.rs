@@ -357,7 +357,7 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         "--free",
         "k",
         "--range",
-        "950..1050",
+        "k=950..1050",
         "--points",
         "2",
         "--json",
@@ -367,7 +367,7 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 2);
     for p in points {
-        let k = p["value"].as_f64().unwrap();
+        let k = p["values"][0].as_f64().unwrap();
         let x: Vec<f64> = p["gait"]["x"]
             .as_array()
             .unwrap_or_else(|| panic!("no gait at k = {k}: {p}"))
@@ -388,17 +388,19 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         "--free",
         "k",
         "--range",
-        "900..1100",
+        "k=900..1100",
         "--points",
         "1",
     ]);
     assert_eq!(code, 2);
     assert!(
-        err.contains("no value of k in 900..1100 (1 points) has a passive gait at 30 m/s")
+        err.contains("no point of k in 900..1100 (1 in all) has a passive gait at 30 m/s")
             && err.contains("the fastest family reached"),
         "{err}"
     );
-    let (code, _, err) = stride(&["design", "--speed", "3", "--free", "kk", "--range", "1..2"]);
+    let (code, _, err) = stride(&[
+        "design", "--speed", "3", "--free", "kk", "--range", "kk=1..2",
+    ]);
     assert_eq!(code, 2);
     assert!(err.contains("`kk` is not a parameter"), "{err}");
 }

@@ -795,44 +795,57 @@ pub struct DesignCmd {
 }
 
 robot_command!(DesignCmd, |cmd, entry| {
-    let n = cmd.opts.points;
+    let names: Vec<&str> = cmd.opts.free.iter().map(|(n, _)| n.as_str()).collect();
+    let ranges: Vec<String> = cmd
+        .opts
+        .free
+        .iter()
+        .map(|(n, (a, b))| format!("{n} in {a}..{b}"))
+        .collect();
+    let n = cmd.opts.points.pow(names.len() as u32);
     eprintln!(
-        "searching {n} values of {} in {}..{} for a passive gait at {} m/s ...",
-        cmd.opts.free, cmd.opts.range.0, cmd.opts.range.1, cmd.opts.target_speed
+        "searching {n} points ({}) for a passive gait at {} m/s ...",
+        ranges.join(", "),
+        cmd.opts.target_speed
     );
+    let show = |v: &[f64]| -> String {
+        names
+            .iter()
+            .zip(v)
+            .map(|(n, x)| format!("{n} = {x:.6}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let done = std::sync::atomic::AtomicUsize::new(0);
     let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &|p| {
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        eprintln!(
-            "  [{k}/{n}] {} = {:.6}: {}",
-            cmd.opts.free,
-            p.value,
-            match (&p.family, &p.note) {
-                (Some(f), _) if p.gait.is_some() => format!(
-                    "family {:.3}..{:.3} m/s, gait at the target",
-                    f.range[0], f.range[1]
-                ),
-                (_, Some(note)) => note.clone(),
-                _ => String::new(),
-            }
-        );
+        let what = match (&p.family, &p.note) {
+            (Some(f), _) if p.gait.is_some() => format!(
+                "family {:.3}..{:.3} m/s, gait at the target",
+                f.range[0], f.range[1]
+            ),
+            (_, Some(note)) => note.clone(),
+            _ => String::new(),
+        };
+        eprintln!("  [{k}/{n}] {}: {what}", show(&p.values));
     })?;
     if cmd.json {
         out!("{}", serde_json::to_string_pretty(&report).unwrap());
     } else {
+        let head: Vec<String> = names.iter().map(|n| format!("{n:>14}")).collect();
         out!(
-            "{:>14} {:>10} {:>10}  {:<10} {}",
-            cmd.opts.free,
+            "{} {:>10} {:>10}  {:<6} ends (low / high) or why",
+            head.join(" "),
             "low m/s",
             "high m/s",
-            "target",
-            "ends (low / high) or why"
+            "target"
         );
         for p in &report.points {
+            let vals: Vec<String> = p.values.iter().map(|v| format!("{v:>14.6}")).collect();
             match &p.family {
                 Some(f) => out!(
-                    "{:>14.6} {:>10.3} {:>10.3}  {:<10} {} / {}",
-                    p.value,
+                    "{} {:>10.3} {:>10.3}  {:<6} {} / {}",
+                    vals.join(" "),
                     f.range[0],
                     f.range[1],
                     if p.gait.is_some() { "gait" } else { "-" },
@@ -840,8 +853,8 @@ robot_command!(DesignCmd, |cmd, entry| {
                     f.high_end
                 ),
                 None => out!(
-                    "{:>14.6} {:>10} {:>10}  {:<10} {}",
-                    p.value,
+                    "{} {:>10} {:>10}  {:<6} {}",
+                    vals.join(" "),
                     "-",
                     "-",
                     "-",
@@ -851,18 +864,15 @@ robot_command!(DesignCmd, |cmd, entry| {
         }
     }
     if report.found.is_empty() {
-        let fastest = match report.fastest {
-            Some([v, at]) => format!(
-                "; the fastest family reached {v:.3} m/s, at {} = {at:.6}",
-                report.free
-            ),
-            None => "; no value had a passive gait".into(),
+        let fastest = match (report.fastest_speed, &report.fastest_at) {
+            (Some(v), Some(at)) => {
+                format!("; the fastest family reached {v:.3} m/s, at {}", show(at))
+            }
+            _ => "; no point had a passive gait".into(),
         };
         return Err(format!(
-            "no value of {} in {}..{} ({} points) has a passive gait at {} m/s{fastest}",
-            report.free,
-            report.range[0],
-            report.range[1],
+            "no point of {} ({} in all) has a passive gait at {} m/s{fastest}",
+            ranges.join(", "),
             report.points.len(),
             report.target_speed
         ));

@@ -449,13 +449,13 @@ enum Command {
         /// Target speed, m/s.
         #[arg(long)]
         speed: f64,
-        /// The free parameter.
-        #[arg(long)]
-        free: String,
-        /// Its range, `LOW..HIGH`.
-        #[arg(long, value_parser = parse_range, allow_hyphen_values = true)]
-        range: (f64, f64),
-        /// Grid points (1 to 64; log-spaced over wide positive ranges).
+        /// A free parameter (one or two; repeat the flag for two).
+        #[arg(long, required = true)]
+        free: Vec<String>,
+        /// The range of each free parameter, `NAME=LOW..HIGH` (repeatable).
+        #[arg(long = "range", value_parser = parse_named_range, allow_hyphen_values = true)]
+        ranges: Vec<(String, (f64, f64))>,
+        /// Grid points per free parameter (at most 64 in all; log-spaced over wide positive ranges).
         #[arg(long, default_value_t = 8)]
         points: usize,
         /// Largest speed step of the family continuation, m/s.
@@ -493,6 +493,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+fn parse_named_range(s: &str) -> Result<(String, (f64, f64)), String> {
+    let (name, range) = s
+        .split_once('=')
+        .ok_or_else(|| format!("expected NAME=LOW..HIGH, got `{s}`"))?;
+    Ok((name.trim().to_string(), parse_range(range)?))
 }
 
 fn parse_range(s: &str) -> Result<(f64, f64), String> {
@@ -961,7 +968,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Command::Design {
             speed,
             free,
-            range,
+            ranges,
             points,
             step,
             model,
@@ -972,8 +979,16 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::DesignCmd {
                 opts: stride::design::DesignOptions {
                     target_speed: speed,
-                    free,
-                    range,
+                    free: free
+                        .iter()
+                        .map(|n| {
+                            ranges
+                                .iter()
+                                .find(|(m, _)| m == n)
+                                .map(|(_, r)| (n.clone(), *r))
+                                .ok_or_else(|| format!("--free {n} needs --range {n}=LOW..HIGH"))
+                        })
+                        .collect::<Result<Vec<_>, String>>()?,
                     points,
                     params,
                     step,
