@@ -846,8 +846,8 @@ robot_command!(DesignCmd, |cmd, entry| {
                 Some(f) => out!(
                     "{} {:>10.3} {:>10.3}  {:<6} {} / {}",
                     vals.join(" "),
-                    f.range[0],
-                    f.range[1],
+                    f.range[0] + 0.0, // no "-0.000"
+                    f.range[1] + 0.0,
                     if p.gait.is_some() { "gait" } else { "-" },
                     f.low_end,
                     f.high_end
