@@ -441,6 +441,14 @@ fn sensitivity(s: &mut String, r: &Results) {
         FirstStance::Ended { .. } => "ended".to_string(),
     };
     for row in &sec.rows {
+        if let Some(note) = &row.note {
+            let _ = writeln!(
+                s,
+                "| {} | {} | — | not run: {note} | | |",
+                row.factor, row.setting
+            );
+            continue;
+        }
         let col = |k: usize| {
             row.cases
                 .iter()
@@ -453,7 +461,7 @@ fn sensitivity(s: &mut String, r: &Results) {
             "| {} | {} | {} | {} | {} | {} |",
             row.factor,
             row.setting,
-            f(row.t_cs, 4),
+            row.t_cs.map_or("—".into(), |t| f(t, 4)),
             col(0),
             col(1),
             col(2)

@@ -19,10 +19,14 @@ pub struct SensitivityRow {
     pub factor: String,
     /// Its value in this row.
     pub setting: String,
-    /// T_cs of this row, s.
-    pub t_cs: f64,
-    /// The 1 / 4 / 8 % cases.
+    /// T_cs of this row, s (none if the row could not be set up).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_cs: Option<f64>,
+    /// The 1 / 4 / 8 % cases (empty if the row could not be set up).
     pub cases: Vec<SensitivityCase>,
+    /// Why the row could not be set up (no gait at its speed, say).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// One case's first stance under a row's settings.
@@ -116,8 +120,7 @@ fn variants(error: &[(String, f64)], speed: f64) -> Vec<(String, String, FtcOpti
             Direction::Random { seed, samples: 1 },
         );
     }
-    for dv in [-0.3, 0.5] {
-        let s = speed + dv;
+    for s in [speed - 0.3, speed + 0.5].into_iter().filter(|s| *s >= 0.0) {
         push(
             "gait speed, m/s",
             format!("{s:.2}"),
@@ -187,8 +190,18 @@ where
                     o.a_diag = vec![o.a_diag[0]; NS];
                 }
                 o.steps = 1;
-                let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &o)
-                    .map_err(|e| format!("sensitivity row {factor} = {setting}: {e}"))?;
+                let setup = match Setup::<R, NS, US, NF, UF>::from_options(entry, &o) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        return Ok(SensitivityRow {
+                            factor,
+                            setting,
+                            t_cs: None,
+                            cases: Vec::new(),
+                            note: Some(e),
+                        })
+                    }
+                };
                 let plant = setup.plant();
                 let cases = CASES
                     .iter()
@@ -217,8 +230,9 @@ where
                 Ok(SensitivityRow {
                     factor,
                     setting,
-                    t_cs: setup.gains.t_cs_fraction * setup.gait.step.stance_duration,
+                    t_cs: Some(setup.gains.t_cs_fraction * setup.gait.step.stance_duration),
                     cases,
+                    note: None,
                 })
             },
         )
