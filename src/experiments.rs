@@ -303,11 +303,13 @@ where
 }
 
 /// One row of the threshold sweep.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SweepRow {
     /// Deviation (fraction).
     pub deviation: f64,
-    /// Largest required foot length over the run's stances, m.
+    /// Largest required foot length over the run's stances, m (infinite, written `null`, if
+    /// a run failed).
+    #[serde(deserialize_with = "crate::shard::null_as_infinity")]
     pub foot_length: f64,
     /// Contact feasible in every stance.
     pub contact_feasible: bool,
@@ -366,80 +368,138 @@ pub fn natural_spline(x: &[f64], y: &[f64], t: f64) -> f64 {
         + (y[i + 1] / hi - m2[i + 1] * hi / 6.0) * w
 }
 
-/// Sweeps the deviation from 0 to `max` in steps of `step`, then refines both thresholds by
-/// bisection on the simulation itself to `resolution` (absolute, as a fraction).
-pub fn threshold<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+/// The threshold search's settings and its two stages: the sweep of the deviation from 0 to
+/// `max` in steps of `step` (one point per deviation), then the refinement of both thresholds
+/// by bisection on the simulation itself to `resolution` (one point: it is sequential).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ThresholdSearch {
+    /// Foot length, m.
+    pub foot: f64,
+    /// Steps per run.
+    pub steps: usize,
+    /// Largest deviation of the sweep (fraction).
+    pub max: f64,
+    /// Sweep step (fraction).
+    pub step: f64,
+    /// Bisection resolution (absolute, fraction).
+    pub resolution: f64,
+}
+
+/// The stages of [`ThresholdSearch`], in order.
+pub const THRESHOLD_STAGES: [&str; 2] = ["sweep", "refine"];
+
+/// The refinement stage's result.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Refinement {
+    /// Largest deviation whose required foot length stays within the foot (fraction).
+    pub threshold: f64,
+    /// The same, with the contact feasible as well.
+    pub threshold_contact_feasible: f64,
+    /// Simulations the bisections ran.
+    pub runs: usize,
+}
+
+impl ThresholdSearch {
+    /// The sweep's deviations: `0, step, …, max`.
+    pub fn deviations(&self) -> Vec<f64> {
+        let n = (self.max / self.step).round() as usize;
+        (0..=n).map(|i| i as f64 * self.step).collect()
+    }
+
+    /// The cubic-spline estimate of the first crossing L(p) = foot.
+    fn spline_estimate(&self, sweep: &[SweepRow]) -> f64 {
+        let xs: Vec<f64> = sweep.iter().map(|r| r.deviation).collect();
+        let ys: Vec<f64> = sweep.iter().map(|r| r.foot_length.min(1e6)).collect();
+        match sweep.iter().position(|r| r.foot_length > self.foot) {
+            None => self.max,
+            Some(0) => 0.0,
+            Some(j) => {
+                let (lo, hi) = (xs[j - 1], xs[j]);
+                let mut e = lo;
+                for k in 0..=1000 {
+                    let t = lo + (hi - lo) * k as f64 / 1000.0;
+                    if natural_spline(&xs, &ys, t) > self.foot {
+                        break;
+                    }
+                    e = t;
+                }
+                e
+            }
+        }
+    }
+
+    /// The result from the sweep's rows (in deviation order) and the refinement.
+    pub fn finish(&self, sweep: Vec<SweepRow>, refined: Refinement) -> Threshold {
+        Threshold {
+            threshold: refined.threshold,
+            threshold_contact_feasible: refined.threshold_contact_feasible,
+            spline_estimate: self.spline_estimate(&sweep),
+            runs: sweep.len() + refined.runs,
+            sweep,
+        }
+    }
+}
+
+/// One point of the threshold sweep: the worst foot length over the direction's starts at
+/// deviation `p` (infinite if a run fails).
+pub fn sweep_row<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     setup: &Setup<R, NS, US, NF, UF>,
-    foot: f64,
+    plant: &Hybrid<R, NS, US, NF, UF>,
     steps: usize,
-    max: f64,
-    step: f64,
-    resolution: f64,
-    mut progress: impl FnMut(usize),
-) -> Threshold
+    p: f64,
+) -> SweepRow
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let starts = deviated_starts(&setup.gait.x, p, &setup.direction);
+    let mut worst = SweepRow {
+        deviation: p,
+        foot_length: 0.0,
+        contact_feasible: true,
+    };
+    for x0 in &starts {
+        let run = setup.run(plant, x0, steps);
+        let failed = run.failure.is_some() || run.steps.len() < steps;
+        let l = run.steps.iter().map(|s| s.foot_length).fold(0.0, f64::max);
+        worst.foot_length = worst
+            .foot_length
+            .max(if failed { f64::INFINITY } else { l });
+        worst.contact_feasible &= !failed && run.steps.iter().all(|s| s.contact_feasible);
+    }
+    worst
+}
+
+/// The refinement stage: both thresholds by bisection between the sweep's last good row and
+/// its first bad one. `progress` gets the number of runs so far.
+pub fn refine<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    search: &ThresholdSearch,
+    sweep: &[SweepRow],
+    progress: &(dyn Fn(usize) + Sync),
+) -> Refinement
 where
     R: Robot<NS, US, NF, UF>,
 {
     let plant = setup.plant();
+    let foot = search.foot;
     let mut runs = 0usize;
     let mut eval = |p: f64| -> SweepRow {
         runs += 1;
-        progress(runs);
-        let starts = deviated_starts(&setup.gait.x, p, &setup.direction);
-        let mut worst = SweepRow {
-            deviation: p,
-            foot_length: 0.0,
-            contact_feasible: true,
-        };
-        for x0 in &starts {
-            let run = setup.run(&plant, x0, steps);
-            let failed = run.failure.is_some() || run.steps.len() < steps;
-            let l = run.steps.iter().map(|s| s.foot_length).fold(0.0, f64::max);
-            worst.foot_length = worst
-                .foot_length
-                .max(if failed { f64::INFINITY } else { l });
-            worst.contact_feasible &= !failed && run.steps.iter().all(|s| s.contact_feasible);
-        }
-        worst
+        progress(sweep.len() + runs);
+        sweep_row(setup, &plant, search.steps, p)
     };
-    let n = (max / step).round() as usize;
-    let sweep: Vec<SweepRow> = (0..=n).map(|i| eval(i as f64 * step)).collect();
     let ok = |r: &SweepRow| r.foot_length <= foot;
     let ok_c = |r: &SweepRow| r.foot_length <= foot && r.contact_feasible;
-    // spline estimate of the first crossing L(p) = foot
-    let xs: Vec<f64> = sweep.iter().map(|r| r.deviation).collect();
-    let ys: Vec<f64> = sweep.iter().map(|r| r.foot_length.min(1e6)).collect();
-    let first_bad = sweep.iter().position(|r| !ok(r));
-    let spline_estimate = match first_bad {
-        None => max,
-        Some(0) => 0.0,
-        Some(j) => {
-            let (lo, hi) = (xs[j - 1], xs[j]);
-            let mut e = lo;
-            for k in 0..=1000 {
-                let t = lo + (hi - lo) * k as f64 / 1000.0;
-                if natural_spline(&xs, &ys, t) > foot {
-                    break;
-                }
-                e = t;
-            }
-            e
-        }
-    };
     let refine = |good: &dyn Fn(&SweepRow) -> bool, eval: &mut dyn FnMut(f64) -> SweepRow| -> f64 {
         let Some(j) = sweep.iter().position(|r| !good(r)) else {
-            return max;
-        };
-        let (mut lo, mut hi) = if j == 0 {
-            (0.0, 0.0)
-        } else {
-            (xs[j - 1], xs[j])
+            return search.max;
         };
         if j == 0 {
             // even zero deviation fails: nothing to refine
             return 0.0;
         }
-        while hi - lo > resolution {
+        let (mut lo, mut hi) = (sweep[j - 1].deviation, sweep[j].deviation);
+        while hi - lo > search.resolution {
             let mid = 0.5 * (lo + hi);
             if good(&eval(mid)) {
                 lo = mid;
@@ -449,16 +509,74 @@ where
         }
         lo
     };
-    // the sweep's first point is zero deviation; if it already fails, the threshold is 0
     let threshold = refine(&ok, &mut eval);
     let threshold_contact_feasible = refine(&ok_c, &mut eval);
-    Threshold {
+    Refinement {
         threshold,
         threshold_contact_feasible,
-        spline_estimate,
-        sweep,
         runs,
     }
+}
+
+/// The sweep stage's rows that `shard` owns, as (index, row), run in parallel.
+pub fn threshold_sweep<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    search: &ThresholdSearch,
+    shard: crate::shard::Shard,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Vec<(usize, SweepRow, f64)>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let plant = setup.plant();
+    let done = AtomicUsize::new(0);
+    let owned: Vec<(usize, f64)> = search
+        .deviations()
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| shard.owns(*i))
+        .collect();
+    owned
+        .par_iter()
+        .map(|&(i, p)| {
+            let t0 = std::time::Instant::now();
+            let row = sweep_row(setup, &plant, search.steps, p);
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+            (i, row, t0.elapsed().as_secs_f64())
+        })
+        .collect()
+}
+
+/// Sweeps the deviation from 0 to `max` in steps of `step` (in parallel), then refines both
+/// thresholds by bisection on the simulation itself to `resolution` (absolute, as a fraction).
+pub fn threshold<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    foot: f64,
+    steps: usize,
+    max: f64,
+    step: f64,
+    resolution: f64,
+    progress: impl Fn(usize) + Sync,
+) -> Threshold
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let search = ThresholdSearch {
+        foot,
+        steps,
+        max,
+        step,
+        resolution,
+    };
+    let sweep: Vec<SweepRow> =
+        threshold_sweep(setup, &search, crate::shard::Shard::WHOLE, &progress)
+            .into_iter()
+            .map(|(_, row, _)| row)
+            .collect();
+    let refined = refine(setup, &search, &sweep, &progress);
+    search.finish(sweep, refined)
 }
 
 /// The finest bisection resolution `threshold` takes (1e-7 = 0.00001 %): each halving costs a
@@ -536,8 +654,140 @@ pub fn grid(center: &[f64], step: f64) -> Vec<Vec<f64>> {
 /// Largest number of stance coordinates the grid search takes (3^8 = 6561 runs per grid).
 pub const MAX_TUNE_COORDINATES: usize = 4;
 
-/// The paper's search: a 3^2n grid at resolution `coarse` around the default gains, a 3^2n
-/// grid at `fine` around the best, then one-gain-at-a-time curves (±`half_width` in steps of `fine`).
+/// The gain search's settings and its three stages: a 3^2n grid at resolution `coarse`
+/// around `center`, a 3^2n grid at `fine` around the best of the first, then one-gain-at-a-time
+/// curves (±`half_width` in steps of `fine`) around the best of both. Each stage's points
+/// follow from the foot lengths of the stages before it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TuneSearch {
+    /// The coarse grid's centre: k11 … k1n, k21 … k2n.
+    pub center: Vec<f64>,
+    /// Coarse grid resolution.
+    pub coarse: f64,
+    /// Fine grid resolution and the curves' step.
+    pub fine: f64,
+    /// Half width of the curves.
+    pub half_width: f64,
+}
+
+/// The stages of [`TuneSearch`], in order.
+pub const TUNE_STAGES: [&str; 3] = ["coarse", "fine", "curves"];
+
+/// The point with the smallest value (the first of equals).
+fn best_of(gs: &[Vec<f64>], vs: &[f64]) -> (Vec<f64>, f64) {
+    let i = (0..vs.len())
+        .min_by(|&a, &b| vs[a].total_cmp(&vs[b]))
+        .expect("a grid has points");
+    (gs[i].clone(), vs[i])
+}
+
+impl TuneSearch {
+    /// The best of the two grids, from their foot lengths.
+    fn best(&self, coarse: &[f64], fine: &[f64]) -> (Vec<f64>, f64) {
+        let (b1, f1) = best_of(&grid(&self.center, self.coarse), coarse);
+        let (b2, f2) = best_of(&grid(&b1, self.fine), fine);
+        if f2 <= f1 {
+            (b2, f2)
+        } else {
+            (b1, f1)
+        }
+    }
+
+    /// The curves' points around `best`, each with the gain it varies.
+    fn curve_points(&self, best: &[f64]) -> Vec<(usize, Vec<f64>)> {
+        let n = (self.half_width / self.fine).round() as i64;
+        let mut out = Vec::new();
+        for j in 0..best.len() {
+            for k in -n..=n {
+                let mut g = best.to_vec();
+                g[j] = best[j] + k as f64 * self.fine;
+                if g[j] > 0.0 {
+                    out.push((j, g));
+                }
+            }
+        }
+        out
+    }
+
+    /// The gains of stage `stage` (an index into [`TUNE_STAGES`]), given the foot lengths of
+    /// every stage before it (`earlier.len() >= stage`).
+    pub fn points(&self, stage: usize, earlier: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        match stage {
+            0 => grid(&self.center, self.coarse),
+            1 => grid(
+                &best_of(&grid(&self.center, self.coarse), &earlier[0]).0,
+                self.fine,
+            ),
+            _ => {
+                let (best, _) = self.best(&earlier[0], &earlier[1]);
+                self.curve_points(&best)
+                    .into_iter()
+                    .map(|(_, g)| g)
+                    .collect()
+            }
+        }
+    }
+
+    /// The result from the three stages' foot lengths and the search's wall time.
+    pub fn finish(&self, values: &[Vec<f64>], seconds: f64) -> Tune {
+        let g1 = grid(&self.center, self.coarse);
+        let v1 = &values[0];
+        let finite: Vec<f64> = v1.iter().copied().filter(|v| v.is_finite()).collect();
+        let coarse_spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - finite.iter().cloned().fold(f64::INFINITY, f64::min);
+        let paper_foot_length = v1[g1.iter().position(|g| *g == self.center).unwrap()];
+        let (best, best_f) = self.best(&values[0], &values[1]);
+        let curves = self
+            .curve_points(&best)
+            .iter()
+            .zip(&values[2])
+            .map(|((j, g), v)| CurvePoint {
+                gain: *j,
+                value: g[*j],
+                foot_length: *v,
+            })
+            .collect();
+        Tune {
+            best_gains: best,
+            best_foot_length: best_f,
+            paper_foot_length,
+            coarse_spread,
+            runs: values.iter().map(Vec::len).sum(),
+            seconds,
+            curves,
+        }
+    }
+}
+
+/// The foot lengths at the `points` that `shard` owns, as (index, foot length, seconds), run in
+/// parallel from the first start of the deviation's direction (for `random`, its first sample).
+pub fn tune_stage<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    deviation: f64,
+    steps: usize,
+    points: &[Vec<f64>],
+    shard: crate::shard::Shard,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<(usize, f64, f64)>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    use rayon::prelude::*;
+    let plant = setup.plant();
+    let x0 = deviated_starts(&setup.gait.x, deviation, &setup.direction).remove(0);
+    let owned: Vec<usize> = (0..points.len()).filter(|i| shard.owns(*i)).collect();
+    owned
+        .par_iter()
+        .map(|&i| {
+            let t0 = std::time::Instant::now();
+            let v = foot_objective(setup, &plant, &x0, steps, &points[i]);
+            progress(1);
+            (i, v, t0.elapsed().as_secs_f64())
+        })
+        .collect()
+}
+
+/// The paper's search ([`TuneSearch`] around the setup's gains), every stage on this machine.
 pub fn tune<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     setup: &Setup<R, NS, US, NF, UF>,
     deviation: f64,
@@ -550,69 +800,27 @@ pub fn tune<R, const NS: usize, const US: usize, const NF: usize, const UF: usiz
 where
     R: Robot<NS, US, NF, UF>,
 {
-    use rayon::prelude::*;
     let t0 = std::time::Instant::now();
-    let plant = setup.plant();
-    // the first start of the direction (for `random`, its first sample)
-    let x0 = deviated_starts(&setup.gait.x, deviation, &setup.direction).remove(0);
-    let center = setup.gains.k();
-    let eval_all = |gs: &[Vec<f64>]| -> Vec<f64> {
-        gs.par_iter()
-            .map(|g| {
-                let v = foot_objective(setup, &plant, &x0, steps, g);
-                progress(1);
-                v
-            })
-            .collect()
+    let search = TuneSearch {
+        center: setup.gains.k(),
+        coarse,
+        fine,
+        half_width,
     };
-    let best_of = |gs: &[Vec<f64>], vs: &[f64]| -> (Vec<f64>, f64) {
-        let i = (0..vs.len())
-            .min_by(|&a, &b| vs[a].total_cmp(&vs[b]))
-            .unwrap();
-        (gs[i].clone(), vs[i])
-    };
-    let g1 = grid(&center, coarse);
-    let v1 = eval_all(&g1);
-    let finite: Vec<f64> = v1.iter().copied().filter(|v| v.is_finite()).collect();
-    let coarse_spread = finite.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-        - finite.iter().cloned().fold(f64::INFINITY, f64::min);
-    let paper_foot_length = v1[g1.iter().position(|g| *g == center).unwrap()];
-    let (b1, f1) = best_of(&g1, &v1);
-    let g2 = grid(&b1, fine);
-    let v2 = eval_all(&g2);
-    let (b2, f2) = best_of(&g2, &v2);
-    let (best, best_f) = if f2 <= f1 { (b2, f2) } else { (b1, f1) };
-    let n = (half_width / fine).round() as i64;
-    let mut curve_gains = Vec::new();
-    for j in 0..best.len() {
-        for k in -n..=n {
-            let mut g = best.clone();
-            g[j] = best[j] + k as f64 * fine;
-            if g[j] > 0.0 {
-                curve_gains.push((j, g));
-            }
-        }
+    let mut values: Vec<Vec<f64>> = Vec::new();
+    for stage in 0..TUNE_STAGES.len() {
+        let points = search.points(stage, &values);
+        let done = tune_stage(
+            setup,
+            deviation,
+            steps,
+            &points,
+            crate::shard::Shard::WHOLE,
+            progress,
+        );
+        values.push(done.into_iter().map(|(_, v, _)| v).collect());
     }
-    let gs: Vec<Vec<f64>> = curve_gains.iter().map(|(_, g)| g.clone()).collect();
-    let vs = eval_all(&gs);
-    let curves = curve_gains
-        .iter()
-        .zip(&vs)
-        .map(|((j, g), v)| CurvePoint {
-            gain: *j,
-            value: g[*j],
-            foot_length: *v,
-        })
-        .collect();
-    Tune {
-        best_gains: best,
-        best_foot_length: best_f,
-        paper_foot_length,
-        coarse_spread,
-        runs: g1.len() + g2.len() + gs.len(),
-        seconds: t0.elapsed().as_secs_f64(),
-        curves,
-    }
+    search.finish(&values, t0.elapsed().as_secs_f64())
 }
 
 /// The gains' names: k11 … k1n, k21 … k2n.

@@ -39,6 +39,7 @@
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
 //! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] |
 //! | deviations and directions | [`simulate`] |
+//! | `--shard K/N` and `stride merge`: sweeps split across machines | [`shard`] |
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
@@ -57,6 +58,7 @@ pub mod registry;
 pub mod report;
 pub mod reproduce;
 pub mod robot;
+pub mod shard;
 pub mod simulate;
 pub mod trajectory;
 
