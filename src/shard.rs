@@ -206,6 +206,15 @@ pub enum MergeError {
         missing: Vec<usize>,
         /// The stage's total.
         total: usize,
+        /// The shards that would hold them, if the records present agree on N.
+        shards: Vec<Shard>,
+    },
+    /// Earlier stages' records (`--previous`) of a run with other settings than this one.
+    NotThisRun {
+        /// `file:line`.
+        at: String,
+        /// The first setting that differs (a JSON pointer).
+        key: String,
     },
     /// A stage the sweep does not have.
     UnknownStage {
@@ -245,7 +254,7 @@ fn ranges(v: &[usize]) -> String {
         .collect();
     let mut s = shown.join(", ");
     if runs.len() > 20 {
-        s.push_str(&format!(" and {} more runs of indices", runs.len() - 20));
+        s.push_str(&format!(" and {} more ranges", runs.len() - 20));
     }
     s
 }
@@ -294,11 +303,30 @@ impl std::fmt::Display for MergeError {
                 stage,
                 missing,
                 total,
-            } => write!(
+                shards,
+            } => {
+                write!(
+                    f,
+                    "stage `{stage}` is incomplete: {} of its {total} points are missing (indices {})",
+                    missing.len(),
+                    ranges(missing)
+                )?;
+                if shards.is_empty() {
+                    write!(f, "; run the shards that hold them and merge again")
+                } else {
+                    let names: Vec<String> = shards.iter().map(Shard::to_string).collect();
+                    write!(
+                        f,
+                        "; they belong to shard{} {}: run {} and merge again",
+                        if names.len() == 1 { "" } else { "s" },
+                        names.join(", "),
+                        if names.len() == 1 { "it" } else { "them" }
+                    )
+                }
+            }
+            MergeError::NotThisRun { at, key } => write!(
                 f,
-                "stage `{stage}` is incomplete: {} of its {total} points are missing (indices {}); run the shards that hold them and merge again",
-                missing.len(),
-                ranges(missing)
+                "{at} (--previous) comes from a sweep with other settings than this run's ({key} differs): give the files of this sweep's earlier stages"
             ),
             MergeError::UnknownStage { at, stage } => {
                 write!(f, "{at} is of a stage `{stage}` this sweep does not have")
@@ -440,6 +468,31 @@ impl Collection {
         Ok(())
     }
 
+    /// Checks that the records gathered are of `sweep` with `settings` (true when empty): what
+    /// a shard of a later stage checks of the earlier stages' files it is given.
+    pub fn expect(&self, sweep: &str, settings: &serde_json::Value) -> Result<(), MergeError> {
+        let Some((found, theirs)) = &self.first else {
+            return Ok(());
+        };
+        let at = self
+            .stages
+            .values()
+            .flat_map(|s| s.points.values())
+            .next()
+            .map_or(String::new(), |p| p.0.clone());
+        if found != sweep {
+            return Err(MergeError::OtherSweep {
+                at,
+                expected: sweep.to_string(),
+                found: found.clone(),
+            });
+        }
+        match first_difference(settings, theirs, String::new()) {
+            Some(key) => Err(MergeError::NotThisRun { at, key }),
+            None => Ok(()),
+        }
+    }
+
     /// The sweep's command and settings (`None`: nothing added yet).
     pub fn sweep(&self) -> Option<(&str, &serde_json::Value)> {
         self.first.as_ref().map(|(s, v)| (s.as_str(), v))
@@ -480,10 +533,23 @@ impl Collection {
             };
             let missing: Vec<usize> = (0..s.total).filter(|i| !s.points.contains_key(i)).collect();
             if !missing.is_empty() {
+                let counts: std::collections::BTreeSet<usize> =
+                    s.points.values().map(|(_, r)| r.shard.count).collect();
+                let shards = match counts.into_iter().collect::<Vec<_>>()[..] {
+                    [n] => {
+                        let ks: std::collections::BTreeSet<usize> =
+                            missing.iter().map(|i| i % n).collect();
+                        ks.into_iter()
+                            .map(|index| Shard { index, count: n })
+                            .collect()
+                    }
+                    _ => Vec::new(),
+                };
                 return Err(MergeError::Missing {
                     stage: name.to_string(),
                     missing,
                     total: s.total,
+                    shards,
                 });
             }
             out.push(Stage {

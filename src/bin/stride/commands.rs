@@ -495,6 +495,8 @@ pub enum CtrlKind {
         step: f64,
         /// Bisection resolution.
         resolution: f64,
+        /// `--shard`, `--jsonl`, `--previous`.
+        shards: crate::shards::ShardArgs,
     },
     /// `stride tune`.
     Tune {
@@ -508,6 +510,8 @@ pub enum CtrlKind {
         exact: bool,
         /// CSV of the curves.
         csv: Option<PathBuf>,
+        /// `--shard`, `--jsonl`, `--previous`.
+        shards: crate::shards::ShardArgs,
     },
 }
 
@@ -538,8 +542,9 @@ robot_command!(CtrlCmd, |cmd, entry| {
             max,
             step,
             resolution,
+            shards,
         } => ex::threshold_command::<R, NS, US, NF, UF>(
-            entry, &cmd.opts, max, step, resolution, cmd.json,
+            entry, &cmd.opts, max, step, resolution, cmd.json, &shards,
         )?,
         CtrlKind::Tune {
             coarse,
@@ -547,6 +552,7 @@ robot_command!(CtrlCmd, |cmd, entry| {
             half_width,
             exact,
             csv,
+            shards,
         } => {
             // by default the plant carries the model file's model error: with an exact
             // model the gains drop out and the search would mean nothing
@@ -562,6 +568,7 @@ robot_command!(CtrlCmd, |cmd, entry| {
                 half_width,
                 cmd.json,
                 csv.as_deref(),
+                &shards,
             )?
         }
     };

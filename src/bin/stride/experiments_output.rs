@@ -1,15 +1,22 @@
 //! Text, JSON and CSV of the controller experiments (`stride ftc`, `threshold`, `tune`): the
 //! library runs them and returns typed results; this module only renders them.
 
+use crate::shards::{
+    load, next_stage, summary, threshold_settings, threshold_values, tune_settings, tune_values,
+    write_records, ShardArgs, TunePoint,
+};
 use serde_json::json;
 use std::fmt::Write as _;
 use stride::experiments::{
-    gain_names, threshold, tune, FtcOptions, Setup, MAX_TUNE_COORDINATES, MIN_RESOLUTION,
+    gain_names, refine, threshold, threshold_sweep, tune, tune_stage, FtcOptions, Setup, Threshold,
+    ThresholdSearch, Tune, TuneSearch, MAX_TUNE_COORDINATES, MIN_RESOLUTION, THRESHOLD_STAGES,
+    TUNE_STAGES,
 };
 use stride::ftc::ControlledRun;
 use stride::phase::Phase;
 use stride::registry::ModelEntry;
 use stride::robot::Robot;
+use stride::shard::PointRecord;
 use stride::simulate::deviated_starts;
 
 /// The run's reports with the foot-length check applied: the first stance whose ZMP leaves
@@ -224,7 +231,9 @@ where
     })
 }
 
-/// `stride threshold`: the output text, or a message.
+/// `stride threshold`: the output text, or a message. With `shards` active, runs its part of
+/// the sweep and writes its records instead.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn threshold_command<
     R,
     const NS: usize,
@@ -238,6 +247,7 @@ pub(crate) fn threshold_command<
     step: f64,
     resolution: f64,
     as_json: bool,
+    shards: &ShardArgs,
 ) -> Result<String, String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -249,19 +259,118 @@ where
         return Err("the sweep has more than 400 points; raise --step".into());
     }
     let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
-    let foot = setup.foot;
+    let search = ThresholdSearch {
+        foot: setup.foot,
+        steps: o.steps,
+        max,
+        step,
+        resolution,
+    };
+    let run_settings = setup.settings(0.0, &o.plant_params);
+    let progress = |n: usize| eprint!("\r  run {n}");
+    if shards.active() {
+        return threshold_shard(&setup, &search, run_settings, shards, &progress);
+    }
     let t0 = std::time::Instant::now();
-    let r = threshold(&setup, foot, o.steps, max, step, resolution, |n| {
-        eprint!("\r  run {n}")
-    });
+    let r = threshold(
+        &setup,
+        search.foot,
+        o.steps,
+        max,
+        step,
+        resolution,
+        progress,
+    );
     eprintln!();
+    Ok(render_threshold(
+        &r,
+        run_settings,
+        search.foot,
+        t0.elapsed().as_secs_f64(),
+        as_json,
+    ))
+}
+
+/// One shard of `stride threshold`: the sweep's rows it owns, or (once the sweep is in
+/// `--previous`) the refinement, which is one point (shard 0's).
+fn threshold_shard<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    search: &ThresholdSearch,
+    run_settings: serde_json::Value,
+    shards: &ShardArgs,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<String, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let settings = threshold_settings(run_settings, search);
+    let previous = load(&shards.previous)?;
+    previous
+        .expect("threshold", &settings)
+        .map_err(|e| e.to_string())?;
+    let done = previous
+        .stages(&THRESHOLD_STAGES)
+        .map_err(|e| e.to_string())?;
+    let first = next_stage(&THRESHOLD_STAGES, done.len())?;
+    let (mut rows, _) = threshold_values(&done)?;
+    let shard = shards.shard();
+    let record = |stage: &str, total: usize, index: usize, seconds: f64, value| PointRecord {
+        sweep: "threshold".into(),
+        settings: settings.clone(),
+        stage: stage.into(),
+        total,
+        index,
+        shard,
+        seconds,
+        value,
+    };
+    let mut records = Vec::new();
+    let mut ran = Vec::new();
+    if first == "sweep" {
+        let total = search.deviations().len();
+        let mine = threshold_sweep(setup, search, shard, progress);
+        ran.push(("sweep", mine.len(), total));
+        for (i, row, seconds) in &mine {
+            records.push(record("sweep", total, *i, *seconds, json!(row)));
+        }
+        rows = mine.into_iter().map(|(_, row, _)| row).collect();
+    }
+    if shard.is_whole() || first == "refine" {
+        let mine = usize::from(shard.owns(0));
+        if mine == 1 {
+            let t0 = std::time::Instant::now();
+            let refined = refine(setup, search, &rows, progress);
+            records.push(record(
+                "refine",
+                1,
+                0,
+                t0.elapsed().as_secs_f64(),
+                json!(refined),
+            ));
+        }
+        ran.push(("refine", mine, 1));
+    }
+    eprintln!();
+    let path = shards.jsonl.as_deref().expect("active");
+    write_records(path, &records)?;
+    Ok(summary("threshold", shard, &ran, path, &THRESHOLD_STAGES))
+}
+
+/// The text of `stride threshold` (JSON or a table) from its result; `seconds` is the run time.
+pub(crate) fn render_threshold(
+    r: &Threshold,
+    settings: serde_json::Value,
+    foot: f64,
+    seconds: f64,
+    as_json: bool,
+) -> String {
     if as_json {
         let v = json!({
             "threshold": r.threshold, "threshold_contact_feasible": r.threshold_contact_feasible,
-            "spline_estimate": r.spline_estimate, "sweep": r.sweep, "runs": r.runs, "seconds": t0.elapsed().as_secs_f64(),
-            "settings": setup.settings(0.0, &o.plant_params),
+            "spline_estimate": r.spline_estimate, "sweep": r.sweep, "runs": r.runs, "seconds": seconds,
+            "settings": settings,
         });
-        return Ok(serde_json::to_string_pretty(&v).unwrap());
+        return serde_json::to_string_pretty(&v).unwrap();
     }
     let mut s = String::new();
     let _ = writeln!(
@@ -282,11 +391,12 @@ where
             }
         );
     }
-    let _ = writeln!(s, "foot {foot:.3} m: threshold {:.4} % (spline estimate {:.4} %), with a feasible contact {:.4} % ({} runs, {:.1} s)", r.threshold * 100.0, r.spline_estimate * 100.0, r.threshold_contact_feasible * 100.0, r.runs, t0.elapsed().as_secs_f64());
-    Ok(s.trim_end().to_string())
+    let _ = writeln!(s, "foot {foot:.3} m: threshold {:.4} % (spline estimate {:.4} %), with a feasible contact {:.4} % ({} runs, {seconds:.1} s)", r.threshold * 100.0, r.spline_estimate * 100.0, r.threshold_contact_feasible * 100.0, r.runs);
+    s.trim_end().to_string()
 }
 
-/// `stride tune`: output text, or a message. Writes the curves as CSV when asked.
+/// `stride tune`: output text, or a message. Writes the curves as CSV when asked. With
+/// `shards` active, runs its part of the search and writes its records instead.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn tune_command<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
@@ -296,6 +406,7 @@ pub(crate) fn tune_command<R, const NS: usize, const US: usize, const NF: usize,
     half_width: f64,
     as_json: bool,
     csv: Option<&std::path::Path>,
+    shards: &ShardArgs,
 ) -> Result<String, String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -305,6 +416,9 @@ where
     }
     if NS > MAX_TUNE_COORDINATES {
         return Err(format!("the grid search takes robots with at most {MAX_TUNE_COORDINATES} stance coordinates (3^{} runs per grid); `{}` has {NS}", 2 * MAX_TUNE_COORDINATES, entry.name));
+    }
+    if shards.active() && csv.is_some() {
+        return Err("--csv goes with `stride merge` when the search is sharded (--jsonl)".into());
     }
     let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
     let names = gain_names(NS);
@@ -323,6 +437,18 @@ where
         )
         .unwrap(),
     );
+    let run_settings = setup.settings(o.deviation, &o.plant_params);
+    if shards.active() {
+        let search = TuneSearch {
+            center: setup.gains.k(),
+            coarse,
+            fine,
+            half_width,
+        };
+        let out = tune_shard(&setup, o, &search, run_settings, shards, &|k| bar.inc(k));
+        bar.finish_and_clear();
+        return out;
+    }
     let r = tune(
         &setup,
         o.deviation,
@@ -334,12 +460,79 @@ where
     );
     bar.finish_and_clear();
     if let Some(path) = csv {
-        let mut s = String::from("gain,value,foot_length\n");
-        for c in &r.curves {
-            let _ = writeln!(s, "{},{},{}", names[c.gain], c.value, c.foot_length);
-        }
-        std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        std::fs::write(path, tune_csv(&r))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
+    Ok(render_tune(&r, run_settings, as_json))
+}
+
+/// One shard of `stride tune`: its points of the first stage not in `--previous` (of every
+/// remaining stage for the whole search).
+fn tune_shard<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    o: &FtcOptions,
+    search: &TuneSearch,
+    run_settings: serde_json::Value,
+    shards: &ShardArgs,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<String, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let settings = tune_settings(run_settings, search, o.steps);
+    let previous = load(&shards.previous)?;
+    previous
+        .expect("tune", &settings)
+        .map_err(|e| e.to_string())?;
+    let done = previous.stages(&TUNE_STAGES).map_err(|e| e.to_string())?;
+    next_stage(&TUNE_STAGES, done.len())?;
+    let mut values = tune_values(search, &done)?;
+    let shard = shards.shard();
+    let mut records = Vec::new();
+    let mut ran = Vec::new();
+    for (stage, name) in TUNE_STAGES.iter().enumerate().skip(done.len()) {
+        let points = search.points(stage, &values);
+        let mine = tune_stage(setup, o.deviation, o.steps, &points, shard, progress);
+        ran.push((*name, mine.len(), points.len()));
+        for (i, v, seconds) in &mine {
+            let value = TunePoint {
+                gains: points[*i].clone(),
+                foot_length: *v,
+            };
+            records.push(PointRecord {
+                sweep: "tune".into(),
+                settings: settings.clone(),
+                stage: name.to_string(),
+                total: points.len(),
+                index: *i,
+                shard,
+                seconds: *seconds,
+                value: json!(value),
+            });
+        }
+        if !shard.is_whole() {
+            break;
+        }
+        values.push(mine.into_iter().map(|(_, v, _)| v).collect());
+    }
+    let path = shards.jsonl.as_deref().expect("active");
+    write_records(path, &records)?;
+    Ok(summary("tune", shard, &ran, path, &TUNE_STAGES))
+}
+
+/// The one-gain curves as CSV.
+pub(crate) fn tune_csv(r: &Tune) -> String {
+    let names = gain_names(r.best_gains.len() / 2);
+    let mut s = String::from("gain,value,foot_length\n");
+    for c in &r.curves {
+        let _ = writeln!(s, "{},{},{}", names[c.gain], c.value, c.foot_length);
+    }
+    s
+}
+
+/// The text of `stride tune` (JSON or text) from its result.
+pub(crate) fn render_tune(r: &Tune, settings: serde_json::Value, as_json: bool) -> String {
+    let ns = r.best_gains.len() / 2;
     let flat = r.coarse_spread.abs() <= 1e-6 * r.best_foot_length.abs().max(1e-3);
     let note = if flat {
         "the objective is flat in the gains: with an exact model the tracking error is exactly v(t), so K1, K2 drop out (add --plant-param to search under a model error)"
@@ -347,11 +540,11 @@ where
         "the gains matter here because the controller's model differs from the robot (or the robot is pushed)"
     };
     if as_json {
-        let mut v = serde_json::to_value(&r).unwrap();
+        let mut v = serde_json::to_value(r).unwrap();
         v["flat"] = json!(flat);
         v["note"] = json!(note);
-        v["settings"] = setup.settings(o.deviation, &o.plant_params);
-        return Ok(serde_json::to_string_pretty(&v).unwrap());
+        v["settings"] = settings;
+        return serde_json::to_string_pretty(&v).unwrap();
     }
     let fmt = |g: &[f64]| {
         g.iter()
@@ -359,8 +552,8 @@ where
             .collect::<Vec<_>>()
             .join(", ")
     };
-    Ok(format!(
+    format!(
         "best gains k1 = ({}), k2 = ({}): foot length {:.4} m (default gains: {:.4} m)\ncoarse-grid spread {:.3e} m; {note}\n{} runs in {:.1} s",
-        fmt(&r.best_gains[..NS]), fmt(&r.best_gains[NS..]), r.best_foot_length, r.paper_foot_length, r.coarse_spread, r.runs, r.seconds
-    ))
+        fmt(&r.best_gains[..ns]), fmt(&r.best_gains[ns..]), r.best_foot_length, r.paper_foot_length, r.coarse_spread, r.runs, r.seconds
+    )
 }

@@ -20,6 +20,7 @@ macro_rules! out {
 
 mod commands;
 mod experiments_output;
+mod shards;
 
 /// The first failure to write standard output, other than a closed pipe.
 static STDOUT_ERROR: std::sync::OnceLock<String> = std::sync::OnceLock::new();
@@ -385,6 +386,8 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        shards: shards::ShardArgs,
     },
     /// The paper's gain search: 3⁶ grids, coarse then fine, and one-gain curves (Fig. 2).
     Tune {
@@ -414,6 +417,8 @@ enum Command {
         /// Write the one-gain curves as CSV.
         #[arg(long)]
         csv: Option<std::path::PathBuf>,
+        #[command(flatten)]
+        shards: shards::ShardArgs,
     },
     /// The event-based discrete LQR of Dadashzadeh et al. (paper section 4.2), point feet.
     Lqr {
@@ -433,6 +438,10 @@ enum Command {
         csv: Option<std::path::PathBuf>,
     },
     /// The largest deviation the LQR brings back within 20 steps, beside the finite-time controller's.
+    ///
+    /// Not shardable (no --shard): each region is one bisection, a sequence of trials each
+    /// depending on the one before, and with --direction random every trial runs all the
+    /// samples together (a deviation counts only if every sample comes back).
     LqrRegion {
         #[command(flatten)]
         lqr: LqrArgs,
@@ -458,6 +467,20 @@ enum Command {
         /// from the results.json and traces.json already in --out, without running anything.
         #[arg(long, value_name = "FIG", conflicts_with = "quick")]
         only: Option<String>,
+    },
+    /// Join the JSON Lines files of a sharded sweep (`tune` or `threshold` with --shard K/N
+    /// --jsonl FILE) and print what the unsharded command prints; refuses files of different
+    /// sweeps or settings, duplicate points and missing ones (naming their indices).
+    Merge {
+        /// The shards' files (every shard of every stage).
+        #[arg(required = true, num_args = 1..)]
+        files: Vec<std::path::PathBuf>,
+        /// Print JSON instead of a table (as the sweep's --json).
+        #[arg(long)]
+        json: bool,
+        /// Write the gain search's one-gain curves as CSV (as `stride tune --csv`).
+        #[arg(long)]
+        csv: Option<std::path::PathBuf>,
     },
     /// The generated models, their parameters, phases and events.
     Models {
@@ -846,6 +869,7 @@ fn run(cli: Cli) -> Result<(), String> {
             resolution,
             mut ctrl,
             json,
+            shards,
         } => {
             // the paper's section 4.3: a 30 cm foot
             ctrl.foot = Some(ctrl.foot.unwrap_or(0.30));
@@ -858,6 +882,7 @@ fn run(cli: Cli) -> Result<(), String> {
                         max,
                         step,
                         resolution,
+                        shards,
                     },
                 },
             )
@@ -872,6 +897,7 @@ fn run(cli: Cli) -> Result<(), String> {
             ctrl,
             json,
             csv,
+            shards,
         } => commands::on_robot(
             &ctrl.run.model,
             commands::CtrlCmd {
@@ -883,6 +909,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     half_width,
                     exact,
                     csv,
+                    shards,
                 },
             },
         ),
@@ -921,6 +948,11 @@ fn run(cli: Cli) -> Result<(), String> {
             Some(name) => commands::redraw(&out, &name),
             None => commands::on_robot(&model, commands::ReproduceCmd { out, quick }),
         },
+        Command::Merge { files, json, csv } => {
+            let text = shards::merge_command(&files, json, csv.as_deref())?;
+            out!("{text}");
+            Ok(())
+        }
         Command::Models { json } => {
             models(json);
             Ok(())

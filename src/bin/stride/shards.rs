@@ -1,0 +1,228 @@
+//! `--shard K/N`, `--jsonl` and `--previous` of the sweeps, and `stride merge`: reading and
+//! writing the shards' JSON Lines files and rendering a merged sweep exactly as the unsharded
+//! command prints it (the checks themselves are the library's, [`stride::shard`]).
+
+use crate::experiments_output::{render_threshold, render_tune, tune_csv};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use stride::experiments::{
+    Refinement, SweepRow, ThresholdSearch, TuneSearch, THRESHOLD_STAGES, TUNE_STAGES,
+};
+use stride::shard::{Collection, PointRecord, Shard, Stage};
+
+/// Options that run one shard of a sweep.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ShardArgs {
+    /// Run only shard K of N (0 <= K < N <= 10000): the points i of the sweep's next stage with
+    /// i mod N = K. Needs --jsonl; merge the N files with `stride merge`.
+    #[arg(long, value_name = "K/N", requires = "jsonl")]
+    pub shard: Option<Shard>,
+    /// Write one JSON object per point (with its index) to this file instead of printing the
+    /// result; without --shard, every remaining stage's points.
+    #[arg(long, value_name = "FILE")]
+    pub jsonl: Option<PathBuf>,
+    /// JSON Lines files of the stages already run (every shard of each); this run computes
+    /// the first stage they do not hold.
+    #[arg(long, value_name = "FILE", num_args = 1.., requires = "jsonl")]
+    pub previous: Vec<PathBuf>,
+}
+
+impl ShardArgs {
+    /// Whether the run writes records rather than its result.
+    pub fn active(&self) -> bool {
+        self.jsonl.is_some()
+    }
+
+    /// The shard (the whole sweep if none was given).
+    pub fn shard(&self) -> Shard {
+        self.shard.unwrap_or(Shard::WHOLE)
+    }
+}
+
+/// Reads JSON Lines files into one checked collection.
+pub fn load(files: &[PathBuf]) -> Result<Collection, String> {
+    let mut c = Collection::new();
+    for f in files {
+        let text =
+            std::fs::read_to_string(f).map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+        c.add(&f.display().to_string(), &text)
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(c)
+}
+
+/// Writes the records, one JSON object a line.
+pub fn write_records(path: &Path, records: &[PointRecord]) -> Result<(), String> {
+    let mut s = String::new();
+    for r in records {
+        s.push_str(&serde_json::to_string(r).map_err(|e| e.to_string())?);
+        s.push('\n');
+    }
+    std::fs::write(path, s).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The value of one point of the gain search.
+#[derive(Serialize, Deserialize)]
+pub struct TunePoint {
+    /// k11 … k1n, k21 … k2n.
+    pub gains: Vec<f64>,
+    /// Its foot length, m (`null`: the run failed).
+    #[serde(deserialize_with = "stride::shard::null_as_infinity")]
+    pub foot_length: f64,
+}
+
+/// The settings every record of a gain search carries.
+pub fn tune_settings(
+    run: serde_json::Value,
+    search: &TuneSearch,
+    steps: usize,
+) -> serde_json::Value {
+    serde_json::json!({"run": run, "search": search, "steps": steps})
+}
+
+/// The settings every record of a threshold search carries.
+pub fn threshold_settings(run: serde_json::Value, search: &ThresholdSearch) -> serde_json::Value {
+    serde_json::json!({"run": run, "search": search})
+}
+
+fn bad_value(stage: &str, e: impl std::fmt::Display) -> String {
+    format!("a record of stage `{stage}` does not hold this sweep's point: {e}")
+}
+
+/// The foot lengths of complete tune stages, checked against the gains the search gives.
+pub fn tune_values(search: &TuneSearch, stages: &[Stage]) -> Result<Vec<Vec<f64>>, String> {
+    let mut values: Vec<Vec<f64>> = Vec::new();
+    for (i, stage) in stages.iter().enumerate() {
+        let points = search.points(i, &values);
+        if points.len() != stage.values.len() {
+            return Err(format!("stage `{}` holds {} points, the search has {}: the files come from another version of stride", stage.name, stage.values.len(), points.len()));
+        }
+        let mut v = Vec::new();
+        for (j, (raw, gains)) in stage.values.iter().zip(&points).enumerate() {
+            let p: TunePoint =
+                serde_json::from_value(raw.clone()).map_err(|e| bad_value(&stage.name, e))?;
+            if p.gains != *gains {
+                return Err(format!("point {j} of stage `{}` has other gains than the search's: the files come from another version of stride", stage.name));
+            }
+            v.push(p.foot_length);
+        }
+        values.push(v);
+    }
+    Ok(values)
+}
+
+/// The rows of a complete sweep stage and, if present, the refinement.
+pub fn threshold_values(stages: &[Stage]) -> Result<(Vec<SweepRow>, Option<Refinement>), String> {
+    let rows = match stages.first() {
+        Some(s) => s
+            .values
+            .iter()
+            .map(|v| serde_json::from_value(v.clone()).map_err(|e| bad_value(&s.name, e)))
+            .collect::<Result<Vec<SweepRow>, String>>()?,
+        None => Vec::new(),
+    };
+    let refined = match stages.get(1) {
+        Some(s) => {
+            Some(serde_json::from_value(s.values[0].clone()).map_err(|e| bad_value(&s.name, e))?)
+        }
+        None => None,
+    };
+    Ok((rows, refined))
+}
+
+/// What to run after the stages `done` of `order`: the next stage's name, or a message when
+/// every stage is done.
+pub fn next_stage<'a>(order: &[&'a str], done: usize) -> Result<&'a str, String> {
+    order.get(done).copied().ok_or_else(|| {
+        "every stage of this sweep is in the --previous files already: `stride merge` them".into()
+    })
+}
+
+/// One line for the user after a shard's run.
+pub fn summary(
+    sweep: &str,
+    shard: Shard,
+    stages: &[(&str, usize, usize)],
+    path: &Path,
+    order: &[&str],
+) -> String {
+    let ran: Vec<String> = stages
+        .iter()
+        .map(|(name, mine, total)| format!("stage `{name}`: {mine} of {total} points"))
+        .collect();
+    let last = stages
+        .last()
+        .map_or(0, |s| order.iter().position(|n| *n == s.0).unwrap_or(0));
+    let next = match order.get(last + 1) {
+        Some(n) => format!(
+            "; stage `{n}` comes next: run every shard again with --previous and all files so far"
+        ),
+        None => "; merge every shard's files with `stride merge`".into(),
+    };
+    format!(
+        "stride {sweep}, shard {shard}: {} written to {}{next}",
+        ran.join(", "),
+        path.display()
+    )
+}
+
+/// `stride merge FILE...`: the output of the sweep the files hold, as the unsharded command
+/// prints it (`seconds` is then the points' summed run time).
+pub fn merge_command(
+    files: &[PathBuf],
+    as_json: bool,
+    csv: Option<&Path>,
+) -> Result<String, String> {
+    let c = load(files)?;
+    let (sweep, settings) = c
+        .sweep()
+        .ok_or_else(|| stride::shard::MergeError::Empty.to_string())?;
+    let incomplete = |stage: &str| {
+        format!("stage `{stage}` of the {sweep} sweep is not in these files: run every shard of it (with --previous and the files of the stages before it), then merge all the files")
+    };
+    match sweep {
+        "tune" => {
+            let search: TuneSearch = serde_json::from_value(settings["search"].clone())
+                .map_err(|e| format!("the records' settings are not a gain search's: {e}"))?;
+            let stages = c.stages(&TUNE_STAGES).map_err(|e| e.to_string())?;
+            if stages.len() < TUNE_STAGES.len() {
+                return Err(incomplete(TUNE_STAGES[stages.len()]));
+            }
+            let values = tune_values(&search, &stages)?;
+            let seconds = stages.iter().map(|s| s.seconds).sum();
+            let r = search.finish(&values, seconds);
+            if let Some(path) = csv {
+                std::fs::write(path, tune_csv(&r))
+                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            }
+            Ok(render_tune(&r, settings["run"].clone(), as_json))
+        }
+        "threshold" => {
+            if csv.is_some() {
+                return Err(
+                    "--csv is for the gain search's curves; a threshold sweep has none".into(),
+                );
+            }
+            let search: ThresholdSearch = serde_json::from_value(settings["search"].clone())
+                .map_err(|e| format!("the records' settings are not a threshold search's: {e}"))?;
+            let stages = c.stages(&THRESHOLD_STAGES).map_err(|e| e.to_string())?;
+            if stages.len() < THRESHOLD_STAGES.len() {
+                return Err(incomplete(THRESHOLD_STAGES[stages.len()]));
+            }
+            let (rows, refined) = threshold_values(&stages)?;
+            let refined = refined.expect("two stages");
+            let seconds = stages.iter().map(|s| s.seconds).sum();
+            let r = search.finish(rows, refined);
+            Ok(render_threshold(
+                &r,
+                settings["run"].clone(),
+                search.foot,
+                seconds,
+                as_json,
+            ))
+        }
+        other => Err(format!(
+            "the files hold records of `stride {other}`, which stride merge does not know"
+        )),
+    }
+}
