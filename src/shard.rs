@@ -578,6 +578,83 @@ mod tests {
     }
 
     #[test]
+    fn shard_specs_parse_or_say_why_not() {
+        assert_eq!("2/5".parse(), Ok(Shard { index: 2, count: 5 }));
+        assert_eq!(
+            "5/5".parse::<Shard>(),
+            Err(ShardError::IndexTooLarge { index: 5, count: 5 })
+        );
+        assert_eq!("0/0".parse::<Shard>(), Err(ShardError::NoShards));
+        assert_eq!(
+            "0/99999999999999999999999".parse::<Shard>(),
+            Err(ShardError::TooMany { count: usize::MAX })
+        );
+        assert!(matches!(
+            "+1/2".parse::<Shard>(),
+            Err(ShardError::Syntax { .. })
+        ));
+    }
+
+    fn record(stage: &str, index: usize, total: usize, step: f64) -> PointRecord {
+        PointRecord {
+            sweep: "threshold".into(),
+            settings: serde_json::json!({"search": {"step": step}}),
+            stage: stage.into(),
+            total,
+            index,
+            shard: Shard {
+                index: index % 2,
+                count: 2,
+            },
+            seconds: 0.5,
+            value: serde_json::json!(index),
+        }
+    }
+
+    #[test]
+    fn a_collection_orders_points_and_refuses_gaps() {
+        let mut c = Collection::new();
+        for i in [3, 0, 2, 1] {
+            c.push(format!("f:{i}"), record("sweep", i, 4, 0.1))
+                .unwrap();
+        }
+        let stages = c.stages(&["sweep", "refine"]).unwrap();
+        assert_eq!(stages.len(), 1);
+        assert_eq!(stages[0].values, [0, 1, 2, 3].map(|i| serde_json::json!(i)));
+        assert_eq!(stages[0].seconds, 2.0);
+        let mut gap = Collection::new();
+        gap.push("g:1".into(), record("sweep", 0, 4, 0.1)).unwrap();
+        gap.push("g:2".into(), record("sweep", 2, 4, 0.1)).unwrap();
+        let e = gap.stages(&["sweep"]).unwrap_err();
+        assert!(
+            matches!(&e, MergeError::Missing { missing, .. } if *missing == [1, 3]),
+            "{e}"
+        );
+        assert!(e.to_string().contains("shard 1/2"), "{e}");
+        let e = gap
+            .push("g:3".into(), record("sweep", 1, 4, 0.2))
+            .unwrap_err();
+        assert_eq!(
+            e,
+            MergeError::OtherSettings {
+                at: "g:3".into(),
+                key: "/search/step".into()
+            }
+        );
+        let e = gap
+            .push("g:4".into(), record("sweep", 4, 4, 0.1))
+            .unwrap_err();
+        assert!(matches!(e, MergeError::OutOfRange { index: 4, .. }));
+        let mut late = Collection::new();
+        late.push("h:1".into(), record("refine", 0, 1, 0.1))
+            .unwrap();
+        assert!(matches!(
+            late.stages(&["sweep", "refine"]),
+            Err(MergeError::StageBeforeMissing { .. })
+        ));
+    }
+
+    #[test]
     fn every_point_has_one_shard() {
         let shards: Vec<Shard> = (0..7).map(|k| Shard { index: k, count: 7 }).collect();
         for i in 0..100 {
