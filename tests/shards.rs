@@ -161,6 +161,9 @@ fn bad_shard_specs_are_refused() {
     // a shard writes records: --jsonl is required
     let err = refused(&["threshold", "--shard", "0/2"]);
     assert!(err.contains("--jsonl"), "{err}");
+    // records or a result, not both
+    let err = refused(&["tune", "--jsonl", "/dev/null", "--json"]);
+    assert!(err.contains("cannot be used with"), "{err}");
 }
 
 #[test]

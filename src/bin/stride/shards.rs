@@ -18,8 +18,9 @@ pub struct ShardArgs {
     #[arg(long, value_name = "K/N", requires = "jsonl")]
     pub shard: Option<Shard>,
     /// Write one JSON object per point (with its index) to this file instead of printing the
-    /// result; without --shard, every remaining stage's points.
-    #[arg(long, value_name = "FILE")]
+    /// result; without --shard, every remaining stage's points (`stride merge --json` then
+    /// prints what --json would).
+    #[arg(long, value_name = "FILE", conflicts_with = "json")]
     pub jsonl: Option<PathBuf>,
     /// JSON Lines files of the stages already run (every shard of each); this run computes
     /// the first stage they do not hold.
