@@ -411,7 +411,7 @@ pub(crate) fn tune_command<R, const NS: usize, const US: usize, const NF: usize,
 where
     R: Robot<NS, US, NF, UF>,
 {
-    if !(coarse > 0.0 && fine > 0.0 && half_width >= 0.0 && half_width <= 1e4) {
+    if !(coarse > 0.0 && fine > 0.0 && (0.0..=1e4).contains(&half_width)) {
         return Err("need --coarse > 0, --fine > 0 and 0 <= --half-width <= 10000".into());
     }
     if NS > MAX_TUNE_COORDINATES {
