@@ -93,6 +93,8 @@ pub struct Gait {
     pub multipliers: Vec<(f64, f64)>,
     /// Largest modulus among them.
     pub max_abs_multiplier: f64,
+    /// `∂P/∂x` at `x*` (central differences), whose Floquet modes [`crate::floquet`] gives.
+    pub jacobian: DMatrix<f64>,
     /// Solver iterations.
     pub iterations: usize,
 }
@@ -331,7 +333,7 @@ where
             });
         }
         let (jac, _, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
-        let eig = jac.complex_eigenvalues();
+        let eig = jac.clone().complex_eigenvalues();
         let mut multipliers: Vec<(f64, f64)> = eig.iter().map(|c| (c.re, c.im)).collect();
         multipliers.sort_by(|a, b| (b.0.hypot(b.1)).total_cmp(&a.0.hypot(a.1)));
         let max_abs_multiplier = multipliers
@@ -344,6 +346,7 @@ where
             step,
             multipliers,
             max_abs_multiplier,
+            jacobian: jac,
             iterations,
         })
     }

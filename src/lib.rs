@@ -34,6 +34,7 @@
 //! | eq. (6): takeoff; eqs. (7)–(12): touchdown relabeling and momenta | generated events, [`phase::resolve_impact`] |
 //! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4), events) |
 //! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
+//! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`floquet`] |
 //! | the finite-difference Jacobian of every linearization (∂P/∂x, the LQR's A and B) | [`jacobian`] |
 //! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
@@ -45,6 +46,7 @@
 pub mod dare;
 pub mod experiments;
 pub mod figures;
+pub mod floquet;
 pub mod ftc;
 pub mod gait;
 pub mod hybrid;

@@ -32,12 +32,14 @@
 //! gait `x*` itself (its speed included). This is checked, not assumed: the PBH margin of the
 //! unit mode is computed and reported. If it is below [`LqrSettings::unit_mode_tol`] (or if
 //! [`UnitMode::Complement`] is asked for), the design is restricted to the complement of the
-//! family direction: with `v`, `w` the right and left eigenvectors of the unit mode, the
+//! family direction: with `v`, `w` the right and left eigenvectors of the unit mode (the
+//! Floquet mode nearest 1, from [`crate::floquet`]), the
 //! deviation is projected by `Π = I − v wᵀ / (wᵀ v)` onto the `A`-invariant subspace `wᵀ δ = 0`,
 //! the DARE is solved there, and the family component is left alone (the robot may settle
 //! on a neighbouring gait of the family).
 
 use crate::dare::{eigenvalues, pbh_margin, solve_dare_with, DareError, DareOptions, DareSolution};
+use crate::floquet::{floquet_modes, nearest, FloquetError};
 use crate::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
 use crate::gait::{Gait, PoincareMap, SearchOptions, StepSummary};
 use crate::hybrid::{Failure, Hybrid, NoRecord, StanceControl};
@@ -46,7 +48,7 @@ use crate::registry::ModelEntry;
 use crate::robot::Robot;
 use crate::simulate::{deviated_starts, dist, Direction};
 use crate::trajectory::Trajectory;
-use nalgebra::{DMatrix, DVector, SVector};
+use nalgebra::{Complex, DMatrix, DVector, SVector};
 use serde_json::json;
 
 /// How the step's actuation is parametrized (module docs).
@@ -434,6 +436,11 @@ pub enum LqrError {
         /// Why.
         error: DareError,
     },
+    /// The open-loop Jacobian's Floquet modes could not be computed.
+    Floquet {
+        /// Why.
+        error: FloquetError,
+    },
 }
 
 impl std::fmt::Display for LqrError {
@@ -444,6 +451,7 @@ impl std::fmt::Display for LqrError {
                 write!(f, "a step of the linearization failed: {failure}")
             }
             LqrError::Dare { error } => write!(f, "{error}"),
+            LqrError::Floquet { error } => write!(f, "{error}"),
         }
     }
 }
@@ -471,27 +479,6 @@ pub struct Lqr {
     pub unit: UnitMultiplier,
     /// The settings used.
     pub settings: LqrSettings,
-}
-
-/// Right and left real eigenvectors of the eigenvalue of `a` nearest 1 (null vectors of
-/// `A − λI` and its transpose, from the SVD).
-fn unit_vectors(a: &DMatrix<f64>, lambda: f64) -> (DVector<f64>, DVector<f64>) {
-    let n = a.nrows();
-    let m = a - DMatrix::identity(n, n) * lambda;
-    let null = |mat: DMatrix<f64>| -> DVector<f64> {
-        let svd = mat.svd(false, true);
-        let vt = svd.v_t.expect("requested");
-        let (imin, _) =
-            svd.singular_values
-                .iter()
-                .enumerate()
-                .fold(
-                    (0, f64::INFINITY),
-                    |acc, (i, s)| if *s < acc.1 { (i, *s) } else { acc },
-                );
-        vt.row(imin).transpose()
-    };
-    (null(m.clone()), null(m.transpose()))
 }
 
 /// Designs the LQR at the gait `x*` from the map `design` (typically a robot without contact
@@ -522,15 +509,15 @@ where
     let (a, b) = (&lin.a, &lin.b);
     let q = DMatrix::from_diagonal(&DVector::from_vec(settings.q.clone()));
     let r = DMatrix::from_diagonal(&DVector::from_vec(settings.r.clone()));
-    // the multiplier nearest 1
-    let value = lin
-        .open_loop_multipliers
-        .iter()
-        .copied()
-        .min_by(|x, y| ((x.0 - 1.0).hypot(x.1)).total_cmp(&(y.0 - 1.0).hypot(y.1)))
-        .unwrap_or((1.0, 0.0));
+    // the Floquet mode nearest 1: its right eigenvector is the family direction, its left
+    // eigenvector the functional that measures motion along the family
+    let modes = floquet_modes(a).map_err(|error| LqrError::Floquet { error })?;
+    let unit_mode = nearest(&modes, Complex::new(1.0, 0.0)).ok_or(LqrError::Floquet {
+        error: FloquetError::NotSquare { rows: 0, cols: 0 },
+    })?;
+    let value = (unit_mode.multiplier_re, unit_mode.multiplier_im);
     let margin = pbh_margin(a, b, value);
-    let (v, w) = unit_vectors(a, value.0);
+    let (v, w) = unit_mode.real_vectors();
     let input_coupling = (w.transpose() * b).norm() / (w.norm() * b.norm()).max(f64::MIN_POSITIVE);
     let handling = match settings.unit_mode {
         UnitMode::Auto if margin >= settings.unit_mode_tol => UnitMode::Full,
