@@ -211,7 +211,7 @@ fn symmetrize(m: &mut DMatrix<f64>) {
     *m = t;
 }
 
-fn check_inputs(
+pub(crate) fn check_inputs(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
     q: &DMatrix<f64>,

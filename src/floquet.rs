@@ -30,7 +30,7 @@ pub const DEFECTIVE_OVERLAP: f64 = 1e-12;
 pub const MAX_RELATIVE_RESIDUAL: f64 = 1e-8;
 
 /// Why no modes were returned.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FloquetError {
     /// The matrix is not square (or empty).

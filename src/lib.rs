@@ -38,12 +38,13 @@
 //! | the finite-difference Jacobian of every linearization (∂P/∂x, the LQR's A and B) | [`jacobian`] |
 //! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
-//! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] |
+//! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] (checked by [`dare_pencil`]) |
 //! | deviations and directions | [`simulate`] |
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
 pub mod dare;
+pub mod dare_pencil;
 pub mod experiments;
 pub mod figures;
 pub mod floquet;

@@ -134,9 +134,25 @@ pub struct GaitRecord {
     pub max_abs_multiplier: f64,
     /// Newton iterations.
     pub iterations: usize,
+    /// The Floquet modes of `∂P/∂x` at the fixed point, largest modulus first (filled by
+    /// [`GaitRecord::with_floquet_modes`], as `stride gait --json` does; absent when empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub floquet_modes: Vec<crate::floquet::FloquetMode>,
+    /// Why the Floquet modes could not be computed, where they were asked for and failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floquet_error: Option<crate::floquet::FloquetError>,
 }
 
 impl GaitRecord {
+    /// The record with the Floquet modes of the gait's Jacobian (or why there are none).
+    pub fn with_floquet_modes(mut self, g: &crate::gait::Gait) -> GaitRecord {
+        match crate::floquet::floquet_modes(&g.jacobian) {
+            Ok(modes) => self.floquet_modes = modes,
+            Err(e) => self.floquet_error = Some(e),
+        }
+        self
+    }
+
     /// A gait's record, its fixed point keyed by `names`; `weight` decides `contact_feasible`.
     pub fn new(g: &crate::gait::Gait, names: &[String], weight: f64) -> GaitRecord {
         GaitRecord {
@@ -157,6 +173,8 @@ impl GaitRecord {
                 .collect(),
             max_abs_multiplier: g.max_abs_multiplier,
             iterations: g.iterations,
+            floquet_modes: Vec::new(),
+            floquet_error: None,
         }
     }
 }

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use stride::gait::{Family, Gait, PoincareMap, SearchOptions};
 use stride::hybrid::Hybrid;
 use stride::registry::ModelEntry;
-use stride::reproduce::gait_json_named;
+use stride::reproduce::{gait_json_named, results::GaitRecord};
 use stride::robot::{Robot, RobotVisitor};
 
 /// Implements [`RobotVisitor`] for a command type: `$body` runs with the robot type `R`, its
@@ -162,7 +162,8 @@ robot_command!(GaitCmd, |cmd, entry| {
     match find(&map, cmd.speed, &opts) {
         Ok(g) => {
             if cmd.json {
-                let mut v = gait_json_named(&g, &names, weight);
+                let record = GaitRecord::new(&g, &names, weight).with_floquet_modes(&g);
+                let mut v = json!(record);
                 v["settings"] = settings_json(entry, &values, &opts);
                 out!("{}", serde_json::to_string_pretty(&v).unwrap());
             } else {
