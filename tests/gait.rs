@@ -1,8 +1,10 @@
-//! Passive gaits of the paper's biped: fixed points, periodicity, energy, multipliers,
-//! sensitivity to parameters, every typed failure, and event location.
+//! Passive gaits of the paper's biped: fixed points, periodicity, energy, multipliers, the
+//! unit Floquet mode along the family, sensitivity to parameters, every typed failure, and
+//! event location.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Complex, Vector2, Vector3};
 use std::sync::OnceLock;
+use stride::floquet::{floquet_modes, nearest, FloquetMode};
 use stride::gait::{Gait, SearchOptions};
 use stride::hybrid::{Failure, NoRecord, Recorder, Sample, StanceControl};
 use stride::models::telescopic_biped::{flight, stance, Params};
@@ -110,6 +112,37 @@ fn one_multiplier_is_one_and_the_gait_is_unstable() {
         "the passive gait is unstable: {:?}",
         g.multipliers
     );
+}
+
+#[test]
+fn the_unit_multipliers_right_eigenvector_is_the_family_direction() {
+    let g = default_gait();
+    let robot = search_robot(Params::default());
+    let map = BipedMap::new(&robot);
+    // the family's tangent at the default gait: the central difference of two nearby gaits
+    let h = 0.005;
+    let near = |v: f64| map.find_gait(v, &g.x, &SearchOptions::default()).unwrap();
+    let (lo, hi) = (near(DEFAULT_SPEED - h), near(DEFAULT_SPEED + h));
+    let t: Vec<f64> = hi.x.iter().zip(&lo.x).map(|(a, b)| a - b).collect();
+    let tn = t.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let modes = floquet_modes(&g.jacobian).unwrap();
+    let cosine = |m: &FloquetMode| {
+        let (v, _) = m.real_vectors();
+        let dot: f64 = v.iter().zip(&t).map(|(a, b)| a * b).sum();
+        (dot / (v.norm() * tn)).abs()
+    };
+    let unit = nearest(&modes, Complex::new(1.0, 0.0)).unwrap();
+    assert!((unit.multiplier_re - 1.0).abs() < 1e-6 && unit.multiplier_im == 0.0);
+    let c = cosine(unit);
+    assert!(c > 1.0 - 1e-5, "|cos(v, family tangent)| = {c}");
+    // and no other mode is that close to the tangent: the test singles out the unit mode
+    for m in modes.iter().filter(|m| !std::ptr::eq(*m, unit)) {
+        assert!(cosine(m) < 0.99, "{m:?}: {}", cosine(m));
+    }
+    // the left eigenvector measures motion along the family: t ≈ (wᵀ t) v with ‖v‖ = 1
+    let (_, w) = unit.real_vectors();
+    let wt: f64 = w.iter().zip(&t).map(|(a, b)| a * b).sum();
+    assert!((wt.abs() - tn).abs() < 1e-2 * tn, "wᵀt = {wt}, ‖t‖ = {tn}");
 }
 
 #[test]

@@ -1,10 +1,13 @@
-//! The DARE solver against known solutions, and the event-based LQR on the biped's Poincaré
-//! map: linearization against the nonlinear map, recovery at the closed-loop rate, typed
-//! failures, actuator limits, the region bisection and the JSON interface.
+//! The DARE solver against known solutions and against the pencil solver, and the event-based
+//! LQR on the biped's Poincaré map: linearization against the nonlinear map, the unit mode's
+//! vectors, recovery at the closed-loop rate, typed failures, actuator limits, the region
+//! bisection and the JSON interface.
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::{Complex, DMatrix, DVector, Vector3};
 use std::sync::OnceLock;
 use stride::dare::{eigenvalues, residual_matrix, solve_dare, spectral_radius, DareError};
+use stride::dare_pencil::solve_dare_pencil;
+use stride::floquet::{floquet_modes, nearest};
 use stride::gait::{Gait, SearchOptions};
 use stride::hybrid::{Failure, NoRecord, Passive};
 use stride::lqr::{
@@ -364,6 +367,64 @@ fn the_unit_multiplier_is_reachable_and_the_closed_loop_is_stable() {
             .count(),
         4
     );
+}
+
+#[test]
+fn the_pencil_solver_agrees_with_the_doubling_solver_on_the_robots_lqr() {
+    let lqr = default_lqr();
+    assert_eq!(lqr.unit.handling, UnitMode::Full);
+    let (a, b) = (&lqr.lin.a, &lqr.lin.b);
+    let q = DMatrix::from_diagonal(&DVector::from_vec(lqr.settings.q.clone()));
+    let r = DMatrix::from_diagonal(&DVector::from_vec(lqr.settings.r.clone()));
+    let pen = solve_dare_pencil(a, b, &q, &r).unwrap();
+    let dp = (&pen.p - &lqr.dare.p).norm() / lqr.dare.p.norm();
+    let dk = (&pen.k - &lqr.k).norm() / lqr.k.norm();
+    assert!(
+        dp < 1e-8 && dk < 1e-8,
+        "‖ΔP‖/‖P‖ = {dp:e}, ‖ΔK‖/‖K‖ = {dk:e}"
+    );
+    assert!(pen.residual < 1e-10, "pencil residual {:e}", pen.residual);
+    assert!(
+        lqr.dare.residual < 1e-10,
+        "doubling residual {:e}",
+        lqr.dare.residual
+    );
+    assert!((pen.closed_loop_spectral_radius - lqr.closed_loop_spectral_radius).abs() < 1e-8);
+}
+
+#[test]
+fn the_unit_modes_vectors_are_the_null_vectors_of_a_minus_lambda_i() {
+    // the directions the SVD null-space computation used to give, from nalgebra
+    let lqr = default_lqr();
+    let a = &lqr.lin.a;
+    let lambda = lqr.unit.value.0;
+    let null = |m: DMatrix<f64>| -> DVector<f64> {
+        let svd = m.svd(false, true);
+        let (imin, _) =
+            svd.singular_values
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |acc, (i, s)| {
+                        if *s < acc.1 {
+                            (i, *s)
+                        } else {
+                            acc
+                        }
+                    },
+                );
+        svd.v_t.unwrap().row(imin).transpose()
+    };
+    let m = a - DMatrix::identity(5, 5) * lambda;
+    let (v_svd, w_svd) = (null(m.clone()), null(m.transpose()));
+    let modes = floquet_modes(a).unwrap();
+    let unit = nearest(&modes, Complex::new(1.0, 0.0)).unwrap();
+    let (v, w) = unit.real_vectors();
+    let cos = |x: &DVector<f64>, y: &DVector<f64>| (x.dot(y) / (x.norm() * y.norm())).abs();
+    assert!(cos(&v, &v_svd) > 1.0 - 1e-10, "{}", cos(&v, &v_svd));
+    assert!(cos(&w, &w_svd) > 1.0 - 1e-10, "{}", cos(&w, &w_svd));
+    assert!((w.dot(&v) - 1.0).abs() < 1e-12);
 }
 
 #[test]
