@@ -134,7 +134,8 @@ fn the_unit_multipliers_right_eigenvector_is_the_family_direction() {
     let unit = nearest(&modes, Complex::new(1.0, 0.0)).unwrap();
     assert!((unit.multiplier_re - 1.0).abs() < 1e-6 && unit.multiplier_im == 0.0);
     let c = cosine(unit);
-    assert!(c > 1.0 - 1e-5, "|cos(v, family tangent)| = {c}");
+    // measured: 1 − |cos| ≈ 5e-12 for h = 0.005 (1e-9 for h = 0.02: the secant's O(h²) error)
+    assert!(c > 1.0 - 1e-8, "|cos(v, family tangent)| = {c}");
     // and no other mode is that close to the tangent: the test singles out the unit mode
     for m in modes.iter().filter(|m| !std::ptr::eq(*m, unit)) {
         assert!(cosine(m) < 0.99, "{m:?}: {}", cosine(m));
@@ -142,7 +143,7 @@ fn the_unit_multipliers_right_eigenvector_is_the_family_direction() {
     // the left eigenvector measures motion along the family: t ≈ (wᵀ t) v with ‖v‖ = 1
     let (_, w) = unit.real_vectors();
     let wt: f64 = w.iter().zip(&t).map(|(a, b)| a * b).sum();
-    assert!((wt.abs() - tn).abs() < 1e-2 * tn, "wᵀt = {wt}, ‖t‖ = {tn}");
+    assert!((wt.abs() - tn).abs() < 1e-4 * tn, "wᵀt = {wt}, ‖t‖ = {tn}");
 }
 
 #[test]

@@ -380,12 +380,12 @@ fn the_pencil_solver_agrees_with_the_doubling_solver_on_the_robots_lqr() {
     let dp = (&pen.p - &lqr.dare.p).norm() / lqr.dare.p.norm();
     let dk = (&pen.k - &lqr.k).norm() / lqr.k.norm();
     assert!(
-        dp < 1e-8 && dk < 1e-8,
+        dp < 1e-10 && dk < 1e-10, // measured: 5e-14 and 1.5e-14
         "‖ΔP‖/‖P‖ = {dp:e}, ‖ΔK‖/‖K‖ = {dk:e}"
     );
-    assert!(pen.residual < 1e-10, "pencil residual {:e}", pen.residual);
+    assert!(pen.residual < 1e-12, "pencil residual {:e}", pen.residual);
     assert!(
-        lqr.dare.residual < 1e-10,
+        lqr.dare.residual < 1e-12,
         "doubling residual {:e}",
         lqr.dare.residual
     );
