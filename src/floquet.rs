@@ -174,7 +174,14 @@ pub fn floquet_modes(j: &DMatrix<f64>) -> Result<Vec<FloquetMode>, FloquetError>
         Default::default(),
     )
     .map_err(|_| FloquetError::NoConvergence)?;
+    let finite = |m: &Mat<f64>| (0..n).all(|c| (0..n).all(|r| m[(r, c)].is_finite()));
     let (s_re, s_im) = (s_re.as_ref(), s_im.as_ref());
+    if !((0..n).all(|k| s_re[k].is_finite() && s_im[k].is_finite())
+        && finite(&u_left)
+        && finite(&u_right))
+    {
+        return Err(FloquetError::NoConvergence);
+    }
     let scale = j.norm().max(f64::MIN_POSITIVE);
     let jc = j.map(|v| Complex::new(v, 0.0));
     let mut modes = Vec::with_capacity(n);

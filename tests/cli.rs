@@ -172,6 +172,45 @@ fn gait_json_has_the_interface_fields() {
     assert!(v["residual"].as_f64().unwrap() <= 1e-10);
     assert_eq!(v["multipliers"].as_array().unwrap().len(), 5);
     assert!(v["multipliers"][0]["re"].is_f64() && v["multipliers"][0]["im"].is_f64());
+    // the Floquet modes: one per multiplier, every number a number, wᵀ v = 1
+    let modes = v["floquet_modes"].as_array().expect("floquet_modes");
+    assert_eq!(modes.len(), 5);
+    let nums = |m: &serde_json::Value, f: &str| -> Vec<f64> {
+        m[f].as_array()
+            .unwrap_or_else(|| panic!("{f}"))
+            .iter()
+            .map(|x| x.as_f64().unwrap_or_else(|| panic!("{f}: {x}")))
+            .collect()
+    };
+    for (k, m) in modes.iter().enumerate() {
+        for f in ["multiplier_re", "multiplier_im", "modulus", "condition"] {
+            assert!(m[f].is_f64(), "floquet_modes[{k}].{f} = {}", m[f]);
+        }
+        let mu = (
+            m["multiplier_re"].as_f64().unwrap(),
+            m["multiplier_im"].as_f64().unwrap(),
+        );
+        let listed = &v["multipliers"][k];
+        let d =
+            (mu.0 - listed["re"].as_f64().unwrap()).hypot(mu.1 - listed["im"].as_f64().unwrap());
+        assert!(
+            d < 1e-8 * mu.0.hypot(mu.1).max(1.0),
+            "mode {k}: {mu:?} vs {listed}"
+        );
+        let (vr, vi, wr, wi) = (
+            nums(m, "right_re"),
+            nums(m, "right_im"),
+            nums(m, "left_re"),
+            nums(m, "left_im"),
+        );
+        assert!(vr.len() == 5 && vi.len() == 5 && wr.len() == 5 && wi.len() == 5);
+        let re: f64 = (0..5).map(|i| wr[i] * vr[i] - wi[i] * vi[i]).sum();
+        let im: f64 = (0..5).map(|i| wr[i] * vi[i] + wi[i] * vr[i]).sum();
+        assert!(
+            (re - 1.0).abs() < 1e-12 && im.abs() < 1e-12,
+            "mode {k}: wᵀv = {re}{im:+}i"
+        );
+    }
 }
 
 #[test]
