@@ -166,7 +166,8 @@ pub fn solve_dare_pencil(
     let re = pc.map(|c| c.re);
     let scale = re.norm().max(f64::MIN_POSITIVE);
     let imaginary = pc.map(|c| c.im).norm() / scale;
-    if !(imaginary <= MAX_IMAGINARY) {
+    let real_enough = imaginary <= MAX_IMAGINARY; // false for NaN
+    if !real_enough {
         return Err(PencilError::NotReal { imaginary });
     }
     let p = (&re + re.transpose()) * 0.5;
@@ -178,7 +179,8 @@ pub fn solve_dare_pencil(
     let rho = eigenvalues(&(a - b * &k))
         .first()
         .map_or(0.0, |(re, im)| re.hypot(*im));
-    if !(rho < 1.0) {
+    let stable = rho < 1.0; // false for NaN
+    if !stable {
         return Err(PencilError::ClosedLoopUnstable {
             spectral_radius: rho,
         });

@@ -248,14 +248,16 @@ fn mode(
     let w = w / Complex::new(wn, 0.0);
     let wv = w.transpose() * &v;
     let overlap = wv[0].norm();
-    if !(overlap > DEFECTIVE_OVERLAP) {
+    let distinct = overlap > DEFECTIVE_OVERLAP; // false for NaN
+    if !distinct {
         return Err(FloquetError::Defective { re, im, overlap });
     }
     let w = w / wv[0];
     let right_res = (jc * &v - &v * mu).norm();
     let left_res = (w.transpose() * jc - w.transpose() * mu).norm() / w.norm();
     let residual = right_res.max(left_res) / scale;
-    if !(residual <= MAX_RELATIVE_RESIDUAL) {
+    let accurate = residual <= MAX_RELATIVE_RESIDUAL; // false for NaN
+    if !accurate {
         return Err(FloquetError::Inaccurate { re, im, residual });
     }
     let parts = |x: &DVector<Complex<f64>>| -> (Vec<f64>, Vec<f64>) {
