@@ -32,21 +32,26 @@
 //! |---|---|
 //! | eqs. (1)–(5): Lagrange, `M q̈ + h q̇ + G = B u` | generated (`codegen/src/mechanics.rs`), [`phase`] |
 //! | eq. (6): takeoff; eqs. (7)–(12): touchdown relabeling and momenta | generated events, [`phase::resolve_impact`] |
-//! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4), events) |
+//! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4) and DOP853, events) |
 //! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
+//! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`floquet`] |
 //! | the finite-difference Jacobian of every linearization (∂P/∂x, the LQR's A and B) | [`jacobian`] |
 //! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
-//! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] |
+//! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] (checked by [`dare_pencil`]) |
 //! | deviations and directions | [`simulate`] |
+//! | beyond the paper: which parameter values give a passive gait at a target speed | [`design`] |
+//! | beyond the paper: what sets the foot length (one setting changed at a time) | [`reproduce::sensitivity`] |
 //! | `--shard K/N` and `stride merge`: sweeps split across machines | [`shard`] |
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
 pub mod dare;
+pub mod dare_pencil;
 pub mod design;
 pub mod experiments;
 pub mod figures;
+pub mod floquet;
 pub mod ftc;
 pub mod gait;
 pub mod hybrid;
