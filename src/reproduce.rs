@@ -921,7 +921,7 @@ where
     let model_sec = model_section(entry, &plant, &error);
     let weight = model_sec.weight;
     let map = PoincareMap::new(&plant);
-    let gait_rec = GaitRecord::new(&gait, &map.names(), weight);
+    let gait_rec = GaitRecord::new(&gait, &map.names(), weight).with_floquet_modes(&gait);
     tm.done("gait");
 
     tm.start("the gait family");

@@ -618,3 +618,43 @@ fn the_sensitivity_table_starts_from_the_reproduced_cases_and_each_row_changes_o
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.contains("## What sets the foot length"));
 }
+
+#[test]
+fn results_carry_the_default_gait_s_floquet_modes() {
+    let (dir, _) = quick_run();
+    let results = read_json(&dir.join("results.json"));
+    let modes = results["gait"]["floquet_modes"].as_array().unwrap();
+    let multipliers = results["gait"]["multipliers"].as_array().unwrap();
+    assert_eq!(modes.len(), multipliers.len());
+    // each mode's multiplier is one of the listed multipliers, and its left vector is scaled
+    // against its right one (w·v = 1 for the real modes)
+    for m in modes {
+        let (re, im) = (
+            m["multiplier_re"].as_f64().unwrap(),
+            m["multiplier_im"].as_f64().unwrap(),
+        );
+        assert!(
+            multipliers.iter().any(|c| {
+                (c["re"].as_f64().unwrap() - re).abs() < 1e-9
+                    && (c["im"].as_f64().unwrap() - im).abs() < 1e-9
+            }),
+            "{m}"
+        );
+        if im == 0.0 {
+            let v: Vec<f64> = m["right_re"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let w: Vec<f64> = m["left_re"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let dot: f64 = v.iter().zip(&w).map(|(a, b)| a * b).sum();
+            assert!((dot - 1.0).abs() < 1e-6, "w·v = {dot}");
+        }
+    }
+}
