@@ -1554,3 +1554,61 @@ sl.oninput=()=>{k=parseInt(sl.value);playing=false;pb.textContent='Play';draw();
 draw();requestAnimationFrame(tick);
 </script></body></html>
 "#;
+
+/// The map of `stride design`: the speeds of the passive family found against the free
+/// parameter (log10 of it when `log_x`), one pair of curves (slowest, fastest) per value of a
+/// second free parameter (`groups`: its label and the (value, slowest, fastest) points; NaN
+/// where no family was found), and the target speed.
+pub fn fig_design_map(
+    dir: &Path,
+    x_label: &str,
+    log_x: bool,
+    target: f64,
+    groups: &[(String, Vec<(f64, f64, f64)>)],
+) -> Result<Vec<PathBuf>, String> {
+    let x = |v: f64| if log_x { v.log10() } else { v };
+    let mut series = Vec::new();
+    let mut xs = Vec::new();
+    for (k, (label, pts)) in groups.iter().enumerate() {
+        let sep = if label.is_empty() { "" } else { ", " };
+        series.push(
+            Series::case(
+                k,
+                format!("fastest{sep}{label}"),
+                pts.iter().map(|p| (x(p.0), p.2)).collect(),
+            )
+            .markers(),
+        );
+        series.push(
+            Series::case(
+                k,
+                format!("slowest{sep}{label}"),
+                pts.iter().map(|p| (x(p.0), p.1)).collect(),
+            )
+            .dash(Dash::Dotted),
+        );
+        xs.extend(pts.iter().map(|p| x(p.0)));
+    }
+    let (lo, hi) = range_of(xs.into_iter());
+    series.push(
+        Series::new("target speed", vec![(lo, target), (hi, target)], PAPER).dash(Dash::Dashed),
+    );
+    let x_label = if log_x {
+        format!("log10 {x_label}")
+    } else {
+        x_label.to_string()
+    };
+    save(
+        dir,
+        "design_map",
+        &Figure {
+            title: "Passive gait family against the free parameter (stride design)".into(),
+            panels: vec![
+                Panel::new("speeds the family covers", x_label, "speed (m/s)", series)
+                    .legend(Legend::Auto),
+            ],
+            cols: 1,
+            panel_size: (720, 460),
+        },
+    )
+}

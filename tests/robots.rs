@@ -347,6 +347,7 @@ fn the_equations_of_the_bodies_models_show_their_inertias() {
 
 #[test]
 fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
+    let dir = std::env::temp_dir().join(format!("stride-design-{}", std::process::id()));
     // the paper's robot at 3 m/s with k free around its value: every gait returned is
     // periodic at the target speed with the parameter value returned (checked here by a
     // fresh step of a robot built with that value)
@@ -361,6 +362,8 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         "--points",
         "2",
         "--json",
+        "--out",
+        dir.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
@@ -379,6 +382,14 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         let s = map.apply(&x).unwrap();
         assert!(stride::simulate::dist(&s.x_next, &x) < 1e-7, "k = {k}");
         assert!((s.speed - 3.0).abs() < 1e-6, "k = {k}: {} m/s", s.speed);
+    }
+    // the map: one CSV row per point, the figure as SVG and PNG
+    let csv = std::fs::read_to_string(dir.join("design.csv")).unwrap();
+    assert!(csv.starts_with("k,slowest_m_s,fastest_m_s,"), "{csv}");
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.lines().skip(1).all(|l| l.contains(",true,")), "{csv}");
+    for f in ["design_map.svg", "design_map.png"] {
+        assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 1000, "{f}");
     }
     // an unreachable target is a sentence and a non-zero exit, with what was searched
     let (code, _, err) = stride(&[

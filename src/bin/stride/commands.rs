@@ -800,6 +800,63 @@ pub struct DesignCmd {
     pub opts: stride::design::DesignOptions,
     /// JSON output.
     pub json: bool,
+    /// Folder for the map (`design_map.svg`, `.png`) and `design.csv`.
+    pub out: Option<PathBuf>,
+}
+
+/// Writes `design.csv` and the map figure of a design query into `dir`.
+fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let mut csv =
+        r.free.join(",") + ",slowest_m_s,fastest_m_s,low_end,high_end,gait_at_target,residual\n";
+    for p in &r.points {
+        let vals: Vec<String> = p.values.iter().map(|v| format!("{v}")).collect();
+        let (lo, hi, le, he) = match &p.family {
+            Some(f) => (
+                format!("{}", f.range[0] + 0.0),
+                format!("{}", f.range[1] + 0.0),
+                f.low_end,
+                f.high_end,
+            ),
+            None => (String::new(), String::new(), "", ""),
+        };
+        let res = p
+            .gait
+            .as_ref()
+            .map_or(String::new(), |g| format!("{:e}", g.residual));
+        csv += &format!(
+            "{},{lo},{hi},\"{le}\",\"{he}\",{},{res}\n",
+            vals.join(","),
+            p.gait.is_some()
+        );
+    }
+    let path = dir.join("design.csv");
+    std::fs::write(&path, csv).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    // one group per value of the second parameter (or one group)
+    let mut groups: Vec<(String, Vec<(f64, f64, f64)>)> = Vec::new();
+    for p in &r.points {
+        let label = match (r.free.get(1), p.values.get(1)) {
+            (Some(n), Some(v)) => format!("{n} = {v:.4}"),
+            _ => String::new(),
+        };
+        let (lo, hi) = p
+            .family
+            .as_ref()
+            .map_or((f64::NAN, f64::NAN), |f| (f.range[0], f.range[1]));
+        match groups.iter_mut().find(|g| g.0 == label) {
+            Some(g) => g.1.push((p.values[0], lo, hi)),
+            None => groups.push((label, vec![(p.values[0], lo, hi)])),
+        }
+    }
+    let [a, b] = r.ranges[0];
+    let log_x = a > 0.0 && b > 0.0 && (b / a > 4.0 || a / b > 4.0);
+    stride::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)?;
+    eprintln!(
+        "wrote {}, design_map.svg and design_map.png in {}",
+        path.display(),
+        dir.display()
+    );
+    Ok(())
 }
 
 robot_command!(DesignCmd, |cmd, entry| {
@@ -837,6 +894,9 @@ robot_command!(DesignCmd, |cmd, entry| {
         };
         eprintln!("  [{k}/{n}] {}: {what}", show(&p.values));
     })?;
+    if let Some(dir) = &cmd.out {
+        write_design(dir, &report)?;
+    }
     if cmd.json {
         out!("{}", serde_json::to_string_pretty(&report).unwrap());
     } else {

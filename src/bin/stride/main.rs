@@ -476,6 +476,9 @@ enum Command {
         /// Override another parameter: name=value (repeatable).
         #[arg(long = "param", value_parser = parse_assignment)]
         params: Vec<(String, f64)>,
+        /// Also write design.csv and the map figure (design_map.svg, .png) into this folder.
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -1000,10 +1003,12 @@ fn run(cli: Cli) -> Result<(), String> {
             step,
             model,
             params,
+            out,
             json,
         } => commands::on_robot(
             &model,
             commands::DesignCmd {
+                out,
                 opts: stride::design::DesignOptions {
                     target_speed: speed,
                     free: free
