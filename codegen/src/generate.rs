@@ -87,16 +87,34 @@ fn emit_phase(
 
     // dynamics: M, h, G, B in one pass so they share subexpressions
     let (dyn_body, dyn_ops) = {
+        let is_zero: Vec<Vec<Vec<bool>>> = ph
+            .christoffel
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .map(|c| {
+                        c.iter()
+                            .map(|g| ctx.arena.as_num(*g).is_some_and(|q| q.is_zero()))
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
         let mut em = ctx.emitter();
         bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+        // h from the Christoffel symbols times q̇, each symbol emitted once for both entries it
+        // serves (Γᵢⱼₖ = Γⱼᵢₖ), instead of every entry's expanded sum: fewer operations for every
+        // shipped model (the paper's stance 79 → 65) and far fewer for long chains (n = 12:
+        // 42 821 → 11 239, `cargo bench -p stride-codegen --bench scaling`)
+        let h_roots: Vec<ExprId> = ph.christoffel.iter().flatten().flatten().copied().collect();
         let roots: Vec<ExprId> = ph
             .mass
             .iter()
-            .chain(&ph.coriolis)
             .chain(&ph.input_matrix)
             .flatten()
             .chain(&ph.gravity)
             .copied()
+            .chain(h_roots)
             .collect();
         em.prepare(&roots);
         let mut m_tok = vec![vec![TokenStream::new(); n]; n];
@@ -107,11 +125,31 @@ fn emit_phase(
                 m_tok[k][j] = t;
             }
         }
-        let h_tok: Vec<Vec<TokenStream>> = ph
-            .coriolis
-            .iter()
-            .map(|r| r.iter().map(|e| em.expr(*e)).collect())
-            .collect();
+        let h_tok: Vec<Vec<TokenStream>> = {
+            (0..n)
+                .map(|k| {
+                    (0..n)
+                        .map(|j| {
+                            let mut terms = Vec::new();
+                            for (i, g) in ph.christoffel[k][j].iter().enumerate() {
+                                if is_zero[k][j][i] {
+                                    continue;
+                                }
+                                let g = em.expr(*g);
+                                let v = em.expr(lp.vel_syms[i]);
+                                em.ops.mul += 1;
+                                terms.push(quote!(#g * #v));
+                            }
+                            if terms.is_empty() {
+                                return quote!(0.0);
+                            }
+                            em.ops.add += terms.len() - 1;
+                            quote!((#(#terms)+*))
+                        })
+                        .collect()
+                })
+                .collect()
+        };
         let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
         let b_tok: Vec<Vec<TokenStream>> = ph
             .input_matrix

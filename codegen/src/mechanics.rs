@@ -188,6 +188,9 @@ pub struct PhaseSystem {
     /// Upper-triangular storage is not used: full `n × n`.
     pub mass: Vec<Vec<ExprId>>,
     pub coriolis: Vec<Vec<ExprId>>,
+    /// `christoffel[k][j][i]`: the coefficient of q̇ᵢ in `coriolis[k][j]` (the Christoffel
+    /// symbol Γᵢⱼₖ), kept unexpanded so that large phases can emit h factored by velocity.
+    pub christoffel: Vec<Vec<Vec<ExprId>>>,
     pub gravity: Vec<ExprId>,
     pub input_matrix: Vec<Vec<ExprId>>,
     pub kinetic: ExprId,
@@ -506,6 +509,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         .collect();
     let half = Rational::new(1, 2);
     let mut coriolis = vec![vec![arena.int(0); n]; n];
+    let mut christoffel = vec![vec![Vec::with_capacity(n); n]; n];
     for k in 0..n {
         for j in 0..n {
             let mut parts = Vec::new();
@@ -513,6 +517,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
                 let g1 = arena.add(dm[i][k][j], dm[j][k][i]);
                 let g = arena.sub(g1, dm[k][i][j]);
                 let g = arena.scale(g, half);
+                christoffel[k][j].push(g);
                 parts.push(arena.mul(g, ph.vel_syms[i]));
             }
             let e = arena.sum(parts);
@@ -628,6 +633,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             .collect(),
         mass,
         coriolis,
+        christoffel,
         gravity,
         input_matrix,
         kinetic,
