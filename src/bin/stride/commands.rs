@@ -284,6 +284,9 @@ robot_command!(GaitsCmd, |cmd, entry| {
     });
     eprintln!();
     let (lo, hi) = fam.range();
+    // a hop in place has speed 0 to the search's precision: print 0.000, not -0.000
+    let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
+    let (lo, hi) = (tidy(lo), tidy(hi));
     fam.gaits.retain(|g| {
         cmd.from.is_none_or(|a| g.step.speed >= a - 1e-9)
             && cmd.to.is_none_or(|b| g.step.speed <= b + 1e-9)
@@ -914,8 +917,17 @@ robot_command!(DesignCmd, |cmd, entry| {
                 Some(f) => out!(
                     "{} {:>10.3} {:>10.3}  {:<6} {} / {}",
                     vals.join(" "),
-                    f.range[0] + 0.0, // no "-0.000"
-                    f.range[1] + 0.0,
+                    // speeds within 1e-9 of 0 are hops in place: 0.000, not -0.000
+                    if f.range[0].abs() < 1e-9 {
+                        0.0
+                    } else {
+                        f.range[0]
+                    },
+                    if f.range[1].abs() < 1e-9 {
+                        0.0
+                    } else {
+                        f.range[1]
+                    },
                     if p.gait.is_some() { "gait" } else { "-" },
                     f.low_end,
                     f.high_end
