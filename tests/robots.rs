@@ -44,28 +44,7 @@ impl RobotVisitor for Checks {
                 .pose_start(R::ROLES.default_speed.unwrap_or(0.0), 0.2)
                 .ok_or("pose")?;
             let (q, qd) = map.state(&x);
-            let st = robot
-                .passive_step(q, qd)
-                .map_err(|f| format!("{}: {f}", entry.name))?;
-            let (qs, qds) = st.takeoff_stance;
-            let (qf, qdf) = st.takeoff_flight;
-            let (qt, qdt) = st.touchdown_flight;
-            let to = R::Takeoff::guard(&robot.model, &qs, &qds).abs();
-            let td = R::Touchdown::guard(&robot.model, &qt, &qdt).abs();
-            let e_stance = [robot.stance_energy(&q, &qd), robot.stance_energy(&qs, &qds)];
-            let e_flight = [
-                robot.flight_energy(&qf, &qdf),
-                robot.flight_energy(&qt, &qdt),
-            ];
-            let drift = (e_stance[0] - e_stance[1]).abs()
-                + (e_stance[1] - e_flight[0]).abs()
-                + (e_flight[0] - e_flight[1]).abs();
-            if to > 1e-9 || td > 1e-9 || drift > 1e-7 * e_stance[0].abs().max(1.0) {
-                return Err(format!(
-                    "{}: guards {to:e}, {td:e}, energy drift {drift:e}",
-                    entry.name
-                ));
-            }
+            step_is_located_and_conservative(&robot, q, qd, entry.name)?;
             return Ok(format!("{} (no passive gait, pose step)", entry.name));
         }
         let g = map
@@ -96,36 +75,52 @@ impl RobotVisitor for Checks {
                 entry.name, g.multipliers
             ));
         }
-        // events on their guards; each phase conserves energy; takeoff is continuous
         let (q, qd) = map.state(&g.x);
-        let st = robot.passive_step(q, qd).map_err(|f| f.to_string())?;
-        let (qs, qds) = st.takeoff_stance;
-        let (qf, qdf) = st.takeoff_flight;
-        let (qt, qdt) = st.touchdown_flight;
-        let to = R::Takeoff::guard(&robot.model, &qs, &qds).abs();
-        let td = R::Touchdown::guard(&robot.model, &qt, &qdt).abs();
-        if to > 1e-9 || td > 1e-9 {
-            return Err(format!(
-                "{}: guards at their events {to:e}, {td:e}",
-                entry.name
-            ));
-        }
-        let e_stance = [robot.stance_energy(&q, &qd), robot.stance_energy(&qs, &qds)];
-        let e_flight = [
-            robot.flight_energy(&qf, &qdf),
-            robot.flight_energy(&qt, &qdt),
-        ];
-        for (what, a, b) in [
-            ("stance", e_stance[0], e_stance[1]),
-            ("takeoff", e_stance[1], e_flight[0]),
-            ("flight", e_flight[0], e_flight[1]),
-        ] {
-            if (a - b).abs() > 1e-7 * a.abs().max(1.0) {
-                return Err(format!("{}: {what} energy {a} -> {b}", entry.name));
-            }
-        }
+        step_is_located_and_conservative(&robot, q, qd, entry.name)?;
         Ok(format!("{} {:.3} m/s", entry.name, g.step.speed))
     }
+}
+
+/// One passive step from `(q, qd)`: its events lie on their guards, and each phase (and the
+/// continuous takeoff) conserves energy.
+fn step_is_located_and_conservative<
+    R: Robot<NS, US, NF, UF>,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+>(
+    robot: &Hybrid<R, NS, US, NF, UF>,
+    q: nalgebra::SVector<f64, NS>,
+    qd: nalgebra::SVector<f64, NS>,
+    name: &str,
+) -> Result<(), String> {
+    let st = robot
+        .passive_step(q, qd)
+        .map_err(|f| format!("{name}: {f}"))?;
+    let (qs, qds) = st.takeoff_stance;
+    let (qf, qdf) = st.takeoff_flight;
+    let (qt, qdt) = st.touchdown_flight;
+    let to = R::Takeoff::guard(&robot.model, &qs, &qds).abs();
+    let td = R::Touchdown::guard(&robot.model, &qt, &qdt).abs();
+    if to > 1e-9 || td > 1e-9 {
+        return Err(format!("{name}: guards at their events {to:e}, {td:e}"));
+    }
+    let e_stance = [robot.stance_energy(&q, &qd), robot.stance_energy(&qs, &qds)];
+    let e_flight = [
+        robot.flight_energy(&qf, &qdf),
+        robot.flight_energy(&qt, &qdt),
+    ];
+    for (what, a, b) in [
+        ("stance", e_stance[0], e_stance[1]),
+        ("takeoff", e_stance[1], e_flight[0]),
+        ("flight", e_flight[0], e_flight[1]),
+    ] {
+        if (a - b).abs() > 1e-7 * a.abs().max(1.0) {
+            return Err(format!("{name}: {what} energy {a} -> {b}"));
+        }
+    }
+    Ok(())
 }
 
 #[test]

@@ -68,9 +68,17 @@ pub struct SensitivitySection {
     pub rows: Vec<SensitivityRow>,
 }
 
-/// The settings varied: (factor, setting, options of the row).
-fn variants(error: &[(String, f64)], speed: f64) -> Vec<(String, String, FtcOptions, Direction)> {
-    let base = base_options();
+/// The settings varied, for a robot with `ns` stance coordinates: (factor, setting, options
+/// of the row (one stance per run), deviation direction).
+fn variants(
+    error: &[(String, f64)],
+    speed: f64,
+    ns: usize,
+) -> Vec<(String, String, FtcOptions, Direction)> {
+    let base = FtcOptions {
+        steps: 1,
+        ..base_options()
+    };
     let scale = Direction::Scale;
     let mut v = vec![(
         "baseline".to_string(),
@@ -147,7 +155,7 @@ fn variants(error: &[(String, f64)], speed: f64) -> Vec<(String, String, FtcOpti
             "A (each entry)",
             format!("{a}"),
             FtcOptions {
-                a_diag: vec![a],
+                a_diag: vec![a; ns],
                 ..base.clone()
             },
             scale.clone(),
@@ -182,14 +190,10 @@ where
     let ankle = R::ROLES
         .ankle_torque
         .ok_or("the robot declares no ankle torque")?;
-    let rows = variants(error, speed)
+    let rows = variants(error, speed, NS)
         .into_par_iter()
         .map(
-            |(factor, setting, mut o, direction)| -> Result<SensitivityRow, String> {
-                if o.a_diag.len() == 1 {
-                    o.a_diag = vec![o.a_diag[0]; NS];
-                }
-                o.steps = 1;
+            |(factor, setting, o, direction)| -> Result<SensitivityRow, String> {
                 let setup = match Setup::<R, NS, US, NF, UF>::from_options(entry, &o) {
                     Ok(s) => s,
                     Err(e) => {
