@@ -1,8 +1,10 @@
 //! Design queries (`stride design`): which values of one or two model parameters give the robot
 //! a passive periodic gait at a target speed. For each point of a grid the passive family is
 //! found and continued both ways ([`crate::gait`]); a value whose family covers the target
-//! gets the gait at that speed, checked periodic. One branch per value: the family through
-//! the first gait the seeds find.
+//! gets the gait at that speed, checked periodic. Besides the family through the first gait
+//! the seeds find, each value whose family misses the target is searched for other branches
+//! right at the target speed ([`crate::gait::PoincareMap::branches_at`]: seeds with short and
+//! with long flights, sink rates up to 8 m/s).
 
 use crate::gait::{PoincareMap, SearchOptions};
 use crate::hybrid::Hybrid;
@@ -27,7 +29,13 @@ pub struct DesignOptions {
     pub params: Vec<(String, f64)>,
     /// Largest speed step of the family continuation, m/s.
     pub step: f64,
+    /// Seeds per seed set (short and long flights) of the other-branch search at the target
+    /// speed, at values whose family misses it (0: no such search).
+    pub branch_tries: usize,
 }
+
+/// Default [`DesignOptions::branch_tries`]: the best 8 seeds of each set.
+pub const BRANCH_TRIES: usize = 8;
 
 /// The family found at one parameter value.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -61,9 +69,15 @@ pub struct DesignPoint {
     /// The family, if a gait was found.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub family: Option<FamilyReach>,
-    /// The gait at the target speed, if the family covers it.
+    /// The gait at the target speed, if the family covers it or another branch reaches it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gait: Option<TargetGait>,
+    /// Which branch the gait is on: `family` (the family through the first gait found) or
+    /// `target_search` (found by the search at the target speed, where that family does not reach: another branch, or a part of the family its continuation did not reach).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub branch: Option<&'static str>,
+    /// How many seeds the other-branch search at the target speed tried (0 if it did not run).
+    pub branch_seeds_tried: usize,
     /// Why there is no family or no gait at the target, in a sentence.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
@@ -215,6 +229,8 @@ where
         values: value.clone(),
         family: None,
         gait: None,
+        branch: None,
+        branch_seeds_tried: 0,
         note: Some(note),
     };
     let Some(robot) = Hybrid::<R, NS, US, NF, UF>::from_values(params) else {
@@ -223,53 +239,99 @@ where
     let robot = robot.without_contact_check();
     let map = PoincareMap::new(&robot);
     let seed = match map.any_gait(opts) {
-        Ok(g) => g,
-        Err(searched) => {
+        Ok(g) => Some(g),
+        Err(searched) if o.branch_tries == 0 => {
             return none(format!(
                 "no passive gait found (seeds at {} speeds)",
                 searched.len()
             ))
         }
+        Err(_) => None,
     };
-    let fam = map.family_through(&seed, o.step, opts, |_| {});
-    let (lo, hi) = fam.range();
-    let family = Some(FamilyReach {
-        range: [lo, hi],
-        low_end: fam.low_end.describe(),
-        high_end: fam.high_end.describe(),
+    let fam = seed
+        .as_ref()
+        .map(|s| map.family_through(s, o.step, opts, |_| {}));
+    let family = fam.as_ref().map(|f| {
+        // a hop in place has speed 0 to the search's precision: 0, not -0
+        let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
+        let (lo, hi) = f.range();
+        let (lo, hi) = (tidy(lo), tidy(hi));
+        FamilyReach {
+            range: [lo, hi],
+            low_end: f.low_end.describe(),
+            high_end: f.high_end.describe(),
+        }
     });
-    if o.target_speed < lo - 1e-9 || o.target_speed > hi + 1e-9 {
-        return DesignPoint {
-            values: value,
-            family,
-            gait: None,
-            note: Some(format!("the family covers {lo:.3} to {hi:.3} m/s")),
-        };
-    }
-    match map.gait_at(o.target_speed, opts) {
-        Ok(g) => {
-            let residual = map
-                .apply(&g.x)
-                .map(|s| crate::simulate::dist(&s.x_next, &g.x))
-                .unwrap_or(f64::INFINITY);
-            DesignPoint {
+    let covers = family.as_ref().is_some_and(|f| {
+        o.target_speed >= f.range[0] - 1e-9 && o.target_speed <= f.range[1] + 1e-9
+    });
+    let checked = |g: &crate::gait::Gait| {
+        let residual = map
+            .apply(&g.x)
+            .map(|s| crate::simulate::dist(&s.x_next, &g.x))
+            .unwrap_or(f64::INFINITY);
+        residual.is_finite().then(|| TargetGait {
+            x: g.x.clone(),
+            residual,
+            speed: g.step.speed,
+            max_abs_multiplier: g.max_abs_multiplier,
+        })
+    };
+    if covers {
+        return match map.gait_at(o.target_speed, opts) {
+            Ok(g) => {
+                let gait = checked(&g);
+                DesignPoint {
+                    values: value,
+                    family,
+                    branch: gait.is_some().then_some("family"),
+                    note: gait
+                        .is_none()
+                        .then(|| "the gait's step failed when checked".into()),
+                    gait,
+                    branch_seeds_tried: 0,
+                }
+            }
+            Err(e) => DesignPoint {
                 values: value,
                 family,
-                gait: residual.is_finite().then(|| TargetGait {
-                    x: g.x.clone(),
-                    residual,
-                    speed: g.step.speed,
-                    max_abs_multiplier: g.max_abs_multiplier,
-                }),
-                note: (!residual.is_finite()).then(|| "the gait's step failed when checked".into()),
+                gait: None,
+                branch: None,
+                branch_seeds_tried: 0,
+                note: Some(e.to_string()),
+            },
+        };
+    }
+    // off the family: other branches, searched right at the target speed
+    let tries = o.branch_tries;
+    let other = map
+        .branches_at(o.target_speed, tries, opts)
+        .iter()
+        .find_map(checked);
+    let tried = 2 * tries;
+    let missed = match &family {
+        Some(f) => format!(
+            "the family covers {:.3} to {:.3} m/s",
+            f.range[0], f.range[1]
+        ),
+        None => "no passive gait found at the scanned speeds".to_string(),
+    };
+    DesignPoint {
+        values: value,
+        family,
+        branch: other.is_some().then_some("target_search"),
+        note: other.is_none().then(|| {
+            if tries == 0 {
+                missed
+            } else {
+                format!(
+                    "{missed}; no other branch at {} m/s from {tried} seeds with short and long flights",
+                    o.target_speed
+                )
             }
-        }
-        Err(e) => DesignPoint {
-            values: value,
-            family,
-            gait: None,
-            note: Some(e.to_string()),
-        },
+        }),
+        gait: other,
+        branch_seeds_tried: tried,
     }
 }
 

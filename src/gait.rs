@@ -412,6 +412,16 @@ where
     }
 }
 
+/// The hip's sink rates at touchdown (m/s) that [`PoincareMap::seeds`] tries: 0 … 1.8 in
+/// steps of 0.2, flights up to about 2 · 1.8 / g ≈ 0.37 s.
+pub const SHORT_FLIGHT_SINKS: [f64; 10] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8];
+
+/// The sink rates (m/s) that seed the branches with long flights ([`PoincareMap::branches_at`]):
+/// 2 … 8 in steps of 0.5, ballistic flights of about 2w/g ≈ 0.4 … 1.6 s.
+pub const LONG_FLIGHT_SINKS: [f64; 13] = [
+    2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5, 8.0,
+];
+
 /// Why no gait could be reported at a requested speed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NoGait {
@@ -576,6 +586,13 @@ where
     /// hip's Jacobian), plus a grid along that Jacobian's null space (swing rates) in units of
     /// `speed / L`, `L` the foot-to-hip distance.
     pub fn seeds(&self, speed: f64) -> Vec<(f64, Vec<f64>)> {
+        self.seeds_sinking(speed, &SHORT_FLIGHT_SINKS)
+    }
+
+    /// [`PoincareMap::seeds`] with the hip sinking at the touchdown at each of `sink_rates`
+    /// (m/s) instead of [`SHORT_FLIGHT_SINKS`]: [`LONG_FLIGHT_SINKS`] seeds the branches
+    /// with long flights.
+    pub fn seeds_sinking(&self, speed: f64, sink_rates: &[f64]) -> Vec<(f64, Vec<f64>)> {
         use rayon::prelude::*;
         let model = &self.robot.model;
         let (is_fixed, fixed) = self.robot.section_fixed();
@@ -614,8 +631,7 @@ where
                 _ => 3,
             };
             let unit = speed / leg;
-            for wi in 0..10 {
-                let w = 0.2 * wi as f64;
+            for &w in sink_rates {
                 let base = &pinv * DVector::from_vec(vec![speed, -w]);
                 let combos = per_dim.pow(null.len() as u32);
                 for k in 0..combos {
@@ -686,6 +702,47 @@ where
             .into_iter()
             .take(4)
             .find_map(|(_, x)| self.find_gait(speed, &x, opts).ok())
+    }
+
+    /// Every distinct passive gait at `speed` that the searches from the best `tries` seeds of
+    /// both seed sets ([`SHORT_FLIGHT_SINKS`], [`LONG_FLIGHT_SINKS`]) converge to, ordered by
+    /// flight duration (shortest first). Two gaits are the same when their section states
+    /// differ by less than 1e-6 (relative to |x|). Empty if the robot declares no passive gait.
+    pub fn branches_at(&self, speed: f64, tries: usize, opts: &SearchOptions) -> Vec<Gait> {
+        use rayon::prelude::*;
+        if !R::ROLES.passive_gait {
+            return Vec::new();
+        }
+        let mut seeds: Vec<Vec<f64>> = Vec::new();
+        for sinks in [&SHORT_FLIGHT_SINKS[..], &LONG_FLIGHT_SINKS[..]] {
+            seeds.extend(
+                self.seeds_sinking(speed, sinks)
+                    .into_iter()
+                    .take(tries)
+                    .map(|(_, x)| x),
+            );
+        }
+        let found: Vec<Gait> = seeds
+            .par_iter()
+            .filter_map(|x| self.find_gait(speed, x, opts).ok())
+            .collect();
+        let mut distinct: Vec<Gait> = Vec::new();
+        for g in found {
+            let scale = 1.0 + g.x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let same = |o: &Gait| {
+                o.x.iter()
+                    .zip(&g.x)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+                    < 1e-6 * scale
+            };
+            if !distinct.iter().any(same) {
+                distinct.push(g);
+            }
+        }
+        distinct.sort_by(|a, b| a.step.flight_duration.total_cmp(&b.step.flight_duration));
+        distinct
     }
 
     /// The first gait found: at the model's default speed if it declares one, else scanning

@@ -325,3 +325,38 @@ fn events_are_located_precisely_and_in_the_right_direction() {
     let ank = stance::POINTS.iter().position(|n| *n == "ankle1").unwrap();
     assert!(stance::position(&robot.model, &qs, ank).unwrap().norm() < 1e-12);
 }
+
+#[test]
+fn the_branch_search_returns_distinct_periodic_gaits_at_the_speed_asked() {
+    // seeds with short and with long flights (sink rates up to 8 m/s) at 3 m/s: every gait
+    // returned is periodic at 3 m/s, no two are the same, shortest flight first, and the
+    // default gait's branch is among them
+    let robot = search_robot(Params::default());
+    let map = BipedMap::new(&robot);
+    let branches = map.branches_at(3.0, 6, &SearchOptions::default());
+    assert!(!branches.is_empty());
+    for g in &branches {
+        let s = map.apply(&g.x).unwrap();
+        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+        assert!((s.speed - 3.0).abs() < 1e-8, "{} m/s", s.speed);
+    }
+    for (i, a) in branches.iter().enumerate() {
+        for b in &branches[i + 1..] {
+            assert!(stride::simulate::dist(&a.x, &b.x) > 1e-6);
+            assert!(a.step.flight_duration <= b.step.flight_duration);
+        }
+    }
+    let d = default_gait();
+    assert!(branches
+        .iter()
+        .any(|g| stride::simulate::dist(&g.x, &d.x) < 1e-6));
+    // the long-flight seeds are what they say: the hip sinks at 2 m/s or more at touchdown
+    let long = map.seeds_sinking(3.0, &stride::gait::LONG_FLIGHT_SINKS);
+    assert!(!long.is_empty());
+    for (_, x) in long.iter().take(20) {
+        let (q, qd) = map.state(x);
+        let hip = stance::point(&robot.model, &q, &qd, stance::point::hip).unwrap();
+        let sink = -(hip.jacobian * qd).y;
+        assert!(sink >= 2.0 - 1e-9, "the hip sinks at {sink} m/s");
+    }
+}

@@ -401,7 +401,8 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
     assert_eq!(code, 2);
     assert!(
         err.contains("no point of k in 900..1100 (1 in all) has a passive gait at 30 m/s")
-            && err.contains("the fastest family reached"),
+            && err.contains("the fastest family reached")
+            && err.contains("no other branch at 30 m/s from 16 seeds with short and long flights"),
         "{err}"
     );
     let (code, _, err) = stride(&[

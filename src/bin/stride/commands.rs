@@ -810,8 +810,8 @@ pub struct DesignCmd {
 /// Writes `design.csv` and the map figure of a design query into `dir`.
 fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let mut csv =
-        r.free.join(",") + ",slowest_m_s,fastest_m_s,low_end,high_end,gait_at_target,residual\n";
+    let mut csv = r.free.join(",")
+        + ",slowest_m_s,fastest_m_s,low_end,high_end,gait_at_target,branch,residual\n";
     for p in &r.points {
         let vals: Vec<String> = p.values.iter().map(|v| format!("{v}")).collect();
         let (lo, hi, le, he) = match &p.family {
@@ -828,9 +828,10 @@ fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Resu
             .as_ref()
             .map_or(String::new(), |g| format!("{:e}", g.residual));
         csv += &format!(
-            "{},{lo},{hi},\"{le}\",\"{he}\",{},{res}\n",
+            "{},{lo},{hi},\"{le}\",\"{he}\",{},{},{res}\n",
             vals.join(","),
-            p.gait.is_some()
+            p.gait.is_some(),
+            p.branch.unwrap_or("")
         );
     }
     let path = dir.join("design.csv");
@@ -888,10 +889,11 @@ robot_command!(DesignCmd, |cmd, entry| {
     let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &|p| {
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let what = match (&p.family, &p.note) {
-            (Some(f), _) if p.gait.is_some() => format!(
+            (Some(f), _) if p.branch == Some("family") => format!(
                 "family {:.3}..{:.3} m/s, gait at the target",
                 f.range[0], f.range[1]
             ),
+            _ if p.gait.is_some() => "gait at the target found by the search there".into(),
             (_, Some(note)) => note.clone(),
             _ => String::new(),
         };

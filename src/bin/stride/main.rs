@@ -470,6 +470,10 @@ enum Command {
         /// Largest speed step of the family continuation, m/s.
         #[arg(long, default_value_t = 0.25)]
         step: f64,
+        /// Seeds per seed set (short flights, long flights up to 8 m/s sink) of the search for
+        /// other branches right at the target speed, at values whose family misses it (0: none).
+        #[arg(long, default_value_t = stride::design::BRANCH_TRIES, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(0..=64), usize::from))]
+        branch_tries: usize,
         /// Model name (a running robot in model/).
         #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
@@ -1001,6 +1005,7 @@ fn run(cli: Cli) -> Result<(), String> {
             ranges,
             points,
             step,
+            branch_tries,
             model,
             params,
             out,
@@ -1024,6 +1029,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     points,
                     params,
                     step,
+                    branch_tries,
                 },
                 json,
             },
