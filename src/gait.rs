@@ -537,7 +537,8 @@ impl FamilyEnd {
     }
 }
 
-/// A passive gait family, ordered by speed, with why it ends at each side.
+/// A passive gait family, ordered by speed (by [`PoincareMap::family_through`]; along its curve
+/// by [`PoincareMap::family_arclength`]), with why it ends at each side.
 #[derive(Clone, Debug)]
 pub struct Family {
     /// The gaits, slowest first.
@@ -549,11 +550,15 @@ pub struct Family {
 }
 
 impl Family {
-    /// The speeds it covers.
+    /// The speeds it covers (NaN for an empty family).
     pub fn range(&self) -> (f64, f64) {
+        if self.gaits.is_empty() {
+            return (f64::NAN, f64::NAN);
+        }
+        let speeds = self.gaits.iter().map(|g| g.step.speed);
         (
-            self.gaits.first().map_or(f64::NAN, |g| g.step.speed),
-            self.gaits.last().map_or(f64::NAN, |g| g.step.speed),
+            speeds.clone().fold(f64::INFINITY, f64::min),
+            speeds.fold(f64::NEG_INFINITY, f64::max),
         )
     }
 

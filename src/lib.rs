@@ -46,6 +46,7 @@
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
+pub mod continuation;
 pub mod dare;
 pub mod dare_pencil;
 pub mod design;

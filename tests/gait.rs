@@ -360,3 +360,83 @@ fn the_branch_search_returns_distinct_periodic_gaits_at_the_speed_asked() {
         assert!(sink >= 2.0 - 1e-9, "the hip sinks at {sink} m/s");
     }
 }
+
+#[test]
+fn the_arclength_continuation_follows_the_family_the_hops_in_place_and_their_running_branch() {
+    use stride::continuation::{ArcEnd, ArclengthOptions};
+    let opts = SearchOptions::default();
+    let robot = search_robot(Params::default());
+    let map = BipedMap::new(&robot);
+    let start = default_gait();
+    let a = map.family_arclength(start, &ArclengthOptions::default(), &opts, |_| {});
+    let (fam, folds, ends) = (a.family, a.folds, a.ends);
+    assert!(a.branch_points.is_empty() && a.branches.is_empty());
+    // the paper's robot's family has no fold: the ends are the physical ones the speed
+    // continuation finds, and every point is a periodic gait on that family
+    assert!(folds.is_empty(), "{folds:?}");
+    assert_eq!(
+        ends,
+        [
+            ArcEnd::Family(stride::gait::FamilyEnd::FlightVanishes),
+            ArcEnd::Family(stride::gait::FamilyEnd::LegCollapses)
+        ]
+    );
+    let (lo, hi) = fam.range();
+    assert!(lo < 2.7 && hi > 4.7, "{lo}..{hi}");
+    for g in fam.gaits.iter().step_by(7) {
+        let s = map.apply(&g.x).unwrap();
+        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+        // the speed continuation's gait at the same speed is the same gait
+        let same = map.find_gait(g.step.speed, &g.x, &opts).unwrap();
+        assert!(stride::simulate::dist(&same.x, &g.x) < 1e-6);
+    }
+    // with a stiff spring the seeds find a hop in place, which steps in the speed cannot
+    // follow; along the curve, the energy (and flight) grows at a speed of zero
+    let mut p = Params::default();
+    p.set("k", 5000.0);
+    let stiff = search_robot(p);
+    let map = BipedMap::new(&stiff);
+    let hop = map.any_gait(&opts).unwrap();
+    assert!(hop.step.speed.abs() < 1e-9);
+    let o = ArclengthOptions {
+        max_points: 45,
+        ..ArclengthOptions::default()
+    };
+    let arc = map.continue_arclength(&hop, true, &o, &opts, |_| {});
+    assert_eq!(arc.gaits.len(), 45);
+    assert_eq!(arc.end, ArcEnd::MaxPoints);
+    // on the way a second multiplier crosses +1: a family of running gaits meets the hops
+    // there, forward and backward (mirror images), each gait periodic and moving
+    assert_eq!(arc.branch_points.len(), 1, "{:?}", arc.branch_points);
+    let near = &arc.gaits[arc.branch_points[0]];
+    let t = stride::continuation::tangent(&near.jacobian).unwrap();
+    let switched = map.switch_branch(near, &t, stride::continuation::BRANCH_STEP, &o, &opts);
+    assert_eq!(switched.len(), 2);
+    let mut speeds = Vec::new();
+    for (g, dir) in &switched {
+        let short = ArclengthOptions { max_points: 6, ..o };
+        let b = map.continue_along(g, dir.clone(), &short, &opts, |_| {});
+        for g in &b.gaits {
+            let s = map.apply(&g.x).unwrap();
+            assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+            assert!(g.step.speed.abs() > 1e-3, "{} m/s", g.step.speed);
+        }
+        let last = b.gaits.last().unwrap().step.speed;
+        assert!(
+            last.abs() > g.step.speed.abs(),
+            "the branch runs away from the hops"
+        );
+        speeds.push(g.step.speed);
+    }
+    assert!((speeds[0] + speeds[1]).abs() < 1e-6, "{speeds:?}");
+    assert!(arc
+        .gaits
+        .windows(2)
+        .all(|w| w[1].step.energy_start > w[0].step.energy_start));
+    assert!(arc.arclength.windows(2).all(|w| w[1] > w[0]));
+    for g in arc.gaits.iter().step_by(4) {
+        assert!(g.step.speed.abs() < 1e-9);
+        let s = map.apply(&g.x).unwrap();
+        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+    }
+}

@@ -206,6 +206,8 @@ pub struct GaitsCmd {
     pub json: bool,
     /// CSV file.
     pub csv: Option<PathBuf>,
+    /// Pseudo-arclength continuation instead of steps in the speed.
+    pub arclength: bool,
 }
 
 fn family_csv(fam: &Family, names: &[String]) -> String {
@@ -279,13 +281,44 @@ robot_command!(GaitsCmd, |cmd, entry| {
         "mapping the gait family of {} from {:.3} m/s ...",
         entry.name, seed.step.speed
     );
-    let mut fam = map.family_through(&seed, cmd.step, &opts, |g| {
-        eprint!("\r  {:.3} m/s   ", g.step.speed)
-    });
-    eprintln!();
-    let (lo, hi) = fam.range();
     // a hop in place has speed 0 to the search's precision: print 0.000, not -0.000
     let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
+    let show = |g: &stride::gait::Gait| {
+        eprint!(
+            "\r  {:.3} m/s, {:.2} J   ",
+            tidy(g.step.speed),
+            g.step.energy_start
+        )
+    };
+    let (mut fam, folds, arc_ends, branches) = if cmd.arclength {
+        let a = map.family_arclength(
+            &seed,
+            &stride::continuation::ArclengthOptions::default(),
+            &opts,
+            show,
+        );
+        (a.family, a.folds, a.ends, a.branches)
+    } else {
+        let fam = map.family_through(&seed, cmd.step, &opts, show);
+        let ends = [fam.low_end, fam.high_end].map(stride::continuation::ArcEnd::Family);
+        (fam, Vec::new(), ends, Vec::new())
+    };
+    let branches_json: Vec<serde_json::Value> = branches
+        .iter()
+        .map(|b| {
+            let (lo, hi) = b.range();
+            let last = b.arc.gaits.last().expect("a branch starts with a gait");
+            json!({
+                "at": {"speed": tidy(b.at[0]), "energy": b.at[1]},
+                "range": [tidy(lo), tidy(hi)],
+                "end": b.arc.end.describe(),
+                "gaits": b.arc.gaits.len(),
+                "last": gait_json_named(last, &names, weight),
+            })
+        })
+        .collect();
+    eprintln!();
+    let (lo, hi) = fam.range();
     let (lo, hi) = (tidy(lo), tidy(hi));
     fam.gaits.retain(|g| {
         cmd.from.is_none_or(|a| g.step.speed >= a - 1e-9)
@@ -301,6 +334,10 @@ robot_command!(GaitsCmd, |cmd, entry| {
             "range": [lo, hi],
             "low_end": fam.low_end, "high_end": fam.high_end,
             "requested": [cmd.from, cmd.to],
+            "continuation": if cmd.arclength { "arclength" } else { "speed" },
+            "curve_ends": arc_ends.map(|e| e.describe()),
+            "branches": branches_json,
+            "folds": folds,
             "gaits": fam.gaits.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
             "settings": settings_json(entry, &values, &opts),
         });
@@ -312,7 +349,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
             .take(2)
             .collect();
         out!(
-            "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10}",
+            "{:>8} {:>10} {:>10} {:>8} {:>8} {:>8} {:>9} {:>9} {:>10} {:>9}",
             "speed",
             shown.first().map_or("", |s| s.as_str()),
             shown.get(1).map_or("", |s| s.as_str()),
@@ -321,12 +358,13 @@ robot_command!(GaitsCmd, |cmd, entry| {
             "step",
             "min leg",
             "min N",
-            "max|mult|"
+            "max|mult|",
+            "energy"
         );
         for g in &fam.gaits {
             out!(
-                "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3}",
-                g.step.speed,
+                "{:>8.3} {:>10.5} {:>10.5} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>9.3} {:>10.3} {:>9.2}",
+                tidy(g.step.speed),
                 g.x[0],
                 if shown.len() > 1 { g.x[1] } else { f64::NAN },
                 g.step.stance_duration,
@@ -334,12 +372,50 @@ robot_command!(GaitsCmd, |cmd, entry| {
                 g.step.step_length,
                 g.step.min_leg_length,
                 g.step.min_normal_force,
-                g.max_abs_multiplier
+                g.max_abs_multiplier,
+                g.step.energy_start
             );
         }
         out!("the family found covers {lo:.3} to {hi:.3} m/s");
-        out!("  at {lo:.3} m/s {}", fam.low_end.describe());
-        out!("  at {hi:.3} m/s {}", fam.high_end.describe());
+        if cmd.arclength {
+            // the ends of the curve, which need not be the slowest and fastest gaits
+            for (g, end) in [
+                (fam.gaits.first(), arc_ends[0]),
+                (fam.gaits.last(), arc_ends[1]),
+            ] {
+                if let Some(g) = g {
+                    out!(
+                        "  at {:.3} m/s, {:.2} J, {}",
+                        tidy(g.step.speed),
+                        g.step.energy_start,
+                        end.describe()
+                    );
+                }
+            }
+            if folds.is_empty() {
+                out!("  no fold in the speed along the curve");
+            }
+            for v in &folds {
+                out!("  the speed turns back at {v:.3} m/s (a fold)");
+            }
+            for b in &branches {
+                let (lo, hi) = b.range();
+                let last = b.arc.gaits.last().expect("a branch starts with a gait");
+                out!(
+                    "  another family meets it at {:.3} m/s, {:.2} J: it covers {:.3} to {:.3} m/s and ends at {:.3} m/s ({:.3} s flights) where {}",
+                    tidy(b.at[0]),
+                    b.at[1],
+                    tidy(lo),
+                    tidy(hi),
+                    tidy(last.step.speed),
+                    last.step.flight_duration,
+                    b.arc.end.describe()
+                );
+            }
+        } else {
+            out!("  at {lo:.3} m/s {}", fam.low_end.describe());
+            out!("  at {hi:.3} m/s {}", fam.high_end.describe());
+        }
     }
     if cmd.from.is_some_and(|a| lo > a + 1e-9) || cmd.to.is_some_and(|b| hi < b - 1e-9) {
         eprintln!("note: the requested range is not fully covered");

@@ -317,6 +317,11 @@ enum Command {
         /// Write the rows as CSV to this file.
         #[arg(long)]
         csv: Option<std::path::PathBuf>,
+        /// Follow the family along its curve (pseudo-arclength continuation, steps of 0.1 in
+        /// the section state) instead of in steps of the speed: passes folds in the speed and
+        /// follows families of constant speed, such as hops in place, in energy.
+        #[arg(long, conflicts_with_all = ["from", "to"])]
+        arclength: bool,
     },
     /// Run passive steps from the gait's fixed point, optionally deviated (exit status 2
     /// when the robot fails before the last step).
@@ -872,6 +877,7 @@ fn run(cli: Cli) -> Result<(), String> {
             params,
             json,
             csv,
+            arclength,
         } => commands::on_robot(
             &model,
             commands::GaitsCmd {
@@ -881,6 +887,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 params,
                 json,
                 csv,
+                arclength,
             },
         ),
         Command::Simulate {
