@@ -4,7 +4,9 @@
 //! gets the gait at that speed, checked periodic. Besides the family through the first gait
 //! the seeds find, each value whose family misses the target is searched for other branches
 //! right at the target speed ([`crate::gait::PoincareMap::branches_at`]: seeds with short and
-//! with long flights, sink rates up to 8 m/s).
+//! with long flights, sink rates up to 8 m/s), and its family is followed along its curve to
+//! the families that branch off it at branch points ([`crate::continuation`]: hops in place
+//! meet running gaits there).
 
 use crate::gait::{PoincareMap, SearchOptions};
 use crate::hybrid::Hybrid;
@@ -32,6 +34,9 @@ pub struct DesignOptions {
     /// Seeds per seed set (short and long flights) of the other-branch search at the target
     /// speed, at values whose family misses it (0: no such search).
     pub branch_tries: usize,
+    /// Whether values whose family misses the target also follow that family along its curve
+    /// and the families branching off it ([`crate::continuation`]).
+    pub follow_branches: bool,
 }
 
 /// Default [`DesignOptions::branch_tries`]: the best 8 seeds of each set.
@@ -73,11 +78,16 @@ pub struct DesignPoint {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gait: Option<TargetGait>,
     /// Which branch the gait is on: `family` (the family through the first gait found) or
+    /// `branch_point` (on a family that branches off that one, followed along its curve), or
     /// `target_search` (found by the search at the target speed, where that family does not reach: another branch, or a part of the family its continuation did not reach).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub branch: Option<&'static str>,
     /// How many seeds the other-branch search at the target speed tried (0 if it did not run).
     pub branch_seeds_tried: usize,
+    /// The speed ranges (m/s) of the families that branch off the family at its branch points
+    /// (followed along their curves; empty where the family covers the target, or none
+    /// branches off).
+    pub branches: Vec<[f64; 2]>,
     /// Why there is no family or no gait at the target, in a sentence.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
@@ -96,7 +106,8 @@ pub struct DesignReport {
     pub points: Vec<DesignPoint>,
     /// The points with a gait at the target speed.
     pub found: Vec<Vec<f64>>,
-    /// The fastest speed any family reached, m/s (none if no family).
+    /// The fastest speed any family reached, or any family branching off one, m/s (none if
+    /// no family).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fastest_speed: Option<f64>,
     /// Where it was reached.
@@ -203,7 +214,17 @@ where
         .collect();
     let fastest = points
         .iter()
-        .filter_map(|p| p.family.as_ref().map(|f| (f.range[1], p.values.clone())))
+        .filter_map(|p| {
+            let branches = p.branches.iter().map(|r| r[1]);
+            let top = p
+                .family
+                .as_ref()
+                .map(|f| f.range[1])
+                .into_iter()
+                .chain(branches)
+                .fold(f64::NEG_INFINITY, f64::max);
+            top.is_finite().then(|| (top, p.values.clone()))
+        })
         .max_by(|a, b| a.0.total_cmp(&b.0));
     Ok(DesignReport {
         target_speed: o.target_speed,
@@ -231,6 +252,7 @@ where
         gait: None,
         branch: None,
         branch_seeds_tried: 0,
+        branches: Vec::new(),
         note: Some(note),
     };
     let Some(robot) = Hybrid::<R, NS, US, NF, UF>::from_values(params) else {
@@ -290,6 +312,7 @@ where
                         .then(|| "the gait's step failed when checked".into()),
                     gait,
                     branch_seeds_tried: 0,
+                    branches: Vec::new(),
                 }
             }
             Err(e) => DesignPoint {
@@ -298,16 +321,52 @@ where
                 gait: None,
                 branch: None,
                 branch_seeds_tried: 0,
+                branches: Vec::new(),
                 note: Some(e.to_string()),
             },
         };
     }
-    // off the family: other branches, searched right at the target speed
+    // off the family: the families that branch off it (followed along their curves), then
+    // other branches searched right at the target speed
     let tries = o.branch_tries;
-    let other = map
-        .branches_at(o.target_speed, tries, opts)
-        .iter()
-        .find_map(checked);
+    let mut branch_reach = Vec::new();
+    let mut other = None;
+    if o.follow_branches {
+        if let Some(seed) = &seed {
+            let arcs = map.family_arclength(
+                seed,
+                &crate::continuation::ArclengthOptions::default(),
+                opts,
+                |_| {},
+            );
+            for b in &arcs.branches {
+                let (lo, hi) = b.range();
+                branch_reach.push([lo, hi]);
+                if other.is_none() && o.target_speed >= lo && o.target_speed <= hi {
+                    // the branch's gait nearest the target, corrected onto it
+                    other = b
+                        .arc
+                        .gaits
+                        .iter()
+                        .min_by(|a, c| {
+                            (a.step.speed - o.target_speed)
+                                .abs()
+                                .total_cmp(&(c.step.speed - o.target_speed).abs())
+                        })
+                        .and_then(|g| map.find_gait(o.target_speed, &g.x, opts).ok())
+                        .as_ref()
+                        .and_then(checked);
+                }
+            }
+        }
+    }
+    let from_branch = other.is_some();
+    if other.is_none() {
+        other = map
+            .branches_at(o.target_speed, tries, opts)
+            .iter()
+            .find_map(checked);
+    }
     let tried = 2 * tries;
     let missed = match &family {
         Some(f) => format!(
@@ -316,10 +375,32 @@ where
         ),
         None => "no passive gait found at the scanned speeds".to_string(),
     };
+    let missed = if branch_reach.is_empty() {
+        missed
+    } else {
+        let lo = branch_reach
+            .iter()
+            .map(|r| r[0])
+            .fold(f64::INFINITY, f64::min);
+        let hi = branch_reach
+            .iter()
+            .map(|r| r[1])
+            .fold(f64::NEG_INFINITY, f64::max);
+        format!(
+            "{missed}; the {} families branching off it cover {lo:.3} to {hi:.3} m/s",
+            branch_reach.len()
+        )
+    };
+    let branch = match (&other, from_branch) {
+        (Some(_), true) => Some("branch_point"),
+        (Some(_), false) => Some("target_search"),
+        _ => None,
+    };
     DesignPoint {
         values: value,
         family,
-        branch: other.is_some().then_some("target_search"),
+        branches: branch_reach,
+        branch,
         note: other.is_none().then(|| {
             if tries == 0 {
                 missed

@@ -386,6 +386,35 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
     for f in ["design_map.svg", "design_map.png"] {
         assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 1000, "{f}");
     }
+    // a stiff spring: the seeds find only hops in place, and the gait at 1 m/s lies on the
+    // family of running gaits that branches off them (followed along its curve)
+    let (code, out, err) = stride(&[
+        "design",
+        "--speed",
+        "1",
+        "--free",
+        "k",
+        "--range",
+        "k=5000..5000",
+        "--points",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let p = &v["points"][0];
+    assert_eq!(p["branch"], "branch_point", "{p}");
+    assert_eq!(p["family"]["range"][1].as_f64(), Some(0.0), "{p}");
+    let x: Vec<f64> = p["gait"]["x"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_f64().unwrap())
+        .collect();
+    let robot = edited("k", 5000.0).without_contact_check();
+    let s = PoincareMap::new(&robot).apply(&x).unwrap();
+    assert!(stride::simulate::dist(&s.x_next, &x) < 1e-7);
+    assert!((s.speed - 1.0).abs() < 1e-6, "{} m/s", s.speed);
     // an unreachable target is a sentence and a non-zero exit, with what was searched
     let (code, _, err) = stride(&[
         "design",

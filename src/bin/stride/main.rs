@@ -479,6 +479,10 @@ enum Command {
         /// other branches right at the target speed, at values whose family misses it (0: none).
         #[arg(long, default_value_t = stride::design::BRANCH_TRIES, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(0..=64), usize::from))]
         branch_tries: usize,
+        /// Do not follow the family along its curve to the families that branch off it (at
+        /// values whose family misses the target; costs about a second per such value).
+        #[arg(long)]
+        no_branch_points: bool,
         /// Model name (a running robot in model/).
         #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
@@ -1013,6 +1017,7 @@ fn run(cli: Cli) -> Result<(), String> {
             points,
             step,
             branch_tries,
+            no_branch_points,
             model,
             params,
             out,
@@ -1037,6 +1042,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     params,
                     step,
                     branch_tries,
+                    follow_branches: !no_branch_points,
                 },
                 json,
             },
