@@ -36,6 +36,7 @@
 //! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
 //! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`floquet`] |
 //! | the finite-difference Jacobian of every linearization (∂P/∂x, the LQR's A and B) | [`jacobian`] |
+//! | closed-form Jacobians of q̈ and of the state right-hand side, from generated derivatives | [`linearize`] |
 //! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
 //! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] (checked by [`dare_pencil`]) |
@@ -58,6 +59,7 @@ pub mod hybrid;
 pub mod integrate;
 pub mod jacobian;
 pub mod linalg;
+pub mod linearize;
 pub mod lqr;
 pub mod phase;
 pub mod registry;
@@ -74,7 +76,8 @@ pub mod models {
 }
 
 pub use phase::{
-    Crossing, Dynamics, Event, EventOutcome, ImpactMatrices, ModelParams, Phase, PointKinematics,
+    Crossing, Dynamics, DynamicsDerivatives, Event, EventOutcome, GuardGradient, ImpactMatrices,
+    ModelParams, Phase, PointKinematics,
 };
 pub use registry::{find_model, ModelEntry};
 pub use robot::{Robot, RobotVisitor, Roles};

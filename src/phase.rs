@@ -42,6 +42,32 @@ impl<const N: usize, const U: usize> Dynamics<N, U> {
     }
 }
 
+/// The derivatives of one phase's M, h q̇, G and B at one state (generated with
+/// [`Phase::derivatives`]): the pieces of the closed-form Jacobians of
+/// `q̈ = M⁻¹ (B u − h q̇ − G)` that `crate::linearize` assembles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DynamicsDerivatives<const N: usize, const U: usize> {
+    /// `mass[k] = ∂M/∂q_k`.
+    pub mass: [SMatrix<f64, N, N>; N],
+    /// `∂(h q̇)/∂q`: column `k` is `∂(h(q, q̇) q̇)/∂q_k`.
+    pub coriolis_q: SMatrix<f64, N, N>,
+    /// `∂(h q̇)/∂q̇`, which is `2h` for h from Christoffel symbols.
+    pub coriolis_qd: SMatrix<f64, N, N>,
+    /// `∂G/∂q` (the Hessian of the potential energy, symmetric): column `k` is `∂G/∂q_k`.
+    pub gravity: SMatrix<f64, N, N>,
+    /// `input[k] = ∂B/∂q_k`, or `None` when the model's B does not depend on q.
+    pub input: Option<[SMatrix<f64, N, U>; N]>,
+}
+
+/// The gradient of an event's guard `g(q, q̇)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GuardGradient<const N: usize> {
+    /// `∂g/∂q`.
+    pub q: SVector<f64, N>,
+    /// `∂g/∂q̇`.
+    pub qd: SVector<f64, N>,
+}
+
 /// Position, velocity Jacobian and J̇·q̇ of a point in a phase's frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointKinematics<const N: usize> {
@@ -172,6 +198,13 @@ pub trait Phase<const N: usize, const U: usize> {
     const LATEX: Latex;
     /// M, h, G, B.
     fn dynamics(model: &Self::Model, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> Dynamics<N, U>;
+    /// M, h, G, B and their derivatives, computed together (shared subexpressions); see
+    /// `crate::linearize` for the Jacobians they give.
+    fn derivatives(
+        model: &Self::Model,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> (Dynamics<N, U>, DynamicsDerivatives<N, U>);
     /// Kinetic energy.
     fn kinetic_energy(model: &Self::Model, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> f64;
     /// Potential energy (gravity from y = 0, springs).
@@ -212,6 +245,12 @@ pub trait Event<const NA: usize, const NB: usize> {
     fn fixed_values(model: &Self::Model) -> [f64; NB];
     /// The guard function.
     fn guard(model: &Self::Model, q: &SVector<f64, NA>, qd: &SVector<f64, NA>) -> f64;
+    /// The guard's gradient.
+    fn guard_gradient(
+        model: &Self::Model,
+        q: &SVector<f64, NA>,
+        qd: &SVector<f64, NA>,
+    ) -> GuardGradient<NA>;
     /// The map into the next phase.
     fn apply(
         model: &Self::Model,

@@ -107,6 +107,8 @@ pub struct PhaseEntry {
     pub latex: Latex,
     /// Dynamics at (params, q, q̇).
     pub eval: fn(&[f64], &[f64], &[f64]) -> Result<DynamicsReport, EvalError>,
+    /// Generated derivatives and the closed-form acceleration Jacobians at (params, q, q̇, u).
+    pub derivatives: fn(&[f64], &[f64], &[f64], &[f64]) -> Result<DerivativesReport, EvalError>,
     /// All point positions at (params, q).
     pub positions: fn(&[f64], &[f64]) -> Result<Vec<[f64; 2]>, EvalError>,
 }
@@ -140,6 +142,8 @@ pub struct EventEntry {
     pub latex: EventLatex,
     /// Guard at (params, q, q̇).
     pub guard: fn(&[f64], &[f64], &[f64]) -> Result<f64, EvalError>,
+    /// Guard gradient (∂g/∂q, ∂g/∂q̇) at (params, q, q̇).
+    pub guard_gradient: fn(&[f64], &[f64], &[f64]) -> Result<(Vec<f64>, Vec<f64>), EvalError>,
     /// Map at (params, q, q̇).
     pub apply: fn(&[f64], &[f64], &[f64]) -> Result<EventReport, EvalError>,
 }
@@ -159,6 +163,37 @@ pub struct DynamicsReport {
     pub kinetic_energy: f64,
     /// Potential energy.
     pub potential_energy: f64,
+}
+
+/// A phase's generated derivatives and the acceleration Jacobians assembled from them, as
+/// plain vectors (matrices by rows).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DerivativesReport {
+    /// `∂M/∂q_k` for each k.
+    pub mass_q: Vec<Vec<Vec<f64>>>,
+    /// `∂(h q̇)/∂q`.
+    pub coriolis_q: Vec<Vec<f64>>,
+    /// `∂(h q̇)/∂q̇`.
+    pub coriolis_qd: Vec<Vec<f64>>,
+    /// `∂G/∂q`.
+    pub gravity_q: Vec<Vec<f64>>,
+    /// `∂B/∂q_k` for each k (zero matrices when B is constant).
+    pub input_q: Vec<Vec<Vec<f64>>>,
+    /// The accelerations q̈ at the given input, or `None` if M is not positive definite there.
+    pub acceleration: Option<AccelerationReport>,
+}
+
+/// q̈ and its Jacobians as plain vectors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AccelerationReport {
+    /// q̈.
+    pub qdd: Vec<f64>,
+    /// ∂q̈/∂q.
+    pub d_q: Vec<Vec<f64>>,
+    /// ∂q̈/∂q̇.
+    pub d_qd: Vec<Vec<f64>>,
+    /// ∂q̈/∂u.
+    pub d_u: Vec<Vec<f64>>,
 }
 
 /// An event's result as plain vectors.
@@ -271,6 +306,39 @@ pub fn eval_phase<P: Phase<N, U>, const N: usize, const U: usize>(
     })
 }
 
+/// [`PhaseEntry::derivatives`] for a generated phase.
+pub fn eval_derivatives<P: Phase<N, U>, const N: usize, const U: usize>(
+    params: &[f64],
+    q: &[f64],
+    qd: &[f64],
+    u: &[f64],
+) -> Result<DerivativesReport, EvalError> {
+    let m: P::Model = model(params)?;
+    let (q, qd) = (vector::<N>("q", q)?, vector::<N>("qd", qd)?);
+    let u = vector::<U>("u", u)?;
+    let (d, der) = P::derivatives(&m, &q, &qd);
+    let input_q = match &der.input {
+        Some(b) => b.iter().map(rows).collect(),
+        None => vec![vec![vec![0.0; U]; N]; N],
+    };
+    let acceleration = crate::linearize::acceleration_jacobians(&d, &der, &qd, &u)
+        .ok()
+        .map(|a| AccelerationReport {
+            qdd: a.qdd.iter().copied().collect(),
+            d_q: rows(&a.d_q),
+            d_qd: rows(&a.d_qd),
+            d_u: rows(&a.d_u),
+        });
+    Ok(DerivativesReport {
+        mass_q: der.mass.iter().map(rows).collect(),
+        coriolis_q: rows(&der.coriolis_q),
+        coriolis_qd: rows(&der.coriolis_qd),
+        gravity_q: rows(&der.gravity),
+        input_q,
+        acceleration,
+    })
+}
+
 /// [`PhaseEntry::positions`] for a generated phase.
 pub fn phase_positions<P: Phase<N, U>, const N: usize, const U: usize>(
     params: &[f64],
@@ -295,6 +363,20 @@ pub fn eval_guard<E: Event<NA, NB>, const NA: usize, const NB: usize>(
         &m,
         &vector::<NA>("q", q)?,
         &vector::<NA>("qd", qd)?,
+    ))
+}
+
+/// [`EventEntry::guard_gradient`] for a generated event.
+pub fn eval_guard_gradient<E: Event<NA, NB>, const NA: usize, const NB: usize>(
+    params: &[f64],
+    q: &[f64],
+    qd: &[f64],
+) -> Result<(Vec<f64>, Vec<f64>), EvalError> {
+    let m: E::Model = model(params)?;
+    let g = E::guard_gradient(&m, &vector::<NA>("q", q)?, &vector::<NA>("qd", qd)?);
+    Ok((
+        g.q.iter().copied().collect(),
+        g.qd.iter().copied().collect(),
     ))
 }
 

@@ -227,6 +227,16 @@ impl<'a> Emitter<'a> {
         }
     }
 
+    /// The arena the emitted expressions live in.
+    pub fn arena(&self) -> &Arena {
+        self.arena
+    }
+
+    /// The arena, to build expressions to emit (derived ones such as `2·∂Γ/∂q`).
+    pub fn arena_mut(&mut self) -> &mut Arena {
+        self.arena
+    }
+
     /// Binds a symbol to the tokens that read it (`q[0]`, `p.m_h`).
     pub fn bind(&mut self, sym: ExprId, tokens: TokenStream) {
         let s = self.arena.symbol_index(sym).expect("bind a symbol");

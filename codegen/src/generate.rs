@@ -9,7 +9,7 @@ use crate::emit::{ident, Emitter, Hoist, OpCount};
 use crate::expr::{Arena, ExprId};
 use crate::latex;
 use crate::lower::{Direction, Model};
-use crate::mechanics::{System, VelocityMap};
+use crate::mechanics::{PhaseSystem, System, VelocityMap};
 use proc_macro2::TokenStream;
 use quote::{format_ident, quote};
 
@@ -68,6 +68,175 @@ fn row_major(
     quote!([#(#items),*])
 }
 
+/// `Σᵢ c_i` of emitted terms as tokens (`0.0` for none), counting the additions.
+fn sum_tokens(em: &mut Emitter<'_>, terms: Vec<TokenStream>) -> TokenStream {
+    if terms.is_empty() {
+        return quote!(0.0);
+    }
+    em.ops.add += terms.len() - 1;
+    quote!((#(#terms)+*))
+}
+
+/// The body of a phase's `dynamics` (M, h, G, B in one pass so they share subexpressions) or,
+/// with `derivatives`, of its `derivatives`: the same four plus ∂M/∂q_k, ∂(h q̇)/∂q,
+/// ∂(h q̇)/∂q̇ = 2h, ∂G/∂q and ∂B/∂q_k, all sharing subexpressions.
+fn emit_dynamics(
+    ctx: &mut Ctx<'_>,
+    ph: &PhaseSystem,
+    lp: &crate::lower::Phase,
+    rt: &TokenStream,
+    derivatives: bool,
+) -> (TokenStream, OpCount) {
+    let n = ph.coords.len();
+    let u = ph.inputs.len();
+    let is_zero = |arena: &Arena, e: ExprId| arena.as_num(e).is_some_and(|q| q.is_zero());
+    let der = &ph.derivatives;
+    let mut em = ctx.emitter();
+    bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+    // h from the Christoffel symbols times q̇, each symbol emitted once for both entries it
+    // serves (Γᵢⱼₖ = Γⱼᵢₖ), instead of every entry's expanded sum: fewer operations for every
+    // shipped model (the paper's stance 79 → 65) and far fewer for long chains (n = 12:
+    // 42 821 → 11 239, `cargo bench -p stride-codegen --bench scaling`)
+    let h_roots: Vec<ExprId> = ph.christoffel.iter().flatten().flatten().copied().collect();
+    let mut roots: Vec<ExprId> = ph
+        .mass
+        .iter()
+        .chain(&ph.input_matrix)
+        .flatten()
+        .chain(&ph.gravity)
+        .copied()
+        .chain(h_roots)
+        .collect();
+    if derivatives {
+        roots.extend(der.mass.iter().flatten().flatten());
+        roots.extend(der.christoffel.iter().flatten().flatten().flatten());
+        roots.extend(der.gravity.iter().flatten());
+        roots.extend(der.input.iter().flatten().flatten().flatten());
+    }
+    em.prepare(&roots);
+    let mut m_tok = vec![vec![TokenStream::new(); n]; n];
+    for j in 0..n {
+        for k in j..n {
+            let t = em.expr(ph.mass[j][k]);
+            m_tok[j][k] = t.clone();
+            m_tok[k][j] = t;
+        }
+    }
+    let mut h_tok = vec![vec![TokenStream::new(); n]; n];
+    for k in 0..n {
+        for j in 0..n {
+            let mut terms = Vec::new();
+            for (i, g) in ph.christoffel[k][j].iter().enumerate() {
+                if is_zero(em.arena(), *g) {
+                    continue;
+                }
+                let g = em.expr(*g);
+                let v = em.expr(lp.vel_syms[i]);
+                em.ops.mul += 1;
+                terms.push(quote!(#g * #v));
+            }
+            h_tok[k][j] = sum_tokens(&mut em, terms);
+        }
+    }
+    let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
+    let b_tok: Vec<Vec<TokenStream>> = ph
+        .input_matrix
+        .iter()
+        .map(|r| r.iter().map(|e| em.expr(*e)).collect())
+        .collect();
+    let m = row_major(n, n, |r, c| m_tok[r][c].clone());
+    let h = row_major(n, n, |r, c| h_tok[r][c].clone());
+    let b = row_major(n, u, |r, c| b_tok[r][c].clone());
+    if !derivatives {
+        let stmts = em.take_statements();
+        let body = quote! {
+            #(#stmts)*
+            #rt::phase::Dynamics {
+                mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
+                coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
+                gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
+                input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
+            }
+        };
+        return (body, em.ops);
+    }
+    // ∂M/∂q_i, symmetric like M
+    let dm_tok: Vec<TokenStream> = (0..n)
+        .map(|i| {
+            let mut t = vec![vec![TokenStream::new(); n]; n];
+            for j in 0..n {
+                for k in j..n {
+                    let e = em.expr(der.mass[i][j][k]);
+                    t[j][k] = e.clone();
+                    t[k][j] = e;
+                }
+            }
+            let t = row_major(n, n, |r, c| t[r][c].clone());
+            quote!(SMatrix::<f64, #n, #n>::from_row_slice(&#t))
+        })
+        .collect();
+    // ∂(h q̇)_k/∂q_m = Σ_{i ≤ j} (2 − δᵢⱼ) ∂Γᵢⱼₖ/∂q_m q̇ᵢ q̇ⱼ
+    let mut dh_tok = vec![vec![TokenStream::new(); n]; n];
+    for k in 0..n {
+        for mq in 0..n {
+            let mut terms = Vec::new();
+            for j in 0..n {
+                for i in 0..=j {
+                    let d = der.christoffel[mq][k][j][i];
+                    if is_zero(em.arena(), d) {
+                        continue;
+                    }
+                    let weight = if i == j { 1 } else { 2 };
+                    let d = em
+                        .arena_mut()
+                        .scale(d, crate::rational::Rational::int(weight));
+                    let vv = em.arena_mut().mul(lp.vel_syms[i], lp.vel_syms[j]);
+                    let (d, vv) = (em.expr(d), em.expr(vv));
+                    em.ops.mul += 1;
+                    terms.push(quote!(#d * #vv));
+                }
+            }
+            dh_tok[k][mq] = sum_tokens(&mut em, terms);
+        }
+    }
+    let dh = row_major(n, n, |r, c| dh_tok[r][c].clone());
+    let dg = row_major(n, n, |r, c| em.expr(der.gravity[r][c]));
+    let db = match &der.input {
+        None => quote!(None),
+        Some(input) => {
+            let per_q: Vec<TokenStream> = (0..n)
+                .map(|mq| {
+                    let t = row_major(n, u, |r, c| em.expr(input[mq][r][c]));
+                    quote!(SMatrix::<f64, #n, #u>::from_row_slice(&#t))
+                })
+                .collect();
+            quote!(Some([#(#per_q),*]))
+        }
+    };
+    em.ops.mul += n * n;
+    let stmts = em.take_statements();
+    let body = quote! {
+        #(#stmts)*
+        let coriolis = SMatrix::<f64, #n, #n>::from_row_slice(&#h);
+        (
+            #rt::phase::Dynamics {
+                mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
+                coriolis,
+                gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
+                input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
+            },
+            #rt::phase::DynamicsDerivatives {
+                mass: [#(#dm_tok),*],
+                coriolis_q: SMatrix::<f64, #n, #n>::from_row_slice(&#dh),
+                coriolis_qd: coriolis * 2.0,
+                gravity: SMatrix::<f64, #n, #n>::from_row_slice(&#dg),
+                input: #db,
+            },
+        )
+    };
+    (body, em.ops)
+}
+
 /// One phase's module (dynamics, energies, points, LaTeX, its `Phase`) and registry entry.
 fn emit_phase(
     ctx: &mut Ctx<'_>,
@@ -85,95 +254,15 @@ fn emit_phase(
     let coords = &ph.coords;
     let inputs = &ph.inputs;
 
-    // dynamics: M, h, G, B in one pass so they share subexpressions
-    let (dyn_body, dyn_ops) = {
-        let is_zero: Vec<Vec<Vec<bool>>> = ph
-            .christoffel
-            .iter()
-            .map(|r| {
-                r.iter()
-                    .map(|c| {
-                        c.iter()
-                            .map(|g| ctx.arena.as_num(*g).is_some_and(|q| q.is_zero()))
-                            .collect()
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut em = ctx.emitter();
-        bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-        // h from the Christoffel symbols times q̇, each symbol emitted once for both entries it
-        // serves (Γᵢⱼₖ = Γⱼᵢₖ), instead of every entry's expanded sum: fewer operations for every
-        // shipped model (the paper's stance 79 → 65) and far fewer for long chains (n = 12:
-        // 42 821 → 11 239, `cargo bench -p stride-codegen --bench scaling`)
-        let h_roots: Vec<ExprId> = ph.christoffel.iter().flatten().flatten().copied().collect();
-        let roots: Vec<ExprId> = ph
-            .mass
-            .iter()
-            .chain(&ph.input_matrix)
-            .flatten()
-            .chain(&ph.gravity)
-            .copied()
-            .chain(h_roots)
-            .collect();
-        em.prepare(&roots);
-        let mut m_tok = vec![vec![TokenStream::new(); n]; n];
-        for j in 0..n {
-            for k in j..n {
-                let t = em.expr(ph.mass[j][k]);
-                m_tok[j][k] = t.clone();
-                m_tok[k][j] = t;
-            }
-        }
-        let h_tok: Vec<Vec<TokenStream>> = {
-            (0..n)
-                .map(|k| {
-                    (0..n)
-                        .map(|j| {
-                            let mut terms = Vec::new();
-                            for (i, g) in ph.christoffel[k][j].iter().enumerate() {
-                                if is_zero[k][j][i] {
-                                    continue;
-                                }
-                                let g = em.expr(*g);
-                                let v = em.expr(lp.vel_syms[i]);
-                                em.ops.mul += 1;
-                                terms.push(quote!(#g * #v));
-                            }
-                            if terms.is_empty() {
-                                return quote!(0.0);
-                            }
-                            em.ops.add += terms.len() - 1;
-                            quote!((#(#terms)+*))
-                        })
-                        .collect()
-                })
-                .collect()
-        };
-        let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
-        let b_tok: Vec<Vec<TokenStream>> = ph
-            .input_matrix
-            .iter()
-            .map(|r| r.iter().map(|e| em.expr(*e)).collect())
-            .collect();
-        let stmts = em.take_statements();
-        let m = row_major(n, n, |r, c| m_tok[r][c].clone());
-        let h = row_major(n, n, |r, c| h_tok[r][c].clone());
-        let b = row_major(n, u, |r, c| b_tok[r][c].clone());
-        let body = quote! {
-            #(#stmts)*
-            #rt::phase::Dynamics {
-                mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
-                coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
-                gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
-                input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
-            }
-        };
-        (body, em.ops)
-    };
+    let (dyn_body, dyn_ops) = emit_dynamics(ctx, ph, lp, rt, false);
+    let (der_body, der_ops) = emit_dynamics(ctx, ph, lp, rt, true);
     ctx.costs.push(FunctionCost {
         name: format!("{pname}::dynamics"),
         ops: dyn_ops,
+    });
+    ctx.costs.push(FunctionCost {
+        name: format!("{pname}::derivatives"),
+        ops: der_ops,
     });
 
     let scalar_fn = |ctx: &mut Ctx<'_>, e: ExprId, with_qd: bool| -> (TokenStream, OpCount) {
@@ -302,6 +391,15 @@ fn emit_phase(
                 #dyn_body
             }
 
+            /// [`dynamics`] and the derivatives of M, h q̇, G and B by q (and of h q̇ by q̇), in
+            /// one pass that shares subexpressions: what the closed-form Jacobians of
+            /// `q̈ = M⁻¹ (B u − h q̇ − G)` are assembled from (`stride::linearize`).
+            #[allow(unused_variables)]
+            pub fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::phase::Dynamics<#n, #u>, #rt::phase::DynamicsDerivatives<#n, #u>) {
+                let c = &model.c;
+                #der_body
+            }
+
             /// Kinetic energy ½ q̇ᵀ M q̇.
             #[allow(unused_variables)]
             pub fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
@@ -348,6 +446,9 @@ fn emit_phase(
                 fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
                     dynamics(model, q, qd)
                 }
+                fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::phase::Dynamics<#n, #u>, #rt::phase::DynamicsDerivatives<#n, #u>) {
+                    derivatives(model, q, qd)
+                }
                 fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
                     kinetic_energy(model, q, qd)
                 }
@@ -371,6 +472,7 @@ fn emit_phase(
             points: &#modname::POINTS,
             latex: #modname::LATEX,
             eval: #rt::registry::eval_phase::<#modname::Phase, #n, #u>,
+            derivatives: #rt::registry::eval_derivatives::<#modname::Phase, #n, #u>,
             positions: #rt::registry::phase_positions::<#modname::Phase, #n, #u>,
         }
     };
@@ -415,6 +517,27 @@ fn emit_event(
     ctx.costs.push(FunctionCost {
         name: format!("{ename}::guard"),
         ops: guard_ops,
+    });
+    let (gradient_body, gradient_ops) = {
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &src.coord_syms, &src.vel_syms);
+        let roots: Vec<ExprId> = ev.guard_q.iter().chain(&ev.guard_qd).copied().collect();
+        em.prepare(&roots);
+        let gq: Vec<TokenStream> = ev.guard_q.iter().map(|e| em.expr(*e)).collect();
+        let gqd: Vec<TokenStream> = ev.guard_qd.iter().map(|e| em.expr(*e)).collect();
+        let s = em.take_statements();
+        let body = quote! {
+            #(#s)*
+            #rt::phase::GuardGradient {
+                q: SVector::<f64, #na>::from_column_slice(&[#(#gq),*]),
+                qd: SVector::<f64, #na>::from_column_slice(&[#(#gqd),*]),
+            }
+        };
+        (body, em.ops)
+    };
+    ctx.costs.push(FunctionCost {
+        name: format!("{ename}::guard_gradient"),
+        ops: gradient_ops,
     });
     let (map_items, apply_body, map_ops, laws) = {
         let mut em = ctx.emitter();
@@ -539,6 +662,13 @@ fn emit_event(
                 #guard_body
             }
 
+            /// The guard's gradient, ∂g/∂q and ∂g/∂q̇ (for saltation matrices and sensitivities).
+            #[allow(unused_variables)]
+            pub fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::phase::GuardGradient<#na> {
+                let c = &model.c;
+                #gradient_body
+            }
+
             #map_items
 
             /// The state after the event (in the new phase's coordinates and frame).
@@ -564,6 +694,9 @@ fn emit_event(
                 }
                 fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
                     guard(model, q, qd)
+                }
+                fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::phase::GuardGradient<#na> {
+                    guard_gradient(model, q, qd)
                 }
                 fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
                     apply(model, q, qd)
@@ -603,6 +736,7 @@ fn emit_event(
                 a_plus: #tex_a_plus,
             },
             guard: #rt::registry::eval_guard::<#modname::Event, #na, #nb>,
+            guard_gradient: #rt::registry::eval_guard_gradient::<#modname::Event, #na, #nb>,
             apply: #rt::registry::apply_event::<#modname::Event, #na, #nb>,
         }
     };

@@ -193,6 +193,9 @@ pub struct PhaseSystem {
     pub christoffel: Vec<Vec<Vec<ExprId>>>,
     pub gravity: Vec<ExprId>,
     pub input_matrix: Vec<Vec<ExprId>>,
+    /// The derivatives of M, h q̇, G and B with respect to the coordinates (closed-form
+    /// Jacobians of the acceleration; see [`PhaseDerivatives`]).
+    pub derivatives: PhaseDerivatives,
     pub kinetic: ExprId,
     pub potential: ExprId,
     /// Masses first (model order), then massless points, then `com`.
@@ -204,6 +207,94 @@ pub struct PhaseSystem {
     jac: Vec<Vec<PlanarVec>>,
     /// `angle_jac[frame][coordinate]`: ∂(absolute angle of the frame)/∂q (for bodies' momenta).
     angle_jac: Vec<Vec<ExprId>>,
+}
+
+/// The coordinate derivatives of one phase's `M`, `h q̇`, `G` and `B`: what the closed-form
+/// Jacobians of `q̈ = M⁻¹ (B u − h q̇ − G)` are assembled from at run time.
+///
+/// `∂(h q̇)/∂q̇ = 2h` needs nothing new: with `h_kj = Σᵢ Γᵢⱼₖ q̇ᵢ` and `Γᵢⱼₖ = Γⱼᵢₖ`,
+/// `∂(Σᵢⱼ Γᵢⱼₖ q̇ᵢ q̇ⱼ)/∂q̇ₘ = 2 Σᵢ Γᵢₘₖ q̇ᵢ = 2 h_km`.
+pub struct PhaseDerivatives {
+    /// `mass[i][j][k] = ∂M_jk/∂q_i` (the same expressions the Christoffel symbols are built from).
+    pub mass: Vec<Vec<Vec<ExprId>>>,
+    /// `christoffel[m][k][j][i] = ∂Γᵢⱼₖ/∂q_m` for `i ≤ j` (empty for `i > j`: `Γᵢⱼₖ = Γⱼᵢₖ`), so
+    /// that `∂(h q̇)_k/∂q_m = Σ_{i ≤ j} (2 − δᵢⱼ) ∂Γᵢⱼₖ/∂q_m q̇ᵢ q̇ⱼ`.
+    pub christoffel: Vec<Vec<Vec<Vec<ExprId>>>>,
+    /// `gravity[k][m] = ∂G_k/∂q_m` (the Hessian of the potential energy).
+    pub gravity: Vec<Vec<ExprId>>,
+    /// `input[m][k][u] = ∂B_ku/∂q_m`; `None` when B does not depend on the coordinates.
+    pub input: Option<Vec<Vec<Vec<ExprId>>>>,
+}
+
+/// Differentiates one phase's Christoffel symbols, G and B by its coordinates (`dm` is
+/// `∂M/∂q`, indexed as [`PhaseDerivatives::mass`]).
+fn derive_derivatives(
+    model: &Model,
+    arena: &mut Arena,
+    coords: &[ExprId],
+    dm: Vec<Vec<Vec<ExprId>>>,
+    christoffel: &[Vec<Vec<ExprId>>],
+    gravity: &[ExprId],
+    input_matrix: &[Vec<ExprId>],
+) -> PhaseDerivatives {
+    let n = coords.len();
+    let christoffel_q = coords
+        .iter()
+        .map(|&qm| {
+            (0..n)
+                .map(|k| {
+                    (0..n)
+                        .map(|j| {
+                            (0..=j)
+                                .map(|i| arena.diff(christoffel[k][j][i], qm))
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    let gravity_q = gravity
+        .iter()
+        .map(|&g| {
+            coords
+                .iter()
+                .map(|&qm| {
+                    let d = arena.diff(g, qm);
+                    clean(model, arena, d)
+                })
+                .collect()
+        })
+        .collect();
+    let state_mask = coords.iter().fold(0u128, |m, &q| m | arena.deps(q));
+    let input_constant = input_matrix
+        .iter()
+        .flatten()
+        .all(|&b| arena.deps(b) & state_mask == 0);
+    let input_q = (!input_constant).then(|| {
+        coords
+            .iter()
+            .map(|&qm| {
+                input_matrix
+                    .iter()
+                    .map(|row| {
+                        row.iter()
+                            .map(|&b| {
+                                let d = arena.diff(b, qm);
+                                clean(model, arena, d)
+                            })
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect()
+    });
+    PhaseDerivatives {
+        mass: dm,
+        christoffel: christoffel_q,
+        gravity: gravity_q,
+        input: input_q,
+    }
 }
 
 /// How an event's map finds the velocities after it.
@@ -224,6 +315,10 @@ pub struct EventSystem {
     pub from: usize,
     pub to: usize,
     pub guard: ExprId,
+    /// `∂g/∂q` of the guard, in the old phase's coordinates.
+    pub guard_q: Vec<ExprId>,
+    /// `∂g/∂q̇` of the guard (zero for the guards of positions that model files write today).
+    pub guard_qd: Vec<ExprId>,
     pub direction: Direction,
     /// `q⁺` in terms of `q⁻`.
     pub q_plus: Vec<ExprId>,
@@ -578,6 +673,16 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         }
     }
 
+    let derivatives = derive_derivatives(
+        model,
+        arena,
+        &ph.coord_syms,
+        dm,
+        &christoffel,
+        &gravity,
+        &input_matrix,
+    );
+
     // point kinematics
     let mut points = Vec::new();
     let names: Vec<String> = model
@@ -636,6 +741,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         christoffel,
         gravity,
         input_matrix,
+        derivatives,
         kinetic,
         potential,
         points,
@@ -857,11 +963,29 @@ fn derive_event(
         }
     };
 
+    let guard_q = src
+        .coord_syms
+        .iter()
+        .map(|&q| {
+            let d = arena.diff(guard, q);
+            clean(model, arena, d)
+        })
+        .collect();
+    let guard_qd = src
+        .vel_syms
+        .iter()
+        .map(|&v| {
+            let d = arena.diff(guard, v);
+            clean(model, arena, d)
+        })
+        .collect();
     Ok(EventSystem {
         name: ev.name.clone(),
         from: ev.from,
         to: ev.to,
         guard,
+        guard_q,
+        guard_qd,
         direction: ev.direction,
         q_plus,
         frame_shift,
