@@ -118,3 +118,55 @@ fn fixed_joints_need_no_binding() {
     // the constant angle reaches the code as a hoisted coefficient, not as model text
     assert!(!c.code.contains("torso_mount"));
 }
+
+#[test]
+fn every_model_gets_derivatives_and_guard_gradients_that_stay_small() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../model");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 2);
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let shown = format!("model/{}", f.file_name().unwrap().to_str().unwrap());
+        let c = stride_codegen::compile(&shown, &text).unwrap_or_else(|d| panic!("{d}"));
+        let d = stride_codegen::derive(&shown, &text).unwrap();
+        let cost = |name: &str| {
+            c.costs
+                .iter()
+                .find(|f| f.name == name)
+                .unwrap_or_else(|| panic!("{shown}: no {name}"))
+                .ops
+                .total()
+        };
+        for ph in &d.system.phases {
+            let n = ph.coords.len();
+            let (dynamics, derivatives) = (
+                cost(&format!("{}::dynamics", ph.name)),
+                cost(&format!("{}::derivatives", ph.name)),
+            );
+            // the derivatives include M, h, G and B and share their subexpressions: today at
+            // most 2.5 times the dynamics plus the n² of 2h
+            assert!(
+                derivatives <= 3 * dynamics + 2 * n * n,
+                "{shown} {}: derivatives cost {derivatives}, dynamics {dynamics}",
+                ph.name
+            );
+        }
+        for ev in &d.system.events {
+            cost(&format!("{}::guard_gradient", ev.name));
+        }
+        // descriptions (free text) never reach the code, derivatives included
+        for line in text.lines() {
+            if let Some(rest) = line.split("description = \"").nth(1) {
+                let desc = rest.split('"').next().unwrap();
+                if desc.len() > 12 {
+                    assert!(!c.code.contains(desc), "{shown}: raw model text `{desc}`");
+                }
+            }
+        }
+    }
+}
