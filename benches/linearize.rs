@@ -59,6 +59,22 @@ fn bench(c: &mut Criterion) {
             )
         })
     });
+    let (mut js, mut ju) = (
+        nalgebra::DMatrix::zeros(6, 6),
+        nalgebra::DMatrix::zeros(6, 3),
+    );
+    c.bench_function("stance rhs Jacobian 6x6, closed form, into storage", |b| {
+        b.iter(|| {
+            stride::linearize::rhs_jacobian_into::<stance::Phase, 3, 3>(
+                black_box(&model),
+                black_box(&qs),
+                black_box(&qds),
+                black_box(&us),
+                &mut js,
+                &mut ju,
+            )
+        })
+    });
     c.bench_function("stance rhs Jacobian 6x6, central differences", |b| {
         b.iter(|| by_differences::<stance::Phase, 3, 3>(black_box(&model), black_box(&xs), &us))
     });

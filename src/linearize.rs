@@ -136,15 +136,27 @@ impl RhsJacobian {
         rhs.rows_mut(0, N).copy_from(qd);
         rhs.rows_mut(N, N).copy_from(&acc.qdd);
         let mut state = DMatrix::zeros(2 * N, 2 * N);
-        state
-            .view_mut((0, N), (N, N))
-            .copy_from(&SMatrix::<f64, N, N>::identity());
-        state.view_mut((N, 0), (N, N)).copy_from(&acc.d_q);
-        state.view_mut((N, N), (N, N)).copy_from(&acc.d_qd);
         let mut input = DMatrix::zeros(2 * N, U);
-        input.view_mut((N, 0), (N, U)).copy_from(&acc.d_u);
+        write_blocks(acc, &mut state, &mut input);
         RhsJacobian { rhs, state, input }
     }
+}
+
+/// Writes `∂f/∂x` and `∂f/∂u` of [`RhsJacobian`] into 2N × 2N and 2N × U matrices (the
+/// zero blocks too), so that a caller can reuse its storage.
+fn write_blocks<const N: usize, const U: usize>(
+    acc: &AccelerationJacobians<N, U>,
+    state: &mut DMatrix<f64>,
+    input: &mut DMatrix<f64>,
+) {
+    state.view_mut((0, 0), (N, N)).fill(0.0);
+    state
+        .view_mut((0, N), (N, N))
+        .copy_from(&SMatrix::<f64, N, N>::identity());
+    state.view_mut((N, 0), (N, N)).copy_from(&acc.d_q);
+    state.view_mut((N, N), (N, N)).copy_from(&acc.d_qd);
+    input.view_mut((0, 0), (N, U)).fill(0.0);
+    input.view_mut((N, 0), (N, U)).copy_from(&acc.d_u);
 }
 
 /// `f(x, u) = [q̇; q̈]` and its Jacobians `∂f/∂x` (2N × 2N) and `∂f/∂u` (2N × U) for phase
@@ -158,6 +170,28 @@ pub fn rhs_jacobian<P: Phase<N, U>, const N: usize, const U: usize>(
     let (d, der) = P::derivatives(model, q, qd);
     let acc = acceleration_jacobians(&d, &der, qd, u)?;
     Ok(RhsJacobian::from_acceleration(qd, &acc))
+}
+
+/// [`rhs_jacobian`] into the caller's matrices (no allocation; for an integrator that
+/// factors `I − γ h ∂f/∂x` every step): `state` must be 2N × 2N and `input` 2N × U.
+/// Returns q̈ (the lower half of `f`; the upper half is `qd`).
+///
+/// # Panics
+/// If `state` or `input` has the wrong shape.
+pub fn rhs_jacobian_into<P: Phase<N, U>, const N: usize, const U: usize>(
+    model: &P::Model,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    u: &SVector<f64, U>,
+    state: &mut DMatrix<f64>,
+    input: &mut DMatrix<f64>,
+) -> Result<SVector<f64, N>, LinearizeError> {
+    assert_eq!(state.shape(), (2 * N, 2 * N), "∂f/∂x must be 2N × 2N");
+    assert_eq!(input.shape(), (2 * N, U), "∂f/∂u must be 2N × U");
+    let (d, der) = P::derivatives(model, q, qd);
+    let acc = acceleration_jacobians(&d, &der, qd, u)?;
+    write_blocks(&acc, state, input);
+    Ok(acc.qdd)
 }
 
 #[cfg(test)]

@@ -303,6 +303,16 @@ fn check_rhs<P: Phase<N, U>, const N: usize, const U: usize>(model: &P::Model, r
                 .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
                 .collect()
         };
+        // the in-place variant writes every entry, into storage holding garbage
+        let (mut js, mut ju) = (
+            nalgebra::DMatrix::from_element(2 * N, 2 * N, f64::NAN),
+            nalgebra::DMatrix::from_element(2 * N, U, f64::NAN),
+        );
+        let qdd =
+            stride::linearize::rhs_jacobian_into::<P, N, U>(model, &q, &qd, &u, &mut js, &mut ju)
+                .unwrap();
+        assert_eq!((&js, &ju), (&jac.state, &jac.input));
+        assert_eq!(qdd.as_slice(), &jac.rhs.as_slice()[N..]);
         assert_eq!(jac.state.shape(), (2 * N, 2 * N));
         assert_eq!(jac.input.shape(), (2 * N, U));
         assert_close(
