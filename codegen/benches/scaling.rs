@@ -1,6 +1,7 @@
 //! How code generation scales with the robot: the chain family of `stride_codegen::chain`
 //! (n links, each a body with inertia), for each n: codegen time (derive, emit + format),
-//! operation counts of M, h, G and B together (one generated function, shared subexpressions)
+//! operation counts of M, h, G and B together (one generated function, shared subexpressions),
+//! of the same with their derivatives (`derivatives`)
 //! and of the impact matrices, and the generated source size.
 //!
 //! `cargo bench -p stride-codegen --bench scaling` (sizes from STRIDE_CHAIN_SIZES, e.g.
@@ -18,8 +19,15 @@ fn main() {
         .filter_map(|s| s.trim().parse().ok())
         .collect();
     println!(
-        "{:>3} {:>10} {:>10} {:>10} {:>12} {:>11} {:>10}",
-        "n", "derive_s", "emit_s", "total_s", "ops_M_h_G_B", "ops_impact", "source_kB"
+        "{:>3} {:>10} {:>10} {:>10} {:>12} {:>12} {:>11} {:>10}",
+        "n",
+        "derive_s",
+        "emit_s",
+        "total_s",
+        "ops_M_h_G_B",
+        "ops_derivs",
+        "ops_impact",
+        "source_kB"
     );
     let mut rows: Vec<(f64, f64, f64)> = Vec::new();
     for n in sizes {
@@ -40,9 +48,10 @@ fn main() {
                 .sum()
         };
         println!(
-            "{n:>3} {t_derive:>10.3} {:>10.3} {t_compile:>10.3} {:>12} {:>11} {:>10.1}",
+            "{n:>3} {t_derive:>10.3} {:>10.3} {t_compile:>10.3} {:>12} {:>12} {:>11} {:>10.1}",
             t_compile - t_derive,
             ops("swing::dynamics"),
+            ops("swing::derivatives"),
             ops("strike::matrices"),
             c.code.len() as f64 / 1e3
         );
