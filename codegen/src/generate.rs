@@ -122,22 +122,25 @@ fn emit_dynamics(
             m_tok[k][j] = t;
         }
     }
-    let mut h_tok = vec![vec![TokenStream::new(); n]; n];
-    for k in 0..n {
-        for j in 0..n {
-            let mut terms = Vec::new();
-            for (i, g) in ph.christoffel[k][j].iter().enumerate() {
-                if is_zero(em.arena(), *g) {
-                    continue;
-                }
-                let g = em.expr(*g);
-                let v = em.expr(lp.vel_syms[i]);
-                em.ops.mul += 1;
-                terms.push(quote!(#g * #v));
-            }
-            h_tok[k][j] = sum_tokens(&mut em, terms);
-        }
-    }
+    let h_tok: Vec<Vec<TokenStream>> = (0..n)
+        .map(|k| {
+            (0..n)
+                .map(|j| {
+                    let mut terms = Vec::new();
+                    for (i, g) in ph.christoffel[k][j].iter().enumerate() {
+                        if is_zero(em.arena(), *g) {
+                            continue;
+                        }
+                        let g = em.expr(*g);
+                        let v = em.expr(lp.vel_syms[i]);
+                        em.ops.mul += 1;
+                        terms.push(quote!(#g * #v));
+                    }
+                    sum_tokens(&mut em, terms)
+                })
+                .collect()
+        })
+        .collect();
     let g_tok: Vec<TokenStream> = ph.gravity.iter().map(|e| em.expr(*e)).collect();
     let b_tok: Vec<Vec<TokenStream>> = ph
         .input_matrix
@@ -160,45 +163,46 @@ fn emit_dynamics(
         };
         return (body, em.ops);
     }
-    // ∂M/∂q_i, symmetric like M
-    let dm_tok: Vec<TokenStream> = (0..n)
-        .map(|i| {
-            let mut t = vec![vec![TokenStream::new(); n]; n];
-            for j in 0..n {
-                for k in j..n {
-                    let e = em.expr(der.mass[i][j][k]);
-                    t[j][k] = e.clone();
-                    t[k][j] = e;
+    // ∂M/∂q_i, symmetric like M (each entry emitted once, in the order of M's)
+    let dm_tok: Vec<TokenStream> = der
+        .mass
+        .iter()
+        .map(|dmi| {
+            for (j, row) in dmi.iter().enumerate() {
+                for e in &row[j..] {
+                    em.expr(*e);
                 }
             }
-            let t = row_major(n, n, |r, c| t[r][c].clone());
+            let t = row_major(n, n, |r, c| em.expr(dmi[r.min(c)][r.max(c)]));
             quote!(SMatrix::<f64, #n, #n>::from_row_slice(&#t))
         })
         .collect();
     // ∂(h q̇)_k/∂q_m = Σ_{i ≤ j} (2 − δᵢⱼ) ∂Γᵢⱼₖ/∂q_m q̇ᵢ q̇ⱼ
-    let mut dh_tok = vec![vec![TokenStream::new(); n]; n];
-    for k in 0..n {
-        for mq in 0..n {
-            let mut terms = Vec::new();
-            for j in 0..n {
-                for i in 0..=j {
-                    let d = der.christoffel[mq][k][j][i];
-                    if is_zero(em.arena(), d) {
-                        continue;
+    let dh_tok: Vec<Vec<TokenStream>> = (0..n)
+        .map(|k| {
+            (0..n)
+                .map(|mq| {
+                    let mut terms = Vec::new();
+                    for (j, by_i) in der.christoffel[mq][k].iter().enumerate() {
+                        for (i, &d) in by_i.iter().enumerate() {
+                            if is_zero(em.arena(), d) {
+                                continue;
+                            }
+                            let weight = if i == j { 1 } else { 2 };
+                            let d = em
+                                .arena_mut()
+                                .scale(d, crate::rational::Rational::int(weight));
+                            let vv = em.arena_mut().mul(lp.vel_syms[i], lp.vel_syms[j]);
+                            let (d, vv) = (em.expr(d), em.expr(vv));
+                            em.ops.mul += 1;
+                            terms.push(quote!(#d * #vv));
+                        }
                     }
-                    let weight = if i == j { 1 } else { 2 };
-                    let d = em
-                        .arena_mut()
-                        .scale(d, crate::rational::Rational::int(weight));
-                    let vv = em.arena_mut().mul(lp.vel_syms[i], lp.vel_syms[j]);
-                    let (d, vv) = (em.expr(d), em.expr(vv));
-                    em.ops.mul += 1;
-                    terms.push(quote!(#d * #vv));
-                }
-            }
-            dh_tok[k][mq] = sum_tokens(&mut em, terms);
-        }
-    }
+                    sum_tokens(&mut em, terms)
+                })
+                .collect()
+        })
+        .collect();
     let dh = row_major(n, n, |r, c| dh_tok[r][c].clone());
     let dg = row_major(n, n, |r, c| em.expr(der.gravity[r][c]));
     let db = match &der.input {
