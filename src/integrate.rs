@@ -1,6 +1,9 @@
-//! Adaptive explicit Runge–Kutta integration with dense output and located events: the
-//! driver (step-size control, guards, event location) shared by the methods in `dp5`
-//! (Dormand–Prince 5(4)) and `dop853` (Hairer's Dormand–Prince 8(5,3)).
+//! Adaptive one-step integration with dense output and located events: the driver
+//! (step-size control, guards, event location, step budget) shared by the explicit
+//! Runge–Kutta pairs in `dp5` (Dormand–Prince 5(4)) and `dop853` (Hairer's Dormand–Prince
+//! 8(5,3)) and the stiff-capable Rosenbrock methods in `rodas` (Rodas4, Rodas5P), which take
+//! their Jacobian from a [`JacobianSource`] (forward differences unless a caller passes a
+//! closed form to [`integrate_with`]).
 //!
 //! Written here rather than taken from a crate so that the state is a fixed-size
 //! nalgebra matrix, nothing allocates per step, and event location works on the
@@ -19,6 +22,9 @@ use nalgebra::SMatrix;
 
 mod dop853;
 mod dp5;
+mod rodas;
+
+pub use rodas::JacobianSource;
 
 /// A state: `R × C` numbers (a column vector when `C = 1`; the hybrid simulator uses
 /// `N × 2` matrices whose columns are q and q̇).
@@ -135,6 +141,11 @@ pub struct Stats {
     pub accepted: usize,
     /// Rejected steps.
     pub rejected: usize,
+    /// Jacobians formed (Rosenbrock methods: one per accepted step's start; the right-hand
+    /// side evaluations of a finite-difference Jacobian are counted in `rhs_evals`).
+    pub jacobians: usize,
+    /// LU factorizations of `I / (h γ) − J` (Rosenbrock methods: one per attempted step).
+    pub factorizations: usize,
 }
 
 impl std::ops::AddAssign for Stats {
@@ -142,10 +153,12 @@ impl std::ops::AddAssign for Stats {
         self.rhs_evals += o.rhs_evals;
         self.accepted += o.accepted;
         self.rejected += o.rejected;
+        self.jacobians += o.jacobians;
+        self.factorizations += o.factorizations;
     }
 }
 
-/// A Runge–Kutta pair the driver can step with.
+/// A method the driver can step with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
@@ -154,6 +167,13 @@ pub enum Method {
     /// Dormand–Prince 8(5,3) (Hairer's DOP853): 12 evaluations per step and 3 more for its
     /// 7th-order interpolant, which is built only where it is needed.
     Dop853,
+    /// Rodas4 (Hairer & Wanner's RODAS), a Rosenbrock method of order 4(3) for stiff
+    /// problems: per step one Jacobian, one LU factorization, 6 evaluations and a free
+    /// 3rd-order interpolant.
+    Rodas4,
+    /// Rodas5P (Steinebach 2023), a Rosenbrock method of order 5(4): per step one Jacobian,
+    /// one LU factorization, 8 evaluations and a free 4th-order interpolant.
+    Rodas5p,
 }
 
 /// Which method a simulation uses, per phase.
@@ -164,6 +184,10 @@ pub enum Integrator {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
+    /// Rodas4 everywhere.
+    Rodas4,
+    /// Rodas5P everywhere.
+    Rodas5p,
     /// DOP853 for passive phases (flight, unactuated stance, inputs fixed in advance as the
     /// event-based LQR's), where at its default
     /// tolerances it is both more accurate than DP5(4) and about twice as fast (`cargo bench
@@ -184,6 +208,8 @@ impl Integrator {
         match self {
             Integrator::Dp5 => Method::Dp5,
             Integrator::Dop853 => Method::Dop853,
+            Integrator::Rodas4 => Method::Rodas4,
+            Integrator::Rodas5p => Method::Rodas5p,
             Integrator::Auto if passive => Method::Dop853,
             Integrator::Auto => Method::Dp5,
         }
@@ -191,7 +217,7 @@ impl Integrator {
 }
 
 /// The process-wide default of [`Hybrid::integrator`](crate::hybrid::Hybrid::integrator)
-/// (0 = auto, 1 = dp5, 2 = dop853); the `stride` binary sets it from `--integrator`.
+/// (0 = auto, 1 = dp5, 2 = dop853, 3 = rodas4, 4 = rodas5p); the `stride` binary sets it from `--integrator`.
 static DEFAULT_INTEGRATOR: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
 
 /// Sets the integrator every simulator made from now on starts with (the `stride` binary
@@ -201,6 +227,8 @@ pub fn set_default_integrator(integrator: Integrator) {
         Integrator::Auto => 0,
         Integrator::Dp5 => 1,
         Integrator::Dop853 => 2,
+        Integrator::Rodas4 => 3,
+        Integrator::Rodas5p => 4,
     };
     DEFAULT_INTEGRATOR.store(code, std::sync::atomic::Ordering::Relaxed);
 }
@@ -211,13 +239,16 @@ pub fn default_integrator() -> Integrator {
     match DEFAULT_INTEGRATOR.load(std::sync::atomic::Ordering::Relaxed) {
         1 => Integrator::Dp5,
         2 => Integrator::Dop853,
+        3 => Integrator::Rodas4,
+        4 => Integrator::Rodas5p,
         _ => Integrator::Auto,
     }
 }
 
 /// One accepted step's interpolant, `y(t0 + θh)` for θ ∈ [0, 1]: Hairer's nested form
 /// `r0 + θ(r1 + θ'(r2 + θ(r3 + θ'(r4 + θ(r5 + θ'(r6 + θ r7))))))`, θ' = 1 − θ, with five
-/// terms for DP5(4) (4th order) and eight for DOP853 (7th order).
+/// terms for DP5(4) (4th order), Rodas4 (3rd order, `r4 = 0`) and Rodas5P (4th order), and
+/// eight for DOP853 (7th order).
 #[derive(Clone, Debug)]
 pub struct DenseStep<const D: usize, const C: usize = 1> {
     /// Start of the step.
@@ -295,7 +326,7 @@ pub struct Accepted<'a, const D: usize, const C: usize = 1> {
     pub y: &'a State<D, C>,
     /// `f(t, y)` there (the next step's first stage: no extra evaluation).
     pub dy: &'a State<D, C>,
-    /// The step's interpolant: always with DP5(4); with DOP853 (three more evaluations) only
+    /// The step's interpolant: always with DP5(4) and the Rosenbrock methods; with DOP853 (three more evaluations) only
     /// when [`integrate`] was asked for it, or on the step where an event was located (its
     /// [`DenseStep::t1`] is then the event time).
     pub dense: Option<&'a DenseStep<D, C>>,
@@ -423,10 +454,43 @@ fn scan<const D: usize, const C: usize>(
 /// A guard that is exactly zero at the start does not fire until it has been strictly on
 /// the other side of its crossing. `on_step` sees every accepted step (for recording
 /// trajectories); with `dense` it gets every step's interpolant (which costs DOP853 three
-/// evaluations per step), otherwise only where the method has it for free.
+/// evaluations per step), otherwise only where the method has it for free. The Rosenbrock
+/// methods take their Jacobian by forward differences ([`integrate_with`] takes another
+/// source).
 #[allow(clippy::too_many_arguments)]
 pub fn integrate<const D: usize, const C: usize>(
     method: Method,
+    f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
+    t0: f64,
+    y0: State<D, C>,
+    t_end: f64,
+    guards: &[Guard<'_, D, C>],
+    tol: &Tolerances,
+    dense: bool,
+    on_step: impl FnMut(&Accepted<'_, D, C>),
+    stats: &mut Stats,
+) -> Result<Stop<D, C>, IntegrationError<D, C>> {
+    integrate_with(
+        method,
+        &JacobianSource::ForwardDifferences,
+        f,
+        t0,
+        y0,
+        t_end,
+        guards,
+        tol,
+        dense,
+        on_step,
+        stats,
+    )
+}
+
+/// [`integrate`] with the Jacobian of the Rosenbrock methods from `jacobian` (the explicit
+/// methods ignore it).
+#[allow(clippy::too_many_arguments)]
+pub fn integrate_with<const D: usize, const C: usize>(
+    method: Method,
+    jacobian: &JacobianSource<'_, D, C>,
     mut f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
     t0: f64,
     y0: State<D, C>,
@@ -439,7 +503,7 @@ pub fn integrate<const D: usize, const C: usize>(
 ) -> Result<Stop<D, C>, IntegrationError<D, C>> {
     let scaled;
     let tol = match method {
-        Method::Dp5 => tol,
+        Method::Dp5 | Method::Rodas4 | Method::Rodas5p => tol,
         Method::Dop853 => {
             scaled = Tolerances {
                 rtol: tol.rtol * tol.dop853_scale,
@@ -484,7 +548,14 @@ pub fn integrate<const D: usize, const C: usize>(
     let (exponent, fsal) = match method {
         Method::Dp5 => (dp5::EXPONENT, dp5::FSAL),
         Method::Dop853 => (dop853::EXPONENT, dop853::FSAL),
+        // the end derivative after the start's (the stages live in the workspace)
+        Method::Rodas4 => (rodas::RODAS4.exponent, 1),
+        Method::Rodas5p => (rodas::RODAS5P.exponent, 1),
     };
+    let implicit = matches!(method, Method::Rodas4 | Method::Rodas5p);
+    // the Jacobian, stages and buffers of a Rosenbrock method (nothing for the others)
+    let mut rosenbrock = implicit.then(rodas::Workspace::<D, C>::new);
+    let span = t_end - t0;
     let mut fac_old = 1e-4f64;
     // `stats` may carry counts of earlier integrations: the budget is this one's
     let steps_before = stats.accepted + stats.rejected;
@@ -507,8 +578,38 @@ pub fn integrate<const D: usize, const C: usize>(
                 stats.rhs_evals += dop853::EVALS_PER_ATTEMPT;
                 dop853::attempt(&mut f, t, &y, h_step, &mut k, tol)
             }
+            Method::Rodas4 | Method::Rodas5p => {
+                let ws = rosenbrock
+                    .as_mut()
+                    .expect("made for the Rosenbrock methods");
+                let point = (t, &y, &k[0]);
+                let out = if method == Method::Rodas4 {
+                    rodas::attempt(
+                        &rodas::RODAS4,
+                        &mut f,
+                        jacobian,
+                        point,
+                        (h_step, span),
+                        ws,
+                        tol,
+                        stats,
+                    )
+                } else {
+                    rodas::attempt(
+                        &rodas::RODAS5P,
+                        &mut f,
+                        jacobian,
+                        point,
+                        (h_step, span),
+                        ws,
+                        tol,
+                        stats,
+                    )
+                };
+                out.map_err(|_| IntegrationError::NonFinite { t, state: y })?
+            }
         };
-        if err <= 1.0 && method == Method::Dop853 && finite(&y1) {
+        if err <= 1.0 && (method == Method::Dop853 || implicit) && finite(&y1) {
             // the end derivative, which DP5(4) has among its stages
             k[fsal] = f(t + h_step, &y1);
             stats.rhs_evals += 1;
@@ -534,6 +635,8 @@ pub fn integrate<const D: usize, const C: usize>(
                 Method::Dp5 => h_step * (0.9 * err.powf(-0.2)).max(0.2),
                 // Hairer's dop853: h / min(1 / fac1, err^(1/8) / safe)
                 Method::Dop853 => h_step / (err.powf(exponent) / 0.9).min(3.0),
+                // Hairer's rodas: at most 5 times smaller
+                Method::Rodas4 | Method::Rodas5p => h_step / (err.powf(exponent) / 0.9).min(5.0),
             };
             if h < tol.h_min {
                 return Err(IntegrationError::StepSizeCollapse { t, h, state: y });
@@ -553,6 +656,17 @@ pub fn integrate<const D: usize, const C: usize>(
                 d
             }
             Method::Dop853 => None,
+            Method::Rodas4 | Method::Rodas5p => {
+                let ws = rosenbrock
+                    .as_ref()
+                    .expect("made for the Rosenbrock methods");
+                let ends = (&y, &y1);
+                Some(if method == Method::Rodas4 {
+                    rodas::dense(&rodas::RODAS4, t, h_step, ends, ws)
+                } else {
+                    rodas::dense(&rodas::RODAS5P, t, h_step, ends, ws)
+                })
+            }
         };
         // events: sample every guard at interior points of the step (one interpolation per
         // point, shared by the guards); the earliest bracketed crossing wins
@@ -637,6 +751,9 @@ pub fn integrate<const D: usize, const C: usize>(
         t += h_step;
         y = y1;
         k[0] = k[fsal];
+        if let Some(ws) = rosenbrock.as_mut() {
+            ws.advance();
+        }
         h = match method {
             // PI control, as in Hairer's dopri5
             Method::Dp5 => {
@@ -646,9 +763,12 @@ pub fn integrate<const D: usize, const C: usize>(
                 fac_old = err.max(1e-4);
                 h_step / fac
             }
-            // as in Hairer's dop853 (no PI term), no growth right after a rejection
-            Method::Dop853 => {
-                let fac = (err.powf(exponent) / 0.9).clamp(1.0 / 6.0, 3.0);
+            // as in Hairer's dop853 and rodas (without rodas's predictive term): the next
+            // step at most 6 times longer and 3 (dop853) or 5 (rodas) times shorter, no growth
+            // right after a rejection
+            Method::Dop853 | Method::Rodas4 | Method::Rodas5p => {
+                let shrink = if method == Method::Dop853 { 3.0 } else { 5.0 };
+                let fac = (err.powf(exponent) / 0.9).clamp(1.0 / 6.0, shrink);
                 let h_new = h_step / fac;
                 if rejected_last {
                     h_new.min(h_step)
@@ -709,7 +829,7 @@ mod tests {
     use super::*;
     use nalgebra::{Vector1, Vector2};
 
-    const METHODS: [Method; 2] = [Method::Dp5, Method::Dop853];
+    const METHODS: [Method; 4] = [Method::Dp5, Method::Dop853, Method::Rodas4, Method::Rodas5p];
 
     fn oscillator(_: f64, y: &Vector2<f64>) -> Vector2<f64> {
         Vector2::new(y[1], -y[0])
@@ -769,10 +889,23 @@ mod tests {
                 (state[0] - 10f64.cos()).abs() < 1e-9 && (state[1] + 10f64.sin()).abs() < 1e-9,
                 "{m:?}: {state}"
             );
+            let attempts = st.accepted + st.rejected;
             let per_attempt = match m {
-                Method::Dp5 => 6 * (st.accepted + st.rejected),
-                Method::Dop853 => 11 * (st.accepted + st.rejected) + st.accepted,
+                Method::Dp5 => 6 * attempts,
+                Method::Dop853 => 11 * attempts + st.accepted,
+                // the stages after the first, the end derivative, and per Jacobian one
+                // evaluation per state component and one in t
+                Method::Rodas4 => 5 * attempts + st.accepted + 3 * st.jacobians,
+                Method::Rodas5p => 7 * attempts + st.accepted + 3 * st.jacobians,
             };
+            if matches!(m, Method::Rodas4 | Method::Rodas5p) {
+                // a Jacobian per accepted step, reused after a rejection; a factorization
+                // per attempt
+                assert_eq!(st.jacobians, st.accepted, "{m:?}: {st:?}");
+                assert_eq!(st.factorizations, attempts, "{m:?}: {st:?}");
+            } else {
+                assert_eq!((st.jacobians, st.factorizations), (0, 0));
+            }
             assert!(
                 st.accepted > 10 && st.rhs_evals == 1 + per_attempt,
                 "{m:?}: {st:?}"
@@ -788,7 +921,7 @@ mod tests {
             h_max: 10.0,
             ..Default::default()
         };
-        let evals = METHODS.map(|m| {
+        let evals = [Method::Dp5, Method::Dop853].map(|m| {
             let mut st = Stats::default();
             run(
                 m,
@@ -843,7 +976,12 @@ mod tests {
     #[test]
     fn dense_output_has_the_order_of_each_method() {
         // local error of a p-th order interpolant falls like h^(p+1)
-        for (m, h0, order) in [(Method::Dp5, 0.2, 5.0), (Method::Dop853, 0.8, 8.0)] {
+        for (m, h0, order) in [
+            (Method::Dp5, 0.2, 5.0),
+            (Method::Dop853, 0.8, 8.0),
+            (Method::Rodas4, 0.2, 4.0),
+            (Method::Rodas5p, 0.2, 5.0),
+        ] {
             let errs: Vec<f64> = [h0, h0 / 2.0, h0 / 4.0]
                 .iter()
                 .map(|&h| interpolation_error(m, h))
@@ -861,8 +999,14 @@ mod tests {
     #[test]
     fn global_error_converges_at_each_methods_order() {
         // error at t = 4 when halving h: ratio 2^p (DOP853 from longer steps, to stay
-        // clear of rounding errors)
-        for (m, h0, order) in [(Method::Dp5, 0.1, 5.0), (Method::Dop853, 0.8, 8.0)] {
+        // clear of rounding errors; Rodas5P's stability function matches e^z to order 6, so
+        // this linear problem cannot show its order 5: tests/rosenbrock.rs does, on a
+        // nonlinear one)
+        for (m, h0, order) in [
+            (Method::Dp5, 0.1, 5.0),
+            (Method::Dop853, 0.8, 8.0),
+            (Method::Rodas4, 0.1, 4.0),
+        ] {
             let errs: Vec<f64> = [h0, h0 / 2.0, h0 / 4.0]
                 .iter()
                 .map(|&h| {

@@ -60,7 +60,7 @@ fn finite_or_err(v: &serde_json::Value, what: &str) -> Result<(), String> {
 )]
 struct Cli {
     /// Integration method of every simulation: dp5 (Dormand–Prince 5(4)), dop853 (Hairer's
-    /// 8(5,3)) or auto (DOP853 for passive phases, about twice as fast there at equal
+    /// 8(5,3)), rodas4 or rodas5p (Rosenbrock methods for stiff problems) or auto (DOP853 for passive phases, about twice as fast there at equal
     /// accuracy in `cargo bench --bench integrate`; DP5(4) for controlled stances, whose ZMP
     /// analysis samples at the integrator's steps).
     #[arg(long, global = true, value_enum, default_value_t = IntegratorArg::Auto)]
@@ -76,6 +76,10 @@ enum IntegratorArg {
     Dp5,
     /// DOP853 everywhere.
     Dop853,
+    /// Rodas4 (Rosenbrock, order 4, for stiff problems) everywhere.
+    Rodas4,
+    /// Rodas5P (Rosenbrock, order 5, for stiff problems) everywhere.
+    Rodas5p,
     /// DOP853 for passive phases, DP5(4) for controlled stances.
     Auto,
 }
@@ -85,6 +89,8 @@ impl From<IntegratorArg> for stride::integrate::Integrator {
         match a {
             IntegratorArg::Dp5 => stride::integrate::Integrator::Dp5,
             IntegratorArg::Dop853 => stride::integrate::Integrator::Dop853,
+            IntegratorArg::Rodas4 => stride::integrate::Integrator::Rodas4,
+            IntegratorArg::Rodas5p => stride::integrate::Integrator::Rodas5p,
             IntegratorArg::Auto => stride::integrate::Integrator::Auto,
         }
     }
