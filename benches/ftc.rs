@@ -1,5 +1,6 @@
 //! One controlled step of the finite-time controller (from a 4 % deviation and on the gait),
-//! and from 4 % with each integration method for the stance.
+//! and from 4 % with each integration method for the stance (DP5(4), DOP853, Rodas4, Rodas5P,
+//! each at the default tolerances).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use stride::experiments::{FtcOptions, Setup};
 use stride::models::telescopic_biped::Robot;
@@ -31,13 +32,17 @@ fn bench(c: &mut Criterion) {
     for (name, integrator) in [
         ("dp5", stride::integrate::Integrator::Dp5),
         ("dop853", stride::integrate::Integrator::Dop853),
+        ("rodas4", stride::integrate::Integrator::Rodas4),
+        ("rodas5p", stride::integrate::Integrator::Rodas5p),
     ] {
         let mut p = s.plant();
         p.integrator = integrator;
         let run = s.run(&p, &x4, 1);
         eprintln!(
-            "{name}: touchdown error {:.3e}, position error at T_cs {:.3e}",
-            run.steps[0].touchdown_error_norm, run.steps[0].position_error_at_t_cs
+            "{name}: touchdown error {:.3e}, position error at T_cs {:.3e}, foot length {:.6} m",
+            run.steps[0].touchdown_error_norm,
+            run.steps[0].position_error_at_t_cs,
+            run.steps[0].foot_length
         );
         g.bench_function(format!("from 4 %, stance with {name}"), |b| {
             b.iter(|| s.run(&p, black_box(&x4), 1))

@@ -1,33 +1,46 @@
-//! Work-precision of stride's integrators: for a passive step at the default gait and for its
-//! stance phase alone (until the takeoff event), the error against a tight reference
-//! solution (DOP853 at rtol = atol = 1e-14, events to 1e-15 s) and the time per run, over
-//! tolerances 1e-6 … 1e-12 for DP5(4) and DOP853 (the default DOP853 is its 1e-11 row). The
-//! errors and evaluation counts are printed on stderr before criterion's medians; the README's
-//! integration table is this.
+//! Work-precision of stride's integrators: for a passive step at the default gait, for its
+//! stance phase alone (until the takeoff event) and for a controlled stance (the finite-time
+//! controller from a 4 % deviation, until takeoff), the error against a tight reference
+//! solution (DOP853 at rtol = atol = 1e-14, events to 1e-15 s; the controlled one: DOP853 at
+//! 1e-13) and the time per run, over tolerances 1e-6 … 1e-12 for DP5(4), DOP853, Rodas4 and
+//! Rodas5P (the default DOP853 is its 1e-11 row). The errors and evaluation counts are printed
+//! on stderr before criterion's medians; the README's integration table is this.
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
 use std::time::Duration;
+use stride::experiments::{FtcOptions, Setup};
+use stride::ftc::FiniteTime;
 use stride::gait::SearchOptions;
 use stride::hybrid::{NoRecord, Passive};
 use stride::integrate::{Integrator, Tolerances};
-use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
+use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap, Robot};
+use stride::simulate::deviate_along;
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;
 const TOLERANCES: [f64; 5] = [1e-6, 1e-8, 1e-10, 1e-11, 1e-12];
-const METHODS: [(&str, Integrator); 2] = [("dp5", Integrator::Dp5), ("dop853", Integrator::Dop853)];
+const METHODS: [(&str, Integrator); 4] = [
+    ("dp5", Integrator::Dp5),
+    ("dop853", Integrator::Dop853),
+    ("rodas4", Integrator::Rodas4),
+    ("rodas5p", Integrator::Rodas5p),
+];
 
-fn robot(integrator: Integrator, rtol: f64, event_tol: f64) -> Biped {
-    let mut r = Biped::new(Model::default()).without_contact_check();
-    r.integrator = integrator;
-    r.tol = Tolerances {
+fn tolerances(rtol: f64, event_tol: f64) -> Tolerances {
+    Tolerances {
         rtol,
         atol: rtol,
         event_tol,
         // each method at the tolerance printed
         dop853_scale: 1.0,
         ..Tolerances::default()
-    };
+    }
+}
+
+fn robot(integrator: Integrator, rtol: f64, event_tol: f64) -> Biped {
+    let mut r = Biped::new(Model::default()).without_contact_check();
+    r.integrator = integrator;
+    r.tol = tolerances(rtol, event_tol);
     r
 }
 
@@ -36,7 +49,7 @@ fn diff(a: &(Vector3<f64>, Vector3<f64>), b: &(Vector3<f64>, Vector3<f64>)) -> f
     (a.0 - b.0).amax().max((a.1 - b.1).amax())
 }
 
-fn bench(c: &mut Criterion) {
+fn passive(c: &mut Criterion) {
     let search = Biped::new(Model::default()).without_contact_check();
     let gait = BipedMap::new(&search)
         .gait_at(DEFAULT_SPEED, &SearchOptions::default())
@@ -93,5 +106,70 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// The controlled stance: the finite-time controller of `stride ftc` (4 % deviation along
+/// the gait, γ = 0.5, T_cs = 0.3 of the stance) until takeoff, on the plant.
+fn controlled(c: &mut Criterion) {
+    let o = FtcOptions {
+        deviation: 0.04,
+        direction: stride::simulate::Direction::Scale,
+        steps: 1,
+        gamma: 0.5,
+        t_cs: 0.3,
+        zmp_min_normal: 0.05,
+        ..Default::default()
+    };
+    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
+    let x4 = deviate_along(&s.gait.x, 0.04);
+    let (q, qd) = BipedMap::new(&s.plant()).state(&x4);
+    let plant = |integrator, rtol| {
+        let mut p = s.plant();
+        p.integrator = integrator;
+        p.tol = tolerances(rtol, 1e-12);
+        p
+    };
+    let stance = |p: &Biped| {
+        let mut ctl = FiniteTime::start(&s.reference, &s.controller_model, &s.gains, &q, &qd);
+        p.stance(q, qd, &mut ctl, 0.0, 0.0, &mut NoRecord)
+            .expect("a controlled stance")
+    };
+    let reference = stance(&plant(Integrator::Dop853, 1e-13));
+    let reference = (reference.q, reference.qd);
+    let check = stance(&plant(Integrator::Dp5, 1e-13));
+    eprintln!(
+        "controlled stance from 4 %: max |error| of (q, q̇) at takeoff against DOP853 at 1e-13 (DP5(4) at 1e-13 differs by {:.1e})",
+        diff(&(check.q, check.qd), &reference)
+    );
+    eprintln!(
+        "{:>8} {:>7} {:>12} {:>7} {:>7} {:>7}",
+        "method", "rtol", "error", "evals", "steps", "jacob."
+    );
+    for (name, m) in METHODS {
+        for rtol in TOLERANCES {
+            let e = stance(&plant(m, rtol));
+            eprintln!(
+                "{name:>8} {rtol:>7.0e} {:>12.2e} {:>7} {:>7} {:>7}",
+                diff(&(e.q, e.qd), &reference),
+                e.stats.rhs_evals,
+                e.stats.accepted + e.stats.rejected,
+                e.stats.jacobians
+            );
+        }
+    }
+    let mut g = c.benchmark_group("work-precision controlled stance");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2));
+    for (name, m) in METHODS {
+        for rtol in TOLERANCES {
+            let p = plant(m, rtol);
+            g.bench_with_input(BenchmarkId::new(name, rtol), &p, |b, p| {
+                b.iter(|| stance(black_box(p)))
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, passive, controlled);
 criterion_main!(benches);

@@ -32,7 +32,7 @@
 //! |---|---|
 //! | eqs. (1)–(5): Lagrange, `M q̈ + h q̇ + G = B u` | generated (`codegen/src/mechanics.rs`), [`phase`] |
 //! | eq. (6): takeoff; eqs. (7)–(12): touchdown relabeling and momenta | generated events, [`phase::resolve_impact`] |
-//! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4) and DOP853, events) |
+//! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4), DOP853, Rosenbrock Rodas4 / Rodas5P, events) |
 //! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
 //! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`floquet`] |
 //! | the finite-difference Jacobian of every linearization (∂P/∂x, the LQR's A and B) | [`jacobian`] |
