@@ -149,6 +149,24 @@ fn models_lists_every_model() {
 }
 
 #[test]
+fn the_rosenbrock_integrators_are_chosen_by_flag_and_find_the_same_gait() {
+    let auto = json(&["gait", "--json"]);
+    let rodas = json(&["--integrator", "rodas5p", "gait", "--json"]);
+    assert_eq!(auto["settings"]["integrator"], "auto");
+    assert_eq!(rodas["settings"]["integrator"], "rodas5p");
+    for f in ["q1", "q2", "q1_dot", "q2_dot", "b_dot"] {
+        let (a, r) = (
+            auto["fixed_point"][f].as_f64().unwrap(),
+            rodas["fixed_point"][f].as_f64().unwrap(),
+        );
+        // each fixed point to its integration's accuracy (about 1e-9 per step)
+        assert!((a - r).abs() < 1e-6, "{f}: {a} vs {r}");
+    }
+    let (code, _, err) = stride(&["--integrator", "rodas4", "gait", "--json"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
 fn gait_json_has_the_interface_fields() {
     let v = json(&["gait", "--json"]);
     for f in [
