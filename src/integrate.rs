@@ -6,7 +6,8 @@
 //! closed form to [`integrate_with`]).
 //!
 //! Written here rather than taken from a crate so that the state is a fixed-size
-//! nalgebra matrix, nothing allocates per step, and event location works on the
+//! nalgebra matrix, nothing allocates per step (but the Rosenbrock methods' LU factorization,
+//! a `(D·C) × (D·C)` dynamic matrix per attempt), and event location works on the
 //! step's own dense output with our guard semantics: each guard has a crossing
 //! direction, a crossing is located by bracketed root finding (Illinois) on the
 //! interpolant to `event_tol` seconds, and a double crossing inside one step is
@@ -229,7 +230,8 @@ impl Integrator {
 }
 
 /// The process-wide default of [`Hybrid::integrator`](crate::hybrid::Hybrid::integrator)
-/// (0 = auto, 1 = dp5, 2 = dop853, 3 = rodas4, 4 = rodas5p); the `stride` binary sets it from `--integrator`.
+/// (0 = auto, 1 = dp5, 2 = dop853, 3 = rodas4, 4 = rodas5p); the `stride` binary sets it
+/// from `--integrator`.
 static DEFAULT_INTEGRATOR: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
 
 /// Sets the integrator every simulator made from now on starts with (the `stride` binary
@@ -338,9 +340,9 @@ pub struct Accepted<'a, const D: usize, const C: usize = 1> {
     pub y: &'a State<D, C>,
     /// `f(t, y)` there (the next step's first stage: no extra evaluation).
     pub dy: &'a State<D, C>,
-    /// The step's interpolant: always with DP5(4) and the Rosenbrock methods; with DOP853 (three more evaluations) only
-    /// when [`integrate`] was asked for it, or on the step where an event was located (its
-    /// [`DenseStep::t1`] is then the event time).
+    /// The step's interpolant: always with DP5(4) and the Rosenbrock methods; with DOP853
+    /// (three more evaluations) only when [`integrate`] was asked for it, or on the step where
+    /// an event was located (its [`DenseStep::t1`] is then the event time).
     pub dense: Option<&'a DenseStep<D, C>>,
 }
 
