@@ -41,8 +41,10 @@
 //! on the other side. `∂f/∂t` is always one forward difference in `t` with
 //! `δt = √ε · max(|t|, span)`, `span` the integration's length. A rejected step retries from
 //! the same point with the same Jacobian (only the factorization is redone); an accepted
-//! step computes a new one, because these methods are not W-methods: with a Jacobian frozen
-//! across steps their order conditions fail from order 2 on.
+//! step computes a new one, because these methods keep their order only with the exact
+//! Jacobian: with one frozen across steps Rodas4 falls to order 1 (`bᵀ Γ 1 ≠ 0`); Rodas5P
+//! keeps order 2 (it has `bᵀ Γ 1 = 0`, the second-order condition for an inexact Jacobian),
+//! not a W-method of order 5.
 
 // the published coefficients, 16 digits each
 #![allow(clippy::excessive_precision)]
@@ -660,7 +662,7 @@ mod tests {
         worst
     }
 
-    fn check_order_conditions<const S: usize>(tab: &Tableau<S>, order: usize) {
+    fn check_order_conditions<const S: usize>(tab: &Tableau<S>, order: usize, w_order_2: bool) {
         let k = classical(tab);
         // the coefficients as published are 16 digits
         let tol = 1e-10;
@@ -690,6 +692,14 @@ mod tests {
                 assert!(k.alpha[(i, j)].abs() < 1e-12);
             }
         }
+        // with an inexact J (one frozen across steps, say) order 2 needs bᵀ Γ 1 = Σ bⱼ dⱼ = 0
+        // besides bᵀ α 1 = 1/2: Rodas5P has it, Rodas4 not (module docs)
+        let b_gamma: f64 = (0..S).map(|j| k.b[j] * tab.d[j]).sum();
+        if w_order_2 {
+            assert!(b_gamma.abs() < 1e-12, "bᵀ Γ 1 = {b_gamma}");
+        } else {
+            assert!(b_gamma.abs() > 1e-2, "bᵀ Γ 1 = {b_gamma}");
+        }
         // stiffly accurate: b is the last row of α + Γ
         for j in 0..S {
             let last = k.alpha[(S - 1, j)] + k.gamma[(S - 1, j)];
@@ -699,12 +709,12 @@ mod tests {
 
     #[test]
     fn rodas4_satisfies_the_conditions_of_order_4_and_its_estimate_of_order_3() {
-        check_order_conditions(&RODAS4, 4);
+        check_order_conditions(&RODAS4, 4, false);
     }
 
     #[test]
     fn rodas5p_satisfies_the_conditions_of_order_5_and_its_estimate_of_order_4() {
-        check_order_conditions(&RODAS5P, 5);
+        check_order_conditions(&RODAS5P, 5, true);
     }
 
     /// The stability function R(z) = 1 + z bᵀ (I − z (α + Γ))⁻¹ 1 at z → −∞ (L-stability:
