@@ -43,8 +43,8 @@
 //! the same point with the same Jacobian (only the factorization is redone); an accepted
 //! step computes a new one, because these methods keep their order only with the exact
 //! Jacobian: with one frozen across steps Rodas4 falls to order 1 (`bᵀ Γ 1 ≠ 0`); Rodas5P
-//! keeps order 2 (it has `bᵀ Γ 1 = 0`, the second-order condition for an inexact Jacobian),
-//! not a W-method of order 5.
+//! keeps at least order 2 (it has `bᵀ Γ 1 = 0`, the second-order condition for an inexact
+//! Jacobian; the higher ones are not checked here), where the exact Jacobian gives 5.
 
 // the published coefficients, 16 digits each
 #![allow(clippy::excessive_precision)]
