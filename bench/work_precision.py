@@ -175,18 +175,18 @@ def stride_points():
     """stride's points: errors from the bench's JSON, medians from criterion."""
     path = OUT / "stride.json"
     if not path.exists():
-        return None, []
+        return None, None, []
     data = json.loads(path.read_text())
     crit = pathlib.Path("target/criterion") / "work-precision stance to takeoff"
     points = []
     for row in data["stance"]:
-        est = crit / row["method"] / f"{row['rtol']:g}" / "new" / "estimates.json"
+        est = crit / row["id"] / "new" / "estimates.json"
         if not est.exists():
             continue
         median = json.loads(est.read_text())["median"]["point_estimate"] * 1e-9
         points.append(dict(method=f"stride {row['method']}", tol=row["rtol"],
                            error=row["error"], seconds=median))
-    return np.array(data["stance_reference"]), points
+    return np.array(data["stance_start"]), np.array(data["stance_reference"]), points
 
 
 def plot(points, path):
@@ -229,7 +229,9 @@ def main():
     # the reference: heyoka at tol 1e-16, checked against stride's DOP853 at 1e-14
     system, b = heyoka_system()
     y_ref, t_ref = heyoka_run(system, b, y0, 1e-16)()
-    stride_ref, stride_pts = stride_points()
+    stride_start, stride_ref, stride_pts = stride_points()
+    if stride_start is not None and np.abs(stride_start - y0).max() > 1e-12:
+        sys.exit("stride's bench started from another state: rerun `cargo bench --bench integrate`")
     if stride_ref is not None:
         gap = float(np.abs(stride_ref - y_ref).max())
         print(f"stride's reference against heyoka's: {gap:.2e}")

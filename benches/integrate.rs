@@ -4,7 +4,10 @@
 //! solution (DOP853 at rtol = atol = 1e-14, events to 1e-15 s; the controlled one: DOP853 at
 //! 1e-13) and the time per run, over tolerances 1e-6 … 1e-12 for DP5(4), DOP853, Rodas4 and
 //! Rodas5P (the default DOP853 is its 1e-11 row). The errors and evaluation counts are printed
-//! on stderr before criterion's medians; the README's integration table is this.
+//! on stderr before criterion's medians; the README's integration table is this. They are also
+//! written to `target/work_precision/stride.json` (with the reference states and each row's
+//! criterion id), which `bench/work_precision.py` reads to draw stride's curves beside the
+//! peers'.
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
 use std::time::Duration;
@@ -49,6 +52,28 @@ fn diff(a: &(Vector3<f64>, Vector3<f64>), b: &(Vector3<f64>, Vector3<f64>)) -> f
     (a.0 - b.0).amax().max((a.1 - b.1).amax())
 }
 
+/// One row of the work-precision table, as `bench/work_precision.py` reads it.
+fn row(name: &str, rtol: f64, error: f64, evals: usize) -> serde_json::Value {
+    // `id` is criterion's folder for the row: "{method}/{rtol}" with Rust's formatting
+    serde_json::json!({"method": name, "rtol": rtol, "id": format!("{name}/{rtol}"), "error": error, "evals": evals})
+}
+
+/// Adds `key: value` to `target/work_precision/stride.json` (created if missing).
+fn record(key: &str, value: serde_json::Value) {
+    let dir = std::path::Path::new("target/work_precision");
+    let path = dir.join("stride.json");
+    let mut all: serde_json::Value = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_else(|| serde_json::json!({}));
+    all[key] = value;
+    let written = std::fs::create_dir_all(dir)
+        .and_then(|_| std::fs::write(&path, serde_json::to_string_pretty(&all).unwrap()));
+    if let Err(e) = written {
+        eprintln!("cannot write {}: {e}", path.display());
+    }
+}
+
 fn passive(c: &mut Criterion) {
     let search = Biped::new(Model::default()).without_contact_check();
     let gait = BipedMap::new(&search)
@@ -66,6 +91,7 @@ fn passive(c: &mut Criterion) {
         "{:>8} {:>7} {:>12} {:>7} {:>12} {:>7}",
         "method", "rtol", "step error", "evals", "stance err", "evals"
     );
+    let (mut steps, mut stances) = (Vec::new(), Vec::new());
     for (name, m) in METHODS {
         for rtol in TOLERANCES {
             let r = robot(m, rtol, 1e-12);
@@ -73,15 +99,25 @@ fn passive(c: &mut Criterion) {
             let e = r
                 .stance(q0, qd0, &mut Passive, 0.0, 0.0, &mut NoRecord)
                 .expect("a stance");
-            eprintln!(
-                "{name:>8} {rtol:>7.0e} {:>12.2e} {:>7} {:>12.2e} {:>7}",
+            let (step_err, stance_err) = (
                 diff(&s.next, &step_ref),
-                s.stats.rhs_evals,
                 diff(&(e.q, e.qd), &stance_ref),
-                e.stats.rhs_evals
             );
+            eprintln!(
+                "{name:>8} {rtol:>7.0e} {step_err:>12.2e} {:>7} {stance_err:>12.2e} {:>7}",
+                s.stats.rhs_evals, e.stats.rhs_evals
+            );
+            steps.push(row(name, rtol, step_err, s.stats.rhs_evals));
+            stances.push(row(name, rtol, stance_err, e.stats.rhs_evals));
         }
     }
+    let state = |q: &Vector3<f64>, qd: &Vector3<f64>| -> Vec<f64> {
+        q.iter().chain(qd.iter()).copied().collect()
+    };
+    record("stance_start", serde_json::json!(state(&q0, &qd0)));
+    record("stance_reference", serde_json::json!(state(&stance_ref.0, &stance_ref.1)));
+    record("step", serde_json::json!(steps));
+    record("stance", serde_json::json!(stances));
     for (what, stance_only) in [("passive step", false), ("stance to takeoff", true)] {
         let mut g = c.benchmark_group(format!("work-precision {what}"));
         g.sample_size(20)
@@ -144,18 +180,21 @@ fn controlled(c: &mut Criterion) {
         "{:>8} {:>7} {:>12} {:>7} {:>7} {:>7}",
         "method", "rtol", "error", "evals", "steps", "jacob."
     );
+    let mut rows = Vec::new();
     for (name, m) in METHODS {
         for rtol in TOLERANCES {
             let e = stance(&plant(m, rtol));
+            let error = diff(&(e.q, e.qd), &reference);
             eprintln!(
-                "{name:>8} {rtol:>7.0e} {:>12.2e} {:>7} {:>7} {:>7}",
-                diff(&(e.q, e.qd), &reference),
+                "{name:>8} {rtol:>7.0e} {error:>12.2e} {:>7} {:>7} {:>7}",
                 e.stats.rhs_evals,
                 e.stats.accepted + e.stats.rejected,
                 e.stats.jacobians
             );
+            rows.push(row(name, rtol, error, e.stats.rhs_evals));
         }
     }
+    record("controlled", serde_json::json!(rows));
     let mut g = c.benchmark_group("work-precision controlled stance");
     g.sample_size(10)
         .warm_up_time(Duration::from_millis(500))
