@@ -195,8 +195,8 @@ def plot(points, path):
     import matplotlib.pyplot as plt
 
     colours = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000",
-               "#F0E442"]
-    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+               "#999999"]
+    fig, ax = plt.subplots(figsize=(9.0, 4.6))
     methods = list(dict.fromkeys(p["method"] for p in points))
     for i, m in enumerate(methods):
         ps = sorted((p for p in points if p["method"] == m), key=lambda p: -p["tol"])
@@ -208,16 +208,18 @@ def plot(points, path):
     ax.set_title("Stance phase of the paper's biped, 3 m/s gait, until takeoff")
     ax.grid(True, which="both", alpha=0.3)
     ax.invert_xaxis()
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path)
+    fig.savefig(str(pathlib.Path(path).with_suffix(".png")), dpi=110)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--stride", default="target/release/stride")
     ap.add_argument("--quick", action="store_true", help="shorter timings")
-    ap.add_argument("--figure", default="docs/work_precision.svg")
+    ap.add_argument("--figure", default="docs/work_precision.svg",
+                    help="the figure (SVG; a PNG beside it too)")
     args = ap.parse_args()
     import scipy_stance
     scipy_stance.STRIDE = args.stride
