@@ -99,10 +99,8 @@ fn passive(c: &mut Criterion) {
             let e = r
                 .stance(q0, qd0, &mut Passive, 0.0, 0.0, &mut NoRecord)
                 .expect("a stance");
-            let (step_err, stance_err) = (
-                diff(&s.next, &step_ref),
-                diff(&(e.q, e.qd), &stance_ref),
-            );
+            let (step_err, stance_err) =
+                (diff(&s.next, &step_ref), diff(&(e.q, e.qd), &stance_ref));
             eprintln!(
                 "{name:>8} {rtol:>7.0e} {step_err:>12.2e} {:>7} {stance_err:>12.2e} {:>7}",
                 s.stats.rhs_evals, e.stats.rhs_evals
@@ -115,7 +113,10 @@ fn passive(c: &mut Criterion) {
         q.iter().chain(qd.iter()).copied().collect()
     };
     record("stance_start", serde_json::json!(state(&q0, &qd0)));
-    record("stance_reference", serde_json::json!(state(&stance_ref.0, &stance_ref.1)));
+    record(
+        "stance_reference",
+        serde_json::json!(state(&stance_ref.0, &stance_ref.1)),
+    );
     record("step", serde_json::json!(steps));
     record("stance", serde_json::json!(stances));
     for (what, stance_only) in [("passive step", false), ("stance to takeoff", true)] {

@@ -203,12 +203,13 @@ pub enum Integrator {
     /// (DP5(4) at rtol 1e-6 still takes 555 steps, at 1e-10 3049, so its steps follow the
     /// accuracy, not a stability bound), and each Rosenbrock step costs a Jacobian (7
     /// evaluations by forward differences) and an LU factorization. On the controlled stance
-    /// from 4 % (`cargo bench --bench integrate`, "work-precision controlled stance", one run
-    /// on the loaded 2-core machine, error at takeoff against DOP853 at 1e-13) Rodas5P is the
-    /// fastest only at loose accuracy (rtol 1e-8: error 6.7e-9 in 1.4 ms, against DP5(4)'s
-    /// 4.5e-9 in 2.9 ms and DOP853's 1.5e-9 in 2.1 ms); at the default accuracy DOP853 beats it
-    /// (rtol 1e-10: DOP853 6.2e-12 in 4.5 ms, Rodas5P 4.2e-11 in 5.3 ms, DP5(4) 1.8e-11 in
-    /// 8.1 ms; rtol 1e-11: DOP853 5.9e-13 in 8.9 ms, Rodas5P 5.9e-13 in 13.5 ms), and its
+    /// from 4 % (`cargo bench --bench integrate`, "work-precision controlled stance", the run
+    /// in the README's Integration section, error at takeoff against DOP853 at 1e-13) Rodas5P
+    /// is the fastest only at loose accuracy (rtol 1e-6: error 3.3e-9 in 0.64 ms, against
+    /// DP5(4)'s 4.5e-9 in 2.05 ms at rtol 1e-8 and DOP853's 1.5e-9 in 1.54 ms); at the default
+    /// accuracy DOP853 beats it at equal error (rtol 1e-10: DOP853 6.2e-12 in 2.96 ms, Rodas5P 4.2e-11 in
+    /// 2.65 ms, DP5(4) 1.8e-11 in 4.33 ms; rtol 1e-11: DOP853 5.9e-13 in 4.22 ms, Rodas5P
+    /// 5.9e-13 in 8.26 ms), and its
     /// 609 steps thin the ZMP samples as DOP853's do. Rodas4 is slower than both there.
     #[default]
     Auto,
