@@ -109,6 +109,13 @@ pub enum Failure {
     },
     /// The touchdown's momentum equations were singular.
     SingularImpact { t: f64, state: Vec<f64> },
+    /// A sampled-data stance controller found no input at a sample instant (its
+    /// optimization was infeasible or its solver failed; `reason` says which).
+    NoInput {
+        t: f64,
+        reason: String,
+        state: Vec<f64>,
+    },
 }
 
 impl Failure {
@@ -124,6 +131,7 @@ impl Failure {
             Failure::TooManySteps { t, steps, phase, .. } => format!("the integrator gave up after {steps} steps in {phase} at t = {t:.4} s (the motion became too fast to follow)"),
             Failure::NonFinite { t, phase, .. } => format!("the dynamics became non-finite in {phase} at t = {t:.4} s"),
             Failure::SingularImpact { t, .. } => format!("the touchdown equations were singular at t = {t:.4} s"),
+            Failure::NoInput { t, reason, .. } => format!("the stance controller found no input at t = {t:.4} s: {reason}"),
         }
     }
 
@@ -139,6 +147,7 @@ impl Failure {
             Failure::TooManySteps { .. } => "too_many_steps",
             Failure::NonFinite { .. } => "non_finite",
             Failure::SingularImpact { .. } => "singular_impact",
+            Failure::NoInput { .. } => "no_input",
         }
     }
 }
@@ -217,9 +226,27 @@ pub trait StanceControl<const NS: usize, const US: usize> {
     }
     /// Whether the input is fixed in advance, a function of time alone (as the event-based
     /// LQR's held inputs): such a stance is as smooth as a passive one, and
-    /// [`Integrator::Auto`] integrates it like one. By default [`StanceControl::is_passive`].
+    /// [`Integrator::Auto`] integrates it like one. By default [`StanceControl::is_passive`],
+    /// or true for a sampled-data controller (its held input makes each segment smooth).
     fn open_loop(&self) -> bool {
-        self.is_passive()
+        self.is_passive() || self.sample_period().is_some()
+    }
+    /// The sample period of a sampled-data controller, s: [`Hybrid::stance`] calls
+    /// [`StanceControl::sample`] at t = 0, T, 2T, … and restarts its integration there, and
+    /// [`StanceControl::input`] returns the input held since the last sample. `None` (the
+    /// default): the input is evaluated at every right-hand side.
+    fn sample_period(&self) -> Option<f64> {
+        None
+    }
+    /// At a sample instant `t`: computes the input to hold until the next one; `Err(reason)`
+    /// if there is none (the stance then fails with [`Failure::NoInput`]). Nothing by default.
+    fn sample(
+        &mut self,
+        _t: f64,
+        _q: &SVector<f64, NS>,
+        _qd: &SVector<f64, NS>,
+    ) -> Result<(), String> {
+        Ok(())
     }
 }
 
@@ -607,6 +634,20 @@ where
             },
         ];
         let y0 = join::<NS>(&q0, &qd0);
+        // a sampled-data controller's input at sample instant t (held until the next one)
+        let period = control.borrow().sample_period();
+        let sample = |t: f64, y: &State<NS, 2>| {
+            let (q, qd) = split::<NS>(y);
+            let held = control.borrow_mut().sample(t, &q, &qd);
+            held.map_err(|reason| Failure::NoInput {
+                t: t_start + t,
+                reason,
+                state: to_vec(y),
+            })
+        };
+        if period.is_some() {
+            sample(0.0, &y0)?;
+        }
         // the contact must be feasible from the first instant (a guard that starts
         // below zero would never cross)
         let n0 = ground(0.0, &y0);
@@ -622,48 +663,81 @@ where
         let e0 = self.stance_energy(&q0, &qd0);
         let stance_method = self.integrator.method(control.borrow().open_loop());
         let records = rec.records();
-        let stop = integrate(
+        // one integration, or for a sampled-data controller one per sample period
+        let max_stance = self.limits.max_stance;
+        let segment_end = |k: usize| period.map_or(max_stance, |p| (p * k as f64).min(max_stance));
+        let mut on_step = |a: &crate::integrate::Accepted<'_, NS, 2>| {
+            // only states still in stance (the step may end past the takeoff); the
+            // accelerations there are the next step's first stage
+            // a coordinate's minimum inside the step, where its velocity turns from
+            // negative to positive: on the quintic through both ends' q, q̇, q̈
+            let t_stance = a.dense.map_or(a.t, |d| d.t1());
+            for i in 0..NS {
+                let end = |y: &State<NS, 2>, dy: &State<NS, 2>| (y[(i, 0)], y[(i, 1)], dy[(i, 1)]);
+                let (p0, p1) = (end(a.y0, a.dy0), end(a.y, a.dy));
+                if let Some((tm, m)) = interior_min(a.t0, a.t - a.t0, p0, p1) {
+                    if tm <= t_stance {
+                        stance_min[i] = stance_min[i].min(m);
+                    }
+                }
+            }
+            if takeoff(a.t, a.y) < 0.0 {
+                let (q1, qd1) = split::<NS>(a.y);
+                stance_min = stance_min.inf(&q1);
+                let qdd1 = a.dy.column(1).into_owned();
+                min_normal = min_normal.min(self.normal_force_with(&q1, &qd1, &qdd1));
+            }
+            if let Some(d) = a.dense {
+                rec.stance(&Sample {
+                    phase: PhaseKind::Stance,
+                    phase_start: t_start,
+                    origin_x,
+                    dense: d,
+                });
+            }
+        };
+        let mut stop = integrate(
             stance_method,
-            rhs,
+            &rhs,
             0.0,
             y0,
-            self.limits.max_stance,
+            segment_end(1),
             &guards,
             &self.tol,
             records,
-            |a| {
-                // only states still in stance (the step may end past the takeoff); the
-                // accelerations there are the next step's first stage
-                // a coordinate's minimum inside the step, where its velocity turns from
-                // negative to positive: on the quintic through both ends' q, q̇, q̈
-                let t_stance = a.dense.map_or(a.t, |d| d.t1());
-                for i in 0..NS {
-                    let end =
-                        |y: &State<NS, 2>, dy: &State<NS, 2>| (y[(i, 0)], y[(i, 1)], dy[(i, 1)]);
-                    let (p0, p1) = (end(a.y0, a.dy0), end(a.y, a.dy));
-                    if let Some((tm, m)) = interior_min(a.t0, a.t - a.t0, p0, p1) {
-                        if tm <= t_stance {
-                            stance_min[i] = stance_min[i].min(m);
-                        }
-                    }
-                }
-                if takeoff(a.t, a.y) < 0.0 {
-                    let (q1, qd1) = split::<NS>(a.y);
-                    stance_min = stance_min.inf(&q1);
-                    let qdd1 = a.dy.column(1).into_owned();
-                    min_normal = min_normal.min(self.normal_force_with(&q1, &qd1, &qdd1));
-                }
-                if let Some(d) = a.dense {
-                    rec.stance(&Sample {
-                        phase: PhaseKind::Stance,
-                        phase_start: t_start,
-                        origin_x,
-                        dense: d,
-                    });
-                }
-            },
+            &mut on_step,
             &mut stats,
         );
+        let mut k = 1;
+        while let (Some(_), Ok(Stop::End { t, state })) = (period, &stop) {
+            let (t, state) = (*t, *state);
+            if t >= max_stance {
+                break;
+            }
+            sample(t, &state)?;
+            // the held input jumps at a sample: the contact must hold right after it too
+            let n = ground(t, &state);
+            if check_contact && n < min_n {
+                return Err(Failure::NegativeNormalForce {
+                    t: t_start + t,
+                    normal_force: n,
+                    state: to_vec(&state),
+                });
+            }
+            k += 1;
+            stop = integrate(
+                stance_method,
+                &rhs,
+                t,
+                state,
+                segment_end(k),
+                &guards,
+                &self.tol,
+                records,
+                &mut on_step,
+                &mut stats,
+            );
+        }
         let (t_to, y_to) = match stop {
             Ok(Stop::Event { index: 0, t, state }) => (t, state),
             Ok(Stop::Event { index: 1, t, state }) => {

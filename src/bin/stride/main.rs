@@ -20,6 +20,7 @@ macro_rules! out {
 
 mod commands;
 mod experiments_output;
+mod regions_output;
 mod shards;
 
 /// The first failure to write standard output, other than a closed pipe.
@@ -448,6 +449,38 @@ enum Command {
         /// Largest deviation tried.
         #[arg(long, default_value = "20%", value_parser = stride::simulate::parse_deviation)]
         max: f64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The regions of the three stance controllers (finite-time law, constrained QP, LQR): the
+    /// fraction of seeded random deviations each recovers with the ZMP on the foot and the
+    /// contact kept (definition: `stride::regions`).
+    Regions {
+        /// Deviation sizes, in % of |x*| (comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5,6")]
+        sizes: Vec<f64>,
+        /// Random directions per size.
+        #[arg(long, default_value_t = 100)]
+        directions: usize,
+        /// Their seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Foot lengths, m (comma separated).
+        #[arg(long, value_delimiter = ',', default_value = "0.25,0.30")]
+        feet: Vec<f64>,
+        /// Steps per run.
+        #[arg(long, default_value_t = stride::regions::DEFAULT_STEPS)]
+        steps: usize,
+        /// The constrained controller's normal-force margin, a fraction of the weight.
+        #[arg(long, default_value_t = stride::constrained::DEFAULT_MIN_NORMAL_FRACTION)]
+        min_normal: f64,
+        /// Model name (a running robot in model/).
+        #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
+        model: String,
+        /// Override a parameter: name=value (repeatable).
+        #[arg(long = "param", value_parser = parse_assignment)]
+        params: Vec<(String, f64)>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -995,6 +1028,34 @@ fn run(cli: Cli) -> Result<(), String> {
                 kind: commands::LqrKind::Region { max },
             },
         ),
+        Command::Regions {
+            sizes,
+            directions,
+            seed,
+            feet,
+            steps,
+            min_normal,
+            model,
+            params,
+            json,
+        } => {
+            let mut search = stride::regions::RegionsSearch::new(
+                sizes.iter().map(|p| p / 100.0).collect(),
+                feet,
+            );
+            search.directions = directions;
+            search.seed = seed;
+            search.steps = steps;
+            search.min_normal_fraction = min_normal;
+            commands::on_robot(
+                &model,
+                regions_output::RegionsCmd {
+                    search,
+                    params,
+                    json,
+                },
+            )
+        }
         Command::Design {
             speed,
             free,

@@ -1,0 +1,119 @@
+//! `stride regions`: the regions of the three stance controllers (the finite-time law, the
+//! constrained QP controller, the LQR) on each foot, as a table or JSON, with a progress bar
+//! on stderr.
+
+use stride::regions::{regions, Controller, Regions, RegionsSearch, RegionsSetup};
+use stride::registry::ModelEntry;
+use stride::robot::{Robot, RobotVisitor};
+
+/// Most starts one command runs (sizes × directions).
+const MAX_POINTS: usize = 100_000;
+
+/// `stride regions`.
+pub struct RegionsCmd {
+    /// What to measure.
+    pub search: RegionsSearch,
+    /// Parameter overrides.
+    pub params: Vec<(String, f64)>,
+    /// JSON output.
+    pub json: bool,
+}
+
+impl RobotVisitor for RegionsCmd {
+    type Output = Result<(), String>;
+    fn visit<
+        R: Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        entry: &'static ModelEntry,
+    ) -> Self::Output {
+        let search = &self.search;
+        search.validate()?;
+        let points = search.sizes.len() * search.directions;
+        if points > MAX_POINTS {
+            return Err(format!(
+                "{points} starts (sizes × directions) is more than {MAX_POINTS}"
+            ));
+        }
+        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
+        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(entry, &values)?;
+        let bar = indicatif::ProgressBar::new(points as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} starts, {elapsed} elapsed, {eta} left",
+            )
+            .unwrap(),
+        );
+        let r = regions(&setup, search, |_| bar.inc(1));
+        bar.finish_and_clear();
+        if self.json {
+            let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
+            v["model"] = serde_json::json!(entry.name);
+            println!("{}", serde_json::to_string_pretty(&v).unwrap());
+        } else {
+            print!("{}", table(&r));
+        }
+        Ok(())
+    }
+}
+
+/// The human table: one line per controller and foot, the recovered percentage per size.
+pub fn table(r: &Regions) -> String {
+    let s = &r.search;
+    let mut out = format!(
+        "recovered runs (% of {} seeded random directions, seed {}; after {} steps within {} % of |x*| of the gait, no failure, ZMP on the foot, contact kept)\n",
+        s.directions,
+        s.seed,
+        s.steps,
+        s.tolerance * 100.0
+    );
+    out += &format!("{:<26} {:>6}", "controller", "foot");
+    for p in &s.sizes {
+        out += &format!(" {:>7}", format!("{:.3}%", p * 100.0));
+    }
+    out += "\n";
+    for c in Controller::ALL {
+        for &foot in &s.feet {
+            out += &format!("{:<26} {:>5.2}m", c.label(), foot);
+            for row in r
+                .rows
+                .iter()
+                .filter(|row| row.controller == c && row.foot == foot)
+            {
+                out += &format!(" {:>7.1}", row.fraction * 100.0);
+            }
+            out += "\n";
+        }
+    }
+    for (f, &foot) in s.feet.iter().enumerate() {
+        let b = &r.binding[f];
+        let v = &r.between_samples[f];
+        out += &format!(
+            "constrained, {foot:.2} m foot: of {} samples the ZMP bound at {}, N's margin at {}, friction at {}, a limit at {}; worst between samples: ZMP moment {:+.3} N m, N {:+.3} N below the margin, friction {:+.3} N\n",
+            b.samples, b.zmp, b.normal, b.friction, b.limit, v.zmp_moment, v.normal, v.friction
+        );
+    }
+    for row in r.rows.iter().filter(|row| !row.reasons.is_empty()) {
+        let why: Vec<String> = row
+            .reasons
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect();
+        out += &format!(
+            "  {} {:.2} m at {:.3} %: {}{}\n",
+            row.controller.label(),
+            row.foot,
+            row.size * 100.0,
+            why.join(", "),
+            row.median_final_error.map_or(String::new(), |m| format!(
+                " (median last error {:.3} % of |x*|)",
+                m * 100.0
+            ))
+        );
+    }
+    out
+}
