@@ -1612,3 +1612,73 @@ pub fn fig_design_map(
         },
     )
 }
+
+/// One line of the regions figure: a controller on a foot, (deviation fraction, recovered
+/// fraction) per size.
+#[derive(Clone, Debug)]
+pub struct RegionCurve {
+    /// Legend text.
+    pub label: String,
+    /// Which controller (its colour).
+    pub controller: usize,
+    /// Which foot (its line style).
+    pub foot: usize,
+    /// (deviation, recovered fraction), both fractions.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// The recovered fraction against the deviation size, one line per controller (colour) and
+/// foot (line style), with the paper's claimed threshold as a vertical line.
+pub fn fig_regions(
+    dir: &Path,
+    curves: &[RegionCurve],
+    paper_threshold: f64,
+) -> Result<Vec<PathBuf>, String> {
+    let mut series: Vec<Series> = curves
+        .iter()
+        .map(|c| {
+            Series::new(
+                c.label.clone(),
+                c.points
+                    .iter()
+                    .map(|p| (100.0 * p.0, 100.0 * p.1))
+                    .collect(),
+                PALETTE[c.controller % PALETTE.len()],
+            )
+            .dash(DASHES[c.foot % DASHES.len()])
+        })
+        .collect();
+    series.push(
+        Series::new(
+            format!(
+                "paper's threshold {:.2} % (0.30 m foot)",
+                100.0 * paper_threshold
+            ),
+            vec![
+                (100.0 * paper_threshold, 0.0),
+                (100.0 * paper_threshold, 100.0),
+            ],
+            PAPER,
+        )
+        .width(1)
+        .dash(Dash::Dashed),
+    );
+    let mut panel = Panel::new(
+        "runs back on the gait with the ZMP on the foot and the contact kept",
+        "deviation (% of ||x*||)",
+        "recovered (% of the random directions)",
+        series,
+    )
+    .y_range(-2.0, 102.0);
+    panel.legend = Legend::Auto;
+    save(
+        dir,
+        "fig_regions",
+        &Figure {
+            title: "Regions of the three stance controllers on a 0.25 m and a 0.30 m foot".into(),
+            panels: vec![panel],
+            cols: 1,
+            panel_size: (760, 440),
+        },
+    )
+}

@@ -212,7 +212,7 @@ pub struct RegionRow {
 }
 
 /// The result of `stride regions`.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Regions {
     /// What was measured.
     pub search: RegionsSearch,

@@ -75,6 +75,7 @@ pub fn render(r: &Results) -> String {
     settings(&mut s, r);
     comparison(&mut s, r);
     sensitivity(&mut s, r);
+    regions(&mut s, r);
     passive(&mut s, r);
     figures(&mut s, r);
     s
@@ -516,6 +517,95 @@ fn sensitivity(s: &mut String, r: &Results) {
         if !lines.is_empty() {
             let _ = writeln!(s, "\nFrom the table: {}.", lines.join("; "));
         }
+    }
+    let _ = writeln!(s);
+}
+
+fn regions(s: &mut String, r: &Results) {
+    use crate::regions::Controller;
+    let reg = &r.regions.regions;
+    let g = &reg.search;
+    let c = &reg.constrained_settings;
+    let _ = writeln!(s, "## The regions of the three stance controllers\n");
+    let _ = writeln!(
+        s,
+        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact over the samples with N ≥ 5 % of the weight, as the threshold does; the constrained controller (`stride::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
+        g.directions,
+        g.seed,
+        pct(g.tolerance, 1),
+        g.steps,
+        r.regions.command,
+        r.regions.seconds,
+        c.sample_period * 1e3,
+        pct(c.constraints.min_normal_fraction, 0),
+        c.constraints.friction,
+        c.constraints.max_torque,
+        c.constraints.max_force,
+        pct(r.paper.threshold_30cm, 2)
+    );
+    let _ = write!(s, "| controller | foot |");
+    for p in &g.sizes {
+        let _ = write!(s, " {} |", pct(*p, 0));
+    }
+    let _ = write!(s, "\n|---|---|");
+    for _ in &g.sizes {
+        let _ = write!(s, "---|");
+    }
+    let _ = writeln!(s);
+    for ctl in Controller::ALL {
+        for &foot in &g.feet {
+            let _ = write!(s, "| {} | {} m |", ctl.label(), f(foot, 2));
+            for row in reg
+                .rows
+                .iter()
+                .filter(|row| row.controller == ctl && row.foot == foot)
+            {
+                let _ = write!(s, " {} |", pct(row.fraction, 0));
+            }
+            let _ = writeln!(s);
+        }
+    }
+    let _ = writeln!(s);
+    for (k, &foot) in g.feet.iter().enumerate() {
+        let b = &reg.binding[k];
+        let v = &reg.between_samples[k];
+        let share = |n: usize| pct(n as f64 / (b.samples.max(1)) as f64, 1);
+        let _ = writeln!(
+            s,
+            "- Constrained controller, {} m foot: over {} samples the ZMP was at the foot's edge at {}, N at its margin at {}, on the friction cone at {}, an input at its limit at {}. Between the samples (the input held while the state moves) the worst excursions on the simulated robot were {} N m of ankle moment beyond the foot's edge, N {} N below the margin and {} N beyond the friction cone.",
+            f(foot, 2),
+            b.samples,
+            share(b.zmp),
+            share(b.normal),
+            share(b.friction),
+            share(b.limit),
+            f(v.zmp_moment, 3),
+            f(v.normal, 2),
+            f(v.friction, 2)
+        );
+    }
+    let why = |ctl: Controller| {
+        let mut all: std::collections::BTreeMap<String, usize> = Default::default();
+        for row in reg.rows.iter().filter(|row| row.controller == ctl) {
+            for (k, n) in &row.reasons {
+                *all.entry(k.clone()).or_default() += n;
+            }
+        }
+        all.iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for ctl in Controller::ALL {
+        let _ = writeln!(
+            s,
+            "- Why {} runs were not recovered (all sizes and feet): {}.",
+            ctl.label(),
+            match why(ctl) {
+                w if w.is_empty() => "none failed".to_string(),
+                w => w,
+            }
+        );
     }
     let _ = writeln!(s);
 }

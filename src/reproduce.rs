@@ -657,6 +657,53 @@ where
     typed("regions", lqr_region_json(lqr, &Direction::Scale, &opts))
 }
 
+/// The sizes, directions and feet of the regions section: the full run measures
+/// `stride regions`' defaults (1–6 %, 100 directions); `--quick` 1, 3 and 6 % over 10.
+fn regions_search(quick: bool) -> crate::regions::RegionsSearch {
+    let sizes = if quick {
+        vec![0.01, 0.03, 0.06]
+    } else {
+        vec![0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+    };
+    let mut search = crate::regions::RegionsSearch::new(sizes, vec![0.25, 0.30]);
+    if quick {
+        search.directions = 10;
+    }
+    search
+}
+
+fn regions_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    quick: bool,
+) -> Result<RegionsSection, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let t0 = std::time::Instant::now();
+    let values = entry.params_with(&[]).map_err(|e| e.to_string())?;
+    let setup = crate::regions::RegionsSetup::<R, NS, US, NF, UF>::new(entry, &values)?;
+    let search = regions_search(quick);
+    let regions = crate::regions::regions(&setup, &search, |_| {});
+    let list = |v: &[f64], k: f64| {
+        v.iter()
+            .map(|x| format!("{}", (x * k * 1e6).round() / 1e6))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    Ok(RegionsSection {
+        command: format!(
+            "stride regions --sizes {} --directions {} --feet {} --seed {} --steps {}",
+            list(&search.sizes, 100.0),
+            search.directions,
+            list(&search.feet, 1.0),
+            search.seed,
+            search.steps
+        ),
+        regions,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
 /// Simulations of the gain search (for its progress bar).
 fn tune_runs(center: &[f64], quick: bool) -> usize {
     let n = if quick {
@@ -962,11 +1009,12 @@ where
         tune_runs(&setup.gains.k(), quick) as u64,
         "gain search (runs)",
     );
-    let ((thr, region), tuned) = rayon::join(
+    let ((thr, region, regions), tuned) = rayon::join(
         || {
             (
                 threshold_section::<R, NS, US, NF, UF>(entry, quick),
                 region_section(&lqr.setup, quick),
+                regions_section::<R, NS, US, NF, UF>(entry, quick),
             )
         },
         || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar),
@@ -991,6 +1039,7 @@ where
         tune: tuned?,
         lqr: lqr.section,
         lqr_region: region?,
+        regions: regions?,
         paper: crate::report::paper(),
         figures: Vec::new(),
         animations: Vec::new(),

@@ -154,6 +154,7 @@ fn loose_constraints_give_the_finite_time_law() {
     settings.constraints.friction = 10.0;
     settings.constraints.max_torque = 1e4;
     settings.constraints.max_force = 1e4;
+    let x0 = &deviated_starts(&s.gait.x, 0.02, &Direction::Scale)[0];
     let run = run_constrained(
         &map,
         &belief,

@@ -131,6 +131,7 @@ fn quick_reproduction_writes_every_file() {
         "fig_passive_divergence",
         "fig_touchdown_errors",
         "fig_threshold",
+        "fig_regions",
     ] {
         assert!(stems.contains(&want), "figure {want} missing");
     }
@@ -224,6 +225,12 @@ fn quick_reproduction_writes_every_file() {
         "/lqr_region/closed_loop_spectral_radius",
         "/lqr_region/trials",
         "/paper/threshold_30cm",
+        "/regions/command",
+        "/regions/seconds",
+        "/regions/regions/rows/0/fraction",
+        "/regions/regions/binding/0/samples",
+        "/regions/regions/between_samples/0/zmp_moment",
+        "/regions/regions/constrained_settings/sample_period",
         "/timing/parts",
     ];
     for p in ptrs {
@@ -657,4 +664,63 @@ fn results_carry_the_default_gait_s_floquet_modes() {
             assert!((dot - 1.0).abs() < 1e-6, "w·v = {dot}");
         }
     }
+}
+
+#[test]
+fn the_regions_table_covers_every_controller_foot_and_size_with_fractions() {
+    let (dir, _) = quick_run();
+    let results = read_json(&dir.join("results.json"));
+    let reg = &results["regions"]["regions"];
+    let search = &reg["search"];
+    let directions = search["directions"].as_u64().unwrap() as usize;
+    assert!(directions >= 10, "{directions} directions");
+    let sizes: Vec<f64> = serde_json::from_value(search["sizes"].clone()).unwrap();
+    let feet: Vec<f64> = serde_json::from_value(search["feet"].clone()).unwrap();
+    assert_eq!(feet, vec![0.25, 0.30]);
+    let rows = reg["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3 * feet.len() * sizes.len());
+    for ctl in ["finite_time", "constrained", "lqr"] {
+        for &foot in &feet {
+            for &size in &sizes {
+                let row = rows
+                    .iter()
+                    .find(|r| {
+                        r["controller"] == ctl
+                            && r["foot"].as_f64() == Some(foot)
+                            && r["size"].as_f64() == Some(size)
+                    })
+                    .unwrap_or_else(|| panic!("no row for {ctl}, {foot} m, {size}"));
+                let fraction = row["fraction"].as_f64().unwrap();
+                let (runs, recovered) = (
+                    row["runs"].as_u64().unwrap() as usize,
+                    row["recovered"].as_u64().unwrap() as usize,
+                );
+                assert!((0.0..=1.0).contains(&fraction), "{fraction}");
+                assert_eq!(runs, directions);
+                assert!((fraction - recovered as f64 / runs as f64).abs() < 1e-12);
+                let reasons: usize = row["reasons"]
+                    .as_object()
+                    .unwrap()
+                    .values()
+                    .map(|v| v.as_u64().unwrap() as usize)
+                    .sum();
+                assert_eq!(
+                    reasons + recovered,
+                    runs,
+                    "every unrecovered run has a reason"
+                );
+            }
+        }
+    }
+    // the constrained controller's samples are counted and its binding counts fit in them
+    for b in reg["binding"].as_array().unwrap() {
+        let n = b["samples"].as_u64().unwrap();
+        assert!(n > 0);
+        for k in ["zmp", "normal", "friction", "limit"] {
+            assert!(b[k].as_u64().unwrap() <= n);
+        }
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("## The regions of the three stance controllers"));
+    assert!(report.contains(results["regions"]["command"].as_str().unwrap()));
 }

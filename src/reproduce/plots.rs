@@ -24,7 +24,7 @@ pub struct FigureSpec {
 }
 
 /// Every figure, in the report's order.
-pub const FIGURES: [FigureSpec; 10] = [
+pub const FIGURES: [FigureSpec; 11] = [
     FigureSpec {
         stem: "fig02_gain_curves",
         title: "Fig. 2: foot length against each gain",
@@ -101,7 +101,38 @@ pub const FIGURES: [FigureSpec; 10] = [
         },
         draw: fig_threshold,
     },
+    FigureSpec {
+        stem: "fig_regions",
+        title: "The regions of the three stance controllers",
+        caption: |r| {
+            let g = &r.regions.regions.search;
+            format!("The fraction of {} seeded random deviation directions per size from which each controller is back within {} % of ||x*|| of the gait after {} steps, without a failure, with the ZMP on the foot and the contact kept; colour: controller, line style: foot (solid {:.2} m, dashed {:.2} m). The finite-time law's ZMP is checked after the fact, the constrained controller keeps it by construction at every sample, the LQR's point foot carries no ankle torque. Black dashed: the paper's threshold for a 0.30 m foot ({:.2} %).", g.directions, 100.0 * g.tolerance, g.steps, g.feet.first().copied().unwrap_or(f64::NAN), g.feet.last().copied().unwrap_or(f64::NAN), 100.0 * r.paper.threshold_30cm)
+        },
+        draw: fig_regions,
+    },
 ];
+
+fn fig_regions(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+    use crate::regions::Controller;
+    let reg = &r.regions.regions;
+    let mut curves = Vec::new();
+    for (c, controller) in Controller::ALL.iter().enumerate() {
+        for (f, &foot) in reg.search.feet.iter().enumerate() {
+            curves.push(figures::RegionCurve {
+                label: format!("{}, {foot:.2} m foot", controller.label()),
+                controller: c,
+                foot: f,
+                points: reg
+                    .rows
+                    .iter()
+                    .filter(|row| row.controller == *controller && row.foot == foot)
+                    .map(|row| (row.size, row.fraction))
+                    .collect(),
+            });
+        }
+    }
+    figures::fig_regions(dir, &curves, r.paper.threshold_30cm)
+}
 
 /// The figure's entry in `results.json`.
 pub fn entry(spec: &FigureSpec, results: &Results) -> FigureEntry {

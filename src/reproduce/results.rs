@@ -61,6 +61,8 @@ pub struct Results {
     pub lqr: LqrSection,
     /// Regions of attraction of both controllers.
     pub lqr_region: RegionSection,
+    /// The regions of the three stance controllers on real feet (`stride regions`).
+    pub regions: RegionsSection,
     /// The paper's numbers.
     pub paper: Paper,
     /// The figures written.
@@ -603,6 +605,18 @@ pub struct Trial {
     pub returned: bool,
     /// Completed steps.
     pub steps_completed: usize,
+}
+
+/// The regions of the three stance controllers (the finite-time law, the constrained QP
+/// controller, the LQR): `stride regions --json`, with its cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RegionsSection {
+    /// The measurement.
+    pub regions: crate::regions::Regions,
+    /// Its wall time, s.
+    pub seconds: f64,
+    /// The command that measures the same (`--quick` measures fewer sizes and directions).
+    pub command: String,
 }
 
 /// Regions of attraction (the fields of `stride lqr-region --json`).

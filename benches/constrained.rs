@@ -1,0 +1,60 @@
+//! The constrained stance controller: one sample's QP (at the stance start from a 4 %
+//! deviation, with the ZMP constraint binding) and one controlled step from 1 % on a 0.30 m foot.
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use stride::constrained::{run_constrained, Constrained, Settings};
+use stride::experiments::{FtcOptions, Setup};
+use stride::models::telescopic_biped::{Hybrid, PoincareMap, Robot};
+use stride::simulate::deviate_along;
+
+fn bench(c: &mut Criterion) {
+    let o = FtcOptions {
+        deviation: 0.04,
+        direction: stride::simulate::Direction::Scale,
+        steps: 1,
+        gamma: 0.5,
+        t_cs: 0.3,
+        zmp_min_normal: 0.05,
+        ..Default::default()
+    };
+    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
+    let belief = Hybrid::new(s.controller_model.clone()).without_contact_check();
+    let plant = Hybrid::from_values(&s.plant_values).unwrap();
+    let map = PoincareMap::new(&plant);
+    let settings = Settings::with_foot(0.30);
+    let x4 = deviate_along(&s.gait.x, 0.04);
+    let (q, qd) = map.state(&x4);
+    let ctrl = Constrained::start(&s.reference, &belief, &s.gains, &settings, &q, &qd).unwrap();
+    let r = ctrl.solve(0.0, &q, &qd).unwrap();
+    eprintln!(
+        "sample at 4 %: {} iterations, ZMP binding {}, u = {:?}, law {:?}",
+        r.iterations,
+        r.binding.zmp,
+        r.u.as_slice(),
+        r.u_law.as_slice()
+    );
+    let mut g = c.benchmark_group("constrained");
+    g.bench_function("one sample's QP, stance start from 4 %", |b| {
+        b.iter(|| ctrl.solve(0.0, black_box(&q), black_box(&qd)))
+    });
+    let x1 = deviate_along(&s.gait.x, 0.01);
+    g.sample_size(10);
+    g.bench_function("one step from 1 %, 0.30 m foot", |b| {
+        b.iter(|| {
+            run_constrained(
+                &map,
+                &belief,
+                &s.reference,
+                &s.gains,
+                &settings,
+                black_box(&x1),
+                &s.gait.x,
+                1,
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
