@@ -70,9 +70,10 @@ pub const DEFAULT_MAX_TORQUE: f64 = 50.0;
 pub const DEFAULT_MAX_FORCE: f64 = 500.0;
 /// Default regularization ρ, relative to the mean diagonal of `Bᵀ M⁻¹ B`.
 pub const DEFAULT_REGULARIZATION: f64 = 1e-8;
-/// Default bound on the solver's interior-point iterations per sample (Clarabel needs
-/// 8–15 on these problems; its own default is 200).
-pub const DEFAULT_MAX_ITERATIONS: u32 = 50;
+/// Default bound on the solver's interior-point iterations per sample: Clarabel's own
+/// default, 200 (with a bound of 50, 8 of 1 200 constrained runs of
+/// `stride regions` stopped on a sample that had not converged).
+pub const DEFAULT_MAX_ITERATIONS: u32 = 200;
 
 /// The constraints the controller keeps at every sample.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -209,6 +209,9 @@ pub struct RegionRow {
     /// The median, over the runs that completed every step, of their last touchdown error
     /// over ‖x*‖ (`None`: no run completed).
     pub median_final_error: Option<f64>,
+    /// The constrained controller's binding counts over this row's runs that were not
+    /// recovered (what held it back; `None` for the other controllers).
+    pub binding_unrecovered: Option<BindingCounts>,
 }
 
 /// The result of `stride regions`.
@@ -503,6 +506,8 @@ where
                         fraction: 0.0,
                         reasons: BTreeMap::new(),
                         median_final_error: None,
+                        binding_unrecovered: (c == Controller::Constrained)
+                            .then(BindingCounts::default),
                     };
                     let slot = match c {
                         Controller::FiniteTime => 0,
@@ -525,7 +530,12 @@ where
                         row.runs += 1;
                         match o {
                             None => row.recovered += 1,
-                            Some(why) => *row.reasons.entry(why.clone()).or_default() += 1,
+                            Some(why) => {
+                                *row.reasons.entry(why.clone()).or_default() += 1;
+                                if let Some(b) = &mut row.binding_unrecovered {
+                                    *b = b.plus(&p.binding[f]);
+                                }
+                            }
                         }
                     }
                     row.fraction = if row.runs > 0 {

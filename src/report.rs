@@ -529,7 +529,7 @@ fn regions(s: &mut String, r: &Results) {
     let _ = writeln!(s, "## The regions of the three stance controllers\n");
     let _ = writeln!(
         s,
-        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact over the samples with N ≥ 5 % of the weight, as the threshold does; the constrained controller (`stride::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
+        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact over the samples with N ≥ 5 % of the weight, as the threshold does; the constrained controller (`stride::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} · N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
         g.directions,
         g.seed,
         pct(g.tolerance, 1),
@@ -583,6 +583,24 @@ fn regions(s: &mut String, r: &Results) {
             f(v.normal, 2),
             f(v.friction, 2)
         );
+    }
+    for row in reg.rows.iter().filter(|row| row.recovered < row.runs) {
+        if let Some(b) = row.binding_unrecovered.filter(|b| b.samples > 0) {
+            let share = |n: usize| pct(n as f64 / b.samples as f64, 1);
+            let _ = writeln!(
+                s,
+                "- Constrained controller, {} m foot, {}: {} of {} runs not recovered; over their {} samples the ZMP bound at {}, N's margin at {}, friction at {}, a limit at {}.",
+                f(row.foot, 2),
+                pct(row.size, 0),
+                row.runs - row.recovered,
+                row.runs,
+                b.samples,
+                share(b.zmp),
+                share(b.normal),
+                share(b.friction),
+                share(b.limit)
+            );
+        }
     }
     let why = |ctl: Controller| {
         let mut all: std::collections::BTreeMap<String, usize> = Default::default();

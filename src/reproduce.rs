@@ -658,16 +658,17 @@ where
 }
 
 /// The sizes, directions and feet of the regions section: the full run measures
-/// `stride regions`' defaults (1–6 %, 100 directions); `--quick` 1, 3 and 6 % over 10.
+/// `stride regions`' defaults (1–6 %, 100 directions); `--quick` 2 and 6 % over 6 (about
+/// 12 s on 2 cores, where the full sweep takes tens of minutes).
 fn regions_search(quick: bool) -> crate::regions::RegionsSearch {
     let sizes = if quick {
-        vec![0.01, 0.03, 0.06]
+        vec![0.02, 0.06]
     } else {
         vec![0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
     };
     let mut search = crate::regions::RegionsSearch::new(sizes, vec![0.25, 0.30]);
     if quick {
-        search.directions = 10;
+        search.directions = 6;
     }
     search
 }

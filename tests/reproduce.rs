@@ -673,7 +673,7 @@ fn the_regions_table_covers_every_controller_foot_and_size_with_fractions() {
     let reg = &results["regions"]["regions"];
     let search = &reg["search"];
     let directions = search["directions"].as_u64().unwrap() as usize;
-    assert!(directions >= 10, "{directions} directions");
+    assert!(directions >= 6, "{directions} directions");
     let sizes: Vec<f64> = serde_json::from_value(search["sizes"].clone()).unwrap();
     let feet: Vec<f64> = serde_json::from_value(search["feet"].clone()).unwrap();
     assert_eq!(feet, vec![0.25, 0.30]);
