@@ -71,8 +71,9 @@ pub const DEFAULT_MAX_FORCE: f64 = 500.0;
 /// Default regularization ρ, relative to the mean diagonal of `Bᵀ M⁻¹ B`.
 pub const DEFAULT_REGULARIZATION: f64 = 1e-8;
 /// Default bound on the solver's interior-point iterations per sample: Clarabel's own
-/// default, 200 (with a bound of 50, 8 of 1 200 constrained runs of
-/// `stride regions` stopped on a sample that had not converged).
+/// default, 200. The 8 of 1 200 constrained runs of `stride regions` (1–6 %, 100 directions)
+/// that end on a solver stop end there with a bound of 50 and of 200 alike: their sample does
+/// not converge, it is not cut short.
 pub const DEFAULT_MAX_ITERATIONS: u32 = 200;
 
 /// The constraints the controller keeps at every sample.
