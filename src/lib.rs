@@ -44,6 +44,7 @@
 //! | beyond the paper: the regions the three stance controllers recover on a real foot | [`regions`] |
 //! | deviations and directions | [`simulate`] |
 //! | beyond the paper: which parameter values give a passive gait at a target speed | [`design`] |
+//! | beyond the paper: following a gait family along its curve, its folds and branch points (faer) | [`continuation`] |
 //! | beyond the paper: what sets the foot length (one setting changed at a time) | [`reproduce::sensitivity`] |
 //! | `--shard K/N` and `stride merge`: sweeps split across machines | [`shard`] |
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |

@@ -657,25 +657,30 @@ where
     typed("regions", lqr_region_json(lqr, &Direction::Scale, &opts))
 }
 
-/// The sizes, directions and feet of the regions section: the full run measures
-/// `stride regions`' defaults (1–6 %, 100 directions); `--quick` 2 and 6 % over 6 (about
-/// 12 s on 2 cores, where the full sweep takes tens of minutes).
-fn regions_search(quick: bool) -> crate::regions::RegionsSearch {
+/// Random directions per deviation size of `stride reproduce`'s regions section (1–6 %, both
+/// feet): ten, so that the whole reproduction stays about a minute on 2 cores. The issue's
+/// sweep of 100 directions per size (`--regions-directions 100`, or `stride regions`, whose
+/// default it is) takes about 16–22 minutes there.
+pub const REGIONS_DIRECTIONS: usize = 10;
+
+/// The sizes, directions and feet of the regions section: the full run measures 1–6 % over
+/// `directions` (default [`REGIONS_DIRECTIONS`]); `--quick` 2 and 6 % over 6 (about 8 s on
+/// 2 cores) unless `directions` is given.
+fn regions_search(quick: bool, directions: Option<usize>) -> crate::regions::RegionsSearch {
     let sizes = if quick {
         vec![0.02, 0.06]
     } else {
         vec![0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
     };
     let mut search = crate::regions::RegionsSearch::new(sizes, vec![0.25, 0.30]);
-    if quick {
-        search.directions = 6;
-    }
+    search.directions = directions.unwrap_or(if quick { 6 } else { REGIONS_DIRECTIONS });
     search
 }
 
 fn regions_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     quick: bool,
+    directions: Option<usize>,
 ) -> Result<RegionsSection, String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -683,7 +688,7 @@ where
     let t0 = std::time::Instant::now();
     let values = entry.params_with(&[]).map_err(|e| e.to_string())?;
     let setup = crate::regions::RegionsSetup::<R, NS, US, NF, UF>::new(entry, &values)?;
-    let search = regions_search(quick);
+    let search = regions_search(quick, directions);
     let regions = crate::regions::regions(&setup, &search, |_| {});
     let list = |v: &[f64], k: f64| {
         v.iter()
@@ -946,11 +951,13 @@ fn write_results(
 
 /// Runs everything and writes the figures, animations, `results.json`, `traces.json` and
 /// `report.md` into `out_dir` (created if needed). `quick`: coarser gain search, family, sweep
-/// and bisection.
+/// and bisection. `regions_directions`: random directions per size of the regions section
+/// (default [`REGIONS_DIRECTIONS`], 6 with `quick`).
 pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     out_dir: &Path,
     quick: bool,
+    regions_directions: Option<usize>,
 ) -> Result<Summary, String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -1015,7 +1022,7 @@ where
             (
                 threshold_section::<R, NS, US, NF, UF>(entry, quick),
                 region_section(&lqr.setup, quick),
-                regions_section::<R, NS, US, NF, UF>(entry, quick),
+                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions),
             )
         },
         || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar),

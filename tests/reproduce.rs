@@ -24,7 +24,7 @@ fn quick_run() -> &'static (PathBuf, Summary) {
         let entry = stride::registry::find_model("telescopic_biped").unwrap();
         let summary =
             stride::reproduce::reproduce::<stride::models::telescopic_biped::Robot, 3, 3, 4, 1>(
-                entry, &dir, true,
+                entry, &dir, true, None,
             )
             .expect("reproduce --quick");
         eprintln!(

@@ -845,10 +845,17 @@ pub struct ReproduceCmd {
     pub out: PathBuf,
     /// Coarser search.
     pub quick: bool,
+    /// Directions per size of the regions section.
+    pub regions_directions: Option<usize>,
 }
 
 robot_command!(ReproduceCmd, |cmd, entry| {
-    let s = stride::reproduce::reproduce::<R, NS, US, NF, UF>(entry, &cmd.out, cmd.quick)?;
+    let s = stride::reproduce::reproduce::<R, NS, US, NF, UF>(
+        entry,
+        &cmd.out,
+        cmd.quick,
+        cmd.regions_directions,
+    )?;
     out!(
         "wrote {} files to {} in {:.1} s",
         s.files.len(),

@@ -550,6 +550,10 @@ enum Command {
         /// from the results.json and traces.json already in --out, without running anything.
         #[arg(long, value_name = "FIG", conflicts_with = "quick")]
         only: Option<String>,
+        /// Random deviation directions per size in the regions section (1 to 1000; default 10,
+        /// 6 with --quick; 100 takes about 16–22 minutes on 2 cores).
+        #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(1..=1000), usize::from))]
+        regions_directions: Option<usize>,
     },
     /// Join the JSON Lines files of a sharded sweep (`tune` or `threshold` with --shard K/N
     /// --jsonl FILE) and print what the unsharded command prints; refuses files of different
@@ -1119,9 +1123,17 @@ fn run(cli: Cli) -> Result<(), String> {
             quick,
             model,
             only,
+            regions_directions,
         } => match only {
             Some(name) => commands::redraw(&out, &name),
-            None => commands::on_robot(&model, commands::ReproduceCmd { out, quick }),
+            None => commands::on_robot(
+                &model,
+                commands::ReproduceCmd {
+                    out,
+                    quick,
+                    regions_directions,
+                },
+            ),
         },
         Command::Merge { files, json, csv } => {
             let text = shards::merge_command(&files, json, csv.as_deref())?;
