@@ -491,79 +491,94 @@ where
             .collect()
     }
 
+    /// The closed-loop spectral radius of the LQR designed at the gait.
+    pub fn lqr_spectral_radius(&self) -> f64 {
+        self.lqr.lqr.closed_loop_spectral_radius
+    }
+
     /// The table from every point of the search.
     pub fn finish(&self, search: &RegionsSearch, points: &[Point]) -> Regions {
-        let mut rows = Vec::new();
-        for c in Controller::ALL {
-            for (f, &foot) in search.feet.iter().enumerate() {
-                for (i, &size) in search.sizes.iter().enumerate() {
-                    let mut row = RegionRow {
-                        controller: c,
-                        foot,
-                        size,
-                        runs: 0,
-                        recovered: 0,
-                        fraction: 0.0,
-                        reasons: BTreeMap::new(),
-                        median_final_error: None,
-                        binding_unrecovered: (c == Controller::Constrained)
-                            .then(BindingCounts::default),
+        finish(search, points, self.lqr_spectral_radius())
+    }
+}
+
+/// The stages of a regions sweep (one: every start), for `--shard` and `stride merge`.
+pub const REGIONS_STAGES: [&str; 1] = ["starts"];
+
+/// The table from every point of the search (in any order), the LQR's closed-loop spectral
+/// radius given: what [`RegionsSetup::finish`] makes, and `stride merge` from the shards'
+/// points.
+pub fn finish(search: &RegionsSearch, points: &[Point], lqr_spectral_radius: f64) -> Regions {
+    let mut rows = Vec::new();
+    for c in Controller::ALL {
+        for (f, &foot) in search.feet.iter().enumerate() {
+            for (i, &size) in search.sizes.iter().enumerate() {
+                let mut row = RegionRow {
+                    controller: c,
+                    foot,
+                    size,
+                    runs: 0,
+                    recovered: 0,
+                    fraction: 0.0,
+                    reasons: BTreeMap::new(),
+                    median_final_error: None,
+                    binding_unrecovered: (c == Controller::Constrained)
+                        .then(BindingCounts::default),
+                };
+                let slot = match c {
+                    Controller::FiniteTime => 0,
+                    Controller::Constrained => 1 + f,
+                    Controller::Lqr => 1 + search.feet.len(),
+                };
+                let mut ratios: Vec<f64> = points
+                    .iter()
+                    .filter(|p| p.size == i)
+                    .filter_map(|p| p.final_ratio[slot])
+                    .collect();
+                ratios.sort_by(f64::total_cmp);
+                row.median_final_error = ratios.get(ratios.len() / 2).copied();
+                for p in points.iter().filter(|p| p.size == i) {
+                    let o = match c {
+                        Controller::FiniteTime => &p.finite_time[f],
+                        Controller::Constrained => &p.constrained[f],
+                        Controller::Lqr => &p.lqr,
                     };
-                    let slot = match c {
-                        Controller::FiniteTime => 0,
-                        Controller::Constrained => 1 + f,
-                        Controller::Lqr => 1 + search.feet.len(),
-                    };
-                    let mut ratios: Vec<f64> = points
-                        .iter()
-                        .filter(|p| p.size == i)
-                        .filter_map(|p| p.final_ratio[slot])
-                        .collect();
-                    ratios.sort_by(f64::total_cmp);
-                    row.median_final_error = ratios.get(ratios.len() / 2).copied();
-                    for p in points.iter().filter(|p| p.size == i) {
-                        let o = match c {
-                            Controller::FiniteTime => &p.finite_time[f],
-                            Controller::Constrained => &p.constrained[f],
-                            Controller::Lqr => &p.lqr,
-                        };
-                        row.runs += 1;
-                        match o {
-                            None => row.recovered += 1,
-                            Some(why) => {
-                                *row.reasons.entry(why.clone()).or_default() += 1;
-                                if let Some(b) = &mut row.binding_unrecovered {
-                                    *b = b.plus(&p.binding[f]);
-                                }
+                    row.runs += 1;
+                    match o {
+                        None => row.recovered += 1,
+                        Some(why) => {
+                            *row.reasons.entry(why.clone()).or_default() += 1;
+                            if let Some(b) = &mut row.binding_unrecovered {
+                                *b = b.plus(&p.binding[f]);
                             }
                         }
                     }
-                    row.fraction = if row.runs > 0 {
-                        row.recovered as f64 / row.runs as f64
-                    } else {
-                        0.0
-                    };
-                    rows.push(row);
                 }
+                row.fraction = if row.runs > 0 {
+                    row.recovered as f64 / row.runs as f64
+                } else {
+                    0.0
+                };
+                rows.push(row);
             }
         }
-        let per_foot = |f: usize| {
-            points
-                .iter()
-                .fold((BindingCounts::default(), Violations::NONE), |(b, v), p| {
-                    (b.plus(&p.binding[f]), v.worst(&p.between_samples[f]))
-                })
-        };
-        let (binding, between_samples) = (0..search.feet.len()).map(per_foot).unzip();
-        Regions {
-            search: search.clone(),
-            rows,
-            binding,
-            between_samples,
-            constrained_settings: search.settings(search.feet[0]),
-            lqr_spectral_radius: self.lqr.lqr.closed_loop_spectral_radius,
-            runs: points.len() * (2 + search.feet.len()),
-        }
+    }
+    let per_foot = |f: usize| {
+        points
+            .iter()
+            .fold((BindingCounts::default(), Violations::NONE), |(b, v), p| {
+                (b.plus(&p.binding[f]), v.worst(&p.between_samples[f]))
+            })
+    };
+    let (binding, between_samples) = (0..search.feet.len()).map(per_foot).unzip();
+    Regions {
+        search: search.clone(),
+        rows,
+        binding,
+        between_samples,
+        constrained_settings: search.settings(search.feet[0]),
+        lqr_spectral_radius,
+        runs: points.len() * (2 + search.feet.len()),
     }
 }
 

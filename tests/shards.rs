@@ -240,3 +240,29 @@ fn lqr_region_says_it_is_not_shardable() {
     let err = refused(&["lqr-region", "--shard", "0/2"]);
     assert!(err.contains("--shard"), "{err}");
 }
+
+const REGIONS: [&str; 5] = ["regions", "--sizes", "1", "--directions", "3"];
+
+#[test]
+fn regions_in_two_shards_merge_to_the_unsharded_table() {
+    let dir = folder("regions");
+    let whole_json = ok(&[&REGIONS[..], &["--json"]].concat());
+    let whole_text = ok(&REGIONS);
+    let files = run_shards(&dir, &REGIONS, 1, 2);
+    let files: Vec<&str> = files.iter().map(String::as_str).collect();
+    let merged_json = ok(&[&["merge", "--json"][..], &files].concat());
+    assert_eq!(merged_json, whole_json);
+    let v: serde_json::Value = serde_json::from_str(&merged_json).unwrap();
+    assert!(!v["rows"].as_array().unwrap().is_empty());
+    assert_eq!(ok(&[&["merge"][..], &files].concat()), whole_text);
+    // one shard alone is refused, naming what is missing
+    let err = refused(&["merge", files[0]]);
+    assert!(
+        err.contains("missing") && err.contains("shard 1/2"),
+        "{err}"
+    );
+    // a regions sweep has one stage
+    let f = dir.join("again.jsonl").display().to_string();
+    let err = refused(&[&REGIONS[..], &["--jsonl", &f, "--previous", files[0]]].concat());
+    assert!(err.contains("one stage"), "{err}");
+}

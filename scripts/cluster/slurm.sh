@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A sharded `stride tune` or `stride threshold` as Slurm job arrays.
+# A sharded `stride tune`, `stride threshold` or `stride regions` as Slurm job arrays.
 #
 # A sweep runs in stages (tune: the coarse grid, the fine grid around its best, the one-gain
 # curves around the best of both; threshold: the deviation sweep, then its bisection), and each
@@ -10,6 +10,7 @@
 # Usage, from a login node with `stride` on PATH (or STRIDE=/path/to/stride):
 #   SWEEP=tune N=16 OUT=$PWD/tune-run scripts/cluster/slurm.sh --model telescopic_biped --steps 2
 #   SWEEP=threshold N=8 OUT=$PWD/thr-run scripts/cluster/slurm.sh --max 10% --step 0.25%
+#   SWEEP=regions N=20 OUT=$PWD/regions-run scripts/cluster/slurm.sh --directions 100   (one stage)
 # Everything after the script's name is passed to every shard unchanged (the shards of one
 # sweep must agree on it: `stride merge` refuses files from different settings).
 # OUT must be on a file system every node sees (and hold no spaces). The result: $OUT/result.json (and
@@ -29,7 +30,8 @@ TIME=${TIME:-1:00:00}
 case "$SWEEP" in
   tune) STAGES=(coarse fine curves) ;;
   threshold) STAGES=(sweep refine) ;;
-  *) echo "SWEEP is tune or threshold (lqr-region is not shardable)" >&2; exit 2 ;;
+  regions) STAGES=(starts) ;;
+  *) echo "SWEEP is tune, threshold or regions (lqr-region is not shardable)" >&2; exit 2 ;;
 esac
 
 if [[ "${1:-}" == --task ]]; then

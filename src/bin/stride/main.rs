@@ -495,6 +495,8 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        shard: shards::ShardArgs,
     },
     /// Which values of one parameter give a passive gait at a target speed: the family is
     /// found and continued at each value of a grid (exit status 2 if none reaches the target).
@@ -1063,6 +1065,7 @@ fn run(cli: Cli) -> Result<(), String> {
             model,
             params,
             json,
+            shard,
         } => {
             let mut search = stride::regions::RegionsSearch::new(
                 sizes.iter().map(|p| p / 100.0).collect(),
@@ -1078,6 +1081,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     search,
                     params,
                     json,
+                    shard,
                 },
             )
         }

@@ -2,9 +2,10 @@
 //! constrained QP controller, the LQR) on each foot, as a table or JSON, with a progress bar
 //! on stderr.
 
-use stride::regions::{regions, Controller, Regions, RegionsSearch, RegionsSetup};
+use stride::regions::{regions, Controller, Regions, RegionsSearch, RegionsSetup, REGIONS_STAGES};
 use stride::registry::ModelEntry;
 use stride::robot::{Robot, RobotVisitor};
+use stride::shard::PointRecord;
 
 /// Most starts one command runs (sizes × directions).
 const MAX_POINTS: usize = 100_000;
@@ -17,6 +18,55 @@ pub struct RegionsCmd {
     pub params: Vec<(String, f64)>,
     /// JSON output.
     pub json: bool,
+    /// `--shard K/N` and `--jsonl FILE`: write this shard's starts as records instead.
+    pub shard: crate::shards::ShardArgs,
+}
+
+/// What every shard of one regions sweep must agree on (and `stride merge` needs).
+fn sweep_settings(
+    entry: &'static ModelEntry,
+    values: &[f64],
+    search: &RegionsSearch,
+    lqr_spectral_radius: f64,
+) -> serde_json::Value {
+    serde_json::json!({
+        "model": entry.name,
+        "params": values,
+        "search": search,
+        "lqr_spectral_radius": lqr_spectral_radius,
+    })
+}
+
+/// The merged sweep as `stride regions` prints it (without the final newline) (`settings` as [`sweep_settings`] wrote).
+pub fn merged(
+    settings: &serde_json::Value,
+    points: &[stride::regions::Point],
+    as_json: bool,
+) -> Result<String, String> {
+    let search: RegionsSearch = serde_json::from_value(settings["search"].clone())
+        .map_err(|e| format!("the records' settings are not a regions search's: {e}"))?;
+    let radius = settings["lqr_spectral_radius"]
+        .as_f64()
+        .ok_or("the records' settings have no LQR spectral radius")?;
+    if points.len() != search.points().len() {
+        return Err(format!(
+            "the files hold {} starts, the search has {}: the files come from another version of stride",
+            points.len(),
+            search.points().len()
+        ));
+    }
+    let r = stride::regions::finish(&search, points, radius);
+    render(&r, settings["model"].clone(), as_json)
+}
+
+fn render(r: &Regions, model: serde_json::Value, as_json: bool) -> Result<String, String> {
+    if as_json {
+        let mut v = serde_json::to_value(r).map_err(|e| e.to_string())?;
+        v["model"] = model;
+        Ok(serde_json::to_string_pretty(&v).unwrap())
+    } else {
+        Ok(table(r).trim_end().to_string())
+    }
 }
 
 impl RobotVisitor for RegionsCmd {
@@ -48,15 +98,54 @@ impl RobotVisitor for RegionsCmd {
             )
             .unwrap(),
         );
+        if let Some(path) = &self.shard.jsonl {
+            if !self.shard.previous.is_empty() {
+                return Err("a regions sweep has one stage: --previous has nothing to add".into());
+            }
+            let shard = self.shard.shard();
+            let settings = sweep_settings(entry, &values, search, setup.lqr_spectral_radius());
+            let all = search.points();
+            let owned: Vec<usize> = (0..all.len()).filter(|i| shard.owns(*i)).collect();
+            bar.set_length(owned.len() as u64);
+            let records: Vec<PointRecord> = {
+                use rayon::prelude::*;
+                owned
+                    .par_iter()
+                    .map(|&k| {
+                        let (i, j) = all[k];
+                        let t0 = std::time::Instant::now();
+                        let p = setup.point(search, i, j);
+                        bar.inc(1);
+                        PointRecord {
+                            sweep: "regions".into(),
+                            settings: settings.clone(),
+                            stage: REGIONS_STAGES[0].into(),
+                            total: all.len(),
+                            index: k,
+                            shard,
+                            seconds: t0.elapsed().as_secs_f64(),
+                            value: serde_json::to_value(&p).expect("a start serializes"),
+                        }
+                    })
+                    .collect()
+            };
+            bar.finish_and_clear();
+            crate::shards::write_records(path, &records)?;
+            out!(
+                "{}",
+                crate::shards::summary(
+                    "regions",
+                    shard,
+                    &[(REGIONS_STAGES[0], owned.len(), all.len())],
+                    path,
+                    &REGIONS_STAGES
+                )
+            );
+            return Ok(());
+        }
         let r = regions(&setup, search, |_| bar.inc(1));
         bar.finish_and_clear();
-        if self.json {
-            let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
-            v["model"] = serde_json::json!(entry.name);
-            println!("{}", serde_json::to_string_pretty(&v).unwrap());
-        } else {
-            print!("{}", table(&r));
-        }
+        out!("{}", render(&r, serde_json::json!(entry.name), self.json)?);
         Ok(())
     }
 }

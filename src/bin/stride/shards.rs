@@ -222,6 +222,24 @@ pub fn merge_command(
                 as_json,
             ))
         }
+        "regions" => {
+            if csv.is_some() {
+                return Err(
+                    "--csv is for the gain search's curves; a regions sweep has none".into(),
+                );
+            }
+            let order = stride::regions::REGIONS_STAGES;
+            let stages = c.stages(&order).map_err(|e| e.to_string())?;
+            let Some(stage) = stages.first() else {
+                return Err(incomplete(order[0]));
+            };
+            let points = stage
+                .values
+                .iter()
+                .map(|v| serde_json::from_value(v.clone()).map_err(|e| bad_value(&stage.name, e)))
+                .collect::<Result<Vec<stride::regions::Point>, String>>()?;
+            crate::regions_output::merged(settings, &points, as_json)
+        }
         other => Err(format!(
             "the files hold records of `stride {other}`, which stride merge does not know"
         )),
