@@ -76,6 +76,7 @@ pub fn render(r: &Results) -> String {
     comparison(&mut s, r);
     sensitivity(&mut s, r);
     regions(&mut s, r);
+    design_map(&mut s, r);
     passive(&mut s, r);
     figures(&mut s, r);
     s
@@ -626,6 +627,65 @@ fn regions(s: &mut String, r: &Results) {
         );
     }
     let _ = writeln!(s);
+}
+
+fn design_map(s: &mut String, r: &Results) {
+    let Some(d) = &r.design_map else {
+        return;
+    };
+    let _ = writeln!(
+        s,
+        "## Which spring gives a passive gait at the paper's speed
+"
+    );
+    let _ = writeln!(
+        s,
+        "The passive family found at each spring stiffness, continued both ways, and the families branching off it (`{}`, {:.1} s; `stride design` also searches other branches right at the target speed, and takes a range and a second free parameter). The paper's gait runs at {} m/s.\n",
+        d.command, d.seconds, d.target_speed
+    );
+    let _ = writeln!(
+        s,
+        "| {} ({}) | slowest, m/s | fastest, m/s | ends (slow / fast) | branches off it, m/s | gait at {} m/s |",
+        d.free, d.unit, d.target_speed
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let speed = |v: f64| f(if v.abs() < 1e-9 { 0.0 } else { v }, 3);
+    for p in &d.points {
+        let (lo, hi) = p
+            .range
+            .map_or(("none".to_string(), "none".to_string()), |[a, b]| {
+                (speed(a), speed(b))
+            });
+        let ends = p
+            .ends
+            .as_ref()
+            .map_or("no gait found".to_string(), |[a, b]| format!("{a} / {b}"));
+        let branches = if p.branches.is_empty() {
+            "none".to_string()
+        } else {
+            p.branches
+                .iter()
+                .map(|[a, b]| format!("{} to {}", speed(*a), speed(*b)))
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {lo} | {hi} | {ends} | {branches} | {} |",
+            f(p.value, 1),
+            if p.gait_at_target { "yes" } else { "no" }
+        );
+    }
+    if let (Some(v), Some(at)) = (d.fastest_speed, d.fastest_at) {
+        let _ = writeln!(
+            s,
+            "\nThe fastest reached is {} m/s, at {} = {} {}.\n",
+            f(v, 3),
+            d.free,
+            f(at, 1),
+            d.unit
+        );
+    }
 }
 
 fn passive(s: &mut String, r: &Results) {

@@ -710,6 +710,64 @@ where
     })
 }
 
+/// The design map's grid: the spring stiffness k over 700 … 7000 N/m, log-spaced, 6 values
+/// (3 with `--quick`), at the paper's speed; families continued in steps of 0.5 m/s, no
+/// search of other branches at the target speed (`stride design` does it by default), but the
+/// families branching off each family followed.
+pub const DESIGN_MAP_RANGE: (f64, f64) = (700.0, 7000.0);
+
+fn design_map_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    target_speed: f64,
+    quick: bool,
+) -> Option<Result<DesignMapSection, String>>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let k = entry.param_names.iter().position(|n| *n == "k")?;
+    let t0 = std::time::Instant::now();
+    let points = if quick { 3 } else { 6 };
+    let o = crate::design::DesignOptions {
+        target_speed,
+        free: vec![("k".into(), DESIGN_MAP_RANGE)],
+        points,
+        params: Vec::new(),
+        step: 0.5,
+        branch_tries: 0,
+        follow_branches: true,
+    };
+    let report = match crate::design::design::<R, NS, US, NF, UF>(entry, &o, &|_| {}) {
+        Ok(r) => r,
+        Err(e) => return Some(Err(e)),
+    };
+    Some(Ok(DesignMapSection {
+        command: format!(
+            "stride design --speed {target_speed} --free k --range k={}..{} --points {points} --step 0.5 --branch-tries 0",
+            DESIGN_MAP_RANGE.0, DESIGN_MAP_RANGE.1
+        ),
+        target_speed,
+        free: "k".into(),
+        unit: entry.param_units[k].to_string(),
+        points: report
+            .points
+            .iter()
+            .map(|p| DesignMapPoint {
+                value: p.values[0],
+                range: p.family.as_ref().map(|f| f.range),
+                ends: p
+                    .family
+                    .as_ref()
+                    .map(|f| [f.low_end.to_string(), f.high_end.to_string()]),
+                gait_at_target: p.gait.is_some(),
+                branches: p.branches.clone(),
+            })
+            .collect(),
+        fastest_speed: report.fastest_speed,
+        fastest_at: report.fastest_at.and_then(|v| v.first().copied()),
+        seconds: t0.elapsed().as_secs_f64(),
+    }))
+}
+
 /// Simulations of the gain search (for its progress bar).
 fn tune_runs(center: &[f64], quick: bool) -> usize {
     let n = if quick {
@@ -1008,6 +1066,12 @@ where
     let lqr = lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)?;
     tm.done("lqr cases");
 
+    tm.start("design map: the family against k at the paper's speed");
+    let design_map =
+        design_map_section::<R, NS, US, NF, UF>(entry, crate::report::paper().gait_speed, quick)
+            .transpose()?;
+    tm.done("design map");
+
     tm.start(if quick {
         "threshold, regions and the reduced gain search"
     } else {
@@ -1048,6 +1112,7 @@ where
         lqr: lqr.section,
         lqr_region: region?,
         regions: regions?,
+        design_map,
         paper: crate::report::paper(),
         figures: Vec::new(),
         animations: Vec::new(),

@@ -132,6 +132,7 @@ fn quick_reproduction_writes_every_file() {
         "fig_touchdown_errors",
         "fig_threshold",
         "fig_regions",
+        "design_map",
     ] {
         assert!(stems.contains(&want), "figure {want} missing");
     }
@@ -723,4 +724,37 @@ fn the_regions_table_covers_every_controller_foot_and_size_with_fractions() {
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.contains("## The regions of the three stance controllers"));
     assert!(report.contains(results["regions"]["command"].as_str().unwrap()));
+}
+
+#[test]
+fn the_design_map_is_the_design_command_at_the_papers_speed() {
+    // the section's numbers are what `stride design` prints for the command it names, and the
+    // report's table and the figure come from them
+    let (dir, _) = quick_run();
+    let results = read_json(&dir.join("results.json"));
+    let d = &results["design_map"];
+    assert_eq!(d["target_speed"].as_f64(), Some(10.0));
+    let command = d["command"].as_str().unwrap();
+    let args: Vec<&str> = command
+        .split_whitespace()
+        .skip(1)
+        .chain(["--json"])
+        .collect();
+    let (code, out, err) = common::stride(&args);
+    assert_eq!(code, 2, "no value reaches 10 m/s: {err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let points = d["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    for (mine, theirs) in points.iter().zip(v["points"].as_array().unwrap()) {
+        assert_eq!(mine["value"], theirs["values"][0]);
+        assert_eq!(mine["range"], theirs["family"]["range"]);
+        assert_eq!(
+            mine["gait_at_target"].as_bool(),
+            Some(theirs["gait"].is_object())
+        );
+    }
+    assert_eq!(d["fastest_speed"], v["fastest_speed"]);
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("## Which spring gives a passive gait at the paper's speed"));
+    assert!(report.contains(command));
 }

@@ -24,7 +24,7 @@ pub struct FigureSpec {
 }
 
 /// Every figure, in the report's order.
-pub const FIGURES: [FigureSpec; 11] = [
+pub const FIGURES: [FigureSpec; 12] = [
     FigureSpec {
         stem: "fig02_gain_curves",
         title: "Fig. 2: foot length against each gain",
@@ -110,7 +110,40 @@ pub const FIGURES: [FigureSpec; 11] = [
         },
         draw: fig_regions,
     },
+    FigureSpec {
+        stem: "design_map",
+        title: "Which spring gives a passive gait at the paper's speed",
+        caption: |r| match &r.design_map {
+            Some(d) => {
+                let reached = d.points.iter().filter(|p| p.gait_at_target).count();
+                format!("The speeds the passive family covers (markers: fastest, dotted: slowest) against the spring stiffness {} ({}, log scale), from `{}`; the dashed line is the paper's {} m/s, which {} of the {} values reach.", d.free, d.unit, d.command, d.target_speed, reached, d.points.len())
+            }
+            None => "This model has no parameter `k`: no design map.".into(),
+        },
+        draw: fig_design_map,
+    },
 ];
+
+fn fig_design_map(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+    let Some(d) = &r.design_map else {
+        return Ok(Vec::new());
+    };
+    let pts: Vec<(f64, f64, f64)> = d
+        .points
+        .iter()
+        .map(|p| {
+            let [lo, hi] = p.range.unwrap_or([f64::NAN, f64::NAN]);
+            (p.value, lo, hi)
+        })
+        .collect();
+    figures::fig_design_map(
+        dir,
+        &format!("{} ({})", d.free, d.unit),
+        true,
+        d.target_speed,
+        &[(String::new(), pts)],
+    )
+}
 
 fn fig_regions(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
     use crate::regions::Controller;

@@ -63,6 +63,10 @@ pub struct Results {
     pub lqr_region: RegionSection,
     /// The regions of the three stance controllers on real feet (`stride regions`).
     pub regions: RegionsSection,
+    /// Which spring stiffness gives a passive gait at the paper's speed (`stride design`);
+    /// absent for a model without a parameter `k`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub design_map: Option<DesignMapSection>,
     /// The paper's numbers.
     pub paper: Paper,
     /// The figures written.
@@ -617,6 +621,47 @@ pub struct RegionsSection {
     pub seconds: f64,
     /// The command that measures the same (`--quick` measures fewer sizes and directions).
     pub command: String,
+}
+
+/// The passive family's speeds against one parameter at the paper's target speed: the answer
+/// of `stride design` over a grid, with its cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DesignMapSection {
+    /// The command that computes the same.
+    pub command: String,
+    /// The target speed, m/s.
+    pub target_speed: f64,
+    /// The free parameter.
+    pub free: String,
+    /// Its unit.
+    pub unit: String,
+    /// One per grid value, in order.
+    pub points: Vec<DesignMapPoint>,
+    /// The fastest speed any family (or family branching off one) reached, m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fastest_speed: Option<f64>,
+    /// Where.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fastest_at: Option<f64>,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+/// One grid value of the design map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DesignMapPoint {
+    /// The parameter's value.
+    pub value: f64,
+    /// Slowest and fastest speed of the family found, m/s (absent if none was found).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<[f64; 2]>,
+    /// Why it ends at the slow end and at the fast end.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ends: Option<[String; 2]>,
+    /// Whether a gait at the target speed was found.
+    pub gait_at_target: bool,
+    /// Speed ranges of the families branching off the family, m/s.
+    pub branches: Vec<[f64; 2]>,
 }
 
 /// Regions of attraction (the fields of `stride lqr-region --json`).
