@@ -12,13 +12,14 @@ use crate::gait::{PoincareMap, SearchOptions};
 use crate::hybrid::Hybrid;
 use crate::registry::ModelEntry;
 use crate::robot::Robot;
+use crate::shard::Shard;
 use serde::Serialize;
 
 /// Most grid points one query may take.
 pub const MAX_POINTS: usize = 64;
 
 /// What to search.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct DesignOptions {
     /// The speed a passive gait must have, m/s.
     pub target_speed: f64,
@@ -43,18 +44,18 @@ pub struct DesignOptions {
 pub const BRANCH_TRIES: usize = 8;
 
 /// The family found at one parameter value.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct FamilyReach {
     /// Slowest and fastest speed, m/s.
     pub range: [f64; 2],
     /// Why it ends at its slow end.
-    pub low_end: &'static str,
+    pub low_end: String,
     /// Why it ends at its fast end.
-    pub high_end: &'static str,
+    pub high_end: String,
 }
 
 /// The gait at the target speed.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct TargetGait {
     /// The fixed point.
     pub x: Vec<f64>,
@@ -67,7 +68,7 @@ pub struct TargetGait {
 }
 
 /// One grid point.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct DesignPoint {
     /// The free parameters' values, in [`DesignOptions::free`] order.
     pub values: Vec<f64>,
@@ -81,7 +82,7 @@ pub struct DesignPoint {
     /// `branch_point` (on a family that branches off that one, followed along its curve), or
     /// `target_search` (found by the search at the target speed, where that family does not reach: another branch, or a part of the family its continuation did not reach).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub branch: Option<&'static str>,
+    pub branch: Option<String>,
     /// How many seeds the other-branch search at the target speed tried (0 if it did not run).
     pub branch_seeds_tried: usize,
     /// The speed ranges (m/s) of the families that branch off the family at its branch points
@@ -94,7 +95,7 @@ pub struct DesignPoint {
 }
 
 /// The answer.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct DesignReport {
     /// The target speed, m/s.
     pub target_speed: f64,
@@ -140,6 +141,25 @@ pub fn design<R, const NS: usize, const US: usize, const NF: usize, const UF: us
     o: &DesignOptions,
     progress: &(dyn Fn(&DesignPoint) + Sync),
 ) -> Result<DesignReport, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let (_, points) = design_points::<R, NS, US, NF, UF>(entry, o, Shard::WHOLE, progress)?;
+    Ok(finish(o, points.into_iter().map(|(_, p, _)| p).collect()))
+}
+
+/// The stage of a design sweep (one: every grid point), for `--shard` and `stride merge`.
+pub const DESIGN_STAGES: [&str; 1] = ["points"];
+
+/// The grid points `shard` owns (the options checked first): the grid's size and each owned
+/// point's index, result and wall time (s).
+#[allow(clippy::type_complexity)]
+pub fn design_points<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    o: &DesignOptions,
+    shard: Shard,
+    progress: &(dyn Fn(&DesignPoint) + Sync),
+) -> Result<(usize, Vec<(usize, DesignPoint, f64)>), String>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -198,15 +218,24 @@ where
         })
         .collect::<Result<_, _>>()?;
     let opts = SearchOptions::default();
-    let points: Vec<DesignPoint> = values
-        .par_iter()
+    let points: Vec<(usize, DesignPoint, f64)> = values
+        .into_par_iter()
         .zip(all)
-        .map(|(value, params)| {
-            let point = at_value::<R, NS, US, NF, UF>(value.clone(), &params, o, &opts);
+        .enumerate()
+        .filter(|(i, _)| shard.owns(*i))
+        .map(|(i, (value, params))| {
+            let t0 = std::time::Instant::now();
+            let point = at_value::<R, NS, US, NF, UF>(value, &params, o, &opts);
             progress(&point);
-            point
+            (i, point, t0.elapsed().as_secs_f64())
         })
         .collect();
+    Ok((total, points))
+}
+
+/// The answer from every grid point's result, in grid order (what [`design`] returns, and
+/// `stride merge` from the shards' points).
+pub fn finish(o: &DesignOptions, points: Vec<DesignPoint>) -> DesignReport {
     let found = points
         .iter()
         .filter(|p| p.gait.is_some())
@@ -226,7 +255,7 @@ where
             top.is_finite().then(|| (top, p.values.clone()))
         })
         .max_by(|a, b| a.0.total_cmp(&b.0));
-    Ok(DesignReport {
+    DesignReport {
         target_speed: o.target_speed,
         free: o.free.iter().map(|(n, _)| n.clone()).collect(),
         ranges: o.free.iter().map(|(_, r)| [r.0, r.1]).collect(),
@@ -234,7 +263,7 @@ where
         found,
         fastest_speed: fastest.as_ref().map(|f| f.0),
         fastest_at: fastest.map(|f| f.1),
-    })
+    }
 }
 
 fn at_value<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
@@ -280,8 +309,8 @@ where
         let (lo, hi) = (tidy(lo), tidy(hi));
         FamilyReach {
             range: [lo, hi],
-            low_end: f.low_end.describe(),
-            high_end: f.high_end.describe(),
+            low_end: f.low_end.describe().to_string(),
+            high_end: f.high_end.describe().to_string(),
         }
     });
     let covers = family.as_ref().is_some_and(|f| {
@@ -306,7 +335,7 @@ where
                 DesignPoint {
                     values: value,
                     family,
-                    branch: gait.is_some().then_some("family"),
+                    branch: gait.is_some().then(|| "family".to_string()),
                     note: gait
                         .is_none()
                         .then(|| "the gait's step failed when checked".into()),
@@ -392,8 +421,8 @@ where
         )
     };
     let branch = match (&other, from_branch) {
-        (Some(_), true) => Some("branch_point"),
-        (Some(_), false) => Some("target_search"),
+        (Some(_), true) => Some("branch_point".to_string()),
+        (Some(_), false) => Some("target_search".to_string()),
         _ => None,
     };
     DesignPoint {

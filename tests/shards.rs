@@ -266,3 +266,33 @@ fn regions_in_two_shards_merge_to_the_unsharded_table() {
     let err = refused(&[&REGIONS[..], &["--jsonl", &f, "--previous", files[0]]].concat());
     assert!(err.contains("one stage"), "{err}");
 }
+
+const DESIGN: [&str; 9] = [
+    "design",
+    "--speed",
+    "3",
+    "--free",
+    "k",
+    "--range",
+    "k=950..1050",
+    "--points",
+    "3",
+];
+
+#[test]
+fn design_in_two_shards_merges_to_the_unsharded_query() {
+    let dir = folder("design");
+    let whole_json = ok(&[&DESIGN[..], &["--json"]].concat());
+    let whole_text = ok(&DESIGN);
+    let files = run_shards(&dir, &DESIGN, 1, 2);
+    let files: Vec<&str> = files.iter().map(String::as_str).collect();
+    assert_eq!(ok(&[&["merge", "--json"][..], &files].concat()), whole_json);
+    assert_eq!(ok(&[&["merge"][..], &files].concat()), whole_text);
+    let v: serde_json::Value = serde_json::from_str(&whole_json).unwrap();
+    assert_eq!(v["points"].as_array().unwrap().len(), 3);
+    let err = refused(&["merge", files[1]]);
+    assert!(
+        err.contains("missing") && err.contains("shard 0/2"),
+        "{err}"
+    );
+}

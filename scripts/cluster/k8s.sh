@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A sharded `stride tune`, `stride threshold` or `stride regions` as Kubernetes indexed Jobs
+# A sharded `stride tune`, `threshold`, `regions` or `design` as Kubernetes indexed Jobs
 # (scripts/cluster/k8s-job.yaml): one Job of N pods per stage of the sweep, each applied once
 # the one before has completed (a stage's points follow from the stages before it), then a
 # last pod that runs `stride merge` and prints what the unsharded command would.
@@ -29,7 +29,8 @@ case "$SWEEP" in
   tune) STAGES=(coarse fine curves) ;;
   threshold) STAGES=(sweep refine) ;;
   regions) STAGES=(starts) ;;
-  *) echo "SWEEP is tune, threshold or regions (lqr-region is not shardable)" >&2; exit 2 ;;
+  design) STAGES=(points) ;;
+  *) echo "SWEEP is tune, threshold, regions or design (lqr-region is not shardable)" >&2; exit 2 ;;
 esac
 
 fields='${SWEEP} ${STAGE} ${N} ${PARALLELISM} ${IMAGE} ${ARGS} ${OUT} ${PREVIOUS} ${CPUS} ${CLAIM}'

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A sharded `stride tune`, `stride threshold` or `stride regions` as Slurm job arrays.
+# A sharded `stride tune`, `threshold`, `regions` or `design` as Slurm job arrays.
 #
 # A sweep runs in stages (tune: the coarse grid, the fine grid around its best, the one-gain
 # curves around the best of both; threshold: the deviation sweep, then its bisection), and each
@@ -31,7 +31,8 @@ case "$SWEEP" in
   tune) STAGES=(coarse fine curves) ;;
   threshold) STAGES=(sweep refine) ;;
   regions) STAGES=(starts) ;;
-  *) echo "SWEEP is tune, threshold or regions (lqr-region is not shardable)" >&2; exit 2 ;;
+  design) STAGES=(points) ;;
+  *) echo "SWEEP is tune, threshold, regions or design (lqr-region is not shardable)" >&2; exit 2 ;;
 esac
 
 if [[ "${1:-}" == --task ]]; then

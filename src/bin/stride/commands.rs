@@ -888,6 +888,81 @@ pub struct DesignCmd {
     pub json: bool,
     /// Folder for the map (`design_map.svg`, `.png`) and `design.csv`.
     pub out: Option<PathBuf>,
+    /// `--shard K/N` and `--jsonl FILE`: write this shard's grid points as records instead.
+    pub shard: crate::shards::ShardArgs,
+}
+
+/// `stride design`'s output (the table or `--json`), from its report.
+pub fn render_design(report: &stride::design::DesignReport, as_json: bool) -> String {
+    if as_json {
+        return serde_json::to_string_pretty(report).unwrap();
+    }
+    let mut lines = Vec::new();
+    let head: Vec<String> = report.free.iter().map(|n| format!("{n:>14}")).collect();
+    lines.push(format!(
+        "{} {:>10} {:>10}  {:<6} ends (low / high) or why",
+        head.join(" "),
+        "low m/s",
+        "high m/s",
+        "target"
+    ));
+    // speeds within 1e-9 of 0 are hops in place: 0.000, not -0.000
+    let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
+    for p in &report.points {
+        let vals: Vec<String> = p.values.iter().map(|v| format!("{v:>14.6}")).collect();
+        lines.push(match &p.family {
+            Some(f) => format!(
+                "{} {:>10.3} {:>10.3}  {:<6} {} / {}",
+                vals.join(" "),
+                tidy(f.range[0]),
+                tidy(f.range[1]),
+                if p.gait.is_some() { "gait" } else { "-" },
+                f.low_end,
+                f.high_end
+            ),
+            None => format!(
+                "{} {:>10} {:>10}  {:<6} {}",
+                vals.join(" "),
+                "-",
+                "-",
+                "-",
+                p.note.clone().unwrap_or_default()
+            ),
+        });
+    }
+    lines.join("\n")
+}
+
+/// The error (exit status 2) of a design query no point of which reaches the target.
+pub fn design_verdict(report: &stride::design::DesignReport) -> Result<(), String> {
+    if !report.found.is_empty() {
+        return Ok(());
+    }
+    let show = |v: &[f64]| -> String {
+        report
+            .free
+            .iter()
+            .zip(v)
+            .map(|(n, x)| format!("{n} = {x:.6}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let ranges: Vec<String> = report
+        .free
+        .iter()
+        .zip(&report.ranges)
+        .map(|(n, [a, b])| format!("{n} in {a}..{b}"))
+        .collect();
+    let fastest = match (report.fastest_speed, &report.fastest_at) {
+        (Some(v), Some(at)) => format!("; the fastest family reached {v:.3} m/s, at {}", show(at)),
+        _ => "; no point had a passive gait".into(),
+    };
+    Err(format!(
+        "no point of {} ({} in all) has a passive gait at {} m/s{fastest}",
+        ranges.join(", "),
+        report.points.len(),
+        report.target_speed
+    ))
 }
 
 /// Writes `design.csv` and the map figure of a design query into `dir`.
@@ -901,8 +976,8 @@ fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Resu
             Some(f) => (
                 format!("{}", f.range[0] + 0.0),
                 format!("{}", f.range[1] + 0.0),
-                f.low_end,
-                f.high_end,
+                f.low_end.as_str(),
+                f.high_end.as_str(),
             ),
             None => (String::new(), String::new(), "", ""),
         };
@@ -914,7 +989,7 @@ fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Resu
             "{},{lo},{hi},\"{le}\",\"{he}\",{},{},{res}\n",
             vals.join(","),
             p.gait.is_some(),
-            p.branch.unwrap_or("")
+            p.branch.as_deref().unwrap_or("")
         );
     }
     let path = dir.join("design.csv");
@@ -969,10 +1044,10 @@ robot_command!(DesignCmd, |cmd, entry| {
             .join(", ")
     };
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &|p| {
+    let progress = |p: &stride::design::DesignPoint| {
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let what = match (&p.family, &p.note) {
-            (Some(f), _) if p.branch == Some("family") => format!(
+            (Some(f), _) if p.branch.as_deref() == Some("family") => format!(
                 "family {:.3}..{:.3} m/s, gait at the target",
                 f.range[0], f.range[1]
             ),
@@ -981,66 +1056,47 @@ robot_command!(DesignCmd, |cmd, entry| {
             _ => String::new(),
         };
         eprintln!("  [{k}/{n}] {}: {what}", show(&p.values));
-    })?;
+    };
+    if let Some(path) = &cmd.shard.jsonl {
+        if !cmd.shard.previous.is_empty() {
+            return Err("a design sweep has one stage: --previous has nothing to add".into());
+        }
+        let shard = cmd.shard.shard();
+        let (total, points) =
+            stride::design::design_points::<R, NS, US, NF, UF>(entry, &cmd.opts, shard, &progress)?;
+        let settings = json!({"model": entry.name, "options": &cmd.opts});
+        let stage = stride::design::DESIGN_STAGES[0];
+        let records: Vec<stride::shard::PointRecord> = points
+            .iter()
+            .map(|(i, p, seconds)| stride::shard::PointRecord {
+                sweep: "design".into(),
+                settings: settings.clone(),
+                stage: stage.into(),
+                total,
+                index: *i,
+                shard,
+                seconds: *seconds,
+                value: serde_json::to_value(p).expect("a design point serializes"),
+            })
+            .collect();
+        crate::shards::write_records(path, &records)?;
+        out!(
+            "{}",
+            crate::shards::summary(
+                "design",
+                shard,
+                &[(stage, records.len(), total)],
+                path,
+                &stride::design::DESIGN_STAGES
+            )
+        );
+        return Ok(());
+    }
+    let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)?;
     if let Some(dir) = &cmd.out {
         write_design(dir, &report)?;
     }
-    if cmd.json {
-        out!("{}", serde_json::to_string_pretty(&report).unwrap());
-    } else {
-        let head: Vec<String> = names.iter().map(|n| format!("{n:>14}")).collect();
-        out!(
-            "{} {:>10} {:>10}  {:<6} ends (low / high) or why",
-            head.join(" "),
-            "low m/s",
-            "high m/s",
-            "target"
-        );
-        for p in &report.points {
-            let vals: Vec<String> = p.values.iter().map(|v| format!("{v:>14.6}")).collect();
-            match &p.family {
-                Some(f) => out!(
-                    "{} {:>10.3} {:>10.3}  {:<6} {} / {}",
-                    vals.join(" "),
-                    // speeds within 1e-9 of 0 are hops in place: 0.000, not -0.000
-                    if f.range[0].abs() < 1e-9 {
-                        0.0
-                    } else {
-                        f.range[0]
-                    },
-                    if f.range[1].abs() < 1e-9 {
-                        0.0
-                    } else {
-                        f.range[1]
-                    },
-                    if p.gait.is_some() { "gait" } else { "-" },
-                    f.low_end,
-                    f.high_end
-                ),
-                None => out!(
-                    "{} {:>10} {:>10}  {:<6} {}",
-                    vals.join(" "),
-                    "-",
-                    "-",
-                    "-",
-                    p.note.clone().unwrap_or_default()
-                ),
-            }
-        }
-    }
-    if report.found.is_empty() {
-        let fastest = match (report.fastest_speed, &report.fastest_at) {
-            (Some(v), Some(at)) => {
-                format!("; the fastest family reached {v:.3} m/s, at {}", show(at))
-            }
-            _ => "; no point had a passive gait".into(),
-        };
-        return Err(format!(
-            "no point of {} ({} in all) has a passive gait at {} m/s{fastest}",
-            ranges.join(", "),
-            report.points.len(),
-            report.target_speed
-        ));
-    }
+    out!("{}", render_design(&report, cmd.json));
+    design_verdict(&report)?;
     Ok(())
 });

@@ -536,6 +536,8 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        shard: shards::ShardArgs,
     },
     /// Everything the paper reports: figures (SVG, PNG), animations, report.md, results.json.
     Reproduce {
@@ -1097,10 +1099,12 @@ fn run(cli: Cli) -> Result<(), String> {
             params,
             out,
             json,
+            shard,
         } => commands::on_robot(
             &model,
             commands::DesignCmd {
                 out,
+                shard,
                 opts: stride::design::DesignOptions {
                     target_speed: speed,
                     free: free

@@ -222,6 +222,26 @@ pub fn merge_command(
                 as_json,
             ))
         }
+        "design" => {
+            if csv.is_some() {
+                return Err("--csv is for the gain search's curves; use `stride design --out DIR` for design.csv".into());
+            }
+            let o: stride::design::DesignOptions =
+                serde_json::from_value(settings["options"].clone())
+                    .map_err(|e| format!("the records' settings are not a design query's: {e}"))?;
+            let order = stride::design::DESIGN_STAGES;
+            let stages = c.stages(&order).map_err(|e| e.to_string())?;
+            let Some(stage) = stages.first() else {
+                return Err(incomplete(order[0]));
+            };
+            let points = stage
+                .values
+                .iter()
+                .map(|v| serde_json::from_value(v.clone()).map_err(|e| bad_value(&stage.name, e)))
+                .collect::<Result<Vec<stride::design::DesignPoint>, String>>()?;
+            let report = stride::design::finish(&o, points);
+            Ok(crate::commands::render_design(&report, as_json))
+        }
         "regions" => {
             if csv.is_some() {
                 return Err(
