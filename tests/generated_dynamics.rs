@@ -9,7 +9,9 @@ use rand::{Rng, SeedableRng};
 use stride::models::MODELS;
 use stride::registry::{ModelEntry, PhaseEntry};
 
-type Mat = Vec<Vec<f64>>;
+#[path = "common/dense.rs"]
+mod dense;
+use dense::{all_phases, solve, Mat};
 
 fn rng() -> rand::rngs::StdRng {
     rand::rngs::StdRng::seed_from_u64(20261213)
@@ -66,37 +68,6 @@ fn cholesky_ok(m: &Mat) -> bool {
         }
     }
     true
-}
-
-fn solve(m: &Mat, b: &[f64]) -> Vec<f64> {
-    let n = b.len();
-    let mut a: Mat = m
-        .iter()
-        .zip(b)
-        .map(|(r, v)| r.iter().copied().chain([*v]).collect())
-        .collect();
-    for c in 0..n {
-        let p = (c..n)
-            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
-            .unwrap();
-        a.swap(c, p);
-        for r in 0..n {
-            if r != c {
-                let f = a[r][c] / a[c][c];
-                for k in c..=n {
-                    a[r][k] -= f * a[c][k];
-                }
-            }
-        }
-    }
-    (0..n).map(|i| a[i][n] / a[i][i]).collect()
-}
-
-fn all_phases() -> Vec<(&'static ModelEntry, &'static PhaseEntry)> {
-    MODELS
-        .iter()
-        .flat_map(|m| m.phases.iter().map(move |p| (m, p)))
-        .collect()
 }
 
 #[test]

@@ -13,7 +13,9 @@ use stride::phase::Phase;
 use stride::registry::{DynamicsReport, ModelEntry, PhaseEntry};
 use stride::robot::{Robot, RobotVisitor};
 
-type Mat = Vec<Vec<f64>>;
+#[path = "common/dense.rs"]
+mod dense;
+use dense::{all_phases, solve, Mat};
 
 /// Relative agreement required between a generated derivative and its central difference
 /// (the difference's own error is about 1e-9 with the steps below).
@@ -48,32 +50,6 @@ fn matvec(m: &Mat, v: &[f64]) -> Vec<f64> {
     m.iter()
         .map(|r| r.iter().zip(v).map(|(a, b)| a * b).sum())
         .collect()
-}
-
-/// Solves `m x = b` by Gaussian elimination with partial pivoting (independent of stride's
-/// own solvers).
-fn solve(m: &Mat, b: &[f64]) -> Vec<f64> {
-    let n = b.len();
-    let mut a: Mat = m
-        .iter()
-        .zip(b)
-        .map(|(r, v)| r.iter().copied().chain([*v]).collect())
-        .collect();
-    for c in 0..n {
-        let p = (c..n)
-            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
-            .unwrap();
-        a.swap(c, p);
-        for r in 0..n {
-            if r != c {
-                let f = a[r][c] / a[c][c];
-                for k in c..=n {
-                    a[r][k] -= f * a[c][k];
-                }
-            }
-        }
-    }
-    (0..n).map(|i| a[i][n] / a[i][i]).collect()
 }
 
 /// q̈ = M⁻¹ (B u − h q̇ − G) from the generated M, h, G and B.
@@ -126,13 +102,6 @@ fn assert_close(got: &Mat, want: &Mat, what: &str) {
             );
         }
     }
-}
-
-fn all_phases() -> Vec<(&'static ModelEntry, &'static PhaseEntry)> {
-    MODELS
-        .iter()
-        .flat_map(|m| m.phases.iter().map(move |p| (m, p)))
-        .collect()
 }
 
 #[test]
