@@ -436,22 +436,14 @@ where
             }
             let done = norm <= opts.residual_tol || (norm >= 0.5 * previous && norm <= stall);
             if done {
-                let eig = jac.clone().complex_eigenvalues();
-                let mut multipliers: Vec<(f64, f64)> = eig.iter().map(|c| (c.re, c.im)).collect();
-                multipliers.sort_by(|a, b| (b.0.hypot(b.1)).total_cmp(&a.0.hypot(a.1)));
-                let max_abs_multiplier = multipliers
-                    .iter()
-                    .map(|(re, im)| re.hypot(*im))
-                    .fold(0.0, f64::max);
-                return Some(Gait {
-                    x: x.iter().copied().collect(),
-                    residual: r.rows(0, n).norm(),
+                let residual = r.rows(0, n).norm();
+                return Some(Gait::new(
+                    x.iter().copied().collect(),
+                    residual,
                     step,
-                    multipliers,
-                    max_abs_multiplier,
-                    jacobian: jac,
+                    jac,
                     iterations,
-                });
+                ));
             }
             if iterations == o.max_corrections {
                 return None;

@@ -99,6 +99,35 @@ pub struct Gait {
     pub iterations: usize,
 }
 
+impl Gait {
+    /// The gait at fixed point `x` with its step, residual and `∂P/∂x`; the multipliers are
+    /// that Jacobian's eigenvalues, largest modulus first.
+    pub fn new(
+        x: Vec<f64>,
+        residual: f64,
+        step: StepSummary,
+        jacobian: DMatrix<f64>,
+        iterations: usize,
+    ) -> Gait {
+        let eig = jacobian.clone().complex_eigenvalues();
+        let mut multipliers: Vec<(f64, f64)> = eig.iter().map(|c| (c.re, c.im)).collect();
+        multipliers.sort_by(|a, b| (b.0.hypot(b.1)).total_cmp(&a.0.hypot(a.1)));
+        let max_abs_multiplier = multipliers
+            .iter()
+            .map(|(re, im)| re.hypot(*im))
+            .fold(0.0, f64::max);
+        Gait {
+            x,
+            residual,
+            step,
+            multipliers,
+            max_abs_multiplier,
+            jacobian,
+            iterations,
+        }
+    }
+}
+
 /// A search that stalls (no Levenberg–Marquardt step improves) within this factor of
 /// [`SearchOptions::residual_tol`], or within 100 rtol (1 + |x|) of the integration's
 /// accuracy, has converged as far as the integration allows.
@@ -333,22 +362,7 @@ where
             });
         }
         let (jac, _, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
-        let eig = jac.clone().complex_eigenvalues();
-        let mut multipliers: Vec<(f64, f64)> = eig.iter().map(|c| (c.re, c.im)).collect();
-        multipliers.sort_by(|a, b| (b.0.hypot(b.1)).total_cmp(&a.0.hypot(a.1)));
-        let max_abs_multiplier = multipliers
-            .iter()
-            .map(|(re, im)| re.hypot(*im))
-            .fold(0.0, f64::max);
-        Ok(Gait {
-            x,
-            residual,
-            step,
-            multipliers,
-            max_abs_multiplier,
-            jacobian: jac,
-            iterations,
-        })
+        Ok(Gait::new(x, residual, step, jac, iterations))
     }
 
     /// Continues the gait family from `start` towards speed `to`, in steps of at most `dv`
@@ -734,14 +748,7 @@ where
         let mut distinct: Vec<Gait> = Vec::new();
         for g in found {
             let scale = 1.0 + g.x.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let same = |o: &Gait| {
-                o.x.iter()
-                    .zip(&g.x)
-                    .map(|(a, b)| (a - b).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-                    < 1e-6 * scale
-            };
+            let same = |o: &Gait| crate::simulate::dist(&o.x, &g.x) < 1e-6 * scale;
             if !distinct.iter().any(same) {
                 distinct.push(g);
             }
