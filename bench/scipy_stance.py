@@ -32,7 +32,8 @@ def stride_json(*args):
                                      capture_output=True, text=True).stdout)
 
 
-def stance_equations():
+def symbolic_stance():
+    """q, q̇ symbols, M and the rest M q̈ + rest = 0 of the stance, as SymPy expressions."""
     q1, q2, b = sp.symbols("q1 q2 b")
     d1, d2, db = sp.symbols("d1 d2 db")
     q, qd = [q1, q2, b], [d1, d2, db]
@@ -48,15 +49,21 @@ def stance_equations():
     G = sp.Matrix([sp.diff(V, x) for x in q])
     # Lagrange: M q'' + (dM/dt q' - dT/dq) + G = 0 (stride's h q' + G)
     m_dot = sp.Matrix(3, 3, lambda i, j: sum(sp.diff(M[i, j], x) * v for x, v in zip(q, qd)))
-    rest = m_dot * qdv - sp.Matrix([sp.diff(T, x) for x in q]) + G
+    rest = (m_dot * qdv - sp.Matrix([sp.diff(T, x) for x in q]) + G).applyfunc(sp.expand)
+    return q, qd, M, rest
+
+
+def stance_equations():
+    """M(q, q̇) and the rest, lambdified with NumPy, checked against stride's dynamics."""
+    q, qd, M, rest = symbolic_stance()
     f_M = sp.lambdify([q, qd], M, "numpy")
     f_rest = sp.lambdify([q, qd], rest, "numpy")
+    check_against_stride(f_M, f_rest)
     return f_M, f_rest
 
 
-def main():
-    f_M, f_rest = stance_equations()
-    # check against stride's generated dynamics at a state
+def check_against_stride(f_M, f_rest):
+    """Stops the script if the SymPy equations differ from `stride dynamics --json` at a state."""
     qs, qds = [1.2, 0.6, 0.78], [-2.0, 1.5, -0.3]
     d = stride_json("dynamics", "--phase", "stance", "--q", "1.2,0.6,0.78", "--qd", "-2.0,1.5,-0.3")
     M_s, h_s, G_s = np.array(d["M"]), np.array(d["h"]), np.array(d["G"])
@@ -64,6 +71,10 @@ def main():
               np.abs(np.array(f_rest(qs, qds), float).ravel() - (h_s @ qds + G_s)).max())
     if err > 1e-10:
         sys.exit(f"the SymPy stance equations disagree with stride's by {err:e}")
+
+
+def main():
+    f_M, f_rest = stance_equations()
     gait = stride_json("gait")["fixed_point"]
     y0 = [gait["q1"], gait["q2"], P["b0"], gait["q1_dot"], gait["q2_dot"], gait["b_dot"]]
 

@@ -31,7 +31,7 @@ import numpy as np
 import sympy as sp
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from scipy_stance import P, stance_equations, stride_json  # noqa: E402
+from scipy_stance import P, stance_equations, stride_json, symbolic_stance  # noqa: E402
 
 TOLERANCES = [1e-6, 1e-8, 1e-10, 1e-12]
 OUT = pathlib.Path("target/work_precision")
@@ -54,26 +54,6 @@ def timed(run, min_seconds):
         spent += dt
         per.append(dt / reps)
     return float(np.median(per))
-
-
-def symbolic_stance():
-    """q, q̇ symbols and q̈ = M⁻¹(−(h q̇ + G)) of the stance, as SymPy expressions."""
-    q1, q2, b = sp.symbols("q1 q2 b")
-    d1, d2, db = sp.symbols("d1 d2 db")
-    q, qd = [q1, q2, b], [d1, d2, db]
-    a, b0, m_h, m, k, g = (P[n] for n in ("a", "b0", "m_h", "m", "k", "g"))
-    e1 = sp.Matrix([sp.cos(q1), sp.sin(q1)])
-    e2 = sp.Matrix([sp.cos(q1 + q2), sp.sin(q1 + q2)])
-    hip = (a + b) * e1
-    masses = [(m_h, hip), (m, hip - a / 2 * e1), (m, hip - a / 2 * e2)]
-    qv, qdv = sp.Matrix(q), sp.Matrix(qd)
-    T = sum(mi * (p.jacobian(qv) * qdv).dot(p.jacobian(qv) * qdv) / 2 for mi, p in masses)
-    V = sum(mi * g * p[1] for mi, p in masses) + k * (b - b0) ** 2 / 2
-    M = sp.hessian(T, qdv).applyfunc(sp.simplify)
-    m_dot = sp.Matrix(3, 3, lambda i, j: sum(sp.diff(M[i, j], x) * v for x, v in zip(q, qd)))
-    G = sp.Matrix([sp.diff(V, x) for x in q])
-    rest = (m_dot * qdv - sp.Matrix([sp.diff(T, x) for x in q]) + G).applyfunc(sp.expand)
-    return q, qd, M, rest
 
 
 def heyoka_system():
@@ -224,6 +204,8 @@ def main():
     import scipy_stance
     scipy_stance.STRIDE = args.stride
     min_seconds = 0.2 if args.quick else 1.0
+    # the SymPy equations every peer integrates, checked against stride's dynamics first
+    stance_equations()
     gait = stride_json("gait")["fixed_point"]
     y0 = np.array([gait["q1"], gait["q2"], P["b0"], gait["q1_dot"], gait["q2_dot"],
                    gait["b_dot"]])
