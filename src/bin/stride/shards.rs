@@ -167,6 +167,22 @@ pub fn summary(
     )
 }
 
+/// The points of the one stage `name` of a sweep, read as `T`; `incomplete` words the error
+/// when the files hold none of it.
+fn one_stage<T: serde::de::DeserializeOwned>(
+    c: &Collection,
+    name: &str,
+    incomplete: impl Fn(&str) -> String,
+) -> Result<Vec<T>, String> {
+    let stages = c.stages(&[name]).map_err(|e| e.to_string())?;
+    let stage = stages.first().ok_or_else(|| incomplete(name))?;
+    stage
+        .values
+        .iter()
+        .map(|v| serde_json::from_value(v.clone()).map_err(|e| bad_value(&stage.name, e)))
+        .collect()
+}
+
 /// `stride merge FILE...`: the output of the sweep the files hold, as the unsharded command
 /// prints it (`seconds` is then the points' summed run time).
 pub fn merge_command(
@@ -229,16 +245,8 @@ pub fn merge_command(
             let o: stride::design::DesignOptions =
                 serde_json::from_value(settings["options"].clone())
                     .map_err(|e| format!("the records' settings are not a design query's: {e}"))?;
-            let order = stride::design::DESIGN_STAGES;
-            let stages = c.stages(&order).map_err(|e| e.to_string())?;
-            let Some(stage) = stages.first() else {
-                return Err(incomplete(order[0]));
-            };
-            let points = stage
-                .values
-                .iter()
-                .map(|v| serde_json::from_value(v.clone()).map_err(|e| bad_value(&stage.name, e)))
-                .collect::<Result<Vec<stride::design::DesignPoint>, String>>()?;
+            let points: Vec<stride::design::DesignPoint> =
+                one_stage(&c, stride::design::DESIGN_STAGES[0], incomplete)?;
             let report = stride::design::finish(&o, points);
             Ok(crate::commands::render_design(&report, as_json))
         }
@@ -248,16 +256,8 @@ pub fn merge_command(
                     "--csv is for the gain search's curves; a regions sweep has none".into(),
                 );
             }
-            let order = stride::regions::REGIONS_STAGES;
-            let stages = c.stages(&order).map_err(|e| e.to_string())?;
-            let Some(stage) = stages.first() else {
-                return Err(incomplete(order[0]));
-            };
-            let points = stage
-                .values
-                .iter()
-                .map(|v| serde_json::from_value(v.clone()).map_err(|e| bad_value(&stage.name, e)))
-                .collect::<Result<Vec<stride::regions::Point>, String>>()?;
+            let points: Vec<stride::regions::Point> =
+                one_stage(&c, stride::regions::REGIONS_STAGES[0], incomplete)?;
             crate::regions_output::merged(settings, &points, as_json)
         }
         other => Err(format!(
