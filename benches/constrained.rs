@@ -7,15 +7,7 @@ use stride::models::telescopic_biped::{Hybrid, PoincareMap, Robot};
 use stride::simulate::deviate_along;
 
 fn bench(c: &mut Criterion) {
-    let o = FtcOptions {
-        deviation: 0.04,
-        direction: stride::simulate::Direction::Scale,
-        steps: 1,
-        gamma: 0.5,
-        t_cs: 0.3,
-        zmp_min_normal: 0.05,
-        ..Default::default()
-    };
+    let o = FtcOptions::paper_case(0.04, 1);
     let entry = stride::registry::find_model("telescopic_biped").unwrap();
     let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
     let belief = Hybrid::new(s.controller_model.clone()).without_contact_check();

@@ -146,15 +146,7 @@ fn passive(c: &mut Criterion) {
 /// The controlled stance: the finite-time controller of `stride ftc` (4 % deviation along
 /// the gait, γ = 0.5, T_cs = 0.3 of the stance) until takeoff, on the plant.
 fn controlled(c: &mut Criterion) {
-    let o = FtcOptions {
-        deviation: 0.04,
-        direction: stride::simulate::Direction::Scale,
-        steps: 1,
-        gamma: 0.5,
-        t_cs: 0.3,
-        zmp_min_normal: 0.05,
-        ..Default::default()
-    };
+    let o = FtcOptions::paper_case(0.04, 1);
     let entry = stride::registry::find_model("telescopic_biped").unwrap();
     let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
     let x4 = deviate_along(&s.gait.x, 0.04);

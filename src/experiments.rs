@@ -53,6 +53,23 @@ pub struct FtcOptions {
     pub ignore_contact: bool,
 }
 
+impl FtcOptions {
+    /// The settings of the paper's cases as `stride reproduce` runs them: `deviation` along x*,
+    /// `steps` steps, γ = 0.5, T_cs = 0.3 of the stance, the ZMP over the samples with N at
+    /// least 5 % of the weight; everything else the model's defaults.
+    pub fn paper_case(deviation: f64, steps: usize) -> FtcOptions {
+        FtcOptions {
+            deviation,
+            direction: Direction::Scale,
+            steps,
+            gamma: 0.5,
+            t_cs: 0.3,
+            zmp_min_normal: 0.05,
+            ..Default::default()
+        }
+    }
+}
+
 /// The model error of the model file's `[robot] model_error`: `name=value` overrides of the
 /// default parameters, each scaled by its factor.
 pub fn model_error<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(

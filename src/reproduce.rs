@@ -67,15 +67,7 @@ pub fn pct(p: f64) -> String {
 }
 
 fn base_options() -> FtcOptions {
-    FtcOptions {
-        deviation: 0.0,
-        direction: Direction::Scale,
-        steps: CASE_STEPS,
-        gamma: 0.5,
-        t_cs: 0.3,
-        zmp_min_normal: 0.05,
-        ..Default::default()
-    }
+    FtcOptions::paper_case(0.0, CASE_STEPS)
 }
 
 /// A gait as JSON ([`GaitRecord`]), its fixed point keyed by the section state's `names`.

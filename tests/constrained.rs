@@ -16,15 +16,7 @@ fn setup() -> &'static Setup {
     static S: OnceLock<Setup> = OnceLock::new();
     S.get_or_init(|| {
         let entry = stride::registry::find_model("telescopic_biped").unwrap();
-        let o = FtcOptions {
-            deviation: 0.0,
-            direction: Direction::Scale,
-            steps: 3,
-            gamma: 0.5,
-            t_cs: 0.3,
-            zmp_min_normal: 0.05,
-            ..Default::default()
-        };
+        let o = FtcOptions::paper_case(0.0, 3);
         Setup::from_options(entry, &o).expect("default set-up")
     })
 }

@@ -19,15 +19,7 @@ fn entry() -> &'static stride::registry::ModelEntry {
 }
 
 fn options() -> FtcOptions {
-    FtcOptions {
-        deviation: 0.04,
-        direction: stride::simulate::Direction::Scale,
-        steps: 3,
-        gamma: 0.5,
-        t_cs: 0.3,
-        zmp_min_normal: 0.05,
-        ..Default::default()
-    }
+    FtcOptions::paper_case(0.04, 3)
 }
 
 fn setup() -> &'static Setup {

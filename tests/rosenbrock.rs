@@ -250,15 +250,7 @@ fn an_integration_past_its_step_budget_is_a_typed_failure() {
 }
 
 fn setup() -> Setup<Robot, 3, 3, 4, 1> {
-    let o = FtcOptions {
-        deviation: 0.04,
-        direction: stride::simulate::Direction::Scale,
-        steps: 1,
-        gamma: 0.5,
-        t_cs: 0.3,
-        zmp_min_normal: 0.05,
-        ..Default::default()
-    };
+    let o = FtcOptions::paper_case(0.04, 1);
     let entry = stride::registry::find_model("telescopic_biped").unwrap();
     Setup::from_options(entry, &o).expect("the default set-up")
 }
