@@ -20,7 +20,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("on the gait, with the 1000-sample ZMP analysis", |b| {
         b.iter(|| s.run(&plant, black_box(&s.gait.x), 1))
     });
-    // the plant's integrator (`--integrator`; the default auto is DP5(4) for a controlled stance)
+    // the plant's integrator (`--integrator`; the default auto is Rodas5P for a stance under feedback)
     for (name, integrator) in [
         ("dp5", stride::integrate::Integrator::Dp5),
         ("dop853", stride::integrate::Integrator::Dop853),

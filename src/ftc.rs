@@ -454,7 +454,8 @@ pub struct StanceReport {
     pub position_error_at_takeoff: f64,
     /// ‖q̃̇‖ at takeoff.
     pub velocity_error_at_takeoff: f64,
-    /// Smallest ZMP position relative to the ankle (over the samples with N above the threshold), m.
+    /// Smallest ZMP position relative to the ankle while N is at or above the threshold, m
+    /// (over continuous time: the samples' extremes refined between them).
     pub zmp_min: f64,
     /// Largest ZMP position, m.
     pub zmp_max: f64,
@@ -462,11 +463,11 @@ pub struct StanceReport {
     pub foot_length: f64,
     /// Fraction of the stance excluded by the normal-force threshold.
     pub zmp_excluded_fraction: f64,
-    /// N ≥ −(tolerance) at every sample (see [`ZmpSettings::contact_tolerance_fraction`]).
+    /// N ≥ −(tolerance) throughout the stance (see [`ZmpSettings::contact_tolerance_fraction`]).
     pub contact_feasible: bool,
     /// Smallest normal force over the whole stance, N.
     pub min_normal_force: f64,
-    /// Largest |F_t| / N over the samples with N above the threshold.
+    /// Largest |F_t| / N while N is at or above the threshold.
     pub max_friction_coefficient: f64,
     /// Peak |u_j| of each stance input (in the stance phase's `INPUTS` order), N m or N; in
     /// JSON as `max_abs_<input>` (lower case): `max_abs_tau1`, `max_abs_tau2`, `max_abs_f1`
@@ -521,7 +522,8 @@ pub struct StanceSample<const NS: usize, const US: usize> {
 pub struct ZmpSettings {
     /// Samples with N below this fraction of the weight are excluded (default 0.05).
     pub min_normal_fraction: f64,
-    /// Uniform samples per stance (default 1000), besides the integrator's own steps.
+    /// Uniform samples per stance (default 1000); the extremes (ZMP, N, friction, inputs) are
+    /// refined between them, so they do not depend on the integrator's steps.
     pub samples: usize,
     /// The contact counts as feasible while N ≥ −this fraction of the weight (default 0.01):
     /// N is exactly zero at touchdown and takeoff, and the stance thigh's mass makes it dip
@@ -733,14 +735,9 @@ where
                 break;
             }
         };
-        // sample the stance: uniform points plus the integrator's steps, up to takeoff
+        // the stance's quantities at time t, from the dense output up to takeoff
         let ctrl = ctrl.inner;
         let t_end = s.stance_duration;
-        let mut times: Vec<f64> = (0..=zmp.samples)
-            .map(|i| t_end * i as f64 / zmp.samples as f64)
-            .collect();
-        times.extend(rec.steps.iter().map(|d| d.t1()).filter(|t| *t < t_end));
-        times.sort_by(f64::total_cmp);
         let state_at = |t: f64| {
             if t >= t_end {
                 s.takeoff_stance
@@ -748,25 +745,7 @@ where
                 split(&interpolate(&rec.steps, t).expect("a completed stance has steps"))
             }
         };
-        let mut rep = StanceReport {
-            step: k,
-            converged: false,
-            position_error_at_t_cs: f64::NAN,
-            position_error_at_takeoff: 0.0,
-            velocity_error_at_takeoff: 0.0,
-            zmp_min: f64::INFINITY,
-            zmp_max: f64::NEG_INFINITY,
-            foot_length: 0.0,
-            zmp_excluded_fraction: 0.0,
-            contact_feasible: true,
-            min_normal_force: f64::INFINITY,
-            max_friction_coefficient: 0.0,
-            max_abs_inputs: vec![0.0; US],
-            stance_duration: t_end,
-            touchdown_error_norm: f64::NAN,
-        };
-        let mut excluded = 0usize;
-        for &t in &times {
+        let instant = |t: f64| {
             let (qs, qds) = state_at(t);
             // one evaluation of the plant's dynamics, shared with an exact-model controller
             let d = R::Stance::dynamics(&plant.model, &qs, &qds);
@@ -781,28 +760,12 @@ where
                 .unwrap_or(SVector::from_element(f64::NAN));
             let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
             ft -= ext_force(&push, t);
-            rep.min_normal_force = rep.min_normal_force.min(n);
-            if n < -zmp.contact_tolerance_fraction * weight {
-                rep.contact_feasible = false;
-            }
-            for (peak, u) in rep.max_abs_inputs.iter_mut().zip(sig.u.iter()) {
-                *peak = peak.max(u.abs());
-            }
             // ZMP relative to the ankle: the massless foot balances x_zmp·N = τ_ankle
             let zmp_x = match ankle {
-                Some(a) if n >= zmp.min_normal_fraction * weight => {
-                    let z = sig.u[a] / n;
-                    rep.zmp_min = rep.zmp_min.min(z);
-                    rep.zmp_max = rep.zmp_max.max(z);
-                    rep.max_friction_coefficient = rep.max_friction_coefficient.max(ft.abs() / n);
-                    z
-                }
-                _ => {
-                    excluded += 1;
-                    f64::NAN
-                }
+                Some(a) if n >= zmp.min_normal_fraction * weight => sig.u[a] / n,
+                _ => f64::NAN,
             };
-            out.samples.push(StanceSample {
+            StanceSample {
                 step: k,
                 t,
                 q_err: sig.q_err,
@@ -811,14 +774,35 @@ where
                 normal: n,
                 tangential: ft,
                 zmp: zmp_x,
-            });
-        }
-        rep.zmp_excluded_fraction = excluded as f64 / times.len() as f64;
-        rep.foot_length = if rep.zmp_max >= rep.zmp_min {
-            rep.zmp_max - rep.zmp_min
-        } else {
-            0.0
+            }
         };
+        let grid: Vec<StanceSample<NS, US>> = (0..=zmp.samples)
+            .map(|i| instant(t_end * i as f64 / zmp.samples as f64))
+            .collect();
+        let ext = stance_extremes(&grid, &instant);
+        let excluded = grid.iter().filter(|p| p.zmp.is_nan()).count();
+        let mut rep = StanceReport {
+            step: k,
+            converged: false,
+            position_error_at_t_cs: f64::NAN,
+            position_error_at_takeoff: 0.0,
+            velocity_error_at_takeoff: 0.0,
+            zmp_min: ext.zmp_min,
+            zmp_max: ext.zmp_max,
+            foot_length: if ext.zmp_max >= ext.zmp_min {
+                ext.zmp_max - ext.zmp_min
+            } else {
+                0.0
+            },
+            zmp_excluded_fraction: excluded as f64 / grid.len() as f64,
+            contact_feasible: ext.min_normal >= -zmp.contact_tolerance_fraction * weight,
+            min_normal_force: ext.min_normal,
+            max_friction_coefficient: ext.max_friction,
+            max_abs_inputs: ext.max_abs_inputs,
+            stance_duration: t_end,
+            touchdown_error_norm: f64::NAN,
+        };
+        out.samples.extend(grid);
         let t_cs = ctrl.t_cs().min(t_end);
         let (q_cs, qd_cs) = state_at(t_cs);
         let sig_cs = ctrl.signals(t_cs, &q_cs, &qd_cs);
@@ -835,6 +819,116 @@ where
         (q, qd) = s.next;
     }
     out
+}
+
+/// The extremes of one controlled stance over continuous time (not only at the samples).
+struct Extremes {
+    zmp_min: f64,
+    zmp_max: f64,
+    min_normal: f64,
+    max_friction: f64,
+    max_abs_inputs: Vec<f64>,
+}
+
+/// Golden-section iterations that refine an extreme found between three samples (the bracket
+/// shrinks by 0.618 each: 40 take two sample spacings of 1 ms to below 1e-11 s).
+const GOLDEN_ITERATIONS: usize = 40;
+/// Bisections that locate where N crosses the ZMP threshold between two samples.
+const THRESHOLD_BISECTIONS: usize = 50;
+/// Local extremes on the samples refined per quantity, the largest first (two peaks closer
+/// in value than the samples resolve are both refined).
+const REFINED_PEAKS: usize = 2;
+
+/// The largest value over continuous time of `g` along the stance (`None` where it is not
+/// defined): the samples' largest, then each of the [`REFINED_PEAKS`] largest local maxima on
+/// the samples refined by golden sections between its neighbours, and the values at
+/// `boundaries` (where the set `g` is defined on begins or ends). `-∞` if `g` is nowhere
+/// defined.
+fn continuous_max<const NS: usize, const US: usize>(
+    grid: &[StanceSample<NS, US>],
+    at: &impl Fn(f64) -> StanceSample<NS, US>,
+    boundaries: &[StanceSample<NS, US>],
+    g: impl Fn(&StanceSample<NS, US>) -> Option<f64>,
+) -> f64 {
+    let value = |p: &StanceSample<NS, US>| g(p).unwrap_or(f64::NEG_INFINITY);
+    let values: Vec<f64> = grid.iter().map(value).collect();
+    let mut best = boundaries
+        .iter()
+        .map(value)
+        .chain(values.iter().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut peaks: Vec<usize> = (0..values.len())
+        .filter(|&i| {
+            values[i] > f64::NEG_INFINITY
+                && (i == 0 || values[i] >= values[i - 1])
+                && (i + 1 == values.len() || values[i] >= values[i + 1])
+        })
+        .collect();
+    peaks.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+    let inv_phi = (5f64.sqrt() - 1.0) / 2.0;
+    for &i in peaks.iter().take(REFINED_PEAKS) {
+        let (mut a, mut b) = (grid[i.saturating_sub(1)].t, grid[(i + 1).min(grid.len() - 1)].t);
+        let mut c = b - inv_phi * (b - a);
+        let mut d = a + inv_phi * (b - a);
+        let (mut fc, mut fd) = (value(&at(c)), value(&at(d)));
+        for _ in 0..GOLDEN_ITERATIONS {
+            if fc >= fd {
+                (b, d, fd) = (d, c, fc);
+                c = b - inv_phi * (b - a);
+                fc = value(&at(c));
+            } else {
+                (a, c, fc) = (c, d, fd);
+                d = a + inv_phi * (b - a);
+                fd = value(&at(d));
+            }
+        }
+        best = best.max(fc).max(fd);
+    }
+    best
+}
+
+/// The stance's extremes from its samples `grid`, refined between them with `at`: the ZMP
+/// and the friction coefficient over the set where the ZMP is counted (N at or above the
+/// threshold; its ends located by bisection), the smallest N and the largest |u_j|.
+fn stance_extremes<const NS: usize, const US: usize>(
+    grid: &[StanceSample<NS, US>],
+    at: &impl Fn(f64) -> StanceSample<NS, US>,
+) -> Extremes {
+    let counted = |p: &StanceSample<NS, US>| !p.zmp.is_nan();
+    // where N crosses the threshold between two samples: the last instant inside the set
+    let boundaries: Vec<StanceSample<NS, US>> = grid
+        .windows(2)
+        .filter(|w| counted(&w[0]) != counted(&w[1]))
+        .map(|w| {
+            let (mut inside, mut outside) = if counted(&w[0]) {
+                (w[0].clone(), w[1].t)
+            } else {
+                (w[1].clone(), w[0].t)
+            };
+            for _ in 0..THRESHOLD_BISECTIONS {
+                let mid = at(0.5 * (inside.t + outside));
+                if counted(&mid) {
+                    inside = mid;
+                } else {
+                    outside = mid.t;
+                }
+            }
+            inside
+        })
+        .collect();
+    let zmp = |p: &StanceSample<NS, US>| counted(p).then_some(p.zmp);
+    Extremes {
+        zmp_max: continuous_max(grid, at, &boundaries, zmp),
+        zmp_min: -continuous_max(grid, at, &boundaries, |p| zmp(p).map(|z| -z)),
+        max_friction: continuous_max(grid, at, &boundaries, |p| {
+            counted(p).then_some(p.tangential.abs() / p.normal)
+        })
+        .max(0.0),
+        min_normal: -continuous_max(grid, at, &[], |p| Some(-p.normal)),
+        max_abs_inputs: (0..US)
+            .map(|j| continuous_max(grid, at, &[], |p| Some(p.u[j].abs())))
+            .collect(),
+    }
 }
 
 /// Ground reaction (normal, tangential) from the CoM acceleration: `m (ÿ_cm + g)`, `m ẍ_cm`

@@ -190,27 +190,18 @@ pub enum Integrator {
     /// Rodas5P everywhere.
     Rodas5p,
     /// DOP853 for passive phases (flight, unactuated stance, inputs fixed in advance as the
-    /// event-based LQR's), where at its default
+    /// event-based LQR's or held by a sampled-data controller), where at its default
     /// tolerances it is both more accurate than DP5(4) and about twice as fast (`cargo bench
-    /// --bench integrate`, `--bench gait`); DP5(4) for controlled stances, where DOP853 at
-    /// its tenth of the tolerance is not faster (`cargo bench --bench ftc`: 5.9 against
-    /// 5.3 ms) and its fewer steps thin the ZMP analysis's samples (it samples the stance at
-    /// the integrator's step times besides its uniform points), which moved the foot lengths
-    /// at deviations of 5 % and more, where τ/N is ill-conditioned near the N threshold, by
-    /// up to 15 %.
-    ///
-    /// Not the Rosenbrock methods for controlled stances: the closed loop is only mildly stiff
-    /// (DP5(4) at rtol 1e-6 still takes 555 steps, at 1e-10 3049, so its steps follow the
-    /// accuracy, not a stability bound), and each Rosenbrock step costs a Jacobian (7
-    /// evaluations by forward differences) and an LU factorization. On the controlled stance
-    /// from 4 % (`cargo bench --bench integrate`, "work-precision controlled stance", the run
-    /// in the README's Integration section, error at takeoff against DOP853 at 1e-13) Rodas5P
-    /// is the fastest only at loose accuracy (rtol 1e-6: error 3.3e-9 in 0.64 ms, against
-    /// DP5(4)'s 4.5e-9 in 2.05 ms at rtol 1e-8 and DOP853's 1.5e-9 in 1.54 ms); at the default
-    /// accuracy DOP853 beats it at equal error (rtol 1e-10: DOP853 6.2e-12 in 2.96 ms, Rodas5P 4.2e-11 in
-    /// 2.65 ms, DP5(4) 1.8e-11 in 4.33 ms; rtol 1e-11: DOP853 5.9e-13 in 4.22 ms, Rodas5P
-    /// 5.9e-13 in 8.26 ms), and its
-    /// 609 steps thin the ZMP samples as DOP853's do. Rodas4 is slower than both there.
+    /// --bench integrate`, `--bench gait`); Rodas5P for stances under feedback (the
+    /// finite-time law), whose closed loop is stiff: inside the law's boundary layer the
+    /// error s decays at K1 + K2 ε^(γ−1), up to about 2 200 /s with the paper's gains, and
+    /// the explicit methods' steps are spread evenly over the stance at their stability
+    /// bound (DP5(4) about 3 000 steps, DOP853 about 1 750; with K2 ten times smaller DP5(4)
+    /// needs a third of them). On the controlled step from 4 % (`cargo bench --bench ftc`)
+    /// Rodas5P at the default tolerances takes 2.9 ms against 4.4 ms for DP5(4) and 5.4 ms
+    /// for DOP853, with the touchdown state within 2e-11 of theirs. The stance's extremes
+    /// (ZMP, N, friction, inputs) are refined between samples and do not depend on the
+    /// method's steps.
     #[default]
     Auto,
 }
@@ -225,7 +216,7 @@ impl Integrator {
             Integrator::Rodas4 => Method::Rodas4,
             Integrator::Rodas5p => Method::Rodas5p,
             Integrator::Auto if passive => Method::Dop853,
-            Integrator::Auto => Method::Dp5,
+            Integrator::Auto => Method::Rodas5p,
         }
     }
 }

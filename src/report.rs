@@ -181,10 +181,10 @@ fn settings(s: &mut String, r: &Results) {
         "- Deviations: x0 = x* + δ with ‖δ‖ = p‖x*‖ (Euclidean norm on the section state), δ along x* (`direction: scale`); the paper does not say which direction it used."
     );
     let _ = writeln!(s, "- Finite-time controller (eqs. 13–23): K1 = diag({}), K2 = diag({}) (eq. 26), A = diag({}), γ = {}, T_cs = {} × stance = {} s, cubic `{}`, sig^γ linear inside |s| < {}; the paper gives neither A nor γ.", gains(&c.k1), gains(&c.k2), gains(&c.a_diag), f(c.gamma, 2), f(c.t_cs_fraction, 2), f(c.t_cs, 4), c.cubic, c.sig_epsilon);
-    let _ = writeln!(s, "- ZMP x_zmp = τ1 / N relative to the ankle, over the samples with N ≥ {} of the weight ({} uniform samples per stance plus the integrator's steps); the contact counts as feasible while N ≥ −{} of the weight. Foot: the model's {} m, centred on the ankle.", pct(c.zmp_min_normal, 0), 1000, pct(c.contact_tolerance, 0), f(c.foot, 2));
+    let _ = writeln!(s, "- ZMP x_zmp = τ1 / N relative to the ankle, where N ≥ {} of the weight (extremes over continuous time: {} uniform samples per stance, refined between them); the contact counts as feasible while N ≥ −{} of the weight. Foot: the model's {} m, centred on the ankle.", pct(c.zmp_min_normal, 0), 1000, pct(c.contact_tolerance, 0), f(c.foot, 2));
     let _ = writeln!(
         s,
-        "- Integration: `{}` (auto: DOP853 for passive phases, Dormand–Prince 5(4) for controlled stances), rtol = {:.0e}, atol = {:.0e}, event tolerance {:.0e}.",
+        "- Integration: `{}` (auto: DOP853 for passive phases, Rodas5P for stances under feedback), rtol = {:.0e}, atol = {:.0e}, event tolerance {:.0e}.",
         c.integrator, c.rtol, c.atol, c.event_tol
     );
     let _ = writeln!(

@@ -394,3 +394,48 @@ fn pushes_and_kicks_disturb_the_robot_and_the_gains_then_matter() {
     )
     .is_err());
 }
+
+#[test]
+fn the_stance_extremes_do_not_depend_on_the_integrator_or_the_sample_count() {
+    // the extremes are refined between the samples (threshold crossings by bisection, peaks by
+    // golden sections), so three methods with different steps, and 100 samples against 1000,
+    // agree to what the integration error allows; the samples' own extremes only bound them
+    use stride::integrate::Integrator;
+    let base = setup();
+    let x = deviate_along(&base.gait.x, 0.05);
+    let mut reports = Vec::new();
+    for (integrator, samples) in [
+        (Integrator::Dp5, 1000),
+        (Integrator::Dop853, 1000),
+        (Integrator::Rodas5p, 1000),
+        (Integrator::Dp5, 100),
+    ] {
+        let mut s = Setup::from_options(entry(), &options()).unwrap();
+        s.zmp.samples = samples;
+        let mut plant = s.plant();
+        plant.integrator = integrator;
+        let run = s.run(&plant, &x, 1);
+        assert!(run.failure.is_none(), "{integrator:?}: {:?}", run.failure);
+        let r = run.steps[0].clone();
+        // the samples' extremes never exceed the refined ones
+        let zs: Vec<f64> = run.samples.iter().map(|p| p.zmp).filter(|z| !z.is_nan()).collect();
+        let sample_max = zs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let sample_min_n = run.samples.iter().map(|p| p.normal).fold(f64::INFINITY, f64::min);
+        assert!(sample_max <= r.zmp_max && r.min_normal_force <= sample_min_n);
+        reports.push((integrator, samples, r));
+    }
+    let (_, _, first) = &reports[0];
+    assert!(first.foot_length > 0.5, "a 5 % start needs a long foot: {}", first.foot_length);
+    for (integrator, samples, r) in &reports[1..] {
+        // the interpolants carry the integration error, which the law's high gains amplify in u
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * a.abs().max(1.0);
+        assert!(
+            close(r.foot_length, first.foot_length)
+                && close(r.zmp_min, first.zmp_min)
+                && close(r.min_normal_force, first.min_normal_force)
+                && close(r.max_friction_coefficient, first.max_friction_coefficient)
+                && r.max_abs_inputs.iter().zip(&first.max_abs_inputs).all(|(a, b)| close(*a, *b)),
+            "{integrator:?} with {samples} samples: {r:?} against DP5(4) with 1000: {first:?}"
+        );
+    }
+}

@@ -61,9 +61,10 @@ fn finite_or_err(v: &serde_json::Value, what: &str) -> Result<(), String> {
 )]
 struct Cli {
     /// Integration method of every simulation: dp5 (Dormand–Prince 5(4)), dop853 (Hairer's
-    /// 8(5,3)), rodas4 or rodas5p (Rosenbrock methods for stiff problems) or auto (DOP853 for passive phases, about twice as fast there at equal
-    /// accuracy in `cargo bench --bench integrate`; DP5(4) for controlled stances, whose ZMP
-    /// analysis samples at the integrator's steps).
+    /// 8(5,3)), rodas4 or rodas5p (Rosenbrock methods for stiff problems) or auto (DOP853 for
+    /// passive phases, about twice as fast there at equal accuracy in `cargo bench --bench
+    /// integrate`; Rodas5P for stances under feedback, whose closed loop is stiff: 1.5 times
+    /// faster than DP5(4) there in `cargo bench --bench ftc`).
     #[arg(long, global = true, value_enum, default_value_t = IntegratorArg::Auto)]
     integrator: IntegratorArg,
     #[command(subcommand)]
@@ -81,7 +82,7 @@ enum IntegratorArg {
     Rodas4,
     /// Rodas5P (Rosenbrock, order 5, for stiff problems) everywhere.
     Rodas5p,
-    /// DOP853 for passive phases, DP5(4) for controlled stances.
+    /// DOP853 for passive phases, Rodas5P for stances under feedback.
     Auto,
 }
 
