@@ -20,6 +20,7 @@ use crate::integrate::{integrate, interpolate, DenseStep, Method, State, Stats, 
 use crate::phase::{ModelParams, Phase};
 use crate::robot::Robot;
 use nalgebra::{SMatrix, SVector, Vector2};
+use std::ops::AddAssign;
 
 /// The desired stance trajectory `q_d(t)`, `q̇_d(t)`, `q̈_d(t)`.
 pub struct Reference<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
@@ -343,6 +344,58 @@ where
         )
     }
 
+    /// The slope of [`Self::sig`] at `s`.
+    fn sig_slope(&self, s: f64) -> f64 {
+        let (g, eps) = (self.gains.gamma, self.gains.sig_epsilon);
+        if s.abs() < eps {
+            self.core_slope
+        } else {
+            g * s.abs().powf(g - 1.0)
+        }
+    }
+
+    /// `(∂u/∂q, ∂u/∂q̇)` of eq. (22) at (t, q, q̇), in closed form from the generated
+    /// derivatives of the controller's model. With `a = q̈_r − K1 s − K2 sig^γ(s)` and
+    /// `∂s/∂q = A`, `∂s/∂q̇ = I`, `∂q̇_r/∂q = −A`, `∂q̈_r/∂q̇ = −A`:
+    /// `∂(B u)/∂q_k = ∂M/∂q_k a + M ∂a/∂q_k + ∂(h(q, q̇) q̇_r)/∂q_k − h A e_k + ∂G/∂q_k` and
+    /// `∂(B u)/∂q̇ = M ∂a/∂q̇ + h(q, q̇_r)`. The Coriolis terms use that `h(q, v) w` is
+    /// bilinear and symmetric in (v, w) (h from Christoffel symbols): two evaluations at
+    /// `v = q̇ ± q̇_r` give `h(q, q̇)`, `h(q, q̇_r)` and `∂(h(q, q̇) q̇_r)/∂q` by polarization.
+    pub fn input_jacobian(
+        &self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+    ) -> (SMatrix<f64, US, NS>, SMatrix<f64, US, NS>) {
+        let (q_d, qd_d, qdd_d) = self.reference.at(t);
+        let (v, vd, vdd) = self.desired_error(t);
+        let a = &self.a;
+        let e = q - q_d;
+        let ed = qd - qd_d;
+        let s = ed + a.component_mul(&e) - vd - a.component_mul(&v);
+        let qd_r = qd_d - a.component_mul(&e) + vd + a.component_mul(&v);
+        let qdd_r = qdd_d - a.component_mul(&ed) + vdd + a.component_mul(&vd);
+        let acc =
+            qdd_r - self.k1.component_mul(&s) - self.k2.component_mul(&s.map(|x| self.sig(x)));
+        // ∂a/∂s = −(K1 + K2 sig'(s)), diagonal
+        let gain = self.k1 + self.k2.component_mul(&s.map(|x| self.sig_slope(x)));
+        let (plus, d_plus) = R::Stance::derivatives(self.model, q, &(qd + qd_r));
+        let (minus, d_minus) = R::Stance::derivatives(self.model, q, &(qd - qd_r));
+        let h = (plus.coriolis + minus.coriolis) * 0.5;
+        let h_r = (plus.coriolis - minus.coriolis) * 0.5;
+        let dh_q = (d_plus.coriolis_q - d_minus.coriolis_q) * 0.25;
+        let m = &plus.mass;
+        let mut d_q = dh_q + d_plus.gravity;
+        for k in 0..NS {
+            // ∂M/∂q_k a, M ∂a/∂q_k = −M e_k gain_k A_k, and h ∂q̇_r/∂q_k = −h e_k A_k
+            let col = d_plus.mass[k] * acc - m.column(k) * (gain[k] * a[k]) - h.column(k) * a[k];
+            d_q.column_mut(k).add_assign(&col);
+        }
+        // M ∂a/∂q̇ = −M (A + diag(gain)), plus h(q, q̇_r)
+        let d_qd = h_r - m * SMatrix::<f64, NS, NS>::from_diagonal(&(a + gain));
+        (self.b_pinv * d_q, self.b_pinv * d_qd)
+    }
+
     fn sig(&self, s: f64) -> f64 {
         let (g, eps) = (self.gains.gamma, self.gains.sig_epsilon);
         if s.abs() < eps {
@@ -411,6 +464,17 @@ where
         } else {
             self.signals(t, q, qd).u
         }
+    }
+    fn has_input_jacobian(&self) -> bool {
+        true
+    }
+    fn input_jacobian(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+    ) -> (SMatrix<f64, US, NS>, SMatrix<f64, US, NS>) {
+        FiniteTime::input_jacobian(self, t, q, qd)
     }
 }
 
@@ -629,6 +693,17 @@ where
         plant: &crate::phase::Dynamics<NS, US>,
     ) -> SVector<f64, US> {
         self.inner.input_given(t, q, qd, plant)
+    }
+    fn has_input_jacobian(&self) -> bool {
+        true
+    }
+    fn input_jacobian(
+        &mut self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+    ) -> (SMatrix<f64, US, NS>, SMatrix<f64, US, NS>) {
+        self.inner.input_jacobian(t, q, qd)
     }
     fn external(
         &mut self,
@@ -867,7 +942,10 @@ fn continuous_max<const NS: usize, const US: usize>(
     peaks.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
     let inv_phi = (5f64.sqrt() - 1.0) / 2.0;
     for &i in peaks.iter().take(REFINED_PEAKS) {
-        let (mut a, mut b) = (grid[i.saturating_sub(1)].t, grid[(i + 1).min(grid.len() - 1)].t);
+        let (mut a, mut b) = (
+            grid[i.saturating_sub(1)].t,
+            grid[(i + 1).min(grid.len() - 1)].t,
+        );
         let mut c = b - inv_phi * (b - a);
         let mut d = a + inv_phi * (b - a);
         let (mut fc, mut fd) = (value(&at(c)), value(&at(d)));

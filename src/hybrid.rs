@@ -8,12 +8,14 @@
 //! stance coordinate must stay positive.
 
 use crate::integrate::{
-    integrate, DenseStep, Guard, IntegrationError, Integrator, State, Stats, Stop, Tolerances,
+    integrate, integrate_with, DenseStep, Guard, IntegrationError, Integrator, JacobianSource,
+    State, Stats, Stop, Tolerances,
 };
 use crate::phase::{Crossing, Dynamics, Event, ModelParams, Phase};
 use crate::robot::Robot;
-use nalgebra::{SVector, Vector2};
+use nalgebra::{DMatrix, SMatrix, SVector, Vector2};
 use std::marker::PhantomData;
+use std::ops::AddAssign;
 
 /// Time bounds of one phase; past them the step fails.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -230,6 +232,25 @@ pub trait StanceControl<const NS: usize, const US: usize> {
     /// or true for a sampled-data controller (its held input makes each segment smooth).
     fn open_loop(&self) -> bool {
         self.is_passive() || self.sample_period().is_some()
+    }
+    /// Whether [`StanceControl::input_jacobian`] gives the input's derivatives in closed
+    /// form (then a Rosenbrock method's Jacobian of the closed loop is assembled from the
+    /// generated derivatives instead of differences of the whole right-hand side). By default
+    /// [`StanceControl::open_loop`]: an input fixed in advance or held does not depend on the
+    /// state.
+    fn has_input_jacobian(&self) -> bool {
+        self.open_loop()
+    }
+    /// `(∂u/∂q, ∂u/∂q̇)` at this instant (only asked where
+    /// [`StanceControl::has_input_jacobian`] is true): zero by default, right for an input
+    /// fixed in advance or held.
+    fn input_jacobian(
+        &mut self,
+        _t: f64,
+        _q: &SVector<f64, NS>,
+        _qd: &SVector<f64, NS>,
+    ) -> (SMatrix<f64, US, NS>, SMatrix<f64, US, NS>) {
+        (SMatrix::zeros(), SMatrix::zeros())
     }
     /// The sample period of a sampled-data controller, s: [`Hybrid::stance`] calls
     /// [`StanceControl::sample`] at t = 0, T, 2T, … and restarts its integration there, and
@@ -496,6 +517,85 @@ where
         self.stance_acceleration_with(q, qd, u, &SVector::zeros())
     }
 
+    /// The stance's right-hand side `[q̇, q̈]` at `y = [q, q̇]` under `control` (one dynamics
+    /// evaluation, shared with the controller; NaN where M is not positive definite).
+    pub fn stance_rhs(
+        &self,
+        control: &mut dyn StanceControl<NS, US>,
+        passive: bool,
+        t: f64,
+        y: &State<NS, 2>,
+    ) -> State<NS, 2> {
+        let (q, qd) = split::<NS>(y);
+        let d = R::Stance::dynamics(&self.model, &q, &qd);
+        let rhs = if passive {
+            -(d.coriolis * qd) - d.gravity
+        } else {
+            let u = control.input_given(t, &q, &qd, &d);
+            d.input * u + control.external(t, &q, &qd) - d.coriolis * qd - d.gravity
+        };
+        match crate::linalg::solve_spd(&d.mass, &rhs) {
+            Some(qdd) => join::<NS>(&qd, &qdd),
+            None => State::from_element(f64::NAN),
+        }
+    }
+
+    /// The Jacobian of [`Hybrid::stance_rhs`] with respect to `y` (storage order: q, then
+    /// q̇) into `jac` (2NS × 2NS), from the generated derivatives and the controller's
+    /// [`StanceControl::input_jacobian`]; an external force (a push) is differentiated by
+    /// differences, as it is cheap and not generated. NaN entries where it cannot be formed.
+    pub fn stance_jacobian(
+        &self,
+        control: &mut dyn StanceControl<NS, US>,
+        passive: bool,
+        t: f64,
+        y: &State<NS, 2>,
+        jac: &mut DMatrix<f64>,
+    ) {
+        let (q, qd) = split::<NS>(y);
+        let (d, der) = R::Stance::derivatives(&self.model, &q, &qd);
+        let (u, ext) = if passive {
+            (SVector::zeros(), SVector::zeros())
+        } else {
+            (
+                control.input_given(t, &q, &qd, &d),
+                control.external(t, &q, &qd),
+            )
+        };
+        let Ok(acc) = crate::linearize::acceleration_jacobians_with(&d, &der, &qd, &u, &ext) else {
+            jac.fill(f64::NAN);
+            return;
+        };
+        let (mut d_q, mut d_qd) = (acc.d_q, acc.d_qd);
+        if !passive {
+            let (du_q, du_qd) = control.input_jacobian(t, &q, &qd);
+            d_q += acc.d_u * du_q;
+            d_qd += acc.d_u * du_qd;
+            if ext.iter().any(|v| *v != 0.0) {
+                for k in 0..2 * NS {
+                    let (mut qp, mut qdp) = (q, qd);
+                    let x = if k < NS { &mut qp[k] } else { &mut qdp[k - NS] };
+                    let h = 1.4901161193847656e-8 * x.abs().max(1.0);
+                    let x0 = *x;
+                    *x += h;
+                    let h = *x - x0;
+                    let col = acc.mass_inverse * (control.external(t, &qp, &qdp) - ext) / h;
+                    if k < NS {
+                        d_q.column_mut(k).add_assign(&col);
+                    } else {
+                        d_qd.column_mut(k - NS).add_assign(&col);
+                    }
+                }
+            }
+        }
+        jac.fill(0.0);
+        for i in 0..NS {
+            jac[(i, NS + i)] = 1.0;
+        }
+        jac.view_mut((NS, 0), (NS, NS)).copy_from(&d_q);
+        jac.view_mut((NS, NS), (NS, NS)).copy_from(&d_qd);
+    }
+
     /// Stance accelerations for an input and an external generalized force.
     pub fn stance_acceleration_with(
         &self,
@@ -572,19 +672,10 @@ where
         let control = std::cell::RefCell::new(control);
         let passive = control.borrow().is_passive();
         let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
-            let (q, qd) = split::<NS>(y);
-            let d = R::Stance::dynamics(model, &q, &qd);
-            let rhs = if passive {
-                -(d.coriolis * qd) - d.gravity
-            } else {
-                let mut c = control.borrow_mut();
-                let u = c.input_given(t, &q, &qd, &d);
-                d.input * u + c.external(t, &q, &qd) - d.coriolis * qd - d.gravity
-            };
-            match crate::linalg::solve_spd(&d.mass, &rhs) {
-                Some(qdd) => join::<NS>(&qd, &qdd),
-                None => State::from_element(f64::NAN),
-            }
+            self.stance_rhs(*control.borrow_mut(), passive, t, y)
+        };
+        let closed_form = |t: f64, y: &State<NS, 2>, jac: &mut DMatrix<f64>| {
+            self.stance_jacobian(*control.borrow_mut(), passive, t, y, jac)
         };
         let takeoff = |_t: f64, y: &State<NS, 2>| {
             let (q, qd) = split::<NS>(y);
@@ -662,6 +753,13 @@ where
         let mut min_normal = n0;
         let e0 = self.stance_energy(&q0, &qd0);
         let stance_method = self.integrator.method(control.borrow().open_loop());
+        // a Rosenbrock method's Jacobian from the generated derivatives where the
+        // controller's are known in closed form
+        let jacobian = if passive || control.borrow().has_input_jacobian() {
+            JacobianSource::Given(&closed_form)
+        } else {
+            JacobianSource::ForwardDifferences
+        };
         let records = rec.records();
         // one integration, or for a sampled-data controller one per sample period
         let max_stance = self.limits.max_stance;
@@ -696,8 +794,9 @@ where
                 });
             }
         };
-        let mut stop = integrate(
+        let mut stop = integrate_with(
             stance_method,
+            &jacobian,
             &rhs,
             0.0,
             y0,
@@ -725,8 +824,9 @@ where
                 });
             }
             k += 1;
-            stop = integrate(
+            stop = integrate_with(
                 stance_method,
+                &jacobian,
                 &rhs,
                 t,
                 state,

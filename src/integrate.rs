@@ -6,8 +6,9 @@
 //! closed form to [`integrate_with`]).
 //!
 //! Written here rather than taken from a crate so that the state is a fixed-size
-//! nalgebra matrix, nothing allocates per step (but the Rosenbrock methods' LU factorization,
-//! a `(D·C) × (D·C)` dynamic matrix per attempt), and event location works on the
+//! nalgebra matrix, nothing allocates per step (the Rosenbrock methods factor their
+//! `(D·C) × (D·C)` iteration matrix in a buffer allocated once per integration), and event
+//! location works on the
 //! step's own dense output with our guard semantics: each guard has a crossing
 //! direction, a crossing is located by bracketed root finding (Illinois) on the
 //! interpolant to `event_tol` seconds, and a double crossing inside one step is

@@ -1,4 +1,6 @@
-//! Small fixed-size linear solves for the hot path (no allocation, any size).
+//! Small fixed-size linear solves for the hot path (no allocation, any size), and an LU
+//! factorization in place for the Rosenbrock methods' `n × n` iteration matrix, whose size
+//! (`D × C`) a const generic cannot spell.
 //!
 //! nalgebra's decompositions need dimension bounds that generic `const N` code
 //! cannot state, so the generic runtime uses these instead.
@@ -57,9 +59,105 @@ pub fn solve<const N: usize>(a: SMatrix<f64, N, N>, b: SVector<f64, N>) -> Optio
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// An LU factorization with partial pivoting of an `n × n` matrix, in place: `a` holds it
+/// column-major (entry `(i, j)` at `a[i + j n]`) and is overwritten by L (unit diagonal,
+/// below) and U (on and above); `piv[k]` is the row swapped with row `k` at step `k`.
+/// Returns false if a pivot is zero or not finite (singular to working precision).
+pub fn lu_in_place(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
+    debug_assert!(a.len() == n * n && piv.len() == n);
+    for k in 0..n {
+        let mut p = k;
+        for i in k + 1..n {
+            if a[i + k * n].abs() > a[p + k * n].abs() {
+                p = i;
+            }
+        }
+        piv[k] = p;
+        let pivot = a[p + k * n];
+        if !(pivot != 0.0 && pivot.is_finite()) {
+            return false;
+        }
+        if p != k {
+            for j in 0..n {
+                a.swap(k + j * n, p + j * n);
+            }
+        }
+        let inv = 1.0 / pivot;
+        for i in k + 1..n {
+            a[i + k * n] *= inv;
+        }
+        for j in k + 1..n {
+            let akj = a[k + j * n];
+            if akj != 0.0 {
+                for i in k + 1..n {
+                    a[i + j * n] -= a[i + k * n] * akj;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Solves `A x = b` in place (`b` becomes x) with the factorization of [`lu_in_place`].
+/// Returns false if the solution is not finite.
+pub fn lu_solve_in_place(lu: &[f64], n: usize, piv: &[usize], b: &mut [f64]) -> bool {
+    for k in 0..n {
+        b.swap(k, piv[k]);
+    }
+    // L y = P b (unit diagonal), column by column
+    for j in 0..n {
+        let bj = b[j];
+        if bj != 0.0 {
+            for i in j + 1..n {
+                b[i] -= lu[i + j * n] * bj;
+            }
+        }
+    }
+    // U x = y
+    for j in (0..n).rev() {
+        b[j] /= lu[j + j * n];
+        let bj = b[j];
+        for i in 0..j {
+            b[i] -= lu[i + j * n] * bj;
+        }
+    }
+    b.iter().all(|v| v.is_finite())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lu_in_place_solves_with_pivoting_and_detects_singular() {
+        // a matrix that needs row swaps (zero leading entry), against nalgebra's solve
+        let n = 7;
+        let a = nalgebra::DMatrix::<f64>::from_fn(n, n, |i, j| {
+            if i == j {
+                0.0
+            } else {
+                ((i * 7 + j * 3) % 11) as f64 - 5.0 + 0.1 * (i as f64)
+            }
+        });
+        let x = nalgebra::DVector::<f64>::from_fn(n, |i, _| i as f64 - 2.5);
+        let b = &a * &x;
+        let mut lu = a.as_slice().to_vec();
+        let mut piv = vec![0; n];
+        assert!(lu_in_place(&mut lu, n, &mut piv));
+        let mut got = b.as_slice().to_vec();
+        assert!(lu_solve_in_place(&lu, n, &piv, &mut got));
+        let err = got
+            .iter()
+            .zip(x.iter())
+            .map(|(g, x)| (g - x).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-12, "error {err}");
+        // rank one: singular
+        let mut s = vec![1.0, 2.0, 2.0, 4.0];
+        assert!(!lu_in_place(&mut s, 2, &mut [0, 0]));
+        let mut nan = vec![f64::NAN, 0.0, 0.0, 1.0];
+        assert!(!lu_in_place(&mut nan, 2, &mut [0, 0]));
+    }
 
     #[test]
     fn solves_and_detects_singular() {

@@ -418,14 +418,27 @@ fn the_stance_extremes_do_not_depend_on_the_integrator_or_the_sample_count() {
         assert!(run.failure.is_none(), "{integrator:?}: {:?}", run.failure);
         let r = run.steps[0].clone();
         // the samples' extremes never exceed the refined ones
-        let zs: Vec<f64> = run.samples.iter().map(|p| p.zmp).filter(|z| !z.is_nan()).collect();
+        let zs: Vec<f64> = run
+            .samples
+            .iter()
+            .map(|p| p.zmp)
+            .filter(|z| !z.is_nan())
+            .collect();
         let sample_max = zs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let sample_min_n = run.samples.iter().map(|p| p.normal).fold(f64::INFINITY, f64::min);
+        let sample_min_n = run
+            .samples
+            .iter()
+            .map(|p| p.normal)
+            .fold(f64::INFINITY, f64::min);
         assert!(sample_max <= r.zmp_max && r.min_normal_force <= sample_min_n);
         reports.push((integrator, samples, r));
     }
     let (_, _, first) = &reports[0];
-    assert!(first.foot_length > 0.5, "a 5 % start needs a long foot: {}", first.foot_length);
+    assert!(
+        first.foot_length > 0.5,
+        "a 5 % start needs a long foot: {}",
+        first.foot_length
+    );
     for (integrator, samples, r) in &reports[1..] {
         // the interpolants carry the integration error, which the law's high gains amplify in u
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * a.abs().max(1.0);
@@ -434,8 +447,77 @@ fn the_stance_extremes_do_not_depend_on_the_integrator_or_the_sample_count() {
                 && close(r.zmp_min, first.zmp_min)
                 && close(r.min_normal_force, first.min_normal_force)
                 && close(r.max_friction_coefficient, first.max_friction_coefficient)
-                && r.max_abs_inputs.iter().zip(&first.max_abs_inputs).all(|(a, b)| close(*a, *b)),
+                && r.max_abs_inputs
+                    .iter()
+                    .zip(&first.max_abs_inputs)
+                    .all(|(a, b)| close(*a, *b)),
             "{integrator:?} with {samples} samples: {r:?} against DP5(4) with 1000: {first:?}"
         );
     }
+}
+
+#[test]
+fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
+    // Hybrid::stance_jacobian (generated derivatives and the law's closed-form ∂u/∂x, what
+    // the Rosenbrock methods use) against central differences of Hybrid::stance_rhs, under
+    // the exact model and with a heavier plant thigh, inside and outside sig's linear core
+    use nalgebra::DMatrix;
+    use stride::integrate::State;
+    let heavier = Setup::from_options(
+        entry(),
+        &FtcOptions {
+            plant_params: vec![("m".into(), 5.5)],
+            ..options()
+        },
+    )
+    .unwrap();
+    let (mut inside, mut outside) = (0, 0);
+    for s in [setup(), &heavier] {
+        let plant = s.plant();
+        let map = BipedMap::new(&plant);
+        let (q0, qd0) = map.state(&deviate_along(&s.gait.x, 0.04));
+        let mut c = FiniteTime::start(&s.reference, &s.controller_model, &s.gains, &q0, &qd0);
+        for (t, scale) in [
+            (0.02, 0.0),
+            (0.05, 1e-4),
+            (0.1, 0.05),
+            (0.3, 2e-4),
+            (0.3, 0.1),
+        ] {
+            let (qr, qdr, _) = s.reference.at(t);
+            let q = qr + Vector3::new(1.0, -0.5, 0.3) * scale;
+            let qd = qdr + Vector3::new(-0.4, 1.0, 0.7) * (10.0 * scale);
+            let sig = c.signals(t, &q, &qd);
+            if sig.s.amax() < s.gains.sig_epsilon {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+            let y = State::<3, 2>::from_columns(&[q, qd]);
+            let mut jac = DMatrix::zeros(6, 6);
+            plant.stance_jacobian(&mut c, false, t, &y, &mut jac);
+            for j in 0..6 {
+                let h = 1e-6 * y[j].abs().max(1.0);
+                let (mut yp, mut ym) = (y, y);
+                yp[j] += h;
+                ym[j] -= h;
+                let fd = (plant.stance_rhs(&mut c, false, t, &yp)
+                    - plant.stance_rhs(&mut c, false, t, &ym))
+                    / (2.0 * h);
+                for i in 0..6 {
+                    let err = (jac[(i, j)] - fd[i]).abs();
+                    assert!(
+                        err <= 1e-5 * fd[i].abs().max(1.0),
+                        "t = {t}, scale {scale}: ∂f{i}/∂y{j} = {} closed form, {} by differences",
+                        jac[(i, j)],
+                        fd[i]
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        inside > 0 && outside > 0,
+        "inside {inside}, outside {outside}"
+    );
 }

@@ -50,7 +50,7 @@
 #![allow(clippy::excessive_precision)]
 
 use super::{DenseStep, State, Stats, Tolerances};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 /// Where a Rosenbrock method takes `J = ∂f/∂y` from.
 pub enum JacobianSource<'a, const D: usize, const C: usize = 1> {
@@ -363,7 +363,9 @@ pub(super) struct Workspace<const D: usize, const C: usize> {
     ft: State<D, C>,
     /// Whether `jac` and `ft` belong to the current step's start.
     current: bool,
-    rhs: DVector<f64>,
+    /// The LU factors of `I / (h γ) − J` (column-major) and their row swaps.
+    lu: Vec<f64>,
+    pivots: Vec<usize>,
     u: [State<D, C>; 8],
 }
 
@@ -373,7 +375,8 @@ impl<const D: usize, const C: usize> Workspace<D, C> {
             jac: DMatrix::zeros(D * C, D * C),
             ft: State::zeros(),
             current: false,
-            rhs: DVector::zeros(D * C),
+            lu: vec![0.0; D * C * D * C],
+            pivots: vec![0; D * C],
             u: [State::zeros(); 8],
         }
     }
@@ -471,14 +474,16 @@ pub(super) fn attempt<const D: usize, const C: usize, const S: usize>(
     if !ws.current {
         jacobian(f, source, (t, y, f0), span, tol, ws, stats)?;
     }
-    let mut w = -&ws.jac;
-    let diag = 1.0 / (h * tab.gamma);
-    for i in 0..D * C {
-        w[(i, i)] += diag;
+    let n = D * C;
+    for (w, j) in ws.lu.iter_mut().zip(ws.jac.iter()) {
+        *w = -j;
     }
-    let lu = w.lu();
+    let diag = 1.0 / (h * tab.gamma);
+    for i in 0..n {
+        ws.lu[i + i * n] += diag;
+    }
     stats.factorizations += 1;
-    if !lu.is_invertible() {
+    if !crate::linalg::lu_in_place(&mut ws.lu, n, &mut ws.pivots) {
         return Ok((*y, f64::NAN));
     }
     let mut arg = *y;
@@ -497,11 +502,10 @@ pub(super) fn attempt<const D: usize, const C: usize, const S: usize>(
         for j in 0..i {
             rhs += ws.u[j] * (tab.c[i][j] / h);
         }
-        ws.rhs.copy_from_slice(rhs.as_slice());
-        if !lu.solve_mut(&mut ws.rhs) {
+        if !crate::linalg::lu_solve_in_place(&ws.lu, n, &ws.pivots, rhs.as_mut_slice()) {
             return Ok((*y, f64::NAN));
         }
-        ws.u[i] = State::from_column_slice(ws.rhs.as_slice());
+        ws.u[i] = rhs;
     }
     // stiffly accurate: the last stage's argument plus its increment; the increment is the
     // difference to the embedded solution
