@@ -372,6 +372,9 @@ where
     belief: &'a Hybrid<R, NS, US, NF, UF>,
     settings: Settings,
     solver_settings: DefaultSettings<f64>,
+    /// The full QP's solver, set up at the first sample and given each later sample's data
+    /// (same sizes and dense sparsity pattern: no new setup, ordering or allocation).
+    solver: std::cell::RefCell<Option<DefaultSolver<f64>>>,
     ankle: usize,
     limits: [f64; US],
     weight: f64,
@@ -425,6 +428,8 @@ where
         let solver_settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(settings.max_iterations)
+            // no presolve, so that later samples may update the data in place
+            .presolve_enable(false)
             .build()
             .map_err(|e| format!("the QP solver's settings: {e}"))?;
         Ok(Constrained {
@@ -432,6 +437,7 @@ where
             belief,
             settings: *settings,
             solver_settings,
+            solver: std::cell::RefCell::new(None),
             ankle,
             limits,
             weight: belief.total_mass() * belief.gravity(),
@@ -616,37 +622,68 @@ where
     }
 
     /// One Clarabel solve of `min ½ uᵀ P u + linᵀ u` subject to `r·u ≤ b` for each row:
-    /// its status, solution and iterations.
+    /// its status, solution and iterations. The full problem (every row) reuses the solver
+    /// of the stance's earlier samples with this sample's data; a reduced one (the
+    /// infeasibility diagnosis) gets a solver of its own.
     fn qp(
         &self,
         p: &SMatrix<f64, US, US>,
         lin: &SVector<f64, US>,
         rows: &[(SVector<f64, US>, f64)],
     ) -> (SolverStatus, Vec<f64>, u32) {
-        let p_csc = CscMatrix::from(
-            &(0..US)
-                .map(|r| (0..US).map(|c| p[(r, c)]).collect::<Vec<f64>>())
-                .collect::<Vec<_>>(),
-        );
-        let a_rows: Vec<Vec<f64>> = rows
-            .iter()
-            .map(|(r, _)| r.iter().copied().collect())
+        // dense patterns, zeros stored: P's upper triangle and A, column by column
+        let p_values: Vec<f64> = (0..US)
+            .flat_map(|c| (0..=c).map(move |r| p[(r, c)]))
             .collect();
-        let a_csc = if a_rows.is_empty() {
-            CscMatrix::zeros((0, US))
-        } else {
-            CscMatrix::from(&a_rows)
-        };
+        let a_values: Vec<f64> = (0..US)
+            .flat_map(|c| rows.iter().map(move |(r, _)| r[c]))
+            .collect();
         let b: Vec<f64> = rows.iter().map(|(_, b)| *b).collect();
-        let cones = [SupportedConeT::NonnegativeConeT(rows.len())];
-        let mut solver = DefaultSolver::new(
-            &p_csc,
-            lin.as_slice(),
-            &a_csc,
-            &b,
-            &cones,
-            self.solver_settings.clone(),
-        );
+        let full = rows.len() == 5 + 2 * US;
+        let mut cached = self.solver.borrow_mut();
+        let reused = full
+            && cached.as_mut().is_some_and(|solver| {
+                solver
+                    .update_data(&p_values, &lin.as_slice().to_vec(), &a_values, &b)
+                    .is_ok()
+            });
+        if !reused {
+            let p_csc = CscMatrix::new(
+                US,
+                US,
+                (0..=US).map(|c| c * (c + 1) / 2).collect(),
+                (0..US).flat_map(|c| 0..=c).collect(),
+                p_values,
+            );
+            let m = rows.len();
+            let a_csc = CscMatrix::new(
+                m,
+                US,
+                (0..=US).map(|c| c * m).collect(),
+                (0..US).flat_map(|_| 0..m).collect(),
+                a_values,
+            );
+            let cones = [SupportedConeT::NonnegativeConeT(m)];
+            let solver = DefaultSolver::new(
+                &p_csc,
+                lin.as_slice(),
+                &a_csc,
+                &b,
+                &cones,
+                self.solver_settings.clone(),
+            );
+            if full {
+                *cached = Some(solver);
+            } else {
+                let mut solver = solver;
+                solver.solve();
+                let sol = &solver.solution;
+                return (sol.status, sol.x.clone(), sol.iterations);
+            }
+        }
+        let solver = cached
+            .as_mut()
+            .expect("the full problem's solver was just set");
         solver.solve();
         let sol = &solver.solution;
         (sol.status, sol.x.clone(), sol.iterations)

@@ -315,3 +315,47 @@ fn refused_robots_and_settings_have_messages() {
         assert!(!e.is_empty());
     }
 }
+
+#[test]
+fn a_reused_solver_gives_what_a_fresh_one_gives() {
+    // the full QP's solver is set up at a stance's first sample and then given each later
+    // sample's data; along a passive stance from 3 %, every sample's input equals that of a
+    // controller that solves the same sample first (a fresh solver), to the solver's tolerance
+    let s = setup();
+    let (belief, plant) = robots();
+    let map = BipedMap::new(&plant);
+    let settings = Settings::with_foot(0.30);
+    let x0 = stride::simulate::deviate_along(&s.gait.x, 0.03);
+    let (q0, qd0) = map.state(&x0);
+    let reused = Constrained::start(&s.reference, &belief, &s.gains, &settings, &q0, &qd0).unwrap();
+    let mut compared = 0;
+    for k in 0..40 {
+        let t = 0.005 * k as f64;
+        let (q, qd, _) = s.reference.at(t);
+        let (q, qd) = (
+            q + (q0 - s.reference.at(0.0).0),
+            qd + (qd0 - s.reference.at(0.0).1),
+        );
+        let fresh =
+            Constrained::start(&s.reference, &belief, &s.gains, &settings, &q0, &qd0).unwrap();
+        match (reused.solve(t, &q, &qd), fresh.solve(t, &q, &qd)) {
+            (Ok(a), Ok(b)) => {
+                compared += 1;
+                let scale = b.u.norm().max(1.0);
+                assert!(
+                    (a.u - b.u).norm() <= 1e-5 * scale,
+                    "t = {t}: reused {:?}, fresh {:?}",
+                    a.u,
+                    b.u
+                );
+            }
+            (Err(a), Err(b)) => assert_eq!(
+                std::mem::discriminant(&a),
+                std::mem::discriminant(&b),
+                "t = {t}: {a:?} against {b:?}"
+            ),
+            (a, b) => panic!("t = {t}: reused {a:?}, fresh {b:?}"),
+        }
+    }
+    assert!(compared >= 20, "only {compared} samples solved");
+}
