@@ -55,7 +55,7 @@ pub struct FtcOptions {
 
 impl FtcOptions {
     /// The settings of the paper's cases as `stride reproduce` runs them: `deviation` along x*,
-    /// `steps` steps, γ = 0.5, T_cs = 0.3 of the stance, the ZMP over the samples with N at
+    /// `steps` steps, γ = 0.5, T_cs = 0.3 of the stance, the ZMP wherever N is at
     /// least 5 % of the weight; everything else the model's defaults.
     pub fn paper_case(deviation: f64, steps: usize) -> FtcOptions {
         FtcOptions {

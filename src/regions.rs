@@ -10,7 +10,7 @@
 //! gait (`‖x_K − x*‖ ≤ tolerance · ‖x*‖`, default [`DEFAULT_TOLERANCE`] = 0.1 %), and in every
 //! stance
 //! - the paper's finite-time law ([`crate::ftc`]): its ZMP, checked after the fact as
-//!   `stride threshold` does (over the samples with N ≥ 5 % of the weight), stays on the
+//!   `stride threshold` does (wherever N ≥ 5 % of the weight), stays on the
 //!   foot, and the contact stays feasible (N ≥ −1 % of the weight). One run serves every foot;
 //! - the constrained controller ([`crate::constrained`], one run per foot, default
 //!   constraints): every sample has an input (an infeasible sample is a failure, `no_input`),
@@ -25,8 +25,9 @@
 use crate::constrained::{run_constrained, BindingCounts, SampleError, Settings, Violations};
 use crate::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
 use crate::gait::PoincareMap;
+use crate::gait::{Gait, SearchOptions};
 use crate::hybrid::Hybrid;
-use crate::lqr::{run_lqr, LqrSettings, LqrSetup};
+use crate::lqr::{design, run_lqr, Lqr, LqrSettings};
 use crate::registry::ModelEntry;
 use crate::robot::Robot;
 use crate::simulate::{deviated_starts, Direction};
@@ -227,8 +228,10 @@ pub struct Regions {
     pub between_samples: Vec<Violations>,
     /// The constrained controller's settings (the first foot's; only the foot differs).
     pub constrained_settings: Settings,
-    /// The LQR's closed-loop spectral radius.
-    pub lqr_spectral_radius: f64,
+    /// The LQR's closed-loop spectral radius; absent where no LQR could be designed (its
+    /// runs then count as `no_design`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_spectral_radius: Option<f64>,
     /// Runs in all.
     pub runs: usize,
 }
@@ -250,7 +253,10 @@ pub struct RegionsSetup<R, const NS: usize, const US: usize, const NF: usize, co
 where
     R: Robot<NS, US, NF, UF>,
 {
-    lqr: LqrSetup<R, NS, US, NF, UF>,
+    gait: Gait,
+    /// The LQR designed at the gait, or why it could not be (a robot whose section map it
+    /// cannot stabilize: its runs then count as `no_design`).
+    lqr: Result<Lqr, String>,
     reference: Reference<R, NS, US, NF, UF>,
     gains: Gains,
     zmp: ZmpSettings,
@@ -268,23 +274,26 @@ where
     /// The default gait of the robot with parameter `values`, the LQR designed there
     /// (defaults), and the finite-time law's reference; refuses a robot the finite-time law
     /// or the constrained controller does not apply to.
-    pub fn new(entry: &'static ModelEntry, values: &[f64]) -> Result<Self, String> {
+    pub fn new(_entry: &'static ModelEntry, values: &[f64]) -> Result<Self, String> {
         let belief = Hybrid::<R, NS, US, NF, UF>::from_values(values)
             .ok_or("internal error: parameter count")?
             .without_contact_check();
         crate::constrained::ankle_input(&R::ROLES, R::NAME)?;
-        let n = PoincareMap::new(&belief).dim();
-        let lqr = LqrSetup::new(
-            entry,
-            values,
-            None,
-            &LqrSettings::for_robot::<R, NS, US, NF, UF>(n, 1),
-        )?;
         let map = PoincareMap::new(&belief);
-        let (q, qd) = map.state(&lqr.gait.x);
+        let gait = map
+            .default_gait(&SearchOptions::default())
+            .map_err(|e| e.to_string())?;
+        let lqr = design(
+            &map,
+            &gait.x,
+            gait.step.stance_duration,
+            &LqrSettings::for_robot::<R, NS, US, NF, UF>(map.dim(), 1),
+        )
+        .map_err(|e| e.to_string());
+        let (q, qd) = map.state(&gait.x);
         applies::<R, NS, US, NF, UF>(&belief.model, &q)?;
         let gains = Gains::for_coordinates(NS);
-        let stance = lqr.gait.step.stance_duration;
+        let stance = gait.step.stance_duration;
         gains.validate(NS, stance)?;
         let reference = Reference::passive(
             &belief.model,
@@ -295,8 +304,13 @@ where
             &belief.tol,
             belief.integrator.method(true),
         )?;
-        let lqr_plant = lqr.plant();
+        // the LQR's plant: its contact check as the LQR's settings ask
+        let mut lqr_plant = Hybrid::from_values(values).ok_or("internal error: parameter count")?;
+        if let Ok(l) = &lqr {
+            lqr_plant.limits.min_normal_fraction = l.settings.min_normal_fraction;
+        }
         Ok(RegionsSetup {
+            gait,
             reference,
             gains,
             zmp: ZmpSettings::default(),
@@ -310,7 +324,7 @@ where
 
     /// The gait's section state x*.
     pub fn x_star(&self) -> &[f64] {
-        &self.lqr.gait.x
+        &self.gait.x
     }
 
     /// Runs the three controllers from one start.
@@ -430,27 +444,35 @@ where
             });
         }
         // the LQR (point foot: its ZMP is at the ankle)
-        let run = run_lqr(
-            &PoincareMap::new(&self.lqr_plant),
-            &self.lqr.lqr,
-            x0,
-            search.steps,
-            None,
-        );
-        final_ratio.push(ratio(
-            run.failure.is_some(),
-            run.steps.len(),
-            run.start_error_norm,
-            run.final_error_norm(),
-        ));
-        let lqr = match &run.failure {
-            Some(f) => Some(f.kind().to_string()),
-            None => (!back(
-                run.start_error_norm,
-                run.final_error_norm(),
-                run.steps.len(),
-            ))
-            .then(|| "not_returned".to_string()),
+        let lqr = match &self.lqr {
+            Ok(lqr) => {
+                let run = run_lqr(
+                    &PoincareMap::new(&self.lqr_plant),
+                    lqr,
+                    x0,
+                    search.steps,
+                    None,
+                );
+                final_ratio.push(ratio(
+                    run.failure.is_some(),
+                    run.steps.len(),
+                    run.start_error_norm,
+                    run.final_error_norm(),
+                ));
+                match &run.failure {
+                    Some(f) => Some(f.kind().to_string()),
+                    None => (!back(
+                        run.start_error_norm,
+                        run.final_error_norm(),
+                        run.steps.len(),
+                    ))
+                    .then(|| "not_returned".to_string()),
+                }
+            }
+            Err(_) => {
+                final_ratio.push(None);
+                Some("no_design".to_string())
+            }
         };
         Point {
             size,
@@ -492,8 +514,11 @@ where
     }
 
     /// The closed-loop spectral radius of the LQR designed at the gait.
-    pub fn lqr_spectral_radius(&self) -> f64 {
-        self.lqr.lqr.closed_loop_spectral_radius
+    pub fn lqr_spectral_radius(&self) -> Option<f64> {
+        self.lqr
+            .as_ref()
+            .ok()
+            .map(|l| l.closed_loop_spectral_radius)
     }
 
     /// The table from every point of the search.
@@ -508,7 +533,11 @@ pub const REGIONS_STAGES: [&str; 1] = ["starts"];
 /// The table from every point of the search (in any order), the LQR's closed-loop spectral
 /// radius given: what [`RegionsSetup::finish`] makes, and `stride merge` from the shards'
 /// points.
-pub fn finish(search: &RegionsSearch, points: &[Point], lqr_spectral_radius: f64) -> Regions {
+pub fn finish(
+    search: &RegionsSearch,
+    points: &[Point],
+    lqr_spectral_radius: Option<f64>,
+) -> Regions {
     let mut rows = Vec::new();
     for c in Controller::ALL {
         for (f, &foot) in search.feet.iter().enumerate() {

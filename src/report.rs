@@ -226,9 +226,17 @@ fn settings(s: &mut String, r: &Results) {
         pct(ts.resolution, 3),
         ts.steps
     );
-    let ls = &r.lqr.settings;
-    let region = &r.lqr_region.settings.region;
-    let _ = writeln!(s, "- Event-based LQR (reference [4], point feet, τ1 = 0): u = [{}] held constant per phase, A and B of the Poincaré map by central differences, Q = diag({}), R = diag({}), unit multiplier handling `{}`; closed-loop spectral radius {}. Region: bisection on the deviation, {} steps per trial, a run comes back if its last touchdown error is at most {} of its first.\n", r.lqr.u_names.join(", "), gains(&ls.q), list(&ls.r, |x| format!("{x:.0e}")), r.lqr.design.unit_multiplier.handling, f(r.lqr.design.closed_loop_spectral_radius, 3), region.steps, region.return_ratio);
+    let (Some(lqr), Some(lqr_region)) = (&r.lqr, &r.lqr_region) else {
+        let why = r.lqr_skipped.as_deref().unwrap_or("no design");
+        let _ = writeln!(
+            s,
+            "- Event-based LQR (reference [4]): not run on this robot: {why}.\n"
+        );
+        return;
+    };
+    let ls = &lqr.settings;
+    let region = &lqr_region.settings.region;
+    let _ = writeln!(s, "- Event-based LQR (reference [4], point feet, τ1 = 0): u = [{}] held constant per phase, A and B of the Poincaré map by central differences, Q = diag({}), R = diag({}), unit multiplier handling `{}`; closed-loop spectral radius {}. Region: bisection on the deviation, {} steps per trial, a run comes back if its last touchdown error is at most {} of its first.\n", lqr.u_names.join(", "), gains(&ls.q), list(&ls.r, |x| format!("{x:.0e}")), lqr.design.unit_multiplier.handling, f(lqr.design.closed_loop_spectral_radius, 3), region.steps, region.return_ratio);
 }
 
 fn first_stance_rows(s: &mut String, r: &Results, p: &Paper) {
@@ -285,9 +293,16 @@ fn first_stance_rows(s: &mut String, r: &Results, p: &Paper) {
 }
 
 fn lqr_rows(s: &mut String, r: &Results, p: &Paper) {
-    let reg = &r.lqr_region;
-    let lqr_fail = r
-        .lqr
+    let (Some(lqr), Some(reg)) = (&r.lqr, &r.lqr_region) else {
+        let why = r.lqr_skipped.as_deref().unwrap_or("no design");
+        let _ = writeln!(
+            s,
+            "| LQR region (point feet) | < {} | not run on this robot: {why} | |",
+            pct(p.lqr_region, 1)
+        );
+        return;
+    };
+    let lqr_fail = lqr
         .cases
         .iter()
         .map(|c| match &c.failure {
@@ -296,8 +311,7 @@ fn lqr_rows(s: &mut String, r: &Results, p: &Paper) {
         })
         .collect::<Vec<_>>();
     let _ = writeln!(s, "| LQR region (point feet) | < {} (fails at 1, 4, 8 %) | {} (fails at {}); 1 / 4 / 8 %: {} | close to the paper. Here the region is bounded by the contact: the LQR holds the leg force F1 = −K δx constant over the stance, and at touchdown, where the spring force is still zero, a negative F1 makes the ground pull at once (t = 0) |", pct(p.lqr_region, 1), pct(reg.region, 2), reg.fails_at.map_or("—".into(), |x| pct(x, 2)), lqr_fail.join(", "));
-    let free = r
-        .lqr
+    let free = lqr
         .cases_contact_not_enforced
         .iter()
         .map(|c| match &c.failure {
@@ -530,7 +544,7 @@ fn regions(s: &mut String, r: &Results) {
     let _ = writeln!(s, "## The regions of the three stance controllers\n");
     let _ = writeln!(
         s,
-        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact over the samples with N ≥ 5 % of the weight, as the threshold does; the constrained controller (`stride::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} · N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
+        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact wherever N ≥ 5 % of the weight (over continuous time), as the threshold does; the constrained controller (`stride::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} · N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
         g.directions,
         g.seed,
         pct(g.tolerance, 1),

@@ -429,13 +429,18 @@ fn lqr_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: 
     entry: &'static ModelEntry,
     model: &'m R::Model,
     gait: &Gait,
-) -> Result<LqrRuns<'m, R, NS, US, NF, UF>, String>
+) -> Result<Result<LqrRuns<'m, R, NS, US, NF, UF>, String>, String>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let values = entry.param_defaults.to_vec();
     let settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1);
-    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &settings)?;
+    // a robot whose section map the LQR cannot stabilize has no LQR sections (its reason
+    // is kept in `lqr_skipped`); every other error is the run's
+    let setup = match LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &settings) {
+        Ok(setup) => setup,
+        Err(reason) => return Ok(Err(reason)),
+    };
     let mut cases = Vec::new();
     for p in CASES {
         let (mut v, _) = lqr_json(&setup, p, &Direction::Scale, CASE_STEPS, None);
@@ -478,11 +483,11 @@ where
         cases,
         cases_contact_not_enforced: free,
     };
-    Ok(LqrRuns {
+    Ok(Ok(LqrRuns {
         section,
         setup,
         free_trajs,
-    })
+    }))
 }
 
 // --- threshold, regions, gain search (the long parts, in parallel) ------------------------------
@@ -1055,7 +1060,10 @@ where
     tm.done("sensitivity");
 
     tm.start("event-based LQR design and runs");
-    let lqr = lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)?;
+    let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)? {
+        Ok(runs) => (Some(runs), None),
+        Err(reason) => (None, Some(reason)),
+    };
     tm.done("lqr cases");
 
     tm.start("design map: the family against k at the paper's speed");
@@ -1077,7 +1085,9 @@ where
         || {
             (
                 threshold_section::<R, NS, US, NF, UF>(entry, quick),
-                region_section(&lqr.setup, quick),
+                lqr.as_ref()
+                    .map(|l| region_section(&l.setup, quick))
+                    .transpose(),
                 regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions),
             )
         },
@@ -1088,7 +1098,10 @@ where
 
     tm.start("figures, animations, results.json, report.md");
     let ftc_rows: Vec<&[Row]> = ftc_trajs.iter().map(|(t, _)| t.rows.as_slice()).collect();
-    let lqr_rows: Vec<&[Row]> = lqr.free_trajs.iter().map(|t| t.rows.as_slice()).collect();
+    let lqr_rows: Vec<&[Row]> = lqr
+        .iter()
+        .flat_map(|l| l.free_trajs.iter().map(|t| t.rows.as_slice()))
+        .collect();
     let traces = traces::<R, NS, US, NF, UF>(&gait, &passive, &ftc_runs, &ftc_rows, &lqr_rows);
     let mut results = Results {
         stride_version: env!("CARGO_PKG_VERSION").to_string(),
@@ -1101,8 +1114,9 @@ where
         sensitivity,
         threshold: thr?,
         tune: tuned?,
-        lqr: lqr.section,
+        lqr: lqr.map(|l| l.section),
         lqr_region: region?,
+        lqr_skipped,
         regions: regions?,
         design_map,
         paper: crate::report::paper(),

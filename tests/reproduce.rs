@@ -758,3 +758,43 @@ fn the_design_map_is_the_design_command_at_the_papers_speed() {
     assert!(report.contains("## Which spring gives a passive gait at the paper's speed"));
     assert!(report.contains(command));
 }
+
+#[test]
+fn a_robot_the_lqr_cannot_stabilize_gets_everything_else_and_the_reason() {
+    // the spring-mass hopper's section map has an eigenvalue its LQR inputs cannot move: the
+    // LQR sections are left out with the design's refusal, its region runs count as
+    // `no_design`, and the rest of reproduce runs
+    let dir = tmpdir("reproduce-hopper");
+    let out = dir.to_str().unwrap();
+    let (code, _, err) = common::stride(&[
+        "reproduce",
+        "--model",
+        "spring_mass_hopper",
+        "--quick",
+        "--out",
+        out,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let r = read_json(&dir.join("results.json"));
+    assert!(r.get("lqr").is_none() && r.get("lqr_region").is_none());
+    let why = r["lqr_skipped"].as_str().expect("the reason is kept");
+    assert!(why.contains("stabilizable"), "{why}");
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("not run on this robot"));
+    let rows = r["regions"]["regions"]["rows"].as_array().unwrap();
+    let lqr_rows: Vec<_> = rows
+        .iter()
+        .filter(|row| row["controller"] == "lqr")
+        .collect();
+    assert!(!lqr_rows.is_empty());
+    for row in lqr_rows {
+        assert_eq!(row["recovered"], 0);
+        assert_eq!(row["reasons"]["no_design"], row["runs"]);
+    }
+    assert!(r["regions"]["regions"].get("lqr_spectral_radius").is_none());
+    // the other controllers ran
+    assert!(rows
+        .iter()
+        .any(|row| row["controller"] != "lqr" && row["runs"].as_u64() > Some(0)));
+    assert!(r["ftc"]["cases"].as_array().is_some_and(|c| !c.is_empty()));
+}

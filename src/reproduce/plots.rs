@@ -290,8 +290,8 @@ fn fig06_inputs(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, Str
 /// The LQR runs' labels: how far each got (contact not enforced).
 fn lqr_labels(r: &Results) -> Vec<String> {
     r.lqr
-        .cases_contact_not_enforced
         .iter()
+        .flat_map(|l| &l.cases_contact_not_enforced)
         .map(|c| {
             let (l, n) = (pct(c.deviation), c.steps.len());
             match &c.failure {
@@ -373,8 +373,8 @@ fn fig_touchdown_errors(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathB
         .collect();
     let lqr: Vec<(String, Vec<(f64, f64)>)> = r
         .lqr
-        .cases_contact_not_enforced
         .iter()
+        .flat_map(|l| &l.cases_contact_not_enforced)
         .zip(lqr_labels(r))
         .map(|(c, l)| {
             let mut p = vec![(0.0, c.start_error_norm)];

@@ -57,10 +57,15 @@ pub struct Results {
     pub threshold: ThresholdSection,
     /// The gain search (Fig. 2).
     pub tune: TuneSection,
-    /// The event-based LQR.
-    pub lqr: LqrSection,
-    /// Regions of attraction of both controllers.
-    pub lqr_region: RegionSection,
+    /// The event-based LQR; absent for a robot whose section map it cannot stabilize.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr: Option<LqrSection>,
+    /// Regions of attraction of both controllers; absent with the LQR.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_region: Option<RegionSection>,
+    /// Why the LQR sections are absent (the design's refusal), if they are.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_skipped: Option<String>,
     /// The regions of the three stance controllers on real feet (`stride regions`).
     pub regions: RegionsSection,
     /// Which spring stiffness gives a passive gait at the paper's speed (`stride design`);

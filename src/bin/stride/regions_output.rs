@@ -27,14 +27,18 @@ fn sweep_settings(
     entry: &'static ModelEntry,
     values: &[f64],
     search: &RegionsSearch,
-    lqr_spectral_radius: f64,
+    lqr_spectral_radius: Option<f64>,
 ) -> serde_json::Value {
-    serde_json::json!({
+    let mut v = serde_json::json!({
         "model": entry.name,
         "params": values,
         "search": search,
-        "lqr_spectral_radius": lqr_spectral_radius,
-    })
+    });
+    // no key (not null) where the robot's LQR could not be designed
+    if let Some(radius) = lqr_spectral_radius {
+        v["lqr_spectral_radius"] = radius.into();
+    }
+    v
 }
 
 /// The merged sweep as `stride regions` prints it (without the final newline) (`settings` as [`sweep_settings`] wrote).
@@ -45,9 +49,8 @@ pub fn merged(
 ) -> Result<String, String> {
     let search: RegionsSearch = serde_json::from_value(settings["search"].clone())
         .map_err(|e| format!("the records' settings are not a regions search's: {e}"))?;
-    let radius = settings["lqr_spectral_radius"]
-        .as_f64()
-        .ok_or("the records' settings have no LQR spectral radius")?;
+    // absent where the robot's LQR could not be designed
+    let radius = settings["lqr_spectral_radius"].as_f64();
     if points.len() != search.points().len() {
         return Err(format!(
             "the files hold {} starts, the search has {}: the files come from another version of stride",
