@@ -57,7 +57,7 @@ use nalgebra::{SMatrix, SVector};
 /// (2.19) chatters: on a 2 % deviation of the paper's robot the leg force peaks at 453 N
 /// instead of the continuous law's 41 N and 40 % of the samples would need the ground to
 /// pull, while 0.5 ms (1.10) and 0.25 ms give the continuous law's peaks
-/// (`tests/constrained.rs`).
+/// (`tests/suite/constrained.rs`).
 pub const DEFAULT_SAMPLE_PERIOD: f64 = 5e-4;
 /// Default normal-force margin, as a fraction of the weight (0.05: the threshold below which
 /// [`crate::ftc::ZmpSettings`] already calls a contact too light to carry a ZMP).

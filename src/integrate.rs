@@ -1007,7 +1007,7 @@ mod tests {
     fn global_error_converges_at_each_methods_order() {
         // error at t = 4 when halving h: ratio 2^p (DOP853 from longer steps, to stay
         // clear of rounding errors; Rodas5P's stability function matches e^z to order 6, so
-        // this linear problem cannot show its order 5: tests/rosenbrock.rs does, on a
+        // this linear problem cannot show its order 5: tests/suite/rosenbrock.rs does, on a
         // nonlinear one)
         for (m, h0, order) in [
             (Method::Dp5, 0.1, 5.0),

@@ -1,7 +1,7 @@
 //! Sharded sweeps: `--shard K/N` slices merged by `stride merge` print what the unsharded run
 //! prints, and bad shard specs and incomplete or mixed merges are refused with a sentence.
 
-mod common;
+use crate::common;
 use common::stride;
 use std::path::PathBuf;
 

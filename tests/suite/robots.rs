@@ -3,7 +3,7 @@
 //! phases conserve energy, the CLI's `gait`, `gaits` and `simulate` on each model, and gait
 //! search over a grid of parameter edits of the paper's robot, cross-checked by continuation.
 
-mod common;
+use crate::common;
 use common::stride;
 use stride::gait::{PoincareMap, SearchOptions};
 use stride::hybrid::Hybrid;

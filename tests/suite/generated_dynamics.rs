@@ -9,8 +9,7 @@ use rand::{Rng, SeedableRng};
 use stride::models::MODELS;
 use stride::registry::{ModelEntry, PhaseEntry};
 
-#[path = "common/dense.rs"]
-mod dense;
+use crate::common::dense;
 use dense::{all_phases, solve, Mat};
 
 fn rng() -> rand::rngs::StdRng {

@@ -14,3 +14,4 @@ pub fn stride(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+pub mod dense;

@@ -1,6 +1,6 @@
 //! The `stride` binary: JSON interfaces, human output, and clear errors with exit status 2.
 
-mod common;
+use crate::common;
 use common::stride;
 
 fn json(args: &[&str]) -> serde_json::Value {

@@ -13,8 +13,7 @@ use stride::phase::Phase;
 use stride::registry::{DynamicsReport, ModelEntry, PhaseEntry};
 use stride::robot::{Robot, RobotVisitor};
 
-#[path = "common/dense.rs"]
-mod dense;
+use crate::common::dense;
 use dense::{all_phases, solve, Mat};
 
 /// Relative agreement required between a generated derivative and its central difference

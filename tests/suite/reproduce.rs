@@ -3,7 +3,7 @@
 //! missing field is an error naming it, `--only` redraws the same bytes, the PNG text sits on
 //! its baseline, and the numbers the README quotes from `results.json` are what the run gives.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
