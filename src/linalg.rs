@@ -61,39 +61,48 @@ pub fn solve<const N: usize>(a: SMatrix<f64, N, N>, b: SVector<f64, N>) -> Optio
 
 /// An LU factorization with partial pivoting of an `n × n` matrix, in place: `a` holds it
 /// column-major (entry `(i, j)` at `a[i + j n]`) and is overwritten by L (unit diagonal,
-/// below) and U (on and above); `piv[k]` is the row swapped with row `k` at step `k`.
+/// below) and U (above the diagonal; the diagonal holds `1 / U_kk`, so that the solves
+/// multiply instead of divide); `piv[k]` is the row swapped with row `k` at step `k`.
 /// Returns false if a pivot is zero or not finite (singular to working precision).
 pub fn lu_in_place(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
     debug_assert!(a.len() == n * n && piv.len() == n);
     for k in 0..n {
+        let col_k = &a[k * n..(k + 1) * n];
         let mut p = k;
-        for i in k + 1..n {
-            if a[i + k * n].abs() > a[p + k * n].abs() {
+        for (i, v) in col_k.iter().enumerate().skip(k + 1) {
+            if v.abs() > col_k[p].abs() {
                 p = i;
             }
         }
         piv[k] = p;
-        let pivot = a[p + k * n];
+        let pivot = col_k[p];
         if !(pivot != 0.0 && pivot.is_finite()) {
             return false;
         }
         if p != k {
-            for j in 0..n {
-                a.swap(k + j * n, p + j * n);
+            for col in a.chunks_exact_mut(n) {
+                col.swap(k, p);
             }
         }
         let inv = 1.0 / pivot;
-        for i in k + 1..n {
-            a[i + k * n] *= inv;
+        // the multipliers below the pivot, then the update of the columns to the right
+        let (left, right) = a.split_at_mut((k + 1) * n);
+        let col_k = &mut left[k * n..];
+        for v in &mut col_k[k + 1..] {
+            *v *= inv;
         }
-        for j in k + 1..n {
-            let akj = a[k + j * n];
+        let col_k = &col_k[k + 1..];
+        for col in right.chunks_exact_mut(n) {
+            let akj = col[k];
             if akj != 0.0 {
-                for i in k + 1..n {
-                    a[i + j * n] -= a[i + k * n] * akj;
+                for (v, l) in col[k + 1..].iter_mut().zip(col_k) {
+                    *v -= l * akj;
                 }
             }
         }
+    }
+    for k in 0..n {
+        a[k + k * n] = 1.0 / a[k + k * n];
     }
     true
 }
@@ -101,24 +110,26 @@ pub fn lu_in_place(a: &mut [f64], n: usize, piv: &mut [usize]) -> bool {
 /// Solves `A x = b` in place (`b` becomes x) with the factorization of [`lu_in_place`].
 /// Returns false if the solution is not finite.
 pub fn lu_solve_in_place(lu: &[f64], n: usize, piv: &[usize], b: &mut [f64]) -> bool {
-    for k in 0..n {
-        b.swap(k, piv[k]);
+    for (k, &p) in piv.iter().enumerate() {
+        b.swap(k, p);
     }
     // L y = P b (unit diagonal), column by column
-    for j in 0..n {
-        let bj = b[j];
+    for (j, col) in lu.chunks_exact(n).enumerate() {
+        let (head, tail) = b.split_at_mut(j + 1);
+        let bj = head[j];
         if bj != 0.0 {
-            for i in j + 1..n {
-                b[i] -= lu[i + j * n] * bj;
+            for (v, l) in tail.iter_mut().zip(&col[j + 1..]) {
+                *v -= l * bj;
             }
         }
     }
     // U x = y
-    for j in (0..n).rev() {
-        b[j] /= lu[j + j * n];
-        let bj = b[j];
-        for i in 0..j {
-            b[i] -= lu[i + j * n] * bj;
+    for (j, col) in lu.chunks_exact(n).enumerate().rev() {
+        let (head, tail) = b.split_at_mut(j);
+        tail[0] *= col[j];
+        let bj = tail[0];
+        for (v, u) in head.iter_mut().zip(&col[..j]) {
+            *v -= u * bj;
         }
     }
     b.iter().all(|v| v.is_finite())
