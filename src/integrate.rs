@@ -64,8 +64,8 @@ pub struct Tolerances {
 impl Default for Tolerances {
     /// rtol = atol = 1e-10 (1e-11 for DOP853), steps up to 0.1 s, guards sampled every 2 ms
     /// or closer near their zeros, events to 1e-12 s, at most 100 000 steps (a controlled
-    /// stance of the paper's robot takes about 3 000, a whole passive step 449 evaluations of
-    /// DOP853: README, "Known limits").
+    /// stance of the paper's robot takes about 3 000 with DP5(4), 606 with Rodas5P, a whole
+    /// passive step 449 evaluations of DOP853: README, "Known limits").
     fn default() -> Tolerances {
         Tolerances {
             rtol: 1e-10,
@@ -199,8 +199,9 @@ pub enum Integrator {
     /// the explicit methods' steps are spread evenly over the stance at their stability
     /// bound (DP5(4) about 3 000 steps, DOP853 about 1 750; with K2 ten times smaller DP5(4)
     /// needs a third of them). On the controlled step from 4 % (`cargo bench --bench ftc`)
-    /// Rodas5P at the default tolerances takes 2.9 ms against 4.4 ms for DP5(4) and 5.4 ms
-    /// for DOP853, with the touchdown state within 2e-11 of theirs. The stance's extremes
+    /// Rodas5P at the default tolerances, with the closed loop's Jacobian in closed form
+    /// ([`crate::hybrid::Hybrid::stance_jacobian`]), takes 2.5 ms against 4.6 ms for DP5(4)
+    /// and 5.9 ms for DOP853, with the touchdown state within 3e-11 of theirs. The stance's extremes
     /// (ZMP, N, friction, inputs) are refined between samples and do not depend on the
     /// method's steps.
     #[default]

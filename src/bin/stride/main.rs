@@ -63,8 +63,8 @@ struct Cli {
     /// Integration method of every simulation: dp5 (Dormand–Prince 5(4)), dop853 (Hairer's
     /// 8(5,3)), rodas4 or rodas5p (Rosenbrock methods for stiff problems) or auto (DOP853 for
     /// passive phases, about twice as fast there at equal accuracy in `cargo bench --bench
-    /// integrate`; Rodas5P for stances under feedback, whose closed loop is stiff: 1.5 times
-    /// faster than DP5(4) there in `cargo bench --bench ftc`).
+    /// integrate`; Rodas5P for stances under feedback, whose closed loop is stiff: about 1.8
+    /// times faster than DP5(4) there in `cargo bench --bench ftc`).
     #[arg(long, global = true, value_enum, default_value_t = IntegratorArg::Auto)]
     integrator: IntegratorArg,
     #[command(subcommand)]
