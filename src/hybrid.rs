@@ -8,8 +8,8 @@
 //! stance coordinate must stay positive.
 
 use crate::integrate::{
-    integrate, integrate_with, DenseStep, Guard, IntegrationError, Integrator, JacobianSource,
-    State, Stats, Stop, Tolerances,
+    integrate_with, DenseStep, Guard, IntegrationError, Integrator, JacobianSource, State, Stats,
+    Stop, Tolerances,
 };
 use crate::phase::{Crossing, Dynamics, Event, ModelParams, Phase};
 use crate::robot::Robot;
@@ -912,6 +912,23 @@ where
                 None => State::from_element(f64::NAN),
             }
         };
+        // a Rosenbrock method's Jacobian: the generated derivatives at the held input
+        let jacobian_f = |_t: f64, y: &State<NF, 2>, jac: &mut DMatrix<f64>| {
+            let (q, qd) = split::<NF>(y);
+            let mut input = DMatrix::zeros(2 * NF, UF);
+            if crate::linearize::rhs_jacobian_into::<R::Flight, NF, UF>(
+                model,
+                &q,
+                &qd,
+                &flight_input,
+                jac,
+                &mut input,
+            )
+            .is_err()
+            {
+                jac.fill(f64::NAN);
+            }
+        };
         let touch = |_t: f64, y: &State<NF, 2>| {
             let (q, qd) = split::<NF>(y);
             R::Touchdown::guard(model, &q, &qd)
@@ -932,8 +949,9 @@ where
         ];
         let yf0 = join::<NF>(&lift.q, &lift.qd);
         let origin_f = origin_x + lift.frame_shift.x;
-        let stop = integrate(
+        let stop = integrate_with(
             self.integrator.method(true),
+            &JacobianSource::Given(&jacobian_f),
             rhs_f,
             0.0,
             yf0,

@@ -521,3 +521,36 @@ fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
         "inside {inside}, outside {outside}"
     );
 }
+
+#[test]
+fn the_passive_stance_jacobian_is_the_difference_quotient_of_the_passive_stance() {
+    // what a Rosenbrock method gets in an unactuated stance: the generated derivatives alone
+    use nalgebra::DMatrix;
+    use stride::hybrid::Passive;
+    use stride::integrate::State;
+    let s = setup();
+    let plant = s.plant();
+    for t in [0.01, 0.1, 0.25] {
+        let (q, qd, _) = s.reference.at(t);
+        let y = State::<3, 2>::from_columns(&[q, qd]);
+        let mut jac = DMatrix::zeros(6, 6);
+        plant.stance_jacobian(&mut Passive, true, t, &y, &mut jac);
+        for j in 0..6 {
+            let h = 1e-6 * y[j].abs().max(1.0);
+            let (mut yp, mut ym) = (y, y);
+            yp[j] += h;
+            ym[j] -= h;
+            let fd = (plant.stance_rhs(&mut Passive, true, t, &yp)
+                - plant.stance_rhs(&mut Passive, true, t, &ym))
+                / (2.0 * h);
+            for i in 0..6 {
+                assert!(
+                    (jac[(i, j)] - fd[i]).abs() <= 1e-6 * fd[i].abs().max(1.0),
+                    "t = {t}: ∂f{i}/∂y{j} = {} closed form, {} by differences",
+                    jac[(i, j)],
+                    fd[i]
+                );
+            }
+        }
+    }
+}
