@@ -1023,3 +1023,63 @@ where
     let f = plant.ground_force(q, qd, qdd);
     (f.y, f.x)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic stance of length 1 s: N = 200 sin(π t), the ankle torque 10 N m (so the
+    /// ZMP 10 / N is largest where N crosses the 20 N threshold, 0.5 m, and smallest at
+    /// t = 1/2, 0.05 m), and a second input with a narrow peak of height 3 at t = 0.537,
+    /// between the samples.
+    fn synthetic(t: f64) -> StanceSample<1, 2> {
+        let normal = 200.0 * (std::f64::consts::PI * t).sin();
+        let peak = 3.0 * (-((t - 0.537) / 0.02).powi(2)).exp();
+        StanceSample {
+            step: 1,
+            t,
+            q_err: SVector::zeros(),
+            qd_err: SVector::zeros(),
+            u: SVector::<f64, 2>::new(10.0, -peak),
+            normal,
+            tangential: 0.3 * normal,
+            zmp: if normal >= 20.0 {
+                10.0 / normal
+            } else {
+                f64::NAN
+            },
+        }
+    }
+
+    #[test]
+    fn the_extremes_are_refined_between_the_samples() {
+        let grid: Vec<StanceSample<1, 2>> = (0..=10).map(|i| synthetic(i as f64 / 10.0)).collect();
+        let sampled_max = grid
+            .iter()
+            .map(|p| p.zmp)
+            .filter(|z| !z.is_nan())
+            .fold(f64::NEG_INFINITY, f64::max);
+        let e = stance_extremes(&grid, &synthetic);
+        // the samples alone see 10 / (200 sin 0.1π) = 0.162 m; the threshold's crossing 0.5 m
+        assert!(sampled_max < 0.17);
+        assert!((e.zmp_max - 0.5).abs() < 1e-9, "zmp max {}", e.zmp_max);
+        assert!((e.zmp_min - 0.05).abs() < 1e-9, "zmp min {}", e.zmp_min);
+        assert!(
+            (e.max_abs_inputs[1] - 3.0).abs() < 1e-9,
+            "peak {}",
+            e.max_abs_inputs[1]
+        );
+        assert!((e.max_abs_inputs[0] - 10.0).abs() < 1e-12);
+        assert!((e.max_friction - 0.3).abs() < 1e-12);
+        assert!(e.min_normal.abs() < 1e-9, "N at the ends {}", e.min_normal);
+        // nowhere counted: the ZMP's extremes stay empty
+        let none = |t: f64| StanceSample {
+            zmp: f64::NAN,
+            ..synthetic(t)
+        };
+        let grid: Vec<StanceSample<1, 2>> = (0..=10).map(|i| none(i as f64 / 10.0)).collect();
+        let e = stance_extremes(&grid, &none);
+        assert!(e.zmp_max == f64::NEG_INFINITY && e.zmp_min == f64::INFINITY);
+        assert_eq!(e.max_friction, 0.0);
+    }
+}
