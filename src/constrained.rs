@@ -623,8 +623,9 @@ where
 
     /// One Clarabel solve of `min ½ uᵀ P u + linᵀ u` subject to `r·u ≤ b` for each row:
     /// its status, solution and iterations. The full problem (every row) reuses the solver
-    /// of the stance's earlier samples with this sample's data; a reduced one (the
-    /// infeasibility diagnosis) gets a solver of its own.
+    /// of the stance's earlier samples with this sample's data, and sets up a new one (scaled
+    /// for this sample) where that one does not solve it; a reduced one (the infeasibility
+    /// diagnosis) gets a solver of its own.
     fn qp(
         &self,
         p: &SMatrix<f64, US, US>,
@@ -639,54 +640,56 @@ where
             .flat_map(|c| rows.iter().map(move |(r, _)| r[c]))
             .collect();
         let b: Vec<f64> = rows.iter().map(|(_, b)| *b).collect();
-        let full = rows.len() == 5 + 2 * US;
-        let mut cached = self.solver.borrow_mut();
-        let reused = full
-            && cached.as_mut().is_some_and(|solver| {
-                solver
-                    .update_data(&p_values, &lin.as_slice().to_vec(), &a_values, &b)
-                    .is_ok()
-            });
-        if !reused {
+        let m = rows.len();
+        let fresh = || {
             let p_csc = CscMatrix::new(
                 US,
                 US,
                 (0..=US).map(|c| c * (c + 1) / 2).collect(),
                 (0..US).flat_map(|c| 0..=c).collect(),
-                p_values,
+                p_values.clone(),
             );
-            let m = rows.len();
             let a_csc = CscMatrix::new(
                 m,
                 US,
                 (0..=US).map(|c| c * m).collect(),
                 (0..US).flat_map(|_| 0..m).collect(),
-                a_values,
+                a_values.clone(),
             );
             let cones = [SupportedConeT::NonnegativeConeT(m)];
-            let solver = DefaultSolver::new(
+            DefaultSolver::new(
                 &p_csc,
                 lin.as_slice(),
                 &a_csc,
                 &b,
                 &cones,
                 self.solver_settings.clone(),
-            );
-            if full {
-                *cached = Some(solver);
-            } else {
-                let mut solver = solver;
-                solver.solve();
-                let sol = &solver.solution;
-                return (sol.status, sol.x.clone(), sol.iterations);
+            )
+        };
+        let outcome = |solver: &mut DefaultSolver<f64>| {
+            solver.solve();
+            let sol = &solver.solution;
+            (sol.status, sol.x.clone(), sol.iterations)
+        };
+        if rows.len() != 5 + 2 * US {
+            return outcome(&mut fresh());
+        }
+        let mut cached = self.solver.borrow_mut();
+        if let Some(solver) = cached.as_mut() {
+            if solver
+                .update_data(&p_values, &lin.as_slice().to_vec(), &a_values, &b)
+                .is_ok()
+            {
+                let result = outcome(solver);
+                // the reused solver keeps the first sample's scaling: where that does not
+                // solve this sample, a fresh setup (scaled for it) decides
+                if matches!(result.0, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                    return result;
+                }
             }
         }
-        let solver = cached
-            .as_mut()
-            .expect("the full problem's solver was just set");
-        solver.solve();
-        let sol = &solver.solution;
-        (sol.status, sol.x.clone(), sol.iterations)
+        let solver = cached.insert(fresh());
+        outcome(solver)
     }
 }
 
