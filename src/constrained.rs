@@ -5,7 +5,9 @@
 //! The controller is sampled-data: every `T_s` ([`DEFAULT_SAMPLE_PERIOD`], 0.5 ms) it reads the
 //! state, solves one QP with Clarabel and holds the input until the next sample, as a real
 //! robot does ([`StanceControl::sample_period`]; [`Hybrid::stance`] restarts its integration
-//! at each sample instant, so every segment is as smooth as a passive stance).
+//! at each sample instant, so every segment is as smooth as a passive stance). One Clarabel
+//! solver serves a stance's samples: set up at the first, given each later sample's data in
+//! place, and set up anew where it does not solve a sample.
 //!
 //! At a state `(q, q̇)` the stance dynamics `M q̈ + h q̇ + G = B u` make the accelerations
 //! affine in the input, `q̈(u) = a0 + A u` with `a0 = −M⁻¹ (h q̇ + G)` and `A = M⁻¹ B`, and so

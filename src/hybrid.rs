@@ -5,7 +5,9 @@
 //! the frame origin, which sits at world `(foot_x, 0)`); flight states `[q_f q̇_f]` in the
 //! same frame as the stance before it. A touchdown moves the frame origin to the new foot.
 //! The robot's roles ([`Robot::ROLES`]) say which point's height means a fall and which
-//! stance coordinate must stay positive.
+//! stance coordinate must stay positive. A Rosenbrock method gets each phase's Jacobian in
+//! closed form ([`Hybrid::stance_jacobian`]: the generated derivatives and the controller's
+//! [`StanceControl::input_jacobian`]; in flight the derivatives at the held input).
 
 use crate::integrate::{
     integrate_with, DenseStep, Guard, IntegrationError, Integrator, JacobianSource, State, Stats,
