@@ -1,6 +1,6 @@
 //! One controlled step of the finite-time controller (from a 4 % deviation and on the gait),
 //! and from 4 % with each integration method for the stance (DP5(4), DOP853, Rodas4, Rodas5P,
-//! each at the default tolerances).
+//! each at the default tolerances), and with auto at rtol = atol = 1e-8 and 1e-9.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use stride::experiments::{FtcOptions, Setup};
 use stride::models::telescopic_biped::Robot;
@@ -38,6 +38,23 @@ fn bench(c: &mut Criterion) {
         );
         g.bench_function(format!("from 4 %, stance with {name}"), |b| {
             b.iter(|| s.run(&p, black_box(&x4), 1))
+        });
+    }
+    // auto's method at looser tolerances: what the 1 ms per controlled step costs in
+    // accuracy (the touchdown state against the default run's)
+    let reference_run = s.run(&plant, &x4, 1);
+    for rtol in [1e-8, 1e-9] {
+        let mut p = s.plant();
+        p.tol.rtol = rtol;
+        p.tol.atol = rtol;
+        let run = s.run(&p, &x4, 1);
+        let (a, b) = (&run.steps[0], &reference_run.steps[0]);
+        eprintln!(
+            "auto at rtol {rtol:.0e}: touchdown error {:.3e} (default {:.3e}), foot length {:.6} m (default {:.6} m)",
+            a.touchdown_error_norm, b.touchdown_error_norm, a.foot_length, b.foot_length
+        );
+        g.bench_function(format!("from 4 %, auto at rtol {rtol:.0e}"), |bch| {
+            bch.iter(|| s.run(&p, black_box(&x4), 1))
         });
     }
     g.finish();
