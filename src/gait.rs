@@ -34,7 +34,8 @@ pub struct StepSummary {
     pub energy_end: f64,
     /// Smallest stance leg length (the stance coordinate `b`), m.
     pub min_leg_length: f64,
-    /// Smallest ground normal force in the stance (at the integrator's steps), N.
+    /// Smallest ground normal force in the stance (at the integrator's accepted steps; the
+    /// finite-time reports refine theirs over continuous time), N.
     pub min_normal_force: f64,
     /// Right-hand-side evaluations used.
     pub rhs_evals: usize,
