@@ -257,6 +257,17 @@ where
     core_slope: f64,
 }
 
+/// What [`FiniteTime::signals_given`] and [`FiniteTime::input_jacobian`] share at one
+/// instant: q̃, q̃̇, v, s, q̇_r and the commanded acceleration `q̈_r − K1 s − K2 sig^γ(s)`.
+struct Sliding<const NS: usize> {
+    e: SVector<f64, NS>,
+    ed: SVector<f64, NS>,
+    v: SVector<f64, NS>,
+    s: SVector<f64, NS>,
+    qd_r: SVector<f64, NS>,
+    acc: SVector<f64, NS>,
+}
+
 /// Quantities of eqs. (13)–(20) at one instant, for tests and plots.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Signals<const NS: usize, const US: usize> {
@@ -367,16 +378,8 @@ where
         q: &SVector<f64, NS>,
         qd: &SVector<f64, NS>,
     ) -> (SMatrix<f64, US, NS>, SMatrix<f64, US, NS>) {
-        let (q_d, qd_d, qdd_d) = self.reference.at(t);
-        let (v, vd, vdd) = self.desired_error(t);
+        let Sliding { s, qd_r, acc, .. } = self.sliding(t, q, qd);
         let a = &self.a;
-        let e = q - q_d;
-        let ed = qd - qd_d;
-        let s = ed + a.component_mul(&e) - vd - a.component_mul(&v);
-        let qd_r = qd_d - a.component_mul(&e) + vd + a.component_mul(&v);
-        let qdd_r = qdd_d - a.component_mul(&ed) + vdd + a.component_mul(&vd);
-        let acc =
-            qdd_r - self.k1.component_mul(&s) - self.k2.component_mul(&s.map(|x| self.sig(x)));
         // ∂a/∂s = −(K1 + K2 sig'(s)), diagonal
         let gain = self.k1 + self.k2.component_mul(&s.map(|x| self.sig_slope(x)));
         let (plus, d_plus) = R::Stance::derivatives(self.model, q, &(qd + qd_r));
@@ -420,6 +423,27 @@ where
         qd: &SVector<f64, NS>,
         d: &crate::phase::Dynamics<NS, US>,
     ) -> Signals<NS, US> {
+        let Sliding {
+            e,
+            ed,
+            v,
+            s,
+            qd_r,
+            acc,
+        } = self.sliding(t, q, qd);
+        let u = self.b_pinv * (d.mass * acc + d.coriolis * qd_r + d.gravity);
+        Signals {
+            q_err: e,
+            qd_err: ed,
+            w: e - v,
+            v,
+            s,
+            u,
+        }
+    }
+
+    /// Eqs. (13)–(20) at (t, q, q̇), and the acceleration the law commands (22).
+    fn sliding(&self, t: f64, q: &SVector<f64, NS>, qd: &SVector<f64, NS>) -> Sliding<NS> {
         let (q_d, qd_d, qdd_d) = self.reference.at(t);
         let (v, vd, vdd) = self.desired_error(t);
         let a = &self.a;
@@ -428,18 +452,15 @@ where
         let s = ed + a.component_mul(&e) - vd - a.component_mul(&v);
         let qd_r = qd_d - a.component_mul(&e) + vd + a.component_mul(&v);
         let qdd_r = qdd_d - a.component_mul(&ed) + vdd + a.component_mul(&vd);
-        let sig = s.map(|x| self.sig(x));
-        let inner = d.mass * qdd_r + d.coriolis * qd_r + d.gravity
-            - d.mass * self.k1.component_mul(&s)
-            - d.mass * self.k2.component_mul(&sig);
-        let u = self.b_pinv * inner;
-        Signals {
-            q_err: e,
-            qd_err: ed,
-            w: e - v,
+        let acc =
+            qdd_r - self.k1.component_mul(&s) - self.k2.component_mul(&s.map(|x| self.sig(x)));
+        Sliding {
+            e,
+            ed,
             v,
             s,
-            u,
+            qd_r,
+            acc,
         }
     }
 }
