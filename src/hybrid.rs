@@ -520,17 +520,17 @@ where
     }
 
     /// The stance's right-hand side `[q̇, q̈]` at `y = [q, q̇]` under `control` (one dynamics
-    /// evaluation, shared with the controller; NaN where M is not positive definite).
+    /// evaluation, shared with the controller; NaN where M is not positive definite). An
+    /// unactuated control ([`StanceControl::is_passive`]) is not asked for an input.
     pub fn stance_rhs(
         &self,
         control: &mut dyn StanceControl<NS, US>,
-        passive: bool,
         t: f64,
         y: &State<NS, 2>,
     ) -> State<NS, 2> {
         let (q, qd) = split::<NS>(y);
         let d = R::Stance::dynamics(&self.model, &q, &qd);
-        let rhs = if passive {
+        let rhs = if control.is_passive() {
             -(d.coriolis * qd) - d.gravity
         } else {
             let u = control.input_given(t, &q, &qd, &d);
@@ -549,13 +549,13 @@ where
     pub fn stance_jacobian(
         &self,
         control: &mut dyn StanceControl<NS, US>,
-        passive: bool,
         t: f64,
         y: &State<NS, 2>,
         jac: &mut DMatrix<f64>,
     ) {
         let (q, qd) = split::<NS>(y);
         let (d, der) = R::Stance::derivatives(&self.model, &q, &qd);
+        let passive = control.is_passive();
         let (u, ext) = if passive {
             (SVector::zeros(), SVector::zeros())
         } else {
@@ -577,7 +577,7 @@ where
                 for k in 0..2 * NS {
                     let (mut qp, mut qdp) = (q, qd);
                     let x = if k < NS { &mut qp[k] } else { &mut qdp[k - NS] };
-                    let h = 1.4901161193847656e-8 * x.abs().max(1.0);
+                    let h = f64::EPSILON.sqrt() * x.abs().max(1.0);
                     let x0 = *x;
                     *x += h;
                     let h = *x - x0;
@@ -590,12 +590,7 @@ where
                 }
             }
         }
-        jac.fill(0.0);
-        for i in 0..NS {
-            jac[(i, NS + i)] = 1.0;
-        }
-        jac.view_mut((NS, 0), (NS, NS)).copy_from(&d_q);
-        jac.view_mut((NS, NS), (NS, NS)).copy_from(&d_qd);
+        crate::linearize::write_state_jacobian(&d_q, &d_qd, jac);
     }
 
     /// Stance accelerations for an input and an external generalized force.
@@ -672,12 +667,11 @@ where
         let model = &self.model;
         let mut stats = Stats::default();
         let control = std::cell::RefCell::new(control);
-        let passive = control.borrow().is_passive();
         let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
-            self.stance_rhs(*control.borrow_mut(), passive, t, y)
+            self.stance_rhs(*control.borrow_mut(), t, y)
         };
         let closed_form = |t: f64, y: &State<NS, 2>, jac: &mut DMatrix<f64>| {
-            self.stance_jacobian(*control.borrow_mut(), passive, t, y, jac)
+            self.stance_jacobian(*control.borrow_mut(), t, y, jac)
         };
         let takeoff = |_t: f64, y: &State<NS, 2>| {
             let (q, qd) = split::<NS>(y);
@@ -757,7 +751,7 @@ where
         let stance_method = self.integrator.method(control.borrow().open_loop());
         // a Rosenbrock method's Jacobian from the generated derivatives where the
         // controller's are known in closed form
-        let jacobian = if passive || control.borrow().has_input_jacobian() {
+        let jacobian = if control.borrow().is_passive() || control.borrow().has_input_jacobian() {
             JacobianSource::Given(&closed_form)
         } else {
             JacobianSource::ForwardDifferences
@@ -917,18 +911,10 @@ where
         // a Rosenbrock method's Jacobian: the generated derivatives at the held input
         let jacobian_f = |_t: f64, y: &State<NF, 2>, jac: &mut DMatrix<f64>| {
             let (q, qd) = split::<NF>(y);
-            let mut input = DMatrix::zeros(2 * NF, UF);
-            if crate::linearize::rhs_jacobian_into::<R::Flight, NF, UF>(
-                model,
-                &q,
-                &qd,
-                &flight_input,
-                jac,
-                &mut input,
-            )
-            .is_err()
-            {
-                jac.fill(f64::NAN);
+            let (d, der) = R::Flight::derivatives(model, &q, &qd);
+            match crate::linearize::acceleration_jacobians(&d, &der, &qd, &flight_input) {
+                Ok(acc) => crate::linearize::write_state_jacobian(&acc.d_q, &acc.d_qd, jac),
+                Err(_) => jac.fill(f64::NAN),
             }
         };
         let touch = |_t: f64, y: &State<NF, 2>| {

@@ -64,7 +64,7 @@ pub struct Tolerances {
 impl Default for Tolerances {
     /// rtol = atol = 1e-10 (1e-11 for DOP853), steps up to 0.1 s, guards sampled every 2 ms
     /// or closer near their zeros, events to 1e-12 s, at most 100 000 steps (a controlled
-    /// stance of the paper's robot takes about 3 000 with DP5(4), 606 with Rodas5P, a whole
+    /// stance of the paper's robot takes about 3 000 with DP5(4), 593 with Rodas5P, a whole
     /// passive step 449 evaluations of DOP853: README, "Known limits").
     fn default() -> Tolerances {
         Tolerances {

@@ -149,14 +149,29 @@ fn write_blocks<const N: usize, const U: usize>(
     state: &mut DMatrix<f64>,
     input: &mut DMatrix<f64>,
 ) {
+    write_state_jacobian(&acc.d_q, &acc.d_qd, state);
+    input.view_mut((0, 0), (N, U)).fill(0.0);
+    input.view_mut((N, 0), (N, U)).copy_from(&acc.d_u);
+}
+
+/// Writes `∂f/∂x = [[0, I], [d_q, d_qd]]` of `f = [q̇; q̈]` into a 2N × 2N matrix (the zero
+/// blocks too), given `d_q = ∂q̈/∂q` and `d_qd = ∂q̈/∂q̇` (of the open loop, or of a closed
+/// loop with the input's derivatives folded in).
+///
+/// # Panics
+/// If `state` is not 2N × 2N.
+pub fn write_state_jacobian<const N: usize>(
+    d_q: &SMatrix<f64, N, N>,
+    d_qd: &SMatrix<f64, N, N>,
+    state: &mut DMatrix<f64>,
+) {
+    assert_eq!(state.shape(), (2 * N, 2 * N), "∂f/∂x must be 2N × 2N");
     state.view_mut((0, 0), (N, N)).fill(0.0);
     state
         .view_mut((0, N), (N, N))
         .copy_from(&SMatrix::<f64, N, N>::identity());
-    state.view_mut((N, 0), (N, N)).copy_from(&acc.d_q);
-    state.view_mut((N, N), (N, N)).copy_from(&acc.d_qd);
-    input.view_mut((0, 0), (N, U)).fill(0.0);
-    input.view_mut((N, 0), (N, U)).copy_from(&acc.d_u);
+    state.view_mut((N, 0), (N, N)).copy_from(d_q);
+    state.view_mut((N, N), (N, N)).copy_from(d_qd);
 }
 
 /// `f(x, u) = [q̇; q̈]` and its Jacobians `∂f/∂x` (2N × 2N) and `∂f/∂u` (2N × U) for phase

@@ -495,14 +495,13 @@ fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
             }
             let y = State::<3, 2>::from_columns(&[q, qd]);
             let mut jac = DMatrix::zeros(6, 6);
-            plant.stance_jacobian(&mut c, false, t, &y, &mut jac);
+            plant.stance_jacobian(&mut c, t, &y, &mut jac);
             for j in 0..6 {
                 let h = 1e-6 * y[j].abs().max(1.0);
                 let (mut yp, mut ym) = (y, y);
                 yp[j] += h;
                 ym[j] -= h;
-                let fd = (plant.stance_rhs(&mut c, false, t, &yp)
-                    - plant.stance_rhs(&mut c, false, t, &ym))
+                let fd = (plant.stance_rhs(&mut c, t, &yp) - plant.stance_rhs(&mut c, t, &ym))
                     / (2.0 * h);
                 for i in 0..6 {
                     let err = (jac[(i, j)] - fd[i]).abs();
@@ -534,14 +533,14 @@ fn the_passive_stance_jacobian_is_the_difference_quotient_of_the_passive_stance(
         let (q, qd, _) = s.reference.at(t);
         let y = State::<3, 2>::from_columns(&[q, qd]);
         let mut jac = DMatrix::zeros(6, 6);
-        plant.stance_jacobian(&mut Passive, true, t, &y, &mut jac);
+        plant.stance_jacobian(&mut Passive, t, &y, &mut jac);
         for j in 0..6 {
             let h = 1e-6 * y[j].abs().max(1.0);
             let (mut yp, mut ym) = (y, y);
             yp[j] += h;
             ym[j] -= h;
-            let fd = (plant.stance_rhs(&mut Passive, true, t, &yp)
-                - plant.stance_rhs(&mut Passive, true, t, &ym))
+            let fd = (plant.stance_rhs(&mut Passive, t, &yp)
+                - plant.stance_rhs(&mut Passive, t, &ym))
                 / (2.0 * h);
             for i in 0..6 {
                 assert!(
