@@ -28,7 +28,6 @@ use crate::gait::PoincareMap;
 use crate::gait::{Gait, SearchOptions};
 use crate::hybrid::Hybrid;
 use crate::lqr::{design, run_lqr, Lqr, LqrSettings};
-use crate::registry::ModelEntry;
 use crate::robot::Robot;
 use crate::simulate::{deviated_starts, Direction};
 use std::collections::BTreeMap;
@@ -274,7 +273,7 @@ where
     /// The default gait of the robot with parameter `values`, the LQR designed there
     /// (defaults), and the finite-time law's reference; refuses a robot the finite-time law
     /// or the constrained controller does not apply to.
-    pub fn new(_entry: &'static ModelEntry, values: &[f64]) -> Result<Self, String> {
+    pub fn new(values: &[f64]) -> Result<Self, String> {
         let belief = Hybrid::<R, NS, US, NF, UF>::from_values(values)
             .ok_or("internal error: parameter count")?
             .without_contact_check();

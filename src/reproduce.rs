@@ -684,7 +684,7 @@ where
 {
     let t0 = std::time::Instant::now();
     let values = entry.params_with(&[]).map_err(|e| e.to_string())?;
-    let setup = crate::regions::RegionsSetup::<R, NS, US, NF, UF>::new(entry, &values)?;
+    let setup = crate::regions::RegionsSetup::<R, NS, US, NF, UF>::new(&values)?;
     let search = regions_search(quick, directions);
     let regions = crate::regions::regions(&setup, &search, |_| {});
     let list = |v: &[f64], k: f64| {

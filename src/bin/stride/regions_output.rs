@@ -93,7 +93,7 @@ impl RobotVisitor for RegionsCmd {
             ));
         }
         let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(entry, &values)?;
+        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(&values)?;
         let bar = indicatif::ProgressBar::new(points as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template(
