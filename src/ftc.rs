@@ -927,7 +927,8 @@ struct Extremes {
 }
 
 /// Golden-section iterations that refine an extreme found between three samples (the bracket
-/// shrinks by 0.618 each: 40 take two sample spacings of 1 ms to below 1e-11 s).
+/// shrinks by 0.618 each: 40 take a bracket of two sample spacings, 1 ms for a 0.5 s stance
+/// with 1000 samples, to about 4e-12 s).
 const GOLDEN_ITERATIONS: usize = 40;
 /// Bisections that locate where N crosses the ZMP threshold between two samples.
 const THRESHOLD_BISECTIONS: usize = 50;

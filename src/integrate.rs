@@ -201,9 +201,10 @@ pub enum Integrator {
     /// needs a third of them). On the controlled step from 4 % (`cargo bench --bench ftc`)
     /// Rodas5P at the default tolerances, with the closed loop's Jacobian in closed form
     /// ([`crate::hybrid::Hybrid::stance_jacobian`]), takes 2.5 ms against 4.6 ms for DP5(4)
-    /// and 5.9 ms for DOP853, with the touchdown state within 3e-11 of theirs. The stance's extremes
-    /// (ZMP, N, friction, inputs) are refined between samples and do not depend on the
-    /// method's steps.
+    /// and 5.9 ms for DOP853, its next touchdown 1.5e-10 from x* against their 1.3e-10 and
+    /// 1.2e-10 (the exact-model law returns exactly: that is the integration error). The
+    /// stance's extremes (ZMP, N, friction, inputs) are refined between samples and do not
+    /// depend on the method's steps.
     #[default]
     Auto,
 }
