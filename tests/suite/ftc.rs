@@ -456,12 +456,41 @@ fn the_stance_extremes_do_not_depend_on_the_integrator_or_the_sample_count() {
     }
 }
 
+/// `Hybrid::stance_jacobian` under `control` at (t, y) against central differences of
+/// `Hybrid::stance_rhs`, entry by entry to `tol` relative (absolute below 1).
+fn assert_stance_jacobian(
+    plant: &Biped,
+    control: &mut dyn stride::hybrid::StanceControl<3, 3>,
+    t: f64,
+    y: &stride::integrate::State<3, 2>,
+    tol: f64,
+    what: &str,
+) {
+    let mut jac = nalgebra::DMatrix::zeros(6, 6);
+    plant.stance_jacobian(control, t, y, &mut jac);
+    for j in 0..6 {
+        let h = 1e-6 * y[j].abs().max(1.0);
+        let (mut yp, mut ym) = (*y, *y);
+        yp[j] += h;
+        ym[j] -= h;
+        let fd =
+            (plant.stance_rhs(control, t, &yp) - plant.stance_rhs(control, t, &ym)) / (2.0 * h);
+        for i in 0..6 {
+            assert!(
+                (jac[(i, j)] - fd[i]).abs() <= tol * fd[i].abs().max(1.0),
+                "t = {t}, {what}: ∂f{i}/∂y{j} = {} closed form, {} by differences",
+                jac[(i, j)],
+                fd[i]
+            );
+        }
+    }
+}
+
 #[test]
 fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
     // Hybrid::stance_jacobian (generated derivatives and the law's closed-form ∂u/∂x, what
     // the Rosenbrock methods use) against central differences of Hybrid::stance_rhs, under
     // the exact model and with a heavier plant thigh, inside and outside sig's linear core
-    use nalgebra::DMatrix;
     use stride::integrate::State;
     let heavier = Setup::from_options(
         entry(),
@@ -494,25 +523,7 @@ fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
                 outside += 1;
             }
             let y = State::<3, 2>::from_columns(&[q, qd]);
-            let mut jac = DMatrix::zeros(6, 6);
-            plant.stance_jacobian(&mut c, t, &y, &mut jac);
-            for j in 0..6 {
-                let h = 1e-6 * y[j].abs().max(1.0);
-                let (mut yp, mut ym) = (y, y);
-                yp[j] += h;
-                ym[j] -= h;
-                let fd = (plant.stance_rhs(&mut c, t, &yp) - plant.stance_rhs(&mut c, t, &ym))
-                    / (2.0 * h);
-                for i in 0..6 {
-                    let err = (jac[(i, j)] - fd[i]).abs();
-                    assert!(
-                        err <= 1e-5 * fd[i].abs().max(1.0),
-                        "t = {t}, scale {scale}: ∂f{i}/∂y{j} = {} closed form, {} by differences",
-                        jac[(i, j)],
-                        fd[i]
-                    );
-                }
-            }
+            assert_stance_jacobian(&plant, &mut c, t, &y, 1e-5, &format!("scale {scale}"));
         }
     }
     assert!(
@@ -524,7 +535,6 @@ fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
 #[test]
 fn the_passive_stance_jacobian_is_the_difference_quotient_of_the_passive_stance() {
     // what a Rosenbrock method gets in an unactuated stance: the generated derivatives alone
-    use nalgebra::DMatrix;
     use stride::hybrid::Passive;
     use stride::integrate::State;
     let s = setup();
@@ -532,24 +542,6 @@ fn the_passive_stance_jacobian_is_the_difference_quotient_of_the_passive_stance(
     for t in [0.01, 0.1, 0.25] {
         let (q, qd, _) = s.reference.at(t);
         let y = State::<3, 2>::from_columns(&[q, qd]);
-        let mut jac = DMatrix::zeros(6, 6);
-        plant.stance_jacobian(&mut Passive, t, &y, &mut jac);
-        for j in 0..6 {
-            let h = 1e-6 * y[j].abs().max(1.0);
-            let (mut yp, mut ym) = (y, y);
-            yp[j] += h;
-            ym[j] -= h;
-            let fd = (plant.stance_rhs(&mut Passive, t, &yp)
-                - plant.stance_rhs(&mut Passive, t, &ym))
-                / (2.0 * h);
-            for i in 0..6 {
-                assert!(
-                    (jac[(i, j)] - fd[i]).abs() <= 1e-6 * fd[i].abs().max(1.0),
-                    "t = {t}: ∂f{i}/∂y{j} = {} closed form, {} by differences",
-                    jac[(i, j)],
-                    fd[i]
-                );
-            }
-        }
+        assert_stance_jacobian(&plant, &mut Passive, t, &y, 1e-6, "passive");
     }
 }
