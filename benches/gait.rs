@@ -1,4 +1,5 @@
-//! One passive step at the default gait, one Poincaré Jacobian, one gait search from a nearby guess.
+//! One passive step at the default gait, one Poincaré Jacobian (variational and by central
+//! differences), one gait search from a nearby guess (with either Jacobian).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use stride::gait::SearchOptions;
 use stride::models::telescopic_biped::Params;
@@ -26,6 +27,10 @@ fn bench(c: &mut Criterion) {
     c.bench_function("Poincaré Jacobian (central differences, 11 steps)", |b| {
         b.iter(|| map.jacobian(black_box(&x), 1e-6).unwrap())
     });
+    c.bench_function(
+        "Poincaré Jacobian (variational equations, 1 recorded step)",
+        |b| b.iter(|| map.variational_jacobian(black_box(&x)).unwrap()),
+    );
     // a guess 1 % off the fixed point
     let guess: Vec<f64> = x.iter().map(|v| v * 1.01).collect();
     let mut group = c.benchmark_group("gait search");
@@ -33,6 +38,16 @@ fn bench(c: &mut Criterion) {
     group.bench_function("LM from a 1 % guess, with multipliers", |b| {
         b.iter(|| {
             map.find_gait(DEFAULT_SPEED, black_box(&guess), &SearchOptions::default())
+                .unwrap()
+        })
+    });
+    let differences = SearchOptions {
+        jacobian: stride::gait::JacobianMethod::CentralDifferences,
+        ..SearchOptions::default()
+    };
+    group.bench_function("LM from a 1 % guess, central-difference Jacobians", |b| {
+        b.iter(|| {
+            map.find_gait(DEFAULT_SPEED, black_box(&guess), &differences)
                 .unwrap()
         })
     });

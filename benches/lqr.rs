@@ -1,10 +1,13 @@
 //! The event-based LQR's design cost at the default gait: one linearization of the controlled
-//! Poincaré map (2 (5 + 3) + 1 = 17 full steps) and one DARE solve on its (A, B).
+//! Poincaré map (variational: one recorded step; central differences: 2 (5 + 3) + 1 = 17
+//! full steps) and one DARE solve on its (A, B).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::DMatrix;
 use stride::dare::solve_dare;
 use stride::gait::SearchOptions;
-use stride::lqr::{linearize, ControlledMap, FdSteps, Parametrization, DEFAULT_Q, DEFAULT_R};
+use stride::lqr::{
+    linearize, linearize_variational, ControlledMap, FdSteps, Parametrization, DEFAULT_Q, DEFAULT_R,
+};
 use stride::models::telescopic_biped::Params;
 use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap, Robot};
 
@@ -34,6 +37,10 @@ fn bench(c: &mut Criterion) {
     group.bench_function(
         "linearization of P(x, u) at the default gait (17 steps)",
         |b| b.iter(|| linearize(&cmap, black_box(&g.x), &fd).unwrap()),
+    );
+    group.bench_function(
+        "linearization of P(x, u) at the default gait (variational, 1 step)",
+        |b| b.iter(|| linearize_variational(&cmap, black_box(&g.x)).unwrap()),
     );
     group.finish();
     c.bench_function("DARE solve, 5 states x 3 inputs (doubling)", |b| {

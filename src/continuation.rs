@@ -207,7 +207,7 @@ where
             return arc;
         };
         // orient: the speed's (or the energy's) change along t
-        let sign = match self.jacobian(&start.x, opts.fd_step) {
+        let sign = match self.jacobian_with(&start.x, opts) {
             Ok((_, dv, _)) if dv.dot(&t).abs() > 1e-9 => dv.dot(&t),
             _ => self.energy_slope(start, &t, opts),
         };
@@ -424,7 +424,7 @@ where
         let stall = (STALL_FACTOR * opts.residual_tol).max(100.0 * self.robot.tol.rtol * scale);
         let mut previous = f64::INFINITY;
         for iterations in 0..=o.max_corrections {
-            let (jac, _, step) = self.jacobian(x.as_slice(), opts.fd_step).ok()?;
+            let (jac, _, step) = self.jacobian_with(x.as_slice(), opts).ok()?;
             let mut r = DVector::zeros(n + 1);
             for i in 0..n {
                 r[i] = step.x_next[i] - x[i];

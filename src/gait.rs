@@ -8,9 +8,12 @@
 //! so fixed points come in families: `P(x) − x = 0` alone has a rank-deficient Jacobian.
 //! We fix the family's parameter to be the forward speed `v = step length / step duration`
 //! and solve the overdetermined system `[P(x) − x; w (v(x) − v*)] = 0` by
-//! Levenberg–Marquardt with a central-difference Jacobian.
+//! Levenberg–Marquardt. Its Jacobian `∂P/∂x` (also the multipliers') comes from the step's
+//! variational equations ([`crate::variational`]) by default, or from central differences
+//! ([`JacobianMethod`]).
 
 use crate::hybrid::{Failure, Hybrid, NoRecord, Passive};
+use crate::integrate::State;
 use crate::phase::Phase;
 use crate::robot::Robot;
 use nalgebra::{DMatrix, DVector, SVector};
@@ -94,7 +97,8 @@ pub struct Gait {
     pub multipliers: Vec<(f64, f64)>,
     /// Largest modulus among them.
     pub max_abs_multiplier: f64,
-    /// `∂P/∂x` at `x*` (central differences), whose Floquet modes [`crate::floquet`] gives.
+    /// `∂P/∂x` at `x*` (by [`SearchOptions::jacobian`]), whose Floquet modes
+    /// [`crate::floquet`] gives.
     pub jacobian: DMatrix<f64>,
     /// Solver iterations.
     pub iterations: usize,
@@ -134,6 +138,18 @@ impl Gait {
 /// accuracy, has converged as far as the integration allows.
 pub const STALL_FACTOR: f64 = 10.0;
 
+/// How `∂P/∂x` is computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JacobianMethod {
+    /// The step's variational equations with the saltation at its events: one recorded
+    /// step ([`crate::variational`]).
+    Variational,
+    /// Central differences of whole steps: `2 n` more steps, relative step
+    /// [`SearchOptions::fd_step`].
+    CentralDifferences,
+}
+
 /// Search settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchOptions {
@@ -141,18 +157,22 @@ pub struct SearchOptions {
     pub residual_tol: f64,
     /// Largest number of LM iterations.
     pub max_iterations: usize,
-    /// Relative finite-difference step for Jacobians.
+    /// How the Jacobians are computed.
+    pub jacobian: JacobianMethod,
+    /// Relative finite-difference step for Jacobians by central differences.
     pub fd_step: f64,
     /// Weight of the speed equation.
     pub speed_weight: f64,
 }
 
 impl Default for SearchOptions {
-    /// Residual 1e-10, 60 iterations, FD step 1e-6 (central differences), speed weight 1.
+    /// Residual 1e-10, 60 iterations, variational Jacobians (FD step 1e-6 where central
+    /// differences are asked for), speed weight 1.
     fn default() -> SearchOptions {
         SearchOptions {
             residual_tol: 1e-10,
             max_iterations: 60,
+            jacobian: JacobianMethod::Variational,
             fd_step: 1e-6,
             speed_weight: 1.0,
         }
@@ -223,6 +243,19 @@ where
             .collect()
     }
 
+    /// The stance-state direction `[δq; δq̇]` of the section's `k`-th unit vector (zero in
+    /// the coordinates the section fixes).
+    pub fn unit_direction(&self, k: usize) -> State<NS, 2> {
+        let mut d = State::<NS, 2>::zeros();
+        d.as_mut_slice()[self.free[k]] = 1.0;
+        d
+    }
+
+    /// The section components of a stance-state direction `[δq; δq̇]`.
+    pub fn section_direction(&self, d: &State<NS, 2>) -> Vec<f64> {
+        self.free.iter().map(|&i| d.as_slice()[i]).collect()
+    }
+
     /// `P(x)`: one passive step.
     pub fn apply(&self, x: &[f64]) -> Result<StepSummary, Failure> {
         let (q, qd) = self.state(x);
@@ -272,6 +305,47 @@ where
         Ok((jac, dv, center))
     }
 
+    /// `∂P/∂x` and `∂v/∂x` from the step's variational equations ([`crate::variational`]),
+    /// with the step at `x`.
+    pub fn variational_jacobian(
+        &self,
+        x: &[f64],
+    ) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
+        let n = x.len();
+        let start: Vec<State<NS, 2>> = (0..n).map(|k| self.unit_direction(k)).collect();
+        let dirs = crate::variational::Directions {
+            start,
+            stance_input: &|_, _| SVector::zeros(),
+            flight_input: &|_| SVector::zeros(),
+            breakpoints: Vec::new(),
+        };
+        let sens =
+            self.robot
+                .step_sensitivity(self.state(x), &mut Passive, SVector::zeros(), &dirs)?;
+        let summary = self.summary(&sens.step);
+        let mut jac = DMatrix::zeros(n, n);
+        let mut dv = DVector::zeros(n);
+        let duration = sens.step.stance_duration + sens.step.flight_duration;
+        for k in 0..n {
+            jac.set_column(k, &DVector::from_vec(self.section_direction(&sens.next[k])));
+            let d_duration = sens.stance_duration[k] + sens.flight_duration[k];
+            dv[k] = (sens.step_vector[k].x - summary.speed * d_duration) / duration;
+        }
+        Ok((jac, dv, summary))
+    }
+
+    /// `∂P/∂x` and `∂v/∂x` by `opts.jacobian`, with the step at `x`.
+    pub fn jacobian_with(
+        &self,
+        x: &[f64],
+        opts: &SearchOptions,
+    ) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
+        match opts.jacobian {
+            JacobianMethod::Variational => self.variational_jacobian(x),
+            JacobianMethod::CentralDifferences => self.jacobian(x, opts.fd_step),
+        }
+    }
+
     /// Finds a fixed point with forward speed `speed`, starting from `guess`.
     pub fn find_gait(
         &self,
@@ -304,7 +378,7 @@ where
                 break;
             }
             iterations += 1;
-            let (jp, dv, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
+            let (jp, dv, _) = self.jacobian_with(&x, opts).map_err(|f| fail(&x, f))?;
             let mut jac = DMatrix::zeros(n + 1, n);
             for i in 0..n {
                 for j in 0..n {
@@ -362,7 +436,7 @@ where
                 x,
             });
         }
-        let (jac, _, _) = self.jacobian(&x, opts.fd_step).map_err(|f| fail(&x, f))?;
+        let (jac, _, _) = self.jacobian_with(&x, opts).map_err(|f| fail(&x, f))?;
         Ok(Gait::new(x, residual, step, jac, iterations))
     }
 

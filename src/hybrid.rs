@@ -120,6 +120,13 @@ pub enum Failure {
         reason: String,
         state: Vec<f64>,
     },
+    /// The step's outcome is not differentiable here (a grazing event, or a Jacobian that
+    /// cannot be formed): [`crate::variational`] found no derivative.
+    NotDifferentiable {
+        t: f64,
+        reason: String,
+        state: Vec<f64>,
+    },
 }
 
 impl Failure {
@@ -136,6 +143,7 @@ impl Failure {
             Failure::NonFinite { t, phase, .. } => format!("the dynamics became non-finite in {phase} at t = {t:.4} s"),
             Failure::SingularImpact { t, .. } => format!("the touchdown equations were singular at t = {t:.4} s"),
             Failure::NoInput { t, reason, .. } => format!("the stance controller found no input at t = {t:.4} s: {reason}"),
+            Failure::NotDifferentiable { t, reason, .. } => format!("the step is not differentiable at t = {t:.4} s: {reason}"),
         }
     }
 
@@ -152,6 +160,7 @@ impl Failure {
             Failure::NonFinite { .. } => "non_finite",
             Failure::SingularImpact { .. } => "singular_impact",
             Failure::NoInput { .. } => "no_input",
+            Failure::NotDifferentiable { .. } => "not_differentiable",
         }
     }
 }

@@ -35,8 +35,9 @@
 //! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4), DOP853, Rosenbrock Rodas4 / Rodas5P, events) |
 //! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
 //! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`floquet`] |
-//! | the finite-difference Jacobian of every linearization (∂P/∂x, the LQR's A and B) | [`jacobian`] |
+//! | the central-difference Jacobian (the check of the variational one; the gait search's option) | [`jacobian`] |
 //! | closed-form Jacobians of q̈ and of the state right-hand side, from generated derivatives | [`linearize`] |
+//! | the derivatives of a whole step by its variational equations and the saltation at its events (∂P/∂x, the LQR's A and B) | [`variational`] |
 //! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
 //! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] (checked by [`dare_pencil`]) |
@@ -75,6 +76,7 @@ pub mod robot;
 pub mod shard;
 pub mod simulate;
 pub mod trajectory;
+pub mod variational;
 
 /// The generated models, one module per file in `model/`.
 pub mod models {

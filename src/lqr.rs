@@ -16,8 +16,10 @@
 //! nominal stance duration, each with its own values (the last one lasting until takeoff), is
 //! [`Parametrization::stance_intervals`]; then `u = [τ2_1, F1_1, …, τ2_n, F1_n, τ2_flight]`.
 //!
-//! **Linearization.** `A = ∂P/∂x`, `B = ∂P/∂u` at `(x*, 0)` by central differences on the
-//! full nonlinear step (relative step `1e-5` in `x`, absolute step `1e-3` N or N m in `u`).
+//! **Linearization.** `A = ∂P/∂x`, `B = ∂P/∂u` at `(x*, 0)` from the step's variational
+//! equations with the held inputs as forcing ([`crate::variational`]), or, where
+//! [`LqrSettings::linearization`] asks for it, by central differences on the full nonlinear
+//! step (relative step `1e-5` in `x`, absolute step `1e-3` N or N m in `u`).
 //!
 //! **LQR.** `K` solves the DARE with weights `Q`, `R` (defaults: `Q = I` on the section state,
 //! the same Euclidean norm the deviations and `touchdown_error_norm` use; `R = 1e-4 I`,
@@ -41,7 +43,7 @@
 use crate::dare::{eigenvalues, pbh_margin, solve_dare_with, DareError, DareOptions, DareSolution};
 use crate::floquet::{floquet_modes, nearest, FloquetError};
 use crate::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
-use crate::gait::{Gait, PoincareMap, SearchOptions, StepSummary};
+use crate::gait::{Gait, JacobianMethod, PoincareMap, SearchOptions, StepSummary};
 use crate::hybrid::{Failure, Hybrid, NoRecord, StanceControl};
 use crate::phase::Phase;
 use crate::registry::ModelEntry;
@@ -291,6 +293,103 @@ where
     })
 }
 
+/// Linearizes the controlled map at `(x*, 0)` from one recorded step's variational
+/// equations: the section directions start as unit perturbations, each parameter's enters as
+/// the forcing `[0; M⁻¹ B ∂u/∂p]` of the phase (and stance interval) it is held over.
+pub fn linearize_variational<
+    R,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+>(
+    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
+    x_star: &[f64],
+) -> Result<Linearization, Failure>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let n = x_star.len();
+    let m = cmap.param.dim();
+    let u0 = vec![0.0; m];
+    let unit = |k: usize| -> Vec<f64> {
+        let mut u = vec![0.0; m];
+        if k >= n {
+            u[k - n] = 1.0;
+        }
+        u
+    };
+    // the section's unit directions in the stance state, then the parameters' (from zero)
+    let start = (0..n + m)
+        .map(|k| {
+            if k < n {
+                cmap.map.unit_direction(k)
+            } else {
+                crate::integrate::State::zeros()
+            }
+        })
+        .collect();
+    let p = &cmap.param;
+    let stance_input = |k: usize, t: f64| -> SVector<f64, US> {
+        if k < n {
+            SVector::zeros()
+        } else {
+            p.stance_input(&unit(k), t)
+        }
+    };
+    let flight_input = |k: usize| -> SVector<f64, UF> {
+        if k < n {
+            SVector::zeros()
+        } else {
+            p.flight_input(&unit(k))
+        }
+    };
+    let dirs = crate::variational::Directions {
+        start,
+        stance_input: &stance_input,
+        flight_input: &flight_input,
+        breakpoints: (1..p.stance_intervals)
+            .map(|j| j as f64 * p.interval)
+            .collect(),
+    };
+    let (q, qd) = cmap.map.state(x_star);
+    let sens = cmap.map.robot.step_sensitivity(
+        (q, qd),
+        &mut Held { p, u: &u0 },
+        p.flight_input(&u0),
+        &dirs,
+    )?;
+    let center = cmap.map.summary(&sens.step);
+    let fixed_point_residual = dist(&center.x_next, x_star);
+    let rows = |k: usize| cmap.map.section_direction(&sens.next[k]);
+    let a = DMatrix::from_fn(n, n, |i, j| rows(j)[i]);
+    let b = DMatrix::from_fn(n, m, |i, j| rows(n + j)[i]);
+    let open_loop_multipliers = eigenvalues(&a);
+    Ok(Linearization {
+        x_star: x_star.to_vec(),
+        a,
+        b,
+        fixed_point_residual,
+        open_loop_multipliers,
+    })
+}
+
+/// [`linearize_variational`] or [`linearize`] (central differences with steps `fd`), by `method`.
+pub fn linearize_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
+    x_star: &[f64],
+    method: JacobianMethod,
+    fd: &FdSteps,
+) -> Result<Linearization, Failure>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    match method {
+        JacobianMethod::Variational => linearize_variational(cmap, x_star),
+        JacobianMethod::CentralDifferences => linearize(cmap, x_star, fd),
+    }
+}
+
 /// How the multiplier at 1 (the family / energy direction) is treated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -323,7 +422,9 @@ pub struct LqrSettings {
     pub stance_intervals: usize,
     /// Actuator limits.
     pub limits: ActuatorLimits,
-    /// Central-difference steps.
+    /// How `A` and `B` are computed (default: the variational equations).
+    pub linearization: JacobianMethod,
+    /// Central-difference steps (where `linearization` is central differences).
     pub fd: FdSteps,
     /// Treatment of the unit multiplier.
     pub unit_mode: UnitMode,
@@ -358,6 +459,7 @@ impl LqrSettings {
             r: vec![DEFAULT_R; m],
             stance_intervals,
             limits: ActuatorLimits::default(),
+            linearization: JacobianMethod::Variational,
             fd: FdSteps::default(),
             unit_mode: UnitMode::Auto,
             unit_mode_tol: 1e-6,
@@ -504,7 +606,7 @@ where
         map: design,
         param: param.clone(),
     };
-    let lin = linearize(&cmap, x_star, &settings.fd)
+    let lin = linearize_with(&cmap, x_star, settings.linearization, &settings.fd)
         .map_err(|failure| LqrError::Linearization { failure })?;
     let (a, b) = (&lin.a, &lin.b);
     let q = DMatrix::from_diagonal(&DVector::from_vec(settings.q.clone()));
@@ -1009,6 +1111,7 @@ where
             "direction": direction,
             "actuator_limits": {"torque": s.limits.torque, "force": s.limits.force},
             "unit_mode": s.unit_mode,
+            "linearization": s.linearization,
             "fd_steps": s.fd,
             "contact_check": s.min_normal_fraction.is_finite(),
             "min_normal_fraction": if s.min_normal_fraction.is_finite() { json!(s.min_normal_fraction) } else { json!("off") },

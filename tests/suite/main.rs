@@ -18,3 +18,4 @@ mod reproduce;
 mod robots;
 mod rosenbrock;
 mod shards;
+mod variational;

@@ -75,6 +75,17 @@ impl RobotVisitor for Checks {
                 entry.name, g.multipliers
             ));
         }
+        // the variational ∂P/∂x and ∂v/∂x agree with central differences
+        let (jv, dvv, _) = map.variational_jacobian(&g.x).map_err(|f| f.to_string())?;
+        let (jc, dvc, _) = map.jacobian(&g.x, 1e-6).map_err(|f| f.to_string())?;
+        let scale = jc.amax().max(dvc.amax());
+        let gap = (&jv - &jc).amax().max((&dvv - &dvc).amax()) / scale;
+        if gap > 1e-6 {
+            return Err(format!(
+                "{}: variational and central-difference Jacobians differ by {gap:e}",
+                entry.name
+            ));
+        }
         let (q, qd) = map.state(&g.x);
         step_is_located_and_conservative(&robot, q, qd, entry.name)?;
         Ok(format!("{} {:.3} m/s", entry.name, g.step.speed))
