@@ -236,7 +236,11 @@ fn settings(s: &mut String, r: &Results) {
     };
     let ls = &lqr.settings;
     let region = &lqr_region.settings.region;
-    let _ = writeln!(s, "- Event-based LQR (reference [4], point feet, τ1 = 0): u = [{}] held constant per phase, A and B of the Poincaré map by central differences, Q = diag({}), R = diag({}), unit multiplier handling `{}`; closed-loop spectral radius {}. Region: bisection on the deviation, {} steps per trial, a run comes back if its last touchdown error is at most {} of its first.\n", lqr.u_names.join(", "), gains(&ls.q), list(&ls.r, |x| format!("{x:.0e}")), lqr.design.unit_multiplier.handling, f(lqr.design.closed_loop_spectral_radius, 3), region.steps, region.return_ratio);
+    let how = match ls.linearization.as_deref() {
+        Some("variational") => "from the step's variational equations",
+        _ => "by central differences",
+    };
+    let _ = writeln!(s, "- Event-based LQR (reference [4], point feet, τ1 = 0): u = [{}] held constant per phase, A and B of the Poincaré map {how}, Q = diag({}), R = diag({}), unit multiplier handling `{}`; closed-loop spectral radius {}. Region: bisection on the deviation, {} steps per trial, a run comes back if its last touchdown error is at most {} of its first.\n", lqr.u_names.join(", "), gains(&ls.q), list(&ls.r, |x| format!("{x:.0e}")), lqr.design.unit_multiplier.handling, f(lqr.design.closed_loop_spectral_radius, 3), region.steps, region.return_ratio);
 }
 
 fn first_stance_rows(s: &mut String, r: &Results, p: &Paper) {

@@ -468,6 +468,10 @@ pub struct LqrSettingsRecord {
     pub q: Vec<f64>,
     /// R = diag(r).
     pub r: Vec<f64>,
+    /// How A and B were computed (`variational` or `central_differences`; absent in results
+    /// written before the variational equations).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linearization: Option<String>,
     /// The other fields.
     #[serde(flatten)]
     pub rest: Rest,
