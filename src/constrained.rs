@@ -3,11 +3,14 @@
 //! real actuators impose (issue 12, part 2).
 //!
 //! The controller is sampled-data: every `T_s` ([`DEFAULT_SAMPLE_PERIOD`], 0.5 ms) it reads the
-//! state, solves one QP with Clarabel and holds the input until the next sample, as a real
-//! robot does ([`StanceControl::sample_period`]; [`Hybrid::stance`] restarts its integration
-//! at each sample instant, so every segment is as smooth as a passive stance). One Clarabel
-//! solver serves a stance's samples: set up at the first, given each later sample's data in
-//! place, and set up anew where it does not solve a sample.
+//! state, solves one QP and holds the input until the next sample, as a real robot does
+//! ([`StanceControl::sample_period`]; [`Hybrid::stance`] restarts its integration at each
+//! sample instant, so every segment is as smooth as a passive stance). The QP is solved by
+//! the dense dual active-set method of [`crate::qp`] ([`QpSolver::ActiveSet`], the default:
+//! exact up to rounding, with its optimality checked) or by the interior-point solver
+//! Clarabel ([`QpSolver::Clarabel`]; one solver serves a stance's samples: set up at the
+//! first, given each later sample's data in place, and set up anew where it does not solve a
+//! sample). A test checks that both give the same inputs along a stance.
 //!
 //! At a state `(q, q̇)` the stance dynamics `M q̈ + h q̇ + G = B u` make the accelerations
 //! affine in the input, `q̈(u) = a0 + A u` with `a0 = −M⁻¹ (h q̇ + G)` and `A = M⁻¹ B`, and so
@@ -72,8 +75,8 @@ pub const DEFAULT_MAX_TORQUE: f64 = 50.0;
 pub const DEFAULT_MAX_FORCE: f64 = 500.0;
 /// Default regularization ρ, relative to the mean diagonal of `Bᵀ M⁻¹ B`.
 pub const DEFAULT_REGULARIZATION: f64 = 1e-8;
-/// Default bound on the solver's interior-point iterations per sample: Clarabel's own
-/// default, 200. The 8 of 1 200 constrained runs of `stride regions` (1–6 %, 100 directions)
+/// Default bound on the solver's iterations per sample (interior-point iterations of
+/// Clarabel, whose own default this is, or active-set steps): 200. The 8 of 1 200 constrained runs of `stride regions` (1–6 %, 100 directions)
 /// that end on a solver stop end there with a bound of 50 and of 200 alike: their sample does
 /// not converge, it is not cut short.
 pub const DEFAULT_MAX_ITERATIONS: u32 = 200;
@@ -106,6 +109,17 @@ impl Constraints {
     }
 }
 
+/// Which solver solves each sample's QP.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpSolver {
+    /// The dense dual active-set method of [`crate::qp`] (Goldfarb–Idnani).
+    #[default]
+    ActiveSet,
+    /// Clarabel's interior-point method.
+    Clarabel,
+}
+
 /// The controller's settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Settings {
@@ -115,8 +129,12 @@ pub struct Settings {
     pub constraints: Constraints,
     /// ρ relative to the mean diagonal of `Bᵀ M⁻¹ B` (default [`DEFAULT_REGULARIZATION`]).
     pub regularization: f64,
-    /// Interior-point iterations per sample (default [`DEFAULT_MAX_ITERATIONS`]).
+    /// Solver iterations per sample (default [`DEFAULT_MAX_ITERATIONS`]).
     pub max_iterations: u32,
+    /// The QP solver (default [`QpSolver::ActiveSet`]; absent in settings written before it
+    /// existed, which used Clarabel's solutions, equal to its to the solver's tolerance).
+    #[serde(default)]
+    pub solver: QpSolver,
 }
 
 impl Settings {
@@ -127,6 +145,7 @@ impl Settings {
             constraints: Constraints::with_foot(foot),
             regularization: DEFAULT_REGULARIZATION,
             max_iterations: DEFAULT_MAX_ITERATIONS,
+            solver: QpSolver::ActiveSet,
         }
     }
 
@@ -623,8 +642,9 @@ where
         })
     }
 
-    /// One Clarabel solve of `min ½ uᵀ P u + linᵀ u` subject to `r·u ≤ b` for each row:
-    /// its status, solution and iterations. The full problem (every row) reuses the solver
+    /// One solve of `min ½ uᵀ P u + linᵀ u` subject to `r·u ≤ b` for each row: its status
+    /// (Clarabel's, or the active-set outcome in Clarabel's terms), solution and iterations.
+    /// With Clarabel the full problem (every row) reuses the solver
     /// of the stance's earlier samples with this sample's data, and sets up a new one (scaled
     /// for this sample) where that one does not solve it; a reduced one (the infeasibility
     /// diagnosis) gets a solver of its own.
@@ -634,6 +654,29 @@ where
         lin: &SVector<f64, US>,
         rows: &[(SVector<f64, US>, f64)],
     ) -> (SolverStatus, Vec<f64>, u32) {
+        if self.settings.solver == QpSolver::ActiveSet {
+            let p = nalgebra::DMatrix::from_column_slice(US, US, p.as_slice());
+            let c = nalgebra::DVector::from_column_slice(lin.as_slice());
+            let rows: Vec<_> = rows
+                .iter()
+                .map(|(r, b)| (nalgebra::DVector::from_column_slice(r.as_slice()), *b))
+                .collect();
+            return match crate::qp::solve_qp(&p, &c, &rows, self.settings.max_iterations) {
+                Ok(sol) => (
+                    SolverStatus::Solved,
+                    sol.x.as_slice().to_vec(),
+                    sol.iterations,
+                ),
+                Err(crate::qp::QpError::Infeasible { .. }) => {
+                    (SolverStatus::PrimalInfeasible, Vec::new(), 0)
+                }
+                Err(crate::qp::QpError::IterationLimit { iterations }) => {
+                    (SolverStatus::MaxIterations, Vec::new(), iterations)
+                }
+                // not strictly convex, or the optimality check failed
+                Err(_) => (SolverStatus::NumericalError, Vec::new(), 0),
+            };
+        }
         // dense patterns, zeros stored: P's upper triangle and A, column by column
         let p_values: Vec<f64> = (0..US)
             .flat_map(|c| (0..=c).map(move |r| p[(r, c)]))

@@ -68,6 +68,7 @@ pub mod linalg;
 pub mod linearize;
 pub mod lqr;
 pub mod phase;
+pub mod qp;
 pub mod regions;
 pub mod registry;
 pub mod report;

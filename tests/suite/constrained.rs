@@ -4,7 +4,9 @@
 //! infeasible, unsolvable and refused cases are typed.
 
 use std::sync::OnceLock;
-use stride::constrained::{run_constrained, Constrained, SampleError, Settings, Violations};
+use stride::constrained::{
+    run_constrained, Constrained, QpSolver, SampleError, Settings, Violations,
+};
 use stride::experiments::FtcOptions;
 use stride::models::telescopic_biped::{Hybrid as Biped, PoincareMap as BipedMap, Robot};
 use stride::simulate::{deviated_starts, Direction};
@@ -255,6 +257,7 @@ fn infeasible_and_unsolvable_samples_are_typed() {
     // one interior-point iteration is not enough: the solver's stop is typed too
     let mut short = Settings::with_foot(0.30);
     short.max_iterations = 1;
+    short.solver = QpSolver::Clarabel;
     let c = Constrained::start(&s.reference, &belief, &s.gains, &short, &q, &qd).unwrap();
     match c.solve(0.0, &q, &qd) {
         Err(SampleError::SolverFailed { status, .. }) => {
@@ -317,6 +320,60 @@ fn refused_robots_and_settings_have_messages() {
 }
 
 #[test]
+fn the_active_set_solver_gives_what_clarabel_gives() {
+    // along stances from 3 % and 6 % with a short foot (so that the ZMP rows bind), every
+    // sample's input from the active-set method equals Clarabel's to Clarabel's tolerance,
+    // and the same samples fail the same way
+    let s = setup();
+    let (belief, plant) = robots();
+    let map = BipedMap::new(&plant);
+    let active = Settings::with_foot(0.10);
+    let interior = Settings {
+        solver: QpSolver::Clarabel,
+        ..active
+    };
+    let (mut compared, mut binding) = (0, 0);
+    for size in [0.03, 0.06] {
+        let x0 = stride::simulate::deviate_along(&s.gait.x, size);
+        let (q0, qd0) = map.state(&x0);
+        let a = Constrained::start(&s.reference, &belief, &s.gains, &active, &q0, &qd0).unwrap();
+        let b = Constrained::start(&s.reference, &belief, &s.gains, &interior, &q0, &qd0).unwrap();
+        for k in 0..40 {
+            let t = 0.005 * k as f64;
+            let (q, qd, _) = s.reference.at(t);
+            let (q, qd) = (
+                q + (q0 - s.reference.at(0.0).0),
+                qd + (qd0 - s.reference.at(0.0).1),
+            );
+            match (a.solve(t, &q, &qd), b.solve(t, &q, &qd)) {
+                (Ok(x), Ok(y)) => {
+                    compared += 1;
+                    binding += (x.binding.zmp || x.binding.normal || x.binding.friction) as usize;
+                    let scale = y.u.norm().max(1.0);
+                    assert!(
+                        (x.u - y.u).norm() <= 1e-5 * scale,
+                        "t = {t}: active set {:?}, Clarabel {:?}",
+                        x.u,
+                        y.u
+                    );
+                    assert_eq!(x.binding, y.binding, "t = {t}");
+                }
+                (Err(x), Err(y)) => assert_eq!(
+                    std::mem::discriminant(&x),
+                    std::mem::discriminant(&y),
+                    "t = {t}: {x:?} against {y:?}"
+                ),
+                (x, y) => panic!("t = {t}: active set {x:?}, Clarabel {y:?}"),
+            }
+        }
+    }
+    assert!(
+        compared >= 40 && binding >= 5,
+        "{compared} solved, {binding} binding"
+    );
+}
+
+#[test]
 fn a_reused_solver_gives_what_a_fresh_one_gives() {
     // the full QP's solver is set up at a stance's first sample and then given each later
     // sample's data; along a passive stance from 3 %, every sample's input equals that of a
@@ -324,7 +381,10 @@ fn a_reused_solver_gives_what_a_fresh_one_gives() {
     let s = setup();
     let (belief, plant) = robots();
     let map = BipedMap::new(&plant);
-    let settings = Settings::with_foot(0.30);
+    let settings = Settings {
+        solver: QpSolver::Clarabel,
+        ..Settings::with_foot(0.30)
+    };
     let x0 = stride::simulate::deviate_along(&s.gait.x, 0.03);
     let (q0, qd0) = map.state(&x0);
     let reused = Constrained::start(&s.reference, &belief, &s.gains, &settings, &q0, &qd0).unwrap();
