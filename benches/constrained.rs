@@ -1,7 +1,8 @@
 //! The constrained stance controller: one sample's QP (at the stance start from a 4 %
-//! deviation, with the ZMP constraint binding) and one controlled step from 1 % on a 0.30 m foot.
+//! deviation, with the ZMP constraint binding) by the active-set method and by Clarabel, and
+//! one controlled step from 1 % on a 0.30 m foot with each.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use stride::constrained::{run_constrained, Constrained, Settings};
+use stride::constrained::{run_constrained, Constrained, QpSolver, Settings};
 use stride::experiments::{FtcOptions, Setup};
 use stride::models::telescopic_biped::{Hybrid, PoincareMap, Robot};
 use stride::simulate::deviate_along;
@@ -13,38 +14,48 @@ fn bench(c: &mut Criterion) {
     let belief = Hybrid::new(s.controller_model.clone()).without_contact_check();
     let plant = Hybrid::from_values(&s.plant_values).unwrap();
     let map = PoincareMap::new(&plant);
-    let settings = Settings::with_foot(0.30);
     let x4 = deviate_along(&s.gait.x, 0.04);
     let (q, qd) = map.state(&x4);
-    let ctrl = Constrained::start(&s.reference, &belief, &s.gains, &settings, &q, &qd).unwrap();
-    let r = ctrl.solve(0.0, &q, &qd).unwrap();
-    eprintln!(
-        "sample at 4 %: {} iterations, ZMP binding {}, u = {:?}, law {:?}",
-        r.iterations,
-        r.binding.zmp,
-        r.u.as_slice(),
-        r.u_law.as_slice()
-    );
-    let mut g = c.benchmark_group("constrained");
-    g.bench_function("one sample's QP, stance start from 4 %", |b| {
-        b.iter(|| ctrl.solve(0.0, black_box(&q), black_box(&qd)))
-    });
     let x1 = deviate_along(&s.gait.x, 0.01);
-    g.sample_size(10);
-    g.bench_function("one step from 1 %, 0.30 m foot", |b| {
-        b.iter(|| {
-            run_constrained(
-                &map,
-                &belief,
-                &s.reference,
-                &s.gains,
-                &settings,
-                black_box(&x1),
-                &s.gait.x,
-                1,
-            )
-        })
-    });
+    let mut g = c.benchmark_group("constrained");
+    for (name, solver) in [
+        ("active set", QpSolver::ActiveSet),
+        ("Clarabel", QpSolver::Clarabel),
+    ] {
+        let settings = Settings {
+            solver,
+            ..Settings::with_foot(0.30)
+        };
+        let ctrl = Constrained::start(&s.reference, &belief, &s.gains, &settings, &q, &qd).unwrap();
+        let r = ctrl.solve(0.0, &q, &qd).unwrap();
+        eprintln!(
+            "{name}, sample at 4 %: {} iterations, ZMP binding {}, u = {:?}, law {:?}",
+            r.iterations,
+            r.binding.zmp,
+            r.u.as_slice(),
+            r.u_law.as_slice()
+        );
+        g.sample_size(100);
+        g.bench_function(
+            format!("one sample's QP, stance start from 4 % ({name})"),
+            |b| b.iter(|| ctrl.solve(0.0, black_box(&q), black_box(&qd))),
+        );
+        g.sample_size(10);
+        g.bench_function(format!("one step from 1 %, 0.30 m foot ({name})"), |b| {
+            b.iter(|| {
+                run_constrained(
+                    &map,
+                    &belief,
+                    &s.reference,
+                    &s.gains,
+                    &settings,
+                    black_box(&x1),
+                    &s.gait.x,
+                    1,
+                )
+            })
+        });
+    }
     g.finish();
 }
 
