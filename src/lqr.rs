@@ -422,7 +422,8 @@ pub struct LqrSettings {
     pub stance_intervals: usize,
     /// Actuator limits.
     pub limits: ActuatorLimits,
-    /// How `A` and `B` are computed (default: the variational equations).
+    /// How `A` and `B` are computed (default: the variational equations, unless
+    /// [`crate::gait::set_default_jacobian`] chose central differences).
     pub linearization: JacobianMethod,
     /// Central-difference steps (where `linearization` is central differences).
     pub fd: FdSteps,
@@ -459,7 +460,7 @@ impl LqrSettings {
             r: vec![DEFAULT_R; m],
             stance_intervals,
             limits: ActuatorLimits::default(),
-            linearization: JacobianMethod::Variational,
+            linearization: crate::gait::default_jacobian(),
             fd: FdSteps::default(),
             unit_mode: UnitMode::Auto,
             unit_mode_tol: 1e-6,

@@ -115,3 +115,28 @@ fn the_lqr_s_a_and_b_match_central_differences() {
         assert!(r1 / r2 > 3.5 && r2 / r3 > 3.5, "{r1:e} {r2:e} {r3:e}");
     }
 }
+
+#[test]
+fn the_cli_s_jacobian_flag_chooses_the_method_and_both_agree() {
+    use crate::common::stride;
+    let multipliers = |args: &[&str]| -> Vec<f64> {
+        let (code, out, err) = stride(args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        v["multipliers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["re"].as_f64().unwrap().hypot(m["im"].as_f64().unwrap()))
+            .collect()
+    };
+    let var = multipliers(&["gait", "--json"]);
+    let cd = multipliers(&["--jacobian", "central-differences", "gait", "--json"]);
+    assert_eq!(var.len(), 5);
+    for (a, b) in var.iter().zip(&cd) {
+        assert!((a - b).abs() < 1e-6 * a.max(1.0), "{var:?} against {cd:?}");
+    }
+    let (code, _, err) = stride(&["--jacobian", "finite", "gait"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("variational"), "{err}");
+}

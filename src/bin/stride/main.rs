@@ -67,6 +67,11 @@ struct Cli {
     /// times faster than DP5(4) there in `cargo bench --bench ftc`).
     #[arg(long, global = true, value_enum, default_value_t = IntegratorArg::Auto)]
     integrator: IntegratorArg,
+    /// How ∂P/∂x (gait searches, multipliers, continuation) and the LQR's A and B are
+    /// computed: from one recorded step's variational equations, or by central differences of
+    /// whole steps (2n more steps; for checking).
+    #[arg(long, global = true, value_enum, default_value_t = JacobianArg::Variational)]
+    jacobian: JacobianArg,
     #[command(subcommand)]
     command: Command,
 }
@@ -94,6 +99,24 @@ impl From<IntegratorArg> for stride::integrate::Integrator {
             IntegratorArg::Rodas4 => stride::integrate::Integrator::Rodas4,
             IntegratorArg::Rodas5p => stride::integrate::Integrator::Rodas5p,
             IntegratorArg::Auto => stride::integrate::Integrator::Auto,
+        }
+    }
+}
+
+/// `--jacobian`: the choices of [`stride::gait::JacobianMethod`].
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum JacobianArg {
+    /// The step's variational equations with the saltation at its events.
+    Variational,
+    /// Central differences of whole steps.
+    CentralDifferences,
+}
+
+impl From<JacobianArg> for stride::gait::JacobianMethod {
+    fn from(a: JacobianArg) -> Self {
+        match a {
+            JacobianArg::Variational => stride::gait::JacobianMethod::Variational,
+            JacobianArg::CentralDifferences => stride::gait::JacobianMethod::CentralDifferences,
         }
     }
 }
@@ -893,6 +916,7 @@ fn models(as_json: bool) {
 /// Runs the command; `Err` is the message for the user.
 fn run(cli: Cli) -> Result<(), String> {
     stride::integrate::set_default_integrator(cli.integrator.into());
+    stride::gait::set_default_jacobian(cli.jacobian.into());
     match cli.command {
         Command::Dynamics {
             phase,
