@@ -366,6 +366,10 @@ pub(super) struct Workspace<const D: usize, const C: usize> {
     /// The LU factors of `I / (h γ) − J` (column-major) and their row swaps.
     lu: Vec<f64>,
     pivots: Vec<usize>,
+    /// Whether `jac` is that of a second-order system, `[[0, I], [P, Q]]` (a state of two
+    /// columns, q and q̇): then only the `D × D` matrix `α² I − α Q − P`, α = 1 / (h γ), is
+    /// factored, into `lu`'s first `D²` entries (see [`solve_stage`]).
+    second_order: bool,
     u: [State<D, C>; 8],
 }
 
@@ -377,6 +381,7 @@ impl<const D: usize, const C: usize> Workspace<D, C> {
             current: false,
             lu: vec![0.0; D * C * D * C],
             pivots: vec![0; D * C],
+            second_order: false,
             u: [State::zeros(); 8],
         }
     }
@@ -453,7 +458,80 @@ fn jacobian<const D: usize, const C: usize>(
     ws.ft = difference(&mut |tt| f(tt, y), t, dt, stats)?;
     stats.jacobians += 1;
     ws.current = true;
+    ws.second_order = C == 2
+        && D <= MAX_SECOND_ORDER
+        && (0..D).all(|i| {
+            (0..D).all(|j| ws.jac[(i, j)] == 0.0 && ws.jac[(i, D + j)] == (i == j) as u8 as f64)
+        });
     Ok(())
+}
+
+/// The most coordinates the reduced solve of a second-order system handles (its buffer is on
+/// the stack); larger systems factor the whole `W`.
+const MAX_SECOND_ORDER: usize = 64;
+
+/// Factors `W = I / (h γ) − J` into `ws` (false where it is singular). For a second-order
+/// system, `W = [[α I, −I], [−P, α I − Q]]`, and `W [x; y] = [a; b]` becomes
+/// `S x = b + (α I − Q) a` and `S y = α b + P a` with `S = α² I − α Q − P`: one `D × D`
+/// factorization instead of one of `2D × 2D`.
+fn factor<const D: usize, const C: usize>(ws: &mut Workspace<D, C>, alpha: f64) -> bool {
+    if ws.second_order {
+        for j in 0..D {
+            for i in 0..D {
+                let (p, q) = (ws.jac[(D + i, j)], ws.jac[(D + i, D + j)]);
+                let diagonal = if i == j { alpha * alpha } else { 0.0 };
+                ws.lu[j * D + i] = diagonal - alpha * q - p;
+            }
+        }
+        return crate::linalg::lu_in_place(&mut ws.lu[..D * D], D, &mut ws.pivots[..D]);
+    }
+    let n = D * C;
+    for (w, j) in ws.lu.iter_mut().zip(ws.jac.iter()) {
+        *w = -j;
+    }
+    for i in 0..n {
+        ws.lu[i + i * n] += alpha;
+    }
+    crate::linalg::lu_in_place(&mut ws.lu, n, &mut ws.pivots)
+}
+
+/// Solves `W x = rhs` in place with the factors of [`factor`] (false where the solution is
+/// not finite).
+fn solve_stage<const D: usize, const C: usize>(
+    ws: &Workspace<D, C>,
+    alpha: f64,
+    rhs: &mut State<D, C>,
+) -> bool {
+    if ws.second_order {
+        let v = rhs.as_mut_slice();
+        let (a, b) = v.split_at_mut(D);
+        // S x = b + (α I − Q) a and S y = α b + P a: each half solved for directly, since
+        // recovering one from the other (y = α x − a, or x = (a + y) / α) cancels digits
+        // at small or at large steps
+        let mut x = [0.0f64; MAX_SECOND_ORDER];
+        let mut y = [0.0f64; MAX_SECOND_ORDER];
+        let (x, y) = (&mut x[..D], &mut y[..D]);
+        for i in 0..D {
+            let (mut rx, mut ry) = (b[i] + alpha * a[i], alpha * b[i]);
+            for (j, aj) in a.iter().enumerate() {
+                rx -= ws.jac[(D + i, D + j)] * aj;
+                ry += ws.jac[(D + i, j)] * aj;
+            }
+            x[i] = rx;
+            y[i] = ry;
+        }
+        let lu = &ws.lu[..D * D];
+        let piv = &ws.pivots[..D];
+        if !(crate::linalg::lu_solve_in_place(lu, D, piv, x)
+            && crate::linalg::lu_solve_in_place(lu, D, piv, y))
+        {
+            return false;
+        }
+        a.copy_from_slice(x);
+        b.copy_from_slice(y);
+        return true;
+    }
+    crate::linalg::lu_solve_in_place(&ws.lu, D * C, &ws.pivots, rhs.as_mut_slice())
 }
 
 /// One attempted step of size `h` from `(t, y)` with `f0 = f(t, y)`: the new state and the
@@ -474,16 +552,9 @@ pub(super) fn attempt<const D: usize, const C: usize, const S: usize>(
     if !ws.current {
         jacobian(f, source, (t, y, f0), span, tol, ws, stats)?;
     }
-    let n = D * C;
-    for (w, j) in ws.lu.iter_mut().zip(ws.jac.iter()) {
-        *w = -j;
-    }
-    let diag = 1.0 / (h * tab.gamma);
-    for i in 0..n {
-        ws.lu[i + i * n] += diag;
-    }
+    let alpha = 1.0 / (h * tab.gamma);
     stats.factorizations += 1;
-    if !crate::linalg::lu_in_place(&mut ws.lu, n, &mut ws.pivots) {
+    if !factor(ws, alpha) {
         return Ok((*y, f64::NAN));
     }
     let mut arg = *y;
@@ -502,7 +573,7 @@ pub(super) fn attempt<const D: usize, const C: usize, const S: usize>(
         for j in 0..i {
             rhs += ws.u[j] * (tab.c[i][j] / h);
         }
-        if !crate::linalg::lu_solve_in_place(&ws.lu, n, &ws.pivots, rhs.as_mut_slice()) {
+        if !solve_stage(ws, alpha, &mut rhs) {
             return Ok((*y, f64::NAN));
         }
         ws.u[i] = rhs;
@@ -548,6 +619,42 @@ pub(super) fn dense<const D: usize, const C: usize, const S: usize>(
 mod tests {
     use super::*;
     use nalgebra::DMatrix;
+
+    #[test]
+    fn the_second_order_solve_matches_the_full_one_at_every_step_size() {
+        // J = [[0, I], [P, Q]] with P, Q of mixed scales; at small, moderate and huge
+        // α = 1 / (hγ) both halves of the reduced solve match the 6 × 6 LU's to rounding
+        let p = DMatrix::from_row_slice(
+            3,
+            3,
+            &[-2e3, 40.0, 1.0, 35.0, -900.0, 3.0, 2.0, 5.0, -1.5e4],
+        );
+        let q = DMatrix::from_row_slice(3, 3, &[-30.0, 2.0, 0.1, 1.0, -8.0, 0.2, 0.5, 0.3, -2.2e3]);
+        let mut ws = Workspace::<3, 2>::new();
+        for i in 0..3 {
+            ws.jac[(i, 3 + i)] = 1.0;
+            for j in 0..3 {
+                ws.jac[(3 + i, j)] = p[(i, j)];
+                ws.jac[(3 + i, 3 + j)] = q[(i, j)];
+            }
+        }
+        let rhs = State::<3, 2>::from_column_slice(&[1.0, -2.0, 0.5, 3.0, 0.25, -4.0]);
+        for alpha in [1e-3, 1.0, 50.0, 1e4, 1e12] {
+            ws.second_order = false;
+            assert!(factor(&mut ws, alpha));
+            let mut full = rhs;
+            assert!(solve_stage(&ws, alpha, &mut full));
+            ws.second_order = true;
+            assert!(factor(&mut ws, alpha));
+            let mut reduced = rhs;
+            assert!(solve_stage(&ws, alpha, &mut reduced));
+            for half in 0..2 {
+                let (a, b) = (full.column(half), reduced.column(half));
+                let gap = (a - b).norm() / a.norm();
+                assert!(gap < 1e-12, "α = {alpha:e}, half {half}: {gap:e}");
+            }
+        }
+    }
 
     /// The untransformed coefficients: α (strictly lower), Γ (lower, γ on the diagonal),
     /// and the weights of the solution and of the embedded one.
