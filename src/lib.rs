@@ -41,7 +41,7 @@
 //! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
 //! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
 //! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] (checked by [`dare_pencil`]) |
-//! | beyond the paper: a sampled stance controller that keeps the ZMP in the foot, the contact and the friction cone (a QP per sample, Clarabel) | [`constrained`] |
+//! | beyond the paper: a sampled stance controller that keeps the ZMP in the foot, the contact and the friction cone (a QP per sample: a dense active-set method, [`qp`], or Clarabel) | [`constrained`] |
 //! | beyond the paper: the regions the three stance controllers recover on a real foot | [`regions`] |
 //! | deviations and directions | [`simulate`] |
 //! | beyond the paper: which parameter values give a passive gait at a target speed | [`design`] |

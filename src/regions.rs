@@ -63,6 +63,10 @@ pub struct RegionsSearch {
     /// The constrained controller's normal-force margin, fraction of the weight (default
     /// [`crate::constrained::DEFAULT_MIN_NORMAL_FRACTION`]).
     pub min_normal_fraction: f64,
+    /// The constrained controller's QP solver (default: the active-set method; absent in
+    /// searches written before it, which used Clarabel).
+    #[serde(default)]
+    pub qp_solver: crate::constrained::QpSolver,
 }
 
 impl RegionsSearch {
@@ -77,6 +81,7 @@ impl RegionsSearch {
             steps: DEFAULT_STEPS,
             tolerance: DEFAULT_TOLERANCE,
             min_normal_fraction: crate::constrained::DEFAULT_MIN_NORMAL_FRACTION,
+            qp_solver: crate::constrained::QpSolver::default(),
         }
     }
 
@@ -118,6 +123,7 @@ impl RegionsSearch {
     pub fn settings(&self, foot: f64) -> Settings {
         let mut s = Settings::with_foot(foot);
         s.constraints.min_normal_fraction = self.min_normal_fraction;
+        s.solver = self.qp_solver;
         s
     }
 

@@ -419,3 +419,39 @@ fn a_reused_solver_gives_what_a_fresh_one_gives() {
     }
     assert!(compared >= 20, "only {compared} samples solved");
 }
+
+#[test]
+fn the_regions_command_runs_with_either_qp_solver_to_the_same_table() {
+    use crate::common::stride;
+    let fractions = |extra: &[&str]| -> (Vec<f64>, String) {
+        let mut args = vec![
+            "regions",
+            "--sizes",
+            "2,5",
+            "--directions",
+            "2",
+            "--feet",
+            "0.25",
+            "--steps",
+            "3",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let (code, out, err) = stride(&args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let rows = v["rows"].as_array().unwrap();
+        let f = rows
+            .iter()
+            .map(|r| r["fraction"].as_f64().unwrap())
+            .collect();
+        (f, v["constrained_settings"]["solver"].to_string())
+    };
+    let (active, a_name) = fractions(&[]);
+    let (interior, c_name) = fractions(&["--qp", "clarabel"]);
+    assert_eq!(active, interior);
+    assert_eq!(
+        (a_name.as_str(), c_name.as_str()),
+        ("\"active_set\"", "\"clarabel\"")
+    );
+}

@@ -103,6 +103,15 @@ impl From<IntegratorArg> for stride::integrate::Integrator {
     }
 }
 
+/// `--qp`: the choices of [`stride::constrained::QpSolver`].
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum QpArg {
+    /// The dense dual active-set method (`stride::qp`).
+    ActiveSet,
+    /// Clarabel's interior-point method.
+    Clarabel,
+}
+
 /// `--jacobian`: the choices of [`stride::gait::JacobianMethod`].
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum JacobianArg {
@@ -510,6 +519,10 @@ enum Command {
         /// The constrained controller's normal-force margin, a fraction of the weight.
         #[arg(long, default_value_t = stride::constrained::DEFAULT_MIN_NORMAL_FRACTION)]
         min_normal: f64,
+        /// The constrained controller's QP solver: the dense active-set method, or Clarabel's
+        /// interior-point method (for checking; about 15 times slower per sample).
+        #[arg(long, value_enum, default_value_t = QpArg::ActiveSet)]
+        qp: QpArg,
         /// Model name (a running robot in model/).
         #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
@@ -1089,6 +1102,7 @@ fn run(cli: Cli) -> Result<(), String> {
             feet,
             steps,
             min_normal,
+            qp,
             model,
             params,
             json,
@@ -1102,6 +1116,10 @@ fn run(cli: Cli) -> Result<(), String> {
             search.seed = seed;
             search.steps = steps;
             search.min_normal_fraction = min_normal;
+            search.qp_solver = match qp {
+                QpArg::ActiveSet => stride::constrained::QpSolver::ActiveSet,
+                QpArg::Clarabel => stride::constrained::QpSolver::Clarabel,
+            };
             commands::on_robot(
                 &model,
                 regions_output::RegionsCmd {
