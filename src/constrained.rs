@@ -131,8 +131,9 @@ pub struct Settings {
     pub regularization: f64,
     /// Solver iterations per sample (default [`DEFAULT_MAX_ITERATIONS`]).
     pub max_iterations: u32,
-    /// The QP solver (default [`QpSolver::ActiveSet`]; absent in settings written before it
-    /// existed, which used Clarabel's solutions, equal to its to the solver's tolerance).
+    /// The QP solver (default [`QpSolver::ActiveSet`], also for settings written before this
+    /// field existed, although those ran Clarabel: its inputs equal the active set's to its
+    /// tolerance).
     #[serde(default)]
     pub solver: QpSolver,
 }

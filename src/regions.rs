@@ -63,8 +63,8 @@ pub struct RegionsSearch {
     /// The constrained controller's normal-force margin, fraction of the weight (default
     /// [`crate::constrained::DEFAULT_MIN_NORMAL_FRACTION`]).
     pub min_normal_fraction: f64,
-    /// The constrained controller's QP solver (default: the active-set method; absent in
-    /// searches written before it, which used Clarabel).
+    /// The constrained controller's QP solver (default: the active-set method, also for a
+    /// search written before this field existed, although that one ran Clarabel).
     #[serde(default)]
     pub qp_solver: crate::constrained::QpSolver,
 }
