@@ -358,14 +358,19 @@ where
         Ok((jac, dv, summary))
     }
 
-    /// `∂P/∂x` and `∂v/∂x` by `opts.jacobian`, with the step at `x`.
+    /// `∂P/∂x` and `∂v/∂x` by `opts.jacobian`, with the step at `x`. Where the step is not
+    /// differentiable (a grazing event: [`Failure::NotDifferentiable`]) the variational
+    /// method falls back to central differences, which still give a slope across it.
     pub fn jacobian_with(
         &self,
         x: &[f64],
         opts: &SearchOptions,
     ) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
         match opts.jacobian {
-            JacobianMethod::Variational => self.variational_jacobian(x),
+            JacobianMethod::Variational => match self.variational_jacobian(x) {
+                Err(Failure::NotDifferentiable { .. }) => self.jacobian(x, opts.fd_step),
+                other => other,
+            },
             JacobianMethod::CentralDifferences => self.jacobian(x, opts.fd_step),
         }
     }

@@ -374,7 +374,9 @@ where
     })
 }
 
-/// [`linearize_variational`] or [`linearize`] (central differences with steps `fd`), by `method`.
+/// [`linearize_variational`] or [`linearize`] (central differences with steps `fd`), by
+/// `method`; the variational method falls back to central differences where the step is not
+/// differentiable ([`Failure::NotDifferentiable`]: a grazing event).
 pub fn linearize_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
     x_star: &[f64],
@@ -385,7 +387,10 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     match method {
-        JacobianMethod::Variational => linearize_variational(cmap, x_star),
+        JacobianMethod::Variational => match linearize_variational(cmap, x_star) {
+            Err(Failure::NotDifferentiable { .. }) => linearize(cmap, x_star, fd),
+            other => other,
+        },
         JacobianMethod::CentralDifferences => linearize(cmap, x_star, fd),
     }
 }

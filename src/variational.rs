@@ -603,4 +603,21 @@ mod tests {
         assert!((d[0][(0, 1)] - v).abs() < 1e-9, "{} vs {v}", d[0][(0, 1)]);
         assert!((d[0][(0, 0)] - a).abs() < 1e-9, "{} vs {a}", d[0][(0, 0)]);
     }
+
+    #[test]
+    fn saltation_moves_directions_onto_the_guard_and_refuses_a_grazing_event() {
+        let grad = State::<1, 2>::new(1.0, 0.5);
+        let rate = State::<1, 2>::new(-2.0, 1.0);
+        let mut d = vec![State::<1, 2>::new(0.3, -0.7), State::<1, 2>::new(0.0, 1.0)];
+        let before = d.clone();
+        let dt = saltation(&grad, &rate, &mut d).unwrap();
+        for ((after, was), dt) in d.iter().zip(&before).zip(&dt) {
+            // the event's state moves along the guard: ∇g · δ⁻ = 0
+            assert!(grad.dot(after).abs() < 1e-15);
+            assert!((after - was - rate * *dt).norm() < 1e-15);
+        }
+        // a flow tangent to the guard: no derivative
+        let tangent = State::<1, 2>::new(-0.5, 1.0);
+        assert!(saltation(&grad, &tangent, &mut d).is_none());
+    }
 }
