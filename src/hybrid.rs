@@ -709,25 +709,26 @@ where
                 1.0
             }
         };
+        // the same from the right-hand side's q̈ where the integrator has it (each step's
+        // end): no second evaluation of the controller and the dynamics there
+        let normal_from_rate = |_t: f64, y: &State<NS, 2>, dy: &State<NS, 2>| {
+            if check_contact {
+                let (q, qd) = split::<NS>(y);
+                self.normal_force_with(&q, &qd, &dy.column(1).into_owned()) - min_n
+            } else {
+                1.0
+            }
+        };
         let spring = R::ROLES.spring;
         let shank = |_t: f64, y: &State<NS, 2>| spring.map_or(1.0, |i| y[(i, 0)]);
         let guards = [
+            Guard::new(&takeoff, R::Takeoff::DIRECTION),
+            Guard::new(&hip_s, Crossing::Falling),
             Guard {
-                f: &takeoff,
-                direction: R::Takeoff::DIRECTION,
+                with_rate: Some(&normal_from_rate),
+                ..Guard::new(&normal, Crossing::Falling)
             },
-            Guard {
-                f: &hip_s,
-                direction: Crossing::Falling,
-            },
-            Guard {
-                f: &normal,
-                direction: Crossing::Falling,
-            },
-            Guard {
-                f: &shank,
-                direction: Crossing::Falling,
-            },
+            Guard::new(&shank, Crossing::Falling),
         ];
         let y0 = join::<NS>(&q0, &qd0);
         // a sampled-data controller's input at sample instant t (held until the next one)
@@ -935,14 +936,8 @@ where
             R::Flight::position(model, &q, R::ROLES.fall_point).map_or(f64::NAN, |p| p.y)
         };
         let guards_f = [
-            Guard {
-                f: &touch,
-                direction: R::Touchdown::DIRECTION,
-            },
-            Guard {
-                f: &hip_f,
-                direction: Crossing::Falling,
-            },
+            Guard::new(&touch, R::Touchdown::DIRECTION),
+            Guard::new(&hip_f, Crossing::Falling),
         ];
         let yf0 = join::<NF>(&lift.q, &lift.qd);
         let origin_f = origin_x + lift.frame_shift.x;

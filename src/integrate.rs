@@ -347,6 +347,22 @@ pub struct Guard<'a, const D: usize, const C: usize = 1> {
     pub f: &'a dyn Fn(f64, &State<D, C>) -> f64,
     /// Required direction.
     pub direction: Crossing,
+    /// Optionally the same function given also `f(t, y)`, the right-hand side there: the
+    /// driver uses it at each step's end, where it has that derivative at no cost (a guard
+    /// on a force then needs no dynamics evaluation of its own there). It must agree with
+    /// `f` to rounding.
+    pub with_rate: Option<&'a dyn Fn(f64, &State<D, C>, &State<D, C>) -> f64>,
+}
+
+impl<'a, const D: usize, const C: usize> Guard<'a, D, C> {
+    /// A guard of `(t, y)` alone.
+    pub fn new(f: &'a dyn Fn(f64, &State<D, C>) -> f64, direction: Crossing) -> Self {
+        Guard {
+            f,
+            direction,
+            with_rate: None,
+        }
+    }
 }
 
 fn crossed(direction: Crossing, before: f64, after: f64) -> bool {
@@ -398,7 +414,7 @@ fn scan<const D: usize, const C: usize>(
     last: &[f64; 8],
     end: &mut [f64; 8],
     (t, h, spacing): (f64, f64, f64),
-    y1: &State<D, C>,
+    (y1, dy1): (&State<D, C>, &State<D, C>),
     at: &dyn Fn(f64) -> State<D, C>,
 ) -> Option<(usize, f64, f64)> {
     let tm = t + 0.5 * h;
@@ -407,7 +423,10 @@ fn scan<const D: usize, const C: usize>(
     let mut close = false;
     for (i, g) in guards.iter().enumerate() {
         mid[i] = (g.f)(tm, &ym);
-        end[i] = (g.f)(t + h, y1);
+        end[i] = match g.with_rate {
+            Some(r) => r(t + h, y1, dy1),
+            None => (g.f)(t + h, y1),
+        };
         let g0 = last[i];
         if g0 != 0.0 {
             let near = g0.abs().min(mid[i].abs()).min(end[i].abs());
@@ -688,7 +707,7 @@ pub fn integrate_with<const D: usize, const C: usize>(
                     &last,
                     &mut end,
                     (t, h_step, tol.guard_spacing),
-                    &y1,
+                    (&y1, &k[fsal]),
                     &|ts| d.at(ts),
                 ),
                 None => {
@@ -699,7 +718,7 @@ pub fn integrate_with<const D: usize, const C: usize>(
                         &last,
                         &mut end,
                         (t, h_step, tol.guard_spacing),
-                        &y1,
+                        (&y1, &k[fsal]),
                         &cheap,
                     )
                 }
@@ -714,7 +733,7 @@ pub fn integrate_with<const D: usize, const C: usize>(
                     &last,
                     &mut end,
                     (t, h_step, tol.guard_spacing),
-                    &y1,
+                    (&y1, &k[fsal]),
                     &|ts| d.at(ts),
                 );
                 interp = Some(d);
@@ -1083,7 +1102,7 @@ mod tests {
                 (Crossing::Falling, std::f64::consts::FRAC_PI_2),
                 (Crossing::Rising, 1.5 * std::f64::consts::PI),
             ] {
-                let guards = [Guard { f: &pos, direction }];
+                let guards = [Guard::new(&pos, direction)];
                 for dense in [false, true] {
                     let mut st = Stats::default();
                     let out = integrate(
@@ -1118,10 +1137,7 @@ mod tests {
         let g = 9.81;
         let f = |_: f64, y: &Vector2<f64>| Vector2::new(y[1], -g);
         let height = |_: f64, y: &Vector2<f64>| y[0];
-        let guards = [Guard {
-            f: &height,
-            direction: Crossing::Falling,
-        }];
+        let guards = [Guard::new(&height, Crossing::Falling)];
         for m in METHODS {
             let mut st = Stats::default();
             let out = run(
@@ -1149,10 +1165,7 @@ mod tests {
         // a naive end-of-step sign check with steps of 0.1 s sees no sign change.
         let f = |_: f64, _: &Vector1<f64>| Vector1::new(1.0);
         let dip = |_: f64, y: &Vector1<f64>| (y[0] - 0.51).powi(2) - 1e-4;
-        let guards = [Guard {
-            f: &dip,
-            direction: Crossing::Falling,
-        }];
+        let guards = [Guard::new(&dip, Crossing::Falling)];
         let tol = Tolerances {
             h_max: 0.1,
             ..Default::default()
@@ -1166,10 +1179,7 @@ mod tests {
             assert!((t - 0.50).abs() < 1e-10, "{m:?}: t = {t}");
             // a guard that starts at zero does not fire at once, and direction is respected
             let rising = |_: f64, y: &Vector1<f64>| y[0] - 0.0;
-            let guards = [Guard {
-                f: &rising,
-                direction: Crossing::Falling,
-            }];
+            let guards = [Guard::new(&rising, Crossing::Falling)];
             let out = run(m, f, Vector1::new(0.0), 1.0, &guards, &tol, &mut st).unwrap();
             assert!(matches!(out, Stop::End { .. }), "{out:?}");
         }

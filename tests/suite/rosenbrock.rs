@@ -189,10 +189,7 @@ fn events_are_located_to_event_tol_with_their_directions_on_a_stiff_problem() {
             (Crossing::Rising, std::f64::consts::PI / 6.0),
             (Crossing::Falling, 5.0 * std::f64::consts::PI / 6.0),
         ] {
-            let guards = [Guard {
-                f: &level,
-                direction,
-            }];
+            let guards = [Guard::new(&level, direction)];
             let mut st = Stats::default();
             let mut last_t1 = 0.0;
             let out = integrate(
