@@ -312,13 +312,10 @@ where
     let n = x_star.len();
     let m = cmap.param.dim();
     let u0 = vec![0.0; m];
-    let unit = |k: usize| -> Vec<f64> {
-        let mut u = vec![0.0; m];
-        if k >= n {
-            u[k - n] = 1.0;
-        }
-        u
-    };
+    // each parameter's unit vector, for the parametrization's (linear) inputs
+    let units: Vec<Vec<f64>> = (0..m)
+        .map(|j| (0..m).map(|i| (i == j) as u8 as f64).collect())
+        .collect();
     // the section's unit directions in the stance state, then the parameters' (from zero)
     let start = (0..n + m)
         .map(|k| {
@@ -334,14 +331,14 @@ where
         if k < n {
             SVector::zeros()
         } else {
-            p.stance_input(&unit(k), t)
+            p.stance_input(&units[k - n], t)
         }
     };
     let flight_input = |k: usize| -> SVector<f64, UF> {
         if k < n {
             SVector::zeros()
         } else {
-            p.flight_input(&unit(k))
+            p.flight_input(&units[k - n])
         }
     };
     let dirs = crate::variational::Directions {

@@ -108,9 +108,9 @@ pub fn solve_qp(
     let mut iterations = 0u32;
     // a row's slack b − r·x, and the tolerance below zero it may have
     let slack = |i: usize, x: &DVector<f64>| rows[i].1 - rows[i].0.dot(x);
-    let allowance = |i: usize, x: &DVector<f64>| {
-        QP_TOLERANCE * (1.0 + rows[i].1.abs() + rows[i].0.norm() * x.norm())
-    };
+    // a row's size, that its slack is measured against
+    let size = |i: usize, x: &DVector<f64>| 1.0 + rows[i].1.abs() + rows[i].0.norm() * x.norm();
+    let allowance = |i: usize, x: &DVector<f64>| QP_TOLERANCE * size(i, x);
     loop {
         // the most violated inactive row, by its distance
         let violated = (0..rows.len())
@@ -205,12 +205,12 @@ pub fn solve_qp(
     for (i, (r, _)) in rows.iter().enumerate() {
         gradient += r * multipliers[i];
     }
-    let size = 1.0 + c.norm() + (p * &x).norm();
-    let stationarity = gradient.norm() / size;
+    let scale = 1.0 + c.norm() + (p * &x).norm();
+    let stationarity = gradient.norm() / scale;
     let feasibility = (0..rows.len())
-        .map(|i| (-slack(i, &x)).max(0.0) / (1.0 + rows[i].1.abs() + rows[i].0.norm() * x.norm()))
+        .map(|i| (-slack(i, &x)).max(0.0) / size(i, &x))
         .fold(0.0, f64::max);
-    let sign = u.iter().map(|v| (-v).max(0.0)).fold(0.0, f64::max) / size;
+    let sign = u.iter().map(|v| (-v).max(0.0)).fold(0.0, f64::max) / scale;
     let residual = stationarity.max(feasibility).max(sign);
     if !(residual <= 1e3 * QP_TOLERANCE) {
         return Err(QpError::Inaccurate { residual });

@@ -312,17 +312,13 @@ fn event_map_jacobian<E: Event<NA, NB>, const NA: usize, const NB: usize>(
                 .collect(),
         )
     };
-    let mut jac = DMatrix::zeros(2 * NB + 2, 2 * NA);
-    for k in 0..2 * NA {
-        let h = EVENT_MAP_STEP * y.as_slice()[k].abs().max(1.0);
-        let (mut yp, mut ym) = (*y, *y);
-        yp.as_mut_slice()[k] += h;
-        ym.as_mut_slice()[k] -= h;
-        let (p, m) = (out(&yp)?, out(&ym)?);
-        for i in 0..p.len() {
-            jac[(i, k)] = (p[i] - m[i]) / (2.0 * h);
-        }
-    }
+    let jac = crate::jacobian::central_differences(
+        y.as_slice(),
+        2 * NB + 2,
+        |_, yk| EVENT_MAP_STEP * yk.abs().max(1.0),
+        |v| out(&State::<NA, 2>::from_column_slice(v)).ok_or(()),
+    )
+    .ok()?;
     jac.iter().all(|v| v.is_finite()).then_some(jac)
 }
 

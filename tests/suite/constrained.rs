@@ -3,9 +3,10 @@
 //! ground force against the plant's, loose constraints give back the finite-time law, and
 //! infeasible, unsolvable and refused cases are typed.
 
+use nalgebra::SVector;
 use std::sync::OnceLock;
 use stride::constrained::{
-    run_constrained, Constrained, QpSolver, SampleError, Settings, Violations,
+    run_constrained, Constrained, QpSolver, SampleError, SampleRecord, Settings, Violations,
 };
 use stride::experiments::FtcOptions;
 use stride::models::telescopic_biped::{Hybrid as Biped, PoincareMap as BipedMap, Robot};
@@ -319,6 +320,51 @@ fn refused_robots_and_settings_have_messages() {
     }
 }
 
+/// The state at stance time `t` of the reference shifted to start at `(q0, q̇0)`: samples
+/// along a stance from a deviated start.
+fn shifted_reference(
+    s: &Setup,
+    (q0, qd0): (&SVector<f64, 3>, &SVector<f64, 3>),
+    t: f64,
+) -> (SVector<f64, 3>, SVector<f64, 3>) {
+    let (q, qd, _) = s.reference.at(t);
+    let (r0, rd0, _) = s.reference.at(0.0);
+    (q + (q0 - r0), qd + (qd0 - rd0))
+}
+
+/// Two solves of the same sample agree: equal inputs to 1e-5 (relative), or the same kind of
+/// error. Returns both records where both solved.
+fn assert_same_sample(
+    t: f64,
+    names: (&str, &str),
+    a: Result<SampleRecord<3>, SampleError>,
+    b: Result<SampleRecord<3>, SampleError>,
+) -> Option<(SampleRecord<3>, SampleRecord<3>)> {
+    match (a, b) {
+        (Ok(x), Ok(y)) => {
+            let scale = y.u.norm().max(1.0);
+            assert!(
+                (x.u - y.u).norm() <= 1e-5 * scale,
+                "t = {t}: {} {:?}, {} {:?}",
+                names.0,
+                x.u,
+                names.1,
+                y.u
+            );
+            Some((x, y))
+        }
+        (Err(x), Err(y)) => {
+            assert_eq!(
+                std::mem::discriminant(&x),
+                std::mem::discriminant(&y),
+                "t = {t}: {x:?} against {y:?}"
+            );
+            None
+        }
+        (x, y) => panic!("t = {t}: {} {x:?}, {} {y:?}", names.0, names.1),
+    }
+}
+
 #[test]
 fn the_active_set_solver_gives_what_clarabel_gives() {
     // along stances from 3 % and 6 % with a short foot (so that the ZMP rows bind), every
@@ -340,30 +386,14 @@ fn the_active_set_solver_gives_what_clarabel_gives() {
         let b = Constrained::start(&s.reference, &belief, &s.gains, &interior, &q0, &qd0).unwrap();
         for k in 0..40 {
             let t = 0.005 * k as f64;
-            let (q, qd, _) = s.reference.at(t);
-            let (q, qd) = (
-                q + (q0 - s.reference.at(0.0).0),
-                qd + (qd0 - s.reference.at(0.0).1),
-            );
-            match (a.solve(t, &q, &qd), b.solve(t, &q, &qd)) {
-                (Ok(x), Ok(y)) => {
-                    compared += 1;
-                    binding += (x.binding.zmp || x.binding.normal || x.binding.friction) as usize;
-                    let scale = y.u.norm().max(1.0);
-                    assert!(
-                        (x.u - y.u).norm() <= 1e-5 * scale,
-                        "t = {t}: active set {:?}, Clarabel {:?}",
-                        x.u,
-                        y.u
-                    );
-                    assert_eq!(x.binding, y.binding, "t = {t}");
-                }
-                (Err(x), Err(y)) => assert_eq!(
-                    std::mem::discriminant(&x),
-                    std::mem::discriminant(&y),
-                    "t = {t}: {x:?} against {y:?}"
-                ),
-                (x, y) => panic!("t = {t}: active set {x:?}, Clarabel {y:?}"),
+            let (q, qd) = shifted_reference(s, (&q0, &qd0), t);
+            let solved = (a.solve(t, &q, &qd), b.solve(t, &q, &qd));
+            if let Some((x, y)) =
+                assert_same_sample(t, ("active set", "Clarabel"), solved.0, solved.1)
+            {
+                compared += 1;
+                binding += (x.binding.zmp || x.binding.normal || x.binding.friction) as usize;
+                assert_eq!(x.binding, y.binding, "t = {t}");
             }
         }
     }
@@ -391,30 +421,12 @@ fn a_reused_solver_gives_what_a_fresh_one_gives() {
     let mut compared = 0;
     for k in 0..40 {
         let t = 0.005 * k as f64;
-        let (q, qd, _) = s.reference.at(t);
-        let (q, qd) = (
-            q + (q0 - s.reference.at(0.0).0),
-            qd + (qd0 - s.reference.at(0.0).1),
-        );
+        let (q, qd) = shifted_reference(s, (&q0, &qd0), t);
         let fresh =
             Constrained::start(&s.reference, &belief, &s.gains, &settings, &q0, &qd0).unwrap();
-        match (reused.solve(t, &q, &qd), fresh.solve(t, &q, &qd)) {
-            (Ok(a), Ok(b)) => {
-                compared += 1;
-                let scale = b.u.norm().max(1.0);
-                assert!(
-                    (a.u - b.u).norm() <= 1e-5 * scale,
-                    "t = {t}: reused {:?}, fresh {:?}",
-                    a.u,
-                    b.u
-                );
-            }
-            (Err(a), Err(b)) => assert_eq!(
-                std::mem::discriminant(&a),
-                std::mem::discriminant(&b),
-                "t = {t}: {a:?} against {b:?}"
-            ),
-            (a, b) => panic!("t = {t}: reused {a:?}, fresh {b:?}"),
+        let solved = (reused.solve(t, &q, &qd), fresh.solve(t, &q, &qd));
+        if assert_same_sample(t, ("reused", "fresh"), solved.0, solved.1).is_some() {
+            compared += 1;
         }
     }
     assert!(compared >= 20, "only {compared} samples solved");
