@@ -1,5 +1,6 @@
-//! The one central-difference Jacobian of stride's linearizations: the Poincaré map's
-//! `∂P/∂x` (gait search, multipliers) and the LQR's `A = ∂P/∂x`, `B = ∂P/∂u`.
+//! The one central-difference Jacobian of stride: the event maps' derivatives inside
+//! [`crate::variational`], and the Poincaré map's `∂P/∂x` and the LQR's `A`, `B` where
+//! central differences are asked for (or a step is not differentiable).
 
 use nalgebra::DMatrix;
 
