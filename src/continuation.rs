@@ -62,6 +62,8 @@ pub enum ArcEnd {
     PhaseTimeLimit,
     /// [`ArclengthOptions::max_points`] reached.
     MaxPoints,
+    /// The curve starts at a branch point of another family (a branch's end there).
+    BranchPoint,
 }
 
 impl ArcEnd {
@@ -72,6 +74,7 @@ impl ArcEnd {
             ArcEnd::Stalled => "the arclength continuation stalls",
             ArcEnd::PhaseTimeLimit => "a phase reaches the simulator's time limit",
             ArcEnd::MaxPoints => "the point budget is spent",
+            ArcEnd::BranchPoint => "it meets another family at a branch point",
         }
     }
 }

@@ -17,6 +17,7 @@ use crate::integrate::State;
 use crate::phase::Phase;
 use crate::robot::Robot;
 use nalgebra::{DMatrix, DVector, SVector};
+use serde::Serialize;
 
 /// One passive step seen from the section.
 #[derive(Clone, Debug, PartialEq)]
@@ -540,6 +541,41 @@ pub const LONG_FLIGHT_SINKS: [f64; 13] = [
     2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5, 8.0,
 ];
 
+/// Where [`PoincareMap::gait_at_located`] found its gait.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "found_by", rename_all = "snake_case")]
+pub enum GaitOrigin {
+    /// The seeds at the requested speed ([`PoincareMap::seeds`]).
+    SeedsAtSpeed,
+    /// The speed continuation of the family through the speed scan's first gait.
+    FirstFamily,
+    /// A family of the whole search ([`PoincareMap::atlas`]).
+    Family {
+        /// What found the family.
+        source: crate::atlas::SeedSource,
+        /// The speeds it covers, m/s.
+        range: [f64; 2],
+    },
+}
+
+impl GaitOrigin {
+    /// A sentence for people.
+    pub fn describe(&self) -> String {
+        match self {
+            GaitOrigin::SeedsAtSpeed => "found from the seeds at this speed".to_string(),
+            GaitOrigin::FirstFamily => {
+                "on the family through the speed scan's first gait".to_string()
+            }
+            GaitOrigin::Family { source, range } => format!(
+                "on the family found by {} (it covers {:.3} to {:.3} m/s)",
+                source.describe(),
+                range[0],
+                range[1]
+            ),
+        }
+    }
+}
+
 /// Why no gait could be reported at a requested speed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NoGait {
@@ -903,46 +939,86 @@ where
     }
 
     /// The passive gait at `speed`: from seeds at that speed, else by continuation of the
-    /// family from the first gait found (see [`PoincareMap::any_gait`]).
+    /// family from the first gait found (see [`PoincareMap::any_gait`]), else on any family
+    /// the whole search finds ([`PoincareMap::atlas`]).
     pub fn gait_at(&self, speed: f64, opts: &SearchOptions) -> Result<Gait, NoGait> {
+        self.gait_at_located(speed, opts).map(|(g, _)| g)
+    }
+
+    /// [`PoincareMap::gait_at`] with where the gait was found.
+    pub fn gait_at_located(
+        &self,
+        speed: f64,
+        opts: &SearchOptions,
+    ) -> Result<(Gait, GaitOrigin), NoGait> {
         if !R::ROLES.passive_gait {
             return Err(NoGait::declared(speed));
         }
         let mut searched = vec![speed];
         if let Some(g) = self.gait_from_seeds(speed, opts) {
-            return Ok(g);
+            return Ok((g, GaitOrigin::SeedsAtSpeed));
         }
-        let seed = match self.any_gait(opts) {
-            Ok(g) => g,
-            Err(tried) => {
-                searched.extend(tried);
-                return Err(NoGait {
-                    requested: speed,
-                    range: None,
-                    nearest: None,
-                    searched,
-                    declared_none: false,
-                });
+        let first = self.any_gait(opts);
+        let mut nearest = None;
+        let mut range = None;
+        if let Ok(seed) = &first {
+            let fam = self.continue_family(seed, speed, 0.5, opts, |_| {});
+            let last = fam.last().cloned().unwrap_or(seed.clone());
+            if (last.step.speed - speed).abs() < 1e-9 {
+                return Ok((last, GaitOrigin::FirstFamily));
             }
-        };
-        let fam = self.continue_family(&seed, speed, 0.5, opts, |_| {});
-        let last = fam.last().cloned().unwrap_or(seed.clone());
-        if (last.step.speed - speed).abs() < 1e-9 {
-            return Ok(last);
+            let other = self.continue_family(
+                seed,
+                if speed > seed.step.speed { 0.0 } else { 1e3 },
+                0.5,
+                opts,
+                |_| {},
+            );
+            let far = other.last().map_or(seed.step.speed, |g| g.step.speed);
+            range = Some((last.step.speed.min(far), last.step.speed.max(far)));
+            nearest = Some(last);
         }
-        let other = self.continue_family(
-            &seed,
-            if speed > seed.step.speed { 0.0 } else { 1e3 },
-            0.5,
+        let atlas = self.atlas(
+            &crate::atlas::AtlasOptions::default(),
             opts,
+            Vec::new(),
             |_| {},
         );
-        let far = other.last().map_or(seed.step.speed, |g| g.step.speed);
-        let ends = [last.step.speed, far];
+        if let Some((g, k)) = self.gait_on_atlas(&atlas, speed, opts) {
+            let f = &atlas.families[k];
+            let (lo, hi) = f.range();
+            return Ok((
+                g,
+                GaitOrigin::Family {
+                    source: f.source,
+                    range: [lo, hi],
+                },
+            ));
+        }
+        if let Some((lo, hi)) = atlas.range() {
+            range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+            if nearest.is_none() {
+                nearest = atlas
+                    .families
+                    .iter()
+                    .flat_map(|f| &f.gaits)
+                    .min_by(|a, b| {
+                        (a.step.speed - speed)
+                            .abs()
+                            .total_cmp(&(b.step.speed - speed).abs())
+                    })
+                    .cloned();
+            }
+        }
+        if first.is_err() && atlas.families.is_empty() {
+            if let Err(tried) = first {
+                searched.extend(tried);
+            }
+        }
         Err(NoGait {
             requested: speed,
-            range: Some((ends[0].min(ends[1]), ends[0].max(ends[1]))),
-            nearest: Some(last),
+            range,
+            nearest,
             searched,
             declared_none: false,
         })

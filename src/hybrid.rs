@@ -33,16 +33,21 @@ pub struct Limits {
     pub min_normal_fraction: f64,
 }
 
+/// The default longest stance and longest flight, s: long enough for the passive gaits
+/// with long flights (the paper's robot with k = 4000 N/m has running gaits with 2 s flights),
+/// and a bound on the work of a step that never lands.
+pub const MAX_PHASE_TIME: f64 = 10.0;
+
 impl Default for Limits {
-    /// 2 s per phase; the ground may "pull" at most 1 % of the robot's weight.
+    /// [`MAX_PHASE_TIME`] per phase; the ground may "pull" at most 1 % of the robot's weight.
     ///
     /// The tolerance is needed: with a point mass on the stance thigh, the ground must
     /// pull slightly near touchdown and takeoff, where the spring force vanishes (about
     /// −0.5 N, 0.25 % of the weight, in the biped's 3 m/s passive gait).
     fn default() -> Limits {
         Limits {
-            max_stance: 2.0,
-            max_flight: 2.0,
+            max_stance: MAX_PHASE_TIME,
+            max_flight: MAX_PHASE_TIME,
             min_normal_fraction: -0.01,
         }
     }
@@ -325,6 +330,17 @@ pub struct Step<const NS: usize, const NF: usize> {
     pub min_normal_force: f64,
     /// Integration counters.
     pub stats: Stats,
+}
+
+/// A passive half step from mid-stance to the flight's apex ([`Hybrid::stance_to_apex`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Apex<const NS: usize, const NF: usize> {
+    /// Stance state just before takeoff.
+    pub takeoff: (SVector<f64, NS>, SVector<f64, NS>),
+    /// Flight state at the apex.
+    pub apex: (SVector<f64, NF>, SVector<f64, NF>),
+    /// Flight time from takeoff to the apex, s.
+    pub flight_time: f64,
 }
 
 /// The end of one stance ([`Hybrid::stance`]).
@@ -1001,6 +1017,75 @@ where
             min_normal_force: st.min_normal_force,
             stats,
         })
+    }
+
+    /// The passive stance from `(q0, q̇0)` to takeoff, then the passive flight to its apex
+    /// (the centre of mass's vertical velocity falling through zero): the flight state there
+    /// ([`Apex`]). Fails as a step would (a fall, no takeoff), and with
+    /// [`Failure::NoTouchdown`] if the swing foot lands before the apex or the flight reaches
+    /// no apex within [`Limits::max_flight`]. The symmetric gait search
+    /// ([`crate::symmetric`]) shoots to it.
+    pub fn stance_to_apex(
+        &self,
+        q0: SVector<f64, NS>,
+        qd0: SVector<f64, NS>,
+    ) -> Result<Apex<NS, NF>, Failure> {
+        let model = &self.model;
+        let st = self.stance(q0, qd0, &mut Passive, 0.0, 0.0, &mut NoRecord)?;
+        let lift =
+            R::Takeoff::apply(model, &st.q, &st.qd).map_err(|_| Failure::SingularImpact {
+                t: st.duration,
+                state: to_vec(&join::<NS>(&st.q, &st.qd)),
+            })?;
+        let zero = SVector::<f64, UF>::zeros();
+        let rhs = |_t: f64, y: &State<NF, 2>| -> State<NF, 2> {
+            let (q, qd) = split::<NF>(y);
+            match R::Flight::dynamics(model, &q, &qd).acceleration(&qd, &zero) {
+                Some(qdd) => join::<NF>(&qd, &qdd),
+                None => State::from_element(f64::NAN),
+            }
+        };
+        let rise = |_t: f64, y: &State<NF, 2>| {
+            let (q, qd) = split::<NF>(y);
+            R::Flight::point(model, &q, &qd, R::ROLES.com).map_or(f64::NAN, |p| (p.jacobian * qd).y)
+        };
+        let touch = |_t: f64, y: &State<NF, 2>| {
+            let (q, qd) = split::<NF>(y);
+            R::Touchdown::guard(model, &q, &qd)
+        };
+        let guards = [
+            Guard::new(&rise, Crossing::Falling),
+            Guard::new(&touch, R::Touchdown::DIRECTION),
+        ];
+        let mut stats = st.stats;
+        let stop = integrate_with(
+            self.integrator.method(true),
+            &JacobianSource::ForwardDifferences,
+            rhs,
+            0.0,
+            join::<NF>(&lift.q, &lift.qd),
+            self.limits.max_flight,
+            &guards,
+            &self.tol,
+            false,
+            |_| {},
+            &mut stats,
+        );
+        let t_fl0 = st.duration;
+        match stop {
+            Ok(Stop::Event { index: 0, t, state }) => Ok(Apex {
+                takeoff: (st.q, st.qd),
+                apex: split::<NF>(&state),
+                flight_time: t,
+            }),
+            Ok(Stop::Event { t, state, .. } | Stop::End { t, state }) => {
+                Err(Failure::NoTouchdown {
+                    t: t_fl0 + t,
+                    state: to_vec(&state),
+                })
+            }
+            Err(e) => Err(integration_failure(e, t_fl0, PhaseKind::Flight)),
+        }
     }
 
     /// Runs a passive step (no stance input, nothing recorded).

@@ -45,12 +45,15 @@
 //! | beyond the paper: the regions the three stance controllers recover on a real foot | [`regions`] |
 //! | deviations and directions | [`simulate`] |
 //! | beyond the paper: which parameter values give a passive gait at a target speed | [`design`] |
+//! | beyond the paper: gaits symmetric about mid-stance, found by shooting from mid-stance (seeds wherever the robot mirrors) | [`symmetric`] |
+//! | beyond the paper: the one gait search behind `gait`, `gaits` and `design` (every seed source, every family, branches, parameter continuation) | [`atlas`] |
 //! | beyond the paper: following a gait family along its curve, its folds and branch points (faer) | [`continuation`] |
 //! | beyond the paper: what sets the foot length (one setting changed at a time) | [`reproduce::sensitivity`] |
 //! | `--shard K/N` and `stride merge`: sweeps split across machines | [`shard`] |
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
+pub mod atlas;
 pub mod constrained;
 pub mod continuation;
 pub mod dare;
@@ -76,6 +79,7 @@ pub mod reproduce;
 pub mod robot;
 pub mod shard;
 pub mod simulate;
+pub mod symmetric;
 pub mod trajectory;
 pub mod variational;
 

@@ -135,10 +135,40 @@ fn find<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
 where
     R: Robot<NS, US, NF, UF>,
 {
+    find_located(map, speed, opts).map(|(g, _)| g)
+}
+
+/// [`find`] with where the gait was found (`None` for the default gait).
+fn find_located<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    speed: Option<f64>,
+    opts: &SearchOptions,
+) -> Result<(Gait, Option<stride::gait::GaitOrigin>), stride::gait::NoGait>
+where
+    R: Robot<NS, US, NF, UF>,
+{
     match speed {
-        Some(v) => map.gait_at(v, opts),
-        None => map.default_gait(opts),
+        Some(v) => map.gait_at_located(v, opts).map(|(g, o)| (g, Some(o))),
+        None => map.default_gait(opts).map(|g| (g, None)),
     }
+}
+
+/// Checks `--max-phase-time` and sets the robot's phase limits from it.
+fn with_phase_limit<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    mut robot: Hybrid<R, NS, US, NF, UF>,
+    seconds: f64,
+) -> Result<Hybrid<R, NS, US, NF, UF>, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    if !(seconds.is_finite() && (0.1..=100.0).contains(&seconds)) {
+        return Err(format!(
+            "--max-phase-time must be a number of seconds from 0.1 to 100, got {seconds}"
+        ));
+    }
+    robot.limits.max_stance = seconds;
+    robot.limits.max_flight = seconds;
+    Ok(robot)
 }
 
 /// `stride gait`.
@@ -149,26 +179,35 @@ pub struct GaitCmd {
     pub params: Vec<(String, f64)>,
     /// JSON output.
     pub json: bool,
+    /// Longest stance and longest flight of a step, s.
+    pub max_phase_time: f64,
 }
 
 robot_command!(GaitCmd, |cmd, entry| {
     check_speed(cmd.speed)?;
     let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
-    let robot = robot.without_contact_check();
+    let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
     let opts = SearchOptions::default();
     let weight = robot.total_mass() * robot.gravity();
-    match find(&map, cmd.speed, &opts) {
-        Ok(g) => {
+    match find_located(&map, cmd.speed, &opts) {
+        Ok((g, origin)) => {
             if cmd.json {
                 let record = GaitRecord::new(&g, &names, weight).with_floquet_modes(&g);
                 let mut v = json!(record);
                 v["settings"] = settings_json(entry, &values, &opts);
+                v["settings"]["max_phase_time"] = json!(cmd.max_phase_time);
+                if let Some(o) = origin {
+                    v["origin"] = json!(o);
+                }
                 out!("{}", serde_json::to_string_pretty(&v).unwrap());
             } else {
                 out!("model              {}", entry.name);
                 print_gait(&g, &names);
+                if let Some(o) = origin {
+                    out!("found              {}", o.describe());
+                }
             }
             Ok(())
         }
@@ -208,6 +247,32 @@ pub struct GaitsCmd {
     pub csv: Option<PathBuf>,
     /// Pseudo-arclength continuation instead of steps in the speed.
     pub arclength: bool,
+    /// Longest stance and longest flight of a step, s.
+    pub max_phase_time: f64,
+}
+
+/// One family of the whole search as JSON.
+fn mapped_family_json(
+    f: &stride::atlas::MappedFamily,
+    names: &[String],
+    weight: f64,
+) -> serde_json::Value {
+    let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
+    let (lo, hi) = f.range();
+    let first = f.gaits.first().expect("a family has a gait");
+    let last = f.gaits.last().expect("a family has a gait");
+    json!({
+        "source": f.source,
+        "range": [tidy(lo), tidy(hi)],
+        "ends": [
+            {"speed": tidy(first.step.speed), "energy": first.step.energy_start, "flight_duration": first.step.flight_duration, "why": f.ends[0].describe()},
+            {"speed": tidy(last.step.speed), "energy": last.step.energy_start, "flight_duration": last.step.flight_duration, "why": f.ends[1].describe()},
+        ],
+        "folds": f.folds,
+        "branch_points": f.branch_points,
+        "points": f.gaits.len(),
+        "gaits": f.gaits.iter().map(|g| gait_json_named(g, names, weight)).collect::<Vec<_>>(),
+    })
 }
 
 fn family_csv(fam: &Family, names: &[String]) -> String {
@@ -253,18 +318,39 @@ robot_command!(GaitsCmd, |cmd, entry| {
         }
     }
     let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
-    let robot = robot.without_contact_check();
+    let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
     let opts = SearchOptions::default();
     let weight = robot.total_mass() * robot.gravity();
+    // every family the one search finds (its first is the speed scan's, mapped along its
+    // curve), from the speed scan, the symmetric seeds and the model file's gait followed
+    // through the parameter change
+    let extra = parameter_seed::<R, NS, US, NF, UF>(entry, &values, cmd.max_phase_time, &opts);
+    eprintln!(
+        "searching every family of passive gaits of {} ...",
+        entry.name
+    );
+    let atlas = map.atlas(
+        &stride::atlas::AtlasOptions::default(),
+        &opts,
+        extra,
+        |_| {},
+    );
     let start = match cmd.from.zip(cmd.to) {
         Some((a, b)) => map.gait_at(0.5 * (a + b), &opts).ok(),
         None => None,
     };
     let seed = match start {
         Some(g) => g,
-        None => map.any_gait(&opts).map_err(|searched| {
+        None => map.any_gait(&opts).or_else(|searched| {
+            // no first gait from the speed scan: the first family of the whole search
+            atlas
+                .families
+                .first()
+                .and_then(|f| f.gaits.get(f.gaits.len() / 2).cloned())
+                .ok_or(searched)
+        }).map_err(|searched| {
             if !R::ROLES.passive_gait {
                 return format!("`{}`: {}", entry.name, stride::gait::NoGait::declared(0.0));
             }
@@ -329,6 +415,8 @@ robot_command!(GaitsCmd, |cmd, entry| {
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if cmd.json {
+        let mut settings = settings_json(entry, &values, &opts);
+        settings["max_phase_time"] = json!(cmd.max_phase_time);
         let v = json!({
             "model": entry.name,
             "range": [lo, hi],
@@ -339,7 +427,9 @@ robot_command!(GaitsCmd, |cmd, entry| {
             "branches": branches_json,
             "folds": folds,
             "gaits": fam.gaits.iter().map(|g| gait_json_named(g, &names, weight)).collect::<Vec<_>>(),
-            "settings": settings_json(entry, &values, &opts),
+            "families": atlas.families.iter().map(|f| mapped_family_json(f, &names, weight)).collect::<Vec<_>>(),
+            "symmetric_seeds_searched": atlas.symmetric_searched,
+            "settings": settings,
         });
         out!("{}", serde_json::to_string_pretty(&v).unwrap());
     } else {
@@ -417,11 +507,81 @@ robot_command!(GaitsCmd, |cmd, entry| {
             out!("  at {hi:.3} m/s {}", fam.high_end.describe());
         }
     }
+    if !cmd.json {
+        out!(
+            "every family found ({} in all{}):",
+            atlas.families.len(),
+            if atlas.symmetric_searched {
+                ", with the mid-stance symmetric seeds"
+            } else {
+                "; the stance does not mirror, so no symmetric seeds"
+            }
+        );
+        for (k, f) in atlas.families.iter().enumerate() {
+            let (flo, fhi) = f.range();
+            let first = f.gaits.first().expect("a family has a gait");
+            let last = f.gaits.last().expect("a family has a gait");
+            out!(
+                "  {}. {:.3} to {:.3} m/s, {} gaits, found by {}",
+                k + 1,
+                tidy(flo),
+                tidy(fhi),
+                f.gaits.len(),
+                f.source.describe()
+            );
+            for (g, end) in [(first, f.ends[0]), (last, f.ends[1])] {
+                out!(
+                    "     ends at {:.3} m/s, {:.2} J, {:.3} s flights: {}",
+                    tidy(g.step.speed),
+                    g.step.energy_start,
+                    g.step.flight_duration,
+                    if end == stride::continuation::ArcEnd::PhaseTimeLimit {
+                        format!(
+                            "{} ({} s, --max-phase-time)",
+                            end.describe(),
+                            cmd.max_phase_time
+                        )
+                    } else {
+                        end.describe().to_string()
+                    }
+                );
+            }
+        }
+    }
     if cmd.from.is_some_and(|a| lo > a + 1e-9) || cmd.to.is_some_and(|b| hi < b - 1e-9) {
         eprintln!("note: the requested range is not fully covered");
     }
     Ok(())
 });
+
+/// The model file's default gait followed through the parameter change to `values`, as a
+/// seed of the whole search (none where the values are the model file's, or it is lost).
+fn parameter_seed<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &ModelEntry,
+    values: &[f64],
+    max_phase_time: f64,
+    opts: &SearchOptions,
+) -> Vec<(Gait, stride::atlas::SeedSource)>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    if values == entry.param_defaults {
+        return Vec::new();
+    }
+    let configure = |r: Hybrid<R, NS, US, NF, UF>| {
+        with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
+    };
+    let Some(base) = Hybrid::<R, NS, US, NF, UF>::from_values(entry.param_defaults) else {
+        return Vec::new();
+    };
+    let base = configure(base);
+    let Ok(g) = PoincareMap::new(&base).default_gait(opts) else {
+        return Vec::new();
+    };
+    stride::atlas::continue_in_parameter(&g, entry.param_defaults, values, configure, opts)
+        .map(|g| vec![(g, stride::atlas::SeedSource::ParameterContinuation)])
+        .unwrap_or_default()
+}
 
 /// `stride simulate`.
 pub struct SimulateCmd {

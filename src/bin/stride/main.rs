@@ -320,6 +320,11 @@ enum Command {
     },
     /// A passive periodic gait at a forward speed (default: the model's default gait).
     Gait {
+        /// Longest stance and longest flight of a step, s (0.1 to 100): a step that runs
+        /// longer fails, and a family whose phases reach it ends there.
+        #[arg(long, default_value_t = stride::hybrid::MAX_PHASE_TIME)]
+        max_phase_time: f64,
+
         /// Forward speed, m/s (default: the model file's `[robot.gait] speed`, else the
         /// middle of the gait family found).
         #[arg(long, allow_hyphen_values = true)]
@@ -336,6 +341,11 @@ enum Command {
     },
     /// Map the family of passive gaits (by default wherever it lies, to both its ends).
     Gaits {
+        /// Longest stance and longest flight of a step, s (0.1 to 100): a step that runs
+        /// longer fails, and a family whose phases reach it ends there.
+        #[arg(long, default_value_t = stride::hybrid::MAX_PHASE_TIME)]
+        max_phase_time: f64,
+
         /// Lowest speed to report, m/s (default: the family's slow end).
         #[arg(long, allow_hyphen_values = true)]
         from: Option<f64>,
@@ -946,6 +956,7 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
         } => equations(&phase, &model, json),
         Command::Gait {
+            max_phase_time,
             speed,
             model,
             params,
@@ -956,9 +967,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 speed,
                 params,
                 json,
+                max_phase_time,
             },
         ),
         Command::Gaits {
+            max_phase_time,
             from,
             to,
             step,
@@ -977,6 +990,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 json,
                 csv,
                 arclength,
+                max_phase_time,
             },
         ),
         Command::Simulate {
