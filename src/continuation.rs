@@ -133,6 +133,24 @@ pub struct ArcFamily {
     pub branches: Vec<Branch>,
 }
 
+/// Where the curve must stop at `g`: its flight under 0.2 % of the step, its spring
+/// coordinate's minimum under 2 mm, or the ground pulling more than 1 % of the weight (the
+/// simulator's contact tolerance). Closer to the edge than [`FamilyEnd::of`]'s thresholds, so
+/// that a family is followed as far as its gaits exist; a curve that stalls before these is
+/// classified by [`FamilyEnd::of`].
+fn hard_end(g: &Gait, weight: f64) -> Option<FamilyEnd> {
+    let period = g.step.stance_duration + g.step.flight_duration;
+    if g.step.flight_duration < 0.002 * period {
+        Some(FamilyEnd::FlightVanishes)
+    } else if g.step.min_leg_length.is_finite() && g.step.min_leg_length < 0.002 {
+        Some(FamilyEnd::LegCollapses)
+    } else if g.step.min_normal_force < -0.01 * weight {
+        Some(FamilyEnd::ContactLost)
+    } else {
+        None
+    }
+}
+
 /// `Π (μᵢ − 1)` over the multipliers of `g` but the one nearest 1 (the family's own): its
 /// sign changes where another multiplier crosses +1.
 pub fn branch_test(g: &Gait) -> f64 {
@@ -269,11 +287,11 @@ where
                     let s = arc.arclength.last().copied().unwrap_or(0.0)
                         + (DVector::from_column_slice(&g.x) - &x0).norm();
                     progress(&g);
-                    let end = FamilyEnd::of(&g, weight);
+                    let end = hard_end(&g, weight);
                     arc.gaits.push(g);
                     arc.arclength.push(s);
                     t = t_new;
-                    if end != FamilyEnd::Stalled {
+                    if let Some(end) = end {
                         arc.end = ArcEnd::Family(end);
                         break;
                     }
@@ -288,7 +306,11 @@ where
                         {
                             ArcEnd::PhaseTimeLimit
                         } else {
-                            ArcEnd::Stalled
+                            // the steps beyond fail: near a physical end, name it
+                            match FamilyEnd::of(last, weight) {
+                                FamilyEnd::Stalled => ArcEnd::Stalled,
+                                e => ArcEnd::Family(e),
+                            }
                         };
                         break;
                     }

@@ -18,4 +18,5 @@ mod reproduce;
 mod robots;
 mod rosenbrock;
 mod shards;
+mod symmetric;
 mod variational;
