@@ -402,12 +402,7 @@ where
                 // this hip speed, once
                 if energy == lowest {
                     for e in 0..even_combos {
-                        let mut u = Vec::with_capacity(NS);
-                        let mut rest = e;
-                        for g in &even_grids {
-                            u.push(g[rest % g.len()]);
-                            rest /= g.len();
-                        }
+                        let u = grid_point(&even_grids, e);
                         if let Some(r) = self.symmetric_residual(&level, &u) {
                             out.push((r.norm(), level.clone(), u));
                         }
@@ -417,12 +412,7 @@ where
             };
             let rest_combos = RATES_COARSE.len().pow(others.len() as u32);
             for e in 0..even_combos {
-                let mut u = Vec::with_capacity(NS);
-                let mut rest = e;
-                for g in &even_grids {
-                    u.push(g[rest % g.len()]);
-                    rest /= g.len();
-                }
+                let u = grid_point(&even_grids, e);
                 for k in 0..rest_combos {
                     let mut coef = vec![0.0];
                     let mut rest = k;
@@ -530,6 +520,19 @@ struct Level<const NS: usize> {
     unit: f64,
     /// √(L / g), s: velocities times it compare with positions.
     time_scale: f64,
+}
+
+/// The `index`-th point of the product of `grids` (the first varying fastest).
+fn grid_point(grids: &[Vec<f64>], index: usize) -> Vec<f64> {
+    let mut rest = index;
+    grids
+        .iter()
+        .map(|g| {
+            let v = g[rest % g.len()];
+            rest /= g.len();
+            v
+        })
+        .collect()
 }
 
 /// `gaits` without repeats (section states within 1e-6 relative of each other), slowest first.
