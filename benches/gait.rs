@@ -1,5 +1,7 @@
 //! One passive step at the default gait, one Poincaré Jacobian (variational and by central
-//! differences), one gait search from a nearby guess (with either Jacobian).
+//! differences), one gait search from a nearby guess (with either Jacobian), one symmetric
+//! search (every seed of `stride::symmetric`, at the defaults and at k = 4000 N/m) and one
+//! whole search of every family (`stride::atlas`, what `stride gaits` runs).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use stride::gait::SearchOptions;
 use stride::models::telescopic_biped::Params;
@@ -51,6 +53,27 @@ fn bench(c: &mut Criterion) {
                 .unwrap()
         })
     });
+    group.finish();
+    let mut group = c.benchmark_group("symmetric and whole search");
+    group.sample_size(10);
+    for k in [1000.0, 4000.0] {
+        let mut stiff = Biped::new(Model::new(Params { k, ..p.clone() }));
+        stiff.limits.min_normal_fraction = f64::NEG_INFINITY;
+        let map = BipedMap::new(&stiff);
+        group.bench_function(format!("symmetric gaits, k = {k} N/m"), |b| {
+            b.iter(|| map.symmetric_gaits(&Default::default(), &SearchOptions::default()))
+        });
+        group.bench_function(format!("every family (atlas), k = {k} N/m"), |b| {
+            b.iter(|| {
+                map.atlas(
+                    &Default::default(),
+                    &SearchOptions::default(),
+                    Vec::new(),
+                    |_| {},
+                )
+            })
+        });
+    }
     group.finish();
 }
 

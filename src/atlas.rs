@@ -121,14 +121,17 @@ pub struct AtlasOptions {
     pub symmetric: SymmetricOptions,
     /// The curve following's settings.
     pub arclength: ArclengthOptions,
+    /// Whether to run the speed scan for a first gait (off where the caller brings it).
+    pub speed_scan: bool,
 }
 
 impl Default for AtlasOptions {
-    /// The symmetric and the arclength defaults.
+    /// The symmetric and the arclength defaults, with the speed scan.
     fn default() -> Self {
         AtlasOptions {
             symmetric: SymmetricOptions::default(),
             arclength: ArclengthOptions::default(),
+            speed_scan: true,
         }
     }
 }
@@ -157,8 +160,10 @@ where
             return atlas;
         }
         let mut seeds: Vec<(Gait, SeedSource)> = Vec::new();
-        if let Ok(g) = self.any_gait(opts) {
-            seeds.push((g, SeedSource::SpeedScan));
+        if o.speed_scan {
+            if let Ok(g) = self.any_gait(opts) {
+                seeds.push((g, SeedSource::SpeedScan));
+            }
         }
         seeds.extend(extra);
         atlas.symmetric_searched = self.mirror().is_some();

@@ -2,11 +2,12 @@
 //! a passive periodic gait at a target speed. For each point of a grid the passive family is
 //! found and continued both ways ([`crate::gait`]); a value whose family covers the target
 //! gets the gait at that speed, checked periodic. Besides the family through the first gait
-//! the seeds find, each value whose family misses the target is searched for other branches
-//! right at the target speed ([`crate::gait::PoincareMap::branches_at`]: seeds with short and
-//! with long flights, sink rates up to 8 m/s), and its family is followed along its curve to
-//! the families that branch off it at branch points ([`crate::continuation`]: hops in place
-//! meet running gaits there).
+//! the seeds find, each value whose family misses the target runs the one search of
+//! [`crate::atlas`] (its family followed along its curve to the families that branch off it
+//! at branch points, where hops in place meet running gaits, and the families of the
+//! mid-stance symmetric seeds), and, where none of those reaches the target, is searched for
+//! other branches right at the target speed ([`crate::gait::PoincareMap::branches_at`]: seeds
+//! with short and with long flights, sink rates up to 8 m/s).
 
 use crate::gait::{PoincareMap, SearchOptions};
 use crate::hybrid::Hybrid;
@@ -35,8 +36,9 @@ pub struct DesignOptions {
     /// Seeds per seed set (short and long flights) of the other-branch search at the target
     /// speed, at values whose family misses it (0: no such search).
     pub branch_tries: usize,
-    /// Whether values whose family misses the target also follow that family along its curve
-    /// and the families branching off it ([`crate::continuation`]).
+    /// Whether values whose family misses the target also run the one search of
+    /// [`crate::atlas`] (that family along its curve, the families branching off it, the
+    /// symmetric seeds' families).
     pub follow_branches: bool,
 }
 
@@ -78,16 +80,18 @@ pub struct DesignPoint {
     /// The gait at the target speed, if the family covers it or another branch reaches it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gait: Option<TargetGait>,
-    /// Which branch the gait is on: `family` (the family through the first gait found) or
-    /// `branch_point` (on a family that branches off that one, followed along its curve), or
+    /// Which branch the gait is on: `family` (the family through the first gait found),
+    /// `branch_point` (on a family that branches off that one, followed along its curve),
+    /// `symmetric` (on a family the mid-stance symmetric seeds found, [`crate::atlas`]), or
     /// `target_search` (found by the search at the target speed, where that family does not reach: another branch, or a part of the family its continuation did not reach).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub branch: Option<String>,
     /// How many seeds the other-branch search at the target speed tried (0 if it did not run).
     pub branch_seeds_tried: usize,
-    /// The speed ranges (m/s) of the families that branch off the family at its branch points
-    /// (followed along their curves; empty where the family covers the target, or none
-    /// branches off).
+    /// The speed ranges (m/s) of the families the one search finds ([`crate::atlas`]: the
+    /// family itself followed along its curve, those branching off it at its branch points and
+    /// those of the symmetric seeds; empty where the family covers the target, or there is
+    /// none). Backward running has negative speeds.
     pub branches: Vec<[f64; 2]>,
     /// Why there is no family or no gait at the target, in a sentence.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -107,8 +111,8 @@ pub struct DesignReport {
     pub points: Vec<DesignPoint>,
     /// The points with a gait at the target speed.
     pub found: Vec<Vec<f64>>,
-    /// The fastest speed any family reached, or any family branching off one, m/s (none if
-    /// no family).
+    /// The largest speed, forwards or backwards, that any family of any point reached, m/s
+    /// (none if no family).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fastest_speed: Option<f64>,
     /// Where it was reached.
@@ -244,11 +248,12 @@ pub fn finish(o: &DesignOptions, points: Vec<DesignPoint>) -> DesignReport {
     let fastest = points
         .iter()
         .filter_map(|p| {
-            let branches = p.branches.iter().map(|r| r[1]);
+            // the largest speed either way
+            let branches = p.branches.iter().flat_map(|r| [r[0].abs(), r[1].abs()]);
             let top = p
                 .family
                 .as_ref()
-                .map(|f| f.range[1])
+                .map(|f| f.range[1].abs().max(f.range[0].abs()))
                 .into_iter()
                 .chain(branches)
                 .fold(f64::NEG_INFINITY, f64::max);
@@ -360,33 +365,30 @@ where
     let tries = o.branch_tries;
     let mut branch_reach = Vec::new();
     let mut other = None;
+    let mut found_by = None;
     if o.follow_branches {
-        if let Some(seed) = &seed {
-            let arcs = map.family_arclength(
-                seed,
-                &crate::continuation::ArclengthOptions::default(),
-                opts,
-                |_| {},
-            );
-            for b in &arcs.branches {
-                let (lo, hi) = b.range();
-                branch_reach.push([lo, hi]);
-                if other.is_none() && o.target_speed >= lo && o.target_speed <= hi {
-                    // the branch's gait nearest the target, corrected onto it
-                    other = b
-                        .arc
-                        .gaits
-                        .iter()
-                        .min_by(|a, c| {
-                            (a.step.speed - o.target_speed)
-                                .abs()
-                                .total_cmp(&(c.step.speed - o.target_speed).abs())
-                        })
-                        .and_then(|g| map.find_gait(o.target_speed, &g.x, opts).ok())
-                        .as_ref()
-                        .and_then(checked);
-                }
-            }
+        // every other family the one search finds: off the family's branch points, from the
+        // symmetric seeds
+        let atlas = map.atlas(
+            &crate::atlas::AtlasOptions {
+                speed_scan: false,
+                ..Default::default()
+            },
+            opts,
+            seed.iter()
+                .map(|g| (g.clone(), crate::atlas::SeedSource::SpeedScan))
+                .collect(),
+            |_| {},
+        );
+        // the first family too: along its curve it may reach past where the speed steps stop
+        let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
+        for f in &atlas.families {
+            let (lo, hi) = f.range();
+            branch_reach.push([tidy(lo), tidy(hi)]);
+        }
+        if let Some((g, k)) = map.gait_on_atlas(&atlas, o.target_speed, opts) {
+            other = checked(&g);
+            found_by = Some(atlas.families[k].source);
         }
     }
     let from_branch = other.is_some();
@@ -416,12 +418,16 @@ where
             .map(|r| r[1])
             .fold(f64::NEG_INFINITY, f64::max);
         format!(
-            "{missed}; the {} families branching off it cover {lo:.3} to {hi:.3} m/s",
+            "{missed}; the {} families of the whole search (along the curve, branch points, symmetric seeds) cover {lo:.3} to {hi:.3} m/s",
             branch_reach.len()
         )
     };
     let branch = match (&other, from_branch) {
-        (Some(_), true) => Some("branch_point".to_string()),
+        (Some(_), true) => Some(match found_by {
+            Some(crate::atlas::SeedSource::Symmetric) => "symmetric".to_string(),
+            Some(crate::atlas::SeedSource::SpeedScan) => "family".to_string(),
+            _ => "branch_point".to_string(),
+        }),
         (Some(_), false) => Some("target_search".to_string()),
         _ => None,
     };

@@ -139,6 +139,41 @@ impl Gait {
 /// accuracy, has converged as far as the integration allows.
 pub const STALL_FACTOR: f64 = 10.0;
 
+/// One Levenberg–Marquardt step for the residual `r` with Jacobian `jac` at `x`: solves
+/// `(JᵀJ + λ diag(JᵀJ)) Δx = −Jᵀr` for `λ` = `lambda`, 10 `lambda`, … (`tries` values) and
+/// returns the first `x + Δx` at which `trial` gives a smaller residual norm than `|r|`, with
+/// what `trial` returned there; `lambda` is left a tenth of the accepted value (at least
+/// 1e-12), or as large as tried when none improves (then `None`).
+pub fn damped_step<T>(
+    jac: &DMatrix<f64>,
+    r: &DVector<f64>,
+    x: &[f64],
+    lambda: &mut f64,
+    tries: usize,
+    mut trial: impl FnMut(&[f64]) -> Option<(f64, T)>,
+) -> Option<(Vec<f64>, T)> {
+    let n = x.len();
+    let jtj = jac.transpose() * jac;
+    let jtr = jac.transpose() * r;
+    for _ in 0..tries {
+        let mut a = jtj.clone();
+        for i in 0..n {
+            a[(i, i)] += *lambda * jtj[(i, i)].max(1e-12);
+        }
+        if let Some(dx) = a.lu().solve(&(-&jtr)) {
+            let xn: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, b)| a + b).collect();
+            if let Some((norm, t)) = trial(&xn) {
+                if norm < r.norm() {
+                    *lambda = (*lambda / 10.0).max(1e-12);
+                    return Some((xn, t));
+                }
+            }
+        }
+        *lambda *= 10.0;
+    }
+    None
+}
+
 /// How `∂P/∂x` is computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -418,32 +453,20 @@ where
             for j in 0..n {
                 jac[(n, j)] = opts.speed_weight * dv[j];
             }
-            let jtj = jac.transpose() * &jac;
-            let jtr = jac.transpose() * &r;
-            let mut improved = false;
-            for _ in 0..12 {
-                let mut a = jtj.clone();
-                for i in 0..n {
-                    a[(i, i)] += lambda * (jtj[(i, i)].max(1e-12));
+            let trial = |xn: &[f64]| {
+                let sn = self.apply(xn).ok()?;
+                let rn = residual_vec(&sn, xn);
+                Some((rn.norm(), (sn, rn)))
+            };
+            let improved = match damped_step(&jac, &r, &x, &mut lambda, 12, trial) {
+                Some((xn, (sn, rn))) => {
+                    x = xn;
+                    step = sn;
+                    r = rn;
+                    true
                 }
-                let Some(dx) = a.lu().solve(&(-&jtr)) else {
-                    lambda *= 10.0;
-                    continue;
-                };
-                let xn: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, b)| a + b).collect();
-                if let Ok(sn) = self.apply(&xn) {
-                    let rn = residual_vec(&sn, &xn);
-                    if rn.norm() < r.norm() {
-                        x = xn;
-                        step = sn;
-                        r = rn;
-                        lambda = (lambda / 10.0).max(1e-12);
-                        improved = true;
-                        break;
-                    }
-                }
-                lambda *= 10.0;
-            }
+                None => false,
+            };
             if !improved {
                 stalled = true;
                 break;

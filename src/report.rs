@@ -658,12 +658,12 @@ fn design_map(s: &mut String, r: &Results) {
     );
     let _ = writeln!(
         s,
-        "The passive family found at each spring stiffness, continued both ways, and the families branching off it (`{}`, {:.1} s; `stride design` also searches other branches right at the target speed, and takes a range and a second free parameter). The paper's gait runs at {} m/s.\n",
+        "The passive family found at each spring stiffness, continued both ways, and the other families of the one search of `stride gaits` (branch points, symmetric seeds; `{}`, {:.1} s; `stride design` also searches other branches right at the target speed, and takes a range and a second free parameter). The paper's gait runs at {} m/s.\n",
         d.command, d.seconds, d.target_speed
     );
     let _ = writeln!(
         s,
-        "| {} ({}) | slowest, m/s | fastest, m/s | ends (slow / fast) | branches off it, m/s | gait at {} m/s |",
+        "| {} ({}) | slowest, m/s | fastest, m/s | ends (slow / fast) | other families, m/s | gait at {} m/s |",
         d.free, d.unit, d.target_speed
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|");

@@ -208,7 +208,8 @@ where
     /// value; the odd rates moving the hip forward at that speed, plus a grid along the null
     /// space of the hip's Jacobian, as in [`PoincareMap::seeds`]) is shot once each; the best
     /// of each spring value is solved by Levenberg–Marquardt with forward-difference
-    /// Jacobians. Empty for a robot without a [`Mirror`].
+    /// Jacobians. Each gait's mirror image (the same gait run the other way) is added. Empty
+    /// for a robot without a [`Mirror`].
     pub fn symmetric_gaits(&self, o: &SymmetricOptions, opts: &SearchOptions) -> Vec<Gait> {
         use rayon::prelude::*;
         let Some(mirror) = self.mirror() else {
@@ -247,7 +248,20 @@ where
                 self.find_gait(speed, &x, opts).ok()
             })
             .collect();
-        distinct(found)
+        // each gait's mirror image runs the other way: a gait too
+        let mirrored: Vec<Gait> = found
+            .par_iter()
+            .filter_map(|g| {
+                let (q, qd) = self.state(&g.x);
+                let (mq, mqd) = mirror.reverse(&q, &qd);
+                // the mirror without the time reversal: every rate changes sign once more
+                let x = self.section(&mq, &(-mqd));
+                self.find_gait(-g.step.speed, &x, opts).ok()
+            })
+            .collect();
+        let mut all = found;
+        all.extend(mirrored);
+        distinct(all)
     }
 
     /// The shooting problem at hip speed `v`: the odd rates that move the hip forward at `v`
@@ -474,30 +488,18 @@ where
                 let ru = self.symmetric_residual(l, &up)?;
                 jac.set_column(k, &((ru - &r) / h));
             }
-            let jtj = jac.transpose() * &jac;
-            let jtr = jac.transpose() * &r;
-            let mut improved = false;
-            for _ in 0..10 {
-                let mut a = jtj.clone();
-                for i in 0..n {
-                    a[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
+            let trial = |un: &[f64]| {
+                let rn = self.symmetric_residual(l, un)?;
+                Some((rn.norm(), rn))
+            };
+            let improved = match crate::gait::damped_step(&jac, &r, &u, &mut lambda, 10, trial) {
+                Some((un, rn)) => {
+                    u = un;
+                    r = rn;
+                    true
                 }
-                let Some(du) = a.lu().solve(&(-&jtr)) else {
-                    lambda *= 10.0;
-                    continue;
-                };
-                let un: Vec<f64> = u.iter().zip(du.iter()).map(|(a, b)| a + b).collect();
-                if let Some(rn) = self.symmetric_residual(l, &un) {
-                    if rn.norm() < r.norm() {
-                        u = un;
-                        r = rn;
-                        lambda = (lambda / 10.0).max(1e-12);
-                        improved = true;
-                        break;
-                    }
-                }
-                lambda *= 10.0;
-            }
+                None => false,
+            };
             if !improved {
                 break;
             }

@@ -669,7 +669,8 @@ pub struct DesignMapPoint {
     pub ends: Option<[String; 2]>,
     /// Whether a gait at the target speed was found.
     pub gait_at_target: bool,
-    /// Speed ranges of the families branching off the family, m/s.
+    /// Speed ranges of the other families the one search found (branch points, symmetric
+    /// seeds), m/s.
     pub branches: Vec<[f64; 2]>,
 }
 

@@ -567,8 +567,9 @@ enum Command {
         /// other branches right at the target speed, at values whose family misses it (0: none).
         #[arg(long, default_value_t = stride::design::BRANCH_TRIES, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(0..=64), usize::from))]
         branch_tries: usize,
-        /// Do not follow the family along its curve to the families that branch off it (at
-        /// values whose family misses the target; costs about a second per such value).
+        /// Do not run the one search of `stride gaits` (the family along its curve, the
+        /// families that branch off it, the symmetric seeds' families) at values whose family
+        /// misses the target (it costs 1 to 20 s per such value).
         #[arg(long)]
         no_branch_points: bool,
         /// Model name (a running robot in model/).
