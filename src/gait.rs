@@ -572,6 +572,9 @@ pub enum GaitOrigin {
     SeedsAtSpeed,
     /// The speed continuation of the family through the speed scan's first gait.
     FirstFamily,
+    /// A gait of other parameter values followed through the change to these
+    /// ([`crate::atlas::continue_in_parameter`]; `stride gait --follow FILE`).
+    Followed,
     /// A family of the whole search ([`PoincareMap::atlas`]).
     Family {
         /// What found the family.
@@ -589,6 +592,7 @@ impl GaitOrigin {
             GaitOrigin::FirstFamily => {
                 "on the family through the speed scan's first gait".to_string()
             }
+            GaitOrigin::Followed => "followed from the gait file's parameters to these".to_string(),
             GaitOrigin::Family { source, range } => format!(
                 "on the family found by {} (it covers {:.3} to {:.3} m/s)",
                 source.describe(),

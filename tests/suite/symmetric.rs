@@ -230,3 +230,31 @@ fn the_symmetric_seeds_find_the_default_robots_family_and_its_mirror_image() {
         assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
     }
 }
+
+#[test]
+fn a_gait_file_is_followed_through_a_parameter_change_and_a_wrong_file_is_refused() {
+    let dir = std::env::temp_dir().join(format!("stride-follow-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("gait.json");
+    let (code, out, err) = stride(&["gait", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    std::fs::write(&file, &out).unwrap();
+    let f = file.to_str().unwrap();
+    let (code, out, err) = stride(&["gait", "--param", "k=1300", "--follow", f, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["origin"]["found_by"], "followed", "{}", v["origin"]);
+    // the followed gait keeps the file's speed and is periodic for the edited robot
+    assert!((v["speed"].as_f64().unwrap() - 3.0).abs() < 1e-9);
+    assert!(v["residual"].as_f64().unwrap() <= 1e-9);
+    assert_eq!(v["settings"]["params"]["k"].as_f64(), Some(1300.0));
+    // a gait of another model, and a file that is not a gait, are refused with the reason
+    let (code, _, err) = stride(&["gait", "--model", "torso_biped", "--follow", f]);
+    assert_eq!(code, 2);
+    assert!(err.contains("not of `torso_biped`"), "{err}");
+    let junk = dir.join("junk.json");
+    std::fs::write(&junk, "{\"settings\": {\"model\": \"telescopic_biped\"}}").unwrap();
+    let (code, _, err) = stride(&["gait", "--follow", junk.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(err.contains("no finite number at settings.params"), "{err}");
+}

@@ -181,6 +181,8 @@ pub struct GaitCmd {
     pub json: bool,
     /// Longest stance and longest flight of a step, s.
     pub max_phase_time: f64,
+    /// A gait file to follow through the parameter change.
+    pub follow: Option<PathBuf>,
 }
 
 robot_command!(GaitCmd, |cmd, entry| {
@@ -191,7 +193,33 @@ robot_command!(GaitCmd, |cmd, entry| {
     let names = map.names();
     let opts = SearchOptions::default();
     let weight = robot.total_mass() * robot.gravity();
-    match find_located(&map, cmd.speed, &opts) {
+    let found = match &cmd.follow {
+        Some(file) => {
+            let g = followed_gait::<R, NS, US, NF, UF>(
+                entry,
+                &values,
+                file,
+                cmd.max_phase_time,
+                &opts,
+            )?;
+            let origin = Some(stride::gait::GaitOrigin::Followed);
+            match cmd.speed {
+                None => Ok((g, origin)),
+                Some(v) => {
+                    // along the followed gait's family to the speed asked
+                    let fam = map.continue_family(&g, v, 0.5, &opts, |_| {});
+                    match fam.last() {
+                        Some(last) if (last.step.speed - v).abs() < 1e-9 => {
+                            Ok((last.clone(), origin))
+                        }
+                        _ => find_located(&map, cmd.speed, &opts),
+                    }
+                }
+            }
+        }
+        None => find_located(&map, cmd.speed, &opts),
+    };
+    match found {
         Ok((g, origin)) => {
             if cmd.json {
                 let record = GaitRecord::new(&g, &names, weight).with_floquet_modes(&g);
@@ -249,6 +277,8 @@ pub struct GaitsCmd {
     pub arclength: bool,
     /// Longest stance and longest flight of a step, s.
     pub max_phase_time: f64,
+    /// A gait file to follow through the parameter change.
+    pub follow: Option<PathBuf>,
 }
 
 /// One family of the whole search as JSON.
@@ -326,7 +356,12 @@ robot_command!(GaitsCmd, |cmd, entry| {
     // every family the one search finds (its first is the speed scan's, mapped along its
     // curve), from the speed scan, the symmetric seeds and the model file's gait followed
     // through the parameter change
-    let extra = parameter_seed::<R, NS, US, NF, UF>(entry, &values, cmd.max_phase_time, &opts);
+    let mut extra = parameter_seed::<R, NS, US, NF, UF>(entry, &values, cmd.max_phase_time, &opts);
+    if let Some(file) = &cmd.follow {
+        let g =
+            followed_gait::<R, NS, US, NF, UF>(entry, &values, file, cmd.max_phase_time, &opts)?;
+        extra.insert(0, (g, stride::atlas::SeedSource::ParameterContinuation));
+    }
     eprintln!(
         "searching every family of passive gaits of {} ...",
         entry.name
@@ -581,6 +616,78 @@ where
     stride::atlas::continue_in_parameter(&g, entry.param_defaults, values, configure, opts)
         .map(|g| vec![(g, stride::atlas::SeedSource::ParameterContinuation)])
         .unwrap_or_default()
+}
+
+/// Largest gait file `--follow` reads, bytes.
+const MAX_GAIT_FILE: u64 = 1 << 20;
+
+/// `--follow FILE`: the gait that `stride gait --json` wrote to `file` (its parameters and
+/// fixed point), found again at its own parameters and followed through the change to
+/// `values` ([`stride::atlas::continue_in_parameter`]).
+fn followed_gait<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &ModelEntry,
+    values: &[f64],
+    file: &std::path::Path,
+    max_phase_time: f64,
+    opts: &SearchOptions,
+) -> Result<Gait, String>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let name = file.display();
+    let size = std::fs::metadata(file)
+        .map_err(|e| format!("--follow: cannot read {name}: {e}"))?
+        .len();
+    if size > MAX_GAIT_FILE {
+        return Err(format!(
+            "--follow: {name} has {size} bytes; a gait file of `stride gait --json` has a few kB (at most {MAX_GAIT_FILE} bytes are read)"
+        ));
+    }
+    let text =
+        std::fs::read_to_string(file).map_err(|e| format!("--follow: cannot read {name}: {e}"))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("--follow: {name} is not JSON: {e}"))?;
+    let model = v["settings"]["model"].as_str().unwrap_or("");
+    if model != entry.name {
+        return Err(format!(
+            "--follow: {name} holds a gait of `{model}`, not of `{}` (write one with `stride gait --model {} --json > FILE`)",
+            entry.name, entry.name
+        ));
+    }
+    let number = |x: &serde_json::Value, what: &str| {
+        x.as_f64()
+            .filter(|f| f.is_finite())
+            .ok_or_else(|| format!("--follow: {name} has no finite number at {what}"))
+    };
+    let from: Vec<f64> = entry
+        .param_names
+        .iter()
+        .map(|p| {
+            number(
+                &v["settings"]["params"][*p],
+                &format!("settings.params.{p}"),
+            )
+        })
+        .collect::<Result<_, _>>()?;
+    let configure = |r: Hybrid<R, NS, US, NF, UF>| {
+        with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
+    };
+    let base = configure(
+        Hybrid::<R, NS, US, NF, UF>::from_values(&from).ok_or("internal error: parameter count")?,
+    );
+    let map = PoincareMap::new(&base);
+    let x: Vec<f64> = map
+        .names()
+        .iter()
+        .map(|n| number(&v["fixed_point"][n.as_str()], &format!("fixed_point.{n}")))
+        .collect::<Result<_, _>>()?;
+    let speed = number(&v["speed"], "speed")?;
+    let g = map.find_gait(speed, &x, opts).map_err(|e| {
+        format!("--follow: the fixed point in {name} is not a gait of its own parameters ({e})")
+    })?;
+    stride::atlas::continue_in_parameter(&g, &from, values, configure, opts).ok_or_else(|| {
+        format!("--follow: the gait of {name} at {speed:.3} m/s is lost on the way from its parameters to these (steps down to 1/640 of the way)")
+    })
 }
 
 /// `stride simulate`.

@@ -320,6 +320,11 @@ enum Command {
     },
     /// A passive periodic gait at a forward speed (default: the model's default gait).
     Gait {
+        /// A gait file of `stride gait --json` (of another parameter set, say before an edit
+        /// of the model file): that gait is followed through the change from its parameters
+        /// to these, as one more seed.
+        #[arg(long, value_name = "FILE")]
+        follow: Option<std::path::PathBuf>,
         /// Longest stance and longest flight of a step, s (0.1 to 100): a step that runs
         /// longer fails, and a family whose phases reach it ends there.
         #[arg(long, default_value_t = stride::hybrid::MAX_PHASE_TIME)]
@@ -341,6 +346,11 @@ enum Command {
     },
     /// Map the family of passive gaits (by default wherever it lies, to both its ends).
     Gaits {
+        /// A gait file of `stride gait --json` (of another parameter set, say before an edit
+        /// of the model file): that gait is followed through the change from its parameters
+        /// to these, as one more seed.
+        #[arg(long, value_name = "FILE")]
+        follow: Option<std::path::PathBuf>,
         /// Longest stance and longest flight of a step, s (0.1 to 100): a step that runs
         /// longer fails, and a family whose phases reach it ends there.
         #[arg(long, default_value_t = stride::hybrid::MAX_PHASE_TIME)]
@@ -957,6 +967,7 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
         } => equations(&phase, &model, json),
         Command::Gait {
+            follow,
             max_phase_time,
             speed,
             model,
@@ -969,9 +980,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 params,
                 json,
                 max_phase_time,
+                follow,
             },
         ),
         Command::Gaits {
+            follow,
             max_phase_time,
             from,
             to,
@@ -992,6 +1005,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 csv,
                 arclength,
                 max_phase_time,
+                follow,
             },
         ),
         Command::Simulate {
