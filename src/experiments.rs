@@ -136,8 +136,11 @@ where
                 ));
             }
         }
-        if o.steps == 0 {
-            return Err("--steps must be at least 1".into());
+        if o.steps == 0 || o.steps > MAX_STEPS {
+            return Err(format!(
+                "--steps must be from 1 to {MAX_STEPS}, got {}",
+                o.steps
+            ));
         }
         let mut gains = Gains::for_coordinates(NS);
         match o.gains.len() {
@@ -172,14 +175,21 @@ where
         let push = match o.push.len() {
             0 => None,
             3 | 4 => {
+                let step = stance_number(o.push.get(3).copied(), o.steps, "--push")?;
                 let p = Push {
                     force: o.push[0],
                     start: o.push[1],
                     duration: o.push[2],
-                    step: o.push.get(3).map_or(1, |s| *s as usize),
+                    step,
                 };
-                if !(p.start >= 0.0 && p.duration > 0.0 && p.step >= 1 && p.force.is_finite()) {
-                    return Err("--push is force,start,duration[,step] with start >= 0, duration > 0, step >= 1".into());
+                if !(p.start >= 0.0
+                    && p.start <= 10.0
+                    && p.duration > 0.0
+                    && p.duration <= 10.0
+                    && p.force.is_finite()
+                    && p.force.abs() <= 1e5)
+                {
+                    return Err("--push is force,start,duration[,step] with |force| <= 1e5 N, 0 <= start <= 10 s, 0 < duration <= 10 s".into());
                 }
                 Some(p)
             }
@@ -190,10 +200,10 @@ where
             1 | 2 => {
                 let k = Kick {
                     dv: o.kick[0],
-                    step: o.kick.get(1).map_or(1, |s| *s as usize),
+                    step: stance_number(o.kick.get(1).copied(), o.steps, "--kick")?,
                 };
-                if !(k.dv.is_finite() && k.step >= 1) {
-                    return Err("--kick is dv[,step] with step >= 1".into());
+                if !(k.dv.is_finite() && k.dv.abs() <= 100.0) {
+                    return Err("--kick is dv[,step] with |dv| <= 100 m/s".into());
                 }
                 Some(k)
             }
@@ -845,4 +855,19 @@ pub fn gain_names(n: usize) -> Vec<String> {
     (1..=2)
         .flat_map(|i| (1..=n).map(move |j| format!("k{i}{j}")))
         .collect()
+}
+
+/// Most steps one controlled run may take (as `stride simulate` and `stride lqr`).
+pub const MAX_STEPS: usize = 10_000;
+
+/// The stance a `--push` or `--kick` acts in: `given` (default 1) must be a whole number from
+/// 1 to the run's `steps`, else nothing would act and the run would say nothing of it.
+fn stance_number(given: Option<f64>, steps: usize, flag: &str) -> Result<usize, String> {
+    let s = given.unwrap_or(1.0);
+    if !(s.fract() == 0.0 && s >= 1.0 && s <= steps as f64) {
+        return Err(format!(
+            "{flag}: the stance number must be a whole number from 1 to the run's {steps} steps (--steps), got {s}"
+        ));
+    }
+    Ok(s as usize)
 }

@@ -614,6 +614,12 @@ pub struct ZmpSettings {
     /// N is exactly zero at touchdown and takeoff, and the stance thigh's mass makes it dip
     /// slightly below zero there even in the passive gait (about −0.5 N of 196 N).
     pub contact_tolerance_fraction: f64,
+    /// Where set, a run stops after the first stance whose ZMP leaves a foot of this length
+    /// (m), or, with the flag, whose contact is lost: what `stride ftc` reports as the end
+    /// of a run, so that its cost follows the steps it shows, not the steps asked for
+    /// (default none: the sweeps measure every step).
+    #[serde(skip)]
+    pub stop_outside_foot: Option<(f64, bool)>,
 }
 
 impl Default for ZmpSettings {
@@ -622,6 +628,7 @@ impl Default for ZmpSettings {
             min_normal_fraction: 0.05,
             samples: 1000,
             contact_tolerance_fraction: 0.01,
+            stop_outside_foot: None,
         }
     }
 }
@@ -909,7 +916,13 @@ where
         rep.velocity_error_at_takeoff = sig_to.qd_err.norm();
         let x_next = map.section(&s.next.0, &s.next.1);
         rep.touchdown_error_norm = dist(&x_next, x_star);
+        let stop = zmp.stop_outside_foot.is_some_and(|(foot, contact)| {
+            rep.zmp_left_foot(foot) || (contact && !rep.contact_feasible)
+        });
         out.steps.push(rep);
+        if stop {
+            break;
+        }
         t0 += s.stance_duration + s.flight_duration;
         origin += s.step_vector.x;
         (q, qd) = s.next;

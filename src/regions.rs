@@ -106,8 +106,12 @@ impl RegionsSearch {
                 crate::simulate::MAX_SAMPLES
             ));
         }
-        if self.steps == 0 {
-            return Err("--steps must be at least 1".into());
+        if self.steps == 0 || self.steps > crate::experiments::MAX_STEPS {
+            return Err(format!(
+                "--steps must be from 1 to {}, got {}",
+                crate::experiments::MAX_STEPS,
+                self.steps
+            ));
         }
         if !(self.min_normal_fraction.is_finite() && (0.0..1.0).contains(&self.min_normal_fraction))
         {

@@ -46,13 +46,17 @@ impl ModelEntry {
         self.events.iter().find(|e| e.name == name)
     }
 
-    /// Default parameter values, with `overrides` (`name=value`) applied.
+    /// Default parameter values, with `overrides` (`name=value`) applied (each checked as
+    /// [`ModelEntry::values_with`] says).
     pub fn params_with(&self, overrides: &[(String, f64)]) -> Result<Vec<f64>, EvalError> {
         self.values_with(self.param_defaults, overrides)
     }
 
     /// `base` (values in the model file's order) with `overrides` (`name=value`) applied.
-    /// The model file's rule holds: masses (kg) and lengths (m) are positive, every value finite.
+    /// The model file's rule holds: masses (kg) and lengths (m) are positive, every value
+    /// finite. A value given at run time must also lie in [`sane_range`] of the model file's
+    /// value: a typo such as `k=1e300` or a sign flip such as `g=-9.8` is refused at once
+    /// instead of sending a search into integrations that cannot end well.
     pub fn values_with(
         &self,
         base: &[f64],
@@ -76,9 +80,36 @@ impl ModelEntry {
                     unit: unit.to_string(),
                 });
             }
+            let (low, high) = sane_range(self.param_defaults[i]);
+            if !(low <= *value && *value <= high) {
+                return Err(EvalError::OutOfRange {
+                    name: name.clone(),
+                    value: *value,
+                    unit: unit.to_string(),
+                    default: self.param_defaults[i],
+                    low,
+                    high,
+                });
+            }
             v[i] = *value;
         }
         Ok(v)
+    }
+}
+
+/// How far (as a factor) a run-time parameter value may lie from the model file's value.
+pub const PARAMETER_FACTOR: f64 = 1e4;
+
+/// The values a run-time override of a parameter whose model-file value is `default` may take:
+/// the same sign, within a factor of [`PARAMETER_FACTOR`] either way (`[d/10⁴, 10⁴ d]` for a
+/// positive `d`); for a model-file value of 0, `[−10⁴, 10⁴]`.
+pub fn sane_range(default: f64) -> (f64, f64) {
+    if default > 0.0 {
+        (default / PARAMETER_FACTOR, default * PARAMETER_FACTOR)
+    } else if default < 0.0 {
+        (default * PARAMETER_FACTOR, default / PARAMETER_FACTOR)
+    } else {
+        (-PARAMETER_FACTOR, PARAMETER_FACTOR)
     }
 }
 
@@ -237,6 +268,21 @@ pub enum EvalError {
         /// Its unit.
         unit: String,
     },
+    /// A parameter value outside [`sane_range`] of the model file's value.
+    OutOfRange {
+        /// The name given.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Its unit.
+        unit: String,
+        /// The model file's value.
+        default: f64,
+        /// The smallest value allowed.
+        low: f64,
+        /// The largest value allowed.
+        high: f64,
+    },
     /// The impact equations were singular.
     SingularImpact(String),
 }
@@ -255,6 +301,17 @@ impl fmt::Display for EvalError {
             EvalError::InvalidParameter { name, value, unit } => {
                 write!(f, "parameter `{name}` = {value} is not allowed: a value in {unit} must be positive and finite")
             }
+            EvalError::OutOfRange {
+                name,
+                value,
+                unit,
+                default,
+                low,
+                high,
+            } => write!(
+                f,
+                "parameter `{name}` = {value:e} {unit} is outside the range a run may change it in: from {low:e} to {high:e} {unit} (the model file's {default} {unit}, with the same sign and within a factor of {PARAMETER_FACTOR:e}); edit the model file for a robot beyond that"
+            ),
             EvalError::SingularImpact(s) => write!(f, "{s}"),
         }
     }

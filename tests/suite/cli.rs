@@ -367,13 +367,13 @@ fn bad_input_is_refused_with_its_limit_and_failed_runs_exit_non_zero() {
         ),
         (
             &["dynamics", "--q", "1,1,1", "--qd", "1e200,0,0", "--json"][..],
-            "not finite",
+            "overflow the energies",
         ),
         (
             &[
                 "dynamics", "--q", "1,1,1", "--qd", "0,0,0", "--param", "a=1e300", "--json",
             ][..],
-            "not finite",
+            "outside the range",
         ),
     ] {
         let (code, _, err) = stride(args);

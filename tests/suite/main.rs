@@ -4,6 +4,7 @@
 //! builds in 43 s on a warm one).
 
 mod biped_events;
+mod bounded;
 mod cli;
 #[allow(dead_code)]
 mod common;

@@ -449,5 +449,5 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         "design", "--speed", "3", "--free", "kk", "--range", "kk=1..2",
     ]);
     assert_eq!(code, 2);
-    assert!(err.contains("`kk` is not a parameter"), "{err}");
+    assert!(err.contains("unknown parameter `kk`"), "{err}");
 }

@@ -117,10 +117,22 @@ fn print_gait(g: &Gait, names: &[String]) {
     );
 }
 
+/// A number for a message: plain where it is short, else in scientific notation (a value
+/// of 1e300 is not echoed with 300 digits).
+pub fn readable(v: f64) -> String {
+    let plain = format!("{v}");
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
 fn check_speed(speed: Option<f64>) -> Result<(), String> {
     match speed {
         Some(v) if !(v.is_finite() && (0.0..=100.0).contains(&v)) => Err(format!(
-            "--speed must be a number of m/s from 0 to 100, got {v}"
+            "--speed must be a number of m/s from 0 to 100, got {}",
+            readable(v)
         )),
         _ => Ok(()),
     }
@@ -342,9 +354,21 @@ robot_command!(GaitsCmd, |cmd, entry| {
     }
     for (flag, v) in [("--from", cmd.from), ("--to", cmd.to)] {
         if let Some(v) = v {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{flag} must be a positive number of m/s, got {v}"));
+            if !(v.is_finite() && v > 0.0 && v <= 100.0) {
+                return Err(format!(
+                    "{flag} must be a number of m/s above 0 and at most 100, got {}",
+                    readable(v)
+                ));
             }
+        }
+    }
+    if let (Some(a), Some(b)) = (cmd.from, cmd.to) {
+        if a > b {
+            return Err(format!(
+                "--from ({}) must not be above --to ({}): the rows reported run from --from up to --to",
+                readable(a),
+                readable(b)
+            ));
         }
     }
     let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
@@ -747,7 +771,12 @@ robot_command!(SimulateCmd, |cmd, entry| {
     let (x_ref, speed, x0) = match cmd.start {
         Start::Gait => {
             let gait = find(&smap, cmd.speed, &opts).map_err(|e| {
-                format!("{e}; `--start pose` runs from the model's touchdown pose instead")
+                if e.declared_none {
+                    // its sentence already names `--start pose`
+                    e.to_string()
+                } else {
+                    format!("{e}; `--start pose` runs from the model's touchdown pose instead")
+                }
             })?;
             let x0 = stride::simulate::deviate_along(&gait.x, cmd.deviation);
             (gait.x, gait.step.speed, x0)
@@ -1290,11 +1319,19 @@ fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Resu
 
 robot_command!(DesignCmd, |cmd, entry| {
     let names: Vec<&str> = cmd.opts.free.iter().map(|(n, _)| n.as_str()).collect();
+    // both ends of every range are values a run may take, checked before anything is said
+    for (n, (a, b)) in &cmd.opts.free {
+        for end in [a, b] {
+            entry
+                .params_with(&[(n.clone(), *end)])
+                .map_err(|e| format!("--range {n}: {e}"))?;
+        }
+    }
     let ranges: Vec<String> = cmd
         .opts
         .free
         .iter()
-        .map(|(n, (a, b))| format!("{n} in {a}..{b}"))
+        .map(|(n, (a, b))| format!("{n} in {}..{}", readable(*a), readable(*b)))
         .collect();
     let n = cmd.opts.points.pow(names.len() as u32);
     eprintln!(
@@ -1358,6 +1395,11 @@ robot_command!(DesignCmd, |cmd, entry| {
             )
         );
         return Ok(());
+    }
+    if let Some(dir) = &cmd.out {
+        // before the work: a folder that cannot be made is refused at once
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("--out: cannot create {}: {e}", dir.display()))?;
     }
     let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)?;
     if let Some(dir) = &cmd.out {

@@ -100,6 +100,9 @@ where
     run.failure.as_ref().map(|f| f.describe())
 }
 
+/// Most points of one one-gain curve of `stride tune` (each is a controlled run).
+const MAX_CURVE_POINTS: usize = 1000;
+
 /// The text of `stride ftc` and, if a run failed, what failed as a sentence.
 pub(crate) struct FtcOutput {
     /// JSON or a table.
@@ -118,7 +121,9 @@ pub(crate) fn ftc_command<R, const NS: usize, const US: usize, const NF: usize, 
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+    let mut setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+    // a run ends where its report says it failed: no steps past that are computed
+    setup.zmp.stop_outside_foot = Some((setup.foot, !setup.ignore_contact));
     let plant = setup.plant();
     let starts = deviated_starts(&setup.gait.x, o.deviation, &setup.direction);
     let runs: Vec<ControlledRun<NS, US>> = starts
@@ -304,6 +309,7 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     let settings = threshold_settings(run_settings, search);
+    shards.check()?;
     let previous = load(&shards.previous)?;
     previous
         .expect("threshold", &settings)
@@ -411,8 +417,26 @@ pub(crate) fn tune_command<R, const NS: usize, const US: usize, const NF: usize,
 where
     R: Robot<NS, US, NF, UF>,
 {
-    if !(coarse > 0.0 && fine > 0.0 && (0.0..=1e4).contains(&half_width)) {
-        return Err("need --coarse > 0, --fine > 0 and 0 <= --half-width <= 10000".into());
+    if !((0.0..=1e3).contains(&coarse)
+        && coarse > 0.0
+        && (0.0..=1e3).contains(&fine)
+        && fine > 0.0
+        && (0.0..=1e4).contains(&half_width))
+    {
+        return Err(
+            "need 0 < --coarse <= 1000, 0 < --fine <= 1000 and 0 <= --half-width <= 10000 (gains)"
+                .into(),
+        );
+    }
+    // each one-gain curve has 2 half-width / fine + 1 points
+    let curve_points = 2.0 * half_width / fine + 1.0;
+    if curve_points > MAX_CURVE_POINTS as f64 {
+        return Err(format!(
+            "--half-width {} over --fine {} makes {} points per one-gain curve; at most {MAX_CURVE_POINTS} (raise --fine or lower --half-width)",
+            crate::commands::readable(half_width),
+            crate::commands::readable(fine),
+            crate::commands::readable(curve_points.floor())
+        ));
     }
     if NS > MAX_TUNE_COORDINATES {
         return Err(format!("the grid search takes robots with at most {MAX_TUNE_COORDINATES} stance coordinates (3^{} runs per grid); `{}` has {NS}", 2 * MAX_TUNE_COORDINATES, entry.name));
@@ -480,6 +504,7 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     let settings = tune_settings(run_settings, search, o.steps);
+    shards.check()?;
     let previous = load(&shards.previous)?;
     previous
         .expect("tune", &settings)

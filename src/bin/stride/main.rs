@@ -283,6 +283,7 @@ enum StartKind {
 #[derive(Subcommand)]
 enum Command {
     /// M, h, G, B and energies of a phase at a state; or an event's map (e.g. --phase touchdown).
+    #[command(allow_negative_numbers = true)]
     Dynamics {
         /// Phase (stance, flight) or event (touchdown, takeoff).
         #[arg(long, default_value = "stance")]
@@ -304,6 +305,7 @@ enum Command {
         json: bool,
     },
     /// The symbolic M, h, G and B of a phase.
+    #[command(allow_negative_numbers = true)]
     Equations {
         /// Phase (M, h, G, B) or event (guard, q⁺ and the velocity map) name.
         #[arg(long, default_value = "stance")]
@@ -319,6 +321,7 @@ enum Command {
         json: bool,
     },
     /// A passive periodic gait at a forward speed (default: the model's default gait).
+    #[command(allow_negative_numbers = true)]
     Gait {
         /// A gait file of `stride gait --json` (of another parameter set, say before an edit
         /// of the model file): that gait is followed through the change from its parameters
@@ -345,6 +348,7 @@ enum Command {
         json: bool,
     },
     /// Map the family of passive gaits (by default wherever it lies, to both its ends).
+    #[command(allow_negative_numbers = true)]
     Gaits {
         /// A gait file of `stride gait --json` (of another parameter set, say before an edit
         /// of the model file): that gait is followed through the change from its parameters
@@ -385,6 +389,7 @@ enum Command {
     },
     /// Run passive steps from the gait's fixed point, optionally deviated (exit status 2
     /// when the robot fails before the last step).
+    #[command(allow_negative_numbers = true)]
     Simulate {
         /// Number of steps (1 to 10000).
         #[arg(long, default_value_t = 10)]
@@ -416,6 +421,7 @@ enum Command {
         json: bool,
     },
     /// The finite-time stance controller from a deviated start (paper section 4.1).
+    #[command(allow_negative_numbers = true)]
     Ftc {
         /// Initial deviation: 0.04 or 4%.
         #[arg(long, default_value = "4%", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
@@ -433,6 +439,7 @@ enum Command {
         csv: Option<std::path::PathBuf>,
     },
     /// The largest deviation the controller handles within a foot (paper section 4.3).
+    #[command(allow_negative_numbers = true)]
     Threshold {
         /// Steps per run (the largest foot length over them counts).
         #[arg(long, default_value_t = 2)]
@@ -455,6 +462,7 @@ enum Command {
         shards: shards::ShardArgs,
     },
     /// The paper's gain search: 3⁶ grids, coarse then fine, and one-gain curves (Fig. 2).
+    #[command(allow_negative_numbers = true)]
     Tune {
         /// Deviation the foot length is measured at.
         #[arg(long, default_value = "4%", value_parser = stride::simulate::parse_deviation)]
@@ -486,6 +494,7 @@ enum Command {
         shards: shards::ShardArgs,
     },
     /// The event-based discrete LQR of Dadashzadeh et al. (paper section 4.2), point feet.
+    #[command(allow_negative_numbers = true)]
     Lqr {
         /// Initial deviation: 0.004 or 0.4%.
         #[arg(long, default_value = "0.4%", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
@@ -507,6 +516,7 @@ enum Command {
     /// Not shardable (no --shard): each region is one bisection, a sequence of trials each
     /// depending on the one before, and with --direction random every trial runs all the
     /// samples together (a deviation counts only if every sample comes back).
+    #[command(allow_negative_numbers = true)]
     LqrRegion {
         #[command(flatten)]
         lqr: LqrArgs,
@@ -520,6 +530,7 @@ enum Command {
     /// The regions of the three stance controllers (finite-time law, constrained QP, LQR): the
     /// fraction of seeded random deviations each recovers with the ZMP on the foot and the
     /// contact kept (definition: `stride::regions`).
+    #[command(allow_negative_numbers = true)]
     Regions {
         /// Deviation sizes, in % of |x*| (comma separated).
         #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5,6")]
@@ -557,6 +568,7 @@ enum Command {
     },
     /// Which values of one parameter give a passive gait at a target speed: the family is
     /// found and continued at each value of a grid (exit status 2 if none reaches the target).
+    #[command(allow_negative_numbers = true)]
     Design {
         /// Target speed, m/s.
         #[arg(long)]
@@ -598,6 +610,7 @@ enum Command {
         shard: shards::ShardArgs,
     },
     /// Everything the paper reports: figures (SVG, PNG), animations, report.md, results.json.
+    #[command(allow_negative_numbers = true)]
     Reproduce {
         /// Output folder.
         #[arg(long, default_value = "results")]
@@ -620,6 +633,7 @@ enum Command {
     /// Join the JSON Lines files of a sharded sweep (`tune` or `threshold` with --shard K/N
     /// --jsonl FILE) and print what the unsharded command prints; refuses files of different
     /// sweeps or settings, duplicate points and missing ones (naming their indices).
+    #[command(allow_negative_numbers = true)]
     Merge {
         /// The shards' files (every shard of every stage).
         #[arg(required = true, num_args = 1..)]
@@ -632,11 +646,57 @@ enum Command {
         csv: Option<std::path::PathBuf>,
     },
     /// The generated models, their parameters, phases and events.
+    #[command(allow_negative_numbers = true)]
     Models {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
+}
+
+/// `stride design`'s free parameters with their ranges: each a parameter of the model, named
+/// once, with one `--range`; a `--range` of a parameter that is not free is refused too.
+fn design_free(
+    model: &str,
+    free: &[String],
+    ranges: &[(String, (f64, f64))],
+) -> Result<Vec<(String, (f64, f64))>, String> {
+    if let Some(entry) = find_model(model) {
+        for n in free.iter().chain(ranges.iter().map(|(n, _)| n)) {
+            if !entry.param_names.contains(&n.as_str()) {
+                return Err(format!(
+                    "unknown parameter `{n}` of {model}; it has: {}",
+                    entry.param_names.join(", ")
+                ));
+            }
+        }
+    }
+    for (i, n) in free.iter().enumerate() {
+        if free[..i].contains(n) {
+            return Err(format!(
+                "--free {n} is given twice: name each free parameter once"
+            ));
+        }
+    }
+    for (n, _) in ranges {
+        if !free.contains(n) {
+            return Err(format!(
+                "--range {n}=… names a parameter that is not --free"
+            ));
+        }
+        if ranges.iter().filter(|(m, _)| m == n).count() > 1 {
+            return Err(format!("--range {n}=… is given twice"));
+        }
+    }
+    free.iter()
+        .map(|n| {
+            ranges
+                .iter()
+                .find(|(m, _)| m == n)
+                .map(|(_, r)| (n.clone(), *r))
+                .ok_or_else(|| format!("--free {n} needs --range {n}=LOW..HIGH"))
+        })
+        .collect()
 }
 
 fn parse_named_range(s: &str) -> Result<(String, (f64, f64)), String> {
@@ -715,6 +775,14 @@ fn dynamics(
     if let Some(ph) = m.phase(phase) {
         check_len("--q", q, ph.coordinates)?;
         check_len("--qd", qd, ph.coordinates)?;
+        if let Ok(Some((stance, i))) = stride::models::visit_robot(model, StanceSpring) {
+            if stance == ph.name && q[i] <= 0.0 {
+                return Err(format!(
+                    "the state is outside the model's domain: {} = {} must be positive (the stance leg's spring coordinate; a simulation stops there with leg_collapsed)",
+                    ph.coordinates[i], q[i]
+                ));
+            }
+        }
         let r = (ph.eval)(&p, q, qd).map_err(|e| e.to_string())?;
         let out = json!({
             "model": m.name, "phase": ph.name, "coordinates": ph.coordinates, "inputs": ph.inputs,
@@ -807,7 +875,36 @@ fn check_len(flag: &str, v: &[f64], coords: &[&str]) -> Result<(), String> {
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
         return Err(format!("{flag} contains a non-finite value {x}"));
     }
+    if let Some(x) = v.iter().find(|x| x.abs() > MAX_STATE) {
+        return Err(format!(
+            "{flag} contains {x:e}: values beyond {MAX_STATE:e} overflow the energies and momenta (squares of rates times masses); give a state in the model's units"
+        ));
+    }
     Ok(())
+}
+
+/// Largest magnitude of a state component `stride dynamics` takes.
+const MAX_STATE: f64 = 1e6;
+
+/// The running robot's stance phase and its spring coordinate, for the domain check of
+/// `stride dynamics`.
+struct StanceSpring;
+
+impl stride::robot::RobotVisitor for StanceSpring {
+    type Output = Option<(&'static str, usize)>;
+    fn visit<
+        R: stride::robot::Robot<NS, US, NF, UF>,
+        const NS: usize,
+        const US: usize,
+        const NF: usize,
+        const UF: usize,
+    >(
+        self,
+        _entry: &'static ModelEntry,
+    ) -> Self::Output {
+        use stride::phase::Phase as _;
+        R::ROLES.spring.map(|i| (R::Stance::NAME, i))
+    }
 }
 
 fn equations(phase: &str, model: &str, as_json: bool) -> Result<(), String> {
@@ -1179,16 +1276,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 shard,
                 opts: stride::design::DesignOptions {
                     target_speed: speed,
-                    free: free
-                        .iter()
-                        .map(|n| {
-                            ranges
-                                .iter()
-                                .find(|(m, _)| m == n)
-                                .map(|(_, r)| (n.clone(), *r))
-                                .ok_or_else(|| format!("--free {n} needs --range {n}=LOW..HIGH"))
-                        })
-                        .collect::<Result<Vec<_>, String>>()?,
+                    free: design_free(&model, &free, &ranges)?,
                     points,
                     params,
                     step,
@@ -1228,7 +1316,26 @@ fn run(cli: Cli) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // help and version go to standard output: a failed write is an error too
+            let printed = e.print();
+            if !e.use_stderr() {
+                if let Err(w) = printed.and_then(|()| {
+                    use std::io::Write as _;
+                    std::io::stdout().flush()
+                }) {
+                    if w.kind() != std::io::ErrorKind::BrokenPipe {
+                        eprintln!("error: cannot write to standard output: {w}");
+                        return ExitCode::from(2);
+                    }
+                }
+                return ExitCode::SUCCESS;
+            }
+            return ExitCode::from(2);
+        }
+    };
     let result = run(cli);
     let result = result.and_then(|()| match STDOUT_ERROR.get() {
         Some(e) => Err(format!("cannot write to standard output: {e}")),

@@ -40,12 +40,52 @@ impl ShardArgs {
     }
 }
 
+/// Largest JSON Lines file `--previous` and `stride merge` read, bytes (a shard of the
+/// largest sweep, 100 000 points, takes a few MB).
+pub const MAX_SHARD_FILE: u64 = 64 << 20;
+
+/// Reads a whole file of at most [`MAX_SHARD_FILE`] bytes (a device such as /dev/zero is
+/// refused when it passes that, instead of being read for ever).
+pub fn read_bounded(f: &Path) -> Result<String, String> {
+    use std::io::Read as _;
+    let file = std::fs::File::open(f).map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_SHARD_FILE + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+    if bytes.len() as u64 > MAX_SHARD_FILE {
+        return Err(format!(
+            "{} is larger than {MAX_SHARD_FILE} bytes: not a shard's JSON Lines file",
+            f.display()
+        ));
+    }
+    String::from_utf8(bytes).map_err(|_| format!("{} is not UTF-8 text", f.display()))
+}
+
+impl ShardArgs {
+    /// Refuses an output file that is also an input (it would overwrite what it reads).
+    pub fn check(&self) -> Result<(), String> {
+        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => a == b,
+        };
+        if let Some(out) = &self.jsonl {
+            if let Some(p) = self.previous.iter().find(|p| same(p, out)) {
+                return Err(format!(
+                    "--jsonl {} is also a --previous file: this run would overwrite an input; write to a new file",
+                    p.display()
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Reads JSON Lines files into one checked collection.
 pub fn load(files: &[PathBuf]) -> Result<Collection, String> {
     let mut c = Collection::new();
     for f in files {
-        let text =
-            std::fs::read_to_string(f).map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+        let text = read_bounded(f)?;
         c.add(&f.display().to_string(), &text)
             .map_err(|e| e.to_string())?;
     }
