@@ -187,6 +187,13 @@ pub enum MergeError {
         /// The stage's total.
         total: usize,
     },
+    /// A record whose fields cannot be what a shard wrote.
+    BadRecord {
+        /// `file:line`.
+        at: String,
+        /// Why, in a sentence.
+        reason: String,
+    },
     /// The same point twice.
     Duplicate {
         /// The stage.
@@ -287,6 +294,7 @@ impl std::fmt::Display for MergeError {
                 f,
                 "{at} says stage `{stage}` has {found} points, an earlier record {expected}"
             ),
+            MergeError::BadRecord { at, reason } => write!(f, "{at}: {reason}"),
             MergeError::OutOfRange { at, index, total } => {
                 write!(f, "{at} has index {index}, outside 0..{total}")
             }
@@ -447,6 +455,24 @@ impl Collection {
                 stage: r.stage,
                 expected: stage.total,
                 found: r.total,
+            });
+        }
+        let shard_ok = (1..=MAX_SHARDS).contains(&r.shard.count)
+            && r.shard.index < r.shard.count
+            && r.shard.owns(r.index);
+        if !shard_ok {
+            return Err(MergeError::BadRecord {
+                at,
+                reason: format!(
+                    "its shard {}/{} cannot hold point {} (a shard K/N has 0 <= K < N <= {MAX_SHARDS} and holds the points i with i mod N = K)",
+                    r.shard.index, r.shard.count, r.index
+                ),
+            });
+        }
+        if !(r.seconds.is_finite() && r.seconds >= 0.0) {
+            return Err(MergeError::BadRecord {
+                at,
+                reason: format!("its wall time {} s is not a duration", r.seconds),
             });
         }
         if r.index >= r.total {

@@ -296,3 +296,51 @@ fn design_in_two_shards_merges_to_the_unsharded_query() {
         "{err}"
     );
 }
+
+#[test]
+fn a_merge_refuses_records_whose_values_cannot_be_the_sweeps() {
+    let dir = folder("tampered");
+    let f = dir.join("all.jsonl").display().to_string();
+    ok(&[&THRESHOLD[..], &["--jsonl", &f]].concat());
+    let text = std::fs::read_to_string(&f).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // the first point of the sweep stage, edited one way at a time
+    let edits: [(&str, fn(&mut serde_json::Value), &str); 4] = [
+        (
+            "negative",
+            |r| r["value"]["foot_length"] = serde_json::json!(-1.0),
+            "not negative",
+        ),
+        (
+            "deviation",
+            |r| r["value"]["deviation"] = serde_json::json!(0.5),
+            "where the search's is",
+        ),
+        (
+            "count",
+            |r| r["shard"]["count"] = serde_json::json!(0),
+            "cannot hold point",
+        ),
+        (
+            "seconds",
+            |r| r["seconds"] = serde_json::json!(-3.0),
+            "not a duration",
+        ),
+    ];
+    for (name, edit, says) in edits {
+        let mut edited = lines.clone();
+        let i = edited
+            .iter()
+            .position(|r| r["stage"] == "sweep" && r["index"] == 0)
+            .expect("the sweep's first point");
+        edit(&mut edited[i]);
+        let out = dir.join(format!("{name}.jsonl"));
+        let body: String = edited.iter().map(|r| format!("{r}\n")).collect();
+        std::fs::write(&out, body).unwrap();
+        let err = refused(&["merge", "--json", out.to_str().unwrap()]);
+        assert!(err.contains(says), "{name}: {err}");
+    }
+}

@@ -318,7 +318,7 @@ where
         .stages(&THRESHOLD_STAGES)
         .map_err(|e| e.to_string())?;
     let first = next_stage(&THRESHOLD_STAGES, done.len())?;
-    let (mut rows, _) = threshold_values(&done)?;
+    let (mut rows, _) = threshold_values(search, &done)?;
     let shard = shards.shard();
     let record = |stage: &str, total: usize, index: usize, seconds: f64, value| PointRecord {
         sweep: "threshold".into(),

@@ -145,6 +145,12 @@ pub fn tune_values(search: &TuneSearch, stages: &[Stage]) -> Result<Vec<Vec<f64>
             if p.gains != *gains {
                 return Err(format!("point {j} of stage `{}` has other gains than the search's: the files come from another version of stride", stage.name));
             }
+            if !(p.foot_length >= 0.0) {
+                return Err(format!(
+                    "point {j} of stage `{}` has foot length {}: a foot length is not negative",
+                    stage.name, p.foot_length
+                ));
+            }
             v.push(p.foot_length);
         }
         values.push(v);
@@ -152,8 +158,13 @@ pub fn tune_values(search: &TuneSearch, stages: &[Stage]) -> Result<Vec<Vec<f64>
     Ok(values)
 }
 
-/// The rows of a complete sweep stage and, if present, the refinement.
-pub fn threshold_values(stages: &[Stage]) -> Result<(Vec<SweepRow>, Option<Refinement>), String> {
+/// The rows of a complete sweep stage and, if present, the refinement, each checked against
+/// `search`: a row's deviation is the one its index gives, its foot length is not negative
+/// (infinite where its run failed).
+pub fn threshold_values(
+    search: &ThresholdSearch,
+    stages: &[Stage],
+) -> Result<(Vec<SweepRow>, Option<Refinement>), String> {
     let rows = match stages.first() {
         Some(s) => s
             .values
@@ -162,6 +173,28 @@ pub fn threshold_values(stages: &[Stage]) -> Result<(Vec<SweepRow>, Option<Refin
             .collect::<Result<Vec<SweepRow>, String>>()?,
         None => Vec::new(),
     };
+    let grid = search.deviations();
+    if !rows.is_empty() && rows.len() != grid.len() {
+        return Err(format!(
+            "the sweep stage holds {} points, the search has {}: the files come from another version of stride",
+            rows.len(),
+            grid.len()
+        ));
+    }
+    for (i, (row, want)) in rows.iter().zip(&grid).enumerate() {
+        if row.deviation.to_bits() != want.to_bits() {
+            return Err(format!(
+                "point {i} of stage `sweep` has deviation {} where the search's is {want}: a record was edited or comes from another sweep",
+                row.deviation
+            ));
+        }
+        if !(row.foot_length >= 0.0) {
+            return Err(format!(
+                "point {i} of stage `sweep` has foot length {}: a foot length is not negative",
+                row.foot_length
+            ));
+        }
+    }
     let refined = match stages.get(1) {
         Some(s) => {
             Some(serde_json::from_value(s.values[0].clone()).map_err(|e| bad_value(&s.name, e))?)
@@ -266,7 +299,7 @@ pub fn merge_command(
             if stages.len() < THRESHOLD_STAGES.len() {
                 return Err(incomplete(THRESHOLD_STAGES[stages.len()]));
             }
-            let (rows, refined) = threshold_values(&stages)?;
+            let (rows, refined) = threshold_values(&search, &stages)?;
             let refined = refined.expect("two stages");
             let seconds = stages.iter().map(|s| s.seconds).sum();
             let r = search.finish(rows, refined);
