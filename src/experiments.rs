@@ -334,10 +334,16 @@ where
 pub struct SweepRow {
     /// Deviation (fraction).
     pub deviation: f64,
-    /// Largest required foot length over the run's stances, m (infinite, written `null`, if
-    /// a run failed).
-    #[serde(deserialize_with = "crate::shard::null_as_infinity")]
+    /// Largest required foot length over the run's stances, m (infinite if a run failed:
+    /// then left out of the JSON, and `failed` says so).
+    #[serde(
+        default = "crate::shard::infinity",
+        skip_serializing_if = "crate::shard::is_failed"
+    )]
     pub foot_length: f64,
+    /// Whether a run failed (then the foot length is left out).
+    #[serde(default)]
+    pub failed: bool,
     /// Contact feasible in every stance.
     pub contact_feasible: bool,
 }
@@ -482,6 +488,7 @@ where
     let mut worst = SweepRow {
         deviation: p,
         foot_length: 0.0,
+        failed: false,
         contact_feasible: true,
     };
     for x0 in &starts {
@@ -492,6 +499,7 @@ where
             .foot_length
             .max(if failed { f64::INFINITY } else { l });
         worst.contact_feasible &= !failed && run.steps.iter().all(|s| s.contact_feasible);
+        worst.failed |= failed;
     }
     worst
 }
@@ -617,7 +625,8 @@ pub struct CurvePoint {
     pub gain: usize,
     /// Its value.
     pub value: f64,
-    /// Required foot length, m.
+    /// Required foot length, m (left out of the JSON where the run failed).
+    #[serde(skip_serializing_if = "crate::shard::is_failed")]
     pub foot_length: f64,
 }
 
@@ -626,9 +635,12 @@ pub struct CurvePoint {
 pub struct Tune {
     /// k11 … k1n, k21 … k2n.
     pub best_gains: Vec<f64>,
-    /// Foot length at the best gains, m.
+    /// Foot length at the best gains, m (left out of the JSON where every run failed).
+    #[serde(skip_serializing_if = "crate::shard::is_failed")]
     pub best_foot_length: f64,
-    /// Foot length at the grid's centre (the default gains: the paper's, eq. 26, for its robot), m.
+    /// Foot length at the grid's centre (the default gains: the paper's, eq. 26, for its
+    /// robot), m (left out of the JSON where its run failed).
+    #[serde(skip_serializing_if = "crate::shard::is_failed")]
     pub paper_foot_length: f64,
     /// Largest minus smallest foot length over the coarse grid, m (zero: the gains do not matter).
     pub coarse_spread: f64,

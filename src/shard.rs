@@ -588,10 +588,15 @@ impl Collection {
     }
 }
 
-/// Deserializes a number that a non-finite value wrote as `null` (serde_json's encoding of
-/// infinity) back as `+∞`: a failed run's foot length.
-pub fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+/// `+∞`: what a failed run's foot length reads as where the record leaves it out (records
+/// and outputs write no foot length for a failed run, never `null`; a `null` is refused).
+pub fn infinity() -> f64 {
+    f64::INFINITY
+}
+
+/// Whether a foot length is left out of a record or an output: a failed run's (infinite).
+pub fn is_failed(v: &f64) -> bool {
+    v.is_infinite()
 }
 
 #[cfg(test)]

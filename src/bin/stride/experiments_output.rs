@@ -88,7 +88,7 @@ where
         return Some(if s.zmp_left_foot(setup.foot) {
             format!(
                 "the ZMP left the {} m foot in stance {} (it ranged from {:.4} to {:.4} m about the ankle)",
-                setup.foot, s.step, s.zmp_min, s.zmp_max
+                crate::commands::readable(setup.foot), s.step, s.zmp_min, s.zmp_max
             )
         } else {
             format!(

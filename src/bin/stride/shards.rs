@@ -107,8 +107,11 @@ pub fn write_records(path: &Path, records: &[PointRecord]) -> Result<(), String>
 pub struct TunePoint {
     /// k11 … k1n, k21 … k2n.
     pub gains: Vec<f64>,
-    /// Its foot length, m (`null`: the run failed).
-    #[serde(deserialize_with = "stride::shard::null_as_infinity")]
+    /// Its foot length, m (left out where the run failed; a `null` is refused).
+    #[serde(
+        default = "stride::shard::infinity",
+        skip_serializing_if = "stride::shard::is_failed"
+    )]
     pub foot_length: f64,
 }
 
@@ -192,6 +195,13 @@ pub fn threshold_values(
             return Err(format!(
                 "point {i} of stage `sweep` has foot length {}: a foot length is not negative",
                 row.foot_length
+            ));
+        }
+        if row.failed != row.foot_length.is_infinite() {
+            return Err(format!(
+                "point {i} of stage `sweep` says failed = {} but {} a foot length: a record was edited",
+                row.failed,
+                if row.foot_length.is_infinite() { "has no" } else { "has" }
             ));
         }
     }
