@@ -123,6 +123,8 @@ fn pushes_kicks_and_step_counts_must_act_within_the_run() {
     refused(&["ftc", "--kick", "0.1,1.5"], &["--kick", "whole number"]);
     refused(&["ftc", "--steps", "100000"], &["--steps", "10000"]);
     refused(&["regions", "--steps", "100000"], &["--steps", "10000"]);
+    refused(&["tune", "--steps", "1000"], &["--steps", "100"]);
+    refused(&["threshold", "--steps", "1000"], &["--steps", "100"]);
     // a run that fails in its first stance computes no more steps than it reports
     let (code, out, err) = guarded(
         &["ftc", "--deviation", "4%", "--steps", "1000", "--json"],

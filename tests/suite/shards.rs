@@ -308,7 +308,12 @@ fn a_merge_refuses_records_whose_values_cannot_be_the_sweeps() {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     // the first point of the sweep stage, edited one way at a time
-    let edits: [(&str, fn(&mut serde_json::Value), &str); 4] = [
+    let edits: [(&str, fn(&mut serde_json::Value), &str); 5] = [
+        (
+            "null",
+            |r| r["value"]["foot_length"] = serde_json::Value::Null,
+            "null",
+        ),
         (
             "negative",
             |r| r["value"]["foot_length"] = serde_json::json!(-1.0),

@@ -100,6 +100,20 @@ where
     run.failure.as_ref().map(|f| f.describe())
 }
 
+/// Most steps of each run of a sweep (`tune`, `threshold`): each of its hundreds of runs
+/// takes them all unless it fails.
+const MAX_SWEEP_STEPS: usize = 100;
+
+/// Refuses more than [`MAX_SWEEP_STEPS`] steps per run of a sweep.
+fn sweep_steps(steps: usize) -> Result<(), String> {
+    if steps > MAX_SWEEP_STEPS {
+        return Err(format!(
+            "--steps of a sweep must be from 1 to {MAX_SWEEP_STEPS} per run (each of its hundreds of runs takes them), got {steps}"
+        ));
+    }
+    Ok(())
+}
+
 /// Most points of one one-gain curve of `stride tune` (each is a controlled run).
 const MAX_CURVE_POINTS: usize = 1000;
 
@@ -263,6 +277,7 @@ where
     if max / step > 400.0 {
         return Err("the sweep has more than 400 points; raise --step".into());
     }
+    sweep_steps(o.steps)?;
     let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
     let search = ThresholdSearch {
         foot: setup.foot,
@@ -417,6 +432,7 @@ pub(crate) fn tune_command<R, const NS: usize, const US: usize, const NF: usize,
 where
     R: Robot<NS, US, NF, UF>,
 {
+    sweep_steps(o.steps)?;
     if !((0.0..=1e3).contains(&coarse)
         && coarse > 0.0
         && (0.0..=1e3).contains(&fine)
