@@ -25,6 +25,11 @@
 //!
 //! `examples/` has runnable programs (`cargo run --release --example passive_gait`).
 //!
+//! Features: `paper` (default) builds the paper's outputs ([`reproduce`], [`figures`],
+//! [`report`]: plotters, the embedded font, progress bars); `cli` (default, needs `paper`)
+//! builds the `stride` binary (clap). A library user who needs neither writes
+//! `stride = { version = "…", default-features = false }` and compiles none of those crates.
+//!
 //! Where the paper *Finite-time control strategy for the running of a telescopic leg biped
 //! robot* lives in the code:
 //!
@@ -60,6 +65,7 @@ pub mod dare;
 pub mod dare_pencil;
 pub mod design;
 pub mod experiments;
+#[cfg(feature = "paper")]
 pub mod figures;
 pub mod floquet;
 pub mod ftc;
@@ -74,7 +80,9 @@ pub mod phase;
 pub mod qp;
 pub mod regions;
 pub mod registry;
+#[cfg(feature = "paper")]
 pub mod report;
+#[cfg(feature = "paper")]
 pub mod reproduce;
 pub mod robot;
 pub mod shard;
