@@ -31,6 +31,7 @@ pub mod robot;
 mod sanity;
 #[allow(missing_docs)]
 pub mod schema;
+mod tidy;
 pub mod units;
 
 pub use diagnostic::{Diagnostic, Source};
@@ -170,6 +171,7 @@ fn compile_inner(path: &str, text: &str, runtime: &str) -> Result<CompiledModel,
         /// Per-call cost of each generated function: [additions, multiplications, divisions, calls].
         pub const OPERATION_COUNTS: &[(&str, [usize; 4])] = &[#((#names, #counts)),*];
     };
+    let all = tidy::tidy(all);
     let file: syn::File = syn::parse2(all).map_err(|e| {
         Source::new(path, text).error(
             0..1,

@@ -1271,7 +1271,7 @@ fn the_generated_code_names_the_runtime_by_the_configured_path() {
     let c = stride_codegen::compile_with("model/telescopic_biped.toml", BIPED, "::stride").unwrap();
     assert!(c
         .code
-        .contains("impl ::stride::robot::Robot<3usize, 3usize, 4usize, 1usize> for Robot"));
+        .contains("impl ::stride::robot::Robot<3, 3, 4, 1> for Robot"));
     assert!(c.code.contains("::stride::phase::Dynamics"));
     assert!(
         !c.code.contains("crate::"),

@@ -122,7 +122,7 @@ fn spring_pendulum_code_has_the_expected_shape() {
             "missing header row {row:?}"
         );
         let entry = format!(
-            "(\"{}\", [{}usize, {}usize, {}usize, {}usize])",
+            "(\"{}\", [{}, {}, {}, {}])",
             c.name, c.ops.add, c.ops.mul, c.ops.div, c.ops.call
         );
         assert!(code.contains(&entry), "OPERATION_COUNTS lacks {entry}");
@@ -137,11 +137,9 @@ fn spring_pendulum_code_has_the_expected_shape() {
         assert!(code.contains(item), "missing `{item}`");
     }
     // The parameters, with their units and default values, in file order.
-    assert!(code.contains(r#"pub const NAMES: [&'static str; 4usize] = ["m", "k", "r0", "g"];"#));
-    assert!(
-        code.contains(r#"pub const UNITS: [&'static str; 4usize] = ["kg", "N/m", "m", "m/s^2"];"#)
-    );
-    assert!(code.contains(r#"pub const COORDINATES: [&str; 2usize] = ["theta", "r"];"#));
+    assert!(code.contains(r#"pub const NAMES: [&'static str; 4] = ["m", "k", "r0", "g"];"#));
+    assert!(code.contains(r#"pub const UNITS: [&'static str; 4] = ["kg", "N/m", "m", "m/s^2"];"#));
+    assert!(code.contains(r#"pub const COORDINATES: [&str; 2] = ["theta", "r"];"#));
     // M = diag(m r², m) for a point mass at polar coordinates (theta, r).
     assert!(code.contains(r"mass: "), "no LaTeX of M");
     assert!(
