@@ -1005,10 +1005,17 @@ where
             range = Some((last.step.speed.min(far), last.step.speed.max(far)));
             nearest = Some(last);
         }
+        // the speed scan ran above: its gait seeds the whole search instead of a second scan
         let atlas = self.atlas(
-            &crate::atlas::AtlasOptions::default(),
+            &crate::atlas::AtlasOptions {
+                speed_scan: false,
+                ..Default::default()
+            },
             opts,
-            Vec::new(),
+            first
+                .iter()
+                .map(|g| (g.clone(), crate::atlas::SeedSource::SpeedScan))
+                .collect(),
             |_| {},
         );
         if let Some((g, k)) = self.gait_on_atlas(&atlas, speed, opts) {

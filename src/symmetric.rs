@@ -78,16 +78,8 @@ pub const ENERGIES: [f64; 14] = [
 /// touchdown.
 pub const SPRING_FRACTIONS: [f64; 10] = [0.12, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.88, 0.95];
 
-/// The null-space rates at mid-stance (the swing leg's, for the paper's biped) that seed the
-/// shooting with one null direction, in units of the leg's pendulum rate √(g / L): the swing
-/// leg of a running gait passes the stance leg fast (12.3 rad/s, 4.5 units, in the paper's
-/// robot's 3 m/s gait; 16 units in the whirling gaits above).
-pub const RATES_FINE: [f64; 25] = [
-    -19.0, -15.0, -12.0, -9.5, -7.5, -6.0, -4.5, -3.5, -2.5, -1.7, -1.0, -0.5, 0.0, 0.5, 1.0, 1.7,
-    2.5, 3.5, 4.5, 6.0, 7.5, 9.5, 12.0, 15.0, 19.0,
-];
-
-/// The grid per direction where the null space has two or more directions.
+/// The rates along the null-space directions after the first (whose rate the energy sets),
+/// in units of the leg's pendulum rate √(g / L).
 pub const RATES_COARSE: [f64; 5] = [-6.0, -2.0, 0.0, 2.0, 6.0];
 
 /// Settings of the symmetric search.
@@ -203,12 +195,11 @@ where
 
     /// Passive gaits symmetric about mid-stance ([`crate::symmetric`]), each checked and
     /// polished by the full fixed-point search at its own speed, distinct (section states
-    /// 1e-6 apart relative to |x|), slowest first. At each hip speed of `o`, a grid of
-    /// mid-stance states (the spring coordinate at [`SPRING_FRACTIONS`] of its touchdown
-    /// value; the odd rates moving the hip forward at that speed, plus a grid along the null
-    /// space of the hip's Jacobian, as in [`PoincareMap::seeds`]) is shot once each; the best
-    /// of each spring value is solved by Levenberg–Marquardt with forward-difference
-    /// Jacobians. Each gait's mirror image (the same gait run the other way) is added. Empty
+    /// 1e-6 apart relative to |x|), slowest first. At each energy of `o` and each mid-stance
+    /// pose, a grid of mid-stance states (the spring coordinate at [`SPRING_FRACTIONS`] of its
+    /// touchdown value, the hip at each of [`HIP_SPEEDS`], the first null-space rate of the
+    /// hip's Jacobian solved from the energy) is shot to the apex once each; the best few are
+    /// solved by Levenberg–Marquardt with forward-difference Jacobians. Each gait's mirror image (the same gait run the other way) is added. Empty
     /// for a robot without a [`Mirror`].
     pub fn symmetric_gaits(&self, o: &SymmetricOptions, opts: &SearchOptions) -> Vec<Gait> {
         use rayon::prelude::*;
@@ -360,7 +351,7 @@ where
         // the section's angles as the touchdown would leave them: within half a turn of
         // the centre
         let turns = self.section_turns(&l.mirror);
-        let (c, _) = (self.section(&l.mirror.center, &SVector::zeros()), ());
+        let c = self.section(&l.mirror.center, &SVector::zeros());
         for i in 0..x.len() {
             if turns[i] {
                 let tau = std::f64::consts::TAU;
