@@ -511,9 +511,20 @@ fn readme_quotes(text: &str) -> Vec<(String, String, String, f64)> {
 }
 
 #[test]
-fn the_readme_quotes_what_the_commands_give() {
-    let readme =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+fn the_readme_and_docs_quote_what_the_commands_give() {
+    // the README and every page of docs/
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let mut pages: Vec<_> = std::fs::read_dir(root.join("docs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .collect();
+    pages.sort();
+    assert!(pages.len() >= 5, "docs/ has {} pages", pages.len());
+    for page in &pages {
+        readme.push_str(&std::fs::read_to_string(page).unwrap());
+    }
     let quotes = readme_quotes(&readme);
     assert!(
         quotes.len() >= 20,
