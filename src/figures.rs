@@ -759,12 +759,26 @@ pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String
     let png = dir.join(format!("{stem}.png"));
     draw(SVGBackend::new(&svg, size).into_drawing_area(), fig)
         .map_err(|e| format!("{}: {e}", svg.display()))?;
+    let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
     draw(
-        Png::new(BitMapBackend::new(&png, size))?.into_drawing_area(),
+        Png::new(BitMapBackend::with_buffer(&mut pixels, size))?.into_drawing_area(),
         fig,
     )
     .map_err(|e| format!("{}: {e}", png.display()))?;
+    write_png(&png, size, &pixels).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(vec![svg, png])
+}
+
+/// Encodes an RGB buffer as a PNG file (the `png` crate: the bitmap backend's own encoder
+/// would compile the whole `image` crate for this one call).
+fn write_png(path: &Path, size: (u32, u32), rgb: &[u8]) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())
 }
 
 /// A one-gain-at-a-time curve: gain name, (value, foot length in m) points, and the foot
