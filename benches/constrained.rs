@@ -2,14 +2,14 @@
 //! deviation, with the ZMP constraint binding) by the active-set method and by Clarabel, and
 //! one controlled step from 1 % on a 0.30 m foot with each.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use stride::constrained::{run_constrained, Constrained, QpSolver, Settings};
-use stride::experiments::{FtcOptions, Setup};
+use stride::control::constrained::{run_constrained, Constrained, QpSolver, Settings};
+use stride::experiments::controlled::{FtcOptions, Setup};
 use stride::models::telescopic_biped::{Hybrid, PoincareMap, Robot};
-use stride::simulate::deviate_along;
+use stride::sim::deviation::deviate_along;
 
 fn bench(c: &mut Criterion) {
     let o = FtcOptions::paper_case(0.04, 1);
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let entry = stride::catalog::find_model("telescopic_biped").unwrap();
     let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
     let belief = Hybrid::new(s.controller_model.clone()).without_contact_check();
     let plant = Hybrid::from_values(&s.plant_values).unwrap();

@@ -2,13 +2,13 @@
 //! and from 4 % with each integration method for the stance (DP5(4), DOP853, Rodas4, Rodas5P,
 //! each at the default tolerances), and with auto at rtol = atol = 1e-8 and 1e-9.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use stride::experiments::{FtcOptions, Setup};
+use stride::experiments::controlled::{FtcOptions, Setup};
 use stride::models::telescopic_biped::Robot;
-use stride::simulate::deviate_along;
+use stride::sim::deviation::deviate_along;
 
 fn bench(c: &mut Criterion) {
     let o = FtcOptions::paper_case(0.04, 1);
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let entry = stride::catalog::find_model("telescopic_biped").unwrap();
     let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
     let plant = s.plant();
     let x4 = deviate_along(&s.gait.x, 0.04);
@@ -22,10 +22,10 @@ fn bench(c: &mut Criterion) {
     });
     // the plant's integrator (`--integrator`; the default auto is Rodas5P for a stance under feedback)
     for (name, integrator) in [
-        ("dp5", stride::integrate::Integrator::Dp5),
-        ("dop853", stride::integrate::Integrator::Dop853),
-        ("rodas4", stride::integrate::Integrator::Rodas4),
-        ("rodas5p", stride::integrate::Integrator::Rodas5p),
+        ("dp5", stride::numerics::integrate::Integrator::Dp5),
+        ("dop853", stride::numerics::integrate::Integrator::Dop853),
+        ("rodas4", stride::numerics::integrate::Integrator::Rodas4),
+        ("rodas5p", stride::numerics::integrate::Integrator::Rodas5p),
     ] {
         let mut p = s.plant();
         p.integrator = integrator;

@@ -1,9 +1,9 @@
 //! One passive step at the default gait, one Poincaré Jacobian (variational and by central
 //! differences), one gait search from a nearby guess (with either Jacobian), one symmetric
-//! search (every seed of `stride::symmetric`, at the defaults and at k = 4000 N/m) and one
-//! whole search of every family (`stride::atlas`, what `stride gaits` runs).
+//! search (every seed of `stride::gaits::symmetric`, at the defaults and at k = 4000 N/m) and one
+//! whole search of every family (`stride::gaits::atlas`, what `stride gaits` runs).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use stride::gait::SearchOptions;
+use stride::gaits::poincare::SearchOptions;
 use stride::models::telescopic_biped::Params;
 use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
 
@@ -44,7 +44,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     let differences = SearchOptions {
-        jacobian: stride::gait::JacobianMethod::CentralDifferences,
+        jacobian: stride::gaits::poincare::JacobianMethod::CentralDifferences,
         ..SearchOptions::default()
     };
     group.bench_function("LM from a 1 % guess, central-difference Jacobians", |b| {

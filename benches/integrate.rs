@@ -11,13 +11,13 @@
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
 use std::time::Duration;
-use stride::experiments::{FtcOptions, Setup};
-use stride::ftc::FiniteTime;
-use stride::gait::SearchOptions;
-use stride::hybrid::{NoRecord, Passive};
-use stride::integrate::{Integrator, Tolerances};
+use stride::control::ftc::FiniteTime;
+use stride::experiments::controlled::{FtcOptions, Setup};
+use stride::gaits::poincare::SearchOptions;
 use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap, Robot};
-use stride::simulate::deviate_along;
+use stride::numerics::integrate::{Integrator, Tolerances};
+use stride::sim::deviation::deviate_along;
+use stride::sim::hybrid::{NoRecord, Passive};
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;
@@ -147,7 +147,7 @@ fn passive(c: &mut Criterion) {
 /// the gait, γ = 0.5, T_cs = 0.3 of the stance) until takeoff, on the plant.
 fn controlled(c: &mut Criterion) {
     let o = FtcOptions::paper_case(0.04, 1);
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let entry = stride::catalog::find_model("telescopic_biped").unwrap();
     let s = Setup::<Robot, 3, 3, 4, 1>::from_options(entry, &o).unwrap();
     let x4 = deviate_along(&s.gait.x, 0.04);
     let (q, qd) = BipedMap::new(&s.plant()).state(&x4);

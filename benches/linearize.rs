@@ -1,10 +1,10 @@
 //! The Jacobian of the state right-hand side `[q̇; q̈]` of the paper's robot: closed form from
-//! the generated derivatives (`stride::linearize::rhs_jacobian`) against central differences
-//! of the right-hand side (`stride::jacobian::central_differences`, 4N dynamics evaluations).
+//! the generated derivatives (`stride::model::linearize::rhs_jacobian`) against central differences
+//! of the right-hand side (`stride::numerics::jacobian::central_differences`, 4N dynamics evaluations).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{SVector, Vector1, Vector3, Vector4};
+use stride::model::phase::Phase;
 use stride::models::telescopic_biped::{flight, stance, Model};
-use stride::phase::Phase;
 
 /// `[q̇; q̈]` at `x = [q; q̇]` through the generated dynamics.
 fn rhs<P: Phase<N, U>, const N: usize, const U: usize>(
@@ -25,7 +25,7 @@ fn by_differences<P: Phase<N, U>, const N: usize, const U: usize>(
     x: &[f64],
     u: &SVector<f64, U>,
 ) -> nalgebra::DMatrix<f64> {
-    stride::jacobian::central_differences(
+    stride::numerics::jacobian::central_differences(
         x,
         2 * N,
         |_, v| 1e-6 * v.abs().max(1.0),
@@ -51,7 +51,7 @@ fn bench(c: &mut Criterion) {
     );
     c.bench_function("stance rhs Jacobian 6x6, closed form", |b| {
         b.iter(|| {
-            stride::linearize::rhs_jacobian::<stance::Phase, 3, 3>(
+            stride::model::linearize::rhs_jacobian::<stance::Phase, 3, 3>(
                 black_box(&model),
                 black_box(&qs),
                 black_box(&qds),
@@ -65,7 +65,7 @@ fn bench(c: &mut Criterion) {
     );
     c.bench_function("stance rhs Jacobian 6x6, closed form, into storage", |b| {
         b.iter(|| {
-            stride::linearize::rhs_jacobian_into::<stance::Phase, 3, 3>(
+            stride::model::linearize::rhs_jacobian_into::<stance::Phase, 3, 3>(
                 black_box(&model),
                 black_box(&qs),
                 black_box(&qds),
@@ -80,7 +80,7 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("flight rhs Jacobian 8x8, closed form", |b| {
         b.iter(|| {
-            stride::linearize::rhs_jacobian::<flight::Phase, 4, 1>(
+            stride::model::linearize::rhs_jacobian::<flight::Phase, 4, 1>(
                 black_box(&model),
                 black_box(&qf),
                 black_box(&qdf),

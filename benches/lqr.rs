@@ -3,13 +3,13 @@
 //! full steps) and one DARE solve on its (A, B).
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::DMatrix;
-use stride::dare::solve_dare;
-use stride::gait::SearchOptions;
-use stride::lqr::{
+use stride::control::lqr::{
     linearize, linearize_variational, ControlledMap, FdSteps, Parametrization, DEFAULT_Q, DEFAULT_R,
 };
+use stride::gaits::poincare::SearchOptions;
 use stride::models::telescopic_biped::Params;
 use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap, Robot};
+use stride::numerics::dare::solve_dare;
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;

@@ -4,10 +4,10 @@
 //!
 //! `cargo run --release --example passive_gait [-- torso_biped]`
 
-use stride::gait::{PoincareMap, SearchOptions};
-use stride::hybrid::Hybrid;
-use stride::registry::ModelEntry;
-use stride::robot::{Robot, RobotVisitor};
+use stride::gaits::poincare::{PoincareMap, SearchOptions};
+use stride::model::registry::ModelEntry;
+use stride::model::robot::{Robot, RobotVisitor};
+use stride::sim::hybrid::Hybrid;
 
 struct Report;
 
@@ -36,9 +36,10 @@ impl RobotVisitor for Report {
         }
         println!("  multipliers: {:?}", gait.multipliers);
         let map = PoincareMap::new(&robot);
-        let x0 = stride::simulate::deviate_along(&gait.x, 0.01);
-        let mut traj = stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
-        let run = stride::simulate::run_passive(&map, &x0, &gait.x, 10, &mut traj);
+        let x0 = stride::sim::deviation::deviate_along(&gait.x, 0.01);
+        let mut traj =
+            stride::sim::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
+        let run = stride::gaits::passive_run::run_passive(&map, &x0, &gait.x, 10, &mut traj);
         for s in &run.steps {
             println!("  step {:>2}: |x - x*| = {:.3e}", s.step, s.error_norm);
         }

@@ -10,7 +10,7 @@
 //! A passive gait of the paper's robot and one step from it:
 //!
 //! ```
-//! use stride::gait::{PoincareMap, SearchOptions};
+//! use stride::gaits::poincare::{PoincareMap, SearchOptions};
 //! use stride::models::telescopic_biped as biped;
 //!
 //! let robot = biped::Hybrid::from_values(biped::ENTRY.param_defaults).unwrap();
@@ -18,7 +18,7 @@
 //! let gait = map.gait_at(3.0, &SearchOptions::default()).unwrap();
 //! // a fixed point of the stride-to-stride map: P(x*) = x*
 //! let step = map.apply(&gait.x).unwrap();
-//! let miss = stride::simulate::dist(&step.x_next, &gait.x);
+//! let miss = stride::sim::deviation::dist(&step.x_next, &gait.x);
 //! assert!(miss < 1e-7, "{miss}");
 //! assert!((step.speed - 3.0).abs() < 1e-9);
 //! ```
@@ -58,47 +58,33 @@
 //! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
 #![warn(missing_docs)]
 
-pub mod atlas;
-pub mod constrained;
-pub mod continuation;
-pub mod dare;
-pub mod dare_pencil;
-pub mod design;
+pub mod catalog;
+pub mod control;
 pub mod experiments;
+pub mod gaits;
+pub mod model;
+pub mod numerics;
 #[cfg(feature = "paper")]
-pub mod figures;
-pub mod floquet;
-pub mod ftc;
-pub mod gait;
-pub mod hybrid;
-pub mod integrate;
-pub mod jacobian;
-pub mod linalg;
-pub mod linearize;
-pub mod lqr;
-pub mod phase;
-pub mod qp;
-pub mod regions;
-pub mod registry;
-#[cfg(feature = "paper")]
-pub mod report;
-#[cfg(feature = "paper")]
-pub mod reproduce;
-pub mod robot;
-pub mod shard;
-pub mod simulate;
-pub mod symmetric;
-pub mod trajectory;
-pub mod variational;
+pub mod paper;
+pub mod sim;
 
 /// The generated models, one module per file in `model/`.
 pub mod models {
     include!(concat!(env!("OUT_DIR"), "/models.rs"));
 }
 
-pub use phase::{
+pub use catalog::find_model;
+pub use model::phase::{
     Crossing, Dynamics, DynamicsDerivatives, Event, EventOutcome, GuardGradient, ImpactMatrices,
     ModelParams, Phase, PointKinematics,
 };
-pub use registry::{find_model, ModelEntry};
-pub use robot::{Robot, RobotVisitor, Roles};
+pub use model::registry::ModelEntry;
+pub use model::robot::{Robot, RobotVisitor, Roles};
+
+// The paths the generated code names until it names one interface module.
+#[doc(hidden)]
+pub use gaits::poincare as gait;
+#[doc(hidden)]
+pub use model::{phase, registry, robot};
+#[doc(hidden)]
+pub use sim::{hybrid, trajectory};

@@ -17,7 +17,7 @@ fn main() {
             .unwrap_or_else(|d| panic!("{d}"));
         std::fs::write(out.join(format!("chain{n}.rs")), c.code).unwrap();
         writeln!(index, "#[allow(clippy::all, unused_parens, missing_docs, non_snake_case, dead_code)]\npub mod chain{n} {{ include!(concat!(env!(\"OUT_DIR\"), \"/chain{n}.rs\")); }}").unwrap();
-        writeln!(list, "    ({n}, |x| {{ use stride::phase::Phase as _; let m = chain{n}::Model::default(); let q = nalgebra::SVector::<f64, {n}>::from_fn(|i, _| x[i % x.len()]); let d = chain{n}::swing::Phase::dynamics(&m, &q, &q); d.mass[(0, 0)] + d.coriolis[(0, {last})] + d.gravity[0] }}),", last = n - 1).unwrap();
+        writeln!(list, "    ({n}, |x| {{ use stride::model::phase::Phase as _; let m = chain{n}::Model::default(); let q = nalgebra::SVector::<f64, {n}>::from_fn(|i, _| x[i % x.len()]); let d = chain{n}::swing::Phase::dynamics(&m, &q, &q); d.mass[(0, 0)] + d.coriolis[(0, {last})] + d.gravity[0] }}),", last = n - 1).unwrap();
     }
     list.push_str("];\n");
     std::fs::write(out.join("chains.rs"), index + &list).unwrap();

@@ -5,20 +5,20 @@
 
 use nalgebra::SVector;
 use std::sync::OnceLock;
-use stride::constrained::{
+use stride::control::constrained::{
     run_constrained, Constrained, QpSolver, SampleError, SampleRecord, Settings, Violations,
 };
-use stride::experiments::FtcOptions;
+use stride::experiments::controlled::FtcOptions;
 use stride::models::telescopic_biped::{Hybrid as Biped, PoincareMap as BipedMap, Robot};
-use stride::simulate::{deviated_starts, Direction};
+use stride::sim::deviation::{deviated_starts, Direction};
 use stride::Robot as _;
 
-type Setup = stride::experiments::Setup<Robot, 3, 3, 4, 1>;
+type Setup = stride::experiments::controlled::Setup<Robot, 3, 3, 4, 1>;
 
 fn setup() -> &'static Setup {
     static S: OnceLock<Setup> = OnceLock::new();
     S.get_or_init(|| {
-        let entry = stride::registry::find_model("telescopic_biped").unwrap();
+        let entry = stride::catalog::find_model("telescopic_biped").unwrap();
         let o = FtcOptions::paper_case(0.0, 3);
         Setup::from_options(entry, &o).expect("default set-up")
     })
@@ -380,7 +380,7 @@ fn the_active_set_solver_gives_what_clarabel_gives() {
     };
     let (mut compared, mut binding) = (0, 0);
     for size in [0.03, 0.06] {
-        let x0 = stride::simulate::deviate_along(&s.gait.x, size);
+        let x0 = stride::sim::deviation::deviate_along(&s.gait.x, size);
         let (q0, qd0) = map.state(&x0);
         let a = Constrained::start(&s.reference, &belief, &s.gains, &active, &q0, &qd0).unwrap();
         let b = Constrained::start(&s.reference, &belief, &s.gains, &interior, &q0, &qd0).unwrap();
@@ -415,7 +415,7 @@ fn a_reused_solver_gives_what_a_fresh_one_gives() {
         solver: QpSolver::Clarabel,
         ..Settings::with_foot(0.30)
     };
-    let x0 = stride::simulate::deviate_along(&s.gait.x, 0.03);
+    let x0 = stride::sim::deviation::deviate_along(&s.gait.x, 0.03);
     let (q0, qd0) = map.state(&x0);
     let reused = Constrained::start(&s.reference, &belief, &s.gains, &settings, &q0, &qd0).unwrap();
     let mut compared = 0;

@@ -4,18 +4,18 @@
 
 use nalgebra::Vector3;
 use std::sync::OnceLock;
-use stride::experiments::FtcOptions;
-use stride::ftc::{ground_reaction, Cubic, FiniteTime, Gains};
+use stride::control::ftc::{ground_reaction, Cubic, FiniteTime, Gains};
+use stride::experiments::controlled::FtcOptions;
 use stride::models::telescopic_biped::{stance, Params};
 use stride::models::telescopic_biped::{
     Hybrid as Biped, Model, PoincareMap as BipedMap, Robot, Trajectory as BipedTrajectory,
 };
-use stride::simulate::deviate_along;
+use stride::sim::deviation::deviate_along;
 
-type Setup = stride::experiments::Setup<Robot, 3, 3, 4, 1>;
+type Setup = stride::experiments::controlled::Setup<Robot, 3, 3, 4, 1>;
 
-fn entry() -> &'static stride::registry::ModelEntry {
-    stride::registry::find_model("telescopic_biped").unwrap()
+fn entry() -> &'static stride::model::registry::ModelEntry {
+    stride::catalog::find_model("telescopic_biped").unwrap()
 }
 
 fn options() -> FtcOptions {
@@ -191,7 +191,7 @@ fn the_controller_keeps_a_gait_the_passive_robot_loses() {
     let passive_robot = Biped::new(Model::new(Params::default()));
     let pmap = BipedMap::new(&passive_robot);
     let mut traj = BipedTrajectory::new(&passive_robot.model, 0);
-    let passive = stride::simulate::run_passive(&pmap, &x0, &s.gait.x, 10, &mut traj);
+    let passive = stride::gaits::passive_run::run_passive(&pmap, &x0, &s.gait.x, 10, &mut traj);
     assert!(
         passive.failure.is_some(),
         "the passive robot falls from 1 %"
@@ -259,7 +259,7 @@ fn bad_options_are_refused_with_a_message() {
         ),
         (
             FtcOptions {
-                direction: stride::simulate::Direction::Axis(9),
+                direction: stride::sim::deviation::Direction::Axis(9),
                 ..options()
             },
             "axis",
@@ -281,11 +281,14 @@ fn bad_options_are_refused_with_a_message() {
     // option strings are parsed before a set-up sees them
     let e = "linear".parse::<Cubic>().unwrap_err();
     assert!(e.contains("--cubic is paper or zero-slope"), "{e}");
-    let e = stride::simulate::parse_direction("diagonal", 1, 1).unwrap_err();
+    let e = stride::sim::deviation::parse_direction("diagonal", 1, 1).unwrap_err();
     assert!(e.contains("--direction is scale, axis:i or random"), "{e}");
-    assert!(stride::simulate::parse_deviation("-0.01").is_err());
-    assert_eq!(stride::simulate::parse_deviation("4%").unwrap(), 0.04);
-    assert_eq!(stride::simulate::parse_deviation("0.04").unwrap(), 0.04);
+    assert!(stride::sim::deviation::parse_deviation("-0.01").is_err());
+    assert_eq!(stride::sim::deviation::parse_deviation("4%").unwrap(), 0.04);
+    assert_eq!(
+        stride::sim::deviation::parse_deviation("0.04").unwrap(),
+        0.04
+    );
     let _ = Vector3::<f64>::zeros();
 }
 
@@ -299,7 +302,7 @@ fn the_gain_search_is_no_worse_than_the_papers_gains_on_its_own_grid() {
         ..options()
     };
     let s = Setup::from_options(entry(), &o).unwrap();
-    let r = stride::experiments::tune(&s, 0.04, 1, 30.0, 5.0, 5.0, &|_| {});
+    let r = stride::experiments::controlled::tune(&s, 0.04, 1, 30.0, 5.0, 5.0, &|_| {});
     assert!(
         r.best_foot_length <= r.paper_foot_length,
         "{} > {}",
@@ -400,7 +403,7 @@ fn the_stance_extremes_do_not_depend_on_the_integrator_or_the_sample_count() {
     // the extremes are refined between the samples (threshold crossings by bisection, peaks by
     // golden sections), so three methods with different steps, and 100 samples against 1000,
     // agree to what the integration error allows; the samples' own extremes only bound them
-    use stride::integrate::Integrator;
+    use stride::numerics::integrate::Integrator;
     let base = setup();
     let x = deviate_along(&base.gait.x, 0.05);
     let mut reports = Vec::new();
@@ -460,9 +463,9 @@ fn the_stance_extremes_do_not_depend_on_the_integrator_or_the_sample_count() {
 /// `Hybrid::stance_rhs`, entry by entry to `tol` relative (absolute below 1).
 fn assert_stance_jacobian(
     plant: &Biped,
-    control: &mut dyn stride::hybrid::StanceControl<3, 3>,
+    control: &mut dyn stride::sim::hybrid::StanceControl<3, 3>,
     t: f64,
-    y: &stride::integrate::State<3, 2>,
+    y: &stride::numerics::integrate::State<3, 2>,
     tol: f64,
     what: &str,
 ) {
@@ -491,7 +494,7 @@ fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
     // Hybrid::stance_jacobian (generated derivatives and the law's closed-form ∂u/∂x, what
     // the Rosenbrock methods use) against central differences of Hybrid::stance_rhs, under
     // the exact model and with a heavier plant thigh, inside and outside sig's linear core
-    use stride::integrate::State;
+    use stride::numerics::integrate::State;
     let heavier = Setup::from_options(
         entry(),
         &FtcOptions {
@@ -535,8 +538,8 @@ fn the_closed_loop_jacobian_is_the_difference_quotient_of_the_closed_loop() {
 #[test]
 fn the_passive_stance_jacobian_is_the_difference_quotient_of_the_passive_stance() {
     // what a Rosenbrock method gets in an unactuated stance: the generated derivatives alone
-    use stride::hybrid::Passive;
-    use stride::integrate::State;
+    use stride::numerics::integrate::State;
+    use stride::sim::hybrid::Passive;
     let s = setup();
     let plant = s.plant();
     for t in [0.01, 0.1, 0.25] {

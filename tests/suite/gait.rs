@@ -4,13 +4,13 @@
 
 use nalgebra::{Complex, Vector2, Vector3};
 use std::sync::OnceLock;
-use stride::floquet::{floquet_modes, nearest, FloquetMode};
-use stride::gait::{Gait, SearchOptions};
-use stride::hybrid::{Failure, NoRecord, Recorder, Sample, StanceControl};
+use stride::gaits::poincare::{Gait, SearchOptions};
 use stride::models::telescopic_biped::{flight, stance, Params};
 use stride::models::telescopic_biped::{
     Hybrid as Biped, Model, PoincareMap as BipedMap, Trajectory as BipedTrajectory,
 };
+use stride::numerics::floquet::{floquet_modes, nearest, FloquetMode};
+use stride::sim::hybrid::{Failure, NoRecord, Recorder, Sample, StanceControl};
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;
@@ -178,9 +178,9 @@ fn a_deviated_passive_run_diverges_until_it_fails() {
     let g = default_gait();
     let robot = Biped::new(Model::new(Params::default()));
     let map = BipedMap::new(&robot);
-    let x0 = stride::simulate::deviate_along(&g.x, 0.01);
+    let x0 = stride::sim::deviation::deviate_along(&g.x, 0.01);
     let mut traj = BipedTrajectory::new(&robot.model, 0);
-    let run = stride::simulate::run_passive(&map, &x0, &g.x, 30, &mut traj);
+    let run = stride::gaits::passive_run::run_passive(&map, &x0, &g.x, 30, &mut traj);
     assert!(
         run.failure.is_some(),
         "the passive gait is unstable: a 1 % deviation ends in a failure"
@@ -275,7 +275,7 @@ impl Recorder<3, 4> for Ends {
     }
     fn flight(&mut self, s: &Sample<'_, 4>) {
         if self.flight_first.is_none() {
-            let (q, qd) = stride::hybrid::split(&s.dense.at(s.dense.t0));
+            let (q, qd) = stride::sim::hybrid::split(&s.dense.at(s.dense.t0));
             self.flight_first = Some(std::array::from_fn(
                 |i| if i < 4 { q[i] } else { qd[i - 4] },
             ));
@@ -295,7 +295,14 @@ fn events_are_located_precisely_and_in_the_right_direction() {
         flight_first: None,
     };
     let s = robot
-        .step(q, qd, &mut stride::hybrid::Passive, 0.0, 0.0, &mut ends)
+        .step(
+            q,
+            qd,
+            &mut stride::sim::hybrid::Passive,
+            0.0,
+            0.0,
+            &mut ends,
+        )
         .unwrap();
     // takeoff: b back at b0 while extending
     let (qs, qds) = s.takeoff_stance;
@@ -337,21 +344,21 @@ fn the_branch_search_returns_distinct_periodic_gaits_at_the_speed_asked() {
     assert!(!branches.is_empty());
     for g in &branches {
         let s = map.apply(&g.x).unwrap();
-        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+        assert!(stride::sim::deviation::dist(&s.x_next, &g.x) < 1e-8);
         assert!((s.speed - 3.0).abs() < 1e-8, "{} m/s", s.speed);
     }
     for (i, a) in branches.iter().enumerate() {
         for b in &branches[i + 1..] {
-            assert!(stride::simulate::dist(&a.x, &b.x) > 1e-6);
+            assert!(stride::sim::deviation::dist(&a.x, &b.x) > 1e-6);
             assert!(a.step.flight_duration <= b.step.flight_duration);
         }
     }
     let d = default_gait();
     assert!(branches
         .iter()
-        .any(|g| stride::simulate::dist(&g.x, &d.x) < 1e-6));
+        .any(|g| stride::sim::deviation::dist(&g.x, &d.x) < 1e-6));
     // the long-flight seeds are what they say: the hip sinks at 2 m/s or more at touchdown
-    let long = map.seeds_sinking(3.0, &stride::gait::LONG_FLIGHT_SINKS);
+    let long = map.seeds_sinking(3.0, &stride::gaits::poincare::LONG_FLIGHT_SINKS);
     assert!(!long.is_empty());
     for (_, x) in long.iter().take(20) {
         let (q, qd) = map.state(x);
@@ -363,7 +370,7 @@ fn the_branch_search_returns_distinct_periodic_gaits_at_the_speed_asked() {
 
 #[test]
 fn the_arclength_continuation_follows_the_family_the_hops_in_place_and_their_running_branch() {
-    use stride::continuation::{ArcEnd, ArclengthOptions};
+    use stride::gaits::continuation::{ArcEnd, ArclengthOptions};
     let opts = SearchOptions::default();
     let robot = search_robot(Params::default());
     let map = BipedMap::new(&robot);
@@ -377,18 +384,18 @@ fn the_arclength_continuation_follows_the_family_the_hops_in_place_and_their_run
     assert_eq!(
         ends,
         [
-            ArcEnd::Family(stride::gait::FamilyEnd::FlightVanishes),
-            ArcEnd::Family(stride::gait::FamilyEnd::LegCollapses)
+            ArcEnd::Family(stride::gaits::poincare::FamilyEnd::FlightVanishes),
+            ArcEnd::Family(stride::gaits::poincare::FamilyEnd::LegCollapses)
         ]
     );
     let (lo, hi) = fam.range();
     assert!(lo < 2.7 && hi > 4.7, "{lo}..{hi}");
     for g in fam.gaits.iter().step_by(7) {
         let s = map.apply(&g.x).unwrap();
-        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+        assert!(stride::sim::deviation::dist(&s.x_next, &g.x) < 1e-8);
         // the speed continuation's gait at the same speed is the same gait
         let same = map.find_gait(g.step.speed, &g.x, &opts).unwrap();
-        assert!(stride::simulate::dist(&same.x, &g.x) < 1e-6);
+        assert!(stride::sim::deviation::dist(&same.x, &g.x) < 1e-6);
     }
     // with a stiff spring the seeds find a hop in place, which steps in the speed cannot
     // follow; along the curve, the energy (and flight) grows at a speed of zero
@@ -409,8 +416,14 @@ fn the_arclength_continuation_follows_the_family_the_hops_in_place_and_their_run
     // there, forward and backward (mirror images), each gait periodic and moving
     assert_eq!(arc.branch_points.len(), 1, "{:?}", arc.branch_points);
     let near = &arc.gaits[arc.branch_points[0]];
-    let t = stride::continuation::tangent(&near.jacobian).unwrap();
-    let switched = map.switch_branch(near, &t, stride::continuation::BRANCH_STEP, &o, &opts);
+    let t = stride::gaits::continuation::tangent(&near.jacobian).unwrap();
+    let switched = map.switch_branch(
+        near,
+        &t,
+        stride::gaits::continuation::BRANCH_STEP,
+        &o,
+        &opts,
+    );
     assert_eq!(switched.len(), 2);
     let mut speeds = Vec::new();
     for (g, dir) in &switched {
@@ -418,7 +431,7 @@ fn the_arclength_continuation_follows_the_family_the_hops_in_place_and_their_run
         let b = map.continue_along(g, dir.clone(), &short, &opts, |_| {});
         for g in &b.gaits {
             let s = map.apply(&g.x).unwrap();
-            assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+            assert!(stride::sim::deviation::dist(&s.x_next, &g.x) < 1e-8);
             assert!(g.step.speed.abs() > 1e-3, "{} m/s", g.step.speed);
         }
         let last = b.gaits.last().unwrap().step.speed;
@@ -437,6 +450,6 @@ fn the_arclength_continuation_follows_the_family_the_hops_in_place_and_their_run
     for g in arc.gaits.iter().step_by(4) {
         assert!(g.step.speed.abs() < 1e-9);
         let s = map.apply(&g.x).unwrap();
-        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+        assert!(stride::sim::deviation::dist(&s.x_next, &g.x) < 1e-8);
     }
 }

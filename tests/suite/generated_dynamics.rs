@@ -6,8 +6,8 @@
 //! passive arcs (RK4), momentum conservation and continuity at events.
 
 use rand::{Rng, SeedableRng};
+use stride::model::registry::{ModelEntry, PhaseEntry};
 use stride::models::MODELS;
-use stride::registry::{ModelEntry, PhaseEntry};
 
 use crate::common::dense;
 use dense::{all_phases, solve, Mat};
@@ -28,7 +28,12 @@ fn params(m: &ModelEntry) -> Vec<f64> {
     m.param_defaults.to_vec()
 }
 
-fn eval(ph: &PhaseEntry, p: &[f64], q: &[f64], qd: &[f64]) -> stride::registry::DynamicsReport {
+fn eval(
+    ph: &PhaseEntry,
+    p: &[f64],
+    q: &[f64],
+    qd: &[f64],
+) -> stride::model::registry::DynamicsReport {
     (ph.eval)(p, q, qd).expect("valid lengths")
 }
 

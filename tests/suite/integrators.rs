@@ -3,10 +3,10 @@
 //! but the evaluation count.
 
 use nalgebra::Vector3;
-use stride::gait::SearchOptions;
-use stride::hybrid::{NoRecord, Passive, Recorder, Sample, Step};
-use stride::integrate::{Integrator, Tolerances};
+use stride::gaits::poincare::SearchOptions;
 use stride::models::telescopic_biped::{flight, Hybrid as Biped, Model, Params, PoincareMap};
+use stride::numerics::integrate::{Integrator, Tolerances};
+use stride::sim::hybrid::{NoRecord, Passive, Recorder, Sample, Step};
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;

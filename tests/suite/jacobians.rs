@@ -1,5 +1,5 @@
 //! The generated derivatives and the closed-form Jacobians assembled from them
-//! (`stride::linearize`), for every model in `model/`, every phase and every event, against
+//! (`stride::model::linearize`), for every model in `model/`, every phase and every event, against
 //! central finite differences of the generated dynamics and guards: ∂M/∂q_k against M,
 //! ∂(h q̇)/∂q and ∂(h q̇)/∂q̇ against h q̇, ∂G/∂q against G, ∂B/∂q_k against B; ∂q̈/∂q,
 //! ∂q̈/∂q̇ and ∂q̈/∂u against q̈ solved here from M, h, G and B; the guards' gradients
@@ -8,10 +8,10 @@
 
 use nalgebra::SVector;
 use rand::{Rng, SeedableRng};
+use stride::model::phase::Phase;
+use stride::model::registry::{DynamicsReport, ModelEntry, PhaseEntry};
+use stride::model::robot::{Robot, RobotVisitor};
 use stride::models::MODELS;
-use stride::phase::Phase;
-use stride::registry::{DynamicsReport, ModelEntry, PhaseEntry};
-use stride::robot::{Robot, RobotVisitor};
 
 use crate::common::dense;
 use dense::{all_phases, solve, Mat};
@@ -251,7 +251,7 @@ fn check_rhs<P: Phase<N, U>, const N: usize, const U: usize>(model: &P::Model, r
             SVector::<f64, N>::from_column_slice(&qd),
             SVector::<f64, U>::from_column_slice(&u),
         );
-        let jac = stride::linearize::rhs_jacobian::<P, N, U>(model, &q, &qd, &u)
+        let jac = stride::model::linearize::rhs_jacobian::<P, N, U>(model, &q, &qd, &u)
             .unwrap_or_else(|e| panic!("{}: {e}", P::NAME));
         // f(x, u) = [q̇; q̈] through the generated dynamics and stride's own solve
         let f = |x: &[f64], w: &[f64]| -> Vec<f64> {
@@ -276,9 +276,10 @@ fn check_rhs<P: Phase<N, U>, const N: usize, const U: usize>(model: &P::Model, r
             nalgebra::DMatrix::from_element(2 * N, 2 * N, f64::NAN),
             nalgebra::DMatrix::from_element(2 * N, U, f64::NAN),
         );
-        let qdd =
-            stride::linearize::rhs_jacobian_into::<P, N, U>(model, &q, &qd, &u, &mut js, &mut ju)
-                .unwrap();
+        let qdd = stride::model::linearize::rhs_jacobian_into::<P, N, U>(
+            model, &q, &qd, &u, &mut js, &mut ju,
+        )
+        .unwrap();
         assert_eq!((&js, &ju), (&jac.state, &jac.input));
         assert_eq!(qdd.as_slice(), &jac.rhs.as_slice()[N..]);
         assert_eq!(jac.state.shape(), (2 * N, 2 * N));
@@ -315,7 +316,7 @@ impl RobotVisitor for RhsJacobians {
         self,
         entry: &'static ModelEntry,
     ) {
-        use stride::phase::ModelParams;
+        use stride::model::phase::ModelParams;
         let model = R::Model::from_values(entry.param_defaults).expect("defaults");
         let mut r = rng();
         check_rhs::<R::Stance, NS, US>(&model, &mut r);

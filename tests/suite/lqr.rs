@@ -5,20 +5,22 @@
 
 use nalgebra::{Complex, DMatrix, DVector, Vector3};
 use std::sync::OnceLock;
-use stride::dare::{eigenvalues, residual_matrix, solve_dare, spectral_radius, DareError};
-use stride::dare_pencil::solve_dare_pencil;
-use stride::floquet::{floquet_modes, nearest};
-use stride::gait::{Gait, SearchOptions};
-use stride::hybrid::{Failure, NoRecord, Passive};
-use stride::lqr::{
+use stride::control::lqr::{
     design, linearize, lqr_region, run_lqr, ControlledMap, Lqr, LqrSettings, Parametrization,
     RegionOptions, UnitMode,
 };
+use stride::gaits::poincare::{Gait, SearchOptions};
 use stride::models::telescopic_biped::Params;
 use stride::models::telescopic_biped::{
     Hybrid as Biped, Model, PoincareMap as BipedMap, Robot, Trajectory as BipedTrajectory,
 };
-use stride::simulate::{deviate_along, Direction};
+use stride::numerics::dare::{
+    eigenvalues, residual_matrix, solve_dare, spectral_radius, DareError,
+};
+use stride::numerics::dare_pencil::solve_dare_pencil;
+use stride::numerics::floquet::{floquet_modes, nearest};
+use stride::sim::deviation::{deviate_along, Direction};
+use stride::sim::hybrid::{Failure, NoRecord, Passive};
 
 /// The paper's robot's default gait speed (its model file's `[robot.gait] speed`).
 const DEFAULT_SPEED: f64 = 3.0;
@@ -36,7 +38,7 @@ fn check_solution(
     b: &DMatrix<f64>,
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
-    s: &stride::dare::DareSolution,
+    s: &stride::numerics::dare::DareSolution,
 ) {
     let res = residual_matrix(a, b, q, r, &s.p).unwrap();
     assert!(
@@ -448,7 +450,7 @@ fn a_small_deviation_comes_back_at_the_closed_loop_rate() {
     );
     // the same start without control falls
     let mut traj = BipedTrajectory::new(&plant.model, 0);
-    let passive = stride::simulate::run_passive(&map, &x0, &g.x, 20, &mut traj);
+    let passive = stride::gaits::passive_run::run_passive(&map, &x0, &g.x, 20, &mut traj);
     assert!(
         passive.failure.is_some()
             || passive.steps.last().unwrap().error_norm > 10.0 * run.start_error_norm
@@ -531,7 +533,7 @@ fn actuator_limits_clip_the_parameters() {
     };
     assert!(matches!(
         design(&map, &g.x, g.step.stance_duration, &bad),
-        Err(stride::lqr::LqrError::Settings { .. })
+        Err(stride::control::lqr::LqrError::Settings { .. })
     ));
 }
 
@@ -625,15 +627,15 @@ fn the_region_is_bracketed_by_its_trials() {
 #[test]
 fn the_json_interface_has_its_fields() {
     let settings = LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1);
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
-    let setup = stride::lqr::LqrSetup::<Robot, 3, 3, 4, 1>::new(
+    let entry = stride::catalog::find_model("telescopic_biped").unwrap();
+    let setup = stride::control::lqr::LqrSetup::<Robot, 3, 3, 4, 1>::new(
         entry,
         entry.param_defaults,
         None,
         &settings,
     )
     .unwrap();
-    let (v, failure) = stride::lqr::lqr_json(&setup, 0.002, &Direction::Scale, 4, None);
+    let (v, failure) = stride::control::lqr::lqr_json(&setup, 0.002, &Direction::Scale, 4, None);
     assert!(failure.is_none(), "{failure:?}");
     let s = &v["settings"];
     for key in [
@@ -661,7 +663,7 @@ fn the_json_interface_has_its_fields() {
     assert!(v["failure"].is_null());
     assert!(v["closed_loop_spectral_radius"].as_f64().unwrap() < 1.0);
     // a failing run reports its failure's kind
-    let (v, failure) = stride::lqr::lqr_json(&setup, 0.04, &Direction::Scale, 4, None);
+    let (v, failure) = stride::control::lqr::lqr_json(&setup, 0.04, &Direction::Scale, 4, None);
     assert!(failure.is_some_and(|f| f.starts_with("step 1 failed:")));
     assert_eq!(v["failure"]["kind"], "negative_normal_force");
     // the region command's fields, with a coarse bisection to stay quick
@@ -669,7 +671,7 @@ fn the_json_interface_has_its_fields() {
         resolution: 0.02,
         ..RegionOptions::default()
     };
-    let r = stride::lqr::lqr_region_json(&setup, &Direction::Scale, &opts);
+    let r = stride::control::lqr::lqr_region_json(&setup, &Direction::Scale, &opts);
     for key in [
         "region",
         "ftc_region",
@@ -718,6 +720,6 @@ fn linearize_reports_a_failing_step_as_a_value() {
             g.step.stance_duration,
             &LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1)
         ),
-        Err(stride::lqr::LqrError::Linearization { .. })
+        Err(stride::control::lqr::LqrError::Linearization { .. })
     ));
 }

@@ -7,7 +7,7 @@ use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use stride::reproduce::{Results, Summary};
+use stride::paper::reproduce::{Results, Summary};
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("stride-{name}-{}", std::process::id()));
@@ -21,12 +21,15 @@ fn quick_run() -> &'static (PathBuf, Summary) {
     RUN.get_or_init(|| {
         let dir = tmpdir("reproduce-quick");
         let t0 = std::time::Instant::now();
-        let entry = stride::registry::find_model("telescopic_biped").unwrap();
-        let summary =
-            stride::reproduce::reproduce::<stride::models::telescopic_biped::Robot, 3, 3, 4, 1>(
-                entry, &dir, true, None,
-            )
-            .expect("reproduce --quick");
+        let entry = stride::catalog::find_model("telescopic_biped").unwrap();
+        let summary = stride::paper::reproduce::reproduce::<
+            stride::models::telescopic_biped::Robot,
+            3,
+            3,
+            4,
+            1,
+        >(entry, &dir, true, None)
+        .expect("reproduce --quick");
         eprintln!(
             "reproduce --quick: {:.1} s ({:?})",
             t0.elapsed().as_secs_f64(),
@@ -293,19 +296,19 @@ fn results_json_is_the_typed_results_and_the_report_is_rendered_from_them() {
     let (dir, _) = quick_run();
     let file = read_json(&dir.join("results.json"));
     let results: Results =
-        stride::reproduce::results::load(&dir.join("results.json")).expect("typed results");
+        stride::paper::results::load(&dir.join("results.json")).expect("typed results");
     // lossless: the typed value serializes back to the very same JSON
     assert_eq!(serde_json::to_value(&results).unwrap(), file);
     // report.md is the rendering of exactly these results, and has no blanks
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert_eq!(stride::report::render(&results), report);
+    assert_eq!(stride::paper::report::render(&results), report);
     assert!(
         !report.contains("NaN") && !report.contains("inf "),
         "report.md prints a non-number"
     );
     // one entry per figure, in the table's order
     let stems: Vec<&str> = results.figures.iter().map(|f| f.stem.as_str()).collect();
-    let table: Vec<&str> = stride::reproduce::plots::FIGURES
+    let table: Vec<&str> = stride::paper::plots::FIGURES
         .iter()
         .map(|f| f.stem)
         .collect();
@@ -343,7 +346,7 @@ fn a_missing_or_null_field_is_an_error_naming_it() {
             }
         }
         std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
-        let err = stride::reproduce::results::load::<Results>(&path)
+        let err = stride::paper::results::load::<Results>(&path)
             .expect_err("an incomplete results.json must not load");
         if replacement.is_none() {
             assert!(
@@ -354,7 +357,7 @@ fn a_missing_or_null_field_is_an_error_naming_it() {
             assert!(err.contains("null"), "{parent}/{field}: {err}");
         }
         // and --only refuses it with that sentence
-        let e = stride::reproduce::redraw(&out, "report").expect_err("redraw");
+        let e = stride::paper::reproduce::redraw(&out, "report").expect_err("redraw");
         assert_eq!(e, err);
     }
     let _ = std::fs::remove_dir_all(&out);
@@ -368,8 +371,8 @@ fn only_redraws_each_figure_and_the_report_from_the_saved_files() {
     for f in ["results.json", "traces.json"] {
         std::fs::copy(dir.join(f), out.join(f)).unwrap();
     }
-    for name in stride::reproduce::redraw_names() {
-        let files = stride::reproduce::redraw(&out, name).expect(name);
+    for name in stride::paper::reproduce::redraw_names() {
+        let files = stride::paper::reproduce::redraw(&out, name).expect(name);
         assert!(!files.is_empty(), "{name}: nothing written");
         for f in files {
             let want = dir.join(f.file_name().unwrap());
@@ -382,10 +385,10 @@ fn only_redraws_each_figure_and_the_report_from_the_saved_files() {
         }
     }
     // a prefix of one name is that figure; an unknown or ambiguous name lists the names
-    let files = stride::reproduce::redraw(&out, "fig15").unwrap();
+    let files = stride::paper::reproduce::redraw(&out, "fig15").unwrap();
     assert!(files[0].ends_with("fig15_phase_diagram.svg"));
     for bad in ["fig99", "fig0", ""] {
-        let e = stride::reproduce::redraw(&out, bad).expect_err(bad);
+        let e = stride::paper::reproduce::redraw(&out, bad).expect_err(bad);
         assert!(
             e.contains("fig15_phase_diagram") && e.contains("report"),
             "{bad}: {e}"
@@ -418,11 +421,11 @@ fn only_redraws_each_figure_and_the_report_from_the_saved_files() {
 /// Rows (top to bottom) with dark ink of `text` drawn at 13 px by the PNG backend.
 fn ink_rows(text: &str) -> (i32, i32) {
     use plotters::prelude::*;
-    stride::figures::init_font().unwrap();
+    stride::paper::figures::init_font().unwrap();
     let (w, h) = (60u32, 40u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
-        let root = stride::figures::Png::new(BitMapBackend::with_buffer(&mut buf, (w, h)))
+        let root = stride::paper::figures::Png::new(BitMapBackend::with_buffer(&mut buf, (w, h)))
             .unwrap()
             .into_drawing_area();
         root.draw(&Text::new(
@@ -459,7 +462,7 @@ fn png_text_puts_points_and_commas_on_the_baseline() {
 
 #[test]
 fn clip_cuts_lines_at_the_box_and_breaks_them() {
-    let c = stride::figures::clip(
+    let c = stride::paper::figures::clip(
         &[(0.0, 0.0), (2.0, 0.0), (2.0, 10.0), (0.5, 0.5)],
         (-1.0, 3.0),
         (-1.0, 1.0),

@@ -5,11 +5,11 @@
 
 use crate::common;
 use common::stride;
-use stride::gait::{PoincareMap, SearchOptions};
-use stride::hybrid::Hybrid;
-use stride::phase::Event;
-use stride::registry::ModelEntry;
-use stride::robot::{Robot, RobotVisitor};
+use stride::gaits::poincare::{PoincareMap, SearchOptions};
+use stride::model::phase::Event;
+use stride::model::registry::ModelEntry;
+use stride::model::robot::{Robot, RobotVisitor};
+use stride::sim::hybrid::Hybrid;
 
 /// What one robot's checks found, or what failed.
 struct Checks;
@@ -52,7 +52,7 @@ impl RobotVisitor for Checks {
             .map_err(|e| format!("{}: {e}", entry.name))?;
         // periodic: P(x*) = x*
         let s = map.apply(&g.x).map_err(|f| f.to_string())?;
-        let err = stride::simulate::dist(&s.x_next, &g.x);
+        let err = stride::sim::deviation::dist(&s.x_next, &g.x);
         if err > 1e-7 {
             return Err(format!("{}: |P(x*) - x*| = {err:e}", entry.name));
         }
@@ -186,7 +186,7 @@ fn gait_gaits_and_simulate_run_on_every_model() {
 
 /// The paper's robot with one parameter set to `value`.
 fn edited(name: &str, value: f64) -> stride::models::telescopic_biped::Hybrid {
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let entry = stride::catalog::find_model("telescopic_biped").unwrap();
     let values = entry.params_with(&[(name.to_string(), value)]).unwrap();
     stride::models::telescopic_biped::Hybrid::from_values(&values)
         .unwrap()
@@ -218,7 +218,7 @@ fn gait_search_survives_parameter_edits() {
             match map.default_gait(&SearchOptions::default()) {
                 Ok(g) => {
                     let s = map.apply(&g.x).unwrap();
-                    let err = stride::simulate::dist(&s.x_next, &g.x);
+                    let err = stride::sim::deviation::dist(&s.x_next, &g.x);
                     assert!(err < 1e-7, "{name}={value}: |P(x*) - x*| = {err:e}");
                     format!("{name}={value}: gait at {:.3} m/s", g.step.speed)
                 }
@@ -250,7 +250,7 @@ fn a_gait_after_a_parameter_edit_is_the_one_continued_from_the_default_robot() {
     }
     let target = edited("k", 1300.0);
     let direct = PoincareMap::new(&target).gait_at(3.0, &opts).unwrap();
-    let d = stride::simulate::dist(&direct.x, &g.x);
+    let d = stride::sim::deviation::dist(&direct.x, &g.x);
     assert!(d < 1e-6, "continued {:?} vs direct {:?}", g.x, direct.x);
 }
 
@@ -386,7 +386,10 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         let robot = edited("k", k).without_contact_check();
         let map = PoincareMap::new(&robot);
         let s = map.apply(&x).unwrap();
-        assert!(stride::simulate::dist(&s.x_next, &x) < 1e-7, "k = {k}");
+        assert!(
+            stride::sim::deviation::dist(&s.x_next, &x) < 1e-7,
+            "k = {k}"
+        );
         assert!((s.speed - 3.0).abs() < 1e-6, "k = {k}: {} m/s", s.speed);
     }
     // the map: one CSV row per point, the figure as SVG and PNG
@@ -424,7 +427,7 @@ fn design_finds_parameter_values_whose_gait_runs_at_the_target_speed() {
         .collect();
     let robot = edited("k", 5000.0).without_contact_check();
     let s = PoincareMap::new(&robot).apply(&x).unwrap();
-    assert!(stride::simulate::dist(&s.x_next, &x) < 1e-7);
+    assert!(stride::sim::deviation::dist(&s.x_next, &x) < 1e-7);
     assert!((s.speed - 1.0).abs() < 1e-6, "{} m/s", s.speed);
     // an unreachable target is a sentence and a non-zero exit, with what was searched
     let (code, _, err) = stride(&[

@@ -5,15 +5,15 @@
 //! robot agreeing with DP5(4).
 
 use nalgebra::{DMatrix, Vector1, Vector2};
-use stride::experiments::{FtcOptions, Setup};
-use stride::ftc::FiniteTime;
-use stride::hybrid::{Failure, NoRecord, PhaseKind};
-use stride::integrate::{
+use stride::control::ftc::FiniteTime;
+use stride::experiments::controlled::{FtcOptions, Setup};
+use stride::models::telescopic_biped::{PoincareMap, Robot};
+use stride::numerics::integrate::{
     integrate, integrate_with, Crossing, Guard, IntegrationError, Integrator, JacobianSource,
     Method, State, Stats, Stop, Tolerances,
 };
-use stride::models::telescopic_biped::{PoincareMap, Robot};
-use stride::simulate::deviate_along;
+use stride::sim::deviation::deviate_along;
+use stride::sim::hybrid::{Failure, NoRecord, PhaseKind};
 
 const ROSENBROCK: [Method; 2] = [Method::Rodas4, Method::Rodas5p];
 
@@ -248,7 +248,7 @@ fn an_integration_past_its_step_budget_is_a_typed_failure() {
 
 fn setup() -> Setup<Robot, 3, 3, 4, 1> {
     let o = FtcOptions::paper_case(0.04, 1);
-    let entry = stride::registry::find_model("telescopic_biped").unwrap();
+    let entry = stride::catalog::find_model("telescopic_biped").unwrap();
     Setup::from_options(entry, &o).expect("the default set-up")
 }
 

@@ -6,8 +6,8 @@
 
 use crate::common::stride;
 use std::f64::consts::PI;
-use stride::atlas::AtlasOptions;
-use stride::gait::SearchOptions;
+use stride::gaits::atlas::AtlasOptions;
+use stride::gaits::poincare::SearchOptions;
 use stride::models::telescopic_biped::{Hybrid as Biped, Model, Params, PoincareMap as BipedMap};
 
 fn search_robot(p: Params) -> Biped {
@@ -140,7 +140,7 @@ fn check_grid(edits: &[(&str, f64)]) -> usize {
             .gait_on_atlas(&atlas, v, &opts)
             .unwrap_or_else(|| panic!("{name} {value}: no gait at {v} m/s on the families"));
         let again = map.apply(&g.x).unwrap();
-        let miss = stride::simulate::dist(&again.x_next, &g.x);
+        let miss = stride::sim::deviation::dist(&again.x_next, &g.x);
         assert!(
             miss <= 1e-9,
             "{name} {value}: the gait at {v} is off by {miss:e}"
@@ -227,7 +227,7 @@ fn the_symmetric_seeds_find_the_default_robots_family_and_its_mirror_image() {
     assert!(gaits.iter().any(|g| g.step.speed < -2.6));
     for g in &gaits {
         let s = map.apply(&g.x).unwrap();
-        assert!(stride::simulate::dist(&s.x_next, &g.x) < 1e-8);
+        assert!(stride::sim::deviation::dist(&s.x_next, &g.x) < 1e-8);
     }
 }
 

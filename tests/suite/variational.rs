@@ -1,8 +1,8 @@
-//! The step's derivatives from its variational equations (`stride::variational`) against
+//! The step's derivatives from its variational equations (`stride::sim::variational`) against
 //! central differences of whole steps and against the Taylor remainder of the nonlinear map,
 //! for the paper's robot at its gait and away from it.
 
-use stride::gait::{JacobianMethod, SearchOptions};
+use stride::gaits::poincare::{JacobianMethod, SearchOptions};
 use stride::models::telescopic_biped::{Hybrid as Biped, Model, Params, PoincareMap as BipedMap};
 
 fn robot() -> Biped {
@@ -38,7 +38,7 @@ fn the_poincare_jacobian_matches_central_differences() {
         assert!(error < 1e-6, "{error:e} (FD's own {fd_error:e})");
         assert!((&dvv - &dv6).amax() < 1e-6 * dv6.amax());
         assert_eq!(sv.x_next.len(), s6.x_next.len());
-        let miss = stride::simulate::dist(&sv.x_next, &s6.x_next);
+        let miss = stride::sim::deviation::dist(&sv.x_next, &s6.x_next);
         assert!(miss < 1e-9, "the recorded step is the same step: {miss:e}");
     }
 }
@@ -57,7 +57,7 @@ fn the_gait_search_reaches_the_same_gait_with_either_jacobian() {
             },
         )
         .unwrap();
-    let miss = stride::simulate::dist(&var.x, &fd.x);
+    let miss = stride::sim::deviation::dist(&var.x, &fd.x);
     assert!(miss < 1e-8, "{miss:e}");
     for (a, b) in var.multipliers.iter().zip(&fd.multipliers) {
         assert!((a.0 - b.0).hypot(a.1 - b.1) < 1e-6, "{a:?} {b:?}");
@@ -66,7 +66,9 @@ fn the_gait_search_reaches_the_same_gait_with_either_jacobian() {
 
 #[test]
 fn the_lqr_s_a_and_b_match_central_differences() {
-    use stride::lqr::{linearize, linearize_variational, ControlledMap, FdSteps, Parametrization};
+    use stride::control::lqr::{
+        linearize, linearize_variational, ControlledMap, FdSteps, Parametrization,
+    };
     use stride::models::telescopic_biped::Robot;
     let robot = robot();
     let map = BipedMap::new(&robot);
@@ -108,7 +110,7 @@ fn the_lqr_s_a_and_b_match_central_differences() {
             let u: Vec<f64> = w.iter().map(|v| eps * v).collect();
             let p = cmap.apply(&g.x, &u).unwrap().x_next;
             let lin: Vec<f64> = p0.iter().zip(bw.iter()).map(|(a, b)| a + eps * b).collect();
-            stride::simulate::dist(&p, &lin)
+            stride::sim::deviation::dist(&p, &lin)
         };
         let (r1, r2, r3) = (remainder(0.4), remainder(0.2), remainder(0.1));
         eprintln!("remainders {r1:e} {r2:e} {r3:e}");

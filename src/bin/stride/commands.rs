@@ -4,11 +4,12 @@
 
 use serde_json::json;
 use std::path::PathBuf;
-use stride::gait::{Family, Gait, PoincareMap, SearchOptions};
-use stride::hybrid::Hybrid;
-use stride::registry::ModelEntry;
-use stride::reproduce::{gait_json_named, results::GaitRecord};
-use stride::robot::{Robot, RobotVisitor};
+use stride::gaits::poincare::{Family, Gait, PoincareMap, SearchOptions};
+use stride::model::registry::ModelEntry;
+use stride::model::robot::{Robot, RobotVisitor};
+use stride::paper::reproduce::gait_json_named;
+use stride::paper::results::GaitRecord;
+use stride::sim::hybrid::Hybrid;
 
 /// Implements [`RobotVisitor`] for a command type: `$body` runs with the robot type `R`, its
 /// sizes `NS, US, NF, UF`, the command as `$cmd` and its registry entry as `$entry`.
@@ -41,7 +42,7 @@ pub fn on_robot<V: RobotVisitor<Output = Result<(), String>>>(
 ) -> Result<(), String> {
     stride::models::visit_robot(model, visitor).unwrap_or_else(|_| {
         let known = stride::models::ROBOTS.join(", ");
-        Err(match stride::registry::find_model(model) {
+        Err(match stride::catalog::find_model(model) {
             Some(_) => format!(
                 "model `{model}` has no [robot] table, so it cannot run (running robots: {known})"
             ),
@@ -70,8 +71,8 @@ fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> se
         .zip(values)
         .map(|(n, v)| (n.to_string(), json!(v)))
         .collect();
-    let tol = stride::integrate::Tolerances::default();
-    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": stride::integrate::default_integrator()})
+    let tol = stride::numerics::integrate::Tolerances::default();
+    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": stride::numerics::integrate::default_integrator()})
 }
 
 fn print_gait(g: &Gait, names: &[String]) {
@@ -143,7 +144,7 @@ fn find<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
     speed: Option<f64>,
     opts: &SearchOptions,
-) -> Result<Gait, stride::gait::NoGait>
+) -> Result<Gait, stride::gaits::poincare::NoGait>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -155,7 +156,7 @@ fn find_located<R, const NS: usize, const US: usize, const NF: usize, const UF: 
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
     speed: Option<f64>,
     opts: &SearchOptions,
-) -> Result<(Gait, Option<stride::gait::GaitOrigin>), stride::gait::NoGait>
+) -> Result<(Gait, Option<stride::gaits::atlas::GaitOrigin>), stride::gaits::poincare::NoGait>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -214,7 +215,7 @@ robot_command!(GaitCmd, |cmd, entry| {
                 cmd.max_phase_time,
                 &opts,
             )?;
-            let origin = Some(stride::gait::GaitOrigin::Followed);
+            let origin = Some(stride::gaits::atlas::GaitOrigin::Followed);
             match cmd.speed {
                 None => Ok((g, origin)),
                 Some(v) => {
@@ -295,7 +296,7 @@ pub struct GaitsCmd {
 
 /// One family of the whole search as JSON.
 fn mapped_family_json(
-    f: &stride::atlas::MappedFamily,
+    f: &stride::gaits::atlas::MappedFamily,
     names: &[String],
     weight: f64,
 ) -> serde_json::Value {
@@ -384,14 +385,17 @@ robot_command!(GaitsCmd, |cmd, entry| {
     if let Some(file) = &cmd.follow {
         let g =
             followed_gait::<R, NS, US, NF, UF>(entry, &values, file, cmd.max_phase_time, &opts)?;
-        extra.insert(0, (g, stride::atlas::SeedSource::ParameterContinuation));
+        extra.insert(
+            0,
+            (g, stride::gaits::atlas::SeedSource::ParameterContinuation),
+        );
     }
     eprintln!(
         "searching every family of passive gaits of {} ...",
         entry.name
     );
     let atlas = map.atlas(
-        &stride::atlas::AtlasOptions::default(),
+        &stride::gaits::atlas::AtlasOptions::default(),
         &opts,
         extra,
         |_| {},
@@ -411,7 +415,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
                 .ok_or(searched)
         }).map_err(|searched| {
             if !R::ROLES.passive_gait {
-                return format!("`{}`: {}", entry.name, stride::gait::NoGait::declared(0.0));
+                return format!("`{}`: {}", entry.name, stride::gaits::poincare::NoGait::declared(0.0));
             }
             format!(
                 "no passive gait found for `{}`: seeds at {} speeds from {:.2} to {:.2} m/s converged nowhere",
@@ -428,7 +432,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
     );
     // a hop in place has speed 0 to the search's precision: print 0.000, not -0.000
     let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
-    let show = |g: &stride::gait::Gait| {
+    let show = |g: &stride::gaits::poincare::Gait| {
         eprint!(
             "\r  {:.3} m/s, {:.2} J   ",
             tidy(g.step.speed),
@@ -438,14 +442,14 @@ robot_command!(GaitsCmd, |cmd, entry| {
     let (mut fam, folds, arc_ends, branches) = if cmd.arclength {
         let a = map.family_arclength(
             &seed,
-            &stride::continuation::ArclengthOptions::default(),
+            &stride::gaits::continuation::ArclengthOptions::default(),
             &opts,
             show,
         );
         (a.family, a.folds, a.ends, a.branches)
     } else {
         let fam = map.family_through(&seed, cmd.step, &opts, show);
-        let ends = [fam.low_end, fam.high_end].map(stride::continuation::ArcEnd::Family);
+        let ends = [fam.low_end, fam.high_end].map(stride::gaits::continuation::ArcEnd::Family);
         (fam, Vec::new(), ends, Vec::new())
     };
     let branches_json: Vec<serde_json::Value> = branches
@@ -594,7 +598,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
                     tidy(g.step.speed),
                     g.step.energy_start,
                     g.step.flight_duration,
-                    if end == stride::continuation::ArcEnd::PhaseTimeLimit {
+                    if end == stride::gaits::continuation::ArcEnd::PhaseTimeLimit {
                         format!(
                             "{} ({} s, --max-phase-time)",
                             end.describe(),
@@ -620,7 +624,7 @@ fn parameter_seed<R, const NS: usize, const US: usize, const NF: usize, const UF
     values: &[f64],
     max_phase_time: f64,
     opts: &SearchOptions,
-) -> Vec<(Gait, stride::atlas::SeedSource)>
+) -> Vec<(Gait, stride::gaits::atlas::SeedSource)>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -637,8 +641,8 @@ where
     let Ok(g) = PoincareMap::new(&base).default_gait(opts) else {
         return Vec::new();
     };
-    stride::atlas::continue_in_parameter(&g, entry.param_defaults, values, configure, opts)
-        .map(|g| vec![(g, stride::atlas::SeedSource::ParameterContinuation)])
+    stride::gaits::atlas::continue_in_parameter(&g, entry.param_defaults, values, configure, opts)
+        .map(|g| vec![(g, stride::gaits::atlas::SeedSource::ParameterContinuation)])
         .unwrap_or_default()
 }
 
@@ -647,7 +651,7 @@ const MAX_GAIT_FILE: u64 = 1 << 20;
 
 /// `--follow FILE`: the gait that `stride gait --json` wrote to `file` (its parameters and
 /// fixed point), found again at its own parameters and followed through the change to
-/// `values` ([`stride::atlas::continue_in_parameter`]).
+/// `values` ([`stride::gaits::atlas::continue_in_parameter`]).
 fn followed_gait<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &ModelEntry,
     values: &[f64],
@@ -709,7 +713,7 @@ where
     let g = map.find_gait(speed, &x, opts).map_err(|e| {
         format!("--follow: the fixed point in {name} is not a gait of its own parameters ({e})")
     })?;
-    stride::atlas::continue_in_parameter(&g, &from, values, configure, opts).ok_or_else(|| {
+    stride::gaits::atlas::continue_in_parameter(&g, &from, values, configure, opts).ok_or_else(|| {
         format!("--follow: the gait of {name} at {speed:.3} m/s is lost on the way from its parameters to these (steps down to 1/640 of the way)")
     })
 }
@@ -778,7 +782,7 @@ robot_command!(SimulateCmd, |cmd, entry| {
                     format!("{e}; `--start pose` runs from the model's touchdown pose instead")
                 }
             })?;
-            let x0 = stride::simulate::deviate_along(&gait.x, cmd.deviation);
+            let x0 = stride::sim::deviation::deviate_along(&gait.x, cmd.deviation);
             (gait.x, gait.step.speed, x0)
         }
         Start::Pose { lean } => {
@@ -797,8 +801,8 @@ robot_command!(SimulateCmd, |cmd, entry| {
             (x0.clone(), speed, x0)
         }
     };
-    let mut traj = stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
-    let run = stride::simulate::run_passive(&map, &x0, &x_ref, cmd.steps, &mut traj);
+    let mut traj = stride::sim::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&robot.model, 3);
+    let run = stride::gaits::passive_run::run_passive(&map, &x0, &x_ref, cmd.steps, &mut traj);
     if let Some(path) = &cmd.csv {
         std::fs::write(path, traj.csv())
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -894,7 +898,7 @@ pub enum CtrlKind {
 /// `stride ftc`, `stride threshold`, `stride tune`.
 pub struct CtrlCmd {
     /// The controller and disturbance options.
-    pub opts: stride::experiments::FtcOptions,
+    pub opts: stride::experiments::controlled::FtcOptions,
     /// JSON output.
     pub json: bool,
     /// Which experiment.
@@ -903,7 +907,7 @@ pub struct CtrlCmd {
 
 robot_command!(CtrlCmd, |cmd, entry| {
     use crate::experiments_output as ex;
-    use stride::experiments::model_error;
+    use stride::experiments::controlled::model_error;
     let text = match cmd.kind {
         CtrlKind::Ftc { csv } => {
             let o =
@@ -955,7 +959,7 @@ robot_command!(CtrlCmd, |cmd, entry| {
 /// Options of the LQR commands.
 pub struct LqrOptions {
     /// The deviation's direction.
-    pub direction: stride::simulate::Direction,
+    pub direction: stride::sim::deviation::Direction,
     /// Gait speed (default: the default gait).
     pub speed: Option<f64>,
     /// Parameter overrides.
@@ -1007,7 +1011,7 @@ const MAX_LQR_STEPS: usize = 10_000;
 const MAX_LQR_INTERVALS: usize = 50;
 
 robot_command!(LqrCmd, |cmd, entry| {
-    use stride::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
+    use stride::control::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
     let o = &cmd.opts;
     if o.intervals == 0 || o.intervals > MAX_LQR_INTERVALS {
         return Err(format!("--intervals must lie in 1..={MAX_LQR_INTERVALS}"));
@@ -1045,7 +1049,7 @@ robot_command!(LqrCmd, |cmd, entry| {
             }
             let plant = setup.plant();
             let mut traj =
-                stride::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
+                stride::sim::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
             let (v, failure) = lqr_json(&setup, deviation, &direction, steps, Some(&mut traj));
             if let Some(path) = &csv {
                 std::fs::write(path, traj.csv())
@@ -1146,7 +1150,7 @@ pub struct ReproduceCmd {
 }
 
 robot_command!(ReproduceCmd, |cmd, entry| {
-    let s = stride::reproduce::reproduce::<R, NS, US, NF, UF>(
+    let s = stride::paper::reproduce::reproduce::<R, NS, US, NF, UF>(
         entry,
         &cmd.out,
         cmd.quick,
@@ -1163,7 +1167,7 @@ robot_command!(ReproduceCmd, |cmd, entry| {
 
 /// `stride reproduce --only FIG`: one figure or the report again, from the saved results.
 pub fn redraw(out: &std::path::Path, name: &str) -> Result<(), String> {
-    let files = stride::reproduce::redraw(out, name)?;
+    let files = stride::paper::reproduce::redraw(out, name)?;
     out!(
         "redrew {} from {}",
         files
@@ -1179,7 +1183,7 @@ pub fn redraw(out: &std::path::Path, name: &str) -> Result<(), String> {
 /// `stride design`.
 pub struct DesignCmd {
     /// The query.
-    pub opts: stride::design::DesignOptions,
+    pub opts: stride::experiments::design::DesignOptions,
     /// JSON output.
     pub json: bool,
     /// Folder for the map (`design_map.svg`, `.png`) and `design.csv`.
@@ -1189,7 +1193,7 @@ pub struct DesignCmd {
 }
 
 /// `stride design`'s output (the table or `--json`), from its report.
-pub fn render_design(report: &stride::design::DesignReport, as_json: bool) -> String {
+pub fn render_design(report: &stride::experiments::design::DesignReport, as_json: bool) -> String {
     if as_json {
         return serde_json::to_string_pretty(report).unwrap();
     }
@@ -1230,7 +1234,7 @@ pub fn render_design(report: &stride::design::DesignReport, as_json: bool) -> St
 }
 
 /// The error (exit status 2) of a design query no point of which reaches the target.
-pub fn design_verdict(report: &stride::design::DesignReport) -> Result<(), String> {
+pub fn design_verdict(report: &stride::experiments::design::DesignReport) -> Result<(), String> {
     if !report.found.is_empty() {
         return Ok(());
     }
@@ -1262,7 +1266,10 @@ pub fn design_verdict(report: &stride::design::DesignReport) -> Result<(), Strin
 }
 
 /// Writes `design.csv` and the map figure of a design query into `dir`.
-fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Result<(), String> {
+fn write_design(
+    dir: &std::path::Path,
+    r: &stride::experiments::design::DesignReport,
+) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let mut csv = r.free.join(",")
         + ",slowest_m_s,fastest_m_s,low_end,high_end,gait_at_target,branch,residual\n";
@@ -1308,7 +1315,7 @@ fn write_design(dir: &std::path::Path, r: &stride::design::DesignReport) -> Resu
     }
     let [a, b] = r.ranges[0];
     let log_x = a > 0.0 && b > 0.0 && (b / a > 4.0 || a / b > 4.0);
-    stride::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)?;
+    stride::paper::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)?;
     eprintln!(
         "wrote {}, design_map.svg and design_map.png in {}",
         path.display(),
@@ -1348,7 +1355,7 @@ robot_command!(DesignCmd, |cmd, entry| {
             .join(", ")
     };
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let progress = |p: &stride::design::DesignPoint| {
+    let progress = |p: &stride::experiments::design::DesignPoint| {
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         let what = match (&p.family, &p.note) {
             (Some(f), _) if p.branch.as_deref() == Some("family") => format!(
@@ -1366,13 +1373,14 @@ robot_command!(DesignCmd, |cmd, entry| {
             return Err("a design sweep has one stage: --previous has nothing to add".into());
         }
         let shard = cmd.shard.shard();
-        let (total, points) =
-            stride::design::design_points::<R, NS, US, NF, UF>(entry, &cmd.opts, shard, &progress)?;
+        let (total, points) = stride::experiments::design::design_points::<R, NS, US, NF, UF>(
+            entry, &cmd.opts, shard, &progress,
+        )?;
         let settings = json!({"model": entry.name, "options": &cmd.opts});
-        let stage = stride::design::DESIGN_STAGES[0];
-        let records: Vec<stride::shard::PointRecord> = points
+        let stage = stride::experiments::design::DESIGN_STAGES[0];
+        let records: Vec<stride::experiments::shard::PointRecord> = points
             .iter()
-            .map(|(i, p, seconds)| stride::shard::PointRecord {
+            .map(|(i, p, seconds)| stride::experiments::shard::PointRecord {
                 sweep: "design".into(),
                 settings: settings.clone(),
                 stage: stage.into(),
@@ -1391,7 +1399,7 @@ robot_command!(DesignCmd, |cmd, entry| {
                 shard,
                 &[(stage, records.len(), total)],
                 path,
-                &stride::design::DESIGN_STAGES
+                &stride::experiments::design::DESIGN_STAGES
             )
         );
         return Ok(());
@@ -1401,7 +1409,8 @@ robot_command!(DesignCmd, |cmd, entry| {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("--out: cannot create {}: {e}", dir.display()))?;
     }
-    let report = stride::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)?;
+    let report =
+        stride::experiments::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)?;
     if let Some(dir) = &cmd.out {
         write_design(dir, &report)?;
     }

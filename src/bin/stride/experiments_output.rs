@@ -7,17 +7,17 @@ use crate::shards::{
 };
 use serde_json::json;
 use std::fmt::Write as _;
-use stride::experiments::{
+use stride::control::ftc::ControlledRun;
+use stride::experiments::controlled::{
     gain_names, refine, threshold, threshold_sweep, tune, tune_stage, FtcOptions, Setup, Threshold,
     ThresholdSearch, Tune, TuneSearch, MAX_TUNE_COORDINATES, MIN_RESOLUTION, THRESHOLD_STAGES,
     TUNE_STAGES,
 };
-use stride::ftc::ControlledRun;
-use stride::phase::Phase;
-use stride::registry::ModelEntry;
-use stride::robot::Robot;
-use stride::shard::PointRecord;
-use stride::simulate::deviated_starts;
+use stride::experiments::shard::PointRecord;
+use stride::model::phase::Phase;
+use stride::model::registry::ModelEntry;
+use stride::model::robot::Robot;
+use stride::sim::deviation::deviated_starts;
 
 /// The run's reports with the foot-length check applied: the first stance whose ZMP leaves
 /// a foot centred on the ankle ends the run with failure `zmp_left_foot`.
@@ -79,7 +79,8 @@ pub(crate) fn failure_sentence<
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let lost = |s: &stride::ftc::StanceReport| !s.contact_feasible && !setup.ignore_contact;
+    let lost =
+        |s: &stride::control::ftc::StanceReport| !s.contact_feasible && !setup.ignore_contact;
     if let Some(s) = run
         .steps
         .iter()

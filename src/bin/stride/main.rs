@@ -8,7 +8,8 @@
 use clap::{Parser, Subcommand};
 use serde_json::json;
 use std::process::ExitCode;
-use stride::registry::{find_model, ModelEntry};
+use stride::catalog::find_model;
+use stride::model::registry::ModelEntry;
 
 /// `println!` that ignores a closed pipe (`stride gaits | head` must not panic) and records
 /// any other failure to write (a full disk): the command then exits non-zero.
@@ -76,7 +77,7 @@ struct Cli {
     command: Command,
 }
 
-/// `--integrator`: the choices of [`stride::integrate::Integrator`].
+/// `--integrator`: the choices of [`stride::numerics::integrate::Integrator`].
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum IntegratorArg {
     /// Dormand–Prince 5(4) everywhere.
@@ -91,28 +92,28 @@ enum IntegratorArg {
     Auto,
 }
 
-impl From<IntegratorArg> for stride::integrate::Integrator {
+impl From<IntegratorArg> for stride::numerics::integrate::Integrator {
     fn from(a: IntegratorArg) -> Self {
         match a {
-            IntegratorArg::Dp5 => stride::integrate::Integrator::Dp5,
-            IntegratorArg::Dop853 => stride::integrate::Integrator::Dop853,
-            IntegratorArg::Rodas4 => stride::integrate::Integrator::Rodas4,
-            IntegratorArg::Rodas5p => stride::integrate::Integrator::Rodas5p,
-            IntegratorArg::Auto => stride::integrate::Integrator::Auto,
+            IntegratorArg::Dp5 => stride::numerics::integrate::Integrator::Dp5,
+            IntegratorArg::Dop853 => stride::numerics::integrate::Integrator::Dop853,
+            IntegratorArg::Rodas4 => stride::numerics::integrate::Integrator::Rodas4,
+            IntegratorArg::Rodas5p => stride::numerics::integrate::Integrator::Rodas5p,
+            IntegratorArg::Auto => stride::numerics::integrate::Integrator::Auto,
         }
     }
 }
 
-/// `--qp`: the choices of [`stride::constrained::QpSolver`].
+/// `--qp`: the choices of [`stride::control::constrained::QpSolver`].
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum QpArg {
-    /// The dense dual active-set method (`stride::qp`).
+    /// The dense dual active-set method (`stride::numerics::qp`).
     ActiveSet,
     /// Clarabel's interior-point method.
     Clarabel,
 }
 
-/// `--jacobian`: the choices of [`stride::gait::JacobianMethod`].
+/// `--jacobian`: the choices of [`stride::gaits::poincare::JacobianMethod`].
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 enum JacobianArg {
     /// The step's variational equations with the saltation at its events.
@@ -121,11 +122,13 @@ enum JacobianArg {
     CentralDifferences,
 }
 
-impl From<JacobianArg> for stride::gait::JacobianMethod {
+impl From<JacobianArg> for stride::gaits::poincare::JacobianMethod {
     fn from(a: JacobianArg) -> Self {
         match a {
-            JacobianArg::Variational => stride::gait::JacobianMethod::Variational,
-            JacobianArg::CentralDifferences => stride::gait::JacobianMethod::CentralDifferences,
+            JacobianArg::Variational => stride::gaits::poincare::JacobianMethod::Variational,
+            JacobianArg::CentralDifferences => {
+                stride::gaits::poincare::JacobianMethod::CentralDifferences
+            }
         }
     }
 }
@@ -155,8 +158,8 @@ struct RunArgs {
 }
 
 impl RunArgs {
-    fn direction(&self) -> Result<stride::simulate::Direction, String> {
-        stride::simulate::parse_direction(&self.direction, self.seed, self.samples)
+    fn direction(&self) -> Result<stride::sim::deviation::Direction, String> {
+        stride::sim::deviation::parse_direction(&self.direction, self.seed, self.samples)
     }
 }
 
@@ -206,8 +209,8 @@ impl CtrlArgs {
         &self,
         deviation: f64,
         steps: usize,
-    ) -> Result<stride::experiments::FtcOptions, String> {
-        Ok(stride::experiments::FtcOptions {
+    ) -> Result<stride::experiments::controlled::FtcOptions, String> {
+        Ok(stride::experiments::controlled::FtcOptions {
             deviation,
             direction: self.run.direction()?,
             steps,
@@ -330,7 +333,7 @@ enum Command {
         follow: Option<std::path::PathBuf>,
         /// Longest stance and longest flight of a step, s (0.1 to 100): a step that runs
         /// longer fails, and a family whose phases reach it ends there.
-        #[arg(long, default_value_t = stride::hybrid::MAX_PHASE_TIME)]
+        #[arg(long, default_value_t = stride::sim::hybrid::MAX_PHASE_TIME)]
         max_phase_time: f64,
 
         /// Forward speed, m/s (default: the model file's `[robot.gait] speed`, else the
@@ -357,7 +360,7 @@ enum Command {
         follow: Option<std::path::PathBuf>,
         /// Longest stance and longest flight of a step, s (0.1 to 100): a step that runs
         /// longer fails, and a family whose phases reach it ends there.
-        #[arg(long, default_value_t = stride::hybrid::MAX_PHASE_TIME)]
+        #[arg(long, default_value_t = stride::sim::hybrid::MAX_PHASE_TIME)]
         max_phase_time: f64,
 
         /// Lowest speed to report, m/s (default: the family's slow end).
@@ -401,7 +404,7 @@ enum Command {
         #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
         model: String,
         /// Initial deviation: 0.01 or 1% (along x*).
-        #[arg(long, default_value = "0", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "0", allow_hyphen_values = true, value_parser = stride::sim::deviation::parse_deviation)]
         deviation: f64,
         /// Start at the passive gait (`gait`) or at the model file's touchdown pose (`pose`, for
         /// robots without a passive gait), the hip moving at --speed (default: the model's speed).
@@ -424,7 +427,7 @@ enum Command {
     #[command(allow_negative_numbers = true)]
     Ftc {
         /// Initial deviation: 0.04 or 4%.
-        #[arg(long, default_value = "4%", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "4%", allow_hyphen_values = true, value_parser = stride::sim::deviation::parse_deviation)]
         deviation: f64,
         /// Steps to run.
         #[arg(long, default_value_t = 10)]
@@ -445,13 +448,13 @@ enum Command {
         #[arg(long, default_value_t = 2)]
         steps: usize,
         /// Largest deviation of the sweep.
-        #[arg(long, default_value = "10%", value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "10%", value_parser = stride::sim::deviation::parse_deviation)]
         max: f64,
         /// Sweep step.
-        #[arg(long, default_value = "0.5%", value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "0.5%", value_parser = stride::sim::deviation::parse_deviation)]
         step: f64,
         /// Resolution of the bisection refinement (absolute).
-        #[arg(long, default_value = "0.001%", value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "0.001%", value_parser = stride::sim::deviation::parse_deviation)]
         resolution: f64,
         #[command(flatten)]
         ctrl: CtrlArgs,
@@ -465,7 +468,7 @@ enum Command {
     #[command(allow_negative_numbers = true)]
     Tune {
         /// Deviation the foot length is measured at.
-        #[arg(long, default_value = "4%", value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "4%", value_parser = stride::sim::deviation::parse_deviation)]
         deviation: f64,
         /// Steps per run.
         #[arg(long, default_value_t = 2)]
@@ -497,7 +500,7 @@ enum Command {
     #[command(allow_negative_numbers = true)]
     Lqr {
         /// Initial deviation: 0.004 or 0.4%.
-        #[arg(long, default_value = "0.4%", allow_hyphen_values = true, value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "0.4%", allow_hyphen_values = true, value_parser = stride::sim::deviation::parse_deviation)]
         deviation: f64,
         /// Steps to run.
         #[arg(long, default_value_t = 20)]
@@ -521,7 +524,7 @@ enum Command {
         #[command(flatten)]
         lqr: LqrArgs,
         /// Largest deviation tried.
-        #[arg(long, default_value = "20%", value_parser = stride::simulate::parse_deviation)]
+        #[arg(long, default_value = "20%", value_parser = stride::sim::deviation::parse_deviation)]
         max: f64,
         /// Print JSON instead of a table.
         #[arg(long)]
@@ -529,7 +532,7 @@ enum Command {
     },
     /// The regions of the three stance controllers (finite-time law, constrained QP, LQR): the
     /// fraction of seeded random deviations each recovers with the ZMP on the foot and the
-    /// contact kept (definition: `stride::regions`).
+    /// contact kept (definition: `stride::experiments::regions`).
     #[command(allow_negative_numbers = true)]
     Regions {
         /// Deviation sizes, in % of |x*| (comma separated).
@@ -545,10 +548,10 @@ enum Command {
         #[arg(long, value_delimiter = ',', default_value = "0.25,0.30")]
         feet: Vec<f64>,
         /// Steps per run.
-        #[arg(long, default_value_t = stride::regions::DEFAULT_STEPS)]
+        #[arg(long, default_value_t = stride::experiments::regions::DEFAULT_STEPS)]
         steps: usize,
         /// The constrained controller's normal-force margin, a fraction of the weight.
-        #[arg(long, default_value_t = stride::constrained::DEFAULT_MIN_NORMAL_FRACTION)]
+        #[arg(long, default_value_t = stride::control::constrained::DEFAULT_MIN_NORMAL_FRACTION)]
         min_normal: f64,
         /// The constrained controller's QP solver: the dense active-set method, or Clarabel's
         /// interior-point method (for checking; about 15 times slower per sample).
@@ -587,7 +590,7 @@ enum Command {
         step: f64,
         /// Seeds per seed set (short flights, long flights up to 8 m/s sink) of the search for
         /// other branches right at the target speed, at values whose family misses it (0: none).
-        #[arg(long, default_value_t = stride::design::BRANCH_TRIES, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(0..=64), usize::from))]
+        #[arg(long, default_value_t = stride::experiments::design::BRANCH_TRIES, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(0..=64), usize::from))]
         branch_tries: usize,
         /// Do not run the one search of `stride gaits` (the family along its curve, the
         /// families that branch off it, the symmetric seeds' families) at values whose family
@@ -890,10 +893,10 @@ const MAX_STATE: f64 = 1e6;
 /// `stride dynamics`.
 struct StanceSpring;
 
-impl stride::robot::RobotVisitor for StanceSpring {
+impl stride::model::robot::RobotVisitor for StanceSpring {
     type Output = Option<(&'static str, usize)>;
     fn visit<
-        R: stride::robot::Robot<NS, US, NF, UF>,
+        R: stride::model::robot::Robot<NS, US, NF, UF>,
         const NS: usize,
         const US: usize,
         const NF: usize,
@@ -902,7 +905,7 @@ impl stride::robot::RobotVisitor for StanceSpring {
         self,
         _entry: &'static ModelEntry,
     ) -> Self::Output {
-        use stride::phase::Phase as _;
+        use stride::model::phase::Phase as _;
         R::ROLES.spring.map(|i| (R::Stance::NAME, i))
     }
 }
@@ -957,8 +960,8 @@ fn equations(phase: &str, model: &str, as_json: bool) -> Result<(), String> {
 
 /// `stride equations --phase EVENT`: the event's guard and map.
 fn event_equations(
-    m: &stride::registry::ModelEntry,
-    ev: &stride::registry::EventEntry,
+    m: &stride::model::registry::ModelEntry,
+    ev: &stride::model::registry::EventEntry,
     as_json: bool,
 ) -> Result<(), String> {
     let (from, to) = (
@@ -1046,8 +1049,8 @@ fn models(as_json: bool) {
 
 /// Runs the command; `Err` is the message for the user.
 fn run(cli: Cli) -> Result<(), String> {
-    stride::integrate::set_default_integrator(cli.integrator.into());
-    stride::gait::set_default_jacobian(cli.jacobian.into());
+    stride::numerics::integrate::set_default_integrator(cli.integrator.into());
+    stride::gaits::poincare::set_default_jacobian(cli.jacobian.into());
     match cli.command {
         Command::Dynamics {
             phase,
@@ -1234,7 +1237,7 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             shard,
         } => {
-            let mut search = stride::regions::RegionsSearch::new(
+            let mut search = stride::experiments::regions::RegionsSearch::new(
                 sizes.iter().map(|p| p / 100.0).collect(),
                 feet,
             );
@@ -1243,8 +1246,8 @@ fn run(cli: Cli) -> Result<(), String> {
             search.steps = steps;
             search.min_normal_fraction = min_normal;
             search.qp_solver = match qp {
-                QpArg::ActiveSet => stride::constrained::QpSolver::ActiveSet,
-                QpArg::Clarabel => stride::constrained::QpSolver::Clarabel,
+                QpArg::ActiveSet => stride::control::constrained::QpSolver::ActiveSet,
+                QpArg::Clarabel => stride::control::constrained::QpSolver::Clarabel,
             };
             commands::on_robot(
                 &model,
@@ -1274,7 +1277,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::DesignCmd {
                 out,
                 shard,
-                opts: stride::design::DesignOptions {
+                opts: stride::experiments::design::DesignOptions {
                     target_speed: speed,
                     free: design_free(&model, &free, &ranges)?,
                     points,

@@ -2,10 +2,12 @@
 //! constrained QP controller, the LQR) on each foot, as a table or JSON, with a progress bar
 //! on stderr.
 
-use stride::regions::{regions, Controller, Regions, RegionsSearch, RegionsSetup, REGIONS_STAGES};
-use stride::registry::ModelEntry;
-use stride::robot::{Robot, RobotVisitor};
-use stride::shard::PointRecord;
+use stride::experiments::regions::{
+    regions, Controller, Regions, RegionsSearch, RegionsSetup, REGIONS_STAGES,
+};
+use stride::experiments::shard::PointRecord;
+use stride::model::registry::ModelEntry;
+use stride::model::robot::{Robot, RobotVisitor};
 
 /// Most starts one command runs (sizes × directions).
 const MAX_POINTS: usize = 100_000;
@@ -44,7 +46,7 @@ fn sweep_settings(
 /// The merged sweep as `stride regions` prints it (without the final newline) (`settings` as [`sweep_settings`] wrote).
 pub fn merged(
     settings: &serde_json::Value,
-    points: &[stride::regions::Point],
+    points: &[stride::experiments::regions::Point],
     as_json: bool,
 ) -> Result<String, String> {
     let search: RegionsSearch = serde_json::from_value(settings["search"].clone())
@@ -58,7 +60,7 @@ pub fn merged(
             search.points().len()
         ));
     }
-    let r = stride::regions::finish(&search, points, radius);
+    let r = stride::experiments::regions::finish(&search, points, radius);
     render(&r, settings["model"].clone(), as_json)
 }
 

@@ -1,14 +1,14 @@
 //! `--shard K/N`, `--jsonl` and `--previous` of the sweeps, and `stride merge`: reading and
 //! writing the shards' JSON Lines files and rendering a merged sweep exactly as the unsharded
-//! command prints it (the checks themselves are the library's, [`stride::shard`]).
+//! command prints it (the checks themselves are the library's, [`stride::experiments::shard`]).
 
 use crate::experiments_output::{render_threshold, render_tune, tune_csv};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use stride::experiments::{
+use stride::experiments::controlled::{
     Refinement, SweepRow, ThresholdSearch, TuneSearch, THRESHOLD_STAGES, TUNE_STAGES,
 };
-use stride::shard::{Collection, PointRecord, Shard, Stage};
+use stride::experiments::shard::{Collection, PointRecord, Shard, Stage};
 
 /// Options that run one shard of a sweep.
 #[derive(clap::Args, Clone, Debug, Default)]
@@ -109,8 +109,8 @@ pub struct TunePoint {
     pub gains: Vec<f64>,
     /// Its foot length, m (left out where the run failed; a `null` is refused).
     #[serde(
-        default = "stride::shard::infinity",
-        skip_serializing_if = "stride::shard::is_failed"
+        default = "stride::experiments::shard::infinity",
+        skip_serializing_if = "stride::experiments::shard::is_failed"
     )]
     pub foot_length: f64,
 }
@@ -276,7 +276,7 @@ pub fn merge_command(
     let c = load(files)?;
     let (sweep, settings) = c
         .sweep()
-        .ok_or_else(|| stride::shard::MergeError::Empty.to_string())?;
+        .ok_or_else(|| stride::experiments::shard::MergeError::Empty.to_string())?;
     let incomplete = |stage: &str| {
         format!("stage `{stage}` of the {sweep} sweep is not in these files: run every shard of it (with --previous and the files of the stages before it), then merge all the files")
     };
@@ -325,12 +325,15 @@ pub fn merge_command(
             if csv.is_some() {
                 return Err("--csv is for the gain search's curves; use `stride design --out DIR` for design.csv".into());
             }
-            let o: stride::design::DesignOptions =
+            let o: stride::experiments::design::DesignOptions =
                 serde_json::from_value(settings["options"].clone())
                     .map_err(|e| format!("the records' settings are not a design query's: {e}"))?;
-            let points: Vec<stride::design::DesignPoint> =
-                one_stage(&c, stride::design::DESIGN_STAGES[0], incomplete)?;
-            let report = stride::design::finish(&o, points);
+            let points: Vec<stride::experiments::design::DesignPoint> = one_stage(
+                &c,
+                stride::experiments::design::DESIGN_STAGES[0],
+                incomplete,
+            )?;
+            let report = stride::experiments::design::finish(&o, points);
             Ok(crate::commands::render_design(&report, as_json))
         }
         "regions" => {
@@ -339,8 +342,11 @@ pub fn merge_command(
                     "--csv is for the gain search's curves; a regions sweep has none".into(),
                 );
             }
-            let points: Vec<stride::regions::Point> =
-                one_stage(&c, stride::regions::REGIONS_STAGES[0], incomplete)?;
+            let points: Vec<stride::experiments::regions::Point> = one_stage(
+                &c,
+                stride::experiments::regions::REGIONS_STAGES[0],
+                incomplete,
+            )?;
             crate::regions_output::merged(settings, &points, as_json)
         }
         other => Err(format!(

@@ -1,8 +1,8 @@
 //! Dense helpers shared by the physics tests that check generated quantities against their
 //! own computations (independent of stride's solvers), and the list of every phase.
 
+use stride::model::registry::{ModelEntry, PhaseEntry};
 use stride::models::MODELS;
-use stride::registry::{ModelEntry, PhaseEntry};
 
 /// A dense matrix, row by row.
 pub type Mat = Vec<Vec<f64>>;
