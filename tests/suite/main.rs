@@ -14,6 +14,7 @@ mod gait;
 mod generated_dynamics;
 mod integrators;
 mod jacobians;
+mod layers;
 mod lqr;
 mod reproduce;
 mod robots;

@@ -89,7 +89,7 @@ where
         return Some(if s.zmp_left_foot(setup.foot) {
             format!(
                 "the ZMP left the {} m foot in stance {} (it ranged from {:.4} to {:.4} m about the ankle)",
-                crate::commands::readable(setup.foot), s.step, s.zmp_min, s.zmp_max
+                crate::text::readable(setup.foot), s.step, s.zmp_min, s.zmp_max
             )
         } else {
             format!(
@@ -450,9 +450,9 @@ where
     if curve_points > MAX_CURVE_POINTS as f64 {
         return Err(format!(
             "--half-width {} over --fine {} makes {} points per one-gain curve; at most {MAX_CURVE_POINTS} (raise --fine or lower --half-width)",
-            crate::commands::readable(half_width),
-            crate::commands::readable(fine),
-            crate::commands::readable(curve_points.floor())
+            crate::text::readable(half_width),
+            crate::text::readable(fine),
+            crate::text::readable(curve_points.floor())
         ));
     }
     if NS > MAX_TUNE_COORDINATES {

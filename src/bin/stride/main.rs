@@ -21,8 +21,10 @@ macro_rules! out {
 
 mod commands;
 mod experiments_output;
+mod merge;
 mod regions_output;
 mod shards;
+mod text;
 
 /// The first failure to write standard output, other than a closed pipe.
 static STDOUT_ERROR: std::sync::OnceLock<String> = std::sync::OnceLock::new();
@@ -1307,7 +1309,7 @@ fn run(cli: Cli) -> Result<(), String> {
             ),
         },
         Command::Merge { files, json, csv } => {
-            let text = shards::merge_command(&files, json, csv.as_deref())?;
+            let text = merge::merge_command(&files, json, csv.as_deref())?;
             out!("{text}");
             Ok(())
         }
