@@ -6,4 +6,5 @@ pub mod atlas;
 pub mod continuation;
 pub mod passive_run;
 pub mod poincare;
+pub mod section;
 pub mod symmetric;

@@ -7,6 +7,7 @@
 
 use crate::gaits::continuation::{ArcEnd, ArclengthOptions};
 use crate::gaits::poincare::{Gait, NoGait, PoincareMap, SearchOptions};
+use crate::gaits::section::SectionMap;
 use crate::gaits::symmetric::SymmetricOptions;
 use crate::model::robot::Robot;
 use crate::sim::hybrid::Hybrid;
@@ -136,11 +137,7 @@ impl Default for AtlasOptions {
     }
 }
 
-impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
-    PoincareMap<'_, R, NS, US, NF, UF>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+impl dyn SectionMap + '_ {
     /// Every family of passive gaits the seeds reach: the speed scan's first gait, the
     /// symmetric gaits and `extra` (the caller's seeds), each followed along its curve both
     /// ways with the families branching off it, unless an earlier family already holds it.
@@ -156,7 +153,7 @@ where
             families: Vec::new(),
             symmetric_searched: false,
         };
-        if !R::ROLES.passive_gait {
+        if !self.roles().passive_gait {
             return atlas;
         }
         let mut seeds: Vec<(Gait, SeedSource)> = Vec::new();
@@ -166,7 +163,7 @@ where
             }
         }
         seeds.extend(extra);
-        atlas.symmetric_searched = self.mirror().is_some();
+        atlas.symmetric_searched = self.has_mirror();
         seeds.extend(
             self.symmetric_gaits(&o.symmetric, opts)
                 .into_iter()
@@ -328,11 +325,7 @@ impl GaitOrigin {
     }
 }
 
-impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
-    PoincareMap<'_, R, NS, US, NF, UF>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+impl dyn SectionMap + '_ {
     /// The passive gait at `speed`: from seeds at that speed, else by continuation of the
     /// family from the first gait found (see [`PoincareMap::any_gait`]), else on any family
     /// the whole search finds ([`PoincareMap::atlas`]).
@@ -346,7 +339,7 @@ where
         speed: f64,
         opts: &SearchOptions,
     ) -> Result<(Gait, GaitOrigin), NoGait> {
-        if !R::ROLES.passive_gait {
+        if !self.roles().passive_gait {
             return Err(NoGait::declared(speed));
         }
         let mut searched = vec![speed];
@@ -429,16 +422,16 @@ where
     /// The gait `stride gait` runs without `--speed`: at the model's default speed if it
     /// declares one and a gait exists there, else the middle of the family found.
     pub fn default_gait(&self, opts: &SearchOptions) -> Result<Gait, NoGait> {
-        if !R::ROLES.passive_gait {
-            return Err(NoGait::declared(R::ROLES.default_speed.unwrap_or(0.0)));
+        if !self.roles().passive_gait {
+            return Err(NoGait::declared(self.roles().default_speed.unwrap_or(0.0)));
         }
-        if let Some(v) = R::ROLES.default_speed {
+        if let Some(v) = self.roles().default_speed {
             if let Ok(g) = self.gait_at(v, opts) {
                 return Ok(g);
             }
         }
         let seed = self.any_gait(opts).map_err(|searched| NoGait {
-            requested: R::ROLES.default_speed.unwrap_or(f64::NAN),
+            requested: self.roles().default_speed.unwrap_or(f64::NAN),
             range: None,
             nearest: None,
             searched,

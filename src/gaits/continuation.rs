@@ -13,8 +13,8 @@
 //! faer's QR. The tangent keeps its orientation from one point to the next (`t_new · t > 0`),
 //! so the curve is followed through folds in the speed.
 
-use crate::gaits::poincare::{FamilyEnd, Gait, PoincareMap, SearchOptions, STALL_FACTOR};
-use crate::model::robot::Robot;
+use crate::gaits::poincare::{FamilyEnd, Gait, SearchOptions, STALL_FACTOR};
+use crate::gaits::section::SectionMap;
 use faer::linalg::solvers::SolveLstsq;
 use faer::Mat;
 use nalgebra::{DMatrix, DVector};
@@ -200,11 +200,7 @@ fn bordered_step(jacobian: &DMatrix<f64>, t: &DVector<f64>, r: &DVector<f64>) ->
     DVector::from_fn(n, |i, _| dx[(i, 0)])
 }
 
-impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
-    PoincareMap<'_, R, NS, US, NF, UF>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+impl dyn SectionMap + '_ {
     /// Follows the family through `start` along its curve, towards increasing speed if
     /// `faster` (else decreasing; along a family of constant speed, increasing energy), until
     /// it ends ([`ArcEnd`]). `progress` sees each gait found.
@@ -248,7 +244,7 @@ where
         opts: &SearchOptions,
         mut progress: impl FnMut(&Gait),
     ) -> Arc {
-        let weight = self.robot.total_mass() * self.robot.gravity();
+        let weight = self.weight();
         let mut arc = Arc {
             gaits: vec![start.clone()],
             arclength: vec![0.0],
@@ -300,7 +296,7 @@ where
                 None => {
                     h /= 2.0;
                     if h < o.min_step {
-                        let lim = self.robot.limits;
+                        let lim = self.limits();
                         arc.end = if last.step.flight_duration >= 0.99 * lim.max_flight
                             || last.step.stance_duration >= 0.99 * lim.max_stance
                         {
@@ -446,7 +442,7 @@ where
         let n = predicted.len();
         let mut x = predicted.clone();
         let scale = 1.0 + predicted.norm();
-        let stall = (STALL_FACTOR * opts.residual_tol).max(100.0 * self.robot.tol.rtol * scale);
+        let stall = (STALL_FACTOR * opts.residual_tol).max(100.0 * self.rtol() * scale);
         let mut previous = f64::INFINITY;
         for iterations in 0..=o.max_corrections {
             let (jac, _, step) = self.jacobian_with(x.as_slice(), opts).ok()?;

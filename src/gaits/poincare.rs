@@ -14,6 +14,7 @@
 
 use crate::model::phase::Phase;
 use crate::model::robot::Robot;
+use crate::gaits::section::SectionMap;
 use crate::numerics::integrate::State;
 use crate::sim::hybrid::{Failure, Hybrid, NoRecord, Passive};
 use nalgebra::{DMatrix, DVector, SVector};
@@ -409,148 +410,6 @@ where
             JacobianMethod::CentralDifferences => self.jacobian(x, opts.fd_step),
         }
     }
-
-    /// Finds a fixed point with forward speed `speed`, starting from `guess`.
-    pub fn find_gait(
-        &self,
-        speed: f64,
-        guess: &[f64],
-        opts: &SearchOptions,
-    ) -> Result<Gait, GaitError> {
-        let n = guess.len();
-        let mut x = guess.to_vec();
-        let fail = |x: &[f64], failure: Failure| GaitError::StepFailed {
-            x: x.to_vec(),
-            failure,
-        };
-        let residual_vec = |s: &StepSummary, x: &[f64]| -> DVector<f64> {
-            let mut r = DVector::zeros(n + 1);
-            for i in 0..n {
-                r[i] = s.x_next[i] - x[i];
-            }
-            r[n] = opts.speed_weight * (s.speed - speed);
-            r
-        };
-        let mut step = self.apply(&x).map_err(|f| fail(&x, f))?;
-        let mut r = residual_vec(&step, &x);
-        let mut lambda = 1e-3;
-        let mut iterations = 0;
-        let mut stalled = false;
-        while iterations < opts.max_iterations {
-            let fixed_res = r.rows(0, n).norm();
-            if fixed_res <= opts.residual_tol && r[n].abs() <= opts.residual_tol {
-                break;
-            }
-            iterations += 1;
-            let (jp, dv, _) = self.jacobian_with(&x, opts).map_err(|f| fail(&x, f))?;
-            let mut jac = DMatrix::zeros(n + 1, n);
-            for i in 0..n {
-                for j in 0..n {
-                    jac[(i, j)] = jp[(i, j)] - if i == j { 1.0 } else { 0.0 };
-                }
-            }
-            for j in 0..n {
-                jac[(n, j)] = opts.speed_weight * dv[j];
-            }
-            let trial = |xn: &[f64]| {
-                let sn = self.apply(xn).ok()?;
-                let rn = residual_vec(&sn, xn);
-                Some((rn.norm(), (sn, rn)))
-            };
-            let improved = match damped_step(&jac, &r, &x, &mut lambda, 12, trial) {
-                Some((xn, (sn, rn))) => {
-                    x = xn;
-                    step = sn;
-                    r = rn;
-                    true
-                }
-                None => false,
-            };
-            if !improved {
-                stalled = true;
-                break;
-            }
-        }
-        let residual = r.rows(0, n).norm();
-        // Where no step improves any more, the integrator's own error over a step is what
-        // stops the residual: within STALL_FACTOR of the target, or of the integration's
-        // accuracy (100 rtol (1 + |x|)), counts.
-        let target = if stalled {
-            let xn = x.iter().map(|v| v * v).sum::<f64>().sqrt();
-            (STALL_FACTOR * opts.residual_tol).max(100.0 * self.robot.tol.rtol * (1.0 + xn))
-        } else {
-            opts.residual_tol
-        };
-        if !(residual <= target && r[n].abs() <= target.max(1e-9)) {
-            return Err(GaitError::NoConvergence {
-                residual: r.norm(),
-                iterations,
-                x,
-            });
-        }
-        let (jac, _, _) = self.jacobian_with(&x, opts).map_err(|f| fail(&x, f))?;
-        Ok(Gait::new(x, residual, step, jac, iterations))
-    }
-
-    /// Continues the gait family from `start` towards speed `to`, in steps of at most `dv`
-    /// (halved on failure, down to `dv / 64`), extrapolating each guess linearly from the
-    /// last two gaits. Returns the gaits found, in order; the last one is as far as the
-    /// family reaches towards `to`.
-    pub fn continue_family(
-        &self,
-        start: &Gait,
-        to: f64,
-        dv: f64,
-        opts: &SearchOptions,
-        mut progress: impl FnMut(&Gait),
-    ) -> Vec<Gait> {
-        let dir = (to - start.step.speed).signum();
-        let mut out: Vec<Gait> = vec![start.clone()];
-        let mut h = dv.abs();
-        let min_h = dv.abs() / 64.0;
-        while (to - out.last().unwrap().step.speed) * dir > 1e-12 {
-            let last = out.last().unwrap();
-            let v0 = last.step.speed;
-            let target = if (to - v0).abs() <= h {
-                to
-            } else {
-                v0 + dir * h
-            };
-            let guess: Vec<f64> = if out.len() >= 2 {
-                let prev = &out[out.len() - 2];
-                let t = (target - v0) / (v0 - prev.step.speed);
-                last.x
-                    .iter()
-                    .zip(&prev.x)
-                    .map(|(a, b)| a + t * (a - b))
-                    .collect()
-            } else {
-                last.x.clone()
-            };
-            // a continuation guess is close: if it needs many iterations, a smaller step is better
-            let opts = &SearchOptions {
-                max_iterations: opts.max_iterations.min(20),
-                ..*opts
-            };
-            match self
-                .find_gait(target, &guess, opts)
-                .or_else(|_| self.find_gait(target, &last.x, opts))
-            {
-                Ok(g) => {
-                    progress(&g);
-                    out.push(g);
-                    h = (h * 1.5).min(dv.abs());
-                }
-                Err(_) => {
-                    h /= 2.0;
-                    if h < min_h {
-                        break;
-                    }
-                }
-            }
-        }
-        out
-    }
 }
 
 /// The hip's sink rates at touchdown (m/s) that [`PoincareMap::seeds`] tries: 0 … 1.8 in
@@ -841,10 +700,154 @@ where
         let x = self.section(&q, &qd);
         x.iter().all(|v| v.is_finite()).then_some(x)
     }
+}
+
+impl dyn SectionMap + '_ {
+    /// Finds a fixed point with forward speed `speed`, starting from `guess`.
+    pub fn find_gait(
+        &self,
+        speed: f64,
+        guess: &[f64],
+        opts: &SearchOptions,
+    ) -> Result<Gait, GaitError> {
+        let n = guess.len();
+        let mut x = guess.to_vec();
+        let fail = |x: &[f64], failure: Failure| GaitError::StepFailed {
+            x: x.to_vec(),
+            failure,
+        };
+        let residual_vec = |s: &StepSummary, x: &[f64]| -> DVector<f64> {
+            let mut r = DVector::zeros(n + 1);
+            for i in 0..n {
+                r[i] = s.x_next[i] - x[i];
+            }
+            r[n] = opts.speed_weight * (s.speed - speed);
+            r
+        };
+        let mut step = self.apply(&x).map_err(|f| fail(&x, f))?;
+        let mut r = residual_vec(&step, &x);
+        let mut lambda = 1e-3;
+        let mut iterations = 0;
+        let mut stalled = false;
+        while iterations < opts.max_iterations {
+            let fixed_res = r.rows(0, n).norm();
+            if fixed_res <= opts.residual_tol && r[n].abs() <= opts.residual_tol {
+                break;
+            }
+            iterations += 1;
+            let (jp, dv, _) = self.jacobian_with(&x, opts).map_err(|f| fail(&x, f))?;
+            let mut jac = DMatrix::zeros(n + 1, n);
+            for i in 0..n {
+                for j in 0..n {
+                    jac[(i, j)] = jp[(i, j)] - if i == j { 1.0 } else { 0.0 };
+                }
+            }
+            for j in 0..n {
+                jac[(n, j)] = opts.speed_weight * dv[j];
+            }
+            let trial = |xn: &[f64]| {
+                let sn = self.apply(xn).ok()?;
+                let rn = residual_vec(&sn, xn);
+                Some((rn.norm(), (sn, rn)))
+            };
+            let improved = match damped_step(&jac, &r, &x, &mut lambda, 12, trial) {
+                Some((xn, (sn, rn))) => {
+                    x = xn;
+                    step = sn;
+                    r = rn;
+                    true
+                }
+                None => false,
+            };
+            if !improved {
+                stalled = true;
+                break;
+            }
+        }
+        let residual = r.rows(0, n).norm();
+        // Where no step improves any more, the integrator's own error over a step is what
+        // stops the residual: within STALL_FACTOR of the target, or of the integration's
+        // accuracy (100 rtol (1 + |x|)), counts.
+        let target = if stalled {
+            let xn = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            (STALL_FACTOR * opts.residual_tol).max(100.0 * self.rtol() * (1.0 + xn))
+        } else {
+            opts.residual_tol
+        };
+        if !(residual <= target && r[n].abs() <= target.max(1e-9)) {
+            return Err(GaitError::NoConvergence {
+                residual: r.norm(),
+                iterations,
+                x,
+            });
+        }
+        let (jac, _, _) = self.jacobian_with(&x, opts).map_err(|f| fail(&x, f))?;
+        Ok(Gait::new(x, residual, step, jac, iterations))
+    }
+
+    /// Continues the gait family from `start` towards speed `to`, in steps of at most `dv`
+    /// (halved on failure, down to `dv / 64`), extrapolating each guess linearly from the
+    /// last two gaits. Returns the gaits found, in order; the last one is as far as the
+    /// family reaches towards `to`.
+    pub fn continue_family(
+        &self,
+        start: &Gait,
+        to: f64,
+        dv: f64,
+        opts: &SearchOptions,
+        mut progress: impl FnMut(&Gait),
+    ) -> Vec<Gait> {
+        let dir = (to - start.step.speed).signum();
+        let mut out: Vec<Gait> = vec![start.clone()];
+        let mut h = dv.abs();
+        let min_h = dv.abs() / 64.0;
+        while (to - out.last().unwrap().step.speed) * dir > 1e-12 {
+            let last = out.last().unwrap();
+            let v0 = last.step.speed;
+            let target = if (to - v0).abs() <= h {
+                to
+            } else {
+                v0 + dir * h
+            };
+            let guess: Vec<f64> = if out.len() >= 2 {
+                let prev = &out[out.len() - 2];
+                let t = (target - v0) / (v0 - prev.step.speed);
+                last.x
+                    .iter()
+                    .zip(&prev.x)
+                    .map(|(a, b)| a + t * (a - b))
+                    .collect()
+            } else {
+                last.x.clone()
+            };
+            // a continuation guess is close: if it needs many iterations, a smaller step is better
+            let opts = &SearchOptions {
+                max_iterations: opts.max_iterations.min(20),
+                ..*opts
+            };
+            match self
+                .find_gait(target, &guess, opts)
+                .or_else(|_| self.find_gait(target, &last.x, opts))
+            {
+                Ok(g) => {
+                    progress(&g);
+                    out.push(g);
+                    h = (h * 1.5).min(dv.abs());
+                }
+                Err(_) => {
+                    h /= 2.0;
+                    if h < min_h {
+                        break;
+                    }
+                }
+            }
+        }
+        out
+    }
 
     /// A gait at `speed` from the best few seeds at that speed.
     pub fn gait_from_seeds(&self, speed: f64, opts: &SearchOptions) -> Option<Gait> {
-        self.seeds(speed)
+        self.seeds_sinking(speed, &SHORT_FLIGHT_SINKS)
             .into_iter()
             .take(4)
             .find_map(|(_, x)| self.find_gait(speed, &x, opts).ok())
@@ -856,7 +859,7 @@ where
     /// differ by less than 1e-6 (relative to |x|). Empty if the robot declares no passive gait.
     pub fn branches_at(&self, speed: f64, tries: usize, opts: &SearchOptions) -> Vec<Gait> {
         use rayon::prelude::*;
-        if !R::ROLES.passive_gait {
+        if !self.roles().passive_gait {
             return Vec::new();
         }
         let mut seeds: Vec<Vec<f64>> = Vec::new();
@@ -888,10 +891,10 @@ where
     /// [`scan_speeds`]. Returns the speeds tried when none converges.
     pub fn any_gait(&self, opts: &SearchOptions) -> Result<Gait, Vec<f64>> {
         use rayon::prelude::*;
-        if !R::ROLES.passive_gait {
+        if !self.roles().passive_gait {
             return Err(Vec::new());
         }
-        let speeds: Vec<f64> = R::ROLES
+        let speeds: Vec<f64> = self.roles()
             .default_speed
             .into_iter()
             .chain(scan_speeds())
@@ -911,7 +914,7 @@ where
         opts: &SearchOptions,
         mut progress: impl FnMut(&Gait),
     ) -> Family {
-        let weight = self.robot.total_mass() * self.robot.gravity();
+        let weight = self.weight();
         let down = self.continue_family(start, 0.0, dv, opts, &mut progress);
         let up = self.continue_family(start, 1e3, dv, opts, &mut progress);
         let low_end = FamilyEnd::of(down.last().unwrap_or(start), weight);
@@ -923,5 +926,69 @@ where
             low_end,
             high_end,
         }
+    }
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> SectionMap
+    for PoincareMap<'_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn name(&self) -> &'static str {
+        R::NAME
+    }
+    fn dim(&self) -> usize {
+        PoincareMap::dim(self)
+    }
+    fn names(&self) -> Vec<String> {
+        PoincareMap::names(self)
+    }
+    fn apply(&self, x: &[f64]) -> Result<StepSummary, Failure> {
+        PoincareMap::apply(self, x)
+    }
+    fn jacobian_with(
+        &self,
+        x: &[f64],
+        opts: &SearchOptions,
+    ) -> Result<(DMatrix<f64>, DVector<f64>, StepSummary), Failure> {
+        PoincareMap::jacobian_with(self, x, opts)
+    }
+    fn roles(&self) -> crate::model::robot::Roles {
+        R::ROLES
+    }
+    fn rtol(&self) -> f64 {
+        self.robot.tol.rtol
+    }
+    fn limits(&self) -> crate::sim::hybrid::Limits {
+        self.robot.limits
+    }
+    fn weight(&self) -> f64 {
+        self.robot.total_mass() * self.robot.gravity()
+    }
+    fn seeds_sinking(&self, speed: f64, sink_rates: &[f64]) -> Vec<(f64, Vec<f64>)> {
+        PoincareMap::seeds_sinking(self, speed, sink_rates)
+    }
+    fn has_mirror(&self) -> bool {
+        self.mirror().is_some()
+    }
+    fn symmetric_gaits(
+        &self,
+        o: &crate::gaits::symmetric::SymmetricOptions,
+        opts: &SearchOptions,
+    ) -> Vec<Gait> {
+        PoincareMap::symmetric_gaits(self, o, opts)
+    }
+}
+
+/// The one gait search, family and atlas of [`SectionMap`] on this robot's map:
+/// `map.find_gait(…)`.
+impl<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize> std::ops::Deref
+    for PoincareMap<'a, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    type Target = dyn SectionMap + 'a;
+    fn deref(&self) -> &Self::Target {
+        self
     }
 }
