@@ -59,6 +59,8 @@
 #![warn(missing_docs)]
 
 pub mod atlas;
+#[doc(hidden)]
+pub mod codegen_api;
 pub mod constrained;
 pub mod continuation;
 pub mod dare;

@@ -154,7 +154,7 @@ fn emit_dynamics(
         let stmts = em.take_statements();
         let body = quote! {
             #(#stmts)*
-            #rt::phase::Dynamics {
+            #rt::codegen_api::Dynamics {
                 mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
                 coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&#h),
                 gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
@@ -223,13 +223,13 @@ fn emit_dynamics(
         #(#stmts)*
         let coriolis = SMatrix::<f64, #n, #n>::from_row_slice(&#h);
         (
-            #rt::phase::Dynamics {
+            #rt::codegen_api::Dynamics {
                 mass: SMatrix::<f64, #n, #n>::from_row_slice(&#m),
                 coriolis,
                 gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
                 input: SMatrix::<f64, #n, #u>::from_row_slice(&#b),
             },
-            #rt::phase::DynamicsDerivatives {
+            #rt::codegen_api::DynamicsDerivatives {
                 mass: [#(#dm_tok),*],
                 coriolis_q: SMatrix::<f64, #n, #n>::from_row_slice(&#dh),
                 coriolis_qd: coriolis * 2.0,
@@ -319,10 +319,10 @@ fn emit_phase(
         point_fns.push(quote! {
             #[doc = #doc]
             #[allow(unused_variables)]
-            fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::PointKinematics<#n> {
+            fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::codegen_api::PointKinematics<#n> {
                 let c = &model.c;
                 #(#stmts)*
-                #rt::phase::PointKinematics {
+                #rt::codegen_api::PointKinematics {
                     position: Vector2::new(#px, #py),
                     jacobian: SMatrix::<f64, 2, #n>::from_row_slice(&#jac),
                     jdot_qd: Vector2::new(#jx, #jy),
@@ -386,11 +386,11 @@ fn emit_phase(
                 #(#[doc = #coords] pub const #coord_idents: usize = #coord_index;)*
             }
             /// LaTeX of M, h, G and B.
-            pub const LATEX: #rt::phase::Latex = #rt::phase::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
+            pub const LATEX: #rt::codegen_api::Latex = #rt::codegen_api::Latex { mass: #tex_m, coriolis: #tex_h, gravity: #tex_g, input: #tex_b };
 
             /// M(q), h(q, q̇), G(q) and B(q) of `M q̈ + h q̇ + G = B u`.
             #[allow(unused_variables)]
-            pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
+            pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::codegen_api::Dynamics<#n, #u> {
                 let c = &model.c;
                 #dyn_body
             }
@@ -399,7 +399,7 @@ fn emit_phase(
             /// one pass that shares subexpressions: what the closed-form Jacobians of
             /// `q̈ = M⁻¹ (B u − h q̇ − G)` are assembled from (`stride::linearize`).
             #[allow(unused_variables)]
-            pub fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::phase::Dynamics<#n, #u>, #rt::phase::DynamicsDerivatives<#n, #u>) {
+            pub fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::codegen_api::Dynamics<#n, #u>, #rt::codegen_api::DynamicsDerivatives<#n, #u>) {
                 let c = &model.c;
                 #der_body
             }
@@ -419,7 +419,7 @@ fn emit_phase(
             }
 
             /// Kinematics of point `index` of [`POINTS`].
-            pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
+            pub fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::codegen_api::PointKinematics<#n>> {
                 match index {
                     #(#point_arms)*
                     _ => None,
@@ -440,17 +440,17 @@ fn emit_phase(
             #[derive(Clone, Copy, Debug, Default)]
             pub struct Phase;
 
-            impl #rt::phase::Phase<#n, #u> for Phase {
+            impl #rt::codegen_api::Phase<#n, #u> for Phase {
                 type Model = Model;
                 const NAME: &'static str = #pname;
                 const COORDINATES: [&'static str; #n] = COORDINATES;
                 const INPUTS: [&'static str; #u] = INPUTS;
                 const POINTS: &'static [&'static str] = &POINTS;
-                const LATEX: #rt::phase::Latex = LATEX;
-                fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::phase::Dynamics<#n, #u> {
+                const LATEX: #rt::codegen_api::Latex = LATEX;
+                fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::codegen_api::Dynamics<#n, #u> {
                     dynamics(model, q, qd)
                 }
-                fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::phase::Dynamics<#n, #u>, #rt::phase::DynamicsDerivatives<#n, #u>) {
+                fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::codegen_api::Dynamics<#n, #u>, #rt::codegen_api::DynamicsDerivatives<#n, #u>) {
                     derivatives(model, q, qd)
                 }
                 fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
@@ -459,7 +459,7 @@ fn emit_phase(
                 fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
                     potential_energy(model, q)
                 }
-                fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::phase::PointKinematics<#n>> {
+                fn point(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>, index: usize) -> Option<#rt::codegen_api::PointKinematics<#n>> {
                     point(model, q, qd, index)
                 }
                 fn position(model: &Model, q: &SVector<f64, #n>, index: usize) -> Option<Vector2<f64>> {
@@ -469,15 +469,15 @@ fn emit_phase(
         }
     };
     let entry = quote! {
-        #rt::registry::PhaseEntry {
+        #rt::codegen_api::PhaseEntry {
             name: #pname,
             coordinates: &#modname::COORDINATES,
             inputs: &#modname::INPUTS,
             points: &#modname::POINTS,
             latex: #modname::LATEX,
-            eval: #rt::registry::eval_phase::<#modname::Phase, #n, #u>,
-            derivatives: #rt::registry::eval_derivatives::<#modname::Phase, #n, #u>,
-            positions: #rt::registry::phase_positions::<#modname::Phase, #n, #u>,
+            eval: #rt::codegen_api::eval_phase::<#modname::Phase, #n, #u>,
+            derivatives: #rt::codegen_api::eval_derivatives::<#modname::Phase, #n, #u>,
+            positions: #rt::codegen_api::phase_positions::<#modname::Phase, #n, #u>,
         }
     };
     (module, entry)
@@ -507,9 +507,9 @@ fn emit_event(
     let ename = &ev.name;
     let (from, to) = (&src.name, &dst.name);
     let direction = match ev.direction {
-        Direction::Rising => quote!(#rt::phase::Crossing::Rising),
-        Direction::Falling => quote!(#rt::phase::Crossing::Falling),
-        Direction::Either => quote!(#rt::phase::Crossing::Either),
+        Direction::Rising => quote!(#rt::codegen_api::Crossing::Rising),
+        Direction::Falling => quote!(#rt::codegen_api::Crossing::Falling),
+        Direction::Either => quote!(#rt::codegen_api::Crossing::Either),
     };
     let (guard_body, guard_ops) = {
         let mut em = ctx.emitter();
@@ -532,7 +532,7 @@ fn emit_event(
         let s = em.take_statements();
         let body = quote! {
             #(#s)*
-            #rt::phase::GuardGradient {
+            #rt::codegen_api::GuardGradient {
                 q: SVector::<f64, #na>::from_column_slice(&[#(#gq),*]),
                 qd: SVector::<f64, #na>::from_column_slice(&[#(#gqd),*]),
             }
@@ -564,7 +564,7 @@ fn emit_event(
                 let body = quote! {
                     let c = &model.c;
                     #(#s)*
-                    Ok(#rt::phase::EventOutcome {
+                    Ok(#rt::codegen_api::EventOutcome {
                         q: SVector::<f64, #nb>::from_column_slice(&[#(#qp),*]),
                         qd: SVector::<f64, #nb>::from_column_slice(&[#(#qdp),*]),
                         frame_shift: Vector2::new(#fx, #fy),
@@ -592,10 +592,10 @@ fn emit_event(
 
                     /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
                     #[allow(unused_variables)]
-                    pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::phase::ImpactMatrices<#na, #nb> {
+                    pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::codegen_api::ImpactMatrices<#na, #nb> {
                         let c = &model.c;
                         #(#s)*
-                        #rt::phase::ImpactMatrices {
+                        #rt::codegen_api::ImpactMatrices {
                             q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
                             a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&#am),
                             a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&#ap),
@@ -603,7 +603,7 @@ fn emit_event(
                         }
                     }
                 };
-                let body = quote!(#rt::phase::resolve_impact(&matrices(model, q), qd));
+                let body = quote!(#rt::codegen_api::resolve_impact(&matrices(model, q), qd));
                 (items, body, em.ops, laws.clone())
             }
         }
@@ -643,7 +643,7 @@ fn emit_event(
             /// Phase after the event.
             pub const TO: &str = #to;
             /// Crossing direction of the guard.
-            pub const DIRECTION: #rt::phase::Crossing = #direction;
+            pub const DIRECTION: #rt::codegen_api::Crossing = #direction;
 
             /// The point (index in the phases' `POINTS`) that each point is after the event's
             /// relabeling (the identity without swaps).
@@ -668,7 +668,7 @@ fn emit_event(
 
             /// The guard's gradient, ∂g/∂q and ∂g/∂q̇ (for saltation matrices and sensitivities).
             #[allow(unused_variables)]
-            pub fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::phase::GuardGradient<#na> {
+            pub fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::codegen_api::GuardGradient<#na> {
                 let c = &model.c;
                 #gradient_body
             }
@@ -677,7 +677,7 @@ fn emit_event(
 
             /// The state after the event (in the new phase's coordinates and frame).
             #[allow(unused_variables)]
-            pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
+            pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::codegen_api::EventOutcome<#nb>, #rt::codegen_api::SingularImpact> {
                 #apply_body
             }
 
@@ -685,12 +685,12 @@ fn emit_event(
             #[derive(Clone, Copy, Debug, Default)]
             pub struct Event;
 
-            impl #rt::phase::Event<#na, #nb> for Event {
+            impl #rt::codegen_api::Event<#na, #nb> for Event {
                 type Model = Model;
                 const NAME: &'static str = #ename;
                 const FROM: &'static str = FROM;
                 const TO: &'static str = TO;
-                const DIRECTION: #rt::phase::Crossing = DIRECTION;
+                const DIRECTION: #rt::codegen_api::Crossing = DIRECTION;
                 const RELABEL: &'static [usize] = &RELABEL;
                 const FIXED: [bool; #nb] = FIXED;
                 fn fixed_values(model: &Model) -> [f64; #nb] {
@@ -699,10 +699,10 @@ fn emit_event(
                 fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
                     guard(model, q, qd)
                 }
-                fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::phase::GuardGradient<#na> {
+                fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::codegen_api::GuardGradient<#na> {
                     guard_gradient(model, q, qd)
                 }
-                fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::phase::EventOutcome<#nb>, #rt::phase::SingularImpact> {
+                fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::codegen_api::EventOutcome<#nb>, #rt::codegen_api::SingularImpact> {
                     apply(model, q, qd)
                 }
             }
@@ -727,21 +727,21 @@ fn emit_event(
         ),
     };
     let entry = quote! {
-        #rt::registry::EventEntry {
+        #rt::codegen_api::EventEntry {
             name: #ename,
             from: #from,
             to: #to,
             laws: &[#(#laws),*],
-            latex: #rt::registry::EventLatex {
+            latex: #rt::codegen_api::EventLatex {
                 guard: #tex_guard,
                 q_plus: #tex_q_plus,
                 qd_plus: #tex_qd_plus,
                 a_minus: #tex_a_minus,
                 a_plus: #tex_a_plus,
             },
-            guard: #rt::registry::eval_guard::<#modname::Event, #na, #nb>,
-            guard_gradient: #rt::registry::eval_guard_gradient::<#modname::Event, #na, #nb>,
-            apply: #rt::registry::apply_event::<#modname::Event, #na, #nb>,
+            guard: #rt::codegen_api::eval_guard::<#modname::Event, #na, #nb>,
+            guard_gradient: #rt::codegen_api::eval_guard_gradient::<#modname::Event, #na, #nb>,
+            apply: #rt::codegen_api::apply_event::<#modname::Event, #na, #nb>,
         }
     };
     (module, entry)
@@ -816,7 +816,7 @@ pub fn generate_with(
         .iter()
         .map(|b| {
             let (name, link, point) = (b.name.as_str(), model.frame_name(b.frame), b.point);
-            quote!(#rt::registry::BodyEntry { name: #name, link: #link, point: #point })
+            quote!(#rt::codegen_api::BodyEntry { name: #name, link: #link, point: #point })
         })
         .collect();
     let point_links: Vec<&str> = model
@@ -968,7 +968,7 @@ pub fn generate_with(
             }
         }
 
-        impl #rt::phase::ModelParams for Model {
+        impl #rt::codegen_api::ModelParams for Model {
             const PARAM_NAMES: &'static [&'static str] = &Params::NAMES;
             fn from_values(values: &[f64]) -> Option<Model> {
                 let v: &[f64; #np] = values.try_into().ok()?;
@@ -986,7 +986,7 @@ pub fn generate_with(
         }
 
         /// The rigid bodies (each also a point mass at its centre, in [`MASSES`]).
-        pub const BODIES: [#rt::registry::BodyEntry; #nbody] = [#(#body_entries),*];
+        pub const BODIES: [#rt::codegen_api::BodyEntry; #nbody] = [#(#body_entries),*];
 
         /// Names of the point masses (the first points of every phase).
         pub const MASSES: [&str; #nmass] = [#(#mass_names),*];
@@ -1003,17 +1003,17 @@ pub fn generate_with(
         #robot_items
 
         /// This model in the runtime's registry.
-        pub const ENTRY: #rt::registry::ModelEntry = #rt::registry::ModelEntry {
+        pub const ENTRY: #rt::codegen_api::ModelEntry = #rt::codegen_api::ModelEntry {
             name: NAME,
             file: FILE,
             param_names: &Params::NAMES,
             param_units: &Params::UNITS,
             param_defaults: &[#(#defaults),*],
             masses: &MASSES,
-            mass_values: #rt::registry::mass_values::<Model>,
+            mass_values: #rt::codegen_api::mass_values::<Model>,
             point_links: &[#(#point_links),*],
             bodies: &BODIES,
-            inertia_values: #rt::registry::inertia_values::<Model>,
+            inertia_values: #rt::codegen_api::inertia_values::<Model>,
             phases: &[#(#phase_entries),*],
             events: &[#(#event_entries),*],
         };

@@ -307,7 +307,7 @@ impl Config {
             .map(|c| format!("{}::ENTRY", c.name))
             .collect();
         index.push_str(&format!(
-            "/// Every model in `model/`, in file-name order.\npub static MODELS: &[{runtime}::registry::ModelEntry] = &[{}];\n\n",
+            "/// Every model in `model/`, in file-name order.\npub static MODELS: &[{runtime}::codegen_api::ModelEntry] = &[{}];\n\n",
             entries.join(", ")
         ));
         index.push_str(&robot_index(
@@ -393,7 +393,7 @@ fn robot_index(
         names.join(", ")
     );
     s.push_str(&format!(
-        "/// Calls `visitor` with the running robot `name`, or returns it if there is none.\n#[allow(unused_variables)]\npub fn visit_robot<V: {runtime}::robot::RobotVisitor>(name: &str, visitor: V) -> Result<V::Output, V> {{\n    match name {{\n"
+        "/// Calls `visitor` with the running robot `name`, or returns it if there is none.\n#[allow(unused_variables)]\npub fn visit_robot<V: {runtime}::codegen_api::RobotVisitor>(name: &str, visitor: V) -> Result<V::Output, V> {{\n    match name {{\n"
     ));
     for (n, [ns, us, nf, uf]) in &robots {
         s.push_str(&format!(

@@ -238,7 +238,7 @@ fn option_tokens<T: quote::ToTokens>(v: Option<T>) -> TokenStream {
     }
 }
 
-/// The model's `Robot` type and its impl of `#rt::robot::Robot`.
+/// The model's `Robot` type and its impl of `#rt::codegen_api::Robot`.
 pub fn emit(
     model: &Model,
     roles: &RobotRoles,
@@ -317,14 +317,14 @@ pub fn emit(
         #[derive(Clone, Copy, Debug, Default)]
         pub struct Robot;
 
-        impl #rt::robot::Robot<#ns, #us, #nf, #uf> for Robot {
+        impl #rt::codegen_api::Robot<#ns, #us, #nf, #uf> for Robot {
             type Model = Model;
             type Stance = #stance_mod::Phase;
             type Flight = #flight_mod::Phase;
             type Takeoff = #takeoff_mod::Event;
             type Touchdown = #touchdown_mod::Event;
             const NAME: &'static str = NAME;
-            const ROLES: #rt::robot::Roles = #rt::robot::Roles {
+            const ROLES: #rt::codegen_api::Roles = #rt::codegen_api::Roles {
                 fall_point: #fall,
                 stance_foot: #foot,
                 com: #com,
@@ -354,10 +354,10 @@ pub fn emit(
         }
 
         /// The hybrid simulator of this robot.
-        pub type Hybrid = #rt::hybrid::Hybrid<Robot, #ns, #us, #nf, #uf>;
+        pub type Hybrid = #rt::codegen_api::Hybrid<Robot, #ns, #us, #nf, #uf>;
         /// The Poincaré map of this robot.
-        pub type PoincareMap<'a> = #rt::gait::PoincareMap<'a, Robot, #ns, #us, #nf, #uf>;
+        pub type PoincareMap<'a> = #rt::codegen_api::PoincareMap<'a, Robot, #ns, #us, #nf, #uf>;
         /// A recorded trajectory of this robot.
-        pub type Trajectory<'a> = #rt::trajectory::Trajectory<'a, Robot, #ns, #us, #nf, #uf>;
+        pub type Trajectory<'a> = #rt::codegen_api::Trajectory<'a, Robot, #ns, #us, #nf, #uf>;
     }
 }

@@ -1271,8 +1271,8 @@ fn the_generated_code_names_the_runtime_by_the_configured_path() {
     let c = stride_codegen::compile_with("model/telescopic_biped.toml", BIPED, "::stride").unwrap();
     assert!(c
         .code
-        .contains("impl ::stride::robot::Robot<3, 3, 4, 1> for Robot"));
-    assert!(c.code.contains("::stride::phase::Dynamics"));
+        .contains("impl ::stride::codegen_api::Robot<3, 3, 4, 1> for Robot"));
+    assert!(c.code.contains("::stride::codegen_api::Dynamics"));
     assert!(
         !c.code.contains("crate::"),
         "no path into the including crate is left"
