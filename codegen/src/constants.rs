@@ -33,10 +33,17 @@ pub fn overflow(source: &Source) -> Option<Diagnostic> {
         }
     }
     let (_, span) = best?;
-    Some(source
-        .error(span, "the numbers in this expression are too large or too precise: deriving the equations overflowed their 128-bit exact fractions")
-        .help("write fewer significant digits, or make the number a parameter (parameter values may be any finite number)"))
+    Some(source.error(span, OVERFLOW_MESSAGE).help(OVERFLOW_HELP))
 }
+
+/// [`overflow`], or the same diagnostic at `fallback` if no expression of the file has a
+/// fraction.
+pub fn overflow_or(source: &Source, fallback: std::ops::Range<usize>) -> Diagnostic {
+    overflow(source).unwrap_or_else(|| source.error(fallback, OVERFLOW_MESSAGE).help(OVERFLOW_HELP))
+}
+
+const OVERFLOW_MESSAGE: &str = "the numbers in this expression are too large or too precise: deriving the equations overflowed their 128-bit exact fractions";
+const OVERFLOW_HELP: &str = "write fewer significant digits, or make the number a parameter (parameter values may be any finite number)";
 
 /// Every expression of a model file, in file order.
 fn expressions(file: &schema::File) -> Vec<&SExpr> {

@@ -14,8 +14,16 @@
 //!
 //! Differentiation, substitution and evaluation work on this form; common
 //! subexpressions are shared by construction and eliminated at emission.
+//!
+//! The constants are exact and checked ([`Rational`]'s operations return
+//! `Result<_, Overflow>`). The simplifications propagate an [`Overflow`] with `?` up to
+//! the public constructor that met it, which records the first one
+//! ([`Arena::overflow`]) and stands the constant `1` in for the unrepresentable result,
+//! so that the derivation runs on to the next checkpoint without panicking; each stage
+//! of the pipeline (lowering, derivation, emission) checks the record and reports the
+//! overflow as a located diagnostic.
 
-use crate::rational::Rational;
+use crate::rational::{Overflow, Rational};
 use std::collections::{BTreeMap, HashMap};
 
 /// A handle to an interned expression.
@@ -80,6 +88,7 @@ pub struct Arena {
     symbols: Vec<Symbol>,
     symbol_ids: HashMap<String, ExprId>,
     diff_memo: HashMap<(ExprId, u32), ExprId>,
+    overflow: Option<Overflow>,
 }
 
 /// Upper bound on symbols per model (dependency sets are 128-bit masks).
@@ -109,6 +118,29 @@ impl Arena {
     /// True if no node was interned yet.
     pub fn is_empty(&self) -> bool {
         self.nodes.is_empty()
+    }
+
+    /// The first exact-arithmetic overflow met by a constructor, if any: its result was
+    /// replaced by `1`, so the expressions built since are not the model's.
+    pub fn overflow(&self) -> Option<Overflow> {
+        self.overflow
+    }
+
+    /// [`Arena::overflow`] as a `Result`, for the checkpoints of the pipeline.
+    pub fn check_overflow(&self) -> Result<(), Overflow> {
+        self.overflow.map_or(Ok(()), Err)
+    }
+
+    /// The result of a checked construction: the expression, or `1` after recording the
+    /// overflow.
+    fn settle(&mut self, r: Result<ExprId, Overflow>) -> ExprId {
+        match r {
+            Ok(e) => e,
+            Err(o) => {
+                self.overflow.get_or_insert(o);
+                self.int(1)
+            }
+        }
     }
 
     /// The set of symbols an expression depends on, as a bit mask.
@@ -219,48 +251,66 @@ impl Arena {
 
     /// `q·e`.
     pub fn scale(&mut self, e: ExprId, q: Rational) -> ExprId {
+        let r = self.try_scale(e, q);
+        self.settle(r)
+    }
+
+    fn try_scale(&mut self, e: ExprId, q: Rational) -> Result<ExprId, Overflow> {
         let (c, ts) = self.terms_of(e);
         let mut map = BTreeMap::new();
         for (t, k) in ts {
-            map.insert(t, k * q);
+            map.insert(t, k.checked_mul(q)?);
         }
-        self.build_sum(c * q, map)
+        self.build_sum(c.checked_mul(q)?, map)
     }
 
     /// The sum of all items.
     pub fn sum<I: IntoIterator<Item = ExprId>>(&mut self, items: I) -> ExprId {
+        let r = self.try_sum(items);
+        self.settle(r)
+    }
+
+    fn try_sum<I: IntoIterator<Item = ExprId>>(&mut self, items: I) -> Result<ExprId, Overflow> {
         let mut constant = Rational::ZERO;
         let mut map: BTreeMap<ExprId, Rational> = BTreeMap::new();
         for e in items {
             let (c, ts) = self.terms_of(e);
-            constant = constant + c;
+            constant = constant.checked_add(c)?;
             for (t, k) in ts {
-                let v = map.get(&t).copied().unwrap_or(Rational::ZERO) + k;
+                let v = map
+                    .get(&t)
+                    .copied()
+                    .unwrap_or(Rational::ZERO)
+                    .checked_add(k)?;
                 map.insert(t, v);
             }
         }
         self.build_sum(constant, map)
     }
 
-    fn build_sum(&mut self, mut constant: Rational, mut map: BTreeMap<ExprId, Rational>) -> ExprId {
+    fn build_sum(
+        &mut self,
+        mut constant: Rational,
+        mut map: BTreeMap<ExprId, Rational>,
+    ) -> Result<ExprId, Overflow> {
         map.retain(|_, k| !k.is_zero());
         for _ in 0..64 {
-            if !self.apply_trig_identities(&mut constant, &mut map) {
+            if !self.apply_trig_identities(&mut constant, &mut map)? {
                 break;
             }
             map.retain(|_, k| !k.is_zero());
         }
         if map.is_empty() {
-            return self.num(constant);
+            return Ok(self.num(constant));
         }
         if constant.is_zero() && map.len() == 1 {
             let (&t, &k) = map.iter().next().unwrap();
             if k.is_one() {
-                return t;
+                return Ok(t);
             }
         }
         let terms = map.into_iter().collect();
-        self.intern(Node::Add { constant, terms })
+        Ok(self.intern(Node::Add { constant, terms }))
     }
 
     /// Adds `k·mono` (or `k` if `mono` is `None`) into a term map.
@@ -269,14 +319,19 @@ impl Arena {
         map: &mut BTreeMap<ExprId, Rational>,
         k: Rational,
         mono: Option<ExprId>,
-    ) {
+    ) -> Result<(), Overflow> {
         match mono {
-            None => *constant = *constant + k,
+            None => *constant = constant.checked_add(k)?,
             Some(m) => {
-                let v = map.get(&m).copied().unwrap_or(Rational::ZERO) + k;
+                let v = map
+                    .get(&m)
+                    .copied()
+                    .unwrap_or(Rational::ZERO)
+                    .checked_add(k)?;
                 map.insert(m, v);
             }
         }
+        Ok(())
     }
 
     /// One pass of the trigonometric identities over a sum; true if it changed.
@@ -284,7 +339,7 @@ impl Arena {
         &mut self,
         constant: &mut Rational,
         map: &mut BTreeMap<ExprId, Rational>,
-    ) -> bool {
+    ) -> Result<bool, Overflow> {
         let terms: Vec<(ExprId, Rational)> = map.iter().map(|(t, k)| (*t, *k)).collect();
         for &(m, c) in &terms {
             let factors = self.factors_of(m);
@@ -293,14 +348,18 @@ impl Arena {
                 if let Node::Sin(u) = *self.node(base) {
                     if e.is_integer() && e >= Rational::int(2) {
                         let cos_u = self.cos(u);
-                        let (rest_k, rest) = self.mono_with(&factors, &[(base, -Rational::int(2))]);
-                        let (pk, partner) = self.mono_times(rest, &[(cos_u, Rational::int(2))]);
-                        let partner = partner.expect("cos² is never constant");
-                        if map.get(&partner).copied() == Some(c * rest_k / pk) && partner != m {
+                        let (rest_k, rest) =
+                            self.mono_with(&factors, &[(base, -Rational::int(2))])?;
+                        let (pk, partner) = self.mono_times(rest, &[(cos_u, Rational::int(2))])?;
+                        let Some(partner) = partner else {
+                            continue; // cos² is never constant
+                        };
+                        let k = c.checked_mul(rest_k)?;
+                        if map.get(&partner).copied() == Some(k.checked_div(pk)?) && partner != m {
                             map.remove(&m);
                             map.remove(&partner);
-                            Self::accumulate(constant, map, c * rest_k, rest);
-                            return true;
+                            Self::accumulate(constant, map, k, rest)?;
+                            return Ok(true);
                         }
                     }
                 }
@@ -321,7 +380,7 @@ impl Arena {
                         _ => continue,
                     };
                     let (rest_k, rest) =
-                        self.mono_with(&factors, &[(f1, -Rational::ONE), (f2, -Rational::ONE)]);
+                        self.mono_with(&factors, &[(f1, -Rational::ONE), (f2, -Rational::ONE)])?;
                     let (su, sv, cu) = (self.sin(u), self.sin(v), self.cos(u));
                     let partner_factors = if kind == 0 { [su, sv] } else { [cu, sv] };
                     // sin/cos with negative arguments flip sign: normalize the partner.
@@ -331,10 +390,10 @@ impl Arena {
                         let (pc, pt) = self.terms_of(p);
                         debug_assert!(pc.is_zero());
                         let (pt, pk) = pt[0];
-                        sign = sign * pk;
+                        sign = sign.checked_mul(pk)?;
                         pf.push((pt, Rational::ONE));
                     }
-                    let (pk, partner) = self.mono_times(rest, &pf);
+                    let (pk, partner) = self.mono_times(rest, &pf)?;
                     let Some(partner) = partner else { continue };
                     if partner == m {
                         continue;
@@ -342,8 +401,9 @@ impl Arena {
                     let Some(&pc) = map.get(&partner) else {
                         continue;
                     };
-                    let pc = pc * pk * sign; // coefficient of rest·(partner factors as written)
-                    let base = c * rest_k; // coefficient of rest·f1·f2
+                    // coefficient of rest·(partner factors as written)
+                    let pc = pc.checked_mul(pk)?.checked_mul(sign)?;
+                    let base = c.checked_mul(rest_k)?; // coefficient of rest·f1·f2
                     let combined = if kind == 0 {
                         if pc == -base {
                             let s = self.add(u, v);
@@ -372,45 +432,56 @@ impl Arena {
                         };
                         let prod = self.mul(rest_e, trig);
                         let (pc0, pts) = self.terms_of(prod);
-                        *constant = *constant + pc0 * base;
+                        *constant = constant.checked_add(pc0.checked_mul(base)?)?;
                         for (t, k) in pts {
-                            Self::accumulate(constant, map, k * base, Some(t));
+                            Self::accumulate(constant, map, k.checked_mul(base)?, Some(t))?;
                         }
-                        return true;
+                        return Ok(true);
                     }
                 }
             }
         }
-        false
+        Ok(false)
     }
 
     // ----- products ---------------------------------------------------------
 
     /// Builds a monomial from merged factors: `(coefficient, monomial or None for 1)`.
-    fn build_mono(&mut self, mut fs: BTreeMap<ExprId, Rational>) -> (Rational, Option<ExprId>) {
+    fn build_mono(
+        &mut self,
+        mut fs: BTreeMap<ExprId, Rational>,
+    ) -> Result<(Rational, Option<ExprId>), Overflow> {
         let mut coeff = Rational::ONE;
         fs.retain(|_, e| !e.is_zero());
         // integer powers of numbers fold into the coefficient
         let nums: Vec<ExprId> = fs
             .iter()
-            .filter(|(b, e)| e.is_integer() && self.as_num(**b).is_some())
+            .filter(|(b, e)| {
+                // 0^negative stays a visible power (validation refuses it), not an overflow
+                e.is_integer()
+                    && self
+                        .as_num(**b)
+                        .is_some_and(|q| !(q.is_zero() && e.is_negative()))
+            })
             .map(|(b, _)| *b)
             .collect();
         for b in nums {
-            let e = fs.remove(&b).unwrap();
-            coeff = coeff * self.as_num(b).unwrap().powi(e.numer());
+            let (Some(e), Some(q)) = (fs.remove(&b), self.as_num(b)) else {
+                continue;
+            };
+            coeff = coeff.checked_mul(q.powi(e.numer())?)?;
         }
         if fs.is_empty() {
-            return (coeff, None);
+            return Ok((coeff, None));
         }
         if fs.len() == 1 {
             let (&b, &e) = fs.iter().next().unwrap();
             if e.is_one() {
-                return (coeff, Some(b));
+                return Ok((coeff, Some(b)));
             }
         }
         let id = self.intern(Node::Mul(fs.into_iter().collect()));
-        (coeff, Some(id))
+        Ok((coeff, Some(id)))
     }
 
     /// `factors · Π extra` as a monomial.
@@ -418,10 +489,14 @@ impl Arena {
         &mut self,
         factors: &[(ExprId, Rational)],
         extra: &[(ExprId, Rational)],
-    ) -> (Rational, Option<ExprId>) {
+    ) -> Result<(Rational, Option<ExprId>), Overflow> {
         let mut fs: BTreeMap<ExprId, Rational> = BTreeMap::new();
         for &(b, e) in factors.iter().chain(extra) {
-            let v = fs.get(&b).copied().unwrap_or(Rational::ZERO) + e;
+            let v = fs
+                .get(&b)
+                .copied()
+                .unwrap_or(Rational::ZERO)
+                .checked_add(e)?;
             fs.insert(b, v);
         }
         self.build_mono(fs)
@@ -431,7 +506,7 @@ impl Arena {
         &mut self,
         mono: Option<ExprId>,
         extra: &[(ExprId, Rational)],
-    ) -> (Rational, Option<ExprId>) {
+    ) -> Result<(Rational, Option<ExprId>), Overflow> {
         let factors = match mono {
             Some(m) => self.factors_of(m),
             None => vec![],
@@ -441,26 +516,32 @@ impl Arena {
 
     /// `a · b`, expanding sums.
     pub fn mul(&mut self, a: ExprId, b: ExprId) -> ExprId {
+        let r = self.try_mul(a, b);
+        self.settle(r)
+    }
+
+    fn try_mul(&mut self, a: ExprId, b: ExprId) -> Result<ExprId, Overflow> {
         let (ca, ta) = self.terms_of(a);
         let (cb, tb) = self.terms_of(b);
-        let mut constant = ca * cb;
+        let mut constant = ca.checked_mul(cb)?;
         let mut map: BTreeMap<ExprId, Rational> = BTreeMap::new();
         if !ca.is_zero() {
             for &(t, k) in &tb {
-                Self::accumulate(&mut constant, &mut map, k * ca, Some(t));
+                Self::accumulate(&mut constant, &mut map, k.checked_mul(ca)?, Some(t))?;
             }
         }
         if !cb.is_zero() {
             for &(t, k) in &ta {
-                Self::accumulate(&mut constant, &mut map, k * cb, Some(t));
+                Self::accumulate(&mut constant, &mut map, k.checked_mul(cb)?, Some(t))?;
             }
         }
         for &(x, kx) in &ta {
             let fx = self.factors_of(x);
             for &(y, ky) in &tb {
                 let fy = self.factors_of(y);
-                let (k, mono) = self.mono_with(&fx, &fy);
-                Self::accumulate(&mut constant, &mut map, k * kx * ky, mono);
+                let (k, mono) = self.mono_with(&fx, &fy)?;
+                let k = k.checked_mul(kx)?.checked_mul(ky)?;
+                Self::accumulate(&mut constant, &mut map, k, mono)?;
             }
         }
         self.build_sum(constant, map)
@@ -486,11 +567,16 @@ impl Arena {
     /// Positive integer powers of sums are expanded (up to the fourth power);
     /// other powers of sums, and non-integer powers of products, stay whole.
     pub fn pow(&mut self, e: ExprId, q: Rational) -> ExprId {
+        let r = self.try_pow(e, q);
+        self.settle(r)
+    }
+
+    fn try_pow(&mut self, e: ExprId, q: Rational) -> Result<ExprId, Overflow> {
         if q.is_zero() {
-            return self.int(1);
+            return Ok(self.int(1));
         }
         if q.is_one() {
-            return e;
+            return Ok(e);
         }
         if let Some(c) = self.as_num(e) {
             if q.is_integer() {
@@ -499,7 +585,7 @@ impl Arena {
                     // validation rejects models that produce it.
                     return self.opaque_power(e, q);
                 }
-                return self.num(c.powi(q.numer()));
+                return Ok(self.num(c.powi(q.numer())?));
             }
             return self.opaque_power(e, q);
         }
@@ -508,7 +594,7 @@ impl Arena {
             let (t, k) = ts[0];
             // (k·t)^q = k^q · t^q when k^q is exact
             let kq = if q.is_integer() {
-                Some(k.powi(q.numer()))
+                Some(k.powi(q.numer())?)
             } else if k.is_one() {
                 Some(Rational::ONE)
             } else {
@@ -519,7 +605,10 @@ impl Arena {
                 let inner_ok = q.is_integer() || factors.len() == 1;
                 if inner_ok {
                     let fs: Vec<(ExprId, Rational)> = if q.is_integer() {
-                        factors.iter().map(|(b, x)| (*b, *x * q)).collect()
+                        factors
+                            .iter()
+                            .map(|(b, x)| Ok((*b, x.checked_mul(q)?)))
+                            .collect::<Result<_, Overflow>>()?
                     } else {
                         // a single base raised to x, then to q: only exact if x = 1
                         if !factors[0].1.is_one() {
@@ -527,12 +616,12 @@ impl Arena {
                         }
                         vec![(factors[0].0, q)]
                     };
-                    let (k2, mono) = self.mono_with(&fs, &[]);
+                    let (k2, mono) = self.mono_with(&fs, &[])?;
                     let m = match mono {
                         Some(m) => m,
                         None => self.int(1),
                     };
-                    return self.scale(m, kq * k2);
+                    return self.try_scale(m, kq.checked_mul(k2)?);
                 }
             }
             return self.opaque_power(e, q);
@@ -541,19 +630,20 @@ impl Arena {
         if q.is_integer() && !q.is_negative() && q <= Rational::int(4) {
             let mut acc = e;
             for _ in 1..q.numer() {
-                acc = self.mul(acc, e);
+                acc = self.try_mul(acc, e)?;
             }
-            return acc;
+            return Ok(acc);
         }
         self.opaque_power(e, q)
     }
 
-    fn opaque_power(&mut self, e: ExprId, q: Rational) -> ExprId {
+    fn opaque_power(&mut self, e: ExprId, q: Rational) -> Result<ExprId, Overflow> {
         let mut fs = BTreeMap::new();
         fs.insert(e, q);
-        let (k, m) = self.build_mono(fs);
-        let m = m.expect("a power with non-zero exponent of a non-number");
-        self.scale(m, k)
+        let (k, m) = self.build_mono(fs)?;
+        // a power with a non-zero exponent of a non-number is never constant
+        let m = m.unwrap_or(e);
+        self.try_scale(m, k)
     }
 
     /// `sqrt(e)`.
@@ -632,20 +722,13 @@ impl Arena {
             }
             Node::Mul(fs) => {
                 let mut parts = Vec::new();
-                for (i, &(b, x)) in fs.iter().enumerate() {
+                for (i, &(b, _)) in fs.iter().enumerate() {
                     let db = self.diff_by(b, s);
                     if self.as_num(db).is_some_and(|q| q.is_zero()) {
                         continue;
                     }
-                    let mut others: Vec<(ExprId, Rational)> = fs.clone();
-                    others[i].1 = x - Rational::ONE;
-                    let (k, mono) = self.mono_with(&others, &[]);
-                    let m = match mono {
-                        Some(m) => m,
-                        None => self.int(1),
-                    };
-                    let term = self.mul(m, db);
-                    parts.push(self.scale(term, k * x));
+                    let r = self.diff_factor(&fs, i, db);
+                    parts.push(self.settle(r));
                 }
                 self.sum(parts)
             }
@@ -663,6 +746,25 @@ impl Arena {
         };
         self.diff_memo.insert((e, s), d);
         d
+    }
+
+    /// `∂(Π bᵢ^xᵢ)/∂b_i · ∂b_i` for factor `i` with derivative `db`: `x_i b_i^(x_i − 1) Π_(j≠i) b_j^x_j · db`.
+    fn diff_factor(
+        &mut self,
+        fs: &[(ExprId, Rational)],
+        i: usize,
+        db: ExprId,
+    ) -> Result<ExprId, Overflow> {
+        let x = fs[i].1;
+        let mut others: Vec<(ExprId, Rational)> = fs.to_vec();
+        others[i].1 = x.checked_sub(Rational::ONE)?;
+        let (k, mono) = self.mono_with(&others, &[])?;
+        let m = match mono {
+            Some(m) => m,
+            None => self.int(1),
+        };
+        let term = self.try_mul(m, db)?;
+        self.try_scale(term, k.checked_mul(x)?)
     }
 
     /// Replaces symbols by expressions (`map` from symbol node to replacement).
@@ -858,6 +960,21 @@ mod tests {
             let (v1, v2) = (a.eval(e1, &vals), a.eval(e2, &vals));
             assert!((v1 - v2).abs() <= 1e-12 * (1.0 + v1.abs()), "{v1} vs {v2}");
         }
+    }
+
+    #[test]
+    fn an_overflowing_constant_is_recorded_not_a_panic() {
+        let (mut a, x, _, _) = setup();
+        assert_eq!(a.overflow(), None);
+        let big = a.num(Rational::int(i128::MAX / 3));
+        let bx = a.mul(big, x);
+        let e = a.mul(bx, bx);
+        assert_eq!(a.overflow(), Some(Overflow));
+        assert_eq!(a.check_overflow(), Err(Overflow));
+        // the unrepresentable result stands as 1, and building goes on
+        assert_eq!(a.as_num(e), Some(Rational::ONE));
+        let s = a.add(e, x);
+        assert!(a.as_num(s).is_none());
     }
 
     #[test]

@@ -10,7 +10,7 @@ use crate::diagnostic::Diagnostic;
 use crate::expr::{Arena, ExprId};
 use crate::lower::{Anchor, Direction, JointKind, Law, MapScope, Model};
 use crate::parse_expr::{parse_expression, ExprText, Scope};
-use crate::rational::Rational;
+use crate::rational::{Overflow, Rational};
 use std::collections::HashMap;
 
 /// A planar vector `Σ c · e(φ + k·π/2)` with `k ∈ {0, 1}`.
@@ -753,29 +753,32 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
 }
 
 /// Solves the affine system `A x = rhs` (rational `A`) by Gauss–Jordan elimination.
-/// Returns `None` if `A` has fewer independent rows than unknowns.
+/// Returns `Ok(None)` if `A` has fewer independent rows than unknowns, [`Overflow`] if
+/// the elimination's exact fractions do not fit 128 bits.
 fn solve_affine(
     arena: &mut Arena,
     mut a: Vec<Vec<Rational>>,
     mut rhs: Vec<ExprId>,
     unknowns: &[usize],
-) -> Option<Vec<(usize, ExprId)>> {
+) -> Result<Option<Vec<(usize, ExprId)>>, Overflow> {
     let rows = a.len();
     let mut out = Vec::new();
     let mut used = vec![false; rows];
     for &col in unknowns {
-        let pivot = (0..rows).find(|&r| !used[r] && !a[r][col].is_zero())?;
+        let Some(pivot) = (0..rows).find(|&r| !used[r] && !a[r][col].is_zero()) else {
+            return Ok(None);
+        };
         used[pivot] = true;
         let pv = a[pivot][col];
         for c in 0..a[pivot].len() {
-            a[pivot][c] = a[pivot][c] / pv;
+            a[pivot][c] = a[pivot][c].checked_div(pv)?;
         }
-        rhs[pivot] = arena.scale(rhs[pivot], Rational::ONE / pv);
+        rhs[pivot] = arena.scale(rhs[pivot], Rational::ONE.checked_div(pv)?);
         for r in 0..rows {
             if r != pivot && !a[r][col].is_zero() {
                 let f = a[r][col];
                 for c in 0..a[r].len() {
-                    a[r][c] = a[r][c] - f * a[pivot][c];
+                    a[r][c] = a[r][c].checked_sub(f.checked_mul(a[pivot][c])?)?;
                 }
                 let t = arena.scale(rhs[pivot], f);
                 rhs[r] = arena.sub(rhs[r], t);
@@ -783,7 +786,9 @@ fn solve_affine(
         }
         out.push((col, pivot));
     }
-    Some(out.into_iter().map(|(col, row)| (col, rhs[row])).collect())
+    Ok(Some(
+        out.into_iter().map(|(col, row)| (col, rhs[row])).collect(),
+    ))
 }
 
 struct GuardScope<'a> {
@@ -877,7 +882,9 @@ fn derive_event(
         rhs.push(arena.sub(src_val, offset));
         a.push(row);
     }
-    let solved = solve_affine(arena, a, rhs, &unknowns).ok_or_else(|| {
+    let solved = solve_affine(arena, a, rhs, &unknowns)
+        .map_err(|_| crate::constants::overflow_or(&model.source, ev.span.clone()))?
+        .ok_or_else(|| {
         model
             .source
             .error(ev.span.clone(), format!("event `{}`: the joints do not determine the coordinates of phase `{}`", ev.name, dst.name))

@@ -93,12 +93,19 @@ pub fn parse_expression(
         scope,
         in_exponent: false,
     };
-    // Exact constants panic when they overflow 128 bits (see `Rational`): report that here.
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| lower.expr(&parsed))).unwrap_or_else(|_| {
-        Err(source
-            .error(whole, "the numbers in this expression are too large or too precise to compute exactly")
-            .help("use numbers of ordinary size; large constants belong in [parameters]"))
-    })
+    let overflowed_before = lower.arena.overflow().is_some();
+    let e = lower.expr(&parsed)?;
+    // The exact constants are checked (see `Rational`): an overflow while lowering this
+    // expression is reported here, at the expression.
+    if !overflowed_before && lower.arena.overflow().is_some() {
+        return Err(source
+            .error(
+                whole,
+                "the numbers in this expression are too large or too precise to compute exactly",
+            )
+            .help("use numbers of ordinary size; large constants belong in [parameters]"));
+    }
+    Ok(e)
 }
 
 /// Refuses what syn would skip or misread before it parses: comments (`-a//2`
@@ -417,12 +424,16 @@ impl Lower<'_, '_, '_> {
         let too_large = terms
             .iter()
             .flat_map(|(t, _)| self.arena.factors_of(*t))
-            .map(|(_, x)| x * q)
-            .find(|x| x.numer().abs() > MAX_EXPONENT || x.denom() > MAX_EXPONENT);
+            .map(|(_, x)| x.checked_mul(q))
+            .find(|x| {
+                x.map_or(true, |x| {
+                    x.numer().abs() > MAX_EXPONENT || x.denom() > MAX_EXPONENT
+                })
+            });
         match too_large {
             None => Ok(()),
             Some(x) => Err(self
-                .err(node, format!("this raises a factor to the power {x}: exponents, after nested powers and products multiply or add them, have a numerator and denominator of at most {MAX_EXPONENT}"))
+                .err(node, format!("this raises a factor to the power {}: exponents, after nested powers and products multiply or add them, have a numerator and denominator of at most {MAX_EXPONENT}", x.map_or_else(|_| "beyond 128 bits".to_string(), |x| x.to_string())))
                 .help("model expressions are short formulas; write the power you mean once, e.g. pow(a, 4)")),
         }
     }

@@ -26,7 +26,7 @@ impl Dim {
     fn add(self, other: Dim, times: Rational) -> Option<Dim> {
         let mut out = self.0;
         for (o, x) in out.iter_mut().zip(other.0) {
-            *o = o.checked_add(x.checked_mul(times)?)?;
+            *o = o.checked_add(x.checked_mul(times).ok()?).ok()?;
         }
         Some(Dim(out))
     }
@@ -75,7 +75,7 @@ pub fn parse_unit(unit: &str) -> Option<Dim> {
             "rad" => Dim::NONE,
             _ => return None,
         };
-        *dim = dim.add(d, sign.checked_mul(Rational::int(exp))?)?;
+        *dim = dim.add(d, sign.checked_mul(Rational::int(exp)).ok()?)?;
         word.clear();
         Some(())
     };
