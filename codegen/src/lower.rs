@@ -1186,17 +1186,16 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     let robot = match &file.robot {
         Some(section) => {
             let actuator_names: Vec<&str> = actuators.iter().map(|a| a.name.as_str()).collect();
-            Some(crate::robot::lower_robot(
+            let scope = crate::robot::RobotScope {
                 source,
-                section,
-                &params,
-                &param_scope,
-                &phases,
-                &events,
-                &points,
-                &actuator_names,
-                lw.arena,
-            )?)
+                params: &params,
+                param_scope: &param_scope,
+                phases: &phases,
+                events: &events,
+                points: &points,
+                actuator_names: &actuator_names,
+            };
+            Some(crate::robot::lower_robot(&scope, section, lw.arena)?)
         }
         None => None,
     };

@@ -66,21 +66,102 @@ fn find_index(
         })
 }
 
+/// What the `[robot]` table is checked against: the model lowered so far.
+pub struct RobotScope<'a> {
+    /// The model file.
+    pub source: &'a Source,
+    /// The parameters.
+    pub params: &'a [Param],
+    /// The parameters' names, for the expressions of the table.
+    pub param_scope: &'a MapScope,
+    /// The phases.
+    pub phases: &'a [Phase],
+    /// The events.
+    pub events: &'a [Event],
+    /// The points.
+    pub points: &'a [PointDef],
+    /// The actuators' names, by actuator index.
+    pub actuator_names: &'a [&'a str],
+}
+
+/// The stance and flight phases and the takeoff and touchdown events of a robot.
+struct Step {
+    stance: usize,
+    flight: usize,
+    takeoff: usize,
+    touchdown: usize,
+}
+
 /// Checks the `[robot]` table against the model's phases, events, points, inputs and
 /// parameters, and parses the pose expressions.
-#[allow(clippy::too_many_arguments)]
 pub fn lower_robot(
-    source: &Source,
+    scope: &RobotScope<'_>,
     section: &Spanned<RobotSection>,
-    params: &[Param],
-    param_scope: &MapScope,
-    phases: &[Phase],
-    events: &[Event],
-    points: &[PointDef],
-    actuator_names: &[&str],
     arena: &mut Arena,
 ) -> Result<RobotRoles, Diagnostic> {
     let r = section.get_ref();
+    let source = scope.source;
+    let step = lower_step(scope, r)?;
+    let stance_foot = lower_anchors(scope, r, &step)?;
+    let stance = &scope.phases[step.stance];
+    let point_names: Vec<&str> = scope.points.iter().map(|p| p.name.as_str()).collect();
+    let fall_point = find_index(source, &point_names, &r.fall_point, "point")?;
+    if fall_point == stance_foot {
+        return Err(source.error(
+            r.fall_point.span(),
+            "the fall point cannot be the stance foot (it is always on the ground)",
+        ));
+    }
+    let stance_coords: Vec<&str> = stance.coords.iter().map(|s| s.as_str()).collect();
+    let spring = r
+        .spring
+        .as_ref()
+        .map(|s| find_index(source, &stance_coords, s, "stance coordinate"))
+        .transpose()?;
+    let stance_inputs: Vec<&str> = stance
+        .inputs
+        .iter()
+        .map(|&i| scope.actuator_names[i])
+        .collect();
+    let ankle_torque = r
+        .ankle_torque
+        .as_ref()
+        .map(|s| find_index(source, &stance_inputs, s, "stance input"))
+        .transpose()?;
+    let foot_length = match &r.foot_length {
+        Some(e) => {
+            let text = crate::lower::expr_text(source, e)?;
+            let mut names = MapScope {
+                names: scope.param_scope.names.clone(),
+            };
+            Some(parse_expression(source, &text, arena, &mut names)?)
+        }
+        None => None,
+    };
+    let model_error = lower_model_error(scope, r)?;
+    let gait = lower_gait(scope, r, &stance_coords, arena)?;
+    Ok(RobotRoles {
+        stance: step.stance,
+        flight: step.flight,
+        takeoff: step.takeoff,
+        touchdown: step.touchdown,
+        fall_point,
+        stance_foot,
+        spring,
+        ankle_torque,
+        foot_length,
+        model_error,
+        default_speed: gait.default_speed,
+        passive_gait: gait.passive,
+        pose: gait.pose,
+        pose_symbols: gait.symbols,
+    })
+}
+
+/// The table's phases and events: two different phases, a takeoff from stance to flight and
+/// a touchdown back that conserves something (it is an impact).
+fn lower_step(scope: &RobotScope<'_>, r: &RobotSection) -> Result<Step, Diagnostic> {
+    let (source, phases, events) = (scope.source, scope.phases, scope.events);
     let phase_names: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
     let event_names: Vec<&str> = events.iter().map(|e| e.name.as_str()).collect();
     let stance = find_index(source, &phase_names, &r.stance, "phase")?;
@@ -119,7 +200,22 @@ pub fn lower_robot(
             .error(r.touchdown.span(), format!("the touchdown event `{}` conserves nothing", r.touchdown.get_ref()))
             .help("a touchdown is an impact: list one conservation law per stance coordinate in its `conserve`"));
     }
-    let Anchor::Pin(stance_foot) = phases[stance].anchor else {
+    Ok(Step {
+        stance,
+        flight,
+        takeoff,
+        touchdown,
+    })
+}
+
+/// The stance foot: the point the stance phase pins (the flight phase pins none).
+fn lower_anchors(
+    scope: &RobotScope<'_>,
+    r: &RobotSection,
+    step: &Step,
+) -> Result<usize, Diagnostic> {
+    let source = scope.source;
+    let Anchor::Pin(stance_foot) = scope.phases[step.stance].anchor else {
         return Err(source
             .error(
                 r.stance.span(),
@@ -127,46 +223,21 @@ pub fn lower_robot(
             )
             .help("a stance phase stands on its foot: give it `pin = \"<foot point>\"`"));
     };
-    if matches!(phases[flight].anchor, Anchor::Pin(_)) {
+    if matches!(scope.phases[step.flight].anchor, Anchor::Pin(_)) {
         return Err(source
             .error(r.flight.span(), format!("the flight phase `{}` pins a point", r.flight.get_ref()))
             .help("in flight the robot is free: give the phase `com = [...]` or `base_position = [...]`"));
     }
-    let point_names: Vec<&str> = points.iter().map(|p| p.name.as_str()).collect();
-    let fall_point = find_index(source, &point_names, &r.fall_point, "point")?;
-    if fall_point == stance_foot {
-        return Err(source.error(
-            r.fall_point.span(),
-            "the fall point cannot be the stance foot (it is always on the ground)",
-        ));
-    }
-    let stance_coords: Vec<&str> = phases[stance].coords.iter().map(|s| s.as_str()).collect();
-    let spring = r
-        .spring
-        .as_ref()
-        .map(|s| find_index(source, &stance_coords, s, "stance coordinate"))
-        .transpose()?;
-    let stance_inputs: Vec<&str> = phases[stance]
-        .inputs
-        .iter()
-        .map(|&i| actuator_names[i])
-        .collect();
-    let ankle_torque = r
-        .ankle_torque
-        .as_ref()
-        .map(|s| find_index(source, &stance_inputs, s, "stance input"))
-        .transpose()?;
-    let foot_length = match &r.foot_length {
-        Some(e) => {
-            let text = crate::lower::expr_text(source, e)?;
-            let mut scope = MapScope {
-                names: param_scope.names.clone(),
-            };
-            Some(parse_expression(source, &text, arena, &mut scope)?)
-        }
-        None => None,
-    };
-    let param_names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+    Ok(stance_foot)
+}
+
+/// `model_error`: parameter index and positive, finite factor of each entry.
+fn lower_model_error(
+    scope: &RobotScope<'_>,
+    r: &RobotSection,
+) -> Result<Vec<(usize, f64)>, Diagnostic> {
+    let source = scope.source;
+    let param_names: Vec<&str> = scope.params.iter().map(|p| p.name.as_str()).collect();
     let mut model_error = Vec::new();
     if let Some(me) = &r.model_error {
         for (name, factor) in me.get_ref() {
@@ -185,56 +256,151 @@ pub fn lower_robot(
             model_error.push((i, f));
         }
     }
+    Ok(model_error)
+}
+
+/// The `[robot.gait]` table, lowered.
+struct Gait {
+    pose: Vec<Option<ExprId>>,
+    default_speed: Option<f64>,
+    passive: bool,
+    symbols: [ExprId; 2],
+}
+
+/// The `[robot.gait]` table: whether there is a passive gait, the default speed, and the
+/// touchdown pose per stance coordinate, in the parameters, `alpha` and `pi`.
+fn lower_gait(
+    scope: &RobotScope<'_>,
+    r: &RobotSection,
+    stance_coords: &[&str],
+    arena: &mut Arena,
+) -> Result<Gait, Diagnostic> {
+    let source = scope.source;
     let alpha = arena.symbol("robot.alpha", "alpha", SymbolKind::Free);
     let pi = arena.symbol("robot.pi", "pi", SymbolKind::Free);
-    let mut pose = vec![None; stance_coords.len()];
-    let mut default_speed = None;
-    let mut passive_gait = true;
-    if let Some(g) = &r.gait {
-        passive_gait = g.get_ref().passive.unwrap_or(true);
-        if let Some(v) = &g.get_ref().speed {
-            let s = *v.get_ref();
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(source.error(
-                    v.span(),
-                    format!("the default gait speed must be finite and not negative, found {s}"),
-                ));
-            }
-            default_speed = Some(s);
+    let mut gait = Gait {
+        pose: vec![None; stance_coords.len()],
+        default_speed: None,
+        passive: true,
+        symbols: [alpha, pi],
+    };
+    let Some(g) = &r.gait else {
+        return Ok(gait);
+    };
+    gait.passive = g.get_ref().passive.unwrap_or(true);
+    if let Some(v) = &g.get_ref().speed {
+        let s = *v.get_ref();
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(source.error(
+                v.span(),
+                format!("the default gait speed must be finite and not negative, found {s}"),
+            ));
         }
-        let mut scope = MapScope {
-            names: param_scope.names.clone(),
-        };
-        scope.names.push(("alpha".into(), alpha));
-        scope.names.push(("pi".into(), pi));
-        for (coord, e) in g.get_ref().pose.get_ref() {
-            let i = find_index(source, &stance_coords, coord, "stance coordinate")?;
-            let text = crate::lower::expr_text(source, e)?;
-            pose[i] = Some(parse_expression(source, &text, arena, &mut scope)?);
-        }
+        gait.default_speed = Some(s);
     }
-    Ok(RobotRoles {
-        stance,
-        flight,
-        takeoff,
-        touchdown,
-        fall_point,
-        stance_foot,
-        spring,
-        ankle_torque,
-        foot_length,
-        model_error,
-        default_speed,
-        passive_gait,
-        pose,
-        pose_symbols: [alpha, pi],
-    })
+    let mut names = MapScope {
+        names: scope.param_scope.names.clone(),
+    };
+    names.names.push(("alpha".into(), alpha));
+    names.names.push(("pi".into(), pi));
+    for (coord, e) in g.get_ref().pose.get_ref() {
+        let i = find_index(source, stance_coords, coord, "stance coordinate")?;
+        let text = crate::lower::expr_text(source, e)?;
+        gait.pose[i] = Some(parse_expression(source, &text, arena, &mut names)?);
+    }
+    Ok(gait)
 }
 
 fn option_tokens<T: quote::ToTokens>(v: Option<T>) -> TokenStream {
     match v {
         Some(v) => quote!(Some(#v)),
         None => quote!(None),
+    }
+}
+
+/// The bodies of the `Robot` impl's functions: `seed_pose`, `gravity` and `foot_length`.
+struct RobotBodies {
+    pose: TokenStream,
+    gravity: TokenStream,
+    foot: TokenStream,
+}
+
+/// [`RobotBodies`], emitted with the model's hoisting (their parameter-only parts become
+/// coefficients of `Model`).
+fn robot_bodies(model: &Model, roles: &RobotRoles, em: &mut Emitter<'_>) -> RobotBodies {
+    let ns = model.phases[roles.stance].coords.len();
+    em.bind(roles.pose_symbols[0], quote!(alpha));
+    em.bind(roles.pose_symbols[1], quote!(::core::f64::consts::PI));
+    let roots: Vec<ExprId> = roles.pose.iter().flatten().copied().collect();
+    em.prepare(&roots);
+    let vals: Vec<TokenStream> = roles
+        .pose
+        .iter()
+        .map(|e| match e {
+            Some(e) => em.expr(*e),
+            None => quote!(0.0),
+        })
+        .collect();
+    let s = em.take_statements();
+    let pose = quote!(#(#s)* SVector::<f64, #ns>::from_column_slice(&[#(#vals),*]));
+    em.prepare(&[model.gravity]);
+    let g = em.expr(model.gravity);
+    let s = em.take_statements();
+    let gravity = quote!(#(#s)* #g);
+    let foot = match roles.foot_length {
+        Some(e) => {
+            em.prepare(&[e]);
+            let f = em.expr(e);
+            let s = em.take_statements();
+            quote!(#(#s)* Some(#f))
+        }
+        None => quote!(None),
+    };
+    RobotBodies {
+        pose,
+        gravity,
+        foot,
+    }
+}
+
+/// The value of the robot's `ROLES` constant.
+fn roles_tokens(model: &Model, roles: &RobotRoles, rt: &TokenStream) -> TokenStream {
+    let (st, fl) = (&model.phases[roles.stance], &model.phases[roles.flight]);
+    let fall = roles.fall_point;
+    let foot = roles.stance_foot;
+    let com = model.points.len();
+    let spring = option_tokens(roles.spring);
+    let ankle = option_tokens(roles.ankle_torque);
+    let speed = option_tokens(roles.default_speed);
+    let passive = roles.passive_gait;
+    let me: Vec<TokenStream> = roles
+        .model_error
+        .iter()
+        .map(|(i, f)| {
+            let n = model.params[*i].name.as_str();
+            quote!((#n, #f))
+        })
+        .collect();
+    let torque = |ph: &crate::lower::Phase| -> Vec<bool> {
+        ph.inputs
+            .iter()
+            .map(|&i| model.actuators[i].kind == "torque")
+            .collect()
+    };
+    let (stance_torque, flight_torque) = (torque(st), torque(fl));
+    quote! {
+        #rt::codegen_api::Roles {
+            fall_point: #fall,
+            stance_foot: #foot,
+            com: #com,
+            spring: #spring,
+            ankle_torque: #ankle,
+            stance_torque: &[#(#stance_torque),*],
+            flight_torque: &[#(#flight_torque),*],
+            default_speed: #speed,
+            passive_gait: #passive,
+            model_error: &[#(#me),*],
+        }
     }
 }
 
@@ -258,59 +424,16 @@ pub fn emit(
     let flight_mod = ident(&fl.name);
     let takeoff_mod = ident(&model.events[roles.takeoff].name);
     let touchdown_mod = ident(&model.events[roles.touchdown].name);
-    let fall = roles.fall_point;
-    let foot = roles.stance_foot;
-    let com = model.points.len();
-    let spring = option_tokens(roles.spring);
-    let ankle = option_tokens(roles.ankle_torque);
-    let speed = option_tokens(roles.default_speed);
-    let passive = roles.passive_gait;
-    let me: Vec<TokenStream> = roles
-        .model_error
-        .iter()
-        .map(|(i, f)| {
-            let n = model.params[*i].name.as_str();
-            quote!((#n, #f))
-        })
-        .collect();
-    let torque = |ph: &crate::lower::Phase| -> Vec<bool> {
-        ph.inputs
-            .iter()
-            .map(|&i| model.actuators[i].kind == "torque")
-            .collect()
-    };
-    let (stance_torque, flight_torque) = (torque(st), torque(fl));
-    let (pose_body, gravity_body, foot_body) = {
-        let mut em = Emitter::new(arena, hoist, param_mask, true);
-        em.bind(roles.pose_symbols[0], quote!(alpha));
-        em.bind(roles.pose_symbols[1], quote!(::core::f64::consts::PI));
-        let roots: Vec<ExprId> = roles.pose.iter().flatten().copied().collect();
-        em.prepare(&roots);
-        let vals: Vec<TokenStream> = roles
-            .pose
-            .iter()
-            .map(|e| match e {
-                Some(e) => em.expr(*e),
-                None => quote!(0.0),
-            })
-            .collect();
-        let s = em.take_statements();
-        let pose = quote!(#(#s)* SVector::<f64, #ns>::from_column_slice(&[#(#vals),*]));
-        em.prepare(&[model.gravity]);
-        let g = em.expr(model.gravity);
-        let s = em.take_statements();
-        let gravity = quote!(#(#s)* #g);
-        let foot = match roles.foot_length {
-            Some(e) => {
-                em.prepare(&[e]);
-                let f = em.expr(e);
-                let s = em.take_statements();
-                quote!(#(#s)* Some(#f))
-            }
-            None => quote!(None),
-        };
-        (pose, gravity, foot)
-    };
+    let roles_value = roles_tokens(model, roles, rt);
+    let RobotBodies {
+        pose: pose_body,
+        gravity: gravity_body,
+        foot: foot_body,
+    } = robot_bodies(
+        model,
+        roles,
+        &mut Emitter::new(arena, hoist, param_mask, true),
+    );
     quote! {
         /// This model as a running robot: its stance and flight phases, takeoff and
         /// touchdown events, and the roles its `[robot]` table declares.
@@ -324,18 +447,7 @@ pub fn emit(
             type Takeoff = #takeoff_mod::Event;
             type Touchdown = #touchdown_mod::Event;
             const NAME: &'static str = NAME;
-            const ROLES: #rt::codegen_api::Roles = #rt::codegen_api::Roles {
-                fall_point: #fall,
-                stance_foot: #foot,
-                com: #com,
-                spring: #spring,
-                ankle_torque: #ankle,
-                stance_torque: &[#(#stance_torque),*],
-                flight_torque: &[#(#flight_torque),*],
-                default_speed: #speed,
-                passive_gait: #passive,
-                model_error: &[#(#me),*],
-            };
+            const ROLES: #rt::codegen_api::Roles = #roles_value;
             #[allow(unused_variables)]
             fn seed_pose(model: &Model, alpha: f64) -> SVector<f64, #ns> {
                 let c = &model.c;
