@@ -548,17 +548,26 @@ fn check_mass_matrix(
     Ok(())
 }
 
-fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseSystem, Diagnostic> {
+/// A phase's kinematics, from which its equations are derived: every point's position and
+/// velocity Jacobian, every frame's angle Jacobian, and the point masses.
+struct PhaseKinematics {
+    pos: Vec<PlanarVec>,
+    /// `jac[point][coordinate]`.
+    jac: Vec<Vec<PlanarVec>>,
+    /// ∂θ_f/∂q_j: how each frame's absolute angle moves with the coordinates (bodies only).
+    angle_jac: Vec<Vec<ExprId>>,
+    /// The mass of each point (`None` for massless points and the centre of mass).
+    masses: Vec<Option<ExprId>>,
+}
+
+fn phase_kinematics(model: &Model, arena: &mut Arena, phase: usize) -> PhaseKinematics {
     let ph = &model.phases[phase];
-    let n = ph.coords.len();
     let pos = phase_positions(model, arena, phase);
     let jac: Vec<Vec<PlanarVec>> = pos
         .iter()
         .map(|p| ph.coord_syms.iter().map(|&q| p.diff(arena, q)).collect())
         .collect();
     let masses: Vec<Option<ExprId>> = model.points.iter().map(|p| p.mass).chain([None]).collect();
-
-    // ∂θ_f/∂q_j: how each frame's absolute angle moves with the coordinates (bodies only)
     let angle_jac: Vec<Vec<ExprId>> = {
         let fr = frames(model, arena, &ph.bindings);
         fr.angle
@@ -566,20 +575,33 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             .map(|&a| ph.coord_syms.iter().map(|&q| arena.diff(a, q)).collect())
             .collect()
     };
+    PhaseKinematics {
+        pos,
+        jac,
+        angle_jac,
+        masses,
+    }
+}
 
-    // M_jk = Σ m <J_j, J_k> + Σ I ∂θ/∂q_j ∂θ/∂q_k
+/// M_jk = Σ m <J_j, J_k> + Σ I ∂θ/∂q_j ∂θ/∂q_k.
+fn mass_matrix(
+    model: &Model,
+    arena: &mut Arena,
+    n: usize,
+    kin: &PhaseKinematics,
+) -> Vec<Vec<ExprId>> {
     let mut mass = vec![vec![arena.int(0); n]; n];
     for j in 0..n {
         for k in j..n {
             let mut parts = Vec::new();
-            for (i, m) in masses.iter().enumerate() {
+            for (i, m) in kin.masses.iter().enumerate() {
                 if let Some(m) = m {
-                    let d = jac[i][j].dot(arena, &jac[i][k]);
+                    let d = kin.jac[i][j].dot(arena, &kin.jac[i][k]);
                     parts.push(arena.mul(*m, d));
                 }
             }
             for b in &model.bodies {
-                let w = arena.mul(angle_jac[b.frame][j], angle_jac[b.frame][k]);
+                let w = arena.mul(kin.angle_jac[b.frame][j], kin.angle_jac[b.frame][k]);
                 parts.push(arena.mul(b.inertia, w));
             }
             let e = arena.sum(parts);
@@ -588,9 +610,26 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             mass[k][j] = e;
         }
     }
-    check_mass_matrix(model, arena, phase, &mass)?;
+    mass
+}
 
-    // h_kj = Σ_i Γ_ijk q̇_i, Γ_ijk = ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k)
+/// The velocity terms of a phase: ∂M/∂q, the Christoffel symbols and h.
+struct VelocityTerms {
+    /// `dm[i][j][k]` = ∂M_jk/∂q_i.
+    dm: Vec<Vec<Vec<ExprId>>>,
+    /// `christoffel[k][j][i]` = Γ_ijk.
+    christoffel: Vec<Vec<Vec<ExprId>>>,
+    coriolis: Vec<Vec<ExprId>>,
+}
+
+/// h_kj = Σ_i Γ_ijk q̇_i, Γ_ijk = ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k).
+fn velocity_terms(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    mass: &[Vec<ExprId>],
+) -> VelocityTerms {
+    let n = ph.coords.len();
     let dm: Vec<Vec<Vec<ExprId>>> = (0..n)
         .map(|i| {
             (0..n)
@@ -619,12 +658,25 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             coriolis[k][j] = clean(model, arena, e);
         }
     }
+    VelocityTerms {
+        dm,
+        christoffel,
+        coriolis,
+    }
+}
 
-    // V = Σ m g y + Σ ½ k (s − s0)²
+/// V = Σ m g y + Σ ½ k (s − s0)².
+fn potential_energy(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    kin: &PhaseKinematics,
+) -> ExprId {
+    let half = Rational::new(1, 2);
     let mut vparts = Vec::new();
-    for (i, m) in masses.iter().enumerate() {
+    for (i, m) in kin.masses.iter().enumerate() {
         if let Some(m) = m {
-            let y = pos[i].xy(arena)[1];
+            let y = kin.pos[i].xy(arena)[1];
             let mg = arena.mul(*m, model.gravity);
             vparts.push(arena.mul(mg, y));
         }
@@ -636,17 +688,18 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         vparts.push(arena.scale(kd, half));
     }
     let potential = arena.sum(vparts);
-    let potential = clean(model, arena, potential);
-    let gravity: Vec<ExprId> = ph
-        .coord_syms
-        .iter()
-        .map(|&q| {
-            let d = arena.diff(potential, q);
-            clean(model, arena, d)
-        })
-        .collect();
+    clean(model, arena, potential)
+}
 
-    // T = ½ q̇ᵀ M q̇
+/// T = ½ q̇ᵀ M q̇.
+fn kinetic_energy(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    mass: &[Vec<ExprId>],
+) -> ExprId {
+    let n = ph.coords.len();
+    let half = Rational::new(1, 2);
     let mut tparts = Vec::new();
     for j in 0..n {
         for k in 0..n {
@@ -656,34 +709,35 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         }
     }
     let kinetic = arena.sum(tparts);
-    let kinetic = clean(model, arena, kinetic);
+    clean(model, arena, kinetic)
+}
 
-    // B from virtual work u·δ(acts_on)
+/// B from virtual work u·δ(acts_on).
+fn input_matrix(model: &Model, arena: &mut Arena, ph: &crate::lower::Phase) -> Vec<Vec<ExprId>> {
     let joint_map: HashMap<ExprId, ExprId> = model
         .joints
         .iter()
         .zip(&ph.bindings)
         .map(|(j, b)| (j.sym, *b))
         .collect();
-    let mut input_matrix = vec![vec![arena.int(0); ph.inputs.len()]; n];
+    let mut input_matrix = vec![vec![arena.int(0); ph.inputs.len()]; ph.coords.len()];
     for (u, &a) in ph.inputs.iter().enumerate() {
         let w = arena.substitute(model.actuators[a].acts_on, &joint_map);
         for (k, &q) in ph.coord_syms.iter().enumerate() {
             input_matrix[k][u] = arena.diff(w, q);
         }
     }
+    input_matrix
+}
 
-    let derivatives = derive_derivatives(
-        model,
-        arena,
-        &ph.coord_syms,
-        dm,
-        &christoffel,
-        &gravity,
-        &input_matrix,
-    );
-
-    // point kinematics
+/// Position, velocity Jacobian and J̇·q̇ of every point (masses, massless points, `com`).
+fn point_kinematics(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    kin: &PhaseKinematics,
+) -> Vec<PointKin> {
+    let n = ph.coords.len();
     let mut points = Vec::new();
     let names: Vec<String> = model
         .points
@@ -692,12 +746,12 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         .chain(["com".to_string()])
         .collect();
     for (i, name) in names.iter().enumerate() {
-        let position = pos[i].xy(arena);
+        let position = kin.pos[i].xy(arena);
         let position = [
             clean(model, arena, position[0]),
             clean(model, arena, position[1]),
         ];
-        let jacobian: Vec<[ExprId; 2]> = jac[i]
+        let jacobian: Vec<[ExprId; 2]> = kin.jac[i]
             .iter()
             .map(|c| {
                 let v = c.xy(arena);
@@ -726,7 +780,47 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             jdot_qd: jd,
         });
     }
+    points
+}
 
+fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseSystem, Diagnostic> {
+    let ph = &model.phases[phase];
+    let n = ph.coords.len();
+    let kin = phase_kinematics(model, arena, phase);
+    let mass = mass_matrix(model, arena, n, &kin);
+    check_mass_matrix(model, arena, phase, &mass)?;
+    let VelocityTerms {
+        dm,
+        christoffel,
+        coriolis,
+    } = velocity_terms(model, arena, ph, &mass);
+    let potential = potential_energy(model, arena, ph, &kin);
+    let gravity: Vec<ExprId> = ph
+        .coord_syms
+        .iter()
+        .map(|&q| {
+            let d = arena.diff(potential, q);
+            clean(model, arena, d)
+        })
+        .collect();
+    let kinetic = kinetic_energy(model, arena, ph, &mass);
+    let input_matrix = input_matrix(model, arena, ph);
+    let derivatives = derive_derivatives(
+        model,
+        arena,
+        &ph.coord_syms,
+        dm,
+        &christoffel,
+        &gravity,
+        &input_matrix,
+    );
+    let points = point_kinematics(model, arena, ph, &kin);
+    let PhaseKinematics {
+        pos,
+        jac,
+        angle_jac,
+        masses,
+    } = kin;
     Ok(PhaseSystem {
         name: ph.name.clone(),
         index: phase,
