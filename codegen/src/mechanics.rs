@@ -903,17 +903,23 @@ impl Scope for GuardScope<'_> {
     }
 }
 
-fn derive_event(
+/// An event and the phases on either side, as lowered and as derived.
+struct EventSides<'a> {
+    ev: &'a crate::lower::Event,
+    src: &'a crate::lower::Phase,
+    dst: &'a crate::lower::Phase,
+    sys_src: &'a PhaseSystem,
+    sys_dst: &'a PhaseSystem,
+}
+
+/// The guard, parsed in the old phase's parameters, coordinates and points; it must depend
+/// on the coordinates.
+fn event_guard(
     model: &Model,
     arena: &mut Arena,
-    phases: &[PhaseSystem],
-    e: usize,
-) -> Result<EventSystem, Diagnostic> {
-    let ev = &model.events[e];
-    let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
-    let (sys_src, sys_dst) = (&phases[ev.from], &phases[ev.to]);
-
-    // guard
+    sides: &EventSides<'_>,
+) -> Result<ExprId, Diagnostic> {
+    let EventSides { ev, src, .. } = *sides;
     let mut names = MapScope {
         names: model
             .params
@@ -926,7 +932,7 @@ fn derive_event(
     }
     let mut scope = GuardScope {
         names,
-        points: &sys_src.points,
+        points: &sides.sys_src.points,
     };
     let text = ExprText {
         text: &ev.guard_text,
@@ -936,8 +942,18 @@ fn derive_event(
     if arena.deps(guard) & src.coord_syms.iter().fold(0, |m, s| m | arena.deps(*s)) == 0 {
         return Err(model.source.error(ev.guard_offset..ev.guard_offset + ev.guard_text.len(), "the guard does not depend on the phase's coordinates").help("a guard is a function of the state that crosses zero at the event, e.g. \"b - b0\""));
     }
+    Ok(guard)
+}
 
-    // relabeling: joint j of the new phase equals joint swap(j) of the old one
+/// q⁺ of the new phase's non-anchor coordinates, from the relabeling: joint j of the new
+/// phase equals joint swap(j) of the old one (an affine system in the new coordinates).
+/// The anchor coordinates are left 0.
+fn relabeled_coordinates(
+    model: &Model,
+    arena: &mut Arena,
+    sides: &EventSides<'_>,
+) -> Result<Vec<ExprId>, Diagnostic> {
+    let EventSides { ev, src, dst, .. } = *sides;
     let joint_swap: Vec<usize> = model
         .links
         .iter()
@@ -946,7 +962,6 @@ fn derive_event(
             model.links[ev.frame_map[f] - 1].joint
         })
         .collect();
-    let point_swap = point_relabel(model, ev);
     let n_dst = dst.coords.len();
     let anchor_coords: Vec<usize> = match &dst.anchor {
         Anchor::Pin(_) => vec![],
@@ -988,9 +1003,19 @@ fn derive_event(
     for (col, e) in solved {
         q_plus[col] = e;
     }
-    // anchor coordinates: the new phase's com or base, seen from the old phase
+    Ok(q_plus)
+}
+
+/// Sets the anchor coordinates of q⁺: the new phase's com or base, seen from the old phase.
+fn anchor_coordinates(
+    model: &Model,
+    arena: &mut Arena,
+    sides: &EventSides<'_>,
+    q_plus: &mut [ExprId],
+) {
+    let (src, sys_src) = (sides.src, sides.sys_src);
     let com_index = model.points.len();
-    match &dst.anchor {
+    match &sides.dst.anchor {
         Anchor::Pin(_) => {}
         Anchor::Com([x, y]) => {
             let p = sys_src.points[com_index].position;
@@ -1007,20 +1032,26 @@ fn derive_event(
             q_plus[*y] = base[1];
         }
     }
-    for e in q_plus.iter_mut() {
-        *e = clean(model, arena, *e);
-    }
-    let frame_shift = match &dst.anchor {
-        Anchor::Pin(p) => {
-            let inv = point_swap.iter().position(|&s| s == *p).unwrap_or(*p);
-            sys_src.points[inv].position
-        }
-        _ => [arena.int(0), arena.int(0)],
-    };
+}
 
-    let velocity = if ev.laws.is_empty() {
+/// q̇⁺ = (∂q⁺/∂q⁻) q̇⁻ (kinematic continuity), or the momentum matrices of the impact.
+fn velocity_map(
+    model: &Model,
+    arena: &mut Arena,
+    sides: &EventSides<'_>,
+    q_plus: &[ExprId],
+    point_swap: &[usize],
+) -> VelocityMap {
+    let EventSides {
+        ev,
+        src,
+        sys_src,
+        sys_dst,
+        ..
+    } = *sides;
+    if ev.laws.is_empty() {
         let mut qd = Vec::new();
-        for &qp in &q_plus {
+        for &qp in q_plus {
             let terms: Vec<ExprId> = src
                 .coord_syms
                 .iter()
@@ -1033,53 +1064,82 @@ fn derive_event(
             let e = arena.sum(terms);
             qd.push(clean(model, arena, e));
         }
-        VelocityMap::Continuous(qd)
-    } else {
-        let mut a_minus = Vec::new();
-        let mut a_plus = Vec::new();
-        let mut laws = Vec::new();
-        for law in &ev.laws {
-            // the direction of a linear momentum is normalized by its length before the
-            // impact on both sides: positions are continuous, so it is the same length
-            let (row_m, desc, inv_len) =
-                momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
-            let row_p = momentum_row(
-                model,
-                arena,
-                sys_dst,
-                law,
-                &|i| point_swap[i],
-                &|f| ev.frame_map[f],
-                inv_len,
-            )
-            .0;
-            a_minus.push(row_m.into_iter().map(|e| clean(model, arena, e)).collect());
-            a_plus.push(row_p.into_iter().map(|e| clean(model, arena, e)).collect());
-            laws.push(desc);
-        }
-        VelocityMap::Impact {
-            a_minus,
-            a_plus,
-            laws,
-        }
-    };
+        return VelocityMap::Continuous(qd);
+    }
+    let mut a_minus = Vec::new();
+    let mut a_plus = Vec::new();
+    let mut laws = Vec::new();
+    for law in &ev.laws {
+        // the direction of a linear momentum is normalized by its length before the
+        // impact on both sides: positions are continuous, so it is the same length
+        let (row_m, desc, inv_len) = momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
+        let row_p = momentum_row(
+            model,
+            arena,
+            sys_dst,
+            law,
+            &|i| point_swap[i],
+            &|f| ev.frame_map[f],
+            inv_len,
+        )
+        .0;
+        a_minus.push(row_m.into_iter().map(|e| clean(model, arena, e)).collect());
+        a_plus.push(row_p.into_iter().map(|e| clean(model, arena, e)).collect());
+        laws.push(desc);
+    }
+    VelocityMap::Impact {
+        a_minus,
+        a_plus,
+        laws,
+    }
+}
 
-    let guard_q = src
-        .coord_syms
-        .iter()
-        .map(|&q| {
-            let d = arena.diff(guard, q);
-            clean(model, arena, d)
-        })
-        .collect();
-    let guard_qd = src
-        .vel_syms
-        .iter()
+/// ∂g/∂v for each of `vars` (coordinates or velocities), cleaned.
+fn guard_derivatives(
+    model: &Model,
+    arena: &mut Arena,
+    guard: ExprId,
+    vars: &[ExprId],
+) -> Vec<ExprId> {
+    vars.iter()
         .map(|&v| {
             let d = arena.diff(guard, v);
             clean(model, arena, d)
         })
-        .collect();
+        .collect()
+}
+
+fn derive_event(
+    model: &Model,
+    arena: &mut Arena,
+    phases: &[PhaseSystem],
+    e: usize,
+) -> Result<EventSystem, Diagnostic> {
+    let ev = &model.events[e];
+    let sides = EventSides {
+        ev,
+        src: &model.phases[ev.from],
+        dst: &model.phases[ev.to],
+        sys_src: &phases[ev.from],
+        sys_dst: &phases[ev.to],
+    };
+    let guard = event_guard(model, arena, &sides)?;
+    let point_swap = point_relabel(model, ev);
+    let mut q_plus = relabeled_coordinates(model, arena, &sides)?;
+    anchor_coordinates(model, arena, &sides, &mut q_plus);
+    for e in q_plus.iter_mut() {
+        *e = clean(model, arena, *e);
+    }
+    let frame_shift = match &sides.dst.anchor {
+        Anchor::Pin(p) => {
+            let inv = point_swap.iter().position(|&s| s == *p).unwrap_or(*p);
+            sides.sys_src.points[inv].position
+        }
+        _ => [arena.int(0), arena.int(0)],
+    };
+    let velocity = velocity_map(model, arena, &sides, &q_plus, &point_swap);
+    let guard_q = guard_derivatives(model, arena, guard, &sides.src.coord_syms);
+    let guard_qd = guard_derivatives(model, arena, guard, &sides.src.vel_syms);
     Ok(EventSystem {
         name: ev.name.clone(),
         from: ev.from,
