@@ -456,38 +456,9 @@ fn lower_links(
         let parent = *find(source, &frame_names, &l.parent, "link")?;
         let j = l.joint.get_ref();
         lw.declare(&j.name, "joint")?;
-        let kind = match j.kind.get_ref().as_str() {
-            "revolute" => JointKind::Revolute,
-            "prismatic" => JointKind::Prismatic,
-            "fixed" => JointKind::Fixed,
-            other => {
-                return Err(source
-                    .error(j.kind.span(), format!("unknown joint kind `{other}`"))
-                    .help("joint kinds are revolute, prismatic and fixed"))
-            }
-        };
+        let kind = joint_kind(source, j)?;
         let at = lw.vec2(&j.at, &mut *param_scope, [0, 0])?;
-        let axis = if kind == JointKind::Prismatic {
-            let Some(axis) = &j.axis else {
-                return Err(source
-                    .error(l.joint.span(), "a prismatic joint needs an axis")
-                    .help("for example axis = [-1, 0]"));
-            };
-            let ax = lw.vec2(&j.axis, &mut *param_scope, [1, 0])?;
-            let vals = param_values(params, lw.arena);
-            let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
-            if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
-                return Err(source
-                    .error(axis.span(), "a prismatic axis must be a unit vector")
-                    .help("for example axis = [-1, 0]"));
-            }
-            ax
-        } else {
-            if let Some(axis) = &j.axis {
-                return Err(source.error(axis.span(), "only prismatic joints have an axis"));
-            }
-            [lw.arena.int(1), lw.arena.int(0)]
-        };
+        let axis = joint_axis(lw, l, kind, params, param_scope)?;
         let angle = match (&j.angle, kind) {
             (Some(a), JointKind::Fixed) => lw.expr(a, &mut *param_scope)?,
             (Some(a), _) => {
@@ -516,7 +487,62 @@ fn lower_links(
             sym,
         });
     }
-    // kinematic loops: every frame's parent chain must reach the base
+    check_no_loops(source, file, &links)?;
+    Ok(LinksLowered {
+        frame_names,
+        links,
+        joints,
+        joint_scope,
+    })
+}
+
+/// A joint's kind.
+fn joint_kind(source: &Source, j: &schema::Joint) -> Result<JointKind, Diagnostic> {
+    match j.kind.get_ref().as_str() {
+        "revolute" => Ok(JointKind::Revolute),
+        "prismatic" => Ok(JointKind::Prismatic),
+        "fixed" => Ok(JointKind::Fixed),
+        other => Err(source
+            .error(j.kind.span(), format!("unknown joint kind `{other}`"))
+            .help("joint kinds are revolute, prismatic and fixed")),
+    }
+}
+
+/// A joint's axis: a unit vector for a prismatic joint (which needs one), `[1, 0]` for the
+/// others (which may not have one).
+fn joint_axis(
+    lw: &mut Lowerer<'_>,
+    l: &schema::Link,
+    kind: JointKind,
+    params: &[Param],
+    param_scope: &mut MapScope,
+) -> Result<[ExprId; 2], Diagnostic> {
+    let source = lw.source;
+    let j = l.joint.get_ref();
+    if kind != JointKind::Prismatic {
+        if let Some(axis) = &j.axis {
+            return Err(source.error(axis.span(), "only prismatic joints have an axis"));
+        }
+        return Ok([lw.arena.int(1), lw.arena.int(0)]);
+    }
+    let Some(axis) = &j.axis else {
+        return Err(source
+            .error(l.joint.span(), "a prismatic joint needs an axis")
+            .help("for example axis = [-1, 0]"));
+    };
+    let ax = lw.vec2(&j.axis, param_scope, [1, 0])?;
+    let vals = param_values(params, lw.arena);
+    let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
+    if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
+        return Err(source
+            .error(axis.span(), "a prismatic axis must be a unit vector")
+            .help("for example axis = [-1, 0]"));
+    }
+    Ok(ax)
+}
+
+/// Kinematic loops: every frame's parent chain must reach the base.
+fn check_no_loops(source: &Source, file: &schema::File, links: &[Link]) -> Result<(), Diagnostic> {
     for (i, l) in file.links.iter().enumerate() {
         let mut seen = HashSet::new();
         let mut f = i + 1;
@@ -537,13 +563,7 @@ fn lower_links(
             f = links[f - 1].parent;
         }
     }
-
-    Ok(LinksLowered {
-        frame_names,
-        links,
-        joints,
-        joint_scope,
-    })
+    Ok(())
 }
 
 /// The parameters' default values, indexed by symbol.
