@@ -575,6 +575,15 @@ fn param_values(params: &[Param], arena: &Arena) -> Vec<f64> {
     vals
 }
 
+/// What the points are lowered in: the file, the parameters (with their default values, by
+/// symbol) and the frames by name.
+struct PointInputs<'a> {
+    file: &'a schema::File,
+    params: &'a [Param],
+    frame_names: &'a [(String, usize)],
+    vals: Vec<f64>,
+}
+
 /// `[[masses]]`, `[[bodies]]` and `[[points]]`: the points (masses first, then bodies' centres,
 /// then massless points) and the bodies' inertias.
 fn lower_points(
@@ -585,15 +594,49 @@ fn lower_points(
     frame_names: &[(String, usize)],
 ) -> Result<(Vec<PointDef>, Vec<BodyDef>), Diagnostic> {
     let source = lw.source;
+    let inputs = PointInputs {
+        file,
+        params,
+        frame_names,
+        vals: param_values(params, lw.arena),
+    };
+    let mut points = lower_masses(lw, &inputs, param_scope)?;
+    let bodies = lower_bodies(lw, &inputs, param_scope, &mut points)?;
+    if points.is_empty() {
+        return Err(source
+            .error(0..1, "the model has no point masses")
+            .help("add at least one [[masses]] or [[bodies]] entry"));
+    }
+    for p in &file.points {
+        let p = p.get_ref();
+        lw.declare(&p.name, "point")?;
+        let frame = *find(source, frame_names, &p.link, "link")?;
+        let at = lw.vec2(&p.at, &mut *param_scope, [0, 0])?;
+        points.push(PointDef {
+            name: p.name.get_ref().clone(),
+            frame,
+            at,
+            mass: None,
+        });
+    }
+    Ok((points, bodies))
+}
+
+/// `[[masses]]`: point masses, each positive.
+fn lower_masses(
+    lw: &mut Lowerer<'_>,
+    inputs: &PointInputs<'_>,
+    param_scope: &mut MapScope,
+) -> Result<Vec<PointDef>, Diagnostic> {
+    let source = lw.source;
     let mut points = Vec::new();
-    let vals = param_values(params, lw.arena);
-    for m in &file.masses {
+    for m in &inputs.file.masses {
         let m = m.get_ref();
         lw.declare(&m.name, "mass")?;
-        let frame = *find(source, &frame_names, &m.link, "link")?;
+        let frame = *find(source, inputs.frame_names, &m.link, "link")?;
         let at = lw.vec2(&m.at, &mut *param_scope, [0, 0])?;
         let mass = lw.expr(&m.mass, &mut *param_scope)?;
-        let mv = lw.arena.eval(mass, &vals);
+        let mv = lw.arena.eval(mass, &inputs.vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
                 .error(
@@ -612,15 +655,35 @@ fn lower_points(
             mass: Some(mass),
         });
     }
-    let param_dims: HashMap<u32, crate::units::Dim> = params
-        .iter()
-        .filter_map(|p| {
-            let d = crate::units::parse_unit(&p.unit)?;
-            Some((lw.arena.symbol_index(p.sym)?, d))
-        })
-        .collect();
-    let check_dim = |arena: &Arena, v: &SExpr, e: ExprId, want: crate::units::Dim, what: &str| {
-        let found = crate::units::dimension(arena, e, &|s| param_dims.get(&s).copied());
+    Ok(points)
+}
+
+/// The physical dimensions of the parameters (by symbol index), from their units.
+struct ParamDims(HashMap<u32, crate::units::Dim>);
+
+impl ParamDims {
+    fn new(params: &[Param], arena: &Arena) -> ParamDims {
+        ParamDims(
+            params
+                .iter()
+                .filter_map(|p| {
+                    let d = crate::units::parse_unit(&p.unit)?;
+                    Some((arena.symbol_index(p.sym)?, d))
+                })
+                .collect(),
+        )
+    }
+
+    /// Refuses `e` (written as `v`, which is `what`) unless it is in dimension `want`.
+    fn check(
+        &self,
+        source: &Source,
+        arena: &Arena,
+        (v, e): (&SExpr, ExprId),
+        want: crate::units::Dim,
+        what: &str,
+    ) -> Result<(), Diagnostic> {
+        let found = crate::units::dimension(arena, e, &|s| self.0.get(&s).copied());
         let problem = match found {
             Ok(Some(d)) if d != want => Some(format!("it is in {}", d.text())),
             Ok(_) => None,
@@ -635,19 +698,31 @@ fn lower_points(
                 )
                 .help("units come from the parameters' `unit` fields")),
         }
-    };
+    }
+}
+
+/// `[[bodies]]`: rigid bodies, each also a point mass at its centre (pushed onto `points`),
+/// with a positive mass and a moment of inertia of at least zero, in the right units.
+fn lower_bodies(
+    lw: &mut Lowerer<'_>,
+    inputs: &PointInputs<'_>,
+    param_scope: &mut MapScope,
+    points: &mut Vec<PointDef>,
+) -> Result<Vec<BodyDef>, Diagnostic> {
+    let source = lw.source;
+    let dims = ParamDims::new(inputs.params, lw.arena);
     let mut bodies = Vec::new();
-    for b in &file.bodies {
+    for b in &inputs.file.bodies {
         let b = b.get_ref();
         lw.declare(&b.name, "body")?;
-        let frame = *find(source, &frame_names, &b.link, "link")?;
+        let frame = *find(source, inputs.frame_names, &b.link, "link")?;
         let at = lw.vec2(&b.at, &mut *param_scope, [0, 0])?;
         if let Some(list) = &b.at {
             for (v, e) in list.get_ref().iter().zip(at) {
-                check_dim(
+                dims.check(
+                    source,
                     lw.arena,
-                    v,
-                    e,
+                    (v, e),
                     crate::units::Dim::LENGTH,
                     "the centre of mass",
                 )?;
@@ -655,7 +730,7 @@ fn lower_points(
         }
         let mass = lw.expr(&b.mass, &mut *param_scope)?;
         let inertia = lw.expr(&b.inertia, &mut *param_scope)?;
-        let mv = lw.arena.eval(mass, &vals);
+        let mv = lw.arena.eval(mass, &inputs.vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
                 .error(
@@ -667,23 +742,23 @@ fn lower_points(
                 )
                 .help("a body's mass is greater than zero"));
         }
-        let iv = lw.arena.eval(inertia, &vals);
+        let iv = lw.arena.eval(inertia, &inputs.vals);
         if !(iv >= 0.0 && iv.is_finite()) {
             return Err(source
                 .error(b.inertia.span(), format!("the moment of inertia of body `{}` must be zero or positive, evaluates to {iv}", b.name.get_ref()))
                 .help("the moment of inertia about the centre of mass is at least zero (zero: a point mass)"));
         }
-        check_dim(
+        dims.check(
+            source,
             lw.arena,
-            &b.mass,
-            mass,
+            (&b.mass, mass),
             crate::units::Dim::MASS,
             "a body's mass",
         )?;
-        check_dim(
+        dims.check(
+            source,
             lw.arena,
-            &b.inertia,
-            inertia,
+            (&b.inertia, inertia),
             crate::units::Dim::INERTIA,
             "a moment of inertia",
         )?;
@@ -700,24 +775,7 @@ fn lower_points(
             mass: Some(mass),
         });
     }
-    if points.is_empty() {
-        return Err(source
-            .error(0..1, "the model has no point masses")
-            .help("add at least one [[masses]] or [[bodies]] entry"));
-    }
-    for p in &file.points {
-        let p = p.get_ref();
-        lw.declare(&p.name, "point")?;
-        let frame = *find(source, &frame_names, &p.link, "link")?;
-        let at = lw.vec2(&p.at, &mut *param_scope, [0, 0])?;
-        points.push(PointDef {
-            name: p.name.get_ref().clone(),
-            frame,
-            at,
-            mass: None,
-        });
-    }
-    Ok((points, bodies))
+    Ok(bodies)
 }
 
 /// The `[phases]` tables: coordinates, anchor (pin, centre of mass or base), inputs and
