@@ -778,103 +778,33 @@ fn lower_bodies(
     Ok(bodies)
 }
 
+/// The names a phase is lowered against: the joints and the points and actuators by name.
+struct PhaseNames<'a> {
+    param_scope: &'a MapScope,
+    joints: &'a [Joint],
+    joint_names: &'a [(String, usize)],
+    point_names: &'a [(String, usize)],
+    actuator_names: &'a [(String, usize)],
+}
+
 /// The `[phases]` tables: coordinates, anchor (pin, centre of mass or base), inputs and
 /// the joints' bindings.
 fn lower_phases(
     lw: &mut Lowerer<'_>,
     file: &schema::File,
-    param_scope: &MapScope,
-    joints: &[Joint],
-    joint_names: &[(String, usize)],
-    point_names: &[(String, usize)],
-    actuator_names: &[(String, usize)],
+    names: &PhaseNames<'_>,
 ) -> Result<Vec<Phase>, Diagnostic> {
     let source = lw.source;
     let mut phases = Vec::new();
-    let phase_count = file.phases.len();
     for (pi, (pname, phase)) in file.phases.iter().enumerate() {
         lw.declare(pname, "phase")?;
         crate::names::check_module_name(source, pname, "phase")?;
         let ph = phase.get_ref();
-        let mut coords = Vec::new();
-        let mut coord_syms = Vec::new();
-        let mut vel_syms = Vec::new();
-        let mut scope = MapScope {
-            names: param_scope.names.clone(),
-        };
-        for c in ph.coordinates.get_ref() {
-            check_identifier(source, c, "coordinate")?;
-            if coords.contains(c.get_ref()) {
-                return Err(source.error(
-                    c.span(),
-                    format!("coordinate `{}` is listed twice", c.get_ref()),
-                ));
-            }
-            if let Some((_, what)) = lw.names.get(c.get_ref()) {
-                return Err(source
-                    .error(
-                        c.span(),
-                        format!("coordinate `{}` has the name of a {what}", c.get_ref()),
-                    )
-                    .help("coordinates may repeat across phases but not reuse other names"));
-            }
-            let index = coords.len();
-            symbol_room(source, lw.arena, c, 2)?;
-            let sym = lw.arena.symbol(
-                &format!("{}.q.{}", pname.get_ref(), c.get_ref()),
-                c.get_ref(),
-                SymbolKind::Coord { phase: pi, index },
-            );
-            let vel = lw.arena.symbol(
-                &format!("{}.qd.{}", pname.get_ref(), c.get_ref()),
-                &format!("{}_dot", c.get_ref()),
-                SymbolKind::Velocity { phase: pi, index },
-            );
-            scope.names.push((c.get_ref().clone(), sym));
-            coords.push(c.get_ref().clone());
-            coord_syms.push(sym);
-            vel_syms.push(vel);
-        }
-        if coords.is_empty() {
-            return Err(source.error(
-                ph.coordinates.span(),
-                "a phase needs at least one coordinate",
-            ));
-        }
-        let coord_list: Vec<(String, usize)> = coords
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (c.clone(), i))
-            .collect();
-        let pair = |v: &toml::Spanned<Vec<SStr>>| -> Result<[usize; 2], Diagnostic> {
-            if v.get_ref().len() != 2 {
-                return Err(source.error(v.span(), "expected two coordinate names [x, y]"));
-            }
-            Ok([
-                *find(source, &coord_list, &v.get_ref()[0], "coordinate")?,
-                *find(source, &coord_list, &v.get_ref()[1], "coordinate")?,
-            ])
-        };
-        let anchors = [
-            ph.pin.is_some(),
-            ph.com.is_some(),
-            ph.base_position.is_some(),
-        ];
-        if anchors.iter().filter(|a| **a).count() != 1 {
-            return Err(source
-                .error(pname.span(), format!("phase `{}` must set exactly one of pin, com and base_position", pname.get_ref()))
-                .help("pin = \"ankle1\" pins a point at the origin; com = [\"x_cm\", \"y_cm\"] or base_position = [\"x\", \"y\"] makes the robot free"));
-        }
-        let anchor = if let Some(pin) = &ph.pin {
-            Anchor::Pin(*find(source, &point_names, pin, "point")?)
-        } else if let Some(com) = &ph.com {
-            Anchor::Com(pair(com)?)
-        } else {
-            Anchor::Base(pair(ph.base_position.as_ref().unwrap())?)
-        };
+        let (coords, mut scope) = phase_coordinates(lw, (pi, pname), ph, names.param_scope)?;
+        let anchor = phase_anchor(source, pname, ph, &coords.names, names.point_names)?;
         let mut inputs = Vec::new();
         for i in &ph.inputs {
-            let a = *find(source, &actuator_names, i, "actuator")?;
+            let a = *find(source, names.actuator_names, i, "actuator")?;
             if inputs.contains(&a) {
                 return Err(
                     source.error(i.span(), format!("input `{}` is listed twice", i.get_ref()))
@@ -882,46 +812,158 @@ fn lower_phases(
             }
             inputs.push(a);
         }
-        let mut bindings: Vec<Option<ExprId>> = vec![None; joints.len()];
-        for (jname, e) in ph.joints.get_ref() {
-            let j = *find(source, &joint_names, jname, "joint")?;
-            let b = lw.expr(e, &mut scope)?;
-            bindings[j] = Some(b);
-        }
-        // a fixed joint's variable is never used: it needs no binding
-        for (j, b) in joints.iter().zip(bindings.iter_mut()) {
-            if b.is_none() && j.kind == JointKind::Fixed {
-                *b = Some(lw.arena.int(0));
-            }
-        }
-        let missing: Vec<&str> = joints
-            .iter()
-            .zip(&bindings)
-            .filter(|(_, b)| b.is_none())
-            .map(|(j, _)| j.name.as_str())
-            .collect();
-        if !missing.is_empty() {
-            return Err(source
-                .error(ph.joints.span(), format!("phase `{}` does not say where these joints are: {}", pname.get_ref(), missing.join(", ")))
-                .help("give every joint variable an expression in the phase's coordinates, e.g. leg_angle1 = \"q1\""));
-        }
+        let bindings = phase_bindings(lw, pname, ph, names, &mut scope)?;
         phases.push(Phase {
             name: pname.get_ref().clone(),
-            coords,
-            coord_syms,
-            vel_syms,
+            coords: coords.names,
+            coord_syms: coords.syms,
+            vel_syms: coords.vels,
             anchor,
             inputs,
-            bindings: bindings.into_iter().map(Option::unwrap).collect(),
+            bindings,
             span: pname.span(),
         });
     }
-    if phase_count == 0 {
+    if file.phases.is_empty() {
         return Err(source
             .error(0..1, "the model has no phases")
             .help("add a [phases.NAME] table"));
     }
     Ok(phases)
+}
+
+/// A phase's coordinates: names, coordinate symbols and velocity symbols.
+struct Coordinates {
+    names: Vec<String>,
+    syms: Vec<ExprId>,
+    vels: Vec<ExprId>,
+}
+
+/// Phase `pi`'s coordinates (distinct, not named like anything else) and the scope of its
+/// expressions (the parameters and the coordinates).
+fn phase_coordinates(
+    lw: &mut Lowerer<'_>,
+    (pi, pname): (usize, &SStr),
+    ph: &schema::Phase,
+    param_scope: &MapScope,
+) -> Result<(Coordinates, MapScope), Diagnostic> {
+    let source = lw.source;
+    let mut coords = Coordinates {
+        names: Vec::new(),
+        syms: Vec::new(),
+        vels: Vec::new(),
+    };
+    let mut scope = MapScope {
+        names: param_scope.names.clone(),
+    };
+    for c in ph.coordinates.get_ref() {
+        check_identifier(source, c, "coordinate")?;
+        if coords.names.contains(c.get_ref()) {
+            return Err(source.error(
+                c.span(),
+                format!("coordinate `{}` is listed twice", c.get_ref()),
+            ));
+        }
+        if let Some((_, what)) = lw.names.get(c.get_ref()) {
+            return Err(source
+                .error(
+                    c.span(),
+                    format!("coordinate `{}` has the name of a {what}", c.get_ref()),
+                )
+                .help("coordinates may repeat across phases but not reuse other names"));
+        }
+        let index = coords.names.len();
+        symbol_room(source, lw.arena, c, 2)?;
+        let sym = lw.arena.symbol(
+            &format!("{}.q.{}", pname.get_ref(), c.get_ref()),
+            c.get_ref(),
+            SymbolKind::Coord { phase: pi, index },
+        );
+        let vel = lw.arena.symbol(
+            &format!("{}.qd.{}", pname.get_ref(), c.get_ref()),
+            &format!("{}_dot", c.get_ref()),
+            SymbolKind::Velocity { phase: pi, index },
+        );
+        scope.names.push((c.get_ref().clone(), sym));
+        coords.names.push(c.get_ref().clone());
+        coords.syms.push(sym);
+        coords.vels.push(vel);
+    }
+    if coords.names.is_empty() {
+        return Err(source.error(
+            ph.coordinates.span(),
+            "a phase needs at least one coordinate",
+        ));
+    }
+    Ok((coords, scope))
+}
+
+/// Exactly one of the phase's `pin`, `com` and `base_position`.
+fn phase_anchor(
+    source: &Source,
+    pname: &SStr,
+    ph: &schema::Phase,
+    coords: &[String],
+    point_names: &[(String, usize)],
+) -> Result<Anchor, Diagnostic> {
+    let coord_list: Vec<(String, usize)> = coords
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.clone(), i))
+        .collect();
+    let pair = |v: &toml::Spanned<Vec<SStr>>| -> Result<[usize; 2], Diagnostic> {
+        if v.get_ref().len() != 2 {
+            return Err(source.error(v.span(), "expected two coordinate names [x, y]"));
+        }
+        Ok([
+            *find(source, &coord_list, &v.get_ref()[0], "coordinate")?,
+            *find(source, &coord_list, &v.get_ref()[1], "coordinate")?,
+        ])
+    };
+    match (&ph.pin, &ph.com, &ph.base_position) {
+        (Some(pin), None, None) => Ok(Anchor::Pin(*find(source, point_names, pin, "point")?)),
+        (None, Some(com), None) => Ok(Anchor::Com(pair(com)?)),
+        (None, None, Some(base)) => Ok(Anchor::Base(pair(base)?)),
+        _ => Err(source
+            .error(pname.span(), format!("phase `{}` must set exactly one of pin, com and base_position", pname.get_ref()))
+            .help("pin = \"ankle1\" pins a point at the origin; com = [\"x_cm\", \"y_cm\"] or base_position = [\"x\", \"y\"] makes the robot free")),
+    }
+}
+
+/// Every joint variable's binding in the phase's coordinates (0 for a fixed joint without).
+fn phase_bindings(
+    lw: &mut Lowerer<'_>,
+    pname: &SStr,
+    ph: &schema::Phase,
+    names: &PhaseNames<'_>,
+    scope: &mut MapScope,
+) -> Result<Vec<ExprId>, Diagnostic> {
+    let source = lw.source;
+    let joints = names.joints;
+    let mut bindings: Vec<Option<ExprId>> = vec![None; joints.len()];
+    for (jname, e) in ph.joints.get_ref() {
+        let j = *find(source, names.joint_names, jname, "joint")?;
+        let b = lw.expr(e, scope)?;
+        bindings[j] = Some(b);
+    }
+    // a fixed joint's variable is never used: it needs no binding
+    for (j, b) in joints.iter().zip(bindings.iter_mut()) {
+        if b.is_none() && j.kind == JointKind::Fixed {
+            *b = Some(lw.arena.int(0));
+        }
+    }
+    let missing: Vec<&str> = joints
+        .iter()
+        .zip(&bindings)
+        .filter(|(_, b)| b.is_none())
+        .map(|(j, _)| j.name.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(source
+            .error(ph.joints.span(), format!("phase `{}` does not say where these joints are: {}", pname.get_ref(), missing.join(", ")))
+            .help("give every joint variable an expression in the phase's coordinates, e.g. leg_angle1 = \"q1\""));
+    }
+    Ok(bindings.into_iter().flatten().collect())
 }
 
 /// The `[events]` tables: guards, directions, the links swapped and the conservation laws.
@@ -957,125 +999,12 @@ fn lower_events(
             }
         };
         let guard = expr_text(source, &e.guard)?;
-        let mut frame_map: Vec<usize> = (0..frame_names.len()).collect();
-        for pair in &e.swap {
-            let list = pair.get_ref();
-            if list.len() != 2 {
-                return Err(source
-                    .error(pair.span(), "a swap names two links")
-                    .help("for example [\"thigh1\", \"thigh2\"]"));
-            }
-            let a = *find(source, &frame_names, &list[0], "link")?;
-            let b = *find(source, &frame_names, &list[1], "link")?;
-            if let Some(base) = [a, b].iter().position(|&f| f == 0) {
-                return Err(source
-                    .error(list[base].span(), format!("`{}` is the base, which cannot swap", list[base].get_ref()))
-                    .help("a swap exchanges the roles of two links, e.g. [\"thigh1\", \"thigh2\"]; the base stays the base"));
-            }
-            if a == b || frame_map[a] != a || frame_map[b] != b {
-                return Err(source.error(
-                    pair.span(),
-                    "each link may appear in one swap only, with a different link",
-                ));
-            }
-            let pts = |f: usize| points.iter().filter(|p| p.frame == f).count();
-            let ms = |f: usize| {
-                points
-                    .iter()
-                    .filter(|p| p.frame == f && p.mass.is_some())
-                    .count()
-            };
-            if pts(a) != pts(b) || ms(a) != ms(b) {
-                return Err(source
-                    .error(pair.span(), format!("links `{}` and `{}` carry different points or masses and cannot swap roles", list[0].get_ref(), list[1].get_ref()))
-                    .help("swapped links must carry the same number of masses and points, declared in the same order"));
-            }
-            frame_map[a] = b;
-            frame_map[b] = a;
-        }
-        let mut laws = Vec::new();
-        for law in &e.conserve {
-            let l = law.get_ref();
-            let frames = match l.of.get_ref() {
-                toml::Value::String(s) if s == "all" => None,
-                toml::Value::Array(items) => {
-                    let mut fs = Vec::new();
-                    for it in items {
-                        let Some(n) = it.as_str() else {
-                            return Err(source.error(l.of.span(), "`of` lists link names"));
-                        };
-                        let Some((_, f)) = frame_names.iter().find(|(fname, _)| fname == n) else {
-                            return Err(source
-                                .error(l.of.span(), format!("unknown link `{n}`"))
-                                .help(format!(
-                                    "known links: {}",
-                                    frame_names
-                                        .iter()
-                                        .map(|f| f.0.as_str())
-                                        .collect::<Vec<_>>()
-                                        .join(", ")
-                                )));
-                        };
-                        fs.push(*f);
-                    }
-                    if fs.is_empty() {
-                        return Err(source
-                            .error(
-                                l.of.span(),
-                                "`of` lists no links: the law would conserve nothing",
-                            )
-                            .help("write of = \"all\" or name links that carry point masses"));
-                    }
-                    Some(fs)
-                }
-                _ => {
-                    return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names"))
-                }
-            };
-            let law = match l.quantity.get_ref().as_str() {
-                "angular_momentum" => {
-                    let Some(about) = &l.about else {
-                        return Err(source
-                            .error(law.span(), "an angular momentum needs `about = \"point\"`"));
-                    };
-                    Law::AngularMomentum {
-                        frames,
-                        about: *find(source, &point_names, about, "point")?,
-                    }
-                }
-                "linear_momentum" => {
-                    let Some(along) = &l.along else {
-                        return Err(source.error(
-                            law.span(),
-                            "a linear momentum needs `along = [\"from_point\", \"to_point\"]`",
-                        ));
-                    };
-                    if along.get_ref().len() != 2 {
-                        return Err(source.error(along.span(), "`along` names two points"));
-                    }
-                    let p0 = *find(source, &point_names, &along.get_ref()[0], "point")?;
-                    let p1 = *find(source, &point_names, &along.get_ref()[1], "point")?;
-                    if p0 == p1 {
-                        return Err(source
-                            .error(along.get_ref()[1].span(), format!("`along` names `{}` twice: a direction needs two different points", along.get_ref()[1].get_ref()))
-                            .help("for example along = [\"ankle2\", \"hip\"]"));
-                    }
-                    Law::LinearMomentum {
-                        frames,
-                        along: [p0, p1],
-                    }
-                }
-                other => {
-                    return Err(source
-                        .error(
-                            l.quantity.span(),
-                            format!("unknown conserved quantity `{other}`"),
-                        )
-                        .help("quantities are angular_momentum and linear_momentum"))
-                }
-            };
-            laws.push(law);
-        }
+        let frame_map = event_swaps(source, e, frame_names, points)?;
+        let laws = e
+            .conserve
+            .iter()
+            .map(|law| conserved_law(source, law, frame_names, point_names))
+            .collect::<Result<Vec<Law>, Diagnostic>>()?;
         if !laws.is_empty() && laws.len() != phases[to].coords.len() {
             return Err(source
                 .error(ename.span(), format!("event `{}` conserves {} quantities but phase `{}` has {} velocities to find", ename.get_ref(), laws.len(), phases[to].name, phases[to].coords.len()))
@@ -1095,6 +1024,153 @@ fn lower_events(
     }
 
     Ok(events)
+}
+
+/// The event's frame map from its `swap` pairs: two different links (not the base), each
+/// in one pair, carrying the same points and masses.
+fn event_swaps(
+    source: &Source,
+    e: &schema::Event,
+    frame_names: &[(String, usize)],
+    points: &[PointDef],
+) -> Result<Vec<usize>, Diagnostic> {
+    let mut frame_map: Vec<usize> = (0..frame_names.len()).collect();
+    for pair in &e.swap {
+        let list = pair.get_ref();
+        if list.len() != 2 {
+            return Err(source
+                .error(pair.span(), "a swap names two links")
+                .help("for example [\"thigh1\", \"thigh2\"]"));
+        }
+        let a = *find(source, frame_names, &list[0], "link")?;
+        let b = *find(source, frame_names, &list[1], "link")?;
+        if let Some(base) = [a, b].iter().position(|&f| f == 0) {
+            return Err(source
+                .error(list[base].span(), format!("`{}` is the base, which cannot swap", list[base].get_ref()))
+                .help("a swap exchanges the roles of two links, e.g. [\"thigh1\", \"thigh2\"]; the base stays the base"));
+        }
+        if a == b || frame_map[a] != a || frame_map[b] != b {
+            return Err(source.error(
+                pair.span(),
+                "each link may appear in one swap only, with a different link",
+            ));
+        }
+        let pts = |f: usize| points.iter().filter(|p| p.frame == f).count();
+        let ms = |f: usize| {
+            points
+                .iter()
+                .filter(|p| p.frame == f && p.mass.is_some())
+                .count()
+        };
+        if pts(a) != pts(b) || ms(a) != ms(b) {
+            return Err(source
+                .error(pair.span(), format!("links `{}` and `{}` carry different points or masses and cannot swap roles", list[0].get_ref(), list[1].get_ref()))
+                .help("swapped links must carry the same number of masses and points, declared in the same order"));
+        }
+        frame_map[a] = b;
+        frame_map[b] = a;
+    }
+    Ok(frame_map)
+}
+
+/// A conservation law's `of`: every link (`"all"`, `None`) or the listed ones.
+fn law_frames(
+    source: &Source,
+    l: &schema::Law,
+    frame_names: &[(String, usize)],
+) -> Result<Option<Vec<usize>>, Diagnostic> {
+    let items = match l.of.get_ref() {
+        toml::Value::String(s) if s == "all" => return Ok(None),
+        toml::Value::Array(items) => items,
+        _ => return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names")),
+    };
+    let mut fs = Vec::new();
+    for it in items {
+        let Some(n) = it.as_str() else {
+            return Err(source.error(l.of.span(), "`of` lists link names"));
+        };
+        let Some((_, f)) = frame_names.iter().find(|(fname, _)| fname == n) else {
+            return Err(source
+                .error(l.of.span(), format!("unknown link `{n}`"))
+                .help(format!(
+                    "known links: {}",
+                    frame_names
+                        .iter()
+                        .map(|f| f.0.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )));
+        };
+        fs.push(*f);
+    }
+    if fs.is_empty() {
+        return Err(source
+            .error(
+                l.of.span(),
+                "`of` lists no links: the law would conserve nothing",
+            )
+            .help("write of = \"all\" or name links that carry point masses"));
+    }
+    Ok(Some(fs))
+}
+
+/// One `[[events.NAME.conserve]]` entry: an angular momentum about a point or a linear
+/// momentum along two points, of some links.
+fn conserved_law(
+    source: &Source,
+    law: &toml::Spanned<schema::Law>,
+    frame_names: &[(String, usize)],
+    point_names: &[(String, usize)],
+) -> Result<Law, Diagnostic> {
+    let l = law.get_ref();
+    let frames = law_frames(source, l, frame_names)?;
+    match l.quantity.get_ref().as_str() {
+        "angular_momentum" => {
+            let Some(about) = &l.about else {
+                return Err(
+                    source.error(law.span(), "an angular momentum needs `about = \"point\"`")
+                );
+            };
+            Ok(Law::AngularMomentum {
+                frames,
+                about: *find(source, point_names, about, "point")?,
+            })
+        }
+        "linear_momentum" => {
+            let Some(along) = &l.along else {
+                return Err(source.error(
+                    law.span(),
+                    "a linear momentum needs `along = [\"from_point\", \"to_point\"]`",
+                ));
+            };
+            if along.get_ref().len() != 2 {
+                return Err(source.error(along.span(), "`along` names two points"));
+            }
+            let p0 = *find(source, point_names, &along.get_ref()[0], "point")?;
+            let p1 = *find(source, point_names, &along.get_ref()[1], "point")?;
+            if p0 == p1 {
+                return Err(source
+                    .error(
+                        along.get_ref()[1].span(),
+                        format!(
+                            "`along` names `{}` twice: a direction needs two different points",
+                            along.get_ref()[1].get_ref()
+                        ),
+                    )
+                    .help("for example along = [\"ankle2\", \"hip\"]"));
+            }
+            Ok(Law::LinearMomentum {
+                frames,
+                along: [p0, p1],
+            })
+        }
+        other => Err(source
+            .error(
+                l.quantity.span(),
+                format!("unknown conserved quantity `{other}`"),
+            )
+            .help("quantities are angular_momentum and linear_momentum")),
+    }
 }
 
 /// Parses and validates a model file's text.
@@ -1248,15 +1324,14 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         .collect();
 
     // phases
-    let phases = lower_phases(
-        &mut lw,
-        &file,
-        &param_scope,
-        &joints,
-        &joint_names,
-        &point_names,
-        &actuator_names,
-    )?;
+    let phase_names = PhaseNames {
+        param_scope: &param_scope,
+        joints: &joints,
+        joint_names: &joint_names,
+        point_names: &point_names,
+        actuator_names: &actuator_names,
+    };
+    let phases = lower_phases(&mut lw, &file, &phase_names)?;
 
     // events
     let events = lower_events(&mut lw, &file, &phases, &frame_names, &points, &point_names)?;
