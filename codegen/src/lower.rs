@@ -1173,68 +1173,18 @@ fn conserved_law(
     }
 }
 
-/// Parses and validates a model file's text.
-pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
-    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
-        let span = e.span().unwrap_or(0..1);
-        source
-            .error(span, format!("invalid model file: {}", e.message()))
-            .help("see model/README.md for the schema")
-    })?;
-    let mut lw = Lowerer {
-        source,
-        arena,
-        names: HashMap::new(),
-        defaults: Vec::new(),
-    };
-
-    // parameters
+/// `[parameters]`: named, finite values with plain units (masses and lengths positive),
+/// and the scope of their names.
+fn lower_params(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+) -> Result<(Vec<Param>, MapScope), Diagnostic> {
+    let source = lw.source;
     let mut params = Vec::new();
     let mut param_scope = MapScope { names: vec![] };
     for (key, decl) in &file.parameters {
         lw.declare(key, "parameter")?;
-        let Some(value) = &decl.get_ref().value else {
-            return Err(source
-                .error(
-                    decl.span(),
-                    format!("parameter `{}` has no value", key.get_ref()),
-                )
-                .help(format!(
-                    "write {} = {{ value = 1.0, unit = \"kg\" }}",
-                    key.get_ref()
-                )));
-        };
-        let v = match value.get_ref() {
-            toml::Value::Float(f) => *f,
-            toml::Value::Integer(i) => *i as f64,
-            _ => {
-                return Err(source
-                    .error(value.span(), "a parameter value must be a number")
-                    .help("for example value = 0.5"))
-            }
-        };
-        let unit = decl.get_ref().unit.clone().unwrap_or_default();
-        if unit.len() > 32
-            || !unit
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
-        {
-            return Err(source
-                .error(decl.span(), format!("unit of parameter `{}` is not a plain unit", key.get_ref()))
-                .help("units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\""));
-        }
-        if !v.is_finite() {
-            return Err(source.error(value.span(), "a parameter value must be finite"));
-        }
-        if (unit == "kg" || unit == "m") && v <= 0.0 {
-            let what = if unit == "kg" { "mass" } else { "length" };
-            return Err(source
-                .error(
-                    value.span(),
-                    format!("{what} `{}` must be positive, found {v}", key.get_ref()),
-                )
-                .help(format!("a {what} in {unit} is greater than zero")));
-        }
+        let (v, unit) = param_value(source, key, decl)?;
         symbol_room(source, lw.arena, key, 1)?;
         let sym = lw.arena.symbol(
             &format!("param.{}", key.get_ref()),
@@ -1250,6 +1200,142 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             sym,
         });
     }
+    Ok((params, param_scope))
+}
+
+/// A parameter's value and unit, checked.
+fn param_value(
+    source: &Source,
+    key: &SStr,
+    decl: &toml::Spanned<schema::Parameter>,
+) -> Result<(f64, String), Diagnostic> {
+    let Some(value) = &decl.get_ref().value else {
+        return Err(source
+            .error(
+                decl.span(),
+                format!("parameter `{}` has no value", key.get_ref()),
+            )
+            .help(format!(
+                "write {} = {{ value = 1.0, unit = \"kg\" }}",
+                key.get_ref()
+            )));
+    };
+    let v = match value.get_ref() {
+        toml::Value::Float(f) => *f,
+        toml::Value::Integer(i) => *i as f64,
+        _ => {
+            return Err(source
+                .error(value.span(), "a parameter value must be a number")
+                .help("for example value = 0.5"))
+        }
+    };
+    let unit = decl.get_ref().unit.clone().unwrap_or_default();
+    if unit.len() > 32
+        || !unit
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
+    {
+        return Err(source
+            .error(
+                decl.span(),
+                format!("unit of parameter `{}` is not a plain unit", key.get_ref()),
+            )
+            .help(
+                "units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\"",
+            ));
+    }
+    if !v.is_finite() {
+        return Err(source.error(value.span(), "a parameter value must be finite"));
+    }
+    if (unit == "kg" || unit == "m") && v <= 0.0 {
+        let what = if unit == "kg" { "mass" } else { "length" };
+        return Err(source
+            .error(
+                value.span(),
+                format!("{what} `{}` must be positive, found {v}", key.get_ref()),
+            )
+            .help(format!("a {what} in {unit} is greater than zero")));
+    }
+    Ok((v, unit))
+}
+
+/// `[[springs]]`, each on a revolute or prismatic joint.
+fn lower_springs(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    (joints, joint_names): (&[Joint], &[(String, usize)]),
+    param_scope: &mut MapScope,
+) -> Result<Vec<Spring>, Diagnostic> {
+    let source = lw.source;
+    let mut springs = Vec::new();
+    for s in &file.springs {
+        let s = s.get_ref();
+        lw.declare(&s.name, "spring")?;
+        let joint = *find(source, joint_names, &s.joint, "joint")?;
+        if joints[joint].kind == JointKind::Fixed {
+            return Err(source.error(
+                s.joint.span(),
+                "a spring needs a revolute or prismatic joint",
+            ));
+        }
+        let stiffness = lw.expr(&s.stiffness, &mut *param_scope)?;
+        let rest = lw.expr(&s.rest_length, &mut *param_scope)?;
+        springs.push(Spring {
+            name: s.name.get_ref().clone(),
+            joint,
+            stiffness,
+            rest,
+        });
+    }
+    Ok(springs)
+}
+
+/// `[[actuators]]`: torques and forces acting on an expression of the joint variables.
+fn lower_actuators(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    joint_scope: &mut MapScope,
+) -> Result<Vec<Actuator>, Diagnostic> {
+    let source = lw.source;
+    let mut actuators = Vec::new();
+    for a in &file.actuators {
+        let a = a.get_ref();
+        lw.declare(&a.name, "actuator")?;
+        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
+            return Err(source
+                .error(
+                    a.kind.span(),
+                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
+                )
+                .help("actuator kinds are torque and force"));
+        }
+        let acts_on = lw.expr(&a.acts_on, &mut *joint_scope)?;
+        actuators.push(Actuator {
+            name: a.name.get_ref().clone(),
+            kind: a.kind.get_ref().clone(),
+            acts_on,
+            description: a.description.clone().unwrap_or_default(),
+        });
+    }
+    Ok(actuators)
+}
+
+/// Parses and validates a model file's text.
+pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
+    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
+        let span = e.span().unwrap_or(0..1);
+        source
+            .error(span, format!("invalid model file: {}", e.message()))
+            .help("see model/README.md for the schema")
+    })?;
+    let mut lw = Lowerer {
+        source,
+        arena,
+        names: HashMap::new(),
+        defaults: Vec::new(),
+    };
+
+    let (params, mut param_scope) = lower_params(&mut lw, &file)?;
     lw.defaults = params.iter().map(|p| p.value).collect();
     let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
 
@@ -1274,49 +1360,8 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         .map(|(i, j)| (j.name.clone(), i))
         .collect();
 
-    // springs
-    let mut springs = Vec::new();
-    for s in &file.springs {
-        let s = s.get_ref();
-        lw.declare(&s.name, "spring")?;
-        let joint = *find(source, &joint_names, &s.joint, "joint")?;
-        if joints[joint].kind == JointKind::Fixed {
-            return Err(source.error(
-                s.joint.span(),
-                "a spring needs a revolute or prismatic joint",
-            ));
-        }
-        let stiffness = lw.expr(&s.stiffness, &mut param_scope)?;
-        let rest = lw.expr(&s.rest_length, &mut param_scope)?;
-        springs.push(Spring {
-            name: s.name.get_ref().clone(),
-            joint,
-            stiffness,
-            rest,
-        });
-    }
-
-    // actuators
-    let mut actuators = Vec::new();
-    for a in &file.actuators {
-        let a = a.get_ref();
-        lw.declare(&a.name, "actuator")?;
-        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
-            return Err(source
-                .error(
-                    a.kind.span(),
-                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
-                )
-                .help("actuator kinds are torque and force"));
-        }
-        let acts_on = lw.expr(&a.acts_on, &mut joint_scope)?;
-        actuators.push(Actuator {
-            name: a.name.get_ref().clone(),
-            kind: a.kind.get_ref().clone(),
-            acts_on,
-            description: a.description.clone().unwrap_or_default(),
-        });
-    }
+    let springs = lower_springs(&mut lw, &file, (&joints, &joint_names), &mut param_scope)?;
+    let actuators = lower_actuators(&mut lw, &file, &mut joint_scope)?;
     let actuator_names: Vec<(String, usize)> = actuators
         .iter()
         .enumerate()
