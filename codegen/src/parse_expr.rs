@@ -238,7 +238,7 @@ impl Lower<'_, '_, '_> {
     }
 
     fn expr(&mut self, e: &syn::Expr) -> Result<ExprId, Diagnostic> {
-        use syn::{BinOp, Expr, UnOp};
+        use syn::{Expr, UnOp};
         // `#` is refused before parsing; this keeps an attribute from ever being
         // dropped silently should that check change.
         if let Some(attr) = attributes(e).first() {
@@ -259,36 +259,7 @@ impl Lower<'_, '_, '_> {
                     .err(u, "only unary minus is allowed".into())
                     .help(SYNTAX_HELP)),
             },
-            Expr::Binary(b) => {
-                if let BinOp::BitXor(_) = b.op {
-                    return Err(self
-                        .err(&b.op, "`^` is not a power here".into())
-                        .help("write pow(x, 2) for x squared"));
-                }
-                let l = self.expr(&b.left)?;
-                let r = self.expr(&b.right)?;
-                Ok(match b.op {
-                    BinOp::Add(_) => self.arena.add(l, r),
-                    BinOp::Sub(_) => self.arena.sub(l, r),
-                    BinOp::Mul(_) => {
-                        self.expansion(b, term_count(self.arena, l), term_count(self.arena, r))?;
-                        let p = self.arena.mul(l, r);
-                        self.bounded(b, p)?
-                    }
-                    BinOp::Div(_) => {
-                        if self.arena.as_num(r).is_some_and(|q| q.is_zero()) {
-                            return Err(self.err(&b.right, "division by zero".into()));
-                        }
-                        let p = self.arena.div(l, r);
-                        self.bounded(b, p)?
-                    }
-                    _ => {
-                        return Err(self
-                            .err(&b.op, "unsupported operator".into())
-                            .help(SYNTAX_HELP));
-                    }
-                })
-            }
+            Expr::Binary(b) => self.binary(b),
             Expr::Path(p) => {
                 let Some(ident) = p.path.get_ident() else {
                     return Err(self
@@ -301,92 +272,142 @@ impl Lower<'_, '_, '_> {
                     None => Err(self.unknown(p, &name)),
                 }
             }
-            Expr::Field(f) => {
-                let base = match &*f.base {
-                    Expr::Path(p) => p.path.get_ident().map(|i| i.to_string()),
-                    _ => None,
-                };
-                let axis = match &f.member {
-                    syn::Member::Named(i) => Some(i.to_string()),
-                    _ => None,
-                };
-                match (base, axis) {
-                    (Some(point), Some(axis)) if axis == "x" || axis == "y" => {
-                        match self.scope.field(self.arena, &point, &axis) {
-                            Some(x) => Ok(x),
-                            None => Err(self
-                                .err(f, format!("`{point}.{axis}` is not a point coordinate available here"))
-                                .help("`point.x` and `point.y` name a point's position, in guards only")),
-                        }
-                    }
-                    _ => Err(self.err(f, "expected `point.x` or `point.y`".into())),
-                }
-            }
-            Expr::Call(c) => {
-                let name = match &*c.func {
-                    Expr::Path(p) => p.path.get_ident().map(|i| i.to_string()),
-                    _ => None,
-                };
-                let Some(name) = name else {
-                    return Err(self
-                        .err(&c.func, "expected a function name".into())
-                        .help(SYNTAX_HELP));
-                };
-                let args: Vec<&syn::Expr> = c.args.iter().collect();
-                let arity = if name == "pow" { 2 } else { 1 };
-                if !matches!(name.as_str(), "sin" | "cos" | "sqrt" | "pow") {
-                    return Err(self
-                        .err(&c.func, format!("unknown function `{name}`"))
-                        .help("the functions are sin, cos, sqrt and pow(x, n)"));
-                }
-                if args.len() != arity {
-                    return Err(self.err(
-                        c,
-                        format!("`{name}` takes {arity} argument(s), found {}", args.len()),
-                    ));
-                }
-                let x = self.expr(args[0])?;
-                Ok(match name.as_str() {
-                    "sin" => self.arena.sin(x),
-                    "cos" => self.arena.cos(x),
-                    "sqrt" => self.arena.sqrt(x),
-                    _ => {
-                        let outer = std::mem::replace(&mut self.in_exponent, true);
-                        let n = self.expr(args[1]);
-                        self.in_exponent = outer;
-                        let n = n?;
-                        let Some(q) = self.arena.as_num(n) else {
-                            return Err(self
-                                .err(
-                                    args[1],
-                                    "the exponent of pow must be a constant number".into(),
-                                )
-                                .help("for example pow(a, 2) or pow(b, 1/3)"));
-                        };
-                        if q.numer().abs() > MAX_EXPONENT || q.denom() > MAX_EXPONENT {
-                            return Err(self
-                                .err(args[1], format!("the exponent of pow must be a small fraction (numerator and denominator at most {MAX_EXPONENT})"))
-                                .help("for example pow(a, 2) or pow(b, 1/3)"));
-                        }
-                        if self.arena.as_num(x).is_some_and(|v| v.is_zero()) && q.is_negative() {
-                            return Err(self.err(c, "zero raised to a negative power".into()));
-                        }
-                        // Nested powers multiply their exponents, and powers of sums
-                        // expand: bound both before the work is done.
-                        self.bounded_power(c, x, q)?;
-                        let terms = term_count(self.arena, x);
-                        if terms > 1 && q.is_integer() && (2..=4).contains(&q.numer()) {
-                            let factors = vec![terms; q.numer() as usize];
-                            self.expansion(c, factors[0], factors[1..].iter().product())?;
-                        }
-                        self.arena.pow(x, q)
-                    }
-                })
-            }
+            Expr::Field(f) => self.field(f),
+            Expr::Call(c) => self.call(c),
             other => Err(self
                 .err(other, "unsupported expression syntax".into())
                 .help(SYNTAX_HELP)),
         }
+    }
+
+    /// `a + b`, `a - b`, `a * b` and `a / b` (bounded; no division by an exact zero).
+    fn binary(&mut self, b: &syn::ExprBinary) -> Result<ExprId, Diagnostic> {
+        use syn::BinOp;
+        if let BinOp::BitXor(_) = b.op {
+            return Err(self
+                .err(&b.op, "`^` is not a power here".into())
+                .help("write pow(x, 2) for x squared"));
+        }
+        let l = self.expr(&b.left)?;
+        let r = self.expr(&b.right)?;
+        Ok(match b.op {
+            BinOp::Add(_) => self.arena.add(l, r),
+            BinOp::Sub(_) => self.arena.sub(l, r),
+            BinOp::Mul(_) => {
+                self.expansion(b, term_count(self.arena, l), term_count(self.arena, r))?;
+                let p = self.arena.mul(l, r);
+                self.bounded(b, p)?
+            }
+            BinOp::Div(_) => {
+                if self.arena.as_num(r).is_some_and(|q| q.is_zero()) {
+                    return Err(self.err(&b.right, "division by zero".into()));
+                }
+                let p = self.arena.div(l, r);
+                self.bounded(b, p)?
+            }
+            _ => {
+                return Err(self
+                    .err(&b.op, "unsupported operator".into())
+                    .help(SYNTAX_HELP));
+            }
+        })
+    }
+
+    /// `point.x` or `point.y`, where the scope has point coordinates (guards).
+    fn field(&mut self, f: &syn::ExprField) -> Result<ExprId, Diagnostic> {
+        let base = match &*f.base {
+            syn::Expr::Path(p) => p.path.get_ident().map(|i| i.to_string()),
+            _ => None,
+        };
+        let axis = match &f.member {
+            syn::Member::Named(i) => Some(i.to_string()),
+            _ => None,
+        };
+        match (base, axis) {
+            (Some(point), Some(axis)) if axis == "x" || axis == "y" => {
+                match self.scope.field(self.arena, &point, &axis) {
+                    Some(x) => Ok(x),
+                    None => Err(self
+                        .err(
+                            f,
+                            format!("`{point}.{axis}` is not a point coordinate available here"),
+                        )
+                        .help("`point.x` and `point.y` name a point's position, in guards only")),
+                }
+            }
+            _ => Err(self.err(f, "expected `point.x` or `point.y`".into())),
+        }
+    }
+
+    /// `sin(x)`, `cos(x)`, `sqrt(x)` and `pow(x, n)`.
+    fn call(&mut self, c: &syn::ExprCall) -> Result<ExprId, Diagnostic> {
+        let name = match &*c.func {
+            syn::Expr::Path(p) => p.path.get_ident().map(|i| i.to_string()),
+            _ => None,
+        };
+        let Some(name) = name else {
+            return Err(self
+                .err(&c.func, "expected a function name".into())
+                .help(SYNTAX_HELP));
+        };
+        let args: Vec<&syn::Expr> = c.args.iter().collect();
+        let arity = if name == "pow" { 2 } else { 1 };
+        if !matches!(name.as_str(), "sin" | "cos" | "sqrt" | "pow") {
+            return Err(self
+                .err(&c.func, format!("unknown function `{name}`"))
+                .help("the functions are sin, cos, sqrt and pow(x, n)"));
+        }
+        if args.len() != arity {
+            return Err(self.err(
+                c,
+                format!("`{name}` takes {arity} argument(s), found {}", args.len()),
+            ));
+        }
+        let x = self.expr(args[0])?;
+        Ok(match name.as_str() {
+            "sin" => self.arena.sin(x),
+            "cos" => self.arena.cos(x),
+            "sqrt" => self.arena.sqrt(x),
+            _ => self.pow(c, x, args[1])?,
+        })
+    }
+
+    /// `pow(x, n)` for a small constant fraction `n`, bounded before it is computed.
+    fn pow(
+        &mut self,
+        c: &syn::ExprCall,
+        x: ExprId,
+        exponent: &syn::Expr,
+    ) -> Result<ExprId, Diagnostic> {
+        let outer = std::mem::replace(&mut self.in_exponent, true);
+        let n = self.expr(exponent);
+        self.in_exponent = outer;
+        let n = n?;
+        let Some(q) = self.arena.as_num(n) else {
+            return Err(self
+                .err(
+                    exponent,
+                    "the exponent of pow must be a constant number".into(),
+                )
+                .help("for example pow(a, 2) or pow(b, 1/3)"));
+        };
+        if q.numer().abs() > MAX_EXPONENT || q.denom() > MAX_EXPONENT {
+            return Err(self
+                .err(exponent, format!("the exponent of pow must be a small fraction (numerator and denominator at most {MAX_EXPONENT})"))
+                .help("for example pow(a, 2) or pow(b, 1/3)"));
+        }
+        if self.arena.as_num(x).is_some_and(|v| v.is_zero()) && q.is_negative() {
+            return Err(self.err(c, "zero raised to a negative power".into()));
+        }
+        // Nested powers multiply their exponents, and powers of sums
+        // expand: bound both before the work is done.
+        self.bounded_power(c, x, q)?;
+        let terms = term_count(self.arena, x);
+        if terms > 1 && q.is_integer() && (2..=4).contains(&q.numer()) {
+            let factors = vec![terms; q.numer() as usize];
+            self.expansion(c, factors[0], factors[1..].iter().product())?;
+        }
+        Ok(self.arena.pow(x, q))
     }
 
     fn literal(&mut self, lit: &syn::Lit) -> Result<ExprId, Diagnostic> {
