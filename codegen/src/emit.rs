@@ -316,8 +316,14 @@ impl<'a> Emitter<'a> {
         (pe, se)
     }
 
-    fn sum(&mut self, constant: Rational, terms: &[(ExprId, Rational)]) -> Operand {
-        // (coefficient, state part); the state part None is the constant group
+    /// A sum's (coefficient, state part) pairs, the state part `None` for the constant group:
+    /// with hoisting, the terms grouped by state part (their coefficients summed, vanishing
+    /// groups dropped); without, one pair per term.
+    fn sum_items(
+        &mut self,
+        constant: Rational,
+        terms: &[(ExprId, Rational)],
+    ) -> Vec<(ExprId, Option<ExprId>)> {
         let mut items: Vec<(ExprId, Option<ExprId>)> = Vec::new();
         if self.hoisting {
             let mut groups: BTreeMap<Option<ExprId>, Vec<ExprId>> = BTreeMap::new();
@@ -344,6 +350,34 @@ impl<'a> Emitter<'a> {
                 items.push((self.arena.num(k), Some(t)));
             }
         }
+        items
+    }
+
+    /// One term of an emitted sum, as (negative, tokens of its absolute value).
+    fn sum_term(&mut self, c: Operand, s: Option<Operand>) -> (bool, TokenStream) {
+        match (c, s) {
+            (Operand::Num(q), None) => (q.is_negative(), f64_tokens(q.abs())),
+            (Operand::Num(q), Some(s)) => {
+                let st = s.tokens();
+                if q.abs().is_one() {
+                    (q.is_negative(), st)
+                } else {
+                    self.ops.mul += 1;
+                    let l = f64_tokens(q.abs());
+                    (q.is_negative(), quote!(#l * #st))
+                }
+            }
+            (Operand::Tok(c), None) => (false, c),
+            (Operand::Tok(c), Some(s)) => {
+                self.ops.mul += 1;
+                let st = s.tokens();
+                (false, quote!(#c * #st))
+            }
+        }
+    }
+
+    fn sum(&mut self, constant: Rational, terms: &[(ExprId, Rational)]) -> Operand {
+        let mut items = self.sum_items(constant, terms);
         // reuse the largest sum already emitted in this function whose terms are all among
         // these (M_jk of a chain is M_(j+1)k plus a few terms): the rest is added to it
         let reused = self.largest_contained_sum(&items);
@@ -369,9 +403,6 @@ impl<'a> Emitter<'a> {
             let st = st.map(|s| self.operand(s));
             parts.push((c, st));
         }
-        if parts.is_empty() {
-            return Operand::Num(Rational::ZERO);
-        }
         // constant group last reads better: c0 + ... is fine either way
         let mut acc: Option<TokenStream> = None;
         for (i, (c, s)) in parts.into_iter().enumerate() {
@@ -382,25 +413,7 @@ impl<'a> Emitter<'a> {
                     acc = Some(self.fresh(a).tokens());
                 }
             }
-            let (negative, term) = match (c, s) {
-                (Operand::Num(q), None) => (q.is_negative(), f64_tokens(q.abs())),
-                (Operand::Num(q), Some(s)) => {
-                    let st = s.tokens();
-                    if q.abs().is_one() {
-                        (q.is_negative(), st)
-                    } else {
-                        self.ops.mul += 1;
-                        let l = f64_tokens(q.abs());
-                        (q.is_negative(), quote!(#l * #st))
-                    }
-                }
-                (Operand::Tok(c), None) => (false, c),
-                (Operand::Tok(c), Some(s)) => {
-                    self.ops.mul += 1;
-                    let st = s.tokens();
-                    (false, quote!(#c * #st))
-                }
-            };
+            let (negative, term) = self.sum_term(c, s);
             acc = Some(match acc {
                 None => {
                     if negative {
@@ -419,7 +432,10 @@ impl<'a> Emitter<'a> {
                 }
             });
         }
-        let result = self.fresh(acc.unwrap());
+        let Some(acc) = acc else {
+            return Operand::Num(Rational::ZERO);
+        };
+        let result = self.fresh(acc);
         if key_all.len() >= MIN_REUSED_SUM {
             let index = self.sums.len();
             for k in &key_all {
