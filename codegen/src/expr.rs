@@ -91,6 +91,18 @@ pub struct Arena {
     overflow: Option<Overflow>,
 }
 
+/// A term that combines with another into one sine or cosine of a sum of angles.
+struct AngleSum {
+    /// The other term.
+    partner: ExprId,
+    /// What multiplies both besides the two sines or cosines (`None` for 1).
+    rest: Option<ExprId>,
+    /// The coefficient of `rest·f1·f2`.
+    base: Rational,
+    /// The combined sine or cosine.
+    trig: ExprId,
+}
+
 /// Upper bound on symbols per model (dependency sets are 128-bit masks).
 pub const MAX_SYMBOLS: usize = 128;
 
@@ -341,107 +353,162 @@ impl Arena {
         map: &mut BTreeMap<ExprId, Rational>,
     ) -> Result<bool, Overflow> {
         let terms: Vec<(ExprId, Rational)> = map.iter().map(|(t, k)| (*t, *k)).collect();
-        for &(m, c) in &terms {
-            let factors = self.factors_of(m);
-            // sin²u + cos²u = 1
-            for &(base, e) in &factors {
-                if let Node::Sin(u) = *self.node(base) {
-                    if e.is_integer() && e >= Rational::int(2) {
-                        let cos_u = self.cos(u);
-                        let (rest_k, rest) =
-                            self.mono_with(&factors, &[(base, -Rational::int(2))])?;
-                        let (pk, partner) = self.mono_times(rest, &[(cos_u, Rational::int(2))])?;
-                        let Some(partner) = partner else {
-                            continue; // cos² is never constant
-                        };
-                        let k = c.checked_mul(rest_k)?;
-                        if map.get(&partner).copied() == Some(k.checked_div(pk)?) && partner != m {
-                            map.remove(&m);
-                            map.remove(&partner);
-                            Self::accumulate(constant, map, k, rest)?;
-                            return Ok(true);
-                        }
-                    }
-                }
-            }
-            // products of sines and cosines of two angles
-            let singles: Vec<ExprId> = factors
-                .iter()
-                .filter(|(_, e)| e.is_one())
-                .map(|(b, _)| *b)
-                .collect();
-            for (i, &f1) in singles.iter().enumerate() {
-                for &f2 in singles.iter().skip(i + 1) {
-                    let (n1, n2) = (self.node(f1).clone(), self.node(f2).clone());
-                    let (u, v, kind) = match (n1, n2) {
-                        (Node::Cos(u), Node::Cos(v)) => (u, v, 0),
-                        (Node::Sin(u), Node::Cos(v)) => (u, v, 1),
-                        (Node::Cos(v), Node::Sin(u)) => (u, v, 1),
-                        _ => continue,
-                    };
-                    let (rest_k, rest) =
-                        self.mono_with(&factors, &[(f1, -Rational::ONE), (f2, -Rational::ONE)])?;
-                    let (su, sv, cu) = (self.sin(u), self.sin(v), self.cos(u));
-                    let partner_factors = if kind == 0 { [su, sv] } else { [cu, sv] };
-                    // sin/cos with negative arguments flip sign: normalize the partner.
-                    let mut pf = Vec::new();
-                    let mut sign = Rational::ONE;
-                    for p in partner_factors {
-                        let (pc, pt) = self.terms_of(p);
-                        debug_assert!(pc.is_zero());
-                        let (pt, pk) = pt[0];
-                        sign = sign.checked_mul(pk)?;
-                        pf.push((pt, Rational::ONE));
-                    }
-                    let (pk, partner) = self.mono_times(rest, &pf)?;
-                    let Some(partner) = partner else { continue };
-                    if partner == m {
-                        continue;
-                    }
-                    let Some(&pc) = map.get(&partner) else {
-                        continue;
-                    };
-                    // coefficient of rest·(partner factors as written)
-                    let pc = pc.checked_mul(pk)?.checked_mul(sign)?;
-                    let base = c.checked_mul(rest_k)?; // coefficient of rest·f1·f2
-                    let combined = if kind == 0 {
-                        if pc == -base {
-                            let s = self.add(u, v);
-                            Some(self.cos(s))
-                        } else if pc == base {
-                            let s = self.sub(u, v);
-                            Some(self.cos(s))
-                        } else {
-                            None
-                        }
-                    } else if pc == base {
-                        let s = self.add(u, v);
-                        Some(self.sin(s))
-                    } else if pc == -base {
-                        let s = self.sub(u, v);
-                        Some(self.sin(s))
-                    } else {
-                        None
-                    };
-                    if let Some(trig) = combined {
-                        map.remove(&m);
-                        map.remove(&partner);
-                        let rest_e = match rest {
-                            Some(r) => r,
-                            None => self.int(1),
-                        };
-                        let prod = self.mul(rest_e, trig);
-                        let (pc0, pts) = self.terms_of(prod);
-                        *constant = constant.checked_add(pc0.checked_mul(base)?)?;
-                        for (t, k) in pts {
-                            Self::accumulate(constant, map, k.checked_mul(base)?, Some(t))?;
-                        }
-                        return Ok(true);
-                    }
-                }
+        for &term in &terms {
+            if self.pythagorean_identity(constant, map, term)?
+                || self.angle_sum_identity(constant, map, term)?
+            {
+                return Ok(true);
             }
         }
         Ok(false)
+    }
+
+    /// `c·X·sin²u + c·X·cos²u → c·X` for the term `(m, c)` of the sum; true if it applied.
+    fn pythagorean_identity(
+        &mut self,
+        constant: &mut Rational,
+        map: &mut BTreeMap<ExprId, Rational>,
+        (m, c): (ExprId, Rational),
+    ) -> Result<bool, Overflow> {
+        let factors = self.factors_of(m);
+        for &(base, e) in &factors {
+            let Node::Sin(u) = *self.node(base) else {
+                continue;
+            };
+            if !(e.is_integer() && e >= Rational::int(2)) {
+                continue;
+            }
+            let cos_u = self.cos(u);
+            let (rest_k, rest) = self.mono_with(&factors, &[(base, -Rational::int(2))])?;
+            let (pk, partner) = self.mono_times(rest, &[(cos_u, Rational::int(2))])?;
+            let Some(partner) = partner else {
+                continue; // cos² is never constant
+            };
+            let k = c.checked_mul(rest_k)?;
+            if map.get(&partner).copied() == Some(k.checked_div(pk)?) && partner != m {
+                map.remove(&m);
+                map.remove(&partner);
+                Self::accumulate(constant, map, k, rest)?;
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// `c·X·cos u·cos v ∓ c·X·sin u·sin v → c·X·cos(u ± v)` and
+    /// `c·X·sin u·cos v ± c·X·cos u·sin v → c·X·sin(u ± v)` for the term `(m, c)` of the sum;
+    /// true if one applied.
+    fn angle_sum_identity(
+        &mut self,
+        constant: &mut Rational,
+        map: &mut BTreeMap<ExprId, Rational>,
+        (m, c): (ExprId, Rational),
+    ) -> Result<bool, Overflow> {
+        let factors = self.factors_of(m);
+        let singles: Vec<ExprId> = factors
+            .iter()
+            .filter(|(_, e)| e.is_one())
+            .map(|(b, _)| *b)
+            .collect();
+        for (i, &f1) in singles.iter().enumerate() {
+            for &f2 in singles.iter().skip(i + 1) {
+                let Some(found) = self.angle_sum_partner(map, (m, c), &factors, (f1, f2))? else {
+                    continue;
+                };
+                let AngleSum {
+                    partner,
+                    rest,
+                    base,
+                    trig,
+                } = found;
+                map.remove(&m);
+                map.remove(&partner);
+                let rest_e = match rest {
+                    Some(r) => r,
+                    None => self.int(1),
+                };
+                let prod = self.mul(rest_e, trig);
+                let (pc0, pts) = self.terms_of(prod);
+                *constant = constant.checked_add(pc0.checked_mul(base)?)?;
+                for (t, k) in pts {
+                    Self::accumulate(constant, map, k.checked_mul(base)?, Some(t))?;
+                }
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// The term of the sum that combines with `(m, c)`'s factors `f1·f2` (two sines or
+    /// cosines) into one sine or cosine of a sum of angles, if there is one.
+    fn angle_sum_partner(
+        &mut self,
+        map: &BTreeMap<ExprId, Rational>,
+        (m, c): (ExprId, Rational),
+        factors: &[(ExprId, Rational)],
+        (f1, f2): (ExprId, ExprId),
+    ) -> Result<Option<AngleSum>, Overflow> {
+        let (n1, n2) = (self.node(f1).clone(), self.node(f2).clone());
+        let (u, v, kind) = match (n1, n2) {
+            (Node::Cos(u), Node::Cos(v)) => (u, v, 0),
+            (Node::Sin(u), Node::Cos(v)) => (u, v, 1),
+            (Node::Cos(v), Node::Sin(u)) => (u, v, 1),
+            _ => return Ok(None),
+        };
+        let (rest_k, rest) =
+            self.mono_with(factors, &[(f1, -Rational::ONE), (f2, -Rational::ONE)])?;
+        let (su, sv, cu) = (self.sin(u), self.sin(v), self.cos(u));
+        let partner_factors = if kind == 0 { [su, sv] } else { [cu, sv] };
+        // sin/cos with negative arguments flip sign: normalize the partner.
+        let mut pf = Vec::new();
+        let mut sign = Rational::ONE;
+        for p in partner_factors {
+            let (pc, pt) = self.terms_of(p);
+            debug_assert!(pc.is_zero());
+            let Some(&(pt, pk)) = pt.first() else {
+                return Ok(None);
+            };
+            sign = sign.checked_mul(pk)?;
+            pf.push((pt, Rational::ONE));
+        }
+        let (pk, partner) = self.mono_times(rest, &pf)?;
+        let Some(partner) = partner else {
+            return Ok(None);
+        };
+        if partner == m {
+            return Ok(None);
+        }
+        let Some(&pc) = map.get(&partner) else {
+            return Ok(None);
+        };
+        // coefficient of rest·(partner factors as written)
+        let pc = pc.checked_mul(pk)?.checked_mul(sign)?;
+        let base = c.checked_mul(rest_k)?; // coefficient of rest·f1·f2
+        let trig = if kind == 0 {
+            if pc == -base {
+                let s = self.add(u, v);
+                self.cos(s)
+            } else if pc == base {
+                let s = self.sub(u, v);
+                self.cos(s)
+            } else {
+                return Ok(None);
+            }
+        } else if pc == base {
+            let s = self.add(u, v);
+            self.sin(s)
+        } else if pc == -base {
+            let s = self.sub(u, v);
+            self.sin(s)
+        } else {
+            return Ok(None);
+        };
+        Ok(Some(AngleSum {
+            partner,
+            rest,
+            base,
+            trig,
+        }))
     }
 
     // ----- products ---------------------------------------------------------
