@@ -1025,10 +1025,31 @@ fn body_inertias_body(ctx: &mut Ctx<'_>, model: &Model) -> TokenStream {
     quote!(#(#s)* [#(#is),*])
 }
 
+/// Formulas longer than this (in LaTeX) are not listed in `coefficients`'s doc.
+const MAX_LISTED_FORMULA: usize = 72;
+
+/// `coefficients`'s doc: each coefficient's formula in the parameters (LaTeX), where short.
+fn coefficients_doc(arena: &Arena, hoisted: &[ExprId]) -> Vec<String> {
+    let mut doc = vec![
+        "The parameter-only coefficients `c` of [`Model`], from the parameters (LaTeX; longer"
+            .to_string(),
+        "formulas are left to the code below):".to_string(),
+        String::new(),
+    ];
+    for (i, e) in hoisted.iter().enumerate() {
+        let tex = latex::render(arena, *e);
+        if tex.len() <= MAX_LISTED_FORMULA {
+            doc.push(format!("- `c[{i}]` = `{tex}`"));
+        }
+    }
+    doc
+}
+
 /// `coefficients`'s body: every coefficient hoisted so far, computed from `Params` (straight
 /// line, no hoisting); and their number.
 fn coefficients_body(ctx: &mut Ctx<'_>, model: &Model) -> (TokenStream, usize) {
     let hoisted = ctx.hoist.exprs.clone();
+    let doc = coefficients_doc(ctx.arena, &hoisted);
     let mut hoist2 = Hoist::default();
     let mut em = Emitter::new(ctx.arena, &mut hoist2, ctx.param_mask, false);
     for p in &model.params {
@@ -1037,7 +1058,16 @@ fn coefficients_body(ctx: &mut Ctx<'_>, model: &Model) -> (TokenStream, usize) {
     }
     let vals: Vec<TokenStream> = hoisted.iter().map(|e| em.expr(*e)).collect();
     let s = em.take_statements();
-    (quote!(#(#s)* [#(#vals),*]), hoisted.len())
+    let nc = hoisted.len();
+    let function = quote! {
+        #(#[doc = #doc])*
+        #[allow(unused_variables)]
+        fn coefficients(p: &Params) -> [f64; #nc] {
+            #(#s)*
+            [#(#vals),*]
+        }
+    };
+    (function, nc)
 }
 
 /// The model file's parameter values as literals, in file order.
@@ -1212,10 +1242,7 @@ fn model_items(rt: &TokenStream, model: &Model, bodies: &ModelBodies, nc: usize)
         /// Names of the point masses (the first points of every phase).
         pub const MASSES: [&str; #nmass] = [#(#mass_names),*];
 
-        #[allow(unused_variables)]
-        fn coefficients(p: &Params) -> [f64; #nc] {
-            #coeff_body
-        }
+        #coeff_body
     }
 }
 
