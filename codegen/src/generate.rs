@@ -395,7 +395,6 @@ fn point_functions(
         let doc = format!("Position, velocity Jacobian and J̇·q̇ of point `{}`.", p.name);
         out.functions.push(quote! {
             #[doc = #doc]
-            #[allow(unused_variables)]
             fn #fname(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::codegen_api::PointKinematics<#n> {
                 let c = &model.c;
                 #(#stmts)*
@@ -414,7 +413,6 @@ fn point_functions(
         let stmts = em.take_statements();
         let (px, py) = (&pos[0], &pos[1]);
         out.functions.push(quote! {
-            #[allow(unused_variables)]
             fn #pos_name(model: &Model, q: &SVector<f64, #n>) -> Vector2<f64> {
                 let c = &model.c;
                 #(#stmts)*
@@ -487,7 +485,6 @@ fn phase_functions(
     let (point_arms, position_arms) = (&points.point_arms, &points.position_arms);
     quote! {
         /// M(q), h(q, q̇), G(q) and B(q) of `M q̈ + h q̇ + G = B u`.
-        #[allow(unused_variables)]
         pub fn dynamics(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> #rt::codegen_api::Dynamics<#n, #u> {
             let c = &model.c;
             #dyn_body
@@ -496,21 +493,18 @@ fn phase_functions(
         /// [`dynamics`] and the derivatives of M, h q̇, G and B by q (and of h q̇ by q̇), in
         /// one pass that shares subexpressions: what the closed-form Jacobians of
         /// `q̈ = M⁻¹ (B u − h q̇ − G)` are assembled from (`stride::linearize`).
-        #[allow(unused_variables)]
         pub fn derivatives(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> (#rt::codegen_api::Dynamics<#n, #u>, #rt::codegen_api::DynamicsDerivatives<#n, #u>) {
             let c = &model.c;
             #der_body
         }
 
         /// Kinetic energy ½ q̇ᵀ M q̇.
-        #[allow(unused_variables)]
         pub fn kinetic_energy(model: &Model, q: &SVector<f64, #n>, qd: &SVector<f64, #n>) -> f64 {
             let c = &model.c;
             #ke_body
         }
 
         /// Potential energy: gravity from y = 0 plus the springs.
-        #[allow(unused_variables)]
         pub fn potential_energy(model: &Model, q: &SVector<f64, #n>) -> f64 {
             let c = &model.c;
             #pe_body
@@ -736,7 +730,6 @@ fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> Eve
                 pub const LAWS: [&str; #k] = [#(#laws),*];
 
                 /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
-                #[allow(unused_variables)]
                 pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::codegen_api::ImpactMatrices<#na, #nb> {
                     let c = &model.c;
                     #(#s)*
@@ -823,21 +816,18 @@ fn event_functions(
         pub const FIXED: [bool; #nb] = [#(#fixed),*];
 
         /// Those values (NaN for the coordinates that vary).
-        #[allow(unused_variables)]
         pub fn fixed_values(model: &Model) -> [f64; #nb] {
             let c = &model.c;
             #fixed_body
         }
 
         /// The guard: the event happens where it crosses zero in [`DIRECTION`].
-        #[allow(unused_variables)]
         pub fn guard(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> f64 {
             let c = &model.c;
             #guard_body
         }
 
         /// The guard's gradient, ∂g/∂q and ∂g/∂q̇ (for saltation matrices and sensitivities).
-        #[allow(unused_variables)]
         pub fn guard_gradient(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> #rt::codegen_api::GuardGradient<#na> {
             let c = &model.c;
             #gradient_body
@@ -846,7 +836,6 @@ fn event_functions(
         #map_items
 
         /// The state after the event (in the new phase's coordinates and frame).
-        #[allow(unused_variables)]
         pub fn apply(model: &Model, q: &SVector<f64, #na>, qd: &SVector<f64, #na>) -> Result<#rt::codegen_api::EventOutcome<#nb>, #rt::codegen_api::SingularImpact> {
             #apply_body
         }
@@ -1061,7 +1050,6 @@ fn coefficients_body(ctx: &mut Ctx<'_>, model: &Model) -> (TokenStream, usize) {
     let nc = hoisted.len();
     let function = quote! {
         #(#[doc = #doc])*
-        #[allow(unused_variables)]
         fn coefficients(p: &Params) -> [f64; #nc] {
             #(#s)*
             [#(#vals),*]
@@ -1206,7 +1194,6 @@ fn model_items(rt: &TokenStream, model: &Model, bodies: &ModelBodies, nc: usize)
             }
 
             /// Moments of inertia of the rigid bodies about their centres, in [`BODIES`] order.
-            #[allow(unused_variables)]
             pub fn body_inertias(&self) -> [f64; #nbody] {
                 let c = &self.c;
                 #inertia_body

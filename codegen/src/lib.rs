@@ -166,12 +166,13 @@ pub fn compile_with(path: &str, text: &str, runtime: &str) -> Result<CompiledMod
         pub const OPERATION_COUNTS: &[(&str, [usize; 4])] = &[#((#names, #counts)),*];
     };
     let all = tidy::tidy(all);
-    let file: syn::File = syn::parse2(all).map_err(|e| {
+    let mut file: syn::File = syn::parse2(all).map_err(|e| {
         Source::new(path, text).error(
             0..1,
             format!("internal error: generated code does not parse: {e}"),
         )
     })?;
+    tidy::unused_bindings(&mut file);
     let code = format!("{header}{}", prettyplease::unparse(&file));
     let robot = model.robot.as_ref().map(|r| {
         let (st, fl) = (&model.phases[r.stance], &model.phases[r.flight]);
@@ -415,7 +416,6 @@ fn robot_index(
         pub const ROBOTS: &[&str] = &[#(#names),*];
 
         /// Calls `visitor` with the running robot `name`, or returns it if there is none.
-        #[allow(unused_variables)]
         pub fn visit_robot<V: #rt::codegen_api::RobotVisitor>(name: &str, visitor: V) -> Result<V::Output, V> {
             match name {
                 #(#arms)*

@@ -448,17 +448,14 @@ pub fn emit(
             type Touchdown = #touchdown_mod::Event;
             const NAME: &'static str = NAME;
             const ROLES: #rt::codegen_api::Roles = #roles_value;
-            #[allow(unused_variables)]
             fn seed_pose(model: &Model, alpha: f64) -> SVector<f64, #ns> {
                 let c = &model.c;
                 #pose_body
             }
-            #[allow(unused_variables)]
             fn gravity(model: &Model) -> f64 {
                 let c = &model.c;
                 #gravity_body
             }
-            #[allow(unused_variables)]
             fn foot_length(model: &Model) -> Option<f64> {
                 let c = &model.c;
                 #foot_body

@@ -1,9 +1,10 @@
 //! Tidies the emitted tokens before they are formatted: integer literals without the `usize`
 //! suffix that `quote!` gives interpolated indices (`q[1]`, not `q[1usize]`; the type is
 //! inferred everywhere they stand), and doc comments with their leading space (`/// Phase`,
-//! not `///Phase`).
+//! not `///Phase`); and, on the parsed file, no unused bindings ([`unused_bindings`]).
 
 use proc_macro2::{Delimiter, Group, Literal, TokenStream, TokenTree};
+use quote::ToTokens;
 
 /// `tokens` with those two changes, everything else as it was.
 pub fn tidy(tokens: TokenStream) -> TokenStream {
@@ -67,9 +68,133 @@ fn spaced_doc(inner: TokenStream) -> TokenStream {
     .collect()
 }
 
+/// Every function of `file` (in modules and impls too) without unused bindings, so that the
+/// generated code needs no `#[allow(unused_variables)]`: the emitters open each body with
+/// `let c = &model.c;` (the hoisted coefficients), dropped here where the body names no
+/// coefficient, and a parameter the body does not use (`qd` of a guard that depends on
+/// positions only) is renamed `_qd`.
+pub fn unused_bindings(file: &mut syn::File) {
+    items(&mut file.items);
+}
+
+fn items(items: &mut [syn::Item]) {
+    for item in items {
+        match item {
+            syn::Item::Fn(f) => function(&mut f.sig, &mut f.block),
+            syn::Item::Mod(m) => {
+                if let Some((_, content)) = &mut m.content {
+                    self::items(content);
+                }
+            }
+            syn::Item::Impl(i) => {
+                for it in &mut i.items {
+                    if let syn::ImplItem::Fn(f) = it {
+                        function(&mut f.sig, &mut f.block);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+fn function(sig: &mut syn::Signature, block: &mut syn::Block) {
+    let opens_with_coefficients = block.stmts.first().is_some_and(binds_coefficients);
+    if opens_with_coefficients && !names(&block.stmts[1..], "c") {
+        block.stmts.remove(0);
+    }
+    for input in &mut sig.inputs {
+        let syn::FnArg::Typed(arg) = input else {
+            continue;
+        };
+        let syn::Pat::Ident(p) = &mut *arg.pat else {
+            continue;
+        };
+        let name = p.ident.to_string();
+        if !name.starts_with('_') && !names(&block.stmts, &name) {
+            p.ident = syn::Ident::new(&format!("_{name}"), p.ident.span());
+        }
+    }
+}
+
+/// `let c = &<something>.c;`.
+fn binds_coefficients(stmt: &syn::Stmt) -> bool {
+    let syn::Stmt::Local(local) = stmt else {
+        return false;
+    };
+    let syn::Pat::Ident(p) = &local.pat else {
+        return false;
+    };
+    let Some(init) = &local.init else {
+        return false;
+    };
+    let syn::Expr::Reference(r) = &*init.expr else {
+        return false;
+    };
+    p.ident == "c"
+        && matches!(&*r.expr, syn::Expr::Field(f) if matches!(&f.member, syn::Member::Named(m) if m == "c"))
+}
+
+/// True if `stmts` use the variable `name`: the identifier, not as a field (`x.name`) and not
+/// as a field name in a struct expression or a binding's name before its type (`name: …`).
+fn names(stmts: &[syn::Stmt], name: &str) -> bool {
+    fn is_punct(t: Option<&TokenTree>, c: char, alone: bool) -> bool {
+        matches!(t, Some(TokenTree::Punct(p)) if p.as_char() == c
+            && (!alone || p.spacing() == proc_macro2::Spacing::Alone))
+    }
+    fn walk(tokens: TokenStream, name: &str) -> bool {
+        let tokens: Vec<TokenTree> = tokens.into_iter().collect();
+        tokens.iter().enumerate().any(|(i, t)| match t {
+            TokenTree::Ident(id) => {
+                id == name
+                    && !(i > 0 && is_punct(tokens.get(i - 1), '.', false))
+                    && !is_punct(tokens.get(i + 1), ':', true)
+            }
+            TokenTree::Group(g) => walk(g.stream(), name),
+            _ => false,
+        })
+    }
+    stmts.iter().any(|s| walk(s.to_token_stream(), name))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::tidy;
+    use super::{tidy, unused_bindings};
+
+    #[test]
+    fn unused_coefficients_and_parameters_leave_no_binding() {
+        let mut file: syn::File = syn::parse_quote! {
+            fn guard(model: &Model, q: &V, qd: &V) -> f64 {
+                let c = &model.c;
+                q[0] - 1.0
+            }
+            fn gradient(model: &Model, q: &V, qd: &V) -> G {
+                G { q: V::zeros(), qd: V::zeros(), x: model.q }
+            }
+            mod m {
+                impl T for S {
+                    fn f(model: &Model, q: &V) -> f64 {
+                        let c = &model.c;
+                        c[0] * q[1]
+                    }
+                }
+            }
+        };
+        unused_bindings(&mut file);
+        let text = quote::ToTokens::to_token_stream(&file).to_string();
+        assert!(
+            text.contains("fn guard (_model : & Model , q : & V , _qd : & V)"),
+            "{text}"
+        );
+        assert!(text.contains("{ q [0] - 1.0 }"), "{text}");
+        // field names and field accesses are no uses
+        assert!(
+            text.contains("fn gradient (model : & Model , _q : & V , _qd : & V)"),
+            "{text}"
+        );
+        assert!(text.contains("fn f (model : & Model , q : & V)"), "{text}");
+        assert!(text.contains("let c = & model . c ;"), "{text}");
+    }
 
     #[test]
     fn indices_lose_their_suffix_and_docs_gain_their_space() {
