@@ -63,7 +63,7 @@ pub fn parse_unit(unit: &str) -> Option<Dim> {
             return Some(());
         }
         let (base, exp) = match word.split_once('^') {
-            Some((b, e)) => (b, e.parse::<i128>().ok()?),
+            Some((b, e)) => (b, e.parse::<i128>().ok().filter(|&e| e != i128::MIN)?),
             None => (word.as_str(), 1),
         };
         let d = match base {
