@@ -138,6 +138,11 @@ impl Arena {
         self.overflow
     }
 
+    /// Takes the recorded overflow, once a diagnostic reports it.
+    pub fn take_overflow(&mut self) -> Option<Overflow> {
+        self.overflow.take()
+    }
+
     /// [`Arena::overflow`] as a `Result`, for the checkpoints of the pipeline.
     pub fn check_overflow(&self) -> Result<(), Overflow> {
         self.overflow.map_or(Ok(()), Err)

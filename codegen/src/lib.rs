@@ -85,9 +85,13 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
         })?;
     names::check_file_stem(&source, &stem)?;
     let mut arena = expr::Arena::new();
-    let model = lower::lower(&source, &stem, &mut arena)?;
+    // an error after an unreported overflow may come from the placeholder the arena put in
+    // for the overflowed result: the overflow is then the diagnostic
+    let overflow_first =
+        |arena: &expr::Arena, d| overflow_checkpoint(&source, arena).err().unwrap_or(d);
+    let model = lower::lower(&source, &stem, &mut arena).map_err(|d| overflow_first(&arena, d))?;
     overflow_checkpoint(&source, &arena)?;
-    let system = mechanics::derive(&model, &mut arena)?;
+    let system = mechanics::derive(&model, &mut arena).map_err(|d| overflow_first(&arena, d))?;
     overflow_checkpoint(&source, &arena)?;
     sanity::check(&model, &arena, &system)?;
     Ok(Derived {

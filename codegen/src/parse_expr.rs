@@ -96,8 +96,8 @@ pub fn parse_expression(
     let overflowed_before = lower.arena.overflow().is_some();
     let e = lower.expr(&parsed)?;
     // The exact constants are checked (see `Rational`): an overflow while lowering this
-    // expression is reported here, at the expression.
-    if !overflowed_before && lower.arena.overflow().is_some() {
+    // expression is reported here, at the expression (and so taken off the arena's record).
+    if !overflowed_before && lower.arena.take_overflow().is_some() {
         return Err(source
             .error(
                 whole,
