@@ -4,7 +4,7 @@
 //! Each file in `model/` becomes a module of [`models`] (see `codegen/`):
 //! `models::<model>::stance::dynamics(&model, &q, &qd)` returns M, h, G and B of its stance
 //! phase, and a model with a `[robot]` table gets a type `models::<model>::Robot` implementing
-//! [`robot::Robot`], which every algorithm below takes; [`registry`] finds models by name and
+//! [`model::robot::Robot`], which every algorithm below takes; [`model::registry`] finds models by name and
 //! `models::visit_robot` runs generic code on a robot picked by name.
 //!
 //! A passive gait of the paper's robot and one step from it:
@@ -25,8 +25,8 @@
 //!
 //! `examples/` has runnable programs (`cargo run --release --example passive_gait`).
 //!
-//! Features: `paper` (default) builds the paper's outputs ([`reproduce`], [`figures`],
-//! [`report`]: plotters, the embedded font, progress bars); `cli` (default, needs `paper`)
+//! Features: `paper` (default) builds the paper's outputs ([`paper::reproduce`], [`paper::figures`],
+//! [`paper::report`]: plotters, the embedded font, progress bars); `cli` (default, needs `paper`)
 //! builds the `stride` binary (clap). A library user who needs neither writes
 //! `stride = { version = "…", default-features = false }` and compiles none of those crates.
 //!
@@ -35,30 +35,32 @@
 //!
 //! | paper | module |
 //! |---|---|
-//! | eqs. (1)–(5): Lagrange, `M q̈ + h q̇ + G = B u` | generated (`codegen/src/mechanics.rs`), [`phase`] |
-//! | eq. (6): takeoff; eqs. (7)–(12): touchdown relabeling and momenta | generated events, [`phase::resolve_impact`] |
-//! | section 2: the hybrid step, its failures | [`hybrid`], [`integrate`] (Dormand–Prince 5(4), DOP853, Rosenbrock Rodas4 / Rodas5P, events) |
-//! | section 4.1: Poincaré map, passive gaits and their family | [`gait`] |
-//! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`floquet`] |
-//! | the central-difference Jacobian (the check of the variational one; the gait search's option) | [`jacobian`] |
-//! | closed-form Jacobians of q̈ and of the state right-hand side, from generated derivatives | [`linearize`] |
-//! | the derivatives of a whole step by its variational equations and the saltation at its events (∂P/∂x, the LQR's A and B) | [`variational`] |
-//! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`ftc`] |
-//! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments`] |
-//! | section 4.2: the event-based discrete LQR | [`lqr`], [`dare`] (checked by [`dare_pencil`]) |
-//! | beyond the paper: a sampled stance controller that keeps the ZMP in the foot, the contact and the friction cone (a QP per sample: a dense active-set method, [`qp`], or Clarabel) | [`constrained`] |
-//! | beyond the paper: the regions the three stance controllers recover on a real foot | [`regions`] |
-//! | deviations and directions | [`simulate`] |
-//! | beyond the paper: which parameter values give a passive gait at a target speed | [`design`] |
-//! | beyond the paper: gaits symmetric about mid-stance, found by shooting from mid-stance (seeds wherever the robot mirrors) | [`symmetric`] |
-//! | beyond the paper: the one gait search behind `gait`, `gaits` and `design` (every seed source, every family, branches, parameter continuation) | [`atlas`] |
-//! | beyond the paper: following a gait family along its curve, its folds and branch points (faer) | [`continuation`] |
-//! | beyond the paper: what sets the foot length (one setting changed at a time) | [`reproduce::sensitivity`] |
-//! | `--shard K/N` and `stride merge`: sweeps split across machines | [`shard`] |
-//! | the figures, animations and `report.md` of `stride reproduce` | [`reproduce`], [`figures`], [`report`], [`trajectory`] |
+//! | eqs. (1)–(5): Lagrange, `M q̈ + h q̇ + G = B u` | generated (`codegen/src/mechanics.rs`), [`model::phase`] |
+//! | eq. (6): takeoff; eqs. (7)–(12): touchdown relabeling and momenta | generated events, [`model::phase::resolve_impact`] |
+//! | section 2: the hybrid step, its failures | [`sim::hybrid`], [`numerics::integrate`] (Dormand–Prince 5(4), DOP853, Rosenbrock Rodas4 / Rodas5P, events) |
+//! | section 4.1: Poincaré map, passive gaits and their family | [`gaits::poincare`] |
+//! | Floquet modes of the Poincaré Jacobian (multipliers, right and left eigenvectors; faer) | [`numerics::floquet`] |
+//! | the central-difference Jacobian (the check of the variational one; the gait search's option) | [`numerics::jacobian`] |
+//! | closed-form Jacobians of q̈ and of the state right-hand side, from generated derivatives | [`model::linearize`] |
+//! | the derivatives of a whole step by its variational equations and the saltation at its events (∂P/∂x, the LQR's A and B) | [`sim::variational`] |
+//! | eqs. (13)–(23): the finite-time controller; ZMP and ground reaction | [`control::ftc`] |
+//! | section 4.1: the 1 / 4 / 8 % runs, eq. (25) gain search, section 4.3 threshold | [`experiments::controlled`] |
+//! | section 4.2: the event-based discrete LQR | [`control::lqr`], [`numerics::dare`] (checked by [`numerics::dare_pencil`]) |
+//! | beyond the paper: a sampled stance controller that keeps the ZMP in the foot, the contact and the friction cone (a QP per sample: a dense active-set method, [`numerics::qp`], or Clarabel) | [`control::constrained`] |
+//! | beyond the paper: the regions the three stance controllers recover on a real foot | [`experiments::regions`] |
+//! | deviations and directions | [`sim::deviation`] |
+//! | beyond the paper: which parameter values give a passive gait at a target speed | [`experiments::design`] |
+//! | beyond the paper: gaits symmetric about mid-stance, found by shooting from mid-stance (seeds wherever the robot mirrors) | [`gaits::symmetric`] |
+//! | beyond the paper: the one gait search behind `gait`, `gaits` and `design` (every seed source, every family, branches, parameter continuation) | [`gaits::atlas`] |
+//! | beyond the paper: following a gait family along its curve, its folds and branch points (faer) | [`gaits::continuation`] |
+//! | beyond the paper: what sets the foot length (one setting changed at a time) | [`paper::sensitivity`] |
+//! | `--shard K/N` and `stride merge`: sweeps split across machines | [`experiments::shard`] |
+//! | the figures, animations and `report.md` of `stride reproduce` | [`paper::reproduce`], [`paper::figures`], [`paper::report`], [`sim::trajectory`] |
 #![warn(missing_docs)]
 
 pub mod catalog;
+#[doc(hidden)]
+pub mod codegen_api;
 pub mod control;
 pub mod experiments;
 pub mod gaits;
@@ -80,11 +82,3 @@ pub use model::phase::{
 };
 pub use model::registry::ModelEntry;
 pub use model::robot::{Robot, RobotVisitor, Roles};
-
-// The paths the generated code names until it names one interface module.
-#[doc(hidden)]
-pub use gaits::poincare as gait;
-#[doc(hidden)]
-pub use model::{phase, registry, robot};
-#[doc(hidden)]
-pub use sim::{hybrid, trajectory};

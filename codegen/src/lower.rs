@@ -456,38 +456,9 @@ fn lower_links(
         let parent = *find(source, &frame_names, &l.parent, "link")?;
         let j = l.joint.get_ref();
         lw.declare(&j.name, "joint")?;
-        let kind = match j.kind.get_ref().as_str() {
-            "revolute" => JointKind::Revolute,
-            "prismatic" => JointKind::Prismatic,
-            "fixed" => JointKind::Fixed,
-            other => {
-                return Err(source
-                    .error(j.kind.span(), format!("unknown joint kind `{other}`"))
-                    .help("joint kinds are revolute, prismatic and fixed"))
-            }
-        };
+        let kind = joint_kind(source, j)?;
         let at = lw.vec2(&j.at, &mut *param_scope, [0, 0])?;
-        let axis = if kind == JointKind::Prismatic {
-            let Some(axis) = &j.axis else {
-                return Err(source
-                    .error(l.joint.span(), "a prismatic joint needs an axis")
-                    .help("for example axis = [-1, 0]"));
-            };
-            let ax = lw.vec2(&j.axis, &mut *param_scope, [1, 0])?;
-            let vals = param_values(params, lw.arena);
-            let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
-            if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
-                return Err(source
-                    .error(axis.span(), "a prismatic axis must be a unit vector")
-                    .help("for example axis = [-1, 0]"));
-            }
-            ax
-        } else {
-            if let Some(axis) = &j.axis {
-                return Err(source.error(axis.span(), "only prismatic joints have an axis"));
-            }
-            [lw.arena.int(1), lw.arena.int(0)]
-        };
+        let axis = joint_axis(lw, l, kind, params, param_scope)?;
         let angle = match (&j.angle, kind) {
             (Some(a), JointKind::Fixed) => lw.expr(a, &mut *param_scope)?,
             (Some(a), _) => {
@@ -516,7 +487,62 @@ fn lower_links(
             sym,
         });
     }
-    // kinematic loops: every frame's parent chain must reach the base
+    check_no_loops(source, file, &links)?;
+    Ok(LinksLowered {
+        frame_names,
+        links,
+        joints,
+        joint_scope,
+    })
+}
+
+/// A joint's kind.
+fn joint_kind(source: &Source, j: &schema::Joint) -> Result<JointKind, Diagnostic> {
+    match j.kind.get_ref().as_str() {
+        "revolute" => Ok(JointKind::Revolute),
+        "prismatic" => Ok(JointKind::Prismatic),
+        "fixed" => Ok(JointKind::Fixed),
+        other => Err(source
+            .error(j.kind.span(), format!("unknown joint kind `{other}`"))
+            .help("joint kinds are revolute, prismatic and fixed")),
+    }
+}
+
+/// A joint's axis: a unit vector for a prismatic joint (which needs one), `[1, 0]` for the
+/// others (which may not have one).
+fn joint_axis(
+    lw: &mut Lowerer<'_>,
+    l: &schema::Link,
+    kind: JointKind,
+    params: &[Param],
+    param_scope: &mut MapScope,
+) -> Result<[ExprId; 2], Diagnostic> {
+    let source = lw.source;
+    let j = l.joint.get_ref();
+    if kind != JointKind::Prismatic {
+        if let Some(axis) = &j.axis {
+            return Err(source.error(axis.span(), "only prismatic joints have an axis"));
+        }
+        return Ok([lw.arena.int(1), lw.arena.int(0)]);
+    }
+    let Some(axis) = &j.axis else {
+        return Err(source
+            .error(l.joint.span(), "a prismatic joint needs an axis")
+            .help("for example axis = [-1, 0]"));
+    };
+    let ax = lw.vec2(&j.axis, param_scope, [1, 0])?;
+    let vals = param_values(params, lw.arena);
+    let (x, y) = (lw.arena.eval(ax[0], &vals), lw.arena.eval(ax[1], &vals));
+    if ((x * x + y * y).sqrt() - 1.0).abs() > 1e-12 {
+        return Err(source
+            .error(axis.span(), "a prismatic axis must be a unit vector")
+            .help("for example axis = [-1, 0]"));
+    }
+    Ok(ax)
+}
+
+/// Kinematic loops: every frame's parent chain must reach the base.
+fn check_no_loops(source: &Source, file: &schema::File, links: &[Link]) -> Result<(), Diagnostic> {
     for (i, l) in file.links.iter().enumerate() {
         let mut seen = HashSet::new();
         let mut f = i + 1;
@@ -537,13 +563,7 @@ fn lower_links(
             f = links[f - 1].parent;
         }
     }
-
-    Ok(LinksLowered {
-        frame_names,
-        links,
-        joints,
-        joint_scope,
-    })
+    Ok(())
 }
 
 /// The parameters' default values, indexed by symbol.
@@ -553,6 +573,15 @@ fn param_values(params: &[Param], arena: &Arena) -> Vec<f64> {
         vals[arena.symbol_index(p.sym).unwrap() as usize] = p.value;
     }
     vals
+}
+
+/// What the points are lowered in: the file, the parameters (with their default values, by
+/// symbol) and the frames by name.
+struct PointInputs<'a> {
+    file: &'a schema::File,
+    params: &'a [Param],
+    frame_names: &'a [(String, usize)],
+    vals: Vec<f64>,
 }
 
 /// `[[masses]]`, `[[bodies]]` and `[[points]]`: the points (masses first, then bodies' centres,
@@ -565,15 +594,49 @@ fn lower_points(
     frame_names: &[(String, usize)],
 ) -> Result<(Vec<PointDef>, Vec<BodyDef>), Diagnostic> {
     let source = lw.source;
+    let inputs = PointInputs {
+        file,
+        params,
+        frame_names,
+        vals: param_values(params, lw.arena),
+    };
+    let mut points = lower_masses(lw, &inputs, param_scope)?;
+    let bodies = lower_bodies(lw, &inputs, param_scope, &mut points)?;
+    if points.is_empty() {
+        return Err(source
+            .error(0..1, "the model has no point masses")
+            .help("add at least one [[masses]] or [[bodies]] entry"));
+    }
+    for p in &file.points {
+        let p = p.get_ref();
+        lw.declare(&p.name, "point")?;
+        let frame = *find(source, frame_names, &p.link, "link")?;
+        let at = lw.vec2(&p.at, &mut *param_scope, [0, 0])?;
+        points.push(PointDef {
+            name: p.name.get_ref().clone(),
+            frame,
+            at,
+            mass: None,
+        });
+    }
+    Ok((points, bodies))
+}
+
+/// `[[masses]]`: point masses, each positive.
+fn lower_masses(
+    lw: &mut Lowerer<'_>,
+    inputs: &PointInputs<'_>,
+    param_scope: &mut MapScope,
+) -> Result<Vec<PointDef>, Diagnostic> {
+    let source = lw.source;
     let mut points = Vec::new();
-    let vals = param_values(params, lw.arena);
-    for m in &file.masses {
+    for m in &inputs.file.masses {
         let m = m.get_ref();
         lw.declare(&m.name, "mass")?;
-        let frame = *find(source, &frame_names, &m.link, "link")?;
+        let frame = *find(source, inputs.frame_names, &m.link, "link")?;
         let at = lw.vec2(&m.at, &mut *param_scope, [0, 0])?;
         let mass = lw.expr(&m.mass, &mut *param_scope)?;
-        let mv = lw.arena.eval(mass, &vals);
+        let mv = lw.arena.eval(mass, &inputs.vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
                 .error(
@@ -592,15 +655,35 @@ fn lower_points(
             mass: Some(mass),
         });
     }
-    let param_dims: HashMap<u32, crate::units::Dim> = params
-        .iter()
-        .filter_map(|p| {
-            let d = crate::units::parse_unit(&p.unit)?;
-            Some((lw.arena.symbol_index(p.sym)?, d))
-        })
-        .collect();
-    let check_dim = |arena: &Arena, v: &SExpr, e: ExprId, want: crate::units::Dim, what: &str| {
-        let found = crate::units::dimension(arena, e, &|s| param_dims.get(&s).copied());
+    Ok(points)
+}
+
+/// The physical dimensions of the parameters (by symbol index), from their units.
+struct ParamDims(HashMap<u32, crate::units::Dim>);
+
+impl ParamDims {
+    fn new(params: &[Param], arena: &Arena) -> ParamDims {
+        ParamDims(
+            params
+                .iter()
+                .filter_map(|p| {
+                    let d = crate::units::parse_unit(&p.unit)?;
+                    Some((arena.symbol_index(p.sym)?, d))
+                })
+                .collect(),
+        )
+    }
+
+    /// Refuses `e` (written as `v`, which is `what`) unless it is in dimension `want`.
+    fn check(
+        &self,
+        source: &Source,
+        arena: &Arena,
+        (v, e): (&SExpr, ExprId),
+        want: crate::units::Dim,
+        what: &str,
+    ) -> Result<(), Diagnostic> {
+        let found = crate::units::dimension(arena, e, &|s| self.0.get(&s).copied());
         let problem = match found {
             Ok(Some(d)) if d != want => Some(format!("it is in {}", d.text())),
             Ok(_) => None,
@@ -615,19 +698,31 @@ fn lower_points(
                 )
                 .help("units come from the parameters' `unit` fields")),
         }
-    };
+    }
+}
+
+/// `[[bodies]]`: rigid bodies, each also a point mass at its centre (pushed onto `points`),
+/// with a positive mass and a moment of inertia of at least zero, in the right units.
+fn lower_bodies(
+    lw: &mut Lowerer<'_>,
+    inputs: &PointInputs<'_>,
+    param_scope: &mut MapScope,
+    points: &mut Vec<PointDef>,
+) -> Result<Vec<BodyDef>, Diagnostic> {
+    let source = lw.source;
+    let dims = ParamDims::new(inputs.params, lw.arena);
     let mut bodies = Vec::new();
-    for b in &file.bodies {
+    for b in &inputs.file.bodies {
         let b = b.get_ref();
         lw.declare(&b.name, "body")?;
-        let frame = *find(source, &frame_names, &b.link, "link")?;
+        let frame = *find(source, inputs.frame_names, &b.link, "link")?;
         let at = lw.vec2(&b.at, &mut *param_scope, [0, 0])?;
         if let Some(list) = &b.at {
             for (v, e) in list.get_ref().iter().zip(at) {
-                check_dim(
+                dims.check(
+                    source,
                     lw.arena,
-                    v,
-                    e,
+                    (v, e),
                     crate::units::Dim::LENGTH,
                     "the centre of mass",
                 )?;
@@ -635,7 +730,7 @@ fn lower_points(
         }
         let mass = lw.expr(&b.mass, &mut *param_scope)?;
         let inertia = lw.expr(&b.inertia, &mut *param_scope)?;
-        let mv = lw.arena.eval(mass, &vals);
+        let mv = lw.arena.eval(mass, &inputs.vals);
         if !(mv > 0.0 && mv.is_finite()) {
             return Err(source
                 .error(
@@ -647,23 +742,23 @@ fn lower_points(
                 )
                 .help("a body's mass is greater than zero"));
         }
-        let iv = lw.arena.eval(inertia, &vals);
+        let iv = lw.arena.eval(inertia, &inputs.vals);
         if !(iv >= 0.0 && iv.is_finite()) {
             return Err(source
                 .error(b.inertia.span(), format!("the moment of inertia of body `{}` must be zero or positive, evaluates to {iv}", b.name.get_ref()))
                 .help("the moment of inertia about the centre of mass is at least zero (zero: a point mass)"));
         }
-        check_dim(
+        dims.check(
+            source,
             lw.arena,
-            &b.mass,
-            mass,
+            (&b.mass, mass),
             crate::units::Dim::MASS,
             "a body's mass",
         )?;
-        check_dim(
+        dims.check(
+            source,
             lw.arena,
-            &b.inertia,
-            inertia,
+            (&b.inertia, inertia),
             crate::units::Dim::INERTIA,
             "a moment of inertia",
         )?;
@@ -680,24 +775,16 @@ fn lower_points(
             mass: Some(mass),
         });
     }
-    if points.is_empty() {
-        return Err(source
-            .error(0..1, "the model has no point masses")
-            .help("add at least one [[masses]] or [[bodies]] entry"));
-    }
-    for p in &file.points {
-        let p = p.get_ref();
-        lw.declare(&p.name, "point")?;
-        let frame = *find(source, &frame_names, &p.link, "link")?;
-        let at = lw.vec2(&p.at, &mut *param_scope, [0, 0])?;
-        points.push(PointDef {
-            name: p.name.get_ref().clone(),
-            frame,
-            at,
-            mass: None,
-        });
-    }
-    Ok((points, bodies))
+    Ok(bodies)
+}
+
+/// The names a phase is lowered against: the joints and the points and actuators by name.
+struct PhaseNames<'a> {
+    param_scope: &'a MapScope,
+    joints: &'a [Joint],
+    joint_names: &'a [(String, usize)],
+    point_names: &'a [(String, usize)],
+    actuator_names: &'a [(String, usize)],
 }
 
 /// The `[phases]` tables: coordinates, anchor (pin, centre of mass or base), inputs and
@@ -705,98 +792,19 @@ fn lower_points(
 fn lower_phases(
     lw: &mut Lowerer<'_>,
     file: &schema::File,
-    param_scope: &MapScope,
-    joints: &[Joint],
-    joint_names: &[(String, usize)],
-    point_names: &[(String, usize)],
-    actuator_names: &[(String, usize)],
+    names: &PhaseNames<'_>,
 ) -> Result<Vec<Phase>, Diagnostic> {
     let source = lw.source;
     let mut phases = Vec::new();
-    let phase_count = file.phases.len();
     for (pi, (pname, phase)) in file.phases.iter().enumerate() {
         lw.declare(pname, "phase")?;
         crate::names::check_module_name(source, pname, "phase")?;
         let ph = phase.get_ref();
-        let mut coords = Vec::new();
-        let mut coord_syms = Vec::new();
-        let mut vel_syms = Vec::new();
-        let mut scope = MapScope {
-            names: param_scope.names.clone(),
-        };
-        for c in ph.coordinates.get_ref() {
-            check_identifier(source, c, "coordinate")?;
-            if coords.contains(c.get_ref()) {
-                return Err(source.error(
-                    c.span(),
-                    format!("coordinate `{}` is listed twice", c.get_ref()),
-                ));
-            }
-            if let Some((_, what)) = lw.names.get(c.get_ref()) {
-                return Err(source
-                    .error(
-                        c.span(),
-                        format!("coordinate `{}` has the name of a {what}", c.get_ref()),
-                    )
-                    .help("coordinates may repeat across phases but not reuse other names"));
-            }
-            let index = coords.len();
-            symbol_room(source, lw.arena, c, 2)?;
-            let sym = lw.arena.symbol(
-                &format!("{}.q.{}", pname.get_ref(), c.get_ref()),
-                c.get_ref(),
-                SymbolKind::Coord { phase: pi, index },
-            );
-            let vel = lw.arena.symbol(
-                &format!("{}.qd.{}", pname.get_ref(), c.get_ref()),
-                &format!("{}_dot", c.get_ref()),
-                SymbolKind::Velocity { phase: pi, index },
-            );
-            scope.names.push((c.get_ref().clone(), sym));
-            coords.push(c.get_ref().clone());
-            coord_syms.push(sym);
-            vel_syms.push(vel);
-        }
-        if coords.is_empty() {
-            return Err(source.error(
-                ph.coordinates.span(),
-                "a phase needs at least one coordinate",
-            ));
-        }
-        let coord_list: Vec<(String, usize)> = coords
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (c.clone(), i))
-            .collect();
-        let pair = |v: &toml::Spanned<Vec<SStr>>| -> Result<[usize; 2], Diagnostic> {
-            if v.get_ref().len() != 2 {
-                return Err(source.error(v.span(), "expected two coordinate names [x, y]"));
-            }
-            Ok([
-                *find(source, &coord_list, &v.get_ref()[0], "coordinate")?,
-                *find(source, &coord_list, &v.get_ref()[1], "coordinate")?,
-            ])
-        };
-        let anchors = [
-            ph.pin.is_some(),
-            ph.com.is_some(),
-            ph.base_position.is_some(),
-        ];
-        if anchors.iter().filter(|a| **a).count() != 1 {
-            return Err(source
-                .error(pname.span(), format!("phase `{}` must set exactly one of pin, com and base_position", pname.get_ref()))
-                .help("pin = \"ankle1\" pins a point at the origin; com = [\"x_cm\", \"y_cm\"] or base_position = [\"x\", \"y\"] makes the robot free"));
-        }
-        let anchor = if let Some(pin) = &ph.pin {
-            Anchor::Pin(*find(source, &point_names, pin, "point")?)
-        } else if let Some(com) = &ph.com {
-            Anchor::Com(pair(com)?)
-        } else {
-            Anchor::Base(pair(ph.base_position.as_ref().unwrap())?)
-        };
+        let (coords, mut scope) = phase_coordinates(lw, (pi, pname), ph, names.param_scope)?;
+        let anchor = phase_anchor(source, pname, ph, &coords.names, names.point_names)?;
         let mut inputs = Vec::new();
         for i in &ph.inputs {
-            let a = *find(source, &actuator_names, i, "actuator")?;
+            let a = *find(source, names.actuator_names, i, "actuator")?;
             if inputs.contains(&a) {
                 return Err(
                     source.error(i.span(), format!("input `{}` is listed twice", i.get_ref()))
@@ -804,46 +812,158 @@ fn lower_phases(
             }
             inputs.push(a);
         }
-        let mut bindings: Vec<Option<ExprId>> = vec![None; joints.len()];
-        for (jname, e) in ph.joints.get_ref() {
-            let j = *find(source, &joint_names, jname, "joint")?;
-            let b = lw.expr(e, &mut scope)?;
-            bindings[j] = Some(b);
-        }
-        // a fixed joint's variable is never used: it needs no binding
-        for (j, b) in joints.iter().zip(bindings.iter_mut()) {
-            if b.is_none() && j.kind == JointKind::Fixed {
-                *b = Some(lw.arena.int(0));
-            }
-        }
-        let missing: Vec<&str> = joints
-            .iter()
-            .zip(&bindings)
-            .filter(|(_, b)| b.is_none())
-            .map(|(j, _)| j.name.as_str())
-            .collect();
-        if !missing.is_empty() {
-            return Err(source
-                .error(ph.joints.span(), format!("phase `{}` does not say where these joints are: {}", pname.get_ref(), missing.join(", ")))
-                .help("give every joint variable an expression in the phase's coordinates, e.g. leg_angle1 = \"q1\""));
-        }
+        let bindings = phase_bindings(lw, pname, ph, names, &mut scope)?;
         phases.push(Phase {
             name: pname.get_ref().clone(),
-            coords,
-            coord_syms,
-            vel_syms,
+            coords: coords.names,
+            coord_syms: coords.syms,
+            vel_syms: coords.vels,
             anchor,
             inputs,
-            bindings: bindings.into_iter().map(Option::unwrap).collect(),
+            bindings,
             span: pname.span(),
         });
     }
-    if phase_count == 0 {
+    if file.phases.is_empty() {
         return Err(source
             .error(0..1, "the model has no phases")
             .help("add a [phases.NAME] table"));
     }
     Ok(phases)
+}
+
+/// A phase's coordinates: names, coordinate symbols and velocity symbols.
+struct Coordinates {
+    names: Vec<String>,
+    syms: Vec<ExprId>,
+    vels: Vec<ExprId>,
+}
+
+/// Phase `pi`'s coordinates (distinct, not named like anything else) and the scope of its
+/// expressions (the parameters and the coordinates).
+fn phase_coordinates(
+    lw: &mut Lowerer<'_>,
+    (pi, pname): (usize, &SStr),
+    ph: &schema::Phase,
+    param_scope: &MapScope,
+) -> Result<(Coordinates, MapScope), Diagnostic> {
+    let source = lw.source;
+    let mut coords = Coordinates {
+        names: Vec::new(),
+        syms: Vec::new(),
+        vels: Vec::new(),
+    };
+    let mut scope = MapScope {
+        names: param_scope.names.clone(),
+    };
+    for c in ph.coordinates.get_ref() {
+        check_identifier(source, c, "coordinate")?;
+        if coords.names.contains(c.get_ref()) {
+            return Err(source.error(
+                c.span(),
+                format!("coordinate `{}` is listed twice", c.get_ref()),
+            ));
+        }
+        if let Some((_, what)) = lw.names.get(c.get_ref()) {
+            return Err(source
+                .error(
+                    c.span(),
+                    format!("coordinate `{}` has the name of a {what}", c.get_ref()),
+                )
+                .help("coordinates may repeat across phases but not reuse other names"));
+        }
+        let index = coords.names.len();
+        symbol_room(source, lw.arena, c, 2)?;
+        let sym = lw.arena.symbol(
+            &format!("{}.q.{}", pname.get_ref(), c.get_ref()),
+            c.get_ref(),
+            SymbolKind::Coord { phase: pi, index },
+        );
+        let vel = lw.arena.symbol(
+            &format!("{}.qd.{}", pname.get_ref(), c.get_ref()),
+            &format!("{}_dot", c.get_ref()),
+            SymbolKind::Velocity { phase: pi, index },
+        );
+        scope.names.push((c.get_ref().clone(), sym));
+        coords.names.push(c.get_ref().clone());
+        coords.syms.push(sym);
+        coords.vels.push(vel);
+    }
+    if coords.names.is_empty() {
+        return Err(source.error(
+            ph.coordinates.span(),
+            "a phase needs at least one coordinate",
+        ));
+    }
+    Ok((coords, scope))
+}
+
+/// Exactly one of the phase's `pin`, `com` and `base_position`.
+fn phase_anchor(
+    source: &Source,
+    pname: &SStr,
+    ph: &schema::Phase,
+    coords: &[String],
+    point_names: &[(String, usize)],
+) -> Result<Anchor, Diagnostic> {
+    let coord_list: Vec<(String, usize)> = coords
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.clone(), i))
+        .collect();
+    let pair = |v: &toml::Spanned<Vec<SStr>>| -> Result<[usize; 2], Diagnostic> {
+        if v.get_ref().len() != 2 {
+            return Err(source.error(v.span(), "expected two coordinate names [x, y]"));
+        }
+        Ok([
+            *find(source, &coord_list, &v.get_ref()[0], "coordinate")?,
+            *find(source, &coord_list, &v.get_ref()[1], "coordinate")?,
+        ])
+    };
+    match (&ph.pin, &ph.com, &ph.base_position) {
+        (Some(pin), None, None) => Ok(Anchor::Pin(*find(source, point_names, pin, "point")?)),
+        (None, Some(com), None) => Ok(Anchor::Com(pair(com)?)),
+        (None, None, Some(base)) => Ok(Anchor::Base(pair(base)?)),
+        _ => Err(source
+            .error(pname.span(), format!("phase `{}` must set exactly one of pin, com and base_position", pname.get_ref()))
+            .help("pin = \"ankle1\" pins a point at the origin; com = [\"x_cm\", \"y_cm\"] or base_position = [\"x\", \"y\"] makes the robot free")),
+    }
+}
+
+/// Every joint variable's binding in the phase's coordinates (0 for a fixed joint without).
+fn phase_bindings(
+    lw: &mut Lowerer<'_>,
+    pname: &SStr,
+    ph: &schema::Phase,
+    names: &PhaseNames<'_>,
+    scope: &mut MapScope,
+) -> Result<Vec<ExprId>, Diagnostic> {
+    let source = lw.source;
+    let joints = names.joints;
+    let mut bindings: Vec<Option<ExprId>> = vec![None; joints.len()];
+    for (jname, e) in ph.joints.get_ref() {
+        let j = *find(source, names.joint_names, jname, "joint")?;
+        let b = lw.expr(e, scope)?;
+        bindings[j] = Some(b);
+    }
+    // a fixed joint's variable is never used: it needs no binding
+    for (j, b) in joints.iter().zip(bindings.iter_mut()) {
+        if b.is_none() && j.kind == JointKind::Fixed {
+            *b = Some(lw.arena.int(0));
+        }
+    }
+    let missing: Vec<&str> = joints
+        .iter()
+        .zip(&bindings)
+        .filter(|(_, b)| b.is_none())
+        .map(|(j, _)| j.name.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(source
+            .error(ph.joints.span(), format!("phase `{}` does not say where these joints are: {}", pname.get_ref(), missing.join(", ")))
+            .help("give every joint variable an expression in the phase's coordinates, e.g. leg_angle1 = \"q1\""));
+    }
+    Ok(bindings.into_iter().flatten().collect())
 }
 
 /// The `[events]` tables: guards, directions, the links swapped and the conservation laws.
@@ -879,125 +999,12 @@ fn lower_events(
             }
         };
         let guard = expr_text(source, &e.guard)?;
-        let mut frame_map: Vec<usize> = (0..frame_names.len()).collect();
-        for pair in &e.swap {
-            let list = pair.get_ref();
-            if list.len() != 2 {
-                return Err(source
-                    .error(pair.span(), "a swap names two links")
-                    .help("for example [\"thigh1\", \"thigh2\"]"));
-            }
-            let a = *find(source, &frame_names, &list[0], "link")?;
-            let b = *find(source, &frame_names, &list[1], "link")?;
-            if let Some(base) = [a, b].iter().position(|&f| f == 0) {
-                return Err(source
-                    .error(list[base].span(), format!("`{}` is the base, which cannot swap", list[base].get_ref()))
-                    .help("a swap exchanges the roles of two links, e.g. [\"thigh1\", \"thigh2\"]; the base stays the base"));
-            }
-            if a == b || frame_map[a] != a || frame_map[b] != b {
-                return Err(source.error(
-                    pair.span(),
-                    "each link may appear in one swap only, with a different link",
-                ));
-            }
-            let pts = |f: usize| points.iter().filter(|p| p.frame == f).count();
-            let ms = |f: usize| {
-                points
-                    .iter()
-                    .filter(|p| p.frame == f && p.mass.is_some())
-                    .count()
-            };
-            if pts(a) != pts(b) || ms(a) != ms(b) {
-                return Err(source
-                    .error(pair.span(), format!("links `{}` and `{}` carry different points or masses and cannot swap roles", list[0].get_ref(), list[1].get_ref()))
-                    .help("swapped links must carry the same number of masses and points, declared in the same order"));
-            }
-            frame_map[a] = b;
-            frame_map[b] = a;
-        }
-        let mut laws = Vec::new();
-        for law in &e.conserve {
-            let l = law.get_ref();
-            let frames = match l.of.get_ref() {
-                toml::Value::String(s) if s == "all" => None,
-                toml::Value::Array(items) => {
-                    let mut fs = Vec::new();
-                    for it in items {
-                        let Some(n) = it.as_str() else {
-                            return Err(source.error(l.of.span(), "`of` lists link names"));
-                        };
-                        let Some((_, f)) = frame_names.iter().find(|(fname, _)| fname == n) else {
-                            return Err(source
-                                .error(l.of.span(), format!("unknown link `{n}`"))
-                                .help(format!(
-                                    "known links: {}",
-                                    frame_names
-                                        .iter()
-                                        .map(|f| f.0.as_str())
-                                        .collect::<Vec<_>>()
-                                        .join(", ")
-                                )));
-                        };
-                        fs.push(*f);
-                    }
-                    if fs.is_empty() {
-                        return Err(source
-                            .error(
-                                l.of.span(),
-                                "`of` lists no links: the law would conserve nothing",
-                            )
-                            .help("write of = \"all\" or name links that carry point masses"));
-                    }
-                    Some(fs)
-                }
-                _ => {
-                    return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names"))
-                }
-            };
-            let law = match l.quantity.get_ref().as_str() {
-                "angular_momentum" => {
-                    let Some(about) = &l.about else {
-                        return Err(source
-                            .error(law.span(), "an angular momentum needs `about = \"point\"`"));
-                    };
-                    Law::AngularMomentum {
-                        frames,
-                        about: *find(source, &point_names, about, "point")?,
-                    }
-                }
-                "linear_momentum" => {
-                    let Some(along) = &l.along else {
-                        return Err(source.error(
-                            law.span(),
-                            "a linear momentum needs `along = [\"from_point\", \"to_point\"]`",
-                        ));
-                    };
-                    if along.get_ref().len() != 2 {
-                        return Err(source.error(along.span(), "`along` names two points"));
-                    }
-                    let p0 = *find(source, &point_names, &along.get_ref()[0], "point")?;
-                    let p1 = *find(source, &point_names, &along.get_ref()[1], "point")?;
-                    if p0 == p1 {
-                        return Err(source
-                            .error(along.get_ref()[1].span(), format!("`along` names `{}` twice: a direction needs two different points", along.get_ref()[1].get_ref()))
-                            .help("for example along = [\"ankle2\", \"hip\"]"));
-                    }
-                    Law::LinearMomentum {
-                        frames,
-                        along: [p0, p1],
-                    }
-                }
-                other => {
-                    return Err(source
-                        .error(
-                            l.quantity.span(),
-                            format!("unknown conserved quantity `{other}`"),
-                        )
-                        .help("quantities are angular_momentum and linear_momentum"))
-                }
-            };
-            laws.push(law);
-        }
+        let frame_map = event_swaps(source, e, frame_names, points)?;
+        let laws = e
+            .conserve
+            .iter()
+            .map(|law| conserved_law(source, law, frame_names, point_names))
+            .collect::<Result<Vec<Law>, Diagnostic>>()?;
         if !laws.is_empty() && laws.len() != phases[to].coords.len() {
             return Err(source
                 .error(ename.span(), format!("event `{}` conserves {} quantities but phase `{}` has {} velocities to find", ename.get_ref(), laws.len(), phases[to].name, phases[to].coords.len()))
@@ -1019,68 +1026,165 @@ fn lower_events(
     Ok(events)
 }
 
-/// Parses and validates a model file's text.
-pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
-    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
-        let span = e.span().unwrap_or(0..1);
-        source
-            .error(span, format!("invalid model file: {}", e.message()))
-            .help("see model/README.md for the schema")
-    })?;
-    let mut lw = Lowerer {
-        source,
-        arena,
-        names: HashMap::new(),
-        defaults: Vec::new(),
-    };
+/// The event's frame map from its `swap` pairs: two different links (not the base), each
+/// in one pair, carrying the same points and masses.
+fn event_swaps(
+    source: &Source,
+    e: &schema::Event,
+    frame_names: &[(String, usize)],
+    points: &[PointDef],
+) -> Result<Vec<usize>, Diagnostic> {
+    let mut frame_map: Vec<usize> = (0..frame_names.len()).collect();
+    for pair in &e.swap {
+        let list = pair.get_ref();
+        if list.len() != 2 {
+            return Err(source
+                .error(pair.span(), "a swap names two links")
+                .help("for example [\"thigh1\", \"thigh2\"]"));
+        }
+        let a = *find(source, frame_names, &list[0], "link")?;
+        let b = *find(source, frame_names, &list[1], "link")?;
+        if let Some(base) = [a, b].iter().position(|&f| f == 0) {
+            return Err(source
+                .error(list[base].span(), format!("`{}` is the base, which cannot swap", list[base].get_ref()))
+                .help("a swap exchanges the roles of two links, e.g. [\"thigh1\", \"thigh2\"]; the base stays the base"));
+        }
+        if a == b || frame_map[a] != a || frame_map[b] != b {
+            return Err(source.error(
+                pair.span(),
+                "each link may appear in one swap only, with a different link",
+            ));
+        }
+        let pts = |f: usize| points.iter().filter(|p| p.frame == f).count();
+        let ms = |f: usize| {
+            points
+                .iter()
+                .filter(|p| p.frame == f && p.mass.is_some())
+                .count()
+        };
+        if pts(a) != pts(b) || ms(a) != ms(b) {
+            return Err(source
+                .error(pair.span(), format!("links `{}` and `{}` carry different points or masses and cannot swap roles", list[0].get_ref(), list[1].get_ref()))
+                .help("swapped links must carry the same number of masses and points, declared in the same order"));
+        }
+        frame_map[a] = b;
+        frame_map[b] = a;
+    }
+    Ok(frame_map)
+}
 
-    // parameters
+/// A conservation law's `of`: every link (`"all"`, `None`) or the listed ones.
+fn law_frames(
+    source: &Source,
+    l: &schema::Law,
+    frame_names: &[(String, usize)],
+) -> Result<Option<Vec<usize>>, Diagnostic> {
+    let items = match l.of.get_ref() {
+        toml::Value::String(s) if s == "all" => return Ok(None),
+        toml::Value::Array(items) => items,
+        _ => return Err(source.error(l.of.span(), "`of` is \"all\" or a list of link names")),
+    };
+    let mut fs = Vec::new();
+    for it in items {
+        let Some(n) = it.as_str() else {
+            return Err(source.error(l.of.span(), "`of` lists link names"));
+        };
+        let Some((_, f)) = frame_names.iter().find(|(fname, _)| fname == n) else {
+            return Err(source
+                .error(l.of.span(), format!("unknown link `{n}`"))
+                .help(format!(
+                    "known links: {}",
+                    frame_names
+                        .iter()
+                        .map(|f| f.0.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )));
+        };
+        fs.push(*f);
+    }
+    if fs.is_empty() {
+        return Err(source
+            .error(
+                l.of.span(),
+                "`of` lists no links: the law would conserve nothing",
+            )
+            .help("write of = \"all\" or name links that carry point masses"));
+    }
+    Ok(Some(fs))
+}
+
+/// One `[[events.NAME.conserve]]` entry: an angular momentum about a point or a linear
+/// momentum along two points, of some links.
+fn conserved_law(
+    source: &Source,
+    law: &toml::Spanned<schema::Law>,
+    frame_names: &[(String, usize)],
+    point_names: &[(String, usize)],
+) -> Result<Law, Diagnostic> {
+    let l = law.get_ref();
+    let frames = law_frames(source, l, frame_names)?;
+    match l.quantity.get_ref().as_str() {
+        "angular_momentum" => {
+            let Some(about) = &l.about else {
+                return Err(
+                    source.error(law.span(), "an angular momentum needs `about = \"point\"`")
+                );
+            };
+            Ok(Law::AngularMomentum {
+                frames,
+                about: *find(source, point_names, about, "point")?,
+            })
+        }
+        "linear_momentum" => {
+            let Some(along) = &l.along else {
+                return Err(source.error(
+                    law.span(),
+                    "a linear momentum needs `along = [\"from_point\", \"to_point\"]`",
+                ));
+            };
+            if along.get_ref().len() != 2 {
+                return Err(source.error(along.span(), "`along` names two points"));
+            }
+            let p0 = *find(source, point_names, &along.get_ref()[0], "point")?;
+            let p1 = *find(source, point_names, &along.get_ref()[1], "point")?;
+            if p0 == p1 {
+                return Err(source
+                    .error(
+                        along.get_ref()[1].span(),
+                        format!(
+                            "`along` names `{}` twice: a direction needs two different points",
+                            along.get_ref()[1].get_ref()
+                        ),
+                    )
+                    .help("for example along = [\"ankle2\", \"hip\"]"));
+            }
+            Ok(Law::LinearMomentum {
+                frames,
+                along: [p0, p1],
+            })
+        }
+        other => Err(source
+            .error(
+                l.quantity.span(),
+                format!("unknown conserved quantity `{other}`"),
+            )
+            .help("quantities are angular_momentum and linear_momentum")),
+    }
+}
+
+/// `[parameters]`: named, finite values with plain units (masses and lengths positive),
+/// and the scope of their names.
+fn lower_params(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+) -> Result<(Vec<Param>, MapScope), Diagnostic> {
+    let source = lw.source;
     let mut params = Vec::new();
     let mut param_scope = MapScope { names: vec![] };
     for (key, decl) in &file.parameters {
         lw.declare(key, "parameter")?;
-        let Some(value) = &decl.get_ref().value else {
-            return Err(source
-                .error(
-                    decl.span(),
-                    format!("parameter `{}` has no value", key.get_ref()),
-                )
-                .help(format!(
-                    "write {} = {{ value = 1.0, unit = \"kg\" }}",
-                    key.get_ref()
-                )));
-        };
-        let v = match value.get_ref() {
-            toml::Value::Float(f) => *f,
-            toml::Value::Integer(i) => *i as f64,
-            _ => {
-                return Err(source
-                    .error(value.span(), "a parameter value must be a number")
-                    .help("for example value = 0.5"))
-            }
-        };
-        let unit = decl.get_ref().unit.clone().unwrap_or_default();
-        if unit.len() > 32
-            || !unit
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
-        {
-            return Err(source
-                .error(decl.span(), format!("unit of parameter `{}` is not a plain unit", key.get_ref()))
-                .help("units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\""));
-        }
-        if !v.is_finite() {
-            return Err(source.error(value.span(), "a parameter value must be finite"));
-        }
-        if (unit == "kg" || unit == "m") && v <= 0.0 {
-            let what = if unit == "kg" { "mass" } else { "length" };
-            return Err(source
-                .error(
-                    value.span(),
-                    format!("{what} `{}` must be positive, found {v}", key.get_ref()),
-                )
-                .help(format!("a {what} in {unit} is greater than zero")));
-        }
+        let (v, unit) = param_value(source, key, decl)?;
         symbol_room(source, lw.arena, key, 1)?;
         let sym = lw.arena.symbol(
             &format!("param.{}", key.get_ref()),
@@ -1096,6 +1200,142 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             sym,
         });
     }
+    Ok((params, param_scope))
+}
+
+/// A parameter's value and unit, checked.
+fn param_value(
+    source: &Source,
+    key: &SStr,
+    decl: &toml::Spanned<schema::Parameter>,
+) -> Result<(f64, String), Diagnostic> {
+    let Some(value) = &decl.get_ref().value else {
+        return Err(source
+            .error(
+                decl.span(),
+                format!("parameter `{}` has no value", key.get_ref()),
+            )
+            .help(format!(
+                "write {} = {{ value = 1.0, unit = \"kg\" }}",
+                key.get_ref()
+            )));
+    };
+    let v = match value.get_ref() {
+        toml::Value::Float(f) => *f,
+        toml::Value::Integer(i) => *i as f64,
+        _ => {
+            return Err(source
+                .error(value.span(), "a parameter value must be a number")
+                .help("for example value = 0.5"))
+        }
+    };
+    let unit = decl.get_ref().unit.clone().unwrap_or_default();
+    if unit.len() > 32
+        || !unit
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "/^*._- ()".contains(c))
+    {
+        return Err(source
+            .error(
+                decl.span(),
+                format!("unit of parameter `{}` is not a plain unit", key.get_ref()),
+            )
+            .help(
+                "units use letters, digits and / ^ * . _ - ( ), e.g. \"kg\", \"N/m\" or \"m/s^2\"",
+            ));
+    }
+    if !v.is_finite() {
+        return Err(source.error(value.span(), "a parameter value must be finite"));
+    }
+    if (unit == "kg" || unit == "m") && v <= 0.0 {
+        let what = if unit == "kg" { "mass" } else { "length" };
+        return Err(source
+            .error(
+                value.span(),
+                format!("{what} `{}` must be positive, found {v}", key.get_ref()),
+            )
+            .help(format!("a {what} in {unit} is greater than zero")));
+    }
+    Ok((v, unit))
+}
+
+/// `[[springs]]`, each on a revolute or prismatic joint.
+fn lower_springs(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    (joints, joint_names): (&[Joint], &[(String, usize)]),
+    param_scope: &mut MapScope,
+) -> Result<Vec<Spring>, Diagnostic> {
+    let source = lw.source;
+    let mut springs = Vec::new();
+    for s in &file.springs {
+        let s = s.get_ref();
+        lw.declare(&s.name, "spring")?;
+        let joint = *find(source, joint_names, &s.joint, "joint")?;
+        if joints[joint].kind == JointKind::Fixed {
+            return Err(source.error(
+                s.joint.span(),
+                "a spring needs a revolute or prismatic joint",
+            ));
+        }
+        let stiffness = lw.expr(&s.stiffness, &mut *param_scope)?;
+        let rest = lw.expr(&s.rest_length, &mut *param_scope)?;
+        springs.push(Spring {
+            name: s.name.get_ref().clone(),
+            joint,
+            stiffness,
+            rest,
+        });
+    }
+    Ok(springs)
+}
+
+/// `[[actuators]]`: torques and forces acting on an expression of the joint variables.
+fn lower_actuators(
+    lw: &mut Lowerer<'_>,
+    file: &schema::File,
+    joint_scope: &mut MapScope,
+) -> Result<Vec<Actuator>, Diagnostic> {
+    let source = lw.source;
+    let mut actuators = Vec::new();
+    for a in &file.actuators {
+        let a = a.get_ref();
+        lw.declare(&a.name, "actuator")?;
+        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
+            return Err(source
+                .error(
+                    a.kind.span(),
+                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
+                )
+                .help("actuator kinds are torque and force"));
+        }
+        let acts_on = lw.expr(&a.acts_on, &mut *joint_scope)?;
+        actuators.push(Actuator {
+            name: a.name.get_ref().clone(),
+            kind: a.kind.get_ref().clone(),
+            acts_on,
+            description: a.description.clone().unwrap_or_default(),
+        });
+    }
+    Ok(actuators)
+}
+
+/// Parses and validates a model file's text.
+pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Diagnostic> {
+    let file: schema::File = toml::from_str(&source.text).map_err(|e| {
+        let span = e.span().unwrap_or(0..1);
+        source
+            .error(span, format!("invalid model file: {}", e.message()))
+            .help("see model/README.md for the schema")
+    })?;
+    let mut lw = Lowerer {
+        source,
+        arena,
+        names: HashMap::new(),
+        defaults: Vec::new(),
+    };
+
+    let (params, mut param_scope) = lower_params(&mut lw, &file)?;
     lw.defaults = params.iter().map(|p| p.value).collect();
     let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
 
@@ -1120,49 +1360,8 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         .map(|(i, j)| (j.name.clone(), i))
         .collect();
 
-    // springs
-    let mut springs = Vec::new();
-    for s in &file.springs {
-        let s = s.get_ref();
-        lw.declare(&s.name, "spring")?;
-        let joint = *find(source, &joint_names, &s.joint, "joint")?;
-        if joints[joint].kind == JointKind::Fixed {
-            return Err(source.error(
-                s.joint.span(),
-                "a spring needs a revolute or prismatic joint",
-            ));
-        }
-        let stiffness = lw.expr(&s.stiffness, &mut param_scope)?;
-        let rest = lw.expr(&s.rest_length, &mut param_scope)?;
-        springs.push(Spring {
-            name: s.name.get_ref().clone(),
-            joint,
-            stiffness,
-            rest,
-        });
-    }
-
-    // actuators
-    let mut actuators = Vec::new();
-    for a in &file.actuators {
-        let a = a.get_ref();
-        lw.declare(&a.name, "actuator")?;
-        if !matches!(a.kind.get_ref().as_str(), "torque" | "force") {
-            return Err(source
-                .error(
-                    a.kind.span(),
-                    format!("unknown actuator kind `{}`", a.kind.get_ref()),
-                )
-                .help("actuator kinds are torque and force"));
-        }
-        let acts_on = lw.expr(&a.acts_on, &mut joint_scope)?;
-        actuators.push(Actuator {
-            name: a.name.get_ref().clone(),
-            kind: a.kind.get_ref().clone(),
-            acts_on,
-            description: a.description.clone().unwrap_or_default(),
-        });
-    }
+    let springs = lower_springs(&mut lw, &file, (&joints, &joint_names), &mut param_scope)?;
+    let actuators = lower_actuators(&mut lw, &file, &mut joint_scope)?;
     let actuator_names: Vec<(String, usize)> = actuators
         .iter()
         .enumerate()
@@ -1170,15 +1369,14 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         .collect();
 
     // phases
-    let phases = lower_phases(
-        &mut lw,
-        &file,
-        &param_scope,
-        &joints,
-        &joint_names,
-        &point_names,
-        &actuator_names,
-    )?;
+    let phase_names = PhaseNames {
+        param_scope: &param_scope,
+        joints: &joints,
+        joint_names: &joint_names,
+        point_names: &point_names,
+        actuator_names: &actuator_names,
+    };
+    let phases = lower_phases(&mut lw, &file, &phase_names)?;
 
     // events
     let events = lower_events(&mut lw, &file, &phases, &frame_names, &points, &point_names)?;
@@ -1186,17 +1384,16 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     let robot = match &file.robot {
         Some(section) => {
             let actuator_names: Vec<&str> = actuators.iter().map(|a| a.name.as_str()).collect();
-            Some(crate::robot::lower_robot(
+            let scope = crate::robot::RobotScope {
                 source,
-                section,
-                &params,
-                &param_scope,
-                &phases,
-                &events,
-                &points,
-                &actuator_names,
-                lw.arena,
-            )?)
+                params: &params,
+                param_scope: &param_scope,
+                phases: &phases,
+                events: &events,
+                points: &points,
+                actuator_names: &actuator_names,
+            };
+            Some(crate::robot::lower_robot(&scope, section, lw.arena)?)
         }
         None => None,
     };

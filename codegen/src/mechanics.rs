@@ -10,7 +10,7 @@ use crate::diagnostic::Diagnostic;
 use crate::expr::{Arena, ExprId};
 use crate::lower::{Anchor, Direction, JointKind, Law, MapScope, Model};
 use crate::parse_expr::{parse_expression, ExprText, Scope};
-use crate::rational::Rational;
+use crate::rational::{Overflow, Rational};
 use std::collections::HashMap;
 
 /// A planar vector `Σ c · e(φ + k·π/2)` with `k ∈ {0, 1}`.
@@ -548,17 +548,26 @@ fn check_mass_matrix(
     Ok(())
 }
 
-fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseSystem, Diagnostic> {
+/// A phase's kinematics, from which its equations are derived: every point's position and
+/// velocity Jacobian, every frame's angle Jacobian, and the point masses.
+struct PhaseKinematics {
+    pos: Vec<PlanarVec>,
+    /// `jac[point][coordinate]`.
+    jac: Vec<Vec<PlanarVec>>,
+    /// ∂θ_f/∂q_j: how each frame's absolute angle moves with the coordinates (bodies only).
+    angle_jac: Vec<Vec<ExprId>>,
+    /// The mass of each point (`None` for massless points and the centre of mass).
+    masses: Vec<Option<ExprId>>,
+}
+
+fn phase_kinematics(model: &Model, arena: &mut Arena, phase: usize) -> PhaseKinematics {
     let ph = &model.phases[phase];
-    let n = ph.coords.len();
     let pos = phase_positions(model, arena, phase);
     let jac: Vec<Vec<PlanarVec>> = pos
         .iter()
         .map(|p| ph.coord_syms.iter().map(|&q| p.diff(arena, q)).collect())
         .collect();
     let masses: Vec<Option<ExprId>> = model.points.iter().map(|p| p.mass).chain([None]).collect();
-
-    // ∂θ_f/∂q_j: how each frame's absolute angle moves with the coordinates (bodies only)
     let angle_jac: Vec<Vec<ExprId>> = {
         let fr = frames(model, arena, &ph.bindings);
         fr.angle
@@ -566,20 +575,33 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             .map(|&a| ph.coord_syms.iter().map(|&q| arena.diff(a, q)).collect())
             .collect()
     };
+    PhaseKinematics {
+        pos,
+        jac,
+        angle_jac,
+        masses,
+    }
+}
 
-    // M_jk = Σ m <J_j, J_k> + Σ I ∂θ/∂q_j ∂θ/∂q_k
+/// M_jk = Σ m <J_j, J_k> + Σ I ∂θ/∂q_j ∂θ/∂q_k.
+fn mass_matrix(
+    model: &Model,
+    arena: &mut Arena,
+    n: usize,
+    kin: &PhaseKinematics,
+) -> Vec<Vec<ExprId>> {
     let mut mass = vec![vec![arena.int(0); n]; n];
     for j in 0..n {
         for k in j..n {
             let mut parts = Vec::new();
-            for (i, m) in masses.iter().enumerate() {
+            for (i, m) in kin.masses.iter().enumerate() {
                 if let Some(m) = m {
-                    let d = jac[i][j].dot(arena, &jac[i][k]);
+                    let d = kin.jac[i][j].dot(arena, &kin.jac[i][k]);
                     parts.push(arena.mul(*m, d));
                 }
             }
             for b in &model.bodies {
-                let w = arena.mul(angle_jac[b.frame][j], angle_jac[b.frame][k]);
+                let w = arena.mul(kin.angle_jac[b.frame][j], kin.angle_jac[b.frame][k]);
                 parts.push(arena.mul(b.inertia, w));
             }
             let e = arena.sum(parts);
@@ -588,9 +610,26 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             mass[k][j] = e;
         }
     }
-    check_mass_matrix(model, arena, phase, &mass)?;
+    mass
+}
 
-    // h_kj = Σ_i Γ_ijk q̇_i, Γ_ijk = ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k)
+/// The velocity terms of a phase: ∂M/∂q, the Christoffel symbols and h.
+struct VelocityTerms {
+    /// `dm[i][j][k]` = ∂M_jk/∂q_i.
+    dm: Vec<Vec<Vec<ExprId>>>,
+    /// `christoffel[k][j][i]` = Γ_ijk.
+    christoffel: Vec<Vec<Vec<ExprId>>>,
+    coriolis: Vec<Vec<ExprId>>,
+}
+
+/// h_kj = Σ_i Γ_ijk q̇_i, Γ_ijk = ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k).
+fn velocity_terms(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    mass: &[Vec<ExprId>],
+) -> VelocityTerms {
+    let n = ph.coords.len();
     let dm: Vec<Vec<Vec<ExprId>>> = (0..n)
         .map(|i| {
             (0..n)
@@ -619,12 +658,25 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             coriolis[k][j] = clean(model, arena, e);
         }
     }
+    VelocityTerms {
+        dm,
+        christoffel,
+        coriolis,
+    }
+}
 
-    // V = Σ m g y + Σ ½ k (s − s0)²
+/// V = Σ m g y + Σ ½ k (s − s0)².
+fn potential_energy(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    kin: &PhaseKinematics,
+) -> ExprId {
+    let half = Rational::new(1, 2);
     let mut vparts = Vec::new();
-    for (i, m) in masses.iter().enumerate() {
+    for (i, m) in kin.masses.iter().enumerate() {
         if let Some(m) = m {
-            let y = pos[i].xy(arena)[1];
+            let y = kin.pos[i].xy(arena)[1];
             let mg = arena.mul(*m, model.gravity);
             vparts.push(arena.mul(mg, y));
         }
@@ -636,17 +688,18 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         vparts.push(arena.scale(kd, half));
     }
     let potential = arena.sum(vparts);
-    let potential = clean(model, arena, potential);
-    let gravity: Vec<ExprId> = ph
-        .coord_syms
-        .iter()
-        .map(|&q| {
-            let d = arena.diff(potential, q);
-            clean(model, arena, d)
-        })
-        .collect();
+    clean(model, arena, potential)
+}
 
-    // T = ½ q̇ᵀ M q̇
+/// T = ½ q̇ᵀ M q̇.
+fn kinetic_energy(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    mass: &[Vec<ExprId>],
+) -> ExprId {
+    let n = ph.coords.len();
+    let half = Rational::new(1, 2);
     let mut tparts = Vec::new();
     for j in 0..n {
         for k in 0..n {
@@ -656,34 +709,35 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         }
     }
     let kinetic = arena.sum(tparts);
-    let kinetic = clean(model, arena, kinetic);
+    clean(model, arena, kinetic)
+}
 
-    // B from virtual work u·δ(acts_on)
+/// B from virtual work u·δ(acts_on).
+fn input_matrix(model: &Model, arena: &mut Arena, ph: &crate::lower::Phase) -> Vec<Vec<ExprId>> {
     let joint_map: HashMap<ExprId, ExprId> = model
         .joints
         .iter()
         .zip(&ph.bindings)
         .map(|(j, b)| (j.sym, *b))
         .collect();
-    let mut input_matrix = vec![vec![arena.int(0); ph.inputs.len()]; n];
+    let mut input_matrix = vec![vec![arena.int(0); ph.inputs.len()]; ph.coords.len()];
     for (u, &a) in ph.inputs.iter().enumerate() {
         let w = arena.substitute(model.actuators[a].acts_on, &joint_map);
         for (k, &q) in ph.coord_syms.iter().enumerate() {
             input_matrix[k][u] = arena.diff(w, q);
         }
     }
+    input_matrix
+}
 
-    let derivatives = derive_derivatives(
-        model,
-        arena,
-        &ph.coord_syms,
-        dm,
-        &christoffel,
-        &gravity,
-        &input_matrix,
-    );
-
-    // point kinematics
+/// Position, velocity Jacobian and J̇·q̇ of every point (masses, massless points, `com`).
+fn point_kinematics(
+    model: &Model,
+    arena: &mut Arena,
+    ph: &crate::lower::Phase,
+    kin: &PhaseKinematics,
+) -> Vec<PointKin> {
+    let n = ph.coords.len();
     let mut points = Vec::new();
     let names: Vec<String> = model
         .points
@@ -692,12 +746,12 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         .chain(["com".to_string()])
         .collect();
     for (i, name) in names.iter().enumerate() {
-        let position = pos[i].xy(arena);
+        let position = kin.pos[i].xy(arena);
         let position = [
             clean(model, arena, position[0]),
             clean(model, arena, position[1]),
         ];
-        let jacobian: Vec<[ExprId; 2]> = jac[i]
+        let jacobian: Vec<[ExprId; 2]> = kin.jac[i]
             .iter()
             .map(|c| {
                 let v = c.xy(arena);
@@ -726,7 +780,47 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             jdot_qd: jd,
         });
     }
+    points
+}
 
+fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseSystem, Diagnostic> {
+    let ph = &model.phases[phase];
+    let n = ph.coords.len();
+    let kin = phase_kinematics(model, arena, phase);
+    let mass = mass_matrix(model, arena, n, &kin);
+    check_mass_matrix(model, arena, phase, &mass)?;
+    let VelocityTerms {
+        dm,
+        christoffel,
+        coriolis,
+    } = velocity_terms(model, arena, ph, &mass);
+    let potential = potential_energy(model, arena, ph, &kin);
+    let gravity: Vec<ExprId> = ph
+        .coord_syms
+        .iter()
+        .map(|&q| {
+            let d = arena.diff(potential, q);
+            clean(model, arena, d)
+        })
+        .collect();
+    let kinetic = kinetic_energy(model, arena, ph, &mass);
+    let input_matrix = input_matrix(model, arena, ph);
+    let derivatives = derive_derivatives(
+        model,
+        arena,
+        &ph.coord_syms,
+        dm,
+        &christoffel,
+        &gravity,
+        &input_matrix,
+    );
+    let points = point_kinematics(model, arena, ph, &kin);
+    let PhaseKinematics {
+        pos,
+        jac,
+        angle_jac,
+        masses,
+    } = kin;
     Ok(PhaseSystem {
         name: ph.name.clone(),
         index: phase,
@@ -753,29 +847,32 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
 }
 
 /// Solves the affine system `A x = rhs` (rational `A`) by Gauss–Jordan elimination.
-/// Returns `None` if `A` has fewer independent rows than unknowns.
+/// Returns `Ok(None)` if `A` has fewer independent rows than unknowns, [`Overflow`] if
+/// the elimination's exact fractions do not fit 128 bits.
 fn solve_affine(
     arena: &mut Arena,
     mut a: Vec<Vec<Rational>>,
     mut rhs: Vec<ExprId>,
     unknowns: &[usize],
-) -> Option<Vec<(usize, ExprId)>> {
+) -> Result<Option<Vec<(usize, ExprId)>>, Overflow> {
     let rows = a.len();
     let mut out = Vec::new();
     let mut used = vec![false; rows];
     for &col in unknowns {
-        let pivot = (0..rows).find(|&r| !used[r] && !a[r][col].is_zero())?;
+        let Some(pivot) = (0..rows).find(|&r| !used[r] && !a[r][col].is_zero()) else {
+            return Ok(None);
+        };
         used[pivot] = true;
         let pv = a[pivot][col];
         for c in 0..a[pivot].len() {
-            a[pivot][c] = a[pivot][c] / pv;
+            a[pivot][c] = a[pivot][c].checked_div(pv)?;
         }
-        rhs[pivot] = arena.scale(rhs[pivot], Rational::ONE / pv);
+        rhs[pivot] = arena.scale(rhs[pivot], Rational::ONE.checked_div(pv)?);
         for r in 0..rows {
             if r != pivot && !a[r][col].is_zero() {
                 let f = a[r][col];
                 for c in 0..a[r].len() {
-                    a[r][c] = a[r][c] - f * a[pivot][c];
+                    a[r][c] = a[r][c].checked_sub(f.checked_mul(a[pivot][c])?)?;
                 }
                 let t = arena.scale(rhs[pivot], f);
                 rhs[r] = arena.sub(rhs[r], t);
@@ -783,7 +880,9 @@ fn solve_affine(
         }
         out.push((col, pivot));
     }
-    Some(out.into_iter().map(|(col, row)| (col, rhs[row])).collect())
+    Ok(Some(
+        out.into_iter().map(|(col, row)| (col, rhs[row])).collect(),
+    ))
 }
 
 struct GuardScope<'a> {
@@ -804,17 +903,23 @@ impl Scope for GuardScope<'_> {
     }
 }
 
-fn derive_event(
+/// An event and the phases on either side, as lowered and as derived.
+struct EventSides<'a> {
+    ev: &'a crate::lower::Event,
+    src: &'a crate::lower::Phase,
+    dst: &'a crate::lower::Phase,
+    sys_src: &'a PhaseSystem,
+    sys_dst: &'a PhaseSystem,
+}
+
+/// The guard, parsed in the old phase's parameters, coordinates and points; it must depend
+/// on the coordinates.
+fn event_guard(
     model: &Model,
     arena: &mut Arena,
-    phases: &[PhaseSystem],
-    e: usize,
-) -> Result<EventSystem, Diagnostic> {
-    let ev = &model.events[e];
-    let (src, dst) = (&model.phases[ev.from], &model.phases[ev.to]);
-    let (sys_src, sys_dst) = (&phases[ev.from], &phases[ev.to]);
-
-    // guard
+    sides: &EventSides<'_>,
+) -> Result<ExprId, Diagnostic> {
+    let EventSides { ev, src, .. } = *sides;
     let mut names = MapScope {
         names: model
             .params
@@ -827,7 +932,7 @@ fn derive_event(
     }
     let mut scope = GuardScope {
         names,
-        points: &sys_src.points,
+        points: &sides.sys_src.points,
     };
     let text = ExprText {
         text: &ev.guard_text,
@@ -837,8 +942,18 @@ fn derive_event(
     if arena.deps(guard) & src.coord_syms.iter().fold(0, |m, s| m | arena.deps(*s)) == 0 {
         return Err(model.source.error(ev.guard_offset..ev.guard_offset + ev.guard_text.len(), "the guard does not depend on the phase's coordinates").help("a guard is a function of the state that crosses zero at the event, e.g. \"b - b0\""));
     }
+    Ok(guard)
+}
 
-    // relabeling: joint j of the new phase equals joint swap(j) of the old one
+/// q⁺ of the new phase's non-anchor coordinates, from the relabeling: joint j of the new
+/// phase equals joint swap(j) of the old one (an affine system in the new coordinates).
+/// The anchor coordinates are left 0.
+fn relabeled_coordinates(
+    model: &Model,
+    arena: &mut Arena,
+    sides: &EventSides<'_>,
+) -> Result<Vec<ExprId>, Diagnostic> {
+    let EventSides { ev, src, dst, .. } = *sides;
     let joint_swap: Vec<usize> = model
         .links
         .iter()
@@ -847,7 +962,6 @@ fn derive_event(
             model.links[ev.frame_map[f] - 1].joint
         })
         .collect();
-    let point_swap = point_relabel(model, ev);
     let n_dst = dst.coords.len();
     let anchor_coords: Vec<usize> = match &dst.anchor {
         Anchor::Pin(_) => vec![],
@@ -877,7 +991,9 @@ fn derive_event(
         rhs.push(arena.sub(src_val, offset));
         a.push(row);
     }
-    let solved = solve_affine(arena, a, rhs, &unknowns).ok_or_else(|| {
+    let solved = solve_affine(arena, a, rhs, &unknowns)
+        .map_err(|_| crate::constants::overflow_or(&model.source, ev.span.clone()))?
+        .ok_or_else(|| {
         model
             .source
             .error(ev.span.clone(), format!("event `{}`: the joints do not determine the coordinates of phase `{}`", ev.name, dst.name))
@@ -887,9 +1003,19 @@ fn derive_event(
     for (col, e) in solved {
         q_plus[col] = e;
     }
-    // anchor coordinates: the new phase's com or base, seen from the old phase
+    Ok(q_plus)
+}
+
+/// Sets the anchor coordinates of q⁺: the new phase's com or base, seen from the old phase.
+fn anchor_coordinates(
+    model: &Model,
+    arena: &mut Arena,
+    sides: &EventSides<'_>,
+    q_plus: &mut [ExprId],
+) {
+    let (src, sys_src) = (sides.src, sides.sys_src);
     let com_index = model.points.len();
-    match &dst.anchor {
+    match &sides.dst.anchor {
         Anchor::Pin(_) => {}
         Anchor::Com([x, y]) => {
             let p = sys_src.points[com_index].position;
@@ -906,20 +1032,26 @@ fn derive_event(
             q_plus[*y] = base[1];
         }
     }
-    for e in q_plus.iter_mut() {
-        *e = clean(model, arena, *e);
-    }
-    let frame_shift = match &dst.anchor {
-        Anchor::Pin(p) => {
-            let inv = point_swap.iter().position(|&s| s == *p).unwrap_or(*p);
-            sys_src.points[inv].position
-        }
-        _ => [arena.int(0), arena.int(0)],
-    };
+}
 
-    let velocity = if ev.laws.is_empty() {
+/// q̇⁺ = (∂q⁺/∂q⁻) q̇⁻ (kinematic continuity), or the momentum matrices of the impact.
+fn velocity_map(
+    model: &Model,
+    arena: &mut Arena,
+    sides: &EventSides<'_>,
+    q_plus: &[ExprId],
+    point_swap: &[usize],
+) -> VelocityMap {
+    let EventSides {
+        ev,
+        src,
+        sys_src,
+        sys_dst,
+        ..
+    } = *sides;
+    if ev.laws.is_empty() {
         let mut qd = Vec::new();
-        for &qp in &q_plus {
+        for &qp in q_plus {
             let terms: Vec<ExprId> = src
                 .coord_syms
                 .iter()
@@ -932,53 +1064,82 @@ fn derive_event(
             let e = arena.sum(terms);
             qd.push(clean(model, arena, e));
         }
-        VelocityMap::Continuous(qd)
-    } else {
-        let mut a_minus = Vec::new();
-        let mut a_plus = Vec::new();
-        let mut laws = Vec::new();
-        for law in &ev.laws {
-            // the direction of a linear momentum is normalized by its length before the
-            // impact on both sides: positions are continuous, so it is the same length
-            let (row_m, desc, inv_len) =
-                momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
-            let row_p = momentum_row(
-                model,
-                arena,
-                sys_dst,
-                law,
-                &|i| point_swap[i],
-                &|f| ev.frame_map[f],
-                inv_len,
-            )
-            .0;
-            a_minus.push(row_m.into_iter().map(|e| clean(model, arena, e)).collect());
-            a_plus.push(row_p.into_iter().map(|e| clean(model, arena, e)).collect());
-            laws.push(desc);
-        }
-        VelocityMap::Impact {
-            a_minus,
-            a_plus,
-            laws,
-        }
-    };
+        return VelocityMap::Continuous(qd);
+    }
+    let mut a_minus = Vec::new();
+    let mut a_plus = Vec::new();
+    let mut laws = Vec::new();
+    for law in &ev.laws {
+        // the direction of a linear momentum is normalized by its length before the
+        // impact on both sides: positions are continuous, so it is the same length
+        let (row_m, desc, inv_len) = momentum_row(model, arena, sys_src, law, &|i| i, &|f| f, None);
+        let row_p = momentum_row(
+            model,
+            arena,
+            sys_dst,
+            law,
+            &|i| point_swap[i],
+            &|f| ev.frame_map[f],
+            inv_len,
+        )
+        .0;
+        a_minus.push(row_m.into_iter().map(|e| clean(model, arena, e)).collect());
+        a_plus.push(row_p.into_iter().map(|e| clean(model, arena, e)).collect());
+        laws.push(desc);
+    }
+    VelocityMap::Impact {
+        a_minus,
+        a_plus,
+        laws,
+    }
+}
 
-    let guard_q = src
-        .coord_syms
-        .iter()
-        .map(|&q| {
-            let d = arena.diff(guard, q);
-            clean(model, arena, d)
-        })
-        .collect();
-    let guard_qd = src
-        .vel_syms
-        .iter()
+/// ∂g/∂v for each of `vars` (coordinates or velocities), cleaned.
+fn guard_derivatives(
+    model: &Model,
+    arena: &mut Arena,
+    guard: ExprId,
+    vars: &[ExprId],
+) -> Vec<ExprId> {
+    vars.iter()
         .map(|&v| {
             let d = arena.diff(guard, v);
             clean(model, arena, d)
         })
-        .collect();
+        .collect()
+}
+
+fn derive_event(
+    model: &Model,
+    arena: &mut Arena,
+    phases: &[PhaseSystem],
+    e: usize,
+) -> Result<EventSystem, Diagnostic> {
+    let ev = &model.events[e];
+    let sides = EventSides {
+        ev,
+        src: &model.phases[ev.from],
+        dst: &model.phases[ev.to],
+        sys_src: &phases[ev.from],
+        sys_dst: &phases[ev.to],
+    };
+    let guard = event_guard(model, arena, &sides)?;
+    let point_swap = point_relabel(model, ev);
+    let mut q_plus = relabeled_coordinates(model, arena, &sides)?;
+    anchor_coordinates(model, arena, &sides, &mut q_plus);
+    for e in q_plus.iter_mut() {
+        *e = clean(model, arena, *e);
+    }
+    let frame_shift = match &sides.dst.anchor {
+        Anchor::Pin(p) => {
+            let inv = point_swap.iter().position(|&s| s == *p).unwrap_or(*p);
+            sides.sys_src.points[inv].position
+        }
+        _ => [arena.int(0), arena.int(0)],
+    };
+    let velocity = velocity_map(model, arena, &sides, &q_plus, &point_swap);
+    let guard_q = guard_derivatives(model, arena, guard, &sides.src.coord_syms);
+    let guard_qd = guard_derivatives(model, arena, guard, &sides.src.vel_syms);
     Ok(EventSystem {
         name: ev.name.clone(),
         from: ev.from,

@@ -12,9 +12,9 @@
 //! variational equations ([`crate::sim::variational`]) by default, or from central differences
 //! ([`JacobianMethod`]).
 
+use crate::gaits::section::SectionMap;
 use crate::model::phase::Phase;
 use crate::model::robot::Robot;
-use crate::gaits::section::SectionMap;
 use crate::numerics::integrate::State;
 use crate::sim::hybrid::{Failure, Hybrid, NoRecord, Passive};
 use nalgebra::{DMatrix, DVector, SVector};
@@ -894,7 +894,8 @@ impl dyn SectionMap + '_ {
         if !self.roles().passive_gait {
             return Err(Vec::new());
         }
-        let speeds: Vec<f64> = self.roles()
+        let speeds: Vec<f64> = self
+            .roles()
             .default_speed
             .into_iter()
             .chain(scan_speeds())
