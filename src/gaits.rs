@@ -6,5 +6,7 @@ pub mod atlas;
 pub mod continuation;
 pub mod passive_run;
 pub mod poincare;
+pub mod robot_map;
+pub mod search;
 pub mod section;
 pub mod symmetric;

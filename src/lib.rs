@@ -7,17 +7,17 @@
 //! [`model::robot::Robot`], which every algorithm below takes; [`model::registry`] finds models by name and
 //! `models::visit_robot` runs generic code on a robot picked by name.
 //!
-//! A passive gait of the paper's robot and one step from it:
+//! A passive gait of the paper's robot and one step from it, on a robot found by name
+//! ([`catalog::RobotHandle`]: no type parameters above the Poincaré section):
 //!
 //! ```
-//! use stride::gaits::poincare::{PoincareMap, SearchOptions};
-//! use stride::models::telescopic_biped as biped;
+//! use stride::catalog::RobotHandle;
+//! use stride::gaits::poincare::SearchOptions;
 //!
-//! let robot = biped::Hybrid::from_values(biped::ENTRY.param_defaults).unwrap();
-//! let map = PoincareMap::new(&robot);
-//! let gait = map.gait_at(3.0, &SearchOptions::default()).unwrap();
+//! let robot = RobotHandle::load("telescopic_biped").unwrap();
+//! let gait = robot.gait_at(3.0, &SearchOptions::default()).unwrap();
 //! // a fixed point of the stride-to-stride map: P(x*) = x*
-//! let step = map.apply(&gait.x).unwrap();
+//! let step = robot.apply(&gait.x).unwrap();
 //! let miss = stride::sim::deviation::dist(&step.x_next, &gait.x);
 //! assert!(miss < 1e-7, "{miss}");
 //! assert!((step.speed - 3.0).abs() < 1e-9);
@@ -58,6 +58,9 @@
 //! | the figures, animations and `report.md` of `stride reproduce` | [`paper::reproduce`], [`paper::figures`], [`paper::report`], [`sim::trajectory`] |
 #![warn(missing_docs)]
 
+// The runtime's own unit tests need no generated model (the suite in tests/ runs every
+// model), so their build leaves the generated code and its lookups out.
+#[cfg(not(test))]
 pub mod catalog;
 #[doc(hidden)]
 pub mod codegen_api;
@@ -71,10 +74,12 @@ pub mod paper;
 pub mod sim;
 
 /// The generated models, one module per file in `model/`.
+#[cfg(not(test))]
 pub mod models {
     include!(concat!(env!("OUT_DIR"), "/models.rs"));
 }
 
+#[cfg(not(test))]
 pub use catalog::find_model;
 pub use model::phase::{
     Crossing, Dynamics, DynamicsDerivatives, Event, EventOutcome, GuardGradient, ImpactMatrices,

@@ -6,7 +6,7 @@
 //! A [`crate::gaits::poincare::PoincareMap`] dereferences to `dyn SectionMap`, so
 //! `map.find_gait(…)` calls the one search on any robot's map.
 
-use crate::gaits::poincare::{Gait, SearchOptions, StepSummary};
+use crate::gaits::poincare::{SearchOptions, StepSummary};
 use crate::gaits::symmetric::SymmetricOptions;
 use crate::model::robot::Roles;
 use crate::sim::hybrid::{Failure, Limits};
@@ -42,7 +42,11 @@ pub trait SectionMap: Sync {
     fn seeds_sinking(&self, speed: f64, sink_rates: &[f64]) -> Vec<(f64, Vec<f64>)>;
     /// Whether the stance mirrors about mid-stance ([`crate::gaits::symmetric`]).
     fn has_mirror(&self) -> bool;
-    /// The gaits symmetric about mid-stance
-    /// ([`crate::gaits::poincare::PoincareMap::symmetric_gaits`]).
-    fn symmetric_gaits(&self, o: &SymmetricOptions, opts: &SearchOptions) -> Vec<Gait>;
+    /// The section states of the gaits symmetric about mid-stance that the shooting from
+    /// mid-stance solves, before the full search polishes them (empty without a mirror;
+    /// [`crate::gaits::poincare::PoincareMap::symmetric_starts`]).
+    fn symmetric_starts(&self, o: &SymmetricOptions) -> Vec<Vec<f64>>;
+    /// The section state of the mirror image of `x` (the same motion run the other way), if
+    /// the robot mirrors.
+    fn mirror_image(&self, x: &[f64]) -> Option<Vec<f64>>;
 }

@@ -15,7 +15,7 @@
 //! well-conditioned least-squares problem ([`PoincareMap::symmetric_gaits`]), whose solutions
 //! seed the full fixed-point search ([`PoincareMap::find_gait`]) that checks them.
 
-use crate::gaits::poincare::{Gait, PoincareMap, SearchOptions};
+use crate::gaits::poincare::{Gait, PoincareMap};
 use crate::model::phase::Phase;
 use crate::model::robot::Robot;
 use nalgebra::{DMatrix, DVector, SVector, Vector2};
@@ -193,15 +193,14 @@ where
             .collect()
     }
 
-    /// Passive gaits symmetric about mid-stance ([`crate::gaits::symmetric`]), each checked and
-    /// polished by the full fixed-point search at its own speed, distinct (section states
-    /// 1e-6 apart relative to |x|), slowest first. At each energy of `o` and each mid-stance
+    /// The section states of passive gaits symmetric about mid-stance, as the shooting solves
+    /// them (the full search polishes them: [`crate::gaits::search`]). At each energy of `o` and each mid-stance
     /// pose, a grid of mid-stance states (the spring coordinate at [`SPRING_FRACTIONS`] of its
     /// touchdown value, the hip at each of [`HIP_SPEEDS`], the first null-space rate of the
     /// hip's Jacobian solved from the energy) is shot to the apex once each; the best few are
-    /// solved by Levenberg–Marquardt with forward-difference Jacobians. Each gait's mirror image (the same gait run the other way) is added. Empty
-    /// for a robot without a [`Mirror`].
-    pub fn symmetric_gaits(&self, o: &SymmetricOptions, opts: &SearchOptions) -> Vec<Gait> {
+    /// solved by Levenberg–Marquardt with forward-difference Jacobians. Empty for a robot
+    /// without a [`Mirror`].
+    pub fn symmetric_starts(&self, o: &SymmetricOptions) -> Vec<Vec<f64>> {
         use rayon::prelude::*;
         let Some(mirror) = self.mirror() else {
             return Vec::new();
@@ -230,29 +229,22 @@ where
                 c.into_iter().map(|(_, l, u)| (l, u)).collect::<Vec<_>>()
             })
             .collect();
-        let found: Vec<Gait> = starts
+        starts
             .into_par_iter()
             .filter_map(|(level, u)| {
                 let u = self.solve_symmetric(&level, u, o.max_iterations)?;
-                let x = self.symmetric_fixed_point(&level, &u)?;
-                let speed = self.apply(&x).ok()?.speed;
-                self.find_gait(speed, &x, opts).ok()
+                self.symmetric_fixed_point(&level, &u)
             })
-            .collect();
-        // each gait's mirror image runs the other way: a gait too
-        let mirrored: Vec<Gait> = found
-            .par_iter()
-            .filter_map(|g| {
-                let (q, qd) = self.state(&g.x);
-                let (mq, mqd) = mirror.reverse(&q, &qd);
-                // the mirror without the time reversal: every rate changes sign once more
-                let x = self.section(&mq, &(-mqd));
-                self.find_gait(-g.step.speed, &x, opts).ok()
-            })
-            .collect();
-        let mut all = found;
-        all.extend(mirrored);
-        distinct(all)
+            .collect()
+    }
+
+    /// The section state of the mirror image of `x`: the mirror without the time reversal
+    /// (every rate changes sign once more), the same motion run the other way.
+    pub fn mirror_image(&self, x: &[f64]) -> Option<Vec<f64>> {
+        let mirror = self.mirror()?;
+        let (q, qd) = self.state(x);
+        let (mq, mqd) = mirror.reverse(&q, &qd);
+        Some(self.section(&mq, &(-mqd)))
     }
 
     /// The shooting problem at hip speed `v`: the odd rates that move the hip forward at `v`
