@@ -3,5 +3,8 @@
 //! event-based discrete LQR of section 4.2.
 
 pub mod constrained;
+pub mod error;
 pub mod ftc;
 pub mod lqr;
+
+pub use error::ControlError;

@@ -4,5 +4,8 @@
 
 pub mod controlled;
 pub mod design;
+pub mod error;
 pub mod regions;
 pub mod shard;
+
+pub use error::ExperimentError;

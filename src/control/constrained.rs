@@ -42,6 +42,7 @@
 //! finite before the solver sees them.
 
 use crate::control::ftc::{FiniteTime, Gains, Reference};
+use crate::control::ControlError;
 use crate::gaits::poincare::PoincareMap;
 use crate::model::phase::{Dynamics, Phase};
 use crate::model::robot::{Robot, Roles};
@@ -152,13 +153,13 @@ impl Settings {
 
     /// Checks the settings; the message says what is wrong. A negative normal-force margin
     /// is allowed (the ground may then pull; only to test the controller without it).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ControlError> {
         let c = &self.constraints;
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        let positive = |name: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
                 Ok(())
             } else {
-                Err(format!("{name} must be positive and finite, got {v}"))
+                Err(ControlError::NotPositive { name, value })
             }
         };
         positive("the foot length", c.foot)?;
@@ -166,25 +167,22 @@ impl Settings {
         positive("the torque limit", c.max_torque)?;
         positive("the force limit", c.max_force)?;
         if !(self.sample_period > 0.0 && self.sample_period <= 0.1) {
-            return Err(format!(
-                "the sample period must lie in (0, 0.1] s, got {}",
-                self.sample_period
-            ));
+            return Err(ControlError::SamplePeriod {
+                value: self.sample_period,
+            });
         }
         if !(c.min_normal_fraction.is_finite() && c.min_normal_fraction < 1.0) {
-            return Err(format!(
-                "the normal-force margin is a fraction of the weight below 1, got {}",
-                c.min_normal_fraction
-            ));
+            return Err(ControlError::NormalMargin {
+                value: c.min_normal_fraction,
+            });
         }
         if !(self.regularization.is_finite() && self.regularization >= 0.0) {
-            return Err(format!(
-                "the regularization must be non-negative, got {}",
-                self.regularization
-            ));
+            return Err(ControlError::Regularization {
+                value: self.regularization,
+            });
         }
         if self.max_iterations == 0 {
-            return Err("the solver needs at least one iteration".into());
+            return Err(ControlError::NoIterations);
         }
         Ok(())
     }
@@ -377,12 +375,10 @@ fn violations<const US: usize>(
 }
 
 /// The ankle input's index from the robot's roles, or why the controller cannot run.
-pub fn ankle_input(roles: &Roles, name: &str) -> Result<usize, String> {
-    roles.ankle_torque.ok_or_else(|| {
-        format!(
-            "the constrained controller needs a flat foot: `{name}` declares no `ankle_torque` in its [robot] table (the ZMP is that torque over N)"
-        )
-    })
+pub fn ankle_input(roles: &Roles, name: &str) -> Result<usize, ControlError> {
+    roles
+        .ankle_torque
+        .ok_or_else(|| ControlError::ConstrainedNoFlatFoot { model: name.into() })
 }
 
 /// The constrained controller for one stance (the finite-time law started at its first state).
@@ -422,7 +418,7 @@ where
         settings: &Settings,
         q0: &SVector<f64, NS>,
         qd0: &SVector<f64, NS>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ControlError> {
         Self::start_with_roles(reference, belief, gains, settings, &R::ROLES, q0, qd0)
     }
 
@@ -436,7 +432,7 @@ where
         roles: &Roles,
         q0: &SVector<f64, NS>,
         qd0: &SVector<f64, NS>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ControlError> {
         let ankle = ankle_input(roles, R::NAME)?;
         settings.validate()?;
         let c = &settings.constraints;
@@ -453,7 +449,9 @@ where
             // no presolve, so that later samples may update the data in place
             .presolve_enable(false)
             .build()
-            .map_err(|e| format!("the QP solver's settings: {e}"))?;
+            .map_err(|e| ControlError::SolverSettings {
+                message: e.to_string(),
+            })?;
         Ok(Constrained {
             law: FiniteTime::start(reference, &belief.model, gains, q0, qd0),
             belief,
@@ -761,7 +759,7 @@ where
         t: f64,
         q: &SVector<f64, NS>,
         qd: &SVector<f64, NS>,
-    ) -> Result<(), String> {
+    ) -> Result<(), crate::sim::hybrid::NoInputError> {
         match self.solve(t, q, qd) {
             Ok(r) => {
                 self.held = r.u;
@@ -769,9 +767,8 @@ where
                 Ok(())
             }
             Err(e) => {
-                let reason = e.to_string();
-                self.error = Some(e);
-                Err(reason)
+                self.error = Some(e.clone());
+                Err(Box::new(e))
             }
         }
     }
@@ -854,7 +851,7 @@ pub fn run_constrained<R, const NS: usize, const US: usize, const NF: usize, con
     x0: &[f64],
     x_star: &[f64],
     steps: usize,
-) -> Result<ConstrainedRun<US>, String>
+) -> Result<ConstrainedRun<US>, ControlError>
 where
     R: Robot<NS, US, NF, UF>,
 {

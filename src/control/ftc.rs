@@ -14,6 +14,7 @@
 //! 10-step run takes ~50 s instead of ~0.1 s, for the same results to 1e-10 with an exact model)
 //! so the closed loop stays Lipschitz and not too stiff for the adaptive integrator.
 
+use crate::control::ControlError;
 use crate::gaits::poincare::PoincareMap;
 use crate::model::phase::{ModelParams, Phase};
 use crate::model::robot::Robot;
@@ -74,7 +75,7 @@ where
         horizon: f64,
         tol: &Tolerances,
         method: Method,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ControlError> {
         let mut steps = Vec::new();
         let mut stats = Stats::default();
         // q̈_d is the interpolant's derivative, an order less accurate than the states:
@@ -97,7 +98,9 @@ where
             |a| steps.extend(a.dense.cloned()),
             &mut stats,
         )
-        .map_err(|e| format!("the reference trajectory could not be integrated: {e:?}"))?;
+        .map_err(|e| ControlError::Reference {
+            detail: format!("{e:?}"),
+        })?;
         let horizon = match stop {
             Stop::End { t, .. } | Stop::Event { t, .. } => t,
         };
@@ -139,12 +142,12 @@ pub enum Cubic {
 }
 
 impl std::str::FromStr for Cubic {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Cubic, String> {
+    type Err = ControlError;
+    fn from_str(s: &str) -> Result<Cubic, ControlError> {
         match s {
             "paper" => Ok(Cubic::Paper),
             "zero-slope" => Ok(Cubic::ZeroSlope),
-            other => Err(format!("--cubic is paper or zero-slope, got `{other}`")),
+            other => Err(ControlError::UnknownCubic { text: other.into() }),
         }
     }
 }
@@ -209,17 +212,15 @@ impl Gains {
     }
 
     /// Checks the settings for `n` stance coordinates; the message says what is wrong.
-    pub fn validate(&self, n: usize, stance_duration: f64) -> Result<(), String> {
+    pub fn validate(&self, n: usize, stance_duration: f64) -> Result<(), ControlError> {
         if self.k1.len() != n || self.k2.len() != n || self.a_diag.len() != n {
-            return Err(format!(
-                "K1, K2 and A need {n} entries each (one per stance coordinate): got {}, {}, {}",
-                self.k1.len(),
-                self.k2.len(),
-                self.a_diag.len()
-            ));
+            return Err(ControlError::GainCounts {
+                n,
+                got: [self.k1.len(), self.k2.len(), self.a_diag.len()],
+            });
         }
         if !(self.gamma > 0.0 && self.gamma < 1.0) {
-            return Err(format!("gamma must lie in (0, 1), got {}", self.gamma));
+            return Err(ControlError::Gamma { value: self.gamma });
         }
         if self
             .k1
@@ -227,14 +228,17 @@ impl Gains {
             .chain(&self.k2)
             .any(|k| !(k.is_finite() && *k > 0.0))
         {
-            return Err("every gain k1j, k2j must be positive".into());
+            return Err(ControlError::NonPositiveGain);
         }
         if self.a_diag.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
-            return Err("the diagonal of A must be non-negative".into());
+            return Err(ControlError::NegativeA);
         }
         let t_cs = self.t_cs_fraction * stance_duration;
         if !(t_cs > 0.0) || self.t_cs_fraction >= 1.0 {
-            return Err(format!("T_cs must be positive and shorter than the stance ({stance_duration:.4} s): got {t_cs:.4} s"));
+            return Err(ControlError::Tcs {
+                t_cs,
+                stance_duration,
+            });
         }
         Ok(())
     }
@@ -507,23 +511,22 @@ where
 pub fn applies<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     model: &R::Model,
     q: &SVector<f64, NS>,
-) -> Result<(), String>
+) -> Result<(), ControlError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let b = R::Stance::dynamics(model, q, &SVector::zeros()).input;
     let rank = nalgebra::DMatrix::from_fn(NS, US, |r, c| b[(r, c)]).rank(1e-9);
     if US < NS || rank < NS {
-        return Err(format!(
-            "the finite-time controller needs the stance to be fully actuated: `{}` has {NS} stance coordinates but {US} stance inputs (rank {rank})",
-            R::NAME
-        ));
+        return Err(ControlError::NotFullyActuated {
+            model: R::NAME,
+            coordinates: NS,
+            inputs: US,
+            rank,
+        });
     }
     if R::ROLES.ankle_torque.is_none() {
-        return Err(format!(
-            "the finite-time experiments need a flat foot: `{}` declares no `ankle_torque` in its [robot] table (the ZMP is that torque over N)",
-            R::NAME
-        ));
+        return Err(ControlError::NoFlatFoot { model: R::NAME });
     }
     Ok(())
 }

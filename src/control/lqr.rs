@@ -41,6 +41,7 @@
 //! on a neighbouring gait of the family).
 
 use crate::control::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+use crate::control::ControlError;
 use crate::gaits::poincare::{Gait, JacobianMethod, PoincareMap, SearchOptions, StepSummary};
 use crate::model::phase::Phase;
 use crate::model::registry::ModelEntry;
@@ -426,9 +427,11 @@ pub struct LqrSettings {
     pub stance_intervals: usize,
     /// Actuator limits.
     pub limits: ActuatorLimits,
-    /// How `A` and `B` are computed (default: the variational equations, unless
-    /// [`crate::gaits::poincare::set_default_jacobian`] chose central differences).
+    /// How `A` and `B` are computed (default: the variational equations); the gait search
+    /// of [`LqrSetup::new`] uses the same method.
     pub linearization: JacobianMethod,
+    /// The integration method of the simulated robots (default: auto).
+    pub integrator: crate::numerics::integrate::Integrator,
     /// Central-difference steps (where `linearization` is central differences).
     pub fd: FdSteps,
     /// Treatment of the unit multiplier.
@@ -464,7 +467,8 @@ impl LqrSettings {
             r: vec![DEFAULT_R; m],
             stance_intervals,
             limits: ActuatorLimits::default(),
-            linearization: crate::gaits::poincare::default_jacobian(),
+            linearization: JacobianMethod::Variational,
+            integrator: crate::numerics::integrate::Integrator::Auto,
             fd: FdSteps::default(),
             unit_mode: UnitMode::Auto,
             unit_mode_tol: 1e-6,
@@ -475,37 +479,37 @@ impl LqrSettings {
 
     /// Checks sizes and signs; the message says what is wrong.
     /// `n` is the section's dimension, `m` the parametrization's.
-    pub fn validate(&self, n: usize, m: usize) -> Result<(), String> {
+    pub fn validate(&self, n: usize, m: usize) -> Result<(), ControlError> {
         if self.stance_intervals == 0 {
-            return Err("the stance needs at least one interval".into());
+            return Err(ControlError::NoIntervals);
         }
         if self.q.len() != n {
-            return Err(format!(
-                "q needs {n} weights (one per section component), got {}",
-                self.q.len()
-            ));
+            return Err(ControlError::QWeights {
+                n,
+                got: self.q.len(),
+            });
         }
         if self.r.len() != m {
-            return Err(format!(
-                "r needs {m} weights (one per parameter), got {}",
-                self.r.len()
-            ));
+            return Err(ControlError::RWeights {
+                m,
+                got: self.r.len(),
+            });
         }
         if self.q.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return Err("the q weights must be finite and non-negative".into());
+            return Err(ControlError::BadQ);
         }
         if self.r.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err("the r weights must be finite and positive".into());
+            return Err(ControlError::BadR);
         }
         for (name, l) in [("torque", self.limits.torque), ("force", self.limits.force)] {
-            if let Some(l) = l {
-                if !(l.is_finite() && l > 0.0) {
-                    return Err(format!("the {name} limit must be positive, got {l}"));
+            if let Some(value) = l {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(ControlError::Limit { name, value });
                 }
             }
         }
         if !(self.fd.x_rel > 0.0 && self.fd.u_abs > 0.0) {
-            return Err("finite-difference steps must be positive".into());
+            return Err(ControlError::FdSteps);
         }
         Ok(())
     }
@@ -606,7 +610,9 @@ where
     );
     settings
         .validate(n, param.dim())
-        .map_err(|message| LqrError::Settings { message })?;
+        .map_err(|e| LqrError::Settings {
+            message: e.to_string(),
+        })?;
     let cmap = ControlledMap {
         map: design,
         param: param.clone(),
@@ -1063,26 +1069,26 @@ where
         values: &[f64],
         speed: Option<f64>,
         settings: &LqrSettings,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ControlError> {
         if let Some(v) = speed {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!(
-                    "--speed must be a non-negative number of m/s, got {v}"
-                ));
+                return Err(ControlError::BadSpeed { value: v });
             }
         }
-        let robot = Hybrid::<R, NS, US, NF, UF>::from_values(values)
-            .ok_or("internal error: parameter count")?
+        let mut robot = Hybrid::<R, NS, US, NF, UF>::from_values(values)
+            .ok_or(ControlError::ParameterCount)?
             .without_contact_check();
+        robot.integrator = settings.integrator;
         let map = PoincareMap::new(&robot);
-        let opts = SearchOptions::default();
+        let opts = SearchOptions {
+            jacobian: settings.linearization,
+            ..SearchOptions::default()
+        };
         let gait = match speed {
             Some(v) => map.gait_at(v, &opts),
             None => map.default_gait(&opts),
-        }
-        .map_err(|e| e.to_string())?;
-        let lqr = design(&map, &gait.x, gait.step.stance_duration, settings)
-            .map_err(|e| e.to_string())?;
+        }?;
+        let lqr = design(&map, &gait.x, gait.step.stance_duration, settings)?;
         Ok(LqrSetup {
             entry,
             values: values.to_vec(),
@@ -1096,6 +1102,7 @@ where
     pub fn plant(&self) -> Hybrid<R, NS, US, NF, UF> {
         let mut b = Hybrid::from_values(&self.values).expect("the values were checked");
         b.limits.min_normal_fraction = self.lqr.settings.min_normal_fraction;
+        b.integrator = self.lqr.settings.integrator;
         b
     }
 
@@ -1121,7 +1128,7 @@ where
             "contact_check": s.min_normal_fraction.is_finite(),
             "min_normal_fraction": if s.min_normal_fraction.is_finite() { json!(s.min_normal_fraction) } else { json!("off") },
             "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
-            "integrator": crate::numerics::integrate::default_integrator(), "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
+            "integrator": s.integrator, "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
         })
     }
     /// The design's summary: gain, eigenvalues, the unit multiplier.
@@ -1231,9 +1238,10 @@ where
     let map = PoincareMap::new(&plant);
     let lqr = lqr_region(&map, &setup.lqr, direction, opts);
     // the finite-time controller on the same gait, as in `stride ftc` (contact reported, not enforced)
-    let fplant = Hybrid::<R, NS, US, NF, UF>::from_values(&setup.values)
+    let mut fplant = Hybrid::<R, NS, US, NF, UF>::from_values(&setup.values)
         .expect("the values were checked")
         .without_contact_check();
+    fplant.integrator = setup.lqr.settings.integrator;
     let fmap = PoincareMap::new(&fplant);
     let model = fplant.model.clone();
     let foot = R::foot_length(&model);
@@ -1293,7 +1301,7 @@ where
             }
         }
         Err(e) => {
-            v["ftc_error"] = json!(e);
+            v["ftc_error"] = json!(e.to_string());
         }
     }
     v

@@ -6,6 +6,7 @@ use crate::control::ftc::{
     applies, run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference,
     ZmpSettings,
 };
+use crate::experiments::ExperimentError;
 use crate::gaits::poincare::{Gait, PoincareMap, SearchOptions};
 use crate::model::phase::{ModelParams, Phase};
 use crate::model::registry::ModelEntry;
@@ -13,6 +14,26 @@ use crate::model::robot::Robot;
 use crate::sim::deviation::{deviated_starts, Direction};
 use crate::sim::hybrid::Hybrid;
 use serde_json::json;
+
+/// The numerical methods an experiment's simulators and gait searches use (the `stride`
+/// binary's `--integrator` and `--jacobian`); the default is auto and variational.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Methods {
+    /// The integration method of every simulator.
+    pub integrator: crate::numerics::integrate::Integrator,
+    /// How gait searches and LQR designs compute `∂P/∂x`.
+    pub jacobian: crate::gaits::poincare::JacobianMethod,
+}
+
+impl Default for Methods {
+    /// Auto integrator, variational Jacobians.
+    fn default() -> Methods {
+        Methods {
+            integrator: crate::numerics::integrate::Integrator::Auto,
+            jacobian: crate::gaits::poincare::JacobianMethod::Variational,
+        }
+    }
+}
 
 /// Options of `stride ftc`, as given on the command line.
 #[derive(Clone, Debug, Default)]
@@ -51,6 +72,8 @@ pub struct FtcOptions {
     pub zmp_samples: Option<usize>,
     /// Do not count a lost contact (N below the tolerance) as a failure of `stride ftc`.
     pub ignore_contact: bool,
+    /// The integrator of every simulator and the gait search's Jacobian method.
+    pub methods: Methods,
 }
 
 impl FtcOptions {
@@ -117,6 +140,8 @@ where
     pub foot: f64,
     /// Whether `stride ftc` lets a run go on when the contact is lost.
     pub ignore_contact: bool,
+    /// The integration method of the simulated robot.
+    pub integrator: crate::numerics::integrate::Integrator,
 }
 
 impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> Setup<R, NS, US, NF, UF>
@@ -124,53 +149,52 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     /// Validates the options and finds the gait and its reference.
-    pub fn from_options(entry: &'static ModelEntry, o: &FtcOptions) -> Result<Self, String> {
-        let controller_values = entry.params_with(&o.params).map_err(|e| e.to_string())?;
-        let plant_values = entry
-            .values_with(&controller_values, &o.plant_params)
-            .map_err(|e| e.to_string())?;
+    pub fn from_options(
+        entry: &'static ModelEntry,
+        o: &FtcOptions,
+    ) -> Result<Self, ExperimentError> {
+        let controller_values = entry.params_with(&o.params)?;
+        let plant_values = entry.values_with(&controller_values, &o.plant_params)?;
         if let Some(speed) = o.speed {
             if !(speed.is_finite() && speed >= 0.0) {
-                return Err(format!(
-                    "--speed must be a non-negative number of m/s, got {speed}"
-                ));
+                return Err(ExperimentError::BadSpeed { value: speed });
             }
         }
         if o.steps == 0 || o.steps > MAX_STEPS {
-            return Err(format!(
-                "--steps must be from 1 to {MAX_STEPS}, got {}",
-                o.steps
-            ));
+            return Err(ExperimentError::Steps {
+                max: MAX_STEPS,
+                got: o.steps,
+            });
         }
         let mut gains = Gains::for_coordinates(NS);
         match o.gains.len() {
             0 => {}
             n if n == 2 * NS => gains = gains.with_k(&o.gains),
             n => {
-                return Err(format!(
-                    "--gains takes {} values k11..k1{NS},k21..k2{NS} (two per stance coordinate of `{}`), got {n}",
-                    2 * NS,
-                    entry.name
-                ))
+                return Err(ExperimentError::GainCount {
+                    coordinates: NS,
+                    model: entry.name,
+                    got: n,
+                })
             }
         }
         match o.a_diag.len() {
             0 => {}
             n if n == NS => gains.a_diag = o.a_diag.clone(),
             n => {
-                return Err(format!(
-                    "--a-diag takes {NS} values (one per stance coordinate), got {n}"
-                ))
+                return Err(ExperimentError::ADiagCount {
+                    coordinates: NS,
+                    got: n,
+                })
             }
         }
         gains.gamma = o.gamma;
         gains.t_cs_fraction = o.t_cs;
         gains.cubic = o.cubic;
         if !(o.zmp_min_normal.is_finite() && (0.0..1.0).contains(&o.zmp_min_normal)) {
-            return Err(format!(
-                "--zmp-min-normal is a fraction of the weight in [0, 1), got {}",
-                o.zmp_min_normal
-            ));
+            return Err(ExperimentError::ZmpMinNormal {
+                value: o.zmp_min_normal,
+            });
         }
         let push = match o.push.len() {
             0 => None,
@@ -189,11 +213,11 @@ where
                     && p.force.is_finite()
                     && p.force.abs() <= 1e5)
                 {
-                    return Err("--push is force,start,duration[,step] with |force| <= 1e5 N, 0 <= start <= 10 s, 0 < duration <= 10 s".into());
+                    return Err(ExperimentError::PushRange);
                 }
                 Some(p)
             }
-            _ => return Err("--push is force,start,duration[,step]".into()),
+            _ => return Err(ExperimentError::PushFormat),
         };
         let kick = match o.kick.len() {
             0 => None,
@@ -203,35 +227,33 @@ where
                     step: stance_number(o.kick.get(1).copied(), o.steps, "--kick")?,
                 };
                 if !(k.dv.is_finite() && k.dv.abs() <= 100.0) {
-                    return Err("--kick is dv[,step] with |dv| <= 100 m/s".into());
+                    return Err(ExperimentError::KickRange);
                 }
                 Some(k)
             }
-            _ => return Err("--kick is dv[,step]".into()),
+            _ => return Err(ExperimentError::KickFormat),
         };
         let controller_model =
-            R::Model::from_values(&controller_values).ok_or("internal error: parameter count")?;
+            R::Model::from_values(&controller_values).ok_or(ExperimentError::ParameterCount)?;
         let foot = o
             .foot
             .or_else(|| R::foot_length(&controller_model))
-            .ok_or_else(|| {
-                format!(
-                    "`{}` declares no foot_length in its [robot] table: give --foot",
-                    entry.name
-                )
-            })?;
+            .ok_or(ExperimentError::NoFoot { model: entry.name })?;
         if !(foot.is_finite() && foot > 0.0) {
-            return Err(format!("--foot must be positive and finite, got {foot}"));
+            return Err(ExperimentError::Foot { value: foot });
         }
-        let search =
+        let mut search =
             Hybrid::<R, NS, US, NF, UF>::new(controller_model.clone()).without_contact_check();
+        search.integrator = o.methods.integrator;
         let map = PoincareMap::new(&search);
-        let opts = SearchOptions::default();
+        let opts = SearchOptions {
+            jacobian: o.methods.jacobian,
+            ..SearchOptions::default()
+        };
         let gait = match o.speed {
             Some(v) => map.gait_at(v, &opts),
             None => map.default_gait(&opts),
-        }
-        .map_err(|e| e.to_string())?;
+        }?;
         let (q, qd) = map.state(&gait.x);
         applies::<R, NS, US, NF, UF>(&controller_model, &q)?;
         gains.validate(NS, gait.step.stance_duration)?;
@@ -263,14 +285,17 @@ where
             direction,
             foot,
             ignore_contact: o.ignore_contact,
+            integrator: o.methods.integrator,
         })
     }
 
     /// The simulated robot (contact feasibility is reported, not enforced).
     pub fn plant(&self) -> Hybrid<R, NS, US, NF, UF> {
-        Hybrid::from_values(&self.plant_values)
+        let mut plant = Hybrid::from_values(&self.plant_values)
             .expect("the plant's values were checked")
-            .without_contact_check()
+            .without_contact_check();
+        plant.integrator = self.integrator;
+        plant
     }
 
     /// Runs from one start.
@@ -315,7 +340,7 @@ where
             "k1": self.gains.k1, "k2": self.gains.k2, "cubic": self.gains.cubic, "sig_epsilon": self.gains.sig_epsilon,
             "direction": self.direction, "deviation": deviation,
             "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol,
-            "integrator": crate::numerics::integrate::default_integrator(), "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
+            "integrator": self.integrator, "dop853_scale": tol.dop853_scale, "h_max": tol.h_max, "guard_spacing": tol.guard_spacing,
             "plant_params": plant_overrides.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
             "push": self.disturbance.push, "kick": self.disturbance.kick,
             "zmp_min_normal": self.zmp.min_normal_fraction, "contact_tolerance": self.zmp.contact_tolerance_fraction, "foot": self.foot,
@@ -878,12 +903,14 @@ pub const MAX_STEPS: usize = 10_000;
 
 /// The stance a `--push` or `--kick` acts in: `given` (default 1) must be a whole number from
 /// 1 to the run's `steps`, else nothing would act and the run would say nothing of it.
-fn stance_number(given: Option<f64>, steps: usize, flag: &str) -> Result<usize, String> {
+fn stance_number(given: Option<f64>, steps: usize, flag: &str) -> Result<usize, ExperimentError> {
     let s = given.unwrap_or(1.0);
     if !(s.fract() == 0.0 && s >= 1.0 && s <= steps as f64) {
-        return Err(format!(
-            "{flag}: the stance number must be a whole number from 1 to the run's {steps} steps (--steps), got {s}"
-        ));
+        return Err(ExperimentError::StanceNumber {
+            flag: flag.into(),
+            steps,
+            got: s,
+        });
     }
     Ok(s as usize)
 }

@@ -40,6 +40,9 @@ pub struct DesignOptions {
     /// [`crate::gaits::atlas`] (that family along its curve, the families branching off it, the
     /// symmetric seeds' families).
     pub follow_branches: bool,
+    /// The integrator and Jacobian method of the searches (not part of a shard's record).
+    #[serde(skip)]
+    pub methods: crate::experiments::controlled::Methods,
 }
 
 /// Default [`DesignOptions::branch_tries`]: the best 8 seeds of each set.
@@ -144,7 +147,7 @@ pub fn design<R, const NS: usize, const US: usize, const NF: usize, const UF: us
     entry: &'static ModelEntry,
     o: &DesignOptions,
     progress: &(dyn Fn(&DesignPoint) + Sync),
-) -> Result<DesignReport, String>
+) -> Result<DesignReport, crate::experiments::ExperimentError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -163,45 +166,45 @@ pub fn design_points<R, const NS: usize, const US: usize, const NF: usize, const
     o: &DesignOptions,
     shard: Shard,
     progress: &(dyn Fn(&DesignPoint) + Sync),
-) -> Result<(usize, Vec<(usize, DesignPoint, f64)>), String>
+) -> Result<(usize, Vec<(usize, DesignPoint, f64)>), crate::experiments::ExperimentError>
 where
     R: Robot<NS, US, NF, UF>,
 {
+    use crate::experiments::ExperimentError as E;
     use rayon::prelude::*;
     if o.free.is_empty() || o.free.len() > 2 {
-        return Err(format!("one or two free parameters, got {}", o.free.len()));
+        return Err(E::FreeCount { got: o.free.len() });
     }
     for (name, (lo, hi)) in &o.free {
         if !entry.param_names.contains(&name.as_str()) {
-            return Err(format!(
-                "`{name}` is not a parameter of {}; it has: {}",
-                entry.name,
-                entry.param_names.join(", ")
-            ));
+            return Err(E::NotAParameter {
+                name: name.clone(),
+                model: entry.name,
+                params: entry.param_names.to_vec(),
+            });
         }
         if !(lo.is_finite() && hi.is_finite()) {
-            return Err(format!(
-                "the range of {name} must be finite, got {lo}..{hi}"
-            ));
+            return Err(E::RangeNotFinite {
+                name: name.clone(),
+                lo: *lo,
+                hi: *hi,
+            });
         }
     }
     if !(o.target_speed.is_finite() && o.target_speed >= 0.0) {
-        return Err(format!(
-            "the target speed must be finite and not negative, got {}",
-            o.target_speed
-        ));
+        return Err(E::TargetSpeed {
+            value: o.target_speed,
+        });
     }
     let total = o.points.saturating_pow(o.free.len() as u32);
     if o.points == 0 || total > MAX_POINTS {
-        return Err(format!(
-            "the grid would have {total} points; it may have 1 to {MAX_POINTS} (--points is per free parameter)"
-        ));
+        return Err(E::GridPoints {
+            total,
+            max: MAX_POINTS,
+        });
     }
     if !(o.step.is_finite() && o.step >= 1e-3 && o.step <= 5.0) {
-        return Err(format!(
-            "the continuation step must be between 0.001 and 5 m/s, got {}",
-            o.step
-        ));
+        return Err(E::ContinuationStep { value: o.step });
     }
     let axes: Vec<Vec<f64>> = o.free.iter().map(|(_, r)| grid(*r, o.points)).collect();
     let values: Vec<Vec<f64>> = match axes.as_slice() {
@@ -210,7 +213,7 @@ where
             .iter()
             .flat_map(|&x| b.iter().map(move |&y| vec![x, y]))
             .collect(),
-        _ => return Err("one or two free parameters".into()),
+        _ => return Err(E::FreeCount { got: o.free.len() }),
     };
     // every point must be valid for the model before any work
     let all: Vec<Vec<f64>> = values
@@ -218,10 +221,13 @@ where
         .map(|v| {
             let mut ov = o.params.clone();
             ov.extend(o.free.iter().map(|(n, _)| n.clone()).zip(v.iter().copied()));
-            entry.params_with(&ov).map_err(|e| e.to_string())
+            entry.params_with(&ov).map_err(E::from)
         })
         .collect::<Result<_, _>>()?;
-    let opts = SearchOptions::default();
+    let opts = SearchOptions {
+        jacobian: o.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let points: Vec<(usize, DesignPoint, f64)> = values
         .into_par_iter()
         .zip(all)
@@ -292,7 +298,8 @@ where
     let Some(robot) = Hybrid::<R, NS, US, NF, UF>::from_values(params) else {
         return none("the parameters do not make a model".into());
     };
-    let robot = robot.without_contact_check();
+    let mut robot = robot.without_contact_check();
+    robot.integrator = o.methods.integrator;
     let map = PoincareMap::new(&robot);
     let seed = match map.any_gait(opts) {
         Ok(g) => Some(g),

@@ -27,6 +27,7 @@ use crate::control::constrained::{
 };
 use crate::control::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
 use crate::control::lqr::{design, run_lqr, Lqr, LqrSettings};
+use crate::experiments::ExperimentError;
 use crate::gaits::poincare::PoincareMap;
 use crate::gaits::poincare::{Gait, SearchOptions};
 use crate::model::robot::Robot;
@@ -88,39 +89,37 @@ impl RegionsSearch {
     }
 
     /// Checks the search; the message says what is wrong.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ExperimentError> {
         if self.sizes.is_empty() || self.feet.is_empty() {
-            return Err("give at least one size and one foot".into());
+            return Err(ExperimentError::NoSizesOrFeet);
         }
         if self
             .sizes
             .iter()
             .any(|p| !(p.is_finite() && *p > 0.0 && *p <= crate::sim::deviation::MAX_DEVIATION))
         {
-            return Err("every size must lie in (0, 100] % of |x*|".into());
+            return Err(ExperimentError::Size);
         }
         if self.feet.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
-            return Err("every foot length must be positive".into());
+            return Err(ExperimentError::FootLength);
         }
         if self.directions == 0 || self.directions > crate::sim::deviation::MAX_SAMPLES {
-            return Err(format!(
-                "--directions must lie in 1..={}",
-                crate::sim::deviation::MAX_SAMPLES
-            ));
+            return Err(ExperimentError::Directions {
+                max: crate::sim::deviation::MAX_SAMPLES,
+            });
         }
         if self.steps == 0 || self.steps > crate::experiments::controlled::MAX_STEPS {
-            return Err(format!(
-                "--steps must be from 1 to {}, got {}",
-                crate::experiments::controlled::MAX_STEPS,
-                self.steps
-            ));
+            return Err(ExperimentError::Steps {
+                max: crate::experiments::controlled::MAX_STEPS,
+                got: self.steps,
+            });
         }
         if !(self.min_normal_fraction.is_finite() && (0.0..1.0).contains(&self.min_normal_fraction))
         {
-            return Err("the normal-force margin is a fraction of the weight in [0, 1)".into());
+            return Err(ExperimentError::NormalMargin);
         }
         if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
-            return Err("the tolerance lies in (0, 1) (a fraction of |x*|)".into());
+            return Err(ExperimentError::Tolerance);
         }
         Ok(())
     }
@@ -267,7 +266,7 @@ where
     gait: Gait,
     /// The LQR designed at the gait, or why it could not be (a robot whose section map it
     /// cannot stabilize: its runs then count as `no_design`).
-    lqr: Result<Lqr, String>,
+    lqr: Result<Lqr, crate::control::lqr::LqrError>,
     reference: Reference<R, NS, US, NF, UF>,
     gains: Gains,
     zmp: ZmpSettings,
@@ -285,22 +284,29 @@ where
     /// The default gait of the robot with parameter `values`, the LQR designed there
     /// (defaults), and the finite-time law's reference; refuses a robot the finite-time law
     /// or the constrained controller does not apply to.
-    pub fn new(values: &[f64]) -> Result<Self, String> {
-        let belief = Hybrid::<R, NS, US, NF, UF>::from_values(values)
-            .ok_or("internal error: parameter count")?
-            .without_contact_check();
+    pub fn new(
+        values: &[f64],
+        methods: crate::experiments::controlled::Methods,
+    ) -> Result<Self, ExperimentError> {
+        let hybrid = || {
+            let mut h = Hybrid::<R, NS, US, NF, UF>::from_values(values)
+                .ok_or(ExperimentError::ParameterCount)?;
+            h.integrator = methods.integrator;
+            Ok::<_, ExperimentError>(h)
+        };
+        let belief = hybrid()?.without_contact_check();
         crate::control::constrained::ankle_input(&R::ROLES, R::NAME)?;
         let map = PoincareMap::new(&belief);
-        let gait = map
-            .default_gait(&SearchOptions::default())
-            .map_err(|e| e.to_string())?;
-        let lqr = design(
-            &map,
-            &gait.x,
-            gait.step.stance_duration,
-            &LqrSettings::for_robot::<R, NS, US, NF, UF>(map.dim(), 1),
-        )
-        .map_err(|e| e.to_string());
+        let gait = map.default_gait(&SearchOptions {
+            jacobian: methods.jacobian,
+            ..SearchOptions::default()
+        })?;
+        let lqr_settings = LqrSettings {
+            linearization: methods.jacobian,
+            integrator: methods.integrator,
+            ..LqrSettings::for_robot::<R, NS, US, NF, UF>(map.dim(), 1)
+        };
+        let lqr = design(&map, &gait.x, gait.step.stance_duration, &lqr_settings);
         let (q, qd) = map.state(&gait.x);
         applies::<R, NS, US, NF, UF>(&belief.model, &q)?;
         let gains = Gains::for_coordinates(NS);
@@ -316,7 +322,7 @@ where
             belief.integrator.method(true),
         )?;
         // the LQR's plant: its contact check as the LQR's settings ask
-        let mut lqr_plant = Hybrid::from_values(values).ok_or("internal error: parameter count")?;
+        let mut lqr_plant = hybrid()?;
         if let Ok(l) = &lqr {
             lqr_plant.limits.min_normal_fraction = l.settings.min_normal_fraction;
         }
@@ -326,7 +332,7 @@ where
             gains,
             zmp: ZmpSettings::default(),
             ftc_plant: belief.clone(),
-            plant: Hybrid::from_values(values).ok_or("internal error: parameter count")?,
+            plant: hybrid()?,
             belief,
             lqr_plant,
             lqr,
@@ -412,7 +418,7 @@ where
                 search.steps,
             ) {
                 Err(e) => {
-                    constrained.push(Some(e));
+                    constrained.push(Some(e.to_string()));
                     final_ratio.push(None);
                     binding.push(BindingCounts::default());
                     between_samples.push(Violations::NONE);

@@ -185,30 +185,6 @@ pub enum JacobianMethod {
     CentralDifferences,
 }
 
-/// The process-wide default of [`SearchOptions::jacobian`] and
-/// [`crate::control::lqr::LqrSettings::linearization`] (0 = variational, 1 = central differences);
-/// the `stride` binary sets it from `--jacobian`.
-static DEFAULT_JACOBIAN: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
-
-/// Sets the Jacobian method that search options and LQR settings made from now on start with
-/// (the `stride` binary calls it once, from `--jacobian`, before any work).
-pub fn set_default_jacobian(method: JacobianMethod) {
-    let code = match method {
-        JacobianMethod::Variational => 0,
-        JacobianMethod::CentralDifferences => 1,
-    };
-    DEFAULT_JACOBIAN.store(code, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// The Jacobian method new search options and LQR settings start with:
-/// [`JacobianMethod::Variational`] unless [`set_default_jacobian`] chose the other.
-pub fn default_jacobian() -> JacobianMethod {
-    match DEFAULT_JACOBIAN.load(std::sync::atomic::Ordering::Relaxed) {
-        1 => JacobianMethod::CentralDifferences,
-        _ => JacobianMethod::Variational,
-    }
-}
-
 /// Search settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchOptions {
@@ -225,13 +201,13 @@ pub struct SearchOptions {
 }
 
 impl Default for SearchOptions {
-    /// Residual 1e-10, 60 iterations, variational Jacobians (unless [`set_default_jacobian`]
-    /// chose central differences; FD step 1e-6 for those), speed weight 1.
+    /// Residual 1e-10, 60 iterations, variational Jacobians (FD step 1e-6 for central
+    /// differences), speed weight 1.
     fn default() -> SearchOptions {
         SearchOptions {
             residual_tol: 1e-10,
             max_iterations: 60,
-            jacobian: default_jacobian(),
+            jacobian: JacobianMethod::Variational,
             fd_step: 1e-6,
             speed_weight: 1.0,
         }

@@ -233,36 +233,6 @@ impl Integrator {
     }
 }
 
-/// The process-wide default of [`Hybrid::integrator`](crate::sim::hybrid::Hybrid::integrator)
-/// (0 = auto, 1 = dp5, 2 = dop853, 3 = rodas4, 4 = rodas5p); the `stride` binary sets it
-/// from `--integrator`.
-static DEFAULT_INTEGRATOR: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
-
-/// Sets the integrator every simulator made from now on starts with (the `stride` binary
-/// calls it once, from `--integrator`, before any work).
-pub fn set_default_integrator(integrator: Integrator) {
-    let code = match integrator {
-        Integrator::Auto => 0,
-        Integrator::Dp5 => 1,
-        Integrator::Dop853 => 2,
-        Integrator::Rodas4 => 3,
-        Integrator::Rodas5p => 4,
-    };
-    DEFAULT_INTEGRATOR.store(code, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// The integrator new simulators start with: [`Integrator::Auto`] unless
-/// [`set_default_integrator`] chose another.
-pub fn default_integrator() -> Integrator {
-    match DEFAULT_INTEGRATOR.load(std::sync::atomic::Ordering::Relaxed) {
-        1 => Integrator::Dp5,
-        2 => Integrator::Dop853,
-        3 => Integrator::Rodas4,
-        4 => Integrator::Rodas5p,
-        _ => Integrator::Auto,
-    }
-}
-
 /// One accepted step's interpolant, `y(t0 + θh)` for θ ∈ [0, 1]: Hairer's nested form
 /// `r0 + θ(r1 + θ'(r2 + θ(r3 + θ'(r4 + θ(r5 + θ'(r6 + θ r7))))))`, θ' = 1 − θ, with five
 /// terms for DP5(4) (4th order), Rodas4 (3rd order, `r4 = 0`) and Rodas5P (4th order), and

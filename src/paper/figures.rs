@@ -6,6 +6,7 @@
 //! library is needed. A [`Figure`] is a grid of [`Panel`]s, each with its own axes, labels
 //! (with units), legend and series; `NaN` points split a series into separate segments.
 
+use crate::paper::PaperError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -14,13 +15,16 @@ use std::path::{Path, PathBuf};
 pub const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// Registers the embedded font as `sans-serif` for the bitmap backend (idempotent).
-pub fn init_font() -> Result<(), String> {
-    static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-            .map_err(|_| "the embedded font could not be read".to_string())
-    })
-    .clone()
+pub fn init_font() -> Result<(), PaperError> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = ONCE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    if *ok {
+        Ok(())
+    } else {
+        Err(PaperError::Font)
+    }
 }
 
 /// The PNG backend: plotters' bitmap backend with its own text rendering. plotters 0.3.7 places
@@ -34,9 +38,8 @@ pub struct Png<'a> {
 
 impl<'a> Png<'a> {
     /// Wraps a bitmap backend; fails if the embedded font cannot be read.
-    pub fn new(inner: BitMapBackend<'a>) -> Result<Png<'a>, String> {
-        let font = ab_glyph::FontRef::try_from_slice(FONT)
-            .map_err(|_| "the embedded font could not be read".to_string())?;
+    pub fn new(inner: BitMapBackend<'a>) -> Result<Png<'a>, PaperError> {
+        let font = ab_glyph::FontRef::try_from_slice(FONT).map_err(|_| PaperError::Font)?;
         Ok(Png { inner, font })
     }
 
@@ -555,8 +558,13 @@ fn tick(v: f64) -> String {
     }
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("drawing failed: {e:?}");
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> Result<(), PaperError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PaperError::Draw {
+        message: format!("{e:?}"),
+    };
     let (x0, x1) = p.x_range.unwrap_or_else(|| {
         let r = range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)));
         // no padding on x for time axes: keep the data's own range
@@ -728,8 +736,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
     Ok(())
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), String> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("drawing failed: {e:?}");
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), PaperError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PaperError::Draw {
+        message: format!("{e:?}"),
+    };
     root.fill(&WHITE).map_err(err)?;
     let (top, rest) = root.split_vertically(40);
     top.draw(&Text::new(
@@ -748,7 +758,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
 }
 
 /// Writes `stem.svg` and `stem.png` under `dir`; returns both paths.
-pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String> {
+pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, PaperError> {
     init_font()?;
     let rows = fig.panels.len().div_ceil(fig.cols) as u32;
     let size = (
@@ -757,28 +767,39 @@ pub fn save(dir: &Path, stem: &str, fig: &Figure) -> Result<Vec<PathBuf>, String
     );
     let svg = dir.join(format!("{stem}.svg"));
     let png = dir.join(format!("{stem}.png"));
-    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig)
-        .map_err(|e| format!("{}: {e}", svg.display()))?;
+    let plot = |figure: &Path| {
+        let figure = figure.to_path_buf();
+        move |e: PaperError| PaperError::Plot {
+            figure,
+            source: Box::new(e),
+        }
+    };
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), fig).map_err(plot(&svg))?;
     let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
     draw(
         Png::new(BitMapBackend::with_buffer(&mut pixels, size))?.into_drawing_area(),
         fig,
     )
-    .map_err(|e| format!("{}: {e}", png.display()))?;
-    write_png(&png, size, &pixels).map_err(|e| format!("{}: {e}", png.display()))?;
+    .map_err(plot(&png))?;
+    write_png(&png, size, &pixels).map_err(plot(&png))?;
     Ok(vec![svg, png])
 }
 
 /// Encodes an RGB buffer as a PNG file (the `png` crate: the bitmap backend's own encoder
 /// would compile the whole `image` crate for this one call).
-fn write_png(path: &Path, size: (u32, u32), rgb: &[u8]) -> Result<(), String> {
-    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+fn write_png(path: &Path, size: (u32, u32), rgb: &[u8]) -> Result<(), PaperError> {
+    let png_err = |e: png::EncodingError| PaperError::Png {
+        message: e.to_string(),
+    };
+    let file = std::fs::File::create(path).map_err(|e| PaperError::Png {
+        message: e.to_string(),
+    })?;
     let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
-    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
-    writer.finish().map_err(|e| e.to_string())
+    let mut writer = encoder.write_header().map_err(png_err)?;
+    writer.write_image_data(rgb).map_err(png_err)?;
+    writer.finish().map_err(png_err)
 }
 
 /// A one-gain-at-a-time curve: gain name, (value, foot length in m) points, and the foot
@@ -801,7 +822,7 @@ pub fn fig02_gain_curves(
     center: &[f64],
     paper_gains: &[f64],
     error_label: &str,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let rel = |c: &GainCurve, j: usize| -> Vec<(f64, f64)> {
         let at = c
             .points
@@ -930,7 +951,7 @@ fn case_figure(
     stem: &str,
     title: String,
     panels: Vec<Panel>,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     save(
         dir,
         stem,
@@ -949,7 +970,7 @@ pub fn fig03_position_error(
     dir: &Path,
     cases: &[CaseSeries],
     coords: &[&str],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let titles: Vec<String> = coords.iter().map(|c| format!("{c} error")).collect();
     let ylabels: Vec<String> = coords.iter().map(|c| format!("{c} - {c}_d")).collect();
     let panels = case_panels(cases, |c| &c.q_err, &titles, &ylabels);
@@ -961,7 +982,7 @@ pub fn fig04_velocity_error(
     dir: &Path,
     cases: &[CaseSeries],
     coords: &[&str],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let titles: Vec<String> = coords
         .iter()
         .map(|c| format!("{c} velocity error"))
@@ -980,7 +1001,7 @@ pub fn fig05_zmp(
     cases: &[CaseSeries],
     foot: f64,
     paper_foot: &[f64],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let edges = |half: f64, t_end: f64| {
         vec![
             (0.0, half),
@@ -1089,7 +1110,7 @@ pub fn fig06_inputs(
     dir: &Path,
     cases: &[CaseSeries],
     inputs: &[&str],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let titles: Vec<String> = inputs.iter().map(|u| format!("input {u}")).collect();
     let ylabels: Vec<String> = inputs.iter().map(|u| format!("{u} (N m or N)")).collect();
     let panels = case_panels(cases, |c| &c.u, &titles, &ylabels);
@@ -1113,7 +1134,7 @@ pub fn fig15_phase(
     lqr: &[PhaseCurve],
     ftc: &[PhaseCurve],
     passive: &[(f64, f64)],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let in_view: Vec<(f64, f64)> = passive
         .iter()
         .chain(ftc.iter().flat_map(|c| c.points.iter()))
@@ -1200,7 +1221,7 @@ pub fn fig_gait_family(
     dir: &Path,
     fam: &[FamilyPoint],
     default_speed: f64,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let p = |f: fn(&FamilyPoint) -> f64| fam.iter().map(|g| (g.speed, f(g))).collect::<Vec<_>>();
     let tmax = fam
         .iter()
@@ -1274,7 +1295,7 @@ pub fn fig_passive_divergence(
     q1_gait: &[(f64, f64)],
     label: &str,
     failure: &str,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let panels = vec![
         Panel::new(
             format!("touchdown error, passive, {label} deviation"),
@@ -1315,7 +1336,7 @@ pub fn fig_touchdown_errors(
     dir: &Path,
     ftc: &[(String, Vec<(f64, f64)>)],
     lqr: &[(String, Vec<(f64, f64)>)],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let mk = |title: &str, v: &[(String, Vec<(f64, f64)>)]| {
         Panel::new(
             title,
@@ -1368,7 +1389,7 @@ pub fn fig_threshold(
     foot: f64,
     threshold: f64,
     paper_threshold: f64,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let pct = |v: &[(f64, f64)]| v.iter().map(|p| (100.0 * p.0, p.1)).collect::<Vec<_>>();
     let x_hi = sweep
         .iter()
@@ -1579,7 +1600,7 @@ pub fn fig_design_map(
     log_x: bool,
     target: f64,
     groups: &[(String, Vec<(f64, f64, f64)>)],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let x = |v: f64| if log_x { v.log10() } else { v };
     let mut series = Vec::new();
     let mut xs = Vec::new();
@@ -1647,7 +1668,7 @@ pub fn fig_regions(
     dir: &Path,
     curves: &[RegionCurve],
     paper_threshold: f64,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PaperError> {
     let mut series: Vec<Series> = curves
         .iter()
         .map(|c| {

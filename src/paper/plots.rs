@@ -5,10 +5,11 @@
 use super::cases::pct;
 use super::results::{FigureEntry, Pieces, Results, Traces};
 use crate::paper::figures::{self, CaseSeries, FamilyPoint, GainCurve, PhaseCurve};
+use crate::paper::PaperError;
 use std::path::{Path, PathBuf};
 
 /// Draws a figure into a directory, returning the files written.
-pub type DrawFn = fn(&Path, &Results, &Traces) -> Result<Vec<PathBuf>, String>;
+pub type DrawFn = fn(&Path, &Results, &Traces) -> Result<Vec<PathBuf>, PaperError>;
 
 /// A figure of the reproduction: its file stem, its heading and caption in the report, and how
 /// it is drawn.
@@ -124,7 +125,7 @@ pub const FIGURES: [FigureSpec; 12] = [
     },
 ];
 
-fn fig_design_map(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig_design_map(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let Some(d) = &r.design_map else {
         return Ok(Vec::new());
     };
@@ -145,7 +146,7 @@ fn fig_design_map(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, S
     )
 }
 
-fn fig_regions(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig_regions(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     use crate::experiments::regions::Controller;
     let reg = &r.regions.regions;
     let mut curves = Vec::new();
@@ -179,7 +180,7 @@ pub fn entry(spec: &FigureSpec, results: &Results) -> FigureEntry {
 }
 
 /// The figure named `name`: its stem, or a prefix of exactly one stem (`fig15`).
-pub fn find(name: &str) -> Result<&'static FigureSpec, String> {
+pub fn find(name: &str) -> Result<&'static FigureSpec, PaperError> {
     if let Some(f) = FIGURES.iter().find(|f| f.stem == name) {
         return Ok(f);
     }
@@ -189,8 +190,8 @@ pub fn find(name: &str) -> Result<&'static FigureSpec, String> {
         .collect();
     match starts.as_slice() {
         [one] => Ok(one),
-        [] => Err(format!("no figure is named `{name}`")),
-        _ => Err(format!("`{name}` starts the names of several figures")),
+        [] => Err(PaperError::UnknownFigure { name: name.into() }),
+        _ => Err(PaperError::AmbiguousFigure { name: name.into() }),
     }
 }
 
@@ -225,7 +226,7 @@ fn gain_curves(points: &[super::results::CurveRecord], names: &[String]) -> Vec<
         .collect()
 }
 
-fn fig02_gain_curves(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig02_gain_curves(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let names = crate::experiments::controlled::gain_names(r.tune.best_gains.len() / 2);
     let err_label = format!(
         "model error ({})",
@@ -266,15 +267,15 @@ fn names(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
-fn fig03_position_error(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig03_position_error(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     figures::fig03_position_error(dir, &cases(r, t), &names(&t.coordinates))
 }
 
-fn fig04_velocity_error(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig04_velocity_error(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     figures::fig04_velocity_error(dir, &cases(r, t), &names(&t.coordinates))
 }
 
-fn fig05_zmp(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig05_zmp(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     figures::fig05_zmp(
         dir,
         &cases(r, t),
@@ -283,7 +284,7 @@ fn fig05_zmp(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String
     )
 }
 
-fn fig06_inputs(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig06_inputs(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     figures::fig06_inputs(dir, &cases(r, t), &names(&t.inputs))
 }
 
@@ -302,7 +303,7 @@ fn lqr_labels(r: &Results) -> Vec<String> {
         .collect()
 }
 
-fn fig15_phase(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig15_phase(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let curves = |labels: Vec<String>, p: &[Pieces]| -> Vec<PhaseCurve> {
         labels
             .into_iter()
@@ -321,7 +322,7 @@ fn fig15_phase(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, Stri
     )
 }
 
-fn fig_gait_family(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig_gait_family(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let fam: Vec<FamilyPoint> = r
         .gait_family
         .gaits
@@ -337,7 +338,7 @@ fn fig_gait_family(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, 
     figures::fig_gait_family(dir, &fam, r.gait.speed)
 }
 
-fn fig_passive_divergence(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig_passive_divergence(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let p = &r.passive;
     let mut errs = vec![(0.0, p.start_error_norm)];
     errs.extend(p.steps.iter().map(|s| (s.step as f64, s.error_norm)));
@@ -355,7 +356,7 @@ fn fig_passive_divergence(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<Pat
     )
 }
 
-fn fig_touchdown_errors(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig_touchdown_errors(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let ftc: Vec<(String, Vec<(f64, f64)>)> = r
         .ftc
         .cases
@@ -389,7 +390,7 @@ fn fig_touchdown_errors(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathB
     figures::fig_touchdown_errors(dir, &ftc, &lqr)
 }
 
-fn fig_threshold(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, String> {
+fn fig_threshold(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, PaperError> {
     let sweep: Vec<(f64, f64)> = r
         .threshold
         .sweep

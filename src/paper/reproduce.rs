@@ -18,6 +18,7 @@ pub use super::cases::{pct, CASES, CASE_STEPS, PASSIVE_DEVIATION, THRESHOLD_FOOT
 pub use super::results::{Results, Traces};
 use super::{plots, results, sensitivity};
 
+use super::PaperError;
 use crate::control::ftc::{ground_reaction, ControlledRun, FiniteTime};
 use crate::control::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
 use crate::experiments::controlled::{
@@ -58,13 +59,13 @@ pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
 }
 
 /// A typed record from a JSON value the library wrote: a missing field is an error naming it.
-fn typed<T: serde::de::DeserializeOwned>(what: &str, v: Value) -> Result<T, String> {
-    serde_json::from_value(v).map_err(|e| format!("{what}: {e}"))
+fn typed<T: serde::de::DeserializeOwned>(what: &'static str, v: Value) -> Result<T, PaperError> {
+    serde_json::from_value(v).map_err(|source| PaperError::Json { what, source })
 }
 
 fn failure_record(
     f: &Option<crate::sim::hybrid::Failure>,
-) -> Result<Option<FailureRecord>, String> {
+) -> Result<Option<FailureRecord>, PaperError> {
     f.as_ref().map(|f| mirror("failure", f)).transpose()
 }
 
@@ -114,16 +115,19 @@ impl Timer {
     }
 }
 
-fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), String> {
-    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), PaperError> {
+    if let Err(source) = std::fs::write(&path, text) {
+        return Err(PaperError::Write { path, source });
+    }
     files.push(path);
     Ok(())
 }
 
-fn json_text(what: &str, v: &impl serde::Serialize) -> Result<String, String> {
+fn json_text(what: &'static str, v: &impl serde::Serialize) -> Result<String, PaperError> {
     // through a `Value`: its maps are sorted, so every object's keys come in a stable order
-    let v = serde_json::to_value(v).map_err(|e| format!("{what}: {e}"))?;
-    serde_json::to_string_pretty(&v).map_err(|e| format!("{what}: {e}"))
+    let json = |source| PaperError::Json { what, source };
+    let v = serde_json::to_value(v).map_err(json)?;
+    serde_json::to_string_pretty(&v).map_err(json)
 }
 
 // --- the model and the gait family -------------------------------------------------------------
@@ -162,7 +166,7 @@ fn family_section<R, const NS: usize, const US: usize, const NF: usize, const UF
     gait: &Gait,
     weight: f64,
     quick: bool,
-) -> Result<FamilySection, String>
+) -> Result<FamilySection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -200,7 +204,7 @@ fn passive_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const 
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
     model: &'m R::Model,
     gait: &Gait,
-) -> Result<PassiveRuns<'m, R, NS, US, NF, UF>, String>
+) -> Result<PassiveRuns<'m, R, NS, US, NF, UF>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -240,7 +244,7 @@ fn ftc_case<R, const NS: usize, const US: usize, const NF: usize, const UF: usiz
     setup: &Setup<R, NS, US, NF, UF>,
     run: &ControlledRun<NS, US>,
     deviation: f64,
-) -> Result<FtcCase, String>
+) -> Result<FtcCase, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -252,7 +256,7 @@ where
             v["zmp_left_foot"] = json!(s.zmp_left_foot(setup.foot));
             typed("finite-time step", v)
         })
-        .collect::<Result<Vec<FtcStep>, String>>()?;
+        .collect::<Result<Vec<FtcStep>, PaperError>>()?;
     let first_stance = match run.steps.first() {
         None => None,
         Some(s) => {
@@ -262,7 +266,10 @@ where
             for name in R::Stance::INPUTS {
                 let key = format!("max_abs_{}", name.to_lowercase());
                 let v = full.get(&key).and_then(Value::as_f64).ok_or_else(|| {
-                    format!("the stance report has no number `{key}` for input {name}")
+                    PaperError::MissingInput {
+                        key: key.clone(),
+                        input: name,
+                    }
                 })?;
                 peak_inputs.insert(key, v);
             }
@@ -296,7 +303,7 @@ where
 fn ftc_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     setup: &Setup<R, NS, US, NF, UF>,
     plant: &Hybrid<R, NS, US, NF, UF>,
-) -> Result<(FtcSection, Vec<ControlledRun<NS, US>>), String>
+) -> Result<(FtcSection, Vec<ControlledRun<NS, US>>), PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -312,7 +319,7 @@ where
         .iter()
         .zip(CASES)
         .map(|(r, p)| ftc_case(setup, r, p))
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>, PaperError>>()?;
     let mut controller: ControllerSettings = typed("ftc settings", setup.settings(0.0, &[]))?;
     controller.rest.remove("deviation");
     let settings = FtcSettings {
@@ -413,7 +420,7 @@ fn lqr_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: 
     entry: &'static ModelEntry,
     model: &'m R::Model,
     gait: &Gait,
-) -> Result<Result<LqrRuns<'m, R, NS, US, NF, UF>, String>, String>
+) -> Result<Result<LqrRuns<'m, R, NS, US, NF, UF>, crate::control::ControlError>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -581,7 +588,7 @@ fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
 fn threshold_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     quick: bool,
-) -> Result<ThresholdSection, String>
+) -> Result<ThresholdSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -623,7 +630,7 @@ where
 fn region_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     lqr: &LqrSetup<R, NS, US, NF, UF>,
     quick: bool,
-) -> Result<RegionSection, String>
+) -> Result<RegionSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -666,13 +673,16 @@ fn regions_section<R, const NS: usize, const US: usize, const NF: usize, const U
     entry: &'static ModelEntry,
     quick: bool,
     directions: Option<usize>,
-) -> Result<RegionsSection, String>
+) -> Result<RegionsSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let t0 = std::time::Instant::now();
-    let values = entry.params_with(&[]).map_err(|e| e.to_string())?;
-    let setup = crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(&values)?;
+    let values = entry.params_with(&[])?;
+    let setup = crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(
+        &values,
+        Default::default(),
+    )?;
     let search = regions_search(quick, directions);
     let regions = crate::experiments::regions::regions(&setup, &search, |_| {});
     let list = |v: &[f64], k: f64| {
@@ -705,7 +715,7 @@ fn design_map_section<R, const NS: usize, const US: usize, const NF: usize, cons
     entry: &'static ModelEntry,
     target_speed: f64,
     quick: bool,
-) -> Option<Result<DesignMapSection, String>>
+) -> Option<Result<DesignMapSection, PaperError>>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -720,10 +730,11 @@ where
         step: 0.5,
         branch_tries: 0,
         follow_branches: true,
+        methods: Default::default(),
     };
     let report = match crate::experiments::design::design::<R, NS, US, NF, UF>(entry, &o, &|_| {}) {
         Ok(r) => r,
-        Err(e) => return Some(Err(e)),
+        Err(e) => return Some(Err(e.into())),
     };
     Some(Ok(DesignMapSection {
         command: format!(
@@ -769,7 +780,7 @@ fn tune_section<R, const NS: usize, const US: usize, const NF: usize, const UF: 
     error: &[(String, f64)],
     quick: bool,
     bar: &indicatif::ProgressBar,
-) -> Result<TuneSection, String>
+) -> Result<TuneSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -914,7 +925,7 @@ fn animations<R, const NS: usize, const US: usize, const NF: usize, const UF: us
     gait_rows: &[Row],
     ftc4: (&[Row], &[f64]),
     foot_length: f64,
-) -> Result<Vec<AnimationEntry>, String>
+) -> Result<Vec<AnimationEntry>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -975,13 +986,16 @@ fn write_results(
     files: &mut Vec<PathBuf>,
     results: &Results,
     traces: &Traces,
-) -> Result<(), String> {
+) -> Result<(), PaperError> {
     write(
         files,
         out_dir.join("results.json"),
         &json_text("results.json", results)?,
     )?;
-    let traces = serde_json::to_string(traces).map_err(|e| format!("traces.json: {e}"))?;
+    let traces = serde_json::to_string(traces).map_err(|source| PaperError::Json {
+        what: "traces.json",
+        source,
+    })?;
     write(files, out_dir.join("traces.json"), &traces)?;
     write(
         files,
@@ -1001,12 +1015,14 @@ pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF:
     out_dir: &Path,
     quick: bool,
     regions_directions: Option<usize>,
-) -> Result<Summary, String>
+) -> Result<Summary, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    std::fs::create_dir_all(out_dir).map_err(|source| PaperError::CreateDir {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
     figures::init_font()?;
     let mut tm = Timer::new();
     let mut files = Vec::new();
@@ -1050,7 +1066,7 @@ where
     tm.start("event-based LQR design and runs");
     let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)? {
         Ok(runs) => (Some(runs), None),
-        Err(reason) => (None, Some(reason)),
+        Err(reason) => (None, Some(reason.to_string())),
     };
     tm.done("lqr cases");
 
@@ -1175,14 +1191,14 @@ pub fn redraw_names() -> Vec<&'static str> {
 /// Draws one figure (by its stem, or a prefix of exactly one stem such as `fig15`) or
 /// `report.md` again from the `results.json` and `traces.json` that `stride reproduce` left in
 /// `out_dir`, without running anything; returns the files written.
-pub fn redraw(out_dir: &Path, only: &str) -> Result<Vec<PathBuf>, String> {
+pub fn redraw(out_dir: &Path, only: &str) -> Result<Vec<PathBuf>, PaperError> {
     let spec = if only == "report" {
         None
     } else {
-        Some(
-            plots::find(only)
-                .map_err(|e| format!("{e}; the names are: {}", redraw_names().join(", ")))?,
-        )
+        Some(plots::find(only).map_err(|e| PaperError::Only {
+            source: Box::new(e),
+            names: redraw_names(),
+        })?)
     };
     let results: Results = results::load(&out_dir.join("results.json"))?;
     let Some(spec) = spec else {

@@ -24,9 +24,13 @@ pub type Pieces = Vec<Vec<[f64; 2]>>;
 
 /// Converts a library record to its typed mirror here (through its serialization): a field the
 /// mirror expects and the record lacks is an error naming it.
-pub fn mirror<T: DeserializeOwned>(what: &str, record: &impl Serialize) -> Result<T, String> {
-    let v = serde_json::to_value(record).map_err(|e| format!("{what}: {e}"))?;
-    serde_json::from_value(v).map_err(|e| format!("{what}: {e}"))
+pub fn mirror<T: DeserializeOwned>(
+    what: &'static str,
+    record: &impl Serialize,
+) -> Result<T, super::PaperError> {
+    let json = |source| super::PaperError::Json { what, source };
+    let v = serde_json::to_value(record).map_err(json)?;
+    serde_json::from_value(v).map_err(json)
 }
 
 /// A number that is finite, or `None` (a failed run's infinite objective, a NaN): JSON `null`.
@@ -851,19 +855,13 @@ pub struct Traces {
 }
 
 /// Reads a saved file of `stride reproduce` (`results.json`, `traces.json`) back, typed.
-pub fn load<T: DeserializeOwned>(path: &std::path::Path) -> Result<T, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        format!(
-            "cannot read {} ({e}): run `stride reproduce --out {}` first",
-            path.display(),
-            path.parent()
-                .map_or(".".into(), |d| d.display().to_string())
-        )
+pub fn load<T: DeserializeOwned>(path: &std::path::Path) -> Result<T, super::PaperError> {
+    let text = std::fs::read_to_string(path).map_err(|source| super::PaperError::Read {
+        path: path.to_path_buf(),
+        source,
     })?;
-    serde_json::from_str(&text).map_err(|e| {
-        format!(
-            "{} does not hold what this stride version writes ({e}); run `stride reproduce` again",
-            path.display()
-        )
+    serde_json::from_str(&text).map_err(|source| super::PaperError::Stale {
+        path: path.to_path_buf(),
+        source,
     })
 }

@@ -182,18 +182,18 @@ pub fn sensitivity_section<R, const NS: usize, const US: usize, const NF: usize,
     entry: &'static ModelEntry,
     error: &[(String, f64)],
     speed: f64,
-) -> Result<SensitivitySection, String>
+) -> Result<SensitivitySection, crate::paper::PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     use rayon::prelude::*;
     let ankle = R::ROLES
         .ankle_torque
-        .ok_or("the robot declares no ankle torque")?;
+        .ok_or(crate::paper::PaperError::NoAnkle)?;
     let rows = variants(error, speed, NS)
         .into_par_iter()
         .map(
-            |(factor, setting, o, direction)| -> Result<SensitivityRow, String> {
+            |(factor, setting, o, direction)| -> Result<SensitivityRow, crate::paper::PaperError> {
                 let setup = match Setup::<R, NS, US, NF, UF>::from_options(entry, &o) {
                     Ok(s) => s,
                     Err(e) => {
@@ -202,7 +202,7 @@ where
                             setting,
                             t_cs: None,
                             cases: Vec::new(),
-                            note: Some(e),
+                            note: Some(e.to_string()),
                         })
                     }
                 };
@@ -240,7 +240,7 @@ where
                 })
             },
         )
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(SensitivitySection {
         deviations: CASES.to_vec(),
         rows,

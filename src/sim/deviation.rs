@@ -6,10 +6,88 @@
 /// The largest deviation a command takes: 100 % of ‖x*‖.
 pub const MAX_DEVIATION: f64 = 1.0;
 
+/// Why a deviation or a direction was refused.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DeviationError {
+    /// The text is not a number (with or without `%`).
+    NotANumber {
+        /// The text given.
+        text: String,
+    },
+    /// A bare number of 1 or more (it would mean 100 % or more).
+    BareNumber {
+        /// The text given.
+        text: String,
+        /// Its value.
+        value: f64,
+    },
+    /// Negative or not finite.
+    BadDeviation {
+        /// The text given.
+        text: String,
+    },
+    /// More than [`MAX_DEVIATION`].
+    TooLarge {
+        /// The text given.
+        text: String,
+    },
+    /// The number of random directions is outside `1..=MAX_SAMPLES`.
+    Samples {
+        /// The number given.
+        samples: usize,
+    },
+    /// Not `scale`, `axis:i` or `random`.
+    UnknownDirection {
+        /// The text given.
+        text: String,
+    },
+    /// `axis:i` beyond the section state's dimension.
+    NoSuchAxis {
+        /// The axis given.
+        axis: usize,
+        /// The section state's dimension.
+        dim: usize,
+    },
+}
+
+impl std::fmt::Display for DeviationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DeviationError::NotANumber { text } => {
+                write!(f, "`{text}` is not a deviation (write 0.04 or 4%)")
+            }
+            DeviationError::BareNumber { text, value } => write!(
+                f,
+                "`{text}` would mean {} %: write a fraction below 1 (0.04) or a percentage (4%)",
+                value * 100.0
+            ),
+            DeviationError::BadDeviation { text } => {
+                write!(f, "a deviation must be a non-negative number, got `{text}`")
+            }
+            DeviationError::TooLarge { text } => {
+                write!(f, "a deviation is at most 100 % of |x*|, got `{text}`")
+            }
+            DeviationError::Samples { .. } => {
+                write!(f, "--samples must lie in 1..={MAX_SAMPLES}")
+            }
+            DeviationError::UnknownDirection { text } => {
+                write!(f, "--direction is scale, axis:i or random, got `{text}`")
+            }
+            DeviationError::NoSuchAxis { axis, dim } => write!(
+                f,
+                "--direction axis:{axis} names no axis: the section state has {dim} (axis:0 to axis:{})",
+                dim.saturating_sub(1)
+            ),
+        }
+    }
+}
+
+impl std::error::Error for DeviationError {}
+
 /// Parses a deviation: `0.04`, `4%` and `4 %` all mean 4 %. Refuses negatives, non-numbers,
 /// more than [`MAX_DEVIATION`], and a bare number of 1 or more (`4` would silently mean 400 %:
 /// write `4%`).
-pub fn parse_deviation(s: &str) -> Result<f64, String> {
+pub fn parse_deviation(s: &str) -> Result<f64, DeviationError> {
     let t = s.trim();
     let (num, scale) = match t.strip_suffix('%') {
         Some(n) => (n.trim(), 0.01),
@@ -17,21 +95,19 @@ pub fn parse_deviation(s: &str) -> Result<f64, String> {
     };
     let v: f64 = num
         .parse()
-        .map_err(|_| format!("`{s}` is not a deviation (write 0.04 or 4%)"))?;
+        .map_err(|_| DeviationError::NotANumber { text: s.into() })?;
     if scale == 1.0 && v >= 1.0 {
-        return Err(format!(
-            "`{s}` would mean {}: write a fraction below 1 (0.04) or a percentage (4%)",
-            format_args!("{} %", v * 100.0)
-        ));
+        return Err(DeviationError::BareNumber {
+            text: s.into(),
+            value: v,
+        });
     }
     let v = v * scale;
     if !(v.is_finite() && v >= 0.0) {
-        return Err(format!(
-            "a deviation must be a non-negative number, got `{s}`"
-        ));
+        return Err(DeviationError::BadDeviation { text: s.into() });
     }
     if v > MAX_DEVIATION {
-        return Err(format!("a deviation is at most 100 % of |x*|, got `{s}`"));
+        return Err(DeviationError::TooLarge { text: s.into() });
     }
     Ok(v)
 }
@@ -70,32 +146,29 @@ pub const MAX_SAMPLES: usize = 10_000;
 
 /// Parses `scale`, `axis:i` or `random` (seed and samples given separately); the axis is
 /// checked against the section with [`Direction::validate`].
-pub fn parse_direction(s: &str, seed: u64, samples: usize) -> Result<Direction, String> {
+pub fn parse_direction(s: &str, seed: u64, samples: usize) -> Result<Direction, DeviationError> {
     match s.trim() {
         "scale" => Ok(Direction::Scale),
         "random" => {
             if samples == 0 || samples > MAX_SAMPLES {
-                return Err(format!("--samples must lie in 1..={MAX_SAMPLES}"));
+                return Err(DeviationError::Samples { samples });
             }
             Ok(Direction::Random { seed, samples })
         }
         t => match t.strip_prefix("axis:").map(|i| i.parse::<usize>()) {
             Some(Ok(i)) => Ok(Direction::Axis(i)),
-            _ => Err(format!("--direction is scale, axis:i or random, got `{s}`")),
+            _ => Err(DeviationError::UnknownDirection { text: s.into() }),
         },
     }
 }
 
 impl Direction {
     /// Checks the direction against a section state of dimension `dim`.
-    pub fn validate(&self, dim: usize) -> Result<(), String> {
+    pub fn validate(&self, dim: usize) -> Result<(), DeviationError> {
         match self {
-            Direction::Axis(i) if *i >= dim => Err(format!(
-                "--direction axis:{i} names no axis: the section state has {dim} (axis:0 to axis:{})",
-                dim.saturating_sub(1)
-            )),
+            Direction::Axis(i) if *i >= dim => Err(DeviationError::NoSuchAxis { axis: *i, dim }),
             Direction::Random { samples, .. } if *samples == 0 || *samples > MAX_SAMPLES => {
-                Err(format!("--samples must lie in 1..={MAX_SAMPLES}"))
+                Err(DeviationError::Samples { samples: *samples })
             }
             _ => Ok(()),
         }

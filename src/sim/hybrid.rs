@@ -282,10 +282,14 @@ pub trait StanceControl<const NS: usize, const US: usize> {
         _t: f64,
         _q: &SVector<f64, NS>,
         _qd: &SVector<f64, NS>,
-    ) -> Result<(), String> {
+    ) -> Result<(), NoInputError> {
         Ok(())
     }
 }
+
+/// Why a sampled-data controller has no input at a sample instant (its own error, boxed:
+/// the simulator only reports its message in [`Failure::NoInput`]).
+pub type NoInputError = Box<dyn std::error::Error + Send + Sync>;
 
 /// No actuation.
 pub struct Passive;
@@ -373,8 +377,7 @@ where
     pub tol: Tolerances,
     /// Phase time bounds and the contact tolerance.
     pub limits: Limits,
-    /// The integration method of each phase (by default the process's
-    /// [`crate::numerics::integrate::default_integrator`]).
+    /// The integration method of each phase (by default [`Integrator::Auto`]).
     pub integrator: Integrator,
     total_mass: f64,
     gravity: f64,
@@ -494,7 +497,7 @@ where
             model,
             tol: Tolerances::default(),
             limits: Limits::default(),
-            integrator: crate::numerics::integrate::default_integrator(),
+            integrator: Integrator::Auto,
             total_mass,
             gravity,
             _r: PhantomData,
@@ -755,7 +758,7 @@ where
             let held = control.borrow_mut().sample(t, &q, &qd);
             held.map_err(|reason| Failure::NoInput {
                 t: t_start + t,
-                reason,
+                reason: reason.to_string(),
                 state: to_vec(y),
             })
         };

@@ -295,7 +295,8 @@ fn refused_robots_and_settings_have_messages() {
         &qd,
     )
     .err()
-    .expect("refused");
+    .expect("refused")
+    .to_string();
     assert!(
         e.contains("ankle_torque") && e.contains("telescopic_biped"),
         "{e}"
@@ -316,7 +317,7 @@ fn refused_robots_and_settings_have_messages() {
             .validate()
             .err()
             .unwrap_or_else(|| panic!("{what} accepted"));
-        assert!(!e.is_empty());
+        assert!(!e.to_string().is_empty());
     }
 }
 

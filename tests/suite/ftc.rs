@@ -275,13 +275,15 @@ fn bad_options_are_refused_with_a_message() {
     for (o, key) in cases {
         match Setup::from_options(entry(), &o) {
             Ok(_) => panic!("accepted: {o:?}"),
-            Err(e) => assert!(e.contains(key), "`{e}` should mention {key}"),
+            Err(e) => assert!(e.to_string().contains(key), "`{e}` should mention {key}"),
         }
     }
     // option strings are parsed before a set-up sees them
-    let e = "linear".parse::<Cubic>().unwrap_err();
+    let e = "linear".parse::<Cubic>().unwrap_err().to_string();
     assert!(e.contains("--cubic is paper or zero-slope"), "{e}");
-    let e = stride::sim::deviation::parse_direction("diagonal", 1, 1).unwrap_err();
+    let e = stride::sim::deviation::parse_direction("diagonal", 1, 1)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("--direction is scale, axis:i or random"), "{e}");
     assert!(stride::sim::deviation::parse_deviation("-0.01").is_err());
     assert_eq!(stride::sim::deviation::parse_deviation("4%").unwrap(), 0.04);

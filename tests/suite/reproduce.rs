@@ -347,7 +347,8 @@ fn a_missing_or_null_field_is_an_error_naming_it() {
         }
         std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
         let err = stride::paper::results::load::<Results>(&path)
-            .expect_err("an incomplete results.json must not load");
+            .expect_err("an incomplete results.json must not load")
+            .to_string();
         if replacement.is_none() {
             assert!(
                 err.contains(&format!("missing field `{field}`")),
@@ -357,7 +358,9 @@ fn a_missing_or_null_field_is_an_error_naming_it() {
             assert!(err.contains("null"), "{parent}/{field}: {err}");
         }
         // and --only refuses it with that sentence
-        let e = stride::paper::reproduce::redraw(&out, "report").expect_err("redraw");
+        let e = stride::paper::reproduce::redraw(&out, "report")
+            .expect_err("redraw")
+            .to_string();
         assert_eq!(e, err);
     }
     let _ = std::fs::remove_dir_all(&out);
@@ -388,7 +391,9 @@ fn only_redraws_each_figure_and_the_report_from_the_saved_files() {
     let files = stride::paper::reproduce::redraw(&out, "fig15").unwrap();
     assert!(files[0].ends_with("fig15_phase_diagram.svg"));
     for bad in ["fig99", "fig0", ""] {
-        let e = stride::paper::reproduce::redraw(&out, bad).expect_err(bad);
+        let e = stride::paper::reproduce::redraw(&out, bad)
+            .expect_err(bad)
+            .to_string();
         assert!(
             e.contains("fig15_phase_diagram") && e.contains("report"),
             "{bad}: {e}"

@@ -60,7 +60,9 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     let values = entry.params_with(overrides).map_err(|e| e.to_string())?;
-    let robot = Hybrid::from_values(&values).ok_or("internal error: parameter count")?;
+    let mut robot: Hybrid<R, NS, US, NF, UF> =
+        Hybrid::from_values(&values).ok_or("internal error: parameter count")?;
+    robot.integrator = crate::methods().integrator;
     Ok((values, robot))
 }
 
@@ -72,7 +74,7 @@ fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> se
         .map(|(n, v)| (n.to_string(), json!(v)))
         .collect();
     let tol = stride::numerics::integrate::Tolerances::default();
-    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": stride::numerics::integrate::default_integrator()})
+    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": crate::methods().integrator})
 }
 
 fn print_gait(g: &Gait, names: &[String]) {
@@ -195,7 +197,7 @@ robot_command!(GaitCmd, |cmd, entry| {
     let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
-    let opts = SearchOptions::default();
+    let opts = crate::search_options();
     let weight = robot.total_mass() * robot.gravity();
     let found = match &cmd.follow {
         Some(file) => {
@@ -367,7 +369,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
     let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
-    let opts = SearchOptions::default();
+    let opts = crate::search_options();
     let weight = robot.total_mass() * robot.gravity();
     // every family the one search finds (its first is the speed scan's, mapped along its
     // curve), from the speed scan, the symmetric seeds and the model file's gait followed
@@ -622,7 +624,8 @@ where
     if values == entry.param_defaults {
         return Vec::new();
     }
-    let configure = |r: Hybrid<R, NS, US, NF, UF>| {
+    let configure = |mut r: Hybrid<R, NS, US, NF, UF>| {
+        r.integrator = crate::methods().integrator;
         with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
     };
     let Some(base) = Hybrid::<R, NS, US, NF, UF>::from_values(entry.param_defaults) else {
@@ -688,7 +691,8 @@ where
             )
         })
         .collect::<Result<_, _>>()?;
-    let configure = |r: Hybrid<R, NS, US, NF, UF>| {
+    let configure = |mut r: Hybrid<R, NS, US, NF, UF>| {
+        r.integrator = crate::methods().integrator;
         with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
     };
     let base = configure(
@@ -760,7 +764,7 @@ robot_command!(SimulateCmd, |cmd, entry| {
     let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
     let search = robot.clone().without_contact_check();
     let smap = PoincareMap::new(&search);
-    let opts = SearchOptions::default();
+    let opts = crate::search_options();
     let map = PoincareMap::new(&robot);
     // the reference the errors are measured from, its speed, and the start
     let (x_ref, speed, x0) = match cmd.start {
@@ -1013,6 +1017,8 @@ robot_command!(LqrCmd, |cmd, entry| {
         .ok_or("internal error: parameter count")?;
     let n = PoincareMap::new(&probe).dim();
     let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
+    settings.linearization = crate::methods().jacobian;
+    settings.integrator = crate::methods().integrator;
     if !o.q.is_empty() {
         settings.q = o.q.clone();
     }
@@ -1024,9 +1030,12 @@ robot_command!(LqrCmd, |cmd, entry| {
     if o.ignore_contact {
         settings.min_normal_fraction = f64::NEG_INFINITY;
     }
-    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
+    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)
+        .map_err(|e| e.to_string())?;
     let direction = o.direction;
-    direction.validate(setup.gait.x.len())?;
+    direction
+        .validate(setup.gait.x.len())
+        .map_err(|e| e.to_string())?;
     match cmd.kind {
         LqrKind::Run {
             deviation,
@@ -1146,7 +1155,8 @@ robot_command!(ReproduceCmd, |cmd, entry| {
         &cmd.out,
         cmd.quick,
         cmd.regions_directions,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     out!(
         "wrote {} files to {} in {:.1} s",
         s.files.len(),
@@ -1158,7 +1168,7 @@ robot_command!(ReproduceCmd, |cmd, entry| {
 
 /// `stride reproduce --only FIG`: one figure or the report again, from the saved results.
 pub fn redraw(out: &std::path::Path, name: &str) -> Result<(), String> {
-    let files = stride::paper::reproduce::redraw(out, name)?;
+    let files = stride::paper::reproduce::redraw(out, name).map_err(|e| e.to_string())?;
     out!(
         "redrew {} from {}",
         files
@@ -1306,7 +1316,8 @@ fn write_design(
     }
     let [a, b] = r.ranges[0];
     let log_x = a > 0.0 && b > 0.0 && (b / a > 4.0 || a / b > 4.0);
-    stride::paper::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)?;
+    stride::paper::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)
+        .map_err(|e| e.to_string())?;
     eprintln!(
         "wrote {}, design_map.svg and design_map.png in {}",
         path.display(),
@@ -1366,7 +1377,8 @@ robot_command!(DesignCmd, |cmd, entry| {
         let shard = cmd.shard.shard();
         let (total, points) = stride::experiments::design::design_points::<R, NS, US, NF, UF>(
             entry, &cmd.opts, shard, &progress,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         let settings = json!({"model": entry.name, "options": &cmd.opts});
         let stage = stride::experiments::design::DESIGN_STAGES[0];
         let records: Vec<stride::experiments::shard::PointRecord> = points
@@ -1401,7 +1413,8 @@ robot_command!(DesignCmd, |cmd, entry| {
             .map_err(|e| format!("--out: cannot create {}: {e}", dir.display()))?;
     }
     let report =
-        stride::experiments::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)?;
+        stride::experiments::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)
+            .map_err(|e| e.to_string())?;
     if let Some(dir) = &cmd.out {
         write_design(dir, &report)?;
     }

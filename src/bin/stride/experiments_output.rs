@@ -136,7 +136,8 @@ pub(crate) fn ftc_command<R, const NS: usize, const US: usize, const NF: usize, 
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let mut setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+    let mut setup =
+        Setup::<R, NS, US, NF, UF>::from_options(entry, o).map_err(|e| e.to_string())?;
     // a run ends where its report says it failed: no steps past that are computed
     setup.zmp.stop_outside_foot = Some((setup.foot, !setup.ignore_contact));
     let plant = setup.plant();
@@ -279,7 +280,7 @@ where
         return Err("the sweep has more than 400 points; raise --step".into());
     }
     sweep_steps(o.steps)?;
-    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o).map_err(|e| e.to_string())?;
     let search = ThresholdSearch {
         foot: setup.foot,
         steps: o.steps,
@@ -461,7 +462,7 @@ where
     if shards.active() && csv.is_some() {
         return Err("--csv goes with `stride merge` when the search is sharded (--jsonl)".into());
     }
-    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o).map_err(|e| e.to_string())?;
     let names = gain_names(NS);
     let n = (half_width / fine).round() as u64;
     let per_grid = 3u64.pow(2 * NS as u32);

@@ -162,6 +162,7 @@ struct RunArgs {
 impl RunArgs {
     fn direction(&self) -> Result<stride::sim::deviation::Direction, String> {
         stride::sim::deviation::parse_direction(&self.direction, self.seed, self.samples)
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -220,7 +221,10 @@ impl CtrlArgs {
             a_diag: self.a_diag.clone(),
             gamma: self.gamma,
             t_cs: self.t_cs,
-            cubic: self.cubic.parse()?,
+            cubic: self
+                .cubic
+                .parse::<stride::control::ftc::Cubic>()
+                .map_err(|e| e.to_string())?,
             speed: self.run.speed,
             params: self.run.params.clone(),
             plant_params: self.plant_params.clone(),
@@ -230,6 +234,7 @@ impl CtrlArgs {
             foot: self.foot,
             zmp_samples: None,
             ignore_contact: self.ignore_contact,
+            methods: methods(),
         })
     }
 }
@@ -1049,10 +1054,31 @@ fn models(as_json: bool) {
     }
 }
 
+/// The `--integrator` and `--jacobian` of this invocation, set once by [`run`] before any work
+/// and read where the binary builds its simulators, search options and experiment options
+/// (the library has no such default: every option struct carries its choice).
+static METHODS: std::sync::OnceLock<stride::experiments::controlled::Methods> =
+    std::sync::OnceLock::new();
+
+/// The numerical methods this invocation's flags chose.
+pub(crate) fn methods() -> stride::experiments::controlled::Methods {
+    METHODS.get().copied().unwrap_or_default()
+}
+
+/// Search options with this invocation's `--jacobian`.
+pub(crate) fn search_options() -> stride::gaits::poincare::SearchOptions {
+    stride::gaits::poincare::SearchOptions {
+        jacobian: methods().jacobian,
+        ..Default::default()
+    }
+}
+
 /// Runs the command; `Err` is the message for the user.
 fn run(cli: Cli) -> Result<(), String> {
-    stride::numerics::integrate::set_default_integrator(cli.integrator.into());
-    stride::gaits::poincare::set_default_jacobian(cli.jacobian.into());
+    let _ = METHODS.set(stride::experiments::controlled::Methods {
+        integrator: cli.integrator.into(),
+        jacobian: cli.jacobian.into(),
+    });
     match cli.command {
         Command::Dynamics {
             phase,
@@ -1287,6 +1313,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     step,
                     branch_tries,
                     follow_branches: !no_branch_points,
+                    methods: methods(),
                 },
                 json,
             },

@@ -87,7 +87,7 @@ impl RobotVisitor for RegionsCmd {
         entry: &'static ModelEntry,
     ) -> Self::Output {
         let search = &self.search;
-        search.validate()?;
+        search.validate().map_err(|e| e.to_string())?;
         let points = search.sizes.len() * search.directions;
         if points > MAX_POINTS {
             return Err(format!(
@@ -95,7 +95,8 @@ impl RobotVisitor for RegionsCmd {
             ));
         }
         let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(&values)?;
+        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(&values, crate::methods())
+            .map_err(|e| e.to_string())?;
         let bar = indicatif::ProgressBar::new(points as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template(
