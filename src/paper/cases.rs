@@ -17,6 +17,9 @@ pub fn pct(p: f64) -> String {
     format!("{} %", (p * 100.0 * 1000.0).round() / 1000.0)
 }
 
-pub(crate) fn base_options() -> FtcOptions {
-    FtcOptions::paper_case(0.0, CASE_STEPS)
+pub(crate) fn base_options(methods: crate::experiments::controlled::Methods) -> FtcOptions {
+    FtcOptions {
+        methods,
+        ..FtcOptions::paper_case(0.0, CASE_STEPS)
+    }
 }

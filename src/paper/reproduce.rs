@@ -22,7 +22,7 @@ use super::PaperError;
 use crate::control::ftc::{ground_reaction, ControlledRun, FiniteTime};
 use crate::control::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
 use crate::experiments::controlled::{
-    foot_objective, model_error, threshold, tune, CurvePoint, FtcOptions, Setup, Tune,
+    foot_objective, model_error, threshold, tune, CurvePoint, FtcOptions, Methods, Setup, Tune,
 };
 use crate::gaits::passive_run::run_passive;
 use crate::gaits::poincare::{Gait, PoincareMap, SearchOptions};
@@ -166,12 +166,17 @@ fn family_section<R, const NS: usize, const US: usize, const NF: usize, const UF
     gait: &Gait,
     weight: f64,
     quick: bool,
+    methods: Methods,
 ) -> Result<FamilySection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let dv = if quick { 0.25 } else { 0.1 };
-    let fam = map.family_through(gait, dv, &SearchOptions::default(), |_| {});
+    let opts = SearchOptions {
+        jacobian: methods.jacobian,
+        ..SearchOptions::default()
+    };
+    let fam = map.family_through(gait, dv, &opts, |_| {});
     let (lo, hi) = fam.range();
     let names = map.names();
     Ok(FamilySection {
@@ -204,6 +209,7 @@ fn passive_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const 
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
     model: &'m R::Model,
     gait: &Gait,
+    methods: Methods,
 ) -> Result<PassiveRuns<'m, R, NS, US, NF, UF>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -213,7 +219,8 @@ where
     let mut dev_traj = Trajectory::<R, NS, US, NF, UF>::new(model, 6);
     let x_dev = deviated_starts(&gait.x, PASSIVE_DEVIATION, &Direction::Scale).remove(0);
     // the contact check of the simulator (1 % of the weight) applies to the passive run
-    let checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
+    let mut checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
+    checked.integrator = methods.integrator;
     let checked_map = PoincareMap::new(&checked);
     let run = run_passive(&checked_map, &x_dev, &gait.x, 20, &mut dev_traj);
     let section = PassiveSection {
@@ -420,12 +427,17 @@ fn lqr_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: 
     entry: &'static ModelEntry,
     model: &'m R::Model,
     gait: &Gait,
+    methods: Methods,
 ) -> Result<Result<LqrRuns<'m, R, NS, US, NF, UF>, crate::control::ControlError>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let values = entry.param_defaults.to_vec();
-    let settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1);
+    let settings = LqrSettings {
+        linearization: methods.jacobian,
+        integrator: methods.integrator,
+        ..LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1)
+    };
     // a robot whose section map the LQR cannot stabilize has no LQR sections (its reason
     // is kept in `lqr_skipped`); every other error is the run's
     let setup = match LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &settings) {
@@ -443,7 +455,8 @@ where
         }
         cases.push(typed::<LqrCase>("lqr case", v)?);
     }
-    let free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
+    let mut free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
+    free_robot.integrator = methods.integrator;
     let free_map = PoincareMap::new(&free_robot);
     let mut free = Vec::new();
     let mut free_trajs = Vec::new();
@@ -588,6 +601,7 @@ fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
 fn threshold_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     quick: bool,
+    methods: Methods,
 ) -> Result<ThresholdSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -597,7 +611,7 @@ where
         &FtcOptions {
             foot: Some(THRESHOLD_FOOT),
             steps: 2,
-            ..base_options()
+            ..base_options(methods)
         },
     )?;
     let (sweep_step, resolution) = if quick { (0.01, 1e-4) } else { (0.005, 1e-5) };
@@ -673,16 +687,15 @@ fn regions_section<R, const NS: usize, const US: usize, const NF: usize, const U
     entry: &'static ModelEntry,
     quick: bool,
     directions: Option<usize>,
+    methods: Methods,
 ) -> Result<RegionsSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let t0 = std::time::Instant::now();
     let values = entry.params_with(&[])?;
-    let setup = crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(
-        &values,
-        Default::default(),
-    )?;
+    let setup =
+        crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(&values, methods)?;
     let search = regions_search(quick, directions);
     let regions = crate::experiments::regions::regions(&setup, &search, |_| {});
     let list = |v: &[f64], k: f64| {
@@ -715,6 +728,7 @@ fn design_map_section<R, const NS: usize, const US: usize, const NF: usize, cons
     entry: &'static ModelEntry,
     target_speed: f64,
     quick: bool,
+    methods: Methods,
 ) -> Option<Result<DesignMapSection, PaperError>>
 where
     R: Robot<NS, US, NF, UF>,
@@ -730,7 +744,7 @@ where
         step: 0.5,
         branch_tries: 0,
         follow_branches: true,
-        methods: Default::default(),
+        methods,
     };
     let report = match crate::experiments::design::design::<R, NS, US, NF, UF>(entry, &o, &|_| {}) {
         Ok(r) => r,
@@ -780,6 +794,7 @@ fn tune_section<R, const NS: usize, const US: usize, const NF: usize, const UF: 
     error: &[(String, f64)],
     quick: bool,
     bar: &indicatif::ProgressBar,
+    methods: Methods,
 ) -> Result<TuneSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -789,14 +804,14 @@ where
         &FtcOptions {
             steps: 2,
             plant_params: error.to_vec(),
-            ..base_options()
+            ..base_options(methods)
         },
     )?;
     let exact_setup = Setup::<R, NS, US, NF, UF>::from_options(
         entry,
         &FtcOptions {
             steps: 2,
-            ..base_options()
+            ..base_options(methods)
         },
     )?;
     let tuned = if quick {
@@ -1009,12 +1024,14 @@ fn write_results(
 /// Runs everything and writes the figures, animations, `results.json`, `traces.json` and
 /// `report.md` into `out_dir` (created if needed). `quick`: coarser gain search, family, sweep
 /// and bisection. `regions_directions`: random directions per size of the regions section
-/// (default [`REGIONS_DIRECTIONS`], 6 with `quick`).
+/// (default [`REGIONS_DIRECTIONS`], 6 with `quick`). `methods`: the integrator and Jacobian
+/// method of every simulation and search (`Methods::default()` for the paper's numbers).
 pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     out_dir: &Path,
     quick: bool,
     regions_directions: Option<usize>,
+    methods: Methods,
 ) -> Result<Summary, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -1029,7 +1046,7 @@ where
     let error = model_error::<R, NS, US, NF, UF>(entry);
 
     tm.start("the default gait");
-    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options())?;
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options(methods))?;
     let gait = setup.gait.clone();
     let plant = setup.plant();
     let model_sec = model_section(entry, &plant, &error);
@@ -1039,12 +1056,12 @@ where
     tm.done("gait");
 
     tm.start("the gait family");
-    let family = family_section(&map, &gait, weight, quick)?;
+    let family = family_section(&map, &gait, weight, quick, methods)?;
     tm.done("gait family");
 
     tm.start("passive runs");
     let model = plant.model.clone();
-    let passive = passive_runs(&map, &model, &gait)?;
+    let passive = passive_runs(&map, &model, &gait, methods)?;
     tm.done("passive runs");
 
     tm.start("finite-time controller, 1 / 4 / 8 %");
@@ -1059,12 +1076,16 @@ where
     tm.done("ftc cases");
 
     tm.start("sensitivity of the foot length");
-    let sensitivity =
-        sensitivity::sensitivity_section::<R, NS, US, NF, UF>(entry, &error, gait.step.speed)?;
+    let sensitivity = sensitivity::sensitivity_section::<R, NS, US, NF, UF>(
+        entry,
+        &error,
+        gait.step.speed,
+        methods,
+    )?;
     tm.done("sensitivity");
 
     tm.start("event-based LQR design and runs");
-    let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)? {
+    let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait, methods)? {
         Ok(runs) => (Some(runs), None),
         Err(reason) => (None, Some(reason.to_string())),
     };
@@ -1075,6 +1096,7 @@ where
         entry,
         crate::paper::report::paper().gait_speed,
         quick,
+        methods,
     )
     .transpose()?;
     tm.done("design map");
@@ -1091,14 +1113,14 @@ where
     let ((thr, region, regions), tuned) = rayon::join(
         || {
             (
-                threshold_section::<R, NS, US, NF, UF>(entry, quick),
+                threshold_section::<R, NS, US, NF, UF>(entry, quick, methods),
                 lqr.as_ref()
                     .map(|l| region_section(&l.setup, quick))
                     .transpose(),
-                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions),
+                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions, methods),
             )
         },
-        || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar),
+        || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar, methods),
     );
     tune_bar.finish_and_clear();
     tm.done("threshold, regions, gain search");

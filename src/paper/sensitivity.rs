@@ -74,10 +74,11 @@ fn variants(
     error: &[(String, f64)],
     speed: f64,
     ns: usize,
+    methods: crate::experiments::controlled::Methods,
 ) -> Vec<(String, String, FtcOptions, Direction)> {
     let base = FtcOptions {
         steps: 1,
-        ..base_options()
+        ..base_options(methods)
     };
     let scale = Direction::Scale;
     let mut v = vec![(
@@ -182,6 +183,7 @@ pub fn sensitivity_section<R, const NS: usize, const US: usize, const NF: usize,
     entry: &'static ModelEntry,
     error: &[(String, f64)],
     speed: f64,
+    methods: crate::experiments::controlled::Methods,
 ) -> Result<SensitivitySection, crate::paper::PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -190,7 +192,7 @@ where
     let ankle = R::ROLES
         .ankle_torque
         .ok_or(crate::paper::PaperError::NoAnkle)?;
-    let rows = variants(error, speed, NS)
+    let rows = variants(error, speed, NS, methods)
         .into_par_iter()
         .map(
             |(factor, setting, o, direction)| -> Result<SensitivityRow, crate::paper::PaperError> {

@@ -28,7 +28,7 @@ fn quick_run() -> &'static (PathBuf, Summary) {
             3,
             4,
             1,
-        >(entry, &dir, true, None)
+        >(entry, &dir, true, None, Default::default())
         .expect("reproduce --quick");
         eprintln!(
             "reproduce --quick: {:.1} s ({:?})",

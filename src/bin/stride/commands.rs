@@ -55,6 +55,7 @@ pub fn on_robot<V: RobotVisitor<Output = Result<(), String>>>(
 fn robot_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &ModelEntry,
     overrides: &[(String, f64)],
+    methods: stride::experiments::controlled::Methods,
 ) -> Result<(Vec<f64>, Hybrid<R, NS, US, NF, UF>), String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -62,11 +63,16 @@ where
     let values = entry.params_with(overrides).map_err(|e| e.to_string())?;
     let mut robot: Hybrid<R, NS, US, NF, UF> =
         Hybrid::from_values(&values).ok_or("internal error: parameter count")?;
-    robot.integrator = crate::methods().integrator;
+    robot.integrator = methods.integrator;
     Ok((values, robot))
 }
 
-fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> serde_json::Value {
+fn settings_json(
+    entry: &ModelEntry,
+    values: &[f64],
+    opts: &SearchOptions,
+    integrator: stride::numerics::integrate::Integrator,
+) -> serde_json::Value {
     let params: serde_json::Map<String, serde_json::Value> = entry
         .param_names
         .iter()
@@ -74,7 +80,7 @@ fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> se
         .map(|(n, v)| (n.to_string(), json!(v)))
         .collect();
     let tol = stride::numerics::integrate::Tolerances::default();
-    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": crate::methods().integrator})
+    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": integrator})
 }
 
 fn print_gait(g: &Gait, names: &[String]) {
@@ -179,6 +185,8 @@ where
 
 /// `stride gait`.
 pub struct GaitCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Requested speed (default: the model's default gait).
     pub speed: Option<f64>,
     /// Parameter overrides.
@@ -193,11 +201,14 @@ pub struct GaitCmd {
 
 robot_command!(GaitCmd, |cmd, entry| {
     check_speed(cmd.speed)?;
-    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params, cmd.methods)?;
     let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
-    let opts = crate::search_options();
+    let opts = SearchOptions {
+        jacobian: cmd.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let weight = robot.total_mass() * robot.gravity();
     let found = match &cmd.follow {
         Some(file) => {
@@ -207,6 +218,7 @@ robot_command!(GaitCmd, |cmd, entry| {
                 file,
                 cmd.max_phase_time,
                 &opts,
+                cmd.methods.integrator,
             )?;
             let origin = Some(stride::gaits::atlas::GaitOrigin::Followed);
             match cmd.speed {
@@ -230,7 +242,7 @@ robot_command!(GaitCmd, |cmd, entry| {
             if cmd.json {
                 let record = GaitRecord::new(&g, &names, weight).with_floquet_modes(&g);
                 let mut v = json!(record);
-                v["settings"] = settings_json(entry, &values, &opts);
+                v["settings"] = settings_json(entry, &values, &opts, cmd.methods.integrator);
                 v["settings"]["max_phase_time"] = json!(cmd.max_phase_time);
                 if let Some(o) = origin {
                     v["origin"] = json!(o);
@@ -267,6 +279,8 @@ robot_command!(GaitCmd, |cmd, entry| {
 
 /// `stride gaits`.
 pub struct GaitsCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Lowest speed to report, m/s (default: wherever the family ends).
     pub from: Option<f64>,
     /// Highest speed to report, m/s.
@@ -365,19 +379,34 @@ robot_command!(GaitsCmd, |cmd, entry| {
             ));
         }
     }
-    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params, cmd.methods)?;
     let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
-    let opts = crate::search_options();
+    let opts = SearchOptions {
+        jacobian: cmd.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let weight = robot.total_mass() * robot.gravity();
     // every family the one search finds (its first is the speed scan's, mapped along its
     // curve), from the speed scan, the symmetric seeds and the model file's gait followed
     // through the parameter change
-    let mut extra = parameter_seed::<R, NS, US, NF, UF>(entry, &values, cmd.max_phase_time, &opts);
+    let mut extra = parameter_seed::<R, NS, US, NF, UF>(
+        entry,
+        &values,
+        cmd.max_phase_time,
+        &opts,
+        cmd.methods.integrator,
+    );
     if let Some(file) = &cmd.follow {
-        let g =
-            followed_gait::<R, NS, US, NF, UF>(entry, &values, file, cmd.max_phase_time, &opts)?;
+        let g = followed_gait::<R, NS, US, NF, UF>(
+            entry,
+            &values,
+            file,
+            cmd.max_phase_time,
+            &opts,
+            cmd.methods.integrator,
+        )?;
         extra.insert(
             0,
             (g, stride::gaits::atlas::SeedSource::ParameterContinuation),
@@ -471,7 +500,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if cmd.json {
-        let mut settings = settings_json(entry, &values, &opts);
+        let mut settings = settings_json(entry, &values, &opts, cmd.methods.integrator);
         settings["max_phase_time"] = json!(cmd.max_phase_time);
         let v = json!({
             "model": entry.name,
@@ -617,6 +646,7 @@ fn parameter_seed<R, const NS: usize, const US: usize, const NF: usize, const UF
     values: &[f64],
     max_phase_time: f64,
     opts: &SearchOptions,
+    integrator: stride::numerics::integrate::Integrator,
 ) -> Vec<(Gait, stride::gaits::atlas::SeedSource)>
 where
     R: Robot<NS, US, NF, UF>,
@@ -625,7 +655,7 @@ where
         return Vec::new();
     }
     let configure = |mut r: Hybrid<R, NS, US, NF, UF>| {
-        r.integrator = crate::methods().integrator;
+        r.integrator = integrator;
         with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
     };
     let Some(base) = Hybrid::<R, NS, US, NF, UF>::from_values(entry.param_defaults) else {
@@ -652,6 +682,7 @@ fn followed_gait<R, const NS: usize, const US: usize, const NF: usize, const UF:
     file: &std::path::Path,
     max_phase_time: f64,
     opts: &SearchOptions,
+    integrator: stride::numerics::integrate::Integrator,
 ) -> Result<Gait, String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -692,7 +723,7 @@ where
         })
         .collect::<Result<_, _>>()?;
     let configure = |mut r: Hybrid<R, NS, US, NF, UF>| {
-        r.integrator = crate::methods().integrator;
+        r.integrator = integrator;
         with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
     };
     let base = configure(
@@ -715,6 +746,8 @@ where
 
 /// `stride simulate`.
 pub struct SimulateCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Steps to run.
     pub steps: usize,
     /// Gait speed (default: the default gait).
@@ -761,10 +794,13 @@ robot_command!(SimulateCmd, |cmd, entry| {
         ));
     }
     check_speed(cmd.speed)?;
-    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params, cmd.methods)?;
     let search = robot.clone().without_contact_check();
     let smap = PoincareMap::new(&search);
-    let opts = crate::search_options();
+    let opts = SearchOptions {
+        jacobian: cmd.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let map = PoincareMap::new(&robot);
     // the reference the errors are measured from, its speed, and the start
     let (x_ref, speed, x0) = match cmd.start {
@@ -804,7 +840,7 @@ robot_command!(SimulateCmd, |cmd, entry| {
     }
     if cmd.json {
         let v = json!({
-            "settings": {"model": entry.name, "speed": speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "start": start_json(cmd.start), "params": settings_json(entry, &values, &opts)["params"]},
+            "settings": {"model": entry.name, "speed": speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "start": start_json(cmd.start), "params": settings_json(entry, &values, &opts, cmd.methods.integrator)["params"]},
             "reference": x_ref, "start": run.start, "start_error_norm": run.start_error_norm,
             "steps": run.steps, "failure": run.failure,
         });
@@ -953,6 +989,8 @@ robot_command!(CtrlCmd, |cmd, entry| {
 
 /// Options of the LQR commands.
 pub struct LqrOptions {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// The deviation's direction.
     pub direction: stride::sim::deviation::Direction,
     /// Gait speed (default: the default gait).
@@ -1017,8 +1055,8 @@ robot_command!(LqrCmd, |cmd, entry| {
         .ok_or("internal error: parameter count")?;
     let n = PoincareMap::new(&probe).dim();
     let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
-    settings.linearization = crate::methods().jacobian;
-    settings.integrator = crate::methods().integrator;
+    settings.linearization = o.methods.jacobian;
+    settings.integrator = o.methods.integrator;
     if !o.q.is_empty() {
         settings.q = o.q.clone();
     }
@@ -1141,6 +1179,8 @@ robot_command!(LqrCmd, |cmd, entry| {
 
 /// `stride reproduce`.
 pub struct ReproduceCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Output folder.
     pub out: PathBuf,
     /// Coarser search.
@@ -1155,6 +1195,7 @@ robot_command!(ReproduceCmd, |cmd, entry| {
         &cmd.out,
         cmd.quick,
         cmd.regions_directions,
+        cmd.methods,
     )
     .map_err(|e| e.to_string())?;
     out!(

@@ -212,6 +212,7 @@ impl CtrlArgs {
         &self,
         deviation: f64,
         steps: usize,
+        methods: stride::experiments::controlled::Methods,
     ) -> Result<stride::experiments::controlled::FtcOptions, String> {
         Ok(stride::experiments::controlled::FtcOptions {
             deviation,
@@ -234,7 +235,7 @@ impl CtrlArgs {
             foot: self.foot,
             zmp_samples: None,
             ignore_contact: self.ignore_contact,
-            methods: methods(),
+            methods,
         })
     }
 }
@@ -266,8 +267,12 @@ struct LqrArgs {
 }
 
 impl LqrArgs {
-    fn options(&self) -> Result<commands::LqrOptions, String> {
+    fn options(
+        &self,
+        methods: stride::experiments::controlled::Methods,
+    ) -> Result<commands::LqrOptions, String> {
         Ok(commands::LqrOptions {
+            methods,
             direction: self.run.direction()?,
             speed: self.run.speed,
             params: self.run.params.clone(),
@@ -1054,31 +1059,12 @@ fn models(as_json: bool) {
     }
 }
 
-/// The `--integrator` and `--jacobian` of this invocation, set once by [`run`] before any work
-/// and read where the binary builds its simulators, search options and experiment options
-/// (the library has no such default: every option struct carries its choice).
-static METHODS: std::sync::OnceLock<stride::experiments::controlled::Methods> =
-    std::sync::OnceLock::new();
-
-/// The numerical methods this invocation's flags chose.
-pub(crate) fn methods() -> stride::experiments::controlled::Methods {
-    METHODS.get().copied().unwrap_or_default()
-}
-
-/// Search options with this invocation's `--jacobian`.
-pub(crate) fn search_options() -> stride::gaits::poincare::SearchOptions {
-    stride::gaits::poincare::SearchOptions {
-        jacobian: methods().jacobian,
-        ..Default::default()
-    }
-}
-
 /// Runs the command; `Err` is the message for the user.
 fn run(cli: Cli) -> Result<(), String> {
-    let _ = METHODS.set(stride::experiments::controlled::Methods {
+    let methods = stride::experiments::controlled::Methods {
         integrator: cli.integrator.into(),
         jacobian: cli.jacobian.into(),
-    });
+    };
     match cli.command {
         Command::Dynamics {
             phase,
@@ -1104,6 +1090,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &model,
             commands::GaitCmd {
+                methods,
                 speed,
                 params,
                 json,
@@ -1125,6 +1112,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &model,
             commands::GaitsCmd {
+                methods,
                 from,
                 to,
                 step,
@@ -1149,6 +1137,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &model,
             commands::SimulateCmd {
+                methods,
                 steps,
                 speed,
                 deviation,
@@ -1170,7 +1159,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &ctrl.run.model,
             commands::CtrlCmd {
-                opts: ctrl.options(deviation, steps)?,
+                opts: ctrl.options(deviation, steps, methods)?,
                 json,
                 kind: commands::CtrlKind::Ftc { csv },
             },
@@ -1189,7 +1178,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::on_robot(
                 &ctrl.run.model,
                 commands::CtrlCmd {
-                    opts: ctrl.options(0.0, steps)?,
+                    opts: ctrl.options(0.0, steps, methods)?,
                     json,
                     kind: commands::CtrlKind::Threshold {
                         max,
@@ -1214,7 +1203,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &ctrl.run.model,
             commands::CtrlCmd {
-                opts: ctrl.options(deviation, steps)?,
+                opts: ctrl.options(deviation, steps, methods)?,
                 json,
                 kind: commands::CtrlKind::Tune {
                     coarse,
@@ -1235,7 +1224,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &lqr.run.model,
             commands::LqrCmd {
-                opts: lqr.options()?,
+                opts: lqr.options(methods)?,
                 json,
                 kind: commands::LqrKind::Run {
                     deviation,
@@ -1247,7 +1236,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Command::LqrRegion { lqr, max, json } => commands::on_robot(
             &lqr.run.model,
             commands::LqrCmd {
-                opts: lqr.options()?,
+                opts: lqr.options(methods)?,
                 json,
                 kind: commands::LqrKind::Region { max },
             },
@@ -1280,6 +1269,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::on_robot(
                 &model,
                 regions_output::RegionsCmd {
+                    methods,
                     search,
                     params,
                     json,
@@ -1313,7 +1303,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     step,
                     branch_tries,
                     follow_branches: !no_branch_points,
-                    methods: methods(),
+                    methods,
                 },
                 json,
             },
@@ -1329,6 +1319,7 @@ fn run(cli: Cli) -> Result<(), String> {
             None => commands::on_robot(
                 &model,
                 commands::ReproduceCmd {
+                    methods,
                     out,
                     quick,
                     regions_directions,

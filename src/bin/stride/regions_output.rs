@@ -14,6 +14,8 @@ const MAX_POINTS: usize = 100_000;
 
 /// `stride regions`.
 pub struct RegionsCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// What to measure.
     pub search: RegionsSearch,
     /// Parameter overrides.
@@ -95,7 +97,7 @@ impl RobotVisitor for RegionsCmd {
             ));
         }
         let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(&values, crate::methods())
+        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(&values, self.methods)
             .map_err(|e| e.to_string())?;
         let bar = indicatif::ProgressBar::new(points as u64);
         bar.set_style(
