@@ -719,8 +719,9 @@ impl Lqr {
     }
 }
 
-/// One completed step of an LQR run (JSON field names are an interface).
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+/// One completed step of an LQR run (JSON field names are an interface; `results.json` of
+/// `stride reproduce` holds it as it is, and reads it back).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LqrStep {
     /// Step number, from 1.
     pub step: usize,

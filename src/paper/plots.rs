@@ -296,7 +296,7 @@ fn lqr_labels(r: &Results) -> Vec<String> {
         .map(|c| {
             let (l, n) = (pct(c.deviation), c.steps.len());
             match &c.failure {
-                Some(f) => format!("{l}: fails in step {} ({})", n + 1, f.kind),
+                Some(f) => format!("{l}: fails in step {} ({})", n + 1, f.kind()),
                 None => format!("{l}: {n} steps"),
             }
         })
@@ -343,7 +343,7 @@ fn fig_passive_divergence(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<Pat
     let mut errs = vec![(0.0, p.start_error_norm)];
     errs.extend(p.steps.iter().map(|s| (s.step as f64, s.error_norm)));
     let how = match &p.failure {
-        Some(f) => format!("(fails in step {}: {})", p.steps.len() + 1, f.kind),
+        Some(f) => format!("(fails in step {}: {})", p.steps.len() + 1, f.kind()),
         None => format!("({} steps)", p.steps.len()),
     };
     figures::fig_passive_divergence(

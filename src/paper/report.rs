@@ -310,7 +310,7 @@ fn lqr_rows(s: &mut String, r: &Results, p: &Paper) {
         .cases
         .iter()
         .map(|c| match &c.failure {
-            Some(fl) => format!("fails ({})", fl.kind),
+            Some(fl) => format!("fails ({})", fl.kind()),
             None => format!("returns to {}", sci(c.final_error_norm)),
         })
         .collect::<Vec<_>>();
@@ -319,7 +319,7 @@ fn lqr_rows(s: &mut String, r: &Results, p: &Paper) {
         .cases_contact_not_enforced
         .iter()
         .map(|c| match &c.failure {
-            Some(fl) => format!("fails in step {} ({})", c.steps_completed + 1, fl.kind),
+            Some(fl) => format!("fails in step {} ({})", c.steps_completed + 1, fl.kind()),
             None => format!(
                 "error {} after {} steps",
                 sci(c.final_error_norm),
@@ -715,7 +715,7 @@ fn passive(s: &mut String, r: &Results) {
         p.steps_completed,
         p.failure
             .as_ref()
-            .map_or(String::new(), |fl| format!(" and then fails (`{}`)", fl.kind)),
+            .map_or(String::new(), |fl| format!(" and then fails (`{}`)", fl.kind())),
         median(&p.growth_per_step).map_or("—".into(), |x| f(x, 2)),
         f(r.gait.max_abs_multiplier, 2)
     );

@@ -20,7 +20,7 @@ use super::{plots, results, sensitivity};
 
 use super::PaperError;
 use crate::control::ftc::{ground_reaction, ControlledRun, FiniteTime};
-use crate::control::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
+use crate::control::lqr::{lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
 use crate::experiments::controlled::{
     foot_objective, model_error, threshold, tune, CurvePoint, FtcOptions, Methods, Setup, Tune,
 };
@@ -61,12 +61,6 @@ pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
 /// A typed record from a JSON value the library wrote: a missing field is an error naming it.
 fn typed<T: serde::de::DeserializeOwned>(what: &'static str, v: Value) -> Result<T, PaperError> {
     serde_json::from_value(v).map_err(|source| PaperError::Json { what, source })
-}
-
-fn failure_record(
-    f: &Option<crate::sim::hybrid::Failure>,
-) -> Result<Option<FailureRecord>, PaperError> {
-    f.as_ref().map(|f| mirror("failure", f)).transpose()
 }
 
 /// Splits points at non-finite coordinates into pieces, each thinned to at most
@@ -181,8 +175,8 @@ where
     let names = map.names();
     Ok(FamilySection {
         range: [lo, hi],
-        low_end: mirror("family end", &fam.low_end)?,
-        high_end: mirror("family end", &fam.high_end)?,
+        low_end: family_end(fam.low_end),
+        high_end: family_end(fam.high_end),
         dv,
         gaits: fam
             .gaits
@@ -226,8 +220,8 @@ where
     let section = PassiveSection {
         deviation: PASSIVE_DEVIATION,
         start_error_norm: run.start_error_norm,
-        steps: mirror("passive steps", &run.steps)?,
-        failure: failure_record(&run.failure)?,
+        steps: run.steps.iter().map(PassiveStep::from).collect(),
+        failure: run.failure.clone(),
         steps_completed: run.steps.len(),
         growth_per_step: run
             .steps
@@ -267,17 +261,19 @@ where
     let first_stance = match run.steps.first() {
         None => None,
         Some(s) => {
-            let full: std::collections::BTreeMap<String, Value> =
-                typed("finite-time step", setup.report_json(s))?;
             let mut peak_inputs = std::collections::BTreeMap::new();
-            for name in R::Stance::INPUTS {
+            for (i, name) in R::Stance::INPUTS.iter().enumerate() {
                 let key = format!("max_abs_{}", name.to_lowercase());
-                let v = full.get(&key).and_then(Value::as_f64).ok_or_else(|| {
-                    PaperError::MissingInput {
+                // a peak that is not a number would be `null` in the JSON
+                let v = s
+                    .max_abs_inputs
+                    .get(i)
+                    .copied()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| PaperError::MissingInput {
                         key: key.clone(),
                         input: name,
-                    }
-                })?;
+                    })?;
                 peak_inputs.insert(key, v);
             }
             Some(FirstStance {
@@ -294,7 +290,7 @@ where
         deviation,
         start_error_norm: run.start_error_norm,
         steps,
-        failure: failure_record(&run.failure)?,
+        failure: run.failure.clone(),
         steps_completed: run.steps.len(),
         first_zmp_left_foot_step: run
             .steps
@@ -409,19 +405,39 @@ where
     free_trajs: Vec<Trajectory<'m, R, NS, US, NF, UF>>,
 }
 
-/// The design's fields that `lqr_json` repeats in every case and the LQR section holds once.
-const LQR_DESIGN_KEYS: [&str; 10] = [
-    "a",
-    "b",
-    "open_loop_multipliers",
-    "closed_loop_eigenvalues",
-    "k",
-    "unit_multiplier",
-    "dare_residual",
-    "dare_iterations",
-    "fixed_point_residual",
-    "closed_loop_spectral_radius",
-];
+/// An LQR case with the contact enforced, as `stride lqr --json` runs it (the plant of the
+/// setup, a deviation along x*), without the design, which the LQR section holds once.
+fn lqr_case<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &LqrSetup<R, NS, US, NF, UF>,
+    deviation: f64,
+) -> Result<LqrCase, PaperError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let plant = setup.plant();
+    let map = PoincareMap::new(&plant);
+    let x0 = deviated_starts(&setup.gait.x, deviation, &Direction::Scale).remove(0);
+    let run = crate::control::lqr::run_lqr(&map, &setup.lqr, &x0, CASE_STEPS, None);
+    let mut settings = setup.settings_json(Some(deviation), &Direction::Scale);
+    settings["steps"] = json!(CASE_STEPS);
+    let rest: Rest = [
+        ("start".to_string(), json!(run.start)),
+        ("fixed_point".to_string(), json!(setup.gait.x)),
+        ("u_names".to_string(), json!(setup.lqr.param.names())),
+    ]
+    .into_iter()
+    .collect();
+    Ok(LqrCase {
+        deviation,
+        start_error_norm: run.start_error_norm,
+        final_error_norm: run.final_error_norm(),
+        failure: run.failure.clone(),
+        failed_u: run.failed_u.clone(),
+        steps: run.steps,
+        settings: typed("lqr settings", settings)?,
+        rest,
+    })
+}
 
 fn lqr_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
@@ -444,17 +460,10 @@ where
         Ok(setup) => setup,
         Err(reason) => return Ok(Err(reason)),
     };
-    let mut cases = Vec::new();
-    for p in CASES {
-        let (mut v, _) = lqr_json(&setup, p, &Direction::Scale, CASE_STEPS, None);
-        v["deviation"] = json!(p);
-        if let Some(o) = v.as_object_mut() {
-            for k in LQR_DESIGN_KEYS {
-                o.remove(k);
-            }
-        }
-        cases.push(typed::<LqrCase>("lqr case", v)?);
-    }
+    let cases = CASES
+        .iter()
+        .map(|&p| lqr_case(&setup, p))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
     free_robot.integrator = methods.integrator;
     let free_map = PoincareMap::new(&free_robot);
@@ -468,8 +477,8 @@ where
         free.push(LqrFreeCase {
             deviation: p,
             start_error_norm: run.start_error_norm,
-            steps: mirror("lqr steps", &run.steps)?,
-            failure: failure_record(&run.failure)?,
+            steps: run.steps.clone(),
+            failure: run.failure.clone(),
             failed_u: run.failed_u.clone(),
             final_error_norm: run.final_error_norm(),
             steps_completed: run.steps.len(),
@@ -629,7 +638,7 @@ where
         threshold: thr.threshold,
         threshold_contact_feasible: thr.threshold_contact_feasible,
         spline_estimate: thr.spline_estimate,
-        sweep: mirror("threshold sweep", &thr.sweep)?,
+        sweep: thr.sweep.iter().map(SweepRecord::from).collect(),
         runs: thr.runs,
         seconds: t0.elapsed().as_secs_f64(),
         settings: ThresholdSettings {
@@ -837,7 +846,7 @@ where
         coarse_spread: tuned.coarse_spread,
         runs: tuned.runs,
         seconds: tuned.seconds,
-        curves: mirror("gain curves", &tuned.curves)?,
+        curves: tuned.curves.iter().map(CurveRecord::from).collect(),
         flat: tuned.coarse_spread.abs() <= 1e-6 * tuned.best_foot_length.abs().max(1e-3),
         mode: if quick {
             format!(
@@ -848,7 +857,7 @@ where
         },
         settings: typed("gain search settings", err_setup.settings(0.04, error))?,
         exact_spread: spread(&exact),
-        exact_curves: mirror("gain curves", &exact)?,
+        exact_curves: exact.iter().map(CurveRecord::from).collect(),
     })
 }
 

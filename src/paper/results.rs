@@ -7,8 +7,9 @@
 //! [`Traces`] (`traces.json`) holds the time series the figures draw and `results.json` does
 //! not: the first stances of the three cases, the phase-diagram curves and the passive q1(t).
 //!
-//! Records that the library hands over as typed values (steps, failures, sweep rows, curve
-//! points) are mirrored field by field. The settings echoes that the library writes as JSON
+//! Records that the library hands over as typed values are held as they are (failures, LQR
+//! steps) or converted field by field with `From` (passive steps, sweep rows, curve points).
+//! The settings echoes that the library writes as JSON
 //! (the same `settings` as the individual commands print) are typed in the fields the report
 //! reads; their other fields are kept as they are in `rest`.
 
@@ -21,17 +22,6 @@ pub type Rest = BTreeMap<String, Value>;
 
 /// A curve in pieces: each piece is a run of (x, y) points; a line breaks between pieces.
 pub type Pieces = Vec<Vec<[f64; 2]>>;
-
-/// Converts a library record to its typed mirror here (through its serialization): a field the
-/// mirror expects and the record lacks is an error naming it.
-pub fn mirror<T: DeserializeOwned>(
-    what: &'static str,
-    record: &impl Serialize,
-) -> Result<T, super::PaperError> {
-    let json = |source| super::PaperError::Json { what, source };
-    let v = serde_json::to_value(record).map_err(json)?;
-    serde_json::from_value(v).map_err(json)
-}
 
 /// A number that is finite, or `None` (a failed run's infinite objective, a NaN): JSON `null`.
 pub fn finite(x: f64) -> Option<f64> {
@@ -211,16 +201,20 @@ pub struct FamilySection {
     pub gaits: Vec<GaitRecord>,
 }
 
-/// Why a run failed (`kind`, the time, and the variant's other fields).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FailureRecord {
-    /// e.g. `hip_on_ground`.
-    pub kind: String,
-    /// Time from the start of the failing step's phase sequence, s.
-    pub t: f64,
-    /// The variant's other fields (state, phase, normal force, ...).
-    #[serde(flatten)]
-    pub detail: Rest,
+/// Why a run failed: the simulator's [`crate::sim::hybrid::Failure`] (`kind`, the time, and
+/// the variant's other fields).
+pub type FailureRecord = crate::sim::hybrid::Failure;
+
+/// The name of a family end as `results.json` spells it (its serde name).
+pub fn family_end(end: crate::gaits::poincare::FamilyEnd) -> String {
+    use crate::gaits::poincare::FamilyEnd as E;
+    match end {
+        E::FlightVanishes => "flight_vanishes",
+        E::LegCollapses => "leg_collapses",
+        E::ContactLost => "contact_lost",
+        E::Stalled => "stalled",
+    }
+    .to_string()
 }
 
 /// One passive step.
@@ -238,6 +232,19 @@ pub struct PassiveStep {
     pub flight_duration: f64,
     /// m.
     pub step_length: f64,
+}
+
+impl From<&crate::gaits::passive_run::StepRecord> for PassiveStep {
+    fn from(s: &crate::gaits::passive_run::StepRecord) -> PassiveStep {
+        PassiveStep {
+            step: s.step,
+            touchdown_state: s.touchdown_state.clone(),
+            error_norm: s.error_norm,
+            stance_duration: s.stance_duration,
+            flight_duration: s.flight_duration,
+            step_length: s.step_length,
+        }
+    }
 }
 
 /// The passive run from a small deviation.
@@ -392,6 +399,16 @@ pub struct SweepRecord {
     pub contact_feasible: bool,
 }
 
+impl From<&crate::experiments::controlled::SweepRow> for SweepRecord {
+    fn from(r: &crate::experiments::controlled::SweepRow) -> SweepRecord {
+        SweepRecord {
+            deviation: r.deviation,
+            foot_length: finite(r.foot_length),
+            contact_feasible: r.contact_feasible,
+        }
+    }
+}
+
 /// The threshold's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ThresholdSettings {
@@ -434,6 +451,16 @@ pub struct CurveRecord {
     pub value: f64,
     /// Required foot length, m (`None`: the run failed).
     pub foot_length: Option<f64>,
+}
+
+impl From<&crate::experiments::controlled::CurvePoint> for CurveRecord {
+    fn from(c: &crate::experiments::controlled::CurvePoint) -> CurveRecord {
+        CurveRecord {
+            gain: c.gain,
+            value: c.value,
+            foot_length: finite(c.foot_length),
+        }
+    }
 }
 
 /// The gain search.
@@ -505,28 +532,8 @@ pub struct LqrDesign {
     pub rest: Rest,
 }
 
-/// One LQR step.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct LqrStepRecord {
-    /// From 1.
-    pub step: usize,
-    /// The step's parameters u_k.
-    pub u: Vec<f64>,
-    /// An actuator limit clipped u_k.
-    pub saturated: bool,
-    /// Section state at the touchdown that ends the step.
-    pub touchdown_state: Vec<f64>,
-    /// ‖x_{k+1} − x*‖.
-    pub touchdown_error_norm: f64,
-    /// s.
-    pub stance_duration: f64,
-    /// s.
-    pub flight_duration: f64,
-    /// m.
-    pub step_length: f64,
-    /// N.
-    pub min_normal_force: f64,
-}
+/// One LQR step: the library's [`crate::control::lqr::LqrStep`].
+pub type LqrStepRecord = crate::control::lqr::LqrStep;
 
 /// An LQR case with the contact enforced (the fields of `stride lqr --json`, less the design).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -54,7 +54,7 @@ impl Default for Limits {
 }
 
 /// Which phase a failure happened in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PhaseKind {
     /// Stance.
@@ -74,7 +74,7 @@ impl std::fmt::Display for PhaseKind {
 
 /// Why a step failed. Every variant carries the time (from the start of the step's phase
 /// sequence, in s) and the state where it happened.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 #[allow(missing_docs)]
 pub enum Failure {
