@@ -18,10 +18,11 @@ pub use super::cases::{pct, CASES, CASE_STEPS, PASSIVE_DEVIATION, THRESHOLD_FOOT
 pub use super::results::{Results, Traces};
 use super::{plots, results, sensitivity};
 
+use super::PaperError;
 use crate::control::ftc::{ground_reaction, ControlledRun, FiniteTime};
-use crate::control::lqr::{lqr_json, lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
+use crate::control::lqr::{lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
 use crate::experiments::controlled::{
-    foot_objective, model_error, threshold, tune, CurvePoint, FtcOptions, Setup, Tune,
+    foot_objective, model_error, threshold, tune, CurvePoint, FtcOptions, Methods, Setup, Tune,
 };
 use crate::gaits::passive_run::run_passive;
 use crate::gaits::poincare::{Gait, PoincareMap, SearchOptions};
@@ -58,14 +59,8 @@ pub fn gait_json_named(g: &Gait, names: &[String], weight: f64) -> Value {
 }
 
 /// A typed record from a JSON value the library wrote: a missing field is an error naming it.
-fn typed<T: serde::de::DeserializeOwned>(what: &str, v: Value) -> Result<T, String> {
-    serde_json::from_value(v).map_err(|e| format!("{what}: {e}"))
-}
-
-fn failure_record(
-    f: &Option<crate::sim::hybrid::Failure>,
-) -> Result<Option<FailureRecord>, String> {
-    f.as_ref().map(|f| mirror("failure", f)).transpose()
+fn typed<T: serde::de::DeserializeOwned>(what: &'static str, v: Value) -> Result<T, PaperError> {
+    serde_json::from_value(v).map_err(|source| PaperError::Json { what, source })
 }
 
 /// Splits points at non-finite coordinates into pieces, each thinned to at most
@@ -114,16 +109,19 @@ impl Timer {
     }
 }
 
-fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), String> {
-    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+fn write(files: &mut Vec<PathBuf>, path: PathBuf, text: &str) -> Result<(), PaperError> {
+    if let Err(source) = std::fs::write(&path, text) {
+        return Err(PaperError::Write { path, source });
+    }
     files.push(path);
     Ok(())
 }
 
-fn json_text(what: &str, v: &impl serde::Serialize) -> Result<String, String> {
+fn json_text(what: &'static str, v: &impl serde::Serialize) -> Result<String, PaperError> {
     // through a `Value`: its maps are sorted, so every object's keys come in a stable order
-    let v = serde_json::to_value(v).map_err(|e| format!("{what}: {e}"))?;
-    serde_json::to_string_pretty(&v).map_err(|e| format!("{what}: {e}"))
+    let json = |source| PaperError::Json { what, source };
+    let v = serde_json::to_value(v).map_err(json)?;
+    serde_json::to_string_pretty(&v).map_err(json)
 }
 
 // --- the model and the gait family -------------------------------------------------------------
@@ -162,18 +160,23 @@ fn family_section<R, const NS: usize, const US: usize, const NF: usize, const UF
     gait: &Gait,
     weight: f64,
     quick: bool,
-) -> Result<FamilySection, String>
+    methods: Methods,
+) -> Result<FamilySection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let dv = if quick { 0.25 } else { 0.1 };
-    let fam = map.family_through(gait, dv, &SearchOptions::default(), |_| {});
+    let opts = SearchOptions {
+        jacobian: methods.jacobian,
+        ..SearchOptions::default()
+    };
+    let fam = map.family_through(gait, dv, &opts, |_| {});
     let (lo, hi) = fam.range();
     let names = map.names();
     Ok(FamilySection {
         range: [lo, hi],
-        low_end: mirror("family end", &fam.low_end)?,
-        high_end: mirror("family end", &fam.high_end)?,
+        low_end: family_end(fam.low_end),
+        high_end: family_end(fam.high_end),
         dv,
         gaits: fam
             .gaits
@@ -200,7 +203,8 @@ fn passive_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const 
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
     model: &'m R::Model,
     gait: &Gait,
-) -> Result<PassiveRuns<'m, R, NS, US, NF, UF>, String>
+    methods: Methods,
+) -> Result<PassiveRuns<'m, R, NS, US, NF, UF>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -209,14 +213,15 @@ where
     let mut dev_traj = Trajectory::<R, NS, US, NF, UF>::new(model, 6);
     let x_dev = deviated_starts(&gait.x, PASSIVE_DEVIATION, &Direction::Scale).remove(0);
     // the contact check of the simulator (1 % of the weight) applies to the passive run
-    let checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
+    let mut checked = Hybrid::<R, NS, US, NF, UF>::new(model.clone());
+    checked.integrator = methods.integrator;
     let checked_map = PoincareMap::new(&checked);
     let run = run_passive(&checked_map, &x_dev, &gait.x, 20, &mut dev_traj);
     let section = PassiveSection {
         deviation: PASSIVE_DEVIATION,
         start_error_norm: run.start_error_norm,
-        steps: mirror("passive steps", &run.steps)?,
-        failure: failure_record(&run.failure)?,
+        steps: run.steps.iter().map(PassiveStep::from).collect(),
+        failure: run.failure.clone(),
         steps_completed: run.steps.len(),
         growth_per_step: run
             .steps
@@ -240,7 +245,7 @@ fn ftc_case<R, const NS: usize, const US: usize, const NF: usize, const UF: usiz
     setup: &Setup<R, NS, US, NF, UF>,
     run: &ControlledRun<NS, US>,
     deviation: f64,
-) -> Result<FtcCase, String>
+) -> Result<FtcCase, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -252,18 +257,23 @@ where
             v["zmp_left_foot"] = json!(s.zmp_left_foot(setup.foot));
             typed("finite-time step", v)
         })
-        .collect::<Result<Vec<FtcStep>, String>>()?;
+        .collect::<Result<Vec<FtcStep>, PaperError>>()?;
     let first_stance = match run.steps.first() {
         None => None,
         Some(s) => {
-            let full: std::collections::BTreeMap<String, Value> =
-                typed("finite-time step", setup.report_json(s))?;
             let mut peak_inputs = std::collections::BTreeMap::new();
-            for name in R::Stance::INPUTS {
+            for (i, name) in R::Stance::INPUTS.iter().enumerate() {
                 let key = format!("max_abs_{}", name.to_lowercase());
-                let v = full.get(&key).and_then(Value::as_f64).ok_or_else(|| {
-                    format!("the stance report has no number `{key}` for input {name}")
-                })?;
+                // a peak that is not a number would be `null` in the JSON
+                let v = s
+                    .max_abs_inputs
+                    .get(i)
+                    .copied()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| PaperError::MissingInput {
+                        key: key.clone(),
+                        input: name,
+                    })?;
                 peak_inputs.insert(key, v);
             }
             Some(FirstStance {
@@ -280,7 +290,7 @@ where
         deviation,
         start_error_norm: run.start_error_norm,
         steps,
-        failure: failure_record(&run.failure)?,
+        failure: run.failure.clone(),
         steps_completed: run.steps.len(),
         first_zmp_left_foot_step: run
             .steps
@@ -296,7 +306,7 @@ where
 fn ftc_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     setup: &Setup<R, NS, US, NF, UF>,
     plant: &Hybrid<R, NS, US, NF, UF>,
-) -> Result<(FtcSection, Vec<ControlledRun<NS, US>>), String>
+) -> Result<(FtcSection, Vec<ControlledRun<NS, US>>), PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -312,7 +322,7 @@ where
         .iter()
         .zip(CASES)
         .map(|(r, p)| ftc_case(setup, r, p))
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>, PaperError>>()?;
     let mut controller: ControllerSettings = typed("ftc settings", setup.settings(0.0, &[]))?;
     controller.rest.remove("deviation");
     let settings = FtcSettings {
@@ -395,48 +405,67 @@ where
     free_trajs: Vec<Trajectory<'m, R, NS, US, NF, UF>>,
 }
 
-/// The design's fields that `lqr_json` repeats in every case and the LQR section holds once.
-const LQR_DESIGN_KEYS: [&str; 10] = [
-    "a",
-    "b",
-    "open_loop_multipliers",
-    "closed_loop_eigenvalues",
-    "k",
-    "unit_multiplier",
-    "dare_residual",
-    "dare_iterations",
-    "fixed_point_residual",
-    "closed_loop_spectral_radius",
-];
+/// An LQR case with the contact enforced, as `stride lqr --json` runs it (the plant of the
+/// setup, a deviation along x*), without the design, which the LQR section holds once.
+fn lqr_case<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &LqrSetup<R, NS, US, NF, UF>,
+    deviation: f64,
+) -> Result<LqrCase, PaperError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let plant = setup.plant();
+    let map = PoincareMap::new(&plant);
+    let x0 = deviated_starts(&setup.gait.x, deviation, &Direction::Scale).remove(0);
+    let run = crate::control::lqr::run_lqr(&map, &setup.lqr, &x0, CASE_STEPS, None);
+    let mut settings = setup.settings_json(Some(deviation), &Direction::Scale);
+    settings["steps"] = json!(CASE_STEPS);
+    let rest: Rest = [
+        ("start".to_string(), json!(run.start)),
+        ("fixed_point".to_string(), json!(setup.gait.x)),
+        ("u_names".to_string(), json!(setup.lqr.param.names())),
+    ]
+    .into_iter()
+    .collect();
+    Ok(LqrCase {
+        deviation,
+        start_error_norm: run.start_error_norm,
+        final_error_norm: run.final_error_norm(),
+        failure: run.failure.clone(),
+        failed_u: run.failed_u.clone(),
+        steps: run.steps,
+        settings: typed("lqr settings", settings)?,
+        rest,
+    })
+}
 
 fn lqr_runs<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     model: &'m R::Model,
     gait: &Gait,
-) -> Result<Result<LqrRuns<'m, R, NS, US, NF, UF>, String>, String>
+    methods: Methods,
+) -> Result<Result<LqrRuns<'m, R, NS, US, NF, UF>, crate::control::ControlError>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let values = entry.param_defaults.to_vec();
-    let settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1);
+    let settings = LqrSettings {
+        linearization: methods.jacobian,
+        integrator: methods.integrator,
+        ..LqrSettings::for_robot::<R, NS, US, NF, UF>(gait.x.len(), 1)
+    };
     // a robot whose section map the LQR cannot stabilize has no LQR sections (its reason
     // is kept in `lqr_skipped`); every other error is the run's
     let setup = match LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, None, &settings) {
         Ok(setup) => setup,
         Err(reason) => return Ok(Err(reason)),
     };
-    let mut cases = Vec::new();
-    for p in CASES {
-        let (mut v, _) = lqr_json(&setup, p, &Direction::Scale, CASE_STEPS, None);
-        v["deviation"] = json!(p);
-        if let Some(o) = v.as_object_mut() {
-            for k in LQR_DESIGN_KEYS {
-                o.remove(k);
-            }
-        }
-        cases.push(typed::<LqrCase>("lqr case", v)?);
-    }
-    let free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
+    let cases = CASES
+        .iter()
+        .map(|&p| lqr_case(&setup, p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut free_robot = Hybrid::<R, NS, US, NF, UF>::new(model.clone()).without_contact_check();
+    free_robot.integrator = methods.integrator;
     let free_map = PoincareMap::new(&free_robot);
     let mut free = Vec::new();
     let mut free_trajs = Vec::new();
@@ -448,8 +477,8 @@ where
         free.push(LqrFreeCase {
             deviation: p,
             start_error_norm: run.start_error_norm,
-            steps: mirror("lqr steps", &run.steps)?,
-            failure: failure_record(&run.failure)?,
+            steps: run.steps.clone(),
+            failure: run.failure.clone(),
             failed_u: run.failed_u.clone(),
             final_error_norm: run.final_error_norm(),
             steps_completed: run.steps.len(),
@@ -581,7 +610,8 @@ fn bar(len: u64, what: &str) -> indicatif::ProgressBar {
 fn threshold_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     quick: bool,
-) -> Result<ThresholdSection, String>
+    methods: Methods,
+) -> Result<ThresholdSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -590,7 +620,7 @@ where
         &FtcOptions {
             foot: Some(THRESHOLD_FOOT),
             steps: 2,
-            ..base_options()
+            ..base_options(methods)
         },
     )?;
     let (sweep_step, resolution) = if quick { (0.01, 1e-4) } else { (0.005, 1e-5) };
@@ -608,7 +638,7 @@ where
         threshold: thr.threshold,
         threshold_contact_feasible: thr.threshold_contact_feasible,
         spline_estimate: thr.spline_estimate,
-        sweep: mirror("threshold sweep", &thr.sweep)?,
+        sweep: thr.sweep.iter().map(SweepRecord::from).collect(),
         runs: thr.runs,
         seconds: t0.elapsed().as_secs_f64(),
         settings: ThresholdSettings {
@@ -623,7 +653,7 @@ where
 fn region_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     lqr: &LqrSetup<R, NS, US, NF, UF>,
     quick: bool,
-) -> Result<RegionSection, String>
+) -> Result<RegionSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -666,13 +696,15 @@ fn regions_section<R, const NS: usize, const US: usize, const NF: usize, const U
     entry: &'static ModelEntry,
     quick: bool,
     directions: Option<usize>,
-) -> Result<RegionsSection, String>
+    methods: Methods,
+) -> Result<RegionsSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let t0 = std::time::Instant::now();
-    let values = entry.params_with(&[]).map_err(|e| e.to_string())?;
-    let setup = crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(&values)?;
+    let values = entry.params_with(&[])?;
+    let setup =
+        crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(&values, methods)?;
     let search = regions_search(quick, directions);
     let regions = crate::experiments::regions::regions(&setup, &search, |_| {});
     let list = |v: &[f64], k: f64| {
@@ -705,7 +737,8 @@ fn design_map_section<R, const NS: usize, const US: usize, const NF: usize, cons
     entry: &'static ModelEntry,
     target_speed: f64,
     quick: bool,
-) -> Option<Result<DesignMapSection, String>>
+    methods: Methods,
+) -> Option<Result<DesignMapSection, PaperError>>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -720,10 +753,11 @@ where
         step: 0.5,
         branch_tries: 0,
         follow_branches: true,
+        methods,
     };
     let report = match crate::experiments::design::design::<R, NS, US, NF, UF>(entry, &o, &|_| {}) {
         Ok(r) => r,
-        Err(e) => return Some(Err(e)),
+        Err(e) => return Some(Err(e.into())),
     };
     Some(Ok(DesignMapSection {
         command: format!(
@@ -769,7 +803,8 @@ fn tune_section<R, const NS: usize, const US: usize, const NF: usize, const UF: 
     error: &[(String, f64)],
     quick: bool,
     bar: &indicatif::ProgressBar,
-) -> Result<TuneSection, String>
+    methods: Methods,
+) -> Result<TuneSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -778,14 +813,14 @@ where
         &FtcOptions {
             steps: 2,
             plant_params: error.to_vec(),
-            ..base_options()
+            ..base_options(methods)
         },
     )?;
     let exact_setup = Setup::<R, NS, US, NF, UF>::from_options(
         entry,
         &FtcOptions {
             steps: 2,
-            ..base_options()
+            ..base_options(methods)
         },
     )?;
     let tuned = if quick {
@@ -811,7 +846,7 @@ where
         coarse_spread: tuned.coarse_spread,
         runs: tuned.runs,
         seconds: tuned.seconds,
-        curves: mirror("gain curves", &tuned.curves)?,
+        curves: tuned.curves.iter().map(CurveRecord::from).collect(),
         flat: tuned.coarse_spread.abs() <= 1e-6 * tuned.best_foot_length.abs().max(1e-3),
         mode: if quick {
             format!(
@@ -822,7 +857,7 @@ where
         },
         settings: typed("gain search settings", err_setup.settings(0.04, error))?,
         exact_spread: spread(&exact),
-        exact_curves: mirror("gain curves", &exact)?,
+        exact_curves: exact.iter().map(CurveRecord::from).collect(),
     })
 }
 
@@ -914,7 +949,7 @@ fn animations<R, const NS: usize, const US: usize, const NF: usize, const UF: us
     gait_rows: &[Row],
     ftc4: (&[Row], &[f64]),
     foot_length: f64,
-) -> Result<Vec<AnimationEntry>, String>
+) -> Result<Vec<AnimationEntry>, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -975,13 +1010,16 @@ fn write_results(
     files: &mut Vec<PathBuf>,
     results: &Results,
     traces: &Traces,
-) -> Result<(), String> {
+) -> Result<(), PaperError> {
     write(
         files,
         out_dir.join("results.json"),
         &json_text("results.json", results)?,
     )?;
-    let traces = serde_json::to_string(traces).map_err(|e| format!("traces.json: {e}"))?;
+    let traces = serde_json::to_string(traces).map_err(|source| PaperError::Json {
+        what: "traces.json",
+        source,
+    })?;
     write(files, out_dir.join("traces.json"), &traces)?;
     write(
         files,
@@ -995,25 +1033,29 @@ fn write_results(
 /// Runs everything and writes the figures, animations, `results.json`, `traces.json` and
 /// `report.md` into `out_dir` (created if needed). `quick`: coarser gain search, family, sweep
 /// and bisection. `regions_directions`: random directions per size of the regions section
-/// (default [`REGIONS_DIRECTIONS`], 6 with `quick`).
+/// (default [`REGIONS_DIRECTIONS`], 6 with `quick`). `methods`: the integrator and Jacobian
+/// method of every simulation and search (`Methods::default()` for the paper's numbers).
 pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &'static ModelEntry,
     out_dir: &Path,
     quick: bool,
     regions_directions: Option<usize>,
-) -> Result<Summary, String>
+    methods: Methods,
+) -> Result<Summary, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    std::fs::create_dir_all(out_dir).map_err(|source| PaperError::CreateDir {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
     figures::init_font()?;
     let mut tm = Timer::new();
     let mut files = Vec::new();
     let error = model_error::<R, NS, US, NF, UF>(entry);
 
     tm.start("the default gait");
-    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options())?;
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options(methods))?;
     let gait = setup.gait.clone();
     let plant = setup.plant();
     let model_sec = model_section(entry, &plant, &error);
@@ -1023,12 +1065,12 @@ where
     tm.done("gait");
 
     tm.start("the gait family");
-    let family = family_section(&map, &gait, weight, quick)?;
+    let family = family_section(&map, &gait, weight, quick, methods)?;
     tm.done("gait family");
 
     tm.start("passive runs");
     let model = plant.model.clone();
-    let passive = passive_runs(&map, &model, &gait)?;
+    let passive = passive_runs(&map, &model, &gait, methods)?;
     tm.done("passive runs");
 
     tm.start("finite-time controller, 1 / 4 / 8 %");
@@ -1043,14 +1085,18 @@ where
     tm.done("ftc cases");
 
     tm.start("sensitivity of the foot length");
-    let sensitivity =
-        sensitivity::sensitivity_section::<R, NS, US, NF, UF>(entry, &error, gait.step.speed)?;
+    let sensitivity = sensitivity::sensitivity_section::<R, NS, US, NF, UF>(
+        entry,
+        &error,
+        gait.step.speed,
+        methods,
+    )?;
     tm.done("sensitivity");
 
     tm.start("event-based LQR design and runs");
-    let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait)? {
+    let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait, methods)? {
         Ok(runs) => (Some(runs), None),
-        Err(reason) => (None, Some(reason)),
+        Err(reason) => (None, Some(reason.to_string())),
     };
     tm.done("lqr cases");
 
@@ -1059,6 +1105,7 @@ where
         entry,
         crate::paper::report::paper().gait_speed,
         quick,
+        methods,
     )
     .transpose()?;
     tm.done("design map");
@@ -1075,14 +1122,14 @@ where
     let ((thr, region, regions), tuned) = rayon::join(
         || {
             (
-                threshold_section::<R, NS, US, NF, UF>(entry, quick),
+                threshold_section::<R, NS, US, NF, UF>(entry, quick, methods),
                 lqr.as_ref()
                     .map(|l| region_section(&l.setup, quick))
                     .transpose(),
-                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions),
+                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions, methods),
             )
         },
-        || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar),
+        || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar, methods),
     );
     tune_bar.finish_and_clear();
     tm.done("threshold, regions, gain search");
@@ -1175,14 +1222,14 @@ pub fn redraw_names() -> Vec<&'static str> {
 /// Draws one figure (by its stem, or a prefix of exactly one stem such as `fig15`) or
 /// `report.md` again from the `results.json` and `traces.json` that `stride reproduce` left in
 /// `out_dir`, without running anything; returns the files written.
-pub fn redraw(out_dir: &Path, only: &str) -> Result<Vec<PathBuf>, String> {
+pub fn redraw(out_dir: &Path, only: &str) -> Result<Vec<PathBuf>, PaperError> {
     let spec = if only == "report" {
         None
     } else {
-        Some(
-            plots::find(only)
-                .map_err(|e| format!("{e}; the names are: {}", redraw_names().join(", ")))?,
-        )
+        Some(plots::find(only).map_err(|e| PaperError::Only {
+            source: Box::new(e),
+            names: redraw_names(),
+        })?)
     };
     let results: Results = results::load(&out_dir.join("results.json"))?;
     let Some(spec) = spec else {

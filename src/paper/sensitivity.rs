@@ -74,10 +74,11 @@ fn variants(
     error: &[(String, f64)],
     speed: f64,
     ns: usize,
+    methods: crate::experiments::controlled::Methods,
 ) -> Vec<(String, String, FtcOptions, Direction)> {
     let base = FtcOptions {
         steps: 1,
-        ..base_options()
+        ..base_options(methods)
     };
     let scale = Direction::Scale;
     let mut v = vec![(
@@ -182,18 +183,19 @@ pub fn sensitivity_section<R, const NS: usize, const US: usize, const NF: usize,
     entry: &'static ModelEntry,
     error: &[(String, f64)],
     speed: f64,
-) -> Result<SensitivitySection, String>
+    methods: crate::experiments::controlled::Methods,
+) -> Result<SensitivitySection, crate::paper::PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
     use rayon::prelude::*;
     let ankle = R::ROLES
         .ankle_torque
-        .ok_or("the robot declares no ankle torque")?;
-    let rows = variants(error, speed, NS)
+        .ok_or(crate::paper::PaperError::NoAnkle)?;
+    let rows = variants(error, speed, NS, methods)
         .into_par_iter()
         .map(
-            |(factor, setting, o, direction)| -> Result<SensitivityRow, String> {
+            |(factor, setting, o, direction)| -> Result<SensitivityRow, crate::paper::PaperError> {
                 let setup = match Setup::<R, NS, US, NF, UF>::from_options(entry, &o) {
                     Ok(s) => s,
                     Err(e) => {
@@ -202,7 +204,7 @@ where
                             setting,
                             t_cs: None,
                             cases: Vec::new(),
-                            note: Some(e),
+                            note: Some(e.to_string()),
                         })
                     }
                 };
@@ -240,7 +242,7 @@ where
                 })
             },
         )
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(SensitivitySection {
         deviations: CASES.to_vec(),
         rows,

@@ -55,16 +55,24 @@ pub fn on_robot<V: RobotVisitor<Output = Result<(), String>>>(
 fn robot_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     entry: &ModelEntry,
     overrides: &[(String, f64)],
+    methods: stride::experiments::controlled::Methods,
 ) -> Result<(Vec<f64>, Hybrid<R, NS, US, NF, UF>), String>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let values = entry.params_with(overrides).map_err(|e| e.to_string())?;
-    let robot = Hybrid::from_values(&values).ok_or("internal error: parameter count")?;
+    let mut robot: Hybrid<R, NS, US, NF, UF> =
+        Hybrid::from_values(&values).ok_or("internal error: parameter count")?;
+    robot.integrator = methods.integrator;
     Ok((values, robot))
 }
 
-fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> serde_json::Value {
+fn settings_json(
+    entry: &ModelEntry,
+    values: &[f64],
+    opts: &SearchOptions,
+    integrator: stride::numerics::integrate::Integrator,
+) -> serde_json::Value {
     let params: serde_json::Map<String, serde_json::Value> = entry
         .param_names
         .iter()
@@ -72,7 +80,7 @@ fn settings_json(entry: &ModelEntry, values: &[f64], opts: &SearchOptions) -> se
         .map(|(n, v)| (n.to_string(), json!(v)))
         .collect();
     let tol = stride::numerics::integrate::Tolerances::default();
-    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": stride::numerics::integrate::default_integrator()})
+    json!({"model": entry.name, "params": params, "residual_tol": opts.residual_tol, "rtol": tol.rtol, "atol": tol.atol, "event_tol": tol.event_tol, "integrator": integrator})
 }
 
 fn print_gait(g: &Gait, names: &[String]) {
@@ -177,6 +185,8 @@ where
 
 /// `stride gait`.
 pub struct GaitCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Requested speed (default: the model's default gait).
     pub speed: Option<f64>,
     /// Parameter overrides.
@@ -191,11 +201,14 @@ pub struct GaitCmd {
 
 robot_command!(GaitCmd, |cmd, entry| {
     check_speed(cmd.speed)?;
-    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params, cmd.methods)?;
     let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
-    let opts = SearchOptions::default();
+    let opts = SearchOptions {
+        jacobian: cmd.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let weight = robot.total_mass() * robot.gravity();
     let found = match &cmd.follow {
         Some(file) => {
@@ -205,6 +218,7 @@ robot_command!(GaitCmd, |cmd, entry| {
                 file,
                 cmd.max_phase_time,
                 &opts,
+                cmd.methods.integrator,
             )?;
             let origin = Some(stride::gaits::atlas::GaitOrigin::Followed);
             match cmd.speed {
@@ -228,7 +242,7 @@ robot_command!(GaitCmd, |cmd, entry| {
             if cmd.json {
                 let record = GaitRecord::new(&g, &names, weight).with_floquet_modes(&g);
                 let mut v = json!(record);
-                v["settings"] = settings_json(entry, &values, &opts);
+                v["settings"] = settings_json(entry, &values, &opts, cmd.methods.integrator);
                 v["settings"]["max_phase_time"] = json!(cmd.max_phase_time);
                 if let Some(o) = origin {
                     v["origin"] = json!(o);
@@ -265,6 +279,8 @@ robot_command!(GaitCmd, |cmd, entry| {
 
 /// `stride gaits`.
 pub struct GaitsCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Lowest speed to report, m/s (default: wherever the family ends).
     pub from: Option<f64>,
     /// Highest speed to report, m/s.
@@ -363,19 +379,34 @@ robot_command!(GaitsCmd, |cmd, entry| {
             ));
         }
     }
-    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params, cmd.methods)?;
     let robot = with_phase_limit(robot.without_contact_check(), cmd.max_phase_time)?;
     let map = PoincareMap::new(&robot);
     let names = map.names();
-    let opts = SearchOptions::default();
+    let opts = SearchOptions {
+        jacobian: cmd.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let weight = robot.total_mass() * robot.gravity();
     // every family the one search finds (its first is the speed scan's, mapped along its
     // curve), from the speed scan, the symmetric seeds and the model file's gait followed
     // through the parameter change
-    let mut extra = parameter_seed::<R, NS, US, NF, UF>(entry, &values, cmd.max_phase_time, &opts);
+    let mut extra = parameter_seed::<R, NS, US, NF, UF>(
+        entry,
+        &values,
+        cmd.max_phase_time,
+        &opts,
+        cmd.methods.integrator,
+    );
     if let Some(file) = &cmd.follow {
-        let g =
-            followed_gait::<R, NS, US, NF, UF>(entry, &values, file, cmd.max_phase_time, &opts)?;
+        let g = followed_gait::<R, NS, US, NF, UF>(
+            entry,
+            &values,
+            file,
+            cmd.max_phase_time,
+            &opts,
+            cmd.methods.integrator,
+        )?;
         extra.insert(
             0,
             (g, stride::gaits::atlas::SeedSource::ParameterContinuation),
@@ -469,7 +500,7 @@ robot_command!(GaitsCmd, |cmd, entry| {
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     if cmd.json {
-        let mut settings = settings_json(entry, &values, &opts);
+        let mut settings = settings_json(entry, &values, &opts, cmd.methods.integrator);
         settings["max_phase_time"] = json!(cmd.max_phase_time);
         let v = json!({
             "model": entry.name,
@@ -615,6 +646,7 @@ fn parameter_seed<R, const NS: usize, const US: usize, const NF: usize, const UF
     values: &[f64],
     max_phase_time: f64,
     opts: &SearchOptions,
+    integrator: stride::numerics::integrate::Integrator,
 ) -> Vec<(Gait, stride::gaits::atlas::SeedSource)>
 where
     R: Robot<NS, US, NF, UF>,
@@ -622,7 +654,8 @@ where
     if values == entry.param_defaults {
         return Vec::new();
     }
-    let configure = |r: Hybrid<R, NS, US, NF, UF>| {
+    let configure = |mut r: Hybrid<R, NS, US, NF, UF>| {
+        r.integrator = integrator;
         with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
     };
     let Some(base) = Hybrid::<R, NS, US, NF, UF>::from_values(entry.param_defaults) else {
@@ -649,6 +682,7 @@ fn followed_gait<R, const NS: usize, const US: usize, const NF: usize, const UF:
     file: &std::path::Path,
     max_phase_time: f64,
     opts: &SearchOptions,
+    integrator: stride::numerics::integrate::Integrator,
 ) -> Result<Gait, String>
 where
     R: Robot<NS, US, NF, UF>,
@@ -688,7 +722,8 @@ where
             )
         })
         .collect::<Result<_, _>>()?;
-    let configure = |r: Hybrid<R, NS, US, NF, UF>| {
+    let configure = |mut r: Hybrid<R, NS, US, NF, UF>| {
+        r.integrator = integrator;
         with_phase_limit(r.without_contact_check(), max_phase_time).expect("checked")
     };
     let base = configure(
@@ -711,6 +746,8 @@ where
 
 /// `stride simulate`.
 pub struct SimulateCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Steps to run.
     pub steps: usize,
     /// Gait speed (default: the default gait).
@@ -757,10 +794,13 @@ robot_command!(SimulateCmd, |cmd, entry| {
         ));
     }
     check_speed(cmd.speed)?;
-    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params)?;
+    let (values, robot) = robot_with::<R, NS, US, NF, UF>(entry, &cmd.params, cmd.methods)?;
     let search = robot.clone().without_contact_check();
     let smap = PoincareMap::new(&search);
-    let opts = SearchOptions::default();
+    let opts = SearchOptions {
+        jacobian: cmd.methods.jacobian,
+        ..SearchOptions::default()
+    };
     let map = PoincareMap::new(&robot);
     // the reference the errors are measured from, its speed, and the start
     let (x_ref, speed, x0) = match cmd.start {
@@ -800,7 +840,7 @@ robot_command!(SimulateCmd, |cmd, entry| {
     }
     if cmd.json {
         let v = json!({
-            "settings": {"model": entry.name, "speed": speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "start": start_json(cmd.start), "params": settings_json(entry, &values, &opts)["params"]},
+            "settings": {"model": entry.name, "speed": speed, "deviation": cmd.deviation, "direction": "scale", "steps": cmd.steps, "start": start_json(cmd.start), "params": settings_json(entry, &values, &opts, cmd.methods.integrator)["params"]},
             "reference": x_ref, "start": run.start, "start_error_norm": run.start_error_norm,
             "steps": run.steps, "failure": run.failure,
         });
@@ -949,6 +989,8 @@ robot_command!(CtrlCmd, |cmd, entry| {
 
 /// Options of the LQR commands.
 pub struct LqrOptions {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// The deviation's direction.
     pub direction: stride::sim::deviation::Direction,
     /// Gait speed (default: the default gait).
@@ -1013,6 +1055,8 @@ robot_command!(LqrCmd, |cmd, entry| {
         .ok_or("internal error: parameter count")?;
     let n = PoincareMap::new(&probe).dim();
     let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
+    settings.linearization = o.methods.jacobian;
+    settings.integrator = o.methods.integrator;
     if !o.q.is_empty() {
         settings.q = o.q.clone();
     }
@@ -1024,9 +1068,12 @@ robot_command!(LqrCmd, |cmd, entry| {
     if o.ignore_contact {
         settings.min_normal_fraction = f64::NEG_INFINITY;
     }
-    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)?;
+    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.speed, &settings)
+        .map_err(|e| e.to_string())?;
     let direction = o.direction;
-    direction.validate(setup.gait.x.len())?;
+    direction
+        .validate(setup.gait.x.len())
+        .map_err(|e| e.to_string())?;
     match cmd.kind {
         LqrKind::Run {
             deviation,
@@ -1132,6 +1179,8 @@ robot_command!(LqrCmd, |cmd, entry| {
 
 /// `stride reproduce`.
 pub struct ReproduceCmd {
+    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
+    pub methods: stride::experiments::controlled::Methods,
     /// Output folder.
     pub out: PathBuf,
     /// Coarser search.
@@ -1146,7 +1195,9 @@ robot_command!(ReproduceCmd, |cmd, entry| {
         &cmd.out,
         cmd.quick,
         cmd.regions_directions,
-    )?;
+        cmd.methods,
+    )
+    .map_err(|e| e.to_string())?;
     out!(
         "wrote {} files to {} in {:.1} s",
         s.files.len(),
@@ -1158,7 +1209,7 @@ robot_command!(ReproduceCmd, |cmd, entry| {
 
 /// `stride reproduce --only FIG`: one figure or the report again, from the saved results.
 pub fn redraw(out: &std::path::Path, name: &str) -> Result<(), String> {
-    let files = stride::paper::reproduce::redraw(out, name)?;
+    let files = stride::paper::reproduce::redraw(out, name).map_err(|e| e.to_string())?;
     out!(
         "redrew {} from {}",
         files
@@ -1306,7 +1357,8 @@ fn write_design(
     }
     let [a, b] = r.ranges[0];
     let log_x = a > 0.0 && b > 0.0 && (b / a > 4.0 || a / b > 4.0);
-    stride::paper::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)?;
+    stride::paper::figures::fig_design_map(dir, &r.free[0], log_x, r.target_speed, &groups)
+        .map_err(|e| e.to_string())?;
     eprintln!(
         "wrote {}, design_map.svg and design_map.png in {}",
         path.display(),
@@ -1366,7 +1418,8 @@ robot_command!(DesignCmd, |cmd, entry| {
         let shard = cmd.shard.shard();
         let (total, points) = stride::experiments::design::design_points::<R, NS, US, NF, UF>(
             entry, &cmd.opts, shard, &progress,
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         let settings = json!({"model": entry.name, "options": &cmd.opts});
         let stage = stride::experiments::design::DESIGN_STAGES[0];
         let records: Vec<stride::experiments::shard::PointRecord> = points
@@ -1401,7 +1454,8 @@ robot_command!(DesignCmd, |cmd, entry| {
             .map_err(|e| format!("--out: cannot create {}: {e}", dir.display()))?;
     }
     let report =
-        stride::experiments::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)?;
+        stride::experiments::design::design::<R, NS, US, NF, UF>(entry, &cmd.opts, &progress)
+            .map_err(|e| e.to_string())?;
     if let Some(dir) = &cmd.out {
         write_design(dir, &report)?;
     }

@@ -162,6 +162,7 @@ struct RunArgs {
 impl RunArgs {
     fn direction(&self) -> Result<stride::sim::deviation::Direction, String> {
         stride::sim::deviation::parse_direction(&self.direction, self.seed, self.samples)
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -211,6 +212,7 @@ impl CtrlArgs {
         &self,
         deviation: f64,
         steps: usize,
+        methods: stride::experiments::controlled::Methods,
     ) -> Result<stride::experiments::controlled::FtcOptions, String> {
         Ok(stride::experiments::controlled::FtcOptions {
             deviation,
@@ -220,7 +222,10 @@ impl CtrlArgs {
             a_diag: self.a_diag.clone(),
             gamma: self.gamma,
             t_cs: self.t_cs,
-            cubic: self.cubic.parse()?,
+            cubic: self
+                .cubic
+                .parse::<stride::control::ftc::Cubic>()
+                .map_err(|e| e.to_string())?,
             speed: self.run.speed,
             params: self.run.params.clone(),
             plant_params: self.plant_params.clone(),
@@ -230,6 +235,7 @@ impl CtrlArgs {
             foot: self.foot,
             zmp_samples: None,
             ignore_contact: self.ignore_contact,
+            methods,
         })
     }
 }
@@ -261,8 +267,12 @@ struct LqrArgs {
 }
 
 impl LqrArgs {
-    fn options(&self) -> Result<commands::LqrOptions, String> {
+    fn options(
+        &self,
+        methods: stride::experiments::controlled::Methods,
+    ) -> Result<commands::LqrOptions, String> {
         Ok(commands::LqrOptions {
+            methods,
             direction: self.run.direction()?,
             speed: self.run.speed,
             params: self.run.params.clone(),
@@ -1051,8 +1061,10 @@ fn models(as_json: bool) {
 
 /// Runs the command; `Err` is the message for the user.
 fn run(cli: Cli) -> Result<(), String> {
-    stride::numerics::integrate::set_default_integrator(cli.integrator.into());
-    stride::gaits::poincare::set_default_jacobian(cli.jacobian.into());
+    let methods = stride::experiments::controlled::Methods {
+        integrator: cli.integrator.into(),
+        jacobian: cli.jacobian.into(),
+    };
     match cli.command {
         Command::Dynamics {
             phase,
@@ -1078,6 +1090,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &model,
             commands::GaitCmd {
+                methods,
                 speed,
                 params,
                 json,
@@ -1099,6 +1112,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &model,
             commands::GaitsCmd {
+                methods,
                 from,
                 to,
                 step,
@@ -1123,6 +1137,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &model,
             commands::SimulateCmd {
+                methods,
                 steps,
                 speed,
                 deviation,
@@ -1144,7 +1159,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &ctrl.run.model,
             commands::CtrlCmd {
-                opts: ctrl.options(deviation, steps)?,
+                opts: ctrl.options(deviation, steps, methods)?,
                 json,
                 kind: commands::CtrlKind::Ftc { csv },
             },
@@ -1163,7 +1178,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::on_robot(
                 &ctrl.run.model,
                 commands::CtrlCmd {
-                    opts: ctrl.options(0.0, steps)?,
+                    opts: ctrl.options(0.0, steps, methods)?,
                     json,
                     kind: commands::CtrlKind::Threshold {
                         max,
@@ -1188,7 +1203,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &ctrl.run.model,
             commands::CtrlCmd {
-                opts: ctrl.options(deviation, steps)?,
+                opts: ctrl.options(deviation, steps, methods)?,
                 json,
                 kind: commands::CtrlKind::Tune {
                     coarse,
@@ -1209,7 +1224,7 @@ fn run(cli: Cli) -> Result<(), String> {
         } => commands::on_robot(
             &lqr.run.model,
             commands::LqrCmd {
-                opts: lqr.options()?,
+                opts: lqr.options(methods)?,
                 json,
                 kind: commands::LqrKind::Run {
                     deviation,
@@ -1221,7 +1236,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Command::LqrRegion { lqr, max, json } => commands::on_robot(
             &lqr.run.model,
             commands::LqrCmd {
-                opts: lqr.options()?,
+                opts: lqr.options(methods)?,
                 json,
                 kind: commands::LqrKind::Region { max },
             },
@@ -1254,6 +1269,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::on_robot(
                 &model,
                 regions_output::RegionsCmd {
+                    methods,
                     search,
                     params,
                     json,
@@ -1287,6 +1303,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     step,
                     branch_tries,
                     follow_branches: !no_branch_points,
+                    methods,
                 },
                 json,
             },
@@ -1302,6 +1319,7 @@ fn run(cli: Cli) -> Result<(), String> {
             None => commands::on_robot(
                 &model,
                 commands::ReproduceCmd {
+                    methods,
                     out,
                     quick,
                     regions_directions,
