@@ -7,6 +7,8 @@
 //! (with units), legend and series; `NaN` points split a series into separate segments.
 
 use crate::paper::PaperError;
+use plotters::coord::cartesian::Cartesian2d;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -558,13 +560,18 @@ fn tick(v: f64) -> String {
     }
 }
 
-fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    p: &Panel,
-) -> Result<(), PaperError> {
-    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PaperError::Draw {
+/// The chart of one panel: `f64` data coordinates on both axes.
+type PanelChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A plotters drawing error as a [`PaperError::Draw`].
+fn draw_error<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> PaperError {
+    PaperError::Draw {
         message: format!("{e:?}"),
-    };
+    }
+}
+
+/// The panel's data window `((x0, x1), (y0, y1))`: its fixed ranges, else the data's own.
+fn panel_window(p: &Panel) -> ((f64, f64), (f64, f64)) {
     let (x0, x1) = p.x_range.unwrap_or_else(|| {
         let r = range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)));
         // no padding on x for time axes: keep the data's own range
@@ -574,13 +581,16 @@ fn draw_panel<DB: DrawingBackend>(
     let (y0, y1) = p
         .y_range
         .unwrap_or_else(|| range_of(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1))));
-    let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, ("sans-serif", 17))
-        .margin(12)
-        .x_label_area_size(44)
-        .y_label_area_size(72)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(err)?;
+    ((x0, x1), (y0, y1))
+}
+
+/// Draws the panel's axes, grid, tick labels and axis labels over the window `(x0, x1)`, `(y0, y1)`.
+fn draw_mesh<DB: DrawingBackend>(
+    chart: &mut PanelChart<'_, DB>,
+    p: &Panel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<(), PaperError> {
     let log = p.log_y;
     let (xs, ys) = ((x1 - x0).abs(), (y1 - y0).abs());
     let yfmt = move |v: &f64| {
@@ -615,83 +625,111 @@ fn draw_panel<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 14))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
-        .map_err(err)?;
-    let mut any_label = false;
-    let fixed = p.x_range.is_some() || p.y_range.is_some();
-    for s in &p.series {
-        let style = ShapeStyle {
-            color: s.color.to_rgba(),
-            filled: true,
-            stroke_width: s.width,
-        };
-        let points = if s.markers {
-            s.points
-                .iter()
-                .copied()
-                .filter(|q| {
-                    q.0 >= x0.min(x1) && q.0 <= x0.max(x1) && q.1 >= y0.min(y1) && q.1 <= y0.max(y1)
-                })
-                .flat_map(|q| [q, (f64::NAN, f64::NAN)])
-                .collect()
-        } else if fixed {
-            clip(
-                &s.points,
-                (x0.min(x1), x0.max(x1)),
-                (y0.min(y1), y0.max(y1)),
-            )
-        } else {
-            s.points.clone()
-        };
-        if s.arrow {
-            let (w, h) = chart.plotting_area().dim_in_pixel();
-            let (sx, sy) = (
-                (x1 - x0) / f64::from(w.max(1)),
-                (y1 - y0) / f64::from(h.max(1)),
-            );
-            if let Some(head) = arrowhead(&points, sx, sy) {
-                chart
-                    .draw_series(std::iter::once(Polygon::new(head, style.filled())))
-                    .map_err(err)?;
-            }
-        }
-        let mut labelled = false;
-        for seg in segments(&points) {
-            let anno = if seg.len() == 1 {
-                chart
-                    .draw_series(seg.iter().map(|q| Circle::new(*q, 4, style.filled())))
-                    .map_err(err)?
-            } else {
-                match s.dash {
-                    Dash::Solid => chart.draw_series(LineSeries::new(seg, style)),
-                    Dash::Dashed => chart.draw_series(DashedLineSeries::new(seg, 9, 5, style)),
-                    Dash::Dotted => chart.draw_series(DashedLineSeries::new(seg, 3, 3, style)),
-                }
-                .map_err(err)?
-            };
-            if !labelled && !s.label.is_empty() {
-                labelled = true;
-                any_label = true;
-                let (c, dash, markers) = (s.color, s.dash, s.markers);
-                anno.label(s.label.clone()).legend(move |(x, y)| {
-                    let seg = |a: i32, b: i32| {
-                        PathElement::new(vec![(x + a, y), (x + b, y)], c.stroke_width(3))
-                    };
-                    let (p, q, r) = match (markers, dash) {
-                        (true, _) => ((9, 13), (9, 13), (9, 13)),
-                        (false, Dash::Solid) => ((0, 8), (8, 15), (15, 22)),
-                        (false, Dash::Dashed) => ((0, 8), (13, 22), (13, 22)),
-                        (false, Dash::Dotted) => ((0, 3), (9, 12), (18, 21)),
-                    };
-                    EmptyElement::at((0, 0))
-                        + Circle::new((x + 11, y), if markers { 4 } else { 0 }, c.filled())
-                        + seg(p.0, p.1)
-                        + seg(q.0, q.1)
-                        + seg(r.0, r.1)
-                });
-            }
+        .map_err(draw_error)?;
+    Ok(())
+}
+
+/// The points of series `s` as drawn: markers inside the window, each followed by a break;
+/// lines clipped to the window if the panel's range is `fixed`, else as they are.
+fn visible_points(
+    s: &Series,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    fixed: bool,
+) -> Vec<(f64, f64)> {
+    if s.markers {
+        s.points
+            .iter()
+            .copied()
+            .filter(|q| {
+                q.0 >= x0.min(x1) && q.0 <= x0.max(x1) && q.1 >= y0.min(y1) && q.1 <= y0.max(y1)
+            })
+            .flat_map(|q| [q, (f64::NAN, f64::NAN)])
+            .collect()
+    } else if fixed {
+        clip(
+            &s.points,
+            (x0.min(x1), x0.max(x1)),
+            (y0.min(y1), y0.max(y1)),
+        )
+    } else {
+        s.points.clone()
+    }
+}
+
+/// The three pixel spans `(from, to)` of a legend glyph's line for a series' markers and dash.
+fn legend_spans(markers: bool, dash: Dash) -> ((i32, i32), (i32, i32), (i32, i32)) {
+    match (markers, dash) {
+        (true, _) => ((9, 13), (9, 13), (9, 13)),
+        (false, Dash::Solid) => ((0, 8), (8, 15), (15, 22)),
+        (false, Dash::Dashed) => ((0, 8), (13, 22), (13, 22)),
+        (false, Dash::Dotted) => ((0, 3), (9, 12), (18, 21)),
+    }
+}
+
+/// Draws series `s` (its `points` as drawn, its arrowhead, its legend entry on the first
+/// segment) in the window `(x0, x1)`, `(y0, y1)`; true if it got a legend entry.
+fn draw_panel_series<'a, DB: DrawingBackend + 'a>(
+    chart: &mut PanelChart<'a, DB>,
+    s: &Series,
+    points: &[(f64, f64)],
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<bool, PaperError> {
+    let style = ShapeStyle {
+        color: s.color.to_rgba(),
+        filled: true,
+        stroke_width: s.width,
+    };
+    if s.arrow {
+        let (w, h) = chart.plotting_area().dim_in_pixel();
+        let (sx, sy) = (
+            (x1 - x0) / f64::from(w.max(1)),
+            (y1 - y0) / f64::from(h.max(1)),
+        );
+        if let Some(head) = arrowhead(points, sx, sy) {
+            chart
+                .draw_series(std::iter::once(Polygon::new(head, style.filled())))
+                .map_err(draw_error)?;
         }
     }
-    let legend = match p.legend {
+    let mut labelled = false;
+    for seg in segments(points) {
+        let anno = if seg.len() == 1 {
+            chart
+                .draw_series(seg.iter().map(|q| Circle::new(*q, 4, style.filled())))
+                .map_err(draw_error)?
+        } else {
+            match s.dash {
+                Dash::Solid => chart.draw_series(LineSeries::new(seg, style)),
+                Dash::Dashed => chart.draw_series(DashedLineSeries::new(seg, 9, 5, style)),
+                Dash::Dotted => chart.draw_series(DashedLineSeries::new(seg, 3, 3, style)),
+            }
+            .map_err(draw_error)?
+        };
+        if !labelled && !s.label.is_empty() {
+            labelled = true;
+            let (c, dash, markers) = (s.color, s.dash, s.markers);
+            anno.label(s.label.clone()).legend(move |(x, y)| {
+                let seg = |a: i32, b: i32| {
+                    PathElement::new(vec![(x + a, y), (x + b, y)], c.stroke_width(3))
+                };
+                let (p, q, r) = legend_spans(markers, dash);
+                EmptyElement::at((0, 0))
+                    + Circle::new((x + 11, y), if markers { 4 } else { 0 }, c.filled())
+                    + seg(p.0, p.1)
+                    + seg(q.0, q.1)
+                    + seg(r.0, r.1)
+            });
+        }
+    }
+    Ok(labelled)
+}
+
+/// The panel's legend corner: its own, or for [`Legend::Auto`] the corner of the window
+/// `(x0, x1)`, `(y0, y1)` with the fewest data points.
+fn legend_corner(p: &Panel, (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -> Legend {
+    match p.legend {
         Legend::Auto => {
             // the corner with the fewest data points
             let count = |fx: f64, fy: f64| -> usize {
@@ -714,14 +752,43 @@ fn draw_panel<DB: DrawingBackend>(
             c.iter().min_by_key(|x| x.1).unwrap().0
         }
         other => other,
-    };
-    let pos = match legend {
+    }
+}
+
+/// plotters' position for a legend corner; `None` for [`Legend::None`].
+fn label_position(legend: Legend) -> Option<SeriesLabelPosition> {
+    Some(match legend {
         Legend::Auto => SeriesLabelPosition::UpperRight,
         Legend::UpperRight => SeriesLabelPosition::UpperRight,
         Legend::LowerRight => SeriesLabelPosition::LowerRight,
         Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
         Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
-        Legend::None => return Ok(()),
+        Legend::None => return None,
+    })
+}
+
+/// Draws one panel into `area`: the axes, every series and the legend.
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> Result<(), PaperError> {
+    let ((x0, x1), (y0, y1)) = panel_window(p);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", 17))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(draw_error)?;
+    draw_mesh(&mut chart, p, (x0, x1), (y0, y1))?;
+    let mut any_label = false;
+    let fixed = p.x_range.is_some() || p.y_range.is_some();
+    for s in &p.series {
+        let points = visible_points(s, (x0, x1), (y0, y1), fixed);
+        any_label |= draw_panel_series(&mut chart, s, &points, (x0, x1), (y0, y1))?;
+    }
+    let Some(pos) = label_position(legend_corner(p, (x0, x1), (y0, y1))) else {
+        return Ok(());
     };
     if any_label {
         chart
@@ -731,7 +798,7 @@ fn draw_panel<DB: DrawingBackend>(
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
             .draw()
-            .map_err(err)?;
+            .map_err(draw_error)?;
     }
     Ok(())
 }
@@ -992,81 +1059,70 @@ pub fn fig04_velocity_error(
     case_figure(dir, "fig04_08_12_velocity_error", "Figs. 4, 8, 12: velocity error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(), panels)
 }
 
-/// Figs. 5/9/13: the ZMP relative to the ankle, one panel per case (their scales differ
-/// by orders of magnitude), with the model's foot edges (grey) and the foot the paper reports
-/// for that case (black dashes, `paper_foot[k]`, if given); a panel of every case clipped to
-/// twice the foot, where the edges show at any deviation; and the normal force.
-pub fn fig05_zmp(
-    dir: &Path,
-    cases: &[CaseSeries],
-    foot: f64,
-    paper_foot: &[f64],
-) -> Result<Vec<PathBuf>, PaperError> {
-    let edges = |half: f64, t_end: f64| {
-        vec![
-            (0.0, half),
-            (t_end, half),
-            (f64::NAN, f64::NAN),
-            (0.0, -half),
-            (t_end, -half),
-        ]
-    };
-    let t_end = cases
+/// The two edges `±half` of a foot from time 0 to `t_end`, as one broken series' points.
+fn foot_edges(half: f64, t_end: f64) -> Vec<(f64, f64)> {
+    vec![
+        (0.0, half),
+        (t_end, half),
+        (f64::NAN, f64::NAN),
+        (0.0, -half),
+        (t_end, -half),
+    ]
+}
+
+/// The model's foot edges (grey, `±foot / 2`) up to `t_end`.
+fn model_foot_edges(foot: f64, t_end: f64) -> Series {
+    Series::new(
+        format!("model's foot edges ±{:.3} m", foot / 2.0),
+        foot_edges(foot / 2.0, t_end),
+        GREY,
+    )
+    .width(1)
+}
+
+/// The ZMP panel of case `c`: its ZMP, the model's foot edges and the paper's foot `paper`, if given.
+fn zmp_case_panel(c: usize, cs: &CaseSeries, foot: f64, paper: Option<f64>, t_end: f64) -> Panel {
+    let (lo, hi) = cs
+        .zmp
         .iter()
-        .filter_map(|c| c.t.last().copied())
-        .fold(0.0, f64::max)
-        .max(1e-3);
-    let model_edges = || {
+        .map(|p| p.1)
+        .filter(|z| z.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
+            (a.0.min(z), a.1.max(z))
+        });
+    let mut series = vec![
+        Series::case(
+            c,
+            format!("ZMP, {} (range {:.3} m)", cs.label, hi - lo),
+            cs.zmp.clone(),
+        ),
+        model_foot_edges(foot, t_end),
+    ];
+    series.extend(paper.map(|l| {
         Series::new(
-            format!("model's foot edges ±{:.3} m", foot / 2.0),
-            edges(foot / 2.0, t_end),
-            GREY,
+            format!("paper's foot, {l:.3} m"),
+            foot_edges(l / 2.0, t_end),
+            PAPER,
         )
         .width(1)
-    };
-    let paper_edges = |k: usize| {
-        paper_foot.get(k).map(|l| {
-            Series::new(
-                format!("paper's foot, {l:.3} m"),
-                edges(l / 2.0, t_end),
-                PAPER,
-            )
-            .width(1)
-            .dash(Dash::Dashed)
-        })
-    };
-    let mut panels = Vec::new();
-    for (c, cs) in cases.iter().enumerate() {
-        let (lo, hi) = cs
-            .zmp
-            .iter()
-            .map(|p| p.1)
-            .filter(|z| z.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
-                (a.0.min(z), a.1.max(z))
-            });
-        let mut series = vec![
-            Series::case(
-                c,
-                format!("ZMP, {} (range {:.3} m)", cs.label, hi - lo),
-                cs.zmp.clone(),
-            ),
-            model_edges(),
-        ];
-        series.extend(paper_edges(c));
-        panels.push(Panel::new(
-            format!("ZMP, {} deviation", cs.label),
-            "time from touchdown (s)",
-            "x_zmp - x_ankle (m)",
-            series,
-        ));
-    }
+        .dash(Dash::Dashed)
+    }));
+    Panel::new(
+        format!("ZMP, {} deviation", cs.label),
+        "time from touchdown (s)",
+        "x_zmp - x_ankle (m)",
+        series,
+    )
+}
+
+/// The ZMP of every case clipped to `±foot`, with the model's foot edges, up to `t_end`.
+fn zmp_near_foot_panel(cases: &[CaseSeries], foot: f64, t_end: f64) -> Panel {
     let mut near: Vec<Series> = cases
         .iter()
         .enumerate()
         .map(|(c, cs)| Series::case(c, format!("ZMP, {}", cs.label), cs.zmp.clone()))
         .collect();
-    near.push(model_edges());
+    near.push(model_foot_edges(foot, t_end));
     let mut near = Panel::new(
         format!("near the foot: every case, clipped to ±{:.2} m", foot),
         "time from touchdown (s)",
@@ -1075,7 +1131,11 @@ pub fn fig05_zmp(
     )
     .y_range(-foot, foot);
     near.x_range = Some((0.0, t_end));
-    panels.push(near);
+    near
+}
+
+/// The normal ground force of every case.
+fn normal_force_panel(cases: &[CaseSeries]) -> Panel {
     let series = cases
         .iter()
         .enumerate()
@@ -1087,12 +1147,36 @@ pub fn fig05_zmp(
             )
         })
         .collect();
-    panels.push(Panel::new(
+    Panel::new(
         "normal ground force (ZMP needs N >= 5 % of weight)",
         "time from touchdown (s)",
         "N (N)",
         series,
-    ));
+    )
+}
+
+/// Figs. 5/9/13: the ZMP relative to the ankle, one panel per case (their scales differ
+/// by orders of magnitude), with the model's foot edges (grey) and the foot the paper reports
+/// for that case (black dashes, `paper_foot[k]`, if given); a panel of every case clipped to
+/// twice the foot, where the edges show at any deviation; and the normal force.
+pub fn fig05_zmp(
+    dir: &Path,
+    cases: &[CaseSeries],
+    foot: f64,
+    paper_foot: &[f64],
+) -> Result<Vec<PathBuf>, PaperError> {
+    let t_end = cases
+        .iter()
+        .filter_map(|c| c.t.last().copied())
+        .fold(0.0, f64::max)
+        .max(1e-3);
+    let mut panels: Vec<Panel> = cases
+        .iter()
+        .enumerate()
+        .map(|(c, cs)| zmp_case_panel(c, cs, foot, paper_foot.get(c).copied(), t_end))
+        .collect();
+    panels.push(zmp_near_foot_panel(cases, foot, t_end));
+    panels.push(normal_force_panel(cases));
     save(
         dir,
         "fig05_09_13_zmp",
