@@ -1030,6 +1030,137 @@ fn write_results(
 
 // --- the whole run -------------------------------------------------------------------------------
 
+/// What one `stride reproduce` run was asked for: the model and the run's options.
+struct RunSettings {
+    entry: &'static ModelEntry,
+    quick: bool,
+    regions_directions: Option<usize>,
+    methods: Methods,
+}
+
+/// The sections found in parallel, each still with its own error: the threshold, the LQR
+/// region (if there is an LQR design), the regions and the gain search.
+struct Searches {
+    threshold: Result<ThresholdSection, PaperError>,
+    lqr_region: Result<Option<RegionSection>, PaperError>,
+    regions: Result<RegionsSection, PaperError>,
+    tune: Result<TuneSection, PaperError>,
+}
+
+/// The finite-time controller's trajectory (and ZMP) from each case's deviated start.
+fn ftc_case_trajectories<
+    'm,
+    R,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+>(
+    setup: &Setup<R, NS, US, NF, UF>,
+    plant: &Hybrid<R, NS, US, NF, UF>,
+    model: &'m R::Model,
+    gait: &Gait,
+) -> Vec<(Trajectory<'m, R, NS, US, NF, UF>, Vec<f64>)>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    CASES
+        .iter()
+        .map(|p| {
+            let x0 = &deviated_starts(&gait.x, *p, &Direction::Scale)[0];
+            ftc_trajectory(setup, plant, model, x0, CASE_STEPS)
+        })
+        .collect()
+}
+
+/// Runs the threshold, the LQR region of `lqr` (if any) and the regions alongside the gain
+/// search around `center`, with a progress bar for the search.
+fn searches<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    run: &RunSettings,
+    error: &[(String, f64)],
+    lqr: Option<&LqrSetup<R, NS, US, NF, UF>>,
+    center: &[f64],
+) -> Searches
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let RunSettings {
+        entry,
+        quick,
+        regions_directions,
+        methods,
+    } = *run;
+    let tune_bar = bar(tune_runs(center, quick) as u64, "gain search (runs)");
+    let ((threshold, lqr_region, regions), tune) = rayon::join(
+        || {
+            (
+                threshold_section::<R, NS, US, NF, UF>(entry, quick, methods),
+                lqr.map(|l| region_section(l, quick)).transpose(),
+                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions, methods),
+            )
+        },
+        || tune_section::<R, NS, US, NF, UF>(entry, error, quick, &tune_bar, methods),
+    );
+    tune_bar.finish_and_clear();
+    Searches {
+        threshold,
+        lqr_region,
+        regions,
+        tune,
+    }
+}
+
+/// The traces of the passive runs, the finite-time controller's cases and the free LQR runs.
+fn traces_of_runs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    gait: &Gait,
+    passive: &PassiveRuns<'_, R, NS, US, NF, UF>,
+    ftc_runs: &[ControlledRun<NS, US>],
+    ftc_trajs: &[(Trajectory<'_, R, NS, US, NF, UF>, Vec<f64>)],
+    lqr: Option<&LqrRuns<'_, R, NS, US, NF, UF>>,
+) -> Traces
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let ftc_rows: Vec<&[Row]> = ftc_trajs.iter().map(|(t, _)| t.rows.as_slice()).collect();
+    let lqr_rows: Vec<&[Row]> = lqr
+        .iter()
+        .flat_map(|l| l.free_trajs.iter().map(|t| t.rows.as_slice()))
+        .collect();
+    traces::<R, NS, US, NF, UF>(gait, passive, ftc_runs, &ftc_rows, &lqr_rows)
+}
+
+/// Lists every figure in `results` and draws them all into `out_dir`, adding their files.
+fn draw_figures(
+    out_dir: &Path,
+    files: &mut Vec<PathBuf>,
+    results: &mut Results,
+    traces: &Traces,
+) -> Result<(), PaperError> {
+    results.figures = plots::FIGURES
+        .iter()
+        .map(|f| plots::entry(f, results))
+        .collect();
+    for f in plots::FIGURES {
+        files.extend((f.draw)(out_dir, results, traces)?);
+    }
+    Ok(())
+}
+
+/// The timer's parts so far and the seconds since it started.
+fn timing_of(tm: &Timer) -> Timing {
+    Timing {
+        parts: tm
+            .parts
+            .iter()
+            .map(|(part, seconds)| TimingPart {
+                part: part.clone(),
+                seconds: *seconds,
+            })
+            .collect(),
+        seconds_before_report: tm.t0.elapsed().as_secs_f64(),
+    }
+}
+
 /// Runs everything and writes the figures, animations, `results.json`, `traces.json` and
 /// `report.md` into `out_dir` (created if needed). `quick`: coarser gain search, family, sweep
 /// and bisection. `regions_directions`: random directions per size of the regions section
@@ -1053,6 +1184,12 @@ where
     let mut tm = Timer::new();
     let mut files = Vec::new();
     let error = model_error::<R, NS, US, NF, UF>(entry);
+    let run = RunSettings {
+        entry,
+        quick,
+        regions_directions,
+        methods,
+    };
 
     tm.start("the default gait");
     let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, &base_options(methods))?;
@@ -1075,13 +1212,7 @@ where
 
     tm.start("finite-time controller, 1 / 4 / 8 %");
     let (ftc, ftc_runs) = ftc_section(&setup, &plant)?;
-    let ftc_trajs: Vec<_> = CASES
-        .iter()
-        .map(|p| {
-            let x0 = &deviated_starts(&gait.x, *p, &Direction::Scale)[0];
-            ftc_trajectory(&setup, &plant, &model, x0, CASE_STEPS)
-        })
-        .collect();
+    let ftc_trajs = ftc_case_trajectories(&setup, &plant, &model, &gait);
     tm.done("ftc cases");
 
     tm.start("sensitivity of the foot length");
@@ -1115,32 +1246,16 @@ where
     } else {
         "threshold, regions and the gain search"
     });
-    let tune_bar = bar(
-        tune_runs(&setup.gains.k(), quick) as u64,
-        "gain search (runs)",
+    let found = searches::<R, NS, US, NF, UF>(
+        &run,
+        &error,
+        lqr.as_ref().map(|l| &l.setup),
+        &setup.gains.k(),
     );
-    let ((thr, region, regions), tuned) = rayon::join(
-        || {
-            (
-                threshold_section::<R, NS, US, NF, UF>(entry, quick, methods),
-                lqr.as_ref()
-                    .map(|l| region_section(&l.setup, quick))
-                    .transpose(),
-                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions, methods),
-            )
-        },
-        || tune_section::<R, NS, US, NF, UF>(entry, &error, quick, &tune_bar, methods),
-    );
-    tune_bar.finish_and_clear();
     tm.done("threshold, regions, gain search");
 
     tm.start("figures, animations, results.json, report.md");
-    let ftc_rows: Vec<&[Row]> = ftc_trajs.iter().map(|(t, _)| t.rows.as_slice()).collect();
-    let lqr_rows: Vec<&[Row]> = lqr
-        .iter()
-        .flat_map(|l| l.free_trajs.iter().map(|t| t.rows.as_slice()))
-        .collect();
-    let traces = traces::<R, NS, US, NF, UF>(&gait, &passive, &ftc_runs, &ftc_rows, &lqr_rows);
+    let traces = traces_of_runs(&gait, &passive, &ftc_runs, &ftc_trajs, lqr.as_ref());
     let mut results = Results {
         stride_version: env!("CARGO_PKG_VERSION").to_string(),
         quick,
@@ -1150,12 +1265,12 @@ where
         passive: passive.section,
         ftc,
         sensitivity,
-        threshold: thr?,
-        tune: tuned?,
+        threshold: found.threshold?,
+        tune: found.tune?,
         lqr: lqr.map(|l| l.section),
-        lqr_region: region?,
+        lqr_region: found.lqr_region?,
         lqr_skipped,
-        regions: regions?,
+        regions: found.regions?,
         design_map,
         paper: crate::paper::report::paper(),
         figures: Vec::new(),
@@ -1165,13 +1280,7 @@ where
             seconds_before_report: 0.0,
         },
     };
-    results.figures = plots::FIGURES
-        .iter()
-        .map(|f| plots::entry(f, &results))
-        .collect();
-    for f in plots::FIGURES {
-        files.extend((f.draw)(out_dir, &results, &traces)?);
-    }
+    draw_figures(out_dir, &mut files, &mut results, &traces)?;
     let (tr4, z4) = &ftc_trajs[1];
     results.animations = animations::<R, NS, US, NF, UF>(
         out_dir,
@@ -1182,17 +1291,7 @@ where
         setup.foot,
     )?;
     tm.done("figures and animations");
-    results.timing = Timing {
-        parts: tm
-            .parts
-            .iter()
-            .map(|(part, seconds)| TimingPart {
-                part: part.clone(),
-                seconds: *seconds,
-            })
-            .collect(),
-        seconds_before_report: tm.t0.elapsed().as_secs_f64(),
-    };
+    results.timing = timing_of(&tm);
     write_results(out_dir, &mut files, &results, &traces)?;
     tm.done("results and report");
     let seconds = tm.t0.elapsed().as_secs_f64();
