@@ -434,19 +434,9 @@ fn comparison(s: &mut String, r: &Results) {
     let _ = writeln!(s, "The paper does not state in which direction its deviations point, nor A and γ; different choices move these figures, and the direction matters most (`stride ftc --direction random` reports the worst and median over random directions).\n");
 }
 
-fn sensitivity(s: &mut String, r: &Results) {
+/// The sensitivity table's rows: per factor and setting T_cs and each case's L_foot, |τ| and N.
+fn sensitivity_rows(s: &mut String, sec: &crate::paper::sensitivity::SensitivitySection) {
     use crate::paper::sensitivity::FirstStance;
-    let sec = &r.sensitivity;
-    let _ = writeln!(s, "## What sets the foot length\n");
-    let _ = writeln!(
-        s,
-        "Each row reruns the first stance of the {} cases with one setting changed from the baseline (the cases as above). L_foot is the ZMP's range over the stance, |τ| the largest ankle torque, N the smallest normal force.\n",
-        sec.deviations.iter().map(|d| crate::paper::cases::pct(*d)).collect::<Vec<_>>().join(" / ")
-    );
-    let _ = writeln!(
-        s,
-        "| factor | setting | T_cs, s | L_foot, m | peak \\|τ\\|, N m | min N, N |\n|---|---|---|---|---|---|"
-    );
     let cell = |c: &crate::paper::sensitivity::SensitivityCase, k: usize| match &c.outcome {
         FirstStance::Reached {
             foot_length,
@@ -487,6 +477,11 @@ fn sensitivity(s: &mut String, r: &Results) {
             col(2)
         );
     }
+}
+
+/// The sensitivity cases whose first stance ended early, and why.
+fn sensitivity_ended(s: &mut String, sec: &crate::paper::sensitivity::SensitivitySection) {
+    use crate::paper::sensitivity::FirstStance;
     let ended: Vec<String> = sec
         .rows
         .iter()
@@ -505,6 +500,14 @@ fn sensitivity(s: &mut String, r: &Results) {
     if !ended.is_empty() {
         let _ = writeln!(s, "\n\"ended\": {}.", ended.join("; "));
     }
+}
+
+/// For each deviation, the setting that changes the baseline's L_foot the most.
+fn sensitivity_largest_effects(
+    s: &mut String,
+    sec: &crate::paper::sensitivity::SensitivitySection,
+) {
+    use crate::paper::sensitivity::FirstStance;
     // the largest effect on each case's L_foot, from the table
     let foot = |row: &crate::paper::sensitivity::SensitivityRow, i: usize| match row
         .cases
@@ -537,31 +540,31 @@ fn sensitivity(s: &mut String, r: &Results) {
             let _ = writeln!(s, "\nFrom the table: {}.", lines.join("; "));
         }
     }
+}
+
+/// The section on what sets the foot length: the sensitivity table and what it shows.
+fn sensitivity(s: &mut String, r: &Results) {
+    let sec = &r.sensitivity;
+    let _ = writeln!(s, "## What sets the foot length\n");
+    let _ = writeln!(
+        s,
+        "Each row reruns the first stance of the {} cases with one setting changed from the baseline (the cases as above). L_foot is the ZMP's range over the stance, |τ| the largest ankle torque, N the smallest normal force.\n",
+        sec.deviations.iter().map(|d| crate::paper::cases::pct(*d)).collect::<Vec<_>>().join(" / ")
+    );
+    let _ = writeln!(
+        s,
+        "| factor | setting | T_cs, s | L_foot, m | peak \\|τ\\|, N m | min N, N |\n|---|---|---|---|---|---|"
+    );
+    sensitivity_rows(s, sec);
+    sensitivity_ended(s, sec);
+    sensitivity_largest_effects(s, sec);
     let _ = writeln!(s);
 }
 
-fn regions(s: &mut String, r: &Results) {
+/// The regions table: per controller and foot the fraction recovered at each size.
+fn regions_table(s: &mut String, reg: &crate::experiments::regions::Regions) {
     use crate::experiments::regions::Controller;
-    let reg = &r.regions.regions;
     let g = &reg.search;
-    let c = &reg.constrained_settings;
-    let _ = writeln!(s, "## The regions of the three stance controllers\n");
-    let _ = writeln!(
-        s,
-        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact wherever N ≥ 5 % of the weight (over continuous time), as the threshold does; the constrained controller (`stride::control::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} · N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
-        g.directions,
-        g.seed,
-        pct(g.tolerance, 1),
-        g.steps,
-        r.regions.command,
-        r.regions.seconds,
-        c.sample_period * 1e3,
-        pct(c.constraints.min_normal_fraction, 0),
-        c.constraints.friction,
-        c.constraints.max_torque,
-        c.constraints.max_force,
-        pct(r.paper.threshold_30cm, 2)
-    );
     let _ = write!(s, "| controller | foot |");
     for p in &g.sizes {
         let _ = write!(s, " {} |", pct(*p, 0));
@@ -585,6 +588,11 @@ fn regions(s: &mut String, r: &Results) {
         }
     }
     let _ = writeln!(s);
+}
+
+/// Where the constrained controller's constraints bound, per foot and over its unrecovered runs.
+fn regions_binding(s: &mut String, reg: &crate::experiments::regions::Regions) {
+    let g = &reg.search;
     for (k, &foot) in g.feet.iter().enumerate() {
         let b = &reg.binding[k];
         let v = &reg.between_samples[k];
@@ -621,6 +629,11 @@ fn regions(s: &mut String, r: &Results) {
             );
         }
     }
+}
+
+/// Why each controller's runs were not recovered, over all sizes and feet.
+fn regions_failure_reasons(s: &mut String, reg: &crate::experiments::regions::Regions) {
+    use crate::experiments::regions::Controller;
     let why = |ctl: Controller| {
         let mut all: std::collections::BTreeMap<String, usize> = Default::default();
         for row in reg.rows.iter().filter(|row| row.controller == ctl) {
@@ -644,6 +657,33 @@ fn regions(s: &mut String, r: &Results) {
             }
         );
     }
+}
+
+/// The section on the regions of the three stance controllers.
+fn regions(s: &mut String, r: &Results) {
+    let reg = &r.regions.regions;
+    let g = &reg.search;
+    let c = &reg.constrained_settings;
+    let _ = writeln!(s, "## The regions of the three stance controllers\n");
+    let _ = writeln!(
+        s,
+        "The fraction of {} seeded random deviation directions (seed {}) per size from which each controller is back on the gait (within {} of ||x*|| after {} steps, no failure) with the ZMP on the foot and the contact kept (`{}`, {:.0} s). The paper's finite-time law has its ZMP checked after the fact wherever N ≥ 5 % of the weight (over continuous time), as the threshold does; the constrained controller (`stride::control::constrained`: every {} ms a QP tracks the law's acceleration in the mass-matrix norm) keeps at every sample the ZMP in the foot, N ≥ {} of the weight, |F_t| ≤ {} · N and |u| ≤ {} N m / {} N; the LQR's point foot carries no ankle torque (ZMP at the ankle), and its contact check is on. The paper claims a threshold of {} for a 0.30 m foot.\n",
+        g.directions,
+        g.seed,
+        pct(g.tolerance, 1),
+        g.steps,
+        r.regions.command,
+        r.regions.seconds,
+        c.sample_period * 1e3,
+        pct(c.constraints.min_normal_fraction, 0),
+        c.constraints.friction,
+        c.constraints.max_torque,
+        c.constraints.max_force,
+        pct(r.paper.threshold_30cm, 2)
+    );
+    regions_table(s, reg);
+    regions_binding(s, reg);
+    regions_failure_reasons(s, reg);
     let _ = writeln!(s);
 }
 
