@@ -68,30 +68,20 @@ pub struct SensitivitySection {
     pub rows: Vec<SensitivityRow>,
 }
 
-/// The settings varied, for a robot with `ns` stance coordinates: (factor, setting, options
-/// of the row (one stance per run), deviation direction).
-fn variants(
-    error: &[(String, f64)],
-    speed: f64,
-    ns: usize,
-    methods: crate::experiments::controlled::Methods,
-) -> Vec<(String, String, FtcOptions, Direction)> {
-    let base = FtcOptions {
-        steps: 1,
-        ..base_options(methods)
-    };
+/// One row's settings: factor, setting, options of the row, deviation direction.
+type Variant = (String, String, FtcOptions, Direction);
+
+/// A variant with the factor `factor`, from its parts.
+fn variant(factor: &str, setting: String, o: FtcOptions, d: Direction) -> Variant {
+    (factor.to_string(), setting, o, d)
+}
+
+/// The controller's settings varied from `base`: the ZMP threshold, T_cs and eq. (18)'s reading.
+fn controller_variants(base: &FtcOptions) -> Vec<Variant> {
     let scale = Direction::Scale;
-    let mut v = vec![(
-        "baseline".to_string(),
-        "as reproduced".to_string(),
-        base.clone(),
-        scale.clone(),
-    )];
-    let mut push = |factor: &str, setting: String, o: FtcOptions, d: Direction| {
-        v.push((factor.to_string(), setting, o, d))
-    };
+    let mut v = Vec::new();
     for n in [0.02, 0.10] {
-        push(
+        v.push(variant(
             "ZMP threshold N / weight",
             format!("{n}"),
             FtcOptions {
@@ -99,10 +89,10 @@ fn variants(
                 ..base.clone()
             },
             scale.clone(),
-        );
+        ));
     }
     for t in [0.2, 0.5, 0.9] {
-        push(
+        v.push(variant(
             "T_cs / stance",
             format!("{t}"),
             FtcOptions {
@@ -110,9 +100,9 @@ fn variants(
                 ..base.clone()
             },
             scale.clone(),
-        );
+        ));
     }
-    push(
+    v.push(variant(
         "eq. (18) reading",
         "zero slope".into(),
         FtcOptions {
@@ -120,60 +110,102 @@ fn variants(
             ..base.clone()
         },
         scale.clone(),
-    );
+    ));
+    v
+}
+
+/// The start varied from `base`: the deviation's direction and the gait speed around `speed`.
+fn start_variants(base: &FtcOptions, speed: f64) -> Vec<Variant> {
+    let mut v = Vec::new();
     for seed in [1u64, 2] {
-        push(
+        v.push(variant(
             "deviation direction",
             format!("random, seed {seed}"),
             base.clone(),
             Direction::Random { seed, samples: 1 },
-        );
+        ));
     }
     for s in [speed - 0.3, speed + 0.5].into_iter().filter(|s| *s >= 0.0) {
-        push(
+        v.push(variant(
             "gait speed, m/s",
             format!("{s:.2}"),
             FtcOptions {
                 speed: Some(s),
                 ..base.clone()
             },
-            scale.clone(),
-        );
+            Direction::Scale,
+        ));
     }
+    v
+}
+
+/// The gains varied from `base`: γ and every entry of A (`ns` of them).
+fn gain_variants(base: &FtcOptions, ns: usize) -> Vec<Variant> {
+    let mut v = Vec::new();
     for g in [0.3, 0.7] {
-        push(
+        v.push(variant(
             "gamma",
             format!("{g}"),
             FtcOptions {
                 gamma: g,
                 ..base.clone()
             },
-            scale.clone(),
-        );
+            Direction::Scale,
+        ));
     }
     for a in [5.0, 20.0] {
-        push(
+        v.push(variant(
             "A (each entry)",
             format!("{a}"),
             FtcOptions {
                 a_diag: vec![a; ns],
                 ..base.clone()
             },
-            scale.clone(),
-        );
+            Direction::Scale,
+        ));
     }
-    if !error.is_empty() {
-        let text: Vec<String> = error.iter().map(|(n, x)| format!("{n} = {x}")).collect();
-        push(
-            "model error (plant)",
-            text.join(", "),
-            FtcOptions {
-                plant_params: error.to_vec(),
-                ..base.clone()
-            },
-            scale.clone(),
-        );
+    v
+}
+
+/// The plant with the model's parameter `error`, if there is one.
+fn model_error_variant(base: &FtcOptions, error: &[(String, f64)]) -> Option<Variant> {
+    if error.is_empty() {
+        return None;
     }
+    let text: Vec<String> = error.iter().map(|(n, x)| format!("{n} = {x}")).collect();
+    Some(variant(
+        "model error (plant)",
+        text.join(", "),
+        FtcOptions {
+            plant_params: error.to_vec(),
+            ..base.clone()
+        },
+        Direction::Scale,
+    ))
+}
+
+/// The settings varied, for a robot with `ns` stance coordinates: (factor, setting, options
+/// of the row (one stance per run), deviation direction).
+fn variants(
+    error: &[(String, f64)],
+    speed: f64,
+    ns: usize,
+    methods: crate::experiments::controlled::Methods,
+) -> Vec<Variant> {
+    let base = FtcOptions {
+        steps: 1,
+        ..base_options(methods)
+    };
+    let mut v = vec![variant(
+        "baseline",
+        "as reproduced".to_string(),
+        base.clone(),
+        Direction::Scale,
+    )];
+    v.extend(controller_variants(&base));
+    v.extend(start_variants(&base, speed));
+    v.extend(gain_variants(&base, ns));
+    v.extend(model_error_variant(&base, error));
     v
 }
 
