@@ -1161,6 +1161,101 @@ fn timing_of(tm: &Timer) -> Timing {
     }
 }
 
+/// Creates `out_dir` (if needed) and registers the figures' font.
+fn prepare_out_dir(out_dir: &Path) -> Result<(), PaperError> {
+    std::fs::create_dir_all(out_dir).map_err(|source| PaperError::CreateDir {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    figures::init_font()
+}
+
+/// The event-based LQR runs, or (if the design fails) why the LQR sections are skipped.
+fn lqr_runs_or_skipped<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    run: &RunSettings,
+    model: &'m R::Model,
+    gait: &Gait,
+) -> Result<(Option<LqrRuns<'m, R, NS, US, NF, UF>>, Option<String>), PaperError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    Ok(
+        match lqr_runs::<R, NS, US, NF, UF>(run.entry, model, gait, run.methods)? {
+            Ok(runs) => (Some(runs), None),
+            Err(reason) => (None, Some(reason.to_string())),
+        },
+    )
+}
+
+/// The design map at the paper's gait speed (none for a model without a parameter `k`).
+fn paper_speed_design_map<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    run: &RunSettings,
+) -> Result<Option<DesignMapSection>, PaperError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    design_map_section::<R, NS, US, NF, UF>(
+        run.entry,
+        crate::paper::report::paper().gait_speed,
+        run.quick,
+        run.methods,
+    )
+    .transpose()
+}
+
+/// What the timer says while the threshold, regions and gain search run.
+fn searches_title(quick: bool) -> &'static str {
+    if quick {
+        "threshold, regions and the reduced gain search"
+    } else {
+        "threshold, regions and the gain search"
+    }
+}
+
+/// The animations of the passive gait (`gait_rows`) and of the 4 % case (`ftc_trajs[1]`), adding their files.
+fn case_animations<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    out_dir: &Path,
+    files: &mut Vec<PathBuf>,
+    gait: &Gait,
+    gait_rows: &[Row],
+    ftc_trajs: &[(Trajectory<'_, R, NS, US, NF, UF>, Vec<f64>)],
+    foot: f64,
+) -> Result<Vec<AnimationEntry>, PaperError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let (tr4, z4) = &ftc_trajs[1];
+    animations::<R, NS, US, NF, UF>(out_dir, files, gait, gait_rows, (&tr4.rows, z4), foot)
+}
+
+/// Records the timing in `results`, writes `results.json`, `traces.json` and `report.md`,
+/// and sums the run up.
+fn finish_run(
+    out_dir: &Path,
+    mut files: Vec<PathBuf>,
+    mut results: Results,
+    traces: &Traces,
+    mut tm: Timer,
+    quick: bool,
+) -> Result<Summary, PaperError> {
+    results.timing = timing_of(&tm);
+    write_results(out_dir, &mut files, &results, traces)?;
+    tm.done("results and report");
+    let seconds = tm.t0.elapsed().as_secs_f64();
+    eprintln!(
+        "[{seconds:>5.1} s] wrote {} files to {}",
+        files.len(),
+        out_dir.display()
+    );
+    Ok(Summary {
+        out_dir: out_dir.to_path_buf(),
+        files,
+        seconds,
+        parts: tm.parts,
+        quick,
+    })
+}
+
 /// Runs everything and writes the figures, animations, `results.json`, `traces.json` and
 /// `report.md` into `out_dir` (created if needed). `quick`: coarser gain search, family, sweep
 /// and bisection. `regions_directions`: random directions per size of the regions section
@@ -1176,11 +1271,7 @@ pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF:
 where
     R: Robot<NS, US, NF, UF>,
 {
-    std::fs::create_dir_all(out_dir).map_err(|source| PaperError::CreateDir {
-        path: out_dir.to_path_buf(),
-        source,
-    })?;
-    figures::init_font()?;
+    prepare_out_dir(out_dir)?;
     let mut tm = Timer::new();
     let mut files = Vec::new();
     let error = model_error::<R, NS, US, NF, UF>(entry);
@@ -1225,27 +1316,14 @@ where
     tm.done("sensitivity");
 
     tm.start("event-based LQR design and runs");
-    let (lqr, lqr_skipped) = match lqr_runs::<R, NS, US, NF, UF>(entry, &model, &gait, methods)? {
-        Ok(runs) => (Some(runs), None),
-        Err(reason) => (None, Some(reason.to_string())),
-    };
+    let (lqr, lqr_skipped) = lqr_runs_or_skipped::<R, NS, US, NF, UF>(&run, &model, &gait)?;
     tm.done("lqr cases");
 
     tm.start("design map: the family against k at the paper's speed");
-    let design_map = design_map_section::<R, NS, US, NF, UF>(
-        entry,
-        crate::paper::report::paper().gait_speed,
-        quick,
-        methods,
-    )
-    .transpose()?;
+    let design_map = paper_speed_design_map::<R, NS, US, NF, UF>(&run)?;
     tm.done("design map");
 
-    tm.start(if quick {
-        "threshold, regions and the reduced gain search"
-    } else {
-        "threshold, regions and the gain search"
-    });
+    tm.start(searches_title(quick));
     let found = searches::<R, NS, US, NF, UF>(
         &run,
         &error,
@@ -1281,32 +1359,16 @@ where
         },
     };
     draw_figures(out_dir, &mut files, &mut results, &traces)?;
-    let (tr4, z4) = &ftc_trajs[1];
-    results.animations = animations::<R, NS, US, NF, UF>(
+    results.animations = case_animations(
         out_dir,
         &mut files,
         &gait,
         &passive.gait_traj.rows,
-        (&tr4.rows, z4),
+        &ftc_trajs,
         setup.foot,
     )?;
     tm.done("figures and animations");
-    results.timing = timing_of(&tm);
-    write_results(out_dir, &mut files, &results, &traces)?;
-    tm.done("results and report");
-    let seconds = tm.t0.elapsed().as_secs_f64();
-    eprintln!(
-        "[{seconds:>5.1} s] wrote {} files to {}",
-        files.len(),
-        out_dir.display()
-    );
-    Ok(Summary {
-        out_dir: out_dir.to_path_buf(),
-        files,
-        seconds,
-        parts: tm.parts,
-        quick,
-    })
+    finish_run(out_dir, files, results, &traces, tm, quick)
 }
 
 // --- redrawing from saved results ------------------------------------------------------------------
