@@ -6,7 +6,7 @@
 //! [`crate::gaits::atlas`] (its family followed along its curve to the families that branch off it
 //! at branch points, where hops in place meet running gaits, and the families of the
 //! mid-stance symmetric seeds), and, where none of those reaches the target, is searched for
-//! other branches right at the target speed ([`crate::gaits::poincare::PoincareMap::branches_at`]: seeds
+//! other branches right at the target speed (`SectionMap::branches_at`: seeds
 //! with short and with long flights, sink rates up to 8 m/s).
 
 use crate::experiments::shard::Shard;

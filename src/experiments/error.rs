@@ -52,11 +52,11 @@ pub enum ExperimentError {
         /// The value given.
         value: f64,
     },
-    /// `--push` not force,start,duration[,step].
+    /// `--push` not `force,start,duration[,step]`.
     PushFormat,
     /// `--push` values out of range.
     PushRange,
-    /// `--kick` not dv[,step].
+    /// `--kick` not `dv[,step]`.
     KickFormat,
     /// `--kick` out of range.
     KickRange,

@@ -1,5 +1,5 @@
 //! The one passive-gait search behind `stride gait`, `stride gaits` and `stride design`: every
-//! seed source (the model's default speed and the speed scan of [`PoincareMap::any_gait`],
+//! seed source (the model's default speed and the speed scan of `SectionMap::any_gait`,
 //! the symmetric seeds of [`crate::gaits::symmetric`], gaits the caller brings, such as one
 //! followed through a parameter change by [`continue_in_parameter`]), each distinct family
 //! followed along its curve both ways with the families branching off it
@@ -17,9 +17,9 @@ use serde::Serialize;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SeedSource {
-    /// The model's default speed, then the speed scan ([`PoincareMap::any_gait`]).
+    /// The model's default speed, then the speed scan (`SectionMap::any_gait`).
     SpeedScan,
-    /// A gait symmetric about mid-stance ([`PoincareMap::symmetric_gaits`]).
+    /// A gait symmetric about mid-stance (`SectionMap::symmetric_gaits`).
     Symmetric,
     /// A gait of the model file's robot followed through the parameter change
     /// ([`continue_in_parameter`]).
@@ -286,7 +286,7 @@ where
     Some(current)
 }
 
-/// Where [`PoincareMap::gait_at_located`] found its gait.
+/// Where `SectionMap::gait_at_located` found its gait.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(tag = "found_by", rename_all = "snake_case")]
 pub enum GaitOrigin {
@@ -297,7 +297,7 @@ pub enum GaitOrigin {
     /// A gait of other parameter values followed through the change to these
     /// ([`crate::gaits::atlas::continue_in_parameter`]; `stride gait --follow FILE`).
     Followed,
-    /// A family of the whole search ([`PoincareMap::atlas`]).
+    /// A family of the whole search (`SectionMap::atlas`).
     Family {
         /// What found the family.
         source: SeedSource,
@@ -327,13 +327,13 @@ impl GaitOrigin {
 
 impl dyn SectionMap + '_ {
     /// The passive gait at `speed`: from seeds at that speed, else by continuation of the
-    /// family from the first gait found (see [`PoincareMap::any_gait`]), else on any family
-    /// the whole search finds ([`PoincareMap::atlas`]).
+    /// family from the first gait found (see `SectionMap::any_gait`), else on any family
+    /// the whole search finds (`SectionMap::atlas`).
     pub fn gait_at(&self, speed: f64, opts: &SearchOptions) -> Result<Gait, NoGait> {
         self.gait_at_located(speed, opts).map(|(g, _)| g)
     }
 
-    /// [`PoincareMap::gait_at`] with where the gait was found.
+    /// `SectionMap::gait_at` with where the gait was found.
     pub fn gait_at_located(
         &self,
         speed: f64,

@@ -3,7 +3,7 @@
 //!
 //! A passive family is a curve of fixed points of `P(x) = x` (energy is conserved, so the
 //! Jacobian `∂P/∂x − I` has rank n − 1 along it and its null vector is the curve's tangent).
-//! [`crate::gaits::poincare::PoincareMap::continue_family`] follows the curve in steps of the speed,
+//! `SectionMap::continue_family` follows the curve in steps of the speed,
 //! which cannot pass a point where the speed turns back (a fold) and cannot move at all along
 //! a family of constant speed (the hops in place). Here the step is along the curve itself:
 //! from `x` with unit tangent `t` (the smallest right singular vector of `∂P/∂x − I`, from
@@ -118,7 +118,7 @@ impl Branch {
     }
 }
 
-/// A family followed along its curve ([`PoincareMap::family_arclength`]).
+/// A family followed along its curve (`SectionMap::family_arclength`).
 #[derive(Clone, Debug)]
 pub struct ArcFamily {
     /// The family, in the order of the curve.
@@ -234,7 +234,7 @@ impl dyn SectionMap + '_ {
         self.continue_along(start, t, o, opts, progress)
     }
 
-    /// [`PoincareMap::continue_arclength`] from `start` with the first tangent `t` given (a
+    /// `SectionMap::continue_arclength` from `start` with the first tangent `t` given (a
     /// branch switch starts along the new branch's direction, not the old family's).
     pub fn continue_along(
         &self,
@@ -317,9 +317,9 @@ impl dyn SectionMap + '_ {
     }
 
     /// The whole family through `start` followed along its curve both ways
-    /// ([`PoincareMap::continue_arclength`]), as a [`crate::gaits::poincare::Family`] in the order of the
+    /// (`SectionMap::continue_arclength`), as a [`crate::gaits::poincare::Family`] in the order of the
     /// curve (slower end first), with the folds and the branch points found on the way, and
-    /// the families that meet it there ([`PoincareMap::switch_branch`], each followed along
+    /// the families that meet it there (`SectionMap::switch_branch`, each followed along
     /// its curve away from the branch point; one level: their own branch points are
     /// reported, not followed). An end that is not a physical one counts as
     /// [`FamilyEnd::Stalled`] in the family; [`ArcFamily::ends`] says what it was.

@@ -391,7 +391,7 @@ where
 /// steps of 0.2, flights up to about 2 · 1.8 / g ≈ 0.37 s.
 pub const SHORT_FLIGHT_SINKS: [f64; 10] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8];
 
-/// The sink rates (m/s) that seed the branches with long flights ([`PoincareMap::branches_at`]):
+/// The sink rates (m/s) that seed the branches with long flights (`SectionMap::branches_at`):
 /// 2 … 8 in steps of 0.5, ballistic flights of about 2w/g ≈ 0.4 … 1.6 s.
 pub const LONG_FLIGHT_SINKS: [f64; 13] = [
     2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5, 8.0,
@@ -514,8 +514,8 @@ impl FamilyEnd {
     }
 }
 
-/// A passive gait family, ordered by speed (by [`PoincareMap::family_through`]; along its curve
-/// by [`PoincareMap::family_arclength`]), with why it ends at each side.
+/// A passive gait family, ordered by speed (by `SectionMap::family_through`; along its curve
+/// by `SectionMap::family_arclength`), with why it ends at each side.
 #[derive(Clone, Debug)]
 pub struct Family {
     /// The gaits, slowest first.

@@ -12,8 +12,8 @@
 //! `R` of the state at takeoff: then `P(x*) = x*` with `x*` that touchdown state. At one hip
 //! speed at mid-stance that leaves the even coordinates' values and the odd coordinates' rates
 //! (for the paper's biped `b`, `q̇1`, `q̇2`, less one for the hip speed) as unknowns: a small,
-//! well-conditioned least-squares problem ([`PoincareMap::symmetric_gaits`]), whose solutions
-//! seed the full fixed-point search ([`PoincareMap::find_gait`]) that checks them.
+//! well-conditioned least-squares problem (`SectionMap::symmetric_gaits`), whose solutions
+//! seed the full fixed-point search (`SectionMap::find_gait`) that checks them.
 
 use crate::gaits::poincare::{Gait, PoincareMap};
 use crate::model::phase::Phase;
@@ -59,7 +59,7 @@ impl<const NS: usize> Mirror<NS> {
 /// mirror-symmetric.
 pub const MIRROR_TOL: f64 = 1e-9;
 
-/// The hip's horizontal speeds at mid-stance (m/s) that [`PoincareMap::symmetric_gaits`]
+/// The hip's horizontal speeds at mid-stance (m/s) that `SectionMap::symmetric_gaits`
 /// shoots from by default. Negative ones count: in the gaits with long flights the swing leg
 /// whirls past the stance leg (44 rad/s in a 2 m/s gait of the paper's robot with k = 4000
 /// N/m) and the hip moves backwards at mid-stance while the robot runs forwards.
@@ -67,7 +67,7 @@ pub const HIP_SPEEDS: [f64; 14] = [
     -4.0, -2.0, -1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0,
 ];
 
-/// The energies (in units of `m g L`) that [`PoincareMap::symmetric_gaits`] shoots at by
+/// The energies (in units of `m g L`) that `SectionMap::symmetric_gaits` shoots at by
 /// default: the paper's robot's 3 m/s gait has 1.21, its k = 4000 N/m gait with 2 s flights
 /// 4.9.
 pub const ENERGIES: [f64; 14] = [
