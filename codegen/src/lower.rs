@@ -91,6 +91,8 @@ pub struct Actuator {
     pub name: String,
     pub kind: String,
     pub acts_on: ExprId,
+    /// The largest |u| (positive; `f64::INFINITY` when the model file gives none).
+    pub limit: f64,
     pub description: String,
 }
 
@@ -1310,10 +1312,23 @@ fn lower_actuators(
                 .help("actuator kinds are torque and force"));
         }
         let acts_on = lw.expr(&a.acts_on, &mut *joint_scope)?;
+        let limit = match &a.limit {
+            Some(l) if !(l.get_ref().is_finite() && *l.get_ref() > 0.0) => {
+                return Err(source
+                    .error(
+                        l.span(),
+                        format!("an actuator's limit must be positive and finite, found {}", l.get_ref()),
+                    )
+                    .help("the largest |u| it can give, in N m for a torque and N for a force; leave it out for no limit"))
+            }
+            Some(l) => *l.get_ref(),
+            None => f64::INFINITY,
+        };
         actuators.push(Actuator {
             name: a.name.get_ref().clone(),
             kind: a.kind.get_ref().clone(),
             acts_on,
+            limit,
             description: a.description.clone().unwrap_or_default(),
         });
     }

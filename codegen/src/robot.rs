@@ -40,6 +40,8 @@ pub struct RobotRoles {
     pub foot_length: Option<ExprId>,
     /// Parameter index and factor of a model error.
     pub model_error: Vec<(usize, f64)>,
+    /// The `[robot.limits]` table with its defaults.
+    pub limits: ContactLimits,
     /// The default gait speed, m/s.
     pub default_speed: Option<f64>,
     /// False if the model declares that it has no passive gait to search for.
@@ -64,6 +66,26 @@ fn find_index(
                 .error(name.span(), format!("unknown {what} `{}`", name.get_ref()))
                 .help(format!("known {what}s: {}", names.join(", ")))
         })
+}
+
+/// `[robot.limits]`, with its defaults ([`ContactLimits::DEFAULT`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactLimits {
+    /// Friction coefficient μ: |F_t| ≤ μ N.
+    pub friction: f64,
+    /// Smallest normal force in stance, as a fraction of the weight.
+    pub min_normal_fraction: f64,
+    /// Smallest value of the spring coordinate in stance.
+    pub min_spring: f64,
+}
+
+impl ContactLimits {
+    /// μ = 1, N ≥ 5 % of the weight, the spring coordinate above 0.
+    pub const DEFAULT: ContactLimits = ContactLimits {
+        friction: 1.0,
+        min_normal_fraction: 0.05,
+        min_spring: 0.0,
+    };
 }
 
 /// What the `[robot]` table is checked against: the model lowered so far.
@@ -139,6 +161,7 @@ pub fn lower_robot(
         None => None,
     };
     let model_error = lower_model_error(scope, r)?;
+    let limits = lower_limits(scope.source, r)?;
     let gait = lower_gait(scope, r, &stance_coords, arena)?;
     Ok(RobotRoles {
         stance: step.stance,
@@ -151,6 +174,7 @@ pub fn lower_robot(
         ankle_torque,
         foot_length,
         model_error,
+        limits,
         default_speed: gait.default_speed,
         passive_gait: gait.passive,
         pose: gait.pose,
@@ -229,6 +253,33 @@ fn lower_anchors(
             .help("in flight the robot is free: give the phase `com = [...]` or `base_position = [...]`"));
     }
     Ok(stance_foot)
+}
+
+/// `[robot.limits]`: each given value checked (μ ≥ 0, the normal fraction in [0, 1), the
+/// spring's minimum ≥ 0, all finite), the others at their defaults.
+fn lower_limits(source: &Source, r: &RobotSection) -> Result<ContactLimits, Diagnostic> {
+    let mut out = ContactLimits::DEFAULT;
+    let Some(l) = &r.limits else {
+        return Ok(out);
+    };
+    let l = l.get_ref();
+    let fields: [(&Option<Spanned<f64>>, &mut f64, f64, &str, &str); 3] = [
+        (&l.friction, &mut out.friction, f64::INFINITY, "friction", "a friction coefficient μ ≥ 0, e.g. friction = 0.8"),
+        (&l.min_normal_fraction, &mut out.min_normal_fraction, 1.0, "min_normal_fraction", "a fraction of the weight in [0, 1), e.g. min_normal_fraction = 0.05"),
+        (&l.min_spring, &mut out.min_spring, f64::INFINITY, "min_spring", "a length ≥ 0 in the spring coordinate's unit, e.g. min_spring = 0.3"),
+    ];
+    for (given, slot, upper, name, help) in fields {
+        if let Some(v) = given {
+            let x = *v.get_ref();
+            if !(x.is_finite() && x >= 0.0 && x < upper) {
+                return Err(source
+                    .error(v.span(), format!("`{name}` cannot be {x}"))
+                    .help(help));
+            }
+            *slot = x;
+        }
+    }
+    Ok(out)
 }
 
 /// `model_error`: parameter index and positive, finite factor of each entry.
@@ -388,6 +439,21 @@ fn roles_tokens(model: &Model, roles: &RobotRoles, rt: &TokenStream) -> TokenStr
             .collect()
     };
     let (stance_torque, flight_torque) = (torque(st), torque(fl));
+    let limit = |ph: &crate::lower::Phase| -> Vec<TokenStream> {
+        ph.inputs
+            .iter()
+            .map(|&i| match model.actuators[i].limit {
+                l if l.is_finite() => quote!(#l),
+                _ => quote!(f64::INFINITY),
+            })
+            .collect()
+    };
+    let (stance_limits, flight_limits) = (limit(st), limit(fl));
+    let ContactLimits {
+        friction,
+        min_normal_fraction,
+        min_spring,
+    } = roles.limits;
     quote! {
         #rt::codegen_api::Roles {
             fall_point: #fall,
@@ -397,6 +463,11 @@ fn roles_tokens(model: &Model, roles: &RobotRoles, rt: &TokenStream) -> TokenStr
             ankle_torque: #ankle,
             stance_torque: &[#(#stance_torque),*],
             flight_torque: &[#(#flight_torque),*],
+            stance_limits: &[#(#stance_limits),*],
+            flight_limits: &[#(#flight_limits),*],
+            friction: #friction,
+            min_normal_fraction: #min_normal_fraction,
+            min_spring: #min_spring,
             default_speed: #speed,
             passive_gait: #passive,
             model_error: &[#(#me),*],

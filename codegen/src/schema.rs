@@ -58,6 +58,23 @@ pub struct RobotSection {
     pub model_error: Option<Spanned<IndexMap<SStr, Spanned<f64>>>>,
     #[serde(default)]
     pub gait: Option<Spanned<GaitSection>>,
+    #[serde(default)]
+    pub limits: Option<Spanned<LimitsSection>>,
+}
+
+/// `[robot.limits]`: the contact and leg limits an active gait must respect.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSection {
+    /// Friction coefficient μ of the foot on the ground: |F_t| ≤ μ N.
+    #[serde(default)]
+    pub friction: Option<Spanned<f64>>,
+    /// Smallest normal force in stance, as a fraction of the robot's weight.
+    #[serde(default)]
+    pub min_normal_fraction: Option<Spanned<f64>>,
+    /// Smallest value of the spring coordinate (`spring`) in stance.
+    #[serde(default)]
+    pub min_spring: Option<Spanned<f64>>,
 }
 
 /// `[robot.gait]`: the default gait speed and the touchdown poses that seed the gait search.
@@ -166,6 +183,9 @@ pub struct Actuator {
     pub name: SStr,
     pub kind: SStr,
     pub acts_on: SExpr,
+    /// The largest |u| the actuator can give (N m or N); none: unbounded.
+    #[serde(default)]
+    pub limit: Option<Spanned<f64>>,
     #[serde(default)]
     pub description: Option<String>,
 }

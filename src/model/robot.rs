@@ -28,6 +28,17 @@ pub struct Roles {
     pub stance_torque: &'static [bool],
     /// Which flight inputs are torques.
     pub flight_torque: &'static [bool],
+    /// The largest |u| of each stance input (its actuator's `limit`; `f64::INFINITY`: none).
+    pub stance_limits: &'static [f64],
+    /// The largest |u| of each flight input.
+    pub flight_limits: &'static [f64],
+    /// Friction coefficient μ of the stance foot: |F_t| ≤ μ N (`[robot.limits] friction`, default 1).
+    pub friction: f64,
+    /// Smallest normal force in stance as a fraction of the weight
+    /// (`[robot.limits] min_normal_fraction`, default 0.05).
+    pub min_normal_fraction: f64,
+    /// Smallest value of the spring coordinate in stance (`[robot.limits] min_spring`, default 0).
+    pub min_spring: f64,
     /// The default gait speed, m/s.
     pub default_speed: Option<f64>,
     /// False if the model file declares that the robot has no passive gait to search for
