@@ -3,6 +3,7 @@
 //! implements, so nothing in the runtime's layers may reach up to it), and [`RobotHandle`], a
 //! running robot found by name with no type parameters.
 
+use crate::active::step::ActiveMap;
 use crate::gaits::section::SectionMap;
 use crate::model::registry::ModelEntry;
 use crate::model::robot::{Robot, RobotVisitor};
@@ -74,7 +75,7 @@ impl std::error::Error for CatalogError {}
 /// ```
 pub struct RobotHandle {
     entry: &'static ModelEntry,
-    map: Box<dyn SectionMap>,
+    map: Box<dyn ActiveMap>,
 }
 
 impl RobotHandle {
@@ -107,12 +108,17 @@ impl RobotHandle {
     pub fn entry(&self) -> &'static ModelEntry {
         self.entry
     }
+
+    /// Its active step ([`crate::active`]: the optimizer's view of the robot).
+    pub fn active(&self) -> &dyn ActiveMap {
+        self.map.as_ref()
+    }
 }
 
 impl std::ops::Deref for RobotHandle {
     type Target = dyn SectionMap;
     fn deref(&self) -> &Self::Target {
-        self.map.as_ref()
+        self.map.section()
     }
 }
 
@@ -129,7 +135,7 @@ struct Load<'a> {
 }
 
 impl RobotVisitor for Load<'_> {
-    type Output = Option<Box<dyn SectionMap>>;
+    type Output = Option<Box<dyn ActiveMap>>;
     fn visit<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,

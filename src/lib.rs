@@ -60,6 +60,7 @@
 
 // The runtime's own unit tests need no generated model (the suite in tests/ runs every
 // model), so their build leaves the generated code and its lookups out.
+pub mod active;
 #[cfg(not(test))]
 pub mod catalog;
 #[doc(hidden)]

@@ -353,6 +353,8 @@ where
             stance_input: &|_, _| SVector::zeros(),
             flight_input: &|_| SVector::zeros(),
             breakpoints: Vec::new(),
+            stance_marks: Vec::new(),
+            mark_minimum_of: None,
         };
         let sens =
             self.robot

@@ -275,6 +275,13 @@ pub trait StanceControl<const NS: usize, const US: usize> {
     fn sample_period(&self) -> Option<f64> {
         None
     }
+    /// Whether what [`StanceControl::sample`] holds depends on the state at the sample (a
+    /// feedback law), so that the step's derivatives cannot be carried through it. By
+    /// default whenever there is a sample period; false for a schedule fixed in advance whose
+    /// samples only split the integration at its kinks.
+    fn samples_state(&self) -> bool {
+        self.sample_period().is_some()
+    }
     /// At a sample instant `t`: computes the input to hold until the next one; `Err(reason)`
     /// if there is none (the stance then fails with [`Failure::NoInput`]). Nothing by default.
     fn sample(

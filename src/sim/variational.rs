@@ -231,16 +231,50 @@ pub fn propagate<const N: usize>(
     field: &mut LinearField<'_, N>,
     directions: &mut [State<N, 2>],
 ) -> Result<(), f64> {
+    propagate_marked(pieces, at, breakpoints, &[], field, directions, &mut |_, _, _| {})
+}
+
+/// [`propagate`], also splitting at the times `marks` (ascending) and handing
+/// `on_mark(j, state, directions)` the nominal state and the directions at mark `j` (marks
+/// before the first piece get the starting directions, marks after the last the final ones).
+pub fn propagate_marked<const N: usize>(
+    pieces: &[(f64, f64)],
+    at: &dyn Fn(usize, f64) -> State<N, 2>,
+    breakpoints: &[f64],
+    marks: &[f64],
+    field: &mut LinearField<'_, N>,
+    directions: &mut [State<N, 2>],
+    on_mark: &mut dyn FnMut(usize, &State<N, 2>, &[State<N, 2>]),
+) -> Result<(), f64> {
     let mut w = Work::<N>::new(directions.len());
+    let mut next_mark = 0;
     for (i, &(t0, t1)) in pieces.iter().enumerate() {
         let at_i = |t: f64| at(i, t);
         let mut start = t0;
-        let inner = breakpoints.iter().copied().filter(|&b| b > t0 && b < t1);
-        for end in inner.chain([t1]) {
+        let mut ends: Vec<f64> = breakpoints
+            .iter()
+            .chain(marks)
+            .copied()
+            .filter(|&b| b > t0 && b < t1)
+            .chain([t1])
+            .collect();
+        ends.sort_by(f64::total_cmp);
+        for end in ends {
+            while next_mark < marks.len() && marks[next_mark] <= start {
+                on_mark(next_mark, &at_i(start), directions);
+                next_mark += 1;
+            }
             if end > start && !gauss_step((start, end - start), &at_i, field, directions, &mut w) {
                 return Err(start);
             }
             start = end;
+        }
+    }
+    if let Some(&(_, t_end)) = pieces.last() {
+        let last = pieces.len() - 1;
+        while next_mark < marks.len() {
+            on_mark(next_mark, &at(last, t_end), directions);
+            next_mark += 1;
         }
     }
     Ok(())
@@ -258,6 +292,30 @@ pub struct Directions<'a, const NS: usize, const US: usize, const UF: usize> {
     pub flight_input: &'a dyn Fn(usize) -> SVector<f64, UF>,
     /// Stance times where the stance input may jump (interval boundaries of a held input).
     pub breakpoints: Vec<f64>,
+    /// Fractions `s ∈ [0, 1]` of the stance duration (ascending) at which
+    /// [`StepSensitivity::marks`] gives the state and its derivatives.
+    pub stance_marks: Vec<f64>,
+    /// A stance coordinate whose smallest value over the stance gets one more mark, at the
+    /// instant of that minimum (appended after [`Directions::stance_marks`]; its derivative
+    /// is the envelope's, as the coordinate's rate is zero there).
+    pub mark_minimum_of: Option<usize>,
+}
+
+/// The stance state at one mark `t = s T` (a fixed fraction `s` of the stance duration `T`)
+/// and its derivatives along each direction, counting the move of `t` with `T`:
+/// `δy(sT) = Φ(t) δ₀ + ẏ(t) s δT`.
+#[derive(Clone, Debug)]
+pub struct StanceMark<const N: usize> {
+    /// The fraction `s`.
+    pub fraction: f64,
+    /// The time `s T`, s.
+    pub t: f64,
+    /// The state `[q q̇]` there.
+    pub state: State<N, 2>,
+    /// Its rate `[q̇ q̈]`.
+    pub rate: State<N, 2>,
+    /// `∂y(sT)/∂p`, per direction.
+    pub directions: Vec<State<N, 2>>,
 }
 
 /// A step and the derivatives of its outcome along each direction.
@@ -273,6 +331,8 @@ pub struct StepSensitivity<const NS: usize, const NF: usize> {
     pub flight_duration: Vec<f64>,
     /// `∂(step vector)/∂p`, per direction.
     pub step_vector: Vec<Vector2<f64>>,
+    /// The stance at each of [`Directions::stance_marks`].
+    pub marks: Vec<StanceMark<NS>>,
 }
 
 /// The accepted steps of both phases, with their interpolants.
@@ -289,6 +349,36 @@ impl<const NS: usize, const NF: usize> Recorder<NS, NF> for Collect<NS, NF> {
     fn flight(&mut self, s: &Sample<'_, NF>) {
         self.flight.push(s.dense.clone());
     }
+}
+
+/// The stance time where coordinate `i` is smallest on the recorded steps: the smallest of
+/// 16 samples per step, refined by golden-section search on its interpolant.
+fn minimum_time<const N: usize>(steps: &[crate::numerics::integrate::DenseStep<N, 2>], i: usize) -> f64 {
+    let mut best = (f64::INFINITY, 0.0, 0usize);
+    for (k, d) in steps.iter().enumerate() {
+        for j in 0..=16 {
+            let t = d.t0 + (d.t1() - d.t0) * j as f64 / 16.0;
+            let v = d.at(t)[(i, 0)];
+            if v < best.0 {
+                best = (v, t, k);
+            }
+        }
+    }
+    let Some(d) = steps.get(best.2) else {
+        return 0.0;
+    };
+    let h = (d.t1() - d.t0) / 16.0;
+    let (mut a, mut b) = ((best.1 - h).max(d.t0), (best.1 + h).min(d.t1()));
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..60 {
+        let (c, e) = (b - g * (b - a), a + g * (b - a));
+        if d.at(c)[(i, 0)] < d.at(e)[(i, 0)] {
+            b = e;
+        } else {
+            a = c;
+        }
+    }
+    0.5 * (a + b)
 }
 
 /// Relative step of the central differences of the event maps: about ε^(1/3), where their
@@ -392,7 +482,7 @@ where
         let y_start = join::<NS>(&q0, &qd0);
         let closed_form =
             control.is_passive() || control.open_loop() || control.has_input_jacobian();
-        if !closed_form || control.sample_period().is_some() {
+        if !closed_form || control.samples_state() {
             return Err(not_differentiable(
                 0.0,
                 "the stance controller's input has no closed-form Jacobian (or is sampled)",
@@ -427,12 +517,31 @@ where
             p.iter().chain(q.iter()).all(|v| v.is_finite())
         };
         let pieces: Vec<(f64, f64)> = rec.stance.iter().map(|d| (d.t0, d.t1())).collect();
-        propagate(
+        let mut fractions = dirs.stance_marks.clone();
+        if let Some(i) = dirs.mark_minimum_of {
+            fractions.push(minimum_time(&rec.stance, i) / step.stance_duration);
+        }
+        let mut order: Vec<usize> = (0..fractions.len()).collect();
+        order.sort_by(|a, b| fractions[*a].total_cmp(&fractions[*b]));
+        let sorted: Vec<f64> = order.iter().map(|&k| fractions[k]).collect();
+        let mark_times: Vec<f64> = sorted.iter().map(|s| s * step.stance_duration).collect();
+        let mut marks: Vec<StanceMark<NS>> = Vec::with_capacity(mark_times.len());
+        propagate_marked(
             &pieces,
             &|i, t| rec.stance[i].at(t),
             &dirs.breakpoints,
+            &mark_times,
             &mut stance_field,
             &mut directions,
+            &mut |j, y, d| {
+                marks.push(StanceMark {
+                    fraction: sorted[j],
+                    t: mark_times[j],
+                    state: *y,
+                    rate: State::zeros(),
+                    directions: d.to_vec(),
+                })
+            },
         )
         .map_err(|t| not_differentiable(t, "the stance's Jacobian is not finite", &[]))?;
         // ---- takeoff
@@ -443,6 +552,19 @@ where
         let g = R::Takeoff::guard_gradient(model, &qs, &qds);
         let stance_duration = saltation(&join::<NS>(&g.q, &g.qd), &rate, &mut directions)
             .ok_or_else(|| not_differentiable(t_to, "the takeoff grazes", y_to.as_slice()))?;
+        // back in the caller's order (the minimum's mark last)
+        let mut by_caller: Vec<Option<StanceMark<NS>>> = vec![None; marks.len()];
+        for (m, &k) in marks.into_iter().zip(&order) {
+            by_caller[k] = Some(m);
+        }
+        let mut marks: Vec<StanceMark<NS>> = by_caller.into_iter().flatten().collect();
+        // each mark moves with the stance duration: δy(sT) += ẏ(sT) s δT
+        for m in &mut marks {
+            m.rate = self.stance_rhs(control, m.t, &m.state);
+            for (d, dt) in m.directions.iter_mut().zip(&stance_duration) {
+                *d += m.rate * (m.fraction * dt);
+            }
+        }
         let lift = event_map_jacobian::<R::Takeoff, NS, NF>(model, &y_to).ok_or_else(|| {
             not_differentiable(t_to, "the takeoff map's derivative", y_to.as_slice())
         })?;
@@ -498,6 +620,7 @@ where
             stance_duration,
             flight_duration,
             step_vector,
+            marks,
         })
     }
 }

@@ -13,6 +13,7 @@ const LAYERS: &[&str] = &[
     "model",
     "sim",
     "gaits",
+    "active",
     "control",
     "experiments",
     "paper",

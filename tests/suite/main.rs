@@ -3,6 +3,7 @@
 //! file (the 13 binaries took 196 s of compile time together in a clean build, this one
 //! builds in 43 s on a warm one).
 
+mod active;
 mod biped_events;
 mod bounded;
 mod cli;

@@ -1,0 +1,412 @@
+//! One active step of a robot behind the object-safe [`ActiveMap`]: the step from a section
+//! state under a [`Schedule`], with the derivatives of everything the optimizer constrains
+//! (the next section state, the durations, the step length, and at marks in the stance the
+//! ground force of eq. 24, the ankle torque that places the ZMP of eq. 25, and the spring
+//! coordinate) from the step's variational equations ([`crate::sim::variational`]); and the
+//! same step re-simulated by the ordinary simulator and sampled densely ([`ActiveMap::check`]).
+//!
+//! The decision vector is `z = [x; c; f]`: the section state, the stance coefficients
+//! ([`Schedule::stance`], node-major) and, unless the flight is passive, the flight inputs.
+
+use crate::active::schedule::Schedule;
+use crate::gaits::poincare::PoincareMap;
+use crate::gaits::section::SectionMap;
+use crate::model::phase::Phase;
+use crate::model::robot::{Robot, Roles};
+use crate::numerics::integrate::{DenseStep, State};
+use crate::sim::hybrid::{join, split, Failure, Hybrid, Recorder, Sample, StanceControl};
+use crate::sim::variational::Directions;
+use nalgebra::{DMatrix, SVector};
+
+/// The stance input of a [`Schedule`]: a function of stance time alone (open loop).
+pub struct Scheduled<'a> {
+    /// The schedule.
+    pub schedule: &'a Schedule,
+}
+
+impl<const NS: usize, const US: usize> StanceControl<NS, US> for Scheduled<'_> {
+    fn input(&mut self, t: f64, _q: &SVector<f64, NS>, _qd: &SVector<f64, NS>) -> SVector<f64, US> {
+        SVector::from_fn(|i, _| self.schedule.stance_input(i, t))
+    }
+    fn open_loop(&self) -> bool {
+        true
+    }
+    /// The node spacing: the stance's integration restarts at every node, so that no step
+    /// straddles a kink of the input (whose error estimate would not see it).
+    fn sample_period(&self) -> Option<f64> {
+        let s = self.schedule;
+        (s.horizon > 0.0).then(|| s.horizon / (s.nodes - 1) as f64)
+    }
+    fn samples_state(&self) -> bool {
+        false
+    }
+}
+
+/// A scalar and its gradient in `z`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Quantity {
+    /// The value.
+    pub value: f64,
+    /// `∂value/∂z`.
+    pub gradient: Vec<f64>,
+}
+
+/// What the optimizer constrains at one mark `t = s T` of the stance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkValues {
+    /// The fraction `s` of the stance duration.
+    pub fraction: f64,
+    /// The ground's normal force N, N (eq. 24).
+    pub normal: Quantity,
+    /// Its tangential force F_t, N.
+    pub tangential: Quantity,
+    /// The torque the flat foot carries (`[robot] ankle_torque`; the ZMP is it over N, eq. 25),
+    /// N m; zero without one.
+    pub ankle: Quantity,
+    /// The spring coordinate (`[robot] spring`); `None` without one.
+    pub spring: Option<Quantity>,
+    /// Whether this is the extra mark at the spring coordinate's minimum (where only the
+    /// spring's row holds: the instant itself moves with `z`, and only the minimum's value
+    /// has the derivative given here, by the envelope theorem).
+    pub at_spring_minimum: bool,
+}
+
+/// One step under a schedule, with derivatives in `z`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    /// The next section state.
+    pub x_next: Vec<f64>,
+    /// `∂x_next/∂z` (rows: section components).
+    pub d_x_next: DMatrix<f64>,
+    /// Stance duration, s, and its gradient.
+    pub stance_duration: Quantity,
+    /// Flight duration, s, and its gradient.
+    pub flight_duration: Quantity,
+    /// Horizontal step length, m, and its gradient.
+    pub step_length: Quantity,
+    /// The stance at each mark.
+    pub marks: Vec<MarkValues>,
+}
+
+/// One densely sampled instant of a re-simulated step.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct CheckSample {
+    /// Time from the start of the step, s.
+    pub t: f64,
+    /// The inputs there (stance or flight inputs).
+    pub u: Vec<f64>,
+    /// Normal force, N (stance; NaN-free: 0 in flight).
+    pub normal: f64,
+    /// Tangential force, N (0 in flight).
+    pub tangential: f64,
+    /// The ZMP's distance from the ankle, m (0 in flight).
+    pub zmp: f64,
+    /// The spring coordinate (stance; 0 in flight or without one).
+    pub spring: f64,
+}
+
+/// A step re-simulated by the ordinary simulator under a schedule and sampled densely.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Check {
+    /// The next section state.
+    pub x_next: Vec<f64>,
+    /// Stance duration, s.
+    pub stance_duration: f64,
+    /// Flight duration, s.
+    pub flight_duration: f64,
+    /// Step length, m.
+    pub step_length: f64,
+    /// Samples of the stance, equally spaced, ends included.
+    pub stance: Vec<CheckSample>,
+    /// Samples of the flight, equally spaced, ends included.
+    pub flight: Vec<CheckSample>,
+}
+
+/// A running robot's active step: what the optimizer of [`crate::active`] asks.
+pub trait ActiveMap: Sync {
+    /// The robot's passive Poincaré map (names, roles, warm starts).
+    fn section(&self) -> &(dyn SectionMap + 'static);
+    /// Stance input names.
+    fn stance_inputs(&self) -> Vec<&'static str>;
+    /// Flight input names.
+    fn flight_inputs(&self) -> Vec<&'static str>;
+    /// The flat foot's length, m, if the robot has one.
+    fn foot_length(&self) -> Option<f64>;
+    /// The stance start `[q q̇]` of a section state (flattened: q then q̇).
+    fn stance_start(&self, x: &[f64]) -> Vec<f64>;
+    /// The step from `x` under `schedule`, with derivatives in `z` (flight inputs free unless
+    /// `passive_flight`), at the stance fractions `marks`.
+    fn evaluate(
+        &self,
+        x: &[f64],
+        schedule: &Schedule,
+        passive_flight: bool,
+        marks: &[f64],
+    ) -> Result<Evaluation, Failure>;
+    /// The step from `x` under `schedule`, re-simulated (no variational equations) and sampled
+    /// at `samples` equally spaced instants per phase.
+    fn check(&self, x: &[f64], schedule: &Schedule, samples: usize) -> Result<Check, Failure>;
+}
+
+/// Every accepted step of both phases, with its interpolant.
+#[derive(Default)]
+struct Dense<const NS: usize, const NF: usize> {
+    stance: Vec<DenseStep<NS, 2>>,
+    flight: Vec<DenseStep<NF, 2>>,
+}
+
+impl<const NS: usize, const NF: usize> Recorder<NS, NF> for Dense<NS, NF> {
+    fn stance(&mut self, s: &Sample<'_, NS>) {
+        self.stance.push(s.dense.clone());
+    }
+    fn flight(&mut self, s: &Sample<'_, NF>) {
+        self.flight.push(s.dense.clone());
+    }
+}
+
+/// The recorded state at phase time `t` (the step whose interval holds it).
+fn at<const N: usize>(steps: &[DenseStep<N, 2>], t: f64) -> Option<State<N, 2>> {
+    let i = steps.partition_point(|d| d.t1() < t).min(steps.len().checked_sub(1)?);
+    Some(steps[i].at(t))
+}
+
+/// Relative step of the central differences of the ground force in `(q, q̇, u)`: an
+/// algebraic function, so about ε^(1/3).
+const FORCE_STEP: f64 = 6e-6;
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    Hybrid<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The ground force `(F_t, N)` under input `u` at `(q, q̇)`.
+    fn ground_under(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>) -> Option<(f64, f64)> {
+        let qdd = self.stance_acceleration(q, qd, u)?;
+        let f = self.ground_force(q, qd, &qdd);
+        Some((f.x, f.y))
+    }
+
+    /// The ground force and its derivatives in `[q; q̇; u]` (central differences).
+    fn ground_gradient(
+        &self,
+        y: &State<NS, 2>,
+        u: &SVector<f64, US>,
+    ) -> Option<((f64, f64), Vec<(f64, f64)>)> {
+        let (q, qd) = split::<NS>(y);
+        let centre = self.ground_under(&q, &qd, u)?;
+        let mut v: Vec<f64> = q.iter().chain(qd.iter()).chain(u.iter()).copied().collect();
+        let mut grad = Vec::with_capacity(v.len());
+        for k in 0..v.len() {
+            let v0 = v[k];
+            let h = FORCE_STEP * v0.abs().max(1.0);
+            let eval = |x: f64, v: &mut Vec<f64>| {
+                v[k] = x;
+                let q = SVector::<f64, NS>::from_column_slice(&v[..NS]);
+                let qd = SVector::<f64, NS>::from_column_slice(&v[NS..2 * NS]);
+                let u = SVector::<f64, US>::from_column_slice(&v[2 * NS..]);
+                self.ground_under(&q, &qd, &u)
+            };
+            let plus = eval(v0 + h, &mut v)?;
+            let minus = eval(v0 - h, &mut v)?;
+            v[k] = v0;
+            grad.push(((plus.0 - minus.0) / (2.0 * h), (plus.1 - minus.1) / (2.0 * h)));
+        }
+        Some((centre, grad))
+    }
+
+    /// `∂u(sT)/∂z_k` of stance input `i` at a mark: the hat weights of the coefficients at
+    /// that time, plus the move of the time with the stance duration.
+    fn mark_input_gradient(
+        schedule: &Schedule,
+        i: usize,
+        t: f64,
+        fraction: f64,
+        d_duration: &[f64],
+        offset: usize,
+    ) -> Vec<f64> {
+        let rate = schedule.stance_rate(i, t);
+        let mut g: Vec<f64> = d_duration.iter().map(|dt| rate * fraction * dt).collect();
+        let (k, a, b) = schedule.weights(t);
+        let m = schedule.stance_inputs;
+        g[offset + k * m + i] += a;
+        g[offset + (k + 1) * m + i] += b;
+        g
+    }
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> ActiveMap
+    for Hybrid<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn section(&self) -> &(dyn SectionMap + 'static) {
+        self
+    }
+    fn stance_inputs(&self) -> Vec<&'static str> {
+        R::Stance::INPUTS.to_vec()
+    }
+    fn flight_inputs(&self) -> Vec<&'static str> {
+        R::Flight::INPUTS.to_vec()
+    }
+    fn foot_length(&self) -> Option<f64> {
+        R::foot_length(&self.model)
+    }
+    fn stance_start(&self, x: &[f64]) -> Vec<f64> {
+        let (q, qd) = PoincareMap::new(self).state(x);
+        q.iter().chain(qd.iter()).copied().collect()
+    }
+
+    fn evaluate(
+        &self,
+        x: &[f64],
+        schedule: &Schedule,
+        passive_flight: bool,
+        marks: &[f64],
+    ) -> Result<Evaluation, Failure> {
+        let map = PoincareMap::new(self);
+        let d = map.dim();
+        let nc = schedule.stance.len();
+        let nf = if passive_flight { 0 } else { UF };
+        let nz = d + nc + nf;
+        let m = schedule.stance_inputs;
+        let start: Vec<State<NS, 2>> = (0..nz)
+            .map(|k| if k < d { map.unit_direction(k) } else { State::zeros() })
+            .collect();
+        let stance_input = |k: usize, t: f64| -> SVector<f64, US> {
+            let mut du = SVector::<f64, US>::zeros();
+            if k >= d && k < d + nc {
+                let (node, input) = ((k - d) / m, (k - d) % m);
+                let (j, a, b) = schedule.weights(t);
+                let w = if node == j { a } else if node == j + 1 { b } else { 0.0 };
+                du[input] = w;
+            }
+            du
+        };
+        let flight_input = |k: usize| -> SVector<f64, UF> {
+            let mut du = SVector::<f64, UF>::zeros();
+            if k >= d + nc {
+                du[k - d - nc] = 1.0;
+            }
+            du
+        };
+        let dirs = Directions {
+            start,
+            stance_input: &stance_input,
+            flight_input: &flight_input,
+            breakpoints: schedule.kinks(),
+            stance_marks: marks.to_vec(),
+            mark_minimum_of: R::ROLES.spring,
+        };
+        let flight_u = SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
+        let mut control = Scheduled { schedule };
+        let sens = self.step_sensitivity(map.state(x), &mut control, flight_u, &dirs)?;
+        let step = &sens.step;
+        let mut d_x_next = DMatrix::zeros(d, nz);
+        for k in 0..nz {
+            for (r, v) in map.section_direction(&sens.next[k]).into_iter().enumerate() {
+                d_x_next[(r, k)] = v;
+            }
+        }
+        let not_differentiable = |t: f64, what: &str| Failure::NotDifferentiable {
+            t,
+            reason: format!("the ground force at a mark ({what})"),
+            state: Vec::new(),
+        };
+        let roles: Roles = R::ROLES;
+        let mut mark_values = Vec::with_capacity(sens.marks.len());
+        for (index, mk) in sens.marks.iter().enumerate() {
+            let u = SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, mk.t));
+            let ((ft, n), partials) = self
+                .ground_gradient(&mk.state, &u)
+                .ok_or_else(|| not_differentiable(mk.t, "singular mass matrix"))?;
+            let du: Vec<Vec<f64>> = (0..US)
+                .map(|i| Self::mark_input_gradient(schedule, i, mk.t, mk.fraction, &sens.stance_duration, d))
+                .collect();
+            let chain = |pick: &dyn Fn(&(f64, f64)) -> f64| -> Vec<f64> {
+                (0..nz)
+                    .map(|k| {
+                        let dy = mk.directions[k].as_slice();
+                        let mut g: f64 = (0..2 * NS).map(|j| pick(&partials[j]) * dy[j]).sum();
+                        g += (0..US).map(|i| pick(&partials[2 * NS + i]) * du[i][k]).sum::<f64>();
+                        g
+                    })
+                    .collect()
+            };
+            let ankle = match roles.ankle_torque {
+                Some(i) => Quantity { value: u[i], gradient: du[i].clone() },
+                None => Quantity { value: 0.0, gradient: vec![0.0; nz] },
+            };
+            let spring = roles.spring.map(|b| Quantity {
+                value: mk.state[(b, 0)],
+                gradient: (0..nz).map(|k| mk.directions[k][(b, 0)]).collect(),
+            });
+            mark_values.push(MarkValues {
+                fraction: mk.fraction,
+                normal: Quantity { value: n, gradient: chain(&|p| p.1) },
+                tangential: Quantity { value: ft, gradient: chain(&|p| p.0) },
+                ankle,
+                spring,
+                at_spring_minimum: index >= marks.len(),
+            });
+        }
+        Ok(Evaluation {
+            x_next: map.section(&step.next.0, &step.next.1),
+            d_x_next,
+            stance_duration: Quantity { value: step.stance_duration, gradient: sens.stance_duration.clone() },
+            flight_duration: Quantity { value: step.flight_duration, gradient: sens.flight_duration.clone() },
+            step_length: Quantity {
+                value: step.step_vector.x,
+                gradient: sens.step_vector.iter().map(|v| v.x).collect(),
+            },
+            marks: mark_values,
+        })
+    }
+
+    fn check(&self, x: &[f64], schedule: &Schedule, samples: usize) -> Result<Check, Failure> {
+        let map = PoincareMap::new(self);
+        let (q0, qd0) = map.state(x);
+        let flight_u = SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
+        let mut rec = Dense::<NS, NF>::default();
+        let mut control = Scheduled { schedule };
+        let step = self.step_with_flight(q0, qd0, &mut control, flight_u, 0.0, 0.0, &mut rec)?;
+        let n = samples.max(2);
+        let roles = R::ROLES;
+        let ts = step.stance_duration;
+        let mut stance = Vec::with_capacity(n);
+        for j in 0..n {
+            let t = ts * j as f64 / (n - 1) as f64;
+            let y = if j == n - 1 { join::<NS>(&step.takeoff_stance.0, &step.takeoff_stance.1) } else { at(&rec.stance, t).unwrap_or_else(|| join::<NS>(&q0, &qd0)) };
+            let (q, qd) = split::<NS>(&y);
+            let u = SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, t));
+            let (ft, nf) = self.ground_under(&q, &qd, &u).unwrap_or((f64::NAN, f64::NAN));
+            let tau = roles.ankle_torque.map_or(0.0, |i| u[i]);
+            stance.push(CheckSample {
+                t,
+                u: u.iter().copied().collect(),
+                normal: nf,
+                tangential: ft,
+                zmp: if nf != 0.0 { tau / nf } else { f64::INFINITY },
+                spring: roles.spring.map_or(0.0, |b| q[b]),
+            });
+        }
+        let tf = step.flight_duration;
+        let flight = (0..n)
+            .map(|j| CheckSample {
+                t: ts + tf * j as f64 / (n - 1) as f64,
+                u: flight_u.iter().copied().collect(),
+                normal: 0.0,
+                tangential: 0.0,
+                zmp: 0.0,
+                spring: 0.0,
+            })
+            .collect();
+        Ok(Check {
+            x_next: map.section(&step.next.0, &step.next.1),
+            stance_duration: ts,
+            flight_duration: tf,
+            step_length: step.step_vector.x,
+            stance,
+            flight,
+        })
+    }
+}
