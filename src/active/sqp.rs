@@ -374,10 +374,13 @@ pub fn solve<P: Problem>(
                 z: z.as_slice().to_vec(),
             });
         };
+        // the box follows the step the merit accepted: doubled after a full step, the
+        // accepted length after a cut one
+        let taken = (&z_new - &z).amax();
         radius = if alpha == 1.0 {
             (radius * 2.0).min(o.max_step)
         } else {
-            (radius * alpha.max(0.1)).max(1e-8)
+            taken.max(1e-10)
         };
         let s = &z_new - &z;
         let y = q.lagrangian_gradient(&lambda, &mu) - p.lagrangian_gradient(&lambda, &mu);

@@ -22,6 +22,7 @@ macro_rules! out {
 mod commands;
 mod experiments_output;
 mod merge;
+mod optimize;
 mod regions_output;
 mod shards;
 mod text;
@@ -335,6 +336,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The optimal active gait at a forward speed, followed from a passive gait: least effort
+    /// under contact, friction, ZMP, leg and actuator limits.
+    Optimize(optimize::OptimizeArgs),
     /// A passive periodic gait at a forward speed (default: the model's default gait).
     #[command(allow_negative_numbers = true)]
     Gait {
@@ -1066,6 +1070,7 @@ fn run(cli: Cli) -> Result<(), String> {
         jacobian: cli.jacobian.into(),
     };
     match cli.command {
+        Command::Optimize(a) => optimize::run(&a),
         Command::Dynamics {
             phase,
             q,

@@ -1,0 +1,215 @@
+//! `stride optimize`: the optimal active gait at a speed (`stride::active`), followed from the
+//! robot's passive gait (or a gait file) to the target speed; a table or JSON of the family,
+//! and a non-zero exit where the family stops short of the target.
+
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use stride::active::optimize::{continue_to, passive_start, ActiveGait, ActiveOptions, Start};
+use stride::catalog::RobotHandle;
+use stride::gaits::poincare::SearchOptions;
+
+/// Arguments of `stride optimize`.
+#[derive(clap::Args, Debug)]
+pub struct OptimizeArgs {
+    /// Target forward speed, m/s (0 to 50).
+    #[arg(long)]
+    pub speed: f64,
+    /// Model name (a running robot in model/).
+    #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
+    pub model: String,
+    /// Hold every flight input at zero (the paper's passive flight); without it the flight's
+    /// inputs are constants the optimizer chooses.
+    #[arg(long)]
+    pub passive_flight: bool,
+    /// Nodes of each stance input's piecewise-linear schedule (2 to 64).
+    #[arg(long, default_value_t = 9)]
+    pub nodes: usize,
+    /// Stance instants where contact, ZMP and leg limits are imposed (2 to 400; more are
+    /// added where the 1000-sample re-simulation finds a violation).
+    #[arg(long, default_value_t = 21)]
+    pub marks: usize,
+    /// Start from this gait file (`stride optimize --json` or `stride gait --json`) instead
+    /// of the model's passive gait.
+    #[arg(long, value_name = "FILE")]
+    pub from: Option<PathBuf>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The largest gait file read, bytes.
+const MAX_GAIT_FILE: u64 = 4 << 20;
+
+/// Numbers that JSON can hold (no NaN, no infinity) or nothing.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// One gait as JSON: its state, schedule, cost, margins, multipliers and how it was found.
+pub fn gait_json(g: &ActiveGait) -> Value {
+    let m = &g.margins;
+    let limits: Vec<(String, f64)> = g
+        .stance_inputs
+        .iter()
+        .zip(&g.limits.stance)
+        .chain(g.flight_inputs.iter().zip(&g.limits.flight))
+        .filter(|(_, l)| l.is_finite())
+        .map(|(n, l)| (n.clone(), *l))
+        .collect();
+    json!({
+        "robot": g.robot,
+        "speed": g.speed,
+        "residual": g.residual,
+        "cost": g.cost,
+        "passive_flight": g.passive_flight,
+        "names": g.names,
+        "x": g.x,
+        "schedule": g.schedule,
+        "stance_inputs": g.stance_inputs,
+        "flight_inputs": g.flight_inputs,
+        "input_scales": g.input_scales,
+        "stance_duration": g.stance_duration,
+        "flight_duration": g.flight_duration,
+        "step_length": g.step_length,
+        "min_normal_force": m.min_normal_force,
+        "min_normal_allowed": m.min_normal_allowed,
+        "max_friction_ratio": finite(m.max_friction_ratio),
+        "friction": finite(m.friction),
+        "max_abs_zmp": m.max_abs_zmp,
+        "half_foot": m.half_foot,
+        "max_input_ratio": m.max_input_ratio,
+        "peak_stance_inputs": m.peak_stance_inputs,
+        "peak_flight_inputs": m.peak_flight_inputs,
+        "min_leg_length": m.min_spring,
+        "min_leg_allowed": m.min_spring_allowed,
+        "input_limits": limits.into_iter().map(|(n, l)| (n, json!(l))).collect::<serde_json::Map<String, Value>>(),
+        "multipliers": g.multipliers.iter().map(|(re, im)| json!([re, im])).collect::<Vec<_>>(),
+        "found": g.found,
+    })
+}
+
+/// The start in a gait file: its `x` and, for an active gait, its `schedule`.
+fn start_from_file(file: &PathBuf, robot: &RobotHandle, o: &ActiveOptions) -> Result<Start, String> {
+    let name = file.display();
+    let meta = std::fs::metadata(file).map_err(|e| format!("--from {name}: {e}"))?;
+    if meta.len() > MAX_GAIT_FILE {
+        return Err(format!("--from {name}: {} bytes; a gait file has at most {MAX_GAIT_FILE}", meta.len()));
+    }
+    let text = std::fs::read_to_string(file).map_err(|e| format!("--from {name}: {e}"))?;
+    let v: Value = serde_json::from_str(&text).map_err(|e| format!("--from {name}: not JSON: {e}"))?;
+    let gait = v.get("gait").unwrap_or(&v);
+    let x: Vec<f64> = gait
+        .get("x")
+        .and_then(|x| serde_json::from_value(x.clone()).ok())
+        .ok_or_else(|| format!("--from {name}: no section state `x` (a list of numbers)"))?;
+    if x.len() != robot.dim() || x.iter().any(|v| !v.is_finite()) {
+        return Err(format!("--from {name}: `x` must be {} finite numbers for {}", robot.dim(), robot.name()));
+    }
+    match gait.get("schedule") {
+        Some(s) => {
+            let schedule: stride::active::schedule::Schedule = serde_json::from_value(s.clone())
+                .map_err(|e| format!("--from {name}: a bad `schedule`: {e}"))?;
+            let inputs = robot.active().stance_inputs().len();
+            let ok = schedule.nodes >= 2
+                && schedule.nodes <= 64
+                && schedule.stance_inputs == inputs
+                && schedule.stance.len() == schedule.nodes * inputs
+                && schedule.flight.len() == robot.active().flight_inputs().len()
+                && schedule.horizon.is_finite()
+                && schedule.horizon > 0.0
+                && schedule.stance.iter().chain(&schedule.flight).all(|v| v.is_finite());
+            if !ok {
+                return Err(format!("--from {name}: its `schedule` is not one of {}", robot.name()));
+            }
+            Ok(Start { x, schedule: schedule.regrid(schedule.horizon, o.nodes) })
+        }
+        None => passive_start(robot.active(), &x, o).map_err(|e| e.to_string()),
+    }
+}
+
+/// Runs `stride optimize`.
+pub fn run(a: &OptimizeArgs) -> Result<(), String> {
+    if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 50.0) {
+        return Err(format!("--speed must lie in (0, 50] m/s, not {}", a.speed));
+    }
+    if !(2..=64).contains(&a.nodes) || !(2..=400).contains(&a.marks) {
+        return Err("--nodes must lie in 2..=64 and --marks in 2..=400".into());
+    }
+    let robot = RobotHandle::load(&a.model).map_err(|e| e.to_string())?;
+    let map = robot.active();
+    if map.stance_inputs().is_empty() {
+        return Err(format!("{} has no stance inputs: it has nothing to optimize", a.model));
+    }
+    let o = ActiveOptions {
+        nodes: a.nodes,
+        marks: a.marks,
+        passive_flight: a.passive_flight,
+        ..ActiveOptions::default()
+    };
+    let (from, start) = match &a.from {
+        Some(file) => {
+            let start = start_from_file(file, &robot, &o)?;
+            let speed = robot.apply(&start.x).map_err(|e| format!("--from: its step fails: {e}"))?.speed;
+            (speed, start)
+        }
+        None => {
+            let g = robot
+                .gait_at(a.speed, &SearchOptions::default())
+                .or_else(|_| robot.default_gait(&SearchOptions::default()))
+                .map_err(|e| format!("no passive gait to start from: {e}"))?;
+            (g.step.speed, passive_start(map, &g.x, &o).map_err(|e| e.to_string())?)
+        }
+    };
+    let bar = (!a.json).then(|| {
+        let b = indicatif::ProgressBar::new_spinner();
+        b.set_message(format!("optimal gaits from {from:.3} m/s towards {:.3} m/s", a.speed));
+        b
+    });
+    let family = continue_to(map, from, start, a.speed, &o, |g| {
+        if let Some(b) = &bar {
+            b.set_message(format!("{:.3} m/s: cost {:.3e}", g.speed, g.cost));
+            b.tick();
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let stopped = family.stopped.as_ref().map(|e| e.to_string());
+    if a.json {
+        let mut v = json!({
+            "reached_target": stopped.is_none(),
+            "target_speed": a.speed,
+            "family": family.gaits.iter().map(gait_json).collect::<Vec<_>>(),
+        });
+        if let Some(last) = family.gaits.last() {
+            v["gait"] = gait_json(last);
+        }
+        if let Some(s) = &stopped {
+            v["stopped"] = json!(s);
+        }
+        out!("{}", serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?);
+    } else {
+        let inputs = map.stance_inputs().join(", ");
+        out!("optimal active gaits of {} (cost ∫ Σ (u/s)² dt; peaks of |{inputs}|)", a.model);
+        out!("{:>8} {:>11} {:>9} {:>9} {:>8} {:>9} {:>9}  peaks", "v m/s", "cost s", "min N", "|ZMP| m", "leg m", "KKT", "resid");
+        for g in &family.gaits {
+            let m = &g.margins;
+            let peaks: Vec<String> = m.peak_stance_inputs.iter().map(|p| format!("{p:.2}")).collect();
+            out!(
+                "{:>8.4} {:>11.4e} {:>9.2} {:>9.4} {:>8} {:>9.1e} {:>9.1e}  {}",
+                g.speed,
+                g.cost,
+                m.min_normal_force,
+                m.max_abs_zmp,
+                m.min_spring.map_or("-".into(), |b| format!("{b:.4}")),
+                g.found.kkt_residual,
+                g.residual,
+                peaks.join(" ")
+            );
+        }
+    }
+    match stopped {
+        None => Ok(()),
+        Some(s) => Err(s),
+    }
+}
