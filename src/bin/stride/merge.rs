@@ -1,10 +1,32 @@
 //! `stride merge FILE...`: a sharded sweep rendered exactly as the unsharded command prints it.
 
-use crate::experiments_output::{render_threshold, render_tune, tune_csv};
-use crate::shards::*;
+use crate::shards::{bad_value, load, threshold_values, tune_values};
+use crate::threshold::render_threshold;
+use crate::tune::{render_tune, tune_csv};
 use std::path::{Path, PathBuf};
 use stride::experiments::controlled::{ThresholdSearch, TuneSearch, THRESHOLD_STAGES, TUNE_STAGES};
 use stride::experiments::shard::Collection;
+
+/// `stride merge`.
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// The shards' files (every shard of every stage).
+    #[arg(required = true, num_args = 1..)]
+    files: Vec<PathBuf>,
+    /// Print JSON instead of a table (as the sweep's --json).
+    #[arg(long)]
+    json: bool,
+    /// Write the gain search's one-gain curves as CSV (as `stride tune --csv`).
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+/// Runs `stride merge`.
+pub fn run(args: &MergeArgs) -> Result<(), String> {
+    let text = merge_command(&args.files, args.json, args.csv.as_deref())?;
+    out!("{text}");
+    Ok(())
+}
 
 /// The points of the one stage `name` of a sweep, read as `T`; `incomplete` words the error
 /// when the files hold none of it.
@@ -24,11 +46,7 @@ fn one_stage<T: serde::de::DeserializeOwned>(
 
 /// `stride merge FILE...`: the output of the sweep the files hold, as the unsharded command
 /// prints it (`seconds` is then the points' summed run time).
-pub fn merge_command(
-    files: &[PathBuf],
-    as_json: bool,
-    csv: Option<&Path>,
-) -> Result<String, String> {
+fn merge_command(files: &[PathBuf], as_json: bool, csv: Option<&Path>) -> Result<String, String> {
     let c = load(files)?;
     let (sweep, settings) = c
         .sweep()
@@ -90,7 +108,7 @@ pub fn merge_command(
                 incomplete,
             )?;
             let report = stride::experiments::design::finish(&o, points);
-            Ok(crate::commands::render_design(&report, as_json))
+            Ok(crate::design::render_design(&report, as_json))
         }
         "regions" => {
             if csv.is_some() {
@@ -103,7 +121,7 @@ pub fn merge_command(
                 stride::experiments::regions::REGIONS_STAGES[0],
                 incomplete,
             )?;
-            crate::regions_output::merged(settings, &points, as_json)
+            crate::regions::merged(settings, &points, as_json)
         }
         other => Err(format!(
             "the files hold records of `stride {other}`, which stride merge does not know"

@@ -1,29 +1,88 @@
 //! `stride regions`: the regions of the three stance controllers (the finite-time law, the
-//! constrained QP controller, the LQR) on each foot, as a table or JSON, with a progress bar
-//! on stderr.
+//! constrained QP controller, the LQR) on each foot, whole or one shard of the sweep, as a
+//! table or JSON (which `stride merge` prints too), with a progress bar on stderr.
 
+use stride::experiments::controlled::Methods;
 use stride::experiments::regions::{
     regions, Controller, Regions, RegionsSearch, RegionsSetup, REGIONS_STAGES,
 };
 use stride::experiments::shard::PointRecord;
 use stride::model::registry::ModelEntry;
-use stride::model::robot::{Robot, RobotVisitor};
+use stride::model::robot::Robot;
+
+use crate::options::{JsonArg, ModelArg, ParamArgs};
+use crate::robot::{on_robot, RobotCommand};
+use crate::shards::ShardArgs;
+
+/// `stride regions`.
+#[derive(clap::Args)]
+pub struct RegionsArgs {
+    /// Deviation sizes, in % of |x*| (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5,6")]
+    sizes: Vec<f64>,
+    /// Random directions per size.
+    #[arg(long, default_value_t = 100)]
+    directions: usize,
+    /// Their seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Foot lengths, m (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "0.25,0.30")]
+    feet: Vec<f64>,
+    /// Steps per run.
+    #[arg(long, default_value_t = stride::experiments::regions::DEFAULT_STEPS)]
+    steps: usize,
+    /// The constrained controller's normal-force margin, a fraction of the weight.
+    #[arg(long, default_value_t = stride::control::constrained::DEFAULT_MIN_NORMAL_FRACTION)]
+    min_normal: f64,
+    /// The constrained controller's QP solver: the dense active-set method, or Clarabel's
+    /// interior-point method (for checking; about 15 times slower per sample).
+    #[arg(long, value_enum, default_value_t = QpArg::ActiveSet)]
+    qp: QpArg,
+    #[command(flatten)]
+    robot: ModelArg,
+    #[command(flatten)]
+    overrides: ParamArgs,
+    #[command(flatten)]
+    output: JsonArg,
+    #[command(flatten)]
+    shard: ShardArgs,
+}
+
+/// `--qp`: the choices of [`stride::control::constrained::QpSolver`].
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum QpArg {
+    /// The dense dual active-set method (`stride::numerics::qp`).
+    ActiveSet,
+    /// Clarabel's interior-point method.
+    Clarabel,
+}
 
 /// Most starts one command runs (sizes × directions).
 const MAX_POINTS: usize = 100_000;
 
-/// `stride regions`.
-pub struct RegionsCmd {
-    /// The integrator and Jacobian method (`--integrator`, `--jacobian`).
-    pub methods: stride::experiments::controlled::Methods,
-    /// What to measure.
-    pub search: RegionsSearch,
-    /// Parameter overrides.
-    pub params: Vec<(String, f64)>,
-    /// JSON output.
-    pub json: bool,
-    /// `--shard K/N` and `--jsonl FILE`: write this shard's starts as records instead.
-    pub shard: crate::shards::ShardArgs,
+/// Runs `stride regions`.
+pub fn run(args: &RegionsArgs, methods: Methods) -> Result<(), String> {
+    on_robot(&args.robot.model, args, methods)
+}
+
+impl RegionsArgs {
+    /// What the flags ask to measure.
+    fn search(&self) -> RegionsSearch {
+        let mut search = RegionsSearch::new(
+            self.sizes.iter().map(|p| p / 100.0).collect(),
+            self.feet.clone(),
+        );
+        search.directions = self.directions;
+        search.seed = self.seed;
+        search.steps = self.steps;
+        search.min_normal_fraction = self.min_normal;
+        search.qp_solver = match self.qp {
+            QpArg::ActiveSet => stride::control::constrained::QpSolver::ActiveSet,
+            QpArg::Clarabel => stride::control::constrained::QpSolver::Clarabel,
+        };
+        search
+    }
 }
 
 /// What every shard of one regions sweep must agree on (and `stride merge` needs).
@@ -76,19 +135,16 @@ fn render(r: &Regions, model: serde_json::Value, as_json: bool) -> Result<String
     }
 }
 
-impl RobotVisitor for RegionsCmd {
-    type Output = Result<(), String>;
-    fn visit<
-        R: Robot<NS, US, NF, UF>,
-        const NS: usize,
-        const US: usize,
-        const NF: usize,
-        const UF: usize,
-    >(
-        self,
+impl RobotCommand for RegionsArgs {
+    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+        &self,
         entry: &'static ModelEntry,
-    ) -> Self::Output {
-        let search = &self.search;
+        methods: Methods,
+    ) -> Result<(), String>
+    where
+        R: Robot<NS, US, NF, UF>,
+    {
+        let search = &self.search();
         search.validate().map_err(|e| e.to_string())?;
         let points = search.sizes.len() * search.directions;
         if points > MAX_POINTS {
@@ -96,9 +152,11 @@ impl RobotVisitor for RegionsCmd {
                 "{points} starts (sizes × directions) is more than {MAX_POINTS}"
             ));
         }
-        let values = entry.params_with(&self.params).map_err(|e| e.to_string())?;
-        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(&values, self.methods)
+        let values = entry
+            .params_with(&self.overrides.params)
             .map_err(|e| e.to_string())?;
+        let setup =
+            RegionsSetup::<R, NS, US, NF, UF>::new(&values, methods).map_err(|e| e.to_string())?;
         let bar = indicatif::ProgressBar::new(points as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template(
@@ -110,33 +168,12 @@ impl RobotVisitor for RegionsCmd {
             if !self.shard.previous.is_empty() {
                 return Err("a regions sweep has one stage: --previous has nothing to add".into());
             }
-            let shard = self.shard.shard();
             let settings = sweep_settings(entry, &values, search, setup.lqr_spectral_radius());
+            let shard = self.shard.shard();
             let all = search.points();
             let owned: Vec<usize> = (0..all.len()).filter(|i| shard.owns(*i)).collect();
             bar.set_length(owned.len() as u64);
-            let records: Vec<PointRecord> = {
-                use rayon::prelude::*;
-                owned
-                    .par_iter()
-                    .map(|&k| {
-                        let (i, j) = all[k];
-                        let t0 = std::time::Instant::now();
-                        let p = setup.point(search, i, j);
-                        bar.inc(1);
-                        PointRecord {
-                            sweep: "regions".into(),
-                            settings: settings.clone(),
-                            stage: REGIONS_STAGES[0].into(),
-                            total: all.len(),
-                            index: k,
-                            shard,
-                            seconds: t0.elapsed().as_secs_f64(),
-                            value: serde_json::to_value(&p).expect("a start serializes"),
-                        }
-                    })
-                    .collect()
-            };
+            let records = shard_records(&setup, search, settings, &owned, shard, &|| bar.inc(1));
             bar.finish_and_clear();
             crate::shards::write_records(path, &records)?;
             out!(
@@ -153,9 +190,47 @@ impl RobotVisitor for RegionsCmd {
         }
         let r = regions(&setup, search, |_| bar.inc(1));
         bar.finish_and_clear();
-        out!("{}", render(&r, serde_json::json!(entry.name), self.json)?);
+        out!(
+            "{}",
+            render(&r, serde_json::json!(entry.name), self.output.json)?
+        );
         Ok(())
     }
+}
+
+/// The records of the starts `owned` of this shard (run in parallel; `done` after each).
+fn shard_records<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    setup: &RegionsSetup<R, NS, US, NF, UF>,
+    search: &RegionsSearch,
+    settings: serde_json::Value,
+    owned: &[usize],
+    shard: stride::experiments::shard::Shard,
+    done: &(dyn Fn() + Sync),
+) -> Vec<PointRecord>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    use rayon::prelude::*;
+    let all = search.points();
+    owned
+        .par_iter()
+        .map(|&k| {
+            let (i, j) = all[k];
+            let t0 = std::time::Instant::now();
+            let p = setup.point(search, i, j);
+            done();
+            PointRecord {
+                sweep: "regions".into(),
+                settings: settings.clone(),
+                stage: REGIONS_STAGES[0].into(),
+                total: all.len(),
+                index: k,
+                shard,
+                seconds: t0.elapsed().as_secs_f64(),
+                value: serde_json::to_value(&p).expect("a start serializes"),
+            }
+        })
+        .collect()
 }
 
 /// The human table: one line per controller and foot, the recovered percentage per size.
