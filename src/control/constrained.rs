@@ -423,7 +423,6 @@ where
     }
 
     /// [`Constrained::start`] with the roles given (the robot's are [`Robot::ROLES`]).
-    #[allow(clippy::too_many_arguments)]
     pub fn start_with_roles(
         reference: &'a Reference<R, NS, US, NF, UF>,
         belief: &'a Hybrid<R, NS, US, NF, UF>,
@@ -508,33 +507,114 @@ where
         qd: &SVector<f64, NS>,
     ) -> Result<SampleRecord<US>, SampleError> {
         let nonfinite = SampleError::NonFinite { t };
+        let qp = self.sample_qp(t, q, qd)?;
+        let (status, x, iterations) = self.qp(&qp.p, &qp.lin, &qp.rows);
+        if infeasible(status) {
+            return Err(SampleError::Infeasible {
+                t,
+                status: format!("{status:?}"),
+                relieved_by: self.relieved_by(&qp),
+            });
+        }
+        if !solved(status) {
+            return Err(SampleError::SolverFailed {
+                t,
+                status: format!("{status:?}"),
+            });
+        }
+        if x.len() != US || !all_finite(&x) {
+            return Err(nonfinite);
+        }
+        let u = SVector::<f64, US>::from_iterator(x.iter().copied());
+        let (u_law, force) = (qp.u_law, &qp.force);
+        let (ft, n) = force.at(&u);
+        let (ft_law, n_law) = force.at(&u_law);
+        let c = &self.settings.constraints;
+        let viol = |u: &SVector<f64, US>, ft: f64, n: f64| {
+            violations(c, self.ankle, &self.limits, self.weight, u, ft, n)
+        };
+        Ok(SampleRecord {
+            t,
+            u,
+            u_law,
+            normal: n,
+            tangential: ft,
+            violations: viol(&u, ft, n),
+            law_violations: viol(&u_law, ft_law, n_law),
+            binding: binding(&qp.rows, &u),
+            iterations,
+        })
+    }
+
+    /// The sample's QP at `(t, q, q̇)`: the objective `(u − u_law)ᵀ H (u − u_law) + ρ |u|²`
+    /// with `H = Aᵀ M A` (the law's input `u_law` in the acceleration's metric), and the
+    /// rows `A_c u ≤ b_c` (ZMP in the foot, normal force margin, friction cone, input limits).
+    fn sample_qp(
+        &self,
+        t: f64,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+    ) -> Result<SampleQp<US>, SampleError> {
+        let nonfinite = SampleError::NonFinite { t };
         let d: Dynamics<NS, US> = R::Stance::dynamics(&self.belief.model, q, qd);
         let u_law = self.law.signals_given(t, q, qd, &d).u;
-        // q̈(u) = a0 + A u
-        let a0 = solve_spd(&d.mass, &(-(d.coriolis * qd) - d.gravity)).ok_or(nonfinite.clone())?;
+        let (a, force) = self.affine_in_input(q, qd, &d).ok_or(nonfinite.clone())?;
+        let h = a.transpose() * d.mass * a;
+        let rho = self.settings.regularization * h.trace() / US as f64;
+        let p = (h + SMatrix::<f64, US, US>::identity() * rho) * 2.0;
+        let lin = -(h * u_law) * 2.0;
+        let rows = self.rows(&force);
+        if !(all_finite(p.as_slice())
+            && all_finite(lin.as_slice())
+            && all_finite(u_law.as_slice())
+            && rows
+                .iter()
+                .all(|(r, b)| all_finite(r.as_slice()) && b.is_finite()))
+        {
+            return Err(nonfinite);
+        }
+        Ok(SampleQp {
+            u_law,
+            p,
+            lin,
+            rows,
+            force,
+        })
+    }
+
+    /// `q̈(u) = a0 + A u` and the ground force `F(u) = f0 + Fu u` at `(q, q̇)`: `A`, and the
+    /// force's tangential and normal parts (`None` where `M` is not positive definite).
+    fn affine_in_input(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        d: &Dynamics<NS, US>,
+    ) -> Option<(SMatrix<f64, NS, US>, ForceInInput<US>)> {
+        let a0 = solve_spd(&d.mass, &(-(d.coriolis * qd) - d.gravity))?;
         let mut a = SMatrix::<f64, NS, US>::zeros();
         for i in 0..US {
-            let col =
-                solve_spd(&d.mass, &d.input.column(i).into_owned()).ok_or(nonfinite.clone())?;
+            let col = solve_spd(&d.mass, &d.input.column(i).into_owned())?;
             a.set_column(i, &col);
         }
-        // F(u) = f0 + Fu u (tangential, normal)
         let f0 = self.belief.ground_force(q, qd, &a0);
         let mut fu = SMatrix::<f64, 2, US>::zeros();
         for i in 0..US {
             let col = self.belief.ground_force(q, qd, &(a0 + a.column(i))) - f0;
             fu.set_column(i, &col);
         }
-        // objective (u − u_law)ᵀ H (u − u_law) + ρ |u|², H = Aᵀ M A
-        let h = a.transpose() * d.mass * a;
-        let rho = self.settings.regularization * h.trace() / US as f64;
-        let p = (h + SMatrix::<f64, US, US>::identity() * rho) * 2.0;
-        let lin = -(h * u_law) * 2.0;
-        // constraints A_c u ≤ b_c
+        let force = ForceInInput {
+            tangential: (f0.x, fu.row(0).transpose()),
+            normal: (f0.y, fu.row(1).transpose()),
+        };
+        Some((a, force))
+    }
+
+    /// The rows `r·u ≤ b`: the ZMP within half the foot either side (rows 0, 1), the normal
+    /// force's margin (2), the friction cone (3, 4), then each input's limit both ways.
+    fn rows(&self, force: &ForceInInput<US>) -> Vec<(SVector<f64, US>, f64)> {
         let c = &self.settings.constraints;
         let half = 0.5 * c.foot;
-        let (nu, tu) = (fu.row(1).transpose(), fu.row(0).transpose());
-        let (n0, t0) = (f0.y, f0.x);
+        let ((t0, tu), (n0, nu)) = (force.tangential, force.normal);
         let e_a = SVector::<f64, US>::from_fn(|i, _| (i == self.ankle) as u8 as f64);
         let mut rows: Vec<(SVector<f64, US>, f64)> = vec![
             (e_a - nu * half, half * n0),
@@ -548,97 +628,37 @@ where
             rows.push((e, self.limits[i]));
             rows.push((-e, self.limits[i]));
         }
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !(finite(p.as_slice())
-            && finite(lin.as_slice())
-            && finite(u_law.as_slice())
-            && rows
-                .iter()
-                .all(|(r, b)| finite(r.as_slice()) && b.is_finite()))
-        {
-            return Err(nonfinite);
-        }
-        let (status, x, iterations) = self.qp(&p, &lin, &rows);
-        let solved =
-            |s: SolverStatus| matches!(s, SolverStatus::Solved | SolverStatus::AlmostSolved);
-        let infeasible = |s: SolverStatus| {
-            matches!(
-                s,
-                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
-            )
-        };
-        if infeasible(status) {
-            // which constraint, dropped alone, makes the sample feasible
-            let kinds: [(&str, &[usize]); 4] = [
-                ("zmp", &[0, 1]),
-                ("normal", &[2]),
-                ("friction", &[3, 4]),
-                ("limit", &[]),
-            ];
-            let relieved_by = kinds
-                .iter()
-                .filter(|(name, idx)| {
-                    let kept: Vec<(SVector<f64, US>, f64)> = rows
-                        .iter()
-                        .enumerate()
-                        .filter(|(i, _)| {
-                            if *name == "limit" {
-                                *i < 5
-                            } else {
-                                !idx.contains(i)
-                            }
-                        })
-                        .map(|(_, r)| *r)
-                        .collect();
-                    solved(self.qp(&p, &lin, &kept).0)
-                })
-                .map(|(name, _)| name.to_string())
-                .collect();
-            return Err(SampleError::Infeasible {
-                t,
-                status: format!("{status:?}"),
-                relieved_by,
-            });
-        }
-        if !solved(status) {
-            return Err(SampleError::SolverFailed {
-                t,
-                status: format!("{status:?}"),
-            });
-        }
-        if x.len() != US || !finite(&x) {
-            return Err(nonfinite);
-        }
-        let u = SVector::<f64, US>::from_iterator(x.iter().copied());
-        // which constraints bind: slack at the solver's tolerance (relative to the row's size)
-        let slack_small = |(r, b): &(SVector<f64, US>, f64)| {
-            let slack = b - r.dot(&u);
-            slack <= 1e-6 * (1.0 + b.abs() + r.norm() * u.norm())
-        };
-        let bind: Vec<bool> = rows.iter().map(slack_small).collect();
-        let binding = Binding {
-            zmp: bind[0] || bind[1],
-            normal: bind[2],
-            friction: bind[3] || bind[4],
-            limit: bind[5..].iter().any(|b| *b),
-        };
-        let force = |u: &SVector<f64, US>| (t0 + tu.dot(u), n0 + nu.dot(u));
-        let (ft, n) = force(&u);
-        let (ft_law, n_law) = force(&u_law);
-        let viol = |u: &SVector<f64, US>, ft: f64, n: f64| {
-            violations(c, self.ankle, &self.limits, self.weight, u, ft, n)
-        };
-        Ok(SampleRecord {
-            t,
-            u,
-            u_law,
-            normal: n,
-            tangential: ft,
-            violations: viol(&u, ft, n),
-            law_violations: viol(&u_law, ft_law, n_law),
-            binding,
-            iterations,
-        })
+        rows
+    }
+
+    /// Which constraint, dropped alone, makes an infeasible sample feasible.
+    fn relieved_by(&self, qp: &SampleQp<US>) -> Vec<String> {
+        let kinds: [(&str, &[usize]); 4] = [
+            ("zmp", &[0, 1]),
+            ("normal", &[2]),
+            ("friction", &[3, 4]),
+            ("limit", &[]),
+        ];
+        kinds
+            .iter()
+            .filter(|(name, idx)| {
+                let kept: Vec<(SVector<f64, US>, f64)> = qp
+                    .rows
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| {
+                        if *name == "limit" {
+                            *i < 5
+                        } else {
+                            !idx.contains(i)
+                        }
+                    })
+                    .map(|(_, r)| *r)
+                    .collect();
+                solved(self.qp(&qp.p, &qp.lin, &kept).0)
+            })
+            .map(|(name, _)| name.to_string())
+            .collect()
     }
 
     /// One solve of `min ½ uᵀ P u + linᵀ u` subject to `r·u ≤ b` for each row: its status
@@ -835,6 +855,64 @@ struct DenseSteps<const NS: usize>(Vec<DenseStep<NS, 2>>);
 impl<const NS: usize, const NF: usize> Recorder<NS, NF> for DenseSteps<NS> {
     fn stance(&mut self, s: &Sample<'_, NS>) {
         self.0.push(s.dense.clone());
+    }
+}
+
+/// One sample's QP: the law's input, the objective `½ uᵀ P u + linᵀ u`, the rows
+/// `r·u ≤ b` ([`Constrained::solve`]'s order) and the ground force as a function of the input.
+struct SampleQp<const US: usize> {
+    u_law: SVector<f64, US>,
+    p: SMatrix<f64, US, US>,
+    lin: SVector<f64, US>,
+    rows: Vec<(SVector<f64, US>, f64)>,
+    force: ForceInInput<US>,
+}
+
+/// The ground force at a sample as an affine function of the input: its tangential and
+/// normal parts, each `(value at u = 0, gradient in u)`.
+struct ForceInInput<const US: usize> {
+    tangential: (f64, SVector<f64, US>),
+    normal: (f64, SVector<f64, US>),
+}
+
+impl<const US: usize> ForceInInput<US> {
+    /// The tangential and normal force at input `u`.
+    fn at(&self, u: &SVector<f64, US>) -> (f64, f64) {
+        let ((t0, tu), (n0, nu)) = (self.tangential, self.normal);
+        (t0 + tu.dot(u), n0 + nu.dot(u))
+    }
+}
+
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// A status of a solved QP.
+fn solved(s: SolverStatus) -> bool {
+    matches!(s, SolverStatus::Solved | SolverStatus::AlmostSolved)
+}
+
+/// A status of an infeasible QP.
+fn infeasible(s: SolverStatus) -> bool {
+    matches!(
+        s,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+    )
+}
+
+/// Which constraints bind at `u`: slack at the solver's tolerance (relative to the row's
+/// size), by kind in the rows' order of [`Constrained::solve`].
+fn binding<const US: usize>(rows: &[(SVector<f64, US>, f64)], u: &SVector<f64, US>) -> Binding {
+    let slack_small = |(r, b): &(SVector<f64, US>, f64)| {
+        let slack = b - r.dot(u);
+        slack <= 1e-6 * (1.0 + b.abs() + r.norm() * u.norm())
+    };
+    let bind: Vec<bool> = rows.iter().map(slack_small).collect();
+    Binding {
+        zmp: bind[0] || bind[1],
+        normal: bind[2],
+        friction: bind[3] || bind[4],
+        limit: bind[5..].iter().any(|b| *b),
     }
 }
 

@@ -111,6 +111,126 @@ where
         .collect()
 }
 
+/// The controller's gains from the options: the paper's for `NS` stance coordinates, with
+/// `--gains` and `--a-diag` where given (in the robot's counts), γ, T_cs and the cubic.
+// the error type is the module's (large: it may carry a gait), as from_options returns it
+#[allow(clippy::result_large_err)]
+fn gains_of<const NS: usize>(
+    o: &FtcOptions,
+    model: &'static str,
+) -> Result<Gains, ExperimentError> {
+    let mut gains = Gains::for_coordinates(NS);
+    match o.gains.len() {
+        0 => {}
+        n if n == 2 * NS => gains = gains.with_k(&o.gains),
+        n => {
+            return Err(ExperimentError::GainCount {
+                coordinates: NS,
+                model,
+                got: n,
+            })
+        }
+    }
+    match o.a_diag.len() {
+        0 => {}
+        n if n == NS => gains.a_diag = o.a_diag.clone(),
+        n => {
+            return Err(ExperimentError::ADiagCount {
+                coordinates: NS,
+                got: n,
+            })
+        }
+    }
+    gains.gamma = o.gamma;
+    gains.t_cs_fraction = o.t_cs;
+    gains.cubic = o.cubic;
+    Ok(gains)
+}
+
+/// The push (`force,start,duration[,step]`) and kick (`dv[,step]`) of the options, checked.
+// the error type is the module's (large: it may carry a gait), as from_options returns it
+#[allow(clippy::result_large_err)]
+fn disturbance_of(o: &FtcOptions) -> Result<Disturbance, ExperimentError> {
+    let push = match o.push.len() {
+        0 => None,
+        3 | 4 => {
+            let step = stance_number(o.push.get(3).copied(), o.steps, "--push")?;
+            let p = Push {
+                force: o.push[0],
+                start: o.push[1],
+                duration: o.push[2],
+                step,
+            };
+            if !(p.start >= 0.0
+                && p.start <= 10.0
+                && p.duration > 0.0
+                && p.duration <= 10.0
+                && p.force.is_finite()
+                && p.force.abs() <= 1e5)
+            {
+                return Err(ExperimentError::PushRange);
+            }
+            Some(p)
+        }
+        _ => return Err(ExperimentError::PushFormat),
+    };
+    let kick = match o.kick.len() {
+        0 => None,
+        1 | 2 => {
+            let k = Kick {
+                dv: o.kick[0],
+                step: stance_number(o.kick.get(1).copied(), o.steps, "--kick")?,
+            };
+            if !(k.dv.is_finite() && k.dv.abs() <= 100.0) {
+                return Err(ExperimentError::KickRange);
+            }
+            Some(k)
+        }
+        _ => return Err(ExperimentError::KickFormat),
+    };
+    Ok(Disturbance { push, kick })
+}
+
+/// The passive gait the controller tracks (at `speed`, or the default gait), found with
+/// its model, and the stance reference through it; `gains` are checked against its stance.
+// the error type is the module's (large: it may carry a gait), as from_options returns it
+#[allow(clippy::result_large_err)]
+fn gait_and_reference<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    controller_model: &R::Model,
+    gains: &Gains,
+    speed: Option<f64>,
+    methods: Methods,
+) -> Result<(Gait, Reference<R, NS, US, NF, UF>), ExperimentError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let mut search =
+        Hybrid::<R, NS, US, NF, UF>::new(controller_model.clone()).without_contact_check();
+    search.integrator = methods.integrator;
+    let map = PoincareMap::new(&search);
+    let opts = SearchOptions {
+        jacobian: methods.jacobian,
+        ..SearchOptions::default()
+    };
+    let gait = match speed {
+        Some(v) => map.gait_at(v, &opts),
+        None => map.default_gait(&opts),
+    }?;
+    let (q, qd) = map.state(&gait.x);
+    applies::<R, NS, US, NF, UF>(controller_model, &q)?;
+    gains.validate(NS, gait.step.stance_duration)?;
+    let reference = Reference::passive(
+        controller_model,
+        q,
+        qd,
+        gait.step.stance_duration,
+        3.0 * gait.step.stance_duration,
+        &search.tol,
+        search.integrator.method(true),
+    )?;
+    Ok((gait, reference))
+}
+
 /// Everything a controlled experiment needs, set up once.
 pub struct Setup<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
 where
@@ -166,73 +286,13 @@ where
                 got: o.steps,
             });
         }
-        let mut gains = Gains::for_coordinates(NS);
-        match o.gains.len() {
-            0 => {}
-            n if n == 2 * NS => gains = gains.with_k(&o.gains),
-            n => {
-                return Err(ExperimentError::GainCount {
-                    coordinates: NS,
-                    model: entry.name,
-                    got: n,
-                })
-            }
-        }
-        match o.a_diag.len() {
-            0 => {}
-            n if n == NS => gains.a_diag = o.a_diag.clone(),
-            n => {
-                return Err(ExperimentError::ADiagCount {
-                    coordinates: NS,
-                    got: n,
-                })
-            }
-        }
-        gains.gamma = o.gamma;
-        gains.t_cs_fraction = o.t_cs;
-        gains.cubic = o.cubic;
+        let gains = gains_of::<NS>(o, entry.name)?;
         if !(o.zmp_min_normal.is_finite() && (0.0..1.0).contains(&o.zmp_min_normal)) {
             return Err(ExperimentError::ZmpMinNormal {
                 value: o.zmp_min_normal,
             });
         }
-        let push = match o.push.len() {
-            0 => None,
-            3 | 4 => {
-                let step = stance_number(o.push.get(3).copied(), o.steps, "--push")?;
-                let p = Push {
-                    force: o.push[0],
-                    start: o.push[1],
-                    duration: o.push[2],
-                    step,
-                };
-                if !(p.start >= 0.0
-                    && p.start <= 10.0
-                    && p.duration > 0.0
-                    && p.duration <= 10.0
-                    && p.force.is_finite()
-                    && p.force.abs() <= 1e5)
-                {
-                    return Err(ExperimentError::PushRange);
-                }
-                Some(p)
-            }
-            _ => return Err(ExperimentError::PushFormat),
-        };
-        let kick = match o.kick.len() {
-            0 => None,
-            1 | 2 => {
-                let k = Kick {
-                    dv: o.kick[0],
-                    step: stance_number(o.kick.get(1).copied(), o.steps, "--kick")?,
-                };
-                if !(k.dv.is_finite() && k.dv.abs() <= 100.0) {
-                    return Err(ExperimentError::KickRange);
-                }
-                Some(k)
-            }
-            _ => return Err(ExperimentError::KickFormat),
-        };
+        let disturbance = disturbance_of(o)?;
         let controller_model =
             R::Model::from_values(&controller_values).ok_or(ExperimentError::ParameterCount)?;
         let foot = o
@@ -242,30 +302,8 @@ where
         if !(foot.is_finite() && foot > 0.0) {
             return Err(ExperimentError::Foot { value: foot });
         }
-        let mut search =
-            Hybrid::<R, NS, US, NF, UF>::new(controller_model.clone()).without_contact_check();
-        search.integrator = o.methods.integrator;
-        let map = PoincareMap::new(&search);
-        let opts = SearchOptions {
-            jacobian: o.methods.jacobian,
-            ..SearchOptions::default()
-        };
-        let gait = match o.speed {
-            Some(v) => map.gait_at(v, &opts),
-            None => map.default_gait(&opts),
-        }?;
-        let (q, qd) = map.state(&gait.x);
-        applies::<R, NS, US, NF, UF>(&controller_model, &q)?;
-        gains.validate(NS, gait.step.stance_duration)?;
-        let reference = Reference::passive(
-            &controller_model,
-            q,
-            qd,
-            gait.step.stance_duration,
-            3.0 * gait.step.stance_duration,
-            &search.tol,
-            search.integrator.method(true),
-        )?;
+        let (gait, reference) =
+            gait_and_reference::<R, NS, US, NF, UF>(&controller_model, &gains, o.speed, o.methods)?;
         o.direction.validate(gait.x.len())?;
         let direction = o.direction;
         Ok(Setup {
@@ -276,7 +314,7 @@ where
             gait,
             reference,
             gains,
-            disturbance: Disturbance { push, kick },
+            disturbance,
             zmp: ZmpSettings {
                 min_normal_fraction: o.zmp_min_normal,
                 samples: o.zmp_samples.unwrap_or(1000).max(10),

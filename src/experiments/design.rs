@@ -277,6 +277,9 @@ pub fn finish(o: &DesignOptions, points: Vec<DesignPoint>) -> DesignReport {
     }
 }
 
+/// The answer at one grid point: the family found there and its reach, and the gait at the
+/// target speed on it or, off it, on the other families of the whole search or on branches
+/// searched right at the target speed.
 fn at_value<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     value: Vec<f64>,
     params: &[f64],
@@ -311,126 +314,177 @@ where
         }
         Err(_) => None,
     };
-    let fam = seed
+    let family = seed
         .as_ref()
-        .map(|s| map.family_through(s, o.step, opts, |_| {}));
-    let family = fam.as_ref().map(|f| {
-        // a hop in place has speed 0 to the search's precision: 0, not -0
-        let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
-        let (lo, hi) = f.range();
-        let (lo, hi) = (tidy(lo), tidy(hi));
-        FamilyReach {
-            range: [lo, hi],
-            low_end: f.low_end.describe().to_string(),
-            high_end: f.high_end.describe().to_string(),
-        }
-    });
+        .map(|s| family_reach(&map.family_through(s, o.step, opts, |_| {})));
     let covers = family.as_ref().is_some_and(|f| {
         o.target_speed >= f.range[0] - 1e-9 && o.target_speed <= f.range[1] + 1e-9
     });
-    let checked = |g: &crate::gaits::poincare::Gait| {
-        let residual = map
-            .apply(&g.x)
-            .map(|s| crate::sim::deviation::dist(&s.x_next, &g.x))
-            .unwrap_or(f64::INFINITY);
-        residual.is_finite().then(|| TargetGait {
-            x: g.x.clone(),
-            residual,
-            speed: g.step.speed,
-            max_abs_multiplier: g.max_abs_multiplier,
-        })
-    };
     if covers {
-        return match map.gait_at(o.target_speed, opts) {
-            Ok(g) => {
-                let gait = checked(&g);
-                DesignPoint {
-                    values: value,
-                    family,
-                    branch: gait.is_some().then(|| "family".to_string()),
-                    note: gait
-                        .is_none()
-                        .then(|| "the gait's step failed when checked".into()),
-                    gait,
-                    branch_seeds_tried: 0,
-                    branches: Vec::new(),
-                }
-            }
-            Err(e) => DesignPoint {
+        return on_family(&map, value, family, o, opts);
+    }
+    off_family(&map, value, family, seed.as_ref(), o, opts)
+}
+
+/// A speed within 1e-9 of 0 is a hop in place: 0, not -0.
+fn tidy(v: f64) -> f64 {
+    if v.abs() < 1e-9 {
+        0.0
+    } else {
+        v
+    }
+}
+
+/// The range of a family and what ended it at each end.
+fn family_reach(f: &crate::gaits::poincare::Family) -> FamilyReach {
+    let (lo, hi) = f.range();
+    FamilyReach {
+        range: [tidy(lo), tidy(hi)],
+        low_end: f.low_end.describe().to_string(),
+        high_end: f.high_end.describe().to_string(),
+    }
+}
+
+/// The gait `g` with its residual checked by one more step (`None` where that step fails).
+fn checked_gait<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    g: &crate::gaits::poincare::Gait,
+) -> Option<TargetGait>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let residual = map
+        .apply(&g.x)
+        .map(|s| crate::sim::deviation::dist(&s.x_next, &g.x))
+        .unwrap_or(f64::INFINITY);
+    residual.is_finite().then(|| TargetGait {
+        x: g.x.clone(),
+        residual,
+        speed: g.step.speed,
+        max_abs_multiplier: g.max_abs_multiplier,
+    })
+}
+
+/// The answer where the family covers the target speed: its gait there.
+fn on_family<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    value: Vec<f64>,
+    family: Option<FamilyReach>,
+    o: &DesignOptions,
+    opts: &SearchOptions,
+) -> DesignPoint
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    match map.gait_at(o.target_speed, opts) {
+        Ok(g) => {
+            let gait = checked_gait(map, &g);
+            DesignPoint {
                 values: value,
                 family,
-                gait: None,
-                branch: None,
+                branch: gait.is_some().then(|| "family".to_string()),
+                note: gait
+                    .is_none()
+                    .then(|| "the gait's step failed when checked".into()),
+                gait,
                 branch_seeds_tried: 0,
                 branches: Vec::new(),
-                note: Some(e.to_string()),
-            },
-        };
+            }
+        }
+        Err(e) => DesignPoint {
+            values: value,
+            family,
+            gait: None,
+            branch: None,
+            branch_seeds_tried: 0,
+            branches: Vec::new(),
+            note: Some(e.to_string()),
+        },
     }
-    // off the family: the families that branch off it (followed along their curves), then
-    // other branches searched right at the target speed
-    let tries = o.branch_tries;
-    let mut branch_reach = Vec::new();
-    let mut other = None;
-    let mut found_by = None;
-    if o.follow_branches {
-        // every other family the one search finds: off the family's branch points, from the
-        // symmetric seeds
-        let atlas = map.atlas(
-            &crate::gaits::atlas::AtlasOptions {
-                speed_scan: false,
-                ..Default::default()
-            },
-            opts,
-            seed.iter()
-                .map(|g| (g.clone(), crate::gaits::atlas::SeedSource::SpeedScan))
-                .collect(),
-            |_| {},
-        );
-        // the first family too: along its curve it may reach past where the speed steps stop
-        let tidy = |v: f64| if v.abs() < 1e-9 { 0.0 } else { v };
-        for f in &atlas.families {
+}
+
+/// What the one search of the atlas finds off the family: the speed range of each family
+/// it maps, and a gait at the target speed with the source of its family.
+struct AtlasReach {
+    ranges: Vec<[f64; 2]>,
+    gait: Option<TargetGait>,
+    found_by: Option<crate::gaits::atlas::SeedSource>,
+}
+
+/// Every other family the one search finds (off the family's branch points, from the
+/// symmetric seeds), and the first family along its curve, which may reach past where the
+/// speed steps stop.
+fn atlas_reach<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    seed: Option<&crate::gaits::poincare::Gait>,
+    target_speed: f64,
+    opts: &SearchOptions,
+) -> AtlasReach
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let atlas = map.atlas(
+        &crate::gaits::atlas::AtlasOptions {
+            speed_scan: false,
+            ..Default::default()
+        },
+        opts,
+        seed.iter()
+            .map(|g| ((*g).clone(), crate::gaits::atlas::SeedSource::SpeedScan))
+            .collect(),
+        |_| {},
+    );
+    let ranges = atlas
+        .families
+        .iter()
+        .map(|f| {
             let (lo, hi) = f.range();
-            branch_reach.push([tidy(lo), tidy(hi)]);
-        }
-        if let Some((g, k)) = map.gait_on_atlas(&atlas, o.target_speed, opts) {
-            other = checked(&g);
-            found_by = Some(atlas.families[k].source);
-        }
-    }
-    let from_branch = other.is_some();
-    if other.is_none() {
-        other = map
-            .branches_at(o.target_speed, tries, opts)
-            .iter()
-            .find_map(checked);
-    }
-    let tried = 2 * tries;
-    let missed = match &family {
-        Some(f) => format!(
-            "the family covers {:.3} to {:.3} m/s",
-            f.range[0], f.range[1]
-        ),
-        None => "no passive gait found at the scanned speeds".to_string(),
+            [tidy(lo), tidy(hi)]
+        })
+        .collect();
+    let (gait, found_by) = match map.gait_on_atlas(&atlas, target_speed, opts) {
+        Some((g, k)) => (checked_gait(map, &g), Some(atlas.families[k].source)),
+        None => (None, None),
     };
-    let missed = if branch_reach.is_empty() {
-        missed
+    AtlasReach {
+        ranges,
+        gait,
+        found_by,
+    }
+}
+
+/// The answer where the family misses the target speed: the families that branch off it
+/// (followed along their curves), then other branches searched right at the target speed.
+fn off_family<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    map: &PoincareMap<'_, R, NS, US, NF, UF>,
+    value: Vec<f64>,
+    family: Option<FamilyReach>,
+    seed: Option<&crate::gaits::poincare::Gait>,
+    o: &DesignOptions,
+    opts: &SearchOptions,
+) -> DesignPoint
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let tries = o.branch_tries;
+    let reach = if o.follow_branches {
+        atlas_reach(map, seed, o.target_speed, opts)
     } else {
-        let lo = branch_reach
-            .iter()
-            .map(|r| r[0])
-            .fold(f64::INFINITY, f64::min);
-        let hi = branch_reach
-            .iter()
-            .map(|r| r[1])
-            .fold(f64::NEG_INFINITY, f64::max);
-        format!(
-            "{missed}; the {} families of the whole search (along the curve, branch points, symmetric seeds) cover {lo:.3} to {hi:.3} m/s",
-            branch_reach.len()
-        )
+        AtlasReach {
+            ranges: Vec::new(),
+            gait: None,
+            found_by: None,
+        }
     };
+    let from_branch = reach.gait.is_some();
+    let other = reach.gait.or_else(|| {
+        map.branches_at(o.target_speed, tries, opts)
+            .iter()
+            .find_map(|g| checked_gait(map, g))
+    });
+    let tried = 2 * tries;
     let branch = match (&other, from_branch) {
-        (Some(_), true) => Some(match found_by {
+        (Some(_), true) => Some(match reach.found_by {
             Some(crate::gaits::atlas::SeedSource::Symmetric) => "symmetric".to_string(),
             Some(crate::gaits::atlas::SeedSource::SpeedScan) => "family".to_string(),
             _ => "branch_point".to_string(),
@@ -438,24 +492,53 @@ where
         (Some(_), false) => Some("target_search".to_string()),
         _ => None,
     };
+    let note = other.is_none().then(|| {
+        let missed = missed_note(family.as_ref(), &reach.ranges);
+        if tries == 0 {
+            missed
+        } else {
+            format!(
+                "{missed}; no other branch at {} m/s from {tried} seeds with short and long flights",
+                o.target_speed
+            )
+        }
+    });
     DesignPoint {
         values: value,
         family,
-        branches: branch_reach,
+        branches: reach.ranges,
         branch,
-        note: other.is_none().then(|| {
-            if tries == 0 {
-                missed
-            } else {
-                format!(
-                    "{missed}; no other branch at {} m/s from {tried} seeds with short and long flights",
-                    o.target_speed
-                )
-            }
-        }),
+        note,
         gait: other,
         branch_seeds_tried: tried,
     }
+}
+
+/// Why a point has no gait at the target: how far its family and the whole search's
+/// families reach.
+fn missed_note(family: Option<&FamilyReach>, branch_reach: &[[f64; 2]]) -> String {
+    let missed = match family {
+        Some(f) => format!(
+            "the family covers {:.3} to {:.3} m/s",
+            f.range[0], f.range[1]
+        ),
+        None => "no passive gait found at the scanned speeds".to_string(),
+    };
+    if branch_reach.is_empty() {
+        return missed;
+    }
+    let lo = branch_reach
+        .iter()
+        .map(|r| r[0])
+        .fold(f64::INFINITY, f64::min);
+    let hi = branch_reach
+        .iter()
+        .map(|r| r[1])
+        .fold(f64::NEG_INFINITY, f64::max);
+    format!(
+        "{missed}; the {} families of the whole search (along the curve, branch points, symmetric seeds) cover {lo:.3} to {hi:.3} m/s",
+        branch_reach.len()
+    )
 }
 
 #[cfg(test)]

@@ -352,11 +352,38 @@ where
             samples: search.directions,
         };
         let x0 = &deviated_starts(x_star, search.sizes[size], &dir)[direction];
-        let norm = x_star.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let back = |_start: f64, last: f64, done: usize| {
-            done == search.steps && last.is_finite() && last <= search.tolerance * norm
+        let trial = Trial {
+            x0,
+            steps: search.steps,
+            norm: x_star.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            tolerance: search.tolerance,
         };
-        // the finite-time law: one run, its ZMP checked on each foot afterwards
+        let (finite_time, ftc_ratio) = self.finite_time(search, &trial);
+        let constrained = self.constrained(search, &trial);
+        let (lqr, lqr_ratio) = self.lqr(&trial);
+        let mut final_ratio = vec![ftc_ratio];
+        final_ratio.extend(constrained.ratios);
+        final_ratio.push(lqr_ratio);
+        Point {
+            size,
+            direction,
+            finite_time,
+            constrained: constrained.reasons,
+            lqr,
+            final_ratio,
+            binding: constrained.binding,
+            between_samples: constrained.between_samples,
+        }
+    }
+
+    /// The finite-time law from the trial's start: one run, its ZMP checked on each foot
+    /// afterwards; why it failed on each foot, and its last error over |x*|.
+    fn finite_time(
+        &self,
+        search: &RegionsSearch,
+        trial: &Trial<'_>,
+    ) -> (Vec<Option<String>>, Option<f64>) {
+        let x_star = self.x_star();
         let run = run_controlled(
             &PoincareMap::new(&self.ftc_plant),
             &self.belief.model,
@@ -364,24 +391,16 @@ where
             &self.gains,
             &self.zmp,
             &Disturbance::default(),
-            x0,
+            trial.x0,
             x_star,
-            search.steps,
+            trial.steps,
         );
         let last = run
             .steps
             .last()
             .map_or(run.start_error_norm, |s| s.touchdown_error_norm);
-        let ratio = |failed: bool, done: usize, _start: f64, last: f64| {
-            (!failed && done == search.steps).then_some(last / norm)
-        };
-        let mut final_ratio = vec![ratio(
-            run.failure.is_some(),
-            run.steps.len(),
-            run.start_error_norm,
-            last,
-        )];
-        let finite_time = search
+        let ratio = trial.ratio(run.failure.is_some(), run.steps.len(), last);
+        let reasons = search
             .feet
             .iter()
             .map(|&l| {
@@ -396,15 +415,16 @@ where
                         return Some("contact_infeasible".to_string());
                     }
                 }
-                (!back(run.start_error_norm, last, run.steps.len()))
-                    .then(|| "not_returned".to_string())
+                (!trial.back(last, run.steps.len())).then(|| "not_returned".to_string())
             })
             .collect();
-        // the constrained controller: one run per foot
+        (reasons, ratio)
+    }
+
+    /// The constrained controller from the trial's start: one run per foot.
+    fn constrained(&self, search: &RegionsSearch, trial: &Trial<'_>) -> ConstrainedRuns {
         let map = PoincareMap::new(&self.plant);
-        let mut constrained = Vec::new();
-        let mut binding = Vec::new();
-        let mut between_samples = Vec::new();
+        let mut runs = ConstrainedRuns::default();
         for &l in &search.feet {
             let settings = search.settings(l);
             let outcome = match run_constrained(
@@ -413,94 +433,76 @@ where
                 &self.reference,
                 &self.gains,
                 &settings,
-                x0,
-                x_star,
-                search.steps,
+                trial.x0,
+                self.x_star(),
+                trial.steps,
             ) {
                 Err(e) => {
-                    constrained.push(Some(e.to_string()));
-                    final_ratio.push(None);
-                    binding.push(BindingCounts::default());
-                    between_samples.push(Violations::NONE);
+                    runs.reasons.push(Some(e.to_string()));
+                    runs.ratios.push(None);
+                    runs.binding.push(BindingCounts::default());
+                    runs.between_samples.push(Violations::NONE);
                     continue;
                 }
                 Ok(r) => r,
             };
-            final_ratio.push(ratio(
+            runs.ratios.push(trial.ratio(
                 outcome.failure.is_some(),
                 outcome.steps.len(),
-                outcome.start_error_norm,
                 outcome.final_error_norm(),
             ));
-            binding.push(
+            runs.binding.push(
                 outcome
                     .steps
                     .iter()
                     .fold(BindingCounts::default(), |b, s| b.plus(&s.binding)),
             );
-            between_samples.push(
+            runs.between_samples.push(
                 outcome
                     .steps
                     .iter()
                     .fold(Violations::NONE, |v, s| v.worst(&s.between_samples)),
             );
-            constrained.push(match (&outcome.failure, &outcome.sample_error) {
-                (_, Some(SampleError::Infeasible { relieved_by, .. })) => {
-                    Some(format!("infeasible:{}", relieved_by.join("+")))
-                }
-                (_, Some(SampleError::SolverFailed { status, .. })) => {
-                    Some(format!("solver_failed:{status}"))
-                }
-                (Some(f), _) => Some(f.kind().to_string()),
-                (None, _) => (!back(
-                    outcome.start_error_norm,
-                    outcome.final_error_norm(),
-                    outcome.steps.len(),
-                ))
-                .then(|| "not_returned".to_string()),
-            });
+            runs.reasons
+                .push(match (&outcome.failure, &outcome.sample_error) {
+                    (_, Some(SampleError::Infeasible { relieved_by, .. })) => {
+                        Some(format!("infeasible:{}", relieved_by.join("+")))
+                    }
+                    (_, Some(SampleError::SolverFailed { status, .. })) => {
+                        Some(format!("solver_failed:{status}"))
+                    }
+                    (Some(f), _) => Some(f.kind().to_string()),
+                    (None, _) => (!trial.back(outcome.final_error_norm(), outcome.steps.len()))
+                        .then(|| "not_returned".to_string()),
+                });
         }
-        // the LQR (point foot: its ZMP is at the ankle)
-        let lqr = match &self.lqr {
-            Ok(lqr) => {
-                let run = run_lqr(
-                    &PoincareMap::new(&self.lqr_plant),
-                    lqr,
-                    x0,
-                    search.steps,
-                    None,
-                );
-                final_ratio.push(ratio(
-                    run.failure.is_some(),
-                    run.steps.len(),
-                    run.start_error_norm,
-                    run.final_error_norm(),
-                ));
-                match &run.failure {
-                    Some(f) => Some(f.kind().to_string()),
-                    None => (!back(
-                        run.start_error_norm,
-                        run.final_error_norm(),
-                        run.steps.len(),
-                    ))
-                    .then(|| "not_returned".to_string()),
-                }
-            }
-            Err(_) => {
-                final_ratio.push(None);
-                Some("no_design".to_string())
-            }
+        runs
+    }
+
+    /// The LQR from the trial's start (point foot: its ZMP is at the ankle): why it failed
+    /// (`no_design` where it could not be designed), and its last error over |x*|.
+    fn lqr(&self, trial: &Trial<'_>) -> (Option<String>, Option<f64>) {
+        let Ok(lqr) = &self.lqr else {
+            return (Some("no_design".to_string()), None);
         };
-        Point {
-            size,
-            direction,
-            finite_time,
-            constrained,
+        let run = run_lqr(
+            &PoincareMap::new(&self.lqr_plant),
             lqr,
-            final_ratio,
-            binding,
-            between_samples,
-        }
+            trial.x0,
+            trial.steps,
+            None,
+        );
+        let ratio = trial.ratio(
+            run.failure.is_some(),
+            run.steps.len(),
+            run.final_error_norm(),
+        );
+        let reason = match &run.failure {
+            Some(f) => Some(f.kind().to_string()),
+            None => (!trial.back(run.final_error_norm(), run.steps.len()))
+                .then(|| "not_returned".to_string()),
+        };
+        (reason, ratio)
     }
 
     /// The points `shard` owns, in parallel; `progress` gets the number done.
@@ -639,4 +641,33 @@ where
 {
     let points = setup.points(search, crate::experiments::shard::Shard::WHOLE, &progress);
     setup.finish(search, &points)
+}
+/// One start of the regions: the state, the steps each controller runs, and what counts as
+/// back (within `tolerance` of |x*| = `norm` after every step).
+struct Trial<'a> {
+    x0: &'a [f64],
+    steps: usize,
+    norm: f64,
+    tolerance: f64,
+}
+
+impl Trial<'_> {
+    /// Whether a run that took `done` steps ended back near the gait (its last error `last`).
+    fn back(&self, last: f64, done: usize) -> bool {
+        done == self.steps && last.is_finite() && last <= self.tolerance * self.norm
+    }
+
+    /// A run's last error over |x*|, where it took every step without failing.
+    fn ratio(&self, failed: bool, done: usize, last: f64) -> Option<f64> {
+        (!failed && done == self.steps).then_some(last / self.norm)
+    }
+}
+
+/// The constrained controller's runs from one start, one per foot.
+#[derive(Default)]
+struct ConstrainedRuns {
+    reasons: Vec<Option<String>>,
+    ratios: Vec<Option<f64>>,
+    binding: Vec<BindingCounts>,
+    between_samples: Vec<Violations>,
 }

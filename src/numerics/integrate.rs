@@ -493,299 +493,483 @@ pub fn integrate<const D: usize, const C: usize>(
 }
 
 /// [`integrate`] with the Jacobian of the Rosenbrock methods from `jacobian` (the explicit
-/// methods ignore it).
+/// methods ignore it): [`Integration::run`] with its arguments one by one.
 #[allow(clippy::too_many_arguments)]
 pub fn integrate_with<const D: usize, const C: usize>(
     method: Method,
     jacobian: &JacobianSource<'_, D, C>,
-    mut f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
+    f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
     t0: f64,
     y0: State<D, C>,
     t_end: f64,
     guards: &[Guard<'_, D, C>],
     tol: &Tolerances,
     dense: bool,
-    mut on_step: impl FnMut(&Accepted<'_, D, C>),
+    on_step: impl FnMut(&Accepted<'_, D, C>),
     stats: &mut Stats,
 ) -> Result<Stop<D, C>, IntegrationError<D, C>> {
-    let scaled;
-    let tol = match method {
-        Method::Dp5 | Method::Rodas4 | Method::Rodas5p => tol,
-        Method::Dop853 => {
-            scaled = Tolerances {
-                rtol: tol.rtol * tol.dop853_scale,
-                atol: tol.atol * tol.dop853_scale,
-                ..*tol
+    Integration {
+        method,
+        jacobian,
+        t0,
+        y0,
+        t_end,
+        guards,
+        tol,
+        dense,
+    }
+    .run(f, on_step, stats)
+}
+
+/// One integration of `y' = f(t, y)` from `(t0, y0)` until `t_end` or the first guard
+/// crossing: everything [`integrate_with`] takes but the right-hand side, the step
+/// observer and the counters.
+pub struct Integration<'a, const D: usize, const C: usize = 1> {
+    /// The method.
+    pub method: Method,
+    /// Where the Rosenbrock methods take their Jacobian (the explicit methods ignore it).
+    pub jacobian: &'a JacobianSource<'a, D, C>,
+    /// Start time.
+    pub t0: f64,
+    /// State at `t0`.
+    pub y0: State<D, C>,
+    /// End time.
+    pub t_end: f64,
+    /// The guards (at most 8); the first crossing ends the integration.
+    pub guards: &'a [Guard<'a, D, C>],
+    /// Tolerances, step limits and the step budget.
+    pub tol: &'a Tolerances,
+    /// Whether `on_step` gets every step's interpolant (which costs DOP853 three
+    /// evaluations per step), not only where the method has it for free.
+    pub dense: bool,
+}
+
+impl<const D: usize, const C: usize> Integration<'_, D, C> {
+    /// Integrates (see [`integrate`]): `on_step` sees every accepted step, `stats` counts the
+    /// work (added to what it holds).
+    pub fn run(
+        &self,
+        mut f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
+        mut on_step: impl FnMut(&Accepted<'_, D, C>),
+        stats: &mut Stats,
+    ) -> Result<Stop<D, C>, IntegrationError<D, C>> {
+        let driver = Driver::new(self);
+        let mut at = driver.start(&mut f, self.t0, self.y0, stats)?;
+        // the Jacobian, stages and buffers of a Rosenbrock method (nothing for the others)
+        let mut rosenbrock = driver.implicit.then(rodas::Workspace::<D, C>::new);
+        // `stats` may carry counts of earlier integrations: the budget is this one's
+        let steps_before = stats.accepted + stats.rejected;
+        loop {
+            if at.t >= driver.t_end {
+                return Ok(Stop::End {
+                    t: at.t,
+                    state: at.y,
+                });
+            }
+            let steps = stats.accepted + stats.rejected - steps_before;
+            if steps >= driver.tol.max_steps {
+                return Err(IntegrationError::TooManySteps {
+                    t: at.t,
+                    steps,
+                    state: at.y,
+                });
+            }
+            let h_step = at.h.min(driver.t_end - at.t);
+            let step = driver.attempt(&mut f, &mut at, h_step, rosenbrock.as_mut(), stats)?;
+            if let Some(h) = driver.after_rejection(&step) {
+                stats.rejected += 1;
+                at.rejected_last = true;
+                at.h = h;
+                if h < driver.tol.h_min {
+                    return Err(IntegrationError::StepSizeCollapse {
+                        t: at.t,
+                        h,
+                        state: at.y,
+                    });
+                }
+                continue;
+            }
+            stats.accepted += 1;
+            let mut interp =
+                driver.interpolant(&mut f, &mut at, &step, rosenbrock.as_ref(), stats)?;
+            let GuardScan { first, end } =
+                driver.first_crossing(&mut f, &mut at, &step, &mut interp, stats)?;
+            let accepted = |dense| Accepted {
+                t0: at.t,
+                y0: &at.y,
+                dy0: &at.k[0],
+                t: at.t + step.h,
+                y: &step.y1,
+                dy: &at.k[driver.fsal],
+                dense,
             };
-            &scaled
+            if let Some((i, lo, hi)) = first {
+                let mut d = interp.expect("built where a crossing was found");
+                let g = &driver.guards[i];
+                let gv = |tt: f64| (g.f)(tt, &d.at(tt));
+                let tc = locate(&gv, lo, hi, driver.tol.event_tol);
+                let state = d.at(tc);
+                // the trajectory ends at the event
+                d.span = tc - d.t0;
+                on_step(&accepted(Some(&d)));
+                return Ok(Stop::Event {
+                    index: i,
+                    t: tc,
+                    state,
+                });
+            }
+            on_step(&accepted(interp.as_ref()));
+            at.advance(&step, &end[..driver.guards.len()], driver.fsal);
+            if let Some(ws) = rosenbrock.as_mut() {
+                ws.advance();
+            }
+            at.h = driver.next_step_size(&step, &mut at);
         }
-    };
-    let finite = |s: &State<D, C>| s.iter().all(|v| v.is_finite());
-    let mut t = t0;
-    let mut y = y0;
-    let mut k = [State::<D, C>::zeros(); STAGES];
-    k[0] = f(t, &y);
-    stats.rhs_evals += 1;
-    if !finite(&k[0]) {
-        return Err(IntegrationError::NonFinite { t, state: y });
     }
-    // last strictly non-zero guard sign (0 = not yet known)
-    let mut last: [f64; 8] = [0.0; 8];
-    assert!(guards.len() <= last.len(), "at most 8 guards");
-    for (i, g) in guards.iter().enumerate() {
-        let v = (g.f)(t, &y);
-        last[i] = if v != 0.0 { v } else { 0.0 };
+}
+
+/// The fixed part of one integration's loop: its settings and the method's constants.
+struct Driver<'a, const D: usize, const C: usize> {
+    method: Method,
+    jacobian: &'a JacobianSource<'a, D, C>,
+    guards: &'a [Guard<'a, D, C>],
+    /// The tolerances the method runs with (DOP853's scaled by `dop853_scale`).
+    tol: Tolerances,
+    dense: bool,
+    t_end: f64,
+    /// The integration's length (the scale of the Rosenbrock methods' time difference).
+    span: f64,
+    /// The error exponent of the step-size control.
+    exponent: f64,
+    /// The stage that holds the derivative at a step's end.
+    fsal: usize,
+    /// A Rosenbrock method (a Jacobian, an LU factorization and a workspace).
+    implicit: bool,
+}
+
+/// Where one integration is: the time, the state and the stages (`k[0] = f(t, y)`), each
+/// guard's last non-zero value, and the step-size control's memory.
+struct Position<const D: usize, const C: usize> {
+    t: f64,
+    y: State<D, C>,
+    k: [State<D, C>; STAGES],
+    /// Each guard's last strictly non-zero value (0 = not yet known).
+    last: [f64; 8],
+    /// The next step to attempt.
+    h: f64,
+    /// DP5(4)'s PI control: the last accepted error (at least 1e-4).
+    fac_old: f64,
+    /// Whether the attempt before this one was rejected.
+    rejected_last: bool,
+}
+
+impl<const D: usize, const C: usize> Position<D, C> {
+    /// Moves to the end of the accepted `step`, with the guards' values `end` there.
+    fn advance(&mut self, step: &Attempt<D, C>, end: &[f64], fsal: usize) {
+        for (i, v) in end.iter().enumerate() {
+            if *v != 0.0 {
+                self.last[i] = *v;
+            }
+        }
+        self.t += step.h;
+        self.y = step.y1;
+        self.k[0] = self.k[fsal];
     }
-    // initial step (Hairer's heuristic, simplified)
-    let scale0 = |y: &State<D, C>, v: &State<D, C>| -> f64 {
-        (y.iter()
-            .zip(v.iter())
-            .map(|(y, v)| (v / (tol.atol + tol.rtol * y.abs())).powi(2))
-            .sum::<f64>()
-            / (D * C) as f64)
-            .sqrt()
-    };
-    let (d0, d1) = (scale0(&y, &y), scale0(&y, &k[0]));
-    let mut h = if d0 > 1e-5 && d1 > 1e-5 {
-        (0.01 * d0 / d1).min(tol.h_max)
-    } else {
-        1e-6_f64.min(tol.h_max)
-    };
-    h = h.max(tol.h_min * 10.0);
-    let (exponent, fsal) = match method {
-        Method::Dp5 => (dp5::EXPONENT, dp5::FSAL),
-        Method::Dop853 => (dop853::EXPONENT, dop853::FSAL),
-        // the end derivative after the start's (the stages live in the workspace)
-        Method::Rodas4 => (rodas::RODAS4.exponent, 1),
-        Method::Rodas5p => (rodas::RODAS5P.exponent, 1),
-    };
-    let implicit = matches!(method, Method::Rodas4 | Method::Rodas5p);
-    // the Jacobian, stages and buffers of a Rosenbrock method (nothing for the others)
-    let mut rosenbrock = implicit.then(rodas::Workspace::<D, C>::new);
-    let span = t_end - t0;
-    let mut fac_old = 1e-4f64;
-    // `stats` may carry counts of earlier integrations: the budget is this one's
-    let steps_before = stats.accepted + stats.rejected;
-    let mut rejected_last = false;
-    loop {
-        if t >= t_end {
-            return Ok(Stop::End { t, state: y });
+}
+
+/// An attempted step: its size, the state at its end and its scaled error norm (≤ 1
+/// accepts; NaN where it failed).
+struct Attempt<const D: usize, const C: usize> {
+    h: f64,
+    y1: State<D, C>,
+    err: f64,
+}
+
+/// The guards over an accepted step: the earliest bracketed crossing `(guard, lo, hi)`, if
+/// any, and every guard's value at the step's end.
+struct GuardScan {
+    first: Option<(usize, f64, f64)>,
+    end: [f64; 8],
+}
+
+fn all_finite<const D: usize, const C: usize>(s: &State<D, C>) -> bool {
+    s.iter().all(|v| v.is_finite())
+}
+
+impl<'a, const D: usize, const C: usize> Driver<'a, D, C> {
+    fn new(run: &Integration<'a, D, C>) -> Self {
+        let tol = match run.method {
+            Method::Dp5 | Method::Rodas4 | Method::Rodas5p => *run.tol,
+            Method::Dop853 => Tolerances {
+                rtol: run.tol.rtol * run.tol.dop853_scale,
+                atol: run.tol.atol * run.tol.dop853_scale,
+                ..*run.tol
+            },
+        };
+        let (exponent, fsal) = match run.method {
+            Method::Dp5 => (dp5::EXPONENT, dp5::FSAL),
+            Method::Dop853 => (dop853::EXPONENT, dop853::FSAL),
+            // the end derivative after the start's (the stages live in the workspace)
+            Method::Rodas4 => (rodas::RODAS4.exponent, 1),
+            Method::Rodas5p => (rodas::RODAS5P.exponent, 1),
+        };
+        assert!(run.guards.len() <= 8, "at most 8 guards");
+        Driver {
+            method: run.method,
+            jacobian: run.jacobian,
+            guards: run.guards,
+            tol,
+            dense: run.dense,
+            t_end: run.t_end,
+            span: run.t_end - run.t0,
+            exponent,
+            fsal,
+            implicit: matches!(run.method, Method::Rodas4 | Method::Rodas5p),
         }
-        let steps = stats.accepted + stats.rejected - steps_before;
-        if steps >= tol.max_steps {
-            return Err(IntegrationError::TooManySteps { t, steps, state: y });
+    }
+
+    /// The start: `f(t0, y0)`, the guards' values there and the first step (Hairer's
+    /// heuristic, simplified).
+    fn start(
+        &self,
+        f: &mut impl FnMut(f64, &State<D, C>) -> State<D, C>,
+        t: f64,
+        y: State<D, C>,
+        stats: &mut Stats,
+    ) -> Result<Position<D, C>, IntegrationError<D, C>> {
+        let tol = &self.tol;
+        let mut k = [State::<D, C>::zeros(); STAGES];
+        k[0] = f(t, &y);
+        stats.rhs_evals += 1;
+        if !all_finite(&k[0]) {
+            return Err(IntegrationError::NonFinite { t, state: y });
         }
-        let h_step = h.min(t_end - t);
-        let (y1, mut err) = match method {
+        let mut last: [f64; 8] = [0.0; 8];
+        for (i, g) in self.guards.iter().enumerate() {
+            let v = (g.f)(t, &y);
+            last[i] = if v != 0.0 { v } else { 0.0 };
+        }
+        let scale0 = |y: &State<D, C>, v: &State<D, C>| -> f64 {
+            (y.iter()
+                .zip(v.iter())
+                .map(|(y, v)| (v / (tol.atol + tol.rtol * y.abs())).powi(2))
+                .sum::<f64>()
+                / (D * C) as f64)
+                .sqrt()
+        };
+        let (d0, d1) = (scale0(&y, &y), scale0(&y, &k[0]));
+        let h = if d0 > 1e-5 && d1 > 1e-5 {
+            (0.01 * d0 / d1).min(tol.h_max)
+        } else {
+            1e-6_f64.min(tol.h_max)
+        };
+        Ok(Position {
+            t,
+            y,
+            k,
+            last,
+            h: h.max(tol.h_min * 10.0),
+            fac_old: 1e-4,
+            rejected_last: false,
+        })
+    }
+
+    /// One attempted step of size `h` from `at`, with the derivative at its end in
+    /// `at.k[fsal]` where it is accepted (DP5(4) has it among its stages); a Rosenbrock
+    /// method steps in `ws`.
+    fn attempt(
+        &self,
+        f: &mut impl FnMut(f64, &State<D, C>) -> State<D, C>,
+        at: &mut Position<D, C>,
+        h: f64,
+        ws: Option<&mut rodas::Workspace<D, C>>,
+        stats: &mut Stats,
+    ) -> Result<Attempt<D, C>, IntegrationError<D, C>> {
+        let Position { t, y, k, .. } = at;
+        let (t, tol) = (*t, &self.tol);
+        let (y1, mut err) = match self.method {
             Method::Dp5 => {
                 stats.rhs_evals += dp5::EVALS_PER_ATTEMPT;
-                dp5::attempt(&mut f, t, &y, h_step, &mut k, tol)
+                dp5::attempt(f, t, y, h, k, tol)
             }
             Method::Dop853 => {
                 stats.rhs_evals += dop853::EVALS_PER_ATTEMPT;
-                dop853::attempt(&mut f, t, &y, h_step, &mut k, tol)
+                dop853::attempt(f, t, y, h, k, tol)
             }
             Method::Rodas4 | Method::Rodas5p => {
-                let ws = rosenbrock
-                    .as_mut()
-                    .expect("made for the Rosenbrock methods");
-                let point = (t, &y, &k[0]);
-                let out = if method == Method::Rodas4 {
-                    rodas::attempt(
-                        &rodas::RODAS4,
-                        &mut f,
-                        jacobian,
-                        point,
-                        (h_step, span),
-                        ws,
-                        tol,
-                        stats,
-                    )
-                } else {
-                    rodas::attempt(
-                        &rodas::RODAS5P,
-                        &mut f,
-                        jacobian,
-                        point,
-                        (h_step, span),
-                        ws,
-                        tol,
-                        stats,
-                    )
+                let ws = ws.expect("made for the Rosenbrock methods");
+                let point = (t, &*y, &k[0]);
+                let context = rodas::Context {
+                    source: self.jacobian,
+                    tol,
+                    span: self.span,
                 };
-                out.map_err(|_| IntegrationError::NonFinite { t, state: y })?
+                let out = if self.method == Method::Rodas4 {
+                    rodas::attempt(&rodas::RODAS4, f, &context, point, h, ws, stats)
+                } else {
+                    rodas::attempt(&rodas::RODAS5P, f, &context, point, h, ws, stats)
+                };
+                out.map_err(|_| IntegrationError::NonFinite { t, state: *y })?
             }
         };
-        if err <= 1.0 && (method == Method::Dop853 || implicit) && finite(&y1) {
+        if err <= 1.0 && (self.method == Method::Dop853 || self.implicit) && all_finite(&y1) {
             // the end derivative, which DP5(4) has among its stages
-            k[fsal] = f(t + h_step, &y1);
+            k[self.fsal] = f(t + h, &y1);
             stats.rhs_evals += 1;
-            if !finite(&k[fsal]) {
+            if !all_finite(&k[self.fsal]) {
                 err = f64::NAN;
             }
         }
-        if !err.is_finite() || !finite(&y1) {
-            // treat as a rejected step: shrink hard
-            stats.rejected += 1;
-            rejected_last = true;
-            h = h_step * 0.1;
-            if h < tol.h_min {
-                return Err(IntegrationError::StepSizeCollapse { t, h, state: y });
-            }
-            continue;
+        Ok(Attempt { h, y1, err })
+    }
+
+    /// The next step size after `step` is rejected, or `None` when it is accepted.
+    fn after_rejection(&self, step: &Attempt<D, C>) -> Option<f64> {
+        let (h, err) = (step.h, step.err);
+        if !err.is_finite() || !all_finite(&step.y1) {
+            // a failed attempt: shrink hard
+            return Some(h * 0.1);
         }
-        if err > 1.0 {
-            stats.rejected += 1;
-            rejected_last = true;
-            h = match method {
-                // as before DOP853 was added (reproduced results stay put)
-                Method::Dp5 => h_step * (0.9 * err.powf(-0.2)).max(0.2),
-                // Hairer's dop853: h / min(1 / fac1, err^(1/8) / safe)
-                Method::Dop853 => h_step / (err.powf(exponent) / 0.9).min(3.0),
-                // Hairer's rodas: at most 5 times smaller
-                Method::Rodas4 | Method::Rodas5p => h_step / (err.powf(exponent) / 0.9).min(5.0),
-            };
-            if h < tol.h_min {
-                return Err(IntegrationError::StepSizeCollapse { t, h, state: y });
-            }
-            continue;
+        if err <= 1.0 {
+            return None;
         }
-        // accepted
-        stats.accepted += 1;
-        let mut interp = match method {
-            Method::Dp5 => Some(dp5::dense(t, h_step, &y, &y1, &k)),
-            Method::Dop853 if dense => {
+        Some(match self.method {
+            // as before DOP853 was added (reproduced results stay put)
+            Method::Dp5 => h * (0.9 * err.powf(-0.2)).max(0.2),
+            // Hairer's dop853: h / min(1 / fac1, err^(1/8) / safe)
+            Method::Dop853 => h / (err.powf(self.exponent) / 0.9).min(3.0),
+            // Hairer's rodas: at most 5 times smaller
+            Method::Rodas4 | Method::Rodas5p => h / (err.powf(self.exponent) / 0.9).min(5.0),
+        })
+    }
+
+    /// The accepted step's interpolant where the method has it (DOP853's costs three
+    /// evaluations: only with `dense`).
+    fn interpolant(
+        &self,
+        f: &mut impl FnMut(f64, &State<D, C>) -> State<D, C>,
+        at: &mut Position<D, C>,
+        step: &Attempt<D, C>,
+        ws: Option<&rodas::Workspace<D, C>>,
+        stats: &mut Stats,
+    ) -> Result<Option<DenseStep<D, C>>, IntegrationError<D, C>> {
+        let (t, h, y1) = (at.t, step.h, &step.y1);
+        Ok(match self.method {
+            Method::Dp5 => Some(dp5::dense(t, h, &at.y, y1, &at.k)),
+            Method::Dop853 if self.dense => {
                 stats.rhs_evals += dop853::EVALS_PER_DENSE;
-                let d = dop853::dense(&mut f, t, h_step, &y, &y1, &mut k);
+                let d = dop853::dense(f, t, h, &at.y, y1, &mut at.k);
                 if d.is_none() {
-                    return Err(IntegrationError::NonFinite { t, state: y });
+                    return Err(IntegrationError::NonFinite { t, state: at.y });
                 }
                 d
             }
             Method::Dop853 => None,
             Method::Rodas4 | Method::Rodas5p => {
-                let ws = rosenbrock
-                    .as_ref()
-                    .expect("made for the Rosenbrock methods");
-                let ends = (&y, &y1);
-                Some(if method == Method::Rodas4 {
-                    rodas::dense(&rodas::RODAS4, t, h_step, ends, ws)
+                let ws = ws.expect("made for the Rosenbrock methods");
+                let ends = (&at.y, y1);
+                Some(if self.method == Method::Rodas4 {
+                    rodas::dense(&rodas::RODAS4, t, h, ends, ws)
                 } else {
-                    rodas::dense(&rodas::RODAS5P, t, h_step, ends, ws)
+                    rodas::dense(&rodas::RODAS5P, t, h, ends, ws)
                 })
             }
-        };
-        // events: sample every guard at interior points of the step (one interpolation per
-        // point, shared by the guards); the earliest bracketed crossing wins
-        let mut first = None;
+        })
+    }
+
+    /// The earliest bracketed guard crossing `(guard, lo, hi)` of the accepted step, and
+    /// every guard's value at its end. Every guard is sampled at interior points of the
+    /// step (one interpolation per point, shared by the guards); without the method's
+    /// interpolant (DOP853) on the cubic Hermite one, a crossing there confirmed on the
+    /// method's, which is then built into `interp`.
+    fn first_crossing(
+        &self,
+        f: &mut impl FnMut(f64, &State<D, C>) -> State<D, C>,
+        at: &mut Position<D, C>,
+        step: &Attempt<D, C>,
+        interp: &mut Option<DenseStep<D, C>>,
+        stats: &mut Stats,
+    ) -> Result<GuardScan, IntegrationError<D, C>> {
         let mut end = [0.0f64; 8];
-        if !guards.is_empty() {
-            first = match &interp {
-                Some(d) => scan(
-                    guards,
-                    &last,
+        if self.guards.is_empty() {
+            return Ok(GuardScan { first: None, end });
+        }
+        let (t, h, y1) = (at.t, step.h, &step.y1);
+        let sampling = (t, h, self.tol.guard_spacing);
+        let fsal = self.fsal;
+        let mut first = match &*interp {
+            Some(d) => scan(
+                self.guards,
+                &at.last,
+                &mut end,
+                sampling,
+                (y1, &at.k[fsal]),
+                &|ts| d.at(ts),
+            ),
+            None => {
+                let ends = ((&at.y, &at.k[0]), (y1, &at.k[fsal]));
+                let cheap = |ts| hermite((ts - t) / h, h, ends.0, ends.1);
+                scan(
+                    self.guards,
+                    &at.last,
                     &mut end,
-                    (t, h_step, tol.guard_spacing),
-                    (&y1, &k[fsal]),
-                    &|ts| d.at(ts),
-                ),
-                None => {
-                    let ends = ((&y, &k[0]), (&y1, &k[fsal]));
-                    let cheap = |ts| hermite((ts - t) / h_step, h_step, ends.0, ends.1);
-                    scan(
-                        guards,
-                        &last,
-                        &mut end,
-                        (t, h_step, tol.guard_spacing),
-                        (&y1, &k[fsal]),
-                        &cheap,
-                    )
-                }
-            };
-            if first.is_some() && interp.is_none() {
-                // confirm on the method's own interpolant
-                stats.rhs_evals += dop853::EVALS_PER_DENSE;
-                let d = dop853::dense(&mut f, t, h_step, &y, &y1, &mut k)
-                    .ok_or(IntegrationError::NonFinite { t, state: y })?;
-                first = scan(
-                    guards,
-                    &last,
-                    &mut end,
-                    (t, h_step, tol.guard_spacing),
-                    (&y1, &k[fsal]),
-                    &|ts| d.at(ts),
-                );
-                interp = Some(d);
+                    sampling,
+                    (y1, &at.k[fsal]),
+                    &cheap,
+                )
             }
+        };
+        if first.is_some() && interp.is_none() {
+            // confirm on the method's own interpolant
+            stats.rhs_evals += dop853::EVALS_PER_DENSE;
+            let d = dop853::dense(f, t, h, &at.y, y1, &mut at.k)
+                .ok_or(IntegrationError::NonFinite { t, state: at.y })?;
+            first = scan(
+                self.guards,
+                &at.last,
+                &mut end,
+                sampling,
+                (y1, &at.k[fsal]),
+                &|ts| d.at(ts),
+            );
+            *interp = Some(d);
         }
-        if let Some((i, lo, hi)) = first {
-            let mut d = interp.expect("built where a crossing was found");
-            let g = &guards[i];
-            let gv = |tt: f64| (g.f)(tt, &d.at(tt));
-            let tc = locate(&gv, lo, hi, tol.event_tol);
-            let state = d.at(tc);
-            // the trajectory ends at the event
-            d.span = tc - d.t0;
-            on_step(&Accepted {
-                t0: t,
-                y0: &y,
-                dy0: &k[0],
-                t: t + h_step,
-                y: &y1,
-                dy: &k[fsal],
-                dense: Some(&d),
-            });
-            return Ok(Stop::Event {
-                index: i,
-                t: tc,
-                state,
-            });
-        }
-        on_step(&Accepted {
-            t0: t,
-            y0: &y,
-            dy0: &k[0],
-            t: t + h_step,
-            y: &y1,
-            dy: &k[fsal],
-            dense: interp.as_ref(),
-        });
-        for (i, v) in end.iter().take(guards.len()).enumerate() {
-            if *v != 0.0 {
-                last[i] = *v;
-            }
-        }
-        t += h_step;
-        y = y1;
-        k[0] = k[fsal];
-        if let Some(ws) = rosenbrock.as_mut() {
-            ws.advance();
-        }
-        h = match method {
+        Ok(GuardScan { first, end })
+    }
+
+    /// The step after the accepted `step` (at most `h_max`), with the control's memory in `at`.
+    fn next_step_size(&self, step: &Attempt<D, C>, at: &mut Position<D, C>) -> f64 {
+        let (h_step, err) = (step.h, step.err);
+        let h = match self.method {
             // PI control, as in Hairer's dopri5
             Method::Dp5 => {
                 let fac11 = err.powf(0.2 - 0.04 * 0.75);
-                let fac = (fac11 / fac_old.powf(0.04)) / 0.9;
+                let fac = (fac11 / at.fac_old.powf(0.04)) / 0.9;
                 let fac = fac.clamp(1.0 / 10.0, 1.0 / 0.2);
-                fac_old = err.max(1e-4);
+                at.fac_old = err.max(1e-4);
                 h_step / fac
             }
             // as in Hairer's dop853 and rodas (without rodas's predictive term): the next
             // step at most 6 times longer and 3 (dop853) or 5 (rodas) times shorter, no growth
             // right after a rejection
             Method::Dop853 | Method::Rodas4 | Method::Rodas5p => {
-                let shrink = if method == Method::Dop853 { 3.0 } else { 5.0 };
-                let fac = (err.powf(exponent) / 0.9).clamp(1.0 / 6.0, shrink);
+                let shrink = if self.method == Method::Dop853 {
+                    3.0
+                } else {
+                    5.0
+                };
+                let fac = (err.powf(self.exponent) / 0.9).clamp(1.0 / 6.0, shrink);
                 let h_new = h_step / fac;
-                if rejected_last {
+                if at.rejected_last {
                     h_new.min(h_step)
                 } else {
                     h_new
                 }
             }
         }
-        .min(tol.h_max);
-        rejected_last = false;
+        .min(self.tol.h_max);
+        at.rejected_last = false;
+        h
     }
 }
 

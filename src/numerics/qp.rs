@@ -101,45 +101,81 @@ pub fn solve_qp(
         .cholesky()
         .ok_or(QpError::NotStrictlyConvex)?
         .inverse();
-    let mut x = -(&p_inv * c);
-    // the active rows and their multipliers
-    let mut active: Vec<usize> = Vec::new();
-    let mut u: Vec<f64> = Vec::new();
-    let mut iterations = 0u32;
-    // a row's slack b − r·x, and the tolerance below zero it may have
-    let slack = |i: usize, x: &DVector<f64>| rows[i].1 - rows[i].0.dot(x);
-    // a row's size, that its slack is measured against
-    let size = |i: usize, x: &DVector<f64>| 1.0 + rows[i].1.abs() + rows[i].0.norm() * x.norm();
-    let allowance = |i: usize, x: &DVector<f64>| QP_TOLERANCE * size(i, x);
-    loop {
-        // the most violated inactive row, by its distance
-        let violated = (0..rows.len())
-            .filter(|i| !active.contains(i))
-            .filter(|&i| slack(i, &x) < -allowance(i, &x))
+    let mut set = ActiveSet {
+        x: -(&p_inv * c),
+        p_inv,
+        rows,
+        active: Vec::new(),
+        u: Vec::new(),
+        iterations: 0,
+    };
+    while let Some(row) = set.most_violated() {
+        set.add(row, max_iterations)?;
+    }
+    set.polish(c);
+    set.solution(p, c)
+}
+
+/// The dual active-set method's iterate: the point, the active rows and their multipliers.
+struct ActiveSet<'a> {
+    p_inv: DMatrix<f64>,
+    rows: &'a [(DVector<f64>, f64)],
+    x: DVector<f64>,
+    /// The active rows.
+    active: Vec<usize>,
+    /// Their multipliers, in the same order.
+    u: Vec<f64>,
+    /// Active-set steps so far.
+    iterations: u32,
+}
+
+impl ActiveSet<'_> {
+    /// Row `i`'s slack `b − r·x` at `x`.
+    fn slack(&self, i: usize, x: &DVector<f64>) -> f64 {
+        self.rows[i].1 - self.rows[i].0.dot(x)
+    }
+
+    /// Row `i`'s size at `x`, that its slack is measured against.
+    fn size(&self, i: usize, x: &DVector<f64>) -> f64 {
+        1.0 + self.rows[i].1.abs() + self.rows[i].0.norm() * x.norm()
+    }
+
+    /// The most violated inactive row, by its distance (beyond the tolerance of its size).
+    fn most_violated(&self) -> Option<usize> {
+        let x = &self.x;
+        let rows = self.rows;
+        (0..rows.len())
+            .filter(|i| !self.active.contains(i))
+            .filter(|&i| self.slack(i, x) < -(QP_TOLERANCE * self.size(i, x)))
             .min_by(|&i, &j| {
-                let di = slack(i, &x) / rows[i].0.norm().max(f64::MIN_POSITIVE);
-                let dj = slack(j, &x) / rows[j].0.norm().max(f64::MIN_POSITIVE);
+                let di = self.slack(i, x) / rows[i].0.norm().max(f64::MIN_POSITIVE);
+                let dj = self.slack(j, x) / rows[j].0.norm().max(f64::MIN_POSITIVE);
                 di.total_cmp(&dj)
-            });
-        let Some(row) = violated else {
-            break;
-        };
+            })
+    }
+
+    /// Adds `row` to the active set, dropping active rows whose multipliers would turn
+    /// negative on the way.
+    fn add(&mut self, row: usize, max_iterations: u32) -> Result<(), QpError> {
+        let n = self.x.len();
+        let rows = self.rows;
         let mut u_row = 0.0;
-        // add `row`, dropping active rows whose multipliers would turn negative on the way
         loop {
-            iterations += 1;
-            if iterations > max_iterations {
-                return Err(QpError::IterationLimit { iterations });
+            self.iterations += 1;
+            if self.iterations > max_iterations {
+                return Err(QpError::IterationLimit {
+                    iterations: self.iterations,
+                });
             }
             // in the ≥ form: normals −r, and the step z in x, rvec in the multipliers
             let normal = -&rows[row].0;
-            let (z, rvec) = directions(&p_inv, rows, &active, &normal);
+            let (z, rvec) = directions(&self.p_inv, rows, &self.active, &normal);
             // the largest dual step that keeps the active multipliers non-negative
             let mut partial = f64::INFINITY;
             let mut leaving = None;
             for (k, rk) in rvec.iter().enumerate() {
                 if *rk > 1e-12 {
-                    let ratio = u[k] / rk;
+                    let ratio = self.u[k] / rk;
                     if ratio < partial {
                         partial = ratio;
                         leaving = Some(k);
@@ -149,77 +185,93 @@ pub fn solve_qp(
             // the primal step that satisfies `row`; none where its normal depends on the
             // active ones (n active rows in n variables leave no room)
             let curvature = z.dot(&normal);
-            let scale = normal.dot(&(&p_inv * &normal));
-            let full = if active.len() < n && curvature > DEPENDENT * scale {
-                -slack(row, &x) / curvature
+            let scale = normal.dot(&(&self.p_inv * &normal));
+            let full = if self.active.len() < n && curvature > DEPENDENT * scale {
+                -self.slack(row, &self.x) / curvature
             } else {
                 f64::INFINITY
             };
             let step = partial.min(full);
             if !step.is_finite() {
-                // rᵣₒᵥ = Σ rvecⱼ rⱼ with every rvecⱼ ≤ 0, and the active rows hold with
-                // equality: weights 1 on the row and −rvecⱼ on the active ones
-                let mut certificate = vec![0.0; rows.len()];
-                certificate[row] = 1.0;
-                for (k, &j) in active.iter().enumerate() {
-                    certificate[j] = (-rvec[k]).max(0.0);
-                }
-                return Err(QpError::Infeasible { row, certificate });
+                return Err(self.infeasible(row, &rvec));
             }
             if full.is_finite() {
-                x += &z * step;
+                self.x += &z * step;
             }
-            for (uk, rk) in u.iter_mut().zip(rvec.iter()) {
+            for (uk, rk) in self.u.iter_mut().zip(rvec.iter()) {
                 *uk -= step * rk;
             }
             u_row += step;
             if full <= partial {
-                active.push(row);
-                u.push(u_row);
-                break;
+                self.active.push(row);
+                self.u.push(u_row);
+                return Ok(());
             }
             let k = leaving.expect("a finite partial step has a leaving row");
-            active.remove(k);
-            u.remove(k);
+            self.active.remove(k);
+            self.u.remove(k);
         }
     }
-    // the steps' updates accumulate rounding: the end point and its multipliers anew from
-    // the active rows alone, x = P⁻¹ (N λ − c) with Nᵀ x = b' (the ≥ form)
-    if !active.is_empty() {
+
+    /// The refusal of `row`, which no step can satisfy: `rᵣₒᵥ = Σ rvecⱼ rⱼ` with every
+    /// `rvecⱼ ≤ 0`, and the active rows hold with equality: weights 1 on the row and
+    /// `−rvecⱼ` on the active ones.
+    fn infeasible(&self, row: usize, rvec: &DVector<f64>) -> QpError {
+        let mut certificate = vec![0.0; self.rows.len()];
+        certificate[row] = 1.0;
+        for (k, &j) in self.active.iter().enumerate() {
+            certificate[j] = (-rvec[k]).max(0.0);
+        }
+        QpError::Infeasible { row, certificate }
+    }
+
+    /// The steps' updates accumulate rounding: the end point and its multipliers anew from
+    /// the active rows alone, `x = P⁻¹ (N λ − c)` with `Nᵀ x = b'` (the ≥ form).
+    fn polish(&mut self, c: &DVector<f64>) {
+        if self.active.is_empty() {
+            return;
+        }
+        let (n, rows, p_inv) = (self.x.len(), self.rows, &self.p_inv);
+        let active = &self.active;
         let big_n = DMatrix::from_fn(n, active.len(), |r, k| -rows[active[k]].0[r]);
         let offsets = DVector::from_iterator(active.len(), active.iter().map(|&i| -rows[i].1));
-        let pinv_n = &p_inv * &big_n;
+        let pinv_n = p_inv * &big_n;
         let w = big_n.transpose() * &pinv_n;
         if let Some(ch) = w.cholesky() {
-            let lambda = ch.solve(&(offsets + big_n.transpose() * (&p_inv * c)));
-            x = &pinv_n * &lambda - &p_inv * c;
-            u = lambda.iter().copied().collect();
+            let lambda = ch.solve(&(offsets + big_n.transpose() * (p_inv * c)));
+            self.x = &pinv_n * &lambda - p_inv * c;
+            self.u = lambda.iter().copied().collect();
         }
     }
-    let mut multipliers = vec![0.0; rows.len()];
-    for (&i, &ui) in active.iter().zip(&u) {
-        multipliers[i] = ui.max(0.0);
+
+    /// The solution, where it meets the optimality conditions relative to the problem's
+    /// size.
+    fn solution(self, p: &DMatrix<f64>, c: &DVector<f64>) -> Result<QpSolution, QpError> {
+        let (rows, x) = (self.rows, &self.x);
+        let mut multipliers = vec![0.0; rows.len()];
+        for (&i, &ui) in self.active.iter().zip(&self.u) {
+            multipliers[i] = ui.max(0.0);
+        }
+        let mut gradient = p * x + c;
+        for (i, (r, _)) in rows.iter().enumerate() {
+            gradient += r * multipliers[i];
+        }
+        let scale = 1.0 + c.norm() + (p * x).norm();
+        let stationarity = gradient.norm() / scale;
+        let feasibility = (0..rows.len())
+            .map(|i| (-self.slack(i, x)).max(0.0) / self.size(i, x))
+            .fold(0.0, f64::max);
+        let sign = self.u.iter().map(|v| (-v).max(0.0)).fold(0.0, f64::max) / scale;
+        let residual = stationarity.max(feasibility).max(sign);
+        if !(residual <= 1e3 * QP_TOLERANCE) {
+            return Err(QpError::Inaccurate { residual });
+        }
+        Ok(QpSolution {
+            x: self.x,
+            multipliers,
+            iterations: self.iterations,
+        })
     }
-    // the optimality conditions, relative to the problem's size
-    let mut gradient = p * &x + c;
-    for (i, (r, _)) in rows.iter().enumerate() {
-        gradient += r * multipliers[i];
-    }
-    let scale = 1.0 + c.norm() + (p * &x).norm();
-    let stationarity = gradient.norm() / scale;
-    let feasibility = (0..rows.len())
-        .map(|i| (-slack(i, &x)).max(0.0) / size(i, &x))
-        .fold(0.0, f64::max);
-    let sign = u.iter().map(|v| (-v).max(0.0)).fold(0.0, f64::max) / scale;
-    let residual = stationarity.max(feasibility).max(sign);
-    if !(residual <= 1e3 * QP_TOLERANCE) {
-        return Err(QpError::Inaccurate { residual });
-    }
-    Ok(QpSolution {
-        x,
-        multipliers,
-        iterations,
-    })
 }
 
 /// For active rows with normals `N` (columns `−rᵢ`) and a new normal `n`: the primal step

@@ -400,17 +400,28 @@ fn finite<const D: usize, const C: usize>(s: &State<D, C>) -> bool {
     s.iter().all(|v| v.is_finite())
 }
 
-/// `∂f/∂y` (unless `source` gives it) and `∂f/∂t` at `(t, y)`, `f0 = f(t, y)`, into `ws`.
-#[allow(clippy::too_many_arguments)]
+/// What a step of a Rosenbrock method needs of its integration besides the point: the
+/// Jacobian's source, the tolerances (the forward differences' scale and the error norm's
+/// weights) and the integration's length (the time difference's scale).
+pub(super) struct Context<'a, const D: usize, const C: usize> {
+    /// Where `∂f/∂y` comes from.
+    pub(super) source: &'a JacobianSource<'a, D, C>,
+    /// The integration's tolerances.
+    pub(super) tol: &'a Tolerances,
+    /// The integration's length.
+    pub(super) span: f64,
+}
+
+/// `∂f/∂y` (unless `context.source` gives it) and `∂f/∂t` at `(t, y)`, `f0 = f(t, y)`, into
+/// `ws`.
 fn jacobian<const D: usize, const C: usize>(
     f: &mut impl FnMut(f64, &State<D, C>) -> State<D, C>,
-    source: &JacobianSource<'_, D, C>,
+    context: &Context<'_, D, C>,
     (t, y, f0): (f64, &State<D, C>, &State<D, C>),
-    span: f64,
-    tol: &Tolerances,
     ws: &mut Workspace<D, C>,
     stats: &mut Stats,
 ) -> Result<(), NonFiniteJacobian> {
+    let Context { source, tol, span } = *context;
     // one forward difference, retried backwards where the right-hand side is not finite
     let difference =
         |perturbed: &mut dyn FnMut(f64) -> State<D, C>, x: f64, delta: f64, stats: &mut Stats| {
@@ -536,21 +547,19 @@ fn solve_stage<const D: usize, const C: usize>(
 
 /// One attempted step of size `h` from `(t, y)` with `f0 = f(t, y)`: the new state and the
 /// scaled error norm (≤ 1 accepts; NaN where `I / (h γ) − J` is singular or a stage is not
-/// finite). The Jacobian is formed first unless `ws` holds the one at this point. `span` is
-/// the integration's length (the time difference's scale).
-#[allow(clippy::too_many_arguments)]
+/// finite). The Jacobian is formed first unless `ws` holds the one at this point.
 pub(super) fn attempt<const D: usize, const C: usize, const S: usize>(
     tab: &Tableau<S>,
     f: &mut impl FnMut(f64, &State<D, C>) -> State<D, C>,
-    source: &JacobianSource<'_, D, C>,
+    context: &Context<'_, D, C>,
     (t, y, f0): (f64, &State<D, C>, &State<D, C>),
-    (h, span): (f64, f64),
+    h: f64,
     ws: &mut Workspace<D, C>,
-    tol: &Tolerances,
     stats: &mut Stats,
 ) -> Result<(State<D, C>, f64), NonFiniteJacobian> {
+    let tol = context.tol;
     if !ws.current {
-        jacobian(f, source, (t, y, f0), span, tol, ws, stats)?;
+        jacobian(f, context, (t, y, f0), ws, stats)?;
     }
     let alpha = 1.0 / (h * tab.gamma);
     stats.factorizations += 1;
