@@ -375,7 +375,7 @@ fn violations<const US: usize>(
 }
 
 /// The ankle input's index from the robot's roles, or why the controller cannot run.
-pub fn ankle_input(roles: &Roles, name: &str) -> Result<usize, ControlError> {
+pub(crate) fn ankle_input(roles: &Roles, name: &str) -> Result<usize, ControlError> {
     roles
         .ankle_torque
         .ok_or_else(|| ControlError::ConstrainedNoFlatFoot { model: name.into() })
@@ -478,7 +478,7 @@ where
 
     /// The violations of input `u` at `(q, q̇)` with the plant `plant` (for checks of the
     /// trajectory between samples).
-    pub fn violations_on(
+    pub(crate) fn violations_on(
         &self,
         plant: &Hybrid<R, NS, US, NF, UF>,
         q: &SVector<f64, NS>,

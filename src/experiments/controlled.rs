@@ -347,7 +347,7 @@ where
     }
 
     /// Runs from one start with other gains.
-    pub fn run_with(
+    pub(crate) fn run_with(
         &self,
         plant: &Hybrid<R, NS, US, NF, UF>,
         x0: &[f64],
@@ -427,7 +427,7 @@ pub struct Threshold {
 }
 
 /// Natural cubic spline through `(x, y)` (x increasing), evaluated at `t`.
-pub fn natural_spline(x: &[f64], y: &[f64], t: f64) -> f64 {
+pub(crate) fn natural_spline(x: &[f64], y: &[f64], t: f64) -> f64 {
     let n = x.len();
     if n < 3 {
         // linear
@@ -538,7 +538,7 @@ impl ThresholdSearch {
 
 /// One point of the threshold sweep: the worst foot length over the direction's starts at
 /// deviation `p` (infinite if a run fails).
-pub fn sweep_row<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+pub(crate) fn sweep_row<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     setup: &Setup<R, NS, US, NF, UF>,
     plant: &Hybrid<R, NS, US, NF, UF>,
     steps: usize,
@@ -720,7 +720,13 @@ pub struct Tune {
 }
 
 /// The objective: the largest required foot length over the run (infinite if the run fails).
-pub fn foot_objective<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+pub(crate) fn foot_objective<
+    R,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+>(
     setup: &Setup<R, NS, US, NF, UF>,
     plant: &Hybrid<R, NS, US, NF, UF>,
     x0: &[f64],

@@ -340,7 +340,7 @@ where
     }
 
     /// The gait's section state x*.
-    pub fn x_star(&self) -> &[f64] {
+    pub(crate) fn x_star(&self) -> &[f64] {
         &self.gait.x
     }
 

@@ -265,7 +265,7 @@ impl<const D: usize, const C: usize> DenseStep<D, C> {
     }
 
     /// The interpolated state and its time derivative at `t` (inside the step).
-    pub fn at_with_rate(&self, t: f64) -> (State<D, C>, State<D, C>) {
+    pub(crate) fn at_with_rate(&self, t: f64) -> (State<D, C>, State<D, C>) {
         let th = ((t - self.t0) / self.h).clamp(0.0, 1.0);
         let th1 = 1.0 - th;
         let r = &self.r;
@@ -291,7 +291,7 @@ impl<const D: usize, const C: usize> DenseStep<D, C> {
 
 /// The state at `t` on a trajectory of accepted steps (in time order; `t` is clamped to
 /// their span). `None` for an empty trajectory.
-pub fn interpolate<const D: usize, const C: usize>(
+pub(crate) fn interpolate<const D: usize, const C: usize>(
     steps: &[DenseStep<D, C>],
     t: f64,
 ) -> Option<State<D, C>> {

@@ -10,13 +10,13 @@
 //! satisfy). Each step rebuilds the active set's projections from `P⁻¹` (the problems are a few
 //! variables wide, so nothing is updated in place), and the answer is checked at the end
 //! against the optimality conditions: feasibility, non-negative multipliers, and stationarity
-//! `P x + c + Σ uᵢ rᵢ = 0`. Failures are typed ([`QpError`]), with a bound on the steps.
+//! `P x + c + Σ uᵢ rᵢ = 0`. Failures are typed (`QpError`), with a bound on the steps.
 
 use nalgebra::{DMatrix, DVector};
 
 /// A solution with its multipliers.
 #[derive(Clone, Debug, PartialEq)]
-pub struct QpSolution {
+pub(crate) struct QpSolution {
     /// The minimizer.
     pub x: DVector<f64>,
     /// One multiplier per row (zero for the inactive ones).
@@ -27,7 +27,7 @@ pub struct QpSolution {
 
 /// Why a QP has no solution here.
 #[derive(Clone, Debug, PartialEq)]
-pub enum QpError {
+pub(crate) enum QpError {
     /// No point satisfies every row (row `row` is violated by every point that keeps the
     /// rows active before it).
     Infeasible {
@@ -74,15 +74,15 @@ impl std::fmt::Display for QpError {
 impl std::error::Error for QpError {}
 
 /// Relative tolerance of the optimality check and of a row's violation.
-pub const QP_TOLERANCE: f64 = 1e-9;
+pub(crate) const QP_TOLERANCE: f64 = 1e-9;
 
 /// A new row whose normal keeps less than this fraction of its `P⁻¹`-norm off the active
 /// rows' span counts as depending on them.
-pub const DEPENDENT: f64 = 1e-10;
+pub(crate) const DEPENDENT: f64 = 1e-10;
 
 /// Solves `min ½ xᵀ P x + cᵀ x` subject to `rows[i].0 · x ≤ rows[i].1`, in at most
 /// `max_iterations` active-set steps.
-pub fn solve_qp(
+pub(crate) fn solve_qp(
     p: &DMatrix<f64>,
     c: &DVector<f64>,
     rows: &[(DVector<f64>, f64)],
