@@ -74,6 +74,7 @@ enum Command {
     Equations(equations::EquationsArgs),
     /// The optimal active gait at a forward speed, followed from a passive gait: least effort
     /// under contact, friction, ZMP, leg and actuator limits.
+    #[command(allow_negative_numbers = true)]
     Optimize(optimize::OptimizeArgs),
     /// A passive periodic gait at a forward speed (default: the model's default gait).
     #[command(allow_negative_numbers = true)]

@@ -149,7 +149,10 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
     let (from, start) = match &a.from {
         Some(file) => {
             let start = start_from_file(file, &robot, &o)?;
-            let speed = robot.apply(&start.x).map_err(|e| format!("--from: its step fails: {e}"))?.speed;
+            let step = map
+                .check(&start.x, &start.schedule, 2)
+                .map_err(|e| format!("--from: its step fails: {e}"))?;
+            let speed = step.step_length / (step.stance_duration + step.flight_duration);
             (speed, start)
         }
         None => {
