@@ -372,13 +372,19 @@ pub fn solve_at(
                 });
             }
             refinements += 1;
-            // the worst instant and its neighbours at the check's spacing become marks
-            let dt = 1.0 / (o.check_samples.max(2) - 1) as f64;
-            for s in [at - dt, at, at + dt] {
-                if (0.0..=1.0).contains(&s) && !problem.marks.iter().any(|m| (m - s).abs() < 1e-12) {
-                    problem.marks.push(s);
-                }
+            // the worst instant becomes a mark (one: marks closer than the check's spacing
+            // would give nearly parallel rows, which the QP cannot tell apart)
+            let spacing = 1.0 / (o.check_samples.max(2) - 1) as f64;
+            if problem.marks.iter().any(|m| (m - at).abs() < 0.5 * spacing) {
+                return Err(ActiveError::CheckFailed {
+                    speed,
+                    reason: format!(
+                        "a path constraint is broken by {violation:.2e} (relative) at {:.1} % of the stance, next to a mark",
+                        100.0 * at
+                    ),
+                });
             }
+            problem.marks.push(at);
             problem.marks.sort_by(f64::total_cmp);
             continue;
         }
