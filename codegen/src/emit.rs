@@ -41,7 +41,8 @@ pub struct Hoist {
 }
 
 impl Hoist {
-    fn get(&mut self, e: ExprId) -> usize {
+    /// The index of coefficient `e`, added if new.
+    pub(crate) fn get(&mut self, e: ExprId) -> usize {
         if let Some(&i) = self.index.get(&e) {
             return i;
         }

@@ -26,7 +26,9 @@ pub mod lower;
 pub mod mechanics;
 pub mod names;
 pub mod parse_expr;
+pub mod program;
 pub mod rational;
+pub mod recursive;
 pub mod robot;
 mod sanity;
 #[allow(missing_docs)]

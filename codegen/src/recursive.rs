@@ -1,0 +1,637 @@
+//! The recursive backend: a phase's M (composite rigid bodies), Christoffel h, G and B as a
+//! straight-line [`Program`], per link in planar algebra, in O(n²) operations.
+//!
+//! The robot is first taken as a free tree in its *tree coordinates* x = (base x, base y,
+//! one variable per revolute or prismatic joint). One pass from the base out gives every
+//! frame's angle, origin and their rates; one pass back gives, for every frame f, the
+//! composite quantities of the bodies at and beyond it, about its origin o_f: the mass m_f,
+//! the first moment c_f = Σ m ρ, the inertia I_f = Σ (m |ρ|² + I), the momentum
+//! p_f = Σ m ρ̇ and K_f = Σ m ρ·ρ̇ (ρ = r − o_f, in base axes). With J_b the Jacobian of
+//! body b's centre in tree coordinates (a revolute column perp(r_b − o_j), a prismatic one
+//! the world axis u_j, the base columns e_x, e_y), each entry of
+//!
+//! - M_t = Σ m J_bᵀ J_b + I a_bᵀ a_b (the rotational rows a_b are constant: 0 or 1), and
+//! - C_t = Σ m J_bᵀ J̇_b, the Christoffel matrix in tree coordinates (J̇_b(x) y is symmetric
+//!   in x and y, and a_b is constant),
+//!
+//! is a sum over the bodies beyond the deeper of its two joints, so it is a few products of
+//! that frame's composites: M_jk = I_k + (o_k − o_j)·c_k, (C_t)_jk = K_k + (o_k − o_j)·p_k,
+//! (C_t)_kj = K_k + c_k·(ȯ_k − ȯ_j) for revolute joints j above k (prismatic joints and the
+//! base replace perp(r − o) by a fixed axis). G_t is g times first moments plus the springs.
+//!
+//! The phase's coordinates q enter through x = φ(q): the joint variables are the phase's
+//! bindings, and the base position follows from its anchor (a pinned point at the origin, the
+//! centre of mass or the base at two coordinates). With Φ = ∂φ/∂q,
+//! M = Φᵀ M_t Φ, h = Φᵀ (C_t Φ + M_t Φ̇), G = Φᵀ G_t: h stays the Christoffel matrix of M
+//! (Ṁ − 2h skew), which the runtime needs as a matrix (`ftc` multiplies it by a reference
+//! velocity, `linearize` uses ∂(h q̇)/∂q̇ = 2h). The derivatives by q are the program's
+//! forward-mode tangents ([`Program::tangent`]).
+
+use crate::expr::{Arena, ExprId};
+use crate::lower::{Anchor, JointKind, Model};
+use crate::program::{Program, Val};
+use crate::rational::Rational;
+use std::collections::HashMap;
+
+/// A phase's M, h, G and B as values of a program.
+pub struct RecursiveDynamics {
+    /// `mass[j][k]`, symmetric (each entry one value).
+    pub mass: Vec<Vec<Val>>,
+    /// `coriolis[k][j]`: the Christoffel matrix h, `h q̇` the velocity forces.
+    pub coriolis: Vec<Vec<Val>>,
+    /// G.
+    pub gravity: Vec<Val>,
+    /// `input[k][u]`: B.
+    pub input: Vec<Vec<Val>>,
+}
+
+type V2 = [Val; 2];
+
+/// Per-frame kinematics in base axes, relative to the base origin (whose position and
+/// velocity do not enter M_t, C_t or G_t).
+#[derive(Clone, Copy)]
+struct FrameKin {
+    theta: Val,
+    cs: V2,
+    omega: Val,
+    origin: V2,
+    origin_rate: V2,
+    /// o_f − o_parent and its rate.
+    delta: V2,
+    delta_rate: V2,
+    /// The world axis of a prismatic joint, and its rate.
+    axis: V2,
+    axis_rate: V2,
+}
+
+/// Composite quantities of the bodies at and beyond one frame, about its origin.
+#[derive(Clone, Copy)]
+struct Composite {
+    mass: ExprId,
+    moment: V2,
+    inertia: Val,
+    momentum: V2,
+    k: Val,
+}
+
+fn perp(p: &mut Program<'_>, v: V2) -> V2 {
+    [p.neg(v[1]), v[0]]
+}
+
+fn vadd(p: &mut Program<'_>, a: V2, b: V2) -> V2 {
+    [p.add(a[0], b[0]), p.add(a[1], b[1])]
+}
+
+fn vsub(p: &mut Program<'_>, a: V2, b: V2) -> V2 {
+    [p.sub(a[0], b[0]), p.sub(a[1], b[1])]
+}
+
+fn vscale(p: &mut Program<'_>, k: Val, a: V2) -> V2 {
+    [p.mul(k, a[0]), p.mul(k, a[1])]
+}
+
+/// R(θ) v, with `cs` = (cos θ, sin θ).
+fn rotate(p: &mut Program<'_>, cs: V2, v: V2) -> V2 {
+    let (a, b) = (p.mul(cs[0], v[0]), p.mul(cs[1], v[1]));
+    let (c, d) = (p.mul(cs[1], v[0]), p.mul(cs[0], v[1]));
+    [p.sub(a, b), p.add(c, d)]
+}
+
+fn params(v: [ExprId; 2]) -> V2 {
+    [Val::P(v[0]), Val::P(v[1])]
+}
+
+/// Frames in an order where each parent comes before its children.
+fn frame_order(model: &Model) -> Vec<usize> {
+    let n = model.frame_count();
+    let mut order = vec![0];
+    let mut i = 0;
+    while i < order.len() {
+        let f = order[i];
+        for (l, link) in model.links.iter().enumerate() {
+            if link.parent == f {
+                order.push(l + 1);
+            }
+        }
+        i += 1;
+    }
+    debug_assert_eq!(order.len(), n);
+    order
+}
+
+fn parent(model: &Model, f: usize) -> Option<usize> {
+    (f > 0).then(|| model.links[f - 1].parent)
+}
+
+/// True if frame `a` is `b` or one of its ancestors.
+fn is_ancestor(model: &Model, a: usize, b: usize) -> bool {
+    let mut f = Some(b);
+    while let Some(g) = f {
+        if g == a {
+            return true;
+        }
+        f = parent(model, g);
+    }
+    false
+}
+
+/// Builds phase `phase`'s M, h, G and B into `p`.
+pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut Program<'_>) -> RecursiveDynamics {
+    let ph = &model.phases[phase];
+    let n = ph.coords.len();
+    let state: HashMap<ExprId, (bool, usize)> = ph
+        .coord_syms
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| (s, (false, i)))
+        .chain(ph.vel_syms.iter().enumerate().map(|(i, &s)| (s, (true, i))))
+        .collect();
+    let coord = move |e: ExprId| state.get(&e).copied();
+    // the joint variables, their rows of Φ, and their rows of Φ̇
+    let joint_rows = |p: &mut Program<'_>, j: usize| -> (Val, Val, Vec<Val>, Vec<Val>) {
+        let b = ph.bindings[j];
+        let s = p.import(b, &coord);
+        let mut row = Vec::with_capacity(n);
+        let mut row_rate = Vec::with_capacity(n);
+        let mut rate = p.int(0);
+        for i in 0..n {
+            let d = p.arena().diff(b, ph.coord_syms[i]);
+            let dv = p.import(d, &coord);
+            let qd = p.qd(i);
+            let t = p.mul(dv, qd);
+            rate = p.add(rate, t);
+            row.push(dv);
+            let mut r = p.int(0);
+            for l in 0..n {
+                let dd = p.arena().diff(d, ph.coord_syms[l]);
+                let ddv = p.import(dd, &coord);
+                let qdl = p.qd(l);
+                let t = p.mul(ddv, qdl);
+                r = p.add(r, t);
+            }
+            row_rate.push(r);
+        }
+        (s, rate, row, row_rate)
+    };
+
+    // tree coordinates: base x, base y, then the revolute and prismatic joints (by link)
+    let dof_links: Vec<usize> = (0..model.links.len())
+        .filter(|&l| model.joints[model.links[l].joint].kind != JointKind::Fixed)
+        .collect();
+    let nx = 2 + dof_links.len();
+    let zero = p.int(0);
+    let mut phi = vec![vec![zero; n]; nx];
+    let mut phi_rate = vec![vec![zero; n]; nx];
+    let mut joint_value = HashMap::new();
+    for (d, &l) in dof_links.iter().enumerate() {
+        let (s, rate, row, row_rate) = joint_rows(p, model.links[l].joint);
+        joint_value.insert(l, (s, rate));
+        phi[2 + d] = row;
+        phi_rate[2 + d] = row_rate;
+    }
+
+    // outward pass: angles, origins and their rates
+    let order = frame_order(model);
+    let nf = model.frame_count();
+    let base = FrameKin {
+        theta: zero,
+        cs: [p.int(1), zero],
+        omega: zero,
+        origin: [zero, zero],
+        origin_rate: [zero, zero],
+        delta: [zero, zero],
+        delta_rate: [zero, zero],
+        axis: [zero, zero],
+        axis_rate: [zero, zero],
+    };
+    let mut kin = vec![base; nf];
+    for &f in &order[1..] {
+        let link = &model.links[f - 1];
+        let par = kin[link.parent];
+        let at_w = rotate(p, par.cs, params(link.at));
+        let mut k = par;
+        k.axis = [zero, zero];
+        k.axis_rate = [zero, zero];
+        match model.joints[link.joint].kind {
+            JointKind::Revolute => {
+                let (s, rate) = joint_value[&(f - 1)];
+                k.theta = p.add(par.theta, s);
+                k.cs = [p.cos(k.theta), p.sin(k.theta)];
+                k.omega = p.add(par.omega, rate);
+                k.delta = at_w;
+            }
+            JointKind::Prismatic => {
+                let (s, rate) = joint_value[&(f - 1)];
+                let ax = rotate(p, par.cs, params(link.axis));
+                let slide = vscale(p, s, ax);
+                k.delta = vadd(p, at_w, slide);
+                k.axis = ax;
+                let pa = perp(p, ax);
+                k.axis_rate = vscale(p, par.omega, pa);
+                let along = vscale(p, rate, ax);
+                let pd = perp(p, k.delta);
+                let turn = vscale(p, par.omega, pd);
+                k.delta_rate = vadd(p, turn, along);
+            }
+            JointKind::Fixed => {
+                let a = Val::P(link.angle);
+                k.theta = p.add(par.theta, a);
+                let ca = p.cos(a);
+                let sa = p.sin(a);
+                k.cs = rotate(p, par.cs, [ca, sa]);
+                k.delta = at_w;
+            }
+        }
+        if model.joints[link.joint].kind != JointKind::Prismatic {
+            let pd = perp(p, k.delta);
+            k.delta_rate = vscale(p, par.omega, pd);
+        }
+        k.origin = vadd(p, par.origin, k.delta);
+        k.origin_rate = vadd(p, par.origin_rate, k.delta_rate);
+        kin[f] = k;
+    }
+
+    // inward pass: the composites about each frame's origin
+    let mut own_moment = vec![[p.arena().int(0), p.arena().int(0)]; nf];
+    let mut own_mass = vec![p.arena().int(0); nf];
+    let mut own_inertia = vec![p.arena().int(0); nf];
+    for (i, pt) in model.points.iter().enumerate() {
+        let Some(m) = pt.mass else { continue };
+        let a = p.arena();
+        let f = pt.frame;
+        own_mass[f] = a.add(own_mass[f], m);
+        for ax in 0..2 {
+            let t = a.mul(m, pt.at[ax]);
+            own_moment[f][ax] = a.add(own_moment[f][ax], t);
+        }
+        let r2 = {
+            let x2 = a.mul(pt.at[0], pt.at[0]);
+            let y2 = a.mul(pt.at[1], pt.at[1]);
+            a.add(x2, y2)
+        };
+        let mr2 = a.mul(m, r2);
+        own_inertia[f] = a.add(own_inertia[f], mr2);
+        if let Some(b) = model.bodies.iter().find(|b| b.point == i) {
+            own_inertia[f] = a.add(own_inertia[f], b.inertia);
+        }
+    }
+    let mut comp: Vec<Option<Composite>> = vec![None; nf];
+    for &f in order.iter().rev() {
+        let k = kin[f];
+        let moment = rotate(p, k.cs, params(own_moment[f]));
+        let pm = perp(p, moment);
+        let mut c = Composite {
+            mass: own_mass[f],
+            moment,
+            inertia: Val::P(own_inertia[f]),
+            momentum: vscale(p, k.omega, pm),
+            k: zero,
+        };
+        for (l, link) in model.links.iter().enumerate() {
+            if link.parent != f {
+                continue;
+            }
+            let g = l + 1;
+            let cg = comp[g].expect("children before parents");
+            let kg = kin[g];
+            let mg = Val::P(cg.mass);
+            c.mass = p.arena().add(c.mass, cg.mass);
+            let md = vscale(p, mg, kg.delta);
+            let shifted = vadd(p, cg.moment, md);
+            c.moment = vadd(p, c.moment, shifted);
+            // I_f += I_g + 2 δ·c_g + m_g |δ|²
+            let dc = p.dot(kg.delta, cg.moment);
+            let two = p.int(2);
+            let dc2 = p.mul(two, dc);
+            let d2 = p.dot(kg.delta, kg.delta);
+            let md2 = p.mul(mg, d2);
+            let inc = p.add(cg.inertia, dc2);
+            let inc = p.add(inc, md2);
+            c.inertia = p.add(c.inertia, inc);
+            // p_f += p_g + m_g δ̇
+            let mdr = vscale(p, mg, kg.delta_rate);
+            let pg = vadd(p, cg.momentum, mdr);
+            c.momentum = vadd(p, c.momentum, pg);
+            // K_f += K_g + δ·p_g + c_g·δ̇ + m_g δ·δ̇
+            let a1 = p.dot(kg.delta, cg.momentum);
+            let a2 = p.dot(cg.moment, kg.delta_rate);
+            let a3 = p.dot(kg.delta, kg.delta_rate);
+            let a3 = p.mul(mg, a3);
+            let s = p.add(cg.k, a1);
+            let s = p.add(s, a2);
+            let s = p.add(s, a3);
+            c.k = p.add(c.k, s);
+        }
+        comp[f] = Some(c);
+    }
+    let comp: Vec<Composite> = comp.into_iter().map(|c| c.expect("every frame")).collect();
+    let total_mass = Val::P(comp[0].mass);
+
+    // M_t, C_t and G_t
+    let mut mt = vec![vec![zero; nx]; nx];
+    let mut ct = vec![vec![zero; nx]; nx];
+    let mut gt = vec![zero; nx];
+    mt[0][0] = total_mass;
+    mt[1][1] = total_mass;
+    let g = Val::P(model.gravity);
+    gt[1] = p.mul(g, total_mass);
+    let revolute = |l: usize| model.joints[model.links[l].joint].kind == JointKind::Revolute;
+    // per revolute joint k: I_k + o_k·c_k, K_k + o_k·p_k and K_k + c_k·ȯ_k
+    let mut pre: HashMap<usize, [Val; 3]> = HashMap::new();
+    for &l in &dof_links {
+        let f = l + 1;
+        if revolute(l) {
+            let (c, k) = (comp[f], kin[f]);
+            let oc = p.dot(k.origin, c.moment);
+            let op = p.dot(k.origin, c.momentum);
+            let co = p.dot(c.moment, k.origin_rate);
+            pre.insert(l, [p.add(c.inertia, oc), p.add(c.k, op), p.add(c.k, co)]);
+        }
+    }
+    for (dk, &lk) in dof_links.iter().enumerate() {
+        let fk = lk + 1;
+        let (c, k) = (comp[fk], kin[fk]);
+        let xk = 2 + dk;
+        let mk = Val::P(c.mass);
+        // the base rows and G_t
+        let (mcol, ccol, gk) = if revolute(lk) {
+            let pc = perp(p, c.moment);
+            let pp = perp(p, c.momentum);
+            (pc, pp, p.mul(g, c.moment[0]))
+        } else {
+            let mu = vscale(p, mk, k.axis);
+            let mur = vscale(p, mk, k.axis_rate);
+            let gm = p.mul(g, mu[1]);
+            (mu, mur, gm)
+        };
+        for a in 0..2 {
+            mt[a][xk] = mcol[a];
+            mt[xk][a] = mcol[a];
+            ct[a][xk] = ccol[a];
+        }
+        gt[xk] = gk;
+        // pairs with the joints j above k (and k itself)
+        for (dj, &lj) in dof_links.iter().enumerate() {
+            let fj = lj + 1;
+            if !is_ancestor(model, fj, fk) {
+                continue;
+            }
+            let xj = 2 + dj;
+            let kj = kin[fj];
+            let (m, c_jk, c_kj) = match (revolute(lj), revolute(lk)) {
+                (true, true) => {
+                    let [ik, kk, ek] = pre[&lk];
+                    let oc = p.dot(kj.origin, c.moment);
+                    let op = p.dot(kj.origin, c.momentum);
+                    let co = p.dot(c.moment, kj.origin_rate);
+                    (p.sub(ik, oc), p.sub(kk, op), p.sub(ek, co))
+                }
+                (true, false) => {
+                    let d = vsub(p, k.origin, kj.origin);
+                    let dr = vsub(p, k.origin_rate, kj.origin_rate);
+                    let md = vscale(p, mk, d);
+                    let w = vadd(p, c.moment, md);
+                    let w = perp(p, w);
+                    let mdr = vscale(p, mk, dr);
+                    let z = vadd(p, c.momentum, mdr);
+                    let z = perp(p, z);
+                    (p.dot(w, k.axis), p.dot(w, k.axis_rate), p.dot(k.axis, z))
+                }
+                (false, true) => {
+                    let pc = perp(p, c.moment);
+                    let pp = perp(p, c.momentum);
+                    (p.dot(kj.axis, pc), p.dot(kj.axis, pp), p.dot(pc, kj.axis_rate))
+                }
+                (false, false) => {
+                    let uu = p.dot(kj.axis, k.axis);
+                    let ur = p.dot(kj.axis, k.axis_rate);
+                    let ru = p.dot(k.axis, kj.axis_rate);
+                    (p.mul(mk, uu), p.mul(mk, ur), p.mul(mk, ru))
+                }
+            };
+            mt[xj][xk] = m;
+            mt[xk][xj] = m;
+            ct[xj][xk] = c_jk;
+            ct[xk][xj] = c_kj;
+        }
+    }
+    for s in &model.springs {
+        if let Some(d) = dof_links.iter().position(|&l| model.links[l].joint == s.joint) {
+            let (v, _) = joint_value[&dof_links[d]];
+            let r = p.sub(v, Val::P(s.rest));
+            let f = p.mul(Val::P(s.stiffness), r);
+            gt[2 + d] = p.add(gt[2 + d], f);
+        }
+    }
+
+    // the base rows of Φ and Φ̇ from the anchor
+    let point_jacobian = |p: &mut Program<'_>, frame: usize, rel: V2, rel_rate: V2| {
+        // columns of ∂r/∂x_k and of their rates, for a point at o_frame + rel
+        let r = vadd(p, kin[frame].origin, rel);
+        let v = vadd(p, kin[frame].origin_rate, rel_rate);
+        let mut cols = Vec::new();
+        for (d, &l) in dof_links.iter().enumerate() {
+            if !is_ancestor(model, l + 1, frame) {
+                continue;
+            }
+            let k = kin[l + 1];
+            let (col, col_rate) = if revolute(l) {
+                let a = vsub(p, r, k.origin);
+                let b = vsub(p, v, k.origin_rate);
+                (perp(p, a), perp(p, b))
+            } else {
+                (k.axis, k.axis_rate)
+            };
+            cols.push((d, col, col_rate));
+        }
+        cols
+    };
+    let minus = p.int(-1);
+    match &ph.anchor {
+        Anchor::Base([bx, by]) => {
+            let one = p.int(1);
+            phi[0][*bx] = one;
+            phi[1][*by] = one;
+        }
+        Anchor::Pin(pt) => {
+            let pt = &model.points[*pt];
+            let k = kin[pt.frame];
+            let rel = rotate(p, k.cs, params(pt.at));
+            let pr = perp(p, rel);
+            let rel_rate = vscale(p, k.omega, pr);
+            let cols = point_jacobian(p, pt.frame, rel, rel_rate);
+            anchor_rows(p, &mut phi, &mut phi_rate, cols, minus);
+        }
+        Anchor::Com([cx, cy]) => {
+            let one = p.int(1);
+            let inv = {
+                let a = p.arena();
+                let i = a.pow(comp[0].mass, -Rational::ONE);
+                a.neg(i)
+            };
+            phi[0][*cx] = one;
+            phi[1][*cy] = one;
+            let cols = dof_links
+                .iter()
+                .enumerate()
+                .map(|(d, &l)| {
+                    let (c, k) = (comp[l + 1], kin[l + 1]);
+                    if revolute(l) {
+                        (d, perp(p, c.moment), perp(p, c.momentum))
+                    } else {
+                        let mk = Val::P(c.mass);
+                        (d, vscale(p, mk, k.axis), vscale(p, mk, k.axis_rate))
+                    }
+                })
+                .collect();
+            anchor_rows(p, &mut phi, &mut phi_rate, cols, Val::P(inv));
+        }
+    }
+
+    // projection onto the phase's coordinates
+    let times = |p: &mut Program<'_>, a: &[Vec<Val>], b: &[Vec<Val>]| -> Vec<Vec<Val>> {
+        (0..nx)
+            .map(|x| {
+                (0..n)
+                    .map(|i| {
+                        let mut acc = p.int(0);
+                        for y in 0..nx {
+                            let t = p.mul(a[x][y], b[y][i]);
+                            acc = p.add(acc, t);
+                        }
+                        acc
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let project = |p: &mut Program<'_>, w: &[Vec<Val>], i: usize, l: usize| {
+        let mut acc = p.int(0);
+        for x in 0..nx {
+            let t = p.mul(phi[x][i], w[x][l]);
+            acc = p.add(acc, t);
+        }
+        acc
+    };
+    let w = times(p, &mt, &phi);
+    let mut mass = vec![vec![zero; n]; n];
+    for i in 0..n {
+        for l in i..n {
+            let v = project(p, &w, i, l);
+            mass[i][l] = v;
+            mass[l][i] = v;
+        }
+    }
+    let y1 = times(p, &ct, &phi);
+    let y2 = times(p, &mt, &phi_rate);
+    let y: Vec<Vec<Val>> = (0..nx)
+        .map(|x| (0..n).map(|i| p.add(y1[x][i], y2[x][i])).collect())
+        .collect();
+    let coriolis = (0..n)
+        .map(|i| (0..n).map(|l| project(p, &y, i, l)).collect())
+        .collect();
+    let gravity = (0..n)
+        .map(|i| {
+            let mut acc = p.int(0);
+            for x in 0..nx {
+                let t = p.mul(phi[x][i], gt[x]);
+                acc = p.add(acc, t);
+            }
+            acc
+        })
+        .collect();
+    let input = input_matrix
+        .iter()
+        .map(|row| row.iter().map(|&b| p.import(b, &coord)).collect())
+        .collect();
+    RecursiveDynamics {
+        mass,
+        coriolis,
+        gravity,
+        input,
+    }
+}
+
+/// Adds `sign · Σ_k col_k Φ_k` to the base rows of Φ (and the rates to Φ̇), for the columns
+/// `(k, ∂r/∂x_k, its rate)` of a point whose position fixes the base.
+fn anchor_rows(
+    p: &mut Program<'_>,
+    phi: &mut [Vec<Val>],
+    phi_rate: &mut [Vec<Val>],
+    cols: Vec<(usize, V2, V2)>,
+    sign: Val,
+) {
+    let n = phi[0].len();
+    for (d, col, col_rate) in cols {
+        for a in 0..2 {
+            for i in 0..n {
+                let (s, sr) = (phi[2 + d][i], phi_rate[2 + d][i]);
+                let t = p.mul(col[a], s);
+                let t = p.mul(sign, t);
+                phi[a][i] = p.add(phi[a][i], t);
+                let t1 = p.mul(col_rate[a], s);
+                let t2 = p.mul(col[a], sr);
+                let t = p.add(t1, t2);
+                let t = p.mul(sign, t);
+                phi_rate[a][i] = p.add(phi_rate[a][i], t);
+            }
+        }
+    }
+}
+
+/// `h q̇` of [`RecursiveDynamics::coriolis`].
+pub fn coriolis_times_qd(p: &mut Program<'_>, h: &[Vec<Val>]) -> Vec<Val> {
+    h.iter()
+        .map(|row| {
+            let mut acc = p.int(0);
+            for (j, &x) in row.iter().enumerate() {
+                let v = p.qd(j);
+                let t = p.mul(x, v);
+                acc = p.add(acc, t);
+            }
+            acc
+        })
+        .collect()
+}
+
+/// T = ½ q̇ᵀ M q̇.
+pub fn kinetic_energy(p: &mut Program<'_>, mass: &[Vec<Val>]) -> Val {
+    let n = mass.len();
+    let half = p.num(Rational::new(1, 2));
+    let mut acc = p.int(0);
+    for i in 0..n {
+        let vi = p.qd(i);
+        let d = p.mul(half, mass[i][i]);
+        let mut row = p.mul(d, vi);
+        for l in i + 1..n {
+            let vl = p.qd(l);
+            let t = p.mul(mass[i][l], vl);
+            row = p.add(row, t);
+        }
+        let t = p.mul(row, vi);
+        acc = p.add(acc, t);
+    }
+    acc
+}
+
+/// Values of M, h, G at the default parameters and one state, for the build's checks and
+/// the tests: `(mass, coriolis, gravity)` row-major.
+pub fn evaluate(
+    model: &Model,
+    arena: &mut Arena,
+    phase: usize,
+    input_matrix: &[Vec<ExprId>],
+    vals: &[f64],
+    q: &[f64],
+    qd: &[f64],
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<f64>) {
+    let mask = model.param_mask(arena);
+    let mut p = Program::new(arena, mask);
+    let d = build(model, phase, input_matrix, &mut p);
+    let ops = p.eval(vals, q, qd);
+    let m = d.mass.iter().map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect()).collect();
+    let h = d.coriolis.iter().map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect()).collect();
+    let g = d.gravity.iter().map(|v| p.value(*v, vals, &ops)).collect();
+    (m, h, g)
+}
+

@@ -1,0 +1,85 @@
+//! The recursive backend against the expanded closed form: M, h and G agree to 1e-12 on every
+//! shipped model and on chains of n = 2…12 bodies, at several states.
+
+use stride_codegen::{chain::chain_model, derive, recursive, Derived};
+
+/// Largest |recursive − expanded| of M, h and G over a phase, relative to the largest entry.
+fn disagreement(d: &mut Derived, phase: usize, trials: usize) -> f64 {
+    let ph = &d.model.phases[phase];
+    let sys = &d.system.phases[phase];
+    let mut worst: f64 = 0.0;
+    let mut seed = 0x5DEECE66Du64 + phase as u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..trials {
+        let mut vals = vec![0.0; d.arena.symbols().len()];
+        for p in &d.model.params {
+            vals[d.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+        }
+        let q: Vec<f64> = ph.coords.iter().map(|_| 4.0 * next() - 2.0).collect();
+        let qd: Vec<f64> = ph.coords.iter().map(|_| 4.0 * next() - 2.0).collect();
+        for (i, s) in ph.coord_syms.iter().enumerate() {
+            vals[d.arena.symbol_index(*s).unwrap() as usize] = q[i];
+        }
+        for (i, s) in ph.vel_syms.iter().enumerate() {
+            vals[d.arena.symbol_index(*s).unwrap() as usize] = qd[i];
+        }
+        let (m, h, g) = recursive::evaluate(
+            &d.model,
+            &mut d.arena,
+            phase,
+            &sys.input_matrix,
+            &vals,
+            &q,
+            &qd,
+        );
+        let scale = m.iter().flatten().chain(&g).fold(1.0f64, |a, v| a.max(v.abs()));
+        let n = q.len();
+        for j in 0..n {
+            for k in 0..n {
+                let em = d.arena.eval(sys.mass[j][k], &vals);
+                let eh = d.arena.eval(sys.coriolis[j][k], &vals);
+                worst = worst.max((m[j][k] - em).abs() / scale);
+                worst = worst.max((h[j][k] - eh).abs() / scale);
+            }
+            let eg = d.arena.eval(sys.gravity[j], &vals);
+            worst = worst.max((g[j] - eg).abs() / scale);
+        }
+    }
+    worst
+}
+
+#[test]
+fn backends_agree_on_every_shipped_model() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../model");
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 4, "the shipped models");
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let mut d = derive(&f.display().to_string(), &text).unwrap();
+        for p in 0..d.model.phases.len() {
+            let e = disagreement(&mut d, p, 6);
+            eprintln!("{} {}: {e:e}", f.display(), d.model.phases[p].name);
+            assert!(e < 1e-12, "{} phase {}: {e:e}", f.display(), d.model.phases[p].name);
+        }
+    }
+}
+
+#[test]
+fn backends_agree_on_chains() {
+    for n in 2..=12 {
+        let mut d = derive(&format!("model/chain{n}.toml"), &chain_model(n)).unwrap();
+        let e = disagreement(&mut d, 0, 3);
+        eprintln!("chain {n}: {e:e}");
+        assert!(e < 1e-12, "chain of {n}: {e:e}");
+    }
+}
