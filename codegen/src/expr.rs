@@ -80,7 +80,7 @@ pub enum Node {
 }
 
 /// Owner of all expressions and symbols of one model.
-#[derive(Default, Debug)]
+#[derive(Clone, Default, Debug)]
 pub struct Arena {
     nodes: Vec<Node>,
     deps: Vec<u128>,

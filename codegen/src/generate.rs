@@ -306,6 +306,22 @@ fn emit_dynamics(
     (body, em.ops)
 }
 
+/// Operations per call of the expanded backend's `dynamics` of phase `ph`, emitted into
+/// `arena` and `hoist` (scratch copies: see [`crate::backend`]).
+pub fn expanded_dynamics_cost(
+    arena: &mut Arena,
+    hoist: &mut Hoist,
+    param_mask: u128,
+    ph: &PhaseSystem,
+    lp: &crate::lower::Phase,
+) -> usize {
+    let mut em = Emitter::new(arena, hoist, param_mask, true);
+    bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+    em.prepare(&dynamics_roots(ph, false));
+    dynamics_tokens(&mut em, ph, lp);
+    em.ops.total()
+}
+
 /// The body of a function returning the scalar `e` of the state (`q` and, `with_qd`, `q̇`).
 fn emit_scalar(
     ctx: &mut Ctx<'_>,
@@ -334,13 +350,27 @@ struct PhaseBodies {
 }
 
 /// [`PhaseBodies`] of phase `ph`, recording their costs.
-fn phase_bodies(ctx: &mut Ctx<'_>, ph: &PhaseSystem, lp: &crate::lower::Phase) -> PhaseBodies {
+fn phase_bodies(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    ph: &PhaseSystem,
+    lp: &crate::lower::Phase,
+) -> PhaseBodies {
     let pname = &ph.name;
-    let (dynamics, dyn_ops) = emit_dynamics(ctx, ph, lp, false);
-    let (derivatives, der_ops) = emit_dynamics(ctx, ph, lp, true);
+    let ((dynamics, dyn_ops), (derivatives, der_ops), (kinetic, ke_ops)) = match ph.backend {
+        crate::lower::Backend::Recursive => (
+            emit_recursive(ctx, model, ph, false),
+            emit_recursive(ctx, model, ph, true),
+            emit_recursive_kinetic(ctx, model, ph),
+        ),
+        _ => (
+            emit_dynamics(ctx, ph, lp, false),
+            emit_dynamics(ctx, ph, lp, true),
+            emit_scalar(ctx, lp, ph.kinetic, true),
+        ),
+    };
     ctx.cost(format!("{pname}::dynamics"), dyn_ops);
     ctx.cost(format!("{pname}::derivatives"), der_ops);
-    let (kinetic, ke_ops) = emit_scalar(ctx, lp, ph.kinetic, true);
     ctx.cost(format!("{pname}::kinetic_energy"), ke_ops);
     let (potential, pe_ops) = emit_scalar(ctx, lp, ph.potential, false);
     ctx.cost(format!("{pname}::potential_energy"), pe_ops);
@@ -350,6 +380,136 @@ fn phase_bodies(ctx: &mut Ctx<'_>, ph: &PhaseSystem, lp: &crate::lower::Phase) -
         kinetic,
         potential,
     }
+}
+
+/// The body of a phase's `dynamics` or, with `derivatives`, of its `derivatives`, from the
+/// recursive backend's program (see [`crate::recursive`]): the same values and layout as
+/// [`emit_dynamics`], the derivatives by q as forward-mode tangents of the program.
+fn emit_recursive(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    ph: &PhaseSystem,
+    derivatives: bool,
+) -> (TokenStream, OpCount) {
+    let rt = ctx.rt.clone();
+    let (n, u) = (ph.coords.len(), ph.inputs.len());
+    let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
+    let d = crate::recursive::build(model, ph.index, &ph.input_matrix, &mut p);
+    let mut outputs: Vec<crate::program::Val> = Vec::new();
+    for r in 0..n {
+        outputs.extend(&d.mass[r]);
+    }
+    for r in 0..n {
+        outputs.extend(&d.coriolis[r]);
+    }
+    outputs.extend(&d.gravity);
+    for r in 0..n {
+        outputs.extend(&d.input[r]);
+    }
+    let base = outputs.len();
+    if derivatives {
+        let hq = crate::recursive::coriolis_times_qd(&mut p, &d.coriolis);
+        for m in 0..n {
+            for r in 0..n {
+                for c in 0..n {
+                    let t = p.tangent(d.mass[r.min(c)][r.max(c)], m);
+                    outputs.push(t);
+                }
+            }
+        }
+        for k in 0..n {
+            for m in 0..n {
+                let t = p.tangent(hq[k], m);
+                outputs.push(t);
+            }
+        }
+        for k in 0..n {
+            for m in 0..n {
+                let t = p.tangent(d.gravity[k], m);
+                outputs.push(t);
+            }
+        }
+        if ph.derivatives.input.is_some() {
+            for m in 0..n {
+                for r in 0..n {
+                    for c in 0..u {
+                        let t = p.tangent(d.input[r][c], m);
+                        outputs.push(t);
+                    }
+                }
+            }
+        }
+    }
+    let mut e = p.emit(&mut ctx.hoist, &outputs);
+    let out = &e.outputs;
+    let m_tok = &out[..n * n];
+    let h_tok = &out[n * n..2 * n * n];
+    let g_tok = &out[2 * n * n..2 * n * n + n];
+    let b_tok = &out[2 * n * n + n..base];
+    let stmts = &e.stmts;
+    let dynamics = quote! {
+        #rt::codegen_api::Dynamics {
+            mass: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#m_tok),*]),
+            coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#h_tok),*]),
+            gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
+            input: SMatrix::<f64, #n, #u>::from_row_slice(&[#(#b_tok),*]),
+        }
+    };
+    if !derivatives {
+        return (quote!(#(#stmts)* #dynamics), e.ops);
+    }
+    let mut at = base;
+    let mut take = |len: usize| {
+        let s = &out[at..at + len];
+        at += len;
+        s
+    };
+    let dm: Vec<TokenStream> = (0..n)
+        .map(|_| {
+            let t = take(n * n);
+            quote!(SMatrix::<f64, #n, #n>::from_row_slice(&[#(#t),*]))
+        })
+        .collect();
+    let dh = take(n * n);
+    let dg = take(n * n);
+    let db = if ph.derivatives.input.is_some() {
+        let per_q: Vec<TokenStream> = (0..n)
+            .map(|_| {
+                let t = take(n * u);
+                quote!(SMatrix::<f64, #n, #u>::from_row_slice(&[#(#t),*]))
+            })
+            .collect();
+        quote!(Some([#(#per_q),*]))
+    } else {
+        quote!(None)
+    };
+    let body = quote! {
+        #(#stmts)*
+        let dynamics = #dynamics;
+        let coriolis = dynamics.coriolis;
+        (
+            dynamics,
+            #rt::codegen_api::DynamicsDerivatives {
+                mass: [#(#dm),*],
+                coriolis_q: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#dh),*]),
+                coriolis_qd: coriolis * 2.0,
+                gravity: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#dg),*]),
+                input: #db,
+            },
+        )
+    };
+    e.ops.mul += n * n;
+    (body, e.ops)
+}
+
+/// The body of a phase's `kinetic_energy` from the recursive backend: ½ q̇ᵀ M q̇.
+fn emit_recursive_kinetic(ctx: &mut Ctx<'_>, model: &Model, ph: &PhaseSystem) -> (TokenStream, OpCount) {
+    let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
+    let d = crate::recursive::build(model, ph.index, &ph.input_matrix, &mut p);
+    let t = crate::recursive::kinetic_energy(&mut p, &d.mass);
+    let e = p.emit(&mut ctx.hoist, &[t]);
+    let (stmts, t) = (&e.stmts, &e.outputs[0]);
+    (quote!(#(#stmts)* #t), e.ops)
 }
 
 /// A phase's point kinematics: one function per point (and one for its position alone),
@@ -438,8 +598,17 @@ fn phase_constants(ctx: &Ctx<'_>, ph: &PhaseSystem) -> TokenStream {
     let point_index: Vec<usize> = (0..npoints).collect();
     let coord_idents: Vec<_> = coords.iter().map(|c| ident(c)).collect();
     let coord_index: Vec<usize> = (0..n).collect();
-    let tex_m = latex::matrix(ctx.arena, &ph.mass);
-    let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
+    let (tex_m, tex_h) = if ph.expanded() {
+        (
+            latex::matrix(ctx.arena, &ph.mass),
+            latex::matrix(ctx.arena, &ph.coriolis),
+        )
+    } else {
+        let note = |what: &str| {
+            format!("\\text{{{what} is computed by the recursive backend (per-link recursions); no closed form is derived for this phase}}")
+        };
+        (note("M"), note("h"))
+    };
     let tex_g = latex::matrix(
         ctx.arena,
         &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>(),
@@ -593,7 +762,7 @@ fn emit_phase(
     let ph = &system.phases[pi];
     let lp = &model.phases[pi];
     let sizes = (ph.coords.len(), ph.inputs.len());
-    let bodies = phase_bodies(ctx, ph, lp);
+    let bodies = phase_bodies(ctx, model, ph, lp);
     let points = point_functions(ctx, ph, lp);
     let constants = phase_constants(ctx, ph);
     let rt = &ctx.rt;

@@ -12,6 +12,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod chain;
 mod constants;
 pub mod diagnostic;
@@ -93,9 +94,11 @@ pub fn derive(path: &str, text: &str) -> Result<Derived, Diagnostic> {
         |arena: &expr::Arena, d| overflow_checkpoint(&source, arena).err().unwrap_or(d);
     let model = lower::lower(&source, &stem, &mut arena).map_err(|d| overflow_first(&arena, d))?;
     overflow_checkpoint(&source, &arena)?;
-    let system = mechanics::derive(&model, &mut arena).map_err(|d| overflow_first(&arena, d))?;
+    let mut system =
+        mechanics::derive(&model, &mut arena).map_err(|d| overflow_first(&arena, d))?;
     overflow_checkpoint(&source, &arena)?;
     sanity::check(&model, &arena, &system)?;
+    backend::choose(&model, &arena, &mut system);
     Ok(Derived {
         model,
         arena,

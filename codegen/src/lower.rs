@@ -105,6 +105,17 @@ pub enum Anchor {
     Base([usize; 2]),
 }
 
+/// How a phase's dynamics (M, h, G, B and their derivatives, T) are derived and emitted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The one with fewer operations in `dynamics` (see [`crate::backend`]).
+    Auto,
+    /// The expanded closed form: Lagrange's equations, each entry a flat sum.
+    Expanded,
+    /// Per-link recursions in planar algebra (see [`crate::recursive`]).
+    Recursive,
+}
+
 /// A phase: its coordinates, anchor, inputs and joint bindings.
 #[derive(Clone, Debug)]
 pub struct Phase {
@@ -164,6 +175,8 @@ pub struct Model {
     pub description: String,
     pub params: Vec<Param>,
     pub gravity: ExprId,
+    /// The `[model] backend` choice.
+    pub backend: Backend,
     pub base_name: String,
     pub links: Vec<Link>,
     pub joints: Vec<Joint>,
@@ -1338,6 +1351,19 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
     let (params, mut param_scope) = lower_params(&mut lw, &file)?;
     lw.defaults = params.iter().map(|p| p.value).collect();
     let gravity = lw.expr(&file.model.gravity, &mut param_scope)?;
+    let backend = match &file.model.backend {
+        None => Backend::Auto,
+        Some(b) => match b.get_ref().as_str() {
+            "auto" => Backend::Auto,
+            "expanded" => Backend::Expanded,
+            "recursive" => Backend::Recursive,
+            other => {
+                return Err(source
+                    .error(b.span(), format!("unknown backend `{other}`"))
+                    .help("write \"auto\" (the default), \"expanded\" or \"recursive\""))
+            }
+        },
+    };
 
     // frames
     let LinksLowered {
@@ -1403,6 +1429,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         description: file.model.description.clone().unwrap_or_default(),
         params,
         gravity,
+        backend,
         base_name: file.base.name.get_ref().clone(),
         links,
         joints,

@@ -8,7 +8,7 @@
 
 use crate::diagnostic::Diagnostic;
 use crate::expr::{Arena, ExprId};
-use crate::lower::{Anchor, Direction, JointKind, Law, MapScope, Model};
+use crate::lower::{Anchor, Backend, Direction, JointKind, Law, MapScope, Model};
 use crate::parse_expr::{parse_expression, ExprText, Scope};
 use crate::rational::{Overflow, Rational};
 use std::collections::HashMap;
@@ -185,6 +185,11 @@ pub struct PhaseSystem {
     pub index: usize,
     pub coords: Vec<String>,
     pub inputs: Vec<String>,
+    /// The backend that emits `dynamics`, `derivatives` and `kinetic_energy` (never `Auto`).
+    /// With [`Backend::Recursive`] chosen by the model file or for a large phase, the expanded
+    /// `mass`, `coriolis`, `christoffel`, `derivatives` (but `input`) and `kinetic` are not
+    /// derived: they are empty (`kinetic` is 0), see [`PhaseSystem::expanded`].
+    pub backend: Backend,
     /// Upper-triangular storage is not used: full `n × n`.
     pub mass: Vec<Vec<ExprId>>,
     pub coriolis: Vec<Vec<ExprId>>,
@@ -266,12 +271,28 @@ fn derive_derivatives(
                 .collect()
         })
         .collect();
+    let input_q = input_derivatives(model, arena, coords, input_matrix);
+    PhaseDerivatives {
+        mass: dm,
+        christoffel: christoffel_q,
+        gravity: gravity_q,
+        input: input_q,
+    }
+}
+
+/// `∂B/∂q_m` (`[m][k][u]`), or `None` when B does not depend on the coordinates.
+fn input_derivatives(
+    model: &Model,
+    arena: &mut Arena,
+    coords: &[ExprId],
+    input_matrix: &[Vec<ExprId>],
+) -> Option<Vec<Vec<Vec<ExprId>>>> {
     let state_mask = coords.iter().fold(0u128, |m, &q| m | arena.deps(q));
     let input_constant = input_matrix
         .iter()
         .flatten()
         .all(|&b| arena.deps(b) & state_mask == 0);
-    let input_q = (!input_constant).then(|| {
+    (!input_constant).then(|| {
         coords
             .iter()
             .map(|&qm| {
@@ -288,13 +309,7 @@ fn derive_derivatives(
                     .collect()
             })
             .collect()
-    });
-    PhaseDerivatives {
-        mass: dm,
-        christoffel: christoffel_q,
-        gravity: gravity_q,
-        input: input_q,
-    }
+    })
 }
 
 /// How an event's map finds the velocities after it.
@@ -494,12 +509,59 @@ fn check_mass_matrix(
     phase: usize,
     mass: &[Vec<ExprId>],
 ) -> Result<(), Diagnostic> {
-    let n = mass.len();
+    check_mass_values(model, arena, phase, &mut |vals| {
+        mass.iter()
+            .map(|r| r.iter().map(|e| arena.eval(*e, vals)).collect())
+            .collect()
+    })
+}
+
+/// [`check_mass_matrix`] for a phase of the recursive backend: M (and h, G) from its program.
+fn check_recursive(
+    model: &Model,
+    arena: &mut Arena,
+    phase: usize,
+    input_matrix: &[Vec<ExprId>],
+) -> Result<(), Diagnostic> {
+    let ph = &model.phases[phase];
+    let mask = model.param_mask(arena);
+    let mut p = crate::program::Program::new(arena, mask);
+    let d = crate::recursive::build(model, phase, input_matrix, &mut p);
+    let p = &p;
+    let index = |e: ExprId| p.arena_ref().symbol_index(e).unwrap() as usize;
+    check_mass_values(model, p.arena_ref(), phase, &mut |vals| {
+        let q: Vec<f64> = ph.coord_syms.iter().map(|&c| vals[index(c)]).collect();
+        // the velocities of the sanity checks' first sample: h is checked finite too
+        let qd = vec![0.5; q.len()];
+        let ops = p.eval(vals, &q, &qd);
+        let mut m: Vec<Vec<f64>> = d
+            .mass
+            .iter()
+            .map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect())
+            .collect();
+        let others = d.coriolis.iter().flatten().chain(&d.gravity);
+        if let Some(bad) = others.map(|v| p.value(*v, vals, &ops)).find(|v| !v.is_finite()) {
+            // reported as a non-finite mass matrix, with the state
+            m[0][0] = bad;
+        }
+        m
+    })
+}
+
+/// Checks that `mass(values)` is finite and positive definite (Cholesky) at the default
+/// parameters and eight states of phase `phase`.
+fn check_mass_values(
+    model: &Model,
+    arena: &Arena,
+    phase: usize,
+    mass: &mut dyn FnMut(&[f64]) -> Vec<Vec<f64>>,
+) -> Result<(), Diagnostic> {
     let mut vals = vec![0.0; arena.symbols().len()];
     for p in &model.params {
         vals[arena.symbol_index(p.sym).unwrap() as usize] = p.value;
     }
     let ph = &model.phases[phase];
+    let n = ph.coords.len();
     let mut seed = 0x2545F4914F6CDD1Du64;
     for trial in 0..8 {
         for &c in &ph.coord_syms {
@@ -512,10 +574,7 @@ fn check_mass_matrix(
                 (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 + 0.2
             };
         }
-        let m: Vec<Vec<f64>> = mass
-            .iter()
-            .map(|r| r.iter().map(|e| arena.eval(*e, &vals)).collect())
-            .collect();
+        let m = mass(&vals);
         if let Some(v) = m.iter().flatten().find(|v| !v.is_finite()) {
             return Err(model
                 .source
@@ -787,33 +846,59 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
     let ph = &model.phases[phase];
     let n = ph.coords.len();
     let kin = phase_kinematics(model, arena, phase);
-    let mass = mass_matrix(model, arena, n, &kin);
-    check_mass_matrix(model, arena, phase, &mass)?;
-    let VelocityTerms {
-        dm,
-        christoffel,
-        coriolis,
-    } = velocity_terms(model, arena, ph, &mass);
-    let potential = potential_energy(model, arena, ph, &kin);
-    let gravity: Vec<ExprId> = ph
-        .coord_syms
-        .iter()
-        .map(|&q| {
-            let d = arena.diff(potential, q);
-            clean(model, arena, d)
-        })
-        .collect();
-    let kinetic = kinetic_energy(model, arena, ph, &mass);
-    let input_matrix = input_matrix(model, arena, ph);
-    let derivatives = derive_derivatives(
-        model,
-        arena,
-        &ph.coord_syms,
-        dm,
-        &christoffel,
-        &gravity,
-        &input_matrix,
-    );
+    let expanded = match model.backend {
+        Backend::Expanded => true,
+        Backend::Recursive => false,
+        Backend::Auto => n <= crate::backend::AUTO_EXPANDED_MAX_DOF,
+    };
+    let gravity_of = |arena: &mut Arena, potential: ExprId| -> Vec<ExprId> {
+        ph.coord_syms
+            .iter()
+            .map(|&q| {
+                let d = arena.diff(potential, q);
+                clean(model, arena, d)
+            })
+            .collect()
+    };
+    // the expanded form in the order its expressions were always created (their ids order
+    // the terms of sums, so the emitted code depends on it)
+    let (backend, mass, coriolis, christoffel, potential, gravity, kinetic, input_matrix, derivatives) = if expanded {
+        let mass = mass_matrix(model, arena, n, &kin);
+        check_mass_matrix(model, arena, phase, &mass)?;
+        let VelocityTerms {
+            dm,
+            christoffel,
+            coriolis,
+        } = velocity_terms(model, arena, ph, &mass);
+        let potential = potential_energy(model, arena, ph, &kin);
+        let gravity = gravity_of(arena, potential);
+        let kinetic = kinetic_energy(model, arena, ph, &mass);
+        let input_matrix = input_matrix(model, arena, ph);
+        let derivatives = derive_derivatives(
+            model,
+            arena,
+            &ph.coord_syms,
+            dm,
+            &christoffel,
+            &gravity,
+            &input_matrix,
+        );
+        (Backend::Expanded, mass, coriolis, christoffel, potential, gravity, kinetic, input_matrix, derivatives)
+    } else {
+        let input_matrix = input_matrix(model, arena, ph);
+        check_recursive(model, arena, phase, &input_matrix)?;
+        let potential = potential_energy(model, arena, ph, &kin);
+        let gravity = gravity_of(arena, potential);
+        let input = input_derivatives(model, arena, &ph.coord_syms, &input_matrix);
+        let derivatives = PhaseDerivatives {
+            mass: Vec::new(),
+            christoffel: Vec::new(),
+            gravity: Vec::new(),
+            input,
+        };
+        let zero = arena.int(0);
+        (Backend::Recursive, Vec::new(), Vec::new(), Vec::new(), potential, gravity, zero, input_matrix, derivatives)
+    };
     let points = point_kinematics(model, arena, ph, &kin);
     let PhaseKinematics {
         pos,
@@ -830,6 +915,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             .iter()
             .map(|&a| model.actuators[a].name.clone())
             .collect(),
+        backend,
         mass,
         coriolis,
         christoffel,
@@ -844,6 +930,13 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         jac,
         angle_jac,
     })
+}
+
+impl PhaseSystem {
+    /// True if the expanded M, h, their derivatives and T were derived (see [`PhaseSystem::backend`]).
+    pub fn expanded(&self) -> bool {
+        !self.mass.is_empty()
+    }
 }
 
 /// Solves the affine system `A x = rhs` (rational `A`) by Gauss–Jordan elimination.

@@ -77,6 +77,11 @@ impl<'a> Program<'a> {
         self.arena
     }
 
+    /// The arena, to read.
+    pub fn arena_ref(&self) -> &Arena {
+        self.arena
+    }
+
     /// Number of operations built (reachable or not).
     pub fn len(&self) -> usize {
         self.ops.len()

@@ -78,6 +78,9 @@ pub struct ModelSection {
     #[serde(default)]
     pub description: Option<String>,
     pub gravity: SExpr,
+    /// `"auto"` (default), `"expanded"` or `"recursive"`: how the phases' dynamics are emitted.
+    #[serde(default)]
+    pub backend: Option<SStr>,
 }
 
 #[derive(Deserialize, Debug)]

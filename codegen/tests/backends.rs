@@ -1,7 +1,7 @@
 //! The recursive backend against the expanded closed form: M, h and G agree to 1e-12 on every
 //! shipped model and on chains of n = 2…12 bodies, at several states.
 
-use stride_codegen::{chain::chain_model, derive, recursive, Derived};
+use stride_codegen::{chain::{chain_model_with, tree_model}, derive, recursive, Derived};
 
 /// Largest |recursive − expanded| of M, h and G over a phase, relative to the largest entry.
 fn disagreement(d: &mut Derived, phase: usize, trials: usize) -> f64 {
@@ -77,9 +77,20 @@ fn backends_agree_on_every_shipped_model() {
 #[test]
 fn backends_agree_on_chains() {
     for n in 2..=12 {
-        let mut d = derive(&format!("model/chain{n}.toml"), &chain_model(n)).unwrap();
+        let text = chain_model_with(n, Some("expanded"));
+        let mut d = derive(&format!("model/chain{n}.toml"), &text).unwrap();
         let e = disagreement(&mut d, 0, 3);
         eprintln!("chain {n}: {e:e}");
         assert!(e < 1e-12, "chain of {n}: {e:e}");
+    }
+}
+
+#[test]
+fn backends_agree_on_branched_trees() {
+    for n in [3, 6, 9] {
+        let text = tree_model(n, Some("expanded"));
+        let mut d = derive(&format!("model/tree{n}.toml"), &text).unwrap();
+        let e = disagreement(&mut d, 0, 3);
+        assert!(e < 1e-12, "tree of {n}: {e:e}");
     }
 }
