@@ -1,61 +1,123 @@
-//! How code generation scales with the robot: the chain family of `stride_codegen::chain`
-//! (n links, each a body with inertia), for each n: codegen time (derive, emit + format),
-//! operation counts of M, h, G and B together (one generated function, shared subexpressions),
-//! of the same with their derivatives (`derivatives`)
-//! and of the impact matrices, and the generated source size.
+//! How code generation scales with the robot, for both backends: the chain and branched-tree
+//! families of `stride_codegen::chain` (n links, each a body with inertia). For each model
+//! and backend: codegen time (derive, then emit + format), operation counts of `dynamics`
+//! (M, h, G, B in one function, shared subexpressions), `derivatives`, `kinetic_energy` and
+//! the chain's impact matrices, and the generated source size.
 //!
-//! `cargo bench -p stride-codegen --bench scaling` (sizes from STRIDE_CHAIN_SIZES, e.g.
-//! `2,4,8,12,16,20,24,30`; default `2,4,6,8,10,12`). One timing per size: codegen of large
-//! chains takes seconds, so criterion's repetitions are not used here. With
-//! STRIDE_SCALING_SVG=path it also draws the log-log plot of the README (operation counts and
-//! codegen time against n, with n² and n³ for reference).
+//! `cargo bench -p stride-codegen --bench scaling`. Environment:
+//! - `STRIDE_CHAIN_SIZES` (default `2,4,6,8,10,12`), e.g. `2,4,6,8,10,12,16,20,24,30`;
+//! - `STRIDE_EXPANDED_MAX` (default 16): the largest n derived in the expanded form (n = 24
+//!   takes minutes);
+//! - `STRIDE_TREES=0` leaves the branched trees out;
+//! - `STRIDE_SCALING_CSV=path` writes the rows as CSV, `STRIDE_SCALING_SVG=path` the
+//!   log-log plot of docs/scaling.svg.
+//!
+//! One timing per model: codegen of large models takes seconds, so criterion's repetitions
+//! are not used here.
 
 use std::time::Instant;
 
+/// One measured model.
+struct Row {
+    family: &'static str,
+    n: usize,
+    backend: &'static str,
+    derive_s: f64,
+    total_s: f64,
+    ops_dynamics: usize,
+    ops_derivatives: usize,
+    ops_kinetic: usize,
+    ops_impact: usize,
+    source_kb: f64,
+}
+
+fn measure(family: &'static str, n: usize, backend: &'static str, text: &str) -> Row {
+    let path = format!("model/{family}{n}.toml");
+    let t0 = Instant::now();
+    let derived = stride_codegen::derive(&path, text).expect("the model derives");
+    let derive_s = t0.elapsed().as_secs_f64();
+    drop(derived);
+    let t1 = Instant::now();
+    let c = stride_codegen::compile(&path, text).expect("the model compiles");
+    let total_s = t1.elapsed().as_secs_f64();
+    let ops = |f: &str| -> usize {
+        c.costs
+            .iter()
+            .filter(|k| k.name.ends_with(f))
+            .map(|k| k.ops.total())
+            .sum()
+    };
+    Row {
+        family,
+        n,
+        backend,
+        derive_s,
+        total_s,
+        ops_dynamics: ops("swing::dynamics"),
+        ops_derivatives: ops("swing::derivatives"),
+        ops_kinetic: ops("swing::kinetic_energy"),
+        ops_impact: ops("strike::matrices"),
+        source_kb: c.code.len() as f64 / 1e3,
+    }
+}
+
 fn main() {
-    let sizes: Vec<usize> = std::env::var("STRIDE_CHAIN_SIZES")
-        .unwrap_or_else(|_| "2,4,6,8,10,12".into())
-        .split(',')
-        .filter_map(|s| s.trim().parse().ok())
-        .collect();
+    let env_list = |k: &str, d: &str| -> Vec<usize> {
+        std::env::var(k)
+            .unwrap_or_else(|_| d.into())
+            .split(',')
+            .filter_map(|s| s.trim().parse().ok())
+            .collect()
+    };
+    let sizes = env_list("STRIDE_CHAIN_SIZES", "2,4,6,8,10,12");
+    let expanded_max = env_list("STRIDE_EXPANDED_MAX", "16")
+        .first()
+        .copied()
+        .unwrap_or(16);
+    let trees = std::env::var("STRIDE_TREES").map_or(true, |v| v != "0");
     println!(
-        "{:>3} {:>10} {:>10} {:>10} {:>12} {:>12} {:>11} {:>10}",
-        "n",
-        "derive_s",
-        "emit_s",
-        "total_s",
-        "ops_M_h_G_B",
-        "ops_derivs",
-        "ops_impact",
-        "source_kB"
+        "{:<6} {:>3} {:<9} {:>9} {:>9} {:>10} {:>12} {:>9} {:>10} {:>10}",
+        "model", "n", "backend", "derive_s", "total_s", "ops_dyn", "ops_derivs", "ops_T", "ops_impact", "source_kB"
     );
-    let mut rows: Vec<(f64, f64, f64)> = Vec::new();
-    for n in sizes {
-        let text = stride_codegen::chain::chain_model(n);
-        let path = format!("model/chain{n}.toml");
-        let t0 = Instant::now();
-        let derived = stride_codegen::derive(&path, &text).expect("the chain model derives");
-        let t_derive = t0.elapsed().as_secs_f64();
-        drop(derived);
-        let t1 = Instant::now();
-        let c = stride_codegen::compile(&path, &text).expect("the chain model compiles");
-        let t_compile = t1.elapsed().as_secs_f64();
-        let ops = |f: &str| -> usize {
-            c.costs
-                .iter()
-                .filter(|k| k.name.ends_with(f))
-                .map(|k| k.ops.total())
-                .sum()
-        };
-        println!(
-            "{n:>3} {t_derive:>10.3} {:>10.3} {t_compile:>10.3} {:>12} {:>12} {:>11} {:>10.1}",
-            t_compile - t_derive,
-            ops("swing::dynamics"),
-            ops("swing::derivatives"),
-            ops("strike::matrices"),
-            c.code.len() as f64 / 1e3
-        );
-        rows.push((n as f64, ops("swing::dynamics") as f64, t_compile));
+    let mut rows = Vec::new();
+    for &n in &sizes {
+        for backend in ["expanded", "recursive"] {
+            if backend == "expanded" && n > expanded_max {
+                continue;
+            }
+            let mut cases = vec![("chain", stride_codegen::chain::chain_model_with(n, Some(backend)))];
+            if trees {
+                cases.push(("tree", stride_codegen::chain::tree_model(n, Some(backend))));
+            }
+            for (family, text) in cases {
+                let r = measure(family, n, backend, &text);
+                println!(
+                    "{:<6} {:>3} {:<9} {:>9.3} {:>9.3} {:>10} {:>12} {:>9} {:>10} {:>10.1}",
+                    r.family,
+                    r.n,
+                    r.backend,
+                    r.derive_s,
+                    r.total_s,
+                    r.ops_dynamics,
+                    r.ops_derivatives,
+                    r.ops_kinetic,
+                    r.ops_impact,
+                    r.source_kb
+                );
+                rows.push(r);
+            }
+        }
+    }
+    if let Ok(path) = std::env::var("STRIDE_SCALING_CSV") {
+        let mut s = String::from("family,n,backend,derive_s,codegen_s,ops_dynamics,ops_derivatives,ops_kinetic,ops_impact,source_kb\n");
+        for r in &rows {
+            s += &format!(
+                "{},{},{},{:.4},{:.4},{},{},{},{},{:.1}\n",
+                r.family, r.n, r.backend, r.derive_s, r.total_s, r.ops_dynamics, r.ops_derivatives, r.ops_kinetic, r.ops_impact, r.source_kb
+            );
+        }
+        std::fs::write(&path, s).expect("write the CSV");
+        eprintln!("wrote {path}");
     }
     if let Ok(path) = std::env::var("STRIDE_SCALING_SVG") {
         std::fs::write(&path, svg(&rows)).expect("write the plot");
@@ -63,11 +125,11 @@ fn main() {
     }
 }
 
-/// A log-log plot: operations of M, h, G, B (solid) and codegen seconds (dashed) against n,
-/// with n² and n³ through the first point (dotted).
-fn svg(rows: &[(f64, f64, f64)]) -> String {
-    let (w, h, pad) = (640.0, 420.0, 60.0);
-    let (x0, x1) = (1.0f64.ln(), 40.0f64.ln());
+/// A log-log plot against n of the chains: operations of `dynamics` (solid) and codegen
+/// seconds (dashed), expanded (orange) and recursive (blue), with n² and n³ (dotted).
+fn svg(rows: &[Row]) -> String {
+    let (w, h, pad) = (680.0, 440.0, 64.0);
+    let (x0, x1) = (1.5f64.ln(), 40.0f64.ln());
     let (y0, y1) = (1e-3f64.ln(), 1e7f64.ln());
     let px = |x: f64| pad + (x.ln() - x0) / (x1 - x0) * (w - 2.0 * pad);
     let py = |y: f64| h - pad - (y.max(1e-3).ln() - y0) / (y1 - y0) * (h - 2.0 * pad);
@@ -76,10 +138,7 @@ fn svg(rows: &[(f64, f64, f64)]) -> String {
             .iter()
             .map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(*y)))
             .collect();
-        format!(
-            "<polyline fill=\"none\" {style} points=\"{}\"/>\n",
-            p.join(" ")
-        )
+        format!("<polyline fill=\"none\" {style} points=\"{}\"/>\n", p.join(" "))
     };
     let mut s = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
     for d in [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e7] {
@@ -88,25 +147,32 @@ fn svg(rows: &[(f64, f64, f64)]) -> String {
     for n in [2.0, 4.0, 8.0, 16.0, 32.0] {
         s += &format!("<line y1=\"{pad}\" y2=\"{}\" x1=\"{x:.1}\" x2=\"{x:.1}\" stroke=\"#ddd\"/><text x=\"{:.1}\" y=\"{}\">{n}</text>\n", h - pad, px(n) - 6.0, h - pad + 16.0, x = px(n));
     }
-    if let Some(&(n0, o0, _)) = rows.first() {
+    let chain = |backend: &str| -> Vec<&Row> {
+        rows.iter()
+            .filter(|r| r.family == "chain" && r.backend == backend)
+            .collect()
+    };
+    if let Some(first) = chain("recursive").first() {
+        let (n0, o0) = (first.n as f64, first.ops_dynamics as f64);
         let ns: Vec<f64> = (2..=40).map(|n| n as f64).collect();
+        for (k, grey) in [(2, "#999"), (3, "#555")] {
+            s += &line(
+                ns.iter().map(|&n| (n, o0 * (n / n0).powi(k))).collect(),
+                &format!("stroke=\"{grey}\" stroke-dasharray=\"2,3\""),
+            );
+        }
+    }
+    for (backend, colour) in [("expanded", "#D55E00"), ("recursive", "#0072B2")] {
+        let rs = chain(backend);
         s += &line(
-            ns.iter().map(|&n| (n, o0 * (n / n0).powi(2))).collect(),
-            "stroke=\"#999\" stroke-dasharray=\"2,3\"",
+            rs.iter().map(|r| (r.n as f64, r.ops_dynamics as f64)).collect(),
+            &format!("stroke=\"{colour}\" stroke-width=\"2\""),
         );
         s += &line(
-            ns.iter().map(|&n| (n, o0 * (n / n0).powi(3))).collect(),
-            "stroke=\"#555\" stroke-dasharray=\"2,3\"",
+            rs.iter().map(|r| (r.n as f64, r.total_s)).collect(),
+            &format!("stroke=\"{colour}\" stroke-width=\"2\" stroke-dasharray=\"8,4\""),
         );
     }
-    s += &line(
-        rows.iter().map(|r| (r.0, r.1)).collect(),
-        "stroke=\"#0072B2\" stroke-width=\"2\"",
-    );
-    s += &line(
-        rows.iter().map(|r| (r.0, r.2)).collect(),
-        "stroke=\"#D55E00\" stroke-width=\"2\" stroke-dasharray=\"8,4\"",
-    );
-    s += &format!("<text x=\"{pad}\" y=\"20\">chain of n bodies: operations of M, h, G, B (solid blue), codegen seconds (dashed orange); dotted: n², n³</text>\n<text x=\"{}\" y=\"{}\">n (links)</text>\n</svg>\n", w / 2.0, h - 12.0);
+    s += &format!("<text x=\"{pad}\" y=\"18\">chain of n bodies: operations of M, h, G, B (solid), codegen seconds (dashed)</text>\n<text x=\"{pad}\" y=\"34\"><tspan fill=\"#D55E00\">expanded</tspan>, <tspan fill=\"#0072B2\">recursive</tspan>; dotted: n², n³</text>\n<text x=\"{}\" y=\"{}\">n (links)</text>\n</svg>\n", w / 2.0, h - 12.0);
     s
 }

@@ -33,6 +33,8 @@ pub enum Val {
 enum Op {
     Q(usize),
     Qd(usize),
+    /// Coordinate `i` of the phase after an event (`qp[i]`, in `matrices`).
+    Qp(usize),
     Add(Val, Val),
     Sub(Val, Val),
     Mul(Val, Val),
@@ -97,7 +99,7 @@ impl<'a> Program<'a> {
             return Val::V(i);
         }
         let on_q = match op {
-            Op::Q(_) => true,
+            Op::Q(_) | Op::Qp(_) => true,
             Op::Qd(_) => false,
             Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) => {
                 self.val_on_q(a) || self.val_on_q(b)
@@ -133,6 +135,11 @@ impl<'a> Program<'a> {
     /// Coordinate `i` (`q[i]`).
     pub fn q(&mut self, i: usize) -> Val {
         self.push(Op::Q(i))
+    }
+
+    /// Coordinate `i` of the phase after an event (`qp[i]`).
+    pub fn qp(&mut self, i: usize) -> Val {
+        self.push(Op::Qp(i))
     }
 
     /// Velocity `i` (`qd[i]`).
@@ -314,13 +321,9 @@ impl<'a> Program<'a> {
         self.add(x, y)
     }
 
-    /// An arena expression of the parameters and the phase's coordinates and velocities, as a
-    /// value of this program (`coord(symbol)` says which coordinate or velocity a state symbol is).
-    pub fn import(
-        &mut self,
-        e: ExprId,
-        coord: &dyn Fn(ExprId) -> Option<(bool, usize)>,
-    ) -> Val {
+    /// An arena expression of the parameters and a phase's coordinates and velocities, as a
+    /// value of this program (`coord(symbol)` is the value a state symbol stands for).
+    pub fn import(&mut self, e: ExprId, coord: &dyn Fn(&mut Program<'_>, ExprId) -> Option<Val>) -> Val {
         if let Some(&v) = self.import_memo.get(&e) {
             return v;
         }
@@ -329,9 +332,8 @@ impl<'a> Program<'a> {
         } else {
             match self.arena.node(e).clone() {
                 Node::Num(q) => self.num(q),
-                Node::Sym(_) => match coord(e) {
-                    Some((false, i)) => self.q(i),
-                    Some((true, i)) => self.qd(i),
+                Node::Sym(_) => match coord(self, e) {
+                    Some(v) => v,
                     None => panic!("internal error: a state symbol of another phase was imported"),
                 },
                 Node::Add { constant, terms } => {
@@ -405,7 +407,7 @@ impl<'a> Program<'a> {
 
     fn operands(&self, i: u32) -> Vec<Val> {
         match self.ops[i as usize] {
-            Op::Q(_) | Op::Qd(_) => vec![],
+            Op::Q(_) | Op::Qd(_) | Op::Qp(_) => vec![],
             Op::Add(a, b) | Op::Sub(a, b) | Op::Mul(a, b) | Op::Div(a, b) => vec![a, b],
             Op::Neg(a) | Op::Sin(a) | Op::Cos(a) | Op::Powi(a, _) | Op::Powf(a, _) => vec![a],
         }
@@ -424,7 +426,7 @@ impl<'a> Program<'a> {
         let me = Val::V(i);
         match op {
             Op::Q(k) => self.int((k == m) as i128),
-            Op::Qd(_) => self.int(0),
+            Op::Qd(_) | Op::Qp(_) => self.int(0),
             Op::Add(a, b) => {
                 let (ta, tb) = (self.known_tangent(a, m), self.known_tangent(b, m));
                 self.add(ta, tb)
@@ -481,6 +483,11 @@ impl<'a> Program<'a> {
     /// The value of every operation at parameter values `vals` (indexed like the arena's
     /// symbols) and state `(q, qd)`.
     pub fn eval(&self, vals: &[f64], q: &[f64], qd: &[f64]) -> Vec<f64> {
+        self.eval_with(vals, q, qd, &[])
+    }
+
+    /// [`Program::eval`] with the coordinates `qp` of the phase after an event.
+    pub fn eval_with(&self, vals: &[f64], q: &[f64], qd: &[f64], qp: &[f64]) -> Vec<f64> {
         let mut out: Vec<f64> = Vec::with_capacity(self.ops.len());
         for op in &self.ops {
             let get = |v: Val, out: &Vec<f64>| match v {
@@ -490,6 +497,7 @@ impl<'a> Program<'a> {
             let x = match *op {
                 Op::Q(i) => q[i],
                 Op::Qd(i) => qd[i],
+                Op::Qp(i) => qp[i],
                 Op::Add(a, b) => get(a, &out) + get(b, &out),
                 Op::Sub(a, b) => get(a, &out) - get(b, &out),
                 Op::Mul(a, b) => get(a, &out) * get(b, &out),
@@ -557,6 +565,7 @@ impl<'a> Program<'a> {
             let value = match op {
                 Op::Q(k) => quote!(q[#k]),
                 Op::Qd(k) => quote!(qd[#k]),
+                Op::Qp(k) => quote!(qp[#k]),
                 Op::Add(a, b) => {
                     ops.add += 1;
                     let (a, b) = (self.tokens(hoist, a), self.tokens(hoist, b));

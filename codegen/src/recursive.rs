@@ -28,7 +28,7 @@
 //! forward-mode tangents ([`Program::tangent`]).
 
 use crate::expr::{Arena, ExprId};
-use crate::lower::{Anchor, JointKind, Model};
+use crate::lower::{Anchor, JointKind, Law, Model};
 use crate::program::{Program, Val};
 use crate::rational::Rational;
 use std::collections::HashMap;
@@ -135,18 +135,48 @@ fn is_ancestor(model: &Model, a: usize, b: usize) -> bool {
     false
 }
 
-/// Builds phase `phase`'s M, h, G and B into `p`.
-pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut Program<'_>) -> RecursiveDynamics {
+/// A phase's robot as a tree in a program: frame kinematics, composites, and
+/// Φ = ∂x/∂q, Φ̇ of its tree coordinates x.
+struct Tree {
+    /// The links whose joints are tree coordinates 2, 3, … (revolute and prismatic).
+    dof_links: Vec<usize>,
+    /// Each such link's joint variable and its rate.
+    joint_value: HashMap<usize, (Val, Val)>,
+    order: Vec<usize>,
+    kin: Vec<FrameKin>,
+    comp: Vec<Composite>,
+    /// `phi[x][i]` = ∂x/∂q_i, `phi_rate` its time derivative.
+    phi: Vec<Vec<Val>>,
+    phi_rate: Vec<Vec<Val>>,
+}
+
+impl Tree {
+    fn revolute(&self, model: &Model, l: usize) -> bool {
+        model.joints[model.links[l].joint].kind == JointKind::Revolute
+    }
+}
+
+/// The value of each of a phase's state symbols: coordinate `i` is `coords[i]`, velocity `i`
+/// is `vels[i]`.
+fn state_values<'s>(
+    ph: &'s crate::lower::Phase,
+    coords: &'s [Val],
+    vels: &'s [Val],
+) -> impl Fn(&mut Program<'_>, ExprId) -> Option<Val> + 's {
+    move |_, e| {
+        if let Some(i) = ph.coord_syms.iter().position(|&s| s == e) {
+            return Some(coords[i]);
+        }
+        ph.vel_syms.iter().position(|&s| s == e).map(|i| vels[i])
+    }
+}
+
+/// The tree of phase `phase` with coordinates `coords` and velocities `vels` (zeros where
+/// only positions and Φ are needed).
+fn tree(model: &Model, phase: usize, p: &mut Program<'_>, coords: &[Val], vels: &[Val]) -> Tree {
     let ph = &model.phases[phase];
     let n = ph.coords.len();
-    let state: HashMap<ExprId, (bool, usize)> = ph
-        .coord_syms
-        .iter()
-        .enumerate()
-        .map(|(i, &s)| (s, (false, i)))
-        .chain(ph.vel_syms.iter().enumerate().map(|(i, &s)| (s, (true, i))))
-        .collect();
-    let coord = move |e: ExprId| state.get(&e).copied();
+    let coord = state_values(ph, coords, vels);
     // the joint variables, their rows of Φ, and their rows of Φ̇
     let joint_rows = |p: &mut Program<'_>, j: usize| -> (Val, Val, Vec<Val>, Vec<Val>) {
         let b = ph.bindings[j];
@@ -157,23 +187,20 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
         for i in 0..n {
             let d = p.arena().diff(b, ph.coord_syms[i]);
             let dv = p.import(d, &coord);
-            let qd = p.qd(i);
-            let t = p.mul(dv, qd);
+            let t = p.mul(dv, vels[i]);
             rate = p.add(rate, t);
             row.push(dv);
             let mut r = p.int(0);
-            for l in 0..n {
+            for (l, &vl) in vels.iter().enumerate() {
                 let dd = p.arena().diff(d, ph.coord_syms[l]);
                 let ddv = p.import(dd, &coord);
-                let qdl = p.qd(l);
-                let t = p.mul(ddv, qdl);
+                let t = p.mul(ddv, vl);
                 r = p.add(r, t);
             }
             row_rate.push(r);
         }
         (s, rate, row, row_rate)
     };
-
     // tree coordinates: base x, base y, then the revolute and prismatic joints (by link)
     let dof_links: Vec<usize> = (0..model.links.len())
         .filter(|&l| model.joints[model.links[l].joint].kind != JointKind::Fixed)
@@ -325,8 +352,101 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
         comp[f] = Some(c);
     }
     let comp: Vec<Composite> = comp.into_iter().map(|c| c.expect("every frame")).collect();
-    let total_mass = Val::P(comp[0].mass);
+    // the base rows of Φ and Φ̇ from the anchor
+    let point_jacobian = |p: &mut Program<'_>, frame: usize, rel: V2, rel_rate: V2| {
+        // columns of ∂r/∂x_k and of their rates, for a point at o_frame + rel
+        let r = vadd(p, kin[frame].origin, rel);
+        let v = vadd(p, kin[frame].origin_rate, rel_rate);
+        let mut cols = Vec::new();
+        for (d, &l) in dof_links.iter().enumerate() {
+            if !is_ancestor(model, l + 1, frame) {
+                continue;
+            }
+            let k = kin[l + 1];
+            let (col, col_rate) = if model.joints[model.links[l].joint].kind == JointKind::Revolute {
+                let a = vsub(p, r, k.origin);
+                let b = vsub(p, v, k.origin_rate);
+                (perp(p, a), perp(p, b))
+            } else {
+                (k.axis, k.axis_rate)
+            };
+            cols.push((d, col, col_rate));
+        }
+        cols
+    };
+    let minus = p.int(-1);
+    match &ph.anchor {
+        Anchor::Base([bx, by]) => {
+            let one = p.int(1);
+            phi[0][*bx] = one;
+            phi[1][*by] = one;
+        }
+        Anchor::Pin(pt) => {
+            let pt = &model.points[*pt];
+            let k = kin[pt.frame];
+            let rel = rotate(p, k.cs, params(pt.at));
+            let pr = perp(p, rel);
+            let rel_rate = vscale(p, k.omega, pr);
+            let cols = point_jacobian(p, pt.frame, rel, rel_rate);
+            anchor_rows(p, &mut phi, &mut phi_rate, cols, minus);
+        }
+        Anchor::Com([cx, cy]) => {
+            let one = p.int(1);
+            let inv = {
+                let a = p.arena();
+                let i = a.pow(comp[0].mass, -Rational::ONE);
+                a.neg(i)
+            };
+            phi[0][*cx] = one;
+            phi[1][*cy] = one;
+            let cols = dof_links
+                .iter()
+                .enumerate()
+                .map(|(d, &l)| {
+                    let (c, k) = (comp[l + 1], kin[l + 1]);
+                    if model.joints[model.links[l].joint].kind == JointKind::Revolute {
+                        (d, perp(p, c.moment), perp(p, c.momentum))
+                    } else {
+                        let mk = Val::P(c.mass);
+                        (d, vscale(p, mk, k.axis), vscale(p, mk, k.axis_rate))
+                    }
+                })
+                .collect();
+            anchor_rows(p, &mut phi, &mut phi_rate, cols, Val::P(inv));
+        }
+    }
 
+    Tree {
+        dof_links,
+        joint_value,
+        order,
+        kin,
+        comp,
+        phi,
+        phi_rate,
+    }
+}
+
+/// Builds phase `phase`'s M, h, G and B into `p`.
+pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut Program<'_>) -> RecursiveDynamics {
+    let ph = &model.phases[phase];
+    let n = ph.coords.len();
+    let coords: Vec<Val> = (0..n).map(|i| p.q(i)).collect();
+    let vels: Vec<Val> = (0..n).map(|i| p.qd(i)).collect();
+    let t = tree(model, phase, p, &coords, &vels);
+    let Tree {
+        dof_links,
+        joint_value,
+        kin,
+        comp,
+        phi,
+        phi_rate,
+        ..
+    } = &t;
+    let nx = 2 + dof_links.len();
+    let zero = p.int(0);
+    let total_mass = Val::P(comp[0].mass);
+    let revolute = |l: usize| t.revolute(model, l);
     // M_t, C_t and G_t
     let mut mt = vec![vec![zero; nx]; nx];
     let mut ct = vec![vec![zero; nx]; nx];
@@ -335,10 +455,9 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
     mt[1][1] = total_mass;
     let g = Val::P(model.gravity);
     gt[1] = p.mul(g, total_mass);
-    let revolute = |l: usize| model.joints[model.links[l].joint].kind == JointKind::Revolute;
     // per revolute joint k: I_k + o_k·c_k, K_k + o_k·p_k and K_k + c_k·ȯ_k
     let mut pre: HashMap<usize, [Val; 3]> = HashMap::new();
-    for &l in &dof_links {
+    for &l in dof_links {
         let f = l + 1;
         if revolute(l) {
             let (c, k) = (comp[f], kin[f]);
@@ -424,70 +543,6 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
         }
     }
 
-    // the base rows of Φ and Φ̇ from the anchor
-    let point_jacobian = |p: &mut Program<'_>, frame: usize, rel: V2, rel_rate: V2| {
-        // columns of ∂r/∂x_k and of their rates, for a point at o_frame + rel
-        let r = vadd(p, kin[frame].origin, rel);
-        let v = vadd(p, kin[frame].origin_rate, rel_rate);
-        let mut cols = Vec::new();
-        for (d, &l) in dof_links.iter().enumerate() {
-            if !is_ancestor(model, l + 1, frame) {
-                continue;
-            }
-            let k = kin[l + 1];
-            let (col, col_rate) = if revolute(l) {
-                let a = vsub(p, r, k.origin);
-                let b = vsub(p, v, k.origin_rate);
-                (perp(p, a), perp(p, b))
-            } else {
-                (k.axis, k.axis_rate)
-            };
-            cols.push((d, col, col_rate));
-        }
-        cols
-    };
-    let minus = p.int(-1);
-    match &ph.anchor {
-        Anchor::Base([bx, by]) => {
-            let one = p.int(1);
-            phi[0][*bx] = one;
-            phi[1][*by] = one;
-        }
-        Anchor::Pin(pt) => {
-            let pt = &model.points[*pt];
-            let k = kin[pt.frame];
-            let rel = rotate(p, k.cs, params(pt.at));
-            let pr = perp(p, rel);
-            let rel_rate = vscale(p, k.omega, pr);
-            let cols = point_jacobian(p, pt.frame, rel, rel_rate);
-            anchor_rows(p, &mut phi, &mut phi_rate, cols, minus);
-        }
-        Anchor::Com([cx, cy]) => {
-            let one = p.int(1);
-            let inv = {
-                let a = p.arena();
-                let i = a.pow(comp[0].mass, -Rational::ONE);
-                a.neg(i)
-            };
-            phi[0][*cx] = one;
-            phi[1][*cy] = one;
-            let cols = dof_links
-                .iter()
-                .enumerate()
-                .map(|(d, &l)| {
-                    let (c, k) = (comp[l + 1], kin[l + 1]);
-                    if revolute(l) {
-                        (d, perp(p, c.moment), perp(p, c.momentum))
-                    } else {
-                        let mk = Val::P(c.mass);
-                        (d, vscale(p, mk, k.axis), vscale(p, mk, k.axis_rate))
-                    }
-                })
-                .collect();
-            anchor_rows(p, &mut phi, &mut phi_rate, cols, Val::P(inv));
-        }
-    }
-
     // projection onto the phase's coordinates
     let times = |p: &mut Program<'_>, a: &[Vec<Val>], b: &[Vec<Val>]| -> Vec<Vec<Val>> {
         (0..nx)
@@ -540,6 +595,7 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
             acc
         })
         .collect();
+    let coord = state_values(ph, &coords, &vels);
     let input = input_matrix
         .iter()
         .map(|row| row.iter().map(|&b| p.import(b, &coord)).collect())
@@ -550,6 +606,193 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
         gravity,
         input,
     }
+}
+
+/// The position of point `pt` (in base axes, relative to the base origin).
+fn point_position(model: &Model, t: &Tree, p: &mut Program<'_>, pt: usize) -> V2 {
+    let pd = &model.points[pt];
+    let k = t.kin[pd.frame];
+    let rel = rotate(p, k.cs, params(pd.at));
+    vadd(p, k.origin, rel)
+}
+
+/// Mass, first moment and inertia about each frame's origin of the point masses and bodies
+/// at and beyond it that sit on frames `in_set` accepts.
+fn subset_composites(
+    model: &Model,
+    t: &Tree,
+    p: &mut Program<'_>,
+    in_set: &dyn Fn(usize) -> bool,
+) -> Vec<(ExprId, V2, Val)> {
+    let nf = model.frame_count();
+    let z = p.arena().int(0);
+    let mut own = vec![(z, [z, z], z); nf];
+    for (i, pt) in model.points.iter().enumerate() {
+        let Some(m) = pt.mass else { continue };
+        if !in_set(pt.frame) {
+            continue;
+        }
+        let a = p.arena();
+        let o = &mut own[pt.frame];
+        o.0 = a.add(o.0, m);
+        for ax in 0..2 {
+            let t = a.mul(m, pt.at[ax]);
+            o.1[ax] = a.add(o.1[ax], t);
+        }
+        let x2 = a.mul(pt.at[0], pt.at[0]);
+        let y2 = a.mul(pt.at[1], pt.at[1]);
+        let r2 = a.add(x2, y2);
+        let mr2 = a.mul(m, r2);
+        o.2 = a.add(o.2, mr2);
+        if let Some(b) = model.bodies.iter().find(|b| b.point == i) {
+            o.2 = a.add(o.2, b.inertia);
+        }
+    }
+    let mut out: Vec<Option<(ExprId, V2, Val)>> = vec![None; nf];
+    for &f in t.order.iter().rev() {
+        let k = t.kin[f];
+        let (mut mass, mut moment, mut inertia) =
+            (own[f].0, rotate(p, k.cs, params(own[f].1)), Val::P(own[f].2));
+        for (l, link) in model.links.iter().enumerate() {
+            if link.parent != f {
+                continue;
+            }
+            let (mg, cg, ig) = out[l + 1].expect("children before parents");
+            if p.arena_ref().as_num(mg).is_some_and(|m| m.is_zero()) {
+                continue;
+            }
+            let d = t.kin[l + 1].delta;
+            mass = p.arena().add(mass, mg);
+            let md = vscale(p, Val::P(mg), d);
+            let shifted = vadd(p, cg, md);
+            moment = vadd(p, moment, shifted);
+            let dc = p.dot(d, cg);
+            let two = p.int(2);
+            let dc2 = p.mul(two, dc);
+            let d2 = p.dot(d, d);
+            let md2 = p.mul(Val::P(mg), d2);
+            let inc = p.add(ig, dc2);
+            let inc = p.add(inc, md2);
+            inertia = p.add(inertia, inc);
+        }
+        out[f] = Some((mass, moment, inertia));
+    }
+    out.into_iter().map(|c| c.expect("every frame")).collect()
+}
+
+fn cross(p: &mut Program<'_>, a: V2, b: V2) -> Val {
+    let x = p.mul(a[0], b[1]);
+    let y = p.mul(a[1], b[0]);
+    p.sub(x, y)
+}
+
+/// The row a(q) of one conservation law in a phase (its quantity is a(q)·q̇), with points
+/// and frames renamed by `pmap` / `fmap`; a linear momentum's direction is divided by its
+/// length `inv_len` if given (the length before the impact), else by its own, which is
+/// returned.
+fn law_row(
+    model: &Model,
+    t: &Tree,
+    p: &mut Program<'_>,
+    law: &Law,
+    pmap: &dyn Fn(usize) -> usize,
+    fmap: &dyn Fn(usize) -> usize,
+    inv_len: Option<Val>,
+) -> (Vec<Val>, Option<Val>) {
+    let frames = match law {
+        Law::AngularMomentum { frames, .. } | Law::LinearMomentum { frames, .. } => frames,
+    };
+    let in_set = |f: usize| frames.as_ref().is_none_or(|fs| fs.iter().any(|g| fmap(*g) == f));
+    let sub = subset_composites(model, t, p, &in_set);
+    let nx = 2 + t.dof_links.len();
+    let zero = p.int(0);
+    let mut row_t = vec![zero; nx];
+    let mut used = None;
+    let (m0, c0, _) = sub[0];
+    match law {
+        Law::AngularMomentum { about, .. } => {
+            let r = point_position(model, t, p, pmap(*about));
+            // base: (c_0 − m r_P) × e_a
+            let mr = vscale(p, Val::P(m0), r);
+            let w = vsub(p, c0, mr);
+            row_t[0] = p.neg(w[1]);
+            row_t[1] = w[0];
+            for (d, &l) in t.dof_links.iter().enumerate() {
+                let (m, c, i) = sub[l + 1];
+                let k = t.kin[l + 1];
+                let rel = vsub(p, k.origin, r);
+                row_t[2 + d] = if t.revolute(model, l) {
+                    let rc = p.dot(rel, c);
+                    p.add(i, rc)
+                } else {
+                    let mrel = vscale(p, Val::P(m), rel);
+                    let w = vadd(p, c, mrel);
+                    cross(p, w, k.axis)
+                };
+            }
+        }
+        Law::LinearMomentum { along, .. } => {
+            let r0 = point_position(model, t, p, pmap(along[0]));
+            let r1 = point_position(model, t, p, pmap(along[1]));
+            let dir = vsub(p, r1, r0);
+            let inv = inv_len.unwrap_or_else(|| {
+                let d2 = p.dot(dir, dir);
+                p.pow(d2, Rational::new(-1, 2))
+            });
+            used = Some(inv);
+            let u = vscale(p, inv, dir);
+            row_t[0] = p.mul(Val::P(m0), u[0]);
+            row_t[1] = p.mul(Val::P(m0), u[1]);
+            for (d, &l) in t.dof_links.iter().enumerate() {
+                let (m, c, _) = sub[l + 1];
+                let k = t.kin[l + 1];
+                row_t[2 + d] = if t.revolute(model, l) {
+                    let pc = perp(p, c);
+                    p.dot(u, pc)
+                } else {
+                    let ua = p.dot(u, k.axis);
+                    p.mul(Val::P(m), ua)
+                };
+            }
+        }
+    }
+    let n = t.phi[0].len();
+    let row = (0..n)
+        .map(|i| {
+            let mut acc = p.int(0);
+            for (x, &a) in row_t.iter().enumerate() {
+                let v = p.mul(a, t.phi[x][i]);
+                acc = p.add(acc, v);
+            }
+            acc
+        })
+        .collect();
+    (row, used)
+}
+
+/// The impact matrices of event `ei`: the rows of A⁻ in the coordinates `before` of the
+/// phase it leaves and of A⁺ in the coordinates `after` of the phase it enters, one per law
+/// (as [`crate::mechanics`]'s expanded rows: links and points renamed by the swap after it).
+pub fn impact_rows(
+    model: &Model,
+    ei: usize,
+    p: &mut Program<'_>,
+    before: &[Val],
+    after: &[Val],
+) -> (Vec<Vec<Val>>, Vec<Vec<Val>>) {
+    let ev = &model.events[ei];
+    let zero = p.int(0);
+    let t_minus = tree(model, ev.from, p, before, &vec![zero; before.len()]);
+    let t_plus = tree(model, ev.to, p, after, &vec![zero; after.len()]);
+    let swap = crate::mechanics::point_relabel(model, ev);
+    let (mut a_minus, mut a_plus) = (Vec::new(), Vec::new());
+    for law in &ev.laws {
+        let (rm, inv) = law_row(model, &t_minus, p, law, &|i| i, &|f| f, None);
+        let (rp, _) = law_row(model, &t_plus, p, law, &|i| swap[i], &|f| ev.frame_map[f], inv);
+        a_minus.push(rm);
+        a_plus.push(rp);
+    }
+    (a_minus, a_plus)
 }
 
 /// Adds `sign · Σ_k col_k Φ_k` to the base rows of Φ (and the rates to Φ̇), for the columns

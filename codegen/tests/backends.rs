@@ -1,6 +1,8 @@
 //! The recursive backend against the expanded closed form: M, h and G agree to 1e-12 on every
 //! shipped model and on chains of n = 2…12 bodies, at several states.
 
+use stride_codegen::mechanics::VelocityMap;
+use stride_codegen::program::Program;
 use stride_codegen::{chain::{chain_model_with, tree_model}, derive, recursive, Derived};
 
 /// Largest |recursive − expanded| of M, h and G over a phase, relative to the largest entry.
@@ -93,4 +95,73 @@ fn backends_agree_on_branched_trees() {
         let e = disagreement(&mut d, 0, 3);
         assert!(e < 1e-12, "tree of {n}: {e:e}");
     }
+}
+
+/// Largest |recursive − expanded| of an impact's A⁻ and A⁺ rows, relative to the largest entry.
+fn impact_disagreement(d: &mut Derived, ei: usize) -> f64 {
+    let ev = &d.model.events[ei];
+    let VelocityMap::Impact { a_minus, a_plus, .. } = &d.system.events[ei].velocity else {
+        return 0.0;
+    };
+    let (from, to) = (&d.model.phases[ev.from], &d.model.phases[ev.to]);
+    let mut vals = vec![0.0; d.arena.symbols().len()];
+    for p in &d.model.params {
+        vals[d.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+    }
+    let q: Vec<f64> = (0..from.coords.len()).map(|i| 0.3 + 0.41 * i as f64).collect();
+    let qp: Vec<f64> = if ev.from == ev.to {
+        q.clone()
+    } else {
+        (0..to.coords.len()).map(|i| -0.5 + 0.37 * i as f64).collect()
+    };
+    for (s, v) in from.coord_syms.iter().zip(&q).chain(to.coord_syms.iter().zip(&qp)) {
+        vals[d.arena.symbol_index(*s).unwrap() as usize] = *v;
+    }
+    let want_m: Vec<Vec<f64>> = a_minus.iter().map(|r| r.iter().map(|e| d.arena.eval(*e, &vals)).collect()).collect();
+    let want_p: Vec<Vec<f64>> = a_plus.iter().map(|r| r.iter().map(|e| d.arena.eval(*e, &vals)).collect()).collect();
+    let mask = d.model.param_mask(&d.arena);
+    let mut p = Program::new(&mut d.arena, mask);
+    let before: Vec<_> = (0..q.len()).map(|i| p.q(i)).collect();
+    let after: Vec<_> = (0..qp.len()).map(|i| p.qp(i)).collect();
+    let (rm, rp) = recursive::impact_rows(&d.model, ei, &mut p, &before, &after);
+    let ops = p.eval_with(&vals, &q, &[], &qp);
+    let scale = want_m.iter().chain(&want_p).flatten().fold(1.0f64, |a, v| a.max(v.abs()));
+    let mut worst: f64 = 0.0;
+    for (rows, want) in [(&rm, &want_m), (&rp, &want_p)] {
+        assert_eq!(rows.len(), want.len());
+        for (r, w) in rows.iter().zip(want) {
+            for (v, w) in r.iter().zip(w) {
+                worst = worst.max((p.value(*v, &vals, &ops) - w).abs() / scale);
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn impact_matrices_agree() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../model");
+    let mut cases: Vec<(String, String)> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|f| (f.display().to_string(), std::fs::read_to_string(&f).unwrap()))
+        .collect();
+    cases.sort();
+    for n in [2, 5, 8] {
+        cases.push((format!("model/chain{n}.toml"), chain_model_with(n, Some("expanded"))));
+    }
+    let mut impacts = 0;
+    for (path, text) in cases {
+        let mut d = derive(&path, &text).unwrap();
+        for ei in 0..d.model.events.len() {
+            if d.model.events[ei].laws.is_empty() {
+                continue;
+            }
+            impacts += 1;
+            let e = impact_disagreement(&mut d, ei);
+            assert!(e < 1e-12, "{path} event {}: {e:e}", d.model.events[ei].name);
+        }
+    }
+    assert!(impacts >= 7, "{impacts} impacts compared");
 }
