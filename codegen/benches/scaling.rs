@@ -9,6 +9,7 @@
 //! - `STRIDE_EXPANDED_MAX` (default 16): the largest n derived in the expanded form (n = 24
 //!   takes minutes);
 //! - `STRIDE_TREES=0` leaves the branched trees out;
+//! - `STRIDE_SCALING_DUMP=dir` writes each generated file there;
 //! - `STRIDE_SCALING_CSV=path` writes the rows as CSV, `STRIDE_SCALING_SVG=path` the
 //!   log-log plot of docs/scaling.svg.
 //!
@@ -40,6 +41,10 @@ fn measure(family: &'static str, n: usize, backend: &'static str, text: &str) ->
     let t1 = Instant::now();
     let c = stride_codegen::compile(&path, text).expect("the model compiles");
     let total_s = t1.elapsed().as_secs_f64();
+    if let Ok(dir) = std::env::var("STRIDE_SCALING_DUMP") {
+        let f = std::path::Path::new(&dir).join(format!("{family}{n}_{backend}.rs"));
+        std::fs::write(&f, &c.code).expect("write the generated code");
+    }
     let ops = |f: &str| -> usize {
         c.costs
             .iter()

@@ -523,6 +523,7 @@ struct PointFunctions {
 /// `point_i` (position, Jacobian and J̇·q̇ of point `i`) and `position_i` for every point.
 fn point_functions(
     ctx: &mut Ctx<'_>,
+    model: &Model,
     ph: &PhaseSystem,
     lp: &crate::lower::Phase,
 ) -> PointFunctions {
@@ -536,20 +537,40 @@ fn point_functions(
     for (i, p) in ph.points.iter().enumerate() {
         let fname = format_ident!("point_{}", i);
         let pos_name = format_ident!("position_{}", i);
-        let mut em = ctx.emitter();
-        bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-        let roots: Vec<ExprId> = p
-            .position
-            .iter()
-            .chain(p.jacobian.iter().flatten())
-            .chain(&p.jdot_qd)
-            .copied()
-            .collect();
-        em.prepare(&roots);
-        let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
-        let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
-        let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
-        let stmts = em.take_statements();
+        let (stmts, pos, jac, jd) = if p.jacobian.is_empty() && n > 0 {
+            // the recursive backend's phase: J and J̇·q̇ by the tree pass
+            let mut prog = crate::program::Program::new(ctx.arena, ctx.param_mask);
+            let v = crate::recursive::point_values(model, ph.index, &mut prog, i, true);
+            let mut outputs = v.position.to_vec();
+            for r in 0..2 {
+                outputs.extend(v.jacobian.iter().map(|c| c[r]));
+            }
+            outputs.extend(v.jdot_qd);
+            let e = prog.emit(&mut ctx.hoist, &outputs);
+            let o = &e.outputs;
+            let jac = &o[2..2 + 2 * n];
+            (
+                e.stmts.clone(),
+                [o[0].clone(), o[1].clone()],
+                quote!([#(#jac),*]),
+                [o[2 + 2 * n].clone(), o[3 + 2 * n].clone()],
+            )
+        } else {
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+            let roots: Vec<ExprId> = p
+                .position
+                .iter()
+                .chain(p.jacobian.iter().flatten())
+                .chain(&p.jdot_qd)
+                .copied()
+                .collect();
+            em.prepare(&roots);
+            let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
+            let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
+            let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
+            (em.take_statements(), pos, jac, jd)
+        };
         let (px, py) = (&pos[0], &pos[1]);
         let (jx, jy) = (&jd[0], &jd[1]);
         let doc = format!("Position, velocity Jacobian and J̇·q̇ of point `{}`.", p.name);
@@ -763,7 +784,7 @@ fn emit_phase(
     let lp = &model.phases[pi];
     let sizes = (ph.coords.len(), ph.inputs.len());
     let bodies = phase_bodies(ctx, model, ph, lp);
-    let points = point_functions(ctx, ph, lp);
+    let points = point_functions(ctx, model, ph, lp);
     let constants = phase_constants(ctx, ph);
     let rt = &ctx.rt;
     let functions = phase_functions(rt, sizes, &bodies, &points);
@@ -844,9 +865,17 @@ struct EventSides<'m> {
 
 /// [`EventMap`] of `ev`: q⁺ and the frame shift, then either q̇⁺ by kinematic continuity or
 /// the momentum matrices of the impact.
-fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> EventMap {
+fn event_map(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    (ei, ev): (usize, &EventSystem),
+    sides: &EventSides<'_>,
+) -> EventMap {
     let rt = ctx.rt.clone();
     let (na, nb) = (sides.src.coords.len(), sides.dst.coords.len());
+    if let VelocityMap::RecursiveImpact { laws } = &ev.velocity {
+        return recursive_impact_map(ctx, model, (ei, ev), sides, laws);
+    }
     let mut em = ctx.emitter();
     bind_state(&mut em, &sides.src.coord_syms, &sides.src.vel_syms);
     let mut roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
@@ -855,6 +884,7 @@ fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> Eve
         VelocityMap::Impact {
             a_minus, a_plus, ..
         } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
+        VelocityMap::RecursiveImpact { .. } => {}
     }
     em.prepare(&roots);
     let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
@@ -918,6 +948,67 @@ fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> Eve
                 laws: laws.clone(),
             }
         }
+        VelocityMap::RecursiveImpact { .. } => unreachable!("handled above"),
+    }
+}
+
+/// [`event_map`] of an impact of the recursive backend: q⁺ and the frame shift as in the
+/// expanded form, then A⁻ and A⁺ from [`crate::recursive::impact_rows`].
+fn recursive_impact_map(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    (ei, ev): (usize, &EventSystem),
+    sides: &EventSides<'_>,
+    laws: &[String],
+) -> EventMap {
+    let rt = ctx.rt.clone();
+    let (na, nb) = (sides.src.coords.len(), sides.dst.coords.len());
+    let (mut stmts, fs, mut ops) = {
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &sides.src.coord_syms, &sides.src.vel_syms);
+        let roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
+        em.prepare(&roots);
+        let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
+        let fs = [em.expr(ev.frame_shift[0]), em.expr(ev.frame_shift[1])];
+        em.push_statement(quote!(let qp: [f64; #nb] = [#(#qp),*];));
+        (em.take_statements(), fs, em.ops)
+    };
+    let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
+    let before: Vec<_> = (0..na).map(|i| p.q(i)).collect();
+    let after: Vec<_> = (0..nb).map(|i| p.qp(i)).collect();
+    let (rm, rp) = crate::recursive::impact_rows(model, ei, &mut p, &before, &after);
+    let k = rm.len();
+    let outputs: Vec<_> = rm.iter().chain(&rp).flatten().copied().collect();
+    let e = p.emit(&mut ctx.hoist, &outputs);
+    stmts.extend(e.stmts);
+    ops.add += e.ops.add;
+    ops.mul += e.ops.mul;
+    ops.div += e.ops.div;
+    ops.call += e.ops.call;
+    let (am, ap) = e.outputs.split_at(k * na);
+    let (fx, fy) = (&fs[0], &fs[1]);
+    let items = quote! {
+        /// Descriptions of the conserved quantities (rows of A⁻ and A⁺).
+        pub const LAWS: [&str; #k] = [#(#laws),*];
+
+        /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
+        pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::codegen_api::ImpactMatrices<#na, #nb> {
+            let c = &model.c;
+            #(#stmts)*
+            #rt::codegen_api::ImpactMatrices {
+                q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
+                a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&[#(#am),*]),
+                a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&[#(#ap),*]),
+                frame_shift: Vector2::new(#fx, #fy),
+            }
+        }
+    };
+    let apply_body = quote!(#rt::codegen_api::resolve_impact(&matrices(model, q), qd));
+    EventMap {
+        items,
+        apply_body,
+        ops,
+        laws: laws.to_vec(),
     }
 }
 
@@ -1070,6 +1161,10 @@ fn event_entry(
             latex::matrix(ctx.arena, a_minus),
             latex::matrix(ctx.arena, a_plus),
         ),
+        VelocityMap::RecursiveImpact { .. } => {
+            let note = |m: &str| format!("\\text{{{m} is computed by the recursive backend (per-law composites); no closed form is derived}}");
+            (String::new(), note("A^-"), note("A^+"))
+        }
     };
     quote! {
         #rt::codegen_api::EventEntry {
@@ -1122,7 +1217,7 @@ fn emit_event(
     ctx.cost(format!("{ename}::guard"), guard_ops);
     let (gradient_body, gradient_ops) = guard_gradient_body(ctx, ev, sides.src);
     ctx.cost(format!("{ename}::guard_gradient"), gradient_ops);
-    let map = event_map(ctx, ev, &sides);
+    let map = event_map(ctx, model, (ei, ev), &sides);
     let map_fn = if map.laws.is_empty() {
         "apply"
     } else {

@@ -174,7 +174,7 @@ impl PlanarVec {
 pub struct PointKin {
     pub name: String,
     pub position: [ExprId; 2],
-    /// `jacobian[axis][coordinate]`.
+    /// `jacobian[coordinate][axis]` (empty where the recursive backend emits it).
     pub jacobian: Vec<[ExprId; 2]>,
     pub jdot_qd: [ExprId; 2],
 }
@@ -320,6 +320,13 @@ pub enum VelocityMap {
     Impact {
         a_minus: Vec<Vec<ExprId>>,
         a_plus: Vec<Vec<ExprId>>,
+        laws: Vec<String>,
+    },
+    /// Momentum conservation with `A⁻` and `A⁺` built by the recursive backend at emission
+    /// ([`crate::recursive::impact_rows`]): the impacts of events that leave or enter a phase
+    /// whose expanded form is not derived.
+    RecursiveImpact {
+        /// Descriptions of the conserved quantities, one per row.
         laws: Vec<String>,
     },
 }
@@ -789,12 +796,14 @@ fn input_matrix(model: &Model, arena: &mut Arena, ph: &crate::lower::Phase) -> V
     input_matrix
 }
 
-/// Position, velocity Jacobian and J̇·q̇ of every point (masses, massless points, `com`).
+/// Position, velocity Jacobian and J̇·q̇ of every point (masses, massless points, `com`);
+/// without `expanded`, positions only (the Jacobian empty, J̇·q̇ zero).
 fn point_kinematics(
     model: &Model,
     arena: &mut Arena,
     ph: &crate::lower::Phase,
     kin: &PhaseKinematics,
+    expanded: bool,
 ) -> Vec<PointKin> {
     let n = ph.coords.len();
     let mut points = Vec::new();
@@ -810,6 +819,17 @@ fn point_kinematics(
             clean(model, arena, position[0]),
             clean(model, arena, position[1]),
         ];
+        if !expanded {
+            // the Jacobian and J̇·q̇ come from the recursive backend at emission
+            let zero = arena.int(0);
+            points.push(PointKin {
+                name: name.clone(),
+                position,
+                jacobian: Vec::new(),
+                jdot_qd: [zero, zero],
+            });
+            continue;
+        }
         let jacobian: Vec<[ExprId; 2]> = kin.jac[i]
             .iter()
             .map(|c| {
@@ -899,7 +919,7 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
         let zero = arena.int(0);
         (Backend::Recursive, Vec::new(), Vec::new(), Vec::new(), potential, gravity, zero, input_matrix, derivatives)
     };
-    let points = point_kinematics(model, arena, ph, &kin);
+    let points = point_kinematics(model, arena, ph, &kin, backend == Backend::Expanded);
     let PhaseKinematics {
         pos,
         jac,
@@ -1159,6 +1179,10 @@ fn velocity_map(
         }
         return VelocityMap::Continuous(qd);
     }
+    if !sys_src.expanded() || !sys_dst.expanded() {
+        let laws = ev.laws.iter().map(|law| law_description(model, law)).collect();
+        return VelocityMap::RecursiveImpact { laws };
+    }
     let mut a_minus = Vec::new();
     let mut a_plus = Vec::new();
     let mut laws = Vec::new();
@@ -1330,6 +1354,23 @@ fn momentum_row(
         }
     }
     (row, desc, inv_len_used)
+}
+
+/// What a conservation law conserves, in words (the same text as [`momentum_row`]'s).
+fn law_description(model: &Model, law: &Law) -> String {
+    match law {
+        Law::AngularMomentum { frames, about } => format!(
+            "angular momentum of {} about {}",
+            describe(model, frames),
+            model.points[*about].name
+        ),
+        Law::LinearMomentum { frames, along } => format!(
+            "linear momentum of {} along {} -> {}",
+            describe(model, frames),
+            model.points[along[0]].name,
+            model.points[along[1]].name
+        ),
+    }
 }
 
 fn describe(model: &Model, frames: &Option<Vec<usize>>) -> String {

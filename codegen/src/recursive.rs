@@ -45,7 +45,8 @@ pub struct RecursiveDynamics {
     pub input: Vec<Vec<Val>>,
 }
 
-type V2 = [Val; 2];
+/// A planar vector of program values.
+pub type V2 = [Val; 2];
 
 /// Per-frame kinematics in base axes, relative to the base origin (whose position and
 /// velocity do not enter M_t, C_t or G_t).
@@ -793,6 +794,123 @@ pub fn impact_rows(
         a_plus.push(rp);
     }
     (a_minus, a_plus)
+}
+
+/// Kinematics of point `index` of a phase's `POINTS` (the model's points, then `com`) in
+/// the phase frame: position, Jacobian `jacobian[i]` = ∂r/∂q_i and J̇ q̇. Without
+/// `with_velocity` only the position is meaningful (the velocities are zero).
+pub struct PointValues {
+    /// r.
+    pub position: V2,
+    /// ∂r/∂q_i for each coordinate i.
+    pub jacobian: Vec<V2>,
+    /// J̇ q̇.
+    pub jdot_qd: V2,
+}
+
+/// [`PointValues`] of point `index` of phase `phase`, by the tree pass: r = p_base + r_rel,
+/// J = J_t Φ and J̇ q̇ = J̇_t Φ q̇ + J_t Φ̇ q̇, with J_t the point's Jacobian in tree coordinates.
+pub fn point_values(
+    model: &Model,
+    phase: usize,
+    p: &mut Program<'_>,
+    index: usize,
+    with_velocity: bool,
+) -> PointValues {
+    let ph = &model.phases[phase];
+    let n = ph.coords.len();
+    let coords: Vec<Val> = (0..n).map(|i| p.q(i)).collect();
+    let zero = p.int(0);
+    let vels: Vec<Val> = (0..n)
+        .map(|i| if with_velocity { p.qd(i) } else { zero })
+        .collect();
+    let t = tree(model, phase, p, &coords, &vels);
+    let m0 = t.comp[0].mass;
+    let inv_m = Val::P(p.arena().pow(m0, -Rational::ONE));
+    // J_t and J̇_t as columns (tree coordinate, column, its rate)
+    let mut cols: Vec<(usize, V2, V2)> = Vec::new();
+    let one = p.int(1);
+    cols.push((0, [one, zero], [zero, zero]));
+    cols.push((1, [zero, one], [zero, zero]));
+    let rel = if index < model.points.len() {
+        let pt = &model.points[index];
+        let k = t.kin[pt.frame];
+        let off = rotate(p, k.cs, params(pt.at));
+        let r = vadd(p, k.origin, off);
+        let po = perp(p, off);
+        let turn = vscale(p, k.omega, po);
+        let v = vadd(p, k.origin_rate, turn);
+        for (d, &l) in t.dof_links.iter().enumerate() {
+            if !is_ancestor(model, l + 1, pt.frame) {
+                continue;
+            }
+            let kj = t.kin[l + 1];
+            if t.revolute(model, l) {
+                let a = vsub(p, r, kj.origin);
+                let b = vsub(p, v, kj.origin_rate);
+                let (pa, pb) = (perp(p, a), perp(p, b));
+                cols.push((2 + d, pa, pb));
+            } else {
+                cols.push((2 + d, kj.axis, kj.axis_rate));
+            }
+        }
+        r
+    } else {
+        for (d, &l) in t.dof_links.iter().enumerate() {
+            let (c, kj) = (t.comp[l + 1], t.kin[l + 1]);
+            let (col, rate) = if t.revolute(model, l) {
+                (perp(p, c.moment), perp(p, c.momentum))
+            } else {
+                let mk = Val::P(c.mass);
+                (vscale(p, mk, kj.axis), vscale(p, mk, kj.axis_rate))
+            };
+            let (col, rate) = (vscale(p, inv_m, col), vscale(p, inv_m, rate));
+            cols.push((2 + d, col, rate));
+        }
+        vscale(p, inv_m, t.comp[0].moment)
+    };
+    let base = match &ph.anchor {
+        Anchor::Base([bx, by]) => [coords[*bx], coords[*by]],
+        Anchor::Pin(pt) => {
+            let r = point_position(model, &t, p, *pt);
+            [p.neg(r[0]), p.neg(r[1])]
+        }
+        Anchor::Com([cx, cy]) => {
+            let c = vscale(p, inv_m, t.comp[0].moment);
+            vsub(p, [coords[*cx], coords[*cy]], c)
+        }
+    };
+    let position = vadd(p, base, rel);
+    let jacobian: Vec<V2> = (0..n)
+        .map(|i| {
+            let mut acc = [zero, zero];
+            for &(x, col, _) in &cols {
+                let s = vscale(p, t.phi[x][i], col);
+                acc = vadd(p, acc, s);
+            }
+            acc
+        })
+        .collect();
+    // ẋ = Φ q̇ and Φ̇ q̇ for the tree coordinates the point moves with
+    let mut jdot_qd = [zero, zero];
+    for &(x, col, rate) in &cols {
+        let (mut xd, mut phid) = (zero, zero);
+        for i in 0..n {
+            let a = p.mul(t.phi[x][i], vels[i]);
+            xd = p.add(xd, a);
+            let b = p.mul(t.phi_rate[x][i], vels[i]);
+            phid = p.add(phid, b);
+        }
+        let a = vscale(p, xd, rate);
+        let b = vscale(p, phid, col);
+        let ab = vadd(p, a, b);
+        jdot_qd = vadd(p, jdot_qd, ab);
+    }
+    PointValues {
+        position,
+        jacobian,
+        jdot_qd,
+    }
 }
 
 /// Adds `sign · Σ_k col_k Φ_k` to the base rows of Φ (and the rates to Φ̇), for the columns

@@ -170,6 +170,10 @@ fn check_event(
             state,
         ));
     }
+    let law_span = |i: usize| law_span(model, ei, i).unwrap_or(span.clone());
+    if let VelocityMap::RecursiveImpact { laws } = &ev.velocity {
+        return check_recursive_impact(model, arena, ev, ei, laws, &law_span);
+    }
     let VelocityMap::Impact {
         a_minus,
         a_plus,
@@ -178,7 +182,6 @@ fn check_event(
     else {
         return Ok(());
     };
-    let law_span = |i: usize| law_span(model, ei, i).unwrap_or(span.clone());
     for (i, (rm, rp)) in a_minus.iter().zip(a_plus).enumerate() {
         let rows = [
             ("before".to_string(), rm.clone(), ev.from),
@@ -246,4 +249,63 @@ fn law_span(model: &Model, event: usize, law: usize) -> Option<Range<usize>> {
     let file: crate::schema::File = toml::from_str(&model.source.text).ok()?;
     let (_, ev) = file.events.get_index(event)?;
     Some(ev.get_ref().conserve.get(law)?.span())
+}
+
+/// [`check_event`]'s checks of the impact matrices for an impact of the recursive backend:
+/// the rows evaluated by its program at the same samples.
+fn check_recursive_impact(
+    model: &Model,
+    arena: &Arena,
+    ev: &EventSystem,
+    ei: usize,
+    laws: &[String],
+    law_span: &dyn Fn(usize) -> Range<usize>,
+) -> Result<(), Diagnostic> {
+    let mut scratch = arena.clone();
+    let mask = model.param_mask(arena);
+    let mut p = crate::program::Program::new(&mut scratch, mask);
+    let (na, nb) = (model.phases[ev.from].coords.len(), model.phases[ev.to].coords.len());
+    let before: Vec<_> = (0..na).map(|i| p.q(i)).collect();
+    let after: Vec<_> = (0..nb).map(|i| p.qp(i)).collect();
+    let (rm, rp) = crate::recursive::impact_rows(model, ei, &mut p, &before, &after);
+    let coords = |vals: &[f64], phase: usize| -> Vec<f64> {
+        model.phases[phase]
+            .coord_syms
+            .iter()
+            .map(|&c| vals[arena.symbol_index(c).unwrap() as usize])
+            .collect()
+    };
+    let mut dependent: Option<usize> = None;
+    for k in 0..SAMPLES {
+        let vals = sample(model, arena, &[ev.from, ev.to], k);
+        let (q, qp) = (coords(&vals, ev.from), coords(&vals, ev.to));
+        let ops = p.eval_with(&vals, &q, &[], &qp);
+        for (i, (m, pl)) in rm.iter().zip(&rp).enumerate() {
+            for (when, row, phase) in [("before", m, ev.from), ("after", pl, ev.to)] {
+                if let Some(v) = row.iter().map(|v| p.value(*v, &vals, &ops)).find(|v| !v.is_finite()) {
+                    let state = describe_state(model, arena, phase, &vals);
+                    return Err(non_finite_error(
+                        model,
+                        law_span(i),
+                        format!("in event `{}`, the {} {when} the impact", ev.name, laws[i]),
+                        v,
+                        state,
+                    ));
+                }
+            }
+        }
+        let a: Vec<Vec<f64>> = rp
+            .iter()
+            .map(|r| r.iter().map(|v| p.value(*v, &vals, &ops)).collect())
+            .collect();
+        match first_dependent_row(&a) {
+            None => return Ok(()),
+            Some(i) => dependent = Some(dependent.map_or(i, |d: usize| d.min(i))),
+        }
+    }
+    let i = dependent.unwrap_or(0);
+    Err(model
+        .source
+        .error(law_span(i), format!("in event `{}`, the {} adds nothing to the laws before it: the impact's velocity map is singular at every sampled state", ev.name, laws[i]))
+        .help("each law must constrain the velocities after the impact: check for a repeated law and for laws `of` links that carry no point mass"))
 }

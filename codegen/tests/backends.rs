@@ -165,3 +165,67 @@ fn impact_matrices_agree() {
     }
     assert!(impacts >= 7, "{impacts} impacts compared");
 }
+
+/// Largest |recursive − expanded| of every point's position, Jacobian and J̇ q̇ in a phase.
+fn point_disagreement(d: &mut Derived, phase: usize) -> f64 {
+    let ph = &d.model.phases[phase];
+    let n = ph.coords.len();
+    let mut vals = vec![0.0; d.arena.symbols().len()];
+    for p in &d.model.params {
+        vals[d.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
+    }
+    let q: Vec<f64> = (0..n).map(|i| 0.9 - 0.33 * i as f64).collect();
+    let qd: Vec<f64> = (0..n).map(|i| -0.4 + 0.29 * i as f64).collect();
+    for (s, v) in ph.coord_syms.iter().zip(&q).chain(ph.vel_syms.iter().zip(&qd)) {
+        vals[d.arena.symbol_index(*s).unwrap() as usize] = *v;
+    }
+    let points = d.system.phases[phase].points.clone();
+    let mask = d.model.param_mask(&d.arena);
+    let mut worst: f64 = 0.0;
+    for (i, pk) in points.iter().enumerate() {
+        let want: Vec<f64> = pk
+            .position
+            .iter()
+            .chain(pk.jacobian.iter().flatten())
+            .chain(&pk.jdot_qd)
+            .map(|e| d.arena.eval(*e, &vals))
+            .collect();
+        let mut p = Program::new(&mut d.arena, mask);
+        let v = recursive::point_values(&d.model, phase, &mut p, i, true);
+        let got: Vec<_> = v
+            .position
+            .iter()
+            .chain(v.jacobian.iter().flatten())
+            .chain(&v.jdot_qd)
+            .copied()
+            .collect();
+        let ops = p.eval(&vals, &q, &qd);
+        let scale = want.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            worst = worst.max((p.value(*g, &vals, &ops) - w).abs() / scale);
+        }
+    }
+    worst
+}
+
+#[test]
+fn point_kinematics_agree() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../model");
+    let mut cases: Vec<(String, String)> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|f| (f.display().to_string(), std::fs::read_to_string(&f).unwrap()))
+        .collect();
+    cases.sort();
+    cases.push(("model/chain6.toml".into(), chain_model_with(6, Some("expanded"))));
+    cases.push(("model/tree7.toml".into(), tree_model(7, Some("expanded"))));
+    for (path, text) in cases {
+        let mut d = derive(&path, &text).unwrap();
+        for ph in 0..d.model.phases.len() {
+            let e = point_disagreement(&mut d, ph);
+            assert!(e < 1e-12, "{path} phase {}: {e:e}", d.model.phases[ph].name);
+        }
+    }
+}
