@@ -408,7 +408,7 @@ fn emit_recursive(
     }
     let base = outputs.len();
     if derivatives {
-        let hq = crate::recursive::coriolis_times_qd(&mut p, &d.coriolis);
+        let hq = crate::recursive::velocity_forces(model, ph.index, &mut p);
         for m in 0..n {
             for r in 0..n {
                 for c in 0..n {

@@ -940,6 +940,135 @@ fn anchor_rows(
     }
 }
 
+/// `h q̇` of phase `phase` in O(n), by Newton–Euler: τ_t = M_t ẍ + C_t ẋ with ẍ = Φ̇ q̇ (the
+/// accelerations of the bodies when q̈ = 0, without gravity), then h q̇ = Φᵀ τ_t. The same
+/// value as [`coriolis_times_qd`] of [`build`]'s h, cheaper to differentiate (∂(h q̇)/∂q of
+/// `derivatives`).
+pub fn velocity_forces(model: &Model, phase: usize, p: &mut Program<'_>) -> Vec<Val> {
+    let ph = &model.phases[phase];
+    let n = ph.coords.len();
+    let coords: Vec<Val> = (0..n).map(|i| p.q(i)).collect();
+    let vels: Vec<Val> = (0..n).map(|i| p.qd(i)).collect();
+    let t = tree(model, phase, p, &coords, &vels);
+    let zero = p.int(0);
+    let nx = 2 + t.dof_links.len();
+    // ẍ = Φ̇ q̇
+    let z: Vec<Val> = (0..nx)
+        .map(|x| {
+            let mut acc = zero;
+            for i in 0..n {
+                let v = p.mul(t.phi_rate[x][i], vels[i]);
+                acc = p.add(acc, v);
+            }
+            acc
+        })
+        .collect();
+    let dof_of: HashMap<usize, usize> = t.dof_links.iter().enumerate().map(|(d, &l)| (l, d)).collect();
+    let nf = model.frame_count();
+    // outward: angular and origin accelerations
+    let mut alpha = vec![zero; nf];
+    let mut acc = vec![[z[0], z[1]]; nf];
+    for &f in &t.order[1..] {
+        let link = &model.links[f - 1];
+        let (pa, k, kp) = (link.parent, t.kin[f], t.kin[link.parent]);
+        let pd = perp(p, k.delta);
+        let a1 = vscale(p, alpha[pa], pd);
+        let pdr = perp(p, k.delta_rate);
+        let a2 = vscale(p, kp.omega, pdr);
+        let mut a = vadd(p, acc[pa], a1);
+        a = vadd(p, a, a2);
+        alpha[f] = alpha[pa];
+        match model.joints[link.joint].kind {
+            JointKind::Revolute => {
+                alpha[f] = p.add(alpha[pa], z[2 + dof_of[&(f - 1)]]);
+            }
+            JointKind::Prismatic => {
+                let (_, rate) = t.joint_value[&(f - 1)];
+                let c = vscale(p, rate, k.axis_rate);
+                let d = vscale(p, z[2 + dof_of[&(f - 1)]], k.axis);
+                a = vadd(p, a, c);
+                a = vadd(p, a, d);
+            }
+            JointKind::Fixed => {}
+        }
+        acc[f] = a;
+    }
+    // own bodies: mass, first moment (base axes) and inertia about the frame's origin
+    let mut own_mass = vec![p.arena().int(0); nf];
+    let mut own_moment = vec![[p.arena().int(0), p.arena().int(0)]; nf];
+    let mut own_inertia = vec![p.arena().int(0); nf];
+    for (i, pt) in model.points.iter().enumerate() {
+        let Some(m) = pt.mass else { continue };
+        let a = p.arena();
+        let f = pt.frame;
+        own_mass[f] = a.add(own_mass[f], m);
+        for ax in 0..2 {
+            let t = a.mul(m, pt.at[ax]);
+            own_moment[f][ax] = a.add(own_moment[f][ax], t);
+        }
+        let x2 = a.mul(pt.at[0], pt.at[0]);
+        let y2 = a.mul(pt.at[1], pt.at[1]);
+        let r2 = a.add(x2, y2);
+        let mr2 = a.mul(m, r2);
+        own_inertia[f] = a.add(own_inertia[f], mr2);
+        if let Some(b) = model.bodies.iter().find(|b| b.point == i) {
+            own_inertia[f] = a.add(own_inertia[f], b.inertia);
+        }
+    }
+    // inward: force F_f = Σ m a_b and moment N_f = Σ m (r_b − o_f) × a_b + I α about o_f
+    let mut force = vec![[zero, zero]; nf];
+    let mut moment = vec![zero; nf];
+    for &f in t.order.iter().rev() {
+        let k = t.kin[f];
+        let c = rotate(p, k.cs, params(own_moment[f]));
+        let m = Val::P(own_mass[f]);
+        // F = m a_f + α perp(c) − ω² c; N = c × a_f + α I
+        let ma = vscale(p, m, acc[f]);
+        let pc = perp(p, c);
+        let ap = vscale(p, alpha[f], pc);
+        let w2 = p.mul(k.omega, k.omega);
+        let wc = vscale(p, w2, c);
+        let mut fo = vadd(p, ma, ap);
+        fo = vsub(p, fo, wc);
+        let ca = cross(p, c, acc[f]);
+        let ia = p.mul(alpha[f], Val::P(own_inertia[f]));
+        let mut no = p.add(ca, ia);
+        for (l, link) in model.links.iter().enumerate() {
+            if link.parent != f {
+                continue;
+            }
+            let g = l + 1;
+            fo = vadd(p, fo, force[g]);
+            let df = cross(p, t.kin[g].delta, force[g]);
+            let s = p.add(moment[g], df);
+            no = p.add(no, s);
+        }
+        force[f] = fo;
+        moment[f] = no;
+    }
+    let mut tau = vec![zero; nx];
+    tau[0] = force[0][0];
+    tau[1] = force[0][1];
+    for (d, &l) in t.dof_links.iter().enumerate() {
+        let f = l + 1;
+        tau[2 + d] = if t.revolute(model, l) {
+            moment[f]
+        } else {
+            p.dot(t.kin[f].axis, force[f])
+        };
+    }
+    (0..n)
+        .map(|i| {
+            let mut acc = zero;
+            for (x, &tx) in tau.iter().enumerate() {
+                let v = p.mul(t.phi[x][i], tx);
+                acc = p.add(acc, v);
+            }
+            acc
+        })
+        .collect()
+}
+
 /// `h q̇` of [`RecursiveDynamics::coriolis`].
 pub fn coriolis_times_qd(p: &mut Program<'_>, h: &[Vec<Val>]) -> Vec<Val> {
     h.iter()

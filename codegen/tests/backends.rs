@@ -40,6 +40,17 @@ fn disagreement(d: &mut Derived, phase: usize, trials: usize) -> f64 {
             &qd,
         );
         let scale = m.iter().flatten().chain(&g).fold(1.0f64, |a, v| a.max(v.abs()));
+        // h q̇ by Newton–Euler equals the Christoffel matrix times q̇
+        {
+            let mask = d.model.param_mask(&d.arena);
+            let mut p = Program::new(&mut d.arena, mask);
+            let f = recursive::velocity_forces(&d.model, phase, &mut p);
+            let ops = p.eval(&vals, &q, &qd);
+            for (k, fk) in f.iter().enumerate() {
+                let hq: f64 = (0..q.len()).map(|j| h[k][j] * qd[j]).sum();
+                worst = worst.max((p.value(*fk, &vals, &ops) - hq).abs() / scale);
+            }
+        }
         let n = q.len();
         for j in 0..n {
             for k in 0..n {
