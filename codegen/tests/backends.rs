@@ -240,3 +240,30 @@ fn point_kinematics_agree() {
         }
     }
 }
+
+#[test]
+fn every_shipped_model_compiles_with_either_backend() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../model");
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    for f in files {
+        let path = f.display().to_string();
+        let text = std::fs::read_to_string(&f).unwrap();
+        assert_eq!(text.matches("[model]\n").count(), 1, "{path}");
+        let with = |b: &str| text.replacen("[model]\n", &format!("[model]\nbackend = \"{b}\"\n"), 1);
+        let auto = stride_codegen::compile(&path, &text).unwrap();
+        let expanded = stride_codegen::compile(&path, &with("expanded")).unwrap();
+        // "auto" keeps the expanded form for every shipped phase: the same code
+        assert_eq!(auto.code, expanded.code, "{path}: auto differs from expanded");
+        let rec = stride_codegen::compile(&path, &with("recursive")).unwrap();
+        assert!(rec.code.contains("computed by the recursive backend"), "{path}");
+        for c in rec.costs.iter().filter(|c| c.name.ends_with("::dynamics")) {
+            let e = expanded.costs.iter().find(|x| x.name == c.name).unwrap();
+            assert!(c.ops.total() > 0 && e.ops.total() <= c.ops.total(), "{path} {}", c.name);
+        }
+    }
+}

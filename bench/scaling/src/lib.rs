@@ -35,9 +35,10 @@ pub struct Case {
     pub n: usize,
     /// `expanded` or `recursive`.
     pub backend: &'static str,
-    /// One `dynamics` call (M, h, G, B) at q = q̇ = x (cycled), folded to one number.
+    /// One `dynamics` call (M, h, G, B) at q = q̇ = x (cycled), its result kept whole
+    /// (`black_box`); the model's coefficients are computed once, outside the call.
     pub dynamics: fn(&[f64]) -> f64,
-    /// One `derivatives` call, folded likewise.
+    /// One `derivatives` call, likewise.
     pub derivatives: fn(&[f64]) -> f64,
     /// Everything at (q, q̇).
     pub sample: fn(&[f64], &[f64]) -> Sample,
