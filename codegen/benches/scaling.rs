@@ -82,7 +82,16 @@ fn main() {
     let trees = std::env::var("STRIDE_TREES").map_or(true, |v| v != "0");
     println!(
         "{:<6} {:>3} {:<9} {:>9} {:>9} {:>10} {:>12} {:>9} {:>10} {:>10}",
-        "model", "n", "backend", "derive_s", "total_s", "ops_dyn", "ops_derivs", "ops_T", "ops_impact", "source_kB"
+        "model",
+        "n",
+        "backend",
+        "derive_s",
+        "total_s",
+        "ops_dyn",
+        "ops_derivs",
+        "ops_T",
+        "ops_impact",
+        "source_kB"
     );
     let mut rows = Vec::new();
     for &n in &sizes {
@@ -90,7 +99,10 @@ fn main() {
             if backend == "expanded" && n > expanded_max {
                 continue;
             }
-            let mut cases = vec![("chain", stride_codegen::chain::chain_model_with(n, Some(backend)))];
+            let mut cases = vec![(
+                "chain",
+                stride_codegen::chain::chain_model_with(n, Some(backend)),
+            )];
             if trees {
                 cases.push(("tree", stride_codegen::chain::tree_model(n, Some(backend))));
             }
@@ -118,7 +130,16 @@ fn main() {
         for r in &rows {
             s += &format!(
                 "{},{},{},{:.4},{:.4},{},{},{},{},{:.1}\n",
-                r.family, r.n, r.backend, r.derive_s, r.total_s, r.ops_dynamics, r.ops_derivatives, r.ops_kinetic, r.ops_impact, r.source_kb
+                r.family,
+                r.n,
+                r.backend,
+                r.derive_s,
+                r.total_s,
+                r.ops_dynamics,
+                r.ops_derivatives,
+                r.ops_kinetic,
+                r.ops_impact,
+                r.source_kb
             );
         }
         std::fs::write(&path, s).expect("write the CSV");
@@ -143,7 +164,10 @@ fn svg(rows: &[Row]) -> String {
             .iter()
             .map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(*y)))
             .collect();
-        format!("<polyline fill=\"none\" {style} points=\"{}\"/>\n", p.join(" "))
+        format!(
+            "<polyline fill=\"none\" {style} points=\"{}\"/>\n",
+            p.join(" ")
+        )
     };
     let mut s = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n");
     for d in [1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6, 1e7] {
@@ -170,7 +194,9 @@ fn svg(rows: &[Row]) -> String {
     for (backend, colour) in [("expanded", "#D55E00"), ("recursive", "#0072B2")] {
         let rs = chain(backend);
         s += &line(
-            rs.iter().map(|r| (r.n as f64, r.ops_dynamics as f64)).collect(),
+            rs.iter()
+                .map(|r| (r.n as f64, r.ops_dynamics as f64))
+                .collect(),
             &format!("stroke=\"{colour}\" stroke-width=\"2\""),
         );
         s += &line(

@@ -7,7 +7,10 @@ fn main() {
         eprintln!("usage: backends MODEL.toml...");
         std::process::exit(2);
     }
-    println!("{:<40} {:<10} {:>4} {:>9} {:>9}  auto", "model", "phase", "dof", "expanded", "recursive");
+    println!(
+        "{:<40} {:<10} {:>4} {:>9} {:>9}  auto",
+        "model", "phase", "dof", "expanded", "recursive"
+    );
     for f in files {
         let text = match std::fs::read_to_string(&f) {
             Ok(t) => t,

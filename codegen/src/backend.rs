@@ -19,13 +19,24 @@ pub const AUTO_EXPANDED_MAX_DOF: usize = 8;
 /// Operations per call of phase `pi`'s `dynamics` by each backend, `(expanded, recursive)`,
 /// counted on copies of `arena` (the model's expressions and hoisted coefficients do not
 /// change). The expanded count is `None` if its form was not derived.
-pub fn dynamics_costs(model: &Model, arena: &Arena, system: &System, pi: usize) -> (Option<usize>, usize) {
+pub fn dynamics_costs(
+    model: &Model,
+    arena: &Arena,
+    system: &System,
+    pi: usize,
+) -> (Option<usize>, usize) {
     let ph = &system.phases[pi];
     let param_mask = model.param_mask(arena);
     let expanded = ph.expanded().then(|| {
         let mut scratch = arena.clone();
         let mut hoist = Hoist::default();
-        crate::generate::expanded_dynamics_cost(&mut scratch, &mut hoist, param_mask, ph, &model.phases[pi])
+        crate::generate::expanded_dynamics_cost(
+            &mut scratch,
+            &mut hoist,
+            param_mask,
+            ph,
+            &model.phases[pi],
+        )
     });
     let mut scratch = arena.clone();
     let mut p = crate::program::Program::new(&mut scratch, param_mask);

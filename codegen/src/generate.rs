@@ -503,7 +503,11 @@ fn emit_recursive(
 }
 
 /// The body of a phase's `kinetic_energy` from the recursive backend: ½ q̇ᵀ M q̇.
-fn emit_recursive_kinetic(ctx: &mut Ctx<'_>, model: &Model, ph: &PhaseSystem) -> (TokenStream, OpCount) {
+fn emit_recursive_kinetic(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    ph: &PhaseSystem,
+) -> (TokenStream, OpCount) {
     let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
     let d = crate::recursive::build(model, ph.index, &ph.input_matrix, &mut p);
     let t = crate::recursive::kinetic_energy(&mut p, &d.mass);
@@ -1162,7 +1166,9 @@ fn event_entry(
             latex::matrix(ctx.arena, a_plus),
         ),
         VelocityMap::RecursiveImpact { .. } => {
-            let note = |m: &str| format!("\\text{{{m} is computed by the recursive backend (per-law composites); no closed form is derived}}");
+            let note = |m: &str| {
+                format!("\\text{{{m} is computed by the recursive backend (per-law composites); no closed form is derived}}")
+            };
             (String::new(), note("A^-"), note("A^+"))
         }
     };

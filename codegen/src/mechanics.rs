@@ -547,7 +547,10 @@ fn check_recursive(
             .map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect())
             .collect();
         let others = d.coriolis.iter().flatten().chain(&d.gravity);
-        if let Some(bad) = others.map(|v| p.value(*v, vals, &ops)).find(|v| !v.is_finite()) {
+        if let Some(bad) = others
+            .map(|v| p.value(*v, vals, &ops))
+            .find(|v| !v.is_finite())
+        {
             // reported as a non-finite mass matrix, with the state
             m[0][0] = bad;
         }
@@ -882,7 +885,17 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
     };
     // the expanded form in the order its expressions were always created (their ids order
     // the terms of sums, so the emitted code depends on it)
-    let (backend, mass, coriolis, christoffel, potential, gravity, kinetic, input_matrix, derivatives) = if expanded {
+    let (
+        backend,
+        mass,
+        coriolis,
+        christoffel,
+        potential,
+        gravity,
+        kinetic,
+        input_matrix,
+        derivatives,
+    ) = if expanded {
         let mass = mass_matrix(model, arena, n, &kin);
         check_mass_matrix(model, arena, phase, &mass)?;
         let VelocityTerms {
@@ -903,7 +916,17 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             &gravity,
             &input_matrix,
         );
-        (Backend::Expanded, mass, coriolis, christoffel, potential, gravity, kinetic, input_matrix, derivatives)
+        (
+            Backend::Expanded,
+            mass,
+            coriolis,
+            christoffel,
+            potential,
+            gravity,
+            kinetic,
+            input_matrix,
+            derivatives,
+        )
     } else {
         let input_matrix = input_matrix(model, arena, ph);
         check_recursive(model, arena, phase, &input_matrix)?;
@@ -917,7 +940,17 @@ fn derive_phase(model: &Model, arena: &mut Arena, phase: usize) -> Result<PhaseS
             input,
         };
         let zero = arena.int(0);
-        (Backend::Recursive, Vec::new(), Vec::new(), Vec::new(), potential, gravity, zero, input_matrix, derivatives)
+        (
+            Backend::Recursive,
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            potential,
+            gravity,
+            zero,
+            input_matrix,
+            derivatives,
+        )
     };
     let points = point_kinematics(model, arena, ph, &kin, backend == Backend::Expanded);
     let PhaseKinematics {
@@ -1180,7 +1213,11 @@ fn velocity_map(
         return VelocityMap::Continuous(qd);
     }
     if !sys_src.expanded() || !sys_dst.expanded() {
-        let laws = ev.laws.iter().map(|law| law_description(model, law)).collect();
+        let laws = ev
+            .laws
+            .iter()
+            .map(|law| law_description(model, law))
+            .collect();
         return VelocityMap::RecursiveImpact { laws };
     }
     let mut a_minus = Vec::new();

@@ -323,7 +323,11 @@ impl<'a> Program<'a> {
 
     /// An arena expression of the parameters and a phase's coordinates and velocities, as a
     /// value of this program (`coord(symbol)` is the value a state symbol stands for).
-    pub fn import(&mut self, e: ExprId, coord: &dyn Fn(&mut Program<'_>, ExprId) -> Option<Val>) -> Val {
+    pub fn import(
+        &mut self,
+        e: ExprId,
+        coord: &dyn Fn(&mut Program<'_>, ExprId) -> Option<Val>,
+    ) -> Val {
         if let Some(&v) = self.import_memo.get(&e) {
             return v;
         }
@@ -697,7 +701,10 @@ mod tests {
         assert_eq!(s1, s2, "a + b and b + a are one node");
         let pm = Val::P(m);
         let pm2 = p.mul(pm, pm);
-        assert!(matches!(pm2, Val::P(_)), "parameter products stay coefficients");
+        assert!(
+            matches!(pm2, Val::P(_)),
+            "parameter products stay coefficients"
+        );
         // f = m² sin(q0 + q1) q1 / q0
         let s = p.sin(s1);
         let f0 = p.mul(pm2, s);

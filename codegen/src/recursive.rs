@@ -364,7 +364,8 @@ fn tree(model: &Model, phase: usize, p: &mut Program<'_>, coords: &[Val], vels: 
                 continue;
             }
             let k = kin[l + 1];
-            let (col, col_rate) = if model.joints[model.links[l].joint].kind == JointKind::Revolute {
+            let (col, col_rate) = if model.joints[model.links[l].joint].kind == JointKind::Revolute
+            {
                 let a = vsub(p, r, k.origin);
                 let b = vsub(p, v, k.origin_rate);
                 (perp(p, a), perp(p, b))
@@ -429,7 +430,12 @@ fn tree(model: &Model, phase: usize, p: &mut Program<'_>, coords: &[Val], vels: 
 }
 
 /// Builds phase `phase`'s M, h, G and B into `p`.
-pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut Program<'_>) -> RecursiveDynamics {
+pub fn build(
+    model: &Model,
+    phase: usize,
+    input_matrix: &[Vec<ExprId>],
+    p: &mut Program<'_>,
+) -> RecursiveDynamics {
     let ph = &model.phases[phase];
     let n = ph.coords.len();
     let coords: Vec<Val> = (0..n).map(|i| p.q(i)).collect();
@@ -520,7 +526,11 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
                 (false, true) => {
                     let pc = perp(p, c.moment);
                     let pp = perp(p, c.momentum);
-                    (p.dot(kj.axis, pc), p.dot(kj.axis, pp), p.dot(pc, kj.axis_rate))
+                    (
+                        p.dot(kj.axis, pc),
+                        p.dot(kj.axis, pp),
+                        p.dot(pc, kj.axis_rate),
+                    )
                 }
                 (false, false) => {
                     let uu = p.dot(kj.axis, k.axis);
@@ -536,7 +546,10 @@ pub fn build(model: &Model, phase: usize, input_matrix: &[Vec<ExprId>], p: &mut 
         }
     }
     for s in &model.springs {
-        if let Some(d) = dof_links.iter().position(|&l| model.links[l].joint == s.joint) {
+        if let Some(d) = dof_links
+            .iter()
+            .position(|&l| model.links[l].joint == s.joint)
+        {
             let (v, _) = joint_value[&dof_links[d]];
             let r = p.sub(v, Val::P(s.rest));
             let f = p.mul(Val::P(s.stiffness), r);
@@ -652,8 +665,11 @@ fn subset_composites(
     let mut out: Vec<Option<(ExprId, V2, Val)>> = vec![None; nf];
     for &f in t.order.iter().rev() {
         let k = t.kin[f];
-        let (mut mass, mut moment, mut inertia) =
-            (own[f].0, rotate(p, k.cs, params(own[f].1)), Val::P(own[f].2));
+        let (mut mass, mut moment, mut inertia) = (
+            own[f].0,
+            rotate(p, k.cs, params(own[f].1)),
+            Val::P(own[f].2),
+        );
         for (l, link) in model.links.iter().enumerate() {
             if link.parent != f {
                 continue;
@@ -703,7 +719,11 @@ fn law_row(
     let frames = match law {
         Law::AngularMomentum { frames, .. } | Law::LinearMomentum { frames, .. } => frames,
     };
-    let in_set = |f: usize| frames.as_ref().is_none_or(|fs| fs.iter().any(|g| fmap(*g) == f));
+    let in_set = |f: usize| {
+        frames
+            .as_ref()
+            .is_none_or(|fs| fs.iter().any(|g| fmap(*g) == f))
+    };
     let sub = subset_composites(model, t, p, &in_set);
     let nx = 2 + t.dof_links.len();
     let zero = p.int(0);
@@ -789,7 +809,15 @@ pub fn impact_rows(
     let (mut a_minus, mut a_plus) = (Vec::new(), Vec::new());
     for law in &ev.laws {
         let (rm, inv) = law_row(model, &t_minus, p, law, &|i| i, &|f| f, None);
-        let (rp, _) = law_row(model, &t_plus, p, law, &|i| swap[i], &|f| ev.frame_map[f], inv);
+        let (rp, _) = law_row(
+            model,
+            &t_plus,
+            p,
+            law,
+            &|i| swap[i],
+            &|f| ev.frame_map[f],
+            inv,
+        );
         a_minus.push(rm);
         a_plus.push(rp);
     }
@@ -963,7 +991,12 @@ pub fn velocity_forces(model: &Model, phase: usize, p: &mut Program<'_>) -> Vec<
             acc
         })
         .collect();
-    let dof_of: HashMap<usize, usize> = t.dof_links.iter().enumerate().map(|(d, &l)| (l, d)).collect();
+    let dof_of: HashMap<usize, usize> = t
+        .dof_links
+        .iter()
+        .enumerate()
+        .map(|(d, &l)| (l, d))
+        .collect();
     let nf = model.frame_count();
     // outward: angular and origin accelerations
     let mut alpha = vec![zero; nf];
@@ -1119,9 +1152,16 @@ pub fn evaluate(
     let mut p = Program::new(arena, mask);
     let d = build(model, phase, input_matrix, &mut p);
     let ops = p.eval(vals, q, qd);
-    let m = d.mass.iter().map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect()).collect();
-    let h = d.coriolis.iter().map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect()).collect();
+    let m = d
+        .mass
+        .iter()
+        .map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect())
+        .collect();
+    let h = d
+        .coriolis
+        .iter()
+        .map(|r| r.iter().map(|v| p.value(*v, vals, &ops)).collect())
+        .collect();
     let g = d.gravity.iter().map(|v| p.value(*v, vals, &ops)).collect();
     (m, h, g)
 }
-

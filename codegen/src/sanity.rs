@@ -264,7 +264,10 @@ fn check_recursive_impact(
     let mut scratch = arena.clone();
     let mask = model.param_mask(arena);
     let mut p = crate::program::Program::new(&mut scratch, mask);
-    let (na, nb) = (model.phases[ev.from].coords.len(), model.phases[ev.to].coords.len());
+    let (na, nb) = (
+        model.phases[ev.from].coords.len(),
+        model.phases[ev.to].coords.len(),
+    );
     let before: Vec<_> = (0..na).map(|i| p.q(i)).collect();
     let after: Vec<_> = (0..nb).map(|i| p.qp(i)).collect();
     let (rm, rp) = crate::recursive::impact_rows(model, ei, &mut p, &before, &after);
@@ -282,7 +285,11 @@ fn check_recursive_impact(
         let ops = p.eval_with(&vals, &q, &[], &qp);
         for (i, (m, pl)) in rm.iter().zip(&rp).enumerate() {
             for (when, row, phase) in [("before", m, ev.from), ("after", pl, ev.to)] {
-                if let Some(v) = row.iter().map(|v| p.value(*v, &vals, &ops)).find(|v| !v.is_finite()) {
+                if let Some(v) = row
+                    .iter()
+                    .map(|v| p.value(*v, &vals, &ops))
+                    .find(|v| !v.is_finite())
+                {
                     let state = describe_state(model, arena, phase, &vals);
                     return Err(non_finite_error(
                         model,

@@ -3,7 +3,10 @@
 
 use stride_codegen::mechanics::VelocityMap;
 use stride_codegen::program::Program;
-use stride_codegen::{chain::{chain_model_with, tree_model}, derive, recursive, Derived};
+use stride_codegen::{
+    chain::{chain_model_with, tree_model},
+    derive, recursive, Derived,
+};
 
 /// Largest |recursive − expanded| of M, h and G over a phase, relative to the largest entry.
 fn disagreement(d: &mut Derived, phase: usize, trials: usize) -> f64 {
@@ -39,7 +42,11 @@ fn disagreement(d: &mut Derived, phase: usize, trials: usize) -> f64 {
             &q,
             &qd,
         );
-        let scale = m.iter().flatten().chain(&g).fold(1.0f64, |a, v| a.max(v.abs()));
+        let scale = m
+            .iter()
+            .flatten()
+            .chain(&g)
+            .fold(1.0f64, |a, v| a.max(v.abs()));
         // h q̇ by Newton–Euler equals the Christoffel matrix times q̇
         {
             let mask = d.model.param_mask(&d.arena);
@@ -82,7 +89,12 @@ fn backends_agree_on_every_shipped_model() {
         for p in 0..d.model.phases.len() {
             let e = disagreement(&mut d, p, 6);
             eprintln!("{} {}: {e:e}", f.display(), d.model.phases[p].name);
-            assert!(e < 1e-12, "{} phase {}: {e:e}", f.display(), d.model.phases[p].name);
+            assert!(
+                e < 1e-12,
+                "{} phase {}: {e:e}",
+                f.display(),
+                d.model.phases[p].name
+            );
         }
     }
 }
@@ -111,7 +123,10 @@ fn backends_agree_on_branched_trees() {
 /// Largest |recursive − expanded| of an impact's A⁻ and A⁺ rows, relative to the largest entry.
 fn impact_disagreement(d: &mut Derived, ei: usize) -> f64 {
     let ev = &d.model.events[ei];
-    let VelocityMap::Impact { a_minus, a_plus, .. } = &d.system.events[ei].velocity else {
+    let VelocityMap::Impact {
+        a_minus, a_plus, ..
+    } = &d.system.events[ei].velocity
+    else {
         return 0.0;
     };
     let (from, to) = (&d.model.phases[ev.from], &d.model.phases[ev.to]);
@@ -119,24 +134,43 @@ fn impact_disagreement(d: &mut Derived, ei: usize) -> f64 {
     for p in &d.model.params {
         vals[d.arena.symbol_index(p.sym).unwrap() as usize] = p.value;
     }
-    let q: Vec<f64> = (0..from.coords.len()).map(|i| 0.3 + 0.41 * i as f64).collect();
+    let q: Vec<f64> = (0..from.coords.len())
+        .map(|i| 0.3 + 0.41 * i as f64)
+        .collect();
     let qp: Vec<f64> = if ev.from == ev.to {
         q.clone()
     } else {
-        (0..to.coords.len()).map(|i| -0.5 + 0.37 * i as f64).collect()
+        (0..to.coords.len())
+            .map(|i| -0.5 + 0.37 * i as f64)
+            .collect()
     };
-    for (s, v) in from.coord_syms.iter().zip(&q).chain(to.coord_syms.iter().zip(&qp)) {
+    for (s, v) in from
+        .coord_syms
+        .iter()
+        .zip(&q)
+        .chain(to.coord_syms.iter().zip(&qp))
+    {
         vals[d.arena.symbol_index(*s).unwrap() as usize] = *v;
     }
-    let want_m: Vec<Vec<f64>> = a_minus.iter().map(|r| r.iter().map(|e| d.arena.eval(*e, &vals)).collect()).collect();
-    let want_p: Vec<Vec<f64>> = a_plus.iter().map(|r| r.iter().map(|e| d.arena.eval(*e, &vals)).collect()).collect();
+    let want_m: Vec<Vec<f64>> = a_minus
+        .iter()
+        .map(|r| r.iter().map(|e| d.arena.eval(*e, &vals)).collect())
+        .collect();
+    let want_p: Vec<Vec<f64>> = a_plus
+        .iter()
+        .map(|r| r.iter().map(|e| d.arena.eval(*e, &vals)).collect())
+        .collect();
     let mask = d.model.param_mask(&d.arena);
     let mut p = Program::new(&mut d.arena, mask);
     let before: Vec<_> = (0..q.len()).map(|i| p.q(i)).collect();
     let after: Vec<_> = (0..qp.len()).map(|i| p.qp(i)).collect();
     let (rm, rp) = recursive::impact_rows(&d.model, ei, &mut p, &before, &after);
     let ops = p.eval_with(&vals, &q, &[], &qp);
-    let scale = want_m.iter().chain(&want_p).flatten().fold(1.0f64, |a, v| a.max(v.abs()));
+    let scale = want_m
+        .iter()
+        .chain(&want_p)
+        .flatten()
+        .fold(1.0f64, |a, v| a.max(v.abs()));
     let mut worst: f64 = 0.0;
     for (rows, want) in [(&rm, &want_m), (&rp, &want_p)] {
         assert_eq!(rows.len(), want.len());
@@ -156,11 +190,19 @@ fn impact_matrices_agree() {
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .map(|f| (f.display().to_string(), std::fs::read_to_string(&f).unwrap()))
+        .map(|f| {
+            (
+                f.display().to_string(),
+                std::fs::read_to_string(&f).unwrap(),
+            )
+        })
         .collect();
     cases.sort();
     for n in [2, 5, 8] {
-        cases.push((format!("model/chain{n}.toml"), chain_model_with(n, Some("expanded"))));
+        cases.push((
+            format!("model/chain{n}.toml"),
+            chain_model_with(n, Some("expanded")),
+        ));
     }
     let mut impacts = 0;
     for (path, text) in cases {
@@ -187,7 +229,12 @@ fn point_disagreement(d: &mut Derived, phase: usize) -> f64 {
     }
     let q: Vec<f64> = (0..n).map(|i| 0.9 - 0.33 * i as f64).collect();
     let qd: Vec<f64> = (0..n).map(|i| -0.4 + 0.29 * i as f64).collect();
-    for (s, v) in ph.coord_syms.iter().zip(&q).chain(ph.vel_syms.iter().zip(&qd)) {
+    for (s, v) in ph
+        .coord_syms
+        .iter()
+        .zip(&q)
+        .chain(ph.vel_syms.iter().zip(&qd))
+    {
         vals[d.arena.symbol_index(*s).unwrap() as usize] = *v;
     }
     let points = d.system.phases[phase].points.clone();
@@ -227,10 +274,18 @@ fn point_kinematics_agree() {
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .map(|f| (f.display().to_string(), std::fs::read_to_string(&f).unwrap()))
+        .map(|f| {
+            (
+                f.display().to_string(),
+                std::fs::read_to_string(&f).unwrap(),
+            )
+        })
         .collect();
     cases.sort();
-    cases.push(("model/chain6.toml".into(), chain_model_with(6, Some("expanded"))));
+    cases.push((
+        "model/chain6.toml".into(),
+        chain_model_with(6, Some("expanded")),
+    ));
     cases.push(("model/tree7.toml".into(), tree_model(7, Some("expanded"))));
     for (path, text) in cases {
         let mut d = derive(&path, &text).unwrap();
@@ -254,16 +309,27 @@ fn every_shipped_model_compiles_with_either_backend() {
         let path = f.display().to_string();
         let text = std::fs::read_to_string(&f).unwrap();
         assert_eq!(text.matches("[model]\n").count(), 1, "{path}");
-        let with = |b: &str| text.replacen("[model]\n", &format!("[model]\nbackend = \"{b}\"\n"), 1);
+        let with =
+            |b: &str| text.replacen("[model]\n", &format!("[model]\nbackend = \"{b}\"\n"), 1);
         let auto = stride_codegen::compile(&path, &text).unwrap();
         let expanded = stride_codegen::compile(&path, &with("expanded")).unwrap();
         // "auto" keeps the expanded form for every shipped phase: the same code
-        assert_eq!(auto.code, expanded.code, "{path}: auto differs from expanded");
+        assert_eq!(
+            auto.code, expanded.code,
+            "{path}: auto differs from expanded"
+        );
         let rec = stride_codegen::compile(&path, &with("recursive")).unwrap();
-        assert!(rec.code.contains("computed by the recursive backend"), "{path}");
+        assert!(
+            rec.code.contains("computed by the recursive backend"),
+            "{path}"
+        );
         for c in rec.costs.iter().filter(|c| c.name.ends_with("::dynamics")) {
             let e = expanded.costs.iter().find(|x| x.name == c.name).unwrap();
-            assert!(c.ops.total() > 0 && e.ops.total() <= c.ops.total(), "{path} {}", c.name);
+            assert!(
+                c.ops.total() > 0 && e.ops.total() <= c.ops.total(),
+                "{path} {}",
+                c.name
+            );
         }
     }
 }

@@ -1353,6 +1353,14 @@ fn the_readme_error_example_is_what_codegen_prints() {
 #[test]
 fn an_unknown_backend_is_refused_at_its_value() {
     let text = mutate("gravity = \"g\"", "gravity = \"g\"\nbackend = \"fast\"");
-    let d = refused(&text, "backend = \"fast\"", "\"fast\"", "unknown backend `fast`");
-    assert!(d.to_string().contains("recursive"), "the help names the backends: {d}");
+    let d = refused(
+        &text,
+        "backend = \"fast\"",
+        "\"fast\"",
+        "unknown backend `fast`",
+    );
+    assert!(
+        d.to_string().contains("recursive"),
+        "the help names the backends: {d}"
+    );
 }
