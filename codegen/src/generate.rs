@@ -306,6 +306,22 @@ fn emit_dynamics(
     (body, em.ops)
 }
 
+/// Operations per call of the expanded backend's `dynamics` of phase `ph`, emitted into
+/// `arena` and `hoist` (scratch copies: see [`crate::backend`]).
+pub fn expanded_dynamics_cost(
+    arena: &mut Arena,
+    hoist: &mut Hoist,
+    param_mask: u128,
+    ph: &PhaseSystem,
+    lp: &crate::lower::Phase,
+) -> usize {
+    let mut em = Emitter::new(arena, hoist, param_mask, true);
+    bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+    em.prepare(&dynamics_roots(ph, false));
+    dynamics_tokens(&mut em, ph, lp);
+    em.ops.total()
+}
+
 /// The body of a function returning the scalar `e` of the state (`q` and, `with_qd`, `q̇`).
 fn emit_scalar(
     ctx: &mut Ctx<'_>,
@@ -334,13 +350,27 @@ struct PhaseBodies {
 }
 
 /// [`PhaseBodies`] of phase `ph`, recording their costs.
-fn phase_bodies(ctx: &mut Ctx<'_>, ph: &PhaseSystem, lp: &crate::lower::Phase) -> PhaseBodies {
+fn phase_bodies(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    ph: &PhaseSystem,
+    lp: &crate::lower::Phase,
+) -> PhaseBodies {
     let pname = &ph.name;
-    let (dynamics, dyn_ops) = emit_dynamics(ctx, ph, lp, false);
-    let (derivatives, der_ops) = emit_dynamics(ctx, ph, lp, true);
+    let ((dynamics, dyn_ops), (derivatives, der_ops), (kinetic, ke_ops)) = match ph.backend {
+        crate::lower::Backend::Recursive => (
+            emit_recursive(ctx, model, ph, false),
+            emit_recursive(ctx, model, ph, true),
+            emit_recursive_kinetic(ctx, model, ph),
+        ),
+        _ => (
+            emit_dynamics(ctx, ph, lp, false),
+            emit_dynamics(ctx, ph, lp, true),
+            emit_scalar(ctx, lp, ph.kinetic, true),
+        ),
+    };
     ctx.cost(format!("{pname}::dynamics"), dyn_ops);
     ctx.cost(format!("{pname}::derivatives"), der_ops);
-    let (kinetic, ke_ops) = emit_scalar(ctx, lp, ph.kinetic, true);
     ctx.cost(format!("{pname}::kinetic_energy"), ke_ops);
     let (potential, pe_ops) = emit_scalar(ctx, lp, ph.potential, false);
     ctx.cost(format!("{pname}::potential_energy"), pe_ops);
@@ -350,6 +380,140 @@ fn phase_bodies(ctx: &mut Ctx<'_>, ph: &PhaseSystem, lp: &crate::lower::Phase) -
         kinetic,
         potential,
     }
+}
+
+/// The body of a phase's `dynamics` or, with `derivatives`, of its `derivatives`, from the
+/// recursive backend's program (see [`crate::recursive`]): the same values and layout as
+/// [`emit_dynamics`], the derivatives by q as forward-mode tangents of the program.
+fn emit_recursive(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    ph: &PhaseSystem,
+    derivatives: bool,
+) -> (TokenStream, OpCount) {
+    let rt = ctx.rt.clone();
+    let (n, u) = (ph.coords.len(), ph.inputs.len());
+    let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
+    let d = crate::recursive::build(model, ph.index, &ph.input_matrix, &mut p);
+    let mut outputs: Vec<crate::program::Val> = Vec::new();
+    for r in 0..n {
+        outputs.extend(&d.mass[r]);
+    }
+    for r in 0..n {
+        outputs.extend(&d.coriolis[r]);
+    }
+    outputs.extend(&d.gravity);
+    for r in 0..n {
+        outputs.extend(&d.input[r]);
+    }
+    let base = outputs.len();
+    if derivatives {
+        let hq = crate::recursive::velocity_forces(model, ph.index, &mut p);
+        for m in 0..n {
+            for r in 0..n {
+                for c in 0..n {
+                    let t = p.tangent(d.mass[r.min(c)][r.max(c)], m);
+                    outputs.push(t);
+                }
+            }
+        }
+        for k in 0..n {
+            for m in 0..n {
+                let t = p.tangent(hq[k], m);
+                outputs.push(t);
+            }
+        }
+        for k in 0..n {
+            for m in 0..n {
+                let t = p.tangent(d.gravity[k], m);
+                outputs.push(t);
+            }
+        }
+        if ph.derivatives.input.is_some() {
+            for m in 0..n {
+                for r in 0..n {
+                    for c in 0..u {
+                        let t = p.tangent(d.input[r][c], m);
+                        outputs.push(t);
+                    }
+                }
+            }
+        }
+    }
+    let mut e = p.emit(&mut ctx.hoist, &outputs);
+    let out = &e.outputs;
+    let m_tok = &out[..n * n];
+    let h_tok = &out[n * n..2 * n * n];
+    let g_tok = &out[2 * n * n..2 * n * n + n];
+    let b_tok = &out[2 * n * n + n..base];
+    let stmts = &e.stmts;
+    let dynamics = quote! {
+        #rt::codegen_api::Dynamics {
+            mass: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#m_tok),*]),
+            coriolis: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#h_tok),*]),
+            gravity: SVector::<f64, #n>::from_column_slice(&[#(#g_tok),*]),
+            input: SMatrix::<f64, #n, #u>::from_row_slice(&[#(#b_tok),*]),
+        }
+    };
+    if !derivatives {
+        return (quote!(#(#stmts)* #dynamics), e.ops);
+    }
+    let mut at = base;
+    let mut take = |len: usize| {
+        let s = &out[at..at + len];
+        at += len;
+        s
+    };
+    let dm: Vec<TokenStream> = (0..n)
+        .map(|_| {
+            let t = take(n * n);
+            quote!(SMatrix::<f64, #n, #n>::from_row_slice(&[#(#t),*]))
+        })
+        .collect();
+    let dh = take(n * n);
+    let dg = take(n * n);
+    let db = if ph.derivatives.input.is_some() {
+        let per_q: Vec<TokenStream> = (0..n)
+            .map(|_| {
+                let t = take(n * u);
+                quote!(SMatrix::<f64, #n, #u>::from_row_slice(&[#(#t),*]))
+            })
+            .collect();
+        quote!(Some([#(#per_q),*]))
+    } else {
+        quote!(None)
+    };
+    let body = quote! {
+        #(#stmts)*
+        let dynamics = #dynamics;
+        let coriolis = dynamics.coriolis;
+        (
+            dynamics,
+            #rt::codegen_api::DynamicsDerivatives {
+                mass: [#(#dm),*],
+                coriolis_q: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#dh),*]),
+                coriolis_qd: coriolis * 2.0,
+                gravity: SMatrix::<f64, #n, #n>::from_row_slice(&[#(#dg),*]),
+                input: #db,
+            },
+        )
+    };
+    e.ops.mul += n * n;
+    (body, e.ops)
+}
+
+/// The body of a phase's `kinetic_energy` from the recursive backend: ½ q̇ᵀ M q̇.
+fn emit_recursive_kinetic(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    ph: &PhaseSystem,
+) -> (TokenStream, OpCount) {
+    let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
+    let d = crate::recursive::build(model, ph.index, &ph.input_matrix, &mut p);
+    let t = crate::recursive::kinetic_energy(&mut p, &d.mass);
+    let e = p.emit(&mut ctx.hoist, &[t]);
+    let (stmts, t) = (&e.stmts, &e.outputs[0]);
+    (quote!(#(#stmts)* #t), e.ops)
 }
 
 /// A phase's point kinematics: one function per point (and one for its position alone),
@@ -363,6 +527,7 @@ struct PointFunctions {
 /// `point_i` (position, Jacobian and J̇·q̇ of point `i`) and `position_i` for every point.
 fn point_functions(
     ctx: &mut Ctx<'_>,
+    model: &Model,
     ph: &PhaseSystem,
     lp: &crate::lower::Phase,
 ) -> PointFunctions {
@@ -376,20 +541,40 @@ fn point_functions(
     for (i, p) in ph.points.iter().enumerate() {
         let fname = format_ident!("point_{}", i);
         let pos_name = format_ident!("position_{}", i);
-        let mut em = ctx.emitter();
-        bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
-        let roots: Vec<ExprId> = p
-            .position
-            .iter()
-            .chain(p.jacobian.iter().flatten())
-            .chain(&p.jdot_qd)
-            .copied()
-            .collect();
-        em.prepare(&roots);
-        let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
-        let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
-        let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
-        let stmts = em.take_statements();
+        let (stmts, pos, jac, jd) = if p.jacobian.is_empty() && n > 0 {
+            // the recursive backend's phase: J and J̇·q̇ by the tree pass
+            let mut prog = crate::program::Program::new(ctx.arena, ctx.param_mask);
+            let v = crate::recursive::point_values(model, ph.index, &mut prog, i, true);
+            let mut outputs = v.position.to_vec();
+            for r in 0..2 {
+                outputs.extend(v.jacobian.iter().map(|c| c[r]));
+            }
+            outputs.extend(v.jdot_qd);
+            let e = prog.emit(&mut ctx.hoist, &outputs);
+            let o = &e.outputs;
+            let jac = &o[2..2 + 2 * n];
+            (
+                e.stmts.clone(),
+                [o[0].clone(), o[1].clone()],
+                quote!([#(#jac),*]),
+                [o[2 + 2 * n].clone(), o[3 + 2 * n].clone()],
+            )
+        } else {
+            let mut em = ctx.emitter();
+            bind_state(&mut em, &lp.coord_syms, &lp.vel_syms);
+            let roots: Vec<ExprId> = p
+                .position
+                .iter()
+                .chain(p.jacobian.iter().flatten())
+                .chain(&p.jdot_qd)
+                .copied()
+                .collect();
+            em.prepare(&roots);
+            let pos = [em.expr(p.position[0]), em.expr(p.position[1])];
+            let jac = row_major(2, n, |r, c| em.expr(p.jacobian[c][r]));
+            let jd = [em.expr(p.jdot_qd[0]), em.expr(p.jdot_qd[1])];
+            (em.take_statements(), pos, jac, jd)
+        };
         let (px, py) = (&pos[0], &pos[1]);
         let (jx, jy) = (&jd[0], &jd[1]);
         let doc = format!("Position, velocity Jacobian and J̇·q̇ of point `{}`.", p.name);
@@ -438,8 +623,17 @@ fn phase_constants(ctx: &Ctx<'_>, ph: &PhaseSystem) -> TokenStream {
     let point_index: Vec<usize> = (0..npoints).collect();
     let coord_idents: Vec<_> = coords.iter().map(|c| ident(c)).collect();
     let coord_index: Vec<usize> = (0..n).collect();
-    let tex_m = latex::matrix(ctx.arena, &ph.mass);
-    let tex_h = latex::matrix(ctx.arena, &ph.coriolis);
+    let (tex_m, tex_h) = if ph.expanded() {
+        (
+            latex::matrix(ctx.arena, &ph.mass),
+            latex::matrix(ctx.arena, &ph.coriolis),
+        )
+    } else {
+        let note = |what: &str| {
+            format!("\\text{{{what} is computed by the recursive backend (per-link recursions); no closed form is derived for this phase}}")
+        };
+        (note("M"), note("h"))
+    };
     let tex_g = latex::matrix(
         ctx.arena,
         &ph.gravity.iter().map(|e| vec![*e]).collect::<Vec<_>>(),
@@ -593,8 +787,8 @@ fn emit_phase(
     let ph = &system.phases[pi];
     let lp = &model.phases[pi];
     let sizes = (ph.coords.len(), ph.inputs.len());
-    let bodies = phase_bodies(ctx, ph, lp);
-    let points = point_functions(ctx, ph, lp);
+    let bodies = phase_bodies(ctx, model, ph, lp);
+    let points = point_functions(ctx, model, ph, lp);
     let constants = phase_constants(ctx, ph);
     let rt = &ctx.rt;
     let functions = phase_functions(rt, sizes, &bodies, &points);
@@ -675,9 +869,17 @@ struct EventSides<'m> {
 
 /// [`EventMap`] of `ev`: q⁺ and the frame shift, then either q̇⁺ by kinematic continuity or
 /// the momentum matrices of the impact.
-fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> EventMap {
+fn event_map(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    (ei, ev): (usize, &EventSystem),
+    sides: &EventSides<'_>,
+) -> EventMap {
     let rt = ctx.rt.clone();
     let (na, nb) = (sides.src.coords.len(), sides.dst.coords.len());
+    if let VelocityMap::RecursiveImpact { laws } = &ev.velocity {
+        return recursive_impact_map(ctx, model, (ei, ev), sides, laws);
+    }
     let mut em = ctx.emitter();
     bind_state(&mut em, &sides.src.coord_syms, &sides.src.vel_syms);
     let mut roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
@@ -686,6 +888,7 @@ fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> Eve
         VelocityMap::Impact {
             a_minus, a_plus, ..
         } => roots.extend(a_minus.iter().chain(a_plus).flatten()),
+        VelocityMap::RecursiveImpact { .. } => {}
     }
     em.prepare(&roots);
     let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
@@ -749,6 +952,67 @@ fn event_map(ctx: &mut Ctx<'_>, ev: &EventSystem, sides: &EventSides<'_>) -> Eve
                 laws: laws.clone(),
             }
         }
+        VelocityMap::RecursiveImpact { .. } => unreachable!("handled above"),
+    }
+}
+
+/// [`event_map`] of an impact of the recursive backend: q⁺ and the frame shift as in the
+/// expanded form, then A⁻ and A⁺ from [`crate::recursive::impact_rows`].
+fn recursive_impact_map(
+    ctx: &mut Ctx<'_>,
+    model: &Model,
+    (ei, ev): (usize, &EventSystem),
+    sides: &EventSides<'_>,
+    laws: &[String],
+) -> EventMap {
+    let rt = ctx.rt.clone();
+    let (na, nb) = (sides.src.coords.len(), sides.dst.coords.len());
+    let (mut stmts, fs, mut ops) = {
+        let mut em = ctx.emitter();
+        bind_state(&mut em, &sides.src.coord_syms, &sides.src.vel_syms);
+        let roots: Vec<ExprId> = ev.q_plus.iter().chain(&ev.frame_shift).copied().collect();
+        em.prepare(&roots);
+        let qp: Vec<TokenStream> = ev.q_plus.iter().map(|e| em.expr(*e)).collect();
+        let fs = [em.expr(ev.frame_shift[0]), em.expr(ev.frame_shift[1])];
+        em.push_statement(quote!(let qp: [f64; #nb] = [#(#qp),*];));
+        (em.take_statements(), fs, em.ops)
+    };
+    let mut p = crate::program::Program::new(ctx.arena, ctx.param_mask);
+    let before: Vec<_> = (0..na).map(|i| p.q(i)).collect();
+    let after: Vec<_> = (0..nb).map(|i| p.qp(i)).collect();
+    let (rm, rp) = crate::recursive::impact_rows(model, ei, &mut p, &before, &after);
+    let k = rm.len();
+    let outputs: Vec<_> = rm.iter().chain(&rp).flatten().copied().collect();
+    let e = p.emit(&mut ctx.hoist, &outputs);
+    stmts.extend(e.stmts);
+    ops.add += e.ops.add;
+    ops.mul += e.ops.mul;
+    ops.div += e.ops.div;
+    ops.call += e.ops.call;
+    let (am, ap) = e.outputs.split_at(k * na);
+    let (fx, fy) = (&fs[0], &fs[1]);
+    let items = quote! {
+        /// Descriptions of the conserved quantities (rows of A⁻ and A⁺).
+        pub const LAWS: [&str; #k] = [#(#laws),*];
+
+        /// q⁺ and the momentum matrices of `A⁺(q⁺) q̇⁺ = A⁻(q⁻) q̇⁻`.
+        pub fn matrices(model: &Model, q: &SVector<f64, #na>) -> #rt::codegen_api::ImpactMatrices<#na, #nb> {
+            let c = &model.c;
+            #(#stmts)*
+            #rt::codegen_api::ImpactMatrices {
+                q_plus: SVector::<f64, #nb>::from_column_slice(&qp),
+                a_minus: SMatrix::<f64, #nb, #na>::from_row_slice(&[#(#am),*]),
+                a_plus: SMatrix::<f64, #nb, #nb>::from_row_slice(&[#(#ap),*]),
+                frame_shift: Vector2::new(#fx, #fy),
+            }
+        }
+    };
+    let apply_body = quote!(#rt::codegen_api::resolve_impact(&matrices(model, q), qd));
+    EventMap {
+        items,
+        apply_body,
+        ops,
+        laws: laws.to_vec(),
     }
 }
 
@@ -901,6 +1165,12 @@ fn event_entry(
             latex::matrix(ctx.arena, a_minus),
             latex::matrix(ctx.arena, a_plus),
         ),
+        VelocityMap::RecursiveImpact { .. } => {
+            let note = |m: &str| {
+                format!("\\text{{{m} is computed by the recursive backend (per-law composites); no closed form is derived}}")
+            };
+            (String::new(), note("A^-"), note("A^+"))
+        }
     };
     quote! {
         #rt::codegen_api::EventEntry {
@@ -953,7 +1223,7 @@ fn emit_event(
     ctx.cost(format!("{ename}::guard"), guard_ops);
     let (gradient_body, gradient_ops) = guard_gradient_body(ctx, ev, sides.src);
     ctx.cost(format!("{ename}::guard_gradient"), gradient_ops);
-    let map = event_map(ctx, ev, &sides);
+    let map = event_map(ctx, model, (ei, ev), &sides);
     let map_fn = if map.laws.is_empty() {
         "apply"
     } else {

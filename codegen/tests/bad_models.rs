@@ -1368,3 +1368,18 @@ fn actuator_limit_that_is_not_positive() {
         refused(&text, &to, bad, "an actuator's limit must be positive and finite");
     }
 }
+
+#[test]
+fn an_unknown_backend_is_refused_at_its_value() {
+    let text = mutate("gravity = \"g\"", "gravity = \"g\"\nbackend = \"fast\"");
+    let d = refused(
+        &text,
+        "backend = \"fast\"",
+        "\"fast\"",
+        "unknown backend `fast`",
+    );
+    assert!(
+        d.to_string().contains("recursive"),
+        "the help names the backends: {d}"
+    );
+}
