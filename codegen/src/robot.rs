@@ -264,9 +264,27 @@ fn lower_limits(source: &Source, r: &RobotSection) -> Result<ContactLimits, Diag
     };
     let l = l.get_ref();
     let fields: [(&Option<Spanned<f64>>, &mut f64, f64, &str, &str); 3] = [
-        (&l.friction, &mut out.friction, f64::INFINITY, "friction", "a friction coefficient μ ≥ 0, e.g. friction = 0.8"),
-        (&l.min_normal_fraction, &mut out.min_normal_fraction, 1.0, "min_normal_fraction", "a fraction of the weight in [0, 1), e.g. min_normal_fraction = 0.05"),
-        (&l.min_spring, &mut out.min_spring, f64::INFINITY, "min_spring", "a length ≥ 0 in the spring coordinate's unit, e.g. min_spring = 0.3"),
+        (
+            &l.friction,
+            &mut out.friction,
+            f64::INFINITY,
+            "friction",
+            "a friction coefficient μ ≥ 0, e.g. friction = 0.8",
+        ),
+        (
+            &l.min_normal_fraction,
+            &mut out.min_normal_fraction,
+            1.0,
+            "min_normal_fraction",
+            "a fraction of the weight in [0, 1), e.g. min_normal_fraction = 0.05",
+        ),
+        (
+            &l.min_spring,
+            &mut out.min_spring,
+            f64::INFINITY,
+            "min_spring",
+            "a length ≥ 0 in the spring coordinate's unit, e.g. min_spring = 0.3",
+        ),
     ];
     for (given, slot, upper, name, help) in fields {
         if let Some(v) = given {

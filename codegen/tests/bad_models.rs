@@ -1246,15 +1246,30 @@ fn robot_roles_that_do_not_fit_the_model_are_refused_where_they_stand() {
             "unknown parameter `mass`",
         ),
         ("speed = 3.0", "speed = -3.0", "-3.0", "not negative"),
-        ("friction = 0.8", "friction = -0.8", "-0.8", "`friction` cannot be -0.8"),
+        (
+            "friction = 0.8",
+            "friction = -0.8",
+            "-0.8",
+            "`friction` cannot be -0.8",
+        ),
         (
             "min_normal_fraction = 0.05",
             "min_normal_fraction = 1.5",
             "1.5",
             "`min_normal_fraction` cannot be 1.5",
         ),
-        ("min_spring = 0.4", "min_spring = nan", "nan", "`min_spring` cannot be"),
-        ("min_spring = 0.4", "min_stop = 0.4", "min_stop", "unknown field"),
+        (
+            "min_spring = 0.4",
+            "min_spring = nan",
+            "nan",
+            "`min_spring` cannot be",
+        ),
+        (
+            "min_spring = 0.4",
+            "min_stop = 0.4",
+            "min_stop",
+            "unknown field",
+        ),
         (
             "q2 = \"-2*alpha\"",
             "q9 = \"-2*alpha\"",
@@ -1365,7 +1380,12 @@ fn actuator_limit_that_is_not_positive() {
     for bad in ["-200.0", "0.0", "inf"] {
         let to = from.replace("200.0", bad);
         let text = mutate(from, &to);
-        refused(&text, &to, bad, "an actuator's limit must be positive and finite");
+        refused(
+            &text,
+            &to,
+            bad,
+            "an actuator's limit must be positive and finite",
+        );
     }
 }
 

@@ -283,7 +283,11 @@ fn margins(c: &Check, l: &Limits, has_spring: bool) -> Margins {
             .fold(0.0, f64::max)
     };
     Margins {
-        min_normal_force: c.stance.iter().map(|s| s.normal).fold(f64::INFINITY, f64::min),
+        min_normal_force: c
+            .stance
+            .iter()
+            .map(|s| s.normal)
+            .fold(f64::INFINITY, f64::min),
         min_normal_allowed: l.min_normal,
         max_friction_ratio: c
             .stance
@@ -300,13 +304,23 @@ fn margins(c: &Check, l: &Limits, has_spring: bool) -> Margins {
         max_input_ratio: ratio(&ps, &l.stance).max(ratio(&pf, &l.flight)),
         peak_stance_inputs: ps,
         peak_flight_inputs: pf,
-        min_spring: has_spring.then(|| c.stance.iter().map(|s| s.spring).fold(f64::INFINITY, f64::min)),
+        min_spring: has_spring.then(|| {
+            c.stance
+                .iter()
+                .map(|s| s.spring)
+                .fold(f64::INFINITY, f64::min)
+        }),
         min_spring_allowed: l.min_spring,
     }
 }
 
 /// A schedule's grid for a stance of duration `stance_duration`: the nodes span 98 % of it.
-pub fn grid_for(stance_duration: f64, nodes: usize, stance_inputs: usize, flight_inputs: usize) -> Schedule {
+pub fn grid_for(
+    stance_duration: f64,
+    nodes: usize,
+    stance_inputs: usize,
+    flight_inputs: usize,
+) -> Schedule {
     Schedule::zero(0.98 * stance_duration, nodes, stance_inputs, flight_inputs)
 }
 
@@ -346,20 +360,29 @@ pub fn solve_at(
     let mut refinements = 0;
     loop {
         let hessian = initial_hessian(&problem);
-        let solution = solve(&mut problem, &z, hessian, &o.sqp, &mut progress).map_err(|e| match e {
-            SqpError::Start(f) => ActiveError::Start(f),
-            SqpError::Qp { error, .. } => ActiveError::Qp { speed, reason: error.to_string() },
-            SqpError::NoConvergence { iterations, kkt, .. } => ActiveError::NoConvergence {
-                speed,
-                iterations,
-                kkt_residual: kkt.residual(),
-            },
-        })?;
+        let solution =
+            solve(&mut problem, &z, hessian, &o.sqp, &mut progress).map_err(|e| match e {
+                SqpError::Start(f) => ActiveError::Start(f),
+                SqpError::Qp { error, .. } => ActiveError::Qp {
+                    speed,
+                    reason: error.to_string(),
+                },
+                SqpError::NoConvergence {
+                    iterations, kkt, ..
+                } => ActiveError::NoConvergence {
+                    speed,
+                    iterations,
+                    kkt_residual: kkt.residual(),
+                },
+            })?;
         z = solution.z.clone();
         let (x, schedule) = problem.unpack(&z);
-        let check = map
-            .check(&x, &schedule, o.check_samples)
-            .map_err(|f| ActiveError::CheckFailed { speed, reason: f.to_string() })?;
+        let check =
+            map.check(&x, &schedule, o.check_samples)
+                .map_err(|f| ActiveError::CheckFailed {
+                    speed,
+                    reason: f.to_string(),
+                })?;
         let (violation, at) = worst_violation(&check, &limits, weight);
         if violation > o.check_tolerance {
             if refinements >= o.refinements {
@@ -451,17 +474,30 @@ fn open_loop_multipliers(eq_jac: &DMatrix<f64>, d: usize) -> Vec<(f64, f64)> {
     for i in 0..d {
         jac[(i, i)] += 1.0;
     }
-    let mut m: Vec<(f64, f64)> = jac.complex_eigenvalues().iter().map(|c| (c.re, c.im)).collect();
+    let mut m: Vec<(f64, f64)> = jac
+        .complex_eigenvalues()
+        .iter()
+        .map(|c| (c.re, c.im))
+        .collect();
     m.sort_by(|a, b| b.0.hypot(b.1).total_cmp(&a.0.hypot(a.1)));
     m
 }
 
 /// The start for a passive gait: its section state and zero inputs on a grid for its stance.
-pub fn passive_start(map: &dyn ActiveMap, x: &[f64], o: &ActiveOptions) -> Result<Start, ActiveError> {
+pub fn passive_start(
+    map: &dyn ActiveMap,
+    x: &[f64],
+    o: &ActiveOptions,
+) -> Result<Start, ActiveError> {
     let step = map.section().apply(x).map_err(ActiveError::Start)?;
     Ok(Start {
         x: x.to_vec(),
-        schedule: grid_for(step.stance_duration, o.nodes, map.stance_inputs().len(), map.flight_inputs().len()),
+        schedule: grid_for(
+            step.stance_duration,
+            o.nodes,
+            map.stance_inputs().len(),
+            map.flight_inputs().len(),
+        ),
     })
 }
 
@@ -501,15 +537,24 @@ pub fn continue_to(
     let mut step = o.speed_step.abs().max(1e-3);
     let mut last_error = None;
     for _ in 0..o.max_solves {
-        let done = family.last().is_some_and(|g| (g.speed - target).abs() < 1e-9);
+        let done = family
+            .last()
+            .is_some_and(|g| (g.speed - target).abs() < 1e-9);
         if done {
-            return ActiveFamily { gaits: family, stopped: None };
+            return ActiveFamily {
+                gaits: family,
+                stopped: None,
+            };
         }
         let next = if family.is_empty() {
             speed
         } else {
             let s = speed + direction * step;
-            if direction * (s - target) > 0.0 { target } else { s }
+            if direction * (s - target) > 0.0 {
+                target
+            } else {
+                s
+            }
         };
         match solve_at(map, next, &current, o, |_, _, _| {}) {
             Ok(g) => {
@@ -521,7 +566,10 @@ pub fn continue_to(
             }
             Err(e) => {
                 if family.is_empty() {
-                    return ActiveFamily { gaits: family, stopped: Some(e) };
+                    return ActiveFamily {
+                        gaits: family,
+                        stopped: Some(e),
+                    };
                 }
                 step *= 0.5;
                 last_error = Some(e);
@@ -539,5 +587,8 @@ pub fn continue_to(
             reason: "the solve bound was reached".into(),
         })),
     });
-    ActiveFamily { gaits: family, stopped }
+    ActiveFamily {
+        gaits: family,
+        stopped,
+    }
 }

@@ -93,16 +93,32 @@ impl GaitProblem<'_> {
 
     /// Number of decision variables.
     pub fn dim(&self) -> usize {
-        self.dim_x() + self.grid.stance.len() + if self.passive_flight { 0 } else { self.grid.flight.len() }
+        self.dim_x()
+            + self.grid.stance.len()
+            + if self.passive_flight {
+                0
+            } else {
+                self.grid.flight.len()
+            }
     }
 
     /// The scaled vector of a section state and a schedule.
     pub fn pack(&self, x: &[f64], s: &Schedule) -> Vec<f64> {
         let m = s.stance_inputs;
         let mut z = x.to_vec();
-        z.extend(s.stance.iter().enumerate().map(|(j, c)| c / self.stance_scale[j % m]));
+        z.extend(
+            s.stance
+                .iter()
+                .enumerate()
+                .map(|(j, c)| c / self.stance_scale[j % m]),
+        );
         if !self.passive_flight {
-            z.extend(s.flight.iter().zip(&self.flight_scale).map(|(f, sc)| f / sc));
+            z.extend(
+                s.flight
+                    .iter()
+                    .zip(&self.flight_scale)
+                    .map(|(f, sc)| f / sc),
+            );
         }
         z
     }
@@ -167,7 +183,14 @@ impl GaitProblem<'_> {
     }
 
     /// Rows `g ≤ 0` of one quantity: `sign · q − bound`, over `scale`.
-    fn push_row(rows: &mut Vec<(f64, Vec<f64>)>, q: &Quantity, other: Option<(&Quantity, f64)>, sign: f64, bound: f64, scale: f64) {
+    fn push_row(
+        rows: &mut Vec<(f64, Vec<f64>)>,
+        q: &Quantity,
+        other: Option<(&Quantity, f64)>,
+        sign: f64,
+        bound: f64,
+        scale: f64,
+    ) {
         let mut value = sign * q.value - bound;
         let mut grad: Vec<f64> = q.gradient.iter().map(|g| sign * g).collect();
         if let Some((o, factor)) = other {
@@ -196,13 +219,27 @@ impl GaitProblem<'_> {
             if l.friction.is_finite() {
                 // ±F_t − μ N ≤ 0
                 for sign in [1.0, -1.0] {
-                    Self::push_row(&mut rows, &m.tangential, Some((&m.normal, l.friction)), sign, 0.0, weight);
+                    Self::push_row(
+                        &mut rows,
+                        &m.tangential,
+                        Some((&m.normal, l.friction)),
+                        sign,
+                        0.0,
+                        weight,
+                    );
                 }
             }
             if let Some(h) = l.half_foot {
                 // ±τ − (L/2) N ≤ 0
                 for sign in [1.0, -1.0] {
-                    Self::push_row(&mut rows, &m.ankle, Some((&m.normal, h)), sign, 0.0, weight * h);
+                    Self::push_row(
+                        &mut rows,
+                        &m.ankle,
+                        Some((&m.normal, h)),
+                        sign,
+                        0.0,
+                        weight * h,
+                    );
                 }
             }
             if let Some(b) = &m.spring {
@@ -219,7 +256,9 @@ impl Problem for GaitProblem<'_> {
     fn evaluate(&mut self, z: &[f64]) -> Result<Point, Failure> {
         self.evaluations += 1;
         let (x, s) = self.unpack(z);
-        let e = self.map.evaluate(&x, &s, self.passive_flight, &self.marks)?;
+        let e = self
+            .map
+            .evaluate(&x, &s, self.passive_flight, &self.marks)?;
         let n = self.dim();
         let d = self.dim_x();
         let chain = self.variable_scale();
@@ -283,8 +322,17 @@ impl Problem for GaitProblem<'_> {
             ineq_jac,
         };
         let finite = point.f.is_finite()
-            && point.grad.iter().chain(point.eq.iter()).chain(point.ineq.iter()).all(|v| v.is_finite())
-            && point.eq_jac.iter().chain(point.ineq_jac.iter()).all(|v| v.is_finite());
+            && point
+                .grad
+                .iter()
+                .chain(point.eq.iter())
+                .chain(point.ineq.iter())
+                .all(|v| v.is_finite())
+            && point
+                .eq_jac
+                .iter()
+                .chain(point.ineq_jac.iter())
+                .all(|v| v.is_finite());
         if !finite {
             return Err(Failure::NotDifferentiable {
                 t: 0.0,

@@ -26,7 +26,12 @@ pub struct Schedule {
 
 impl Schedule {
     /// Zero inputs (a passive step) on `nodes` nodes over `[0, horizon]`.
-    pub fn zero(horizon: f64, nodes: usize, stance_inputs: usize, flight_inputs: usize) -> Schedule {
+    pub fn zero(
+        horizon: f64,
+        nodes: usize,
+        stance_inputs: usize,
+        flight_inputs: usize,
+    ) -> Schedule {
         Schedule {
             horizon,
             nodes: nodes.max(2),
@@ -166,23 +171,40 @@ mod tests {
             let fine: f64 = (0..n)
                 .map(|j| {
                     let t = (j as f64 + 0.5) * h;
-                    (0..2).map(|i| w[i] * s.stance_input(i, t).powi(2)).sum::<f64>() * h
+                    (0..2)
+                        .map(|i| w[i] * s.stance_input(i, t).powi(2))
+                        .sum::<f64>()
+                        * h
                 })
                 .sum();
-            assert!((total - fine).abs() < 1e-6 * fine.abs().max(1.0), "{total} {fine}");
+            assert!(
+                (total - fine).abs() < 1e-6 * fine.abs().max(1.0),
+                "{total} {fine}"
+            );
             for j in 0..s.stance.len() {
                 let mut p = s.clone();
                 p.stance[j] += 1e-6;
                 let mut m = s.clone();
                 m.stance[j] -= 1e-6;
                 let mut g = vec![0.0; s.stance.len()];
-                let fd = (p.stance_effort(&w, t_end, &mut g).0 - m.stance_effort(&w, t_end, &mut g).0) / 2e-6;
-                assert!((fd - grad[j]).abs() < 1e-6 * fd.abs().max(1.0), "{j}: {fd} {}", grad[j]);
+                let fd = (p.stance_effort(&w, t_end, &mut g).0
+                    - m.stance_effort(&w, t_end, &mut g).0)
+                    / 2e-6;
+                assert!(
+                    (fd - grad[j]).abs() < 1e-6 * fd.abs().max(1.0),
+                    "{j}: {fd} {}",
+                    grad[j]
+                );
             }
             let d = 1e-7;
             let mut g = vec![0.0; s.stance.len()];
-            let fd = (s.stance_effort(&w, t_end + d, &mut g).0 - s.stance_effort(&w, t_end - d, &mut g).0) / (2.0 * d);
-            assert!((fd - rate).abs() < 1e-5 * rate.abs().max(1.0), "{fd} {rate}");
+            let fd = (s.stance_effort(&w, t_end + d, &mut g).0
+                - s.stance_effort(&w, t_end - d, &mut g).0)
+                / (2.0 * d);
+            assert!(
+                (fd - rate).abs() < 1e-5 * rate.abs().max(1.0),
+                "{fd} {rate}"
+            );
         }
     }
 }

@@ -118,7 +118,9 @@ pub struct Kkt {
 impl Kkt {
     /// The largest part.
     pub fn residual(&self) -> f64 {
-        self.stationarity.max(self.feasibility).max(self.complementarity)
+        self.stationarity
+            .max(self.feasibility)
+            .max(self.complementarity)
     }
 
     /// The residual of `p` with multipliers `(λ, μ)`.
@@ -214,7 +216,11 @@ fn qp_step_with(
         }
         // infeasible in the box, or lost to the rounding of degenerate rows: the elastic
         // QP (its slacks make every row independent)
-        Err(QpError::Infeasible { .. } | QpError::Inaccurate { .. } | QpError::IterationLimit { .. }) => {}
+        Err(
+            QpError::Infeasible { .. }
+            | QpError::Inaccurate { .. }
+            | QpError::IterationLimit { .. },
+        ) => {}
         Err(e) => return Err(e),
     }
     // elastic: one slack t ≥ 0 per row, |e + E s| ≤ t, g + G s ≤ t, price Σ t + ½ε|t|²
@@ -267,7 +273,11 @@ fn bfgs(b: &mut DMatrix<f64>, s: &DVector<f64>, y: &DVector<f64>) {
         return;
     }
     let sy = s.dot(y);
-    let theta = if sy >= 0.2 * sbs { 1.0 } else { 0.8 * sbs / (sbs - sy) };
+    let theta = if sy >= 0.2 * sbs {
+        1.0
+    } else {
+        0.8 * sbs / (sbs - sy)
+    };
     let r = y * theta + &bs * (1.0 - theta);
     let sr = s.dot(&r);
     if !(sr > 1e-14 * sbs) {
@@ -292,14 +302,19 @@ pub fn solve<P: Problem>(
     let mut b = hessian0;
     let mut nu: f64;
     let mut radius = o.max_step;
-    let mut last_kkt = Kkt::at(&p, &DVector::zeros(p.eq.len()), &DVector::zeros(p.ineq.len()));
+    let mut last_kkt = Kkt::at(
+        &p,
+        &DVector::zeros(p.eq.len()),
+        &DVector::zeros(p.ineq.len()),
+    );
     for iteration in 0..o.max_iterations {
         let (step, lambda, mu) = match qp_step(&p, &b, radius, o.elastic_price) {
             Ok(s) => s,
             // a model that lost its conditioning: restart it from its diagonal
             Err(_) => {
                 b = DMatrix::from_diagonal(&b.diagonal().map(|v| v.abs().max(1e-6)));
-                qp_step(&p, &b, radius, o.elastic_price).map_err(|error| SqpError::Qp { iteration, error })?
+                qp_step(&p, &b, radius, o.elastic_price)
+                    .map_err(|error| SqpError::Qp { iteration, error })?
             }
         };
         let kkt = Kkt::at(&p, &lambda, &mu);
@@ -334,7 +349,9 @@ pub fn solve<P: Problem>(
             } else {
                 let eq0 = &q.eq - &p.eq_jac * &step;
                 let ineq0 = &q.ineq - &p.ineq_jac * &step;
-                if let Ok((corrected, _, _)) = qp_step_with(&p, &eq0, &ineq0, &b, radius, o.elastic_price) {
+                if let Ok((corrected, _, _)) =
+                    qp_step_with(&p, &eq0, &ineq0, &b, radius, o.elastic_price)
+                {
                     let trial = &z + &corrected;
                     evaluations += 1;
                     if let Ok(qc) = problem.evaluate(trial.as_slice()) {
@@ -407,7 +424,12 @@ mod tests {
         fn evaluate(&mut self, z: &[f64]) -> Result<Point, ()> {
             let [a, b, c, d] = [z[0], z[1], z[2], z[3]];
             let f = a * d * (a + b + c) + c;
-            let grad = DVector::from_vec(vec![d * (2.0 * a + b + c), a * d, a * d + 1.0, a * (a + b + c)]);
+            let grad = DVector::from_vec(vec![
+                d * (2.0 * a + b + c),
+                a * d,
+                a * d + 1.0,
+                a * (a + b + c),
+            ]);
             let eq = DVector::from_vec(vec![a * a + b * b + c * c + d * d - 40.0]);
             let eq_jac = DMatrix::from_row_slice(1, 4, &[2.0 * a, 2.0 * b, 2.0 * c, 2.0 * d]);
             let mut ineq = vec![25.0 - a * b * c * d];
@@ -435,8 +457,14 @@ mod tests {
 
     #[test]
     fn hock_schittkowski_71_is_solved_to_its_known_optimum() {
-        let s = solve(&mut Hs71, &[1.0, 5.0, 5.0, 1.0], DMatrix::identity(4, 4), &SqpOptions::default(), |_, _, _| {})
-            .unwrap();
+        let s = solve(
+            &mut Hs71,
+            &[1.0, 5.0, 5.0, 1.0],
+            DMatrix::identity(4, 4),
+            &SqpOptions::default(),
+            |_, _, _| {},
+        )
+        .unwrap();
         assert!((s.point.f - 17.014_017_3).abs() < 1e-6, "{}", s.point.f);
         let want = [1.0, 4.742_999_4, 3.821_150_3, 1.379_408_2];
         for (z, w) in s.z.iter().zip(want) {
@@ -449,8 +477,14 @@ mod tests {
     #[test]
     fn an_infeasible_start_is_pulled_onto_the_constraints() {
         // from a point inside the sphere that breaks the product bound (16 < 25)
-        let s = solve(&mut Hs71, &[2.0, 2.0, 2.0, 2.0], DMatrix::identity(4, 4), &SqpOptions::default(), |_, _, _| {})
-            .unwrap();
+        let s = solve(
+            &mut Hs71,
+            &[2.0, 2.0, 2.0, 2.0],
+            DMatrix::identity(4, 4),
+            &SqpOptions::default(),
+            |_, _, _| {},
+        )
+        .unwrap();
         assert!(s.point.infeasibility() < 1e-8);
         assert!((s.point.f - 17.014_017_3).abs() < 1e-5, "{}", s.point.f);
     }

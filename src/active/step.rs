@@ -166,7 +166,9 @@ impl<const NS: usize, const NF: usize> Recorder<NS, NF> for Dense<NS, NF> {
 
 /// The recorded state at phase time `t` (the step whose interval holds it).
 fn at<const N: usize>(steps: &[DenseStep<N, 2>], t: f64) -> Option<State<N, 2>> {
-    let i = steps.partition_point(|d| d.t1() < t).min(steps.len().checked_sub(1)?);
+    let i = steps
+        .partition_point(|d| d.t1() < t)
+        .min(steps.len().checked_sub(1)?);
     Some(steps[i].at(t))
 }
 
@@ -180,7 +182,12 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     /// The ground force `(F_t, N)` under input `u` at `(q, q̇)`.
-    fn ground_under(&self, q: &SVector<f64, NS>, qd: &SVector<f64, NS>, u: &SVector<f64, US>) -> Option<(f64, f64)> {
+    fn ground_under(
+        &self,
+        q: &SVector<f64, NS>,
+        qd: &SVector<f64, NS>,
+        u: &SVector<f64, US>,
+    ) -> Option<(f64, f64)> {
         let qdd = self.stance_acceleration(q, qd, u)?;
         let f = self.ground_force(q, qd, &qdd);
         Some((f.x, f.y))
@@ -209,7 +216,10 @@ where
             let plus = eval(v0 + h, &mut v)?;
             let minus = eval(v0 - h, &mut v)?;
             v[k] = v0;
-            grad.push(((plus.0 - minus.0) / (2.0 * h), (plus.1 - minus.1) / (2.0 * h)));
+            grad.push((
+                (plus.0 - minus.0) / (2.0 * h),
+                (plus.1 - minus.1) / (2.0 * h),
+            ));
         }
         Some((centre, grad))
     }
@@ -270,14 +280,26 @@ where
         let nz = d + nc + nf;
         let m = schedule.stance_inputs;
         let start: Vec<State<NS, 2>> = (0..nz)
-            .map(|k| if k < d { map.unit_direction(k) } else { State::zeros() })
+            .map(|k| {
+                if k < d {
+                    map.unit_direction(k)
+                } else {
+                    State::zeros()
+                }
+            })
             .collect();
         let stance_input = |k: usize, t: f64| -> SVector<f64, US> {
             let mut du = SVector::<f64, US>::zeros();
             if k >= d && k < d + nc {
                 let (node, input) = ((k - d) / m, (k - d) % m);
                 let (j, a, b) = schedule.weights(t);
-                let w = if node == j { a } else if node == j + 1 { b } else { 0.0 };
+                let w = if node == j {
+                    a
+                } else if node == j + 1 {
+                    b
+                } else {
+                    0.0
+                };
                 du[input] = w;
             }
             du
@@ -297,7 +319,8 @@ where
             stance_marks: marks.to_vec(),
             mark_minimum_of: R::ROLES.spring,
         };
-        let flight_u = SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
+        let flight_u =
+            SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
         let mut control = Scheduled { schedule };
         let sens = self.step_sensitivity(map.state(x), &mut control, flight_u, &dirs)?;
         let step = &sens.step;
@@ -320,21 +343,38 @@ where
                 .ground_gradient(&mk.state, &u)
                 .ok_or_else(|| not_differentiable(mk.t, "singular mass matrix"))?;
             let du: Vec<Vec<f64>> = (0..US)
-                .map(|i| Self::mark_input_gradient(schedule, i, mk.t, mk.fraction, &sens.stance_duration, d))
+                .map(|i| {
+                    Self::mark_input_gradient(
+                        schedule,
+                        i,
+                        mk.t,
+                        mk.fraction,
+                        &sens.stance_duration,
+                        d,
+                    )
+                })
                 .collect();
             let chain = |pick: &dyn Fn(&(f64, f64)) -> f64| -> Vec<f64> {
                 (0..nz)
                     .map(|k| {
                         let dy = mk.directions[k].as_slice();
                         let mut g: f64 = (0..2 * NS).map(|j| pick(&partials[j]) * dy[j]).sum();
-                        g += (0..US).map(|i| pick(&partials[2 * NS + i]) * du[i][k]).sum::<f64>();
+                        g += (0..US)
+                            .map(|i| pick(&partials[2 * NS + i]) * du[i][k])
+                            .sum::<f64>();
                         g
                     })
                     .collect()
             };
             let ankle = match roles.ankle_torque {
-                Some(i) => Quantity { value: u[i], gradient: du[i].clone() },
-                None => Quantity { value: 0.0, gradient: vec![0.0; nz] },
+                Some(i) => Quantity {
+                    value: u[i],
+                    gradient: du[i].clone(),
+                },
+                None => Quantity {
+                    value: 0.0,
+                    gradient: vec![0.0; nz],
+                },
             };
             let spring = roles.spring.map(|b| Quantity {
                 value: mk.state[(b, 0)],
@@ -342,8 +382,14 @@ where
             });
             mark_values.push(MarkValues {
                 fraction: mk.fraction,
-                normal: Quantity { value: n, gradient: chain(&|p| p.1) },
-                tangential: Quantity { value: ft, gradient: chain(&|p| p.0) },
+                normal: Quantity {
+                    value: n,
+                    gradient: chain(&|p| p.1),
+                },
+                tangential: Quantity {
+                    value: ft,
+                    gradient: chain(&|p| p.0),
+                },
                 ankle,
                 spring,
                 at_spring_minimum: index >= marks.len(),
@@ -352,8 +398,14 @@ where
         Ok(Evaluation {
             x_next: map.section(&step.next.0, &step.next.1),
             d_x_next,
-            stance_duration: Quantity { value: step.stance_duration, gradient: sens.stance_duration.clone() },
-            flight_duration: Quantity { value: step.flight_duration, gradient: sens.flight_duration.clone() },
+            stance_duration: Quantity {
+                value: step.stance_duration,
+                gradient: sens.stance_duration.clone(),
+            },
+            flight_duration: Quantity {
+                value: step.flight_duration,
+                gradient: sens.flight_duration.clone(),
+            },
             step_length: Quantity {
                 value: step.step_vector.x,
                 gradient: sens.step_vector.iter().map(|v| v.x).collect(),
@@ -365,7 +417,8 @@ where
     fn check(&self, x: &[f64], schedule: &Schedule, samples: usize) -> Result<Check, Failure> {
         let map = PoincareMap::new(self);
         let (q0, qd0) = map.state(x);
-        let flight_u = SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
+        let flight_u =
+            SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
         let mut rec = Dense::<NS, NF>::default();
         let mut control = Scheduled { schedule };
         let step = self.step_with_flight(q0, qd0, &mut control, flight_u, 0.0, 0.0, &mut rec)?;
@@ -375,10 +428,16 @@ where
         let mut stance = Vec::with_capacity(n);
         for j in 0..n {
             let t = ts * j as f64 / (n - 1) as f64;
-            let y = if j == n - 1 { join::<NS>(&step.takeoff_stance.0, &step.takeoff_stance.1) } else { at(&rec.stance, t).unwrap_or_else(|| join::<NS>(&q0, &qd0)) };
+            let y = if j == n - 1 {
+                join::<NS>(&step.takeoff_stance.0, &step.takeoff_stance.1)
+            } else {
+                at(&rec.stance, t).unwrap_or_else(|| join::<NS>(&q0, &qd0))
+            };
             let (q, qd) = split::<NS>(&y);
             let u = SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, t));
-            let (ft, nf) = self.ground_under(&q, &qd, &u).unwrap_or((f64::NAN, f64::NAN));
+            let (ft, nf) = self
+                .ground_under(&q, &qd, &u)
+                .unwrap_or((f64::NAN, f64::NAN));
             let tau = roles.ankle_torque.map_or(0.0, |i| u[i]);
             stance.push(CheckSample {
                 t,

@@ -352,7 +352,7 @@ where
             .map(|j| j as f64 * p.interval)
             .collect(),
         stance_marks: Vec::new(),
-            mark_minimum_of: None,
+        mark_minimum_of: None,
     };
     let (q, qd) = cmap.map.state(x_star);
     let sens = cmap.map.robot.step_sensitivity(

@@ -231,7 +231,15 @@ pub fn propagate<const N: usize>(
     field: &mut LinearField<'_, N>,
     directions: &mut [State<N, 2>],
 ) -> Result<(), f64> {
-    propagate_marked(pieces, at, breakpoints, &[], field, directions, &mut |_, _, _| {})
+    propagate_marked(
+        pieces,
+        at,
+        breakpoints,
+        &[],
+        field,
+        directions,
+        &mut |_, _, _| {},
+    )
 }
 
 /// [`propagate`], also splitting at the times `marks` (ascending) and handing
@@ -353,7 +361,10 @@ impl<const NS: usize, const NF: usize> Recorder<NS, NF> for Collect<NS, NF> {
 
 /// The stance time where coordinate `i` is smallest on the recorded steps: the smallest of
 /// 16 samples per step, refined by golden-section search on its interpolant.
-fn minimum_time<const N: usize>(steps: &[crate::numerics::integrate::DenseStep<N, 2>], i: usize) -> f64 {
+fn minimum_time<const N: usize>(
+    steps: &[crate::numerics::integrate::DenseStep<N, 2>],
+    i: usize,
+) -> f64 {
     let mut best = (f64::INFINITY, 0.0, 0usize);
     for (k, d) in steps.iter().enumerate() {
         for j in 0..=16 {

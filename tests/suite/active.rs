@@ -31,18 +31,44 @@ fn the_optimal_gait_re_simulated_is_periodic_and_keeps_every_constraint() {
     let l = &g.limits;
     let slack = 1e-6 * robot.weight();
     for s in &check.stance {
-        assert!(s.normal >= l.min_normal - slack, "N = {} at {}", s.normal, s.t);
-        assert!(s.tangential.abs() <= l.friction * s.normal + slack, "friction at {}", s.t);
+        assert!(
+            s.normal >= l.min_normal - slack,
+            "N = {} at {}",
+            s.normal,
+            s.t
+        );
+        assert!(
+            s.tangential.abs() <= l.friction * s.normal + slack,
+            "friction at {}",
+            s.t
+        );
         let h = l.half_foot.unwrap();
         assert!(s.zmp.abs() <= h * (1.0 + 1e-6), "ZMP {} at {}", s.zmp, s.t);
-        assert!(s.spring >= l.min_spring - 1e-9, "leg {} at {}", s.spring, s.t);
+        assert!(
+            s.spring >= l.min_spring - 1e-9,
+            "leg {} at {}",
+            s.spring,
+            s.t
+        );
         for (u, lim) in s.u.iter().zip(&l.stance) {
             assert!(u.abs() <= lim * (1.0 + 1e-9));
         }
     }
-    assert!(check.flight.iter().all(|s| s.u.iter().all(|u| *u == 0.0)), "passive flight");
+    assert!(
+        check.flight.iter().all(|s| s.u.iter().all(|u| *u == 0.0)),
+        "passive flight"
+    );
     assert_eq!(check.stance.len(), 1000);
-    assert!((g.margins.min_normal_force - check.stance.iter().map(|s| s.normal).fold(f64::INFINITY, f64::min)).abs() < 1e-9);
+    assert!(
+        (g.margins.min_normal_force
+            - check
+                .stance
+                .iter()
+                .map(|s| s.normal)
+                .fold(f64::INFINITY, f64::min))
+        .abs()
+            < 1e-9
+    );
 }
 
 #[test]
@@ -62,7 +88,11 @@ fn where_the_passive_gait_is_feasible_it_is_the_optimum() {
     let start = passive_start(map, &passive.x, &o).unwrap();
     let g = solve_at(map, passive.step.speed, &start, &o, |_, _, _| {}).unwrap();
     assert!(g.cost <= 1e-8, "effort {}", g.cost);
-    let dx = g.x.iter().zip(&passive.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let dx =
+        g.x.iter()
+            .zip(&passive.x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
     assert!(dx < 1e-6, "{:?} vs {:?}", g.x, passive.x);
 }
 
@@ -101,10 +131,18 @@ fn the_program_s_derivatives_equal_central_differences() {
         let rel = |fd: f64, an: f64, floor: f64| (fd - an).abs() / fd.abs().max(floor);
         worst = worst.max(rel((a.f - b.f) / (2.0 * h), at.grad[k], 1e-3));
         for r in 0..at.eq.len() {
-            worst = worst.max(rel((a.eq[r] - b.eq[r]) / (2.0 * h), at.eq_jac[(r, k)], 1e-2));
+            worst = worst.max(rel(
+                (a.eq[r] - b.eq[r]) / (2.0 * h),
+                at.eq_jac[(r, k)],
+                1e-2,
+            ));
         }
         for r in 0..at.ineq.len() {
-            worst = worst.max(rel((a.ineq[r] - b.ineq[r]) / (2.0 * h), at.ineq_jac[(r, k)], 1e-2));
+            worst = worst.max(rel(
+                (a.ineq[r] - b.ineq[r]) / (2.0 * h),
+                at.ineq_jac[(r, k)],
+                1e-2,
+            ));
         }
     }
     assert!(worst < 1e-5, "largest relative difference {worst:e}");

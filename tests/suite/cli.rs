@@ -475,16 +475,35 @@ fn optimize_json_names_the_gait_s_margins_and_how_it_was_found() {
     assert!(g["min_normal_force"].as_f64().unwrap() >= 0.05 * 196.0 * (1.0 - 1e-6));
     assert!(g["max_abs_zmp"].as_f64().unwrap() <= 0.125 * (1.0 + 1e-6));
     // the passive flight's input is zero
-    assert!(g["peak_flight_inputs"].as_array().unwrap().iter().all(|p| p.as_f64() == Some(0.0)));
+    assert!(g["peak_flight_inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p.as_f64() == Some(0.0)));
 }
 
 #[test]
 fn optimize_refuses_bad_input_with_exit_status_2() {
     for (args, phrase) in [
         (vec!["optimize", "--speed", "-1"], "--speed must lie in"),
-        (vec!["optimize", "--speed", "3", "--nodes", "1"], "--nodes must lie in"),
-        (vec!["optimize", "--speed", "3", "--model", "nope"], "no model `nope`"),
-        (vec!["optimize", "--speed", "3", "--from", "/nonexistent/gait.json"], "--from /nonexistent/gait.json"),
+        (
+            vec!["optimize", "--speed", "3", "--nodes", "1"],
+            "--nodes must lie in",
+        ),
+        (
+            vec!["optimize", "--speed", "3", "--model", "nope"],
+            "no model `nope`",
+        ),
+        (
+            vec![
+                "optimize",
+                "--speed",
+                "3",
+                "--from",
+                "/nonexistent/gait.json",
+            ],
+            "--from /nonexistent/gait.json",
+        ),
     ] {
         let (code, _, err) = stride(&args);
         assert_eq!(code, 2, "{args:?}");
@@ -499,7 +518,15 @@ fn optimize_starts_from_its_own_gait_file() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("gait.json");
     std::fs::write(&file, serde_json::to_string(&v).unwrap()).unwrap();
-    let w = json(&["optimize", "--speed", "3.6", "--passive-flight", "--json", "--from", file.to_str().unwrap()]);
+    let w = json(&[
+        "optimize",
+        "--speed",
+        "3.6",
+        "--passive-flight",
+        "--json",
+        "--from",
+        file.to_str().unwrap(),
+    ]);
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(w["reached_target"], true);
     assert!((w["gait"]["speed"].as_f64().unwrap() - 3.6).abs() < 1e-8);

@@ -89,21 +89,33 @@ pub fn gait_json(g: &ActiveGait) -> Value {
 }
 
 /// The start in a gait file: its `x` and, for an active gait, its `schedule`.
-fn start_from_file(file: &PathBuf, robot: &RobotHandle, o: &ActiveOptions) -> Result<Start, String> {
+fn start_from_file(
+    file: &PathBuf,
+    robot: &RobotHandle,
+    o: &ActiveOptions,
+) -> Result<Start, String> {
     let name = file.display();
     let meta = std::fs::metadata(file).map_err(|e| format!("--from {name}: {e}"))?;
     if meta.len() > MAX_GAIT_FILE {
-        return Err(format!("--from {name}: {} bytes; a gait file has at most {MAX_GAIT_FILE}", meta.len()));
+        return Err(format!(
+            "--from {name}: {} bytes; a gait file has at most {MAX_GAIT_FILE}",
+            meta.len()
+        ));
     }
     let text = std::fs::read_to_string(file).map_err(|e| format!("--from {name}: {e}"))?;
-    let v: Value = serde_json::from_str(&text).map_err(|e| format!("--from {name}: not JSON: {e}"))?;
+    let v: Value =
+        serde_json::from_str(&text).map_err(|e| format!("--from {name}: not JSON: {e}"))?;
     let gait = v.get("gait").unwrap_or(&v);
     let x: Vec<f64> = gait
         .get("x")
         .and_then(|x| serde_json::from_value(x.clone()).ok())
         .ok_or_else(|| format!("--from {name}: no section state `x` (a list of numbers)"))?;
     if x.len() != robot.dim() || x.iter().any(|v| !v.is_finite()) {
-        return Err(format!("--from {name}: `x` must be {} finite numbers for {}", robot.dim(), robot.name()));
+        return Err(format!(
+            "--from {name}: `x` must be {} finite numbers for {}",
+            robot.dim(),
+            robot.name()
+        ));
     }
     match gait.get("schedule") {
         Some(s) => {
@@ -117,11 +129,21 @@ fn start_from_file(file: &PathBuf, robot: &RobotHandle, o: &ActiveOptions) -> Re
                 && schedule.flight.len() == robot.active().flight_inputs().len()
                 && schedule.horizon.is_finite()
                 && schedule.horizon > 0.0
-                && schedule.stance.iter().chain(&schedule.flight).all(|v| v.is_finite());
+                && schedule
+                    .stance
+                    .iter()
+                    .chain(&schedule.flight)
+                    .all(|v| v.is_finite());
             if !ok {
-                return Err(format!("--from {name}: its `schedule` is not one of {}", robot.name()));
+                return Err(format!(
+                    "--from {name}: its `schedule` is not one of {}",
+                    robot.name()
+                ));
             }
-            Ok(Start { x, schedule: schedule.regrid(schedule.horizon, o.nodes) })
+            Ok(Start {
+                x,
+                schedule: schedule.regrid(schedule.horizon, o.nodes),
+            })
         }
         None => passive_start(robot.active(), &x, o).map_err(|e| e.to_string()),
     }
@@ -138,7 +160,10 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
     let robot = RobotHandle::load(&a.model).map_err(|e| e.to_string())?;
     let map = robot.active();
     if map.stance_inputs().is_empty() {
-        return Err(format!("{} has no stance inputs: it has nothing to optimize", a.model));
+        return Err(format!(
+            "{} has no stance inputs: it has nothing to optimize",
+            a.model
+        ));
     }
     let o = ActiveOptions {
         nodes: a.nodes,
@@ -160,12 +185,18 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
                 .gait_at(a.speed, &SearchOptions::default())
                 .or_else(|_| robot.default_gait(&SearchOptions::default()))
                 .map_err(|e| format!("no passive gait to start from: {e}"))?;
-            (g.step.speed, passive_start(map, &g.x, &o).map_err(|e| e.to_string())?)
+            (
+                g.step.speed,
+                passive_start(map, &g.x, &o).map_err(|e| e.to_string())?,
+            )
         }
     };
     let bar = (!a.json).then(|| {
         let b = indicatif::ProgressBar::new_spinner();
-        b.set_message(format!("optimal gaits from {from:.3} m/s towards {:.3} m/s", a.speed));
+        b.set_message(format!(
+            "optimal gaits from {from:.3} m/s towards {:.3} m/s",
+            a.speed
+        ));
         b
     });
     let family = continue_to(map, from, start, a.speed, &o, |g| {
@@ -190,14 +221,33 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
         if let Some(s) = &stopped {
             v["stopped"] = json!(s);
         }
-        out!("{}", serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?);
+        out!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+        );
     } else {
         let inputs = map.stance_inputs().join(", ");
-        out!("optimal active gaits of {} (cost ∫ Σ (u/s)² dt; peaks of |{inputs}|)", a.model);
-        out!("{:>8} {:>11} {:>9} {:>9} {:>8} {:>9} {:>9}  peaks", "v m/s", "cost s", "min N", "|ZMP| m", "leg m", "KKT", "resid");
+        out!(
+            "optimal active gaits of {} (cost ∫ Σ (u/s)² dt; peaks of |{inputs}|)",
+            a.model
+        );
+        out!(
+            "{:>8} {:>11} {:>9} {:>9} {:>8} {:>9} {:>9}  peaks",
+            "v m/s",
+            "cost s",
+            "min N",
+            "|ZMP| m",
+            "leg m",
+            "KKT",
+            "resid"
+        );
         for g in &family.gaits {
             let m = &g.margins;
-            let peaks: Vec<String> = m.peak_stance_inputs.iter().map(|p| format!("{p:.2}")).collect();
+            let peaks: Vec<String> = m
+                .peak_stance_inputs
+                .iter()
+                .map(|p| format!("{p:.2}"))
+                .collect();
             out!(
                 "{:>8.4} {:>11.4e} {:>9.2} {:>9.4} {:>8} {:>9.1e} {:>9.1e}  {}",
                 g.speed,
