@@ -474,6 +474,10 @@ fn optimize_json_names_the_gait_s_margins_and_how_it_was_found() {
     // N ≥ 5 % of the 196 N weight and the ZMP on the 0.25 m foot
     assert!(g["min_normal_force"].as_f64().unwrap() >= 0.05 * 196.0 * (1.0 - 1e-6));
     assert!(g["max_abs_zmp"].as_f64().unwrap() <= 0.125 * (1.0 + 1e-6));
+    // no number is null (a quantity that does not apply is left out)
+    for (k, x) in g.as_object().unwrap() {
+        assert!(!x.is_null(), "{k} is null");
+    }
     // the passive flight's input is zero
     assert!(g["peak_flight_inputs"]
         .as_array()

@@ -46,7 +46,18 @@ fn finite(v: f64) -> Option<f64> {
 }
 
 /// One gait as JSON: its state, schedule, cost, margins, multipliers and how it was found.
+/// A quantity the robot does not have (no foot, no spring, no friction limit) is left out,
+/// never `null`.
 pub fn gait_json(g: &ActiveGait) -> Value {
+    let mut v = gait_fields(g);
+    if let Value::Object(map) = &mut v {
+        map.retain(|_, x| !x.is_null());
+    }
+    v
+}
+
+/// [`gait_json`]'s fields, `null` where a quantity does not apply.
+fn gait_fields(g: &ActiveGait) -> Value {
     let m = &g.margins;
     let limits: Vec<(String, f64)> = g
         .stance_inputs
