@@ -18,6 +18,9 @@ use crate::sim::hybrid::{join, split, Failure, Hybrid, Recorder, Sample, StanceC
 use crate::sim::variational::Directions;
 use nalgebra::{DMatrix, SVector};
 
+/// The smallest node spacing at which the stance's integration restarts at every node, s.
+pub const MIN_NODE_SPACING: f64 = 1e-4;
+
 /// The stance input of a [`Schedule`]: a function of stance time alone (open loop).
 pub struct Scheduled<'a> {
     /// The schedule.
@@ -33,9 +36,13 @@ impl<const NS: usize, const US: usize> StanceControl<NS, US> for Scheduled<'_> {
     }
     /// The node spacing: the stance's integration restarts at every node, so that no step
     /// straddles a kink of the input (whose error estimate would not see it).
+    /// Not below [`MIN_NODE_SPACING`]: a schedule that fine is integrated across its kinks
+    /// (so a stance of at most [`crate::sim::hybrid::MAX_PHASE_TIME`] has a bounded number of
+    /// restarts whatever the schedule).
     fn sample_period(&self) -> Option<f64> {
         let s = self.schedule;
-        (s.horizon > 0.0).then(|| s.horizon / (s.nodes - 1) as f64)
+        let spacing = s.horizon / (s.nodes - 1) as f64;
+        (spacing >= MIN_NODE_SPACING).then_some(spacing)
     }
     fn samples_state(&self) -> bool {
         false
