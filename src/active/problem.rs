@@ -80,11 +80,6 @@ pub struct GaitProblem<'a> {
     pub evaluations: usize,
 }
 
-/// Row scale of the force rows: the weight.
-fn weight_of(map: &dyn ActiveMap) -> f64 {
-    map.section().weight()
-}
-
 impl GaitProblem<'_> {
     /// Section dimension.
     pub fn dim_x(&self) -> usize {
@@ -205,7 +200,7 @@ impl GaitProblem<'_> {
     /// The path-constraint rows of the marks (unscaled variables).
     fn path_rows(&self, e: &Evaluation) -> Vec<(f64, Vec<f64>)> {
         let l = &self.limits;
-        let weight = weight_of(self.map);
+        let weight = self.map.section().weight();
         let mut rows = Vec::new();
         for m in &e.marks {
             if m.at_spring_minimum {

@@ -14,8 +14,8 @@ use crate::gaits::section::SectionMap;
 use crate::model::phase::Phase;
 use crate::model::robot::{Robot, Roles};
 use crate::numerics::integrate::{DenseStep, State};
-use crate::sim::hybrid::{join, split, Failure, Hybrid, Recorder, Sample, StanceControl};
-use crate::sim::variational::Directions;
+use crate::sim::hybrid::{join, split, Failure, Hybrid, StanceControl};
+use crate::sim::variational::{Collect, Directions};
 use nalgebra::{DMatrix, SVector};
 
 /// The smallest node spacing at which the stance's integration restarts at every node, s.
@@ -153,22 +153,6 @@ pub trait ActiveMap: Sync {
     /// The step from `x` under `schedule`, re-simulated (no variational equations) and sampled
     /// at `samples` equally spaced instants per phase.
     fn check(&self, x: &[f64], schedule: &Schedule, samples: usize) -> Result<Check, Failure>;
-}
-
-/// Every accepted step of both phases, with its interpolant.
-#[derive(Default)]
-struct Dense<const NS: usize, const NF: usize> {
-    stance: Vec<DenseStep<NS, 2>>,
-    flight: Vec<DenseStep<NF, 2>>,
-}
-
-impl<const NS: usize, const NF: usize> Recorder<NS, NF> for Dense<NS, NF> {
-    fn stance(&mut self, s: &Sample<'_, NS>) {
-        self.stance.push(s.dense.clone());
-    }
-    fn flight(&mut self, s: &Sample<'_, NF>) {
-        self.flight.push(s.dense.clone());
-    }
 }
 
 /// The recorded state at phase time `t` (the step whose interval holds it).
@@ -426,7 +410,7 @@ where
         let (q0, qd0) = map.state(x);
         let flight_u =
             SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
-        let mut rec = Dense::<NS, NF>::default();
+        let mut rec = Collect::<NS, NF>::default();
         let mut control = Scheduled { schedule };
         let step = self.step_with_flight(q0, qd0, &mut control, flight_u, 0.0, 0.0, &mut rec)?;
         let n = samples.max(2);

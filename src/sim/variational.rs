@@ -345,9 +345,9 @@ pub struct StepSensitivity<const NS: usize, const NF: usize> {
 
 /// The accepted steps of both phases, with their interpolants.
 #[derive(Default)]
-struct Collect<const NS: usize, const NF: usize> {
-    stance: Vec<crate::numerics::integrate::DenseStep<NS, 2>>,
-    flight: Vec<crate::numerics::integrate::DenseStep<NF, 2>>,
+pub(crate) struct Collect<const NS: usize, const NF: usize> {
+    pub(crate) stance: Vec<crate::numerics::integrate::DenseStep<NS, 2>>,
+    pub(crate) flight: Vec<crate::numerics::integrate::DenseStep<NF, 2>>,
 }
 
 impl<const NS: usize, const NF: usize> Recorder<NS, NF> for Collect<NS, NF> {
