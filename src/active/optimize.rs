@@ -32,6 +32,9 @@ pub struct ActiveOptions {
     pub friction: Option<f64>,
     /// Overrides the model file's smallest spring coordinate.
     pub min_spring: Option<f64>,
+    /// Overrides the touchdown guard's smallest crossing speed
+    /// ([`crate::active::problem::DEFAULT_MIN_TOUCHDOWN_SPEED`]).
+    pub min_touchdown_speed: Option<f64>,
     /// Whether the ZMP must stay on the foot (true by default, where the robot has a flat
     /// foot; it implies N ≥ 0).
     pub zmp: bool,
@@ -60,6 +63,7 @@ impl Default for ActiveOptions {
             min_normal_fraction: None,
             friction: None,
             min_spring: None,
+            min_touchdown_speed: None,
             zmp: true,
             sqp: SqpOptions::default(),
             check_samples: 1000,
@@ -105,6 +109,10 @@ pub struct Margins {
     pub min_spring: Option<f64>,
     /// The smallest allowed.
     pub min_spring_allowed: f64,
+    /// The touchdown guard's crossing speed (m/s for a foot's height).
+    pub touchdown_speed: f64,
+    /// The smallest allowed.
+    pub min_touchdown_speed: f64,
 }
 
 /// How a gait was found.
@@ -311,6 +319,8 @@ fn margins(c: &Check, l: &Limits, has_spring: bool) -> Margins {
                 .fold(f64::INFINITY, f64::min)
         }),
         min_spring_allowed: l.min_spring,
+        touchdown_speed: c.touchdown_speed,
+        min_touchdown_speed: l.min_touchdown_speed,
     }
 }
 
@@ -338,6 +348,7 @@ pub fn solve_at(
     let mut limits = Limits::of(map, o.min_normal_fraction);
     limits.friction = o.friction.unwrap_or(limits.friction);
     limits.min_spring = o.min_spring.unwrap_or(limits.min_spring);
+    limits.min_touchdown_speed = o.min_touchdown_speed.unwrap_or(limits.min_touchdown_speed);
     if !o.zmp {
         limits.half_foot = None;
     }
@@ -383,6 +394,16 @@ pub fn solve_at(
                     speed,
                     reason: f.to_string(),
                 })?;
+        let touchdown = limits.min_touchdown_speed - check.touchdown_speed;
+        if !(touchdown <= o.check_tolerance) {
+            return Err(ActiveError::CheckFailed {
+                speed,
+                reason: format!(
+                    "the touchdown's crossing speed is {:.3e}, below {:.3e}",
+                    check.touchdown_speed, limits.min_touchdown_speed
+                ),
+            });
+        }
         let (violation, at) = worst_violation(&check, &limits, weight);
         if violation > o.check_tolerance {
             if refinements >= o.refinements {

@@ -7,6 +7,8 @@
 //! - at each stance mark: `N ≥ N_min`, `|F_t| ≤ μ N`, `|τ_ankle| ≤ (L_foot/2) N` (the ZMP on
 //!   the foot, eq. 25) and the spring coordinate `≥ b_min`, each over its scale (the weight,
 //!   the weight times the half foot, 1);
+//! - the touchdown guard's crossing speed `≥ v_min` (a touchdown that grazes the ground is
+//!   lost to the smallest disturbance, and the step's derivatives end there);
 //! - bounds `|c|, |f| ≤` the actuator limits.
 
 use crate::active::schedule::Schedule;
@@ -27,6 +29,9 @@ pub struct Limits {
     pub min_spring: f64,
     /// Half the foot's length, m (`None`: no ZMP constraint; it asks N ≥ 0 too).
     pub half_foot: Option<f64>,
+    /// Smallest crossing speed of the touchdown guard (guard units per second; m/s for a
+    /// foot's height): a touchdown slower than this grazes the ground.
+    pub min_touchdown_speed: f64,
     /// Largest |u| of each stance input.
     pub stance: Vec<f64>,
     /// Largest |u| of each flight input.
@@ -43,11 +48,17 @@ impl Limits {
             min_normal: fraction * map.section().weight(),
             min_spring: roles.min_spring,
             half_foot: roles.ankle_torque.and(map.foot_length()).map(|l| 0.5 * l),
+            min_touchdown_speed: DEFAULT_MIN_TOUCHDOWN_SPEED,
             stance: roles.stance_limits.to_vec(),
             flight: roles.flight_limits.to_vec(),
         }
     }
 }
+
+/// The touchdown guard's smallest crossing speed unless the caller sets another (guard units
+/// per second: 0.1 m/s for a foot's height, so that a 1 mm error in the ground's height moves
+/// the touchdown by at most 10 ms).
+pub const DEFAULT_MIN_TOUCHDOWN_SPEED: f64 = 0.1;
 
 /// Each input's scale: its limit, or where it has none the robot's weight (for a force, N)
 /// or the weight times 1 m (for a torque, N m).
@@ -241,6 +252,15 @@ impl GaitProblem<'_> {
                 Self::push_row(&mut rows, b, None, -1.0, -l.min_spring, 1.0);
             }
         }
+        // v_min − (the touchdown's crossing speed) ≤ 0
+        Self::push_row(
+            &mut rows,
+            &e.touchdown_speed,
+            None,
+            -1.0,
+            -l.min_touchdown_speed,
+            1.0,
+        );
         rows
     }
 }

@@ -11,9 +11,9 @@
 use crate::active::schedule::Schedule;
 use crate::gaits::poincare::PoincareMap;
 use crate::gaits::section::SectionMap;
-use crate::model::phase::Phase;
+use crate::model::phase::{Event, Phase};
 use crate::model::robot::{Robot, Roles};
-use crate::numerics::integrate::{DenseStep, State};
+use crate::numerics::integrate::{Crossing, DenseStep, State};
 use crate::sim::hybrid::{join, split, Failure, Hybrid, StanceControl};
 use crate::sim::variational::{Collect, Directions};
 use nalgebra::{DMatrix, SVector};
@@ -93,6 +93,9 @@ pub struct Evaluation {
     pub step_length: Quantity,
     /// The stance at each mark.
     pub marks: Vec<MarkValues>,
+    /// The touchdown guard's crossing speed (its rate at touchdown, positive in its declared
+    /// direction; guard units per second), and its gradient.
+    pub touchdown_speed: Quantity,
 }
 
 /// One densely sampled instant of a re-simulated step.
@@ -127,6 +130,8 @@ pub struct Check {
     pub stance: Vec<CheckSample>,
     /// Samples of the flight, equally spaced, ends included.
     pub flight: Vec<CheckSample>,
+    /// The touchdown guard's crossing speed (NaN where the flight's mass matrix is singular).
+    pub touchdown_speed: f64,
 }
 
 /// A running robot's active step: what the optimizer of [`crate::active`] asks.
@@ -211,6 +216,55 @@ where
                 (plus.0 - minus.0) / (2.0 * h),
                 (plus.1 - minus.1) / (2.0 * h),
             ));
+        }
+        Some((centre, grad))
+    }
+
+    /// The touchdown guard's crossing speed at the flight state `(q, q̇)` under flight input
+    /// `u`: its rate `∇g · (q̇, q̈)`, signed so that it is positive when the guard crosses in
+    /// its declared direction (`|rate|` for `either`). A touchdown whose crossing speed is
+    /// near zero grazes the ground: the smallest disturbance makes the foot miss it.
+    fn crossing_speed(
+        &self,
+        q: &SVector<f64, NF>,
+        qd: &SVector<f64, NF>,
+        u: &SVector<f64, UF>,
+    ) -> Option<f64> {
+        let qdd = R::Flight::dynamics(&self.model, q, qd).acceleration(qd, u)?;
+        let g = R::Touchdown::guard_gradient(&self.model, q, qd);
+        let rate = g.q.dot(qd) + g.qd.dot(&qdd);
+        let speed = match R::Touchdown::DIRECTION {
+            Crossing::Rising => rate,
+            Crossing::Falling => -rate,
+            Crossing::Either => rate.abs(),
+        };
+        speed.is_finite().then_some(speed)
+    }
+
+    /// The crossing speed and its derivatives in `[q; q̇; u]` (central differences).
+    fn crossing_gradient(
+        &self,
+        q: &SVector<f64, NF>,
+        qd: &SVector<f64, NF>,
+        u: &SVector<f64, UF>,
+    ) -> Option<(f64, Vec<f64>)> {
+        let centre = self.crossing_speed(q, qd, u)?;
+        let mut v: Vec<f64> = q.iter().chain(qd.iter()).chain(u.iter()).copied().collect();
+        let mut grad = Vec::with_capacity(v.len());
+        for k in 0..v.len() {
+            let v0 = v[k];
+            let h = FORCE_STEP * v0.abs().max(1.0);
+            let mut eval = |x: f64| {
+                v[k] = x;
+                let q = SVector::<f64, NF>::from_column_slice(&v[..NF]);
+                let qd = SVector::<f64, NF>::from_column_slice(&v[NF..2 * NF]);
+                let u = SVector::<f64, UF>::from_column_slice(&v[2 * NF..]);
+                self.crossing_speed(&q, &qd, &u)
+            };
+            let plus = eval(v0 + h)?;
+            let minus = eval(v0 - h)?;
+            v[k] = v0;
+            grad.push((plus - minus) / (2.0 * h));
         }
         Some((centre, grad))
     }
@@ -386,7 +440,27 @@ where
                 at_spring_minimum: index >= marks.len(),
             });
         }
+        let (qf, qdf) = step.touchdown_flight;
+        let (speed, partials) = self
+            .crossing_gradient(&qf, &qdf, &flight_u)
+            .ok_or_else(|| Failure::NotDifferentiable {
+                t: step.stance_duration + step.flight_duration,
+                reason: "the touchdown's crossing speed (singular mass matrix)".into(),
+                state: Vec::new(),
+            })?;
+        let touchdown_speed = Quantity {
+            value: speed,
+            gradient: (0..nz)
+                .map(|k| {
+                    let dy = sens.touchdown[k].as_slice();
+                    let du = flight_input(k);
+                    (0..2 * NF).map(|j| partials[j] * dy[j]).sum::<f64>()
+                        + (0..UF).map(|i| partials[2 * NF + i] * du[i]).sum::<f64>()
+                })
+                .collect(),
+        };
         Ok(Evaluation {
+            touchdown_speed,
             x_next: map.section(&step.next.0, &step.next.1),
             d_x_next,
             stance_duration: Quantity {
@@ -440,6 +514,10 @@ where
             });
         }
         let tf = step.flight_duration;
+        let (qf, qdf) = step.touchdown_flight;
+        let touchdown_speed = self
+            .crossing_speed(&qf, &qdf, &flight_u)
+            .unwrap_or(f64::NAN);
         let flight = (0..n)
             .map(|j| CheckSample {
                 t: ts + tf * j as f64 / (n - 1) as f64,
@@ -457,6 +535,7 @@ where
             step_length: step.step_vector.x,
             stance,
             flight,
+            touchdown_speed,
         })
     }
 }

@@ -45,17 +45,18 @@ where
 /// stay at the 1e-6 N m level).
 const REFERENCE_TIGHTENING: f64 = 1e-2;
 
-/// The passive stance's `[q̇ q̈]` at `y = [q q̇]`.
-fn passive_rhs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+/// The stance's `[q̇ q̈]` at `y = [q q̇]` under input `u`.
+fn stance_rhs<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     model: &R::Model,
     y: &State<NS, 2>,
+    u: &SVector<f64, US>,
 ) -> State<NS, 2>
 where
     R: Robot<NS, US, NF, UF>,
 {
     let (q, qd) = split(y);
     let qdd = R::Stance::dynamics(model, &q, &qd)
-        .acceleration(&qd, &SVector::zeros())
+        .acceleration(&qd, u)
         .unwrap_or(SVector::from_element(f64::NAN));
     join(&qd, &qdd)
 }
@@ -76,6 +77,23 @@ where
         tol: &Tolerances,
         method: Method,
     ) -> Result<Self, ControlError> {
+        let zero = |_t: f64| SVector::zeros();
+        let stance = (q0, qd0, stance_duration);
+        Self::open_loop(model, stance, &zero, horizon, tol, method)
+    }
+
+    /// The stance from `(q0, q̇0)` under the open-loop input `input(t)` (an active gait's
+    /// schedule, whose stance lasts `stance_duration`), integrated like [`Reference::passive`]
+    /// over `horizon` seconds. On the gait the finite-time law's input (22) is then this
+    /// input: it is its feedforward.
+    pub fn open_loop(
+        model: &R::Model,
+        (q0, qd0, stance_duration): (SVector<f64, NS>, SVector<f64, NS>, f64),
+        input: &dyn Fn(f64) -> SVector<f64, US>,
+        horizon: f64,
+        tol: &Tolerances,
+        method: Method,
+    ) -> Result<Self, ControlError> {
         let mut steps = Vec::new();
         let mut stats = Stats::default();
         // q̈_d is the interpolant's derivative, an order less accurate than the states:
@@ -88,7 +106,7 @@ where
         };
         let stop = integrate(
             method,
-            |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),
+            |t, y| stance_rhs::<R, NS, US, NF, UF>(model, y, &input(t)),
             0.0,
             join(&q0, &qd0),
             horizon,

@@ -341,6 +341,9 @@ pub struct StepSensitivity<const NS: usize, const NF: usize> {
     pub step_vector: Vec<Vector2<f64>>,
     /// The stance at each of [`Directions::stance_marks`].
     pub marks: Vec<StanceMark<NS>>,
+    /// `∂(q, q̇)⁻/∂p` of the flight's end at touchdown (before the touchdown's map), per
+    /// direction.
+    pub touchdown: Vec<State<NF, 2>>,
 }
 
 /// The accepted steps of both phases, with their interpolants.
@@ -624,6 +627,7 @@ where
             not_differentiable(t_end, "the touchdown map's derivative", y_td.as_slice())
         })?;
         let (next, shift_td) = through_event::<NF, NS>(&land, &flight);
+        let touchdown = flight;
         let step_vector = shift_to.iter().zip(&shift_td).map(|(a, b)| a + b).collect();
         Ok(StepSensitivity {
             step,
@@ -632,6 +636,7 @@ where
             flight_duration,
             step_vector,
             marks,
+            touchdown,
         })
     }
 }

@@ -3,7 +3,7 @@
 //! conditions hold, the program's derivatives equal central differences, and where the
 //! passive gait is feasible it is the optimum.
 
-use stride::active::optimize::{passive_start, solve_at, ActiveOptions};
+use stride::active::optimize::{continue_to, passive_start, solve_at, ActiveOptions};
 use stride::active::problem::{input_scales, GaitProblem, Limits};
 use stride::active::sqp::Problem;
 use stride::catalog::RobotHandle;
@@ -59,6 +59,13 @@ fn the_optimal_gait_re_simulated_is_periodic_and_keeps_every_constraint() {
         "passive flight"
     );
     assert_eq!(check.stance.len(), 1000);
+    // the swing foot meets the ground descending, not grazing it
+    assert!(
+        check.touchdown_speed >= l.min_touchdown_speed - 1e-9 && l.min_touchdown_speed > 0.0,
+        "touchdown at {} m/s",
+        check.touchdown_speed
+    );
+    assert_eq!(g.margins.touchdown_speed, check.touchdown_speed);
     assert!(
         (g.margins.min_normal_force
             - check
@@ -146,4 +153,98 @@ fn the_program_s_derivatives_equal_central_differences() {
         }
     }
     assert!(worst < 1e-5, "largest relative difference {worst:e}");
+}
+
+/// The finite-time law of eqs. (13)–(23) tracking an active gait: its reference is the stance
+/// under the gait's schedule ([`Reference::open_loop`]), so on the gait the law's input is the
+/// schedule itself, and from 1 % and 4 % deviations the robot is back on the gait at the first
+/// stance's end (the finite-time convergence at `T_cs`), its touchdown error falling.
+#[test]
+fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
+    use stride::control::ftc::{run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+    use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
+    let robot = biped();
+    let passive = robot.gait_at(3.5, &SearchOptions::default()).unwrap();
+    let map = robot.active();
+    let o = ActiveOptions::default();
+    let start = passive_start(map, &passive.x, &o).unwrap();
+    let family = continue_to(map, passive.step.speed, start, 4.0, &o, |_| {});
+    assert!(family.stopped.is_none(), "{:?}", family.stopped);
+    let gait = family.gaits.last().unwrap();
+    assert!((gait.speed - 4.0).abs() < 1e-8 && gait.cost > 1e-5);
+    let plant = Biped::new(Model::default()).without_contact_check();
+    let pmap = BipedMap::new(&plant);
+    let (q0, qd0) = pmap.state(&gait.x);
+    let schedule = gait.schedule.clone();
+    let input = move |t: f64| nalgebra::Vector3::from_fn(|i, _| schedule.stance_input(i, t));
+    let reference = Reference::open_loop(
+        &plant.model,
+        (q0, qd0, gait.stance_duration),
+        &input,
+        3.0 * gait.stance_duration,
+        &plant.tol,
+        plant.integrator.method(true),
+    )
+    .unwrap();
+    let gains = Gains::for_coordinates(3);
+    let zmp = ZmpSettings::default();
+    // on the gait the law's input is the schedule: the step returns to the gait
+    let on = run_controlled(
+        &pmap,
+        &plant.model,
+        &reference,
+        &gains,
+        &zmp,
+        &Disturbance::default(),
+        &gait.x,
+        &gait.x,
+        2,
+    );
+    assert!(on.failure.is_none(), "{:?}", on.failure);
+    for s in &on.steps {
+        assert!(s.touchdown_error_norm < 1e-6, "{}", s.touchdown_error_norm);
+    }
+    let peaks = &gait.margins.peak_stance_inputs;
+    for s in &on.samples {
+        for i in 0..3 {
+            let want = gait.schedule.stance_input(i, s.t);
+            assert!(
+                (s.u[i] - want).abs() < 1e-3 * peaks[i].max(1.0),
+                "input {i} at {}: {} against the schedule's {want}",
+                s.t,
+                s.u[i]
+            );
+        }
+    }
+    for p in [0.01, 0.04] {
+        let x0 = stride::sim::deviation::deviate_along(&gait.x, p);
+        let run = run_controlled(
+            &pmap,
+            &plant.model,
+            &reference,
+            &gains,
+            &zmp,
+            &Disturbance::default(),
+            &x0,
+            &gait.x,
+            3,
+        );
+        assert!(run.failure.is_none(), "{p}: {:?}", run.failure);
+        let first = &run.steps[0];
+        assert!(
+            first.converged,
+            "{p}: not converged within the first stance"
+        );
+        assert!(
+            first.position_error_at_takeoff < 1e-6,
+            "{p}: {}",
+            first.position_error_at_takeoff
+        );
+        assert!(
+            first.touchdown_error_norm < 0.1 * run.start_error_norm,
+            "{p}: {} after {}",
+            first.touchdown_error_norm,
+            run.start_error_norm
+        );
+    }
 }

@@ -28,6 +28,10 @@ pub struct OptimizeArgs {
     /// added where the 1000-sample re-simulation finds a violation).
     #[arg(long, default_value_t = 21)]
     pub marks: usize,
+    /// The swing foot's smallest speed across the ground at touchdown (the touchdown guard's
+    /// crossing speed, m/s for a foot's height), so that the gait does not graze the ground.
+    #[arg(long, default_value_t = stride::active::problem::DEFAULT_MIN_TOUCHDOWN_SPEED)]
+    pub min_touchdown_speed: f64,
     /// Start from this gait file (`stride optimize --json` or `stride gait --json`) instead
     /// of the model's passive gait.
     #[arg(long, value_name = "FILE")]
@@ -93,6 +97,8 @@ fn gait_fields(g: &ActiveGait) -> Value {
         "peak_flight_inputs": m.peak_flight_inputs,
         "min_leg_length": m.min_spring,
         "min_leg_allowed": m.min_spring_allowed,
+        "touchdown_speed": finite(m.touchdown_speed),
+        "min_touchdown_speed": m.min_touchdown_speed,
         "input_limits": limits.into_iter().map(|(n, l)| (n, json!(l))).collect::<serde_json::Map<String, Value>>(),
         "multipliers": g.multipliers.iter().map(|(re, im)| json!([re, im])).collect::<Vec<_>>(),
         "found": g.found,
@@ -165,6 +171,12 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
     if !(a.speed.is_finite() && a.speed > 0.0 && a.speed <= 50.0) {
         return Err(format!("--speed must lie in (0, 50] m/s, not {}", a.speed));
     }
+    if !(a.min_touchdown_speed.is_finite() && (0.0..=100.0).contains(&a.min_touchdown_speed)) {
+        return Err(format!(
+            "--min-touchdown-speed must lie in [0, 100] m/s, not {}",
+            a.min_touchdown_speed
+        ));
+    }
     if !(2..=64).contains(&a.nodes) || !(2..=400).contains(&a.marks) {
         return Err("--nodes must lie in 2..=64 and --marks in 2..=400".into());
     }
@@ -180,6 +192,7 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
         nodes: a.nodes,
         marks: a.marks,
         passive_flight: a.passive_flight,
+        min_touchdown_speed: Some(a.min_touchdown_speed),
         ..ActiveOptions::default()
     };
     let (from, start) = match &a.from {
