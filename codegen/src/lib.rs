@@ -1,7 +1,8 @@
 //! stride-codegen: declarative planar robot models to closed-form Rust dynamics, at build time.
 //!
 //! The pipeline, one module per step:
-//! [`schema`] (TOML with spans) → [`lower`] (validated, typed model) →
+//! [`schema`] (TOML with spans, and [`urdf`] for the links of a URDF file) → [`lower`]
+//! (validated, typed model) →
 //! [`mechanics`] (symbolic kinematics, Lagrange, momenta, event maps, on the
 //! [`expr`] engine) → [`emit`] / [`generate`] (straight-line Rust, CSE,
 //! hoisting, operation counts) → formatted file.
@@ -36,6 +37,7 @@ mod sanity;
 pub mod schema;
 mod tidy;
 pub mod units;
+pub mod urdf;
 
 pub use diagnostic::{Diagnostic, Source};
 pub use emit::OpCount;
@@ -55,6 +57,8 @@ pub struct CompiledModel {
     pub robot: Option<[usize; 4]>,
     /// Number of parameter-only coefficients hoisted into `Model::new`.
     pub coefficients: usize,
+    /// The URDF file the model's links come from (`[urdf]`), as its path is shown.
+    pub urdf: Option<String>,
 }
 
 /// Everything derived from a model, for inspection and tests.
@@ -193,6 +197,7 @@ pub fn compile_with(path: &str, text: &str, runtime: &str) -> Result<CompiledMod
         ]
     });
     Ok(CompiledModel {
+        urdf: model.urdf.clone(),
         name: model.name,
         robot,
         code,
@@ -282,7 +287,12 @@ impl Config {
                 }
             };
             match compile_with(&shown, &text, &runtime) {
-                Ok(c) => compiled.push(c),
+                Ok(c) => {
+                    if let Some(urdf) = &c.urdf {
+                        println!("cargo:rerun-if-changed={urdf}");
+                    }
+                    compiled.push(c)
+                }
                 Err(d) => errors.push(d.to_string()),
             }
         }

@@ -8,6 +8,7 @@
 use crate::diagnostic::{Diagnostic, Source};
 use crate::expr::{Arena, ExprId, SymbolKind, MAX_SYMBOLS};
 use crate::parse_expr::{closest, parse_expression, ExprText, Scope};
+use crate::rational::Rational;
 use crate::schema::{self, SExpr, SStr};
 use std::collections::{HashMap, HashSet};
 use std::ops::Range;
@@ -192,6 +193,8 @@ pub struct Model {
     /// The `[robot]` table, if the model is a running robot.
     pub robot: Option<crate::robot::RobotRoles>,
     pub source: Source,
+    /// The URDF file the links, joints and bodies come from (`[urdf]`), as its path is shown.
+    pub urdf: Option<String>,
 }
 
 impl Model {
@@ -352,22 +355,70 @@ struct Lowerer<'s> {
     source: &'s Source,
     arena: &'s mut Arena,
     names: HashMap<String, (Range<usize>, &'static str)>,
+    /// The URDF file (`[urdf]`) and the names declared in it (their spans are in that file).
+    urdf: Option<(&'s Source, HashSet<String>)>,
     /// Default parameter values, by symbol index (the parameters are the first symbols).
     defaults: Vec<f64>,
 }
 
 impl Lowerer<'_> {
+    /// Where the earlier declaration of `name` (at `prev` of the model or URDF file) is.
+    fn declared_where(&self, name: &str, prev: &Range<usize>) -> String {
+        match &self.urdf {
+            Some((urdf, from)) if from.contains(name) => {
+                let (line, col) = urdf.line_col(prev.start);
+                format!("in the URDF file {}, line {line}, column {col}", urdf.path)
+            }
+            _ => {
+                let (line, col) = self.source.line_col(prev.start);
+                format!(
+                    "in the model file {}, line {line}, column {col}",
+                    self.source.path
+                )
+            }
+        }
+    }
+
     fn declare(&mut self, name: &SStr, what: &'static str) -> Result<(), Diagnostic> {
         check_identifier(self.source, name, what)?;
         if let Some((prev, prev_what)) = self.names.get(name.get_ref()) {
-            let (line, col) = self.source.line_col(prev.start);
+            let place = self.declared_where(name.get_ref(), prev);
             return Err(self
                 .source
                 .error(name.span(), format!("duplicate name `{}`", name.get_ref()))
-                .help(format!("a {prev_what} of that name is declared at line {line}, column {col}; names must be unique in a model file")));
+                .help(format!("a {prev_what} of that name is declared {place}; names must be unique in a model file")));
         }
         self.names
             .insert(name.get_ref().clone(), (name.span(), what));
+        Ok(())
+    }
+
+    /// [`Lowerer::declare`] for a name from the URDF file (located there).
+    fn declare_urdf(
+        &mut self,
+        name: &str,
+        span: Range<usize>,
+        what: &'static str,
+    ) -> Result<(), Diagnostic> {
+        let Some((urdf, _)) = &self.urdf else {
+            return Ok(());
+        };
+        let urdf: &Source = urdf;
+        check_identifier(
+            urdf,
+            &toml::Spanned::new(span.clone(), name.to_string()),
+            what,
+        )?;
+        if let Some((prev, prev_what)) = self.names.get(name) {
+            let place = self.declared_where(name, prev);
+            return Err(urdf
+                .error(span, format!("{what} `{name}`: duplicate name"))
+                .help(format!("a {prev_what} of that name is declared {place}; names must be unique in a model and its URDF file")));
+        }
+        self.names.insert(name.to_string(), (span, what));
+        if let Some((_, from)) = &mut self.urdf {
+            from.insert(name.to_string());
+        }
         Ok(())
     }
 
@@ -444,6 +495,112 @@ struct LinksLowered {
     links: Vec<Link>,
     joints: Vec<Joint>,
     joint_scope: MapScope,
+    /// Per joint, `(offset, sign)`: the joint variable is `offset + sign · v`, with `v` the
+    /// variable the model file's bindings, springs and actuators use (a URDF joint's own
+    /// value); `(0, 1)` for every joint of a model file's `[[links]]`.
+    remap: Vec<(Rational, i128)>,
+}
+
+/// The frames, joints and joint names of a URDF's planar subset (see [`crate::urdf`]).
+fn lower_urdf_links(
+    lw: &mut Lowerer<'_>,
+    robot: &crate::urdf::PlanarRobot,
+    param_scope: &MapScope,
+) -> Result<LinksLowered, Diagnostic> {
+    let us = &robot.source;
+    lw.declare_urdf(&robot.root.name, robot.root.span.clone(), "base")?;
+    let mut frame_names: Vec<(String, usize)> = vec![(robot.root.name.clone(), 0)];
+    for (i, l) in robot.links.iter().enumerate() {
+        lw.declare_urdf(&l.name.name, l.name.span.clone(), "link")?;
+        frame_names.push((l.name.name.clone(), i + 1));
+    }
+    let mut joint_scope = MapScope {
+        names: param_scope.names.clone(),
+    };
+    let (mut links, mut joints, mut remap) = (Vec::new(), Vec::new(), Vec::new());
+    for l in &robot.links {
+        let j = &l.joint;
+        let parent = frame_names
+            .iter()
+            .find(|(n, _)| *n == l.parent)
+            .map(|(_, f)| *f)
+            .ok_or_else(|| {
+                us.error(
+                    l.name.span.clone(),
+                    format!("link `{}`: unknown parent `{}`", l.name.name, l.parent),
+                )
+            })?;
+        lw.declare_urdf(&j.name.name, j.name.span.clone(), "joint")?;
+        if lw.arena.symbols().len() >= MAX_SYMBOLS {
+            return Err(us.error(
+                j.name.span.clone(),
+                format!("joint `{}` would be symbol {} of this model; a model has at most {MAX_SYMBOLS}", j.name.name, lw.arena.symbols().len() + 1),
+            ));
+        }
+        let at = [lw.arena.num(j.at[0]), lw.arena.num(j.at[1])];
+        let axis = match j.kind {
+            JointKind::Prismatic => unit_axis(lw.arena, j.axis).ok_or_else(|| {
+                us.error(
+                    j.name.span.clone(),
+                    format!(
+                        "joint `{}`: its axis is too large or too precise to normalize exactly",
+                        j.name.name
+                    ),
+                )
+            })?,
+            _ => [lw.arena.int(1), lw.arena.int(0)],
+        };
+        let angle = match j.kind {
+            JointKind::Fixed => lw.arena.num(j.offset),
+            _ => lw.arena.int(0),
+        };
+        let sym = lw.arena.symbol(
+            &format!("joint.{}", j.name.name),
+            &j.name.name,
+            SymbolKind::Free,
+        );
+        joint_scope.names.push((j.name.name.clone(), sym));
+        remap.push(match j.kind {
+            JointKind::Revolute => (j.offset, j.sign),
+            _ => (Rational::int(0), 1),
+        });
+        links.push(Link {
+            name: l.name.name.clone(),
+            parent,
+            joint: joints.len(),
+            at,
+            axis,
+            angle,
+        });
+        joints.push(Joint {
+            name: j.name.name.clone(),
+            kind: j.kind,
+            sym,
+        });
+    }
+    Ok(LinksLowered {
+        frame_names,
+        links,
+        joints,
+        joint_scope,
+        remap,
+    })
+}
+
+/// `axis / |axis|`, exactly (a square root of a constant where the length is not 1).
+fn unit_axis(arena: &mut Arena, axis: [Rational; 2]) -> Option<[ExprId; 2]> {
+    let n2 = axis[0]
+        .checked_mul(axis[0])
+        .ok()?
+        .checked_add(axis[1].checked_mul(axis[1]).ok()?)
+        .ok()?;
+    if n2.is_one() {
+        return Some([arena.num(axis[0]), arena.num(axis[1])]);
+    }
+    let n2 = arena.num(n2);
+    let inv = arena.pow(n2, Rational::new(-1, 2));
+    let (x, y) = (arena.num(axis[0]), arena.num(axis[1]));
+    Some([arena.mul(x, inv), arena.mul(y, inv)])
 }
 
 /// The base and `[[links]]`: frames, their joints and the scope of joint names (for
@@ -455,8 +612,13 @@ fn lower_links(
     param_scope: &mut MapScope,
 ) -> Result<LinksLowered, Diagnostic> {
     let source = lw.source;
-    lw.declare(&file.base.name, "base")?;
-    let mut frame_names: Vec<(String, usize)> = vec![(file.base.name.get_ref().clone(), 0)];
+    let Some(base) = &file.base else {
+        return Err(source.error(0..1, "the model has no [base] table").help(
+            "add [base] with name = \"pelvis\", or take the links from a URDF file with [urdf]",
+        ));
+    };
+    lw.declare(&base.name, "base")?;
+    let mut frame_names: Vec<(String, usize)> = vec![(base.name.get_ref().clone(), 0)];
     for (i, l) in file.links.iter().enumerate() {
         lw.declare(&l.get_ref().name, "link")?;
         frame_names.push((l.get_ref().name.get_ref().clone(), i + 1));
@@ -503,11 +665,13 @@ fn lower_links(
         });
     }
     check_no_loops(source, file, &links)?;
+    let remap = vec![(Rational::int(0), 1); joints.len()];
     Ok(LinksLowered {
         frame_names,
         links,
         joints,
         joint_scope,
+        remap,
     })
 }
 
@@ -607,6 +771,7 @@ fn lower_points(
     params: &[Param],
     param_scope: &mut MapScope,
     frame_names: &[(String, usize)],
+    urdf: Option<&crate::urdf::PlanarRobot>,
 ) -> Result<(Vec<PointDef>, Vec<BodyDef>), Diagnostic> {
     let source = lw.source;
     let inputs = PointInputs {
@@ -616,8 +781,39 @@ fn lower_points(
         vals: param_values(params, lw.arena),
     };
     let mut points = lower_masses(lw, &inputs, param_scope)?;
-    let bodies = lower_bodies(lw, &inputs, param_scope, &mut points)?;
+    let mut bodies = lower_bodies(lw, &inputs, param_scope, &mut points)?;
+    if let Some(robot) = urdf {
+        for i in &robot.inertials {
+            let name = format!("{}_com", i.link.name);
+            lw.declare_urdf(&name, i.link.span.clone(), "body (a link's centre of mass)")?;
+            let frame = frame_names
+                .iter()
+                .find(|(n, _)| *n == i.link.name)
+                .map_or(0, |(_, f)| *f);
+            let at = [lw.arena.num(i.at[0]), lw.arena.num(i.at[1])];
+            let mass = lw.arena.num(i.mass);
+            let inertia = lw.arena.num(i.inertia);
+            bodies.push(BodyDef {
+                name: name.clone(),
+                point: points.len(),
+                frame,
+                inertia,
+            });
+            points.push(PointDef {
+                name,
+                frame,
+                at,
+                mass: Some(mass),
+            });
+        }
+    }
     if points.is_empty() {
+        if let Some(robot) = urdf {
+            return Err(robot
+                .source
+                .error(0..1, "the URDF file has no link with a mass (<inertial>)")
+                .help("give at least one link an <inertial> with a positive mass"));
+        }
         return Err(source
             .error(0..1, "the model has no point masses")
             .help("add at least one [[masses]] or [[bodies]] entry"));
@@ -1356,10 +1552,15 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
             .error(span, format!("invalid model file: {}", e.message()))
             .help("see model/README.md for the schema")
     })?;
+    let urdf = match &file.urdf {
+        Some(section) => Some(load_urdf(source, &file, section)?),
+        None => None,
+    };
     let mut lw = Lowerer {
         source,
         arena,
         names: HashMap::new(),
+        urdf: urdf.as_ref().map(|r| (&r.source, HashSet::new())),
         defaults: Vec::new(),
     };
 
@@ -1386,10 +1587,21 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         links,
         joints,
         mut joint_scope,
-    } = lower_links(&mut lw, &file, &params, &mut param_scope)?;
+        remap,
+    } = match &urdf {
+        Some(robot) => lower_urdf_links(&mut lw, robot, &param_scope)?,
+        None => lower_links(&mut lw, &file, &params, &mut param_scope)?,
+    };
 
     // points, masses and bodies
-    let (points, bodies) = lower_points(&mut lw, &file, &params, &mut param_scope, &frame_names)?;
+    let (points, bodies) = lower_points(
+        &mut lw,
+        &file,
+        &params,
+        &mut param_scope,
+        &frame_names,
+        urdf.as_ref(),
+    )?;
     let point_names: Vec<(String, usize)> = points
         .iter()
         .enumerate()
@@ -1401,8 +1613,8 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         .map(|(i, j)| (j.name.clone(), i))
         .collect();
 
-    let springs = lower_springs(&mut lw, &file, (&joints, &joint_names), &mut param_scope)?;
-    let actuators = lower_actuators(&mut lw, &file, &mut joint_scope)?;
+    let mut springs = lower_springs(&mut lw, &file, (&joints, &joint_names), &mut param_scope)?;
+    let mut actuators = lower_actuators(&mut lw, &file, &mut joint_scope)?;
     let actuator_names: Vec<(String, usize)> = actuators
         .iter()
         .enumerate()
@@ -1417,7 +1629,14 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         point_names: &point_names,
         actuator_names: &actuator_names,
     };
-    let phases = lower_phases(&mut lw, &file, &phase_names)?;
+    let mut phases = lower_phases(&mut lw, &file, &phase_names)?;
+    apply_remap(
+        lw.arena,
+        (&joints, &remap),
+        &mut phases,
+        &mut springs,
+        &mut actuators,
+    );
 
     // events
     let events = lower_events(&mut lw, &file, &phases, &frame_names, &points, &point_names)?;
@@ -1445,7 +1664,7 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         params,
         gravity,
         backend,
-        base_name: file.base.name.get_ref().clone(),
+        base_name: frame_names[0].0.clone(),
         links,
         joints,
         points,
@@ -1456,5 +1675,79 @@ pub fn lower(source: &Source, name: &str, arena: &mut Arena) -> Result<Model, Di
         events,
         robot,
         source: source.clone(),
+        urdf: urdf.map(|r| r.source.path),
     })
+}
+
+/// Reads the `[urdf]` table's file, refusing the tables whose content it replaces.
+fn load_urdf(
+    source: &Source,
+    file: &schema::File,
+    section: &toml::Spanned<schema::UrdfSection>,
+) -> Result<crate::urdf::PlanarRobot, Diagnostic> {
+    let s = section.get_ref();
+    let replaced: [(&str, Option<Range<usize>>); 4] = [
+        ("[base]", file.base.as_ref().map(|b| b.name.span())),
+        ("[[links]]", file.links.first().map(|l| l.span())),
+        ("[[masses]]", file.masses.first().map(|m| m.span())),
+        ("[[bodies]]", file.bodies.first().map(|b| b.span())),
+    ];
+    for (table, span) in replaced {
+        if let Some(span) = span {
+            return Err(source
+                .error(span, format!("{table} comes from the URDF file named in [urdf]: a model takes its links, joints, masses and inertias from one place"))
+                .help("leave this table out, or the [urdf] table"));
+        }
+    }
+    let plane = crate::urdf::Plane::parse(s.plane.get_ref()).ok_or_else(|| {
+        source
+            .error(s.plane.span(), format!("unknown plane `{}`", s.plane.get_ref().escape_debug()))
+            .help("a plane names two URDF axes, stride's x (horizontal) then its y (up, against gravity): \"xz\", \"zx\", \"xy\", \"yx\", \"yz\" or \"zy\"")
+    })?;
+    crate::urdf::load(source, (s.file.get_ref(), s.file.span()), plane)
+}
+
+/// Carries the model file's joint variables to the model's (see [`LinksLowered::remap`]):
+/// each binding `b` becomes `offset + sign · b`, a spring's rest value likewise, and an
+/// actuator's `acts_on` reads `v = sign · (variable − offset)`.
+fn apply_remap(
+    arena: &mut Arena,
+    (joints, remap): (&[Joint], &[(Rational, i128)]),
+    phases: &mut [Phase],
+    springs: &mut [Spring],
+    actuators: &mut [Actuator],
+) {
+    let to_model = |arena: &mut Arena, j: usize, e: ExprId| {
+        let (offset, sign) = remap[j];
+        let scaled = arena.scale(e, Rational::int(sign));
+        let offset = arena.num(offset);
+        arena.add(offset, scaled)
+    };
+    let moved: Vec<usize> = (0..joints.len())
+        .filter(|&j| !(remap[j].0.is_zero() && remap[j].1 == 1))
+        .collect();
+    if moved.is_empty() {
+        return;
+    }
+    for ph in phases.iter_mut() {
+        for &j in &moved {
+            ph.bindings[j] = to_model(arena, j, ph.bindings[j]);
+        }
+    }
+    for s in springs.iter_mut() {
+        if moved.contains(&s.joint) {
+            s.rest = to_model(arena, s.joint, s.rest);
+        }
+    }
+    let mut map = HashMap::new();
+    for &j in &moved {
+        let (offset, sign) = remap[j];
+        let sym = joints[j].sym;
+        let offset = arena.num(offset);
+        let d = arena.sub(sym, offset);
+        map.insert(sym, arena.scale(d, Rational::int(sign)));
+    }
+    for a in actuators.iter_mut() {
+        a.acts_on = arena.substitute(a.acts_on, &map);
+    }
 }

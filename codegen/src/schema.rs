@@ -18,7 +18,12 @@ pub type SExpr = Spanned<toml::Value>;
 pub struct File {
     pub model: ModelSection,
     pub parameters: IndexMap<SStr, Spanned<Parameter>>,
-    pub base: Base,
+    /// Required unless `[urdf]` gives the links (its root link is then the base).
+    #[serde(default)]
+    pub base: Option<Base>,
+    /// The links, joints, masses and inertias from a URDF file (see [`crate::urdf`]).
+    #[serde(default)]
+    pub urdf: Option<Spanned<UrdfSection>>,
     #[serde(default)]
     pub links: Vec<Spanned<Link>>,
     #[serde(default)]
@@ -108,6 +113,16 @@ pub struct Parameter {
     pub unit: Option<String>,
     #[serde(default)]
     pub description: Option<String>,
+}
+
+/// `[urdf]`: the URDF file the links, joints, masses and inertias come from, and the plane.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct UrdfSection {
+    /// Path relative to the model file's folder.
+    pub file: SStr,
+    /// Two URDF axes: stride's x (horizontal) and y (up), e.g. `"xz"`.
+    pub plane: SStr,
 }
 
 #[derive(Deserialize, Debug)]
