@@ -300,8 +300,11 @@ impl Reader<'_> {
             Some(_) => Err(self
                 .error(span, format!("{what}: the number `{t}` is too large or too precise to compute with exactly (numerator and denominator at most 10^9)"))
                 .help("round it to at most 9 significant digits, e.g. 0.123456789 or 1.5707963")),
+            None if t.parse::<f64>().is_ok_and(f64::is_finite) => Err(self
+                .error(span, format!("{what}: the number `{t}` is too large or too precise to compute with exactly (numerator and denominator at most 10^9)"))
+                .help("round it to at most 9 significant digits, e.g. 0.123456789 or 1.5707963")),
             None => Err(self
-                .error(span, format!("{what}: `{t}` is not a number"))
+                .error(span, format!("{what}: `{}` is not a number", t.escape_debug()))
                 .help("write decimal numbers such as 0.5, -1 or 1e-3")),
         }
     }

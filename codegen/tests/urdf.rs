@@ -132,6 +132,19 @@ fn equations(d: &Derived, states: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
     out
 }
 
+/// Every named point's position at one state, per phase: `(phase.point, x, y)`.
+fn positions(d: &Derived, states: &[(Vec<f64>, Vec<f64>)]) -> Vec<(String, f64, f64)> {
+    let vals = values(d, states);
+    let mut out = Vec::new();
+    for ph in &d.system.phases {
+        for p in &ph.points {
+            let [x, y] = p.position.map(|e| d.arena.eval(e, &vals));
+            out.push((format!("{}.{}", ph.name, p.name), x, y));
+        }
+    }
+    out
+}
+
 /// The largest difference between the equations of `a` and `b` over `trials` random states
 /// (coordinates in [−2, 2], velocities in [−2, 2]); the phases must match in coordinates.
 fn largest_difference(a: &Derived, b: &Derived, trials: usize) -> f64 {
@@ -168,6 +181,16 @@ fn largest_difference(a: &Derived, b: &Derived, trials: usize) -> f64 {
             assert!(x.is_finite() && y.is_finite());
             worst = worst.max((x - y).abs());
         }
+        // the points both models name (the massless ones and `com`)
+        let pb = positions(b, &states);
+        let mut shared = 0;
+        for (name, x, y) in positions(a, &states) {
+            if let Some((_, xb, yb)) = pb.iter().find(|p| p.0 == name) {
+                worst = worst.max((x - xb).abs()).max((y - yb).abs());
+                shared += 1;
+            }
+        }
+        assert!(shared >= 2, "the models share no points");
     }
     worst
 }
@@ -286,7 +309,7 @@ inertia = 0.1
 [[bodies]]
 name = "thigh_com"
 link = "thigh"
-at = [0, -0.2]
+at = [0.03, -0.2]
 mass = 4
 inertia = 0.06
 
@@ -474,9 +497,9 @@ fn inertias_and_offsets_the_projection_would_lose_are_refused() {
     );
     urdf_refusal(
         "com_off_plane",
-        "<origin xyz=\"0 0 -0.2\"/>\n      <mass value=\"4\"/>",
-        "<origin xyz=\"0 0.05 -0.2\"/>\n      <mass value=\"4\"/>",
-        "0 0.05 -0.2",
+        "<origin xyz=\"0.03 0 -0.2\"/>\n      <mass value=\"4\"/>",
+        "<origin xyz=\"0.03 0.05 -0.2\"/>\n      <mass value=\"4\"/>",
+        "0.03 0.05 -0.2",
         &["link `thigh`", "off the plane"],
     );
     urdf_refusal(
@@ -499,6 +522,20 @@ fn inertias_and_offsets_the_projection_would_lose_are_refused() {
         "<mass value=\"3.00000000001\"/>",
         "3.00000000001",
         &["link `shank`", "too large or too precise"],
+    );
+    urdf_refusal(
+        "huge",
+        "<mass value=\"3\"/>",
+        "<mass value=\"3e40\"/>",
+        "3e40",
+        &["link `shank`", "too large or too precise"],
+    );
+    urdf_refusal(
+        "not_a_number",
+        "<mass value=\"3\"/>",
+        "<mass value=\"three\"/>",
+        "three",
+        &["link `shank`", "`three` is not a number"],
     );
 }
 
