@@ -720,6 +720,10 @@ fn truncated_and_mangled_urdfs_never_panic() {
         ("link", "lnk"),
         ("=", " "),
         ("e", "é"),
+        ("\"0", "\"999999999"),
+        ("\"0", "\"0.000000001"),
+        ("0.", "-0."),
+        ("joint>", "link>"),
     ] {
         for (i, _) in KNEED_URDF.match_indices(from).step_by(3) {
             cases.push(format!(
