@@ -369,12 +369,16 @@ impl Lowerer<'_> {
                 let (line, col) = urdf.line_col(prev.start);
                 format!("in the URDF file {}, line {line}, column {col}", urdf.path)
             }
-            _ => {
+            Some(_) => {
                 let (line, col) = self.source.line_col(prev.start);
                 format!(
                     "in the model file {}, line {line}, column {col}",
                     self.source.path
                 )
+            }
+            None => {
+                let (line, col) = self.source.line_col(prev.start);
+                format!("at line {line}, column {col}")
             }
         }
     }
