@@ -257,7 +257,8 @@ impl Config {
     /// Generates one module per model plus `models.rs`, which includes them all.
     /// Files are written only when their bytes change. Prints one
     /// `cargo:rerun-if-changed` line per model file (see [`Config::model_files`]
-    /// for why not the folder). Returns every model's errors.
+    /// for why not the folder) and per URDF file a model's `[urdf]` names.
+    /// Returns every model's errors.
     pub fn generate(&self) -> Result<Vec<CompiledModel>, Vec<String>> {
         let models = self
             .models
