@@ -743,3 +743,33 @@ fn truncated_and_mangled_urdfs_never_panic() {
         }
     }
 }
+
+#[test]
+fn the_build_generates_a_urdf_model_and_watches_its_urdf() {
+    let dir = scratch("build");
+    let models = dir.join("model");
+    let out = dir.join("out");
+    std::fs::create_dir_all(models.join("urdf")).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    let toml = replace(
+        URDF_BIPED_TOML,
+        "file = \"telescopic_biped.urdf\"",
+        "file = \"urdf/biped.urdf\"",
+    );
+    std::fs::write(models.join("biped.toml"), toml).unwrap();
+    std::fs::write(models.join("urdf/biped.urdf"), URDF_BIPED).unwrap();
+    let compiled = stride_codegen::Config::new()
+        .models(&models)
+        .out_dir(&out)
+        .generate()
+        .unwrap_or_else(|e| panic!("{}", e.join("\n")));
+    assert_eq!(compiled.len(), 1);
+    let urdf = compiled[0].urdf.as_deref().unwrap();
+    assert_eq!(Path::new(urdf), models.join("urdf/biped.urdf"));
+    let code = std::fs::read_to_string(out.join("biped.rs")).unwrap();
+    assert!(code.contains("pub mod stance"), "the generated module");
+    assert!(
+        code.contains("\"thigh1_com\""),
+        "the URDF's bodies are points"
+    );
+}
