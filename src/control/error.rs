@@ -126,7 +126,7 @@ pub enum ControlError {
     /// The parameter values do not fit the model (an internal error).
     ParameterCount,
     /// No gait at the speed asked for.
-    NoGait(NoGait),
+    NoGait(Box<NoGait>),
     /// The LQR design failed.
     Lqr(crate::control::lqr::LqrError),
 }
@@ -220,7 +220,7 @@ impl std::error::Error for ControlError {
 
 impl From<NoGait> for ControlError {
     fn from(e: NoGait) -> Self {
-        ControlError::NoGait(e)
+        ControlError::NoGait(Box::new(e))
     }
 }
 

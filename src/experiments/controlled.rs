@@ -113,8 +113,6 @@ where
 
 /// The controller's gains from the options: the paper's for `NS` stance coordinates, with
 /// `--gains` and `--a-diag` where given (in the robot's counts), γ, T_cs and the cubic.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
-#[allow(clippy::result_large_err)]
 fn gains_of<const NS: usize>(
     o: &FtcOptions,
     model: &'static str,
@@ -148,8 +146,6 @@ fn gains_of<const NS: usize>(
 }
 
 /// The push (`force,start,duration[,step]`) and kick (`dv[,step]`) of the options, checked.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
-#[allow(clippy::result_large_err)]
 fn disturbance_of(o: &FtcOptions) -> Result<Disturbance, ExperimentError> {
     let push = match o.push.len() {
         0 => None,
@@ -193,8 +189,6 @@ fn disturbance_of(o: &FtcOptions) -> Result<Disturbance, ExperimentError> {
 
 /// The passive gait the controller tracks (at `speed`, or the default gait), found with
 /// its model, and the stance reference through it; `gains` are checked against its stance.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
-#[allow(clippy::result_large_err)]
 fn gait_and_reference<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     controller_model: &R::Model,
     gains: &Gains,

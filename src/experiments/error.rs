@@ -16,7 +16,7 @@ pub enum ExperimentError {
     /// Bad parameter overrides.
     Eval(EvalError),
     /// No gait where one was asked for.
-    NoGait(NoGait),
+    NoGait(Box<NoGait>),
     /// The parameter values do not fit the model (an internal error).
     ParameterCount,
     /// A negative or non-finite `--speed`.
@@ -248,7 +248,7 @@ impl From<EvalError> for ExperimentError {
 
 impl From<NoGait> for ExperimentError {
     fn from(e: NoGait) -> Self {
-        ExperimentError::NoGait(e)
+        ExperimentError::NoGait(Box::new(e))
     }
 }
 
