@@ -19,7 +19,7 @@ use crate::gaits::poincare::PoincareMap;
 use crate::model::phase::{ModelParams, Phase};
 use crate::model::robot::Robot;
 use crate::numerics::integrate::{
-    integrate, interpolate, DenseStep, Method, State, Stats, Stop, Tolerances,
+    interpolate, DenseStep, Integration, JacobianSource, Method, State, Stats, Stop, Tolerances,
 };
 use crate::sim::hybrid::{join, split, Hybrid, StanceControl};
 use nalgebra::{SMatrix, SVector, Vector2};
@@ -86,15 +86,18 @@ where
             atol: tol.atol * REFERENCE_TIGHTENING,
             ..*tol
         };
-        let stop = integrate(
+        let stop = Integration {
             method,
-            |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),
-            0.0,
-            join(&q0, &qd0),
-            horizon,
-            &[],
+            jacobian: &JacobianSource::ForwardDifferences,
+            t0: 0.0,
+            y0: join(&q0, &qd0),
+            t_end: horizon,
+            guards: &[],
             tol,
-            true,
+            dense: true,
+        }
+        .run(
+            |_t, y| passive_rhs::<R, NS, US, NF, UF>(model, y),
             |a| steps.extend(a.dense.cloned()),
             &mut stats,
         )

@@ -3,7 +3,7 @@
 //! Runge–Kutta pairs in `dp5` (Dormand–Prince 5(4)) and `dop853` (Hairer's Dormand–Prince
 //! 8(5,3)) and the stiff-capable Rosenbrock methods in `rodas` (Rodas4, Rodas5P), which take
 //! their Jacobian from a [`JacobianSource`] (forward differences unless a caller passes a
-//! closed form to [`integrate_with`]).
+//! closed form to [`Integration`]).
 //!
 //! Written here rather than taken from a crate so that the state is a fixed-size
 //! nalgebra matrix, nothing allocates per step (the Rosenbrock methods factor their
@@ -315,7 +315,7 @@ pub struct Accepted<'a, const D: usize, const C: usize = 1> {
     /// `f(t, y)` there (the next step's first stage: no extra evaluation).
     pub dy: &'a State<D, C>,
     /// The step's interpolant: always with DP5(4) and the Rosenbrock methods; with DOP853
-    /// (three more evaluations) only when [`integrate`] was asked for it, or on the step where
+    /// (three more evaluations) only when [`Integration::dense`] asks for it, or on the step where
     /// an event was located (its [`DenseStep::t1`] is then the event time).
     pub dense: Option<&'a DenseStep<D, C>>,
 }
@@ -455,75 +455,16 @@ fn scan<const D: usize, const C: usize>(
     sample(t + h, &mut |i| end[i])
 }
 
-/// Integrates `y' = f(t, y)` with `method` from `(t0, y0)` until `t_end` or the first guard
-/// crossing.
+/// One integration of `y' = f(t, y)` with `method` from `(t0, y0)` until `t_end` or the
+/// first guard crossing: everything but the right-hand side, the step observer and the
+/// counters, which [`Integration::run`] takes.
 ///
 /// A guard that is exactly zero at the start does not fire until it has been strictly on
-/// the other side of its crossing. `on_step` sees every accepted step (for recording
-/// trajectories); with `dense` it gets every step's interpolant (which costs DOP853 three
-/// evaluations per step), otherwise only where the method has it for free. The Rosenbrock
-/// methods take their Jacobian by forward differences ([`integrate_with`] takes another
-/// source).
-#[allow(clippy::too_many_arguments)]
-pub fn integrate<const D: usize, const C: usize>(
-    method: Method,
-    f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
-    t0: f64,
-    y0: State<D, C>,
-    t_end: f64,
-    guards: &[Guard<'_, D, C>],
-    tol: &Tolerances,
-    dense: bool,
-    on_step: impl FnMut(&Accepted<'_, D, C>),
-    stats: &mut Stats,
-) -> Result<Stop<D, C>, IntegrationError<D, C>> {
-    integrate_with(
-        method,
-        &JacobianSource::ForwardDifferences,
-        f,
-        t0,
-        y0,
-        t_end,
-        guards,
-        tol,
-        dense,
-        on_step,
-        stats,
-    )
-}
-
-/// [`integrate`] with the Jacobian of the Rosenbrock methods from `jacobian` (the explicit
-/// methods ignore it): [`Integration::run`] with its arguments one by one.
-#[allow(clippy::too_many_arguments)]
-pub fn integrate_with<const D: usize, const C: usize>(
-    method: Method,
-    jacobian: &JacobianSource<'_, D, C>,
-    f: impl FnMut(f64, &State<D, C>) -> State<D, C>,
-    t0: f64,
-    y0: State<D, C>,
-    t_end: f64,
-    guards: &[Guard<'_, D, C>],
-    tol: &Tolerances,
-    dense: bool,
-    on_step: impl FnMut(&Accepted<'_, D, C>),
-    stats: &mut Stats,
-) -> Result<Stop<D, C>, IntegrationError<D, C>> {
-    Integration {
-        method,
-        jacobian,
-        t0,
-        y0,
-        t_end,
-        guards,
-        tol,
-        dense,
-    }
-    .run(f, on_step, stats)
-}
-
-/// One integration of `y' = f(t, y)` from `(t0, y0)` until `t_end` or the first guard
-/// crossing: everything [`integrate_with`] takes but the right-hand side, the step
-/// observer and the counters.
+/// the other side of its crossing. The step observer sees every accepted step (for
+/// recording trajectories); with `dense` it gets every step's interpolant (which costs
+/// DOP853 three evaluations per step), otherwise only where the method has it for free. The
+/// Rosenbrock methods take their Jacobian from `jacobian`
+/// ([`JacobianSource::ForwardDifferences`] or a closed form).
 pub struct Integration<'a, const D: usize, const C: usize = 1> {
     /// The method.
     pub method: Method,
@@ -545,7 +486,7 @@ pub struct Integration<'a, const D: usize, const C: usize = 1> {
 }
 
 impl<const D: usize, const C: usize> Integration<'_, D, C> {
-    /// Integrates (see [`integrate`]): `on_step` sees every accepted step, `stats` counts the
+    /// Integrates (see [`Integration`]): `on_step` sees every accepted step, `stats` counts the
     /// work (added to what it holds).
     pub fn run(
         &self,
@@ -1040,7 +981,7 @@ mod tests {
         }
     }
 
-    /// `integrate` with no recording.
+    /// An integration with no recording and forward-difference Jacobians.
     fn run<const D: usize>(
         method: Method,
         f: impl FnMut(f64, &State<D, 1>) -> State<D, 1>,
@@ -1050,7 +991,17 @@ mod tests {
         tol: &Tolerances,
         stats: &mut Stats,
     ) -> Result<Stop<D, 1>, IntegrationError<D, 1>> {
-        integrate(method, f, 0.0, y0, t_end, guards, tol, false, |_| {}, stats)
+        Integration {
+            method,
+            jacobian: &JacobianSource::ForwardDifferences,
+            t0: 0.0,
+            y0,
+            t_end,
+            guards,
+            tol,
+            dense: false,
+        }
+        .run(f, |_| {}, stats)
     }
 
     #[test]
@@ -1137,15 +1088,18 @@ mod tests {
     fn interpolation_error(m: Method, h: f64) -> f64 {
         let mut worst: f64 = 0.0;
         let mut st = Stats::default();
-        integrate(
-            m,
+        Integration {
+            method: m,
+            jacobian: &JacobianSource::ForwardDifferences,
+            t0: 0.0,
+            y0: Vector2::new(1.0, 0.0),
+            t_end: 2.0,
+            guards: &[],
+            tol: &fixed(h),
+            dense: true,
+        }
+        .run(
             oscillator,
-            0.0,
-            Vector2::new(1.0, 0.0),
-            2.0,
-            &[],
-            &fixed(h),
-            true,
             |a| {
                 let d = a.dense.expect("asked for");
                 for th in [0.25, 0.5, 0.75] {
@@ -1268,18 +1222,17 @@ mod tests {
                 let guards = [Guard::new(&pos, direction)];
                 for dense in [false, true] {
                     let mut st = Stats::default();
-                    let out = integrate(
-                        m,
-                        oscillator,
-                        0.0,
-                        Vector2::new(1.0, 0.0),
-                        10.0,
-                        &guards,
-                        &Tolerances::default(),
+                    let out = Integration {
+                        method: m,
+                        jacobian: &JacobianSource::ForwardDifferences,
+                        t0: 0.0,
+                        y0: Vector2::new(1.0, 0.0),
+                        t_end: 10.0,
+                        guards: &guards,
+                        tol: &Tolerances::default(),
                         dense,
-                        |_| {},
-                        &mut st,
-                    )
+                    }
+                    .run(oscillator, |_| {}, &mut st)
                     .unwrap();
                     let Stop::Event { index, t, state } = out else {
                         panic!("{m:?}: {out:?}")

@@ -12,8 +12,8 @@
 use crate::model::phase::{Crossing, Dynamics, Event, ModelParams, Phase};
 use crate::model::robot::Robot;
 use crate::numerics::integrate::{
-    integrate_with, DenseStep, Guard, IntegrationError, Integrator, JacobianSource, State, Stats,
-    Stop, Tolerances,
+    Accepted, DenseStep, Guard, Integration, IntegrationError, Integrator, JacobianSource, State,
+    Stats, Stop, Tolerances,
 };
 use nalgebra::{DMatrix, SMatrix, SVector, Vector2};
 use std::marker::PhantomData;
@@ -491,6 +491,246 @@ fn integration_failure<const N: usize>(
     }
 }
 
+/// The smallest value of each stance coordinate and the smallest normal force seen so far
+/// in a stance.
+struct StanceExtremes<const NS: usize> {
+    stance_min: SVector<f64, NS>,
+    min_normal: f64,
+}
+
+/// One stance's integration ([`Hybrid::stance`]): the robot, its controller (borrowed in
+/// turn by the right-hand side, the guards and the sampling) and the contact threshold.
+struct StanceRun<'h, 'c, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    robot: &'h Hybrid<R, NS, US, NF, UF>,
+    control: std::cell::RefCell<&'c mut dyn StanceControl<NS, US>>,
+    /// Run time at the stance's start.
+    t_start: f64,
+    /// The smallest normal force the contact check allows, N.
+    min_n: f64,
+    /// Whether the contact is checked (`min_n` is finite).
+    check_contact: bool,
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    StanceRun<'_, '_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The takeoff guard.
+    fn takeoff(&self, y: &State<NS, 2>) -> f64 {
+        let (q, qd) = split::<NS>(y);
+        R::Takeoff::guard(&self.robot.model, &q, &qd)
+    }
+
+    /// The height of the point whose touching the ground is a fall.
+    fn hip(&self, y: &State<NS, 2>) -> f64 {
+        let (q, _) = split::<NS>(y);
+        R::Stance::position(&self.robot.model, &q, R::ROLES.fall_point).map_or(f64::NAN, |p| p.y)
+    }
+
+    /// The ground's normal force under the actual input and any push.
+    fn ground(&self, t: f64, y: &State<NS, 2>) -> f64 {
+        let (q, qd) = split::<NS>(y);
+        let (u, ext) = {
+            let mut c = self.control.borrow_mut();
+            (c.input(t, &q, &qd), c.external(t, &q, &qd))
+        };
+        self.robot
+            .stance_acceleration_with(&q, &qd, &u, &ext)
+            .map_or(f64::NAN, |qdd| self.robot.normal_force_with(&q, &qd, &qdd))
+    }
+
+    /// The contact guard: the normal force above the threshold (1 without the check).
+    fn normal(&self, t: f64, y: &State<NS, 2>) -> f64 {
+        if self.check_contact {
+            self.ground(t, y) - self.min_n
+        } else {
+            1.0
+        }
+    }
+
+    /// [`StanceRun::normal`] from the right-hand side's q̈ where the integrator has it (each
+    /// step's end): no second evaluation of the controller and the dynamics there.
+    fn normal_from_rate(&self, y: &State<NS, 2>, dy: &State<NS, 2>) -> f64 {
+        if self.check_contact {
+            let (q, qd) = split::<NS>(y);
+            self.robot
+                .normal_force_with(&q, &qd, &dy.column(1).into_owned())
+                - self.min_n
+        } else {
+            1.0
+        }
+    }
+
+    /// The normal force at `(t, y)`, or the failure where the contact check refuses it.
+    fn contact(&self, t: f64, y: &State<NS, 2>) -> Result<f64, Failure> {
+        let n = self.ground(t, y);
+        if self.check_contact && n < self.min_n {
+            return Err(Failure::NegativeNormalForce {
+                t: self.t_start + t,
+                normal_force: n,
+                state: to_vec(y),
+            });
+        }
+        Ok(n)
+    }
+
+    /// A sampled-data controller's input at sample instant `t` (held until the next one).
+    fn sample(&self, t: f64, y: &State<NS, 2>) -> Result<(), Failure> {
+        let (q, qd) = split::<NS>(y);
+        let held = self.control.borrow_mut().sample(t, &q, &qd);
+        held.map_err(|reason| Failure::NoInput {
+            t: self.t_start + t,
+            reason: reason.to_string(),
+            state: to_vec(y),
+        })
+    }
+
+    /// Takes an accepted step's minima into `ext`: only states still in stance (the step
+    /// may end past the takeoff); the accelerations there are the next step's first stage.
+    fn observe(&self, a: &Accepted<'_, NS, 2>, ext: &mut StanceExtremes<NS>) {
+        // a coordinate's minimum inside the step, where its velocity turns from
+        // negative to positive: on the quintic through both ends' q, q̇, q̈
+        let t_stance = a.dense.map_or(a.t, |d| d.t1());
+        for i in 0..NS {
+            let end = |y: &State<NS, 2>, dy: &State<NS, 2>| (y[(i, 0)], y[(i, 1)], dy[(i, 1)]);
+            let (p0, p1) = (end(a.y0, a.dy0), end(a.y, a.dy));
+            if let Some((tm, m)) = interior_min(a.t0, a.t - a.t0, p0, p1) {
+                if tm <= t_stance {
+                    ext.stance_min[i] = ext.stance_min[i].min(m);
+                }
+            }
+        }
+        if self.takeoff(a.y) < 0.0 {
+            let (q1, qd1) = split::<NS>(a.y);
+            ext.stance_min = ext.stance_min.inf(&q1);
+            let qdd1 = a.dy.column(1).into_owned();
+            ext.min_normal = ext
+                .min_normal
+                .min(self.robot.normal_force_with(&q1, &qd1, &qdd1));
+        }
+    }
+
+    /// Integrates the stance from `y0` to its first event: in one integration, or for a
+    /// sampled-data controller in one per sample period (the contact checked after each
+    /// sample, where the held input jumps).
+    fn integrate(
+        &self,
+        y0: State<NS, 2>,
+        ext: &mut StanceExtremes<NS>,
+        origin_x: f64,
+        rec: &mut dyn Recorder<NS, NF>,
+        stats: &mut Stats,
+    ) -> Result<Stop<NS, 2>, Failure> {
+        let robot = self.robot;
+        let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
+            robot.stance_rhs(*self.control.borrow_mut(), t, y)
+        };
+        let closed_form = |t: f64, y: &State<NS, 2>, jac: &mut DMatrix<f64>| {
+            robot.stance_jacobian(*self.control.borrow_mut(), t, y, jac)
+        };
+        let takeoff = |_t: f64, y: &State<NS, 2>| self.takeoff(y);
+        let hip_s = |_t: f64, y: &State<NS, 2>| self.hip(y);
+        let normal = |t: f64, y: &State<NS, 2>| self.normal(t, y);
+        let normal_from_rate =
+            |_t: f64, y: &State<NS, 2>, dy: &State<NS, 2>| self.normal_from_rate(y, dy);
+        let spring = R::ROLES.spring;
+        let shank = |_t: f64, y: &State<NS, 2>| spring.map_or(1.0, |i| y[(i, 0)]);
+        let guards = [
+            Guard::new(&takeoff, R::Takeoff::DIRECTION),
+            Guard::new(&hip_s, Crossing::Falling),
+            Guard {
+                with_rate: Some(&normal_from_rate),
+                ..Guard::new(&normal, Crossing::Falling)
+            },
+            Guard::new(&shank, Crossing::Falling),
+        ];
+        let (period, open_loop, given) = {
+            let c = self.control.borrow();
+            (
+                c.sample_period(),
+                c.open_loop(),
+                c.is_passive() || c.has_input_jacobian(),
+            )
+        };
+        // a Rosenbrock method's Jacobian from the generated derivatives where the
+        // controller's are known in closed form
+        let jacobian = if given {
+            JacobianSource::Given(&closed_form)
+        } else {
+            JacobianSource::ForwardDifferences
+        };
+        let method = robot.integrator.method(open_loop);
+        let records = rec.records();
+        let (t_start, max_stance) = (self.t_start, robot.limits.max_stance);
+        let segment_end = |k: usize| period.map_or(max_stance, |p| (p * k as f64).min(max_stance));
+        let integration = |t0: f64, y0: State<NS, 2>, t_end: f64| Integration {
+            method,
+            jacobian: &jacobian,
+            t0,
+            y0,
+            t_end,
+            guards: &guards,
+            tol: &robot.tol,
+            dense: records,
+        };
+        let mut on_step = |a: &Accepted<'_, NS, 2>| {
+            self.observe(a, ext);
+            if let Some(d) = a.dense {
+                rec.stance(&Sample {
+                    phase: PhaseKind::Stance,
+                    phase_start: t_start,
+                    origin_x,
+                    dense: d,
+                });
+            }
+        };
+        let mut stop = integration(0.0, y0, segment_end(1)).run(&rhs, &mut on_step, stats);
+        let mut k = 1;
+        while let (Some(_), Ok(Stop::End { t, state })) = (period, &stop) {
+            let (t, state) = (*t, *state);
+            if t >= max_stance {
+                break;
+            }
+            self.sample(t, &state)?;
+            // the held input jumps at a sample: the contact must hold right after it too
+            self.contact(t, &state)?;
+            k += 1;
+            stop = integration(t, state, segment_end(k)).run(&rhs, &mut on_step, stats);
+        }
+        stop.map_err(|e| integration_failure(e, t_start, PhaseKind::Stance))
+    }
+
+    /// The takeoff that ended the stance, or the failure its other events and its end are.
+    fn takeoff_of(&self, stop: Stop<NS, 2>) -> Result<(f64, State<NS, 2>), Failure> {
+        let t_start = self.t_start;
+        match stop {
+            Stop::Event { index: 0, t, state } => Ok((t, state)),
+            Stop::Event { index: 1, t, state } => Err(Failure::HipOnGround {
+                t: t_start + t,
+                phase: PhaseKind::Stance,
+                state: to_vec(&state),
+            }),
+            Stop::Event { index: 3, t, state } => Err(Failure::LegCollapsed {
+                t: t_start + t,
+                state: to_vec(&state),
+            }),
+            Stop::Event { t, state, .. } => Err(Failure::NegativeNormalForce {
+                t: t_start + t,
+                normal_force: self.ground(t, &state),
+                state: to_vec(&state),
+            }),
+            Stop::End { t, state } => Err(Failure::NoTakeoff {
+                t: t_start + t,
+                state: to_vec(&state),
+            }),
+        }
+    }
+}
+
 impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
     Hybrid<R, NS, US, NF, UF>
 where
@@ -700,210 +940,32 @@ where
         t_start: f64,
         rec: &mut dyn Recorder<NS, NF>,
     ) -> Result<StanceEnd<NS>, Failure> {
-        let model = &self.model;
-        let mut stats = Stats::default();
-        let control = std::cell::RefCell::new(control);
-        let rhs = |t: f64, y: &State<NS, 2>| -> State<NS, 2> {
-            self.stance_rhs(*control.borrow_mut(), t, y)
-        };
-        let closed_form = |t: f64, y: &State<NS, 2>, jac: &mut DMatrix<f64>| {
-            self.stance_jacobian(*control.borrow_mut(), t, y, jac)
-        };
-        let takeoff = |_t: f64, y: &State<NS, 2>| {
-            let (q, qd) = split::<NS>(y);
-            R::Takeoff::guard(model, &q, &qd)
-        };
-        let hip_s = |_t: f64, y: &State<NS, 2>| {
-            let (q, _) = split::<NS>(y);
-            R::Stance::position(model, &q, R::ROLES.fall_point).map_or(f64::NAN, |p| p.y)
-        };
         let min_n = self.limits.min_normal_fraction * self.total_mass * self.gravity;
-        let check_contact = min_n.is_finite();
-        // the ground's normal force under the actual input and any push
-        let ground = |t: f64, y: &State<NS, 2>| {
-            let (q, qd) = split::<NS>(y);
-            let (u, ext) = {
-                let mut c = control.borrow_mut();
-                (c.input(t, &q, &qd), c.external(t, &q, &qd))
-            };
-            self.stance_acceleration_with(&q, &qd, &u, &ext)
-                .map_or(f64::NAN, |qdd| self.normal_force_with(&q, &qd, &qdd))
+        let run = StanceRun {
+            robot: self,
+            control: std::cell::RefCell::new(control),
+            t_start,
+            min_n,
+            check_contact: min_n.is_finite(),
         };
-        let normal = |t: f64, y: &State<NS, 2>| {
-            if check_contact {
-                ground(t, y) - min_n
-            } else {
-                1.0
-            }
-        };
-        // the same from the right-hand side's q̈ where the integrator has it (each step's
-        // end): no second evaluation of the controller and the dynamics there
-        let normal_from_rate = |_t: f64, y: &State<NS, 2>, dy: &State<NS, 2>| {
-            if check_contact {
-                let (q, qd) = split::<NS>(y);
-                self.normal_force_with(&q, &qd, &dy.column(1).into_owned()) - min_n
-            } else {
-                1.0
-            }
-        };
-        let spring = R::ROLES.spring;
-        let shank = |_t: f64, y: &State<NS, 2>| spring.map_or(1.0, |i| y[(i, 0)]);
-        let guards = [
-            Guard::new(&takeoff, R::Takeoff::DIRECTION),
-            Guard::new(&hip_s, Crossing::Falling),
-            Guard {
-                with_rate: Some(&normal_from_rate),
-                ..Guard::new(&normal, Crossing::Falling)
-            },
-            Guard::new(&shank, Crossing::Falling),
-        ];
         let y0 = join::<NS>(&q0, &qd0);
-        // a sampled-data controller's input at sample instant t (held until the next one)
-        let period = control.borrow().sample_period();
-        let sample = |t: f64, y: &State<NS, 2>| {
-            let (q, qd) = split::<NS>(y);
-            let held = control.borrow_mut().sample(t, &q, &qd);
-            held.map_err(|reason| Failure::NoInput {
-                t: t_start + t,
-                reason: reason.to_string(),
-                state: to_vec(y),
-            })
-        };
-        if period.is_some() {
-            sample(0.0, &y0)?;
+        if run.control.borrow().sample_period().is_some() {
+            run.sample(0.0, &y0)?;
         }
         // the contact must be feasible from the first instant (a guard that starts
         // below zero would never cross)
-        let n0 = ground(0.0, &y0);
-        if check_contact && n0 < min_n {
-            return Err(Failure::NegativeNormalForce {
-                t: t_start,
-                normal_force: n0,
-                state: to_vec(&y0),
-            });
-        }
-        let mut stance_min = q0;
-        let mut min_normal = n0;
+        let n0 = run.contact(0.0, &y0)?;
+        let mut extremes = StanceExtremes {
+            stance_min: q0,
+            min_normal: n0,
+        };
         let e0 = self.stance_energy(&q0, &qd0);
-        let stance_method = self.integrator.method(control.borrow().open_loop());
-        // a Rosenbrock method's Jacobian from the generated derivatives where the
-        // controller's are known in closed form
-        let jacobian = if control.borrow().is_passive() || control.borrow().has_input_jacobian() {
-            JacobianSource::Given(&closed_form)
-        } else {
-            JacobianSource::ForwardDifferences
-        };
-        let records = rec.records();
-        // one integration, or for a sampled-data controller one per sample period
-        let max_stance = self.limits.max_stance;
-        let segment_end = |k: usize| period.map_or(max_stance, |p| (p * k as f64).min(max_stance));
-        let mut on_step = |a: &crate::numerics::integrate::Accepted<'_, NS, 2>| {
-            // only states still in stance (the step may end past the takeoff); the
-            // accelerations there are the next step's first stage
-            // a coordinate's minimum inside the step, where its velocity turns from
-            // negative to positive: on the quintic through both ends' q, q̇, q̈
-            let t_stance = a.dense.map_or(a.t, |d| d.t1());
-            for i in 0..NS {
-                let end = |y: &State<NS, 2>, dy: &State<NS, 2>| (y[(i, 0)], y[(i, 1)], dy[(i, 1)]);
-                let (p0, p1) = (end(a.y0, a.dy0), end(a.y, a.dy));
-                if let Some((tm, m)) = interior_min(a.t0, a.t - a.t0, p0, p1) {
-                    if tm <= t_stance {
-                        stance_min[i] = stance_min[i].min(m);
-                    }
-                }
-            }
-            if takeoff(a.t, a.y) < 0.0 {
-                let (q1, qd1) = split::<NS>(a.y);
-                stance_min = stance_min.inf(&q1);
-                let qdd1 = a.dy.column(1).into_owned();
-                min_normal = min_normal.min(self.normal_force_with(&q1, &qd1, &qdd1));
-            }
-            if let Some(d) = a.dense {
-                rec.stance(&Sample {
-                    phase: PhaseKind::Stance,
-                    phase_start: t_start,
-                    origin_x,
-                    dense: d,
-                });
-            }
-        };
-        let mut stop = integrate_with(
-            stance_method,
-            &jacobian,
-            &rhs,
-            0.0,
-            y0,
-            segment_end(1),
-            &guards,
-            &self.tol,
-            records,
-            &mut on_step,
-            &mut stats,
-        );
-        let mut k = 1;
-        while let (Some(_), Ok(Stop::End { t, state })) = (period, &stop) {
-            let (t, state) = (*t, *state);
-            if t >= max_stance {
-                break;
-            }
-            sample(t, &state)?;
-            // the held input jumps at a sample: the contact must hold right after it too
-            let n = ground(t, &state);
-            if check_contact && n < min_n {
-                return Err(Failure::NegativeNormalForce {
-                    t: t_start + t,
-                    normal_force: n,
-                    state: to_vec(&state),
-                });
-            }
-            k += 1;
-            stop = integrate_with(
-                stance_method,
-                &jacobian,
-                &rhs,
-                t,
-                state,
-                segment_end(k),
-                &guards,
-                &self.tol,
-                records,
-                &mut on_step,
-                &mut stats,
-            );
-        }
-        let (t_to, y_to) = match stop {
-            Ok(Stop::Event { index: 0, t, state }) => (t, state),
-            Ok(Stop::Event { index: 1, t, state }) => {
-                return Err(Failure::HipOnGround {
-                    t: t_start + t,
-                    phase: PhaseKind::Stance,
-                    state: to_vec(&state),
-                })
-            }
-            Ok(Stop::Event { index: 3, t, state }) => {
-                return Err(Failure::LegCollapsed {
-                    t: t_start + t,
-                    state: to_vec(&state),
-                })
-            }
-            Ok(Stop::Event { t, state, .. }) => {
-                return Err(Failure::NegativeNormalForce {
-                    t: t_start + t,
-                    normal_force: ground(t, &state),
-                    state: to_vec(&state),
-                });
-            }
-            Ok(Stop::End { t, state }) => {
-                return Err(Failure::NoTakeoff {
-                    t: t_start + t,
-                    state: to_vec(&state),
-                })
-            }
-            Err(e) => return Err(integration_failure(e, t_start, PhaseKind::Stance)),
-        };
+        let mut stats = Stats::default();
+        let stop = run.integrate(y0, &mut extremes, origin_x, rec, &mut stats)?;
+        let (t_to, y_to) = run.takeoff_of(stop)?;
         let (qs, qds) = split::<NS>(&y_to);
-        stance_min = stance_min.inf(&qs);
-        min_normal = min_normal.min(ground(t_to, &y_to));
+        let stance_min = extremes.stance_min.inf(&qs);
+        let min_normal = extremes.min_normal.min(run.ground(t_to, &y_to));
         Ok(StanceEnd {
             q: qs,
             qd: qds,
@@ -938,6 +1000,44 @@ where
         })?;
         // ---- flight (passive unless `flight_input` is nonzero)
         let t_fl0 = t_start + t_to;
+        let yf0 = join::<NF>(&lift.q, &lift.qd);
+        let origin_f = origin_x + lift.frame_shift.x;
+        let (t_td, y_td) = self.flight(yf0, flight_input, (t_fl0, origin_f), rec, &mut stats)?;
+        let (qf, qdf) = split::<NF>(&y_td);
+        let land = R::Touchdown::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact {
+            t: t_fl0 + t_td,
+            state: to_vec(&y_td),
+        })?;
+        let e_before = self.flight_energy(&qf, &qdf);
+        let e_after = self.stance_energy(&land.q, &land.qd);
+        Ok(Step {
+            start: (q0, qd0),
+            takeoff_stance: (qs, qds),
+            takeoff_flight: (lift.q, lift.qd),
+            touchdown_flight: (qf, qdf),
+            next: (land.q, land.qd),
+            stance_duration: t_to,
+            flight_duration: t_td,
+            step_vector: lift.frame_shift + land.frame_shift,
+            energy: [st.energy, e_before, e_after],
+            stance_min: st.stance_min,
+            min_normal_force: st.min_normal_force,
+            stats,
+        })
+    }
+
+    /// The flight from `yf0` under the held `flight_input` to its touchdown: the flight time
+    /// and the state there. `t_fl0` is the run time at takeoff, `origin_f` the world x of the
+    /// flight frame's origin (for the recorder).
+    fn flight(
+        &self,
+        yf0: State<NF, 2>,
+        flight_input: SVector<f64, UF>,
+        (t_fl0, origin_f): (f64, f64),
+        rec: &mut dyn Recorder<NS, NF>,
+        stats: &mut Stats,
+    ) -> Result<(f64, State<NF, 2>), Failure> {
+        let model = &self.model;
         let rhs_f = |_t: f64, y: &State<NF, 2>| -> State<NF, 2> {
             let (q, qd) = split::<NF>(y);
             match R::Flight::dynamics(model, &q, &qd).acceleration(&qd, &flight_input) {
@@ -966,18 +1066,18 @@ where
             Guard::new(&touch, R::Touchdown::DIRECTION),
             Guard::new(&hip_f, Crossing::Falling),
         ];
-        let yf0 = join::<NF>(&lift.q, &lift.qd);
-        let origin_f = origin_x + lift.frame_shift.x;
-        let stop = integrate_with(
-            self.integrator.method(true),
-            &JacobianSource::Given(&jacobian_f),
+        let stop = Integration {
+            method: self.integrator.method(true),
+            jacobian: &JacobianSource::Given(&jacobian_f),
+            t0: 0.0,
+            y0: yf0,
+            t_end: self.limits.max_flight,
+            guards: &guards_f,
+            tol: &self.tol,
+            dense: rec.records(),
+        }
+        .run(
             rhs_f,
-            0.0,
-            yf0,
-            self.limits.max_flight,
-            &guards_f,
-            &self.tol,
-            rec.records(),
             |a| {
                 if let Some(d) = a.dense {
                     rec.flight(&Sample {
@@ -988,46 +1088,21 @@ where
                     })
                 }
             },
-            &mut stats,
-        );
-        let (t_td, y_td) = match stop {
-            Ok(Stop::Event { index: 0, t, state }) => (t, state),
-            Ok(Stop::Event { t, state, .. }) => {
-                return Err(Failure::HipOnGround {
-                    t: t_fl0 + t,
-                    phase: PhaseKind::Flight,
-                    state: to_vec(&state),
-                })
-            }
-            Ok(Stop::End { t, state }) => {
-                return Err(Failure::NoTouchdown {
-                    t: t_fl0 + t,
-                    state: to_vec(&state),
-                })
-            }
-            Err(e) => return Err(integration_failure(e, t_fl0, PhaseKind::Flight)),
-        };
-        let (qf, qdf) = split::<NF>(&y_td);
-        let land = R::Touchdown::apply(model, &qf, &qdf).map_err(|_| Failure::SingularImpact {
-            t: t_fl0 + t_td,
-            state: to_vec(&y_td),
-        })?;
-        let e_before = self.flight_energy(&qf, &qdf);
-        let e_after = self.stance_energy(&land.q, &land.qd);
-        Ok(Step {
-            start: (q0, qd0),
-            takeoff_stance: (qs, qds),
-            takeoff_flight: (lift.q, lift.qd),
-            touchdown_flight: (qf, qdf),
-            next: (land.q, land.qd),
-            stance_duration: t_to,
-            flight_duration: t_td,
-            step_vector: lift.frame_shift + land.frame_shift,
-            energy: [st.energy, e_before, e_after],
-            stance_min: st.stance_min,
-            min_normal_force: st.min_normal_force,
             stats,
-        })
+        );
+        match stop {
+            Ok(Stop::Event { index: 0, t, state }) => Ok((t, state)),
+            Ok(Stop::Event { t, state, .. }) => Err(Failure::HipOnGround {
+                t: t_fl0 + t,
+                phase: PhaseKind::Flight,
+                state: to_vec(&state),
+            }),
+            Ok(Stop::End { t, state }) => Err(Failure::NoTouchdown {
+                t: t_fl0 + t,
+                state: to_vec(&state),
+            }),
+            Err(e) => Err(integration_failure(e, t_fl0, PhaseKind::Flight)),
+        }
     }
 
     /// The passive stance from `(q0, q̇0)` to takeoff, then the passive flight to its apex
@@ -1069,19 +1144,17 @@ where
             Guard::new(&touch, R::Touchdown::DIRECTION),
         ];
         let mut stats = st.stats;
-        let stop = integrate_with(
-            self.integrator.method(true),
-            &JacobianSource::ForwardDifferences,
-            rhs,
-            0.0,
-            join::<NF>(&lift.q, &lift.qd),
-            self.limits.max_flight,
-            &guards,
-            &self.tol,
-            false,
-            |_| {},
-            &mut stats,
-        );
+        let stop = Integration {
+            method: self.integrator.method(true),
+            jacobian: &JacobianSource::ForwardDifferences,
+            t0: 0.0,
+            y0: join::<NF>(&lift.q, &lift.qd),
+            t_end: self.limits.max_flight,
+            guards: &guards,
+            tol: &self.tol,
+            dense: false,
+        }
+        .run(rhs, |_| {}, &mut stats);
         let t_fl0 = st.duration;
         match stop {
             Ok(Stop::Event { index: 0, t, state }) => Ok(Apex {

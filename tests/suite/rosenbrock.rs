@@ -9,8 +9,8 @@ use stride::control::ftc::FiniteTime;
 use stride::experiments::controlled::{FtcOptions, Setup};
 use stride::models::telescopic_biped::{PoincareMap, Robot};
 use stride::numerics::integrate::{
-    integrate, integrate_with, Crossing, Guard, IntegrationError, Integrator, JacobianSource,
-    Method, State, Stats, Stop, Tolerances,
+    Crossing, Guard, Integration, IntegrationError, Integrator, JacobianSource, Method, State,
+    Stats, Stop, Tolerances,
 };
 use stride::sim::deviation::deviate_along;
 use stride::sim::hybrid::{Failure, NoRecord, PhaseKind};
@@ -57,18 +57,19 @@ fn both_methods_converge_at_their_order_on_a_nonlinear_non_autonomous_problem() 
             .iter()
             .map(|&h| {
                 let mut st = Stats::default();
-                let y = end_state(integrate(
-                    m,
-                    nonautonomous,
-                    0.0,
-                    Vector1::new(1.0),
-                    3.0,
-                    &[],
-                    &fixed(h),
-                    false,
-                    |_| {},
-                    &mut st,
-                ));
+                let y = end_state(
+                    Integration {
+                        method: m,
+                        jacobian: &JacobianSource::ForwardDifferences,
+                        t0: 0.0,
+                        y0: Vector1::new(1.0),
+                        t_end: 3.0,
+                        guards: &[],
+                        tol: &fixed(h),
+                        dense: false,
+                    }
+                    .run(nonautonomous, |_| {}, &mut st),
+                );
                 (y[0] - exact).abs()
             })
             .collect();
@@ -93,18 +94,19 @@ fn on_a_stiff_problem_dp5_is_held_to_its_stability_bound_and_the_rosenbrock_meth
     let tol = tolerances(1e-6);
     let run = |m| {
         let mut st = Stats::default();
-        let y = end_state(integrate(
-            m,
-            prothero_robinson,
-            0.0,
-            Vector1::new(0.0),
-            10.0,
-            &[],
-            &tol,
-            false,
-            |_| {},
-            &mut st,
-        ));
+        let y = end_state(
+            Integration {
+                method: m,
+                jacobian: &JacobianSource::ForwardDifferences,
+                t0: 0.0,
+                y0: Vector1::new(0.0),
+                t_end: 10.0,
+                guards: &[],
+                tol: &tol,
+                dense: false,
+            }
+            .run(prothero_robinson, |_| {}, &mut st),
+        );
         ((y[0] - 10f64.sin()).abs(), st)
     };
     let (err_dp5, dp5) = run(Method::Dp5);
@@ -147,19 +149,19 @@ fn a_closed_form_jacobian_gives_the_forward_differences_solution_with_fewer_eval
     for m in ROSENBROCK {
         let run = |source: &JacobianSource<'_, 2>| {
             let mut st = Stats::default();
-            let y = end_state(integrate_with(
-                m,
-                source,
-                stiff_spring,
-                0.0,
-                Vector2::new(1.0, 0.0),
-                2.0,
-                &[],
-                &tol,
-                false,
-                |_| {},
-                &mut st,
-            ));
+            let y = end_state(
+                Integration {
+                    method: m,
+                    jacobian: source,
+                    t0: 0.0,
+                    y0: Vector2::new(1.0, 0.0),
+                    t_end: 2.0,
+                    guards: &[],
+                    tol: &tol,
+                    dense: false,
+                }
+                .run(stiff_spring, |_| {}, &mut st),
+            );
             (y, st)
         };
         let (fd, st_fd) = run(&JacobianSource::ForwardDifferences);
@@ -192,15 +194,18 @@ fn events_are_located_to_event_tol_with_their_directions_on_a_stiff_problem() {
             let guards = [Guard::new(&level, direction)];
             let mut st = Stats::default();
             let mut last_t1 = 0.0;
-            let out = integrate(
-                m,
+            let out = Integration {
+                method: m,
+                jacobian: &JacobianSource::ForwardDifferences,
+                t0: 0.0,
+                y0: Vector1::new(0.0),
+                t_end: 10.0,
+                guards: &guards,
+                tol: &tol,
+                dense: false,
+            }
+            .run(
                 prothero_robinson,
-                0.0,
-                Vector1::new(0.0),
-                10.0,
-                &guards,
-                &tol,
-                false,
                 |a| last_t1 = a.dense.expect("free with these methods").t1(),
                 &mut st,
             );
@@ -225,18 +230,18 @@ fn an_integration_past_its_step_budget_is_a_typed_failure() {
     };
     for m in ROSENBROCK {
         let mut st = Stats::default();
-        match integrate(
-            m,
-            prothero_robinson,
-            0.0,
-            Vector1::new(0.0),
-            1e3,
-            &[],
-            &tol,
-            false,
-            |_| {},
-            &mut st,
-        ) {
+        let out = Integration {
+            method: m,
+            jacobian: &JacobianSource::ForwardDifferences,
+            t0: 0.0,
+            y0: Vector1::new(0.0),
+            t_end: 1e3,
+            guards: &[],
+            tol: &tol,
+            dense: false,
+        }
+        .run(prothero_robinson, |_| {}, &mut st);
+        match out {
             Err(IntegrationError::TooManySteps { steps, t, state }) => {
                 assert_eq!(steps, 30, "{m:?}");
                 assert!(t > 0.0 && t < 1e3 && state[0].is_finite(), "{m:?}: {t}");
