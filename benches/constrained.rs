@@ -2,7 +2,9 @@
 //! deviation, with the ZMP constraint binding) by the active-set method and by Clarabel, and
 //! one controlled step from 1 % on a 0.30 m foot with each.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use stride::control::constrained::{run_constrained, Constrained, QpSolver, Settings};
+use stride::control::constrained::{
+    run_constrained, Constrained, ConstrainedController, QpSolver, Settings,
+};
 use stride::experiments::controlled::{FtcOptions, Setup};
 use stride::models::telescopic_biped::{Hybrid, PoincareMap, Robot};
 use stride::sim::deviation::deviate_along;
@@ -45,10 +47,12 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 run_constrained(
                     &map,
-                    &belief,
-                    &s.reference,
-                    &s.gains,
-                    &settings,
+                    &ConstrainedController {
+                        belief: &belief,
+                        reference: &s.reference,
+                        gains: &s.gains,
+                        settings: &settings,
+                    },
                     black_box(&x1),
                     &s.gait.x,
                     1,

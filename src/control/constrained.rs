@@ -916,16 +916,34 @@ fn binding<const US: usize>(rows: &[(SVector<f64, US>, f64)], u: &SVector<f64, U
     }
 }
 
-/// Runs `steps` steps of the constrained controller on `map`'s robot from section state
-/// `x0`, toward the gait `x_star` whose stance is `reference` (the controller's model is
-/// `belief`). Err only if the controller refuses the robot or the settings.
-#[allow(clippy::too_many_arguments)]
+/// The constrained controller of a run: its model (its belief, which may differ from the
+/// plant's), the stance reference of the gait it tracks, the law's gains and its settings.
+pub struct ConstrainedController<
+    'a,
+    R,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+> where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The controller's model.
+    pub belief: &'a Hybrid<R, NS, US, NF, UF>,
+    /// The stance reference.
+    pub reference: &'a Reference<R, NS, US, NF, UF>,
+    /// The finite-time law's gains.
+    pub gains: &'a Gains,
+    /// The constraints and the QP.
+    pub settings: &'a Settings,
+}
+
+/// Runs `steps` steps of the constrained `controller` on `map`'s robot from section state
+/// `x0`, toward the gait `x_star` whose stance is the controller's reference. Err only if the
+/// controller refuses the robot or the settings.
 pub fn run_constrained<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
-    belief: &Hybrid<R, NS, US, NF, UF>,
-    reference: &Reference<R, NS, US, NF, UF>,
-    gains: &Gains,
-    settings: &Settings,
+    controller: &ConstrainedController<'_, R, NS, US, NF, UF>,
     x0: &[f64],
     x_star: &[f64],
     steps: usize,
@@ -945,7 +963,8 @@ where
     };
     let (mut origin, mut t0) = (0.0, 0.0);
     for k in 1..=steps {
-        let mut ctrl = Constrained::start(reference, belief, gains, settings, &q, &qd)?;
+        let c = controller;
+        let mut ctrl = Constrained::start(c.reference, c.belief, c.gains, c.settings, &q, &qd)?;
         let mut rec = DenseSteps(Vec::new());
         let result = plant.step(q, qd, &mut ctrl, origin, t0, &mut rec);
         let s = match result {

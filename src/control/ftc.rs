@@ -792,20 +792,35 @@ pub struct ControlledRun<const NS: usize, const US: usize> {
     pub start_error_norm: f64,
 }
 
-/// Runs `steps` steps of the finite-time controller on `map`'s robot from section state `x0`.
+/// The finite-time controller of a controlled run: its model (its belief, which may differ
+/// from the plant's), the reference of the gait it tracks, its gains, the ZMP settings of the
+/// stance checks and the disturbance of the run.
+pub struct FtcController<'a, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The controller's model.
+    pub model: &'a R::Model,
+    /// The stance reference.
+    pub reference: &'a Reference<R, NS, US, NF, UF>,
+    /// The gains.
+    pub gains: &'a Gains,
+    /// The ZMP and contact checks.
+    pub zmp: &'a ZmpSettings,
+    /// The push and kick.
+    pub disturbance: &'a Disturbance,
+}
+
+/// Runs `steps` steps of the finite-time `controller` on `map`'s robot from section state
+/// `x0`.
 ///
-/// The controller uses `ctrl_model` (its belief) and the reference of the gait `x_star`;
+/// The controller uses its own model (its belief) and the reference of the gait `x_star`;
 /// the plant's contact check should be off: feasibility is reported per stance instead.
 /// The ZMP is the `ankle_torque` input over N (see [`applies`]; without that role the ZMP
 /// fields stay empty: `zmp_min` = +∞, `zmp_max` = −∞, foot length 0).
-#[allow(clippy::too_many_arguments)]
 pub fn run_controlled<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     map: &PoincareMap<'_, R, NS, US, NF, UF>,
-    ctrl_model: &R::Model,
-    reference: &Reference<R, NS, US, NF, UF>,
-    gains: &Gains,
-    zmp: &ZmpSettings,
-    disturbance: &Disturbance,
+    controller: &FtcController<'_, R, NS, US, NF, UF>,
     x0: &[f64],
     x_star: &[f64],
     steps: usize,
@@ -814,9 +829,7 @@ where
     R: Robot<NS, US, NF, UF>,
 {
     let plant = map.robot;
-    let weight = plant.total_mass() * plant.gravity();
     let dist = crate::sim::deviation::dist;
-    let ankle = R::ROLES.ankle_torque;
     let (mut q, mut qd) = map.state(x0);
     let mut out = ControlledRun {
         steps: Vec::new(),
@@ -825,15 +838,22 @@ where
         start_error_norm: dist(x0, x_star),
     };
     let (mut origin, mut t0) = (0.0, 0.0);
-    let plant_model = ctrl_model.values() == plant.model.values();
+    let plant_model = controller.model.values() == plant.model.values();
+    let (disturbance, zmp) = (controller.disturbance, controller.zmp);
     for k in 1..=steps {
         if let Some(kk) = disturbance.kick.filter(|kk| kk.step == k) {
             qd = kick::<R, NS, US, NF, UF>(&plant.model, &q, &qd, kk.dv);
         }
         let push = disturbance.push.filter(|p| p.step == k);
+        let law = FiniteTime::start(
+            controller.reference,
+            controller.model,
+            controller.gains,
+            &q,
+            &qd,
+        );
         let mut ctrl = Pushed {
-            inner: FiniteTime::start(reference, ctrl_model, gains, &q, &qd)
-                .with_plant_model(plant_model),
+            inner: law.with_plant_model(plant_model),
             plant: &plant.model,
             push,
         };
@@ -846,54 +866,112 @@ where
                 break;
             }
         };
-        // the stance's quantities at time t, from the dense output up to takeoff
-        let ctrl = ctrl.inner;
-        let t_end = s.stance_duration;
-        let state_at = |t: f64| {
-            if t >= t_end {
-                s.takeoff_stance
-            } else {
-                split(&interpolate(&rec.steps, t).expect("a completed stance has steps"))
-            }
+        let check = StanceCheck {
+            plant,
+            law: &ctrl.inner,
+            step: &s,
+            dense: &rec.steps,
+            push,
+            plant_model,
+            k,
         };
-        let instant = |t: f64| {
-            let (qs, qds) = state_at(t);
-            // one evaluation of the plant's dynamics, shared with an exact-model controller
-            let d = R::Stance::dynamics(&plant.model, &qs, &qds);
-            let sig = if plant_model {
-                ctrl.signals_given(t, &qs, &qds, &d)
-            } else {
-                ctrl.signals(t, &qs, &qds)
-            };
-            let ext = push_force::<R, NS, US, NF, UF>(&plant.model, &push, t, &qs);
-            let qdd = d
-                .acceleration_with(&qds, &sig.u, &ext)
-                .unwrap_or(SVector::from_element(f64::NAN));
-            let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
-            ft -= ext_force(&push, t);
-            // ZMP relative to the ankle: the massless foot balances x_zmp·N = τ_ankle
-            let zmp_x = match ankle {
-                Some(a) if n >= zmp.min_normal_fraction * weight => sig.u[a] / n,
-                _ => f64::NAN,
-            };
-            StanceSample {
-                step: k,
-                t,
-                q_err: sig.q_err,
-                qd_err: sig.qd_err,
-                u: sig.u,
-                normal: n,
-                tangential: ft,
-                zmp: zmp_x,
-            }
+        let (mut rep, grid) = check.report(zmp);
+        out.samples.extend(grid);
+        check.errors(&mut rep);
+        let x_next = map.section(&s.next.0, &s.next.1);
+        rep.touchdown_error_norm = dist(&x_next, x_star);
+        let stop = zmp.stop_outside_foot.is_some_and(|(foot, contact)| {
+            rep.zmp_left_foot(foot) || (contact && !rep.contact_feasible)
+        });
+        out.steps.push(rep);
+        if stop {
+            break;
+        }
+        t0 += s.stance_duration + s.flight_duration;
+        origin += s.step_vector.x;
+        (q, qd) = s.next;
+    }
+    out
+}
+
+/// One completed stance of a controlled run, to be checked: the plant, the law that ran
+/// it, the step, the stance's dense output, the push, whether the law's model is the
+/// plant's, and the stance's number.
+struct StanceCheck<'a, 'r, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    plant: &'a Hybrid<R, NS, US, NF, UF>,
+    law: &'a FiniteTime<'r, R, NS, US, NF, UF>,
+    step: &'a crate::sim::hybrid::Step<NS, NF>,
+    dense: &'a [DenseStep<NS, 2>],
+    push: Option<Push>,
+    plant_model: bool,
+    k: usize,
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
+    StanceCheck<'_, '_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    /// The stance's state at time `t`, from the dense output up to takeoff.
+    fn state_at(&self, t: f64) -> (SVector<f64, NS>, SVector<f64, NS>) {
+        if t >= self.step.stance_duration {
+            self.step.takeoff_stance
+        } else {
+            split(&interpolate(self.dense, t).expect("a completed stance has steps"))
+        }
+    }
+
+    /// The stance's quantities at time `t`: errors, inputs, ground reaction and ZMP.
+    fn instant(&self, t: f64, zmp: &ZmpSettings) -> StanceSample<NS, US> {
+        let plant = self.plant;
+        let weight = plant.total_mass() * plant.gravity();
+        let (qs, qds) = self.state_at(t);
+        // one evaluation of the plant's dynamics, shared with an exact-model controller
+        let d = R::Stance::dynamics(&plant.model, &qs, &qds);
+        let sig = if self.plant_model {
+            self.law.signals_given(t, &qs, &qds, &d)
+        } else {
+            self.law.signals(t, &qs, &qds)
         };
+        let ext = push_force::<R, NS, US, NF, UF>(&plant.model, &self.push, t, &qs);
+        let qdd = d
+            .acceleration_with(&qds, &sig.u, &ext)
+            .unwrap_or(SVector::from_element(f64::NAN));
+        let (n, mut ft) = ground_reaction(plant, &qs, &qds, &qdd);
+        ft -= ext_force(&self.push, t);
+        // ZMP relative to the ankle: the massless foot balances x_zmp·N = τ_ankle
+        let zmp_x = match R::ROLES.ankle_torque {
+            Some(a) if n >= zmp.min_normal_fraction * weight => sig.u[a] / n,
+            _ => f64::NAN,
+        };
+        StanceSample {
+            step: self.k,
+            t,
+            q_err: sig.q_err,
+            qd_err: sig.qd_err,
+            u: sig.u,
+            normal: n,
+            tangential: ft,
+            zmp: zmp_x,
+        }
+    }
+
+    /// The stance's report from `zmp.samples` instants and the extremes between them (its
+    /// tracking errors still to be filled in by [`StanceCheck::errors`]), and the samples.
+    fn report(&self, zmp: &ZmpSettings) -> (StanceReport, Vec<StanceSample<NS, US>>) {
+        let t_end = self.step.stance_duration;
+        let weight = self.plant.total_mass() * self.plant.gravity();
+        let instant = |t: f64| self.instant(t, zmp);
         let grid: Vec<StanceSample<NS, US>> = (0..=zmp.samples)
             .map(|i| instant(t_end * i as f64 / zmp.samples as f64))
             .collect();
         let ext = stance_extremes(&grid, &instant);
         let excluded = grid.iter().filter(|p| p.zmp.is_nan()).count();
-        let mut rep = StanceReport {
-            step: k,
+        let rep = StanceReport {
+            step: self.k,
             converged: false,
             position_error_at_t_cs: f64::NAN,
             position_error_at_takeoff: 0.0,
@@ -913,29 +991,22 @@ where
             stance_duration: t_end,
             touchdown_error_norm: f64::NAN,
         };
-        out.samples.extend(grid);
-        let t_cs = ctrl.t_cs().min(t_end);
-        let (q_cs, qd_cs) = state_at(t_cs);
-        let sig_cs = ctrl.signals(t_cs, &q_cs, &qd_cs);
+        (rep, grid)
+    }
+
+    /// The tracking errors at T_cs (and whether they converged) and at takeoff.
+    fn errors(&self, rep: &mut StanceReport) {
+        let t_end = self.step.stance_duration;
+        let t_cs = self.law.t_cs().min(t_end);
+        let (q_cs, qd_cs) = self.state_at(t_cs);
+        let sig_cs = self.law.signals(t_cs, &q_cs, &qd_cs);
         rep.position_error_at_t_cs = sig_cs.q_err.norm();
         rep.converged = sig_cs.q_err.norm() <= 1e-6 && sig_cs.qd_err.norm() <= 1e-4;
-        let sig_to = ctrl.signals(t_end, &s.takeoff_stance.0, &s.takeoff_stance.1);
+        let (q_to, qd_to) = self.step.takeoff_stance;
+        let sig_to = self.law.signals(t_end, &q_to, &qd_to);
         rep.position_error_at_takeoff = sig_to.q_err.norm();
         rep.velocity_error_at_takeoff = sig_to.qd_err.norm();
-        let x_next = map.section(&s.next.0, &s.next.1);
-        rep.touchdown_error_norm = dist(&x_next, x_star);
-        let stop = zmp.stop_outside_foot.is_some_and(|(foot, contact)| {
-            rep.zmp_left_foot(foot) || (contact && !rep.contact_feasible)
-        });
-        out.steps.push(rep);
-        if stop {
-            break;
-        }
-        t0 += s.stance_duration + s.flight_duration;
-        origin += s.step_vector.x;
-        (q, qd) = s.next;
     }
-    out
 }
 
 /// The extremes of one controlled stance over continuous time (not only at the samples).

@@ -40,7 +40,9 @@
 //! the DARE is solved there, and the family component is left alone (the robot may settle
 //! on a neighbouring gait of the family).
 
-use crate::control::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+use crate::control::ftc::{
+    applies, run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
+};
 use crate::control::ControlError;
 use crate::gaits::poincare::{Gait, JacobianMethod, PoincareMap, SearchOptions, StepSummary};
 use crate::model::phase::Phase;
@@ -985,13 +987,9 @@ where
 /// `plant` should have its contact check off (as [`run_controlled`] expects). With `foot =
 /// Some(L)` a run also has to keep the ZMP on a foot of length `L` centred on the ankle and the
 /// contact feasible (N > 0) in every stance: the fair comparison with the point-footed LQR.
-#[allow(clippy::too_many_arguments)]
 pub fn ftc_region<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     plant: &PoincareMap<'_, R, NS, US, NF, UF>,
-    model: &R::Model,
-    reference: &Reference<R, NS, US, NF, UF>,
-    gains: &Gains,
-    zmp: &ZmpSettings,
+    controller: &FtcController<'_, R, NS, US, NF, UF>,
     x_star: &[f64],
     direction: &Direction,
     foot: Option<f64>,
@@ -1005,17 +1003,7 @@ where
         let mut outcomes = Vec::new();
         let mut errs = Vec::new();
         for x0 in &starts {
-            let run = run_controlled(
-                plant,
-                model,
-                reference,
-                gains,
-                zmp,
-                &Disturbance::default(),
-                x0,
-                x_star,
-                opts.steps,
-            );
+            let run = run_controlled(plant, controller, x0, x_star, opts.steps);
             errs.push(run.start_error_norm);
             let mut why = run.failure.as_ref().map(|f| f.kind().to_string());
             if let (None, Some(l)) = (&why, foot) {
@@ -1264,19 +1252,15 @@ where
             )
         })
         .map(|reference| {
-            let region = |foot| {
-                ftc_region(
-                    &fmap,
-                    &model,
-                    &reference,
-                    &gains,
-                    &zmp,
-                    &setup.gait.x,
-                    direction,
-                    foot,
-                    opts,
-                )
+            let controller = FtcController {
+                model: &model,
+                reference: &reference,
+                gains: &gains,
+                zmp: &zmp,
+                disturbance: &Disturbance::default(),
             };
+            let region =
+                |foot| ftc_region(&fmap, &controller, &setup.gait.x, direction, foot, opts);
             (region(None), foot.map(|l| region(Some(l))))
         });
     let mut settings = setup.settings_json(None, direction);

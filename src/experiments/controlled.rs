@@ -3,8 +3,8 @@
 //! CSV output.
 
 use crate::control::ftc::{
-    applies, run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference,
-    ZmpSettings,
+    applies, run_controlled, ControlledRun, Cubic, Disturbance, FtcController, Gains, Kick, Push,
+    Reference, ZmpSettings,
 };
 use crate::experiments::ExperimentError;
 use crate::gaits::poincare::{Gait, PoincareMap, SearchOptions};
@@ -348,13 +348,16 @@ where
         steps: usize,
         gains: &Gains,
     ) -> ControlledRun<NS, US> {
+        let controller = FtcController {
+            model: &self.controller_model,
+            reference: &self.reference,
+            gains,
+            zmp: &self.zmp,
+            disturbance: &self.disturbance,
+        };
         run_controlled(
             &PoincareMap::new(plant),
-            &self.controller_model,
-            &self.reference,
-            gains,
-            &self.zmp,
-            &self.disturbance,
+            &controller,
             x0,
             &self.gait.x,
             steps,

@@ -23,9 +23,11 @@
 //! All three control the exact model (no model error) toward the model's default passive gait.
 
 use crate::control::constrained::{
-    run_constrained, BindingCounts, SampleError, Settings, Violations,
+    run_constrained, BindingCounts, ConstrainedController, SampleError, Settings, Violations,
 };
-use crate::control::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+use crate::control::ftc::{
+    applies, run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
+};
 use crate::control::lqr::{design, run_lqr, Lqr, LqrSettings};
 use crate::experiments::ExperimentError;
 use crate::gaits::poincare::PoincareMap;
@@ -384,13 +386,16 @@ where
         trial: &Trial<'_>,
     ) -> (Vec<Option<String>>, Option<f64>) {
         let x_star = self.x_star();
+        let controller = FtcController {
+            model: &self.belief.model,
+            reference: &self.reference,
+            gains: &self.gains,
+            zmp: &self.zmp,
+            disturbance: &Disturbance::default(),
+        };
         let run = run_controlled(
             &PoincareMap::new(&self.ftc_plant),
-            &self.belief.model,
-            &self.reference,
-            &self.gains,
-            &self.zmp,
-            &Disturbance::default(),
+            &controller,
             trial.x0,
             x_star,
             trial.steps,
@@ -429,10 +434,12 @@ where
             let settings = search.settings(l);
             let outcome = match run_constrained(
                 &map,
-                &self.belief,
-                &self.reference,
-                &self.gains,
-                &settings,
+                &ConstrainedController {
+                    belief: &self.belief,
+                    reference: &self.reference,
+                    gains: &self.gains,
+                    settings: &settings,
+                },
                 trial.x0,
                 self.x_star(),
                 trial.steps,

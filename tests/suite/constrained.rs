@@ -6,7 +6,8 @@
 use nalgebra::SVector;
 use std::sync::OnceLock;
 use stride::control::constrained::{
-    run_constrained, Constrained, QpSolver, SampleError, SampleRecord, Settings, Violations,
+    run_constrained, Constrained, ConstrainedController, QpSolver, SampleError, SampleRecord,
+    Settings, Violations,
 };
 use stride::experiments::controlled::FtcOptions;
 use stride::models::telescopic_biped::{Hybrid as Biped, PoincareMap as BipedMap, Robot};
@@ -53,10 +54,12 @@ fn every_sample_keeps_the_constraints_it_claims() {
         for x0 in deviated_starts(&s.gait.x, p, &dir) {
             let run = run_constrained(
                 &map,
-                &belief,
-                &s.reference,
-                &s.gains,
-                &settings,
+                &ConstrainedController {
+                    belief: &belief,
+                    reference: &s.reference,
+                    gains: &s.gains,
+                    settings: &settings,
+                },
                 &x0,
                 &s.gait.x,
                 3,
@@ -152,10 +155,12 @@ fn loose_constraints_give_the_finite_time_law() {
     let x0 = &deviated_starts(&s.gait.x, 0.02, &Direction::Scale)[0];
     let run = run_constrained(
         &map,
-        &belief,
-        &s.reference,
-        &s.gains,
-        &settings,
+        &ConstrainedController {
+            belief: &belief,
+            reference: &s.reference,
+            gains: &s.gains,
+            settings: &settings,
+        },
         x0,
         &s.gait.x,
         2,
@@ -193,10 +198,12 @@ fn loose_constraints_give_the_finite_time_law() {
     };
     let run = run_constrained(
         &map,
-        &belief,
-        &s.reference,
-        &s.gains,
-        &slow,
+        &ConstrainedController {
+            belief: &belief,
+            reference: &s.reference,
+            gains: &s.gains,
+            settings: &slow,
+        },
         x0,
         &s.gait.x,
         1,
@@ -238,10 +245,12 @@ fn infeasible_and_unsolvable_samples_are_typed() {
     }
     let run = run_constrained(
         &map,
-        &belief,
-        &s.reference,
-        &s.gains,
-        &tight,
+        &ConstrainedController {
+            belief: &belief,
+            reference: &s.reference,
+            gains: &s.gains,
+            settings: &tight,
+        },
         &s.gait.x,
         &s.gait.x,
         2,
