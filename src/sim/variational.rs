@@ -468,6 +468,15 @@ fn through_event<const NA: usize, const NB: usize>(
         .unzip()
 }
 
+/// The failure of a step that is not differentiable at run time `t` (state `y`).
+fn not_differentiable(t: f64, reason: &str, y: &[f64]) -> Failure {
+    Failure::NotDifferentiable {
+        t,
+        reason: reason.to_string(),
+        state: y.to_vec(),
+    }
+}
+
 impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
     Hybrid<R, NS, US, NF, UF>
 where
@@ -485,11 +494,6 @@ where
         dirs: &Directions<'_, NS, US, UF>,
     ) -> Result<StepSensitivity<NS, NF>, Failure> {
         let model = &self.model;
-        let not_differentiable = |t: f64, reason: &str, y: &[f64]| Failure::NotDifferentiable {
-            t,
-            reason: reason.to_string(),
-            state: y.to_vec(),
-        };
         let y_start = join::<NS>(&q0, &qd0);
         let closed_form =
             control.is_passive() || control.open_loop() || control.has_input_jacobian();
@@ -503,7 +507,49 @@ where
         let mut rec = Collect::<NS, NF>::default();
         let step = self.step_with_flight(q0, qd0, control, flight_input, 0.0, 0.0, &mut rec)?;
         let mut directions = dirs.start.clone();
-        // ---- stance
+        let (stance_duration, marks) =
+            self.stance_directions(control, dirs, (&rec, &step), &mut directions)?;
+        // ---- takeoff
+        let (qs, qds) = step.takeoff_stance;
+        let y_to = join::<NS>(&qs, &qds);
+        let t_to = step.stance_duration;
+        let lift = event_map_jacobian::<R::Takeoff, NS, NF>(model, &y_to).ok_or_else(|| {
+            not_differentiable(t_to, "the takeoff map's derivative", y_to.as_slice())
+        })?;
+        let (mut flight, shift_to) = through_event::<NS, NF>(&lift, &directions);
+        let flight_duration =
+            self.flight_directions(flight_input, dirs, (&rec, &step), &mut flight)?;
+        // ---- touchdown
+        let (qf, qdf) = step.touchdown_flight;
+        let y_td = join::<NF>(&qf, &qdf);
+        let t_end = t_to + step.flight_duration;
+        let land = event_map_jacobian::<R::Touchdown, NF, NS>(model, &y_td).ok_or_else(|| {
+            not_differentiable(t_end, "the touchdown map's derivative", y_td.as_slice())
+        })?;
+        let (next, shift_td) = through_event::<NF, NS>(&land, &flight);
+        let step_vector = shift_to.iter().zip(&shift_td).map(|(a, b)| a + b).collect();
+        Ok(StepSensitivity {
+            step,
+            next,
+            stance_duration,
+            flight_duration,
+            step_vector,
+            marks,
+        })
+    }
+
+    /// Carries `directions` along the recorded stance of `step` and through the takeoff's
+    /// saltation (to just before the takeoff map): each direction's `∂(stance duration)/∂p`,
+    /// and the stance at the marks of `dirs` (in the caller's order, each moved with the
+    /// stance duration).
+    fn stance_directions(
+        &self,
+        control: &mut dyn StanceControl<NS, US>,
+        dirs: &Directions<'_, NS, US, UF>,
+        (rec, step): (&Collect<NS, NF>, &Step<NS, NF>),
+        directions: &mut [State<NS, 2>],
+    ) -> Result<(Vec<f64>, Vec<StanceMark<NS>>), Failure> {
+        let model = &self.model;
         let mut jac = DMatrix::zeros(2 * NS, 2 * NS);
         let mut stance_field = |t: f64,
                                 y: &State<NS, 2>,
@@ -543,7 +589,7 @@ where
             &dirs.breakpoints,
             &mark_times,
             &mut stance_field,
-            &mut directions,
+            directions,
             &mut |j, y, d| {
                 marks.push(StanceMark {
                     fraction: sorted[j],
@@ -555,13 +601,13 @@ where
             },
         )
         .map_err(|t| not_differentiable(t, "the stance's Jacobian is not finite", &[]))?;
-        // ---- takeoff
+        // the takeoff's saltation
         let (qs, qds) = step.takeoff_stance;
         let y_to = join::<NS>(&qs, &qds);
         let t_to = step.stance_duration;
         let rate = self.stance_rhs(control, t_to, &y_to);
         let g = R::Takeoff::guard_gradient(model, &qs, &qds);
-        let stance_duration = saltation(&join::<NS>(&g.q, &g.qd), &rate, &mut directions)
+        let stance_duration = saltation(&join::<NS>(&g.q, &g.qd), &rate, directions)
             .ok_or_else(|| not_differentiable(t_to, "the takeoff grazes", y_to.as_slice()))?;
         // back in the caller's order (the minimum's mark last)
         let mut by_caller: Vec<Option<StanceMark<NS>>> = vec![None; marks.len()];
@@ -576,11 +622,20 @@ where
                 *d += m.rate * (m.fraction * dt);
             }
         }
-        let lift = event_map_jacobian::<R::Takeoff, NS, NF>(model, &y_to).ok_or_else(|| {
-            not_differentiable(t_to, "the takeoff map's derivative", y_to.as_slice())
-        })?;
-        let (mut flight, shift_to) = through_event::<NS, NF>(&lift, &directions);
-        // ---- flight
+        Ok((stance_duration, marks))
+    }
+
+    /// Carries the flight's `directions` along the recorded flight of `step` under the held
+    /// `flight_input` and through the touchdown's saltation (to just before the touchdown
+    /// map): each direction's `∂(flight duration)/∂p`.
+    fn flight_directions(
+        &self,
+        flight_input: SVector<f64, UF>,
+        dirs: &Directions<'_, NS, US, UF>,
+        (rec, step): (&Collect<NS, NF>, &Step<NS, NF>),
+        flight: &mut [State<NF, 2>],
+    ) -> Result<Vec<f64>, Failure> {
+        let model = &self.model;
         let mut flight_field = |_t: f64,
                                 y: &State<NF, 2>,
                                 (p, q): (&mut SMatrix<f64, NF, NF>, &mut SMatrix<f64, NF, NF>),
@@ -600,16 +655,16 @@ where
             true
         };
         let pieces_f: Vec<(f64, f64)> = rec.flight.iter().map(|d| (d.t0, d.t1())).collect();
-        let t_fl = t_to;
+        let t_fl = step.stance_duration;
         propagate(
             &pieces_f,
             &|i, t| rec.flight[i].at(t),
             &[],
             &mut flight_field,
-            &mut flight,
+            flight,
         )
         .map_err(|t| not_differentiable(t_fl + t, "the flight's Jacobian is not finite", &[]))?;
-        // ---- touchdown
+        // the touchdown's saltation
         let (qf, qdf) = step.touchdown_flight;
         let y_td = join::<NF>(&qf, &qdf);
         let qdd = R::Flight::dynamics(model, &qf, &qdf)
@@ -617,22 +672,9 @@ where
             .ok_or_else(|| not_differentiable(t_fl, "the flight's dynamics", y_td.as_slice()))?;
         let rate_f = join::<NF>(&qdf, &qdd);
         let g = R::Touchdown::guard_gradient(model, &qf, &qdf);
-        let t_end = t_to + step.flight_duration;
-        let flight_duration = saltation(&join::<NF>(&g.q, &g.qd), &rate_f, &mut flight)
-            .ok_or_else(|| not_differentiable(t_end, "the touchdown grazes", y_td.as_slice()))?;
-        let land = event_map_jacobian::<R::Touchdown, NF, NS>(model, &y_td).ok_or_else(|| {
-            not_differentiable(t_end, "the touchdown map's derivative", y_td.as_slice())
-        })?;
-        let (next, shift_td) = through_event::<NF, NS>(&land, &flight);
-        let step_vector = shift_to.iter().zip(&shift_td).map(|(a, b)| a + b).collect();
-        Ok(StepSensitivity {
-            step,
-            next,
-            stance_duration,
-            flight_duration,
-            step_vector,
-            marks,
-        })
+        let t_end = t_fl + step.flight_duration;
+        saltation(&join::<NF>(&g.q, &g.qd), &rate_f, flight)
+            .ok_or_else(|| not_differentiable(t_end, "the touchdown grazes", y_td.as_slice()))
     }
 }
 
