@@ -45,6 +45,7 @@ use crate::control::ftc::{
 };
 use crate::control::ControlError;
 use crate::gaits::poincare::{Gait, JacobianMethod, PoincareMap, SearchOptions, StepSummary};
+use crate::gaits::section::SectionMap;
 use crate::model::phase::Phase;
 use crate::model::registry::ModelEntry;
 use crate::model::robot::Robot;
@@ -226,6 +227,42 @@ where
     }
 }
 
+/// The controlled Poincaré map `P(x, u)` of one robot as an object-safe trait: what the
+/// linearization and the LQR design ask of it. They are written once, on
+/// `dyn ControlledSection` (the section state and the parameters are slices); only the step
+/// and its variational equations, behind the trait, are generic over the robot
+/// ([`ControlledMap`] implements it for every robot).
+pub trait ControlledSection: Sync {
+    /// The passive map whose section it shares.
+    fn section(&self) -> &dyn SectionMap;
+    /// The parametrization of `u`.
+    fn param(&self) -> &Parametrization;
+    /// One step from section state `x` with parameters `u`.
+    fn apply(&self, x: &[f64], u: &[f64]) -> Result<StepSummary, Failure>;
+    /// `A` and `B` at `(x*, 0)` from one step's variational equations
+    /// ([`linearize_variational`]).
+    fn linearize_variational(&self, x_star: &[f64]) -> Result<Linearization, Failure>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> ControlledSection
+    for ControlledMap<'_, '_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn section(&self) -> &dyn SectionMap {
+        self.map
+    }
+    fn param(&self) -> &Parametrization {
+        &self.param
+    }
+    fn apply(&self, x: &[f64], u: &[f64]) -> Result<StepSummary, Failure> {
+        ControlledMap::apply(self, x, u)
+    }
+    fn linearize_variational(&self, x_star: &[f64]) -> Result<Linearization, Failure> {
+        linearize_variational(self, x_star)
+    }
+}
+
 /// Central-difference steps.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct FdSteps {
@@ -262,16 +299,13 @@ pub struct Linearization {
 }
 
 /// Linearizes the controlled map at `(x*, 0)` by central differences (2 (n + m) + 1 steps).
-pub fn linearize<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
+pub fn linearize(
+    cmap: &dyn ControlledSection,
     x_star: &[f64],
     fd: &FdSteps,
-) -> Result<Linearization, Failure>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<Linearization, Failure> {
     let n = x_star.len();
-    let m = cmap.param.dim();
+    let m = cmap.param().dim();
     let u0 = vec![0.0; m];
     let center = cmap.apply(x_star, &u0)?;
     let fixed_point_residual = dist(&center.x_next, x_star);
@@ -381,17 +415,14 @@ where
 /// [`linearize_variational`] or [`linearize`] (central differences with steps `fd`), by
 /// `method`; the variational method falls back to central differences where the step is not
 /// differentiable ([`Failure::NotDifferentiable`]: a grazing event).
-pub fn linearize_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
+pub fn linearize_with(
+    cmap: &dyn ControlledSection,
     x_star: &[f64],
     method: JacobianMethod,
     fd: &FdSteps,
-) -> Result<Linearization, Failure>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<Linearization, Failure> {
     match method {
-        JacobianMethod::Variational => match linearize_variational(cmap, x_star) {
+        JacobianMethod::Variational => match cmap.linearize_variational(x_star) {
             Err(Failure::NotDifferentiable { .. }) => linearize(cmap, x_star, fd),
             other => other,
         },
@@ -607,21 +638,28 @@ pub fn design<R, const NS: usize, const US: usize, const NF: usize, const UF: us
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let n = x_star.len();
     let param = Parametrization::new::<R, NS, US, NF, UF>(
         settings.stance_intervals.max(1),
         stance_duration,
     );
+    design_on(&ControlledMap { map: design, param }, x_star, settings)
+}
+
+/// [`design`] on the controlled map `cmap` (its parametrization given): the settings
+/// checked against it, the linearization, the unit multiplier's treatment and the DARE.
+pub fn design_on(
+    cmap: &dyn ControlledSection,
+    x_star: &[f64],
+    settings: &LqrSettings,
+) -> Result<Lqr, LqrError> {
+    let n = x_star.len();
+    let param = cmap.param().clone();
     settings
         .validate(n, param.dim())
         .map_err(|e| LqrError::Settings {
             message: e.to_string(),
         })?;
-    let cmap = ControlledMap {
-        map: design,
-        param: param.clone(),
-    };
-    let lin = linearize_with(&cmap, x_star, settings.linearization, &settings.fd)
+    let lin = linearize_with(cmap, x_star, settings.linearization, &settings.fd)
         .map_err(|failure| LqrError::Linearization { failure })?;
     let (a, b) = (&lin.a, &lin.b);
     let q = DMatrix::from_diagonal(&DVector::from_vec(settings.q.clone()));
