@@ -4,6 +4,7 @@
 //! running robot found by name with no type parameters.
 
 use crate::active::step::ActiveMap;
+use crate::control::lqr::LqrRobot;
 use crate::gaits::section::SectionMap;
 use crate::model::registry::ModelEntry;
 use crate::model::robot::{Robot, RobotVisitor};
@@ -60,9 +61,10 @@ impl std::fmt::Display for CatalogError {
 
 impl std::error::Error for CatalogError {}
 
-/// A running robot of this build found by name: its registry entry and its passive Poincaré
+/// A running robot of this build found by name: its registry entry, its passive Poincaré
 /// map behind the object-safe [`SectionMap`], which it dereferences to, so the gait search,
-/// the family and the atlas are its methods:
+/// the family and the atlas are its methods, its active step behind [`ActiveMap`] and its
+/// event-based LQR behind [`LqrRobot`]:
 ///
 /// ```
 /// use stride::catalog::RobotHandle;
@@ -76,6 +78,7 @@ impl std::error::Error for CatalogError {}
 pub struct RobotHandle {
     entry: &'static ModelEntry,
     map: Box<dyn ActiveMap>,
+    lqr: Box<dyn LqrRobot>,
 }
 
 impl RobotHandle {
@@ -96,12 +99,12 @@ impl RobotHandle {
         if values.len() != entry.param_names.len() || values.iter().any(|v| !v.is_finite()) {
             return Err(bad());
         }
-        let map = crate::models::visit_robot(name, Load { values })
+        let (map, lqr) = crate::models::visit_robot(name, Load { values })
             .map_err(|_| CatalogError::NotARobot {
                 name: name.to_string(),
             })?
             .ok_or_else(bad)?;
-        Ok(RobotHandle { entry, map })
+        Ok(RobotHandle { entry, map, lqr })
     }
 
     /// Its registry entry: names, units, defaults.
@@ -112,6 +115,11 @@ impl RobotHandle {
     /// Its active step ([`crate::active`]: the optimizer's view of the robot).
     pub fn active(&self) -> &dyn ActiveMap {
         self.map.as_ref()
+    }
+
+    /// Its event-based LQR ([`crate::control::lqr`]).
+    pub fn lqr(&self) -> &dyn LqrRobot {
+        self.lqr.as_ref()
     }
 }
 
@@ -129,13 +137,13 @@ fn entry(name: &str) -> Result<&'static ModelEntry, CatalogError> {
     })
 }
 
-/// Builds the simulator of the robot picked by name.
+/// Builds the simulator of the robot picked by name (as its active map and its LQR robot).
 struct Load<'a> {
     values: &'a [f64],
 }
 
 impl RobotVisitor for Load<'_> {
-    type Output = Option<Box<dyn ActiveMap>>;
+    type Output = Option<(Box<dyn ActiveMap>, Box<dyn LqrRobot>)>;
     fn visit<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,
@@ -147,6 +155,6 @@ impl RobotVisitor for Load<'_> {
         _entry: &'static ModelEntry,
     ) -> Self::Output {
         let robot = Hybrid::<R, NS, US, NF, UF>::from_values(self.values)?;
-        Some(Box::new(robot))
+        Some((Box::new(robot.clone()), Box::new(robot)))
     }
 }

@@ -1331,3 +1331,90 @@ where
     }
     v
 }
+
+/// What `stride lqr` gives: the JSON of [`lqr_json`], its first failure as a sentence, and
+/// the first run's trajectory as CSV.
+pub struct LqrRuns {
+    /// The JSON.
+    pub json: serde_json::Value,
+    /// The first failure, as a sentence.
+    pub failure: Option<String>,
+    /// The first run's time series ([`Trajectory::csv`]).
+    pub csv: String,
+}
+
+/// A designed LQR at a gait of one robot behind an object-safe trait: what the LQR commands
+/// ask of it ([`LqrSetup`] implements it for every robot).
+pub trait LqrDesign {
+    /// The gait.
+    fn gait(&self) -> &Gait;
+    /// The controller.
+    fn lqr(&self) -> &Lqr;
+    /// Runs from the starts at `deviation` along `direction`, `steps` steps each
+    /// ([`lqr_json`]), the first one recorded.
+    fn runs(&self, deviation: f64, direction: &Direction, steps: usize) -> LqrRuns;
+    /// The regions of the LQR and of the finite-time controller ([`lqr_region_json`]).
+    fn region_json(&self, direction: &Direction, opts: &RegionOptions) -> serde_json::Value;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> LqrDesign
+    for LqrSetup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn gait(&self) -> &Gait {
+        &self.gait
+    }
+    fn lqr(&self) -> &Lqr {
+        &self.lqr
+    }
+    fn runs(&self, deviation: f64, direction: &Direction, steps: usize) -> LqrRuns {
+        let plant = self.plant();
+        let mut traj = Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
+        let (json, failure) = lqr_json(self, deviation, direction, steps, Some(&mut traj));
+        LqrRuns {
+            json,
+            failure,
+            csv: traj.csv(),
+        }
+    }
+    fn region_json(&self, direction: &Direction, opts: &RegionOptions) -> serde_json::Value {
+        lqr_region_json(self, direction, opts)
+    }
+}
+
+/// A robot whose event-based LQR can be designed, behind an object-safe trait (implemented
+/// for every robot's [`Hybrid`]; a [`crate::catalog::RobotHandle`] holds one).
+pub trait LqrRobot: Sync {
+    /// The documented defaults ([`LqrSettings::for_robot`]) for a section of dimension `n`.
+    fn lqr_settings(&self, n: usize, stance_intervals: usize) -> LqrSettings;
+    /// [`LqrSetup::new`]: the LQR of `settings` at the gait of `speed` (the default gait
+    /// without) of the robot with parameter values `values`.
+    fn lqr_setup(
+        &self,
+        entry: &'static ModelEntry,
+        values: &[f64],
+        speed: Option<f64>,
+        settings: &LqrSettings,
+    ) -> Result<Box<dyn LqrDesign>, ControlError>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> LqrRobot
+    for Hybrid<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn lqr_settings(&self, n: usize, stance_intervals: usize) -> LqrSettings {
+        LqrSettings::for_robot::<R, NS, US, NF, UF>(n, stance_intervals)
+    }
+    fn lqr_setup(
+        &self,
+        entry: &'static ModelEntry,
+        values: &[f64],
+        speed: Option<f64>,
+        settings: &LqrSettings,
+    ) -> Result<Box<dyn LqrDesign>, ControlError> {
+        let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, values, speed, settings)?;
+        Ok(Box::new(setup))
+    }
+}

@@ -2,16 +2,13 @@
 //! 4.2) from a deviated start, as a table, JSON or a CSV time series; and the LQR's design
 //! from the shared options, which `stride lqr-region` uses too.
 
-use stride::control::lqr::{lqr_json, LqrSettings, LqrSetup};
+use stride::control::lqr::LqrDesign;
 use stride::experiments::controlled::Methods;
-use stride::gaits::poincare::PoincareMap;
 use stride::model::registry::ModelEntry;
-use stride::model::robot::Robot;
 use stride::sim::deviation::Direction;
-use stride::sim::hybrid::Hybrid;
 
 use crate::options::{JsonArg, LqrArgs};
-use crate::robot::{on_robot, RobotCommand};
+use crate::robot::robot_handle;
 
 /// `stride lqr`.
 #[derive(clap::Args)]
@@ -38,41 +35,48 @@ const MAX_LQR_INTERVALS: usize = 50;
 /// Runs `stride lqr`.
 pub fn run(args: &LqrRunArgs, methods: Methods) -> Result<(), String> {
     let direction = args.lqr.run.direction()?;
-    on_robot(
-        &args.lqr.run.robot.model,
-        &LqrRun { args, direction },
-        methods,
-    )
+    let (entry, setup) = lqr_setup(&args.lqr, methods, &direction)?;
+    if args.steps == 0 || args.steps > MAX_LQR_STEPS {
+        return Err(format!(
+            "--steps must be at least 1 and at most {MAX_LQR_STEPS}"
+        ));
+    }
+    let runs = setup.runs(args.deviation, &direction, args.steps);
+    if let Some(path) = &args.csv {
+        std::fs::write(path, &runs.csv)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    if args.output.json {
+        out!("{}", serde_json::to_string_pretty(&runs.json).unwrap());
+    } else {
+        print_table(
+            entry,
+            setup.as_ref(),
+            args.deviation,
+            &direction,
+            &runs.json,
+        );
+    }
+    match &runs.failure {
+        Some(f) => Err(format!("the LQR run failed: {f}")),
+        None => Ok(()),
+    }
 }
 
-/// `stride lqr` with its deviation's direction parsed.
-struct LqrRun<'a> {
-    args: &'a LqrRunArgs,
-    direction: Direction,
-}
-
-/// The LQR the options `o` design for robot `R` (at its gait of `--speed`), with the
-/// direction checked against its section.
-pub fn lqr_setup<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    entry: &'static ModelEntry,
+/// The LQR the options `o` design for the robot of `--model` (at its gait of `--speed`),
+/// with the direction checked against its section; and the robot's registry entry.
+pub fn lqr_setup(
     o: &LqrArgs,
     methods: Methods,
     direction: &Direction,
-) -> Result<LqrSetup<R, NS, US, NF, UF>, String>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<(&'static ModelEntry, Box<dyn LqrDesign>), String> {
     if o.intervals == 0 || o.intervals > MAX_LQR_INTERVALS {
         return Err(format!("--intervals must lie in 1..={MAX_LQR_INTERVALS}"));
     }
-    let values = entry
-        .params_with(&o.run.params)
-        .map_err(|e| e.to_string())?;
+    let (values, robot) = robot_handle(&o.run.robot.model, &o.run.params)?;
     // the section's dimension: every stance velocity plus the coordinates the touchdown leaves free
-    let probe = Hybrid::<R, NS, US, NF, UF>::from_values(&values)
-        .ok_or("internal error: parameter count")?;
-    let n = PoincareMap::new(&probe).dim();
-    let mut settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, o.intervals);
+    let n = robot.dim();
+    let mut settings = robot.lqr().lqr_settings(n, o.intervals);
     settings.linearization = methods.jacobian;
     settings.integrator = methods.integrator;
     if !o.q.is_empty() {
@@ -86,68 +90,32 @@ where
     if o.ignore_contact {
         settings.min_normal_fraction = f64::NEG_INFINITY;
     }
-    let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, &values, o.run.speed, &settings)
+    let setup = robot
+        .lqr()
+        .lqr_setup(robot.entry(), &values, o.run.speed, &settings)
         .map_err(|e| e.to_string())?;
     direction
-        .validate(setup.gait.x.len())
+        .validate(setup.gait().x.len())
         .map_err(|e| e.to_string())?;
-    Ok(setup)
-}
-
-impl RobotCommand for LqrRun<'_> {
-    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-        &self,
-        entry: &'static ModelEntry,
-        methods: Methods,
-    ) -> Result<(), String>
-    where
-        R: Robot<NS, US, NF, UF>,
-    {
-        let (a, direction) = (self.args, &self.direction);
-        let setup = lqr_setup::<R, NS, US, NF, UF>(entry, &a.lqr, methods, direction)?;
-        if a.steps == 0 || a.steps > MAX_LQR_STEPS {
-            return Err(format!(
-                "--steps must be at least 1 and at most {MAX_LQR_STEPS}"
-            ));
-        }
-        let plant = setup.plant();
-        let mut traj =
-            stride::sim::trajectory::Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
-        let (v, failure) = lqr_json(&setup, a.deviation, direction, a.steps, Some(&mut traj));
-        if let Some(path) = &a.csv {
-            std::fs::write(path, traj.csv())
-                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-        }
-        if a.output.json {
-            out!("{}", serde_json::to_string_pretty(&v).unwrap());
-        } else {
-            print_table(entry, &setup, a.deviation, direction, &v);
-        }
-        match &failure {
-            Some(f) => Err(format!("the LQR run failed: {f}")),
-            None => Ok(()),
-        }
-    }
+    Ok((robot.entry(), setup))
 }
 
 /// The human table: the gait and the closed loop, then one row per step of each run.
-fn print_table<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+fn print_table(
     entry: &ModelEntry,
-    setup: &LqrSetup<R, NS, US, NF, UF>,
+    setup: &dyn LqrDesign,
     deviation: f64,
     direction: &Direction,
     v: &serde_json::Value,
-) where
-    R: Robot<NS, US, NF, UF>,
-{
+) {
     out!(
         "{}: gait {:.4} m/s, deviation {:.3} % ({direction}), closed-loop spectral radius {:.4}",
         entry.name,
-        setup.gait.step.speed,
+        setup.gait().step.speed,
         deviation * 100.0,
-        setup.lqr.closed_loop_spectral_radius
+        setup.lqr().closed_loop_spectral_radius
     );
-    let names = setup.lqr.param.names();
+    let names = setup.lqr().param.names();
     let runs: Vec<&serde_json::Value> = match v.get("runs") {
         Some(r) => r.as_array().into_iter().flatten().collect(),
         None => vec![v],

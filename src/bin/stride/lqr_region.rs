@@ -1,15 +1,11 @@
 //! `stride lqr-region`: the largest deviation the LQR brings back within 20 steps, beside the
 //! finite-time controller's, by bisection; as a table or JSON.
 
-use stride::control::lqr::{lqr_region_json, RegionOptions};
+use stride::control::lqr::RegionOptions;
 use stride::experiments::controlled::Methods;
-use stride::model::registry::ModelEntry;
-use stride::model::robot::Robot;
-use stride::sim::deviation::Direction;
 
 use crate::lqr::lqr_setup;
 use crate::options::{JsonArg, LqrArgs};
-use crate::robot::{on_robot, RobotCommand};
 
 /// `stride lqr-region`.
 #[derive(clap::Args)]
@@ -26,65 +22,41 @@ pub struct LqrRegionArgs {
 /// Runs `stride lqr-region`.
 pub fn run(args: &LqrRegionArgs, methods: Methods) -> Result<(), String> {
     let direction = args.lqr.run.direction()?;
-    on_robot(
-        &args.lqr.run.robot.model,
-        &LqrRegion { args, direction },
-        methods,
-    )
-}
-
-/// `stride lqr-region` with its deviation's direction parsed.
-struct LqrRegion<'a> {
-    args: &'a LqrRegionArgs,
-    direction: Direction,
-}
-
-impl RobotCommand for LqrRegion<'_> {
-    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-        &self,
-        entry: &'static ModelEntry,
-        methods: Methods,
-    ) -> Result<(), String>
-    where
-        R: Robot<NS, US, NF, UF>,
-    {
-        let a = self.args;
-        let setup = lqr_setup::<R, NS, US, NF, UF>(entry, &a.lqr, methods, &self.direction)?;
-        let opts = RegionOptions {
-            max_deviation: a.max,
-            ..Default::default()
-        };
-        eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
-        let v = lqr_region_json(&setup, &self.direction, &opts);
-        if a.output.json {
-            out!("{}", serde_json::to_string_pretty(&v).unwrap());
-            return Ok(());
-        }
-        let pct = |k: &str| {
-            v[k].as_f64()
-                .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
-        };
-        out!(
-            "closed-loop spectral radius {:.4}",
-            v["closed_loop_spectral_radius"]
-                .as_f64()
-                .unwrap_or(f64::NAN)
-        );
-        out!(
-            "LQR region (back within 20 steps):                      {}",
-            pct("region")
-        );
-        out!(
-            "finite-time controller region:                          {}",
-            pct("ftc_region")
-        );
-        out!(
-            "finite-time controller, ZMP on the foot, contact kept:  {}",
-            pct("ftc_region_feasible")
-        );
-        if let Some(e) = v["ftc_error"].as_str() {
-            out!("the finite-time controller does not apply: {e}");
-        }
-        Ok(())
+    let (_, setup) = lqr_setup(&args.lqr, methods, &direction)?;
+    let opts = RegionOptions {
+        max_deviation: args.max,
+        ..Default::default()
+    };
+    eprintln!("bisecting the regions of the LQR and of the finite-time controller ...");
+    let v = setup.region_json(&direction, &opts);
+    if args.output.json {
+        out!("{}", serde_json::to_string_pretty(&v).unwrap());
+        return Ok(());
     }
+    let pct = |k: &str| {
+        v[k].as_f64()
+            .map_or("-".to_string(), |x| format!("{:.3} %", x * 100.0))
+    };
+    out!(
+        "closed-loop spectral radius {:.4}",
+        v["closed_loop_spectral_radius"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    );
+    out!(
+        "LQR region (back within 20 steps):                      {}",
+        pct("region")
+    );
+    out!(
+        "finite-time controller region:                          {}",
+        pct("ftc_region")
+    );
+    out!(
+        "finite-time controller, ZMP on the foot, contact kept:  {}",
+        pct("ftc_region_feasible")
+    );
+    if let Some(e) = v["ftc_error"].as_str() {
+        out!("the finite-time controller does not apply: {e}");
+    }
+    Ok(())
 }

@@ -1,8 +1,10 @@
-//! The commands that run on a robot: finding the robot `--model` names (`RobotCommand`,
-//! `on_robot`), building it with the overrides and methods, and what `gait`, `gaits` and
-//! `simulate` share (the speed check, the gait lookup, `--follow FILE`, the settings JSON).
+//! The commands that run on a robot: finding the robot `--model` names (`RobotCommand` and
+//! `on_robot` for the commands generic over it, `robot_handle` for those that are not),
+//! building it with the overrides and methods, and what `gait`, `gaits` and `simulate`
+//! share (the speed check, the gait lookup, `--follow FILE`, the settings JSON).
 
 use serde_json::json;
+use stride::catalog::{CatalogError, RobotHandle};
 use stride::experiments::controlled::Methods;
 use stride::gaits::atlas::GaitOrigin;
 use stride::gaits::poincare::{Gait, NoGait, PoincareMap, SearchOptions};
@@ -59,6 +61,25 @@ pub fn on_robot<C: RobotCommand>(model: &str, command: &C, methods: Methods) -> 
             None => format!("unknown model `{model}` (running robots: {known})"),
         })
     })
+}
+
+/// The robot `model` found by name with the parameter values of its model file, with
+/// `overrides` (or why there is none, in the words of [`on_robot`]), and those values.
+pub fn robot_handle(
+    model: &str,
+    overrides: &[(String, f64)],
+) -> Result<(Vec<f64>, RobotHandle), String> {
+    let known = stride::models::ROBOTS.join(", ");
+    let entry = stride::catalog::find_model(model)
+        .ok_or_else(|| format!("unknown model `{model}` (running robots: {known})"))?;
+    let values = entry.params_with(overrides).map_err(|e| e.to_string())?;
+    let handle = RobotHandle::with_values(model, &values).map_err(|e| match e {
+        CatalogError::NotARobot { .. } => format!(
+            "model `{model}` has no [robot] table, so it cannot run (running robots: {known})"
+        ),
+        other => other.to_string(),
+    })?;
+    Ok((values, handle))
 }
 
 /// The parameter values (the model file's, with `overrides`) and the robot built from them.
