@@ -5,6 +5,7 @@
 
 use crate::active::step::ActiveMap;
 use crate::control::lqr::LqrRobot;
+use crate::experiments::controlled::FtcRobot;
 use crate::gaits::section::SectionMap;
 use crate::model::registry::ModelEntry;
 use crate::model::robot::{Robot, RobotVisitor};
@@ -63,8 +64,9 @@ impl std::error::Error for CatalogError {}
 
 /// A running robot of this build found by name: its registry entry, its passive Poincaré
 /// map behind the object-safe [`SectionMap`], which it dereferences to, so the gait search,
-/// the family and the atlas are its methods, its active step behind [`ActiveMap`] and its
-/// event-based LQR behind [`LqrRobot`]:
+/// the family and the atlas are its methods, its active step behind [`ActiveMap`], its
+/// event-based LQR behind [`LqrRobot`] and its finite-time controller's experiments behind
+/// [`FtcRobot`]:
 ///
 /// ```
 /// use stride::catalog::RobotHandle;
@@ -79,6 +81,7 @@ pub struct RobotHandle {
     entry: &'static ModelEntry,
     map: Box<dyn ActiveMap>,
     lqr: Box<dyn LqrRobot>,
+    ftc: Box<dyn FtcRobot>,
 }
 
 impl RobotHandle {
@@ -99,12 +102,17 @@ impl RobotHandle {
         if values.len() != entry.param_names.len() || values.iter().any(|v| !v.is_finite()) {
             return Err(bad());
         }
-        let (map, lqr) = crate::models::visit_robot(name, Load { values })
+        let (map, lqr, ftc) = crate::models::visit_robot(name, Load { values })
             .map_err(|_| CatalogError::NotARobot {
                 name: name.to_string(),
             })?
             .ok_or_else(bad)?;
-        Ok(RobotHandle { entry, map, lqr })
+        Ok(RobotHandle {
+            entry,
+            map,
+            lqr,
+            ftc,
+        })
     }
 
     /// Its registry entry: names, units, defaults.
@@ -120,6 +128,11 @@ impl RobotHandle {
     /// Its event-based LQR ([`crate::control::lqr`]).
     pub fn lqr(&self) -> &dyn LqrRobot {
         self.lqr.as_ref()
+    }
+
+    /// Its finite-time controller's experiments ([`crate::experiments::controlled`]).
+    pub fn ftc(&self) -> &dyn FtcRobot {
+        self.ftc.as_ref()
     }
 }
 
@@ -137,13 +150,13 @@ fn entry(name: &str) -> Result<&'static ModelEntry, CatalogError> {
     })
 }
 
-/// Builds the simulator of the robot picked by name (as its active map and its LQR robot).
+/// Builds the simulator of the robot picked by name (as its active map, its LQR robot and its finite-time controller's robot).
 struct Load<'a> {
     values: &'a [f64],
 }
 
 impl RobotVisitor for Load<'_> {
-    type Output = Option<(Box<dyn ActiveMap>, Box<dyn LqrRobot>)>;
+    type Output = Option<(Box<dyn ActiveMap>, Box<dyn LqrRobot>, Box<dyn FtcRobot>)>;
     fn visit<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,
@@ -155,6 +168,10 @@ impl RobotVisitor for Load<'_> {
         _entry: &'static ModelEntry,
     ) -> Self::Output {
         let robot = Hybrid::<R, NS, US, NF, UF>::from_values(self.values)?;
-        Some((Box::new(robot.clone()), Box::new(robot)))
+        Some((
+            Box::new(robot.clone()),
+            Box::new(robot.clone()),
+            Box::new(robot),
+        ))
     }
 }

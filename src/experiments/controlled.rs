@@ -955,3 +955,151 @@ fn stance_number(given: Option<f64>, steps: usize, flag: &str) -> Result<usize, 
     }
     Ok(s as usize)
 }
+
+/// A finite-time-controlled [`Setup`] of one robot behind an object-safe trait: what the
+/// threshold and the gain search ask of it (implemented for every robot's [`Setup`]).
+pub trait FtcExperiments: Sync {
+    /// The foot length, m.
+    fn foot(&self) -> f64;
+    /// The number of stance coordinates (the gains' `2 ×` it).
+    fn stance_coordinates(&self) -> usize;
+    /// The controller's gains.
+    fn gains(&self) -> &Gains;
+    /// The JSON `settings` echo ([`Setup::settings`]).
+    fn settings(&self, deviation: f64, plant_overrides: &[(String, f64)]) -> serde_json::Value;
+    /// [`threshold`] on this setup, the sweep `(max, step, resolution)`.
+    fn threshold(
+        &self,
+        foot: f64,
+        steps: usize,
+        sweep: (f64, f64, f64),
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Threshold;
+    /// [`threshold_sweep`] on this setup.
+    fn threshold_sweep(
+        &self,
+        search: &ThresholdSearch,
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Vec<(usize, SweepRow, f64)>;
+    /// [`refine`] on this setup.
+    fn refine(
+        &self,
+        search: &ThresholdSearch,
+        sweep: &[SweepRow],
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Refinement;
+    /// [`tune`] on this setup: the runs `(deviation, steps)`, the grids of resolutions
+    /// `(coarse, fine)` and the curves of half width `half_width`.
+    fn tune(
+        &self,
+        runs: (f64, usize),
+        grids: (f64, f64, f64),
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Tune;
+    /// [`tune_stage`] on this setup, the runs `(deviation, steps)`.
+    fn tune_stage(
+        &self,
+        runs: (f64, usize),
+        points: &[Vec<f64>],
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Vec<(usize, f64, f64)>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> FtcExperiments
+    for Setup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn foot(&self) -> f64 {
+        self.foot
+    }
+    fn stance_coordinates(&self) -> usize {
+        NS
+    }
+    fn gains(&self) -> &Gains {
+        &self.gains
+    }
+    fn settings(&self, deviation: f64, plant_overrides: &[(String, f64)]) -> serde_json::Value {
+        Setup::settings(self, deviation, plant_overrides)
+    }
+    fn threshold(
+        &self,
+        foot: f64,
+        steps: usize,
+        (max, step, resolution): (f64, f64, f64),
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Threshold {
+        threshold(self, foot, steps, max, step, resolution, progress)
+    }
+    fn threshold_sweep(
+        &self,
+        search: &ThresholdSearch,
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Vec<(usize, SweepRow, f64)> {
+        threshold_sweep(self, search, shard, progress)
+    }
+    fn refine(
+        &self,
+        search: &ThresholdSearch,
+        sweep: &[SweepRow],
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Refinement {
+        refine(self, search, sweep, progress)
+    }
+    fn tune(
+        &self,
+        (deviation, steps): (f64, usize),
+        (coarse, fine, half_width): (f64, f64, f64),
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Tune {
+        tune(self, deviation, steps, coarse, fine, half_width, progress)
+    }
+    fn tune_stage(
+        &self,
+        (deviation, steps): (f64, usize),
+        points: &[Vec<f64>],
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Vec<(usize, f64, f64)> {
+        tune_stage(self, deviation, steps, points, shard, progress)
+    }
+}
+
+/// A robot the finite-time controller runs on, behind an object-safe trait (implemented for
+/// every robot's [`Hybrid`]; a [`crate::catalog::RobotHandle`] holds one).
+pub trait FtcRobot: Sync {
+    /// The number of stance coordinates.
+    fn stance_coordinates(&self) -> usize;
+    /// The model error of the model file ([`model_error`]).
+    fn model_error(&self, entry: &ModelEntry) -> Vec<(String, f64)>;
+    /// [`Setup::from_options`] for this robot.
+    fn ftc_setup(
+        &self,
+        entry: &'static ModelEntry,
+        o: &FtcOptions,
+    ) -> Result<Box<dyn FtcExperiments>, ExperimentError>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> FtcRobot
+    for Hybrid<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn stance_coordinates(&self) -> usize {
+        NS
+    }
+    fn model_error(&self, entry: &ModelEntry) -> Vec<(String, f64)> {
+        model_error::<R, NS, US, NF, UF>(entry)
+    }
+    fn ftc_setup(
+        &self,
+        entry: &'static ModelEntry,
+        o: &FtcOptions,
+    ) -> Result<Box<dyn FtcExperiments>, ExperimentError> {
+        let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
+        Ok(Box::new(setup))
+    }
+}

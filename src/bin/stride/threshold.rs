@@ -5,15 +5,12 @@
 use serde_json::json;
 use std::fmt::Write as _;
 use stride::experiments::controlled::{
-    refine, threshold, threshold_sweep, FtcOptions, Methods, Setup, Threshold, ThresholdSearch,
-    MIN_RESOLUTION, THRESHOLD_STAGES,
+    FtcExperiments, Methods, Threshold, ThresholdSearch, MIN_RESOLUTION, THRESHOLD_STAGES,
 };
 use stride::experiments::shard::PointRecord;
-use stride::model::registry::ModelEntry;
-use stride::model::robot::Robot;
 
 use crate::options::{sweep_steps, CtrlArgs, JsonArg};
-use crate::robot::{on_robot, RobotCommand};
+use crate::robot::robot_handle;
 use crate::shards::{
     load, next_stage, summary, threshold_settings, threshold_values, write_records, ShardArgs,
 };
@@ -46,85 +43,63 @@ const PAPER_FOOT: f64 = 0.30;
 
 /// Runs `stride threshold`.
 pub fn run(args: &ThresholdArgs, methods: Methods) -> Result<(), String> {
-    let mut opts = args.ctrl.options(0.0, args.steps, methods)?;
-    opts.foot = Some(opts.foot.unwrap_or(PAPER_FOOT));
-    on_robot(&args.ctrl.run.robot.model, &Sweep { args, opts }, methods)
-}
-
-/// `stride threshold` with its runs' options checked.
-struct Sweep<'a> {
-    args: &'a ThresholdArgs,
-    opts: FtcOptions,
-}
-
-impl RobotCommand for Sweep<'_> {
-    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-        &self,
-        entry: &'static ModelEntry,
-        _methods: Methods,
-    ) -> Result<(), String>
-    where
-        R: Robot<NS, US, NF, UF>,
-    {
-        let o = &self.opts;
-        let (max, step, resolution) = (self.args.max, self.args.step, self.args.resolution);
-        if !(max > 0.0 && step > 0.0 && step <= max && resolution >= MIN_RESOLUTION) {
-            return Err("need --max > 0, 0 < --step <= --max and --resolution >= 0.00001%".into());
-        }
-        if max / step > 400.0 {
-            return Err("the sweep has more than 400 points; raise --step".into());
-        }
-        sweep_steps(o.steps)?;
-        let setup =
-            Setup::<R, NS, US, NF, UF>::from_options(entry, o).map_err(|e| e.to_string())?;
-        let search = ThresholdSearch {
-            foot: setup.foot,
-            steps: o.steps,
-            max,
-            step,
-            resolution,
-        };
-        let run_settings = setup.settings(0.0, &o.plant_params);
-        let progress = |n: usize| eprint!("\r  run {n}");
-        let text = if self.args.shards.active() {
-            threshold_shard(&setup, &search, run_settings, &self.args.shards, &progress)?
-        } else {
-            let t0 = std::time::Instant::now();
-            let r = threshold(
-                &setup,
-                search.foot,
-                o.steps,
-                max,
-                step,
-                resolution,
-                progress,
-            );
-            eprintln!();
-            render_threshold(
-                &r,
-                run_settings,
-                search.foot,
-                t0.elapsed().as_secs_f64(),
-                self.args.output.json,
-            )
-        };
-        out!("{text}");
-        Ok(())
+    let mut o = args.ctrl.options(0.0, args.steps, methods)?;
+    o.foot = Some(o.foot.unwrap_or(PAPER_FOOT));
+    let (_, robot) = robot_handle(&args.ctrl.run.robot.model, &[])?;
+    let (max, step, resolution) = (args.max, args.step, args.resolution);
+    if !(max > 0.0 && step > 0.0 && step <= max && resolution >= MIN_RESOLUTION) {
+        return Err("need --max > 0, 0 < --step <= --max and --resolution >= 0.00001%".into());
     }
+    if max / step > 400.0 {
+        return Err("the sweep has more than 400 points; raise --step".into());
+    }
+    sweep_steps(o.steps)?;
+    let setup = robot
+        .ftc()
+        .ftc_setup(robot.entry(), &o)
+        .map_err(|e| e.to_string())?;
+    let search = ThresholdSearch {
+        foot: setup.foot(),
+        steps: o.steps,
+        max,
+        step,
+        resolution,
+    };
+    let run_settings = setup.settings(0.0, &o.plant_params);
+    let progress = |n: usize| eprint!("\r  run {n}");
+    let text = if args.shards.active() {
+        threshold_shard(
+            setup.as_ref(),
+            &search,
+            run_settings,
+            &args.shards,
+            &progress,
+        )?
+    } else {
+        let t0 = std::time::Instant::now();
+        let r = setup.threshold(search.foot, o.steps, (max, step, resolution), &progress);
+        eprintln!();
+        render_threshold(
+            &r,
+            run_settings,
+            search.foot,
+            t0.elapsed().as_secs_f64(),
+            args.output.json,
+        )
+    };
+    out!("{text}");
+    Ok(())
 }
 
 /// One shard of `stride threshold`: the sweep's rows it owns, or (once the sweep is in
 /// `--previous`) the refinement, which is one point (shard 0's).
-fn threshold_shard<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &Setup<R, NS, US, NF, UF>,
+fn threshold_shard(
+    setup: &dyn FtcExperiments,
     search: &ThresholdSearch,
     run_settings: serde_json::Value,
     shards: &ShardArgs,
     progress: &(dyn Fn(usize) + Sync),
-) -> Result<String, String>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<String, String> {
     let settings = threshold_settings(run_settings, search);
     shards.check()?;
     let previous = load(&shards.previous)?;
@@ -151,7 +126,7 @@ where
     let mut ran = Vec::new();
     if first == "sweep" {
         let total = search.deviations().len();
-        let mine = threshold_sweep(setup, search, shard, progress);
+        let mine = setup.threshold_sweep(search, shard, progress);
         ran.push(("sweep", mine.len(), total));
         for (i, row, seconds) in &mine {
             records.push(record("sweep", total, *i, *seconds, json!(row)));
@@ -162,7 +137,7 @@ where
         let mine = usize::from(shard.owns(0));
         if mine == 1 {
             let t0 = std::time::Instant::now();
-            let refined = refine(setup, search, &rows, progress);
+            let refined = setup.refine(search, &rows, progress);
             records.push(record(
                 "refine",
                 1,

@@ -5,15 +5,13 @@
 use serde_json::json;
 use std::fmt::Write as _;
 use stride::experiments::controlled::{
-    gain_names, model_error, tune, tune_stage, FtcOptions, Methods, Setup, Tune, TuneSearch,
-    MAX_TUNE_COORDINATES, TUNE_STAGES,
+    gain_names, FtcExperiments, FtcOptions, Methods, Tune, TuneSearch, MAX_TUNE_COORDINATES,
+    TUNE_STAGES,
 };
 use stride::experiments::shard::PointRecord;
-use stride::model::registry::ModelEntry;
-use stride::model::robot::Robot;
 
 use crate::options::{sweep_steps, CtrlArgs};
-use crate::robot::{on_robot, RobotCommand};
+use crate::robot::robot_handle;
 use crate::shards::{load, next_stage, summary, tune_settings, tune_values, write_records};
 use crate::shards::{ShardArgs, TunePoint};
 use crate::text::readable;
@@ -59,78 +57,61 @@ const MAX_RUNS: u64 = 100_000;
 
 /// Runs `stride tune`.
 pub fn run(args: &TuneArgs, methods: Methods) -> Result<(), String> {
-    let opts = args.ctrl.options(args.deviation, args.steps, methods)?;
-    on_robot(&args.ctrl.run.robot.model, &Search { args, opts }, methods)
-}
-
-/// `stride tune` with its runs' options checked.
-struct Search<'a> {
-    args: &'a TuneArgs,
-    opts: FtcOptions,
-}
-
-impl RobotCommand for Search<'_> {
-    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-        &self,
-        entry: &'static ModelEntry,
-        _methods: Methods,
-    ) -> Result<(), String>
-    where
-        R: Robot<NS, US, NF, UF>,
-    {
-        let a = self.args;
-        let mut o = self.opts.clone();
-        // by default the plant carries the model file's model error: with an exact
-        // model the gains drop out and the search would mean nothing
-        if !a.exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
-            o.plant_params = model_error::<R, NS, US, NF, UF>(entry);
-        }
-        sweep_steps(o.steps)?;
-        a.check_grid()?;
-        if NS > MAX_TUNE_COORDINATES {
-            return Err(format!("the grid search takes robots with at most {MAX_TUNE_COORDINATES} stance coordinates (3^{} runs per grid); `{}` has {NS}", 2 * MAX_TUNE_COORDINATES, entry.name));
-        }
-        if a.shards.active() && a.csv.is_some() {
-            return Err(
-                "--csv goes with `stride merge` when the search is sharded (--jsonl)".into(),
-            );
-        }
-        let setup =
-            Setup::<R, NS, US, NF, UF>::from_options(entry, &o).map_err(|e| e.to_string())?;
-        let bar = progress_bar(a.runs(NS)?);
-        let run_settings = setup.settings(o.deviation, &o.plant_params);
-        let text = if a.shards.active() {
-            let search = TuneSearch {
-                center: setup.gains.k(),
-                coarse: a.coarse,
-                fine: a.fine,
-                half_width: a.half_width,
-            };
-            let out = tune_shard(&setup, &o, &search, run_settings, &a.shards, &|k| {
-                bar.inc(k)
-            });
-            bar.finish_and_clear();
-            out?
-        } else {
-            let r = tune(
-                &setup,
-                o.deviation,
-                o.steps,
-                a.coarse,
-                a.fine,
-                a.half_width,
-                &|k| bar.inc(k),
-            );
-            bar.finish_and_clear();
-            if let Some(path) = &a.csv {
-                std::fs::write(path, tune_csv(&r))
-                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-            }
-            render_tune(&r, run_settings, a.json)
-        };
-        out!("{text}");
-        Ok(())
+    let mut o = args.ctrl.options(args.deviation, args.steps, methods)?;
+    let (_, robot) = robot_handle(&args.ctrl.run.robot.model, &[])?;
+    let entry = robot.entry();
+    // by default the plant carries the model file's model error: with an exact
+    // model the gains drop out and the search would mean nothing
+    if !args.exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
+        o.plant_params = robot.ftc().model_error(entry);
     }
+    sweep_steps(o.steps)?;
+    args.check_grid()?;
+    let ns = robot.ftc().stance_coordinates();
+    if ns > MAX_TUNE_COORDINATES {
+        return Err(format!("the grid search takes robots with at most {MAX_TUNE_COORDINATES} stance coordinates (3^{} runs per grid); `{}` has {ns}", 2 * MAX_TUNE_COORDINATES, entry.name));
+    }
+    if args.shards.active() && args.csv.is_some() {
+        return Err("--csv goes with `stride merge` when the search is sharded (--jsonl)".into());
+    }
+    let setup = robot
+        .ftc()
+        .ftc_setup(entry, &o)
+        .map_err(|e| e.to_string())?;
+    let bar = progress_bar(args.runs(ns)?);
+    let run_settings = setup.settings(o.deviation, &o.plant_params);
+    let text = if args.shards.active() {
+        let search = TuneSearch {
+            center: setup.gains().k(),
+            coarse: args.coarse,
+            fine: args.fine,
+            half_width: args.half_width,
+        };
+        let out = tune_shard(
+            setup.as_ref(),
+            &o,
+            &search,
+            run_settings,
+            &args.shards,
+            &|k| bar.inc(k),
+        );
+        bar.finish_and_clear();
+        out?
+    } else {
+        let r = setup.tune(
+            (o.deviation, o.steps),
+            (args.coarse, args.fine, args.half_width),
+            &|k| bar.inc(k),
+        );
+        bar.finish_and_clear();
+        if let Some(path) = &args.csv {
+            std::fs::write(path, tune_csv(&r))
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
+        render_tune(&r, run_settings, args.json)
+    };
+    out!("{text}");
+    Ok(())
 }
 
 impl TuneArgs {
@@ -190,17 +171,14 @@ fn progress_bar(total: u64) -> indicatif::ProgressBar {
 
 /// One shard of `stride tune`: its points of the first stage not in `--previous` (of every
 /// remaining stage for the whole search).
-fn tune_shard<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &Setup<R, NS, US, NF, UF>,
+fn tune_shard(
+    setup: &dyn FtcExperiments,
     o: &FtcOptions,
     search: &TuneSearch,
     run_settings: serde_json::Value,
     shards: &ShardArgs,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<String, String>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<String, String> {
     let settings = tune_settings(run_settings, search, o.steps);
     shards.check()?;
     let previous = load(&shards.previous)?;
@@ -215,7 +193,7 @@ where
     let mut ran = Vec::new();
     for (stage, name) in TUNE_STAGES.iter().enumerate().skip(done.len()) {
         let points = search.points(stage, &values);
-        let mine = tune_stage(setup, o.deviation, o.steps, &points, shard, progress);
+        let mine = setup.tune_stage((o.deviation, o.steps), &points, shard, progress);
         ran.push((*name, mine.len(), points.len()));
         for (i, v, seconds) in &mine {
             let value = TunePoint {
