@@ -5,7 +5,7 @@
 
 use crate::active::step::ActiveMap;
 use crate::control::lqr::LqrRobot;
-use crate::experiments::controlled::FtcRobot;
+use crate::experiments::robot::ControlledRobot;
 use crate::gaits::section::SectionMap;
 use crate::model::registry::ModelEntry;
 use crate::model::robot::{Robot, RobotVisitor};
@@ -65,8 +65,8 @@ impl std::error::Error for CatalogError {}
 /// A running robot of this build found by name: its registry entry, its passive Poincaré
 /// map behind the object-safe [`SectionMap`], which it dereferences to, so the gait search,
 /// the family and the atlas are its methods, its active step behind [`ActiveMap`], its
-/// event-based LQR behind [`LqrRobot`] and its finite-time controller's experiments behind
-/// [`FtcRobot`]:
+/// event-based LQR behind [`LqrRobot`] and its controlled experiments behind
+/// [`ControlledRobot`]:
 ///
 /// ```
 /// use stride::catalog::RobotHandle;
@@ -81,7 +81,7 @@ pub struct RobotHandle {
     entry: &'static ModelEntry,
     map: Box<dyn ActiveMap>,
     lqr: Box<dyn LqrRobot>,
-    ftc: Box<dyn FtcRobot>,
+    controlled: Box<dyn ControlledRobot>,
 }
 
 impl RobotHandle {
@@ -102,7 +102,7 @@ impl RobotHandle {
         if values.len() != entry.param_names.len() || values.iter().any(|v| !v.is_finite()) {
             return Err(bad());
         }
-        let (map, lqr, ftc) = crate::models::visit_robot(name, Load { values })
+        let (map, lqr, controlled) = crate::models::visit_robot(name, Load { values })
             .map_err(|_| CatalogError::NotARobot {
                 name: name.to_string(),
             })?
@@ -111,7 +111,7 @@ impl RobotHandle {
             entry,
             map,
             lqr,
-            ftc,
+            controlled,
         })
     }
 
@@ -130,9 +130,10 @@ impl RobotHandle {
         self.lqr.as_ref()
     }
 
-    /// Its finite-time controller's experiments ([`crate::experiments::controlled`]).
-    pub fn ftc(&self) -> &dyn FtcRobot {
-        self.ftc.as_ref()
+    /// Its controlled experiments ([`crate::experiments`]: the finite-time controller's and
+    /// the regions').
+    pub fn controlled(&self) -> &dyn ControlledRobot {
+        self.controlled.as_ref()
     }
 }
 
@@ -150,13 +151,17 @@ fn entry(name: &str) -> Result<&'static ModelEntry, CatalogError> {
     })
 }
 
-/// Builds the simulator of the robot picked by name (as its active map, its LQR robot and its finite-time controller's robot).
+/// Builds the simulator of the robot picked by name (as its active map, its LQR robot and its controlled experiments' robot).
 struct Load<'a> {
     values: &'a [f64],
 }
 
 impl RobotVisitor for Load<'_> {
-    type Output = Option<(Box<dyn ActiveMap>, Box<dyn LqrRobot>, Box<dyn FtcRobot>)>;
+    type Output = Option<(
+        Box<dyn ActiveMap>,
+        Box<dyn LqrRobot>,
+        Box<dyn ControlledRobot>,
+    )>;
     fn visit<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,

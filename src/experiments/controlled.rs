@@ -1067,39 +1067,3 @@ where
         tune_stage(self, deviation, steps, points, shard, progress)
     }
 }
-
-/// A robot the finite-time controller runs on, behind an object-safe trait (implemented for
-/// every robot's [`Hybrid`]; a [`crate::catalog::RobotHandle`] holds one).
-pub trait FtcRobot: Sync {
-    /// The number of stance coordinates.
-    fn stance_coordinates(&self) -> usize;
-    /// The model error of the model file ([`model_error`]).
-    fn model_error(&self, entry: &ModelEntry) -> Vec<(String, f64)>;
-    /// [`Setup::from_options`] for this robot.
-    fn ftc_setup(
-        &self,
-        entry: &'static ModelEntry,
-        o: &FtcOptions,
-    ) -> Result<Box<dyn FtcExperiments>, ExperimentError>;
-}
-
-impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> FtcRobot
-    for Hybrid<R, NS, US, NF, UF>
-where
-    R: Robot<NS, US, NF, UF>,
-{
-    fn stance_coordinates(&self) -> usize {
-        NS
-    }
-    fn model_error(&self, entry: &ModelEntry) -> Vec<(String, f64)> {
-        model_error::<R, NS, US, NF, UF>(entry)
-    }
-    fn ftc_setup(
-        &self,
-        entry: &'static ModelEntry,
-        o: &FtcOptions,
-    ) -> Result<Box<dyn FtcExperiments>, ExperimentError> {
-        let setup = Setup::<R, NS, US, NF, UF>::from_options(entry, o)?;
-        Ok(Box::new(setup))
-    }
-}

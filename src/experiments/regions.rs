@@ -678,3 +678,30 @@ struct ConstrainedRuns {
     binding: Vec<BindingCounts>,
     between_samples: Vec<Violations>,
 }
+
+/// A [`RegionsSetup`] of one robot behind an object-safe trait: what `stride regions` asks
+/// of it (implemented for every robot's [`RegionsSetup`]).
+pub trait RegionsExperiments: Sync {
+    /// [`RegionsSetup::point`].
+    fn point(&self, search: &RegionsSearch, size: usize, direction: usize) -> Point;
+    /// [`RegionsSetup::lqr_spectral_radius`].
+    fn lqr_spectral_radius(&self) -> Option<f64>;
+    /// [`regions`]: the whole search on this machine.
+    fn regions(&self, search: &RegionsSearch, progress: &(dyn Fn(usize) + Sync)) -> Regions;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> RegionsExperiments
+    for RegionsSetup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn point(&self, search: &RegionsSearch, size: usize, direction: usize) -> Point {
+        RegionsSetup::point(self, search, size, direction)
+    }
+    fn lqr_spectral_radius(&self) -> Option<f64> {
+        RegionsSetup::lqr_spectral_radius(self)
+    }
+    fn regions(&self, search: &RegionsSearch, progress: &(dyn Fn(usize) + Sync)) -> Regions {
+        regions(self, search, progress)
+    }
+}

@@ -4,14 +4,13 @@
 
 use stride::experiments::controlled::Methods;
 use stride::experiments::regions::{
-    regions, Controller, Regions, RegionsSearch, RegionsSetup, REGIONS_STAGES,
+    Controller, Regions, RegionsExperiments, RegionsSearch, REGIONS_STAGES,
 };
 use stride::experiments::shard::PointRecord;
 use stride::model::registry::ModelEntry;
-use stride::model::robot::Robot;
 
 use crate::options::{JsonArg, ModelArg, ParamArgs};
-use crate::robot::{on_robot, RobotCommand};
+use crate::robot::robot_handle;
 use crate::shards::ShardArgs;
 
 /// `stride regions`.
@@ -60,11 +59,6 @@ enum QpArg {
 
 /// Most starts one command runs (sizes × directions).
 const MAX_POINTS: usize = 100_000;
-
-/// Runs `stride regions`.
-pub fn run(args: &RegionsArgs, methods: Methods) -> Result<(), String> {
-    on_robot(&args.robot.model, args, methods)
-}
 
 impl RegionsArgs {
     /// What the flags ask to measure.
@@ -135,81 +129,73 @@ fn render(r: &Regions, model: serde_json::Value, as_json: bool) -> Result<String
     }
 }
 
-impl RobotCommand for RegionsArgs {
-    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-        &self,
-        entry: &'static ModelEntry,
-        methods: Methods,
-    ) -> Result<(), String>
-    where
-        R: Robot<NS, US, NF, UF>,
-    {
-        let search = &self.search();
-        search.validate().map_err(|e| e.to_string())?;
-        let points = search.sizes.len() * search.directions;
-        if points > MAX_POINTS {
-            return Err(format!(
-                "{points} starts (sizes × directions) is more than {MAX_POINTS}"
-            ));
+/// Runs `stride regions`.
+pub fn run(args: &RegionsArgs, methods: Methods) -> Result<(), String> {
+    let (values, robot) = robot_handle(&args.robot.model, &args.overrides.params)?;
+    let search = &args.search();
+    search.validate().map_err(|e| e.to_string())?;
+    let points = search.sizes.len() * search.directions;
+    if points > MAX_POINTS {
+        return Err(format!(
+            "{points} starts (sizes × directions) is more than {MAX_POINTS}"
+        ));
+    }
+    let entry = robot.entry();
+    let setup = robot
+        .controlled()
+        .regions_setup(&values, methods)
+        .map_err(|e| e.to_string())?;
+    let bar = indicatif::ProgressBar::new(points as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} starts, {elapsed} elapsed, {eta} left",
+        )
+        .unwrap(),
+    );
+    if let Some(path) = &args.shard.jsonl {
+        if !args.shard.previous.is_empty() {
+            return Err("a regions sweep has one stage: --previous has nothing to add".into());
         }
-        let values = entry
-            .params_with(&self.overrides.params)
-            .map_err(|e| e.to_string())?;
-        let setup =
-            RegionsSetup::<R, NS, US, NF, UF>::new(&values, methods).map_err(|e| e.to_string())?;
-        let bar = indicatif::ProgressBar::new(points as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} starts, {elapsed} elapsed, {eta} left",
-            )
-            .unwrap(),
-        );
-        if let Some(path) = &self.shard.jsonl {
-            if !self.shard.previous.is_empty() {
-                return Err("a regions sweep has one stage: --previous has nothing to add".into());
-            }
-            let settings = sweep_settings(entry, &values, search, setup.lqr_spectral_radius());
-            let shard = self.shard.shard();
-            let all = search.points();
-            let owned: Vec<usize> = (0..all.len()).filter(|i| shard.owns(*i)).collect();
-            bar.set_length(owned.len() as u64);
-            let records = shard_records(&setup, search, settings, &owned, shard, &|| bar.inc(1));
-            bar.finish_and_clear();
-            crate::shards::write_records(path, &records)?;
-            out!(
-                "{}",
-                crate::shards::summary(
-                    "regions",
-                    shard,
-                    &[(REGIONS_STAGES[0], owned.len(), all.len())],
-                    path,
-                    &REGIONS_STAGES
-                )
-            );
-            return Ok(());
-        }
-        let r = regions(&setup, search, |_| bar.inc(1));
+        let settings = sweep_settings(entry, &values, search, setup.lqr_spectral_radius());
+        let shard = args.shard.shard();
+        let all = search.points();
+        let owned: Vec<usize> = (0..all.len()).filter(|i| shard.owns(*i)).collect();
+        bar.set_length(owned.len() as u64);
+        let records = shard_records(setup.as_ref(), search, settings, &owned, shard, &|| {
+            bar.inc(1)
+        });
         bar.finish_and_clear();
+        crate::shards::write_records(path, &records)?;
         out!(
             "{}",
-            render(&r, serde_json::json!(entry.name), self.output.json)?
+            crate::shards::summary(
+                "regions",
+                shard,
+                &[(REGIONS_STAGES[0], owned.len(), all.len())],
+                path,
+                &REGIONS_STAGES
+            )
         );
-        Ok(())
+        return Ok(());
     }
+    let r = setup.regions(search, &|_| bar.inc(1));
+    bar.finish_and_clear();
+    out!(
+        "{}",
+        render(&r, serde_json::json!(entry.name), args.output.json)?
+    );
+    Ok(())
 }
 
 /// The records of the starts `owned` of this shard (run in parallel; `done` after each).
-fn shard_records<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &RegionsSetup<R, NS, US, NF, UF>,
+fn shard_records(
+    setup: &dyn RegionsExperiments,
     search: &RegionsSearch,
     settings: serde_json::Value,
     owned: &[usize],
     shard: stride::experiments::shard::Shard,
     done: &(dyn Fn() + Sync),
-) -> Vec<PointRecord>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Vec<PointRecord> {
     use rayon::prelude::*;
     let all = search.points();
     owned

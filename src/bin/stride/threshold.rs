@@ -55,7 +55,7 @@ pub fn run(args: &ThresholdArgs, methods: Methods) -> Result<(), String> {
     }
     sweep_steps(o.steps)?;
     let setup = robot
-        .ftc()
+        .controlled()
         .ftc_setup(robot.entry(), &o)
         .map_err(|e| e.to_string())?;
     let search = ThresholdSearch {

@@ -63,11 +63,11 @@ pub fn run(args: &TuneArgs, methods: Methods) -> Result<(), String> {
     // by default the plant carries the model file's model error: with an exact
     // model the gains drop out and the search would mean nothing
     if !args.exact && o.plant_params.is_empty() && o.push.is_empty() && o.kick.is_empty() {
-        o.plant_params = robot.ftc().model_error(entry);
+        o.plant_params = robot.controlled().model_error(entry);
     }
     sweep_steps(o.steps)?;
     args.check_grid()?;
-    let ns = robot.ftc().stance_coordinates();
+    let ns = robot.controlled().stance_coordinates();
     if ns > MAX_TUNE_COORDINATES {
         return Err(format!("the grid search takes robots with at most {MAX_TUNE_COORDINATES} stance coordinates (3^{} runs per grid); `{}` has {ns}", 2 * MAX_TUNE_COORDINATES, entry.name));
     }
@@ -75,7 +75,7 @@ pub fn run(args: &TuneArgs, methods: Methods) -> Result<(), String> {
         return Err("--csv goes with `stride merge` when the search is sharded (--jsonl)".into());
     }
     let setup = robot
-        .ftc()
+        .controlled()
         .ftc_setup(entry, &o)
         .map_err(|e| e.to_string())?;
     let bar = progress_bar(args.runs(ns)?);
