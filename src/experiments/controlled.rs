@@ -956,11 +956,86 @@ fn stance_number(given: Option<f64>, steps: usize, flag: &str) -> Result<usize, 
     Ok(s as usize)
 }
 
+/// One stance sample of an [`FtcRun`]: a [`crate::control::ftc::StanceSample`] with its
+/// vectors as lists.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleRow {
+    /// Step number.
+    pub step: usize,
+    /// Time from the stance start, s.
+    pub t: f64,
+    /// q̃.
+    pub q_err: Vec<f64>,
+    /// q̃̇.
+    pub qd_err: Vec<f64>,
+    /// u, in the stance's `INPUTS` order.
+    pub u: Vec<f64>,
+    /// Normal force, N.
+    pub normal: f64,
+    /// Tangential force, N.
+    pub tangential: f64,
+    /// ZMP relative to the ankle, m (NaN where N is below the threshold).
+    pub zmp: f64,
+}
+
+/// A [`ControlledRun`] with no type parameters ([`FtcExperiments::ftc_runs`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FtcRun {
+    /// One report per completed step.
+    pub steps: Vec<crate::control::ftc::StanceReport>,
+    /// Stance samples of every step.
+    pub samples: Vec<SampleRow>,
+    /// What ended the run early.
+    pub failure: Option<crate::sim::hybrid::Failure>,
+    /// ‖x_0 − x*‖.
+    pub start_error_norm: f64,
+}
+
+impl<const NS: usize, const US: usize> From<ControlledRun<NS, US>> for FtcRun {
+    fn from(r: ControlledRun<NS, US>) -> FtcRun {
+        let list = |v: &[f64]| v.to_vec();
+        FtcRun {
+            steps: r.steps,
+            samples: r
+                .samples
+                .iter()
+                .map(|x| SampleRow {
+                    step: x.step,
+                    t: x.t,
+                    q_err: list(x.q_err.as_slice()),
+                    qd_err: list(x.qd_err.as_slice()),
+                    u: list(x.u.as_slice()),
+                    normal: x.normal,
+                    tangential: x.tangential,
+                    zmp: x.zmp,
+                })
+                .collect(),
+            failure: r.failure,
+            start_error_norm: r.start_error_norm,
+        }
+    }
+}
+
 /// A finite-time-controlled [`Setup`] of one robot behind an object-safe trait: what the
 /// threshold and the gain search ask of it (implemented for every robot's [`Setup`]).
 pub trait FtcExperiments: Sync {
     /// The foot length, m.
     fn foot(&self) -> f64;
+    /// The gait the controller tracks.
+    fn gait(&self) -> &Gait;
+    /// The deviation's direction.
+    fn direction(&self) -> &Direction;
+    /// Whether `stride ftc` lets a run go on when the contact is lost.
+    fn ignore_contact(&self) -> bool;
+    /// The names of the stance coordinates and of the stance inputs.
+    fn stance_names(&self) -> (Vec<&'static str>, Vec<&'static str>);
+    /// The JSON of one stance report ([`Setup::report_json`]).
+    fn report_json(&self, r: &crate::control::ftc::StanceReport) -> serde_json::Value;
+    /// The runs of `stride ftc`: from each start at `deviation` along the direction, `steps`
+    /// steps, each ending at the first stance whose report says it failed (the ZMP off the
+    /// foot or, unless the contact is ignored, the contact lost): no steps past that are
+    /// computed.
+    fn ftc_runs(&mut self, deviation: f64, steps: usize) -> Vec<FtcRun>;
     /// The number of stance coordinates (the gains' `2 ×` it).
     fn stance_coordinates(&self) -> usize;
     /// The controller's gains.
@@ -1014,6 +1089,29 @@ where
 {
     fn foot(&self) -> f64 {
         self.foot
+    }
+    fn gait(&self) -> &Gait {
+        &self.gait
+    }
+    fn direction(&self) -> &Direction {
+        &self.direction
+    }
+    fn ignore_contact(&self) -> bool {
+        self.ignore_contact
+    }
+    fn stance_names(&self) -> (Vec<&'static str>, Vec<&'static str>) {
+        (R::Stance::COORDINATES.to_vec(), R::Stance::INPUTS.to_vec())
+    }
+    fn report_json(&self, r: &crate::control::ftc::StanceReport) -> serde_json::Value {
+        Setup::report_json(self, r)
+    }
+    fn ftc_runs(&mut self, deviation: f64, steps: usize) -> Vec<FtcRun> {
+        self.zmp.stop_outside_foot = Some((self.foot, !self.ignore_contact));
+        let plant = self.plant();
+        deviated_starts(&self.gait.x, deviation, &self.direction)
+            .iter()
+            .map(|x0| FtcRun::from(self.run(&plant, x0, steps)))
+            .collect()
     }
     fn stance_coordinates(&self) -> usize {
         NS

@@ -4,15 +4,12 @@
 
 use serde_json::json;
 use std::fmt::Write as _;
-use stride::control::ftc::{ControlledRun, StanceReport};
-use stride::experiments::controlled::{FtcOptions, Methods, Setup};
-use stride::model::phase::Phase;
+use stride::control::ftc::StanceReport;
+use stride::experiments::controlled::{FtcExperiments, FtcRun, Methods};
 use stride::model::registry::ModelEntry;
-use stride::model::robot::Robot;
-use stride::sim::deviation::deviated_starts;
 
 use crate::options::{CtrlArgs, JsonArg};
-use crate::robot::{on_robot, RobotCommand};
+use crate::robot::robot_handle;
 
 /// `stride ftc`.
 #[derive(clap::Args)]
@@ -34,73 +31,46 @@ pub struct FtcArgs {
 
 /// Runs `stride ftc`.
 pub fn run(args: &FtcArgs, methods: Methods) -> Result<(), String> {
-    let opts = args.ctrl.options(args.deviation, args.steps, methods)?;
-    on_robot(&args.ctrl.run.robot.model, &Ftc { args, opts }, methods)
-}
-
-/// `stride ftc` with its run's options checked.
-struct Ftc<'a> {
-    args: &'a FtcArgs,
-    opts: FtcOptions,
-}
-
-impl RobotCommand for Ftc<'_> {
-    fn run_on<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-        &self,
-        entry: &'static ModelEntry,
-        _methods: Methods,
-    ) -> Result<(), String>
-    where
-        R: Robot<NS, US, NF, UF>,
-    {
-        let o = &self.opts;
-        let mut setup =
-            Setup::<R, NS, US, NF, UF>::from_options(entry, o).map_err(|e| e.to_string())?;
-        // a run ends where its report says it failed: no steps past that are computed
-        setup.zmp.stop_outside_foot = Some((setup.foot, !setup.ignore_contact));
-        let plant = setup.plant();
-        let runs: Vec<ControlledRun<NS, US>> =
-            deviated_starts(&setup.gait.x, o.deviation, &setup.direction)
-                .iter()
-                .map(|x0| setup.run(&plant, x0, o.steps))
-                .collect();
-        if let Some(path) = &self.args.csv {
-            std::fs::write(path, stance_csv::<R, NS, US, NF, UF>(&runs))
-                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-        }
-        let runs_json: Vec<serde_json::Value> = runs.iter().map(|r| run_json(&setup, r)).collect();
-        let text = if self.args.output.json {
-            let mut v = runs_summary_json(&runs, &runs_json);
-            v["settings"] = setup.settings(o.deviation, &o.plant_params);
-            v["fixed_point"] = json!(setup.gait.x);
-            serde_json::to_string_pretty(&v).unwrap()
-        } else {
-            table::<R, NS, US, NF, UF>(entry, &setup, o.deviation, &runs_json)
-        };
-        out!("{text}");
-        match first_failure(&setup, &runs) {
-            Some(f) => Err(format!("the controlled run failed: {f}")),
-            None => Ok(()),
-        }
+    let o = args.ctrl.options(args.deviation, args.steps, methods)?;
+    let (_, robot) = robot_handle(&args.ctrl.run.robot.model, &[])?;
+    let entry = robot.entry();
+    let mut setup = robot
+        .controlled()
+        .ftc_setup(entry, &o)
+        .map_err(|e| e.to_string())?;
+    let runs = setup.ftc_runs(o.deviation, o.steps);
+    let setup = setup.as_ref();
+    if let Some(path) = &args.csv {
+        std::fs::write(path, stance_csv(setup, &runs))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let runs_json: Vec<serde_json::Value> = runs.iter().map(|r| run_json(setup, r)).collect();
+    let text = if args.output.json {
+        let mut v = runs_summary_json(&runs, &runs_json);
+        v["settings"] = setup.settings(o.deviation, &o.plant_params);
+        v["fixed_point"] = json!(setup.gait().x);
+        serde_json::to_string_pretty(&v).unwrap()
+    } else {
+        table(entry, setup, o.deviation, &runs_json)
+    };
+    out!("{text}");
+    match first_failure(setup, &runs) {
+        Some(f) => Err(format!("the controlled run failed: {f}")),
+        None => Ok(()),
     }
 }
 
 /// `--csv`: the stance samples of every run (errors, inputs, forces, ZMP), one row each.
-fn stance_csv<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    runs: &[ControlledRun<NS, US>],
-) -> String
-where
-    R: Robot<NS, US, NF, UF>,
-{
-    let coords = R::Stance::COORDINATES;
+fn stance_csv(setup: &dyn FtcExperiments, runs: &[FtcRun]) -> String {
+    let (coords, inputs) = setup.stance_names();
     let mut s = String::from("run,step,t");
-    for c in coords {
+    for c in &coords {
         let _ = write!(s, ",{c}_err");
     }
-    for c in coords {
+    for c in &coords {
         let _ = write!(s, ",{c}_dot_err");
     }
-    for u in R::Stance::INPUTS {
+    for u in &inputs {
         let _ = write!(s, ",{u}");
     }
     s.push_str(",normal,tangential,zmp\n");
@@ -123,27 +93,21 @@ where
 
 /// The run's reports with the foot-length check applied: the first stance whose ZMP leaves
 /// a foot centred on the ankle ends the run with failure `zmp_left_foot`.
-fn run_json<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &Setup<R, NS, US, NF, UF>,
-    run: &ControlledRun<NS, US>,
-) -> serde_json::Value
-where
-    R: Robot<NS, US, NF, UF>,
-{
+fn run_json(setup: &dyn FtcExperiments, run: &FtcRun) -> serde_json::Value {
     let mut steps = Vec::new();
     let mut failure = run
         .failure
         .as_ref()
         .map(|f| serde_json::to_value(f).unwrap());
     for s in &run.steps {
-        let left = s.zmp_left_foot(setup.foot);
-        let lost = !s.contact_feasible && !setup.ignore_contact;
+        let left = s.zmp_left_foot(setup.foot());
+        let lost = !s.contact_feasible && !setup.ignore_contact();
         let mut v = setup.report_json(s);
         v["zmp_left_foot"] = json!(left);
         steps.push(v);
         if left {
             failure = Some(
-                json!({"kind": "zmp_left_foot", "step": s.step, "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot": setup.foot}),
+                json!({"kind": "zmp_left_foot", "step": s.step, "zmp_min": s.zmp_min, "zmp_max": s.zmp_max, "foot": setup.foot()}),
             );
             break;
         }
@@ -158,10 +122,7 @@ where
 }
 
 /// The JSON of the runs: the one run's, or every run's with a summary of their first stances.
-fn runs_summary_json<const NS: usize, const US: usize>(
-    runs: &[ControlledRun<NS, US>],
-    runs_json: &[serde_json::Value],
-) -> serde_json::Value {
+fn runs_summary_json(runs: &[FtcRun], runs_json: &[serde_json::Value]) -> serde_json::Value {
     if runs_json.len() == 1 {
         return runs_json[0].clone();
     }
@@ -192,13 +153,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The first failed run's failure as a sentence (naming the run where there are several).
-fn first_failure<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &Setup<R, NS, US, NF, UF>,
-    runs: &[ControlledRun<NS, US>],
-) -> Option<String>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+fn first_failure(setup: &dyn FtcExperiments, runs: &[FtcRun]) -> Option<String> {
     runs.iter().enumerate().find_map(|(i, r)| {
         let which = if runs.len() > 1 {
             format!("run {i}: ")
@@ -211,23 +166,17 @@ where
 
 /// What ended a run, as a sentence: its typed failure, or the first stance whose ZMP left
 /// the setup's foot (the check of [`run_json`]).
-fn failure_sentence<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    setup: &Setup<R, NS, US, NF, UF>,
-    run: &ControlledRun<NS, US>,
-) -> Option<String>
-where
-    R: Robot<NS, US, NF, UF>,
-{
-    let lost = |s: &StanceReport| !s.contact_feasible && !setup.ignore_contact;
+fn failure_sentence(setup: &dyn FtcExperiments, run: &FtcRun) -> Option<String> {
+    let lost = |s: &StanceReport| !s.contact_feasible && !setup.ignore_contact();
     if let Some(s) = run
         .steps
         .iter()
-        .find(|s| s.zmp_left_foot(setup.foot) || lost(s))
+        .find(|s| s.zmp_left_foot(setup.foot()) || lost(s))
     {
-        return Some(if s.zmp_left_foot(setup.foot) {
+        return Some(if s.zmp_left_foot(setup.foot()) {
             format!(
                 "the ZMP left the {} m foot in stance {} (it ranged from {:.4} to {:.4} m about the ankle)",
-                crate::text::readable(setup.foot), s.step, s.zmp_min, s.zmp_max
+                crate::text::readable(setup.foot()), s.step, s.zmp_min, s.zmp_max
             )
         } else {
             format!(
@@ -240,18 +189,16 @@ where
 }
 
 /// The human table: the settings, then one row per stance of each run.
-fn table<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+fn table(
     entry: &ModelEntry,
-    setup: &Setup<R, NS, US, NF, UF>,
+    setup: &dyn FtcExperiments,
     deviation: f64,
     runs_json: &[serde_json::Value],
-) -> String
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> String {
     let mut s = String::new();
-    let inputs = R::Stance::INPUTS;
-    let _ = writeln!(s, "{}: gait {:.4} m/s, deviation {:.3} % ({}), gains k1 = {:?}, k2 = {:?}, A = {:?}, gamma = {}, T_cs = {:.4} s", entry.name, setup.gait.step.speed, deviation * 100.0, setup.direction, setup.gains.k1, setup.gains.k2, setup.gains.a_diag, setup.gains.gamma, setup.gains.t_cs_fraction * setup.gait.step.stance_duration);
+    let (_, inputs) = setup.stance_names();
+    let (gait, gains) = (setup.gait(), setup.gains());
+    let _ = writeln!(s, "{}: gait {:.4} m/s, deviation {:.3} % ({}), gains k1 = {:?}, k2 = {:?}, A = {:?}, gamma = {}, T_cs = {:.4} s", entry.name, gait.step.speed, deviation * 100.0, setup.direction(), gains.k1, gains.k2, gains.a_diag, gains.gamma, gains.t_cs_fraction * gait.step.stance_duration);
     for (r, run) in runs_json.iter().enumerate() {
         if runs_json.len() > 1 {
             let _ = writeln!(s, "run {r}:");
@@ -261,7 +208,7 @@ where
             "{:>4} {:>5} {:>10} {:>9} {:>9} {:>8} {:>6} {:>8}",
             "step", "conv", "e(T_cs)", "zmp_min", "zmp_max", "L_foot", "feas", "min N"
         );
-        for u in inputs {
+        for u in &inputs {
             let _ = write!(s, " {:>8}", format!("|{u}|"));
         }
         let _ = writeln!(s, " {:>10}", "e(td)");
@@ -279,7 +226,7 @@ where
                 st["contact_feasible"].as_bool().unwrap_or(false),
                 f("min_normal_force")
             );
-            for u in inputs {
+            for u in &inputs {
                 let _ = write!(s, " {:>8.2}", f(&format!("max_abs_{}", u.to_lowercase())));
             }
             let _ = writeln!(s, " {:>10.2e}", f("touchdown_error_norm"));
