@@ -486,7 +486,7 @@ where
             SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
         let mut rec = Collect::<NS, NF>::default();
         let mut control = Scheduled { schedule };
-        let step = self.step_with_flight(q0, qd0, &mut control, flight_u, 0.0, 0.0, &mut rec)?;
+        let step = self.step_with_flight((q0, qd0), &mut control, flight_u, 0.0, 0.0, &mut rec)?;
         let n = samples.max(2);
         let roles = R::ROLES;
         let ts = step.stance_duration;

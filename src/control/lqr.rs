@@ -40,9 +40,12 @@
 //! the DARE is solved there, and the family component is left alone (the robot may settle
 //! on a neighbouring gait of the family).
 
-use crate::control::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+use crate::control::ftc::{
+    applies, run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
+};
 use crate::control::ControlError;
 use crate::gaits::poincare::{Gait, JacobianMethod, PoincareMap, SearchOptions, StepSummary};
+use crate::gaits::section::SectionMap;
 use crate::model::phase::Phase;
 use crate::model::registry::ModelEntry;
 use crate::model::robot::Robot;
@@ -212,8 +215,7 @@ where
         );
         let (q, qd) = self.map.state(x);
         let s = self.map.robot.step_with_flight(
-            q,
-            qd,
+            (q, qd),
             &mut Held { p: &self.param, u },
             self.param.flight_input(u),
             0.0,
@@ -221,6 +223,42 @@ where
             &mut NoRecord,
         )?;
         Ok(self.map.summary(&s))
+    }
+}
+
+/// The controlled Poincaré map `P(x, u)` of one robot as an object-safe trait: what the
+/// linearization and the LQR design ask of it. They are written once, on
+/// `dyn ControlledSection` (the section state and the parameters are slices); only the step
+/// and its variational equations, behind the trait, are generic over the robot
+/// ([`ControlledMap`] implements it for every robot).
+pub trait ControlledSection: Sync {
+    /// The passive map whose section it shares.
+    fn section(&self) -> &dyn SectionMap;
+    /// The parametrization of `u`.
+    fn param(&self) -> &Parametrization;
+    /// One step from section state `x` with parameters `u`.
+    fn apply(&self, x: &[f64], u: &[f64]) -> Result<StepSummary, Failure>;
+    /// `A` and `B` at `(x*, 0)` from one step's variational equations
+    /// ([`linearize_variational`]).
+    fn linearize_variational(&self, x_star: &[f64]) -> Result<Linearization, Failure>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> ControlledSection
+    for ControlledMap<'_, '_, R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn section(&self) -> &dyn SectionMap {
+        self.map
+    }
+    fn param(&self) -> &Parametrization {
+        &self.param
+    }
+    fn apply(&self, x: &[f64], u: &[f64]) -> Result<StepSummary, Failure> {
+        ControlledMap::apply(self, x, u)
+    }
+    fn linearize_variational(&self, x_star: &[f64]) -> Result<Linearization, Failure> {
+        linearize_variational(self, x_star)
     }
 }
 
@@ -260,16 +298,13 @@ pub struct Linearization {
 }
 
 /// Linearizes the controlled map at `(x*, 0)` by central differences (2 (n + m) + 1 steps).
-pub fn linearize<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
+pub fn linearize(
+    cmap: &dyn ControlledSection,
     x_star: &[f64],
     fd: &FdSteps,
-) -> Result<Linearization, Failure>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<Linearization, Failure> {
     let n = x_star.len();
-    let m = cmap.param.dim();
+    let m = cmap.param().dim();
     let u0 = vec![0.0; m];
     let center = cmap.apply(x_star, &u0)?;
     let fixed_point_residual = dist(&center.x_next, x_star);
@@ -379,17 +414,14 @@ where
 /// [`linearize_variational`] or [`linearize`] (central differences with steps `fd`), by
 /// `method`; the variational method falls back to central differences where the step is not
 /// differentiable ([`Failure::NotDifferentiable`]: a grazing event).
-pub fn linearize_with<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    cmap: &ControlledMap<'_, '_, R, NS, US, NF, UF>,
+pub fn linearize_with(
+    cmap: &dyn ControlledSection,
     x_star: &[f64],
     method: JacobianMethod,
     fd: &FdSteps,
-) -> Result<Linearization, Failure>
-where
-    R: Robot<NS, US, NF, UF>,
-{
+) -> Result<Linearization, Failure> {
     match method {
-        JacobianMethod::Variational => match linearize_variational(cmap, x_star) {
+        JacobianMethod::Variational => match cmap.linearize_variational(x_star) {
             Err(Failure::NotDifferentiable { .. }) => linearize(cmap, x_star, fd),
             other => other,
         },
@@ -605,21 +637,28 @@ pub fn design<R, const NS: usize, const US: usize, const NF: usize, const UF: us
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let n = x_star.len();
     let param = Parametrization::new::<R, NS, US, NF, UF>(
         settings.stance_intervals.max(1),
         stance_duration,
     );
+    design_on(&ControlledMap { map: design, param }, x_star, settings)
+}
+
+/// [`design`] on the controlled map `cmap` (its parametrization given): the settings
+/// checked against it, the linearization, the unit multiplier's treatment and the DARE.
+pub fn design_on(
+    cmap: &dyn ControlledSection,
+    x_star: &[f64],
+    settings: &LqrSettings,
+) -> Result<Lqr, LqrError> {
+    let n = x_star.len();
+    let param = cmap.param().clone();
     settings
         .validate(n, param.dim())
         .map_err(|e| LqrError::Settings {
             message: e.to_string(),
         })?;
-    let cmap = ControlledMap {
-        map: design,
-        param: param.clone(),
-    };
-    let lin = linearize_with(&cmap, x_star, settings.linearization, &settings.fd)
+    let lin = linearize_with(cmap, x_star, settings.linearization, &settings.fd)
         .map_err(|failure| LqrError::Linearization { failure })?;
     let (a, b) = (&lin.a, &lin.b);
     let q = DMatrix::from_diagonal(&DVector::from_vec(settings.q.clone()));
@@ -799,8 +838,8 @@ where
         };
         let fu = lqr.param.flight_input(&u);
         let result = match traj.as_deref_mut() {
-            Some(tr) => robot.step_with_flight(q, qd, &mut held, fu, origin, t, tr),
-            None => robot.step_with_flight(q, qd, &mut held, fu, origin, t, &mut NoRecord),
+            Some(tr) => robot.step_with_flight((q, qd), &mut held, fu, origin, t, tr),
+            None => robot.step_with_flight((q, qd), &mut held, fu, origin, t, &mut NoRecord),
         };
         match result {
             Ok(s) => {
@@ -985,13 +1024,9 @@ where
 /// `plant` should have its contact check off (as [`run_controlled`] expects). With `foot =
 /// Some(L)` a run also has to keep the ZMP on a foot of length `L` centred on the ankle and the
 /// contact feasible (N > 0) in every stance: the fair comparison with the point-footed LQR.
-#[allow(clippy::too_many_arguments)]
 pub fn ftc_region<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     plant: &PoincareMap<'_, R, NS, US, NF, UF>,
-    model: &R::Model,
-    reference: &Reference<R, NS, US, NF, UF>,
-    gains: &Gains,
-    zmp: &ZmpSettings,
+    controller: &FtcController<'_, R, NS, US, NF, UF>,
     x_star: &[f64],
     direction: &Direction,
     foot: Option<f64>,
@@ -1005,17 +1040,7 @@ where
         let mut outcomes = Vec::new();
         let mut errs = Vec::new();
         for x0 in &starts {
-            let run = run_controlled(
-                plant,
-                model,
-                reference,
-                gains,
-                zmp,
-                &Disturbance::default(),
-                x0,
-                x_star,
-                opts.steps,
-            );
+            let run = run_controlled(plant, controller, x0, x_star, opts.steps);
             errs.push(run.start_error_norm);
             let mut why = run.failure.as_ref().map(|f| f.kind().to_string());
             if let (None, Some(l)) = (&why, foot) {
@@ -1264,19 +1289,15 @@ where
             )
         })
         .map(|reference| {
-            let region = |foot| {
-                ftc_region(
-                    &fmap,
-                    &model,
-                    &reference,
-                    &gains,
-                    &zmp,
-                    &setup.gait.x,
-                    direction,
-                    foot,
-                    opts,
-                )
+            let controller = FtcController {
+                model: &model,
+                reference: &reference,
+                gains: &gains,
+                zmp: &zmp,
+                disturbance: &Disturbance::default(),
             };
+            let region =
+                |foot| ftc_region(&fmap, &controller, &setup.gait.x, direction, foot, opts);
             (region(None), foot.map(|l| region(Some(l))))
         });
     let mut settings = setup.settings_json(None, direction);
@@ -1308,4 +1329,91 @@ where
         }
     }
     v
+}
+
+/// What `stride lqr` gives: the JSON of [`lqr_json`], its first failure as a sentence, and
+/// the first run's trajectory as CSV.
+pub struct LqrRuns {
+    /// The JSON.
+    pub json: serde_json::Value,
+    /// The first failure, as a sentence.
+    pub failure: Option<String>,
+    /// The first run's time series ([`Trajectory::csv`]).
+    pub csv: String,
+}
+
+/// A designed LQR at a gait of one robot behind an object-safe trait: what the LQR commands
+/// ask of it ([`LqrSetup`] implements it for every robot).
+pub trait LqrDesign {
+    /// The gait.
+    fn gait(&self) -> &Gait;
+    /// The controller.
+    fn lqr(&self) -> &Lqr;
+    /// Runs from the starts at `deviation` along `direction`, `steps` steps each
+    /// ([`lqr_json`]), the first one recorded.
+    fn runs(&self, deviation: f64, direction: &Direction, steps: usize) -> LqrRuns;
+    /// The regions of the LQR and of the finite-time controller ([`lqr_region_json`]).
+    fn region_json(&self, direction: &Direction, opts: &RegionOptions) -> serde_json::Value;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> LqrDesign
+    for LqrSetup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn gait(&self) -> &Gait {
+        &self.gait
+    }
+    fn lqr(&self) -> &Lqr {
+        &self.lqr
+    }
+    fn runs(&self, deviation: f64, direction: &Direction, steps: usize) -> LqrRuns {
+        let plant = self.plant();
+        let mut traj = Trajectory::<R, NS, US, NF, UF>::new(&plant.model, 3);
+        let (json, failure) = lqr_json(self, deviation, direction, steps, Some(&mut traj));
+        LqrRuns {
+            json,
+            failure,
+            csv: traj.csv(),
+        }
+    }
+    fn region_json(&self, direction: &Direction, opts: &RegionOptions) -> serde_json::Value {
+        lqr_region_json(self, direction, opts)
+    }
+}
+
+/// A robot whose event-based LQR can be designed, behind an object-safe trait (implemented
+/// for every robot's [`Hybrid`]; a [`crate::catalog::RobotHandle`] holds one).
+pub trait LqrRobot: Sync {
+    /// The documented defaults ([`LqrSettings::for_robot`]) for a section of dimension `n`.
+    fn lqr_settings(&self, n: usize, stance_intervals: usize) -> LqrSettings;
+    /// [`LqrSetup::new`]: the LQR of `settings` at the gait of `speed` (the default gait
+    /// without) of the robot with parameter values `values`.
+    fn lqr_setup(
+        &self,
+        entry: &'static ModelEntry,
+        values: &[f64],
+        speed: Option<f64>,
+        settings: &LqrSettings,
+    ) -> Result<Box<dyn LqrDesign>, ControlError>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> LqrRobot
+    for Hybrid<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn lqr_settings(&self, n: usize, stance_intervals: usize) -> LqrSettings {
+        LqrSettings::for_robot::<R, NS, US, NF, UF>(n, stance_intervals)
+    }
+    fn lqr_setup(
+        &self,
+        entry: &'static ModelEntry,
+        values: &[f64],
+        speed: Option<f64>,
+        settings: &LqrSettings,
+    ) -> Result<Box<dyn LqrDesign>, ControlError> {
+        let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, values, speed, settings)?;
+        Ok(Box::new(setup))
+    }
 }

@@ -3,8 +3,8 @@
 //! CSV output.
 
 use crate::control::ftc::{
-    applies, run_controlled, ControlledRun, Cubic, Disturbance, Gains, Kick, Push, Reference,
-    ZmpSettings,
+    applies, run_controlled, ControlledRun, Cubic, Disturbance, FtcController, Gains, Kick, Push,
+    Reference, ZmpSettings,
 };
 use crate::experiments::ExperimentError;
 use crate::gaits::poincare::{Gait, PoincareMap, SearchOptions};
@@ -113,8 +113,6 @@ where
 
 /// The controller's gains from the options: the paper's for `NS` stance coordinates, with
 /// `--gains` and `--a-diag` where given (in the robot's counts), γ, T_cs and the cubic.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
-#[allow(clippy::result_large_err)]
 fn gains_of<const NS: usize>(
     o: &FtcOptions,
     model: &'static str,
@@ -148,8 +146,6 @@ fn gains_of<const NS: usize>(
 }
 
 /// The push (`force,start,duration[,step]`) and kick (`dv[,step]`) of the options, checked.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
-#[allow(clippy::result_large_err)]
 fn disturbance_of(o: &FtcOptions) -> Result<Disturbance, ExperimentError> {
     let push = match o.push.len() {
         0 => None,
@@ -193,8 +189,6 @@ fn disturbance_of(o: &FtcOptions) -> Result<Disturbance, ExperimentError> {
 
 /// The passive gait the controller tracks (at `speed`, or the default gait), found with
 /// its model, and the stance reference through it; `gains` are checked against its stance.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
-#[allow(clippy::result_large_err)]
 fn gait_and_reference<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     controller_model: &R::Model,
     gains: &Gains,
@@ -354,13 +348,16 @@ where
         steps: usize,
         gains: &Gains,
     ) -> ControlledRun<NS, US> {
+        let controller = FtcController {
+            model: &self.controller_model,
+            reference: &self.reference,
+            gains,
+            zmp: &self.zmp,
+            disturbance: &self.disturbance,
+        };
         run_controlled(
             &PoincareMap::new(plant),
-            &self.controller_model,
-            &self.reference,
-            gains,
-            &self.zmp,
-            &self.disturbance,
+            &controller,
             x0,
             &self.gait.x,
             steps,
@@ -957,4 +954,214 @@ fn stance_number(given: Option<f64>, steps: usize, flag: &str) -> Result<usize, 
         });
     }
     Ok(s as usize)
+}
+
+/// One stance sample of an [`FtcRun`]: a [`crate::control::ftc::StanceSample`] with its
+/// vectors as lists.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleRow {
+    /// Step number.
+    pub step: usize,
+    /// Time from the stance start, s.
+    pub t: f64,
+    /// q̃.
+    pub q_err: Vec<f64>,
+    /// q̃̇.
+    pub qd_err: Vec<f64>,
+    /// u, in the stance's `INPUTS` order.
+    pub u: Vec<f64>,
+    /// Normal force, N.
+    pub normal: f64,
+    /// Tangential force, N.
+    pub tangential: f64,
+    /// ZMP relative to the ankle, m (NaN where N is below the threshold).
+    pub zmp: f64,
+}
+
+/// A [`ControlledRun`] with no type parameters ([`FtcExperiments::ftc_runs`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FtcRun {
+    /// One report per completed step.
+    pub steps: Vec<crate::control::ftc::StanceReport>,
+    /// Stance samples of every step.
+    pub samples: Vec<SampleRow>,
+    /// What ended the run early.
+    pub failure: Option<crate::sim::hybrid::Failure>,
+    /// ‖x_0 − x*‖.
+    pub start_error_norm: f64,
+}
+
+impl<const NS: usize, const US: usize> From<ControlledRun<NS, US>> for FtcRun {
+    fn from(r: ControlledRun<NS, US>) -> FtcRun {
+        let list = |v: &[f64]| v.to_vec();
+        FtcRun {
+            steps: r.steps,
+            samples: r
+                .samples
+                .iter()
+                .map(|x| SampleRow {
+                    step: x.step,
+                    t: x.t,
+                    q_err: list(x.q_err.as_slice()),
+                    qd_err: list(x.qd_err.as_slice()),
+                    u: list(x.u.as_slice()),
+                    normal: x.normal,
+                    tangential: x.tangential,
+                    zmp: x.zmp,
+                })
+                .collect(),
+            failure: r.failure,
+            start_error_norm: r.start_error_norm,
+        }
+    }
+}
+
+/// A finite-time-controlled [`Setup`] of one robot behind an object-safe trait: what the
+/// threshold and the gain search ask of it (implemented for every robot's [`Setup`]).
+pub trait FtcExperiments: Sync {
+    /// The foot length, m.
+    fn foot(&self) -> f64;
+    /// The gait the controller tracks.
+    fn gait(&self) -> &Gait;
+    /// The deviation's direction.
+    fn direction(&self) -> &Direction;
+    /// Whether `stride ftc` lets a run go on when the contact is lost.
+    fn ignore_contact(&self) -> bool;
+    /// The names of the stance coordinates and of the stance inputs.
+    fn stance_names(&self) -> (Vec<&'static str>, Vec<&'static str>);
+    /// The JSON of one stance report ([`Setup::report_json`]).
+    fn report_json(&self, r: &crate::control::ftc::StanceReport) -> serde_json::Value;
+    /// The runs of `stride ftc`: from each start at `deviation` along the direction, `steps`
+    /// steps, each ending at the first stance whose report says it failed (the ZMP off the
+    /// foot or, unless the contact is ignored, the contact lost): no steps past that are
+    /// computed.
+    fn ftc_runs(&mut self, deviation: f64, steps: usize) -> Vec<FtcRun>;
+    /// The number of stance coordinates (the gains' `2 ×` it).
+    fn stance_coordinates(&self) -> usize;
+    /// The controller's gains.
+    fn gains(&self) -> &Gains;
+    /// The JSON `settings` echo ([`Setup::settings`]).
+    fn settings(&self, deviation: f64, plant_overrides: &[(String, f64)]) -> serde_json::Value;
+    /// [`threshold`] on this setup, the sweep `(max, step, resolution)`.
+    fn threshold(
+        &self,
+        foot: f64,
+        steps: usize,
+        sweep: (f64, f64, f64),
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Threshold;
+    /// [`threshold_sweep`] on this setup.
+    fn threshold_sweep(
+        &self,
+        search: &ThresholdSearch,
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Vec<(usize, SweepRow, f64)>;
+    /// [`refine`] on this setup.
+    fn refine(
+        &self,
+        search: &ThresholdSearch,
+        sweep: &[SweepRow],
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Refinement;
+    /// [`tune`] on this setup: the runs `(deviation, steps)`, the grids of resolutions
+    /// `(coarse, fine)` and the curves of half width `half_width`.
+    fn tune(
+        &self,
+        runs: (f64, usize),
+        grids: (f64, f64, f64),
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Tune;
+    /// [`tune_stage`] on this setup, the runs `(deviation, steps)`.
+    fn tune_stage(
+        &self,
+        runs: (f64, usize),
+        points: &[Vec<f64>],
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Vec<(usize, f64, f64)>;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> FtcExperiments
+    for Setup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn foot(&self) -> f64 {
+        self.foot
+    }
+    fn gait(&self) -> &Gait {
+        &self.gait
+    }
+    fn direction(&self) -> &Direction {
+        &self.direction
+    }
+    fn ignore_contact(&self) -> bool {
+        self.ignore_contact
+    }
+    fn stance_names(&self) -> (Vec<&'static str>, Vec<&'static str>) {
+        (R::Stance::COORDINATES.to_vec(), R::Stance::INPUTS.to_vec())
+    }
+    fn report_json(&self, r: &crate::control::ftc::StanceReport) -> serde_json::Value {
+        Setup::report_json(self, r)
+    }
+    fn ftc_runs(&mut self, deviation: f64, steps: usize) -> Vec<FtcRun> {
+        self.zmp.stop_outside_foot = Some((self.foot, !self.ignore_contact));
+        let plant = self.plant();
+        deviated_starts(&self.gait.x, deviation, &self.direction)
+            .iter()
+            .map(|x0| FtcRun::from(self.run(&plant, x0, steps)))
+            .collect()
+    }
+    fn stance_coordinates(&self) -> usize {
+        NS
+    }
+    fn gains(&self) -> &Gains {
+        &self.gains
+    }
+    fn settings(&self, deviation: f64, plant_overrides: &[(String, f64)]) -> serde_json::Value {
+        Setup::settings(self, deviation, plant_overrides)
+    }
+    fn threshold(
+        &self,
+        foot: f64,
+        steps: usize,
+        (max, step, resolution): (f64, f64, f64),
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Threshold {
+        threshold(self, foot, steps, max, step, resolution, progress)
+    }
+    fn threshold_sweep(
+        &self,
+        search: &ThresholdSearch,
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Vec<(usize, SweepRow, f64)> {
+        threshold_sweep(self, search, shard, progress)
+    }
+    fn refine(
+        &self,
+        search: &ThresholdSearch,
+        sweep: &[SweepRow],
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Refinement {
+        refine(self, search, sweep, progress)
+    }
+    fn tune(
+        &self,
+        (deviation, steps): (f64, usize),
+        (coarse, fine, half_width): (f64, f64, f64),
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Tune {
+        tune(self, deviation, steps, coarse, fine, half_width, progress)
+    }
+    fn tune_stage(
+        &self,
+        (deviation, steps): (f64, usize),
+        points: &[Vec<f64>],
+        shard: crate::experiments::shard::Shard,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Vec<(usize, f64, f64)> {
+        tune_stage(self, deviation, steps, points, shard, progress)
+    }
 }

@@ -23,9 +23,11 @@
 //! All three control the exact model (no model error) toward the model's default passive gait.
 
 use crate::control::constrained::{
-    run_constrained, BindingCounts, SampleError, Settings, Violations,
+    run_constrained, BindingCounts, ConstrainedController, SampleError, Settings, Violations,
 };
-use crate::control::ftc::{applies, run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+use crate::control::ftc::{
+    applies, run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
+};
 use crate::control::lqr::{design, run_lqr, Lqr, LqrSettings};
 use crate::experiments::ExperimentError;
 use crate::gaits::poincare::PoincareMap;
@@ -384,13 +386,16 @@ where
         trial: &Trial<'_>,
     ) -> (Vec<Option<String>>, Option<f64>) {
         let x_star = self.x_star();
+        let controller = FtcController {
+            model: &self.belief.model,
+            reference: &self.reference,
+            gains: &self.gains,
+            zmp: &self.zmp,
+            disturbance: &Disturbance::default(),
+        };
         let run = run_controlled(
             &PoincareMap::new(&self.ftc_plant),
-            &self.belief.model,
-            &self.reference,
-            &self.gains,
-            &self.zmp,
-            &Disturbance::default(),
+            &controller,
             trial.x0,
             x_star,
             trial.steps,
@@ -429,10 +434,12 @@ where
             let settings = search.settings(l);
             let outcome = match run_constrained(
                 &map,
-                &self.belief,
-                &self.reference,
-                &self.gains,
-                &settings,
+                &ConstrainedController {
+                    belief: &self.belief,
+                    reference: &self.reference,
+                    gains: &self.gains,
+                    settings: &settings,
+                },
                 trial.x0,
                 self.x_star(),
                 trial.steps,
@@ -670,4 +677,31 @@ struct ConstrainedRuns {
     ratios: Vec<Option<f64>>,
     binding: Vec<BindingCounts>,
     between_samples: Vec<Violations>,
+}
+
+/// A [`RegionsSetup`] of one robot behind an object-safe trait: what `stride regions` asks
+/// of it (implemented for every robot's [`RegionsSetup`]).
+pub trait RegionsExperiments: Sync {
+    /// [`RegionsSetup::point`].
+    fn point(&self, search: &RegionsSearch, size: usize, direction: usize) -> Point;
+    /// [`RegionsSetup::lqr_spectral_radius`].
+    fn lqr_spectral_radius(&self) -> Option<f64>;
+    /// [`regions`]: the whole search on this machine.
+    fn regions(&self, search: &RegionsSearch, progress: &(dyn Fn(usize) + Sync)) -> Regions;
+}
+
+impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize> RegionsExperiments
+    for RegionsSetup<R, NS, US, NF, UF>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    fn point(&self, search: &RegionsSearch, size: usize, direction: usize) -> Point {
+        RegionsSetup::point(self, search, size, direction)
+    }
+    fn lqr_spectral_radius(&self) -> Option<f64> {
+        RegionsSetup::lqr_spectral_radius(self)
+    }
+    fn regions(&self, search: &RegionsSearch, progress: &(dyn Fn(usize) + Sync)) -> Regions {
+        regions(self, search, progress)
+    }
 }

@@ -161,7 +161,9 @@ fn the_program_s_derivatives_equal_central_differences() {
 /// stance's end (the finite-time convergence at `T_cs`), its touchdown error falling.
 #[test]
 fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
-    use stride::control::ftc::{run_controlled, Disturbance, Gains, Reference, ZmpSettings};
+    use stride::control::ftc::{
+        run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
+    };
     use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
     let robot = biped();
     let passive = robot.gait_at(3.5, &SearchOptions::default()).unwrap();
@@ -188,18 +190,16 @@ fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
     .unwrap();
     let gains = Gains::for_coordinates(3);
     let zmp = ZmpSettings::default();
+    let disturbance = Disturbance::default();
+    let controller = FtcController {
+        model: &plant.model,
+        reference: &reference,
+        gains: &gains,
+        zmp: &zmp,
+        disturbance: &disturbance,
+    };
     // on the gait the law's input is the schedule: the step returns to the gait
-    let on = run_controlled(
-        &pmap,
-        &plant.model,
-        &reference,
-        &gains,
-        &zmp,
-        &Disturbance::default(),
-        &gait.x,
-        &gait.x,
-        2,
-    );
+    let on = run_controlled(&pmap, &controller, &gait.x, &gait.x, 2);
     assert!(on.failure.is_none(), "{:?}", on.failure);
     for s in &on.steps {
         assert!(s.touchdown_error_norm < 1e-6, "{}", s.touchdown_error_norm);
@@ -218,17 +218,7 @@ fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
     }
     for p in [0.01, 0.04] {
         let x0 = stride::sim::deviation::deviate_along(&gait.x, p);
-        let run = run_controlled(
-            &pmap,
-            &plant.model,
-            &reference,
-            &gains,
-            &zmp,
-            &Disturbance::default(),
-            &x0,
-            &gait.x,
-            3,
-        );
+        let run = run_controlled(&pmap, &controller, &x0, &gait.x, 3);
         assert!(run.failure.is_none(), "{p}: {:?}", run.failure);
         let first = &run.steps[0];
         assert!(

@@ -232,8 +232,7 @@ fn a_zero_flight_input_is_the_passive_step_and_a_torque_changes_the_touchdown() 
         .unwrap();
     let b = robot
         .step_with_flight(
-            q,
-            qd,
+            (q, qd),
             &mut Passive,
             nalgebra::SVector::<f64, 1>::zeros(),
             0.0,
@@ -244,8 +243,7 @@ fn a_zero_flight_input_is_the_passive_step_and_a_torque_changes_the_touchdown() 
     assert_eq!(a, b);
     let c = robot
         .step_with_flight(
-            q,
-            qd,
+            (q, qd),
             &mut Passive,
             nalgebra::SVector::<f64, 1>::new(0.5),
             0.0,
