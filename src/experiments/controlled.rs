@@ -13,6 +13,7 @@ use crate::model::registry::ModelEntry;
 use crate::model::robot::Robot;
 use crate::sim::deviation::{deviated_starts, Direction};
 use crate::sim::hybrid::Hybrid;
+use nalgebra::SVector;
 use serde_json::json;
 
 /// The numerical methods an experiment's simulators and gait searches use (the `stride`
@@ -74,6 +75,10 @@ pub struct FtcOptions {
     pub ignore_contact: bool,
     /// The integrator of every simulator and the gait search's Jacobian method.
     pub methods: Methods,
+    /// An active gait (`stride optimize`) to track instead of the passive gait: its section
+    /// state and schedule, with a passive flight. The finite-time law's reference is then
+    /// the stance under the schedule ([`Reference::open_loop`]).
+    pub active: Option<crate::active::optimize::Start>,
 }
 
 impl FtcOptions {
@@ -192,7 +197,7 @@ fn disturbance_of(o: &FtcOptions) -> Result<Disturbance, ExperimentError> {
 fn gait_and_reference<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     controller_model: &R::Model,
     gains: &Gains,
-    speed: Option<f64>,
+    (speed, active): (Option<f64>, Option<&crate::active::optimize::Start>),
     methods: Methods,
 ) -> Result<(Gait, Reference<R, NS, US, NF, UF>), ExperimentError>
 where
@@ -206,6 +211,9 @@ where
         jacobian: methods.jacobian,
         ..SearchOptions::default()
     };
+    if let Some(active) = active {
+        return active_gait_and_reference(&search, active, gains);
+    }
     let gait = match speed {
         Some(v) => map.gait_at(v, &opts),
         None => map.default_gait(&opts),
@@ -223,6 +231,83 @@ where
         search.integrator.method(true),
     )?;
     Ok((gait, reference))
+}
+
+/// Largest periodicity error of an active gait the controlled runs accept.
+const ACTIVE_GAIT_RESIDUAL: f64 = 1e-6;
+
+/// An active gait as the controlled runs' gait (its step and `∂P/∂x` under its schedule,
+/// whose eigenvalues are the open-loop multipliers) and the stance under its schedule as the
+/// reference.
+// the error type is the module's (large: it may carry a gait), as from_options returns it
+fn active_gait_and_reference<
+    R,
+    const NS: usize,
+    const US: usize,
+    const NF: usize,
+    const UF: usize,
+>(
+    search: &Hybrid<R, NS, US, NF, UF>,
+    active: &crate::active::optimize::Start,
+    gains: &Gains,
+) -> Result<(Gait, Reference<R, NS, US, NF, UF>), ExperimentError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    use crate::active::step::{ActiveMap, Scheduled};
+    let bad = |reason: String| ExperimentError::ActiveGait { reason };
+    let map = PoincareMap::new(search);
+    let schedule = &active.schedule;
+    if active.x.len() != map.dim()
+        || schedule.stance_inputs != US
+        || schedule.stance.len() != schedule.nodes * US
+        || schedule.flight.len() != UF
+    {
+        return Err(bad(format!("its sizes are not those of {}", R::NAME)));
+    }
+    if schedule.flight.iter().any(|u| *u != 0.0) {
+        return Err(bad(
+            "its flight is not passive: the controlled runs hold every flight input at zero".into(),
+        ));
+    }
+    let (q, qd) = map.state(&active.x);
+    applies::<R, NS, US, NF, UF>(&search.model, &q)?;
+    let step = search
+        .step_with_flight(
+            (q, qd),
+            &mut Scheduled { schedule },
+            SVector::zeros(),
+            0.0,
+            0.0,
+            &mut crate::sim::hybrid::NoRecord,
+        )
+        .map_err(|f| bad(format!("its step fails: {f}")))?;
+    let summary = map.summary(&step);
+    let residual = crate::sim::deviation::dist(&summary.x_next, &active.x);
+    if !(residual <= ACTIVE_GAIT_RESIDUAL) {
+        return Err(bad(format!(
+            "its step is not periodic: |P(x) - x| = {residual:.2e} > {ACTIVE_GAIT_RESIDUAL:e}"
+        )));
+    }
+    let d = map.dim();
+    let e = search
+        .evaluate(&active.x, schedule, true, &[])
+        .map_err(|f| bad(format!("its derivatives: {f}")))?;
+    let jacobian = e.d_x_next.columns(0, d).into_owned();
+    gains.validate(NS, summary.stance_duration)?;
+    let input = |t: f64| SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, t));
+    let reference = Reference::open_loop(
+        &search.model,
+        (q, qd, summary.stance_duration),
+        &input,
+        3.0 * summary.stance_duration,
+        &search.tol,
+        search.integrator.method(true),
+    )?;
+    Ok((
+        Gait::new(active.x.clone(), residual, summary, jacobian, 0),
+        reference,
+    ))
 }
 
 /// Everything a controlled experiment needs, set up once.
@@ -296,8 +381,12 @@ where
         if !(foot.is_finite() && foot > 0.0) {
             return Err(ExperimentError::Foot { value: foot });
         }
-        let (gait, reference) =
-            gait_and_reference::<R, NS, US, NF, UF>(&controller_model, &gains, o.speed, o.methods)?;
+        let (gait, reference) = gait_and_reference::<R, NS, US, NF, UF>(
+            &controller_model,
+            &gains,
+            (o.speed, o.active.as_ref()),
+            o.methods,
+        )?;
         o.direction.validate(gait.x.len())?;
         let direction = o.direction;
         Ok(Setup {

@@ -69,6 +69,11 @@ pub enum ExperimentError {
         /// The number given.
         got: f64,
     },
+    /// The active gait to track is not one the controlled run can follow.
+    ActiveGait {
+        /// Why.
+        reason: String,
+    },
     /// The model declares no foot length and none was given.
     NoFoot {
         /// The model.
@@ -175,6 +180,7 @@ impl std::fmt::Display for ExperimentError {
                 f,
                 "{flag}: the stance number must be a whole number from 1 to the run's {steps} steps (--steps), got {got}"
             ),
+            ActiveGait { reason } => write!(f, "the active gait: {reason}"),
             NoFoot { model } => write!(
                 f,
                 "`{model}` declares no foot_length in its [robot] table: give --foot"

@@ -105,12 +105,26 @@ fn gait_fields(g: &ActiveGait) -> Value {
     })
 }
 
-/// The start in a gait file: its `x` and, for an active gait, its `schedule`.
+/// The start in a gait file: its `x` and, for an active gait, its `schedule` regridded.
 fn start_from_file(
     file: &PathBuf,
     robot: &RobotHandle,
     o: &ActiveOptions,
 ) -> Result<Start, String> {
+    match read_gait_file(file, robot)? {
+        (x, Some(schedule)) => Ok(Start {
+            x,
+            schedule: schedule.regrid(schedule.horizon, o.nodes),
+        }),
+        (x, None) => passive_start(robot.active(), &x, o).map_err(|e| e.to_string()),
+    }
+}
+
+/// A gait file's `x` and, for an active gait, its `schedule`, checked against `robot`.
+fn read_gait_file(
+    file: &PathBuf,
+    robot: &RobotHandle,
+) -> Result<(Vec<f64>, Option<stride::active::schedule::Schedule>), String> {
     let name = file.display();
     let meta = std::fs::metadata(file).map_err(|e| format!("--from {name}: {e}"))?;
     if meta.len() > MAX_GAIT_FILE {
@@ -157,13 +171,24 @@ fn start_from_file(
                     robot.name()
                 ));
             }
-            Ok(Start {
-                x,
-                schedule: schedule.regrid(schedule.horizon, o.nodes),
-            })
+            Ok((x, Some(schedule)))
         }
-        None => passive_start(robot.active(), &x, o).map_err(|e| e.to_string()),
+        None => Ok((x, None)),
     }
+}
+
+/// The active gait in a gait file of `stride optimize --json` (its `x` and `schedule`, not
+/// regridded), for the controller commands' `--active-gait`.
+pub fn active_gait_file(file: &PathBuf, model: &str) -> Result<Start, String> {
+    let robot = RobotHandle::load(model).map_err(|e| e.to_string())?;
+    let (x, schedule) = read_gait_file(file, &robot)?;
+    let schedule = schedule.ok_or_else(|| {
+        format!(
+            "--active-gait {}: no `schedule` (not a gait of `stride optimize --json`)",
+            file.display()
+        )
+    })?;
+    Ok(Start { x, schedule })
 }
 
 /// Runs `stride optimize`.
@@ -223,12 +248,23 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
         ));
         b
     });
-    let family = continue_to(map, from, start, a.speed, &o, |g| {
+    let on_gait = |g: &stride::active::optimize::ActiveGait| {
         if let Some(b) = &bar {
             b.set_message(format!("{:.3} m/s: cost {:.3e}", g.speed, g.cost));
             b.tick();
         }
-    });
+    };
+    let mut family = continue_to(map, from, start, a.speed, &o, on_gait);
+    // a passive gait at the target speed that the solve cannot turn into an optimum: the
+    // family from the model's default passive gait instead
+    if family.gaits.is_empty() && a.from.is_none() {
+        if let Ok(g) = robot.default_gait(&SearchOptions::default()) {
+            if (g.step.speed - from).abs() > 1e-9 {
+                let start = passive_start(map, &g.x, &o).map_err(|e| e.to_string())?;
+                family = continue_to(map, g.step.speed, start, a.speed, &o, on_gait);
+            }
+        }
+    }
     if let Some(b) = bar {
         b.finish_and_clear();
     }

@@ -185,6 +185,10 @@ pub struct CtrlArgs {
     /// Foot length, m (default: the model's foot_length; 0.30 for threshold); ZMP outside it is a failure.
     #[arg(long)]
     pub foot: Option<f64>,
+    /// Track this active gait (the JSON of `stride optimize --json`, with passive flight)
+    /// instead of the model's passive gait.
+    #[arg(long, value_name = "FILE")]
+    pub active_gait: Option<std::path::PathBuf>,
     /// Let `ftc` runs go on when the contact is lost (N below −1 % of the weight); the
     /// output echoes it.
     #[arg(long)]
@@ -221,6 +225,13 @@ impl CtrlArgs {
             zmp_samples: None,
             ignore_contact: self.ignore_contact,
             methods,
+            active: match &self.active_gait {
+                Some(file) => Some(crate::optimize::active_gait_file(
+                    file,
+                    &self.run.robot.model,
+                )?),
+                None => None,
+            },
         })
     }
 }
