@@ -88,20 +88,49 @@ impl RobotHandle {
     /// The robot `name` with parameter values `values` (in the order of
     /// [`ModelEntry::param_names`]).
     pub fn with_values(name: &str, values: &[f64]) -> Result<RobotHandle, CatalogError> {
-        let entry = entry(name)?;
-        let bad = || CatalogError::BadValues {
+        entry(name)?;
+        crate::models::visit_robot(name, Load { values }).map_err(|_| CatalogError::NotARobot {
             name: name.to_string(),
+        })?
+    }
+
+    /// The running robot `R` with parameter values `values` (in the order of
+    /// [`ModelEntry::param_names`]; `entry.param_defaults` for the model file's), from any
+    /// crate's generated models: `entry` and `R` are a model module's `ENTRY` and `Robot`.
+    /// A crate that generates its own models (`stride_codegen::Config::runtime_path("::stride")`,
+    /// as `templates/robot` does) makes its handles with this; [`RobotHandle::load`] is this on
+    /// the models compiled into stride.
+    ///
+    /// ```
+    /// use stride::catalog::RobotHandle;
+    /// use stride::gaits::poincare::SearchOptions;
+    /// use stride::models::telescopic_biped::{Robot, ENTRY};
+    ///
+    /// let robot = RobotHandle::from_robot::<Robot, 3, 3, 4, 2>(&ENTRY, ENTRY.param_defaults).unwrap();
+    /// let gait = robot.default_gait(&SearchOptions::default()).unwrap();
+    /// assert!((gait.step.speed - 3.0).abs() < 1e-9);
+    /// // values that are not the model's are refused, not a panic
+    /// assert!(RobotHandle::from_robot::<Robot, 3, 3, 4, 2>(&ENTRY, &[1.0]).is_err());
+    /// ```
+    pub fn from_robot<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+        entry: &'static ModelEntry,
+        values: &[f64],
+    ) -> Result<RobotHandle, CatalogError>
+    where
+        R: Robot<NS, US, NF, UF>,
+    {
+        let bad = || CatalogError::BadValues {
+            name: entry.name.to_string(),
             expected: entry.param_names.len(),
         };
         if values.len() != entry.param_names.len() || values.iter().any(|v| !v.is_finite()) {
             return Err(bad());
         }
-        let map = crate::models::visit_robot(name, Load { values })
-            .map_err(|_| CatalogError::NotARobot {
-                name: name.to_string(),
-            })?
-            .ok_or_else(bad)?;
-        Ok(RobotHandle { entry, map })
+        let robot = Hybrid::<R, NS, US, NF, UF>::from_values(values).ok_or_else(bad)?;
+        Ok(RobotHandle {
+            entry,
+            map: Box::new(robot),
+        })
     }
 
     /// Its registry entry: names, units, defaults.
@@ -129,13 +158,13 @@ fn entry(name: &str) -> Result<&'static ModelEntry, CatalogError> {
     })
 }
 
-/// Builds the simulator of the robot picked by name.
+/// Builds the handle of the robot picked by name.
 struct Load<'a> {
     values: &'a [f64],
 }
 
 impl RobotVisitor for Load<'_> {
-    type Output = Option<Box<dyn ActiveMap>>;
+    type Output = Result<RobotHandle, CatalogError>;
     fn visit<
         R: Robot<NS, US, NF, UF>,
         const NS: usize,
@@ -144,9 +173,8 @@ impl RobotVisitor for Load<'_> {
         const UF: usize,
     >(
         self,
-        _entry: &'static ModelEntry,
+        entry: &'static ModelEntry,
     ) -> Self::Output {
-        let robot = Hybrid::<R, NS, US, NF, UF>::from_values(self.values)?;
-        Some(Box::new(robot))
+        RobotHandle::from_robot::<R, NS, US, NF, UF>(entry, self.values)
     }
 }

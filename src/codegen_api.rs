@@ -6,6 +6,10 @@
 //! codegen test `generated_code_names_only_codegen_api` checks that. Moving one of these items
 //! to another module means changing only its `pub use` line here.
 
+// The fixed-size vectors and matrices of the generated dynamics, through the runtime, so that
+// a crate with generated models needs no nalgebra dependency of its own (nor the same version).
+pub use nalgebra;
+
 pub use crate::gaits::poincare::PoincareMap;
 pub use crate::model::phase::{
     resolve_impact, Crossing, Dynamics, DynamicsDerivatives, Event, EventOutcome, GuardGradient,

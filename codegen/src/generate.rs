@@ -1577,7 +1577,7 @@ pub fn generate_with(
     let model_name = &model.name;
     let file = &model.file;
     let tokens = quote! {
-        use nalgebra::{SMatrix, SVector, Vector2};
+        use #rt::codegen_api::nalgebra::{SMatrix, SVector, Vector2};
 
         /// The model's name (its file stem).
         pub const NAME: &str = #model_name;
