@@ -24,6 +24,9 @@
 //! ```
 //!
 //! `examples/` has runnable programs (`cargo run --release --example passive_gait`).
+//! Robots of your own, in your own crate: generate them with `stride-codegen` and
+//! `runtime_path("::stride")`, and make their handles with [`catalog::RobotHandle::from_robot`]
+//! (`templates/robot` in the repository is such a crate).
 //!
 //! Features: `paper` (default) builds the paper's outputs ([`paper::reproduce`], [`paper::figures`],
 //! [`paper::report`]: plotters, the embedded font, progress bars); `cli` (default, needs `paper`)
