@@ -99,18 +99,19 @@ impl RobotHandle {
     /// crate's generated models: `entry` and `R` are a model module's `ENTRY` and `Robot`.
     /// A crate that generates its own models (`stride_codegen::Config::runtime_path("::stride")`,
     /// as `templates/robot` does) makes its handles with this; [`RobotHandle::load`] is this on
-    /// the models compiled into stride.
+    /// the models compiled into stride. The sizes (stance and flight coordinates and inputs)
+    /// follow from `R`: write them as `_`.
     ///
     /// ```
     /// use stride::catalog::RobotHandle;
     /// use stride::gaits::poincare::SearchOptions;
     /// use stride::models::telescopic_biped::{Robot, ENTRY};
     ///
-    /// let robot = RobotHandle::from_robot::<Robot, 3, 3, 4, 2>(&ENTRY, ENTRY.param_defaults).unwrap();
+    /// let robot = RobotHandle::from_robot::<Robot, _, _, _, _>(&ENTRY, ENTRY.param_defaults).unwrap();
     /// let gait = robot.default_gait(&SearchOptions::default()).unwrap();
     /// assert!((gait.step.speed - 3.0).abs() < 1e-9);
     /// // values that are not the model's are refused, not a panic
-    /// assert!(RobotHandle::from_robot::<Robot, 3, 3, 4, 2>(&ENTRY, &[1.0]).is_err());
+    /// assert!(RobotHandle::from_robot::<Robot, _, _, _, _>(&ENTRY, &[1.0]).is_err());
     /// ```
     pub fn from_robot<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
         entry: &'static ModelEntry,
