@@ -28,7 +28,9 @@ const STEPS: usize = 10;
 
 fn main() -> ExitCode {
     let mut args = std::env::args().skip(1);
-    let name = args.next().unwrap_or_else(|| models::DEFAULT_MODEL.to_string());
+    let name = args
+        .next()
+        .unwrap_or_else(|| models::DEFAULT_MODEL.to_string());
     let figure = args.next().unwrap_or_else(|| format!("{name}.svg"));
     // the generic part runs on the named model's own types
     match models::visit_robot(&name, Demo { figure: &figure }) {
@@ -98,7 +100,8 @@ impl RobotVisitor for Demo<'_> {
         // the event-based LQR (stride's control::lqr), designed at the same gait
         let n = robot.dim();
         let settings = LqrSettings::for_robot::<R, NS, US, NF, UF>(n, 1);
-        let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, entry.param_defaults, None, &settings)?;
+        let setup =
+            LqrSetup::<R, NS, US, NF, UF>::new(entry, entry.param_defaults, None, &settings)?;
         println!(
             "LQR: closed-loop spectral radius {:.4}",
             setup.lqr.closed_loop_spectral_radius
@@ -109,7 +112,10 @@ impl RobotVisitor for Demo<'_> {
         let mut controlled = vec![run.start_error_norm];
         for s in &run.steps {
             controlled.push(s.touchdown_error_norm);
-            println!("  step {:>2}: |x - x*| = {:.3e}", s.step, s.touchdown_error_norm);
+            println!(
+                "  step {:>2}: |x - x*| = {:.3e}",
+                s.step, s.touchdown_error_norm
+            );
         }
         if let Some(failure) = &run.failure {
             return Err(format!("the LQR run failed: {failure}").into());
@@ -136,7 +142,10 @@ fn svg(name: &str, passive: &[f64], controlled: &[f64]) -> String {
     let (lp, lc) = (logs(passive), logs(controlled));
     let all = lp.iter().chain(&lc);
     let lo = all.clone().fold(f64::INFINITY, |a, &b| a.min(b)).floor();
-    let hi = all.fold(f64::NEG_INFINITY, |a, &b| a.max(b)).ceil().max(lo + 1.0);
+    let hi = all
+        .fold(f64::NEG_INFINITY, |a, &b| a.max(b))
+        .ceil()
+        .max(lo + 1.0);
     let px = |k: usize| left + (w - left - 20.0) * k as f64 / STEPS as f64;
     let py = |l: f64| 20.0 + (h - bottom - 20.0) * (hi - l) / (hi - lo);
     let line = |v: &[f64], colour: &str| {
