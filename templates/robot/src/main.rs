@@ -121,7 +121,9 @@ impl RobotVisitor for Demo<'_> {
             return Err(format!("the LQR run failed: {failure}").into());
         }
         let (start, end) = (run.start_error_norm, run.final_error_norm());
-        if !(end < start / 100.0) {
+        // false for a NaN too
+        let converged = end < start / 100.0;
+        if !converged {
             return Err(format!(
                 "the LQR did not bring the robot back: |x - x*| {start:.3e} -> {end:.3e} in {STEPS} steps"
             )
