@@ -249,24 +249,20 @@ where
         u: &SVector<f64, UF>,
     ) -> Option<(f64, Vec<f64>)> {
         let centre = self.crossing_speed(q, qd, u)?;
-        let mut v: Vec<f64> = q.iter().chain(qd.iter()).chain(u.iter()).copied().collect();
-        let mut grad = Vec::with_capacity(v.len());
-        for k in 0..v.len() {
-            let v0 = v[k];
-            let h = FORCE_STEP * v0.abs().max(1.0);
-            let mut eval = |x: f64| {
-                v[k] = x;
+        let v: Vec<f64> = q.iter().chain(qd.iter()).chain(u.iter()).copied().collect();
+        let jac = crate::numerics::jacobian::central_differences(
+            &v,
+            1,
+            |_, vk| FORCE_STEP * vk.abs().max(1.0),
+            |v| {
                 let q = SVector::<f64, NF>::from_column_slice(&v[..NF]);
                 let qd = SVector::<f64, NF>::from_column_slice(&v[NF..2 * NF]);
                 let u = SVector::<f64, UF>::from_column_slice(&v[2 * NF..]);
-                self.crossing_speed(&q, &qd, &u)
-            };
-            let plus = eval(v0 + h)?;
-            let minus = eval(v0 - h)?;
-            v[k] = v0;
-            grad.push((plus - minus) / (2.0 * h));
-        }
-        Some((centre, grad))
+                self.crossing_speed(&q, &qd, &u).map(|s| vec![s]).ok_or(())
+            },
+        )
+        .ok()?;
+        Some((centre, jac.row(0).iter().copied().collect()))
     }
 
     /// `∂u(sT)/∂z_k` of stance input `i` at a mark: the hat weights of the coefficients at
