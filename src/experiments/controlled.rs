@@ -239,7 +239,6 @@ const ACTIVE_GAIT_RESIDUAL: f64 = 1e-6;
 /// An active gait as the controlled runs' gait (its step and `∂P/∂x` under its schedule,
 /// whose eigenvalues are the open-loop multipliers) and the stance under its schedule as the
 /// reference.
-// the error type is the module's (large: it may carry a gait), as from_options returns it
 fn active_gait_and_reference<
     R,
     const NS: usize,
