@@ -50,11 +50,14 @@ pub struct ActiveOptions {
     pub speed_step: f64,
     /// Bound on the continuation's solves.
     pub max_solves: usize,
+    /// SQP iterations of each relaxed stage of [`solve_staged`].
+    pub stage_iterations: usize,
 }
 
 impl Default for ActiveOptions {
     /// 9 nodes, 21 marks, passive flight, the model file's limits, 1000 check samples,
-    /// 3 refinements at 1e-6, speed steps from 0.5 m/s, at most 60 solves.
+    /// 3 refinements at 1e-6, speed steps from 0.5 m/s, at most 60 solves, 400 SQP
+    /// iterations per relaxed stage.
     fn default() -> Self {
         ActiveOptions {
             nodes: 9,
@@ -71,6 +74,7 @@ impl Default for ActiveOptions {
             check_tolerance: 1e-6,
             speed_step: 0.5,
             max_solves: 60,
+            stage_iterations: 400,
         }
     }
 }
@@ -345,29 +349,8 @@ pub fn solve_at(
 ) -> Result<ActiveGait, ActiveError> {
     let began = Instant::now();
     let weight = map.section().weight();
-    let mut limits = Limits::of(map, o.min_normal_fraction);
-    limits.friction = o.friction.unwrap_or(limits.friction);
-    limits.min_spring = o.min_spring.unwrap_or(limits.min_spring);
-    limits.min_touchdown_speed = o.min_touchdown_speed.unwrap_or(limits.min_touchdown_speed);
-    if !o.zmp {
-        limits.half_foot = None;
-    }
-    let mut grid = start.schedule.clone();
-    if o.passive_flight {
-        grid.flight.iter_mut().for_each(|f| *f = 0.0);
-    }
-    let mut problem = GaitProblem {
-        map,
-        speed,
-        grid: grid.clone(),
-        passive_flight: o.passive_flight,
-        marks: uniform_marks(o.marks),
-        limits: limits.clone(),
-        stance_scale: input_scales(&limits.stance, weight),
-        flight_scale: input_scales(&limits.flight, weight),
-        evaluations: 0,
-    };
-    let mut z = problem.pack(&start.x, &grid);
+    let limits = limits_of(map, o);
+    let (mut problem, mut z) = program(map, speed, start, o, limits.clone());
     let mut refinements = 0;
     loop {
         let hessian = initial_hessian(&problem);
@@ -474,6 +457,136 @@ pub fn solve_at(
     }
 }
 
+/// The limits the options ask for: the model file's, with the options' overrides.
+fn limits_of(map: &dyn ActiveMap, o: &ActiveOptions) -> Limits {
+    let mut limits = Limits::of(map, o.min_normal_fraction);
+    limits.friction = o.friction.unwrap_or(limits.friction);
+    limits.min_spring = o.min_spring.unwrap_or(limits.min_spring);
+    limits.min_touchdown_speed = o.min_touchdown_speed.unwrap_or(limits.min_touchdown_speed);
+    if !o.zmp {
+        limits.half_foot = None;
+    }
+    limits
+}
+
+/// The program at `speed` under `limits`, and the start packed as its unknowns.
+fn program<'a>(
+    map: &'a dyn ActiveMap,
+    speed: f64,
+    start: &Start,
+    o: &ActiveOptions,
+    limits: Limits,
+) -> (GaitProblem<'a>, Vec<f64>) {
+    let weight = map.section().weight();
+    let mut grid = start.schedule.clone();
+    if o.passive_flight {
+        grid.flight.iter_mut().for_each(|f| *f = 0.0);
+    }
+    let problem = GaitProblem {
+        map,
+        speed,
+        grid: grid.clone(),
+        passive_flight: o.passive_flight,
+        marks: uniform_marks(o.marks),
+        stance_scale: input_scales(&limits.stance, weight),
+        flight_scale: input_scales(&limits.flight, weight),
+        limits,
+        evaluations: 0,
+    };
+    let z = problem.pack(&start.x, &grid);
+    (problem, z)
+}
+
+/// The largest infeasibility (in the program's scaled rows) of a relaxed stage's point that
+/// [`solve_staged`] passes on as the next stage's start.
+pub const STAGE_FEASIBILITY: f64 = 1e-3;
+
+/// The relaxed stages of [`solve_staged`], loosest first: the path constraints off (the
+/// actuator limits, periodicity and speed kept), then the leg stop, the smallest normal force,
+/// friction and the ZMP added one at a time. The last stage is `full` itself.
+fn stages(full: &Limits) -> Vec<Limits> {
+    let mut loose = full.clone();
+    loose.min_spring = 0.0;
+    loose.min_normal = 0.0;
+    loose.friction = f64::INFINITY;
+    loose.half_foot = None;
+    let mut out = vec![loose.clone()];
+    loose.min_spring = full.min_spring;
+    out.push(loose.clone());
+    loose.min_normal = full.min_normal;
+    out.push(loose.clone());
+    loose.friction = full.friction;
+    out.push(loose.clone());
+    out.push(full.clone());
+    out.dedup();
+    out
+}
+
+/// The optimal gait at `speed` from a start far from it (a rough seed): the program is solved
+/// under looser path constraints first ([`stages`]), each stage started from the last one's
+/// point, then by [`solve_at`] under the full limits. A stage may stop short of its optimum
+/// ([`ActiveOptions::stage_iterations`]), but its point must meet that stage's constraints to
+/// [`STAGE_FEASIBILITY`]: a stage only brings the next one a start, and only the last solve
+/// (by [`solve_at`], to its full tolerance) is the result.
+pub fn solve_staged(
+    map: &dyn ActiveMap,
+    speed: f64,
+    start: &Start,
+    o: &ActiveOptions,
+    mut progress: impl FnMut(usize, f64, &Kkt),
+) -> Result<ActiveGait, ActiveError> {
+    let began = Instant::now();
+    let full = limits_of(map, o);
+    let mut current = start.clone();
+    let mut evaluations = 0;
+    for limits in stages(&full) {
+        let (mut problem, z) = program(map, speed, &current, o, limits);
+        let sqp = SqpOptions {
+            max_iterations: o.stage_iterations,
+            ..o.sqp.clone()
+        };
+        let hessian = initial_hessian(&problem);
+        let z = match solve(&mut problem, &z, hessian, &sqp, &mut progress) {
+            Ok(s) => s.z,
+            Err(SqpError::NoConvergence { kkt, z, .. }) if kkt.feasibility <= STAGE_FEASIBILITY => {
+                z
+            }
+            Err(SqpError::NoConvergence {
+                iterations, kkt, ..
+            }) => {
+                return Err(ActiveError::NoConvergence {
+                    speed,
+                    iterations,
+                    kkt_residual: kkt.residual(),
+                })
+            }
+            Err(SqpError::Start(f)) => return Err(ActiveError::Start(f)),
+            Err(SqpError::Qp { error, .. }) => {
+                return Err(ActiveError::Qp {
+                    speed,
+                    reason: error.to_string(),
+                })
+            }
+        };
+        evaluations += problem.evaluations;
+        let (x, schedule) = problem.unpack(&z);
+        let step = map
+            .check(&x, &schedule, 2)
+            .map_err(|f| ActiveError::CheckFailed {
+                speed,
+                reason: f.to_string(),
+            })?;
+        current = Start {
+            x,
+            schedule: schedule.regrid(0.98 * step.stance_duration, o.nodes),
+        };
+    }
+    let mut g = solve_at(map, speed, &current, o, progress)?;
+    g.found.evaluations += evaluations;
+    g.found.seconds = began.elapsed().as_secs_f64();
+    Ok(g)
+}
+
 /// The start of the SQP's Hessian model: the effort's own curvature `2 ∫ φₖ² dt ≈ (4/3) Δt`
 /// on each coefficient (hat `φₖ`, node spacing `Δt`), and 1e-2 on the rest.
 fn initial_hessian(p: &GaitProblem<'_>) -> DMatrix<f64> {
@@ -558,9 +671,9 @@ pub fn continue_to(
     let mut step = o.speed_step.abs().max(1e-3);
     let mut last_error = None;
     for _ in 0..o.max_solves {
-        let done = family
-            .last()
-            .is_some_and(|g| (g.speed - target).abs() < 1e-9);
+        // the last solve was at the target (its re-simulated speed meets it to the solver's
+        // tolerance, not to the last digit)
+        let done = !family.is_empty() && speed == target;
         if done {
             return ActiveFamily {
                 gaits: family,
@@ -577,7 +690,13 @@ pub fn continue_to(
                 s
             }
         };
-        match solve_at(map, next, &current, o, |_, _, _| {}) {
+        let solved = match solve_at(map, next, &current, o, |_, _, _| {}) {
+            // a solve that fails from its warm start is tried again from the same start under
+            // looser path constraints first (for the first solve, the start may be a rough seed)
+            Err(_) => solve_staged(map, next, &current, o, |_, _, _| {}),
+            r => r,
+        };
+        match solved {
             Ok(g) => {
                 on_gait(&g);
                 speed = next;
@@ -601,7 +720,7 @@ pub fn continue_to(
         }
     }
     let reached = family.last().map_or(from, |g| g.speed);
-    let stopped = ((reached - target).abs() >= 1e-9).then(|| ActiveError::Stalled {
+    let stopped = (family.is_empty() || speed != target).then(|| ActiveError::Stalled {
         reached,
         target,
         last: Box::new(last_error.unwrap_or(ActiveError::NoStart {
