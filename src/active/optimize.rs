@@ -369,6 +369,7 @@ pub fn solve_at(
                     kkt_residual: kkt.residual(),
                 },
             })?;
+        let solution = polish(&mut problem, solution);
         z = solution.z.clone();
         let (x, schedule) = problem.unpack(&z);
         let check =
@@ -585,6 +586,38 @@ pub fn solve_staged(
     g.found.evaluations += evaluations;
     g.found.seconds = began.elapsed().as_secs_f64();
     Ok(g)
+}
+
+/// The SQP's optimum with its equality rows (periodicity and speed) met more closely: up to
+/// three minimum-norm Newton steps `δ = −Eᵀ (E Eᵀ)⁻¹ e`, each kept only if it lowers `max |e|`.
+/// The SQP stops at a KKT residual of 1e-7, which leaves the rows at about that; a gait must
+/// re-simulate periodic to 1e-8, which asks them to about 1e-10. The steps are of the rows'
+/// size, so the optimality the SQP reached is not disturbed beyond its tolerance.
+fn polish(
+    problem: &mut GaitProblem<'_>,
+    mut s: crate::active::sqp::Solution,
+) -> crate::active::sqp::Solution {
+    use crate::active::sqp::Problem;
+    let size = |e: &nalgebra::DVector<f64>| e.amax();
+    for _ in 0..3 {
+        let (e, jac) = (&s.point.eq, &s.point.eq_jac);
+        if e.is_empty() || size(e) <= 1e-13 {
+            break;
+        }
+        let Some(w) = (jac * jac.transpose()).cholesky() else {
+            break;
+        };
+        let step = -(jac.transpose() * w.solve(e));
+        let z: Vec<f64> = s.z.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+        match problem.evaluate(&z) {
+            Ok(p) if size(&p.eq) < size(e) => {
+                s.z = z;
+                s.point = p;
+            }
+            _ => break,
+        }
+    }
+    s
 }
 
 /// The start of the SQP's Hessian model: the effort's own curvature `2 ∫ φₖ² dt ≈ (4/3) Δt`

@@ -3,11 +3,15 @@
 //! conditions hold, the program's derivatives equal central differences, and where the
 //! passive gait is feasible it is the optimum.
 
-use stride::active::optimize::{continue_to, passive_start, solve_at, ActiveOptions};
+use stride::active::optimize::{continue_to, passive_start, solve_at, ActiveGait, ActiveOptions};
 use stride::active::problem::{input_scales, GaitProblem, Limits};
 use stride::active::sqp::Problem;
 use stride::catalog::RobotHandle;
 use stride::gaits::poincare::SearchOptions;
+
+#[allow(dead_code)]
+#[path = "../../examples/active_seed.rs"]
+mod active_seed;
 
 fn biped() -> RobotHandle {
     RobotHandle::load("telescopic_biped").unwrap()
@@ -26,7 +30,12 @@ fn the_optimal_gait_re_simulated_is_periodic_and_keeps_every_constraint() {
     assert!(g.found.kkt_residual <= 1e-6, "{:?}", g.found.kkt);
     // the passive gait breaks N ≥ 5 % of the weight (N is 0 at touchdown): the optimum pays
     assert!(g.cost > 0.0);
-    // every constraint along the re-simulated step, 1000 samples per phase
+    keeps_every_constraint(&robot, &g);
+}
+
+/// Every constraint along the re-simulated step of `g`, 1000 samples per phase.
+fn keeps_every_constraint(robot: &RobotHandle, g: &ActiveGait) {
+    let map = robot.active();
     let check = map.check(&g.x, &g.schedule, 1000).unwrap();
     let l = &g.limits;
     let slack = 1e-6 * robot.weight();
@@ -161,10 +170,6 @@ fn the_program_s_derivatives_equal_central_differences() {
 /// stance's end (the finite-time convergence at `T_cs`), its touchdown error falling.
 #[test]
 fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
-    use stride::control::ftc::{
-        run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
-    };
-    use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
     let robot = biped();
     let passive = robot.gait_at(3.5, &SearchOptions::default()).unwrap();
     let map = robot.active();
@@ -174,6 +179,16 @@ fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
     assert!(family.stopped.is_none(), "{:?}", family.stopped);
     let gait = family.gaits.last().unwrap();
     assert!((gait.speed - 4.0).abs() < 1e-8 && gait.cost > 1e-5);
+    the_law_returns_to(gait);
+}
+
+/// On `gait` the finite-time law's input is the schedule, and from 1 % and 4 % the first
+/// stance converges and the touchdown error falls tenfold.
+fn the_law_returns_to(gait: &ActiveGait) {
+    use stride::control::ftc::{
+        run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
+    };
+    use stride::models::telescopic_biped::{Hybrid as Biped, Model, PoincareMap as BipedMap};
     let plant = Biped::new(Model::default()).without_contact_check();
     let pmap = BipedMap::new(&plant);
     let (q0, qd0) = pmap.state(&gait.x);
@@ -237,4 +252,25 @@ fn the_finite_time_law_returns_to_an_active_gait_within_the_first_stance() {
             run.start_error_norm
         );
     }
+}
+
+#[test]
+fn the_paper_s_robot_runs_at_10_m_s_with_a_passive_flight_and_the_law_returns_to_it() {
+    // the example's rough seed, then the family from its speed to 10 m/s
+    let seed = active_seed::seed(10.0).unwrap();
+    let robot = biped();
+    let map = robot.active();
+    let o = ActiveOptions::default();
+    let step = map.check(&seed.x, &seed.schedule, 2).unwrap();
+    let from = step.step_length / (step.stance_duration + step.flight_duration);
+    let family = continue_to(map, from, seed, 10.0, &o, |_| {});
+    assert!(family.stopped.is_none(), "{:?}", family.stopped);
+    let g = family.gaits.last().unwrap();
+    assert!((g.speed - 10.0).abs() < 1e-6, "{}", g.speed);
+    assert!(g.passive_flight && g.schedule.flight.iter().all(|u| *u == 0.0));
+    assert!(g.residual < 1e-8, "periodicity {}", g.residual);
+    assert!(g.found.kkt_residual <= 1e-6, "{:?}", g.found.kkt);
+    assert!(g.cost > 0.0);
+    keeps_every_constraint(&robot, g);
+    the_law_returns_to(g);
 }
