@@ -137,10 +137,24 @@ fn read_gait_file(
     let v: Value =
         serde_json::from_str(&text).map_err(|e| format!("--from {name}: not JSON: {e}"))?;
     let gait = v.get("gait").unwrap_or(&v);
+    // `x` (a list, as `stride optimize --json` writes it) or `fixed_point` (named, as
+    // `stride gait --json` writes it)
+    let named = |fp: &Value| -> Option<Vec<f64>> {
+        robot
+            .names()
+            .iter()
+            .map(|n| fp.get(n.as_str()).and_then(Value::as_f64))
+            .collect()
+    };
     let x: Vec<f64> = gait
         .get("x")
         .and_then(|x| serde_json::from_value(x.clone()).ok())
-        .ok_or_else(|| format!("--from {name}: no section state `x` (a list of numbers)"))?;
+        .or_else(|| gait.get("fixed_point").and_then(named))
+        .ok_or_else(|| {
+            format!(
+                "--from {name}: no section state `x` (a list of numbers) or `fixed_point` (named numbers)"
+            )
+        })?;
     if x.len() != robot.dim() || x.iter().any(|v| !v.is_finite()) {
         return Err(format!(
             "--from {name}: `x` must be {} finite numbers for {}",
