@@ -2,6 +2,7 @@
 //! reaction of eqs. (24)–(25), the constrained QP controller (beyond the paper), and the
 //! event-based discrete LQR of section 4.2.
 
+pub mod active;
 pub mod constrained;
 pub mod error;
 pub mod ftc;

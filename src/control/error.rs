@@ -129,6 +129,12 @@ pub enum ControlError {
     NoGait(Box<NoGait>),
     /// The LQR design failed.
     Lqr(crate::control::lqr::LqrError),
+    /// An active gait a controller cannot regulate to (its sizes, its step, or its
+    /// periodicity under its schedule).
+    ActiveGait {
+        /// Why.
+        reason: String,
+    },
 }
 
 impl std::fmt::Display for ControlError {
@@ -205,6 +211,7 @@ impl std::fmt::Display for ControlError {
             ParameterCount => write!(f, "internal error: parameter count"),
             NoGait(e) => write!(f, "{e}"),
             Lqr(e) => write!(f, "{e}"),
+            ActiveGait { reason } => write!(f, "the active gait: {reason}"),
         }
     }
 }

@@ -40,6 +40,8 @@
 //! the DARE is solved there, and the family component is left alone (the robot may settle
 //! on a neighbouring gait of the family).
 
+use crate::active::schedule::Schedule;
+use crate::active::step::Scheduled;
 use crate::control::ftc::{
     applies, run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
 };
@@ -76,6 +78,11 @@ pub struct Parametrization {
     pub flight_names: Vec<String>,
     /// Whether each parameter is a torque (else a force), in parameter order.
     torque: Vec<bool>,
+    /// The nominal input the parameters correct: `None` about a passive gait (the nominal
+    /// input is zero), an active gait's schedule about that gait. The step's stance input is
+    /// then the schedule's plus the held correction, its flight input the schedule's flight
+    /// input plus the flight parameters.
+    pub nominal: Option<Schedule>,
 }
 
 impl Parametrization {
@@ -104,7 +111,15 @@ impl Parametrization {
             stance_inputs,
             flight_names: R::Flight::INPUTS.iter().map(|s| s.to_string()).collect(),
             torque,
+            nominal: None,
         }
+    }
+
+    /// The same parametrization as a correction of the nominal input `schedule` (an active
+    /// gait's; its sizes those of the robot's stance and flight inputs).
+    pub fn about(mut self, schedule: Schedule) -> Parametrization {
+        self.nominal = Some(schedule);
+        self
     }
 
     /// Number of parameters per step.
@@ -133,8 +148,21 @@ impl Parametrization {
         self.torque.get(i).copied().unwrap_or(false)
     }
 
-    /// The stance input at time `t` from the stance start.
+    /// The stance input at time `t` from the stance start: the nominal input plus the
+    /// correction `u` ([`Parametrization::stance_correction`]).
     pub fn stance_input<const US: usize>(&self, u: &[f64], t: f64) -> SVector<f64, US> {
+        let mut out = self.stance_correction::<US>(u, t);
+        if let Some(s) = &self.nominal {
+            for (i, v) in out.iter_mut().enumerate().take(s.stance_inputs) {
+                *v += s.stance_input(i, t);
+            }
+        }
+        out
+    }
+
+    /// The correction `u` alone at stance time `t` (linear in `u`: what the variational
+    /// equations force each parameter's direction with).
+    pub fn stance_correction<const US: usize>(&self, u: &[f64], t: f64) -> SVector<f64, US> {
         let j = if self.stance_intervals == 1 {
             0
         } else {
@@ -148,10 +176,35 @@ impl Parametrization {
         out
     }
 
-    /// The flight input.
+    /// The flight input: the nominal flight input plus the correction.
     pub fn flight_input<const UF: usize>(&self, u: &[f64]) -> SVector<f64, UF> {
+        let mut out = self.flight_correction::<UF>(u);
+        if let Some(s) = &self.nominal {
+            for (v, n) in out.iter_mut().zip(&s.flight) {
+                *v += n;
+            }
+        }
+        out
+    }
+
+    /// The flight correction alone.
+    pub fn flight_correction<const UF: usize>(&self, u: &[f64]) -> SVector<f64, UF> {
         let first = self.dim() - self.flight_names.len();
         SVector::<f64, UF>::from_iterator(u[first..].iter().copied())
+    }
+
+    /// Stance times where the step's stance input has a kink or a jump: the interval
+    /// boundaries and the nominal schedule's interior nodes, ascending.
+    pub fn breakpoints(&self) -> Vec<f64> {
+        let mut b: Vec<f64> = (1..self.stance_intervals)
+            .map(|j| j as f64 * self.interval)
+            .collect();
+        if let Some(s) = &self.nominal {
+            b.extend(s.kinks());
+        }
+        b.sort_by(f64::total_cmp);
+        b.dedup();
+        b
     }
 
     /// A description for the `settings` echo.
@@ -164,6 +217,10 @@ impl Parametrization {
             "stance_intervals": self.stance_intervals,
             "interval": self.interval,
             "names": self.names(),
+            "nominal": match &self.nominal {
+                None => json!("zero (a passive gait)"),
+                Some(s) => json!({"about": "the active gait's schedule, the parameters added to it", "schedule": s}),
+            },
         })
     }
 }
@@ -180,6 +237,15 @@ impl<const NS: usize, const US: usize> StanceControl<NS, US> for Held<'_> {
     }
     fn open_loop(&self) -> bool {
         true
+    }
+    /// About an active gait, its schedule's node spacing, as [`Scheduled`] has: the stance's
+    /// integration restarts at each node (a kink of the nominal input). None about a passive gait.
+    fn sample_period(&self) -> Option<f64> {
+        let s = self.p.nominal.as_ref()?;
+        StanceControl::<NS, US>::sample_period(&Scheduled { schedule: s })
+    }
+    fn samples_state(&self) -> bool {
+        false
     }
 }
 
@@ -369,23 +435,21 @@ where
         if k < n {
             SVector::zeros()
         } else {
-            p.stance_input(&units[k - n], t)
+            p.stance_correction(&units[k - n], t)
         }
     };
     let flight_input = |k: usize| -> SVector<f64, UF> {
         if k < n {
             SVector::zeros()
         } else {
-            p.flight_input(&units[k - n])
+            p.flight_correction(&units[k - n])
         }
     };
     let dirs = crate::sim::variational::Directions {
         start,
         stance_input: &stance_input,
         flight_input: &flight_input,
-        breakpoints: (1..p.stance_intervals)
-            .map(|j| j as f64 * p.interval)
-            .collect(),
+        breakpoints: p.breakpoints(),
         stance_marks: Vec::new(),
         mark_minimum_of: None,
     };
@@ -637,10 +701,29 @@ pub fn design<R, const NS: usize, const US: usize, const NF: usize, const UF: us
 where
     R: Robot<NS, US, NF, UF>,
 {
-    let param = Parametrization::new::<R, NS, US, NF, UF>(
+    design_about(design, x_star, stance_duration, None, settings)
+}
+
+/// [`design`] about the gait `x*` of the nominal input `nominal` (an active gait's schedule,
+/// `None` for a passive gait): the controlled map applies the schedule plus the correction
+/// `u`, its fixed point is `x*` at `u = 0`, and `A`, `B` are its derivatives there.
+pub fn design_about<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    design: &PoincareMap<'_, R, NS, US, NF, UF>,
+    x_star: &[f64],
+    stance_duration: f64,
+    nominal: Option<&Schedule>,
+    settings: &LqrSettings,
+) -> Result<Lqr, LqrError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let mut param = Parametrization::new::<R, NS, US, NF, UF>(
         settings.stance_intervals.max(1),
         stance_duration,
     );
+    if let Some(s) = nominal {
+        param = param.about(s.clone());
+    }
     design_on(&ControlledMap { map: design, param }, x_star, settings)
 }
 
@@ -1082,6 +1165,8 @@ where
     pub gait: Gait,
     /// The controller.
     pub lqr: Lqr,
+    /// The active gait the controller regulates to (`None`: the passive gait).
+    pub active: Option<crate::active::optimize::Start>,
     _r: std::marker::PhantomData<fn() -> R>,
 }
 
@@ -1098,6 +1183,18 @@ where
         speed: Option<f64>,
         settings: &LqrSettings,
     ) -> Result<Self, ControlError> {
+        Self::about(entry, values, speed, None, settings)
+    }
+
+    /// [`LqrSetup::new`], or with `active` the LQR about that active gait
+    /// ([`crate::control::active::scheduled_gait`], [`design_about`]; `speed` is then unused).
+    pub fn about(
+        entry: &'static ModelEntry,
+        values: &[f64],
+        speed: Option<f64>,
+        active: Option<&crate::active::optimize::Start>,
+        settings: &LqrSettings,
+    ) -> Result<Self, ControlError> {
         if let Some(v) = speed {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ControlError::BadSpeed { value: v });
@@ -1112,16 +1209,24 @@ where
             jacobian: settings.linearization,
             ..SearchOptions::default()
         };
-        let gait = match speed {
-            Some(v) => map.gait_at(v, &opts),
-            None => map.default_gait(&opts),
-        }?;
-        let lqr = design(&map, &gait.x, gait.step.stance_duration, settings)?;
+        let gait = match (active, speed) {
+            (Some(a), _) => crate::control::active::scheduled_gait(&robot, a)?,
+            (None, Some(v)) => map.gait_at(v, &opts)?,
+            (None, None) => map.default_gait(&opts)?,
+        };
+        let lqr = design_about(
+            &map,
+            &gait.x,
+            gait.step.stance_duration,
+            active.map(|a| &a.schedule),
+            settings,
+        )?;
         Ok(LqrSetup {
             entry,
             values: values.to_vec(),
             gait,
             lqr,
+            active: active.cloned(),
             _r: std::marker::PhantomData,
         })
     }
@@ -1145,6 +1250,7 @@ where
         json!({
             "model": self.entry.name,
             "speed": self.gait.step.speed,
+            "gait": if self.active.is_some() { "active" } else { "passive" },
             "q": s.q, "r": s.r,
             "parametrization": self.lqr.param.json(),
             "deviation": deviation,
@@ -1276,17 +1382,37 @@ where
     let (q, qd) = fmap.state(&setup.gait.x);
     let gains = Gains::for_coordinates(NS);
     let zmp = ZmpSettings::default();
+    let stance = setup.gait.step.stance_duration;
     let ftc = applies::<R, NS, US, NF, UF>(&model, &q)
-        .and_then(|()| {
-            Reference::passive(
+        .and_then(|()| match &setup.active {
+            None => Reference::passive(
                 &model,
                 q,
                 qd,
-                setup.gait.step.stance_duration,
-                3.0 * setup.gait.step.stance_duration,
+                stance,
+                3.0 * stance,
                 &fplant.tol,
                 fplant.integrator.method(true),
-            )
+            ),
+            // about an active gait: the stance under its schedule (its flight must be passive,
+            // as the finite-time runs hold every flight input at zero)
+            Some(a) if a.schedule.flight.iter().any(|u| *u != 0.0) => {
+                Err(ControlError::ActiveGait {
+                    reason: "its flight is not passive: the finite-time runs hold every flight input at zero".into(),
+                })
+            }
+            Some(a) => {
+                let input =
+                    |t: f64| SVector::<f64, US>::from_fn(|i, _| a.schedule.stance_input(i, t));
+                Reference::open_loop(
+                    &model,
+                    (q, qd, stance),
+                    &input,
+                    3.0 * stance,
+                    &fplant.tol,
+                    fplant.integrator.method(true),
+                )
+            }
         })
         .map(|reference| {
             let controller = FtcController {
@@ -1387,13 +1513,15 @@ where
 pub trait LqrRobot: Sync {
     /// The documented defaults ([`LqrSettings::for_robot`]) for a section of dimension `n`.
     fn lqr_settings(&self, n: usize, stance_intervals: usize) -> LqrSettings;
-    /// [`LqrSetup::new`]: the LQR of `settings` at the gait of `speed` (the default gait
-    /// without) of the robot with parameter values `values`.
+    /// [`LqrSetup::about`]: the LQR of `settings` about the active gait `active`, else at the
+    /// passive gait of `speed` (the default gait without), of the robot with parameter values
+    /// `values`.
     fn lqr_setup(
         &self,
         entry: &'static ModelEntry,
         values: &[f64],
         speed: Option<f64>,
+        active: Option<&crate::active::optimize::Start>,
         settings: &LqrSettings,
     ) -> Result<Box<dyn LqrDesign>, ControlError>;
 }
@@ -1411,9 +1539,11 @@ where
         entry: &'static ModelEntry,
         values: &[f64],
         speed: Option<f64>,
+        active: Option<&crate::active::optimize::Start>,
         settings: &LqrSettings,
     ) -> Result<Box<dyn LqrDesign>, ControlError> {
-        let setup = LqrSetup::<R, NS, US, NF, UF>::new(entry, values, speed, settings)?;
+        let setup =
+            LqrSetup::<R, NS, US, NF, UF>::about(entry, values, speed, active, settings)?;
         Ok(Box::new(setup))
     }
 }

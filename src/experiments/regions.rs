@@ -20,7 +20,13 @@
 //!   no ankle torque, so its ZMP is at the ankle, inside any foot; its runs have the contact
 //!   check on.
 //!
-//! All three control the exact model (no model error) toward the model's default passive gait.
+//! All three control the exact model (no model error) toward the model's default passive gait,
+//! or toward an active gait of `stride optimize` (`stride regions --active-gait`,
+//! [`RegionsSetup::new`] with `active`): then the LQR corrects the gait's schedule
+//! ([`crate::control::lqr::design_about`]; its ankle carries the schedule's torque, so its
+//! ZMP is no longer at the ankle, and is not checked), and the finite-time law and the
+//! constrained controller track the stance under the schedule
+//! ([`crate::control::ftc::Reference::open_loop`]); the gait's flight must be passive.
 
 use crate::control::constrained::{
     run_constrained, BindingCounts, ConstrainedController, SampleError, Settings, Violations,
@@ -28,7 +34,7 @@ use crate::control::constrained::{
 use crate::control::ftc::{
     applies, run_controlled, Disturbance, FtcController, Gains, Reference, ZmpSettings,
 };
-use crate::control::lqr::{design, run_lqr, Lqr, LqrSettings};
+use crate::control::lqr::{design_about, run_lqr, Lqr, LqrSettings};
 use crate::experiments::ExperimentError;
 use crate::gaits::poincare::PoincareMap;
 use crate::gaits::poincare::{Gait, SearchOptions};
@@ -283,12 +289,15 @@ impl<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>
 where
     R: Robot<NS, US, NF, UF>,
 {
-    /// The default gait of the robot with parameter `values`, the LQR designed there
+    /// The default gait of the robot with parameter `values` (or the active gait `active`,
+    /// checked by [`crate::control::active::scheduled_gait`]), the LQR designed there
     /// (defaults), and the finite-time law's reference; refuses a robot the finite-time law
-    /// or the constrained controller does not apply to.
+    /// or the constrained controller does not apply to, and an active gait whose flight is
+    /// not passive.
     pub fn new(
         values: &[f64],
         methods: crate::experiments::controlled::Methods,
+        active: Option<&crate::active::optimize::Start>,
     ) -> Result<Self, ExperimentError> {
         let hybrid = || {
             let mut h = Hybrid::<R, NS, US, NF, UF>::from_values(values)
@@ -299,30 +308,61 @@ where
         let belief = hybrid()?.without_contact_check();
         crate::control::constrained::ankle_input(&R::ROLES, R::NAME)?;
         let map = PoincareMap::new(&belief);
-        let gait = map.default_gait(&SearchOptions {
-            jacobian: methods.jacobian,
-            ..SearchOptions::default()
-        })?;
+        let gait = match active {
+            Some(a) => {
+                if a.schedule.flight.iter().any(|u| *u != 0.0) {
+                    return Err(ExperimentError::ActiveGait {
+                        reason: "its flight is not passive: the controlled runs hold every flight input at zero".into(),
+                    });
+                }
+                crate::control::active::scheduled_gait(&belief, a)?
+            }
+            None => map.default_gait(&SearchOptions {
+                jacobian: methods.jacobian,
+                ..SearchOptions::default()
+            })?,
+        };
         let lqr_settings = LqrSettings {
             linearization: methods.jacobian,
             integrator: methods.integrator,
             ..LqrSettings::for_robot::<R, NS, US, NF, UF>(map.dim(), 1)
         };
-        let lqr = design(&map, &gait.x, gait.step.stance_duration, &lqr_settings);
+        let lqr = design_about(
+            &map,
+            &gait.x,
+            gait.step.stance_duration,
+            active.map(|a| &a.schedule),
+            &lqr_settings,
+        );
         let (q, qd) = map.state(&gait.x);
         applies::<R, NS, US, NF, UF>(&belief.model, &q)?;
         let gains = Gains::for_coordinates(NS);
         let stance = gait.step.stance_duration;
         gains.validate(NS, stance)?;
-        let reference = Reference::passive(
-            &belief.model,
-            q,
-            qd,
-            stance,
-            3.0 * stance,
-            &belief.tol,
-            belief.integrator.method(true),
-        )?;
+        let reference = match active {
+            None => Reference::passive(
+                &belief.model,
+                q,
+                qd,
+                stance,
+                3.0 * stance,
+                &belief.tol,
+                belief.integrator.method(true),
+            )?,
+            Some(a) => {
+                let input = |t: f64| {
+                    nalgebra::SVector::<f64, US>::from_fn(|i, _| a.schedule.stance_input(i, t))
+                };
+                Reference::open_loop(
+                    &belief.model,
+                    (q, qd, stance),
+                    &input,
+                    3.0 * stance,
+                    &belief.tol,
+                    belief.integrator.method(true),
+                )?
+            }
+        };
         // the LQR's plant: its contact check as the LQR's settings ask
         let mut lqr_plant = hybrid()?;
         if let Ok(l) = &lqr {

@@ -22,11 +22,13 @@ pub trait ControlledRobot: Sync {
         entry: &'static ModelEntry,
         o: &FtcOptions,
     ) -> Result<Box<dyn FtcExperiments>, ExperimentError>;
-    /// [`RegionsSetup::new`] for this robot with parameter values `values`.
+    /// [`RegionsSetup::new`] for this robot with parameter values `values`, about the active
+    /// gait `active` where given.
     fn regions_setup(
         &self,
         values: &[f64],
         methods: Methods,
+        active: Option<&crate::active::optimize::Start>,
     ) -> Result<Box<dyn RegionsExperiments>, ExperimentError>;
 }
 
@@ -53,8 +55,9 @@ where
         &self,
         values: &[f64],
         methods: Methods,
+        active: Option<&crate::active::optimize::Start>,
     ) -> Result<Box<dyn RegionsExperiments>, ExperimentError> {
-        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(values, methods)?;
+        let setup = RegionsSetup::<R, NS, US, NF, UF>::new(values, methods, active)?;
         Ok(Box::new(setup))
     }
 }

@@ -63,7 +63,8 @@ pub fn run(args: &LqrRunArgs, methods: Methods) -> Result<(), String> {
     }
 }
 
-/// The LQR the options `o` design for the robot of `--model` (at its gait of `--speed`),
+/// The LQR the options `o` design for the robot of `--model` (at its gait of `--speed`, or
+/// about the active gait of `--active-gait`),
 /// with the direction checked against its section; and the robot's registry entry.
 pub fn lqr_setup(
     o: &LqrArgs,
@@ -90,10 +91,17 @@ pub fn lqr_setup(
     if o.ignore_contact {
         settings.min_normal_fraction = f64::NEG_INFINITY;
     }
+    let active = match &o.active_gait {
+        Some(file) => Some(crate::optimize::active_gait_file(file, &o.run.robot.model)?),
+        None => None,
+    };
     let setup = robot
         .lqr()
-        .lqr_setup(robot.entry(), &values, o.run.speed, &settings)
-        .map_err(|e| e.to_string())?;
+        .lqr_setup(robot.entry(), &values, o.run.speed, active.as_ref(), &settings)
+        .map_err(|e| match &o.active_gait {
+            Some(file) => format!("--active-gait {}: {e}", file.display()),
+            None => e.to_string(),
+        })?;
     direction
         .validate(setup.gait().x.len())
         .map_err(|e| e.to_string())?;

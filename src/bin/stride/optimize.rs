@@ -111,7 +111,7 @@ fn start_from_file(
     robot: &RobotHandle,
     o: &ActiveOptions,
 ) -> Result<Start, String> {
-    match read_gait_file(file, robot)? {
+    match read_gait_file(file, robot, "--from")? {
         (x, Some(schedule)) => Ok(Start {
             x,
             schedule: schedule.regrid(schedule.horizon, o.nodes),
@@ -124,26 +124,27 @@ fn start_from_file(
 fn read_gait_file(
     file: &PathBuf,
     robot: &RobotHandle,
+    flag: &str,
 ) -> Result<(Vec<f64>, Option<stride::active::schedule::Schedule>), String> {
     let name = file.display();
-    let meta = std::fs::metadata(file).map_err(|e| format!("--from {name}: {e}"))?;
+    let meta = std::fs::metadata(file).map_err(|e| format!("{flag} {name}: {e}"))?;
     if meta.len() > MAX_GAIT_FILE {
         return Err(format!(
-            "--from {name}: {} bytes; a gait file has at most {MAX_GAIT_FILE}",
+            "{flag} {name}: {} bytes; a gait file has at most {MAX_GAIT_FILE}",
             meta.len()
         ));
     }
-    let text = std::fs::read_to_string(file).map_err(|e| format!("--from {name}: {e}"))?;
+    let text = std::fs::read_to_string(file).map_err(|e| format!("{flag} {name}: {e}"))?;
     let v: Value =
-        serde_json::from_str(&text).map_err(|e| format!("--from {name}: not JSON: {e}"))?;
+        serde_json::from_str(&text).map_err(|e| format!("{flag} {name}: not JSON: {e}"))?;
     let gait = v.get("gait").unwrap_or(&v);
     let x: Vec<f64> = gait
         .get("x")
         .and_then(|x| serde_json::from_value(x.clone()).ok())
-        .ok_or_else(|| format!("--from {name}: no section state `x` (a list of numbers)"))?;
+        .ok_or_else(|| format!("{flag} {name}: no section state `x` (a list of numbers)"))?;
     if x.len() != robot.dim() || x.iter().any(|v| !v.is_finite()) {
         return Err(format!(
-            "--from {name}: `x` must be {} finite numbers for {}",
+            "{flag} {name}: `x` must be {} finite numbers for {}",
             robot.dim(),
             robot.name()
         ));
@@ -151,7 +152,7 @@ fn read_gait_file(
     match gait.get("schedule") {
         Some(s) => {
             let schedule: stride::active::schedule::Schedule = serde_json::from_value(s.clone())
-                .map_err(|e| format!("--from {name}: a bad `schedule`: {e}"))?;
+                .map_err(|e| format!("{flag} {name}: a bad `schedule`: {e}"))?;
             let inputs = robot.active().stance_inputs().len();
             let ok = schedule.nodes >= 2
                 && schedule.nodes <= 64
@@ -167,7 +168,7 @@ fn read_gait_file(
                     .all(|v| v.is_finite());
             if !ok {
                 return Err(format!(
-                    "--from {name}: its `schedule` is not one of {}",
+                    "{flag} {name}: its `schedule` is not one of {}",
                     robot.name()
                 ));
             }
@@ -181,7 +182,7 @@ fn read_gait_file(
 /// regridded), for the controller commands' `--active-gait`.
 pub fn active_gait_file(file: &PathBuf, model: &str) -> Result<Start, String> {
     let robot = RobotHandle::load(model).map_err(|e| e.to_string())?;
-    let (x, schedule) = read_gait_file(file, &robot)?;
+    let (x, schedule) = read_gait_file(file, &robot, "--active-gait")?;
     let schedule = schedule.ok_or_else(|| {
         format!(
             "--active-gait {}: no `schedule` (not a gait of `stride optimize --json`)",

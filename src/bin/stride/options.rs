@@ -274,6 +274,10 @@ pub struct LqrArgs {
     /// output's settings as contact_check: false).
     #[arg(long)]
     pub ignore_contact: bool,
+    /// Design the LQR about this active gait (the JSON of `stride optimize --json`): its
+    /// parameters then correct the gait's schedule.
+    #[arg(long, value_name = "FILE")]
+    pub active_gait: Option<std::path::PathBuf>,
 }
 
 /// `name=value` of `--param` and `--plant-param`: a finite value.

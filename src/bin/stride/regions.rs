@@ -46,6 +46,10 @@ pub struct RegionsArgs {
     output: JsonArg,
     #[command(flatten)]
     shard: ShardArgs,
+    /// Run the three controllers about this active gait (the JSON of `stride optimize
+    /// --json`, with passive flight) instead of the model's default passive gait.
+    #[arg(long, value_name = "FILE")]
+    active_gait: Option<std::path::PathBuf>,
 }
 
 /// `--qp`: the choices of [`stride::control::constrained::QpSolver`].
@@ -85,12 +89,17 @@ fn sweep_settings(
     values: &[f64],
     search: &RegionsSearch,
     lqr_spectral_radius: Option<f64>,
+    active: Option<&stride::active::optimize::Start>,
 ) -> serde_json::Value {
     let mut v = serde_json::json!({
         "model": entry.name,
         "params": values,
         "search": search,
     });
+    // the active gait the controllers ran about (no key about the passive gait)
+    if let Some(a) = active {
+        v["active_gait"] = serde_json::json!(a);
+    }
     // no key (not null) where the robot's LQR could not be designed
     if let Some(radius) = lqr_spectral_radius {
         v["lqr_spectral_radius"] = radius.into();
@@ -141,10 +150,17 @@ pub fn run(args: &RegionsArgs, methods: Methods) -> Result<(), String> {
         ));
     }
     let entry = robot.entry();
+    let active = match &args.active_gait {
+        Some(file) => Some(crate::optimize::active_gait_file(file, &args.robot.model)?),
+        None => None,
+    };
     let setup = robot
         .controlled()
-        .regions_setup(&values, methods)
-        .map_err(|e| e.to_string())?;
+        .regions_setup(&values, methods, active.as_ref())
+        .map_err(|e| match &args.active_gait {
+            Some(file) => format!("--active-gait {}: {e}", file.display()),
+            None => e.to_string(),
+        })?;
     let bar = indicatif::ProgressBar::new(points as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -156,7 +172,13 @@ pub fn run(args: &RegionsArgs, methods: Methods) -> Result<(), String> {
         if !args.shard.previous.is_empty() {
             return Err("a regions sweep has one stage: --previous has nothing to add".into());
         }
-        let settings = sweep_settings(entry, &values, search, setup.lqr_spectral_radius());
+        let settings = sweep_settings(
+            entry,
+            &values,
+            search,
+            setup.lqr_spectral_radius(),
+            active.as_ref(),
+        );
         let shard = args.shard.shard();
         let all = search.points();
         let owned: Vec<usize> = (0..all.len()).filter(|i| shard.owns(*i)).collect();
