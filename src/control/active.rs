@@ -44,7 +44,11 @@ where
     if !(active.x.iter().all(|v| v.is_finite())
         && schedule.horizon.is_finite()
         && schedule.horizon > 0.0
-        && schedule.stance.iter().chain(&schedule.flight).all(|v| v.is_finite()))
+        && schedule
+            .stance
+            .iter()
+            .chain(&schedule.flight)
+            .all(|v| v.is_finite()))
     {
         return Err(bad("it holds a number that is not finite".into()));
     }

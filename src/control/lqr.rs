@@ -16,6 +16,15 @@
 //! nominal stance duration, each with its own values (the last one lasting until takeoff), is
 //! [`Parametrization::stance_intervals`]; then `u = [τ2_1, F1_1, …, τ2_n, F1_n, τ2_flight]`.
 //!
+//! **About an active gait.** The nominal input above is zero, right for a passive gait. About
+//! an active gait of `stride optimize` ([`design_about`], [`LqrSetup::about`]) the nominal
+//! input is the gait's [`Schedule`] ([`Parametrization::nominal`]): the step applies the
+//! schedule's stance input plus the held correction `u` (the schedule's ankle torque
+//! included, so the foot is no longer a point foot: the correction only leaves the ankle
+//! alone), and the schedule's flight input plus the flight parameters. The gait is then the
+//! fixed point at `u = 0`, and `A`, `B` come from the same code, the variational equations
+//! splitting the stance at the schedule's nodes too ([`Parametrization::breakpoints`]).
+//!
 //! **Linearization.** `A = ∂P/∂x`, `B = ∂P/∂u` at `(x*, 0)` from the step's variational
 //! equations with the held inputs as forcing ([`crate::sim::variational`]), or, where
 //! [`LqrSettings::linearization`] asks for it, by central differences on the full nonlinear
@@ -82,6 +91,7 @@ pub struct Parametrization {
     /// input is zero), an active gait's schedule about that gait. The step's stance input is
     /// then the schedule's plus the held correction, its flight input the schedule's flight
     /// input plus the flight parameters.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub nominal: Option<Schedule>,
 }
 
@@ -1542,8 +1552,7 @@ where
         active: Option<&crate::active::optimize::Start>,
         settings: &LqrSettings,
     ) -> Result<Box<dyn LqrDesign>, ControlError> {
-        let setup =
-            LqrSetup::<R, NS, US, NF, UF>::about(entry, values, speed, active, settings)?;
+        let setup = LqrSetup::<R, NS, US, NF, UF>::about(entry, values, speed, active, settings)?;
         Ok(Box::new(setup))
     }
 }

@@ -233,12 +233,9 @@ where
     Ok((gait, reference))
 }
 
-/// Largest periodicity error of an active gait the controlled runs accept.
-const ACTIVE_GAIT_RESIDUAL: f64 = 1e-6;
-
 /// An active gait as the controlled runs' gait (its step and `∂P/∂x` under its schedule,
-/// whose eigenvalues are the open-loop multipliers) and the stance under its schedule as the
-/// reference.
+/// whose eigenvalues are the open-loop multipliers; [`crate::control::active::scheduled_gait`]
+/// checks it) and the stance under its schedule as the reference. Its flight must be passive.
 fn active_gait_and_reference<
     R,
     const NS: usize,
@@ -253,60 +250,30 @@ fn active_gait_and_reference<
 where
     R: Robot<NS, US, NF, UF>,
 {
-    use crate::active::step::{ActiveMap, Scheduled};
-    let bad = |reason: String| ExperimentError::ActiveGait { reason };
+    if active.schedule.flight.iter().any(|u| *u != 0.0) {
+        return Err(ExperimentError::ActiveGait {
+            reason:
+                "its flight is not passive: the controlled runs hold every flight input at zero"
+                    .into(),
+        });
+    }
+    let gait = crate::control::active::scheduled_gait(search, active)?;
     let map = PoincareMap::new(search);
-    let schedule = &active.schedule;
-    if active.x.len() != map.dim()
-        || schedule.stance_inputs != US
-        || schedule.stance.len() != schedule.nodes * US
-        || schedule.flight.len() != UF
-    {
-        return Err(bad(format!("its sizes are not those of {}", R::NAME)));
-    }
-    if schedule.flight.iter().any(|u| *u != 0.0) {
-        return Err(bad(
-            "its flight is not passive: the controlled runs hold every flight input at zero".into(),
-        ));
-    }
     let (q, qd) = map.state(&active.x);
     applies::<R, NS, US, NF, UF>(&search.model, &q)?;
-    let step = search
-        .step_with_flight(
-            (q, qd),
-            &mut Scheduled { schedule },
-            SVector::zeros(),
-            0.0,
-            0.0,
-            &mut crate::sim::hybrid::NoRecord,
-        )
-        .map_err(|f| bad(format!("its step fails: {f}")))?;
-    let summary = map.summary(&step);
-    let residual = crate::sim::deviation::dist(&summary.x_next, &active.x);
-    if !(residual <= ACTIVE_GAIT_RESIDUAL) {
-        return Err(bad(format!(
-            "its step is not periodic: |P(x) - x| = {residual:.2e} > {ACTIVE_GAIT_RESIDUAL:e}"
-        )));
-    }
-    let d = map.dim();
-    let e = search
-        .evaluate(&active.x, schedule, true, &[])
-        .map_err(|f| bad(format!("its derivatives: {f}")))?;
-    let jacobian = e.d_x_next.columns(0, d).into_owned();
-    gains.validate(NS, summary.stance_duration)?;
+    let stance = gait.step.stance_duration;
+    gains.validate(NS, stance)?;
+    let schedule = &active.schedule;
     let input = |t: f64| SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, t));
     let reference = Reference::open_loop(
         &search.model,
-        (q, qd, summary.stance_duration),
+        (q, qd, stance),
         &input,
-        3.0 * summary.stance_duration,
+        3.0 * stance,
         &search.tol,
         search.integrator.method(true),
     )?;
-    Ok((
-        Gait::new(active.x.clone(), residual, summary, jacobian, 0),
-        reference,
-    ))
+    Ok((gait, reference))
 }
 
 /// Everything a controlled experiment needs, set up once.

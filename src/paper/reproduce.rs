@@ -703,8 +703,9 @@ where
 {
     let t0 = std::time::Instant::now();
     let values = entry.params_with(&[])?;
-    let setup =
-        crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(&values, methods, None)?;
+    let setup = crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(
+        &values, methods, None,
+    )?;
     let search = regions_search(quick, directions);
     let regions = crate::experiments::regions::regions(&setup, &search, |_| {});
     let list = |v: &[f64], k: f64| {

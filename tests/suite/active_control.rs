@@ -56,14 +56,20 @@ fn the_active_gait_is_a_fixed_point_of_the_controlled_map_at_zero_correction() {
     let residual = dist(&step.x_next, &g.x);
     eprintln!("|P(x*, 0) - x*| = {residual:e}");
     assert!(residual < 1e-8, "{residual:e}");
-    // without the schedule (the passive gait's controlled map) the same state is far from periodic
+    // without the schedule (the passive gait's controlled map) the same state is far from
+    // periodic, or its step fails
     let passive = ControlledMap {
         map: &map,
         param: Parametrization::new::<Robot, 3, 3, 4, 1>(1, g.stance_duration),
     };
-    let off = dist(&passive.apply(&g.x, &vec![0.0; m]).unwrap().x_next, &g.x);
-    eprintln!("without the schedule: {off:e}");
-    assert!(off > 1e-3, "{off:e}");
+    match passive.apply(&g.x, &vec![0.0; m]) {
+        Ok(s) => {
+            let off = dist(&s.x_next, &g.x);
+            eprintln!("without the schedule: {off:e}");
+            assert!(off > 1e-3, "{off:e}");
+        }
+        Err(f) => eprintln!("without the schedule the step fails: {f}"),
+    }
     // a constant correction moves the step off the gait (the parameters are applied)
     let mut u = vec![0.0; m];
     u[0] = 1.0;
@@ -103,14 +109,21 @@ fn a_and_b_about_the_active_gait_equal_central_differences() {
             ea < 1e-6 && eb < bound,
             "A {ea:e}, B {eb:e} (bound {bound:e})"
         );
-        assert!(var.fixed_point_residual < 1e-8, "{}", var.fixed_point_residual);
-        // A is the active gait's own ∂P/∂x under its schedule, not the passive map's
-        let passive = ControlledMap {
-            map: &map,
-            param: Parametrization::new::<Robot, 3, 3, 4, 1>(intervals, g.stance_duration),
+        assert!(
+            var.fixed_point_residual < 1e-8,
+            "{}",
+            var.fixed_point_residual
+        );
+        // A is the active gait's own ∂P/∂x under its schedule (as the controlled runs of
+        // `stride ftc --active-gait` take it), not the passive map's
+        let start = stride::active::optimize::Start {
+            x: g.x.clone(),
+            schedule: g.schedule.clone(),
         };
-        let a_passive = linearize_variational(&passive, &g.x).unwrap().a;
-        assert!(relative(&a_passive, &var.a) > 1e-3);
+        let own = stride::control::active::scheduled_gait(&plant, &start).unwrap();
+        let ej = relative(&own.jacobian, &var.a);
+        eprintln!("against the gait's own Jacobian: {ej:e}");
+        assert!(ej < 1e-8, "{ej:e}");
     }
 }
 
@@ -120,14 +133,7 @@ fn the_lqr_about_the_4_m_s_active_gait_brings_a_half_percent_deviation_back() {
     let design_robot = robot();
     let map = BipedMap::new(&design_robot);
     let settings = LqrSettings::for_robot::<Robot, 3, 3, 4, 1>(5, 1);
-    let lqr = design_about(
-        &map,
-        &g.x,
-        g.stance_duration,
-        Some(&g.schedule),
-        &settings,
-    )
-    .unwrap();
+    let lqr = design_about(&map, &g.x, g.stance_duration, Some(&g.schedule), &settings).unwrap();
     let open = lqr
         .lin
         .open_loop_multipliers
@@ -147,7 +153,7 @@ fn the_lqr_about_the_4_m_s_active_gait_brings_a_half_percent_deviation_back() {
     let run = run_lqr(&pmap, &lqr, &x0, 10, None);
     assert!(run.failure.is_none(), "{:?}", run.failure);
     let errs: Vec<f64> = run.steps.iter().map(|s| s.touchdown_error_norm).collect();
-    eprintln!("start {:e}, errors {errs:e?}", run.start_error_norm);
+    eprintln!("start {:e}, errors {errs:?}", run.start_error_norm);
     assert_eq!(run.steps.len(), 10);
     assert!(
         run.final_error_norm() < 1e-2 * run.start_error_norm,

@@ -97,7 +97,13 @@ pub fn lqr_setup(
     };
     let setup = robot
         .lqr()
-        .lqr_setup(robot.entry(), &values, o.run.speed, active.as_ref(), &settings)
+        .lqr_setup(
+            robot.entry(),
+            &values,
+            o.run.speed,
+            active.as_ref(),
+            &settings,
+        )
         .map_err(|e| match &o.active_gait {
             Some(file) => format!("--active-gait {}: {e}", file.display()),
             None => e.to_string(),
