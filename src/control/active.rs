@@ -66,7 +66,8 @@ where
         .map_err(|f| bad(format!("its step fails: {f}")))?;
     let summary = map.summary(&step);
     let residual = crate::sim::deviation::dist(&summary.x_next, &active.x);
-    if !(residual <= ACTIVE_GAIT_RESIDUAL) {
+    // a NaN residual is refused too
+    if residual.is_nan() || residual > ACTIVE_GAIT_RESIDUAL {
         return Err(bad(format!(
             "its step is not periodic under its schedule: |P(x) - x| = {residual:.2e} > {ACTIVE_GAIT_RESIDUAL:e}"
         )));
