@@ -4,8 +4,9 @@
 //! One solve ([`solve_at`]) runs the SQP of [`crate::active::sqp`] on the program of
 //! [`crate::active::problem`] from a start, then re-simulates the step with the ordinary
 //! simulator at [`ActiveOptions::check_samples`] instants per phase. Where a path constraint
-//! fails between the marks, the worst instants become marks and the program is solved again
-//! (at most [`ActiveOptions::refinements`] times). The family ([`continue_to`]) steps the
+//! fails between the marks, the instants where the violation peaks (each local maximum beyond
+//! the tolerance) become marks and the program is solved again (at most
+//! [`ActiveOptions::refinements`] times). The family ([`continue_to`]) steps the
 //! speed from the start's towards the target, each solve warm-started from the last (its
 //! schedule regridded to the new stance), halving the step where a solve fails.
 
@@ -250,8 +251,37 @@ fn uniform_marks(n: usize) -> Vec<f64> {
 /// The worst violation of the path constraints along a check, relative to its scale, and the
 /// stance fraction where it is.
 fn worst_violation(c: &Check, l: &Limits, weight: f64) -> (f64, f64) {
+    sample_violations(c, l, weight)
+        .into_iter()
+        .fold(
+            (f64::NEG_INFINITY, 0.0),
+            |w, v| if v.0 > w.0 { v } else { w },
+        )
+}
+
+/// The instants where a check's violation has a local maximum above `tolerance`, as stance
+/// fractions, worst first. Where a constraint is active over much of the stance, the check
+/// breaks it between every pair of marks: each such bump is its own local maximum, and marking
+/// only the worst moves the worst to the next bump at each refinement.
+fn violated_peaks(c: &Check, l: &Limits, weight: f64, tolerance: f64) -> Vec<(f64, f64)> {
+    let v = sample_violations(c, l, weight);
+    let mut peaks: Vec<(f64, f64)> = (0..v.len())
+        .filter(|&i| {
+            v[i].0 > tolerance
+                && (i == 0 || v[i].0 >= v[i - 1].0)
+                && (i + 1 == v.len() || v[i].0 > v[i + 1].0)
+        })
+        .map(|i| v[i])
+        .collect();
+    peaks.sort_by(|a, b| b.0.total_cmp(&a.0));
+    peaks
+}
+
+/// Each stance sample's worst violation of the path constraints (relative to its scale) and
+/// its stance fraction.
+fn sample_violations(c: &Check, l: &Limits, weight: f64) -> Vec<(f64, f64)> {
     let ts = c.stance_duration;
-    let mut worst = (f64::NEG_INFINITY, 0.0);
+    let mut out = Vec::with_capacity(c.stance.len());
     for s in &c.stance {
         let mut v = (l.min_normal - s.normal) / weight;
         if l.friction.is_finite() {
@@ -267,11 +297,9 @@ fn worst_violation(c: &Check, l: &Limits, weight: f64) -> (f64, f64) {
         if !v.is_finite() {
             v = f64::INFINITY;
         }
-        if v > worst.0 {
-            worst = (v, if ts > 0.0 { s.t / ts } else { 0.0 });
-        }
+        out.push((v, if ts > 0.0 { s.t / ts } else { 0.0 }));
     }
-    worst
+    out
 }
 
 /// The margins of a check.
@@ -416,10 +444,12 @@ pub fn solve_at(
                 });
             }
             refinements += 1;
-            // the worst instant becomes a mark (one: marks closer than the check's spacing
+            // the worst instant becomes a mark, and so does every other local maximum of the
+            // violation that is not next to a mark (marks closer than the check's spacing
             // would give nearly parallel rows, which the QP cannot tell apart)
             let spacing = 1.0 / (o.check_samples.max(2) - 1) as f64;
-            if problem.marks.iter().any(|m| (m - at).abs() < 0.5 * spacing) {
+            let near = |marks: &[f64], t: f64| marks.iter().any(|m| (m - t).abs() < 0.5 * spacing);
+            if near(&problem.marks, at) {
                 return Err(ActiveError::CheckFailed {
                     speed,
                     reason: format!(
@@ -428,7 +458,11 @@ pub fn solve_at(
                     ),
                 });
             }
-            problem.marks.push(at);
+            for (_, t) in violated_peaks(&check, &limits, weight, o.check_tolerance) {
+                if !near(&problem.marks, t) {
+                    problem.marks.push(t);
+                }
+            }
             problem.marks.sort_by(f64::total_cmp);
             continue;
         }
