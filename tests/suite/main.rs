@@ -5,6 +5,7 @@
 
 mod active;
 mod active_control;
+mod active_robots;
 mod biped_events;
 mod bounded;
 mod cli;
