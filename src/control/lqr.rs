@@ -388,6 +388,7 @@ where
             .collect(),
         stance_marks: Vec::new(),
         mark_minimum_of: None,
+        flight_marks: Vec::new(),
     };
     let (q, qd) = cmap.map.state(x_star);
     let sens = cmap.map.robot.step_sensitivity(

@@ -355,6 +355,7 @@ where
             breakpoints: Vec::new(),
             stance_marks: Vec::new(),
             mark_minimum_of: None,
+            flight_marks: Vec::new(),
         };
         let sens =
             self.robot

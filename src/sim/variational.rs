@@ -307,11 +307,14 @@ pub struct Directions<'a, const NS: usize, const US: usize, const UF: usize> {
     /// instant of that minimum (appended after [`Directions::stance_marks`]; its derivative
     /// is the envelope's, as the coordinate's rate is zero there).
     pub mark_minimum_of: Option<usize>,
+    /// Fractions `s ∈ [0, 1]` of the flight duration (ascending) at which
+    /// [`StepSensitivity::flight_marks`] gives the flight state and its derivatives.
+    pub flight_marks: Vec<f64>,
 }
 
-/// The stance state at one mark `t = s T` (a fixed fraction `s` of the stance duration `T`)
-/// and its derivatives along each direction, counting the move of `t` with `T`:
-/// `δy(sT) = Φ(t) δ₀ + ẏ(t) s δT`.
+/// The state at one mark `t = s T` of a phase (a fixed fraction `s` of the phase's duration
+/// `T`, in the phase's own time) and its derivatives along each direction, counting the move
+/// of `t` with `T`: `δy(sT) = Φ(t) δ₀ + ẏ(t) s δT`.
 #[derive(Clone, Debug)]
 pub struct StanceMark<const N: usize> {
     /// The fraction `s`.
@@ -341,6 +344,8 @@ pub struct StepSensitivity<const NS: usize, const NF: usize> {
     pub step_vector: Vec<Vector2<f64>>,
     /// The stance at each of [`Directions::stance_marks`].
     pub marks: Vec<StanceMark<NS>>,
+    /// The flight at each of [`Directions::flight_marks`] (times from the takeoff).
+    pub flight_marks: Vec<StanceMark<NF>>,
     /// `∂(q, q̇)⁻/∂p` of the flight's end at touchdown (before the touchdown's map), per
     /// direction.
     pub touchdown: Vec<State<NF, 2>>,
@@ -520,7 +525,7 @@ where
             not_differentiable(t_to, "the takeoff map's derivative", y_to.as_slice())
         })?;
         let (mut flight, shift_to) = through_event::<NS, NF>(&lift, &directions);
-        let flight_duration =
+        let (flight_duration, flight_marks) =
             self.flight_directions(flight_input, dirs, (&rec, &step), &mut flight)?;
         // ---- touchdown
         let (qf, qdf) = step.touchdown_flight;
@@ -538,6 +543,7 @@ where
             flight_duration,
             step_vector,
             marks,
+            flight_marks,
             touchdown: flight,
         })
     }
@@ -631,14 +637,15 @@ where
 
     /// Carries the flight's `directions` along the recorded flight of `step` under the held
     /// `flight_input` and through the touchdown's saltation (to just before the touchdown
-    /// map): each direction's `∂(flight duration)/∂p`.
+    /// map): each direction's `∂(flight duration)/∂p`, and the flight at the flight marks of
+    /// `dirs` (each moved with the flight duration).
     fn flight_directions(
         &self,
         flight_input: SVector<f64, UF>,
         dirs: &Directions<'_, NS, US, UF>,
         (rec, step): (&Collect<NS, NF>, &Step<NS, NF>),
         flight: &mut [State<NF, 2>],
-    ) -> Result<Vec<f64>, Failure> {
+    ) -> Result<(Vec<f64>, Vec<StanceMark<NF>>), Failure> {
         let model = &self.model;
         let mut flight_field = |_t: f64,
                                 y: &State<NF, 2>,
@@ -660,12 +667,28 @@ where
         };
         let pieces_f: Vec<(f64, f64)> = rec.flight.iter().map(|d| (d.t0, d.t1())).collect();
         let t_fl = step.stance_duration;
-        propagate(
+        let mark_times: Vec<f64> = dirs
+            .flight_marks
+            .iter()
+            .map(|s| s * step.flight_duration)
+            .collect();
+        let mut marks: Vec<StanceMark<NF>> = Vec::with_capacity(mark_times.len());
+        propagate_marked(
             &pieces_f,
             &|i, t| rec.flight[i].at(t),
             &[],
+            &mark_times,
             &mut flight_field,
             flight,
+            &mut |j, y, d| {
+                marks.push(StanceMark {
+                    fraction: dirs.flight_marks[j],
+                    t: mark_times[j],
+                    state: *y,
+                    rate: State::zeros(),
+                    directions: d.to_vec(),
+                })
+            },
         )
         .map_err(|t| not_differentiable(t_fl + t, "the flight's Jacobian is not finite", &[]))?;
         // the touchdown's saltation
@@ -677,8 +700,20 @@ where
         let rate_f = join::<NF>(&qdf, &qdd);
         let g = R::Touchdown::guard_gradient(model, &qf, &qdf);
         let t_end = t_fl + step.flight_duration;
-        saltation(&join::<NF>(&g.q, &g.qd), &rate_f, flight)
-            .ok_or_else(|| not_differentiable(t_end, "the touchdown grazes", y_td.as_slice()))
+        let flight_duration = saltation(&join::<NF>(&g.q, &g.qd), &rate_f, flight)
+            .ok_or_else(|| not_differentiable(t_end, "the touchdown grazes", y_td.as_slice()))?;
+        // each mark moves with the flight duration: δy(sT) += ẏ(sT) s δT
+        for m in &mut marks {
+            let (q, qd) = split::<NF>(&m.state);
+            m.rate = match R::Flight::dynamics(model, &q, &qd).acceleration(&qd, &flight_input) {
+                Some(qdd) => join::<NF>(&qd, &qdd),
+                None => State::from_element(f64::NAN),
+            };
+            for (d, dt) in m.directions.iter_mut().zip(&flight_duration) {
+                *d += m.rate * (m.fraction * dt);
+            }
+        }
+        Ok((flight_duration, marks))
     }
 }
 
