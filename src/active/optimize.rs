@@ -9,7 +9,7 @@
 //! speed from the start's towards the target, each solve warm-started from the last (its
 //! schedule regridded to the new stance), halving the step where a solve fails.
 
-use crate::active::problem::{input_scales, GaitProblem, Limits};
+use crate::active::problem::{input_scales, Cost, GaitProblem, Limits};
 use crate::active::schedule::Schedule;
 use crate::active::sqp::{solve, Kkt, SqpError, SqpOptions};
 use crate::active::step::{ActiveMap, Check};
@@ -50,11 +50,13 @@ pub struct ActiveOptions {
     pub speed_step: f64,
     /// Bound on the continuation's solves.
     pub max_solves: usize,
+    /// What each solve minimizes.
+    pub cost: Cost,
 }
 
 impl Default for ActiveOptions {
     /// 9 nodes, 21 marks, passive flight, the model file's limits, 1000 check samples,
-    /// 3 refinements at 1e-6, speed steps from 0.5 m/s, at most 60 solves.
+    /// 3 refinements at 1e-6, speed steps from 0.5 m/s, at most 60 solves, least effort.
     fn default() -> Self {
         ActiveOptions {
             nodes: 9,
@@ -71,6 +73,7 @@ impl Default for ActiveOptions {
             check_tolerance: 1e-6,
             speed_step: 0.5,
             max_solves: 60,
+            cost: Cost::Effort,
         }
     }
 }
@@ -153,8 +156,15 @@ pub struct ActiveGait {
     pub speed: f64,
     /// Flight inputs held at zero.
     pub passive_flight: bool,
-    /// `∫ Σ (uᵢ/sᵢ)² dt` over the step, s.
+    /// What was minimized.
+    pub cost_function: Cost,
+    /// The program's cost at the optimum: `∫ Σ (uᵢ/sᵢ)² dt` over the step, s, for
+    /// [`Cost::Effort`]; the smoothed cost of transport of the quadrature for
+    /// [`Cost::Transport`].
     pub cost: f64,
+    /// The mechanical cost of transport of the re-simulated step, whatever was minimized:
+    /// `∫ Σᵢ |uᵢ (Bᵀq̇)ᵢ| dt / (m g L)` ([`Check::absolute_work`], unsmoothed).
+    pub cost_of_transport: f64,
     /// The input scales `sᵢ` of the cost (stance, then flight).
     pub input_scales: Vec<f64>,
     /// `‖P(x) − x‖∞` of the re-simulated step.
@@ -334,7 +344,14 @@ pub fn grid_for(
     Schedule::zero(0.98 * stance_duration, nodes, stance_inputs, flight_inputs)
 }
 
+/// The SQP's iteration bound of a cost-of-transport solve, as a multiple of the effort's: the
+/// quasi-Newton model converges more slowly on the smoothed |p|, whose curvature is large
+/// where a power changes sign.
+pub const TRANSPORT_ITERATIONS: usize = 4;
+
 /// The optimal gait at `speed` from `start`: SQP, re-simulation, refinement (module docs).
+/// For [`Cost::Transport`] the solve starts from the least-effort gait at `speed` (solved
+/// from `start` first; from `start` itself if that fails).
 /// `progress` sees each SQP iteration's `(iteration, cost, KKT)`.
 pub fn solve_at(
     map: &dyn ActiveMap,
@@ -365,14 +382,27 @@ pub fn solve_at(
         limits: limits.clone(),
         stance_scale: input_scales(&limits.stance, weight),
         flight_scale: input_scales(&limits.flight, weight),
+        cost: o.cost,
         evaluations: 0,
     };
     let mut z = problem.pack(&start.x, &grid);
+    let mut sqp = o.sqp.clone();
+    if o.cost == Cost::Transport {
+        // the least-effort gait first: a passive start has every power at the kink of
+        // |p| (u = 0), where the smoothed cost's curvature is 1/ε and the first QPs fail
+        problem.cost = Cost::Effort;
+        let hessian = initial_hessian(&problem);
+        if let Ok(s) = solve(&mut problem, &z, hessian, &o.sqp, |_, _, _| {}) {
+            z = s.z;
+        }
+        problem.cost = Cost::Transport;
+        sqp.max_iterations *= TRANSPORT_ITERATIONS;
+    }
     let mut refinements = 0;
     loop {
         let hessian = initial_hessian(&problem);
         let solution =
-            solve(&mut problem, &z, hessian, &o.sqp, &mut progress).map_err(|e| match e {
+            solve(&mut problem, &z, hessian, &sqp, &mut progress).map_err(|e| match e {
                 SqpError::Start(f) => ActiveError::Start(f),
                 SqpError::Qp { error, .. } => ActiveError::Qp {
                     speed,
@@ -452,7 +482,9 @@ pub fn solve_at(
             flight_inputs: map.flight_inputs().iter().map(|s| s.to_string()).collect(),
             speed: check.step_length / duration,
             passive_flight: o.passive_flight,
+            cost_function: o.cost,
             cost: solution.point.f,
+            cost_of_transport: check.absolute_work() / (weight * check.step_length),
             input_scales: scales,
             residual,
             stance_duration: check.stance_duration,
@@ -476,7 +508,7 @@ pub fn solve_at(
 
 /// The start of the SQP's Hessian model: the effort's own curvature `2 ∫ φₖ² dt ≈ (4/3) Δt`
 /// on each coefficient (hat `φₖ`, node spacing `Δt`), and 1e-2 on the rest.
-fn initial_hessian(p: &GaitProblem<'_>) -> DMatrix<f64> {
+pub fn initial_hessian(p: &GaitProblem<'_>) -> DMatrix<f64> {
     let n = p.dim();
     let d = p.dim_x();
     let spacing = p.grid.horizon / (p.grid.nodes - 1) as f64;

@@ -1,8 +1,9 @@
 //! The optimal periodic gait as a nonlinear program over `z = [x; c; f]` (section state,
 //! stance coefficients, flight inputs), in scaled variables (inputs over their scale):
 //!
-//! - cost `∫ Σᵢ (uᵢ/sᵢ)² dt` over the step (stance and flight), `sᵢ` the input's scale
-//!   ([`input_scales`]);
+//! - cost ([`Cost`]) either the effort `∫ Σᵢ (uᵢ/sᵢ)² dt` over the step (stance and flight),
+//!   `sᵢ` the input's scale ([`input_scales`]), or the mechanical cost of transport
+//!   `∫ Σᵢ |uᵢ (Bᵀq̇)ᵢ| dt / (m g L)` (smoothed: [`WorkQuadrature`]);
 //! - equalities: periodicity `P(x, c, f) − x = 0` and the speed `L / (T_s + T_f) − V = 0`;
 //! - at each stance mark: `N ≥ N_min`, `|F_t| ≤ μ N`, `|τ_ankle| ≤ (L_foot/2) N` (the ZMP on
 //!   the foot, eq. 25) and the spring coordinate `≥ b_min`, each over its scale (the weight,
@@ -13,7 +14,7 @@
 
 use crate::active::schedule::Schedule;
 use crate::active::sqp::{Point, Problem};
-use crate::active::step::{ActiveMap, Evaluation, Quantity};
+use crate::active::step::{ActiveMap, Evaluation, Quantity, WorkQuadrature};
 use crate::sim::hybrid::Failure;
 use nalgebra::{DMatrix, DVector};
 
@@ -60,6 +61,41 @@ impl Limits {
 /// the touchdown by at most 10 ms).
 pub const DEFAULT_MIN_TOUCHDOWN_SPEED: f64 = 0.1;
 
+/// What the program minimizes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Cost {
+    /// `∫ Σᵢ (uᵢ/sᵢ)² dt` over the step, s.
+    #[default]
+    Effort,
+    /// The mechanical cost of transport: the actuators' absolute work over the step
+    /// `∫ Σᵢ |uᵢ (Bᵀq̇)ᵢ| dt` per weight and step length, `/(m g L)` (dimensionless), with
+    /// `|p|` smoothed as [`WorkQuadrature`] says, `ε` = [`TRANSPORT_SMOOTHING`] × m g × 1 m/s.
+    Transport,
+}
+
+impl Cost {
+    /// Its name on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Cost::Effort => "effort",
+            Cost::Transport => "transport",
+        }
+    }
+}
+
+/// The smoothing power of the cost of transport's `|p| ≈ √(p² + ε²) − ε`, as a fraction of
+/// the weight times 1 m/s (on the paper's robot ε ≈ 0.2 W, against actuator powers of tens to
+/// hundreds of W). The smoothed work is below the true one by less than `ε` per actuator and
+/// second: less than 1e-3 × (inputs) / V of the cost of transport at speed V (m/s). Smaller
+/// values sharpen the curvature `1/ε` where a power changes sign, which the quadrature's nodes
+/// and the SQP's quasi-Newton model resolve worse.
+pub const TRANSPORT_SMOOTHING: f64 = 1e-3;
+
+/// Pieces of the stance (and of an active flight) in the cost of transport's quadrature: three
+/// Gauss–Legendre nodes each ([`WorkQuadrature::gauss`]).
+pub const TRANSPORT_PIECES: usize = 16;
+
 /// Each input's scale: its limit, or where it has none the robot's weight (for a force, N)
 /// or the weight times 1 m (for a torque, N m).
 pub fn input_scales(limits: &[f64], weight: f64) -> Vec<f64> {
@@ -87,6 +123,8 @@ pub struct GaitProblem<'a> {
     pub stance_scale: Vec<f64>,
     /// Flight input scales.
     pub flight_scale: Vec<f64>,
+    /// What is minimized.
+    pub cost: Cost,
     /// Evaluations so far.
     pub evaluations: usize,
 }
@@ -159,8 +197,43 @@ impl GaitProblem<'_> {
         v
     }
 
+    /// The quadrature of the actuators' work, for the cost of transport.
+    pub fn work_quadrature(&self) -> Option<WorkQuadrature> {
+        (self.cost == Cost::Transport).then(|| {
+            WorkQuadrature::gauss(
+                TRANSPORT_SMOOTHING * self.map.section().weight(),
+                TRANSPORT_PIECES,
+                if self.passive_flight {
+                    0
+                } else {
+                    TRANSPORT_PIECES
+                },
+            )
+        })
+    }
+
     /// The cost and its gradient (in unscaled variables) of an evaluation.
     fn cost(&self, s: &Schedule, e: &Evaluation) -> (f64, Vec<f64>) {
+        match (self.cost, &e.work) {
+            (Cost::Transport, Some(w)) => {
+                // W / (m g L): δ = (δW − CoT m g δL) / (m g L)
+                let mg = self.map.section().weight();
+                let l = e.step_length.value;
+                let cot = w.value / (mg * l);
+                let grad = w
+                    .gradient
+                    .iter()
+                    .zip(&e.step_length.gradient)
+                    .map(|(dw, dl)| (dw - cot * mg * dl) / (mg * l))
+                    .collect();
+                (cot, grad)
+            }
+            _ => self.effort(s, e),
+        }
+    }
+
+    /// The effort and its gradient (in unscaled variables) of an evaluation.
+    fn effort(&self, s: &Schedule, e: &Evaluation) -> (f64, Vec<f64>) {
         let n = self.dim();
         let d = self.dim_x();
         let w: Vec<f64> = self.stance_scale.iter().map(|v| 1.0 / (v * v)).collect();
@@ -271,9 +344,10 @@ impl Problem for GaitProblem<'_> {
     fn evaluate(&mut self, z: &[f64]) -> Result<Point, Failure> {
         self.evaluations += 1;
         let (x, s) = self.unpack(z);
+        let work = self.work_quadrature();
         let e = self
             .map
-            .evaluate(&x, &s, self.passive_flight, &self.marks)?;
+            .evaluate(&x, &s, self.passive_flight, &self.marks, work.as_ref())?;
         let n = self.dim();
         let d = self.dim_x();
         let chain = self.variable_scale();

@@ -7,6 +7,12 @@
 //!
 //! The decision vector is `z = [x; c; f]`: the section state, the stance coefficients
 //! ([`Schedule::stance`], node-major) and, unless the flight is passive, the flight inputs.
+//!
+//! On request ([`WorkQuadrature`]) the evaluation also gives the actuators' absolute
+//! mechanical work `∫ Σᵢ |uᵢ (Bᵀq̇)ᵢ| dt` over the step (`Bᵀq̇` is the rate of each actuator's
+//! virtual-work coordinate, from the generated input matrix `B(q)` of each phase), smoothed
+//! and by a quadrature at fixed fractions of each phase, with its gradient from the states'
+//! sensitivities at the quadrature's nodes.
 
 use crate::active::schedule::Schedule;
 use crate::gaits::poincare::PoincareMap;
@@ -78,6 +84,97 @@ pub struct MarkValues {
     pub at_spring_minimum: bool,
 }
 
+/// How [`ActiveMap::evaluate`] integrates the actuators' absolute mechanical work
+/// `W = ∫ Σᵢ |pᵢ| dt`, `pᵢ = uᵢ (Bᵀq̇)ᵢ` the power of actuator `i`: `|p|` is replaced by the
+/// smooth `ψ(p) = √(p² + ε²) − ε` (zero at `p = 0`, below `|p|` by less than `ε`, with
+/// curvature `1/ε` at `p = 0` instead of a kink the SQP's derivatives cannot see), and the
+/// integral by a composite Gauss–Legendre rule on each phase's fractions (fixed fractions of
+/// the phase's duration, so the rule's nodes are marks of the variational equations).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WorkQuadrature {
+    /// The smoothing power `ε`, W.
+    pub smoothing: f64,
+    /// The stance rule: `(fraction, weight)`, the weights summing to 1.
+    pub stance: Vec<(f64, f64)>,
+    /// The flight rule (empty for a passive flight, whose work is zero).
+    pub flight: Vec<(f64, f64)>,
+}
+
+impl WorkQuadrature {
+    /// Three-point Gauss–Legendre on `stance_pieces` equal pieces of the stance and on
+    /// `flight_pieces` of the flight (exact for each piece's quintics; the stance input's kinks
+    /// at the nodes fall inside pieces, where the rule is of second order).
+    pub fn gauss(smoothing: f64, stance_pieces: usize, flight_pieces: usize) -> WorkQuadrature {
+        let rule = |pieces: usize| -> Vec<(f64, f64)> {
+            let r = (0.6f64).sqrt();
+            let nodes = [
+                (0.5 * (1.0 - r), 5.0 / 18.0),
+                (0.5, 8.0 / 18.0),
+                (0.5 * (1.0 + r), 5.0 / 18.0),
+            ];
+            let h = 1.0 / pieces.max(1) as f64;
+            (0..pieces)
+                .flat_map(|k| nodes.iter().map(move |(x, w)| ((k as f64 + x) * h, w * h)))
+                .collect()
+        };
+        WorkQuadrature {
+            smoothing,
+            stance: rule(stance_pieces),
+            flight: if flight_pieces == 0 {
+                Vec::new()
+            } else {
+                rule(flight_pieces)
+            },
+        }
+    }
+}
+
+/// `ψ(p) = √(p² + ε²) − ε` and `ψ'(p)` ([`WorkQuadrature`]).
+fn smooth_abs(p: f64, eps: f64) -> (f64, f64) {
+    let r = p.hypot(eps);
+    (r - eps, p / r)
+}
+
+/// The smoothed power `Σᵢ ψ(uᵢ (Bᵀq̇)ᵢ)` of phase `P` at `(q, q̇)` under `u`, and its gradient
+/// in `[q; q̇; u]` (from the generated `B` and `∂B/∂q`).
+fn phase_power<P: Phase<N, U>, const N: usize, const U: usize>(
+    model: &P::Model,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    u: &SVector<f64, U>,
+    eps: f64,
+) -> (f64, Vec<f64>) {
+    let (d, der) = P::derivatives(model, q, qd);
+    let rate = d.input.transpose() * qd;
+    let mut total = 0.0;
+    let mut grad = vec![0.0; 2 * N + U];
+    for i in 0..U {
+        let (v, slope) = smooth_abs(u[i] * rate[i], eps);
+        total += v;
+        if let Some(db) = &der.input {
+            for (k, dbk) in db.iter().enumerate() {
+                grad[k] += slope * u[i] * dbk.column(i).dot(qd);
+            }
+        }
+        for r in 0..N {
+            grad[N + r] += slope * u[i] * d.input[(r, i)];
+        }
+        grad[2 * N + i] += slope * rate[i];
+    }
+    (total, grad)
+}
+
+/// `Σᵢ |uᵢ (Bᵀq̇)ᵢ|` of phase `P` at `(q, q̇)` under `u`, W: the actuators' absolute power.
+fn absolute_power<P: Phase<N, U>, const N: usize, const U: usize>(
+    model: &P::Model,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    u: &SVector<f64, U>,
+) -> f64 {
+    let rate = P::dynamics(model, q, qd).input.transpose() * qd;
+    (0..U).map(|i| (u[i] * rate[i]).abs()).sum()
+}
+
 /// One step under a schedule, with derivatives in `z`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Evaluation {
@@ -96,6 +193,9 @@ pub struct Evaluation {
     /// The touchdown guard's crossing speed (its rate at touchdown, positive in its declared
     /// direction; guard units per second), and its gradient.
     pub touchdown_speed: Quantity,
+    /// The actuators' smoothed absolute work over the step, J ([`WorkQuadrature`]), where
+    /// it was asked for.
+    pub work: Option<Quantity>,
 }
 
 /// One densely sampled instant of a re-simulated step.
@@ -113,6 +213,8 @@ pub struct CheckSample {
     pub zmp: f64,
     /// The spring coordinate (stance; 0 in flight or without one).
     pub spring: f64,
+    /// The actuators' absolute power `Σᵢ |uᵢ (Bᵀq̇)ᵢ|` there, W.
+    pub power: f64,
 }
 
 /// A step re-simulated by the ordinary simulator under a schedule and sampled densely.
@@ -134,6 +236,19 @@ pub struct Check {
     pub touchdown_speed: f64,
 }
 
+impl Check {
+    /// The actuators' absolute work over the step, J: the trapezoidal rule on the samples'
+    /// [`CheckSample::power`] (unsmoothed).
+    pub fn absolute_work(&self) -> f64 {
+        let trapezoid = |s: &[CheckSample]| -> f64 {
+            s.windows(2)
+                .map(|w| 0.5 * (w[1].t - w[0].t) * (w[0].power + w[1].power))
+                .sum()
+        };
+        trapezoid(&self.stance) + trapezoid(&self.flight)
+    }
+}
+
 /// A running robot's active step: what the optimizer of [`crate::active`] asks.
 pub trait ActiveMap: Sync {
     /// The robot's passive Poincaré map (names, roles, warm starts).
@@ -147,13 +262,15 @@ pub trait ActiveMap: Sync {
     /// The stance start `[q q̇]` of a section state (flattened: q then q̇).
     fn stance_start(&self, x: &[f64]) -> Vec<f64>;
     /// The step from `x` under `schedule`, with derivatives in `z` (flight inputs free unless
-    /// `passive_flight`), at the stance fractions `marks`.
+    /// `passive_flight`), at the stance fractions `marks`; with the actuators' work by `work`
+    /// where given.
     fn evaluate(
         &self,
         x: &[f64],
         schedule: &Schedule,
         passive_flight: bool,
         marks: &[f64],
+        work: Option<&WorkQuadrature>,
     ) -> Result<Evaluation, Failure>;
     /// The step from `x` under `schedule`, re-simulated (no variational equations) and sampled
     /// at `samples` equally spaced instants per phase.
@@ -265,6 +382,82 @@ where
         Some((centre, jac.row(0).iter().copied().collect()))
     }
 
+    /// The smoothed work of [`WorkQuadrature`] and its gradient in `z`: on each phase of
+    /// duration `T`, `W = T Σⱼ wⱼ φ(y(sⱼT), u(sⱼT))`, so `δW = δT Σⱼ wⱼ φⱼ + T Σⱼ wⱼ δφⱼ`, with
+    /// `δy(sⱼT)` from the marks (which count their move with `T`) and `δu` from the schedule.
+    fn work_quantity(
+        &self,
+        w: &WorkQuadrature,
+        schedule: &Schedule,
+        sens: &crate::sim::variational::StepSensitivity<NS, NF>,
+        stance_nodes: &[crate::sim::variational::StanceMark<NS>],
+        (flight_u, flight_input): (SVector<f64, UF>, &dyn Fn(usize) -> SVector<f64, UF>),
+        offset: usize,
+    ) -> Result<Quantity, Failure> {
+        let nz = sens.stance_duration.len();
+        let ts = sens.step.stance_duration;
+        let tf = sens.step.flight_duration;
+        let mut value = 0.0;
+        let mut gradient = vec![0.0; nz];
+        let (mut sum_s, mut sum_f) = (0.0, 0.0);
+        for (mk, &(_, weight)) in stance_nodes.iter().zip(&w.stance) {
+            let u = SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, mk.t));
+            let (q, qd) = split::<NS>(&mk.state);
+            let (phi, partials) =
+                phase_power::<R::Stance, NS, US>(&self.model, &q, &qd, &u, w.smoothing);
+            sum_s += weight * phi;
+            let du: Vec<Vec<f64>> = (0..US)
+                .map(|i| {
+                    Self::mark_input_gradient(
+                        schedule,
+                        i,
+                        mk.t,
+                        mk.fraction,
+                        &sens.stance_duration,
+                        offset,
+                    )
+                })
+                .collect();
+            for (k, g) in gradient.iter_mut().enumerate() {
+                let dy = mk.directions[k].as_slice();
+                let mut dphi: f64 = (0..2 * NS).map(|j| partials[j] * dy[j]).sum();
+                dphi += (0..US)
+                    .map(|i| partials[2 * NS + i] * du[i][k])
+                    .sum::<f64>();
+                *g += ts * weight * dphi;
+            }
+        }
+        value += ts * sum_s;
+        for (g, dt) in gradient.iter_mut().zip(&sens.stance_duration) {
+            *g += sum_s * dt;
+        }
+        for (mk, &(_, weight)) in sens.flight_marks.iter().zip(&w.flight) {
+            let (q, qd) = split::<NF>(&mk.state);
+            let (phi, partials) =
+                phase_power::<R::Flight, NF, UF>(&self.model, &q, &qd, &flight_u, w.smoothing);
+            sum_f += weight * phi;
+            for (k, g) in gradient.iter_mut().enumerate() {
+                let dy = mk.directions[k].as_slice();
+                let du = flight_input(k);
+                let mut dphi: f64 = (0..2 * NF).map(|j| partials[j] * dy[j]).sum();
+                dphi += (0..UF).map(|i| partials[2 * NF + i] * du[i]).sum::<f64>();
+                *g += tf * weight * dphi;
+            }
+        }
+        value += tf * sum_f;
+        for (g, dt) in gradient.iter_mut().zip(&sens.flight_duration) {
+            *g += sum_f * dt;
+        }
+        if !(value.is_finite() && gradient.iter().all(|g| g.is_finite())) {
+            return Err(Failure::NotDifferentiable {
+                t: 0.0,
+                reason: "the actuators' work is not finite".into(),
+                state: Vec::new(),
+            });
+        }
+        Ok(Quantity { value, gradient })
+    }
+
     /// `∂u(sT)/∂z_k` of stance input `i` at a mark: the hat weights of the coefficients at
     /// that time, plus the move of the time with the stance duration.
     fn mark_input_gradient(
@@ -313,6 +506,7 @@ where
         schedule: &Schedule,
         passive_flight: bool,
         marks: &[f64],
+        work: Option<&WorkQuadrature>,
     ) -> Result<Evaluation, Failure> {
         let map = PoincareMap::new(self);
         let d = map.dim();
@@ -352,13 +546,23 @@ where
             }
             du
         };
+        // the work's quadrature nodes follow the path marks (the spring's minimum comes last)
+        let mut stance_marks = marks.to_vec();
+        let mut flight_marks = Vec::new();
+        if let Some(w) = work {
+            stance_marks.extend(w.stance.iter().map(|(s, _)| *s));
+            if !passive_flight {
+                flight_marks.extend(w.flight.iter().map(|(s, _)| *s));
+            }
+        }
         let dirs = Directions {
             start,
             stance_input: &stance_input,
             flight_input: &flight_input,
             breakpoints: schedule.kinks(),
-            stance_marks: marks.to_vec(),
+            stance_marks,
             mark_minimum_of: R::ROLES.spring,
+            flight_marks,
         };
         let flight_u =
             SVector::<f64, UF>::from_fn(|i, _| schedule.flight.get(i).copied().unwrap_or(0.0));
@@ -377,8 +581,12 @@ where
             state: Vec::new(),
         };
         let roles: Roles = R::ROLES;
+        let n_work = work.map_or(0, |w| w.stance.len());
         let mut mark_values = Vec::with_capacity(sens.marks.len());
         for (index, mk) in sens.marks.iter().enumerate() {
+            if index >= marks.len() && index < marks.len() + n_work {
+                continue;
+            }
             let u = SVector::<f64, US>::from_fn(|i, _| schedule.stance_input(i, mk.t));
             let ((ft, n), partials) = self
                 .ground_gradient(&mk.state, &u)
@@ -436,6 +644,18 @@ where
                 at_spring_minimum: index >= marks.len(),
             });
         }
+        let work = work
+            .map(|w| {
+                self.work_quantity(
+                    w,
+                    schedule,
+                    &sens,
+                    &sens.marks[marks.len()..marks.len() + n_work],
+                    (flight_u, &flight_input),
+                    d,
+                )
+            })
+            .transpose()?;
         let (qf, qdf) = step.touchdown_flight;
         let (speed, partials) = self
             .crossing_gradient(&qf, &qdf, &flight_u)
@@ -472,6 +692,7 @@ where
                 gradient: sens.step_vector.iter().map(|v| v.x).collect(),
             },
             marks: mark_values,
+            work,
         })
     }
 
@@ -507,6 +728,7 @@ where
                 tangential: ft,
                 zmp: if nf != 0.0 { tau / nf } else { f64::INFINITY },
                 spring: roles.spring.map_or(0.0, |b| q[b]),
+                power: absolute_power::<R::Stance, NS, US>(&self.model, &q, &qd, &u),
             });
         }
         let tf = step.flight_duration;
@@ -514,14 +736,32 @@ where
         let touchdown_speed = self
             .crossing_speed(&qf, &qdf, &flight_u)
             .unwrap_or(f64::NAN);
+        let passive_flight = flight_u.iter().all(|v| *v == 0.0);
         let flight = (0..n)
-            .map(|j| CheckSample {
-                t: ts + tf * j as f64 / (n - 1) as f64,
-                u: flight_u.iter().copied().collect(),
-                normal: 0.0,
-                tangential: 0.0,
-                zmp: 0.0,
-                spring: 0.0,
+            .map(|j| {
+                let tj = tf * j as f64 / (n - 1) as f64;
+                let power = if passive_flight {
+                    0.0
+                } else {
+                    let y = if j == n - 1 {
+                        join::<NF>(&qf, &qdf)
+                    } else {
+                        at(&rec.flight, tj).unwrap_or_else(|| {
+                            join::<NF>(&step.takeoff_flight.0, &step.takeoff_flight.1)
+                        })
+                    };
+                    let (q, qd) = split::<NF>(&y);
+                    absolute_power::<R::Flight, NF, UF>(&self.model, &q, &qd, &flight_u)
+                };
+                CheckSample {
+                    t: ts + tj,
+                    u: flight_u.iter().copied().collect(),
+                    normal: 0.0,
+                    tangential: 0.0,
+                    zmp: 0.0,
+                    spring: 0.0,
+                    power,
+                }
             })
             .collect();
         Ok(Check {

@@ -290,7 +290,7 @@ where
     }
     let d = map.dim();
     let e = search
-        .evaluate(&active.x, schedule, true, &[])
+        .evaluate(&active.x, schedule, true, &[], None)
         .map_err(|f| bad(format!("its derivatives: {f}")))?;
     let jacobian = e.d_x_next.columns(0, d).into_owned();
     gains.validate(NS, summary.stance_duration)?;

@@ -4,7 +4,7 @@
 //! passive gait is feasible it is the optimum.
 
 use stride::active::optimize::{continue_to, passive_start, solve_at, ActiveOptions};
-use stride::active::problem::{input_scales, GaitProblem, Limits};
+use stride::active::problem::{input_scales, Cost, GaitProblem, Limits};
 use stride::active::sqp::Problem;
 use stride::catalog::RobotHandle;
 use stride::gaits::poincare::SearchOptions;
@@ -124,6 +124,7 @@ fn the_program_s_derivatives_equal_central_differences() {
         limits: limits.clone(),
         stance_scale: input_scales(&limits.stance, w),
         flight_scale: input_scales(&limits.flight, w),
+        cost: Cost::Effort,
         evaluations: 0,
     };
     let z = p.pack(&start.x, &start.schedule);

@@ -457,6 +457,8 @@ fn optimize_json_names_the_gait_s_margins_and_how_it_was_found() {
         "speed",
         "residual",
         "cost",
+        "cost_function",
+        "cost_of_transport",
         "min_normal_force",
         "max_abs_zmp",
         "max_input_ratio",
@@ -497,6 +499,10 @@ fn optimize_refuses_bad_input_with_exit_status_2() {
         (
             vec!["optimize", "--speed", "3", "--model", "nope"],
             "no model `nope`",
+        ),
+        (
+            vec!["optimize", "--speed", "3", "--cost", "speed"],
+            "invalid value 'speed' for '--cost",
         ),
         (
             vec![

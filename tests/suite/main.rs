@@ -4,6 +4,7 @@
 //! builds in 43 s on a warm one).
 
 mod active;
+mod active_cost;
 mod biped_events;
 mod bounded;
 mod cli;

@@ -5,6 +5,7 @@
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use stride::active::optimize::{continue_to, passive_start, ActiveGait, ActiveOptions, Start};
+use stride::active::problem::Cost;
 use stride::catalog::RobotHandle;
 use stride::gaits::poincare::SearchOptions;
 
@@ -36,9 +37,31 @@ pub struct OptimizeArgs {
     /// of the model's passive gait.
     #[arg(long, value_name = "FILE")]
     pub from: Option<PathBuf>,
+    /// What the optimal gait minimizes: `effort` (∫ Σ (u/s)² dt) or `transport` (the
+    /// mechanical cost of transport ∫ Σ |u · actuated joint rate| dt / (m g L), smoothed).
+    #[arg(long, value_enum, default_value_t = CostArg::Effort)]
+    pub cost: CostArg,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The values of `--cost`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CostArg {
+    /// ∫ Σ (uᵢ/sᵢ)² dt over the step.
+    Effort,
+    /// The mechanical cost of transport.
+    Transport,
+}
+
+impl From<CostArg> for Cost {
+    fn from(c: CostArg) -> Cost {
+        match c {
+            CostArg::Effort => Cost::Effort,
+            CostArg::Transport => Cost::Transport,
+        }
+    }
 }
 
 /// The largest gait file read, bytes.
@@ -75,7 +98,9 @@ fn gait_fields(g: &ActiveGait) -> Value {
         "robot": g.robot,
         "speed": g.speed,
         "residual": g.residual,
+        "cost_function": g.cost_function.name(),
         "cost": g.cost,
+        "cost_of_transport": finite(g.cost_of_transport),
         "passive_flight": g.passive_flight,
         "names": g.names,
         "x": g.x,
@@ -218,6 +243,7 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
         marks: a.marks,
         passive_flight: a.passive_flight,
         min_touchdown_speed: Some(a.min_touchdown_speed),
+        cost: a.cost.into(),
         ..ActiveOptions::default()
     };
     let (from, start) = match &a.from {
@@ -287,14 +313,19 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
         );
     } else {
         let inputs = map.stance_inputs().join(", ");
+        let (what, unit) = match o.cost {
+            Cost::Effort => ("∫ Σ (u/s)² dt", "cost s"),
+            Cost::Transport => ("the smoothed cost of transport", "cost"),
+        };
         out!(
-            "optimal active gaits of {} (cost ∫ Σ (u/s)² dt; peaks of |{inputs}|)",
+            "optimal active gaits of {} (cost {what}; CoT the re-simulated step's cost of transport; peaks of |{inputs}|)",
             a.model
         );
         out!(
-            "{:>8} {:>11} {:>9} {:>9} {:>8} {:>9} {:>9}  peaks",
+            "{:>8} {:>11} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9}  peaks",
             "v m/s",
-            "cost s",
+            unit,
+            "CoT",
             "min N",
             "|ZMP| m",
             "leg m",
@@ -309,9 +340,10 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
                 .map(|p| format!("{p:.2}"))
                 .collect();
             out!(
-                "{:>8.4} {:>11.4e} {:>9.2} {:>9.4} {:>8} {:>9.1e} {:>9.1e}  {}",
+                "{:>8.4} {:>11.4e} {:>9.4} {:>9.2} {:>9.4} {:>8} {:>9.1e} {:>9.1e}  {}",
                 g.speed,
                 g.cost,
+                g.cost_of_transport,
                 m.min_normal_force,
                 m.max_abs_zmp,
                 m.min_spring.map_or("-".into(), |b| format!("{b:.4}")),
