@@ -391,9 +391,18 @@ where
         schedule: &Schedule,
         sens: &crate::sim::variational::StepSensitivity<NS, NF>,
         stance_nodes: &[crate::sim::variational::StanceMark<NS>],
-        (flight_u, flight_input): (SVector<f64, UF>, &dyn Fn(usize) -> SVector<f64, UF>),
+        flight_u: SVector<f64, UF>,
         offset: usize,
     ) -> Result<Quantity, Failure> {
+        // the flight inputs' directions follow the section state's and the coefficients'
+        let first_flight = offset + schedule.stance.len();
+        let flight_input = |k: usize| -> SVector<f64, UF> {
+            let mut du = SVector::<f64, UF>::zeros();
+            if k >= first_flight && k - first_flight < UF {
+                du[k - first_flight] = 1.0;
+            }
+            du
+        };
         let nz = sens.stance_duration.len();
         let ts = sens.step.stance_duration;
         let tf = sens.step.flight_duration;
@@ -651,7 +660,7 @@ where
                     schedule,
                     &sens,
                     &sens.marks[marks.len()..marks.len() + n_work],
-                    (flight_u, &flight_input),
+                    flight_u,
                     d,
                 )
             })

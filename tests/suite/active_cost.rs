@@ -69,8 +69,8 @@ fn the_cost_of_transport_s_gradient_equals_central_differences() {
             (p.evaluate(&zp).unwrap().f - p.evaluate(&zm).unwrap().f) / (2.0 * h)
         };
         let mut at_worst = 0;
-        for k in 0..z.len() {
-            let h = 1e-5 * z[k].abs().max(1.0);
+        for (k, zk) in z.iter().enumerate() {
+            let h = 1e-5 * zk.abs().max(1.0);
             let fd = (4.0 * central(k, 0.5 * h) - central(k, h)) / 3.0;
             let rel = (fd - at.grad[k]).abs() / fd.abs().max(1e-3);
             if rel > worst {
