@@ -462,6 +462,7 @@ where
         breakpoints: p.breakpoints(),
         stance_marks: Vec::new(),
         mark_minimum_of: None,
+        flight_marks: Vec::new(),
     };
     let (q, qd) = cmap.map.state(x_star);
     let sens = cmap.map.robot.step_sensitivity(
