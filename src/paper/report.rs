@@ -74,6 +74,7 @@ pub fn render(r: &Results) -> String {
     gait(&mut s, r);
     settings(&mut s, r);
     comparison(&mut s, r);
+    active(&mut s, r);
     sensitivity(&mut s, r);
     regions(&mut s, r);
     design_map(&mut s, r);
@@ -432,6 +433,110 @@ fn comparison(s: &mut String, r: &Results) {
     );
     lqr_rows(s, r, p);
     let _ = writeln!(s, "The paper does not state in which direction its deviations point, nor A and γ; different choices move these figures, and the direction matters most (`stride ftc --direction random` reports the worst and median over random directions).\n");
+}
+
+/// The finite-time experiments on the active gait, beside the paper and the passive gait.
+fn active(s: &mut String, r: &Results) {
+    let Some(a) = &r.active else {
+        return;
+    };
+    let p = &r.paper;
+    let _ = writeln!(
+        s,
+        "## The paper's experiments on an active gait\n\nThe same cases and threshold on the optimal active gait given with `--active-gait` (a gait of `stride optimize`, passive flight; the law's reference is the stance under its schedule, whose input is the law's feedforward). Its schedule's peaks: {}.\n",
+        a.peak_schedule
+            .iter()
+            .map(|(k, v)| format!("{k} {}", f(*v, 2)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "| quantity | paper | passive gait | active gait |\n|---|---|---|---|"
+    );
+    let _ = writeln!(
+        s,
+        "| gait speed | {} m/s | {} m/s | {} m/s |",
+        f(p.gait_speed, 0),
+        f(r.gait.speed, 2),
+        f(a.speed, 2)
+    );
+    let _ = writeln!(
+        s,
+        "| stance / flight duration | not given | {} / {} s | {} / {} s |",
+        f(r.gait.stance_duration, 4),
+        f(r.gait.flight_duration, 4),
+        f(a.stance_duration, 4),
+        f(a.flight_duration, 4)
+    );
+    let foot = |c: &FtcCase| {
+        c.first_stance
+            .as_ref()
+            .map_or("no stance completed".to_string(), |fs| {
+                format!(
+                    "{} m{}",
+                    f(fs.foot_length, 3),
+                    if fs.contact_feasible {
+                        String::new()
+                    } else {
+                        format!(" (N down to {} N)", f(fs.min_normal_force, 0))
+                    }
+                )
+            })
+    };
+    let peaks = |c: &FtcCase| {
+        c.first_stance.as_ref().map_or("—".into(), |fs| {
+            fs.peak_inputs
+                .iter()
+                .map(|(k, v)| format!("{} {}", k.trim_start_matches("max_abs_"), f(*v, 0)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+    };
+    let converged = |c: &FtcCase| {
+        c.steps.first().map_or("no".to_string(), |st| {
+            if st.converged {
+                "yes".into()
+            } else {
+                "no".into()
+            }
+        })
+    };
+    for ((c, ac), paper_foot) in r
+        .ftc
+        .cases
+        .iter()
+        .zip(&a.ftc.cases)
+        .zip(p.foot_length.values())
+    {
+        let label = pct(c.deviation, 0);
+        let _ = writeln!(
+            s,
+            "| L_foot, {label} (first stance) | {} m | {} | {} |",
+            f(paper_foot, 3),
+            foot(c),
+            foot(ac)
+        );
+        let _ = writeln!(
+            s,
+            "| peak inputs, {label} | | {} | {} |",
+            peaks(c),
+            peaks(ac)
+        );
+        let _ = writeln!(
+            s,
+            "| first stance converged by T_cs, {label} | yes | {} | {} |",
+            converged(c),
+            converged(ac)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "| deviation threshold, 30 cm foot | {} | {} | {} |\n",
+        pct(p.threshold_30cm, 2),
+        pct(r.threshold.threshold, 3),
+        pct(a.threshold.threshold, 3)
+    );
 }
 
 /// The sensitivity table's rows: per factor and setting T_cs and each case's L_foot, |τ| and N.

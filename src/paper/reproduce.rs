@@ -19,6 +19,7 @@ pub use super::results::{Results, Traces};
 use super::{plots, results, sensitivity};
 
 use super::PaperError;
+use crate::active::optimize::Start;
 use crate::control::ftc::{ground_reaction, ControlledRun, FiniteTime};
 use crate::control::lqr::{lqr_region_json, LqrSettings, LqrSetup, RegionOptions};
 use crate::experiments::controlled::{
@@ -333,6 +334,49 @@ where
     Ok((FtcSection { settings, cases }, runs))
 }
 
+/// The finite-time controller's 1 / 4 / 8 % cases and the 30 cm threshold on an active gait.
+fn active_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
+    entry: &'static ModelEntry,
+    start: &Start,
+    quick: bool,
+    methods: Methods,
+) -> Result<ActiveSection, PaperError>
+where
+    R: Robot<NS, US, NF, UF>,
+{
+    let setup = Setup::<R, NS, US, NF, UF>::from_options(
+        entry,
+        &FtcOptions {
+            active: Some(start.clone()),
+            ..base_options(methods)
+        },
+    )?;
+    let plant = setup.plant();
+    let (ftc, _) = ftc_section(&setup, &plant)?;
+    let threshold = threshold_section::<R, NS, US, NF, UF>(entry, quick, methods, Some(start))?;
+    let s = &start.schedule;
+    let m = s.stance_inputs;
+    let peak_schedule = <R::Stance as Phase<NS, US>>::INPUTS
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i < m)
+        .map(|(i, name)| {
+            let peak = (0..s.nodes)
+                .map(|k| s.stance[k * m + i].abs())
+                .fold(0.0, f64::max);
+            (name.to_string(), peak)
+        })
+        .collect();
+    Ok(ActiveSection {
+        speed: setup.gait.step.speed,
+        stance_duration: setup.gait.step.stance_duration,
+        flight_duration: setup.gait.step.flight_duration,
+        peak_schedule,
+        ftc,
+        threshold,
+    })
+}
+
 /// A finite-time-controlled run recorded in world coordinates (as `run_controlled` runs it,
 /// without disturbances), with the ZMP's world x per row (NaN in flight or where N is small).
 fn ftc_trajectory<'m, R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
@@ -611,6 +655,7 @@ fn threshold_section<R, const NS: usize, const US: usize, const NF: usize, const
     entry: &'static ModelEntry,
     quick: bool,
     methods: Methods,
+    active: Option<&Start>,
 ) -> Result<ThresholdSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -620,6 +665,7 @@ where
         &FtcOptions {
             foot: Some(THRESHOLD_FOOT),
             steps: 2,
+            active: active.cloned(),
             ..base_options(methods)
         },
     )?;
@@ -1095,7 +1141,7 @@ where
     let ((threshold, lqr_region, regions), tune) = rayon::join(
         || {
             (
-                threshold_section::<R, NS, US, NF, UF>(entry, quick, methods),
+                threshold_section::<R, NS, US, NF, UF>(entry, quick, methods, None),
                 lqr.map(|l| region_section(l, quick)).transpose(),
                 regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions, methods),
             )
@@ -1268,6 +1314,7 @@ pub fn reproduce<R, const NS: usize, const US: usize, const NF: usize, const UF:
     quick: bool,
     regions_directions: Option<usize>,
     methods: Methods,
+    active: Option<&Start>,
 ) -> Result<Summary, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -1306,6 +1353,16 @@ where
     let (ftc, ftc_runs) = ftc_section(&setup, &plant)?;
     let ftc_trajs = ftc_case_trajectories(&setup, &plant, &model, &gait);
     tm.done("ftc cases");
+
+    let active = match active {
+        Some(start) => {
+            tm.start("finite-time controller and threshold on the active gait");
+            let a = active_section::<R, NS, US, NF, UF>(entry, start, quick, methods)?;
+            tm.done("active gait");
+            Some(a)
+        }
+        None => None,
+    };
 
     tm.start("sensitivity of the foot length");
     let sensitivity = sensitivity::sensitivity_section::<R, NS, US, NF, UF>(
@@ -1351,6 +1408,7 @@ where
         lqr_skipped,
         regions: found.regions?,
         design_map,
+        active,
         paper: crate::paper::report::paper(),
         figures: Vec::new(),
         animations: Vec::new(),

@@ -66,6 +66,9 @@ pub struct Results {
     /// absent for a model without a parameter `k`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub design_map: Option<DesignMapSection>,
+    /// The finite-time experiments again on an active gait (`stride reproduce --active-gait`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active: Option<ActiveSection>,
     /// The paper's numbers.
     pub paper: Paper,
     /// The figures written.
@@ -308,6 +311,24 @@ pub struct ControllerSettings {
     /// The other fields (direction, deviation, push, kick).
     #[serde(flatten)]
     pub rest: Rest,
+}
+
+/// The finite-time controller's cases and threshold on an active gait (an optimal gait of
+/// `stride optimize`, tracked with its schedule as the law's feedforward).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActiveSection {
+    /// Forward speed of the gait under its schedule, m/s.
+    pub speed: f64,
+    /// Stance duration, s.
+    pub stance_duration: f64,
+    /// Flight duration, s.
+    pub flight_duration: f64,
+    /// Largest |u| of each stance input's schedule (its nodes), by input name.
+    pub peak_schedule: BTreeMap<String, f64>,
+    /// The finite-time controller from 1 %, 4 % and 8 %.
+    pub ftc: FtcSection,
+    /// The deviation threshold for a 30 cm foot.
+    pub threshold: ThresholdSection,
 }
 
 /// The settings of the three controlled cases.

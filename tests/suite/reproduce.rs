@@ -28,7 +28,7 @@ fn quick_run() -> &'static (PathBuf, Summary) {
             3,
             4,
             1,
-        >(entry, &dir, true, None, Default::default())
+        >(entry, &dir, true, None, Default::default(), None)
         .expect("reproduce --quick");
         eprintln!(
             "reproduce --quick: {:.1} s ({:?})",
@@ -816,4 +816,71 @@ fn a_robot_the_lqr_cannot_stabilize_gets_everything_else_and_the_reason() {
         .iter()
         .any(|row| row["controller"] != "lqr" && row["runs"].as_u64() > Some(0)));
     assert!(r["ftc"]["cases"].as_array().is_some_and(|c| !c.is_empty()));
+}
+
+#[test]
+fn reproduce_runs_the_finite_time_cases_again_on_an_active_gait() {
+    use stride::active::optimize::{continue_to, passive_start, ActiveOptions, Start};
+    use stride::gaits::poincare::SearchOptions;
+    // an optimal active gait at 3.375 m/s from the 3 m/s passive gait (two quick solves)
+    let robot = stride::catalog::RobotHandle::load("telescopic_biped").unwrap();
+    let passive = robot.default_gait(&SearchOptions::default()).unwrap();
+    let map = robot.active();
+    let o = ActiveOptions::default();
+    let start = passive_start(map, &passive.x, &o).unwrap();
+    let family = continue_to(map, passive.step.speed, start, 3.375, &o, |_| {});
+    assert!(family.stopped.is_none(), "{:?}", family.stopped);
+    let g = family.gaits.last().unwrap();
+    let dir = tmpdir("reproduce-active");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("gait.json");
+    let gait = Start {
+        x: g.x.clone(),
+        schedule: g.schedule.clone(),
+    };
+    std::fs::write(&file, serde_json::to_string(&gait).unwrap()).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = common::stride(&[
+        "reproduce",
+        "--quick",
+        "--out",
+        out.to_str().unwrap(),
+        "--active-gait",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let results: Results =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let a = results.active.expect("an `active` section");
+    assert!(
+        (a.speed - g.speed).abs() < 1e-6,
+        "{} against {}",
+        a.speed,
+        g.speed
+    );
+    assert_eq!(a.ftc.cases.len(), 3);
+    // the cases differ from the passive gait's: another gait, another reference
+    for (c, p) in a.ftc.cases.iter().zip(&results.ftc.cases) {
+        let (fa, fp) = (
+            c.first_stance.as_ref().unwrap(),
+            p.first_stance.as_ref().unwrap(),
+        );
+        assert!(c.steps[0].converged, "{}: not converged", c.deviation);
+        assert!((fa.foot_length - fp.foot_length).abs() > 1e-6);
+    }
+    assert!(a.threshold.threshold.is_finite() && a.threshold.threshold >= 0.0);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## The paper's experiments on an active gait"));
+    // a file that is not a gait is refused, naming it
+    std::fs::write(&file, "{}").unwrap();
+    let (code, _, err) = common::stride(&[
+        "reproduce",
+        "--quick",
+        "--out",
+        out.to_str().unwrap(),
+        "--active-gait",
+        file.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("gait.json"), "{err}");
 }

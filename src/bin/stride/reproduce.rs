@@ -28,6 +28,11 @@ pub struct ReproduceArgs {
     /// 6 with --quick; 100 takes about 16–22 minutes on 2 cores).
     #[arg(long, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u16).range(1..=1000), usize::from))]
     regions_directions: Option<usize>,
+    /// Run the finite-time controller's cases and threshold a second time on this active
+    /// gait (a file of `stride optimize --json` with a passive flight), beside the passive
+    /// gait's, in results.json (`active`) and report.md.
+    #[arg(long, value_name = "FILE", conflicts_with = "only")]
+    active_gait: Option<std::path::PathBuf>,
 }
 
 /// Runs `stride reproduce`.
@@ -47,12 +52,17 @@ impl RobotCommand for ReproduceArgs {
     where
         R: Robot<NS, US, NF, UF>,
     {
+        let active = match &self.active_gait {
+            Some(file) => Some(crate::optimize::active_gait_file(file, &self.robot.model)?),
+            None => None,
+        };
         let s = stride::paper::reproduce::reproduce::<R, NS, US, NF, UF>(
             entry,
             &self.out,
             self.quick,
             self.regions_directions,
             methods,
+            active.as_ref(),
         )
         .map_err(|e| e.to_string())?;
         out!(
