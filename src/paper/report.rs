@@ -2,7 +2,7 @@
 //! `results.json` serializes, so the text and the JSON cannot disagree), one function per
 //! section; and the paper's reported figures ([`paper`]).
 
-use crate::paper::results::{FtcCase, Paper, PerCase, PerCaseBound, Results};
+use crate::paper::results::{FtcCase, Paper, PerCase, PerCaseBound, RegionSection, Results};
 use std::fmt::Write as _;
 
 /// The paper's numbers the report compares with (`results.json` field `paper`): its section 4
@@ -532,11 +532,36 @@ fn active(s: &mut String, r: &Results) {
     }
     let _ = writeln!(
         s,
-        "| deviation threshold, 30 cm foot | {} | {} | {} |\n",
+        "| deviation threshold, 30 cm foot | {} | {} | {} |",
         pct(p.threshold_30cm, 2),
         pct(r.threshold.threshold, 3),
         pct(a.threshold.threshold, 3)
     );
+    let region = |reg: Option<&RegionSection>, skipped: Option<&str>| match reg {
+        Some(reg) => format!(
+            "{} (fails at {}; spectral radius {})",
+            pct(reg.region, 2),
+            reg.fails_at.map_or("—".into(), |x| pct(x, 2)),
+            f(reg.closed_loop_spectral_radius, 3)
+        ),
+        None => format!("not run: {}", skipped.unwrap_or("no design")),
+    };
+    let _ = writeln!(
+        s,
+        "| LQR region (point feet) | < {} | {} | {} |\n",
+        pct(p.lqr_region, 1),
+        region(r.lqr_region.as_ref(), r.lqr_skipped.as_deref()),
+        region(a.lqr_region.as_ref(), a.lqr_skipped.as_deref())
+    );
+    let reg = &a.regions.regions;
+    let _ = writeln!(
+        s,
+        "The regions of the three stance controllers about the active gait, as in \"The regions of the three stance controllers\" below (`{}`, {:.0} s; the finite-time law and the constrained controller track the stance under the schedule, the LQR corrects the schedule):\n",
+        a.regions.command, a.regions.seconds
+    );
+    regions_table(s, reg);
+    regions_failure_reasons(s, reg);
+    let _ = writeln!(s);
 }
 
 /// The sensitivity table's rows: per factor and setting T_cs and each case's L_foot, |τ| and N.

@@ -336,14 +336,18 @@ where
 
 /// The finite-time controller's 1 / 4 / 8 % cases and the 30 cm threshold on an active gait.
 fn active_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
-    entry: &'static ModelEntry,
+    run: &RunSettings,
     start: &Start,
-    quick: bool,
-    methods: Methods,
 ) -> Result<ActiveSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
+    let RunSettings {
+        entry,
+        quick,
+        regions_directions,
+        methods,
+    } = *run;
     let setup = Setup::<R, NS, US, NF, UF>::from_options(
         entry,
         &FtcOptions {
@@ -354,6 +358,25 @@ where
     let plant = setup.plant();
     let (ftc, _) = ftc_section(&setup, &plant)?;
     let threshold = threshold_section::<R, NS, US, NF, UF>(entry, quick, methods, Some(start))?;
+    // the LQR about the active gait (its schedule corrected per step), or why it cannot be
+    let settings = LqrSettings {
+        linearization: methods.jacobian,
+        integrator: methods.integrator,
+        ..LqrSettings::for_robot::<R, NS, US, NF, UF>(start.x.len(), 1)
+    };
+    let values = entry.param_defaults.to_vec();
+    let (lqr_region, lqr_skipped) =
+        match LqrSetup::<R, NS, US, NF, UF>::about(entry, &values, None, Some(start), &settings) {
+            Ok(lqr) => (Some(region_section(&lqr, quick)?), None),
+            Err(reason) => (None, Some(reason.to_string())),
+        };
+    let regions = regions_section::<R, NS, US, NF, UF>(
+        entry,
+        quick,
+        regions_directions,
+        methods,
+        Some(start),
+    )?;
     let s = &start.schedule;
     let m = s.stance_inputs;
     let peak_schedule = <R::Stance as Phase<NS, US>>::INPUTS
@@ -374,6 +397,9 @@ where
         peak_schedule,
         ftc,
         threshold,
+        lqr_region,
+        lqr_skipped,
+        regions,
     })
 }
 
@@ -743,6 +769,7 @@ fn regions_section<R, const NS: usize, const US: usize, const NF: usize, const U
     quick: bool,
     directions: Option<usize>,
     methods: Methods,
+    active: Option<&Start>,
 ) -> Result<RegionsSection, PaperError>
 where
     R: Robot<NS, US, NF, UF>,
@@ -750,7 +777,7 @@ where
     let t0 = std::time::Instant::now();
     let values = entry.params_with(&[])?;
     let setup = crate::experiments::regions::RegionsSetup::<R, NS, US, NF, UF>::new(
-        &values, methods, None,
+        &values, methods, active,
     )?;
     let search = regions_search(quick, directions);
     let regions = crate::experiments::regions::regions(&setup, &search, |_| {});
@@ -762,12 +789,17 @@ where
     };
     Ok(RegionsSection {
         command: format!(
-            "stride regions --sizes {} --directions {} --feet {} --seed {} --steps {}",
+            "stride regions --sizes {} --directions {} --feet {} --seed {} --steps {}{}",
             list(&search.sizes, 100.0),
             search.directions,
             list(&search.feet, 1.0),
             search.seed,
-            search.steps
+            search.steps,
+            if active.is_some() {
+                " --active-gait GAIT.json"
+            } else {
+                ""
+            }
         ),
         regions,
         seconds: t0.elapsed().as_secs_f64(),
@@ -1143,7 +1175,13 @@ where
             (
                 threshold_section::<R, NS, US, NF, UF>(entry, quick, methods, None),
                 lqr.map(|l| region_section(l, quick)).transpose(),
-                regions_section::<R, NS, US, NF, UF>(entry, quick, regions_directions, methods),
+                regions_section::<R, NS, US, NF, UF>(
+                    entry,
+                    quick,
+                    regions_directions,
+                    methods,
+                    None,
+                ),
             )
         },
         || tune_section::<R, NS, US, NF, UF>(entry, error, quick, &tune_bar, methods),
@@ -1356,8 +1394,10 @@ where
 
     let active = match active {
         Some(start) => {
-            tm.start("finite-time controller and threshold on the active gait");
-            let a = active_section::<R, NS, US, NF, UF>(entry, start, quick, methods)?;
+            tm.start(
+                "finite-time controller, threshold, LQR region and regions on the active gait",
+            );
+            let a = active_section::<R, NS, US, NF, UF>(&run, start)?;
             tm.done("active gait");
             Some(a)
         }

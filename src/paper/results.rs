@@ -329,6 +329,14 @@ pub struct ActiveSection {
     pub ftc: FtcSection,
     /// The deviation threshold for a 30 cm foot.
     pub threshold: ThresholdSection,
+    /// The LQR's region about the active gait (absent where it cannot be designed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_region: Option<RegionSection>,
+    /// Why there is no LQR about the active gait.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lqr_skipped: Option<String>,
+    /// The three stance controllers' regions about the active gait.
+    pub regions: RegionsSection,
 }
 
 /// The settings of the three controlled cases.

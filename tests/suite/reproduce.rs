@@ -869,8 +869,31 @@ fn reproduce_runs_the_finite_time_cases_again_on_an_active_gait() {
         assert!((fa.foot_length - fp.foot_length).abs() > 1e-6);
     }
     assert!(a.threshold.threshold.is_finite() && a.threshold.threshold >= 0.0);
+    // the LQR about the active gait: designed, with its region, or the reason
+    match (&a.lqr_region, &a.lqr_skipped) {
+        (Some(reg), None) => {
+            assert!(reg.closed_loop_spectral_radius < 1.0);
+            assert!(reg.region >= 0.0 && reg.region <= reg.fails_at.unwrap_or(f64::INFINITY));
+        }
+        (None, Some(why)) => assert!(!why.is_empty()),
+        other => panic!("an LQR region and a reason at once, or neither: {other:?}"),
+    }
+    // the regions ran about the active gait: every controller, size and foot has its runs
+    let reg = &a.regions.regions;
+    assert_eq!(
+        reg.rows.len(),
+        3 * reg.search.sizes.len() * reg.search.feet.len()
+    );
+    assert!(reg.rows.iter().all(|row| row.runs == reg.search.directions));
+    assert!(a.regions.command.contains("--active-gait"));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("## The paper's experiments on an active gait"));
+    let section = report
+        .split("## The paper's experiments on an active gait")
+        .nth(1)
+        .unwrap();
+    assert!(section.contains("| LQR region (point feet) |"));
+    assert!(section.contains("| controller | foot |"));
     // a file that is not a gait is refused, naming it
     std::fs::write(&file, "{}").unwrap();
     let (code, _, err) = common::stride(&[
