@@ -11,7 +11,7 @@ use stride::gaits::poincare::SearchOptions;
 
 #[allow(dead_code)]
 #[path = "../../examples/active_seed.rs"]
-mod active_seed;
+pub(crate) mod active_seed;
 
 fn biped() -> RobotHandle {
     RobotHandle::load("telescopic_biped").unwrap()

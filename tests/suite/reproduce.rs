@@ -546,6 +546,7 @@ fn the_readme_and_docs_quote_what_the_commands_give() {
         }
         let v = match source.as_str() {
             "reproduce" => read_json(&quick_run().0.join("results.json")),
+            "reproduce-active-10" => reproduce_on_the_10_m_s_gait(),
             cmd @ ("gaits" | "threshold" | "lqr-region" | "lqr-region-without-contact") => {
                 let args: &[&str] = match cmd {
                     "lqr-region-without-contact" => &["lqr-region", "--ignore-contact", "--json"],
@@ -561,6 +562,39 @@ fn the_readme_and_docs_quote_what_the_commands_give() {
     }
     let wrong = wrong_quotes(&quotes, &sources);
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}
+
+/// The README's three commands for the paper's experiments at 10 m/s: the example's seed,
+/// `stride optimize --speed 10 --passive-flight --from` it, and `stride reproduce --quick
+/// --active-gait` the result; its `results.json`.
+fn reproduce_on_the_10_m_s_gait() -> serde_json::Value {
+    let dir = tmpdir("reproduce-active-10");
+    std::fs::create_dir_all(&dir).unwrap();
+    let seed = crate::active::active_seed::seed(10.0).unwrap();
+    let (seed_file, gait_file) = (dir.join("seed10.json"), dir.join("g10.json"));
+    std::fs::write(&seed_file, serde_json::to_string(&seed).unwrap()).unwrap();
+    let (code, out, err) = common::stride(&[
+        "optimize",
+        "--speed",
+        "10",
+        "--passive-flight",
+        "--from",
+        seed_file.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "stride optimize: {err}");
+    std::fs::write(&gait_file, out).unwrap();
+    let out_dir = dir.join("out");
+    let (code, _, err) = common::stride(&[
+        "reproduce",
+        "--quick",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--active-gait",
+        gait_file.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "stride reproduce --active-gait: {err}");
+    read_json(&out_dir.join("results.json"))
 }
 
 /// The quotes whose number is not the source's field at the quoted precision.
