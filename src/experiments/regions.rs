@@ -242,8 +242,9 @@ pub struct Regions {
     pub rows: Vec<RegionRow>,
     /// The constrained controller's binding counts per foot (all runs, all samples).
     pub binding: Vec<BindingCounts>,
-    /// The constrained controller's worst violation between samples per foot (all runs).
-    pub between_samples: Vec<Violations>,
+    /// The constrained controller's worst violation between samples per foot (all runs;
+    /// `None` where it took no sample on that foot).
+    pub between_samples: Vec<Option<Violations>>,
     /// The constrained controller's settings (the first foot's; only the foot differs).
     pub constrained_settings: Settings,
     /// The LQR's closed-loop spectral radius; absent where no LQR could be designed (its
@@ -665,7 +666,11 @@ pub fn finish(
                 (b.plus(&p.binding[f]), v.worst(&p.between_samples[f]))
             })
     };
-    let (binding, between_samples) = (0..search.feet.len()).map(per_foot).unzip();
+    // no sample, no worst violation (rather than −∞)
+    let (binding, between_samples) = (0..search.feet.len())
+        .map(per_foot)
+        .map(|(b, v)| (b, (b.samples > 0).then_some(v)))
+        .unzip();
     Regions {
         search: search.clone(),
         rows,

@@ -1038,10 +1038,27 @@ pub fn fig03_position_error(
     cases: &[CaseSeries],
     coords: &[&str],
 ) -> Result<Vec<PathBuf>, PaperError> {
+    position_error_figure(
+        dir,
+        "fig03_07_11_position_error",
+        "Figs. 3, 7, 11: position error in the first stance, finite-time controller, 1 / 4 / 8 % deviation",
+        cases,
+        coords,
+    )
+}
+
+/// The position errors of [`fig03_position_error`] as the figure `stem` with `title`.
+pub fn position_error_figure(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    cases: &[CaseSeries],
+    coords: &[&str],
+) -> Result<Vec<PathBuf>, PaperError> {
     let titles: Vec<String> = coords.iter().map(|c| format!("{c} error")).collect();
     let ylabels: Vec<String> = coords.iter().map(|c| format!("{c} - {c}_d")).collect();
     let panels = case_panels(cases, |c| &c.q_err, &titles, &ylabels);
-    case_figure(dir, "fig03_07_11_position_error", "Figs. 3, 7, 11: position error in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(), panels)
+    case_figure(dir, stem, title.into(), panels)
 }
 
 /// Figs. 4/8/12: velocity errors.
@@ -1165,6 +1182,25 @@ pub fn fig05_zmp(
     foot: f64,
     paper_foot: &[f64],
 ) -> Result<Vec<PathBuf>, PaperError> {
+    zmp_figure(
+        dir,
+        "fig05_09_13_zmp",
+        "Figs. 5, 9, 13: ZMP during the first stance (relative to the ankle), 1 / 4 / 8 % deviation",
+        cases,
+        foot,
+        paper_foot,
+    )
+}
+
+/// The ZMP panels of [`fig05_zmp`] as the figure `stem` with `title`.
+pub fn zmp_figure(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    cases: &[CaseSeries],
+    foot: f64,
+    paper_foot: &[f64],
+) -> Result<Vec<PathBuf>, PaperError> {
     let t_end = cases
         .iter()
         .filter_map(|c| c.t.last().copied())
@@ -1179,9 +1215,9 @@ pub fn fig05_zmp(
     panels.push(normal_force_panel(cases));
     save(
         dir,
-        "fig05_09_13_zmp",
+        stem,
         &Figure {
-            title: "Figs. 5, 9, 13: ZMP during the first stance (relative to the ankle), 1 / 4 / 8 % deviation".into(),
+            title: title.into(),
             panels,
             cols: 3,
             panel_size: (500, 340),
@@ -1195,10 +1231,27 @@ pub fn fig06_inputs(
     cases: &[CaseSeries],
     inputs: &[&str],
 ) -> Result<Vec<PathBuf>, PaperError> {
+    inputs_figure(
+        dir,
+        "fig06_10_14_inputs",
+        "Figs. 6, 10, 14: control inputs in the first stance, finite-time controller, 1 / 4 / 8 % deviation",
+        cases,
+        inputs,
+    )
+}
+
+/// The inputs of [`fig06_inputs`] as the figure `stem` with `title`.
+pub fn inputs_figure(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    cases: &[CaseSeries],
+    inputs: &[&str],
+) -> Result<Vec<PathBuf>, PaperError> {
     let titles: Vec<String> = inputs.iter().map(|u| format!("input {u}")).collect();
     let ylabels: Vec<String> = inputs.iter().map(|u| format!("{u} (N m or N)")).collect();
     let panels = case_panels(cases, |c| &c.u, &titles, &ylabels);
-    case_figure(dir, "fig06_10_14_inputs", "Figs. 6, 10, 14: control inputs in the first stance, finite-time controller, 1 / 4 / 8 % deviation".into(), panels)
+    case_figure(dir, stem, title.into(), panels)
 }
 
 /// Phase-diagram curves of one controller: label and (q1, q̇1) pieces.

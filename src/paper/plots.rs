@@ -168,6 +168,107 @@ fn fig_regions(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>, Pape
     figures::fig_regions(dir, &curves, r.paper.threshold_30cm)
 }
 
+/// The figures of the finite-time cases on the active gait, drawn where `stride reproduce`
+/// ran with `--active-gait` (after [`FIGURES`], in the report's order).
+pub const ACTIVE_FIGURES: [FigureSpec; 3] = [
+    FigureSpec {
+        stem: "active_position_error",
+        title: "The active gait: position error",
+        caption: |r| {
+            format!("Figs. 3, 7, 11 on the active gait ({}): tracking error of each stance coordinate in the first stance, the reference being the stance under the gait's schedule.", active_speed(r))
+        },
+        draw: active_position_error,
+    },
+    FigureSpec {
+        stem: "active_zmp",
+        title: "The active gait: ZMP",
+        caption: |r| {
+            format!("Figs. 5, 9, 13 on the active gait ({}): the ZMP relative to the ankle where N is at least 5 % of the weight, the paper's foot lengths dashed; last panel: the normal force.", active_speed(r))
+        },
+        draw: active_zmp,
+    },
+    FigureSpec {
+        stem: "active_inputs",
+        title: "The active gait: control inputs",
+        caption: |r| {
+            format!("Figs. 6, 10, 14 on the active gait ({}): the stance inputs in the first stance, the schedule's feedforward included.", active_speed(r))
+        },
+        draw: active_inputs,
+    },
+];
+
+fn active_speed(r: &Results) -> String {
+    r.active
+        .as_ref()
+        .map_or("none".into(), |a| format!("{:.2} m/s", a.speed))
+}
+
+/// The cases on the active gait, labelled by their deviations (none without an active gait).
+fn active_cases(r: &Results, t: &Traces) -> Vec<CaseSeries> {
+    let Some(a) = &r.active else {
+        return Vec::new();
+    };
+    t.active_cases
+        .iter()
+        .zip(&a.ftc.cases)
+        .map(|(c, case)| case_series(c, pct(case.deviation)))
+        .collect()
+}
+
+fn active_position_error(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
+    let cases = active_cases(r, t);
+    if cases.is_empty() {
+        return Ok(Vec::new());
+    }
+    figures::position_error_figure(
+        dir,
+        "active_position_error",
+        &format!(
+            "Position error in the first stance on the active gait ({}), finite-time controller, 1 / 4 / 8 % deviation",
+            active_speed(r)
+        ),
+        &cases,
+        &names(&t.coordinates),
+    )
+}
+
+fn active_zmp(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
+    let (cases, Some(a)) = (active_cases(r, t), &r.active) else {
+        return Ok(Vec::new());
+    };
+    if cases.is_empty() {
+        return Ok(Vec::new());
+    }
+    figures::zmp_figure(
+        dir,
+        "active_zmp",
+        &format!(
+            "ZMP during the first stance on the active gait ({}), relative to the ankle, 1 / 4 / 8 % deviation",
+            active_speed(r)
+        ),
+        &cases,
+        a.ftc.settings.controller.foot,
+        &r.paper.foot_length.values(),
+    )
+}
+
+fn active_inputs(dir: &Path, r: &Results, t: &Traces) -> Result<Vec<PathBuf>, PaperError> {
+    let cases = active_cases(r, t);
+    if cases.is_empty() {
+        return Ok(Vec::new());
+    }
+    figures::inputs_figure(
+        dir,
+        "active_inputs",
+        &format!(
+            "Control inputs in the first stance on the active gait ({}), finite-time controller, 1 / 4 / 8 % deviation",
+            active_speed(r)
+        ),
+        &cases,
+        &names(&t.inputs),
+    )
+}
+
 /// The figure's entry in `results.json`.
 pub fn entry(spec: &FigureSpec, results: &Results) -> FigureEntry {
     FigureEntry {
@@ -181,11 +282,16 @@ pub fn entry(spec: &FigureSpec, results: &Results) -> FigureEntry {
 
 /// The figure named `name`: its stem, or a prefix of exactly one stem (`fig15`).
 pub fn find(name: &str) -> Result<&'static FigureSpec, PaperError> {
-    if let Some(f) = FIGURES.iter().find(|f| f.stem == name) {
+    if let Some(f) = FIGURES
+        .iter()
+        .chain(&ACTIVE_FIGURES)
+        .find(|f| f.stem == name)
+    {
         return Ok(f);
     }
     let starts: Vec<&FigureSpec> = FIGURES
         .iter()
+        .chain(&ACTIVE_FIGURES)
         .filter(|f| !name.is_empty() && f.stem.starts_with(name))
         .collect();
     match starts.as_slice() {
@@ -247,19 +353,23 @@ fn fig02_gain_curves(dir: &Path, r: &Results, _: &Traces) -> Result<Vec<PathBuf>
     )
 }
 
+fn case_series(c: &super::results::CaseTrace, label: String) -> CaseSeries {
+    CaseSeries {
+        label,
+        t: c.t.clone(),
+        q_err: c.q_err.clone(),
+        qd_err: c.qd_err.clone(),
+        u: c.u.clone(),
+        zmp: joined(&c.zmp),
+        normal: c.normal.clone(),
+    }
+}
+
 fn cases(r: &Results, t: &Traces) -> Vec<CaseSeries> {
     t.cases
         .iter()
         .zip(case_labels(r))
-        .map(|(c, label)| CaseSeries {
-            label,
-            t: c.t.clone(),
-            q_err: c.q_err.clone(),
-            qd_err: c.qd_err.clone(),
-            u: c.u.clone(),
-            zmp: joined(&c.zmp),
-            normal: c.normal.clone(),
-        })
+        .map(|(c, label)| case_series(c, label))
         .collect()
 }
 

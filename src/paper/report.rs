@@ -725,8 +725,15 @@ fn regions_binding(s: &mut String, reg: &crate::experiments::regions::Regions) {
     let g = &reg.search;
     for (k, &foot) in g.feet.iter().enumerate() {
         let b = &reg.binding[k];
-        let v = &reg.between_samples[k];
-        let share = |n: usize| pct(n as f64 / (b.samples.max(1)) as f64, 1);
+        let Some(v) = &reg.between_samples[k] else {
+            let _ = writeln!(
+                s,
+                "- Constrained controller, {} m foot: no stance of its runs was sampled.",
+                f(foot, 2)
+            );
+            continue;
+        };
+        let share = |n: usize| pct(n as f64 / b.samples as f64, 1);
         let _ = writeln!(
             s,
             "- Constrained controller, {} m foot: over {} samples the ZMP was at the foot's edge at {}, N at its margin at {}, on the friction cone at {}, an input at its limit at {}. Between the samples (the input held while the state moves) the worst excursions on the simulated robot were {} N m of ankle moment beyond the foot's edge, N {} N below the margin and {} N beyond the friction cone.",

@@ -338,7 +338,7 @@ where
 fn active_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     run: &RunSettings,
     start: &Start,
-) -> Result<ActiveSection, PaperError>
+) -> Result<(ActiveSection, Vec<CaseTrace>), PaperError>
 where
     R: Robot<NS, US, NF, UF>,
 {
@@ -356,7 +356,8 @@ where
         },
     )?;
     let plant = setup.plant();
-    let (ftc, _) = ftc_section(&setup, &plant)?;
+    let (ftc, runs) = ftc_section(&setup, &plant)?;
+    let traces = runs.iter().map(case_trace).collect();
     let threshold = threshold_section::<R, NS, US, NF, UF>(entry, quick, methods, Some(start))?;
     // the LQR about the active gait (its schedule corrected per step), or why it cannot be
     let settings = LqrSettings {
@@ -390,7 +391,7 @@ where
             (name.to_string(), peak)
         })
         .collect();
-    Ok(ActiveSection {
+    let section = ActiveSection {
         speed: setup.gait.step.speed,
         stance_duration: setup.gait.step.stance_duration,
         flight_duration: setup.gait.step.flight_duration,
@@ -400,7 +401,8 @@ where
         lqr_region,
         lqr_skipped,
         regions,
-    })
+    };
+    Ok((section, traces))
 }
 
 /// A finite-time-controlled run recorded in world coordinates (as `run_controlled` runs it,
@@ -1018,6 +1020,7 @@ where
         passive_phase: phase_pieces(&gait_rows[..one_period]),
         passive_q1: pieces(&dev_rows.iter().map(|r| (r.t, r.q[0])).collect::<Vec<_>>()),
         gait_q1: repeated_gait_q1(gait, gait_rows, dev_rows.last().map_or(0.0, |r| r.t)),
+        active_cases: Vec::new(),
     }
 }
 
@@ -1221,11 +1224,18 @@ fn draw_figures(
     results: &mut Results,
     traces: &Traces,
 ) -> Result<(), PaperError> {
+    // the active gait's figures only where there is an active gait
+    let active: &[plots::FigureSpec] = if results.active.is_some() {
+        &plots::ACTIVE_FIGURES
+    } else {
+        &[]
+    };
     results.figures = plots::FIGURES
         .iter()
+        .chain(active)
         .map(|f| plots::entry(f, results))
         .collect();
-    for f in plots::FIGURES {
+    for f in plots::FIGURES.iter().chain(active) {
         files.extend((f.draw)(out_dir, results, traces)?);
     }
     Ok(())
@@ -1392,12 +1402,14 @@ where
     let ftc_trajs = ftc_case_trajectories(&setup, &plant, &model, &gait);
     tm.done("ftc cases");
 
+    let mut active_traces = Vec::new();
     let active = match active {
         Some(start) => {
             tm.start(
                 "finite-time controller, threshold, LQR region and regions on the active gait",
             );
-            let a = active_section::<R, NS, US, NF, UF>(&run, start)?;
+            let (a, traces) = active_section::<R, NS, US, NF, UF>(&run, start)?;
+            active_traces = traces;
             tm.done("active gait");
             Some(a)
         }
@@ -1431,7 +1443,8 @@ where
     tm.done("threshold, regions, gain search");
 
     tm.start("figures, animations, results.json, report.md");
-    let traces = traces_of_runs(&gait, &passive, &ftc_runs, &ftc_trajs, lqr.as_ref());
+    let mut traces = traces_of_runs(&gait, &passive, &ftc_runs, &ftc_trajs, lqr.as_ref());
+    traces.active_cases = active_traces;
     let mut results = Results {
         stride_version: env!("CARGO_PKG_VERSION").to_string(),
         quick,
@@ -1474,7 +1487,11 @@ where
 
 /// What `--only` may name: every figure's stem, and `report`.
 pub fn redraw_names() -> Vec<&'static str> {
-    let mut v: Vec<&str> = plots::FIGURES.iter().map(|f| f.stem).collect();
+    let mut v: Vec<&str> = plots::FIGURES
+        .iter()
+        .chain(&plots::ACTIVE_FIGURES)
+        .map(|f| f.stem)
+        .collect();
     v.push("report");
     v
 }

@@ -888,6 +888,9 @@ pub struct Traces {
     pub passive_q1: Pieces,
     /// (t, q1) of the periodic gait over the same time.
     pub gait_q1: Pieces,
+    /// The finite-time controller's first stances on the active gait (`--active-gait`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub active_cases: Vec<CaseTrace>,
 }
 
 /// Reads a saved file of `stride reproduce` (`results.json`, `traces.json`) back, typed.

@@ -928,6 +928,25 @@ fn reproduce_runs_the_finite_time_cases_again_on_an_active_gait() {
         .unwrap();
     assert!(section.contains("| LQR region (point feet) |"));
     assert!(section.contains("| controller | foot |"));
+    // the active gait's figures: drawn, listed after the others, and redrawn from the files
+    let stems: Vec<&str> = results.figures.iter().map(|f| f.stem.as_str()).collect();
+    let active: Vec<&str> = stride::paper::plots::ACTIVE_FIGURES
+        .iter()
+        .map(|f| f.stem)
+        .collect();
+    assert_eq!(stems[stems.len() - active.len()..], active[..]);
+    for stem in &active {
+        assert!(out.join(format!("{stem}.svg")).exists(), "{stem}.svg");
+        assert!(report.contains(&format!("({stem}.png)")), "{stem} not in the report");
+    }
+    let (code, _, err) = common::stride(&[
+        "reproduce",
+        "--out",
+        out.to_str().unwrap(),
+        "--only",
+        "active_zmp",
+    ]);
+    assert_eq!(code, 0, "{err}");
     // a file that is not a gait is refused, naming it
     std::fs::write(&file, "{}").unwrap();
     let (code, _, err) = common::stride(&[

@@ -271,11 +271,10 @@ pub fn table(r: &Regions) -> String {
     }
     for (f, &foot) in s.feet.iter().enumerate() {
         let b = &r.binding[f];
-        let v = &r.between_samples[f];
-        if b.samples == 0 {
+        let Some(v) = &r.between_samples[f] else {
             out += &format!("constrained, {foot:.2} m foot: no stance of its runs was sampled\n");
             continue;
-        }
+        };
         out += &format!(
             "constrained, {foot:.2} m foot: of {} samples the ZMP bound at {}, N's margin at {}, friction at {}, a limit at {}; worst between samples: ZMP moment {:+.3} N m, N {:+.3} N below the margin, friction {:+.3} N\n",
             b.samples, b.zmp, b.normal, b.friction, b.limit, v.zmp_moment, v.normal, v.friction
