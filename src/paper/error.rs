@@ -66,6 +66,11 @@ pub enum PaperError {
         /// The name given.
         name: String,
     },
+    /// `--only` names a figure of the active gait, and the run had none.
+    NoActiveGait {
+        /// The figure's stem.
+        name: String,
+    },
     /// `--only` names the start of several figures.
     AmbiguousFigure {
         /// The name given.
@@ -115,6 +120,10 @@ impl std::fmt::Display for PaperError {
             Png { message } => write!(f, "{message}"),
             Plot { figure, source } => write!(f, "{}: {source}", figure.display()),
             UnknownFigure { name } => write!(f, "no figure is named `{name}`"),
+            NoActiveGait { name } => write!(
+                f,
+                "`{name}` is a figure of the active gait, and this run had none (run `stride reproduce --active-gait FILE`)"
+            ),
             AmbiguousFigure { name } => {
                 write!(f, "`{name}` starts the names of several figures")
             }

@@ -1518,6 +1518,11 @@ pub fn redraw(out_dir: &Path, only: &str) -> Result<Vec<PathBuf>, PaperError> {
         )?;
         return Ok(files);
     };
+    if results.active.is_none() && plots::ACTIVE_FIGURES.iter().any(|f| f.stem == spec.stem) {
+        return Err(PaperError::NoActiveGait {
+            name: spec.stem.into(),
+        });
+    }
     let traces: Traces = results::load(&out_dir.join("traces.json"))?;
     figures::init_font()?;
     (spec.draw)(out_dir, &results, &traces)

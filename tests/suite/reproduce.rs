@@ -374,7 +374,19 @@ fn only_redraws_each_figure_and_the_report_from_the_saved_files() {
     for f in ["results.json", "traces.json"] {
         std::fs::copy(dir.join(f), out.join(f)).unwrap();
     }
+    let active: Vec<&str> = stride::paper::plots::ACTIVE_FIGURES
+        .iter()
+        .map(|f| f.stem)
+        .collect();
     for name in stride::paper::reproduce::redraw_names() {
+        if active.contains(&name) {
+            // this run had no active gait: its figures are refused, saying why
+            let e = stride::paper::reproduce::redraw(&out, name)
+                .expect_err(name)
+                .to_string();
+            assert!(e.contains("--active-gait"), "{name}: {e}");
+            continue;
+        }
         let files = stride::paper::reproduce::redraw(&out, name).expect(name);
         assert!(!files.is_empty(), "{name}: nothing written");
         for f in files {
@@ -937,7 +949,10 @@ fn reproduce_runs_the_finite_time_cases_again_on_an_active_gait() {
     assert_eq!(stems[stems.len() - active.len()..], active[..]);
     for stem in &active {
         assert!(out.join(format!("{stem}.svg")).exists(), "{stem}.svg");
-        assert!(report.contains(&format!("({stem}.png)")), "{stem} not in the report");
+        assert!(
+            report.contains(&format!("({stem}.png)")),
+            "{stem} not in the report"
+        );
     }
     let (code, _, err) = common::stride(&[
         "reproduce",
