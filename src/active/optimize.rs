@@ -142,6 +142,20 @@ pub struct Found {
     pub seconds: f64,
 }
 
+/// The shortest step, m, whose cost of transport is reported: below it the gait hops in
+/// place and the cost per distance has no value (+∞).
+pub const MIN_TRANSPORT_LENGTH: f64 = 1e-9;
+
+/// The mechanical cost of transport of a step: `work / (weight |length|)`, or +∞ for a step
+/// shorter than [`MIN_TRANSPORT_LENGTH`].
+pub fn cost_of_transport(work: f64, weight: f64, length: f64) -> f64 {
+    if length.abs() < MIN_TRANSPORT_LENGTH {
+        f64::INFINITY
+    } else {
+        work / (weight * length.abs())
+    }
+}
+
 /// An optimal active gait.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ActiveGait {
@@ -168,7 +182,8 @@ pub struct ActiveGait {
     /// [`Cost::Transport`].
     pub cost: f64,
     /// The mechanical cost of transport of the re-simulated step, whatever was minimized:
-    /// `∫ Σᵢ |uᵢ (Bᵀq̇)ᵢ| dt / (m g L)` ([`Check::absolute_work`], unsmoothed).
+    /// `∫ Σᵢ |uᵢ (Bᵀq̇)ᵢ| dt / (m g |L|)` ([`Check::absolute_work`], unsmoothed); +∞ for a
+    /// step of no length (a hop in place, [`MIN_TRANSPORT_LENGTH`]).
     pub cost_of_transport: f64,
     /// The input scales `sᵢ` of the cost (stance, then flight).
     pub input_scales: Vec<f64>,
@@ -501,7 +516,7 @@ pub fn solve_at(
             passive_flight: o.passive_flight,
             cost_function: o.cost,
             cost: solution.point.f,
-            cost_of_transport: check.absolute_work() / (weight * check.step_length),
+            cost_of_transport: cost_of_transport(check.absolute_work(), weight, check.step_length),
             input_scales: scales,
             residual,
             stance_duration: check.stance_duration,

@@ -168,3 +168,14 @@ fn the_transport_optimal_gait_is_periodic_and_spends_no_more_than_the_effort_opt
         t.cost_of_transport, t.found.iterations, e.cost_of_transport, e.found.iterations
     );
 }
+
+#[test]
+fn a_hop_in_place_has_no_cost_of_transport() {
+    use stride::active::optimize::{cost_of_transport, MIN_TRANSPORT_LENGTH};
+    // work over weight and distance, whichever way the robot runs
+    assert!((cost_of_transport(2.0, 10.0, 0.5) - 0.4).abs() < 1e-15);
+    assert!((cost_of_transport(2.0, 10.0, -0.5) - 0.4).abs() < 1e-15);
+    // a step of no length: no finite cost per distance (left out of the JSON, "-" in the table)
+    assert!(cost_of_transport(2.0, 10.0, 0.0).is_infinite());
+    assert!(cost_of_transport(2.0, 10.0, 0.5 * MIN_TRANSPORT_LENGTH).is_infinite());
+}

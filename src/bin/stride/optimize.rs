@@ -355,10 +355,11 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
                 .map(|p| format!("{p:.2}"))
                 .collect();
             out!(
-                "{:>8.4} {:>11.4e} {:>9.4} {:>9.2} {:>9.4} {:>8} {:>9.1e} {:>9.1e}  {}",
+                "{:>8.4} {:>11.4e} {:>9} {:>9.2} {:>9.4} {:>8} {:>9.1e} {:>9.1e}  {}",
                 g.speed,
                 g.cost,
-                g.cost_of_transport,
+                // no cost per distance for a hop in place
+                finite(g.cost_of_transport).map_or("-".into(), |c| format!("{c:.4}")),
                 m.min_normal_force,
                 m.max_abs_zmp,
                 m.min_spring.map_or("-".into(), |b| format!("{b:.4}")),
