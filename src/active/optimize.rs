@@ -126,7 +126,7 @@ pub struct Margins {
 /// How a gait was found.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Found {
-    /// SQP iterations of the last solve.
+    /// SQP iterations of the last solve (with [`solve_staged`], those of its stages too).
     pub iterations: usize,
     /// Problem evaluations (steps with their variational equations) of all solves.
     pub evaluations: usize,
@@ -620,7 +620,7 @@ pub fn solve_staged(
     let began = Instant::now();
     let full = limits_of(map, o);
     let mut current = start.clone();
-    let mut evaluations = 0;
+    let (mut evaluations, mut iterations) = (0, 0);
     for limits in stages(&full) {
         let (mut problem, z) = program(map, speed, &current, o, limits);
         let sqp = SqpOptions {
@@ -629,8 +629,16 @@ pub fn solve_staged(
         };
         let hessian = initial_hessian(&problem);
         let z = match solve(&mut problem, &z, hessian, &sqp, &mut progress) {
-            Ok(s) => s.z,
-            Err(SqpError::NoConvergence { kkt, z, .. }) if kkt.feasibility <= STAGE_FEASIBILITY => {
+            Ok(s) => {
+                iterations += s.iterations;
+                s.z
+            }
+            Err(SqpError::NoConvergence {
+                kkt,
+                z,
+                iterations: used,
+            }) if kkt.feasibility <= STAGE_FEASIBILITY => {
+                iterations += used;
                 z
             }
             Err(SqpError::NoConvergence {
@@ -665,6 +673,7 @@ pub fn solve_staged(
     }
     let mut g = solve_at(map, speed, &current, o, progress)?;
     g.found.evaluations += evaluations;
+    g.found.iterations += iterations;
     g.found.seconds = began.elapsed().as_secs_f64();
     Ok(g)
 }
@@ -757,6 +766,44 @@ pub fn active_start(g: &ActiveGait, o: &ActiveOptions) -> Start {
     }
 }
 
+/// The secant predictor of the continuation: the start at speed `next` on the line through
+/// the starts of two gaits `(speed, start)` (state, schedule values and horizon); `None` where
+/// their shapes differ, their speeds coincide or the horizon would not be positive.
+fn secant_start(a: (f64, &Start), b: (f64, &Start), next: f64) -> Option<Start> {
+    let ((v0, p), (v1, q)) = (a, b);
+    let (sp, sq) = (&p.schedule, &q.schedule);
+    let same = p.x.len() == q.x.len()
+        && sp.nodes == sq.nodes
+        && sp.stance_inputs == sq.stance_inputs
+        && sp.stance.len() == sq.stance.len()
+        && sp.flight.len() == sq.flight.len();
+    if !same || (v1 - v0).abs() < 1e-12 {
+        return None;
+    }
+    let t = (next - v1) / (v1 - v0);
+    let line = |p: &[f64], q: &[f64]| -> Vec<f64> {
+        q.iter().zip(p).map(|(q, p)| q + t * (q - p)).collect()
+    };
+    let horizon = sq.horizon + t * (sq.horizon - sp.horizon);
+    let start = Start {
+        x: line(&p.x, &q.x),
+        schedule: Schedule {
+            horizon,
+            nodes: sq.nodes,
+            stance_inputs: sq.stance_inputs,
+            stance: line(&sp.stance, &sq.stance),
+            flight: line(&sp.flight, &sq.flight),
+        },
+    };
+    let finite = start
+        .x
+        .iter()
+        .chain(&start.schedule.stance)
+        .chain(&start.schedule.flight)
+        .all(|v| v.is_finite());
+    (horizon > 0.0 && finite).then_some(start)
+}
+
 /// The optimal gaits from a start towards a target speed, and why they stop short of it (if
 /// they do).
 #[derive(Clone, Debug)]
@@ -784,6 +831,8 @@ pub fn continue_to(
     let direction = if target >= from { 1.0 } else { -1.0 };
     let mut step = o.speed_step.abs().max(1e-3);
     let mut last_error = None;
+    // the start of the gait before the last one, and its speed
+    let mut previous: Option<(f64, Start)> = None;
     for _ in 0..o.max_solves {
         // the last solve was at the target (its re-simulated speed meets it to the solver's
         // tolerance, not to the last digit)
@@ -804,17 +853,26 @@ pub fn continue_to(
                 s
             }
         };
-        let solved = match solve_at(map, next, &current, o, |_, _, _| {}) {
-            // a solve that fails from its warm start is tried again from the same start under
-            // looser path constraints first (for the first solve, the start may be a rough seed)
-            Err(_) => solve_staged(map, next, &current, o, |_, _, _| {}),
-            r => r,
+        // from the secant through the last two gaits (where there are two); where that fails,
+        // from the last gait, and then from it under looser path constraints first (for the
+        // first solve, the start may be a rough seed). The secant first: to 10 m/s it halves
+        // the solves; the optimum it reaches may be another local one than the last gait's
+        let secant = previous
+            .as_ref()
+            .and_then(|(v, p)| secant_start((*v, p), (speed, &current), next));
+        let solved = match secant.map(|s| solve_at(map, next, &s, o, |_, _, _| {})) {
+            Some(Ok(g)) => Ok(g),
+            _ => solve_at(map, next, &current, o, |_, _, _| {})
+                .or_else(|_| solve_staged(map, next, &current, o, |_, _, _| {})),
         };
         match solved {
             Ok(g) => {
                 on_gait(&g);
+                let last = std::mem::replace(&mut current, active_start(&g, o));
+                if !family.is_empty() {
+                    previous = Some((speed, last));
+                }
                 speed = next;
-                current = active_start(&g, o);
                 family.push(g);
                 step = (step * 1.5).min(2.0 * o.speed_step.abs());
             }
@@ -844,5 +902,41 @@ pub fn continue_to(
     ActiveFamily {
         gaits: family,
         stopped,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn start(x: f64, u: f64, horizon: f64) -> Start {
+        Start {
+            x: vec![x, 2.0 * x],
+            schedule: Schedule {
+                horizon,
+                nodes: 2,
+                stance_inputs: 1,
+                stance: vec![u, -u],
+                flight: vec![0.0],
+            },
+        }
+    }
+
+    #[test]
+    fn the_secant_extends_the_line_through_two_starts() {
+        let (a, b) = (start(1.0, 3.0, 0.2), start(2.0, 5.0, 0.3));
+        let s = secant_start((1.0, &a), (1.5, &b), 2.5).unwrap();
+        // two speed steps of 0.5 past b: b + 2 (b − a)
+        assert_eq!(s.x, vec![4.0, 8.0]);
+        assert_eq!(s.schedule.stance, vec![9.0, -9.0]);
+        assert!((s.schedule.horizon - 0.5).abs() < 1e-15);
+        assert_eq!(s.schedule.flight, vec![0.0]);
+        // no secant through one speed, between different shapes, or to a horizon ≤ 0
+        assert!(secant_start((1.0, &a), (1.0, &b), 2.0).is_none());
+        let mut c = b.clone();
+        c.schedule.nodes = 3;
+        c.schedule.stance = vec![1.0, 2.0, 3.0];
+        assert!(secant_start((1.0, &a), (1.5, &c), 2.0).is_none());
+        assert!(secant_start((1.0, &b), (1.5, &a), 3.0).is_none());
     }
 }
