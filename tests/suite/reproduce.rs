@@ -597,16 +597,22 @@ fn reproduce_on_the_10_m_s_gait() -> serde_json::Value {
     assert_eq!(code, 0, "stride optimize: {err}");
     std::fs::write(&gait_file, out).unwrap();
     let out_dir = dir.join("out");
+    let (code, err) = reproduce_quick_on(&out_dir, &gait_file);
+    assert_eq!(code, 0, "stride reproduce --active-gait: {err}");
+    read_json(&out_dir.join("results.json"))
+}
+
+/// `stride reproduce --quick --out OUT --active-gait GAIT`: its exit code and standard error.
+fn reproduce_quick_on(out: &Path, gait: &Path) -> (i32, String) {
     let (code, _, err) = common::stride(&[
         "reproduce",
         "--quick",
         "--out",
-        out_dir.to_str().unwrap(),
+        out.to_str().unwrap(),
         "--active-gait",
-        gait_file.to_str().unwrap(),
+        gait.to_str().unwrap(),
     ]);
-    assert_eq!(code, 0, "stride reproduce --active-gait: {err}");
-    read_json(&out_dir.join("results.json"))
+    (code, err)
 }
 
 /// The quotes whose number is not the source's field at the quoted precision.
@@ -886,14 +892,7 @@ fn reproduce_runs_the_finite_time_cases_again_on_an_active_gait() {
     };
     std::fs::write(&file, serde_json::to_string(&gait).unwrap()).unwrap();
     let out = dir.join("out");
-    let (code, _, err) = common::stride(&[
-        "reproduce",
-        "--quick",
-        "--out",
-        out.to_str().unwrap(),
-        "--active-gait",
-        file.to_str().unwrap(),
-    ]);
+    let (code, err) = reproduce_quick_on(&out, &file);
     assert_eq!(code, 0, "{err}");
     let results: Results =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
@@ -964,14 +963,7 @@ fn reproduce_runs_the_finite_time_cases_again_on_an_active_gait() {
     assert_eq!(code, 0, "{err}");
     // a file that is not a gait is refused, naming it
     std::fs::write(&file, "{}").unwrap();
-    let (code, _, err) = common::stride(&[
-        "reproduce",
-        "--quick",
-        "--out",
-        out.to_str().unwrap(),
-        "--active-gait",
-        file.to_str().unwrap(),
-    ]);
+    let (code, err) = reproduce_quick_on(&out, &file);
     assert_ne!(code, 0);
     assert!(err.contains("gait.json"), "{err}");
 }
