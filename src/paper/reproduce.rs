@@ -334,7 +334,9 @@ where
     Ok((FtcSection { settings, cases }, runs))
 }
 
-/// The finite-time controller's 1 / 4 / 8 % cases and the 30 cm threshold on an active gait.
+/// The paper's experiments on an active gait: the finite-time controller's 1 / 4 / 8 % cases
+/// (with their first stances' traces for the figures), the 30 cm threshold, the LQR's region
+/// about the gait (or why there is none) and the three controllers' regions.
 fn active_section<R, const NS: usize, const US: usize, const NF: usize, const UF: usize>(
     run: &RunSettings,
     start: &Start,
