@@ -826,7 +826,12 @@ pub fn continue_to(
     mut on_gait: impl FnMut(&ActiveGait),
 ) -> ActiveFamily {
     let mut family: Vec<ActiveGait> = Vec::new();
-    let mut speed = from;
+    // a start at the target to the last digits (a passive gait found there) is at the target
+    let mut speed = if (from - target).abs() <= 1e-9 * target.abs().max(1.0) {
+        target
+    } else {
+        from
+    };
     let mut current = start;
     let direction = if target >= from { 1.0 } else { -1.0 };
     let mut step = o.speed_step.abs().max(1e-3);

@@ -498,7 +498,11 @@ fn optimize_refuses_bad_input_with_exit_status_2() {
         ),
         (
             vec!["optimize", "--speed", "3", "--model", "nope"],
-            "no model `nope`",
+            "unknown model `nope`",
+        ),
+        (
+            vec!["optimize", "--speed", "3", "--param", "nosuch=1"],
+            "unknown parameter `nosuch`",
         ),
         (
             vec!["optimize", "--speed", "3", "--cost", "speed"],

@@ -18,6 +18,8 @@ pub struct OptimizeArgs {
     /// Model name (a running robot in model/).
     #[arg(long, default_value = stride::models::DEFAULT_MODEL)]
     pub model: String,
+    #[command(flatten)]
+    pub params: crate::options::ParamArgs,
     /// Hold every flight input at zero (the paper's passive flight); without it the flight's
     /// inputs are constants the optimizer chooses.
     #[arg(long)]
@@ -245,7 +247,7 @@ pub fn run(a: &OptimizeArgs) -> Result<(), String> {
     if !(2..=64).contains(&a.nodes) || !(2..=400).contains(&a.marks) {
         return Err("--nodes must lie in 2..=64 and --marks in 2..=400".into());
     }
-    let robot = RobotHandle::load(&a.model).map_err(|e| e.to_string())?;
+    let (_, robot) = crate::robot::robot_handle(&a.model, &a.params.params)?;
     let map = robot.active();
     if map.stance_inputs().is_empty() {
         return Err(format!(

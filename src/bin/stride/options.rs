@@ -89,7 +89,7 @@ pub struct ModelArg {
 }
 
 /// `--param name=value`: overrides of the model file's parameters.
-#[derive(clap::Args, Clone)]
+#[derive(clap::Args, Clone, Debug)]
 pub struct ParamArgs {
     /// Override a parameter: name=value (repeatable).
     #[arg(long = "param", value_parser = parse_assignment)]
