@@ -92,7 +92,10 @@ pub fn lqr_setup(
         settings.min_normal_fraction = f64::NEG_INFINITY;
     }
     let active = match &o.active_gait {
-        Some(file) => Some(crate::optimize::active_gait_file(file, &o.run.robot.model)?),
+        Some(file) => Some(crate::gait_file::active_gait_file(
+            file,
+            &o.run.robot.model,
+        )?),
         None => None,
     };
     let setup = robot

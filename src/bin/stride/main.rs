@@ -21,6 +21,7 @@ mod dynamics;
 mod equations;
 mod ftc;
 mod gait;
+mod gait_file;
 mod gaits;
 mod lqr;
 mod lqr_region;

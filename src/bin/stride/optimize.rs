@@ -66,9 +66,6 @@ impl From<CostArg> for Cost {
     }
 }
 
-/// The largest gait file read, bytes.
-const MAX_GAIT_FILE: u64 = 4 << 20;
-
 /// Numbers that JSON can hold (no NaN, no infinity) or nothing.
 fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
@@ -138,99 +135,13 @@ fn start_from_file(
     robot: &RobotHandle,
     o: &ActiveOptions,
 ) -> Result<Start, String> {
-    match read_gait_file(file, robot, "--from")? {
+    match crate::gait_file::read_gait_file(file, robot, "--from")? {
         (x, Some(schedule)) => Ok(Start {
             x,
             schedule: schedule.regrid(schedule.horizon, o.nodes),
         }),
         (x, None) => passive_start(robot.active(), &x, o).map_err(|e| e.to_string()),
     }
-}
-
-/// A gait file's `x` and, for an active gait, its `schedule`, checked against `robot`.
-fn read_gait_file(
-    file: &PathBuf,
-    robot: &RobotHandle,
-    flag: &str,
-) -> Result<(Vec<f64>, Option<stride::active::schedule::Schedule>), String> {
-    let name = file.display();
-    let meta = std::fs::metadata(file).map_err(|e| format!("{flag} {name}: {e}"))?;
-    if meta.len() > MAX_GAIT_FILE {
-        return Err(format!(
-            "{flag} {name}: {} bytes; a gait file has at most {MAX_GAIT_FILE}",
-            meta.len()
-        ));
-    }
-    let text = std::fs::read_to_string(file).map_err(|e| format!("{flag} {name}: {e}"))?;
-    let v: Value =
-        serde_json::from_str(&text).map_err(|e| format!("{flag} {name}: not JSON: {e}"))?;
-    let gait = v.get("gait").unwrap_or(&v);
-    // `x` (a list, as `stride optimize --json` writes it) or `fixed_point` (named, as
-    // `stride gait --json` writes it)
-    let named = |fp: &Value| -> Option<Vec<f64>> {
-        robot
-            .names()
-            .iter()
-            .map(|n| fp.get(n.as_str()).and_then(Value::as_f64))
-            .collect()
-    };
-    let x: Vec<f64> = gait
-        .get("x")
-        .and_then(|x| serde_json::from_value(x.clone()).ok())
-        .or_else(|| gait.get("fixed_point").and_then(named))
-        .ok_or_else(|| {
-            format!(
-                "{flag} {name}: no section state `x` (a list of numbers) or `fixed_point` (named numbers)"
-            )
-        })?;
-    if x.len() != robot.dim() || x.iter().any(|v| !v.is_finite()) {
-        return Err(format!(
-            "{flag} {name}: `x` must be {} finite numbers for {}",
-            robot.dim(),
-            robot.name()
-        ));
-    }
-    match gait.get("schedule") {
-        Some(s) => {
-            let schedule: stride::active::schedule::Schedule = serde_json::from_value(s.clone())
-                .map_err(|e| format!("{flag} {name}: a bad `schedule`: {e}"))?;
-            let inputs = robot.active().stance_inputs().len();
-            let ok = schedule.nodes >= 2
-                && schedule.nodes <= 64
-                && schedule.stance_inputs == inputs
-                && schedule.stance.len() == schedule.nodes * inputs
-                && schedule.flight.len() == robot.active().flight_inputs().len()
-                && schedule.horizon.is_finite()
-                && schedule.horizon > 0.0
-                && schedule
-                    .stance
-                    .iter()
-                    .chain(&schedule.flight)
-                    .all(|v| v.is_finite());
-            if !ok {
-                return Err(format!(
-                    "{flag} {name}: its `schedule` is not one of {}",
-                    robot.name()
-                ));
-            }
-            Ok((x, Some(schedule)))
-        }
-        None => Ok((x, None)),
-    }
-}
-
-/// The active gait in a gait file of `stride optimize --json` (its `x` and `schedule`, not
-/// regridded), for the controller commands' `--active-gait`.
-pub fn active_gait_file(file: &PathBuf, model: &str) -> Result<Start, String> {
-    let robot = RobotHandle::load(model).map_err(|e| e.to_string())?;
-    let (x, schedule) = read_gait_file(file, &robot, "--active-gait")?;
-    let schedule = schedule.ok_or_else(|| {
-        format!(
-            "--active-gait {}: no `schedule` (not a gait of `stride optimize --json`)",
-            file.display()
-        )
-    })?;
-    Ok(Start { x, schedule })
 }
 
 /// Runs `stride optimize`.

@@ -226,7 +226,7 @@ impl CtrlArgs {
             ignore_contact: self.ignore_contact,
             methods,
             active: match &self.active_gait {
-                Some(file) => Some(crate::optimize::active_gait_file(
+                Some(file) => Some(crate::gait_file::active_gait_file(
                     file,
                     &self.run.robot.model,
                 )?),

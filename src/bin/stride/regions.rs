@@ -151,7 +151,7 @@ pub fn run(args: &RegionsArgs, methods: Methods) -> Result<(), String> {
     }
     let entry = robot.entry();
     let active = match &args.active_gait {
-        Some(file) => Some(crate::optimize::active_gait_file(file, &args.robot.model)?),
+        Some(file) => Some(crate::gait_file::active_gait_file(file, &args.robot.model)?),
         None => None,
     };
     let setup = robot

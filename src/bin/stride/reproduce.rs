@@ -53,7 +53,7 @@ impl RobotCommand for ReproduceArgs {
         R: Robot<NS, US, NF, UF>,
     {
         let active = match &self.active_gait {
-            Some(file) => Some(crate::optimize::active_gait_file(file, &self.robot.model)?),
+            Some(file) => Some(crate::gait_file::active_gait_file(file, &self.robot.model)?),
             None => None,
         };
         let s = stride::paper::reproduce::reproduce::<R, NS, US, NF, UF>(
