@@ -774,9 +774,8 @@ fn secant_start(a: (f64, &Start), b: (f64, &Start), next: f64) -> Option<Start> 
     let (sp, sq) = (&p.schedule, &q.schedule);
     let same = p.x.len() == q.x.len()
         && sp.nodes == sq.nodes
-        && sp.stance_inputs == sq.stance_inputs
-        && sp.stance.len() == sq.stance.len()
-        && sp.flight.len() == sq.flight.len();
+        && sp.fits(sq.stance_inputs, sq.flight.len())
+        && sq.fits(sq.stance_inputs, sq.flight.len());
     if !same || (v1 - v0).abs() < 1e-12 {
         return None;
     }
@@ -795,13 +794,8 @@ fn secant_start(a: (f64, &Start), b: (f64, &Start), next: f64) -> Option<Start> 
             flight: line(&sp.flight, &sq.flight),
         },
     };
-    let finite = start
-        .x
-        .iter()
-        .chain(&start.schedule.stance)
-        .chain(&start.schedule.flight)
-        .all(|v| v.is_finite());
-    (horizon > 0.0 && finite).then_some(start)
+    let finite = start.x.iter().all(|v| v.is_finite()) && start.schedule.is_finite();
+    finite.then_some(start)
 }
 
 /// The optimal gaits from a start towards a target speed, and why they stop short of it (if
@@ -836,8 +830,6 @@ pub fn continue_to(
     let direction = if target >= from { 1.0 } else { -1.0 };
     let mut step = o.speed_step.abs().max(1e-3);
     let mut last_error = None;
-    // the start of the gait before the last one, and its speed
-    let mut previous: Option<(f64, Start)> = None;
     for _ in 0..o.max_solves {
         // the last solve was at the target (its re-simulated speed meets it to the solver's
         // tolerance, not to the last digit)
@@ -862,9 +854,14 @@ pub fn continue_to(
         // from the last gait, and then from it under looser path constraints first (for the
         // first solve, the start may be a rough seed). The secant first: to 10 m/s it halves
         // the solves; the optimum it reaches may be another local one than the last gait's
-        let secant = previous
-            .as_ref()
-            .and_then(|(v, p)| secant_start((*v, p), (speed, &current), next));
+        let secant = family.len().checked_sub(2).and_then(|k| {
+            let before = &family[k];
+            secant_start(
+                (before.speed, &active_start(before, o)),
+                (speed, &current),
+                next,
+            )
+        });
         let solved = match secant.map(|s| solve_at(map, next, &s, o, |_, _, _| {})) {
             Some(Ok(g)) => Ok(g),
             _ => solve_at(map, next, &current, o, |_, _, _| {})
@@ -873,10 +870,7 @@ pub fn continue_to(
         match solved {
             Ok(g) => {
                 on_gait(&g);
-                let last = std::mem::replace(&mut current, active_start(&g, o));
-                if !family.is_empty() {
-                    previous = Some((speed, last));
-                }
+                current = active_start(&g, o);
                 speed = next;
                 family.push(g);
                 step = (step * 1.5).min(2.0 * o.speed_step.abs());

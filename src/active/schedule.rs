@@ -41,6 +41,26 @@ impl Schedule {
         }
     }
 
+    /// Whether it is a schedule of a robot with `stance_inputs` and `flight_inputs`: at least
+    /// two nodes, and as many coefficients as its nodes and inputs ask.
+    pub fn fits(&self, stance_inputs: usize, flight_inputs: usize) -> bool {
+        self.nodes >= 2
+            && self.stance_inputs == stance_inputs
+            && self.stance.len() == self.nodes * stance_inputs
+            && self.flight.len() == flight_inputs
+    }
+
+    /// Whether its horizon is positive and finite and every coefficient finite.
+    pub fn is_finite(&self) -> bool {
+        self.horizon.is_finite()
+            && self.horizon > 0.0
+            && self
+                .stance
+                .iter()
+                .chain(&self.flight)
+                .all(|v| v.is_finite())
+    }
+
     /// Time of node `k`, s.
     pub fn node_time(&self, k: usize) -> f64 {
         self.horizon * k as f64 / (self.nodes - 1) as f64
@@ -134,6 +154,22 @@ impl Schedule {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_schedule_fits_its_sizes_and_holds_finite_numbers() {
+        let s = Schedule::zero(0.2, 3, 2, 1);
+        assert!(s.fits(2, 1) && s.is_finite());
+        assert!(!s.fits(3, 1) && !s.fits(2, 0));
+        let mut short = s.clone();
+        short.stance.pop();
+        assert!(!short.fits(2, 1));
+        let mut nan = s.clone();
+        nan.flight[0] = f64::NAN;
+        assert!(nan.fits(2, 1) && !nan.is_finite());
+        let mut still = s.clone();
+        still.horizon = 0.0;
+        assert!(!still.is_finite());
+    }
 
     fn sample() -> Schedule {
         let mut s = Schedule::zero(0.2, 5, 2, 1);

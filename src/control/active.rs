@@ -33,23 +33,10 @@ where
     let bad = |reason: String| ControlError::ActiveGait { reason };
     let map = PoincareMap::new(search);
     let schedule = &active.schedule;
-    if active.x.len() != map.dim()
-        || schedule.nodes < 2
-        || schedule.stance_inputs != US
-        || schedule.stance.len() != schedule.nodes * US
-        || schedule.flight.len() != UF
-    {
+    if active.x.len() != map.dim() || !schedule.fits(US, UF) {
         return Err(bad(format!("its sizes are not those of {}", R::NAME)));
     }
-    if !(active.x.iter().all(|v| v.is_finite())
-        && schedule.horizon.is_finite()
-        && schedule.horizon > 0.0
-        && schedule
-            .stance
-            .iter()
-            .chain(&schedule.flight)
-            .all(|v| v.is_finite()))
-    {
+    if !(active.x.iter().all(|v| v.is_finite()) && schedule.is_finite()) {
         return Err(bad("it holds a number that is not finite".into()));
     }
     let (q, qd) = map.state(&active.x);

@@ -58,19 +58,10 @@ pub fn read_gait_file(
         Some(s) => {
             let schedule: stride::active::schedule::Schedule = serde_json::from_value(s.clone())
                 .map_err(|e| format!("{flag} {name}: a bad `schedule`: {e}"))?;
-            let inputs = robot.active().stance_inputs().len();
-            let ok = schedule.nodes >= 2
-                && schedule.nodes <= 64
-                && schedule.stance_inputs == inputs
-                && schedule.stance.len() == schedule.nodes * inputs
-                && schedule.flight.len() == robot.active().flight_inputs().len()
-                && schedule.horizon.is_finite()
-                && schedule.horizon > 0.0
-                && schedule
-                    .stance
-                    .iter()
-                    .chain(&schedule.flight)
-                    .all(|v| v.is_finite());
+            let map = robot.active();
+            let ok = schedule.nodes <= 64
+                && schedule.fits(map.stance_inputs().len(), map.flight_inputs().len())
+                && schedule.is_finite();
             if !ok {
                 return Err(format!(
                     "{flag} {name}: its `schedule` is not one of {}",
